@@ -1,0 +1,7 @@
+"""MimicAgent environments: robots, reference trajectories and Gymnasium envs.
+
+``import mimic_envs`` registers one Gymnasium id per registered reference,
+``Mimic{Robot}-{Skill}-v0``; ``gym.make("mimic_envs:MimicGo2W-FrontFlip-v0")`` also works.
+"""
+
+__version__ = "0.1.0"

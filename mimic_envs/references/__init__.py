@@ -1,0 +1,44 @@
+"""Reference trajectories: the `Reference` type, its `.npz` format, and the registry.
+
+>>> from mimic_envs import references
+>>> ref = references.load("go2w", "FrontFlip")
+>>> frame = ref.sample(0.5)          # interpolated state at mid-phase
+>>> [e.skill for e in references.list_references("go2")]
+['Bound', 'Trot']
+"""
+
+from mimic_envs.references.reference import (
+    InvalidReferenceError,
+    Reference,
+    ReferenceFrame,
+)
+from mimic_envs.references.registry import (
+    BUILTIN_DIR,
+    ReferenceExistsError,
+    ReferenceInfo,
+    ReferenceNotFoundError,
+    list_references,
+    load,
+    load_file,
+    mimic_home,
+    save,
+    user_reference_dir,
+    write_npz_atomic,
+)
+
+__all__ = [
+    "BUILTIN_DIR",
+    "InvalidReferenceError",
+    "Reference",
+    "ReferenceExistsError",
+    "ReferenceFrame",
+    "ReferenceInfo",
+    "ReferenceNotFoundError",
+    "list_references",
+    "load",
+    "load_file",
+    "mimic_home",
+    "save",
+    "user_reference_dir",
+    "write_npz_atomic",
+]

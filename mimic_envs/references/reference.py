@@ -1,0 +1,407 @@
+"""The `Reference` type: a kinematic reference trajectory, its file format and interpolation.
+
+File layout (``.npz``, no pickles), T+1 keyframes at phases ``phi_t = t / T``:
+
+========== =========== ====================================================================
+key        shape       meaning
+========== =========== ====================================================================
+base_pos   (T+1, 3)    base position, world frame, m
+base_quat  (T+1, 4)    base orientation, unit quaternion (w, x, y, z), world frame
+joint_pos  (T+1, 12)   leg joint angles, rad, in the robot spec's joint order
+wheel_vel  (T+1, 4)    wheel velocities, rad/s (Go2-W; ``(T+1, 0)`` or absent for Go2)
+foot_pos   (T+1, 4, 3) end-effector points FL, FR, RL, RR, world frame, m, from FK
+contacts   (T+1, 4)    bool, end effector on the ground
+meta       ()          JSON string: robot, skill, duration_s, cyclic, aerial, prompt,
+                       generator, program, unit_tests, tokens, created, ...
+========== =========== ====================================================================
+
+Velocities are derived on load by finite differences over ``dt = duration_s / T``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mimic_envs import rotations
+from mimic_envs.robots import normalize_name
+
+ARRAY_KEYS: tuple[str, ...] = (
+    "base_pos",
+    "base_quat",
+    "joint_pos",
+    "wheel_vel",
+    "foot_pos",
+    "contacts",
+)
+REQUIRED_META: tuple[str, ...] = ("robot", "skill", "duration_s", "cyclic", "aerial")
+NUM_LEG_JOINTS = 12
+NUM_WHEELS = {"go2": 0, "go2w": 4}
+QUAT_NORM_TOL = 1e-3
+
+
+class InvalidReferenceError(ValueError):
+    """A reference file or array is malformed. The message names the file and the field."""
+
+    def __init__(self, source: str, field_name: str, problem: str, fix: str = "") -> None:
+        self.source = source
+        self.field = field_name
+        msg = f"invalid reference {source}: field '{field_name}' {problem}"
+        if fix:
+            msg += f"; {fix}"
+        super().__init__(msg)
+
+
+@dataclass(frozen=True)
+class ReferenceFrame:
+    """The reference state at one phase (or a batch of phases: arrays gain a leading axis)."""
+
+    phase: np.ndarray
+    base_pos: np.ndarray
+    base_quat: np.ndarray
+    base_lin_vel: np.ndarray
+    """World frame, m/s."""
+    base_ang_vel: np.ndarray
+    """World frame, rad/s."""
+    joint_pos: np.ndarray
+    joint_vel: np.ndarray
+    wheel_vel: np.ndarray
+    foot_pos: np.ndarray
+    contacts: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class Reference:
+    """A reference trajectory of T+1 keyframes, validated on construction.
+
+    Construct it from arrays (``Reference(base_pos=..., ..., meta={...})``) or load it with
+    :func:`mimic_envs.references.load_file`. Every array is read-only.
+
+    Raises:
+        InvalidReferenceError: a field has the wrong shape, a non-finite value, a non-unit
+            quaternion, the wrong number of joints for its robot, or ``meta`` misses a key.
+    """
+
+    base_pos: np.ndarray
+    base_quat: np.ndarray
+    joint_pos: np.ndarray
+    foot_pos: np.ndarray
+    contacts: np.ndarray
+    meta: dict[str, Any]
+    wheel_vel: np.ndarray | None = None
+    source: str = field(default="<in memory>", compare=False)
+    """Where the reference came from (a file path), used in error messages."""
+
+    def __post_init__(self) -> None:
+        src = self.source
+        meta = _validate_meta(self.meta, src)
+        robot = meta["robot"]
+        n_frames = _as_array(self.base_pos, src, "base_pos").shape[0]
+        if n_frames < 2:
+            raise InvalidReferenceError(src, "base_pos", f"has {n_frames} frame(s), need >= 2")
+        n_wheels = NUM_WHEELS[robot]
+        wheel = self.wheel_vel
+        if wheel is None or (np.size(wheel) == 0 and n_wheels == 0):
+            wheel = np.zeros((n_frames, n_wheels))
+        expected = {
+            "base_pos": (n_frames, 3),
+            "base_quat": (n_frames, 4),
+            "joint_pos": (n_frames, NUM_LEG_JOINTS),
+            "wheel_vel": (n_frames, n_wheels),
+            "foot_pos": (n_frames, 4, 3),
+            "contacts": (n_frames, 4),
+        }
+        values = {
+            "base_pos": self.base_pos,
+            "base_quat": self.base_quat,
+            "joint_pos": self.joint_pos,
+            "wheel_vel": wheel,
+            "foot_pos": self.foot_pos,
+            "contacts": self.contacts,
+        }
+        for key, shape in expected.items():
+            arr = _as_array(values[key], src, key, boolean=key == "contacts")
+            if arr.shape != shape:
+                hint = ""
+                if key in ("joint_pos", "wheel_vel") and arr.ndim == 2:
+                    hint = (
+                        f"robot '{robot}' has {shape[1]} "
+                        f"{'leg joints' if key == 'joint_pos' else 'wheels'}; regenerate it "
+                        f"with --robot {robot} or set meta['robot'] to the robot it was made for"
+                    )
+                raise InvalidReferenceError(
+                    src, key, f"has shape {arr.shape}, expected {shape}", hint
+                )
+            if key != "contacts" and not np.all(np.isfinite(arr)):
+                bad = np.argwhere(~np.isfinite(arr.reshape(n_frames, -1)))[0, 0]
+                raise InvalidReferenceError(
+                    src, key, f"has a non-finite value (NaN or inf), first at frame {bad}"
+                )
+            arr.setflags(write=False)
+            object.__setattr__(self, key, arr)
+        norms = np.linalg.norm(self.base_quat, axis=1)
+        off = np.abs(norms - 1.0) > QUAT_NORM_TOL
+        if off.any():
+            i = int(np.argmax(off))
+            raise InvalidReferenceError(
+                src,
+                "base_quat",
+                f"is not a unit quaternion at frame {i} (norm {norms[i]:.6f})",
+                "normalize the quaternions (w, x, y, z) before saving",
+            )
+        object.__setattr__(self, "meta", meta)
+        object.__setattr__(self, "_derived", _derive_velocities(self))
+
+    # ----------------------------------------------------------------------------- metadata
+    @property
+    def robot(self) -> str:
+        """Registry robot name, ``"go2"`` or ``"go2w"``."""
+        return self.meta["robot"]
+
+    @property
+    def skill(self) -> str:
+        """Skill name in CamelCase (the env id's ``<Skill>``)."""
+        return self.meta["skill"]
+
+    @property
+    def duration_s(self) -> float:
+        """Duration of one pass through phase 0 -> 1, s."""
+        return float(self.meta["duration_s"])
+
+    @property
+    def cyclic(self) -> bool:
+        """True when the motion repeats (phase wraps, the root offset carries forward)."""
+        return bool(self.meta["cyclic"])
+
+    @property
+    def aerial(self) -> bool:
+        """True when the skill has flight phases (the air-time unit test is skipped)."""
+        return bool(self.meta["aerial"])
+
+    @property
+    def num_frames(self) -> int:
+        """Number of keyframes, T+1."""
+        return int(self.base_pos.shape[0])
+
+    @property
+    def dt(self) -> float:
+        """Time between keyframes, s."""
+        return self.duration_s / (self.num_frames - 1)
+
+    # ---------------------------------------------------------------------- derived arrays
+    @property
+    def base_lin_vel(self) -> np.ndarray:
+        """(T+1, 3) base linear velocity, world frame, m/s."""
+        return self._derived["base_lin_vel"]
+
+    @property
+    def base_ang_vel(self) -> np.ndarray:
+        """(T+1, 3) base angular velocity, world frame, rad/s."""
+        return self._derived["base_ang_vel"]
+
+    @property
+    def joint_vel(self) -> np.ndarray:
+        """(T+1, 12) leg joint velocities, rad/s."""
+        return self._derived["joint_vel"]
+
+    @property
+    def foot_vel(self) -> np.ndarray:
+        """(T+1, 4, 3) end-effector velocities, world frame, m/s."""
+        return self._derived["foot_vel"]
+
+    @property
+    def cycle_offset(self) -> tuple[np.ndarray, float]:
+        """Root displacement over one cycle: (world xy-z translation (3,), yaw change rad).
+
+        A cyclic reference repeats with its root shifted by this much each cycle.
+        """
+        delta_yaw = float(
+            rotations.quat_yaw(self.base_quat[-1]) - rotations.quat_yaw(self.base_quat[0])
+        )
+        delta_yaw = (delta_yaw + math.pi) % (2 * math.pi) - math.pi
+        return self.base_pos[-1] - self.base_pos[0], delta_yaw
+
+    # ---------------------------------------------------------------------- interpolation
+    def wrap_phase(self, phi: np.ndarray | float) -> np.ndarray:
+        """Map a phase to [0, 1]: wrapped for cyclic references, clipped otherwise."""
+        phi = np.asarray(phi, dtype=float)
+        if self.cyclic:
+            return np.where((phi >= 0.0) & (phi <= 1.0), phi, np.mod(phi, 1.0))
+        return np.clip(phi, 0.0, 1.0)
+
+    def sample(self, phi: np.ndarray | float) -> ReferenceFrame:
+        """Interpolate the reference at phase ``phi`` (scalar or array).
+
+        Vectors interpolate linearly, the quaternion by slerp, contacts take the nearest
+        keyframe. Cyclic references wrap ``phi`` into [0, 1] (without adding the root offset
+        of earlier cycles; see :attr:`cycle_offset`); others clip it. At a keyframe phase
+        ``t / T`` the keyframe itself is returned.
+        """
+        p = self.wrap_phase(phi)
+        last = self.num_frames - 1
+        x = p * last
+        i = np.minimum(np.floor(x).astype(int), last - 1)
+        f = x - i
+        j = i + 1
+        near = np.where(f < 0.5, i, j)
+
+        def lerp(a: np.ndarray) -> np.ndarray:
+            ff = f.reshape(f.shape + (1,) * (a.ndim - 1))
+            return a[i] * (1.0 - ff) + a[j] * ff
+
+        d = self._derived
+        return ReferenceFrame(
+            phase=p,
+            base_pos=lerp(self.base_pos),
+            base_quat=rotations.slerp(self.base_quat[i], self.base_quat[j], f),
+            base_lin_vel=lerp(d["base_lin_vel"]),
+            base_ang_vel=lerp(d["base_ang_vel"]),
+            joint_pos=lerp(self.joint_pos),
+            joint_vel=lerp(d["joint_vel"]),
+            wheel_vel=lerp(self.wheel_vel),
+            foot_pos=lerp(self.foot_pos),
+            contacts=self.contacts[near],
+        )
+
+    # ----------------------------------------------------------------------------- file IO
+    def to_npz_dict(self) -> dict[str, np.ndarray]:
+        """The arrays and JSON meta exactly as written to an ``.npz`` file."""
+        out = {k: np.asarray(getattr(self, k)) for k in ARRAY_KEYS}
+        out["meta"] = np.array(json.dumps(self.meta, sort_keys=True, default=_json_default))
+        return out
+
+    def with_meta(self, **updates: Any) -> Reference:
+        """A copy with ``meta`` keys updated (e.g. a new ``skill`` name)."""
+        meta = dict(self.meta)
+        meta.update(updates)
+        return Reference(
+            base_pos=self.base_pos,
+            base_quat=self.base_quat,
+            joint_pos=self.joint_pos,
+            wheel_vel=self.wheel_vel,
+            foot_pos=self.foot_pos,
+            contacts=self.contacts,
+            meta=meta,
+            source=self.source,
+        )
+
+    def __repr__(self) -> str:
+        return (
+            f"Reference(robot={self.robot!r}, skill={self.skill!r}, frames={self.num_frames}, "
+            f"duration_s={self.duration_s:g}, cyclic={self.cyclic}, aerial={self.aerial}, "
+            f"source={self.source!r})"
+        )
+
+
+def read_npz(path: str | Path) -> Reference:
+    """Read and validate one reference file (no registry lookup)."""
+    path = Path(path)
+    src = str(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"reference file not found: {path}")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            missing = [k for k in ARRAY_KEYS + ("meta",) if k not in data and k != "wheel_vel"]
+            if missing:
+                raise InvalidReferenceError(
+                    src, missing[0], "is missing", f"the file has keys {sorted(data.files)}"
+                )
+            arrays = {k: data[k] for k in ARRAY_KEYS if k in data}
+            meta_raw = data["meta"]
+    except InvalidReferenceError:
+        raise
+    except Exception as exc:  # zip/npy corruption of any kind
+        raise InvalidReferenceError(
+            src, "<file>", f"cannot be read as .npz ({type(exc).__name__}: {exc})"
+        ) from None
+    try:
+        meta = json.loads(str(meta_raw))
+    except (json.JSONDecodeError, TypeError) as exc:
+        raise InvalidReferenceError(src, "meta", f"is not valid JSON ({exc})") from None
+    return Reference(meta=meta, source=src, **arrays)
+
+
+def _as_array(x: Any, src: str, key: str, boolean: bool = False) -> np.ndarray:
+    try:
+        arr = np.array(x, dtype=bool if boolean else float)
+    except (TypeError, ValueError) as exc:
+        raise InvalidReferenceError(src, key, f"is not a numeric array ({exc})") from None
+    return arr
+
+
+def _validate_meta(meta: Any, src: str) -> dict[str, Any]:
+    if not isinstance(meta, dict):
+        raise InvalidReferenceError(src, "meta", f"must be a dict, got {type(meta).__name__}")
+    for key in REQUIRED_META:
+        if key not in meta:
+            raise InvalidReferenceError(src, f"meta.{key}", "is missing")
+    out = dict(meta)
+    try:
+        out["robot"] = normalize_name(meta["robot"])
+    except ValueError as exc:
+        raise InvalidReferenceError(src, "meta.robot", str(exc)) from None
+    skill = meta["skill"]
+    if not isinstance(skill, str) or not skill.isidentifier() or not skill[:1].isupper():
+        raise InvalidReferenceError(
+            src, "meta.skill", f"must be a CamelCase name like 'FrontFlip', got {skill!r}"
+        )
+    try:
+        duration = float(meta["duration_s"])
+    except (TypeError, ValueError):
+        duration = float("nan")
+    if not math.isfinite(duration) or duration <= 0:
+        raise InvalidReferenceError(
+            src, "meta.duration_s", f"must be a positive number of seconds, got {meta['duration_s']!r}"
+        )
+    out["duration_s"] = duration
+    for key in ("cyclic", "aerial"):
+        if not isinstance(meta[key], bool | np.bool_):
+            raise InvalidReferenceError(src, f"meta.{key}", f"must be true or false, got {meta[key]!r}")
+        out[key] = bool(meta[key])
+    return out
+
+
+def _frame_rates(intervals: np.ndarray, cyclic: bool) -> np.ndarray:
+    """(T, ...) per-interval rates -> (T+1, ...) per-frame rates (central differences).
+
+    Cyclic motions treat frame T as frame 0 of the next cycle, so both ends average the first
+    and the last interval.
+    """
+    out = np.empty((intervals.shape[0] + 1,) + intervals.shape[1:])
+    out[1:-1] = 0.5 * (intervals[:-1] + intervals[1:])
+    if cyclic:
+        out[0] = out[-1] = 0.5 * (intervals[0] + intervals[-1])
+    else:
+        out[0] = intervals[0]
+        out[-1] = intervals[-1]
+    return out
+
+
+def _derive_velocities(ref: Reference) -> dict[str, np.ndarray]:
+    dt = ref.dt
+    cyc = ref.cyclic
+    q = ref.base_quat
+    derived = {
+        "base_lin_vel": _frame_rates(np.diff(ref.base_pos, axis=0) / dt, cyc),
+        "base_ang_vel": _frame_rates(rotations.angular_velocity(q[:-1], q[1:], dt), cyc),
+        "joint_vel": _frame_rates(np.diff(ref.joint_pos, axis=0) / dt, cyc),
+        "foot_vel": _frame_rates(np.diff(ref.foot_pos, axis=0) / dt, cyc),
+    }
+    for arr in derived.values():
+        arr.setflags(write=False)
+    return derived
+
+
+def _json_default(o: Any) -> Any:
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"meta value of type {type(o).__name__} is not JSON serializable")

@@ -1,0 +1,250 @@
+"""The reference registry: built-in references shipped with the package plus the user's own.
+
+Layout, in both places: ``<root>/<robot>/<Skill>.npz``.
+
+* built-in: ``mimic_envs/references/data/`` inside the installed package (read-only);
+* user: ``$MIMIC_HOME/references/`` where ``MIMIC_HOME`` defaults to
+  ``$XDG_DATA_HOME/mimicagent`` (``~/.local/share/mimicagent``). Generated references and their
+  transcripts are saved here. A user reference shadows a built-in one of the same name.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from mimic_envs.references.reference import InvalidReferenceError, Reference, read_npz
+from mimic_envs.robots import ROBOT_NAMES, normalize_name
+
+BUILTIN_DIR = Path(__file__).with_name("data")
+SKILL_NAME = re.compile(r"^[A-Z][A-Za-z0-9]*$")
+
+
+class ReferenceNotFoundError(LookupError):
+    """No reference of that robot and skill is registered. The message lists the known ones."""
+
+
+class ReferenceExistsError(FileExistsError):
+    """Saving would overwrite an existing reference; pass ``overwrite=True`` to replace it."""
+
+
+def mimic_home() -> Path:
+    """The user's MimicAgent folder: ``$MIMIC_HOME``, else ``$XDG_DATA_HOME/mimicagent``."""
+    env = os.environ.get("MIMIC_HOME")
+    if env:
+        return Path(env).expanduser()
+    xdg = os.environ.get("XDG_DATA_HOME") or str(Path.home() / ".local" / "share")
+    return Path(xdg).expanduser() / "mimicagent"
+
+
+def user_reference_dir() -> Path:
+    """Folder holding the user's references: ``mimic_home() / "references"``."""
+    return mimic_home() / "references"
+
+
+@dataclass(frozen=True)
+class ReferenceInfo:
+    """One registry entry, as ``list_references`` reports it (cheap: no velocities derived)."""
+
+    robot: str
+    skill: str
+    path: Path
+    source: str
+    """``"builtin"`` or ``"user"``."""
+    duration_s: float | None = None
+    cyclic: bool | None = None
+    aerial: bool | None = None
+    passed: bool | None = None
+    """Unit-test verdict stored in the file's meta (None when it was never checked)."""
+    error: str | None = None
+    """Why the file could not be read; the entry is then unusable but still listed."""
+
+    @property
+    def env_id(self) -> str:
+        """The Gymnasium id of this reference, ``Mimic{Robot}-{Skill}-v0``."""
+        from mimic_envs.robots import load as load_robot
+
+        return f"Mimic{load_robot(self.robot).env_name}-{self.skill}-v0"
+
+
+def _scan(root: Path, source: str) -> dict[tuple[str, str], ReferenceInfo]:
+    found: dict[tuple[str, str], ReferenceInfo] = {}
+    if not root.is_dir():
+        return found
+    for robot in ROBOT_NAMES:
+        folder = root / robot
+        if not folder.is_dir():
+            continue
+        for path in sorted(folder.glob("*.npz")):
+            skill = path.stem
+            try:
+                ref = _cached_read(path)
+            except (InvalidReferenceError, OSError) as exc:
+                found[(robot, skill)] = ReferenceInfo(robot, skill, path, source, error=str(exc))
+                continue
+            if ref.robot != robot or ref.skill != skill:
+                msg = (
+                    f"invalid reference {path}: meta says robot={ref.robot!r}, "
+                    f"skill={ref.skill!r} but the file is stored as {robot}/{skill}.npz; "
+                    "rename the file or fix its meta"
+                )
+                found[(robot, skill)] = ReferenceInfo(robot, skill, path, source, error=msg)
+                continue
+            unit = ref.meta.get("unit_tests") or {}
+            found[(robot, skill)] = ReferenceInfo(
+                robot,
+                skill,
+                path,
+                source,
+                duration_s=ref.duration_s,
+                cyclic=ref.cyclic,
+                aerial=ref.aerial,
+                passed=unit.get("passed") if isinstance(unit, dict) else None,
+            )
+    return found
+
+
+_CACHE: dict[Path, tuple[float, int, Reference]] = {}
+
+
+def _cached_read(path: Path) -> Reference:
+    """Read a reference, reusing the last read while the file's mtime and size are unchanged."""
+    st = path.stat()
+    hit = _CACHE.get(path)
+    if hit is not None and hit[0] == st.st_mtime and hit[1] == st.st_size:
+        return hit[2]
+    ref = read_npz(path)
+    _CACHE[path] = (st.st_mtime, st.st_size, ref)
+    return ref
+
+
+def list_references(robot: str | None = None, include_invalid: bool = True) -> list[ReferenceInfo]:
+    """Every registered reference (user ones shadow built-ins), sorted by robot and skill.
+
+    A corrupt file in the user folder is listed with ``error`` set (and skipped when
+    ``include_invalid`` is False) instead of breaking the listing.
+    """
+    entries = _scan(BUILTIN_DIR, "builtin")
+    entries.update(_scan(user_reference_dir(), "user"))
+    out = sorted(entries.values(), key=lambda e: (e.robot, e.skill))
+    if robot is not None:
+        name = normalize_name(robot)
+        out = [e for e in out if e.robot == name]
+    if not include_invalid:
+        out = [e for e in out if e.error is None]
+    return out
+
+
+def load(robot: str, skill: str) -> Reference:
+    """Load a registered reference by robot and skill name (user folder first).
+
+    Raises:
+        ReferenceNotFoundError: nothing of that name; the message lists what exists.
+        InvalidReferenceError: the file exists but is malformed.
+    """
+    name = normalize_name(robot)
+    for root in (user_reference_dir(), BUILTIN_DIR):
+        path = root / name / f"{skill}.npz"
+        if path.is_file():
+            return _cached_read(path)
+    known = [e.skill for e in list_references(name, include_invalid=False)]
+    raise ReferenceNotFoundError(
+        f"no reference '{skill}' for robot '{name}'; known: {', '.join(known) or 'none'}. "
+        f"Generate one with: mimic generate \"<prompt>\" --robot {name} --name {skill}"
+    )
+
+
+def load_file(path: str | Path) -> Reference:
+    """Load and validate a reference file from any path."""
+    return read_npz(Path(path).expanduser())
+
+
+def save(
+    reference: Reference,
+    *,
+    skill: str | None = None,
+    overwrite: bool = False,
+    folder: str | Path | None = None,
+) -> Path:
+    """Save a reference into the user registry (or ``folder``) as ``<robot>/<Skill>.npz``.
+
+    The write is atomic (temporary file + rename in the same folder), and an existing
+    reference of the same robot and skill, built-in or user, is never replaced unless
+    ``overwrite=True``.
+
+    Args:
+        reference: the reference to save.
+        skill: store it under this CamelCase name instead of ``reference.skill``.
+        overwrite: replace an existing reference of the same name.
+        folder: registry root to save into; defaults to :func:`user_reference_dir`.
+
+    Returns:
+        The path of the written file.
+
+    Raises:
+        ReferenceExistsError: the skill exists and ``overwrite`` is False.
+        PermissionError: the folder is not writable (the message says how to pick another).
+        ValueError: the skill name is not CamelCase.
+    """
+    if skill is not None and skill != reference.skill:
+        reference = reference.with_meta(skill=skill)
+    name = reference.skill
+    if not SKILL_NAME.match(name):
+        raise ValueError(
+            f"skill name {name!r} is not CamelCase (letters and digits, starting upper-case), "
+            "e.g. 'FrontFlip'; it becomes the env id Mimic<Robot>-<Skill>-v0"
+        )
+    root = Path(folder) if folder is not None else user_reference_dir()
+    target = root / reference.robot / f"{name}.npz"
+    if not overwrite:
+        builtin = BUILTIN_DIR / reference.robot / f"{name}.npz"
+        for existing in (target, builtin):
+            if existing.exists():
+                raise ReferenceExistsError(
+                    f"reference {reference.robot}/{name} already exists at {existing}; pass "
+                    "overwrite=True (CLI: --overwrite) to replace it, or choose another name"
+                )
+    return write_npz_atomic(reference, target, overwrite=overwrite)
+
+
+def write_npz_atomic(reference: Reference, target: str | Path, *, overwrite: bool = False) -> Path:
+    """Write ``reference`` to ``target`` atomically; refuse to replace a file unless asked."""
+    target = Path(target)
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp_name = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=".npz.tmp", dir=target.parent)
+    except PermissionError:
+        raise PermissionError(
+            f"cannot write references to {target.parent}: permission denied; make the folder "
+            "writable or point MIMIC_HOME at a folder you can write to (export MIMIC_HOME=...)"
+        ) from None
+    tmp = Path(tmp_name)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            np.savez_compressed(fh, **reference.to_npz_dict())
+            fh.flush()
+            os.fsync(fh.fileno())
+        if overwrite:
+            os.replace(tmp, target)
+        else:
+            try:
+                os.link(tmp, target)  # atomic, and fails if the target appeared meanwhile
+            except FileExistsError:
+                raise ReferenceExistsError(
+                    f"{target} already exists; pass overwrite=True to replace it"
+                ) from None
+            except OSError:  # file systems without hard links
+                if target.exists():
+                    raise ReferenceExistsError(
+                        f"{target} already exists; pass overwrite=True to replace it"
+                    ) from None
+                os.replace(tmp, target)
+    finally:
+        tmp.unlink(missing_ok=True)
+    _CACHE.pop(target, None)
+    return target

@@ -1,0 +1,206 @@
+<!--
+  Unitree Go2-W, 16 DoF (12 leg joints + 4 driven wheels), primitive geoms only (no meshes).
+
+  Written for MimicAgent from shared/robots/FACTS.md (section 2): the Go2 trunk, hips, thighs
+  and calves (see go2.xml) with the foot sphere replaced by a wheel body at (0, 0, -0.2264) in
+  the calf frame (unitree_mujoco go2w). Wheel: cylinder r 0.086, half-width 0.0259, centred
+  0.0508 outboard of the calf; 0.98 kg, COM 0.04 outboard; spin axis y, continuous.
+
+  Joint order (qpos after the free joint) follows the body tree, so each wheel joint comes
+  right after its calf: FL_hip, FL_thigh, FL_calf, FL_wheel, FR_hip, ... The actuator order is
+  the 12 leg joints FL, FR, RL, RR x (hip, thigh, calf), then the four wheels FL, FR, RL, RR.
+
+  Legs: position actuators, kp 40, kv 1, clipped to the motor torque limits (hip/thigh 23.7,
+  calf 45.43 N m as in unitree_mujoco go2w). Wheels: velocity actuators tau = kv (w* - w),
+  kv 0.5 as robot_lab drives them (FACTS.md 2.3), clipped to 23.7 N m, targets within
+  +-30.1 rad/s (RL-GO2W-URDF limits). Stiffer wheel damping makes the PD-sagging robot creep on
+  its wheels for longer (kv 2: 5 mm per 0.5 s after 2 s; kv 0.5: < 1 mm) and kv >= 20 is
+  unstable at this timestep.
+
+  Collisions: only robot-vs-floor contacts; no self-collisions. Timestep 0.004 s (5 physics
+  steps per 50 Hz control step).
+-->
+<mujoco model="go2w">
+  <compiler angle="radian" autolimits="true"/>
+  <option timestep="0.004" cone="elliptic" impratio="100"/>
+
+  <default>
+    <default class="go2">
+      <geom contype="0" conaffinity="1" condim="3" friction="0.6" margin="0.001" rgba="0.20 0.20 0.22 1"/>
+      <joint type="hinge" damping="0.1" armature="0.01" frictionloss="0.2"/>
+      <site size="0.01" rgba="1 0.3 0.1 1" group="4"/>
+      <default class="abduction">
+        <joint axis="1 0 0" range="-1.0472 1.0472"/>
+        <position kp="40" kv="1" forcerange="-23.7 23.7" inheritrange="1"/>
+      </default>
+      <default class="thigh_front">
+        <joint axis="0 1 0" range="-1.5708 3.4907"/>
+        <position kp="40" kv="1" forcerange="-23.7 23.7" inheritrange="1"/>
+      </default>
+      <default class="thigh_rear">
+        <joint axis="0 1 0" range="-0.5236 4.5379"/>
+        <position kp="40" kv="1" forcerange="-23.7 23.7" inheritrange="1"/>
+      </default>
+      <default class="knee">
+        <joint axis="0 1 0" range="-2.7227 -0.83776"/>
+        <position kp="40" kv="1" forcerange="-45.43 45.43" inheritrange="1"/>
+      </default>
+      <default class="wheel">
+        <joint axis="0 1 0" damping="0.1"/>
+        <geom type="cylinder" size="0.086 0.0259" quat="0.70710678 0.70710678 0 0" friction="0.8 0.02 0.01" priority="1" rgba="0.1 0.1 0.1 1"/>
+        <velocity kv="0.5" ctrlrange="-30.1 30.1" forcerange="-23.7 23.7"/>
+      </default>
+      <default class="thigh_geom">
+        <geom type="box" size="0.017 0.01225 0.1065" pos="0 0 -0.1065" rgba="0.75 0.75 0.78 1"/>
+      </default>
+      <default class="hip_geom">
+        <geom type="cylinder" size="0.046 0.02" quat="0.70710678 0.70710678 0 0" rgba="0.75 0.75 0.78 1"/>
+      </default>
+      <default class="calf_geom">
+        <geom type="capsule" size="0.012"/>
+      </default>
+    </default>
+  </default>
+
+  <asset>
+    <texture name="grid" type="2d" builtin="checker" rgb1="0.32 0.34 0.38" rgb2="0.24 0.26 0.30" width="512" height="512" mark="edge" markrgb="0.5 0.5 0.5"/>
+    <material name="grid" texture="grid" texrepeat="1 1" texuniform="true" reflectance="0.1"/>
+  </asset>
+
+  <visual>
+    <global offwidth="1280" offheight="720"/>
+    <headlight diffuse="0.6 0.6 0.6" ambient="0.3 0.3 0.3" specular="0 0 0"/>
+  </visual>
+
+  <worldbody>
+    <light name="sun" pos="0 0 3" dir="0 0 -1" directional="true"/>
+    <geom name="floor" type="plane" size="0 0 0.05" material="grid" contype="1" conaffinity="0" condim="3"/>
+
+    <body name="base" pos="0 0 0.408" childclass="go2">
+      <freejoint name="root"/>
+      <inertial pos="0.021112 0 -0.005366" mass="6.921" diaginertia="0.0244531 0.0980771 0.107027"/>
+      <geom name="trunk" type="box" size="0.1881 0.04675 0.057" rgba="0.75 0.75 0.78 1"/>
+      <geom name="head" type="cylinder" size="0.05 0.045" pos="0.285 0 0.01" rgba="0.75 0.75 0.78 1"/>
+      <site name="imu" pos="-0.02557 0 0.04232"/>
+
+      <body name="FL_hip" pos="0.1934 0.0465 0">
+        <inertial pos="-0.0054 0.00194 -0.000105" mass="0.678" diaginertia="0.00048 0.000884 0.000596"/>
+        <joint name="FL_hip_joint" class="abduction"/>
+        <geom class="hip_geom" pos="0 0.08 0"/>
+        <body name="FL_thigh" pos="0 0.0955 0">
+          <inertial pos="-0.00374 -0.0223 -0.0327" mass="1.152" diaginertia="0.00584 0.0058 0.00103"/>
+          <joint name="FL_thigh_joint" class="thigh_front"/>
+          <geom name="FL_thigh" class="thigh_geom"/>
+          <body name="FL_calf" pos="0 0 -0.213">
+            <inertial pos="0.00629595 -0.000622121 -0.141417" mass="0.241352" diaginertia="0.00146356 0.0014901 5.31397e-05"/>
+            <joint name="FL_calf_joint" class="knee"/>
+            <geom class="calf_geom" fromto="0.002 0 -0.005 0.02 0 -0.18"/>
+            <site name="FL_foot" pos="0 0 -0.2264"/>
+            <body name="FL_wheel" pos="0 0 -0.2264">
+              <inertial pos="0 0.04 0" mass="0.98" diaginertia="0.0016 0.003 0.0016"/>
+              <joint name="FL_wheel_joint" class="wheel"/>
+              <geom name="FL_wheel" class="wheel" pos="0 0.0508 0"/>
+              <geom type="box" size="0.06 0.002 0.008" pos="0 0.0771 0" contype="0" conaffinity="0" rgba="0.9 0.6 0.1 1"/>
+            </body>
+          </body>
+        </body>
+      </body>
+
+      <body name="FR_hip" pos="0.1934 -0.0465 0">
+        <inertial pos="-0.0054 -0.00194 -0.000105" mass="0.678" diaginertia="0.00048 0.000884 0.000596"/>
+        <joint name="FR_hip_joint" class="abduction"/>
+        <geom class="hip_geom" pos="0 -0.08 0"/>
+        <body name="FR_thigh" pos="0 -0.0955 0">
+          <inertial pos="-0.00374 0.0223 -0.0327" mass="1.152" diaginertia="0.00584 0.0058 0.00103"/>
+          <joint name="FR_thigh_joint" class="thigh_front"/>
+          <geom name="FR_thigh" class="thigh_geom"/>
+          <body name="FR_calf" pos="0 0 -0.213">
+            <inertial pos="0.00629595 0.000622121 -0.141417" mass="0.241352" diaginertia="0.00146356 0.0014901 5.31397e-05"/>
+            <joint name="FR_calf_joint" class="knee"/>
+            <geom class="calf_geom" fromto="0.002 0 -0.005 0.02 0 -0.18"/>
+            <site name="FR_foot" pos="0 0 -0.2264"/>
+            <body name="FR_wheel" pos="0 0 -0.2264">
+              <inertial pos="0 -0.04 0" mass="0.98" diaginertia="0.0016 0.003 0.0016"/>
+              <joint name="FR_wheel_joint" class="wheel"/>
+              <geom name="FR_wheel" class="wheel" pos="0 -0.0508 0"/>
+              <geom type="box" size="0.06 0.002 0.008" pos="0 -0.0771 0" contype="0" conaffinity="0" rgba="0.9 0.6 0.1 1"/>
+            </body>
+          </body>
+        </body>
+      </body>
+
+      <body name="RL_hip" pos="-0.1934 0.0465 0">
+        <inertial pos="0.0054 0.00194 -0.000105" mass="0.678" diaginertia="0.00048 0.000884 0.000596"/>
+        <joint name="RL_hip_joint" class="abduction"/>
+        <geom class="hip_geom" pos="0 0.08 0"/>
+        <body name="RL_thigh" pos="0 0.0955 0">
+          <inertial pos="-0.00374 -0.0223 -0.0327" mass="1.152" diaginertia="0.00584 0.0058 0.00103"/>
+          <joint name="RL_thigh_joint" class="thigh_rear"/>
+          <geom name="RL_thigh" class="thigh_geom"/>
+          <body name="RL_calf" pos="0 0 -0.213">
+            <inertial pos="0.00629595 -0.000622121 -0.141417" mass="0.241352" diaginertia="0.00146356 0.0014901 5.31397e-05"/>
+            <joint name="RL_calf_joint" class="knee"/>
+            <geom class="calf_geom" fromto="0.002 0 -0.005 0.02 0 -0.18"/>
+            <site name="RL_foot" pos="0 0 -0.2264"/>
+            <body name="RL_wheel" pos="0 0 -0.2264">
+              <inertial pos="0 0.04 0" mass="0.98" diaginertia="0.0016 0.003 0.0016"/>
+              <joint name="RL_wheel_joint" class="wheel"/>
+              <geom name="RL_wheel" class="wheel" pos="0 0.0508 0"/>
+              <geom type="box" size="0.06 0.002 0.008" pos="0 0.0771 0" contype="0" conaffinity="0" rgba="0.9 0.6 0.1 1"/>
+            </body>
+          </body>
+        </body>
+      </body>
+
+      <body name="RR_hip" pos="-0.1934 -0.0465 0">
+        <inertial pos="0.0054 -0.00194 -0.000105" mass="0.678" diaginertia="0.00048 0.000884 0.000596"/>
+        <joint name="RR_hip_joint" class="abduction"/>
+        <geom class="hip_geom" pos="0 -0.08 0"/>
+        <body name="RR_thigh" pos="0 -0.0955 0">
+          <inertial pos="-0.00374 0.0223 -0.0327" mass="1.152" diaginertia="0.00584 0.0058 0.00103"/>
+          <joint name="RR_thigh_joint" class="thigh_rear"/>
+          <geom name="RR_thigh" class="thigh_geom"/>
+          <body name="RR_calf" pos="0 0 -0.213">
+            <inertial pos="0.00629595 0.000622121 -0.141417" mass="0.241352" diaginertia="0.00146356 0.0014901 5.31397e-05"/>
+            <joint name="RR_calf_joint" class="knee"/>
+            <geom class="calf_geom" fromto="0.002 0 -0.005 0.02 0 -0.18"/>
+            <site name="RR_foot" pos="0 0 -0.2264"/>
+            <body name="RR_wheel" pos="0 0 -0.2264">
+              <inertial pos="0 -0.04 0" mass="0.98" diaginertia="0.0016 0.003 0.0016"/>
+              <joint name="RR_wheel_joint" class="wheel"/>
+              <geom name="RR_wheel" class="wheel" pos="0 -0.0508 0"/>
+              <geom type="box" size="0.06 0.002 0.008" pos="0 -0.0771 0" contype="0" conaffinity="0" rgba="0.9 0.6 0.1 1"/>
+            </body>
+          </body>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+
+  <actuator>
+    <position name="FL_hip" joint="FL_hip_joint" class="abduction"/>
+    <position name="FL_thigh" joint="FL_thigh_joint" class="thigh_front"/>
+    <position name="FL_calf" joint="FL_calf_joint" class="knee"/>
+    <position name="FR_hip" joint="FR_hip_joint" class="abduction"/>
+    <position name="FR_thigh" joint="FR_thigh_joint" class="thigh_front"/>
+    <position name="FR_calf" joint="FR_calf_joint" class="knee"/>
+    <position name="RL_hip" joint="RL_hip_joint" class="abduction"/>
+    <position name="RL_thigh" joint="RL_thigh_joint" class="thigh_rear"/>
+    <position name="RL_calf" joint="RL_calf_joint" class="knee"/>
+    <position name="RR_hip" joint="RR_hip_joint" class="abduction"/>
+    <position name="RR_thigh" joint="RR_thigh_joint" class="thigh_rear"/>
+    <position name="RR_calf" joint="RR_calf_joint" class="knee"/>
+    <velocity name="FL_wheel" joint="FL_wheel_joint" class="wheel"/>
+    <velocity name="FR_wheel" joint="FR_wheel_joint" class="wheel"/>
+    <velocity name="RL_wheel" joint="RL_wheel_joint" class="wheel"/>
+    <velocity name="RR_wheel" joint="RR_wheel_joint" class="wheel"/>
+  </actuator>
+
+  <keyframe>
+    <!-- robot_lab's Go2-W default pose (0, 0.8, -1.5); qpos follows the body tree (wheel after calf) -->
+    <key name="home"
+      qpos="0 0 0.408 1 0 0 0
+            0 0.8 -1.5 0  0 0.8 -1.5 0  0 0.8 -1.5 0  0 0.8 -1.5 0"
+      ctrl="0 0.8 -1.5  0 0.8 -1.5  0 0.8 -1.5  0 0.8 -1.5  0 0 0 0"/>
+  </keyframe>
+</mujoco>

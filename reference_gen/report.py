@@ -1,0 +1,100 @@
+"""Result types shared by the sandbox, the kinematic executor, the unit tests and the harness.
+
+Everything that can go wrong with a trajectory program comes back as a :class:`ProgramError`
+value (never as an exception escaping to the caller), so the repair loop can hand it to the
+diagnosis agent as text.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from mimic_envs.references import Reference
+
+ERROR_KINDS: tuple[str, ...] = (
+    "syntax",  # the source does not parse
+    "forbidden_import",  # imports something other than math / numpy
+    "forbidden_call",  # open(), exec(), __import__ of a forbidden module, file/network access...
+    "missing_function",  # a required function or constant is not defined
+    "bad_constant",  # DURATION / CYCLIC / AERIAL has the wrong type or value
+    "exception",  # the program raised while being sampled
+    "timeout",  # CPU-time or wall-clock limit exceeded
+    "memory",  # memory limit exceeded
+    "bad_shape",  # a function returned the wrong shape
+    "non_finite",  # a function returned NaN or inf
+    "unreachable",  # inverse kinematics could not reach the requested foot positions
+    "sandbox",  # the sandbox itself failed (worker crashed...)
+)
+
+
+@dataclass(frozen=True)
+class ProgramError:
+    """A structured failure of a trajectory program, readable by a person and by an LLM."""
+
+    kind: str
+    """One of :data:`ERROR_KINDS`."""
+    message: str
+    """One or more lines saying what went wrong and, where possible, how to fix it."""
+    line: int | None = None
+    """Line in the program source the error points at, when known."""
+    function: str | None = None
+    """The program function involved (``"foot_positions"`` ...), when known."""
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON form: ``{"kind", "message", "line", "function"}``."""
+        return asdict(self)
+
+    def __str__(self) -> str:
+        where = f" (line {self.line})" if self.line else ""
+        return f"{self.kind}{where}: {self.message}"
+
+
+@dataclass(frozen=True)
+class TestResult:
+    """One unit test's outcome: its scalar reward, verdict and a one-line reason."""
+
+    value: float
+    passed: bool
+    message: str
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"value": float(self.value), "passed": bool(self.passed), "message": self.message}
+
+
+@dataclass
+class UnitTestReport:
+    """Verdict of a trajectory program or reference under one unit-test configuration.
+
+    ``to_dict()`` is the JSON contract of DESIGN.md: ``{"passed", "score", "config", "tests":
+    {name: {"value", "passed", "message"}}, "error"}``.
+    """
+
+    passed: bool
+    score: float
+    config: str
+    tests: dict[str, TestResult] = field(default_factory=dict)
+    error: ProgramError | None = None
+    reference: Reference | None = field(default=None, repr=False)
+    timings_ms: dict[str, float] = field(default_factory=dict)
+    """Wall time of each stage (sandbox, sampling, ik, fk, unit_tests, total), ms."""
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "passed": bool(self.passed),
+            "score": float(self.score),
+            "config": self.config,
+            "tests": {k: v.to_dict() for k, v in self.tests.items()},
+            "error": None if self.error is None else self.error.to_dict(),
+        }
+
+    def summary(self) -> str:
+        """Multi-line text for people and the diagnosis agent."""
+        if self.error is not None:
+            return f"FAILED to execute: {self.error}"
+        head = f"{'PASSED' if self.passed else 'FAILED'} ({self.config}, score {self.score:+.2f})"
+        lines = [head]
+        for name, t in self.tests.items():
+            lines.append(f"  [{'pass' if t.passed else 'FAIL'}] {name} = {t.value:+.3f}: {t.message}")
+        return "\n".join(lines)
