@@ -1,8 +1,18 @@
 """MimicAgent reference generation: trajectory programs -> validated `Reference` files.
 
 The stable API (DESIGN.md): :func:`check_program` runs a trajectory program in the sandbox,
-builds the reference with the kinematic executor and runs the task-agnostic unit tests;
-:func:`generate` drives the LLM harness (planner, coder, diagnosis, modifier).
+builds the reference with the kinematic executor and runs the task-agnostic unit tests.
 """
 
-__all__: list[str] = []
+from reference_gen.check import check_program
+from reference_gen.report import ProgramError, TestResult, UnitTestReport
+from reference_gen.unit_tests import CONFIGS, run_unit_tests
+
+__all__ = [
+    "CONFIGS",
+    "ProgramError",
+    "TestResult",
+    "UnitTestReport",
+    "check_program",
+    "run_unit_tests",
+]

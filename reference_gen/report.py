@@ -96,5 +96,7 @@ class UnitTestReport:
         head = f"{'PASSED' if self.passed else 'FAILED'} ({self.config}, score {self.score:+.2f})"
         lines = [head]
         for name, t in self.tests.items():
-            lines.append(f"  [{'pass' if t.passed else 'FAIL'}] {name} = {t.value:+.3f}: {t.message}")
+            lines.append(
+                f"  [{'pass' if t.passed else 'FAIL'}] {name} = {t.value:+.3f}: {t.message}"
+            )
         return "\n".join(lines)

@@ -356,12 +356,16 @@ def _validate_meta(meta: Any, src: str) -> dict[str, Any]:
         duration = float("nan")
     if not math.isfinite(duration) or duration <= 0:
         raise InvalidReferenceError(
-            src, "meta.duration_s", f"must be a positive number of seconds, got {meta['duration_s']!r}"
+            src,
+            "meta.duration_s",
+            f"must be a positive number of seconds, got {meta['duration_s']!r}",
         )
     out["duration_s"] = duration
     for key in ("cyclic", "aerial"):
         if not isinstance(meta[key], bool | np.bool_):
-            raise InvalidReferenceError(src, f"meta.{key}", f"must be true or false, got {meta[key]!r}")
+            raise InvalidReferenceError(
+                src, f"meta.{key}", f"must be true or false, got {meta[key]!r}"
+            )
         out[key] = bool(meta[key])
     return out
 

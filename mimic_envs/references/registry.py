@@ -155,7 +155,7 @@ def load(robot: str, skill: str) -> Reference:
     known = [e.skill for e in list_references(name, include_invalid=False)]
     raise ReferenceNotFoundError(
         f"no reference '{skill}' for robot '{name}'; known: {', '.join(known) or 'none'}. "
-        f"Generate one with: mimic generate \"<prompt>\" --robot {name} --name {skill}"
+        f'Generate one with: mimic generate "<prompt>" --robot {name} --name {skill}'
     )
 
 
@@ -217,7 +217,9 @@ def write_npz_atomic(reference: Reference, target: str | Path, *, overwrite: boo
     target = Path(target)
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp_name = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=".npz.tmp", dir=target.parent)
+        fd, tmp_name = tempfile.mkstemp(
+            prefix=f".{target.stem}.", suffix=".npz.tmp", dir=target.parent
+        )
     except PermissionError:
         raise PermissionError(
             f"cannot write references to {target.parent}: permission denied; make the folder "

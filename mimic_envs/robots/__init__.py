@@ -43,8 +43,7 @@ def normalize_name(robot: str) -> str:
     if key in _ENV_NAMES:
         return _ENV_NAMES[key]
     raise ValueError(
-        f"unknown robot {robot!r}; choose one of: {', '.join(ROBOT_NAMES)} "
-        "(e.g. --robot go2w)"
+        f"unknown robot {robot!r}; choose one of: {', '.join(ROBOT_NAMES)} (e.g. --robot go2w)"
     )
 
 
@@ -64,7 +63,7 @@ def load(robot: str, xml_path: str | Path | None = None) -> RobotSpec:
     return _load(name, None if xml_path is None else str(Path(xml_path).resolve()))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _load(name: str, xml_path: str | None) -> RobotSpec:
     mod = _MODULES[name]
     return build_spec(

@@ -181,8 +181,9 @@ def compile_model(xml_path: str | Path) -> mujoco.MjModel:
     try:
         return mujoco.MjModel.from_xml_path(str(path))
     except ValueError as exc:  # MuJoCo raises ValueError for parse and compile errors
+        detail = " ".join(str(exc).split())
         raise ValueError(
-            f"robot model {path} does not compile in MuJoCo: {exc}; fix the MJCF or use the "
+            f"robot model {path} does not compile in MuJoCo: {detail}; fix the MJCF or use the "
             "shipped mimic_envs/robots/go2.xml / go2w.xml"
         ) from None
 
@@ -226,10 +227,10 @@ def build_spec(
         )
     for k, j in enumerate(ids):
         if model.actuator_trnid[k, 0] != j:
+            driven = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, model.actuator_trnid[k, 0])
             raise ValueError(
-                f"robot model {xml_path}: actuator {k} drives joint "
-                f"{mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, model.actuator_trnid[k, 0])!r}"
-                f", expected {all_joints[k]!r}; actuators must follow the spec's joint order"
+                f"robot model {xml_path}: actuator {k} drives joint {driven!r}, expected "
+                f"{all_joints[k]!r}; actuators must follow the spec's joint order"
             )
     leg_ids = np.array(ids[:12])
     wheel_ids = np.array(ids[12:], dtype=int)

@@ -1,0 +1,1 @@
+"""The ``mimic`` command line. Each subcommand is one module in :mod:`mimic_cli.commands`."""

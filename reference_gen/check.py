@@ -1,0 +1,70 @@
+"""`check_program`: execute a trajectory program and run the unit tests on its reference."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+
+from reference_gen.executor import DEFAULT_FRAMES, execute_program
+from reference_gen.report import UnitTestReport
+from reference_gen.sandbox import SandboxLimits
+from reference_gen.unit_tests import (
+    DEFAULT_CONFIG,
+    ExtraTest,
+    UnitTestSettings,
+    run_unit_tests,
+)
+
+
+def check_program(
+    source: str,
+    robot: str,
+    frames: int = DEFAULT_FRAMES,
+    aerial: bool | None = None,
+    *,
+    config: str = DEFAULT_CONFIG,
+    skill: str = "Custom",
+    meta: dict | None = None,
+    extra_tests: Mapping[str, ExtraTest] | None = None,
+    settings: UnitTestSettings | None = None,
+    limits: SandboxLimits | None = None,
+) -> UnitTestReport:
+    """Execute ``source`` in the sandbox, build its reference and run the unit tests.
+
+    Never raises for a bad program: syntax errors, forbidden imports, exceptions, time-outs,
+    bad shapes and unreachable foot targets come back as ``report.error`` (with
+    ``report.passed`` False), ready to be fed to the diagnosis agent.
+
+    Args:
+        source: trajectory-program source (contract in DESIGN.md).
+        robot: ``"go2"`` or ``"go2w"``.
+        frames: keyframes to sample (T+1).
+        aerial: override the program's ``AERIAL`` constant.
+        config: unit-test configuration ``"C0"`` ... ``"C5"``.
+        skill: CamelCase name stored in the reference's meta.
+        meta: extra provenance for the reference's meta.
+        extra_tests: skill-specific tests used under C5.
+        settings: unit-test thresholds.
+        limits: sandbox limits.
+
+    Returns:
+        The report; ``report.reference`` holds the reference (with the report in
+        ``meta["unit_tests"]``) whenever the program executed.
+    """
+    t0 = time.perf_counter()
+    result = execute_program(
+        source, robot, frames=frames, skill=skill, aerial=aerial, meta=meta, limits=limits
+    )
+    timings = dict(result.timings_ms)
+    if result.error is not None or result.reference is None:
+        timings["total"] = (time.perf_counter() - t0) * 1e3
+        return UnitTestReport(
+            passed=False, score=0.0, config=config, error=result.error, timings_ms=timings
+        )
+    t1 = time.perf_counter()
+    report = run_unit_tests(result.reference, config, settings=settings, extra_tests=extra_tests)
+    timings["unit_tests"] = (time.perf_counter() - t1) * 1e3
+    timings["total"] = (time.perf_counter() - t0) * 1e3
+    report.timings_ms = timings
+    report.reference = result.reference.with_meta(unit_tests=report.to_dict())
+    return report

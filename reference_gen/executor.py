@@ -1,0 +1,196 @@
+"""The kinematic executor: trajectory-program output -> :class:`~mimic_envs.references.Reference`.
+
+No physics is simulated (paper: "we do not perform any physics simulation"). The executor
+
+1. samples the program at T+1 phases ``phi_t = t / T`` (in the sandbox),
+2. turns base-frame foot positions into joint angles with the exact analytic leg IK
+   (:mod:`mimic_envs.robots.kinematics`) unless the program gave joint angles,
+3. runs MuJoCo forward kinematics (``mj_kinematics``) for the world-frame end-effector points,
+4. derives ground contacts from the end effectors' clearance above the floor,
+
+and returns the reference with its provenance in ``meta``.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import threading
+import time
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from mimic_envs import rotations
+from mimic_envs.references import Reference
+from mimic_envs.robots import LEGS, RobotSpec
+from mimic_envs.robots import load as load_robot
+from mimic_envs.robots.kinematics import leg_ik
+from reference_gen.report import ProgramError
+from reference_gen.sandbox import ProgramOutput, SandboxLimits, run_program
+from reference_gen.unit_tests import UnitTestSettings, clearance_from_arrays
+
+DEFAULT_FRAMES = 150
+"""Keyframes sampled per program (T + 1)."""
+IK_TOLERANCE = 0.01
+"""A foot target further than this (m) from what the leg can reach is an error."""
+
+
+@dataclass
+class ExecutionResult:
+    """Reference built from a program, or the error that stopped it, with stage timings."""
+
+    reference: Reference | None
+    error: ProgramError | None
+    timings_ms: dict[str, float] = field(default_factory=dict)
+
+
+class _FKModel(threading.local):
+    """One MjModel / MjData pair per robot and thread (forward kinematics only)."""
+
+    def __init__(self) -> None:
+        self.pairs: dict[str, tuple[mujoco.MjModel, mujoco.MjData, np.ndarray]] = {}
+
+    def get(self, spec: RobotSpec) -> tuple[mujoco.MjModel, mujoco.MjData, np.ndarray]:
+        if spec.name not in self.pairs:
+            model = spec.compile_model()
+            site_ids = np.array(
+                [
+                    mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, s)
+                    for s in spec.end_effector_sites
+                ]
+            )
+            self.pairs[spec.name] = (model, mujoco.MjData(model), site_ids)
+        return self.pairs[spec.name]
+
+
+_FK = _FKModel()
+
+
+def forward_kinematics(
+    spec: RobotSpec, base_pos: np.ndarray, base_quat: np.ndarray, joint_pos: np.ndarray
+) -> np.ndarray:
+    """World-frame end-effector points (N, 4, 3) from MuJoCo kinematics (no physics)."""
+    model, data, sites = _FK.get(spec)
+    out = np.empty((base_pos.shape[0], 4, 3))
+    qpos = np.array(spec.home_qpos)
+    for t in range(base_pos.shape[0]):
+        qpos[0:3] = base_pos[t]
+        qpos[3:7] = base_quat[t]
+        qpos[spec.leg_qpos_adr] = joint_pos[t]
+        data.qpos[:] = qpos
+        mujoco.mj_kinematics(model, data)
+        out[t] = data.site_xpos[sites]
+    return out
+
+
+def build_reference(
+    output: ProgramOutput,
+    spec: RobotSpec,
+    *,
+    skill: str = "Custom",
+    meta: dict | None = None,
+    settings: UnitTestSettings | None = None,
+    timings_ms: dict[str, float] | None = None,
+) -> tuple[Reference | None, ProgramError | None]:
+    """Turn sampled program output into a reference (IK + FK + contacts)."""
+    timings = timings_ms if timings_ms is not None else {}
+    s = settings or UnitTestSettings()
+    t0 = time.perf_counter()
+    base_quat = rotations.quat_from_euler(output.base_orientation)
+    if output.joint_positions is not None:
+        joint_pos = np.asarray(output.joint_positions, dtype=float)
+        ik_error = None
+    else:
+        ik = leg_ik(spec, output.foot_positions)
+        joint_pos = ik.joint_pos
+        bad = ik.error > IK_TOLERANCE
+        ik_error = None
+        if bad.any():
+            frames, legs = np.nonzero(bad)
+            worst = float(ik.error.max())
+            leg_names = sorted({LEGS[k] for k in legs}, key=LEGS.index)
+            reach = spec.thigh_length + np.hypot(spec.calf_length, spec.foot_offset_x)
+            ik_error = ProgramError(
+                kind="unreachable",
+                function="foot_positions",
+                message=(
+                    f"inverse kinematics cannot reach the foot_positions of {', '.join(leg_names)} "
+                    f"at {len(set(frames.tolist()))} frame(s) (first at phase "
+                    f"{output.phases[frames[0]]:.3f}); the worst target is {worst:.3f} m out of "
+                    f"reach. Each foot must stay within {reach:.3f} m of its thigh joint and "
+                    f"keep |y - hip_y| >= {abs(spec.thigh_offsets_y[0]):.4f} m sideways "
+                    "(hip joints at x = +-0.1934, y = +-0.0465 in the base frame)"
+                ),
+            )
+    timings["ik"] = (time.perf_counter() - t0) * 1e3
+    if ik_error is not None:
+        return None, ik_error
+    t0 = time.perf_counter()
+    base_pos = np.asarray(output.base_position, dtype=float)
+    foot_world = forward_kinematics(spec, base_pos, base_quat, joint_pos)
+    timings["fk"] = (time.perf_counter() - t0) * 1e3
+    wheel = output.wheel_velocities if spec.has_wheels else None
+    if spec.has_wheels and wheel is None:
+        wheel = np.zeros((base_pos.shape[0], spec.num_wheels))
+    full_meta = {
+        "robot": spec.name,
+        "skill": skill,
+        "duration_s": float(output.duration),
+        "cyclic": bool(output.cyclic),
+        "aerial": bool(output.aerial),
+        "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+    }
+    full_meta.update(meta or {})
+    clearance = clearance_from_arrays(spec, foot_world, joint_pos, base_quat)
+    ref = Reference(
+        base_pos=base_pos,
+        base_quat=base_quat,
+        joint_pos=joint_pos,
+        wheel_vel=wheel,
+        foot_pos=foot_world,
+        contacts=clearance <= s.contact_tolerance,
+        meta=full_meta,
+    )
+    return ref, None
+
+
+def execute_program(
+    source: str,
+    robot: str | RobotSpec,
+    *,
+    frames: int = DEFAULT_FRAMES,
+    skill: str = "Custom",
+    aerial: bool | None = None,
+    meta: dict | None = None,
+    limits: SandboxLimits | None = None,
+) -> ExecutionResult:
+    """Run a trajectory program in the sandbox and build its reference.
+
+    Args:
+        source: the program's Python source.
+        robot: ``"go2"``, ``"go2w"`` or a spec.
+        frames: number of keyframes T+1 (>= 2).
+        skill: CamelCase skill name stored in ``meta``.
+        aerial: override the program's ``AERIAL`` constant.
+        meta: extra provenance merged into ``meta`` (prompt, generator, ...).
+        limits: sandbox limits.
+    """
+    spec = robot if isinstance(robot, RobotSpec) else load_robot(robot)
+    if frames < 2:
+        raise ValueError(f"frames must be >= 2, got {frames}")
+    t_start = time.perf_counter()
+    phases = np.linspace(0.0, 1.0, frames)
+    result = run_program(source, phases, limits=limits or SandboxLimits(), wheels=spec.has_wheels)
+    timings = dict(result.timings_ms)
+    if result.error is not None or result.output is None:
+        timings["total"] = (time.perf_counter() - t_start) * 1e3
+        return ExecutionResult(None, result.error, timings)
+    output = result.output
+    if aerial is not None:
+        output = ProgramOutput(**{**output.__dict__, "aerial": bool(aerial)})
+    full_meta = {"program": source, "frames": frames}
+    full_meta.update(meta or {})
+    ref, err = build_reference(output, spec, skill=skill, meta=full_meta, timings_ms=timings)
+    timings["total"] = (time.perf_counter() - t_start) * 1e3
+    return ExecutionResult(ref, err, timings)

@@ -1,0 +1,258 @@
+"""Task-agnostic unit tests of a reference trajectory (paper, "Task-Agnostic Unit Tests").
+
+Each test maps a reference to a scalar reward and a verdict:
+
+==================== =============== ==================================================
+name                 value           passes when
+==================== =============== ==================================================
+base_height          +1 / -1         every frame's base height is in [0.1 m, 2 h_stand]
+joint_limits         -N_violated     no leg joint leaves its range (N = joints violating)
+feet_air_time        +1 / -1         non-aerial: >= 1 foot on the ground in >= 50 % of
+                                     the frames (aerial skills: skipped, +1)
+ground_penetration   [-1, +1]        no end effector sinks > 1 cm into the ground;
+                                     otherwise -(max feet penetrating at once) / 4,
+                                     so all four feet penetrating scores -1
+==================== =============== ==================================================
+
+The aggregate score is the sum of the active tests' values; a reference passes when every
+active test passes. Configurations of the paper's ablation (table "Unit Test Ablation"):
+C0 none, C1 base height, C2 + joint limits, C3 + feet air time, C4 + ground penetration
+(default), C5 = C4 + skill-specific tests proposed by an LLM (passed in as ``extra_tests``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from mimic_envs import rotations
+from mimic_envs.references import Reference
+from mimic_envs.robots import LEGS, RobotSpec
+from mimic_envs.robots import load as load_robot
+from reference_gen.report import TestResult, UnitTestReport
+
+TEST_NAMES: tuple[str, ...] = ("base_height", "joint_limits", "feet_air_time", "ground_penetration")
+CONFIGS: dict[str, tuple[str, ...]] = {
+    "C0": (),
+    "C1": ("base_height",),
+    "C2": ("base_height", "joint_limits"),
+    "C3": ("base_height", "joint_limits", "feet_air_time"),
+    "C4": TEST_NAMES,
+    "C5": TEST_NAMES,
+}
+DEFAULT_CONFIG = "C4"
+
+ExtraTest = Callable[[Reference], TestResult]
+"""A skill-specific test (C5): takes the reference, returns a :class:`TestResult`."""
+
+
+@dataclass(frozen=True)
+class UnitTestSettings:
+    """Thresholds of the task-agnostic tests (defaults follow the paper where it gives them)."""
+
+    min_base_height: float = 0.1
+    """Base height floor, m (paper: 0.1 m)."""
+    max_height_factor: float = 2.0
+    """Base height ceiling as a multiple of the standing height (paper: twice)."""
+    joint_tolerance: float = 1e-3
+    """Slack on the joint ranges, rad (numerical noise of IK)."""
+    penetration_tolerance: float = 0.01
+    """Depth an end effector may sink into the ground before it counts as penetrating, m."""
+    contact_tolerance: float = 0.015
+    """End-effector clearance at or below which it counts as touching the ground, m."""
+    min_contact_fraction: float = 0.5
+    """Fraction of the cycle with at least one foot down, for non-aerial skills (paper: half)."""
+
+
+def end_effector_clearance(reference: Reference, spec: RobotSpec) -> np.ndarray:
+    """(T+1, 4) height of each end effector's lowest point above the ground plane z = 0, m."""
+    return clearance_from_arrays(spec, reference.foot_pos, reference.joint_pos, reference.base_quat)
+
+
+def clearance_from_arrays(
+    spec: RobotSpec, foot_pos: np.ndarray, joint_pos: np.ndarray, base_quat: np.ndarray
+) -> np.ndarray:
+    """(N, 4) lowest-point height of each end effector above z = 0, m.
+
+    Go2: foot-sphere centre minus its radius. Go2-W: the lowest point of the wheel disc, whose
+    spin axis is the calf's y axis (base rotation times the hip abduction; thigh and knee turn
+    about that same axis, so they do not tilt the wheel).
+    """
+    centre_z = foot_pos[..., 2]
+    r = spec.end_effector_radius
+    if not spec.has_wheels:
+        return centre_z - r
+    qh = joint_pos[:, 0::3]  # (N, 4) hip abduction
+    axis_local = np.stack([np.zeros_like(qh), np.cos(qh), np.sin(qh)], axis=-1)
+    quat = np.broadcast_to(base_quat[:, None, :], axis_local.shape[:-1] + (4,))
+    axis_world = rotations.quat_rotate(quat, axis_local)
+    return centre_z - r * np.sqrt(np.clip(1.0 - axis_world[..., 2] ** 2, 0.0, 1.0))
+
+
+def _frames(idx: np.ndarray, limit: int = 6) -> str:
+    """Human list of frame indices: runs collapsed, at most ``limit`` runs shown."""
+    idx = np.asarray(idx, dtype=int)
+    if idx.size == 0:
+        return "none"
+    runs: list[tuple[int, int]] = []
+    start = prev = int(idx[0])
+    for i in idx[1:]:
+        i = int(i)
+        if i != prev + 1:
+            runs.append((start, prev))
+            start = i
+        prev = i
+    runs.append((start, prev))
+    text = ", ".join(f"{a}" if a == b else f"{a}-{b}" for a, b in runs[:limit])
+    if len(runs) > limit:
+        text += f", ... ({idx.size} frames in all)"
+    return text
+
+
+def check_base_height(ref: Reference, spec: RobotSpec, s: UnitTestSettings) -> TestResult:
+    """+1 when the base stays within [0.1 m, 2 x standing height] in every frame, else -1."""
+    z = ref.base_pos[:, 2]
+    hi = s.max_height_factor * spec.standing_height
+    low = np.flatnonzero(z < s.min_base_height)
+    high = np.flatnonzero(z > hi)
+    if low.size == 0 and high.size == 0:
+        return TestResult(
+            1.0,
+            True,
+            f"base height within [{s.min_base_height:.2f}, {hi:.2f}] m "
+            f"(min {z.min():.3f}, max {z.max():.3f})",
+        )
+    parts = []
+    if low.size:
+        parts.append(
+            f"below {s.min_base_height:.2f} m at frames {_frames(low)} (min {z.min():.3f} m)"
+        )
+    if high.size:
+        parts.append(
+            f"above 2x standing height {hi:.3f} m at frames {_frames(high)} (max {z.max():.3f} m)"
+        )
+    return TestResult(-1.0, False, "base height " + "; ".join(parts))
+
+
+def check_joint_limits(ref: Reference, spec: RobotSpec, s: UnitTestSettings) -> TestResult:
+    """-N where N is the number of leg joints that leave their range in any frame."""
+    q = ref.joint_pos
+    below = q < spec.joint_lower - s.joint_tolerance
+    above = q > spec.joint_upper + s.joint_tolerance
+    bad = below | above
+    joints = np.flatnonzero(bad.any(axis=0))
+    if joints.size == 0:
+        return TestResult(0.0, True, "all 12 leg joints within their ranges")
+    parts = []
+    for j in joints[:4]:
+        frames = np.flatnonzero(bad[:, j])
+        worst = np.max(np.maximum(spec.joint_lower[j] - q[:, j], q[:, j] - spec.joint_upper[j]))
+        parts.append(
+            f"{spec.joint_names[j]} (range {spec.joint_lower[j]:+.3f}..{spec.joint_upper[j]:+.3f}, "
+            f"off by up to {worst:.3f} rad at frames {_frames(frames, 3)})"
+        )
+    more = f" and {joints.size - 4} more" if joints.size > 4 else ""
+    return TestResult(
+        -float(joints.size),
+        False,
+        f"{joints.size} joint(s) violate their limits: " + "; ".join(parts) + more,
+    )
+
+
+def check_feet_air_time(
+    ref: Reference, spec: RobotSpec, s: UnitTestSettings, contacts: np.ndarray
+) -> TestResult:
+    """Non-aerial skills: +1 when >= 1 foot touches the ground in >= half the frames, else -1."""
+    grounded = contacts.any(axis=1)
+    frac = float(grounded.mean())
+    if ref.aerial:
+        return TestResult(
+            1.0, True, f"skipped: aerial skill (a foot is down in {frac:.0%} of frames)"
+        )
+    if frac >= s.min_contact_fraction:
+        return TestResult(1.0, True, f"at least one foot on the ground in {frac:.0%} of frames")
+    airborne = np.flatnonzero(~grounded)
+    return TestResult(
+        -1.0,
+        False,
+        f"all feet off the ground in {1 - frac:.0%} of frames ({_frames(airborne)}); a non-aerial "
+        f"skill needs a foot down in at least {s.min_contact_fraction:.0%} (lower the body or "
+        "feet, or declare AERIAL = True if the skill has flight phases)",
+    )
+
+
+def check_ground_penetration(
+    ref: Reference, spec: RobotSpec, s: UnitTestSettings, clearance: np.ndarray
+) -> TestResult:
+    """+1 without penetration; else -(max end effectors penetrating at once) / 4, in [-1, -0.25]."""
+    pen = clearance < -s.penetration_tolerance
+    count = pen.sum(axis=1)
+    if not count.any():
+        return TestResult(
+            1.0,
+            True,
+            f"no end effector below the ground by more than "
+            f"{s.penetration_tolerance * 100:.0f} cm (lowest {clearance.min():+.3f} m)",
+        )
+    worst = int(count.max())
+    frames = np.flatnonzero(count > 0)
+    legs = [LEGS[k] for k in np.flatnonzero(pen.any(axis=0))]
+    return TestResult(
+        -worst / 4.0,
+        False,
+        f"{'all four' if worst == 4 else worst} end effector(s) penetrate the ground at once; "
+        f"{', '.join(legs)} sink up to {-clearance.min():.3f} m below z = 0 at frames "
+        f"{_frames(frames)} (keep the foot's lowest point at z >= 0)",
+    )
+
+
+def run_unit_tests(
+    reference: Reference,
+    config: str = DEFAULT_CONFIG,
+    *,
+    spec: RobotSpec | None = None,
+    settings: UnitTestSettings | None = None,
+    extra_tests: Mapping[str, ExtraTest] | None = None,
+) -> UnitTestReport:
+    """Run the tests of ``config`` (C0-C5) on a reference and aggregate them.
+
+    Args:
+        reference: the reference to check.
+        config: ``"C0"`` ... ``"C5"`` (DESIGN.md / paper ablation); C4 is the default.
+        spec: robot spec (loaded from ``reference.robot`` when None).
+        settings: test thresholds.
+        extra_tests: skill-specific tests, run only under C5.
+
+    Raises:
+        ValueError: unknown configuration name.
+    """
+    if config not in CONFIGS:
+        raise ValueError(
+            f"unknown unit-test configuration {config!r}; choose one of {', '.join(CONFIGS)}"
+        )
+    spec = spec or load_robot(reference.robot)
+    s = settings or UnitTestSettings()
+    clearance = end_effector_clearance(reference, spec)
+    contacts = clearance <= s.contact_tolerance
+    run = {
+        "base_height": lambda: check_base_height(reference, spec, s),
+        "joint_limits": lambda: check_joint_limits(reference, spec, s),
+        "feet_air_time": lambda: check_feet_air_time(reference, spec, s, contacts),
+        "ground_penetration": lambda: check_ground_penetration(reference, spec, s, clearance),
+    }
+    tests = {name: run[name]() for name in CONFIGS[config]}
+    if config == "C5" and extra_tests:
+        for name, fn in extra_tests.items():
+            try:
+                tests[name] = fn(reference)
+            except Exception as exc:  # a broken LLM-proposed test must not sink the run
+                tests[name] = TestResult(
+                    -1.0, False, f"skill test raised {type(exc).__name__}: {exc}"
+                )
+    passed = all(t.passed for t in tests.values())
+    score = float(sum(t.value for t in tests.values()))
+    return UnitTestReport(
+        passed=passed, score=score, config=config, tests=tests, reference=reference
+    )

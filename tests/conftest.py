@@ -1,0 +1,18 @@
+"""Shared test setup: offscreen rendering and an isolated user reference folder."""
+
+from __future__ import annotations
+
+import os
+
+# Rendering is offscreen; choose the GL backend before anything imports mujoco.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import pytest
+
+
+@pytest.fixture(autouse=True)
+def isolated_mimic_home(tmp_path_factory, monkeypatch):
+    """Every test gets its own empty MIMIC_HOME so the user's references are never touched."""
+    home = tmp_path_factory.mktemp("mimic_home")
+    monkeypatch.setenv("MIMIC_HOME", str(home))
+    return home

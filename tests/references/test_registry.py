@@ -1,0 +1,116 @@
+"""The reference registry: listing, loading, saving atomically, never overwriting."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+
+import numpy as np
+import pytest
+from test_reference import make_reference
+
+from mimic_envs import references
+from mimic_envs.references import ReferenceExistsError, ReferenceNotFoundError
+
+
+def test_save_then_load_and_list(isolated_mimic_home):
+    ref = make_reference("go2w", skill="Sway")
+    path = references.save(ref)
+    assert path == isolated_mimic_home / "references" / "go2w" / "Sway.npz"
+    back = references.load("go2w", "Sway")
+    np.testing.assert_array_equal(back.joint_pos, ref.joint_pos)
+    entry = next(e for e in references.list_references() if e.skill == "Sway")
+    assert entry.source == "user" and entry.env_id == "MimicGo2W-Sway-v0" and entry.error is None
+    assert not [p for p in path.parent.iterdir() if p.name.startswith(".")], "temp file left behind"
+
+
+def test_existing_skill_is_not_overwritten(isolated_mimic_home):
+    ref = make_reference(skill="Sway")
+    references.save(ref)
+    changed = make_reference(skill="Sway", frames=31)
+    with pytest.raises(ReferenceExistsError, match=r"go2/Sway already exists .* overwrite=True"):
+        references.save(changed)
+    assert references.load("go2", "Sway").num_frames == 21
+    references.save(changed, overwrite=True)
+    assert references.load("go2", "Sway").num_frames == 31
+
+
+def test_builtin_skill_is_not_shadowed_silently(isolated_mimic_home):
+    builtin = [e for e in references.list_references() if e.source == "builtin"]
+    if not builtin:
+        pytest.skip("no built-in references shipped yet")
+    e = builtin[0]
+    ref = make_reference(e.robot, skill=e.skill)
+    with pytest.raises(ReferenceExistsError):
+        references.save(ref)
+
+
+def test_save_under_another_name(isolated_mimic_home):
+    path = references.save(make_reference(skill="Sway"), skill="SwayTwo")
+    assert path.stem == "SwayTwo" and references.load("go2", "SwayTwo").skill == "SwayTwo"
+    with pytest.raises(ValueError, match="CamelCase"):
+        references.save(make_reference(), skill="bad-name")
+
+
+def test_corrupt_user_file_is_reported_by_name(isolated_mimic_home):
+    references.save(make_reference(skill="Good"))
+    folder = isolated_mimic_home / "references" / "go2"
+    (folder / "Broken.npz").write_bytes(b"garbage")
+    entries = {e.skill: e for e in references.list_references("go2")}
+    assert entries["Good"].error is None
+    assert "Broken.npz" in entries["Broken"].error
+    assert "Broken" not in {e.skill for e in references.list_references(include_invalid=False)}
+    with pytest.raises(references.InvalidReferenceError, match=r"Broken\.npz"):
+        references.load("go2", "Broken")
+
+
+def test_misnamed_file_is_reported(isolated_mimic_home):
+    ref = make_reference(skill="Sway")
+    folder = isolated_mimic_home / "references" / "go2"
+    references.write_npz_atomic(ref, folder / "Other.npz")
+    entry = next(e for e in references.list_references() if e.skill == "Other")
+    assert "stored as go2/Other.npz" in entry.error
+
+
+def test_unknown_skill_lists_known(isolated_mimic_home):
+    references.save(make_reference(skill="Sway"))
+    with pytest.raises(
+        ReferenceNotFoundError,
+        match=r"no reference 'Nope' for robot 'go2'; known: .*Sway.*mimic generate",
+    ):
+        references.load("go2", "Nope")
+
+
+def test_unwritable_folder_gives_clear_error(isolated_mimic_home, monkeypatch):
+    # Tests run as root in CI, where chmod does not stop writes; simulate the OS refusal.
+    def deny(*args, **kwargs):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(tempfile, "mkstemp", deny)
+    with pytest.raises(
+        PermissionError, match=r"cannot write references to .*go2: permission denied; .*MIMIC_HOME"
+    ):
+        references.save(make_reference(skill="Sway"))
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root ignores file permissions")
+def test_unwritable_folder_real_permissions(isolated_mimic_home):
+    folder = isolated_mimic_home / "references" / "go2"
+    folder.mkdir(parents=True)
+    folder.chmod(0o500)
+    try:
+        with pytest.raises(PermissionError, match="MIMIC_HOME"):
+            references.save(make_reference(skill="Sway"))
+    finally:
+        folder.chmod(0o700)
+
+
+def test_mimic_home_default(monkeypatch, tmp_path):
+    monkeypatch.delenv("MIMIC_HOME")
+    monkeypatch.setenv("XDG_DATA_HOME", str(tmp_path))
+    assert references.mimic_home() == tmp_path / "mimicagent"
+
+
+def test_load_file_from_any_path(tmp_path):
+    path = references.write_npz_atomic(make_reference(), tmp_path / "anywhere.npz")
+    assert references.load_file(path).skill == "Sway"
