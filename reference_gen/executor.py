@@ -183,6 +183,7 @@ def execute_program(
     phases = np.linspace(0.0, 1.0, frames)
     result = run_program(source, phases, limits=limits or SandboxLimits(), wheels=spec.has_wheels)
     timings = dict(result.timings_ms)
+    timings["sandbox"] = (time.perf_counter() - t_start) * 1e3  # start-up (if cold) + round trip
     if result.error is not None or result.output is None:
         timings["total"] = (time.perf_counter() - t_start) * 1e3
         return ExecutionResult(None, result.error, timings)

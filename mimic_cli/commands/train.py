@@ -1,0 +1,69 @@
+"""``mimic train ENV_ID --trainer NAME``: train a policy with a trainer plug-in."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+NAME = "train"
+HELP = "train a policy on a Mimic env with a trainer plug-in (sb3-ppo, torchrl-ppo, ...)"
+ORDER = 40
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("env_id", help="e.g. MimicGo2-Trot-v0 (see `mimic list`)")
+    p.add_argument("--trainer", default="sb3-ppo", help="trainer plug-in name (default sb3-ppo)")
+    p.add_argument("--steps", type=int, help="environment steps (default: the trainer's)")
+    p.add_argument("--out", type=Path, help="run folder (default runs/<env>-<trainer>-s<seed>)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--config", type=Path, help="JSON or TOML file of trainer overrides")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override one trainer config field (JSON value), e.g. --set n_envs=4")
+    p.add_argument("--teacher", type=Path, help="teacher policy folder (dagger)")
+    p.add_argument("--randomize", action="store_true", help="train with domain randomization")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def parse_overrides(args: argparse.Namespace) -> dict:
+    """Trainer overrides from --config and --set (later ones win)."""
+    from mimic_envs.trainers import read_config_file
+
+    overrides = read_config_file(args.config) if args.config else {}
+    for item in args.set:
+        key, sep, raw = item.partition("=")
+        if not sep:
+            raise ValueError(f"--set expects KEY=VALUE, got {item!r}")
+        try:
+            value = json.loads(raw)
+        except json.JSONDecodeError:
+            value = raw
+        overrides[key.strip()] = value
+    if getattr(args, "teacher", None):
+        overrides["teacher"] = str(args.teacher)
+    return overrides
+
+
+def run(args: argparse.Namespace) -> int:
+    import gymnasium as gym
+
+    import mimic_envs  # noqa: F401  (registers the env ids)
+    from mimic_envs.trainers import get_trainer
+
+    if args.env_id.split(":")[-1] not in gym.registry:
+        known = sorted(k for k in gym.registry if k.startswith(("Mimic", "Eureka")))
+        raise LookupError(f"unknown env id {args.env_id!r}; known: {', '.join(known)}")
+    trainer = get_trainer(args.trainer)
+    config = trainer.make_config(args.env_id, parse_overrides(args))
+    out = args.out or Path("runs") / f"{args.env_id.split(':')[-1]}-{args.trainer}-s{args.seed}"
+    env_kwargs = {"randomize": True} if args.randomize else {}
+    result = trainer.train(args.env_id, config, out, seed=args.seed, steps=args.steps,
+                           env_kwargs=env_kwargs, progress=not args.no_progress)
+    print(f"trained {result.env_steps} steps in {result.seconds:.0f} s "
+          f"({result.steps_per_second:.0f} steps/s)")
+    for key in ("charts/episode_reward", "charts/step_reward"):
+        if key in result.metrics:
+            print(f"  {key}: {result.metrics[key]:.3f}")
+    print(f"policy: {result.policy_dir}")
+    print(f"evaluate: mimic eval {args.env_id} --policy {result.policy_dir}")
+    return 0

@@ -1,0 +1,87 @@
+"""Training-time bookkeeping shared by the trainers: per-rollout means and a progress bar.
+
+Scalar names (as in CleanRL): ``charts/episode_reward``, ``charts/episode_length``,
+``charts/step_reward``, ``reward/<term>`` for each weighted reward term of
+``info["reward_terms"]``, ``err/<E_*>`` for each tracking error of ``info["tracking_errors"]``.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from collections.abc import Iterable, Mapping
+from typing import Any
+
+import numpy as np
+
+
+class RolloutStats:
+    """Accumulates per-step info dicts from vectorized envs and returns means on ``flush``."""
+
+    def __init__(self) -> None:
+        self._sums: dict[str, float] = defaultdict(float)
+        self._counts: dict[str, int] = defaultdict(int)
+        self._ep_returns: np.ndarray | None = None
+        self._ep_lengths: np.ndarray | None = None
+        self._finished: list[tuple[float, int]] = []
+        self.last: dict[str, float] = {}
+        """The most recent flushed means."""
+
+    def _add(self, key: str, value: float) -> None:
+        if np.isfinite(value):
+            self._sums[key] += float(value)
+            self._counts[key] += 1
+
+    def add(self, infos: Iterable[Mapping[str, Any]], rewards: np.ndarray, dones: np.ndarray) -> None:
+        """Record one vectorized step."""
+        rewards = np.asarray(rewards, dtype=float).reshape(-1)
+        dones = np.asarray(dones, dtype=bool).reshape(-1)
+        if self._ep_returns is None or self._ep_returns.shape != rewards.shape:
+            self._ep_returns = np.zeros_like(rewards)
+            self._ep_lengths = np.zeros(rewards.shape, dtype=int)
+        self._ep_returns += rewards
+        self._ep_lengths += 1
+        for r in rewards:
+            self._add("charts/step_reward", r)
+        for info in infos:
+            for name, value in (info.get("reward_terms") or {}).items():
+                self._add(f"reward/{name}", value)
+            for name, value in (info.get("tracking_errors") or {}).items():
+                self._add(f"err/{name}", value)
+        for i in np.flatnonzero(dones):
+            self._finished.append((float(self._ep_returns[i]), int(self._ep_lengths[i])))
+            self._ep_returns[i] = 0.0
+            self._ep_lengths[i] = 0
+
+    def flush(self) -> dict[str, float]:
+        """Means since the last flush (episode figures only when an episode ended)."""
+        out = {k: self._sums[k] / self._counts[k] for k in self._sums if self._counts[k]}
+        if self._finished:
+            out["charts/episode_reward"] = float(np.mean([r for r, _ in self._finished]))
+            out["charts/episode_length"] = float(np.mean([n for _, n in self._finished]))
+        self._sums.clear()
+        self._counts.clear()
+        self._finished.clear()
+        self.last = {**self.last, **out}
+        return out
+
+
+class _NoBar:
+    def update(self, n: int = 1) -> None:
+        pass
+
+    def set_postfix(self, **kwargs: Any) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+def make_progress(total: int, desc: str, enabled: bool = True) -> Any:
+    """A tqdm progress bar over env steps (a silent stand-in when disabled or unavailable)."""
+    if not enabled:
+        return _NoBar()
+    try:
+        from tqdm.auto import tqdm
+    except ImportError:
+        return _NoBar()
+    return tqdm(total=total, desc=desc, unit="step", unit_scale=True, dynamic_ncols=True)

@@ -1,0 +1,215 @@
+"""``sb3-ppo``: stable-baselines3 PPO on a Mimic env, with observation normalization.
+
+The teacher policy of the paper (PPO on the privileged observation). Networks follow the
+paper's actor-critic shape scaled down for CPU training (see :class:`SB3PPOConfig`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mimic_envs.trainers.base import (
+    Trainer,
+    TrainResult,
+    write_policy_info,
+    write_run_config,
+)
+from mimic_envs.trainers.rollout_stats import RolloutStats, make_progress
+
+
+@dataclass(frozen=True)
+class SB3PPOConfig:
+    """Hyperparameters of the ``sb3-ppo`` trainer (defaults tuned for a 2-core CPU)."""
+
+    total_steps: int = 2_000_000
+    """Environment steps to train for (``--steps`` overrides)."""
+    n_envs: int = 2
+    """Parallel environments (one per core here)."""
+    vec_env: str = "subproc"
+    """``"subproc"`` (SubprocVecEnv, one process per env) or ``"dummy"`` (in-process)."""
+    obs_mode: str = "teacher"
+    """Env observation mode the policy sees."""
+    n_steps: int = 1024
+    """Rollout length per env between updates."""
+    batch_size: int = 512
+    """Minibatch size of the PPO update."""
+    n_epochs: int = 5
+    """Passes over each rollout."""
+    learning_rate: float = 3e-4
+    """Adam step size."""
+    gamma: float = 0.99
+    """Discount factor (50 Hz control: a 2 s horizon)."""
+    gae_lambda: float = 0.95
+    """GAE lambda."""
+    clip_range: float = 0.2
+    """PPO surrogate clipping."""
+    ent_coef: float = 0.0
+    """Entropy bonus."""
+    vf_coef: float = 0.5
+    """Value-loss weight."""
+    max_grad_norm: float = 1.0
+    """Gradient clipping."""
+    target_kl: float | None = 0.03
+    """Early-stop an update when the approximate KL exceeds this (None: never)."""
+    log_std_init: float = -1.0
+    """Initial log standard deviation of the Gaussian policy (exp(-1) = 0.37 of the range)."""
+    net_arch: tuple[int, ...] = (256, 256, 128)
+    """Hidden layers of actor and critic (paper: 512-256-128 on GPU; narrower for CPU)."""
+    normalize_obs: bool = True
+    """Running mean/std observation normalization (VecNormalize), saved with the policy."""
+    checkpoint_every: int = 200_000
+    """Save a checkpoint every this many env steps (0: only the final policy)."""
+    torch_threads: int = 1
+    """Torch intra-op threads in the learner (the env processes use the other cores)."""
+    device: str = "cpu"
+    """Torch device."""
+
+
+class SB3Policy:
+    """A trained SB3 PPO policy with its observation normalizer (deterministic actions)."""
+
+    def __init__(self, policy_dir: Path, info: dict[str, Any]) -> None:
+        from stable_baselines3 import PPO
+
+        self.env_id: str = info["env_id"]
+        self.obs_mode: str = info["obs_mode"]
+        self.model = PPO.load(policy_dir / "model.zip", device="cpu")
+        norm = policy_dir / "obs_norm.npz"
+        if norm.is_file():
+            with np.load(norm) as d:
+                self._mean, self._var = d["mean"], d["var"]
+                self._clip, self._eps = float(d["clip"]), float(d["epsilon"])
+        else:
+            self._mean = None
+
+    def normalize(self, obs: np.ndarray) -> np.ndarray:
+        """Apply the training-time observation normalization."""
+        if self._mean is None:
+            return obs
+        return np.clip((obs - self._mean) / np.sqrt(self._var + self._eps), -self._clip, self._clip)
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        action, _ = self.model.predict(self.normalize(np.asarray(obs, dtype=np.float32)), deterministic=True)
+        return np.asarray(action, dtype=np.float32)
+
+
+class SB3PPOTrainer(Trainer):
+    """stable-baselines3 PPO (``mimic train ENV --trainer sb3-ppo``)."""
+
+    name = "sb3-ppo"
+    config_class = SB3PPOConfig
+
+    def default_config(self, env_id: str) -> SB3PPOConfig:
+        # Go2-W has 4 more actuators and more dynamic skills: a little more exploration noise.
+        if "Go2W-" in env_id:
+            return SB3PPOConfig(log_std_init=-0.8)
+        return SB3PPOConfig()
+
+    def train(
+        self,
+        env_id: str,
+        config: SB3PPOConfig,
+        out_dir: Path,
+        *,
+        seed: int = 0,
+        steps: int | None = None,
+        env_kwargs: dict[str, Any] | None = None,
+        progress: bool = True,
+    ) -> TrainResult:
+        import torch
+        from stable_baselines3 import PPO
+        from stable_baselines3.common.callbacks import BaseCallback
+        from stable_baselines3.common.env_util import make_vec_env
+        from stable_baselines3.common.logger import configure
+        from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
+
+        out_dir = Path(out_dir)
+        total = int(steps if steps is not None else config.total_steps)
+        env_kwargs = {"obs_mode": config.obs_mode, **(env_kwargs or {})}
+        write_run_config(out_dir, self.name, env_id, seed, total, config, env_kwargs=env_kwargs)
+        torch.set_num_threads(config.torch_threads)
+
+        make_id = env_id if ":" in env_id else f"mimic_envs:{env_id}"
+        vec_cls = SubprocVecEnv if config.vec_env == "subproc" and config.n_envs > 1 else DummyVecEnv
+        venv = make_vec_env(make_id, n_envs=config.n_envs, seed=seed, vec_env_cls=vec_cls, env_kwargs=env_kwargs)
+        if config.normalize_obs:
+            venv = VecNormalize(venv, norm_obs=True, norm_reward=False, clip_obs=10.0)
+        n_steps = min(config.n_steps, max(8, total // config.n_envs))
+        batch = min(config.batch_size, n_steps * config.n_envs)
+        model = PPO(
+            "MlpPolicy",
+            venv,
+            n_steps=n_steps,
+            batch_size=batch,
+            n_epochs=config.n_epochs,
+            learning_rate=config.learning_rate,
+            gamma=config.gamma,
+            gae_lambda=config.gae_lambda,
+            clip_range=config.clip_range,
+            ent_coef=config.ent_coef,
+            vf_coef=config.vf_coef,
+            max_grad_norm=config.max_grad_norm,
+            target_kl=config.target_kl,
+            policy_kwargs={
+                "net_arch": {"pi": list(config.net_arch), "vf": list(config.net_arch)},
+                "log_std_init": config.log_std_init,
+                "activation_fn": torch.nn.ELU,
+            },
+            seed=seed,
+            device=config.device,
+            verbose=0,
+        )
+        model.set_logger(configure(str(out_dir / "tb"), ["tensorboard", "csv"]))
+        stats = RolloutStats()
+        bar = make_progress(total, f"sb3-ppo {env_id}", enabled=progress)
+        ckpt_dir = out_dir / "checkpoints"
+
+        class _Callback(BaseCallback):
+            def __init__(self) -> None:
+                super().__init__()
+                self._next_ckpt = config.checkpoint_every or None
+
+            def _on_step(self) -> bool:
+                stats.add(self.locals["infos"], self.locals["rewards"], self.locals["dones"])
+                bar.update(self.training_env.num_envs)
+                if self._next_ckpt and self.num_timesteps >= self._next_ckpt:
+                    ckpt_dir.mkdir(parents=True, exist_ok=True)
+                    self.model.save(ckpt_dir / f"step_{self.num_timesteps}.zip")
+                    self._next_ckpt += config.checkpoint_every
+                return True
+
+            def _on_rollout_end(self) -> None:
+                for key, value in stats.flush().items():
+                    self.logger.record(key, value)
+                bar.set_postfix(reward=f"{stats.last.get('charts/step_reward', float('nan')):.3f}")
+
+        t0 = time.perf_counter()
+        try:
+            model.learn(total_timesteps=total, callback=_Callback(), progress_bar=False)
+        finally:
+            bar.close()
+        seconds = time.perf_counter() - t0
+
+        policy_dir = out_dir / "policy"
+        policy_dir.mkdir(parents=True, exist_ok=True)
+        model.save(policy_dir / "model.zip")
+        if isinstance(venv, VecNormalize):
+            rms = venv.obs_rms
+            np.savez(policy_dir / "obs_norm.npz", mean=rms.mean, var=rms.var, clip=venv.clip_obs, epsilon=venv.epsilon)
+        write_policy_info(policy_dir, self.name, env_id, config.obs_mode, env_kwargs=env_kwargs,
+                          config=dataclasses.asdict(config))
+        venv.close()
+        metrics = {**stats.last, "perf/steps_per_sec": model.num_timesteps / max(seconds, 1e-9)}
+        return TrainResult(out_dir, policy_dir, int(model.num_timesteps), seconds, metrics)
+
+    def load_policy(self, policy_dir: Path) -> SB3Policy:
+        from mimic_envs.trainers.base import read_policy_info
+
+        info = read_policy_info(policy_dir)
+        return SB3Policy(Path(info["_dir"]), info)
