@@ -1,0 +1,940 @@
+"""Run LLM-written trajectory programs in a separate, resource-limited process.
+
+A trajectory program (DESIGN.md, "Trajectory program") is Python source defining, as functions
+of the phase ``phi`` in [0, 1], ``base_position``, ``base_orientation``, ``foot_positions`` or
+``joint_positions`` (both may be defined; both are sampled and returned), optionally
+``wheel_velocities`` (wheeled robots only), and the constants ``DURATION``, ``CYCLIC`` and
+``AERIAL``. :func:`run_program` executes it and samples every function at the given phases;
+whatever goes wrong comes back as a :class:`~reference_gen.report.ProgramError` in the
+:class:`SandboxResult`, never as an exception, and the call never hangs.
+
+Security model (best effort, not a hardened jail)
+-------------------------------------------------
+The programs come from an LLM, not from an attacker, so the aim is to stop accidents and the
+obvious escapes and to turn every failure into feedback the repair loop can act on. Layers:
+
+1. **Static check** (:func:`static_check`, in the caller's process, nothing executed): the
+   source must parse; only ``math`` and ``numpy`` (and numpy's math submodules: linalg, fft,
+   random, polynomial, emath) may be imported; ``eval``, ``exec``, ``compile``, ``open``,
+   ``__import__``, ``globals``, ``locals``, ``vars``, ``setattr``, ``input`` ... are refused;
+   so is any attribute starting with ``_`` (``__class__``, ``__subclasses__``,
+   ``__globals__`` ...), frame / code / traceback attributes (``gi_frame``, ``f_globals``,
+   ``tb_frame``, ``co_code`` ...), ``.ctypes``, ``.tofile``, ``.dump``, and numpy's file IO and
+   non-math parts (``np.save``, ``np.load``, ``np.loadtxt``, ``np.fromfile``, ``np.memmap``,
+   ``np.lib``, ``np.ctypeslib``, ``np.testing`` ...).
+2. **Restricted execution** (in the child): the program runs with a small ``__builtins__``
+   (arithmetic, containers, iteration, common exceptions; ``print`` discards its output;
+   ``getattr``/``hasattr`` refuse the attributes above), an ``__import__`` that only hands out
+   proxies of ``math`` and ``numpy`` (the numpy proxy has no file IO and no non-math
+   submodules), and a CPU timer that interrupts it with a precise time-out message.
+3. **Process isolation**: a warm worker process (a fresh interpreter started once with
+   ``python -I`` and a minimal environment, so none of the caller's memory or environment
+   variables such as API keys are in it; numpy pre-imported) ``fork()``\\ s a fresh child per
+   program. The child keeps no file descriptor but its result pipe (stdin, stdout and stderr
+   are ``/dev/null``) and sets ``RLIMIT_NOFILE`` so that it cannot open any file or socket,
+   ``RLIMIT_FSIZE=0``, ``RLIMIT_CORE=0``, ``RLIMIT_NPROC=0`` (ignored for root),
+   ``RLIMIT_CPU``, ``RLIMIT_AS``, ``PR_SET_NO_NEW_PRIVS`` and ``PR_SET_PDEATHSIG`` (it dies
+   with the worker); ``open``, ``os.system``, ``os.fork``, ``os.exec*``, ``socket.socket``,
+   ``subprocess.Popen`` ... are replaced by refusals. The worker kills the child at the
+   wall-clock limit; the caller kills and restarts the worker if it stops answering.
+4. **Untrusted output**: the child sends a JSON header and raw float64 bytes (never a pickle);
+   the caller re-checks every array's shape and finiteness and every constant's type.
+
+Known limits: Python offers no real in-process sandbox, so layers 1-2 can in principle be
+defeated by a clever enough program (e.g. by an interpreter or numpy bug); the kernel limits of
+layer 3 then still apply, but there is no seccomp filter, no namespace and no chroot, so a
+program that took over its child could still make system calls that need no new file
+descriptor (and, as root, raise its own limits). numpy's C code imports its helpers through
+the calling program's ``__import__``; such imports (not ``import`` statements) are let through
+for modules that are already loaded. Because the child cannot open files, numpy modules that
+are loaded lazily are imported by the worker in advance; a numpy function that lazily imports
+something else fails inside the sandbox with an ``exception`` error. Runs are serialised (one
+worker per :class:`Sandbox`), so one slow program delays concurrent callers of the same
+sandbox. Run the whole harness in a container if the programs may be adversarial.
+
+Defaults (:class:`SandboxLimits`): 10 s of CPU, 15 s wall clock, 1 GiB of memory on top of the
+interpreter's own footprint, 200 kB of source. A warm sandbox returns a 150-phase program in a
+few milliseconds; the first call starts the worker (~0.1-0.3 s).
+"""
+
+from __future__ import annotations
+
+import ast
+import atexit
+import contextlib
+import json
+import math
+import os
+import select
+import struct
+import subprocess
+import sys
+import threading
+import time
+import weakref
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from reference_gen import sandbox_worker as _w
+from reference_gen.report import ERROR_KINDS, ProgramError
+
+__all__ = [
+    "ProgramOutput",
+    "Sandbox",
+    "SandboxLimits",
+    "SandboxResult",
+    "run_program",
+    "static_check",
+]
+
+_WORKER_PATH = Path(_w.__file__).resolve()
+_STARTUP_TIMEOUT_S = 30.0
+_REPLY_MARGIN_S = 5.0
+_FUNCTIONS = (
+    "base_position",
+    "base_orientation",
+    "foot_positions",
+    "joint_positions",
+    "wheel_velocities",
+)
+_SHAPES: dict[str, tuple[int, ...]] = {
+    "base_position": (3,),
+    "base_orientation": (3,),
+    "foot_positions": (4, 3),
+    "joint_positions": (12,),
+    "wheel_velocities": (4,),
+}
+_MAX_MESSAGE = 4000
+_PASSED_ENV = frozenset({"PATH", "LD_LIBRARY_PATH", "TMPDIR", "LANG", "LC_ALL", "SYSTEMROOT"})
+_THREAD_VARS = (
+    "OPENBLAS_NUM_THREADS",
+    "OMP_NUM_THREADS",
+    "MKL_NUM_THREADS",
+    "NUMEXPR_NUM_THREADS",
+    "VECLIB_MAXIMUM_THREADS",
+)
+
+
+@dataclass(frozen=True)
+class SandboxLimits:
+    """Resource limits of one program run.
+
+    Attributes:
+        cpu_s: CPU time the program may use (compiling, loading and sampling), seconds.
+            Enforced by a CPU timer that interrupts the program with a time-out error, and by
+            ``RLIMIT_CPU`` (rounded up, plus 1-2 s) as a hard backstop. Default 10 s.
+        wall_s: Wall-clock limit, seconds; the child is killed after it. Default 15 s.
+        memory_bytes: Address space the program may add to the child's own (the interpreter
+            with numpy, ~100-200 MiB, comes on top): the child's ``RLIMIT_AS`` is its size at
+            start plus this. Default 1 GiB.
+        max_source_bytes: Largest accepted program source, bytes (UTF-8). Default 200 000.
+    """
+
+    cpu_s: float = 10.0
+    wall_s: float = 15.0
+    memory_bytes: int = 1 << 30
+    max_source_bytes: int = 200_000
+
+    def __post_init__(self) -> None:
+        for name in ("cpu_s", "wall_s", "memory_bytes", "max_source_bytes"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"SandboxLimits.{name} must be a positive number, got {value!r}")
+
+
+@dataclass(frozen=True)
+class ProgramOutput:
+    """A trajectory program sampled at ``N`` phases (all arrays float64, all values finite).
+
+    Attributes:
+        phases: ``(N,)`` the phases the program was sampled at.
+        base_position: ``(N, 3)`` world-frame base position, m.
+        base_orientation: ``(N, 3)`` roll, pitch, yaw, rad.
+        foot_positions: ``(N, 4, 3)`` feet FL, FR, RL, RR in the base frame, m, or ``None``.
+        joint_positions: ``(N, 12)`` joint angles, rad, or ``None``. At least one of the two is
+            set; when the program defines both, both are returned.
+        wheel_velocities: ``(N, 4)`` rad/s, or ``None`` (not defined, or ``wheels=False``).
+        duration: ``DURATION``, seconds, in (0, 60].
+        cyclic: ``CYCLIC``.
+        aerial: ``AERIAL``.
+    """
+
+    phases: np.ndarray
+    base_position: np.ndarray
+    base_orientation: np.ndarray
+    foot_positions: np.ndarray | None
+    joint_positions: np.ndarray | None
+    wheel_velocities: np.ndarray | None
+    duration: float
+    cyclic: bool
+    aerial: bool
+
+
+@dataclass
+class SandboxResult:
+    """Outcome of one program run: ``output`` on success, else ``error``.
+
+    ``timings_ms`` holds wall times in milliseconds: ``startup`` (starting the worker, 0 when
+    warm), ``exec`` (loading the program, in the child), ``sampling`` (calling its functions,
+    in the child), ``child`` (fork to reap) and ``total`` (the whole call); the in-child ones
+    are missing when the run failed early.
+    """
+
+    output: ProgramOutput | None
+    error: ProgramError | None
+    timings_ms: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        """``True`` when the program ran and every output passed the checks."""
+        return self.error is None and self.output is not None
+
+
+# --------------------------------------------------------------------------- static check
+
+
+def _numpy_path(node: ast.AST, aliases: dict[str, str]) -> str | None:
+    """``np.linalg.norm`` -> ``"linalg.norm"`` when ``np`` is a numpy alias, else ``None``."""
+    parts: list[str] = []
+    while isinstance(node, ast.Attribute):
+        parts.append(node.attr)
+        node = node.value
+    if not isinstance(node, ast.Name) or node.id not in aliases:
+        return None
+    base = aliases[node.id]
+    rel = ".".join(reversed(parts))
+    return f"{base}.{rel}" if base and rel else (base or rel)
+
+
+def _check_import(name: str, line: int) -> ProgramError | None:
+    top, _, rest = name.partition(".")
+    if top not in _w.ALLOWED_MODULES:
+        return ProgramError(
+            "forbidden_import",
+            f"import of {name!r} is not allowed: trajectory programs may import only math and "
+            "numpy (`import math`, `import numpy as np`); they have no file, network or "
+            "process access",
+            line,
+        )
+    if top == "math" and rest:
+        return ProgramError(
+            "forbidden_import", f"{name!r} is not a module; use `import math`", line
+        )
+    if top == "numpy" and rest and rest not in _w.ALLOWED_NUMPY_SUBMODULES:
+        reason = _w.forbidden_numpy_name(rest)
+        return ProgramError(
+            "forbidden_import",
+            f"import of {name!r} is not allowed"
+            + (f" ({reason})" if reason else "")
+            + ": of numpy only its math modules may be imported ("
+            + ", ".join(f"numpy.{m}" for m in sorted(_w.ALLOWED_NUMPY_SUBMODULES))
+            + ")",
+            line,
+        )
+    return None
+
+
+def _node_errors(node: ast.AST, aliases: dict[str, str]) -> list[ProgramError]:
+    """The static-check problems of one AST node."""
+    line = getattr(node, "lineno", None)
+    errors: list[ProgramError] = []
+    if isinstance(node, ast.Import):
+        for a in node.names:
+            err = _check_import(a.name, node.lineno)
+            if err:
+                errors.append(err)
+    elif isinstance(node, ast.ImportFrom):
+        if node.level:
+            errors.append(
+                ProgramError(
+                    "forbidden_import",
+                    "relative imports are not allowed: trajectory programs may import only "
+                    "math and numpy",
+                    line,
+                )
+            )
+            return errors
+        module = node.module or ""
+        err = _check_import(module, node.lineno)
+        if err:
+            errors.append(err)
+            return errors
+        for a in node.names:
+            if a.name == "*":
+                continue
+            if a.name.startswith("_"):
+                errors.append(
+                    ProgramError(
+                        "forbidden_import",
+                        f"`from {module} import {a.name}` is not allowed: names starting "
+                        "with '_' are off limits",
+                        line,
+                    )
+                )
+            elif module.startswith("numpy"):
+                rel = module.partition(".")[2]
+                sub = f"{rel}.{a.name}" if rel else a.name
+                reason = _w.forbidden_numpy_name(sub)
+                if reason:
+                    errors.append(ProgramError("forbidden_call", reason, line))
+    elif isinstance(node, ast.Name):
+        if isinstance(node.ctx, ast.Load) and node.id in _w.FORBIDDEN_NAMES:
+            errors.append(ProgramError("forbidden_call", _w.FORBIDDEN_NAMES[node.id], line))
+        elif node.id.startswith("__") and node.id != "__name__":
+            errors.append(
+                ProgramError(
+                    "forbidden_call",
+                    f"the name {node.id!r} is not allowed (interpreter internals are off "
+                    "limits to trajectory programs)",
+                    line,
+                )
+            )
+    elif isinstance(node, ast.Attribute):
+        reason = _w.forbidden_attribute(node.attr)
+        if reason:
+            errors.append(ProgramError("forbidden_call", reason, line))
+            return errors
+        path = _numpy_path(node, aliases)
+        if path is not None:
+            reason = _w.forbidden_numpy_name(path)
+            if reason:
+                errors.append(ProgramError("forbidden_call", reason, line))
+    elif isinstance(node, ast.MatchClass):
+        for attr in node.kwd_attrs:
+            reason = _w.forbidden_attribute(attr)
+            if reason:
+                errors.append(ProgramError("forbidden_call", reason, line))
+    elif isinstance(node, ast.Call):
+        f = node.func
+        if (
+            isinstance(f, ast.Name)
+            and f.id in ("getattr", "hasattr")
+            and len(node.args) >= 2
+            and isinstance(node.args[1], ast.Constant)
+            and isinstance(node.args[1].value, str)
+        ):
+            reason = _w.forbidden_attribute(node.args[1].value)
+            if reason:
+                errors.append(ProgramError("forbidden_call", f"{f.id}(): {reason}", line))
+    return errors
+
+
+def _static_check(source: Any, max_source_bytes: int) -> tuple[ProgramError | None, ast.AST | None]:
+    if not isinstance(source, str):
+        return ProgramError(
+            "syntax", f"the program must be Python source text, got {type(source).__name__}"
+        ), None
+    size = len(source.encode("utf-8", errors="replace"))
+    if size > max_source_bytes:
+        return ProgramError(
+            "syntax",
+            f"the program is {size} bytes long, more than the limit of {max_source_bytes} "
+            "bytes; write it more compactly (loops and helper functions instead of tables)",
+        ), None
+    try:
+        tree = ast.parse(source, filename=_w.PROGRAM_FILENAME)
+    except SyntaxError as exc:
+        text = (exc.text or "").strip()
+        msg = f"SyntaxError: {exc.msg}"
+        if exc.lineno:
+            msg += f" at line {exc.lineno}" + (f": `{text}`" if text else "")
+        return ProgramError("syntax", msg, exc.lineno), None
+    except (ValueError, RecursionError, MemoryError, OverflowError) as exc:
+        return ProgramError(
+            "syntax", f"the program could not be parsed: {type(exc).__name__}: {exc}"
+        ), None
+
+    # numpy aliases, gathered first so that attribute checks see every import
+    aliases: dict[str, str] = {}
+    nodes = list(ast.walk(tree))
+    for node in nodes:
+        if isinstance(node, ast.Import):
+            for a in node.names:
+                top, _, rest = a.name.partition(".")
+                if top == "numpy":
+                    if a.asname:
+                        aliases[a.asname] = rest
+                    else:
+                        aliases["numpy"] = ""
+        elif isinstance(node, ast.ImportFrom) and node.module == "numpy" and node.level == 0:
+            for a in node.names:
+                if a.name in _w.ALLOWED_NUMPY_SUBMODULES:
+                    aliases[a.asname or a.name] = a.name
+
+    found: list[tuple[tuple[int, int, int], ProgramError]] = []
+    for node in nodes:
+        line = getattr(node, "lineno", None)
+        pos = (line or 0, getattr(node, "col_offset", 0), getattr(node, "end_col_offset", 0) or 0)
+        found.extend((pos, e) for e in _node_errors(node, aliases))
+    if found:
+        found.sort(key=lambda item: item[0])
+        first = found[0][1]
+        if len(found) > 1:
+            others = sorted({e.line for _, e in found[1:] if e.line and e.line != first.line})
+            if others:
+                first = ProgramError(
+                    first.kind,
+                    first.message
+                    + f" (similar problems at line(s) {', '.join(map(str, others[:10]))})",
+                    first.line,
+                )
+        return first, tree
+    return None, tree
+
+
+def static_check(
+    source: str, *, max_source_bytes: int = SandboxLimits.max_source_bytes
+) -> ProgramError | None:
+    """Check a program without executing it: size, syntax, imports and forbidden names.
+
+    Args:
+        source: The program's Python source.
+        max_source_bytes: Largest accepted source (UTF-8 bytes); default 200 000.
+
+    Returns:
+        ``None`` when the program may be run, else the first problem (kind ``"syntax"``,
+        ``"forbidden_import"`` or ``"forbidden_call"``, with its line).
+    """
+    return _static_check(source, max_source_bytes)[0]
+
+
+def _definition_lines(tree: ast.AST | None) -> dict[str, int]:
+    """Line of each top-level ``def`` / assignment, to point errors at constants."""
+    lines: dict[str, int] = {}
+    if not isinstance(tree, ast.Module):
+        return lines
+    for node in tree.body:
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            lines.setdefault(node.name, node.lineno)
+        elif isinstance(node, ast.Assign):
+            for t in node.targets:
+                if isinstance(t, ast.Name):
+                    lines[t.id] = node.lineno
+        elif isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
+            lines[node.target.id] = node.lineno
+    return lines
+
+
+# --------------------------------------------------------------------------- worker handle
+
+
+class _WorkerDied(Exception):
+    pass
+
+
+class _Worker:
+    """The warm worker process and its pipes."""
+
+    def __init__(self) -> None:
+        # A minimal environment: no API keys or other secrets of the caller reach the program;
+        # one BLAS thread, so that fork() in the worker is safe.
+        env = {k: v for k, v in os.environ.items() if k in _PASSED_ENV}
+        env.update({var: "1" for var in _THREAD_VARS})
+        env.setdefault("LC_ALL", "C.UTF-8")
+        self.proc = subprocess.Popen(
+            [sys.executable, "-I", str(_WORKER_PATH)],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.DEVNULL,
+            env=env,
+            close_fds=True,
+            start_new_session=True,
+        )
+        assert self.proc.stdin is not None and self.proc.stdout is not None
+        self.wfd = self.proc.stdin.fileno()
+        self.rfd = self.proc.stdout.fileno()
+        os.set_blocking(self.wfd, False)
+        os.set_blocking(self.rfd, False)
+        self._buf = bytearray()
+        self._finalizer = weakref.finalize(self, _stop_process, self.proc)
+        try:
+            ready = self.recv(time.monotonic() + _STARTUP_TIMEOUT_S)
+            if json.loads(ready) != {"ready": True}:
+                raise _WorkerDied("unexpected greeting from the worker")
+        except BaseException:
+            self.kill()
+            raise
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def send(self, payload: bytes, deadline: float) -> None:
+        view = memoryview(struct.pack(">Q", len(payload)) + payload)
+        while view:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                raise TimeoutError("the sandbox worker does not read its input")
+            _, ready, _ = select.select([], [self.wfd], [], remaining)
+            if not ready:
+                continue
+            try:
+                n = os.write(self.wfd, view)
+            except BlockingIOError:
+                continue
+            except (BrokenPipeError, OSError) as exc:
+                raise _WorkerDied(f"the sandbox worker is gone ({exc})") from exc
+            view = view[n:]
+
+    def _fill(self, need: int, deadline: float) -> None:
+        while len(self._buf) < need:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                raise TimeoutError("the sandbox worker did not answer in time")
+            ready, _, _ = select.select([self.rfd], [], [], remaining)
+            if not ready:
+                continue
+            try:
+                data = os.read(self.rfd, 1 << 20)
+            except BlockingIOError:
+                continue
+            except OSError as exc:
+                raise _WorkerDied(f"the sandbox worker is gone ({exc})") from exc
+            if not data:
+                raise _WorkerDied("the sandbox worker exited")
+            self._buf += data
+
+    def recv(self, deadline: float) -> bytes:
+        self._fill(8, deadline)
+        (n,) = struct.unpack(">Q", self._buf[:8])
+        self._fill(8 + n, deadline)
+        payload = bytes(self._buf[8 : 8 + n])
+        del self._buf[: 8 + n]
+        return payload
+
+    def close(self) -> None:
+        """Ask the worker to exit (it does on end of input), killing it if it lingers."""
+        self._finalizer()
+
+    def kill(self) -> None:
+        with contextlib.suppress(OSError):
+            self.proc.kill()
+        self._finalizer()
+
+
+def _stop_process(proc: subprocess.Popen[bytes]) -> None:
+    """Close the worker's input, wait briefly, kill it if needed, reap it and close its pipes."""
+    with contextlib.suppress(OSError):
+        proc.stdin.close()  # type: ignore[union-attr]
+    try:
+        proc.wait(timeout=1.0)
+    except subprocess.TimeoutExpired:
+        with contextlib.suppress(OSError):
+            proc.kill()
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            proc.wait(timeout=5.0)
+    with contextlib.suppress(OSError):
+        proc.stdout.close()  # type: ignore[union-attr]
+
+
+# --------------------------------------------------------------------------- decoding
+
+
+def _clean_error(raw: Any, def_lines: dict[str, int]) -> ProgramError:
+    if not isinstance(raw, dict):
+        return ProgramError("sandbox", "the sandbox child sent a malformed error")
+    kind = raw.get("kind")
+    if kind not in ERROR_KINDS:
+        kind = "sandbox"
+    message = raw.get("message")
+    message = str(message)[:_MAX_MESSAGE] if isinstance(message, str) else "unknown error"
+    line = raw.get("line")
+    line = line if isinstance(line, int) and not isinstance(line, bool) and line > 0 else None
+    function = raw.get("function")
+    function = function if isinstance(function, str) and len(function) <= 64 else None
+    if line is None and function in def_lines and kind in ("bad_constant", "bad_shape"):
+        line = def_lines[function]
+    return ProgramError(kind, message, line, function)
+
+
+def _signal_name(signum: int) -> str:
+    import signal
+
+    try:
+        return signal.Signals(signum).name
+    except ValueError:
+        return f"signal {signum}"
+
+
+def _decode(
+    reply: bytes,
+    phases: np.ndarray,
+    limits: SandboxLimits,
+    wheels: bool,
+    def_lines: dict[str, int],
+    timings: dict[str, float],
+) -> tuple[ProgramOutput | None, ProgramError | None]:
+    import signal
+
+    try:
+        (mlen,) = struct.unpack(">Q", reply[:8])
+        meta = json.loads(reply[8 : 8 + mlen])
+        blob = reply[8 + mlen :]
+    except (struct.error, ValueError) as exc:
+        return None, ProgramError("sandbox", f"malformed reply from the sandbox worker ({exc})")
+    if not isinstance(meta, dict):
+        return None, ProgramError("sandbox", "malformed reply from the sandbox worker")
+    if "worker_error" in meta or "fork_error" in meta:
+        what = meta.get("worker_error") or meta.get("fork_error")
+        return None, ProgramError("sandbox", f"the sandbox worker failed: {what}")
+    for key in ("fork_ms", "child_ms"):
+        if isinstance(meta.get(key), (int, float)):
+            timings[key.removesuffix("_ms")] = float(meta[key])
+    cpu = meta.get("cpu_s") if isinstance(meta.get("cpu_s"), (int, float)) else 0.0
+    if meta.get("wall_timeout"):
+        return None, ProgramError(
+            "timeout",
+            f"the program exceeded the wall-clock limit of {limits.wall_s:g} s and was killed "
+            f"(it had used {cpu:.2f} s of CPU); make it cheaper: no unbounded loops, "
+            "closed-form functions of phi",
+        )
+    if meta.get("too_big"):
+        return None, ProgramError("sandbox", "the program's output was unexpectedly large")
+
+    header: Any = None
+    if blob:
+        try:
+            (hlen,) = struct.unpack(">Q", blob[:8])
+            header = json.loads(blob[8 : 8 + hlen])
+            data = blob[8 + hlen :]
+        except (struct.error, ValueError, UnicodeDecodeError):
+            header = None
+    if not isinstance(header, dict):
+        sig = meta.get("signal")
+        code = meta.get("exit")
+        if isinstance(sig, int) and (
+            sig == signal.SIGXCPU or (sig == signal.SIGKILL and cpu >= 0.9 * limits.cpu_s)
+        ):
+            return None, ProgramError(
+                "timeout",
+                f"the program exceeded the CPU-time limit of {limits.cpu_s:g} s and was killed; "
+                "make it cheaper: no unbounded loops, closed-form functions of phi",
+            )
+        if cpu >= 0.9 * limits.cpu_s:
+            return None, ProgramError(
+                "timeout", f"the program exceeded the CPU-time limit of {limits.cpu_s:g} s"
+            )
+        rss = meta.get("maxrss_kb")
+        if (
+            isinstance(sig, int)
+            and isinstance(rss, int)
+            and rss * 1024 >= 0.5 * limits.memory_bytes
+            and sig in (signal.SIGSEGV, signal.SIGABRT, signal.SIGBUS, signal.SIGKILL)
+        ):
+            return None, ProgramError(
+                "memory",
+                f"the program's process died ({_signal_name(sig)}) after using "
+                f"{rss / 1024:.0f} MiB; it most likely exceeded the memory limit of "
+                f"{limits.memory_bytes / (1 << 20):.0f} MiB; do not build huge arrays or lists",
+            )
+        if isinstance(sig, int):
+            return None, ProgramError(
+                "sandbox",
+                f"the program's process crashed ({_signal_name(sig)}) before returning results; "
+                "this can happen when native code (numpy) hits the memory limit of "
+                f"{limits.memory_bytes / (1 << 20):.0f} MiB or is given invalid input",
+            )
+        return None, ProgramError(
+            "sandbox",
+            f"the program's process exited (code {code}) without returning results",
+        )
+
+    t = header.get("timings")
+    if isinstance(t, dict):
+        for k in ("exec", "sampling"):
+            if isinstance(t.get(k), (int, float)):
+                timings[k] = float(t[k])
+    if not header.get("ok"):
+        return None, _clean_error(header.get("error"), def_lines)
+
+    # constants
+    c = header.get("constants")
+    if not isinstance(c, dict):
+        return None, ProgramError("sandbox", "the sandbox child sent no constants")
+    duration, cyclic, aerial = c.get("DURATION"), c.get("CYCLIC"), c.get("AERIAL")
+    if (
+        not isinstance(duration, (int, float))
+        or isinstance(duration, bool)
+        or not math.isfinite(duration)
+        or not 0.0 < duration <= 60.0
+    ):
+        return None, ProgramError(
+            "bad_constant",
+            f"DURATION must be a positive number of seconds, at most 60, got {duration!r}",
+            def_lines.get("DURATION"),
+            "DURATION",
+        )
+    for name, value in (("CYCLIC", cyclic), ("AERIAL", aerial)):
+        if not isinstance(value, bool):
+            return None, ProgramError(
+                "bad_constant",
+                f"{name} must be True or False, got {value!r}",
+                def_lines.get(name),
+                name,
+            )
+
+    # arrays
+    n = len(phases)
+    arrays: dict[str, np.ndarray] = {}
+    specs = header.get("arrays")
+    if not isinstance(specs, list):
+        return None, ProgramError("sandbox", "the sandbox child sent no arrays")
+    for spec in specs:
+        if not isinstance(spec, dict) or spec.get("name") not in _SHAPES:
+            return None, ProgramError("sandbox", "the sandbox child sent a malformed array")
+        name = spec["name"]
+        expected = (n, *_SHAPES[name])
+        offset, nbytes, shape = spec.get("offset"), spec.get("nbytes"), spec.get("shape")
+        if (
+            not isinstance(offset, int)
+            or not isinstance(nbytes, int)
+            or offset < 0
+            or nbytes != 8 * math.prod(expected)
+            or offset + nbytes > len(data)
+        ):
+            return None, ProgramError("sandbox", f"the sandbox child sent a malformed {name}")
+        if not isinstance(shape, list) or tuple(shape) != expected:
+            return None, ProgramError(
+                "bad_shape",
+                f"{name} has shape {shape}, expected {list(expected)}",
+                def_lines.get(name),
+                name,
+            )
+        arr = np.frombuffer(data, dtype="<f8", count=nbytes // 8, offset=offset)
+        arr = arr.astype(np.float64).reshape(expected)
+        finite = np.isfinite(arr).reshape(n, -1).all(axis=1)
+        if not finite.all():
+            i = int(np.argmin(finite))
+            return None, ProgramError(
+                "non_finite",
+                f"{name}(phi) returned a non-finite value (nan or inf) at "
+                f"phi={float(phases[i]):.4g} (sample {i})",
+                def_lines.get(name),
+                name,
+            )
+        arrays[name] = arr
+    for name in ("base_position", "base_orientation"):
+        if name not in arrays:
+            return None, ProgramError("sandbox", f"the sandbox child sent no {name}")
+    if "foot_positions" not in arrays and "joint_positions" not in arrays:
+        return None, ProgramError("sandbox", "the sandbox child sent no foot or joint positions")
+    return ProgramOutput(
+        phases=phases.copy(),
+        base_position=arrays["base_position"],
+        base_orientation=arrays["base_orientation"],
+        foot_positions=arrays.get("foot_positions"),
+        joint_positions=arrays.get("joint_positions"),
+        wheel_velocities=arrays.get("wheel_velocities") if wheels else None,
+        duration=float(duration),
+        cyclic=cyclic,
+        aerial=aerial,
+    ), None
+
+
+# --------------------------------------------------------------------------- public API
+
+
+def _check_phases(phases: Any) -> tuple[np.ndarray | None, ProgramError | None]:
+    try:
+        arr = np.array(phases, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        return None, ProgramError("sandbox", f"phases must be a 1-D array of floats ({exc})")
+    if arr.ndim != 1 or arr.size == 0 or arr.size > _w.MAX_PHASES:
+        return None, ProgramError(
+            "sandbox",
+            f"phases must be a non-empty 1-D array of at most {_w.MAX_PHASES} values, got "
+            f"shape {arr.shape}",
+        )
+    if not np.isfinite(arr).all():
+        return None, ProgramError("sandbox", "phases must be finite")
+    return arr, None
+
+
+class Sandbox:
+    """A warm, reusable sandbox: one worker process serving program runs one at a time.
+
+    The worker starts on the first :meth:`run` (or :meth:`start`) and is restarted
+    transparently if it dies or stops answering. Thread-safe: concurrent calls are serialised
+    by a lock. Use as a context manager or call :meth:`close`.
+
+    Args:
+        limits: Default limits of every run (see :class:`SandboxLimits`).
+    """
+
+    def __init__(self, limits: SandboxLimits = SandboxLimits()) -> None:
+        self.limits = limits
+        self._lock = threading.Lock()
+        self._worker: _Worker | None = None
+        self._closed = False
+
+    def __enter__(self) -> Sandbox:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def start(self) -> float:
+        """Start the worker now if it is not running; returns the start-up time, ms."""
+        with self._lock:
+            return self._ensure_worker()
+
+    def close(self) -> None:
+        """Stop the worker (a later :meth:`run` starts a new one)."""
+        with self._lock:
+            self._drop_worker(kill=False)
+
+    def _ensure_worker(self) -> float:
+        if self._worker is not None and self._worker.alive():
+            return 0.0
+        self._drop_worker(kill=True)
+        t0 = time.perf_counter()
+        self._worker = _Worker()
+        return (time.perf_counter() - t0) * 1e3
+
+    def _drop_worker(self, kill: bool) -> None:
+        worker, self._worker = self._worker, None
+        if worker is not None:
+            if kill:
+                worker.kill()
+            else:
+                worker.close()
+
+    def run(self, source: str, phases: np.ndarray, *, wheels: bool = False) -> SandboxResult:
+        """Execute a trajectory program and sample it at ``phases``.
+
+        Args:
+            source: The program's Python source.
+            phases: ``(N,)`` phases in [0, 1] to sample at (1 <= N <= 100 000).
+            wheels: The robot has wheels: ``wheel_velocities`` is sampled when defined.
+                Otherwise it is ignored and ``output.wheel_velocities`` is ``None``.
+
+        Returns:
+            A :class:`SandboxResult`; never raises for a bad program.
+        """
+        return self._run(source, phases, wheels=wheels, limits=self.limits)
+
+    def _run(
+        self,
+        source: str,
+        phases: Any,
+        *,
+        wheels: bool,
+        limits: SandboxLimits,
+        _fault: str | None = None,
+    ) -> SandboxResult:
+        t0 = time.perf_counter()
+        timings: dict[str, float] = {"startup": 0.0, "sampling": 0.0}
+
+        def done(output: ProgramOutput | None, error: ProgramError | None) -> SandboxResult:
+            timings["total"] = (time.perf_counter() - t0) * 1e3
+            return SandboxResult(output, error, timings)
+
+        try:
+            arr, error = _check_phases(phases)
+            if error is not None:
+                return done(None, error)
+            assert arr is not None
+            error, tree = _static_check(source, limits.max_source_bytes)
+            if error is not None:
+                return done(None, error)
+            def_lines = _definition_lines(tree)
+            job = json.dumps(
+                {
+                    "source": source,
+                    "phases": arr.tolist(),
+                    "wheels": bool(wheels),
+                    "limits": {
+                        "cpu_s": float(limits.cpu_s),
+                        "wall_s": float(limits.wall_s),
+                        "memory_bytes": int(limits.memory_bytes),
+                    },
+                    "fault": _fault,
+                }
+            ).encode()
+            with self._lock:
+                reply = self._exchange(job, limits, timings)
+            if isinstance(reply, ProgramError):
+                return done(None, reply)
+            output, error = _decode(reply, arr, limits, bool(wheels), def_lines, timings)
+            return done(output, error)
+        except Exception as exc:  # never raise out of a run
+            return done(
+                None, ProgramError("sandbox", f"sandbox failure: {type(exc).__name__}: {exc}")
+            )
+
+    def _exchange(
+        self, job: bytes, limits: SandboxLimits, timings: dict[str, float]
+    ) -> bytes | ProgramError:
+        """Send one job to the worker and wait for its reply (caller holds the lock)."""
+        for attempt in range(2):
+            try:
+                timings["startup"] += self._ensure_worker()
+            except Exception as exc:
+                self._drop_worker(kill=True)
+                return ProgramError(
+                    "sandbox", f"could not start the sandbox worker: {type(exc).__name__}: {exc}"
+                )
+            worker = self._worker
+            assert worker is not None
+            deadline = time.monotonic() + limits.wall_s + _REPLY_MARGIN_S
+            try:
+                try:
+                    worker.send(job, deadline)
+                except _WorkerDied:
+                    self._drop_worker(kill=True)
+                    if attempt == 0:
+                        continue  # a stale worker: retry once with a fresh one
+                    raise
+                return worker.recv(deadline)
+            except _WorkerDied as exc:
+                self._drop_worker(kill=True)
+                return ProgramError(
+                    "sandbox", f"the sandbox worker crashed while running the program: {exc}"
+                )
+            except TimeoutError:
+                self._drop_worker(kill=True)
+                return ProgramError(
+                    "timeout",
+                    f"the program exceeded the wall-clock limit of {limits.wall_s:g} s (the "
+                    "sandbox worker stopped answering and was restarted)",
+                )
+        return ProgramError("sandbox", "the sandbox worker could not run the program")
+
+
+_shared: Sandbox | None = None
+_shared_lock = threading.Lock()
+
+
+def _shared_sandbox() -> Sandbox:
+    global _shared
+    with _shared_lock:
+        if _shared is None:
+            _shared = Sandbox()
+            atexit.register(_shared.close)
+        return _shared
+
+
+def run_program(
+    source: str,
+    phases: np.ndarray,
+    *,
+    limits: SandboxLimits = SandboxLimits(),
+    wheels: bool = False,
+) -> SandboxResult:
+    """Execute a trajectory program in the shared warm sandbox and sample it at ``phases``.
+
+    The shared :class:`Sandbox` is created lazily on the first call and stopped at exit.
+
+    Args:
+        source: The program's Python source.
+        phases: ``(N,)`` phases in [0, 1] to sample at.
+        limits: Limits of this run (default :class:`SandboxLimits`: 10 s CPU, 15 s wall clock,
+            1 GiB memory, 200 kB source).
+        wheels: The robot has wheels (Go2-W): sample ``wheel_velocities`` when defined.
+
+    Returns:
+        A :class:`SandboxResult` with ``output`` or ``error``; never raises, never hangs.
+    """
+    return _shared_sandbox()._run(source, phases, wheels=wheels, limits=limits)
