@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 from _common import save_results
 
-PROGRAM = '''
+PROGRAM = """
 import math
 import numpy as np
 
@@ -35,12 +35,13 @@ def base_orientation(phi):
     return (0.0, 0.03 * math.sin(2 * math.pi * phi), 0.0)
 
 def foot_positions(phi):
-    feet = np.array([[0.19, 0.142, 0.0], [0.19, -0.142, 0.0], [-0.19, 0.142, 0.0], [-0.19, -0.142, 0.0]])
+    feet = np.array([[0.19, 0.142, 0.0], [0.19, -0.142, 0.0],
+                     [-0.19, 0.142, 0.0], [-0.19, -0.142, 0.0]])
     feet[:, 2] = R - base_position(phi)[2]
     swing = np.array([0.0, math.pi, math.pi, 0.0]) + 2 * math.pi * phi
     feet[:, 2] += 0.05 * np.maximum(np.sin(swing), 0.0)
     return feet
-'''
+"""
 
 
 @dataclass
@@ -63,7 +64,9 @@ def main() -> None:
     from reference_gen import check_program
 
     spec = load_robot(args.robot)
-    source = PROGRAM.format(height=round(spec.standing_height - 0.02, 4), radius=spec.end_effector_radius)
+    source = PROGRAM.format(
+        height=round(spec.standing_height - 0.02, 4), radius=spec.end_effector_radius
+    )
     t0 = time.perf_counter()
     first = check_program(source, args.robot, frames=args.frames)
     cold_ms = (time.perf_counter() - t0) * 1e3
@@ -81,15 +84,28 @@ def main() -> None:
     print(f"{'stage':28s} {'ms':>9s}")
     print(f"{'sandbox start-up (cold)':28s} {first.timings_ms.get('startup', float('nan')):9.2f}")
     print(f"{'first check_program (cold)':28s} {cold_ms:9.2f}")
-    labels = {"sandbox": "sandbox round trip", "sampling": "program sampling", "ik": "inverse kinematics",
-              "fk": "forward kinematics (MuJoCo)", "unit_tests": "unit tests", "total": "total (warm)"}
+    labels = {
+        "sandbox": "sandbox round trip",
+        "sampling": "program sampling",
+        "ik": "inverse kinematics",
+        "fk": "forward kinematics (MuJoCo)",
+        "unit_tests": "unit tests",
+        "total": "total (warm)",
+    }
     for k in stages:
         print(f"{labels[k]:28s} {med[k]:9.2f}")
     verdict = "meets" if med["total"] < 50 else "MISSES"
     print(f"\ntarget total < 50 ms when warm: {verdict} ({med['total']:.1f} ms)")
-    path = save_results("executor_speed", dataclasses.asdict(args),
-                        {"cold_ms": cold_ms, "startup_ms": first.timings_ms.get("startup"),
-                         "median_ms": med, "samples_ms": samples})
+    path = save_results(
+        "executor_speed",
+        dataclasses.asdict(args),
+        {
+            "cold_ms": cold_ms,
+            "startup_ms": first.timings_ms.get("startup"),
+            "median_ms": med,
+            "samples_ms": samples,
+        },
+    )
     print(f"results: {path}")
 
 

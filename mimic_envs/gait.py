@@ -16,6 +16,7 @@ without MuJoCo:
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -56,7 +57,7 @@ def resample_cycle(x: np.ndarray, n: int = WAVEFORM_SAMPLES) -> np.ndarray:
 
 def periodic_stability(waveform: np.ndarray, starts: np.ndarray) -> float:
     """Mean correlation of each cycle (between consecutive ``starts``) with the mean cycle."""
-    cycles = [resample_cycle(waveform[a:b]) for a, b in zip(starts[:-1], starts[1:], strict=True) if b - a >= 3]
+    cycles = [resample_cycle(waveform[a:b]) for a, b in itertools.pairwise(starts) if b - a >= 3]
     if len(cycles) < 2:
         return float("nan")
     stack = np.stack(cycles)  # (C, n, D)

@@ -18,8 +18,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, help="run folder (default runs/<env>-<trainer>-s<seed>)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--config", type=Path, help="JSON or TOML file of trainer overrides")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override one trainer config field (JSON value), e.g. --set n_envs=4")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override one trainer config field (JSON value), e.g. --set n_envs=4",
+    )
     p.add_argument("--teacher", type=Path, help="teacher policy folder (dagger)")
     p.add_argument("--randomize", action="store_true", help="train with domain randomization")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -57,10 +62,19 @@ def run(args: argparse.Namespace) -> int:
     config = trainer.make_config(args.env_id, parse_overrides(args))
     out = args.out or Path("runs") / f"{args.env_id.split(':')[-1]}-{args.trainer}-s{args.seed}"
     env_kwargs = {"randomize": True} if args.randomize else {}
-    result = trainer.train(args.env_id, config, out, seed=args.seed, steps=args.steps,
-                           env_kwargs=env_kwargs, progress=not args.no_progress)
-    print(f"trained {result.env_steps} steps in {result.seconds:.0f} s "
-          f"({result.steps_per_second:.0f} steps/s)")
+    result = trainer.train(
+        args.env_id,
+        config,
+        out,
+        seed=args.seed,
+        steps=args.steps,
+        env_kwargs=env_kwargs,
+        progress=not args.no_progress,
+    )
+    print(
+        f"trained {result.env_steps} steps in {result.seconds:.0f} s "
+        f"({result.steps_per_second:.0f} steps/s)"
+    )
     for key in ("charts/episode_reward", "charts/step_reward"):
         if key in result.metrics:
             print(f"  {key}: {result.metrics[key]:.3f}")

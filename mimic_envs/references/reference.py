@@ -226,6 +226,25 @@ class Reference:
         delta_yaw = (delta_yaw + math.pi) % (2 * math.pi) - math.pi
         return self.base_pos[-1] - self.base_pos[0], delta_yaw
 
+    def cycle_transform(self, cycles: int) -> tuple[float, np.ndarray]:
+        """Root transform after ``cycles`` repetitions of a cyclic reference.
+
+        A world point ``x`` of the first cycle sits at ``Rz(yaw) @ x + translation`` in cycle
+        ``cycles``: each cycle turns the motion by the cycle's yaw change about the start
+        position and shifts it by the cycle's horizontal displacement (the height does not
+        accumulate). Non-cyclic references return the identity.
+        """
+        if not self.cyclic or cycles == 0:
+            return 0.0, np.zeros(3)
+        offset, dyaw = self.cycle_offset
+        p0 = np.array([self.base_pos[0, 0], self.base_pos[0, 1], 0.0])
+        step = np.array([offset[0], offset[1], 0.0])
+        t1 = p0 + step - _rot_z(dyaw) @ p0  # one cycle: x -> Rz(dyaw) x + t1
+        translation = np.zeros(3)
+        for _ in range(int(cycles)):
+            translation = _rot_z(dyaw) @ translation + t1
+        return cycles * dyaw, translation
+
     # ---------------------------------------------------------------------- interpolation
     def wrap_phase(self, phi: np.ndarray | float) -> np.ndarray:
         """Map a phase to [0, 1]: wrapped for cyclic references, clipped otherwise."""
@@ -368,6 +387,11 @@ def _validate_meta(meta: Any, src: str) -> dict[str, Any]:
             )
         out[key] = bool(meta[key])
     return out
+
+
+def _rot_z(yaw: float) -> np.ndarray:
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def _frame_rates(intervals: np.ndarray, cyclic: bool) -> np.ndarray:

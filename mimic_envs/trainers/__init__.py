@@ -74,7 +74,12 @@ def get_trainer(name: str) -> Trainer:
     try:
         module = importlib.import_module(module_name)
     except ModuleNotFoundError as exc:
-        if exc.name and exc.name.split(".")[0] in {"torch", "stable_baselines3", "torchrl", "tensordict"}:
+        if exc.name and exc.name.split(".")[0] in {
+            "torch",
+            "stable_baselines3",
+            "torchrl",
+            "tensordict",
+        }:
             raise ImportError(
                 f"trainer {name!r} needs {exc.name}, which is not installed; run "
                 "`pip install torch==2.13.0 && pip install 'mimicagent[train]'`"

@@ -110,9 +110,7 @@ def apply_overrides(cfg: Any, overrides: dict[str, Any], where: str = "config") 
     changes: dict[str, Any] = {}
     for key, value in overrides.items():
         if key not in names:
-            raise ValueError(
-                f"unknown {where} key {key!r}; valid keys: {', '.join(sorted(names))}"
-            )
+            raise ValueError(f"unknown {where} key {key!r}; valid keys: {', '.join(sorted(names))}")
         current = getattr(cfg, key)
         if dataclasses.is_dataclass(current) and isinstance(value, dict):
             changes[key] = apply_overrides(current, value, where=f"{where}.{key}")
@@ -158,7 +156,9 @@ def write_run_config(
     write_json_atomic(out_dir / "config.json", payload)
 
 
-def write_policy_info(policy_dir: Path, trainer: str, env_id: str, obs_mode: str, **extra: Any) -> None:
+def write_policy_info(
+    policy_dir: Path, trainer: str, env_id: str, obs_mode: str, **extra: Any
+) -> None:
     """Write ``policy.json``, which tells :func:`load_policy` which trainer reads the folder."""
     write_json_atomic(
         policy_dir / POLICY_FILE,

@@ -31,7 +31,9 @@ class RolloutStats:
             self._sums[key] += float(value)
             self._counts[key] += 1
 
-    def add(self, infos: Iterable[Mapping[str, Any]], rewards: np.ndarray, dones: np.ndarray) -> None:
+    def add(
+        self, infos: Iterable[Mapping[str, Any]], rewards: np.ndarray, dones: np.ndarray
+    ) -> None:
         """Record one vectorized step."""
         rewards = np.asarray(rewards, dtype=float).reshape(-1)
         dones = np.asarray(dones, dtype=bool).reshape(-1)

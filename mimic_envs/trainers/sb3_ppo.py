@@ -95,7 +95,9 @@ class SB3Policy:
         return np.clip((obs - self._mean) / np.sqrt(self._var + self._eps), -self._clip, self._clip)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
-        action, _ = self.model.predict(self.normalize(np.asarray(obs, dtype=np.float32)), deterministic=True)
+        action, _ = self.model.predict(
+            self.normalize(np.asarray(obs, dtype=np.float32)), deterministic=True
+        )
         return np.asarray(action, dtype=np.float32)
 
 
@@ -136,8 +138,12 @@ class SB3PPOTrainer(Trainer):
         torch.set_num_threads(config.torch_threads)
 
         make_id = env_id if ":" in env_id else f"mimic_envs:{env_id}"
-        vec_cls = SubprocVecEnv if config.vec_env == "subproc" and config.n_envs > 1 else DummyVecEnv
-        venv = make_vec_env(make_id, n_envs=config.n_envs, seed=seed, vec_env_cls=vec_cls, env_kwargs=env_kwargs)
+        vec_cls = (
+            SubprocVecEnv if config.vec_env == "subproc" and config.n_envs > 1 else DummyVecEnv
+        )
+        venv = make_vec_env(
+            make_id, n_envs=config.n_envs, seed=seed, vec_env_cls=vec_cls, env_kwargs=env_kwargs
+        )
         if config.normalize_obs:
             venv = VecNormalize(venv, norm_obs=True, norm_reward=False, clip_obs=10.0)
         n_steps = min(config.n_steps, max(8, total // config.n_envs))
@@ -201,9 +207,21 @@ class SB3PPOTrainer(Trainer):
         model.save(policy_dir / "model.zip")
         if isinstance(venv, VecNormalize):
             rms = venv.obs_rms
-            np.savez(policy_dir / "obs_norm.npz", mean=rms.mean, var=rms.var, clip=venv.clip_obs, epsilon=venv.epsilon)
-        write_policy_info(policy_dir, self.name, env_id, config.obs_mode, env_kwargs=env_kwargs,
-                          config=dataclasses.asdict(config))
+            np.savez(
+                policy_dir / "obs_norm.npz",
+                mean=rms.mean,
+                var=rms.var,
+                clip=venv.clip_obs,
+                epsilon=venv.epsilon,
+            )
+        write_policy_info(
+            policy_dir,
+            self.name,
+            env_id,
+            config.obs_mode,
+            env_kwargs=env_kwargs,
+            config=dataclasses.asdict(config),
+        )
         venv.close()
         metrics = {**stats.last, "perf/steps_per_sec": model.num_timesteps / max(seconds, 1e-9)}
         return TrainResult(out_dir, policy_dir, int(model.num_timesteps), seconds, metrics)

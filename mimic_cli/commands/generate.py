@@ -1,0 +1,134 @@
+"""``mimic generate "PROMPT" --robot go2w``: a reference trajectory from a skill prompt.
+
+Runs the MimicAgent harness (planner -> coder -> sandboxed execution + unit tests ->
+diagnosis -> modifier, at most ``--max-loops`` repairs), prints the plan and each attempt's
+verdict and tokens, saves a passing reference to the user registry and prints the env id that
+now exists. Exit status: 0 passed, 1 never passed, 2 usage error (unknown prompt offline,
+missing API key, name taken, ...).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import textwrap
+from typing import Any, TextIO
+
+NAME = "generate"
+HELP = "generate a reference trajectory from a skill prompt with the LLM harness"
+DESCRIPTION = (
+    "Turn a skill prompt into a reference trajectory: plan, write a trajectory program, execute "
+    "it kinematically in a sandbox, unit-test it and repair it. A passing reference is saved to "
+    "the user registry ($MIMIC_HOME/references) and becomes the env id Mimic<Robot>-<Skill>-v0."
+)
+ORDER = 20
+
+# Kept literal so that `mimic --help` imports no LLM or MuJoCo code.
+_BACKENDS = ("anthropic", "offline")
+_MODES = ("harness", "direct")
+_CONFIGS = ("C0", "C1", "C2", "C3", "C4", "C5")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("prompt", help='the skill, e.g. "do a front flip and land on all four wheels"')
+    p.add_argument("--robot", default="go2w", help="go2 or go2w (default go2w)")
+    p.add_argument("--name", help="CamelCase skill name (default: proposed by the planner)")
+    p.add_argument(
+        "--backend",
+        choices=_BACKENDS,
+        default="anthropic",
+        help="anthropic (needs ANTHROPIC_API_KEY) or offline (built-in skills only)",
+    )
+    p.add_argument("--model", help="model id (default $MIMIC_MODEL or the built-in default)")
+    p.add_argument("--max-loops", type=int, default=3, help="repair loops (default 3)")
+    p.add_argument(
+        "--mode",
+        choices=_MODES,
+        default="harness",
+        help="harness (planner + repair loop) or direct (one zero-shot coder call)",
+    )
+    p.add_argument(
+        "--config", choices=_CONFIGS, default="C4", help="unit-test configuration (default C4)"
+    )
+    p.add_argument("--overwrite", action="store_true", help="replace an existing reference")
+    p.add_argument(
+        "--token-budget",
+        type=int,
+        default=400_000,
+        help="stop the run after this many tokens (default 400000; 0 = no limit)",
+    )
+    p.add_argument("--no-save", action="store_true", help="do not save anything")
+    p.add_argument(
+        "--save-failed", action="store_true", help="save the last reference even if it failed"
+    )
+    p.add_argument(
+        "--json", action="store_true", help="print the result as JSON (progress goes to stderr)"
+    )
+
+
+class _Printer:
+    """Progress of one run, printed as it happens."""
+
+    def __init__(self, out: TextIO) -> None:
+        self.out = out
+
+    def __call__(self, kind: str, data: dict[str, Any]) -> None:
+        w = self.out
+        if kind == "plan":
+            print(f"plan for {data['name']}:", file=w)
+            print(textwrap.indent(data["plan"], "  "), file=w)
+        elif kind == "skill_tests":
+            if data.get("error"):
+                print(f"skill-specific tests not used: {data['error']}", file=w)
+            else:
+                print(f"skill-specific tests: {', '.join(data['names'])}", file=w)
+        elif kind == "call":
+            print(
+                f"  [{data['role']}] {data['input_tokens']:,} in / {data['output_tokens']:,} out "
+                f"tokens, {data['seconds']:.1f} s (run total {data['total_tokens']:,})",
+                file=w,
+            )
+        elif kind == "attempt":
+            i = data["index"]
+            label = "first attempt" if i == 0 else f"after repair loop {i}"
+            print(f"attempt {i} ({label}):", file=w)
+            print(textwrap.indent(data["summary"], "  "), file=w)
+        w.flush()
+
+
+def run(args: argparse.Namespace) -> int:
+    from reference_gen.harness import generate
+
+    status = sys.stderr if args.json else sys.stdout
+    result = generate(
+        args.prompt,
+        args.robot,
+        backend=args.backend,
+        model=args.model,
+        max_loops=args.max_loops,
+        mode=args.mode,
+        name=args.name,
+        save=not args.no_save,
+        config=args.config,
+        overwrite=args.overwrite,
+        token_budget=args.token_budget or None,
+        save_failed=args.save_failed,
+        on_event=_Printer(status),
+    )
+    if args.json:
+        print(json.dumps(result.to_dict(), indent=1))
+        return 0 if result.passed else 1
+    t = result.tokens
+    verdict = "PASSED" if result.passed else "FAILED"
+    where = f"at attempt {result.passed_at_loop}" if result.passed else f"({result.stop_reason})"
+    print(
+        f"{verdict} {where}; {result.loops_used} repair loop(s), {t.get('total', 0):,} tokens "
+        f"({t.get('input', 0):,} in / {t.get('output', 0):,} out), {result.seconds:.1f} s"
+    )
+    if result.path is not None:
+        print(f"saved {result.path}")
+        print(f"env id: {result.env_id}  (gym.make({result.env_id!r}))")
+    if result.transcript_path is not None:
+        print(f"transcript: {result.transcript_path}")
+    return 0 if result.passed else 1

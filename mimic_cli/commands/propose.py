@@ -1,0 +1,99 @@
+"""``mimic propose --robot go2w --n 65``: propose many diverse skills and generate each one.
+
+The skill-proposal agent proposes skills that differ in contact pattern, base motion, limb
+coordination and style (in batches, each call seeing every earlier proposal); then the
+harness generates each one, ``--concurrency`` at a time, with a progress bar. Prints a
+summary table and writes a JSON summary. ``--dry-run`` only proposes. With ``--backend
+offline`` only the built-in library's skills can be proposed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+NAME = "propose"
+HELP = "propose N diverse skills with the LLM and generate a reference for each"
+ORDER = 21
+
+_BACKENDS = ("anthropic", "offline")
+_MODES = ("harness", "direct")
+_CONFIGS = ("C0", "C1", "C2", "C3", "C4", "C5")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--robot", default="go2w", help="go2 or go2w (default go2w)")
+    p.add_argument("--n", type=int, default=65, help="number of skills (default 65, as the paper)")
+    p.add_argument("--backend", choices=_BACKENDS, default="anthropic")
+    p.add_argument("--model", help="model id (default $MIMIC_MODEL or the built-in default)")
+    p.add_argument("--concurrency", type=int, default=4, help="skills generated at once")
+    p.add_argument("--batch-size", type=int, default=10, help="skills asked for per call")
+    p.add_argument("--dry-run", action="store_true", help="only propose; generate nothing")
+    p.add_argument("--max-loops", type=int, default=3, help="repair loops per skill")
+    p.add_argument("--mode", choices=_MODES, default="harness")
+    p.add_argument("--config", choices=_CONFIGS, default="C4")
+    p.add_argument(
+        "--token-budget", type=int, default=400_000, help="tokens per skill (0 = no limit)"
+    )
+    p.add_argument("--out", type=Path, help="JSON summary path (default $MIMIC_HOME/proposals/)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _proposal_table(proposals: list) -> str:
+    rows = [("name", "tag", "aerial", "prompt")]
+    rows += [(p.name, p.tag, str(p.aerial), p.prompt) for p in proposals]
+    w = [max(len(r[c]) for r in rows) for c in range(3)]
+    return "\n".join(f"{r[0]:<{w[0]}}  {r[1]:<{w[1]}}  {r[2]:<{w[2]}}  {r[3]}" for r in rows)
+
+
+def run(args: argparse.Namespace) -> int:
+    from reference_gen import proposer
+
+    if args.n < 1:
+        raise ValueError(f"--n must be >= 1, got {args.n}")
+    budget = args.token_budget or None
+    batch = proposer.propose_skills(
+        args.robot,
+        args.n,
+        backend=args.backend,
+        model=args.model,
+        batch_size=args.batch_size,
+        token_budget=None,  # bounded by the number of calls: about n / batch-size
+    )
+    print(f"proposed {len(batch.proposals)} of {args.n} skills in {batch.calls} call(s)")
+    for note in batch.notes:
+        print(f"note: {note}", file=sys.stderr)
+    if batch.proposals:
+        print(_proposal_table(batch.proposals))
+    settings = {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}
+    summary: dict = {"args": settings, "proposals": batch.to_dict()}
+    outcomes = []
+    if not args.dry_run and batch.proposals:
+        outcomes = proposer.generate_proposals(
+            batch.proposals,
+            args.robot,
+            backend=args.backend,
+            model=args.model,
+            concurrency=args.concurrency,
+            max_loops=args.max_loops,
+            mode=args.mode,
+            config=args.config,
+            token_budget=budget,
+            progress=not args.no_progress,
+        )
+        print(proposer.format_table(outcomes))
+        agg = proposer.summarize(outcomes, args.max_loops)
+        by_loop = ", ".join(f"loop {i}: {r:.0%}" for i, r in enumerate(agg["pass_rate_by_loop"]))
+        print(
+            f"passed {agg['passed']}/{agg['skills']} ({agg['pass_rate']:.0%}); cumulative "
+            f"{by_loop}; {agg['tokens']:,} tokens; tags {json.dumps(agg['tags'])}"
+        )
+        summary["summary"] = agg
+        summary["skills"] = [o.to_dict() for o in outcomes]
+    path = proposer.write_summary(summary, args.out or proposer.default_summary_path(args.robot))
+    print(f"summary: {path}")
+    if args.dry_run:
+        return 0 if batch.proposals else 1
+    return 0 if any(o.passed for o in outcomes) else 1

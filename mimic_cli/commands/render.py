@@ -1,0 +1,57 @@
+"""``mimic render SKILL|FILE -o out.mp4``: offscreen video of a kinematic reference."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+NAME = "render"
+HELP = "render a reference (a registered skill or an .npz file) to .mp4 or .gif"
+ORDER = 30
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("reference", help="a .npz file, a skill name (with --robot) or an env id")
+    p.add_argument("-o", "--output", type=Path, required=True, help="output .mp4 or .gif")
+    p.add_argument("--robot", help="robot of a skill name (go2 or go2w); optional if unique")
+    p.add_argument("--loops", type=int, default=2, help="cycles to show for cyclic references")
+    p.add_argument("--fps", type=float, default=30.0)
+    p.add_argument("--width", type=int, default=640)
+    p.add_argument("--height", type=int, default=480)
+
+
+def resolve_reference(name: str, robot: str | None = None):
+    """A Reference from a file path, ``Mimic<Robot>-<Skill>-v0``, or a skill name."""
+    import re
+
+    from mimic_envs import references
+
+    path = Path(name)
+    if path.suffix == ".npz" or path.is_file():
+        return references.load_file(path)
+    m = re.fullmatch(r"(?:mimic_envs:)?Mimic(Go2W?)-(\w+)-v0", name)
+    if m:
+        return references.load(m.group(1), m.group(2))
+    if robot:
+        return references.load(robot, name)
+    matches = [e for e in references.list_references(include_invalid=False) if e.skill == name]
+    if len(matches) == 1:
+        return references.load(matches[0].robot, name)
+    if not matches:
+        known = sorted({e.skill for e in references.list_references(include_invalid=False)})
+        raise LookupError(f"no reference named {name!r}; known skills: {', '.join(known)}")
+    raise LookupError(f"skill {name!r} exists for several robots; pass --robot go2 or --robot go2w")
+
+
+def run(args: argparse.Namespace) -> int:
+    from mimic_envs.video import render_reference
+
+    ref = resolve_reference(args.reference, args.robot)
+    path = render_reference(
+        ref, args.output, fps=args.fps, loops=args.loops, width=args.width, height=args.height
+    )
+    print(
+        f"wrote {path} ({ref.robot} {ref.skill}, {ref.duration_s:.2f} s"
+        f"{f' x {args.loops} cycles' if ref.cyclic else ''})"
+    )
+    return 0
