@@ -25,9 +25,31 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="KEY=VALUE",
         help="override one trainer config field (JSON value), e.g. --set n_envs=4",
     )
+    p.add_argument(
+        "--env-arg",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="env constructor argument (JSON value), e.g. --env-arg reference=ref.npz "
+        "or --env-arg control__reference_feedforward=true",
+    )
     p.add_argument("--teacher", type=Path, help="teacher policy folder (dagger)")
     p.add_argument("--randomize", action="store_true", help="train with domain randomization")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def parse_pairs(items: list[str], flag: str) -> dict:
+    """``KEY=VALUE`` strings -> dict, values parsed as JSON where they parse."""
+    out = {}
+    for item in items:
+        key, sep, raw = item.partition("=")
+        if not sep:
+            raise ValueError(f"{flag} expects KEY=VALUE, got {item!r}")
+        try:
+            out[key.strip()] = json.loads(raw)
+        except json.JSONDecodeError:
+            out[key.strip()] = raw
+    return out
 
 
 def parse_overrides(args: argparse.Namespace) -> dict:
@@ -35,15 +57,7 @@ def parse_overrides(args: argparse.Namespace) -> dict:
     from mimic_envs.trainers import read_config_file
 
     overrides = read_config_file(args.config) if args.config else {}
-    for item in args.set:
-        key, sep, raw = item.partition("=")
-        if not sep:
-            raise ValueError(f"--set expects KEY=VALUE, got {item!r}")
-        try:
-            value = json.loads(raw)
-        except json.JSONDecodeError:
-            value = raw
-        overrides[key.strip()] = value
+    overrides.update(parse_pairs(args.set, "--set"))
     if getattr(args, "teacher", None):
         overrides["teacher"] = str(args.teacher)
     return overrides
@@ -61,7 +75,9 @@ def run(args: argparse.Namespace) -> int:
     trainer = get_trainer(args.trainer)
     config = trainer.make_config(args.env_id, parse_overrides(args))
     out = args.out or Path("runs") / f"{args.env_id.split(':')[-1]}-{args.trainer}-s{args.seed}"
-    env_kwargs = {"randomize": True} if args.randomize else {}
+    env_kwargs = parse_pairs(args.env_arg, "--env-arg")
+    if args.randomize:
+        env_kwargs["randomize"] = True
     result = trainer.train(
         args.env_id,
         config,

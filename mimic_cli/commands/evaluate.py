@@ -1,0 +1,86 @@
+"""``mimic eval ENV_ID --policy DIR``: tracking errors, gait and robustness of a policy."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+NAME = "eval"
+HELP = "evaluate a trained policy: tracking errors, gait analysis, robustness"
+ORDER = 50
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("env_id", help="e.g. MimicGo2-Trot-v0")
+    p.add_argument("--policy", type=Path, required=True, help="policy folder (or the run folder)")
+    p.add_argument("--episodes", type=int, default=5, help="nominal episodes (default 5)")
+    p.add_argument(
+        "--robustness-episodes", type=int, help="randomized episodes (default: --episodes)"
+    )
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", action="store_true", help="print the figures as JSON")
+    p.add_argument(
+        "--video", type=Path, help="write the first episode with the reference ghost (.mp4/.gif)"
+    )
+
+
+def clean(value):
+    """NaN/inf -> None so the output is strict JSON."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: clean(v) for k, v in value.items()}
+    return value
+
+
+def run(args: argparse.Namespace) -> int:
+    from mimic_envs.evaluation import TRACKING_KEYS, evaluate_policy
+    from mimic_envs.trainers import load_policy, read_policy_info
+
+    info = read_policy_info(args.policy)
+    policy = load_policy(args.policy)
+    env_kwargs = dict(info.get("env_kwargs") or {})
+    figures = clean(
+        evaluate_policy(
+            args.env_id,
+            policy,
+            episodes=args.episodes,
+            robustness_episodes=args.robustness_episodes,
+            seed=args.seed,
+            env_kwargs=env_kwargs,
+            video=args.video,
+        )
+    )
+    figures["policy"] = str(args.policy)
+    figures["trainer"] = info.get("trainer")
+    if args.json:
+        print(json.dumps(figures, indent=2))
+        return 0
+    print(f"{args.env_id}  policy {args.policy} ({info.get('trainer')}, obs {policy.obs_mode})")
+    print("tracking  " + "  ".join(f"{k} {_fmt(figures[k])}" for k in TRACKING_KEYS))
+    print(
+        f"reward    per step {_fmt(figures['imitation_reward_per_step'])} imitation of "
+        f"{_fmt(figures['max_imitation_reward_per_step'])} max; episode {_fmt(figures['episode_reward'])} "
+        f"over {_fmt(figures['episode_length_s'])} s; ends: {figures['termination_reasons']}"
+    )
+    if "mean_velocity" in figures:
+        print(
+            f"gait      mean vel {_fmt(figures['mean_velocity'])} m/s (ref {_fmt(figures['commanded_velocity'])}), "
+            f"vel MAE {_fmt(figures['velocity_error'])}, periodic stability {_fmt(figures['periodic_stability'])}, "
+            f"stance duty {_fmt(figures['stance_duty'])} %, cycle {_fmt(figures['cycle_duration_frames'])} "
+            f"+- {_fmt(figures['cycle_duration_std'])} frames"
+        )
+    if "success_rate" in figures:
+        print(
+            f"robust    success {_fmt(figures['success_rate'])}, time to failure {_fmt(figures['time_to_failure'])}, "
+            f"distance {_fmt(figures['distance_travelled'])}"
+        )
+    if args.video:
+        print(f"video     {args.video}")
+    return 0
+
+
+def _fmt(v) -> str:
+    return "n/a" if v is None else f"{v:.4g}" if isinstance(v, float) else str(v)

@@ -1,0 +1,240 @@
+"""Policy evaluation: tracking errors, gait analysis and robustness (``mimic eval``).
+
+Three groups of figures, named as in the paper's tables:
+
+* **tracking** (table "Comparison of Reference Motion Quality"): per-step means of the env's
+  ``info["tracking_errors"]`` — ``E_RP`` root position (m, world frame), ``E_RR`` root
+  rotation (rad), ``E_JR`` joint rotation (rad), ``E_JV`` joint velocity (rad/s), ``E_LV``
+  root linear velocity (m/s), ``E_AV`` root angular velocity (rad/s) — over nominal episodes
+  started at phase 0 without randomization;
+* **gait** (table "Comparison with Walk-These-Ways"), for cyclic references: mean velocity,
+  velocity error against the reference's speed, periodic stability, stance duty, cycle
+  duration (see :mod:`mimic_envs.gait`);
+* **robustness** (table "Sim-to-Real Robustness", RMA's conventions), over episodes with
+  domain randomization, observation noise and random pushes: success rate (no fall, no pose
+  deviation, no divergence), normalized time to failure (steps survived / episode steps) and
+  normalized distance travelled (base displacement / the reference's over the same time;
+  ``None`` for in-place skills).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+
+from mimic_envs.gait import analyze_gait
+
+TRACKING_KEYS: tuple[str, ...] = ("E_RP", "E_RR", "E_JR", "E_JV", "E_LV", "E_AV")
+FAILURES = frozenset({"fell", "pose_deviation", "diverged"})
+IN_PLACE_DISTANCE = 0.05
+"""A reference travelling less than this (m) has no distance-travelled figure."""
+
+
+@dataclass
+class EpisodeTrace:
+    """Per-step record of one evaluation episode."""
+
+    rewards: list[float] = field(default_factory=list)
+    imitation: list[float] = field(default_factory=list)
+    errors: list[dict[str, float]] = field(default_factory=list)
+    base_pos: list[np.ndarray] = field(default_factory=list)
+    base_lin_vel: list[np.ndarray] = field(default_factory=list)
+    joint_pos: list[np.ndarray] = field(default_factory=list)
+    contacts: list[np.ndarray] = field(default_factory=list)
+    reason: str | None = None
+
+    @property
+    def length(self) -> int:
+        return len(self.rewards)
+
+
+class ContactReader:
+    """End-effector ground contacts (4,) from a MuJoCo ``data`` (feet or wheels vs the floor)."""
+
+    def __init__(self, model: mujoco.MjModel, geom_names: tuple[str, ...]) -> None:
+        self._floor = model.geom("floor").id
+        self._slot = {model.geom(g).id: i for i, g in enumerate(geom_names)}
+
+    def __call__(self, data: mujoco.MjData) -> np.ndarray:
+        flags = np.zeros(len(self._slot), dtype=bool)
+        for c in data.contact[: data.ncon]:
+            other = c.geom2 if c.geom1 == self._floor else c.geom1 if c.geom2 == self._floor else -1
+            slot = self._slot.get(int(other))
+            if slot is not None:
+                flags[slot] = True
+        return flags
+
+
+def run_episode(env: gym.Env, policy: Any, seed: int, frames: list | None = None) -> EpisodeTrace:
+    """Roll out ``policy`` for one episode, recording what the metrics need."""
+    u = env.unwrapped
+    spec = u.robot_spec
+    contacts = ContactReader(u.model, spec.contact_geoms)
+    trace = EpisodeTrace()
+    obs, _ = env.reset(seed=seed)
+    while True:
+        obs, reward, terminated, truncated, info = env.step(policy.act(obs))
+        d = u.data
+        trace.rewards.append(float(reward))
+        terms = info.get("reward_terms", {})
+        trace.imitation.append(float(sum(v for k, v in terms.items() if k.startswith("reward_"))))
+        trace.errors.append(dict(info.get("tracking_errors", {})))
+        trace.base_pos.append(d.qpos[:3].copy())
+        trace.base_lin_vel.append(d.qvel[:3].copy())
+        trace.joint_pos.append(d.qpos[spec.leg_qpos_adr].copy())
+        trace.contacts.append(contacts(d))
+        if frames is not None:
+            frames.append(env.render())
+        if terminated or truncated:
+            trace.reason = info.get("termination_reason")
+            return trace
+
+
+def _mean(values: list[float]) -> float:
+    finite = [v for v in values if v is not None and math.isfinite(v)]
+    return float(np.mean(finite)) if finite else float("nan")
+
+
+def evaluate_policy(
+    env_id: str,
+    policy: Any,
+    *,
+    episodes: int = 5,
+    robustness_episodes: int | None = None,
+    seed: int = 0,
+    env_kwargs: dict[str, Any] | None = None,
+    video: str | Path | None = None,
+) -> dict[str, Any]:
+    """Evaluate a policy on ``env_id``; returns a flat, JSON-ready dict of named figures.
+
+    Args:
+        env_id: a registered Mimic env id.
+        policy: anything with ``act(obs) -> action`` for the env's observation mode (e.g.
+            :func:`mimic_envs.trainers.load_policy`); ``policy.obs_mode`` picks the mode.
+        episodes: nominal episodes (phase 0, no randomization) for tracking and gait.
+        robustness_episodes: randomized episodes with pushes (default: ``episodes``; 0 skips).
+        seed: first episode seed; episode ``i`` uses ``seed + i``.
+        env_kwargs: extra env arguments (e.g. the ones the policy was trained with).
+        video: write the first nominal episode, with the reference ghost, to this file.
+    """
+    import mimic_envs  # noqa: F401  (registers ids)
+
+    make_id = env_id if ":" in env_id else f"mimic_envs:{env_id}"
+    kwargs = {**(env_kwargs or {}), "obs_mode": getattr(policy, "obs_mode", "teacher")}
+    kwargs.pop("randomize", None)
+    n_rob = episodes if robustness_episodes is None else robustness_episodes
+
+    env = gym.make(
+        make_id, reference__init_phase="zero", render_mode="rgb_array" if video else None, **kwargs
+    )
+    u = env.unwrapped
+    ref = u.reference
+    frames: list = []
+    traces = [
+        run_episode(env, policy, seed + i, frames if (video and i == 0) else None)
+        for i in range(episodes)
+    ]
+    dt = u.dt
+    env.close()
+
+    steps = [e for t in traces for e in t.errors]
+    out: dict[str, Any] = {"env_id": env_id, "episodes": episodes}
+    for key in TRACKING_KEYS:
+        out[key] = _mean([e.get(key, float("nan")) for e in steps])
+    out["episode_reward"] = _mean([sum(t.rewards) for t in traces])
+    out["episode_length_s"] = _mean([t.length * dt for t in traces])
+    out["imitation_reward_per_step"] = _mean([r for t in traces for r in t.imitation])
+    out["max_imitation_reward_per_step"] = float(getattr(u, "max_imitation_reward", float("nan")))
+    out["termination_reasons"] = dict(Counter(str(t.reason) for t in traces))
+
+    ref_speed = (
+        float(np.linalg.norm(ref.cycle_offset[0][:2]) / ref.duration_s) if ref.cyclic else 0.0
+    )
+    if ref.cyclic:
+        gait = [
+            analyze_gait(
+                np.array(t.base_lin_vel), np.array(t.joint_pos), np.array(t.contacts), ref_speed
+            )
+            for t in traces
+            if t.length > 10
+        ]
+        for key in (
+            "mean_velocity",
+            "velocity_error",
+            "periodic_stability",
+            "stance_duty",
+            "cycle_duration_frames",
+            "cycle_duration_std",
+        ):
+            out[key] = _mean([getattr(g, key) for g in gait])
+        out["commanded_velocity"] = ref_speed
+    if n_rob:
+        out.update(_robustness(make_id, policy, kwargs, n_rob, seed + 1000, ref, dt))
+    if video and frames:
+        from mimic_envs.video import write_video
+
+        write_video(frames, video, fps=1.0 / dt)
+        out["video"] = str(video)
+    return out
+
+
+def _robustness(
+    make_id: str, policy: Any, kwargs: dict, episodes: int, seed: int, ref, dt: float
+) -> dict:
+    env = gym.make(make_id, randomize=True, **kwargs)
+    u = env.unwrapped
+    max_steps = int(round(u.config.termination.episode_length_s / dt))
+    if not ref.cyclic:
+        max_steps = min(max_steps, int(round(ref.duration_s / dt)))
+    traces = [run_episode(env, policy, seed + i) for i in range(episodes)]
+    env.close()
+    ok = [t.reason not in FAILURES for t in traces]
+    ttf = [min(1.0, t.length / max(max_steps, 1)) if t.reason in FAILURES else 1.0 for t in traces]
+    ref_speed = (
+        np.linalg.norm(ref.cycle_offset[0][:2]) / ref.duration_s
+        if ref.cyclic
+        else (np.linalg.norm(ref.base_pos[-1, :2] - ref.base_pos[0, :2]) / ref.duration_s)
+    )
+    dist = None
+    if ref_speed * ref.duration_s >= IN_PLACE_DISTANCE:
+        ratios = []
+        for t in traces:
+            travelled = float(np.linalg.norm(t.base_pos[-1][:2] - t.base_pos[0][:2]))
+            ratios.append(min(1.0, travelled / max(ref_speed * max_steps * dt, 1e-9)))
+        dist = _mean(ratios)
+    return {
+        "robustness_episodes": episodes,
+        "success_rate": float(np.mean(ok)),
+        "time_to_failure": _mean(ttf),
+        "distance_travelled": dist,
+    }
+
+
+class ZeroPolicy:
+    """Baseline: always the zero action (hold the default pose, wheels still)."""
+
+    def __init__(self, action_dim: int, obs_mode: str = "teacher") -> None:
+        self.obs_mode = obs_mode
+        self._a = np.zeros(action_dim, dtype=np.float32)
+
+    def act(self, obs: Any) -> np.ndarray:
+        return self._a
+
+
+class RandomPolicy:
+    """Baseline: uniform random actions in [-1, 1] (seeded)."""
+
+    def __init__(self, action_dim: int, seed: int = 0, obs_mode: str = "teacher") -> None:
+        self.obs_mode = obs_mode
+        self._dim = action_dim
+        self._rng = np.random.default_rng(seed)
+
+    def act(self, obs: Any) -> np.ndarray:
+        return self._rng.uniform(-1.0, 1.0, self._dim).astype(np.float32)
