@@ -1,18 +1,23 @@
 """MimicAgent reference generation: trajectory programs -> validated `Reference` files.
 
 The stable API (DESIGN.md): :func:`check_program` runs a trajectory program in the sandbox,
-builds the reference with the kinematic executor and runs the task-agnostic unit tests.
+builds the reference with the kinematic executor and runs the task-agnostic unit tests;
+:func:`generate` runs the LLM harness (planner, coder, repair loop) from a skill prompt to a
+saved reference and returns a :class:`GenerationResult`.
 """
 
 from reference_gen.check import check_program
+from reference_gen.harness import GenerationResult, generate
 from reference_gen.report import ProgramError, TestResult, UnitTestReport
 from reference_gen.unit_tests import CONFIGS, run_unit_tests
 
 __all__ = [
     "CONFIGS",
+    "GenerationResult",
     "ProgramError",
     "TestResult",
     "UnitTestReport",
     "check_program",
+    "generate",
     "run_unit_tests",
 ]

@@ -1,0 +1,611 @@
+"""The LLM agents of MimicAgent: request builders and reply parsers.
+
+Each agent is a role, a system prompt and a user-message template, all in
+``reference_gen/prompts/*.md`` (readable Markdown with ``{{placeholder}}`` slots). Every
+request's system prompt starts with the line ``ROLE: <role>`` (DESIGN.md) so logs and test
+doubles can tell the calls apart. Roles (paper, "Agentic Motion Synthesis Pipeline" and
+"Automatic Skill Generation"):
+
+=================== =====================================================================
+role                produces
+=================== =====================================================================
+planner             the motion plan (``NAME:`` line, intent, phases and contacts, ...)
+coder               the trajectory program, one ```python block
+diagnosis           natural-language feedback on the failure modes (no code)
+modifier            the revised program, one ```python block
+skill_proposer      new skills as one ```json block
+unit_test_proposer  skill-specific checks (C5), one ```python block
+=================== =====================================================================
+
+Replies are parsed strictly: a reply without exactly one ```python block raises
+:class:`ReplyFormatError`, whose message is fed back to the agents like a failed unit test.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from dataclasses import dataclass
+from functools import cache
+from importlib import resources
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from mimic_envs.robots import LEGS, RobotSpec
+from mimic_envs.robots.kinematics import leg_fk
+from reference_gen.unit_tests import CONFIGS, UnitTestSettings
+
+if TYPE_CHECKING:
+    from reference_gen.report import UnitTestReport
+
+ROLES: tuple[str, ...] = (
+    "planner",
+    "coder",
+    "diagnosis",
+    "modifier",
+    "skill_proposer",
+    "unit_test_proposer",
+)
+
+MAX_TOKENS: dict[str, int] = {
+    "planner": 6000,
+    "coder": 16000,
+    "diagnosis": 4000,
+    "modifier": 16000,
+    "skill_proposer": 8000,
+    "unit_test_proposer": 4000,
+}
+"""Default ``max_tokens`` per role (kept below the SDK's non-streaming limit)."""
+
+TAXONOMY: dict[str, tuple[str, ...]] = {
+    "go2w": ("Active wheel-driven", "Passive limb-driven", "Hybrid"),
+    "go2": ("Passive limb-driven",),
+}
+"""Skill taxonomy tags per robot (paper, "Automatic Skill Generation")."""
+
+_TAG_NOTES = {
+    "go2w": (
+        "Active wheel-driven: the wheels produce the motion (rolling, skating, drifting, "
+        "spinning on wheels); Passive limb-driven: the legs produce it with the wheels locked "
+        "like feet (gaits, jumps, flips, poses); Hybrid: both in one skill."
+    ),
+    "go2": "The Go2 has no wheels, so every skill is limb-driven.",
+}
+
+_STOPWORDS = frozenset(
+    """a an the and or but of to in on at by for with from into onto over under up down its it
+    is are be being was were this that then than as while so very robot robots quadruped
+    wheeled legged dog go2 go2w go2-w unitree performs perform performing does do doing make
+    makes let lets should will can which who whose using use uses all four its own itself
+    one two three times time slowly quickly smoothly gently briefly full fully back""".split()  # noqa: SIM905
+)
+
+SKILL_NAME = re.compile(r"^[A-Z][A-Za-z0-9]*$")
+
+
+class ReplyFormatError(ValueError):
+    """An agent's reply does not have the required shape (e.g. no ```python block).
+
+    The message is written for the LLM: it is fed back as the failure of the attempt.
+    """
+
+    kind = "reply_format"
+
+
+@dataclass(frozen=True)
+class Request:
+    """One agent call, exactly as sent to ``client.messages.create`` (plus its role)."""
+
+    role: str
+    system: str
+    messages: tuple[dict[str, str], ...]
+    max_tokens: int
+
+    def create_kwargs(self, model: str) -> dict[str, Any]:
+        """Keyword arguments of ``client.messages.create``."""
+        return {
+            "model": model,
+            "max_tokens": self.max_tokens,
+            "system": self.system,
+            "messages": [dict(m) for m in self.messages],
+        }
+
+    @property
+    def user_text(self) -> str:
+        """The (last) user message."""
+        return self.messages[-1]["content"]
+
+
+@dataclass(frozen=True)
+class Plan:
+    """The planner's reply and the skill name it proposed (``NAME:`` line), if any."""
+
+    text: str
+    name: str | None
+
+
+# --------------------------------------------------------------------------- templates
+
+
+@cache
+def load_prompt(name: str) -> str:
+    """The text of ``reference_gen/prompts/<name>.md``.
+
+    Raises:
+        FileNotFoundError: no such prompt file (the message lists the available ones).
+    """
+    folder = resources.files("reference_gen") / "prompts"
+    path = folder / f"{name}.md"
+    if not path.is_file():
+        known = sorted(p.name[:-3] for p in folder.iterdir() if p.name.endswith(".md"))
+        raise FileNotFoundError(
+            f"no prompt template {name!r} in reference_gen/prompts; available: {', '.join(known)}"
+        )
+    return path.read_text(encoding="utf-8")
+
+
+_PLACEHOLDER = re.compile(r"\{\{\s*([a-z_][a-z0-9_]*)\s*\}\}")
+
+
+def render(template: str, **values: Any) -> str:
+    """Fill ``{{name}}`` placeholders; values are inserted verbatim (never re-expanded).
+
+    Raises:
+        KeyError: a placeholder has no value, or a value has no placeholder (the template and
+            the code have drifted apart).
+    """
+    used = set(_PLACEHOLDER.findall(template))
+    missing = sorted(used - values.keys())
+    extra = sorted(values.keys() - used)
+    if missing or extra:
+        raise KeyError(
+            f"prompt template placeholders do not match: missing values for {missing}, "
+            f"values without placeholder {extra}"
+        )
+    return _PLACEHOLDER.sub(lambda m: str(values[m.group(1)]), template)
+
+
+def _system(role: str, template: str, **values: Any) -> str:
+    return f"ROLE: {role}\n\n" + render(load_prompt(template), **values).strip() + "\n"
+
+
+# --------------------------------------------------------------------------- robot context
+
+
+def _fmt3(p: np.ndarray) -> str:
+    return f"({p[0]:+.4f}, {p[1]:+.4f}, {p[2]:+.4f})"
+
+
+def robot_context(spec: RobotSpec) -> str:
+    """The robot description given to the agents: :meth:`RobotSpec.describe` plus the facts a
+    trajectory program needs (nominal feet, contact height, reach, sign conventions)."""
+    r = spec.end_effector_radius
+    feet = leg_fk(spec, spec.default_pose)
+    l1 = spec.thigh_length
+    l2 = float(np.hypot(spec.calf_length, spec.foot_offset_x))
+    knee_min, knee_max = -float(spec.joint_upper[2]), -float(spec.joint_lower[2])  # bend angles
+    reach_max = float(np.sqrt(l1 * l1 + l2 * l2 + 2 * l1 * l2 * np.cos(knee_min)))
+    reach_min = float(np.sqrt(l1 * l1 + l2 * l2 + 2 * l1 * l2 * np.cos(knee_max)))
+    point = "wheel axle (wheel centre)" if spec.has_wheels else "foot-sphere centre"
+    d = abs(float(spec.thigh_offsets_y[0]))
+    lines = [
+        spec.describe(),
+        "",
+        "Facts for trajectory programs:",
+        f"- End-effector point: the {point}; radius {r:.3f} m. It touches the ground when its "
+        f"world z is {r:.3f} m"
+        + (" (upright wheel, zero hip abduction)." if spec.has_wheels else "."),
+        f"- Default standing pose: base level at z = {spec.standing_height:.3f} m; end effectors "
+        "in the base frame: "
+        + ", ".join(f"{leg} {_fmt3(p)}" for leg, p in zip(LEGS, feet, strict=True))
+        + f". With a level base at height h, a grounded end effector has base-frame z = "
+        f"{r:.3f} - h.",
+        f"- Leg reach: each thigh joint sits {d:.4f} m outward (sideways) from its hip joint "
+        "(rotated with the hip abduction); the distance from the thigh joint to the "
+        f"end-effector point, in the leg's plane, must stay between {reach_min:.3f} m (knee "
+        f"folded to its limit) and {reach_max:.3f} m (the knee cannot straighten beyond a "
+        f"{np.degrees(knee_min):.0f} deg bend). Keep a margin of about 0.02 m from both.",
+        f"- The end effector cannot come closer than {d:.4f} m to the hip's x axis sideways: at "
+        f"zero abduction it sits at y = +-{abs(feet[0, 1]):.3f} m from the centreline.",
+        "- Sign conventions: a positive thigh angle swings the foot backward; calf angles are "
+        "always negative (the knee bends backward); a positive hip angle moves the foot to the "
+        "left (+y) on every leg (outward for left legs, inward for right legs). The rear thighs "
+        f"cannot swing forward past {np.degrees(-spec.joint_lower[7]):.0f} deg from vertical, the "
+        f"front ones past {np.degrees(-spec.joint_lower[1]):.0f} deg.",
+        "- Keep joint speeds below the velocity limits above: fast motions need a long enough "
+        "DURATION.",
+    ]
+    if spec.has_wheels:
+        lines.append(
+            f"- Wheels spin about the calf's y axis; a positive wheel velocity rolls the wheel "
+            f"forward: ground speed = wheel velocity x {r:.3f} m. Limb-driven skills keep the "
+            "wheels still (velocity 0) and treat them like feet."
+        )
+    return "\n".join(lines)
+
+
+_TEST_TEXT = {
+    "base_height": "`base_height` (+1 / -1): the trunk centre stays within [{lo:.2f}, {hi:.2f}] m "
+    "above the ground (0.1 m to twice the standing height) in every frame.",
+    "joint_limits": "`joint_limits` (-N): N = number of leg joints that leave their range in any "
+    "frame; passes only at 0.",
+    "feet_air_time": "`feet_air_time` (+1 / -1): unless AERIAL is True, at least one end effector "
+    "is on the ground (lowest point within {contact:.3f} m of z = 0) in at least {frac:.0%} of "
+    "the frames.",
+    "ground_penetration": "`ground_penetration` (+1 .. -1): no end effector's lowest point goes "
+    "more than {pen:.2f} m below z = 0; otherwise -(most end effectors penetrating at once) / 4.",
+}
+
+
+def unit_test_context(
+    spec: RobotSpec,
+    config: str,
+    skill_tests: str | None = None,
+    settings: UnitTestSettings | None = None,
+) -> str:
+    """The unit-test description for the agents, for configuration ``config``."""
+    s = settings or UnitTestSettings()
+    values = {
+        "lo": s.min_base_height,
+        "hi": s.max_height_factor * spec.standing_height,
+        "contact": s.contact_tolerance,
+        "frac": s.min_contact_fraction,
+        "pen": s.penetration_tolerance,
+    }
+    rows = [f"- {_TEST_TEXT[name].format(**values)}" for name in CONFIGS[config]]
+    if not rows:
+        rows.append("- none: configuration C0 only requires the program to execute.")
+    if config == "C5" and skill_tests:
+        rows.append(
+            "- Skill-specific tests (C5), written for this skill; each `check_<name>(ref)` must "
+            "return passed=True:\n\n```python\n" + skill_tests.strip() + "\n```"
+        )
+    return render(load_prompt("unit_tests"), config=config, test_table="\n".join(rows))
+
+
+def _shared(spec: RobotSpec, config: str, skill_tests: str | None) -> dict[str, str]:
+    return {
+        "robot_description": robot_context(spec),
+        "program_contract": load_prompt("program_contract").strip(),
+        "unit_tests": unit_test_context(spec, config, skill_tests),
+    }
+
+
+def _user(template: str, **values: Any) -> tuple[dict[str, str], ...]:
+    return ({"role": "user", "content": render(load_prompt(template), **values).strip()},)
+
+
+# --------------------------------------------------------------------------- requests
+
+
+def planner_request(prompt: str, spec: RobotSpec, *, config: str = "C4") -> Request:
+    """The planner call: robot model + program API + unit tests -> motion plan."""
+    return Request(
+        "planner",
+        _system("planner", "planner_system", **_shared(spec, config, None)),
+        _user("planner_user", robot_name=spec.env_name, robot=spec.name, skill_prompt=prompt),
+        MAX_TOKENS["planner"],
+    )
+
+
+def coder_request(
+    prompt: str,
+    spec: RobotSpec,
+    plan: str | None,
+    *,
+    config: str = "C4",
+    skill_tests: str | None = None,
+) -> Request:
+    """The coder call; ``plan=None`` is the paper's direct (zero-shot) baseline."""
+    system = _system("coder", "coder_system", **_shared(spec, config, skill_tests))
+    if plan is None:
+        user = _user(
+            "coder_direct_user", robot_name=spec.env_name, robot=spec.name, skill_prompt=prompt
+        )
+    else:
+        user = _user(
+            "coder_user", robot_name=spec.env_name, robot=spec.name, skill_prompt=prompt, plan=plan
+        )
+    return Request("coder", system, user, MAX_TOKENS["coder"])
+
+
+def diagnosis_request(
+    prompt: str,
+    spec: RobotSpec,
+    plan: str | None,
+    program: str | None,
+    report: str,
+    *,
+    attempt: int,
+    max_attempts: int,
+    config: str = "C4",
+    skill_tests: str | None = None,
+) -> Request:
+    """The diagnosis call: skill, plan, code and unit-test report -> natural-language feedback.
+
+    ``attempt`` is 1-based (the failed attempt's number).
+    """
+    return Request(
+        "diagnosis",
+        _system("diagnosis", "diagnosis_system", **_shared(spec, config, skill_tests)),
+        _user(
+            "diagnosis_user",
+            robot_name=spec.env_name,
+            robot=spec.name,
+            skill_prompt=prompt,
+            plan=plan or "(no plan)",
+            program=program or "(no program: the reply contained no usable code block)",
+            report=report,
+            attempt=attempt,
+            max_attempts=max_attempts,
+        ),
+        MAX_TOKENS["diagnosis"],
+    )
+
+
+def modifier_request(
+    prompt: str,
+    spec: RobotSpec,
+    plan: str | None,
+    program: str | None,
+    report: str,
+    feedback: str,
+    *,
+    next_attempt: int,
+    max_attempts: int,
+    config: str = "C4",
+    skill_tests: str | None = None,
+) -> Request:
+    """The modifier call: program + report + diagnosis -> revised program."""
+    return Request(
+        "modifier",
+        _system("modifier", "modifier_system", **_shared(spec, config, skill_tests)),
+        _user(
+            "modifier_user",
+            robot_name=spec.env_name,
+            robot=spec.name,
+            skill_prompt=prompt,
+            plan=plan or "(no plan)",
+            program=program
+            or "(no previous program: the last reply contained no usable code block; write the "
+            "complete program from scratch)",
+            report=report,
+            feedback=feedback,
+            next_attempt=next_attempt,
+            max_attempts=max_attempts,
+        ),
+        MAX_TOKENS["modifier"],
+    )
+
+
+def unit_test_proposer_request(prompt: str, spec: RobotSpec, plan: str | None) -> Request:
+    """The C5 call: skill + plan -> skill-specific ``check_<name>(ref)`` functions."""
+    return Request(
+        "unit_test_proposer",
+        _system(
+            "unit_test_proposer", "unit_test_proposer_system", robot_description=robot_context(spec)
+        ),
+        _user(
+            "unit_test_proposer_user",
+            robot_name=spec.env_name,
+            robot=spec.name,
+            skill_prompt=prompt,
+            plan=plan or "(no plan)",
+        ),
+        MAX_TOKENS["unit_test_proposer"],
+    )
+
+
+def skill_proposer_request(
+    spec: RobotSpec,
+    count: int,
+    already: list[tuple[str, str]],
+    *,
+    tag_counts: dict[str, int] | None = None,
+) -> Request:
+    """The skill-proposer call; ``already`` lists earlier (name, tag) pairs to avoid."""
+    tags = TAXONOMY.get(spec.name, TAXONOMY["go2w"])
+    listing = "\n".join(f"{name} ({tag})" for name, tag in already) or "(none)"
+    balance = ""
+    if tag_counts and len(tags) > 1:
+        counts = ", ".join(f"{t}: {tag_counts.get(t, 0)}" for t in tags)
+        balance = (
+            f"Proposed so far per tag: {counts}. Cover every tag; favour the ones with few "
+            "skills.\n\n"
+        )
+    return Request(
+        "skill_proposer",
+        _system(
+            "skill_proposer",
+            "skill_proposer_system",
+            robot_description=robot_context(spec),
+            tags=", ".join(f'"{t}"' for t in tags),
+            tag_notes=_TAG_NOTES.get(spec.name, ""),
+        ),
+        _user(
+            "skill_proposer_user",
+            robot_name=spec.env_name,
+            robot=spec.name,
+            count=count,
+            already_proposed=listing,
+            balance_note=balance,
+        ),
+        MAX_TOKENS["skill_proposer"],
+    )
+
+
+# --------------------------------------------------------------------------- reply parsing
+
+_FENCE = re.compile(r"^[ \t]*```[ \t]*([A-Za-z0-9_+-]*)[^\n]*\n(.*?)^[ \t]*```[ \t]*$", re.M | re.S)
+_OPEN_FENCE = re.compile(r"^[ \t]*```[ \t]*([A-Za-z0-9_+-]*)", re.M)
+
+
+def code_blocks(text: str) -> list[tuple[str, str]]:
+    """Every closed fenced block of ``text`` as (language tag lower-cased, body)."""
+    return [(m.group(1).lower(), m.group(2)) for m in _FENCE.finditer(text)]
+
+
+def _extract_block(text: str, langs: tuple[str, ...], label: str) -> str:
+    blocks = code_blocks(text)
+    wanted = [body for lang, body in blocks if lang in langs]
+    if len(wanted) == 1:
+        body = wanted[0].strip("\n")
+        if not body.strip():
+            raise ReplyFormatError(
+                f"the ```{label} block in the reply is empty; put the code in it"
+            )
+        return body + "\n"
+    if len(wanted) > 1:
+        raise ReplyFormatError(
+            f"the reply contains {len(wanted)} ```{label} blocks; reply with exactly one "
+            f"```{label} block holding the complete {'program' if label == 'python' else 'answer'}"
+        )
+    opened = [m.group(1).lower() for m in _OPEN_FENCE.finditer(text)]
+    if any(lang in langs for lang in opened):
+        raise ReplyFormatError(
+            f"the ```{label} block in the reply is not closed with ``` (the reply may have been "
+            f"cut off); reply with one complete, closed ```{label} block and keep it shorter"
+        )
+    other = [lang or "untagged" for lang, _ in blocks]
+    found = f" (found only {', '.join(other)} block(s))" if other else ""
+    raise ReplyFormatError(
+        f"the reply contains no ```{label} code block{found}; reply with exactly one fenced "
+        f"block that starts with ```{label} on its own line and ends with ```"
+    )
+
+
+def extract_python(text: str) -> str:
+    """The body of the reply's single ```python block.
+
+    Raises:
+        ReplyFormatError: no block, several blocks, an empty or an unclosed block.
+    """
+    return _extract_block(text, ("python", "py", "python3"), "python")
+
+
+def extract_json(text: str) -> Any:
+    """The parsed content of the reply's single ```json block.
+
+    Raises:
+        ReplyFormatError: no block, several blocks, or invalid JSON.
+    """
+    body = _extract_block(text, ("json",), "json")
+    try:
+        return json.loads(body)
+    except json.JSONDecodeError as exc:
+        raise ReplyFormatError(f"the ```json block is not valid JSON: {exc}") from None
+
+
+_NAME_LINE = re.compile(r"^[ \t>#*_`]*NAME[*_`]*[ \t]*:[ \t]*(.+)$", re.M | re.I)
+
+
+def camel_case(text: str, max_len: int = 40) -> str | None:
+    """A CamelCase skill name from free text (``"front flip"`` -> ``"FrontFlip"``), or None."""
+    text = text.strip().strip("*_`'\".")
+    if SKILL_NAME.match(text) and len(text) <= max_len:
+        return text
+    words = re.findall(r"[A-Za-z0-9]+", text)
+    if not words:
+        return None
+    name = "".join(w[:1].upper() + w[1:] if not w.isupper() else w.capitalize() for w in words)
+    if not name[0].isalpha():
+        name = "Skill" + name
+    return name[:max_len] if SKILL_NAME.match(name[:max_len]) else None
+
+
+def name_from_prompt(prompt: str, max_words: int = 3) -> str:
+    """Deterministic fallback skill name from a prompt's content words.
+
+    >>> name_from_prompt("the wheeled quadruped performs a full forward flip and lands upright")
+    'ForwardFlipLands'
+    """
+    words = [w for w in re.findall(r"[A-Za-z][A-Za-z0-9]*", prompt) if w.lower() not in _STOPWORDS]
+    name = "".join(w.capitalize() for w in words[:max_words])
+    return name or "Skill"
+
+
+def parse_plan(text: str) -> Plan:
+    """Split the planner's reply into the plan and its proposed name (None when missing)."""
+    m = _NAME_LINE.search(text)
+    name = camel_case(m.group(1)) if m else None
+    return Plan(text.strip(), name)
+
+
+@dataclass(frozen=True)
+class Proposal:
+    """One proposed skill."""
+
+    name: str
+    prompt: str
+    tag: str
+    aerial: bool
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"name": self.name, "prompt": self.prompt, "tag": self.tag, "aerial": self.aerial}
+
+
+def parse_proposals(text: str, robot: str) -> tuple[list[Proposal], list[str]]:
+    """The proposals of a skill-proposer reply and the problems with skipped entries.
+
+    Raises:
+        ReplyFormatError: no single ```json block, or its content is not a list.
+    """
+    data = extract_json(text)
+    if isinstance(data, dict):
+        data = data.get("skills", data.get("proposals", data))
+    if not isinstance(data, list):
+        raise ReplyFormatError("the ```json block must hold a JSON array of skill objects")
+    tags = TAXONOMY.get(robot, TAXONOMY["go2w"])
+    out: list[Proposal] = []
+    problems: list[str] = []
+    for i, item in enumerate(data):
+        if not isinstance(item, dict):
+            problems.append(f"entry {i} is not an object")
+            continue
+        name = camel_case(str(item.get("name", "")))
+        prompt = str(item.get("prompt", "")).strip()
+        if not name or not prompt:
+            problems.append(f"entry {i} lacks a usable name or prompt")
+            continue
+        tag = _match_tag(str(item.get("tag", "")), tags)
+        aerial = item.get("aerial", False)
+        out.append(Proposal(name, prompt, tag, aerial is True or str(aerial).lower() == "true"))
+    return out, problems
+
+
+def _match_tag(tag: str, tags: tuple[str, ...]) -> str:
+    """Map a free-form tag onto the robot's taxonomy (the first tag when nothing fits)."""
+    low = tag.strip().lower()
+    for t in tags:
+        if low == t.lower():
+            return t
+    for key, t in (
+        ("hybrid", "Hybrid"),
+        ("wheel", "Active wheel-driven"),
+        ("active", "Active wheel-driven"),
+        ("limb", "Passive limb-driven"),
+        ("passive", "Passive limb-driven"),
+    ):
+        if key in low and t in tags:
+            return t
+    return tags[0]
+
+
+# --------------------------------------------------------------------------- feedback text
+
+
+def format_report(report: UnitTestReport, frames: int = 150) -> str:
+    """The unit-test report as text for the diagnosis and modifier agents."""
+    text = report.summary()
+    err = report.error
+    if err is not None:
+        where = []
+        if err.function:
+            where.append(f"function: {err.function}")
+        if err.line:
+            where.append(f"line: {err.line}")
+        text += f"\nerror kind: {err.kind}" + (f" ({', '.join(where)})" if where else "")
+    else:
+        text += f"\n(frame k of the {frames} frames is phi = k / {frames - 1})"
+    return text

@@ -1,0 +1,383 @@
+"""Automatic skill generation: propose many diverse skills, then generate each one.
+
+Paper, "Automatic Skill Generation": a skill-proposal agent is asked for behaviours that
+differ in contact pattern, base motion, limb coordination and style; every earlier proposal
+is appended to the next request so it does not repeat itself, until the target number of
+unique skills is reached. Each proposal carries a taxonomy tag (Go2-W: "Active
+wheel-driven", "Passive limb-driven" or "Hybrid") and an aerial flag. MimicAgent then runs
+the harness on each prompt independently (:func:`generate_proposals`, a bounded thread pool).
+
+With the offline backend the proposer can only propose the built-in library's skills (and
+only those not already in the registry).
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import sys
+import threading
+from collections import Counter
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from mimic_envs.references import list_references, mimic_home
+from mimic_envs.robots import load as load_robot
+from reference_gen import agents
+from reference_gen.agents import Proposal
+from reference_gen.harness import (
+    DEFAULT_MAX_LOOPS,
+    DEFAULT_TOKEN_BUDGET,
+    GenerationResult,
+    generate,
+)
+from reference_gen.harness import write_json_atomic as _write_json
+from reference_gen.llm import (
+    OfflineClient,
+    TokenBudget,
+    TokenBudgetExceeded,
+    check_backend,
+    make_client,
+    resolve_model,
+    response_text,
+    response_usage,
+)
+
+DEFAULT_BATCH = 10
+"""Skills asked for per proposer call."""
+
+
+@dataclass
+class ProposalBatch:
+    """The outcome of :func:`propose_skills`."""
+
+    robot: str
+    requested: int
+    proposals: list[Proposal] = field(default_factory=list)
+    calls: int = 0
+    tokens: dict[str, int] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+    """Why fewer than ``requested`` came back, malformed replies, skipped duplicates..."""
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "robot": self.robot,
+            "requested": self.requested,
+            "proposals": [p.to_dict() for p in self.proposals],
+            "calls": self.calls,
+            "tokens": self.tokens,
+            "notes": self.notes,
+        }
+
+
+@dataclass
+class SkillOutcome:
+    """One proposed skill after generation: its result, or the error that stopped it."""
+
+    proposal: Proposal
+    result: GenerationResult | None = None
+    error: str | None = None
+
+    @property
+    def passed(self) -> bool:
+        return self.result is not None and self.result.passed
+
+    def to_dict(self) -> dict[str, Any]:
+        r = self.result
+        return {
+            **self.proposal.to_dict(),
+            "passed": self.passed,
+            "loops_used": r.loops_used if r else None,
+            "passed_at_loop": r.passed_at_loop if r else None,
+            "tokens": r.tokens.get("total", 0) if r else 0,
+            "stop_reason": r.stop_reason if r else None,
+            "env_id": r.env_id if r else None,
+            "path": str(r.path) if r and r.path else None,
+            "transcript_path": str(r.transcript_path) if r and r.transcript_path else None,
+            "error": self.error,
+        }
+
+
+def _client_for(client: Any, backend: str, model: str | None) -> tuple[Any, str, str]:
+    if client is None:
+        check_backend(backend)
+        client = make_client(backend, model)
+    if isinstance(client, OfflineClient):
+        backend = "offline"
+    return client, resolve_model(backend, model), backend
+
+
+def propose_skills(
+    robot: str,
+    n: int,
+    *,
+    client: Any = None,
+    backend: str = "anthropic",
+    model: str | None = None,
+    batch_size: int = DEFAULT_BATCH,
+    existing: Sequence[str] | None = None,
+    max_stalls: int = 2,
+    token_budget: int | None = DEFAULT_TOKEN_BUDGET,
+    on_batch: Callable[[list[Proposal]], None] | None = None,
+) -> ProposalBatch:
+    """Ask the skill_proposer agent for ``n`` unique skills, in batches.
+
+    Args:
+        robot: ``"go2"`` or ``"go2w"``.
+        n: number of unique skills wanted.
+        client: LLM client; built from ``backend`` when None.
+        backend: ``"anthropic"`` or ``"offline"`` (built-in library skills only).
+        model: model id.
+        batch_size: skills asked for per call.
+        existing: names to avoid (default: every skill of ``robot`` in the registry).
+        max_stalls: stop after this many consecutive calls that brought nothing new.
+        token_budget: tokens the proposal calls may use in all.
+        on_batch: called with the new proposals of each call.
+
+    Returns:
+        The :class:`ProposalBatch` (possibly fewer than ``n`` proposals; ``notes`` says why).
+
+    Raises:
+        ValueError: ``n`` or ``batch_size`` below 1, unknown robot or backend.
+        MissingAPIKeyError: anthropic backend without ``ANTHROPIC_API_KEY``.
+    """
+    if n < 1 or batch_size < 1:
+        raise ValueError(f"n and batch_size must be >= 1, got n={n}, batch_size={batch_size}")
+    spec = load_robot(robot)
+    client, model, backend = _client_for(client, backend, model)
+    if existing is None:
+        existing = [e.skill for e in list_references(spec.name)]
+    seen: dict[str, str] = {name.lower(): "existing" for name in existing}
+    already: list[tuple[str, str]] = [(name, "already in the registry") for name in existing]
+    out = ProposalBatch(spec.name, n)
+    budget = TokenBudget(token_budget)
+    stalls = 0
+    while len(out.proposals) < n and stalls < max_stalls:
+        count = min(batch_size, n - len(out.proposals))
+        tags = Counter(p.tag for p in out.proposals)
+        request = agents.skill_proposer_request(spec, count, already, tag_counts=dict(tags))
+        try:
+            budget.check()
+            response = client.messages.create(**request.create_kwargs(model))
+        except TokenBudgetExceeded as exc:
+            out.notes.append(str(exc))
+            break
+        budget.add(*response_usage(response))
+        out.calls += 1
+        try:
+            items, problems = agents.parse_proposals(response_text(response), spec.name)
+        except agents.ReplyFormatError as exc:
+            out.notes.append(f"call {out.calls}: malformed reply ({exc})")
+            stalls += 1
+            continue
+        out.notes.extend(f"call {out.calls}: {p}" for p in problems)
+        new = []
+        for p in items:
+            key = p.name.lower()
+            if key in seen:
+                out.notes.append(f"call {out.calls}: duplicate {p.name} skipped")
+                continue
+            seen[key] = p.tag
+            already.append((p.name, p.tag))
+            new.append(p)
+            if len(out.proposals) + len(new) >= n:
+                break
+        out.proposals.extend(new)
+        if on_batch is not None and new:
+            on_batch(new)
+        stalls = 0 if new else stalls + 1
+    t = budget.to_dict()
+    out.tokens = {"input": t["input"], "output": t["output"], "total": t["total"]}
+    if len(out.proposals) < n:
+        if backend == "offline":
+            from reference_gen.llm import library_records
+
+            lib = [r.skill for r in library_records(spec.name)]
+            taken = sum(
+                1 for skill in lib if skill.lower() in seen and seen[skill.lower()] == "existing"
+            )
+            out.notes.append(
+                f"the offline backend can only propose the built-in library's {len(lib)} "
+                f"{spec.name} skills, and {taken} of them are already registered; set "
+                "ANTHROPIC_API_KEY and use --backend anthropic to propose new skills"
+            )
+        else:
+            out.notes.append(
+                f"only {len(out.proposals)} unique skills after {out.calls} call(s) "
+                f"({max_stalls} call(s) in a row brought nothing new)"
+            )
+    return out
+
+
+class _Progress:
+    """tqdm when installed, else one line per finished skill on stderr."""
+
+    def __init__(self, total: int, enabled: bool) -> None:
+        self.total = total
+        self.done = 0
+        self.enabled = enabled
+        self.bar = None
+        self._lock = threading.Lock()
+        if enabled:
+            try:
+                from tqdm import tqdm
+
+                self.bar = tqdm(total=total, desc="generating skills", unit="skill")
+            except ImportError:
+                self.bar = None
+
+    def update(self, outcome: SkillOutcome) -> None:
+        with self._lock:
+            self.done += 1
+            if not self.enabled:
+                return
+            verdict = "pass" if outcome.passed else ("error" if outcome.error else "fail")
+            if self.bar is not None:
+                self.bar.set_postfix_str(f"{outcome.proposal.name}: {verdict}")
+                self.bar.update(1)
+            else:
+                print(
+                    f"[{self.done}/{self.total}] {outcome.proposal.name}: {verdict}",
+                    file=sys.stderr,
+                )
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def generate_proposals(
+    proposals: Sequence[Proposal],
+    robot: str,
+    *,
+    client: Any = None,
+    backend: str = "anthropic",
+    model: str | None = None,
+    concurrency: int = 4,
+    max_loops: int = DEFAULT_MAX_LOOPS,
+    mode: str = "harness",
+    config: str = "C4",
+    token_budget: int | None = DEFAULT_TOKEN_BUDGET,
+    save: bool = True,
+    progress: bool = True,
+) -> list[SkillOutcome]:
+    """Run :func:`reference_gen.generate` on every proposal, ``concurrency`` at a time.
+
+    A skill that raises (name taken, prompt unknown offline, API refusal) becomes an outcome
+    with ``error`` set; the others go on. Outcomes come back in the proposals' order.
+
+    Raises:
+        ValueError: ``concurrency`` below 1.
+    """
+    if concurrency < 1:
+        raise ValueError(f"concurrency must be >= 1, got {concurrency}")
+    client, model, backend = _client_for(client, backend, model)
+    bar = _Progress(len(proposals), progress)
+
+    def one(p: Proposal) -> SkillOutcome:
+        try:
+            result = generate(
+                p.prompt,
+                robot,
+                client=client,
+                backend=backend,
+                model=model,
+                max_loops=max_loops,
+                mode=mode,
+                name=p.name,
+                save=save,
+                config=config,
+                token_budget=token_budget,
+            )
+            return SkillOutcome(p, result)
+        except Exception as exc:
+            return SkillOutcome(p, error=f"{type(exc).__name__}: {exc}")
+
+    outcomes: dict[int, SkillOutcome] = {}
+    try:
+        with ThreadPoolExecutor(max_workers=concurrency) as pool:
+            futures = {pool.submit(one, p): i for i, p in enumerate(proposals)}
+            for fut in as_completed(futures):
+                outcome = fut.result()
+                outcomes[futures[fut]] = outcome
+                bar.update(outcome)
+    finally:
+        bar.close()
+    return [outcomes[i] for i in range(len(proposals))]
+
+
+def summarize(outcomes: Sequence[SkillOutcome], max_loops: int) -> dict[str, Any]:
+    """Aggregate figures: pass rate, cumulative pass rate per loop, tokens, tags."""
+    n = len(outcomes)
+    by_loop = []
+    for i in range(max_loops + 1):
+        k = sum(
+            1
+            for o in outcomes
+            if o.result is not None
+            and o.result.passed_at_loop is not None
+            and o.result.passed_at_loop <= i
+        )
+        by_loop.append(k / n if n else 0.0)
+    return {
+        "skills": n,
+        "passed": sum(o.passed for o in outcomes),
+        "pass_rate": (sum(o.passed for o in outcomes) / n) if n else 0.0,
+        "pass_rate_by_loop": by_loop,
+        "errors": sum(o.error is not None for o in outcomes),
+        "tokens": sum(o.result.tokens.get("total", 0) for o in outcomes if o.result),
+        "tags": dict(Counter(o.proposal.tag for o in outcomes)),
+    }
+
+
+def format_table(outcomes: Sequence[SkillOutcome]) -> str:
+    """The plain-text summary table: name, tag, aerial, passed, loops, tokens, env id."""
+    rows = [("name", "tag", "aerial", "passed", "loops", "tokens", "env id / note")]
+    for o in outcomes:
+        r = o.result
+        if r is None:
+            rows.append(
+                (
+                    o.proposal.name,
+                    o.proposal.tag,
+                    str(o.proposal.aerial),
+                    "error",
+                    "-",
+                    "0",
+                    (o.error or "")[:70],
+                )
+            )
+            continue
+        loops = str(r.passed_at_loop) if r.passed else f"{r.loops_used} (no pass)"
+        note = r.env_id or r.stop_reason[:70]
+        rows.append(
+            (
+                o.proposal.name,
+                o.proposal.tag,
+                str(o.proposal.aerial),
+                "yes" if r.passed else "no",
+                loops,
+                f"{r.tokens.get('total', 0):,}",
+                note,
+            )
+        )
+    widths = [max(len(row[c]) for row in rows) for c in range(len(rows[0]))]
+    lines = [
+        "  ".join(cell.ljust(w) for cell, w in zip(row, widths, strict=True)).rstrip()
+        for row in rows
+    ]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(lines)
+
+
+def default_summary_path(robot: str) -> Path:
+    """``<MIMIC_HOME>/proposals/<robot>-<UTC timestamp>.json``."""
+    stamp = _dt.datetime.now(_dt.UTC).strftime("%Y%m%dT%H%M%S")
+    return mimic_home() / "proposals" / f"{robot}-{stamp}.json"
+
+
+def write_summary(data: dict[str, Any], path: Path) -> Path:
+    """Write the JSON summary atomically."""
+    return _write_json(data, Path(path))
