@@ -63,6 +63,8 @@ class SB3PPOConfig:
     """Hidden layers of actor and critic (paper: 512-256-128 on GPU; narrower for CPU)."""
     normalize_obs: bool = True
     """Running mean/std observation normalization (VecNormalize), saved with the policy."""
+    time_budget_s: float | None = None
+    """Stop after this much wall-clock training time, s (None: train for all the steps)."""
     checkpoint_every: int = 200_000
     """Save a checkpoint every this many env steps (0: only the final policy)."""
     torch_threads: int = 1
@@ -183,6 +185,8 @@ class SB3PPOTrainer(Trainer):
 
             def _on_step(self) -> bool:
                 stats.add(self.locals["infos"], self.locals["rewards"], self.locals["dones"])
+                if config.time_budget_s is not None and time.perf_counter() - t0 > config.time_budget_s:
+                    return False  # SB3 stops learning when a callback returns False
                 bar.update(self.training_env.num_envs)
                 if self._next_ckpt and self.num_timesteps >= self._next_ckpt:
                     ckpt_dir.mkdir(parents=True, exist_ok=True)

@@ -1,0 +1,121 @@
+"""Learning curve: PPO on ``MimicGo2-Trot-v0`` for a fixed CPU budget, against baselines.
+
+In one run this script
+
+1. trains ``sb3-ppo`` for ``--budget-min`` minutes of wall clock (the CPU budget),
+2. evaluates the trained policy, a random policy and the zero-action policy with the same
+   episodes: imitation reward per step and the tracking errors E_RP ... E_AV,
+3. measures the training throughput (env steps/s) of every built-in trainer on the same env
+   over ``--throughput-steps`` steps (dagger distils the PPO policy just trained),
+
+prints a plain-text table, writes JSON to ``benchmarks/results/`` and a plot of the
+learning curve next to it.
+
+    python benchmarks/learning_curve.py [--budget-min 15] [--env-id MimicGo2-Trot-v0]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from _common import RESULTS_DIR, save_results
+
+
+@dataclass
+class Args:
+    env_id: str = "MimicGo2-Trot-v0"
+    """Env to learn."""
+    budget_min: float = 15.0
+    """Wall-clock training budget of the PPO run, minutes."""
+    episodes: int = 5
+    """Evaluation episodes per policy."""
+    throughput_steps: int = 20_000
+    """Env steps of each trainer's throughput run."""
+    seed: int = 0
+    """Seed of training and evaluation."""
+    out: str = ""
+    """Run folder (default: a temporary folder)."""
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    for f in dataclasses.fields(Args):
+        parser.add_argument(f"--{f.name.replace('_', '-')}", type=type(f.default), default=f.default)
+    args = Args(**{k.replace("-", "_"): v for k, v in vars(parser.parse_args()).items()})
+
+    import gymnasium as gym
+
+    import mimic_envs  # noqa: F401
+    from mimic_envs.evaluation import TRACKING_KEYS, RandomPolicy, ZeroPolicy, evaluate_policy
+    from mimic_envs.trainers import get_trainer, load_policy
+
+    out = Path(args.out or tempfile.mkdtemp(prefix="learning_curve-"))
+    env = gym.make(args.env_id)
+    act_dim = env.action_space.shape[0]
+    env.close()
+
+    # 1. PPO for a fixed wall-clock budget
+    trainer = get_trainer("sb3-ppo")
+    cfg = trainer.make_config(args.env_id, {"time_budget_s": args.budget_min * 60, "checkpoint_every": 0})
+    print(f"training sb3-ppo on {args.env_id} for {args.budget_min:g} min ...", flush=True)
+    run = trainer.train(args.env_id, cfg, out / "ppo", seed=args.seed, steps=10**9, progress=False)
+
+    # 2. the same evaluation for the trained policy and the baselines
+    policies = {
+        "ppo": load_policy(run.policy_dir),
+        "random": RandomPolicy(act_dim, seed=args.seed),
+        "zero": ZeroPolicy(act_dim),
+    }
+    evals = {}
+    for name, pol in policies.items():
+        evals[name] = evaluate_policy(args.env_id, pol, episodes=args.episodes, robustness_episodes=0,
+                                      seed=args.seed)
+
+    # 3. throughput of every trainer
+    throughput = {"sb3-ppo (budget run)": run.steps_per_second}
+    for name, overrides in (("sb3-ppo", {}), ("torchrl-ppo", {}), ("dagger", {"teacher": str(run.policy_dir)})):
+        try:
+            tr = get_trainer(name)
+            res = tr.train(args.env_id, tr.make_config(args.env_id, overrides), out / f"tp-{name}",
+                           seed=args.seed, steps=args.throughput_steps, progress=False)
+            throughput[name] = res.steps_per_second
+        except Exception as exc:  # noqa: BLE001 - report, keep the other figures
+            throughput[name] = float("nan")
+            print(f"  {name}: failed ({type(exc).__name__}: {exc})")
+
+    # report
+    print(f"\n{args.env_id}: sb3-ppo trained {run.env_steps:,} steps in {run.seconds / 60:.1f} min")
+    header = f"{'policy':8s} {'imit/step':>10s} " + " ".join(f"{k:>8s}" for k in TRACKING_KEYS)
+    print(header)
+    print("-" * len(header))
+    for name, ev in evals.items():
+        print(f"{name:8s} {ev['imitation_reward_per_step']:10.4f} "
+              + " ".join(f"{ev[k]:8.4f}" for k in TRACKING_KEYS))
+    print(f"(maximum imitation reward per step: {evals['ppo']['max_imitation_reward_per_step']:.3f})")
+    print("\ntraining throughput (env steps/s, this machine)")
+    for name, sps in throughput.items():
+        print(f"  {name:22s} {sps:10.0f}")
+
+    plot = _plot(out / "ppo" / "tb" / "progress.csv", args)
+    path = save_results("learning_curve", dataclasses.asdict(args), {
+        "ppo_steps": run.env_steps, "ppo_seconds": run.seconds, "evaluation": evals,
+        "throughput_steps_per_s": throughput, "plot": str(plot) if plot else None,
+    })
+    print(f"\nresults: {path}")
+
+
+def _plot(progress_csv: Path, args: Args) -> Path | None:
+    from mimic_cli.demo import write_summary_plot
+
+    RESULTS_DIR.mkdir(parents=True, exist_ok=True)
+    return write_summary_plot(progress_csv, RESULTS_DIR / f"learning_curve-{time.strftime('%Y%m%d-%H%M%S')}.png",
+                              f"sb3-ppo on {args.env_id}, {args.budget_min:g} min CPU budget")
+
+
+if __name__ == "__main__":
+    main()

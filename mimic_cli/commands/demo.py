@@ -1,0 +1,33 @@
+"""``mimic demo``: prompt -> reference -> env -> short PPO run -> evaluation, offline."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from pathlib import Path
+
+NAME = "demo"
+HELP = "run the whole pipeline on the offline default (no API key) in a few minutes"
+ORDER = 1
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    from mimic_cli.demo import DemoArgs
+
+    d = DemoArgs()
+    p.add_argument("--out", type=Path, default=d.out, help=f"output folder (default {d.out})")
+    p.add_argument("--prompt", default=d.prompt, help="skill prompt (offline: a built-in skill)")
+    p.add_argument("--robot", default=d.robot, help="go2 or go2w")
+    p.add_argument("--steps", type=int, default=d.steps, help=f"PPO steps (default {d.steps:,})")
+    p.add_argument("--seed", type=int, default=d.seed)
+    p.add_argument("--episodes", type=int, default=d.episodes, help="evaluation episodes")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+
+def run(args: argparse.Namespace) -> int:
+    from mimic_cli.demo import DemoArgs, run_demo
+
+    fields = {f.name for f in dataclasses.fields(DemoArgs)}
+    values = {k: v for k, v in vars(args).items() if k in fields}
+    run_demo(DemoArgs(**values, progress=not args.no_progress))
+    return 0
