@@ -226,6 +226,9 @@ def write_npz_atomic(reference: Reference, target: str | Path, *, overwrite: boo
             "writable or point MIMIC_HOME at a folder you can write to (export MIMIC_HOME=...)"
         ) from None
     tmp = Path(tmp_name)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give the file the usual mode
     try:
         with os.fdopen(fd, "wb") as fh:
             np.savez_compressed(fh, **reference.to_npz_dict())
