@@ -5,3 +5,7 @@
 """
 
 __version__ = "0.1.0"
+
+from mimic_envs.envs.registration import register_envs as _register_envs
+
+_register_envs()

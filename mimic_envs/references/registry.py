@@ -23,6 +23,8 @@ from mimic_envs.robots import ROBOT_NAMES, normalize_name
 
 BUILTIN_DIR = Path(__file__).with_name("data")
 SKILL_NAME = re.compile(r"^[A-Z][A-Za-z0-9]*$")
+_UMASK = os.umask(0)  # read once at import (os.umask can only be read by setting it)
+os.umask(_UMASK)
 
 
 class ReferenceNotFoundError(LookupError):
@@ -226,9 +228,7 @@ def write_npz_atomic(reference: Reference, target: str | Path, *, overwrite: boo
             "writable or point MIMIC_HOME at a folder you can write to (export MIMIC_HOME=...)"
         ) from None
     tmp = Path(tmp_name)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give the file the usual mode
+    os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp creates 0600; give the file the usual mode
     try:
         with os.fdopen(fd, "wb") as fh:
             np.savez_compressed(fh, **reference.to_npz_dict())
