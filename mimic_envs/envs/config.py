@@ -1,0 +1,438 @@
+"""`MimicEnvConfig`: every tunable of the imitation env, grouped, typed and documented.
+
+Groups: ``sim`` (physics and timing), ``control`` (action mapping), ``reward`` (imitation
+kernels and regularizers), ``termination``, ``randomization`` (domain randomization and
+pushes), ``noise`` (observation noise), ``observation``, ``reference`` (how the reference is
+played) and ``render``.
+
+Change a value without editing code, in any of these forms::
+
+    MimicEnv(..., reward__joint_pos_weight=0.6)                # group__field keyword
+    MimicEnv(..., reward={"joint_pos_weight": 0.6})            # a group as a dict
+    MimicEnv(..., config={"reward": {"joint_pos_weight": 0.6}})  # nested dict
+    MimicEnv(..., config=MimicEnvConfig(reward=RewardConfig(joint_pos_weight=0.6)))
+
+An unknown group or field raises :class:`UnknownConfigKeyError` (a ``ValueError``, and a
+``TypeError`` like any unexpected keyword argument, which is what wrappers such as torchrl's
+``GymEnv`` probe for) listing the valid names; a value of the wrong type raises ``TypeError``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import types
+import typing
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+Range = tuple[float, float]
+
+
+class UnknownConfigKeyError(ValueError, TypeError):
+    """An override names no config group or field; the message lists the valid ones."""
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Physics and timing (MimicKit's "engine" config)."""
+
+    frame_skip: int = 5
+    """Physics steps per control step: 5 x the models' 0.004 s timestep = 20 ms (50 Hz)."""
+    timestep: float | None = None
+    """Physics timestep override, s; ``None`` keeps the MJCF's 0.004 s."""
+    max_qvel: float = 1000.0
+    """A ``|qvel|`` entry above this (m/s or rad/s), a NaN, or a MuJoCo bad-state warning
+    (mjWARN_BADQPOS/QVEL/QACC) ends the episode as ``"diverged"``."""
+
+
+@dataclass(frozen=True)
+class ControlConfig:
+    """How actions in [-1, 1] become PD position targets (legs) and velocity targets (wheels)."""
+
+    action_scale: float | tuple[float, ...] | None = None
+    """Leg target offset per unit action, rad (one value, or 12 in joint order). ``None``
+    (default) picks per joint the distance from the default pose to its farther joint limit,
+    so that |a| <= 1 reaches the whole joint range, which flips and handstands need (Go2:
+    hip 1.05, front thigh 2.59, rear thigh 3.64, calf 0.96; Go2-W: 1.05, 2.69, 3.74, 1.22).
+    DeepMimic-style controllers likewise bound actions by the joint limits. Targets are
+    clipped to the joint range."""
+    reference_feedforward: bool = False
+    """Legs: target = reference joint angles of the next control step + residual_action_scale
+    * a instead of default pose + action_scale * a."""
+    residual_action_scale: float | tuple[float, ...] = 0.5
+    """Leg target offset per unit action with ``reference_feedforward``, rad."""
+    wheel_action_scale: float | None = None
+    """Wheel velocity target per unit action, rad/s; ``None`` = the wheel velocity limit
+    (30.1 rad/s, 2.6 m/s rim speed), since skating and wheelie skills need > 17 rad/s
+    (robot_lab's flat-ground 5.0 is too slow for them). Targets are clipped to the limit."""
+    wheel_feedforward: bool = False
+    """Wheels: target = reference wheel velocity + wheel_action_scale * a."""
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Reward weights and kernel scales: r = sum w_m exp(-k_m e_m) + sum w_n c_n.
+
+    Where the imitation defaults come from: MimicKit's DeepMimic env
+    (``xbpeng/MimicKit:mimickit/envs/deepmimic_env.py``, ``compute_reward``) with the weights
+    and scales of its env configs: pose w 0.5 / k 0.25, DoF velocity 0.1 / 0.01, root pose
+    0.15 / 5, root velocity 0.1 / 1, key bodies 0.15 / 10 (pose scale, pose weight and root
+    velocity weight are the same in all of MimicKit's env configs, Go2 included; its
+    ``deepmimic_go2_env.yaml`` itself was not readable offline). MimicKit's root terms are
+    products, exp(-5 (e_pos + 0.1 e_rot)) and exp(-1 (e_vel + 0.1 e_angvel)); split into the
+    paper's separate kernels each factor keeps its scale (5 and 0.5, 1 and 0.1) and half of
+    the weight, so the imitation weights still sum to 1 (the maximum imitation reward).
+    These scales are lenient (DeepMimic's paper uses k = 2 for pose): a robot standing still
+    next to a 0.6 m/s trot still earns about 0.87 per step, and early termination, not the
+    kernels, is what makes lagging behind costly.
+
+    Regularizers follow legged_gym's reward scales (action_rate -0.01, dof_acc -2.5e-7, soft
+    limits as fractions of the ranges); legged_gym's Go2 joint-position-limit weight is -10
+    at a 0.9 soft limit, here -1 at 0.95 because flips and handstands work near the limits,
+    and the joint-velocity weight is small because flips reach 15 rad/s.
+    """
+
+    joint_pos_weight: float = 0.5
+    joint_pos_scale: float = 0.25
+    """e = sum over the 12 leg joints of squared angle errors, rad^2."""
+    joint_vel_weight: float = 0.1
+    joint_vel_scale: float = 0.01
+    """e = sum of squared velocity errors over leg joints (and wheels on Go2-W), (rad/s)^2."""
+    root_pos_weight: float = 0.075
+    root_pos_scale: float = 5.0
+    """e = squared base position error, world frame, m^2."""
+    root_rot_weight: float = 0.075
+    root_rot_scale: float = 0.5
+    """e = squared base orientation error angle, rad^2."""
+    root_lin_vel_weight: float = 0.05
+    root_lin_vel_scale: float = 1.0
+    """e = squared base linear velocity error, world frame, (m/s)^2."""
+    root_ang_vel_weight: float = 0.05
+    root_ang_vel_scale: float = 0.1
+    """e = squared base angular velocity error, world frame, (rad/s)^2."""
+    end_effector_weight: float = 0.15
+    end_effector_scale: float = 10.0
+    """e = sum over the 4 end effectors of squared errors of their position relative to the
+    base, world frame, m^2 (MimicKit's key-body term)."""
+
+    action_rate_weight: float = -0.01
+    """c = sum (a_t - a_{t-1})^2 (legged_gym's action_rate)."""
+    joint_vel_cost_weight: float = -1e-5
+    """c = sum of squared leg joint velocities, (rad/s)^2 (small: flips reach 15 rad/s)."""
+    joint_acc_weight: float = -2.5e-7
+    """c = sum of squared leg joint accelerations over a control step, (rad/s^2)^2."""
+    joint_pos_limit_weight: float = -1.0
+    """c = sum of leg joint angles beyond the soft range, rad."""
+    joint_vel_limit_weight: float = -0.1
+    """c = sum of leg joint speeds beyond the soft velocity limit, rad/s."""
+    torque_limit_weight: float = -0.01
+    """c = sum of leg actuator torques beyond the soft torque limit, N m."""
+    soft_joint_pos_limit: float = 0.95
+    """Fraction of each joint range (about its centre) inside which no cost accrues."""
+    soft_joint_vel_limit: float = 0.9
+    """Fraction of the motor velocity limits inside which no cost accrues."""
+    soft_torque_limit: float = 0.9
+    """Fraction of the motor torque limits inside which no cost accrues."""
+
+
+@dataclass(frozen=True)
+class TerminationConfig:
+    """When an episode ends (reasons in ``info["termination_reason"]``)."""
+
+    episode_length_s: float = 20.0
+    """Truncation (``"timeout"``) after this many seconds of simulated time."""
+    fall_contact: bool = True
+    """End with ``"fell"`` when a base (trunk, head) or thigh geom touches the ground."""
+    hip_contact: bool = False
+    """Also count hip-body geoms as a fall."""
+    max_root_pos_error: float | None = 0.5
+    """End with ``"pose_deviation"`` when the base is farther than this from the reference, m
+    (MimicKit's pose_termination_dist is 1.0 for whole bodies); ``None`` disables."""
+    max_root_rot_error: float | None = 1.0
+    """End with ``"pose_deviation"`` when the base orientation error exceeds this, rad;
+    ``None`` disables."""
+    grace_steps: int = 1
+    """Falls and pose deviations are not checked during this many first steps (MimicKit's
+    compute_done skips the first step, when an RSI pose may start in contact)."""
+
+
+@dataclass(frozen=True)
+class RandomizationConfig:
+    """Domain randomization, re-sampled at every reset. A range of ``None`` disables that one."""
+
+    enabled: bool = False
+    """Master switch (``MimicEnv(randomize=True)`` sets it); also switches observation noise
+    on unless ``noise.enabled`` is set explicitly."""
+    friction_range: Range | None = (0.4, 1.25)
+    """Sliding friction of the floor and the end-effector geoms ~ U(lo, hi) (legged_gym
+    0.5-1.25, Playground Go2 0.4-1.0); the end effectors' contacts use it (priority 1)."""
+    base_mass_offset_range: Range | None = (-1.0, 2.0)
+    """Added base mass ~ U(lo, hi) kg, inertia scaled alike (legged_gym added_mass)."""
+    link_mass_scale_range: Range | None = (0.9, 1.1)
+    """Every other link's mass and inertia scaled by its own U(lo, hi) (Playground)."""
+    motor_strength_range: Range | None = (0.9, 1.1)
+    """All actuator torque limits (forcerange) scaled by one U(lo, hi)."""
+    kp_scale_range: Range | None = (0.8, 1.2)
+    """Leg PD stiffness kp scaled by one U(lo, hi)."""
+    kd_scale_range: Range | None = (0.8, 1.2)
+    """Leg PD damping kd scaled by one U(lo, hi)."""
+    push_interval_s: Range | None = (2.0, 5.0)
+    """Time between random pushes ~ U(lo, hi) s; ``None`` disables pushes."""
+    push_velocity: float = 0.5
+    """Each push adds U(-v, v) m/s to the base x and y velocity (legged_gym max_push_vel_xy 1)."""
+
+
+@dataclass(frozen=True)
+class NoiseConfig:
+    """Uniform observation noise U(-s, s) on the proprioceptive channels (legged_gym scales)."""
+
+    enabled: bool | None = None
+    """``None`` follows ``randomization.enabled``."""
+    root_quat: float = 0.02
+    projected_gravity: float = 0.05
+    root_ang_vel: float = 0.2
+    """rad/s."""
+    joint_pos: float = 0.01
+    """rad."""
+    joint_vel: float = 1.5
+    """rad/s (wheel velocities too)."""
+
+
+@dataclass(frozen=True)
+class ObservationConfig:
+    """Observation contents (channels and sizes are listed in ``env.obs_layout``)."""
+
+    mode: Literal["teacher", "student", "dict"] = "teacher"
+    """``"teacher"``: proprio + goal + privileged; ``"student"``: deployable channels + history;
+    ``"dict"``: {"teacher", "student", "privileged"}."""
+    history_length: int = 50
+    """Student proprioceptive history, control steps (the paper's H = 50)."""
+    lookahead_steps: tuple[int, ...] = (1, 5, 10)
+    """Privileged future-reference lookahead, control steps ahead of the current time."""
+
+
+@dataclass(frozen=True)
+class ReferenceConfig:
+    """How the reference is played."""
+
+    init_phase: Literal["random", "zero"] = "random"
+    """Reference state initialization at a random control step of the reference (DeepMimic
+    RSI) or at phase 0."""
+
+
+@dataclass(frozen=True)
+class RenderConfig:
+    """Offscreen ``rgb_array`` rendering."""
+
+    width: int = 640
+    height: int = 480
+    camera_distance: float = 1.6
+    """Tracking camera distance from the base, m."""
+    camera_elevation: float = -20.0
+    """deg."""
+    camera_azimuth: float = 135.0
+    """deg."""
+    ghost: bool = True
+    """Draw a translucent ghost of the reference pose."""
+    ghost_rgba: tuple[float, float, float, float] = (0.2, 0.85, 0.3, 0.35)
+
+
+@dataclass(frozen=True)
+class MimicEnvConfig:
+    """All tunables of :class:`~mimic_envs.envs.MimicEnv`, one sub-config per group."""
+
+    sim: SimConfig = field(default_factory=SimConfig)
+    control: ControlConfig = field(default_factory=ControlConfig)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    termination: TerminationConfig = field(default_factory=TerminationConfig)
+    randomization: RandomizationConfig = field(default_factory=RandomizationConfig)
+    noise: NoiseConfig = field(default_factory=NoiseConfig)
+    observation: ObservationConfig = field(default_factory=ObservationConfig)
+    reference: ReferenceConfig = field(default_factory=ReferenceConfig)
+    render: RenderConfig = field(default_factory=RenderConfig)
+
+    def __post_init__(self) -> None:
+        _validate(self)
+
+    @property
+    def noise_enabled(self) -> bool:
+        """Whether observation noise is on (``noise.enabled``, else ``randomization.enabled``)."""
+        if self.noise.enabled is None:
+            return self.randomization.enabled
+        return self.noise.enabled
+
+    def replace(self, **overrides: Any) -> MimicEnvConfig:
+        """A copy with overrides applied (same forms as :func:`make_config`)."""
+        return make_config(self, **overrides)
+
+    def to_dict(self) -> dict[str, dict[str, Any]]:
+        """Nested plain dict (for logging the run's configuration)."""
+        return dataclasses.asdict(self)
+
+
+GROUPS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(MimicEnvConfig))
+
+
+def valid_keys() -> list[str]:
+    """Every ``group__field`` override key."""
+    out = []
+    for g in dataclasses.fields(MimicEnvConfig):
+        out += [f"{g.name}__{f.name}" for f in dataclasses.fields(g.default_factory())]
+    return out
+
+
+def make_config(
+    config: MimicEnvConfig | dict[str, Any] | None = None, **overrides: Any
+) -> MimicEnvConfig:
+    """Build a config from a base (config object, nested dict or ``None``) and overrides.
+
+    Args:
+        config: the starting point; ``None`` means all defaults.
+        **overrides: ``group__field=value`` keys, or ``group={field: value}`` dicts.
+
+    Raises:
+        UnknownConfigKeyError: an unknown group or field (the message lists the valid ones).
+        TypeError: a value of the wrong type.
+    """
+    if config is None:
+        config = MimicEnvConfig()
+    elif isinstance(config, dict):
+        nested = config
+        config = MimicEnvConfig()
+        overrides = {**_flatten(nested), **overrides}
+    elif not isinstance(config, MimicEnvConfig):
+        raise TypeError(
+            f"config must be a MimicEnvConfig, a nested dict or None, got {type(config).__name__}"
+        )
+    per_group: dict[str, dict[str, Any]] = {}
+    for key, value in _flatten(overrides).items():
+        group, _, name = key.partition("__")
+        if group not in GROUPS:
+            raise UnknownConfigKeyError(
+                f"unexpected keyword argument {key!r}: not a config key; valid groups are "
+                f"{', '.join(GROUPS)} (use group__field=value, e.g. reward__joint_pos_weight=0.6)"
+            )
+        sub = getattr(config, group)
+        names = [f.name for f in dataclasses.fields(sub)]
+        if name not in names:
+            raise UnknownConfigKeyError(
+                f"unexpected keyword argument {key!r}: unknown config key; valid fields of "
+                f"{group!r} are: " + ", ".join(f"{group}__{n}" for n in names)
+            )
+        per_group.setdefault(group, {})[name] = value
+    updates = {}
+    for group, values in per_group.items():
+        sub = getattr(config, group)
+        hints = typing.get_type_hints(type(sub))
+        coerced = {n: _coerce(f"{group}__{n}", v, hints[n]) for n, v in values.items()}
+        updates[group] = dataclasses.replace(sub, **coerced)
+    return dataclasses.replace(config, **updates)
+
+
+def _flatten(d: dict[str, Any]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in d.items():
+        if "__" not in key and key in GROUPS:
+            if dataclasses.is_dataclass(value):
+                value = dataclasses.asdict(value)
+            if not isinstance(value, dict):
+                raise TypeError(
+                    f"config group {key!r} must be given as a dict of its fields, "
+                    f"got {type(value).__name__}"
+                )
+            for name, v in value.items():
+                out[f"{key}__{name}"] = v
+        else:
+            out[key] = value
+    return out
+
+
+def _coerce(key: str, value: Any, hint: Any) -> Any:
+    """Check ``value`` against a field's annotation; lists become tuples, ints floats."""
+    ok, out = _match(value, hint)
+    if not ok:
+        raise TypeError(f"config {key} must be {_describe(hint)}, got {value!r}")
+    return out
+
+
+def _match(value: Any, hint: Any) -> tuple[bool, Any]:
+    origin = typing.get_origin(hint)
+    args = typing.get_args(hint)
+    if origin in (typing.Union, types.UnionType):
+        for a in args:
+            ok, out = _match(value, a)
+            if ok:
+                return True, out
+        return False, value
+    if origin is Literal:
+        return value in args, value
+    if hint is type(None):
+        return value is None, value
+    if hint is bool:
+        return isinstance(value, bool), value
+    if hint is int:
+        return isinstance(value, int) and not isinstance(value, bool), value
+    if hint is float:
+        ok = isinstance(value, int | float) and not isinstance(value, bool)
+        return ok, float(value) if ok else value
+    if hint is str:
+        return isinstance(value, str), value
+    if origin is tuple:
+        if not isinstance(value, tuple | list):
+            return False, value
+        if len(args) == 2 and args[1] is Ellipsis:
+            items = [_match(v, args[0]) for v in value]
+        elif len(args) == len(value):
+            items = [_match(v, a) for v, a in zip(value, args, strict=True)]
+        else:
+            return False, value
+        if all(ok for ok, _ in items):
+            return True, tuple(v for _, v in items)
+        return False, value
+    return isinstance(value, hint), value
+
+
+def _describe(hint: Any) -> str:
+    return str(hint).replace("typing.", "")
+
+
+def _validate(cfg: MimicEnvConfig) -> None:
+    def fail(key: str, msg: str) -> None:
+        raise ValueError(f"config {key} {msg}")
+
+    if cfg.sim.frame_skip < 1:
+        fail("sim__frame_skip", f"must be >= 1, got {cfg.sim.frame_skip}")
+    if cfg.sim.timestep is not None and cfg.sim.timestep <= 0:
+        fail("sim__timestep", f"must be positive, got {cfg.sim.timestep}")
+    if cfg.observation.history_length < 0:
+        fail("observation__history_length", f"must be >= 0, got {cfg.observation.history_length}")
+    if any(d < 1 for d in cfg.observation.lookahead_steps):
+        fail(
+            "observation__lookahead_steps",
+            f"must be positive, got {cfg.observation.lookahead_steps}",
+        )
+    if cfg.observation.mode not in ("teacher", "student", "dict"):
+        fail(
+            "observation__mode",
+            f"must be 'teacher', 'student' or 'dict', got {cfg.observation.mode!r}",
+        )
+    if cfg.reference.init_phase not in ("random", "zero"):
+        fail(
+            "reference__init_phase", f"must be 'random' or 'zero', got {cfg.reference.init_phase!r}"
+        )
+    if cfg.termination.episode_length_s <= 0:
+        fail("termination__episode_length_s", "must be positive")
+    for f in dataclasses.fields(RandomizationConfig):
+        value = getattr(cfg.randomization, f.name)
+        if f.name.endswith(("_range", "_interval_s")) and value is not None and value[0] > value[1]:
+            fail(f"randomization__{f.name}", f"must be (low, high) with low <= high, got {value}")
+    for f in dataclasses.fields(RewardConfig):
+        if f.name.endswith("_scale") and getattr(cfg.reward, f.name) < 0:
+            fail(
+                f"reward__{f.name}",
+                f"must be >= 0 (a kernel exp(-k e)), got {getattr(cfg.reward, f.name)}",
+            )
+    for name in ("soft_joint_pos_limit", "soft_joint_vel_limit", "soft_torque_limit"):
+        v = getattr(cfg.reward, name)
+        if not 0 < v <= 1:
+            fail(f"reward__{name}", f"must be in (0, 1], got {v}")

@@ -1,0 +1,103 @@
+"""`ActionMapper`: policy actions in [-1, 1] -> PD position targets (legs), wheel velocities.
+
+Legs: ``q* = q_default + s * a`` (or ``q_ref + s_res * a`` with reference feed-forward),
+clipped to the joint range; the MJCF position actuators then apply
+``tau = kp (q* - q) - kd dq`` every physics step, clipped to the motor torque limits
+(``forcerange``). Wheels: ``w* = s_w * a`` (or ``w_ref + s_w * a``), clipped to the wheel
+velocity limit; the velocity actuators apply ``tau = kv (w* - w)``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from mimic_envs.envs.config import ControlConfig
+from mimic_envs.envs.reference_track import ReferenceTrack
+from mimic_envs.robots import RobotSpec
+
+
+def _per_joint(value: float | tuple[float, ...], key: str) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        return np.full(12, float(arr))
+    if arr.shape != (12,):
+        raise ValueError(
+            f"config {key} must be one number or 12 (one per leg joint), got {arr.size}"
+        )
+    return arr.copy()
+
+
+class ActionMapper:
+    """Maps actions to actuator targets for one robot and control config.
+
+    Args:
+        spec: the robot (joint ranges, default pose, wheel limits).
+        cfg: the control config.
+        goal_step: the reference row ahead of the current one that feed-forward uses.
+    """
+
+    def __init__(self, spec: RobotSpec, cfg: ControlConfig, goal_step: int = 1) -> None:
+        nw = spec.num_wheels
+        lower, upper, q0 = spec.joint_lower, spec.joint_upper, spec.default_pose
+        if cfg.reference_feedforward:
+            leg = _per_joint(cfg.residual_action_scale, "control__residual_action_scale")
+        elif cfg.action_scale is None:
+            leg = np.maximum(upper - q0, q0 - lower)  # reach the farther limit at |a| = 1
+        else:
+            leg = _per_joint(cfg.action_scale, "control__action_scale")
+        limit = spec.wheel_velocity_limit
+        wheel = limit if cfg.wheel_action_scale is None else cfg.wheel_action_scale
+        self.num_actions = 12 + nw
+        self.leg_action_scale = leg.copy()
+        """Leg target offset per unit action, rad (12,)."""
+        self.wheel_action_scale = float(wheel) if nw else 0.0
+        """Wheel velocity target per unit action, rad/s."""
+        self._scale = np.concatenate([leg, np.full(nw, wheel)])
+        self._offset = np.concatenate([q0, np.zeros(nw)])
+        self.low = np.concatenate([lower, np.full(nw, -limit)])
+        self.high = np.concatenate([upper, np.full(nw, limit)])
+        self._leg_ff = cfg.reference_feedforward
+        self._wheel_ff = cfg.wheel_feedforward and nw > 0
+        self._goal_step = goal_step
+        self._buf = np.zeros(self.num_actions)
+        self._name = spec.env_name
+
+    def process(self, action: Any) -> tuple[np.ndarray, bool]:
+        """Validate an action: NaN entries -> 0 (reported), everything clipped to [-1, 1].
+
+        Returns:
+            The action to apply (float64, a new array) and whether it contained a NaN.
+
+        Raises:
+            ValueError: the action has the wrong number of entries.
+        """
+        a = np.asarray(action, dtype=np.float64)
+        n = self.num_actions
+        if a.shape != (n,):
+            if a.size != n:
+                raise ValueError(
+                    f"action must have shape ({n},) for {self._name} (12 leg joints"
+                    f"{' + 4 wheels' if n == 16 else ''}), got {a.shape}"
+                )
+            a = a.reshape(n)
+        nan = False
+        s = a.dot(a)
+        if s != s:  # a NaN somewhere (or +inf and -inf together)
+            bad = np.isnan(a)
+            nan = bool(bad.any())
+            a = np.where(bad, 0.0, a)
+        return np.minimum(np.maximum(a, -1.0), 1.0), nan
+
+    def write_targets(self, a: np.ndarray, ctrl: np.ndarray, track: ReferenceTrack) -> None:
+        """Write the clipped actuator targets of action ``a`` into ``ctrl`` (``data.ctrl``)."""
+        t = np.multiply(self._scale, a, out=self._buf)
+        if self._leg_ff or self._wheel_ff:
+            row = track.index + self._goal_step
+            t[:12] += track.joint_pos[row] if self._leg_ff else self._offset[:12]
+            if self._wheel_ff:
+                t[12:] += track.wheel_vel[row]
+        else:
+            t += self._offset
+        np.minimum(np.maximum(t, self.low, out=t), self.high, out=ctrl)

@@ -1,0 +1,477 @@
+"""`MimicEnv`: DeepMimic-style imitation of a reference trajectory by a Go2 / Go2-W in MuJoCo."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium import spaces
+
+from mimic_envs import references, robots
+from mimic_envs.envs import randomization as dr
+from mimic_envs.envs import rewards
+from mimic_envs.envs.config import MimicEnvConfig, make_config
+from mimic_envs.envs.control import ActionMapper
+from mimic_envs.envs.observations import (
+    GOAL_STEP,
+    ObservationAssembler,
+    build_layouts,
+    noise_scales,
+)
+from mimic_envs.envs.reference_track import ReferenceTrack
+from mimic_envs.envs.step_terms import StepTerms
+from mimic_envs.references import Reference
+
+_BAD_STATE_WARNINGS = (
+    mujoco.mjtWarning.mjWARN_BADQPOS,
+    mujoco.mjtWarning.mjWARN_BADQVEL,
+    mujoco.mjtWarning.mjWARN_BADQACC,
+)
+_TRUNCATIONS = ("reference_end", "timeout")
+
+
+class MimicEnv(gym.Env):
+    r"""Imitate a kinematic reference trajectory with a simulated Unitree Go2 or Go2-W.
+
+    ## Description
+    Goal-conditioned motion imitation after DeepMimic (Peng et al. 2018), as in the MimicAgent
+    paper: a policy drives the robot's PD-controlled joints (and the Go2-W's wheels) so that
+    the simulated motion follows a reference trajectory from the registry (or any ``.npz``
+    file). MuJoCo simulates at the model's 0.004 s timestep; the policy acts at 50 Hz
+    (``frame_skip = 5``). Cyclic references (a trot) loop forever, each cycle shifted by the
+    reference's root offset so that the robot keeps travelling; non-cyclic ones (a flip) end
+    the episode when they end. ``env.unwrapped.model`` / ``.data`` are the MuJoCo model and
+    data, ``.frame_skip`` the physics steps per control step, ``.robot_spec`` the
+    :class:`~mimic_envs.robots.RobotSpec` and ``.reference`` the
+    :class:`~mimic_envs.references.Reference`. The reference is resampled once at the control
+    rate (:class:`~mimic_envs.envs.reference_track.ReferenceTrack`); ``step()`` only indexes.
+    Beyond the Gymnasium API: ``reference_target(offset)`` returns the (cycle-shifted) target
+    state, ``set_state_from_reference(offset)`` writes it into the simulation, and
+    ``playback_step()`` advances one step with the robot following the reference kinematically
+    (no physics), which earns the maximum imitation reward.
+
+    ## Action Space
+    ``Box(-1, 1, (12,))`` for Go2, ``(16,)`` for Go2-W, float32. Out-of-range values are
+    clipped; NaN entries are replaced by 0 and the step's ``info["action_nan"]`` is True (the
+    simulation never sees a NaN). Joint order is the robot spec's.
+
+    | index | actuator (MJCF) | joint | maps to | unit |
+    |---|---|---|---|---|
+    | 0-11 | ``FL_hip`` ... ``RR_calf`` | hinge, FL FR RL RR x hip thigh calf | PD target | rad |
+    | 12-15 | ``FL_wheel`` ... ``RR_wheel`` (Go2-W) | hinge, continuous | velocity target | rad/s |
+
+    Legs: ``q* = q_default + s_j a_j``, clipped to the joint range; the MJCF position
+    actuators apply ``tau = kp (q* - q) - kd dq`` (kp 40, kd 1) at every physics step, clipped
+    to the torque limits (hip, thigh 23.7, calf 45.43 N m). ``s_j`` defaults to the distance
+    from the default pose to the farther joint limit (hip 1.05, front thigh 2.59 / 2.69, rear
+    thigh 3.64 / 3.74, calf 0.96 / 1.22 rad on Go2 / Go2-W), because flips and handstands use
+    the whole range. Wheels: ``w* = s_w a`` with ``s_w`` = the 30.1 rad/s limit.
+    ``control__reference_feedforward=True`` makes legs ``q* = q_ref + 0.5 a`` and
+    ``control__wheel_feedforward=True`` wheels ``w* = w_ref + s_w a``.
+
+    ## Observation Space
+    ``Box(-inf, inf, (N,), float32)``: teacher N = 191 (Go2) / 203 (Go2-W), student 2190 /
+    2602; ``obs_mode="dict"`` gives ``Dict(teacher, student, privileged (96))``.
+    ``env.unwrapped.obs_layout`` maps every channel to its slice. Frames: "body" is the base
+    frame, "ref" the reference base frame; quaternions (w, x, y, z). The goal block describes
+    the reference one control step ahead (the target the next action is rewarded against);
+    the lookahead rows are +1, +5, +10 steps ahead. Values are raw physical quantities.
+
+    | channel | teacher idx | student idx | unit | meaning (Go2 / Go2-W indices) |
+    |---|---|---|---|---|
+    | proprio/root_quat | 0-3 | | - | base orientation, world (free joint ``root``) |
+    | proprio/projected_gravity | | 0-2 | - | gravity direction, body |
+    | proprio/root_ang_vel | 4-6 | 3-5 | rad/s | base angular velocity, body |
+    | proprio/joint_pos | 7-18 | 6-17 | rad | 12 leg hinge joints ``*_joint`` |
+    | proprio/joint_vel | 19-30 / 19-34 | 18-29 / 18-33 | rad/s | legs (+ 4 wheels) |
+    | proprio/last_action | 31-42 / 35-50 | 30-41 / 34-49 | - | previous action, clipped |
+    | goal/root_pos_error | 43-45 / 51-53 | | m | reference minus base position, body |
+    | goal/ref_root_quat | 46-49 / 54-57 | | - | reference orientation, world |
+    | goal/ref_projected_gravity | | 42-44 / 50-52 | - | gravity direction, ref (no yaw) |
+    | goal/ref_lin_vel | 50-52 / 58-60 | 45-47 / 53-55 | m/s | reference velocity, ref |
+    | goal/ref_ang_vel | 53-55 / 61-63 | 48-50 / 56-58 | rad/s | reference ang. velocity, ref |
+    | goal/ref_joint_pos | 56-67 / 64-75 | 51-62 / 59-70 | rad | reference joint angles |
+    | goal/ref_joint_vel | 68-79 / 76-91 | 63-74 / 71-86 | rad/s | reference joint (+ wheel) vel. |
+    | goal/phase | 80-82 / 92-94 | 75-77 / 87-89 | - | phi, sin 2 pi phi, cos 2 pi phi |
+    | goal/ee_error | 83-94 / 95-106 | 78-89 / 90-101 | m | ref - actual sites ``*_foot``, body |
+    | privileged/base_lin_vel | 95-97 / 107-109 | | m/s | base velocity, body |
+    | privileged/link_pos | 98-133 / 110-145 | | m | thighs, calves, end effectors, body |
+    | privileged/base_height | 134 / 146 | | m | base height above the floor |
+    | privileged/contacts | 135-138 / 147-150 | | - | geoms ``*_foot`` / ``*_wheel`` touch (0/1) |
+    | privileged/lookahead_root_offset | 139-147 / 151-159 | | m | ref - base position, body |
+    | privileged/lookahead_joint_pos | 148-183 / 160-195 | | rad | reference joint angles |
+    | privileged/dr_params | 184-190 / 196-202 | | - | randomization, 0 = nominal |
+    | history | | 90-2189 / 102-2601 | - | student proprio of the last 50 steps |
+
+    The history holds the student proprio frames (42 / 50 values) of the previous 50 control
+    steps, oldest first, filled with the first frame at reset. With observation noise on,
+    the proprio channels (and so the history) carry uniform noise.
+
+    ## Rewards
+    ``r = sum_m w_m exp(-k_m e_m) + sum_n w_n c_n``. Every weighted term is in
+    ``info["reward_terms"]`` and they sum to the reward exactly. Defaults follow MimicKit's
+    DeepMimic env (see :class:`~mimic_envs.envs.config.RewardConfig`); each is the config
+    field ``reward__<term>_weight`` / ``reward__<term>_scale``.
+
+    | term | e (imitation) or c (cost) | w | k |
+    |---|---|---|---|
+    | reward_joint_pos | sum (q - q_ref)^2 over 12 leg joints | 0.5 | 0.25 |
+    | reward_joint_vel | sum (dq - dq_ref)^2 over legs + wheels | 0.1 | 0.01 |
+    | reward_root_pos | abs(p - p_ref)^2, world | 0.075 | 5 |
+    | reward_root_rot | angle(q_base, q_ref)^2 | 0.075 | 0.5 |
+    | reward_root_lin_vel | abs(v - v_ref)^2, world | 0.05 | 1 |
+    | reward_root_ang_vel | abs(w - w_ref)^2, world | 0.05 | 0.1 |
+    | reward_end_effector | sum abs((x_f - p) - (x_f_ref - p_ref))^2, world | 0.15 | 10 |
+    | cost_action_rate | sum (a_t - a_t-1)^2 | -0.01 | |
+    | cost_joint_vel | sum dq^2 (legs) | -1e-5 | |
+    | cost_joint_acc | sum ((dq_t - dq_t-1) / dt)^2 (legs) | -2.5e-7 | |
+    | cost_joint_pos_limit | rad outside 95 % of each joint range | -1 | |
+    | cost_joint_vel_limit | rad/s beyond 90 % of the velocity limits | -0.1 | |
+    | cost_torque_limit | N m beyond 90 % of the torque limits | -0.01 | |
+
+    Exact tracking earns the maximum imitation reward, ``env.unwrapped.max_imitation_reward``
+    (1.0 by default). ``info["tracking_errors"]`` gives the paper's ``E_RP`` (m), ``E_RR``
+    (rad), ``E_JR`` (mean abs, rad), ``E_JV`` (mean abs, legs + wheels, rad/s), ``E_LV``
+    (m/s) and ``E_AV`` (rad/s) of the step.
+
+    ## Starting State
+    Reference state initialization: base pose and velocity (world linear, body angular),
+    joint angles and velocities and wheel speeds of the reference at a random control step
+    of it (``reference__init_phase="random"``), at phase 0 (``"zero"``), or at
+    ``reset(options={"phase": phi})``. Randomized model parameters are re-sampled at every
+    reset from ``self.np_random``, so ``reset(seed=...)`` reproduces an episode exactly.
+
+    ## Episode End
+    ``info["termination_reason"]`` is one of:
+
+    - ``"fell"`` (terminated): a base or thigh geom (hips with ``termination__hip_contact``)
+      touches the ground;
+    - ``"pose_deviation"`` (terminated): base position error > 0.5 m or orientation error >
+      1.0 rad (``termination__max_root_pos_error`` / ``max_root_rot_error``);
+    - ``"diverged"`` (terminated, ``info["diverged"]`` True, reward 0, tracking errors NaN):
+      NaN or huge velocities or a MuJoCo bad-state warning; the next ``reset()`` is clean;
+    - ``"reference_end"`` (truncated): a non-cyclic reference reached its last frame;
+    - ``"timeout"`` (truncated): ``termination__episode_length_s`` (20 s) elapsed;
+    - ``None``: the episode goes on.
+
+    Falls and pose deviations are not checked on the first step after a reset.
+
+    ## Arguments
+    | argument | type | default | description |
+    |---|---|---|---|
+    | robot | str or None | None | ``"go2"`` / ``"go2w"``; with ``skill``, a registered one |
+    | skill | str or None | None | CamelCase skill name in the reference registry |
+    | reference | Reference, path or None | None | a reference object or ``.npz`` file |
+    | obs_mode | str or None | ``"teacher"`` | ``"teacher"``, ``"student"`` or ``"dict"`` |
+    | render_mode | str or None | None | ``"rgb_array"`` for offscreen frames |
+    | randomize | bool or None | off | domain randomization and observation noise |
+    | config | MimicEnvConfig, dict or None | None | the full configuration |
+    | \*\*overrides | | | ``group__field=value`` or ``group={...}`` (:mod:`.config`) |
+
+    ## Version History
+    - v0: initial version.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 50}
+
+    def __init__(
+        self,
+        robot: str | None = None,
+        skill: str | None = None,
+        reference: Reference | str | Path | None = None,
+        *,
+        obs_mode: str | None = None,
+        render_mode: str | None = None,
+        randomize: bool | None = None,
+        config: MimicEnvConfig | dict[str, Any] | None = None,
+        **overrides: Any,
+    ) -> None:
+        cfg = make_config(config, **overrides)
+        if obs_mode is not None:
+            cfg = make_config(cfg, observation__mode=obs_mode)
+        if randomize is not None:
+            cfg = make_config(cfg, randomization__enabled=bool(randomize))
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.config = cfg
+        self.render_mode = render_mode
+        self.reference = _resolve_reference(robot, skill, reference)
+        self.robot_spec = spec = robots.load(self.reference.robot)
+        self.model = spec.compile_model()
+        if cfg.sim.timestep is not None:
+            self.model.opt.timestep = cfg.sim.timestep
+        self.data = mujoco.MjData(self.model)
+        self.frame_skip = cfg.sim.frame_skip
+        look = tuple(cfg.observation.lookahead_steps)
+        self._track = ReferenceTrack(self.reference, spec, self.dt, look, GOAL_STEP)
+        self._actions = ActionMapper(spec, cfg.control, GOAL_STEP)
+        self.leg_action_scale = self._actions.leg_action_scale
+        """Leg target offset per unit action in use, rad (12,)."""
+        na = self._actions.num_actions
+        self._layouts = build_layouts(
+            12 + spec.num_wheels, na, len(look), cfg.observation.history_length
+        )
+        self._terms = StepTerms(
+            self.model, self.data, spec, self._track, self._layouts, cfg, self.dt
+        )
+        self._assemble = ObservationAssembler(self._layouts, cfg.observation.mode)
+        self._setup_spaces(na)
+        self._setup_randomization()
+        self._qpos, self._qvel, self._ctrl = self.data.qpos, self.data.qvel, self.data.ctrl
+        self._warnings = [self.data.warning[int(w)] for w in _BAD_STATE_WARNINGS]
+        self._max_qvel_sq = cfg.sim.max_qvel**2
+        t = cfg.termination
+        self._max_steps = max(1, round(t.episode_length_s / self.dt))
+        self._grace_steps = t.grace_steps
+        self._max_rp = math.inf if t.max_root_pos_error is None else t.max_root_pos_error
+        self._max_rr = math.inf if t.max_root_rot_error is None else t.max_root_rot_error
+        self._last_action = np.zeros(na)
+        self._steps = 0
+        self._next_push = 0
+        self._renderer: Any = None
+
+    @property
+    def dt(self) -> float:
+        """Control period, s (``model.opt.timestep * frame_skip``)."""
+        return float(self.model.opt.timestep) * self.frame_skip
+
+    @property
+    def max_imitation_reward(self) -> float:
+        """Imitation reward of a state matching the reference exactly (sum of imitation weights)."""
+        return self._terms.params.max_imitation_reward
+
+    @property
+    def obs_layout(self) -> dict[str, slice] | dict[str, dict[str, slice]]:
+        """Channel name -> slice of the observation (``"dict"`` mode: one map per key)."""
+        lay, mode = self._layouts, self.config.observation.mode
+        if mode == "dict":
+            return {"teacher": dict(lay.teacher), "student": dict(lay.student),
+                    "privileged": dict(lay.privileged)}  # fmt: skip
+        return dict(lay.teacher if mode == "teacher" else lay.student)
+
+    def _setup_spaces(self, na: int) -> None:
+        lay = self._layouts
+        self.action_space = spaces.Box(-1.0, 1.0, (na,), dtype=np.float32)
+        sizes = {
+            "teacher": lay.teacher_size,
+            "student": len(lay.student_index) + lay.history_length * len(lay.student_proprio_index),
+            "privileged": len(lay.privileged_index),
+        }
+        boxes = {k: spaces.Box(-np.inf, np.inf, (n,), dtype=np.float32) for k, n in sizes.items()}
+        mode = self.config.observation.mode
+        self.observation_space = spaces.Dict(boxes) if mode == "dict" else boxes[mode]
+
+    def _setup_randomization(self) -> None:
+        m, cfg = self.model, self.config
+        floor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+        base = self._terms.base_id
+        self._dr_ids = dr.ModelIds(
+            friction_geoms=np.array([floor, *self._terms.ee_geoms]),
+            base_body=base,
+            link_bodies=np.flatnonzero((m.body_rootid == base) & (np.arange(m.nbody) != base)),
+            leg_actuators=np.arange(12),
+            all_actuators=np.arange(m.nu),
+        )
+        self._nominal = dr.NominalModel.capture(m)
+        self._dr_params = np.zeros(len(dr.DR_PARAM_NAMES))
+        n = cfg.noise
+        self._noise = noise_scales(self._layouts, {
+            "proprio/root_quat": n.root_quat, "proprio/projected_gravity": n.projected_gravity,
+            "proprio/root_ang_vel": n.root_ang_vel, "proprio/joint_pos": n.joint_pos,
+            "proprio/joint_vel": n.joint_vel,
+        })  # fmt: skip
+        self._noise_on = cfg.noise_enabled
+        r = cfg.randomization
+        self._push_on = r.enabled and r.push_interval_s is not None and r.push_velocity > 0
+
+    # ------------------------------------------------------------------------ gym interface
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray | dict[str, np.ndarray], dict[str, Any]]:
+        """Reset to a reference state (RSI); ``options={"phase": phi}`` picks the start phase."""
+        super().reset(seed=seed)
+        options = dict(options or {})
+        phase = options.pop("phase", None)
+        if options:
+            raise ValueError(f"unknown reset options {sorted(options)}; the only option is 'phase'")
+        rng, cfg, track = self.np_random, self.config, self._track
+        self._dr_params = dr.randomize_model(self.model, self._nominal, rng, cfg.randomization,
+                                             self._dr_ids)  # fmt: skip
+        mujoco.mj_resetData(self.model, self.data)
+        track.reset(track.start_index(cfg.reference.init_phase, rng, phase))
+        self.set_state_from_reference()
+        self._last_action[:] = 0.0
+        self._actions.write_targets(self._last_action, self._ctrl, track)
+        self._steps = 0
+        if self._push_on:
+            self._next_push = dr.sample_push_delay(rng, cfg.randomization.push_interval_s, self.dt)
+        self._terms.reset()
+        self._assemble.reset()
+        pool, _ = self._terms.evaluate(self._last_action, self._dr_params, noise=self._obs_noise())
+        info = {"phase": float(track.phase[track.index]), "reference_index": track.index,
+                "dr_params": self._dr_params.copy()}  # fmt: skip
+        return self._assemble(pool), info
+
+    def step(self, action: np.ndarray) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        """Apply one 50 Hz action, simulate ``frame_skip`` physics steps, score the result."""
+        a, nan = self._actions.process(action)
+        if self._push_on and self._steps >= self._next_push:
+            r = self.config.randomization
+            self._qvel[0:2] += dr.sample_push(self.np_random, r.push_velocity)
+            self._next_push = self._steps + dr.sample_push_delay(self.np_random, r.push_interval_s,
+                                                                 self.dt)  # fmt: skip
+        self._actions.write_targets(a, self._ctrl, self._track)
+        mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
+        mujoco.mj_kinematics(self.model, self.data)  # positions consistent with the new qpos
+        self._steps += 1
+        self._track.advance()
+        return self._finish_step(a, nan)
+
+    def playback_step(self) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        """Advance one control step with the state set to the reference (no physics).
+
+        The robot follows the reference kinematically, so the step earns the maximum
+        imitation reward; useful to check a reference, the reward and the observations, and
+        to render the reference itself. The action counts as zero.
+        """
+        self._steps += 1
+        self._track.advance()
+        self.data.time += self.dt
+        self.set_state_from_reference()
+        return self._finish_step(np.zeros_like(self._last_action), False)
+
+    def set_state_from_reference(self, offset: int = 0) -> None:
+        """Write the reference state ``offset`` control steps ahead into ``qpos`` / ``qvel``.
+
+        Sets the base pose and velocity (world-frame linear, body-frame angular, as MuJoCo's
+        free joint expects), the leg joint angles and velocities and the wheel speeds, then
+        runs ``mj_forward`` so that derived quantities and contacts match.
+        """
+        tr, row, spec = self._track, self._track.index + offset, self.robot_spec
+        q, v = self._qpos, self._qvel
+        q[0:3] = tr.pos[row]
+        q[3:7] = tr.quat[row]
+        q[spec.leg_qpos_adr] = tr.joint_pos[row]
+        v[0:3] = tr.lin_vel[row]
+        v[3:6] = tr.ang_vel_body[row]
+        v[self._terms.joint_dofs] = tr.joint_vel[row]
+        mujoco.mj_forward(self.model, self.data)
+
+    def reference_target(self, offset: int = 0) -> dict[str, Any]:
+        """The reference state ``offset`` control steps ahead (world frame, cycle offset applied).
+
+        Returns:
+            ``base_pos``, ``base_quat``, ``base_lin_vel``, ``base_ang_vel`` (world),
+            ``joint_pos``, ``joint_vel`` (legs then wheels), ``ee_pos`` (4, 3) world, ``phase``.
+        """
+        tr, row = self._track, self._track.index + offset
+        return {
+            "base_pos": tr.pos[row].copy(), "base_quat": tr.quat[row].copy(),
+            "base_lin_vel": tr.lin_vel[row].copy(), "base_ang_vel": tr.ang_vel[row].copy(),
+            "joint_pos": tr.joint_pos[row].copy(), "joint_vel": tr.joint_vel[row].copy(),
+            "ee_pos": tr.ee_pos[row].copy(), "phase": float(tr.phase[row]),
+        }  # fmt: skip
+
+    def render(self) -> np.ndarray | None:
+        """An (H, W, 3) uint8 frame (``render_mode="rgb_array"``) with the reference ghost."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called without render_mode; pass render_mode='rgb_array'")
+            return None
+        if self._renderer is None:
+            from mimic_envs.envs.rendering import GhostRenderer
+
+            self._renderer = GhostRenderer(self.model, self.config.render, self._terms.base_id)
+        tr = self._track
+        ghost = self._qpos.copy()
+        ghost[0:3] = tr.pos[tr.index]
+        ghost[3:7] = tr.quat[tr.index]
+        ghost[self.robot_spec.leg_qpos_adr] = tr.joint_pos[tr.index]
+        return self._renderer.render(self.data, ghost)
+
+    def close(self) -> None:
+        """Release the renderer."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    # -------------------------------------------------------------------------- internals
+    def _obs_noise(self) -> np.ndarray | None:
+        if not self._noise_on:
+            return None
+        return dr.sample_observation_noise(self.np_random, self._noise)
+
+    def _diverged(self) -> bool:
+        w = self._warnings
+        if w[0].number or w[1].number or w[2].number:
+            return True
+        v = self._qvel
+        return not v.dot(v) < self._max_qvel_sq  # NaN, inf or too fast
+
+    def _finish_step(
+        self, a: np.ndarray, nan: bool
+    ) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        diverged = self._diverged()
+        pool, ev = self._terms.evaluate(self._last_action, self._dr_params, action=a,
+                                        noise=self._obs_noise(), sanitize=diverged)  # fmt: skip
+        if diverged:
+            reward, reason = 0.0, "diverged"
+            terms = dict.fromkeys(rewards.TERM_NAMES, 0.0)
+            errors = dict.fromkeys(rewards.TRACKING_ERRORS, math.nan)
+        else:
+            reward, terms, errors = ev["reward"], ev["terms"], ev["errors"]
+            reason = self._check_done(ev["fell"], errors)
+        self._last_action[:] = a
+        tr = self._track
+        info = {
+            "reward_terms": terms,
+            "tracking_errors": errors,
+            "termination_reason": reason,
+            "diverged": diverged,
+            "action_nan": nan,
+            "phase": tr.phase_list[tr.index],
+            "cycle": tr.cycle,
+        }
+        terminated = reason in ("fell", "pose_deviation", "diverged")
+        return self._assemble(pool), reward, terminated, reason in _TRUNCATIONS, info
+
+    def _check_done(self, fell: bool, e: dict[str, float]) -> str | None:
+        if self._steps > self._grace_steps:
+            if fell:
+                return "fell"
+            if e["E_RP"] > self._max_rp or e["E_RR"] > self._max_rr:
+                return "pose_deviation"
+        if self._track.at_end:
+            return "reference_end"
+        if self._steps >= self._max_steps:
+            return "timeout"
+        return None
+
+
+def _resolve_reference(
+    robot: str | None, skill: str | None, reference: Reference | str | Path | None
+) -> Reference:
+    """The reference named by the constructor arguments, with errors that say what to pass."""
+    name = robots.normalize_name(robot) if robot is not None else None
+    if reference is not None:
+        ref = reference if isinstance(reference, Reference) else references.load_file(reference)
+        if name is not None and ref.robot != name:
+            env_name = robots.load(ref.robot).env_name
+            raise ValueError(
+                f"reference {ref.source} is for robot {ref.robot!r} but the env was made for "
+                f"{name!r}; use Mimic{env_name}-Custom-v0 or robot={ref.robot!r}"
+            )
+        return ref
+    if skill is not None:
+        if name is None:
+            raise ValueError(f"skill={skill!r} needs robot='go2' or robot='go2w'")
+        return references.load(name, skill)
+    env_name = robots.load(name).env_name if name else "Go2"
+    raise ValueError(
+        "no reference given: pass reference=PATH (an .npz file) or a Reference, e.g. "
+        f"gym.make('Mimic{env_name}-Custom-v0', reference='my_skill.npz'), or robot= and "
+        "skill= of a registered reference (see `mimic list`)"
+    )

@@ -1,0 +1,52 @@
+"""Offscreen rendering: an (H, W, 3) uint8 frame with the reference ghost (needs GL)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+
+@pytest.fixture
+def rendering_env(make_env):
+    env = make_env("go2w_trot", render_mode="rgb_array", render__width=160, render__height=120)
+    env.reset(seed=0)
+    try:
+        env.render()
+    except Exception as exc:  # no usable GL backend on this machine
+        pytest.skip(f"offscreen rendering unavailable (MUJOCO_GL=egl or osmesa needed): {exc}")
+    return env
+
+
+def test_render_returns_an_rgb_frame(rendering_env):
+    frame = rendering_env.render()
+    assert frame.shape == (120, 160, 3) and frame.dtype == np.uint8
+    assert frame.std() > 5  # not a blank image
+    rendering_env.step(np.zeros(16))
+    assert rendering_env.render().shape == (120, 160, 3)
+
+
+def test_ghost_is_drawn(rendering_env, make_env):
+    u = rendering_env.unwrapped
+    u.data.qpos[0] += 0.4  # move the robot away from its reference ghost
+    import mujoco
+
+    mujoco.mj_forward(u.model, u.data)
+    with_ghost = rendering_env.render()
+    plain = make_env(
+        "go2w_trot",
+        render_mode="rgb_array",
+        render__width=160,
+        render__height=120,
+        render__ghost=False,
+    )
+    plain.reset(seed=0)
+    plain.unwrapped.data.qpos[:] = u.data.qpos
+    mujoco.mj_forward(plain.unwrapped.model, plain.unwrapped.data)
+    assert np.abs(with_ghost.astype(int) - plain.render().astype(int)).sum() > 0
+
+
+def test_render_without_mode_returns_none(make_env):
+    env = make_env("go2_trot")
+    env.reset(seed=0)
+    with pytest.warns(UserWarning, match="render_mode"):
+        assert env.render() is None
