@@ -57,8 +57,11 @@ class SB3PPOConfig:
     """Gradient clipping."""
     target_kl: float | None = 0.03
     """Early-stop an update when the approximate KL exceeds this (None: never)."""
-    log_std_init: float = -1.0
-    """Initial log standard deviation of the Gaussian policy (exp(-1) = 0.37 of the range)."""
+    log_std_init: float = -2.3
+    """Initial log standard deviation of the Gaussian policy: exp(-2.3) = 0.1 of the action
+    range, small exploration noise as in DeepMimic (the default action scale reaches the whole
+    joint range, so 0.1 is already 0.1-0.36 rad; with -1.0 the robot falls within 0.4 s and
+    PPO first learns to end episodes)."""
     net_arch: tuple[int, ...] = (256, 256, 128)
     """Hidden layers of actor and critic (paper: 512-256-128 on GPU; narrower for CPU)."""
     normalize_obs: bool = True
@@ -110,9 +113,6 @@ class SB3PPOTrainer(Trainer):
     config_class = SB3PPOConfig
 
     def default_config(self, env_id: str) -> SB3PPOConfig:
-        # Go2-W has 4 more actuators and more dynamic skills: a little more exploration noise.
-        if "Go2W-" in env_id:
-            return SB3PPOConfig(log_std_init=-0.8)
         return SB3PPOConfig()
 
     def train(
