@@ -45,7 +45,9 @@ class Args:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     for f in dataclasses.fields(Args):
-        parser.add_argument(f"--{f.name.replace('_', '-')}", type=type(f.default), default=f.default)
+        parser.add_argument(
+            f"--{f.name.replace('_', '-')}", type=type(f.default), default=f.default
+        )
     args = Args(**{k.replace("-", "_"): v for k, v in vars(parser.parse_args()).items()})
 
     import gymnasium as gym
@@ -61,7 +63,9 @@ def main() -> None:
 
     # 1. PPO for a fixed wall-clock budget
     trainer = get_trainer("sb3-ppo")
-    cfg = trainer.make_config(args.env_id, {"time_budget_s": args.budget_min * 60, "checkpoint_every": 0})
+    cfg = trainer.make_config(
+        args.env_id, {"time_budget_s": args.budget_min * 60, "checkpoint_every": 0}
+    )
     print(f"training sb3-ppo on {args.env_id} for {args.budget_min:g} min ...", flush=True)
     run = trainer.train(args.env_id, cfg, out / "ppo", seed=args.seed, steps=10**9, progress=False)
 
@@ -73,18 +77,29 @@ def main() -> None:
     }
     evals = {}
     for name, pol in policies.items():
-        evals[name] = evaluate_policy(args.env_id, pol, episodes=args.episodes, robustness_episodes=0,
-                                      seed=args.seed)
+        evals[name] = evaluate_policy(
+            args.env_id, pol, episodes=args.episodes, robustness_episodes=0, seed=args.seed
+        )
 
     # 3. throughput of every trainer
     throughput = {"sb3-ppo (budget run)": run.steps_per_second}
-    for name, overrides in (("sb3-ppo", {}), ("torchrl-ppo", {}), ("dagger", {"teacher": str(run.policy_dir)})):
+    for name, overrides in (
+        ("sb3-ppo", {}),
+        ("torchrl-ppo", {}),
+        ("dagger", {"teacher": str(run.policy_dir)}),
+    ):
         try:
             tr = get_trainer(name)
-            res = tr.train(args.env_id, tr.make_config(args.env_id, overrides), out / f"tp-{name}",
-                           seed=args.seed, steps=args.throughput_steps, progress=False)
+            res = tr.train(
+                args.env_id,
+                tr.make_config(args.env_id, overrides),
+                out / f"tp-{name}",
+                seed=args.seed,
+                steps=args.throughput_steps,
+                progress=False,
+            )
             throughput[name] = res.steps_per_second
-        except Exception as exc:  # noqa: BLE001 - report, keep the other figures
+        except Exception as exc:
             throughput[name] = float("nan")
             print(f"  {name}: failed ({type(exc).__name__}: {exc})")
 
@@ -94,18 +109,29 @@ def main() -> None:
     print(header)
     print("-" * len(header))
     for name, ev in evals.items():
-        print(f"{name:8s} {ev['imitation_reward_per_step']:10.4f} "
-              + " ".join(f"{ev[k]:8.4f}" for k in TRACKING_KEYS))
-    print(f"(maximum imitation reward per step: {evals['ppo']['max_imitation_reward_per_step']:.3f})")
+        print(
+            f"{name:8s} {ev['imitation_reward_per_step']:10.4f} "
+            + " ".join(f"{ev[k]:8.4f}" for k in TRACKING_KEYS)
+        )
+    print(
+        f"(maximum imitation reward per step: {evals['ppo']['max_imitation_reward_per_step']:.3f})"
+    )
     print("\ntraining throughput (env steps/s, this machine)")
     for name, sps in throughput.items():
         print(f"  {name:22s} {sps:10.0f}")
 
     plot = _plot(out / "ppo" / "tb" / "progress.csv", args)
-    path = save_results("learning_curve", dataclasses.asdict(args), {
-        "ppo_steps": run.env_steps, "ppo_seconds": run.seconds, "evaluation": evals,
-        "throughput_steps_per_s": throughput, "plot": str(plot) if plot else None,
-    })
+    path = save_results(
+        "learning_curve",
+        dataclasses.asdict(args),
+        {
+            "ppo_steps": run.env_steps,
+            "ppo_seconds": run.seconds,
+            "evaluation": evals,
+            "throughput_steps_per_s": throughput,
+            "plot": str(plot) if plot else None,
+        },
+    )
     print(f"\nresults: {path}")
 
 
@@ -113,8 +139,11 @@ def _plot(progress_csv: Path, args: Args) -> Path | None:
     from mimic_cli.demo import write_summary_plot
 
     RESULTS_DIR.mkdir(parents=True, exist_ok=True)
-    return write_summary_plot(progress_csv, RESULTS_DIR / f"learning_curve-{time.strftime('%Y%m%d-%H%M%S')}.png",
-                              f"sb3-ppo on {args.env_id}, {args.budget_min:g} min CPU budget")
+    return write_summary_plot(
+        progress_csv,
+        RESULTS_DIR / f"learning_curve-{time.strftime('%Y%m%d-%H%M%S')}.png",
+        f"sb3-ppo on {args.env_id}, {args.budget_min:g} min CPU budget",
+    )
 
 
 if __name__ == "__main__":

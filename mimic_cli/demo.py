@@ -88,28 +88,41 @@ def run_demo(args: DemoArgs) -> dict[str, Any]:
     trainer = get_trainer("sb3-ppo")
     cfg = trainer.make_config(env_id, {"checkpoint_every": 0})
     run_dir = out / "run"
-    train = trainer.train(env_id, cfg, run_dir, seed=args.seed, steps=args.steps, progress=args.progress)
-    print(f"  {train.env_steps:,} steps in {train.seconds:.0f} s ({train.steps_per_second:.0f} steps/s)")
+    train = trainer.train(
+        env_id, cfg, run_dir, seed=args.seed, steps=args.steps, progress=args.progress
+    )
+    sps = train.steps_per_second
+    print(f"  {train.env_steps:,} steps in {train.seconds:.0f} s ({sps:.0f} steps/s)")
 
     _step(5, "evaluate the policy and write the summary")
     policy = load_policy(train.policy_dir)
-    figures = evaluate_policy(env_id, policy, episodes=args.episodes, seed=args.seed,
-                              env_kwargs={"termination__episode_length_s": 10.0},
-                              video=out / "policy.mp4")
+    figures = evaluate_policy(
+        env_id,
+        policy,
+        episodes=args.episodes,
+        seed=args.seed,
+        env_kwargs={"termination__episode_length_s": 10.0},
+        video=out / "policy.mp4",
+    )
     (out / "eval.json").write_text(json.dumps(_clean(figures), indent=2))
     plot = write_summary_plot(run_dir / "tb" / "progress.csv", out / "summary.png", env_id)
     minutes = (time.perf_counter() - t_start) / 60
     write_summary_md(out / "summary.md", env_id, args, report, train, figures, plot, minutes)
     print("  tracking " + "  ".join(f"{k} {figures[k]:.3f}" for k in TRACKING_KEYS))
-    print(f"  imitation reward per step {figures['imitation_reward_per_step']:.3f} of "
-          f"{figures['max_imitation_reward_per_step']:.2f}; success rate under randomization "
-          f"{figures.get('success_rate', float('nan')):.2f}")
-    print(f"\ndone in {minutes:.1f} min. Results in {out}/: summary.md, summary.png, policy.mp4, "
-          "reference.mp4, eval.json, run/")
+    print(
+        f"  imitation reward per step {figures['imitation_reward_per_step']:.3f} of "
+        f"{figures['max_imitation_reward_per_step']:.2f}; success rate under randomization "
+        f"{figures.get('success_rate', float('nan')):.2f}"
+    )
+    print(
+        f"\ndone in {minutes:.1f} min. Results in {out}/: summary.md, summary.png, policy.mp4, "
+        "reference.mp4, eval.json, run/"
+    )
     print("\nFor a full-length run (hours on a workstation; the paper trains ~10k PPO iterations):")
-    print(f"  mimic train {env_id} --trainer sb3-ppo --steps 50000000 --set n_envs=16 --out runs/{name}")
-    print(f"  mimic train {env_id} --trainer dagger --teacher runs/{name}/policy --out runs/{name}-student")
-    print(f"  mimic eval {env_id} --policy runs/{name}/policy --video {name}.mp4")
+    run = f"runs/{name}"
+    print(f"  mimic train {env_id} --trainer sb3-ppo --steps 50000000 --set n_envs=16 --out {run}")
+    print(f"  mimic distill {env_id} --teacher {run}/policy --out {run}-student")
+    print(f"  mimic eval {env_id} --policy {run}/policy --video {name}.mp4")
     return figures
 
 
@@ -161,8 +174,10 @@ def write_summary_plot(progress_csv: Path, path: Path, title: str) -> Path | Non
     ax.set_xlabel("env steps")
     ax.set_title("reward per step")
     ax.legend()
-    for ax, keys, unit in ((axes[1], ("err/E_RP", "err/E_JR", "err/E_RR"), "m / rad"),
-                           (axes[2], ("err/E_LV", "err/E_AV", "err/E_JV"), "m/s / rad/s")):
+    for ax, keys, unit in (
+        (axes[1], ("err/E_RP", "err/E_JR", "err/E_RR"), "m / rad"),
+        (axes[2], ("err/E_LV", "err/E_AV", "err/E_JV"), "m/s / rad/s"),
+    ):
         for k in keys:
             if k in cols:
                 ax.plot(steps, cols[k], label=k.split("/")[1])
@@ -176,8 +191,16 @@ def write_summary_plot(progress_csv: Path, path: Path, title: str) -> Path | Non
     return path
 
 
-def write_summary_md(path: Path, env_id: str, args: DemoArgs, report, train, figures: dict,
-                     plot: Path | None, minutes: float) -> None:
+def write_summary_md(
+    path: Path,
+    env_id: str,
+    args: DemoArgs,
+    report,
+    train,
+    figures: dict,
+    plot: Path | None,
+    minutes: float,
+) -> None:
     """The one-page summary."""
     from mimic_envs.evaluation import TRACKING_KEYS
 
@@ -200,7 +223,9 @@ def write_summary_md(path: Path, env_id: str, args: DemoArgs, report, train, fig
         f"## Training (sb3-ppo, {train.env_steps:,} steps, {train.seconds:.0f} s, "
         f"{train.steps_per_second:.0f} steps/s)",
         "",
-        "![reward and tracking error against steps](summary.png)" if plot else "(matplotlib missing: no plot)",
+        "![reward and tracking error against steps](summary.png)"
+        if plot
+        else "(matplotlib missing: no plot)",
         "",
         "## Evaluation",
         "",
@@ -209,9 +234,20 @@ def write_summary_md(path: Path, env_id: str, args: DemoArgs, report, train, fig
         *(f"| {k} | {f(figures.get(k))} |" for k in TRACKING_KEYS),
         f"| imitation reward per step | {f(figures['imitation_reward_per_step'])} "
         f"(max {f(figures['max_imitation_reward_per_step'])}) |",
-        *(f"| {k} | {f(figures.get(k))} |" for k in ("mean_velocity", "velocity_error",
-          "periodic_stability", "stance_duty", "cycle_duration_frames", "success_rate",
-          "time_to_failure", "distance_travelled") if k in figures),
+        *(
+            f"| {k} | {f(figures.get(k))} |"
+            for k in (
+                "mean_velocity",
+                "velocity_error",
+                "periodic_stability",
+                "stance_duty",
+                "cycle_duration_frames",
+                "success_rate",
+                "time_to_failure",
+                "distance_travelled",
+            )
+            if k in figures
+        ),
         "",
         "Policy rollout with the reference ghost: `policy.mp4`. A short CPU run only starts to "
         "track the reference; see the commands printed at the end of the demo for a full run.",

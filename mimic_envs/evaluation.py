@@ -190,9 +190,9 @@ def _robustness(
 ) -> dict:
     env = gym.make(make_id, randomize=True, **kwargs)
     u = env.unwrapped
-    max_steps = int(round(u.config.termination.episode_length_s / dt))
+    max_steps = round(u.config.termination.episode_length_s / dt)
     if not ref.cyclic:
-        max_steps = min(max_steps, int(round(ref.duration_s / dt)))
+        max_steps = min(max_steps, round(ref.duration_s / dt))
     traces = [run_episode(env, policy, seed + i) for i in range(episodes)]
     env.close()
     ok = [t.reason not in FAILURES for t in traces]

@@ -12,7 +12,9 @@ ORDER = 45
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("env_id", help="e.g. MimicGo2W-WheelieRoll-v0")
-    p.add_argument("--teacher", type=Path, required=True, help="teacher policy folder (mimic train --out)")
+    p.add_argument(
+        "--teacher", type=Path, required=True, help="teacher policy folder (mimic train --out)"
+    )
     p.add_argument("--steps", type=int, help="environment steps (default: the dagger trainer's)")
     p.add_argument("--out", type=Path, help="run folder (default runs/<env>-student-s<seed>)")
     p.add_argument("--seed", type=int, default=0)

@@ -58,24 +58,25 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(figures, indent=2))
         return 0
+    f = {k: _fmt(v) for k, v in figures.items()}
     print(f"{args.env_id}  policy {args.policy} ({info.get('trainer')}, obs {policy.obs_mode})")
-    print("tracking  " + "  ".join(f"{k} {_fmt(figures[k])}" for k in TRACKING_KEYS))
+    print("tracking  " + "  ".join(f"{k} {f[k]}" for k in TRACKING_KEYS))
     print(
-        f"reward    per step {_fmt(figures['imitation_reward_per_step'])} imitation of "
-        f"{_fmt(figures['max_imitation_reward_per_step'])} max; episode {_fmt(figures['episode_reward'])} "
-        f"over {_fmt(figures['episode_length_s'])} s; ends: {figures['termination_reasons']}"
+        f"reward    {f['imitation_reward_per_step']} imitation per step (max "
+        f"{f['max_imitation_reward_per_step']}); episode {f['episode_reward']} over "
+        f"{f['episode_length_s']} s; ends: {figures['termination_reasons']}"
     )
     if "mean_velocity" in figures:
         print(
-            f"gait      mean vel {_fmt(figures['mean_velocity'])} m/s (ref {_fmt(figures['commanded_velocity'])}), "
-            f"vel MAE {_fmt(figures['velocity_error'])}, periodic stability {_fmt(figures['periodic_stability'])}, "
-            f"stance duty {_fmt(figures['stance_duty'])} %, cycle {_fmt(figures['cycle_duration_frames'])} "
-            f"+- {_fmt(figures['cycle_duration_std'])} frames"
+            f"gait      mean vel {f['mean_velocity']} m/s (ref {f['commanded_velocity']}), "
+            f"vel MAE {f['velocity_error']}, periodic stability {f['periodic_stability']}, "
+            f"stance duty {f['stance_duty']} %, cycle {f['cycle_duration_frames']} "
+            f"+- {f['cycle_duration_std']} frames"
         )
     if "success_rate" in figures:
         print(
-            f"robust    success {_fmt(figures['success_rate'])}, time to failure {_fmt(figures['time_to_failure'])}, "
-            f"distance {_fmt(figures['distance_travelled'])}"
+            f"robust    success {f['success_rate']}, time to failure {f['time_to_failure']}, "
+            f"distance {f['distance_travelled']}"
         )
     if args.video:
         print(f"video     {args.video}")

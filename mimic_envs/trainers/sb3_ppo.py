@@ -185,7 +185,10 @@ class SB3PPOTrainer(Trainer):
 
             def _on_step(self) -> bool:
                 stats.add(self.locals["infos"], self.locals["rewards"], self.locals["dones"])
-                if config.time_budget_s is not None and time.perf_counter() - t0 > config.time_budget_s:
+                if (
+                    config.time_budget_s is not None
+                    and time.perf_counter() - t0 > config.time_budget_s
+                ):
                     return False  # SB3 stops learning when a callback returns False
                 bar.update(self.training_env.num_envs)
                 if self._next_ckpt and self.num_timesteps >= self._next_ckpt:
