@@ -1,0 +1,97 @@
+"""``torchrl-ppo``: a short run writes the run folder, and its policy loads and acts."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from mimic_envs import trainers
+from mimic_envs.trainers.torchrl_ppo import METRIC_NAMES, TorchRLPPOConfig
+
+ENV_ID = "MimicGo2-Custom-v0"
+
+SMALL = {
+    "n_envs": 2,
+    "n_workers": 2,  # exercises the ParallelEnv path
+    "frames_per_batch": 1024,
+    "minibatch_size": 256,
+    "epochs": 2,
+    "hidden_sizes": (64, 64),
+    "obs_norm_steps": 200,
+    "checkpoint_every": 1024,
+}
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory, reference_path):
+    trainer = trainers.get_trainer("torchrl-ppo")
+    config = trainer.make_config(ENV_ID, SMALL)
+    out = tmp_path_factory.mktemp("torchrl_run")
+    result = trainer.train(
+        ENV_ID,
+        config,
+        out,
+        seed=1,
+        steps=3072,
+        env_kwargs={"reference": str(reference_path)},
+        progress=False,
+    )
+    return result
+
+
+@pytest.mark.slow
+def test_run_folder(run):
+    out = run.out_dir
+    assert run.env_steps == 3072 and run.steps_per_second > 0
+    assert (out / "config.json").is_file()
+    assert list((out / "tb").glob("events.out.tfevents.*"))
+    assert (out / "policy" / "policy.json").is_file()
+    assert sorted(p.name for p in (out / "checkpoints").iterdir())[0].startswith("step_")
+    assert "charts/step_reward" in run.metrics and "err/E_JR" in run.metrics
+    info = trainers.read_policy_info(out / "policy")
+    assert info["trainer"] == "torchrl-ppo" and info["obs_mode"] == "teacher"
+
+
+@pytest.mark.slow
+def test_tensorboard_has_the_sb3_scalars(run):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    events = EventAccumulator(str(run.out_dir / "tb"))
+    events.Reload()
+    tags = set(events.Tags()["scalars"])
+    assert {"charts/step_reward", "losses/policy", "losses/value", "perf/steps_per_sec"} <= tags
+    assert {name for name in METRIC_NAMES} <= tags  # reward/<term> and err/<E_*>
+
+
+@pytest.mark.slow
+def test_policy_loads_and_acts(run, reference_path):
+    policy = trainers.load_policy(run.out_dir)  # the run folder works too
+    assert policy.env_id == ENV_ID and policy.obs_mode == "teacher"
+    env = gym.make(ENV_ID, reference=reference_path, obs_mode="teacher")
+    obs, _ = env.reset(seed=0)
+    action = policy.act(obs)
+    assert action.shape == (12,) and np.isfinite(action).all()
+    assert np.all(np.abs(action) <= 1.0)
+    assert policy.act(np.stack([obs] * 3)).shape == (3, 12)
+    np.testing.assert_allclose(policy.act(np.stack([obs] * 3))[1], action, rtol=1e-5, atol=1e-6)
+    for _ in range(60):
+        obs, reward, terminated, truncated, _ = env.step(policy.act(obs))
+        assert np.isfinite(reward)
+        if terminated or truncated:
+            obs, _ = env.reset()
+    env.close()
+
+
+def test_bad_worker_split_is_a_clear_error(tmp_path):
+    trainer = trainers.get_trainer("torchrl-ppo")
+    with pytest.raises(ValueError, match="multiple of n_workers"):
+        trainer.train(ENV_ID, TorchRLPPOConfig(n_envs=3, n_workers=2), tmp_path, steps=10)
+
+
+def test_config_fields_are_documented():
+    import dataclasses
+
+    assert trainers.get_trainer("torchrl-ppo").config_class is TorchRLPPOConfig
+    names = {f.name for f in dataclasses.fields(TorchRLPPOConfig)}
+    assert {"total_steps", "n_envs", "frames_per_batch", "hidden_sizes", "obs_mode"} <= names
