@@ -162,28 +162,36 @@ def write_summary_plot(progress_csv: Path, path: Path, title: str) -> Path | Non
     steps = cols.get("time/total_timesteps")
     if not steps:
         return None
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
-    ax = axes[0]
-    for key, label in (("charts/step_reward", "reward per step"),):
-        if key in cols:
-            ax.plot(steps, cols[key], label=label)
+    fig, axes = plt.subplots(2, 2, figsize=(12, 7.5))
+    ax = axes[0, 0]
+    if "charts/step_reward" in cols:
+        ax.plot(steps, cols["charts/step_reward"], label="reward per step")
     imitation = [k for k in cols if k.startswith("reward/reward_")]
     if imitation:
         total = [sum(cols[k][i] for k in imitation) for i in range(len(steps))]
-        ax.plot(steps, total, label="imitation terms")
-    ax.set_xlabel("env steps")
+        ax.plot(steps, total, label="imitation terms per step")
     ax.set_title("reward per step")
     ax.legend()
+    ax = axes[0, 1]
+    for key, label in (
+        ("charts/episode_reward", "episode return"),
+        ("charts/episode_length", "episode length (steps)"),
+    ):
+        if key in cols:
+            ax.plot(steps, cols[key], label=label)
+    ax.set_title("episodes (early termination on falls and lagging)")
+    ax.legend()
     for ax, keys, unit in (
-        (axes[1], ("err/E_RP", "err/E_JR", "err/E_RR"), "m / rad"),
-        (axes[2], ("err/E_LV", "err/E_AV", "err/E_JV"), "m/s / rad/s"),
+        (axes[1, 0], ("err/E_RP", "err/E_JR", "err/E_RR"), "m / rad"),
+        (axes[1, 1], ("err/E_LV", "err/E_AV", "err/E_JV"), "m/s / rad/s"),
     ):
         for k in keys:
             if k in cols:
                 ax.plot(steps, cols[k], label=k.split("/")[1])
-        ax.set_xlabel("env steps")
-        ax.set_title(f"tracking error ({unit})")
+        ax.set_title(f"tracking error per step ({unit})")
         ax.legend()
+    for ax in axes.ravel():
+        ax.set_xlabel("env steps")
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=90)
