@@ -14,6 +14,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from mimic_cli.commands.evaluate import clean
+from mimic_cli.main import CommandError
+
 DEFAULT_PROMPT = "the quadruped trots forward with a symmetric diagonal gait"
 
 
@@ -66,7 +69,10 @@ def run_demo(args: DemoArgs) -> dict[str, Any]:
     _step(1, f"generate a reference for {args.prompt!r} ({args.robot}, offline backend)")
     result = generate(args.prompt, args.robot, backend="offline", name=name, overwrite=True)
     if not result.passed:
-        raise RuntimeError(f"the built-in program for {match.skill} failed its unit tests")
+        raise CommandError(
+            f"the built-in program for {match.skill} failed its unit tests ({result.stop_reason}); "
+            "run `python -m reference_gen.library --check` and report a bug"
+        )
     print(f"  plan + program from the built-in library, {result.loops_used} repair loop(s)")
 
     _step(2, "check it with the task-agnostic unit tests")
@@ -104,7 +110,7 @@ def run_demo(args: DemoArgs) -> dict[str, Any]:
         env_kwargs={"termination__episode_length_s": 10.0},
         video=out / "policy.mp4",
     )
-    (out / "eval.json").write_text(json.dumps(_clean(figures), indent=2))
+    (out / "eval.json").write_text(json.dumps(clean(figures), indent=2))
     plot = write_summary_plot(run_dir / "tb" / "progress.csv", out / "summary.png", env_id)
     minutes = (time.perf_counter() - t_start) / 60
     write_summary_md(out / "summary.md", env_id, args, report, train, figures, plot, minutes)
@@ -124,14 +130,6 @@ def run_demo(args: DemoArgs) -> dict[str, Any]:
     print(f"  mimic distill {env_id} --teacher {run}/policy --out {run}-student")
     print(f"  mimic eval {env_id} --policy {run}/policy --video {name}.mp4")
     return figures
-
-
-def _clean(value: Any) -> Any:
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _clean(v) for k, v in value.items()}
-    return value
 
 
 def read_progress(path: Path) -> dict[str, list[float]]:

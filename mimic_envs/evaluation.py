@@ -72,13 +72,15 @@ class ContactReader:
         return flags
 
 
-def run_episode(env: gym.Env, policy: Any, seed: int, frames: list | None = None) -> EpisodeTrace:
-    """Roll out ``policy`` for one episode, recording what the metrics need."""
+def run_episode(
+    env: gym.Env, policy: Any, seed: int, frames: list | None = None, phase: float = 0.0
+) -> EpisodeTrace:
+    """Roll out ``policy`` for one episode from ``phase``, recording what the metrics need."""
     u = env.unwrapped
     spec = u.robot_spec
     contacts = ContactReader(u.model, spec.contact_geoms)
     trace = EpisodeTrace()
-    obs, _ = env.reset(seed=seed)
+    obs, _ = env.reset(seed=seed, options={"phase": phase})
     while True:
         obs, reward, terminated, truncated, info = env.step(policy.act(obs))
         d = u.data
@@ -193,8 +195,10 @@ def _robustness(
     max_steps = round(u.config.termination.episode_length_s / dt)
     if not ref.cyclic:
         max_steps = min(max_steps, round(ref.duration_s / dt))
-    traces = [run_episode(env, policy, seed + i) for i in range(episodes)]
-    env.close()
+    try:  # every episode starts at phase 0, so the time and distance spans are comparable
+        traces = [run_episode(env, policy, seed + i) for i in range(episodes)]
+    finally:
+        env.close()
     ok = [t.reason not in FAILURES for t in traces]
     ttf = [min(1.0, t.length / max(max_steps, 1)) if t.reason in FAILURES else 1.0 for t in traces]
     ref_speed = (

@@ -81,7 +81,7 @@ _STOPWORDS = frozenset(
     one two three times time slowly quickly smoothly gently briefly full fully back""".split()  # noqa: SIM905
 )
 
-SKILL_NAME = re.compile(r"^[A-Z][A-Za-z0-9]*$")
+from mimic_envs.references import SKILL_NAME  # noqa: E402  (one rule for skill names)
 
 
 class ReplyFormatError(ValueError):

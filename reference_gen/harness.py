@@ -22,16 +22,14 @@ from __future__ import annotations
 
 import contextlib
 import datetime as _dt
-import json
-import os
-import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from mimic_envs.references import ReferenceExistsError, save, user_reference_dir
+from mimic_envs.files import write_json_atomic
+from mimic_envs.references import ReferenceExistsError, env_id, save, user_reference_dir
 from mimic_envs.references.registry import BUILTIN_DIR
 from mimic_envs.robots import RobotSpec
 from mimic_envs.robots import load as load_robot
@@ -165,7 +163,7 @@ class GenerationResult:
 
 def env_id_for(spec: RobotSpec, skill: str) -> str:
     """The Gymnasium id of a reference: ``Mimic<Robot>-<Skill>-v0``."""
-    return f"Mimic{spec.env_name}-{skill}-v0"
+    return env_id(spec.name, skill)
 
 
 def skill_exists(robot: str, skill: str) -> Path | None:
@@ -184,33 +182,6 @@ def _free_name(robot: str, base: str, overwrite: bool) -> str:
     while skill_exists(robot, f"{base}{k}") is not None:
         k += 1
     return f"{base}{k}"
-
-
-def write_json_atomic(data: Any, target: Path) -> Path:
-    """Write JSON to ``target`` atomically (temporary file + rename in the same folder)."""
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            json.dump(data, fh, indent=1, default=_json_default)
-            fh.write("\n")
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, target)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return target
-
-
-def _json_default(o: Any) -> Any:
-    if isinstance(o, Path):
-        return str(o)
-    if hasattr(o, "tolist"):
-        return o.tolist()
-    if hasattr(o, "item"):
-        return o.item()
-    return str(o)
 
 
 def _now() -> str:
@@ -464,7 +435,7 @@ def generate(
         raise
     _finish(run, result, t_start)
     if save:
-        _save(result, spec, name is not None, overwrite, save_failed)
+        _save(result, spec, name is not None, overwrite and name is not None, save_failed)
         _write_transcript(result, spec, save)
         if result.path is not None:
             run.emit("saved", path=result.path, env_id=result.env_id)
@@ -491,13 +462,13 @@ def _loop(
         result.plan = run.transcript["plan"] = plan_text
         if name is None:
             base = plan.name or agents.name_from_prompt(prompt)
-            name = _free_name(spec.name, base, overwrite)
+            name = _free_name(spec.name, base, False)  # overwrite applies to explicit names only
         run.emit("plan", name=name, plan=plan_text)
         if config == "C5":
             suite = _propose_skill_tests(run, prompt, spec, plan_text)
             result.skill_tests = suite.source if suite is not None else None
     elif name is None:
-        name = _free_name(spec.name, agents.name_from_prompt(prompt), overwrite)
+        name = _free_name(spec.name, agents.name_from_prompt(prompt), False)
     result.skill = run.transcript["skill"] = name
     extra = suite.extra_tests() if suite is not None else None
     skill_src = suite.source if suite is not None else None
@@ -670,6 +641,9 @@ def _save(
                 return
             result.skill = _free_name(spec.name, result.skill, False)
             ref = ref.with_meta(skill=result.skill, transcript=f"{result.skill}.transcript.json")
+    else:
+        result.stop_reason += " (not saved: no free skill name found)"
+        return
     result.reference = ref
     result.env_id = env_id_for(spec, result.skill)
     result.transcript["skill"] = result.skill
@@ -687,4 +661,4 @@ def _write_transcript(result: GenerationResult, spec: RobotSpec, save: bool) -> 
         target = folder / "failed" / f"{skill}-{stamp}.transcript.json"
     result.transcript["reference_path"] = str(result.path) if result.path else None
     result.transcript["env_id"] = result.env_id
-    result.transcript_path = write_json_atomic(result.transcript, target)
+    result.transcript_path = write_json_atomic(target, result.transcript, indent=1)

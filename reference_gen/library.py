@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mimic_envs.references import BUILTIN_DIR, Reference, write_npz_atomic
+from mimic_envs.references import BUILTIN_DIR, Reference, env_id, write_npz_atomic
 from mimic_envs.robots import ROBOT_NAMES, normalize_name
 
 SKILLS_DIR = Path(__file__).with_name("skills")
@@ -86,7 +86,7 @@ class SkillRecord:
     @property
     def env_id(self) -> str:
         """``Mimic{Robot}-{Skill}-v0``."""
-        return f"Mimic{'Go2W' if self.robot == 'go2w' else 'Go2'}-{self.skill}-v0"
+        return env_id(self.robot, self.skill)
 
 
 def _snake(skill: str) -> str:

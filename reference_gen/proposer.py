@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from mimic_envs.files import write_json_atomic
 from mimic_envs.references import list_references, mimic_home
 from mimic_envs.robots import load as load_robot
 from reference_gen import agents
@@ -33,7 +34,6 @@ from reference_gen.harness import (
     GenerationResult,
     generate,
 )
-from reference_gen.harness import write_json_atomic as _write_json
 from reference_gen.llm import (
     OfflineClient,
     TokenBudget,
@@ -380,4 +380,4 @@ def default_summary_path(robot: str) -> Path:
 
 def write_summary(data: dict[str, Any], path: Path) -> Path:
     """Write the JSON summary atomically."""
-    return _write_json(data, Path(path))
+    return write_json_atomic(Path(path), data, indent=1)

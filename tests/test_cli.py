@@ -73,7 +73,7 @@ def test_check_json_is_the_report(good_program, capsys):
 def test_check_reports_program_errors(tmp_path, capsys):
     bad = tmp_path / "bad.py"
     bad.write_text("import socket\n" + GOOD)
-    assert main(["check", str(bad), "--robot", "go2", "--json"]) == 1
+    assert main(["check", str(bad), "--robot", "go2", "--json"]) == 2
     assert json.loads(capsys.readouterr().out)["error"]["kind"] == "forbidden_import"
 
 

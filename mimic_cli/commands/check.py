@@ -1,6 +1,7 @@
 """``mimic check PROGRAM.py --robot go2w``: execute a trajectory program and unit-test it.
 
-Exit status: 0 passed, 1 failed a unit test (or could not execute), 2 usage error.
+Exit status: 0 passed, 1 failed a unit test, 2 error (the program could not execute, or a
+usage error).
 """
 
 from __future__ import annotations
@@ -62,11 +63,7 @@ def run(args: argparse.Namespace) -> int:
     if report.passed and args.save:
         path = references.save(report.reference, overwrite=args.overwrite)
         if not args.json:
-            print(f"saved {path}; env id: Mimic{_env_name(robot)}-{skill}-v0")
+            print(f"saved {path}; env id: {references.env_id(robot, skill)}")
+    if report.error is not None:
+        return 2  # the program did not execute (the report says why)
     return 0 if report.passed else 1
-
-
-def _env_name(robot: str) -> str:
-    from mimic_envs.robots import load
-
-    return load(robot).env_name

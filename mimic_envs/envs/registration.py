@@ -13,18 +13,15 @@ import warnings
 
 import gymnasium as gym
 
-from mimic_envs.references import list_references
+from mimic_envs.references import env_id, list_references
 from mimic_envs.robots import ROBOT_NAMES
-from mimic_envs.robots import load as load_robot
 
 ENTRY_POINT = "mimic_envs.envs:MimicEnv"
 CUSTOM_SKILL = "Custom"
 """Reserved skill name: ``Mimic{Robot}-Custom-v0`` takes ``reference=PATH``."""
 
 
-def env_id(robot: str, skill: str) -> str:
-    """The id of a robot's skill: ``env_id("go2w", "FrontFlip")`` is ``MimicGo2W-FrontFlip-v0``."""
-    return f"Mimic{load_robot(robot).env_name}-{skill}-v0"
+__all__ = ["CUSTOM_SKILL", "ENTRY_POINT", "env_id", "register_envs", "registered_ids"]
 
 
 def _register(id_: str, kwargs: dict[str, str]) -> bool:

@@ -18,10 +18,10 @@ end_effector    e = sum_f |(x_f - p) - (x*_f - p*)|^2, end effectors relative to
 Regularizers n (weights are negative): action rate, joint velocity, joint acceleration, and
 hinges on the joint-position, joint-velocity and torque limits.
 
-Nothing here touches MuJoCo. The env calls the ``fused_*`` variants, which take the state and
-reference already packed into one vector each (see
-:attr:`~mimic_envs.envs.reference_track.ReferenceTrack.track_slices`); the tests check that they
-agree with the readable per-term functions.
+Nothing here touches MuJoCo. The env's hot path (:class:`~mimic_envs.envs.step_terms.StepTerms`)
+computes the same numbers from packed vectors in a few fused numpy calls;
+``tests/envs/test_env_reward.py`` checks every step's terms and errors against these readable
+per-term functions.
 """
 
 from __future__ import annotations
@@ -180,38 +180,6 @@ def limit_cost(value: np.ndarray, limit: np.ndarray, fraction: float) -> float:
     """Hinge: total amount by which ``|value|`` exceeds ``fraction * limit``."""
     v = np.abs(np.asarray(value, dtype=float))
     return float(np.sum(np.maximum(v - fraction * np.asarray(limit), 0.0)))
-
-
-# --------------------------------------------------------------------------- fused (the env)
-def fused_squared_errors(
-    state: np.ndarray,
-    target: np.ndarray,
-    starts: np.ndarray,
-    root_rot_angle: float,
-    out: np.ndarray,
-) -> np.ndarray:
-    """Seven squared errors from packed vectors (the env's per-step path).
-
-    Args:
-        state: packed (joint_pos, joint_vel, root_pos, root_lin_vel, root_ang_vel, ee_rel).
-        target: the reference packed the same way.
-        starts: start index of each of those six segments.
-        root_rot_angle: rotation error angle, rad.
-        out: (7,) buffer to write into, returned.
-    """
-    d = state - target
-    seg = np.add.reduceat(d * d, starts)
-    out[:3] = seg[:3]
-    out[3] = root_rot_angle * root_rot_angle
-    out[4:] = seg[3:]
-    return out
-
-
-def fused_limit_costs(
-    limit_values: np.ndarray, thresholds: np.ndarray, starts: np.ndarray
-) -> np.ndarray:
-    """Hinge sums ``sum max(x - thr, 0)`` over segments (position, velocity, torque limits)."""
-    return np.add.reduceat(np.maximum(limit_values - thresholds, 0.0), starts)
 
 
 # ---------------------------------------------------------------------------- tracking errors

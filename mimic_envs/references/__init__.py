@@ -8,6 +8,7 @@
 """
 
 from mimic_envs.references.reference import (
+    SKILL_NAME,
     InvalidReferenceError,
     Reference,
     ReferenceFrame,
@@ -17,6 +18,7 @@ from mimic_envs.references.registry import (
     ReferenceExistsError,
     ReferenceInfo,
     ReferenceNotFoundError,
+    env_id,
     list_references,
     load,
     load_file,
@@ -28,12 +30,14 @@ from mimic_envs.references.registry import (
 
 __all__ = [
     "BUILTIN_DIR",
+    "SKILL_NAME",
     "InvalidReferenceError",
     "Reference",
     "ReferenceExistsError",
     "ReferenceFrame",
     "ReferenceInfo",
     "ReferenceNotFoundError",
+    "env_id",
     "list_references",
     "load",
     "load_file",

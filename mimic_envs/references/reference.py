@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -43,6 +44,8 @@ REQUIRED_META: tuple[str, ...] = ("robot", "skill", "duration_s", "cyclic", "aer
 NUM_LEG_JOINTS = 12
 NUM_WHEELS = {"go2": 0, "go2w": 4}
 QUAT_NORM_TOL = 1e-3
+SKILL_NAME = re.compile(r"^[A-Z][A-Za-z0-9]*$")
+"""Skill names are CamelCase: letters and digits, starting upper-case (the env id's part)."""
 
 
 class InvalidReferenceError(ValueError):
@@ -106,8 +109,16 @@ class Reference:
             raise InvalidReferenceError(src, "base_pos", f"has {n_frames} frame(s), need >= 2")
         n_wheels = NUM_WHEELS[robot]
         wheel = self.wheel_vel
-        if wheel is None or (np.size(wheel) == 0 and n_wheels == 0):
-            wheel = np.zeros((n_frames, n_wheels))
+        if n_wheels == 0 and (wheel is None or np.size(wheel) == 0):
+            wheel = np.zeros((n_frames, 0))
+        elif wheel is None:
+            raise InvalidReferenceError(
+                src,
+                "wheel_vel",
+                f"is missing; robot '{robot}' has {n_wheels} wheels",
+                f"store wheel velocities of shape ({n_frames}, {n_wheels}) "
+                "(zeros for locked wheels)",
+            )
         expected = {
             "base_pos": (n_frames, 3),
             "base_quat": (n_frames, 4),
@@ -365,7 +376,7 @@ def _validate_meta(meta: Any, src: str) -> dict[str, Any]:
     except ValueError as exc:
         raise InvalidReferenceError(src, "meta.robot", str(exc)) from None
     skill = meta["skill"]
-    if not isinstance(skill, str) or not skill.isidentifier() or not skill[:1].isupper():
+    if not isinstance(skill, str) or not SKILL_NAME.match(skill):
         raise InvalidReferenceError(
             src, "meta.skill", f"must be a CamelCase name like 'FrontFlip', got {skill!r}"
         )
@@ -394,16 +405,25 @@ def _rot_z(yaw: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-def _frame_rates(intervals: np.ndarray, cyclic: bool) -> np.ndarray:
+def _frame_rates(intervals: np.ndarray, cyclic: bool, cycle_yaw: float = 0.0) -> np.ndarray:
     """(T, ...) per-interval rates -> (T+1, ...) per-frame rates (central differences).
 
     Cyclic motions treat frame T as frame 0 of the next cycle, so both ends average the first
-    and the last interval.
+    and the last interval. For world-frame vectors (trailing dimension 3) of a cycle that
+    turns by ``cycle_yaw``, the next cycle's first interval is the first one turned by that
+    yaw, so it is rotated into place before averaging (and the last one back for frame 0).
     """
     out = np.empty((intervals.shape[0] + 1,) + intervals.shape[1:])
     out[1:-1] = 0.5 * (intervals[:-1] + intervals[1:])
     if cyclic:
-        out[0] = out[-1] = 0.5 * (intervals[0] + intervals[-1])
+        first, last = intervals[0], intervals[-1]
+        if cycle_yaw:
+            first_next = first @ _rot_z(cycle_yaw).T  # row vectors: x -> Rz x
+            last_prev = last @ _rot_z(-cycle_yaw).T
+        else:
+            first_next, last_prev = first, last
+        out[0] = 0.5 * (last_prev + first)
+        out[-1] = 0.5 * (last + first_next)
     else:
         out[0] = intervals[0]
         out[-1] = intervals[-1]
@@ -413,12 +433,13 @@ def _frame_rates(intervals: np.ndarray, cyclic: bool) -> np.ndarray:
 def _derive_velocities(ref: Reference) -> dict[str, np.ndarray]:
     dt = ref.dt
     cyc = ref.cyclic
+    yaw = ref.cycle_offset[1] if cyc else 0.0
     q = ref.base_quat
     derived = {
-        "base_lin_vel": _frame_rates(np.diff(ref.base_pos, axis=0) / dt, cyc),
-        "base_ang_vel": _frame_rates(rotations.angular_velocity(q[:-1], q[1:], dt), cyc),
+        "base_lin_vel": _frame_rates(np.diff(ref.base_pos, axis=0) / dt, cyc, yaw),
+        "base_ang_vel": _frame_rates(rotations.angular_velocity(q[:-1], q[1:], dt), cyc, yaw),
         "joint_vel": _frame_rates(np.diff(ref.joint_pos, axis=0) / dt, cyc),
-        "foot_vel": _frame_rates(np.diff(ref.foot_pos, axis=0) / dt, cyc),
+        "foot_vel": _frame_rates(np.diff(ref.foot_pos, axis=0) / dt, cyc, yaw),
     }
     for arr in derived.values():
         arr.setflags(write=False)

@@ -11,20 +11,20 @@ Layout, in both places: ``<root>/<robot>/<Skill>.npz``.
 from __future__ import annotations
 
 import os
-import re
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from mimic_envs.references.reference import InvalidReferenceError, Reference, read_npz
+from mimic_envs.files import FILE_MODE
+from mimic_envs.references.reference import SKILL_NAME, InvalidReferenceError, Reference, read_npz
 from mimic_envs.robots import ROBOT_NAMES, normalize_name
+from mimic_envs.robots import load as load_robot
 
 BUILTIN_DIR = Path(__file__).with_name("data")
-SKILL_NAME = re.compile(r"^[A-Z][A-Za-z0-9]*$")
-_UMASK = os.umask(0)  # read once at import (os.umask can only be read by setting it)
-os.umask(_UMASK)
+RESERVED_SKILLS = frozenset({"Custom"})
+"""``Mimic<Robot>-Custom-v0`` loads any file given as ``reference=PATH``; no skill takes it."""
 
 
 class ReferenceNotFoundError(LookupError):
@@ -69,9 +69,21 @@ class ReferenceInfo:
     @property
     def env_id(self) -> str:
         """The Gymnasium id of this reference, ``Mimic{Robot}-{Skill}-v0``."""
-        from mimic_envs.robots import load as load_robot
+        return env_id(self.robot, self.skill)
 
-        return f"Mimic{load_robot(self.robot).env_name}-{self.skill}-v0"
+
+def env_id(robot: str, skill: str) -> str:
+    """The Gymnasium id of a robot's skill: ``env_id("go2w", "FrontFlip")`` is
+    ``"MimicGo2W-FrontFlip-v0"``."""
+    return f"Mimic{load_robot(robot).env_name}-{skill}-v0"
+
+
+def _check_skill_name(skill: str) -> None:
+    if not isinstance(skill, str) or not SKILL_NAME.match(skill):
+        raise ValueError(
+            f"skill name {skill!r} is not CamelCase (letters and digits, starting upper-case), "
+            "e.g. 'FrontFlip'; it becomes the env id Mimic<Robot>-<Skill>-v0"
+        )
 
 
 def _scan(root: Path, source: str) -> dict[tuple[str, str], ReferenceInfo]:
@@ -150,10 +162,20 @@ def load(robot: str, skill: str) -> Reference:
         InvalidReferenceError: the file exists but is malformed.
     """
     name = normalize_name(robot)
+    _check_skill_name(skill)
     for root in (user_reference_dir(), BUILTIN_DIR):
         path = root / name / f"{skill}.npz"
         if path.is_file():
-            return _cached_read(path)
+            ref = _cached_read(path)
+            if ref.robot != name or ref.skill != skill:
+                raise InvalidReferenceError(
+                    str(path),
+                    "meta",
+                    f"says robot={ref.robot!r}, skill={ref.skill!r} but the "
+                    f"file is stored as {name}/{skill}.npz",
+                    "rename the file or fix its meta",
+                )
+            return ref
     known = [e.skill for e in list_references(name, include_invalid=False)]
     raise ReferenceNotFoundError(
         f"no reference '{skill}' for robot '{name}'; known: {', '.join(known) or 'none'}. "
@@ -196,10 +218,11 @@ def save(
     if skill is not None and skill != reference.skill:
         reference = reference.with_meta(skill=skill)
     name = reference.skill
-    if not SKILL_NAME.match(name):
+    _check_skill_name(name)
+    if name in RESERVED_SKILLS:
         raise ValueError(
-            f"skill name {name!r} is not CamelCase (letters and digits, starting upper-case), "
-            "e.g. 'FrontFlip'; it becomes the env id Mimic<Robot>-<Skill>-v0"
+            f"skill name {name!r} is reserved (Mimic<Robot>-{name}-v0 loads any file given as "
+            "reference=PATH); choose another name"
         )
     root = Path(folder) if folder is not None else user_reference_dir()
     target = root / reference.robot / f"{name}.npz"
@@ -228,7 +251,7 @@ def write_npz_atomic(reference: Reference, target: str | Path, *, overwrite: boo
             "writable or point MIMIC_HOME at a folder you can write to (export MIMIC_HOME=...)"
         ) from None
     tmp = Path(tmp_name)
-    os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp creates 0600; give the file the usual mode
+    os.chmod(tmp, FILE_MODE)  # mkstemp creates 0600; give the file the usual mode
     try:
         with os.fdopen(fd, "wb") as fh:
             np.savez_compressed(fh, **reference.to_npz_dict())

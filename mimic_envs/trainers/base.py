@@ -22,8 +22,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
-import tempfile
 import tomllib
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
@@ -32,7 +30,22 @@ from typing import Any, ClassVar, Protocol
 
 import numpy as np
 
+from mimic_envs.files import write_json_atomic
+
 POLICY_FILE = "policy.json"
+
+__all__ = [
+    "POLICY_FILE",
+    "Policy",
+    "TrainResult",
+    "Trainer",
+    "apply_overrides",
+    "read_config_file",
+    "read_policy_info",
+    "write_json_atomic",
+    "write_policy_info",
+    "write_run_config",
+]
 
 
 class Policy(Protocol):
@@ -132,15 +145,6 @@ def read_config_file(path: str | Path) -> dict[str, Any]:
     raise ValueError(f"config file {path} must end in .json or .toml")
 
 
-def write_json_atomic(path: Path, payload: Any) -> None:
-    """Write JSON through a temporary file and a rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    with os.fdopen(fd, "w") as fh:
-        json.dump(payload, fh, indent=2, default=_jsonable)
-    os.replace(tmp, path)
-
-
 def write_run_config(
     out_dir: Path, trainer: str, env_id: str, seed: int, steps: int, config: Any, **extra: Any
 ) -> None:
@@ -180,15 +184,3 @@ def read_policy_info(policy_dir: str | Path) -> dict[str, Any]:
     info = json.loads(f.read_text())
     info["_dir"] = str(p)
     return info
-
-
-def _jsonable(o: Any) -> Any:
-    if isinstance(o, Path):
-        return str(o)
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if dataclasses.is_dataclass(o):
-        return dataclasses.asdict(o)
-    return str(o)

@@ -205,6 +205,9 @@ class SB3PPOTrainer(Trainer):
         t0 = time.perf_counter()
         try:
             model.learn(total_timesteps=total, callback=_Callback(), progress_bar=False)
+        except BaseException:
+            venv.close()
+            raise
         finally:
             bar.close()
         seconds = time.perf_counter() - t0

@@ -112,22 +112,3 @@ def test_tracking_errors_in_physical_units():
     assert err["E_JR"] == pytest.approx(0.1)
     assert err["E_RR"] == pytest.approx(0.2)
     assert err["E_JV"] == err["E_LV"] == err["E_AV"] == 0.0
-
-
-def test_fused_errors_match_the_readable_functions():
-    rng = np.random.default_rng(4)
-    s, r = _state(rng), _state(rng)
-    pack = lambda x: np.concatenate(  # noqa: E731
-        [
-            x["joint_pos"],
-            x["joint_vel"],
-            x["root_pos"],
-            x["root_lin_vel"],
-            x["root_ang_vel"],
-            (x["ee_pos"] - x["root_pos"]).ravel(),
-        ]
-    )
-    starts = np.array([0, 12, 28, 31, 34, 37])
-    angle = rewards.rotation_error(s["root_quat"], r["root_quat"])
-    fused = rewards.fused_squared_errors(pack(s), pack(r), starts, angle, np.zeros(7))
-    np.testing.assert_allclose(fused, _errors(s, r))

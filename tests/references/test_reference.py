@@ -106,7 +106,8 @@ def test_cyclic_wraps_and_noncyclic_clips():
 
 
 def test_derived_velocities_match_duration():
-    ref = make_reference(frames=201)
+    # not cyclic: a cyclic reference that yaws also turns its path each cycle (cycle_transform)
+    ref = make_reference(frames=201, cyclic=False)
     # base x moves 0.2 m over the 2 s duration: 0.1 m/s everywhere
     np.testing.assert_allclose(ref.base_lin_vel[:, 0], 0.1, atol=1e-9)
     # yaw goes 0 -> 0.3 rad over 2 s: world angular velocity z about 0.15 rad/s
@@ -203,3 +204,25 @@ def test_missing_key_and_garbage_file(tmp_path):
         InvalidReferenceError, match=r"junk\.npz: field '<file>' cannot be read as \.npz"
     ):
         load_file(tmp_path / "junk.npz")
+
+
+def test_go2w_reference_must_have_wheel_velocities():
+    ref = make_reference("go2w")
+    with pytest.raises(InvalidReferenceError, match=r"field 'wheel_vel' is missing; robot 'go2w' has 4 wheels"):
+        Reference(base_pos=ref.base_pos, base_quat=ref.base_quat, joint_pos=ref.joint_pos,
+                  foot_pos=ref.foot_pos, contacts=ref.contacts, meta=ref.meta)
+
+
+def test_turning_cycle_velocities_are_continuous_at_the_seam():
+    """A cyclic reference that turns: frame 0 and frame T get their own, rotated, velocities."""
+    from mimic_envs.envs.synthetic import trot_reference
+
+    ref = trot_reference("go2", speed=0.5, yaw_rate=1.0, duration=0.5)
+    _, dyaw = ref.cycle_offset
+    assert dyaw == pytest.approx(0.5, abs=1e-6)
+    v0, v_end = ref.base_lin_vel[0, :2], ref.base_lin_vel[-1, :2]
+    np.testing.assert_allclose(v0, [0.5, 0.0], atol=0.01)
+    np.testing.assert_allclose(v_end, 0.5 * np.array([np.cos(dyaw), np.sin(dyaw)]), atol=0.01)
+    # both ends agree with their neighbours (no jump at the seam)
+    np.testing.assert_allclose(ref.base_lin_vel[1, :2], v0, atol=0.02)
+    np.testing.assert_allclose(ref.base_lin_vel[-2, :2], v_end, atol=0.02)

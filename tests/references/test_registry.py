@@ -114,3 +114,15 @@ def test_mimic_home_default(monkeypatch, tmp_path):
 def test_load_file_from_any_path(tmp_path):
     path = references.write_npz_atomic(make_reference(), tmp_path / "anywhere.npz")
     assert references.load_file(path).skill == "Sway"
+
+
+def test_reserved_and_malformed_skill_names(isolated_mimic_home):
+    with pytest.raises(ValueError, match=r"skill name 'Custom' is reserved"):
+        references.save(make_reference(skill="Custom"))
+    with pytest.raises(ValueError, match=r"skill name '\.\./x' is not CamelCase"):
+        references.load("go2", "../x")
+
+
+def test_env_id():
+    assert references.env_id("go2w", "FrontFlip") == "MimicGo2W-FrontFlip-v0"
+    assert references.env_id("go2", "Trot") == "MimicGo2-Trot-v0"

@@ -1,0 +1,52 @@
+"""Atomic file writes: a temporary file in the target folder, fsync, then a rename.
+
+A reader never sees a half-written file, and a crash leaves either the old file or the new
+one. References use :func:`mimic_envs.references.write_npz_atomic`; JSON (run configs,
+policy descriptions, transcripts, summaries) uses :func:`write_json_atomic`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+_UMASK = os.umask(0)  # read once at import (os.umask can only be read by setting it)
+os.umask(_UMASK)
+FILE_MODE = 0o666 & ~_UMASK
+"""Mode of the files written here (mkstemp alone would make them owner-only)."""
+
+
+def json_default(o: Any) -> Any:
+    """JSON encoding of paths, numpy scalars and arrays, and dataclasses."""
+    if isinstance(o, Path):
+        return str(o)
+    if dataclasses.is_dataclass(o) and not isinstance(o, type):
+        return dataclasses.asdict(o)
+    if hasattr(o, "tolist"):
+        return o.tolist()
+    if hasattr(o, "item"):
+        return o.item()
+    return str(o)
+
+
+def write_json_atomic(path: str | Path, payload: Any, *, indent: int = 2) -> Path:
+    """Write ``payload`` as JSON to ``path`` atomically; returns the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        os.fchmod(fd, FILE_MODE)
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            json.dump(payload, fh, indent=indent, default=json_default)
+            fh.write("\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
