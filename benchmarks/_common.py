@@ -51,3 +51,28 @@ def save_results(name: str, args: dict[str, Any], results: Any) -> Path:
     }
     path.write_text(json.dumps(payload, indent=2, default=str))
     return path
+
+
+def save_bar_plot(
+    path: Path, labels: list[str], values: list[float], xlabel: str, title: str
+) -> Path | None:
+    """A horizontal bar chart of one figure per row (None when matplotlib is missing)."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return None
+    fig, ax = plt.subplots(figsize=(9, 0.45 * len(labels) + 1.2))
+    ax.barh(range(len(labels)), values, color="tab:blue")
+    ax.set_yticks(range(len(labels)), labels)
+    ax.invert_yaxis()
+    ax.set_xlabel(xlabel)
+    ax.set_title(title)
+    for i, v in enumerate(values):
+        ax.text(v, i, f" {v:.4g}", va="center")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path

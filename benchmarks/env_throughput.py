@@ -31,7 +31,7 @@ from typing import Any
 import gymnasium as gym
 import mujoco
 import numpy as np
-from _common import save_results
+from _common import save_bar_plot, save_results
 
 import mimic_envs
 from mimic_envs.envs import registered_ids
@@ -206,7 +206,10 @@ def main() -> None:
     print("(vector rows: steps/s summed over processes; env/bare per process vs 1-process bare)")
     path = save_results("env_throughput", dataclasses.asdict(args) | {"cpus": os.cpu_count(),
                         "mimicagent": mimic_envs.__version__}, rows)  # fmt: skip
-    print(f"wrote {path}")
+    labels = [f"{r['name']} ({r['processes']}p)" for r in rows]
+    plot = save_bar_plot(path.with_suffix(".png"), labels, [r["perf/steps_per_sec"] for r in rows],
+                         "env steps / s", "env.step vs bare mj_step vs Ant-v5")  # fmt: skip
+    print(f"wrote {path}" + (f" and {plot}" if plot else ""))
 
 
 if __name__ == "__main__":

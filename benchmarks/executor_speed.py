@@ -16,7 +16,7 @@ import statistics
 import time
 from dataclasses import dataclass
 
-from _common import save_results
+from _common import save_bar_plot, save_results
 
 PROGRAM = """
 import math
@@ -106,7 +106,10 @@ def main() -> None:
             "samples_ms": samples,
         },
     )
-    print(f"results: {path}")
+    plot = save_bar_plot(path.with_suffix(".png"), [labels[k] for k in stages],
+                         [med[k] for k in stages], "ms (median, warm)",
+                         f"executor stages, {args.robot}, {args.frames} frames")  # fmt: skip
+    print(f"results: {path}" + (f" and {plot}" if plot else ""))
 
 
 if __name__ == "__main__":

@@ -105,14 +105,20 @@ def main() -> None:
 
     # report
     print(f"\n{args.env_id}: sb3-ppo trained {run.env_steps:,} steps in {run.seconds / 60:.1f} min")
-    header = f"{'policy':8s} {'imit/step':>10s} " + " ".join(f"{k:>8s}" for k in TRACKING_KEYS)
+    header = (
+        f"{'policy':8s} {'imit/step':>10s} "
+        + " ".join(f"{k:>8s}" for k in TRACKING_KEYS)
+        + f" {'ep len s':>8s} {'vel m/s':>8s}"
+    )
     print(header)
     print("-" * len(header))
     for name, ev in evals.items():
         print(
             f"{name:8s} {ev['imitation_reward_per_step']:10.4f} "
             + " ".join(f"{ev[k]:8.4f}" for k in TRACKING_KEYS)
+            + f" {ev['episode_length_s']:8.2f} {ev.get('mean_velocity', float('nan')):8.3f}"
         )
+    print("(errors are means over the steps each policy survived; episodes end on a fall)")
     print(
         f"(maximum imitation reward per step: {evals['ppo']['max_imitation_reward_per_step']:.3f})"
     )
