@@ -27,6 +27,7 @@ from mimic_envs.trainers.base import (
     write_policy_info,
     write_run_config,
 )
+from mimic_envs.trainers.networks import build_mlp
 from mimic_envs.trainers.rollout_stats import RolloutStats, make_progress
 
 WEIGHTS_FILE = "student.pt"
@@ -72,16 +73,6 @@ class DAggerConfig:
     """Torch device of the student."""
 
 
-def _mlp(n_in: int, hidden: tuple[int, ...], n_out: int) -> nn.Sequential:
-    """``Linear``/``ELU`` stack with a linear output; the same at training and inference."""
-    layers: list[nn.Module] = []
-    for width in hidden:
-        layers += [nn.Linear(n_in, width), nn.ELU()]
-        n_in = width
-    layers.append(nn.Linear(n_in, n_out))
-    return nn.Sequential(*layers)
-
-
 class AggregatedDataset:
     """DAgger's dataset: a ring buffer of (student obs, teacher action) with running moments.
 
@@ -125,7 +116,7 @@ class DAggerPolicy:
         self.env_id: str = info["env_id"]
         self.obs_mode: str = info["obs_mode"]
         w = torch.load(policy_dir / WEIGHTS_FILE, map_location="cpu", weights_only=True)
-        self.net = _mlp(int(w["obs_dim"]), tuple(w["hidden_sizes"]), int(w["act_dim"]))
+        self.net = build_mlp(int(w["obs_dim"]), tuple(w["hidden_sizes"]), int(w["act_dim"]))
         self.net.load_state_dict(w["state_dict"])
         self.net.eval()
         self._mean, self._std, self._clip = w["obs_mean"], w["obs_std"], float(w["obs_clip"])
@@ -219,7 +210,7 @@ class DAggerTrainer(Trainer):
             )
 
         # ---- student, optimizer, aggregated dataset ---------------------------------------
-        student = _mlp(obs_dim, config.hidden_sizes, act_dim).to(device)
+        student = build_mlp(obs_dim, config.hidden_sizes, act_dim).to(device)
         with torch.no_grad():  # near-zero initial actions: start around the default pose
             student[-1].weight.mul_(0.01)
             student[-1].bias.zero_()

@@ -43,6 +43,7 @@ from mimic_envs.trainers.base import (
     write_policy_info,
     write_run_config,
 )
+from mimic_envs.trainers.networks import build_mlp
 from mimic_envs.trainers.rollout_stats import make_progress
 
 WEIGHTS_FILE = "actor.pt"
@@ -152,16 +153,6 @@ def make_env_fn(env_id: str, env_kwargs: dict[str, Any], n: int = 1) -> Any:
     spec = {"mimic_metrics": Unbounded(shape=(len(METRIC_NAMES),), dtype=torch.float32)}
     env.set_info_dict_reader(default_info_dict_reader(["mimic_metrics"], spec=spec))
     return env
-
-
-def build_mlp(n_in: int, hidden: tuple[int, ...], n_out: int) -> nn.Sequential:
-    """``Linear``/``ELU`` stack; the same class at training and inference, so weights load."""
-    layers: list[nn.Module] = []
-    for width in hidden:
-        layers += [nn.Linear(n_in, width), nn.ELU()]
-        n_in = width
-    layers.append(nn.Linear(n_in, n_out))
-    return nn.Sequential(*layers)
 
 
 class TorchRLPolicy:
