@@ -82,10 +82,12 @@ from reference_gen import sandbox_worker as _w
 from reference_gen.report import ERROR_KINDS, ProgramError
 
 __all__ = [
+    "FunctionResult",
     "ProgramOutput",
     "Sandbox",
     "SandboxLimits",
     "SandboxResult",
+    "run_function",
     "run_program",
     "static_check",
 ]
@@ -191,6 +193,29 @@ class SandboxResult:
     def ok(self) -> bool:
         """``True`` when the program ran and every output passed the checks."""
         return self.error is None and self.output is not None
+
+
+@dataclass
+class FunctionResult:
+    """Outcome of one :meth:`Sandbox.run_function` call: ``value`` on success, else ``error``.
+
+    ``value`` is plain JSON data (``None``, bools, ints, finite floats, strings, lists and
+    dicts with string keys). ``timings_ms`` holds ``startup``, ``exec`` (loading the program),
+    ``call`` (calling the function), ``child`` and ``total``, as in :class:`SandboxResult`.
+    """
+
+    value: Any
+    error: ProgramError | None
+    timings_ms: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        """``True`` when the function ran and returned a JSON-compatible value."""
+        return self.error is None
+
+
+_MAX_NAME = 64
+_MAX_ARRAY_BYTES = 256 << 20
 
 
 # --------------------------------------------------------------------------- static check
@@ -558,46 +583,43 @@ def _signal_name(signum: int) -> str:
         return f"signal {signum}"
 
 
-def _decode(
-    reply: bytes,
-    phases: np.ndarray,
-    limits: SandboxLimits,
-    wheels: bool,
-    def_lines: dict[str, int],
-    timings: dict[str, float],
-) -> tuple[ProgramOutput | None, ProgramError | None]:
+def _unwrap(
+    reply: bytes, limits: SandboxLimits, timings: dict[str, float]
+) -> tuple[dict[str, Any], bytes] | ProgramError:
+    """The child's header and data from a worker reply, or how the child failed."""
     import signal
 
+    data = b""
     try:
         (mlen,) = struct.unpack(">Q", reply[:8])
         meta = json.loads(reply[8 : 8 + mlen])
         blob = reply[8 + mlen :]
     except (struct.error, ValueError) as exc:
-        return None, ProgramError("sandbox", f"malformed reply from the sandbox worker ({exc})")
+        return ProgramError("sandbox", f"malformed reply from the sandbox worker ({exc})")
     if not isinstance(meta, dict):
-        return None, ProgramError("sandbox", "malformed reply from the sandbox worker")
+        return ProgramError("sandbox", "malformed reply from the sandbox worker")
     if "worker_error" in meta or "fork_error" in meta:
         what = meta.get("worker_error") or meta.get("fork_error")
-        return None, ProgramError("sandbox", f"the sandbox worker failed: {what}")
+        return ProgramError("sandbox", f"the sandbox worker failed: {what}")
     for key in ("fork_ms", "child_ms"):
         if isinstance(meta.get(key), (int, float)):
             timings[key.removesuffix("_ms")] = float(meta[key])
     cpu = meta.get("cpu_s") if isinstance(meta.get("cpu_s"), (int, float)) else 0.0
     if meta.get("wall_timeout"):
-        return None, ProgramError(
+        return ProgramError(
             "timeout",
             f"the program exceeded the wall-clock limit of {limits.wall_s:g} s and was killed "
             f"(it had used {cpu:.2f} s of CPU); make it cheaper: no unbounded loops, "
             "closed-form functions of phi",
         )
     if meta.get("too_big"):
-        return None, ProgramError("sandbox", "the program's output was unexpectedly large")
+        return ProgramError("sandbox", "the program's output was unexpectedly large")
 
     header: Any = None
     if blob:
         try:
             (hlen,) = struct.unpack(">Q", blob[:8])
-            header = json.loads(blob[8 : 8 + hlen])
+            header = json.loads(blob[8 : 8 + hlen], parse_constant=_refuse_constant)
             data = blob[8 + hlen :]
         except (struct.error, ValueError, UnicodeDecodeError):
             header = None
@@ -607,13 +629,13 @@ def _decode(
         if isinstance(sig, int) and (
             sig == signal.SIGXCPU or (sig == signal.SIGKILL and cpu >= 0.9 * limits.cpu_s)
         ):
-            return None, ProgramError(
+            return ProgramError(
                 "timeout",
                 f"the program exceeded the CPU-time limit of {limits.cpu_s:g} s and was killed; "
                 "make it cheaper: no unbounded loops, closed-form functions of phi",
             )
         if cpu >= 0.9 * limits.cpu_s:
-            return None, ProgramError(
+            return ProgramError(
                 "timeout", f"the program exceeded the CPU-time limit of {limits.cpu_s:g} s"
             )
         rss = meta.get("maxrss_kb")
@@ -623,29 +645,54 @@ def _decode(
             and rss * 1024 >= 0.5 * limits.memory_bytes
             and sig in (signal.SIGSEGV, signal.SIGABRT, signal.SIGBUS, signal.SIGKILL)
         ):
-            return None, ProgramError(
+            return ProgramError(
                 "memory",
                 f"the program's process died ({_signal_name(sig)}) after using "
                 f"{rss / 1024:.0f} MiB; it most likely exceeded the memory limit of "
                 f"{limits.memory_bytes / (1 << 20):.0f} MiB; do not build huge arrays or lists",
             )
         if isinstance(sig, int):
-            return None, ProgramError(
+            return ProgramError(
                 "sandbox",
                 f"the program's process crashed ({_signal_name(sig)}) before returning results; "
                 "this can happen when native code (numpy) hits the memory limit of "
                 f"{limits.memory_bytes / (1 << 20):.0f} MiB or is given invalid input",
             )
-        return None, ProgramError(
+        return ProgramError(
             "sandbox",
             f"the program's process exited (code {code}) without returning results",
         )
 
+    return header, data
+
+
+def _refuse_constant(name: str) -> Any:
+    raise ValueError(f"{name} is not allowed in the sandbox's replies")
+
+
+def _child_timings(
+    header: dict[str, Any], timings: dict[str, float], keys: tuple[str, ...]
+) -> None:
     t = header.get("timings")
     if isinstance(t, dict):
-        for k in ("exec", "sampling"):
-            if isinstance(t.get(k), (int, float)):
+        for k in keys:
+            if isinstance(t.get(k), (int, float)) and not isinstance(t.get(k), bool):
                 timings[k] = float(t[k])
+
+
+def _decode(
+    reply: bytes,
+    phases: np.ndarray,
+    limits: SandboxLimits,
+    wheels: bool,
+    def_lines: dict[str, int],
+    timings: dict[str, float],
+) -> tuple[ProgramOutput | None, ProgramError | None]:
+    unwrapped = _unwrap(reply, limits, timings)
+    if isinstance(unwrapped, ProgramError):
+        return None, unwrapped
+    header, data = unwrapped
+    _child_timings(header, timings, ("exec", "sampling"))
     if not header.get("ok"):
         return None, _clean_error(header.get("error"), def_lines)
 
@@ -853,12 +900,114 @@ class Sandbox:
                     "fault": _fault,
                 }
             ).encode()
+            job = struct.pack(">Q", len(job)) + job
             with self._lock:
                 reply = self._exchange(job, limits, timings)
             if isinstance(reply, ProgramError):
                 return done(None, reply)
             output, error = _decode(reply, arr, limits, bool(wheels), def_lines, timings)
             return done(output, error)
+        except Exception as exc:  # never raise out of a run
+            return done(
+                None, ProgramError("sandbox", f"sandbox failure: {type(exc).__name__}: {exc}")
+            )
+
+    def run_function(
+        self,
+        source: str,
+        function: str,
+        arrays: dict[str, np.ndarray],
+        *,
+        scalars: dict[str, float | bool] | None = None,
+    ) -> FunctionResult:
+        """Execute a program and call its ``function(ref)`` once, in the sandbox.
+
+        The program goes through exactly the same checks and restrictions as a trajectory
+        program (static check, restricted builtins, math/numpy-only imports, numpy without
+        file IO, resource limits, wall-clock kill). ``ref`` is a read-only mapping of the
+        ``arrays`` (sent to the child as raw float64 / bool bytes; read-only there) and the
+        ``scalars``; the value comes back as JSON and is re-checked here.
+
+        Args:
+            source: The program's Python source.
+            function: Name of the top-level function to call with ``ref``.
+            arrays: Named arrays; bool arrays stay bool, other real arrays become float64.
+            scalars: Named finite floats or bools (names must differ from the arrays').
+
+        Returns:
+            A :class:`FunctionResult`; never raises for a bad program. A value that is not
+            JSON-compatible gives a ``bad_shape`` error, a nan/inf in it ``non_finite``.
+        """
+        return self._run_function(source, function, arrays, scalars=scalars, limits=self.limits)
+
+    def _run_function(
+        self,
+        source: str,
+        function: str,
+        arrays: dict[str, np.ndarray],
+        *,
+        scalars: dict[str, float | bool] | None,
+        limits: SandboxLimits,
+        _fault: str | None = None,
+    ) -> FunctionResult:
+        t0 = time.perf_counter()
+        timings: dict[str, float] = {"startup": 0.0, "call": 0.0}
+
+        def done(value: Any, error: ProgramError | None) -> FunctionResult:
+            timings["total"] = (time.perf_counter() - t0) * 1e3
+            return FunctionResult(value if error is None else None, error, timings)
+
+        try:
+            packed = _pack_function_inputs(function, arrays, scalars)
+            if isinstance(packed, ProgramError):
+                return done(None, packed)
+            specs, data, scalar_values = packed
+            error, tree = _static_check(source, limits.max_source_bytes)
+            if error is not None:
+                return done(None, error)
+            def_lines = _definition_lines(tree)
+            head = json.dumps(
+                {
+                    "kind": "function",
+                    "source": source,
+                    "function": function,
+                    "arrays": specs,
+                    "scalars": scalar_values,
+                    "limits": {
+                        "cpu_s": float(limits.cpu_s),
+                        "wall_s": float(limits.wall_s),
+                        "memory_bytes": int(limits.memory_bytes),
+                    },
+                    "fault": _fault,
+                }
+            ).encode()
+            job = struct.pack(">Q", len(head)) + head + data
+            with self._lock:
+                reply = self._exchange(job, limits, timings)
+            if isinstance(reply, ProgramError):
+                return done(None, reply)
+            unwrapped = _unwrap(reply, limits, timings)
+            if isinstance(unwrapped, ProgramError):
+                return done(None, unwrapped)
+            header, _ = unwrapped
+            _child_timings(header, timings, ("exec", "call"))
+            if not header.get("ok"):
+                return done(None, _clean_error(header.get("error"), def_lines))
+            if "value" not in header:
+                return done(None, ProgramError("sandbox", "the sandbox child sent no value"))
+            value = header["value"]
+            problem = _json_problem(value)
+            if problem is not None:
+                return done(
+                    None,
+                    ProgramError(
+                        problem[0],
+                        f"{function}(ref) returned an unusable value: {problem[1]}",
+                        def_lines.get(function),
+                        function,
+                    ),
+                )
+            return done(value, None)
         except Exception as exc:  # never raise out of a run
             return done(
                 None, ProgramError("sandbox", f"sandbox failure: {type(exc).__name__}: {exc}")
@@ -903,6 +1052,90 @@ class Sandbox:
         return ProgramError("sandbox", "the sandbox worker could not run the program")
 
 
+def _valid_name(name: Any) -> bool:
+    return isinstance(name, str) and 0 < len(name) <= _MAX_NAME and name.isprintable()
+
+
+def _pack_function_inputs(
+    function: Any, arrays: Any, scalars: Any
+) -> tuple[list[dict[str, Any]], bytes, dict[str, float | bool]] | ProgramError:
+    """Validate a function job's inputs: the arrays' specs and raw bytes, and the scalars."""
+    if not (_valid_name(function) and function.isidentifier() and not function.startswith("_")):
+        return ProgramError(
+            "sandbox", f"function must be a public Python identifier, got {function!r}"
+        )
+    if not isinstance(arrays, dict):
+        return ProgramError("sandbox", "arrays must be a dict of name -> numpy array")
+    scalars = {} if scalars is None else scalars
+    if not isinstance(scalars, dict):
+        return ProgramError("sandbox", "scalars must be a dict of name -> float or bool")
+    specs: list[dict[str, Any]] = []
+    blobs: list[bytes] = []
+    offset = 0
+    for name, value in arrays.items():
+        if not _valid_name(name):
+            return ProgramError("sandbox", f"bad array name {name!r}")
+        if name in scalars:
+            return ProgramError("sandbox", f"{name!r} is both an array and a scalar")
+        arr = np.asarray(value)
+        if arr.dtype == np.bool_:
+            dtype, raw = "b1", np.ascontiguousarray(arr, dtype="|b1").tobytes()
+        elif arr.dtype.kind in "iuf":
+            dtype, raw = "f8", np.ascontiguousarray(arr, dtype="<f8").tobytes()
+        else:
+            return ProgramError(
+                "sandbox", f"array {name!r} must be real or bool, got dtype {arr.dtype}"
+            )
+        specs.append(
+            {"name": name, "dtype": dtype, "shape": list(arr.shape), "offset": offset}
+            | {"nbytes": len(raw)}
+        )
+        blobs.append(raw)
+        offset += len(raw)
+        if offset > _MAX_ARRAY_BYTES:
+            return ProgramError("sandbox", f"the arrays exceed {_MAX_ARRAY_BYTES >> 20} MiB in all")
+    values: dict[str, float | bool] = {}
+    for name, value in scalars.items():
+        if not _valid_name(name):
+            return ProgramError("sandbox", f"bad scalar name {name!r}")
+        if isinstance(value, (bool, np.bool_)):
+            values[name] = bool(value)
+        elif isinstance(value, (int, float, np.integer, np.floating)) and math.isfinite(value):
+            values[name] = float(value)
+        else:
+            return ProgramError(
+                "sandbox", f"scalar {name!r} must be a finite float or a bool, got {value!r}"
+            )
+    return specs, b"".join(blobs), values
+
+
+def _json_problem(value: Any, depth: int = 0) -> tuple[str, str] | None:
+    """Why a decoded value is not plain, finite JSON data (kind, reason), or ``None``."""
+    if depth > 64:
+        return "bad_shape", "it is nested too deeply"
+    if value is None or isinstance(value, (bool, str, int)):
+        return None
+    if isinstance(value, float):
+        return None if math.isfinite(value) else ("non_finite", "it contains nan or inf")
+    if isinstance(value, list):
+        for v in value:
+            problem = _json_problem(v, depth + 1)
+            if problem is not None:
+                return problem
+        return None
+    if isinstance(value, dict):
+        for k, v in value.items():
+            problem = (
+                ("bad_shape", "a dict key is not a string")
+                if not isinstance(k, str)
+                else _json_problem(v, depth + 1)
+            )
+            if problem is not None:
+                return problem
+        return None
+    return "bad_shape", f"it contains a {type(value).__name__}"
+
+
 _shared: Sandbox | None = None
 _shared_lock = threading.Lock()
 
@@ -938,3 +1171,27 @@ def run_program(
         A :class:`SandboxResult` with ``output`` or ``error``; never raises, never hangs.
     """
     return _shared_sandbox()._run(source, phases, wheels=wheels, limits=limits)
+
+
+def run_function(
+    source: str,
+    function: str,
+    arrays: dict[str, np.ndarray],
+    *,
+    scalars: dict[str, float | bool] | None = None,
+    limits: SandboxLimits = SandboxLimits(),
+) -> FunctionResult:
+    """Call ``function(ref)`` of a program in the shared warm sandbox (see
+    :meth:`Sandbox.run_function`); never raises, never hangs.
+
+    Args:
+        source: The program's Python source.
+        function: Name of the top-level function to call.
+        arrays: Named arrays, passed read-only (bool stays bool, other real dtypes float64).
+        scalars: Named finite floats or bools.
+        limits: Limits of this run (default :class:`SandboxLimits`).
+
+    Returns:
+        A :class:`FunctionResult` with a JSON-compatible ``value`` or an ``error``.
+    """
+    return _shared_sandbox()._run_function(source, function, arrays, scalars=scalars, limits=limits)

@@ -13,10 +13,15 @@ numbers.
 
 Wire format (every message): 8-byte big-endian length, then the payload.
 
-- parent -> worker: JSON ``{"source", "phases", "wheels", "limits": {...}, "fault"}``.
+- parent -> worker: ``[8-byte job length][job JSON][data bytes]``. A trajectory-program job
+  is ``{"source", "phases", "wheels", "limits": {...}, "fault"}`` with no data; a function job
+  (:meth:`reference_gen.sandbox.Sandbox.run_function`) is ``{"kind": "function", "source",
+  "function", "arrays": [{"name", "dtype", "shape", "offset", "nbytes"}...], "scalars",
+  "limits", "fault"}`` followed by the arrays' raw little-endian float64 / bool bytes.
 - worker -> parent: ``[8-byte meta length][meta JSON][child blob]``; the meta says how the
   child ended (exit code, signal, CPU seconds, wall-clock time-out) and the blob is the child's
-  reply, ``[8-byte header length][header JSON][array bytes]``.
+  reply, ``[8-byte header length][header JSON][array bytes]`` (a function job's reply has no
+  array bytes: its value is in the header JSON).
 
 This module imports only the standard library at import time (numpy is imported in
 :func:`main`), so :mod:`reference_gen.sandbox` can import its tables of allowed names.
@@ -208,6 +213,9 @@ _SAFE_BUILTIN_NAMES: tuple[str, ...] = (
 refuse private and frame attributes)."""
 
 MAX_PHASES = 100_000
+MAX_FUNCTION_REPLY = 1 << 20
+"""Largest JSON a function job's value may take, bytes."""
+_ARRAY_DTYPES = {"f8": "<f8", "b1": "|b1"}
 _CHILD_FD = 3
 _PR_SET_PDEATHSIG = 1
 _PR_SET_NO_NEW_PRIVS = 38
@@ -485,6 +493,8 @@ class _State:
 
     function: str | None = None
     phi: float | None = None
+    call: str | None = None
+    """Set while a function job's function is called: ``"check(ref)"``."""
 
 
 def _program_line(exc: BaseException, source_lines: list[str]) -> tuple[int | None, str]:
@@ -507,7 +517,9 @@ def _program_line(exc: BaseException, source_lines: list[str]) -> tuple[int | No
 
 def _where(state: _State, line: int | None, text: str) -> str:
     parts = []
-    if state.function is not None and state.phi is not None:
+    if state.call is not None:
+        parts.append(f"in {state.call}")
+    elif state.function is not None and state.phi is not None:
         parts.append(f"in {state.function}(phi={_fmt_phi(state.phi)})")
     elif state.function is None:
         parts.append("in the program's top-level code")
@@ -574,7 +586,11 @@ def _exception_error(
                 f" (the builtin {missing!r} is not available in the sandbox; only basic "
                 "builtins, math and numpy are)"
             )
-    if fn is not None and state.phi is not None:
+    if state.call is not None:
+        head = f"{state.call} raised {message}"
+        if line is not None:
+            head += f" at line {line}" + (f": `{text}`" if text else "")
+    elif fn is not None and state.phi is not None:
         head = f"{fn}(phi={_fmt_phi(state.phi)}) raised {message}"
         if line is not None:
             head += f" at line {line}" + (f": `{text}`" if text else "")
@@ -785,6 +801,44 @@ def _neutralize() -> None:
                     setattr(mod, attr, refused)
 
 
+def _exec_program(
+    source: str,
+    env: _Env,
+    state: _State,
+    source_lines: list[str],
+    limits: dict[str, Any],
+    timings: dict[str, float],
+) -> tuple[dict[str, Any] | None, dict[str, Any] | None]:
+    """Arm the CPU timer and execute the program's top level with the restricted builtins.
+
+    Returns the program's globals, or the error (the timer is then disarmed).
+    """
+    signal.signal(signal.SIGPROF, _on_sigprof)
+    signal.setitimer(signal.ITIMER_PROF, float(limits["cpu_s"]), 0.05)
+    t0 = time.perf_counter()
+    g: dict[str, Any] = {"__builtins__": env.builtins, "__name__": "trajectory_program"}
+    try:
+        code = compile(source, PROGRAM_FILENAME, "exec", dont_inherit=True)
+        exec(code, g)
+    except SyntaxError as exc:
+        _disarm()
+        return None, _err("syntax", f"SyntaxError: {exc.msg}", exc.lineno)
+    except BaseException as exc:
+        _disarm()
+        return None, _exception_error(exc, state, source_lines, limits)
+    timings["exec"] = (time.perf_counter() - t0) * 1e3
+    return g, None
+
+
+def _violation_error() -> dict[str, Any] | None:
+    """The first violation the program hid (e.g. with a bare ``except:``), if any."""
+    if not _violations:
+        return None
+    v = _violations[0]
+    where = f" (line {v.line})" if v.line is not None else ""
+    return _err(v.kind, v.message + where, v.line)
+
+
 def _child_run(job: dict[str, Any], env: _Env) -> tuple[dict[str, Any], list[Any]]:
     """Execute and sample the program; returns (header, arrays). Runs inside the child."""
     np = env.np
@@ -795,23 +849,10 @@ def _child_run(job: dict[str, Any], env: _Env) -> tuple[dict[str, Any], list[Any
     state = _State()
     timings: dict[str, float] = {}
 
-    signal.signal(signal.SIGPROF, _on_sigprof)
-    signal.setitimer(signal.ITIMER_PROF, float(limits["cpu_s"]), 0.05)
-    t0 = time.perf_counter()
-    g: dict[str, Any] = {"__builtins__": env.builtins, "__name__": "trajectory_program"}
-    try:
-        code = compile(source, PROGRAM_FILENAME, "exec", dont_inherit=True)
-        exec(code, g)
-    except SyntaxError as exc:
-        _disarm()
-        return {
-            "ok": False,
-            "error": _err("syntax", f"SyntaxError: {exc.msg}", exc.lineno),
-        }, []
-    except BaseException as exc:
-        _disarm()
-        return {"ok": False, "error": _exception_error(exc, state, source_lines, limits)}, []
-    timings["exec"] = (time.perf_counter() - t0) * 1e3
+    g, error = _exec_program(source, env, state, source_lines, limits, timings)
+    if error is not None:
+        return {"ok": False, "error": error}, []
+    assert g is not None
 
     try:
         missing = [n for n in ("base_position", "base_orientation") if n not in g]
@@ -867,10 +908,9 @@ def _child_run(job: dict[str, Any], env: _Env) -> tuple[dict[str, Any], list[Any
         _disarm()
         return {"ok": False, "error": _exception_error(exc, state, source_lines, limits)}, []
 
-    if _violations:
-        v = _violations[0]
-        where = f" (line {v.line})" if v.line is not None else ""
-        return {"ok": False, "error": _err(v.kind, v.message + where, v.line)}, []
+    hidden = _violation_error()
+    if hidden is not None:
+        return {"ok": False, "error": hidden}, []
     header: dict[str, Any] = {"ok": True, "constants": constants, "timings": timings, "arrays": []}
     blobs = []
     offset = 0
@@ -884,7 +924,149 @@ def _child_run(job: dict[str, Any], env: _Env) -> tuple[dict[str, Any], list[Any
     return header, blobs
 
 
-def _child_main(job: dict[str, Any], env: _Env, wfd: int, worker_pid: int) -> None:
+class _BadValue(Exception):
+    """A function job's return value is not JSON-compatible (``kind``: the error kind)."""
+
+    def __init__(self, kind: str, message: str) -> None:
+        super().__init__(message)
+        self.kind = kind
+
+
+_MAX_DEPTH = 32
+
+
+def _jsonable(value: Any, np: Any, depth: int = 0) -> Any:
+    """``value`` as plain JSON data (numpy scalars and numeric arrays converted), or raise."""
+    if depth > _MAX_DEPTH:
+        raise _BadValue("bad_shape", f"it is nested more than {_MAX_DEPTH} levels deep")
+    t = type(value)
+    if value is None or t is bool or t is str or t is int:
+        return value
+    if t is float or isinstance(value, np.floating):
+        f = float(value)
+        if not math.isfinite(f):
+            raise _BadValue("non_finite", f"it contains a non-finite number ({f!r})")
+        return f
+    if isinstance(value, np.bool_):
+        return bool(value)
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.ndarray) and value.dtype.kind in "biuf":
+        return _jsonable(value.tolist(), np, depth)
+    if t is list or t is tuple:
+        return [_jsonable(v, np, depth + 1) for v in value]
+    if t is dict:
+        out = {}
+        for k, v in value.items():
+            if type(k) is not str:
+                raise _BadValue("bad_shape", f"it has a dict key of type {type(k).__name__}")
+            out[k] = _jsonable(v, np, depth + 1)
+        return out
+    raise _BadValue(
+        "bad_shape",
+        f"it contains {_short_repr(value)} of type {t.__name__}; return numbers, booleans, "
+        "strings, lists/tuples or dicts of them (numpy scalars and numeric arrays are "
+        "converted)",
+    )
+
+
+def _decode_arrays(job: dict[str, Any], data: bytes, np: Any) -> dict[str, Any]:
+    """The function job's read-only arrays and scalars, by name."""
+    out: dict[str, Any] = {}
+    for spec in job.get("arrays") or ():
+        dtype = _ARRAY_DTYPES[spec["dtype"]]
+        shape = tuple(int(d) for d in spec["shape"])
+        offset, nbytes = int(spec["offset"]), int(spec["nbytes"])
+        count = math.prod(shape)
+        if nbytes != count * np.dtype(dtype).itemsize or offset < 0 or offset + nbytes > len(data):
+            raise ValueError(f"malformed array {spec['name']!r}")
+        arr = np.frombuffer(data, dtype=dtype, count=count, offset=offset).reshape(shape)
+        arr.setflags(write=False)
+        out[str(spec["name"])] = arr
+    for name, value in (job.get("scalars") or {}).items():
+        out[str(name)] = value if isinstance(value, bool) else float(value)
+    return out
+
+
+def _child_run_function(job: dict[str, Any], env: _Env, data: bytes) -> dict[str, Any]:
+    """Execute the program and call ``job["function"](ref)``; returns the reply header."""
+    np = env.np
+    limits = job["limits"]
+    source: str = job["source"]
+    name = str(job["function"])
+    source_lines = source.splitlines()
+    state = _State()
+    timings: dict[str, float] = {}
+    ref = types.MappingProxyType(_decode_arrays(job, data, np))
+
+    g, error = _exec_program(source, env, state, source_lines, limits, timings)
+    if error is not None:
+        return {"ok": False, "error": error}
+    assert g is not None
+    try:
+        fn = g.get(name)
+        if fn is None or not callable(fn):
+            _disarm()
+            what = "does not define" if fn is None else "defines, but not as a function,"
+            return {
+                "ok": False,
+                "error": _err(
+                    "missing_function",
+                    f"the program {what} {name}; define it as `def {name}(ref): ...`",
+                    function=name,
+                ),
+            }
+        code = getattr(fn, "__code__", None)
+        def_line = getattr(code, "co_firstlineno", None)
+        if getattr(code, "co_filename", None) != PROGRAM_FILENAME:
+            def_line = None
+        state.function = name
+        state.call = f"{name}(ref)"
+        t1 = time.perf_counter()
+        try:
+            value = fn(ref)
+        except BaseException as exc:
+            _disarm()
+            return {"ok": False, "error": _exception_error(exc, state, source_lines, limits)}
+        try:
+            value = _jsonable(value, np)
+            text = json.dumps(value, allow_nan=False)
+        except _BadValue as exc:
+            _disarm()
+            return {
+                "ok": False,
+                "error": _err(
+                    exc.kind, f"{name}(ref) returned an unusable value: {exc}", def_line, name
+                ),
+            }
+        except (_CpuTimeLimit, MemoryError, _Violation) as exc:
+            _disarm()
+            return {"ok": False, "error": _exception_error(exc, state, source_lines, limits)}
+        _disarm()
+        timings["call"] = (time.perf_counter() - t1) * 1e3
+    except BaseException as exc:
+        _disarm()
+        return {"ok": False, "error": _exception_error(exc, state, source_lines, limits)}
+    if len(text) > MAX_FUNCTION_REPLY:
+        return {
+            "ok": False,
+            "error": _err(
+                "bad_shape",
+                f"{name}(ref) returned a value of {len(text)} bytes of JSON, more than the "
+                f"limit of {MAX_FUNCTION_REPLY}",
+                def_line,
+                name,
+            ),
+        }
+    hidden = _violation_error()
+    if hidden is not None:
+        return {"ok": False, "error": hidden}
+    return {"ok": True, "value": value, "timings": timings}
+
+
+def _child_main(
+    job: dict[str, Any], env: _Env, wfd: int, worker_pid: int, data: bytes = b""
+) -> None:
     """Body of the forked child; never returns."""
     write = os.write
     exit_ = os._exit
@@ -910,7 +1092,10 @@ def _child_main(job: dict[str, Any], env: _Env, wfd: int, worker_pid: int) -> No
             exit_(3)
         _neutralize()
         try:
-            header, blobs = _child_run(job, env)
+            if job.get("kind") == "function":
+                header, blobs = _child_run_function(job, env, data), []
+            else:
+                header, blobs = _child_run(job, env)
         except BaseException as exc:  # anything left is a sandbox failure
             _disarm()
             if isinstance(exc, MemoryError):
@@ -956,14 +1141,17 @@ def _reap(pid: int, deadline: float) -> tuple[int, Any]:
             time.sleep(0.0002)
 
 
-def _run_job(job: dict[str, Any], env: _Env) -> tuple[bytes, int | None]:
+def _run_job(job: dict[str, Any], env: _Env, data: bytes = b"") -> tuple[bytes, int | None]:
     """Run one job in a forked child.
 
     Returns the reply for the parent and, when the child sent a complete reply and may still be
     exiting, its pid (the caller reaps it with :func:`_reap` after answering the parent).
     """
     wall_s = float(job["limits"]["wall_s"])
-    max_reply = (1 << 20) + 8 * 40 * max(1, len(job.get("phases", ())))
+    if job.get("kind") == "function":
+        max_reply = 2 * MAX_FUNCTION_REPLY + (1 << 16)
+    else:
+        max_reply = (1 << 20) + 8 * 40 * max(1, len(job.get("phases", ())))
     meta: dict[str, Any] = {
         "exit": None,
         "signal": None,
@@ -984,7 +1172,7 @@ def _run_job(job: dict[str, Any], env: _Env) -> tuple[bytes, int | None]:
     if pid == 0:  # child
         try:
             os.close(r)
-            _child_main(job, env, w, worker_pid)
+            _child_main(job, env, w, worker_pid, data)
         finally:
             os._exit(70)
     os.close(w)
@@ -1055,8 +1243,9 @@ def main() -> None:
             return
         pending: int | None = None
         try:
-            job = json.loads(payload)
-            reply, pending = _run_job(job, env)
+            (hlen,) = struct.unpack(">Q", payload[:8])
+            job = json.loads(payload[8 : 8 + hlen])
+            reply, pending = _run_job(job, env, payload[8 + hlen :])
         except Exception as exc:
             meta = {"worker_error": f"{type(exc).__name__}: {exc}"}
             reply = _pack(_pack(json.dumps(meta).encode()))

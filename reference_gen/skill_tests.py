@@ -6,34 +6,23 @@ over a read-only dict of reference arrays (:func:`reference_view` documents the 
 module turns such a program into ``extra_tests`` for
 :func:`reference_gen.check_program` / :func:`reference_gen.run_unit_tests`.
 
-The program is LLM-written, so it is never executed in the caller's process:
-
-1. :func:`reference_gen.sandbox.static_check` vets it first (imports, forbidden names,
-   private attributes, numpy file IO), exactly as for trajectory programs;
-2. every evaluation runs in a fresh ``python -I`` child process (this very file, run as a
-   script) that reads one JSON job from stdin, drops its stdio, caps CPU time, memory, file
-   size, open files and processes with ``setrlimit``, executes the program with a whitelist
-   of builtins and an ``__import__`` that hands out only ``math`` and ``numpy``, and writes a
-   JSON reply (numbers and strings only, never a pickle);
-3. the caller kills the child at the wall-clock limit.
+The program is LLM-written, so it is never executed in the caller's process: every
+``check_*`` function is called through :func:`reference_gen.sandbox.run_function`, i.e. in the
+same warm, forked, resource-limited sandbox as trajectory programs, with the same static check,
+restricted builtins, math/numpy-only imports, numpy proxy without file IO and wall-clock kill.
+The reference arrays go to the child as raw bytes (read-only there) and each result comes back
+as JSON, re-checked here.
 
 A skill test that cannot be evaluated (it raises, times out, or returns something other than
 ``(value, passed, message)``) is reported as *skipped*: value 0, passed, with the reason in
 its message, so a broken LLM-written test never blocks an otherwise valid trajectory.
-
-This file imports only the standard library and numpy at module level, because it is also the
-child's script.
 """
 
 from __future__ import annotations
 
 import ast
-import contextlib
 import json
 import math
-import os
-import subprocess
-import sys
 import threading
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
@@ -78,9 +67,9 @@ class SkillTestLimits:
     """Resource limits of one evaluation of a skill-test program."""
 
     cpu_s: float = 5.0
-    """CPU seconds for loading the program and running all its checks."""
+    """CPU seconds for loading the program and running one of its checks."""
     wall_s: float = 20.0
-    """Wall-clock limit, s (includes the child's start-up, ~0.2 s); the child is killed after."""
+    """Wall-clock limit of each check, s; the child is killed after it."""
     memory_bytes: int = 512 << 20
     """Address space the checks may add on top of the interpreter with numpy."""
 
@@ -153,69 +142,58 @@ def reference_view(reference: Reference, spec: RobotSpec | None = None) -> dict[
     }
 
 
-def _encode_view(view: dict[str, Any]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in view.items():
-        if isinstance(v, np.ndarray):
-            kind = "bool" if v.dtype == bool else "float"
-            out[k] = {"kind": kind, "data": v.tolist()}
-        else:
-            out[k] = {"kind": "scalar", "data": float(v)}
-    return out
-
-
 def run_skill_tests(
     source: str, view: dict[str, Any], limits: SkillTestLimits | None = None
 ) -> SkillTestRun:
-    """Evaluate every ``check_*`` function of ``source`` on ``view`` in a sandboxed child.
+    """Evaluate every ``check_*`` function of ``source`` on ``view`` in the sandbox.
 
-    Never raises for a bad program; problems come back in :attr:`SkillTestRun.error` or per
-    test as ``{"error": ...}``.
+    Each function is called in its own sandboxed child (see
+    :func:`reference_gen.sandbox.run_function`). Never raises for a bad program; problems
+    come back in :attr:`SkillTestRun.error` (the program cannot be loaded) or per test as
+    ``{"error": ...}``.
     """
-    from reference_gen.sandbox import static_check
+    from reference_gen.sandbox import SandboxLimits, run_function, static_check
 
     limits = limits or SkillTestLimits()
     problem = static_check(source)
     if problem is not None:
         return SkillTestRun(error=str(problem))
-    job = {
-        "source": source,
-        "view": _encode_view(view),
-        "max_tests": MAX_TESTS,
-        "limits": {"cpu_s": limits.cpu_s, "memory_bytes": limits.memory_bytes},
-    }
-    env = {"PATH": os.environ.get("PATH", "/usr/bin:/bin"), "OMP_NUM_THREADS": "1"}
-    try:
-        proc = subprocess.run(
-            [sys.executable, "-I", os.path.abspath(__file__), "--child"],
-            input=json.dumps(job).encode(),
-            capture_output=True,
-            timeout=limits.wall_s,
-            env=env,
-            check=False,
-        )
-    except subprocess.TimeoutExpired:
-        return SkillTestRun(
-            error=f"the skill tests exceeded the wall-clock limit of {limits.wall_s:g} s"
-        )
-    except OSError as exc:
-        return SkillTestRun(error=f"could not start the skill-test sandbox: {exc}")
-    try:
-        reply = json.loads(proc.stdout.decode("utf-8", errors="replace"))
-    except json.JSONDecodeError:
-        how = f"signal {-proc.returncode}" if proc.returncode < 0 else f"exit {proc.returncode}"
-        return SkillTestRun(
-            error=f"the skill-test sandbox ended without a reply ({how}); the tests may have "
-            "exceeded the CPU or memory limit"
-        )
-    if not isinstance(reply, dict):
-        return SkillTestRun(error="the skill-test sandbox sent a malformed reply")
-    if not reply.get("ok"):
-        return SkillTestRun(error=str(reply.get("error", "unknown error")))
-    results = reply.get("results")
-    if not isinstance(results, dict):
-        return SkillTestRun(error="the skill-test sandbox sent a malformed reply")
-    return SkillTestRun(results={str(k): v for k, v in results.items() if isinstance(v, dict)})
+    arrays = {k: v for k, v in view.items() if isinstance(v, np.ndarray)}
+    scalars = {k: float(v) for k, v in view.items() if not isinstance(v, np.ndarray)}
+    box = SandboxLimits(cpu_s=limits.cpu_s, wall_s=limits.wall_s, memory_bytes=limits.memory_bytes)
+    results: dict[str, dict[str, Any]] = {}
+    for name in test_function_names(source)[:MAX_TESTS]:
+        run = run_function(source, name, arrays, scalars=scalars, limits=box)
+        if run.error is None:
+            results[name] = _coerce(run.value)
+            continue
+        if run.error.function is None:  # the program itself could not be loaded or run
+            return SkillTestRun(error=f"the skill-test program failed: {run.error}")
+        results[name] = {"error": str(run.error)}
+        if run.error.kind == "timeout":
+            break  # the others would most likely time out too
+    return SkillTestRun(results=results)
+
+
+def _coerce(value: Any) -> dict[str, Any]:
+    """A check's JSON return value as ``{"value", "passed", "message"}`` or ``{"error"}``."""
+    if isinstance(value, bool):
+        return {"value": 1.0 if value else -1.0, "passed": value, "message": ""}
+    if not isinstance(value, list) or len(value) != 3:
+        what = f"a list of {len(value)}" if isinstance(value, list) else type(value).__name__
+        return {
+            "error": f"a skill test must return (value: float, passed: bool, message: str), "
+            f"got {what}"
+        }
+    v, passed, message = value
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return {"error": f"the value must be a number, got {type(v).__name__}"}
+    v = float(v)
+    if not math.isfinite(v):
+        return {"error": f"the value must be finite, got {v}"}
+    if not isinstance(message, str):
+        message = json.dumps(message)
+    return {"value": v, "passed": bool(passed), "message": message[:400]}
 
 
 def _to_result(raw: dict[str, Any] | None, name: str) -> TestResult:
@@ -297,141 +275,3 @@ class SkillTestSuite:
         return {
             name: make(function) for name, function in zip(self.names, self.functions, strict=True)
         }
-
-
-# --------------------------------------------------------------------------- child side
-
-_SAFE_BUILTINS: tuple[str, ...] = (
-    "abs", "all", "any", "bool", "dict", "divmod", "enumerate", "filter", "float", "format",
-    "frozenset", "int", "isinstance", "len", "list", "map", "max", "min", "next", "pow", "range",
-    "repr", "reversed", "round", "set", "slice", "sorted", "str", "sum", "tuple", "zip",
-    "True", "False", "None", "ArithmeticError", "AssertionError", "Exception", "IndexError",
-    "KeyError", "StopIteration", "TypeError", "ValueError", "ZeroDivisionError",
-)  # fmt: skip
-
-
-class _CpuLimit(BaseException):
-    """Raised in the child when the CPU budget is spent."""
-
-
-def _child_limits(limits: dict[str, Any], keep_fd: int) -> None:
-    import resource
-    import signal
-
-    def on_prof(signum: int, frame: Any) -> None:
-        raise _CpuLimit()
-
-    signal.signal(signal.SIGPROF, on_prof)
-    signal.setitimer(signal.ITIMER_PROF, float(limits["cpu_s"]), 0.05)
-    try:
-        with open("/proc/self/statm", "rb") as f:
-            base = int(f.read().split()[0]) * os.sysconf("SC_PAGE_SIZE")
-    except (OSError, ValueError, IndexError):
-        base = 0
-    cpu = math.ceil(float(limits["cpu_s"])) + 2
-    for res, value in (
-        (resource.RLIMIT_CORE, 0),
-        (resource.RLIMIT_CPU, cpu),
-        (resource.RLIMIT_AS, base + int(limits["memory_bytes"]) if base else -1),
-        (resource.RLIMIT_FSIZE, 0),
-        (resource.RLIMIT_NOFILE, keep_fd + 1),
-        (resource.RLIMIT_NPROC, 0),
-    ):
-        if value < 0:
-            continue
-        with contextlib.suppress(ValueError, OSError):  # e.g. a hard limit already lower
-            resource.setrlimit(res, (value, value))
-
-
-def _child_import(
-    name: str, globals: Any = None, locals: Any = None, fromlist: Any = (), level: int = 0
-) -> Any:
-    top = str(name).partition(".")[0]
-    if level == 0 and top in ("math", "numpy"):
-        return __import__(name, globals, locals, fromlist, level)
-    raise ImportError(
-        f"import of {name!r} is not allowed: skill tests may import only math and numpy"
-    )
-
-
-def _decode_view(raw: dict[str, Any]) -> Any:
-    import types
-
-    view: dict[str, Any] = {}
-    for k, item in raw.items():
-        if item["kind"] == "scalar":
-            view[k] = float(item["data"])
-        else:
-            arr = np.array(item["data"], dtype=bool if item["kind"] == "bool" else float)
-            arr.setflags(write=False)
-            view[k] = arr
-    return types.MappingProxyType(view)
-
-
-def _coerce(value: Any) -> dict[str, Any]:
-    if isinstance(value, (bool, np.bool_)):
-        return {"value": 1.0 if value else -1.0, "passed": bool(value), "message": ""}
-    if not isinstance(value, (tuple, list)) or len(value) != 3:
-        return {
-            "error": "a skill test must return (value: float, passed: bool, message: str), "
-            f"got {type(value).__name__}"
-        }
-    v, passed, message = value
-    try:
-        v = float(v)
-    except (TypeError, ValueError):
-        return {"error": f"the value must be a number, got {type(v).__name__}"}
-    if not math.isfinite(v):
-        return {"error": f"the value must be finite, got {v}"}
-    return {"value": v, "passed": bool(passed), "message": str(message)[:400]}
-
-
-def _child_run(job: dict[str, Any]) -> dict[str, Any]:
-    import builtins
-
-    safe = {n: getattr(builtins, n) for n in _SAFE_BUILTINS if hasattr(builtins, n)}
-    safe["__import__"] = _child_import
-    safe["print"] = lambda *a, **k: None
-    g: dict[str, Any] = {"__builtins__": safe, "__name__": "skill_tests"}
-    try:
-        exec(compile(job["source"], "<skill_tests>", "exec", dont_inherit=True), g)
-    except _CpuLimit:
-        return {"ok": False, "error": "the skill-test program exceeded its CPU-time limit"}
-    except BaseException as exc:
-        return {"ok": False, "error": f"the skill-test program raised {type(exc).__name__}: {exc}"}
-    view = _decode_view(job["view"])
-    names = [n for n in g if n.startswith(CHECK_PREFIX) and callable(g[n])]
-    results: dict[str, Any] = {}
-    for name in names[: int(job.get("max_tests", MAX_TESTS))]:
-        try:
-            results[name] = _coerce(g[name](view))
-        except _CpuLimit:
-            results[name] = {"error": "exceeded the CPU-time limit"}
-            break
-        except BaseException as exc:
-            results[name] = {"error": f"{name}(ref) raised {type(exc).__name__}: {exc}"}
-    return {"ok": True, "results": results}
-
-
-def _child_main() -> None:
-    """Entry point of the child process: one job from stdin, one JSON reply on stdout."""
-    job = json.loads(sys.stdin.buffer.read())
-    out_fd = os.dup(1)
-    devnull = os.open(os.devnull, os.O_RDWR)
-    for fd in (0, 1, 2):
-        os.dup2(devnull, fd)
-    os.close(devnull)
-    _child_limits(job["limits"], out_fd)
-    try:
-        reply = _child_run(job)
-    except BaseException as exc:  # anything left is a sandbox failure
-        reply = {"ok": False, "error": f"the skill-test sandbox failed: {type(exc).__name__}"}
-    data = json.dumps(reply).encode()
-    view = memoryview(data)
-    while view:
-        view = view[os.write(out_fd, view) :]
-    os._exit(0)
-
-
-if __name__ == "__main__" and sys.argv[1:] == ["--child"]:
-    _child_main()

@@ -12,10 +12,12 @@ import pytest
 
 from reference_gen.report import ERROR_KINDS
 from reference_gen.sandbox import (
+    FunctionResult,
     ProgramOutput,
     Sandbox,
     SandboxLimits,
     SandboxResult,
+    run_function,
     run_program,
     static_check,
 )
@@ -641,3 +643,130 @@ def test_static_check_accepts_good_programs():
     assert static_check(STAND) is None
     assert static_check(JOINTS) is None
     assert static_check(WHEELS) is None
+
+
+# --------------------------------------------------------------------------- run_function
+
+ARRAYS = {
+    "pos": np.arange(12.0).reshape(4, 3),
+    "contacts": np.array([[True, False], [False, True]]),
+    "count": np.arange(5, dtype=np.int32),
+}
+FUNCS = """\
+import math
+import numpy as np
+
+
+def check(ref):
+    z = float(ref["pos"][:, 2].max())
+    return z, z > 1.0, f"max z {z:.1f}"
+
+
+def describe(ref):
+    out = {}
+    for name in ("pos", "contacts", "count"):
+        a = ref[name]
+        out[name] = [list(a.shape), str(a.dtype), bool(a.flags.writeable), a.tolist()]
+    out["dt"] = ref["dt"]
+    out["flag"] = ref["flag"]
+    return out
+
+
+def mutate(ref):
+    ref["pos"][0, 0] = 1.0
+
+
+def fails(ref):
+    x = 0
+    return 1 / x
+
+
+def spins(ref):
+    while True:
+        pass
+
+
+def returns_set(ref):
+    return {1, 2}
+
+
+def returns_nan(ref):
+    return [1.0, math.nan]"""
+
+
+def fn_line(name: str) -> int:
+    return FUNCS.splitlines().index(f"def {name}(ref):") + 1
+
+
+def assert_fn_error(result, kind: str, *phrases: str, line: int | None = None):
+    assert isinstance(result, FunctionResult)
+    assert not result.ok and result.value is None
+    assert result.error is not None and result.error.kind == kind, result.error
+    for phrase in phrases:
+        assert phrase.lower() in result.error.message.lower(), result.error
+    if line is not None:
+        assert result.error.line == line, result.error
+
+
+def test_run_function_returns_its_value(sandbox):
+    result = sandbox.run_function(FUNCS, "check", ARRAYS)
+    assert result.ok, result.error
+    assert result.value == [11.0, True, "max z 11.0"]
+    assert result.timings_ms["total"] > 0.0 and "call" in result.timings_ms
+    # the module-level function uses the shared sandbox
+    assert run_function(FUNCS, "check", ARRAYS).value == [11.0, True, "max z 11.0"]
+
+
+def test_run_function_arrays_arrive_read_only(sandbox):
+    result = sandbox.run_function(FUNCS, "describe", ARRAYS, scalars={"dt": 0.02, "flag": True})
+    assert result.ok, result.error
+    v = result.value
+    assert v["pos"] == [[4, 3], "float64", False, ARRAYS["pos"].tolist()]
+    assert v["contacts"] == [[2, 2], "bool", False, ARRAYS["contacts"].tolist()]
+    assert v["count"] == [[5], "float64", False, [0.0, 1.0, 2.0, 3.0, 4.0]]
+    assert v["dt"] == 0.02 and v["flag"] is True
+    result = sandbox.run_function(FUNCS, "mutate", ARRAYS)
+    assert_fn_error(result, "exception", "read-only", line=fn_line("mutate") + 1)
+    assert ARRAYS["pos"][0, 0] == 0.0
+
+
+def test_run_function_errors(sandbox):
+    assert_fn_error(
+        sandbox.run_function("import os\n\ndef f(ref):\n    return 1\n", "f", ARRAYS),
+        "forbidden_import",
+        "'os'",
+        line=1,
+    )
+    reads_file = 'def reads_file(ref):\n    return open("/etc/passwd").read()\n'
+    assert_fn_error(
+        sandbox.run_function(reads_file, "reads_file", ARRAYS), "forbidden_call", "open()", line=2
+    )
+    assert_fn_error(
+        sandbox.run_function(FUNCS, "fails", ARRAYS),
+        "exception",
+        "fails(ref) raised ZeroDivisionError",
+        line=fn_line("fails") + 2,
+    )
+    result = sandbox.run_function(FUNCS, "returns_set", ARRAYS)
+    assert_fn_error(result, "bad_shape", "returns_set(ref)", "set", line=fn_line("returns_set"))
+    assert result.error.function == "returns_set"
+    assert_fn_error(sandbox.run_function(FUNCS, "returns_nan", ARRAYS), "non_finite", "nan")
+    assert_fn_error(sandbox.run_function(FUNCS, "missing", ARRAYS), "missing_function", "missing")
+    assert_fn_error(sandbox.run_function(FUNCS, "check", {"x": np.array(["a"])}), "sandbox")
+    assert_fn_error(sandbox.run_function(FUNCS, "_private", ARRAYS), "sandbox")
+
+
+def test_run_function_timeouts(sandbox):
+    t0 = time.perf_counter()
+    result = sandbox._run_function(
+        FUNCS, "spins", ARRAYS, scalars=None, limits=SandboxLimits(cpu_s=0.5, wall_s=4)
+    )
+    assert time.perf_counter() - t0 < 3.0
+    assert_fn_error(result, "timeout", "CPU-time limit of 0.5 s", "spins(ref)")
+    assert result.error.line in (fn_line("spins") + 1, fn_line("spins") + 2)
+    result = sandbox._run_function(
+        FUNCS, "spins", ARRAYS, scalars=None, limits=SandboxLimits(cpu_s=10, wall_s=1)
+    )
+    assert_fn_error(result, "timeout", "wall-clock limit of 1 s")
+    assert sandbox.run_function(FUNCS, "check", ARRAYS).ok
+    assert_still_works(sandbox)
