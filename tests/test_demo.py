@@ -18,7 +18,13 @@ def test_demo_runs_the_whole_pipeline(tmp_path, isolated_mimic_home, capsys):
     code = main(["demo", "--out", str(out), "--steps", "2048", "--episodes", "1", "--no-progress"])
     assert code == 0
     text = capsys.readouterr().out
-    for step in ("[1/5] generate", "[2/5] check", "[3/5] register", "[4/5] train", "[5/5] evaluate"):
+    for step in (
+        "[1/5] generate",
+        "[2/5] check",
+        "[3/5] register",
+        "[4/5] train",
+        "[5/5] evaluate",
+    ):
         assert step in text
     assert "MimicGo2-DemoTrot-v0" in text and "mimic train MimicGo2-DemoTrot-v0" in text
     for name in ("summary.md", "summary.png", "policy.mp4", "reference.mp4", "eval.json"):
@@ -27,4 +33,7 @@ def test_demo_runs_the_whole_pipeline(tmp_path, isolated_mimic_home, capsys):
     assert {"E_RP", "E_RR", "E_JR", "E_JV", "E_LV", "E_AV", "success_rate"} <= set(figures)
     assert (isolated_mimic_home / "references" / "go2" / "DemoTrot.npz").is_file()
     # a second run replaces its own demo reference instead of failing
-    assert main(["demo", "--out", str(out), "--steps", "1024", "--episodes", "1", "--no-progress"]) == 0
+    assert (
+        main(["demo", "--out", str(out), "--steps", "1024", "--episodes", "1", "--no-progress"])
+        == 0
+    )

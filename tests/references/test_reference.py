@@ -208,9 +208,17 @@ def test_missing_key_and_garbage_file(tmp_path):
 
 def test_go2w_reference_must_have_wheel_velocities():
     ref = make_reference("go2w")
-    with pytest.raises(InvalidReferenceError, match=r"field 'wheel_vel' is missing; robot 'go2w' has 4 wheels"):
-        Reference(base_pos=ref.base_pos, base_quat=ref.base_quat, joint_pos=ref.joint_pos,
-                  foot_pos=ref.foot_pos, contacts=ref.contacts, meta=ref.meta)
+    with pytest.raises(
+        InvalidReferenceError, match=r"field 'wheel_vel' is missing; robot 'go2w' has 4 wheels"
+    ):
+        Reference(
+            base_pos=ref.base_pos,
+            base_quat=ref.base_quat,
+            joint_pos=ref.joint_pos,
+            foot_pos=ref.foot_pos,
+            contacts=ref.contacts,
+            meta=ref.meta,
+        )
 
 
 def test_turning_cycle_velocities_are_continuous_at_the_seam():
