@@ -48,6 +48,7 @@ def run_demo(args: DemoArgs) -> dict[str, Any]:
     """Run the demo; returns the evaluation figures (also written to ``out/eval.json``)."""
     import gymnasium as gym
 
+    from mimic_envs import references
     from mimic_envs.envs.registration import register_envs
     from mimic_envs.evaluation import TRACKING_KEYS, evaluate_policy
     from mimic_envs.trainers import get_trainer, load_policy
@@ -67,6 +68,11 @@ def run_demo(args: DemoArgs) -> dict[str, Any]:
     name = f"Demo{match.skill}"
 
     _step(1, f"generate a reference for {args.prompt!r} ({args.robot}, offline backend)")
+    try:
+        previous = references.load(args.robot, name).source
+        print(f"  replacing the reference of an earlier demo run: {previous}")
+    except references.ReferenceNotFoundError:
+        pass
     result = generate(args.prompt, args.robot, backend="offline", name=name, overwrite=True)
     if not result.passed:
         raise CommandError(
