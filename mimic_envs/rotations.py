@@ -133,6 +133,12 @@ def projected_gravity(q: np.ndarray) -> np.ndarray:
     return quat_rotate_inverse(q, g)
 
 
+def rot_z(yaw: float) -> np.ndarray:
+    """3x3 rotation matrix about world z."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
 def angular_velocity(q0: np.ndarray, q1: np.ndarray, dt: float) -> np.ndarray:
     """World-frame angular velocity that turns ``q0`` into ``q1`` in ``dt`` seconds."""
     return quat_to_rotvec(quat_mul(q1, quat_conj(q0))) / dt

@@ -29,11 +29,6 @@ from mimic_envs.robots import RobotSpec
 from mimic_envs.robots.kinematics import leg_fk
 
 
-def _rot_z(yaw: float) -> np.ndarray:
-    c, s = math.cos(yaw), math.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
 class ReferenceTrack:
     """A reference at control rate, with per-cycle root offsets for cyclic motions.
 
@@ -103,13 +98,11 @@ class ReferenceTrack:
         self.contacts = fr.contacts[local]
 
         # ---- world-frame arrays of cycle 0 (rows past one cycle already shifted) ----
-        offset, dyaw = reference.cycle_offset if self.cyclic else (np.zeros(3), 0.0)
-        p0 = fr.base_pos[0]
-        step = np.array([offset[0], offset[1], 0.0])
-        self._dyaw = float(dyaw)
-        self._t1 = p0 + step - _rot_z(dyaw) @ p0  # one cycle: x -> Rz(dyaw) x + t1
-        yaw_m, t_m = self._powers(int(cycle.max()) + 1)
-        r_rows = np.stack([_rot_z(yaw_m[c]) for c in cycle])  # (rows, 3, 3)
+        # cycle c is cycle 0 moved by Reference.cycle_transform(c): x -> Rz(yaw_c) x + t_c
+        transforms = [reference.cycle_transform(c) for c in range(int(cycle.max()) + 1)]
+        yaw_m = np.array([yaw for yaw, _ in transforms])
+        t_m = np.array([t for _, t in transforms])
+        r_rows = np.stack([rotations.rot_z(yaw_m[c]) for c in cycle])  # (rows, 3, 3)
         t_rows = t_m[cycle]
         qz_rows = rotations.quat_from_yaw(yaw_m[cycle])
 
@@ -180,15 +173,6 @@ class ReferenceTrack:
         self._t_c = np.zeros(3)
         self._apply_cycle()
 
-    def _powers(self, m: int) -> tuple[np.ndarray, np.ndarray]:
-        """Yaw and translation of the one-cycle transform applied 0 .. m-1 times."""
-        yaw = np.arange(m) * self._dyaw
-        t = np.zeros((m, 3))
-        r1 = _rot_z(self._dyaw)
-        for i in range(1, m):
-            t[i] = r1 @ t[i - 1] + self._t1
-        return yaw, t
-
     def _apply_cycle(self) -> None:
         """Shift the world-frame arrays by the current cycle transform (yaw_c, t_c).
 
@@ -242,10 +226,8 @@ class ReferenceTrack:
         self.index += 1
         if self.cyclic and self.index >= self.num_steps:
             self.index -= self.num_steps
-            # T^(c+1) = T^c o T: x -> Rz(yaw_c) (Rz(dyaw) x + t1) + t_c
-            self._t_c = _rot_z(self._yaw_c) @ self._t1 + self._t_c
-            self._yaw_c += self._dyaw
             self.cycle += 1
+            self._yaw_c, self._t_c = self.reference.cycle_transform(self.cycle)
             self._apply_cycle()
         elif not self.cyclic and self.index > self.num_steps:
             self.index = self.num_steps

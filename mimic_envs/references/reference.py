@@ -250,10 +250,10 @@ class Reference:
         offset, dyaw = self.cycle_offset
         p0 = np.array([self.base_pos[0, 0], self.base_pos[0, 1], 0.0])
         step = np.array([offset[0], offset[1], 0.0])
-        t1 = p0 + step - _rot_z(dyaw) @ p0  # one cycle: x -> Rz(dyaw) x + t1
+        t1 = p0 + step - rotations.rot_z(dyaw) @ p0  # one cycle: x -> Rz(dyaw) x + t1
         translation = np.zeros(3)
         for _ in range(int(cycles)):
-            translation = _rot_z(dyaw) @ translation + t1
+            translation = rotations.rot_z(dyaw) @ translation + t1
         return cycles * dyaw, translation
 
     # ---------------------------------------------------------------------- interpolation
@@ -400,11 +400,6 @@ def _validate_meta(meta: Any, src: str) -> dict[str, Any]:
     return out
 
 
-def _rot_z(yaw: float) -> np.ndarray:
-    c, s = math.cos(yaw), math.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
 def _frame_rates(intervals: np.ndarray, cyclic: bool, cycle_yaw: float = 0.0) -> np.ndarray:
     """(T, ...) per-interval rates -> (T+1, ...) per-frame rates (central differences).
 
@@ -418,8 +413,8 @@ def _frame_rates(intervals: np.ndarray, cyclic: bool, cycle_yaw: float = 0.0) ->
     if cyclic:
         first, last = intervals[0], intervals[-1]
         if cycle_yaw:
-            first_next = first @ _rot_z(cycle_yaw).T  # row vectors: x -> Rz x
-            last_prev = last @ _rot_z(-cycle_yaw).T
+            first_next = first @ rotations.rot_z(cycle_yaw).T  # row vectors: x -> Rz x
+            last_prev = last @ rotations.rot_z(-cycle_yaw).T
         else:
             first_next, last_prev = first, last
         out[0] = 0.5 * (last_prev + first)
