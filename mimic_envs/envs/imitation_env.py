@@ -326,7 +326,10 @@ class MimicEnv(gym.Env):
                                                                  self.dt)  # fmt: skip
         self._actions.write_targets(a, self._ctrl, self._track)
         mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
-        mujoco.mj_kinematics(self.model, self.data)  # positions consistent with the new qpos
+        # Positions consistent with the new qpos. Contacts and actuator forces stay as mj_step
+        # computed them, one 4 ms substep before the last integration: the fall check and the
+        # torque cost lag by that much, which costs nothing here (mj_collision would).
+        mujoco.mj_kinematics(self.model, self.data)
         self._steps += 1
         self._track.advance()
         return self._finish_step(a, nan)
