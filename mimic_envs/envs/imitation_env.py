@@ -328,7 +328,7 @@ class MimicEnv(gym.Env):
         mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
         # Positions consistent with the new qpos. Contacts and actuator forces stay as mj_step
         # computed them, one 4 ms substep before the last integration: the fall check and the
-        # torque cost lag by that much, which costs nothing here (mj_collision would).
+        # torque cost lag by that much, accepted rather than paying for mj_collision per step.
         mujoco.mj_kinematics(self.model, self.data)
         self._steps += 1
         self._track.advance()
