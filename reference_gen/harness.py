@@ -16,29 +16,38 @@ failing unit tests) and every malformed reply (no or several ```python blocks) b
 attempt with a report that is fed to the diagnosis and modifier agents; nothing a program or
 an LLM does crashes the caller. Generated programs only ever run in the sandbox
 (:mod:`reference_gen.sandbox`).
+
+This module is the loop; the run's LLM calls and their recording are in
+:mod:`reference_gen.calls`, the :class:`GenerationResult`, the transcript and saving in
+:mod:`reference_gen.generation_result` (their public names are re-exported here).
 """
 
 from __future__ import annotations
 
 import contextlib
-import datetime as _dt
 import time
-from collections.abc import Callable
-from dataclasses import dataclass, field
-from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
-from mimic_envs.files import write_json_atomic
-from mimic_envs.references import ReferenceExistsError, env_id, save, user_reference_dir
-from mimic_envs.references.registry import BUILTIN_DIR
+from mimic_envs.references import ReferenceExistsError
 from mimic_envs.robots import RobotSpec
 from mimic_envs.robots import load as load_robot
 from reference_gen import agents
+from reference_gen.calls import EventHandler, LLMCallFailed, LLMRequestError, RunState
 from reference_gen.check import check_program
 from reference_gen.executor import DEFAULT_FRAMES
+from reference_gen.generation_result import (
+    TRANSCRIPT_VERSION,
+    GenerationResult,
+    env_id_for,
+    finish_result,
+    free_skill_name,
+    new_transcript,
+    save_result,
+    skill_exists,
+    write_transcript,
+)
 from reference_gen.llm import (
     OfflineClient,
-    OfflinePromptError,
     TokenBudget,
     TokenBudgetExceeded,
     check_backend,
@@ -46,255 +55,37 @@ from reference_gen.llm import (
     match_library,
     offline_prompt_error,
     resolve_model,
-    response_text,
-    response_usage,
 )
 from reference_gen.report import ProgramError, UnitTestReport
 from reference_gen.unit_tests import CONFIGS
 
-if TYPE_CHECKING:
-    from mimic_envs.references import Reference
+__all__ = [
+    "DEFAULT_MAX_LOOPS",
+    "DEFAULT_TOKEN_BUDGET",
+    "MODES",
+    "TRANSCRIPT_VERSION",
+    "EventHandler",
+    "GenerationResult",
+    "LLMRequestError",
+    "env_id_for",
+    "generate",
+    "skill_exists",
+]
 
 MODES: tuple[str, ...] = ("harness", "direct")
 DEFAULT_MAX_LOOPS = 3
 """Repair loops after the first attempt (paper: N = 3)."""
 DEFAULT_TOKEN_BUDGET = 400_000
 """Tokens (input + output) one run may use; the paper's harness averages ~17K per skill."""
-TRANSCRIPT_VERSION = 1
-
-EventHandler = Callable[[str, dict[str, Any]], None]
-"""``on_event(kind, data)``: progress callback; kinds are ``plan``, ``skill_tests``,
-``call``, ``attempt``, ``saved`` and ``done``."""
-
-
-class LLMRequestError(ValueError):
-    """The API refused a request for a reason retrying cannot fix (bad key, unknown model)."""
-
-
-class _LLMCallFailed(RuntimeError):
-    """A client call failed after the client's own retries; the run stops with the reason."""
-
-
-@dataclass
-class GenerationResult:
-    """Outcome of :func:`generate`.
-
-    ``attempts`` are numbered from 0: attempt 0 is the coder's program, attempt ``i >= 1`` the
-    program after the ``i``-th repair loop (diagnosis + modifier).
-    """
-
-    prompt: str
-    robot: str
-    skill: str
-    mode: str
-    config: str
-    model: str
-    backend: str
-    max_loops: int
-    passed: bool = False
-    """Some attempt passed every unit test."""
-    loops_used: int = 0
-    """Repair loops run (0 when the first attempt passed or the run stopped before repairing)."""
-    passed_at_loop: int | None = None
-    """Index of the first passing attempt (0 = the first program), None if none passed."""
-    stop_reason: str = ""
-    """Why the run ended: ``"passed"``, or ``"max_loops: ..."`` / ``"direct: ..."`` (no attempt
-    passed; names the last failure), ``"token_budget: ..."``, ``"llm_error: ..."``."""
-    reference: Reference | None = None
-    """The passing reference (or the last executable one when nothing passed)."""
-    program: str | None = None
-    """The passing program, else the last one written."""
-    plan: str | None = None
-    reports: list[dict[str, Any]] = field(default_factory=list)
-    """The unit-test report (JSON contract) of every attempt."""
-    programs: list[str | None] = field(default_factory=list)
-    """The program of every attempt (None where the reply had no code block)."""
-    skill_tests: str | None = None
-    """The C5 skill-test program, when one was proposed and accepted."""
-    tokens: dict[str, int] = field(default_factory=dict)
-    """``{"input", "output", "total", "calls"}`` summed over every call's ``usage``."""
-    seconds: float = 0.0
-    transcript: dict[str, Any] = field(default_factory=dict)
-    path: Path | None = None
-    """The saved reference file (None when not saved)."""
-    transcript_path: Path | None = None
-    env_id: str | None = None
-    """``Mimic<Robot>-<Skill>-v0``, set when the reference was saved to the registry."""
-
-    @property
-    def attempts(self) -> int:
-        """Programs checked (1 + repair loops, or fewer when stopped early)."""
-        return len(self.reports)
-
-    @property
-    def passed_by_loop(self) -> list[bool]:
-        """Cumulative success after ``i`` loops, for ``i = 0 .. max_loops`` (paper's table)."""
-        n = 1 if self.mode == "direct" else self.max_loops + 1
-        at = self.passed_at_loop
-        return [at is not None and at <= i for i in range(n)]
-
-    def to_dict(self) -> dict[str, Any]:
-        """A JSON-ready summary (without the transcript and the reference arrays)."""
-        return {
-            "prompt": self.prompt,
-            "robot": self.robot,
-            "skill": self.skill,
-            "mode": self.mode,
-            "config": self.config,
-            "model": self.model,
-            "backend": self.backend,
-            "passed": self.passed,
-            "loops_used": self.loops_used,
-            "passed_at_loop": self.passed_at_loop,
-            "passed_by_loop": self.passed_by_loop,
-            "max_loops": self.max_loops,
-            "stop_reason": self.stop_reason,
-            "tokens": dict(self.tokens),
-            "seconds": round(self.seconds, 3),
-            "reports": self.reports,
-            "path": str(self.path) if self.path else None,
-            "transcript_path": str(self.transcript_path) if self.transcript_path else None,
-            "env_id": self.env_id,
-        }
 
 
 # --------------------------------------------------------------------------- helpers
-
-
-def env_id_for(spec: RobotSpec, skill: str) -> str:
-    """The Gymnasium id of a reference: ``Mimic<Robot>-<Skill>-v0``."""
-    return env_id(spec.name, skill)
-
-
-def skill_exists(robot: str, skill: str) -> Path | None:
-    """The existing reference file of ``robot``/``skill`` (user or built-in), or None."""
-    for root in (user_reference_dir(), BUILTIN_DIR):
-        path = root / robot / f"{skill}.npz"
-        if path.exists():
-            return path
-    return None
-
-
-def _free_name(robot: str, base: str, overwrite: bool) -> str:
-    if overwrite or skill_exists(robot, base) is None:
-        return base
-    k = 2
-    while skill_exists(robot, f"{base}{k}") is not None:
-        k += 1
-    return f"{base}{k}"
-
-
-def _now() -> str:
-    return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
 
 
 def _failed_report(kind: str, message: str, config: str) -> UnitTestReport:
     return UnitTestReport(
         passed=False, score=0.0, config=config, error=ProgramError(kind=kind, message=message)
     )
-
-
-_FATAL_STATUS = frozenset({400, 401, 403, 404})
-
-
-def _is_fatal_api_error(exc: BaseException) -> bool:
-    status = getattr(exc, "status_code", None)
-    return isinstance(status, int) and status in _FATAL_STATUS
-
-
-# --------------------------------------------------------------------------- one run
-
-
-class _Run:
-    """State of one generation: the client, the budget, the transcript and the events."""
-
-    def __init__(
-        self,
-        client: Any,
-        model: str,
-        budget: TokenBudget,
-        transcript: dict[str, Any],
-        on_event: EventHandler | None,
-    ) -> None:
-        self.client = client
-        self.model = model
-        self.budget = budget
-        self.transcript = transcript
-        self.on_event = on_event
-        self.by_role: dict[str, dict[str, int]] = {}
-
-    def emit(self, kind: str, **data: Any) -> None:
-        if self.on_event is not None:
-            self.on_event(kind, data)
-
-    def call(self, request: agents.Request, attempt: int | None = None) -> str:
-        """Send one request; record it, its reply, usage and time in the transcript.
-
-        Raises:
-            TokenBudgetExceeded: the budget was spent before this call.
-            LLMRequestError: the API refused the request for good (key, model, request).
-            OfflinePromptError: the offline backend does not know the prompt.
-            _LLMCallFailed: anything else the client raised (recorded first).
-        """
-        self.budget.check()
-        kwargs = request.create_kwargs(self.model)
-        entry: dict[str, Any] = {
-            "index": len(self.transcript["calls"]),
-            "role": request.role,
-            "attempt": attempt,
-            "model": self.model,
-            "max_tokens": request.max_tokens,
-            "system": request.system,
-            "messages": kwargs["messages"],
-        }
-        self.transcript["calls"].append(entry)
-        t0 = time.perf_counter()
-        try:
-            response = self.client.messages.create(**kwargs)
-        except Exception as exc:
-            entry["seconds"] = round(time.perf_counter() - t0, 3)
-            entry["error"] = f"{type(exc).__name__}: {exc}"
-            if _is_fatal_api_error(exc):
-                raise LLMRequestError(
-                    f"the LLM API refused the {request.role} request: {type(exc).__name__}: "
-                    f"{exc}; check ANTHROPIC_API_KEY and the model name (--model / MIMIC_MODEL)"
-                ) from exc
-            if isinstance(exc, OfflinePromptError):
-                raise
-            raise _LLMCallFailed(f"{type(exc).__name__}: {exc}") from exc
-        seconds = time.perf_counter() - t0
-        text = response_text(response)
-        tin, tout = response_usage(response)
-        self.budget.add(tin, tout)
-        role = self.by_role.setdefault(request.role, {"input": 0, "output": 0, "calls": 0})
-        role["input"] += tin
-        role["output"] += tout
-        role["calls"] += 1
-        entry.update(
-            response=text,
-            stop_reason=getattr(response, "stop_reason", None),
-            usage={"input_tokens": tin, "output_tokens": tout},
-            seconds=round(seconds, 3),
-            error=None,
-        )
-        self.emit(
-            "call",
-            role=request.role,
-            seconds=seconds,
-            input_tokens=tin,
-            output_tokens=tout,
-            total_tokens=self.budget.total,
-        )
-        return text
-
-    def tokens(self) -> dict[str, int]:
-        t = self.budget.to_dict()
-        return {
-            "input": t["input"],
-            "output": t["output"],
-            "total": t["total"],
-            "calls": t["calls"],
-        }
 
 
 def _resolve_client(
@@ -393,24 +184,18 @@ def generate(
             )
     client, model, backend = _resolve_client(client, backend, model, prompt, spec.name)
 
-    transcript: dict[str, Any] = {
-        "version": TRANSCRIPT_VERSION,
-        "prompt": prompt,
-        "robot": spec.name,
-        "skill": name,
-        "mode": mode,
-        "config": config,
-        "backend": backend,
-        "model": model,
-        "max_loops": max_loops,
-        "token_budget": token_budget,
-        "started": _now(),
-        "plan": None,
-        "skill_tests": None,
-        "calls": [],
-        "attempts": [],
-    }
-    run = _Run(client, model, TokenBudget(token_budget), transcript, on_event)
+    transcript = new_transcript(
+        prompt=prompt,
+        robot=spec.name,
+        skill=name,
+        mode=mode,
+        config=config,
+        backend=backend,
+        model=model,
+        max_loops=max_loops,
+        token_budget=token_budget,
+    )
+    run = RunState(client, model, TokenBudget(token_budget), transcript, on_event)
     result = GenerationResult(
         prompt=prompt,
         robot=spec.name,
@@ -426,17 +211,17 @@ def generate(
         _loop(run, result, spec, name, overwrite, frames)
     except TokenBudgetExceeded as exc:
         result.stop_reason = f"token_budget: {exc}"
-    except _LLMCallFailed as exc:  # an API failure that retries did not cure
+    except LLMCallFailed as exc:  # an API failure that retries did not cure
         result.stop_reason = f"llm_error: {exc}"
     except BaseException:  # refusals (LLMRequestError, OfflinePromptError), interrupts, bugs
         _finish(run, result, t_start)
         with contextlib.suppress(OSError):  # never mask the original error
-            _write_transcript(result, spec, save)
+            write_transcript(result, spec, save)
         raise
     _finish(run, result, t_start)
     if save:
-        _save(result, spec, name is not None, overwrite and name is not None, save_failed)
-        _write_transcript(result, spec, save)
+        save_result(result, spec, name is not None, overwrite and name is not None, save_failed)
+        write_transcript(result, spec, save)
         if result.path is not None:
             run.emit("saved", path=result.path, env_id=result.env_id)
     run.emit("done", result=result)
@@ -444,7 +229,7 @@ def generate(
 
 
 def _loop(
-    run: _Run,
+    run: RunState,
     result: GenerationResult,
     spec: RobotSpec,
     name: str | None,
@@ -462,13 +247,14 @@ def _loop(
         result.plan = run.transcript["plan"] = plan_text
         if name is None:
             base = plan.name or agents.name_from_prompt(prompt)
-            name = _free_name(spec.name, base, False)  # overwrite applies to explicit names only
+            # overwrite applies to explicit names only
+            name = free_skill_name(spec.name, base, False)
         run.emit("plan", name=name, plan=plan_text)
         if config == "C5":
             suite = _propose_skill_tests(run, prompt, spec, plan_text)
             result.skill_tests = suite.source if suite is not None else None
     elif name is None:
-        name = _free_name(spec.name, agents.name_from_prompt(prompt), False)
+        name = free_skill_name(spec.name, agents.name_from_prompt(prompt), False)
     result.skill = run.transcript["skill"] = name
     extra = suite.extra_tests() if suite is not None else None
     skill_src = suite.source if suite is not None else None
@@ -585,7 +371,7 @@ def _loop(
         )
 
 
-def _propose_skill_tests(run: _Run, prompt: str, spec: RobotSpec, plan: str) -> Any:
+def _propose_skill_tests(run: RunState, prompt: str, spec: RobotSpec, plan: str) -> Any:
     """C5: ask for skill-specific tests; returns a SkillTestSuite or None (recorded why)."""
     from reference_gen.skill_tests import SkillTestSuite
 
@@ -601,64 +387,5 @@ def _propose_skill_tests(run: _Run, prompt: str, spec: RobotSpec, plan: str) -> 
     return suite
 
 
-def _finish(run: _Run, result: GenerationResult, t_start: float) -> None:
-    result.seconds = time.perf_counter() - t_start
-    result.tokens = run.tokens()
-    t = run.transcript
-    t.update(
-        finished=_now(),
-        seconds=round(result.seconds, 3),
-        skill=result.skill or t.get("skill"),
-        passed=result.passed,
-        passed_at_loop=result.passed_at_loop,
-        loops_used=result.loops_used,
-        stop_reason=result.stop_reason,
-        tokens=result.tokens,
-        tokens_by_role=run.by_role,
-    )
-    result.transcript = t
-
-
-def _save(
-    result: GenerationResult, spec: RobotSpec, named: bool, overwrite: bool, save_failed: bool
-) -> None:
-    ref = result.reference
-    if ref is None or not (result.passed or save_failed):
-        return
-    ref = ref.with_meta(
-        skill=result.skill,
-        tokens=result.tokens,
-        transcript=f"{result.skill}.transcript.json",
-        program=result.program if result.passed else ref.meta.get("program"),
-    )
-    for _ in range(20):
-        try:
-            result.path = save(ref, skill=result.skill, overwrite=overwrite)
-            break
-        except ReferenceExistsError:
-            if named:  # an explicit name appeared meanwhile: report, never overwrite
-                result.stop_reason += " (not saved: the name was taken meanwhile)"
-                return
-            result.skill = _free_name(spec.name, result.skill, False)
-            ref = ref.with_meta(skill=result.skill, transcript=f"{result.skill}.transcript.json")
-    else:
-        result.stop_reason += " (not saved: no free skill name found)"
-        return
-    result.reference = ref
-    result.env_id = env_id_for(spec, result.skill)
-    result.transcript["skill"] = result.skill
-
-
-def _write_transcript(result: GenerationResult, spec: RobotSpec, save: bool) -> None:
-    if not save:
-        return
-    skill = result.skill or "Unnamed"
-    folder = user_reference_dir() / spec.name
-    if result.path is not None:
-        target = folder / f"{skill}.transcript.json"
-    else:
-        stamp = _dt.datetime.now(_dt.UTC).strftime("%Y%m%dT%H%M%S")
-        target = folder / "failed" / f"{skill}-{stamp}.transcript.json"
-    result.transcript["reference_path"] = str(result.path) if result.path else None
-    result.transcript["env_id"] = result.env_id
-    result.transcript_path = write_json_atomic(target, result.transcript, indent=1)
+def _finish(run: RunState, result: GenerationResult, t_start: float) -> None:
+    finish_result(result, run.transcript, run.tokens(), run.by_role, t_start)

@@ -14,24 +14,79 @@ Tests replace it with a scripted fake; :func:`make_client` builds the two real b
     ``ANTHROPIC_API_KEY``, wrapped in :class:`RetryingClient` (exponential backoff with jitter
     on rate-limit, overload, server and connection errors).
 ``"offline"``
-    :class:`OfflineClient`, which serves the built-in skill library
-    (:mod:`reference_gen.library`) for the prompts it recognises and refuses every other prompt
-    with :class:`OfflinePromptError`.
+    :class:`~reference_gen.offline_client.OfflineClient`, which serves the built-in skill
+    library (:mod:`reference_gen.library`) for the prompts it recognises and refuses every
+    other prompt with :class:`~reference_gen.offline_client.OfflinePromptError`.
+
+The response types (:class:`Message`, :func:`text_message`, :func:`response_text`, ...) are in
+:mod:`reference_gen.llm_types`; both modules' names are re-exported here.
 
 Token accounting across one run is :class:`TokenBudget`'s job.
 """
 
 from __future__ import annotations
 
-import json
 import os
 import random
-import re
 import threading
 import time
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
-from typing import Any, Protocol
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+# The offline backend and the response types live in their own modules; their names stay
+# importable from here (``from reference_gen.llm import OfflineClient, text_message``).
+from reference_gen.llm_types import (
+    LLMClient,
+    Message,
+    TextBlock,
+    Usage,
+    response_text,
+    response_usage,
+    text_message,
+)
+from reference_gen.offline_client import (
+    OFFLINE_MODEL,
+    OfflineClient,
+    OfflinePromptError,
+    extract_tag,
+    library_records,
+    match_library,
+    offline_prompt_error,
+)
+
+__all__ = [
+    "API_KEY_ENV",
+    "BACKENDS",
+    "DEFAULT_MODEL",
+    "MODEL_ENV",
+    "OFFLINE_MODEL",
+    "RETRYABLE_STATUS",
+    "LLMClient",
+    "Message",
+    "MissingAPIKeyError",
+    "MissingDependencyError",
+    "OfflineClient",
+    "OfflinePromptError",
+    "RetryPolicy",
+    "RetryingClient",
+    "TextBlock",
+    "TokenBudget",
+    "TokenBudgetExceeded",
+    "Usage",
+    "check_backend",
+    "extract_tag",
+    "is_retryable",
+    "library_records",
+    "make_client",
+    "match_library",
+    "offline_prompt_error",
+    "resolve_model",
+    "response_text",
+    "response_usage",
+    "retry_delay",
+    "text_message",
+]
 
 BACKENDS: tuple[str, ...] = ("anthropic", "offline")
 """Names accepted by :func:`make_client` and ``mimic generate --backend``."""
@@ -44,9 +99,6 @@ MODEL_ENV = "MIMIC_MODEL"
 """Environment variable that overrides :data:`DEFAULT_MODEL`."""
 
 API_KEY_ENV = "ANTHROPIC_API_KEY"
-
-OFFLINE_MODEL = "offline-library"
-"""Model name the offline backend reports."""
 
 RETRYABLE_STATUS: frozenset[int] = frozenset({408, 409, 429, 500, 502, 503, 504, 529})
 """HTTP statuses worth retrying: time-out, conflict, rate limit, server errors, overload."""
@@ -70,77 +122,8 @@ class MissingDependencyError(ImportError, ValueError):
     """
 
 
-class OfflinePromptError(LookupError):
-    """The offline backend has no built-in program for this prompt."""
-
-
 class TokenBudgetExceeded(RuntimeError):
     """A run has used up its token budget; the harness stops it with this reason."""
-
-
-# --------------------------------------------------------------------------- response types
-
-
-class LLMClient(Protocol):
-    """Anything with ``messages.create(model=, max_tokens=, system=, messages=)``."""
-
-    messages: Any
-
-
-@dataclass(frozen=True)
-class TextBlock:
-    """One text block of a response (the shape of the SDK's ``TextBlock``)."""
-
-    text: str
-    type: str = "text"
-
-
-@dataclass(frozen=True)
-class Usage:
-    """Token usage of one response."""
-
-    input_tokens: int = 0
-    output_tokens: int = 0
-
-
-@dataclass(frozen=True)
-class Message:
-    """A minimal response object with the SDK's ``content`` / ``usage`` attributes."""
-
-    content: list[TextBlock]
-    usage: Usage = field(default_factory=Usage)
-    model: str = ""
-    stop_reason: str = "end_turn"
-
-
-def text_message(
-    text: str, input_tokens: int = 0, output_tokens: int = 0, model: str = ""
-) -> Message:
-    """A :class:`Message` holding one text block (used by fakes and the offline backend)."""
-    return Message([TextBlock(text)], Usage(input_tokens, output_tokens), model)
-
-
-def response_text(response: Any) -> str:
-    """Concatenate the text blocks of a response (non-text blocks are skipped)."""
-    parts = []
-    for block in getattr(response, "content", None) or []:
-        text = getattr(block, "text", None)
-        if isinstance(text, str) and getattr(block, "type", "text") == "text":
-            parts.append(text)
-    return "".join(parts)
-
-
-def response_usage(response: Any) -> tuple[int, int]:
-    """``(input_tokens, output_tokens)`` of a response; zeros when it reports none."""
-    usage = getattr(response, "usage", None)
-    if usage is None:
-        return 0, 0
-
-    def count(name: str) -> int:
-        value = getattr(usage, name, 0)
-        return int(value) if isinstance(value, (int, float)) and value > 0 else 0
-
-    return count("input_tokens"), count("output_tokens")
 
 
 # --------------------------------------------------------------------------- token budget
@@ -297,212 +280,6 @@ class RetryingClient:
         self.rng = rng
         self.on_retry = on_retry
         self.messages = _RetryingMessages(self)
-
-
-# --------------------------------------------------------------------------- offline backend
-
-_TAG_PATTERNS: dict[str, re.Pattern[str]] = {}
-
-
-def extract_tag(text: str, tag: str) -> str | None:
-    """The text between ``<tag>`` and ``</tag>`` (stripped), or None when absent."""
-    pat = _TAG_PATTERNS.get(tag)
-    if pat is None:
-        pat = re.compile(rf"<{tag}>\s*(.*?)\s*</{tag}>", re.DOTALL)
-        _TAG_PATTERNS[tag] = pat
-    m = pat.search(text)
-    return m.group(1) if m else None
-
-
-def _role_of(system: Any) -> str:
-    text = system if isinstance(system, str) else json.dumps(system, default=str)
-    first = text.lstrip().splitlines()[0] if text.strip() else ""
-    return first.split(":", 1)[1].strip() if first.startswith("ROLE:") else ""
-
-
-def _user_text(messages: Sequence[dict[str, Any]]) -> str:
-    for msg in reversed(list(messages)):
-        if msg.get("role") == "user":
-            content = msg.get("content")
-            if isinstance(content, str):
-                return content
-            return "".join(b.get("text", "") for b in content or [] if isinstance(b, dict))
-    return ""
-
-
-def offline_prompt_error(prompt: str, robot: str) -> OfflinePromptError:
-    """The error for a prompt the built-in library does not know, naming the way out."""
-    known = []
-    try:
-        known = [r.skill for r in library_records(robot)]
-    except Exception:  # the listing is a courtesy; the error must come out regardless
-        known = []
-    listing = f" (built-in {robot} skills: {', '.join(known)})" if known else ""
-    return OfflinePromptError(
-        f"the offline backend has no built-in trajectory program for {prompt!r} on {robot}"
-        f"{listing}; to generate a new skill set ANTHROPIC_API_KEY and use --backend anthropic"
-    )
-
-
-def library_records(robot: str) -> list[Any]:
-    """Every built-in library record of ``robot`` (objects with ``.robot``, ``.skill``,
-    ``.prompt``)."""
-    from reference_gen import library
-
-    for name in ("list_skills", "list_records", "records", "skills"):
-        fn = getattr(library, name, None)
-        if callable(fn):
-            try:
-                out = list(fn(robot))
-            except TypeError:
-                out = [r for r in fn() if getattr(r, "robot", robot) == robot]
-            return [r for r in out if hasattr(r, "skill")]
-    for name in ("LIBRARY", "RECORDS", "SKILLS"):
-        table = getattr(library, name, None)
-        if table is not None:
-            values = table.values() if isinstance(table, dict) else table
-            return [r for r in values if getattr(r, "robot", None) == robot]
-    return []
-
-
-def match_library(prompt: str, robot: str) -> Any | None:
-    """The built-in library record matching ``prompt`` on ``robot``, or None."""
-    from reference_gen import library
-
-    return library.match_prompt(prompt, robot)
-
-
-_OFFLINE_SKILL_TEST = """\
-import numpy as np
-
-
-def check_moves(ref):
-    \"\"\"The skill moves (a frozen pose is not a skill): joints, base or rotation.\"\"\"
-    joints = float(np.max(np.ptp(ref["joint_pos"], axis=0)))
-    base = float(np.max(np.ptp(ref["base_pos"], axis=0)))
-    turn = float(np.max(np.ptp(ref["base_rot_accum"], axis=0)))
-    span = max(joints, base, turn)
-    msg = f"largest excursion {span:.3f} (joints {joints:.3f} rad, base {base:.3f} m, "
-    msg += f"rotation {turn:.3f} rad; need > 0.02)"
-    return span, span > 0.02, msg
-"""
-"""The offline backend's C5 answer: one generic skill test (it cannot write specific ones)."""
-
-
-class _OfflineMessages:
-    def __init__(self, owner: OfflineClient) -> None:
-        self._owner = owner
-
-    def create(
-        self,
-        *,
-        model: str = OFFLINE_MODEL,
-        max_tokens: int = 0,
-        system: Any = "",
-        messages: Sequence[dict[str, Any]] = (),
-        **_: Any,
-    ) -> Message:
-        role = _role_of(system)
-        user = _user_text(messages)
-        handler = getattr(self._owner, f"_answer_{role}", None)
-        if handler is None:
-            raise ValueError(
-                f"the offline backend cannot answer a request with role {role or '(none)'!r}; "
-                "every system prompt must start with 'ROLE: <role>'"
-            )
-        return text_message(handler(user), model=OFFLINE_MODEL)
-
-
-class OfflineClient:
-    """A client that answers from the built-in skill library instead of an LLM.
-
-    Planner requests get a short canned plan built from the library record, coder and modifier
-    requests the library's program in a ```python block, the skill proposer the library's
-    skills (only those: it cannot invent new ones), the unit-test proposer one generic check.
-    Prompts the library does not recognise raise :class:`OfflinePromptError`, whose message
-    tells the user to use the anthropic backend. Token usage is reported as zero.
-    """
-
-    model = OFFLINE_MODEL
-
-    def __init__(self) -> None:
-        self.messages = _OfflineMessages(self)
-
-    # Each ``_answer_<role>`` takes the user message and returns the reply text.
-    @staticmethod
-    def _record(user: str) -> Any:
-        prompt = extract_tag(user, "skill_prompt") or ""
-        robot = extract_tag(user, "robot") or ""
-        record = match_library(prompt, robot) if prompt and robot else None
-        if record is None:
-            raise offline_prompt_error(prompt, robot or "?")
-        return record
-
-    def _answer_planner(self, user: str) -> str:
-        r = self._record(user)
-        return (
-            f"NAME: {r.skill}\n\n"
-            "## Intent and stability strategy\n"
-            f"Offline plan from the built-in skill library: {r.prompt.strip().rstrip('.')}. "
-            "The library's "
-            f"hand-written trajectory program for {r.skill} on {r.robot} implements this skill "
-            "and passes the task-agnostic unit tests.\n\n"
-            "## Hand-off notes for the coder\n"
-            f"Use the built-in program `{r.robot}/{r.skill}` unchanged.\n"
-        )
-
-    def _program_reply(self, user: str) -> str:
-        r = self._record(user)
-        from reference_gen import library
-
-        source = library.load_program(r.robot, r.skill)
-        return f"Built-in library program for {r.skill}.\n\n```python\n{source.rstrip()}\n```\n"
-
-    _answer_coder = _program_reply
-    _answer_modifier = _program_reply
-
-    def _answer_diagnosis(self, user: str) -> str:
-        return (
-            "1. **Symptom**: the built-in program did not pass validation. **Cause**: the "
-            "offline backend has no diagnosis model. **Fix**: regenerate with the anthropic "
-            "backend, or report the failing built-in skill as a bug."
-        )
-
-    def _answer_unit_test_proposer(self, user: str) -> str:
-        self._record(user)
-        return f"```python\n{_OFFLINE_SKILL_TEST}```\n"
-
-    def _answer_skill_proposer(self, user: str) -> str:
-        robot = extract_tag(user, "robot") or ""
-        count = int(extract_tag(user, "count") or "10")
-        seen = {
-            line.strip().split()[0].lower()
-            for line in (extract_tag(user, "already_proposed") or "").splitlines()
-            if line.strip() and line.strip() != "(none)"
-        }
-        out = []
-        for r in library_records(robot):
-            if r.skill.lower() in seen:
-                continue
-            tag = getattr(r, "tag", None) or _guess_tag(r.skill, r.prompt, robot)
-            aerial = getattr(r, "aerial", None)
-            if aerial is None:
-                aerial = bool(re.search(r"flip|jump|hop|leap|aerial", r.prompt, re.I))
-            out.append({"name": r.skill, "prompt": r.prompt, "tag": tag, "aerial": bool(aerial)})
-            if len(out) >= count:
-                break
-        return "```json\n" + json.dumps(out, indent=1) + "\n```\n"
-
-
-def _guess_tag(skill: str, prompt: str, robot: str) -> str:
-    if robot != "go2w":
-        return "Passive limb-driven"
-    text = f"{skill} {prompt}".lower()
-    wheels = bool(re.search(r"\bwheels?\b|\broll|skate|glide|\bdriv|drift", text))
-    legs = bool(re.search(r"step|walk|flip|jump|hop|trot|handstand|leg|gallop|bound", text))
-    if wheels and legs:
-        return "Hybrid"
-    return "Active wheel-driven" if wheels else "Passive limb-driven"
 
 
 # --------------------------------------------------------------------------- factory
