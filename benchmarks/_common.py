@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import argparse
 import contextlib
+import dataclasses
 import json
 import platform
 import subprocess
@@ -11,6 +13,16 @@ from pathlib import Path
 from typing import Any
 
 RESULTS_DIR = Path(__file__).resolve().parent / "results"
+
+
+def parse_args(args_class: type, doc: str | None) -> Any:
+    """Command-line flags from a dataclass: ``field_name`` becomes ``--field-name``, with the
+    field's type and default; the first paragraph of ``doc`` is the description."""
+    parser = argparse.ArgumentParser(description=(doc or "").split("\n\n")[0])
+    for f in dataclasses.fields(args_class):
+        flag = f"--{f.name.replace('_', '-')}"
+        parser.add_argument(flag, type=type(f.default), default=f.default)
+    return args_class(**vars(parser.parse_args()))
 
 
 def git_sha() -> str:

@@ -18,7 +18,6 @@ reference trots away. Ant-v5 gets uniform random actions.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import functools
 import os
@@ -31,7 +30,7 @@ from typing import Any
 import gymnasium as gym
 import mujoco
 import numpy as np
-from _common import save_bar_plot, save_results
+from _common import parse_args, save_bar_plot, save_results
 
 import mimic_envs
 from mimic_envs.envs import registered_ids
@@ -145,12 +144,7 @@ def time_vector(make: Any, num_envs: int, actions: np.ndarray, seed: int) -> flo
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    for f in dataclasses.fields(Args):
-        parser.add_argument(
-            f"--{f.name.replace('_', '-')}", type=type(f.default), default=f.default
-        )
-    args = Args(**vars(parser.parse_args()))
+    args = parse_args(Args, __doc__)
     os.environ.setdefault("MUJOCO_GL", "egl")
     tmp = Path(tempfile.mkdtemp(prefix="env_throughput_"))
 

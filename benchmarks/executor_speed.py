@@ -10,13 +10,12 @@ the repair loop is bound by the LLM alone.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import statistics
 import time
 from dataclasses import dataclass
 
-from _common import save_bar_plot, save_results
+from _common import parse_args, save_bar_plot, save_results
 
 PROGRAM = """
 import math
@@ -55,10 +54,7 @@ class Args:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    for f in dataclasses.fields(Args):
-        parser.add_argument(f"--{f.name}", type=type(f.default), default=f.default)
-    args = Args(**vars(parser.parse_args()))
+    args = parse_args(Args, __doc__)
 
     from mimic_envs.robots import load as load_robot
     from reference_gen import check_program

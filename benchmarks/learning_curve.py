@@ -16,14 +16,13 @@ learning curve next to it.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from _common import RESULTS_DIR, save_results
+from _common import RESULTS_DIR, parse_args, save_results
 
 
 @dataclass
@@ -43,12 +42,7 @@ class Args:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    for f in dataclasses.fields(Args):
-        parser.add_argument(
-            f"--{f.name.replace('_', '-')}", type=type(f.default), default=f.default
-        )
-    args = Args(**{k.replace("-", "_"): v for k, v in vars(parser.parse_args()).items()})
+    args = parse_args(Args, __doc__)
 
     import gymnasium as gym
 
