@@ -160,3 +160,19 @@ def test_aggregated_dataset_moments_follow_evictions():
     np.testing.assert_allclose(mean, kept.mean(0), rtol=1e-4)
     np.testing.assert_allclose(std, kept.std(0), rtol=1e-3)
     assert sorted(map(tuple, data.obs)) == sorted(map(tuple, kept))
+
+
+def test_mimic_eval_runs_the_student_on_student_observations(run, capsys):
+    import json
+
+    from mimic_cli.main import main
+    from mimic_envs.evaluation import TRACKING_KEYS
+
+    code = main(["eval", ENV_ID, "--policy", str(run.policy_dir), "--episodes", "1",
+                 "--robustness-episodes", "1", "--json"])  # fmt: skip
+    assert code == 0
+    figures = json.loads(capsys.readouterr().out)
+    assert figures["trainer"] == "dagger"
+    for key in (*TRACKING_KEYS, "success_rate", "time_to_failure"):
+        assert key in figures, key
+    assert all(figures[k] is not None for k in TRACKING_KEYS)

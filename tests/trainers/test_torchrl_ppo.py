@@ -95,3 +95,21 @@ def test_config_fields_are_documented():
     assert trainers.get_trainer("torchrl-ppo").config_class is TorchRLPPOConfig
     names = {f.name for f in dataclasses.fields(TorchRLPPOConfig)}
     assert {"total_steps", "n_envs", "frames_per_batch", "hidden_sizes", "obs_mode"} <= names
+
+
+@pytest.mark.slow
+def test_mimic_eval_reports_every_metric(run, capsys):
+    import json
+
+    from mimic_cli.main import main
+    from mimic_envs.evaluation import TRACKING_KEYS
+
+    code = main(["eval", ENV_ID, "--policy", str(run.policy_dir), "--episodes", "1",
+                 "--robustness-episodes", "1", "--json"])  # fmt: skip
+    assert code == 0
+    figures = json.loads(capsys.readouterr().out)
+    assert figures["trainer"] == "torchrl-ppo"
+    for key in (*TRACKING_KEYS, "mean_velocity", "periodic_stability", "stance_duty",
+                "success_rate", "time_to_failure", "distance_travelled"):  # fmt: skip
+        assert key in figures, key
+    assert all(figures[k] is not None and figures[k] >= 0 for k in TRACKING_KEYS)
