@@ -10,6 +10,16 @@ are printed as one line, ``error: <what> ; <fix>``, and exit with status 2.
 
 from __future__ import annotations
 
+import os
+
+# Offscreen rendering (mimic render, eval --video, demo): without a display MuJoCo's default
+# GLFW backend cannot create a context, so pick EGL before anything imports mujoco. An explicit
+# MUJOCO_GL (egl, osmesa, glfw) always wins.
+if "MUJOCO_GL" not in os.environ and not (
+    os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+):
+    os.environ["MUJOCO_GL"] = "egl"
+
 import argparse
 import importlib
 import pkgutil

@@ -118,3 +118,25 @@ def test_console_script_runs_in_a_fresh_process():
     ).stdout
     for cmd in ("list", "info", "check", "render"):
         assert cmd in out
+
+
+def test_render_without_gl_is_a_one_line_error(tmp_path):
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    env["MUJOCO_GL"] = "glfw"  # needs a display, and there is none
+    out = subprocess.run([sys.executable, "-m", "mimic_cli.main", "render", "FrontFlip", "-o",
+                          str(tmp_path / "x.gif"), "--loops", "1"], capture_output=True, text=True,
+                         env=env)  # fmt: skip
+    assert out.returncode == 2
+    assert "error: offscreen rendering failed with MUJOCO_GL=glfw" in out.stderr
+    assert "set MUJOCO_GL=egl" in out.stderr
+
+
+def test_headless_cli_defaults_to_egl(tmp_path):
+    env = {
+        k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY", "MUJOCO_GL")
+    }
+    out = subprocess.run([sys.executable, "-m", "mimic_cli.main", "render", "FrontFlip", "-o",
+                          str(tmp_path / "x.gif"), "--loops", "1", "--width", "80", "--height", "60"],
+                         capture_output=True, text=True, env=env)  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    assert (tmp_path / "x.gif").stat().st_size > 0

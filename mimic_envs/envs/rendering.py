@@ -13,6 +13,10 @@ import numpy as np
 from mimic_envs.envs.config import RenderConfig
 
 
+class RenderingUnavailableError(OSError):
+    """No OpenGL context for offscreen rendering; the message says which MUJOCO_GL to set."""
+
+
 class GhostRenderer:
     """Renders the simulation from a camera tracking the base, plus a reference ghost.
 
@@ -33,7 +37,17 @@ class GhostRenderer:
                 f"{model.vis.global_.offwidth}x{model.vis.global_.offheight}; pass smaller "
                 "render__width / render__height"
             )
-        self._renderer = mujoco.Renderer(model, height=height, width=width)
+        try:
+            self._renderer = mujoco.Renderer(model, height=height, width=width)
+        except Exception as exc:  # mujoco.FatalError and GL loader errors of any kind
+            import os
+
+            backend = os.environ.get("MUJOCO_GL", "(unset: GLFW, needs a display)")
+            raise RenderingUnavailableError(
+                f"offscreen rendering failed with MUJOCO_GL={backend}: {exc}; set MUJOCO_GL=egl "
+                "(Mesa: apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri) or MUJOCO_GL=osmesa "
+                "(libosmesa6) before Python starts"
+            ) from None
         self._camera = mujoco.MjvCamera()
         self._camera.type = mujoco.mjtCamera.mjCAMERA_TRACKING
         self._camera.trackbodyid = base_body
