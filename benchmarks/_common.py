@@ -21,7 +21,10 @@ def parse_args(args_class: type, doc: str | None) -> Any:
     parser = argparse.ArgumentParser(description=(doc or "").split("\n\n")[0])
     for f in dataclasses.fields(args_class):
         flag = f"--{f.name.replace('_', '-')}"
-        parser.add_argument(flag, type=type(f.default), default=f.default)
+        if isinstance(f.default, bool):  # --flag / --no-flag
+            parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=f.default)
+        else:
+            parser.add_argument(flag, type=type(f.default), default=f.default)
     return args_class(**vars(parser.parse_args()))
 
 

@@ -1,0 +1,128 @@
+"""Direct prompting vs the MimicAgent harness: unit-test pass rate per repair loop.
+
+Reproduces the shape of the paper's table "Direct Prompting vs MimicAgent Harness": for each
+skill prompt, one zero-shot coder call (``mode="direct"``) and the harness (planner, coder,
+diagnosis, modifier, up to ``--max-loops`` repairs); prints the share of skills that pass the
+unit tests with no loop and after each loop (cumulative), plus tokens and time. With
+``--configs C0,C1,...`` the harness runs again under each unit-test configuration of the
+paper's ablation.
+
+Prompts come from ``--prompts FILE`` (one per line, or a JSON list of strings / objects with
+"prompt"), else from the skill proposer (``--propose N``), else the built-in library's.
+Needs ``ANTHROPIC_API_KEY`` for ``--backend anthropic``; ``--backend offline`` only serves the
+built-in library (every skill passes at once), which checks the plumbing, not a model.
+
+    python benchmarks/harness_pass_rate.py --robot go2w --propose 65 [--model M]
+    python benchmarks/harness_pass_rate.py --backend offline
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from _common import parse_args, save_results
+
+
+@dataclass
+class Args:
+    robot: str = "go2w"
+    """Robot to generate skills for."""
+    backend: str = "anthropic"
+    """LLM backend: anthropic or offline."""
+    model: str = ""
+    """Model id (default: the harness default)."""
+    prompts: str = ""
+    """File of prompts (one per line, or JSON); empty: propose or use the library."""
+    propose: int = 0
+    """Ask the skill proposer for this many prompts (0: don't)."""
+    max_loops: int = 3
+    """Repair loops of the harness (paper: 3)."""
+    configs: str = "C4"
+    """Comma-separated unit-test configurations to run the harness under."""
+    skip_direct: bool = False
+    """Do not run the direct (zero-shot) baseline."""
+
+
+def load_prompts(args: Args) -> list[str]:
+    """The prompts to evaluate, from a file, the proposer or the built-in library."""
+    if args.prompts:
+        text = Path(args.prompts).read_text()
+        try:
+            items = json.loads(text)
+            return [i["prompt"] if isinstance(i, dict) else str(i) for i in items]
+        except json.JSONDecodeError:
+            return [line.strip() for line in text.splitlines() if line.strip()]
+    if args.propose:
+        from reference_gen.proposer import propose_skills
+
+        batch = propose_skills(args.robot, args.propose, backend=args.backend,
+                               model=args.model or None, existing=[])  # fmt: skip
+        return [p.prompt for p in batch.proposals]
+    from reference_gen.library import list_skills
+
+    return [r.prompt for r in list_skills(args.robot)]
+
+
+def run_mode(prompts: list[str], args: Args, mode: str, config: str) -> dict:
+    """Generate every prompt in one mode; per-loop cumulative pass rates and totals."""
+    from reference_gen import generate
+
+    loops = 0 if mode == "direct" else args.max_loops
+    passed_by_loop = [0] * (loops + 1)
+    tokens = {"input": 0, "output": 0}
+    t0 = time.perf_counter()
+    rows = []
+    for prompt in prompts:
+        res = generate(prompt, args.robot, backend=args.backend, model=args.model or None,
+                       mode=mode, max_loops=args.max_loops, config=config, save=False)  # fmt: skip
+        for i, ok in enumerate(res.passed_by_loop[: loops + 1]):
+            passed_by_loop[i] += int(ok)
+        for k in tokens:
+            tokens[k] += int(res.tokens.get(k, 0))
+        rows.append({"prompt": prompt, "passed": res.passed, "passed_at_loop": res.passed_at_loop,
+                     "stop_reason": res.stop_reason})  # fmt: skip
+    n = max(len(prompts), 1)
+    return {
+        "mode": mode,
+        "config": config,
+        "rates": [c / n for c in passed_by_loop],
+        "tokens": tokens,
+        "seconds": time.perf_counter() - t0,
+        "skills": rows,
+    }
+
+
+def main() -> None:
+    args = parse_args(Args, __doc__)
+    prompts = load_prompts(args)
+    print(f"{len(prompts)} prompts, robot {args.robot}, backend {args.backend}")
+    runs = []
+    if not args.skip_direct:
+        runs.append(run_mode(prompts, args, "direct", "C4"))
+    for config in [c.strip() for c in args.configs.split(",") if c.strip()]:
+        runs.append(run_mode(prompts, args, "harness", config))
+
+    width = args.max_loops + 1
+    header = f"{'method':16s} {'no loop':>8s}" + "".join(
+        f" {'loop ' + str(i):>8s}" for i in range(1, width)
+    )
+    print(header + f" {'tokens':>10s} {'s':>7s}")
+    print("-" * (len(header) + 19))
+    for r in runs:
+        cells = [f"{100 * v:7.1f}%" for v in r["rates"]] + [f"{'':>8s}"] * (width - len(r["rates"]))
+        name = "direct" if r["mode"] == "direct" else f"harness {r['config']}"
+        tok = r["tokens"]["input"] + r["tokens"]["output"]
+        print(f"{name:16s} " + " ".join(cells) + f" {tok:10d} {r['seconds']:7.1f}")
+    print("(unit-test pass rates, cumulative over repair loops; semantic alignment needs a person)")
+    path = save_results(
+        "harness_pass_rate", dataclasses.asdict(args), {"prompts": prompts, "runs": runs}
+    )
+    print(f"results: {path}")
+
+
+if __name__ == "__main__":
+    main()
