@@ -6,13 +6,17 @@ import argparse
 import contextlib
 import dataclasses
 import json
+import os
 import platform
 import subprocess
 import time
 from pathlib import Path
 from typing import Any
 
-RESULTS_DIR = Path(__file__).resolve().parent / "results"
+RESULTS_DIR = Path(
+    os.environ.get("MIMIC_BENCH_RESULTS", Path(__file__).resolve().parent / "results")
+)
+"""Where results go (``MIMIC_BENCH_RESULTS`` overrides ``benchmarks/results/``)."""
 
 
 def parse_args(args_class: type, doc: str | None) -> Any:
