@@ -799,6 +799,15 @@ def _check_phases(phases: Any) -> tuple[np.ndarray | None, ProgramError | None]:
     return arr, None
 
 
+def _limits_json(limits: SandboxLimits) -> dict[str, float | int]:
+    """The limits as the worker's job header carries them."""
+    return {
+        "cpu_s": float(limits.cpu_s),
+        "wall_s": float(limits.wall_s),
+        "memory_bytes": int(limits.memory_bytes),
+    }
+
+
 class Sandbox:
     """A warm, reusable sandbox: one worker process serving program runs one at a time.
 
@@ -892,11 +901,7 @@ class Sandbox:
                     "source": source,
                     "phases": arr.tolist(),
                     "wheels": bool(wheels),
-                    "limits": {
-                        "cpu_s": float(limits.cpu_s),
-                        "wall_s": float(limits.wall_s),
-                        "memory_bytes": int(limits.memory_bytes),
-                    },
+                    "limits": _limits_json(limits),
                     "fault": _fault,
                 }
             ).encode()
@@ -973,11 +978,7 @@ class Sandbox:
                     "function": function,
                     "arrays": specs,
                     "scalars": scalar_values,
-                    "limits": {
-                        "cpu_s": float(limits.cpu_s),
-                        "wall_s": float(limits.wall_s),
-                        "memory_bytes": int(limits.memory_bytes),
-                    },
+                    "limits": _limits_json(limits),
                     "fault": _fault,
                 }
             ).encode()

@@ -32,6 +32,11 @@ class UnknownConfigKeyError(ValueError, TypeError):
     """An override names no config group or field; the message lists the valid ones."""
 
 
+class ConfigValueTypeError(TypeError, ValueError):
+    """A config value has the wrong type (a ``TypeError``, and a ``ValueError`` so that callers
+    reporting bad user input, like the ``mimic`` command, handle it with the other errors)."""
+
+
 @dataclass(frozen=True)
 class SimConfig:
     """Physics and timing (MimicKit's "engine" config)."""
@@ -301,7 +306,7 @@ def make_config(
         config = MimicEnvConfig()
         overrides = {**_flatten(nested), **overrides}
     elif not isinstance(config, MimicEnvConfig):
-        raise TypeError(
+        raise ConfigValueTypeError(
             f"config must be a MimicEnvConfig, a nested dict or None, got {type(config).__name__}"
         )
     per_group: dict[str, dict[str, Any]] = {}
@@ -336,7 +341,7 @@ def _flatten(d: dict[str, Any]) -> dict[str, Any]:
             if dataclasses.is_dataclass(value):
                 value = dataclasses.asdict(value)
             if not isinstance(value, dict):
-                raise TypeError(
+                raise ConfigValueTypeError(
                     f"config group {key!r} must be given as a dict of its fields, "
                     f"got {type(value).__name__}"
                 )
@@ -351,7 +356,7 @@ def _coerce(key: str, value: Any, hint: Any) -> Any:
     """Check ``value`` against a field's annotation; lists become tuples, ints floats."""
     ok, out = _match(value, hint)
     if not ok:
-        raise TypeError(f"config {key} must be {_describe(hint)}, got {value!r}")
+        raise ConfigValueTypeError(f"config {key} must be {_describe(hint)}, got {value!r}")
     return out
 
 
@@ -393,6 +398,8 @@ def _match(value: Any, hint: Any) -> tuple[bool, Any]:
 
 
 def _describe(hint: Any) -> str:
+    if isinstance(hint, type):  # plain classes print as <class 'float'> otherwise
+        return hint.__name__
     return str(hint).replace("typing.", "")
 
 
