@@ -70,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
     from mimic_envs.trainers import get_trainer
 
     if args.env_id.split(":")[-1] not in gym.registry:
-        known = sorted(k for k in gym.registry if k.startswith(("Mimic", "Eureka")))
+        known = sorted(k for k in gym.registry if k.startswith("Mimic"))
         raise LookupError(f"unknown env id {args.env_id!r}; known: {', '.join(known)}")
     trainer = get_trainer(args.trainer)
     config = trainer.make_config(args.env_id, parse_overrides(args))
@@ -78,6 +78,9 @@ def run(args: argparse.Namespace) -> int:
     env_kwargs = parse_pairs(args.env_arg, "--env-arg")
     if args.randomize:
         env_kwargs["randomize"] = True
+    # Build one env here first: a bad --env-arg is then one clear error, not a traceback from
+    # every worker process the trainer starts.
+    gym.make(args.env_id, **env_kwargs).close()
     result = trainer.train(
         args.env_id,
         config,

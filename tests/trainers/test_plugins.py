@@ -129,3 +129,13 @@ def test_unknown_trainer_lists_installed(capsys):
 def test_unknown_env_id(capsys):
     assert main(["train", "MimicGo2-Nope-v0"]) == 2
     assert "unknown env id 'MimicGo2-Nope-v0'" in capsys.readouterr().err
+
+
+def test_bad_env_arg_is_one_line_error_before_training(capsys):
+    code = main(
+        ["train", "MimicGo2-Trot-v0", "--env-arg", 'reward__joint_pos_weight="x"', "--no-progress"]
+    )
+    assert code == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: config reward__joint_pos_weight must be float, got 'x'")
+    assert "Traceback" not in err
