@@ -67,6 +67,7 @@ def run(args: argparse.Namespace) -> int:
     import gymnasium as gym
 
     import mimic_envs  # noqa: F401  (registers the env ids)
+    from mimic_envs.envs.config import make_config
     from mimic_envs.trainers import get_trainer
 
     if args.env_id.split(":")[-1] not in gym.registry:
@@ -78,9 +79,11 @@ def run(args: argparse.Namespace) -> int:
     env_kwargs = parse_pairs(args.env_arg, "--env-arg")
     if args.randomize:
         env_kwargs["randomize"] = True
-    # Build one env here first: a bad --env-arg is then one clear error, not a traceback from
-    # every worker process the trainer starts.
-    gym.make(args.env_id, **env_kwargs).close()
+    # Check the config overrides among the env arguments here: a bad --env-arg is then one
+    # clear error, not a traceback from every worker process the trainer starts. (Only the
+    # overrides: dagger completes the constructor arguments from its teacher's run.)
+    constructor = {"robot", "skill", "reference", "obs_mode", "render_mode", "randomize", "config"}
+    make_config(None, **{k: v for k, v in env_kwargs.items() if k not in constructor})
     result = trainer.train(
         args.env_id,
         config,
