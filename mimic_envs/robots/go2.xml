@@ -1,16 +1,16 @@
 <!--
   Unitree Go2, 12 DoF, primitive geoms only (no meshes).
 
-  Written for MimicAgent from shared/robots/FACTS.md (section 1): body tree, joint axes and
+  Written for MimicAgent from docs/robots.md (section 1): body tree, joint axes and
   ranges, masses and COMs are those of the reference Go2 MJCF (mujoco_menagerie unitree_go2).
   Inertias are the principal values rotated into the body frame and kept diagonal (the
-  off-diagonal terms are < 2 % of the diagonal ones, FACTS.md 1.5).
+  off-diagonal terms are < 2 % of the diagonal ones, docs/robots.md 1.4).
 
   Joint order (qpos after the free joint) follows the body tree: FL, FR, RL, RR x (hip, thigh,
   calf). Actuators use the same order (not Menagerie's FR, FL, RR, RL).
 
   Legs: position actuators, a PD controller tau = kp (q* - q) - kv qdot with kp 40, kv 1
-  (the upper end of FACTS.md 1.8's RL range, which keeps the PD sag small), clipped to the
+  (the upper end of the RL range of docs/robots.md 1.5, which keeps the PD sag small), clipped to the
   motor torque limits (hip/thigh 23.7, calf 45.43 N m).
 
   Collisions: only robot-vs-floor contacts are generated (robot geoms contype 0 /

@@ -1,7 +1,7 @@
 <!--
   Unitree Go2-W, 16 DoF (12 leg joints + 4 driven wheels), primitive geoms only (no meshes).
 
-  Written for MimicAgent from shared/robots/FACTS.md (section 2): the Go2 trunk, hips, thighs
+  Written for MimicAgent from docs/robots.md (section 2): the Go2 trunk, hips, thighs
   and calves (see go2.xml) with the foot sphere replaced by a wheel body at (0, 0, -0.2264) in
   the calf frame (unitree_mujoco go2w). Wheel: cylinder r 0.086, half-width 0.0259, centred
   0.0508 outboard of the calf; 0.98 kg, COM 0.04 outboard; spin axis y, continuous.
@@ -12,7 +12,7 @@
 
   Legs: position actuators, kp 40, kv 1, clipped to the motor torque limits (hip/thigh 23.7,
   calf 45.43 N m as in unitree_mujoco go2w). Wheels: velocity actuators tau = kv (w* - w),
-  kv 0.5 as robot_lab drives them (FACTS.md 2.3), clipped to 23.7 N m, targets within
+  kv 0.5 as robot_lab drives them (docs/robots.md 2.1), clipped to 23.7 N m, targets within
   +-30.1 rad/s (RL-GO2W-URDF limits). Stiffer wheel damping makes the PD-sagging robot creep on
   its wheels for longer (kv 2: 5 mm per 0.5 s after 2 s; kv 0.5: < 1 mm) and kv >= 20 is
   unstable at this timestep.

@@ -1,4 +1,4 @@
-"""The Go2 / Go2-W MJCF models and their RobotSpecs against shared/robots/FACTS.md."""
+"""The Go2 / Go2-W MJCF models and their RobotSpecs against the numbers of docs/robots.md."""
 
 from __future__ import annotations
 
@@ -9,14 +9,14 @@ import pytest
 from mimic_envs import robots
 from mimic_envs.robots.kinematics import leg_fk, leg_ik
 
-# FACTS.md 1.2 (the same for Go2-W, 2.1)
+# docs/robots.md 1.2 (the same for Go2-W, 2.1)
 HIP = (-1.0472, 1.0472)
 THIGH_FRONT = (-1.5708, 3.4907)
 THIGH_REAR = (-0.5236, 4.5379)
 CALF = (-2.7227, -0.83776)
 EXPECTED_RANGES = [HIP, THIGH_FRONT, CALF] * 2 + [HIP, THIGH_REAR, CALF] * 2
 
-# FACTS.md section 3 (Go2, home pose) and 2.2 (Go2-W, robot_lab pose 0, 0.8, -1.5)
+# docs/robots.md 1.5 (Go2, home pose) and 2.2 (Go2-W, robot_lab pose 0, 0.8, -1.5)
 EXPECTED_EE = {
     "go2": [
         (0.1922, 0.142, -0.2664),
@@ -84,7 +84,7 @@ def test_home_fk_matches_facts_within_5mm(name):
     model = spec.compile_model()
     data = mujoco.MjData(model)
     mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)
-    data.qpos[:3] = 0.0  # base at the origin, identity orientation (FACTS.md section 3)
+    data.qpos[:3] = 0.0  # base at the origin, identity orientation (docs/robots.md 1.5)
     mujoco.mj_kinematics(model, data)
     ee = np.array([data.site(s).xpos for s in spec.end_effector_sites])
     np.testing.assert_allclose(ee, EXPECTED_EE[name], atol=0.005)
