@@ -30,16 +30,14 @@ from functools import cache
 from importlib import resources
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
-from mimic_envs.robots import LEGS, RobotSpec
-from mimic_envs.robots.kinematics import leg_fk
+from mimic_envs.robots import RobotSpec
 from reference_gen.replies import (
     SKILL_NAME,
     TAXONOMY,
     Plan,
     Proposal,
     ReplyFormatError,
+    UnclosedBlockError,
     camel_case,
     code_blocks,
     extract_json,
@@ -47,7 +45,11 @@ from reference_gen.replies import (
     name_from_prompt,
     parse_plan,
     parse_proposals,
+    plan_aerial,
+    reply_name,
+    split_revised_plan,
 )
+from reference_gen.robot_facts import robot_context
 from reference_gen.unit_tests import CONFIGS, UnitTestSettings
 
 if TYPE_CHECKING:
@@ -62,22 +64,27 @@ __all__ = [
     "Proposal",
     "ReplyFormatError",
     "Request",
+    "UnclosedBlockError",
     "camel_case",
     "code_blocks",
     "coder_request",
     "diagnosis_request",
     "extract_json",
     "extract_python",
+    "feedback_report",
     "format_report",
     "load_prompt",
     "modifier_request",
     "name_from_prompt",
     "parse_plan",
     "parse_proposals",
+    "plan_aerial",
     "planner_request",
     "render",
+    "reply_name",
     "robot_context",
     "skill_proposer_request",
+    "split_revised_plan",
     "unit_test_context",
     "unit_test_proposer_request",
 ]
@@ -180,61 +187,6 @@ def _system(role: str, template: str, **values: Any) -> str:
     return f"ROLE: {role}\n\n" + render(load_prompt(template), **values).strip() + "\n"
 
 
-# --------------------------------------------------------------------------- robot context
-
-
-def _fmt3(p: np.ndarray) -> str:
-    return f"({p[0]:+.4f}, {p[1]:+.4f}, {p[2]:+.4f})"
-
-
-def robot_context(spec: RobotSpec) -> str:
-    """The robot description given to the agents: :meth:`RobotSpec.describe` plus the facts a
-    trajectory program needs (nominal feet, contact height, reach, sign conventions)."""
-    r = spec.end_effector_radius
-    feet = leg_fk(spec, spec.default_pose)
-    l1 = spec.thigh_length
-    l2 = float(np.hypot(spec.calf_length, spec.foot_offset_x))
-    knee_min, knee_max = -float(spec.joint_upper[2]), -float(spec.joint_lower[2])  # bend angles
-    reach_max = float(np.sqrt(l1 * l1 + l2 * l2 + 2 * l1 * l2 * np.cos(knee_min)))
-    reach_min = float(np.sqrt(l1 * l1 + l2 * l2 + 2 * l1 * l2 * np.cos(knee_max)))
-    point = "wheel axle (wheel centre)" if spec.has_wheels else "foot-sphere centre"
-    d = abs(float(spec.thigh_offsets_y[0]))
-    lines = [
-        spec.describe(),
-        "",
-        "Facts for trajectory programs:",
-        f"- End-effector point: the {point}; radius {r:.3f} m. It touches the ground when its "
-        f"world z is {r:.3f} m"
-        + (" (upright wheel, zero hip abduction)." if spec.has_wheels else "."),
-        f"- Default standing pose: base level at z = {spec.standing_height:.3f} m; end effectors "
-        "in the base frame: "
-        + ", ".join(f"{leg} {_fmt3(p)}" for leg, p in zip(LEGS, feet, strict=True))
-        + f". With a level base at height h, a grounded end effector has base-frame z = "
-        f"{r:.3f} - h.",
-        f"- Leg reach: each thigh joint sits {d:.4f} m outward (sideways) from its hip joint "
-        "(rotated with the hip abduction); the distance from the thigh joint to the "
-        f"end-effector point, in the leg's plane, must stay between {reach_min:.3f} m (knee "
-        f"folded to its limit) and {reach_max:.3f} m (the knee cannot straighten beyond a "
-        f"{np.degrees(knee_min):.0f} deg bend). Keep a margin of about 0.02 m from both.",
-        f"- The end effector cannot come closer than {d:.4f} m to the hip's x axis sideways: at "
-        f"zero abduction it sits at y = +-{abs(feet[0, 1]):.3f} m from the centreline.",
-        "- Sign conventions: a positive thigh angle swings the foot backward; calf angles are "
-        "always negative (the knee bends backward); a positive hip angle moves the foot to the "
-        "left (+y) on every leg (outward for left legs, inward for right legs). The rear thighs "
-        f"cannot swing forward past {np.degrees(-spec.joint_lower[7]):.0f} deg from vertical, the "
-        f"front ones past {np.degrees(-spec.joint_lower[1]):.0f} deg.",
-        "- Keep joint speeds below the velocity limits above: fast motions need a long enough "
-        "DURATION.",
-    ]
-    if spec.has_wheels:
-        lines.append(
-            f"- Wheels spin about the calf's y axis; a positive wheel velocity rolls the wheel "
-            f"forward: ground speed = wheel velocity x {r:.3f} m. Limb-driven skills keep the "
-            "wheels still (velocity 0) and treat them like feet."
-        )
-    return "\n".join(lines)
-
-
 _TEST_TEXT = {
     "base_height": "`base_height` (+1 / -1): the trunk centre stays within [{lo:.2f}, {hi:.2f}] m "
     "above the ground (0.1 m to twice the standing height) in every frame.",
@@ -289,12 +241,34 @@ def _user(template: str, **values: Any) -> tuple[dict[str, str], ...]:
 # --------------------------------------------------------------------------- requests
 
 
-def planner_request(prompt: str, spec: RobotSpec, *, config: str = "C4") -> Request:
-    """The planner call: robot model + program API + unit tests -> motion plan."""
+def planner_request(
+    prompt: str, spec: RobotSpec, *, config: str = "C4", aerial: bool | None = None
+) -> Request:
+    """The planner call: robot model + program API + unit tests -> motion plan.
+
+    ``aerial`` is the skill proposer's flag, when the skill came from the proposer.
+    """
+    note = ""
+    if aerial is not None:
+        note = (
+            "The skill proposer marked this skill as "
+            + (
+                "aerial: it has flight phases (all four legs in the air at once)."
+                if aerial
+                else "not aerial: no flight phase (always at least one leg on the ground)."
+            )
+            + "\n\n"
+        )
     return Request(
         "planner",
         _system("planner", "planner_system", **_shared(spec, config, None)),
-        _user("planner_user", robot_name=spec.env_name, robot=spec.name, skill_prompt=prompt),
+        _user(
+            "planner_user",
+            robot_name=spec.env_name,
+            robot=spec.name,
+            skill_prompt=prompt,
+            proposer_note=note,
+        ),
         MAX_TOKENS["planner"],
     )
 
@@ -461,4 +435,53 @@ def format_report(report: UnitTestReport, frames: int = 150) -> str:
         text += f"\nerror kind: {err.kind}" + (f" ({', '.join(where)})" if where else "")
     else:
         text += f"\n(frame k of the {frames} frames is phi = k / {frames - 1})"
+    return text
+
+
+def feedback_report(
+    report: UnitTestReport,
+    frames: int,
+    aerial: str,
+    candidate: str | None,
+    program: str | None,
+    unclosed: str | None,
+    stop: str | None,
+) -> str:
+    """A failed attempt's report as the diagnosis and modifier read it.
+
+    Args:
+        report: the attempt's unit-test report.
+        frames: keyframes of the reference.
+        aerial: the AERIAL-mismatch note (:func:`reference_gen.aerial.aerial_note`), or "".
+        candidate: the attempt's program (None when the reply had no usable one).
+        program: the program shown to the agents.
+        unclosed: the content of an unclosed ```python block, when that was the failure.
+        stop: the reply's ``stop_reason``.
+    """
+    text = format_report(report, frames)
+    if aerial:
+        text += "\n" + aerial
+    if unclosed is not None:
+        if stop in ("end_turn", "stop_sequence"):
+            text += (
+                "\n(The program shown is the content of the unclosed ```python block. The reply "
+                f"was complete: the model ended its turn normally (stop_reason {stop!r}) and was "
+                "not cut off; only the closing ``` line is missing, so the program itself may "
+                "be whole.)"
+            )
+        elif stop == "max_tokens":
+            text += (
+                "\n(The program shown is the content of the unclosed ```python block, cut off at "
+                "the max_tokens limit: it is incomplete.)"
+            )
+        else:
+            text += (
+                "\n(The program shown is the content of the unclosed ```python block; the reply "
+                "may have been cut off.)"
+            )
+    elif candidate is None and program is not None:
+        text += (
+            "\n(The reply had no usable program; the program shown is the last one that "
+            "could be extracted, from an earlier attempt.)"
+        )
     return text

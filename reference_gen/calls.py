@@ -57,6 +57,8 @@ class RunState:
         self.transcript = transcript
         self.on_event = on_event
         self.by_role: dict[str, dict[str, int]] = {}
+        self.last_stop_reason: str | None = None
+        """The ``stop_reason`` of the last response (``end_turn``, ``max_tokens``, ...)."""
 
     def emit(self, kind: str, **data: Any) -> None:
         """Send one progress event to ``on_event`` (when set)."""
@@ -73,6 +75,7 @@ class RunState:
             LLMCallFailed: anything else the client raised (recorded first).
         """
         self.budget.check()
+        self.last_stop_reason = None
         kwargs = request.create_kwargs(self.model)
         entry: dict[str, Any] = {
             "index": len(self.transcript["calls"]),
@@ -106,9 +109,11 @@ class RunState:
         role["input"] += tin
         role["output"] += tout
         role["calls"] += 1
+        stop = getattr(response, "stop_reason", None)
+        self.last_stop_reason = stop if isinstance(stop, str) else None
         entry.update(
             response=text,
-            stop_reason=getattr(response, "stop_reason", None),
+            stop_reason=self.last_stop_reason,
             usage={"input_tokens": tin, "output_tokens": tout},
             seconds=round(seconds, 3),
             error=None,

@@ -22,6 +22,7 @@ from mimic_envs.robots import RobotSpec
 
 if TYPE_CHECKING:
     from mimic_envs.references import Reference
+    from reference_gen.replies import Plan
 
 TRANSCRIPT_VERSION = 1
 
@@ -109,6 +110,43 @@ class GenerationResult:
         }
 
 
+# --------------------------------------------------------------------------- plans
+
+
+class PlanHistory:
+    """The plan versions of a run: the planner's, then each one a modifier returned.
+
+    ``text`` / ``aerial`` are the current plan's; :meth:`follow` marks the current plan as
+    the one the run's latest program follows (``result.plan`` and the transcript's ``plan``).
+    """
+
+    def __init__(self, transcript: dict[str, Any], result: GenerationResult) -> None:
+        self.transcript = transcript
+        self.result = result
+        self.versions: list[dict[str, Any]] = transcript.setdefault("plans", [])
+        self.text: str | None = None
+        self.aerial: bool | None = None
+
+    @property
+    def version(self) -> int | None:
+        """Index of the current plan in the transcript's ``plans`` (None without a plan)."""
+        return len(self.versions) - 1 if self.versions else None
+
+    def add(self, plan: Plan, source: str, attempt: int | None) -> None:
+        """A new plan version (``source`` ``"planner"`` or ``"modifier"``) becomes current."""
+        self.text, self.aerial = plan.text, plan.aerial
+        self.versions.append(
+            {"source": source, "attempt": attempt, "aerial": plan.aerial, "text": plan.text}
+        )
+        if len(self.versions) == 1:
+            self.follow()
+
+    def follow(self) -> None:
+        """The current plan is the one the run's latest program follows."""
+        self.result.plan = self.transcript["plan"] = self.text
+        self.transcript["plan_version"] = self.version
+
+
 # --------------------------------------------------------------------------- names
 
 
@@ -170,6 +208,8 @@ def new_transcript(
         "token_budget": token_budget,
         "started": now_iso(),
         "plan": None,
+        "plan_version": None,
+        "plans": [],
         "skill_tests": None,
         "calls": [],
         "attempts": [],

@@ -17,6 +17,12 @@ attempt with a report that is fed to the diagnosis and modifier agents; nothing 
 an LLM does crashes the caller. Generated programs only ever run in the sandbox
 (:mod:`reference_gen.sandbox`).
 
+Whether a skill is aerial is decided by the plan (or the proposer's flag), not by the
+program's ``AERIAL`` (:mod:`reference_gen.aerial`); a disagreement is reported to the
+diagnosis agent. A modifier that changes the motion returns a revised plan, which the later
+loops, the transcript and the saved reference then record: the plan of a run is always the
+plan that its final program follows.
+
 This module is the loop; the run's LLM calls and their recording are in
 :mod:`reference_gen.calls`, the :class:`GenerationResult`, the transcript and saving in
 :mod:`reference_gen.generation_result` (their public names are re-exported here).
@@ -32,12 +38,14 @@ from mimic_envs.references import ReferenceExistsError
 from mimic_envs.robots import RobotSpec
 from mimic_envs.robots import load as load_robot
 from reference_gen import agents
+from reference_gen.aerial import aerial_note, decide_aerial
 from reference_gen.calls import EventHandler, LLMCallFailed, LLMRequestError, RunState
 from reference_gen.check import check_program
 from reference_gen.executor import DEFAULT_FRAMES
 from reference_gen.generation_result import (
     TRANSCRIPT_VERSION,
     GenerationResult,
+    PlanHistory,
     env_id_for,
     finish_result,
     free_skill_name,
@@ -88,15 +96,26 @@ def _failed_report(kind: str, message: str, config: str) -> UnitTestReport:
     )
 
 
+CUSTOM_BACKEND = "custom"
+"""The backend recorded for a client the caller passed in (unless the caller names one)."""
+
+
 def _resolve_client(
-    client: Any, backend: str, model: str | None, prompt: str, robot: str
+    client: Any, backend: str | None, model: str | None, prompt: str, robot: str
 ) -> tuple[Any, str, str]:
-    """(client, model, backend) for a run; fails fast for prompts offline cannot serve."""
+    """(client, model, backend) for a run; fails fast for prompts offline cannot serve.
+
+    Without a client, ``backend`` (default ``"anthropic"``) builds one. A client passed in is
+    recorded as ``backend`` when the caller names one, else as ``"custom"``; an
+    :class:`OfflineClient` is always ``"offline"``.
+    """
     if client is None:
-        check_backend(backend)
+        backend = check_backend(backend or "anthropic")
         if backend == "offline" and match_library(prompt, robot) is None:
             raise offline_prompt_error(prompt, robot)
         client = make_client(backend, model)
+    elif backend is None:
+        backend = CUSTOM_BACKEND
     if isinstance(client, OfflineClient):
         backend = "offline"
         if match_library(prompt, robot) is None:
@@ -109,7 +128,7 @@ def generate(
     robot: str,
     *,
     client: Any = None,
-    backend: str = "anthropic",
+    backend: str | None = None,
     model: str | None = None,
     max_loops: int = DEFAULT_MAX_LOOPS,
     mode: str = "harness",
@@ -120,6 +139,7 @@ def generate(
     token_budget: int | None = DEFAULT_TOKEN_BUDGET,
     save_failed: bool = False,
     frames: int = DEFAULT_FRAMES,
+    aerial: bool | None = None,
     on_event: EventHandler | None = None,
 ) -> GenerationResult:
     """Generate a reference trajectory for a skill prompt with the MimicAgent harness.
@@ -129,8 +149,9 @@ def generate(
         robot: ``"go2"`` or ``"go2w"``.
         client: an LLM client (``anthropic.Anthropic`` or anything with its
             ``messages.create``); built from ``backend`` when None.
-        backend: ``"anthropic"`` (needs ``ANTHROPIC_API_KEY``) or ``"offline"`` (the
-            built-in library; only its own skills).
+        backend: the client to build when ``client`` is None: ``"anthropic"`` (the default;
+            needs ``ANTHROPIC_API_KEY``) or ``"offline"`` (the built-in library; only its own
+            skills). With a ``client``, the name recorded for it (default ``"custom"``).
         model: model id (default ``$MIMIC_MODEL`` or :data:`reference_gen.llm.DEFAULT_MODEL`).
         max_loops: repair loops after the first attempt (paper: N = 3).
         mode: ``"harness"`` (planner + repair loop) or ``"direct"`` (one coder call).
@@ -145,6 +166,9 @@ def generate(
         save_failed: also save the last executable reference when nothing passed (its meta
             records the failing report).
         frames: keyframes per reference (T + 1).
+        aerial: the skill proposer's flag (True: the skill has flight phases). The plan's
+            own ``AERIAL:`` line or contact phases take precedence; without a plan or flag the
+            program's ``AERIAL`` counts. A program that disagrees is overridden and told why.
         on_event: progress callback ``on_event(kind, data)`` (see :data:`EventHandler`).
 
     Returns:
@@ -208,7 +232,7 @@ def generate(
     )
     t_start = time.perf_counter()
     try:
-        _loop(run, result, spec, name, overwrite, frames)
+        _loop(run, result, spec, name, frames, aerial)
     except TokenBudgetExceeded as exc:
         result.stop_reason = f"token_budget: {exc}"
     except LLMCallFailed as exc:  # an API failure that retries did not cure
@@ -233,29 +257,29 @@ def _loop(
     result: GenerationResult,
     spec: RobotSpec,
     name: str | None,
-    overwrite: bool,
     frames: int,
+    proposer_aerial: bool | None,
 ) -> None:
     """Plan, code, check and repair; fills ``result`` as it goes."""
     prompt, config = result.prompt, result.config
-    plan_text: str | None = None
+    plans = PlanHistory(run.transcript, result)
     suite = None
     if result.mode == "harness":
-        reply = run.call(agents.planner_request(prompt, spec, config=config))
+        reply = run.call(
+            agents.planner_request(prompt, spec, config=config, aerial=proposer_aerial)
+        )
         plan = agents.parse_plan(reply)
-        plan_text = plan.text
-        result.plan = run.transcript["plan"] = plan_text
+        plans.add(plan, "planner", None)
         if name is None:
-            base = plan.name or agents.name_from_prompt(prompt)
             # overwrite applies to explicit names only
-            name = free_skill_name(spec.name, base, False)
-        run.emit("plan", name=name, plan=plan_text)
+            name = free_skill_name(spec.name, plan.name or agents.name_from_prompt(prompt), False)
+        _set_skill(run, result, name)
+        run.emit("plan", name=name, plan=plan.text)
         if config == "C5":
-            suite = _propose_skill_tests(run, prompt, spec, plan_text)
+            suite = _propose_skill_tests(run, prompt, spec, plan.text)
             result.skill_tests = suite.source if suite is not None else None
-    elif name is None:
-        name = free_skill_name(spec.name, agents.name_from_prompt(prompt), False)
-    result.skill = run.transcript["skill"] = name
+    elif name is not None:
+        _set_skill(run, result, name)
     extra = suite.extra_tests() if suite is not None else None
     skill_src = suite.source if suite is not None else None
     generator = (
@@ -264,32 +288,55 @@ def _loop(
     meta = {
         "prompt": prompt,
         "generator": generator,
-        "plan": plan_text,
         "model": run.model,
         "backend": result.backend,
         "mode": result.mode,
     }
     if skill_src:
         meta["skill_tests"] = skill_src
+    air_time_active = "feet_air_time" in CONFIGS[config]
 
     n_attempts = 1 if result.mode == "direct" else 1 + result.max_loops
-    request = agents.coder_request(prompt, spec, plan_text, config=config, skill_tests=skill_src)
+    request = agents.coder_request(prompt, spec, plans.text, config=config, skill_tests=skill_src)
     program: str | None = None
     for attempt in range(n_attempts):
         t0 = time.perf_counter()
         reply = run.call(request, attempt)
+        stop = run.last_stop_reason
+        if attempt > 0:  # a modifier reply: it may revise the plan along with the program
+            revised, reply = agents.split_revised_plan(reply)
+            if revised is not None:
+                plans.add(agents.parse_plan(revised), "modifier", attempt)
+                run.emit("plan_revised", index=attempt, plan=plans.text)
+        if name is None:  # direct mode: the coder's NAME line, else the prompt's words
+            base = agents.reply_name(reply) or agents.name_from_prompt(prompt)
+            name = free_skill_name(spec.name, base, False)
+            _set_skill(run, result, name)
+        decision = decide_aerial(plans.aerial, proposer_aerial, None)
+        unclosed: str | None = None
         try:
-            program = agents.extract_python(reply)
+            program = agents.extract_python(reply, stop)
+            decision = decide_aerial(plans.aerial, proposer_aerial, program)
             report = check_program(
                 program,
                 spec.name,
                 frames=frames,
+                aerial=decision.value,
                 config=config,
                 skill=name,
-                meta={**meta, "attempt": attempt},
+                meta={
+                    **meta,
+                    "plan": plans.text,
+                    "aerial_source": decision.source,
+                    "attempt": attempt,
+                },
                 extra_tests=extra,
             )
             candidate: str | None = program
+        except agents.UnclosedBlockError as exc:
+            report = _failed_report(exc.kind, str(exc), config)
+            candidate = None
+            unclosed = exc.body or None
         except agents.ReplyFormatError as exc:
             report = _failed_report(exc.kind, str(exc), config)
             candidate = None
@@ -300,16 +347,22 @@ def _loop(
             result.reference = report.reference
         if candidate is not None:
             result.program = candidate
-        run.transcript["attempts"].append(
-            {
-                "index": attempt,
-                "program": candidate,
-                "report": report.to_dict(),
-                "summary": report.summary(),
-                "seconds": round(seconds, 3),
-            }
-        )
+            plans.follow()  # the run's plan is the plan its final program follows
+        entry: dict[str, Any] = {
+            "index": attempt,
+            "program": candidate,
+            "plan_version": plans.version,
+            "aerial": decision.to_dict(),
+            "stop_reason": stop,
+            "report": report.to_dict(),
+            "summary": report.summary(),
+            "seconds": round(seconds, 3),
+        }
+        if unclosed is not None:
+            entry["unclosed_program"] = unclosed
+        run.transcript["attempts"].append(entry)
         result.loops_used = attempt
+        note = aerial_note(decision, air_time_active)
         run.emit(
             "attempt",
             index=attempt,
@@ -317,6 +370,7 @@ def _loop(
             report=report,
             summary=report.summary(),
             tokens=run.tokens(),
+            aerial_note=note,
         )
         if report.passed:
             result.passed = True
@@ -326,17 +380,16 @@ def _loop(
         if attempt + 1 >= n_attempts:
             break
         # Repair loop: diagnosis reads everything, the modifier revises the program.
-        report_text = agents.format_report(report, frames)
-        if candidate is None and program is not None:
-            report_text += (
-                "\n(The reply had no usable program; the program shown is the last one that "
-                "could be extracted, from an earlier attempt.)"
-            )
+        report_text = agents.feedback_report(
+            report, frames, note, candidate, program, unclosed, stop
+        )
+        if unclosed is not None:
+            program = unclosed
         feedback = run.call(
             agents.diagnosis_request(
                 prompt,
                 spec,
-                plan_text,
+                plans.text,
                 program,
                 report_text,
                 attempt=attempt + 1,
@@ -349,7 +402,7 @@ def _loop(
         request = agents.modifier_request(
             prompt,
             spec,
-            plan_text,
+            plans.text,
             program,
             report_text,
             feedback,
@@ -369,6 +422,10 @@ def _loop(
             f"max_loops: no attempt passed after {result.max_loops} repair loop(s); the last "
             f"attempt failed ({why})"
         )
+
+
+def _set_skill(run: RunState, result: GenerationResult, name: str) -> None:
+    result.skill = run.transcript["skill"] = name
 
 
 def _propose_skill_tests(run: RunState, prompt: str, spec: RobotSpec, plan: str) -> Any:

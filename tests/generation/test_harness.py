@@ -230,8 +230,9 @@ def test_direct_mode_makes_exactly_one_call():
     assert client.roles == ["coder"]
     assert "<plan>" not in client.user(0)
     assert result.plan is None
-    assert result.skill == "BounceBodySoftly"  # deterministic name from the prompt
+    assert result.skill == "BounceBody"  # no NAME line: the prompt's first content words
     assert result.reference.meta["generator"].startswith("direct")
+    assert "NAME:" in client.user(0)  # the coder is asked for a name
 
     client = ScriptedClient([block(LOW)])
     result = generate("bounce the body low", "go2w", client=client, mode="direct", max_loops=3)

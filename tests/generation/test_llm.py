@@ -303,13 +303,17 @@ def test_plan_names():
 def test_parse_proposals():
     text = (
         '```json\n[{"name": "wheel drift", "prompt": "Drift in a circle.", "tag": "active",'
-        ' "aerial": false}, {"name": "Hop", "prompt": "", "tag": "x"},'
+        ' "category": "base rotation", "aerial": false}, {"name": "Hop", "prompt": "", "tag": "x"},'
         ' {"name": "BackFlip", "prompt": "Flip back.", "tag": "Passive limb-driven",'
-        ' "aerial": true}]\n```'
+        ' "category": "Style/agility", "aerial": true},'
+        ' {"name": "Pose", "prompt": "Strike a pose.", "tag": "passive", "category": "mood"}]\n```'
     )
     props, problems = agents.parse_proposals(text, "go2w")
-    assert [p.name for p in props] == ["WheelDrift", "BackFlip"]
+    assert [p.name for p in props] == ["WheelDrift", "BackFlip", "Pose"]
     assert props[0].tag == "Active wheel-driven" and props[1].aerial is True
-    assert len(problems) == 1
+    assert [p.category for p in props] == ["Base rotation", "Style / agility", None]
+    assert props[0].to_dict()["category"] == "Base rotation" and props[0].regime == props[0].tag
+    assert len(problems) == 2  # the entry without a prompt, the unknown category
+    assert any("'mood' is not one of the six" in p for p in problems)
     with pytest.raises(agents.ReplyFormatError):
         agents.parse_proposals('```json\n{"a": 1}\n```', "go2w")
