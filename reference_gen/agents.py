@@ -50,6 +50,7 @@ from reference_gen.replies import (
     split_revised_plan,
 )
 from reference_gen.robot_facts import robot_context
+from reference_gen.taxonomy import CATEGORIES
 from reference_gen.unit_tests import CONFIGS, UnitTestSettings
 
 if TYPE_CHECKING:
@@ -387,17 +388,25 @@ def skill_proposer_request(
     already: list[tuple[str, str]],
     *,
     tag_counts: dict[str, int] | None = None,
+    category_counts: dict[str, int] | None = None,
 ) -> Request:
-    """The skill-proposer call; ``already`` lists earlier (name, tag) pairs to avoid."""
+    """The skill-proposer call; ``already`` lists earlier (name, label) pairs to avoid.
+
+    ``tag_counts`` / ``category_counts`` are the proposals so far per regime and per category;
+    the request then asks for the under-represented ones.
+    """
     tags = TAXONOMY.get(spec.name, TAXONOMY["go2w"])
     listing = "\n".join(f"{name} ({tag})" for name, tag in already) or "(none)"
     balance = ""
     if tag_counts and len(tags) > 1:
         counts = ", ".join(f"{t}: {tag_counts.get(t, 0)}" for t in tags)
-        balance = (
-            f"Proposed so far per tag: {counts}. Cover every tag; favour the ones with few "
-            "skills.\n\n"
-        )
+        balance += f"Proposed so far per regime: {counts}. "
+    if category_counts:
+        counts = ", ".join(f"{c}: {category_counts.get(c, 0)}" for c in CATEGORIES)
+        balance += f"Proposed so far per category: {counts}. "
+    if balance:
+        balance += "Cover every regime and category; favour the ones with few skills.\n\n"
+    categories = "\n".join(f'  - "{name}": {what}' for name, what in CATEGORIES.items())
     return Request(
         "skill_proposer",
         _system(
@@ -406,6 +415,7 @@ def skill_proposer_request(
             robot_description=robot_context(spec),
             tags=", ".join(f'"{t}"' for t in tags),
             tag_notes=_TAG_NOTES.get(spec.name, ""),
+            categories=categories,
         ),
         _user(
             "skill_proposer_user",

@@ -14,6 +14,7 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 from reference_gen.llm_types import Message, text_message
+from reference_gen.taxonomy import BUILTIN_CATEGORIES
 
 if TYPE_CHECKING:
     from reference_gen.library import SkillRecord
@@ -156,7 +157,7 @@ class OfflineClient:
     def _answer_planner(self, user: str) -> str:
         r = self._record(user)
         return (
-            f"NAME: {r.skill}\n\n"
+            f"NAME: {r.skill}\nAERIAL: {'yes' if r.aerial else 'no'}\n\n"
             "## Intent and stability strategy\n"
             f"Offline plan from the built-in skill library: {r.prompt.strip().rstrip('.')}. "
             "The library's "
@@ -199,7 +200,16 @@ class OfflineClient:
         for r in library_records(robot):
             if r.skill.lower() in seen:
                 continue
-            out.append({"name": r.skill, "prompt": r.prompt, "tag": r.tag, "aerial": r.aerial})
+            category = BUILTIN_CATEGORIES.get((r.robot, r.skill))
+            out.append(
+                {
+                    "name": r.skill,
+                    "prompt": r.prompt,
+                    "tag": r.tag,
+                    "category": category,
+                    "aerial": r.aerial,
+                }
+            )
             if len(out) >= count:
                 break
         return "```json\n" + json.dumps(out, indent=1) + "\n```\n"

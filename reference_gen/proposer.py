@@ -1,11 +1,14 @@
 """Automatic skill generation: propose many diverse skills, then generate each one.
 
 Paper, "Automatic Skill Generation": a skill-proposal agent is asked for behaviours that
-differ in contact pattern, base motion, limb coordination and style; every earlier proposal
-is appended to the next request so it does not repeat itself, until the target number of
-unique skills is reached. Each proposal carries a taxonomy tag (Go2-W: "Active
-wheel-driven", "Passive limb-driven" or "Hybrid") and an aerial flag. MimicAgent then runs
-the harness on each prompt independently (:func:`generate_proposals`, a bounded thread pool).
+differ in contact patterns, base motion (translation, rotation, vertical motion), limb
+coordination and style / agility; every earlier proposal is appended to the next request so
+it does not repeat itself, until the target number of unique skills is reached. Each
+proposal carries its motion regime (``tag``; Go2-W: "Active wheel-driven", "Passive
+limb-driven" or "Hybrid"), one of six taxonomy categories (our reading of the paper's six:
+the diversity axes, :mod:`reference_gen.taxonomy`) and an aerial flag. MimicAgent then runs
+the harness on each prompt independently (:func:`generate_proposals`, a bounded thread pool),
+passing the aerial flag on to the planner.
 
 With the offline backend the proposer can only propose the built-in library's skills (and
 only those not already in the registry).
@@ -44,6 +47,7 @@ from reference_gen.llm import (
     response_text,
     response_usage,
 )
+from reference_gen.taxonomy import format_taxonomy, taxonomy_counts
 
 DEFAULT_BATCH = 10
 """Skills asked for per proposer call."""
@@ -61,11 +65,20 @@ class ProposalBatch:
     notes: list[str] = field(default_factory=list)
     """Why fewer than ``requested`` came back, malformed replies, skipped duplicates..."""
 
+    def taxonomy(self) -> dict[str, dict[str, int]]:
+        """Proposals per regime, per category and per (regime, category) cell."""
+        return taxonomy_counts(((p.tag, p.category) for p in self.proposals), self.robot)
+
+    def taxonomy_table(self) -> str:
+        """The per-category x per-regime count table (the paper's taxonomy figure as text)."""
+        return format_taxonomy(((p.tag, p.category) for p in self.proposals), self.robot)
+
     def to_dict(self) -> dict[str, Any]:
         return {
             "robot": self.robot,
             "requested": self.requested,
             "proposals": [p.to_dict() for p in self.proposals],
+            "taxonomy": self.taxonomy(),
             "calls": self.calls,
             "tokens": self.tokens,
             "notes": self.notes,
@@ -100,10 +113,13 @@ class SkillOutcome:
         }
 
 
-def _client_for(client: Any, backend: str, model: str | None) -> tuple[Any, str, str]:
+def _client_for(client: Any, backend: str | None, model: str | None) -> tuple[Any, str, str]:
+    """(client, model, backend); a client passed in is ``"custom"`` unless ``backend`` names it."""
     if client is None:
-        check_backend(backend)
+        backend = check_backend(backend or "anthropic")
         client = make_client(backend, model)
+    elif backend is None:
+        backend = "custom"
     if isinstance(client, OfflineClient):
         backend = "offline"
     return client, resolve_model(backend, model), backend
@@ -114,7 +130,7 @@ def propose_skills(
     n: int,
     *,
     client: Any = None,
-    backend: str = "anthropic",
+    backend: str | None = None,
     model: str | None = None,
     batch_size: int = DEFAULT_BATCH,
     existing: Sequence[str] | None = None,
@@ -128,7 +144,7 @@ def propose_skills(
         robot: ``"go2"`` or ``"go2w"``.
         n: number of unique skills wanted.
         client: LLM client; built from ``backend`` when None.
-        backend: ``"anthropic"`` or ``"offline"`` (built-in library skills only).
+        backend: ``"anthropic"`` (default) or ``"offline"`` (built-in library skills only).
         model: model id.
         batch_size: skills asked for per call.
         existing: names to avoid (default: every skill of ``robot`` in the registry).
@@ -157,7 +173,10 @@ def propose_skills(
     while len(out.proposals) < n and stalls < max_stalls:
         count = min(batch_size, n - len(out.proposals))
         tags = Counter(p.tag for p in out.proposals)
-        request = agents.skill_proposer_request(spec, count, already, tag_counts=dict(tags))
+        categories = Counter(p.category for p in out.proposals if p.category)
+        request = agents.skill_proposer_request(
+            spec, count, already, tag_counts=dict(tags), category_counts=dict(categories)
+        )
         try:
             budget.check()
             response = client.messages.create(**request.create_kwargs(model))
@@ -180,7 +199,7 @@ def propose_skills(
                 out.notes.append(f"call {out.calls}: duplicate {p.name} skipped")
                 continue
             seen[key] = p.tag
-            already.append((p.name, p.tag))
+            already.append((p.name, f"{p.tag}; {p.category or 'no category'}"))
             new.append(p)
             if len(out.proposals) + len(new) >= n:
                 break
@@ -253,7 +272,7 @@ def generate_proposals(
     robot: str,
     *,
     client: Any = None,
-    backend: str = "anthropic",
+    backend: str | None = None,
     model: str | None = None,
     concurrency: int = 4,
     max_loops: int = DEFAULT_MAX_LOOPS,
@@ -266,7 +285,8 @@ def generate_proposals(
     """Run :func:`reference_gen.generate` on every proposal, ``concurrency`` at a time.
 
     A skill that raises (name taken, prompt unknown offline, API refusal) becomes an outcome
-    with ``error`` set; the others go on. Outcomes come back in the proposals' order.
+    with ``error`` set; the others go on. Outcomes come back in the proposals' order. Each
+    proposal's aerial flag goes to :func:`generate` (the planner sees it; the plan decides).
 
     Raises:
         ValueError: ``concurrency`` below 1.
@@ -290,6 +310,7 @@ def generate_proposals(
                 save=save,
                 config=config,
                 token_budget=token_budget,
+                aerial=p.aerial,
             )
             return SkillOutcome(p, result)
         except Exception as exc:
@@ -308,8 +329,11 @@ def generate_proposals(
     return [outcomes[i] for i in range(len(proposals))]
 
 
-def summarize(outcomes: Sequence[SkillOutcome], max_loops: int) -> dict[str, Any]:
-    """Aggregate figures: pass rate, cumulative pass rate per loop, tokens, tags."""
+def summarize(
+    outcomes: Sequence[SkillOutcome], max_loops: int, robot: str = "go2w"
+) -> dict[str, Any]:
+    """Aggregate figures: pass rate, cumulative pass rate per loop, tokens, regimes (``tags``),
+    categories and the regime x category ``taxonomy`` counts."""
     n = len(outcomes)
     by_loop = []
     for i in range(max_loops + 1):
@@ -329,12 +353,17 @@ def summarize(outcomes: Sequence[SkillOutcome], max_loops: int) -> dict[str, Any
         "errors": sum(o.error is not None for o in outcomes),
         "tokens": sum(o.result.tokens.get("total", 0) for o in outcomes if o.result),
         "tags": dict(Counter(o.proposal.tag for o in outcomes)),
+        "categories": dict(Counter(o.proposal.category or "(none)" for o in outcomes)),
+        "taxonomy": taxonomy_counts(
+            ((o.proposal.tag, o.proposal.category) for o in outcomes), robot
+        ),
     }
 
 
 def format_table(outcomes: Sequence[SkillOutcome]) -> str:
-    """The plain-text summary table: name, tag, aerial, passed, loops, tokens, env id."""
-    rows = [("name", "tag", "aerial", "passed", "loops", "tokens", "env id / note")]
+    """The plain-text summary table: name, regime, category, aerial, passed, loops, tokens,
+    env id."""
+    rows = [("name", "regime", "category", "aerial", "passed", "loops", "tokens", "env id / note")]
     for o in outcomes:
         r = o.result
         if r is None:
@@ -342,6 +371,7 @@ def format_table(outcomes: Sequence[SkillOutcome]) -> str:
                 (
                     o.proposal.name,
                     o.proposal.tag,
+                    o.proposal.category or "-",
                     str(o.proposal.aerial),
                     "error",
                     "-",
@@ -356,6 +386,7 @@ def format_table(outcomes: Sequence[SkillOutcome]) -> str:
             (
                 o.proposal.name,
                 o.proposal.tag,
+                o.proposal.category or "-",
                 str(o.proposal.aerial),
                 "yes" if r.passed else "no",
                 loops,

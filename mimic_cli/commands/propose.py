@@ -1,10 +1,13 @@
 """``mimic propose --robot go2w --n 65``: propose many diverse skills and generate each one.
 
-The skill-proposal agent proposes skills that differ in contact pattern, base motion, limb
-coordination and style (in batches, each call seeing every earlier proposal); then the
-harness generates each one, ``--concurrency`` at a time, with a progress bar. Prints a
-summary table and writes a JSON summary. ``--dry-run`` only proposes. With ``--backend
-offline`` only the built-in library's skills can be proposed.
+The skill-proposal agent proposes skills that differ in contact patterns, base translation,
+base rotation, vertical motion, limb coordination and style / agility (in batches, each call
+seeing every earlier proposal), each tagged with its motion regime and one of those six
+categories; the command prints the proposals and their counts per regime and per category
+(the paper's taxonomy figure, as a table). Then the harness generates each one,
+``--concurrency`` at a time, with a progress bar. Prints a summary table and writes a JSON
+summary. ``--dry-run`` only proposes. With ``--backend offline`` only the built-in library's
+skills can be proposed.
 """
 
 from __future__ import annotations
@@ -42,10 +45,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _proposal_table(proposals: list) -> str:
-    rows = [("name", "tag", "aerial", "prompt")]
-    rows += [(p.name, p.tag, str(p.aerial), p.prompt) for p in proposals]
-    w = [max(len(r[c]) for r in rows) for c in range(3)]
-    return "\n".join(f"{r[0]:<{w[0]}}  {r[1]:<{w[1]}}  {r[2]:<{w[2]}}  {r[3]}" for r in rows)
+    rows = [("name", "regime", "category", "aerial", "prompt")]
+    rows += [(p.name, p.tag, p.category or "-", str(p.aerial), p.prompt) for p in proposals]
+    w = [max(len(r[c]) for r in rows) for c in range(4)]
+    return "\n".join("  ".join(f"{r[c]:<{w[c]}}" for c in range(4)) + f"  {r[4]}" for r in rows)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -67,6 +70,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"note: {note}", file=sys.stderr)
     if batch.proposals:
         print(_proposal_table(batch.proposals))
+        print(f"\ntaxonomy of the {len(batch.proposals)} proposed skills (regime x category):")
+        print(batch.taxonomy_table())
     settings = {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}
     summary: dict = {"args": settings, "proposals": batch.to_dict()}
     outcomes = []
@@ -84,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
             progress=not args.no_progress,
         )
         print(proposer.format_table(outcomes))
-        agg = proposer.summarize(outcomes, args.max_loops)
+        agg = proposer.summarize(outcomes, args.max_loops, args.robot)
         by_loop = ", ".join(f"loop {i}: {r:.0%}" for i, r in enumerate(agg["pass_rate_by_loop"]))
         print(
             f"passed {agg['passed']}/{agg['skills']} ({agg['pass_rate']:.0%}); cumulative "

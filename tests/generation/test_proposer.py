@@ -98,8 +98,15 @@ def test_batches_dedupe_and_feed_earlier_proposals_back():
     assert "WheelDrift" in third
     assert any("duplicate" in n for n in batch.notes)
     assert batch.tokens["total"] == 3 * 140
-    for axis in ("contact pattern", "base motion", "limb coordination", "style"):
-        assert axis in calls[0]["system"]
+    for axis in (
+        "contact patterns",
+        "base translation",
+        "base rotation",
+        "vertical motion",
+        "limb coordination",
+        "style or agility",
+    ):
+        assert axis in " ".join(calls[0]["system"].split())
 
 
 def test_malformed_and_empty_replies_stop_after_stalls():
