@@ -18,7 +18,8 @@ from reference_gen.llm import OfflinePromptError, TokenBudget, response_text, re
 
 EventHandler = Callable[[str, dict[str, Any]], None]
 """``on_event(kind, data)``: progress callback; kinds are ``plan``, ``skill_tests``,
-``call``, ``attempt``, ``saved`` and ``done``."""
+``call``, ``plan_revised`` (a modifier changed the plan), ``attempt``, ``saved`` and
+``done``."""
 
 
 class LLMRequestError(ValueError):

@@ -333,9 +333,12 @@ def parse_proposals(text: str, robot: str) -> tuple[list[Proposal], list[str]]:
         raw_category = str(item.get("category", "") or "")
         category = match_category(raw_category)
         if category is None:
-            problems.append(
-                f"{name}: category {raw_category!r} is not one of the six; counted as uncategorised"
+            why = (
+                f"category {raw_category!r} is not one of the six"
+                if raw_category
+                else "no category"
             )
+            problems.append(f"{name}: {why}; counted as uncategorised")
         aerial = item.get("aerial", False)
         out.append(
             Proposal(name, prompt, tag, aerial is True or str(aerial).lower() == "true", category)

@@ -94,6 +94,11 @@ class _Printer:
             label = "first attempt" if i == 0 else f"after repair loop {i}"
             print(f"attempt {i} ({label}):", file=w)
             print(textwrap.indent(data["summary"], "  "), file=w)
+            if data.get("aerial_note"):
+                print(textwrap.indent(data["aerial_note"], "  "), file=w)
+        elif kind == "plan_revised":
+            print(f"plan revised by the modifier for attempt {data['index']}:", file=w)
+            print(textwrap.indent(data["plan"], "  "), file=w)
         w.flush()
 
 

@@ -317,3 +317,45 @@ def test_parse_proposals():
     assert any("'mood' is not one of the six" in p for p in problems)
     with pytest.raises(agents.ReplyFormatError):
         agents.parse_proposals('```json\n{"a": 1}\n```', "go2w")
+
+
+def test_plan_aerial_from_the_line_or_the_sub_phase_table():
+    assert agents.parse_plan("NAME: Hop\nAERIAL: yes\n").aerial is True
+    assert agents.parse_plan("NAME: Walk\n**AERIAL:** `no`\n").aerial is False
+    assert agents.parse_plan("- CYCLIC: True, AERIAL: False (no flight)").aerial is False
+    table = (
+        "| phi | name | **FL** | FR | RL | RR | what happens |\n"
+        "|---|---|---|---|---|---|---|\n"
+        "| 0-0.5 | push | stance | stance | stance | stance | crouch |\n"
+        "| 0.5-0.7 | {row} |\n"
+    )
+    flight = table.format(row="flight | air | air | air | air | tuck")
+    assert agents.parse_plan(flight).aerial is True
+    trot = table.format(row="step | swing | stance | stance | swing | diagonal pair")
+    assert agents.parse_plan(trot).aerial is False
+    assert agents.parse_plan("NAME: X\nno table, no line").aerial is None
+    assert agents.plan_aerial("AERIAL: no\n" + flight) is False  # the line wins
+
+
+def test_unclosed_python_block_keeps_its_code_and_knows_why():
+    text = "Note.\n```python\nA = 1\nB = 2\n"
+    with pytest.raises(agents.UnclosedBlockError) as info:
+        agents.extract_python(text, "end_turn")
+    assert info.value.body == "A = 1\nB = 2\n" and info.value.complete is True
+    assert "the reply itself is complete" in str(info.value)
+    with pytest.raises(agents.UnclosedBlockError, match="max_tokens") as info:
+        agents.extract_python(text, "max_tokens")
+    assert info.value.complete is False
+    with pytest.raises(agents.UnclosedBlockError, match="may have been cut off") as info:
+        agents.extract_python(text)
+    assert info.value.complete is None
+
+
+def test_revised_plan_is_split_from_the_modifier_reply():
+    reply = "Changed.\n<revised_plan>\nNAME: X\nAERIAL: no\n</revised_plan>\n```python\na = 1\n```"
+    plan, rest = agents.split_revised_plan(reply)
+    assert plan == "NAME: X\nAERIAL: no" and "<revised_plan>" not in rest
+    assert agents.extract_python(rest) == "a = 1\n"
+    assert agents.split_revised_plan("```python\na = 1\n```") == (None, "```python\na = 1\n```")
+    assert agents.reply_name("NAME: SoftHop\n```python\nNAME = 1\n```") == "SoftHop"
+    assert agents.reply_name("```python\n# NAME: Hidden\n```") is None

@@ -199,3 +199,94 @@ def test_offline_proposer_only_knows_the_library():
     assert {p.name for p in registered.proposals}.isdisjoint(
         {e.skill for e in proposer.list_references("go2w")}
     )
+
+
+# --------------------------------------------------------------------------- taxonomy
+
+
+def test_proposals_carry_regime_and_category_and_the_counts_follow():
+    client = RoleClient(
+        [
+            skills_json(
+                [
+                    {**skill("FrontFlip", aerial=True), "category": "Style / agility"},
+                    {**skill("WheelDrift", "Active wheel-driven"), "category": "base rotation"},
+                ]
+            ),
+            skills_json([{**skill("SideHop", "hybrid"), "category": "vertical"}, skill("Odd")]),
+        ]
+    )
+    batch = proposer.propose_skills("go2w", 4, client=client, batch_size=2, existing=[])
+    assert [(p.tag, p.category) for p in batch.proposals] == [
+        ("Passive limb-driven", "Style / agility"),
+        ("Active wheel-driven", "Base rotation"),
+        ("Hybrid", "Vertical motion"),
+        ("Passive limb-driven", None),
+    ]
+    counts = batch.taxonomy()
+    assert counts["regimes"] == {"Active wheel-driven": 1, "Passive limb-driven": 2, "Hybrid": 1}
+    assert counts["categories"]["Base rotation"] == 1 and counts["categories"]["(none)"] == 1
+    assert counts["categories"]["Contact patterns"] == 0  # all six listed, zeros included
+    assert batch.to_dict()["taxonomy"] == counts
+    assert any("Odd: no category" in n for n in batch.notes)
+    calls = client.of("skill_proposer")
+    system = " ".join(calls[0]["system"].split())
+    for category in ("Contact patterns", "Base translation", "Limb coordination"):
+        assert f'"{category}"' in system
+    assert "Proposed so far per category: Contact patterns: 0" in calls[1]["user"]
+    assert "Style / agility: 1" in calls[1]["user"]
+    assert "FrontFlip (Passive limb-driven; Style / agility)" in calls[1]["user"]
+
+
+def test_cli_propose_prints_counts_per_regime_and_per_category(monkeypatch, tmp_path, capsys):
+    client = RoleClient(
+        [
+            skills_json(
+                [
+                    {**skill("BobOne"), "category": "Vertical motion"},
+                    {**skill("BobTwo", "Active wheel-driven"), "category": "Vertical motion"},
+                    {**skill("SpinOne", "Active wheel-driven"), "category": "Base rotation"},
+                ]
+            )
+        ]
+    )
+    monkeypatch.setattr(proposer, "make_client", lambda backend, model=None: client)
+    out = tmp_path / "dry.json"
+    code = mimic_main(["propose", "--n", "3", "--dry-run", "--out", str(out)])
+    text = capsys.readouterr().out
+    assert code == 0
+    lines = {line.split("  ")[0]: line.split() for line in text.splitlines() if "  " in line}
+    header = text.splitlines()[
+        [i for i, x in enumerate(text.splitlines()) if "category  " in x][-1]
+    ]
+    assert header.split()[:2] == ["category", "Active"]
+    assert lines["Vertical motion"][-4:] == ["1", "1", "0", "2"]  # Active, Passive, Hybrid, total
+    assert lines["Base rotation"][-4:] == ["1", "0", "0", "1"]
+    assert lines["Contact patterns"][-4:] == ["0", "0", "0", "0"]
+    assert lines["total"][-4:] == ["2", "1", "0", "3"]
+    data = json.loads(out.read_text())
+    assert data["proposals"]["taxonomy"]["regimes"]["Active wheel-driven"] == 2
+    assert data["proposals"]["proposals"][2]["category"] == "Base rotation"
+
+
+def test_generation_passes_the_aerial_flag_and_records_the_backend():
+    client = RoleClient()
+    props = [Proposal("HopA", "hop in place", "Passive limb-driven", True, "Vertical motion")]
+    (outcome,) = proposer.generate_proposals(props, "go2w", client=client, progress=False)
+    assert "marked this skill as aerial" in client.of("planner")[0]["user"]
+    assert outcome.result.reference.aerial is True  # the plan says nothing: the flag decides
+    assert outcome.result.backend == "custom"  # a client passed in, no backend named
+    assert outcome.to_dict()["category"] == "Vertical motion"
+    assert proposer.summarize([outcome], 3, "go2w")["taxonomy"]["regimes"] == {
+        "Active wheel-driven": 0,
+        "Passive limb-driven": 1,
+        "Hybrid": 0,
+    }
+    assert "Vertical motion" in proposer.format_table([outcome])
+
+
+def test_offline_proposer_gives_every_builtin_a_category():
+    pytest.importorskip("reference_gen.library", reason="reference_gen.library not written yet")
+    for robot in ("go2", "go2w"):
+        batch = proposer.propose_skills(robot, 50, backend="offline", existing=[])
+        assert batch.proposals and all(p.category for p in batch.proposals)
