@@ -278,8 +278,8 @@ def _loop(
         if config == "C5":
             suite = _propose_skill_tests(run, prompt, spec, plan.text)
             result.skill_tests = suite.source if suite is not None else None
-    elif name is not None:
-        _set_skill(run, result, name)
+    else:  # direct mode: the coder's NAME line names the skill (provisionally the prompt's words)
+        _set_skill(run, result, name or agents.name_from_prompt(prompt))
     extra = suite.extra_tests() if suite is not None else None
     skill_src = suite.source if suite is not None else None
     generator = (

@@ -153,7 +153,7 @@ def test_program_contract_states_the_rules_the_trial_found_missing():
     assert "within 1.5 cm of the ground and it is planted" in contract
     assert "longer than the intended duty factor" in contract
     # AERIAL: the plan decides
-    assert "decided by the plan's contact phases" in contract
+    assert "is aerial is decided by the plan's contact phases" in contract
 
 
 def test_spin_in_place_wheel_speed_rule_rolls_without_along_track_slip():
