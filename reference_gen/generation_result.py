@@ -24,7 +24,10 @@ if TYPE_CHECKING:
     from mimic_envs.references import Reference
     from reference_gen.replies import Plan
 
-TRANSCRIPT_VERSION = 1
+TRANSCRIPT_VERSION = 2
+"""2: ``plan`` is the plan the final program follows; ``plans`` lists every version (planner,
+then modifier revisions) and each attempt records its ``plan_version``, ``aerial`` decision and
+``stop_reason`` (and ``unclosed_program`` when its code block was not closed)."""
 
 
 @dataclass
@@ -57,6 +60,7 @@ class GenerationResult:
     program: str | None = None
     """The passing program, else the last one written."""
     plan: str | None = None
+    """The plan that ``program`` follows: the planner's, or a modifier's revision of it."""
     reports: list[dict[str, Any]] = field(default_factory=list)
     """The unit-test report (JSON contract) of every attempt."""
     programs: list[str | None] = field(default_factory=list)
