@@ -1,7 +1,7 @@
 """``sb3-ppo``: stable-baselines3 PPO on a Mimic env, with observation normalization.
 
-The teacher policy of the paper (PPO on the privileged observation). Networks follow the
-paper's actor-critic shape scaled down for CPU training (see :class:`SB3PPOConfig`).
+The teacher policy of the paper (PPO on the privileged observation, a symmetric actor-critic).
+The paper does not give network sizes; ours are in :class:`SB3PPOConfig`.
 """
 
 from __future__ import annotations
@@ -63,7 +63,7 @@ class SB3PPOConfig:
     joint range, so 0.1 is already 0.1-0.36 rad; with -1.0 the robot falls within 0.4 s and
     PPO first learns to end episodes)."""
     net_arch: tuple[int, ...] = (256, 256, 128)
-    """Hidden layers of actor and critic (paper: 512-256-128 on GPU; narrower for CPU)."""
+    """Hidden layers of actor and critic (our choice: the paper gives no sizes)."""
     normalize_obs: bool = True
     """Running mean/std observation normalization (VecNormalize), saved with the policy."""
     time_budget_s: float | None = None

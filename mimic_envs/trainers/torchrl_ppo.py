@@ -102,7 +102,7 @@ class TorchRLPPOConfig:
     """Initial pre-tanh standard deviation of the policy: small exploration noise as in
     DeepMimic and sb3-ppo's default (the default action scale reaches the whole joint range)."""
     hidden_sizes: tuple[int, ...] = (256, 256, 128)
-    """Hidden layers of actor and critic, ELU (paper: 512-256-128 on GPU; narrower for CPU)."""
+    """Hidden layers of actor and critic, ELU (our choice: the paper gives no sizes)."""
     normalize_obs: bool = True
     """Standardize observations with a fixed ``ObservationNorm`` (saved with the policy)."""
     obs_norm_steps: int = 2000
