@@ -2,11 +2,28 @@
 
 Three groups of figures, named as in the paper's tables:
 
-* **tracking** (table "Comparison of Reference Motion Quality"): per-step means of the env's
-  ``info["tracking_errors"]`` — ``E_RP`` root position (m, world frame), ``E_RR`` root
-  rotation (rad), ``E_JR`` joint rotation (rad), ``E_JV`` joint velocity (rad/s), ``E_LV``
-  root linear velocity (m/s), ``E_AV`` root angular velocity (rad/s) — over nominal episodes
-  started at phase 0 without randomization;
+* **tracking** (table "Comparison of Reference Motion Quality"): the paper's mean squared
+  errors between the reference and the policy's trajectory, over every control step ``t`` of
+  the nominal episodes (phase 0, no randomization, no observation noise, no pushes; the steps
+  of all episodes pooled, ``N`` of them; a step whose simulation diverged is left out). With
+  the simulated state after step ``t`` and the reference row it is compared with (world frame,
+  the cycle offset of a looping reference applied):
+
+  - ``E_RP`` = 1/N sum_t ||p_t - p*_t||^2, root position in the world frame (m^2);
+  - ``E_RR`` = 1/N sum_t theta_t^2, root rotation (rad^2), where theta_t = 2 acos |<q_t, q*_t>|
+    is the angle of the rotation from the reference root quaternion to the simulated one
+    (in [0, pi], so heading, pitch and roll errors all count);
+  - ``E_JR`` = 1/(N J) sum_t sum_j (q_tj - q*_tj)^2, the 12 leg joint angles (J = 12, rad^2);
+  - ``E_JV`` = 1/(N J) sum_t sum_j (dq_tj - dq*_tj)^2, leg joint velocities and, on Go2-W, the
+    4 wheel velocities (J = 12 or 16, (rad/s)^2);
+  - ``E_LV`` = 1/N sum_t ||v_t - v*_t||^2, root linear velocity, world frame ((m/s)^2);
+  - ``E_AV`` = 1/N sum_t ||w_t - w*_t||^2, root angular velocity, world frame ((rad/s)^2).
+
+  The per-step figures reported before (and logged to TensorBoard as ``err/E_*`` during
+  training) keep explicit names: ``E_RP_norm`` (mean ||p - p*||, m), ``E_RR_angle`` (mean
+  theta, rad), ``E_JR_mae`` and ``E_JV_mae`` (mean |q - q*| and |dq - dq*| over steps and
+  joints), ``E_LV_norm`` and ``E_AV_norm`` (mean ||v - v*||, ||w - w*||). The same tracking
+  figures over the randomized episodes are reported with the prefix ``randomized_``;
 * **gait** (table "Comparison with Walk-These-Ways"), for cyclic references: mean velocity,
   velocity error against the reference's speed, periodic stability, stance duty, cycle
   duration (see :mod:`mimic_envs.gait`);
@@ -15,6 +32,8 @@ Three groups of figures, named as in the paper's tables:
   deviation, no divergence), normalized time to failure (steps survived / episode steps) and
   normalized distance travelled (base displacement / the reference's over the same time;
   ``None`` for in-place skills).
+
+``conditions`` in the result names the two settings (``nominal``, ``randomized``).
 """
 
 from __future__ import annotations
@@ -29,9 +48,25 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
+from mimic_envs import rotations
 from mimic_envs.gait import analyze_gait
 
 TRACKING_KEYS: tuple[str, ...] = ("E_RP", "E_RR", "E_JR", "E_JV", "E_LV", "E_AV")
+"""The paper's tracking errors: mean squared errors (see the module docstring)."""
+PER_STEP_KEYS: dict[str, str] = {
+    "E_RP": "E_RP_norm",
+    "E_RR": "E_RR_angle",
+    "E_JR": "E_JR_mae",
+    "E_JV": "E_JV_mae",
+    "E_LV": "E_LV_norm",
+    "E_AV": "E_AV_norm",
+}
+"""``info["tracking_errors"]`` key -> the name its episode mean is reported under."""
+RANDOMIZED_PREFIX = "randomized_"
+CONDITIONS = {
+    "nominal": "phase 0, no domain randomization, no observation noise, no pushes",
+    "randomized": "domain randomization, observation noise and random pushes",
+}
 FAILURES = frozenset({"fell", "pose_deviation", "diverged"})
 IN_PLACE_DISTANCE = 0.05
 """A reference travelling less than this (m) has no distance-travelled figure."""
@@ -44,6 +79,9 @@ class EpisodeTrace:
     rewards: list[float] = field(default_factory=list)
     imitation: list[float] = field(default_factory=list)
     errors: list[dict[str, float]] = field(default_factory=list)
+    squared: list[np.ndarray] = field(default_factory=list)
+    """Per step: the six squared errors of :func:`squared_tracking_errors` (diverged steps
+    left out)."""
     base_pos: list[np.ndarray] = field(default_factory=list)
     base_lin_vel: list[np.ndarray] = field(default_factory=list)
     joint_pos: list[np.ndarray] = field(default_factory=list)
@@ -72,6 +110,47 @@ class ContactReader:
         return flags
 
 
+def squared_tracking_errors(env: gym.Env) -> np.ndarray:
+    """The six squared tracking errors of the current step, in :data:`TRACKING_KEYS` order.
+
+    ``||dp||^2``, ``theta^2``, mean over the leg joints of ``dq^2``, mean over the leg joints
+    and wheels of ``d(dq)^2``, ``||dv||^2``, ``||dw||^2``: the simulated state of ``env`` (a
+    Mimic env, after ``step``) against the reference row the step was scored on
+    (``env.unwrapped.reference_target()``). Their means over steps are the E_* figures.
+    """
+    u = env.unwrapped
+    spec, d = u.robot_spec, u.data
+    ref = u.reference_target()
+    dofs = np.concatenate([spec.leg_dof_adr, spec.wheel_dof_adr]).astype(np.intp)
+    quat = d.qpos[3:7]
+    ang_vel_world = rotations.quat_rotate(quat, d.qvel[3:6])  # free joint: body frame
+    theta = float(rotations.quat_angle(quat, ref["base_quat"]))
+    return np.array(
+        [
+            np.sum(np.square(d.qpos[:3] - ref["base_pos"])),
+            theta * theta,
+            np.mean(np.square(d.qpos[spec.leg_qpos_adr] - ref["joint_pos"])),
+            np.mean(np.square(d.qvel[dofs] - ref["joint_vel"])),
+            np.sum(np.square(d.qvel[:3] - ref["base_lin_vel"])),
+            np.sum(np.square(ang_vel_world - ref["base_ang_vel"])),
+        ]
+    )
+
+
+def tracking_figures(traces: list[EpisodeTrace], prefix: str = "") -> dict[str, float]:
+    """E_* (mean squared errors over all steps of ``traces``) and the per-step means under
+    their explicit names (:data:`PER_STEP_KEYS`), each key with ``prefix``."""
+    squared = [s for t in traces for s in t.squared]
+    mse = np.mean(squared, axis=0) if squared else np.full(len(TRACKING_KEYS), np.nan)
+    steps = [e for t in traces for e in t.errors]
+    out: dict[str, float] = {}
+    for i, key in enumerate(TRACKING_KEYS):
+        out[prefix + key] = float(mse[i])
+    for key, name in PER_STEP_KEYS.items():
+        out[prefix + name] = _mean([e.get(key, float("nan")) for e in steps])
+    return out
+
+
 def run_episode(
     env: gym.Env, policy: Any, seed: int, frames: list | None = None, phase: float = 0.0
 ) -> EpisodeTrace:
@@ -88,6 +167,8 @@ def run_episode(
         terms = info.get("reward_terms", {})
         trace.imitation.append(float(sum(v for k, v in terms.items() if k.startswith("reward_"))))
         trace.errors.append(dict(info.get("tracking_errors", {})))
+        if not info.get("diverged", False):
+            trace.squared.append(squared_tracking_errors(env))
         trace.base_pos.append(d.qpos[:3].copy())
         trace.base_lin_vel.append(d.qvel[:3].copy())
         trace.joint_pos.append(d.qpos[spec.leg_qpos_adr].copy())
@@ -146,10 +227,8 @@ def evaluate_policy(
     dt = u.dt
     env.close()
 
-    steps = [e for t in traces for e in t.errors]
     out: dict[str, Any] = {"env_id": env_id, "episodes": episodes}
-    for key in TRACKING_KEYS:
-        out[key] = _mean([e.get(key, float("nan")) for e in steps])
+    out.update(tracking_figures(traces))
     out["episode_reward"] = _mean([sum(t.rewards) for t in traces])
     out["episode_length_s"] = _mean([t.length * dt for t in traces])
     out["imitation_reward_per_step"] = _mean([r for t in traces for r in t.imitation])
@@ -177,7 +256,9 @@ def evaluate_policy(
         ):
             out[key] = _mean([getattr(g, key) for g in gait])
         out["commanded_velocity"] = ref_speed
+    out["conditions"] = {"nominal": CONDITIONS["nominal"]}
     if n_rob:
+        out["conditions"]["randomized"] = CONDITIONS["randomized"]
         out.update(_robustness(make_id, policy, kwargs, n_rob, seed + 1000, ref, dt))
     if video and frames:
         from mimic_envs.video import write_video
@@ -214,6 +295,7 @@ def _robustness(
             ratios.append(min(1.0, travelled / max(ref_speed * max_steps * dt, 1e-9)))
         dist = _mean(ratios)
     return {
+        **tracking_figures(traces, RANDOMIZED_PREFIX),
         "robustness_episodes": episodes,
         "success_rate": float(np.mean(ok)),
         "time_to_failure": _mean(ttf),

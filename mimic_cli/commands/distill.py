@@ -21,7 +21,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", type=Path, help="JSON or TOML file of dagger config overrides")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--env-arg", action="append", default=[], metavar="KEY=VALUE")
-    p.add_argument("--randomize", action="store_true", help="distil under domain randomization")
+    p.add_argument(
+        "--randomize",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="domain randomization and observation noise while distilling, as the paper "
+        "trains both stages (default on; --no-randomize turns them off)",
+    )
     p.add_argument("--no-progress", action="store_true")
 
 

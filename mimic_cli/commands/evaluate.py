@@ -60,7 +60,12 @@ def run(args: argparse.Namespace) -> int:
         return 0
     f = {k: _fmt(v) for k, v in figures.items()}
     print(f"{args.env_id}  policy {args.policy} ({info.get('trainer')}, obs {policy.obs_mode})")
-    print("tracking  " + "  ".join(f"{k} {f[k]}" for k in TRACKING_KEYS))
+    print("tracking  nominal (MSE)     " + "  ".join(f"{k} {f[k]}" for k in TRACKING_KEYS))
+    if "randomized_E_RP" in figures:
+        print(
+            "          randomized (MSE)  "
+            + "  ".join(f"{k} {f['randomized_' + k]}" for k in TRACKING_KEYS)
+        )
     print(
         f"reward    {f['imitation_reward_per_step']} imitation per step (max "
         f"{f['max_imitation_reward_per_step']}); episode {f['episode_reward']} over "

@@ -34,7 +34,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "or --env-arg control__reference_feedforward=true",
     )
     p.add_argument("--teacher", type=Path, help="teacher policy folder (dagger)")
-    p.add_argument("--randomize", action="store_true", help="train with domain randomization")
+    p.add_argument(
+        "--randomize",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="domain randomization and observation noise while training, as the paper trains "
+        "(default on; --no-randomize trains on the nominal model)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -77,8 +83,8 @@ def run(args: argparse.Namespace) -> int:
     config = trainer.make_config(args.env_id, parse_overrides(args))
     out = args.out or Path("runs") / f"{args.env_id.split(':')[-1]}-{args.trainer}-s{args.seed}"
     env_kwargs = parse_pairs(args.env_arg, "--env-arg")
-    if args.randomize:
-        env_kwargs["randomize"] = True
+    if "randomization__enabled" not in env_kwargs:  # an explicit --env-arg wins
+        env_kwargs.setdefault("randomize", bool(args.randomize))
     # Check the config overrides among the env arguments here: a bad --env-arg is then one
     # clear error, not a traceback from every worker process the trainer starts. (Only the
     # overrides: dagger completes the constructor arguments from its teacher's run.)

@@ -1,0 +1,74 @@
+"""Both training stages run under domain randomization and observation noise by default (as
+the paper trains), `--no-randomize` turns them off, and plain `gym.make` stays deterministic."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import ClassVar
+
+import gymnasium as gym
+import pytest
+
+import mimic_envs  # noqa: F401  (registers the env ids)
+from mimic_cli.main import main
+from mimic_envs import trainers
+from mimic_envs.trainers.base import Trainer, TrainResult
+
+
+class RecordingTrainer(Trainer):
+    """Records the env arguments it is asked to train with; trains nothing."""
+
+    name = "recording"
+    config_class = dict
+    seen: ClassVar[list[dict]] = []
+
+    def make_config(self, env_id, overrides=None):
+        return dict(overrides or {})
+
+    def train(self, env_id, config, out_dir, *, seed=0, steps=None, env_kwargs=None, progress=True):
+        RecordingTrainer.seen.append(dict(env_kwargs or {}))
+        return TrainResult(Path(out_dir), Path(out_dir) / "policy", 0, 0.01)
+
+    def load_policy(self, policy_dir):
+        raise NotImplementedError
+
+
+@pytest.fixture
+def recorded(monkeypatch) -> list[dict]:
+    RecordingTrainer.seen = []
+    monkeypatch.setattr(trainers, "get_trainer", lambda name: RecordingTrainer())
+    return RecordingTrainer.seen
+
+
+@pytest.mark.parametrize(
+    ("argv", "randomize"),
+    [
+        (["train", "MimicGo2-Trot-v0"], True),
+        (["train", "MimicGo2-Trot-v0", "--no-randomize"], False),
+        (["train", "MimicGo2-Trot-v0", "--randomize"], True),
+        (["distill", "MimicGo2-Trot-v0", "--teacher", "t"], True),
+        (["distill", "MimicGo2-Trot-v0", "--teacher", "t", "--no-randomize"], False),
+    ],
+)
+def test_cli_trains_randomized_unless_told_not_to(recorded, tmp_path, argv, randomize, capsys):
+    assert main([*argv, "--out", str(tmp_path / "run"), "--no-progress"]) == 0
+    assert recorded[-1]["randomize"] is randomize
+
+
+def test_an_explicit_env_arg_wins(recorded, tmp_path, capsys):
+    argv = ["train", "MimicGo2-Trot-v0", "--out", str(tmp_path), "--no-progress"]
+    assert main([*argv, "--env-arg", "randomization__enabled=false"]) == 0
+    assert "randomize" not in recorded[-1]
+    assert main([*argv, "--env-arg", "randomize=false"]) == 0
+    assert recorded[-1]["randomize"] is False
+
+
+def test_plain_gym_make_is_deterministic():
+    env = gym.make("mimic_envs:MimicGo2-Trot-v0")
+    cfg = env.unwrapped.config
+    assert cfg.randomization.enabled is False and cfg.noise_enabled is False
+    env.close()
+    env = gym.make("mimic_envs:MimicGo2-Trot-v0", randomize=True)
+    cfg = env.unwrapped.config
+    assert cfg.randomization.enabled is True and cfg.noise_enabled is True
+    env.close()
