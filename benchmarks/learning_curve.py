@@ -4,7 +4,7 @@ In one run this script
 
 1. trains ``sb3-ppo`` for ``--budget-min`` minutes of wall clock (the CPU budget),
 2. evaluates the trained policy, a random policy and the zero-action policy with the same
-   episodes: imitation reward per step and the tracking errors E_RP ... E_AV,
+   episodes: imitation reward per step and the tracking errors E_RP ... E_AV (the paper's MSEs),
 3. measures the training throughput (env steps/s) of every built-in trainer on the same env
    over ``--throughput-steps`` steps (dagger distils the PPO policy just trained),
 
