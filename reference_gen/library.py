@@ -338,8 +338,8 @@ LIBRARY: tuple[SkillRecord, ...] = (
         "go2w",
         "SpinTransition",
         prompt=(
-            "the wheeled quadruped spins one full turn in place on its wheels, transitioning "
-            "from its standing stance into a compact spinning stance and back"
+            "the wheeled quadruped spins in place on all four wheels and slowly transitions to "
+            "spinning on its two front wheels with the rear legs raised"
         ),
         keywords=(
             "spin transition",
@@ -355,8 +355,13 @@ LIBRARY: tuple[SkillRecord, ...] = (
             "pirouette",
             "spin*+full+turn",
             "spin*+360",
+            "spin*+front+wheel*+rear",
+            "spin*+two+front",
         ),
-        description="one full skid-steer turn on the spot, rolling into a compact stance and back",
+        description=(
+            "skid-steer spin on the spot on four wheels, then on the front wheels with the "
+            "rear legs raised (1.6 turns)"
+        ),
         tag=HYBRID,
         aerial=False,
     ),

@@ -18,10 +18,12 @@ axis by skid steering (left and right wheels rolling in opposite directions):
 Not CYCLIC: a decaying oscillation has no steady state; one pulse rings down and the motion
 ends at rest, facing its start heading (the environment plays it once per episode).
 
-Wheel speeds: each wheel rolls at (speed of its contact point along its heading) / radius,
-computed from the program's own kinematics by a central difference; the sideways component is
-the unavoidable scrub of skid steering. Sign (checked in MuJoCo with the Go2-W model): a
-POSITIVE wheel velocity, about the wheel's +y axis, rolls the robot FORWARD (+x).
+Wheel speeds: each wheel's absolute spin about its axle is (speed of its contact point along
+its heading) / radius, computed from the program's own kinematics by a central difference; the
+sideways component is the unavoidable scrub of skid steering. The wheel joint turns relative to
+the calf, which pitches a little as the body dips, so the joint rate is that rolling rate minus
+the calf's pitch rate (from a planar two-link leg solution). Sign (checked in MuJoCo with the
+Go2-W model): a POSITIVE wheel velocity, about the wheel's +y axis, rolls the robot FORWARD.
 """
 
 import math
@@ -43,6 +45,8 @@ DIP = 0.015  # m, the body sinks a little with each swing (it is loaded hardest 
 WHEEL_RADIUS = 0.086
 WHEEL_OFFSET = 0.0508  # contact patch outboard of the axle point, m
 FEET = np.array([[0.19, 0.142], [0.19, -0.142], [-0.19, 0.142], [-0.19, -0.142]])  # base frame
+HIP_X = 0.1934  # |x| of the hip (and thigh) joints in the base frame; FEET are under them in y
+THIGH, CALF = 0.213, 0.2264  # thigh joint -> knee, knee -> wheel axle, m
 SIDE_Y = (1.0, -1.0, 1.0, -1.0)
 
 
@@ -97,13 +101,27 @@ def contact_point(leg, phi):
     return np.array([c * px - s * py, s * px + c * py])
 
 
+def calf_pitch(leg, phi):
+    """World pitch of a calf (thigh + knee angle; level torso, zero abduction), rad: the planar
+    two-link solution with the knee bent backwards."""
+    dx = FEET[leg, 0] - math.copysign(HIP_X, FEET[leg, 0])
+    dz = foot_positions(phi)[leg, 2]
+    dist = math.hypot(dx, dz)
+    cos_knee = (dist * dist - THIGH * THIGH - CALF * CALF) / (2.0 * THIGH * CALF)
+    knee = -math.acos(min(max(cos_knee, -1.0), 1.0))
+    thigh = math.atan2(-dx, -dz) - math.atan2(CALF * math.sin(knee), THIGH + CALF * math.cos(knee))
+    return thigh + knee
+
+
 def wheel_velocities(phi):
-    """Each wheel rolls at its contact point's speed along the wheel's heading / radius."""
+    """Each wheel: its contact point's speed along the wheel's heading / radius, minus its
+    calf's pitch rate (the joint turns relative to the calf)."""
     h = 1e-4
     yaw = base_orientation(phi)[2]
     heading = np.array([math.cos(yaw), math.sin(yaw)])
     out = []
     for leg in range(4):
         v = (contact_point(leg, phi + h) - contact_point(leg, phi - h)) / (2 * h * DURATION)
-        out.append(float(v @ heading) / WHEEL_RADIUS)
+        pitch_rate = (calf_pitch(leg, phi + h) - calf_pitch(leg, phi - h)) / (2 * h * DURATION)
+        out.append(float(v @ heading) / WHEEL_RADIUS - pitch_rate)
     return np.array(out)

@@ -306,10 +306,35 @@ def test_stance_feet_do_not_slide(record, shipped):
 GO2W = [r for r in RECORDS if r.robot == "go2w"]
 
 
-@pytest.mark.parametrize("record", GO2W, ids=[r.skill for r in GO2W])
+def calf_spin_about_axle(ref) -> np.ndarray:
+    """(T, 4) angular velocity of each calf about its wheel axle between keyframes, rad/s
+    (MuJoCo kinematics): the wheel joint turns relative to it."""
+    spec = load_robot(ref.robot)
+    model = spec.compile_model()
+    data = mujoco.MjData(model)
+    ids = [model.body(b).id for b in spec.calf_bodies]
+    quats = np.empty((ref.num_frames, 4, 4))
+    for t in range(ref.num_frames):
+        data.qpos[:] = spec.home_qpos
+        data.qpos[:3], data.qpos[3:7] = ref.base_pos[t], ref.base_quat[t]
+        data.qpos[spec.leg_qpos_adr] = ref.joint_pos[t]
+        mujoco.mj_kinematics(model, data)
+        quats[t] = data.xquat[ids]
+    step = rotations.quat_mul(rotations.quat_conj(quats[:-1]), quats[1:])
+    return rotations.quat_to_rotvec(step)[..., 1] / ref.dt  # calf frame y: the wheel axle
+
+
+# Programs that drive their wheels. The legged skills hold their wheel joints at zero, so a
+# planted wheel turns with its calf; rolling them correctly is the executor's job when a
+# program gives no wheel velocities.
+DRIVEN = [r for r in GO2W if r.skill in ROLLING]
+
+
+@pytest.mark.parametrize("record", DRIVEN, ids=[r.skill for r in DRIVEN])
 def test_wheels_on_the_ground_spin_at_ground_speed(record, shipped):
-    """A wheel touching the ground spins at (contact-point speed along its rolling direction)
-    / radius; positive wheel velocity rolls forward (checked in MuJoCo, see the programs)."""
+    """A wheel touching the ground spins (wheel joint rate + its calf's rate about the axle)
+    at (contact-point speed along its rolling direction) / radius; positive wheel velocity
+    rolls forward (checked in MuJoCo, see the programs)."""
     ref = ref_of(shipped, record.robot, record.skill)
     q = np.repeat(ref.base_quat[:, None, :], 4, axis=1)
     axle = rotations.quat_rotate(q, np.array([0.0, 1.0, 0.0]))  # wheel axles: base y
@@ -319,11 +344,11 @@ def test_wheels_on_the_ground_spin_at_ground_speed(record, shipped):
     rolling_dir /= np.linalg.norm(rolling_dir, axis=-1, keepdims=True)
     v = np.diff(patch, axis=0) / ref.dt
     v_roll = np.sum(v * 0.5 * (rolling_dir[1:] + rolling_dir[:-1]), axis=-1)
-    rim = 0.5 * (ref.wheel_vel[1:] + ref.wheel_vel[:-1]) * WHEEL_RADIUS
+    spin = 0.5 * (ref.wheel_vel[1:] + ref.wheel_vel[:-1]) + calf_spin_about_axle(ref)
     cl = clearance(ref)
     down = (cl[1:] <= 0.002) & (cl[:-1] <= 0.002)
     assert down.any()
-    assert np.abs(v_roll - rim)[down].max() < 0.03
+    assert np.abs(v_roll - spin * WHEEL_RADIUS)[down].max() < 0.03
 
 
 # --------------------------------------------------------------------------- defining motions
@@ -478,19 +503,34 @@ def test_wheelie_rolls_level_on_the_front_wheels_at_0_5(shipped):
     assert clearance(ref)[:, 2:].min() > 0.1  # rear legs raised
 
 
-def test_spin_transition_turns_once_between_stances(shipped):
+def test_spin_transition_spins_on_four_then_on_the_front_wheels(shipped):
+    """The paper: "spins in place on all 4 legs and slowly transitions to spinning on its 2
+    front legs"."""
     ref = ref_of(shipped, "go2w", "SpinTransition")
     yaw = yaw_unwrapped(ref)
-    assert yaw[-1] - yaw[0] == pytest.approx(2.0 * math.pi, rel=0.05)
-    assert np.all(np.diff(yaw) >= -1e-9)  # one way round
-    assert np.linalg.norm(ref.base_pos[:, :2], axis=1).max() < 1e-6  # on the spot
-    assert ref.contacts.all()
-    wheelbase = np.ptp(feet_in_base(ref)[:, :, 0], axis=1)
-    assert wheelbase.min() < wheelbase[0] - 0.1  # a different stance for the spin ...
-    assert wheelbase[-1] == pytest.approx(wheelbase[0], abs=1e-6)  # ... and back
-    left, right = ref.wheel_vel[:, [0, 2]], ref.wheel_vel[:, [1, 3]]
-    mid = ref.num_frames // 2
-    assert np.all(left[mid] < -5.0) and np.all(right[mid] > 5.0)  # skid steering to the left
+    assert yaw[-1] - yaw[0] >= 2.0 * math.pi  # at least one full turn ...
+    assert np.all(np.diff(yaw) >= -1e-9)  # ... one way round
+    assert np.linalg.norm(ref.base_pos[:, :2] - ref.base_pos[0, :2], axis=1).max() < 0.1
+    turned = np.diff(yaw)
+    four = ref.contacts[1:].all(axis=1) & ref.contacts[:-1].all(axis=1)
+    assert turned[four].sum() > math.pi  # half a turn and more on four wheels
+    # The last quarter: on the front wheels only, rear end effectors >= 5 cm up, still turning
+    last = np.arange(ref.num_frames) >= 0.75 * (ref.num_frames - 1)
+    assert ref.contacts[last, :2].all() and not ref.contacts[last, 2:].any()
+    assert clearance(ref)[last, 2:].min() >= 0.05
+    assert turned[last[1:]].sum() > 2.0
+    left, right = ref.wheel_vel[last, 0], ref.wheel_vel[last, 1]
+    assert np.all(left < -4.0) and np.all(right > 4.0)  # skid steering to the left
+    # ... balanced: the centre of mass over the front wheels' contact line
+    com = com_trajectory(ref)[last]
+    q = np.repeat(ref.base_quat[last][:, None, :], 2, axis=1)
+    front = ref.foot_pos[last, :2]
+    com_b = rotations.quat_rotate_inverse(ref.base_quat[last], com - ref.base_pos[last])
+    front_b = rotations.quat_rotate_inverse(q, front - ref.base_pos[last][:, None, :])
+    assert np.abs(com_b[:, 0] - front_b[:, :, 0].mean(axis=1)).max() < 0.01
+    # The transition happens while spinning: the rear legs leave the ground at speed.
+    lift = int(np.flatnonzero(~ref.contacts[:, 2])[0])
+    assert turned[lift - 1] / ref.dt > 2.0
 
 
 def test_aerial_crossover_rolls_and_crosses_diagonal_pairs(shipped):
