@@ -1,0 +1,49 @@
+"""``mimic export RUN_DIR --format onnx -o policy.onnx``: a deployable policy file."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+NAME = "export"
+HELP = "export a trained policy (student or teacher) to ONNX with a policy.json description"
+ORDER = 55
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("run_dir", type=Path, help="run folder of mimic train / distill (or policy/)")
+    p.add_argument("--format", default="onnx", choices=["onnx"], help="file format (onnx)")
+    p.add_argument(
+        "-o", "--out", type=Path, help="output file (default RUN_DIR/export/policy.onnx)"
+    )
+    p.add_argument(
+        "--description", type=Path, help="description file (default: policy.json beside -o)"
+    )
+    p.add_argument("--overwrite", action="store_true", help="replace existing output files")
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        from mimic_envs.export import export_policy
+    except ModuleNotFoundError as exc:  # pragma: no cover - depends on the install
+        raise ImportError(
+            f"mimic export needs {exc.name}; run `pip install 'mimicagent[export]'`"
+        ) from None
+    out = args.out or args.run_dir / "export" / "policy.onnx"
+    try:
+        result = export_policy(
+            args.run_dir, out, fmt=args.format, description=args.description,
+            overwrite=args.overwrite,
+        )  # fmt: skip
+    except ModuleNotFoundError as exc:
+        if exc.name and exc.name.split(".")[0] in {"onnx", "onnxruntime"}:
+            raise ImportError(
+                f"mimic export needs {exc.name}; run `pip install 'mimicagent[export]'`"
+            ) from None
+        raise
+    print(
+        f"wrote {result.model_path} ({result.trainer} policy, obs_mode {result.obs_mode}, "
+        f"{result.obs_dim} -> {result.act_dim}) and {result.description_path}"
+    )
+    print(f"run it: python examples/run_onnx_policy.py {result.model_path}")
+    return 0

@@ -1,0 +1,363 @@
+"""Export a trained policy for deployment: one ONNX file plus ``policy.json`` (``mimic export``).
+
+The ONNX graph maps a batch of raw observations, ``obs`` (B, obs_dim) float32, exactly as the
+env produces them for the policy's ``obs_mode``, to ``action`` (B, act_dim) float32 in
+[-1, 1]: the training-time observation normalization (subtract, divide, clip), the MLP and
+the trainer's deterministic action head are all inside, so a robot needs only an ONNX runtime
+and the description in ``policy.json``:
+
+* ``robot``, ``joint_order`` (the action's and the joint channels' order), ``actuators``;
+* ``action``: how an action becomes PD targets, ``q* = offset + scale * a`` for the legs
+  (clipped to ``joint_lower`` / ``joint_upper``), ``w* = scale * a`` for the Go2-W wheels
+  (clipped to the wheel velocity limit), with the numbers;
+* ``control``: control rate (Hz), physics time step and steps per control step;
+* ``pd_gains``: leg kp / kd and torque limits, wheel velocity gain kv and torque limit;
+* ``observation``: mode, size, and every channel's name, slice, size, unit and meaning, the
+  history length and the layout of one history frame.
+
+Built-in trainers (``sb3-ppo``, ``torchrl-ppo``, ``dagger``) are supported: their policies are
+plain MLPs, written here as ONNX operators one by one (``onnx.helper``; no torch exporter).
+Run an exported policy with :class:`mimic_envs.onnx_policy.OnnxPolicy` (numpy + onnxruntime).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mimic_envs.files import write_json_atomic
+
+FORMATS = ("onnx",)
+OPSET = 17
+IR_VERSION = 8
+"""ONNX IR version of the written file (opset 17 needs >= 8; older runtimes read it)."""
+INPUT_NAME, OUTPUT_NAME = "obs", "action"
+DESCRIPTION_FILE = "policy.json"
+
+
+@dataclass(frozen=True)
+class Op:
+    """One step of an exported policy: ``kind`` with its constant arrays / numbers."""
+
+    kind: str
+    """``normalize`` (x - sub) / div clipped to +-clip, ``linear`` (x W^T + b), ``elu``,
+    ``tanh``, ``relu``, ``take`` (first ``n`` outputs), ``affine`` (x * mul + add),
+    ``clip`` (to [low, high])."""
+    params: dict[str, Any] = dataclasses.field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class ExportResult:
+    """What :func:`export_policy` wrote."""
+
+    model_path: Path
+    description_path: Path
+    trainer: str
+    obs_mode: str
+    obs_dim: int
+    act_dim: int
+
+
+# ------------------------------------------------------------------- policies -> operators
+
+
+def _f32(x: Any) -> np.ndarray:
+    return np.asarray(x.detach().cpu().numpy() if hasattr(x, "detach") else x, dtype=np.float32)
+
+
+def _mlp_ops(net: Any) -> list[Op]:
+    """A torch ``nn.Sequential`` of Linear and activation layers as operators."""
+    from torch import nn
+
+    kinds = {nn.ELU: "elu", nn.Tanh: "tanh", nn.ReLU: "relu"}
+    ops = []
+    for layer in net:
+        if isinstance(layer, nn.Linear):
+            ops.append(Op("linear", {"W": _f32(layer.weight), "b": _f32(layer.bias)}))
+        elif type(layer) in kinds:
+            if isinstance(layer, nn.ELU) and layer.alpha != 1.0:
+                raise ValueError(f"cannot export ELU with alpha {layer.alpha}")
+            ops.append(Op(kinds[type(layer)]))
+        else:
+            raise ValueError(f"cannot export network layer {type(layer).__name__}")
+    return ops
+
+
+def policy_ops(trainer: str, policy: Any) -> list[Op]:
+    """The operators of a loaded built-in policy, observation normalization first.
+
+    Raises:
+        ValueError: a trainer whose policies this exporter does not know.
+    """
+    if trainer == "dagger":  # normalize, MLP, clip to [-1, 1]
+        norm = {"sub": _f32(policy._mean), "div": _f32(policy._std), "clip": policy._clip}
+        return [Op("normalize", norm), *_mlp_ops(policy.net), Op("clip", {"low": -1, "high": 1})]
+    if trainer == "torchrl-ppo":  # normalize, MLP, loc half, tanh, affine to the action box
+        low, high = _f32(policy._low), _f32(policy._high)
+        norm = {"sub": _f32(policy._loc), "div": _f32(policy._scale), "clip": policy._clip}
+        return [
+            Op("normalize", norm),
+            *_mlp_ops(policy.net),
+            Op("take", {"n": policy.act_dim}),
+            Op("tanh"),
+            Op("affine", {"mul": (high - low) / 2.0, "add": (high + low) / 2.0}),
+        ]
+    if trainer == "sb3-ppo":  # VecNormalize, actor MLP, action mean, clip to the action box
+        ops = []
+        if policy._mean is not None:
+            div = np.sqrt(np.asarray(policy._var, dtype=np.float64) + policy._eps)
+            ops.append(Op("normalize", {"sub": _f32(policy._mean), "div": _f32(div),
+                                        "clip": policy._clip}))  # fmt: skip
+        p = policy.model.policy
+        ops += _mlp_ops(p.mlp_extractor.policy_net)
+        ops += _mlp_ops([p.action_net])
+        space = policy.model.action_space
+        ops.append(Op("clip", {"low": _f32(space.low), "high": _f32(space.high)}))
+        return ops
+    raise ValueError(
+        f"mimic export knows the built-in trainers (sb3-ppo, torchrl-ppo, dagger), not "
+        f"{trainer!r}; export that trainer's network yourself"
+    )
+
+
+# ------------------------------------------------------------------- operators -> ONNX
+
+
+def build_onnx(ops: list[Op], obs_dim: int, act_dim: int, doc: str = "") -> Any:
+    """An ONNX model (``onnx.ModelProto``) computing ``ops`` from ``obs`` to ``action``."""
+    import onnx
+    from onnx import TensorProto, helper, numpy_helper
+
+    nodes, inits = [], []
+    x = INPUT_NAME
+
+    def const(name: str, value: Any) -> str:
+        inits.append(numpy_helper.from_array(np.asarray(value, dtype=np.float32), name))
+        return name
+
+    def node(op_type: str, inputs: list[str], **attrs: Any) -> str:
+        out = f"t{len(nodes)}_{op_type.lower()}"
+        nodes.append(helper.make_node(op_type, inputs, [out], name=out, **attrs))
+        return out
+
+    for i, op in enumerate(ops):
+        p = op.params
+        if op.kind == "normalize":
+            x = node("Sub", [x, const(f"obs_mean_{i}", p["sub"])])
+            x = node("Div", [x, const(f"obs_std_{i}", p["div"])])
+            c = float(p["clip"])
+            x = node("Clip", [x, const(f"clip_lo_{i}", -c), const(f"clip_hi_{i}", c)])
+        elif op.kind == "linear":
+            x = node("Gemm", [x, const(f"W_{i}", p["W"]), const(f"b_{i}", p["b"])], transB=1)
+        elif op.kind == "elu":
+            x = node("Elu", [x], alpha=1.0)
+        elif op.kind == "tanh":
+            x = node("Tanh", [x])
+        elif op.kind == "relu":
+            x = node("Relu", [x])
+        elif op.kind == "take":
+            ints = {k: f"{k}_{i}" for k in ("starts", "ends", "axes")}
+            for key, value in (("starts", 0), ("ends", int(p["n"])), ("axes", 1)):
+                inits.append(numpy_helper.from_array(np.array([value], np.int64), ints[key]))
+            x = node("Slice", [x, ints["starts"], ints["ends"], ints["axes"]])
+        elif op.kind == "affine":
+            x = node("Mul", [x, const(f"mul_{i}", p["mul"])])
+            x = node("Add", [x, const(f"add_{i}", p["add"])])
+        elif op.kind == "clip":
+            lo, hi = np.asarray(p["low"], np.float32), np.asarray(p["high"], np.float32)
+            if lo.ndim == 0 and hi.ndim == 0:
+                x = node("Clip", [x, const(f"lo_{i}", lo), const(f"hi_{i}", hi)])
+            else:  # per-entry bounds
+                x = node("Max", [x, const(f"lo_{i}", lo)])
+                x = node("Min", [x, const(f"hi_{i}", hi)])
+        else:
+            raise ValueError(f"unknown export operator {op.kind!r}")
+    nodes.append(helper.make_node("Identity", [x], [OUTPUT_NAME], name="output"))
+    graph = helper.make_graph(
+        nodes,
+        "mimic_policy",
+        [helper.make_tensor_value_info(INPUT_NAME, TensorProto.FLOAT, ["batch", obs_dim])],
+        [helper.make_tensor_value_info(OUTPUT_NAME, TensorProto.FLOAT, ["batch", act_dim])],
+        inits,
+    )
+    model = helper.make_model(
+        graph,
+        opset_imports=[helper.make_opsetid("", OPSET)],
+        producer_name="mimicagent",
+        doc_string=doc,
+    )
+    model.ir_version = IR_VERSION
+    onnx.checker.check_model(model)
+    return model
+
+
+# ------------------------------------------------------------------- policy.json
+
+
+def describe_deployment(env: Any) -> dict[str, Any]:
+    """Robot, joint order, action scaling, control rate, gains and observation layout of a
+    Mimic env (``gym.make(...)``, built with the policy's own env arguments)."""
+    from mimic_envs.envs.observations import CHANNEL_DOCS
+
+    u = env.unwrapped
+    spec, cfg, model = u.robot_spec, u.config, u.model
+    mapper = u._actions
+    nw = spec.num_wheels
+    joints = list(spec.joint_names) + list(spec.wheel_joint_names)
+    ff = cfg.control.reference_feedforward
+    legs = {
+        "formula": (
+            "q_target = q_reference_next + scale * a" if ff else "q_target = offset + scale * a"
+        ),
+        "offset": None if ff else [float(v) for v in spec.default_pose],
+        "scale": [float(v) for v in mapper.leg_action_scale],
+        "unit": "rad",
+        "joint_lower": [float(v) for v in spec.joint_lower],
+        "joint_upper": [float(v) for v in spec.joint_upper],
+        "clip": "q_target is clipped to [joint_lower, joint_upper]",
+    }
+    action: dict[str, Any] = {
+        "size": mapper.num_actions,
+        "range": [-1.0, 1.0],
+        "order": joints,
+        "legs": legs,
+    }
+    if nw:
+        wff = cfg.control.wheel_feedforward
+        action["wheels"] = {
+            "formula": "w_target = w_reference_next + scale * a" if wff else "w_target = scale * a",
+            "scale": mapper.wheel_action_scale,
+            "unit": "rad/s",
+            "limit": float(spec.wheel_velocity_limit),
+            "clip": "w_target is clipped to +-limit",
+        }
+    gains: dict[str, Any] = {
+        "legs": {
+            "law": "tau = kp (q_target - q) - kd dq, clipped to +-torque_limit",
+            "kp": [float(v) for v in spec.kp],
+            "kd": [float(v) for v in spec.kd],
+            "unit": "kp N m/rad, kd N m s/rad, torque N m",
+            "torque_limit": [float(v) for v in spec.torque_limit],
+        }
+    }
+    if nw:
+        gains["wheels"] = {
+            "law": "tau = kv (w_target - w), clipped to +-torque_limit",
+            "kv": float(spec.wheel_kv),
+            "torque_limit": float(spec.wheel_torque_limit),
+            "unit": "kv N m s/rad, torque N m",
+        }
+    layout = u.obs_layout
+    mode = cfg.observation.mode
+    if mode == "dict":
+        raise ValueError("export a policy that acts on one observation, not obs_mode='dict'")
+    channels = []
+    for name, sl in layout.items():
+        unit, meaning = CHANNEL_DOCS.get(name, ("-", ""))
+        channels.append(
+            {"name": name, "start": sl.start, "stop": sl.stop, "size": sl.stop - sl.start,
+             "unit": unit, "meaning": meaning}
+        )  # fmt: skip
+    observation: dict[str, Any] = {
+        "mode": mode,
+        "size": int(env.observation_space.shape[0]),
+        "channels": channels,
+        "frames": "body = simulated base frame, ref body = reference base frame; quaternions "
+        "(w, x, y, z); joints in joint_order",
+    }
+    if "history" in layout:
+        proprio = [c for c in channels if c["name"].startswith("proprio/")]
+        observation["history"] = {
+            "length": cfg.observation.history_length,
+            "frame": [c["name"] for c in proprio],
+            "frame_size": sum(c["size"] for c in proprio),
+            "order": "oldest first; at reset every frame is the first observation's",
+        }
+    return {
+        "robot": spec.name,
+        "joint_order": joints,
+        "actuators": list(spec.actuator_names),
+        "action": action,
+        "control": {
+            "rate_hz": 1.0 / u.dt,
+            "physics_timestep_s": float(model.opt.timestep),
+            "physics_steps_per_control_step": int(u.frame_skip),
+        },
+        "pd_gains": gains,
+        "observation": observation,
+    }
+
+
+# ------------------------------------------------------------------- the whole export
+
+
+def export_policy(
+    run_dir: str | Path,
+    out: str | Path,
+    *,
+    fmt: str = "onnx",
+    description: str | Path | None = None,
+    overwrite: bool = False,
+) -> ExportResult:
+    """Export the policy of a training run (student of ``mimic distill`` or teacher of
+    ``mimic train``) to ``out`` and its description to ``description`` (default:
+    ``policy.json`` beside ``out``).
+
+    Raises:
+        FileNotFoundError: no policy in ``run_dir``.
+        FileExistsError: an output exists and ``overwrite`` is False.
+        ValueError: an unknown format or trainer.
+    """
+    import gymnasium as gym
+    import onnx
+
+    import mimic_envs  # noqa: F401  (registers the env ids)
+    from mimic_envs.trainers import load_policy, read_policy_info
+
+    if fmt not in FORMATS:
+        raise ValueError(f"unknown export format {fmt!r}; supported: {', '.join(FORMATS)}")
+    out = Path(out)
+    desc_path = Path(description) if description else out.with_name(DESCRIPTION_FILE)
+    for path in (out, desc_path):
+        if path.exists() and not overwrite:
+            raise FileExistsError(f"{path} exists; pass --overwrite or choose another -o")
+    info = read_policy_info(run_dir)
+    policy = load_policy(info["_dir"])
+    env_id = info["env_id"]
+    make_id = env_id if ":" in env_id else f"mimic_envs:{env_id}"
+    env_kwargs = {**(info.get("env_kwargs") or {}), "obs_mode": info["obs_mode"]}
+    env_kwargs.pop("randomize", None)  # the deployment description is the nominal model's
+    env = gym.make(make_id, **env_kwargs)
+    try:
+        deployment = describe_deployment(env)
+        obs_dim = int(env.observation_space.shape[0])
+        act_dim = int(env.action_space.shape[0])
+    finally:
+        env.close()
+    ops = policy_ops(info["trainer"], policy)
+    doc = f"{info['trainer']} policy for {env_id} (obs_mode {info['obs_mode']}), by mimicagent"
+    model = build_onnx(ops, obs_dim, act_dim, doc)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.name}.tmp")
+    onnx.save(model, str(tmp))
+    tmp.replace(out)
+    payload = {
+        "format": "onnx",
+        "model_file": out.name,
+        "input": {"name": INPUT_NAME, "shape": ["batch", obs_dim], "dtype": "float32",
+                  "normalization": "inside the model: feed the raw observation"},
+        "output": {"name": OUTPUT_NAME, "shape": ["batch", act_dim], "dtype": "float32",
+                   "range": [-1.0, 1.0]},
+        "env_id": env_id,
+        "env_kwargs": env_kwargs,
+        "trainer": info["trainer"],
+        "obs_mode": info["obs_mode"],
+        "source": str(info["_dir"]),
+        **deployment,
+    }  # fmt: skip
+    write_json_atomic(desc_path, payload)
+    return ExportResult(out, desc_path, info["trainer"], info["obs_mode"], obs_dim, act_dim)
