@@ -1,0 +1,437 @@
+"""Reward programs: the contract, the static check and the output check.
+
+A reward program is Python source that defines ::
+
+    def compute_reward(s):
+        ...
+        return reward, components
+
+where ``s`` is a read-only :class:`~reference_gen.eureka.step_view.StepView` of N robots (fields
+are attributes: ``s.base_lin_vel_b[:, 0]``), ``reward`` is an array of shape (N,) and
+``components`` a dict of named arrays of shape (N,), the interpretable terms Eureka's reward
+reflection reports on. **The components must sum to the reward** (within 1e-6 per robot): Eureka's
+reward functions do this by convention, and here it is checked, so that the reflection's
+per-component statistics account for the whole reward. A program may import only ``math``,
+``numpy`` and ``numpy.linalg``; it must be a pure function of ``s`` (no state kept between
+calls): rollouts are scored in one call over all steps.
+
+:func:`static_problems` checks a program without running it: syntax, imports, forbidden
+builtins (``open``, ``exec``, ``eval``, ``compile``, ``__import__``, ``globals``, ``locals``,
+``vars``, ``setattr``, ``delattr``, ``input``, ``breakpoint``, ...), ``getattr`` / ``hasattr`` on
+names built at run time, dunder and private (``_``-prefixed) names and attributes, and a
+top-level ``compute_reward(s)``. :func:`check_output` checks what a call returned. Every problem
+is a :class:`RewardProgramError` whose message names the construct and is written to be fed back
+to the reward-writer LLM. Running a program is :mod:`reference_gen.eureka.reward_runner`'s job;
+:func:`validate_reward_program` (there) does both.
+"""
+
+from __future__ import annotations
+
+import ast
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "ENTRY",
+    "ERROR_KINDS",
+    "FUNCTION",
+    "SUM_TOLERANCE",
+    "RewardProgramError",
+    "check_output",
+    "static_problems",
+    "wrap_source",
+]
+
+FUNCTION = "compute_reward"
+"""The function a reward program defines."""
+
+ENTRY = "eureka_reward_entry"
+"""The sandbox entry point appended to every program (:func:`wrap_source`); reserved."""
+
+_RECORD_CLASS = "EurekaStepRecord"
+"""The plain class whose instance carries the fields into the program; reserved."""
+
+SUM_TOLERANCE = 1e-6
+"""Largest allowed |sum of components - reward| per robot."""
+
+ERROR_KINDS: tuple[str, ...] = (
+    "syntax",  # does not parse, or is too long
+    "forbidden_import",  # imports something other than math / numpy / numpy.linalg
+    "forbidden_construct",  # open, exec, eval, __import__, dunder access, dynamic getattr...
+    "missing_function",  # no top-level compute_reward(s)
+    "runtime",  # raised while computing a reward
+    "non_finite",  # returned NaN or inf
+    "shape",  # returned something of the wrong structure or shape
+    "sum_mismatch",  # the components do not sum to the reward
+    "timeout",  # CPU or wall-clock limit
+    "memory",  # memory limit
+    "sandbox",  # the sandbox itself failed
+)
+
+_ALLOWED_IMPORTS = frozenset({"math", "numpy", "numpy.linalg"})
+_FORBIDDEN_BUILTINS: dict[str, str] = {
+    "open": "open() is not available: reward programs have no file access",
+    "exec": "exec() is not available: write the computation directly",
+    "eval": "eval() is not available: write the computation directly",
+    "compile": "compile() is not available: write the computation directly",
+    "__import__": "__import__() is not available: use `import numpy as np` / `import math`",
+    "globals": "globals() is not available",
+    "locals": "locals() is not available",
+    "vars": "vars() is not available",
+    "setattr": "setattr() is not available: assign to local variables instead",
+    "delattr": "delattr() is not available",
+    "input": "input() is not available: reward programs cannot read input",
+    "breakpoint": "breakpoint() is not available",
+    "exit": "exit() is not available",
+    "quit": "quit() is not available",
+    "help": "help() is not available",
+    "memoryview": "memoryview() is not available",
+    "type": "type() is not available: use isinstance()",
+    "object": "object is not available",
+    "super": "super() is not available",
+}
+_FRAME_PREFIXES = ("f_", "tb_", "gi_", "cr_", "ag_", "co_")
+_FORBIDDEN_ATTRIBUTES = frozenset({"mro", "ctypes", "tofile", "dump", "dumps", "func_globals"})
+_NUMPY_IO = frozenset(
+    {"load", "save", "savez", "savez_compressed", "loadtxt", "savetxt", "genfromtxt", "fromfile"}
+    | {"fromregex", "memmap", "DataSource", "lib", "ctypeslib", "testing", "f2py", "distutils"}
+)
+
+
+class RewardProgramError(Exception):
+    """A structured failure of a reward program, readable by a person and by an LLM.
+
+    Attributes:
+        kind: one of :data:`ERROR_KINDS`.
+        message: what went wrong, naming the construct, and how to fix it.
+        line: the program line it points at, when known.
+        step: the control step (row of the rollout) where a run-time problem first showed,
+            when known.
+        component: the reward component involved, when known.
+    """
+
+    def __init__(
+        self,
+        kind: str,
+        message: str,
+        line: int | None = None,
+        step: int | None = None,
+        component: str | None = None,
+    ) -> None:
+        super().__init__(kind, message)
+        self.kind = kind
+        self.message = message
+        self.line = line
+        self.step = step
+        self.component = component
+
+    def __str__(self) -> str:
+        where = []
+        if self.line is not None:
+            where.append(f"line {self.line}")
+        if self.step is not None:
+            where.append(f"step {self.step}")
+        return f"{self.kind}{' (' + ', '.join(where) + ')' if where else ''}: {self.message}"
+
+    def __repr__(self) -> str:
+        return (
+            f"RewardProgramError({self.kind!r}, {self.message!r}, line={self.line}, "
+            f"step={self.step})"
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON form: ``{"kind", "message", "line", "step", "component"}``."""
+        return {
+            "kind": self.kind,
+            "message": self.message,
+            "line": self.line,
+            "step": self.step,
+            "component": self.component,
+        }
+
+    def at_step(self, step: int | None) -> RewardProgramError:
+        """A copy that names the control step."""
+        return RewardProgramError(self.kind, self.message, self.line, step, self.component)
+
+
+# --------------------------------------------------------------------------- static check
+
+
+def _import_problem(name: str, line: int) -> RewardProgramError | None:
+    if name in _ALLOWED_IMPORTS:
+        return None
+    return RewardProgramError(
+        "forbidden_import",
+        f"`import {name}` is not allowed: reward programs may import only math, numpy and "
+        "numpy.linalg (`import numpy as np`); they have no file, network or process access",
+        line,
+    )
+
+
+def _attribute_problem(attr: str, line: int | None) -> RewardProgramError | None:
+    if attr.startswith("__") and attr.endswith("__"):
+        what = f"dunder attribute access `.{attr}`"
+    elif attr.startswith("_"):
+        what = f"private attribute access `.{attr}`"
+    elif attr.startswith(_FRAME_PREFIXES) or attr in _FORBIDDEN_ATTRIBUTES:
+        what = f"attribute access `.{attr}` (interpreter internals and file IO)"
+    elif attr in _NUMPY_IO:
+        what = f"`.{attr}` (numpy file IO and non-math modules)"
+    else:
+        return None
+    return RewardProgramError(
+        "forbidden_construct",
+        f"{what} is not allowed in a reward program; read the step view's public fields "
+        "(s.base_pos, s.joint_vel, ...) and use numpy's math",
+        line,
+    )
+
+
+def _call_problem(node: ast.Call) -> RewardProgramError | None:
+    f = node.func
+    if not (isinstance(f, ast.Name) and f.id in ("getattr", "hasattr")):
+        return None
+    name = node.args[1] if len(node.args) >= 2 else None
+    if isinstance(name, ast.Constant) and isinstance(name.value, str):
+        return _attribute_problem(name.value, node.lineno)
+    return RewardProgramError(
+        "forbidden_construct",
+        f"{f.id}() with an attribute name built at run time is not allowed in a reward "
+        f"program; write the attribute directly (s.base_pos) or use {f.id}(obj, 'name') with a "
+        "literal name",
+        node.lineno,
+    )
+
+
+def _node_problems(node: ast.AST) -> list[RewardProgramError]:
+    line = getattr(node, "lineno", None)
+    out: list[RewardProgramError | None] = []
+    if isinstance(node, ast.Import):
+        out += [_import_problem(a.name, node.lineno) for a in node.names]
+    elif isinstance(node, ast.ImportFrom):
+        module = "." * node.level + (node.module or "")
+        problem = _import_problem(module, node.lineno)
+        if problem is None and module == "numpy":
+            # `from numpy import linalg` is fine; `from numpy import save` is file IO
+            out += [_attribute_problem(a.name, node.lineno) for a in node.names]
+        out.append(problem)
+        out += [
+            RewardProgramError(
+                "forbidden_construct",
+                f"`from {module} import {a.name}`: names starting with '_' are off limits",
+                node.lineno,
+            )
+            for a in node.names
+            if a.name.startswith("_")
+        ]
+    elif isinstance(node, ast.Name):
+        if node.id in _FORBIDDEN_BUILTINS:
+            out.append(
+                RewardProgramError("forbidden_construct", _FORBIDDEN_BUILTINS[node.id], line)
+            )
+        elif node.id.startswith("__"):
+            out.append(
+                RewardProgramError(
+                    "forbidden_construct",
+                    f"the dunder name `{node.id}` is not allowed in a reward program "
+                    "(interpreter internals are off limits)",
+                    line,
+                )
+            )
+        elif node.id in (ENTRY, _RECORD_CLASS):
+            out.append(
+                RewardProgramError(
+                    "forbidden_construct", f"the name `{node.id}` is reserved; rename it", line
+                )
+            )
+    elif isinstance(node, ast.Attribute):
+        out.append(_attribute_problem(node.attr, line))
+    elif isinstance(node, ast.Call):
+        out.append(_call_problem(node))
+    elif isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+        if node.name.startswith("__") or node.name in (ENTRY, _RECORD_CLASS):
+            out.append(
+                RewardProgramError(
+                    "forbidden_construct",
+                    f"defining `{node.name}` is not allowed in a reward program (dunder and "
+                    "reserved names); give it a plain name",
+                    line,
+                )
+            )
+    elif isinstance(node, (ast.Global, ast.Nonlocal)):
+        out.append(
+            RewardProgramError(
+                "forbidden_construct",
+                f"`{type(node).__name__.lower()}` is not allowed: a reward program keeps no "
+                "state between calls; compute everything from `s`",
+                line,
+            )
+        )
+    return [p for p in out if p is not None]
+
+
+def _entry_problem(tree: ast.Module) -> RewardProgramError | None:
+    for node in tree.body:
+        if isinstance(node, ast.FunctionDef) and node.name == FUNCTION:
+            args = node.args
+            positional = len(args.posonlyargs) + len(args.args)
+            required = positional - len(args.defaults)
+            if positional >= 1 and required <= 1:
+                return None
+            return RewardProgramError(
+                "missing_function",
+                f"{FUNCTION} must take exactly one argument, the step view: `def {FUNCTION}(s):`",
+                node.lineno,
+            )
+    return RewardProgramError(
+        "missing_function",
+        f"the program does not define `def {FUNCTION}(s):` at top level; define it and return "
+        "(reward, components): reward of shape (N,), components a dict of (N,) arrays that sum "
+        "to the reward",
+    )
+
+
+def static_problems(source: Any, max_source_bytes: int = 100_000) -> list[RewardProgramError]:
+    """Every problem of a reward program found without running it (empty: it may run).
+
+    Checks the size, syntax, imports, forbidden builtins, dynamic ``getattr``, dunder and
+    private names and attributes, ``global`` / ``nonlocal``, reserved names and the
+    ``compute_reward(s)`` definition. Problems come in source order.
+    """
+    if not isinstance(source, str):
+        return [
+            RewardProgramError(
+                "syntax", f"a reward program is Python source text, got {type(source).__name__}"
+            )
+        ]
+    size = len(source.encode("utf-8", errors="replace"))
+    if size > max_source_bytes:
+        return [
+            RewardProgramError(
+                "syntax",
+                f"the program is {size} bytes long, more than the limit of {max_source_bytes}",
+            )
+        ]
+    try:
+        tree = ast.parse(source, filename="<reward program>")
+    except SyntaxError as exc:
+        text = (exc.text or "").strip()
+        where = f" at line {exc.lineno}" + (f": `{text}`" if text else "") if exc.lineno else ""
+        return [RewardProgramError("syntax", f"SyntaxError: {exc.msg}{where}", exc.lineno)]
+    except (ValueError, RecursionError, MemoryError, OverflowError) as exc:
+        return [RewardProgramError("syntax", f"the program could not be parsed: {exc}")]
+    found = [
+        (tuple(getattr(node, a, 0) or 0 for a in ("lineno", "col_offset", "end_col_offset")), p)
+        for node in ast.walk(tree)
+        for p in _node_problems(node)
+    ]
+    found.sort(key=lambda item: item[0])
+    problems = [p for _, p in found]
+    entry = _entry_problem(tree)
+    if entry is not None:
+        problems.append(entry)
+    return problems
+
+
+# --------------------------------------------------------------------------- entry point
+
+
+def wrap_source(source: str, field_names: tuple[str, ...]) -> str:
+    """The program plus the sandbox entry point that hands it the step view.
+
+    The sandbox calls a function with a read-only mapping; the entry point copies the fields
+    onto an instance of a plain class so the program reads them as attributes (``s.dt``). It is
+    appended, so the program's own line numbers stay those of its errors.
+    """
+    body = "\n".join(f"    s.{name} = ref[{name!r}]" for name in field_names)
+    return (
+        source.rstrip("\n")
+        + f"\n\n\nclass {_RECORD_CLASS}:\n    pass\n\n\ndef {ENTRY}(ref):\n"
+        + f"    s = {_RECORD_CLASS}()\n{body}\n    return {FUNCTION}(s)\n"
+    )
+
+
+# --------------------------------------------------------------------------- output check
+
+
+def _as_row(value: Any, n: int, what: str) -> np.ndarray:
+    if isinstance(value, (bool, int, float)) and not isinstance(value, list):
+        raise RewardProgramError(
+            "shape",
+            f"{what} is a single number; return one value per robot, an array of shape "
+            f"(N,) = ({n},) (e.g. computed from s.base_pos[:, 0])",
+        )
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise RewardProgramError(
+            "shape", f"{what} is not an array of numbers; return an array of shape ({n},)"
+        ) from None
+    if arr.shape != (n,):
+        raise RewardProgramError(
+            "shape",
+            f"{what} has shape {arr.shape}, expected (N,) = ({n},): one value per robot "
+            "(reduce over joints or feet with axis=1, keep the robot axis)",
+        )
+    if not np.all(np.isfinite(arr)):
+        bad = int(np.argmax(~np.isfinite(arr)))
+        raise RewardProgramError(
+            "non_finite",
+            f"{what} is {arr[bad]!r} for robot row {bad}; guard divisions and logs "
+            "(np.maximum(x, 1e-6)) and clip exponents",
+            step=bad,
+        )
+    return arr
+
+
+def _kind_of(value: Any) -> str:
+    if isinstance(value, (tuple, list)):
+        return f"a {type(value).__name__} of length {len(value)}"
+    return f"a {type(value).__name__}"
+
+
+def check_output(value: Any, n: int) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Check what ``compute_reward`` returned for N = ``n`` robot rows.
+
+    Returns:
+        ``(reward (n,), {name: (n,)})`` as float arrays.
+
+    Raises:
+        RewardProgramError: ``shape`` (not a (reward, components) pair, not (N,), a non-string
+            component name, no components), ``non_finite`` (NaN or inf; ``step`` is the first
+            bad row) or ``sum_mismatch`` (the components do not sum to the reward).
+    """
+    if not (isinstance(value, (tuple, list)) and len(value) == 2):
+        raise RewardProgramError(
+            "shape",
+            f"{FUNCTION}(s) must return a pair (reward, components), got {_kind_of(value)}",
+        )
+    reward = _as_row(value[0], n, "the reward")
+    components = value[1]
+    if not isinstance(components, dict) or not components:
+        raise RewardProgramError(
+            "shape",
+            "components must be a non-empty dict {name: array of shape (N,)} whose values sum "
+            f"to the reward, got {type(components).__name__}",
+        )
+    out: dict[str, np.ndarray] = {}
+    for name, comp in components.items():
+        if not isinstance(name, str) or not name:
+            raise RewardProgramError("shape", f"component name {name!r} is not a string")
+        try:
+            out[name] = _as_row(comp, n, f"component {name!r}")
+        except RewardProgramError as exc:
+            raise RewardProgramError(exc.kind, exc.message, step=exc.step, component=name) from None
+    total = np.sum(np.stack(list(out.values())), axis=0)
+    gap = np.abs(total - reward)
+    if np.any(gap > SUM_TOLERANCE):
+        row = int(np.argmax(gap))
+        raise RewardProgramError(
+            "sum_mismatch",
+            f"the components sum to {total[row]:.6g} but the reward is {reward[row]:.6g} (robot "
+            f"row {row}); return reward = the sum of the components (put any scale into the "
+            "components themselves)",
+            step=row,
+        )
+    return reward, out

@@ -1,0 +1,250 @@
+"""Running reward programs: the `RewardRunner` interface, its sandbox implementation, rollouts.
+
+Whoever computes rewards (the search, the tests, later the ``Eureka…`` envs) does it through
+:class:`RewardRunner`: ``runner(view) -> (reward (N,), components)`` and ``runner.close()``.
+:class:`SandboxRewardRunner` implements it with the sandbox's function job
+(:meth:`reference_gen.sandbox.Sandbox.run_function`): each call executes the program in a fresh,
+resource-limited child under restricted builtins and a numpy without file access, a few
+milliseconds per call. A long-lived isolated child for per-step rewards at full step rate can
+implement the same interface without changing any caller.
+
+:func:`evaluate_rollout` scores a whole rollout in as few calls as possible (all T x N rows at
+once, in chunks) and, when a chunk fails, replays it step by step to name the first failing
+control step. :func:`validate_reward_program` is the full check a candidate passes before
+training: the static check, then one call on a sample step view whose output must be finite,
+of the right shape and sum to the reward.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from mimic_envs.robots import RobotSpec
+from mimic_envs.robots import load as load_spec
+from reference_gen.eureka.reward_program import (
+    ENTRY,
+    FUNCTION,
+    RewardProgramError,
+    check_output,
+    static_problems,
+    wrap_source,
+)
+from reference_gen.eureka.rollout import Rollout
+from reference_gen.eureka.step_view import FIELDS, StepView, sample_view
+
+__all__ = [
+    "RewardRunner",
+    "RolloutRewards",
+    "SandboxRewardRunner",
+    "evaluate_rollout",
+    "validate_reward_program",
+]
+
+_FIELD_NAMES = tuple(f.name for f in FIELDS) + ("dt",)
+_CHUNK_ROWS = 2048  # keeps a call's JSON reply well under the sandbox's 1 MiB limit
+
+# sandbox error kinds -> reward-program error kinds
+_KINDS = {
+    "exception": "runtime",
+    "non_finite": "non_finite",
+    "bad_shape": "shape",
+    "timeout": "timeout",
+    "memory": "memory",
+    "syntax": "syntax",
+    "forbidden_import": "forbidden_import",
+    "forbidden_call": "forbidden_construct",
+    "missing_function": "missing_function",
+}
+
+
+@runtime_checkable
+class RewardRunner(Protocol):
+    """Computes a reward program's output for a step view.
+
+    ``__call__(view)`` returns ``(reward (N,), {name: (N,)})`` for the N rows of ``view``, or
+    raises :class:`RewardProgramError` (``runtime``, ``non_finite``, ``shape``,
+    ``sum_mismatch``, ``timeout`` ...); it never raises anything else for a bad program.
+    ``close()`` releases whatever the runner holds (a process); it may be called twice.
+    """
+
+    def __call__(self, view: StepView) -> tuple[np.ndarray, dict[str, np.ndarray]]: ...
+
+    def close(self) -> None: ...
+
+
+class SandboxRewardRunner:
+    """A :class:`RewardRunner` that runs the program in the sandbox, one child per call.
+
+    Args:
+        source: the reward program's source. Its static problems are raised here, at
+            construction, so a refused program never runs.
+        sandbox: a :class:`reference_gen.sandbox.Sandbox` to use (its own one is created, and
+            closed by :meth:`close`, when omitted).
+
+    Raises:
+        RewardProgramError: the first static problem of ``source``.
+    """
+
+    def __init__(self, source: str, *, sandbox: object | None = None) -> None:
+        problems = static_problems(source)
+        if problems:
+            raise problems[0]
+        from reference_gen.sandbox import Sandbox
+
+        self.source = source
+        self._wrapped = wrap_source(source, _FIELD_NAMES)
+        self._program_lines = len(source.splitlines())
+        self._own = sandbox is None
+        self._sandbox = Sandbox() if sandbox is None else sandbox
+        self.calls = 0
+
+    def __call__(self, view: StepView) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """The program's ``(reward, components)`` for the rows of ``view``."""
+        self.calls += 1
+        result = self._sandbox.run_function(
+            self._wrapped, ENTRY, view.arrays(), scalars={"dt": view.dt}
+        )
+        if not result.ok:
+            raise _translate(result.error, self._program_lines)
+        return check_output(result.value, view.num_robots)
+
+    def close(self) -> None:
+        """Stop the runner's own sandbox worker (a shared one passed in is left running)."""
+        if self._own and self._sandbox is not None:
+            self._sandbox.close()
+        self._sandbox = None if self._own else self._sandbox
+
+    def __enter__(self) -> SandboxRewardRunner:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _translate(error: object, program_lines: int) -> RewardProgramError:
+    """A sandbox ``ProgramError`` as a :class:`RewardProgramError` in reward-program terms.
+
+    Lines past the program's own (the appended entry point) are dropped.
+    """
+    kind = _KINDS.get(getattr(error, "kind", ""), "sandbox")
+    message = str(getattr(error, "message", error))
+    message = message.replace(f"{ENTRY}(ref)", f"{FUNCTION}(s)")
+    message = message.replace("trajectory programs", "reward programs")
+    message = message.replace("trajectory program", "reward program")
+    if kind == "non_finite":
+        message += (
+            "; guard divisions, logs and square roots (np.maximum(x, 1e-6)) and clip the "
+            "arguments of np.exp"
+        )
+    line = getattr(error, "line", None)
+    if not isinstance(line, int) or line > program_lines:
+        line = None
+    return RewardProgramError(kind, message, line)
+
+
+# --------------------------------------------------------------------------- rollouts
+
+
+@dataclass(frozen=True)
+class RolloutRewards:
+    """A reward program's output over a rollout: ``reward`` (T, N) and each component (T, N)."""
+
+    reward: np.ndarray
+    components: dict[str, np.ndarray]
+
+    @property
+    def total(self) -> float:
+        """The reward summed over steps, averaged over robots."""
+        return float(self.reward.sum(axis=0).mean())
+
+    def component_totals(self) -> dict[str, float]:
+        """Each component summed over steps, averaged over robots."""
+        return {k: float(v.sum(axis=0).mean()) for k, v in self.components.items()}
+
+
+def evaluate_rollout(
+    runner: RewardRunner, rollout: Rollout, *, chunk_steps: int | None = None
+) -> RolloutRewards:
+    """Score every step of ``rollout`` with ``runner``.
+
+    The steps go in chunks of whole steps (all N robots of each), each chunk in one call; a
+    chunk that fails is replayed step by step so that the error names the first failing
+    control step (``RewardProgramError.step``).
+
+    Raises:
+        RewardProgramError: the program failed; ``step`` is the control step.
+    """
+    t_total, n = rollout.num_steps, rollout.num_robots
+    chunk = chunk_steps or max(1, _CHUNK_ROWS // n)
+    rewards: list[np.ndarray] = []
+    components: dict[str, list[np.ndarray]] = {}
+    names: list[str] | None = None
+    for start in range(0, t_total, chunk):
+        stop = min(t_total, start + chunk)
+        try:
+            reward, comps = runner(rollout.flat(start, stop))
+        except RewardProgramError as exc:
+            raise _first_failing_step(runner, rollout, start, stop, exc) from None
+        if names is None:
+            names = list(comps)
+        elif list(comps) != names:
+            raise RewardProgramError(
+                "shape",
+                f"the components changed between calls ({names} then {list(comps)}); return "
+                "the same component names every time",
+                step=start,
+            )
+        rewards.append(reward.reshape(stop - start, n))
+        for k, v in comps.items():
+            components.setdefault(k, []).append(v.reshape(stop - start, n))
+    return RolloutRewards(
+        np.concatenate(rewards), {k: np.concatenate(v) for k, v in components.items()}
+    )
+
+
+def _first_failing_step(
+    runner: RewardRunner, rollout: Rollout, start: int, stop: int, error: RewardProgramError
+) -> RewardProgramError:
+    if error.kind in ("timeout", "memory", "sandbox"):
+        return error.at_step(None)
+    for t in range(start, stop):
+        try:
+            runner(rollout.step(t))
+        except RewardProgramError as exc:
+            return exc.at_step(t)
+    return error.at_step(None)  # fails on the chunk only (e.g. depends on the row count)
+
+
+# --------------------------------------------------------------------------- validation
+
+
+def validate_reward_program(
+    source: str,
+    robot: str | RobotSpec = "go2w",
+    *,
+    view: StepView | None = None,
+    sandbox: object | None = None,
+) -> list[RewardProgramError]:
+    """Every problem of a reward program; an empty list means it may be trained with.
+
+    First the static check (:func:`~reference_gen.eureka.reward_program.static_problems`;
+    nothing is executed when it finds a problem), then one call in the sandbox on ``view``
+    (default: :func:`~reference_gen.eureka.step_view.sample_view` of four robots of
+    ``robot``) whose output must be a finite (N,) reward and (N,) components summing to it.
+    """
+    problems = static_problems(source)
+    if problems:
+        return problems
+    spec = robot if isinstance(robot, RobotSpec) else load_spec(robot)
+    view = view or sample_view(spec)
+    runner = SandboxRewardRunner(source, sandbox=sandbox)
+    try:
+        runner(view)
+    except RewardProgramError as exc:
+        return [exc]
+    finally:
+        runner.close()
+    return []
