@@ -1,0 +1,75 @@
+"""Eureka, the reward-design baseline: reward programs, task fitness and the reward search.
+
+Eureka (Ma et al., 2023) has an LLM write reward programs, trains a policy on each, scores the
+policies with a hand-engineered task fitness F and feeds per-component statistics back to the
+LLM (reward reflection). The parts, one job per module:
+
+=========================== ==================================================================
+module                      job
+=========================== ==================================================================
+``step_view``               :class:`StepView`, the read-only (N, ...) state a reward reads,
+                            and :func:`describe`, its documentation for the prompt
+``rollout``                 :class:`Rollout`, the same fields over time, (T, N, ...)
+``replay``                  rollouts without a policy: :func:`reference_replay` of a
+                            reference, :func:`standing_still`
+``reward_program``          the contract, :func:`static_problems`, :class:`RewardProgramError`
+``reward_runner``           :class:`RewardRunner` and its sandbox implementation,
+                            :func:`evaluate_rollout`, :func:`validate_reward_program`
+``human_rewards``           the hand-written reward of every built-in skill (``rewards/``)
+``fitness``                 the task fitness function of every built-in skill
+``training``                :class:`CandidateTraining`, what a trainer hands back
+``reflection``              the reward-reflection text
+``reward_writer``           the ``ROLE: reward_writer`` requests and reply parsing
+``offline_writer``          :class:`OfflineRewardWriter`, the no-LLM reward writer
+``search``                  :func:`run_search`, the evolutionary loop
+``run_folder``              the timestamped, atomically written run folder
+=========================== ==================================================================
+"""
+
+from reference_gen.eureka.fitness import FITNESS, Fitness, evaluate_fitness, fitness_function
+from reference_gen.eureka.human_rewards import human_reward, human_reward_skills
+from reference_gen.eureka.offline_writer import OfflineRewardWriter
+from reference_gen.eureka.replay import reference_replay, replay_pair, standing_still
+from reference_gen.eureka.reward_program import RewardProgramError, static_problems
+from reference_gen.eureka.reward_runner import (
+    RewardRunner,
+    RolloutRewards,
+    SandboxRewardRunner,
+    evaluate_rollout,
+    validate_reward_program,
+)
+from reference_gen.eureka.rollout import Rollout
+from reference_gen.eureka.search import SearchConfig, SearchResult, run_search
+from reference_gen.eureka.step_view import FIELDS, StepView, describe, sample_view
+from reference_gen.eureka.training import CandidateTraining, ComponentStats, TrainingBudget
+
+__all__ = [
+    "FIELDS",
+    "FITNESS",
+    "CandidateTraining",
+    "ComponentStats",
+    "Fitness",
+    "OfflineRewardWriter",
+    "RewardProgramError",
+    "RewardRunner",
+    "Rollout",
+    "RolloutRewards",
+    "SandboxRewardRunner",
+    "SearchConfig",
+    "SearchResult",
+    "StepView",
+    "TrainingBudget",
+    "describe",
+    "evaluate_fitness",
+    "evaluate_rollout",
+    "fitness_function",
+    "human_reward",
+    "human_reward_skills",
+    "reference_replay",
+    "replay_pair",
+    "run_search",
+    "sample_view",
+    "standing_still",
+    "static_problems",
+    "validate_reward_program",
+]

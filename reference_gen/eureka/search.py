@@ -1,0 +1,372 @@
+"""Eureka's evolutionary reward search (paper, "Baselines": K candidates x N iterations).
+
+Each iteration asks the reward writer for K candidate reward programs (one request per
+sample), validates each (:func:`~reference_gen.eureka.reward_runner.validate_reward_program`),
+trains a policy on each with the pluggable trainer, scores the final policy's rollout with the
+skill's task fitness F (:mod:`reference_gen.eureka.fitness`) and keeps the best. The next
+iteration's request carries the best candidate's reply and the reward reflection on it
+(fitness, success, every component's values at the training checkpoints with max / mean / min
+/ trend). A candidate that fails (no code block, refused by validation, an error during
+training) counts as a failed sample, and its slot is sampled again, with the error fed back,
+up to ``max_retries`` times. As in Eureka, an iteration in which every candidate failed leaves
+the conversation as it was. Every sample's reply, program, training curve, fitness and tokens
+go into a timestamped run folder (:class:`~reference_gen.eureka.run_folder.RunFolder`).
+
+LLM calls go through :class:`reference_gen.calls.RunState` (transcript, token accounting,
+:class:`~reference_gen.llm.TokenBudget`), as every other agent's do.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from mimic_envs.robots import load as load_spec
+from mimic_envs.robots import normalize_name
+from reference_gen.agents import Request
+from reference_gen.calls import EventHandler, RunState
+from reference_gen.eureka import reward_writer
+from reference_gen.eureka.fitness import Fitness, evaluate_fitness, fitness_function
+from reference_gen.eureka.reward_program import RewardProgramError
+from reference_gen.eureka.reward_runner import validate_reward_program
+from reference_gen.eureka.run_folder import RunFolder
+from reference_gen.eureka.training import CandidateTraining, TrainingBudget
+from reference_gen.llm import TokenBudget, resolve_model
+from reference_gen.replies import ReplyFormatError
+
+__all__ = ["Candidate", "Iteration", "SearchConfig", "SearchResult", "run_search"]
+
+TrainCandidate = Callable[[str, TrainingBudget], CandidateTraining]
+
+
+@dataclass(frozen=True)
+class SearchConfig:
+    """Settings of one search.
+
+    Attributes:
+        robot: ``"go2"`` or ``"go2w"``.
+        skill: the skill (must have a task fitness function).
+        task: the task description given to the reward writer (default: the built-in
+            library's prompt for the skill).
+        samples: K, candidates per iteration (Eureka: 16).
+        iterations: N, evolutionary iterations (Eureka: 5).
+        max_retries: extra samples for a candidate slot whose sample failed.
+        budget: the training budget of every candidate.
+        model: the LLM model (default :func:`reference_gen.llm.resolve_model`).
+        token_budget: stop once this many tokens were used (None: no limit).
+        out_dir: the folder that receives the run folder.
+    """
+
+    robot: str
+    skill: str
+    task: str | None = None
+    samples: int = 16
+    iterations: int = 5
+    max_retries: int = 1
+    budget: TrainingBudget = field(default_factory=lambda: TrainingBudget(env_steps=1_000_000))
+    model: str | None = None
+    token_budget: int | None = None
+    out_dir: Path = Path("runs/eureka")
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "robot", normalize_name(self.robot))
+        if self.samples < 1 or self.iterations < 1 or self.max_retries < 0:
+            raise ValueError(
+                f"a search needs samples >= 1, iterations >= 1 and max_retries >= 0, got "
+                f"{self.samples}, {self.iterations}, {self.max_retries}"
+            )
+        fitness_function(self.robot, self.skill)  # fails early, naming the known skills
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON form."""
+        return {
+            "robot": self.robot,
+            "skill": self.skill,
+            "task": self.task,
+            "samples": self.samples,
+            "iterations": self.iterations,
+            "max_retries": self.max_retries,
+            "budget": {
+                "env_steps": self.budget.env_steps,
+                "checkpoints": self.budget.checkpoints,
+                "seed": self.budget.seed,
+            },
+            "model": self.model,
+            "token_budget": self.token_budget,
+        }
+
+
+@dataclass
+class Candidate:
+    """One reward-writer sample and what became of it."""
+
+    iteration: int
+    index: int
+    retry: int
+    reply: str
+    source: str | None = None
+    fitness: Fitness | None = None
+    training: CandidateTraining | None = None
+    error: dict[str, Any] | None = None
+    """``{"stage": "reply" | "validation" | "training", "kind", "message", ...}`` on failure."""
+    tokens: dict[str, int] = field(default_factory=dict)
+    folder: Path | None = None
+
+    @property
+    def ok(self) -> bool:
+        """Trained and scored."""
+        return self.fitness is not None
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON form (the training curve and component statistics included)."""
+        out: dict[str, Any] = {
+            "iteration": self.iteration,
+            "index": self.index,
+            "retry": self.retry,
+            "ok": self.ok,
+            "fitness": None if self.fitness is None else self.fitness.to_dict(),
+            "error": self.error,
+            "tokens": self.tokens,
+        }
+        if self.training is not None:
+            out["training"] = {
+                "env_steps": self.training.env_steps,
+                "wall_s": self.training.wall_s,
+                "curve": self.training.curve(),
+                "components": {k: v.to_dict() for k, v in self.training.component_stats().items()},
+                "info": self.training.info,
+            }
+        return out
+
+
+@dataclass
+class Iteration:
+    """One iteration: its samples (retries included) and its best candidate."""
+
+    number: int
+    candidates: list[Candidate]
+    best: Candidate | None
+    tokens: int
+
+    @property
+    def failed(self) -> int:
+        """Samples that failed (retries included)."""
+        return sum(not c.ok for c in self.candidates)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON summary."""
+        best = self.best
+        return {
+            "iteration": self.number,
+            "samples": len(self.candidates),
+            "failed": self.failed,
+            "best": None if best is None else {"index": best.index, "retry": best.retry},
+            "best_fitness": _fitness_value(best),
+            "success": bool(best is not None and best.fitness is not None and best.fitness.success),
+            "tokens": self.tokens,
+        }
+
+
+@dataclass
+class SearchResult:
+    """The outcome of a search: every iteration, the best candidate overall, the tokens."""
+
+    config: SearchConfig
+    iterations: list[Iteration]
+    best: Candidate | None
+    tokens: dict[str, int]
+    run_dir: Path
+    transcript: dict[str, Any]
+    stopped: str | None = None
+    """Why the search ended early (token budget), or None."""
+
+    def table(self) -> list[dict[str, Any]]:
+        """One row per iteration: iteration, best fitness, success, tokens, failed samples."""
+        return [it.to_dict() for it in self.iterations]
+
+
+def _fitness_value(cand: Candidate | None) -> float | None:
+    """The candidate's fitness value (None when it has none)."""
+    return None if cand is None or cand.fitness is None else cand.fitness.value
+
+
+def _default_task(robot: str, skill: str) -> str:
+    from reference_gen import library
+
+    try:
+        return library.get_record(robot, skill).prompt
+    except (KeyError, ValueError, LookupError):
+        return f"the robot performs the skill {skill}"
+
+
+def run_search(
+    config: SearchConfig,
+    client: Any,
+    train_candidate: TrainCandidate,
+    *,
+    on_event: EventHandler | None = None,
+    sandbox: Any = None,
+    clock: float | None = None,
+) -> SearchResult:
+    """Run Eureka's search; see the module docstring.
+
+    Args:
+        config: the search settings.
+        client: an LLM client (``messages.create``), e.g. :func:`reference_gen.llm.make_client`
+            or :class:`~reference_gen.eureka.offline_writer.OfflineRewardWriter`.
+        train_candidate: ``(program_source, budget) -> CandidateTraining``.
+        on_event: progress callback ``(kind, data)``; kinds ``iteration``, ``candidate``,
+            ``iteration_done``, ``done`` (and ``call`` from every LLM call).
+        sandbox: a :class:`reference_gen.sandbox.Sandbox` for validation (one is made per
+            validation when omitted).
+        clock: time stamp of the run folder name (tests).
+
+    Returns:
+        A :class:`SearchResult`. LLM failures other than a spent token budget propagate
+        (:class:`reference_gen.calls.LLMRequestError` / ``LLMCallFailed``).
+    """
+    from reference_gen.llm import TokenBudgetExceeded
+
+    spec = load_spec(config.robot)
+    task = config.task or _default_task(config.robot, config.skill)
+    folder = RunFolder(config.out_dir, config.robot, config.skill, clock=clock)
+    folder.write_json("config.json", config.to_dict() | {"task": task})
+    transcript: dict[str, Any] = {"calls": []}
+    model = config.model or getattr(client, "model", None) or resolve_model("anthropic")
+    state = RunState(client, model, TokenBudget(config.token_budget), transcript, on_event)
+    duration, cyclic = _skill_clock(config.robot, config.skill)
+    first = reward_writer.first_request(
+        spec, config.skill, task, duration_s=duration, cyclic=cyclic
+    )
+    request = first
+    iterations: list[Iteration] = []
+    best: Candidate | None = None
+    stopped = None
+    try:
+        for number in range(config.iterations):
+            state.emit("iteration", iteration=number, of=config.iterations)
+            t0 = state.budget.total
+            candidates: list[Candidate] = []
+            for index in range(config.samples):
+                candidates += _sample_slot(
+                    config, state, request, folder, number, index, train_candidate, sandbox
+                )
+            scored = [c for c in candidates if c.ok]
+            it_best = max(scored, key=_fitness_value) if scored else None
+            iteration = Iteration(number, candidates, it_best, state.budget.total - t0)
+            iterations.append(iteration)
+            folder.write_json(f"iter_{number:02d}/summary.json", iteration.to_dict())
+            if it_best is not None:
+                if best is None or _fitness_value(it_best) > _fitness_value(best):
+                    best = it_best
+                    folder.write_text("best_program.py", best.source or "")
+                assert it_best.training is not None and it_best.fitness is not None
+                request = reward_writer.reflection_request(
+                    first, it_best.reply, it_best.training, it_best.fitness
+                )
+            state.emit("iteration_done", **iteration.to_dict())
+    except TokenBudgetExceeded as exc:
+        stopped = str(exc)
+    finally:
+        folder.write_json("transcript.json", transcript)
+    result = SearchResult(
+        config, iterations, best, state.tokens(), folder.path, transcript, stopped
+    )
+    folder.write_json(
+        "summary.json",
+        {
+            "iterations": result.table(),
+            "best": None if best is None else best.to_dict(),
+            "tokens": result.tokens,
+            "tokens_by_role": state.by_role,
+            "stopped": stopped,
+        },
+    )
+    state.emit("done", tokens=result.tokens["total"], best=_fitness_value(best))
+    return result
+
+
+def _skill_clock(robot: str, skill: str) -> tuple[float | None, bool | None]:
+    """The skill's pass duration and cyclicity from its reference, when it has one."""
+    from mimic_envs import references
+
+    try:
+        ref = references.load(robot, skill)
+    except (LookupError, ValueError, FileNotFoundError):
+        return None, None
+    return ref.duration_s, ref.cyclic
+
+
+def _sample_slot(
+    config: SearchConfig,
+    state: RunState,
+    request: Request,
+    folder: RunFolder,
+    iteration: int,
+    index: int,
+    train_candidate: TrainCandidate,
+    sandbox: Any,
+) -> list[Candidate]:
+    """One candidate slot: a sample and, while it fails, up to ``max_retries`` more."""
+    out: list[Candidate] = []
+    current = request
+    for retry in range(config.max_retries + 1):
+        before = state.budget.to_dict()
+        reply = state.call(current, attempt=retry)
+        after = state.budget.to_dict()
+        tokens = {k: int(after[k] or 0) - int(before[k] or 0) for k in ("input", "output", "total")}
+        cand = Candidate(iteration, index, retry, reply, tokens=tokens)
+        cand.folder = folder.candidate_dir(iteration, index, retry)
+        _evaluate(config, cand, train_candidate, sandbox)
+        _save(folder, cand)
+        out.append(cand)
+        state.emit("candidate", **{k: v for k, v in cand.to_dict().items() if k != "training"})
+        if cand.ok:
+            break
+        assert cand.error is not None
+        current = reward_writer.error_request(request, reply, cand.error["message"])
+    return out
+
+
+def _evaluate(
+    config: SearchConfig, cand: Candidate, train_candidate: TrainCandidate, sandbox: Any
+) -> None:
+    """Parse, validate, train and score one sample, recording the first failure."""
+    try:
+        cand.source = reward_writer.parse_reply(cand.reply)
+    except ReplyFormatError as exc:
+        cand.error = {"stage": "reply", "kind": "reply_format", "message": str(exc)}
+        return
+    problems = validate_reward_program(cand.source, config.robot, sandbox=sandbox)
+    if problems:
+        listing = "; ".join(str(p) for p in problems[:5])
+        cand.error = {"stage": "validation", **problems[0].to_dict(), "message": listing}
+        return
+    t0 = time.perf_counter()
+    try:
+        training = train_candidate(cand.source, config.budget)
+    except RewardProgramError as exc:
+        cand.error = {"stage": "training", **exc.to_dict(), "message": str(exc)}
+        return
+    except Exception as exc:  # a trainer failure ends this candidate, never the search
+        cand.error = {
+            "stage": "training",
+            "kind": "training",
+            "message": f"training failed: {type(exc).__name__}: {exc}",
+            "seconds": round(time.perf_counter() - t0, 3),
+        }
+        return
+    cand.training = training
+    cand.fitness = evaluate_fitness(training.final_rollout, config.skill)
+
+
+def _save(folder: RunFolder, cand: Candidate) -> None:
+    assert cand.folder is not None
+    rel = cand.folder.relative_to(folder.path)
+    folder.write_text(rel / "reply.md", cand.reply)
+    if cand.source is not None:
+        folder.write_text(rel / "program.py", cand.source)
+    folder.write_json(rel / "result.json", cand.to_dict())
