@@ -44,7 +44,9 @@ __all__ = [
 ]
 
 _FIELD_NAMES = tuple(f.name for f in FIELDS) + ("dt",)
-_CHUNK_ROWS = 2048  # keeps a call's JSON reply well under the sandbox's 1 MiB limit
+_FIRST_CHUNK_ROWS = 256
+_REPLY_BYTES = 400_000  # target JSON reply per call, well under the sandbox's 1 MiB limit
+_BYTES_PER_VALUE = 26  # a float64 in JSON, with its separator, at most
 
 # sandbox error kinds -> reward-program error kinds
 _KINDS = {
@@ -81,8 +83,8 @@ class SandboxRewardRunner:
     Args:
         source: the reward program's source. Its static problems are raised here, at
             construction, so a refused program never runs.
-        sandbox: a :class:`reference_gen.sandbox.Sandbox` to use (its own one is created, and
-            closed by :meth:`close`, when omitted).
+        sandbox: a :class:`reference_gen.sandbox.Sandbox` to use (default: the shared warm
+            sandbox of :func:`reference_gen.sandbox.run_function`).
 
     Raises:
         RewardProgramError: the first static problem of ``source``.
@@ -92,30 +94,27 @@ class SandboxRewardRunner:
         problems = static_problems(source)
         if problems:
             raise problems[0]
-        from reference_gen.sandbox import Sandbox
+        from reference_gen import sandbox as sandbox_module
 
         self.source = source
         self._wrapped = wrap_source(source, _FIELD_NAMES)
         self._program_lines = len(source.splitlines())
-        self._own = sandbox is None
-        self._sandbox = Sandbox() if sandbox is None else sandbox
+        # the shared warm sandbox of reference_gen.sandbox unless one is given
+        self._run_function = (
+            sandbox_module.run_function if sandbox is None else sandbox.run_function  # type: ignore[attr-defined]
+        )
         self.calls = 0
 
     def __call__(self, view: StepView) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """The program's ``(reward, components)`` for the rows of ``view``."""
         self.calls += 1
-        result = self._sandbox.run_function(
-            self._wrapped, ENTRY, view.arrays(), scalars={"dt": view.dt}
-        )
+        result = self._run_function(self._wrapped, ENTRY, view.arrays(), scalars={"dt": view.dt})
         if not result.ok:
             raise _translate(result.error, self._program_lines)
         return check_output(result.value, view.num_robots)
 
     def close(self) -> None:
-        """Stop the runner's own sandbox worker (a shared one passed in is left running)."""
-        if self._own and self._sandbox is not None:
-            self._sandbox.close()
-        self._sandbox = None if self._own else self._sandbox
+        """Nothing to release: the sandbox's worker belongs to the sandbox (kept warm)."""
 
     def __enter__(self) -> SandboxRewardRunner:
         return self
@@ -178,11 +177,12 @@ def evaluate_rollout(
         RewardProgramError: the program failed; ``step`` is the control step.
     """
     t_total, n = rollout.num_steps, rollout.num_robots
-    chunk = chunk_steps or max(1, _CHUNK_ROWS // n)
+    chunk = chunk_steps or max(1, _FIRST_CHUNK_ROWS // n)
     rewards: list[np.ndarray] = []
     components: dict[str, list[np.ndarray]] = {}
     names: list[str] | None = None
-    for start in range(0, t_total, chunk):
+    start = 0
+    while start < t_total:
         stop = min(t_total, start + chunk)
         try:
             reward, comps = runner(rollout.flat(start, stop))
@@ -190,6 +190,9 @@ def evaluate_rollout(
             raise _first_failing_step(runner, rollout, start, stop, exc) from None
         if names is None:
             names = list(comps)
+            if chunk_steps is None:  # as many rows per call as keep the reply small
+                rows = _REPLY_BYTES // (_BYTES_PER_VALUE * (len(names) + 1))
+                chunk = max(1, rows // n)
         elif list(comps) != names:
             raise RewardProgramError(
                 "shape",
@@ -200,6 +203,7 @@ def evaluate_rollout(
         rewards.append(reward.reshape(stop - start, n))
         for k, v in comps.items():
             components.setdefault(k, []).append(v.reshape(stop - start, n))
+        start = stop
     return RolloutRewards(
         np.concatenate(rewards), {k: np.concatenate(v) for k, v in components.items()}
     )
@@ -245,6 +249,4 @@ def validate_reward_program(
         runner(view)
     except RewardProgramError as exc:
         return [exc]
-    finally:
-        runner.close()
     return []

@@ -172,3 +172,20 @@ def test_program_cannot_write_into_the_view(sandbox):
     source = VALID.replace("    return", "    s.base_pos[:, 0] = 0.0\n    return")
     problems = validate_reward_program(source, "go2", sandbox=sandbox)
     assert problems[0].kind == "runtime" and "read-only" in problems[0].message
+
+
+def test_long_rollout_with_many_components_is_chunked_under_the_reply_limit(sandbox):
+    from reference_gen.eureka.replay import standing_still
+
+    terms = "\n".join(
+        f"    c['term_{i:02d}'] = s.time * {i}.0 + s.base_pos[:, 2]" for i in range(30)
+    )
+    source = f"import numpy as np\n\n\ndef compute_reward(s):\n    c = {{}}\n{terms}\n    return sum(c.values()), c\n"
+    rollout = standing_still(robots.load("go2w"), 1500, duration_s=1.0)
+    runner = SandboxRewardRunner(source, sandbox=sandbox)
+    out = evaluate_rollout(runner, rollout)
+    assert out.reward.shape == (1500, 1) and len(out.components) == 30
+    assert 3 <= runner.calls <= 20
+    np.testing.assert_allclose(
+        out.components["term_02"][:, 0], rollout.time[:, 0] * 2 + rollout.base_pos[:, 0, 2]
+    )

@@ -1,0 +1,26 @@
+"""The Eureka reward-evaluation benchmark runs (tiny settings; figures not asserted)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+BENCH = Path(__file__).resolve().parents[2] / "benchmarks"
+
+
+@pytest.mark.slow
+def test_eureka_reward_eval_runs(tmp_path):
+    env = {**os.environ, "MIMIC_BENCH_RESULTS": str(tmp_path)}
+    out = subprocess.run(
+        [sys.executable, str(BENCH / "eureka_reward_eval.py"), "--repeats", "1", "--skills", "go2/Trot"],
+        capture_output=True, text=True, env=env, cwd=BENCH, timeout=300,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "go2/Trot" in out.stdout and "True" in out.stdout
+    saved = json.loads(next(tmp_path.glob("eureka_reward_eval-*.json")).read_text())
+    assert saved["results"][0]["same_rewards"] is True
