@@ -6,11 +6,13 @@ trains a policy on each with the pluggable trainer, scores the final policy's ro
 skill's task fitness F (:mod:`reference_gen.eureka.fitness`) and keeps the best. The next
 iteration's request carries the best candidate's reply and the reward reflection on it
 (fitness, success, every component's values at the training checkpoints with max / mean / min
-/ trend). A candidate that fails (no code block, refused by validation, an error during
-training) counts as a failed sample, and its slot is sampled again, with the error fed back,
-up to ``max_retries`` times. As in Eureka, an iteration in which every candidate failed leaves
-the conversation as it was. Every sample's reply, program, training curve, fitness and tokens
-go into a timestamped run folder (:class:`~reference_gen.eureka.run_folder.RunFolder`).
+/ trend). A candidate that fails (no code block, refused by validation, an error during training)
+counts as a failed sample, and its slot is sampled again, with the error fed back, up to
+``max_retries`` times (in rounds: all K slots are sampled and checked, the valid candidates
+trained, ``workers`` at a time, then the failed slots sampled again). As in Eureka, an
+iteration in which every candidate failed leaves the conversation as it was. Every sample's
+reply, program, training curve, fitness and tokens go into a timestamped run folder
+(:class:`~reference_gen.eureka.run_folder.RunFolder`).
 
 LLM calls go through :class:`reference_gen.calls.RunState` (transcript, token accounting,
 :class:`~reference_gen.llm.TokenBudget`), as every other agent's do.
@@ -20,6 +22,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -55,6 +58,8 @@ class SearchConfig:
         iterations: N, evolutionary iterations (Eureka: 5).
         max_retries: extra samples for a candidate slot whose sample failed.
         budget: the training budget of every candidate.
+        workers: candidates trained at once (threads calling ``train_candidate``; Eureka
+            trains its K candidates in parallel). 1 trains them one after another.
         model: the LLM model (default :func:`reference_gen.llm.resolve_model`).
         token_budget: stop once this many tokens were used (None: no limit).
         out_dir: the folder that receives the run folder.
@@ -67,16 +72,17 @@ class SearchConfig:
     iterations: int = 5
     max_retries: int = 1
     budget: TrainingBudget = field(default_factory=lambda: TrainingBudget(env_steps=1_000_000))
+    workers: int = 1
     model: str | None = None
     token_budget: int | None = None
     out_dir: Path = Path("runs/eureka")
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "robot", normalize_name(self.robot))
-        if self.samples < 1 or self.iterations < 1 or self.max_retries < 0:
+        if self.samples < 1 or self.iterations < 1 or self.max_retries < 0 or self.workers < 1:
             raise ValueError(
-                f"a search needs samples >= 1, iterations >= 1 and max_retries >= 0, got "
-                f"{self.samples}, {self.iterations}, {self.max_retries}"
+                f"a search needs samples >= 1, iterations >= 1, max_retries >= 0 and workers "
+                f">= 1, got {self.samples}, {self.iterations}, {self.max_retries}, {self.workers}"
             )
         fitness_function(self.robot, self.skill)  # fails early, naming the known skills
 
@@ -89,6 +95,7 @@ class SearchConfig:
             "samples": self.samples,
             "iterations": self.iterations,
             "max_retries": self.max_retries,
+            "workers": self.workers,
             "budget": {
                 "env_steps": self.budget.env_steps,
                 "checkpoints": self.budget.checkpoints,
@@ -249,11 +256,9 @@ def run_search(
         for number in range(config.iterations):
             state.emit("iteration", iteration=number, of=config.iterations)
             t0 = state.budget.total
-            candidates: list[Candidate] = []
-            for index in range(config.samples):
-                candidates += _sample_slot(
-                    config, state, request, folder, number, index, train_candidate, sandbox
-                )
+            candidates = _run_iteration(
+                config, state, request, folder, number, train_candidate, sandbox
+            )
             scored = [c for c in candidates if c.ok]
             it_best = max(scored, key=_fitness_value) if scored else None
             iteration = Iteration(number, candidates, it_best, state.budget.total - t0)
@@ -300,51 +305,78 @@ def _skill_clock(robot: str, skill: str) -> tuple[float | None, bool | None]:
     return ref.duration_s, ref.cyclic
 
 
-def _sample_slot(
+def _run_iteration(
     config: SearchConfig,
     state: RunState,
     request: Request,
     folder: RunFolder,
     iteration: int,
-    index: int,
     train_candidate: TrainCandidate,
     sandbox: Any,
 ) -> list[Candidate]:
-    """One candidate slot: a sample and, while it fails, up to ``max_retries`` more."""
+    """The K slots of one iteration, in rounds: every slot is sampled and checked, the valid
+    candidates are trained (``config.workers`` at a time), and the slots that failed are
+    sampled again with their error, up to ``max_retries`` more rounds."""
     out: list[Candidate] = []
-    current = request
+    pending = dict.fromkeys(range(config.samples), request)
     for retry in range(config.max_retries + 1):
-        before = state.budget.to_dict()
-        reply = state.call(current, attempt=retry)
-        after = state.budget.to_dict()
-        tokens = {k: int(after[k] or 0) - int(before[k] or 0) for k in ("input", "output", "total")}
-        cand = Candidate(iteration, index, retry, reply, tokens=tokens)
-        cand.folder = folder.candidate_dir(iteration, index, retry)
-        _evaluate(config, cand, train_candidate, sandbox)
-        _save(folder, cand)
-        out.append(cand)
-        state.emit("candidate", **{k: v for k, v in cand.to_dict().items() if k != "training"})
-        if cand.ok:
+        if not pending:
             break
-        assert cand.error is not None
-        current = reward_writer.error_request(request, reply, cand.error["message"])
+        batch = [
+            _sample(state, req, folder, iteration, index, retry) for index, req in pending.items()
+        ]
+        ready = [c for c in batch if _check(config, c, sandbox)]
+        if config.workers > 1 and len(ready) > 1:
+            with ThreadPoolExecutor(max_workers=config.workers) as pool:
+                list(pool.map(lambda c: _train(config, c, train_candidate), ready))
+        else:
+            for cand in ready:
+                _train(config, cand, train_candidate)
+        pending = {}
+        for cand in batch:
+            _save(folder, cand)
+            out.append(cand)
+            state.emit("candidate", **{k: v for k, v in cand.to_dict().items() if k != "training"})
+            if not cand.ok:
+                assert cand.error is not None
+                pending[cand.index] = reward_writer.error_request(
+                    request, cand.reply, cand.error["message"]
+                )
+    out.sort(key=lambda c: (c.index, c.retry))
     return out
 
 
-def _evaluate(
-    config: SearchConfig, cand: Candidate, train_candidate: TrainCandidate, sandbox: Any
-) -> None:
-    """Parse, validate, train and score one sample, recording the first failure."""
+def _sample(
+    state: RunState, request: Request, folder: RunFolder, iteration: int, index: int, retry: int
+) -> Candidate:
+    """One reward-writer call, as a candidate with its tokens."""
+    before = state.budget.to_dict()
+    reply = state.call(request, attempt=retry)
+    after = state.budget.to_dict()
+    tokens = {k: int(after[k] or 0) - int(before[k] or 0) for k in ("input", "output", "total")}
+    cand = Candidate(iteration, index, retry, reply, tokens=tokens)
+    cand.folder = folder.candidate_dir(iteration, index, retry)
+    return cand
+
+
+def _check(config: SearchConfig, cand: Candidate, sandbox: Any) -> bool:
+    """Parse and validate a sample; record the first failure. True when it may be trained."""
     try:
         cand.source = reward_writer.parse_reply(cand.reply)
     except ReplyFormatError as exc:
         cand.error = {"stage": "reply", "kind": "reply_format", "message": str(exc)}
-        return
+        return False
     problems = validate_reward_program(cand.source, config.robot, sandbox=sandbox)
     if problems:
         listing = "; ".join(str(p) for p in problems[:5])
         cand.error = {"stage": "validation", **problems[0].to_dict(), "message": listing}
-        return
+        return False
+    return True
+
+
+def _train(config: SearchConfig, cand: Candidate, train_candidate: TrainCandidate) -> None:
+    """Train and score a valid candidate; a failure ends only this candidate."""
+    assert cand.source is not None
     t0 = time.perf_counter()
     try:
         training = train_candidate(cand.source, config.budget)

@@ -184,7 +184,8 @@ def test_failed_candidates_count_and_are_retried_with_the_error(tmp_path, sandbo
     forbidden = (
         "```python\nimport os\n\ndef compute_reward(s):\n    return s.time, {'t': s.time}\n```"
     )
-    client = ScriptedClient(["I forgot the code block.", reply(0.3), forbidden, forbidden])
+    # round 0 samples both slots, round 1 retries both failures with their errors
+    client = ScriptedClient(["I forgot the code block.", forbidden, reply(0.3), forbidden])
     trainer = FakeTrainer(sandbox)
     result = run_search(config(tmp_path, iterations=1), client, trainer, sandbox=sandbox)
     cands = result.iterations[0].candidates
@@ -198,12 +199,24 @@ def test_failed_candidates_count_and_are_retried_with_the_error(tmp_path, sandbo
     assert "`import os` is not allowed" in cands[2].error["message"]
     assert result.iterations[0].failed == 3
     assert len(trainer.trained) == 1  # refused programs are never trained
-    retry = client.requests[1]["messages"]
+    retry = client.requests[2]["messages"]
     assert (
         retry[1]["content"] == "I forgot the code block."
         and "```python block" in retry[2]["content"]
     )
     assert "`import os` is not allowed" in client.requests[3]["messages"][2]["content"]
+
+
+def test_parallel_training_gives_the_same_search(tmp_path, sandbox):
+    replies = [reply(0.2), reply(0.6), reply(0.4)]
+    serial = run_search(config(tmp_path, iterations=1, samples=3), ScriptedClient(replies),
+                        FakeTrainer(sandbox), sandbox=sandbox)  # fmt: skip
+    parallel = run_search(config(tmp_path, iterations=1, samples=3, workers=3),
+                          ScriptedClient(replies), FakeTrainer(sandbox), sandbox=sandbox)  # fmt: skip
+    assert [c.fitness.value for c in parallel.iterations[0].candidates] == [
+        c.fitness.value for c in serial.iterations[0].candidates
+    ]
+    assert parallel.best.source == serial.best.source == PROGRAM.format(speed=0.6)
 
 
 def test_a_program_that_fails_in_training_ends_only_that_candidate(tmp_path, sandbox):
