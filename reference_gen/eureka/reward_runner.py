@@ -235,18 +235,22 @@ def validate_reward_program(
     """Every problem of a reward program; an empty list means it may be trained with.
 
     First the static check (:func:`~reference_gen.eureka.reward_program.static_problems`;
-    nothing is executed when it finds a problem), then one call in the sandbox on ``view``
-    (default: :func:`~reference_gen.eureka.step_view.sample_view` of four robots of
-    ``robot``) whose output must be a finite (N,) reward and (N,) components summing to it.
+    nothing is executed when it finds a problem), then calls in the sandbox on ``view``
+    (default: :func:`~reference_gen.eureka.step_view.sample_view` of four robots of ``robot``,
+    then of one) whose output must be a finite (N,) reward and (N,) components summing to it.
     """
     problems = static_problems(source)
     if problems:
         return problems
     spec = robot if isinstance(robot, RobotSpec) else load_spec(robot)
-    view = view or sample_view(spec)
+    # N = 4 and N = 1: a program that squeezes away the robot axis fails only on one robot
+    views = [view] if view is not None else [sample_view(spec, 4), sample_view(spec, 1, seed=1)]
     runner = SandboxRewardRunner(source, sandbox=sandbox)
-    try:
-        runner(view)
-    except RewardProgramError as exc:
-        return [exc]
+    for v in views:
+        try:
+            runner(v)
+        except RewardProgramError as exc:
+            if v.num_robots == 1 and len(views) > 1:
+                exc.message += " (with N = 1 robot)"
+            return [exc]
     return []

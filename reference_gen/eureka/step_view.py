@@ -312,7 +312,7 @@ def sample_view(spec: RobotSpec, num_robots: int = 4, seed: int = 0) -> StepView
 
 
 def describe(
-    spec: RobotSpec,
+    spec: RobotSpec | str,
     *,
     skill: str | None = None,
     duration_s: float | None = None,
@@ -325,8 +325,13 @@ def describe(
     field with its shape for this robot, unit, frame and meaning, plus the conventions and the
     robot's numbers a reward needs (standing height, end-effector radius, default pose). Fields
     this robot does not have (wheels on Go2) are left out. With ``skill`` (and its duration and
-    cyclicity) the phase field says how long one pass of the skill takes.
+    cyclicity) the phase field says how long one pass of the skill takes. ``spec`` may be a
+    robot name.
     """
+    if isinstance(spec, str):
+        from mimic_envs.robots import load as load_spec
+
+        spec = load_spec(spec)
     nw = spec.num_wheels
     lines = [
         f"compute_reward(s) gets a read-only step view `s` of N {spec.env_name} robots; every "

@@ -124,6 +124,7 @@ def test_valid_program_components_sum_to_the_reward(sandbox):
         ("return s.time", "shape", "must return a pair (reward, components)"),
         ("return s.time, {}", "shape", "non-empty dict"),
         ("return s.time / 0.0 * 0.0, {'a': s.time}", "non_finite", "non-finite"),
+        ("r = np.squeeze(s.time)\n    return r, {'a': r}", "shape", "single number"),
     ],
 )
 def test_bad_outputs_are_structured_errors(ret, kind, text, sandbox):

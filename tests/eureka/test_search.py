@@ -274,3 +274,14 @@ def test_offline_writer_serves_varied_human_rewards_and_says_so(tmp_path, sandbo
 def test_unknown_skill_is_refused_before_any_call(tmp_path):
     with pytest.raises(ValueError, match="no task fitness function for 'Moonwalk'"):
         config(tmp_path, skill="Moonwalk")
+
+
+def test_a_spent_token_budget_stops_the_search_cleanly(tmp_path, sandbox):
+    client = ScriptedClient([reply(0.2), reply(0.6), reply(0.5)])
+    result = run_search(
+        config(tmp_path, token_budget=200), client, FakeTrainer(sandbox), sandbox=sandbox
+    )
+    assert "token budget exhausted" in result.stopped
+    assert len(result.iterations) == 1 and result.tokens["total"] == 300
+    assert result.best.fitness.value == pytest.approx(0.6, abs=0.02)
+    assert json.loads((result.run_dir / "summary.json").read_text())["stopped"] == result.stopped
