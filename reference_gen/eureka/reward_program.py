@@ -380,7 +380,6 @@ def _as_row(value: Any, n: int, what: str) -> np.ndarray:
             "non_finite",
             f"{what} is {arr[bad]!r} for robot row {bad}; guard divisions and logs "
             "(np.maximum(x, 1e-6)) and clip exponents",
-            step=bad,
         )
     return arr
 
@@ -399,8 +398,8 @@ def check_output(value: Any, n: int) -> tuple[np.ndarray, dict[str, np.ndarray]]
 
     Raises:
         RewardProgramError: ``shape`` (not a (reward, components) pair, not (N,), a non-string
-            component name, no components), ``non_finite`` (NaN or inf; ``step`` is the first
-            bad row) or ``sum_mismatch`` (the components do not sum to the reward).
+            component name, no components), ``non_finite`` (NaN or inf) or ``sum_mismatch``
+            (the components do not sum to the reward); the message names the first bad row.
     """
     if not (isinstance(value, (tuple, list)) and len(value) == 2):
         raise RewardProgramError(
@@ -422,7 +421,7 @@ def check_output(value: Any, n: int) -> tuple[np.ndarray, dict[str, np.ndarray]]
         try:
             out[name] = _as_row(comp, n, f"component {name!r}")
         except RewardProgramError as exc:
-            raise RewardProgramError(exc.kind, exc.message, step=exc.step, component=name) from None
+            raise RewardProgramError(exc.kind, exc.message, component=name) from None
     total = np.sum(np.stack(list(out.values())), axis=0)
     gap = np.abs(total - reward)
     if np.any(gap > SUM_TOLERANCE):
@@ -432,6 +431,5 @@ def check_output(value: Any, n: int) -> tuple[np.ndarray, dict[str, np.ndarray]]
             f"the components sum to {total[row]:.6g} but the reward is {reward[row]:.6g} (robot "
             f"row {row}); return reward = the sum of the components (put any scale into the "
             "components themselves)",
-            step=row,
         )
     return reward, out

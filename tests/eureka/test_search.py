@@ -285,3 +285,14 @@ def test_a_spent_token_budget_stops_the_search_cleanly(tmp_path, sandbox):
     assert len(result.iterations) == 1 and result.tokens["total"] == 300
     assert result.best.fitness.value == pytest.approx(0.6, abs=0.02)
     assert json.loads((result.run_dir / "summary.json").read_text())["stopped"] == result.stopped
+
+
+def test_every_offline_variation_is_a_valid_program():
+    from reference_gen.eureka.fitness import FITNESS
+    from reference_gen.eureka.reward_program import static_problems
+
+    for robot, skill in FITNESS:
+        source = human_reward(robot, skill)
+        variants = {vary_weights(source, k)[0] for k in range(6)}
+        assert len(variants) == 6, (robot, skill)
+        assert all(static_problems(v) == [] for v in variants)
