@@ -1,8 +1,11 @@
 """The built-in skill library: hand-written trajectory programs and the references built from them.
 
 Each built-in skill is a trajectory program in ``reference_gen/skills/<robot>_<snake_skill>.py``
-(the contract is in DESIGN.md, "Trajectory program"; the programs double as worked examples of
-it). This module is their catalogue:
+(the contract is in ``docs/design.md``, "Trajectory program"; the programs double as worked
+examples of it). Each program is one self-contained source file, because that is what the
+sandbox runs and what the offline backend serves as an example, so small helpers (``rotation``,
+``smooth``, ``world_to_base``, ...) are repeated in the programs on purpose; a test keeps each
+shared helper's code identical wherever it appears. This module is their catalogue:
 
 * :data:`LIBRARY` / :func:`list_skills`: one :class:`SkillRecord` per skill (robot, name,
   program file, canonical prompt, alternative phrasings, description, taxonomy tag);

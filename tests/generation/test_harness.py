@@ -88,8 +88,13 @@ class ScriptedClient:
         return text_message(reply, *usage)
 
     @property
-    def roles(self) -> list[str]:
-        return [r["system"].split("\n", 1)[0].removeprefix("ROLE: ") for r in self.requests]
+    def roles(self) -> list[str | None]:
+        """Each request's role, read from its first system line; None when that line is not
+        ``ROLE: <role>``, so a missing role line fails the comparison instead of becoming one."""
+        first = [r["system"].split("\n", 1)[0] for r in self.requests]
+        return [
+            line.removeprefix("ROLE: ") if line.startswith("ROLE: ") else None for line in first
+        ]
 
     def user(self, i: int) -> str:
         return self.requests[i]["messages"][-1]["content"]
@@ -144,9 +149,10 @@ def test_every_request_starts_with_its_role_and_follows_the_client_contract():
     client = ScriptedClient([PLAN, tests, block(GOOD)])
     result = generate("bounce the body softly", "go2w", client=client, config="C5")
     assert result.passed
-    assert client.roles == ["planner", "unit_test_proposer", "coder"]
-    for req in client.requests:
-        assert req["system"].startswith(f"ROLE: {req['system'].split()[1]}\n")
+    expected_roles = ["planner", "unit_test_proposer", "coder"]
+    assert client.roles == expected_roles
+    for req, role in zip(client.requests, expected_roles, strict=True):
+        assert req["system"].startswith(f"ROLE: {role}\n")
         assert isinstance(req["max_tokens"], int) and req["max_tokens"] > 0
         assert req["messages"][-1]["role"] == "user"
         assert "{{" not in req["system"] and "{{" not in req["messages"][-1]["content"]

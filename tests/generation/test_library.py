@@ -41,6 +41,20 @@ def ref_of(shipped, robot: str, skill: str) -> references.Reference:
 
 # --------------------------------------------------------------------------- helpers
 
+PROPERTY_TESTS: dict[tuple[str, str], list[str]] = {}
+"""(robot, skill) -> the names of the tests of this module that check the skill's defining
+property; filled by :func:`defines_property` as the module is read."""
+
+
+def defines_property(robot: str, skill: str):
+    """Mark a test as checking the defining motion property of one built-in skill."""
+
+    def mark(test):
+        PROPERTY_TESTS.setdefault((robot, skill), []).append(test.__name__)
+        return test
+
+    return mark
+
 
 def body_rotation(ref) -> np.ndarray:
     """Total rotation about the body axes (roll, pitch, yaw), integrated frame to frame."""
@@ -366,6 +380,7 @@ def _diagonal_gait(ref):
     return duty
 
 
+@defines_property("go2", "Trot")
 def test_go2_trot_alternates_diagonal_pairs_at_half_duty(shipped):
     ref = ref_of(shipped, "go2", "Trot")
     _diagonal_gait(ref)
@@ -374,6 +389,7 @@ def test_go2_trot_alternates_diagonal_pairs_at_half_duty(shipped):
     assert abs(ref.base_pos[-1, 1] - ref.base_pos[0, 1]) < 1e-6
 
 
+@defines_property("go2w", "Trot")
 def test_go2w_trot_walks_on_locked_wheels(shipped):
     ref = ref_of(shipped, "go2w", "Trot")
     _diagonal_gait(ref)
@@ -381,6 +397,7 @@ def test_go2w_trot_walks_on_locked_wheels(shipped):
     assert np.all(ref.wheel_vel == 0.0)
 
 
+@defines_property("go2", "Bound")
 def test_go2_bound_front_then_rear_then_flight(shipped):
     ref = ref_of(shipped, "go2", "Bound")
     fl, fr, rl, rr = ref.contacts.T
@@ -422,6 +439,7 @@ def _flip(ref, axis: int):
     return run
 
 
+@defines_property("go2w", "FrontFlip")
 def test_front_flip_turns_a_full_forward_pitch_and_lands_upright(shipped):
     ref = ref_of(shipped, "go2w", "FrontFlip")
     run = _flip(ref, axis=1)
@@ -432,11 +450,13 @@ def test_front_flip_turns_a_full_forward_pitch_and_lands_upright(shipped):
     assert ref.base_pos[-1, 0] - ref.base_pos[0, 0] > 0.3  # travels forward
 
 
+@defines_property("go2w", "SideFlip")
 def test_side_flip_turns_a_full_roll_and_lands_upright(shipped):
     ref = ref_of(shipped, "go2w", "SideFlip")
     _flip(ref, axis=0)
 
 
+@defines_property("go2w", "CrabDiagonalScuttle")
 def test_crab_travels_perpendicular_to_its_body_axis(shipped):
     ref = ref_of(shipped, "go2w", "CrabDiagonalScuttle")
     travel = (ref.base_pos[-1] - ref.base_pos[0])[:2]
@@ -456,6 +476,7 @@ def test_crab_travels_perpendicular_to_its_body_axis(shipped):
         assert np.mean(np.sign(vy[:, 0]) != np.sign(vy[:, 1])) > 0.6
 
 
+@defines_property("go2w", "ReverberatingYawPulse")
 def test_yaw_pulse_rings_down_in_place(shipped):
     ref = ref_of(shipped, "go2w", "ReverberatingYawPulse")
     yaw = yaw_unwrapped(ref)
@@ -470,6 +491,7 @@ def test_yaw_pulse_rings_down_in_place(shipped):
     assert np.abs(ref.wheel_vel).max() > 3.0  # the wheels drive it
 
 
+@defines_property("go2w", "HandstandWalk")
 def test_handstand_walk_steps_on_the_front_legs_at_0_4(shipped):
     ref = ref_of(shipped, "go2w", "HandstandWalk")
     assert not ref.contacts[:, 2:].any()  # rear feet never down
@@ -489,12 +511,14 @@ def _front_wheel_roll(ref, speed: float):
     assert np.all(ref.wheel_vel[:, 2:] == 0.0)
 
 
+@defines_property("go2w", "HandstandSkate")
 def test_handstand_skate_rolls_on_the_front_wheels(shipped):
     ref = ref_of(shipped, "go2w", "HandstandSkate")
     _front_wheel_roll(ref, 0.4)
     assert rotations.quat_to_euler(ref.base_quat)[:, 1].min() > 0.8
 
 
+@defines_property("go2w", "WheelieRoll")
 def test_wheelie_rolls_level_on_the_front_wheels_at_0_5(shipped):
     ref = ref_of(shipped, "go2w", "WheelieRoll")
     _front_wheel_roll(ref, 0.5)
@@ -503,6 +527,7 @@ def test_wheelie_rolls_level_on_the_front_wheels_at_0_5(shipped):
     assert clearance(ref)[:, 2:].min() > 0.1  # rear legs raised
 
 
+@defines_property("go2w", "SpinTransition")
 def test_spin_transition_spins_on_four_then_on_the_front_wheels(shipped):
     """The paper: "spins in place on all 4 legs and slowly transitions to spinning on its 2
     front legs"."""
@@ -533,6 +558,7 @@ def test_spin_transition_spins_on_four_then_on_the_front_wheels(shipped):
     assert turned[lift - 1] / ref.dt > 2.0
 
 
+@defines_property("go2w", "AerialCrossover")
 def test_aerial_crossover_rolls_and_crosses_diagonal_pairs(shipped):
     ref = ref_of(shipped, "go2w", "AerialCrossover")
     assert np.all(ref.wheel_vel > 5.0)  # rolling forward
@@ -553,14 +579,51 @@ def test_aerial_crossover_rolls_and_crosses_diagonal_pairs(shipped):
 
 
 def test_every_skill_has_a_defining_property_test():
-    tested = {
-        "Trot", "Bound", "FrontFlip", "SideFlip", "CrabDiagonalScuttle", "ReverberatingYawPulse",
-        "HandstandWalk", "HandstandSkate", "WheelieRoll", "SpinTransition", "AerialCrossover",
-    }  # fmt: skip
-    assert {r.skill for r in RECORDS} == tested
+    catalogued = {(r.robot, r.skill) for r in RECORDS}
+    assert catalogued - PROPERTY_TESTS.keys() == set(), "skills without a property test"
+    assert PROPERTY_TESTS.keys() - catalogued == set(), "property tests of unknown skills"
 
 
-def test_meta_is_json_serialisable_and_stable(shipped):
+def test_meta_is_json_serialisable_and_stable(shipped, tmp_path):
+    """Every shipped meta survives a JSON round trip unchanged, and a fresh compile writes the
+    same meta again (no clock, path or machine in it: the build stays reproducible)."""
     for ref in shipped.values():
         text = json.dumps(ref.meta, sort_keys=True)
         assert "mimicagent builtin library" in text
+        assert json.loads(text) == ref.meta
+    fresh = library.compile_library(tmp_path, ["Bound", "FrontFlip"])
+    for result in fresh:
+        again = references.load_file(result.path)
+        assert again.meta == ref_of(shipped, result.record.robot, result.record.skill).meta
+
+
+# The generic helpers the programs repeat (each program is self-contained), with the number of
+# deliberately different versions of each; skill-specific functions that happen to share a name
+# (``foothold_x`` of a trot and of a bound) are not listed and may differ.
+SHARED_HELPERS = {
+    "rotation": 1,
+    "hermite": 1,
+    "smooth": 2,  # cosine ease (gaits) and quintic ease (flips, spins)
+    "world_to_base": 2,  # by phase, and by time in the flips
+}
+
+
+def _helper_versions(name: str) -> dict[str, list[str]]:
+    """A helper's code (without its docstring) -> the programs that define it that way."""
+    found: dict[str, list[str]] = {}
+    for r in RECORDS:
+        for node in ast.parse(library.load_program(r.robot, r.skill)).body:
+            if isinstance(node, ast.FunctionDef) and node.name == name:
+                body = node.body[1:] if ast.get_docstring(node) is not None else node.body
+                code = ast.dump(node.args) + ast.dump(ast.Module(body=body, type_ignores=[]))
+                found.setdefault(code, []).append(f"{r.robot}/{r.skill}")
+    return found
+
+
+@pytest.mark.parametrize("name", sorted(SHARED_HELPERS))
+def test_repeated_program_helpers_stay_identical(name):
+    versions = _helper_versions(name)
+    assert sum(len(v) for v in versions.values()) >= 2, f"{name} is no longer shared"
+    assert len(versions) == SHARED_HELPERS[name], (
+        f"copies of {name} drifted apart: {list(versions.values())}"
+    )
