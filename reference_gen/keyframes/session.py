@@ -1,0 +1,460 @@
+"""`KeyframeSession`: author or edit a reference by posing the robot at a few keyframes.
+
+>>> from reference_gen.keyframes import KeyframeSession
+>>> s = KeyframeSession("go2w", duration_s=0.5, cyclic=True)
+>>> i = s.add_keyframe(0.5)                    # a copy of the pose there
+>>> s.set_foot(i, "FL", (0.19, 0.14, -0.30))   # base frame, solved by the leg IK
+>>> report = s.check("C4")                     # the unit tests of generated references
+>>> s.save("MyTrot")                           # -> MimicGo2W-MyTrot-v0
+
+Every edit goes through this class (the browser editor only calls it), is checked at once
+(an unreachable foot target raises :class:`UnreachableTargetError` naming the leg and the
+distance; nothing is clamped) and can be undone. The session is thread-safe: one lock guards
+every operation, so several browser clients can edit one session.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from mimic_envs.references import Reference
+from mimic_envs.references import save as save_reference
+from mimic_envs.robots import LEGS, RobotSpec
+from mimic_envs.robots import load as load_robot
+from reference_gen.keyframes.keyframe import MIRROR_PLANES, Keyframe
+from reference_gen.keyframes.solve import (
+    check_joint_limits,
+    feet_of_joints,
+    solve_legs,
+)
+from reference_gen.keyframes.tracks import Pose, Timing, build_reference, sample_pose
+from reference_gen.report import ProgramError, UnitTestReport
+from reference_gen.unit_tests import DEFAULT_CONFIG, run_unit_tests
+
+GENERATOR = "keyframe"
+"""``meta["generator"]`` of references saved from a session."""
+IDLE_CAP_S = 120.0
+"""Editing time counts the gaps between edits, each capped at this (a break is not work)."""
+MIN_GAP = 1e-6
+"""Two keyframes closer than this in phase are one keyframe."""
+UNDO_DEPTH = 200
+
+
+class KeyframeSession:
+    """A keyframed motion of one robot under edit.
+
+    Args:
+        robot: ``"go2"``, ``"go2w"`` or a spec.
+        duration_s: seconds for phase 0 -> 1.
+        cyclic: the motion repeats (keyframe phases in [0, 1); phase 1 is phase 0 again,
+            shifted by ``cycle_offset``).
+        aerial: the motion has flight phases.
+        cycle_offset: cyclic motions: (x, y, yaw) displacement of the base per cycle.
+        keyframes: initial keyframes; default one standing keyframe at phase 0.
+        frames: default number of frames of :meth:`to_reference`.
+        skill: default skill name of :meth:`save`.
+    """
+
+    def __init__(
+        self,
+        robot: str | RobotSpec = "go2w",
+        *,
+        duration_s: float = 1.0,
+        cyclic: bool = False,
+        aerial: bool = False,
+        cycle_offset: Sequence[float] = (0.0, 0.0, 0.0),
+        keyframes: Sequence[Keyframe] | None = None,
+        frames: int = 150,
+        skill: str = "Custom",
+        editing_time_s: float = 0.0,
+    ) -> None:
+        self.spec = robot if isinstance(robot, RobotSpec) else load_robot(robot)
+        self._lock = threading.RLock()
+        self._timing = Timing(duration_s, bool(cyclic), bool(aerial), tuple(cycle_offset))
+        kfs = list(keyframes) if keyframes else [self.standing_keyframe(0.0)]
+        self._keyframes: list[Keyframe] = sorted(kfs, key=lambda k: k.phase)
+        self._check_phases(self._keyframes)
+        self.frames = int(frames)
+        self.skill = skill
+        self._undo: list[tuple[list[Keyframe], Timing]] = []
+        self._redo: list[tuple[list[Keyframe], Timing]] = []
+        self._editing_s = float(editing_time_s)
+        self._last_edit = time.monotonic()
+        self._listeners: list = []
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_reference(cls, ref: Reference, **kwargs) -> KeyframeSession:
+        """A session reproducing ``ref``: its stored keyframes when it was made with this tool,
+        else keyframes picked from its frames (see :func:`keyframes_from_reference`)."""
+        from reference_gen.keyframes.simplify import session_from_reference
+
+        return session_from_reference(cls, ref, **kwargs)
+
+    @classmethod
+    def from_file(cls, path: str | Path, robot: str | None = None, **kwargs) -> KeyframeSession:
+        """A session from a reference ``.npz`` file or a trajectory program ``.py`` (executed
+        in the sandbox; ``robot`` is then required).
+
+        Raises:
+            FileNotFoundError, InvalidReferenceError, ValueError: with a message naming the
+                file and what is wrong.
+        """
+        from reference_gen.keyframes.simplify import load_motion
+
+        return cls.from_reference(load_motion(path, robot), **kwargs)
+
+    def standing_keyframe(self, phase: float) -> Keyframe:
+        """The robot standing on flat ground in its default pose."""
+        spec = self.spec
+        return Keyframe(
+            phase=phase,
+            base_pos=(0.0, 0.0, spec.standing_height),
+            base_rpy=(0.0, 0.0, 0.0),
+            feet=feet_of_joints(spec, spec.default_pose),
+        )
+
+    # ------------------------------------------------------------------ reading
+    @property
+    def keyframes(self) -> tuple[Keyframe, ...]:
+        """The keyframes, sorted by phase."""
+        with self._lock:
+            return tuple(self._keyframes)
+
+    @property
+    def timing(self) -> Timing:
+        """Duration, cyclic, aerial and the cycle offset."""
+        return self._timing
+
+    @property
+    def duration_s(self) -> float:
+        return self._timing.duration_s
+
+    @property
+    def cyclic(self) -> bool:
+        return self._timing.cyclic
+
+    @property
+    def aerial(self) -> bool:
+        return self._timing.aerial
+
+    @property
+    def editing_time_s(self) -> float:
+        """Seconds spent editing so far (gaps between edits capped at ``IDLE_CAP_S``)."""
+        with self._lock:
+            return self._editing_s + min(time.monotonic() - self._last_edit, IDLE_CAP_S)
+
+    def index_at(self, phase: float, tol: float = MIN_GAP) -> int | None:
+        """Index of the keyframe at ``phase``, or None."""
+        for i, k in enumerate(self.keyframes):
+            if abs(k.phase - phase) <= tol:
+                return i
+        return None
+
+    def sample(self, phases: np.ndarray | float) -> Pose:
+        """Interpolated base pose and base-frame foot targets at ``phases``."""
+        with self._lock:
+            return sample_pose(self._keyframes, self._timing, np.asarray(phases, dtype=float))
+
+    def joint_pos(self, index: int) -> np.ndarray:
+        """Leg joint angles (12,) of keyframe ``index`` (its direct angles, else IK)."""
+        k = self.keyframes[index]
+        if k.joint_pos is not None:
+            return np.array(k.joint_pos)
+        return solve_legs(self.spec, k.feet[None], np.array([k.phase]))[0]
+
+    # ------------------------------------------------------------------ editing
+    def add_listener(self, fn) -> None:
+        """Call ``fn()`` after every change (the editor redraws on it)."""
+        self._listeners.append(fn)
+
+    def _commit(self, keyframes: list[Keyframe], timing: Timing | None = None) -> None:
+        with self._lock:
+            keyframes = sorted(keyframes, key=lambda k: k.phase)
+            self._check_phases(keyframes, timing or self._timing)
+            self._undo.append((list(self._keyframes), self._timing))
+            del self._undo[:-UNDO_DEPTH]
+            self._redo.clear()
+            self._keyframes = keyframes
+            if timing is not None:
+                self._timing = timing
+            now = time.monotonic()
+            self._editing_s += min(now - self._last_edit, IDLE_CAP_S)
+            self._last_edit = now
+        for fn in list(self._listeners):
+            fn()
+
+    def _check_phases(self, keyframes: list[Keyframe], timing: Timing | None = None) -> None:
+        timing = timing or self._timing
+        if not keyframes:
+            raise ValueError("a motion needs at least one keyframe; the last one cannot go")
+        for k in keyframes:
+            hi_ok = k.phase < 1.0 - MIN_GAP if timing.cyclic else k.phase <= 1.0
+            if not (k.phase >= 0.0 and hi_ok):
+                span = "[0, 1) (cyclic: phase 1 is phase 0 again)" if timing.cyclic else "[0, 1]"
+                raise ValueError(f"keyframe phase {k.phase:g} is outside {span}")
+        gaps = np.diff([k.phase for k in keyframes])
+        if (gaps < MIN_GAP).any():
+            i = int(np.argmax(gaps < MIN_GAP))
+            raise ValueError(
+                f"two keyframes at phase {keyframes[i].phase:.4f}; move or delete one of them"
+            )
+
+    def _get(self, index: int) -> Keyframe:
+        n = len(self._keyframes)
+        if not -n <= index < n:
+            raise IndexError(f"no keyframe {index}; the session has {n} (0..{n - 1})")
+        return self._keyframes[index]
+
+    def _replace(self, index: int, kf: Keyframe) -> int:
+        with self._lock:
+            kfs = list(self._keyframes)
+            kfs[index] = kf
+            self._commit(kfs)
+            return self._keyframes.index(kf)
+
+    def add_keyframe(self, phase: float, keyframe: Keyframe | None = None) -> int:
+        """Insert a keyframe at ``phase``: ``keyframe`` moved there, or the interpolated pose
+        at that phase (its feet solved by IK). Returns its index."""
+        with self._lock:
+            if keyframe is None:
+                pose = self.sample(phase)
+                from reference_gen.keyframes.interpolation import quat_to_rpy
+
+                keyframe = Keyframe(
+                    phase,
+                    pose.base_pos[0],
+                    self._unwrapped_rpy(phase, quat_to_rpy(pose.base_quat[0])),
+                    pose.feet[0],
+                )
+            kf = keyframe.replace(phase=float(phase))
+            self._commit([*self._keyframes, kf])
+            return self._keyframes.index(kf)
+
+    def _unwrapped_rpy(self, phase: float, rpy: np.ndarray) -> np.ndarray:
+        """``rpy`` as the equivalent Euler angles nearest the previous keyframe's (a flip keeps
+        counting its pitch up instead of jumping back)."""
+        from reference_gen.keyframes.simplify import nearest_euler
+
+        prev = [k for k in self._keyframes if k.phase <= phase] or self._keyframes[:1]
+        return nearest_euler(rpy, prev[-1].base_rpy)
+
+    def delete_keyframe(self, index: int) -> None:
+        """Remove keyframe ``index`` (not the last one left)."""
+        with self._lock:
+            self._get(index)
+            kfs = list(self._keyframes)
+            del kfs[index]
+            self._commit(kfs)
+
+    def move_keyframe(self, index: int, phase: float) -> int:
+        """Move keyframe ``index`` to ``phase``; returns its new index."""
+        with self._lock:
+            return self._replace(index, self._get(index).replace(phase=float(phase)))
+
+    def duplicate_keyframe(self, index: int, phase: float) -> int:
+        """Copy keyframe ``index`` to ``phase``; returns the copy's index."""
+        with self._lock:
+            return self.add_keyframe(phase, self._get(index))
+
+    def set_base_pose(
+        self, index: int, pos: Sequence[float] | None = None, rpy: Sequence[float] | None = None
+    ) -> None:
+        """Set keyframe ``index``'s base position (world, m) and / or roll, pitch, yaw (rad).
+        The feet stay where they are in the base frame."""
+        with self._lock:
+            k = self._get(index)
+            self._replace(
+                index,
+                k.replace(
+                    base_pos=k.base_pos if pos is None else pos,
+                    base_rpy=k.base_rpy if rpy is None else rpy,
+                ),
+            )
+
+    def set_foot(self, index: int, leg: str, pos: Sequence[float]) -> None:
+        """Put ``leg``'s end effector of keyframe ``index`` at ``pos`` (base frame, m).
+
+        The leg is solved by IK at once; direct joint angles of the keyframe are replaced by
+        the solution (the other legs keep their angles).
+
+        Raises:
+            UnreachableTargetError: the target is out of reach or needs a joint past its
+                limit; the message names the leg and the distance. The keyframe is unchanged.
+        """
+        if leg not in LEGS:
+            raise ValueError(f"unknown leg {leg!r}; choose one of {', '.join(LEGS)}")
+        with self._lock:
+            k = self._get(index)
+            feet = np.array(k.feet)
+            feet[LEGS.index(leg)] = np.asarray(pos, dtype=float)
+            q = solve_legs(self.spec, feet[None], np.array([k.phase]))[0]
+            check_joint_limits(self.spec, q, k.phase)
+            joints = None
+            if k.joint_pos is not None:
+                joints = np.array(k.joint_pos)
+                j = LEGS.index(leg)
+                joints[3 * j : 3 * j + 3] = q[3 * j : 3 * j + 3]
+            self._replace(index, k.replace(feet=feet, joint_pos=joints))
+
+    def set_joints(self, index: int, joint_pos: Sequence[float] | None) -> None:
+        """Give keyframe ``index`` direct leg joint angles (12,), or None to solve its feet by IK
+        again. The feet follow from forward kinematics.
+
+        Raises:
+            UnreachableTargetError: an angle is outside its joint range.
+        """
+        with self._lock:
+            k = self._get(index)
+            if joint_pos is None:
+                self._replace(index, k.replace(joint_pos=None))
+                return
+            q = np.asarray(joint_pos, dtype=float).reshape(12)
+            check_joint_limits(self.spec, q, k.phase)
+            self._replace(index, k.replace(joint_pos=q, feet=feet_of_joints(self.spec, q)))
+
+    def set_contacts(self, index: int, contacts: Sequence[bool | None] | None) -> None:
+        """Override keyframe ``index``'s contact flags (None entries: derived from height)."""
+        with self._lock:
+            self._replace(index, self._get(index).replace(contacts=contacts))
+
+    def set_wheel_vel(self, index: int, wheel_vel: Sequence[float] | None) -> None:
+        """Give keyframe ``index`` wheel speeds (4,) rad/s, or None for rolling (Go2-W)."""
+        if not self.spec.has_wheels and wheel_vel is not None:
+            raise ValueError(f"robot {self.spec.name} has no wheels")
+        with self._lock:
+            self._replace(index, self._get(index).replace(wheel_vel=wheel_vel))
+
+    def mirror(self, index: int, plane: str = "left-right") -> None:
+        """Reflect keyframe ``index`` in the ``"left-right"`` or ``"front-rear"`` plane (see
+        :meth:`Keyframe.mirrored`); mirroring twice is the identity."""
+        if plane not in MIRROR_PLANES:
+            raise ValueError(f"unknown mirror plane {plane!r}; choose one of {MIRROR_PLANES}")
+        with self._lock:
+            self._replace(index, self._get(index).mirrored(plane))
+
+    def set_timing(
+        self,
+        *,
+        duration_s: float | None = None,
+        cyclic: bool | None = None,
+        aerial: bool | None = None,
+        cycle_offset: Sequence[float] | None = None,
+    ) -> None:
+        """Change the duration, cyclic / aerial flags or the per-cycle base offset."""
+        with self._lock:
+            t = self._timing
+            new = Timing(
+                t.duration_s if duration_s is None else duration_s,
+                t.cyclic if cyclic is None else bool(cyclic),
+                t.aerial if aerial is None else bool(aerial),
+                t.cycle_offset if cycle_offset is None else tuple(cycle_offset),
+            )
+            self._commit(list(self._keyframes), new)
+
+    def undo(self) -> bool:
+        """Undo the last edit; False when there is nothing to undo."""
+        return self._step(self._undo, self._redo)
+
+    def redo(self) -> bool:
+        """Redo the last undone edit; False when there is nothing to redo."""
+        return self._step(self._redo, self._undo)
+
+    def _step(self, source: list, target: list) -> bool:
+        with self._lock:
+            if not source:
+                return False
+            target.append((list(self._keyframes), self._timing))
+            self._keyframes, self._timing = source.pop()
+        for fn in list(self._listeners):
+            fn()
+        return True
+
+    # ------------------------------------------------------------------ output
+    def to_reference(self, frames: int | None = None, skill: str | None = None) -> Reference:
+        """The motion as a :class:`Reference` of ``frames`` frames (default ``self.frames``).
+
+        Raises:
+            UnreachableTargetError: a foot target between keyframes is out of reach.
+        """
+        with self._lock:
+            kfs, timing = list(self._keyframes), self._timing
+        meta = {
+            "generator": GENERATOR,
+            "prompt": "",
+            "num_keyframes": len(kfs),
+            "editing_time_s": round(self.editing_time_s, 1),
+            "keyframes": [k.to_dict() for k in kfs],
+            "cycle_offset": list(timing.cycle_offset),
+            "frames": int(frames or self.frames),
+        }
+        return build_reference(
+            self.spec,
+            kfs,
+            timing,
+            int(frames or self.frames),
+            skill=skill or self.skill,
+            meta=meta,
+        )
+
+    def check(self, config: str = DEFAULT_CONFIG, frames: int | None = None) -> UnitTestReport:
+        """Run the unit tests of ``config`` (C0-C4) on the motion, as for generated references.
+
+        Never raises for an unreachable target: the report then carries it as ``error``.
+        """
+        from reference_gen.keyframes.solve import UnreachableTargetError
+
+        try:
+            ref = self.to_reference(frames)
+        except UnreachableTargetError as exc:
+            err = ProgramError(kind="unreachable", message=str(exc), function="keyframes")
+            return UnitTestReport(passed=False, score=0.0, config=config, error=err)
+        return run_unit_tests(ref, config, spec=self.spec)
+
+    def save(
+        self,
+        skill: str | None = None,
+        *,
+        overwrite: bool = False,
+        folder: str | Path | None = None,
+        config: str = DEFAULT_CONFIG,
+    ) -> Path:
+        """Save the motion into the registry as ``<robot>/<Skill>.npz`` (env id
+        ``Mimic<Robot>-<Skill>-v0``), with its unit-test report and the keyframes in ``meta``
+        (generator ``"keyframe"``, ``num_keyframes``, ``editing_time_s``).
+
+        Raises:
+            ReferenceExistsError: the skill exists and ``overwrite`` is False.
+            UnreachableTargetError: a foot target is out of reach.
+        """
+        skill = skill or self.skill
+        ref = self.to_reference(skill=skill)
+        report = run_unit_tests(ref, config, spec=self.spec)
+        ref = ref.with_meta(unit_tests=report.to_dict())
+        path = save_reference(ref, overwrite=overwrite, folder=folder)
+        self.skill = skill
+        return path
+
+    def to_program(self) -> str:
+        """A trajectory program reproducing this motion (for ``mimic check`` and the LLM
+        repair loop); see :func:`reference_gen.keyframes.program.to_program`."""
+        from reference_gen.keyframes.program import to_program
+
+        return to_program(self)
+
+    def snapshot(self) -> tuple[tuple[Keyframe, ...], Timing]:
+        """The keyframes and timing, consistently read together."""
+        with self._lock:
+            return tuple(self._keyframes), self._timing
+
+    def __repr__(self) -> str:
+        t = self._timing
+        return (
+            f"KeyframeSession(robot={self.spec.name!r}, keyframes={len(self._keyframes)}, "
+            f"duration_s={t.duration_s:g}, cyclic={t.cyclic}, aerial={t.aerial})"
+        )
