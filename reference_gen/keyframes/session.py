@@ -43,6 +43,10 @@ IDLE_CAP_S = 120.0
 MIN_GAP = 1e-6
 """Two keyframes closer than this in phase are one keyframe."""
 UNDO_DEPTH = 200
+GROUP_S = 1.0
+"""Edits of one control closer together than this are one undo step (a drag)."""
+FORMAT = "mimic-keyframes/1"
+"""``format`` of a session file (``.json``): the keyframes and timing, for autosave."""
 
 
 class KeyframeSession:
@@ -86,6 +90,7 @@ class KeyframeSession:
         self._editing_s = float(editing_time_s)
         self._last_edit = time.monotonic()
         self._listeners: list = []
+        self._group: object = None
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -98,8 +103,8 @@ class KeyframeSession:
 
     @classmethod
     def from_file(cls, path: str | Path, robot: str | None = None, **kwargs) -> KeyframeSession:
-        """A session from a reference ``.npz`` file or a trajectory program ``.py`` (executed
-        in the sandbox; ``robot`` is then required).
+        """A session from a reference ``.npz``, a session ``.json`` (see :meth:`save_session`)
+        or a trajectory program ``.py`` (executed in the sandbox; ``robot`` is then required).
 
         Raises:
             FileNotFoundError, InvalidReferenceError, ValueError: with a message naming the
@@ -107,6 +112,14 @@ class KeyframeSession:
         """
         from reference_gen.keyframes.simplify import load_motion
 
+        if Path(path).suffix == ".json" and Path(path).is_file():
+            import json
+
+            try:
+                data = json.loads(Path(path).read_text())
+            except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+                raise ValueError(f"{path} is not valid JSON ({exc})") from None
+            return cls.from_dict(data, str(path))
         return cls.from_reference(load_motion(path, robot), **kwargs)
 
     def standing_keyframe(self, phase: float) -> Keyframe:
@@ -173,17 +186,24 @@ class KeyframeSession:
         """Call ``fn()`` after every change (the editor redraws on it)."""
         self._listeners.append(fn)
 
-    def _commit(self, keyframes: list[Keyframe], timing: Timing | None = None) -> None:
+    def _commit(
+        self, keyframes: list[Keyframe], timing: Timing | None = None, group: object = None
+    ) -> None:
+        """Apply an edit. Consecutive edits of the same ``group`` (one drag of a slider or
+        gizmo) within ``GROUP_S`` seconds are one step of the undo history."""
         with self._lock:
             keyframes = sorted(keyframes, key=lambda k: k.phase)
             self._check_phases(keyframes, timing or self._timing)
-            self._undo.append((list(self._keyframes), self._timing))
-            del self._undo[:-UNDO_DEPTH]
+            now = time.monotonic()
+            merge = group is not None and group == self._group and now - self._last_edit < GROUP_S
+            if not merge:
+                self._undo.append((list(self._keyframes), self._timing))
+                del self._undo[:-UNDO_DEPTH]
+            self._group = group
             self._redo.clear()
             self._keyframes = keyframes
             if timing is not None:
                 self._timing = timing
-            now = time.monotonic()
             self._editing_s += min(now - self._last_edit, IDLE_CAP_S)
             self._last_edit = now
         for fn in list(self._listeners):
@@ -211,11 +231,11 @@ class KeyframeSession:
             raise IndexError(f"no keyframe {index}; the session has {n} (0..{n - 1})")
         return self._keyframes[index]
 
-    def _replace(self, index: int, kf: Keyframe) -> int:
+    def _replace(self, index: int, kf: Keyframe, group: object = None) -> int:
         with self._lock:
             kfs = list(self._keyframes)
             kfs[index] = kf
-            self._commit(kfs)
+            self._commit(kfs, group=group)
             return self._keyframes.index(kf)
 
     def add_keyframe(self, phase: float, keyframe: Keyframe | None = None) -> int:
@@ -275,6 +295,7 @@ class KeyframeSession:
                     base_pos=k.base_pos if pos is None else pos,
                     base_rpy=k.base_rpy if rpy is None else rpy,
                 ),
+                group=("base", index),
             )
 
     def set_foot(self, index: int, leg: str, pos: Sequence[float]) -> None:
@@ -300,7 +321,7 @@ class KeyframeSession:
                 joints = np.array(k.joint_pos)
                 j = LEGS.index(leg)
                 joints[3 * j : 3 * j + 3] = q[3 * j : 3 * j + 3]
-            self._replace(index, k.replace(feet=feet, joint_pos=joints))
+            self._replace(index, k.replace(feet=feet, joint_pos=joints), group=("foot", index, leg))
 
     def set_joints(self, index: int, joint_pos: Sequence[float] | None) -> None:
         """Give keyframe ``index`` direct leg joint angles (12,), or None to solve its feet by IK
@@ -446,6 +467,74 @@ class KeyframeSession:
         from reference_gen.keyframes.program import to_program
 
         return to_program(self)
+
+    def to_dict(self) -> dict:
+        """The session as JSON-ready data (keyframes, timing, robot, skill, editing time)."""
+        kfs, t = self.snapshot()
+        return {
+            "format": FORMAT,
+            "robot": self.spec.name,
+            "skill": self.skill,
+            "duration_s": t.duration_s,
+            "cyclic": t.cyclic,
+            "aerial": t.aerial,
+            "cycle_offset": list(t.cycle_offset),
+            "frames": self.frames,
+            "editing_time_s": round(self.editing_time_s, 1),
+            "keyframes": [k.to_dict() for k in kfs],
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict, source: str = "<session>") -> KeyframeSession:
+        """Inverse of :meth:`to_dict`.
+
+        Raises:
+            ValueError: not a session (the message names ``source`` and the field).
+        """
+        if not isinstance(d, dict) or d.get("format") != FORMAT:
+            raise ValueError(f"{source} is not a keyframe session file (format {FORMAT!r})")
+        try:
+            return cls(
+                d["robot"],
+                duration_s=d["duration_s"],
+                cyclic=d["cyclic"],
+                aerial=d["aerial"],
+                cycle_offset=d["cycle_offset"],
+                keyframes=[Keyframe.from_dict(k) for k in d["keyframes"]],
+                frames=d.get("frames", 150),
+                skill=d.get("skill", "Custom"),
+                editing_time_s=d.get("editing_time_s", 0.0),
+            )
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(
+                f"{source}: malformed keyframe session ({type(exc).__name__}: {exc})"
+            ) from None
+
+    def save_session(self, path: str | Path) -> Path:
+        """Write the session to a ``.json`` file atomically (the editor's autosave)."""
+        import json
+        import os
+        import tempfile
+
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".tmp", dir=path.parent)
+        with os.fdopen(fd, "w") as fh:
+            json.dump(self.to_dict(), fh)
+        os.replace(tmp, path)
+        return path
+
+    def replace_with(self, other: KeyframeSession) -> None:
+        """Take ``other``'s keyframes and timing (undoable); the robot must be the same."""
+        if other.spec.name != self.spec.name:
+            raise ValueError(
+                f"that motion is for {other.spec.name}, this editor edits {self.spec.name}; "
+                f"start the editor with --robot {other.spec.name}"
+            )
+        kfs, timing = other.snapshot()
+        self._commit(list(kfs), timing)
+        self.skill = other.skill
+        self.frames = other.frames
 
     def snapshot(self) -> tuple[tuple[Keyframe, ...], Timing]:
         """The keyframes and timing, consistently read together."""

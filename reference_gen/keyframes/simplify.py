@@ -69,7 +69,10 @@ def load_motion(path: str | Path, robot: str | None = None) -> Reference:
             raise ValueError(f"program {path} does not run: {result.error}")
         return result.reference
     if path.suffix != ".npz":
-        raise ValueError(f"{path} is neither a reference (.npz) nor a trajectory program (.py)")
+        raise ValueError(
+            f"{path} is neither a reference (.npz), a keyframe session (.json) nor a trajectory "
+            "program (.py)"
+        )
     return references.load_file(path)
 
 

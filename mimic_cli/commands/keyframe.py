@@ -1,0 +1,75 @@
+"""``mimic keyframe [SKILL|FILE] --robot go2w``: the keyframe editor in the browser."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+NAME = "keyframe"
+HELP = "author or edit a reference by hand in a browser editor (needs the [ui] extra)"
+ORDER = 35
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "motion",
+        nargs="?",
+        help="a skill name, an env id, a reference .npz, a session .json or a program .py "
+        "(default: a new motion, standing)",
+    )
+    p.add_argument("--robot", help="go2 or go2w (default go2w for a new motion)")
+    p.add_argument("--port", type=int, default=8080, help="port to serve on (default 8080)")
+    p.add_argument(
+        "--host",
+        default="127.0.0.1",
+        help="interface to listen on (default 127.0.0.1; 0.0.0.0 to reach it from other machines)",
+    )
+    p.add_argument("--ghost", help="a reference shown translucent beside the robot")
+    p.add_argument("--autosave", type=Path, help="write the session (.json) here after every edit")
+    p.add_argument("--duration", type=float, default=1.0, help="new motion: seconds (default 1)")
+    p.add_argument("--cyclic", action="store_true", help="new motion: it repeats")
+
+
+def open_session(text: str, robot: str | None):
+    """A KeyframeSession from a skill / env id / file path."""
+    from mimic_cli.commands.render import resolve_reference
+    from reference_gen.keyframes import KeyframeSession
+
+    path = Path(text).expanduser()
+    if path.suffix in (".npz", ".json", ".py") or path.is_file():
+        return KeyframeSession.from_file(path, robot=robot)
+    return KeyframeSession.from_reference(resolve_reference(text, robot))
+
+
+def run(args: argparse.Namespace) -> int:
+    from mimic_cli.ui import require_viser, start_server
+
+    require_viser()
+    from mimic_cli.commands.render import resolve_reference
+    from mimic_cli.ui.editor import KeyframeEditor, wait_forever
+    from mimic_envs.robots import normalize_name
+    from reference_gen.keyframes import KeyframeSession
+
+    if args.motion:
+        session = open_session(args.motion, args.robot)
+    else:
+        session = KeyframeSession(
+            normalize_name(args.robot or "go2w"), duration_s=args.duration, cyclic=args.cyclic
+        )
+    robot = session.spec.name
+    server, url = start_server(args.host, args.port)
+    editor = KeyframeEditor(
+        server,
+        session,
+        loader=lambda text: open_session(text, robot),
+        ghost_loader=lambda text: resolve_reference(text, robot),
+        autosave=args.autosave,
+    )
+    if args.ghost:
+        editor.panel.ghost_text.value = args.ghost
+        editor.set_ghost(args.ghost, True)
+        editor.panel.ghost.value = True
+    print(f"keyframe editor for {robot} ({len(session.keyframes)} keyframes): {url}", flush=True)
+    print("Ctrl-C to stop", flush=True)
+    wait_forever(server, editor)
+    return 0

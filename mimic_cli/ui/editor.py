@@ -1,0 +1,278 @@
+"""The keyframe editor in the browser: a viser scene and panel around one `KeyframeSession`.
+
+Every control calls the session's editing API; the session's change listener redraws the
+scene (robot, gizmos, foot trails, failing frames) and re-runs the unit tests. All browser
+tabs connected to the server share the one session and see each other's edits.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from mimic_cli.ui.panel import EditorPanel
+from mimic_cli.ui.robot_scene import RobotScene, add_ground
+from mimic_cli.ui.timeline import Player
+from mimic_envs import rotations
+from mimic_envs.references import Reference
+from mimic_envs.robots import LEGS
+from reference_gen.keyframes import KeyframeSession, UnreachableTargetError
+from reference_gen.keyframes.interpolation import quat_from_rpy, quat_to_rpy
+from reference_gen.keyframes.simplify import nearest_euler
+from reference_gen.keyframes.verdict import failing_frames
+
+LEG_COLORS = {"FL": (230, 90, 60), "FR": (60, 160, 90), "RL": (70, 110, 220), "RR": (200, 150, 40)}
+FAIL_COLOR = (220, 30, 30)
+
+
+class KeyframeEditor:
+    """Serve ``session`` in ``server``'s scene and GUI.
+
+    Args:
+        server: a ``viser.ViserServer``.
+        session: the session edited.
+        loader: turns the panel's Load text (skill name or file path) into a session; its
+            errors are shown in the panel.
+        ghost_loader: turns a name into a reference to show as a ghost.
+        autosave: write the session (``.json``) here after every edit.
+    """
+
+    def __init__(
+        self,
+        server,
+        session: KeyframeSession,
+        *,
+        loader: Callable[[str], KeyframeSession] | None = None,
+        ghost_loader: Callable[[str], Reference] | None = None,
+        autosave: Path | None = None,
+    ) -> None:
+        self.server = server
+        self.session = session
+        self.spec = session.spec
+        self.loader = loader
+        self.ghost_loader = ghost_loader
+        self.autosave = autosave
+        self.selected = 0
+        self.reference: Reference | None = None
+        self.ghost: Reference | None = None
+        self._lock = threading.RLock()
+        self._syncing = False
+        add_ground(server)
+        server.initial_camera.position = (1.4, -1.6, 1.0)
+        server.initial_camera.look_at = (0.0, 0.0, 0.3)
+        self.robot = RobotScene(server, self.spec, "/robot")
+        self.ghost_robot = RobotScene(server, self.spec, "/ghost", ghost=True)
+        self.ghost_robot.visible = False
+        self._trails = None
+        self._fails = None
+        self._make_gizmos()
+        self.panel = EditorPanel(server, self)
+        self.player = Player(self.panel.phase, lambda: self.session.duration_s)
+        session.add_listener(self.refresh)
+        self.refresh()
+
+    # ----------------------------------------------------------------- gizmos
+    def _make_gizmos(self) -> None:
+        scene = self.server.scene
+        self.base_gizmo = scene.add_transform_controls("/gizmo/base", scale=0.35)
+        self.base_gizmo.on_update(self._guard(self._on_base_gizmo))
+        self.foot_gizmos = {}
+        for leg in LEGS:
+            g = scene.add_transform_controls(
+                f"/gizmo/{leg}", scale=0.12, disable_rotations=True, depth_test=False
+            )
+            g.on_update(self._guard(lambda ev, leg=leg: self._on_foot_gizmo(ev, leg)))
+            self.foot_gizmos[leg] = g
+
+    def _on_base_gizmo(self, event) -> None:
+        if self._syncing:
+            return
+        k = self.session.keyframes[self.selected]
+        rpy = nearest_euler(quat_to_rpy(np.asarray(self.base_gizmo.wxyz)), k.base_rpy)
+        self.session.set_base_pose(self.selected, pos=np.asarray(self.base_gizmo.position), rpy=rpy)
+
+    def _on_foot_gizmo(self, event, leg: str) -> None:
+        if self._syncing:
+            return
+        k = self.session.keyframes[self.selected]
+        quat = quat_from_rpy(k.base_rpy)
+        world = np.asarray(self.foot_gizmos[leg].position, dtype=float)
+        local = rotations.quat_rotate_inverse(quat, world - k.base_pos)
+        self.session.set_foot(self.selected, leg, local)
+
+    # ----------------------------------------------------------------- errors
+    def _guard(self, fn: Callable) -> Callable:
+        """Run a callback; show any failure in the panel instead of losing the server."""
+
+        def wrapped(*args, **kwargs):
+            try:
+                self.message("")
+                return fn(*args, **kwargs)
+            except UnreachableTargetError as exc:
+                self.message(f"**cannot do that:** {exc}")
+                self.sync_controls()
+            except (ValueError, LookupError, OSError) as exc:
+                self.message(f"**error:** {exc}")
+                self.sync_controls()
+            except Exception as exc:  # never take the editor down for one bad event
+                self.message(f"**unexpected error** ({type(exc).__name__}): {exc}")
+                self.sync_controls()
+
+        return wrapped
+
+    def message(self, text: str) -> None:
+        """Show ``text`` (markdown) at the top of the panel."""
+        if hasattr(self, "panel"):
+            self.panel.status.content = text
+
+    # ----------------------------------------------------------------- redraw
+    def select(self, index: int) -> None:
+        """Make keyframe ``index`` the one the controls edit, and show it."""
+        n = len(self.session.keyframes)
+        self.selected = max(0, min(int(index), n - 1))
+        phase = self.session.keyframes[self.selected].phase
+        self.sync_controls()
+        with self._sync():
+            self.panel.phase.value = round(phase, 4)
+        self.show_phase(phase)
+
+    def refresh(self) -> None:
+        """Recompute the reference and verdict after a change; redraw everything."""
+        with self._lock:
+            n = len(self.session.keyframes)
+            self.selected = min(self.selected, n - 1)
+            config = self.panel.config.value
+            report = self.session.check(config)
+            self.reference = report.reference
+            fails = {}
+            if self.reference is not None:
+                fails = failing_frames(self.reference, self.spec, config)
+            self.panel.show_verdict(report, fails)
+            self._draw_trails(fails)
+            self.sync_controls()
+            self.show_phase(self.panel.phase.value)
+            if self.autosave is not None:
+                self.session.save_session(self.autosave)
+
+    def _draw_trails(self, fails: dict[str, np.ndarray]) -> None:
+        ref = self.reference
+        show = self.panel.trails.value
+        if ref is None:
+            return
+        segs, cols = [], []
+        for k, leg in enumerate(LEGS):
+            p = ref.foot_pos[:, k]
+            segs.append(np.stack([p[:-1], p[1:]], axis=1))
+            cols.append(
+                np.broadcast_to(np.array(LEG_COLORS[leg], dtype=np.uint8), (len(p) - 1, 2, 3))
+            )
+        self._trails = self.server.scene.add_line_segments(
+            "/trails", np.concatenate(segs), np.concatenate(cols), thickness=0.006, visible=show
+        )
+        bad = np.unique(np.concatenate([v for v in fails.values()] or [np.zeros(0, int)]))
+        pts = ref.base_pos[bad.astype(int)] if bad.size else np.zeros((1, 3))
+        self._fails = self.server.scene.add_point_cloud(
+            "/failing_frames",
+            pts.astype(np.float32),
+            FAIL_COLOR,
+            point_size=0.03,
+            point_shape="circle",
+            visible=bool(bad.size),
+        )
+
+    def _sync(self):
+        editor = self
+
+        class _Guard:
+            def __enter__(self):
+                editor._syncing = True
+
+            def __exit__(self, *exc):
+                editor._syncing = False
+
+        return _Guard()
+
+    def sync_controls(self) -> None:
+        """Put the sliders and gizmos on the selected keyframe's values."""
+        if not hasattr(self, "panel"):
+            return
+        k = self.session.keyframes[self.selected]
+        with self._sync():
+            self.panel.show_keyframe(self.selected, k, self.session)
+            quat = quat_from_rpy(k.base_rpy)
+            self.base_gizmo.position = k.base_pos
+            self.base_gizmo.wxyz = quat
+            for j, leg in enumerate(LEGS):
+                self.foot_gizmos[leg].position = k.base_pos + rotations.quat_rotate(quat, k.feet[j])
+
+    def show_phase(self, phase: float) -> None:
+        """Pose the robot (and the ghost) at ``phase``: the keyframe itself at a keyframe."""
+        idx = self.session.index_at(phase, tol=5e-4)
+        if idx is not None and not self.player.playing:
+            k = self.session.keyframes[idx]
+            try:
+                q = self.session.joint_pos(idx)
+            except UnreachableTargetError:
+                q = self.spec.default_pose
+            self.robot.set_state(k.base_pos, quat_from_rpy(k.base_rpy), q)
+        elif self.reference is not None:
+            f = self.reference.sample(phase)
+            self.robot.set_state(f.base_pos, f.base_quat, f.joint_pos)
+        if self.ghost is not None and self.ghost_robot.visible:
+            g = self.ghost.sample(phase)
+            self.ghost_robot.set_state(g.base_pos, g.base_quat, g.joint_pos)
+        if hasattr(self, "panel"):
+            self.panel.draw_timeline(phase)
+
+    # ----------------------------------------------------------------- file actions
+    def save(self, skill: str, overwrite: bool) -> None:
+        from mimic_envs.references import env_id
+
+        path = self.session.save(skill.strip(), overwrite=overwrite)
+        self.message(f"saved `{path}`; env id **{env_id(self.spec.name, self.session.skill)}**")
+
+    def save_program(self, path_text: str, overwrite: bool) -> None:
+        path = Path(path_text.strip()).expanduser()
+        if path.suffix != ".py":
+            raise ValueError(f"program file {path} must end in .py")
+        if path.exists() and not overwrite:
+            raise FileExistsError(f"{path} exists; tick Overwrite to replace it")
+        source = self.session.to_program()
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.tmp")
+        tmp.write_text(source)
+        tmp.replace(path)
+        self.message(f"wrote `{path}`; check it with `mimic check {path} --robot {self.spec.name}`")
+
+    def load(self, text: str) -> None:
+        if self.loader is None or not text.strip():
+            raise ValueError("type a skill name or a file path to load")
+        other = self.loader(text.strip())
+        self.session.replace_with(other)
+        self.select(0)
+        self.message(f"loaded **{text.strip()}** ({len(other.keyframes)} keyframes)")
+
+    def set_ghost(self, text: str, show: bool) -> None:
+        if show and text.strip():
+            if self.ghost_loader is None:
+                raise ValueError("no ghost source")
+            self.ghost = self.ghost_loader(text.strip())
+        self.ghost_robot.visible = bool(show and self.ghost is not None)
+        self.show_phase(self.panel.phase.value)
+
+    def close(self) -> None:
+        self.player.stop()
+
+
+def wait_forever(server, editor) -> None:  # pragma: no cover - interactive
+    """Block until Ctrl-C, then stop the server."""
+    try:
+        while True:
+            time.sleep(1.0)
+    finally:
+        editor.close()
+        server.stop()

@@ -1,0 +1,130 @@
+"""The browser tools in a real browser: `mimic keyframe` and `mimic view` in headless Chromium.
+
+Skipped, with the reason, where Chromium or its driver is missing (CI installs both).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+import pytest
+from selenium.webdriver.common.by import By
+
+from tests.ui.conftest import (
+    Server,
+    canvas_pixels,
+    free_port,
+    nudge,
+    robot_pixels,
+    screenshot_dir,
+    slider,
+    wait_for,
+    wait_for_scene,
+)
+
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(600)]
+
+
+def _foot_z(autosave, leg=0):
+    data = json.loads(autosave.read_text())
+    return data["keyframes"][0]["feet"][leg][2]
+
+
+@pytest.fixture
+def editor(tmp_path, isolated_mimic_home):
+    autosave = tmp_path / "session.json"
+    server = Server(
+        ["keyframe", "--robot", "go2w", "--port", str(free_port()), "--autosave", str(autosave)],
+        isolated_mimic_home,
+    )
+    wait_for(autosave.is_file, 60, "the first autosave")
+    yield server, autosave
+    server.stop()
+
+
+def test_keyframe_editor_draws_the_robot_and_a_slider_moves_the_foot(
+    editor, browsers, tmp_path
+):
+    server, autosave = editor
+    d = browsers.new(server.url)
+    wait_for_scene(d, "FL Z")
+    shots = screenshot_dir(tmp_path)
+    img = canvas_pixels(d, shots / "keyframe_editor.png")
+    assert img.std() > 10, "the canvas is blank"
+    assert robot_pixels(img) > 150, "no robot geoms in the scene"
+
+    before = _foot_z(autosave)
+    nudge(d, "FL Z", 6)  # 6 steps of 5 mm up
+    wait_for(lambda: _foot_z(autosave) > before + 0.01, 30, "the session's FL target to rise")
+    after = canvas_pixels(d, shots / "keyframe_editor_after_slider.png")
+    assert np.abs(after.astype(int) - img.astype(int)).sum() > 0  # the leg moved on screen
+    assert server.alive
+
+
+def test_editor_survives_disconnects_two_browsers_and_a_bad_file(
+    editor, browsers, tmp_path
+):
+    server, autosave = editor
+    a = browsers.new(server.url)
+    b = browsers.new(server.url)
+    wait_for_scene(a, "FR Z")
+    wait_for_scene(b, "FR Z")
+
+    # an edit in one browser shows in the other (one session, shared state)
+    start = _foot_z(autosave, 1)
+    nudge(a, "FR Z", 4)
+    wait_for(lambda: _foot_z(autosave, 1) > start + 0.01, 30, "the FR target to rise")
+    z = _foot_z(autosave, 1)
+    wait_for(
+        lambda: abs(float(slider(b, "FR Z").get_attribute("aria-valuenow")) - z) < 2e-3,
+        30,
+        "the second browser's slider to follow",
+    )
+
+    # a client that disconnects in the middle of a drag does not take the server down
+    nudge(b, "FR Z", 2, "ARROW_DOWN")
+    browsers.close(b)
+    time.sleep(1.0)
+    assert server.alive, server.output()
+    c = browsers.new(server.url)
+    wait_for_scene(c, "FR Z")
+    z = _foot_z(autosave, 1)
+    nudge(c, "FR Z", 4, "ARROW_DOWN")
+    wait_for(lambda: _foot_z(autosave, 1) < z - 0.01, 30, "an edit after the disconnect")
+
+    # a bad file to load: a clear message in the panel, the server alive
+    bad = tmp_path / "broken.npz"
+    bad.write_bytes(b"this is not a reference")
+    field = c.find_element(By.ID, c.find_element(By.XPATH, "//label[text()='Load (skill or file)']").get_attribute("for"))
+    c.execute_script("arguments[0].scrollIntoView({block: 'center'});", field)
+    field.clear()
+    field.send_keys(str(bad))
+    time.sleep(0.5)
+    button = c.find_element(By.XPATH, "//button[.//*[text()='Load'] or text()='Load']")
+    c.execute_script("arguments[0].scrollIntoView({block: 'center'});", button)
+    button.click()
+    wait_for(lambda: "broken.npz" in c.page_source and "error" in c.page_source, 30,
+             "the error message in the panel")
+    c.save_screenshot(str(screenshot_dir(tmp_path) / "keyframe_editor_bad_file.png"))
+    assert server.alive, server.output()
+
+
+def test_view_plays_a_reference(browsers, tmp_path, isolated_mimic_home):
+    server = Server(["view", "FrontFlip", "--port", str(free_port())], isolated_mimic_home)
+    try:
+        d = browsers.new(server.url)
+        wait_for_scene(d, "Phase")
+        shots = screenshot_dir(tmp_path)
+        img = canvas_pixels(d, shots / "view_reference.png")
+        assert img.std() > 10, "the canvas is blank"
+        assert robot_pixels(img) > 150, "no robot geoms in the scene"
+        nudge(d, "Phase", 1, "END")  # the end of the flip: landed
+        wait_for(lambda: "phase 0.000" not in d.page_source, 30, "the phase readout to move")
+        time.sleep(1.0)
+        later = canvas_pixels(d, shots / "view_reference_mid_flip.png")
+        assert np.abs(later.astype(int) - img.astype(int)).mean() > 0.5, "the robot did not move"
+        assert server.alive
+    finally:
+        server.stop()
