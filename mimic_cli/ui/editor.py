@@ -105,10 +105,14 @@ class KeyframeEditor:
         self.session.set_foot(self.selected, leg, local)
 
     # ----------------------------------------------------------------- errors
-    def _guard(self, fn: Callable) -> Callable:
-        """Run a callback; show any failure in the panel instead of losing the server."""
+    def _guard(self, fn: Callable, where: str = "status") -> Callable:
+        """Run a callback; show any failure in the panel instead of losing the server.
+
+        ``where``: the panel's message area next to the control (``"status"`` at the top,
+        ``"file_status"`` under the file buttons)."""
 
         def wrapped(*args, **kwargs):
+            self._where = where
             try:
                 self.message("")
                 return fn(*args, **kwargs)
@@ -125,9 +129,9 @@ class KeyframeEditor:
         return wrapped
 
     def message(self, text: str) -> None:
-        """Show ``text`` (markdown) at the top of the panel."""
+        """Show ``text`` (markdown) in the message area of the control being used."""
         if hasattr(self, "panel"):
-            self.panel.status.content = text
+            getattr(self.panel, getattr(self, "_where", "status")).content = text
 
     # ----------------------------------------------------------------- redraw
     def select(self, index: int) -> None:

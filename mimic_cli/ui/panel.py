@@ -71,6 +71,7 @@ class EditorPanel:
             self.save_program = gui.add_button("Save as program")
             self.load_text = gui.add_text("Load (skill or file)", "")
             self.load = gui.add_button("Load")
+            self.file_status = gui.add_markdown("")
         with gui.add_folder("Display"):
             self.trails = gui.add_checkbox("Foot trails", True)
             self.ghost_text = gui.add_text("Ghost (skill or file)", "")
@@ -132,11 +133,15 @@ class EditorPanel:
         self.aerial.on_update(edit(lambda e: s.set_timing(aerial=self.aerial.value)))
         self.offset.on_update(edit(lambda e: s.set_timing(cycle_offset=self.offset.value)))
         self.config.on_update(g(lambda e: ed.refresh()))
-        self.save.on_click(g(lambda e: ed.save(self.skill.value, self.overwrite.value)))
+
+        def file_action(fn):
+            return ed._guard(fn, "file_status")
+
+        self.save.on_click(file_action(lambda e: ed.save(self.skill.value, self.overwrite.value)))
         self.save_program.on_click(
-            g(lambda e: ed.save_program(self.program_path.value, self.overwrite.value))
+            file_action(lambda e: ed.save_program(self.program_path.value, self.overwrite.value))
         )
-        self.load.on_click(g(lambda e: ed.load(self.load_text.value)))
+        self.load.on_click(file_action(lambda e: ed.load(self.load_text.value)))
         self.ghost.on_update(g(lambda e: ed.set_ghost(self.ghost_text.value, self.ghost.value)))
         self.trails.on_update(
             g(lambda e: setattr(ed._trails, "visible", self.trails.value) if ed._trails else None)

@@ -45,8 +45,6 @@ MIN_GAP = 1e-6
 UNDO_DEPTH = 200
 GROUP_S = 1.0
 """Edits of one control closer together than this are one undo step (a drag)."""
-FORMAT = "mimic-keyframes/1"
-"""``format`` of a session file (``.json``): the keyframes and timing, for autosave."""
 
 
 class KeyframeSession:
@@ -113,13 +111,9 @@ class KeyframeSession:
         from reference_gen.keyframes.simplify import load_motion
 
         if Path(path).suffix == ".json" and Path(path).is_file():
-            import json
+            from reference_gen.keyframes.session_file import read_session
 
-            try:
-                data = json.loads(Path(path).read_text())
-            except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-                raise ValueError(f"{path} is not valid JSON ({exc})") from None
-            return cls.from_dict(data, str(path))
+            return read_session(cls, path)
         return cls.from_reference(load_motion(path, robot), **kwargs)
 
     def standing_keyframe(self, phase: float) -> Keyframe:
@@ -469,60 +463,23 @@ class KeyframeSession:
         return to_program(self)
 
     def to_dict(self) -> dict:
-        """The session as JSON-ready data (keyframes, timing, robot, skill, editing time)."""
-        kfs, t = self.snapshot()
-        return {
-            "format": FORMAT,
-            "robot": self.spec.name,
-            "skill": self.skill,
-            "duration_s": t.duration_s,
-            "cyclic": t.cyclic,
-            "aerial": t.aerial,
-            "cycle_offset": list(t.cycle_offset),
-            "frames": self.frames,
-            "editing_time_s": round(self.editing_time_s, 1),
-            "keyframes": [k.to_dict() for k in kfs],
-        }
+        """The session as JSON-ready data (see :mod:`reference_gen.keyframes.session_file`)."""
+        from reference_gen.keyframes.session_file import session_to_dict
+
+        return session_to_dict(self)
 
     @classmethod
     def from_dict(cls, d: dict, source: str = "<session>") -> KeyframeSession:
-        """Inverse of :meth:`to_dict`.
+        """Inverse of :meth:`to_dict`; ValueError naming ``source`` when malformed."""
+        from reference_gen.keyframes.session_file import session_from_dict
 
-        Raises:
-            ValueError: not a session (the message names ``source`` and the field).
-        """
-        if not isinstance(d, dict) or d.get("format") != FORMAT:
-            raise ValueError(f"{source} is not a keyframe session file (format {FORMAT!r})")
-        try:
-            return cls(
-                d["robot"],
-                duration_s=d["duration_s"],
-                cyclic=d["cyclic"],
-                aerial=d["aerial"],
-                cycle_offset=d["cycle_offset"],
-                keyframes=[Keyframe.from_dict(k) for k in d["keyframes"]],
-                frames=d.get("frames", 150),
-                skill=d.get("skill", "Custom"),
-                editing_time_s=d.get("editing_time_s", 0.0),
-            )
-        except (KeyError, TypeError, ValueError) as exc:
-            raise ValueError(
-                f"{source}: malformed keyframe session ({type(exc).__name__}: {exc})"
-            ) from None
+        return session_from_dict(cls, d, source)
 
     def save_session(self, path: str | Path) -> Path:
         """Write the session to a ``.json`` file atomically (the editor's autosave)."""
-        import json
-        import os
-        import tempfile
+        from reference_gen.keyframes.session_file import write_session
 
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".tmp", dir=path.parent)
-        with os.fdopen(fd, "w") as fh:
-            json.dump(self.to_dict(), fh)
-        os.replace(tmp, path)
-        return path
+        return write_session(self, path)
 
     def replace_with(self, other: KeyframeSession) -> None:
         """Take ``other``'s keyframes and timing (undoable); the robot must be the same."""

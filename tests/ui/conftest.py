@@ -154,8 +154,10 @@ def wait_for_scene(d, label: str, timeout: float = 90.0) -> None:
     from selenium.webdriver.common.by import By
 
     wait_for(
-        lambda: d.find_elements(By.XPATH, f"//label[text()='{label}']")
-        and d.find_elements(By.TAG_NAME, "canvas"),
+        lambda: (
+            d.find_elements(By.XPATH, f"//label[text()='{label}']")
+            and d.find_elements(By.TAG_NAME, "canvas")
+        ),
         timeout,
         f"the panel ({label}) and the canvas",
     )

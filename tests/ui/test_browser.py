@@ -44,9 +44,7 @@ def editor(tmp_path, isolated_mimic_home):
     server.stop()
 
 
-def test_keyframe_editor_draws_the_robot_and_a_slider_moves_the_foot(
-    editor, browsers, tmp_path
-):
+def test_keyframe_editor_draws_the_robot_and_a_slider_moves_the_foot(editor, browsers, tmp_path):
     server, autosave = editor
     d = browsers.new(server.url)
     wait_for_scene(d, "FL Z")
@@ -63,9 +61,7 @@ def test_keyframe_editor_draws_the_robot_and_a_slider_moves_the_foot(
     assert server.alive
 
 
-def test_editor_survives_disconnects_two_browsers_and_a_bad_file(
-    editor, browsers, tmp_path
-):
+def test_editor_survives_disconnects_two_browsers_and_a_bad_file(editor, browsers, tmp_path):
     server, autosave = editor
     a = browsers.new(server.url)
     b = browsers.new(server.url)
@@ -97,7 +93,9 @@ def test_editor_survives_disconnects_two_browsers_and_a_bad_file(
     # a bad file to load: a clear message in the panel, the server alive
     bad = tmp_path / "broken.npz"
     bad.write_bytes(b"this is not a reference")
-    field = c.find_element(By.ID, c.find_element(By.XPATH, "//label[text()='Load (skill or file)']").get_attribute("for"))
+    field = c.find_element(
+        By.XPATH, "//label[text()='Load (skill or file)']/ancestor::div[.//input][1]//input"
+    )
     c.execute_script("arguments[0].scrollIntoView({block: 'center'});", field)
     field.clear()
     field.send_keys(str(bad))
@@ -105,8 +103,12 @@ def test_editor_survives_disconnects_two_browsers_and_a_bad_file(
     button = c.find_element(By.XPATH, "//button[.//*[text()='Load'] or text()='Load']")
     c.execute_script("arguments[0].scrollIntoView({block: 'center'});", button)
     button.click()
-    wait_for(lambda: "broken.npz" in c.page_source and "error" in c.page_source, 30,
-             "the error message in the panel")
+    wait_for(
+        lambda: "broken.npz" in c.page_source and "error" in c.page_source,
+        30,
+        "the error message in the panel",
+    )
+    time.sleep(1.0)  # let the panel draw the message under the Load button
     c.save_screenshot(str(screenshot_dir(tmp_path) / "keyframe_editor_bad_file.png"))
     assert server.alive, server.output()
 

@@ -1,0 +1,84 @@
+"""Session files (``.json``): a keyframe session's keyframes and timing, for autosave and reopening.
+
+Layout: ``{"format": "mimic-keyframes/1", "robot", "skill", "duration_s", "cyclic", "aerial",
+"cycle_offset": [x, y, yaw], "frames", "editing_time_s", "keyframes": [Keyframe.to_dict()]}``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+from reference_gen.keyframes.keyframe import Keyframe
+
+FORMAT = "mimic-keyframes/1"
+"""``format`` of a session file."""
+
+
+def session_to_dict(session) -> dict:
+    """The session as JSON-ready data."""
+    kfs, t = session.snapshot()
+    return {
+        "format": FORMAT,
+        "robot": session.spec.name,
+        "skill": session.skill,
+        "duration_s": t.duration_s,
+        "cyclic": t.cyclic,
+        "aerial": t.aerial,
+        "cycle_offset": list(t.cycle_offset),
+        "frames": session.frames,
+        "editing_time_s": round(session.editing_time_s, 1),
+        "keyframes": [k.to_dict() for k in kfs],
+    }
+
+
+def session_from_dict(cls, d: dict, source: str = "<session>"):
+    """A ``cls`` (KeyframeSession) from :func:`session_to_dict` data.
+
+    Raises:
+        ValueError: not a session file, or a malformed one (naming ``source``).
+    """
+    if not isinstance(d, dict) or d.get("format") != FORMAT:
+        raise ValueError(f"{source} is not a keyframe session file (format {FORMAT!r})")
+    try:
+        return cls(
+            d["robot"],
+            duration_s=d["duration_s"],
+            cyclic=d["cyclic"],
+            aerial=d["aerial"],
+            cycle_offset=d["cycle_offset"],
+            keyframes=[Keyframe.from_dict(k) for k in d["keyframes"]],
+            frames=d.get("frames", 150),
+            skill=d.get("skill", "Custom"),
+            editing_time_s=d.get("editing_time_s", 0.0),
+        )
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ValueError(
+            f"{source}: malformed keyframe session ({type(exc).__name__}: {exc})"
+        ) from None
+
+
+def read_session(cls, path: str | Path):
+    """Read a session file."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{path} is not valid JSON ({exc})") from None
+    return session_from_dict(cls, data, str(path))
+
+
+def write_session(session, path: str | Path) -> Path:
+    """Write ``session`` to ``path`` atomically (temporary file + rename)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as fh:
+            json.dump(session_to_dict(session), fh)
+        os.replace(tmp, path)
+    finally:
+        Path(tmp).unlink(missing_ok=True)
+    return path

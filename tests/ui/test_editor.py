@@ -1,0 +1,69 @@
+"""The editor and viewer in-process (no browser): panel wiring, messages, the extra hint."""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+import pytest
+
+from mimic_cli.main import main
+from reference_gen.keyframes import KeyframeSession
+from tests.ui.conftest import free_port
+
+
+def test_without_viser_the_command_names_the_extra(monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "viser", None)
+    assert main(["keyframe", "--robot", "go2w"]) == 2
+    assert "mimicagent[ui]" in capsys.readouterr().err
+
+
+@pytest.fixture
+def editor(tmp_path):
+    pytest.importorskip("viser")
+    from mimic_cli.commands.keyframe import open_session
+    from mimic_cli.ui import start_server
+    from mimic_cli.ui.editor import KeyframeEditor
+
+    server, _ = start_server("127.0.0.1", free_port())
+    session = KeyframeSession("go2w")
+    ed = KeyframeEditor(
+        server, session, loader=lambda t: open_session(t, "go2w"), autosave=tmp_path / "s.json"
+    )
+    yield ed
+    ed.close()
+    server.stop()
+
+
+def test_bad_file_and_unreachable_target_are_messages_in_the_panel(editor, tmp_path):
+    bad = tmp_path / "broken.npz"
+    bad.write_bytes(b"not a zip")
+    editor._guard(editor.load, "file_status")(str(bad))
+    msg = editor.panel.file_status.content
+    assert "error" in msg and "broken.npz" in msg
+    editor._guard(editor.session.set_foot)(0, "FR", (0.2, -0.14, -0.9))
+    assert "FR" in editor.panel.status.content and "out of reach" in editor.panel.status.content
+    assert len(editor.session.keyframes) == 1
+
+
+def test_edits_redraw_the_verdict_and_autosave(editor, tmp_path):
+    s = editor.session
+    s.set_base_pose(0, pos=(0.0, 0.0, 0.05))  # far too low: feet through the floor
+    assert "FAIL" in editor.panel.verdict.content
+    assert "red in the timeline" in editor.panel.verdict.content
+    assert "#e03131" in editor.panel.timeline.content  # failing frames drawn
+    s.undo()
+    assert "PASSED" in editor.panel.verdict.content
+    again = KeyframeSession.from_file(tmp_path / "s.json")
+    np.testing.assert_allclose(again.keyframes[0].base_pos, s.keyframes[0].base_pos)
+
+
+def test_load_a_skill_and_save_a_program(editor, tmp_path):
+    editor._guard(editor.load)("Trot")
+    assert "loaded" in editor.panel.status.content, editor.panel.status.content
+    assert editor.session.cyclic and len(editor.session.keyframes) > 4
+    target = tmp_path / "trot_program.py"
+    editor._guard(editor.save_program)(str(target), False)
+    assert target.is_file() and "def foot_positions" in target.read_text()
+    editor._guard(editor.save_program)(str(target), False)
+    assert "exists" in editor.panel.status.content  # never overwritten silently
