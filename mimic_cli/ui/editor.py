@@ -117,13 +117,13 @@ class KeyframeEditor:
                 self.message("")
                 return fn(*args, **kwargs)
             except UnreachableTargetError as exc:
-                self.message(f"**cannot do that:** {exc}")
+                self.message(f"**cannot do that:** {_escape(exc)}")
                 self.sync_controls()
             except (ValueError, LookupError, OSError) as exc:
-                self.message(f"**error:** {exc}")
+                self.message(f"**error:** {_escape(exc)}")
                 self.sync_controls()
             except Exception as exc:  # never take the editor down for one bad event
-                self.message(f"**unexpected error** ({type(exc).__name__}): {exc}")
+                self.message(f"**unexpected error** ({type(exc).__name__}): {_escape(exc)}")
                 self.sync_controls()
 
         return wrapped
@@ -270,6 +270,12 @@ class KeyframeEditor:
 
     def close(self) -> None:
         self.player.stop()
+
+
+def _escape(exc: BaseException) -> str:
+    """An exception's message as markdown text (``<file>`` is not an HTML tag)."""
+    text = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(exc)
+    return str(text).replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
 
 
 def wait_forever(server, editor) -> None:  # pragma: no cover - interactive

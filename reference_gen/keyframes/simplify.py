@@ -20,7 +20,7 @@ from mimic_envs.robots import load as load_robot
 from mimic_envs.robots.kinematics import leg_fk, leg_ik
 from reference_gen.keyframes.interpolation import quat_to_rpy
 from reference_gen.keyframes.keyframe import Keyframe
-from reference_gen.keyframes.solve import UnreachableTargetError, _wrap_into_range
+from reference_gen.keyframes.solve import UnreachableTargetError, wrap_into_range
 from reference_gen.keyframes.tracks import Timing, build_reference
 
 TOLERANCE_M = 0.0005
@@ -83,7 +83,7 @@ def _frame_keyframes(spec: RobotSpec, ref: Reference) -> list[Keyframe]:
         rpy[t] = nearest_euler(rpy[t], rpy[t - 1])
     feet = leg_fk(spec, ref.joint_pos)
     ik = leg_ik(spec, feet)
-    q_ik = _wrap_into_range(spec, ik.joint_pos)
+    q_ik = wrap_into_range(spec, ik.joint_pos)
     direct = (np.abs(q_ik - ref.joint_pos).max(axis=1) > 1e-6) | ~ik.reachable.all(axis=1)
     last = ref.num_frames - 1
     out = []

@@ -29,7 +29,7 @@ class UnreachableTargetError(ValueError):
         super().__init__(message)
 
 
-def _wrap_into_range(spec: RobotSpec, q: np.ndarray) -> np.ndarray:
+def wrap_into_range(spec: RobotSpec, q: np.ndarray) -> np.ndarray:
     """Shift joint angles by +-2 pi where that brings them into their range (same pose)."""
     lo, hi = spec.joint_lower, spec.joint_upper
     out = q.copy()
@@ -63,7 +63,7 @@ def solve_legs(spec: RobotSpec, feet: np.ndarray, phases: np.ndarray | None = No
             None if phases is None else float(phases[frame]),
             int(bad[:, leg].sum()),
         )
-    return _wrap_into_range(spec, ik.joint_pos)
+    return wrap_into_range(spec, ik.joint_pos)
 
 
 def unreachable_error(

@@ -67,3 +67,14 @@ def test_load_a_skill_and_save_a_program(editor, tmp_path):
     assert target.is_file() and "def foot_positions" in target.read_text()
     editor._guard(editor.save_program)(str(target), False)
     assert "exists" in editor.panel.status.content  # never overwritten silently
+
+
+def test_a_bad_motion_argument_is_one_line_error(tmp_path, capsys):
+    pytest.importorskip("viser")
+    bad = tmp_path / "broken.npz"
+    bad.write_bytes(b"not a zip")
+    assert main(["keyframe", str(bad)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: ") and "broken.npz" in err and "\n" not in err
+    assert main(["keyframe", str(tmp_path / "motion.py")]) == 2
+    assert "not found" in capsys.readouterr().err
