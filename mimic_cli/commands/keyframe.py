@@ -26,19 +26,29 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--ghost", help="a reference shown translucent beside the robot")
     p.add_argument("--autosave", type=Path, help="write the session (.json) here after every edit")
+    p.add_argument(
+        "--max-keyframes",
+        type=int,
+        help="open a reference as at most this many keyframes (coarser, easier to edit; by "
+        "default as many as reproduce it within 0.5 mm / 0.002 rad)",
+    )
     p.add_argument("--duration", type=float, default=1.0, help="new motion: seconds (default 1)")
     p.add_argument("--cyclic", action="store_true", help="new motion: it repeats")
 
 
-def open_session(text: str, robot: str | None):
+def open_session(text: str, robot: str | None, max_keyframes: int | None = None):
     """A KeyframeSession from a skill / env id / file path."""
     from mimic_cli.commands.render import resolve_reference
     from reference_gen.keyframes import KeyframeSession
 
     path = Path(text).expanduser()
-    if path.suffix in (".npz", ".json", ".py") or path.is_file():
-        return KeyframeSession.from_file(path, robot=robot)
-    return KeyframeSession.from_reference(resolve_reference(text, robot))
+    if path.suffix == ".json":
+        return KeyframeSession.from_file(path)
+    if path.suffix in (".npz", ".py") or path.is_file():
+        return KeyframeSession.from_file(path, robot=robot, max_keyframes=max_keyframes)
+    return KeyframeSession.from_reference(
+        resolve_reference(text, robot), max_keyframes=max_keyframes
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -51,7 +61,9 @@ def run(args: argparse.Namespace) -> int:
     from reference_gen.keyframes import KeyframeSession
 
     if args.motion:
-        session = open_session(args.motion, args.robot)
+        if args.max_keyframes is not None and args.max_keyframes < 2:
+            raise ValueError(f"--max-keyframes must be >= 2, got {args.max_keyframes}")
+        session = open_session(args.motion, args.robot, args.max_keyframes)
     else:
         session = KeyframeSession(
             normalize_name(args.robot or "go2w"), duration_s=args.duration, cyclic=args.cyclic

@@ -170,3 +170,11 @@ def test_wheels_roll_where_the_axle_moves_on_the_ground():
 def test_keyframe_dict_round_trip():
     k = Keyframe(0.3, (0, 0, 0.4), (0, 0.1, 0), np.zeros((4, 3)), contacts=(True, None, None, None))
     assert Keyframe.from_dict(k.to_dict()).same_as(k)
+
+
+def test_reopening_with_fewer_keyframes_is_coarser_but_valid():
+    original = references.load("go2w", "FrontFlip")
+    coarse = KeyframeSession.from_reference(original, max_keyframes=12)
+    assert len(coarse.keyframes) == 12
+    assert coarse.keyframes[0].phase == 0.0 and coarse.keyframes[-1].phase == 1.0
+    assert coarse.to_reference().num_frames == original.num_frames

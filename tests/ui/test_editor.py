@@ -78,3 +78,29 @@ def test_a_bad_motion_argument_is_one_line_error(tmp_path, capsys):
     assert err.startswith("error: ") and "broken.npz" in err and "\n" not in err
     assert main(["keyframe", str(tmp_path / "motion.py")]) == 2
     assert "not found" in capsys.readouterr().err
+
+
+def test_gizmo_drags_edit_the_selected_keyframe_in_the_base_frame(editor):
+    s = editor.session
+    s.set_base_pose(0, pos=(0.3, 0.1, 0.40), rpy=(0.0, 0.0, np.pi / 2))  # turned left
+    k = s.keyframes[0]
+    g = editor.foot_gizmos["FL"]
+    g.position = np.asarray(g.position) + np.array([0.0, 0.0, 0.03])  # world up
+    editor._on_foot_gizmo(None, "FL")
+    np.testing.assert_allclose(s.keyframes[0].feet[0], k.feet[0] + [0, 0, 0.03], atol=1e-6)
+    g.position = np.asarray(g.position) + np.array([0.02, 0.0, 0.0])  # world x = base -y
+    editor._on_foot_gizmo(None, "FL")
+    np.testing.assert_allclose(s.keyframes[0].feet[0], k.feet[0] + [0, -0.02, 0.03], atol=1e-6)
+    editor.base_gizmo.position = (0.35, 0.1, 0.38)
+    editor._on_base_gizmo(None)
+    np.testing.assert_allclose(s.keyframes[0].base_pos, (0.35, 0.1, 0.38), atol=1e-6)
+    np.testing.assert_allclose(s.keyframes[0].base_rpy, (0.0, 0.0, np.pi / 2), atol=1e-6)
+
+
+def test_play_advances_the_phase(editor):
+    import time
+
+    editor.player.playing = True
+    time.sleep(0.6)
+    editor.player.playing = False
+    assert editor.panel.phase.value > 0.1  # 1 s motion: about 0.6 (timing is loose on CI)
