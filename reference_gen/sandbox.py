@@ -216,6 +216,12 @@ class FunctionResult:
 
 _MAX_NAME = 64
 _MAX_ARRAY_BYTES = 256 << 20
+_MAX_REPLY = 2 * _MAX_ARRAY_BYTES + (1 << 24)
+"""Largest reply the caller accepts from the worker, bytes (the worker caps the child's)."""
+_NO_ISOLATION = (
+    "the sandbox cannot isolate LLM-written code on this system ({why}); it is not run "
+    "without the OS layer: pass --unsafe-no-isolation to run it anyway (not recommended)"
+)
 
 
 # --------------------------------------------------------------------------- static check
@@ -453,14 +459,14 @@ class _WorkerDied(Exception):
 class _Worker:
     """The warm worker process and its pipes."""
 
-    def __init__(self) -> None:
+    def __init__(self, flags: tuple[str, ...] = ()) -> None:
         # A minimal environment: no API keys or other secrets of the caller reach the program;
         # one BLAS thread, so that fork() in the worker is safe.
         env = {k: v for k, v in os.environ.items() if k in _PASSED_ENV}
         env.update({var: "1" for var in _THREAD_VARS})
         env.setdefault("LC_ALL", "C.UTF-8")
         self.proc = subprocess.Popen(
-            [sys.executable, "-I", str(_WORKER_PATH)],
+            [sys.executable, "-I", str(_WORKER_PATH), *flags],
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
             stderr=subprocess.DEVNULL,
@@ -476,9 +482,11 @@ class _Worker:
         self._buf = bytearray()
         self._finalizer = weakref.finalize(self, _stop_process, self.proc)
         try:
-            ready = self.recv(time.monotonic() + _STARTUP_TIMEOUT_S)
-            if json.loads(ready) != {"ready": True}:
+            greeting = json.loads(self.recv(time.monotonic() + _STARTUP_TIMEOUT_S))
+            if not isinstance(greeting, dict) or greeting.get("ready") is not True:
                 raise _WorkerDied("unexpected greeting from the worker")
+            iso = greeting.get("isolation")
+            self.isolation: dict[str, Any] = _clean_isolation(iso)
         except BaseException:
             self.kill()
             raise
@@ -524,6 +532,10 @@ class _Worker:
     def recv(self, deadline: float) -> bytes:
         self._fill(8, deadline)
         (n,) = struct.unpack(">Q", self._buf[:8])
+        if n > _MAX_REPLY:  # checked before anything is allocated for it
+            raise _WorkerDied(
+                f"the sandbox worker declared a reply of {n} bytes (cap {_MAX_REPLY})"
+            )
         self._fill(8 + n, deadline)
         payload = bytes(self._buf[8 : 8 + n])
         del self._buf[: 8 + n]
@@ -537,6 +549,21 @@ class _Worker:
         with contextlib.suppress(OSError):
             self.proc.kill()
         self._finalizer()
+
+
+def _clean_isolation(raw: Any) -> dict[str, Any]:
+    """The worker's isolation report as ``{"layers": [str], "seccomp": bool, "problems":
+    [str]}``."""
+    raw = raw if isinstance(raw, dict) else {}
+
+    def strings(v: Any) -> list[str]:
+        return [str(x)[:200] for x in v[:32]] if isinstance(v, list) else []
+
+    return {
+        "layers": strings(raw.get("layers")),
+        "seccomp": raw.get("seccomp") is True,
+        "problems": strings(raw.get("problems")),
+    }
 
 
 def _stop_process(proc: subprocess.Popen[bytes]) -> None:
@@ -657,6 +684,10 @@ def _unwrap(
                 f"the program's process crashed ({_signal_name(sig)}) before returning results; "
                 "this can happen when native code (numpy) hits the memory limit of "
                 f"{limits.memory_bytes / (1 << 20):.0f} MiB or is given invalid input",
+            )
+        if code == _w.isolation.EXIT_ISOLATION_FAILED:
+            return ProgramError(
+                "sandbox", "the sandbox child could not set up its isolation; nothing was run"
             )
         return ProgramError(
             "sandbox",
@@ -819,8 +850,24 @@ class Sandbox:
         limits: Default limits of every run (see :class:`SandboxLimits`).
     """
 
-    def __init__(self, limits: SandboxLimits = SandboxLimits()) -> None:
+    def __init__(
+        self,
+        limits: SandboxLimits = SandboxLimits(),
+        *,
+        unsafe_no_isolation: bool = False,
+        _allow_unguarded: bool = False,
+        _simulate_no_seccomp: bool = False,
+    ) -> None:
         self.limits = limits
+        self.unsafe_no_isolation = unsafe_no_isolation
+        self._flags = tuple(
+            flag
+            for flag, on in (
+                ("--allow-unguarded", _allow_unguarded),
+                ("--no-seccomp", _simulate_no_seccomp),
+            )
+            if on
+        )
         self._lock = threading.Lock()
         self._worker: _Worker | None = None
         self._closed = False
@@ -846,8 +893,23 @@ class Sandbox:
             return 0.0
         self._drop_worker(kill=True)
         t0 = time.perf_counter()
-        self._worker = _Worker()
+        self._worker = _Worker(self._flags)
         return (time.perf_counter() - t0) * 1e3
+
+    def isolation(self) -> dict[str, Any]:
+        """The OS isolation layers every program of this sandbox runs under (starts the
+        worker): ``{"layers": [str], "seccomp": bool, "problems": [str], "unsafe": bool}``.
+
+        ``layers`` lists what is active (seccomp allow-list, unprivileged uid, namespaces,
+        ...), ``problems`` why a layer is missing; ``unsafe`` is ``True`` when programs would
+        run although seccomp is unavailable (``unsafe_no_isolation``).
+        """
+        with self._lock:
+            self._ensure_worker()
+            assert self._worker is not None
+            info = dict(self._worker.isolation)
+        info["unsafe"] = bool(self.unsafe_no_isolation and not info["seccomp"])
+        return info
 
     def _drop_worker(self, kill: bool) -> None:
         worker, self._worker = self._worker, None
@@ -1014,6 +1076,31 @@ class Sandbox:
                 None, ProgramError("sandbox", f"sandbox failure: {type(exc).__name__}: {exc}")
             )
 
+    def _run_unguarded(self, source: str, limits: SandboxLimits | None = None) -> FunctionResult:
+        """Test-only: run arbitrary Python in the isolated child with every Python-level guard
+        off (no static check, real builtins and imports), to show what the OS layer alone
+        refuses. ``value`` is the program's ``RESULT`` (JSON data). Needs
+        ``Sandbox(_allow_unguarded=True)``; the worker refuses such jobs otherwise.
+        """
+        limits = limits or self.limits
+        t0 = time.perf_counter()
+        timings: dict[str, float] = {"startup": 0.0}
+        head = json.dumps(
+            {"kind": "unguarded", "source": source, "limits": _limits_json(limits), "fault": None}
+        ).encode()
+        with self._lock:
+            reply = self._exchange(struct.pack(">Q", len(head)) + head, limits, timings)
+        timings["total"] = (time.perf_counter() - t0) * 1e3
+        if isinstance(reply, ProgramError):
+            return FunctionResult(None, reply, timings)
+        unwrapped = _unwrap(reply, limits, timings)
+        if isinstance(unwrapped, ProgramError):
+            return FunctionResult(None, unwrapped, timings)
+        header, _ = unwrapped
+        if not header.get("ok"):
+            return FunctionResult(None, _clean_error(header.get("error"), {}), timings)
+        return FunctionResult(header.get("value"), None, timings)
+
     def _exchange(
         self, job: bytes, limits: SandboxLimits, timings: dict[str, float]
     ) -> bytes | ProgramError:
@@ -1028,6 +1115,9 @@ class Sandbox:
                 )
             worker = self._worker
             assert worker is not None
+            if not worker.isolation["seccomp"] and not self.unsafe_no_isolation:
+                why = "; ".join(worker.isolation["problems"]) or "seccomp unavailable"
+                return ProgramError("sandbox", _NO_ISOLATION.format(why=why))
             deadline = time.monotonic() + limits.wall_s + _REPLY_MARGIN_S
             try:
                 try:

@@ -43,6 +43,21 @@ import types
 import warnings
 from typing import Any
 
+if __package__:  # imported by reference_gen.sandbox
+    from reference_gen import isolation
+else:  # run as ``python -I sandbox_worker.py``: no package (no reference_gen/__init__, no
+    # MuJoCo) and no script directory on sys.path, so load the sibling module by its path
+    import importlib.util
+
+    _spec = importlib.util.spec_from_file_location(
+        "_sandbox_isolation",
+        os.path.join(os.path.dirname(os.path.abspath(__file__)), "isolation.py"),
+    )
+    assert _spec is not None and _spec.loader is not None
+    isolation = importlib.util.module_from_spec(_spec)
+    sys.modules[_spec.name] = isolation
+    _spec.loader.exec_module(isolation)
+
 PROGRAM_FILENAME = "<trajectory_program>"
 """Filename the program is compiled under (it appears in tracebacks)."""
 
@@ -216,9 +231,7 @@ MAX_PHASES = 100_000
 MAX_FUNCTION_REPLY = 1 << 20
 """Largest JSON a function job's value may take, bytes."""
 _ARRAY_DTYPES = {"f8": "<f8", "b1": "|b1"}
-_CHILD_FD = 3
-_PR_SET_PDEATHSIG = 1
-_PR_SET_NO_NEW_PRIVS = 38
+_CHILD_FD = isolation.WRITE_FD
 
 
 def forbidden_attribute(name: str) -> str | None:
@@ -372,12 +385,13 @@ class _Env:
         for sub in ("linalg", "fft", "random", "polynomial", "ma", "lib.stride_tricks"):
             __import__(f"numpy.{sub}")
         self.np = numpy
-        try:  # for prctl() in the child
-            import ctypes
+        import ctypes
+        import resource  # noqa: F401  (the child cannot import it: no file access)
+        import socket  # noqa: F401  (the isolation probe)
 
-            self.libc: Any = ctypes.CDLL(None, use_errno=True)
-        except (ImportError, OSError):
-            self.libc = None
+        self.libc: Any = ctypes.CDLL(None, use_errno=True)
+        self.plan = isolation.IsolationPlan()
+        self.allow_unguarded = False
         self.math_proxy = _make_proxy(math, "math")
         self.numpy_proxy = _make_proxy(numpy, "numpy")
         import builtins
@@ -728,7 +742,8 @@ def _nofile_hard() -> int:
     return hard if 0 < hard < (1 << 24) else (1 << 20)
 
 
-def _apply_limits(limits: dict[str, Any]) -> None:
+def _limit_setter(limits: dict[str, Any]) -> Any:
+    """A function setting the child's resource limits (measured now, applied later)."""
     import resource
 
     base_as = _address_space_bytes()
@@ -741,10 +756,14 @@ def _apply_limits(limits: dict[str, Any]) -> None:
         (resource.RLIMIT_NOFILE, _CHILD_FD + 1),
         (resource.RLIMIT_NPROC, 0),
     ]
-    for res, value in settings:
-        soft, hard = value if isinstance(value, tuple) else (value, value)
-        with contextlib.suppress(ValueError, OSError):
-            resource.setrlimit(res, (soft, hard))
+
+    def apply() -> None:
+        for res, value in settings:
+            soft, hard = value if isinstance(value, tuple) else (value, value)
+            with contextlib.suppress(ValueError, OSError):
+                resource.setrlimit(res, (soft, hard))
+
+    return apply
 
 
 def _neutralize() -> None:
@@ -1064,8 +1083,67 @@ def _child_run_function(job: dict[str, Any], env: _Env, data: bytes) -> dict[str
     return {"ok": True, "value": value, "timings": timings}
 
 
+def _child_run_unguarded(job: dict[str, Any], env: _Env) -> dict[str, Any]:
+    """Test-only: run ``job["source"]`` with the real builtins, no static check and no
+    Python-level guard, inside the isolated child; reply ``RESULT`` (JSON data) or the error.
+    """
+    import builtins
+
+    if not env.allow_unguarded:
+        return {"ok": False, "error": _err("sandbox", "unguarded jobs are not enabled")}
+    g: dict[str, Any] = {"__builtins__": builtins, "__name__": "__unguarded__"}
+    try:
+        exec(compile(job["source"], PROGRAM_FILENAME, "exec"), g)
+        value = _jsonable(g.get("RESULT"), env.np)
+    except BaseException as exc:
+        return {"ok": False, "error": _err("exception", f"{type(exc).__name__}: {exc}")}
+    return {"ok": True, "value": value}
+
+
+def _probe_isolation(env: _Env) -> None:
+    """Fork one throw-away child that applies the plan and tries ``open`` and ``socket``;
+    the plan loses its seccomp layer unless both fail with EPERM there."""
+    plan = env.plan
+    if not plan.seccomp:
+        return
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:
+        try:
+            os.close(r)
+            os.dup2(w, _CHILD_FD)
+            isolation.enter_child(plan, env.libc, lambda: None, os.getppid())
+            reply = json.dumps(isolation.probe_refusals()).encode()
+        except BaseException as exc:
+            reply = json.dumps({"error": f"{type(exc).__name__}: {exc}"}).encode()
+        with contextlib.suppress(BaseException):
+            os.write(_CHILD_FD, reply[:4096])
+        os._exit(0)
+    os.close(w)
+    data = b""
+    with contextlib.suppress(OSError):
+        ready, _, _ = select.select([r], [], [], 10.0)
+        data = os.read(r, 4096) if ready else b""
+    os.close(r)
+    with contextlib.suppress(OSError):
+        os.kill(pid, signal.SIGKILL)
+    os.waitpid(pid, 0)
+    try:
+        result = json.loads(data)
+    except ValueError:
+        result = {"error": "the probe child sent nothing"}
+    if result != {"open": "EPERM", "socket": "EPERM"}:
+        plan.seccomp = False
+        plan.problems.append(f"seccomp filter did not take ({result})")
+
+
 def _child_main(
-    job: dict[str, Any], env: _Env, wfd: int, worker_pid: int, data: bytes = b""
+    job: dict[str, Any],
+    env: _Env,
+    wfd: int,
+    worker_pid: int,
+    data: bytes = b"",
+    in_fd: int | None = None,
 ) -> None:
     """Body of the forked child; never returns."""
     write = os.write
@@ -1074,25 +1152,35 @@ def _child_main(
         devnull = os.open(os.devnull, os.O_RDWR)
         for fd in (0, 1, 2):
             os.dup2(devnull, fd)
+        if in_fd is not None:
+            os.dup2(in_fd, isolation.READ_FD)
         if wfd != _CHILD_FD:
             os.dup2(wfd, _CHILD_FD)
-        os.closerange(_CHILD_FD + 1, max(1 << 16, _nofile_hard()))
-        if env.libc is not None:
-            with contextlib.suppress(Exception):
-                env.libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)  # die with the worker
-                env.libc.prctl(_PR_SET_NO_NEW_PRIVS, 1, 0, 0, 0)
-        if os.getppid() != worker_pid:
-            exit_(71)
-        _apply_limits(job["limits"])
+        keep = env.plan.root_fd
+        top = max(1 << 16, _nofile_hard())
+        if keep is None or keep <= _CHILD_FD:
+            os.closerange(_CHILD_FD + 1, top)
+        else:
+            os.closerange(_CHILD_FD + 1, keep)
+            os.closerange(keep + 1, top)
+        apply_limits = _limit_setter(job["limits"])
+        try:
+            isolation.enter_child(env.plan, env.libc, apply_limits, worker_pid)
+        except BaseException:
+            exit_(isolation.EXIT_ISOLATION_FAILED)
         warnings.simplefilter("ignore")  # numpy's RuntimeWarnings: results are checked anyway
         fault = job.get("fault")  # test hooks: simulate a crash of the child
         if fault == "segv":
             os.kill(os.getpid(), signal.SIGSEGV)
         elif fault == "exit":
             exit_(3)
-        _neutralize()
+        kind = job.get("kind")
+        if kind != "unguarded":  # test-only kind: full Python, the OS layer alone
+            _neutralize()
         try:
-            if job.get("kind") == "function":
+            if kind == "unguarded":
+                header, blobs = _child_run_unguarded(job, env), []
+            elif kind == "function":
                 header, blobs = _child_run_function(job, env, data), []
             else:
                 header, blobs = _child_run(job, env)
@@ -1127,15 +1215,29 @@ def _child_main(
 # --------------------------------------------------------------------------- worker side
 
 
+def _kill_group(pid: int) -> None:
+    """SIGKILL the job's process group (its leader ``pid`` is not reaped yet, so the id is
+    still ours)."""
+    with contextlib.suppress(OSError):
+        os.killpg(pid, signal.SIGKILL)
+
+
 def _reap(pid: int, deadline: float) -> tuple[int, Any]:
-    """Wait for child ``pid``, killing it once ``deadline`` (perf_counter) has passed."""
+    """Wait for child ``pid``, killing it once ``deadline`` (perf_counter) has passed; then
+    kill what is left of its process group."""
+    status, usage = _wait(pid, deadline)
+    _kill_group(pid)
+    return status, usage
+
+
+def _wait(pid: int, deadline: float) -> tuple[int, Any]:
     killed = False
     while True:
         wpid, status, usage = os.wait4(pid, 0 if killed else os.WNOHANG)
         if wpid == pid:
             return status, usage
         if time.perf_counter() > deadline:
-            os.kill(pid, signal.SIGKILL)
+            _kill_group(pid)
             killed = True
         else:
             time.sleep(0.0002)
@@ -1176,6 +1278,8 @@ def _run_job(job: dict[str, Any], env: _Env, data: bytes = b"") -> tuple[bytes, 
         finally:
             os._exit(70)
     os.close(w)
+    with contextlib.suppress(OSError):
+        os.setpgid(pid, pid)  # also done by the child: no race with the kill at job end
     meta["fork_ms"] = (time.perf_counter() - t0) * 1e3
     deadline = t0 + wall_s
     buf = bytearray()
@@ -1206,7 +1310,7 @@ def _run_job(job: dict[str, Any], env: _Env, data: bytes = b"") -> tuple[bytes, 
         meta["child_ms"] = (time.perf_counter() - t0) * 1e3
         return _pack(_pack(json.dumps(meta).encode()) + bytes(buf[8:])), pid
     if meta["wall_timeout"] or meta["too_big"]:
-        os.kill(pid, signal.SIGKILL)
+        _kill_group(pid)
     status, usage = _reap(pid, deadline)
     meta["child_ms"] = (time.perf_counter() - t0) * 1e3
     meta["cpu_s"] = usage.ru_utime + usage.ru_stime
@@ -1230,9 +1334,13 @@ def main() -> None:
     os.close(devnull)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     env = _Env()
+    env.allow_unguarded = "--allow-unguarded" in sys.argv
+    env.plan = isolation.prepare_worker(seccomp="--no-seccomp" not in sys.argv)
+    _probe_isolation(env)
     gc.collect()
     gc.freeze()
-    _write_all(out_fd, _pack(b'{"ready": true}'))
+    greeting = {"ready": True, "isolation": env.plan.to_json()}
+    _write_all(out_fd, _pack(json.dumps(greeting).encode()))
     while True:
         head = _read_exact(in_fd, 8)
         if head is None:
