@@ -78,6 +78,7 @@ from typing import Any
 
 import numpy as np
 
+from reference_gen import sandbox_static as _static
 from reference_gen import sandbox_worker as _w
 from reference_gen.report import ERROR_KINDS, ProgramError
 
@@ -227,199 +228,18 @@ _NO_ISOLATION = (
 # --------------------------------------------------------------------------- static check
 
 
-def _numpy_path(node: ast.AST, aliases: dict[str, str]) -> str | None:
-    """``np.linalg.norm`` -> ``"linalg.norm"`` when ``np`` is a numpy alias, else ``None``."""
-    parts: list[str] = []
-    while isinstance(node, ast.Attribute):
-        parts.append(node.attr)
-        node = node.value
-    if not isinstance(node, ast.Name) or node.id not in aliases:
-        return None
-    base = aliases[node.id]
-    rel = ".".join(reversed(parts))
-    return f"{base}.{rel}" if base and rel else (base or rel)
-
-
-def _check_import(name: str, line: int) -> ProgramError | None:
-    top, _, rest = name.partition(".")
-    if top not in _w.ALLOWED_MODULES:
-        return ProgramError(
-            "forbidden_import",
-            f"import of {name!r} is not allowed: trajectory programs may import only math and "
-            "numpy (`import math`, `import numpy as np`); they have no file, network or "
-            "process access",
-            line,
-        )
-    if top == "math" and rest:
-        return ProgramError(
-            "forbidden_import", f"{name!r} is not a module; use `import math`", line
-        )
-    if top == "numpy" and rest and rest not in _w.ALLOWED_NUMPY_SUBMODULES:
-        reason = _w.forbidden_numpy_name(rest)
-        return ProgramError(
-            "forbidden_import",
-            f"import of {name!r} is not allowed"
-            + (f" ({reason})" if reason else "")
-            + ": of numpy only its math modules may be imported ("
-            + ", ".join(f"numpy.{m}" for m in sorted(_w.ALLOWED_NUMPY_SUBMODULES))
-            + ")",
-            line,
-        )
-    return None
-
-
-def _node_errors(node: ast.AST, aliases: dict[str, str]) -> list[ProgramError]:
-    """The static-check problems of one AST node."""
-    line = getattr(node, "lineno", None)
-    errors: list[ProgramError] = []
-    if isinstance(node, ast.Import):
-        for a in node.names:
-            err = _check_import(a.name, node.lineno)
-            if err:
-                errors.append(err)
-    elif isinstance(node, ast.ImportFrom):
-        if node.level:
-            errors.append(
-                ProgramError(
-                    "forbidden_import",
-                    "relative imports are not allowed: trajectory programs may import only "
-                    "math and numpy",
-                    line,
-                )
-            )
-            return errors
-        module = node.module or ""
-        err = _check_import(module, node.lineno)
-        if err:
-            errors.append(err)
-            return errors
-        for a in node.names:
-            if a.name == "*":
-                continue
-            if a.name.startswith("_"):
-                errors.append(
-                    ProgramError(
-                        "forbidden_import",
-                        f"`from {module} import {a.name}` is not allowed: names starting "
-                        "with '_' are off limits",
-                        line,
-                    )
-                )
-            elif module.startswith("numpy"):
-                rel = module.partition(".")[2]
-                sub = f"{rel}.{a.name}" if rel else a.name
-                reason = _w.forbidden_numpy_name(sub)
-                if reason:
-                    errors.append(ProgramError("forbidden_call", reason, line))
-    elif isinstance(node, ast.Name):
-        if isinstance(node.ctx, ast.Load) and node.id in _w.FORBIDDEN_NAMES:
-            errors.append(ProgramError("forbidden_call", _w.FORBIDDEN_NAMES[node.id], line))
-        elif node.id.startswith("__") and node.id != "__name__":
-            errors.append(
-                ProgramError(
-                    "forbidden_call",
-                    f"the name {node.id!r} is not allowed (interpreter internals are off "
-                    "limits to trajectory programs)",
-                    line,
-                )
-            )
-    elif isinstance(node, ast.Attribute):
-        reason = _w.forbidden_attribute(node.attr)
-        if reason:
-            errors.append(ProgramError("forbidden_call", reason, line))
-            return errors
-        path = _numpy_path(node, aliases)
-        if path is not None:
-            reason = _w.forbidden_numpy_name(path)
-            if reason:
-                errors.append(ProgramError("forbidden_call", reason, line))
-    elif isinstance(node, ast.MatchClass):
-        for attr in node.kwd_attrs:
-            reason = _w.forbidden_attribute(attr)
-            if reason:
-                errors.append(ProgramError("forbidden_call", reason, line))
-    elif isinstance(node, ast.Call):
-        f = node.func
-        if (
-            isinstance(f, ast.Name)
-            and f.id in ("getattr", "hasattr")
-            and len(node.args) >= 2
-            and isinstance(node.args[1], ast.Constant)
-            and isinstance(node.args[1].value, str)
-        ):
-            reason = _w.forbidden_attribute(node.args[1].value)
-            if reason:
-                errors.append(ProgramError("forbidden_call", f"{f.id}(): {reason}", line))
-    return errors
-
-
 def _static_check(source: Any, max_source_bytes: int) -> tuple[ProgramError | None, ast.AST | None]:
-    if not isinstance(source, str):
-        return ProgramError(
-            "syntax", f"the program must be Python source text, got {type(source).__name__}"
-        ), None
-    size = len(source.encode("utf-8", errors="replace"))
-    if size > max_source_bytes:
-        return ProgramError(
-            "syntax",
-            f"the program is {size} bytes long, more than the limit of {max_source_bytes} "
-            "bytes; write it more compactly (loops and helper functions instead of tables)",
-        ), None
-    try:
-        tree = ast.parse(source, filename=_w.PROGRAM_FILENAME)
-    except SyntaxError as exc:
-        text = (exc.text or "").strip()
-        msg = f"SyntaxError: {exc.msg}"
-        if exc.lineno:
-            msg += f" at line {exc.lineno}" + (f": `{text}`" if text else "")
-        return ProgramError("syntax", msg, exc.lineno), None
-    except (ValueError, RecursionError, MemoryError, OverflowError) as exc:
-        return ProgramError(
-            "syntax", f"the program could not be parsed: {type(exc).__name__}: {exc}"
-        ), None
+    return _static.check_source(source, max_source_bytes)
 
-    # numpy aliases, gathered first so that attribute checks see every import
-    aliases: dict[str, str] = {}
-    nodes = list(ast.walk(tree))
-    for node in nodes:
-        if isinstance(node, ast.Import):
-            for a in node.names:
-                top, _, rest = a.name.partition(".")
-                if top == "numpy":
-                    if a.asname:
-                        aliases[a.asname] = rest
-                    else:
-                        aliases["numpy"] = ""
-        elif isinstance(node, ast.ImportFrom) and node.module == "numpy" and node.level == 0:
-            for a in node.names:
-                if a.name in _w.ALLOWED_NUMPY_SUBMODULES:
-                    aliases[a.asname or a.name] = a.name
 
-    found: list[tuple[tuple[int, int, int], ProgramError]] = []
-    for node in nodes:
-        line = getattr(node, "lineno", None)
-        pos = (line or 0, getattr(node, "col_offset", 0), getattr(node, "end_col_offset", 0) or 0)
-        found.extend((pos, e) for e in _node_errors(node, aliases))
-    if found:
-        found.sort(key=lambda item: item[0])
-        first = found[0][1]
-        if len(found) > 1:
-            others = sorted({e.line for _, e in found[1:] if e.line and e.line != first.line})
-            if others:
-                first = ProgramError(
-                    first.kind,
-                    first.message
-                    + f" (similar problems at line(s) {', '.join(map(str, others[:10]))})",
-                    first.line,
-                )
-        return first, tree
-    return None, tree
+_definition_lines = _static.definition_lines
 
 
 def static_check(
     source: str, *, max_source_bytes: int = SandboxLimits.max_source_bytes
 ) -> ProgramError | None:
-    """Check a program without executing it: size, syntax, imports and forbidden names.
+    """Check a program without executing it: size, syntax, imports and forbidden names (see
+    :mod:`reference_gen.sandbox_static`; linear in the program's size, bounded in time).
 
     Args:
         source: The program's Python source.
@@ -430,23 +250,6 @@ def static_check(
         ``"forbidden_import"`` or ``"forbidden_call"``, with its line).
     """
     return _static_check(source, max_source_bytes)[0]
-
-
-def _definition_lines(tree: ast.AST | None) -> dict[str, int]:
-    """Line of each top-level ``def`` / assignment, to point errors at constants."""
-    lines: dict[str, int] = {}
-    if not isinstance(tree, ast.Module):
-        return lines
-    for node in tree.body:
-        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
-            lines.setdefault(node.name, node.lineno)
-        elif isinstance(node, ast.Assign):
-            for t in node.targets:
-                if isinstance(t, ast.Name):
-                    lines[t.id] = node.lineno
-        elif isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
-            lines[node.target.id] = node.lineno
-    return lines
 
 
 # --------------------------------------------------------------------------- worker handle

@@ -248,11 +248,12 @@ def forbidden_attribute(name: str) -> str | None:
 def forbidden_numpy_name(path: str) -> str | None:
     """Why ``numpy.<path>`` (dotted, relative to numpy) is refused, or ``None``."""
     parts = path.split(".")
-    for i, part in enumerate(parts):
-        sub = ".".join(parts[: i + 1])
+    for i, part in enumerate(parts):  # linear: the prefix is joined only for the message
         if part in NUMPY_IO_NAMES:
+            sub = ".".join(parts[: i + 1])
             return f"numpy.{sub} is not available: trajectory programs have no file access"
         if part in NUMPY_REFUSED_NAMES or part.startswith("_"):
+            sub = ".".join(parts[: i + 1])
             return (
                 f"numpy.{sub} is not available in the sandbox; use numpy's math (np.sin, "
                 "np.array, np.linalg, np.interp, ...)"
@@ -476,19 +477,30 @@ def _noop_print(*args: Any, **kwargs: Any) -> None:
     """``print`` inside the sandbox: output is discarded."""
 
 
+_DYNAMIC_REFUSED = frozenset({"format", "format_map"})
+"""Attributes refused through getattr/hasattr only (the static check vets their direct use)."""
+
+
+def _dynamic_attribute_reason(name: Any, fn: str) -> str | None:
+    if type(name) is not str:  # a str subclass could lie to startswith() and ==
+        raise _violation(
+            "forbidden_call",
+            f"{fn}(): the attribute name must be a plain str, got {type(name).__name__}",
+        )
+    if name in _DYNAMIC_REFUSED:
+        return f"access to attribute {name!r} through {fn}() is not allowed"
+    return forbidden_attribute(name)
+
+
 def _safe_getattr(obj: Any, name: str, *default: Any) -> Any:
-    if not isinstance(name, str):
-        raise TypeError("getattr(): attribute name must be a string")
-    reason = forbidden_attribute(name)
+    reason = _dynamic_attribute_reason(name, "getattr")
     if reason is not None:
         raise _violation("forbidden_call", f"getattr(): {reason}")
     return getattr(obj, name, *default)
 
 
 def _safe_hasattr(obj: Any, name: str) -> bool:
-    if not isinstance(name, str):
-        raise TypeError("hasattr(): attribute name must be a string")
-    reason = forbidden_attribute(name)
+    reason = _dynamic_attribute_reason(name, "hasattr")
     if reason is not None:
         raise _violation("forbidden_call", f"hasattr(): {reason}")
     return hasattr(obj, name)
