@@ -36,7 +36,7 @@ MAX_NODES = 400_000
 MAX_ATTRIBUTE_CHAIN = 64
 """Longest ``a.b.c...`` chain accepted."""
 TIME_LIMIT_S = 2.0
-"""Wall-clock budget of the whole check (parsing excluded: it is linear and not interruptible)."""
+"""CPU-time budget of the checks after parsing (parsing is linear and not interruptible)."""
 
 _FORMAT_METHODS = frozenset({"format", "format_map"})
 _ALLOWED_DUNDER_NAMES = frozenset({"__name__"})
@@ -143,6 +143,15 @@ def _format_fields_problem(template: str) -> str | None:
     return None
 
 
+_INERT = frozenset(
+    {ast.Constant, ast.BinOp, ast.UnaryOp, ast.Compare, ast.Subscript, ast.Assign, ast.Expr,
+     ast.Return, ast.Tuple, ast.List, ast.BoolOp, ast.If, ast.For, ast.While, ast.AugAssign,
+     ast.Add, ast.Sub, ast.Mult, ast.Div, ast.Pow, ast.USub, ast.Slice, ast.IfExp, ast.Dict,
+     ast.arguments, ast.Module, ast.Lt, ast.Gt, ast.Eq, ast.LtE, ast.GtE, ast.Mod, ast.FloorDiv}
+)  # fmt: skip
+"""Node types with nothing to check themselves (their children are still visited)."""
+
+
 class _Checker:
     """One pass over the tree, breadth first (parents before children)."""
 
@@ -162,6 +171,8 @@ class _Checker:
             self.found.append((pos, err))
 
     def visit(self, node: ast.AST) -> None:
+        if type(node) in _INERT:
+            return
         line = getattr(node, "lineno", None)
         if isinstance(node, ast.Name):
             if isinstance(node.ctx, ast.Load) and node.id in _w.FORBIDDEN_NAMES:
@@ -267,6 +278,26 @@ class _Checker:
                 self.add(node, ProgramError("forbidden_call", f"{f.id}(): {reason}", line))
 
 
+def _nodes(tree: ast.AST) -> list[ast.AST] | None:
+    """Every node of ``tree`` breadth first (parents before children; the shared
+    ``Load``/``Store`` context nodes left out), or ``None`` past :data:`MAX_NODES`."""
+    out = [tree]
+    node_type, context = ast.AST, ast.expr_context
+    i = 0
+    while i < len(out):
+        node = out[i]
+        i += 1
+        for name in node._fields:
+            v = getattr(node, name, None)
+            if type(v) is list:
+                out.extend(x for x in v if isinstance(x, node_type))
+            elif isinstance(v, node_type) and not isinstance(v, context):
+                out.append(v)
+        if len(out) > MAX_NODES:
+            return None
+    return out
+
+
 def _numpy_aliases(nodes: list[ast.AST]) -> dict[str, str]:
     aliases: dict[str, str] = {}
     for node in nodes:
@@ -318,18 +349,16 @@ def check_source(source: Any, max_source_bytes: int) -> tuple[ProgramError | Non
     error, tree = _parse(source, max_source_bytes)
     if error is not None or tree is None:
         return error, None
-    t0 = time.monotonic()
-    nodes: list[ast.AST] = []
-    for node in ast.walk(tree):  # breadth first
-        nodes.append(node)
-        if len(nodes) > MAX_NODES:
-            return ProgramError(
-                "syntax",
-                f"the program has more than {MAX_NODES} syntax nodes; write it more compactly",
-            ), tree
+    t0 = time.thread_time()  # CPU time: a loaded machine must not refuse honest programs
+    nodes = _nodes(tree)
+    if nodes is None:
+        return ProgramError(
+            "syntax",
+            f"the program has more than {MAX_NODES} syntax nodes; write it more compactly",
+        ), tree
     checker = _Checker(_numpy_aliases(nodes))
     for i, node in enumerate(nodes):
-        if i % 4096 == 0 and time.monotonic() - t0 > TIME_LIMIT_S:
+        if i % 4096 == 0 and time.thread_time() - t0 > TIME_LIMIT_S:
             return ProgramError(
                 "syntax",
                 f"checking the program took more than {TIME_LIMIT_S:g} s; write it more simply",
