@@ -759,7 +759,7 @@ def _limit_setter(limits: dict[str, Any]) -> Any:
     import resource
 
     base_as = _address_space_bytes()
-    cpu = max(1, math.ceil(float(limits["cpu_s"]))) + 1
+    cpu = max(1, math.ceil(float(limits.get("total_cpu_s") or limits["cpu_s"]))) + 1
     settings = [
         (resource.RLIMIT_CORE, 0),
         (resource.RLIMIT_CPU, (cpu, cpu + 1)),
@@ -1190,6 +1190,8 @@ def _child_main(
         if kind != "unguarded":  # test-only kind: full Python, the OS layer alone
             _neutralize()
         try:
+            if kind == "serve":
+                _child_serve(job, env)
             if kind == "unguarded":
                 header, blobs = _child_run_unguarded(job, env), []
             elif kind == "function":
@@ -1334,6 +1336,111 @@ def _run_job(job: dict[str, Any], env: _Env, data: bytes = b"") -> tuple[bytes, 
     return _pack(_pack(json.dumps(meta).encode())), None
 
 
+def _serve(job: dict[str, Any], env: _Env, in_fd: int, out_fd: int) -> None:
+    """Hand the caller's pipes to one long-lived isolated child that loads the program and
+    answers calls of one function (:class:`reference_gen.isolated_function.IsolatedFunction`);
+    wait until it exits (the caller closed its pipe, or killed this worker: pdeathsig)."""
+    pid = os.fork()
+    if pid == 0:
+        try:
+            _child_main(job, env, out_fd, os.getppid(), in_fd=in_fd)
+        finally:
+            os._exit(70)
+    with contextlib.suppress(OSError):
+        os.setpgid(pid, pid)
+    os.close(in_fd)
+    os.close(out_fd)
+    with contextlib.suppress(ChildProcessError):
+        os.waitpid(pid, 0)
+    _kill_group(pid)
+
+
+_MAX_CALL_BYTES = 1 << 28
+"""Largest request a serving child accepts, bytes."""
+
+
+def _child_serve(job: dict[str, Any], env: _Env) -> None:
+    """Body of a serving child: load the program, say whether it loaded, then answer calls
+    ``[8-byte length][8-byte header length][header JSON][array bytes]`` on fd 0 with replies
+    of the same shape on fd 3 until fd 0 closes; never returns."""
+    np = env.np
+    limits = job["limits"]
+    source: str = job["source"]
+    name = str(job["function"])
+    source_lines = source.splitlines()
+    state = _State()
+    timings: dict[str, float] = {}
+
+    def reply(header: dict[str, Any], blobs: list[bytes] = ()) -> None:  # type: ignore[assignment]
+        head = json.dumps(header).encode()
+        body = b"".join([struct.pack(">Q", len(head)), head, *blobs])
+        _write_all(_CHILD_FD, struct.pack(">Q", len(body)) + body)
+
+    g, error = _exec_program(source, env, state, source_lines, limits, timings)
+    fn = None if g is None else g.get(name)
+    if error is None and not callable(fn):
+        error = _err(
+            "missing_function", f"the program does not define {name}(ref) as a function", None, name
+        )
+    if error is None:
+        error = _violation_error()
+    reply({"ok": error is None, "error": error, "timings": timings})
+    if error is not None:
+        os._exit(0)
+    state.function = name
+    state.call = f"{name}(ref)"
+    while True:
+        head = _read_exact(isolation.READ_FD, 8)
+        if head is None:
+            os._exit(0)
+        (n,) = struct.unpack(">Q", head)
+        if n > _MAX_CALL_BYTES:
+            os._exit(0)
+        payload = _read_exact(isolation.READ_FD, n)
+        if payload is None:
+            os._exit(0)
+        (hlen,) = struct.unpack(">Q", payload[:8])
+        call = json.loads(payload[8 : 8 + hlen])
+        ref = types.MappingProxyType(_decode_arrays(call, payload[8 + hlen :], np))
+        _violations.clear()
+        t0 = time.perf_counter()
+        signal.setitimer(signal.ITIMER_PROF, float(limits["cpu_s"]), 0.05)
+        try:
+            value = fn(ref)  # type: ignore[misc]
+            outputs = value if isinstance(value, dict) else {"": value}
+            arrays = {}
+            for key, v in outputs.items():
+                if type(key) is not str or len(key) > 64:
+                    raise _BadValue("bad_shape", "dict keys must be short strings")
+                a = np.asarray(v)
+                if a.dtype.kind not in "biuf":
+                    raise _BadValue("bad_shape", f"{key or 'the value'} is not an array of numbers")
+                arrays[key] = np.ascontiguousarray(a, dtype="<f8")
+            _disarm()
+            hidden = _violation_error()
+        except _BadValue as exc:
+            _disarm()
+            reply({"ok": False, "error": _err(exc.kind, f"{name}(ref) returned {exc}", None, name)})
+            continue
+        except BaseException as exc:
+            _disarm()
+            reply({"ok": False, "error": _exception_error(exc, state, source_lines, limits)})
+            continue
+        if hidden is not None:
+            reply({"ok": False, "error": hidden})
+            continue
+        specs, blobs, offset = [], [], 0
+        for key, a in arrays.items():
+            data = a.tobytes()
+            specs.append(
+                {"name": key, "shape": list(a.shape), "offset": offset, "nbytes": len(data)}
+            )
+            blobs.append(data)
+            offset += len(data)
+        ms = (time.perf_counter() - t0) * 1e3
+        reply({"ok": True, "arrays": specs, "dict": isinstance(value, dict), "call_ms": ms}, blobs)
+
+
 def main() -> None:
     """Serve jobs from stdin until it closes."""
     import gc
@@ -1365,6 +1472,9 @@ def main() -> None:
         try:
             (hlen,) = struct.unpack(">Q", payload[:8])
             job = json.loads(payload[8 : 8 + hlen])
+            if job.get("kind") == "serve":
+                _serve(job, env, in_fd, out_fd)
+                return
             reply, pending = _run_job(job, env, payload[8 + hlen :])
         except Exception as exc:
             meta = {"worker_error": f"{type(exc).__name__}: {exc}"}

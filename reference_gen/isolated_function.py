@@ -1,0 +1,182 @@
+"""A long-lived isolated child computing one batched function of numpy arrays.
+
+For LLM-written code that runs every env step (Eureka-style reward programs), forking a child
+per call is too slow, and running the code in the env's process is not safe. An
+:class:`IsolatedFunction` starts one sandbox worker whose child loads the program once -- same
+static check, restricted builtins, numpy proxy and OS layer (:mod:`reference_gen.isolation`)
+as trajectory programs -- then answers calls over its pipes: the arrays go in as raw float64
+/ bool bytes (read-only in the child), the result comes back as float64 arrays. Nothing is
+pickled; every reply's length is capped before it is read.
+
+    with IsolatedFunction(limits) as reward:
+        reward.start(source, "compute_reward")
+        r = reward({"joint_pos": q, "ref_joint_pos": q_ref})    # (N,) float64
+
+The function receives a read-only mapping of the arrays and returns an array, or a dict of
+named arrays (then the call returns a dict). A call that raises, returns something else or
+exceeds ``limits.cpu_s`` raises :class:`IsolatedFunctionError` and the child keeps serving; one
+that exceeds ``limits.wall_s`` kills the child (the next call needs a new :meth:`start`).
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+import time
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from reference_gen.report import ProgramError
+from reference_gen.sandbox import (
+    _NO_ISOLATION,
+    SandboxLimits,
+    _clean_error,
+    _pack_function_inputs,
+    _static_check,
+    _Worker,
+    _WorkerDied,
+)
+
+_LIFETIME_CPU_S = 7 * 24 * 3600.0
+"""RLIMIT_CPU backstop of a serving child (each call has its own CPU timer)."""
+
+
+_DEFAULT_LIMITS = SandboxLimits(cpu_s=1.0, wall_s=5.0)
+
+
+class IsolatedFunctionError(RuntimeError):
+    """A call or the start failed; ``error`` says how (a :class:`ProgramError`)."""
+
+    def __init__(self, error: ProgramError) -> None:
+        super().__init__(str(error))
+        self.error = error
+
+
+class IsolatedFunction:
+    """One program function served by an isolated child for many calls.
+
+    Args:
+        limits: ``cpu_s`` and ``wall_s`` bound each call (and the program's loading),
+            ``memory_bytes`` the child's address space, ``max_source_bytes`` the source.
+        unsafe_no_isolation: run even where seccomp is unavailable (not recommended).
+    """
+
+    def __init__(
+        self,
+        limits: SandboxLimits = _DEFAULT_LIMITS,
+        *,
+        unsafe_no_isolation: bool = False,
+    ) -> None:
+        self.limits = limits
+        self.unsafe_no_isolation = unsafe_no_isolation
+        self._worker: _Worker | None = None
+        self.function: str | None = None
+        self.isolation: dict[str, Any] = {}
+
+    def __enter__(self) -> IsolatedFunction:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def start(self, source: str, function: str) -> None:
+        """Check and load ``source`` in a fresh isolated child serving ``function(ref)``.
+
+        Raises:
+            IsolatedFunctionError: the program fails the static check, cannot be loaded,
+                does not define ``function``, or seccomp is unavailable (and not unsafe).
+        """
+        self.close()
+        packed = _pack_function_inputs(function, {}, None)
+        if isinstance(packed, ProgramError):
+            raise IsolatedFunctionError(packed)
+        error, _ = _static_check(source, self.limits.max_source_bytes)
+        if error is not None:
+            raise IsolatedFunctionError(error)
+        worker = _Worker()
+        self.isolation = dict(worker.isolation)
+        if not worker.isolation["seccomp"] and not self.unsafe_no_isolation:
+            worker.kill()
+            why = "; ".join(worker.isolation["problems"]) or "seccomp unavailable"
+            raise IsolatedFunctionError(ProgramError("sandbox", _NO_ISOLATION.format(why=why)))
+        limits = {
+            "cpu_s": float(self.limits.cpu_s),
+            "wall_s": float(self.limits.wall_s),
+            "memory_bytes": int(self.limits.memory_bytes),
+            "total_cpu_s": _LIFETIME_CPU_S,
+        }
+        job = {"kind": "serve", "source": source, "function": function, "limits": limits}
+        head = json.dumps(job).encode()
+        self._worker = worker
+        header, _ = self._exchange(struct.pack(">Q", len(head)) + head)
+        if not header.get("ok"):
+            self.close()
+            raise IsolatedFunctionError(_clean_error(header.get("error"), {}))
+        self.function = function
+
+    def __call__(self, arrays: Mapping[str, np.ndarray]) -> Any:
+        """Call the function on ``arrays``; returns a float64 array (or a dict of them).
+
+        Raises:
+            IsolatedFunctionError: the call failed (the message says how and where).
+        """
+        if self._worker is None or self.function is None:
+            raise IsolatedFunctionError(ProgramError("sandbox", "call start() first"))
+        packed = _pack_function_inputs(self.function, dict(arrays), None)
+        if isinstance(packed, ProgramError):
+            raise IsolatedFunctionError(packed)
+        specs, data, _ = packed
+        head = json.dumps({"arrays": specs}).encode()
+        header, body = self._exchange(struct.pack(">Q", len(head)) + head + data)
+        if not header.get("ok"):
+            raise IsolatedFunctionError(_clean_error(header.get("error"), {}))
+        out: dict[str, np.ndarray] = {}
+        for spec in header.get("arrays") or ():
+            out[str(spec["name"])] = _array(spec, body)
+        return out if header.get("dict") else out.get("", np.empty(0))
+
+    def _exchange(self, payload: bytes) -> tuple[dict[str, Any], bytes]:
+        worker = self._worker
+        assert worker is not None
+        deadline = time.monotonic() + self.limits.wall_s
+        try:
+            worker.send(payload, deadline)
+            reply = worker.recv(deadline)
+            (hlen,) = struct.unpack(">Q", reply[:8])
+            header = json.loads(reply[8 : 8 + hlen])
+            if not isinstance(header, dict):
+                raise ValueError("the reply header is not an object")
+            return header, reply[8 + hlen :]
+        except TimeoutError:
+            self.close()
+            raise IsolatedFunctionError(
+                ProgramError(
+                    "timeout",
+                    f"{self.function or 'the program'} exceeded the wall-clock limit of "
+                    f"{self.limits.wall_s:g} s and was killed",
+                )
+            ) from None
+        except (_WorkerDied, ValueError, struct.error) as exc:
+            self.close()
+            raise IsolatedFunctionError(
+                ProgramError("sandbox", f"the isolated child failed: {exc}")
+            ) from None
+
+    def close(self) -> None:
+        """Stop the child (closing its pipe ends it; the worker is killed if it lingers)."""
+        worker, self._worker = self._worker, None
+        self.function = None
+        if worker is not None:
+            worker.kill()
+
+
+def _array(spec: Any, body: bytes) -> np.ndarray:
+    """One float64 array of a reply, checked against the body's length."""
+    shape = tuple(int(d) for d in spec["shape"])
+    offset, nbytes = int(spec["offset"]), int(spec["nbytes"])
+    count = int(np.prod(shape)) if shape else 1
+    if nbytes != 8 * count or offset < 0 or offset + nbytes > len(body):
+        raise IsolatedFunctionError(ProgramError("sandbox", "the isolated child sent a bad array"))
+    return np.frombuffer(body, dtype="<f8", count=count, offset=offset).reshape(shape).copy()
