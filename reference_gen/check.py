@@ -7,7 +7,7 @@ from collections.abc import Mapping
 
 from reference_gen.executor import DEFAULT_FRAMES, execute_program
 from reference_gen.report import UnitTestReport
-from reference_gen.sandbox import SandboxLimits
+from reference_gen.sandbox import SandboxLimits, isolation_report
 from reference_gen.unit_tests import (
     DEFAULT_CONFIG,
     ExtraTest,
@@ -49,22 +49,30 @@ def check_program(
 
     Returns:
         The report; ``report.reference`` holds the reference (with the report in
-        ``meta["unit_tests"]``) whenever the program executed.
+        ``meta["unit_tests"]``) whenever the program executed. ``report.isolation`` lists the
+        sandbox's active OS isolation layers (seccomp, unprivileged uid, namespaces, ...).
     """
     t0 = time.perf_counter()
     result = execute_program(
         source, robot, frames=frames, skill=skill, aerial=aerial, meta=meta, limits=limits
     )
+    layers = isolation_report()["layers"]
     timings = dict(result.timings_ms)
     if result.error is not None or result.reference is None:
         timings["total"] = (time.perf_counter() - t0) * 1e3
         return UnitTestReport(
-            passed=False, score=0.0, config=config, error=result.error, timings_ms=timings
+            passed=False,
+            score=0.0,
+            config=config,
+            error=result.error,
+            timings_ms=timings,
+            isolation=layers,
         )
     t1 = time.perf_counter()
     report = run_unit_tests(result.reference, config, settings=settings, extra_tests=extra_tests)
     timings["unit_tests"] = (time.perf_counter() - t1) * 1e3
     timings["total"] = (time.perf_counter() - t0) * 1e3
     report.timings_ms = timings
+    report.isolation = layers
     report.reference = result.reference.with_meta(unit_tests=report.to_dict())
     return report

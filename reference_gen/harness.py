@@ -57,6 +57,7 @@ from reference_gen.llm import (
     resolve_model,
 )
 from reference_gen.report import ProgramError, UnitTestReport
+from reference_gen.sandbox import require_isolation
 from reference_gen.unit_tests import CONFIGS
 
 __all__ = [
@@ -121,6 +122,7 @@ def generate(
     save_failed: bool = False,
     frames: int = DEFAULT_FRAMES,
     on_event: EventHandler | None = None,
+    unsafe_no_isolation: bool = False,
 ) -> GenerationResult:
     """Generate a reference trajectory for a skill prompt with the MimicAgent harness.
 
@@ -146,6 +148,8 @@ def generate(
             records the failing report).
         frames: keyframes per reference (T + 1).
         on_event: progress callback ``on_event(kind, data)`` (see :data:`EventHandler`).
+        unsafe_no_isolation: run LLM-written code even where the sandbox's seccomp layer is
+            unavailable (process-wide; not recommended).
 
     Returns:
         The :class:`GenerationResult`.
@@ -157,6 +161,8 @@ def generate(
         OfflinePromptError: offline backend and a prompt the built-in library does not know.
         MissingAPIKeyError: anthropic backend without ``ANTHROPIC_API_KEY``.
         LLMRequestError: the API refused a request for good (bad key, unknown model).
+        IsolationUnavailableError: no seccomp here and not ``unsafe_no_isolation`` (raised
+            before any LLM call).
     """
     if mode not in MODES:
         raise ValueError(f"unknown mode {mode!r}; choose one of {', '.join(MODES)}")
@@ -169,6 +175,7 @@ def generate(
     if not isinstance(prompt, str) or not prompt.strip():
         raise ValueError("the skill prompt is empty; describe the skill in a sentence")
     prompt = prompt.strip()
+    require_isolation(unsafe_no_isolation)
     spec = load_robot(robot)
     if name is not None:
         if not agents.SKILL_NAME.match(name):

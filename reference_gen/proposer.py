@@ -262,17 +262,23 @@ def generate_proposals(
     token_budget: int | None = DEFAULT_TOKEN_BUDGET,
     save: bool = True,
     progress: bool = True,
+    unsafe_no_isolation: bool = False,
 ) -> list[SkillOutcome]:
     """Run :func:`reference_gen.generate` on every proposal, ``concurrency`` at a time.
 
     A skill that raises (name taken, prompt unknown offline, API refusal) becomes an outcome
     with ``error`` set; the others go on. Outcomes come back in the proposals' order.
+    ``unsafe_no_isolation`` runs the programs even without the sandbox's seccomp layer.
 
     Raises:
         ValueError: ``concurrency`` below 1.
+        IsolationUnavailableError: no seccomp here and not ``unsafe_no_isolation``.
     """
     if concurrency < 1:
         raise ValueError(f"concurrency must be >= 1, got {concurrency}")
+    from reference_gen.sandbox import require_isolation
+
+    require_isolation(unsafe_no_isolation)
     client, model, backend = _client_for(client, backend, model)
     bar = _Progress(len(proposals), progress)
 
@@ -290,6 +296,7 @@ def generate_proposals(
                 save=save,
                 config=config,
                 token_budget=token_budget,
+                unsafe_no_isolation=unsafe_no_isolation,
             )
             return SkillOutcome(p, result)
         except Exception as exc:

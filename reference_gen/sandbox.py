@@ -84,12 +84,16 @@ from reference_gen.report import ERROR_KINDS, ProgramError
 
 __all__ = [
     "FunctionResult",
+    "IsolationUnavailableError",
     "ProgramOutput",
     "Sandbox",
     "SandboxLimits",
     "SandboxResult",
+    "isolation_report",
+    "require_isolation",
     "run_function",
     "run_program",
+    "set_unsafe_no_isolation",
     "static_check",
 ]
 
@@ -1032,15 +1036,56 @@ def _json_problem(value: Any, depth: int = 0) -> tuple[str, str] | None:
 
 _shared: Sandbox | None = None
 _shared_lock = threading.Lock()
+_shared_unsafe = False
 
 
 def _shared_sandbox() -> Sandbox:
     global _shared
     with _shared_lock:
         if _shared is None:
-            _shared = Sandbox()
+            _shared = Sandbox(unsafe_no_isolation=_shared_unsafe)
             atexit.register(_shared.close)
         return _shared
+
+
+def set_unsafe_no_isolation(unsafe: bool) -> None:
+    """Let the shared sandbox (:func:`run_program`, :func:`run_function`, so
+    ``check_program`` and the C5 skill tests) run LLM-written code even where seccomp is
+    unavailable (``--unsafe-no-isolation``). Off by default; process-wide."""
+    global _shared_unsafe
+    with _shared_lock:
+        _shared_unsafe = bool(unsafe)
+        if _shared is not None:
+            _shared.unsafe_no_isolation = _shared_unsafe
+
+
+def isolation_report() -> dict[str, Any]:
+    """The isolation of the shared sandbox (see :meth:`Sandbox.isolation`); never raises:
+    a worker that cannot start gives ``{"layers": [], "seccomp": False, "problems": [why]}``."""
+    try:
+        return _shared_sandbox().isolation()
+    except Exception as exc:
+        problem = f"the sandbox worker could not start: {type(exc).__name__}: {exc}"
+        return {"layers": [], "seccomp": False, "problems": [problem], "unsafe": False}
+
+
+class IsolationUnavailableError(OSError):
+    """This system cannot isolate LLM-written code (no seccomp) and the user did not pass
+    ``--unsafe-no-isolation``."""
+
+
+def require_isolation(unsafe_no_isolation: bool = False) -> None:
+    """Raise :class:`IsolationUnavailableError` (one line) unless the shared sandbox has its
+    seccomp layer or the caller passed ``unsafe_no_isolation`` (which is then applied, see
+    :func:`set_unsafe_no_isolation`). Entry points that will run LLM-written code call this
+    first, so a run stops before spending tokens."""
+    if unsafe_no_isolation:
+        set_unsafe_no_isolation(True)
+        return
+    info = isolation_report()
+    if not info["seccomp"]:
+        why = "; ".join(info["problems"]) or "seccomp unavailable"
+        raise IsolationUnavailableError(_NO_ISOLATION.format(why=why))
 
 
 def run_program(

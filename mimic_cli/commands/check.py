@@ -1,7 +1,7 @@
 """``mimic check PROGRAM.py --robot go2w``: execute a trajectory program and unit-test it.
 
 Exit status: 0 passed, 1 failed a unit test, 2 error (the program could not execute, or a
-usage error).
+usage error). ``--json`` includes ``"isolation"``: the sandbox's active OS layers.
 """
 
 from __future__ import annotations
@@ -28,12 +28,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--overwrite", action="store_true", help="with --save: replace an existing skill"
     )
+    p.add_argument(
+        "--unsafe-no-isolation",
+        action="store_true",
+        help="run LLM-written code even where the sandbox cannot use seccomp (not recommended)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
     from mimic_envs import references
     from mimic_envs.robots import normalize_name
     from reference_gen import CONFIGS, check_program
+    from reference_gen.sandbox import require_isolation
 
     robot = normalize_name(args.robot)
     if args.config not in CONFIGS or args.config == "C5":
@@ -44,6 +50,7 @@ def run(args: argparse.Namespace) -> int:
     if not args.program.is_file():
         raise FileNotFoundError(f"program file not found: {args.program}")
     source = args.program.read_text()
+    require_isolation(args.unsafe_no_isolation)  # one line and exit 2 where seccomp is missing
     aerial = None if args.aerial is None else args.aerial == "yes"
     skill = args.save or "Custom"
     report = check_program(
@@ -60,6 +67,8 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(report.summary())
         print(f"({report.timings_ms.get('total', float('nan')):.1f} ms)")
+        layers = report.isolation or ["none (--unsafe-no-isolation)"]
+        print(f"isolation: {'; '.join(layers)}")
     if report.passed and args.save:
         path = references.save(report.reference, overwrite=args.overwrite)
         if not args.json:

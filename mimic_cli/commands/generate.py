@@ -65,6 +65,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--json", action="store_true", help="print the result as JSON (progress goes to stderr)"
     )
+    p.add_argument(
+        "--unsafe-no-isolation",
+        action="store_true",
+        help="run LLM-written code even where the sandbox cannot use seccomp (not recommended)",
+    )
 
 
 class _Printer:
@@ -115,6 +120,7 @@ def run(args: argparse.Namespace) -> int:
         token_budget=args.token_budget or None,
         save_failed=args.save_failed,
         on_event=_Printer(status),
+        unsafe_no_isolation=args.unsafe_no_isolation,
     )
     if args.json:
         print(json.dumps(result.to_dict(), indent=1))

@@ -39,6 +39,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--out", type=Path, help="JSON summary path (default $MIMIC_HOME/proposals/)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--unsafe-no-isolation",
+        action="store_true",
+        help="run LLM-written code even where the sandbox cannot use seccomp (not recommended)",
+    )
 
 
 def _proposal_table(proposals: list) -> str:
@@ -78,6 +83,7 @@ def run(args: argparse.Namespace) -> int:
             model=args.model,
             concurrency=args.concurrency,
             max_loops=args.max_loops,
+            unsafe_no_isolation=args.unsafe_no_isolation,
             mode=args.mode,
             config=args.config,
             token_budget=budget,
