@@ -5,6 +5,13 @@ sampling in the warm sandbox, inverse kinematics, MuJoCo forward kinematics, uni
 the total of a warm ``check_program`` call. Target: total < 50 ms once the sandbox is warm, so
 the repair loop is bound by the LLM alone.
 
+Side by side, interleaved in the same run: the warm sandbox round trip and ``check_program``
+total with the OS isolation layer (seccomp, unprivileged uid, namespaces, empty root) and
+without it (a baseline worker started with the layer off), i.e. the cost the isolation adds;
+and the per-call cost of a long-lived isolated child (:class:`IsolatedFunction`) computing a
+small batched reward for N = 1 and N = 64 robots, next to the same numpy code called in
+process.
+
     python benchmarks/executor_speed.py [--repeats 30] [--robot go2w] [--frames 150]
 """
 
@@ -41,6 +48,86 @@ def foot_positions(phi):
     feet[:, 2] += 0.05 * np.maximum(np.sin(swing), 0.0)
     return feet
 """
+
+
+REWARD = """
+import numpy as np
+
+def reward(ref):
+    pose = np.exp(-2.0 * np.sum((ref["joint_pos"] - ref["ref_joint_pos"]) ** 2, axis=-1))
+    height = np.exp(-40.0 * (ref["base_z"] - ref["ref_base_z"]) ** 2)
+    return 0.65 * pose + 0.35 * height
+"""
+
+
+def _reward_in_process(ref: dict) -> object:
+    import numpy as np
+
+    pose = np.exp(-2.0 * np.sum((ref["joint_pos"] - ref["ref_joint_pos"]) ** 2, axis=-1))
+    height = np.exp(-40.0 * (ref["base_z"] - ref["ref_base_z"]) ** 2)
+    return 0.65 * pose + 0.35 * height
+
+
+def _isolation_cost(source: str, args: Args) -> dict:
+    """Warm round trip and check_program total, isolated vs no OS layer, interleaved."""
+    import numpy as np
+
+    from reference_gen import check_program, sandbox
+
+    phases = np.linspace(0.0, 1.0, args.frames)
+    shared = sandbox._shared_sandbox()
+    baseline = sandbox.Sandbox(unsafe_no_isolation=True, _baseline_no_os_layer=True)
+    baseline.start()
+    out: dict[str, list[float]] = {k: [] for k in ("run_iso", "run_base", "chk_iso", "chk_base")}
+    try:
+        for _ in range(args.repeats):
+            for key, box in (("iso", shared), ("base", baseline)):
+                t0 = time.perf_counter()
+                assert box.run(source, phases).ok
+                out[f"run_{key}"].append((time.perf_counter() - t0) * 1e3)
+                sandbox._shared = box  # check_program uses the shared sandbox
+                try:
+                    report = check_program(source, args.robot, frames=args.frames)
+                finally:
+                    sandbox._shared = shared
+                out[f"chk_{key}"].append(report.timings_ms["total"])
+    finally:
+        baseline.close()
+    return {k: statistics.median(v) for k, v in out.items()} | {"layers": shared.isolation()}
+
+
+def _reward_cost(args: Args) -> dict:
+    """Per-call ms of the isolated reward child vs the same code in process, N = 1 and 64."""
+    import numpy as np
+
+    from reference_gen.isolated_function import IsolatedFunction
+
+    rows = {}
+    with IsolatedFunction() as fn:
+        fn.start(REWARD, "reward")
+        for n in (1, 64):
+            rng = np.random.default_rng(n)
+            ref = {
+                "joint_pos": rng.normal(size=(n, 12)),
+                "ref_joint_pos": rng.normal(size=(n, 12)),
+                "base_z": rng.normal(size=n),
+                "ref_base_z": rng.normal(size=n),
+            }
+            assert np.allclose(fn(ref), _reward_in_process(ref))
+            iso, direct = [], []
+            for _ in range(max(20, 10 * args.repeats)):
+                t0 = time.perf_counter()
+                fn(ref)
+                t1 = time.perf_counter()
+                _reward_in_process(ref)
+                t2 = time.perf_counter()
+                iso.append((t1 - t0) * 1e3)
+                direct.append((t2 - t1) * 1e3)
+            rows[n] = {
+                "isolated_ms": statistics.median(iso),
+                "in_process_ms": statistics.median(direct),
+            }
+    return rows
 
 
 @dataclass
@@ -92,6 +179,21 @@ def main() -> None:
         print(f"{labels[k]:28s} {med[k]:9.2f}")
     verdict = "meets" if med["total"] < 50 else "MISSES"
     print(f"\ntarget total < 50 ms when warm: {verdict} ({med['total']:.1f} ms)")
+
+    iso = _isolation_cost(source, args)
+    print(f"\nOS isolation layer, median of {args.repeats} interleaved warm runs (ms)")
+    print(f"{'':28s} {'isolated':>9s} {'no layer':>9s} {'added':>9s}")
+    for label, a, b in (
+        ("sandbox.run round trip", iso["run_iso"], iso["run_base"]),
+        ("check_program total", iso["chk_iso"], iso["chk_base"]),
+    ):
+        print(f"{label:28s} {a:9.2f} {b:9.2f} {a - b:+9.2f}")
+    print("layers: " + "; ".join(iso["layers"]["layers"]))
+    rewards = _reward_cost(args)
+    print("\nisolated reward child (IsolatedFunction), per call, median (ms)")
+    print(f"{'robots':>8s} {'isolated':>9s} {'in process':>11s}")
+    for n, row in rewards.items():
+        print(f"{n:8d} {row['isolated_ms']:9.3f} {row['in_process_ms']:11.4f}")
     path = save_results(
         "executor_speed",
         dataclasses.asdict(args),
@@ -100,6 +202,9 @@ def main() -> None:
             "startup_ms": first.timings_ms.get("startup"),
             "median_ms": med,
             "samples_ms": samples,
+            "isolation_ms": {k: v for k, v in iso.items() if k != "layers"},
+            "isolation_layers": iso["layers"],
+            "reward_call_ms": {str(n): row for n, row in rewards.items()},
         },
     )
     plot = save_bar_plot(path.with_suffix(".png"), [labels[k] for k in stages],

@@ -195,6 +195,30 @@ def build_filter(arch: str, own_pid: int) -> bytes:
     return b"".join(prog)
 
 
+_PID_SENTINEL = 0x7FFFFFF1  # above any pid the kernel hands out (pid_max <= 2**22)
+
+
+def filter_template(arch: str) -> tuple[bytes, list[int]]:
+    """:func:`build_filter` with a placeholder pid, and the byte offsets of its pid constants
+    (a forked child patches in its own pid: microseconds instead of a rebuild)."""
+    code = build_filter(arch, _PID_SENTINEL)
+    offsets = []
+    for i in range(0, len(code), 8):
+        op, _, _, k = struct.unpack_from("=HBBI", code, i)
+        if op == _JEQ_K and k == _PID_SENTINEL:
+            offsets.append(i + 4)
+    return code, offsets
+
+
+def _filter_for(plan: IsolationPlan, pid: int) -> bytes:
+    if plan.template is None:
+        return build_filter(plan.arch or "", pid)
+    code = bytearray(plan.template[0])
+    for off in plan.template[1]:
+        struct.pack_into("=I", code, off, pid)
+    return bytes(code)
+
+
 class _SockFprog(ctypes.Structure):
     _fields_ = [("len", ctypes.c_ushort), ("filter", ctypes.c_void_p)]
 
@@ -227,6 +251,7 @@ class IsolationPlan:
     namespaces: list[str] = field(default_factory=list)
     cap_last: int = 40
     problems: list[str] = field(default_factory=list)
+    template: tuple[bytes, list[int]] | None = None
 
     def layers(self) -> list[str]:
         """The active layers, one short phrase each (what a report lists)."""
@@ -243,7 +268,8 @@ class IsolationPlan:
         out += [
             "no_new_privs",
             "not dumpable (no ptrace, no /proc/<pid>/mem)",
-            "resource limits (cpu, memory, files, processes) set before dropping privileges",
+            "resource limits (cpu, memory, files, processes)"
+            + (" set before dropping privileges" if self.drop_caps else ""),
             "own process group, killed at job end; dies with its worker (pdeathsig)",
         ]
         return out
@@ -339,6 +365,7 @@ def prepare_worker(*, seccomp: bool = True) -> IsolationPlan:
     if not seccomp:
         plan.problems.append("seccomp disabled")
     plan.seccomp = seccomp
+    plan.template = filter_template(plan.arch)
     return plan
 
 
@@ -389,7 +416,7 @@ def enter_child(plan: IsolationPlan, libc: Any, apply_limits: Any, parent: int) 
     _check(libc.prctl(_PR_SET_DUMPABLE, 0, 0, 0, 0), "PR_SET_DUMPABLE")
     _check(libc.prctl(_PR_SET_NO_NEW_PRIVS, 1, 0, 0, 0), "PR_SET_NO_NEW_PRIVS")
     if plan.seccomp and plan.arch is not None:
-        code = build_filter(plan.arch, os.getpid())
+        code = _filter_for(plan, os.getpid())
         buf = ctypes.create_string_buffer(code, len(code))
         prog = _SockFprog(len(code) // 8, ctypes.cast(buf, ctypes.c_void_p))
         _check(

@@ -8,49 +8,47 @@ of the phase ``phi`` in [0, 1], ``base_position``, ``base_orientation``, ``foot_
 whatever goes wrong comes back as a :class:`~reference_gen.report.ProgramError` in the
 :class:`SandboxResult`, never as an exception, and the call never hangs.
 
-Security model (best effort, not a hardened jail)
--------------------------------------------------
-The programs come from an LLM, not from an attacker, so the aim is to stop accidents and the
-obvious escapes and to turn every failure into feedback the repair loop can act on. Layers:
+Security model
+--------------
+The programs come from an LLM; some may be adversarial (by accident or by prompt injection).
+Python offers no in-process sandbox, so the layer that must hold is the operating system's;
+the Python-level layers are defence in depth and the source of good error messages.
 
-1. **Static check** (:func:`static_check`, in the caller's process, nothing executed): the
-   source must parse; only ``math`` and ``numpy`` (and numpy's math submodules: linalg, fft,
-   random, polynomial, emath) may be imported; ``eval``, ``exec``, ``compile``, ``open``,
-   ``__import__``, ``globals``, ``locals``, ``vars``, ``setattr``, ``input`` ... are refused;
-   so is any attribute starting with ``_`` (``__class__``, ``__subclasses__``,
-   ``__globals__`` ...), frame / code / traceback attributes (``gi_frame``, ``f_globals``,
-   ``tb_frame``, ``co_code`` ...), ``.ctypes``, ``.tofile``, ``.dump``, and numpy's file IO and
-   non-math parts (``np.save``, ``np.load``, ``np.loadtxt``, ``np.fromfile``, ``np.memmap``,
-   ``np.lib``, ``np.ctypeslib``, ``np.testing`` ...).
-2. **Restricted execution** (in the child): the program runs with a small ``__builtins__``
-   (arithmetic, containers, iteration, common exceptions; ``print`` discards its output;
-   ``getattr``/``hasattr`` refuse the attributes above), an ``__import__`` that only hands out
-   proxies of ``math`` and ``numpy`` (the numpy proxy has no file IO and no non-math
-   submodules), and a CPU timer that interrupts it with a precise time-out message.
-3. **Process isolation**: a warm worker process (a fresh interpreter started once with
-   ``python -I`` and a minimal environment, so none of the caller's memory or environment
-   variables such as API keys are in it; numpy pre-imported) ``fork()``\\ s a fresh child per
-   program. The child keeps no file descriptor but its result pipe (stdin, stdout and stderr
-   are ``/dev/null``) and sets ``RLIMIT_NOFILE`` so that it cannot open any file or socket,
-   ``RLIMIT_FSIZE=0``, ``RLIMIT_CORE=0``, ``RLIMIT_NPROC=0`` (ignored for root),
-   ``RLIMIT_CPU``, ``RLIMIT_AS``, ``PR_SET_NO_NEW_PRIVS`` and ``PR_SET_PDEATHSIG`` (it dies
-   with the worker); ``open``, ``os.system``, ``os.fork``, ``os.exec*``, ``socket.socket``,
-   ``subprocess.Popen`` ... are replaced by refusals. The worker kills the child at the
-   wall-clock limit; the caller kills and restarts the worker if it stops answering.
-4. **Untrusted output**: the child sends a JSON header and raw float64 bytes (never a pickle);
-   the caller re-checks every array's shape and finiteness and every constant's type.
+1. **Static check** (:mod:`reference_gen.sandbox_static`, in the caller, nothing executed; one
+   linear pass, bounded in nodes, attribute-chain depth and CPU time): the source must parse;
+   only ``math`` and numpy's math modules may be imported; ``eval``, ``exec``, ``open``,
+   ``__import__``, ``globals``, ``setattr`` ... are refused; so is every identifier starting
+   with ``__`` wherever it appears (no special methods such as ``__array_interface__`` in a
+   class body), any attribute starting with ``_``, frame / code attributes, ``.ctypes``,
+   ``.tofile``, numpy's file IO and non-math parts, and ``str.format`` fields that read
+   attributes or items.
+2. **Restricted execution** (in the child): a small ``__builtins__`` (``print`` discards;
+   ``getattr`` / ``hasattr`` take only exact ``str`` names and refuse the attributes above),
+   an ``__import__`` handing out proxies of ``math`` and ``numpy`` without file IO, and a CPU
+   timer that interrupts the program with a precise time-out message.
+3. **OS isolation** (:mod:`reference_gen.isolation`): a warm worker (``python -I``, a minimal
+   environment without the caller's secrets, not dumpable, in its own network / IPC / UTS /
+   mount namespaces) ``fork()``\\ s a fresh child per program which, before the program is
+   loaded, takes its own process group, chroots into an empty read-only tmpfs, sets its
+   resource limits, drops every capability and (as root) switches to uid/gid 65534 without
+   supplementary groups, sets ``no_new_privs`` and installs a seccomp-BPF allow-list: the
+   child can write its reply pipe, manage memory without executable mappings, use clocks,
+   signals and futexes, and exit; every other system call (``open``, ``socket``, ``clone``,
+   ``execve``, ``kill`` of others, ``ptrace``, ``mkdir``, ``unlink`` ...) fails with EPERM.
+   The worker kills the child's process group at the end of each job and at the wall-clock
+   limit; the child dies with its worker (pdeathsig); the caller kills and restarts a worker
+   that stops answering. :meth:`Sandbox.isolation` lists the layers that are active; where
+   seccomp is unavailable, programs are refused unless ``unsafe_no_isolation`` is set.
+4. **Untrusted output**: the child sends a JSON header and raw float64 bytes (never a pickle),
+   every reply's declared length is capped before it is read, and the caller re-checks every
+   array's shape and finiteness and every constant's type.
 
-Known limits: Python offers no real in-process sandbox, so layers 1-2 can in principle be
-defeated by a clever enough program (e.g. by an interpreter or numpy bug); the kernel limits of
-layer 3 then still apply, but there is no seccomp filter, no namespace and no chroot, so a
-program that took over its child could still make system calls that need no new file
-descriptor (and, as root, raise its own limits). numpy's C code imports its helpers through
-the calling program's ``__import__``; such imports (not ``import`` statements) are let through
-for modules that are already loaded. Because the child cannot open files, numpy modules that
-are loaded lazily are imported by the worker in advance; a numpy function that lazily imports
-something else fails inside the sandbox with an ``exception`` error. Runs are serialised (one
-worker per :class:`Sandbox`), so one slow program delays concurrent callers of the same
-sandbox. Run the whole harness in a container if the programs may be adversarial.
+numpy's C code imports its helpers through the calling program's ``__import__``; such imports
+(not ``import`` statements) are let through for modules already loaded. The child cannot open
+files, so numpy modules loaded lazily are imported by the worker in advance; a numpy function
+that lazily imports something else fails inside the sandbox with an ``exception`` error. Runs
+are serialised (one worker per :class:`Sandbox`). Long-lived children for code called every
+env step (reward programs) are :class:`reference_gen.isolated_function.IsolatedFunction`.
 
 Defaults (:class:`SandboxLimits`): 10 s of CPU, 15 s wall clock, 1 GiB of memory on top of the
 interpreter's own footprint, 200 kB of source. A warm sandbox returns a 150-phase program in a
@@ -664,6 +662,7 @@ class Sandbox:
         unsafe_no_isolation: bool = False,
         _allow_unguarded: bool = False,
         _simulate_no_seccomp: bool = False,
+        _baseline_no_os_layer: bool = False,
     ) -> None:
         self.limits = limits
         self.unsafe_no_isolation = unsafe_no_isolation
@@ -672,6 +671,7 @@ class Sandbox:
             for flag, on in (
                 ("--allow-unguarded", _allow_unguarded),
                 ("--no-seccomp", _simulate_no_seccomp),
+                ("--no-os-layer", _baseline_no_os_layer),  # benchmarks: the cost of the layer
             )
             if on
         )

@@ -1,11 +1,14 @@
 """Warm worker process of the trajectory-program sandbox (see :mod:`reference_gen.sandbox`).
 
 Run as a script by :class:`reference_gen.sandbox.Sandbox` (``python -I sandbox_worker.py``); it
-imports numpy once, then serves jobs read from its stdin. For every job it ``fork()``\\ s a fresh
-child which drops its privileges (resource limits, no file descriptors but one pipe, restricted
-builtins, a numpy proxy without file IO), executes the program, samples it at the requested
-phases and sends the arrays back. The worker enforces the wall-clock limit, kills and reaps the
-child, and relays the child's reply to the parent.
+imports numpy once, sets up its namespaces and probes the OS isolation
+(:mod:`reference_gen.isolation`), then serves jobs read from its stdin. For every job it
+``fork()``\\ s a fresh child which applies the isolation (empty root, resource limits, no
+capabilities, an unprivileged uid, the seccomp allow-list; no file descriptors but its pipes),
+then, with restricted builtins and a numpy proxy without file IO, executes the program,
+samples it at the requested phases and sends the arrays back. The worker enforces the
+wall-clock limit, kills and reaps the child (and its process group), and relays the child's
+reply to the parent.
 
 Nothing here is pickled: jobs and replies are JSON headers followed by raw float64 bytes, so
 whatever the program manages to do inside the child, the parent only ever decodes JSON and
@@ -1454,8 +1457,11 @@ def main() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     env = _Env()
     env.allow_unguarded = "--allow-unguarded" in sys.argv
-    env.plan = isolation.prepare_worker(seccomp="--no-seccomp" not in sys.argv)
-    _probe_isolation(env)
+    if "--no-os-layer" in sys.argv:  # benchmark baseline only: no namespaces, uid or seccomp
+        env.plan = isolation.IsolationPlan(problems=["OS layer off (benchmark baseline)"])
+    else:
+        env.plan = isolation.prepare_worker(seccomp="--no-seccomp" not in sys.argv)
+        _probe_isolation(env)
     gc.collect()
     gc.freeze()
     greeting = {"ready": True, "isolation": env.plan.to_json()}

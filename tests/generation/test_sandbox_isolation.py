@@ -230,14 +230,13 @@ def test_without_seccomp_programs_are_refused_unless_unsafe():
 def test_filter_program_is_well_formed(arch):
     code = isolation.build_filter(arch, 1234)
     assert len(code) % 8 == 0 and 0 < len(code) // 8 < 4096
-    # every jump lands inside the program
     n = len(code) // 8
-    for i in range(n):
-        op, jt, jf, _ = struct.unpack("=HBBI", code[8 * i : 8 * i + 8])
-        if op & 0x07 == 0x05:  # BPF_JMP
+    insns = [struct.unpack("=HBBI", code[8 * i : 8 * i + 8]) for i in range(n)]
+    # the arch field first: any other architecture kills the process
+    assert insns[0] == (0x20, 0, 0, 4) and insns[1][0] == 0x15 and insns[2][3] == 0x80000000
+    for i, (op, jt, jf, _) in enumerate(insns):
+        if op & 0x07 == 0x05:  # BPF_JMP: every jump lands inside the program
             assert i + 1 + max(jt, jf) < n
-        if op & 0x07 == 0x06:  # BPF_RET
-            pass
     last_op = struct.unpack("=HBBI", code[-8:])
     assert last_op[0] == 0x06 and last_op[3] == 0x00050000 | errno.EPERM
 
@@ -246,3 +245,10 @@ def test_fault_hooks_still_work_under_the_filter(box):
     result = box._run(STAND, PHASES, wheels=False, limits=box.limits, _fault="segv")
     assert result.error is not None and "SIGSEGV" in result.error.message
     assert box.run(STAND, np.linspace(0, 1, 5)).ok
+
+
+@pytest.mark.parametrize("arch", ["x86_64", "aarch64"])
+def test_filter_template_patches_to_the_built_filter(arch):
+    plan = isolation.IsolationPlan(arch=arch, template=isolation.filter_template(arch))
+    assert len(plan.template[1]) == 3  # kill, tkill, tgkill
+    assert isolation._filter_for(plan, 4321) == isolation.build_filter(arch, 4321)
