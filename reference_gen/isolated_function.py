@@ -44,6 +44,8 @@ _LIFETIME_CPU_S = 7 * 24 * 3600.0
 
 
 _DEFAULT_LIMITS = SandboxLimits(cpu_s=1.0, wall_s=5.0)
+_MAX_CALL_REPLY = 64 << 20
+"""Largest reply of one call, bytes (declared longer: the child is killed, nothing read)."""
 
 
 class IsolatedFunctionError(RuntimeError):
@@ -143,7 +145,7 @@ class IsolatedFunction:
         deadline = time.monotonic() + self.limits.wall_s
         try:
             worker.send(payload, deadline)
-            reply = worker.recv(deadline)
+            reply = worker.recv(deadline, _MAX_CALL_REPLY)
             (hlen,) = struct.unpack(">Q", reply[:8])
             header = json.loads(reply[8 : 8 + hlen])
             if not isinstance(header, dict):

@@ -221,6 +221,16 @@ _MAX_NAME = 64
 _MAX_ARRAY_BYTES = 256 << 20
 _MAX_REPLY = 2 * _MAX_ARRAY_BYTES + (1 << 24)
 """Largest reply the caller accepts from the worker, bytes (the worker caps the child's)."""
+_META_MARGIN = 1 << 16
+_FUNCTION_REPLY_CAP = 2 * _w.MAX_FUNCTION_REPLY + (1 << 16) + _META_MARGIN
+"""What the worker relays for a function job at most (its own cap on the child) plus meta."""
+
+
+def _trajectory_reply_cap(phases: int) -> int:
+    """The same for a trajectory job of ``phases`` samples (the worker's cap on the child)."""
+    return (1 << 20) + 8 * 40 * max(1, phases) + 16 + _META_MARGIN
+
+
 _NO_ISOLATION = (
     "the sandbox cannot isolate LLM-written code on this system ({why}); it is not run "
     "without the OS layer: pass --unsafe-no-isolation to run it anyway (not recommended)"
@@ -334,13 +344,12 @@ class _Worker:
                 raise _WorkerDied("the sandbox worker exited")
             self._buf += data
 
-    def recv(self, deadline: float) -> bytes:
+    def recv(self, deadline: float, cap: int = _MAX_REPLY) -> bytes:
+        """The next message; one declared longer than ``cap`` is an error, not an allocation."""
         self._fill(8, deadline)
         (n,) = struct.unpack(">Q", self._buf[:8])
-        if n > _MAX_REPLY:  # checked before anything is allocated for it
-            raise _WorkerDied(
-                f"the sandbox worker declared a reply of {n} bytes (cap {_MAX_REPLY})"
-            )
+        if n > cap:
+            raise _WorkerDied(f"the sandbox worker declared a reply of {n} bytes (cap {cap})")
         self._fill(8 + n, deadline)
         payload = bytes(self._buf[8 : 8 + n])
         del self._buf[: 8 + n]
@@ -776,7 +785,7 @@ class Sandbox:
             ).encode()
             job = struct.pack(">Q", len(job)) + job
             with self._lock:
-                reply = self._exchange(job, limits, timings)
+                reply = self._exchange(job, limits, timings, _trajectory_reply_cap(len(arr)))
             if isinstance(reply, ProgramError):
                 return done(None, reply)
             output, error = _decode(reply, arr, limits, bool(wheels), def_lines, timings)
@@ -853,7 +862,7 @@ class Sandbox:
             ).encode()
             job = struct.pack(">Q", len(head)) + head + data
             with self._lock:
-                reply = self._exchange(job, limits, timings)
+                reply = self._exchange(job, limits, timings, _FUNCTION_REPLY_CAP)
             if isinstance(reply, ProgramError):
                 return done(None, reply)
             unwrapped = _unwrap(reply, limits, timings)
@@ -896,7 +905,8 @@ class Sandbox:
             {"kind": "unguarded", "source": source, "limits": _limits_json(limits), "fault": None}
         ).encode()
         with self._lock:
-            reply = self._exchange(struct.pack(">Q", len(head)) + head, limits, timings)
+            job = struct.pack(">Q", len(head)) + head
+            reply = self._exchange(job, limits, timings, _FUNCTION_REPLY_CAP)
         timings["total"] = (time.perf_counter() - t0) * 1e3
         if isinstance(reply, ProgramError):
             return FunctionResult(None, reply, timings)
@@ -909,7 +919,7 @@ class Sandbox:
         return FunctionResult(header.get("value"), None, timings)
 
     def _exchange(
-        self, job: bytes, limits: SandboxLimits, timings: dict[str, float]
+        self, job: bytes, limits: SandboxLimits, timings: dict[str, float], cap: int
     ) -> bytes | ProgramError:
         """Send one job to the worker and wait for its reply (caller holds the lock)."""
         for attempt in range(2):
@@ -934,7 +944,7 @@ class Sandbox:
                     if attempt == 0:
                         continue  # a stale worker: retry once with a fresh one
                     raise
-                return worker.recv(deadline)
+                return worker.recv(deadline, cap)
             except _WorkerDied as exc:
                 self._drop_worker(kill=True)
                 return ProgramError(
