@@ -326,9 +326,10 @@ def prepare_worker(*, seccomp: bool = True) -> IsolationPlan:
     plan.arch = machine()
     if plan.arch is None:
         plan.problems.append(f"no seccomp filter for {os.uname().sysname}/{platform.machine()}")
+        with contextlib.suppress(OSError, AttributeError):
+            _libc().prctl(_PR_SET_DUMPABLE, 0, 0, 0, 0)
         return plan
     libc = _libc()
-    libc.prctl(_PR_SET_DUMPABLE, 0, 0, 0, 0)  # no ptrace of the worker, no /proc/<pid>/mem
     with contextlib.suppress(OSError, ValueError), open("/proc/sys/kernel/cap_last_cap") as f:
         plan.cap_last = int(f.read())
     uid, gid = os.getuid(), os.getgid()
@@ -366,6 +367,8 @@ def prepare_worker(*, seccomp: bool = True) -> IsolationPlan:
         plan.problems.append("seccomp disabled")
     plan.seccomp = seccomp
     plan.template = filter_template(plan.arch)
+    # last: it makes /proc/self root-owned, so the id maps above could not be written after it
+    libc.prctl(_PR_SET_DUMPABLE, 0, 0, 0, 0)  # no ptrace of the worker, no /proc/<pid>/mem
     return plan
 
 
