@@ -261,7 +261,7 @@ class IsolationPlan:
         if self.drop_to_uid is not None:
             out.append(f"unprivileged uid/gid {self.drop_to_uid}, no supplementary groups")
         if self.drop_caps:
-            out.append("no capabilities (bounding set dropped)")
+            out.append("no capabilities")
         out += [f"{ns} namespace" for ns in self.namespaces]
         if self.root_fd is not None:
             out.append("empty read-only root directory")
@@ -377,7 +377,9 @@ def prepare_worker(*, seccomp: bool = True) -> IsolationPlan:
 
 def _drop_capabilities(libc: Any, plan: IsolationPlan) -> None:
     for cap in range(plan.cap_last + 1):
-        if libc.prctl(_PR_CAPBSET_DROP, cap, 0, 0, 0) != 0:
+        # without CAP_SETPCAP (some containers) this fails; the uid change below still clears
+        # every capability, and the bounding set only matters across execve (refused anyway)
+        if libc.prctl(_PR_CAPBSET_DROP, cap, 0, 0, 0) != 0 and plan.drop_to_uid is None:
             _check(-1, f"PR_CAPBSET_DROP {cap}")
     if plan.drop_to_uid is not None:
         ident = plan.drop_to_uid

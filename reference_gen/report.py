@@ -80,19 +80,18 @@ class UnitTestReport:
     timings_ms: dict[str, float] = field(default_factory=dict)
     """Wall time of each stage (sandbox, sampling, ik, fk, unit_tests, total), ms."""
     isolation: list[str] | None = None
-    """The sandbox's OS isolation layers the program ran under (``check_program`` sets it)."""
+    """The sandbox's OS isolation layers the program ran under (``check_program`` sets it;
+    not part of :meth:`to_dict`, which a reference's meta stores: ``mimic check --json``
+    adds it)."""
 
     def to_dict(self) -> dict[str, Any]:
-        out = {
+        return {
             "passed": bool(self.passed),
             "score": float(self.score),
             "config": self.config,
             "tests": {k: v.to_dict() for k, v in self.tests.items()},
             "error": None if self.error is None else self.error.to_dict(),
         }
-        if self.isolation is not None:
-            out["isolation"] = list(self.isolation)
-        return out
 
     def summary(self) -> str:
         """Multi-line text for people and the diagnosis agent."""

@@ -9,7 +9,8 @@ module turns such a program into ``extra_tests`` for
 The program is LLM-written, so it is never executed in the caller's process: every
 ``check_*`` function is called through :func:`reference_gen.sandbox.run_function`, i.e. in the
 same warm, forked, resource-limited sandbox as trajectory programs, with the same static check,
-restricted builtins, math/numpy-only imports, numpy proxy without file IO and wall-clock kill.
+restricted builtins, math/numpy-only imports, numpy proxy without file IO, wall-clock kill and
+OS isolation (seccomp allow-list, unprivileged uid, namespaces: :mod:`reference_gen.isolation`).
 The reference arrays go to the child as raw bytes (read-only there) and each result comes back
 as JSON, re-checked here.
 

@@ -63,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
         meta={"generator": "mimic check", "prompt": ""},
     )
     if args.json:
-        print(json.dumps(report.to_dict(), indent=2))
+        print(json.dumps(report.to_dict() | {"isolation": report.isolation}, indent=2))
     else:
         print(report.summary())
         print(f"({report.timings_ms.get('total', float('nan')):.1f} ms)")

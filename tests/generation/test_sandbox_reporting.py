@@ -19,7 +19,7 @@ def test_check_report_lists_the_layers():
     report = check_program(load_program("go2", "Trot"), "go2")
     info = sandbox.isolation_report()
     assert report.isolation == info["layers"]
-    assert report.to_dict()["isolation"] == info["layers"]
+    assert "isolation" not in report.to_dict()  # the reference's meta keeps its contract
     if info["seccomp"]:
         assert any("seccomp" in layer for layer in report.isolation)
 
