@@ -252,3 +252,18 @@ def test_filter_template_patches_to_the_built_filter(arch):
     plan = isolation.IsolationPlan(arch=arch, template=isolation.filter_template(arch))
     assert len(plan.template[1]) == 3  # kill, tkill, tgkill
     assert isolation._filter_for(plan, 4321) == isolation.build_filter(arch, 4321)
+
+
+def test_flooding_the_reply_pipe_is_bounded(box):
+    # a short declared reply followed by an endless stream: the worker stops reading at the
+    # declared length and kills the child's group; the caller gets one bounded, bad reply
+    src = (
+        "import os, struct\nos.write(3, struct.pack('>Q', 16) + b'x' * 16)\n"
+        "chunk = b'y' * (1 << 20)\nwhile True:\n    os.write(3, chunk)\n"
+    )
+    t0 = time.perf_counter()
+    result = box._run_unguarded(src, SandboxLimits(cpu_s=2, wall_s=3))
+    assert not result.ok and result.error.kind == "sandbox"
+    assert time.perf_counter() - t0 < 3.0
+    assert box.run(STAND, PHASES).ok
+    assert _descendants(box._worker.proc.pid) == []
