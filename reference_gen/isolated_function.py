@@ -29,15 +29,10 @@ from typing import Any
 import numpy as np
 
 from reference_gen.report import ProgramError
-from reference_gen.sandbox import (
-    _NO_ISOLATION,
-    SandboxLimits,
-    _clean_error,
-    _pack_function_inputs,
-    _static_check,
-    _Worker,
-    _WorkerDied,
-)
+from reference_gen.sandbox import _NO_ISOLATION, _pack_function_inputs, _static_check
+from reference_gen.sandbox_replies import _clean_error
+from reference_gen.sandbox_transport import _Worker, _WorkerDied
+from reference_gen.sandbox_types import SandboxLimits
 
 _LIFETIME_CPU_S = 7 * 24 * 3600.0
 """RLIMIT_CPU backstop of a serving child (each call has its own CPU timer)."""

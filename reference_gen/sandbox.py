@@ -50,6 +50,12 @@ that lazily imports something else fails inside the sandbox with an ``exception`
 are serialised (one worker per :class:`Sandbox`). Long-lived children for code called every
 env step (reward programs) are :class:`reference_gen.isolated_function.IsolatedFunction`.
 
+Modules: this one (public API, job building), :mod:`reference_gen.sandbox_types` (limits and
+results), :mod:`reference_gen.sandbox_static` (static check), :mod:`reference_gen.
+sandbox_transport` (worker process and capped pipe transport), :mod:`reference_gen.
+sandbox_replies` (reply decoding), :mod:`reference_gen.sandbox_worker` (the worker and its
+children), :mod:`reference_gen.isolation` (the OS layer).
+
 Defaults (:class:`SandboxLimits`): 10 s of CPU, 15 s wall clock, 1 GiB of memory on top of the
 interpreter's own footprint, 200 kB of source. A warm sandbox returns a 150-phase program in a
 few milliseconds; the first call starts the worker (~0.1-0.3 s).
@@ -59,26 +65,21 @@ from __future__ import annotations
 
 import ast
 import atexit
-import contextlib
 import json
 import math
-import os
-import select
 import struct
-import subprocess
-import sys
 import threading
 import time
-import weakref
-from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from reference_gen import sandbox_static as _static
 from reference_gen import sandbox_worker as _w
-from reference_gen.report import ERROR_KINDS, ProgramError
+from reference_gen.report import ProgramError
+from reference_gen.sandbox_replies import _child_timings, _clean_error, _decode, _unwrap
+from reference_gen.sandbox_transport import _MAX_ARRAY_BYTES, _Worker, _WorkerDied
+from reference_gen.sandbox_types import FunctionResult, ProgramOutput, SandboxLimits, SandboxResult
 
 __all__ = [
     "FunctionResult",
@@ -95,132 +96,10 @@ __all__ = [
     "static_check",
 ]
 
-_WORKER_PATH = Path(_w.__file__).resolve()
-_STARTUP_TIMEOUT_S = 30.0
 _REPLY_MARGIN_S = 5.0
-_FUNCTIONS = (
-    "base_position",
-    "base_orientation",
-    "foot_positions",
-    "joint_positions",
-    "wheel_velocities",
-)
-_SHAPES: dict[str, tuple[int, ...]] = {
-    "base_position": (3,),
-    "base_orientation": (3,),
-    "foot_positions": (4, 3),
-    "joint_positions": (12,),
-    "wheel_velocities": (4,),
-}
-_MAX_MESSAGE = 4000
-_PASSED_ENV = frozenset({"PATH", "LD_LIBRARY_PATH", "TMPDIR", "LANG", "LC_ALL", "SYSTEMROOT"})
-_THREAD_VARS = (
-    "OPENBLAS_NUM_THREADS",
-    "OMP_NUM_THREADS",
-    "MKL_NUM_THREADS",
-    "NUMEXPR_NUM_THREADS",
-    "VECLIB_MAXIMUM_THREADS",
-)
-
-
-@dataclass(frozen=True)
-class SandboxLimits:
-    """Resource limits of one program run.
-
-    Attributes:
-        cpu_s: CPU time the program may use (compiling, loading and sampling), seconds.
-            Enforced by a CPU timer that interrupts the program with a time-out error, and by
-            ``RLIMIT_CPU`` (rounded up, plus 1-2 s) as a hard backstop. Default 10 s.
-        wall_s: Wall-clock limit, seconds; the child is killed after it. Default 15 s.
-        memory_bytes: Address space the program may add to the child's own (the interpreter
-            with numpy, ~100-200 MiB, comes on top): the child's ``RLIMIT_AS`` is its size at
-            start plus this. Default 1 GiB.
-        max_source_bytes: Largest accepted program source, bytes (UTF-8). Default 200 000.
-    """
-
-    cpu_s: float = 10.0
-    wall_s: float = 15.0
-    memory_bytes: int = 1 << 30
-    max_source_bytes: int = 200_000
-
-    def __post_init__(self) -> None:
-        for name in ("cpu_s", "wall_s", "memory_bytes", "max_source_bytes"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ValueError(f"SandboxLimits.{name} must be a positive number, got {value!r}")
-
-
-@dataclass(frozen=True)
-class ProgramOutput:
-    """A trajectory program sampled at ``N`` phases (all arrays float64, all values finite).
-
-    Attributes:
-        phases: ``(N,)`` the phases the program was sampled at.
-        base_position: ``(N, 3)`` world-frame base position, m.
-        base_orientation: ``(N, 3)`` roll, pitch, yaw, rad.
-        foot_positions: ``(N, 4, 3)`` feet FL, FR, RL, RR in the base frame, m, or ``None``.
-        joint_positions: ``(N, 12)`` joint angles, rad, or ``None``. At least one of the two is
-            set; when the program defines both, both are returned.
-        wheel_velocities: ``(N, 4)`` rad/s, or ``None`` (not defined, or ``wheels=False``).
-        duration: ``DURATION``, seconds, in (0, 60].
-        cyclic: ``CYCLIC``.
-        aerial: ``AERIAL``.
-    """
-
-    phases: np.ndarray
-    base_position: np.ndarray
-    base_orientation: np.ndarray
-    foot_positions: np.ndarray | None
-    joint_positions: np.ndarray | None
-    wheel_velocities: np.ndarray | None
-    duration: float
-    cyclic: bool
-    aerial: bool
-
-
-@dataclass
-class SandboxResult:
-    """Outcome of one program run: ``output`` on success, else ``error``.
-
-    ``timings_ms`` holds wall times in milliseconds: ``startup`` (starting the worker, 0 when
-    warm), ``exec`` (loading the program, in the child), ``sampling`` (calling its functions,
-    in the child), ``child`` (fork to reap) and ``total`` (the whole call); the in-child ones
-    are missing when the run failed early.
-    """
-
-    output: ProgramOutput | None
-    error: ProgramError | None
-    timings_ms: dict[str, float] = field(default_factory=dict)
-
-    @property
-    def ok(self) -> bool:
-        """``True`` when the program ran and every output passed the checks."""
-        return self.error is None and self.output is not None
-
-
-@dataclass
-class FunctionResult:
-    """Outcome of one :meth:`Sandbox.run_function` call: ``value`` on success, else ``error``.
-
-    ``value`` is plain JSON data (``None``, bools, ints, finite floats, strings, lists and
-    dicts with string keys). ``timings_ms`` holds ``startup``, ``exec`` (loading the program),
-    ``call`` (calling the function), ``child`` and ``total``, as in :class:`SandboxResult`.
-    """
-
-    value: Any
-    error: ProgramError | None
-    timings_ms: dict[str, float] = field(default_factory=dict)
-
-    @property
-    def ok(self) -> bool:
-        """``True`` when the function ran and returned a JSON-compatible value."""
-        return self.error is None
 
 
 _MAX_NAME = 64
-_MAX_ARRAY_BYTES = 256 << 20
-_MAX_REPLY = 2 * _MAX_ARRAY_BYTES + (1 << 24)
-"""Largest reply the caller accepts from the worker, bytes (the worker caps the child's)."""
 _META_MARGIN = 1 << 16
 _FUNCTION_REPLY_CAP = 2 * _w.MAX_FUNCTION_REPLY + (1 << 16) + _META_MARGIN
 """What the worker relays for a function job at most (its own cap on the child) plus meta."""
@@ -264,367 +143,6 @@ def static_check(
     return _static_check(source, max_source_bytes)[0]
 
 
-# --------------------------------------------------------------------------- worker handle
-
-
-class _WorkerDied(Exception):
-    pass
-
-
-class _Worker:
-    """The warm worker process and its pipes."""
-
-    def __init__(self, flags: tuple[str, ...] = ()) -> None:
-        # A minimal environment: no API keys or other secrets of the caller reach the program;
-        # one BLAS thread, so that fork() in the worker is safe.
-        env = {k: v for k, v in os.environ.items() if k in _PASSED_ENV}
-        env.update({var: "1" for var in _THREAD_VARS})
-        env.setdefault("LC_ALL", "C.UTF-8")
-        self.proc = subprocess.Popen(
-            [sys.executable, "-I", str(_WORKER_PATH), *flags],
-            stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.DEVNULL,
-            env=env,
-            close_fds=True,
-            start_new_session=True,
-        )
-        assert self.proc.stdin is not None and self.proc.stdout is not None
-        self.wfd = self.proc.stdin.fileno()
-        self.rfd = self.proc.stdout.fileno()
-        os.set_blocking(self.wfd, False)
-        os.set_blocking(self.rfd, False)
-        self._buf = bytearray()
-        self._finalizer = weakref.finalize(self, _stop_process, self.proc)
-        try:
-            greeting = json.loads(self.recv(time.monotonic() + _STARTUP_TIMEOUT_S))
-            if not isinstance(greeting, dict) or greeting.get("ready") is not True:
-                raise _WorkerDied("unexpected greeting from the worker")
-            iso = greeting.get("isolation")
-            self.isolation: dict[str, Any] = _clean_isolation(iso)
-        except BaseException:
-            self.kill()
-            raise
-
-    def alive(self) -> bool:
-        return self.proc.poll() is None
-
-    def send(self, payload: bytes, deadline: float) -> None:
-        view = memoryview(struct.pack(">Q", len(payload)) + payload)
-        while view:
-            remaining = deadline - time.monotonic()
-            if remaining <= 0:
-                raise TimeoutError("the sandbox worker does not read its input")
-            _, ready, _ = select.select([], [self.wfd], [], remaining)
-            if not ready:
-                continue
-            try:
-                n = os.write(self.wfd, view)
-            except BlockingIOError:
-                continue
-            except (BrokenPipeError, OSError) as exc:
-                raise _WorkerDied(f"the sandbox worker is gone ({exc})") from exc
-            view = view[n:]
-
-    def _fill(self, need: int, deadline: float) -> None:
-        while len(self._buf) < need:
-            remaining = deadline - time.monotonic()
-            if remaining <= 0:
-                raise TimeoutError("the sandbox worker did not answer in time")
-            ready, _, _ = select.select([self.rfd], [], [], remaining)
-            if not ready:
-                continue
-            try:
-                data = os.read(self.rfd, 1 << 20)
-            except BlockingIOError:
-                continue
-            except OSError as exc:
-                raise _WorkerDied(f"the sandbox worker is gone ({exc})") from exc
-            if not data:
-                raise _WorkerDied("the sandbox worker exited")
-            self._buf += data
-
-    def recv(self, deadline: float, cap: int = _MAX_REPLY) -> bytes:
-        """The next message; one declared longer than ``cap`` is an error, not an allocation."""
-        self._fill(8, deadline)
-        (n,) = struct.unpack(">Q", self._buf[:8])
-        if n > cap:
-            raise _WorkerDied(f"the sandbox worker declared a reply of {n} bytes (cap {cap})")
-        self._fill(8 + n, deadline)
-        payload = bytes(self._buf[8 : 8 + n])
-        del self._buf[: 8 + n]
-        return payload
-
-    def close(self) -> None:
-        """Ask the worker to exit (it does on end of input), killing it if it lingers."""
-        self._finalizer()
-
-    def kill(self) -> None:
-        with contextlib.suppress(OSError):
-            self.proc.kill()
-        self._finalizer()
-
-
-def _clean_isolation(raw: Any) -> dict[str, Any]:
-    """The worker's isolation report as ``{"layers": [str], "seccomp": bool, "problems":
-    [str]}``."""
-    raw = raw if isinstance(raw, dict) else {}
-
-    def strings(v: Any) -> list[str]:
-        return [str(x)[:200] for x in v[:32]] if isinstance(v, list) else []
-
-    return {
-        "layers": strings(raw.get("layers")),
-        "seccomp": raw.get("seccomp") is True,
-        "problems": strings(raw.get("problems")),
-    }
-
-
-def _stop_process(proc: subprocess.Popen[bytes]) -> None:
-    """Close the worker's input, wait briefly, kill it if needed, reap it and close its pipes."""
-    with contextlib.suppress(OSError):
-        proc.stdin.close()  # type: ignore[union-attr]
-    try:
-        proc.wait(timeout=1.0)
-    except subprocess.TimeoutExpired:
-        with contextlib.suppress(OSError):
-            proc.kill()
-        with contextlib.suppress(subprocess.TimeoutExpired):
-            proc.wait(timeout=5.0)
-    with contextlib.suppress(OSError):
-        proc.stdout.close()  # type: ignore[union-attr]
-
-
-# --------------------------------------------------------------------------- decoding
-
-
-def _clean_error(raw: Any, def_lines: dict[str, int]) -> ProgramError:
-    if not isinstance(raw, dict):
-        return ProgramError("sandbox", "the sandbox child sent a malformed error")
-    kind = raw.get("kind")
-    if kind not in ERROR_KINDS:
-        kind = "sandbox"
-    message = raw.get("message")
-    message = str(message)[:_MAX_MESSAGE] if isinstance(message, str) else "unknown error"
-    line = raw.get("line")
-    line = line if isinstance(line, int) and not isinstance(line, bool) and line > 0 else None
-    function = raw.get("function")
-    function = function if isinstance(function, str) and len(function) <= 64 else None
-    if line is None and function in def_lines and kind in ("bad_constant", "bad_shape"):
-        line = def_lines[function]
-    return ProgramError(kind, message, line, function)
-
-
-def _signal_name(signum: int) -> str:
-    import signal
-
-    try:
-        return signal.Signals(signum).name
-    except ValueError:
-        return f"signal {signum}"
-
-
-def _unwrap(
-    reply: bytes, limits: SandboxLimits, timings: dict[str, float]
-) -> tuple[dict[str, Any], bytes] | ProgramError:
-    """The child's header and data from a worker reply, or how the child failed."""
-    import signal
-
-    data = b""
-    try:
-        (mlen,) = struct.unpack(">Q", reply[:8])
-        meta = json.loads(reply[8 : 8 + mlen])
-        blob = reply[8 + mlen :]
-    except (struct.error, ValueError) as exc:
-        return ProgramError("sandbox", f"malformed reply from the sandbox worker ({exc})")
-    if not isinstance(meta, dict):
-        return ProgramError("sandbox", "malformed reply from the sandbox worker")
-    if "worker_error" in meta or "fork_error" in meta:
-        what = meta.get("worker_error") or meta.get("fork_error")
-        return ProgramError("sandbox", f"the sandbox worker failed: {what}")
-    for key in ("fork_ms", "child_ms"):
-        if isinstance(meta.get(key), (int, float)):
-            timings[key.removesuffix("_ms")] = float(meta[key])
-    cpu = meta.get("cpu_s") if isinstance(meta.get("cpu_s"), (int, float)) else 0.0
-    if meta.get("wall_timeout"):
-        return ProgramError(
-            "timeout",
-            f"the program exceeded the wall-clock limit of {limits.wall_s:g} s and was killed "
-            f"(it had used {cpu:.2f} s of CPU); make it cheaper: no unbounded loops, "
-            "closed-form functions of phi",
-        )
-    if meta.get("too_big"):
-        return ProgramError("sandbox", "the program's output was unexpectedly large")
-
-    header: Any = None
-    if blob:
-        try:
-            (hlen,) = struct.unpack(">Q", blob[:8])
-            header = json.loads(blob[8 : 8 + hlen], parse_constant=_refuse_constant)
-            data = blob[8 + hlen :]
-        except (struct.error, ValueError, UnicodeDecodeError):
-            header = None
-    if not isinstance(header, dict):
-        sig = meta.get("signal")
-        code = meta.get("exit")
-        if isinstance(sig, int) and (
-            sig == signal.SIGXCPU or (sig == signal.SIGKILL and cpu >= 0.9 * limits.cpu_s)
-        ):
-            return ProgramError(
-                "timeout",
-                f"the program exceeded the CPU-time limit of {limits.cpu_s:g} s and was killed; "
-                "make it cheaper: no unbounded loops, closed-form functions of phi",
-            )
-        if cpu >= 0.9 * limits.cpu_s:
-            return ProgramError(
-                "timeout", f"the program exceeded the CPU-time limit of {limits.cpu_s:g} s"
-            )
-        rss = meta.get("maxrss_kb")
-        if (
-            isinstance(sig, int)
-            and isinstance(rss, int)
-            and rss * 1024 >= 0.5 * limits.memory_bytes
-            and sig in (signal.SIGSEGV, signal.SIGABRT, signal.SIGBUS, signal.SIGKILL)
-        ):
-            return ProgramError(
-                "memory",
-                f"the program's process died ({_signal_name(sig)}) after using "
-                f"{rss / 1024:.0f} MiB; it most likely exceeded the memory limit of "
-                f"{limits.memory_bytes / (1 << 20):.0f} MiB; do not build huge arrays or lists",
-            )
-        if isinstance(sig, int):
-            return ProgramError(
-                "sandbox",
-                f"the program's process crashed ({_signal_name(sig)}) before returning results; "
-                "this can happen when native code (numpy) hits the memory limit of "
-                f"{limits.memory_bytes / (1 << 20):.0f} MiB or is given invalid input",
-            )
-        if code == _w.isolation.EXIT_ISOLATION_FAILED:
-            return ProgramError(
-                "sandbox", "the sandbox child could not set up its isolation; nothing was run"
-            )
-        return ProgramError(
-            "sandbox",
-            f"the program's process exited (code {code}) without returning results",
-        )
-
-    return header, data
-
-
-def _refuse_constant(name: str) -> Any:
-    raise ValueError(f"{name} is not allowed in the sandbox's replies")
-
-
-def _child_timings(
-    header: dict[str, Any], timings: dict[str, float], keys: tuple[str, ...]
-) -> None:
-    t = header.get("timings")
-    if isinstance(t, dict):
-        for k in keys:
-            if isinstance(t.get(k), (int, float)) and not isinstance(t.get(k), bool):
-                timings[k] = float(t[k])
-
-
-def _decode(
-    reply: bytes,
-    phases: np.ndarray,
-    limits: SandboxLimits,
-    wheels: bool,
-    def_lines: dict[str, int],
-    timings: dict[str, float],
-) -> tuple[ProgramOutput | None, ProgramError | None]:
-    unwrapped = _unwrap(reply, limits, timings)
-    if isinstance(unwrapped, ProgramError):
-        return None, unwrapped
-    header, data = unwrapped
-    _child_timings(header, timings, ("exec", "sampling"))
-    if not header.get("ok"):
-        return None, _clean_error(header.get("error"), def_lines)
-
-    # constants
-    c = header.get("constants")
-    if not isinstance(c, dict):
-        return None, ProgramError("sandbox", "the sandbox child sent no constants")
-    duration, cyclic, aerial = c.get("DURATION"), c.get("CYCLIC"), c.get("AERIAL")
-    if (
-        not isinstance(duration, (int, float))
-        or isinstance(duration, bool)
-        or not math.isfinite(duration)
-        or not 0.0 < duration <= 60.0
-    ):
-        return None, ProgramError(
-            "bad_constant",
-            f"DURATION must be a positive number of seconds, at most 60, got {duration!r}",
-            def_lines.get("DURATION"),
-            "DURATION",
-        )
-    for name, value in (("CYCLIC", cyclic), ("AERIAL", aerial)):
-        if not isinstance(value, bool):
-            return None, ProgramError(
-                "bad_constant",
-                f"{name} must be True or False, got {value!r}",
-                def_lines.get(name),
-                name,
-            )
-
-    # arrays
-    n = len(phases)
-    arrays: dict[str, np.ndarray] = {}
-    specs = header.get("arrays")
-    if not isinstance(specs, list):
-        return None, ProgramError("sandbox", "the sandbox child sent no arrays")
-    for spec in specs:
-        if not isinstance(spec, dict) or spec.get("name") not in _SHAPES:
-            return None, ProgramError("sandbox", "the sandbox child sent a malformed array")
-        name = spec["name"]
-        expected = (n, *_SHAPES[name])
-        offset, nbytes, shape = spec.get("offset"), spec.get("nbytes"), spec.get("shape")
-        if (
-            not isinstance(offset, int)
-            or not isinstance(nbytes, int)
-            or offset < 0
-            or nbytes != 8 * math.prod(expected)
-            or offset + nbytes > len(data)
-        ):
-            return None, ProgramError("sandbox", f"the sandbox child sent a malformed {name}")
-        if not isinstance(shape, list) or tuple(shape) != expected:
-            return None, ProgramError(
-                "bad_shape",
-                f"{name} has shape {shape}, expected {list(expected)}",
-                def_lines.get(name),
-                name,
-            )
-        arr = np.frombuffer(data, dtype="<f8", count=nbytes // 8, offset=offset)
-        arr = arr.astype(np.float64).reshape(expected)
-        finite = np.isfinite(arr).reshape(n, -1).all(axis=1)
-        if not finite.all():
-            i = int(np.argmin(finite))
-            return None, ProgramError(
-                "non_finite",
-                f"{name}(phi) returned a non-finite value (nan or inf) at "
-                f"phi={float(phases[i]):.4g} (sample {i})",
-                def_lines.get(name),
-                name,
-            )
-        arrays[name] = arr
-    for name in ("base_position", "base_orientation"):
-        if name not in arrays:
-            return None, ProgramError("sandbox", f"the sandbox child sent no {name}")
-    if "foot_positions" not in arrays and "joint_positions" not in arrays:
-        return None, ProgramError("sandbox", "the sandbox child sent no foot or joint positions")
-    return ProgramOutput(
-        phases=phases.copy(),
-        base_position=arrays["base_position"],
-        base_orientation=arrays["base_orientation"],
-        foot_positions=arrays.get("foot_positions"),
-        joint_positions=arrays.get("joint_positions"),
-        wheel_velocities=arrays.get("wheel_velocities") if wheels else None,
-        duration=float(duration),
-        cyclic=cyclic,
-        aerial=aerial,
-    ), None
-
-
 # --------------------------------------------------------------------------- public API
 
 
@@ -666,7 +184,7 @@ class Sandbox:
 
     def __init__(
         self,
-        limits: SandboxLimits = SandboxLimits(),
+        limits: SandboxLimits = SandboxLimits(),  # noqa: B008  (frozen: immutable)
         *,
         unsafe_no_isolation: bool = False,
         _allow_unguarded: bool = False,
@@ -1102,7 +620,7 @@ def run_program(
     source: str,
     phases: np.ndarray,
     *,
-    limits: SandboxLimits = SandboxLimits(),
+    limits: SandboxLimits = SandboxLimits(),  # noqa: B008  (frozen: immutable)
     wheels: bool = False,
 ) -> SandboxResult:
     """Execute a trajectory program in the shared warm sandbox and sample it at ``phases``.
@@ -1128,7 +646,7 @@ def run_function(
     arrays: dict[str, np.ndarray],
     *,
     scalars: dict[str, float | bool] | None = None,
-    limits: SandboxLimits = SandboxLimits(),
+    limits: SandboxLimits = SandboxLimits(),  # noqa: B008  (frozen: immutable)
 ) -> FunctionResult:
     """Call ``function(ref)`` of a program in the shared warm sandbox (see
     :meth:`Sandbox.run_function`); never raises, never hangs.

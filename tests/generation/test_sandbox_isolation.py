@@ -149,7 +149,7 @@ def test_reply_over_the_cap_is_refused_before_reading(box):
 
 
 def test_caller_caps_the_workers_declared_length():
-    from reference_gen.sandbox import _MAX_REPLY, _Worker, _WorkerDied
+    from reference_gen.sandbox_transport import _MAX_REPLY, _Worker, _WorkerDied
 
     r, w = os.pipe()
     try:

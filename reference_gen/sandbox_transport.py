@@ -1,0 +1,165 @@
+"""The caller's end of the sandbox worker: start it, send jobs, read capped replies.
+
+The worker is ``python -I reference_gen/sandbox_worker.py`` with a minimal environment (none
+of the caller's secrets; one BLAS thread, so that its ``fork()`` is safe). Messages are an
+8-byte big-endian length and a payload; a declared length over the cap is an error, never an
+allocation.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import select
+import struct
+import subprocess
+import sys
+import time
+import weakref
+from pathlib import Path
+from typing import Any
+
+from reference_gen import sandbox_worker as _w
+
+_WORKER_PATH = Path(_w.__file__).resolve()
+_STARTUP_TIMEOUT_S = 30.0
+_PASSED_ENV = frozenset({"PATH", "LD_LIBRARY_PATH", "TMPDIR", "LANG", "LC_ALL", "SYSTEMROOT"})
+_THREAD_VARS = (
+    "OPENBLAS_NUM_THREADS",
+    "OMP_NUM_THREADS",
+    "MKL_NUM_THREADS",
+    "NUMEXPR_NUM_THREADS",
+    "VECLIB_MAXIMUM_THREADS",
+)
+_MAX_ARRAY_BYTES = 256 << 20
+_MAX_REPLY = 2 * _MAX_ARRAY_BYTES + (1 << 24)
+"""Largest reply the caller accepts from the worker, bytes (the worker caps the child's)."""
+
+
+class _WorkerDied(Exception):
+    pass
+
+
+class _Worker:
+    """The warm worker process and its pipes."""
+
+    def __init__(self, flags: tuple[str, ...] = ()) -> None:
+        # A minimal environment: no API keys or other secrets of the caller reach the program;
+        # one BLAS thread, so that fork() in the worker is safe.
+        env = {k: v for k, v in os.environ.items() if k in _PASSED_ENV}
+        env.update({var: "1" for var in _THREAD_VARS})
+        env.setdefault("LC_ALL", "C.UTF-8")
+        self.proc = subprocess.Popen(
+            [sys.executable, "-I", str(_WORKER_PATH), *flags],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.DEVNULL,
+            env=env,
+            close_fds=True,
+            start_new_session=True,
+        )
+        assert self.proc.stdin is not None and self.proc.stdout is not None
+        self.wfd = self.proc.stdin.fileno()
+        self.rfd = self.proc.stdout.fileno()
+        os.set_blocking(self.wfd, False)
+        os.set_blocking(self.rfd, False)
+        self._buf = bytearray()
+        self._finalizer = weakref.finalize(self, _stop_process, self.proc)
+        try:
+            greeting = json.loads(self.recv(time.monotonic() + _STARTUP_TIMEOUT_S))
+            if not isinstance(greeting, dict) or greeting.get("ready") is not True:
+                raise _WorkerDied("unexpected greeting from the worker")
+            iso = greeting.get("isolation")
+            self.isolation: dict[str, Any] = _clean_isolation(iso)
+        except BaseException:
+            self.kill()
+            raise
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def send(self, payload: bytes, deadline: float) -> None:
+        view = memoryview(struct.pack(">Q", len(payload)) + payload)
+        while view:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                raise TimeoutError("the sandbox worker does not read its input")
+            _, ready, _ = select.select([], [self.wfd], [], remaining)
+            if not ready:
+                continue
+            try:
+                n = os.write(self.wfd, view)
+            except BlockingIOError:
+                continue
+            except (BrokenPipeError, OSError) as exc:
+                raise _WorkerDied(f"the sandbox worker is gone ({exc})") from exc
+            view = view[n:]
+
+    def _fill(self, need: int, deadline: float) -> None:
+        while len(self._buf) < need:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                raise TimeoutError("the sandbox worker did not answer in time")
+            ready, _, _ = select.select([self.rfd], [], [], remaining)
+            if not ready:
+                continue
+            try:
+                data = os.read(self.rfd, 1 << 20)
+            except BlockingIOError:
+                continue
+            except OSError as exc:
+                raise _WorkerDied(f"the sandbox worker is gone ({exc})") from exc
+            if not data:
+                raise _WorkerDied("the sandbox worker exited")
+            self._buf += data
+
+    def recv(self, deadline: float, cap: int = _MAX_REPLY) -> bytes:
+        """The next message; one declared longer than ``cap`` is an error, not an allocation."""
+        self._fill(8, deadline)
+        (n,) = struct.unpack(">Q", self._buf[:8])
+        if n > cap:
+            raise _WorkerDied(f"the sandbox worker declared a reply of {n} bytes (cap {cap})")
+        self._fill(8 + n, deadline)
+        payload = bytes(self._buf[8 : 8 + n])
+        del self._buf[: 8 + n]
+        return payload
+
+    def close(self) -> None:
+        """Ask the worker to exit (it does on end of input), killing it if it lingers."""
+        self._finalizer()
+
+    def kill(self) -> None:
+        with contextlib.suppress(OSError):
+            self.proc.kill()
+        self._finalizer()
+
+
+def _clean_isolation(raw: Any) -> dict[str, Any]:
+    """The worker's isolation report as ``{"layers": [str], "seccomp": bool, "problems":
+    [str]}``."""
+    raw = raw if isinstance(raw, dict) else {}
+
+    def strings(v: Any) -> list[str]:
+        return [str(x)[:200] for x in v[:32]] if isinstance(v, list) else []
+
+    return {
+        "layers": strings(raw.get("layers")),
+        "seccomp": raw.get("seccomp") is True,
+        "problems": strings(raw.get("problems")),
+    }
+
+
+def _stop_process(proc: subprocess.Popen[bytes]) -> None:
+    """Close the worker's input, wait briefly, kill it if needed, reap it and close its pipes."""
+    with contextlib.suppress(OSError):
+        proc.stdin.close()  # type: ignore[union-attr]
+    try:
+        proc.wait(timeout=1.0)
+    except subprocess.TimeoutExpired:
+        with contextlib.suppress(OSError):
+            proc.kill()
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            proc.wait(timeout=5.0)
+    with contextlib.suppress(OSError):
+        proc.stdout.close()  # type: ignore[union-attr]
