@@ -50,11 +50,10 @@ that lazily imports something else fails inside the sandbox with an ``exception`
 are serialised (one worker per :class:`Sandbox`). Long-lived children for code called every
 env step (reward programs) are :class:`reference_gen.isolated_function.IsolatedFunction`.
 
-Modules: this one (public API, job building), :mod:`reference_gen.sandbox_types` (limits and
-results), :mod:`reference_gen.sandbox_static` (static check), :mod:`reference_gen.
-sandbox_transport` (worker process and capped pipe transport), :mod:`reference_gen.
-sandbox_replies` (reply decoding), :mod:`reference_gen.sandbox_worker` (the worker and its
-children), :mod:`reference_gen.isolation` (the OS layer).
+Modules: this one (public API, job building); ``sandbox_types`` (limits and results),
+``sandbox_static`` (static check), ``sandbox_transport`` (worker process, capped pipes),
+``sandbox_replies`` (reply decoding), ``sandbox_worker`` (the worker and its children) and
+``isolation`` (the OS layer), all in :mod:`reference_gen`.
 
 Defaults (:class:`SandboxLimits`): 10 s of CPU, 15 s wall clock, 1 GiB of memory on top of the
 interpreter's own footprint, 200 kB of source. A warm sandbox returns a 150-phase program in a

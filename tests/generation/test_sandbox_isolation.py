@@ -266,4 +266,7 @@ def test_flooding_the_reply_pipe_is_bounded(box):
     assert not result.ok and result.error.kind == "sandbox"
     assert time.perf_counter() - t0 < 3.0
     assert box.run(STAND, PHASES).ok
+    deadline = time.monotonic() + 2.0  # the last child is reaped just after its reply
+    while _descendants(box._worker.proc.pid) and time.monotonic() < deadline:
+        time.sleep(0.01)
     assert _descendants(box._worker.proc.pid) == []
