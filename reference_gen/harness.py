@@ -65,6 +65,7 @@ from reference_gen.llm import (
     resolve_model,
 )
 from reference_gen.report import ProgramError, UnitTestReport
+from reference_gen.sandbox import require_isolation
 from reference_gen.unit_tests import CONFIGS
 
 __all__ = [
@@ -141,6 +142,7 @@ def generate(
     frames: int = DEFAULT_FRAMES,
     aerial: bool | None = None,
     on_event: EventHandler | None = None,
+    unsafe_no_isolation: bool = False,
 ) -> GenerationResult:
     """Generate a reference trajectory for a skill prompt with the MimicAgent harness.
 
@@ -170,6 +172,8 @@ def generate(
             own ``AERIAL:`` line or contact phases take precedence; without a plan or flag the
             program's ``AERIAL`` counts. A program that disagrees is overridden and told why.
         on_event: progress callback ``on_event(kind, data)`` (see :data:`EventHandler`).
+        unsafe_no_isolation: run LLM-written code even where the sandbox's seccomp layer is
+            unavailable (process-wide; not recommended).
 
     Returns:
         The :class:`GenerationResult`.
@@ -181,6 +185,8 @@ def generate(
         OfflinePromptError: offline backend and a prompt the built-in library does not know.
         MissingAPIKeyError: anthropic backend without ``ANTHROPIC_API_KEY``.
         LLMRequestError: the API refused a request for good (bad key, unknown model).
+        IsolationUnavailableError: no seccomp here and not ``unsafe_no_isolation`` (raised
+            before any LLM call).
     """
     if mode not in MODES:
         raise ValueError(f"unknown mode {mode!r}; choose one of {', '.join(MODES)}")
@@ -193,6 +199,7 @@ def generate(
     if not isinstance(prompt, str) or not prompt.strip():
         raise ValueError("the skill prompt is empty; describe the skill in a sentence")
     prompt = prompt.strip()
+    require_isolation(unsafe_no_isolation)
     spec = load_robot(robot)
     if name is not None:
         if not agents.SKILL_NAME.match(name):

@@ -79,6 +79,10 @@ class UnitTestReport:
     reference: Reference | None = field(default=None, repr=False)
     timings_ms: dict[str, float] = field(default_factory=dict)
     """Wall time of each stage (sandbox, sampling, ik, fk, unit_tests, total), ms."""
+    isolation: list[str] | None = None
+    """The sandbox's OS isolation layers the program ran under (``check_program`` sets it;
+    not part of :meth:`to_dict`, which a reference's meta stores: ``mimic check --json``
+    adds it)."""
 
     def to_dict(self) -> dict[str, Any]:
         return {
