@@ -48,7 +48,8 @@ from reference_gen.replies import (
     parse_plan,
     parse_proposals,
 )
-from reference_gen.unit_tests import CONFIGS, UnitTestSettings
+from reference_gen.test_rules import contact_rule, contract_rules, unit_test_rows
+from reference_gen.unit_tests import UnitTestSettings
 
 if TYPE_CHECKING:
     from reference_gen.report import UnitTestReport
@@ -229,23 +230,11 @@ def robot_context(spec: RobotSpec) -> str:
     if spec.has_wheels:
         lines.append(
             f"- Wheels spin about the calf's y axis; a positive wheel velocity rolls the wheel "
-            f"forward: ground speed = wheel velocity x {r:.3f} m. Limb-driven skills keep the "
-            "wheels still (velocity 0) and treat them like feet."
+            f"forward: ground speed = wheel velocity x {r:.3f} m. Limb-driven skills leave "
+            "`wheel_velocities` out and use the wheels as feet: the executor turns a grounded "
+            "wheel just enough to roll without slipping as its calf tilts."
         )
     return "\n".join(lines)
-
-
-_TEST_TEXT = {
-    "base_height": "`base_height` (+1 / -1): the trunk centre stays within [{lo:.2f}, {hi:.2f}] m "
-    "above the ground (0.1 m to twice the standing height) in every frame.",
-    "joint_limits": "`joint_limits` (-N): N = number of leg joints that leave their range in any "
-    "frame; passes only at 0.",
-    "feet_air_time": "`feet_air_time` (+1 / -1): unless AERIAL is True, at least one end effector "
-    "is on the ground (lowest point within {contact:.3f} m of z = 0) in at least {frac:.0%} of "
-    "the frames.",
-    "ground_penetration": "`ground_penetration` (+1 .. -1): no end effector's lowest point goes "
-    "more than {pen:.2f} m below z = 0; otherwise -(most end effectors penetrating at once) / 4.",
-}
 
 
 def unit_test_context(
@@ -255,15 +244,7 @@ def unit_test_context(
     settings: UnitTestSettings | None = None,
 ) -> str:
     """The unit-test description for the agents, for configuration ``config``."""
-    s = settings or UnitTestSettings()
-    values = {
-        "lo": s.min_base_height,
-        "hi": s.max_height_factor * spec.standing_height,
-        "contact": s.contact_tolerance,
-        "frac": s.min_contact_fraction,
-        "pen": s.penetration_tolerance,
-    }
-    rows = [f"- {_TEST_TEXT[name].format(**values)}" for name in CONFIGS[config]]
+    rows = unit_test_rows(spec, config, settings)
     if not rows:
         rows.append("- none: configuration C0 only requires the program to execute.")
     if config == "C5" and skill_tests:
@@ -277,7 +258,11 @@ def unit_test_context(
 def _shared(spec: RobotSpec, config: str, skill_tests: str | None) -> dict[str, str]:
     return {
         "robot_description": robot_context(spec),
-        "program_contract": load_prompt("program_contract").strip(),
+        "program_contract": render(
+            load_prompt("program_contract"),
+            contact_rule=contact_rule(),
+            checked_rules=contract_rules(spec, config),
+        ).strip(),
         "unit_tests": unit_test_context(spec, config, skill_tests),
     }
 
@@ -450,7 +435,7 @@ def skill_proposer_request(
 
 def format_report(report: UnitTestReport, frames: int = 150) -> str:
     """The unit-test report as text for the diagnosis and modifier agents."""
-    text = report.summary()
+    text = report.summary(figures=False)
     err = report.error
     if err is not None:
         where = []

@@ -40,7 +40,9 @@ def check_program(
         robot: ``"go2"`` or ``"go2w"``.
         frames: keyframes to sample (T+1).
         aerial: override the program's ``AERIAL`` constant.
-        config: unit-test configuration ``"C0"`` ... ``"C5"``.
+        config: unit-test configuration ``"C0"`` ... ``"C7"`` (C6 / C7 add the slip, joint
+            speed and dynamic-plausibility tests; their figures are reported under every
+            configuration in ``report.figures``).
         skill: CamelCase name stored in the reference's meta.
         meta: extra provenance for the reference's meta.
         extra_tests: skill-specific tests used under C5.

@@ -6,9 +6,16 @@ No physics is simulated (paper: "we do not perform any physics simulation"). The
 2. turns base-frame foot positions into joint angles with the exact analytic leg IK
    (:mod:`mimic_envs.robots.kinematics`) unless the program gave joint angles,
 3. runs MuJoCo forward kinematics (``mj_kinematics``) for the world-frame end-effector points,
-4. derives ground contacts from the end effectors' clearance above the floor,
+4. on Go2-W, when the program omits ``wheel_velocities``, derives them for the wheels near the
+   ground so that each rolls without slipping along its rolling direction (axle motion and
+   calf pitch included; :func:`reference_gen.slip.rolling_wheel_velocities`); wheels in the
+   air get 0,
+5. derives the contact flags: an end effector is in contact when its lowest point is within
+   the contact tolerance (1.5 cm) of the floor **and** it is planted, its contact point
+   sliding at most 0.1 m/s (a wheel's along its rolling direction; :mod:`reference_gen.slip`),
 
-and returns the reference with its provenance in ``meta``.
+and returns the reference with its provenance in ``meta`` (``meta["wheel_velocities"]`` says
+whether the program gave them or the executor derived them).
 """
 
 from __future__ import annotations
@@ -28,6 +35,7 @@ from mimic_envs.robots import load as load_robot
 from mimic_envs.robots.kinematics import leg_ik
 from reference_gen.report import ProgramError
 from reference_gen.sandbox import ProgramOutput, SandboxLimits, run_program
+from reference_gen.slip import contact_kinematics, planted_contacts, rolling_wheel_velocities
 from reference_gen.unit_tests import UnitTestSettings, clearance_from_arrays
 
 DEFAULT_FRAMES = 150
@@ -130,9 +138,6 @@ def build_reference(
     base_pos = np.asarray(output.base_position, dtype=float)
     foot_world = forward_kinematics(spec, base_pos, base_quat, joint_pos)
     timings["fk"] = (time.perf_counter() - t0) * 1e3
-    wheel = output.wheel_velocities if spec.has_wheels else None
-    if spec.has_wheels and wheel is None:
-        wheel = np.zeros((base_pos.shape[0], spec.num_wheels))
     full_meta = {
         "robot": spec.name,
         "skill": skill,
@@ -141,17 +146,49 @@ def build_reference(
         "aerial": bool(output.aerial),
         "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
     }
+    if spec.has_wheels:
+        given = output.wheel_velocities is not None
+        full_meta["wheel_velocity_source"] = "program" if given else "derived: rolling, no slip"
     full_meta.update(meta or {})
+    t0 = time.perf_counter()
     clearance = clearance_from_arrays(spec, foot_world, joint_pos, base_quat)
-    ref = Reference(
-        base_pos=base_pos,
-        base_quat=base_quat,
-        joint_pos=joint_pos,
+    low = clearance <= s.contact_tolerance
+    wheel = output.wheel_velocities if spec.has_wheels else None
+    if spec.has_wheels and wheel is None:
+        wheel = np.zeros((base_pos.shape[0], spec.num_wheels))
+    arrays = {
+        "base_pos": base_pos,
+        "base_quat": base_quat,
+        "joint_pos": joint_pos,
+        "foot_pos": foot_world,
+        "meta": full_meta,
+    }
+    # A first pass with height-only flags gives the finite-difference rates the reference
+    # itself will derive; the contact flags (and derived wheel speeds) come from them.
+    ref = Reference(wheel_vel=wheel, contacts=low, **arrays)
+    if spec.has_wheels and output.wheel_velocities is None:
+        rolling = rolling_wheel_velocities(
+            spec,
+            joint_pos=ref.joint_pos,
+            base_quat=ref.base_quat,
+            base_ang_vel=ref.base_ang_vel,
+            joint_vel=ref.joint_vel,
+            foot_vel=ref.foot_vel,
+        )
+        wheel = np.where(low, rolling, 0.0)
+    kin = contact_kinematics(
+        spec,
+        clearance=clearance,
+        joint_pos=ref.joint_pos,
+        base_quat=ref.base_quat,
+        base_ang_vel=ref.base_ang_vel,
+        joint_vel=ref.joint_vel,
+        foot_vel=ref.foot_vel,
         wheel_vel=wheel,
-        foot_pos=foot_world,
-        contacts=clearance <= s.contact_tolerance,
-        meta=full_meta,
     )
+    contacts = planted_contacts(kin, s.contact_tolerance, s.planted_speed)
+    ref = Reference(wheel_vel=wheel, contacts=contacts, **arrays)
+    timings["contacts"] = (time.perf_counter() - t0) * 1e3
     return ref, None
 
 

@@ -642,9 +642,19 @@ def compile_library(
     return results
 
 
+def _extra_verdict(result: CompileResult) -> str:
+    """The checks beyond the paper (slip, joint speed, dynamics), reported for every build."""
+    failed = [name for name, t in result.report.figures.items() if not t.passed]
+    if not result.report.figures:
+        return "-"
+    return "pass" if not failed else "fail: " + ", ".join(failed)
+
+
 def format_table(results: Sequence[CompileResult]) -> str:
-    """A text table of compile results: skill, passed, score, frames, duration, status."""
+    """A text table of compile results: skill, passed (C4), score, frames, duration, the C7-only
+    checks (reported, not gating the build), status."""
     head = f"{'robot':<6} {'skill':<22} {'passed':<7} {'score':>6} {'frames':>6} {'duration':>9}"
+    head += "  C7-only checks"
     lines = [head + "  status", "-" * (len(head) + 10)]
     for r in results:
         ref = r.reference
@@ -652,7 +662,8 @@ def format_table(results: Sequence[CompileResult]) -> str:
         duration = f"{ref.duration_s:.3f} s" if ref is not None else "-"
         lines.append(
             f"{r.record.robot:<6} {r.record.skill:<22} {'yes' if r.passed else 'NO':<7} "
-            f"{r.report.score:>+6.2f} {frames:>6} {duration:>9}  {r.status}"
+            f"{r.report.score:>+6.2f} {frames:>6} {duration:>9}  {_extra_verdict(r):<15}  "
+            f"{r.status}"
         )
         if not r.passed:
             lines.append("    " + r.report.summary().replace("\n", "\n    "))

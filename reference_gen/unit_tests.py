@@ -18,6 +18,17 @@ The aggregate score is the sum of the active tests' values; a reference passes w
 active test passes. Configurations of the paper's ablation (table "Unit Test Ablation"):
 C0 none, C1 base height, C2 + joint limits, C3 + feet air time, C4 + ground penetration
 (default), C5 = C4 + skill-specific tests proposed by an LLM (passed in as ``extra_tests``).
+
+Beyond the paper (:mod:`reference_gen.physical_tests`): C6 = C4 + ``foot_slip`` and
+``wheel_slip``; C7 = C6 + ``joint_speed`` and ``dynamic_plausibility`` (inverse dynamics,
+:mod:`reference_gen.plausibility`). These four are computed under every configuration and
+reported in ``report.figures`` when the configuration does not gate on them, so C0-C5 decide
+exactly as the paper's.
+
+Contact flags (used by ``feet_air_time``, stored in every reference): an end effector is in
+contact when its lowest point is within ``contact_tolerance`` of the ground and it is planted,
+its contact point sliding at most ``planted_speed`` (a wheel: along its rolling direction;
+:mod:`reference_gen.slip`).
 """
 
 from __future__ import annotations
@@ -27,13 +38,28 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mimic_envs import rotations
 from mimic_envs.references import Reference
 from mimic_envs.robots import LEGS, RobotSpec
 from mimic_envs.robots import load as load_robot
+from reference_gen import physical_tests
+from reference_gen.plausibility import inverse_dynamics
 from reference_gen.report import TestResult, UnitTestReport
+from reference_gen.report import frame_list as _frames
+from reference_gen.slip import (
+    PLANTED_SPEED,
+    ContactKinematics,
+    contact_kinematics,
+    planted_contacts,
+    wheel_axes,
+    wheel_disc_offsets,
+)
 
 TEST_NAMES: tuple[str, ...] = ("base_height", "joint_limits", "feet_air_time", "ground_penetration")
+"""The paper's task-agnostic tests."""
+SLIP_TESTS: tuple[str, ...] = ("foot_slip", "wheel_slip")
+PLAUSIBILITY_TESTS: tuple[str, ...] = ("joint_speed", "dynamic_plausibility")
+EXTRA_TEST_NAMES: tuple[str, ...] = SLIP_TESTS + PLAUSIBILITY_TESTS
+"""Tests beyond the paper: always computed and reported, gating only under C6 / C7."""
 CONFIGS: dict[str, tuple[str, ...]] = {
     "C0": (),
     "C1": ("base_height",),
@@ -41,7 +67,12 @@ CONFIGS: dict[str, tuple[str, ...]] = {
     "C3": ("base_height", "joint_limits", "feet_air_time"),
     "C4": TEST_NAMES,
     "C5": TEST_NAMES,
+    "C6": TEST_NAMES + SLIP_TESTS,
+    "C7": TEST_NAMES + EXTRA_TEST_NAMES,
 }
+"""The tests each configuration gates on (C5 adds the LLM-proposed skill tests)."""
+PAPER_CONFIGS: tuple[str, ...] = ("C0", "C1", "C2", "C3", "C4", "C5")
+"""The configurations of the paper's ablation; C6 and C7 are ours."""
 DEFAULT_CONFIG = "C4"
 
 ExtraTest = Callable[[Reference], TestResult]
@@ -64,6 +95,22 @@ class UnitTestSettings:
     """End-effector clearance at or below which it counts as touching the ground, m."""
     min_contact_fraction: float = 0.5
     """Fraction of the cycle with at least one foot down, for non-aerial skills (paper: half)."""
+    planted_speed: float = PLANTED_SPEED
+    """Contact-point slip speed at or below which a low end effector is planted, m/s."""
+    max_slip_distance: float = 0.02
+    """Slide an end effector may make over one contact (C6), m: the built-ins slide under
+    1 cm (finite-difference rounding at touch-down and lift-off); a wheel held still while its
+    calf pitches through a bow skids about 4.5 cm."""
+    max_speed_ratio: float = 1.0
+    """Joint speed / velocity limit above which ``joint_speed`` fails (C7)."""
+    max_mean_residual: float = 0.35
+    """Mean inverse-dynamics root residual / weight (C7; :mod:`reference_gen.plausibility`)."""
+    peak_residual: float = 1.0
+    """Residual / weight above which a frame counts as implausible (C7)."""
+    max_frames_over_fraction: float = 0.15
+    """Fraction of frames that may exceed ``peak_residual`` (take-off / landing kinks)."""
+    max_torque_ratio: float = 3.0
+    """Peak inverse-dynamics joint torque / motor torque limit (C7)."""
 
 
 def end_effector_clearance(reference: Reference, spec: RobotSpec) -> np.ndarray:
@@ -78,37 +125,17 @@ def clearance_from_arrays(
 
     Go2: foot-sphere centre minus its radius. Go2-W: the lowest point of the wheel disc, whose
     spin axis is the calf's y axis (base rotation times the hip abduction; thigh and knee turn
-    about that same axis, so they do not tilt the wheel).
+    about that same axis, so they do not tilt the wheel) and which sits 5.08 cm outboard of
+    the axle site along that axis (the MJCF's wheel geom): a wheel tilted by hip abduction or
+    base roll has its lowest point raised or lowered by that offset times the axis's tilt.
     """
     centre_z = foot_pos[..., 2]
     r = spec.end_effector_radius
     if not spec.has_wheels:
         return centre_z - r
-    qh = joint_pos[:, 0::3]  # (N, 4) hip abduction
-    axis_local = np.stack([np.zeros_like(qh), np.cos(qh), np.sin(qh)], axis=-1)
-    quat = np.broadcast_to(base_quat[:, None, :], axis_local.shape[:-1] + (4,))
-    axis_world = rotations.quat_rotate(quat, axis_local)
-    return centre_z - r * np.sqrt(np.clip(1.0 - axis_world[..., 2] ** 2, 0.0, 1.0))
-
-
-def _frames(idx: np.ndarray, limit: int = 6) -> str:
-    """Human list of frame indices: runs collapsed, at most ``limit`` runs shown."""
-    idx = np.asarray(idx, dtype=int)
-    if idx.size == 0:
-        return "none"
-    runs: list[tuple[int, int]] = []
-    start = prev = int(idx[0])
-    for i in idx[1:]:
-        i = int(i)
-        if i != prev + 1:
-            runs.append((start, prev))
-            start = i
-        prev = i
-    runs.append((start, prev))
-    text = ", ".join(f"{a}" if a == b else f"{a}-{b}" for a, b in runs[:limit])
-    if len(runs) > limit:
-        text += f", ... ({idx.size} frames in all)"
-    return text
+    axis_world = wheel_axes(spec, joint_pos, base_quat)
+    nz = axis_world[..., 2]
+    return centre_z + wheel_disc_offsets(spec) * nz - r * np.sqrt(np.clip(1.0 - nz**2, 0.0, 1.0))
 
 
 def check_base_height(ref: Reference, spec: RobotSpec, s: UnitTestSettings) -> TestResult:
@@ -216,11 +243,16 @@ def run_unit_tests(
     settings: UnitTestSettings | None = None,
     extra_tests: Mapping[str, ExtraTest] | None = None,
 ) -> UnitTestReport:
-    """Run the tests of ``config`` (C0-C5) on a reference and aggregate them.
+    """Run the tests of ``config`` (C0-C7) on a reference and aggregate them.
+
+    Every test of every configuration is computed; those ``config`` gates on go into
+    ``report.tests`` (and decide ``passed`` and ``score``), the checks beyond the paper that it
+    does not gate on into ``report.figures``. The paper's tests a configuration leaves out are
+    not computed.
 
     Args:
         reference: the reference to check.
-        config: ``"C0"`` ... ``"C5"`` (DESIGN.md / paper ablation); C4 is the default.
+        config: ``"C0"`` ... ``"C7"`` (paper ablation C0-C5; C6 / C7 ours); C4 is the default.
         spec: robot spec (loaded from ``reference.robot`` when None).
         settings: test thresholds.
         extra_tests: skill-specific tests, run only under C5.
@@ -234,15 +266,23 @@ def run_unit_tests(
         )
     spec = spec or load_robot(reference.robot)
     s = settings or UnitTestSettings()
-    clearance = end_effector_clearance(reference, spec)
-    contacts = clearance <= s.contact_tolerance
+    kin = reference_contact_kinematics(reference, spec)
+    clearance = kin.clearance
+    contacts = planted_contacts(kin, s.contact_tolerance, s.planted_speed)
     run = {
         "base_height": lambda: check_base_height(reference, spec, s),
         "joint_limits": lambda: check_joint_limits(reference, spec, s),
         "feet_air_time": lambda: check_feet_air_time(reference, spec, s, contacts),
         "ground_penetration": lambda: check_ground_penetration(reference, spec, s, clearance),
+        "foot_slip": lambda: physical_tests.check_foot_slip(reference, spec, s, kin),
+        "wheel_slip": lambda: physical_tests.check_wheel_slip(reference, spec, s, kin),
+        "joint_speed": lambda: physical_tests.check_joint_speed(reference, spec, s),
+        "dynamic_plausibility": lambda: physical_tests.check_dynamic_plausibility(
+            reference, spec, s, inverse_dynamics(reference, spec, contacts)
+        ),
     }
     tests = {name: run[name]() for name in CONFIGS[config]}
+    figures = {name: run[name]() for name in EXTRA_TEST_NAMES if name not in tests}
     if config == "C5" and extra_tests:
         for name, fn in extra_tests.items():
             try:
@@ -254,5 +294,34 @@ def run_unit_tests(
     passed = all(t.passed for t in tests.values())
     score = float(sum(t.value for t in tests.values()))
     return UnitTestReport(
-        passed=passed, score=score, config=config, tests=tests, reference=reference
+        passed=passed,
+        score=score,
+        config=config,
+        tests=tests,
+        reference=reference,
+        figures=figures,
     )
+
+
+def reference_contact_kinematics(reference: Reference, spec: RobotSpec) -> ContactKinematics:
+    """Clearance and contact-point slip speeds of a reference's end effectors, every frame."""
+    return contact_kinematics(
+        spec,
+        clearance=end_effector_clearance(reference, spec),
+        joint_pos=reference.joint_pos,
+        base_quat=reference.base_quat,
+        base_ang_vel=reference.base_ang_vel,
+        joint_vel=reference.joint_vel,
+        foot_vel=reference.foot_vel,
+        wheel_vel=reference.wheel_vel if spec.has_wheels else None,
+    )
+
+
+def contact_flags(
+    reference: Reference, spec: RobotSpec | None = None, settings: UnitTestSettings | None = None
+) -> np.ndarray:
+    """(T+1, 4) contact flags of a reference by the rule in the module docstring."""
+    spec = spec or load_robot(reference.robot)
+    s = settings or UnitTestSettings()
+    kin = reference_contact_kinematics(reference, spec)
+    return planted_contacts(kin, s.contact_tolerance, s.planted_speed)

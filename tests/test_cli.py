@@ -18,7 +18,7 @@ DURATION = 1.0
 CYCLIC = True
 AERIAL = False
 def base_position(phi):
-    return (0.3 * phi, 0.0, 0.30 + 0.02 * math.sin(2 * math.pi * phi))
+    return (0.0, 0.0, 0.30 + 0.02 * math.sin(2 * math.pi * phi))
 def base_orientation(phi):
     return (0.0, 0.0, 0.0)
 def foot_positions(phi):

@@ -19,7 +19,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("program", type=Path, help="trajectory program (.py)")
     p.add_argument("--robot", required=True, help="go2 or go2w")
     p.add_argument("--frames", type=int, default=150, help="keyframes to sample (default 150)")
-    p.add_argument("--config", default="C4", help="unit-test configuration C0-C4 (default C4)")
+    p.add_argument(
+        "--config",
+        default="C4",
+        help="unit-test configuration C0-C4, C6 (+ slip) or C7 (+ speed, dynamics); default C4",
+    )
     p.add_argument("--aerial", choices=["yes", "no"], help="override the program's AERIAL")
     p.add_argument("--json", action="store_true", help="print the full report as JSON")
     p.add_argument(
@@ -38,8 +42,8 @@ def run(args: argparse.Namespace) -> int:
     robot = normalize_name(args.robot)
     if args.config not in CONFIGS or args.config == "C5":
         raise ValueError(
-            f"--config must be one of C0-C4 (C5 needs an LLM: mimic generate --config C5), "
-            f"got {args.config!r}"
+            "--config must be one of C0-C4, C6, C7 (C5 needs an LLM: mimic generate --config "
+            f"C5), got {args.config!r}"
         )
     if not args.program.is_file():
         raise FileNotFoundError(f"program file not found: {args.program}")

@@ -27,7 +27,7 @@ ORDER = 20
 # Kept literal so that `mimic --help` imports no LLM or MuJoCo code.
 _BACKENDS = ("anthropic", "offline")
 _MODES = ("harness", "direct")
-_CONFIGS = ("C0", "C1", "C2", "C3", "C4", "C5")
+_CONFIGS = ("C0", "C1", "C2", "C3", "C4", "C5", "C6", "C7")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -49,7 +49,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="harness (planner + repair loop) or direct (one zero-shot coder call)",
     )
     p.add_argument(
-        "--config", choices=_CONFIGS, default="C4", help="unit-test configuration (default C4)"
+        "--config",
+        choices=_CONFIGS,
+        default="C4",
+        help="unit-test configuration (default C4; C6 adds slip, C7 joint speed and dynamics)",
     )
     p.add_argument("--overwrite", action="store_true", help="replace an existing reference")
     p.add_argument(

@@ -400,7 +400,7 @@ def _validate_meta(meta: Any, src: str) -> dict[str, Any]:
     return out
 
 
-def _frame_rates(intervals: np.ndarray, cyclic: bool, cycle_yaw: float = 0.0) -> np.ndarray:
+def frame_rates(intervals: np.ndarray, cyclic: bool, cycle_yaw: float = 0.0) -> np.ndarray:
     """(T, ...) per-interval rates -> (T+1, ...) per-frame rates (central differences).
 
     Cyclic motions treat frame T as frame 0 of the next cycle, so both ends average the first
@@ -431,10 +431,10 @@ def _derive_velocities(ref: Reference) -> dict[str, np.ndarray]:
     yaw = ref.cycle_offset[1] if cyc else 0.0
     q = ref.base_quat
     derived = {
-        "base_lin_vel": _frame_rates(np.diff(ref.base_pos, axis=0) / dt, cyc, yaw),
-        "base_ang_vel": _frame_rates(rotations.angular_velocity(q[:-1], q[1:], dt), cyc, yaw),
-        "joint_vel": _frame_rates(np.diff(ref.joint_pos, axis=0) / dt, cyc),
-        "foot_vel": _frame_rates(np.diff(ref.foot_pos, axis=0) / dt, cyc, yaw),
+        "base_lin_vel": frame_rates(np.diff(ref.base_pos, axis=0) / dt, cyc, yaw),
+        "base_ang_vel": frame_rates(rotations.angular_velocity(q[:-1], q[1:], dt), cyc, yaw),
+        "joint_vel": frame_rates(np.diff(ref.joint_pos, axis=0) / dt, cyc),
+        "foot_vel": frame_rates(np.diff(ref.foot_pos, axis=0) / dt, cyc, yaw),
     }
     for arr in derived.values():
         arr.setflags(write=False)

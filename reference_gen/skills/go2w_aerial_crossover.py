@@ -9,12 +9,12 @@ pairs off the ground, executing rapid mid-air crossover motions".
 * Crossover: twice per cycle one diagonal pair (FL+RR, then FR+RL) lifts off while the other
   pair keeps rolling; the lifted feet swing across the body's midline (a left foot to the
   right of it, a right foot to the left) and back, and set down again in stride.
-* Rolling without slipping: every wheel's axle rides along with the base at its stance spot
-  (fixed in the base frame, on the ground), and every wheel spins at (speed of its contact
-  point along its rolling direction) / radius, computed from the program's own kinematics by a
-  central difference. Lifted wheels keep spinning so they touch down at ground speed. The
-  wheels cannot steer, so in the carves the wheels also scrub sideways a little (skid
-  steering), as the real robot does.
+* Rolling without slipping: every wheel's axle rides along with the base at its stance spot (fixed
+  in the base frame, on the ground). The program leaves ``wheel_velocities`` out, so the executor
+  spins every grounded wheel at the rate that makes its contact point roll without slipping along
+  its rolling direction (axle speed and calf rotation included); lifted wheels are still. The wheels
+  cannot steer, so in the carves the wheels also scrub sideways a little (skid steering), as the
+  real robot does.
 * Wheel sign (checked in MuJoCo with the Go2-W model): a POSITIVE wheel velocity, about the
   wheel's +y axis, rolls the robot FORWARD (+x).
 
@@ -34,7 +34,6 @@ SPEED = 1.0  # m/s forward
 WEAVE = 0.10  # m, lateral amplitude of the S-curve
 BASE_HEIGHT = 0.39
 WHEEL_RADIUS = 0.086
-WHEEL_OFFSET = 0.0508  # contact patch outboard of the axle point, m
 
 STANCE = np.array([[0.19, 0.142], [0.19, -0.142], [-0.19, 0.142], [-0.19, -0.142]])
 SIDE_Y = (1.0, -1.0, 1.0, -1.0)
@@ -88,13 +87,13 @@ def world_to_base(p_world, phi):
     return r.T @ (np.asarray(p_world, dtype=float) - np.asarray(base_position(phi)))
 
 
-def rolling_spot(leg, phi, patch=False):
+def rolling_spot(leg, phi):
     """World point where a wheel rolls: its stance spot carried along by the heading (the
-    wheel axle on the ground; with ``patch`` the contact patch, outboard of it)."""
+    wheel axle on the ground)."""
     (x, y), _, _ = path(phi)
     yaw = base_orientation(phi)[2]
     sx = STANCE[leg, 0]
-    sy = STANCE[leg, 1] + (SIDE_Y[leg] * WHEEL_OFFSET if patch else 0.0)
+    sy = STANCE[leg, 1]
     c, s = math.cos(yaw), math.sin(yaw)
     return np.array([x + c * sx - s * sy, y + s * sx + c * sy, WHEEL_RADIUS])
 
@@ -116,17 +115,3 @@ def foot_positions(phi):
             foot[1] = foot[1] + (target_y - foot[1]) * bump(u)
         feet.append(foot)
     return np.array(feet)
-
-
-def wheel_velocities(phi):
-    """Each wheel spins at its contact point's speed along the wheel's heading / radius."""
-    h = 1e-4
-    yaw = base_orientation(phi)[2]
-    heading = np.array([math.cos(yaw), math.sin(yaw)])
-    out = []
-    for leg in range(4):
-        a = rolling_spot(leg, phi - h, patch=True)[:2]
-        b = rolling_spot(leg, phi + h, patch=True)[:2]
-        v = (b - a) / (2 * h * DURATION)
-        out.append(float(v @ heading) / WHEEL_RADIUS)
-    return np.array(out)

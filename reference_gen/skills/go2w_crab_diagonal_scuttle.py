@@ -11,8 +11,9 @@ sweeps in which front and rear act in opposition".
   wheels are briefly down at each exchange). While one pair pushes, sweeping its feet to the
   right under the body, the other pair swings to the left: on each side the front and the
   rear leg sweep in opposite directions.
-* Wheels cannot roll sideways, so this is a legged gait: the wheels are locked
-  (wheel_velocities 0) and their axles stay at fixed world points while on the ground (feet
+* Wheels cannot roll sideways, so this is a legged gait: the wheel axles stay at fixed world
+  points while on the ground (the executor turns the wheels so they do not skid as the calves
+  tilt: no ``wheel_velocities``) (feet
   planned in the world frame, expressed in the base frame with the inverse base pose).
 
 CYCLIC: one step of each pair per cycle; the environment carries the base offset forward.
@@ -99,8 +100,3 @@ def foot_world(leg, phi):
 
 def foot_positions(phi):
     return np.array([world_to_base(foot_world(leg, phi), phi) for leg in range(4)])
-
-
-def wheel_velocities(phi):
-    """Wheels locked: a legged sideways gait."""
-    return np.zeros(4)

@@ -31,10 +31,11 @@ Physics the reference respects:
   tuck (about 0.92 kg m^2 with the legs out and 0.52 tucked, both computed from the model), so
   the robot spins fastest in the middle of the flight (11.1 rad/s) and slowest at take-off
   and landing (6.2 rad/s).
-* On the ground the wheels are locked (wheel_velocities 0) and stay at fixed points of the
-  world; feet are planned in the world frame and expressed in the base frame with the inverse
-  base pose. Airborne legs are carried by the body, fold, and finally drop vertically onto
-  their landing footholds (zero horizontal speed at touchdown: no scuffing).
+* On the ground the wheel axles stay at fixed points of the world and the wheels roll without
+  slipping as the calves tilt (no ``wheel_velocities``: the executor derives them); feet are planned
+  in the world frame and expressed in the base frame with the inverse base pose. Airborne legs are
+  carried by the body, fold, and finally drop vertically onto their landing footholds (zero
+  horizontal speed at touchdown: no scuffing).
 * The base's position, orientation and their rates are continuous across every phase
   boundary (cubic Hermite segments joined to the ballistic arc); the feet change speed
   abruptly only where physics does: at lift-off and at the landing impact.
@@ -246,8 +247,3 @@ def foot_base(leg, t):
 def foot_positions(phi):
     t = phi * DURATION
     return np.array([foot_base(leg, t) for leg in range(4)])
-
-
-def wheel_velocities(phi):
-    """Wheels locked: the flip is driven by the legs."""
-    return np.zeros(4)

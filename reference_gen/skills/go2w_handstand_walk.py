@@ -6,8 +6,9 @@ and walks forward on its two front legs at 0.4 m/s" (paper: hardware handstand w
 * The torso is pitched nose-down (positive pitch) by PITCH and held there; the rear legs are
   folded up above the body and never touch the ground.
 * The two front legs walk: FL and FR alternate with a duty factor above one half, so there is
-  a double-support phase at every foot exchange and one foot is always down. Stance wheels are
-  locked (wheel velocity 0) and their axles stay at fixed points of the world.
+  a double-support phase at every foot exchange and one foot is always down. Stance wheel axles
+  stay at fixed points of the world; the wheels roll without slipping as the calves tilt (no
+  ``wheel_velocities``: the executor derives them).
 * The torso's centre of mass is kept over the front contacts (the front wheels stand a little
   behind the front hips, under the pitched body), and it sways sideways towards the stance
   foot, as a two-legged walker must.
@@ -107,8 +108,3 @@ def foot_positions(phi):
     """Front feet from their world footholds; rear feet folded, fixed in the base frame."""
     front = [world_to_base(front_foot_world(leg, phi), phi) for leg in (0, 1)]
     return np.array([front[0], front[1], REAR_FEET[0], REAR_FEET[1]])
-
-
-def wheel_velocities(phi):
-    """Wheels locked: the handstand walks on its front wheels like on feet."""
-    return np.zeros(4)

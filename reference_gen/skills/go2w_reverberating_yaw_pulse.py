@@ -18,10 +18,10 @@ axis by skid steering (left and right wheels rolling in opposite directions):
 Not CYCLIC: a decaying oscillation has no steady state; one pulse rings down and the motion
 ends at rest, facing its start heading (the environment plays it once per episode).
 
-Wheel speeds: each wheel rolls at (speed of its contact point along its heading) / radius,
-computed from the program's own kinematics by a central difference; the sideways component is
-the unavoidable scrub of skid steering. Sign (checked in MuJoCo with the Go2-W model): a
-POSITIVE wheel velocity, about the wheel's +y axis, rolls the robot FORWARD (+x).
+Wheel speeds: the program leaves ``wheel_velocities`` out, so the executor spins each wheel at the
+rate that makes its contact point (under the axle) roll without slipping along its heading; the
+sideways component is the unavoidable scrub of skid steering. Sign (checked in MuJoCo with the Go2-W
+model): a POSITIVE wheel velocity, about the wheel's +y axis, rolls the robot FORWARD (+x).
 """
 
 import math
@@ -41,9 +41,7 @@ F_START, F_PEAK = 1.2, 2.2  # Hz, oscillation frequency at the ends and in the m
 BASE_HEIGHT = 0.40  # m
 DIP = 0.015  # m, the body sinks a little with each swing (it is loaded hardest at the turns)
 WHEEL_RADIUS = 0.086
-WHEEL_OFFSET = 0.0508  # contact patch outboard of the axle point, m
 FEET = np.array([[0.19, 0.142], [0.19, -0.142], [-0.19, 0.142], [-0.19, -0.142]])  # base frame
-SIDE_Y = (1.0, -1.0, 1.0, -1.0)
 
 
 def smooth(u):
@@ -87,23 +85,3 @@ def foot_positions(phi):
     """Wheels fixed under the hips in the base frame (the whole robot turns on them)."""
     z = WHEEL_RADIUS - base_position(phi)[2]
     return np.array([[fx, fy, z] for fx, fy in FEET])
-
-
-def contact_point(leg, phi):
-    """World (x, y) of a wheel's contact patch centre."""
-    yaw = base_orientation(phi)[2]
-    px, py = FEET[leg, 0], FEET[leg, 1] + SIDE_Y[leg] * WHEEL_OFFSET
-    c, s = math.cos(yaw), math.sin(yaw)
-    return np.array([c * px - s * py, s * px + c * py])
-
-
-def wheel_velocities(phi):
-    """Each wheel rolls at its contact point's speed along the wheel's heading / radius."""
-    h = 1e-4
-    yaw = base_orientation(phi)[2]
-    heading = np.array([math.cos(yaw), math.sin(yaw)])
-    out = []
-    for leg in range(4):
-        v = (contact_point(leg, phi + h) - contact_point(leg, phi - h)) / (2 * h * DURATION)
-        out.append(float(v @ heading) / WHEEL_RADIUS)
-    return np.array(out)

@@ -28,7 +28,8 @@ Physics (as in the front flip):
   legs pass through;
 * in the air the roll rate is L / I, with the roll inertia computed from the model (0.60 kg m^2
   legs out, 0.29 tucked), so the spin speeds up in the tuck;
-* stance wheels are locked (wheel_velocities 0) at fixed world footholds (feet planned in the
+* stance wheel axles stay at fixed world footholds, the wheels rolling without slipping as the
+  calves tilt (no ``wheel_velocities``: the executor derives them) (feet planned in the
   world, converted with the inverse base pose); airborne legs are carried by the body, fold,
   and drop vertically onto their landing footholds.
 """
@@ -50,7 +51,7 @@ T_LAND = 0.30
 COM_STAND = 0.315  # m: the base origin is then at 0.40
 COM_CROUCH = 0.25
 Y_TAKEOFF, Z_TAKEOFF, ROLL_TAKEOFF = -0.07, 0.46, 0.8
-Z_APEX = 0.78  # centre of mass; the base origin peaks at 0.74 (limit 0.815 m)
+Z_APEX = 0.765  # centre of mass; the base origin peaks at 0.73 (limit 0.815 m)
 Z_TOUCHDOWN = 0.31
 ROLL_TOUCHDOWN = 2.0 * math.pi - 0.2  # left side 0.2 rad low at touchdown, still turning
 VY = -0.4  # sideways drift in the air (to the right), m/s
@@ -235,8 +236,3 @@ def foot_base(leg, t):
 def foot_positions(phi):
     t = phi * DURATION
     return np.array([foot_base(leg, t) for leg in range(4)])
-
-
-def wheel_velocities(phi):
-    """Wheels locked: the flip is driven by the legs."""
-    return np.zeros(4)

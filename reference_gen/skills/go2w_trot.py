@@ -1,4 +1,4 @@
-"""Go2-W Trot: a symmetric diagonal trot on the wheeled quadruped, wheels locked, at 0.5 m/s.
+"""Go2-W Trot: a symmetric diagonal trot on the wheeled quadruped, wheels as feet, at 0.5 m/s.
 
 Skill: "the quadruped trots forward, alternating the diagonal leg pairs FL+RR and FR+RL, with a
 steady torso". One call of this program covers one gait cycle (DURATION seconds); the skill is
@@ -12,12 +12,14 @@ The trajectory-program contract, as used here (phase ``phi`` runs from 0 to 1 ov
 * ``foot_positions(phi) -> 4 x 3``: the feet FL, FR, RL, RR in the BASE frame, m (on Go2-W the
   foot point is the wheel axle centre, one wheel radius 0.086 m above the ground when the
   wheel touches it; the executor turns the points into joint angles with exact IK);
-* ``wheel_velocities(phi) -> 4``: wheel joint speeds FL, FR, RL, RR, rad/s (optional);
+* ``wheel_velocities(phi) -> 4``: wheel joint speeds FL, FR, RL, RR, rad/s (optional; left
+  out here, so the executor derives them);
 * the constants DURATION (s), CYCLIC and AERIAL.
 
-Wheels: this is a legged trot, so the wheels are held still (velocity target 0) and act as
-round feet. A stance wheel's axle stays at a fixed point of the world; the small roll of the
-locked wheel as its calf tilts during the stance is absorbed by the soft wheel velocity servo.
+Wheels: this is a legged trot and the wheels act as round feet: a stance wheel's axle stays at
+a fixed point of the world. Its calf tilts through the stance, so a wheel held still relative
+to the calf would skid about 4 cm per step; the program leaves ``wheel_velocities`` out and the
+executor turns each grounded wheel just enough to roll without slipping (swing wheels at 0).
 
 How the feet are made to stay put on the ground: every foot is planned in the WORLD frame
 (a fixed foothold while it is in stance, a lifted arc from one foothold to the next while it
@@ -111,8 +113,3 @@ def foot_world(leg, phi):
 def foot_positions(phi):
     """The four feet in the base frame (rows FL, FR, RL, RR)."""
     return np.array([world_to_base(foot_world(leg, phi), phi) for leg in range(4)])
-
-
-def wheel_velocities(phi):
-    """Wheels locked: the robot walks on them."""
-    return np.zeros(4)

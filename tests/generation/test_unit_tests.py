@@ -67,10 +67,14 @@ def test_good_program_passes_every_test(robot):
 def test_report_json_matches_contract():
     report = check_program(program(), "go2")
     d = json.loads(json.dumps(report.to_dict()))
-    assert set(d) == {"passed", "score", "config", "tests", "error"}
+    assert set(d) == {"passed", "score", "config", "tests", "error", "figures"}
     assert d["config"] == "C4" and d["error"] is None
     for t in d["tests"].values():
         assert set(t) == {"value", "passed", "message"}
+    # the checks beyond the paper are reported under C4, not gated on
+    assert set(d["figures"]) == {"foot_slip", "wheel_slip", "joint_speed", "dynamic_plausibility"}
+    for t in d["figures"].values():
+        assert {"value", "passed", "message", "details"} == set(t)
 
 
 def test_base_too_low_fails_base_height():
