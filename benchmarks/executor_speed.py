@@ -5,7 +5,7 @@ sampling in the warm sandbox, inverse kinematics, MuJoCo forward kinematics, uni
 the total of a warm ``check_program`` call. Target: total < 50 ms once the sandbox is warm, so
 the repair loop is bound by the LLM alone.
 
-    python benchmarks/executor_speed.py [--repeats 30] [--robot go2w] [--frames 150]
+    python benchmarks/executor_speed.py [--repeats 30] [--robot go2w] [--frames 150] [--config C7]
 """
 
 from __future__ import annotations
@@ -51,6 +51,8 @@ class Args:
     """Robot the program is written for."""
     frames: int = 150
     """Keyframes sampled (T+1)."""
+    config: str = "C4"
+    """Unit-test configuration (C7 gates on every check; all are computed under any)."""
 
 
 def main() -> None:
@@ -64,19 +66,22 @@ def main() -> None:
         height=round(spec.standing_height - 0.02, 4), radius=spec.end_effector_radius
     )
     t0 = time.perf_counter()
-    first = check_program(source, args.robot, frames=args.frames)
+    first = check_program(source, args.robot, frames=args.frames, config=args.config)
     cold_ms = (time.perf_counter() - t0) * 1e3
     assert first.passed, first.summary()
 
     stages = ("sandbox", "sampling", "ik", "fk", "unit_tests", "total")
     samples: dict[str, list[float]] = {k: [] for k in stages}
     for _ in range(args.repeats):
-        report = check_program(source, args.robot, frames=args.frames)
+        report = check_program(source, args.robot, frames=args.frames, config=args.config)
         for k in stages:
             samples[k].append(report.timings_ms.get(k, float("nan")))
     med = {k: statistics.median(v) for k, v in samples.items()}
 
-    print(f"executor speed, {args.robot}, {args.frames} frames, median of {args.repeats} warm runs")
+    print(
+        f"executor speed, {args.robot}, {args.frames} frames, {args.config}, median of "
+        f"{args.repeats} warm runs"
+    )
     print(f"{'stage':28s} {'ms':>9s}")
     print(f"{'sandbox start-up (cold)':28s} {first.timings_ms.get('startup', float('nan')):9.2f}")
     print(f"{'first check_program (cold)':28s} {cold_ms:9.2f}")

@@ -195,10 +195,9 @@ def inverse_dynamics(
         [spec.torque_limit, np.full(spec.num_wheels, max(spec.wheel_torque_limit, 1e-9))]
     )
     n = reference.num_frames
-    res_f = np.zeros(n)
-    res_t = np.zeros(n)
-    tau = np.zeros((n, act.size))
+    rest = np.zeros((n, nv))
     jacp = np.zeros((3, nv))
+    warm: dict[tuple[int, ...], np.ndarray] = {}
     for t in range(n):
         data.qpos[:] = qpos[t]
         data.qvel[:] = qvel[t]
@@ -206,7 +205,7 @@ def inverse_dynamics(
         mujoco.mj_inverse(model, data)
         need = data.qfrc_inverse.copy()
         legs = np.flatnonzero(contacts[t])
-        supplied = np.zeros(nv)
+        supplied = 0.0
         if legs.size:
             cols = []
             for k in legs:
@@ -217,16 +216,17 @@ def inverse_dynamics(
             b = need[:6] * scale
             h = a.T @ a + REGULARIZATION * np.eye(a.shape[1])
             g = -(a.T @ b)
-            lam = np.zeros(a.shape[1])
-            lower = np.zeros(a.shape[1])
-            upper = np.full(a.shape[1], 1e3)
-            r_chol = np.zeros((a.shape[1], a.shape[1] + 7))
-            mujoco.mju_boxQP(lam, r_chol, None, h, g, lower, upper)
+            m = a.shape[1]
+            key = tuple(legs)
+            lam = warm.get(key)
+            lam = np.zeros(m) if lam is None else lam.copy()  # last frame with these contacts
+            mujoco.mju_boxQP(lam, np.zeros((m, m + 7)), None, h, g, np.zeros(m), None)
+            warm[key] = lam
             supplied = gen @ (lam * weight)
-        rest = need - supplied
-        res_f[t] = np.linalg.norm(rest[0:3]) / weight
-        res_t[t] = np.linalg.norm(rest[3:6]) / (weight * lever)
-        tau[t] = rest[act]
+        rest[t] = need - supplied
+    res_f = np.linalg.norm(rest[:, 0:3], axis=1) / weight
+    res_t = np.linalg.norm(rest[:, 3:6], axis=1) / (weight * lever)
+    tau = rest[:, act]
     names = tuple(spec.joint_names) + tuple(spec.wheel_joint_names)
     return Plausibility(
         residual=np.hypot(res_f, res_t),

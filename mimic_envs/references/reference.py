@@ -10,12 +10,20 @@ base_quat  (T+1, 4)    base orientation, unit quaternion (w, x, y, z), world fra
 joint_pos  (T+1, 12)   leg joint angles, rad, in the robot spec's joint order
 wheel_vel  (T+1, 4)    wheel velocities, rad/s (Go2-W; ``(T+1, 0)`` or absent for Go2)
 foot_pos   (T+1, 4, 3) end-effector points FL, FR, RL, RR, world frame, m, from FK
-contacts   (T+1, 4)    bool, end effector on the ground
+contacts   (T+1, 4)    bool, end effector in contact: low and planted (below)
 meta       ()          JSON string: robot, skill, duration_s, cyclic, aerial, prompt,
                        generator, program, unit_tests, tokens, created, ...
 ========== =========== ====================================================================
 
 Velocities are derived on load by finite differences over ``dt = duration_s / T``.
+
+Contact flags: an end effector is in contact in a frame when its lowest point (foot sphere or
+wheel disc) is within 1.5 cm of the ground **and** it is planted: its contact point slides at
+most 0.1 m/s horizontally (a Go2-W wheel: along its rolling direction, so a wheel rolling
+without slipping is planted and skid-steer scrub sideways does not unplant it). A foot that
+skims the ground is not in contact. References made by ``reference_gen`` follow this rule
+(``reference_gen.unit_tests.contact_flags`` recomputes it; the thresholds are
+``UnitTestSettings.contact_tolerance`` and ``planted_speed``).
 """
 
 from __future__ import annotations
