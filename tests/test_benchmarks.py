@@ -32,6 +32,13 @@ def test_executor_speed(tmp_path):
     assert result["results"]["median_ms"]["total"] > 0
 
 
+def test_plausibility_figures(tmp_path):
+    text = run_script("plausibility.py", "--skills", "Bound", tmp_path=tmp_path)
+    assert "Bound" in text and "not measured" in text
+    rows = json.loads(next(tmp_path.glob("plausibility-*.json")).read_text())["results"]["skills"]
+    assert rows[0]["c7_passed"] and len(rows[0]["duty_after"]) == 4
+
+
 def test_harness_pass_rate_offline(tmp_path):
     text = run_script(
         "harness_pass_rate.py", "--backend", "offline", "--robot", "go2", tmp_path=tmp_path
