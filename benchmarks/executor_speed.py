@@ -70,7 +70,7 @@ def main() -> None:
     cold_ms = (time.perf_counter() - t0) * 1e3
     assert first.passed, first.summary()
 
-    stages = ("sandbox", "sampling", "ik", "fk", "unit_tests", "total")
+    stages = ("sandbox", "sampling", "ik", "fk", "contacts", "unit_tests", "total")
     samples: dict[str, list[float]] = {k: [] for k in stages}
     for _ in range(args.repeats):
         report = check_program(source, args.robot, frames=args.frames, config=args.config)
@@ -90,6 +90,7 @@ def main() -> None:
         "sampling": "program sampling",
         "ik": "inverse kinematics",
         "fk": "forward kinematics (MuJoCo)",
+        "contacts": "contact flags, wheel speeds",
         "unit_tests": "unit tests",
         "total": "total (warm)",
     }

@@ -162,6 +162,10 @@ def _generalized_state(
     qacc = np.zeros((n, nv))
     qacc[:, 0:3] = frame_rates(np.diff(ref.base_lin_vel, axis=0) / dt, cyc, yaw)
     qacc[:, 3:] = frame_rates(np.diff(qvel[:, 3:], axis=0) / dt, cyc)
+    if not cyc and n > 5:
+        # The end velocities are one-sided (half a frame off), which corrupts the
+        # accelerations of the two end frames; the nearest interior ones stand in for them.
+        qacc[:2], qacc[-2:] = qacc[2], qacc[-3]
     return qpos, qvel, qacc
 
 

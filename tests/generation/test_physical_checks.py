@@ -227,3 +227,44 @@ def test_rules_text_follows_the_configuration_and_the_thresholds():
     assert "5 cm over one contact" in text and "0.50 x the robot's weight" in text
     system = coder_request("trot", spec, plan="plan", config="C0").system
     assert "Air time" not in system and "1.5 cm of the ground and it is planted" in system
+
+
+STAND = """
+import math
+import numpy as np
+DURATION = 1.0
+CYCLIC = True
+AERIAL = False
+def base_position(phi):
+    return (0.0, 0.0, 0.28)
+def base_orientation(phi):
+    return (0.0, 0.0, 0.0)
+def foot_positions(phi):
+    z = 0.022 - 0.28
+    return np.array([[0.19, 0.142, z], [0.19, -0.142, z], [-0.19, 0.142, z], [-0.19, -0.142, z]])
+"""
+
+THROWN = """
+import math
+import numpy as np
+DURATION = 0.3
+CYCLIC = False
+AERIAL = True
+def base_position(phi):
+    t = DURATION * phi
+    return (0.8 * t, 0.0, 0.35 + 1.0 * t - 0.5 * 9.81 * t * t)  # free fall
+def base_orientation(phi):
+    return (0.0, 0.0, 0.0)
+def foot_positions(phi):
+    return np.array([[0.19, 0.142, -0.18], [0.19, -0.142, -0.18],
+                     [-0.19, 0.142, -0.18], [-0.19, -0.142, -0.18]])
+"""
+
+
+def test_physics_anchors_of_the_residual():
+    """Standing on four planted feet and a rigid ballistic flight need no outside force."""
+    for source in (STAND, THROWN):
+        report = check_program(source, "go2", config="C7")
+        assert report.passed, report.summary()
+        details = report.tests["dynamic_plausibility"].details
+        assert details["peak_residual"] < 0.02
