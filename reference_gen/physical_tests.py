@@ -212,9 +212,11 @@ def check_dynamic_plausibility(
     )
     problems = []
     if dyn.mean_residual > s.max_mean_residual or over.size > allowed:
+        worst_frames = np.flatnonzero(dyn.residual > s.max_mean_residual)
         problems.append(
-            f"the motion needs an outside force on the base (frames {frame_list(over)}): "
-            "in flight the base must follow a ballistic path, and it can only be held up or "
+            f"the motion needs an outside force on the base, {dyn.mean_residual:.0%} of the "
+            f"robot's weight on average (most at frames {frame_list(worst_frames)}): in "
+            "flight the base must follow a ballistic path, and it can only be held up or "
             "pushed through end effectors planted on the ground"
         )
     if tmax[tj] > s.max_torque_ratio:
