@@ -268,3 +268,17 @@ def test_physics_anchors_of_the_residual():
         assert report.passed, report.summary()
         details = report.tests["dynamic_plausibility"].details
         assert details["peak_residual"] < 0.02
+
+
+def test_cli_check_and_generate_accept_c7(tmp_path, capsys, monkeypatch):
+    from mimic_cli.main import main
+
+    monkeypatch.setenv("MIMIC_HOME", str(tmp_path / "home"))
+    program = tmp_path / "hover.py"
+    program.write_text(HOVER)
+    assert main(["check", str(program), "--robot", "go2"]) == 0
+    assert main(["check", str(program), "--robot", "go2", "--config", "C7"]) == 1
+    assert "[FAIL] dynamic_plausibility" in capsys.readouterr().out
+    args = ["generate", "trot", "--robot", "go2", "--backend", "offline", "--no-save"]
+    assert main([*args, "--config", "C7"]) == 0
+    assert "dynamic_plausibility" in capsys.readouterr().out
