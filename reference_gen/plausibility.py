@@ -218,7 +218,8 @@ def inverse_dynamics(
             gen = np.concatenate(cols, axis=1)  # (nv, 4 * contacts)
             a = (gen[:6] * scale[:, None]) * weight  # root rows, in weights per weight
             b = need[:6] * scale
-            h = a.T @ a + REGULARIZATION * np.eye(a.shape[1])
+            h = a.T @ a
+            h.flat[:: a.shape[1] + 1] += REGULARIZATION
             g = -(a.T @ b)
             m = a.shape[1]
             key = tuple(legs)

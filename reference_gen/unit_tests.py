@@ -204,9 +204,10 @@ def check_feet_air_time(
     return TestResult(
         -1.0,
         False,
-        f"all feet off the ground in {1 - frac:.0%} of frames ({_frames(airborne)}); a non-aerial "
-        f"skill needs a foot down in at least {s.min_contact_fraction:.0%} (lower the body or "
-        "feet, or declare AERIAL = True if the skill has flight phases)",
+        f"no end effector in contact in {1 - frac:.0%} of frames ({_frames(airborne)}); a "
+        f"non-aerial skill needs one down and planted in at least {s.min_contact_fraction:.0%} "
+        "(lower the body or feet, stop the feet sliding, or declare AERIAL = True if the skill "
+        "has flight phases)",
     )
 
 

@@ -146,7 +146,7 @@ def test_feet_in_the_air_fail_air_time_unless_aerial():
     report = check_program(program(extra=extra), "go2")
     t = report.tests["feet_air_time"]
     assert not t.passed and t.value == -1.0
-    assert "all feet off the ground in 70% of frames" in t.message and "AERIAL = True" in t.message
+    assert "no end effector in contact in 70% of frames" in t.message and "AERIAL = True" in t.message
     aerial = check_program(program(extra=extra, aerial=True), "go2").tests["feet_air_time"]
     assert aerial.passed and "skipped: aerial skill" in aerial.message
     # the aerial= argument overrides the program's constant
