@@ -117,15 +117,14 @@ class _InverseModel(threading.local):
             # Contacts are modelled explicitly at the reference's contacts (module docstring);
             # joint friction loss is a constraint too and is left out with them.
             model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
-            names = [f"{leg}_wheel" if spec.has_wheels else f"{leg}_calf" for leg in _LEGS]
-            bodies = np.array(
-                [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n) for n in names]
+            names = tuple(spec.joint_names) + tuple(spec.wheel_joint_names)
+            joints = np.array(
+                [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in names]
             )
-            self.cache[spec.name] = (model, mujoco.MjData(model), bodies)
+            self.cache[spec.name] = (model, mujoco.MjData(model), joints)
         return self.cache[spec.name]
 
 
-_LEGS = ("FL", "FR", "RL", "RR")
 _MODELS = _InverseModel()
 
 
@@ -185,53 +184,73 @@ def inverse_dynamics(
         spec: its robot.
         contacts: (T+1, 4) contact flags to put forces at (default: ``reference.contacts``).
     """
-    model, data, bodies = _MODELS.get(spec)
+    model, data, joints = _MODELS.get(spec)
     nv = model.nv
     qpos, qvel, qacc = _generalized_state(spec, reference, model.nq, nv)
+    n = reference.num_frames
+    need = np.empty((n, nv))
+    anchors = np.empty((n, joints.size, 3))
+    axes = np.empty((n, joints.size, 3))
+    d_qpos, d_qvel, d_qacc = data.qpos, data.qvel, data.qacc  # views, fetched once
+    d_frc, d_anchor, d_axis = data.qfrc_inverse, data.xanchor, data.xaxis
+    for t in range(n):
+        d_qpos[:] = qpos[t]
+        d_qvel[:] = qvel[t]
+        d_qacc[:] = qacc[t]
+        mujoco.mj_inverse(model, data)
+        need[t] = d_frc
+        anchors[t] = d_anchor[joints]
+        axes[t] = d_axis[joints]
     points = _contact_points(spec, reference)
     contacts = np.asarray(reference.contacts if contacts is None else contacts, bool)
     weight = spec.mass * GRAVITY
     lever = spec.standing_height
-    scale = np.array([1.0, 1.0, 1.0, 1 / lever, 1 / lever, 1 / lever]) / weight
-    edges = _pyramid()
+    # Generalised force of a unit force along each pyramid edge at each contact point on the
+    # free joint: the force itself (world) and its moment about the base origin (base frame).
+    edges = _pyramid()  # (4, 3)
+    arm = points - reference.base_pos[:, None, :]  # (n, 4, 3)
+    moment = np.cross(arm[:, :, None, :], edges[None, None, :, :])  # (n, 4, 4, 3)
+    moment = rotations.quat_rotate_inverse(
+        np.broadcast_to(reference.base_quat[:, None, None, :], moment.shape[:-1] + (4,)), moment
+    )
+    root = np.concatenate([np.broadcast_to(edges, moment.shape), moment / lever], axis=-1).reshape(
+        n, 16, 6
+    )  # rows: (leg, edge); columns in units of weight (and weight x lever)
+    target = need[:, :6] / weight
+    target[:, 3:] /= lever
+    lam = np.zeros((n, 16))
+    pattern = contacts @ np.array([1, 2, 4, 8])
+    columns: dict[int, np.ndarray] = {}
+    warm: dict[int, np.ndarray] = {}
+    for t in np.flatnonzero(pattern):
+        key = int(pattern[t])
+        if key not in columns:
+            legs = np.flatnonzero(contacts[t])
+            columns[key] = (legs[:, None] * 4 + np.arange(4)).ravel()
+        cols = columns[key]
+        a = root[t, cols]  # (m, 6)
+        h = a @ a.T
+        m = cols.size
+        h.flat[:: m + 1] += REGULARIZATION
+        x = warm.get(key)
+        x = np.zeros(m) if x is None else x.copy()  # last frame with the same contacts
+        mujoco.mju_boxQP(x, np.zeros((m, m + 7)), None, h, -(a @ target[t]), np.zeros(m), None)
+        warm[key] = x
+        lam[t, cols] = x
+    supplied = np.einsum("tk,tki->ti", lam, root)
+    rest = target - supplied
+    res_f = np.linalg.norm(rest[:, 0:3], axis=1)
+    res_t = np.linalg.norm(rest[:, 3:6], axis=1)
+    # Joint torques: what the motion needs minus the contact forces' load on each leg joint.
+    force = weight * np.einsum("tke,ei->tki", lam.reshape(n, 4, 4), edges)  # (n, 4, 3) N
+    leg_of = np.concatenate([np.repeat(np.arange(4), 3), np.arange(spec.num_wheels)])
+    lever_j = points[:, leg_of, :] - anchors
+    load = np.einsum("tji,tji->tj", axes, np.cross(lever_j, force[:, leg_of, :]))
     act = np.concatenate([spec.leg_dof_adr, spec.wheel_dof_adr]).astype(int)
+    tau = need[:, act] - load
     limits = np.concatenate(
         [spec.torque_limit, np.full(spec.num_wheels, max(spec.wheel_torque_limit, 1e-9))]
     )
-    n = reference.num_frames
-    rest = np.zeros((n, nv))
-    jacp = np.zeros((3, nv))
-    warm: dict[tuple[int, ...], np.ndarray] = {}
-    for t in range(n):
-        data.qpos[:] = qpos[t]
-        data.qvel[:] = qvel[t]
-        data.qacc[:] = qacc[t]
-        mujoco.mj_inverse(model, data)
-        need = data.qfrc_inverse.copy()
-        legs = np.flatnonzero(contacts[t])
-        supplied = 0.0
-        if legs.size:
-            cols = []
-            for k in legs:
-                mujoco.mj_jac(model, data, jacp, None, points[t, k], int(bodies[k]))
-                cols.append(jacp.T @ edges.T)  # (nv, 4): generalised force per edge, per N
-            gen = np.concatenate(cols, axis=1)  # (nv, 4 * contacts)
-            a = (gen[:6] * scale[:, None]) * weight  # root rows, in weights per weight
-            b = need[:6] * scale
-            h = a.T @ a
-            h.flat[:: a.shape[1] + 1] += REGULARIZATION
-            g = -(a.T @ b)
-            m = a.shape[1]
-            key = tuple(legs)
-            lam = warm.get(key)
-            lam = np.zeros(m) if lam is None else lam.copy()  # last frame with these contacts
-            mujoco.mju_boxQP(lam, np.zeros((m, m + 7)), None, h, g, np.zeros(m), None)
-            warm[key] = lam
-            supplied = gen @ (lam * weight)
-        rest[t] = need - supplied
-    res_f = np.linalg.norm(rest[:, 0:3], axis=1) / weight
-    res_t = np.linalg.norm(rest[:, 3:6], axis=1) / (weight * lever)
-    tau = rest[:, act]
     names = tuple(spec.joint_names) + tuple(spec.wheel_joint_names)
     return Plausibility(
         residual=np.hypot(res_f, res_t),
