@@ -185,6 +185,7 @@ def build_reference(
         joint_vel=ref.joint_vel,
         foot_vel=ref.foot_vel,
         wheel_vel=wheel,
+        cyclic=ref.cyclic,
     )
     contacts = planted_contacts(kin, s.contact_tolerance, s.planted_speed)
     ref = Reference(wheel_vel=wheel, contacts=contacts, **arrays)

@@ -22,8 +22,12 @@ from mimic_envs.robots import RobotSpec
 
 if TYPE_CHECKING:
     from mimic_envs.references import Reference
+    from reference_gen.replies import Plan
 
-TRANSCRIPT_VERSION = 1
+TRANSCRIPT_VERSION = 2
+"""2: ``plan`` is the plan the final program follows; ``plans`` lists every version (planner,
+then modifier revisions) and each attempt records its ``plan_version``, ``aerial`` decision and
+``stop_reason`` (and ``unclosed_program`` when its code block was not closed)."""
 
 
 @dataclass
@@ -56,6 +60,7 @@ class GenerationResult:
     program: str | None = None
     """The passing program, else the last one written."""
     plan: str | None = None
+    """The plan that ``program`` follows: the planner's, or a modifier's revision of it."""
     reports: list[dict[str, Any]] = field(default_factory=list)
     """The unit-test report (JSON contract) of every attempt."""
     programs: list[str | None] = field(default_factory=list)
@@ -107,6 +112,43 @@ class GenerationResult:
             "transcript_path": str(self.transcript_path) if self.transcript_path else None,
             "env_id": self.env_id,
         }
+
+
+# --------------------------------------------------------------------------- plans
+
+
+class PlanHistory:
+    """The plan versions of a run: the planner's, then each one a modifier returned.
+
+    ``text`` / ``aerial`` are the current plan's; :meth:`follow` marks the current plan as
+    the one the run's latest program follows (``result.plan`` and the transcript's ``plan``).
+    """
+
+    def __init__(self, transcript: dict[str, Any], result: GenerationResult) -> None:
+        self.transcript = transcript
+        self.result = result
+        self.versions: list[dict[str, Any]] = transcript.setdefault("plans", [])
+        self.text: str | None = None
+        self.aerial: bool | None = None
+
+    @property
+    def version(self) -> int | None:
+        """Index of the current plan in the transcript's ``plans`` (None without a plan)."""
+        return len(self.versions) - 1 if self.versions else None
+
+    def add(self, plan: Plan, source: str, attempt: int | None) -> None:
+        """A new plan version (``source`` ``"planner"`` or ``"modifier"``) becomes current."""
+        self.text, self.aerial = plan.text, plan.aerial
+        self.versions.append(
+            {"source": source, "attempt": attempt, "aerial": plan.aerial, "text": plan.text}
+        )
+        if len(self.versions) == 1:
+            self.follow()
+
+    def follow(self) -> None:
+        """The current plan is the one the run's latest program follows."""
+        self.result.plan = self.transcript["plan"] = self.text
+        self.transcript["plan_version"] = self.version
 
 
 # --------------------------------------------------------------------------- names
@@ -170,6 +212,8 @@ def new_transcript(
         "token_budget": token_budget,
         "started": now_iso(),
         "plan": None,
+        "plan_version": None,
+        "plans": [],
         "skill_tests": None,
         "calls": [],
         "attempts": [],

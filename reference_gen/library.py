@@ -1,8 +1,11 @@
 """The built-in skill library: hand-written trajectory programs and the references built from them.
 
 Each built-in skill is a trajectory program in ``reference_gen/skills/<robot>_<snake_skill>.py``
-(the contract is in DESIGN.md, "Trajectory program"; the programs double as worked examples of
-it). This module is their catalogue:
+(the contract is in ``docs/design.md``, "Trajectory program"; the programs double as worked
+examples of it). Each program is one self-contained source file, because that is what the
+sandbox runs and what the offline backend serves as an example, so small helpers (``rotation``,
+``smooth``, ``world_to_base``, ...) are repeated in the programs on purpose; a test keeps each
+shared helper's code identical wherever it appears. This module is their catalogue:
 
 * :data:`LIBRARY` / :func:`list_skills`: one :class:`SkillRecord` per skill (robot, name,
   program file, canonical prompt, alternative phrasings, description, taxonomy tag);
@@ -338,8 +341,8 @@ LIBRARY: tuple[SkillRecord, ...] = (
         "go2w",
         "SpinTransition",
         prompt=(
-            "the wheeled quadruped spins one full turn in place on its wheels, transitioning "
-            "from its standing stance into a compact spinning stance and back"
+            "the wheeled quadruped spins in place on all four wheels and slowly transitions to "
+            "spinning on its two front wheels with the rear legs raised"
         ),
         keywords=(
             "spin transition",
@@ -355,8 +358,13 @@ LIBRARY: tuple[SkillRecord, ...] = (
             "pirouette",
             "spin*+full+turn",
             "spin*+360",
+            "spin*+front+wheel*+rear",
+            "spin*+two+front",
         ),
-        description="one full skid-steer turn on the spot, rolling into a compact stance and back",
+        description=(
+            "skid-steer spin on the spot on four wheels, then on the front wheels with the "
+            "rear legs raised (1.6 turns)"
+        ),
         tag=HYBRID,
         aerial=False,
     ),

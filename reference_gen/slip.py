@@ -8,10 +8,13 @@ The contact point of an end effector is its lowest point:
 * Go2: the foot sphere's lowest point. Its slip velocity is the horizontal velocity of the
   sphere centre (a ball foot may turn about its centre as the calf pitches; a planted foot is
   one whose centre stays put).
-* Go2-W: the lowest point ``c = a + o n + r d`` of the wheel disc (axle point ``a``, the
-  end-effector site; the disc sits ``o`` = 5.08 cm outboard of it along the wheel axis ``n``,
-  as in the MJCF; radius ``r``; ``d`` the unit vector in the wheel plane that points most
-  downward). Its velocity is that of the
+* Go2-W: the tyre's contact point ``c = a + o n + r d``: axle point ``a`` (the end-effector
+  site), the tyre centred ``o`` = 5.08 cm outboard of it along the wheel axis ``n`` (the
+  MJCF's wheel geom, where the simulated tyre touches), radius ``r``, ``d`` the unit vector in
+  the wheel plane that points most downward. (Heights, for the contact band and penetration,
+  are those of the executor's disc centred on the site: ``reference_gen.unit_tests``.) The
+  offset matters when the wheel turns about the vertical: spinning in place, the tyre's
+  patch travels further than the axle. Its velocity is that of the
   material point of the wheel there: ``v_c = v_a + w x (r d)``, where ``w`` is the wheel's world
   angular velocity: the calf's (base rate + hip abduction rate about the hip's x axis + thigh
   and knee rates about the wheel axis ``n``) plus the wheel joint's own spin about ``n``.
@@ -83,14 +86,14 @@ def _down_in_wheel_plane(axis: np.ndarray) -> np.ndarray:
 
 @cache
 def wheel_disc_offsets(spec: RobotSpec) -> np.ndarray:
-    """(4,) offset of each wheel disc from its axle site along the wheel axis, m (the MJCF's
-    wheel geom position; + outboard on the left legs, - on the right)."""
+    """(4,) offset of each tyre from its axle site along the wheel axis, m (the MJCF's wheel
+    geom position: + outboard on the left legs, - on the right)."""
     model = spec.compile_model()
     return np.array([float(model.geom(f"{leg}_wheel").pos[1]) for leg in LEGS])
 
 
 def contact_arms(spec: RobotSpec, joint_pos: np.ndarray, base_quat: np.ndarray) -> np.ndarray:
-    """(N, 4, 3) vector from each wheel axle site to the wheel's lowest point, world frame, m."""
+    """(N, 4, 3) vector from each wheel axle site to its tyre's contact point, world frame, m."""
     n = wheel_axes(spec, joint_pos, base_quat)
     offset = wheel_disc_offsets(spec)[None, :, None] * n
     return offset + spec.end_effector_radius * _down_in_wheel_plane(n)
@@ -132,8 +135,35 @@ def contact_kinematics(
     joint_vel: np.ndarray,
     foot_vel: np.ndarray,
     wheel_vel: np.ndarray | None,
+    cyclic: bool = True,
 ) -> ContactKinematics:
-    """Slip speeds of the four contact points in every frame (see the module docstring)."""
+    """Slip speeds of the four contact points in every frame (see the module docstring).
+
+    A non-cyclic reference's end frames have one-sided finite-difference velocities (those of
+    the first and last interval, half a frame off), which a wheel speed sampled at the frame
+    itself does not match; their slip speeds are taken from the neighbouring frames.
+    """
+    kin = _contact_kinematics(
+        spec, clearance, joint_pos, base_quat, base_ang_vel, joint_vel, foot_vel, wheel_vel
+    )
+    if cyclic or clearance.shape[0] < 4:
+        return kin
+    along, lateral = kin.along.copy(), kin.lateral.copy()
+    for arr in (along, lateral):
+        arr[0], arr[-1] = arr[1], arr[-2]
+    return ContactKinematics(clearance, along, lateral)
+
+
+def _contact_kinematics(
+    spec: RobotSpec,
+    clearance: np.ndarray,
+    joint_pos: np.ndarray,
+    base_quat: np.ndarray,
+    base_ang_vel: np.ndarray,
+    joint_vel: np.ndarray,
+    foot_vel: np.ndarray,
+    wheel_vel: np.ndarray | None,
+) -> ContactKinematics:
     if not spec.has_wheels:
         speed = np.linalg.norm(foot_vel[..., :2], axis=-1)
         return ContactKinematics(clearance, speed, np.zeros_like(speed))

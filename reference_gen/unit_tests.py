@@ -51,7 +51,6 @@ from reference_gen.slip import (
     contact_kinematics,
     planted_contacts,
     wheel_axes,
-    wheel_disc_offsets,
 )
 
 TEST_NAMES: tuple[str, ...] = ("base_height", "joint_limits", "feet_air_time", "ground_penetration")
@@ -125,17 +124,14 @@ def clearance_from_arrays(
 
     Go2: foot-sphere centre minus its radius. Go2-W: the lowest point of the wheel disc, whose
     spin axis is the calf's y axis (base rotation times the hip abduction; thigh and knee turn
-    about that same axis, so they do not tilt the wheel) and which sits 5.08 cm outboard of
-    the axle site along that axis (the MJCF's wheel geom): a wheel tilted by hip abduction or
-    base roll has its lowest point raised or lowered by that offset times the axis's tilt.
+    about that same axis, so they do not tilt the wheel).
     """
     centre_z = foot_pos[..., 2]
     r = spec.end_effector_radius
     if not spec.has_wheels:
         return centre_z - r
-    axis_world = wheel_axes(spec, joint_pos, base_quat)
-    nz = axis_world[..., 2]
-    return centre_z + wheel_disc_offsets(spec) * nz - r * np.sqrt(np.clip(1.0 - nz**2, 0.0, 1.0))
+    nz = wheel_axes(spec, joint_pos, base_quat)[..., 2]
+    return centre_z - r * np.sqrt(np.clip(1.0 - nz**2, 0.0, 1.0))
 
 
 def check_base_height(ref: Reference, spec: RobotSpec, s: UnitTestSettings) -> TestResult:
@@ -315,6 +311,7 @@ def reference_contact_kinematics(reference: Reference, spec: RobotSpec) -> Conta
         joint_vel=reference.joint_vel,
         foot_vel=reference.foot_vel,
         wheel_vel=reference.wheel_vel if spec.has_wheels else None,
+        cyclic=reference.cyclic,
     )
 
 

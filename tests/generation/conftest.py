@@ -22,6 +22,7 @@ def mujoco_along_track_slip(ref) -> tuple[np.ndarray, np.ndarray]:
     model = spec.compile_model()
     data = mujoco.MjData(model)
     wheels = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{leg}_wheel") for leg in LEGS]
+    sites = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, f"{leg}_foot") for leg in LEGS]
     bodies = [model.geom_bodyid[g] for g in wheels]
     out = np.zeros((ref.num_frames, 4))
     cl = np.zeros((ref.num_frames, 4))
@@ -37,12 +38,12 @@ def mujoco_along_track_slip(ref) -> tuple[np.ndarray, np.ndarray]:
         data.qvel[spec.wheel_dof_adr] = ref.wheel_vel[t]
         mujoco.mj_kinematics(model, data)
         mujoco.mj_comPos(model, data)
-        for k, (g, b) in enumerate(zip(wheels, bodies, strict=True)):
+        for k, (g, site, b) in enumerate(zip(wheels, sites, bodies, strict=True)):
             axis = data.geom_xmat[g].reshape(3, 3)[:, 2]  # cylinder axis = wheel axis
             down = np.array([0.0, 0.0, -1.0]) + axis[2] * axis
             down /= np.linalg.norm(down)
-            point = data.geom_xpos[g] + WHEEL_RADIUS * down
-            cl[t, k] = point[2]
+            cl[t, k] = data.site_xpos[site][2] + WHEEL_RADIUS * down[2]  # the executor's disc
+            point = data.geom_xpos[g] + WHEEL_RADIUS * down  # where the simulated tyre touches
             mujoco.mj_jac(model, data, jac, None, point, b)
             v = jac @ data.qvel
             heading = np.cross(axis, [0.0, 0.0, 1.0])

@@ -21,6 +21,7 @@ from reference_gen.unit_tests import end_effector_clearance
 RECORDS = library.list_skills()
 IDS = [f"{r.robot}-{r.skill}" for r in RECORDS]
 WHEEL_RADIUS = 0.086
+WHEEL_OFFSET = 0.0508  # contact patch outboard of the wheel axle point (go2w.xml)
 ROLLING = {"AerialCrossover", "ReverberatingYawPulse", "HandstandSkate", "WheelieRoll",
            "SpinTransition"}  # fmt: skip
 
@@ -39,6 +40,20 @@ def ref_of(shipped, robot: str, skill: str) -> references.Reference:
 
 
 # --------------------------------------------------------------------------- helpers
+
+PROPERTY_TESTS: dict[tuple[str, str], list[str]] = {}
+"""(robot, skill) -> the names of the tests of this module that check the skill's defining
+property; filled by :func:`defines_property` as the module is read."""
+
+
+def defines_property(robot: str, skill: str):
+    """Mark a test as checking the defining motion property of one built-in skill."""
+
+    def mark(test):
+        PROPERTY_TESTS.setdefault((robot, skill), []).append(test.__name__)
+        return test
+
+    return mark
 
 
 def body_rotation(ref) -> np.ndarray:
@@ -307,13 +322,55 @@ def test_stance_feet_do_not_slide(record, shipped):
 GO2W = [r for r in RECORDS if r.robot == "go2w"]
 
 
+def calf_spin_about_axle(ref) -> np.ndarray:
+    """(T, 4) angular velocity of each calf about its wheel axle between keyframes, rad/s
+    (MuJoCo kinematics): the wheel joint turns relative to it."""
+    spec = load_robot(ref.robot)
+    model = spec.compile_model()
+    data = mujoco.MjData(model)
+    ids = [model.body(b).id for b in spec.calf_bodies]
+    quats = np.empty((ref.num_frames, 4, 4))
+    for t in range(ref.num_frames):
+        data.qpos[:] = spec.home_qpos
+        data.qpos[:3], data.qpos[3:7] = ref.base_pos[t], ref.base_quat[t]
+        data.qpos[spec.leg_qpos_adr] = ref.joint_pos[t]
+        mujoco.mj_kinematics(model, data)
+        quats[t] = data.xquat[ids]
+    step = rotations.quat_mul(rotations.quat_conj(quats[:-1]), quats[1:])
+    return rotations.quat_to_rotvec(step)[..., 1] / ref.dt  # calf frame y: the wheel axle
+
+
+# Programs that drive their wheels themselves; the others leave the wheel speeds to the
+# executor (test_wheels_on_the_ground_roll_without_slipping checks both).
+DRIVEN = [r for r in GO2W if r.skill in ROLLING and "def wheel_velocities" in r.path.read_text()]
+
+
+@pytest.mark.parametrize("record", DRIVEN, ids=[r.skill for r in DRIVEN])
+def test_wheels_on_the_ground_spin_at_ground_speed(record, shipped):
+    """A wheel touching the ground spins (wheel joint rate + its calf's rate about the axle)
+    at (contact-point speed along its rolling direction) / radius; positive wheel velocity
+    rolls forward (checked in MuJoCo, see the programs)."""
+    ref = ref_of(shipped, record.robot, record.skill)
+    q = np.repeat(ref.base_quat[:, None, :], 4, axis=1)
+    axle = rotations.quat_rotate(q, np.array([0.0, 1.0, 0.0]))  # wheel axles: base y
+    side = np.array([1.0, -1.0, 1.0, -1.0])[None, :, None]
+    patch = ref.foot_pos + side * WHEEL_OFFSET * axle
+    rolling_dir = np.cross(axle, np.array([0.0, 0.0, 1.0]))
+    rolling_dir /= np.linalg.norm(rolling_dir, axis=-1, keepdims=True)
+    v = np.diff(patch, axis=0) / ref.dt
+    v_roll = np.sum(v * 0.5 * (rolling_dir[1:] + rolling_dir[:-1]), axis=-1)
+    spin = 0.5 * (ref.wheel_vel[1:] + ref.wheel_vel[:-1]) + calf_spin_about_axle(ref)
+    cl = clearance(ref)
+    down = (cl[1:] <= 0.002) & (cl[:-1] <= 0.002)
+    assert down.any()
+    assert np.abs(v_roll - spin * WHEEL_RADIUS)[down].max() < 0.03
+
+
 @pytest.mark.parametrize("record", GO2W, ids=[r.skill for r in GO2W])
 def test_wheels_on_the_ground_roll_without_slipping(record, shipped, wheel_slip_mujoco):
     """A wheel near the ground rolls: its lowest point does not slide along the rolling
-    direction by more than 5 mm per frame (MuJoCo's point Jacobian, wheel disc 5.08 cm
-    outboard of the axle site, calf tilt and wheel spin included)."""
-    if record.skill == "SpinTransition":
-        pytest.skip("program-given wheel speeds skid; wheel_slip (C6) reports it")
+    direction by more than 5 mm per frame (MuJoCo's point Jacobian at the simulated tyre, 5.08 cm
+    outboard of the axle site; calf tilt and wheel spin included)."""
     ref = ref_of(shipped, record.robot, record.skill)
     along, cl = wheel_slip_mujoco(ref)
     low = cl <= 0.015
@@ -336,6 +393,7 @@ def _diagonal_gait(ref):
     return duty
 
 
+@defines_property("go2", "Trot")
 def test_go2_trot_alternates_diagonal_pairs_at_half_duty(shipped):
     ref = ref_of(shipped, "go2", "Trot")
     _diagonal_gait(ref)
@@ -344,6 +402,7 @@ def test_go2_trot_alternates_diagonal_pairs_at_half_duty(shipped):
     assert abs(ref.base_pos[-1, 1] - ref.base_pos[0, 1]) < 1e-6
 
 
+@defines_property("go2w", "Trot")
 def test_go2w_trot_walks_on_locked_wheels(shipped):
     ref = ref_of(shipped, "go2w", "Trot")
     _diagonal_gait(ref)
@@ -351,6 +410,7 @@ def test_go2w_trot_walks_on_locked_wheels(shipped):
     assert np.all(ref.wheel_vel[~ref.contacts] == 0.0)  # swing wheels still; stance ones roll
 
 
+@defines_property("go2", "Bound")
 def test_go2_bound_front_then_rear_then_flight(shipped):
     ref = ref_of(shipped, "go2", "Bound")
     fl, fr, rl, rr = ref.contacts.T
@@ -392,6 +452,7 @@ def _flip(ref, axis: int):
     return run
 
 
+@defines_property("go2w", "FrontFlip")
 def test_front_flip_turns_a_full_forward_pitch_and_lands_upright(shipped):
     ref = ref_of(shipped, "go2w", "FrontFlip")
     run = _flip(ref, axis=1)
@@ -402,11 +463,13 @@ def test_front_flip_turns_a_full_forward_pitch_and_lands_upright(shipped):
     assert ref.base_pos[-1, 0] - ref.base_pos[0, 0] > 0.3  # travels forward
 
 
+@defines_property("go2w", "SideFlip")
 def test_side_flip_turns_a_full_roll_and_lands_upright(shipped):
     ref = ref_of(shipped, "go2w", "SideFlip")
     _flip(ref, axis=0)
 
 
+@defines_property("go2w", "CrabDiagonalScuttle")
 def test_crab_travels_perpendicular_to_its_body_axis(shipped):
     ref = ref_of(shipped, "go2w", "CrabDiagonalScuttle")
     travel = (ref.base_pos[-1] - ref.base_pos[0])[:2]
@@ -426,6 +489,7 @@ def test_crab_travels_perpendicular_to_its_body_axis(shipped):
         assert np.mean(np.sign(vy[:, 0]) != np.sign(vy[:, 1])) > 0.6
 
 
+@defines_property("go2w", "ReverberatingYawPulse")
 def test_yaw_pulse_rings_down_in_place(shipped):
     ref = ref_of(shipped, "go2w", "ReverberatingYawPulse")
     yaw = yaw_unwrapped(ref)
@@ -440,6 +504,7 @@ def test_yaw_pulse_rings_down_in_place(shipped):
     assert np.abs(ref.wheel_vel).max() > 3.0  # the wheels drive it
 
 
+@defines_property("go2w", "HandstandWalk")
 def test_handstand_walk_steps_on_the_front_legs_at_0_4(shipped):
     ref = ref_of(shipped, "go2w", "HandstandWalk")
     assert not ref.contacts[:, 2:].any()  # rear feet never down
@@ -459,12 +524,14 @@ def _front_wheel_roll(ref, speed: float):
     assert np.all(ref.wheel_vel[:, 2:] == 0.0)
 
 
+@defines_property("go2w", "HandstandSkate")
 def test_handstand_skate_rolls_on_the_front_wheels(shipped):
     ref = ref_of(shipped, "go2w", "HandstandSkate")
     _front_wheel_roll(ref, 0.4)
     assert rotations.quat_to_euler(ref.base_quat)[:, 1].min() > 0.8
 
 
+@defines_property("go2w", "WheelieRoll")
 def test_wheelie_rolls_level_on_the_front_wheels_at_0_5(shipped):
     ref = ref_of(shipped, "go2w", "WheelieRoll")
     _front_wheel_roll(ref, 0.5)
@@ -473,21 +540,38 @@ def test_wheelie_rolls_level_on_the_front_wheels_at_0_5(shipped):
     assert clearance(ref)[:, 2:].min() > 0.1  # rear legs raised
 
 
-def test_spin_transition_turns_once_between_stances(shipped):
+@defines_property("go2w", "SpinTransition")
+def test_spin_transition_spins_on_four_then_on_the_front_wheels(shipped):
+    """The paper: "spins in place on all 4 legs and slowly transitions to spinning on its 2
+    front legs"."""
     ref = ref_of(shipped, "go2w", "SpinTransition")
     yaw = yaw_unwrapped(ref)
-    assert yaw[-1] - yaw[0] == pytest.approx(2.0 * math.pi, rel=0.05)
-    assert np.all(np.diff(yaw) >= -1e-9)  # one way round
-    assert np.linalg.norm(ref.base_pos[:, :2], axis=1).max() < 1e-6  # on the spot
-    assert np.all(clearance(ref) <= 0.015)  # wheels down throughout
-    wheelbase = np.ptp(feet_in_base(ref)[:, :, 0], axis=1)
-    assert wheelbase.min() < wheelbase[0] - 0.1  # a different stance for the spin ...
-    assert wheelbase[-1] == pytest.approx(wheelbase[0], abs=1e-6)  # ... and back
-    left, right = ref.wheel_vel[:, [0, 2]], ref.wheel_vel[:, [1, 3]]
-    mid = ref.num_frames // 2
-    assert np.all(left[mid] < -5.0) and np.all(right[mid] > 5.0)  # skid steering to the left
+    assert yaw[-1] - yaw[0] >= 2.0 * math.pi  # at least one full turn ...
+    assert np.all(np.diff(yaw) >= -1e-9)  # ... one way round
+    assert np.linalg.norm(ref.base_pos[:, :2] - ref.base_pos[0, :2], axis=1).max() < 0.1
+    turned = np.diff(yaw)
+    four = ref.contacts[1:].all(axis=1) & ref.contacts[:-1].all(axis=1)
+    assert turned[four].sum() > math.pi  # half a turn and more on four wheels
+    # The last quarter: on the front wheels only, rear end effectors >= 5 cm up, still turning
+    last = np.arange(ref.num_frames) >= 0.75 * (ref.num_frames - 1)
+    assert ref.contacts[last, :2].all() and not ref.contacts[last, 2:].any()
+    assert clearance(ref)[last, 2:].min() >= 0.05
+    assert turned[last[1:]].sum() > 2.0
+    left, right = ref.wheel_vel[last, 0], ref.wheel_vel[last, 1]
+    assert np.all(left < -4.0) and np.all(right > 4.0)  # skid steering to the left
+    # ... balanced: the centre of mass over the front wheels' contact line
+    com = com_trajectory(ref)[last]
+    q = np.repeat(ref.base_quat[last][:, None, :], 2, axis=1)
+    front = ref.foot_pos[last, :2]
+    com_b = rotations.quat_rotate_inverse(ref.base_quat[last], com - ref.base_pos[last])
+    front_b = rotations.quat_rotate_inverse(q, front - ref.base_pos[last][:, None, :])
+    assert np.abs(com_b[:, 0] - front_b[:, :, 0].mean(axis=1)).max() < 0.01
+    # The transition happens while spinning: the rear legs leave the ground at speed.
+    lift = int(np.flatnonzero(~ref.contacts[:, 2])[0])
+    assert turned[lift - 1] / ref.dt > 2.0
 
 
+@defines_property("go2w", "AerialCrossover")
 def test_aerial_crossover_rolls_and_crosses_diagonal_pairs(shipped):
     ref = ref_of(shipped, "go2w", "AerialCrossover")
     assert np.all(ref.wheel_vel[ref.contacts] > 5.0)  # rolling forward
@@ -508,14 +592,51 @@ def test_aerial_crossover_rolls_and_crosses_diagonal_pairs(shipped):
 
 
 def test_every_skill_has_a_defining_property_test():
-    tested = {
-        "Trot", "Bound", "FrontFlip", "SideFlip", "CrabDiagonalScuttle", "ReverberatingYawPulse",
-        "HandstandWalk", "HandstandSkate", "WheelieRoll", "SpinTransition", "AerialCrossover",
-    }  # fmt: skip
-    assert {r.skill for r in RECORDS} == tested
+    catalogued = {(r.robot, r.skill) for r in RECORDS}
+    assert catalogued - PROPERTY_TESTS.keys() == set(), "skills without a property test"
+    assert PROPERTY_TESTS.keys() - catalogued == set(), "property tests of unknown skills"
 
 
-def test_meta_is_json_serialisable_and_stable(shipped):
+def test_meta_is_json_serialisable_and_stable(shipped, tmp_path):
+    """Every shipped meta survives a JSON round trip unchanged, and a fresh compile writes the
+    same meta again (no clock, path or machine in it: the build stays reproducible)."""
     for ref in shipped.values():
         text = json.dumps(ref.meta, sort_keys=True)
         assert "mimicagent builtin library" in text
+        assert json.loads(text) == ref.meta
+    fresh = library.compile_library(tmp_path, ["Bound", "FrontFlip"])
+    for result in fresh:
+        again = references.load_file(result.path)
+        assert again.meta == ref_of(shipped, result.record.robot, result.record.skill).meta
+
+
+# The generic helpers the programs repeat (each program is self-contained), with the number of
+# deliberately different versions of each; skill-specific functions that happen to share a name
+# (``foothold_x`` of a trot and of a bound) are not listed and may differ.
+SHARED_HELPERS = {
+    "rotation": 1,
+    "hermite": 1,
+    "smooth": 2,  # cosine ease (gaits) and quintic ease (flips, spins)
+    "world_to_base": 2,  # by phase, and by time in the flips
+}
+
+
+def _helper_versions(name: str) -> dict[str, list[str]]:
+    """A helper's code (without its docstring) -> the programs that define it that way."""
+    found: dict[str, list[str]] = {}
+    for r in RECORDS:
+        for node in ast.parse(library.load_program(r.robot, r.skill)).body:
+            if isinstance(node, ast.FunctionDef) and node.name == name:
+                body = node.body[1:] if ast.get_docstring(node) is not None else node.body
+                code = ast.dump(node.args) + ast.dump(ast.Module(body=body, type_ignores=[]))
+                found.setdefault(code, []).append(f"{r.robot}/{r.skill}")
+    return found
+
+
+@pytest.mark.parametrize("name", sorted(SHARED_HELPERS))
+def test_repeated_program_helpers_stay_identical(name):
+    versions = _helper_versions(name)
+    assert sum(len(v) for v in versions.values()) >= 2, f"{name} is no longer shared"
+    assert len(versions) == SHARED_HELPERS[name], (
+        f"copies of {name} drifted apart: {list(versions.values())}"
+    )

@@ -202,8 +202,6 @@ def test_extra_figures_are_reported_under_every_configuration():
 
 @pytest.mark.parametrize("record", library.LIBRARY, ids=lambda r: f"{r.robot}-{r.skill}")
 def test_builtin_library_passes_c7(record):
-    if record.skill == "SpinTransition":
-        pytest.skip("being rewritten (paper's SpinTransition); its given wheel speeds skid")
     ref = references.load(record.robot, record.skill)
     report = run_unit_tests(ref, "C7")
     assert report.passed, report.summary()
