@@ -72,8 +72,9 @@ def _wheel_lines(spec: RobotSpec) -> list[str]:
     examples = ", ".join(f"{r * math.cos(a):.4f} m at {a:.1f} rad" for a in (0.1, 0.2, 0.3))
     return [
         f"- Wheels spin about the calf's y axis; a positive wheel velocity rolls the wheel "
-        f"forward: ground speed = wheel velocity x {r:.3f} m. Limb-driven skills keep the "
-        "wheels still (velocity 0) and treat them like feet.",
+        f"forward: ground speed = wheel velocity x {r:.3f} m. Limb-driven skills leave "
+        "`wheel_velocities` out and use the wheels as feet: the executor turns a grounded "
+        "wheel just enough to roll without slipping as its calf tilts.",
         "- A tilted wheel (where it touches the ground): the thigh and knee turn about the "
         "wheel's own spin axis, so only the hip abduction and the base's roll tilt the wheel. "
         f"The executor treats each wheel as a disc of radius {r:.3f} m centred on the "

@@ -308,13 +308,15 @@ def test_stance_feet_do_not_slide(record, shipped):
     step = np.linalg.norm(np.diff(ref.foot_pos, axis=0)[..., :2], axis=-1)
     both = ref.contacts[1:] & ref.contacts[:-1]
     assert both.any()
-    assert step[both].max() < 0.01
-    # Feet flat on the ground (not just within the 1.5 cm contact band) do not move at all.
     cl = clearance(ref)
-    down = (cl[1:] <= 0.002) & (cl[:-1] <= 0.002)
-    assert step[down].max() < 1e-3
-    if ref.robot == "go2w":
-        assert np.all(ref.wheel_vel == 0.0)  # legged skills walk on locked wheels
+    if ref.robot == "go2":  # a Go2-W wheel in contact may roll, its axle moving: see
+        assert step[both].max() < 0.01  # test_wheels_on_the_ground_roll_without_slipping
+        # Feet flat on the ground (not just within the 1.5 cm contact band) do not move at all.
+        down = (cl[1:] <= 0.002) & (cl[:-1] <= 0.002)
+        assert step[down].max() < 1e-3
+    if ref.robot == "go2w":  # legged skills walk on their wheels, rolling only to cancel the
+        assert ref.meta["wheel_velocity_source"].startswith("derived")  # calves' tilt
+        assert np.all(ref.wheel_vel[cl > 0.015] == 0.0)  # wheels in the air are still
 
 
 GO2W = [r for r in RECORDS if r.robot == "go2w"]
@@ -338,10 +340,9 @@ def calf_spin_about_axle(ref) -> np.ndarray:
     return rotations.quat_to_rotvec(step)[..., 1] / ref.dt  # calf frame y: the wheel axle
 
 
-# Programs that drive their wheels. The legged skills hold their wheel joints at zero, so a
-# planted wheel turns with its calf; rolling them correctly is the executor's job when a
-# program gives no wheel velocities.
-DRIVEN = [r for r in GO2W if r.skill in ROLLING]
+# Programs that drive their wheels themselves; the others leave the wheel speeds to the
+# executor (test_wheels_on_the_ground_roll_without_slipping checks both).
+DRIVEN = [r for r in GO2W if r.skill in ROLLING and "def wheel_velocities" in r.path.read_text()]
 
 
 @pytest.mark.parametrize("record", DRIVEN, ids=[r.skill for r in DRIVEN])
@@ -363,6 +364,18 @@ def test_wheels_on_the_ground_spin_at_ground_speed(record, shipped):
     down = (cl[1:] <= 0.002) & (cl[:-1] <= 0.002)
     assert down.any()
     assert np.abs(v_roll - spin * WHEEL_RADIUS)[down].max() < 0.03
+
+
+@pytest.mark.parametrize("record", GO2W, ids=[r.skill for r in GO2W])
+def test_wheels_on_the_ground_roll_without_slipping(record, shipped, wheel_slip_mujoco):
+    """A wheel near the ground rolls: its lowest point does not slide along the rolling
+    direction by more than 5 mm per frame (MuJoCo's point Jacobian at the simulated tyre, 5.08 cm
+    outboard of the axle site; calf tilt and wheel spin included)."""
+    ref = ref_of(shipped, record.robot, record.skill)
+    along, cl = wheel_slip_mujoco(ref)
+    low = cl <= 0.015
+    assert low.any()
+    assert (np.abs(along) * ref.dt)[low].max() < 0.005
 
 
 # --------------------------------------------------------------------------- defining motions
@@ -394,7 +407,7 @@ def test_go2w_trot_walks_on_locked_wheels(shipped):
     ref = ref_of(shipped, "go2w", "Trot")
     _diagonal_gait(ref)
     assert forward_speed(ref) == pytest.approx(0.5, abs=0.02)
-    assert np.all(ref.wheel_vel == 0.0)
+    assert np.all(ref.wheel_vel[~ref.contacts] == 0.0)  # swing wheels still; stance ones roll
 
 
 @defines_property("go2", "Bound")
@@ -500,7 +513,7 @@ def test_handstand_walk_steps_on_the_front_legs_at_0_4(shipped):
     assert forward_speed(ref) == pytest.approx(0.4, abs=0.02)
     fl, fr = ref.contacts[:, 0], ref.contacts[:, 1]
     assert (~fl).any() and (~fr).any() and np.all(fl | fr)  # alternate steps, one foot down
-    assert np.all(ref.wheel_vel == 0.0)
+    assert np.all(ref.wheel_vel[:, 2:] == 0.0)  # the raised rear wheels are still
 
 
 def _front_wheel_roll(ref, speed: float):
@@ -561,7 +574,7 @@ def test_spin_transition_spins_on_four_then_on_the_front_wheels(shipped):
 @defines_property("go2w", "AerialCrossover")
 def test_aerial_crossover_rolls_and_crosses_diagonal_pairs(shipped):
     ref = ref_of(shipped, "go2w", "AerialCrossover")
-    assert np.all(ref.wheel_vel > 5.0)  # rolling forward
+    assert np.all(ref.wheel_vel[ref.contacts] > 5.0)  # rolling forward
     assert forward_speed(ref) > 0.8
     c = ref.contacts
     assert np.all(c.sum(axis=1) >= 2)

@@ -67,10 +67,14 @@ def test_good_program_passes_every_test(robot):
 def test_report_json_matches_contract():
     report = check_program(program(), "go2")
     d = json.loads(json.dumps(report.to_dict()))
-    assert set(d) == {"passed", "score", "config", "tests", "error"}
+    assert set(d) == {"passed", "score", "config", "tests", "error", "figures"}
     assert d["config"] == "C4" and d["error"] is None
     for t in d["tests"].values():
         assert set(t) == {"value", "passed", "message"}
+    # the checks beyond the paper are reported under C4, not gated on
+    assert set(d["figures"]) == {"foot_slip", "wheel_slip", "joint_speed", "dynamic_plausibility"}
+    for t in d["figures"].values():
+        assert {"value", "passed", "message", "details"} == set(t)
 
 
 def test_base_too_low_fails_base_height():
@@ -142,7 +146,9 @@ def test_feet_in_the_air_fail_air_time_unless_aerial():
     report = check_program(program(extra=extra), "go2")
     t = report.tests["feet_air_time"]
     assert not t.passed and t.value == -1.0
-    assert "all feet off the ground in 70% of frames" in t.message and "AERIAL = True" in t.message
+    assert (
+        "no end effector in contact in 70% of frames" in t.message and "AERIAL = True" in t.message
+    )
     aerial = check_program(program(extra=extra, aerial=True), "go2").tests["feet_air_time"]
     assert aerial.passed and "skipped: aerial skill" in aerial.message
     # the aerial= argument overrides the program's constant
