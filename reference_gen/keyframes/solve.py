@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from mimic_envs import rotations
 from mimic_envs.robots import LEGS, RobotSpec
 from mimic_envs.robots.kinematics import leg_fk, leg_ik
 
@@ -111,29 +110,3 @@ def check_joint_limits(spec: RobotSpec, joint_pos: np.ndarray, phase: float | No
 def feet_of_joints(spec: RobotSpec, joint_pos: np.ndarray) -> np.ndarray:
     """Base-frame end-effector points (4, 3) of leg joint angles (12,)."""
     return leg_fk(spec, np.asarray(joint_pos, dtype=float).reshape(12))
-
-
-def rolling_wheel_speeds(
-    spec: RobotSpec,
-    foot_vel: np.ndarray,
-    joint_pos: np.ndarray,
-    base_quat: np.ndarray,
-    contacts: np.ndarray,
-) -> np.ndarray:
-    """(N, 4) wheel speeds of wheels rolling without slipping where they touch the ground.
-
-    A wheel spins about its calf's y axis ``a`` (world frame); rolling on the ground means
-    the axle moves at ``v = omega r (a x z)``, so ``omega = v . (a x z) / (r |a x z|^2)``.
-    Wheels off the ground (or nearly flat on it) get 0.
-    """
-    qh = joint_pos[:, 0::3]
-    axis_local = np.stack([np.zeros_like(qh), np.cos(qh), np.sin(qh)], axis=-1)
-    quat = np.broadcast_to(base_quat[:, None, :], axis_local.shape[:-1] + (4,))
-    axis = rotations.quat_rotate(quat, axis_local)
-    roll_dir = np.cross(axis, np.array([0.0, 0.0, 1.0]))
-    norm2 = np.sum(roll_dir**2, axis=-1)
-    ok = contacts & (norm2 > 1e-3)
-    omega = np.sum(foot_vel * roll_dir, axis=-1) / (
-        spec.end_effector_radius * np.maximum(norm2, 1e-3)
-    )
-    return np.where(ok, omega, 0.0)

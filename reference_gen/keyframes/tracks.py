@@ -13,8 +13,9 @@ from mimic_envs.robots import RobotSpec
 from reference_gen.executor import forward_kinematics
 from reference_gen.keyframes.interpolation import interpolate_rotation, interpolate_track
 from reference_gen.keyframes.keyframe import Keyframe
-from reference_gen.keyframes.solve import rolling_wheel_speeds, solve_legs
-from reference_gen.unit_tests import UnitTestSettings, clearance_from_arrays
+from reference_gen.keyframes.solve import solve_legs
+from reference_gen.slip import rolling_wheel_velocities
+from reference_gen.unit_tests import UnitTestSettings, clearance_from_arrays, contact_flags
 
 PHASE_MATCH = 1e-9
 """A sampled phase this close to a keyframe's phase takes that keyframe's exact pose."""
@@ -128,12 +129,7 @@ def build_reference(
     q = joint_angles(spec, keyframes, pose, timing.cyclic)
     foot_world = forward_kinematics(spec, pose.base_pos, pose.base_quat, q)
     clearance = clearance_from_arrays(spec, foot_world, q, pose.base_quat)
-    contacts = clearance <= s.contact_tolerance
-    near = _nearest_keyframe(keyframes, phases, timing.cyclic)
-    for n, i in enumerate(near):
-        over = keyframes[i].contacts
-        if over is not None:
-            contacts[n] = [c if o is None else o for c, o in zip(contacts[n], over, strict=True)]
+    low = clearance <= s.contact_tolerance
     full_meta = {
         "robot": spec.name,
         "skill": skill,
@@ -143,32 +139,41 @@ def build_reference(
         "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
     }
     full_meta.update(meta or {})
-    wheels = np.zeros((len(phases), spec.num_wheels))
-    ref = Reference(
-        base_pos=pose.base_pos,
-        base_quat=pose.base_quat,
-        joint_pos=q,
-        wheel_vel=wheels,
-        foot_pos=foot_world,
-        contacts=contacts,
-        meta=full_meta,
-    )
-    if not spec.has_wheels:
-        return ref
-    wheels = rolling_wheel_speeds(spec, ref.foot_vel, q, pose.base_quat, contacts)
-    if any(k.wheel_vel is not None for k in keyframes):
-        values = [
-            k.wheel_vel if k.wheel_vel is not None else wheels[np.argmin(np.abs(phases - k.phase))]
-            for k in keyframes
-        ]
-        kp = [k.phase for k in keyframes]
-        wheels = interpolate_track(kp, values, phases, timing.cyclic, 0.0)
-    return Reference(
-        base_pos=ref.base_pos,
-        base_quat=ref.base_quat,
-        joint_pos=ref.joint_pos,
-        wheel_vel=wheels,
-        foot_pos=ref.foot_pos,
-        contacts=ref.contacts,
-        meta=full_meta,
-    )
+    arrays = {
+        "base_pos": pose.base_pos,
+        "base_quat": pose.base_quat,
+        "joint_pos": q,
+        "foot_pos": foot_world,
+        "meta": full_meta,
+    }
+    # Height-only flags first: they give the finite-difference rates the reference derives,
+    # from which the wheel speeds (rolling without slip, as the executor derives them) and
+    # then the contact flags (low and planted, the unit tests' rule) follow.
+    ref = Reference(wheel_vel=np.zeros((len(phases), spec.num_wheels)), contacts=low, **arrays)
+    wheels = ref.wheel_vel
+    if spec.has_wheels:
+        rolling = rolling_wheel_velocities(
+            spec,
+            joint_pos=ref.joint_pos,
+            base_quat=ref.base_quat,
+            base_ang_vel=ref.base_ang_vel,
+            joint_vel=ref.joint_vel,
+            foot_vel=ref.foot_vel,
+        )
+        wheels = np.where(low, rolling, 0.0)
+        if any(k.wheel_vel is not None for k in keyframes):
+            values = [
+                k.wheel_vel
+                if k.wheel_vel is not None
+                else wheels[np.argmin(np.abs(phases - k.phase))]
+                for k in keyframes
+            ]
+            kp = [k.phase for k in keyframes]
+            wheels = interpolate_track(kp, values, phases, timing.cyclic, 0.0)
+    contacts = contact_flags(Reference(wheel_vel=wheels, contacts=low, **arrays), spec, s)
+    near = _nearest_keyframe(keyframes, phases, timing.cyclic)
+    for n, i in enumerate(near):
+        over = keyframes[i].contacts
+        if over is not None:
+            contacts[n] = [c if o is None else o for c, o in zip(contacts[n], over, strict=True)]
+    return Reference(wheel_vel=wheels, contacts=contacts, **arrays)
