@@ -14,7 +14,6 @@ from typing import Any
 import numpy as np
 
 from mimic_envs.envs.config import ControlConfig
-from mimic_envs.envs.reference_track import ReferenceTrack
 from mimic_envs.robots import RobotSpec
 
 
@@ -61,43 +60,47 @@ class ActionMapper:
         self._leg_ff = cfg.reference_feedforward
         self._wheel_ff = cfg.wheel_feedforward and nw > 0
         self._goal_step = goal_step
-        self._buf = np.zeros(self.num_actions)
         self._name = spec.env_name
 
-    def process(self, action: Any) -> tuple[np.ndarray, bool]:
-        """Validate an action: NaN entries -> 0 (reported), everything clipped to [-1, 1].
+    def process(self, actions: Any, num_envs: int) -> tuple[np.ndarray, np.ndarray]:
+        """Validate a batch of actions: NaN entries -> 0 (reported per robot), all clipped.
+
+        Args:
+            actions: (N, na) actions, one row per robot.
+            num_envs: N.
 
         Returns:
-            The action to apply (float64, a new array) and whether it contained a NaN.
+            The actions to apply ((N, na) float64, a new array) and a (N,) NaN mask.
 
         Raises:
-            ValueError: the action has the wrong number of entries.
+            ValueError: the actions have the wrong shape.
         """
-        a = np.asarray(action, dtype=np.float64)
+        a = np.asarray(actions, dtype=np.float64)
         n = self.num_actions
-        if a.shape != (n,):
-            if a.size != n:
+        if a.shape != (num_envs, n):
+            if a.size != num_envs * n:
+                wheels = " + 4 wheels" if n == 16 else ""
                 raise ValueError(
-                    f"action must have shape ({n},) for {self._name} (12 leg joints"
-                    f"{' + 4 wheels' if n == 16 else ''}), got {a.shape}"
+                    f"actions must have shape ({num_envs}, {n}) for {num_envs} {self._name} "
+                    f"robot(s) (12 leg joints{wheels}), got {a.shape}"
                 )
-            a = a.reshape(n)
-        nan = False
-        s = a.dot(a)
-        if s != s:  # a NaN somewhere (or +inf and -inf together)
-            bad = np.isnan(a)
-            nan = bool(bad.any())
+            a = a.reshape(num_envs, n)
+        bad = np.isnan(a)
+        nan = bad.any(axis=1)
+        if nan.any():
             a = np.where(bad, 0.0, a)
-        return np.minimum(np.maximum(a, -1.0), 1.0), nan
+        return np.clip(a, -1.0, 1.0), nan
 
-    def write_targets(self, a: np.ndarray, ctrl: np.ndarray, track: ReferenceTrack) -> None:
-        """Write the clipped actuator targets of action ``a`` into ``ctrl`` (``data.ctrl``)."""
-        t = np.multiply(self._scale, a, out=self._buf)
-        if self._leg_ff or self._wheel_ff:
-            row = track.index + self._goal_step
-            t[:12] += track.joint_pos[row] if self._leg_ff else self._offset[:12]
-            if self._wheel_ff:
-                t[12:] += track.wheel_vel[row]
+    def targets(
+        self, a: np.ndarray, ref_joint_pos: np.ndarray, ref_wheel_vel: np.ndarray
+    ) -> np.ndarray:
+        """Clipped actuator targets (N, nu) of actions ``a`` (N, na); ``ref_*`` are the
+        reference one goal step ahead (used with feed-forward)."""
+        t = self._scale * a
+        if self._leg_ff:
+            t[:, :12] += ref_joint_pos
         else:
-            t += self._offset
-        np.minimum(np.maximum(t, self.low, out=t), self.high, out=ctrl)
+            t[:, :12] += self._offset[:12]
+        if self._wheel_ff:
+            t[:, 12:] += ref_wheel_vel
+        return np.clip(t, self.low, self.high)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -12,26 +11,9 @@ import numpy as np
 from gymnasium import spaces
 
 from mimic_envs import references, robots
-from mimic_envs.envs import randomization as dr
-from mimic_envs.envs import rewards
 from mimic_envs.envs.config import MimicEnvConfig, make_config
-from mimic_envs.envs.control import ActionMapper
-from mimic_envs.envs.observations import (
-    GOAL_STEP,
-    ObservationAssembler,
-    build_layouts,
-    noise_scales,
-)
-from mimic_envs.envs.reference_track import ReferenceTrack
-from mimic_envs.envs.step_terms import StepTerms
+from mimic_envs.envs.core import REASONS, MimicCore
 from mimic_envs.references import Reference
-
-_BAD_STATE_WARNINGS = (
-    mujoco.mjtWarning.mjWARN_BADQPOS,
-    mujoco.mjtWarning.mjWARN_BADQVEL,
-    mujoco.mjtWarning.mjWARN_BADQACC,
-)
-_TRUNCATIONS = ("reference_end", "timeout")
 
 
 class MimicEnv(gym.Env):
@@ -190,103 +172,86 @@ class MimicEnv(gym.Env):
         config: MimicEnvConfig | dict[str, Any] | None = None,
         **overrides: Any,
     ) -> None:
-        cfg = make_config(config, **overrides)
-        if obs_mode is not None:
-            cfg = make_config(cfg, observation__mode=obs_mode)
-        if randomize is not None:
-            cfg = make_config(cfg, randomization__enabled=bool(randomize))
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        self.config = cfg
+        num_threads = overrides.pop("num_threads", 1)
+        self.core = core = build_core(
+            robot, skill, reference, obs_mode, randomize, config, overrides, 1, num_threads
+        )
+        self.config = core.config
         self.render_mode = render_mode
-        self.reference = _resolve_reference(robot, skill, reference)
-        self.robot_spec = spec = robots.load(self.reference.robot)
-        self.model = spec.compile_model()
-        if cfg.sim.timestep is not None:
-            self.model.opt.timestep = cfg.sim.timestep
-        self.data = mujoco.MjData(self.model)
-        self.frame_skip = cfg.sim.frame_skip
-        look = tuple(cfg.observation.lookahead_steps)
-        self._track = ReferenceTrack(self.reference, spec, self.dt, look, GOAL_STEP)
-        self._actions = ActionMapper(spec, cfg.control, GOAL_STEP)
-        self.leg_action_scale = self._actions.leg_action_scale
+        self.reference = core.reference
+        self.robot_spec = core.spec
+        self.frame_skip = core.frame_skip
+        self.leg_action_scale = core.actions.leg_action_scale
         """Leg target offset per unit action in use, rad (12,)."""
-        na = self._actions.num_actions
-        self._layouts = build_layouts(
-            12 + spec.num_wheels, na, len(look), cfg.observation.history_length
-        )
-        self._terms = StepTerms(
-            self.model, self.data, spec, self._track, self._layouts, cfg, self.dt
-        )
-        self._assemble = ObservationAssembler(self._layouts, cfg.observation.mode)
-        self._setup_spaces(na)
-        self._setup_randomization()
-        self._qpos, self._qvel, self._ctrl = self.data.qpos, self.data.qvel, self.data.ctrl
-        self._warnings = [self.data.warning[int(w)] for w in _BAD_STATE_WARNINGS]
-        self._max_qvel_sq = cfg.sim.max_qvel**2
-        t = cfg.termination
-        self._max_steps = max(1, round(t.episode_length_s / self.dt))
-        self._grace_steps = t.grace_steps
-        self._max_rp = math.inf if t.max_root_pos_error is None else t.max_root_pos_error
-        self._max_rr = math.inf if t.max_root_rot_error is None else t.max_root_rot_error
-        self._last_action = np.zeros(na)
-        self._steps = 0
-        self._next_push = 0
+        self.action_space, self.observation_space = self.spaces_of(core)
+        self._data = mujoco.MjData(core.backend.models[0])
+        self._data_live = False
         self._renderer: Any = None
 
-    @property
-    def dt(self) -> float:
-        """Control period, s (``model.opt.timestep * frame_skip``)."""
-        return float(self.model.opt.timestep) * self.frame_skip
+    # ---------------------------------------------------------------------- construction
+    @staticmethod
+    def spaces_of(core: MimicCore) -> tuple[spaces.Box, spaces.Space]:
+        """(action space, observation space) of one robot of ``core``."""
+        lay = core.layouts
+        action = spaces.Box(-1.0, 1.0, (core.actions.num_actions,), dtype=np.float32)
+        sizes = {"teacher": lay.teacher_size, "student": lay.student_size,
+                 "privileged": len(lay.privileged_index)}  # fmt: skip
+        boxes = {k: spaces.Box(-np.inf, np.inf, (n,), dtype=np.float32) for k, n in sizes.items()}
+        mode = core.config.observation.mode
+        return action, spaces.Dict(boxes) if mode == "dict" else boxes[mode]
 
-    @property
-    def max_imitation_reward(self) -> float:
-        """Imitation reward of a state matching the reference exactly (sum of imitation weights)."""
-        return self._terms.params.max_imitation_reward
-
-    @property
-    def obs_layout(self) -> dict[str, slice] | dict[str, dict[str, slice]]:
-        """Channel name -> slice of the observation (``"dict"`` mode: one map per key)."""
-        lay, mode = self._layouts, self.config.observation.mode
+    @staticmethod
+    def layout_of(core: MimicCore) -> dict[str, slice] | dict[str, dict[str, slice]]:
+        """Channel name -> slice of one observation of ``core`` (dict mode: one map per key)."""
+        lay, mode = core.layouts, core.config.observation.mode
         if mode == "dict":
             return {"teacher": dict(lay.teacher), "student": dict(lay.student),
                     "privileged": dict(lay.privileged)}  # fmt: skip
         return dict(lay.teacher if mode == "teacher" else lay.student)
 
-    def _setup_spaces(self, na: int) -> None:
-        lay = self._layouts
-        self.action_space = spaces.Box(-1.0, 1.0, (na,), dtype=np.float32)
-        sizes = {
-            "teacher": lay.teacher_size,
-            "student": len(lay.student_index) + lay.history_length * len(lay.student_proprio_index),
-            "privileged": len(lay.privileged_index),
-        }
-        boxes = {k: spaces.Box(-np.inf, np.inf, (n,), dtype=np.float32) for k, n in sizes.items()}
-        mode = self.config.observation.mode
-        self.observation_space = spaces.Dict(boxes) if mode == "dict" else boxes[mode]
+    # ------------------------------------------------------------------------ properties
+    @property
+    def dt(self) -> float:
+        """Control period, s (``model.opt.timestep * frame_skip``)."""
+        return self.core.dt
 
-    def _setup_randomization(self) -> None:
-        m, cfg = self.model, self.config
-        floor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor")
-        base = self._terms.base_id
-        self._dr_ids = dr.ModelIds(
-            friction_geoms=np.array([floor, *self._terms.ee_geoms]),
-            base_body=base,
-            link_bodies=np.flatnonzero((m.body_rootid == base) & (np.arange(m.nbody) != base)),
-            leg_actuators=np.arange(12),
-            all_actuators=np.arange(m.nu),
-        )
-        self._nominal = dr.NominalModel.capture(m)
-        self._dr_params = np.zeros(len(dr.DR_PARAM_NAMES))
-        n = cfg.noise
-        self._noise = noise_scales(self._layouts, {
-            "proprio/root_quat": n.root_quat, "proprio/projected_gravity": n.projected_gravity,
-            "proprio/root_ang_vel": n.root_ang_vel, "proprio/joint_pos": n.joint_pos,
-            "proprio/joint_vel": n.joint_vel,
-        })  # fmt: skip
-        self._noise_on = cfg.noise_enabled
-        r = cfg.randomization
-        self._push_on = r.enabled and r.push_interval_s is not None and r.push_velocity > 0
+    @property
+    def model(self) -> mujoco.MjModel:
+        """The robot's MuJoCo model (randomized at each reset when randomization is on)."""
+        return self.core.backend.models[0]
+
+    @property
+    def data(self) -> mujoco.MjData:
+        """The MuJoCo data of the robot, brought up to date (``mj_forward``) when read.
+
+        Positions, contacts and everything derived are those of the current state; the
+        actuator forces are those of the last physics substep, as after ``mj_step``. Changes
+        to its ``qpos`` / ``qvel`` / ``time`` are taken into the simulation by the next
+        ``step()`` (read ``env.unwrapped.data`` again after each step: the state lives in the
+        env's batched core, and this object is refreshed on access).
+        """
+        if not self._data_live:
+            self.core.backend.sync_data(0, self._data, self.core.ctrl[0])
+            self._data_live = True
+        return self._data
+
+    def _take_data(self) -> None:
+        """Copy edits made through :attr:`data` into the simulation."""
+        if self._data_live:
+            self.core.backend.load_data(0, self._data)
+            self._data_live = False
+
+    @property
+    def max_imitation_reward(self) -> float:
+        """Imitation reward of a state matching the reference exactly (sum of imitation weights)."""
+        return self.core.params.max_imitation_reward
+
+    @property
+    def obs_layout(self) -> dict[str, slice] | dict[str, dict[str, slice]]:
+        """Channel name -> slice of the observation (``"dict"`` mode: one map per key)."""
+        return self.layout_of(self.core)
 
     # ------------------------------------------------------------------------ gym interface
     def reset(
@@ -298,41 +263,29 @@ class MimicEnv(gym.Env):
         phase = options.pop("phase", None)
         if options:
             raise ValueError(f"unknown reset options {sorted(options)}; the only option is 'phase'")
-        rng, cfg, track = self.np_random, self.config, self._track
-        self._dr_params = dr.randomize_model(self.model, self._nominal, rng, cfg.randomization,
-                                             self._dr_ids)  # fmt: skip
-        mujoco.mj_resetData(self.model, self.data)
-        track.reset(track.start_index(cfg.reference.init_phase, rng, phase))
-        self.set_state_from_reference()
-        self._last_action[:] = 0.0
-        self._actions.write_targets(self._last_action, self._ctrl, track)
-        self._steps = 0
-        if self._push_on:
-            self._next_push = dr.sample_push_delay(rng, cfg.randomization.push_interval_s, self.dt)
-        self._terms.reset()
-        self._assemble.reset()
-        pool, _ = self._terms.evaluate(self._last_action, self._dr_params, noise=self._obs_noise())
-        info = {"phase": float(track.phase[track.index]), "reference_index": track.index,
-                "dr_params": self._dr_params.copy()}  # fmt: skip
-        return self._assemble(pool), info
+        core = self.core
+        self._data_live = False
+        core.rngs[0] = self.np_random
+        rows = np.zeros(1, dtype=np.intp)
+        core.reset_rows(rows, phase)
+        obs = core.observe_rows(rows)
+        i = int(core.index[0])
+        info = {"phase": float(core.track.phase[i]), "reference_index": i,
+                "dr_params": core.dr_params[0].copy()}  # fmt: skip
+        return _first(obs), info
 
     def step(self, action: np.ndarray) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         """Apply one 50 Hz action, simulate ``frame_skip`` physics steps, score the result."""
-        a, nan = self._actions.process(action)
-        if self._push_on and self._steps >= self._next_push:
-            r = self.config.randomization
-            self._qvel[0:2] += dr.sample_push(self.np_random, r.push_velocity)
-            self._next_push = self._steps + dr.sample_push_delay(self.np_random, r.push_interval_s,
-                                                                 self.dt)  # fmt: skip
-        self._actions.write_targets(a, self._ctrl, self._track)
-        mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
-        # Positions consistent with the new qpos. Contacts and actuator forces stay as mj_step
-        # computed them, one 4 ms substep before the last integration: the fall check and the
-        # torque cost lag by that much, accepted rather than paying for mj_collision per step.
-        mujoco.mj_kinematics(self.model, self.data)
-        self._steps += 1
-        self._track.advance()
-        return self._finish_step(a, nan)
+        a = np.asarray(action, dtype=np.float64)
+        n = self.core.actions.num_actions
+        if a.size != n:
+            wheels = " + 4 wheels" if n == 16 else ""
+            raise ValueError(
+                f"action must have shape ({n},) for {self.robot_spec.env_name} (12 leg joints"
+                f"{wheels}), got {a.shape}"
+            )
+        self._take_data()
+        return self._single(self.core.step(a.reshape(1, n)))
 
     def playback_step(self) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         """Advance one control step with the state set to the reference (no physics).
@@ -341,28 +294,32 @@ class MimicEnv(gym.Env):
         imitation reward; useful to check a reference, the reward and the observations, and
         to render the reference itself. The action counts as zero.
         """
-        self._steps += 1
-        self._track.advance()
-        self.data.time += self.dt
-        self.set_state_from_reference()
-        return self._finish_step(np.zeros_like(self._last_action), False)
+        self._take_data()
+        return self._single(self.core.playback_step())
+
+    def _single(self, out: tuple[Any, ...]) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = out
+        core = self.core
+        info = {
+            "reward_terms": {k: float(v[0]) for k, v in info["reward_terms"].items()},
+            "tracking_errors": {k: float(v[0]) for k, v in info["tracking_errors"].items()},
+            "termination_reason": REASONS[int(info["termination_reason"][0])],
+            "diverged": bool(info["diverged"][0]),
+            "action_nan": bool(info["action_nan"][0]),
+            "phase": float(info["phase"][0]),
+            "cycle": int(core.cycle[0]),
+        }
+        return _first(obs), float(reward[0]), bool(terminated[0]), bool(truncated[0]), info
 
     def set_state_from_reference(self, offset: int = 0) -> None:
-        """Write the reference state ``offset`` control steps ahead into ``qpos`` / ``qvel``.
+        """Write the reference state ``offset`` control steps ahead into the simulation.
 
         Sets the base pose and velocity (world-frame linear, body-frame angular, as MuJoCo's
-        free joint expects), the leg joint angles and velocities and the wheel speeds, then
-        runs ``mj_forward`` so that derived quantities and contacts match.
+        free joint expects), the leg joint angles and velocities and the wheel speeds, and
+        recomputes the contacts and actuator forces of that state.
         """
-        tr, row, spec = self._track, self._track.index + offset, self.robot_spec
-        q, v = self._qpos, self._qvel
-        q[0:3] = tr.pos[row]
-        q[3:7] = tr.quat[row]
-        q[spec.leg_qpos_adr] = tr.joint_pos[row]
-        v[0:3] = tr.lin_vel[row]
-        v[3:6] = tr.ang_vel_body[row]
-        v[self._terms.joint_dofs] = tr.joint_vel[row]
-        mujoco.mj_forward(self.model, self.data)
+        self._take_data()
+        self.core.set_state_from_reference(np.zeros(1, dtype=np.intp), offset)
 
     def reference_target(self, offset: int = 0) -> dict[str, Any]:
         """The reference state ``offset`` control steps ahead (world frame, cycle offset applied).
@@ -371,12 +328,14 @@ class MimicEnv(gym.Env):
             ``base_pos``, ``base_quat``, ``base_lin_vel``, ``base_ang_vel`` (world),
             ``joint_pos``, ``joint_vel`` (legs then wheels), ``ee_pos`` (4, 3) world, ``phase``.
         """
-        tr, row = self._track, self._track.index + offset
+        core = self.core
+        tr, row = core.track, int(core.index[0]) + offset
+        w = tr.world(np.array([row]), core.yaw[:1], core.shift[:1])
         return {
-            "base_pos": tr.pos[row].copy(), "base_quat": tr.quat[row].copy(),
-            "base_lin_vel": tr.lin_vel[row].copy(), "base_ang_vel": tr.ang_vel[row].copy(),
+            "base_pos": w["pos"][0], "base_quat": w["quat"][0],
+            "base_lin_vel": w["lin_vel"][0], "base_ang_vel": w["ang_vel"][0],
             "joint_pos": tr.joint_pos[row].copy(), "joint_vel": tr.joint_vel[row].copy(),
-            "ee_pos": tr.ee_pos[row].copy(), "phase": float(tr.phase[row]),
+            "ee_pos": w["ee_rel"][0] + w["pos"][0], "phase": float(tr.phase[row]),
         }  # fmt: skip
 
     def render(self) -> np.ndarray | None:
@@ -387,71 +346,47 @@ class MimicEnv(gym.Env):
         if self._renderer is None:
             from mimic_envs.envs.rendering import GhostRenderer
 
-            self._renderer = GhostRenderer(self.model, self.config.render, self._terms.base_id)
-        tr = self._track
-        ghost = self._qpos.copy()
-        ghost[0:3] = tr.pos[tr.index]
-        ghost[3:7] = tr.quat[tr.index]
-        ghost[self.robot_spec.leg_qpos_adr] = tr.joint_pos[tr.index]
-        return self._renderer.render(self.data, ghost)
+            self._renderer = GhostRenderer(self.model, self.config.render, self.core.base_id)
+        data = self.data
+        ref = self.reference_target()
+        ghost = data.qpos.copy()
+        ghost[0:3] = ref["base_pos"]
+        ghost[3:7] = ref["base_quat"]
+        ghost[self.robot_spec.leg_qpos_adr] = ref["joint_pos"]
+        return self._renderer.render(data, ghost)
 
     def close(self) -> None:
-        """Release the renderer."""
+        """Release the renderer and the physics threads."""
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+        self.core.close()
 
-    # -------------------------------------------------------------------------- internals
-    def _obs_noise(self) -> np.ndarray | None:
-        if not self._noise_on:
-            return None
-        return dr.sample_observation_noise(self.np_random, self._noise)
 
-    def _diverged(self) -> bool:
-        w = self._warnings
-        if w[0].number or w[1].number or w[2].number:
-            return True
-        v = self._qvel
-        return not v.dot(v) < self._max_qvel_sq  # NaN, inf or too fast
+def _first(obs: Any) -> Any:
+    if isinstance(obs, dict):
+        return {k: v[0] for k, v in obs.items()}
+    return obs[0]
 
-    def _finish_step(
-        self, a: np.ndarray, nan: bool
-    ) -> tuple[Any, float, bool, bool, dict[str, Any]]:
-        diverged = self._diverged()
-        pool, ev = self._terms.evaluate(self._last_action, self._dr_params, action=a,
-                                        noise=self._obs_noise(), sanitize=diverged)  # fmt: skip
-        if diverged:
-            reward, reason = 0.0, "diverged"
-            terms = dict.fromkeys(rewards.TERM_NAMES, 0.0)
-            errors = dict.fromkeys(rewards.TRACKING_ERRORS, math.nan)
-        else:
-            reward, terms, errors = ev["reward"], ev["terms"], ev["errors"]
-            reason = self._check_done(ev["fell"], errors)
-        self._last_action[:] = a
-        tr = self._track
-        info = {
-            "reward_terms": terms,
-            "tracking_errors": errors,
-            "termination_reason": reason,
-            "diverged": diverged,
-            "action_nan": nan,
-            "phase": tr.phase_list[tr.index],
-            "cycle": tr.cycle,
-        }
-        terminated = reason in ("fell", "pose_deviation", "diverged")
-        return self._assemble(pool), reward, terminated, reason in _TRUNCATIONS, info
 
-    def _check_done(self, fell: bool, e: dict[str, float]) -> str | None:
-        if self._steps > self._grace_steps:
-            if fell:
-                return "fell"
-            if e["E_RP"] > self._max_rp or e["E_RR"] > self._max_rr:
-                return "pose_deviation"
-        if self._track.at_end:
-            return "reference_end"
-        if self._steps >= self._max_steps:
-            return "timeout"
-        return None
+def build_core(
+    robot: str | None,
+    skill: str | None,
+    reference: Reference | str | Path | None,
+    obs_mode: str | None,
+    randomize: bool | None,
+    config: MimicEnvConfig | dict[str, Any] | None,
+    overrides: dict[str, Any],
+    num_envs: int,
+    num_threads: int | None,
+) -> MimicCore:
+    """The core for the constructor arguments shared by ``MimicEnv`` and ``MimicVecEnv``."""
+    cfg = make_config(config, **overrides)
+    if obs_mode is not None:
+        cfg = make_config(cfg, observation__mode=obs_mode)
+    if randomize is not None:
+        cfg = make_config(cfg, randomization__enabled=bool(randomize))
+    return MimicCore(_resolve_reference(robot, skill, reference), cfg, num_envs, num_threads)
 
 
 def _resolve_reference(

@@ -1,62 +1,147 @@
-"""Observation channels (the paper's teacher / student / privileged blocks) and their layout.
+"""Observation channels, declared once, and the three observations built from them.
 
-Every observation is a float32 vector of named channels; ``env.obs_layout`` maps each name to
-its slice (``"dict"`` mode: one such map per key). The env computes all channels once per step
-into a float64 "pool" laid out as the teacher observation followed by the two student-only
-channels; the teacher observation is the front of the pool and the student and privileged
-observations are gathered from it with precomputed index arrays (one ``np.take`` each).
+Every channel is a named function of the :class:`~mimic_envs.envs.batch_state.BatchState`
+returning (N, size) values, with its unit and meaning (:data:`CHANNELS`). The teacher
+(privileged) observation, the deployable student observation and the privileged block are
+orderings of channel names (:data:`TEACHER`, :data:`STUDENT`, :data:`PRIVILEGED`); the student
+adds a history of its proprio channels (:data:`STUDENT_PROPRIO`) over the last H control
+steps. ``env.obs_layout``, the env docstring's table and the noise scales all come from
+these declarations.
 
-Frames: "body" is the simulated base frame, "ref body" the reference base frame. Quaternions
-are (w, x, y, z). Joint order is the robot spec's (FL, FR, RL, RR x hip, thigh, calf), then
-the Go2-W wheels (FL, FR, RL, RR).
+Frames: "body" is the simulated base frame, "ref" the reference base frame; quaternions are
+(w, x, y, z); joint order is the robot spec's (FL, FR, RL, RR x hip, thigh, calf), then the
+Go2-W wheels.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-# name: (unit, meaning). Sizes depend on the robot and are set in `build_layouts`.
-CHANNEL_DOCS: dict[str, tuple[str, str]] = {
-    "proprio/root_quat": ("-", "base orientation quaternion, world frame (teacher)"),
-    "proprio/projected_gravity": ("-", "unit gravity direction in the body frame (student)"),
-    "proprio/root_ang_vel": ("rad/s", "base angular velocity, body frame"),
-    "proprio/joint_pos": ("rad", "12 leg joint angles"),
-    "proprio/joint_vel": ("rad/s", "leg joint velocities (+ 4 wheel velocities on Go2-W)"),
-    "proprio/last_action": ("-", "previous action, after clipping"),
-    "goal/root_pos_error": ("m", "reference base position minus base position, body frame"),
-    "goal/ref_root_quat": ("-", "reference base quaternion, world frame (teacher)"),
-    "goal/ref_projected_gravity": ("-", "gravity direction in the ref body frame (student)"),
-    "goal/ref_lin_vel": ("m/s", "reference base linear velocity, ref body frame"),
-    "goal/ref_ang_vel": ("rad/s", "reference base angular velocity, ref body frame"),
-    "goal/ref_joint_pos": ("rad", "reference leg joint angles"),
-    "goal/ref_joint_vel": ("rad/s", "reference joint velocities (+ wheel velocities)"),
-    "goal/ee_error": ("m", "reference minus actual end-effector positions (4 x 3), body frame"),
-    "goal/phase": ("-", "phase phi in [0, 1], sin(2 pi phi), cos(2 pi phi)"),
-    "privileged/base_lin_vel": ("m/s", "base linear velocity, body frame"),
-    "privileged/base_height": ("m", "base height above the floor plane"),
-    "privileged/link_pos": ("m", "thigh, calf and end-effector points (3 x 4 x 3), body frame"),
-    "privileged/contacts": ("-", "end-effector ground contact flags (0/1), FL, FR, RL, RR"),
-    "privileged/lookahead_joint_pos": ("rad", "reference leg joint angles at each lookahead"),
-    "privileged/lookahead_root_offset": (
-        "m",
-        "reference base minus base position at each lookahead, body frame",
-    ),
-    "privileged/dr_params": (
-        "-",
-        "domain-randomization parameters, 0 = nominal, +-1 = range "
-        "ends: friction, base mass, link mass, motor strength, kp, kd; "
-        "then 1 while pushes are on (7)",
-    ),
-    "history": ("-", "student proprio of the previous H control steps, oldest first (H x P)"),
-}
+from mimic_envs.envs.batch_state import BatchState, array_namespace
 
 GOAL_STEP = 1
 """The goal block describes the reference this many control steps ahead: the target that the
 next action is rewarded against."""
 
 NUM_DR_PARAMS = 7
+
+
+def _flat(x: Any) -> Any:
+    return array_namespace(x).reshape(x, (x.shape[0], -1))
+
+
+def _gravity_body(s: BatchState) -> Any:
+    return -s.root_rot[:, 2, :]  # R^T (0, 0, -1)
+
+
+@dataclass(frozen=True)
+class Channel:
+    """One observation channel."""
+
+    name: str
+    size: Callable[[int, int, int], int]
+    """Size from (joint velocity channels, actions, lookahead steps)."""
+    unit: str
+    meaning: str
+    fn: Callable[[BatchState], Any]
+    noise: str | None = None
+    """:class:`~mimic_envs.envs.config.NoiseConfig` field of its noise half-width."""
+
+
+def _n(k: int) -> Callable[[int, int, int], int]:
+    return lambda nj, na, nl: k
+
+
+CHANNELS: dict[str, Channel] = {c.name: c for c in (
+    Channel("proprio/root_quat", _n(4), "-", "base orientation, world",
+            lambda s: s.root_quat, "root_quat"),
+    Channel("proprio/projected_gravity", _n(3), "-", "gravity direction, body",
+            _gravity_body, "projected_gravity"),
+    Channel("proprio/root_ang_vel", _n(3), "rad/s", "base angular velocity, body",
+            lambda s: s.root_ang_vel_body, "root_ang_vel"),
+    Channel("proprio/joint_pos", _n(12), "rad", "12 leg joint angles",
+            lambda s: s.joint_pos, "joint_pos"),
+    Channel("proprio/joint_vel", lambda nj, na, nl: nj, "rad/s",
+            "leg joint velocities (+ 4 wheels on Go2-W)", lambda s: s.joint_vel, "joint_vel"),
+    Channel("proprio/last_action", lambda nj, na, nl: na, "-", "previous action, clipped",
+            lambda s: s.action),
+    Channel("goal/root_pos_error", _n(3), "m", "reference minus base position, body",
+            lambda s: s.to_body((s.goal_root_pos - s.root_pos)[:, None, :])[:, 0]),
+    Channel("goal/ref_root_quat", _n(4), "-", "reference orientation, world",
+            lambda s: s.goal_root_quat),
+    Channel("goal/ref_projected_gravity", _n(3), "-", "gravity direction, ref",
+            lambda s: s.goal_gravity),
+    Channel("goal/ref_lin_vel", _n(3), "m/s", "reference velocity, ref",
+            lambda s: s.goal_lin_vel_body),
+    Channel("goal/ref_ang_vel", _n(3), "rad/s", "reference angular velocity, ref",
+            lambda s: s.goal_ang_vel_body),
+    Channel("goal/ref_joint_pos", _n(12), "rad", "reference leg joint angles",
+            lambda s: s.goal_joint_pos),
+    Channel("goal/ref_joint_vel", lambda nj, na, nl: nj, "rad/s",
+            "reference joint (+ wheel) velocities", lambda s: s.goal_joint_vel),
+    Channel("goal/phase", _n(3), "-", "phi, sin 2 pi phi, cos 2 pi phi", lambda s: s.goal_phase),
+    Channel("goal/ee_error", _n(12), "m", "reference minus actual end effectors (4 x 3), body",
+            lambda s: _flat(s.to_body(s.goal_ee_pos - s.root_pos[:, None, :])
+                            - s.link_pos_body[:, 8:])),
+    Channel("privileged/base_lin_vel", _n(3), "m/s", "base linear velocity, body",
+            lambda s: s.to_body(s.root_lin_vel[:, None, :])[:, 0]),
+    Channel("privileged/link_pos", _n(36), "m", "thighs, calves, end effectors (12 x 3), body",
+            lambda s: _flat(s.link_pos_body)),
+    Channel("privileged/base_height", _n(1), "m", "base height above the floor",
+            lambda s: s.root_pos[:, 2:3]),
+    Channel("privileged/contacts", _n(4), "-", "end-effector ground contact (0/1)",
+            lambda s: s.contacts),
+    Channel("privileged/lookahead_root_offset", lambda nj, na, nl: 3 * nl, "m",
+            "reference minus base position at each lookahead, body",
+            lambda s: _flat(s.to_body(s.look_root_pos - s.root_pos[:, None, :]))),
+    Channel("privileged/lookahead_joint_pos", lambda nj, na, nl: 12 * nl, "rad",
+            "reference leg joint angles at each lookahead", lambda s: _flat(s.look_joint_pos)),
+    Channel("privileged/dr_params", _n(NUM_DR_PARAMS), "-",
+            "randomization: friction, base mass, link mass, motor strength, kp, kd, push "
+            "(0 = nominal)", lambda s: s.dr_params),
+)}  # fmt: skip
+
+PRIVILEGED: tuple[str, ...] = (
+    "privileged/base_lin_vel", "privileged/link_pos", "privileged/base_height",
+    "privileged/contacts", "privileged/lookahead_root_offset",
+    "privileged/lookahead_joint_pos", "privileged/dr_params",
+)  # fmt: skip
+_GOAL: tuple[str, ...] = (
+    "goal/ref_lin_vel", "goal/ref_ang_vel", "goal/ref_joint_pos", "goal/ref_joint_vel",
+    "goal/phase", "goal/ee_error",
+)  # fmt: skip
+_PROPRIO: tuple[str, ...] = (
+    "proprio/root_ang_vel",
+    "proprio/joint_pos",
+    "proprio/joint_vel",
+    "proprio/last_action",
+)
+TEACHER: tuple[str, ...] = (
+    "proprio/root_quat",
+    *_PROPRIO,
+    "goal/root_pos_error",
+    "goal/ref_root_quat",
+    *_GOAL,
+) + PRIVILEGED
+"""Channels of the teacher observation, in order."""
+STUDENT_PROPRIO: tuple[str, ...] = ("proprio/projected_gravity", *_PROPRIO)
+"""One frame of the student's history."""
+STUDENT: tuple[str, ...] = (*STUDENT_PROPRIO, "goal/ref_projected_gravity", *_GOAL)
+"""Channels of the student observation, in order, before the history."""
+HISTORY = "history"
+HISTORY_DOC = ("-", "student proprio of the previous H control steps, oldest first (H x P)")
+POOL: tuple[str, ...] = TEACHER + ("proprio/projected_gravity", "goal/ref_projected_gravity")
+"""Every channel, computed once per step (teacher channels first)."""
+
+CHANNEL_DOCS: dict[str, tuple[str, str]] = {
+    **{n: (c.unit, c.meaning) for n, c in CHANNELS.items()},
+    HISTORY: HISTORY_DOC,
+}
+"""name -> (unit, meaning), for docs and logs."""
 
 
 @dataclass(frozen=True)
@@ -75,6 +160,10 @@ class Layouts:
     student_proprio_index: np.ndarray
     """Indices (in the pool) of one student proprio frame, the unit of the history."""
     history_length: int
+
+    @property
+    def student_size(self) -> int:
+        return len(self.student_index) + self.history_length * len(self.student_proprio_index)
 
 
 def _slices(channels: list[tuple[str, int]]) -> tuple[dict[str, slice], int]:
@@ -96,70 +185,47 @@ def build_layouts(
         num_lookahead: number of lookahead steps.
         history: student history length H.
     """
-    proprio_common = [
-        ("proprio/root_ang_vel", 3),
-        ("proprio/joint_pos", 12),
-        ("proprio/joint_vel", num_joint_vel),
-        ("proprio/last_action", num_actions),
-    ]
-    goal_common = [
-        ("goal/ref_lin_vel", 3),
-        ("goal/ref_ang_vel", 3),
-        ("goal/ref_joint_pos", 12),
-        ("goal/ref_joint_vel", num_joint_vel),
-        ("goal/phase", 3),
-        ("goal/ee_error", 12),
-    ]
-    privileged = [
-        ("privileged/base_lin_vel", 3),
-        ("privileged/link_pos", 36),
-        ("privileged/base_height", 1),
-        ("privileged/contacts", 4),
-        ("privileged/lookahead_root_offset", 3 * num_lookahead),
-        ("privileged/lookahead_joint_pos", 12 * num_lookahead),
-        ("privileged/dr_params", NUM_DR_PARAMS),
-    ]
-    teacher = (
-        [("proprio/root_quat", 4), *proprio_common]
-        + [("goal/root_pos_error", 3), ("goal/ref_root_quat", 4), *goal_common]
-        + privileged
-    )
-    extra = [("proprio/projected_gravity", 3), ("goal/ref_projected_gravity", 3)]
-    pool, pool_size = _slices(teacher + extra)
-    teacher_sl, teacher_size = _slices(teacher)
-    student_proprio = [("proprio/projected_gravity", 3), *proprio_common]
-    student_goal = [("goal/ref_projected_gravity", 3), *goal_common]
-    proprio_size = sum(s for _, s in student_proprio)
-    student_sl, _ = _slices(student_proprio + student_goal + [("history", history * proprio_size)])
-    priv_sl, _ = _slices(privileged)
 
-    def gather(channels: list[tuple[str, int]]) -> np.ndarray:
-        return np.concatenate([np.arange(pool[n].start, pool[n].stop) for n, _ in channels])
+    def sized(names: tuple[str, ...]) -> list[tuple[str, int]]:
+        return [(n, CHANNELS[n].size(num_joint_vel, num_actions, num_lookahead)) for n in names]
+
+    pool, pool_size = _slices(sized(POOL))
+    teacher, teacher_size = _slices(sized(TEACHER))
+    proprio_size = sum(s for _, s in sized(STUDENT_PROPRIO))
+    student, _ = _slices(sized(STUDENT) + [(HISTORY, history * proprio_size)])
+    privileged, _ = _slices(sized(PRIVILEGED))
+
+    def gather(names: tuple[str, ...]) -> np.ndarray:
+        return np.concatenate([np.arange(pool[n].start, pool[n].stop) for n in names])
 
     return Layouts(
         pool=pool,
-        teacher=teacher_sl,
-        student=student_sl,
-        privileged=priv_sl,
+        teacher=teacher,
+        student=student,
+        privileged=privileged,
         pool_size=pool_size,
         teacher_size=teacher_size,
-        student_index=gather(student_proprio + student_goal),
-        privileged_index=gather(privileged),
-        student_proprio_index=gather(student_proprio),
+        student_index=gather(STUDENT),
+        privileged_index=gather(PRIVILEGED),
+        student_proprio_index=gather(STUDENT_PROPRIO),
         history_length=history,
     )
 
 
-def noise_scales(layouts: Layouts, scales: dict[str, float]) -> np.ndarray:
-    """A pool-sized vector of uniform-noise half-widths (0 outside the noisy channels).
-
-    Args:
-        scales: half-width per proprio channel name (``"proprio/joint_pos"``, ...).
-    """
+def noise_scales(layouts: Layouts, noise_cfg: Any) -> np.ndarray:
+    """A pool-sized vector of uniform-noise half-widths (0 outside the noisy channels)."""
     out = np.zeros(layouts.pool_size)
-    for name, s in scales.items():
-        out[layouts.pool[name]] = s
+    for name, sl in layouts.pool.items():
+        field = CHANNELS[name].noise
+        if field is not None:
+            out[sl] = getattr(noise_cfg, field)
     return out
+
+
+def compute_pool(s: BatchState, layouts: Layouts) -> Any:
+    """Every channel of every robot: (N, pool_size) float64."""
+    xp = array_namespace(s.root_pos)
+    return xp.concat([CHANNELS[n].fn(s) for n in layouts.pool], axis=1)
 
 
 def layout_table(layout: dict[str, slice]) -> str:
@@ -175,44 +241,62 @@ def layout_table(layout: dict[str, slice]) -> str:
 
 
 class ObservationAssembler:
-    """Builds the observation of one mode from the pool, keeping the student's history.
+    """Builds the observations of one mode for N robots from the pool, keeping the histories.
+
+    The history is a ring of H frames shared by all robots (every robot advances every step);
+    a robot that resets fills its own H frames with its first frame.
 
     Args:
         layouts: the channel layouts.
         mode: ``"teacher"``, ``"student"`` or ``"dict"``.
+        num_envs: N.
     """
 
-    def __init__(self, layouts: Layouts, mode: str) -> None:
+    def __init__(self, layouts: Layouts, mode: str, num_envs: int) -> None:
         self._lay = layouts
         self._mode = mode
-        self._history = np.zeros((layouts.history_length, len(layouts.student_proprio_index)))
+        h, p = layouts.history_length, len(layouts.student_proprio_index)
+        self._history = np.zeros((num_envs, h, p))
         self._next = 0
-        self._fresh = True
 
-    def reset(self) -> None:
-        """A new episode: the next frame fills the whole history."""
-        self._fresh = True
+    def _student(self, pool: np.ndarray, history: np.ndarray) -> np.ndarray:
+        n = len(pool)
+        return np.concatenate((pool[:, self._lay.student_index], history.reshape(n, -1)), axis=1)
 
-    def __call__(self, pool: np.ndarray) -> np.ndarray | dict[str, np.ndarray]:
-        """The observation (float32) for the current pool; advances the history by one."""
+    def _pack(self, pool: np.ndarray, student: np.ndarray | None) -> Any:
         lay = self._lay
         if self._mode == "teacher":
-            return pool[: lay.teacher_size].astype(np.float32)
-        proprio = pool[lay.student_proprio_index]
-        h = self._history
-        if self._fresh:
-            h[:] = proprio
-            self._next, self._fresh = 0, False
-        k = self._next
-        student = np.concatenate((pool[lay.student_index], h[k:].ravel(), h[:k].ravel()))
-        if len(h):
-            h[k] = proprio
-            self._next = (k + 1) % len(h)
-        student = student.astype(np.float32)
+            return pool[:, : lay.teacher_size].astype(np.float32)
         if self._mode == "student":
-            return student
+            return student.astype(np.float32)
         return {
-            "teacher": pool[: lay.teacher_size].astype(np.float32),
-            "student": student,
-            "privileged": pool[lay.privileged_index].astype(np.float32),
+            "teacher": pool[:, : lay.teacher_size].astype(np.float32),
+            "student": student.astype(np.float32),
+            "privileged": pool[:, lay.privileged_index].astype(np.float32),
         }
+
+    def first(self, pool: np.ndarray, rows: np.ndarray) -> Any:
+        """Observations of robots ``rows`` (pool rows in the same order) that start an
+        episode: their first proprio frame fills their whole history."""
+        if self._mode == "teacher":
+            return self._pack(pool, None)
+        proprio = pool[:, self._lay.student_proprio_index]
+        self._history[rows] = proprio[:, None, :]
+        return self._pack(pool, self._student(pool, self._history[rows]))
+
+    def __call__(self, pool: np.ndarray) -> np.ndarray | dict[str, np.ndarray]:
+        """Observations (float32, leading axis N) of every robot; advances the history."""
+        if self._mode == "teacher":
+            return self._pack(pool, None)
+        h, k = self._history, self._next
+        student = self._student(pool, np.concatenate((h[:, k:], h[:, :k]), axis=1))
+        if h.shape[1]:
+            h[:, k] = pool[:, self._lay.student_proprio_index]
+            self._next = (k + 1) % h.shape[1]
+        return self._pack(pool, student)
+
+    def subset_rows(self, obs: Any, rows: np.ndarray) -> Any:
+        """``obs`` restricted to ``rows`` (dict observations key by key)."""
+        if isinstance(obs, dict):
+            return {k: v[rows] for k, v in obs.items()}
+        return obs[rows]

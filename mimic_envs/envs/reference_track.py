@@ -1,4 +1,4 @@
-"""`ReferenceTrack`: a reference resampled once at the control rate, played step by step.
+"""`ReferenceTrack`: a reference resampled once at the control rate, read by row for N robots.
 
 The env never interpolates during ``step()``: everything it compares against is a row of the
 arrays built here in ``__init__``. One cycle of ``n = round(duration_s / control_dt)`` control
@@ -13,13 +13,12 @@ translation in x, y and a yaw rotation; the height does not accumulate); each ti
 episode enters a new cycle, the world-frame arrays are shifted once more, so a trot keeps
 travelling. For a non-cyclic reference rows past the end repeat the last frame.
 
-World-frame arrays (``pos``, ``quat``, ``lin_vel``, ``ang_vel``, ``ee_pos``, ``track``) hold
-the current cycle; body-frame and joint arrays do not depend on the cycle.
+World-frame arrays are stored for cycle 0; :meth:`ReferenceTrack.world` moves the rows of
+many robots, each in its own cycle, at once. Body-frame and joint arrays do not depend on the
+cycle. The track holds no playback state: each robot's row and cycle live in the env core.
 """
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 
@@ -114,133 +113,52 @@ class ReferenceTrack:
         lin0 = rot(fr.base_lin_vel[local] * ts)
         ang0 = rot(fr.base_ang_vel[local] * ts)
         ee_rel0 = rotations.quat_rotate(quat0[:, None, :], self.ee_pos_body)  # (rows, 4, 3)
-        self._world0 = {
-            "pos": pos0,
-            "quat": quat0,
-            "lin_vel": lin0,
-            "ang_vel": ang0,
-            "ee_rel": ee_rel0.reshape(-1, 12),
-        }
-        nj = 12 + nw
-        sizes = [("joint_pos", 12), ("joint_vel", nj), ("root_pos", 3), ("root_lin_vel", 3)]
-        sizes += [("root_ang_vel", 3), ("end_effector", 12)]
-        self.track_slices: dict[str, slice] = {}
-        start = 0
-        for name, size in sizes:
-            self.track_slices[name] = slice(start, start + size)
-            start += size
-        self.track = np.empty((self.num_rows, start))
-        self.track[:, :12] = self.joint_pos
-        self.track[:, 12 : 12 + nj] = self.joint_vel
-        self.quat = np.empty_like(quat0)
-        self.ee_pos = np.empty((self.num_rows, 4, 3))
-        ts_ = self.track_slices
-        # views into `track` so the world-frame columns are written in place
-        self.pos = self.track[:, ts_["root_pos"]]
-        self.lin_vel = self.track[:, ts_["root_lin_vel"]]
-        self.ang_vel = self.track[:, ts_["root_ang_vel"]]
-        self.ee_rel = self.track[:, ts_["end_effector"]]
-        # per-step blocks, one row per current index i (0..n): what the observation needs
-        # from the reference, already laid out as the observation lays it out
-        m = n + 1
+        self._quat0 = quat0
+        self._pos0, self._lin0, self._ang0 = pos0, lin0, ang0
+        self._ee_rel0 = ee_rel0
         self.lookahead = np.asarray(lookahead, dtype=int)
-        self._goal_rows = np.arange(m) + goal_step
-        self._look_rows = np.arange(m)[:, None] + self.lookahead[None, :]
-        g = self._goal_rows
-        self.goal_block = np.concatenate(
-            [
-                np.zeros((m, 4)),
-                self.lin_vel_body[g],
-                self.ang_vel_body[g],
-                self.joint_pos[g],
-                self.joint_vel[g],
-                self.phase_features[g],
-            ],
-            axis=1,
-        )
-        """(n+1, 25 + nv) per current row: reference quaternion (world), lin / ang velocity (ref
-        body), joint angles, joint (+ wheel) velocities and phase features, one step ahead."""
-        self.goal_gravity = self.projected_gravity[g]
-        self.lookahead_joint_pos = self.joint_pos[self._look_rows].reshape(m, -1)
-        self.ref_points = np.zeros((m, 1 + len(self.lookahead) + 4, 3))
-        """(n+1, 1 + L + 4, 3) world points: goal base position, lookahead base positions and
-        goal end-effector positions."""
-        self.index = 0
-        """Current row (within the current cycle for cyclic references)."""
-        self.cycle = 0
-        """Cycles completed since reset (cyclic references)."""
-        self._yaw_c = 0.0
-        self._t_c = np.zeros(3)
-        self._apply_cycle()
+        self.goal_step = goal_step
+        self._transforms: dict[int, tuple[float, np.ndarray]] = {0: (0.0, np.zeros(3))}
 
-    def _apply_cycle(self) -> None:
-        """Shift the world-frame arrays by the current cycle transform (yaw_c, t_c).
+    # ------------------------------------------------------------------------ lookups
+    def cycle_transform(self, cycle: int) -> tuple[float, np.ndarray]:
+        """(yaw, translation) that moves cycle 0 to cycle ``cycle`` (cached)."""
+        out = self._transforms.get(cycle)
+        if out is None:
+            yaw, t = self.reference.cycle_transform(cycle)
+            out = self._transforms[cycle] = (float(yaw), np.asarray(t, dtype=float))
+        return out
 
-        A handful of whole-array products (about 10 us), once per cycle.
+    def world(self, rows: np.ndarray, yaw: np.ndarray, shift: np.ndarray) -> dict[str, np.ndarray]:
+        """World-frame reference at ``rows`` ((N,) or (N, K)) for robots in cycles moved by
+        ``Rz(yaw)`` (N,) and ``shift`` (N, 3) from cycle 0.
+
+        Returns ``pos``, ``lin_vel``, ``ang_vel`` (..., 3), ``quat`` (..., 4) and ``ee_rel``
+        (..., 4, 3), the end effectors minus the base position.
         """
-        if not hasattr(self, "_w0"):  # first call: keep the cycle-0 arrays
-            self._build_world_views()
-        c, s = math.cos(self._yaw_c), math.sin(self._yaw_c)
-        rt = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])  # Rz(yaw)^T
-        np.matmul(self._w0, rt, out=self._w)
-        self._w[:, 0] += self._t_c
-        ch, sh = math.cos(0.5 * self._yaw_c), math.sin(0.5 * self._yaw_c)
-        # rows q -> qz * q with qz = (ch, 0, 0, sh), as q @ L^T
-        lt = np.array([[ch, 0, 0, sh], [0, ch, sh, 0], [0, -sh, ch, 0], [-sh, 0, 0, ch]])
-        np.matmul(self._quat0, lt, out=self.quat)
-        np.add(self.ee_rel.reshape(-1, 4, 3), self.pos[:, None, :], out=self.ee_pos)
-        self.goal_block[:, :4] = self.quat[self._goal_rows]
-        np.matmul(self._ref_points0, rt, out=self.ref_points)
-        self.ref_points += self._t_c
+        c, s = np.cos(yaw), np.sin(yaw)
+        ch, sh = np.cos(0.5 * yaw), np.sin(0.5 * yaw)
 
-    def _build_world_views(self) -> None:
-        w = self._world0
-        start = self.track_slices["root_pos"].start
-        # root_pos, root_lin_vel, root_ang_vel and the 4 end-effector offsets: 7 vectors a row
-        self._w = self.track[:, start:].reshape(self.num_rows, 7, 3)
-        self._w0 = np.concatenate(
-            [w["pos"][:, None], w["lin_vel"][:, None], w["ang_vel"][:, None],
-             w["ee_rel"].reshape(-1, 4, 3)], axis=1
-        )  # fmt: skip
-        self._quat0 = w["quat"].copy()
-        ee0 = w["ee_rel"].reshape(-1, 4, 3) + w["pos"][:, None, :]
-        g, k = self._goal_rows, len(self.lookahead)
-        rp = np.zeros_like(self.ref_points)
-        rp[:, 0] = w["pos"][g]
-        rp[:, 1 : 1 + k] = w["pos"][self._look_rows]
-        rp[:, 1 + k :] = ee0[g]
-        self._ref_points0 = rp
+        def b(a: np.ndarray, like: np.ndarray) -> np.ndarray:  # (N,) -> like.shape[:-1]
+            return a.reshape(a.shape + (1,) * (like.ndim - 2))
 
-    # ------------------------------------------------------------------------- playback
-    def reset(self, index: int) -> None:
-        """Start at row ``index`` of cycle 0."""
-        if not 0 <= index < self.num_steps:
-            raise ValueError(f"start index {index} outside 0..{self.num_steps - 1}")
-        if self.cycle != 0:
-            self.cycle, self._yaw_c, self._t_c = 0, 0.0, np.zeros(3)
-            self._apply_cycle()
-        self.index = int(index)
+        def rot(v: np.ndarray) -> np.ndarray:
+            cb, sb, x, y = b(c, v), b(s, v), v[..., 0], v[..., 1]
+            return np.stack([cb * x - sb * y, sb * x + cb * y, v[..., 2]], axis=-1)
 
-    def advance(self) -> None:
-        """Move one control step on; a cyclic reference wraps into its next, shifted cycle."""
-        self.index += 1
-        if self.cyclic and self.index >= self.num_steps:
-            self.index -= self.num_steps
-            self.cycle += 1
-            self._yaw_c, self._t_c = self.reference.cycle_transform(self.cycle)
-            self._apply_cycle()
-        elif not self.cyclic and self.index > self.num_steps:
-            self.index = self.num_steps
-
-    @property
-    def at_end(self) -> bool:
-        """True when a non-cyclic reference has reached its last frame."""
-        return not self.cyclic and self.index >= self.num_steps
-
-    @property
-    def progress(self) -> float:
-        """Phase since the episode start, in cycles (``cycle + index / n``)."""
-        return self.cycle + self.index / self.num_steps
+        q = self._quat0[rows]
+        chb, shb = b(ch, q), b(sh, q)
+        w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+        quat = np.stack([chb * w - shb * z, chb * x - shb * y, chb * y + shb * x,
+                         chb * z + shb * w], axis=-1)  # fmt: skip
+        t = shift.reshape(shift.shape[:1] + (1,) * (rows.ndim - 1) + (3,))
+        return {
+            "pos": rot(self._pos0[rows]) + t,
+            "quat": quat,
+            "lin_vel": rot(self._lin0[rows]),
+            "ang_vel": rot(self._ang0[rows]),
+            "ee_rel": rot(self._ee_rel0[rows]),
+        }
 
     def start_index(self, mode: str, rng: np.random.Generator, phase: float | None = None) -> int:
         """The row to start an episode at.

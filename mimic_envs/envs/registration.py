@@ -2,7 +2,8 @@
 
 ``import mimic_envs`` calls :func:`register_envs`, which registers one id per valid reference
 (built-in and the user's, so a reference saved by ``mimic generate`` is an id in every new
-process) plus ``MimicGo2-Custom-v0`` / ``MimicGo2W-Custom-v0``, which load any file given as
+process), each with ``MimicEnv`` as its entry point and ``MimicVecEnv`` as its vector entry point
+(``gym.make_vec(id, num_envs=N)``) plus ``MimicGo2-Custom-v0`` / ``MimicGo2W-Custom-v0``, which load any file given as
 ``reference=PATH``. Calling it again (after saving a reference in this process, or on
 re-import) registers only what is new and never warns about existing ids.
 """
@@ -17,17 +18,30 @@ from mimic_envs.references import env_id, list_references
 from mimic_envs.robots import ROBOT_NAMES
 
 ENTRY_POINT = "mimic_envs.envs:MimicEnv"
+VECTOR_ENTRY_POINT = "mimic_envs.envs:MimicVecEnv"
+"""``gym.make_vec(id, num_envs=N)`` builds N robots in one process (:class:`MimicVecEnv`)."""
 CUSTOM_SKILL = "Custom"
 """Reserved skill name: ``Mimic{Robot}-Custom-v0`` takes ``reference=PATH``."""
 
 
-__all__ = ["CUSTOM_SKILL", "ENTRY_POINT", "env_id", "register_envs", "registered_ids"]
+__all__ = [
+    "CUSTOM_SKILL",
+    "ENTRY_POINT",
+    "VECTOR_ENTRY_POINT",
+    "env_id",
+    "register_envs",
+    "registered_ids",
+]
 
 
 def _register(id_: str, kwargs: dict[str, str]) -> bool:
     existing = gym.registry.get(id_)
     if existing is not None:
-        if existing.entry_point == ENTRY_POINT and existing.kwargs == kwargs:
+        if (
+            existing.entry_point == ENTRY_POINT
+            and existing.kwargs == kwargs
+            and existing.vector_entry_point == VECTOR_ENTRY_POINT
+        ):
             return False
         if existing.entry_point != ENTRY_POINT:
             warnings.warn(
@@ -37,7 +51,9 @@ def _register(id_: str, kwargs: dict[str, str]) -> bool:
             )
             return False
         del gym.registry[id_]
-    gym.register(id=id_, entry_point=ENTRY_POINT, kwargs=kwargs)
+    gym.register(
+        id=id_, entry_point=ENTRY_POINT, vector_entry_point=VECTOR_ENTRY_POINT, kwargs=kwargs
+    )
     return True
 
 

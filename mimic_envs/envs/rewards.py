@@ -1,218 +1,288 @@
-"""DeepMimic-style imitation reward, regularizers and tracking errors, as pure numpy functions.
+"""The imitation reward, declared once as a table of named terms over a :class:`BatchState`.
 
     r = sum_m w_m exp(-k_m e_m)  +  sum_n w_n c_n
 
-Imitation terms m (errors e are squared, summed over joints / end effectors):
+Each term is one small function ``_reward_<name>`` (an imitation error e_m >= 0, turned into
+``w exp(-k e)``) or ``_cost_<name>`` (a penalty c_n >= 0 with a negative weight w_n), in the
+style of MuJoCo Playground, over arrays of shape (N, ...): N robots at once. :data:`TERMS`
+lists them with their weight and scale (the config fields ``reward__<name>_weight`` /
+``_scale``), unit and where the definition comes from; ``info["reward_terms"]``, the env
+docstring's table and ``max_imitation_reward`` all come from it. The tracking errors of the
+paper (:data:`TRACKING`) are declared the same way.
 
-=============== ======================================================================
-joint_pos       e = sum_j (q_j - q*_j)^2 over the 12 leg joints, rad^2
-joint_vel       e = sum_j (dq_j - dq*_j)^2 over leg joints and wheels, (rad/s)^2
-root_pos        e = |p - p*|^2, base position, world frame, m^2
-root_rot        e = angle(q_base, q*_base)^2, rad^2
-root_lin_vel    e = |v - v*|^2, base linear velocity, world frame, (m/s)^2
-root_ang_vel    e = |w - w*|^2, base angular velocity, world frame, (rad/s)^2
-end_effector    e = sum_f |(x_f - p) - (x*_f - p*)|^2, end effectors relative to the base,
-                world frame, m^2 (MimicKit's key-body term)
-=============== ======================================================================
-
-Regularizers n (weights are negative): action rate, joint velocity, joint acceleration, and
-hinges on the joint-position, joint-velocity and torque limits.
-
-Nothing here touches MuJoCo. The env's hot path (:class:`~mimic_envs.envs.step_terms.StepTerms`)
-computes the same numbers from packed vectors in a few fused numpy calls;
-``tests/envs/test_env_reward.py`` checks every step's terms and errors against these readable
-per-term functions.
+Functions take their array module from their inputs (:func:`array_namespace`), never ``np.``.
 """
 
 from __future__ import annotations
 
-import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
-import numpy as np
-
-from mimic_envs import rotations
+from mimic_envs.envs.batch_state import BatchState, array_namespace
 from mimic_envs.envs.config import RewardConfig
-
-IMITATION_TERMS: tuple[str, ...] = (
-    "joint_pos",
-    "joint_vel",
-    "root_pos",
-    "root_rot",
-    "root_lin_vel",
-    "root_ang_vel",
-    "end_effector",
-)
-REGULARIZER_TERMS: tuple[str, ...] = (
-    "action_rate",
-    "joint_vel",
-    "joint_acc",
-    "joint_pos_limit",
-    "joint_vel_limit",
-    "torque_limit",
-)
-TERM_NAMES: tuple[str, ...] = tuple(f"reward_{n}" for n in IMITATION_TERMS) + tuple(
-    f"cost_{n}" for n in REGULARIZER_TERMS
-)
-"""Keys of ``info["reward_terms"]``: ``reward_*`` bonuses (>= 0), ``cost_*`` penalties (<= 0)."""
-TRACKING_ERRORS: tuple[str, ...] = ("E_RP", "E_RR", "E_JR", "E_JV", "E_LV", "E_AV")
-"""Keys of ``info["tracking_errors"]`` (the paper's metrics)."""
 
 
 @dataclass(frozen=True)
-class RewardParams:
-    """Weights and scales as arrays (:data:`IMITATION_TERMS`, :data:`REGULARIZER_TERMS` order)."""
+class RewardContext:
+    """Per-robot-model constants the costs need (joint ranges and limits, control period)."""
 
-    imitation_weights: np.ndarray
-    imitation_scales: np.ndarray
-    regularizer_weights: np.ndarray
+    dt: float
+    joint_mid: Any
+    """(12,) centre of each leg joint range, rad."""
+    joint_soft_half: Any
+    """(12,) half-width of the soft joint range (``soft_joint_pos_limit`` of the range), rad."""
+    soft_vel_limit: Any
+    """(12,) leg velocity limits times ``soft_joint_vel_limit``, rad/s."""
+    soft_torque_limit: Any
+    """(12,) leg torque limits times ``soft_torque_limit``, N m."""
+
+
+# ----------------------------------------------------------------------- imitation errors
+def _sq(x: Any) -> Any:
+    xp = array_namespace(x)
+    return xp.sum(x * x, axis=-1)
+
+
+def _reward_joint_pos(s: BatchState, c: RewardContext) -> Any:
+    """sum over the 12 leg joints of (q - q_ref)^2, rad^2."""
+    return _sq(s.joint_pos - s.ref_joint_pos)
+
+
+def _reward_joint_vel(s: BatchState, c: RewardContext) -> Any:
+    """sum over leg joints and wheels of (dq - dq_ref)^2, (rad/s)^2."""
+    return _sq(s.joint_vel - s.ref_joint_vel)
+
+
+def _reward_root_pos(s: BatchState, c: RewardContext) -> Any:
+    """|p - p_ref|^2, base position, world frame, m^2."""
+    return _sq(s.root_pos - s.ref_root_pos)
+
+
+def root_rot_angle(s: BatchState) -> Any:
+    """Angle of the rotation from the reference base orientation to the base's, rad."""
+    xp = array_namespace(s.root_quat)
+    dot = xp.abs(xp.sum(s.root_quat * s.ref_root_quat, axis=-1))
+    return 2.0 * xp.acos(xp.clip(dot, 0.0, 1.0))
+
+
+def _reward_root_rot(s: BatchState, c: RewardContext) -> Any:
+    """angle(q_base, q_ref)^2, rad^2."""
+    a = root_rot_angle(s)
+    return a * a
+
+
+def _reward_root_lin_vel(s: BatchState, c: RewardContext) -> Any:
+    """|v - v_ref|^2, base linear velocity, world frame, (m/s)^2."""
+    return _sq(s.root_lin_vel - s.ref_root_lin_vel)
+
+
+def _reward_root_ang_vel(s: BatchState, c: RewardContext) -> Any:
+    """|w - w_ref|^2, base angular velocity, world frame, (rad/s)^2."""
+    return _sq(s.root_ang_vel - s.ref_root_ang_vel)
+
+
+def _reward_end_effector(s: BatchState, c: RewardContext) -> Any:
+    """sum over 4 end effectors of |(x_f - p) - (x_f_ref - p_ref)|^2, world frame, m^2."""
+    xp = array_namespace(s.ee_rel)
+    return xp.sum(_sq(s.ee_rel - s.ref_ee_rel), axis=-1)
+
+
+# ---------------------------------------------------------------------------------- costs
+def _hinge(x: Any, threshold: Any) -> Any:
+    xp = array_namespace(x)
+    return xp.sum(xp.maximum(xp.abs(x) - threshold, 0.0), axis=-1)
+
+
+def _cost_action_rate(s: BatchState, c: RewardContext) -> Any:
+    """sum (a_t - a_{t-1})^2."""
+    return _sq(s.action - s.last_action)
+
+
+def _cost_joint_vel(s: BatchState, c: RewardContext) -> Any:
+    """sum dq^2 over the 12 leg joints, (rad/s)^2."""
+    return _sq(s.joint_vel[:, :12])
+
+
+def _cost_joint_acc(s: BatchState, c: RewardContext) -> Any:
+    """sum ((dq_t - dq_{t-1}) / dt)^2 over the leg joints, (rad/s^2)^2."""
+    return _sq(s.joint_vel[:, :12] - s.prev_leg_vel) / (c.dt * c.dt)
+
+
+def _cost_joint_pos_limit(s: BatchState, c: RewardContext) -> Any:
+    """rad by which leg joints leave the soft range (``soft_joint_pos_limit`` of each range)."""
+    return _hinge(s.joint_pos - c.joint_mid, c.joint_soft_half)
+
+
+def _cost_joint_vel_limit(s: BatchState, c: RewardContext) -> Any:
+    """rad/s by which leg joint speeds exceed ``soft_joint_vel_limit`` of their limits."""
+    return _hinge(s.joint_vel[:, :12], c.soft_vel_limit)
+
+
+def _cost_torque_limit(s: BatchState, c: RewardContext) -> Any:
+    """N m by which leg torques exceed ``soft_torque_limit`` of their limits."""
+    return _hinge(s.actuator_force[:, :12], c.soft_torque_limit)
+
+
+# ---------------------------------------------------------------------------------- table
+@dataclass(frozen=True)
+class Term:
+    """One reward term: ``w exp(-k e)`` (kind "reward") or ``w c`` (kind "cost")."""
+
+    name: str
+    """Key of ``info["reward_terms"]`` (``reward_<x>`` or ``cost_<x>``)."""
+    fn: Callable[[BatchState, RewardContext], Any]
+    unit: str
+    """Unit of e or c."""
+    source: str
+    """Where the term and its default weight come from."""
+    weight_field: str
+    scale_field: str | None = None
+
+    @property
+    def kind(self) -> str:
+        return "reward" if self.scale_field else "cost"
+
+    @property
+    def formula(self) -> str:
+        return (self.fn.__doc__ or "").strip()
+
+
+TERMS: tuple[Term, ...] = (
+    Term("reward_joint_pos", _reward_joint_pos, "rad^2", "MimicKit pose",
+         "joint_pos_weight", "joint_pos_scale"),
+    Term("reward_joint_vel", _reward_joint_vel, "(rad/s)^2", "MimicKit DoF velocity",
+         "joint_vel_weight", "joint_vel_scale"),
+    Term("reward_root_pos", _reward_root_pos, "m^2", "MimicKit root pose (position half)",
+         "root_pos_weight", "root_pos_scale"),
+    Term("reward_root_rot", _reward_root_rot, "rad^2", "MimicKit root pose (rotation half)",
+         "root_rot_weight", "root_rot_scale"),
+    Term("reward_root_lin_vel", _reward_root_lin_vel, "(m/s)^2", "MimicKit root velocity",
+         "root_lin_vel_weight", "root_lin_vel_scale"),
+    Term("reward_root_ang_vel", _reward_root_ang_vel, "(rad/s)^2",
+         "MimicKit root velocity (angular)", "root_ang_vel_weight", "root_ang_vel_scale"),
+    Term("reward_end_effector", _reward_end_effector, "m^2", "MimicKit key bodies",
+         "end_effector_weight", "end_effector_scale"),
+    Term("cost_action_rate", _cost_action_rate, "-", "legged_gym action_rate",
+         "action_rate_weight"),
+    Term("cost_joint_vel", _cost_joint_vel, "(rad/s)^2", "legged_gym dof_vel",
+         "joint_vel_cost_weight"),
+    Term("cost_joint_acc", _cost_joint_acc, "(rad/s^2)^2", "legged_gym dof_acc",
+         "joint_acc_weight"),
+    Term("cost_joint_pos_limit", _cost_joint_pos_limit, "rad", "legged_gym dof_pos_limits",
+         "joint_pos_limit_weight"),
+    Term("cost_joint_vel_limit", _cost_joint_vel_limit, "rad/s", "legged_gym dof_vel_limits",
+         "joint_vel_limit_weight"),
+    Term("cost_torque_limit", _cost_torque_limit, "N m", "legged_gym torque_limits",
+         "torque_limit_weight"),
+)  # fmt: skip
+TERM_NAMES: tuple[str, ...] = tuple(t.name for t in TERMS)
+"""Keys of ``info["reward_terms"]``: ``reward_*`` bonuses (>= 0), ``cost_*`` penalties (<= 0)."""
+IMITATION_KEYS: tuple[str, ...] = tuple(t.name for t in TERMS if t.kind == "reward")
+"""The ``reward_*`` keys of ``info["reward_terms"]``."""
+IMITATION_TERMS: tuple[str, ...] = tuple(n.removeprefix("reward_") for n in IMITATION_KEYS)
+"""Imitation term names without the prefix (config fields ``reward__<name>_weight``)."""
+
+
+# ------------------------------------------------------------------------ tracking errors
+def _err_root_pos(s: BatchState, e: dict[str, Any]) -> Any:
+    return array_namespace(e["reward_root_pos"]).sqrt(e["reward_root_pos"])
+
+
+def _err_root_rot(s: BatchState, e: dict[str, Any]) -> Any:
+    return array_namespace(e["reward_root_rot"]).sqrt(e["reward_root_rot"])
+
+
+def _err_joint_pos(s: BatchState, e: dict[str, Any]) -> Any:
+    xp = array_namespace(s.joint_pos)
+    return xp.mean(xp.abs(s.joint_pos - s.ref_joint_pos), axis=-1)
+
+
+def _err_joint_vel(s: BatchState, e: dict[str, Any]) -> Any:
+    xp = array_namespace(s.joint_vel)
+    return xp.mean(xp.abs(s.joint_vel - s.ref_joint_vel), axis=-1)
+
+
+def _err_lin_vel(s: BatchState, e: dict[str, Any]) -> Any:
+    return array_namespace(e["reward_root_lin_vel"]).sqrt(e["reward_root_lin_vel"])
+
+
+def _err_ang_vel(s: BatchState, e: dict[str, Any]) -> Any:
+    return array_namespace(e["reward_root_ang_vel"]).sqrt(e["reward_root_ang_vel"])
+
+
+@dataclass(frozen=True)
+class TrackingError:
+    """One of the paper's tracking errors, computed from the state and the imitation errors."""
+
+    name: str
+    fn: Callable[[BatchState, dict[str, Any]], Any]
+    unit: str
+    meaning: str
+
+
+TRACKING: tuple[TrackingError, ...] = (
+    TrackingError("E_RP", _err_root_pos, "m", "base position error |p - p_ref|"),
+    TrackingError("E_RR", _err_root_rot, "rad", "base orientation error angle"),
+    TrackingError("E_JR", _err_joint_pos, "rad", "mean abs leg joint angle error"),
+    TrackingError("E_JV", _err_joint_vel, "rad/s", "mean abs joint (+ wheel) velocity error"),
+    TrackingError("E_LV", _err_lin_vel, "m/s", "base linear velocity error, world"),
+    TrackingError("E_AV", _err_ang_vel, "rad/s", "base angular velocity error, world"),
+)
+TRACKING_ERRORS: tuple[str, ...] = tuple(t.name for t in TRACKING)
+"""Keys of ``info["tracking_errors"]`` (the paper's metrics)."""
+
+
+# ------------------------------------------------------------------------------ evaluation
+@dataclass(frozen=True)
+class RewardParams:
+    """Weight and kernel scale of every term of :data:`TERMS` (scale 0 for costs)."""
+
+    weights: dict[str, float]
+    scales: dict[str, float]
 
     @classmethod
     def from_config(cls, cfg: RewardConfig) -> RewardParams:
-        """Collect ``<term>_weight`` / ``<term>_scale`` fields of a :class:`RewardConfig`."""
-        w = np.array([getattr(cfg, f"{n}_weight") for n in IMITATION_TERMS])
-        k = np.array([getattr(cfg, f"{n}_scale") for n in IMITATION_TERMS])
-        reg_fields = {"joint_vel": "joint_vel_cost_weight"}
-        reg = np.array([getattr(cfg, reg_fields.get(n, f"{n}_weight")) for n in REGULARIZER_TERMS])
-        return cls(w, k, reg)
+        """Read ``<term>_weight`` / ``<term>_scale`` fields of a :class:`RewardConfig`."""
+        w = {t.name: float(getattr(cfg, t.weight_field)) for t in TERMS}
+        k = {t.name: float(getattr(cfg, t.scale_field)) if t.scale_field else 0.0 for t in TERMS}
+        return cls(w, k)
 
     @property
     def max_imitation_reward(self) -> float:
         """The imitation reward of a state that matches the reference exactly (sum of weights)."""
-        return float(self.imitation_weights.sum())
+        return sum(self.weights[n] for n in IMITATION_KEYS)
 
 
-# ------------------------------------------------------------------------ imitation kernels
-def exp_kernel(error: np.ndarray | float, scale: np.ndarray | float) -> np.ndarray:
-    """DeepMimic's tracking kernel ``exp(-scale * error)``: 1 at zero error, falling to 0."""
-    return np.exp(-np.asarray(scale) * np.asarray(error))
+def evaluate(
+    s: BatchState, params: RewardParams, ctx: RewardContext
+) -> tuple[Any, dict[str, Any], dict[str, Any]]:
+    """Reward (N,), weighted terms {name: (N,)} and tracking errors {E_*: (N,)} of a step.
 
-
-def squared_error(x: np.ndarray, target: np.ndarray) -> float:
-    """Sum of squared differences over all entries."""
-    d = np.asarray(x, dtype=float) - np.asarray(target, dtype=float)
-    return float(np.sum(d * d))
-
-
-def rotation_error(quat: np.ndarray, target_quat: np.ndarray) -> float:
-    """Angle (rad, in [0, pi]) of the rotation between two unit quaternions (w, x, y, z)."""
-    return float(rotations.quat_angle(quat, target_quat))
-
-
-def imitation_errors(
-    *,
-    joint_pos: np.ndarray,
-    ref_joint_pos: np.ndarray,
-    joint_vel: np.ndarray,
-    ref_joint_vel: np.ndarray,
-    root_pos: np.ndarray,
-    ref_root_pos: np.ndarray,
-    root_quat: np.ndarray,
-    ref_root_quat: np.ndarray,
-    root_lin_vel: np.ndarray,
-    ref_root_lin_vel: np.ndarray,
-    root_ang_vel: np.ndarray,
-    ref_root_ang_vel: np.ndarray,
-    ee_pos: np.ndarray,
-    ref_ee_pos: np.ndarray,
-) -> np.ndarray:
-    """The seven squared errors e_m, in :data:`IMITATION_TERMS` order.
-
-    All vectors are world frame; ``ee_pos`` / ``ref_ee_pos`` are (4, 3) end-effector
-    positions (world), compared relative to their base position.
+    The terms sum to the reward (in :data:`TERMS` order).
     """
-    ee_rel = np.asarray(ee_pos) - np.asarray(root_pos)
-    ref_ee_rel = np.asarray(ref_ee_pos) - np.asarray(ref_root_pos)
-    return np.array(
-        [
-            squared_error(joint_pos, ref_joint_pos),
-            squared_error(joint_vel, ref_joint_vel),
-            squared_error(root_pos, ref_root_pos),
-            rotation_error(root_quat, ref_root_quat) ** 2,
-            squared_error(root_lin_vel, ref_root_lin_vel),
-            squared_error(root_ang_vel, ref_root_ang_vel),
-            squared_error(ee_rel, ref_ee_rel),
-        ]
-    )
+    xp = array_namespace(s.root_pos)
+    raw = {t.name: t.fn(s, ctx) for t in TERMS}
+    terms = {}
+    for t in TERMS:
+        w = params.weights[t.name]
+        if t.kind == "reward":
+            terms[t.name] = w * xp.exp(-params.scales[t.name] * raw[t.name])
+        else:
+            terms[t.name] = w * raw[t.name]
+    reward = sum(terms.values())
+    errors = {e.name: e.fn(s, raw) for e in TRACKING}
+    return reward, terms, errors
 
 
-def imitation_terms(errors: np.ndarray, params: RewardParams) -> np.ndarray:
-    """Weighted kernels ``w_m exp(-k_m e_m)`` for the seven errors."""
-    return params.imitation_weights * np.exp(-params.imitation_scales * errors)
-
-
-# ----------------------------------------------------------------------------- regularizers
-def action_rate_cost(action: np.ndarray, prev_action: np.ndarray) -> float:
-    """``sum (a_t - a_{t-1})^2``."""
-    return squared_error(action, prev_action)
-
-
-def joint_vel_cost(joint_vel: np.ndarray) -> float:
-    """``sum dq^2`` over the leg joints, (rad/s)^2."""
-    v = np.asarray(joint_vel, dtype=float)
-    return float(np.dot(v, v))
-
-
-def joint_acc_cost(joint_vel: np.ndarray, prev_joint_vel: np.ndarray, dt: float) -> float:
-    """``sum ((dq_t - dq_{t-1}) / dt)^2`` over the leg joints, (rad/s^2)^2."""
-    return squared_error(joint_vel, prev_joint_vel) / (dt * dt)
-
-
-def soft_range(
-    lower: np.ndarray, upper: np.ndarray, fraction: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Shrink ``[lower, upper]`` about its centre to ``fraction`` of its width."""
-    mid = 0.5 * (np.asarray(lower) + np.asarray(upper))
-    half = 0.5 * (np.asarray(upper) - np.asarray(lower)) * fraction
-    return mid - half, mid + half
-
-
-def joint_pos_limit_cost(
-    joint_pos: np.ndarray, lower: np.ndarray, upper: np.ndarray, fraction: float
-) -> float:
-    """Hinge: total angle (rad) by which joints leave the soft range (``fraction`` of the range)."""
-    lo, hi = soft_range(lower, upper, fraction)
-    q = np.asarray(joint_pos, dtype=float)
-    return float(np.sum(np.maximum(q - hi, 0.0) + np.maximum(lo - q, 0.0)))
-
-
-def limit_cost(value: np.ndarray, limit: np.ndarray, fraction: float) -> float:
-    """Hinge: total amount by which ``|value|`` exceeds ``fraction * limit``."""
-    v = np.abs(np.asarray(value, dtype=float))
-    return float(np.sum(np.maximum(v - fraction * np.asarray(limit), 0.0)))
-
-
-# ---------------------------------------------------------------------------- tracking errors
-def tracking_errors(
-    *,
-    joint_pos: np.ndarray,
-    ref_joint_pos: np.ndarray,
-    joint_vel: np.ndarray,
-    ref_joint_vel: np.ndarray,
-    root_pos: np.ndarray,
-    ref_root_pos: np.ndarray,
-    root_quat: np.ndarray,
-    ref_root_quat: np.ndarray,
-    root_lin_vel: np.ndarray,
-    ref_root_lin_vel: np.ndarray,
-    root_ang_vel: np.ndarray,
-    ref_root_ang_vel: np.ndarray,
-) -> dict[str, float]:
-    """The paper's tracking errors in physical units.
-
-    Returns:
-        ``E_RP`` root position error (m), ``E_RR`` root rotation error (rad), ``E_JR`` mean
-        absolute joint position error (rad), ``E_JV`` mean absolute joint velocity error
-        (rad/s, leg joints and wheels), ``E_LV`` root linear velocity error (m/s), ``E_AV`` root
-        angular velocity error (rad/s).
-    """
-    jp = np.abs(np.asarray(joint_pos) - np.asarray(ref_joint_pos))
-    jv = np.abs(np.asarray(joint_vel) - np.asarray(ref_joint_vel))
-    return {
-        "E_RP": math.sqrt(squared_error(root_pos, ref_root_pos)),
-        "E_RR": rotation_error(root_quat, ref_root_quat),
-        "E_JR": float(jp.mean()),
-        "E_JV": float(jv.mean()),
-        "E_LV": math.sqrt(squared_error(root_lin_vel, ref_root_lin_vel)),
-        "E_AV": math.sqrt(squared_error(root_ang_vel, ref_root_ang_vel)),
-    }
+def markdown_table(params: RewardParams) -> str:
+    """The terms as a markdown table (term, e or c, unit, weight, scale, source)."""
+    rows = [
+        "| term | e (imitation) or c (cost) | unit | w | k | source |",
+        "|---|---|---|---|---|---|",
+    ]
+    for t in TERMS:
+        k = f"{params.scales[t.name]:g}" if t.kind == "reward" else ""
+        rows.append(f"| {t.name} | {t.formula} | {t.unit} | {params.weights[t.name]:g} | {k} | "
+                    f"{t.source} |")  # fmt: skip
+    return "\n".join(rows)

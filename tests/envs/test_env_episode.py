@@ -224,13 +224,13 @@ def test_divergence_ends_the_episode_and_reset_is_clean(make_env, how):
     elif how == "nan_qvel":
         d.qvel[6] = np.nan
     else:
-        d.qfrc_applied[6] = 1e12
+        m.opt.gravity[2] = -1e12  # qfrc_applied is not part of the batched state
     obs, reward, terminated, truncated, info = env.step(np.zeros(12))
     assert info["diverged"] and info["termination_reason"] == "diverged"
     assert terminated and not truncated and reward == 0.0
     assert np.isfinite(obs).all() and env.observation_space.contains(obs)
     assert sum(info["reward_terms"].values()) == 0.0
-    d.qfrc_applied[:] = 0.0
+    m.opt.gravity[2] = -9.81
     obs, _ = env.reset(seed=1)
     assert np.isfinite(obs).all() and not any(d.warning[i].number for i in range(len(d.warning)))
     *_, terminated, _, info = env.step(np.zeros(12))

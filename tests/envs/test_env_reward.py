@@ -5,8 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
-from mimic_envs.envs import rewards
+import reward_oracle as rewards  # the independent scalar formulas (tests/envs/reward_oracle.py)
 
 IMITATION_KEYS = [f"reward_{n}" for n in rewards.IMITATION_TERMS]
 

@@ -1,4 +1,4 @@
-"""Reward kernels and costs as pure numpy functions (no MuJoCo)."""
+"""Reward kernels and costs: the independent scalar formulas the env is checked against."""
 
 from __future__ import annotations
 
@@ -6,9 +6,9 @@ import math
 
 import numpy as np
 import pytest
+import reward_oracle as rewards  # the independent scalar formulas (tests/envs/reward_oracle.py)
 
 from mimic_envs import rotations
-from mimic_envs.envs import rewards
 from mimic_envs.envs.config import RewardConfig
 
 PARAMS = rewards.RewardParams.from_config(RewardConfig())

@@ -1,0 +1,109 @@
+"""`BatchState`: everything the reward terms and observation channels read, for N robots.
+
+Every field is an array with a leading axis of N robots. Positions and velocities are world
+frame unless the name says ``_body`` (the simulated base frame) or ``goal_`` (the reference
+one control step ahead, which the observation's goal block describes). ``ref_`` fields are
+the reference at the current control step (what the reward compares against).
+
+The term and channel functions take their array module from their inputs
+(:func:`array_namespace`), so the same functions run on numpy arrays now and could run on
+torch or other Python-array-API arrays from a GPU physics backend later.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+
+
+def array_namespace(x: Any) -> ModuleType:
+    """The array module of ``x`` (the Python array API's ``__array_namespace__``)."""
+    get = getattr(x, "__array_namespace__", None)
+    if get is not None:
+        return get()
+    try:  # torch tensors and friends, through the array-api-compat shim when installed
+        from array_api_compat import array_namespace as compat
+
+        return compat(x)
+    except ImportError:
+        return np
+
+
+@dataclass
+class BatchState:
+    """Simulated and reference state of N robots after one control step (shapes (N, ...))."""
+
+    # ---- simulation ----
+    root_pos: Any
+    """(N, 3) base position, m."""
+    root_quat: Any
+    """(N, 4) base orientation (w, x, y, z)."""
+    root_rot: Any
+    """(N, 3, 3) base rotation matrix, body -> world."""
+    root_lin_vel: Any
+    """(N, 3) base linear velocity, m/s."""
+    root_ang_vel_body: Any
+    """(N, 3) base angular velocity in the base frame, rad/s (MuJoCo's free-joint qvel)."""
+    root_ang_vel: Any
+    """(N, 3) base angular velocity, world frame, rad/s."""
+    joint_pos: Any
+    """(N, 12) leg joint angles, rad."""
+    joint_vel: Any
+    """(N, 12 + wheels) leg joint then wheel velocities, rad/s."""
+    link_pos_body: Any
+    """(N, 12, 3) thigh, calf and end-effector points in the base frame, m (4 of each)."""
+    ee_rel: Any
+    """(N, 4, 3) end-effector points minus the base position, world frame, m."""
+    contacts: Any
+    """(N, 4) end-effector ground contact flags (0/1)."""
+    fell: Any
+    """(N,) a base or thigh geom touches the ground."""
+    actuator_force: Any
+    """(N, nu) actuator forces of the last physics substep, N m."""
+    action: Any
+    """(N, na) the action just applied (clipped), or the zero action at reset."""
+    last_action: Any
+    """(N, na) the action of the step before."""
+    prev_leg_vel: Any
+    """(N, 12) leg joint velocities one control step ago, rad/s."""
+    dr_params: Any
+    """(N, 7) normalized randomization parameters."""
+    # ---- reference at the current step (reward targets) ----
+    ref_root_pos: Any
+    ref_root_quat: Any
+    ref_root_lin_vel: Any
+    ref_root_ang_vel: Any
+    ref_joint_pos: Any
+    ref_joint_vel: Any
+    ref_ee_rel: Any
+    """(N, 4, 3) reference end effectors minus reference base, world frame, m."""
+    # ---- reference one control step ahead (the observation's goal) ----
+    goal_root_pos: Any
+    goal_root_quat: Any
+    goal_lin_vel_body: Any
+    goal_ang_vel_body: Any
+    goal_joint_pos: Any
+    goal_joint_vel: Any
+    goal_phase: Any
+    """(N, 3) phi, sin 2 pi phi, cos 2 pi phi."""
+    goal_gravity: Any
+    """(N, 3) gravity direction in the reference base frame."""
+    goal_ee_pos: Any
+    """(N, 4, 3) reference end-effector points, world frame, m."""
+    look_root_pos: Any
+    """(N, L, 3) reference base positions at the lookahead steps, world frame, m."""
+    look_joint_pos: Any
+    """(N, L, 12) reference leg joint angles at the lookahead steps, rad."""
+
+    @property
+    def num_envs(self) -> int:
+        """N."""
+        return int(self.root_pos.shape[0])
+
+    def to_body(self, world_vectors: Any) -> Any:
+        """World-frame vectors (N, K, 3) in the base frame: ``R^T v`` for each robot."""
+        xp = array_namespace(world_vectors)
+        return xp.matmul(world_vectors, self.root_rot)

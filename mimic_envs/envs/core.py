@@ -1,0 +1,330 @@
+"""`MimicCore`: the imitation task for N robots of one skill, as array operations.
+
+Everything per control step is computed for all N robots at once: actions to PD targets,
+pushes, physics (one backend call), reference lookup, the :class:`BatchState`, reward terms
+and tracking errors (:mod:`.rewards`), observation channels (:mod:`.observations`),
+termination and truncation. Only what is drawn from a robot's own random generator (model
+randomization at reset, pushes when due, observation noise) touches robots one at a time, so
+robot i's episode depends only on its own seed. :class:`~mimic_envs.envs.MimicEnv` is this
+core with N = 1 and :class:`~mimic_envs.envs.MimicVecEnv` with N robots.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from mimic_envs import robots
+from mimic_envs.envs import randomization as dr
+from mimic_envs.envs import rewards
+from mimic_envs.envs.batch_state import BatchState
+from mimic_envs.envs.body_kinematics import leg_points, quat_to_matrix
+from mimic_envs.envs.config import MimicEnvConfig
+from mimic_envs.envs.control import ActionMapper
+from mimic_envs.envs.observations import (
+    GOAL_STEP,
+    ObservationAssembler,
+    build_layouts,
+    compute_pool,
+    noise_scales,
+)
+from mimic_envs.envs.physics import MujocoCpuBackend, compile_with_sensors, fall_body_names
+from mimic_envs.envs.reference_track import ReferenceTrack
+from mimic_envs.references import Reference
+
+REASONS: tuple[str | None, ...] = (None, "fell", "pose_deviation", "diverged", "reference_end",
+                                   "timeout")  # fmt: skip
+"""``info["termination_reason"]`` values; the first three after None terminate, the last two
+truncate."""
+_TERMINAL = (1, 2, 3)
+
+
+class MimicCore:
+    """N robots imitating one reference (see the module docstring).
+
+    Args:
+        reference: the reference to imitate.
+        config: the env configuration.
+        num_envs: N.
+        num_threads: physics threads (``None``: every usable core).
+    """
+
+    def __init__(
+        self,
+        reference: Reference,
+        config: MimicEnvConfig,
+        num_envs: int,
+        num_threads: int | None = None,
+    ) -> None:
+        cfg = self.config = config
+        self.reference = reference
+        self.num_envs = n = num_envs
+        self.spec = spec = robots.load(reference.robot)
+        t = cfg.termination
+        model, s0 = compile_with_sensors(
+            spec, fall_body_names(spec, t.fall_contact, t.hip_contact), cfg.sim.timestep
+        )
+        self.frame_skip = cfg.sim.frame_skip
+        self.dt = float(model.opt.timestep) * self.frame_skip
+        self.backend = MujocoCpuBackend(
+            model, s0, n, num_threads, per_robot_models=cfg.randomization.enabled
+        )
+        look = tuple(cfg.observation.lookahead_steps)
+        self.track = ReferenceTrack(reference, spec, self.dt, look, GOAL_STEP)
+        self.actions = ActionMapper(spec, cfg.control, GOAL_STEP)
+        na = self.actions.num_actions
+        self.layouts = build_layouts(
+            12 + spec.num_wheels, na, len(look), cfg.observation.history_length
+        )
+        self.assembler = ObservationAssembler(self.layouts, cfg.observation.mode, n)
+        self.params = rewards.RewardParams.from_config(cfg.reward)
+        rc = cfg.reward
+        self.reward_context = rewards.RewardContext(
+            dt=self.dt,
+            joint_mid=0.5 * (spec.joint_lower + spec.joint_upper),
+            joint_soft_half=0.5 * (spec.joint_upper - spec.joint_lower) * rc.soft_joint_pos_limit,
+            soft_vel_limit=rc.soft_joint_vel_limit * spec.velocity_limit,
+            soft_torque_limit=rc.soft_torque_limit * spec.torque_limit,
+        )
+        self._noise = noise_scales(self.layouts, cfg.noise)
+        self._noise_on = cfg.noise_enabled
+        r = cfg.randomization
+        self._push_on = r.enabled and r.push_interval_s is not None and r.push_velocity > 0
+        self._setup_randomization(model)
+        self.leg_qpos = np.asarray(spec.leg_qpos_adr, dtype=np.intp)
+        self.joint_dofs = np.concatenate([spec.leg_dof_adr, spec.wheel_dof_adr]).astype(np.intp)
+        self._max_qvel_sq = cfg.sim.max_qvel**2
+        self._max_steps = max(1, round(t.episode_length_s / self.dt))
+        self._max_rp = math.inf if t.max_root_pos_error is None else t.max_root_pos_error
+        self._max_rr = math.inf if t.max_root_rot_error is None else t.max_root_rot_error
+        self._rows_ahead = np.array([0, GOAL_STEP, *look])
+        # per-robot episode state
+        self.rngs: list[np.random.Generator] = [np.random.default_rng() for _ in range(n)]
+        self.index = np.zeros(n, dtype=np.intp)
+        self.cycle = np.zeros(n, dtype=np.intp)
+        self.yaw = np.zeros(n)
+        self.shift = np.zeros((n, 3))
+        self.steps = np.zeros(n, dtype=np.intp)
+        self.next_push = np.zeros(n, dtype=np.intp)
+        self.last_action = np.zeros((n, na))
+        self.prev_leg_vel = np.zeros((n, 12))
+        self.dr_params = np.zeros((n, len(dr.DR_PARAM_NAMES)))
+        self.ctrl = np.zeros((n, model.nu))
+
+    def _setup_randomization(self, m: Any) -> None:
+        import mujoco
+
+        spec = self.spec
+        body, geom = mujoco.mjtObj.mjOBJ_BODY, mujoco.mjtObj.mjOBJ_GEOM
+        self.base_id = base = mujoco.mj_name2id(m, body, spec.base_body)
+        ee_geoms = [mujoco.mj_name2id(m, geom, g) for g in spec.contact_geoms]
+        self._dr_ids = dr.ModelIds(
+            friction_geoms=np.array([mujoco.mj_name2id(m, geom, "floor"), *ee_geoms]),
+            base_body=base,
+            link_bodies=np.flatnonzero((m.body_rootid == base) & (np.arange(m.nbody) != base)),
+            leg_actuators=np.arange(12),
+            all_actuators=np.arange(m.nu),
+        )
+        self._nominal = dr.NominalModel.capture(m)
+        self._qpos0 = m.qpos0.copy()
+
+    # ----------------------------------------------------------------------------- resets
+    def reset_rows(self, rows: np.ndarray, phase: float | None = None) -> None:
+        """Start new episodes for robots ``rows`` (RSI), drawing from each robot's generator."""
+        cfg, tr, b = self.config, self.track, self.backend
+        for i in rows.tolist():
+            rng = self.rngs[i]
+            self.dr_params[i] = dr.randomize_model(
+                b.models[i], self._nominal, rng, cfg.randomization, self._dr_ids
+            )
+            self.index[i] = tr.start_index(cfg.reference.init_phase, rng, phase)
+            if self._push_on:
+                self.next_push[i] = dr.sample_push_delay(
+                    rng, cfg.randomization.push_interval_s, self.dt
+                )
+        self.cycle[rows] = 0
+        self.yaw[rows] = 0.0
+        self.shift[rows] = 0.0
+        self.steps[rows] = 0
+        b.time[rows] = 0.0
+        b.qpos[rows] = self._qpos0
+        b.qvel[rows] = 0.0
+        self.set_state_from_reference(rows)
+        self.last_action[rows] = 0.0
+        self.ctrl[rows] = self._targets(self.last_action[rows], rows)
+        self.prev_leg_vel[rows] = b.qvel[rows][:, self.joint_dofs[:12]]
+
+    def set_state_from_reference(self, rows: np.ndarray, offset: int = 0) -> None:
+        """Write the reference state ``offset`` steps ahead into robots ``rows`` (base pose,
+        world linear / body angular velocity, joints, wheels) and recompute their sensors."""
+        tr, b = self.track, self.backend
+        r = self.index[rows] + offset
+        w = tr.world(r, self.yaw[rows], self.shift[rows])
+        qpos, qvel = b.qpos[rows], b.qvel[rows]
+        qpos[:, 0:3], qpos[:, 3:7] = w["pos"], w["quat"]
+        qpos[:, self.leg_qpos] = tr.joint_pos[r]
+        qvel[:, 0:3], qvel[:, 3:6] = w["lin_vel"], tr.ang_vel_body[r]
+        qvel[:, self.joint_dofs] = tr.joint_vel[r]
+        b.qpos[rows], b.qvel[rows] = qpos, qvel
+        b.forward(rows)
+
+    def observe_rows(self, rows: np.ndarray) -> Any:
+        """Observations of robots ``rows`` just reset (their history starts here)."""
+        s = self.state(rows, self.last_action[rows])
+        pool = compute_pool(s, self.layouts)
+        self._add_noise(pool, rows)
+        return self.assembler.first(pool, rows)
+
+    # ------------------------------------------------------------------------------ steps
+    def _targets(self, a: np.ndarray, rows: Any) -> np.ndarray:
+        g = self.index[rows] + GOAL_STEP
+        tr = self.track
+        return self.actions.targets(a, tr.joint_pos[g], tr.wheel_vel[g])
+
+    def step(self, actions: Any) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """One control step of every robot; returns (obs, reward, terminated, truncated, info)
+        with arrays of leading axis N (no resets here: the caller resets finished robots)."""
+        a, nan = self.actions.process(actions, self.num_envs)
+        b = self.backend
+        if self._push_on:
+            r = self.config.randomization
+            for i in np.flatnonzero(self.steps >= self.next_push).tolist():
+                rng = self.rngs[i]
+                b.qvel[i, 0:2] += dr.sample_push(rng, r.push_velocity)
+                self.next_push[i] = self.steps[i] + dr.sample_push_delay(
+                    rng, r.push_interval_s, self.dt
+                )
+        self.ctrl[:] = self._targets(a, slice(None))
+        failed = b.step(self.ctrl, self.frame_skip)
+        self.steps += 1
+        self._advance()
+        return self._finish(a, nan, failed)
+
+    def playback_step(self) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """One control step with every robot set to the reference kinematically (no physics)."""
+        rows = np.arange(self.num_envs)
+        self.steps += 1
+        self._advance()
+        self.backend.time[:] += self.dt
+        self.set_state_from_reference(rows)
+        a = np.zeros_like(self.last_action)
+        return self._finish(a, np.zeros(self.num_envs, dtype=bool), np.zeros(self.num_envs, bool))
+
+    def _advance(self) -> None:
+        tr, n = self.track, self.track.num_steps
+        self.index += 1
+        if tr.cyclic:
+            wrapped = np.flatnonzero(self.index >= n)
+            for i in wrapped.tolist():
+                self.index[i] -= n
+                self.cycle[i] += 1
+                self.yaw[i], self.shift[i] = tr.cycle_transform(int(self.cycle[i]))
+        else:
+            np.minimum(self.index, n, out=self.index)
+
+    def state(self, rows: Any, action: np.ndarray) -> BatchState:
+        """The :class:`BatchState` of robots ``rows`` (a slice or index array)."""
+        b, tr = self.backend, self.track
+        qpos, qvel = b.qpos[rows], b.qvel[rows]
+        quat = qpos[:, 3:7]
+        rot = quat_to_matrix(quat)
+        jp = qpos[:, self.leg_qpos]
+        ang_b = qvel[:, 3:6]
+        links = leg_points(self.spec, jp)
+        idx = self.index[rows]
+        ref = tr.world(idx[:, None] + self._rows_ahead, self.yaw[rows], self.shift[rows])
+        g = idx + GOAL_STEP
+        look = idx[:, None] + tr.lookahead
+        return BatchState(
+            root_pos=qpos[:, 0:3],
+            root_quat=quat,
+            root_rot=rot,
+            root_lin_vel=qvel[:, 0:3],
+            root_ang_vel_body=ang_b,
+            root_ang_vel=np.einsum("nij,nj->ni", rot, ang_b),
+            joint_pos=jp,
+            joint_vel=qvel[:, self.joint_dofs],
+            link_pos_body=links,
+            ee_rel=np.einsum("nij,nkj->nki", rot, links[:, 8:]),
+            contacts=b.contacts[rows],
+            fell=b.fell[rows],
+            actuator_force=b.actuator_force[rows],
+            action=action,
+            last_action=self.last_action[rows],
+            prev_leg_vel=self.prev_leg_vel[rows],
+            dr_params=self.dr_params[rows],
+            ref_root_pos=ref["pos"][:, 0],
+            ref_root_quat=ref["quat"][:, 0],
+            ref_root_lin_vel=ref["lin_vel"][:, 0],
+            ref_root_ang_vel=ref["ang_vel"][:, 0],
+            ref_joint_pos=tr.joint_pos[idx],
+            ref_joint_vel=tr.joint_vel[idx],
+            ref_ee_rel=ref["ee_rel"][:, 0],
+            goal_root_pos=ref["pos"][:, 1],
+            goal_root_quat=ref["quat"][:, 1],
+            goal_lin_vel_body=tr.lin_vel_body[g],
+            goal_ang_vel_body=tr.ang_vel_body[g],
+            goal_joint_pos=tr.joint_pos[g],
+            goal_joint_vel=tr.joint_vel[g],
+            goal_phase=tr.phase_features[g],
+            goal_gravity=tr.projected_gravity[g],
+            goal_ee_pos=ref["ee_rel"][:, 1] + ref["pos"][:, 1, None, :],
+            look_root_pos=ref["pos"][:, 2:],
+            look_joint_pos=tr.joint_pos[look],
+        )
+
+    def _add_noise(self, pool: np.ndarray, rows: Any) -> None:
+        if not self._noise_on:
+            return
+        ids = range(self.num_envs) if isinstance(rows, slice) else rows.tolist()
+        for k, i in enumerate(ids):
+            pool[k] += dr.sample_observation_noise(self.rngs[i], self._noise)
+
+    def _finish(
+        self, a: np.ndarray, nan: np.ndarray, failed: np.ndarray
+    ) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        b = self.backend
+        v = b.qvel
+        with np.errstate(invalid="ignore", over="ignore"):
+            speed_sq = np.einsum("ni,ni->n", v, v)
+        diverged = failed | ~(speed_sq < self._max_qvel_sq)
+        s = self.state(slice(None), a)
+        with np.errstate(invalid="ignore", over="ignore"):
+            reward, terms, errors = rewards.evaluate(s, self.params, self.reward_context)
+            pool = compute_pool(s, self.layouts)
+        if diverged.any():
+            pool[diverged] = np.nan_to_num(pool[diverged], nan=0.0, posinf=0.0, neginf=0.0)
+            reward = np.where(diverged, 0.0, reward)
+            terms = {k: np.where(diverged, 0.0, x) for k, x in terms.items()}
+            errors = {k: np.where(diverged, np.nan, x) for k, x in errors.items()}
+        self._add_noise(pool, slice(None))
+        checked = self.steps > self.config.termination.grace_steps
+        reason = np.zeros(self.num_envs, dtype=np.int8)
+        tr = self.track
+        reason[self.steps >= self._max_steps] = 5
+        if not tr.cyclic:
+            reason[self.index >= tr.num_steps] = 4
+        pose = (errors["E_RP"] > self._max_rp) | (errors["E_RR"] > self._max_rr)
+        reason[checked & pose] = 2
+        reason[checked & s.fell] = 1
+        reason[diverged] = 3
+        self.last_action[:] = a
+        self.prev_leg_vel[:] = s.joint_vel[:, :12]
+        info = {
+            "reward_terms": terms,
+            "tracking_errors": errors,
+            "termination_reason": reason,
+            "diverged": diverged,
+            "action_nan": nan,
+            "phase": tr.phase[self.index],
+            "cycle": self.cycle.copy(),
+        }
+        terminated = np.isin(reason, _TERMINAL)
+        truncated = reason >= 4
+        return self.assembler(pool), np.asarray(reward, dtype=float), terminated, truncated, info
+
+    def close(self) -> None:
+        """Stop the physics threads."""
+        self.backend.close()

@@ -1,0 +1,183 @@
+"""`MimicVecEnv`: N robots of one skill in one process, as a Gymnasium vector env.
+
+``gym.make_vec("MimicGo2-Trot-v0", num_envs=64)`` returns it (it is the ``vector_entry_point``
+of every Mimic id) and takes the keyword arguments of ``gym.make`` plus ``num_threads``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode
+from gymnasium.vector.utils import batch_space
+
+from mimic_envs.envs.config import MimicEnvConfig
+from mimic_envs.envs.core import REASONS, MimicCore
+from mimic_envs.envs.imitation_env import MimicEnv, build_core
+from mimic_envs.references import Reference
+
+_REASON_NAMES = np.array(REASONS, dtype=object)
+
+
+def check_num_envs(num_envs: Any) -> int:
+    """``num_envs`` as an int >= 1, or a ValueError that says what to pass."""
+    if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
+        raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+    return int(num_envs)
+
+
+class MimicVecEnv(gym.vector.VectorEnv):
+    r"""N robots imitating one reference, stepped together (see :class:`MimicEnv` for the task).
+
+    Everything is computed for all robots at once by one core (:mod:`mimic_envs.envs.core`,
+    which ``MimicEnv`` runs with N = 1): physics by MuJoCo's multithreaded rollout,
+    everything else by array operations. Robot i behaves exactly like a ``gym.make`` env: with
+    the same seeds and actions it gives the same observations, rewards, terminations and
+    resets; robot i of ``reset(seed=s)`` lives the episode of ``gym.make(...).reset(seed=s +
+    i)`` (Gymnasium's convention for vector seeds), with its own randomized model.
+
+    ## Autoreset
+    ``metadata["autoreset_mode"]`` is ``AutoresetMode.SAME_STEP``: when robot i terminates or
+    truncates, ``step`` resets it at once (drawing from its own generator) and returns its
+    first observation of the new episode; the last observation of the finished episode is in
+    ``info["final_obs"][i]`` and that step's info in ``info["final_info"]`` (both masked by
+    ``info["_final_obs"]``). Rewards, terminated and truncated describe the finished step.
+
+    ## Info
+    Arrays of shape (N,): ``reward_terms`` and ``tracking_errors`` (dicts of them, as in
+    ``MimicEnv``), ``termination_reason`` (object array: a string or None), ``diverged``,
+    ``action_nan``, ``phase``, ``cycle``.
+
+    ## Arguments
+    Those of :class:`MimicEnv`, plus ``num_envs`` (N >= 1) and ``num_threads`` (physics
+    threads, 1 .. usable cores; default all of them).
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {
+        "render_modes": [],
+        "autoreset_mode": AutoresetMode.SAME_STEP,
+    }
+
+    def __init__(
+        self,
+        robot: str | None = None,
+        skill: str | None = None,
+        reference: Reference | str | Path | None = None,
+        *,
+        num_envs: int = 1,
+        num_threads: int | None = None,
+        obs_mode: str | None = None,
+        render_mode: str | None = None,
+        randomize: bool | None = None,
+        config: MimicEnvConfig | dict[str, Any] | None = None,
+        **overrides: Any,
+    ) -> None:
+        n = check_num_envs(num_envs)
+        if render_mode is not None:
+            raise ValueError(
+                "MimicVecEnv does not render; render one robot with gym.make(..., "
+                "render_mode='rgb_array')"
+            )
+        self.core: MimicCore = build_core(
+            robot, skill, reference, obs_mode, randomize, config, overrides, n, num_threads
+        )
+        self.num_envs = n
+        self.render_mode = None
+        probe = MimicEnv.spaces_of(self.core)
+        self.single_action_space, self.single_observation_space = probe
+        self.action_space = batch_space(self.single_action_space, n)
+        self.observation_space = batch_space(self.single_observation_space, n)
+        self.config = self.core.config
+        self.reference = self.core.reference
+        self.robot_spec = self.core.spec
+        self._np_random_seed = None
+
+    # ----------------------------------------------------------------------- properties
+    @property
+    def dt(self) -> float:
+        """Control period, s."""
+        return self.core.dt
+
+    @property
+    def obs_layout(self) -> dict[str, slice] | dict[str, dict[str, slice]]:
+        """Channel name -> slice of one robot's observation (as ``MimicEnv.obs_layout``)."""
+        return MimicEnv.layout_of(self.core)
+
+    @property
+    def max_imitation_reward(self) -> float:
+        """Imitation reward of a state matching the reference exactly."""
+        return self.core.params.max_imitation_reward
+
+    # --------------------------------------------------------------------------- gym api
+    def reset(
+        self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
+        """Reset every robot; robot i is seeded with ``seed + i`` (or ``seed[i]``)."""
+        n, core = self.num_envs, self.core
+        if seed is None:
+            seeds: list[int | None] = [None] * n
+        elif isinstance(seed, int | np.integer):
+            seeds = [int(seed) + i for i in range(n)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != n:
+                raise ValueError(f"reset(seed=...) got {len(seeds)} seeds for {n} robots")
+        for i, s in enumerate(seeds):
+            if s is not None or core.rngs[i] is None:
+                core.rngs[i], _ = seeding.np_random(s)
+        options = dict(options or {})
+        phase = options.pop("phase", None)
+        if options:
+            raise ValueError(f"unknown reset options {sorted(options)}; the only option is 'phase'")
+        rows = np.arange(n)
+        core.reset_rows(rows, phase)
+        obs = core.observe_rows(rows)
+        tr = core.track
+        info = {"phase": tr.phase[core.index], "reference_index": core.index.copy(),
+                "dr_params": core.dr_params.copy()}  # fmt: skip
+        return obs, info
+
+    def step(self, actions: Any) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """Step every robot; finished robots are reset in the same call (SAME_STEP)."""
+        core = self.core
+        obs, reward, terminated, truncated, info = core.step(actions)
+        info["termination_reason"] = _REASON_NAMES[info["termination_reason"]]
+        done = terminated | truncated
+        if done.any():
+            rows = np.flatnonzero(done)
+            final_obs = np.full(self.num_envs, None, dtype=object)
+            for i in rows.tolist():
+                final_obs[i] = _row(obs, i)
+            info["final_obs"], info["_final_obs"] = final_obs, done.copy()
+            info["final_info"] = _copy_info(info)
+            info["_final_info"] = done.copy()
+            core.reset_rows(rows)
+            first = core.observe_rows(rows)
+            _put_rows(obs, rows, first)
+        return obs, reward, terminated, truncated, info
+
+    def close_extras(self, **kwargs: Any) -> None:
+        self.core.close()
+
+
+def _row(obs: Any, i: int) -> Any:
+    if isinstance(obs, dict):
+        return {k: v[i].copy() for k, v in obs.items()}
+    return obs[i].copy()
+
+
+def _put_rows(obs: Any, rows: np.ndarray, values: Any) -> None:
+    if isinstance(obs, dict):
+        for k, v in obs.items():
+            v[rows] = values[k]
+    else:
+        obs[rows] = values
+
+
+def _copy_info(info: dict[str, Any]) -> dict[str, Any]:
+    return {k: _copy_info(v) if isinstance(v, dict) else np.copy(v) for k, v in info.items()
+            if not k.startswith(("final_", "_final_"))}  # fmt: skip
