@@ -2,9 +2,10 @@
 
 ``import mimic_envs`` calls :func:`register_envs`, which registers one id per valid reference
 (built-in and the user's, so a reference saved by ``mimic generate`` is an id in every new
-process), each with ``MimicEnv`` as its entry point and ``MimicVecEnv`` as its vector entry point
-(``gym.make_vec(id, num_envs=N)``) plus ``MimicGo2-Custom-v0`` / ``MimicGo2W-Custom-v0``, which load any file given as
-``reference=PATH``. Calling it again (after saving a reference in this process, or on
+process) plus ``MimicGo2-Custom-v0`` / ``MimicGo2W-Custom-v0``, which load any file given as
+``reference=PATH``; each id has ``MimicEnv`` as its entry point and ``MimicVecEnv`` as its
+vector entry point (``gym.make_vec(id, num_envs=N)``). Calling it again (after saving a reference
+in this process, or on
 re-import) registers only what is new and never warns about existing ids.
 """
 
