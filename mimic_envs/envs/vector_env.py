@@ -86,6 +86,8 @@ class MimicVecEnv(gym.vector.VectorEnv):
             robot, skill, reference, obs_mode, randomize, config, overrides, n, num_threads
         )
         self.num_envs = n
+        self.autoreset_mode = AutoresetMode.SAME_STEP
+        """Where finished episodes go (see "Autoreset"); torchrl reads this attribute."""
         self.render_mode = None
         probe = MimicEnv.spaces_of(self.core)
         self.single_action_space, self.single_observation_space = probe

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 
 from mimic_envs.trainers.base import (
@@ -20,7 +21,7 @@ from mimic_envs.trainers.base import (
     write_policy_info,
     write_run_config,
 )
-from mimic_envs.trainers.rollout_stats import RolloutStats, make_progress
+from mimic_envs.trainers.rollout_stats import RolloutStats, make_progress, progress_postfix
 
 
 @dataclass(frozen=True)
@@ -29,14 +30,18 @@ class SB3PPOConfig:
 
     total_steps: int = 2_000_000
     """Environment steps to train for (``--steps`` overrides)."""
-    n_envs: int = 2
-    """Parallel environments (one per core here)."""
-    vec_env: str = "subproc"
-    """``"subproc"`` (SubprocVecEnv, one process per env) or ``"dummy"`` (in-process)."""
+    n_envs: int = 16
+    """Robots simulated together. 16 ran fastest per env step with the learner here (2 cores;
+    see the README's training figures); the PPO batch stays n_envs x n_steps = 2048."""
+    vec_env: str = "batched"
+    """``"batched"`` (all robots in one process, :class:`~mimic_envs.envs.MimicVecEnv` on every
+    core), ``"subproc"`` (SubprocVecEnv, one process per env: the old path) or ``"dummy"``."""
+    num_threads: int | None = None
+    """Physics threads of the batched env (None: every usable core)."""
     obs_mode: str = "teacher"
     """Env observation mode the policy sees."""
-    n_steps: int = 1024
-    """Rollout length per env between updates."""
+    n_steps: int = 128
+    """Rollout length per env between updates (x n_envs = the PPO batch)."""
     batch_size: int = 512
     """Minibatch size of the PPO update."""
     n_epochs: int = 5
@@ -74,6 +79,12 @@ class SB3PPOConfig:
     """Torch intra-op threads in the learner (the env processes use the other cores)."""
     device: str = "cpu"
     """Torch device."""
+
+
+def make_batched(make_id: str, n: int, num_threads: int | None, env_kwargs: dict[str, Any]) -> Any:
+    """``gym.make_vec(make_id, num_envs=n)``: the batched env of every Mimic id."""
+    return gym.make_vec(make_id, num_envs=n, vectorization_mode="vector_entry_point",
+                        num_threads=num_threads, **env_kwargs)  # fmt: skip
 
 
 class SB3Policy:
@@ -133,19 +144,34 @@ class SB3PPOTrainer(Trainer):
         from stable_baselines3.common.logger import configure
         from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
 
+        from mimic_envs.trainers.sb3_vec_env import MimicSB3VecEnv
+
         out_dir = Path(out_dir)
         total = int(steps if steps is not None else config.total_steps)
+        config = dataclasses.replace(config, total_steps=total)
+        if config.vec_env not in ("batched", "subproc", "dummy"):
+            raise ValueError(
+                f"vec_env must be 'batched', 'subproc' or 'dummy', got {config.vec_env!r}"
+            )
         env_kwargs = {"obs_mode": config.obs_mode, **(env_kwargs or {})}
         write_run_config(out_dir, self.name, env_id, seed, total, config, env_kwargs=env_kwargs)
         torch.set_num_threads(config.torch_threads)
 
         make_id = env_id if ":" in env_id else f"mimic_envs:{env_id}"
-        vec_cls = (
-            SubprocVecEnv if config.vec_env == "subproc" and config.n_envs > 1 else DummyVecEnv
-        )
-        venv = make_vec_env(
-            make_id, n_envs=config.n_envs, seed=seed, vec_env_cls=vec_cls, env_kwargs=env_kwargs
-        )
+        batched: MimicSB3VecEnv | None = None
+        if config.vec_env == "batched":
+            batched = MimicSB3VecEnv(make_batched(make_id, config.n_envs, config.num_threads,
+                                                  env_kwargs))  # fmt: skip
+            batched.seed(seed)
+            venv: Any = batched
+        else:
+            vec_cls = (
+                SubprocVecEnv
+                if config.vec_env == "subproc" and config.n_envs > 1
+                else (DummyVecEnv)
+            )
+            venv = make_vec_env(make_id, n_envs=config.n_envs, seed=seed, vec_env_cls=vec_cls,
+                                env_kwargs=env_kwargs)  # fmt: skip
         if config.normalize_obs:
             venv = VecNormalize(venv, norm_obs=True, norm_reward=False, clip_obs=10.0)
         n_steps = min(config.n_steps, max(8, total // config.n_envs))
@@ -184,7 +210,10 @@ class SB3PPOTrainer(Trainer):
                 self._next_ckpt = config.checkpoint_every or None
 
             def _on_step(self) -> bool:
-                stats.add(self.locals["infos"], self.locals["rewards"], self.locals["dones"])
+                if batched is not None:
+                    stats.add_batch(batched.last_info, self.locals["rewards"], self.locals["dones"])
+                else:
+                    stats.add(self.locals["infos"], self.locals["rewards"], self.locals["dones"])
                 if (
                     config.time_budget_s is not None
                     and time.perf_counter() - t0 > config.time_budget_s
@@ -200,7 +229,7 @@ class SB3PPOTrainer(Trainer):
             def _on_rollout_end(self) -> None:
                 for key, value in stats.flush().items():
                     self.logger.record(key, value)
-                bar.set_postfix(reward=f"{stats.last.get('charts/step_reward', float('nan')):.3f}")
+                bar.set_postfix(**progress_postfix(stats.last))
 
         t0 = time.perf_counter()
         try:
@@ -215,6 +244,10 @@ class SB3PPOTrainer(Trainer):
         policy_dir = out_dir / "policy"
         policy_dir.mkdir(parents=True, exist_ok=True)
         model.save(policy_dir / "model.zip")
+        ckpt_dir.mkdir(parents=True, exist_ok=True)
+        model.save(ckpt_dir / f"step_{model.num_timesteps}.zip")  # the final one too
+        write_run_config(out_dir, self.name, env_id, seed, total, config, env_kwargs=env_kwargs,
+                         trained_steps=int(model.num_timesteps), seconds=seconds)  # fmt: skip
         if isinstance(venv, VecNormalize):
             rms = venv.obs_rms
             np.savez(

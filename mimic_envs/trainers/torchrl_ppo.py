@@ -44,7 +44,7 @@ from mimic_envs.trainers.base import (
     write_run_config,
 )
 from mimic_envs.trainers.networks import build_mlp
-from mimic_envs.trainers.rollout_stats import make_progress
+from mimic_envs.trainers.rollout_stats import make_progress, progress_postfix
 
 WEIGHTS_FILE = "actor.pt"
 METRIC_NAMES: tuple[str, ...] = tuple(f"reward/{n}" for n in TERM_NAMES) + tuple(
@@ -72,8 +72,14 @@ class TorchRLPPOConfig:
     n_envs: int = 16
     """Environments in all, stepped as one batch through the policy (a torchrl ``SerialEnv``
     per worker): torchrl's per-step overhead is paid once per batch, not once per env."""
+    vec_env: str = "batched"
+    """``"batched"``: torchrl's ``GymWrapper`` around ``gym.make_vec`` (all robots in one
+    :class:`~mimic_envs.envs.MimicVecEnv`, physics on every core); ``"serial"``: the old path,
+    a ``SerialEnv`` of ``gym.make`` envs (a ``ParallelEnv`` of them with ``n_workers`` > 1)."""
+    num_threads: int | None = None
+    """Physics threads of the batched env (None: every usable core)."""
     n_workers: int = 1
-    """Env worker processes (a torchrl ``ParallelEnv`` of ``n_workers`` SerialEnvs when > 1).
+    """``"serial"`` only: env worker processes (a ``ParallelEnv`` of SerialEnvs when > 1).
     1 on a 2-core machine: measured, in-process collection beat 2 workers by ~1.5x, as the
     ParallelEnv's main process competes with its workers for the cores."""
     obs_mode: str = "teacher"
@@ -155,6 +161,48 @@ def make_env_fn(env_id: str, env_kwargs: dict[str, Any], n: int = 1) -> Any:
     return env
 
 
+class VecMetricsInfo(gym.vector.VectorWrapper):
+    """:class:`MimicMetricsInfo` for a vector env: ``info["mimic_metrics"]`` of shape (N, M)."""
+
+    @property
+    def autoreset_mode(self) -> Any:
+        return self.env.autoreset_mode
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        obs, _ = self.env.reset(**kwargs)
+        return obs, {
+            "mimic_metrics": np.full((self.num_envs, len(METRIC_NAMES)), np.nan, np.float32)
+        }
+
+    def step(self, actions: Any) -> tuple[Any, Any, Any, Any, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(actions)
+        terms, errors = info["reward_terms"], info["tracking_errors"]
+        cols = [terms[n] for n in TERM_NAMES] + [errors[n] for n in TRACKING_ERRORS]
+        # torchrl reads fixed-shape entries only (and the final observations of SAME_STEP
+        # autoreset): the nested dicts and the object array of reasons stay out
+        out = {"mimic_metrics": np.stack(cols, axis=1).astype(np.float32)}
+        if "final_obs" in info:
+            out["final_obs"], out["_final_obs"] = info["final_obs"], info["_final_obs"]
+        return obs, reward, terminated, truncated, out
+
+
+def make_batched_env(
+    env_id: str, env_kwargs: dict[str, Any], n: int, num_threads: int | None = None
+) -> Any:
+    """torchrl's ``GymWrapper`` around ``gym.make_vec(env_id, num_envs=n)`` (one process)."""
+    from torchrl.data import Unbounded
+    from torchrl.envs import GymWrapper
+    from torchrl.envs.gym_like import default_info_dict_reader
+
+    make_id = env_id if ":" in env_id else f"mimic_envs:{env_id}"
+    venv = gym.make_vec(make_id, num_envs=n, vectorization_mode="vector_entry_point",
+                        num_threads=num_threads, **env_kwargs)  # fmt: skip
+    env = GymWrapper(VecMetricsInfo(venv))
+    spec = {"mimic_metrics": Unbounded(shape=(n, len(METRIC_NAMES)), dtype=torch.float32)}
+    env.set_info_dict_reader(default_info_dict_reader(["mimic_metrics"], spec=spec))
+    return env
+
+
 class TorchRLPolicy:
     """A trained ``torchrl-ppo`` actor as a plain torch MLP (torchrl is not needed to act).
 
@@ -220,6 +268,8 @@ class TorchRLPPOTrainer(Trainer):
         from torchrl.objectives.value import GAE
 
         # ---- run folder, seeding ----------------------------------------------------------
+        if config.vec_env not in ("batched", "serial"):
+            raise ValueError(f"vec_env must be 'batched' or 'serial', got {config.vec_env!r}")
         if config.n_envs < 1 or config.n_workers < 1 or config.n_envs % config.n_workers:
             raise ValueError(
                 f"n_envs ({config.n_envs}) must be a positive multiple of n_workers "
@@ -227,6 +277,7 @@ class TorchRLPPOTrainer(Trainer):
             )
         out_dir = Path(out_dir)
         total = int(steps if steps is not None else config.total_steps)
+        config = dataclasses.replace(config, total_steps=total)
         env_kwargs = {"obs_mode": config.obs_mode, **(env_kwargs or {})}
         write_run_config(out_dir, self.name, env_id, seed, total, config, env_kwargs=env_kwargs)
         torch.manual_seed(seed)
@@ -239,7 +290,9 @@ class TorchRLPPOTrainer(Trainer):
         # ---- environments: (ParallelEnv of) SerialEnv, fixed observation normalization ------
         per_worker = config.n_envs // config.n_workers
         env_fn = functools.partial(make_env_fn, env_id, env_kwargs, per_worker)
-        if config.n_workers > 1:
+        if config.vec_env == "batched":
+            base = make_batched_env(env_id, env_kwargs, config.n_envs, config.num_threads)
+        elif config.n_workers > 1:
             # use_buffers=False: with shared buffers the main process spin-waits on the
             # workers, stealing a core from them (and from the learner) on a small machine.
             base = ParallelEnv(config.n_workers, env_fn, num_threads=1, use_buffers=False)
@@ -339,6 +392,21 @@ class TorchRLPPOTrainer(Trainer):
         ckpt_dir, next_ckpt = out_dir / "checkpoints", config.checkpoint_every or None
         last: dict[str, float] = {}
         env_steps = 0
+
+        def save_checkpoint() -> None:
+            ckpt_dir.mkdir(parents=True, exist_ok=True)
+            torch.save(
+                {
+                    "actor": actor_net.state_dict(),
+                    "critic": critic_net.state_dict(),
+                    "optimizer": optim.state_dict(),
+                    "obs_loc": obs_loc,
+                    "obs_scale": obs_scale,
+                    "env_steps": env_steps,
+                },
+                ckpt_dir / f"step_{env_steps}.pt",
+            )
+
         t0 = time.perf_counter()
         try:
             for batch in collector:
@@ -376,20 +444,9 @@ class TorchRLPPOTrainer(Trainer):
                 for key, value in scalars.items():
                     writer.add_scalar(key, value, env_steps)
                 last.update(scalars)
-                bar.set_postfix(reward=f"{last.get('charts/step_reward', float('nan')):.3f}")
+                bar.set_postfix(**progress_postfix(last))
                 if next_ckpt and env_steps >= next_ckpt:
-                    ckpt_dir.mkdir(parents=True, exist_ok=True)
-                    torch.save(
-                        {
-                            "actor": actor_net.state_dict(),
-                            "critic": critic_net.state_dict(),
-                            "optimizer": optim.state_dict(),
-                            "obs_loc": obs_loc,
-                            "obs_scale": obs_scale,
-                            "env_steps": env_steps,
-                        },
-                        ckpt_dir / f"step_{env_steps}.pt",
-                    )
+                    save_checkpoint()
                     next_ckpt += config.checkpoint_every
         finally:
             bar.close()
@@ -400,6 +457,9 @@ class TorchRLPPOTrainer(Trainer):
         seconds = time.perf_counter() - t0
 
         # ---- final policy: actor weights, architecture, normalizer --------------------------
+        save_checkpoint()  # the final one too
+        write_run_config(out_dir, self.name, env_id, seed, total, config, env_kwargs=env_kwargs,
+                         trained_steps=env_steps, seconds=seconds)  # fmt: skip
         policy_dir = out_dir / "policy"
         policy_dir.mkdir(parents=True, exist_ok=True)
         arch = {"obs_dim": obs_dim, "act_dim": act_dim, "hidden_sizes": list(config.hidden_sizes)}
@@ -445,6 +505,10 @@ def _rollout_scalars(batch: Any) -> dict[str, float]:
     for name, value in zip(METRIC_NAMES, means.tolist(), strict=True):
         if math.isfinite(value):
             out[name] = value
+    imitation = [out[f"reward/{n}"] for n in TERM_NAMES if n.startswith("reward_")
+                 and f"reward/{n}" in out]  # fmt: skip
+    if imitation:
+        out["charts/imitation_reward"] = sum(imitation)
     return out
 
 

@@ -70,7 +70,7 @@ def test_autoreset_is_same_step_with_the_final_observation_in_info():
     venv.reset(seed=0)
     actions = np.zeros((2, 12))
     actions[0] = 1.0  # robot 0 throws itself over; robot 1 holds the default pose
-    for step in range(200):
+    for step in range(200):  # noqa: B007 (used after the loop)
         obs, _, term, trunc, info = venv.step(actions)
         if term[0] or trunc[0]:
             break
@@ -92,7 +92,7 @@ def test_a_nan_or_huge_action_on_one_robot_affects_that_robot_alone():
     b = a.copy()
     b[1, 3] = np.nan
     b[2, :] = 1e9
-    o1, r1, *_, i1 = ref.step(a)
+    o1, r1, *_ = ref.step(a)
     o2, r2, *_, i2 = bad.step(b)
     np.testing.assert_array_equal(o1[0], o2[0])
     assert r1[0] == r2[0]
