@@ -28,7 +28,7 @@ from mimic_envs.trainers.base import (
     write_run_config,
 )
 from mimic_envs.trainers.networks import build_mlp
-from mimic_envs.trainers.rollout_stats import RolloutStats, make_progress
+from mimic_envs.trainers.rollout_stats import RolloutStats, make_progress, progress_postfix
 
 WEIGHTS_FILE = "student.pt"
 
@@ -43,7 +43,12 @@ class DAggerConfig:
     total_steps: int = 500_000
     """Environment steps to train for (``--steps`` overrides)."""
     n_envs: int = 8
-    """Envs stepped in turn in this process; teacher and student act on them as one batch."""
+    """Robots rolled out together; teacher and student act on them as one batch."""
+    vec_env: str = "batched"
+    """``"batched"``: one :class:`~mimic_envs.envs.MimicVecEnv` (``gym.make_vec``, physics on
+    every core); ``"serial"``: the old path, ``n_envs`` ``gym.make`` envs stepped in turn."""
+    num_threads: int | None = None
+    """Physics threads of the batched env (None: every usable core)."""
     rollout_steps: int = 512
     """Steps per env per DAgger iteration (``n_envs * rollout_steps`` env steps each)."""
     beta_decay_iterations: int = 10
@@ -177,6 +182,9 @@ class DAggerTrainer(Trainer):
         # ---- run folder, seeding ----------------------------------------------------------
         out_dir = Path(out_dir)
         total = int(steps if steps is not None else config.total_steps)
+        config = dataclasses.replace(config, total_steps=total)
+        if config.vec_env not in ("batched", "serial"):
+            raise ValueError(f"vec_env must be 'batched' or 'serial', got {config.vec_env!r}")
         inherited = dict(teacher_info.get("env_kwargs") or {})
         inherited.pop("obs_mode", None)
         if teacher_info["env_id"].split(":")[-1] != env_id.split(":")[-1]:
@@ -195,14 +203,22 @@ class DAggerTrainer(Trainer):
 
         # ---- environments (in-process; teacher and student act on all of them at once) -----
         make_id = env_id if ":" in env_id else f"mimic_envs:{env_id}"
-        envs = [gym.make(make_id, **env_kwargs) for _ in range(config.n_envs)]
-        obs = [env.reset(seed=seed + i)[0] for i, env in enumerate(envs)]
-        act_dim = envs[0].action_space.shape[0]
-        obs_dim = obs[0]["student"].shape[0]
-        labels = np.asarray(teacher.act(np.stack([o["teacher"] for o in obs])), np.float32)
+        if config.vec_env == "batched":
+            envs: Any = gym.make_vec(
+                make_id,
+                num_envs=config.n_envs,
+                num_threads=config.num_threads,
+                vectorization_mode="vector_entry_point",
+                **env_kwargs,
+            )
+        else:
+            envs = _SerialEnvs([gym.make(make_id, **env_kwargs) for _ in range(config.n_envs)])
+        obs, _ = envs.reset(seed=seed)
+        act_dim = envs.single_action_space.shape[0]
+        obs_dim = obs["student"].shape[1]
+        labels = np.asarray(teacher.act(obs["teacher"]), np.float32)
         if labels.size != config.n_envs * act_dim:
-            for env in envs:
-                env.close()
+            envs.close()
             raise ValueError(
                 f"teacher {config.teacher} returned {labels.size // config.n_envs} action "
                 f"values per observation but {env_id} expects {act_dim}; was it trained for "
@@ -241,8 +257,8 @@ class DAggerTrainer(Trainer):
                 student.eval()
                 sq_err = 0.0
                 for _ in range(config.rollout_steps):
-                    student_obs = np.stack([o["student"] for o in obs])
-                    labels = teacher.act(np.stack([o["teacher"] for o in obs]))
+                    student_obs = obs["student"]
+                    labels = teacher.act(obs["teacher"])
                     labels = np.asarray(labels, np.float32).reshape(config.n_envs, act_dim)
                     with torch.no_grad():
                         own = student(normalize(torch.as_tensor(student_obs, device=device)))
@@ -251,15 +267,8 @@ class DAggerTrainer(Trainer):
                     use_teacher = rng.random(config.n_envs) < beta
                     actions = np.where(use_teacher[:, None], labels, own)
                     dataset.add(student_obs, labels)
-                    rewards = np.zeros(config.n_envs)
-                    dones = np.zeros(config.n_envs, dtype=bool)
-                    infos = []
-                    for i, env in enumerate(envs):
-                        o, rewards[i], term, trunc, info = env.step(actions[i])
-                        dones[i] = term or trunc
-                        obs[i] = env.reset()[0] if dones[i] else o
-                        infos.append(info)
-                    stats.add(infos, rewards, dones)
+                    obs, rewards, term, trunc, info = envs.step(actions)
+                    stats.add_batch(info, rewards, term | trunc)
                     env_steps += config.n_envs
                     bar.update(config.n_envs)
 
@@ -295,7 +304,8 @@ class DAggerTrainer(Trainer):
                 for key, value in scalars.items():
                     writer.add_scalar(key, value, env_steps)
                 last.update(scalars)
-                bar.set_postfix(bc=f"{scalars['losses/bc']:.4f}", beta=f"{beta:.2f}")
+                bar.set_postfix(**progress_postfix(last), bc=f"{scalars['losses/bc']:.4f}",
+                                beta=f"{beta:.2f}")  # fmt: skip
                 if next_ckpt and env_steps >= next_ckpt:
                     _save_student(
                         ckpt_dir / f"step_{env_steps}.pt", student, obs_mean, obs_std, config
@@ -304,9 +314,11 @@ class DAggerTrainer(Trainer):
         finally:
             bar.close()
             writer.close()
-            for env in envs:
-                env.close()
+            envs.close()
         seconds = time.perf_counter() - t0
+        _save_student(ckpt_dir / f"step_{env_steps}.pt", student, obs_mean, obs_std, config)
+        write_run_config(out_dir, self.name, env_id, seed, total, config, env_kwargs=env_kwargs,
+                         trained_steps=env_steps, seconds=seconds)  # fmt: skip
 
         # ---- final policy: the student, obs_mode "student" ---------------------------------
         policy_dir = out_dir / "policy"
@@ -333,6 +345,36 @@ class DAggerTrainer(Trainer):
     def load_policy(self, policy_dir: Path) -> DAggerPolicy:
         info = read_policy_info(policy_dir)
         return DAggerPolicy(Path(info["_dir"]), info)
+
+
+class _SerialEnvs:
+    """The old path: ``gym.make`` envs stepped in turn, with the batched env's interface
+    (dict observations of shape (N, ...), SAME_STEP resets, info arrays of shape (N,))."""
+
+    def __init__(self, envs: list[gym.Env]) -> None:
+        self.envs = envs
+        self.single_action_space = envs[0].action_space
+
+    def reset(self, seed: int) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        obs = [env.reset(seed=seed + i)[0] for i, env in enumerate(self.envs)]
+        return {k: np.stack([o[k] for o in obs]) for k in obs[0]}, {}
+
+    def step(self, actions: np.ndarray) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, Any]:
+        obs, rewards, terms, truncs, infos = [], [], [], [], []
+        for env, a in zip(self.envs, actions, strict=True):
+            o, r, term, trunc, info = env.step(a)
+            obs.append(env.reset()[0] if term or trunc else o)
+            rewards.append(r), terms.append(term), truncs.append(trunc), infos.append(info)
+        batch = {
+            key: {k: np.array([i[key][k] for i in infos]) for k in infos[0][key]}
+            for key in ("reward_terms", "tracking_errors")
+        }
+        stacked = {k: np.stack([o[k] for o in obs]) for k in obs[0]}
+        return stacked, np.array(rewards), np.array(terms), np.array(truncs), batch
+
+    def close(self) -> None:
+        for env in self.envs:
+            env.close()
 
 
 def _load_teacher(path: str) -> tuple[Policy, dict[str, Any]]:
