@@ -36,9 +36,7 @@ from mimic_envs.references import Reference
 
 REASONS: tuple[str | None, ...] = (None, "fell", "pose_deviation", "diverged", "reference_end",
                                    "timeout")  # fmt: skip
-"""``info["termination_reason"]`` values; the first three after None terminate, the last two
-truncate."""
-_TERMINAL = (1, 2, 3)
+"""``info["termination_reason"]`` values by code; codes 1-3 terminate, 4-5 truncate."""
 
 
 class MimicCore:
@@ -288,7 +286,7 @@ class MimicCore:
         b = self.backend
         v = b.qvel
         with np.errstate(invalid="ignore", over="ignore"):
-            speed_sq = np.einsum("ni,ni->n", v, v)
+            speed_sq = np.vecdot(v, v)
         diverged = failed | ~(speed_sq < self._max_qvel_sq)
         s = self.state(slice(None), a)
         with np.errstate(invalid="ignore", over="ignore"):
@@ -321,7 +319,7 @@ class MimicCore:
             "phase": tr.phase[self.index],
             "cycle": self.cycle.copy(),
         }
-        terminated = np.isin(reason, _TERMINAL)
+        terminated = (reason >= 1) & (reason <= 3)
         truncated = reason >= 4
         return self.assembler(pool), np.asarray(reward, dtype=float), terminated, truncated, info
 

@@ -114,8 +114,8 @@ class ReferenceTrack:
         ang0 = rot(fr.base_ang_vel[local] * ts)
         ee_rel0 = rotations.quat_rotate(quat0[:, None, :], self.ee_pos_body)  # (rows, 4, 3)
         self._quat0 = quat0
-        self._pos0, self._lin0, self._ang0 = pos0, lin0, ang0
-        self._ee_rel0 = ee_rel0
+        self._vectors0 = np.concatenate([pos0[:, None], lin0[:, None], ang0[:, None], ee_rel0],
+                                        axis=1)  # fmt: skip
         self.lookahead = np.asarray(lookahead, dtype=int)
         self.goal_step = goal_step
         self._transforms: dict[int, tuple[float, np.ndarray]] = {0: (0.0, np.zeros(3))}
@@ -138,26 +138,22 @@ class ReferenceTrack:
         """
         c, s = np.cos(yaw), np.sin(yaw)
         ch, sh = np.cos(0.5 * yaw), np.sin(0.5 * yaw)
-
-        def b(a: np.ndarray, like: np.ndarray) -> np.ndarray:  # (N,) -> like.shape[:-1]
-            return a.reshape(a.shape + (1,) * (like.ndim - 2))
-
-        def rot(v: np.ndarray) -> np.ndarray:
-            cb, sb, x, y = b(c, v), b(s, v), v[..., 0], v[..., 1]
-            return np.stack([cb * x - sb * y, sb * x + cb * y, v[..., 2]], axis=-1)
-
-        q = self._quat0[rows]
-        chb, shb = b(ch, q), b(sh, q)
-        w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-        quat = np.stack([chb * w - shb * z, chb * x - shb * y, chb * y + shb * x,
-                         chb * z + shb * w], axis=-1)  # fmt: skip
-        t = shift.reshape(shift.shape[:1] + (1,) * (rows.ndim - 1) + (3,))
+        z, o = np.zeros_like(c), np.ones_like(c)
+        # row vectors: v @ Rz^T rotates v by yaw; q @ Lz^T is the quaternion product qz * q
+        rz_t = np.stack([c, s, z, -s, c, z, z, z, o], axis=-1).reshape(-1, 3, 3)
+        lz_t = np.stack([ch, z, z, sh, z, ch, sh, z, z, -sh, ch, z, -sh, z, z, ch],
+                        axis=-1).reshape(-1, 4, 4)  # fmt: skip
+        extra = (1,) * (rows.ndim - 1)
+        v = self._vectors0[rows]  # (..., 7, 3): pos, lin_vel, ang_vel, 4 end effectors
+        v = np.matmul(v, rz_t.reshape(rz_t.shape[:1] + extra + (3, 3)))
+        lz_t = lz_t.reshape(lz_t.shape[:1] + extra + (4, 4))
+        quat = np.matmul(self._quat0[rows][..., None, :], lz_t)[..., 0, :]
         return {
-            "pos": rot(self._pos0[rows]) + t,
+            "pos": v[..., 0, :] + shift.reshape(shift.shape[:1] + extra + (3,)),
             "quat": quat,
-            "lin_vel": rot(self._lin0[rows]),
-            "ang_vel": rot(self._ang0[rows]),
-            "ee_rel": rot(self._ee_rel0[rows]),
+            "lin_vel": v[..., 1, :],
+            "ang_vel": v[..., 2, :],
+            "ee_rel": v[..., 3:, :],
         }
 
     def start_index(self, mode: str, rng: np.random.Generator, phase: float | None = None) -> int:

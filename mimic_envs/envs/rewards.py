@@ -40,8 +40,8 @@ class RewardContext:
 
 # ----------------------------------------------------------------------- imitation errors
 def _sq(x: Any) -> Any:
-    xp = array_namespace(x)
-    return xp.sum(x * x, axis=-1)
+    """Sum of squares over the last axis."""
+    return array_namespace(x).vecdot(x, x, axis=-1)
 
 
 def _reward_joint_pos(s: BatchState, c: RewardContext) -> Any:
@@ -62,7 +62,7 @@ def _reward_root_pos(s: BatchState, c: RewardContext) -> Any:
 def root_rot_angle(s: BatchState) -> Any:
     """Angle of the rotation from the reference base orientation to the base's, rad."""
     xp = array_namespace(s.root_quat)
-    dot = xp.abs(xp.sum(s.root_quat * s.ref_root_quat, axis=-1))
+    dot = xp.abs(xp.vecdot(s.root_quat, s.ref_root_quat, axis=-1))
     return 2.0 * xp.acos(xp.clip(dot, 0.0, 1.0))
 
 
@@ -180,6 +180,7 @@ TERM_NAMES: tuple[str, ...] = tuple(t.name for t in TERMS)
 """Keys of ``info["reward_terms"]``: ``reward_*`` bonuses (>= 0), ``cost_*`` penalties (<= 0)."""
 IMITATION_KEYS: tuple[str, ...] = tuple(t.name for t in TERMS if t.kind == "reward")
 """The ``reward_*`` keys of ``info["reward_terms"]``."""
+COST_KEYS: tuple[str, ...] = tuple(t.name for t in TERMS if t.kind == "cost")
 IMITATION_TERMS: tuple[str, ...] = tuple(n.removeprefix("reward_") for n in IMITATION_KEYS)
 """Imitation term names without the prefix (config fields ``reward__<name>_weight``)."""
 
@@ -263,13 +264,10 @@ def evaluate(
     """
     xp = array_namespace(s.root_pos)
     raw = {t.name: t.fn(s, ctx) for t in TERMS}
-    terms = {}
-    for t in TERMS:
-        w = params.weights[t.name]
-        if t.kind == "reward":
-            terms[t.name] = w * xp.exp(-params.scales[t.name] * raw[t.name])
-        else:
-            terms[t.name] = w * raw[t.name]
+    w, k = params.weights, params.scales
+    terms = {n: w[n] * xp.exp(-k[n] * raw[n]) for n in IMITATION_KEYS}
+    terms.update({n: w[n] * raw[n] for n in COST_KEYS})
+    terms = {n: terms[n] for n in TERM_NAMES}
     reward = sum(terms.values())
     errors = {e.name: e.fn(s, raw) for e in TRACKING}
     return reward, terms, errors
