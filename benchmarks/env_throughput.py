@@ -1,19 +1,23 @@
-"""Env throughput: MimicEnv against bare MuJoCo physics of the same model, and Ant-v5.
+"""Env throughput: the batched MimicVecEnv against its physics limit, MimicEnv, Ant-v5.
 
-Measures, in one run and for each robot: bare ``mj_step`` x ``frame_skip`` on the env's own
-model (the physics floor), ``env.step`` in teacher and student modes (through ``gym.make``,
-so with Gymnasium's wrappers), Gymnasium's ``Ant-v5`` as a peer with its own bare physics, and
-a 2-process ``gymnasium.vector.AsyncVectorEnv`` of each. Every measurement is repeated
-``--repeats`` times, interleaved, and the best is kept (robust to other load on the machine).
-The ratio env / bare is the share of time left to physics; the target is >= 0.70 for teacher.
+Measures, in one run and for each robot:
 
-The bare loop replays exactly the physics of the env's own run (the same states after each
-reset and the same controls), so the difference is the env's Python work: actions, reference
-lookup, observations, reward, termination, resets and Gymnasium's wrappers. The Mimic envs
-hold the default pose (zero action) by default: episodes end by pose deviation as the
-reference trots away. Ant-v5 gets uniform random actions.
+- ``MimicEnv`` through ``gym.make`` (teacher and student modes) and beside it the bare
+  ``mj_step`` x ``frame_skip`` of the very states and controls that run visited;
+- the batched env (``gym.make_vec(id, num_envs=N)``, teacher mode) for every N of
+  ``--num-envs-list`` and thread count of ``--threads``, and beside each its physics limit:
+  ``mujoco.rollout`` of the same models, states, controls and warm starts with the same
+  threads (the batched env's Python work is everything between those rollouts);
+- a ``gymnasium.vector.AsyncVectorEnv`` of ``--async-envs`` ``gym.make`` processes;
+- Gymnasium's ``Ant-v5`` alone and through ``gym.make_vec`` (``--peer-envs`` copies);
+- the resident memory of a process holding ``--memory-envs`` randomized Go2-W robots.
 
-    python benchmarks/env_throughput.py [--steps 3000] [--repeats 3] [--num-envs 2]
+Every measurement is repeated ``--repeats`` times, interleaved, and the best is kept
+(robust to other load on the machine). Steps/s count robot steps (N per batched step). The
+Mimic envs hold the default pose (zero action) by default: episodes end by pose deviation as
+the reference trots away, so resets are part of the measurement. Ant-v5 gets random actions.
+
+    python benchmarks/env_throughput.py [--steps 2000] [--repeats 2] [--num-envs-list 1,16,64,256]
 """
 
 from __future__ import annotations
@@ -21,6 +25,8 @@ from __future__ import annotations
 import dataclasses
 import functools
 import os
+import subprocess
+import sys
 import tempfile
 import time
 from dataclasses import dataclass
@@ -31,9 +37,11 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 from _common import parse_args, save_bar_plot, save_results
+from mujoco import rollout
 
 import mimic_envs
 from mimic_envs.envs import registered_ids
+from mimic_envs.envs.physics import usable_cores
 from mimic_envs.envs.synthetic import trot_reference
 from mimic_envs.references import write_npz_atomic
 
@@ -42,18 +50,27 @@ from mimic_envs.references import write_npz_atomic
 class Args:
     env_ids: str = "MimicGo2-Trot-v0,MimicGo2W-Trot-v0"
     """Comma-separated Mimic ids (a missing built-in falls back to a synthetic trot)."""
-    steps: int = 3000
-    """Control steps per measurement (per sub-env for the vector env)."""
-    repeats: int = 3
+    steps: int = 2000
+    """Control steps of each single-env measurement; batched runs take 4x as many robot steps
+    (at least 3 batched steps)."""
+    repeats: int = 2
     """Interleaved repetitions; the best throughput of each measurement is reported."""
-    num_envs: int = 2
-    """Processes of the AsyncVectorEnv (0 skips the vector measurements)."""
+    num_envs_list: str = "1,16,64,256"
+    """Robot counts N of the batched env ("" skips the batched measurements)."""
+    threads: str = "1,all"
+    """Physics thread counts of the batched env ("all": every usable core)."""
+    async_envs: int = 2
+    """Processes of the AsyncVectorEnv (0 skips it)."""
     policy: str = "zero"
     """Mimic actions: "zero" (hold the default pose) or "random" (uniform in [-1, 1])."""
     seed: int = 0
     """Seed for resets and random actions."""
     peer: str = "Ant-v5"
     """Gymnasium peer env ("" skips it)."""
+    peer_envs: int = 16
+    """Copies of the peer in ``gym.make_vec``."""
+    memory_envs: int = 256
+    """Randomized Go2-W robots whose process memory is measured (0 skips)."""
 
 
 def _fallback(env_id: str, folder: Path) -> tuple[str, dict[str, Any]]:
@@ -66,13 +83,14 @@ def _fallback(env_id: str, folder: Path) -> tuple[str, dict[str, Any]]:
     return f"Mimic{'Go2W' if robot == 'go2w' else 'Go2'}-Custom-v0", {"reference": str(path)}
 
 
-def _actions(space: gym.spaces.Box, policy: str, n: int, seed: int) -> np.ndarray:
+def _actions(space: gym.spaces.Box, policy: str, shape: tuple[int, ...], seed: int) -> np.ndarray:
     if policy == "zero":
-        return np.zeros((n, *space.shape), dtype=np.float32)
+        return np.zeros((*shape, *space.shape), dtype=np.float32)
     rng = np.random.default_rng(seed)
-    return rng.uniform(space.low, space.high, size=(n, *space.shape)).astype(np.float32)
+    return rng.uniform(space.low, space.high, size=(*shape, *space.shape)).astype(np.float32)
 
 
+# ---------------------------------------------------------------------------- single env
 def time_env(env: gym.Env, actions: np.ndarray, seed: int) -> float:
     """Steps per second of ``env.step`` over ``actions`` (resets included)."""
     env.reset(seed=seed)
@@ -89,51 +107,40 @@ def time_env(env: gym.Env, actions: np.ndarray, seed: int) -> float:
     return len(actions) / (time.perf_counter() - t0)
 
 
-def record_physics(env: gym.Env, actions: np.ndarray, seed: int) -> list[tuple[Any, np.ndarray]]:
-    """Replay ``actions`` through ``env`` as :func:`time_env` does, recording the physics input
-    of every step: the controls, and the full state after each reset (``None`` otherwise)."""
+def time_bare(env: gym.Env, actions: np.ndarray, seed: int) -> float:
+    """Steps per second of bare ``mj_step(model, data, nstep=frame_skip)`` on the states and
+    controls the env's own run visits (resets restore the recorded state)."""
     u = env.unwrapped
-    d = u.data
-
-    def state() -> tuple[np.ndarray, ...]:
-        return d.qpos.copy(), d.qvel.copy(), d.qacc_warmstart.copy(), d.act.copy()
-
     env.reset(seed=seed)
-    out, fresh = [], state()
+    record = []
+    d = u.data
+    fresh = (d.qpos.copy(), d.qvel.copy())
     for a in actions:
         _, _, term, trunc, _ = env.step(a)
-        out.append((fresh, d.ctrl.copy()))
+        record.append((fresh, u.data.ctrl.copy()))
         fresh = None
         if term or trunc:
             env.reset()
-            fresh = state()
-    return out
-
-
-def time_bare(env: gym.Env, actions: np.ndarray, seed: int) -> float:
-    """Steps per second of bare ``mj_step(model, data, nstep=frame_skip)`` on the very states
-    and controls the env's own run visits (resets restore the recorded state; each step writes
-    the recorded controls, as the env does), so both simulate the same physics."""
-    u = env.unwrapped
-    record = record_physics(env, actions, seed)
+            d = u.data
+            fresh = (d.qpos.copy(), d.qvel.copy())
     model, frame_skip = u.model, u.frame_skip
     data = mujoco.MjData(model)
     t0 = time.perf_counter()
     for fresh, ctrl in record:
         if fresh is not None:
-            data.qpos[:], data.qvel[:], data.qacc_warmstart[:], data.act[:] = fresh
+            data.qpos[:], data.qvel[:] = fresh
         data.ctrl[:] = ctrl
         mujoco.mj_step(model, data, nstep=frame_skip)
     return len(record) / (time.perf_counter() - t0)
 
 
-def time_vector(make: Any, num_envs: int, actions: np.ndarray, seed: int) -> float:
+def time_async(make: Any, num_envs: int, actions: np.ndarray, seed: int) -> float:
     """Total steps per second of an AsyncVectorEnv of ``num_envs`` processes."""
     venv = gym.vector.AsyncVectorEnv([make] * num_envs)
     try:
         venv.reset(seed=seed)
         batch = np.repeat(actions[:, None], num_envs, axis=1)
-        for a in batch[:50]:
+        for a in batch[:20]:
             venv.step(a)
         t0 = time.perf_counter()
         for a in batch:
@@ -143,66 +150,176 @@ def time_vector(make: Any, num_envs: int, actions: np.ndarray, seed: int) -> flo
         venv.close()
 
 
+# --------------------------------------------------------------------------- batched env
+def time_batched(venv: Any, actions: np.ndarray, seed: int) -> tuple[float, float]:
+    """(steps/s of the batched env, steps/s of its physics alone) over ``actions`` (K, N, na).
+
+    The physics limit replays, through a rollout pool with the env's thread count, the states,
+    controls and warm starts that each of the env's steps handed to the physics."""
+    core = venv.unwrapped.core
+    b = core.backend
+    venv.reset(seed=seed)
+    for a in actions[:3]:
+        venv.step(a)
+    venv.reset(seed=seed)
+    states, ctrls, warm = [], [], []
+    t0 = time.perf_counter()
+    for a in actions:
+        venv.step(a)
+    env_sps = actions.shape[0] * actions.shape[1] / (time.perf_counter() - t0)
+    # record the physics inputs of the same run (a second pass, outside the timing)
+    step = b.step
+
+    def recording_step(ctrl: np.ndarray, nstep: int) -> np.ndarray:
+        states.append(b.state.copy())
+        warm.append(b.warmstart.copy())
+        ctrls.append(np.repeat(ctrl[:, None, :], nstep, axis=1))
+        return step(ctrl, nstep)
+
+    b.step = recording_step
+    try:
+        venv.reset(seed=seed)
+        for a in actions:
+            venv.step(a)
+    finally:
+        del b.step
+    pool = rollout.Rollout(nthread=b.num_threads) if b.num_threads > 1 else None
+    datas = [mujoco.MjData(b.models[0]) for _ in range(b.num_threads)]
+    n, fs = actions.shape[1], core.frame_skip
+    out_s = np.zeros((n, fs, b.nstate))
+    out_d = np.zeros((n, fs, b.models[0].nsensordata))
+    t0 = time.perf_counter()
+    for s, c, w in zip(states, ctrls, warm, strict=True):
+        kw = {"nstep": fs, "initial_warmstart": w, "state": out_s, "sensordata": out_d,
+              "skip_checks": True}  # fmt: skip
+        if pool is not None:
+            pool.rollout(b.models, datas, s, c, **kw)
+        else:
+            rollout.rollout(b.models, datas, s, c, **kw)
+    phys_sps = len(states) * n / (time.perf_counter() - t0)
+    if pool is not None:
+        pool.close()
+    return env_sps, phys_sps
+
+
+def memory_mib(env_id: str, num_envs: int) -> float:
+    """Peak resident memory (MiB) of a fresh process holding ``num_envs`` randomized robots
+    after 20 steps."""
+    code = (
+        "import resource, numpy as np, gymnasium as gym, mimic_envs\n"
+        f"v = gym.make_vec({env_id!r}, num_envs={num_envs}, randomize=True)\n"
+        "v.reset(seed=0)\n"
+        "for _ in range(20): v.step(np.zeros(v.action_space.shape))\n"
+        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    return float(out.stdout.strip().splitlines()[-1])
+
+
 def main() -> None:
     args = parse_args(Args, __doc__)
     os.environ.setdefault("MUJOCO_GL", "egl")
     tmp = Path(tempfile.mkdtemp(prefix="env_throughput_"))
+    cores = usable_cores()
+    thread_counts = sorted({cores if t == "all" else int(t) for t in args.threads.split(",") if t})
+    ns = [int(x) for x in args.num_envs_list.split(",") if x]
 
-    # ---- build every measurement as (name, group, function) ----
-    plan: list[tuple[str, str, Any]] = []
+    # ---- build every measurement as (name, group, N, threads, function) ----
+    plan: list[tuple[str, str, int, int, Any]] = []
     for env_id in [e for e in args.env_ids.split(",") if e]:
         make_id, kwargs = _fallback(env_id, tmp)
         envs = {m: gym.make(make_id, obs_mode=m, **kwargs) for m in ("teacher", "student")}
-        acts = _actions(envs["teacher"].action_space, args.policy, args.steps, args.seed)
-        plan.append((f"{env_id} bare mj_step x{envs['teacher'].unwrapped.frame_skip}", env_id,
+        space = envs["teacher"].action_space
+        acts = _actions(space, args.policy, (args.steps,), args.seed)
+        frame_skip = envs["teacher"].unwrapped.frame_skip
+        plan.append((f"{env_id} bare mj_step x{frame_skip}", env_id, 1, 1,
                      functools.partial(time_bare, envs["teacher"], acts, args.seed)))  # fmt: skip
         for mode, env in envs.items():
-            plan.append((f"{env_id} {mode}", env_id,
+            plan.append((f"{env_id} {mode}", env_id, 1, 1,
                          functools.partial(time_env, env, acts, args.seed)))  # fmt: skip
-        if args.num_envs:
+        for n in ns:
+            k = max(3, 4 * args.steps // n)
+            batch_acts = _actions(space, args.policy, (k, n), args.seed)
+            for th in thread_counts:
+                venv = gym.make_vec(make_id, num_envs=n, num_threads=min(th, cores), **kwargs)
+                timer = functools.partial(time_batched, venv, batch_acts, args.seed)
+                plan.append((f"{env_id} batched N={n}", env_id, n, th, timer))
+        if args.async_envs:
             make = functools.partial(gym.make, make_id, obs_mode="teacher", **kwargs)
-            timer = functools.partial(time_vector, make, args.num_envs, acts, args.seed)
-            plan.append((f"{env_id} teacher AsyncVectorEnv", env_id, timer))
+            timer = functools.partial(time_async, make, args.async_envs, acts, args.seed)
+            plan.append((f"{env_id} teacher AsyncVectorEnv", env_id, args.async_envs, 1, timer))
     if args.peer:
         peer = gym.make(args.peer)
-        acts = _actions(peer.action_space, "random", args.steps, args.seed)
-        plan.append((f"{args.peer} bare mj_step x{peer.unwrapped.frame_skip}", args.peer,
-                     functools.partial(time_bare, peer, acts, args.seed)))  # fmt: skip
-        plan.append((args.peer, args.peer, functools.partial(time_env, peer, acts, args.seed)))
-        if args.num_envs:
-            make = functools.partial(gym.make, args.peer)
-            timer = functools.partial(time_vector, make, args.num_envs, acts, args.seed)
-            plan.append((f"{args.peer} AsyncVectorEnv", args.peer, timer))
+        acts = _actions(peer.action_space, "random", (args.steps,), args.seed)
+        plan.append(
+            (args.peer, args.peer, 1, 1, functools.partial(time_env, peer, acts, args.seed))
+        )
+        if args.peer_envs:
+            pv = gym.make_vec(args.peer, num_envs=args.peer_envs)
+            pacts = _actions(peer.action_space, "random", (max(3, args.steps // 4),
+                                                           args.peer_envs), args.seed)  # fmt: skip
 
-    best: dict[str, float] = {}
+            def time_peer(pv: Any = pv, pacts: np.ndarray = pacts) -> float:
+                pv.reset(seed=args.seed)
+                t0 = time.perf_counter()
+                for a in pacts:
+                    pv.step(a)
+                return pacts.shape[0] * pacts.shape[1] / (time.perf_counter() - t0)
+
+            plan.append((f"{args.peer} gym.make_vec N={args.peer_envs}", args.peer,
+                         args.peer_envs, 1, time_peer))  # fmt: skip
+
+    best: dict[tuple[str, int], float] = {}
+    best_phys: dict[tuple[str, int], float] = {}
     for r in range(args.repeats):
-        for name, _, fn in plan:
-            sps = fn()
-            best[name] = max(best.get(name, 0.0), sps)
-        print(f"repeat {r + 1}/{args.repeats} done")
+        for name, _, _, th, fn in plan:
+            out = fn()
+            sps, phys = out if isinstance(out, tuple) else (out, None)
+            best[name, th] = max(best.get((name, th), 0.0), sps)
+            if phys is not None:
+                best_phys[name, th] = max(best_phys.get((name, th), 0.0), phys)
+        print(f"repeat {r + 1}/{args.repeats} done", flush=True)
 
     # ---- report ----
     rows = []
-    for name, group, _ in plan:
-        bare = next(best[n] for n, g, _ in plan if g == group and "bare" in n)
-        procs = args.num_envs if "AsyncVectorEnv" in name else 1
-        sps = best[name]
+    for name, group, n, th, _ in plan:
+        single = best.get((f"{group} teacher", 1))
+        bare = next((best[k] for k in best if k[0].startswith(f"{group} bare")), None)
+        sps = best[name, th]
+        phys = best_phys.get((name, th), bare if name == f"{group} teacher" else None)
         rows.append({
-            "name": name, "group": group, "processes": procs,
-            "perf/steps_per_sec": sps, "perf/us_per_step": 1e6 / sps,
-            "perf/ratio_to_bare": sps / bare / procs,
+            "name": name, "group": group, "num_envs": n, "threads": th,
+            "perf/steps_per_sec": sps, "perf/physics_steps_per_sec": phys,
+            "perf/ratio_to_physics": sps / phys if phys else None,
+            "perf/ratio_to_single_env": sps / single if single else None,
         })  # fmt: skip
+    mem = None
+    if args.memory_envs:
+        mem_id = next((e for e in args.env_ids.split(",") if e.startswith("MimicGo2W")), None)
+        if mem_id is not None and mem_id in registered_ids():
+            mem = memory_mib(mem_id, args.memory_envs)
     print()
-    print(f"{'measurement':48s} {'procs':>5s} {'steps/s':>9s} {'us/step':>8s} {'env/bare':>8s}")
+    head = f"{'measurement':44s} {'thr':>3s} {'steps/s':>9s} {'physics':>9s} {'/phys':>6s}"
+    head += f" {'/single':>7s}"
+    print(head)
+    print("-" * len(head))
     for row in rows:
-        print(f"{row['name']:48s} {row['processes']:5d} {row['perf/steps_per_sec']:9.0f} "
-              f"{row['perf/us_per_step']:8.1f} {row['perf/ratio_to_bare']:8.2f}")  # fmt: skip
-    print("(vector rows: steps/s summed over processes; env/bare per process vs 1-process bare)")
-    path = save_results("env_throughput", dataclasses.asdict(args) | {"cpus": os.cpu_count(),
-                        "mimicagent": mimic_envs.__version__}, rows)  # fmt: skip
-    labels = [f"{r['name']} ({r['processes']}p)" for r in rows]
-    plot = save_bar_plot(path.with_suffix(".png"), labels, [r["perf/steps_per_sec"] for r in rows],
-                         "env steps / s", "env.step vs bare mj_step vs Ant-v5")  # fmt: skip
+        phys, rp, rs = (row[k] for k in ("perf/physics_steps_per_sec", "perf/ratio_to_physics",
+                                         "perf/ratio_to_single_env"))  # fmt: skip
+        print(f"{row['name']:44s} {row['threads']:3d} {row['perf/steps_per_sec']:9.0f} "
+              f"{phys or float('nan'):9.0f} {rp or float('nan'):6.2f} "
+              f"{rs or float('nan'):7.2f}")  # fmt: skip
+    print(f"(steps/s: robot steps; physics: mujoco bare / rollout of the same inputs and threads; "
+          f"/single: against the single MimicEnv teacher row; {cores} usable cores)")  # fmt: skip
+    if mem is not None:
+        print(f"memory: {args.memory_envs} randomized Go2-W robots, peak RSS {mem:.0f} MiB")
+    meta = dataclasses.asdict(args) | {"cpus": cores, "mimicagent": mimic_envs.__version__,
+                                       "memory_mib": mem}  # fmt: skip
+    path = save_results("env_throughput", meta, rows)
+    labels = [f"{r['name']} ({r['threads']}t)" for r in rows]
+    values = [r["perf/steps_per_sec"] for r in rows]
+    plot = save_bar_plot(path.with_suffix(".png"), labels, values, "env steps / s",
+                         "batched env vs MimicEnv vs physics vs Ant-v5")  # fmt: skip
     print(f"wrote {path}" + (f" and {plot}" if plot else ""))
 
 
