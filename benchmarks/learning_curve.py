@@ -6,7 +6,8 @@ In one run this script
 2. evaluates the trained policy, a random policy and the zero-action policy with the same
    episodes: imitation reward per step and the tracking errors E_RP ... E_AV,
 3. measures the training throughput (env steps/s) of every built-in trainer on the same env
-   over ``--throughput-steps`` steps (dagger distils the PPO policy just trained),
+   over ``--throughput-steps`` steps, on the old path (one process or env object per robot)
+   and on the new batched env (dagger distils the PPO policy just trained),
 
 prints a plain-text table, writes JSON to ``benchmarks/results/`` and a plot of the
 learning curve next to it.
@@ -75,27 +76,32 @@ def main() -> None:
             args.env_id, pol, episodes=args.episodes, robustness_episodes=0, seed=args.seed
         )
 
-    # 3. throughput of every trainer
-    throughput = {"sb3-ppo (budget run)": run.steps_per_second}
-    for name, overrides in (
-        ("sb3-ppo", {}),
-        ("torchrl-ppo", {}),
-        ("dagger", {"teacher": str(run.policy_dir)}),
-    ):
-        try:
-            tr = get_trainer(name)
-            res = tr.train(
-                args.env_id,
-                tr.make_config(args.env_id, overrides),
-                out / f"tp-{name}",
-                seed=args.seed,
-                steps=args.throughput_steps,
-                progress=False,
-            )
-            throughput[name] = res.steps_per_second
-        except Exception as exc:
-            throughput[name] = float("nan")
-            print(f"  {name}: failed ({type(exc).__name__}: {exc})")
+    # 3. throughput of every trainer, old path (a process or an env object per robot) and new
+    #    (the batched env), same network sizes, measured one after the other in this run
+    throughput: dict[str, float] = {"sb3-ppo (budget run)": run.steps_per_second}
+    paths = {
+        "sb3-ppo": ({"vec_env": "subproc", "n_envs": 2, "n_steps": 1024}, {}),
+        "torchrl-ppo": ({"vec_env": "serial"}, {}),
+        "dagger": ({"vec_env": "serial", "teacher": str(run.policy_dir)},
+                   {"teacher": str(run.policy_dir)}),
+    }  # fmt: skip
+    for name, (old, new) in paths.items():
+        for label, overrides in (("old", old), ("new", new)):
+            key = f"{name} ({label} path)"
+            try:
+                tr = get_trainer(name)
+                res = tr.train(
+                    args.env_id,
+                    tr.make_config(args.env_id, {"checkpoint_every": 0, **overrides}),
+                    out / f"tp-{name}-{label}",
+                    seed=args.seed,
+                    steps=args.throughput_steps,
+                    progress=False,
+                )
+                throughput[key] = res.steps_per_second
+            except Exception as exc:
+                throughput[key] = float("nan")
+                print(f"  {key}: failed ({type(exc).__name__}: {exc})")
 
     # report
     print(f"\n{args.env_id}: sb3-ppo trained {run.env_steps:,} steps in {run.seconds / 60:.1f} min")
@@ -116,9 +122,13 @@ def main() -> None:
     print(
         f"(maximum imitation reward per step: {evals['ppo']['max_imitation_reward_per_step']:.3f})"
     )
-    print("\ntraining throughput (env steps/s, this machine)")
+    print("\ntraining throughput (env steps/s, this machine; old path: SubprocVecEnv / SerialEnv /")
+    print("envs in turn, new path: the batched MimicVecEnv)")
     for name, sps in throughput.items():
-        print(f"  {name:22s} {sps:10.0f}")
+        print(f"  {name:26s} {sps:10.0f}")
+    for name in paths:
+        o, n = throughput[f"{name} (old path)"], throughput[f"{name} (new path)"]
+        print(f"  {name:26s} new / old = {n / o:.2f}")
 
     plot = _plot(out / "ppo" / "tb" / "progress.csv", args)
     path = save_results(

@@ -15,12 +15,13 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
+from mimic_envs.envs import rewards
 from mimic_envs.envs.config import MimicEnvConfig
 from mimic_envs.envs.core import REASONS, MimicCore
 from mimic_envs.envs.imitation_env import MimicEnv, build_core
 from mimic_envs.references import Reference
 
-_REASON_NAMES = np.array(REASONS, dtype=object)
+_REASON_NAMES = np.array([r or "" for r in REASONS])
 
 
 def check_num_envs(num_envs: Any) -> int:
@@ -33,28 +34,31 @@ def check_num_envs(num_envs: Any) -> int:
 class MimicVecEnv(gym.vector.VectorEnv):
     r"""N robots imitating one reference, stepped together (see :class:`MimicEnv` for the task).
 
-    Everything is computed for all robots at once by one core (:mod:`mimic_envs.envs.core`,
-    which ``MimicEnv`` runs with N = 1): physics by MuJoCo's multithreaded rollout,
-    everything else by array operations. Robot i behaves exactly like a ``gym.make`` env: with
-    the same seeds and actions it gives the same observations, rewards, terminations and
-    resets; robot i of ``reset(seed=s)`` lives the episode of ``gym.make(...).reset(seed=s +
-    i)`` (Gymnasium's convention for vector seeds), with its own randomized model.
+        Everything is computed for all robots at once by one core (:mod:`mimic_envs.envs.core`,
+        which ``MimicEnv`` runs with N = 1): physics by MuJoCo's multithreaded rollout,
+        everything else by array operations. Robot i behaves exactly like a ``gym.make`` env: with
+        the same seeds and actions it gives the same observations, rewards, terminations and
+        resets; robot i of ``reset(seed=s)`` lives the episode of ``gym.make(...).reset(seed=s +
+        i)`` (Gymnasium's convention for vector seeds), with its own randomized model.
 
-    ## Autoreset
-    ``metadata["autoreset_mode"]`` is ``AutoresetMode.SAME_STEP``: when robot i terminates or
-    truncates, ``step`` resets it at once (drawing from its own generator) and returns its
-    first observation of the new episode; the last observation of the finished episode is in
-    ``info["final_obs"][i]`` and that step's info in ``info["final_info"]`` (both masked by
-    ``info["_final_obs"]``). Rewards, terminated and truncated describe the finished step.
+        ## Autoreset
+        ``metadata["autoreset_mode"]`` is ``AutoresetMode.SAME_STEP``: when robot i terminates or
+        truncates, ``step`` resets it at once (drawing from its own generator) and returns its
+        first observation of the new episode; the last observation of the finished episode is in
+        ``info["final_obs"][i]`` and that step's info in ``info["final_info"]`` (both masked by
+        ``info["_final_obs"]``). Rewards, terminated and truncated describe the finished step.
+    ``reset`` returns an info with the same keys as ``step`` (terms and errors NaN), so that
+    libraries which infer fixed info specs (torchrl's ``GymWrapper``) read it as is.
 
-    ## Info
-    Arrays of shape (N,): ``reward_terms`` and ``tracking_errors`` (dicts of them, as in
-    ``MimicEnv``), ``termination_reason`` (object array: a string or None), ``diverged``,
-    ``action_nan``, ``phase``, ``cycle``.
+        ## Info
+        Arrays of shape (N,): ``reward_terms`` and ``tracking_errors`` (dicts of them, as in
+        ``MimicEnv``), ``termination_reason`` (strings; ``""`` where ``MimicEnv`` says None),
+        ``diverged``, ``action_nan``, ``phase``, ``cycle``, ``reference_index``, and
+        ``dr_params`` (N, 7).
 
-    ## Arguments
-    Those of :class:`MimicEnv`, plus ``num_envs`` (N >= 1) and ``num_threads`` (physics
-    threads, 1 .. usable cores; default all of them).
+        ## Arguments
+        Those of :class:`MimicEnv`, plus ``num_envs`` (N >= 1) and ``num_threads`` (physics
+        threads, 1 .. usable cores; default all of them).
     """
 
     metadata: ClassVar[dict[str, Any]] = {
@@ -138,16 +142,31 @@ class MimicVecEnv(gym.vector.VectorEnv):
         rows = np.arange(n)
         core.reset_rows(rows, phase)
         obs = core.observe_rows(rows)
-        tr = core.track
-        info = {"phase": tr.phase[core.index], "reference_index": core.index.copy(),
-                "dr_params": core.dr_params.copy()}  # fmt: skip
-        return obs, info
+        return obs, self._reset_info()
+
+    def _reset_info(self) -> dict[str, Any]:
+        """The step info's keys (terms and errors NaN: no step yet) plus the reset's own."""
+        core, n = self.core, self.num_envs
+        nan = np.full(n, np.nan)
+        return {
+            "reward_terms": {k: nan.copy() for k in rewards.TERM_NAMES},
+            "tracking_errors": {k: nan.copy() for k in rewards.TRACKING_ERRORS},
+            "termination_reason": np.full(n, "", dtype=_REASON_NAMES.dtype),
+            "diverged": np.zeros(n, dtype=bool),
+            "action_nan": np.zeros(n, dtype=bool),
+            "phase": core.track.phase[core.index],
+            "cycle": core.cycle.copy(),
+            "reference_index": core.index.copy(),
+            "dr_params": core.dr_params.copy(),
+        }
 
     def step(self, actions: Any) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """Step every robot; finished robots are reset in the same call (SAME_STEP)."""
         core = self.core
         obs, reward, terminated, truncated, info = core.step(actions)
         info["termination_reason"] = _REASON_NAMES[info["termination_reason"]]
+        info["reference_index"] = core.index.copy()
+        info["dr_params"] = core.dr_params.copy()
         done = terminated | truncated
         if done.any():
             rows = np.flatnonzero(done)

@@ -49,7 +49,7 @@ def test_robot_i_lives_the_episode_of_gym_make_with_seed_plus_i(env_id, mode):
         for i, env in enumerate(envs):
             obs, rew, term, trunc, info = env.step(actions[i])
             assert (term, trunc) == (term_v[i], trunc_v[i])
-            assert info["termination_reason"] == info_v["termination_reason"][i]
+            assert (info["termination_reason"] or "") == info_v["termination_reason"][i]
             assert rew == pytest.approx(rew_v[i], abs=1e-9)
             for k, v in info["reward_terms"].items():
                 assert v == pytest.approx(info_v["reward_terms"][k][i], abs=1e-9)
@@ -76,7 +76,7 @@ def test_autoreset_is_same_step_with_the_final_observation_in_info():
             break
     assert term[0] or trunc[0]
     assert info["_final_obs"][0] and info["final_obs"][0].shape == obs[0].shape
-    assert info["final_info"]["termination_reason"][0] is not None
+    assert info["final_info"]["termination_reason"][0] != ""
     # the returned observation is the first one of the new episode, not the final one
     assert not np.array_equal(info["final_obs"][0], obs[0])
     assert venv.core.steps[0] == 0 and venv.core.steps[1] == step + 1
