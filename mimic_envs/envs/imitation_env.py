@@ -11,7 +11,8 @@ import numpy as np
 from gymnasium import spaces
 
 from mimic_envs import references, robots
-from mimic_envs.envs.config import MimicEnvConfig, make_config
+from mimic_envs.envs import observations, rewards
+from mimic_envs.envs.config import MimicEnvConfig, RewardConfig, make_config
 from mimic_envs.envs.core import REASONS, MimicCore
 from mimic_envs.references import Reference
 
@@ -20,6 +21,10 @@ class MimicEnv(gym.Env):
     r"""Imitate a kinematic reference trajectory with a simulated Unitree Go2 or Go2-W.
 
     ## Description
+    ``MimicEnv`` is the N = 1 view of the batched core that ``gym.make_vec`` runs for N
+    robots (:class:`~mimic_envs.envs.MimicVecEnv`); every reward term and observation channel
+    is one named function in :mod:`~mimic_envs.envs.rewards` / :mod:`~.observations`, and the
+    tables below are generated from those declarations.
     Goal-conditioned motion imitation after DeepMimic (Peng et al. 2018), as in the MimicAgent
     paper: a policy drives the robot's PD-controlled joints (and the Go2-W's wheels) so that
     the simulated motion follows a reference trajectory from the registry (or any ``.npz``
@@ -63,31 +68,7 @@ class MimicEnv(gym.Env):
     the reference one control step ahead (the target the next action is rewarded against);
     the lookahead rows are +1, +5, +10 steps ahead. Values are raw physical quantities.
 
-    | channel | teacher idx | student idx | unit | meaning (Go2 / Go2-W indices) |
-    |---|---|---|---|---|
-    | proprio/root_quat | 0-3 | | - | base orientation, world (free joint ``root``) |
-    | proprio/projected_gravity | | 0-2 | - | gravity direction, body |
-    | proprio/root_ang_vel | 4-6 | 3-5 | rad/s | base angular velocity, body |
-    | proprio/joint_pos | 7-18 | 6-17 | rad | 12 leg hinge joints ``*_joint`` |
-    | proprio/joint_vel | 19-30 / 19-34 | 18-29 / 18-33 | rad/s | legs (+ 4 wheels) |
-    | proprio/last_action | 31-42 / 35-50 | 30-41 / 34-49 | - | previous action, clipped |
-    | goal/root_pos_error | 43-45 / 51-53 | | m | reference minus base position, body |
-    | goal/ref_root_quat | 46-49 / 54-57 | | - | reference orientation, world |
-    | goal/ref_projected_gravity | | 42-44 / 50-52 | - | gravity direction, ref (no yaw) |
-    | goal/ref_lin_vel | 50-52 / 58-60 | 45-47 / 53-55 | m/s | reference velocity, ref |
-    | goal/ref_ang_vel | 53-55 / 61-63 | 48-50 / 56-58 | rad/s | reference ang. velocity, ref |
-    | goal/ref_joint_pos | 56-67 / 64-75 | 51-62 / 59-70 | rad | reference joint angles |
-    | goal/ref_joint_vel | 68-79 / 76-91 | 63-74 / 71-86 | rad/s | reference joint (+ wheel) vel. |
-    | goal/phase | 80-82 / 92-94 | 75-77 / 87-89 | - | phi, sin 2 pi phi, cos 2 pi phi |
-    | goal/ee_error | 83-94 / 95-106 | 78-89 / 90-101 | m | ref - actual sites ``*_foot``, body |
-    | privileged/base_lin_vel | 95-97 / 107-109 | | m/s | base velocity, body |
-    | privileged/link_pos | 98-133 / 110-145 | | m | thighs, calves, end effectors, body |
-    | privileged/base_height | 134 / 146 | | m | base height above the floor |
-    | privileged/contacts | 135-138 / 147-150 | | - | geoms ``*_foot`` / ``*_wheel`` touch (0/1) |
-    | privileged/lookahead_root_offset | 139-147 / 151-159 | | m | ref - base position, body |
-    | privileged/lookahead_joint_pos | 148-183 / 160-195 | | rad | reference joint angles |
-    | privileged/dr_params | 184-190 / 196-202 | | - | randomization, 0 = nominal |
-    | history | | 90-2189 / 102-2601 | - | student proprio of the last 50 steps |
+    {observation_table}
 
     The history holds the student proprio frames (42 / 50 values) of the previous 50 control
     steps, oldest first, filled with the first frame at reset. With observation noise on,
@@ -99,21 +80,7 @@ class MimicEnv(gym.Env):
     DeepMimic env (see :class:`~mimic_envs.envs.config.RewardConfig`); each is the config
     field ``reward__<term>_weight`` / ``reward__<term>_scale``.
 
-    | term | e (imitation) or c (cost) | w | k |
-    |---|---|---|---|
-    | reward_joint_pos | sum (q - q_ref)^2 over 12 leg joints | 0.5 | 0.25 |
-    | reward_joint_vel | sum (dq - dq_ref)^2 over legs + wheels | 0.1 | 0.01 |
-    | reward_root_pos | abs(p - p_ref)^2, world | 0.075 | 5 |
-    | reward_root_rot | angle(q_base, q_ref)^2 | 0.075 | 0.5 |
-    | reward_root_lin_vel | abs(v - v_ref)^2, world | 0.05 | 1 |
-    | reward_root_ang_vel | abs(w - w_ref)^2, world | 0.05 | 0.1 |
-    | reward_end_effector | sum abs((x_f - p) - (x_f_ref - p_ref))^2, world | 0.15 | 10 |
-    | cost_action_rate | sum (a_t - a_t-1)^2 | -0.01 | |
-    | cost_joint_vel | sum dq^2 (legs) | -1e-5 | |
-    | cost_joint_acc | sum ((dq_t - dq_t-1) / dt)^2 (legs) | -2.5e-7 | |
-    | cost_joint_pos_limit | rad outside 95 % of each joint range | -1 | |
-    | cost_joint_vel_limit | rad/s beyond 90 % of the velocity limits | -0.1 | |
-    | cost_torque_limit | N m beyond 90 % of the torque limits | -0.01 | |
+    {reward_table}
 
     Exact tracking earns the maximum imitation reward, ``env.unwrapped.max_imitation_reward``
     (1.0 by default). ``info["tracking_errors"]`` gives the paper's ``E_RP`` (m), ``E_RR``
@@ -361,6 +328,16 @@ class MimicEnv(gym.Env):
             self._renderer.close()
             self._renderer = None
         self.core.close()
+
+
+def _indent(text: str) -> str:
+    return text.replace("\n", "\n    ")
+
+
+MimicEnv.__doc__ = (MimicEnv.__doc__ or "").replace(
+    "{observation_table}", _indent(observations.markdown_table())
+).replace("{reward_table}", _indent(rewards.markdown_table(rewards.RewardParams.from_config(
+    RewardConfig()))))  # fmt: skip
 
 
 def _first(obs: Any) -> Any:

@@ -228,6 +228,27 @@ def compute_pool(s: BatchState, layouts: Layouts) -> Any:
     return xp.concat([CHANNELS[n].fn(s) for n in layouts.pool], axis=1)
 
 
+def markdown_table(num_lookahead: int = 3, history: int = 50) -> str:
+    """The channels as a markdown table with their teacher and student indices (Go2 / Go2-W)."""
+    go2, go2w = build_layouts(12, 12, num_lookahead, history), build_layouts(16, 16, num_lookahead,
+                                                                             history)  # fmt: skip
+
+    def idx(lay: dict[str, slice], lay_w: dict[str, slice], name: str) -> str:
+        if name not in lay:
+            return ""
+        a, b = lay[name], lay_w[name]
+        one = f"{a.start}" if a.stop - a.start == 1 else f"{a.start}-{a.stop - 1}"
+        other = f"{b.start}" if b.stop - b.start == 1 else f"{b.start}-{b.stop - 1}"
+        return one if one == other else f"{one} / {other}"
+
+    rows = ["| channel | teacher idx | student idx | unit | meaning |", "|---" * 5 + "|"]
+    for name in (*POOL, HISTORY):
+        unit, meaning = CHANNEL_DOCS[name]
+        rows.append(f"| {name} | {idx(go2.teacher, go2w.teacher, name)} | "
+                    f"{idx(go2.student, go2w.student, name)} | {unit} | {meaning} |")  # fmt: skip
+    return "\n".join(rows)
+
+
 def layout_table(layout: dict[str, slice]) -> str:
     """A plain-text table of a layout (index range, size, unit, meaning) for docs and logs."""
     rows = []

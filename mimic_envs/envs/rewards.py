@@ -281,6 +281,7 @@ def markdown_table(params: RewardParams) -> str:
     ]
     for t in TERMS:
         k = f"{params.scales[t.name]:g}" if t.kind == "reward" else ""
-        rows.append(f"| {t.name} | {t.formula} | {t.unit} | {params.weights[t.name]:g} | {k} | "
+        formula = t.formula.rstrip(".").replace("|", "\\|")
+        rows.append(f"| {t.name} | {formula} | {t.unit} | {params.weights[t.name]:g} | {k} | "
                     f"{t.source} |")  # fmt: skip
     return "\n".join(rows)

@@ -31,8 +31,11 @@ class SB3PPOConfig:
     total_steps: int = 2_000_000
     """Environment steps to train for (``--steps`` overrides)."""
     n_envs: int = 16
-    """Robots simulated together. 16 ran fastest per env step with the learner here (2 cores;
-    see the README's training figures); the PPO batch stays n_envs x n_steps = 2048."""
+    """Robots simulated together in one batched env; the PPO batch stays n_envs x n_steps =
+    2048. Measured on the 2-core development machine (shared, noisy), 20k steps each:
+    8 -> 2.1k, 16 -> 3.0k, 32 -> 4.1k, 64 -> 4.3k env steps/s; 16 keeps a 128-step (2.6 s)
+    rollout per robot, which the earlier 1024-step default suggests PPO needs here more than
+    the 1.4x of 32 robots with 64-step rollouts."""
     vec_env: str = "batched"
     """``"batched"`` (all robots in one process, :class:`~mimic_envs.envs.MimicVecEnv` on every
     core), ``"subproc"`` (SubprocVecEnv, one process per env: the old path) or ``"dummy"``."""
