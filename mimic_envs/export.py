@@ -205,7 +205,7 @@ def describe_deployment(env: Any) -> dict[str, Any]:
 
     u = env.unwrapped
     spec, cfg, model = u.robot_spec, u.config, u.model
-    mapper = u._actions
+    mapper = u.core.actions
     nw = spec.num_wheels
     joints = list(spec.joint_names) + list(spec.wheel_joint_names)
     ff = cfg.control.reference_feedforward
