@@ -2,14 +2,20 @@
 
 prompt -> reference (offline backend: the built-in library) -> unit tests -> registry ->
 short PPO run on CPU -> evaluation -> videos and a one-page summary in the output folder.
+
+The demo keeps to a time budget: training stops at ``steps`` or after ``train_minutes``,
+whichever comes first, and the other phases are estimated from a one-second measurement on
+this machine, so the ETA printed at the start is an honest upper bound. Every phase is timed
+and the times go into the summary.
 """
 
 from __future__ import annotations
 
-import csv
+import dataclasses
 import json
-import math
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -18,6 +24,16 @@ from mimic_cli.commands.evaluate import clean
 from mimic_cli.main import CommandError
 
 DEFAULT_PROMPT = "the quadruped trots forward with a symmetric diagonal gait"
+EPISODE_S = 10.0
+"""Length of the evaluation episodes, s."""
+VIDEO_FPS = 50 / 3
+"""Frame rate of both videos, 16.7 fps: the policy video draws every 3rd control step."""
+VIDEO_SIZE = (480, 360)
+"""Width and height of both videos, px."""
+REFERENCE_VIDEO_S = 4.0
+"""The reference video shows this many seconds of the cyclic reference."""
+STILL_AT_S = 2.0
+"""Time of the still frame of the policy beside its ghost in the summary, s."""
 
 
 @dataclass(frozen=True)
@@ -25,13 +41,16 @@ class DemoArgs:
     """Settings of ``mimic demo`` (each has a CLI flag of the same name)."""
 
     out: Path = Path("mimic_demo")
-    """Output folder: reference.mp4, policy.mp4, summary.png, summary.md, eval.json, run/."""
+    """Output folder: summary.md, summary.png, policy.mp4, policy_frame.png, reference.mp4,
+    eval.json, run/."""
     prompt: str = DEFAULT_PROMPT
     """Skill prompt; offline, it must match a built-in skill."""
     robot: str = "go2"
     """Robot to generate the skill for."""
     steps: int = 200_000
-    """PPO environment steps (about 3-4 minutes on 2 cores)."""
+    """PPO environment steps (training stops here or at ``train_minutes``)."""
+    train_minutes: float = 3.5
+    """Wall-clock cap on training, min (keeps the demo under 5 minutes on a slow machine)."""
     seed: int = 0
     """Seed of the training run and the evaluation episodes."""
     episodes: int = 3
@@ -40,23 +59,115 @@ class DemoArgs:
     """Show progress bars."""
 
 
+class PhaseClock:
+    """Wall time of each named phase, in the order they ran."""
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = {}
+        self._start = time.perf_counter()
+
+    @contextmanager
+    def phase(self, name: str) -> Iterator[None]:
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.seconds[name] = self.seconds.get(name, 0.0) + time.perf_counter() - t0
+
+    @property
+    def total(self) -> float:
+        """Seconds since the clock was made."""
+        return time.perf_counter() - self._start
+
+
+class _CountingPolicy:
+    """Passes actions through and advances a progress bar once per env step."""
+
+    def __init__(self, policy: Any, bar: Any) -> None:
+        self._policy = policy
+        self._bar = bar
+        self.obs_mode = policy.obs_mode
+        self.env_id = getattr(policy, "env_id", "")
+
+    def act(self, obs: Any) -> Any:
+        self._bar.update(1)
+        return self._policy.act(obs)
+
+
 def _step(i: int, title: str) -> None:
-    print(f"\n[{i}/5] {title}", flush=True)
+    print(f"\n[{i}/6] {title}", flush=True)
+
+
+def _measure_machine(env_id: str, robot: str) -> tuple[float, float]:
+    """Seconds per evaluation step and per video frame on this machine (about 1 s)."""
+    import gymnasium as gym
+    import mujoco
+    import numpy as np
+
+    from mimic_envs.envs.config import RenderConfig
+    from mimic_envs.envs.rendering import GhostRenderer
+    from mimic_envs.robots import load as load_robot
+
+    env = gym.make(env_id)
+    env.reset(seed=0)
+    action = np.zeros(env.action_space.shape, dtype=np.float32)
+    t0, n = time.perf_counter(), 200
+    for _ in range(n):
+        _, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            env.reset()
+    step_s = (time.perf_counter() - t0) / n + 3e-4  # + one forward pass of the policy network
+    env.close()
+    spec = load_robot(robot)
+    model = spec.compile_model()
+    data = mujoco.MjData(model)
+    data.qpos[:] = spec.home_qpos
+    mujoco.mj_kinematics(model, data)
+    w, h = VIDEO_SIZE
+    renderer = GhostRenderer(model, RenderConfig(width=w, height=h), model.body(spec.base_body).id)
+    try:
+        renderer.render(data, data.qpos)  # the first frame warms the GL context up
+        t0 = time.perf_counter()
+        for _ in range(4):
+            renderer.render(data, data.qpos)
+        frame_s = (time.perf_counter() - t0) / 4
+    finally:
+        renderer.close()
+    return step_s, frame_s
+
+
+def _train_overrides(trainer: Any, env_id: str, minutes: float) -> dict[str, Any]:
+    fields = {f.name for f in dataclasses.fields(trainer.make_config(env_id))}
+    overrides: dict[str, Any] = {}
+    if "checkpoint_every" in fields:
+        overrides["checkpoint_every"] = 0
+    if "time_budget_s" in fields:
+        overrides["time_budget_s"] = minutes * 60
+    return overrides
 
 
 def run_demo(args: DemoArgs) -> dict[str, Any]:
     """Run the demo; returns the evaluation figures (also written to ``out/eval.json``)."""
     import gymnasium as gym
 
-    from mimic_envs import references
+    from mimic_cli.demo_summary import headline, write_summary_md, write_summary_plot
+    from mimic_cli.report_text import format_unit_tests
     from mimic_envs.envs.registration import register_envs
-    from mimic_envs.evaluation import TRACKING_KEYS, evaluate_policy
+    from mimic_envs.evaluation import evaluate_policy
+    from mimic_envs.references import ReferenceNotFoundError
+    from mimic_envs.references import load as load_reference
     from mimic_envs.trainers import get_trainer, load_policy
-    from mimic_envs.video import render_reference
+    from mimic_envs.video import progress_bar, record_rollout, render_reference, render_rollout
     from reference_gen import generate, run_unit_tests
     from reference_gen.library import match_prompt
 
-    t_start = time.perf_counter()
+    if args.steps <= 0:
+        raise ValueError(f"--steps must be a positive number of env steps, got {args.steps}")
+    if args.episodes <= 0:
+        raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
+    if args.train_minutes <= 0:
+        raise ValueError(f"--train-minutes must be > 0, got {args.train_minutes}")
+    clock = PhaseClock()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     match = match_prompt(args.prompt, args.robot)
@@ -68,12 +179,13 @@ def run_demo(args: DemoArgs) -> dict[str, Any]:
     name = f"Demo{match.skill}"
 
     _step(1, f"generate a reference for {args.prompt!r} ({args.robot}, offline backend)")
-    try:
-        previous = references.load(args.robot, name).source
-        print(f"  replacing the reference of an earlier demo run: {previous}")
-    except references.ReferenceNotFoundError:
-        pass
-    result = generate(args.prompt, args.robot, backend="offline", name=name, overwrite=True)
+    with clock.phase("generate the reference"):
+        try:
+            previous = load_reference(args.robot, name).source
+            print(f"  replacing the reference of an earlier demo run: {previous}")
+        except ReferenceNotFoundError:
+            pass
+        result = generate(args.prompt, args.robot, backend="offline", name=name, overwrite=True)
     if not result.passed:
         raise CommandError(
             f"the built-in program for {match.skill} failed its unit tests ({result.stop_reason}); "
@@ -81,187 +193,125 @@ def run_demo(args: DemoArgs) -> dict[str, Any]:
         )
     print(f"  plan + program from the built-in library, {result.loops_used} repair loop(s)")
 
-    _step(2, "check it with the task-agnostic unit tests")
-    ref = result.reference
-    report = run_unit_tests(ref)  # re-checked here: the reference as saved
-    print("  " + report.summary().replace("\n", "\n  "))
+    _step(2, "check it with the task-agnostic unit tests, register it as a Gymnasium env")
+    with clock.phase("unit tests + register"):
+        ref = result.reference
+        report = run_unit_tests(ref)  # re-checked here: the reference as saved
+        print("  " + format_unit_tests(report.to_dict()).replace("\n", "\n  "))
+        register_envs()
+        env_id = result.env_id
+        env = gym.make(env_id)
+        shape = env.observation_space.shape
+        print(f"  {env_id}: action {env.action_space.shape}, observation {shape}")
+        env.close()
+        print(f"  reference saved to {result.path}")
+        step_s, frame_s = _measure_machine(env_id, args.robot)
 
-    _step(3, "register it as a Gymnasium env")
-    register_envs()
-    env_id = result.env_id
-    env = gym.make(env_id)
-    print(f"  {env_id}: action {env.action_space.shape}, observation {env.observation_space.shape}")
-    env.close()
-    print(f"  reference saved to {result.path}")
-    render_reference(ref, out / "reference.mp4", width=480, height=360)
-    print(f"  kinematic reference video: {out / 'reference.mp4'}")
+    eval_steps = 2 * args.episodes * round(EPISODE_S / 0.02)
+    n_ref_frames = round(max(REFERENCE_VIDEO_S, ref.duration_s) * VIDEO_FPS)
+    n_policy_frames = round(EPISODE_S * VIDEO_FPS)
+    rest_s = eval_steps * step_s + (n_ref_frames + n_policy_frames) * frame_s + 15
+    print(
+        f"\nETA: at most {(args.train_minutes * 60 + rest_s) / 60:.1f} min from here: training "
+        f"stops at {args.steps:,} steps or after {args.train_minutes:g} min, whichever comes "
+        f"first; then about {rest_s:.0f} s for evaluation and videos (measured here: "
+        f"{1 / frame_s:.0f} video frames/s, {1 / step_s:.0f} evaluation steps/s)",
+        flush=True,
+    )
 
-    _step(4, f"train PPO for {args.steps:,} steps on the CPU (sb3-ppo)")
+    _step(3, "draw the kinematic reference")
+    with clock.phase("reference video"):
+        w, h = VIDEO_SIZE
+        loops = max(2, round(REFERENCE_VIDEO_S / ref.duration_s)) if ref.cyclic else None
+        render_reference(
+            ref,
+            out / "reference.mp4",
+            fps=VIDEO_FPS,
+            loops=loops,
+            width=w,
+            height=h,
+            progress=args.progress,
+        )
+    print(f"  {out / 'reference.mp4'}")
+
     trainer = get_trainer("sb3-ppo")
-    cfg = trainer.make_config(env_id, {"checkpoint_every": 0})
-    run_dir = out / "run"
-    train = trainer.train(
-        env_id, cfg, run_dir, seed=args.seed, steps=args.steps, progress=args.progress
-    )
+    _step(4, f"train PPO on the CPU (sb3-ppo): {args.steps:,} steps or {args.train_minutes:g} min")
+    with clock.phase("train"):
+        cfg = trainer.make_config(env_id, _train_overrides(trainer, env_id, args.train_minutes))
+        run_dir = out / "run"
+        train = trainer.train(
+            env_id, cfg, run_dir, seed=args.seed, steps=args.steps, progress=args.progress
+        )
     sps = train.steps_per_second
-    print(f"  {train.env_steps:,} steps in {train.seconds:.0f} s ({sps:.0f} steps/s)")
+    stopped = " (time cap reached)" if train.env_steps < args.steps else ""
+    print(f"  {train.env_steps:,} steps in {train.seconds:.0f} s ({sps:.0f} steps/s){stopped}")
+    print(f"  about {rest_s:.0f} s left", flush=True)
 
-    _step(5, "evaluate the policy and write the summary")
-    policy = load_policy(train.policy_dir)
-    figures = evaluate_policy(
-        env_id,
-        policy,
-        episodes=args.episodes,
-        seed=args.seed,
-        env_kwargs={"termination__episode_length_s": 10.0},
-        video=out / "policy.mp4",
-    )
+    _step(5, f"evaluate: {args.episodes} nominal + {args.episodes} randomized episodes of 10 s")
+    env_kwargs = {"termination__episode_length_s": EPISODE_S}
+    with clock.phase("evaluate"):
+        policy = load_policy(train.policy_dir)
+        bar = progress_bar(eval_steps, "evaluation (at most)", args.progress, unit="step")
+        try:
+            figures = evaluate_policy(
+                env_id,
+                _CountingPolicy(policy, bar),
+                episodes=args.episodes,
+                seed=args.seed,
+                env_kwargs=env_kwargs,
+            )
+        finally:
+            bar.close()
     (out / "eval.json").write_text(json.dumps(clean(figures), indent=2))
-    plot = write_summary_plot(run_dir / "tb" / "progress.csv", out / "summary.png", env_id)
-    minutes = (time.perf_counter() - t_start) / 60
-    write_summary_md(out / "summary.md", env_id, args, report, train, figures, plot, minutes)
-    print("  tracking " + "  ".join(f"{k} {figures[k]:.3f}" for k in TRACKING_KEYS))
-    print(
-        f"  imitation reward per step {figures['imitation_reward_per_step']:.3f} of "
-        f"{figures['max_imitation_reward_per_step']:.2f}; success rate under randomization "
-        f"{figures.get('success_rate', float('nan')):.2f}"
+    print("  " + headline(figures))
+
+    _step(6, "draw the policy with the reference ghost, write the summary")
+    with clock.phase("policy video"):
+        rollout = record_rollout(env_id, policy, seed=args.seed, env_kwargs=env_kwargs)
+        frames = render_rollout(
+            rollout,
+            args.robot,
+            out / "policy.mp4",
+            fps=VIDEO_FPS,
+            width=w,
+            height=h,
+            progress=args.progress,
+        )
+        still = out / "policy_frame.png"
+        _write_png(frames[min(len(frames) - 1, round(STILL_AT_S * VIDEO_FPS))], still)
+    with clock.phase("summary"):
+        plot = write_summary_plot(run_dir / "tb" / "progress.csv", out / "summary.png", env_id)
+    clock.seconds["total"] = clock.total
+    write_summary_md(
+        out / "summary.md",
+        env_id=env_id,
+        prompt=args.prompt,
+        robot=args.robot,
+        report=report.to_dict(),
+        train=train,
+        requested_steps=args.steps,
+        figures=figures,
+        plot=plot,
+        still=still,
+        phases=clock.seconds,
+        episode_s=EPISODE_S,
+        still_at_s=STILL_AT_S,
     )
+    print("  " + "  ".join(f"{k} {v:.0f} s" for k, v in clock.seconds.items()))
     print(
-        f"\ndone in {minutes:.1f} min. Results in {out}/: summary.md, summary.png, policy.mp4, "
-        "reference.mp4, eval.json, run/"
+        f"\ndone in {clock.total / 60:.1f} min. Results in {out}/: summary.md, summary.png, "
+        "policy.mp4, policy_frame.png, reference.mp4, eval.json, run/"
     )
     print("\nFor a full-length run (hours on a workstation; the paper trains ~10k PPO iterations):")
     run = f"runs/{name}"
     print(f"  mimic train {env_id} --trainer sb3-ppo --steps 50000000 --set n_envs=16 --out {run}")
     print(f"  mimic distill {env_id} --teacher {run}/policy --out {run}-student")
     print(f"  mimic eval {env_id} --policy {run}/policy --video {name}.mp4")
+    print(f"Remove the demo's reference with: mimic remove {name} --robot {args.robot}")
     return figures
 
 
-def read_progress(path: Path) -> dict[str, list[float]]:
-    """Columns of SB3's ``progress.csv`` as float lists (missing values as NaN)."""
-    cols: dict[str, list[float]] = {}
-    if not path.is_file():
-        return cols
-    with path.open() as fh:
-        for row in csv.DictReader(fh):
-            for k, v in row.items():
-                try:
-                    cols.setdefault(k, []).append(float(v) if v not in ("", None) else math.nan)
-                except ValueError:
-                    cols.setdefault(k, []).append(math.nan)
-    return cols
+def _write_png(frame: Any, path: Path) -> None:
+    import imageio.v2 as imageio
 
-
-def write_summary_plot(progress_csv: Path, path: Path, title: str) -> Path | None:
-    """Reward and tracking errors against env steps, one PNG page."""
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        return None
-    cols = read_progress(progress_csv)
-    steps = cols.get("time/total_timesteps")
-    if not steps:
-        return None
-    fig, axes = plt.subplots(2, 2, figsize=(12, 7.5))
-    ax = axes[0, 0]
-    if "charts/step_reward" in cols:
-        ax.plot(steps, cols["charts/step_reward"], label="reward per step")
-    imitation = [k for k in cols if k.startswith("reward/reward_")]
-    if imitation:
-        total = [sum(cols[k][i] for k in imitation) for i in range(len(steps))]
-        ax.plot(steps, total, label="imitation terms per step")
-    ax.set_title("reward per step")
-    ax.legend()
-    ax = axes[0, 1]
-    for key, label in (
-        ("charts/episode_reward", "episode return"),
-        ("charts/episode_length", "episode length (steps)"),
-    ):
-        if key in cols:
-            ax.plot(steps, cols[key], label=label)
-    ax.set_title("episodes (early termination on falls and lagging)")
-    ax.legend()
-    for ax, keys, unit in (
-        (axes[1, 0], ("err/E_RP", "err/E_JR", "err/E_RR"), "m / rad"),
-        (axes[1, 1], ("err/E_LV", "err/E_AV", "err/E_JV"), "m/s / rad/s"),
-    ):
-        for k in keys:
-            if k in cols:
-                ax.plot(steps, cols[k], label=k.split("/")[1])
-        ax.set_title(f"tracking error per step ({unit})")
-        ax.legend()
-    for ax in axes.ravel():
-        ax.set_xlabel("env steps")
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
-
-
-def write_summary_md(
-    path: Path,
-    env_id: str,
-    args: DemoArgs,
-    report,
-    train,
-    figures: dict,
-    plot: Path | None,
-    minutes: float,
-) -> None:
-    """The one-page summary."""
-    from mimic_envs.evaluation import TRACKING_KEYS
-
-    def f(v: Any) -> str:
-        return "n/a" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v:.4g}"
-
-    lines = [
-        f"# MimicAgent demo: {env_id}",
-        "",
-        f"Prompt: *{args.prompt}* ({args.robot}); finished in {minutes:.1f} min.",
-        "",
-        "## Reference",
-        "",
-        "```",
-        report.summary(),
-        "```",
-        "",
-        "Video of the kinematic reference: `reference.mp4`.",
-        "",
-        f"## Training (sb3-ppo, {train.env_steps:,} steps, {train.seconds:.0f} s, "
-        f"{train.steps_per_second:.0f} steps/s)",
-        "",
-        "![reward and tracking error against steps](summary.png)"
-        if plot
-        else "(matplotlib missing: no plot)",
-        "",
-        "## Evaluation",
-        "",
-        "| figure | value |",
-        "|---|---|",
-        *(f"| {k} | {f(figures.get(k))} |" for k in TRACKING_KEYS),
-        f"| imitation reward per step | {f(figures['imitation_reward_per_step'])} "
-        f"(max {f(figures['max_imitation_reward_per_step'])}) |",
-        *(
-            f"| {k} | {f(figures.get(k))} |"
-            for k in (
-                "mean_velocity",
-                "velocity_error",
-                "periodic_stability",
-                "stance_duty",
-                "cycle_duration_frames",
-                "success_rate",
-                "time_to_failure",
-                "distance_travelled",
-            )
-            if k in figures
-        ),
-        "",
-        "Policy rollout with the reference ghost: `policy.mp4`. A short CPU run only starts to "
-        "track the reference; see the commands printed at the end of the demo for a full run.",
-    ]
-    path.write_text("\n".join(lines) + "\n")
+    imageio.imwrite(path, frame)

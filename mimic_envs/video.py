@@ -1,4 +1,11 @@
-"""Videos of kinematic references (``mimic render``) and of rollouts (``mimic eval --video``).
+"""Videos of kinematic references (``mimic render``) and of policy rollouts (``mimic eval
+--video``, ``mimic demo``).
+
+Both draw through :class:`mimic_envs.envs.rendering.GhostRenderer`, with one camera and one
+lighting: the whole motion is known before the first frame is drawn (the reference's
+keyframes, or a rollout recorded first), so :func:`~mimic_envs.envs.rendering.frame_motion`
+can frame it, flips included. A rollout video replays recorded states kinematically, so it
+can use fewer frames than control steps (``fps``) at no cost in physics.
 
 Rendering is offscreen through MuJoCo; set ``MUJOCO_GL=egl`` (or ``osmesa``) before
 ``mujoco`` is imported. Writing ``.mp4`` needs ``imageio`` with ``imageio-ffmpeg`` (the
@@ -7,14 +14,22 @@ Rendering is offscreen through MuJoCo; set ``MUJOCO_GL=egl`` (or ``osmesa``) bef
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Iterable
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
 
 from mimic_envs.references import Reference
 from mimic_envs.robots import load as load_robot
+
+MIN_CYCLIC_SECONDS = 4.0
+"""``mimic render`` shows cyclic references for at least this long by default, s."""
+HOLD_SECONDS = 0.5
+"""A non-cyclic reference holds its last frame this long at the end, s."""
 
 
 def write_video(frames: Iterable[np.ndarray], path: str | Path, fps: float = 30.0) -> Path:
@@ -81,14 +96,78 @@ def reference_qpos(reference: Reference, t: np.ndarray) -> np.ndarray:
     return qpos
 
 
+def progress_bar(total: int, desc: str, enabled: bool = True, unit: str = "frame") -> Any:
+    """A tqdm bar (``update(n)``, ``close()``), or a silent stand-in (disabled, or no tqdm)."""
+    if enabled:
+        try:
+            from tqdm.auto import tqdm
+
+            return tqdm(total=total, desc=desc, unit=unit, dynamic_ncols=True)
+        except ImportError:
+            pass
+
+    class _Silent:
+        def update(self, n: int = 1) -> None: ...
+
+        def close(self) -> None: ...
+
+    return _Silent()
+
+
+def render_states(
+    model: mujoco.MjModel,
+    base_body: int,
+    qpos: np.ndarray,
+    dt: float,
+    render_cfg: Any,
+    ghost_qpos: np.ndarray | None = None,
+    progress: bool = False,
+    desc: str = "rendering",
+) -> list[np.ndarray]:
+    """Draw a sequence of states (N, nq), optionally with a ghost pose per frame.
+
+    The camera frames the whole sequence (:func:`~mimic_envs.envs.rendering.frame_motion`).
+
+    Args:
+        model: the robot model.
+        base_body: id of the body the camera follows.
+        qpos: (N, nq) states, one per frame.
+        dt: time between frames, s.
+        render_cfg: a :class:`~mimic_envs.envs.config.RenderConfig` (size, camera, ghost).
+        ghost_qpos: (N, nq) ghost poses, or None for no ghost.
+        progress: show a progress bar.
+        desc: the bar's label.
+    """
+    from mimic_envs.envs.rendering import GhostRenderer, frame_motion
+
+    data = mujoco.MjData(model)
+    base_adr = model.jnt_qposadr[model.body_jntadr[base_body]]
+    renderer = GhostRenderer(model, render_cfg, base_body)
+    lookat, distance = frame_motion(qpos[:, base_adr : base_adr + 3], dt, render_cfg, renderer.fovy)
+    bar = progress_bar(len(qpos), desc, progress)
+    frames = []
+    try:
+        for i, q in enumerate(qpos):
+            data.qpos[:] = q
+            mujoco.mj_kinematics(model, data)
+            ghost = None if ghost_qpos is None else ghost_qpos[i]
+            frames.append(renderer.render(data, ghost, lookat=lookat[i], distance=distance).copy())
+            bar.update(1)
+    finally:
+        bar.close()
+        renderer.close()
+    return frames
+
+
 def render_reference(
     reference: Reference,
     path: str | Path,
     *,
     fps: float = 30.0,
-    loops: int = 2,
+    loops: int | None = None,
     width: int = 640,
     height: int = 480,
+    progress: bool = False,
 ) -> Path:
     """Render the kinematic reference (no physics) with a camera following the base.
 
@@ -96,28 +175,136 @@ def render_reference(
         reference: the reference to show.
         path: ``.mp4`` or ``.gif`` output.
         fps: video frame rate (the reference is resampled to it, real time).
-        loops: cycles to show for cyclic references (non-cyclic ones play once).
+        loops: cycles to show for cyclic references (default: enough for
+            :data:`MIN_CYCLIC_SECONDS`, at least 2); non-cyclic ones play once and hold the
+            last frame :data:`HOLD_SECONDS`.
         width: image width, px.
         height: image height, px.
+        progress: show a progress bar.
     """
     from mimic_envs.envs.config import RenderConfig
-    from mimic_envs.envs.rendering import GhostRenderer
 
     spec = load_robot(reference.robot)
     model = spec.compile_model()
-    data = mujoco.MjData(model)
-    n_loops = loops if reference.cyclic else 1
-    n = max(2, round(reference.duration_s * n_loops * fps) + 1)
-    qpos = reference_qpos(reference, np.linspace(0.0, n_loops, n))
-    renderer = GhostRenderer(
-        model, RenderConfig(width=width, height=height, ghost=False), model.body(spec.base_body).id
+    if reference.cyclic:
+        n_loops = loops or max(2, int(np.ceil(MIN_CYCLIC_SECONDS / reference.duration_s)))
+        n = max(2, round(reference.duration_s * n_loops * fps) + 1)
+        qpos = reference_qpos(reference, np.linspace(0.0, n_loops, n))
+    else:
+        n = max(2, round(reference.duration_s * fps) + 1)
+        qpos = reference_qpos(reference, np.linspace(0.0, 1.0, n))
+        qpos = np.concatenate([qpos, np.repeat(qpos[-1:], round(HOLD_SECONDS * fps), 0)])
+    cfg = RenderConfig(width=width, height=height, ghost=False)
+    base = model.body(spec.base_body).id
+    frames = render_states(
+        model, base, qpos, 1.0 / fps, cfg, progress=progress, desc=Path(path).name
     )
-    frames = []
-    try:
-        for q in qpos:
-            data.qpos[:] = q
-            mujoco.mj_kinematics(model, data)
-            frames.append(renderer.render(data, None).copy())
-    finally:
-        renderer.close()
     return write_video(frames, path, fps=fps)
+
+
+@dataclass
+class Rollout:
+    """States of one recorded policy episode, one row per control step."""
+
+    qpos: np.ndarray
+    """(T, nq) robot states after each step."""
+    ghost_qpos: np.ndarray
+    """(T, nq) the reference pose at each step (the ghost)."""
+    dt: float
+    """Control period, s."""
+    reason: str | None
+    """Why the episode ended (the env's ``termination_reason``)."""
+
+    @property
+    def seconds(self) -> float:
+        return len(self.qpos) * self.dt
+
+
+def record_rollout(
+    env_id: str,
+    policy: Any,
+    *,
+    seed: int = 0,
+    env_kwargs: dict[str, Any] | None = None,
+    max_seconds: float | None = None,
+) -> Rollout:
+    """Run ``policy`` for one nominal episode from phase 0 and record its states.
+
+    The same episode as the first nominal one of :func:`mimic_envs.evaluation.evaluate_policy`
+    with the same seed (no randomization; deterministic policies replay it exactly).
+    """
+    import gymnasium as gym
+
+    import mimic_envs  # noqa: F401  (registers ids)
+
+    make_id = env_id if ":" in env_id else f"mimic_envs:{env_id}"
+    kwargs = {**(env_kwargs or {}), "obs_mode": getattr(policy, "obs_mode", "teacher")}
+    kwargs.pop("randomize", None)
+    env = gym.make(make_id, reference__init_phase="zero", **kwargs)
+    u = env.unwrapped
+    leg = u.robot_spec.leg_qpos_adr
+    qpos, ghost = [], []
+    max_steps = None if max_seconds is None else max(1, round(max_seconds / u.dt))
+    try:
+        obs, _ = env.reset(seed=seed, options={"phase": 0.0})
+        while True:
+            obs, _, terminated, truncated, info = env.step(policy.act(obs))
+            q = np.array(u.data.qpos)
+            target = u.reference_target()
+            g = q.copy()
+            g[0:3], g[3:7] = target["base_pos"], target["base_quat"]
+            g[leg] = target["joint_pos"][: len(leg)]
+            qpos.append(q)
+            ghost.append(g)
+            if terminated or truncated or (max_steps and len(qpos) >= max_steps):
+                reason = info.get("termination_reason")
+                break
+    finally:
+        env.close()
+    return Rollout(np.array(qpos), np.array(ghost), float(u.dt), reason)
+
+
+def render_rollout(
+    rollout: Rollout,
+    robot: str,
+    path: str | Path,
+    *,
+    fps: float = 25.0,
+    width: int = 480,
+    height: int = 360,
+    progress: bool = False,
+    render_cfg: Any = None,
+) -> list[np.ndarray]:
+    """Write a recorded rollout, with the reference ghost, as a video; returns the frames.
+
+    Args:
+        rollout: from :func:`record_rollout`.
+        robot: the robot's name (``go2``, ``go2w``).
+        path: ``.mp4`` or ``.gif`` output.
+        fps: video frame rate; every k-th control step is drawn (k = control rate / fps,
+            rounded), and the video plays in real time.
+        width: image width, px.
+        height: image height, px.
+        progress: show a progress bar.
+        render_cfg: a :class:`~mimic_envs.envs.config.RenderConfig` for the camera and ghost
+            colour (default: the env's defaults); ``width`` and ``height`` replace its size.
+    """
+    from mimic_envs.envs.config import RenderConfig
+
+    spec = load_robot(robot)
+    model = spec.compile_model()
+    every = max(1, round(1.0 / (fps * rollout.dt)))
+    rows = np.arange(0, len(rollout.qpos), every)
+    cfg = dataclasses.replace(render_cfg or RenderConfig(), width=width, height=height)
+    frames = render_states(
+        model,
+        model.body(spec.base_body).id,
+        rollout.qpos[rows],
+        rollout.dt * every,
+        cfg,
+        ghost_qpos=rollout.ghost_qpos[rows],
+        progress=progress,
+        desc=Path(path).name,
+    )
+    write_video(frames, path, fps=1.0 / (rollout.dt * every))
+    return frames

@@ -19,18 +19,26 @@ def test_demo_runs_the_whole_pipeline(tmp_path, isolated_mimic_home, capsys):
     assert code == 0
     text = capsys.readouterr().out
     for step in (
-        "[1/5] generate",
-        "[2/5] check",
-        "[3/5] register",
-        "[4/5] train",
-        "[5/5] evaluate",
+        "[1/6] generate",
+        "[2/6] check",
+        "ETA: at most",
+        "[3/6] draw the kinematic reference",
+        "[4/6] train",
+        "[5/6] evaluate",
+        "[6/6] draw the policy",
     ):
         assert step in text
     assert "MimicGo2-DemoTrot-v0" in text and "mimic train MimicGo2-DemoTrot-v0" in text
-    for name in ("summary.md", "summary.png", "policy.mp4", "reference.mp4", "eval.json"):
+    names = ("summary.md", "summary.png", "policy.mp4", "policy_frame.png", "reference.mp4")
+    for name in (*names, "eval.json"):
         assert (out / name).is_file() and (out / name).stat().st_size > 0, name
     figures = json.loads((out / "eval.json").read_text())
     assert {"E_RP", "E_RR", "E_JR", "E_JV", "E_LV", "E_AV", "success_rate"} <= set(figures)
+    summary = (out / "summary.md").read_text()
+    headline = summary.splitlines()[2]
+    assert headline.startswith("**") and "nominal episodes survived 10 s" in headline
+    assert "under randomization and pushes" in headline
+    assert "| root position error |" in summary and "## Time per phase" in summary
     assert (isolated_mimic_home / "references" / "go2" / "DemoTrot.npz").is_file()
     # a second run replaces its own demo reference instead of failing
     assert (

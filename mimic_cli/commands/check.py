@@ -58,7 +58,9 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(report.to_dict(), indent=2))
     else:
-        print(report.summary())
+        from mimic_cli.report_text import format_unit_tests
+
+        print(format_unit_tests(report.to_dict()))
         print(f"({report.timings_ms.get('total', float('nan')):.1f} ms)")
     if report.passed and args.save:
         path = references.save(report.reference, overwrite=args.overwrite)

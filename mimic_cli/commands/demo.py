@@ -7,7 +7,7 @@ import dataclasses
 from pathlib import Path
 
 NAME = "demo"
-HELP = "run the whole pipeline on the offline default (no API key) in a few minutes"
+HELP = "run the whole pipeline on the offline default (no API key) in under 5 minutes"
 ORDER = 1
 
 
@@ -18,7 +18,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, default=d.out, help=f"output folder (default {d.out})")
     p.add_argument("--prompt", default=d.prompt, help="skill prompt (offline: a built-in skill)")
     p.add_argument("--robot", default=d.robot, help="go2 or go2w")
-    p.add_argument("--steps", type=int, default=d.steps, help=f"PPO steps (default {d.steps:,})")
+    p.add_argument(
+        "--steps",
+        type=int,
+        default=d.steps,
+        help=f"PPO steps (default {d.steps:,}; training stops here or at --train-minutes)",
+    )
+    p.add_argument(
+        "--train-minutes",
+        type=float,
+        default=d.train_minutes,
+        help=f"wall-clock cap on training, min (default {d.train_minutes:g})",
+    )
     p.add_argument("--seed", type=int, default=d.seed)
     p.add_argument("--episodes", type=int, default=d.episodes, help="evaluation episodes")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")

@@ -24,6 +24,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--video", type=Path, help="write the first episode with the reference ghost (.mp4/.gif)"
     )
+    p.add_argument("--no-progress", action="store_true", help="no progress bar while drawing")
 
 
 def clean(value):
@@ -36,12 +37,34 @@ def clean(value):
 
 
 def run(args: argparse.Namespace) -> int:
-    from mimic_envs.evaluation import TRACKING_KEYS, evaluate_policy
-    from mimic_envs.trainers import load_policy, read_policy_info
+    import gymnasium as gym
 
-    info = read_policy_info(args.policy)
+    import mimic_envs  # noqa: F401  (registers the env ids)
+    from mimic_cli.policy_check import check_fits, check_robot, policy_record
+    from mimic_envs.evaluation import TRACKING_KEYS, evaluate_policy
+    from mimic_envs.trainers import load_policy
+
+    if args.episodes <= 0:
+        raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
+    if args.robustness_episodes is not None and args.robustness_episodes < 0:
+        raise ValueError(f"--robustness-episodes must be >= 0, got {args.robustness_episodes}")
+    if args.video is not None and args.video.suffix.lower() not in (".mp4", ".gif"):
+        raise ValueError(f"--video {args.video} must end in .mp4 or .gif")
+    short = args.env_id.split(":")[-1]
+    if short not in gym.registry:
+        known = sorted(k for k in gym.registry if k.startswith("Mimic"))
+        raise LookupError(f"unknown env id {args.env_id!r}; known: {', '.join(known)}")
+    info = policy_record(args.policy)
+    check_robot(info, short, args.policy)
     policy = load_policy(args.policy)
     env_kwargs = dict(info.get("env_kwargs") or {})
+    env_kwargs.pop("randomize", None)
+    probe_kwargs = {**env_kwargs, "obs_mode": policy.obs_mode}
+    probe = gym.make(f"mimic_envs:{short}", **probe_kwargs)
+    try:
+        check_fits(policy, info, probe, short, args.policy)
+    finally:
+        probe.close()
     figures = clean(
         evaluate_policy(
             args.env_id,
@@ -50,9 +73,15 @@ def run(args: argparse.Namespace) -> int:
             robustness_episodes=args.robustness_episodes,
             seed=args.seed,
             env_kwargs=env_kwargs,
-            video=args.video,
         )
     )
+    if args.video:
+        from mimic_envs.video import record_rollout, render_rollout
+
+        rollout = record_rollout(args.env_id, policy, seed=args.seed, env_kwargs=env_kwargs)
+        robot = probe.unwrapped.robot_spec.name
+        render_rollout(rollout, robot, args.video, progress=not args.no_progress)
+        figures["video"] = str(args.video)
     figures["policy"] = str(args.policy)
     figures["trainer"] = info.get("trainer")
     if args.json:

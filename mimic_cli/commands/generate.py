@@ -74,6 +74,8 @@ class _Printer:
         self.out = out
 
     def __call__(self, kind: str, data: dict[str, Any]) -> None:
+        from mimic_cli.report_text import format_unit_tests
+
         w = self.out
         if kind == "plan":
             print(f"plan for {data['name']}:", file=w)
@@ -93,7 +95,8 @@ class _Printer:
             i = data["index"]
             label = "first attempt" if i == 0 else f"after repair loop {i}"
             print(f"attempt {i} ({label}):", file=w)
-            print(textwrap.indent(data["summary"], "  "), file=w)
+            text = format_unit_tests(data["report"]) if "report" in data else data["summary"]
+            print(textwrap.indent(text, "  "), file=w)
         w.flush()
 
 

@@ -70,9 +70,15 @@ def run(args: argparse.Namespace) -> int:
     from mimic_envs.envs.config import make_config
     from mimic_envs.trainers import get_trainer
 
+    if args.steps is not None and args.steps <= 0:
+        raise ValueError(f"--steps must be a positive number of env steps, got {args.steps}")
     if args.env_id.split(":")[-1] not in gym.registry:
         known = sorted(k for k in gym.registry if k.startswith("Mimic"))
         raise LookupError(f"unknown env id {args.env_id!r}; known: {', '.join(known)}")
+    if getattr(args, "teacher", None) is not None:
+        from mimic_cli.policy_check import check_robot, policy_record
+
+        check_robot(policy_record(args.teacher), args.env_id.split(":")[-1], args.teacher)
     trainer = get_trainer(args.trainer)
     config = trainer.make_config(args.env_id, parse_overrides(args))
     out = args.out or Path("runs") / f"{args.env_id.split(':')[-1]}-{args.trainer}-s{args.seed}"

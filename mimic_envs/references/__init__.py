@@ -15,6 +15,7 @@ from mimic_envs.references.reference import (
 )
 from mimic_envs.references.registry import (
     BUILTIN_DIR,
+    BuiltinReferenceError,
     ReferenceExistsError,
     ReferenceInfo,
     ReferenceNotFoundError,
@@ -23,6 +24,7 @@ from mimic_envs.references.registry import (
     load,
     load_file,
     mimic_home,
+    remove,
     save,
     user_reference_dir,
     write_npz_atomic,
@@ -31,6 +33,7 @@ from mimic_envs.references.registry import (
 __all__ = [
     "BUILTIN_DIR",
     "SKILL_NAME",
+    "BuiltinReferenceError",
     "InvalidReferenceError",
     "Reference",
     "ReferenceExistsError",
@@ -42,6 +45,7 @@ __all__ = [
     "load",
     "load_file",
     "mimic_home",
+    "remove",
     "save",
     "user_reference_dir",
     "write_npz_atomic",

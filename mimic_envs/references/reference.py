@@ -23,6 +23,7 @@ from __future__ import annotations
 import json
 import math
 import re
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -334,6 +335,13 @@ def read_npz(path: str | Path) -> Reference:
     src = str(path)
     if not path.is_file():
         raise FileNotFoundError(f"reference file not found: {path}")
+    if not zipfile.is_zipfile(path):  # else numpy suggests allow_pickle for any non-npz file
+        raise InvalidReferenceError(
+            src,
+            "<file>",
+            "cannot be read as .npz: not a zip archive",
+            "pass a reference written by mimic_envs.references.save or `mimic generate`",
+        )
     try:
         with np.load(path, allow_pickle=False) as data:
             missing = [k for k in ARRAY_KEYS + ("meta",) if k not in data and k != "wheel_vel"]

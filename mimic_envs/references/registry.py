@@ -276,3 +276,45 @@ def write_npz_atomic(reference: Reference, target: str | Path, *, overwrite: boo
         tmp.unlink(missing_ok=True)
     _CACHE.pop(target, None)
     return target
+
+
+class BuiltinReferenceError(PermissionError):
+    """A built-in reference ships with the package and cannot be removed."""
+
+
+def remove(robot: str, skill: str) -> list[Path]:
+    """Delete a user reference and the generation transcript saved beside it.
+
+    Built-in references cannot be removed. Removing a user reference that shadowed a
+    built-in one of the same name makes the built-in one visible again.
+
+    Returns:
+        The deleted files.
+
+    Raises:
+        BuiltinReferenceError: ``skill`` is a built-in reference with no user copy.
+        ReferenceNotFoundError: no user reference of that name (the message lists them).
+        ValueError: the skill name is not CamelCase.
+    """
+    name = normalize_name(robot)
+    _check_skill_name(skill)
+    folder = user_reference_dir() / name
+    path = folder / f"{skill}.npz"
+    if not path.is_file():
+        if (BUILTIN_DIR / name / f"{skill}.npz").is_file():
+            raise BuiltinReferenceError(
+                f"{env_id(name, skill)} is a built-in reference; built-ins ship with the package "
+                "and cannot be removed"
+            )
+        mine = sorted(p.stem for p in folder.glob("*.npz")) if folder.is_dir() else []
+        raise ReferenceNotFoundError(
+            f"no user reference '{skill}' for robot '{name}'; your references: "
+            f"{', '.join(mine) or 'none'} (see `mimic list`)"
+        )
+    removed = []
+    for p in (path, folder / f"{skill}.transcript.json"):
+        if p.is_file():
+            p.unlink()
+            removed.append(p)
+    _CACHE.pop(path, None)
+    return removed

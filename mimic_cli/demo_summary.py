@@ -1,0 +1,260 @@
+"""The demo's one-page story: ``summary.md`` (headline first) and ``summary.png``.
+
+The headline says what a newcomer wants to know first: did the robot stay up through the
+nominal episodes, at what speed against the reference's, and what happened under
+randomization and pushes. Below it, every figure with its unit, a one-line definition and
+what good looks like (:mod:`mimic_cli.glossary`), nominal and randomized kept apart.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+from typing import Any
+
+from mimic_cli.glossary import FIGURES, Metric, format_value, tracking_metrics
+from mimic_cli.report_text import format_unit_tests
+
+CONTROL_DT = 0.02
+"""Control period of the envs, s (episode lengths are logged in control steps)."""
+FAILURES = frozenset({"fell", "pose_deviation", "diverged"})
+"""Episode ends that count as failures (the others are time limits and reference ends)."""
+NOMINAL_KEYS = (
+    "mean_velocity",
+    "velocity_error",
+    "periodic_stability",
+    "stance_duty",
+    "cycle_duration_frames",
+)
+RANDOMIZED_KEYS = ("success_rate", "time_to_failure", "distance_travelled")
+
+
+def _finite(v: Any) -> bool:
+    return isinstance(v, int | float) and math.isfinite(v)
+
+
+def survived(figures: dict) -> tuple[int, int]:
+    """(nominal episodes that did not fail, nominal episodes)."""
+    reasons = figures.get("termination_reasons") or {}
+    failed = sum(int(c) for r, c in reasons.items() if r in FAILURES)
+    n = int(figures.get("episodes") or sum(int(c) for c in reasons.values()))
+    return n - failed, n
+
+
+def headline(figures: dict, episode_s: float = 10.0, trained_randomized: bool = False) -> str:
+    """One sentence: nominal survival and speed, then survival under randomization."""
+    ok, n = survived(figures)
+    text = f"{ok}/{n} nominal episodes survived {episode_s:g} s"
+    if ok < n and _finite(figures.get("episode_length_s")):
+        text += f" (they lasted {figures['episode_length_s']:.1f} s on average)"
+    if _finite(figures.get("mean_velocity")) and _finite(figures.get("commanded_velocity")):
+        text += (
+            f", {figures['mean_velocity']:.2f} m/s against the reference's "
+            f"{figures['commanded_velocity']:.2f}"
+        )
+    if _finite(figures.get("success_rate")):
+        m = int(figures.get("robustness_episodes") or n)
+        k = round(figures["success_rate"] * m)
+        text += f"; under randomization and pushes {k}/{m}"
+        if k < m and not trained_randomized:
+            text += " — it never trained with randomization"
+    return text
+
+
+def _row(metric: Metric, value: Any, note: str = "") -> str:
+    return (
+        f"| {metric.label} | {format_value(value, metric)}{note} | {metric.definition} | "
+        f"{metric.good} |"
+    )
+
+
+def write_summary_md(
+    path: Path,
+    *,
+    env_id: str,
+    prompt: str,
+    robot: str,
+    report: dict,
+    train: Any,
+    requested_steps: int,
+    figures: dict,
+    plot: Path | None,
+    still: Path | None,
+    phases: dict[str, float],
+    episode_s: float = 10.0,
+    still_at_s: float = 2.0,
+) -> None:
+    """Write the one-page summary of a demo run."""
+    import os
+
+    ok, n = survived(figures)
+    m = int(figures.get("robustness_episodes") or 0)
+    header = "| figure | value | definition | good |\n|---|---|---|---|"
+    nominal = [_row(metric, figures.get(key)) for key, metric in tracking_metrics(figures)]
+    mx = figures.get("max_imitation_reward_per_step")
+    nominal.append(
+        _row(
+            FIGURES["imitation_reward_per_step"],
+            figures.get("imitation_reward_per_step"),
+            f" of {mx:.2f}" if _finite(mx) else "",
+        )
+    )
+    nominal.append(_row(FIGURES["episode_length_s"], figures.get("episode_length_s")))
+    if _finite(figures.get("commanded_velocity")):
+        note = f" (reference {figures['commanded_velocity']:.2f} m/s)"
+        nominal.append(_row(FIGURES["mean_velocity"], figures.get("mean_velocity"), note))
+    nominal += [_row(FIGURES[k], figures.get(k)) for k in NOMINAL_KEYS[1:] if k in figures]
+    randomized = []
+    for key in RANDOMIZED_KEYS:
+        if key not in figures:
+            continue
+        note = f" ({round(figures[key] * m)}/{m} episodes)" if key == "success_rate" else ""
+        randomized.append(_row(FIGURES[key], figures.get(key), note))
+    stopped = " (stopped by the time cap)" if train.env_steps < requested_steps else ""
+    lines = [
+        f"# MimicAgent demo: {env_id}",
+        "",
+        f"**{headline(figures, episode_s)}.**",
+        "",
+        f"Prompt: *{prompt}* ({robot}). The whole demo took {phases.get('total', 0) / 60:.1f} "
+        f"min on {os.cpu_count()} CPU cores.",
+        "",
+    ]
+    if still is not None:
+        lines += [
+            f"![the policy beside the reference ghost]({still.name})",
+            "",
+            "The trained policy (solid) and the reference it imitates (green ghost) "
+            f"{still_at_s:g} s into the first nominal episode. Videos: `policy.mp4` (the same, "
+            "whole episode), `reference.mp4` (the reference alone).",
+            "",
+        ]
+    lines += [
+        f"## Nominal evaluation ({ok}/{n} survived)",
+        "",
+        f"{n} episodes of {episode_s:g} s from the start of the reference, no randomization. "
+        "Errors are means over the steps the robot survived.",
+        "",
+        header,
+        *nominal,
+        "",
+    ]
+    if randomized:
+        lines += [
+            f"## Randomized evaluation ({round(figures['success_rate'] * m)}/{m} survived)",
+            "",
+            f"{m} episodes with domain randomization (masses, friction, gains, latency), "
+            "observation noise and random pushes. The demo trains without randomization, so "
+            "expect failures here; train with `--randomize` for robustness.",
+            "",
+            header,
+            *randomized,
+            "",
+        ]
+    lines += [
+        f"## Training (sb3-ppo, {train.env_steps:,} steps{stopped}, {train.seconds:.0f} s, "
+        f"{train.steps_per_second:.0f} steps/s)",
+        "",
+        "![training curves](summary.png)" if plot else "(matplotlib missing: no plot)",
+        "",
+        "The per-step reward can fall while the policy improves: longer episodes reach the "
+        "later, harder parts of the motion that short ones never saw.",
+        "",
+        "## Reference unit tests",
+        "",
+        "```",
+        format_unit_tests(report),
+        "```",
+        "",
+        "## Time per phase",
+        "",
+        "| phase | s |",
+        "|---|---|",
+        *(f"| {k} | {v:.0f} |" for k, v in phases.items()),
+        "",
+        "A short CPU run only starts to track the reference; the commands printed at the end of "
+        "the demo run a full-length training.",
+    ]
+    path.write_text("\n".join(lines) + "\n")
+
+
+def read_progress(path: Path) -> dict[str, list[float]]:
+    """Columns of the trainer's ``progress.csv`` as float lists (missing values as NaN)."""
+    cols: dict[str, list[float]] = {}
+    if not path.is_file():
+        return cols
+    with path.open() as fh:
+        for row in csv.DictReader(fh):
+            for k, v in row.items():
+                try:
+                    cols.setdefault(k, []).append(float(v) if v not in ("", None) else math.nan)
+                except ValueError:
+                    cols.setdefault(k, []).append(math.nan)
+    return cols
+
+
+def write_summary_plot(
+    progress_csv: Path, path: Path, title: str, time_limit_s: float = 20.0
+) -> Path | None:
+    """Four training panels against env steps, each saying what good looks like."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return None
+    cols = read_progress(progress_csv)
+    steps = cols.get("time/total_timesteps")
+    if not steps:
+        return None
+    fig, axes = plt.subplots(2, 2, figsize=(12, 7.5))
+
+    ax = axes[0, 0]
+    if "charts/episode_length" in cols:
+        ax.plot(steps, [v * CONTROL_DT for v in cols["charts/episode_length"]], color="C0")
+    ax.axhline(time_limit_s, color="grey", ls="--", lw=1, label=f"time limit {time_limit_s:g} s")
+    ax.set_ylim(bottom=0)
+    ax.set_ylabel("s")
+    ax.set_title("Episode length — good: rises to the time limit (no falls)")
+    ax.legend(loc="lower right")
+
+    ax = axes[0, 1]
+    if "charts/episode_reward" in cols:
+        ax.plot(steps, cols["charts/episode_reward"], color="C1")
+    ax.set_ylabel("sum of rewards")
+    ax.set_title("Episode return — good: rises (more steps, each well tracked)")
+
+    ax = axes[1, 0]
+    imitation = [k for k in cols if k.startswith("reward/reward_")]
+    if imitation:
+        total = [sum(cols[k][i] for k in imitation) for i in range(len(steps))]
+        ax.plot(steps, total, color="C2", label="imitation terms")
+    if "charts/step_reward" in cols:
+        ax.plot(steps, cols["charts/step_reward"], color="C3", lw=1, label="total (with costs)")
+    ax.axhline(1.0, color="grey", ls="--", lw=1, label="max imitation 1.0")
+    ax.set_title("Reward per step — good: high; may dip as episodes lengthen")
+    ax.legend(loc="lower left")
+
+    ax = axes[1, 1]
+    errors = sorted(k for k in cols if k.startswith("err/"))
+    for k in errors:
+        ax.plot(steps, cols[k], label=k.split("/", 1)[1])
+    if errors:
+        ax.set_yscale("log")
+        ax.legend(loc="upper right", ncol=3, fontsize=8)
+    ax.set_title("Tracking errors per survived step — good: low")
+    ax.set_ylabel("m, rad, m/s, rad/s (log)")
+
+    for ax in axes.ravel():
+        ax.set_xlabel("env steps")
+        ax.grid(alpha=0.3)
+    fig.suptitle(
+        f"{title}: training. Errors and per-step reward average over the steps survived, so "
+        "they can worsen while episodes get longer."
+    )
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path

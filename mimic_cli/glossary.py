@@ -1,0 +1,156 @@
+"""What each evaluation figure means: its label, unit, one-line definition and what good is.
+
+One table for the demo summary (and anything else that prints figures to people). Tracking
+errors are looked up by key: whatever ``E_*`` keys the evaluation returns are shown, each
+with its definition; a key missing from the table is shown with "no definition recorded".
+
+Two generations of tracking keys are known. Today ``E_RP`` ... ``E_AV`` are mean error
+magnitudes (m, rad, ...). When the evaluation also returns ``E_RP_norm`` ... (the paper's
+convention: ``E_*`` mean squared errors, ``E_*_norm`` the magnitudes), ``E_*`` are read as
+mean squared errors. Edit :data:`TRACKING_MAGNITUDE` / :data:`TRACKING_MSE` to change a
+definition.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Metric:
+    """How to show one figure."""
+
+    label: str
+    unit: str
+    """Unit as printed after the value ("" for none)."""
+    definition: str
+    good: str
+    """What a good value looks like, e.g. "lower is better"."""
+    digits: int = 2
+    """Decimals when printed."""
+
+
+_QUANTITIES = {
+    "RP": ("root position", "m", "base position vs the reference's (world frame)"),
+    "RR": ("root rotation", "rad", "angle between base orientation and the reference's"),
+    "JR": ("joint rotation", "rad", "leg joint angles vs the reference's, mean over joints"),
+    "JV": ("joint velocity", "rad/s", "joint speeds vs the reference's, mean over joints"),
+    "LV": ("root linear velocity", "m/s", "base velocity vs the reference's (world frame)"),
+    "AV": ("root angular velocity", "rad/s", "base angular velocity vs the reference's"),
+}
+TRACKING_ORDER: tuple[str, ...] = tuple(f"E_{q}" for q in _QUANTITIES)
+"""The paper's order of the tracking errors."""
+
+TRACKING_MAGNITUDE: dict[str, Metric] = {
+    f"E_{q}": Metric(
+        f"{name} error",
+        unit,
+        f"size of the error of {what}, mean over nominal steps survived",
+        "lower is better (0 = exact tracking)",
+        3,
+    )
+    for q, (name, unit, what) in _QUANTITIES.items()
+}
+"""Mean error magnitudes (keys ``E_*`` today, ``E_*_norm`` under the paper's convention)."""
+
+TRACKING_MSE: dict[str, Metric] = {
+    f"E_{q}": Metric(
+        f"{name} MSE",
+        f"({unit})²",
+        f"mean squared error of {what}, over nominal steps survived",
+        "lower is better (0 = exact tracking)",
+        4,
+    )
+    for q, (name, unit, what) in _QUANTITIES.items()
+}
+"""Mean squared errors (keys ``E_*`` under the paper's convention)."""
+
+FIGURES: dict[str, Metric] = {
+    "imitation_reward_per_step": Metric(
+        "imitation reward per step",
+        "",
+        "sum of the DeepMimic tracking terms of a step, mean over nominal steps",
+        "higher is better (max shown beside it)",
+    ),
+    "episode_length_s": Metric(
+        "nominal episode length",
+        "s",
+        "time before a fall, pose deviation or the time limit",
+        "the time limit = never fell",
+        1,
+    ),
+    "mean_velocity": Metric(
+        "mean forward velocity", "m/s", "mean speed along the travel direction", "the reference's"
+    ),
+    "velocity_error": Metric(
+        "velocity error",
+        "m/s",
+        "mean absolute difference of forward speed from the reference's",
+        "lower is better",
+    ),
+    "periodic_stability": Metric(
+        "periodic stability",
+        "",
+        "mean correlation of each gait cycle's joint waveform with the mean cycle",
+        "1 = every cycle identical",
+    ),
+    "stance_duty": Metric(
+        "stance duty",
+        "%",
+        "time each foot is on the ground, mean over feet",
+        "about 50 % for a trot",
+        0,
+    ),
+    "cycle_duration_frames": Metric(
+        "gait cycle",
+        "frames",
+        "control frames (20 ms) between front-left touchdowns",
+        "the reference's cycle",
+        1,
+    ),
+    "success_rate": Metric(
+        "success rate (randomized)",
+        "",
+        "episodes that neither fell nor deviated, under domain randomization and pushes",
+        "1 = all survived",
+    ),
+    "time_to_failure": Metric(
+        "time to failure (randomized)",
+        "",
+        "steps survived / episode steps under randomization (1 = never failed)",
+        "1",
+    ),
+    "distance_travelled": Metric(
+        "distance travelled (randomized)",
+        "",
+        "base displacement / the reference's over the same time, under randomization",
+        "1",
+    ),
+}
+"""Every figure of ``mimic eval`` other than the tracking errors."""
+
+
+def tracking_metrics(figures: dict) -> list[tuple[str, Metric]]:
+    """The ``E_*`` keys present in ``figures``, in the paper's order, each with its metric."""
+    keys = [k for k in figures if k.startswith("E_")]
+    paper = any(k.endswith("_norm") for k in keys)
+    rank = {k: i for i, k in enumerate(TRACKING_ORDER)}
+
+    def order(key: str) -> tuple[int, int, str]:
+        base = key.removesuffix("_norm")
+        return (rank.get(base, len(rank)), key.endswith("_norm"), key)
+
+    out = []
+    for key in sorted(keys, key=order):
+        base = key.removesuffix("_norm")
+        table = TRACKING_MSE if paper and key == base else TRACKING_MAGNITUDE
+        out.append((key, table.get(base) or Metric(key, "", "no definition recorded", "")))
+    return out
+
+
+def format_value(value: object, metric: Metric) -> str:
+    """``value`` with the metric's decimals and unit; "n/a" for a missing or non-finite one."""
+    if not isinstance(value, int | float) or value != value or value in (float("inf"),):
+        return "n/a"
+    unit = f" {metric.unit}" if metric.unit and metric.unit != "%" else metric.unit
+    return f"{value:.{metric.digits}f}{unit}"

@@ -1,0 +1,40 @@
+"""A unit-test report as people read it: each test's verdict, what it found, its score.
+
+Scores are on each test's own scale (``joint_limits`` scores 0 when no joint leaves its
+range, ``base_height`` +1 on a pass), so a bare ``+0.000`` beside a pass reads like a zero
+mark; each score is printed with what a pass scores.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+PASS_SCORE = {
+    "base_height": "+1 on a pass",
+    "joint_limits": "0 = no joint out of range, -1 per joint out",
+    "feet_air_time": "+1 on a pass",
+    "ground_penetration": "+1 on a pass, down to -1",
+}
+"""What each built-in unit test scores (see ``reference_gen.unit_tests``)."""
+
+
+def format_unit_tests(report: Any) -> str:
+    """Multi-line text of a unit-test report (a ``UnitTestReport`` or its ``to_dict()``)."""
+    if hasattr(report, "to_dict"):
+        report = report.to_dict()
+    error = report.get("error")
+    if error:
+        return f"FAILED to execute: {error.get('kind')}: {error.get('message')}"
+    tests = report.get("tests") or {}
+    passed = sum(bool(t.get("passed")) for t in tests.values())
+    verdict = "PASSED" if report.get("passed") else "FAILED"
+    lines = [
+        f"{verdict}: {passed} of {len(tests)} unit tests pass (configuration "
+        f"{report.get('config')}, total score {float(report.get('score', 0.0)):+.2f})"
+    ]
+    for name, t in tests.items():
+        scale = PASS_SCORE.get(name)
+        score = f"score {float(t.get('value', 0.0)):+g}" + (f"; {scale}" if scale else "")
+        mark = "pass" if t.get("passed") else "FAIL"
+        lines.append(f"  [{mark}] {name}: {t.get('message', '')} ({score})")
+    return "\n".join(lines)
