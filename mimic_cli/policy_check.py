@@ -62,8 +62,13 @@ def policy_record(policy: Path) -> dict[str, Any]:
     return info
 
 
-def check_robot(info: dict[str, Any], env_id: str, policy: Path) -> None:
-    """Refuse a policy trained for another robot (before loading any weights)."""
+def check_robot(
+    info: dict[str, Any], env_id: str, policy: Path, use: str = "evaluate it on"
+) -> None:
+    """Refuse a policy trained for another robot (before loading any weights).
+
+    ``use`` completes the fix, e.g. "evaluate it on" (eval) or "distil it on" (distill).
+    """
     trained_on = info.get("env_id")
     if not trained_on:
         return
@@ -72,7 +77,7 @@ def check_robot(info: dict[str, Any], env_id: str, policy: Path) -> None:
     if mine and theirs and mine != theirs:
         raise PolicyMismatchError(
             f"policy {policy} was trained on {trained_on} (robot {mine}); {env_id} is robot "
-            f"{theirs}; evaluate it on {trained_on} or train a policy for {env_id}"
+            f"{theirs}; {use} {trained_on} or train a policy for {env_id}"
         )
 
 

@@ -78,7 +78,8 @@ def run(args: argparse.Namespace) -> int:
     if getattr(args, "teacher", None) is not None:
         from mimic_cli.policy_check import check_robot, policy_record
 
-        check_robot(policy_record(args.teacher), args.env_id.split(":")[-1], args.teacher)
+        env = args.env_id.split(":")[-1]
+        check_robot(policy_record(args.teacher), env, args.teacher, "distil it on")
     trainer = get_trainer(args.trainer)
     config = trainer.make_config(args.env_id, parse_overrides(args))
     out = args.out or Path("runs") / f"{args.env_id.split(':')[-1]}-{args.trainer}-s{args.seed}"
