@@ -3,10 +3,11 @@
 prompt -> reference (offline backend: the built-in library) -> unit tests -> registry ->
 short PPO run on CPU -> evaluation -> videos and a one-page summary in the output folder.
 
-The demo keeps to a time budget: training stops at ``steps`` or after ``train_minutes``,
-whichever comes first, and the other phases are estimated from a one-second measurement on
-this machine, so the ETA printed at the start is an honest upper bound. Every phase is timed
-and the times go into the summary.
+The demo keeps to a time budget (``minutes``, 5 by default): the phases other than training
+are estimated from a one-second measurement on this machine, and training gets what they
+leave (it stops at ``steps`` or when its share runs out, whichever comes first; at least
+:data:`MIN_TRAIN_S`). The ETA printed at the start comes from the same figures. Every phase
+is timed and the times go into the summary.
 """
 
 from __future__ import annotations
@@ -34,6 +35,11 @@ REFERENCE_VIDEO_S = 4.0
 """The reference video shows this many seconds of the cyclic reference."""
 STILL_AT_S = 2.0
 """Time of the still frame of the policy beside its ghost in the summary, s."""
+MIN_TRAIN_S = 60.0
+"""Training gets at least this long, s, even when the other phases eat the budget."""
+OVERHEAD_S = 30.0
+"""Start-up and shut-down of the trainer's worker processes, saving and loading the policy,
+the plot, s (measured: about 30 s on a busy 2-core machine)."""
 
 
 @dataclass(frozen=True)
@@ -48,9 +54,9 @@ class DemoArgs:
     robot: str = "go2"
     """Robot to generate the skill for."""
     steps: int = 200_000
-    """PPO environment steps (training stops here or at ``train_minutes``)."""
-    train_minutes: float = 3.5
-    """Wall-clock cap on training, min (keeps the demo under 5 minutes on a slow machine)."""
+    """PPO environment steps (training stops here or when its share of ``minutes`` is used)."""
+    minutes: float = 5.0
+    """Time budget of the whole demo, min; training gets what the other phases leave."""
     seed: int = 0
     """Seed of the training run and the evaluation episodes."""
     episodes: int = 3
@@ -136,13 +142,13 @@ def _measure_machine(env_id: str, robot: str) -> tuple[float, float]:
     return step_s, frame_s
 
 
-def _train_overrides(trainer: Any, env_id: str, minutes: float) -> dict[str, Any]:
+def _train_overrides(trainer: Any, env_id: str, seconds: float) -> dict[str, Any]:
     fields = {f.name for f in dataclasses.fields(trainer.make_config(env_id))}
     overrides: dict[str, Any] = {}
     if "checkpoint_every" in fields:
         overrides["checkpoint_every"] = 0
     if "time_budget_s" in fields:
-        overrides["time_budget_s"] = minutes * 60
+        overrides["time_budget_s"] = seconds
     return overrides
 
 
@@ -165,8 +171,8 @@ def run_demo(args: DemoArgs) -> dict[str, Any]:
         raise ValueError(f"--steps must be a positive number of env steps, got {args.steps}")
     if args.episodes <= 0:
         raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
-    if args.train_minutes <= 0:
-        raise ValueError(f"--train-minutes must be > 0, got {args.train_minutes}")
+    if args.minutes <= 0:
+        raise ValueError(f"--minutes must be > 0, got {args.minutes}")
     clock = PhaseClock()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -210,14 +216,21 @@ def run_demo(args: DemoArgs) -> dict[str, Any]:
     eval_steps = 2 * args.episodes * round(EPISODE_S / 0.02)
     n_ref_frames = round(max(REFERENCE_VIDEO_S, ref.duration_s) * VIDEO_FPS)
     n_policy_frames = round(EPISODE_S * VIDEO_FPS)
-    rest_s = eval_steps * step_s + (n_ref_frames + n_policy_frames) * frame_s + 15
+    rest_s = eval_steps * step_s + (n_ref_frames + n_policy_frames) * frame_s + OVERHEAD_S
+    train_s = max(MIN_TRAIN_S, args.minutes * 60 - clock.total - rest_s)
+    eta_s = clock.total + train_s + rest_s
     print(
-        f"\nETA: at most {(args.train_minutes * 60 + rest_s) / 60:.1f} min from here: training "
-        f"stops at {args.steps:,} steps or after {args.train_minutes:g} min, whichever comes "
-        f"first; then about {rest_s:.0f} s for evaluation and videos (measured here: "
-        f"{1 / frame_s:.0f} video frames/s, {1 / step_s:.0f} evaluation steps/s)",
+        f"\nETA: at most {eta_s / 60:.1f} min in all (budget {args.minutes:g} min). Training "
+        f"stops at {args.steps:,} steps or after {train_s / 60:.1f} min, whichever comes first; "
+        f"evaluation and videos take about {rest_s:.0f} s (measured here just now: "
+        f"{1 / frame_s:.1f} video frames/s, {1 / step_s:.0f} evaluation steps/s)",
         flush=True,
     )
+    if eta_s > args.minutes * 60 + 1:
+        print(
+            "  this machine is slow right now (busy cores?): the demo will overrun its budget",
+            flush=True,
+        )
 
     _step(3, "draw the kinematic reference")
     with clock.phase("reference video"):
@@ -235,9 +248,9 @@ def run_demo(args: DemoArgs) -> dict[str, Any]:
     print(f"  {out / 'reference.mp4'}")
 
     trainer = get_trainer("sb3-ppo")
-    _step(4, f"train PPO on the CPU (sb3-ppo): {args.steps:,} steps or {args.train_minutes:g} min")
+    _step(4, f"train PPO on the CPU (sb3-ppo): {args.steps:,} steps or {train_s / 60:.1f} min")
     with clock.phase("train"):
-        cfg = trainer.make_config(env_id, _train_overrides(trainer, env_id, args.train_minutes))
+        cfg = trainer.make_config(env_id, _train_overrides(trainer, env_id, train_s))
         run_dir = out / "run"
         train = trainer.train(
             env_id, cfg, run_dir, seed=args.seed, steps=args.steps, progress=args.progress
@@ -278,7 +291,8 @@ def run_demo(args: DemoArgs) -> dict[str, Any]:
             progress=args.progress,
         )
         still = out / "policy_frame.png"
-        _write_png(frames[min(len(frames) - 1, round(STILL_AT_S * VIDEO_FPS))], still)
+        still_s = min(STILL_AT_S, rollout.seconds / 2)  # a robot that fell: mid-episode
+        _write_png(frames[min(len(frames) - 1, round(still_s * VIDEO_FPS))], still)
     with clock.phase("summary"):
         plot = write_summary_plot(run_dir / "tb" / "progress.csv", out / "summary.png", env_id)
     clock.seconds["total"] = clock.total
@@ -295,7 +309,7 @@ def run_demo(args: DemoArgs) -> dict[str, Any]:
         still=still,
         phases=clock.seconds,
         episode_s=EPISODE_S,
-        still_at_s=STILL_AT_S,
+        still_at_s=still_s,
     )
     print("  " + "  ".join(f"{k} {v:.0f} s" for k, v in clock.seconds.items()))
     print(

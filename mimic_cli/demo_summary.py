@@ -243,7 +243,7 @@ def write_summary_plot(
         ax.plot(steps, cols[k], label=k.split("/", 1)[1])
     if errors:
         ax.set_yscale("log")
-        ax.legend(loc="upper right", ncol=3, fontsize=8)
+        ax.legend(loc="best", ncol=3, fontsize=8)
     ax.set_title("Tracking errors per survived step — good: low")
     ax.set_ylabel("m, rad, m/s, rad/s (log)")
 

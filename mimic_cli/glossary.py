@@ -31,12 +31,12 @@ class Metric:
 
 
 _QUANTITIES = {
-    "RP": ("root position", "m", "base position vs the reference's (world frame)"),
-    "RR": ("root rotation", "rad", "angle between base orientation and the reference's"),
-    "JR": ("joint rotation", "rad", "leg joint angles vs the reference's, mean over joints"),
-    "JV": ("joint velocity", "rad/s", "joint speeds vs the reference's, mean over joints"),
-    "LV": ("root linear velocity", "m/s", "base velocity vs the reference's (world frame)"),
-    "AV": ("root angular velocity", "rad/s", "base angular velocity vs the reference's"),
+    "RP": ("root position", "m", "distance between the base position and the reference's"),
+    "RR": ("root rotation", "rad", "angle between the base orientation and the reference's"),
+    "JR": ("joint rotation", "rad", "leg joint angle difference from the reference, per joint"),
+    "JV": ("joint velocity", "rad/s", "joint speed difference from the reference, per joint"),
+    "LV": ("root linear velocity", "m/s", "base velocity difference from the reference's"),
+    "AV": ("root angular velocity", "rad/s", "base angular velocity difference from the ref."),
 }
 TRACKING_ORDER: tuple[str, ...] = tuple(f"E_{q}" for q in _QUANTITIES)
 """The paper's order of the tracking errors."""
@@ -45,7 +45,7 @@ TRACKING_MAGNITUDE: dict[str, Metric] = {
     f"E_{q}": Metric(
         f"{name} error",
         unit,
-        f"size of the error of {what}, mean over nominal steps survived",
+        f"{what}; mean over the nominal steps survived",
         "lower is better (0 = exact tracking)",
         3,
     )
@@ -56,8 +56,8 @@ TRACKING_MAGNITUDE: dict[str, Metric] = {
 TRACKING_MSE: dict[str, Metric] = {
     f"E_{q}": Metric(
         f"{name} MSE",
-        f"({unit})²",
-        f"mean squared error of {what}, over nominal steps survived",
+        f"{unit}²" if "/" not in unit else f"({unit})²",
+        f"the square of: {what}; mean over the nominal steps survived",
         "lower is better (0 = exact tracking)",
         4,
     )

@@ -126,7 +126,8 @@ def render_states(
 ) -> list[np.ndarray]:
     """Draw a sequence of states (N, nq), optionally with a ghost pose per frame.
 
-    The camera frames the whole sequence (:func:`~mimic_envs.envs.rendering.frame_motion`).
+    The camera frames the whole sequence, the ghost included
+    (:func:`~mimic_envs.envs.rendering.frame_motion`).
 
     Args:
         model: the robot model.
@@ -143,7 +144,15 @@ def render_states(
     data = mujoco.MjData(model)
     base_adr = model.jnt_qposadr[model.body_jntadr[base_body]]
     renderer = GhostRenderer(model, render_cfg, base_body)
-    lookat, distance = frame_motion(qpos[:, base_adr : base_adr + 3], dt, render_cfg, renderer.fovy)
+    ghost_base = None if ghost_qpos is None else ghost_qpos[:, base_adr : base_adr + 3]
+    lookat, distance = frame_motion(
+        qpos[:, base_adr : base_adr + 3],
+        dt,
+        render_cfg,
+        renderer.fovy,
+        render_cfg.width / render_cfg.height,
+        companion=ghost_base,
+    )
     bar = progress_bar(len(qpos), desc, progress)
     frames = []
     try:

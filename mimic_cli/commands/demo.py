@@ -22,13 +22,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--steps",
         type=int,
         default=d.steps,
-        help=f"PPO steps (default {d.steps:,}; training stops here or at --train-minutes)",
+        help=f"PPO steps (default {d.steps:,}; training stops here or when --minutes runs out)",
     )
     p.add_argument(
-        "--train-minutes",
+        "--minutes",
         type=float,
-        default=d.train_minutes,
-        help=f"wall-clock cap on training, min (default {d.train_minutes:g})",
+        default=d.minutes,
+        help=f"time budget of the whole demo, min (default {d.minutes:g}); training gets what "
+        "evaluation and videos leave",
     )
     p.add_argument("--seed", type=int, default=d.seed)
     p.add_argument("--episodes", type=int, default=d.episodes, help="evaluation episodes")

@@ -7,7 +7,8 @@ an env without rendering never touches GL.
 Every video (``mimic render``, ``mimic eval --video``, the demo, ``env.render()``) goes
 through :class:`GhostRenderer`, so they share one camera and one lighting: the model's
 directional light plus the headlight, with the light directions recomputed each frame (a
-state set with ``mj_kinematics`` alone leaves them zero, which renders a dark scene). The
+state set with ``mj_kinematics`` alone leaves them zero, which renders a dark scene) and the
+light carried along with the camera (its shadows cover a patch around it). The
 camera looks at a point that follows the base; :func:`frame_motion` computes that point and
 the camera distance for a whole known motion so that a flip stays in frame from take-off to
 landing.
@@ -43,7 +44,12 @@ class RenderingUnavailableError(OSError):
 
 
 def frame_motion(
-    base_pos: np.ndarray, dt: float, cfg: RenderConfig, fovy_deg: float = 45.0
+    base_pos: np.ndarray,
+    dt: float,
+    cfg: RenderConfig,
+    fovy_deg: float = 45.0,
+    aspect: float = 4 / 3,
+    companion: np.ndarray | None = None,
 ) -> tuple[np.ndarray, float]:
     """Camera look-at points (N, 3) and one distance that frame a whole base trajectory.
 
@@ -57,9 +63,19 @@ def frame_motion(
         dt: time between frames, s.
         cfg: the render config (its ``camera_distance`` is the least distance).
         fovy_deg: vertical field of view of the camera, deg.
+        aspect: image width / height.
+        companion: (N, 3) base positions of a second robot to keep in frame too (the
+            reference ghost): the camera then follows the midpoint of the two.
     """
     base_pos = np.asarray(base_pos, dtype=float).reshape(-1, 3)
     n = len(base_pos)
+    spread = 0.0
+    if companion is not None:
+        companion = np.asarray(companion, dtype=float).reshape(-1, 3)
+        spread = float(np.max(np.linalg.norm(companion[:, :2] - base_pos[:, :2], axis=1)))
+        top_z = max(float(np.max(base_pos[:, 2])), float(np.max(companion[:, 2])))
+        base_pos = np.column_stack([(base_pos[:, :2] + companion[:, :2]) / 2, base_pos[:, 2]])
+        base_pos[:, 2] = top_z
     width = max(1, min(n, round(SMOOTHING_S / max(dt, 1e-9))))
     padded = np.concatenate(
         [np.repeat(base_pos[:1], width // 2, 0), base_pos, np.repeat(base_pos[-1:], width, 0)]
@@ -74,7 +90,9 @@ def frame_motion(
     # The elevation tilts the view: the vertical span seen at the look-at point shrinks by cos.
     tilt = max(math.cos(math.radians(cfg.camera_elevation)), 0.3)
     needed = FRAME_MARGIN * top / 2 / math.tan(half_fov) / tilt
-    return lookat, max(cfg.camera_distance, needed)
+    half_hfov = math.atan(math.tan(half_fov) * aspect)
+    across = FRAME_MARGIN * (spread / 2 + BODY_REACH) / math.tan(half_hfov)
+    return lookat, max(cfg.camera_distance, needed, across)
 
 
 class GhostRenderer:
@@ -84,10 +102,21 @@ class GhostRenderer:
         model: the env's model (the ghost reuses it through a second ``MjData``).
         cfg: image size, camera and ghost colour.
         base_body: id of the body the camera follows.
+        model_quality: draw with the model's own shadow map size, anti-aliasing and floor
+            reflection instead of the cheaper :data:`SHADOW_MAP_SIZE`, :data:`MULTISAMPLES`
+            and :data:`REFLECTION` (about twice the frame time in software rendering).
     """
 
-    def __init__(self, model: mujoco.MjModel, cfg: RenderConfig, base_body: int) -> None:
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        cfg: RenderConfig,
+        base_body: int,
+        *,
+        model_quality: bool = False,
+    ) -> None:
         self._model = model
+        self._reflection = True if model_quality else REFLECTION
         self._cfg = cfg
         self._base_body = base_body
         width = min(cfg.width, model.vis.global_.offwidth)
@@ -102,10 +131,9 @@ class GhostRenderer:
         # them for the context only, and leave the caller's model as it was.
         quality = model.vis.quality
         shadow, samples = quality.shadowsize, quality.offsamples
-        quality.shadowsize, quality.offsamples = (
-            min(shadow, SHADOW_MAP_SIZE),
-            min(samples, MULTISAMPLES),
-        )
+        if not model_quality:
+            quality.shadowsize = min(shadow, SHADOW_MAP_SIZE)
+            quality.offsamples = min(samples, MULTISAMPLES)
         try:
             self._renderer = mujoco.Renderer(model, height=height, width=width)
         except Exception as exc:  # mujoco.FatalError and GL loader errors of any kind
@@ -152,9 +180,14 @@ class GhostRenderer:
         cam.lookat[:] = data.xpos[self._base_body] if lookat is None else lookat
         cam.distance = self._cfg.camera_distance if distance is None else distance
         self._renderer.update_scene(data, camera=cam)
-        self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = REFLECTION
+        scene = self._renderer.scene
+        scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = self._reflection
+        # The shadow map of a world light covers a patch around the light's position: carry
+        # the lights along with the camera so the robot keeps its shadow metres from the origin.
+        for i in range(scene.nlight):
+            if not scene.lights[i].headlight:
+                scene.lights[i].pos[:2] += cam.lookat[:2]
         if ghost_qpos is not None and self._cfg.ghost:
-            scene = self._renderer.scene
             self._ghost.qpos[:] = ghost_qpos
             mujoco.mj_kinematics(self._model, self._ghost)
             first = scene.ngeom
