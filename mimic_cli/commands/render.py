@@ -14,10 +14,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("reference", help="a .npz file, a skill name (with --robot) or an env id")
     p.add_argument("-o", "--output", type=Path, required=True, help="output .mp4 or .gif")
     p.add_argument("--robot", help="robot of a skill name (go2 or go2w); optional if unique")
-    p.add_argument("--loops", type=int, default=2, help="cycles to show for cyclic references")
+    p.add_argument(
+        "--loops", type=int, help="cycles of a cyclic reference (default: enough for 4 s)"
+    )
     p.add_argument("--fps", type=float, default=30.0)
     p.add_argument("--width", type=int, default=640)
     p.add_argument("--height", type=int, default=480)
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def resolve_reference(name: str, robot: str | None = None):
@@ -44,14 +47,27 @@ def resolve_reference(name: str, robot: str | None = None):
 
 
 def run(args: argparse.Namespace) -> int:
-    from mimic_envs.video import render_reference
+    import math
 
+    from mimic_envs.video import MIN_CYCLIC_SECONDS, render_reference
+
+    if args.loops is not None and args.loops <= 0:
+        raise ValueError(f"--loops must be >= 1, got {args.loops}")
+    if args.fps <= 0 or args.width <= 0 or args.height <= 0:
+        raise ValueError("--fps, --width and --height must be positive")
     ref = resolve_reference(args.reference, args.robot)
     path = render_reference(
-        ref, args.output, fps=args.fps, loops=args.loops, width=args.width, height=args.height
+        ref,
+        args.output,
+        fps=args.fps,
+        loops=args.loops,
+        width=args.width,
+        height=args.height,
+        progress=not args.no_progress,
     )
-    print(
-        f"wrote {path} ({ref.robot} {ref.skill}, {ref.duration_s:.2f} s"
-        f"{f' x {args.loops} cycles' if ref.cyclic else ''})"
-    )
+    shown = "once, then holds the last frame"
+    if ref.cyclic:
+        loops = args.loops or max(2, math.ceil(MIN_CYCLIC_SECONDS / ref.duration_s))
+        shown = f"x {loops} cycles"
+    print(f"wrote {path} ({ref.robot} {ref.skill}, {ref.duration_s:.2f} s {shown})")
     return 0
