@@ -35,6 +35,10 @@ REFERENCE_VIDEO_S = 4.0
 """The reference video shows this many seconds of the cyclic reference."""
 STILL_AT_S = 2.0
 """Time of the still frame of the policy beside its ghost in the summary, s."""
+SAFETY_S = 25.0
+"""Budget kept back for interpreter start-up and for the machine getting busier, s (a run
+with the cores shared overran by 16 s without it: the policy video drew 3x slower than
+measured at the start)."""
 MIN_TRAIN_S = 60.0
 """Training gets at least this long, s, even when the other phases eat the budget."""
 OVERHEAD_S = 30.0
@@ -217,7 +221,7 @@ def run_demo(args: DemoArgs) -> dict[str, Any]:
     n_ref_frames = round(max(REFERENCE_VIDEO_S, ref.duration_s) * VIDEO_FPS)
     n_policy_frames = round(EPISODE_S * VIDEO_FPS)
     rest_s = eval_steps * step_s + (n_ref_frames + n_policy_frames) * frame_s + OVERHEAD_S
-    train_s = max(MIN_TRAIN_S, args.minutes * 60 - clock.total - rest_s)
+    train_s = max(MIN_TRAIN_S, args.minutes * 60 - SAFETY_S - clock.total - rest_s)
     eta_s = clock.total + train_s + rest_s
     print(
         f"\nETA: at most {eta_s / 60:.1f} min in all (budget {args.minutes:g} min). Training "
@@ -226,7 +230,7 @@ def run_demo(args: DemoArgs) -> dict[str, Any]:
         f"{1 / frame_s:.1f} video frames/s, {1 / step_s:.0f} evaluation steps/s)",
         flush=True,
     )
-    if eta_s > args.minutes * 60 + 1:
+    if eta_s > args.minutes * 60 - SAFETY_S + 1:
         print(
             "  this machine is slow right now (busy cores?): the demo will overrun its budget",
             flush=True,

@@ -218,7 +218,7 @@ def write_summary_plot(
     ax.set_ylim(bottom=0)
     ax.set_ylabel("s")
     ax.set_title("Episode length — good: rises to the time limit (no falls)")
-    ax.legend(loc="lower right")
+    ax.legend(loc="upper left")
 
     ax = axes[0, 1]
     if "charts/episode_reward" in cols:
