@@ -44,3 +44,10 @@ def test_env_throughput(tmp_path):
     text = run_script("env_throughput.py", "--steps", "100", "--repeats", "1",
                       "--env-ids", "MimicGo2-Trot-v0", tmp_path=tmp_path)  # fmt: skip
     assert "MimicGo2-Trot-v0 teacher" in text and "Ant-v5" in text
+
+
+def test_render_speed(tmp_path):
+    text = run_script("render_speed.py", "--frames", "2", "--sizes", "80x60", tmp_path=tmp_path)
+    assert "GhostRenderer takes" in text
+    result = json.loads(next(tmp_path.glob("render_speed-*.json")).read_text())
+    assert {r["settings"] for r in result["results"]["rows"]} == {"models' own", "GhostRenderer"}

@@ -178,3 +178,13 @@ def test_builtins_cannot_be_removed(capsys):
         "error: MimicGo2-Trot-v0 is a built-in reference; built-ins ship with the package and "
         "cannot be removed"
     )
+
+
+def test_matching_policy_is_evaluated_with_a_video(go2_policy, tmp_path, capsys):
+    pytest.importorskip("imageio")
+    video = tmp_path / "trot.gif"
+    args = ["eval", "MimicGo2-Trot-v0", "--policy", str(go2_policy), "--episodes", "1",
+            "--robustness-episodes", "0", "--video", str(video), "--no-progress", "--json"]  # fmt: skip
+    assert main(args) == 0
+    figures = json.loads(capsys.readouterr().out)
+    assert figures["video"] == str(video) and video.stat().st_size > 0
