@@ -31,7 +31,7 @@ REFLECTION = False
 """Draw the floor's mirror image of the robot. Off: it renders the scene twice, and with
 the lower settings above it takes a software (llvmpipe) frame from about 220 to 100 ms of
 CPU time at 480x360 (benchmarks/render_speed.py)."""
-FRAME_MARGIN = 1.25
+FRAME_MARGIN = 1.4
 """Visible height / height of the motion: room above the highest point of the body."""
 BODY_REACH = 0.35
 """How far the robot's body reaches beyond its base position in any orientation, m."""
