@@ -82,6 +82,8 @@ class _Printer:
         self.out = out
 
     def __call__(self, kind: str, data: dict[str, Any]) -> None:
+        from mimic_cli.report_text import format_unit_tests
+
         w = self.out
         if kind == "plan":
             print(f"plan for {data['name']}:", file=w)
@@ -101,7 +103,8 @@ class _Printer:
             i = data["index"]
             label = "first attempt" if i == 0 else f"after repair loop {i}"
             print(f"attempt {i} ({label}):", file=w)
-            print(textwrap.indent(data["summary"], "  "), file=w)
+            text = format_unit_tests(data["report"]) if "report" in data else data["summary"]
+            print(textwrap.indent(text, "  "), file=w)
             if data.get("aerial_note"):
                 print(textwrap.indent(data["aerial_note"], "  "), file=w)
         elif kind == "plan_revised":
