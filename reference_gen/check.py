@@ -36,7 +36,7 @@ def check_program(
     ``report.passed`` False), ready to be fed to the diagnosis agent.
 
     Args:
-        source: trajectory-program source (contract in DESIGN.md).
+        source: trajectory-program source (contract in docs/design.md).
         robot: ``"go2"`` or ``"go2w"``.
         frames: keyframes to sample (T+1).
         aerial: override the program's ``AERIAL`` constant.

@@ -94,7 +94,7 @@ class TestResult:
 class UnitTestReport:
     """Verdict of a trajectory program or reference under one unit-test configuration.
 
-    ``to_dict()`` is the JSON contract of DESIGN.md: ``{"passed", "score", "config", "tests":
+    ``to_dict()`` is the JSON contract of docs/design.md: ``{"passed", "score", "config", "tests":
     {name: {"value", "passed", "message"}}, "error"}``, plus ``"figures"``: the checks beyond
     the paper (slip, joint speed, dynamic plausibility) that this configuration computes and
     reports but does not gate on (they gate under C6 / C7, where they sit in ``tests``).

@@ -1,6 +1,6 @@
 """Run LLM-written trajectory programs in a separate, resource-limited process.
 
-A trajectory program (DESIGN.md, "Trajectory program") is Python source defining, as functions
+A trajectory program (docs/design.md, "Trajectory program") is Python source defining, as functions
 of the phase ``phi`` in [0, 1], ``base_position``, ``base_orientation``, ``foot_positions`` or
 ``joint_positions`` (both may be defined; both are sampled and returned), optionally
 ``wheel_velocities`` (wheeled robots only), and the constants ``DURATION``, ``CYCLIC`` and
