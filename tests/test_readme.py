@@ -3,7 +3,9 @@
 What is left out, and why, is marked in the README itself with an HTML comment on the line
 above the block (invisible when rendered):
 
-* ``<!-- readme-test: skip (reason) -->`` — the install line and the API-key block;
+* ``<!-- readme-test: skip (reason) -->`` — the install line, the API-key block and the
+  ``mimic keyframe`` / ``mimic view`` servers (which run until stopped; ``tests/ui`` starts
+  them and drives them in a real browser);
 * ``<!-- test-command: ... -->`` — the test suite's own command (it would run this test).
 
 The one change made to the blocks that run: the long jobs get tiny budgets (:data:`TINY`):
@@ -67,8 +69,10 @@ def shrink(line: str) -> str:
 def test_readme_blocks_are_found():
     blocks = readme_blocks()
     skipped = [b for b in blocks if b[3]]
-    assert len(skipped) == 3, [b[0] for b in skipped]  # install, test command, API key
+    # install, test command, API key, and the browser servers (tests/ui drives those)
+    assert len(skipped) == 4, [b[0] for b in skipped]
     assert any("ANTHROPIC_API_KEY" in b[2] for b in skipped)
+    assert any(b[2].startswith("mimic keyframe") for b in skipped)
     assert sum(not b[3] for b in blocks) >= 5
     assert shrink("mimic train X --steps 2000000 --out r  # c") == (
         "mimic train --steps 2048 --no-progress X --out r  # c"

@@ -3,6 +3,7 @@ the paper trains), `--no-randomize` turns them off, and plain `gym.make` stays d
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import ClassVar
 
@@ -12,7 +13,9 @@ import pytest
 import mimic_envs  # noqa: F401  (registers the env ids)
 from mimic_cli.main import main
 from mimic_envs import trainers
-from mimic_envs.trainers.base import Trainer, TrainResult
+from mimic_envs.trainers.base import POLICY_FILE, Trainer, TrainResult
+
+TEACHER = "<teacher run folder>"
 
 
 class RecordingTrainer(Trainer):
@@ -46,11 +49,15 @@ def recorded(monkeypatch) -> list[dict]:
         (["train", "MimicGo2-Trot-v0"], True),
         (["train", "MimicGo2-Trot-v0", "--no-randomize"], False),
         (["train", "MimicGo2-Trot-v0", "--randomize"], True),
-        (["distill", "MimicGo2-Trot-v0", "--teacher", "t"], True),
-        (["distill", "MimicGo2-Trot-v0", "--teacher", "t", "--no-randomize"], False),
+        (["distill", "MimicGo2-Trot-v0", "--teacher", TEACHER], True),
+        (["distill", "MimicGo2-Trot-v0", "--teacher", TEACHER, "--no-randomize"], False),
     ],
 )
 def test_cli_trains_randomized_unless_told_not_to(recorded, tmp_path, argv, randomize, capsys):
+    teacher = tmp_path / "teacher" / "policy"  # a teacher folder as `mimic train` leaves it
+    teacher.mkdir(parents=True)
+    (teacher / POLICY_FILE).write_text(json.dumps({"env_id": "MimicGo2-Trot-v0"}))
+    argv = [str(teacher.parent) if a == TEACHER else a for a in argv]
     assert main([*argv, "--out", str(tmp_path / "run"), "--no-progress"]) == 0
     assert recorded[-1]["randomize"] is randomize
 
