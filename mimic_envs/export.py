@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from mimic_envs.files import write_json_atomic
+from mimic_envs.files import write_bytes_atomic, write_json_atomic
 
 FORMATS = ("onnx",)
 OPSET = 17
@@ -313,7 +313,6 @@ def export_policy(
         ValueError: an unknown format or trainer.
     """
     import gymnasium as gym
-    import onnx
 
     import mimic_envs  # noqa: F401  (registers the env ids)
     from mimic_envs.trainers import load_policy, read_policy_info
@@ -341,10 +340,7 @@ def export_policy(
     ops = policy_ops(info["trainer"], policy)
     doc = f"{info['trainer']} policy for {env_id} (obs_mode {info['obs_mode']}), by mimicagent"
     model = build_onnx(ops, obs_dim, act_dim, doc)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.tmp")
-    onnx.save(model, str(tmp))
-    tmp.replace(out)
+    write_bytes_atomic(out, model.SerializeToString())
     payload = {
         "format": "onnx",
         "model_file": out.name,

@@ -2,7 +2,9 @@
 
 A reader never sees a half-written file, and a crash leaves either the old file or the new
 one. References use :func:`mimic_envs.references.write_npz_atomic`; JSON (run configs,
-policy descriptions, transcripts, summaries) uses :func:`write_json_atomic`.
+policy descriptions, transcripts, summaries) uses :func:`write_json_atomic`; text (programs,
+replies) :func:`write_text_atomic`; anything already serialized (an ONNX model)
+:func:`write_bytes_atomic`.
 """
 
 from __future__ import annotations
@@ -33,16 +35,15 @@ def json_default(o: Any) -> Any:
     return str(o)
 
 
-def write_json_atomic(path: str | Path, payload: Any, *, indent: int = 2) -> Path:
-    """Write ``payload`` as JSON to ``path`` atomically; returns the path."""
+def write_bytes_atomic(path: str | Path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically; returns the path."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         os.fchmod(fd, FILE_MODE)
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            json.dump(payload, fh, indent=indent, default=json_default)
-            fh.write("\n")
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
@@ -50,3 +51,14 @@ def write_json_atomic(path: str | Path, payload: Any, *, indent: int = 2) -> Pat
         if os.path.exists(tmp):
             os.unlink(tmp)
     return path
+
+
+def write_text_atomic(path: str | Path, text: str) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` atomically; returns the path."""
+    return write_bytes_atomic(path, text.encode("utf-8"))
+
+
+def write_json_atomic(path: str | Path, payload: Any, *, indent: int | None = 2) -> Path:
+    """Write ``payload`` as JSON to ``path`` atomically; returns the path."""
+    text = json.dumps(payload, indent=indent, default=json_default)
+    return write_text_atomic(path, text + "\n")

@@ -18,6 +18,7 @@ from mimic_cli.ui.panel import EditorPanel
 from mimic_cli.ui.robot_scene import RobotScene, add_ground
 from mimic_cli.ui.timeline import Player
 from mimic_envs import rotations
+from mimic_envs.files import write_text_atomic
 from mimic_envs.references import Reference
 from mimic_envs.robots import LEGS
 from reference_gen.keyframes import KeyframeSession, UnreachableTargetError
@@ -246,10 +247,7 @@ class KeyframeEditor:
         if path.exists() and not overwrite:
             raise FileExistsError(f"{path} exists; tick Overwrite to replace it")
         source = self.session.to_program()
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.tmp")
-        tmp.write_text(source)
-        tmp.replace(path)
+        write_text_atomic(path, source)
         self.message(f"wrote `{path}`; check it with `mimic check {path} --robot {self.spec.name}`")
 
     def load(self, text: str) -> None:

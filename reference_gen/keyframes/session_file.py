@@ -7,10 +7,9 @@ Layout: ``{"format": "mimic-keyframes/1", "robot", "skill", "duration_s", "cycli
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 
+from mimic_envs.files import write_json_atomic
 from reference_gen.keyframes.keyframe import Keyframe
 
 FORMAT = "mimic-keyframes/1"
@@ -71,14 +70,5 @@ def read_session(cls, path: str | Path):
 
 
 def write_session(session, path: str | Path) -> Path:
-    """Write ``session`` to ``path`` atomically (temporary file + rename)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(session_to_dict(session), fh)
-        os.replace(tmp, path)
-    finally:
-        Path(tmp).unlink(missing_ok=True)
-    return path
+    """Write ``session`` to ``path`` atomically (temporary file, fsync, rename)."""
+    return write_json_atomic(path, session_to_dict(session), indent=None)
