@@ -7,7 +7,9 @@ reference repeats, each cycle moved by the reference's root offset
 (:meth:`~mimic_envs.references.Reference.cycle_transform`). Base pose, joint angles, wheel
 velocities, end effectors and contacts come from the reference frames, velocities from the
 Reference's own derived velocities; torques and actions are zero (no policy and no dynamics
-made the motion). :func:`standing_still` holds the default pose at the standing height for the
+made the motion). The rows are those of the env's own
+:class:`~mimic_envs.envs.reference_track.ReferenceTrack`, so a replay sees exactly what the env
+compares a policy with. :func:`standing_still` holds the default pose at the standing height for the
 same number of steps. Task fitness functions and the hand-written reward programs are tested
 on the pair: a skill's own reference must score above standing still.
 """
@@ -19,6 +21,7 @@ import math
 import numpy as np
 
 from mimic_envs import rotations
+from mimic_envs.envs.reference_track import ReferenceTrack
 from mimic_envs.references import Reference
 from mimic_envs.robots import RobotSpec
 from mimic_envs.robots import load as load_spec
@@ -76,57 +79,40 @@ def reference_replay(
     spec = spec or load_spec(reference.robot)
     n = _pass_steps(reference, dt)
     steps = replay_steps(reference, dt, cycles)
-    rows = np.arange(steps)
-    if reference.cyclic:
-        local, cycle = rows % n, rows // n
-    else:
-        local, cycle = np.minimum(rows, n), np.zeros_like(rows)
-    fr = reference.sample(local / n)
-    ts = reference.duration_s / (n * dt)  # velocity scale when duration != n * dt
+    # the env's own resampling: rows past one pass are the next cycles (cyclic) or the last
+    # frame (non-cyclic), so a lookahead of `steps` rows covers the whole replay
+    track = ReferenceTrack(reference, spec, dt, lookahead=(max(1, steps - n),))
 
-    # cycle c is cycle 0 moved by x -> Rz(yaw_c) x + t_c (identity for non-cyclic references)
-    transforms = [reference.cycle_transform(int(c)) for c in range(int(cycle.max()) + 1)]
-    yaw = np.array([y for y, _ in transforms])[cycle]
-    shift = np.array([t for _, t in transforms])[cycle]
-    rz = np.stack([rotations.rot_z(y) for y in yaw])  # (T, 3, 3)
+    def rows(a: np.ndarray) -> np.ndarray:
+        return np.array(a[:steps])
 
-    def turn(v: np.ndarray) -> np.ndarray:
-        return np.einsum("tij,t...j->t...i", rz, v)
-
-    quat = rotations.quat_mul(rotations.quat_from_yaw(yaw), fr.base_quat)
-    pos = turn(fr.base_pos) + shift
-    lin = turn(fr.base_lin_vel * ts)
-    ang = turn(fr.base_ang_vel * ts)
-    ee_b = leg_fk(spec, fr.joint_pos)  # (T, 4, 3) base frame
-    ee_world = turn(fr.foot_pos) + shift[:, None, :]
+    quat, lin, ang = rows(track.quat), rows(track.lin_vel), rows(track.ang_vel)
     nw = spec.num_wheels
     zeros_a = np.zeros((steps, 12 + nw))
-    time = rows * dt
-    phase = np.where(local >= n, 1.0, local / n)
 
     def robot_axis(a: np.ndarray) -> np.ndarray:
         return np.asarray(a)[:, None]
 
     return Rollout(
-        base_pos=robot_axis(pos),
+        base_pos=robot_axis(rows(track.pos)),
         base_quat=robot_axis(quat),
         base_lin_vel=robot_axis(lin),
         base_ang_vel=robot_axis(ang),
         base_lin_vel_b=robot_axis(rotations.quat_rotate_inverse(quat, lin)),
         base_ang_vel_b=robot_axis(rotations.quat_rotate_inverse(quat, ang)),
         projected_gravity=robot_axis(rotations.projected_gravity(quat)),
-        joint_pos=robot_axis(fr.joint_pos),
-        joint_vel=robot_axis(fr.joint_vel * ts),
+        joint_pos=robot_axis(rows(track.joint_pos)),
+        joint_vel=robot_axis(rows(track.joint_vel[:, :12])),
         joint_torque=robot_axis(np.zeros((steps, 12))),
         default_joint_pos=robot_axis(np.broadcast_to(spec.default_pose, (steps, 12))),
-        wheel_vel=robot_axis(np.asarray(fr.wheel_vel).reshape(steps, nw) * ts),
-        ee_pos=robot_axis(ee_world),
-        ee_pos_b=robot_axis(ee_b),
-        contacts=robot_axis(fr.contacts),
+        wheel_vel=robot_axis(rows(track.wheel_vel)),
+        ee_pos=robot_axis(rows(track.ee_pos)),
+        ee_pos_b=robot_axis(rows(track.ee_pos_body)),
+        contacts=robot_axis(rows(track.contacts)),
         action=robot_axis(zeros_a),
         prev_action=robot_axis(zeros_a),
-        time=robot_axis(time),
-        phase=robot_axis(phase),
+        time=robot_axis(np.arange(steps) * dt),
+        phase=robot_axis(rows(track.phase)),
         dt=dt,
         robot=spec.name,
         skill=reference.skill,
