@@ -1,6 +1,6 @@
 """MimicAgent reference generation: trajectory programs -> validated `Reference` files.
 
-The stable API (DESIGN.md): :func:`check_program` runs a trajectory program in the sandbox,
+The stable API (docs/design.md): :func:`check_program` runs a trajectory program in the sandbox,
 builds the reference with the kinematic executor and runs the task-agnostic unit tests;
 :func:`generate` runs the LLM harness (planner, coder, repair loop) from a skill prompt to a
 saved reference and returns a :class:`GenerationResult`.

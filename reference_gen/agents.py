@@ -2,7 +2,7 @@
 
 Each agent is a role, a system prompt and a user-message template, all in
 ``reference_gen/prompts/*.md`` (readable Markdown with ``{{placeholder}}`` slots). Every
-request's system prompt starts with the line ``ROLE: <role>`` (DESIGN.md) so logs and test
+request's system prompt starts with the line ``ROLE: <role>`` (docs/design.md) so logs and test
 doubles can tell the calls apart. Roles (paper, "Agentic Motion Synthesis Pipeline" and
 "Automatic Skill Generation"):
 

@@ -1,7 +1,7 @@
 """LLM clients: the one interface every agent call of MimicAgent goes through.
 
 A *client* is an ``anthropic.Anthropic`` instance or any object with the same call
-(DESIGN.md, "LLM harness")::
+(docs/design.md, "LLM harness")::
 
     response = client.messages.create(model=..., max_tokens=..., system=..., messages=[...])
     text = "".join(block.text for block in response.content)

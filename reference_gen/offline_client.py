@@ -1,7 +1,7 @@
 """The offline LLM backend: answers agent requests from the built-in skill library.
 
 :class:`OfflineClient` has the ``messages.create`` call of an ``anthropic.Anthropic`` client
-(DESIGN.md, "LLM harness"). It serves the built-in skill library (:mod:`reference_gen.library`)
+(docs/design.md, "LLM harness"). It serves the built-in skill library (:mod:`reference_gen.library`)
 for the prompts it recognises and refuses every other prompt with :class:`OfflinePromptError`.
 :func:`reference_gen.llm.make_client` builds it for ``backend="offline"``.
 """

@@ -62,7 +62,7 @@ class RobotSpec:
     torque_limit: np.ndarray
     """Leg motor torque limit (12,), N m (actuator ``forcerange``)."""
     velocity_limit: np.ndarray
-    """Leg motor velocity limit (12,), rad/s (FACTS.md 1.3; not expressible in MJCF)."""
+    """Leg motor velocity limit (12,), rad/s (docs/robots.md, 1.3; not expressible in MJCF)."""
     wheel_kv: float
     """Wheel velocity-servo gain, N m s / rad (0 without wheels)."""
     wheel_torque_limit: float
