@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from mimic_envs import rotations
 from reference_gen.eureka.rollout import Rollout
 
 __all__ = [
@@ -24,8 +25,7 @@ __all__ = [
 
 def heading(rollout: Rollout) -> np.ndarray:
     """(T, N) yaw of the base (heading about world z), rad, in (-pi, pi]."""
-    w, x, y, z = np.moveaxis(rollout.base_quat, -1, 0)
-    return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return rotations.quat_yaw(rollout.base_quat)
 
 
 def yaw_unwrapped(rollout: Rollout) -> np.ndarray:
