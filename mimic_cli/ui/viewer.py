@@ -57,10 +57,11 @@ def record_rollout(run_dir: str | Path, env_id: str | None = None, seed: int = 0
     obs, _ = env.reset(seed=seed, options={"phase": 0.0})
     try:
         while True:
-            target = u.reference_target()
-            out.ghost.append((target["base_pos"], target["base_quat"], target["joint_pos"][:12]))
             obs, reward, terminated, truncated, step_info = env.step(policy.act(obs))
             out.qpos.append(u.data.qpos.copy())
+            # the reference row this step was scored on (the track advanced with the step)
+            target = u.reference_target()
+            out.ghost.append((target["base_pos"], target["base_quat"], target["joint_pos"][:12]))
             out.errors.append(dict(step_info.get("tracking_errors", {})))
             out.rewards.append(float(reward))
             if terminated or truncated:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from tests.ui.conftest import free_port
@@ -40,6 +41,10 @@ def test_rollout_is_recorded_and_shown_with_the_ghost(tiny_run):
     n = len(rollout.qpos)
     assert n >= 1 and len(rollout.errors) == n == len(rollout.ghost)
     assert {"E_RP", "E_JR"} <= set(rollout.errors[0])
+    # the ghost of each step is the reference row the step was scored on
+    steps = zip(rollout.qpos, rollout.ghost, rollout.errors, strict=True)
+    for qpos, (ghost_pos, _, _), errors in steps:
+        assert np.linalg.norm(qpos[:3] - ghost_pos) == pytest.approx(errors["E_RP"], abs=1e-9)
     server, _ = start_server("127.0.0.1", free_port())
     try:
         viewer = Viewer(server, rollout.reference, rollout)
