@@ -74,7 +74,8 @@ class Keyframe:
         and keeps the wheel speeds; front-rear negates the wheel speeds (rolling forward
         becomes rolling backward) and drops direct joint angles, keeping their feet (a rear
         leg's knee bends the same way as a front one's, so its angles do not mirror). The
-        base position is kept. Mirroring twice in the same plane gives the keyframe back.
+        base position is kept. Mirroring twice in the same plane gives the keyframe back, except
+        that front-rear mirroring leaves direct joint angles as their feet targets.
         """
         if plane not in _SWAP:
             raise ValueError(f"unknown mirror plane {plane!r}; choose one of {MIRROR_PLANES}")

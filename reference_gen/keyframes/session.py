@@ -347,7 +347,7 @@ class KeyframeSession:
 
     def mirror(self, index: int, plane: str = "left-right") -> None:
         """Reflect keyframe ``index`` in the ``"left-right"`` or ``"front-rear"`` plane (see
-        :meth:`Keyframe.mirrored`); mirroring twice is the identity."""
+        :meth:`Keyframe.mirrored`, also for what mirroring twice gives back)."""
         if plane not in MIRROR_PLANES:
             raise ValueError(f"unknown mirror plane {plane!r}; choose one of {MIRROR_PLANES}")
         with self._lock:

@@ -92,11 +92,11 @@ def test_mirroring_twice_is_the_identity(trot_session, plane):
     once = k.mirrored(plane)
     assert not once.same_as(k)
     assert once.mirrored(plane).same_as(k)
+    before = trot_session.keyframes[1]
     trot_session.mirror(1, plane)
+    assert not trot_session.keyframes[1].same_as(before)
     trot_session.mirror(1, plane)
-    assert trot_session.keyframes[1].same_as(
-        trot_session.keyframes[1].mirrored(plane).mirrored(plane)
-    )
+    assert trot_session.keyframes[1].same_as(before)
 
 
 def test_left_right_mirror_swaps_legs_with_sign_flips():
