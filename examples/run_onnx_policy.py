@@ -14,7 +14,6 @@ robustness, and the model's inference time, and checks that torch was never impo
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -22,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from mimic_envs.evaluation import TRACKING_KEYS, evaluate_policy
+from mimic_envs.files import write_json_atomic
 from mimic_envs.onnx_policy import OnnxPolicy
 
 
@@ -72,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
               f"{figures['time_to_failure']:.2f}")  # fmt: skip
     print(f"onnxruntime act: {act_ms:.3f} ms; torch imported: {figures['torch_imported']}")
     if args.json:
-        args.json.write_text(json.dumps(figures, indent=2, default=str))
+        write_json_atomic(args.json, figures)
     return 1 if figures["torch_imported"] else 0
 
 
