@@ -47,7 +47,7 @@ from reference_gen.llm import (
     response_text,
     response_usage,
 )
-from reference_gen.taxonomy import format_taxonomy, taxonomy_counts
+from reference_gen.taxonomy import UNCATEGORISED, format_taxonomy, taxonomy_counts
 
 DEFAULT_BATCH = 10
 """Skills asked for per proposer call."""
@@ -353,7 +353,7 @@ def summarize(
         "errors": sum(o.error is not None for o in outcomes),
         "tokens": sum(o.result.tokens.get("total", 0) for o in outcomes if o.result),
         "tags": dict(Counter(o.proposal.tag for o in outcomes)),
-        "categories": dict(Counter(o.proposal.category or "(none)" for o in outcomes)),
+        "categories": dict(Counter(o.proposal.category or UNCATEGORISED for o in outcomes)),
         "taxonomy": taxonomy_counts(
             ((o.proposal.tag, o.proposal.category) for o in outcomes), robot
         ),
