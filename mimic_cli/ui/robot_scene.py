@@ -117,7 +117,7 @@ class RobotScene:
 
 
 def add_ground(server, size: float = 20.0) -> None:
-    """The floor plane z = 0 with a 0.5 m grid."""
+    """The floor plane z = 0 with a grid of 0.25 m cells and 1 m sections."""
     server.scene.add_grid(
         "/ground",
         width=size,
