@@ -15,7 +15,8 @@ def failing_frames(
     """Frame indices where each test of ``config`` is violated (same thresholds as the tests).
 
     ``feet_air_time`` is a whole-motion test; its frames are the airborne ones, reported only
-    when the test fails (non-aerial motion airborne in more than half of its frames).
+    when the test fails (non-aerial motion airborne in more than half of its frames). A test of
+    ``config`` without a per-frame rule here has no entry (nothing to highlight).
     """
     s = settings or UnitTestSettings()
     clearance = end_effector_clearance(ref, spec)
@@ -31,4 +32,4 @@ def failing_frames(
     airborne = ~(clearance <= s.contact_tolerance).any(axis=1)
     air_fails = (not ref.aerial) and airborne.mean() > 1.0 - s.min_contact_fraction
     masks["feet_air_time"] = airborne if air_fails else np.zeros_like(airborne)
-    return {name: np.flatnonzero(masks[name]) for name in CONFIGS[config]}
+    return {name: np.flatnonzero(masks[name]) for name in CONFIGS[config] if name in masks}
