@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from reference_gen.eureka.step_view import FIELDS, StepView, check_arrays
+from reference_gen.eureka.step_view import FIELDS, StepView, _check_dt, check_arrays
 
 __all__ = ["Rollout"]
 
@@ -61,10 +61,7 @@ class Rollout:
         arrays, _ = check_arrays({f.name: getattr(self, f.name) for f in FIELDS}, 2, "Rollout")
         for name, arr in arrays.items():
             object.__setattr__(self, name, arr)
-        dt = float(self.dt)
-        if not (np.isfinite(dt) and dt > 0):
-            raise ValueError(f"Rollout.dt must be a positive number of seconds, got {self.dt!r}")
-        object.__setattr__(self, "dt", dt)
+        object.__setattr__(self, "dt", _check_dt(self.dt, "Rollout"))
 
     @property
     def num_steps(self) -> int:
