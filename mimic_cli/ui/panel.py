@@ -19,6 +19,18 @@ AXES = ("X", "Y", "Z")
 FOOT_RANGE = {"X": (-0.7, 0.7), "Y": (-0.5, 0.5), "Z": (-0.7, 0.3)}
 BASE_RANGE = {"x": (-3.0, 3.0), "y": (-3.0, 3.0), "z": (0.0, 1.2)}
 ANGLE_LIMIT = 2.0 * math.pi + 0.5  # room for a flip's pitch counting past pi
+SLIDER_TOL = 5e-4
+"""A slider within this of the value it was set to has not been moved."""
+
+
+def slider_edit(shown, actual, lo, hi) -> np.ndarray:
+    """The values a group of sliders asks for: a slider the user did not move keeps the
+    keyframe's own value, which it may show clipped to the slider's range (a spin's yaw past
+    ``ANGLE_LIMIT``, a base far from the origin)."""
+    actual = np.asarray(actual, dtype=float)
+    shown = np.asarray(shown, dtype=float)
+    untouched = np.isclose(shown, np.clip(actual, lo, hi), rtol=0.0, atol=SLIDER_TOL)
+    return np.where(untouched, actual, shown)
 
 
 class EditorPanel:
@@ -105,27 +117,10 @@ class EditorPanel:
         self.delete.on_click(g(lambda e: s.delete_keyframe(ed.selected)))
         self.undo.on_click(g(lambda e: s.undo() if self.undo.value == "Undo" else s.redo()))
 
-        def base_cb(e):
-            k = s.keyframes[ed.selected]
-            pos = [self.base[a].value for a in ("x", "y", "z")]
-            rpy = [self.base[a].value for a in ("roll", "pitch", "yaw")]
-            if not np.allclose(pos, k.base_pos, atol=5e-4) or not np.allclose(
-                rpy, k.base_rpy, atol=5e-4
-            ):
-                s.set_base_pose(ed.selected, pos=pos, rpy=rpy)
-
         for h in self.base.values():
-            h.on_update(edit(base_cb))
-
-        def foot_cb(leg):
-            def cb(e):
-                target = [self.feet[(leg, a)].value for a in AXES]
-                s.set_foot(ed.selected, leg, target)
-
-            return cb
-
+            h.on_update(edit(lambda e: self.edit_base()))
         for (leg, _), h in self.feet.items():
-            h.on_update(edit(foot_cb(leg)))
+            h.on_update(edit(lambda e, leg=leg: self.edit_foot(leg)))
         planes = {"left <-> right": "left-right", "front <-> rear": "front-rear"}
         self.mirror.on_click(g(lambda e: s.mirror(ed.selected, planes[self.mirror.value])))
         self.duration.on_update(edit(lambda e: s.set_timing(duration_s=self.duration.value)))
@@ -146,6 +141,32 @@ class EditorPanel:
         self.trails.on_update(
             g(lambda e: setattr(ed._trails, "visible", self.trails.value) if ed._trails else None)
         )
+
+    # ------------------------------------------------------------------ slider edits
+    def edit_base(self) -> None:
+        """Apply the base sliders to the selected keyframe (a slider moved by the user)."""
+        ed = self.editor
+        k = ed.session.keyframes[ed.selected]
+        lo, hi = np.array([BASE_RANGE[a] for a in ("x", "y", "z")]).T
+        pos = slider_edit([self.base[a].value for a in ("x", "y", "z")], k.base_pos, lo, hi)
+        rpy = slider_edit(
+            [self.base[a].value for a in ("roll", "pitch", "yaw")],
+            k.base_rpy,
+            -ANGLE_LIMIT,
+            ANGLE_LIMIT,
+        )
+        if not np.allclose(pos, k.base_pos, atol=SLIDER_TOL) or not np.allclose(
+            rpy, k.base_rpy, atol=SLIDER_TOL
+        ):
+            ed.session.set_base_pose(ed.selected, pos=pos, rpy=rpy)
+
+    def edit_foot(self, leg: str) -> None:
+        """Apply ``leg``'s foot sliders to the selected keyframe (a slider moved by the user)."""
+        ed = self.editor
+        k = ed.session.keyframes[ed.selected]
+        lo, hi = np.array([FOOT_RANGE[a] for a in AXES]).T
+        shown = [self.feet[(leg, a)].value for a in AXES]
+        ed.session.set_foot(ed.selected, leg, slider_edit(shown, k.feet[LEGS.index(leg)], lo, hi))
 
     # ------------------------------------------------------------------ display
     def show_keyframe(self, index: int, k: Keyframe, session: KeyframeSession) -> None:

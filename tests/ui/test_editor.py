@@ -104,3 +104,21 @@ def test_play_advances_the_phase(editor):
     time.sleep(0.6)
     editor.player.playing = False
     assert editor.panel.phase.value > 0.1  # 1 s motion: about 0.6 (timing is loose on CI)
+
+
+def test_a_slider_edit_keeps_the_values_the_sliders_show_clipped(editor):
+    from mimic_cli.ui.panel import ANGLE_LIMIT
+
+    s = editor.session
+    s.set_base_pose(0, pos=(0.0, 0.0, 0.30), rpy=(0.0, 0.0, 9.0))  # a spin's yaw past 2 pi
+    panel = editor.panel
+    assert panel.base["yaw"].value == pytest.approx(ANGLE_LIMIT)  # shown clipped
+    panel.base["z"].value = 0.32  # the user moves only the height slider
+    panel.edit_base()
+    k = s.keyframes[0]
+    assert k.base_pos[2] == pytest.approx(0.32)
+    assert k.base_rpy[2] == pytest.approx(9.0)
+    feet = k.feet.copy()
+    panel.feet[("FL", "Z")].value = float(feet[0, 2] + 0.01)
+    panel.edit_foot("FL")
+    np.testing.assert_allclose(s.keyframes[0].feet[0], feet[0] + [0.0, 0.0, 0.01], atol=1e-9)
