@@ -4,7 +4,6 @@ LLM clients, the transcript, the saved reference, and the `mimic generate` comma
 from __future__ import annotations
 
 import builtins
-import importlib.util
 import json
 import os
 import subprocess
@@ -98,13 +97,6 @@ class ScriptedClient:
 
     def user(self, i: int) -> str:
         return self.requests[i]["messages"][-1]["content"]
-
-
-def has_module(name: str) -> bool:
-    try:
-        return importlib.util.find_spec(name) is not None
-    except ModuleNotFoundError:
-        return False
 
 
 # --------------------------------------------------------------------------- the loop
@@ -408,12 +400,10 @@ def test_generated_programs_never_execute_in_the_parent(tmp_path, monkeypatch):
 
 
 def _library_prompt() -> str:
-    pytest.importorskip("reference_gen.library", reason="reference_gen.library not written yet")
     from reference_gen.llm import library_records
 
     records = library_records("go2w")
-    if not records:
-        pytest.skip("the built-in library has no go2w skill yet")
+    assert records, "the built-in library has no go2w skill"
     return records[0].prompt
 
 
@@ -428,8 +418,6 @@ def test_cli_offline_generate_registers_an_env_id_for_new_processes(capsys):
     assert "MimicGo2W-OfflineCopy-v0" in out
     assert (user_reference_dir() / "go2w" / "OfflineCopy.npz").is_file()
     assert (user_reference_dir() / "go2w" / "OfflineCopy.transcript.json").is_file()
-    if not has_module("mimic_envs.envs"):
-        pytest.skip("mimic_envs.envs (env registration) is not written yet")
     check = (
         "import gymnasium as gym, mimic_envs; "
         "env = gym.make('MimicGo2W-OfflineCopy-v0'); env.reset(seed=0); env.close()"

@@ -196,10 +196,8 @@ def test_response_text_and_usage():
 
 
 def _library_record():
-    pytest.importorskip("reference_gen.library", reason="reference_gen.library not written yet")
     records = llm.library_records("go2w")
-    if not records:
-        pytest.skip("the built-in library has no go2w skill yet")
+    assert records, "the built-in library has no go2w skill"
     return records[0]
 
 

@@ -7,8 +7,6 @@ import json
 import re
 import threading
 
-import pytest
-
 from mimic_cli.main import main as mimic_main
 from reference_gen import proposer
 from reference_gen.agents import Proposal
@@ -186,7 +184,6 @@ def test_cli_propose_dry_run_and_full_run(monkeypatch, tmp_path, capsys):
 
 
 def test_offline_proposer_only_knows_the_library():
-    pytest.importorskip("reference_gen.library", reason="reference_gen.library not written yet")
     from reference_gen.llm import library_records
 
     known = {r.skill for r in library_records("go2w")}
@@ -286,7 +283,6 @@ def test_generation_passes_the_aerial_flag_and_records_the_backend():
 
 
 def test_offline_proposer_gives_every_builtin_a_category():
-    pytest.importorskip("reference_gen.library", reason="reference_gen.library not written yet")
     for robot in ("go2", "go2w"):
         batch = proposer.propose_skills(robot, 50, backend="offline", existing=[])
         assert batch.proposals and all(p.category for p in batch.proposals)
