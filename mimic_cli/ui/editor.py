@@ -22,7 +22,6 @@ from mimic_envs.files import write_text_atomic
 from mimic_envs.references import Reference
 from mimic_envs.robots import LEGS
 from reference_gen.keyframes import KeyframeSession, UnreachableTargetError
-from reference_gen.keyframes.interpolation import quat_from_rpy, quat_to_rpy
 from reference_gen.keyframes.simplify import nearest_euler
 from reference_gen.keyframes.verdict import failing_frames
 
@@ -93,14 +92,14 @@ class KeyframeEditor:
         if self._syncing:
             return
         k = self.session.keyframes[self.selected]
-        rpy = nearest_euler(quat_to_rpy(np.asarray(self.base_gizmo.wxyz)), k.base_rpy)
+        rpy = nearest_euler(rotations.quat_to_euler(np.asarray(self.base_gizmo.wxyz)), k.base_rpy)
         self.session.set_base_pose(self.selected, pos=np.asarray(self.base_gizmo.position), rpy=rpy)
 
     def _on_foot_gizmo(self, event, leg: str) -> None:
         if self._syncing:
             return
         k = self.session.keyframes[self.selected]
-        quat = quat_from_rpy(k.base_rpy)
+        quat = rotations.quat_from_euler(k.base_rpy)
         world = np.asarray(self.foot_gizmos[leg].position, dtype=float)
         local = rotations.quat_rotate_inverse(quat, world - k.base_pos)
         self.session.set_foot(self.selected, leg, local)
@@ -208,7 +207,7 @@ class KeyframeEditor:
         k = self.session.keyframes[self.selected]
         with self._sync():
             self.panel.show_keyframe(self.selected, k, self.session)
-            quat = quat_from_rpy(k.base_rpy)
+            quat = rotations.quat_from_euler(k.base_rpy)
             self.base_gizmo.position = k.base_pos
             self.base_gizmo.wxyz = quat
             for j, leg in enumerate(LEGS):
@@ -223,7 +222,7 @@ class KeyframeEditor:
                 q = self.session.joint_pos(idx)
             except UnreachableTargetError:
                 q = self.spec.default_pose
-            self.robot.set_state(k.base_pos, quat_from_rpy(k.base_rpy), q)
+            self.robot.set_state(k.base_pos, rotations.quat_from_euler(k.base_rpy), q)
         elif self.reference is not None:
             f = self.reference.sample(phase)
             self.robot.set_state(f.base_pos, f.base_quat, f.joint_pos)

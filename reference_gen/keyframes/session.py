@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mimic_envs import rotations
 from mimic_envs.references import Reference
 from mimic_envs.references import save as save_reference
 from mimic_envs.robots import LEGS, RobotSpec
@@ -238,12 +239,10 @@ class KeyframeSession:
         with self._lock:
             if keyframe is None:
                 pose = self.sample(phase)
-                from reference_gen.keyframes.interpolation import quat_to_rpy
-
                 keyframe = Keyframe(
                     phase,
                     pose.base_pos[0],
-                    self._unwrapped_rpy(phase, quat_to_rpy(pose.base_quat[0])),
+                    self._unwrapped_rpy(phase, rotations.quat_to_euler(pose.base_quat[0])),
                     pose.feet[0],
                 )
             kf = keyframe.replace(phase=float(phase))

@@ -18,7 +18,6 @@ from mimic_envs.references import Reference
 from mimic_envs.robots import RobotSpec
 from mimic_envs.robots import load as load_robot
 from mimic_envs.robots.kinematics import leg_fk, leg_ik
-from reference_gen.keyframes.interpolation import quat_to_rpy
 from reference_gen.keyframes.keyframe import Keyframe
 from reference_gen.keyframes.solve import UnreachableTargetError, wrap_into_range
 from reference_gen.keyframes.tracks import Timing, build_reference
@@ -78,7 +77,7 @@ def load_motion(path: str | Path, robot: str | None = None) -> Reference:
 
 def _frame_keyframes(spec: RobotSpec, ref: Reference) -> list[Keyframe]:
     """One candidate keyframe per frame of ``ref``."""
-    rpy = quat_to_rpy(ref.base_quat)
+    rpy = rotations.quat_to_euler(ref.base_quat)
     for t in range(1, len(rpy)):
         rpy[t] = nearest_euler(rpy[t], rpy[t - 1])
     feet = leg_fk(spec, ref.joint_pos)
