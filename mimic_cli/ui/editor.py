@@ -18,10 +18,10 @@ from mimic_cli.ui.panel import EditorPanel
 from mimic_cli.ui.robot_scene import RobotScene, add_ground
 from mimic_cli.ui.timeline import Player
 from mimic_envs import rotations
+from mimic_envs.files import write_text_atomic
 from mimic_envs.references import Reference
 from mimic_envs.robots import LEGS
 from reference_gen.keyframes import KeyframeSession, UnreachableTargetError
-from reference_gen.keyframes.interpolation import quat_from_rpy, quat_to_rpy
 from reference_gen.keyframes.simplify import nearest_euler
 from reference_gen.keyframes.verdict import failing_frames
 
@@ -92,14 +92,14 @@ class KeyframeEditor:
         if self._syncing:
             return
         k = self.session.keyframes[self.selected]
-        rpy = nearest_euler(quat_to_rpy(np.asarray(self.base_gizmo.wxyz)), k.base_rpy)
+        rpy = nearest_euler(rotations.quat_to_euler(np.asarray(self.base_gizmo.wxyz)), k.base_rpy)
         self.session.set_base_pose(self.selected, pos=np.asarray(self.base_gizmo.position), rpy=rpy)
 
     def _on_foot_gizmo(self, event, leg: str) -> None:
         if self._syncing:
             return
         k = self.session.keyframes[self.selected]
-        quat = quat_from_rpy(k.base_rpy)
+        quat = rotations.quat_from_euler(k.base_rpy)
         world = np.asarray(self.foot_gizmos[leg].position, dtype=float)
         local = rotations.quat_rotate_inverse(quat, world - k.base_pos)
         self.session.set_foot(self.selected, leg, local)
@@ -207,7 +207,7 @@ class KeyframeEditor:
         k = self.session.keyframes[self.selected]
         with self._sync():
             self.panel.show_keyframe(self.selected, k, self.session)
-            quat = quat_from_rpy(k.base_rpy)
+            quat = rotations.quat_from_euler(k.base_rpy)
             self.base_gizmo.position = k.base_pos
             self.base_gizmo.wxyz = quat
             for j, leg in enumerate(LEGS):
@@ -222,7 +222,7 @@ class KeyframeEditor:
                 q = self.session.joint_pos(idx)
             except UnreachableTargetError:
                 q = self.spec.default_pose
-            self.robot.set_state(k.base_pos, quat_from_rpy(k.base_rpy), q)
+            self.robot.set_state(k.base_pos, rotations.quat_from_euler(k.base_rpy), q)
         elif self.reference is not None:
             f = self.reference.sample(phase)
             self.robot.set_state(f.base_pos, f.base_quat, f.joint_pos)
@@ -246,10 +246,7 @@ class KeyframeEditor:
         if path.exists() and not overwrite:
             raise FileExistsError(f"{path} exists; tick Overwrite to replace it")
         source = self.session.to_program()
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.tmp")
-        tmp.write_text(source)
-        tmp.replace(path)
+        write_text_atomic(path, source)
         self.message(f"wrote `{path}`; check it with `mimic check {path} --robot {self.spec.name}`")
 
     def load(self, text: str) -> None:
