@@ -86,7 +86,9 @@ def reference_replay(
     def rows(a: np.ndarray) -> np.ndarray:
         return np.array(a[:steps])
 
-    quat, lin, ang = rows(track.quat), rows(track.lin_vel), rows(track.ang_vel)
+    # world frame of every row, cycle shifts included (each row looked up as if one robot)
+    world = track.world(np.arange(steps), np.zeros(steps), np.zeros((steps, 3)))
+    quat, lin, ang = world["quat"], world["lin_vel"], world["ang_vel"]
     nw = spec.num_wheels
     zeros_a = np.zeros((steps, 12 + nw))
 
@@ -94,7 +96,7 @@ def reference_replay(
         return np.asarray(a)[:, None]
 
     return Rollout(
-        base_pos=robot_axis(rows(track.pos)),
+        base_pos=robot_axis(world["pos"]),
         base_quat=robot_axis(quat),
         base_lin_vel=robot_axis(lin),
         base_ang_vel=robot_axis(ang),
@@ -106,7 +108,7 @@ def reference_replay(
         joint_torque=robot_axis(np.zeros((steps, 12))),
         default_joint_pos=robot_axis(np.broadcast_to(spec.default_pose, (steps, 12))),
         wheel_vel=robot_axis(rows(track.wheel_vel)),
-        ee_pos=robot_axis(rows(track.ee_pos)),
+        ee_pos=robot_axis(world["pos"][:, None, :] + world["ee_rel"]),
         ee_pos_b=robot_axis(rows(track.ee_pos_body)),
         contacts=robot_axis(rows(track.contacts)),
         action=robot_axis(zeros_a),
