@@ -4,11 +4,11 @@ One table for the demo summary (and anything else that prints figures to people)
 errors are looked up by key: whatever ``E_*`` keys the evaluation returns are shown, each
 with its definition; a key missing from the table is shown with "no definition recorded".
 
-Two generations of tracking keys are known. Today ``E_RP`` ... ``E_AV`` are mean error
-magnitudes (m, rad, ...). When the evaluation also returns ``E_RP_norm`` ... (the paper's
-convention: ``E_*`` mean squared errors, ``E_*_norm`` the magnitudes), ``E_*`` are read as
-mean squared errors. Edit :data:`TRACKING_MAGNITUDE` / :data:`TRACKING_MSE` to change a
-definition.
+Two generations of tracking keys are known. Before, ``E_RP`` ... ``E_AV`` were mean error
+magnitudes (m, rad, ...). When the evaluation also returns the magnitudes under their own
+names (``E_RP_norm``, ``E_RR_angle``, ``E_JR_mae``, ...: the paper's convention, ``E_*`` mean
+squared errors), ``E_*`` are read as mean squared errors. Edit :data:`TRACKING_MAGNITUDE` /
+:data:`TRACKING_MSE` to change a definition.
 """
 
 from __future__ import annotations
@@ -130,19 +130,32 @@ FIGURES: dict[str, Metric] = {
 """Every figure of ``mimic eval`` other than the tracking errors."""
 
 
+MAGNITUDE_SUFFIXES = ("_norm", "_angle", "_mae")
+"""Suffixes of the per-step magnitudes beside the paper's mean squared errors: ``E_RP_norm``,
+``E_LV_norm``, ``E_AV_norm`` (mean norms), ``E_RR_angle`` (mean angle), ``E_JR_mae``,
+``E_JV_mae`` (mean absolute errors)."""
+
+
+def _base_key(key: str) -> str:
+    for suffix in MAGNITUDE_SUFFIXES:
+        if key.endswith(suffix):
+            return key.removesuffix(suffix)
+    return key
+
+
 def tracking_metrics(figures: dict) -> list[tuple[str, Metric]]:
     """The ``E_*`` keys present in ``figures``, in the paper's order, each with its metric."""
     keys = [k for k in figures if k.startswith("E_")]
-    paper = any(k.endswith("_norm") for k in keys)
+    paper = any(_base_key(k) != k for k in keys)
     rank = {k: i for i, k in enumerate(TRACKING_ORDER)}
 
-    def order(key: str) -> tuple[int, int, str]:
-        base = key.removesuffix("_norm")
-        return (rank.get(base, len(rank)), key.endswith("_norm"), key)
+    def order(key: str) -> tuple[int, bool, str]:
+        base = _base_key(key)
+        return (rank.get(base, len(rank)), base != key, key)
 
     out = []
     for key in sorted(keys, key=order):
-        base = key.removesuffix("_norm")
+        base = _base_key(key)
         table = TRACKING_MSE if paper and key == base else TRACKING_MAGNITUDE
         out.append((key, table.get(base) or Metric(key, "", "no definition recorded", "")))
     return out
