@@ -5,14 +5,15 @@ frame unless the name says ``_body`` (the simulated base frame) or ``goal_`` (th
 one control step ahead, which the observation's goal block describes). ``ref_`` fields are
 the reference at the current control step (what the reward compares against).
 
-The term and channel functions take their array module from their inputs
-(:func:`array_namespace`), so the same functions run on numpy arrays now and could run on
-torch or other Python-array-API arrays from a GPU physics backend later.
+The term and channel functions take their array module from the state (``xp``: looked up
+once per step with :func:`array_namespace`), so the same functions run on numpy arrays now and
+could run on torch or other Python-array-API arrays from a GPU physics backend later.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from types import ModuleType
 from typing import Any
 
@@ -97,6 +98,19 @@ class BatchState:
     """(N, L, 3) reference base positions at the lookahead steps, world frame, m."""
     look_joint_pos: Any
     """(N, L, 12) reference leg joint angles at the lookahead steps, rad."""
+    xp: ModuleType
+    """The array module of every field (:func:`array_namespace` of the physics state)."""
+
+    # ---- derived once per step, read by several terms ----
+    @cached_property
+    def joint_pos_error(self) -> Any:
+        """(N, 12) leg joint angles minus the reference's, rad."""
+        return self.joint_pos - self.ref_joint_pos
+
+    @cached_property
+    def joint_vel_error(self) -> Any:
+        """(N, 12 + wheels) joint velocities minus the reference's, rad/s."""
+        return self.joint_vel - self.ref_joint_vel
 
     @property
     def num_envs(self) -> int:
@@ -105,5 +119,4 @@ class BatchState:
 
     def to_body(self, world_vectors: Any) -> Any:
         """World-frame vectors (N, K, 3) in the base frame: ``R^T v`` for each robot."""
-        xp = array_namespace(world_vectors)
-        return xp.matmul(world_vectors, self.root_rot)
+        return self.xp.matmul(world_vectors, self.root_rot)

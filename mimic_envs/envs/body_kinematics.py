@@ -1,8 +1,10 @@
 """Vectorized base-frame kinematics of N robots: rotation matrices and leg points.
 
-The leg points come from the analytic leg chain of :mod:`mimic_envs.robots.kinematics` (exact
-for the MJCF models: the tests compare them with MuJoCo's own ``xpos`` / ``site_xpos``), so
-the env needs no ``mj_kinematics`` call per robot after the physics step.
+The leg points follow the analytic leg chain of :mod:`mimic_envs.robots.kinematics` (exact
+for the MJCF models: the tests compare them with MuJoCo's own ``xpos`` / ``site_xpos`` and the
+end effectors with :func:`~mimic_envs.robots.kinematics.leg_fk`), so the env needs no
+``mj_kinematics`` call per robot after the physics step. Both functions are written as a few
+whole-array operations: at small N their cost is the number of numpy calls, not the data.
 """
 
 from __future__ import annotations
@@ -10,25 +12,33 @@ from __future__ import annotations
 import numpy as np
 
 from mimic_envs.robots import RobotSpec
-from mimic_envs.robots.kinematics import leg_fk
+
+
+def _quat_products_to_matrix() -> tuple[np.ndarray, np.ndarray]:
+    # R = I + P C: P = the 16 products q_a q_b of (w, x, y, z), C their weights in each of the
+    # 9 entries (the standard formula, e.g. R_00 = 1 - 2 (y y + z z)); every weight is +-2, so
+    # the sums round exactly as the textbook expressions do
+    c = np.zeros((4, 4, 3, 3))
+    w, x, y, z = range(4)
+    for (i, j), terms in {
+        (0, 0): ((y, y, -2), (z, z, -2)), (0, 1): ((x, y, 2), (w, z, -2)),
+        (0, 2): ((x, z, 2), (w, y, 2)), (1, 0): ((x, y, 2), (w, z, 2)),
+        (1, 1): ((x, x, -2), (z, z, -2)), (1, 2): ((y, z, 2), (w, x, -2)),
+        (2, 0): ((x, z, 2), (w, y, -2)), (2, 1): ((y, z, 2), (w, x, 2)),
+        (2, 2): ((x, x, -2), (y, y, -2)),
+    }.items():  # fmt: skip
+        for a, b, weight in terms:
+            c[a, b, i, j] = weight
+    return c.reshape(16, 9), np.eye(3).reshape(9)
+
+
+_Q2M, _EYE = _quat_products_to_matrix()
 
 
 def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     """Rotation matrices (N, 3, 3), body -> world, of unit quaternions (N, 4) (w, x, y, z)."""
-    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    xx, yy, zz = x * x, y * y, z * z
-    xy, xz, yz, wx, wy, wz = x * y, x * z, y * z, w * x, w * y, w * z
-    m = np.empty((len(q), 3, 3))
-    m[:, 0, 0] = 1 - 2 * (yy + zz)
-    m[:, 0, 1] = 2 * (xy - wz)
-    m[:, 0, 2] = 2 * (xz + wy)
-    m[:, 1, 0] = 2 * (xy + wz)
-    m[:, 1, 1] = 1 - 2 * (xx + zz)
-    m[:, 1, 2] = 2 * (yz - wx)
-    m[:, 2, 0] = 2 * (xz - wy)
-    m[:, 2, 1] = 2 * (yz + wx)
-    m[:, 2, 2] = 1 - 2 * (xx + yy)
-    return m
+    products = (q[:, :, None] * q[:, None, :]).reshape(len(q), 16)
+    return (products @ _Q2M + _EYE).reshape(len(q), 3, 3)
 
 
 def leg_points(spec: RobotSpec, joint_pos: np.ndarray) -> np.ndarray:
@@ -36,12 +46,27 @@ def leg_points(spec: RobotSpec, joint_pos: np.ndarray) -> np.ndarray:
 
     Rows 0-3 thighs, 4-7 calves, 8-11 end effectors, each FL, FR, RL, RR.
     """
-    q = joint_pos.reshape(-1, 4, 3)
-    qh, qt = q[..., 0], q[..., 1]
-    ch, sh = np.cos(qh), np.sin(qh)
-    d, l1 = spec.thigh_offsets_y, spec.thigh_length
+    n = len(joint_pos)
+    q = joint_pos.reshape(n, 4, 3)
+    cos, sin = np.cos(q), np.sin(q)
+    ch, sh, ct, st = cos[..., 0], sin[..., 0], cos[..., 1], sin[..., 1]
+    theta = q[..., 1] + q[..., 2]
+    cth, sth = np.cos(theta), np.sin(theta)
+    d, l1, l2, fx = spec.thigh_offsets_y, spec.thigh_length, spec.calf_length, spec.foot_offset_x
     hip = spec.hip_offsets
-    thigh = hip + np.stack([np.zeros_like(qh), d * ch, d * sh], axis=-1)
-    lz = -l1 * np.cos(qt)
-    calf = thigh + np.stack([-l1 * np.sin(qt), -lz * sh, lz * ch], axis=-1)
-    return np.concatenate([thigh, calf, leg_fk(spec, joint_pos)], axis=1)
+    out = np.empty((n, 12, 3))
+    thigh, calf, ee = out[:, 0:4], out[:, 4:8], out[:, 8:12]
+    thigh[..., 0] = hip[:, 0]
+    thigh[..., 1] = hip[:, 1] + d * ch
+    thigh[..., 2] = hip[:, 2] + d * sh
+    lz = -l1 * ct
+    x_knee = -l1 * st
+    calf[..., 0] = thigh[..., 0] + x_knee
+    calf[..., 1] = thigh[..., 1] + -lz * sh
+    calf[..., 2] = thigh[..., 2] + lz * ch
+    # the end-effector point, as leg_fk computes it
+    z = lz - fx * sth - l2 * cth
+    ee[..., 0] = x_knee + fx * cth - l2 * sth + hip[:, 0]
+    ee[..., 1] = d * ch - z * sh + hip[:, 1]
+    ee[..., 2] = d * sh + z * ch + hip[:, 2]
+    return out

@@ -89,7 +89,7 @@ class ActionMapper:
         nan = bad.any(axis=1)
         if nan.any():
             a = np.where(bad, 0.0, a)
-        return np.clip(a, -1.0, 1.0), nan
+        return np.minimum(np.maximum(a, -1.0), 1.0), nan  # = np.clip (no NaN left), cheaper
 
     def targets(
         self, a: np.ndarray, ref_joint_pos: np.ndarray, ref_wheel_vel: np.ndarray
@@ -103,4 +103,4 @@ class ActionMapper:
             t[:, :12] += self._offset[:12]
         if self._wheel_ff:
             t[:, 12:] += ref_wheel_vel
-        return np.clip(t, self.low, self.high)
+        return np.minimum(np.maximum(t, self.low), self.high)

@@ -19,7 +19,7 @@ import numpy as np
 from mimic_envs import robots
 from mimic_envs.envs import randomization as dr
 from mimic_envs.envs import rewards
-from mimic_envs.envs.batch_state import BatchState
+from mimic_envs.envs.batch_state import BatchState, array_namespace
 from mimic_envs.envs.body_kinematics import leg_points, quat_to_matrix
 from mimic_envs.envs.config import MimicEnvConfig
 from mimic_envs.envs.control import ActionMapper
@@ -37,6 +37,13 @@ from mimic_envs.references import Reference
 REASONS: tuple[str | None, ...] = (None, "fell", "pose_deviation", "diverged", "reference_end",
                                    "timeout")  # fmt: skip
 """``info["termination_reason"]`` values by code; codes 1-3 terminate, 4-5 truncate."""
+
+
+def _as_slice(index: np.ndarray) -> slice | np.ndarray:
+    """``index`` as a slice when it is a contiguous run (a view instead of a gather)."""
+    if len(index) and np.array_equal(index, np.arange(index[0], index[0] + len(index))):
+        return slice(int(index[0]), int(index[0]) + len(index))
+    return index
 
 
 class MimicCore:
@@ -98,12 +105,25 @@ class MimicCore:
         self._max_rp = math.inf if t.max_root_pos_error is None else t.max_root_pos_error
         self._max_rr = math.inf if t.max_root_rot_error is None else t.max_root_rot_error
         self._rows_ahead = np.array([0, GOAL_STEP, *look])
+        # the cycle-invariant reference rows in one table: one lookup per step for all of them
+        tr = self.track
+        parts = {"joint_pos": tr.joint_pos, "joint_vel": tr.joint_vel,
+                 "lin_vel_body": tr.lin_vel_body, "ang_vel_body": tr.ang_vel_body,
+                 "phase": tr.phase_features, "gravity": tr.projected_gravity}  # fmt: skip
+        self._ref_table = np.concatenate(list(parts.values()), axis=1)
+        ends = np.cumsum([p.shape[1] for p in parts.values()]).tolist()
+        self._ref_cols = {k: slice(e - p.shape[1], e)
+                          for (k, p), e in zip(parts.items(), ends, strict=True)}  # fmt: skip
+        self._leg_q = _as_slice(self.leg_qpos)
+        self._joint_v = _as_slice(self.joint_dofs)
         # per-robot episode state
         self.rngs: list[np.random.Generator] = [np.random.default_rng() for _ in range(n)]
         self.index = np.zeros(n, dtype=np.intp)
         self.cycle = np.zeros(n, dtype=np.intp)
         self.yaw = np.zeros(n)
         self.shift = np.zeros((n, 3))
+        # each robot's cycle move as matrices (ReferenceTrack.cycle_matrices of self.yaw)
+        self._rz_t, self._lz_t = self.track.cycle_matrices(self.yaw)
         self.steps = np.zeros(n, dtype=np.intp)
         self.next_push = np.zeros(n, dtype=np.intp)
         self.last_action = np.zeros((n, na))
@@ -145,6 +165,7 @@ class MimicCore:
         self.cycle[rows] = 0
         self.yaw[rows] = 0.0
         self.shift[rows] = 0.0
+        self._rz_t[rows], self._lz_t[rows] = tr.cycle_matrices(self.yaw[rows])
         self.steps[rows] = 0
         b.time[rows] = 0.0
         b.qpos[rows] = self._qpos0
@@ -159,7 +180,7 @@ class MimicCore:
         world linear / body angular velocity, joints, wheels) and recompute their sensors."""
         tr, b = self.track, self.backend
         r = self.index[rows] + offset
-        w = tr.world(r, self.yaw[rows], self.shift[rows])
+        w = tr.world_moved(r, self._rz_t[rows], self._lz_t[rows], self.shift[rows])
         qpos, qvel = b.qpos[rows], b.qvel[rows]
         qpos[:, 0:3], qpos[:, 3:7] = w["pos"], w["quat"]
         qpos[:, self.leg_qpos] = tr.joint_pos[r]
@@ -219,6 +240,7 @@ class MimicCore:
                 self.index[i] -= n
                 self.cycle[i] += 1
                 self.yaw[i], self.shift[i] = tr.cycle_transform(int(self.cycle[i]))
+                self._rz_t[i], self._lz_t[i] = tr.cycle_matrices(self.yaw[i : i + 1])
         else:
             np.minimum(self.index, n, out=self.index)
 
@@ -228,13 +250,13 @@ class MimicCore:
         qpos, qvel = b.qpos[rows], b.qvel[rows]
         quat = qpos[:, 3:7]
         rot = quat_to_matrix(quat)
-        jp = qpos[:, self.leg_qpos]
+        jp = qpos[:, self._leg_q]
         ang_b = qvel[:, 3:6]
         links = leg_points(self.spec, jp)
-        idx = self.index[rows]
-        ref = tr.world(idx[:, None] + self._rows_ahead, self.yaw[rows], self.shift[rows])
-        g = idx + GOAL_STEP
-        look = idx[:, None] + tr.lookahead
+        ahead = self.index[rows][:, None] + self._rows_ahead  # now, goal, lookahead steps
+        ref = tr.world_moved(ahead, self._rz_t[rows], self._lz_t[rows], self.shift[rows])
+        table, col = self._ref_table[ahead], self._ref_cols
+        now, goal = table[:, 0], table[:, 1]
         return BatchState(
             root_pos=qpos[:, 0:3],
             root_quat=quat,
@@ -243,7 +265,7 @@ class MimicCore:
             root_ang_vel_body=ang_b,
             root_ang_vel=np.einsum("nij,nj->ni", rot, ang_b),
             joint_pos=jp,
-            joint_vel=qvel[:, self.joint_dofs],
+            joint_vel=qvel[:, self._joint_v],
             link_pos_body=links,
             ee_rel=np.einsum("nij,nkj->nki", rot, links[:, 8:]),
             contacts=b.contacts[rows],
@@ -257,20 +279,21 @@ class MimicCore:
             ref_root_quat=ref["quat"][:, 0],
             ref_root_lin_vel=ref["lin_vel"][:, 0],
             ref_root_ang_vel=ref["ang_vel"][:, 0],
-            ref_joint_pos=tr.joint_pos[idx],
-            ref_joint_vel=tr.joint_vel[idx],
+            ref_joint_pos=now[:, col["joint_pos"]],
+            ref_joint_vel=now[:, col["joint_vel"]],
             ref_ee_rel=ref["ee_rel"][:, 0],
             goal_root_pos=ref["pos"][:, 1],
             goal_root_quat=ref["quat"][:, 1],
-            goal_lin_vel_body=tr.lin_vel_body[g],
-            goal_ang_vel_body=tr.ang_vel_body[g],
-            goal_joint_pos=tr.joint_pos[g],
-            goal_joint_vel=tr.joint_vel[g],
-            goal_phase=tr.phase_features[g],
-            goal_gravity=tr.projected_gravity[g],
+            goal_lin_vel_body=goal[:, col["lin_vel_body"]],
+            goal_ang_vel_body=goal[:, col["ang_vel_body"]],
+            goal_joint_pos=goal[:, col["joint_pos"]],
+            goal_joint_vel=goal[:, col["joint_vel"]],
+            goal_phase=goal[:, col["phase"]],
+            goal_gravity=goal[:, col["gravity"]],
             goal_ee_pos=ref["ee_rel"][:, 1] + ref["pos"][:, 1, None, :],
             look_root_pos=ref["pos"][:, 2:],
-            look_joint_pos=tr.joint_pos[look],
+            look_joint_pos=table[:, 2:, col["joint_pos"]],
+            xp=array_namespace(qpos),
         )
 
     def _add_noise(self, pool: np.ndarray, rows: Any) -> None:
@@ -283,13 +306,10 @@ class MimicCore:
     def _finish(
         self, a: np.ndarray, nan: np.ndarray, failed: np.ndarray
     ) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        b = self.backend
-        v = b.qvel
+        v = self.backend.qvel
         with np.errstate(invalid="ignore", over="ignore"):
-            speed_sq = np.vecdot(v, v)
-        diverged = failed | ~(speed_sq < self._max_qvel_sq)
-        s = self.state(slice(None), a)
-        with np.errstate(invalid="ignore", over="ignore"):
+            diverged = failed | ~(np.vecdot(v, v) < self._max_qvel_sq)
+            s = self.state(slice(None), a)
             reward, terms, errors = rewards.evaluate(s, self.params, self.reward_context)
             pool = compute_pool(s, self.layouts)
         if diverged.any():

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from mimic_envs.envs.batch_state import BatchState, array_namespace
+from mimic_envs.envs.batch_state import BatchState
 
 GOAL_STEP = 1
 """The goal block describes the reference this many control steps ahead: the target that the
@@ -30,8 +30,8 @@ next action is rewarded against."""
 NUM_DR_PARAMS = 7
 
 
-def _flat(x: Any) -> Any:
-    return array_namespace(x).reshape(x, (x.shape[0], -1))
+def _flat(s: BatchState, x: Any) -> Any:
+    return s.xp.reshape(x, (x.shape[0], -1))
 
 
 def _gravity_body(s: BatchState) -> Any:
@@ -85,21 +85,21 @@ CHANNELS: dict[str, Channel] = {c.name: c for c in (
             "reference joint (+ wheel) velocities", lambda s: s.goal_joint_vel),
     Channel("goal/phase", _n(3), "-", "phi, sin 2 pi phi, cos 2 pi phi", lambda s: s.goal_phase),
     Channel("goal/ee_error", _n(12), "m", "reference minus actual end effectors (4 x 3), body",
-            lambda s: _flat(s.to_body(s.goal_ee_pos - s.root_pos[:, None, :])
+            lambda s: _flat(s, s.to_body(s.goal_ee_pos - s.root_pos[:, None, :])
                             - s.link_pos_body[:, 8:])),
     Channel("privileged/base_lin_vel", _n(3), "m/s", "base linear velocity, body",
             lambda s: s.to_body(s.root_lin_vel[:, None, :])[:, 0]),
     Channel("privileged/link_pos", _n(36), "m", "thighs, calves, end effectors (12 x 3), body",
-            lambda s: _flat(s.link_pos_body)),
+            lambda s: _flat(s, s.link_pos_body)),
     Channel("privileged/base_height", _n(1), "m", "base height above the floor",
             lambda s: s.root_pos[:, 2:3]),
     Channel("privileged/contacts", _n(4), "-", "end-effector ground contact (0/1)",
             lambda s: s.contacts),
     Channel("privileged/lookahead_root_offset", lambda nj, na, nl: 3 * nl, "m",
             "reference minus base position at each lookahead, body",
-            lambda s: _flat(s.to_body(s.look_root_pos - s.root_pos[:, None, :]))),
+            lambda s: _flat(s, s.to_body(s.look_root_pos - s.root_pos[:, None, :]))),
     Channel("privileged/lookahead_joint_pos", lambda nj, na, nl: 12 * nl, "rad",
-            "reference leg joint angles at each lookahead", lambda s: _flat(s.look_joint_pos)),
+            "reference leg joint angles at each lookahead", lambda s: _flat(s, s.look_joint_pos)),
     Channel("privileged/dr_params", _n(NUM_DR_PARAMS), "-",
             "randomization: friction, base mass, link mass, motor strength, kp, kd, push "
             "(0 = nominal)", lambda s: s.dr_params),
@@ -224,8 +224,7 @@ def noise_scales(layouts: Layouts, noise_cfg: Any) -> np.ndarray:
 
 def compute_pool(s: BatchState, layouts: Layouts) -> Any:
     """Every channel of every robot: (N, pool_size) float64."""
-    xp = array_namespace(s.root_pos)
-    return xp.concat([CHANNELS[n].fn(s) for n in layouts.pool], axis=1)
+    return s.xp.concat([CHANNELS[n].fn(s) for n in layouts.pool], axis=1)
 
 
 def markdown_table(num_lookahead: int = 3, history: int = 50) -> str:

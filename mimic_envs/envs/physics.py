@@ -180,13 +180,43 @@ class MujocoCpuBackend:
         return self.sensordata[:, self._force]
 
     def step(self, ctrl: np.ndarray, nstep: int) -> np.ndarray:
+        m = self._model
+        t_expected = self.time + nstep * m.opt.timestep
+        if self.num_envs == 1:
+            self._step_one(ctrl, nstep)
+        else:
+            self._step_rollout(ctrl, nstep)
+        # MuJoCo resets a robot whose simulation became unstable (time restarts at 0)
+        failed = np.abs(self.time - t_expected) > 1e-6 * max(1.0, nstep * m.opt.timestep)
+        ws = self.warmstart
+        bad = ~np.isfinite(ws).all(axis=1)
+        if bad.any():
+            ws[bad] = 0.0
+        return failed
+
+    def _step_one(self, ctrl: np.ndarray, nstep: int) -> None:
+        """N = 1: ``mj_step`` on one ``MjData``: what ``rollout`` does for each robot (same
+        state, sensors and carried warm start, bit for bit) without its per-call setup."""
+        m, d = self.models[0], self._datas[0]
+        mujoco.mj_setState(m, d, self.state[0], _STATE)
+        d.qacc_warmstart[:] = self.warmstart[0]
+        d.ctrl[:] = ctrl[0]
+        for _ in range(nstep - 1):
+            mujoco.mj_step(m, d)
+        v_prev = d.qvel.copy()
+        mujoco.mj_step(m, d)
+        mujoco.mj_getState(m, d, self.state[0], _STATE)
+        self.sensordata[0] = d.sensordata
+        # the warm start carried on, computed exactly as after a rollout
+        np.divide(self.qvel[0] - v_prev, m.opt.timestep, out=self.warmstart[0])
+
+    def _step_rollout(self, ctrl: np.ndarray, nstep: int) -> None:
         n, m = self.num_envs, self._model
         if self._out_state is None or self._out_state.shape[1] != nstep:
             self._out_state = np.zeros((n, nstep, self.nstate))
             self._out_sens = np.zeros((n, nstep, m.nsensordata))
             self._ctrl = np.zeros((n, nstep, m.nu))
         self._ctrl[:] = ctrl[:, None, :]
-        t_expected = self.time + nstep * m.opt.timestep
         args = (self.models, self._datas, self.state, self._ctrl)
         kw = {"nstep": nstep, "initial_warmstart": self.warmstart, "state": self._out_state,
               "sensordata": self._out_sens, "skip_checks": True}  # fmt: skip
@@ -202,10 +232,6 @@ class MujocoCpuBackend:
         np.divide(v_last - v_prev, m.opt.timestep, out=self.warmstart)
         self.state[:] = out[:, -1]
         self.sensordata[:] = self._out_sens[:, -1]
-        # MuJoCo resets a robot whose simulation became unstable (time restarts at 0)
-        failed = np.abs(self.time - t_expected) > 1e-6 * max(1.0, nstep * m.opt.timestep)
-        self.warmstart[~np.isfinite(self.warmstart).all(axis=1)] = 0.0
-        return failed
 
     def forward(self, rows: np.ndarray) -> None:
         d = self._datas[0]

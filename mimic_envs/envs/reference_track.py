@@ -129,6 +129,18 @@ class ReferenceTrack:
             out = self._transforms[cycle] = (float(yaw), np.asarray(t, dtype=float))
         return out
 
+    @staticmethod
+    def cycle_matrices(yaw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The moves by ``Rz(yaw)`` (N,) as right-multiplied matrices: ``v @ Rz^T`` (N, 3, 3)
+        rotates row vectors, ``q @ Lz^T`` (N, 4, 4) is the quaternion product ``qz * q``."""
+        c, s = np.cos(yaw), np.sin(yaw)
+        ch, sh = np.cos(0.5 * yaw), np.sin(0.5 * yaw)
+        z, o = np.zeros_like(c), np.ones_like(c)
+        rz_t = np.stack([c, s, z, -s, c, z, z, z, o], axis=-1).reshape(-1, 3, 3)
+        lz_t = np.stack([ch, z, z, sh, z, ch, sh, z, z, -sh, ch, z, -sh, z, z, ch],
+                        axis=-1).reshape(-1, 4, 4)  # fmt: skip
+        return rz_t, lz_t
+
     def world(self, rows: np.ndarray, yaw: np.ndarray, shift: np.ndarray) -> dict[str, np.ndarray]:
         """World-frame reference at ``rows`` ((N,) or (N, K)) for robots in cycles moved by
         ``Rz(yaw)`` (N,) and ``shift`` (N, 3) from cycle 0.
@@ -136,20 +148,23 @@ class ReferenceTrack:
         Returns ``pos``, ``lin_vel``, ``ang_vel`` (..., 3), ``quat`` (..., 4) and ``ee_rel``
         (..., 4, 3), the end effectors minus the base position.
         """
-        c, s = np.cos(yaw), np.sin(yaw)
-        ch, sh = np.cos(0.5 * yaw), np.sin(0.5 * yaw)
-        z, o = np.zeros_like(c), np.ones_like(c)
-        # row vectors: v @ Rz^T rotates v by yaw; q @ Lz^T is the quaternion product qz * q
-        rz_t = np.stack([c, s, z, -s, c, z, z, z, o], axis=-1).reshape(-1, 3, 3)
-        lz_t = np.stack([ch, z, z, sh, z, ch, sh, z, z, -sh, ch, z, -sh, z, z, ch],
-                        axis=-1).reshape(-1, 4, 4)  # fmt: skip
+        return self.world_moved(rows, *self.cycle_matrices(yaw), shift)
+
+    def world_moved(
+        self, rows: np.ndarray, rz_t: np.ndarray, lz_t: np.ndarray, shift: np.ndarray
+    ) -> dict[str, np.ndarray]:
+        """:meth:`world` with the cycle moves given as :meth:`cycle_matrices` (kept by a
+        caller that looks up every step, since they change only when a cycle starts)."""
         extra = (1,) * (rows.ndim - 1)
         v = self._vectors0[rows]  # (..., 7, 3): pos, lin_vel, ang_vel, 4 end effectors
-        v = np.matmul(v, rz_t.reshape(rz_t.shape[:1] + extra + (3, 3)))
-        lz_t = lz_t.reshape(lz_t.shape[:1] + extra + (4, 4))
+        if extra:
+            rz_t = rz_t.reshape(rz_t.shape[:1] + extra + (3, 3))
+            lz_t = lz_t.reshape(lz_t.shape[:1] + extra + (4, 4))
+            shift = shift.reshape(shift.shape[:1] + extra + (3,))
+        v = np.matmul(v, rz_t)
         quat = np.matmul(self._quat0[rows][..., None, :], lz_t)[..., 0, :]
         return {
-            "pos": v[..., 0, :] + shift.reshape(shift.shape[:1] + extra + (3,)),
+            "pos": v[..., 0, :] + shift,
             "quat": quat,
             "lin_vel": v[..., 1, :],
             "ang_vel": v[..., 2, :],

@@ -10,16 +10,20 @@ lists them with their weight and scale (the config fields ``reward__<name>_weigh
 docstring's table and ``max_imitation_reward`` all come from it. The tracking errors of the
 paper (:data:`TRACKING`) are declared the same way.
 
-Functions take their array module from their inputs (:func:`array_namespace`), never ``np.``.
+Functions take their array module from the state (``s.xp``, looked up once per step), never
+``np.``; quantities several terms read (the joint errors) are computed once per step by the
+state (:class:`BatchState`).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
-from mimic_envs.envs.batch_state import BatchState, array_namespace
+import numpy as np
+
+from mimic_envs.envs.batch_state import BatchState
 from mimic_envs.envs.config import RewardConfig
 
 
@@ -39,29 +43,29 @@ class RewardContext:
 
 
 # ----------------------------------------------------------------------- imitation errors
-def _sq(x: Any) -> Any:
+def _sq(s: BatchState, x: Any) -> Any:
     """Sum of squares over the last axis."""
-    return array_namespace(x).vecdot(x, x, axis=-1)
+    return s.xp.vecdot(x, x, axis=-1)
 
 
 def _reward_joint_pos(s: BatchState, c: RewardContext) -> Any:
     """sum over the 12 leg joints of (q - q_ref)^2, rad^2."""
-    return _sq(s.joint_pos - s.ref_joint_pos)
+    return _sq(s, s.joint_pos_error)
 
 
 def _reward_joint_vel(s: BatchState, c: RewardContext) -> Any:
     """sum over leg joints and wheels of (dq - dq_ref)^2, (rad/s)^2."""
-    return _sq(s.joint_vel - s.ref_joint_vel)
+    return _sq(s, s.joint_vel_error)
 
 
 def _reward_root_pos(s: BatchState, c: RewardContext) -> Any:
     """|p - p_ref|^2, base position, world frame, m^2."""
-    return _sq(s.root_pos - s.ref_root_pos)
+    return _sq(s, s.root_pos - s.ref_root_pos)
 
 
 def root_rot_angle(s: BatchState) -> Any:
     """Angle of the rotation from the reference base orientation to the base's, rad."""
-    xp = array_namespace(s.root_quat)
+    xp = s.xp
     dot = xp.abs(xp.vecdot(s.root_quat, s.ref_root_quat, axis=-1))
     return 2.0 * xp.acos(xp.clip(dot, 0.0, 1.0))
 
@@ -74,54 +78,53 @@ def _reward_root_rot(s: BatchState, c: RewardContext) -> Any:
 
 def _reward_root_lin_vel(s: BatchState, c: RewardContext) -> Any:
     """|v - v_ref|^2, base linear velocity, world frame, (m/s)^2."""
-    return _sq(s.root_lin_vel - s.ref_root_lin_vel)
+    return _sq(s, s.root_lin_vel - s.ref_root_lin_vel)
 
 
 def _reward_root_ang_vel(s: BatchState, c: RewardContext) -> Any:
     """|w - w_ref|^2, base angular velocity, world frame, (rad/s)^2."""
-    return _sq(s.root_ang_vel - s.ref_root_ang_vel)
+    return _sq(s, s.root_ang_vel - s.ref_root_ang_vel)
 
 
 def _reward_end_effector(s: BatchState, c: RewardContext) -> Any:
     """sum over 4 end effectors of |(x_f - p) - (x_f_ref - p_ref)|^2, world frame, m^2."""
-    xp = array_namespace(s.ee_rel)
-    return xp.sum(_sq(s.ee_rel - s.ref_ee_rel), axis=-1)
+    return s.xp.sum(_sq(s, s.ee_rel - s.ref_ee_rel), axis=-1)
 
 
 # ---------------------------------------------------------------------------------- costs
-def _hinge(x: Any, threshold: Any) -> Any:
-    xp = array_namespace(x)
+def _hinge(s: BatchState, x: Any, threshold: Any) -> Any:
+    xp = s.xp
     return xp.sum(xp.maximum(xp.abs(x) - threshold, 0.0), axis=-1)
 
 
 def _cost_action_rate(s: BatchState, c: RewardContext) -> Any:
     """sum (a_t - a_{t-1})^2."""
-    return _sq(s.action - s.last_action)
+    return _sq(s, s.action - s.last_action)
 
 
 def _cost_joint_vel(s: BatchState, c: RewardContext) -> Any:
     """sum dq^2 over the 12 leg joints, (rad/s)^2."""
-    return _sq(s.joint_vel[:, :12])
+    return _sq(s, s.joint_vel[:, :12])
 
 
 def _cost_joint_acc(s: BatchState, c: RewardContext) -> Any:
     """sum ((dq_t - dq_{t-1}) / dt)^2 over the leg joints, (rad/s^2)^2."""
-    return _sq(s.joint_vel[:, :12] - s.prev_leg_vel) / (c.dt * c.dt)
+    return _sq(s, s.joint_vel[:, :12] - s.prev_leg_vel) / (c.dt * c.dt)
 
 
 def _cost_joint_pos_limit(s: BatchState, c: RewardContext) -> Any:
     """rad by which leg joints leave the soft range (``soft_joint_pos_limit`` of each range)."""
-    return _hinge(s.joint_pos - c.joint_mid, c.joint_soft_half)
+    return _hinge(s, s.joint_pos - c.joint_mid, c.joint_soft_half)
 
 
 def _cost_joint_vel_limit(s: BatchState, c: RewardContext) -> Any:
     """rad/s by which leg joint speeds exceed ``soft_joint_vel_limit`` of their limits."""
-    return _hinge(s.joint_vel[:, :12], c.soft_vel_limit)
+    return _hinge(s, s.joint_vel[:, :12], c.soft_vel_limit)
 
 
 def _cost_torque_limit(s: BatchState, c: RewardContext) -> Any:
     """N m by which leg torques exceed ``soft_torque_limit`` of their limits."""
-    return _hinge(s.actuator_force[:, :12], c.soft_torque_limit)
+    return _hinge(s, s.actuator_force[:, :12], c.soft_torque_limit)
 
 
 # ---------------------------------------------------------------------------------- table
@@ -187,29 +190,29 @@ IMITATION_TERMS: tuple[str, ...] = tuple(n.removeprefix("reward_") for n in IMIT
 
 # ------------------------------------------------------------------------ tracking errors
 def _err_root_pos(s: BatchState, e: dict[str, Any]) -> Any:
-    return array_namespace(e["reward_root_pos"]).sqrt(e["reward_root_pos"])
+    return s.xp.sqrt(e["reward_root_pos"])
 
 
 def _err_root_rot(s: BatchState, e: dict[str, Any]) -> Any:
-    return array_namespace(e["reward_root_rot"]).sqrt(e["reward_root_rot"])
+    return s.xp.sqrt(e["reward_root_rot"])
 
 
 def _err_joint_pos(s: BatchState, e: dict[str, Any]) -> Any:
-    xp = array_namespace(s.joint_pos)
-    return xp.mean(xp.abs(s.joint_pos - s.ref_joint_pos), axis=-1)
+    xp = s.xp
+    return xp.mean(xp.abs(s.joint_pos_error), axis=-1)
 
 
 def _err_joint_vel(s: BatchState, e: dict[str, Any]) -> Any:
-    xp = array_namespace(s.joint_vel)
-    return xp.mean(xp.abs(s.joint_vel - s.ref_joint_vel), axis=-1)
+    xp = s.xp
+    return xp.mean(xp.abs(s.joint_vel_error), axis=-1)
 
 
 def _err_lin_vel(s: BatchState, e: dict[str, Any]) -> Any:
-    return array_namespace(e["reward_root_lin_vel"]).sqrt(e["reward_root_lin_vel"])
+    return s.xp.sqrt(e["reward_root_lin_vel"])
 
 
 def _err_ang_vel(s: BatchState, e: dict[str, Any]) -> Any:
-    return array_namespace(e["reward_root_ang_vel"]).sqrt(e["reward_root_ang_vel"])
+    return s.xp.sqrt(e["reward_root_ang_vel"])
 
 
 @dataclass(frozen=True)
@@ -241,6 +244,21 @@ class RewardParams:
 
     weights: dict[str, float]
     scales: dict[str, float]
+    weight_column: np.ndarray = field(init=False, repr=False, compare=False)
+    """(T, 1) the weights in :data:`TERMS` order (built once, for :func:`evaluate`)."""
+    kernel_column: np.ndarray = field(init=False, repr=False, compare=False)
+    """(T, 1) minus the kernel scales in :data:`TERMS` order."""
+    imitation_column: np.ndarray = field(init=False, repr=False, compare=False)
+    """(T, 1) True for the ``reward_*`` (kernel) terms."""
+
+    def __post_init__(self) -> None:
+        def col(values: list[Any], dtype: Any = float) -> np.ndarray:
+            return np.array(values, dtype=dtype)[:, None]
+
+        set_ = object.__setattr__
+        set_(self, "weight_column", col([self.weights[n] for n in TERM_NAMES]))
+        set_(self, "kernel_column", col([-self.scales[n] for n in TERM_NAMES]))
+        set_(self, "imitation_column", col([t.kind == "reward" for t in TERMS], bool))
 
     @classmethod
     def from_config(cls, cfg: RewardConfig) -> RewardParams:
@@ -262,14 +280,14 @@ def evaluate(
 
     The terms sum to the reward (in :data:`TERMS` order).
     """
-    xp = array_namespace(s.root_pos)
-    raw = {t.name: t.fn(s, ctx) for t in TERMS}
-    w, k = params.weights, params.scales
-    terms = {n: w[n] * xp.exp(-k[n] * raw[n]) for n in IMITATION_KEYS}
-    terms.update({n: w[n] * raw[n] for n in COST_KEYS})
-    terms = {n: terms[n] for n in TERM_NAMES}
-    reward = sum(terms.values())
-    errors = {e.name: e.fn(s, raw) for e in TRACKING}
+    xp = s.xp
+    raw = xp.stack([t.fn(s, ctx) for t in TERMS])  # (T, N)
+    kernel = xp.exp(params.kernel_column * raw)
+    values = params.weight_column * xp.where(params.imitation_column, kernel, raw)
+    terms = dict(zip(TERM_NAMES, values, strict=True))
+    reward = xp.cumulative_sum(values, axis=0)[-1]  # in TERMS order, as the terms add up
+    named = dict(zip(TERM_NAMES, raw, strict=True))
+    errors = {e.name: e.fn(s, named) for e in TRACKING}
     return reward, terms, errors
 
 
