@@ -57,8 +57,9 @@ def leg_points(spec: RobotSpec, joint_pos: np.ndarray) -> np.ndarray:
     out = np.empty((n, 12, 3))
     thigh, calf, ee = out[:, 0:4], out[:, 4:8], out[:, 8:12]
     thigh[..., 0] = hip[:, 0]
-    thigh[..., 1] = hip[:, 1] + d * ch
-    thigh[..., 2] = hip[:, 2] + d * sh
+    d_ch, d_sh = d * ch, d * sh
+    thigh[..., 1] = hip[:, 1] + d_ch
+    thigh[..., 2] = hip[:, 2] + d_sh
     lz = -l1 * ct
     x_knee = -l1 * st
     calf[..., 0] = thigh[..., 0] + x_knee
@@ -67,6 +68,6 @@ def leg_points(spec: RobotSpec, joint_pos: np.ndarray) -> np.ndarray:
     # the end-effector point, as leg_fk computes it
     z = lz - fx * sth - l2 * cth
     ee[..., 0] = x_knee + fx * cth - l2 * sth + hip[:, 0]
-    ee[..., 1] = d * ch - z * sh + hip[:, 1]
-    ee[..., 2] = d * sh + z * ch + hip[:, 2]
+    ee[..., 1] = d_ch - z * sh + hip[:, 1]
+    ee[..., 2] = d_sh + z * ch + hip[:, 2]
     return out

@@ -114,6 +114,7 @@ class MimicCore:
         ends = np.cumsum([p.shape[1] for p in parts.values()]).tolist()
         self._ref_cols = {k: slice(e - p.shape[1], e)
                           for (k, p), e in zip(parts.items(), ends, strict=True)}  # fmt: skip
+        self._xp = array_namespace(self.backend.qpos)  # the backend's arrays keep their type
         self._leg_q = _as_slice(self.leg_qpos)
         self._joint_v = _as_slice(self.joint_dofs)
         # per-robot episode state
@@ -263,11 +264,11 @@ class MimicCore:
             root_rot=rot,
             root_lin_vel=qvel[:, 0:3],
             root_ang_vel_body=ang_b,
-            root_ang_vel=np.einsum("nij,nj->ni", rot, ang_b),
+            root_ang_vel=np.matmul(rot, ang_b[:, :, None])[:, :, 0],
             joint_pos=jp,
             joint_vel=qvel[:, self._joint_v],
             link_pos_body=links,
-            ee_rel=np.einsum("nij,nkj->nki", rot, links[:, 8:]),
+            ee_rel=np.matmul(links[:, 8:], rot.transpose(0, 2, 1)),
             contacts=b.contacts[rows],
             fell=b.fell[rows],
             actuator_force=b.actuator_force[rows],
@@ -293,7 +294,7 @@ class MimicCore:
             goal_ee_pos=ref["ee_rel"][:, 1] + ref["pos"][:, 1, None, :],
             look_root_pos=ref["pos"][:, 2:],
             look_joint_pos=table[:, 2:, col["joint_pos"]],
-            xp=array_namespace(qpos),
+            xp=self._xp,
         )
 
     def _add_noise(self, pool: np.ndarray, rows: Any) -> None:

@@ -222,9 +222,12 @@ def noise_scales(layouts: Layouts, noise_cfg: Any) -> np.ndarray:
     return out
 
 
+_POOL_FNS = tuple(CHANNELS[n].fn for n in POOL)  # the order of every Layouts.pool
+
+
 def compute_pool(s: BatchState, layouts: Layouts) -> Any:
     """Every channel of every robot: (N, pool_size) float64."""
-    return s.xp.concat([CHANNELS[n].fn(s) for n in layouts.pool], axis=1)
+    return s.xp.concat([fn(s) for fn in _POOL_FNS], axis=1)
 
 
 def markdown_table(num_lookahead: int = 3, history: int = 50) -> str:

@@ -201,8 +201,8 @@ class MujocoCpuBackend:
         mujoco.mj_setState(m, d, self.state[0], _STATE)
         d.qacc_warmstart[:] = self.warmstart[0]
         d.ctrl[:] = ctrl[0]
-        for _ in range(nstep - 1):
-            mujoco.mj_step(m, d)
+        if nstep > 1:
+            mujoco.mj_step(m, d, nstep - 1)
         v_prev = d.qvel.copy()
         mujoco.mj_step(m, d)
         mujoco.mj_getState(m, d, self.state[0], _STATE)

@@ -198,13 +198,13 @@ def _err_root_rot(s: BatchState, e: dict[str, Any]) -> Any:
 
 
 def _err_joint_pos(s: BatchState, e: dict[str, Any]) -> Any:
-    xp = s.xp
-    return xp.mean(xp.abs(s.joint_pos_error), axis=-1)
+    x = s.joint_pos_error
+    return s.xp.sum(s.xp.abs(x), axis=-1) / x.shape[-1]  # the mean
 
 
 def _err_joint_vel(s: BatchState, e: dict[str, Any]) -> Any:
-    xp = s.xp
-    return xp.mean(xp.abs(s.joint_vel_error), axis=-1)
+    x = s.joint_vel_error
+    return s.xp.sum(s.xp.abs(x), axis=-1) / x.shape[-1]  # the mean
 
 
 def _err_lin_vel(s: BatchState, e: dict[str, Any]) -> Any:
