@@ -268,8 +268,8 @@ class MimicEnv(gym.Env):
         obs, reward, terminated, truncated, info = out
         core = self.core
         info = {
-            "reward_terms": {k: float(v[0]) for k, v in info["reward_terms"].items()},
-            "tracking_errors": {k: float(v[0]) for k, v in info["tracking_errors"].items()},
+            "reward_terms": {k: v.item() for k, v in info["reward_terms"].items()},
+            "tracking_errors": {k: v.item() for k, v in info["tracking_errors"].items()},
             "termination_reason": REASONS[int(info["termination_reason"][0])],
             "diverged": bool(info["diverged"][0]),
             "action_nan": bool(info["action_nan"][0]),
