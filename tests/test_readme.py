@@ -3,7 +3,8 @@
 What is left out, and why, is marked in the README itself with an HTML comment on the line
 above the block (invisible when rendered):
 
-* ``<!-- readme-test: skip (reason) -->`` — the install line, the API-key block and the
+* ``<!-- readme-test: skip (reason) -->`` — the Quick-start line (it installs packages and
+  ends in ``mimic demo``, which ``tests/test_demo.py`` runs end to end), the API-key block and the
   ``mimic keyframe`` / ``mimic view`` servers (which run until stopped; ``tests/ui`` starts
   them and drives them in a real browser);
 * ``<!-- test-command: ... -->`` — the test suite's own command (it would run this test).
@@ -113,5 +114,5 @@ def test_every_readme_block_runs(tmp_path):
         )
         ran += 1
     assert ran >= 5
-    assert (work / "mimic_demo" / "summary.md").is_file()
-    assert not (home / "references" / "go2" / "DemoTrot.npz").exists()  # `mimic remove` ran
+    assert (work / "trot_student.onnx").is_file()  # train -> distill -> export ran in order
+    assert not (home / "references" / "go2w" / "MyFlip.npz").exists()  # `mimic remove` ran
