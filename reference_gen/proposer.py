@@ -48,6 +48,7 @@ from reference_gen.llm import (
     response_usage,
 )
 from reference_gen.taxonomy import UNCATEGORISED, format_taxonomy, taxonomy_counts
+from reference_gen.text_table import text_table
 
 DEFAULT_BATCH = 10
 """Skills asked for per proposer call."""
@@ -401,13 +402,7 @@ def format_table(outcomes: Sequence[SkillOutcome]) -> str:
                 note,
             )
         )
-    widths = [max(len(row[c]) for row in rows) for c in range(len(rows[0]))]
-    lines = [
-        "  ".join(cell.ljust(w) for cell, w in zip(row, widths, strict=True)).rstrip()
-        for row in rows
-    ]
-    lines.insert(1, "  ".join("-" * w for w in widths))
-    return "\n".join(lines)
+    return text_table(rows)
 
 
 def default_summary_path(robot: str) -> Path:

@@ -17,6 +17,8 @@ from __future__ import annotations
 from collections import Counter
 from collections.abc import Iterable
 
+from reference_gen.text_table import text_table
+
 ACTIVE = "Active wheel-driven"
 PASSIVE = "Passive limb-driven"
 HYBRID = "Hybrid"
@@ -148,10 +150,4 @@ def format_taxonomy(pairs: Iterable[tuple[str, str | None]], robot: str) -> str:
     for category, total in counts["categories"].items():
         rows.append([category, *(str(cells[(r, category)]) for r in regimes), str(total)])
     rows.append(["total", *(str(counts["regimes"][r]) for r in regimes), str(len(items))])
-    widths = [max(len(row[c]) for row in rows) for c in range(len(header))]
-    lines = [
-        "  ".join(cell.ljust(w) for cell, w in zip(row, widths, strict=True)).rstrip()
-        for row in rows
-    ]
-    lines.insert(1, "  ".join("-" * w for w in widths))
-    return "\n".join(lines)
+    return text_table(rows)
