@@ -72,9 +72,13 @@ def test_editor_survives_disconnects_two_browsers_and_a_bad_file(editor, browser
     start = _foot_z(autosave, 1)
     nudge(a, "FR Z", 4)
     wait_for(lambda: _foot_z(autosave, 1) > start + 0.01, 30, "the FR target to rise")
-    z = _foot_z(autosave, 1)
+    # compared with the session's target as it is at each poll: key presses still in flight
+    # when the rise was first seen move it further
     wait_for(
-        lambda: abs(float(slider(b, "FR Z").get_attribute("aria-valuenow")) - z) < 2e-3,
+        lambda: (
+            abs(float(slider(b, "FR Z").get_attribute("aria-valuenow")) - _foot_z(autosave, 1))
+            < 2e-3
+        ),
         30,
         "the second browser's slider to follow",
     )
