@@ -72,7 +72,8 @@ def _isolation_cost(source: str, args: Args) -> dict:
     """Warm round trip and check_program total, isolated vs no OS layer, interleaved."""
     import numpy as np
 
-    from reference_gen import check_program, sandbox
+    from reference_gen import check_program
+    from reference_gen.sandbox import api as sandbox
 
     phases = np.linspace(0.0, 1.0, args.frames)
     shared = sandbox._shared_sandbox()
@@ -100,7 +101,7 @@ def _reward_cost(args: Args) -> dict:
     """Per-call ms of the isolated reward child vs the same code in process, N = 1 and 64."""
     import numpy as np
 
-    from reference_gen.isolated_function import IsolatedFunction
+    from reference_gen.sandbox.isolated_function import IsolatedFunction
 
     rows = {}
     with IsolatedFunction() as fn:

@@ -62,7 +62,7 @@ def load_prompts(args: Args) -> list[str]:
         batch = propose_skills(args.robot, args.propose, backend=args.backend,
                                model=args.model or None, existing=[])  # fmt: skip
         return [p.prompt for p in batch.proposals]
-    from reference_gen.library import list_skills
+    from reference_gen.library.catalogue import list_skills
 
     return [r.prompt for r in list_skills(args.robot)]
 

@@ -28,8 +28,8 @@ class Args:
 
 
 def figures(record) -> dict:
-    from reference_gen.library import build_reference
-    from reference_gen.unit_tests import end_effector_clearance, run_unit_tests
+    from reference_gen.library.catalogue import build_reference
+    from reference_gen.validation.unit_tests import end_effector_clearance, run_unit_tests
 
     t0 = time.perf_counter()
     report = build_reference(record)
@@ -65,7 +65,7 @@ def figures(record) -> dict:
 
 def main() -> None:
     args = parse_args(Args, __doc__)
-    from reference_gen.library import LIBRARY
+    from reference_gen.library.catalogue import LIBRARY
 
     wanted = {s for s in args.skills.split(",") if s}
     rows = [figures(r) for r in LIBRARY if not wanted or r.skill in wanted]

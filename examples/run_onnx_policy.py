@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from mimic_envs.evaluation import TRACKING_KEYS, evaluate_policy
-from mimic_envs.files import write_json_atomic
+from mimic_envs.ground.files import write_json_atomic
 from mimic_envs.onnx_policy import OnnxPolicy
 
 

@@ -15,7 +15,7 @@ PASS_SCORE = {
     "feet_air_time": "+1 on a pass",
     "ground_penetration": "+1 on a pass, down to -1",
 }
-"""What each built-in unit test scores (see ``reference_gen.unit_tests``)."""
+"""What each built-in unit test scores (see ``reference_gen.validation.unit_tests``)."""
 
 
 def format_unit_tests(report: Any) -> str:

@@ -26,7 +26,7 @@ Three groups of figures, named as in the paper's tables:
   figures over the randomized episodes are reported with the prefix ``randomized_``;
 * **gait** (table "Comparison with Walk-These-Ways"), for cyclic references: mean velocity,
   velocity error against the reference's speed, periodic stability, stance duty, cycle
-  duration (see :mod:`mimic_envs.gait`);
+  duration (see :mod:`mimic_envs.ground.gait`);
 * **robustness** (table "Sim-to-Real Robustness", RMA's conventions), over episodes with
   domain randomization, observation noise and random pushes: success rate (no fall, no pose
   deviation, no divergence), normalized time to failure (steps survived / episode steps) and
@@ -48,8 +48,8 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from mimic_envs import rotations
-from mimic_envs.gait import analyze_gait
+from mimic_envs.ground import rotations
+from mimic_envs.ground.gait import analyze_gait
 
 TRACKING_KEYS: tuple[str, ...] = ("E_RP", "E_RR", "E_JR", "E_JV", "E_LV", "E_AV")
 """The paper's tracking errors: mean squared errors (see the module docstring)."""

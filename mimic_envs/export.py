@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from mimic_envs.files import write_bytes_atomic, write_json_atomic
+from mimic_envs.ground.files import write_bytes_atomic, write_json_atomic
 
 FORMATS = ("onnx",)
 OPSET = 17

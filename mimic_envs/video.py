@@ -76,7 +76,7 @@ def reference_qpos(reference: Reference, t: np.ndarray) -> np.ndarray:
     Cyclic references continue past one cycle with the root offset carried forward
     (:meth:`Reference.cycle_transform`); non-cyclic ones hold their last frame.
     """
-    from mimic_envs import rotations
+    from mimic_envs.ground import rotations
 
     spec = load_robot(reference.robot)
     t = np.asarray(t, dtype=float)

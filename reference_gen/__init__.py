@@ -6,10 +6,10 @@ builds the reference with the kinematic executor and runs the task-agnostic unit
 saved reference and returns a :class:`GenerationResult`.
 """
 
-from reference_gen.check import check_program
 from reference_gen.harness import GenerationResult, generate
-from reference_gen.report import ProgramError, TestResult, UnitTestReport
-from reference_gen.unit_tests import CONFIGS, run_unit_tests
+from reference_gen.validation.check import check_program
+from reference_gen.validation.report import ProgramError, TestResult, UnitTestReport
+from reference_gen.validation.unit_tests import CONFIGS, run_unit_tests
 
 __all__ = [
     "CONFIGS",

@@ -15,14 +15,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from mimic_envs.files import write_json_atomic
+from mimic_envs.ground.files import write_json_atomic
 from mimic_envs.references import ReferenceExistsError, env_id, save, user_reference_dir
 from mimic_envs.references.registry import BUILTIN_DIR
 from mimic_envs.robots import RobotSpec
 
 if TYPE_CHECKING:
     from mimic_envs.references import Reference
-    from reference_gen.replies import Plan
+    from reference_gen.agents.replies import Plan
 
 TRANSCRIPT_VERSION = 2
 """2: ``plan`` is the plan the final program follows; ``plans`` lists every version (planner,

@@ -24,7 +24,7 @@ loops, the transcript and the saved reference then record: the plan of a run is 
 plan that its final program follows.
 
 This module is the loop; the run's LLM calls and their recording are in
-:mod:`reference_gen.calls`, the :class:`GenerationResult`, the transcript and saving in
+:mod:`reference_gen.agents.calls`, the :class:`GenerationResult`, the transcript and saving in
 :mod:`reference_gen.generation_result` (their public names are re-exported here).
 """
 
@@ -37,11 +37,19 @@ from typing import Any
 from mimic_envs.references import ReferenceExistsError
 from mimic_envs.robots import RobotSpec
 from mimic_envs.robots import load as load_robot
-from reference_gen import agents
 from reference_gen.aerial import aerial_note, decide_aerial
-from reference_gen.calls import EventHandler, LLMCallFailed, LLMRequestError, RunState
-from reference_gen.check import check_program
-from reference_gen.executor import DEFAULT_FRAMES
+from reference_gen.agents import requests as agents
+from reference_gen.agents.calls import EventHandler, LLMCallFailed, LLMRequestError, RunState
+from reference_gen.agents.llm import (
+    OfflineClient,
+    TokenBudget,
+    TokenBudgetExceeded,
+    check_backend,
+    make_client,
+    match_library,
+    offline_prompt_error,
+    resolve_model,
+)
 from reference_gen.generation_result import (
     TRANSCRIPT_VERSION,
     GenerationResult,
@@ -54,19 +62,11 @@ from reference_gen.generation_result import (
     skill_exists,
     write_transcript,
 )
-from reference_gen.llm import (
-    OfflineClient,
-    TokenBudget,
-    TokenBudgetExceeded,
-    check_backend,
-    make_client,
-    match_library,
-    offline_prompt_error,
-    resolve_model,
-)
-from reference_gen.report import ProgramError, UnitTestReport
 from reference_gen.sandbox import require_isolation
-from reference_gen.unit_tests import CONFIGS
+from reference_gen.validation.check import check_program
+from reference_gen.validation.executor import DEFAULT_FRAMES
+from reference_gen.validation.report import ProgramError, UnitTestReport
+from reference_gen.validation.unit_tests import CONFIGS
 
 __all__ = [
     "DEFAULT_MAX_LOOPS",
@@ -154,7 +154,8 @@ def generate(
         backend: the client to build when ``client`` is None: ``"anthropic"`` (the default;
             needs ``ANTHROPIC_API_KEY``) or ``"offline"`` (the built-in library; only its own
             skills). With a ``client``, the name recorded for it (default ``"custom"``).
-        model: model id (default ``$MIMIC_MODEL`` or :data:`reference_gen.llm.DEFAULT_MODEL`).
+        model: model id (default ``$MIMIC_MODEL`` or
+            :data:`reference_gen.agents.llm.DEFAULT_MODEL`).
         max_loops: repair loops after the first attempt (paper: N = 3).
         mode: ``"harness"`` (planner + repair loop) or ``"direct"`` (one coder call).
         name: CamelCase skill name; derived from the planner's ``NAME:`` line (or the prompt)
@@ -437,7 +438,7 @@ def _set_skill(run: RunState, result: GenerationResult, name: str) -> None:
 
 def _propose_skill_tests(run: RunState, prompt: str, spec: RobotSpec, plan: str) -> Any:
     """C5: ask for skill-specific tests; returns a SkillTestSuite or None (recorded why)."""
-    from reference_gen.skill_tests import SkillTestSuite
+    from reference_gen.validation.skill_tests import SkillTestSuite
 
     reply = run.call(agents.unit_test_proposer_request(prompt, spec, plan))
     try:

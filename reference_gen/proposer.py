@@ -6,7 +6,7 @@ coordination and style / agility; every earlier proposal is appended to the next
 it does not repeat itself, until the target number of unique skills is reached. Each
 proposal carries its motion regime (``tag``; Go2-W: "Active wheel-driven", "Passive
 limb-driven" or "Hybrid"), one of six taxonomy categories (our reading of the paper's six:
-the diversity axes, :mod:`reference_gen.taxonomy`) and an aerial flag. MimicAgent then runs
+the diversity axes, :mod:`reference_gen.library.taxonomy`) and an aerial flag. MimicAgent then runs
 the harness on each prompt independently (:func:`generate_proposals`, a bounded thread pool),
 passing the aerial flag on to the planner.
 
@@ -26,18 +26,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from mimic_envs.files import write_json_atomic
+from mimic_envs.ground.files import write_json_atomic
 from mimic_envs.references import list_references, mimic_home
 from mimic_envs.robots import load as load_robot
-from reference_gen import agents
-from reference_gen.agents import Proposal
-from reference_gen.harness import (
-    DEFAULT_MAX_LOOPS,
-    DEFAULT_TOKEN_BUDGET,
-    GenerationResult,
-    generate,
-)
-from reference_gen.llm import (
+from reference_gen.agents import requests as agents
+from reference_gen.agents.llm import (
     OfflineClient,
     TokenBudget,
     TokenBudgetExceeded,
@@ -47,7 +40,14 @@ from reference_gen.llm import (
     response_text,
     response_usage,
 )
-from reference_gen.taxonomy import UNCATEGORISED, format_taxonomy, taxonomy_counts
+from reference_gen.agents.requests import Proposal
+from reference_gen.harness import (
+    DEFAULT_MAX_LOOPS,
+    DEFAULT_TOKEN_BUDGET,
+    GenerationResult,
+    generate,
+)
+from reference_gen.library.taxonomy import UNCATEGORISED, format_taxonomy, taxonomy_counts
 from reference_gen.text_table import text_table
 
 DEFAULT_BATCH = 10
@@ -212,7 +212,7 @@ def propose_skills(
     out.tokens = {"input": t["input"], "output": t["output"], "total": t["total"]}
     if len(out.proposals) < n:
         if backend == "offline":
-            from reference_gen.llm import library_records
+            from reference_gen.agents.llm import library_records
 
             lib = [r.skill for r in library_records(spec.name)]
             taken = sum(

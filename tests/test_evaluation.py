@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 
 import mimic_envs  # noqa: F401  (registers the env ids)
-from mimic_envs import rotations
 from mimic_envs.evaluation import (
     PER_STEP_KEYS,
     TRACKING_KEYS,
@@ -20,6 +19,7 @@ from mimic_envs.evaluation import (
     squared_tracking_errors,
     tracking_figures,
 )
+from mimic_envs.ground import rotations
 
 
 @pytest.fixture

@@ -17,8 +17,8 @@ import numpy as np
 from mimic_cli.ui.panel import EditorPanel
 from mimic_cli.ui.robot_scene import RobotScene, add_ground
 from mimic_cli.ui.timeline import Player
-from mimic_envs import rotations
-from mimic_envs.files import write_text_atomic
+from mimic_envs.ground import rotations
+from mimic_envs.ground.files import write_text_atomic
 from mimic_envs.references import Reference
 from mimic_envs.robots import LEGS
 from reference_gen.keyframes import KeyframeSession, UnreachableTargetError

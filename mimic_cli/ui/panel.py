@@ -13,7 +13,7 @@ from mimic_envs.robots import LEGS
 if TYPE_CHECKING:
     from mimic_cli.ui.editor import KeyframeEditor
     from reference_gen.keyframes import Keyframe, KeyframeSession
-    from reference_gen.report import UnitTestReport
+    from reference_gen.validation.report import UnitTestReport
 
 AXES = ("X", "Y", "Z")
 FOOT_RANGE = {"X": (-0.7, 0.7), "Y": (-0.5, 0.5), "Z": (-0.7, 0.3)}

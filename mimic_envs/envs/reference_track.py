@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mimic_envs import rotations
+from mimic_envs.ground import rotations
 from mimic_envs.references import Reference
 from mimic_envs.robots import RobotSpec
 from mimic_envs.robots.kinematics import leg_fk

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mimic_envs import rotations
+from mimic_envs.ground import rotations
 from mimic_envs.references import Reference
 from mimic_envs.robots import load as load_robot
 from mimic_envs.robots.kinematics import leg_fk, leg_ik

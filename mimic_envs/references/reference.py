@@ -22,7 +22,7 @@ wheel disc) is within 1.5 cm of the ground **and** it is planted: its contact po
 most 0.1 m/s horizontally (a Go2-W wheel: along its rolling direction, so a wheel rolling
 without slipping is planted and skid-steer scrub sideways does not unplant it). A foot that
 skims the ground is not in contact. References made by ``reference_gen`` follow this rule
-(``reference_gen.unit_tests.contact_flags`` recomputes it; the thresholds are
+(``reference_gen.validation.unit_tests.contact_flags`` recomputes it; the thresholds are
 ``UnitTestSettings.contact_tolerance`` and ``planted_speed``).
 """
 
@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from mimic_envs import rotations
+from mimic_envs.ground import rotations
 from mimic_envs.robots import normalize_name
 
 ARRAY_KEYS: tuple[str, ...] = (

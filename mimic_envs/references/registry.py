@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mimic_envs.files import FILE_MODE
+from mimic_envs.ground.files import FILE_MODE
 from mimic_envs.references.reference import SKILL_NAME, InvalidReferenceError, Reference, read_npz
 from mimic_envs.robots import ROBOT_NAMES, normalize_name
 from mimic_envs.robots import load as load_robot

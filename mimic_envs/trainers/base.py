@@ -30,7 +30,7 @@ from typing import Any, ClassVar, Protocol
 
 import numpy as np
 
-from mimic_envs.files import write_json_atomic
+from mimic_envs.ground.files import write_json_atomic
 
 POLICY_FILE = "policy.json"
 

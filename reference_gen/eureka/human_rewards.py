@@ -1,7 +1,7 @@
 """The hand-written reward programs of the built-in skills (Eureka's "human reward").
 
 One file per skill in ``reference_gen/eureka/rewards/``, named ``<robot>_<skill_snake>.py``
-like the trajectory programs in ``reference_gen/skills/``, each a reward program in the
+like the trajectory programs in ``reference_gen/library/skills/``, each a reward program in the
 contract of :mod:`reference_gen.eureka.reward_program`. Eureka's paper compares its searched
 rewards against the reward a person wrote for the task; these are ours, written from each
 skill's description and trajectory program. Each one gives a kinematic replay of its skill's

@@ -6,7 +6,7 @@ built-in hand-written reward program of the requested skill
 (:func:`reference_gen.eureka.human_rewards.human_reward`), unchanged for the first sample and,
 for later samples, with one weight constant (``W_...``) scaled by a scripted factor, so that a
 search has distinct candidates to train and rank. It ignores the reflection. Skills without a
-hand-written reward are refused with :class:`~reference_gen.llm.OfflinePromptError`. Token
+hand-written reward are refused with :class:`~reference_gen.agents.llm.OfflinePromptError`. Token
 usage is reported as zero.
 """
 
@@ -16,9 +16,9 @@ import re
 from collections.abc import Sequence
 from typing import Any
 
+from reference_gen.agents.llm_types import Message, text_message
+from reference_gen.agents.offline_client import OfflinePromptError, extract_tag
 from reference_gen.eureka.human_rewards import human_reward
-from reference_gen.llm_types import Message, text_message
-from reference_gen.offline_client import OfflinePromptError, extract_tag
 
 __all__ = ["FACTORS", "OFFLINE_WRITER_MODEL", "OfflineRewardWriter", "vary_weights"]
 
@@ -76,7 +76,7 @@ class _Messages:
         if not text.lstrip().startswith("ROLE: reward_writer"):
             raise ValueError(
                 "the offline reward writer answers only 'ROLE: reward_writer' requests; use "
-                "the offline backend of reference_gen.llm for the other agents"
+                "the offline backend of reference_gen.agents.llm for the other agents"
             )
         return text_message(self._owner.answer(_user_texts(messages)), model=OFFLINE_WRITER_MODEL)
 

@@ -20,8 +20,8 @@ import math
 
 import numpy as np
 
-from mimic_envs import rotations
 from mimic_envs.envs.reference_track import ReferenceTrack
+from mimic_envs.ground import rotations
 from mimic_envs.references import Reference
 from mimic_envs.robots import RobotSpec
 from mimic_envs.robots import load as load_spec

@@ -5,21 +5,21 @@ pruned to what a reward needs (:func:`reference_gen.eureka.step_view.describe`).
 iteration's request is Eureka's: the first user message, the best candidate's reply of the
 previous iteration as the assistant turn, and the reward reflection on it as the new user
 message. A failed candidate is retried with its reply and the error in the same way. The
-templates are ``reference_gen/prompts/reward_writer.md`` (system), ``reward_writer_user.md``,
+templates are ``reference_gen/agents/prompts/reward_writer.md`` (system), ``reward_writer_user.md``,
 ``reward_reflection.md`` and ``reward_error.md``. A reply must hold exactly one ```python
-block (:func:`reference_gen.replies.extract_python`).
+block (:func:`reference_gen.agents.replies.extract_python`).
 """
 
 from __future__ import annotations
 
 from mimic_envs.robots import RobotSpec
-from reference_gen.agents import Request, load_prompt, render
+from reference_gen.agents.replies import extract_python
+from reference_gen.agents.requests import Request, load_prompt, render
 from reference_gen.eureka.fitness import Fitness
 from reference_gen.eureka.reflection import reflection_text
 from reference_gen.eureka.reward_program import SUM_TOLERANCE, RewardProgramError
 from reference_gen.eureka.step_view import describe
 from reference_gen.eureka.training import CandidateTraining
-from reference_gen.replies import extract_python
 
 __all__ = [
     "MAX_TOKENS",

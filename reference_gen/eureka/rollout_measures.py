@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mimic_envs import rotations
+from mimic_envs.ground import rotations
 from reference_gen.eureka.rollout import Rollout
 
 __all__ = [

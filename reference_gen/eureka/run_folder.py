@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from mimic_envs.files import write_json_atomic, write_text_atomic
+from mimic_envs.ground.files import write_json_atomic, write_text_atomic
 
 __all__ = ["RunFolder", "write_text_atomic"]
 

@@ -14,8 +14,8 @@ iteration in which every candidate failed leaves the conversation as it was. Eve
 reply, program, training curve, fitness and tokens go into a timestamped run folder
 (:class:`~reference_gen.eureka.run_folder.RunFolder`).
 
-LLM calls go through :class:`reference_gen.calls.RunState` (transcript, token accounting,
-:class:`~reference_gen.llm.TokenBudget`), as every other agent's do.
+LLM calls go through :class:`reference_gen.agents.calls.RunState` (transcript, token accounting,
+:class:`~reference_gen.agents.llm.TokenBudget`), as every other agent's do.
 """
 
 from __future__ import annotations
@@ -29,16 +29,16 @@ from typing import Any
 
 from mimic_envs.robots import load as load_spec
 from mimic_envs.robots import normalize_name
-from reference_gen.agents import Request
-from reference_gen.calls import EventHandler, RunState
+from reference_gen.agents.calls import EventHandler, RunState
+from reference_gen.agents.llm import TokenBudget, resolve_model
+from reference_gen.agents.replies import ReplyFormatError
+from reference_gen.agents.requests import Request
 from reference_gen.eureka import reward_writer
 from reference_gen.eureka.fitness import Fitness, evaluate_fitness, fitness_function
 from reference_gen.eureka.reward_program import RewardProgramError
 from reference_gen.eureka.reward_runner import validate_reward_program
 from reference_gen.eureka.run_folder import RunFolder
 from reference_gen.eureka.training import CandidateTraining, TrainingBudget
-from reference_gen.llm import TokenBudget, resolve_model
-from reference_gen.replies import ReplyFormatError
 
 __all__ = ["Candidate", "Iteration", "SearchConfig", "SearchResult", "run_search"]
 
@@ -60,7 +60,7 @@ class SearchConfig:
         budget: the training budget of every candidate.
         workers: candidates trained at once (threads calling ``train_candidate``; Eureka
             trains its K candidates in parallel). 1 trains them one after another.
-        model: the LLM model (default :func:`reference_gen.llm.resolve_model`).
+        model: the LLM model (default :func:`reference_gen.agents.llm.resolve_model`).
         token_budget: stop once this many tokens were used (None: no limit).
         out_dir: the folder that receives the run folder.
     """
@@ -201,7 +201,7 @@ def _fitness_value(cand: Candidate | None) -> float | None:
 
 
 def _default_task(robot: str, skill: str) -> str:
-    from reference_gen import library
+    from reference_gen.library import catalogue as library
 
     try:
         return library.get_record(robot, skill).prompt
@@ -222,7 +222,8 @@ def run_search(
 
     Args:
         config: the search settings.
-        client: an LLM client (``messages.create``), e.g. :func:`reference_gen.llm.make_client`
+        client: an LLM client (``messages.create``), e.g.
+            :func:`reference_gen.agents.llm.make_client`
             or :class:`~reference_gen.eureka.offline_writer.OfflineRewardWriter`.
         train_candidate: ``(program_source, budget) -> CandidateTraining``.
         on_event: progress callback ``(kind, data)``; kinds ``iteration``, ``candidate``,
@@ -233,9 +234,9 @@ def run_search(
 
     Returns:
         A :class:`SearchResult`. LLM failures other than a spent token budget propagate
-        (:class:`reference_gen.calls.LLMRequestError` / ``LLMCallFailed``).
+        (:class:`reference_gen.agents.calls.LLMRequestError` / ``LLMCallFailed``).
     """
-    from reference_gen.llm import TokenBudgetExceeded
+    from reference_gen.agents.llm import TokenBudgetExceeded
 
     spec = load_spec(config.robot)
     task = config.task or _default_task(config.robot, config.skill)

@@ -263,7 +263,7 @@ def sample_view(spec: RobotSpec, num_robots: int = 4, seed: int = 0) -> StepView
     a program's shape and finiteness problems show, with nothing degenerate (no zero quaternion,
     no exactly-zero velocity).
     """
-    from mimic_envs import rotations
+    from mimic_envs.ground import rotations
     from mimic_envs.robots.kinematics import leg_fk
 
     rng = np.random.default_rng(seed)

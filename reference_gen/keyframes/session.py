@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mimic_envs import rotations
+from mimic_envs.ground import rotations
 from mimic_envs.references import Reference
 from mimic_envs.references import save as save_reference
 from mimic_envs.robots import LEGS, RobotSpec
@@ -34,8 +34,8 @@ from reference_gen.keyframes.solve import (
     solve_legs,
 )
 from reference_gen.keyframes.tracks import Pose, Timing, build_reference, sample_pose
-from reference_gen.report import ProgramError, UnitTestReport
-from reference_gen.unit_tests import DEFAULT_CONFIG, run_unit_tests
+from reference_gen.validation.report import ProgramError, UnitTestReport
+from reference_gen.validation.unit_tests import DEFAULT_CONFIG, run_unit_tests
 
 GENERATOR = "keyframe"
 """``meta["generator"]`` of references saved from a session."""

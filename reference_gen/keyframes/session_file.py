@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from mimic_envs.files import write_json_atomic
+from mimic_envs.ground.files import write_json_atomic
 from reference_gen.keyframes.keyframe import Keyframe
 
 FORMAT = "mimic-keyframes/1"

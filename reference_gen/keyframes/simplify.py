@@ -13,7 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from mimic_envs import references, rotations
+from mimic_envs import references
+from mimic_envs.ground import rotations
 from mimic_envs.references import Reference
 from mimic_envs.robots import RobotSpec
 from mimic_envs.robots import load as load_robot
@@ -59,7 +60,7 @@ def load_motion(path: str | Path, robot: str | None = None) -> Reference:
     if not path.is_file():
         raise FileNotFoundError(f"file not found: {path}")
     if path.suffix == ".py":
-        from reference_gen.executor import execute_program
+        from reference_gen.validation.executor import execute_program
 
         if robot is None:
             raise ValueError(f"{path} is a trajectory program; say which robot it is for (--robot)")

@@ -10,12 +10,16 @@ import numpy as np
 
 from mimic_envs.references import Reference
 from mimic_envs.robots import RobotSpec
-from reference_gen.executor import forward_kinematics
 from reference_gen.keyframes.interpolation import interpolate_rotation, interpolate_track
 from reference_gen.keyframes.keyframe import Keyframe
 from reference_gen.keyframes.solve import solve_legs
-from reference_gen.slip import rolling_wheel_velocities
-from reference_gen.unit_tests import UnitTestSettings, clearance_from_arrays, contact_flags
+from reference_gen.validation.executor import forward_kinematics
+from reference_gen.validation.slip import rolling_wheel_velocities
+from reference_gen.validation.unit_tests import (
+    UnitTestSettings,
+    clearance_from_arrays,
+    contact_flags,
+)
 
 PHASE_MATCH = 1e-9
 """A sampled phase this close to a keyframe's phase takes that keyframe's exact pose."""

@@ -6,7 +6,7 @@ import numpy as np
 
 from mimic_envs.references import Reference
 from mimic_envs.robots import RobotSpec
-from reference_gen.unit_tests import CONFIGS, UnitTestSettings, end_effector_clearance
+from reference_gen.validation.unit_tests import CONFIGS, UnitTestSettings, end_effector_clearance
 
 
 def failing_frames(

@@ -10,8 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mimic_envs import rotations
 from mimic_envs.envs.config import RewardConfig
+from mimic_envs.ground import rotations
 
 IMITATION_TERMS: tuple[str, ...] = (
     "joint_pos",

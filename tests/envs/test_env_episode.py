@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from mimic_envs import rotations
+from mimic_envs.ground import rotations
 
 
 def _rollout(env, seed: int, steps: int, action_seed: int = 0) -> list:

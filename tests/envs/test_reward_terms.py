@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 import reward_oracle as rewards  # the independent scalar formulas (tests/envs/reward_oracle.py)
 
-from mimic_envs import rotations
 from mimic_envs.envs.config import RewardConfig
+from mimic_envs.ground import rotations
 
 PARAMS = rewards.RewardParams.from_config(RewardConfig())
 

@@ -10,13 +10,13 @@ import numpy as np
 import pytest
 
 from mimic_envs import robots
+from reference_gen.agents.llm_types import text_message
 from reference_gen.eureka.human_rewards import human_reward
 from reference_gen.eureka.offline_writer import OfflineRewardWriter, vary_weights
 from reference_gen.eureka.replay import standing_still
 from reference_gen.eureka.reward_runner import SandboxRewardRunner, evaluate_rollout
 from reference_gen.eureka.search import SearchConfig, run_search
 from reference_gen.eureka.training import CandidateTraining, TrainingBudget
-from reference_gen.llm_types import text_message
 
 PROGRAM = """\
 import numpy as np

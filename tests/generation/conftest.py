@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from mimic_envs import rotations
+from mimic_envs.ground import rotations
 from mimic_envs.robots import LEGS
 from mimic_envs.robots import load as load_robot
 
@@ -17,7 +17,7 @@ WHEEL_RADIUS = 0.086
 
 def mujoco_along_track_slip(ref) -> tuple[np.ndarray, np.ndarray]:
     """(T+1, 4) along-track velocity of each wheel's lowest point, m/s, from MuJoCo's own
-    Jacobians (independent of reference_gen.slip), and the (T+1, 4) clearance."""
+    Jacobians (independent of reference_gen.validation.slip), and the (T+1, 4) clearance."""
     spec = load_robot("go2w")
     model = spec.compile_model()
     data = mujoco.MjData(model)

@@ -16,8 +16,8 @@ import pytest
 from mimic_cli.main import main as mimic_main
 from mimic_envs.references import ReferenceExistsError, load, user_reference_dir
 from reference_gen import GenerationResult, generate
+from reference_gen.agents.llm import OfflinePromptError, text_message
 from reference_gen.harness import LLMRequestError
-from reference_gen.llm import OfflinePromptError, text_message
 
 # --------------------------------------------------------------------------- programs
 
@@ -400,7 +400,7 @@ def test_generated_programs_never_execute_in_the_parent(tmp_path, monkeypatch):
 
 
 def _library_prompt() -> str:
-    from reference_gen.llm import library_records
+    from reference_gen.agents.llm import library_records
 
     records = library_records("go2w")
     assert records, "the built-in library has no go2w skill"

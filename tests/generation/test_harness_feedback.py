@@ -9,7 +9,7 @@ import textwrap
 
 from mimic_envs.references import load, user_reference_dir
 from reference_gen import generate
-from reference_gen.llm_types import Message, TextBlock, Usage
+from reference_gen.agents.llm_types import Message, TextBlock, Usage
 
 GOOD = textwrap.dedent(
     """

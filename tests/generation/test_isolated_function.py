@@ -8,9 +8,8 @@ import time
 import numpy as np
 import pytest
 
-from reference_gen import isolation
-from reference_gen.isolated_function import IsolatedFunction, IsolatedFunctionError
-from reference_gen.sandbox import SandboxLimits
+from reference_gen.sandbox import SandboxLimits, isolation
+from reference_gen.sandbox.isolated_function import IsolatedFunction, IsolatedFunctionError
 
 pytestmark = pytest.mark.skipif(
     isolation.machine() is None, reason="seccomp filters exist only for Linux x86_64 / aarch64"

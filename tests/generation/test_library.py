@@ -12,11 +12,13 @@ import mujoco
 import numpy as np
 import pytest
 
-from mimic_envs import references, rotations
+from mimic_envs import references
+from mimic_envs.ground import rotations
 from mimic_envs.references import BUILTIN_DIR
 from mimic_envs.robots import load as load_robot
-from reference_gen import check_program, library, run_unit_tests
-from reference_gen.unit_tests import end_effector_clearance
+from reference_gen import check_program, run_unit_tests
+from reference_gen.library import catalogue as library
+from reference_gen.validation.unit_tests import end_effector_clearance
 
 RECORDS = library.list_skills()
 IDS = [f"{r.robot}-{r.skill}" for r in RECORDS]

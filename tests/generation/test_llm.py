@@ -9,7 +9,8 @@ import sys
 import pytest
 
 from mimic_envs.robots import load as load_robot
-from reference_gen import agents, llm
+from reference_gen.agents import llm
+from reference_gen.agents import requests as agents
 
 # --------------------------------------------------------------------------- factory
 
@@ -203,7 +204,7 @@ def _library_record():
 
 def test_offline_client_serves_the_library():
     rec = _library_record()
-    from reference_gen import library
+    from reference_gen.library import catalogue as library
 
     spec = load_robot("go2w")
     client = llm.make_client("offline")

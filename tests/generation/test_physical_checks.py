@@ -10,10 +10,11 @@ import pytest
 
 from mimic_envs import references
 from mimic_envs.robots import load as load_robot
-from reference_gen import check_program, library, run_unit_tests
-from reference_gen.agents import coder_request, unit_test_context
-from reference_gen.test_rules import contract_rules
-from reference_gen.unit_tests import (
+from reference_gen import check_program, run_unit_tests
+from reference_gen.agents.requests import coder_request, unit_test_context
+from reference_gen.agents.unit_test_rules import contract_rules
+from reference_gen.library import catalogue as library
+from reference_gen.validation.unit_tests import (
     CONFIGS,
     PAPER_CONFIGS,
     UnitTestSettings,

@@ -11,10 +11,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from mimic_envs import rotations
+from mimic_envs.ground import rotations
 from mimic_envs.robots import load as load_robot
-from reference_gen import agents, check_program
-from reference_gen.unit_tests import clearance_from_arrays
+from reference_gen import check_program
+from reference_gen.agents import requests as agents
+from reference_gen.validation.unit_tests import clearance_from_arrays
 
 
 def _flat(text: str) -> str:

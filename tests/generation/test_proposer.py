@@ -9,8 +9,8 @@ import threading
 
 from mimic_cli.main import main as mimic_main
 from reference_gen import proposer
-from reference_gen.agents import Proposal
-from reference_gen.llm import extract_tag, text_message
+from reference_gen.agents.llm import extract_tag, text_message
+from reference_gen.agents.requests import Proposal
 
 GOOD = """\
 import math
@@ -184,7 +184,7 @@ def test_cli_propose_dry_run_and_full_run(monkeypatch, tmp_path, capsys):
 
 
 def test_offline_proposer_only_knows_the_library():
-    from reference_gen.llm import library_records
+    from reference_gen.agents.llm import library_records
 
     known = {r.skill for r in library_records("go2w")}
     batch = proposer.propose_skills("go2w", 50, backend="offline", existing=[])

@@ -15,8 +15,7 @@ import time
 import numpy as np
 import pytest
 
-from reference_gen import isolation
-from reference_gen.sandbox import Sandbox, SandboxLimits
+from reference_gen.sandbox import Sandbox, SandboxLimits, isolation
 
 PHASES = np.linspace(0.0, 1.0, 150)
 STAND = """\
@@ -149,7 +148,7 @@ def test_reply_over_the_cap_is_refused_before_reading(box):
 
 
 def test_caller_caps_the_workers_declared_length():
-    from reference_gen.sandbox_transport import _MAX_REPLY, _Worker, _WorkerDied
+    from reference_gen.sandbox.transport import _MAX_REPLY, _Worker, _WorkerDied
 
     r, w = os.pipe()
     try:
@@ -198,7 +197,7 @@ def _descendants(pid: int) -> list[int]:
 
 def test_nothing_survives_a_check(box):
     from reference_gen import check_program
-    from reference_gen.library import load_program
+    from reference_gen.library.catalogue import load_program
 
     box._run(STAND + "\nwhile True: pass\n", PHASES, wheels=False, limits=SandboxLimits(1, 1))
     box._run_unguarded("import os\ntry:\n    os.fork()\nexcept OSError:\n    pass\nRESULT = 1")

@@ -8,9 +8,10 @@ import json
 import pytest
 
 from mimic_cli.main import main
-from reference_gen import check_program, sandbox
-from reference_gen.library import load_program
+from reference_gen import check_program
+from reference_gen.library.catalogue import load_program
 from reference_gen.sandbox import IsolationUnavailableError, require_isolation
+from reference_gen.sandbox import api as sandbox
 
 NO_SECCOMP = {"layers": ["no_new_privs"], "seccomp": False, "problems": ["seccomp disabled"]}
 

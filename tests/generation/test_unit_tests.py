@@ -9,7 +9,7 @@ import pytest
 
 from mimic_envs.robots import load as load_robot
 from reference_gen import check_program, run_unit_tests
-from reference_gen.unit_tests import CONFIGS
+from reference_gen.validation.unit_tests import CONFIGS
 
 # A standing program: base at standing height - 2 cm, feet under the hips, touching the ground.
 TEMPLATE = """
@@ -177,7 +177,7 @@ def test_configurations_select_tests(config):
 
 
 def test_c5_runs_extra_tests_and_survives_broken_ones():
-    from reference_gen.report import TestResult
+    from reference_gen.validation.report import TestResult
 
     def forward(ref):
         dx = float(ref.base_pos[-1, 0] - ref.base_pos[0, 0])

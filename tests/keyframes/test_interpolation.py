@@ -1,10 +1,10 @@
-"""The Euler helpers that trajectory programs carry stay those of mimic_envs.rotations."""
+"""The Euler helpers that trajectory programs carry stay those of mimic_envs.ground.rotations."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from mimic_envs import rotations
+from mimic_envs.ground import rotations
 from reference_gen.keyframes import interpolation
 
 

@@ -9,7 +9,8 @@ import sys
 import numpy as np
 import pytest
 
-from mimic_envs import references, rotations
+from mimic_envs import references
+from mimic_envs.ground import rotations
 from reference_gen import check_program
 from reference_gen.keyframes import Keyframe, KeyframeSession, UnreachableTargetError
 

@@ -6,7 +6,7 @@ import numpy as np
 
 from mimic_envs.robots import load as load_robot
 from reference_gen.keyframes.verdict import failing_frames
-from reference_gen.unit_tests import CONFIGS, run_unit_tests
+from reference_gen.validation.unit_tests import CONFIGS, run_unit_tests
 
 
 def test_failing_frames_are_the_frames_the_failed_test_names(trot_session):

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mimic_envs import rotations
+from mimic_envs.ground import rotations
 from mimic_envs.references import Reference, write_npz_atomic
 from mimic_envs.robots import load as load_robot
 from mimic_envs.robots.kinematics import leg_fk

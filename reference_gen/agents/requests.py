@@ -1,7 +1,7 @@
 """The LLM agents of MimicAgent: request builders and reply parsers.
 
 Each agent is a role, a system prompt and a user-message template, all in
-``reference_gen/prompts/*.md`` (readable Markdown with ``{{placeholder}}`` slots). Every
+``reference_gen/agents/prompts/*.md`` (readable Markdown with ``{{placeholder}}`` slots). Every
 request's system prompt starts with the line ``ROLE: <role>`` (docs/design.md) so logs and test
 doubles can tell the calls apart. Roles (paper, "Agentic Motion Synthesis Pipeline" and
 "Automatic Skill Generation"):
@@ -19,7 +19,7 @@ unit_test_proposer  skill-specific checks (C5), one ```python block
 
 Replies are parsed strictly: a reply without exactly one ```python block raises
 :class:`ReplyFormatError`, whose message is fed back to the agents like a failed unit test.
-The parsers live in :mod:`reference_gen.replies`; their names are re-exported here.
+The parsers live in :mod:`reference_gen.agents.replies`; their names are re-exported here.
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ from importlib import resources
 from typing import TYPE_CHECKING, Any
 
 from mimic_envs.robots import RobotSpec
-from reference_gen.replies import (
+from reference_gen.agents.replies import (
     SKILL_NAME,
     TAXONOMY,
     Plan,
@@ -49,13 +49,13 @@ from reference_gen.replies import (
     reply_name,
     split_revised_plan,
 )
-from reference_gen.robot_facts import robot_context
-from reference_gen.taxonomy import CATEGORIES
-from reference_gen.test_rules import contact_rule, contract_rules, unit_test_rows
-from reference_gen.unit_tests import UnitTestSettings
+from reference_gen.agents.robot_facts import robot_context
+from reference_gen.agents.unit_test_rules import contact_rule, contract_rules, unit_test_rows
+from reference_gen.library.taxonomy import CATEGORIES
+from reference_gen.validation.unit_tests import UnitTestSettings
 
 if TYPE_CHECKING:
-    from reference_gen.report import UnitTestReport
+    from reference_gen.validation.report import UnitTestReport
 
 __all__ = [
     "MAX_TOKENS",
@@ -149,17 +149,18 @@ class Request:
 
 @cache
 def load_prompt(name: str) -> str:
-    """The text of ``reference_gen/prompts/<name>.md``.
+    """The text of ``reference_gen/agents/prompts/<name>.md``.
 
     Raises:
         FileNotFoundError: no such prompt file (the message lists the available ones).
     """
-    folder = resources.files("reference_gen") / "prompts"
+    folder = resources.files("reference_gen.agents") / "prompts"
     path = folder / f"{name}.md"
     if not path.is_file():
         known = sorted(p.name[:-3] for p in folder.iterdir() if p.name.endswith(".md"))
         raise FileNotFoundError(
-            f"no prompt template {name!r} in reference_gen/prompts; available: {', '.join(known)}"
+            f"no prompt template {name!r} in reference_gen/agents/prompts; "
+            f"available: {', '.join(known)}"
         )
     return path.read_text(encoding="utf-8")
 

@@ -1,7 +1,7 @@
 """The operating-system layer of the program sandbox: what confines a forked child.
 
 Python offers no in-process sandbox, so the defence that holds against a program that gets full
-Python inside the child is the kernel's. The sandbox worker (:mod:`reference_gen.sandbox_worker`)
+Python inside the child is the kernel's. The sandbox worker (:mod:`reference_gen.sandbox.worker`)
 prepares an :class:`IsolationPlan` once at start-up and every child it forks applies it with
 :func:`enter_child` after ``fork()`` and before the program is loaded:
 

@@ -13,7 +13,7 @@ wheel_slip                +1 / -N/4    Go2-W: no wheel within the contact height
 joint_speed               -N           no leg joint or wheel exceeds its velocity limit
                                        (N = joints that do), from finite differences
 dynamic_plausibility      +1 / -1      inverse-dynamics root residual and joint torques
-                                       within bounds (:mod:`reference_gen.plausibility`)
+                                       within bounds (:mod:`reference_gen.validation.plausibility`)
 ========================= ============ ===================================================
 
 They are computed for every reference under every configuration and reported; they gate
@@ -31,12 +31,12 @@ import numpy as np
 
 from mimic_envs.references import Reference
 from mimic_envs.robots import LEGS, RobotSpec
-from reference_gen.plausibility import Plausibility
-from reference_gen.report import TestResult, frame_list
-from reference_gen.slip import ContactKinematics
+from reference_gen.validation.plausibility import Plausibility
+from reference_gen.validation.report import TestResult, frame_list
+from reference_gen.validation.slip import ContactKinematics
 
 if TYPE_CHECKING:
-    from reference_gen.unit_tests import UnitTestSettings
+    from reference_gen.validation.unit_tests import UnitTestSettings
 
 
 def _runs(mask: np.ndarray, cyclic: bool) -> list[tuple[int, np.ndarray]]:

@@ -8,11 +8,13 @@ No physics is simulated (paper: "we do not perform any physics simulation"). The
 3. runs MuJoCo forward kinematics (``mj_kinematics``) for the world-frame end-effector points,
 4. on Go2-W, when the program omits ``wheel_velocities``, derives them for the wheels near the
    ground so that each rolls without slipping along its rolling direction (axle motion and
-   calf pitch included; :func:`reference_gen.slip.rolling_wheel_velocities`); wheels in the
+   calf pitch included; :func:`reference_gen.validation.slip.rolling_wheel_velocities`); wheels
+   in the
    air get 0,
 5. derives the contact flags: an end effector is in contact when its lowest point is within
    the contact tolerance (1.5 cm) of the floor **and** it is planted, its contact point
-   sliding at most 0.1 m/s (a wheel's along its rolling direction; :mod:`reference_gen.slip`),
+   sliding at most 0.1 m/s (a wheel's along its rolling direction;
+   :mod:`reference_gen.validation.slip`),
 
 and returns the reference with its provenance in ``meta`` (``meta["wheel_velocities"]`` says
 whether the program gave them or the executor derived them).
@@ -28,15 +30,19 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from mimic_envs import rotations
+from mimic_envs.ground import rotations
 from mimic_envs.references import Reference
 from mimic_envs.robots import LEGS, RobotSpec
 from mimic_envs.robots import load as load_robot
 from mimic_envs.robots.kinematics import leg_ik
-from reference_gen.report import ProgramError
 from reference_gen.sandbox import ProgramOutput, SandboxLimits, run_program
-from reference_gen.slip import contact_kinematics, planted_contacts, rolling_wheel_velocities
-from reference_gen.unit_tests import UnitTestSettings, clearance_from_arrays
+from reference_gen.validation.report import ProgramError
+from reference_gen.validation.slip import (
+    contact_kinematics,
+    planted_contacts,
+    rolling_wheel_velocities,
+)
+from reference_gen.validation.unit_tests import UnitTestSettings, clearance_from_arrays
 
 DEFAULT_FRAMES = 150
 """Keyframes sampled per program (T + 1)."""

@@ -18,7 +18,7 @@ nodes, attribute chains of at most :data:`MAX_ATTRIBUTE_CHAIN` links, and
   going through any check).
 
 This is defence in depth and a source of good error messages; what confines a program that
-gets past it is the OS layer of :mod:`reference_gen.isolation`.
+gets past it is the OS layer of :mod:`reference_gen.sandbox.isolation`.
 """
 
 from __future__ import annotations
@@ -28,8 +28,8 @@ import string
 import time
 from typing import Any
 
-from reference_gen import sandbox_worker as _w
-from reference_gen.report import ProgramError
+from reference_gen.sandbox import worker as _w
+from reference_gen.validation.report import ProgramError
 
 MAX_NODES = 400_000
 """Most AST nodes a program may have (a 200 kB program of short statements has ~150 000)."""

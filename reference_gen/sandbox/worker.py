@@ -1,8 +1,8 @@
 """Warm worker process of the trajectory-program sandbox (see :mod:`reference_gen.sandbox`).
 
-Run as a script by :class:`reference_gen.sandbox.Sandbox` (``python -I sandbox_worker.py``); it
+Run as a script by :class:`reference_gen.sandbox.Sandbox` (``python -I worker.py``); it
 imports numpy once, sets up its namespaces and probes the OS isolation
-(:mod:`reference_gen.isolation`), then serves jobs read from its stdin. For every job it
+(:mod:`reference_gen.sandbox.isolation`), then serves jobs read from its stdin. For every job it
 ``fork()``\\ s a fresh child which applies the isolation (empty root, resource limits, no
 capabilities, an unprivileged uid, the seccomp allow-list; no file descriptors but its pipes),
 then, with restricted builtins and a numpy proxy without file IO, executes the program,
@@ -47,8 +47,8 @@ import warnings
 from typing import Any
 
 if __package__:  # imported by reference_gen.sandbox
-    from reference_gen import isolation
-else:  # run as ``python -I sandbox_worker.py``: no package (no reference_gen/__init__, no
+    from reference_gen.sandbox import isolation
+else:  # run as ``python -I worker.py``: no package (no reference_gen/__init__, no
     # MuJoCo) and no script directory on sys.path, so load the sibling module by its path
     import importlib.util
 
@@ -1341,7 +1341,8 @@ def _run_job(job: dict[str, Any], env: _Env, data: bytes = b"") -> tuple[bytes, 
 
 def _serve(job: dict[str, Any], env: _Env, in_fd: int, out_fd: int) -> None:
     """Hand the caller's pipes to one long-lived isolated child that loads the program and
-    answers calls of one function (:class:`reference_gen.isolated_function.IsolatedFunction`);
+    answers calls of one function
+    (:class:`reference_gen.sandbox.isolated_function.IsolatedFunction`);
     wait until it exits (the caller closed its pipe, or killed this worker: pdeathsig)."""
     pid = os.fork()
     if pid == 0:

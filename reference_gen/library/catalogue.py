@@ -1,6 +1,7 @@
 """The built-in skill library: hand-written trajectory programs and the references built from them.
 
-Each built-in skill is a trajectory program in ``reference_gen/skills/<robot>_<snake_skill>.py``
+Each built-in skill is a trajectory program in
+``reference_gen/library/skills/<robot>_<snake_skill>.py``
 (the contract is in ``docs/design.md``, "Trajectory program"; the programs double as worked
 examples of it). Each program is one self-contained source file, because that is what the
 sandbox runs and what the offline backend serves as an example, so small helpers (``rotation``,
@@ -511,7 +512,7 @@ class CompileResult:
 
     record: SkillRecord
     report: object
-    """The :class:`~reference_gen.report.UnitTestReport` of the program."""
+    """The :class:`~reference_gen.validation.report.UnitTestReport` of the program."""
     path: Path
     status: str
     """``"written"``, ``"unchanged"`` (the file already had this content), ``"failed"`` (did
@@ -530,10 +531,10 @@ def build_reference(record: SkillRecord, frames: int = FRAMES):
     """Check a built-in program and build its reference with the library's meta.
 
     Returns:
-        The :class:`~reference_gen.report.UnitTestReport`; ``.reference`` is set when the
+        The :class:`~reference_gen.validation.report.UnitTestReport`; ``.reference`` is set when the
         program executed.
     """
-    from reference_gen.check import check_program
+    from reference_gen.validation.check import check_program
 
     meta = {
         "prompt": record.prompt,

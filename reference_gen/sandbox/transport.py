@@ -1,6 +1,6 @@
 """The caller's end of the sandbox worker: start it, send jobs, read capped replies.
 
-The worker is ``python -I reference_gen/sandbox_worker.py`` with a minimal environment (none
+The worker is ``python -I reference_gen/sandbox/worker.py`` with a minimal environment (none
 of the caller's secrets; one BLAS thread, so that its ``fork()`` is safe). Messages are an
 8-byte big-endian length and a payload; a declared length over the cap is an error, never an
 allocation.
@@ -20,7 +20,7 @@ import weakref
 from pathlib import Path
 from typing import Any
 
-from reference_gen import sandbox_worker as _w
+from reference_gen.sandbox import worker as _w
 
 _WORKER_PATH = Path(_w.__file__).resolve()
 _STARTUP_TIMEOUT_S = 30.0

@@ -10,7 +10,8 @@ The program is LLM-written, so it is never executed in the caller's process: eve
 ``check_*`` function is called through :func:`reference_gen.sandbox.run_function`, i.e. in the
 same warm, forked, resource-limited sandbox as trajectory programs, with the same static check,
 restricted builtins, math/numpy-only imports, numpy proxy without file IO, wall-clock kill and
-OS isolation (seccomp allow-list, unprivileged uid, namespaces: :mod:`reference_gen.isolation`).
+OS isolation (seccomp allow-list, unprivileged uid, namespaces:
+:mod:`reference_gen.sandbox.isolation`).
 The reference arrays go to the child as raw bytes (read-only there) and each result comes back
 as JSON, re-checked here.
 
@@ -33,8 +34,8 @@ import numpy as np
 if TYPE_CHECKING:
     from mimic_envs.references import Reference
     from mimic_envs.robots import RobotSpec
-    from reference_gen.report import TestResult
-    from reference_gen.unit_tests import ExtraTest
+    from reference_gen.validation.report import TestResult
+    from reference_gen.validation.unit_tests import ExtraTest
 
 CHECK_PREFIX = "check_"
 """Functions of a skill-test program that are tests."""
@@ -109,9 +110,9 @@ def reference_view(reference: Reference, spec: RobotSpec | None = None) -> dict[
     (zeros without wheels); ``phase`` (T+1,); ``dt``, ``duration_s``, ``standing_height``
     floats.
     """
-    from mimic_envs import rotations
+    from mimic_envs.ground import rotations
     from mimic_envs.robots import load as load_robot
-    from reference_gen.unit_tests import end_effector_clearance
+    from reference_gen.validation.unit_tests import end_effector_clearance
 
     spec = spec or load_robot(reference.robot)
     q = np.asarray(reference.base_quat, dtype=float)
@@ -198,7 +199,7 @@ def _coerce(value: Any) -> dict[str, Any]:
 
 
 def _to_result(raw: dict[str, Any] | None, name: str) -> TestResult:
-    from reference_gen.report import TestResult
+    from reference_gen.validation.report import TestResult
 
     if raw is None:
         return TestResult(0.0, True, f"skipped: {name} was not evaluated")
@@ -260,7 +261,7 @@ class SkillTestSuite:
 
     def result(self, reference: Reference, function: str) -> TestResult:
         """The :class:`TestResult` of one ``check_*`` function on ``reference``."""
-        from reference_gen.report import TestResult
+        from reference_gen.validation.report import TestResult
 
         run = self.evaluate(reference)
         if run.error is not None:

@@ -9,9 +9,9 @@ from typing import Any
 
 import numpy as np
 
-from reference_gen import sandbox_worker as _w
-from reference_gen.report import ERROR_KINDS, ProgramError
-from reference_gen.sandbox_types import ProgramOutput, SandboxLimits
+from reference_gen.sandbox import worker as _w
+from reference_gen.sandbox.results import ProgramOutput, SandboxLimits
+from reference_gen.validation.report import ERROR_KINDS, ProgramError
 
 _SHAPES: dict[str, tuple[int, ...]] = {
     "base_position": (3,),

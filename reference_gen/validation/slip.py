@@ -12,7 +12,8 @@ The contact point of an end effector is its lowest point:
   site), the tyre centred ``o`` = 5.08 cm outboard of it along the wheel axis ``n`` (the
   MJCF's wheel geom, where the simulated tyre touches), radius ``r``, ``d`` the unit vector in
   the wheel plane that points most downward. (Heights, for the contact band and penetration,
-  are those of the executor's disc centred on the site: ``reference_gen.unit_tests``.) The
+  are those of the executor's disc centred on the site:
+  ``reference_gen.validation.unit_tests``.) The
   offset matters when the wheel turns about the vertical: spinning in place, the tyre's
   patch travels further than the axle. Its velocity is that of the
   material point of the wheel there: ``v_c = v_a + w x (r d)``, where ``w`` is the wheel's world
@@ -37,7 +38,7 @@ from functools import cache
 
 import numpy as np
 
-from mimic_envs import rotations
+from mimic_envs.ground import rotations
 from mimic_envs.robots import LEGS, RobotSpec
 
 PLANTED_SPEED = 0.1

@@ -1,7 +1,8 @@
 """The unit-test rules as the LLM agents read them, rendered for one configuration.
 
-The text is built from :data:`reference_gen.unit_tests.CONFIGS` and the thresholds of
-:class:`reference_gen.unit_tests.UnitTestSettings`, so the prompts never restate a number the
+The text is built from :data:`reference_gen.validation.unit_tests.CONFIGS` and the thresholds
+of :class:`reference_gen.validation.unit_tests.UnitTestSettings`, so the prompts never restate a
+number the
 tests could disagree with, and a configuration's prompt describes exactly the tests it runs
 (under C0-C3 the paper's ablation leaves tests out, and so do the prompts).
 
@@ -15,7 +16,7 @@ tests could disagree with, and a configuration's prompt describes exactly the te
 from __future__ import annotations
 
 from mimic_envs.robots import RobotSpec
-from reference_gen.unit_tests import CONFIGS, UnitTestSettings
+from reference_gen.validation.unit_tests import CONFIGS, UnitTestSettings
 
 
 def _values(spec: RobotSpec, s: UnitTestSettings) -> dict[str, float]:

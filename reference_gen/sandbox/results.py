@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from reference_gen.report import ProgramError
+from reference_gen.validation.report import ProgramError
 
 
 @dataclass(frozen=True)

@@ -3,7 +3,7 @@
 For LLM-written code that runs every env step (Eureka-style reward programs), forking a child
 per call is too slow, and running the code in the env's process is not safe. An
 :class:`IsolatedFunction` starts one sandbox worker whose child loads the program once -- same
-static check, restricted builtins, numpy proxy and OS layer (:mod:`reference_gen.isolation`)
+static check, restricted builtins, numpy proxy and OS layer (:mod:`reference_gen.sandbox.isolation`)
 as trajectory programs -- then answers calls over its pipes: the arrays go in as raw float64
 / bool bytes (read-only in the child), the result comes back as float64 arrays. Nothing is
 pickled; every reply's length is capped before it is read.
@@ -28,11 +28,11 @@ from typing import Any
 
 import numpy as np
 
-from reference_gen.report import ProgramError
-from reference_gen.sandbox import _NO_ISOLATION, _pack_function_inputs, _static_check
-from reference_gen.sandbox_replies import _clean_error
-from reference_gen.sandbox_transport import _Worker, _WorkerDied
-from reference_gen.sandbox_types import SandboxLimits
+from reference_gen.sandbox.api import _NO_ISOLATION, _pack_function_inputs, _static_check
+from reference_gen.sandbox.decode import _clean_error
+from reference_gen.sandbox.results import SandboxLimits
+from reference_gen.sandbox.transport import _Worker, _WorkerDied
+from reference_gen.validation.report import ProgramError
 
 _LIFETIME_CPU_S = 7 * 24 * 3600.0
 """RLIMIT_CPU backstop of a serving child (each call has its own CPU timer)."""

@@ -17,7 +17,7 @@ import numpy as np
 from mimic_envs.robots import LEGS, RobotSpec
 from mimic_envs.robots import load as load_robot
 from mimic_envs.robots.kinematics import leg_fk
-from reference_gen.executor import IK_TOLERANCE as IK_SLACK
+from reference_gen.validation.executor import IK_TOLERANCE as IK_SLACK
 
 
 def _fmt3(p: np.ndarray) -> str:

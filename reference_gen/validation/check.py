@@ -5,10 +5,10 @@ from __future__ import annotations
 import time
 from collections.abc import Mapping
 
-from reference_gen.executor import DEFAULT_FRAMES, execute_program
-from reference_gen.report import UnitTestReport
 from reference_gen.sandbox import SandboxLimits, isolation_report
-from reference_gen.unit_tests import (
+from reference_gen.validation.executor import DEFAULT_FRAMES, execute_program
+from reference_gen.validation.report import UnitTestReport
+from reference_gen.validation.unit_tests import (
     DEFAULT_CONFIG,
     ExtraTest,
     UnitTestSettings,

@@ -19,16 +19,16 @@ active test passes. Configurations of the paper's ablation (table "Unit Test Abl
 C0 none, C1 base height, C2 + joint limits, C3 + feet air time, C4 + ground penetration
 (default), C5 = C4 + skill-specific tests proposed by an LLM (passed in as ``extra_tests``).
 
-Beyond the paper (:mod:`reference_gen.physical_tests`): C6 = C4 + ``foot_slip`` and
+Beyond the paper (:mod:`reference_gen.validation.physical_tests`): C6 = C4 + ``foot_slip`` and
 ``wheel_slip``; C7 = C6 + ``joint_speed`` and ``dynamic_plausibility`` (inverse dynamics,
-:mod:`reference_gen.plausibility`). These four are computed under every configuration and
+:mod:`reference_gen.validation.plausibility`). These four are computed under every configuration and
 reported in ``report.figures`` when the configuration does not gate on them, so C0-C5 decide
 exactly as the paper's.
 
 Contact flags (used by ``feet_air_time``, stored in every reference): an end effector is in
 contact when its lowest point is within ``contact_tolerance`` of the ground and it is planted,
 its contact point sliding at most ``planted_speed`` (a wheel: along its rolling direction;
-:mod:`reference_gen.slip`).
+:mod:`reference_gen.validation.slip`).
 """
 
 from __future__ import annotations
@@ -41,11 +41,11 @@ import numpy as np
 from mimic_envs.references import Reference
 from mimic_envs.robots import LEGS, RobotSpec
 from mimic_envs.robots import load as load_robot
-from reference_gen import physical_tests
-from reference_gen.plausibility import inverse_dynamics
-from reference_gen.report import TestResult, UnitTestReport
-from reference_gen.report import frame_list as _frames
-from reference_gen.slip import (
+from reference_gen.validation import physical_tests
+from reference_gen.validation.plausibility import inverse_dynamics
+from reference_gen.validation.report import TestResult, UnitTestReport
+from reference_gen.validation.report import frame_list as _frames
+from reference_gen.validation.slip import (
     PLANTED_SPEED,
     ContactKinematics,
     contact_kinematics,
@@ -103,7 +103,8 @@ class UnitTestSettings:
     max_speed_ratio: float = 1.0
     """Joint speed / velocity limit above which ``joint_speed`` fails (C7)."""
     max_mean_residual: float = 0.35
-    """Mean inverse-dynamics root residual / weight (C7; :mod:`reference_gen.plausibility`)."""
+    """Mean inverse-dynamics root residual / weight (C7;
+    :mod:`reference_gen.validation.plausibility`)."""
     peak_residual: float = 1.0
     """Residual / weight above which a frame counts as implausible (C7)."""
     max_frames_over_fraction: float = 0.15

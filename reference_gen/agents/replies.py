@@ -2,7 +2,7 @@
 
 Replies are parsed strictly: a reply without exactly one ```python block raises
 :class:`ReplyFormatError`, whose message is fed back to the agents like a failed unit test.
-The request side (system prompts, user messages) is :mod:`reference_gen.agents`, which
+The request side (system prompts, user messages) is :mod:`reference_gen.agents.requests`, which
 re-exports every name of this module.
 """
 
@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from mimic_envs.references import SKILL_NAME  # one rule for skill names
-from reference_gen.taxonomy import REGIMES, match_category, match_regime
+from reference_gen.library.taxonomy import REGIMES, match_category, match_regime
 
 TAXONOMY: dict[str, tuple[str, ...]] = REGIMES
 """Skill taxonomy tags (motion regimes) per robot (paper, "Automatic Skill Generation")."""
@@ -284,10 +284,10 @@ class Proposal:
     name: str
     prompt: str
     tag: str
-    """The motion regime (:data:`reference_gen.taxonomy.REGIMES`)."""
+    """The motion regime (:data:`reference_gen.library.taxonomy.REGIMES`)."""
     aerial: bool
     category: str | None = None
-    """One of :data:`reference_gen.taxonomy.CATEGORIES`; None when the reply gave none."""
+    """One of :data:`reference_gen.library.taxonomy.CATEGORIES`; None when the reply gave none."""
 
     @property
     def regime(self) -> str:

@@ -29,7 +29,7 @@ Figures per frame: the residual force and torque, combined as
 its limit.
 
 Bounds of the ``dynamic_plausibility`` unit test (fields of
-:class:`reference_gen.unit_tests.UnitTestSettings`; it passes when all three hold):
+:class:`reference_gen.validation.unit_tests.UnitTestSettings`; it passes when all three hold):
 
 * mean residual / weight <= 0.35, and no more than 15 % of the frames above 1.0 (a frame
   that needs more than the robot's whole weight from outside). Physics: a robot standing
@@ -55,7 +55,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from mimic_envs import rotations
+from mimic_envs.ground import rotations
 from mimic_envs.references import Reference
 from mimic_envs.references.reference import frame_rates
 from mimic_envs.robots import RobotSpec
@@ -133,7 +133,7 @@ def _contact_points(spec: RobotSpec, ref: Reference) -> np.ndarray:
     r = spec.end_effector_radius
     if not spec.has_wheels:
         return ref.foot_pos - np.array([0.0, 0.0, r])
-    from reference_gen.slip import contact_arms  # local: slip imports nothing from here
+    from reference_gen.validation.slip import contact_arms  # local: slip imports nothing from here
 
     return ref.foot_pos + contact_arms(spec, ref.joint_pos, ref.base_quat)
 

@@ -1,7 +1,7 @@
 """One run's LLM calls: send each agent request, record it in the transcript, count tokens.
 
 :class:`RunState` is the state the harness loop (:mod:`reference_gen.harness`) threads through
-a generation: the client, the model, the :class:`~reference_gen.llm.TokenBudget`, the
+a generation: the client, the model, the :class:`~reference_gen.agents.llm.TokenBudget`, the
 transcript and the progress callback. :meth:`RunState.call` turns client failures into
 :class:`LLMRequestError` (the API refused for good) or :class:`LLMCallFailed` (anything else;
 the run stops with the reason).
@@ -13,8 +13,8 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from reference_gen import agents
-from reference_gen.llm import OfflinePromptError, TokenBudget, response_text, response_usage
+from reference_gen.agents import requests as agents
+from reference_gen.agents.llm import OfflinePromptError, TokenBudget, response_text, response_usage
 
 EventHandler = Callable[[str, dict[str, Any]], None]
 """``on_event(kind, data)``: progress callback; kinds are ``plan``, ``skill_tests``,

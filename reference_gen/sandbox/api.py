@@ -5,7 +5,7 @@ of the phase ``phi`` in [0, 1], ``base_position``, ``base_orientation``, ``foot_
 ``joint_positions`` (both may be defined; both are sampled and returned), optionally
 ``wheel_velocities`` (wheeled robots only), and the constants ``DURATION``, ``CYCLIC`` and
 ``AERIAL``. :func:`run_program` executes it and samples every function at the given phases;
-whatever goes wrong comes back as a :class:`~reference_gen.report.ProgramError` in the
+whatever goes wrong comes back as a :class:`~reference_gen.validation.report.ProgramError` in the
 :class:`SandboxResult`, never as an exception, and the call never hangs.
 
 Security model
@@ -14,7 +14,7 @@ The programs come from an LLM; some may be adversarial (by accident or by prompt
 Python offers no in-process sandbox, so the layer that must hold is the operating system's;
 the Python-level layers are defence in depth and the source of good error messages.
 
-1. **Static check** (:mod:`reference_gen.sandbox_static`, in the caller, nothing executed; one
+1. **Static check** (:mod:`reference_gen.sandbox.static`, in the caller, nothing executed; one
    linear pass, bounded in nodes, attribute-chain depth and CPU time): the source must parse;
    only ``math`` and numpy's math modules may be imported; ``eval``, ``exec``, ``open``,
    ``__import__``, ``globals``, ``setattr`` ... are refused; so is every identifier starting
@@ -26,7 +26,8 @@ the Python-level layers are defence in depth and the source of good error messag
    ``getattr`` / ``hasattr`` take only exact ``str`` names and refuse the attributes above),
    an ``__import__`` handing out proxies of ``math`` and ``numpy`` without file IO, and a CPU
    timer that interrupts the program with a precise time-out message.
-3. **OS isolation** (:mod:`reference_gen.isolation`): a warm worker (``python -I``, a minimal
+3. **OS isolation** (:mod:`reference_gen.sandbox.isolation`): a warm worker (``python -I``, a
+   minimal
    environment without the caller's secrets, not dumpable, in its own network / IPC / UTS /
    mount namespaces) ``fork()``\\ s a fresh child per program which, before the program is
    loaded, takes its own process group, chroots into an empty read-only tmpfs, sets its
@@ -48,12 +49,12 @@ numpy's C code imports its helpers through the calling program's ``__import__``;
 files, so numpy modules loaded lazily are imported by the worker in advance; a numpy function
 that lazily imports something else fails inside the sandbox with an ``exception`` error. Runs
 are serialised (one worker per :class:`Sandbox`). Long-lived children for code called every
-env step (reward programs) are :class:`reference_gen.isolated_function.IsolatedFunction`.
+env step (reward programs) are :class:`reference_gen.sandbox.isolated_function.IsolatedFunction`.
 
-Modules: this one (public API, job building); ``sandbox_types`` (limits and results),
-``sandbox_static`` (static check), ``sandbox_transport`` (worker process, capped pipes),
-``sandbox_replies`` (reply decoding), ``sandbox_worker`` (the worker and its children) and
-``isolation`` (the OS layer), all in :mod:`reference_gen`.
+Modules: this one (public API, job building); ``results`` (limits and results),
+``static`` (static check), ``transport`` (worker process, capped pipes),
+``decode`` (reply decoding), ``worker`` (the worker and its children) and
+``isolation`` (the OS layer), all in :mod:`reference_gen.sandbox`.
 
 Defaults (:class:`SandboxLimits`): 10 s of CPU, 15 s wall clock, 1 GiB of memory on top of the
 interpreter's own footprint, 200 kB of source. A warm sandbox returns a 150-phase program in a
@@ -73,12 +74,17 @@ from typing import Any
 
 import numpy as np
 
-from reference_gen import sandbox_static as _static
-from reference_gen import sandbox_worker as _w
-from reference_gen.report import ProgramError
-from reference_gen.sandbox_replies import _child_timings, _clean_error, _decode, _unwrap
-from reference_gen.sandbox_transport import _MAX_ARRAY_BYTES, _Worker, _WorkerDied
-from reference_gen.sandbox_types import FunctionResult, ProgramOutput, SandboxLimits, SandboxResult
+from reference_gen.sandbox import static as _static
+from reference_gen.sandbox import worker as _w
+from reference_gen.sandbox.decode import _child_timings, _clean_error, _decode, _unwrap
+from reference_gen.sandbox.results import (
+    FunctionResult,
+    ProgramOutput,
+    SandboxLimits,
+    SandboxResult,
+)
+from reference_gen.sandbox.transport import _MAX_ARRAY_BYTES, _Worker, _WorkerDied
+from reference_gen.validation.report import ProgramError
 
 __all__ = [
     "FunctionResult",
@@ -129,7 +135,7 @@ def static_check(
     source: str, *, max_source_bytes: int = SandboxLimits.max_source_bytes
 ) -> ProgramError | None:
     """Check a program without executing it: size, syntax, imports and forbidden names (see
-    :mod:`reference_gen.sandbox_static`; linear in the program's size, bounded in time).
+    :mod:`reference_gen.sandbox.static`; linear in the program's size, bounded in time).
 
     Args:
         source: The program's Python source.

@@ -3,7 +3,7 @@
 :class:`OfflineClient` has the ``messages.create`` call of an ``anthropic.Anthropic`` client
 (docs/design.md, "LLM harness"). It serves the built-in skill library (:mod:`reference_gen.library`)
 for the prompts it recognises and refuses every other prompt with :class:`OfflinePromptError`.
-:func:`reference_gen.llm.make_client` builds it for ``backend="offline"``.
+:func:`reference_gen.agents.llm.make_client` builds it for ``backend="offline"``.
 """
 
 from __future__ import annotations
@@ -13,11 +13,11 @@ import re
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
-from reference_gen.llm_types import Message, text_message
-from reference_gen.taxonomy import BUILTIN_CATEGORIES
+from reference_gen.agents.llm_types import Message, text_message
+from reference_gen.library.taxonomy import BUILTIN_CATEGORIES
 
 if TYPE_CHECKING:
-    from reference_gen.library import SkillRecord
+    from reference_gen.library.catalogue import SkillRecord
 
 OFFLINE_MODEL = "offline-library"
 """Model name the offline backend reports."""
@@ -76,14 +76,14 @@ def library_records(robot: str) -> list[SkillRecord]:
     Raises:
         ValueError: unknown robot name.
     """
-    from reference_gen import library
+    from reference_gen.library import catalogue as library
 
     return library.list_skills(robot)
 
 
 def match_library(prompt: str, robot: str) -> SkillRecord | None:
     """The built-in library record matching ``prompt`` on ``robot``, or None."""
-    from reference_gen import library
+    from reference_gen.library import catalogue as library
 
     return library.match_prompt(prompt, robot)
 
@@ -169,7 +169,7 @@ class OfflineClient:
 
     def _program_reply(self, user: str) -> str:
         r = self._record(user)
-        from reference_gen import library
+        from reference_gen.library import catalogue as library
 
         source = library.load_program(r.robot, r.skill)
         return f"Built-in library program for {r.skill}.\n\n```python\n{source.rstrip()}\n```\n"

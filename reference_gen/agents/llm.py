@@ -14,12 +14,12 @@ Tests replace it with a scripted fake; :func:`make_client` builds the two real b
     ``ANTHROPIC_API_KEY``, wrapped in :class:`RetryingClient` (exponential backoff with jitter
     on rate-limit, overload, server and connection errors).
 ``"offline"``
-    :class:`~reference_gen.offline_client.OfflineClient`, which serves the built-in skill
+    :class:`~reference_gen.agents.offline_client.OfflineClient`, which serves the built-in skill
     library (:mod:`reference_gen.library`) for the prompts it recognises and refuses every
-    other prompt with :class:`~reference_gen.offline_client.OfflinePromptError`.
+    other prompt with :class:`~reference_gen.agents.offline_client.OfflinePromptError`.
 
 The response types (:class:`Message`, :func:`text_message`, :func:`response_text`, ...) are in
-:mod:`reference_gen.llm_types`; both modules' names are re-exported here.
+:mod:`reference_gen.agents.llm_types`; both modules' names are re-exported here.
 
 Token accounting across one run is :class:`TokenBudget`'s job.
 """
@@ -35,8 +35,8 @@ from dataclasses import dataclass
 from typing import Any
 
 # The offline backend and the response types live in their own modules; their names stay
-# importable from here (``from reference_gen.llm import OfflineClient, text_message``).
-from reference_gen.llm_types import (
+# importable from here (``from reference_gen.agents.llm import OfflineClient, text_message``).
+from reference_gen.agents.llm_types import (
     LLMClient,
     Message,
     TextBlock,
@@ -45,7 +45,7 @@ from reference_gen.llm_types import (
     response_usage,
     text_message,
 )
-from reference_gen.offline_client import (
+from reference_gen.agents.offline_client import (
     OFFLINE_MODEL,
     OfflineClient,
     OfflinePromptError,
