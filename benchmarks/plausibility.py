@@ -28,7 +28,7 @@ class Args:
 
 
 def figures(record) -> dict:
-    from reference_gen.library.catalogue import build_reference
+    from reference_gen.library.build import build_reference
     from reference_gen.validation.unit_tests import end_effector_clearance, run_unit_tests
 
     t0 = time.perf_counter()

@@ -169,7 +169,7 @@ def run_demo(args: DemoArgs) -> dict[str, Any]:
     from mimic_envs.trainers import get_trainer, load_policy
     from mimic_envs.video import progress_bar, record_rollout, render_reference, render_rollout
     from reference_gen import generate, run_unit_tests
-    from reference_gen.library.catalogue import match_prompt
+    from reference_gen.library.matching import match_prompt
 
     if args.steps <= 0:
         raise ValueError(f"--steps must be a positive number of env steps, got {args.steps}")

@@ -1,8 +1,9 @@
 """The offline LLM backend: answers agent requests from the built-in skill library.
 
 :class:`OfflineClient` has the ``messages.create`` call of an ``anthropic.Anthropic`` client
-(docs/design.md, "LLM harness"). It serves the built-in skill library (:mod:`reference_gen.library`)
-for the prompts it recognises and refuses every other prompt with :class:`OfflinePromptError`.
+(docs/design.md, "LLM harness"). It serves the built-in skill library
+(:mod:`reference_gen.library.catalogue`, matched by :mod:`reference_gen.library.matching`) for
+the prompts it recognises and refuses every other prompt with :class:`OfflinePromptError`.
 :func:`reference_gen.agents.llm.make_client` builds it for ``backend="offline"``.
 """
 
@@ -11,13 +12,12 @@ from __future__ import annotations
 import json
 import re
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from reference_gen.agents.llm_types import Message, text_message
+from reference_gen.library.catalogue import SkillRecord, list_skills, load_program
+from reference_gen.library.matching import match_prompt
 from reference_gen.library.taxonomy import BUILTIN_CATEGORIES
-
-if TYPE_CHECKING:
-    from reference_gen.library.catalogue import SkillRecord
 
 OFFLINE_MODEL = "offline-library"
 """Model name the offline backend reports."""
@@ -71,21 +71,18 @@ def offline_prompt_error(prompt: str, robot: str) -> OfflinePromptError:
 
 
 def library_records(robot: str) -> list[SkillRecord]:
-    """Every built-in library record of ``robot`` (:func:`reference_gen.library.list_skills`).
+    """Every built-in library record of ``robot``
+    (:func:`~reference_gen.library.catalogue.list_skills`).
 
     Raises:
         ValueError: unknown robot name.
     """
-    from reference_gen.library import catalogue as library
-
-    return library.list_skills(robot)
+    return list_skills(robot)
 
 
 def match_library(prompt: str, robot: str) -> SkillRecord | None:
     """The built-in library record matching ``prompt`` on ``robot``, or None."""
-    from reference_gen.library import catalogue as library
-
-    return library.match_prompt(prompt, robot)
+    return match_prompt(prompt, robot)
 
 
 _OFFLINE_SKILL_TEST = """\
@@ -169,9 +166,7 @@ class OfflineClient:
 
     def _program_reply(self, user: str) -> str:
         r = self._record(user)
-        from reference_gen.library import catalogue as library
-
-        source = library.load_program(r.robot, r.skill)
+        source = load_program(r.robot, r.skill)
         return f"Built-in library program for {r.skill}.\n\n```python\n{source.rstrip()}\n```\n"
 
     _answer_coder = _program_reply

@@ -17,6 +17,7 @@ from mimic_envs.ground import rotations
 from mimic_envs.references import BUILTIN_DIR
 from mimic_envs.robots import load as load_robot
 from reference_gen import check_program, run_unit_tests
+from reference_gen.library import build, matching
 from reference_gen.library import catalogue as library
 from reference_gen.validation.unit_tests import end_effector_clearance
 
@@ -146,7 +147,7 @@ def test_catalogue_covers_the_design_skills():
     assert names == expected
     for r in RECORDS:
         assert r.path.is_file(), r.path
-        assert r.program == f"{r.robot}_{library._snake(r.skill)}.py"
+        assert r.program == f"{r.robot}_{library.snake_case(r.skill)}.py"
         assert r.tag in library.TAGS
         assert r.prompt and r.description and r.keywords
     assert [r.skill for r in library.list_skills("Go2")] == ["Trot", "Bound"]
@@ -170,7 +171,7 @@ def test_every_builtin_program_passes_check_program(record):
     assert report.error is None, report.summary()
     assert report.passed and report.config == "C4", report.summary()
     ref = report.reference
-    assert ref.num_frames == library.FRAMES
+    assert ref.num_frames == build.FRAMES
     assert ref.aerial == record.aerial
 
 
@@ -185,26 +186,26 @@ def test_shipped_file_loads_and_passes_the_unit_tests(record, shipped):
     assert report.passed, report.summary()
     meta = ref.meta
     assert meta["prompt"] == record.prompt
-    assert meta["generator"] == library.GENERATOR
-    assert meta["created"] == library.BUILTIN_CREATED
+    assert meta["generator"] == build.GENERATOR
+    assert meta["created"] == build.BUILTIN_CREATED
     assert meta["program"] == library.load_program(record.robot, record.skill)
     assert meta["unit_tests"]["passed"] is True and meta["unit_tests"]["config"] == "C4"
 
 
 def test_shipped_files_equal_a_fresh_compile():
-    results = library.compile_library(check=True)
+    results = build.compile_library(check=True)
     stale = [(r.record.skill, r.status) for r in results if r.status != "ok"]
     assert not stale, f"rebuild with `python -m reference_gen.library`: {stale}"
     for r in results:
-        assert library.reference_differences(r.reference, r.path, atol=1e-9) == []
+        assert build.reference_differences(r.reference, r.path, atol=1e-9) == []
 
 
 def test_compiling_is_reproducible_and_skips_unchanged_files(tmp_path):
-    first = library.compile_library(tmp_path / "a", ["FrontFlip", "Bound"])
+    first = build.compile_library(tmp_path / "a", ["FrontFlip", "Bound"])
     assert [r.status for r in first] == ["written", "written"]
-    again = library.compile_library(tmp_path / "a", ["FrontFlip", "Bound"])
+    again = build.compile_library(tmp_path / "a", ["FrontFlip", "Bound"])
     assert [r.status for r in again] == ["unchanged", "unchanged"]
-    library.compile_library(tmp_path / "b", ["FrontFlip", "Bound"])
+    build.compile_library(tmp_path / "b", ["FrontFlip", "Bound"])
     for rel in ("go2w/FrontFlip.npz", "go2/Bound.npz"):
         a, b = tmp_path / "a" / rel, tmp_path / "b" / rel
         with zipfile.ZipFile(a) as z:
@@ -212,7 +213,7 @@ def test_compiling_is_reproducible_and_skips_unchanged_files(tmp_path):
         if fixed_stamps:  # numpy >= 2 writes fixed zip timestamps: files are byte-identical
             assert a.read_bytes() == b.read_bytes()
         ra, rb = references.load_file(a), references.load_file(b)
-        assert library.reference_differences(ra, b) == []
+        assert build.reference_differences(ra, b) == []
         assert ra.meta == rb.meta
 
 
@@ -220,18 +221,18 @@ def test_compile_refuses_a_failing_program(tmp_path, monkeypatch):
     bad = library.load_program("go2", "Trot").replace(
         "BASE_HEIGHT = 0.28", "BASE_HEIGHT = 0.95"
     )  # base above 2 x standing height, feet out of reach
-    monkeypatch.setattr(library, "load_program", lambda robot, skill: bad)
-    (result,) = library.compile_library(tmp_path, ["Bound"])
+    monkeypatch.setattr(build, "load_program", lambda robot, skill: bad)
+    (result,) = build.compile_library(tmp_path, ["Bound"])
     assert result.status == "failed" and not result.passed
     assert not (tmp_path / "go2" / "Bound.npz").exists()
 
 
 def test_cli_prints_a_table(tmp_path, capsys):
-    assert library.main(["--skill", "WheelieRoll", "--out", str(tmp_path)]) == 0
+    assert build.main(["--skill", "WheelieRoll", "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
     assert "WheelieRoll" in out and "yes" in out and "150" in out and "written" in out
-    assert library.main(["--skill", "WheelieRoll", "--out", str(tmp_path), "--check"]) == 0
-    assert library.main(["--skill", "NoSuchSkill"]) == 2
+    assert build.main(["--skill", "WheelieRoll", "--out", str(tmp_path), "--check"]) == 0
+    assert build.main(["--skill", "NoSuchSkill"]) == 2
 
 
 # --------------------------------------------------------------------------- prompt matching
@@ -239,10 +240,10 @@ def test_cli_prints_a_table(tmp_path, capsys):
 
 @pytest.mark.parametrize("record", RECORDS, ids=IDS)
 def test_canonical_prompt_and_name_match(record):
-    assert library.match_prompt(record.prompt, record.robot) is record
-    assert library.match_prompt(record.skill, record.robot) is record
+    assert matching.match_prompt(record.prompt, record.robot) is record
+    assert matching.match_prompt(record.skill, record.robot) is record
     reworded = record.prompt.replace("the wheeled quadruped", "the robot") + ", please"
-    assert library.match_prompt(reworded, record.robot) is record
+    assert matching.match_prompt(reworded, record.robot) is record
 
 
 @pytest.mark.parametrize(
@@ -276,7 +277,7 @@ def test_canonical_prompt_and_name_match(record):
     ],
 )  # fmt: skip
 def test_paraphrases_match(prompt, robot, skill):
-    record = library.match_prompt(prompt, robot)
+    record = matching.match_prompt(prompt, robot)
     assert record is not None and record.skill == skill
 
 
@@ -294,7 +295,7 @@ def test_paraphrases_match(prompt, robot, skill):
     ],
 )
 def test_unknown_or_ambiguous_prompts_match_nothing(prompt, robot):
-    assert library.match_prompt(prompt, robot) is None
+    assert matching.match_prompt(prompt, robot) is None
 
 
 # --------------------------------------------------------------------------- no sliding
@@ -606,7 +607,7 @@ def test_meta_is_json_serialisable_and_stable(shipped, tmp_path):
         text = json.dumps(ref.meta, sort_keys=True)
         assert "mimicagent builtin library" in text
         assert json.loads(text) == ref.meta
-    fresh = library.compile_library(tmp_path, ["Bound", "FrontFlip"])
+    fresh = build.compile_library(tmp_path, ["Bound", "FrontFlip"])
     for result in fresh:
         again = references.load_file(result.path)
         assert again.meta == ref_of(shipped, result.record.robot, result.record.skill).meta
