@@ -7,8 +7,9 @@ saved reference and returns a :class:`GenerationResult`.
 """
 
 from reference_gen.harness import GenerationResult, generate
+from reference_gen.sandbox.results import ProgramError
 from reference_gen.validation.check import check_program
-from reference_gen.validation.report import ProgramError, TestResult, UnitTestReport
+from reference_gen.validation.report import TestResult, UnitTestReport
 from reference_gen.validation.unit_tests import CONFIGS, run_unit_tests
 
 __all__ = [

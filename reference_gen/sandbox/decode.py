@@ -2,28 +2,22 @@
 
 from __future__ import annotations
 
-import json
 import math
-import struct
+import signal
 from typing import Any
 
 import numpy as np
 
-from reference_gen.sandbox import worker as _w
-from reference_gen.sandbox.results import ProgramOutput, SandboxLimits
-from reference_gen.validation.report import ERROR_KINDS, ProgramError
+from reference_gen.sandbox import framing, isolation, policy
+from reference_gen.sandbox.policy import ERROR_KINDS, SandboxLimits
+from reference_gen.sandbox.results import ProgramError, ProgramOutput
 
-_SHAPES: dict[str, tuple[int, ...]] = {
-    "base_position": (3,),
-    "base_orientation": (3,),
-    "foot_positions": (4, 3),
-    "joint_positions": (12,),
-    "wheel_velocities": (4,),
-}
 _MAX_MESSAGE = 4000
 
 
-def _clean_error(raw: Any, def_lines: dict[str, int]) -> ProgramError:
+def clean_error(raw: Any, def_lines: dict[str, int]) -> ProgramError:
+    """The child's error dict as a :class:`ProgramError`, every field checked (an error of a
+    constant or a shape without a line gets the line its name is defined at)."""
     if not isinstance(raw, dict):
         return ProgramError("sandbox", "the sandbox child sent a malformed error")
     kind = raw.get("kind")
@@ -41,26 +35,20 @@ def _clean_error(raw: Any, def_lines: dict[str, int]) -> ProgramError:
 
 
 def _signal_name(signum: int) -> str:
-    import signal
-
     try:
         return signal.Signals(signum).name
     except ValueError:
         return f"signal {signum}"
 
 
-def _unwrap(
+def unwrap(
     reply: bytes, limits: SandboxLimits, timings: dict[str, float]
 ) -> tuple[dict[str, Any], bytes] | ProgramError:
     """The child's header and data from a worker reply, or how the child failed."""
-    import signal
-
     data = b""
     try:
-        (mlen,) = struct.unpack(">Q", reply[:8])
-        meta = json.loads(reply[8 : 8 + mlen])
-        blob = reply[8 + mlen :]
-    except (struct.error, ValueError) as exc:
+        meta, blob = framing.split(reply)
+    except ValueError as exc:
         return ProgramError("sandbox", f"malformed reply from the sandbox worker ({exc})")
     if not isinstance(meta, dict):
         return ProgramError("sandbox", "malformed reply from the sandbox worker")
@@ -72,22 +60,16 @@ def _unwrap(
             timings[key.removesuffix("_ms")] = float(meta[key])
     cpu = meta.get("cpu_s") if isinstance(meta.get("cpu_s"), (int, float)) else 0.0
     if meta.get("wall_timeout"):
-        return ProgramError(
-            "timeout",
-            f"the program exceeded the wall-clock limit of {limits.wall_s:g} s and was killed "
-            f"(it had used {cpu:.2f} s of CPU); make it cheaper: no unbounded loops, "
-            "closed-form functions of phi",
-        )
+        detail = f" and was killed (it had used {cpu:.2f} s of CPU); {policy.CHEAPER}"
+        return ProgramError("timeout", policy.wall_limit_message(limits.wall_s, detail))
     if meta.get("too_big"):
         return ProgramError("sandbox", "the program's output was unexpectedly large")
 
     header: Any = None
     if blob:
         try:
-            (hlen,) = struct.unpack(">Q", blob[:8])
-            header = json.loads(blob[8 : 8 + hlen], parse_constant=_refuse_constant)
-            data = blob[8 + hlen :]
-        except (struct.error, ValueError, UnicodeDecodeError):
+            header, data = framing.split(blob, parse_constant=_refuse_constant)
+        except (ValueError, UnicodeDecodeError):
             header = None
     if not isinstance(header, dict):
         sig = meta.get("signal")
@@ -96,14 +78,10 @@ def _unwrap(
             sig == signal.SIGXCPU or (sig == signal.SIGKILL and cpu >= 0.9 * limits.cpu_s)
         ):
             return ProgramError(
-                "timeout",
-                f"the program exceeded the CPU-time limit of {limits.cpu_s:g} s and was killed; "
-                "make it cheaper: no unbounded loops, closed-form functions of phi",
+                "timeout", policy.cpu_limit_message(limits.cpu_s, " and was killed")
             )
         if cpu >= 0.9 * limits.cpu_s:
-            return ProgramError(
-                "timeout", f"the program exceeded the CPU-time limit of {limits.cpu_s:g} s"
-            )
+            return ProgramError("timeout", policy.cpu_limit_message(limits.cpu_s, advice=False))
         rss = meta.get("maxrss_kb")
         if (
             isinstance(sig, int)
@@ -115,16 +93,16 @@ def _unwrap(
                 "memory",
                 f"the program's process died ({_signal_name(sig)}) after using "
                 f"{rss / 1024:.0f} MiB; it most likely exceeded the memory limit of "
-                f"{limits.memory_bytes / (1 << 20):.0f} MiB; do not build huge arrays or lists",
+                f"{policy.mib(limits.memory_bytes)}; {policy.SMALLER}",
             )
         if isinstance(sig, int):
             return ProgramError(
                 "sandbox",
                 f"the program's process crashed ({_signal_name(sig)}) before returning results; "
                 "this can happen when native code (numpy) hits the memory limit of "
-                f"{limits.memory_bytes / (1 << 20):.0f} MiB or is given invalid input",
+                f"{policy.mib(limits.memory_bytes)} or is given invalid input",
             )
-        if code == _w.isolation.EXIT_ISOLATION_FAILED:
+        if code == isolation.EXIT_ISOLATION_FAILED:
             return ProgramError(
                 "sandbox", "the sandbox child could not set up its isolation; nothing was run"
             )
@@ -140,9 +118,8 @@ def _refuse_constant(name: str) -> Any:
     raise ValueError(f"{name} is not allowed in the sandbox's replies")
 
 
-def _child_timings(
-    header: dict[str, Any], timings: dict[str, float], keys: tuple[str, ...]
-) -> None:
+def child_timings(header: dict[str, Any], timings: dict[str, float], keys: tuple[str, ...]) -> None:
+    """Copy the child's ``keys`` timings (ms) into ``timings``, numbers only."""
     t = header.get("timings")
     if isinstance(t, dict):
         for k in keys:
@@ -150,22 +127,15 @@ def _child_timings(
                 timings[k] = float(t[k])
 
 
-def _decode(
-    reply: bytes,
+def trajectory_output(
+    header: dict[str, Any],
+    data: bytes,
     phases: np.ndarray,
-    limits: SandboxLimits,
     wheels: bool,
     def_lines: dict[str, int],
-    timings: dict[str, float],
 ) -> tuple[ProgramOutput | None, ProgramError | None]:
-    unwrapped = _unwrap(reply, limits, timings)
-    if isinstance(unwrapped, ProgramError):
-        return None, unwrapped
-    header, data = unwrapped
-    _child_timings(header, timings, ("exec", "sampling"))
-    if not header.get("ok"):
-        return None, _clean_error(header.get("error"), def_lines)
-
+    """The sampled program from a trajectory job's successful reply, every constant and array
+    re-checked (types, shapes, finiteness)."""
     # constants
     c = header.get("constants")
     if not isinstance(c, dict):
@@ -175,11 +145,12 @@ def _decode(
         not isinstance(duration, (int, float))
         or isinstance(duration, bool)
         or not math.isfinite(duration)
-        or not 0.0 < duration <= 60.0
+        or not 0.0 < duration <= policy.MAX_DURATION_S
     ):
         return None, ProgramError(
             "bad_constant",
-            f"DURATION must be a positive number of seconds, at most 60, got {duration!r}",
+            f"DURATION must be a positive number of seconds, at most {policy.MAX_DURATION_S:g}, "
+            f"got {duration!r}",
             def_lines.get("DURATION"),
             "DURATION",
         )
@@ -199,10 +170,10 @@ def _decode(
     if not isinstance(specs, list):
         return None, ProgramError("sandbox", "the sandbox child sent no arrays")
     for spec in specs:
-        if not isinstance(spec, dict) or spec.get("name") not in _SHAPES:
+        if not isinstance(spec, dict) or spec.get("name") not in policy.SHAPES:
             return None, ProgramError("sandbox", "the sandbox child sent a malformed array")
         name = spec["name"]
-        expected = (n, *_SHAPES[name])
+        expected = (n, *policy.SHAPES[name][0])
         offset, nbytes, shape = spec.get("offset"), spec.get("nbytes"), spec.get("shape")
         if (
             not isinstance(offset, int)
@@ -248,3 +219,44 @@ def _decode(
         cyclic=cyclic,
         aerial=aerial,
     ), None
+
+
+def function_value(
+    header: dict[str, Any], function: str, def_lines: dict[str, int]
+) -> tuple[Any, ProgramError | None]:
+    """The value from a function job's successful reply, re-checked as plain, finite JSON."""
+    if "value" not in header:
+        return None, ProgramError("sandbox", "the sandbox child sent no value")
+    value = header["value"]
+    problem = _json_problem(value)
+    if problem is not None:
+        message = f"{function}(ref) returned an unusable value: {problem[1]}"
+        return None, ProgramError(problem[0], message, def_lines.get(function), function)
+    return value, None
+
+
+def _json_problem(value: Any, depth: int = 0) -> tuple[str, str] | None:
+    """Why a decoded value is not plain, finite JSON data (kind, reason), or ``None``."""
+    if depth > 64:
+        return "bad_shape", "it is nested too deeply"
+    if value is None or isinstance(value, (bool, str, int)):
+        return None
+    if isinstance(value, float):
+        return None if math.isfinite(value) else ("non_finite", "it contains nan or inf")
+    if isinstance(value, list):
+        for v in value:
+            problem = _json_problem(v, depth + 1)
+            if problem is not None:
+                return problem
+        return None
+    if isinstance(value, dict):
+        for k, v in value.items():
+            problem = (
+                ("bad_shape", "a dict key is not a string")
+                if not isinstance(k, str)
+                else _json_problem(v, depth + 1)
+            )
+            if problem is not None:
+                return problem
+        return None
+    return "bad_shape", f"it contains a {type(value).__name__}"

@@ -20,19 +20,19 @@ that exceeds ``limits.wall_s`` kills the child (the next call needs a new :meth:
 
 from __future__ import annotations
 
-import json
-import struct
 import time
 from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
-from reference_gen.sandbox.api import _NO_ISOLATION, _pack_function_inputs, _static_check
-from reference_gen.sandbox.decode import _clean_error
-from reference_gen.sandbox.results import SandboxLimits
+from reference_gen.sandbox import framing, policy, static
+from reference_gen.sandbox.api import NO_ISOLATION
+from reference_gen.sandbox.decode import clean_error
+from reference_gen.sandbox.inputs import limits_json, pack_function_inputs
+from reference_gen.sandbox.policy import SandboxLimits
+from reference_gen.sandbox.results import ProgramError
 from reference_gen.sandbox.transport import _Worker, _WorkerDied
-from reference_gen.validation.report import ProgramError
 
 _LIFETIME_CPU_S = 7 * 24 * 3600.0
 """RLIMIT_CPU backstop of a serving child (each call has its own CPU timer)."""
@@ -86,10 +86,10 @@ class IsolatedFunction:
                 does not define ``function``, or seccomp is unavailable (and not unsafe).
         """
         self.close()
-        packed = _pack_function_inputs(function, {}, None)
+        packed = pack_function_inputs(function, {}, None)
         if isinstance(packed, ProgramError):
             raise IsolatedFunctionError(packed)
-        error, _ = _static_check(source, self.limits.max_source_bytes)
+        error, _ = static.check_source(source, self.limits.max_source_bytes)
         if error is not None:
             raise IsolatedFunctionError(error)
         worker = _Worker()
@@ -97,20 +97,14 @@ class IsolatedFunction:
         if not worker.isolation["seccomp"] and not self.unsafe_no_isolation:
             worker.kill()
             why = "; ".join(worker.isolation["problems"]) or "seccomp unavailable"
-            raise IsolatedFunctionError(ProgramError("sandbox", _NO_ISOLATION.format(why=why)))
-        limits = {
-            "cpu_s": float(self.limits.cpu_s),
-            "wall_s": float(self.limits.wall_s),
-            "memory_bytes": int(self.limits.memory_bytes),
-            "total_cpu_s": _LIFETIME_CPU_S,
-        }
+            raise IsolatedFunctionError(ProgramError("sandbox", NO_ISOLATION.format(why=why)))
+        limits = {**limits_json(self.limits), "total_cpu_s": _LIFETIME_CPU_S}
         job = {"kind": "serve", "source": source, "function": function, "limits": limits}
-        head = json.dumps(job).encode()
         self._worker = worker
-        header, _ = self._exchange(struct.pack(">Q", len(head)) + head)
+        header, _ = self._exchange(framing.with_arrays(job))
         if not header.get("ok"):
             self.close()
-            raise IsolatedFunctionError(_clean_error(header.get("error"), {}))
+            raise IsolatedFunctionError(clean_error(header.get("error"), {}))
         self.function = function
 
     def __call__(self, arrays: Mapping[str, np.ndarray]) -> Any:
@@ -121,14 +115,13 @@ class IsolatedFunction:
         """
         if self._worker is None or self.function is None:
             raise IsolatedFunctionError(ProgramError("sandbox", "call start() first"))
-        packed = _pack_function_inputs(self.function, dict(arrays), None)
+        packed = pack_function_inputs(self.function, dict(arrays), None)
         if isinstance(packed, ProgramError):
             raise IsolatedFunctionError(packed)
         specs, data, _ = packed
-        head = json.dumps({"arrays": specs}).encode()
-        header, body = self._exchange(struct.pack(">Q", len(head)) + head + data)
+        header, body = self._exchange(framing.with_arrays({"arrays": specs}, data))
         if not header.get("ok"):
-            raise IsolatedFunctionError(_clean_error(header.get("error"), {}))
+            raise IsolatedFunctionError(clean_error(header.get("error"), {}))
         out: dict[str, np.ndarray] = {}
         for spec in header.get("arrays") or ():
             out[str(spec["name"])] = _array(spec, body)
@@ -140,22 +133,23 @@ class IsolatedFunction:
         deadline = time.monotonic() + self.limits.wall_s
         try:
             worker.send(payload, deadline)
-            reply = worker.recv(deadline, _MAX_CALL_REPLY)
-            (hlen,) = struct.unpack(">Q", reply[:8])
-            header = json.loads(reply[8 : 8 + hlen])
+            header, body = framing.split(worker.recv(deadline, _MAX_CALL_REPLY))
             if not isinstance(header, dict):
                 raise ValueError("the reply header is not an object")
-            return header, reply[8 + hlen :]
+            return header, body
         except TimeoutError:
             self.close()
             raise IsolatedFunctionError(
                 ProgramError(
                     "timeout",
-                    f"{self.function or 'the program'} exceeded the wall-clock limit of "
-                    f"{self.limits.wall_s:g} s and was killed",
+                    policy.wall_limit_message(
+                        self.limits.wall_s,
+                        " and was killed",
+                        subject=self.function or "the program",
+                    ),
                 )
             ) from None
-        except (_WorkerDied, ValueError, struct.error) as exc:
+        except (_WorkerDied, ValueError) as exc:
             self.close()
             raise IsolatedFunctionError(
                 ProgramError("sandbox", f"the isolated child failed: {exc}")
@@ -171,9 +165,10 @@ class IsolatedFunction:
 
 def _array(spec: Any, body: bytes) -> np.ndarray:
     """One float64 array of a reply, checked against the body's length."""
-    shape = tuple(int(d) for d in spec["shape"])
-    offset, nbytes = int(spec["offset"]), int(spec["nbytes"])
-    count = int(np.prod(shape)) if shape else 1
-    if nbytes != 8 * count or offset < 0 or offset + nbytes > len(body):
-        raise IsolatedFunctionError(ProgramError("sandbox", "the isolated child sent a bad array"))
+    try:
+        offset, count, shape = framing.locate(spec, body, 8)
+    except ValueError:
+        raise IsolatedFunctionError(
+            ProgramError("sandbox", "the isolated child sent a bad array")
+        ) from None
     return np.frombuffer(body, dtype="<f8", count=count, offset=offset).reshape(shape).copy()

@@ -1,41 +1,39 @@
-"""Result and limit types of the program sandbox (see :mod:`reference_gen.sandbox`)."""
+"""What the sandbox gives back: :class:`ProgramError`, :class:`SandboxResult`,
+:class:`FunctionResult` and the sampled :class:`ProgramOutput`.
+
+Everything that can go wrong with a trajectory program comes back as a :class:`ProgramError`
+value (never as an exception escaping to the caller), so the repair loop can hand it to the
+diagnosis agent as text.
+"""
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
 
-from reference_gen.validation.report import ProgramError
-
 
 @dataclass(frozen=True)
-class SandboxLimits:
-    """Resource limits of one program run.
+class ProgramError:
+    """A structured failure of a trajectory program, readable by a person and by an LLM."""
 
-    Attributes:
-        cpu_s: CPU time the program may use (compiling, loading and sampling), seconds.
-            Enforced by a CPU timer that interrupts the program with a time-out error, and by
-            ``RLIMIT_CPU`` (rounded up, plus 1-2 s) as a hard backstop. Default 10 s.
-        wall_s: Wall-clock limit, seconds; the child is killed after it. Default 15 s.
-        memory_bytes: Address space the program may add to the child's own (the interpreter
-            with numpy, ~100-200 MiB, comes on top): the child's ``RLIMIT_AS`` is its size at
-            start plus this. Default 1 GiB.
-        max_source_bytes: Largest accepted program source, bytes (UTF-8). Default 200 000.
-    """
+    kind: str
+    """One of :data:`~reference_gen.sandbox.policy.ERROR_KINDS`."""
+    message: str
+    """One or more lines saying what went wrong and, where possible, how to fix it."""
+    line: int | None = None
+    """Line in the program source the error points at, when known."""
+    function: str | None = None
+    """The program function involved (``"foot_positions"`` ...), when known."""
 
-    cpu_s: float = 10.0
-    wall_s: float = 15.0
-    memory_bytes: int = 1 << 30
-    max_source_bytes: int = 200_000
+    def to_dict(self) -> dict[str, Any]:
+        """JSON form: ``{"kind", "message", "line", "function"}``."""
+        return asdict(self)
 
-    def __post_init__(self) -> None:
-        for name in ("cpu_s", "wall_s", "memory_bytes", "max_source_bytes"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ValueError(f"SandboxLimits.{name} must be a positive number, got {value!r}")
+    def __str__(self) -> str:
+        where = f" (line {self.line})" if self.line else ""
+        return f"{self.kind}{where}: {self.message}"
 
 
 @dataclass(frozen=True)

@@ -28,8 +28,8 @@ import string
 import time
 from typing import Any
 
-from reference_gen.sandbox import worker as _w
-from reference_gen.validation.report import ProgramError
+from reference_gen.sandbox import policy
+from reference_gen.sandbox.results import ProgramError
 
 MAX_NODES = 400_000
 """Most AST nodes a program may have (a 200 kB program of short statements has ~150 000)."""
@@ -55,7 +55,7 @@ def _forbidden_identifier(name: str | None, what: str, line: int | None) -> Prog
 
 def _check_import(name: str, line: int) -> ProgramError | None:
     top, _, rest = name.partition(".")
-    if top not in _w.ALLOWED_MODULES:
+    if top not in policy.ALLOWED_MODULES:
         return ProgramError(
             "forbidden_import",
             f"import of {name!r} is not allowed: trajectory programs may import only math and "
@@ -67,14 +67,14 @@ def _check_import(name: str, line: int) -> ProgramError | None:
         return ProgramError(
             "forbidden_import", f"{name!r} is not a module; use `import math`", line
         )
-    if top == "numpy" and rest and rest not in _w.ALLOWED_NUMPY_SUBMODULES:
-        reason = _w.forbidden_numpy_name(rest)
+    if top == "numpy" and rest and rest not in policy.ALLOWED_NUMPY_SUBMODULES:
+        reason = policy.forbidden_numpy_name(rest)
         return ProgramError(
             "forbidden_import",
             f"import of {name!r} is not allowed"
             + (f" ({reason})" if reason else "")
             + ": of numpy only its math modules may be imported ("
-            + ", ".join(f"numpy.{m}" for m in sorted(_w.ALLOWED_NUMPY_SUBMODULES))
+            + ", ".join(f"numpy.{m}" for m in sorted(policy.ALLOWED_NUMPY_SUBMODULES))
             + ")",
             line,
         )
@@ -118,7 +118,7 @@ def _import_errors(node: ast.Import | ast.ImportFrom) -> list[ProgramError]:
             )
         elif module.startswith("numpy"):
             rel = module.partition(".")[2]
-            reason = _w.forbidden_numpy_name(f"{rel}.{a.name}" if rel else a.name)
+            reason = policy.forbidden_numpy_name(f"{rel}.{a.name}" if rel else a.name)
             if reason:
                 errors.append(ProgramError("forbidden_call", reason, line))
     return errors
@@ -175,8 +175,10 @@ class _Checker:
             return
         line = getattr(node, "lineno", None)
         if isinstance(node, ast.Name):
-            if isinstance(node.ctx, ast.Load) and node.id in _w.FORBIDDEN_NAMES:
-                self.add(node, ProgramError("forbidden_call", _w.FORBIDDEN_NAMES[node.id], line))
+            if isinstance(node.ctx, ast.Load) and node.id in policy.FORBIDDEN_NAMES:
+                self.add(
+                    node, ProgramError("forbidden_call", policy.FORBIDDEN_NAMES[node.id], line)
+                )
             else:
                 self.add(node, _forbidden_identifier(node.id, "name", line))
         elif isinstance(node, ast.Attribute):
@@ -202,7 +204,7 @@ class _Checker:
             self.add(node, _forbidden_identifier(node.rest, "match capture", line))
         elif isinstance(node, ast.MatchClass):
             for attr in node.kwd_attrs:
-                reason = _w.forbidden_attribute(attr)
+                reason = policy.forbidden_attribute(attr)
                 self.add(node, ProgramError("forbidden_call", reason, line) if reason else None)
         elif isinstance(node, ast.Call):
             self.call(node, line)
@@ -210,7 +212,7 @@ class _Checker:
     def attribute(self, node: ast.Attribute, line: int | None) -> None:
         if isinstance(node.value, ast.Attribute):
             self.inner.add(id(node.value))
-        reason = _w.forbidden_attribute(node.attr)
+        reason = policy.forbidden_attribute(node.attr)
         if reason:
             self.add(node, ProgramError("forbidden_call", reason, line))
             return
@@ -250,7 +252,7 @@ class _Checker:
                 cur = cur.value
             prefix = self.aliases[base.id]
             rel = ".".join(reversed(parts))
-            reason = _w.forbidden_numpy_name(f"{prefix}.{rel}" if prefix else rel)
+            reason = policy.forbidden_numpy_name(f"{prefix}.{rel}" if prefix else rel)
             if reason:
                 self.add(node, ProgramError("forbidden_call", reason, line))
 
@@ -273,7 +275,7 @@ class _Checker:
             and isinstance(node.args[1], ast.Constant)
             and isinstance(node.args[1].value, str)
         ):
-            reason = _w.forbidden_attribute(node.args[1].value)
+            reason = policy.forbidden_attribute(node.args[1].value)
             if reason:
                 self.add(node, ProgramError("forbidden_call", f"{f.id}(): {reason}", line))
 
@@ -311,7 +313,7 @@ def _numpy_aliases(nodes: list[ast.AST]) -> dict[str, str]:
                         aliases["numpy"] = ""
         elif isinstance(node, ast.ImportFrom) and node.module == "numpy" and node.level == 0:
             for a in node.names:
-                if a.name in _w.ALLOWED_NUMPY_SUBMODULES:
+                if a.name in policy.ALLOWED_NUMPY_SUBMODULES:
                     aliases[a.asname or a.name] = a.name
     return aliases
 
@@ -329,7 +331,7 @@ def _parse(source: Any, max_source_bytes: int) -> tuple[ProgramError | None, ast
             "bytes; write it more compactly (loops and helper functions instead of tables)",
         ), None
     try:
-        return None, ast.parse(source, filename=_w.PROGRAM_FILENAME)
+        return None, ast.parse(source, filename=policy.PROGRAM_FILENAME)
     except SyntaxError as exc:
         text = (exc.text or "").strip()
         msg = f"SyntaxError: {exc.msg}"

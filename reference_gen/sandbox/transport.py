@@ -12,7 +12,6 @@ import contextlib
 import json
 import os
 import select
-import struct
 import subprocess
 import sys
 import time
@@ -20,9 +19,10 @@ import weakref
 from pathlib import Path
 from typing import Any
 
-from reference_gen.sandbox import worker as _w
+from reference_gen.sandbox import framing, policy
 
-_WORKER_PATH = Path(_w.__file__).resolve()
+_WORKER_PATH = Path(__file__).with_name("worker.py").resolve()
+"""The worker script, run as ``python -I`` (by its path: no package of ours is imported)."""
 _STARTUP_TIMEOUT_S = 30.0
 _PASSED_ENV = frozenset({"PATH", "LD_LIBRARY_PATH", "TMPDIR", "LANG", "LC_ALL", "SYSTEMROOT"})
 _THREAD_VARS = (
@@ -32,8 +32,7 @@ _THREAD_VARS = (
     "NUMEXPR_NUM_THREADS",
     "VECLIB_MAXIMUM_THREADS",
 )
-_MAX_ARRAY_BYTES = 256 << 20
-_MAX_REPLY = 2 * _MAX_ARRAY_BYTES + (1 << 24)
+_MAX_REPLY = 2 * policy.MAX_ARRAY_BYTES + (1 << 24)
 """Largest reply the caller accepts from the worker, bytes (the worker caps the child's)."""
 
 
@@ -80,7 +79,7 @@ class _Worker:
         return self.proc.poll() is None
 
     def send(self, payload: bytes, deadline: float) -> None:
-        view = memoryview(struct.pack(">Q", len(payload)) + payload)
+        view = memoryview(framing.frame(payload))
         while view:
             remaining = deadline - time.monotonic()
             if remaining <= 0:
@@ -117,7 +116,7 @@ class _Worker:
     def recv(self, deadline: float, cap: int = _MAX_REPLY) -> bytes:
         """The next message; one declared longer than ``cap`` is an error, not an allocation."""
         self._fill(8, deadline)
-        (n,) = struct.unpack(">Q", self._buf[:8])
+        n = framing.length(self._buf)
         if n > cap:
             raise _WorkerDied(f"the sandbox worker declared a reply of {n} bytes (cap {cap})")
         self._fill(8 + n, deadline)

@@ -35,8 +35,7 @@ from mimic_envs.references import Reference
 from mimic_envs.robots import LEGS, RobotSpec
 from mimic_envs.robots import load as load_robot
 from mimic_envs.robots.kinematics import leg_ik
-from reference_gen.sandbox import ProgramOutput, SandboxLimits, run_program
-from reference_gen.validation.report import ProgramError
+from reference_gen.sandbox import ProgramError, ProgramOutput, SandboxLimits, run_program
 from reference_gen.validation.slip import (
     contact_kinematics,
     planted_contacts,

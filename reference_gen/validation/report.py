@@ -1,56 +1,21 @@
-"""Result types shared by the sandbox, the kinematic executor, the unit tests and the harness.
+"""What validating a program gives back: :class:`TestResult` per unit test and the
+:class:`UnitTestReport` of a program, shared by the executor, the unit tests and the harness.
 
-Everything that can go wrong with a trajectory program comes back as a :class:`ProgramError`
-value (never as an exception escaping to the caller), so the repair loop can hand it to the
-diagnosis agent as text.
+A program that fails before it can be tested carries the sandbox's or the executor's
+:class:`~reference_gen.sandbox.results.ProgramError` (``report.error``).
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from reference_gen.sandbox.results import ProgramError
+
 if TYPE_CHECKING:
     from mimic_envs.references import Reference
-
-ERROR_KINDS: tuple[str, ...] = (
-    "syntax",  # the source does not parse
-    "forbidden_import",  # imports something other than math / numpy
-    "forbidden_call",  # open(), exec(), __import__ of a forbidden module, file/network access...
-    "missing_function",  # a required function or constant is not defined
-    "bad_constant",  # DURATION / CYCLIC / AERIAL has the wrong type or value
-    "exception",  # the program raised while being sampled
-    "timeout",  # CPU-time or wall-clock limit exceeded
-    "memory",  # memory limit exceeded
-    "bad_shape",  # a function returned the wrong shape
-    "non_finite",  # a function returned NaN or inf
-    "unreachable",  # inverse kinematics could not reach the requested foot positions
-    "sandbox",  # the sandbox itself failed (worker crashed...)
-)
-
-
-@dataclass(frozen=True)
-class ProgramError:
-    """A structured failure of a trajectory program, readable by a person and by an LLM."""
-
-    kind: str
-    """One of :data:`ERROR_KINDS`."""
-    message: str
-    """One or more lines saying what went wrong and, where possible, how to fix it."""
-    line: int | None = None
-    """Line in the program source the error points at, when known."""
-    function: str | None = None
-    """The program function involved (``"foot_positions"`` ...), when known."""
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON form: ``{"kind", "message", "line", "function"}``."""
-        return asdict(self)
-
-    def __str__(self) -> str:
-        where = f" (line {self.line})" if self.line else ""
-        return f"{self.kind}{where}: {self.message}"
 
 
 def frame_list(idx: np.ndarray, limit: int = 6) -> str:

@@ -20,7 +20,7 @@ from reference_gen.sandbox import (
     run_program,
     static_check,
 )
-from reference_gen.validation.report import ERROR_KINDS
+from reference_gen.sandbox.policy import ERROR_KINDS
 
 PHASES = np.linspace(0.0, 1.0, 150)
 

@@ -38,7 +38,7 @@ def test_worker_imports_only_the_standard_library_and_numpy():
     foreign = {
         t
         for t in tops
-        if t not in sys.stdlib_module_names and t != "numpy" and not t.startswith("_sandbox_")
+        if t not in sys.stdlib_module_names and t != "numpy" and not t.startswith("_mimic_sandbox")
     }
     assert not foreign, f"the worker imported {sorted(foreign)}"
-    assert any(t.startswith("_sandbox_") for t in tops), "its sibling modules load by path"
+    assert any(t.startswith("_mimic_sandbox") for t in tops), "its sibling modules load by path"
