@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from functools import cache
 
+import mujoco
 import numpy as np
 
 from mimic_envs.robots import LEGS, RobotSpec
@@ -27,8 +28,6 @@ def _fmt3(p: np.ndarray) -> str:
 @cache
 def _wheel_geometry(robot: str) -> tuple[float, float]:
     """(outboard offset of the tyre centre from the axle point, tyre half-width), m."""
-    import mujoco
-
     model = load_robot(robot).compile_model()
     gid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{LEGS[0]}_wheel")
     return abs(float(model.geom_pos[gid][1])), float(model.geom_size[gid][1])

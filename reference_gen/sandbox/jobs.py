@@ -16,6 +16,7 @@ worker loads it by its path.
 
 from __future__ import annotations
 
+import builtins
 import json
 import math
 import time
@@ -111,8 +112,6 @@ class Job:
             return error("memory", message, line, fn)
         message = f"{type(exc).__name__}: {exc}"
         if isinstance(exc, NameError):
-            import builtins
-
             missing = getattr(exc, "name", None)
             if isinstance(missing, str) and hasattr(builtins, missing):
                 message += (
@@ -473,8 +472,6 @@ def run_unguarded(raw: dict[str, Any], env: restricted.Environment) -> dict[str,
     """Test-only: run ``raw["source"]`` with the real builtins, no static check and no
     Python-level guard, inside the isolated child; reply ``RESULT`` (JSON data) or the error.
     """
-    import builtins
-
     if not env.allow_unguarded:
         return {"ok": False, "error": error("sandbox", "unguarded jobs are not enabled")}
     g: dict[str, Any] = {"__builtins__": builtins, "__name__": "__unguarded__"}

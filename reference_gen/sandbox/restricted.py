@@ -8,20 +8,26 @@ network entry points once the child is isolated. What the program reaches for an
 raises a :class:`Violation` and is recorded in :data:`violations`, so a bare ``except:`` in
 the program cannot hide it.
 
-Imports the standard library (numpy when an :class:`Environment` is made) and its siblings
-only: the worker loads it by its path.
+Imports the standard library, numpy and its siblings only: the worker loads it by its path.
 """
 
 from __future__ import annotations
 
+import builtins
+import ctypes
+import io
 import math
 import opcode
 import os
+import resource  # noqa: F401  (imported before any fork: the child cannot open files)
 import signal
+import socket  # noqa: F401  (likewise, for the isolation probe)
 import sys
 import types
 import warnings
 from typing import Any
+
+import numpy
 
 from . import isolation, policy
 
@@ -117,23 +123,15 @@ class Environment:
     """What the worker prepares once (before forking) for every child."""
 
     def __init__(self) -> None:
-        import numpy
-
         # numpy loads some modules lazily; the child cannot open files, so load them now
         for sub in ("linalg", "fft", "random", "polynomial", "ma", "lib.stride_tricks"):
             __import__(f"numpy.{sub}")
         self.np = numpy
-        import ctypes
-        import resource  # noqa: F401  (the child cannot import it: no file access)
-        import socket  # noqa: F401  (the isolation probe)
-
         self.libc: Any = ctypes.CDLL(None, use_errno=True)
         self.plan = isolation.IsolationPlan()
         self.allow_unguarded = False
         self.math_proxy = make_proxy(math, "math")
         self.numpy_proxy = make_proxy(numpy, "numpy")
-        import builtins
-
         self.builtins: dict[str, Any] = {
             n: getattr(builtins, n) for n in policy.SAFE_BUILTIN_NAMES if hasattr(builtins, n)
         }
@@ -261,8 +259,6 @@ def _on_sigprof(signum: int, frame: Any) -> None:
 
 def neutralize() -> None:
     """Defence in depth: break the obvious file/process/network entry points in the child."""
-    import builtins
-    import io
 
     def refused(*args: Any, **kwargs: Any) -> Any:
         raise violation("forbidden_call", "file, process and network access are not available")

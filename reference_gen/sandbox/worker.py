@@ -32,9 +32,11 @@ by their paths, without ``reference_gen/__init__`` (MuJoCo) or the caller's side
 from __future__ import annotations
 
 import contextlib
+import gc
 import json
 import math
 import os
+import resource
 import select
 import signal
 import sys
@@ -67,16 +69,12 @@ def _address_space_bytes() -> int:
 
 
 def _nofile_hard() -> int:
-    import resource
-
     hard = resource.getrlimit(resource.RLIMIT_NOFILE)[1]
     return hard if 0 < hard < (1 << 24) else (1 << 20)
 
 
 def _limit_setter(limits: dict[str, Any]) -> Any:
     """A function setting the child's resource limits (measured now, applied later)."""
-    import resource
-
     base_as = _address_space_bytes()
     cpu = max(1, math.ceil(float(limits.get("total_cpu_s") or limits["cpu_s"]))) + 1
     settings = [
@@ -334,8 +332,6 @@ def _serve(job: dict[str, Any], env: restricted.Environment, in_fd: int, out_fd:
 
 def main() -> None:
     """Serve jobs from stdin until it closes."""
-    import gc
-
     in_fd = os.dup(0)
     out_fd = os.dup(1)
     devnull = os.open(os.devnull, os.O_RDWR)

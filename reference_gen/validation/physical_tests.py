@@ -25,18 +25,14 @@ skim, which the contact flags and the env's contact reward cannot tell from one)
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 
 from mimic_envs.references import Reference
 from mimic_envs.robots import LEGS, RobotSpec
 from reference_gen.validation.plausibility import Plausibility
 from reference_gen.validation.report import TestResult, frame_list
+from reference_gen.validation.settings import UnitTestSettings
 from reference_gen.validation.slip import ContactKinematics
-
-if TYPE_CHECKING:
-    from reference_gen.validation.unit_tests import UnitTestSettings
 
 
 def _runs(mask: np.ndarray, cyclic: bool) -> list[tuple[int, np.ndarray]]:

@@ -59,6 +59,7 @@ from mimic_envs.ground import rotations
 from mimic_envs.references import Reference
 from mimic_envs.references.reference import frame_rates
 from mimic_envs.robots import RobotSpec
+from reference_gen.validation.slip import contact_arms
 
 GRAVITY = 9.81
 FRICTION = 0.8
@@ -133,8 +134,6 @@ def _contact_points(spec: RobotSpec, ref: Reference) -> np.ndarray:
     r = spec.end_effector_radius
     if not spec.has_wheels:
         return ref.foot_pos - np.array([0.0, 0.0, r])
-    from reference_gen.validation.slip import contact_arms  # local: slip imports nothing from here
-
     return ref.foot_pos + contact_arms(spec, ref.joint_pos, ref.base_quat)
 
 

@@ -31,10 +31,15 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from mimic_envs.ground import rotations
+from mimic_envs.robots import load as load_robot
+from reference_gen.sandbox import SandboxLimits, run_function, static_check
+from reference_gen.validation.report import TestResult
+from reference_gen.validation.unit_tests import end_effector_clearance
+
 if TYPE_CHECKING:
     from mimic_envs.references import Reference
     from mimic_envs.robots import RobotSpec
-    from reference_gen.validation.report import TestResult
     from reference_gen.validation.unit_tests import ExtraTest
 
 CHECK_PREFIX = "check_"
@@ -110,10 +115,6 @@ def reference_view(reference: Reference, spec: RobotSpec | None = None) -> dict[
     (zeros without wheels); ``phase`` (T+1,); ``dt``, ``duration_s``, ``standing_height``
     floats.
     """
-    from mimic_envs.ground import rotations
-    from mimic_envs.robots import load as load_robot
-    from reference_gen.validation.unit_tests import end_effector_clearance
-
     spec = spec or load_robot(reference.robot)
     q = np.asarray(reference.base_quat, dtype=float)
     euler = rotations.quat_to_euler(q)
@@ -154,8 +155,6 @@ def run_skill_tests(
     come back in :attr:`SkillTestRun.error` (the program cannot be loaded) or per test as
     ``{"error": ...}``.
     """
-    from reference_gen.sandbox import SandboxLimits, run_function, static_check
-
     limits = limits or SkillTestLimits()
     problem = static_check(source)
     if problem is not None:
@@ -199,8 +198,6 @@ def _coerce(value: Any) -> dict[str, Any]:
 
 
 def _to_result(raw: dict[str, Any] | None, name: str) -> TestResult:
-    from reference_gen.validation.report import TestResult
-
     if raw is None:
         return TestResult(0.0, True, f"skipped: {name} was not evaluated")
     if "error" in raw:
@@ -228,8 +225,6 @@ class SkillTestSuite:
         spec: RobotSpec | None = None,
         limits: SkillTestLimits | None = None,
     ) -> None:
-        from reference_gen.sandbox import static_check
-
         problem = static_check(source)
         if problem is not None:
             raise ValueError(f"the skill-test program was rejected: {problem}")
@@ -261,8 +256,6 @@ class SkillTestSuite:
 
     def result(self, reference: Reference, function: str) -> TestResult:
         """The :class:`TestResult` of one ``check_*`` function on ``reference``."""
-        from reference_gen.validation.report import TestResult
-
         run = self.evaluate(reference)
         if run.error is not None:
             return TestResult(0.0, True, f"skipped (the skill tests could not run): {run.error}")

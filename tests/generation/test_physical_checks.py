@@ -14,13 +14,8 @@ from reference_gen import check_program, run_unit_tests
 from reference_gen.agents.requests import coder_request, unit_test_context
 from reference_gen.agents.unit_test_rules import contract_rules
 from reference_gen.library import catalogue as library
-from reference_gen.validation.unit_tests import (
-    CONFIGS,
-    PAPER_CONFIGS,
-    UnitTestSettings,
-    contact_flags,
-    end_effector_clearance,
-)
+from reference_gen.validation.settings import CONFIGS, PAPER_CONFIGS, UnitTestSettings
+from reference_gen.validation.unit_tests import contact_flags, end_effector_clearance
 
 HOVER = """
 import math
