@@ -193,7 +193,7 @@ class MimicCore:
     def observe_rows(self, rows: np.ndarray) -> Any:
         """Observations of robots ``rows`` just reset (their history starts here)."""
         s = self.state(rows, self.last_action[rows])
-        pool = compute_pool(s, self.layouts)
+        pool = self.observation_pool(s, rows)
         self._add_noise(pool, rows)
         return self.assembler.first(pool, rows)
 
@@ -297,6 +297,26 @@ class MimicCore:
             xp=self._xp,
         )
 
+    # Two hooks for envs that keep this task but not its reward or observation (the Eureka
+    # envs of reference_gen.eureka.env): a subclass overrides them, nothing else changes.
+    def evaluate_reward(
+        self, s: BatchState, diverged: np.ndarray
+    ) -> tuple[Any, dict[str, Any], dict[str, Any]]:
+        """(reward (N,), reward terms {name: (N,)}, tracking errors {name: (N,)}) of state ``s``.
+
+        ``diverged`` marks robots whose state is not finite (their outputs are zeroed
+        afterwards). The default is the imitation reward of :mod:`.rewards`.
+        """
+        return rewards.evaluate(s, self.params, self.reward_context)
+
+    def observation_pool(self, s: BatchState, rows: Any) -> Any:
+        """Every observation channel of robots ``rows`` of state ``s``: (N, pool size).
+
+        The default computes the channels of :mod:`.observations` that ``self.layouts`` lays
+        out; a subclass that replaces ``self.layouts`` computes its own channels here.
+        """
+        return compute_pool(s, self.layouts)
+
     def _add_noise(self, pool: np.ndarray, rows: Any) -> None:
         if not self._noise_on:
             return
@@ -311,8 +331,8 @@ class MimicCore:
         with np.errstate(invalid="ignore", over="ignore"):
             diverged = failed | ~(np.vecdot(v, v) < self._max_qvel_sq)
             s = self.state(slice(None), a)
-            reward, terms, errors = rewards.evaluate(s, self.params, self.reward_context)
-            pool = compute_pool(s, self.layouts)
+            reward, terms, errors = self.evaluate_reward(s, diverged)
+            pool = self.observation_pool(s, slice(None))
         if diverged.any():
             pool[diverged] = np.nan_to_num(pool[diverged], nan=0.0, posinf=0.0, neginf=0.0)
             reward = np.where(diverged, 0.0, reward)
