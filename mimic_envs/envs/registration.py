@@ -7,20 +7,31 @@ process) plus ``MimicGo2-Custom-v0`` / ``MimicGo2W-Custom-v0``, which load any f
 vector entry point (``gym.make_vec(id, num_envs=N)``). Calling it again (after saving a reference
 in this process, or on
 re-import) registers only what is new and never warns about existing ids.
+
+It also registers ``Eureka{Robot}-{Skill}-v0``, the Eureka baseline's envs (the same skill
+rewarded by a reward program, no reference in the observation), for every built-in reference
+(each ships a hand-written reward program) and every user reference with a reward program
+registered by a reward search (:func:`eureka_reward_path`). Their entry points are strings into
+``reference_gen.eureka.env``, imported only when such an env is made, so ``import mimic_envs``
+never imports ``reference_gen``.
 """
 
 from __future__ import annotations
 
 import warnings
+from pathlib import Path
 
 import gymnasium as gym
 
-from mimic_envs.references import env_id, list_references
+from mimic_envs.references import env_id, list_references, mimic_home
 from mimic_envs.robots import ROBOT_NAMES
 
 ENTRY_POINT = "mimic_envs.envs:MimicEnv"
 VECTOR_ENTRY_POINT = "mimic_envs.envs:MimicVecEnv"
 """``gym.make_vec(id, num_envs=N)`` builds N robots in one process (:class:`MimicVecEnv`)."""
+EUREKA_ENTRY_POINT = "reference_gen.eureka.env:EurekaEnv"
+EUREKA_VECTOR_ENTRY_POINT = "reference_gen.eureka.env:EurekaVecEnv"
+"""``Eureka{Robot}-{Skill}-v0``: the Eureka baseline's envs (see the module docstring)."""
 CUSTOM_SKILL = "Custom"
 """Reserved skill name: ``Mimic{Robot}-Custom-v0`` takes ``reference=PATH``."""
 
@@ -28,23 +39,45 @@ CUSTOM_SKILL = "Custom"
 __all__ = [
     "CUSTOM_SKILL",
     "ENTRY_POINT",
+    "EUREKA_ENTRY_POINT",
+    "EUREKA_VECTOR_ENTRY_POINT",
     "VECTOR_ENTRY_POINT",
     "env_id",
+    "eureka_env_id",
+    "eureka_reward_path",
     "register_envs",
+    "registered_eureka_ids",
     "registered_ids",
 ]
 
 
-def _register(id_: str, kwargs: dict[str, str]) -> bool:
+def eureka_reward_path(robot: str, skill: str) -> Path:
+    """Where a reward search registers the best program of a skill (its Eureka id needs one,
+    unless the skill is built in): ``mimic_home()/eureka/<robot>/<Skill>/reward.py``; written
+    by :func:`reference_gen.eureka.registered.register_reward`."""
+    return mimic_home() / "eureka" / robot / skill / "reward.py"
+
+
+def eureka_env_id(robot: str, skill: str) -> str:
+    """The Eureka baseline's id of a robot's skill: ``"EurekaGo2W-FrontFlip-v0"``."""
+    return "Eureka" + env_id(robot, skill).removeprefix("Mimic")
+
+
+def _register(
+    id_: str,
+    kwargs: dict[str, str],
+    entry_point: str = ENTRY_POINT,
+    vector_entry_point: str = VECTOR_ENTRY_POINT,
+) -> bool:
     existing = gym.registry.get(id_)
     if existing is not None:
         if (
-            existing.entry_point == ENTRY_POINT
+            existing.entry_point == entry_point
             and existing.kwargs == kwargs
-            and existing.vector_entry_point == VECTOR_ENTRY_POINT
+            and existing.vector_entry_point == vector_entry_point
         ):
             return False
-        if existing.entry_point != ENTRY_POINT:
+        if existing.entry_point != entry_point:
             warnings.warn(
                 f"gymnasium id {id_} is already registered by {existing.entry_point}; "
                 "MimicAgent leaves it alone",
@@ -53,7 +86,7 @@ def _register(id_: str, kwargs: dict[str, str]) -> bool:
             return False
         del gym.registry[id_]
     gym.register(
-        id=id_, entry_point=ENTRY_POINT, vector_entry_point=VECTOR_ENTRY_POINT, kwargs=kwargs
+        id=id_, entry_point=entry_point, vector_entry_point=vector_entry_point, kwargs=kwargs
     )
     return True
 
@@ -82,14 +115,24 @@ def register_envs() -> list[str]:
                 stacklevel=2,
             )
             continue
-        if _register(e.env_id, {"robot": e.robot, "skill": e.skill}):
+        kwargs = {"robot": e.robot, "skill": e.skill}
+        if _register(e.env_id, kwargs):
             new.append(e.env_id)
+        eureka = eureka_env_id(e.robot, e.skill)
+        has_reward = e.source == "builtin" or eureka_reward_path(e.robot, e.skill).is_file()
+        if has_reward and _register(eureka, kwargs, EUREKA_ENTRY_POINT, EUREKA_VECTOR_ENTRY_POINT):
+            new.append(eureka)
     return new
 
 
 def registered_ids(include_custom: bool = False) -> list[str]:
-    """Sorted ids currently registered for MimicAgent's imitation env."""
+    """Sorted ids currently registered for MimicAgent's imitation env (no Eureka ids)."""
     ids = [k for k, s in gym.registry.items() if s.entry_point == ENTRY_POINT]
     if not include_custom:
         ids = [k for k in ids if not k.endswith(f"-{CUSTOM_SKILL}-v0")]
     return sorted(ids)
+
+
+def registered_eureka_ids() -> list[str]:
+    """Sorted ``Eureka{Robot}-{Skill}-v0`` ids currently registered."""
+    return sorted(k for k, s in gym.registry.items() if s.entry_point == EUREKA_ENTRY_POINT)

@@ -53,6 +53,7 @@ def eureka_dir() -> Path:
 
 
 def _folder(robot: str, skill: str) -> Path:
+    # the same path as mimic_envs.envs.registration.eureka_reward_path, which must not import us
     if not isinstance(skill, str) or not SKILL_NAME.match(skill):
         raise ValueError(
             f"skill name {skill!r} is not CamelCase (letters and digits, starting upper-case), "
@@ -156,4 +157,7 @@ def register_reward(
     text = json.dumps(info, indent=2, default=json_default) + "\n"
     write_text_atomic(folder / META_FILE, text)
     write_text_atomic(target, source)
+    from mimic_envs.envs.registration import register_envs
+
+    register_envs()  # a user skill's Eureka id exists from now on, in this process too
     return target

@@ -5,8 +5,9 @@ Whoever computes rewards (the search, the tests, later the ``Eureka…`` envs) d
 :class:`SandboxRewardRunner` implements it with the sandbox's function job
 (:meth:`reference_gen.sandbox.Sandbox.run_function`): each call executes the program in a fresh,
 resource-limited child under restricted builtins and a numpy without file access, a few
-milliseconds per call. A long-lived isolated child for per-step rewards at full step rate can
-implement the same interface without changing any caller.
+milliseconds per call. :class:`reference_gen.eureka.step_reward.IsolatedRewardRunner` implements
+the same interface with one long-lived isolated child, for per-step rewards at full step rate
+(the ``Eureka…`` envs).
 
 :func:`evaluate_rollout` scores a whole rollout in as few calls as possible (all T x N rows at
 once, in chunks) and, when a chunk fails, replays it step by step to name the first failing
@@ -40,6 +41,7 @@ __all__ = [
     "RolloutRewards",
     "SandboxRewardRunner",
     "evaluate_rollout",
+    "translate_error",
     "validate_reward_program",
 ]
 
@@ -110,7 +112,7 @@ class SandboxRewardRunner:
         self.calls += 1
         result = self._run_function(self._wrapped, ENTRY, view.arrays(), scalars={"dt": view.dt})
         if not result.ok:
-            raise _translate(result.error, self._program_lines)
+            raise translate_error(result.error, self._program_lines)
         return check_output(result.value, view.num_robots)
 
     def close(self) -> None:
@@ -123,7 +125,7 @@ class SandboxRewardRunner:
         self.close()
 
 
-def _translate(error: object, program_lines: int) -> RewardProgramError:
+def translate_error(error: object, program_lines: int) -> RewardProgramError:
     """A sandbox ``ProgramError`` as a :class:`RewardProgramError` in reward-program terms.
 
     Lines past the program's own (the appended entry point) are dropped.
