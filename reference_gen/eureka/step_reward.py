@@ -59,25 +59,30 @@ def serving_source(source: str) -> str:
     so the program's own line numbers stay those of its errors.
     """
     body = "\n".join(f"    s.{name} = ref[{name!r}]" for name in _FIELD_NAMES)
+    entry = f"""
+    out = {FUNCTION}(s)
+    if not (isinstance(out, (tuple, list)) and len(out) == 2):
+        return {{{_NOT_A_PAIR!r}: 0.0}}
+    if not isinstance(out[1], dict):
+        return {{{_NOT_A_PAIR!r}: 1.0}}
+    flat = {{}}
+    for i, (name, value) in enumerate([({_REWARD_KEY!r}, out[0])] + list(out[1].items())):
+        if i and not (isinstance(name, str) and 0 < len(name) <= {_MAX_NAME}):
+            return {{{_BAD_NAME!r}: 0.0}}
+        try:
+            scalar = len(value.shape) == 0
+        except AttributeError:
+            scalar = isinstance(value, (int, float))
+        if scalar:
+            return {{{_SCALAR!r} + (name if i else ""): 0.0}}
+        flat[({_COMPONENT_PREFIX!r} + name) if i else name] = value
+    return flat
+"""
     return (
         source.rstrip("\n")
         + f"\n\n\nclass {_RECORD_CLASS}:\n    pass\n\n\ndef {ENTRY}(ref):\n"
-        + f"    s = {_RECORD_CLASS}()\n{body}\n    s.dt = float(ref['dt'])\n"
-        + f"    out = {FUNCTION}(s)\n"
-        + "    if not (isinstance(out, (tuple, list)) and len(out) == 2):\n"
-        + f"        return {{{_NOT_A_PAIR!r}: 0.0}}\n"
-        + "    if not isinstance(out[1], dict):\n"
-        + f"        return {{{_NOT_A_PAIR!r}: 1.0}}\n"
-        + "    if isinstance(out[0], (int, float)):\n"
-        + f"        return {{{_SCALAR!r}: 0.0}}\n"
-        + f"    flat = {{{_REWARD_KEY!r}: out[0]}}\n"
-        + "    for name in out[1]:\n"
-        + f"        if not (isinstance(name, str) and 0 < len(name) <= {_MAX_NAME}):\n"
-        + f"            return {{{_BAD_NAME!r}: 0.0}}\n"
-        + "        if isinstance(out[1][name], (int, float)):\n"
-        + f"            return {{{_SCALAR!r} + name: 0.0}}\n"
-        + f"        flat[{_COMPONENT_PREFIX!r} + name] = out[1][name]\n"
-        + "    return flat\n"
+        + f"    s = {_RECORD_CLASS}()\n{body}\n    s.dt = float(ref['dt'])"
+        + entry
     )
 
 

@@ -58,3 +58,22 @@ def test_bad_names_and_bad_programs_are_refused():
     with pytest.raises(ValueError, match="open"):
         register_reward("go2", "Trot", "def compute_reward(s):\n    open('x')\n")
     assert registered_reward("go2", "Trot") is None
+
+
+def test_a_user_skill_gets_its_eureka_id_once_a_program_is_registered():
+    import gymnasium as gym
+
+    from mimic_envs import references
+
+    assert "EurekaGo2-MyTrot-v0" not in gym.registry
+    references.save(references.load("go2", "Trot").with_meta(skill="MyTrot"))
+    from mimic_envs.envs.registration import register_envs
+
+    try:
+        register_envs()
+        assert "MimicGo2-MyTrot-v0" in gym.registry and "EurekaGo2-MyTrot-v0" not in gym.registry
+        register_reward("go2", "MyTrot", human_reward("go2", "Trot"))
+        assert "EurekaGo2-MyTrot-v0" in gym.registry
+    finally:  # the registry is the process's: leave it as the other tests expect it
+        for id_ in ("MimicGo2-MyTrot-v0", "EurekaGo2-MyTrot-v0"):
+            gym.registry.pop(id_, None)
