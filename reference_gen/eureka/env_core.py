@@ -152,7 +152,9 @@ class EurekaCore(MimicCore):
                 " / control__wheel_feedforward): their policies never see the reference"
             )
         spec = robots.load(reference.robot)
-        runner = IsolatedRewardRunner(reward_source, unsafe_no_isolation=unsafe_no_isolation)
+        runner = IsolatedRewardRunner(
+            reward_source, spec.num_wheels, unsafe_no_isolation=unsafe_no_isolation
+        )
         try:
             self.component_names = _dry_run(runner, spec)
             super().__init__(reference, config, num_envs, num_threads)

@@ -5,8 +5,11 @@ for all N robots at once. Forking a sandbox child per call is too slow for that,
 program in the env's own process is not safe, so the program is loaded once into a long-lived
 isolated child (:class:`reference_gen.isolated_function.IsolatedFunction`: the sandbox's static
 check, restricted builtins, a numpy without file or foreign-function access, seccomp, a dropped
-uid and namespaces) and each step is **one round trip** over its pipes: the step view's arrays
-go in as raw bytes, ``reward`` and the components come back as float64 arrays.
+uid and namespaces) and each step is **one round trip** over its pipes: the step view's fields
+go in packed as one (N, K) float64 matrix plus the (N, 4) contact flags (two raw byte blocks: a
+view's twenty separate arrays cost the child more to decode than the reward itself), the entry
+point slices them back into read-only fields, and ``reward`` and the components come back as
+float64 arrays.
 
 The runner implements :class:`~reference_gen.eureka.reward_runner.RewardRunner` (it scores a
 :class:`~reference_gen.eureka.step_view.StepView`, as the sandbox runner does) and, for the
@@ -17,6 +20,7 @@ kinds and messages as the sandbox runner's.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 
 import numpy as np
@@ -30,17 +34,16 @@ from reference_gen.eureka.reward_program import (
     static_problems,
 )
 from reference_gen.eureka.reward_runner import translate_error
-from reference_gen.eureka.step_view import FIELDS, StepView
+from reference_gen.eureka.step_view import FIELDS, StepView, field_shape
 from reference_gen.isolated_function import IsolatedFunction, IsolatedFunctionError
 from reference_gen.sandbox_types import SandboxLimits
 
-__all__ = ["STEP_LIMITS", "IsolatedRewardRunner", "serving_source"]
+__all__ = ["STEP_LIMITS", "FieldPacking", "IsolatedRewardRunner", "serving_source"]
 
 STEP_LIMITS = SandboxLimits(cpu_s=1.0, wall_s=10.0, memory_bytes=1 << 30)
 """Per call: 1 s of CPU (a time-out error, the child keeps serving), 10 s of wall clock (the
 child is killed); the child may add 1 GiB to its address space."""
 
-_FIELD_NAMES = tuple(f.name for f in FIELDS)
 _REWARD_KEY = "reward"
 _COMPONENT_PREFIX = "c:"  # reply keys: "reward", then "c:<component name>"
 _NOT_A_PAIR = "!pair"
@@ -49,16 +52,62 @@ _SCALAR = "!scalar:"  # + the component's name ("" for the reward)
 _MAX_NAME = 60  # the child's reply keys are at most 64 characters
 
 
-def serving_source(source: str) -> str:
+class FieldPacking:
+    """Where each step-view field lives in the packed (N, K) matrix (``contacts`` aside).
+
+    Args:
+        num_wheels: 4 on Go2-W, 0 on Go2 (it sizes ``wheel_vel``, ``action``, ``prev_action``).
+    """
+
+    def __init__(self, num_wheels: int) -> None:
+        self.num_wheels = num_wheels
+        self.columns: list[tuple[str, int, int, tuple[int, ...]]] = []
+        start = 0
+        for f in FIELDS:
+            if f.dtype == "bool":
+                continue
+            shape = field_shape(f, num_wheels)
+            size = math.prod(shape)
+            self.columns.append((f.name, start, start + size, shape))
+            start += size
+        self.dt_column = start
+        self.width = start + 1
+
+    def pack(self, arrays: Mapping[str, np.ndarray], dt: float, n: int) -> dict[str, np.ndarray]:
+        """The two arrays sent per call: ``{"f": (n, K) float64, "contacts": (n, 4) bool}``."""
+        f = np.empty((n, self.width))
+        for name, a, b, _ in self.columns:
+            f[:, a:b] = np.reshape(arrays[name], (n, b - a))
+        f[:, self.dt_column] = dt
+        return {"f": f, "contacts": np.asarray(arrays["contacts"], dtype=bool)}
+
+    def unpack_lines(self) -> str:
+        """The entry point's lines that set ``s.<field>`` from ``ref["f"]`` (read-only views)."""
+        lines = []
+        for name, a, b, shape in self.columns:
+            if shape == ():
+                lines.append(f"    s.{name} = f[:, {a}]")
+            elif len(shape) == 1:
+                lines.append(f"    s.{name} = f[:, {a}:{b}]")
+            else:
+                lines.append(
+                    f"    s.{name} = f[:, {a}:{b}].reshape((-1, {', '.join(map(str, shape))}))"
+                )
+        lines.append("    s.contacts = ref['contacts']")
+        lines.append(f"    s.dt = float(f[0, {self.dt_column}])")
+        return "\n".join(lines)
+
+
+def serving_source(source: str, packing: FieldPacking) -> str:
     """The program plus the entry point the isolated child serves.
 
-    The entry point copies the fields onto a plain record (so the program reads ``s.base_pos``,
-    ``s.dt`` is a float), calls ``compute_reward(s)`` and flattens its ``(reward, components)``
-    into one dict of arrays, the only structure the child sends back; a reply that is not a
-    pair or has a bad component name is flagged for :func:`_unpack` to explain. It is appended,
-    so the program's own line numbers stay those of its errors.
+    The entry point slices the packed fields onto a plain record (so the program reads
+    ``s.base_pos``; ``s.dt`` is a float), calls ``compute_reward(s)`` and flattens its
+    ``(reward, components)`` into one dict of arrays, the only structure the child sends back;
+    a reply that is not a pair, has a bad component name or a single number is flagged for
+    :func:`_unpack` to explain. It is appended, so the program's own line numbers stay those
+    of its errors.
     """
-    body = "\n".join(f"    s.{name} = ref[{name!r}]" for name in _FIELD_NAMES)
     entry = f"""
     out = {FUNCTION}(s)
     if not (isinstance(out, (tuple, list)) and len(out) == 2):
@@ -81,7 +130,7 @@ def serving_source(source: str) -> str:
     return (
         source.rstrip("\n")
         + f"\n\n\nclass {_RECORD_CLASS}:\n    pass\n\n\ndef {ENTRY}(ref):\n"
-        + f"    s = {_RECORD_CLASS}()\n{body}\n    s.dt = float(ref['dt'])"
+        + f"    s = {_RECORD_CLASS}()\n    f = ref['f']\n{packing.unpack_lines()}"
         + entry
     )
 
@@ -128,6 +177,7 @@ class IsolatedRewardRunner:
 
     Args:
         source: the reward program. Its static problems are raised here and nothing runs.
+        num_wheels: of the robot whose views it scores (4 Go2-W, 0 Go2).
         limits: per-call limits (default :data:`STEP_LIMITS`).
         unsafe_no_isolation: serve it even where seccomp is unavailable (not recommended).
 
@@ -139,6 +189,7 @@ class IsolatedRewardRunner:
     def __init__(
         self,
         source: str,
+        num_wheels: int,
         limits: SandboxLimits = STEP_LIMITS,
         *,
         unsafe_no_isolation: bool = False,
@@ -150,8 +201,9 @@ class IsolatedRewardRunner:
         self._lines = len(source.splitlines())
         self._function = IsolatedFunction(limits, unsafe_no_isolation=unsafe_no_isolation)
         self.calls = 0
+        self.packing = FieldPacking(num_wheels)
         try:
-            self._function.start(serving_source(source), ENTRY)
+            self._function.start(serving_source(source, self.packing), ENTRY)
         except IsolatedFunctionError as exc:
             raise translate_error(exc.error, self._lines) from None
 
@@ -184,16 +236,19 @@ class IsolatedRewardRunner:
                 "wall-clock limit); make a new env",
             )
         self.calls += 1
-        payload = dict(arrays)
-        payload["dt"] = np.asarray(float(dt))
         try:
-            reply = self._function(payload)
+            reply = self._function(self.packing.pack(arrays, float(dt), n))
         except IsolatedFunctionError as exc:
             raise translate_error(exc.error, self._lines) from None
         return _unpack(reply, n)
 
     def __call__(self, view: StepView) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """The program's ``(reward, components)`` for the rows of ``view``."""
+        if view.num_wheels != self.packing.num_wheels:
+            raise ValueError(
+                f"this runner scores views with {self.packing.num_wheels} wheels, the view has "
+                f"{view.num_wheels}"
+            )
         return self.call_arrays(view.arrays(), view.dt, view.num_robots)
 
     def close(self) -> None:

@@ -24,3 +24,18 @@ def test_eureka_reward_eval_runs(tmp_path):
     assert "go2/Trot" in out.stdout and "True" in out.stdout
     saved = json.loads(next(tmp_path.glob("eureka_reward_eval-*.json")).read_text())
     assert saved["results"][0]["same_rewards"] is True
+
+
+@pytest.mark.slow
+def test_eureka_env_steps_runs(tmp_path):
+    env = {**os.environ, "MIMIC_BENCH_RESULTS": str(tmp_path)}
+    out = subprocess.run(
+        [sys.executable, str(BENCH / "eureka_env_steps.py"), "--num-envs", "1,2", "--steps", "5",
+         "--repeats", "1", "--skill", "go2/Trot"],
+        capture_output=True, text=True, env=env, cwd=BENCH, timeout=300,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "EurekaVecEnv" in out.stdout
+    rows = json.loads(next(tmp_path.glob("eureka_env_steps-*.json")).read_text())["results"]
+    assert [r["num_envs"] for r in rows] == [1, 2]
+    assert all(r["reward_calls_per_step"] == 1.0 for r in rows)
