@@ -15,6 +15,13 @@ module                      job
 ``reward_program``          the contract, :func:`static_problems`, :class:`RewardProgramError`
 ``reward_runner``           :class:`RewardRunner` and its sandbox implementation,
                             :func:`evaluate_rollout`, :func:`validate_reward_program`
+``step_reward``             :class:`IsolatedRewardRunner`: one isolated child serving a
+                            program every control step, one round trip for N robots
+``env``                     ``EurekaEnv`` / ``EurekaVecEnv``, the ``Eureka{Robot}-{Skill}-v0``
+                            envs (``env_core``: their core; ``env_view``: the step view
+                            from the simulation; ``env_observations``: their channels)
+``registered``              :func:`register_reward` / :func:`registered_reward`, the best
+                            program per robot and skill that the envs use by default
 ``human_rewards``           the hand-written reward of every built-in skill (``rewards/``)
 ``fitness``                 the task fitness function of every built-in skill
 ``training``                :class:`CandidateTraining`, what a trainer hands back
@@ -29,6 +36,7 @@ module                      job
 from reference_gen.eureka.fitness import FITNESS, Fitness, evaluate_fitness, fitness_function
 from reference_gen.eureka.human_rewards import human_reward, human_reward_skills
 from reference_gen.eureka.offline_writer import OfflineRewardWriter
+from reference_gen.eureka.registered import register_reward, registered_reward
 from reference_gen.eureka.replay import reference_replay, replay_pair, standing_still
 from reference_gen.eureka.reward_program import RewardProgramError, static_problems
 from reference_gen.eureka.reward_runner import (
@@ -40,6 +48,7 @@ from reference_gen.eureka.reward_runner import (
 )
 from reference_gen.eureka.rollout import Rollout
 from reference_gen.eureka.search import SearchConfig, SearchResult, run_search
+from reference_gen.eureka.step_reward import IsolatedRewardRunner
 from reference_gen.eureka.step_view import FIELDS, StepView, describe, sample_view
 from reference_gen.eureka.training import CandidateTraining, ComponentStats, TrainingBudget
 
@@ -49,6 +58,7 @@ __all__ = [
     "CandidateTraining",
     "ComponentStats",
     "Fitness",
+    "IsolatedRewardRunner",
     "OfflineRewardWriter",
     "RewardProgramError",
     "RewardRunner",
@@ -66,6 +76,8 @@ __all__ = [
     "human_reward",
     "human_reward_skills",
     "reference_replay",
+    "register_reward",
+    "registered_reward",
     "replay_pair",
     "run_search",
     "sample_view",

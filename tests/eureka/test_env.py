@@ -277,3 +277,31 @@ def test_every_id_passes_the_gymnasium_and_sb3_checkers(env_id):
     check_env(env.unwrapped, skip_render_check=True)
     sb3_checker.check_env(env.unwrapped, warn=True)
     env.close()
+
+
+def test_a_program_that_spins_is_stopped_by_its_cpu_limit_and_named():
+    source = VALID.replace(
+        "    return", f"    while np.any({LATE.replace('9.5', '2.5')}):\n        pass\n    return"
+    )
+    env = gym.make("EurekaGo2-Trot-v0", reward=source)
+    env.reset(seed=0)
+    zero = np.zeros(env.action_space.shape, dtype=np.float32)
+    env.step(zero)
+    env.step(zero)
+    with pytest.raises(RewardProgramError) as info:
+        env.step(zero)
+    assert (info.value.kind, info.value.step) == ("timeout", 3)
+    env.close()
+
+
+def test_import_mimic_envs_does_not_import_reference_gen():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, gymnasium as gym, mimic_envs\n"
+        "assert 'EurekaGo2-Trot-v0' in gym.registry\n"
+        "print(sorted(m for m in sys.modules if m.startswith('reference_gen')))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
