@@ -36,7 +36,7 @@ from reference_gen.eureka.reward_program import (
 from reference_gen.eureka.reward_runner import translate_error
 from reference_gen.eureka.step_view import FIELDS, StepView, field_shape
 from reference_gen.isolated_function import IsolatedFunction, IsolatedFunctionError
-from reference_gen.sandbox_types import SandboxLimits
+from reference_gen.sandbox import SandboxLimits
 
 __all__ = ["STEP_LIMITS", "FieldPacking", "IsolatedRewardRunner", "serving_source"]
 
