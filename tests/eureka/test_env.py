@@ -305,3 +305,15 @@ def test_import_mimic_envs_does_not_import_reference_gen():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_a_diverged_robot_gets_zero_reward_and_the_program_sees_finite_values():
+    env = EurekaEnv("go2", "Trot", reward=VALID)
+    env.reset(seed=0)
+    env.data.qvel[0] = 1e5  # taken into the simulation by the next step: a blow-up
+    _, reward, terminated, _, info = env.step(np.zeros(12, dtype=np.float32))
+    assert info["diverged"] and terminated and info["termination_reason"] == "diverged"
+    assert reward == 0.0 and set(info["reward_terms"].values()) == {0.0}
+    view = env.step_view()
+    assert all(np.all(np.isfinite(a)) for a in view.arrays().values())
+    env.close()
