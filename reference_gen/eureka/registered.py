@@ -23,7 +23,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-from mimic_envs.files import FILE_MODE, json_default, write_text_atomic
+from mimic_envs.ground.files import FILE_MODE, json_default, write_text_atomic
 from mimic_envs.references import mimic_home
 from mimic_envs.references.reference import SKILL_NAME
 from mimic_envs.robots import normalize_name

@@ -3,9 +3,10 @@
 The ``Eureka…`` envs compute their reward with a program an LLM wrote, at every control step,
 for all N robots at once. Forking a sandbox child per call is too slow for that, and running the
 program in the env's own process is not safe, so the program is loaded once into a long-lived
-isolated child (:class:`reference_gen.isolated_function.IsolatedFunction`: the sandbox's static
-check, restricted builtins, a numpy without file or foreign-function access, seccomp, a dropped
-uid and namespaces) and each step is **one round trip** over its pipes: the step view's fields
+isolated child
+(:class:`reference_gen.sandbox.isolated_function.IsolatedFunction`: the sandbox's static check,
+restricted builtins, a numpy without file or foreign-function access, seccomp, a dropped uid
+and namespaces) and each step is **one round trip** over its pipes: the step view's fields
 go in packed as one (N, K) float64 matrix plus the (N, 4) contact flags (two raw byte blocks: a
 view's twenty separate arrays cost the child more to decode than the reward itself), the entry
 point slices them back into read-only fields, and ``reward`` and the components come back as
@@ -35,8 +36,8 @@ from reference_gen.eureka.reward_program import (
 )
 from reference_gen.eureka.reward_runner import translate_error
 from reference_gen.eureka.step_view import FIELDS, StepView, field_shape
-from reference_gen.isolated_function import IsolatedFunction, IsolatedFunctionError
 from reference_gen.sandbox import SandboxLimits
+from reference_gen.sandbox.isolated_function import IsolatedFunction, IsolatedFunctionError
 
 __all__ = ["STEP_LIMITS", "FieldPacking", "IsolatedRewardRunner", "serving_source"]
 

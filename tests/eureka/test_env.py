@@ -11,10 +11,10 @@ import pytest
 import mimic_envs  # noqa: F401  (registers the ids)
 from mimic_envs import references
 from mimic_envs.envs.registration import registered_eureka_ids
-from reference_gen import isolation
 from reference_gen.eureka.env import EurekaEnv, EurekaVecEnv
 from reference_gen.eureka.reward_program import RewardProgramError
 from reference_gen.eureka.step_view import sample_view
+from reference_gen.sandbox import isolation
 from tests.eureka.test_reward_programs import FORBIDDEN, VALID, _attempt
 
 pytestmark = pytest.mark.skipif(
