@@ -69,10 +69,40 @@ DUTY = 0.4
 H = 0.27
 R = 0.022
 LIFT = 0.08
+G = 9.81
 NOMINAL = [(0.19, 0.142), (0.19, -0.142), (-0.19, 0.142), (-0.19, -0.142)]
-TOUCHDOWN = (0.0, 0.1, 0.5, 0.6)
+TOUCHDOWN = (0.4, 0.3, 0.0, 0.1)  # rotary gallop RL, RR, FR, FL, then a suspension
+def stance_phase(leg, phi):
+    s = (phi - TOUCHDOWN[leg]) % 1.0
+    return s / DUTY if s < DUTY else None
+def push(phi):
+    # Each stance foot pushes with a sin^2 bump over its stance, leaning towards the base so
+    # its moment about the base vanishes (the front feet brake, the rear ones drive).
+    fx = fz = 0.0
+    for leg in range(4):
+        u = stance_phase(leg, phi)
+        if u is None:
+            continue
+        load = math.sin(math.pi * u) ** 2
+        dx = NOMINAL[leg][0] + STRIDE * DUTY * (0.5 - u)  # foot ahead of the base
+        fx += -load * dx / H
+        fz += load
+    return fx, fz
+N = 512
+F = np.array([push(k / N) for k in range(N)])
+SCALE = G / F[:, 1].mean()  # the feet carry the weight over the cycle
+ACC = np.stack([SCALE * (F[:, 0] - F[:, 0].mean()), SCALE * F[:, 1] - G])
+W = 2 * math.pi * np.fft.rfftfreq(N, d=DURATION / N)
+C = np.fft.rfft(ACC, axis=1)
+C[:, 1:] = -C[:, 1:] / W[1:] ** 2
+C[:, 0] = 0.0
+K = np.arange(C.shape[1])
+def offset(phi):
+    e = np.exp(2j * math.pi * K[1:] * phi)
+    return 2 * (C[:, 1:] * e).real.sum(axis=1) / N  # periodic path of that acceleration
 def base_position(phi):
-    return (STRIDE * phi, 0.0, H)
+    dx, dz = offset(phi)
+    return (STRIDE * phi + dx, 0.0, H + dz)
 def base_orientation(phi):
     return (0.0, 0.0, 0.0)
 def foot_world(leg, phi):
@@ -156,16 +186,32 @@ def test_go2_shaking_a_foot_at_16_hz_fails_only_joint_speed():
 
 
 def test_skimming_gallop_duty_follows_the_true_swing_timing():
+    """A rotary gallop (duty 0.4, then a suspension) whose swing feet skim within 1.5 cm of the
+    ground at up to 2.6 m/s after lift-off and before touch-down.
+
+    Height alone calls the skims stance (duty over 0.6, the suspension gone); the planted rule
+    gives the true swing timing, frame by frame within a frame or two of each touch-down and
+    lift-off. With the flags right, what the program still does wrong is the skim itself: a
+    foot that fast that close to the ground scuffs it at the first tracking error, and that is
+    ``foot_slip``'s to fail (it measures slides within the contact height, planted or not), so
+    under C7 it fails ``foot_slip`` and nothing else. Its base is honest: it moves as the
+    stance feet push it (loads leaning towards the base, braking in front and driving behind)
+    and falls freely in the suspension, so ``dynamic_plausibility`` passes.
+    """
     report = check_program(GALLOP, "go2")
     assert report.passed
     ref = report.reference
     spec = load_robot("go2")
     low = end_effector_clearance(ref, spec) <= 0.015
     assert np.all(low.mean(axis=0) > 0.6)  # height alone: the skims count as stance
-    np.testing.assert_allclose(ref.contacts.mean(axis=0), 0.4, atol=0.05)  # true duty 0.4
+    phase = np.linspace(0.0, 1.0, ref.num_frames)[:, None]
+    true = (phase - np.array([0.4, 0.3, 0.0, 0.1])) % 1.0 < 0.4  # the program's stance windows
+    np.testing.assert_allclose(ref.contacts.mean(axis=0), true.mean(axis=0), atol=0.05)
+    assert (ref.contacts != true).sum(axis=0).max() <= 4  # a frame or two at each end
     np.testing.assert_array_equal(ref.contacts, contact_flags(ref, spec))
     c7 = check_program(GALLOP, "go2", config="C7")
-    assert "foot_slip" in failing(c7)  # 15 cm skims within the contact band
+    assert failing(c7) == ["foot_slip"], c7.summary()  # 15 cm skims within the contact band
+    assert c7.tests["dynamic_plausibility"].details["mean_residual"] < 0.2
 
 
 def test_rolling_wheel_speeds_are_derived_for_a_bow_and_a_spin(wheel_slip_mujoco):
