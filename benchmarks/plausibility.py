@@ -6,18 +6,32 @@ contact band (feet horizontally, wheels along their rolling direction), the peak
 over its limit, the mean and peak inverse-dynamics root residual over the robot's weight, the
 peak joint torque over its limit, and the C7 verdict. Timings are noisy on a shared machine.
 
-    python benchmarks/plausibility.py [--skills Trot,Bound]
+Then, unless ``--no-ppo``, whether PPO learns each skill in a short run correlates with its
+plausibility: for every skill, ``sb3-ppo`` trains for ``--ppo-seconds`` of wall clock (as
+``learning_curve.py`` does, with one fixed budget for all), and the trained policy and the
+zero-action policy are evaluated on the same nominal episodes of at most ``--eval-seconds``
+(a non-cyclic reference's episode ends with it). The learnedness measure is the normalised
+imitation return ``R = (imitation reward per step x steps survived) / (maximum reward per
+step x episode steps)``, 1 for exact tracking to the end, and ``learned = (R_ppo - R_zero) /
+(1 - R_zero)``, the share of the zero policy's gap that PPO closed (it folds in both how well
+the policy tracks and how long it stays up). The table lists it with the per-step reward over
+its maximum and the episode-length fraction of both policies, next to the mean and peak root
+residual / weight, and gives Spearman's rank correlation of ``learned`` with each residual
+figure, with a two-sided permutation p-value. Short runs on a shared CPU learn little and
+noisily; the correlation is a measurement of this run, honest either way.
 
-Not measured here: whether PPO learns a skill in short runs correlates with these figures
-(that needs ``learning_curve.py``-style training of every skill, hours on CPU).
+    python benchmarks/plausibility.py [--skills Trot,Bound] [--ppo-seconds 50] [--no-ppo]
 """
 
 from __future__ import annotations
 
 import dataclasses
+import tempfile
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
+import numpy as np
 from _common import parse_args, save_results
 
 
@@ -25,6 +39,16 @@ from _common import parse_args, save_results
 class Args:
     skills: str = ""
     """Comma-separated skill names (default: every built-in)."""
+    ppo: bool = True
+    """Train and evaluate PPO on every skill for the learnability correlation."""
+    ppo_seconds: float = 50.0
+    """Wall-clock PPO training budget per skill, s."""
+    eval_seconds: float = 5.0
+    """Longest evaluation episode, s (shorter for a non-cyclic reference)."""
+    eval_episodes: int = 2
+    """Nominal evaluation episodes per policy."""
+    seed: int = 0
+    """Seed of training and evaluation."""
 
 
 def figures(record) -> dict:
@@ -63,12 +87,109 @@ def figures(record) -> dict:
     }
 
 
+def learnability(record, args: Args, out: Path) -> dict:
+    """Short PPO run on the skill's env; normalised imitation returns of PPO and zero actions."""
+    import gymnasium as gym
+
+    import mimic_envs  # noqa: F401  (registers ids)
+    from mimic_envs import references
+    from mimic_envs.evaluation import ZeroPolicy, evaluate_policy
+    from mimic_envs.trainers import get_trainer, load_policy
+
+    env_id = record.env_id
+    ref = references.load(record.robot, record.skill)
+    max_len_s = args.eval_seconds if ref.cyclic else min(args.eval_seconds, ref.duration_s)
+    env = gym.make(env_id)
+    act_dim = env.action_space.shape[0]
+    env.close()
+    trainer = get_trainer("sb3-ppo")
+    cfg = trainer.make_config(env_id, {"time_budget_s": args.ppo_seconds, "checkpoint_every": 0})
+    run = trainer.train(env_id, cfg, out / env_id, seed=args.seed, steps=10**9, progress=False)
+    kwargs = {"termination__episode_length_s": args.eval_seconds}
+    row: dict = {"ppo_steps": run.env_steps, "ppo_seconds": run.seconds}
+    for name, policy in (("ppo", load_policy(run.policy_dir)), ("zero", ZeroPolicy(act_dim))):
+        ev = evaluate_policy(
+            env_id,
+            policy,
+            episodes=args.eval_episodes,
+            robustness_episodes=0,
+            seed=args.seed,
+            env_kwargs=kwargs,
+        )
+        per_step = ev["imitation_reward_per_step"] / ev["max_imitation_reward_per_step"]
+        length = min(1.0, ev["episode_length_s"] / max_len_s)
+        row[f"{name}_reward_fraction"] = per_step
+        row[f"{name}_length_fraction"] = length
+        row[f"{name}_return"] = per_step * length
+    gap = 1.0 - row["zero_return"]
+    row["learned"] = (row["ppo_return"] - row["zero_return"]) / gap if gap > 1e-9 else 0.0
+    return row
+
+
+def spearman(x: np.ndarray, y: np.ndarray, permutations: int = 20_000) -> tuple[float, float]:
+    """Spearman's rank correlation (ties get their mean rank) and a two-sided permutation p."""
+
+    def ranks(v: np.ndarray) -> np.ndarray:
+        order = np.argsort(v, kind="stable")
+        r = np.empty(v.size)
+        r[order] = np.arange(v.size, dtype=float)
+        for value in np.unique(v):  # ties: mean rank
+            tied = v == value
+            r[tied] = r[tied].mean()
+        return r
+
+    rx, ry = ranks(np.asarray(x, float)), ranks(np.asarray(y, float))
+    if rx.std() == 0 or ry.std() == 0:
+        return float("nan"), float("nan")
+    rho = float(np.corrcoef(rx, ry)[0, 1])
+    rng = np.random.default_rng(0)
+    perm = np.array([np.corrcoef(rx, rng.permutation(ry))[0, 1] for _ in range(permutations)])
+    p = float((np.abs(perm) >= abs(rho) - 1e-12).mean())
+    return rho, p
+
+
+def print_learnability(rows: list[dict], args: Args) -> dict:
+    """The PPO table and the rank correlations; returns them for the JSON."""
+    print(
+        f"\nPPO learnability: sb3-ppo for {args.ppo_seconds:g} s of wall clock per skill, then "
+        f"{args.eval_episodes} nominal episode(s) of at most {args.eval_seconds:g} s per policy"
+    )
+    head = (
+        f"{'robot':<5} {'skill':<22} {'steps':>7} {'reward ppo':>10} {'len ppo':>7} "
+        f"{'reward 0':>8} {'len 0':>5} {'learned':>7} {'res mean':>8} {'res peak':>8}"
+    )
+    print(head)
+    print("-" * len(head))
+    for r in rows:
+        p = r["ppo"]
+        print(
+            f"{r['robot']:<5} {r['skill']:<22} {p['ppo_steps']:>7,} "
+            f"{p['ppo_reward_fraction']:>10.3f} {p['ppo_length_fraction']:>7.2f} "
+            f"{p['zero_reward_fraction']:>8.3f} {p['zero_length_fraction']:>5.2f} "
+            f"{p['learned']:>7.3f} {r['mean_residual']:>8.3f} {r['peak_residual']:>8.2f}"
+        )
+    print(
+        "(reward: imitation reward per step / its maximum; len: episode length / the episode's "
+        "length; learned = (R_ppo - R_zero) / (1 - R_zero), R = reward x len)"
+    )
+    learned = np.array([r["ppo"]["learned"] for r in rows])
+    out = {}
+    for key in ("mean_residual", "peak_residual", "peak_speed_ratio", "peak_torque_ratio"):
+        rho, p = spearman(learned, np.array([r[key] for r in rows]))
+        out[key] = {"spearman_rho": rho, "permutation_p": p}
+        print(
+            f"Spearman rho(learned, {key}) = {rho:+.2f}  (permutation p = {p:.2f}, n = {len(rows)})"
+        )
+    return out
+
+
 def main() -> None:
     args = parse_args(Args, __doc__)
     from reference_gen.library import LIBRARY
 
     wanted = {s for s in args.skills.split(",") if s}
-    rows = [figures(r) for r in LIBRARY if not wanted or r.skill in wanted]
+    records = [r for r in LIBRARY if not wanted or r.skill in wanted]
+    rows = [figures(r) for r in records]
     head = (
         f"{'robot':<5} {'skill':<22} {'duty before':<20} {'duty after':<20} {'slide cm':>8} "
         f"{'speed/lim':>9} {'res mean':>8} {'res peak':>8} {'torque/lim':>10}  C7"
@@ -85,11 +206,16 @@ def main() -> None:
             f"{r['mean_residual']:>8.3f} {r['peak_residual']:>8.2f} "
             f"{r['peak_torque_ratio']:>10.2f}  {verdict}"
         )
-    print(
-        "\nPPO-learnability correlation: not measured (needs short PPO runs of every skill; "
-        "see the module docstring)."
-    )
-    path = save_results("plausibility", dataclasses.asdict(args), {"skills": rows})
+    results: dict = {"skills": rows}
+    if not args.ppo:
+        print("\nPPO learnability: skipped (--no-ppo)")
+    else:
+        out = Path(tempfile.mkdtemp(prefix="plausibility-ppo-"))
+        for row, record in zip(rows, records, strict=True):
+            print(f"training sb3-ppo on {record.env_id} for {args.ppo_seconds:g} s ...", flush=True)
+            row["ppo"] = learnability(record, args, out)
+        results["correlation"] = print_learnability(rows, args)
+    path = save_results("plausibility", dataclasses.asdict(args), results)
     print(f"results: {path}")
 
 

@@ -207,7 +207,8 @@ def check_dynamic_plausibility(
     figures = (
         f"root residual / weight mean {dyn.mean_residual:.3f} (bound {s.max_mean_residual:.2f}), "
         f"peak {dyn.peak_residual:.2f} at frame {worst}; {over.size} frame(s) above "
-        f"{s.peak_residual:.2f} (allowed {allowed}); peak torque {tmax[tj]:.2f} x limit "
+        f"{s.peak_residual:.2f}{f' ({frame_list(over)})' if over.size else ''} (allowed "
+        f"{allowed}); peak torque {tmax[tj]:.2f} x limit "
         f"({dyn.joint_names[tj]} at frame {tframe}, bound {s.max_torque_ratio:.1f} x)"
     )
     problems = []

@@ -33,8 +33,8 @@ def test_executor_speed(tmp_path):
 
 
 def test_plausibility_figures(tmp_path):
-    text = run_script("plausibility.py", "--skills", "Bound", tmp_path=tmp_path)
-    assert "Bound" in text and "not measured" in text
+    text = run_script("plausibility.py", "--skills", "Bound", "--no-ppo", tmp_path=tmp_path)
+    assert "Bound" in text and "skipped (--no-ppo)" in text
     rows = json.loads(next(tmp_path.glob("plausibility-*.json")).read_text())["results"]["skills"]
     assert rows[0]["c7_passed"] and len(rows[0]["duty_after"]) == 4
 
