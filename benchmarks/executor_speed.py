@@ -60,6 +60,25 @@ def reward(ref):
 """
 
 
+def _worker_cpu_s() -> float | None:
+    """CPU seconds of the shared sandbox worker and its reaped job children (Linux /proc)."""
+    import os
+    from pathlib import Path
+
+    from reference_gen import sandbox
+
+    worker = sandbox._shared_sandbox()._worker
+    if worker is None:
+        return None
+    try:
+        stat = Path(f"/proc/{worker.proc.pid}/stat").read_text()
+    except OSError:
+        return None
+    fields = stat.rsplit(")", 1)[1].split()  # fields[0] is field 3 of proc(5)
+    ticks = sum(int(x) for x in fields[11:15])  # utime, stime, cutime, cstime
+    return ticks / os.sysconf("SC_CLK_TCK")
+
+
 def _reward_in_process(ref: dict) -> object:
     import numpy as np
 
@@ -159,10 +178,15 @@ def main() -> None:
 
     stages = ("sandbox", "sampling", "ik", "fk", "contacts", "unit_tests", "total")
     samples: dict[str, list[float]] = {k: [] for k in stages}
+    worker0, cpu0 = _worker_cpu_s(), time.process_time()
     for _ in range(args.repeats):
         report = check_program(source, args.robot, frames=args.frames, config=args.config)
         for k in stages:
             samples[k].append(report.timings_ms.get(k, float("nan")))
+    cpu_ms = {"caller": (time.process_time() - cpu0) * 1e3 / args.repeats}
+    worker1 = _worker_cpu_s()
+    if worker0 is not None and worker1 is not None:
+        cpu_ms["sandbox worker"] = (worker1 - worker0) * 1e3 / args.repeats
     med = {k: statistics.median(v) for k, v in samples.items()}
 
     print(
@@ -185,6 +209,12 @@ def main() -> None:
         print(f"{labels[k]:28s} {med[k]:9.2f}")
     verdict = "meets" if med["total"] < 50 else "MISSES"
     print(f"\ntarget total < 50 ms when warm: {verdict} ({med['total']:.1f} ms)")
+    parts = " + ".join(f"{k} {v:.1f}" for k, v in cpu_ms.items())
+    print(
+        f"CPU time per warm check_program (mean): {parts} = {sum(cpu_ms.values()):.1f} ms "
+        "(wall clock on a loaded machine also counts the waits for a core; the worker's figure "
+        "has the 10 ms resolution of /proc over all runs)"
+    )
 
     iso = _isolation_cost(source, args)
     print(f"\nOS isolation layer, median of {args.repeats} interleaved warm runs (ms)")
@@ -207,6 +237,7 @@ def main() -> None:
             "cold_ms": cold_ms,
             "startup_ms": first.timings_ms.get("startup"),
             "median_ms": med,
+            "cpu_ms_per_check": cpu_ms,
             "samples_ms": samples,
             "isolation_ms": {k: v for k, v in iso.items() if k != "layers"},
             "isolation_layers": iso["layers"],

@@ -220,23 +220,22 @@ def inverse_dynamics(
     target[:, 3:] /= lever
     lam = np.zeros((n, 16))
     pattern = contacts @ np.array([1, 2, 4, 8])
-    columns: dict[int, np.ndarray] = {}
-    warm: dict[int, np.ndarray] = {}
-    for t in np.flatnonzero(pattern):
-        key = int(pattern[t])
-        if key not in columns:
-            legs = np.flatnonzero(contacts[t])
-            columns[key] = (legs[:, None] * 4 + np.arange(4)).ravel()
-        cols = columns[key]
-        a = root[t, cols]  # (m, 6)
-        h = a @ a.T
+    for key in np.unique(pattern[pattern > 0]):
+        frames = np.flatnonzero(pattern == key)
+        legs = np.flatnonzero(contacts[frames[0]])
+        cols = (legs[:, None] * 4 + np.arange(4)).ravel()
         m = cols.size
-        h.flat[:: m + 1] += REGULARIZATION
-        x = warm.get(key)
-        x = np.zeros(m) if x is None else x.copy()  # last frame with the same contacts
-        mujoco.mju_boxQP(x, np.zeros((m, m + 7)), None, h, -(a @ target[t]), np.zeros(m), None)
-        warm[key] = x
-        lam[t, cols] = x
+        a = root[frames][:, cols]  # (f, m, 6)
+        hessian = np.matmul(a, a.transpose(0, 2, 1))
+        hessian[:, np.arange(m), np.arange(m)] += REGULARIZATION
+        gradient = -np.einsum("fmi,fi->fm", a, target[frames])
+        work, lower = np.zeros((m, m + 7)), np.zeros(m)
+        x = np.zeros(m)  # warm-started from the last frame with the same contacts
+        solved = np.empty((frames.size, m))
+        for i in range(frames.size):
+            mujoco.mju_boxQP(x, work, None, hessian[i], gradient[i], lower, None)
+            solved[i] = x
+        lam[np.ix_(frames, cols)] = solved
     supplied = np.einsum("tk,tki->ti", lam, root)
     rest = target - supplied
     res_f = np.linalg.norm(rest[:, 0:3], axis=1)
