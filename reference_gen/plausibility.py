@@ -36,7 +36,7 @@ Bounds of the ``dynamic_plausibility`` unit test (fields of
   still, walking on planted feet or in ballistic flight needs no residual (0); one hovering
   with its feet off the ground needs its whole weight (1.0 in every frame). The built-in
   library sets the slack: its walking, rolling and handstand skills stay under a mean of 0.16,
-  the bound under 0.32 (its front-pair and rear-pair stances cannot produce the pitch motion
+  Bound under 0.32 (its front-pair and rear-pair stances cannot produce the pitch motion
   it draws exactly: two feet side by side carry no pitch torque about their own line), and
   the front flip has 11 % of its frames above 1.0, all at the push-off and the landing impact,
   where a kinematic program changes the base velocity within a few frames and the finite
