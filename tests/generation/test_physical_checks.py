@@ -71,7 +71,7 @@ R = 0.022
 LIFT = 0.08
 G = 9.81
 NOMINAL = [(0.19, 0.142), (0.19, -0.142), (-0.19, 0.142), (-0.19, -0.142)]
-TOUCHDOWN = (0.4, 0.3, 0.0, 0.1)  # rotary gallop RL, RR, FR, FL, then a suspension
+TOUCHDOWN = (0.4, 0.3, 0.0, 0.1)  # FL FR RL RR: rotary gallop RL, RR, FR, FL, suspension
 def stance_phase(leg, phi):
     s = (phi - TOUCHDOWN[leg]) % 1.0
     return s / DUTY if s < DUTY else None
