@@ -65,7 +65,7 @@ def _worker_cpu_s() -> float | None:
     import os
     from pathlib import Path
 
-    from reference_gen import sandbox
+    from reference_gen.sandbox import api as sandbox
 
     worker = sandbox._shared_sandbox()._worker
     if worker is None:
