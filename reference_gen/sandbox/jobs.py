@@ -118,18 +118,15 @@ class Job:
                     f" (the builtin {missing!r} is not available in the sandbox; only basic "
                     "builtins, math and numpy are)"
                 )
-        if self.call is not None or (fn is not None and self.phi is not None):
-            head = (
-                f"{self.call} raised {message}"
-                if self.call is not None
-                else (
-                    f"{fn}(phi={_fmt_phi(self.phi)}) raised {message}"  # type: ignore[arg-type]
-                )
-            )
-            if line is not None:
-                head += f" at line {line}" + (f": `{text}`" if text else "")
+        if self.call is not None:
+            head = f"{self.call} raised {message}"
+        elif fn is not None and self.phi is not None:
+            head = f"{fn}(phi={_fmt_phi(self.phi)}) raised {message}"
         else:
             head = f"the program raised {message} while loading ({where})"
+            return error("exception", head, line, fn)
+        if line is not None:
+            head += f" at line {line}" + (f": `{text}`" if text else "")
         return error("exception", head, line, fn)
 
 
