@@ -6,18 +6,24 @@ In one run this script
 2. evaluates the trained policy, a random policy and the zero-action policy with the same
    episodes: imitation reward per step and the tracking errors E_RP ... E_AV (the paper's MSEs),
 3. measures the training throughput (env steps/s) of every built-in trainer on the same env
-   over ``--throughput-steps`` steps, on the old path (one process or env object per robot)
-   and on the new batched env (dagger distils the PPO policy just trained),
+   over ``--throughput-steps`` steps, on the old path (one process or env object per robot,
+   the old defaults) and on the new batched env (the defaults), same network sizes, old and
+   new alternating ``--repeats`` times so that a load change on a shared machine hits both
+   (dagger distils the PPO policy just trained),
 
 prints a plain-text table, writes JSON to ``benchmarks/results/`` and a plot of the
-learning curve next to it.
+learning curve next to it. ``--throughput-only`` skips 1. and 2. (dagger's teacher is then a
+PPO policy trained for a few thousand steps).
 
     python benchmarks/learning_curve.py [--budget-min 15] [--env-id MimicGo2-Trot-v0]
+    python benchmarks/learning_curve.py --throughput-only [--repeats 3] [--trainers torchrl-ppo]
 """
 
 from __future__ import annotations
 
 import dataclasses
+import os
+import statistics
 import tempfile
 import time
 from dataclasses import dataclass
@@ -36,6 +42,12 @@ class Args:
     """Evaluation episodes per policy."""
     throughput_steps: int = 20_000
     """Env steps of each trainer's throughput run."""
+    throughput_only: bool = False
+    """Only measure the trainers' throughput (no budget run, no evaluation)."""
+    repeats: int = 2
+    """Throughput runs of each path, old and new alternating."""
+    trainers: str = "sb3-ppo,torchrl-ppo,dagger"
+    """Comma-separated trainers whose throughput is measured."""
     seed: int = 0
     """Seed of training and evaluation."""
     out: str = ""
@@ -48,7 +60,7 @@ def main() -> None:
     import gymnasium as gym
 
     import mimic_envs  # noqa: F401
-    from mimic_envs.evaluation import TRACKING_KEYS, RandomPolicy, ZeroPolicy, evaluate_policy
+    from mimic_envs.evaluation import RandomPolicy, ZeroPolicy, evaluate_policy
     from mimic_envs.trainers import get_trainer, load_policy
 
     out = Path(args.out or tempfile.mkdtemp(prefix="learning_curve-"))
@@ -56,54 +68,113 @@ def main() -> None:
     act_dim = env.action_space.shape[0]
     env.close()
 
-    # 1. PPO for a fixed wall-clock budget
     trainer = get_trainer("sb3-ppo")
-    cfg = trainer.make_config(
-        args.env_id, {"time_budget_s": args.budget_min * 60, "checkpoint_every": 0}
-    )
-    print(f"training sb3-ppo on {args.env_id} for {args.budget_min:g} min ...", flush=True)
-    run = trainer.train(args.env_id, cfg, out / "ppo", seed=args.seed, steps=10**9, progress=False)
-
-    # 2. the same evaluation for the trained policy and the baselines
-    policies = {
-        "ppo": load_policy(run.policy_dir),
-        "random": RandomPolicy(act_dim, seed=args.seed),
-        "zero": ZeroPolicy(act_dim),
-    }
-    evals = {}
-    for name, pol in policies.items():
-        evals[name] = evaluate_policy(
-            args.env_id, pol, episodes=args.episodes, robustness_episodes=0, seed=args.seed
+    evals: dict[str, dict] = {}
+    if args.throughput_only:  # a barely trained teacher for dagger's throughput runs
+        cfg = trainer.make_config(args.env_id, {"checkpoint_every": 0})
+        run = trainer.train(args.env_id, cfg, out / "ppo", seed=args.seed, steps=4096,
+                            progress=False)  # fmt: skip
+    else:
+        # 1. PPO for a fixed wall-clock budget
+        cfg = trainer.make_config(
+            args.env_id, {"time_budget_s": args.budget_min * 60, "checkpoint_every": 0}
         )
+        print(f"training sb3-ppo on {args.env_id} for {args.budget_min:g} min ...", flush=True)
+        run = trainer.train(args.env_id, cfg, out / "ppo", seed=args.seed, steps=10**9,
+                            progress=False)  # fmt: skip
 
-    # 3. throughput of every trainer, old path (a process or an env object per robot) and new
-    #    (the batched env), same network sizes, measured one after the other in this run
-    throughput: dict[str, float] = {"sb3-ppo (budget run)": run.steps_per_second}
+        # 2. the same evaluation for the trained policy and the baselines
+        policies = {
+            "ppo": load_policy(run.policy_dir),
+            "random": RandomPolicy(act_dim, seed=args.seed),
+            "zero": ZeroPolicy(act_dim),
+        }
+        for name, pol in policies.items():
+            evals[name] = evaluate_policy(
+                args.env_id, pol, episodes=args.episodes, robustness_episodes=0, seed=args.seed
+            )
+
+    # 3. throughput of every trainer, old path (a process or an env object per robot, the old
+    #    defaults) and new (the batched env, the defaults), same network sizes, alternating
     paths = {
-        "sb3-ppo": ({"vec_env": "subproc", "n_envs": 2, "n_steps": 1024}, {}),
-        "torchrl-ppo": ({"vec_env": "serial"}, {}),
-        "dagger": ({"vec_env": "serial", "teacher": str(run.policy_dir)},
+        "sb3-ppo": ({"vec_env": "subproc", "num_envs": 2, "num_steps": 1024}, {}),
+        "torchrl-ppo": ({"vec_env": "serial", "num_envs": 16, "num_steps": 256}, {}),
+        "dagger": ({"vec_env": "serial", "num_envs": 8, "teacher": str(run.policy_dir)},
                    {"teacher": str(run.policy_dir)}),
     }  # fmt: skip
-    for name, (old, new) in paths.items():
-        for label, overrides in (("old", old), ("new", new)):
-            key = f"{name} ({label} path)"
-            try:
-                tr = get_trainer(name)
-                res = tr.train(
-                    args.env_id,
-                    tr.make_config(args.env_id, {"checkpoint_every": 0, **overrides}),
-                    out / f"tp-{name}-{label}",
-                    seed=args.seed,
-                    steps=args.throughput_steps,
-                    progress=False,
-                )
-                throughput[key] = res.steps_per_second
-            except Exception as exc:
-                throughput[key] = float("nan")
-                print(f"  {key}: failed ({type(exc).__name__}: {exc})")
+    chosen = [n.strip() for n in args.trainers.split(",") if n.strip()]
+    unknown = sorted(set(chosen) - set(paths))
+    if unknown:
+        raise SystemExit(f"error: --trainers: unknown {', '.join(unknown)}; known: "
+                         f"{', '.join(paths)}")  # fmt: skip
+    runs: dict[str, list[float]] = {}
+    if not args.throughput_only:
+        runs["sb3-ppo (budget run)"] = [run.steps_per_second]
+    for name in chosen:
+        old, new = paths[name]
+        for rep in range(args.repeats):
+            for label, overrides in (("old", old), ("new", new)):
+                key = f"{name} ({label} path)"
+                sps = _throughput(name, args, overrides, out / f"tp-{name}-{label}-{rep}")
+                runs.setdefault(key, []).append(sps)
+                print(f"  {key:26s} run {rep + 1}: {sps:8.0f} env steps/s", flush=True)
 
     # report
+    if evals:
+        _print_evaluation(args, run, evals)
+    load = os.getloadavg()
+    print("\ntraining throughput (env steps/s, this machine; old path: SubprocVecEnv / SerialEnv /")
+    print("envs in turn with the old defaults, new path: the batched MimicVecEnv, the defaults)")
+    print(f"load average during the runs: {load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f} "
+          f"on {os.cpu_count()} cores")  # fmt: skip
+    throughput = {k: statistics.median(v) for k, v in runs.items()}
+    for key, values in runs.items():
+        spread = ", ".join(f"{v:.0f}" for v in values)
+        print(f"  {key:26s} {throughput[key]:8.0f}   (runs: {spread})")
+    ratios: dict[str, dict[str, float]] = {}
+    for name in chosen:
+        o, n = runs[f"{name} (old path)"], runs[f"{name} (new path)"]
+        pairs = [b / a for a, b in zip(o, n, strict=True)]  # each new run over the old before it
+        ratios[name] = {"median": statistics.median(pairs), "min": min(pairs), "max": max(pairs)}
+        print(f"  {name:26s} new / old = {ratios[name]['median']:.2f} "
+              f"(pairs {min(pairs):.2f} - {max(pairs):.2f})")  # fmt: skip
+
+    plot = None if args.throughput_only else _plot(out / "ppo" / "tb" / "progress.csv", args)
+    path = save_results(
+        "learning_curve",
+        dataclasses.asdict(args),
+        {
+            "ppo_steps": run.env_steps,
+            "ppo_seconds": run.seconds,
+            "evaluation": evals,
+            "throughput_steps_per_s": throughput,
+            "throughput_runs": runs,
+            "throughput_new_over_old": ratios,
+            "load_average": load,
+            "plot": str(plot) if plot else None,
+        },
+    )
+    print(f"\nresults: {path}")
+
+
+def _throughput(name: str, args: Args, overrides: dict, out: Path) -> float:
+    """Env steps/s of one short training run (nan when it fails, with the reason printed)."""
+    from mimic_envs.trainers import get_trainer
+
+    try:
+        tr = get_trainer(name)
+        cfg = tr.make_config(args.env_id, {"checkpoint_every": 0, **overrides})
+        res = tr.train(args.env_id, cfg, out, seed=args.seed, steps=args.throughput_steps,
+                       progress=False)  # fmt: skip
+        return res.steps_per_second
+    except Exception as exc:
+        print(f"  {name} {overrides}: failed ({type(exc).__name__}: {exc})")
+        return float("nan")
+
+
+def _print_evaluation(args: Args, run, evals: dict[str, dict]) -> None:
+    from mimic_envs.evaluation import TRACKING_KEYS
+
     print(f"\n{args.env_id}: sb3-ppo trained {run.env_steps:,} steps in {run.seconds / 60:.1f} min")
     header = (
         f"{'policy':8s} {'imit/step':>10s} "
@@ -122,27 +193,6 @@ def main() -> None:
     print(
         f"(maximum imitation reward per step: {evals['ppo']['max_imitation_reward_per_step']:.3f})"
     )
-    print("\ntraining throughput (env steps/s, this machine; old path: SubprocVecEnv / SerialEnv /")
-    print("envs in turn, new path: the batched MimicVecEnv)")
-    for name, sps in throughput.items():
-        print(f"  {name:26s} {sps:10.0f}")
-    for name in paths:
-        o, n = throughput[f"{name} (old path)"], throughput[f"{name} (new path)"]
-        print(f"  {name:26s} new / old = {n / o:.2f}")
-
-    plot = _plot(out / "ppo" / "tb" / "progress.csv", args)
-    path = save_results(
-        "learning_curve",
-        dataclasses.asdict(args),
-        {
-            "ppo_steps": run.env_steps,
-            "ppo_seconds": run.seconds,
-            "evaluation": evals,
-            "throughput_steps_per_s": throughput,
-            "plot": str(plot) if plot else None,
-        },
-    )
-    print(f"\nresults: {path}")
 
 
 def _plot(progress_csv: Path, args: Args) -> Path | None:

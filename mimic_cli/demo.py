@@ -322,7 +322,7 @@ def run_demo(args: DemoArgs) -> dict[str, Any]:
     )
     print("\nFor a full-length run (hours on a workstation; the paper trains ~10k PPO iterations):")
     run = f"runs/{name}"
-    print(f"  mimic train {env_id} --trainer sb3-ppo --steps 50000000 --set n_envs=16 --out {run}")
+    print(f"  mimic train {env_id} --trainer sb3-ppo --steps 50000000 --out {run}")
     print(f"  mimic distill {env_id} --teacher {run}/policy --out {run}-student")
     print(f"  mimic eval {env_id} --policy {run}/policy --video {name}.mp4")
     print(f"Remove the demo's reference with: mimic remove {name} --robot {args.robot}")

@@ -43,7 +43,7 @@ def policy_record(policy: Path) -> dict[str, Any]:
     Raises:
         FileNotFoundError: the folder does not exist, or holds no policy.
     """
-    from mimic_envs.trainers import read_policy_info
+    from mimic_envs.trainers import policy_folder, read_policy_info
 
     if not policy.exists():
         raise FileNotFoundError(
@@ -51,7 +51,7 @@ def policy_record(policy: Path) -> dict[str, Any]:
             "(e.g. runs/trot) or its policy/ subfolder"
         )
     info = read_policy_info(policy)
-    run_config = Path(info["_dir"]).parent / "config.json"
+    run_config = policy_folder(policy).parent / "config.json"
     if run_config.is_file():
         try:
             run = json.loads(run_config.read_text())

@@ -93,15 +93,14 @@ def policy_ops(trainer: str, policy: Any) -> list[Op]:
     Raises:
         ValueError: a trainer whose policies this exporter does not know.
     """
-    if trainer == "dagger":  # normalize, MLP, clip to [-1, 1]
-        norm = {"sub": _f32(policy._mean), "div": _f32(policy._std), "clip": policy._clip}
-        return [Op("normalize", norm), *_mlp_ops(policy.net), Op("clip", {"low": -1, "high": 1})]
-    if trainer == "torchrl-ppo":  # normalize, MLP, loc half, tanh, affine to the action box
-        low, high = _f32(policy._low), _f32(policy._high)
-        norm = {"sub": _f32(policy._loc), "div": _f32(policy._scale), "clip": policy._clip}
+    if trainer in ("dagger", "torchrl-ppo"):  # TorchMLPPolicy: normalize, MLP, head
+        norm = {"sub": _f32(policy.obs_loc), "div": _f32(policy.obs_scale), "clip": policy.obs_clip}
+        ops = [Op("normalize", norm), *_mlp_ops(policy.net)]
+        if policy.head == "clip":  # dagger: clip to [-1, 1]
+            return [*ops, Op("clip", {"low": -1, "high": 1})]
+        low, high = _f32(policy.action_low), _f32(policy.action_high)  # loc half, tanh, affine
         return [
-            Op("normalize", norm),
-            *_mlp_ops(policy.net),
+            *ops,
             Op("take", {"n": policy.act_dim}),
             Op("tanh"),
             Op("affine", {"mul": (high - low) / 2.0, "add": (high + low) / 2.0}),
@@ -315,7 +314,7 @@ def export_policy(
     import gymnasium as gym
 
     import mimic_envs  # noqa: F401  (registers the env ids)
-    from mimic_envs.trainers import load_policy, read_policy_info
+    from mimic_envs.trainers import load_policy, policy_folder, read_policy_info
 
     if fmt not in FORMATS:
         raise ValueError(f"unknown export format {fmt!r}; supported: {', '.join(FORMATS)}")
@@ -325,7 +324,7 @@ def export_policy(
         if path.exists() and not overwrite:
             raise FileExistsError(f"{path} exists; pass --overwrite or choose another -o")
     info = read_policy_info(run_dir)
-    policy = load_policy(info["_dir"])
+    policy = load_policy(run_dir)
     env_id = info["env_id"]
     make_id = env_id if ":" in env_id else f"mimic_envs:{env_id}"
     env_kwargs = {**(info.get("env_kwargs") or {}), "obs_mode": info["obs_mode"]}
@@ -352,7 +351,7 @@ def export_policy(
         "env_kwargs": env_kwargs,
         "trainer": info["trainer"],
         "obs_mode": info["obs_mode"],
-        "source": str(info["_dir"]),
+        "source": str(policy_folder(run_dir)),
         **deployment,
     }  # fmt: skip
     write_json_atomic(desc_path, payload)

@@ -71,7 +71,13 @@ def go2_policy(tmp_path_factory):
     """A (barely) trained Go2 trot policy: the run folder of `mimic train`."""
     pytest.importorskip("stable_baselines3")
     run = tmp_path_factory.mktemp("runs") / "trot"
-    sets = ["n_envs=1", 'vec_env="dummy"', "n_steps=64", "batch_size=64", "n_epochs=1"]
+    sets = [
+        "num_envs=1",
+        'vec_env="serial"',
+        "num_steps=64",
+        "minibatch_size=64",
+        "update_epochs=1",
+    ]
     args = ["train", "MimicGo2-Trot-v0", "--steps", "64", "--out", str(run), "--no-progress"]
     assert main(args + [a for s in sets for a in ("--set", s)]) == 0
     return run

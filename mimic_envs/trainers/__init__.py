@@ -22,6 +22,7 @@ from mimic_envs.trainers.base import (
     Trainer,
     TrainResult,
     apply_overrides,
+    policy_folder,
     read_config_file,
     read_policy_info,
 )
@@ -44,6 +45,7 @@ __all__ = [
     "available_trainers",
     "get_trainer",
     "load_policy",
+    "policy_folder",
     "read_config_file",
     "read_policy_info",
 ]
@@ -94,5 +96,5 @@ def get_trainer(name: str) -> Trainer:
 
 def load_policy(policy_dir: str | Path) -> Policy:
     """Load a trained policy from its folder (or the run folder above it), whatever trainer."""
-    info = read_policy_info(policy_dir)
-    return get_trainer(info["trainer"]).load_policy(Path(info["_dir"]))
+    folder = policy_folder(policy_dir)
+    return get_trainer(read_policy_info(folder)["trainer"]).load_policy(folder)

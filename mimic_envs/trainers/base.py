@@ -40,6 +40,7 @@ __all__ = [
     "TrainResult",
     "Trainer",
     "apply_overrides",
+    "policy_folder",
     "read_config_file",
     "read_policy_info",
     "write_json_atomic",
@@ -106,22 +107,42 @@ class Trainer(ABC):
         env_kwargs: dict[str, Any] | None = None,
         progress: bool = True,
     ) -> TrainResult:
-        """Train on ``env_id`` and write the run folder (see the module docstring)."""
+        """Train on ``env_id`` and write the run folder (see the module docstring).
+
+        Args:
+            env_id: a registered Mimic id (``MimicGo2-Trot-v0``) or ``module:id``.
+            config: this trainer's config (:meth:`make_config`).
+            out_dir: the run folder.
+            seed: seeds the networks and the envs (robot i of the batched env: ``seed + i``).
+            steps: env steps (default ``config.total_steps``).
+            env_kwargs: keyword arguments of ``gym.make`` / ``gym.make_vec`` (a reward
+                override, a reference file, ``randomize``, ``group__field`` overrides); they
+                win per key over the config's ``env_kwargs`` field where it has one.
+            progress: show a progress bar.
+        """
 
     @abstractmethod
     def load_policy(self, policy_dir: Path) -> Policy:
-        """Load a policy this trainer wrote into ``policy_dir``."""
+        """Load a policy this trainer wrote into ``policy_dir`` (the folder of its
+        ``policy.json``; :func:`policy_folder` finds it from a run folder)."""
 
 
 def apply_overrides(cfg: Any, overrides: dict[str, Any], where: str = "config") -> Any:
     """Return a copy of dataclass ``cfg`` with ``overrides`` (nested dicts allowed) applied.
 
+    A config class may name its retired keys in a ``renamed_keys`` class attribute (old ->
+    new); such a key is refused with the new name, never mapped silently.
+
     Raises:
-        ValueError: an override names a field that does not exist (the message lists them).
+        ValueError: an override names a field that does not exist (the message lists them, or
+            names the key that replaced a retired one).
     """
     names = {f.name: f for f in dataclasses.fields(cfg)}
+    renamed = getattr(type(cfg), "renamed_keys", {})
     changes: dict[str, Any] = {}
     for key, value in overrides.items():
+        if key not in names and key in renamed:
+            raise ValueError(f"{where} key {key!r} was renamed: use {renamed[key]}")
         if key not in names:
             raise ValueError(f"unknown {where} key {key!r}; valid keys: {', '.join(sorted(names))}")
         current = getattr(cfg, key)
@@ -170,17 +191,24 @@ def write_policy_info(
     )
 
 
+def policy_folder(path: str | Path) -> Path:
+    """The policy folder of ``path``: ``path`` itself when it holds ``policy.json``, else its
+    ``policy/`` subfolder (``path`` is then a run folder).
+
+    Raises:
+        FileNotFoundError: neither holds a ``policy.json`` (the message says what to pass).
+    """
+    p = Path(path)
+    if (p / POLICY_FILE).is_file():
+        return p
+    if (p / "policy" / POLICY_FILE).is_file():
+        return p / "policy"
+    raise FileNotFoundError(
+        f"no {POLICY_FILE} in {path}; pass the --out folder of `mimic train` or its policy/ "
+        "subfolder"
+    )
+
+
 def read_policy_info(policy_dir: str | Path) -> dict[str, Any]:
     """Read ``policy.json`` of a policy folder (or of ``RUN/policy`` given the run folder)."""
-    p = Path(policy_dir)
-    if (p / "policy" / POLICY_FILE).is_file() and not (p / POLICY_FILE).is_file():
-        p = p / "policy"
-    f = p / POLICY_FILE
-    if not f.is_file():
-        raise FileNotFoundError(
-            f"no {POLICY_FILE} in {policy_dir}; pass the --out folder of `mimic train` or its "
-            "policy/ subfolder"
-        )
-    info = json.loads(f.read_text())
-    info["_dir"] = str(p)
-    return info
+    return json.loads((policy_folder(policy_dir) / POLICY_FILE).read_text())

@@ -8,49 +8,53 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import time
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
 import torch
-from torch import nn
 
-from mimic_envs.trainers.base import (
-    Policy,
-    Trainer,
-    TrainResult,
-    read_policy_info,
-    write_policy_info,
-    write_run_config,
-)
+from mimic_envs.trainers.base import Policy, Trainer, TrainResult, read_policy_info
 from mimic_envs.trainers.networks import build_mlp
-from mimic_envs.trainers.rollout_stats import RolloutStats, make_progress, progress_postfix
+from mimic_envs.trainers.rollout_stats import RolloutStats
+from mimic_envs.trainers.run_folder import RunFolder, env_make_id
+from mimic_envs.trainers.torch_policy import (
+    TorchMLPPolicy,
+    load_torch_policy,
+    policy_weights,
+    save_torch_policy,
+)
 
 WEIGHTS_FILE = "student.pt"
 
 
 @dataclass(frozen=True)
 class DAggerConfig:
-    """Hyperparameters of the ``dagger`` trainer (defaults sized for a 2-core CPU)."""
+    """Hyperparameters of the ``dagger`` trainer (defaults sized for a 2-core CPU); the names
+    it shares with the PPO trainers mean the same."""
+
+    renamed_keys: ClassVar[dict[str, str]] = {"n_envs": "num_envs", "batch_size": "minibatch_size"}
 
     teacher: str = ""
     """Teacher policy folder (its ``policy.json``; any trainer, ``obs_mode`` "teacher").
     Required: ``mimic train ENV --trainer dagger --teacher DIR``."""
     total_steps: int = 500_000
     """Environment steps to train for (``--steps`` overrides)."""
-    n_envs: int = 8
+    num_envs: int = 8
     """Robots rolled out together; teacher and student act on them as one batch."""
     vec_env: str = "batched"
     """``"batched"``: one :class:`~mimic_envs.envs.MimicVecEnv` (``gym.make_vec``, physics on
-    every core); ``"serial"``: the old path, ``n_envs`` ``gym.make`` envs stepped in turn."""
+    every core); ``"serial"``: the old path, ``num_envs`` ``gym.make`` envs stepped in turn."""
     num_threads: int | None = None
     """Physics threads of the batched env (None: every usable core)."""
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    """Keyword arguments of ``gym.make`` / ``gym.make_vec``; they override the teacher's
+    recorded ones, and the ``env_kwargs`` argument of ``train()`` wins over both."""
     rollout_steps: int = 512
-    """Steps per env per DAgger iteration (``n_envs * rollout_steps`` env steps each)."""
+    """Steps per env per DAgger iteration (``num_envs * rollout_steps`` env steps each)."""
     beta_decay_iterations: int = 10
     """beta, the probability that an env step executes the teacher's action, falls linearly
     from 1 at iteration 0 to 0 at this iteration and stays 0 (0: the student acts from the
@@ -60,7 +64,7 @@ class DAggerConfig:
     bc_epochs: int = 2
     """Behaviour-cloning passes over the aggregated dataset after each rollout (its cost grows
     with the dataset: at 100k rows, 2 passes take about as long as a 4k-step rollout)."""
-    batch_size: int = 512
+    minibatch_size: int = 512
     """Minibatch size of behaviour cloning."""
     learning_rate: float = 5e-4
     """Adam step size."""
@@ -70,8 +74,10 @@ class DAggerConfig:
     """Standardize the student input with the mean/std of the aggregated data (saved)."""
     obs_clip: float = 10.0
     """Normalized observations are clipped to +-this."""
+    time_budget_s: float | None = None
+    """Stop after this much wall-clock training time, s (None: train for all the steps)."""
     checkpoint_every: int = 100_000
-    """Save the student every this many env steps (0: only the final policy)."""
+    """Save the student to ``checkpoints/`` every this many env steps (0: only the final)."""
     torch_threads: int = 2
     """Torch intra-op threads (rollouts and cloning take turns, so both cores)."""
     device: str = "cpu"
@@ -114,26 +120,6 @@ class AggregatedDataset:
         return mean.astype(np.float32), np.maximum(np.sqrt(var), floor).astype(np.float32)
 
 
-class DAggerPolicy:
-    """A DAgger student: normalize, MLP, clip to [-1, 1]; acts on ``obs_mode="student"`` obs."""
-
-    def __init__(self, policy_dir: Path, info: dict[str, Any]) -> None:
-        self.env_id: str = info["env_id"]
-        self.obs_mode: str = info["obs_mode"]
-        w = torch.load(policy_dir / WEIGHTS_FILE, map_location="cpu", weights_only=True)
-        self.net = build_mlp(int(w["obs_dim"]), tuple(w["hidden_sizes"]), int(w["act_dim"]))
-        self.net.load_state_dict(w["state_dict"])
-        self.net.eval()
-        self._mean, self._std, self._clip = w["obs_mean"], w["obs_std"], float(w["obs_clip"])
-
-    @torch.no_grad()
-    def act(self, obs: Any) -> np.ndarray:
-        """Action for one student observation or a batch with a leading axis."""
-        x = torch.as_tensor(np.asarray(obs, dtype=np.float32))
-        x = ((x - self._mean) / self._std).clamp(-self._clip, self._clip)
-        return self.net(x).clamp(-1.0, 1.0).numpy()
-
-
 class DAggerTrainer(Trainer):
     """DAgger (Ross et al. 2011) from a privileged teacher to a deployable student.
 
@@ -142,7 +128,7 @@ class DAggerTrainer(Trainer):
     gravity instead of orientation quaternions, no privileged block, and a 50-step
     proprioceptive history, which the env already stacks). Each iteration:
 
-    1. Roll out ``n_envs`` envs in ``obs_mode="dict"`` for ``rollout_steps`` steps. At every
+    1. Roll out ``num_envs`` envs in ``obs_mode="dict"`` for ``rollout_steps`` steps. At every
        step the teacher labels its observation with ``a_hat = teacher.act(obs["teacher"])``
        and the student proposes ``a = student(obs["student"])``; each env executes ``a_hat``
        with probability beta, else ``a``. beta falls from 1 (iteration 0 is plain behaviour
@@ -175,16 +161,11 @@ class DAggerTrainer(Trainer):
         env_kwargs: dict[str, Any] | None = None,
         progress: bool = True,
     ) -> TrainResult:
-        from torch.utils.tensorboard import SummaryWriter
-
         teacher, teacher_info = _load_teacher(config.teacher)
-
-        # ---- run folder, seeding ----------------------------------------------------------
-        out_dir = Path(out_dir)
-        total = int(steps if steps is not None else config.total_steps)
-        config = dataclasses.replace(config, total_steps=total)
         if config.vec_env not in ("batched", "serial"):
             raise ValueError(f"vec_env must be 'batched' or 'serial', got {config.vec_env!r}")
+
+        # ---- run folder, seeding; env kwargs: the teacher's, the config's, the caller's -----
         inherited = dict(teacher_info.get("env_kwargs") or {})
         inherited.pop("obs_mode", None)
         if teacher_info["env_id"].split(":")[-1] != env_id.split(":")[-1]:
@@ -194,33 +175,38 @@ class DAggerTrainer(Trainer):
                 stacklevel=2,
             )
             inherited = {}
-        env_kwargs = {**inherited, **(env_kwargs or {}), "obs_mode": "dict"}
-        write_run_config(out_dir, self.name, env_id, seed, total, config, env_kwargs=env_kwargs)
-        torch.manual_seed(seed)
+        env_kwargs = {**inherited, **config.env_kwargs, **(env_kwargs or {}), "obs_mode": "dict"}
+        config = dataclasses.replace(config, env_kwargs={})  # merged into env_kwargs above
+        run = RunFolder(self.name, env_id, out_dir, config, seed=seed, steps=steps,
+                        env_kwargs=env_kwargs, progress=progress)  # fmt: skip
+        config = run.config
+        per_iter = config.num_envs * config.rollout_steps
+        n_iters = max(1, math.ceil(run.total / per_iter))
+        run.start(bar_total=n_iters * per_iter)
         rng = np.random.default_rng(seed)
         torch.set_num_threads(config.torch_threads)
         device = torch.device(config.device)
 
         # ---- environments (in-process; teacher and student act on all of them at once) -----
-        make_id = env_id if ":" in env_id else f"mimic_envs:{env_id}"
+        make_id = env_make_id(env_id)
         if config.vec_env == "batched":
             envs: Any = gym.make_vec(
                 make_id,
-                num_envs=config.n_envs,
+                num_envs=config.num_envs,
                 num_threads=config.num_threads,
                 vectorization_mode="vector_entry_point",
                 **env_kwargs,
             )
         else:
-            envs = _SerialEnvs([gym.make(make_id, **env_kwargs) for _ in range(config.n_envs)])
+            envs = _SerialEnvs([gym.make(make_id, **env_kwargs) for _ in range(config.num_envs)])
         obs, _ = envs.reset(seed=seed)
         act_dim = envs.single_action_space.shape[0]
         obs_dim = obs["student"].shape[1]
         labels = np.asarray(teacher.act(obs["teacher"]), np.float32)
-        if labels.size != config.n_envs * act_dim:
+        if labels.size != config.num_envs * act_dim:
             envs.close()
             raise ValueError(
-                f"teacher {config.teacher} returned {labels.size // config.n_envs} action "
+                f"teacher {config.teacher} returned {labels.size // config.num_envs} action "
                 f"values per observation but {env_id} expects {act_dim}; was it trained for "
                 "another robot?"
             )
@@ -231,8 +217,6 @@ class DAggerTrainer(Trainer):
             student[-1].weight.mul_(0.01)
             student[-1].bias.zero_()
         optim = torch.optim.Adam(student.parameters(), lr=config.learning_rate)
-        per_iter = config.n_envs * config.rollout_steps
-        n_iters = max(1, math.ceil(total / per_iter))
         dataset = AggregatedDataset(min(config.dataset_size, n_iters * per_iter), obs_dim, act_dim)
         obs_mean = torch.zeros(obs_dim, device=device)
         obs_std = torch.ones(obs_dim, device=device)
@@ -240,13 +224,18 @@ class DAggerTrainer(Trainer):
         def normalize(x: torch.Tensor) -> torch.Tensor:
             return ((x - obs_mean) / obs_std).clamp(-config.obs_clip, config.obs_clip)
 
-        writer = SummaryWriter(str(out_dir / "tb"))
+        def weights() -> dict[str, Any]:
+            return policy_weights(
+                student,
+                head="clip",
+                obs_loc=obs_mean,
+                obs_scale=obs_std,
+                obs_clip=config.obs_clip,
+                hidden_sizes=config.hidden_sizes,
+            )
+
         stats = RolloutStats()
-        bar = make_progress(n_iters * per_iter, f"dagger {env_id}", enabled=progress)
-        ckpt_dir, next_ckpt = out_dir / "checkpoints", config.checkpoint_every or None
-        last: dict[str, float] = {}
-        env_steps = 0
-        t0 = time.perf_counter()
+        run.start_clock()  # steps/s and the time budget count from here
         try:
             for it in range(n_iters):
                 # ALGO LOGIC: roll out the beta-mixture, teacher labels every visited state
@@ -259,18 +248,17 @@ class DAggerTrainer(Trainer):
                 for _ in range(config.rollout_steps):
                     student_obs = obs["student"]
                     labels = teacher.act(obs["teacher"])
-                    labels = np.asarray(labels, np.float32).reshape(config.n_envs, act_dim)
+                    labels = np.asarray(labels, np.float32).reshape(config.num_envs, act_dim)
                     with torch.no_grad():
                         own = student(normalize(torch.as_tensor(student_obs, device=device)))
                         own = own.clamp(-1.0, 1.0).cpu().numpy()
                     sq_err += float(np.square(own - labels).sum())
-                    use_teacher = rng.random(config.n_envs) < beta
+                    use_teacher = rng.random(config.num_envs) < beta
                     actions = np.where(use_teacher[:, None], labels, own)
                     dataset.add(student_obs, labels)
                     obs, rewards, term, trunc, info = envs.step(actions)
                     stats.add_batch(info, rewards, term | trunc)
-                    env_steps += config.n_envs
-                    bar.update(config.n_envs)
+                    run.advance(config.num_envs)
 
                 # ALGO LOGIC: behaviour cloning on the aggregated dataset
                 if config.normalize_obs:
@@ -283,8 +271,8 @@ class DAggerTrainer(Trainer):
                 loss_sum, n_batches = 0.0, 0
                 for _ in range(config.bc_epochs):
                     perm = torch.randperm(dataset.size)
-                    for start in range(0, dataset.size, config.batch_size):
-                        idx = perm[start : start + config.batch_size]
+                    for start in range(0, dataset.size, config.minibatch_size):
+                        idx = perm[start : start + config.minibatch_size]
                         x = normalize(x_all[idx].to(device))
                         y = y_all[idx].to(device)
                         loss = (student(x) - y).square().sum(-1).mean()  # ||a - a_hat||^2
@@ -294,57 +282,38 @@ class DAggerTrainer(Trainer):
                         loss_sum += float(loss.detach())
                         n_batches += 1
 
-                # logging
+                # logging, checkpoints, time budget
                 scalars = stats.flush()
                 scalars["losses/bc"] = loss_sum / max(n_batches, 1)
                 scalars["losses/rollout_mse"] = sq_err / per_iter
                 scalars["charts/beta"] = beta
                 scalars["charts/dataset_size"] = float(dataset.size)
-                scalars["perf/steps_per_sec"] = env_steps / (time.perf_counter() - t0)
-                for key, value in scalars.items():
-                    writer.add_scalar(key, value, env_steps)
-                last.update(scalars)
-                bar.set_postfix(**progress_postfix(last), bc=f"{scalars['losses/bc']:.4f}",
-                                beta=f"{beta:.2f}")  # fmt: skip
-                if next_ckpt and env_steps >= next_ckpt:
-                    _save_student(
-                        ckpt_dir / f"step_{env_steps}.pt", student, obs_mean, obs_std, config
-                    )
-                    next_ckpt += config.checkpoint_every
+                run.log(scalars, bc=f"{scalars['losses/bc']:.4f}", beta=f"{beta:.2f}")
+                if run.checkpoint_due():
+                    torch.save(weights(), run.checkpoint_path(".pt"))
+                if run.out_of_time():
+                    break
         finally:
-            bar.close()
-            writer.close()
+            run.close()
             envs.close()
-        seconds = time.perf_counter() - t0
-        _save_student(ckpt_dir / f"step_{env_steps}.pt", student, obs_mean, obs_std, config)
-        write_run_config(out_dir, self.name, env_id, seed, total, config, env_kwargs=env_kwargs,
-                         trained_steps=env_steps, seconds=seconds)  # fmt: skip
 
-        # ---- final policy: the student, obs_mode "student" ---------------------------------
-        policy_dir = out_dir / "policy"
-        _save_student(policy_dir / WEIGHTS_FILE, student, obs_mean, obs_std, config)
-        write_policy_info(
-            policy_dir,
-            self.name,
-            env_id,
-            "student",
+        # ---- final checkpoint and policy: the student, obs_mode "student" ------------------
+        torch.save(weights(), run.checkpoint_path(".pt"))
+        save_torch_policy(
+            run.policy_dir,
+            WEIGHTS_FILE,
+            weights(),
+            trainer=self.name,
+            env_id=env_id,
+            obs_mode="student",
             env_kwargs={**env_kwargs, "obs_mode": "student"},
             teacher=str(config.teacher),
-            architecture={
-                "obs_dim": obs_dim,
-                "act_dim": act_dim,
-                "hidden_sizes": list(config.hidden_sizes),
-                "activation": "elu",
-                "head": "linear, clipped to [-1, 1]",
-            },
             config=dataclasses.asdict(config),
         )
-        metrics = {**last, "perf/steps_per_sec": env_steps / max(seconds, 1e-9)}
-        return TrainResult(out_dir, policy_dir, env_steps, seconds, metrics)
+        return run.finish()
 
-    def load_policy(self, policy_dir: Path) -> DAggerPolicy:
-        info = read_policy_info(policy_dir)
-        return DAggerPolicy(Path(info["_dir"]), info)
+    def load_policy(self, policy_dir: Path) -> TorchMLPPolicy:
+        return load_torch_policy(policy_dir)
 
 
 class _SerialEnvs:
@@ -400,22 +369,3 @@ def _load_teacher(path: str) -> tuple[Policy, dict[str, Any]]:
             "sb3-ppo and torchrl-ppo)"
         )
     return load_policy(path), info
-
-
-def _save_student(
-    path: Path, net: nn.Module, mean: torch.Tensor, std: torch.Tensor, config: DAggerConfig
-) -> None:
-    first, last = net[0], net[-1]
-    path.parent.mkdir(parents=True, exist_ok=True)
-    torch.save(
-        {
-            "state_dict": {k: v.detach().cpu() for k, v in net.state_dict().items()},
-            "obs_dim": first.in_features,
-            "act_dim": last.out_features,
-            "hidden_sizes": list(config.hidden_sizes),
-            "obs_mean": mean.cpu(),
-            "obs_std": std.cpu(),
-            "obs_clip": config.obs_clip,
-        },
-        path,
-    )

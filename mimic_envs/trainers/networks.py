@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import torch
 from torch import nn
 
 
@@ -14,3 +15,17 @@ def build_mlp(n_in: int, hidden: tuple[int, ...], n_out: int) -> nn.Sequential:
         n_in = width
     layers.append(nn.Linear(n_in, n_out))
     return nn.Sequential(*layers)
+
+
+class Standardize(nn.Module):
+    """``clip((x - loc) / scale, -clip, clip)`` with fixed statistics (buffers, saved with the
+    module): the observation normalizer as the first layer of a network."""
+
+    def __init__(self, loc: torch.Tensor, scale: torch.Tensor, clip: float) -> None:
+        super().__init__()
+        self.register_buffer("loc", loc.detach().clone().float())
+        self.register_buffer("scale", scale.detach().clone().float())
+        self.clip = float(clip)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return ((x - self.loc) / self.scale).clamp(-self.clip, self.clip)

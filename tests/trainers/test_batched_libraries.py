@@ -46,7 +46,7 @@ def test_a_torchrl_collector_runs_on_the_batched_env(reference_path):
     import torch
     from torchrl.collectors import Collector
 
-    from mimic_envs.trainers.torchrl_ppo import METRIC_NAMES, make_batched_env
+    from mimic_envs.trainers.torchrl_env import METRIC_NAMES, make_batched_env
 
     env = make_batched_env(ENV_ID, {"reference": str(reference_path)}, 4)
     low, high = env.action_spec.space.low, env.action_spec.space.high
@@ -65,7 +65,7 @@ def test_run_folder_records_trained_steps_and_writes_a_checkpoint(reference_path
     from mimic_envs.trainers import get_trainer
 
     tr = get_trainer("sb3-ppo")
-    cfg = tr.make_config(ENV_ID, {"n_envs": 4, "n_steps": 32, "batch_size": 64, "n_epochs": 1,
+    cfg = tr.make_config(ENV_ID, {"num_envs": 4, "num_steps": 32, "minibatch_size": 64, "update_epochs": 1,
                                   "checkpoint_every": 0})  # fmt: skip
     run = tr.train(ENV_ID, cfg, tmp_path / "run", steps=256, progress=False,
                    env_kwargs={"reference": str(reference_path)})  # fmt: skip

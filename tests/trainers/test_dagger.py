@@ -13,11 +13,11 @@ from mimic_envs.trainers.dagger import AggregatedDataset, DAggerConfig
 
 ENV_ID = "MimicGo2-Custom-v0"
 SMALL = {
-    "n_envs": 2,
+    "num_envs": 2,
     "rollout_steps": 128,
     "beta_decay_iterations": 4,
     "bc_epochs": 2,
-    "batch_size": 128,
+    "minibatch_size": 128,
     "hidden_sizes": (64, 64),
     "checkpoint_every": 0,
 }
@@ -30,11 +30,11 @@ def teacher_dir(tmp_path_factory, reference_path):
     config = sb3.make_config(
         ENV_ID,
         {
-            "n_envs": 1,
-            "vec_env": "dummy",
-            "n_steps": 256,
-            "batch_size": 64,
-            "net_arch": (64, 64),
+            "num_envs": 1,
+            "vec_env": "serial",
+            "num_steps": 256,
+            "minibatch_size": 64,
+            "hidden_sizes": (64, 64),
             "checkpoint_every": 0,
         },
     )
@@ -136,7 +136,7 @@ def test_cli_teacher_flag_sets_the_config(teacher_dir, tmp_path, capsys):
         str(out),
         "--no-progress",
         "--set",
-        "n_envs=1",
+        "num_envs=1",
         "--set",
         "rollout_steps=128",
         "--set",

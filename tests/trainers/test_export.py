@@ -30,8 +30,8 @@ EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "run_onnx_policy.py
 def teacher_dir(tmp_path_factory, reference_path) -> Path:
     """A barely trained sb3-ppo teacher on the sway reference (observation normalization on)."""
     sb3 = trainers.get_trainer("sb3-ppo")
-    overrides = {"n_envs": 1, "vec_env": "dummy", "n_steps": 256, "batch_size": 64,
-                 "net_arch": (64, 64), "checkpoint_every": 0}  # fmt: skip
+    overrides = {"num_envs": 1, "vec_env": "serial", "num_steps": 256, "minibatch_size": 64,
+                 "hidden_sizes": (64, 64), "checkpoint_every": 0}  # fmt: skip
     out = tmp_path_factory.mktemp("teacher")
     sb3.train(ENV_ID, sb3.make_config(ENV_ID, overrides), out, steps=512,
               env_kwargs={"reference": str(reference_path)}, progress=False)  # fmt: skip
@@ -42,8 +42,8 @@ def teacher_dir(tmp_path_factory, reference_path) -> Path:
 def student_dir(tmp_path_factory, teacher_dir) -> Path:
     """A DAgger student of that teacher (student observations: 50-step history)."""
     dagger = trainers.get_trainer("dagger")
-    overrides = {"n_envs": 1, "rollout_steps": 128, "beta_decay_iterations": 1, "bc_epochs": 1,
-                 "batch_size": 64, "hidden_sizes": (32, 32), "checkpoint_every": 0,
+    overrides = {"num_envs": 1, "rollout_steps": 128, "beta_decay_iterations": 1, "bc_epochs": 1,
+                 "minibatch_size": 64, "hidden_sizes": (32, 32), "checkpoint_every": 0,
                  "teacher": str(teacher_dir)}  # fmt: skip
     out = tmp_path_factory.mktemp("student")
     dagger.train(ENV_ID, dagger.make_config(ENV_ID, overrides), out, steps=256, progress=False)

@@ -27,12 +27,12 @@ def test_sb3_ppo_trains_and_eval_reports_every_metric(trot_file, tmp_path, capsy
     cfg = trainer.make_config(
         "MimicGo2-Custom-v0",
         {
-            "n_envs": 2,
-            "vec_env": "dummy",
-            "n_steps": 256,
-            "batch_size": 128,
-            "n_epochs": 2,
-            "net_arch": [64, 64],
+            "num_envs": 2,
+            "vec_env": "serial",
+            "num_steps": 256,
+            "minibatch_size": 128,
+            "update_epochs": 2,
+            "hidden_sizes": [64, 64],
         },
     )
     out = tmp_path / "run"
@@ -92,6 +92,6 @@ def test_sb3_ppo_trains_and_eval_reports_every_metric(trot_file, tmp_path, capsy
 
 def test_unknown_config_key_is_rejected():
     with pytest.raises(
-        ValueError, match=r"unknown trainer 'sb3-ppo' config key 'n_env'; valid keys: .*n_envs"
+        ValueError, match=r"unknown trainer 'sb3-ppo' config key 'n_env'; valid keys: .*num_envs"
     ):
         get_trainer("sb3-ppo").make_config("MimicGo2-Trot-v0", {"n_env": 3})

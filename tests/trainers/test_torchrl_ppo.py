@@ -7,16 +7,18 @@ import numpy as np
 import pytest
 
 from mimic_envs import trainers
-from mimic_envs.trainers.torchrl_ppo import METRIC_NAMES, TorchRLPPOConfig
+from mimic_envs.trainers.torchrl_env import METRIC_NAMES
+from mimic_envs.trainers.torchrl_ppo import TorchRLPPOConfig
 
 ENV_ID = "MimicGo2-Custom-v0"
 
 SMALL = {
-    "n_envs": 2,
-    "n_workers": 2,  # exercises the ParallelEnv path
-    "frames_per_batch": 1024,
+    "num_envs": 2,
+    "vec_env": "subproc",
+    "num_workers": 2,  # exercises the ParallelEnv path
+    "num_steps": 512,
     "minibatch_size": 256,
-    "epochs": 2,
+    "update_epochs": 2,
     "hidden_sizes": (64, 64),
     "obs_norm_steps": 200,
     "checkpoint_every": 1024,
@@ -85,8 +87,13 @@ def test_policy_loads_and_acts(run, reference_path):
 
 def test_bad_worker_split_is_a_clear_error(tmp_path):
     trainer = trainers.get_trainer("torchrl-ppo")
-    with pytest.raises(ValueError, match="multiple of n_workers"):
-        trainer.train(ENV_ID, TorchRLPPOConfig(n_envs=3, n_workers=2), tmp_path, steps=10)
+    with pytest.raises(ValueError, match="multiple of num_workers"):
+        trainer.train(
+            ENV_ID,
+            TorchRLPPOConfig(num_envs=3, num_workers=2, vec_env="subproc"),
+            tmp_path,
+            steps=10,
+        )
 
 
 def test_config_fields_are_documented():
@@ -94,7 +101,7 @@ def test_config_fields_are_documented():
 
     assert trainers.get_trainer("torchrl-ppo").config_class is TorchRLPPOConfig
     names = {f.name for f in dataclasses.fields(TorchRLPPOConfig)}
-    assert {"total_steps", "n_envs", "frames_per_batch", "hidden_sizes", "obs_mode"} <= names
+    assert {"total_steps", "num_envs", "num_steps", "hidden_sizes", "obs_mode"} <= names
 
 
 @pytest.mark.slow

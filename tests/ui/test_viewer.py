@@ -21,8 +21,8 @@ def tiny_run(tmp_path_factory):
     trainer = get_trainer("sb3-ppo")
     cfg = trainer.make_config(
         "MimicGo2-Custom-v0",
-        {"n_envs": 1, "vec_env": "dummy", "n_steps": 64, "batch_size": 64, "n_epochs": 1,
-         "net_arch": [16]},
+        {"num_envs": 1, "vec_env": "serial", "num_steps": 64, "minibatch_size": 64,
+         "update_epochs": 1, "hidden_sizes": [16]},
     )  # fmt: skip
     trainer.train(
         "MimicGo2-Custom-v0", cfg, root / "run", seed=0, steps=64,

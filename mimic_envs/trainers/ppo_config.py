@@ -1,0 +1,125 @@
+"""The PPO hyperparameters shared by ``sb3-ppo`` and ``torchrl-ppo``: one set of names.
+
+``mimic train ENV --set key=value`` takes the same keys whichever PPO trainer runs; each
+trainer maps them to its library's own names (CleanRL's names where CleanRL has one):
+
+================  ====================================  ========================================
+key               stable-baselines3 ``PPO``             torchrl
+================  ====================================  ========================================
+num_envs          ``n_envs`` of the vec env             batch size of the env
+num_steps         ``n_steps``                           ``frames_per_batch / num_envs``
+minibatch_size    ``batch_size``                        replay buffer ``batch_size``
+update_epochs     ``n_epochs``                          passes of the update loop
+learning_rate     ``learning_rate``                     ``Adam(lr=...)``
+gamma             ``gamma``                             ``GAE(gamma=...)``
+gae_lambda        ``gae_lambda``                        ``GAE(lmbda=...)``
+clip_coef         ``clip_range``                        ``ClipPPOLoss(clip_epsilon=...)``
+ent_coef          ``ent_coef``                          ``ClipPPOLoss(entropy_coeff=...)``
+vf_coef           ``vf_coef``                           ``ClipPPOLoss(critic_coeff=...)``
+max_grad_norm     ``max_grad_norm``                     ``clip_grad_norm_`` in the update loop
+target_kl         ``target_kl``                         the same early stop (1.5 x target_kl)
+init_std          ``log_std_init = log(init_std)``      ``biased_softplus_{init_std}`` scale
+hidden_sizes      ``net_arch`` (pi and vf)              ``build_mlp`` of actor and critic
+normalize_obs     ``VecNormalize`` (running mean/std)   fixed mean/std of a warm-up rollout
+obs_clip          ``VecNormalize(clip_obs=...)``        clip of the normalized observation
+================  ====================================  ========================================
+
+The library names are refused with the new key named (:data:`RENAMED_PPO_KEYS`), so an old
+``--set n_envs=16`` fails with one line instead of being ignored or silently mapped.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+__all__ = ["RENAMED_PPO_KEYS", "PPOConfig"]
+
+RENAMED_PPO_KEYS: dict[str, str] = {
+    "n_envs": "num_envs",
+    "n_steps": "num_steps",
+    "frames_per_batch": "num_steps (frames_per_batch = num_envs * num_steps)",
+    "batch_size": "minibatch_size",
+    "n_epochs": "update_epochs",
+    "epochs": "update_epochs",
+    "clip_range": "clip_coef",
+    "clip_epsilon": "clip_coef",
+    "entropy_coef": "ent_coef",
+    "critic_coef": "vf_coef",
+    "log_std_init": "init_std (the standard deviation itself: init_std = exp(log_std_init))",
+    "net_arch": "hidden_sizes",
+    "n_workers": "num_workers",
+}
+"""Old library-specific key -> the shared key that replaced it."""
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """PPO hyperparameters of ``sb3-ppo`` and ``torchrl-ppo`` (defaults sized for a 2-core CPU).
+
+    Each trainer's config class derives from this one and may change a default (said in its
+    docstring) or add a field its library needs; the names here mean the same in both.
+    """
+
+    renamed_keys: ClassVar[dict[str, str]] = RENAMED_PPO_KEYS
+
+    total_steps: int = 2_000_000
+    """Environment steps to train for (``--steps`` overrides)."""
+    num_envs: int = 64
+    """Robots simulated together (one batched env with ``vec_env="batched"``). Measured on
+    the 2-core development machine (shared with other jobs, so noisy), sb3-ppo, 20k steps
+    each: 8 -> 2.1k, 16 -> 3.0k, 32 -> 4.1k, 64 -> 4.3k env steps/s."""
+    vec_env: str = "batched"
+    """``"batched"``: every robot in one :class:`~mimic_envs.envs.MimicVecEnv` (``gym.make_vec``,
+    physics on every core); ``"serial"``: the old path, one ``gym.make`` env per robot
+    stepped in turn in this process (SB3 ``DummyVecEnv``, torchrl ``SerialEnv``);
+    ``"subproc"``: one process per robot (SB3 ``SubprocVecEnv``) or ``num_workers``
+    processes (torchrl ``ParallelEnv``)."""
+    num_threads: int | None = None
+    """Physics threads of the batched env (None: every usable core)."""
+    obs_mode: str = "teacher"
+    """Env observation mode the policy sees."""
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    """Keyword arguments of ``gym.make`` / ``gym.make_vec`` (e.g. ``{"reward": ...}``,
+    ``{"reference": "ref.npz"}``); the ``env_kwargs`` argument of ``train()`` wins per key."""
+    num_steps: int = 128
+    """Rollout length per robot between updates (x num_envs = the PPO batch)."""
+    minibatch_size: int = 512
+    """Minibatch size of the PPO update."""
+    update_epochs: int = 5
+    """Passes over each rollout."""
+    learning_rate: float = 3e-4
+    """Adam step size."""
+    gamma: float = 0.99
+    """Discount factor (50 Hz control: a 2 s horizon)."""
+    gae_lambda: float = 0.95
+    """GAE lambda."""
+    clip_coef: float = 0.2
+    """PPO surrogate clipping."""
+    ent_coef: float = 0.0
+    """Entropy bonus weight."""
+    vf_coef: float = 0.5
+    """Value-loss weight."""
+    max_grad_norm: float = 1.0
+    """Gradient clipping."""
+    target_kl: float | None = 0.03
+    """Stop an update's epochs once the approximate KL exceeds 1.5 x this (None: never)."""
+    init_std: float = 0.1
+    """Initial standard deviation of the Gaussian policy, in action units: small exploration
+    noise as in DeepMimic (the default action scale reaches the whole joint range, so 0.1 is
+    already 0.1-0.36 rad; with 0.37 the robot falls within 0.4 s and PPO first learns to end
+    episodes)."""
+    hidden_sizes: tuple[int, ...] = (256, 256, 128)
+    """Hidden layers of actor and critic, ELU (our choice: the paper gives no sizes)."""
+    normalize_obs: bool = True
+    """Standardize observations (saved with the policy)."""
+    obs_clip: float = 10.0
+    """Normalized observations are clipped to +-this."""
+    time_budget_s: float | None = None
+    """Stop after this much wall-clock training time, s (None: train for all the steps)."""
+    checkpoint_every: int = 200_000
+    """Save a checkpoint to ``checkpoints/`` every this many env steps (0: only the final)."""
+    torch_threads: int = 1
+    """Torch intra-op threads of the learner (the physics threads use the cores)."""
+    device: str = "cpu"
+    """Torch device of the learner."""

@@ -1,0 +1,224 @@
+"""The run folder every built-in trainer writes, and the bookkeeping around its training loop.
+
+:class:`RunFolder` does what each trainer did by hand: ``config.json`` (written at the start
+with the steps asked for, rewritten at the end with ``trained_steps`` and ``seconds``),
+seeding, the TensorBoard writer, the progress bar, the checkpoint schedule, the time budget,
+the final policy folder and the :class:`~mimic_envs.trainers.base.TrainResult`. Layout::
+
+    DIR/config.json                 trainer, env id, seed, steps, trained_steps, seconds, config
+    DIR/tb/                         TensorBoard scalars
+    DIR/checkpoints/step_<N>.<ext>  every ``checkpoint_every`` env steps, and the final one
+    DIR/policy/                     the final policy: policy.json + the trainer's weight files
+
+A trainer's ``train()`` then reads::
+
+    run = RunFolder(self.name, env_id, out_dir, config, seed=seed, steps=steps,
+                    env_kwargs=env_kwargs, progress=progress)
+    ...build envs and networks...
+    run.start_clock()
+    for batch in ...:
+        run.advance(n)                       # progress bar, env-step count
+        run.log(scalars)                     # TensorBoard + progress-bar figures
+        if run.checkpoint_due():
+            save(run.checkpoint_path(".pt"))
+        if run.out_of_time():
+            break
+    save(run.checkpoint_path(".pt"))         # the final one
+    save_policy(run.policy_dir)
+    return run.finish(metrics)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import random
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mimic_envs.trainers.base import TrainResult, write_run_config
+from mimic_envs.trainers.rollout_stats import make_progress, progress_postfix
+
+__all__ = ["RunFolder", "env_make_id", "seed_everything"]
+
+
+def seed_everything(seed: int) -> None:
+    """Seed Python's, numpy's global and torch's generators (torch only when imported)."""
+    import sys
+
+    random.seed(seed)
+    np.random.seed(seed % 2**32)
+    if "torch" in sys.modules:
+        sys.modules["torch"].manual_seed(seed)
+
+
+def env_make_id(env_id: str) -> str:
+    """The id to pass to ``gym.make``: ``mimic_envs:<id>`` unless a module is named."""
+    return env_id if ":" in env_id else f"mimic_envs:{env_id}"
+
+
+class RunFolder:
+    """One training run: its folder, its configuration and its clock.
+
+    Args:
+        trainer: trainer name recorded in ``config.json``.
+        env_id: the env trained on.
+        out_dir: run folder (created).
+        config: the trainer's config dataclass; ``total_steps`` is replaced by ``steps``
+            when given, and ``checkpoint_every`` / ``time_budget_s`` are read from it when
+            it has them.
+        seed: seeds Python, numpy and torch (:func:`seed_everything`).
+        steps: env steps asked for (default ``config.total_steps``).
+        env_kwargs: env keyword arguments, recorded in ``config.json``; the config's own
+            ``env_kwargs`` field (when it has one) supplies the defaults.
+        progress: show a progress bar.
+        tensorboard: open a :class:`torch.utils.tensorboard.SummaryWriter` on ``tb/`` (a
+            trainer whose library logs itself, as SB3 does, passes False).
+    """
+
+    def __init__(
+        self,
+        trainer: str,
+        env_id: str,
+        out_dir: str | Path,
+        config: Any,
+        *,
+        seed: int = 0,
+        steps: int | None = None,
+        env_kwargs: dict[str, Any] | None = None,
+        progress: bool = True,
+        tensorboard: bool = True,
+    ) -> None:
+        self.trainer, self.env_id, self.seed = trainer, env_id, seed
+        self.out_dir = Path(out_dir)
+        self.total = int(steps if steps is not None else config.total_steps)
+        if self.total <= 0:
+            raise ValueError(f"steps must be a positive number of env steps, got {self.total}")
+        self.config = dataclasses.replace(config, total_steps=self.total)
+        self.env_kwargs = {**getattr(config, "env_kwargs", {}), **(env_kwargs or {})}
+        self.env_steps = 0
+        """Env steps trained so far (:meth:`advance` adds)."""
+        self.last: dict[str, float] = {}
+        """The latest value of every scalar logged."""
+        self._every = int(getattr(config, "checkpoint_every", 0) or 0)
+        self._next_ckpt = self._every or None
+        self._budget = getattr(config, "time_budget_s", None)
+        self._progress = progress
+        self._bar: Any = None
+        self.writer: Any = None
+        self._tensorboard = tensorboard
+        self.t0 = time.perf_counter()
+
+    @property
+    def tb_dir(self) -> Path:
+        return self.out_dir / "tb"
+
+    @property
+    def checkpoint_dir(self) -> Path:
+        return self.out_dir / "checkpoints"
+
+    @property
+    def policy_dir(self) -> Path:
+        """``DIR/policy`` (created on first use)."""
+        path = self.out_dir / "policy"
+        path.mkdir(parents=True, exist_ok=True)
+        return path
+
+    def start(self, bar_total: int | None = None) -> RunFolder:
+        """Write ``config.json``, seed, open the writer and the progress bar.
+
+        ``bar_total``: the progress bar's length when the loop runs past the steps asked for
+        (whole batches).
+        """
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        self._write_config()
+        seed_everything(self.seed)
+        if self._tensorboard:
+            from torch.utils.tensorboard import SummaryWriter
+
+            self.writer = SummaryWriter(str(self.tb_dir))
+        self._bar = make_progress(
+            bar_total or self.total, f"{self.trainer} {self.env_id}", enabled=self._progress
+        )
+        self.start_clock()
+        return self
+
+    def start_clock(self) -> None:
+        """Restart the clock of :attr:`seconds` (steps/s, ``seconds`` in ``config.json``) and
+        of the time budget: call it where the training loop begins, after building the envs
+        and networks."""
+        self.t0 = time.perf_counter()
+
+    def advance(self, n: int) -> None:
+        """Count ``n`` more env steps."""
+        self.env_steps += int(n)
+        if self._bar is not None:
+            self._bar.update(int(n))
+
+    @property
+    def seconds(self) -> float:
+        """Wall-clock seconds since :meth:`start_clock`."""
+        return time.perf_counter() - self.t0
+
+    @property
+    def steps_per_second(self) -> float:
+        return self.env_steps / max(self.seconds, 1e-9)
+
+    def log(self, scalars: dict[str, float], **postfix: str) -> None:
+        """Write ``scalars`` at the current env step (plus ``perf/steps_per_sec``) and show
+        the progress-bar figures (:func:`progress_postfix`, plus ``postfix``)."""
+        scalars = {**scalars, "perf/steps_per_sec": self.steps_per_second}
+        if self.writer is not None:
+            for key, value in scalars.items():
+                self.writer.add_scalar(key, value, self.env_steps)
+        self.last.update(scalars)
+        self.set_postfix(**postfix)
+
+    def set_postfix(self, **postfix: str) -> None:
+        """Refresh the progress bar's figures from :attr:`last`."""
+        if self._bar is not None:
+            self._bar.set_postfix(**progress_postfix(self.last), **postfix)
+
+    def checkpoint_due(self, env_steps: int | None = None) -> bool:
+        """True once per ``checkpoint_every`` env steps (never when it is 0)."""
+        steps = self.env_steps if env_steps is None else env_steps
+        if self._next_ckpt is None or steps < self._next_ckpt:
+            return False
+        while self._next_ckpt <= steps:
+            self._next_ckpt += self._every
+        return True
+
+    def checkpoint_path(self, suffix: str, env_steps: int | None = None) -> Path:
+        """``checkpoints/step_<N><suffix>`` (the folder created)."""
+        self.checkpoint_dir.mkdir(parents=True, exist_ok=True)
+        steps = self.env_steps if env_steps is None else env_steps
+        return self.checkpoint_dir / f"step_{steps}{suffix}"
+
+    def out_of_time(self) -> bool:
+        """True once the config's ``time_budget_s`` (if any) is spent."""
+        return self._budget is not None and self.seconds > self._budget
+
+    def close(self) -> None:
+        """Close the progress bar and the writer (safe to call twice)."""
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
+        if self.writer is not None:
+            self.writer.close()
+            self.writer = None
+
+    def finish(self, metrics: dict[str, float] | None = None) -> TrainResult:
+        """Rewrite ``config.json`` with the steps trained and the time, close, and return the
+        result (``metrics``: the final figures; default the last logged ones)."""
+        seconds = self.seconds
+        self.close()
+        self._write_config(trained_steps=self.env_steps, seconds=seconds)
+        figures = {**(self.last if metrics is None else metrics)}
+        figures["perf/steps_per_sec"] = self.env_steps / max(seconds, 1e-9)
+        return TrainResult(self.out_dir, self.out_dir / "policy", self.env_steps, seconds, figures)
+
+    def _write_config(self, **extra: Any) -> None:
+        write_run_config(self.out_dir, self.trainer, self.env_id, self.seed, self.total,
+                         self.config, env_kwargs=self.env_kwargs, **extra)  # fmt: skip
