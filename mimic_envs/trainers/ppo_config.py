@@ -66,9 +66,8 @@ class PPOConfig:
     total_steps: int = 2_000_000
     """Environment steps to train for (``--steps`` overrides)."""
     num_envs: int = 64
-    """Robots simulated together (one batched env with ``vec_env="batched"``). Measured on
-    the 2-core development machine (shared with other jobs, so noisy), sb3-ppo, 20k steps
-    each: 8 -> 2.1k, 16 -> 3.0k, 32 -> 4.1k, 64 -> 4.3k env steps/s."""
+    """Robots simulated together (one batched env with ``vec_env="batched"``); each trainer's
+    config docstring gives the figures its default was chosen from."""
     vec_env: str = "batched"
     """``"batched"``: every robot in one :class:`~mimic_envs.envs.MimicVecEnv` (``gym.make_vec``,
     physics on every core); ``"serial"``: the old path, one ``gym.make`` env per robot

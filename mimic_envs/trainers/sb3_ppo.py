@@ -34,6 +34,10 @@ class SB3PPOConfig(PPOConfig):
     2048 env steps (64 robots x 32 steps) with 512-step minibatches, as before the shared
     names."""
 
+    num_envs: int = 64
+    """Robots in the batched env. Measured on the 2-core development machine (shared, noisy),
+    20k steps each at the same 2048-step batch: 8 -> 2.1k, 16 -> 3.0k, 32 -> 4.1k,
+    64 -> 4.3k env steps/s (the previous default was 16)."""
     num_steps: int = 32
     """Rollout length per robot between updates (x num_envs = the PPO batch)."""
 

@@ -69,6 +69,12 @@ class TorchRLPPOConfig(PPOConfig):
     own. The PPO batch stays 4096 env steps (64 robots x 64 steps) with 1024-step minibatches,
     as before the shared names; ``target_kl`` is off by default (it was never used here)."""
 
+    num_envs: int = 64
+    """Robots in the batched env. Measured on the 2-core development machine while it was
+    shared (load average 13-16 on 2 cores, so +-50 %), 16k-step runs at the same 4096-step
+    batch, two alternating runs each: 32 robots x 128 steps -> 348 / 398 env steps/s,
+    64 x 64 -> 309 / 622, 128 x 32 -> 500 / 609. 64 and 128 tie within that noise; 64 keeps
+    rollouts of 1.3 s per robot, twice 128's."""
     num_steps: int = 64
     """Rollout length per robot between updates (x num_envs = ``frames_per_batch``)."""
     minibatch_size: int = 1024
@@ -201,6 +207,7 @@ class TorchRLPPOTrainer(Trainer):
             frames_per_batch=fpb,
             total_frames=n_batches * fpb,
             auto_register_policy_transforms=False,  # the MLP policy keeps no recurrent state
+            track_traj_ids=False,  # nothing here splits trajectories: skip the per-step ids
         )
 
         def save_checkpoint(path: Path) -> None:
