@@ -35,9 +35,12 @@ class SB3PPOConfig(PPOConfig):
     names."""
 
     num_envs: int = 64
-    """Robots in the batched env. Measured on the 2-core development machine (shared, noisy),
-    20k steps each at the same 2048-step batch: 8 -> 2.1k, 16 -> 3.0k, 32 -> 4.1k,
-    64 -> 4.3k env steps/s (the previous default was 16)."""
+    """Robots in the batched env. Measured on the 2-core development machine while it was
+    shared (load average 12-13 on 2 cores, so noisy), 8k-step runs at the same 2048-step
+    batch, two alternating runs each: 16 robots x 128 steps (the previous default) -> 879 /
+    699 env steps/s, 64 x 32 -> 1612 / 1378, 128 x 16 -> 1399 / 1731; an earlier quieter
+    sweep gave 16 -> 3.0k, 32 -> 4.1k, 64 -> 4.3k. 64 and 128 tie within the noise; 64 keeps
+    rollouts of 0.64 s per robot, twice 128's."""
     num_steps: int = 32
     """Rollout length per robot between updates (x num_envs = the PPO batch)."""
 
