@@ -23,7 +23,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="override one trainer config field (JSON value), e.g. --set n_envs=4",
+        help="override one trainer config field (JSON value), e.g. --set num_envs=4",
     )
     p.add_argument(
         "--env-arg",
