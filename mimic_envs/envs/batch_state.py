@@ -19,6 +19,11 @@ from typing import Any
 
 import numpy as np
 
+from mimic_envs.robots import LEG_JOINTS, LEGS
+
+NUM_LEG_JOINTS = len(LEGS) * len(LEG_JOINTS)
+"""Leg joints of every robot (12): the leg-joint arrays' width, wheels excluded."""
+
 
 def array_namespace(x: Any) -> ModuleType:
     """The array module of ``x`` (the Python array API's ``__array_namespace__``)."""
@@ -111,6 +116,21 @@ class BatchState:
     def joint_vel_error(self) -> Any:
         """(N, 12 + wheels) joint velocities minus the reference's, rad/s."""
         return self.joint_vel - self.ref_joint_vel
+
+    @cached_property
+    def leg_vel(self) -> Any:
+        """(N, 12) leg joint velocities (``joint_vel`` without the wheels), rad/s."""
+        return self.joint_vel[:, :NUM_LEG_JOINTS]
+
+    @cached_property
+    def leg_torque(self) -> Any:
+        """(N, 12) leg actuator forces (actuators are legs first, then wheels), N m."""
+        return self.actuator_force[:, :NUM_LEG_JOINTS]
+
+    @cached_property
+    def base_height(self) -> Any:
+        """(N, 1) base height above the floor (the base position's z), m."""
+        return self.root_pos[:, 2:3]
 
     @property
     def num_envs(self) -> int:

@@ -11,7 +11,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from mimic_envs.robots import RobotSpec
+from mimic_envs.robots import LEGS, RobotSpec
+
+NUM_LINK_POINTS = 3 * len(LEGS)
+"""Rows of :func:`leg_points`: 4 thighs, 4 calves, 4 end effectors."""
+EE_ROWS = slice(2 * len(LEGS), 3 * len(LEGS))
+"""The end-effector rows of :func:`leg_points`."""
 
 
 def _quat_products_to_matrix() -> tuple[np.ndarray, np.ndarray]:
@@ -54,8 +59,8 @@ def leg_points(spec: RobotSpec, joint_pos: np.ndarray) -> np.ndarray:
     cth, sth = np.cos(theta), np.sin(theta)
     d, l1, l2, fx = spec.thigh_offsets_y, spec.thigh_length, spec.calf_length, spec.foot_offset_x
     hip = spec.hip_offsets
-    out = np.empty((n, 12, 3))
-    thigh, calf, ee = out[:, 0:4], out[:, 4:8], out[:, 8:12]
+    out = np.empty((n, NUM_LINK_POINTS, 3))
+    thigh, calf, ee = out[:, 0:4], out[:, 4:8], out[:, EE_ROWS]
     thigh[..., 0] = hip[:, 0]
     d_ch, d_sh = d * ch, d * sh
     thigh[..., 1] = hip[:, 1] + d_ch
@@ -71,3 +76,4 @@ def leg_points(spec: RobotSpec, joint_pos: np.ndarray) -> np.ndarray:
     ee[..., 1] = d_ch - z * sh + hip[:, 1]
     ee[..., 2] = d_sh + z * ch + hip[:, 2]
     return out
+

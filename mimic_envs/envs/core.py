@@ -19,10 +19,11 @@ import numpy as np
 from mimic_envs import robots
 from mimic_envs.envs import randomization as dr
 from mimic_envs.envs import rewards
-from mimic_envs.envs.batch_state import BatchState, array_namespace
-from mimic_envs.envs.body_kinematics import leg_points, quat_to_matrix
+from mimic_envs.envs.batch_state import NUM_LEG_JOINTS, BatchState, array_namespace
+from mimic_envs.envs.body_kinematics import EE_ROWS, leg_points, quat_to_matrix
 from mimic_envs.envs.config import MimicEnvConfig
 from mimic_envs.envs.control import ActionMapper
+from mimic_envs.envs.fused_step import FusedPool, FusedRewards
 from mimic_envs.envs.observations import (
     GOAL_STEP,
     ObservationAssembler,
@@ -81,7 +82,7 @@ class MimicCore:
         self.actions = ActionMapper(spec, cfg.control, GOAL_STEP)
         na = self.actions.num_actions
         self.layouts = build_layouts(
-            12 + spec.num_wheels, na, len(look), cfg.observation.history_length
+            spec.num_joints + spec.num_wheels, na, len(look), cfg.observation.history_length
         )
         self.assembler = ObservationAssembler(self.layouts, cfg.observation.mode, n)
         self.params = rewards.RewardParams.from_config(cfg.reward)
@@ -128,9 +129,16 @@ class MimicCore:
         self.steps = np.zeros(n, dtype=np.intp)
         self.next_push = np.zeros(n, dtype=np.intp)
         self.last_action = np.zeros((n, na))
-        self.prev_leg_vel = np.zeros((n, 12))
+        self.prev_leg_vel = np.zeros((n, NUM_LEG_JOINTS))
         self.dr_params = np.zeros((n, len(dr.DR_PARAM_NAMES)))
         self.ctrl = np.zeros((n, model.nu))
+        # the tables compiled into a few whole-batch calls, for numpy arrays (fused_step)
+        self._fused_rewards: FusedRewards | None = None
+        self._fused_pool: FusedPool | None = None
+        if self._xp is np:
+            probe = self.state(slice(None), self.last_action)
+            self._fused_rewards = FusedRewards(self.params, self.reward_context, probe)
+            self._fused_pool = FusedPool(self.layouts, probe)
 
     def _setup_randomization(self, m: Any) -> None:
         import mujoco
@@ -143,7 +151,7 @@ class MimicCore:
             friction_geoms=np.array([mujoco.mj_name2id(m, geom, "floor"), *ee_geoms]),
             base_body=base,
             link_bodies=np.flatnonzero((m.body_rootid == base) & (np.arange(m.nbody) != base)),
-            leg_actuators=np.arange(12),
+            leg_actuators=np.arange(spec.num_joints),
             all_actuators=np.arange(m.nu),
         )
         self._nominal = dr.NominalModel.capture(m)
@@ -174,7 +182,7 @@ class MimicCore:
         self.set_state_from_reference(rows)
         self.last_action[rows] = 0.0
         self.ctrl[rows] = self._targets(self.last_action[rows], rows)
-        self.prev_leg_vel[rows] = b.qvel[rows][:, self.joint_dofs[:12]]
+        self.prev_leg_vel[rows] = b.qvel[rows][:, self.joint_dofs[:NUM_LEG_JOINTS]]
 
     def set_state_from_reference(self, rows: np.ndarray, offset: int = 0) -> None:
         """Write the reference state ``offset`` steps ahead into robots ``rows`` (base pose,
@@ -193,7 +201,7 @@ class MimicCore:
     def observe_rows(self, rows: np.ndarray) -> Any:
         """Observations of robots ``rows`` just reset (their history starts here)."""
         s = self.state(rows, self.last_action[rows])
-        pool = compute_pool(s, self.layouts)
+        pool = self.pool(s)
         self._add_noise(pool, rows)
         return self.assembler.first(pool, rows)
 
@@ -268,7 +276,7 @@ class MimicCore:
             joint_pos=jp,
             joint_vel=qvel[:, self._joint_v],
             link_pos_body=links,
-            ee_rel=np.matmul(links[:, 8:], rot.transpose(0, 2, 1)),
+            ee_rel=np.matmul(links[:, EE_ROWS], rot.transpose(0, 2, 1)),
             contacts=b.contacts[rows],
             fell=b.fell[rows],
             actuator_force=b.actuator_force[rows],
@@ -297,6 +305,19 @@ class MimicCore:
             xp=self._xp,
         )
 
+    def evaluate(self, s: BatchState) -> tuple[Any, dict[str, Any], dict[str, Any]]:
+        """Reward, weighted terms and tracking errors of ``s`` (:func:`rewards.evaluate`)."""
+        if self._fused_rewards is None or s.xp is not np:
+            return rewards.evaluate(s, self.params, self.reward_context)
+        reward, values, errors = self._fused_rewards(s)
+        return reward, dict(zip(rewards.TERM_NAMES, values.T, strict=True)), errors
+
+    def pool(self, s: BatchState) -> Any:
+        """Every observation channel of ``s`` (:func:`observations.compute_pool`)."""
+        if self._fused_pool is None or s.xp is not np:
+            return compute_pool(s, self.layouts)
+        return self._fused_pool(s)
+
     def _add_noise(self, pool: np.ndarray, rows: Any) -> None:
         if not self._noise_on:
             return
@@ -311,8 +332,8 @@ class MimicCore:
         with np.errstate(invalid="ignore", over="ignore"):
             diverged = failed | ~(np.vecdot(v, v) < self._max_qvel_sq)
             s = self.state(slice(None), a)
-            reward, terms, errors = rewards.evaluate(s, self.params, self.reward_context)
-            pool = compute_pool(s, self.layouts)
+            reward, terms, errors = self.evaluate(s)
+            pool = self.pool(s)
         if diverged.any():
             pool[diverged] = np.nan_to_num(pool[diverged], nan=0.0, posinf=0.0, neginf=0.0)
             reward = np.where(diverged, 0.0, reward)
@@ -330,7 +351,7 @@ class MimicCore:
         reason[checked & s.fell] = 1
         reason[diverged] = 3
         self.last_action[:] = a
-        self.prev_leg_vel[:] = s.joint_vel[:, :12]
+        self.prev_leg_vel[:] = s.leg_vel
         info = {
             "reward_terms": terms,
             "tracking_errors": errors,

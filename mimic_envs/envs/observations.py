@@ -21,13 +21,17 @@ from typing import Any
 
 import numpy as np
 
-from mimic_envs.envs.batch_state import BatchState
+from mimic_envs.envs.batch_state import NUM_LEG_JOINTS, BatchState
+from mimic_envs.envs.body_kinematics import EE_ROWS, NUM_LINK_POINTS
+from mimic_envs.envs.randomization import DR_PARAM_NAMES
+from mimic_envs.robots import LEGS
 
 GOAL_STEP = 1
 """The goal block describes the reference this many control steps ahead: the target that the
 next action is rewarded against."""
 
-NUM_DR_PARAMS = 7
+NUM_DR_PARAMS = len(DR_PARAM_NAMES)
+NUM_LEGS = len(LEGS)
 
 
 def _flat(s: BatchState, x: Any) -> Any:
@@ -38,71 +42,104 @@ def _gravity_body(s: BatchState) -> Any:
     return -s.root_rot[:, 2, :]  # R^T (0, 0, -1)
 
 
+def _ee_error(s: BatchState) -> Any:
+    ee_goal = s.to_body(s.goal_ee_pos - s.root_pos[:, None, :])
+    return _flat(s, ee_goal - s.link_pos_body[:, EE_ROWS])
+
+
 @dataclass(frozen=True)
 class Channel:
-    """One observation channel."""
+    """One observation channel: a :class:`BatchState` field (``field``), a world-frame field
+    in the base frame (``body``), or any function of the state (``fn``)."""
 
     name: str
     size: Callable[[int, int, int], int]
     """Size from (joint velocity channels, actions, lookahead steps)."""
     unit: str
     meaning: str
-    fn: Callable[[BatchState], Any]
+    fn: Callable[[BatchState], Any] | None = None
+    """The channel's values (N, size); derived from ``field`` or ``body`` when they are set."""
     noise: str | None = None
     """:class:`~mimic_envs.envs.config.NoiseConfig` field of its noise half-width."""
+    field: str | None = None
+    """The channel is this field, flattened to (N, size)."""
+    body: tuple[str, str | None] | None = None
+    """(world field, origin field): the channel is ``R^T (world - origin)``, flattened; the
+    world field has shape (N, 3) or (N, K, 3), the origin (N, 3) or ``None`` (0)."""
+
+    def __post_init__(self) -> None:
+        if self.fn is None:
+            object.__setattr__(self, "fn", self._derived_fn())
+
+    def _derived_fn(self) -> Callable[[BatchState], Any]:
+        if self.field is not None:
+            name = self.field
+            return lambda s: _flat(s, getattr(s, name))
+        if self.body is not None:
+            world, origin = self.body
+
+            def body(s: BatchState) -> Any:
+                w = getattr(s, world)
+                w = w[:, None, :] if w.ndim == 2 else w
+                if origin is not None:
+                    w = w - getattr(s, origin)[:, None, :]
+                return _flat(s, s.to_body(w))
+
+            return body
+        raise ValueError(f"channel {self.name!r} needs fn, field or body")
 
 
 def _n(k: int) -> Callable[[int, int, int], int]:
     return lambda nj, na, nl: k
 
 
+_NJ = NUM_LEG_JOINTS
 CHANNELS: dict[str, Channel] = {c.name: c for c in (
     Channel("proprio/root_quat", _n(4), "-", "base orientation, world",
-            lambda s: s.root_quat, "root_quat"),
+            noise="root_quat", field="root_quat"),
     Channel("proprio/projected_gravity", _n(3), "-", "gravity direction, body",
             _gravity_body, "projected_gravity"),
     Channel("proprio/root_ang_vel", _n(3), "rad/s", "base angular velocity, body",
-            lambda s: s.root_ang_vel_body, "root_ang_vel"),
-    Channel("proprio/joint_pos", _n(12), "rad", "12 leg joint angles",
-            lambda s: s.joint_pos, "joint_pos"),
+            noise="root_ang_vel", field="root_ang_vel_body"),
+    Channel("proprio/joint_pos", _n(_NJ), "rad", f"{_NJ} leg joint angles",
+            noise="joint_pos", field="joint_pos"),
     Channel("proprio/joint_vel", lambda nj, na, nl: nj, "rad/s",
-            "leg joint velocities (+ 4 wheels on Go2-W)", lambda s: s.joint_vel, "joint_vel"),
+            "leg joint velocities (+ 4 wheels on Go2-W)", noise="joint_vel", field="joint_vel"),
     Channel("proprio/last_action", lambda nj, na, nl: na, "-", "previous action, clipped",
-            lambda s: s.action),
+            field="action"),
     Channel("goal/root_pos_error", _n(3), "m", "reference minus base position, body",
-            lambda s: s.to_body((s.goal_root_pos - s.root_pos)[:, None, :])[:, 0]),
+            body=("goal_root_pos", "root_pos")),
     Channel("goal/ref_root_quat", _n(4), "-", "reference orientation, world",
-            lambda s: s.goal_root_quat),
+            field="goal_root_quat"),
     Channel("goal/ref_projected_gravity", _n(3), "-", "gravity direction, ref",
-            lambda s: s.goal_gravity),
+            field="goal_gravity"),
     Channel("goal/ref_lin_vel", _n(3), "m/s", "reference velocity, ref",
-            lambda s: s.goal_lin_vel_body),
+            field="goal_lin_vel_body"),
     Channel("goal/ref_ang_vel", _n(3), "rad/s", "reference angular velocity, ref",
-            lambda s: s.goal_ang_vel_body),
-    Channel("goal/ref_joint_pos", _n(12), "rad", "reference leg joint angles",
-            lambda s: s.goal_joint_pos),
+            field="goal_ang_vel_body"),
+    Channel("goal/ref_joint_pos", _n(_NJ), "rad", "reference leg joint angles",
+            field="goal_joint_pos"),
     Channel("goal/ref_joint_vel", lambda nj, na, nl: nj, "rad/s",
-            "reference joint (+ wheel) velocities", lambda s: s.goal_joint_vel),
-    Channel("goal/phase", _n(3), "-", "phi, sin 2 pi phi, cos 2 pi phi", lambda s: s.goal_phase),
-    Channel("goal/ee_error", _n(12), "m", "reference minus actual end effectors (4 x 3), body",
-            lambda s: _flat(s, s.to_body(s.goal_ee_pos - s.root_pos[:, None, :])
-                            - s.link_pos_body[:, 8:])),
+            "reference joint (+ wheel) velocities", field="goal_joint_vel"),
+    Channel("goal/phase", _n(3), "-", "phi, sin 2 pi phi, cos 2 pi phi", field="goal_phase"),
+    Channel("goal/ee_error", _n(3 * NUM_LEGS), "m",
+            "reference minus actual end effectors (4 x 3), body", _ee_error),
     Channel("privileged/base_lin_vel", _n(3), "m/s", "base linear velocity, body",
-            lambda s: s.to_body(s.root_lin_vel[:, None, :])[:, 0]),
-    Channel("privileged/link_pos", _n(36), "m", "thighs, calves, end effectors (12 x 3), body",
-            lambda s: _flat(s, s.link_pos_body)),
+            body=("root_lin_vel", None)),
+    Channel("privileged/link_pos", _n(3 * NUM_LINK_POINTS), "m",
+            "thighs, calves, end effectors (12 x 3), body", field="link_pos_body"),
     Channel("privileged/base_height", _n(1), "m", "base height above the floor",
-            lambda s: s.root_pos[:, 2:3]),
-    Channel("privileged/contacts", _n(4), "-", "end-effector ground contact (0/1)",
-            lambda s: s.contacts),
+            field="base_height"),
+    Channel("privileged/contacts", _n(NUM_LEGS), "-", "end-effector ground contact (0/1)",
+            field="contacts"),
     Channel("privileged/lookahead_root_offset", lambda nj, na, nl: 3 * nl, "m",
             "reference minus base position at each lookahead, body",
-            lambda s: _flat(s, s.to_body(s.look_root_pos - s.root_pos[:, None, :]))),
-    Channel("privileged/lookahead_joint_pos", lambda nj, na, nl: 12 * nl, "rad",
-            "reference leg joint angles at each lookahead", lambda s: _flat(s, s.look_joint_pos)),
+            body=("look_root_pos", "root_pos")),
+    Channel("privileged/lookahead_joint_pos", lambda nj, na, nl: _NJ * nl, "rad",
+            "reference leg joint angles at each lookahead", field="look_joint_pos"),
     Channel("privileged/dr_params", _n(NUM_DR_PARAMS), "-",
             "randomization: friction, base mass, link mass, motor strength, kp, kd, push "
-            "(0 = nominal)", lambda s: s.dr_params),
+            "(0 = nominal)", field="dr_params"),
 )}  # fmt: skip
 
 PRIVILEGED: tuple[str, ...] = (

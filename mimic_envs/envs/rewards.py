@@ -41,6 +41,11 @@ class RewardContext:
     soft_torque_limit: Any
     """(12,) leg torque limits times ``soft_torque_limit``, N m."""
 
+    @property
+    def dt_sq(self) -> float:
+        """The control period squared, s^2 (turns a velocity change into an acceleration)."""
+        return self.dt * self.dt
+
 
 # ----------------------------------------------------------------------- imitation errors
 def _sq(s: BatchState, x: Any) -> Any:
@@ -49,7 +54,7 @@ def _sq(s: BatchState, x: Any) -> Any:
 
 
 def _reward_joint_pos(s: BatchState, c: RewardContext) -> Any:
-    """sum over the 12 leg joints of (q - q_ref)^2, rad^2."""
+    """sum over the leg joints of (q - q_ref)^2, rad^2."""
     return _sq(s, s.joint_pos_error)
 
 
@@ -103,13 +108,13 @@ def _cost_action_rate(s: BatchState, c: RewardContext) -> Any:
 
 
 def _cost_joint_vel(s: BatchState, c: RewardContext) -> Any:
-    """sum dq^2 over the 12 leg joints, (rad/s)^2."""
-    return _sq(s, s.joint_vel[:, :12])
+    """sum dq^2 over the leg joints, (rad/s)^2."""
+    return _sq(s, s.leg_vel)
 
 
 def _cost_joint_acc(s: BatchState, c: RewardContext) -> Any:
     """sum ((dq_t - dq_{t-1}) / dt)^2 over the leg joints, (rad/s^2)^2."""
-    return _sq(s, s.joint_vel[:, :12] - s.prev_leg_vel) / (c.dt * c.dt)
+    return _sq(s, s.leg_vel - s.prev_leg_vel) / c.dt_sq
 
 
 def _cost_joint_pos_limit(s: BatchState, c: RewardContext) -> Any:
@@ -119,15 +124,41 @@ def _cost_joint_pos_limit(s: BatchState, c: RewardContext) -> Any:
 
 def _cost_joint_vel_limit(s: BatchState, c: RewardContext) -> Any:
     """rad/s by which leg joint speeds exceed ``soft_joint_vel_limit`` of their limits."""
-    return _hinge(s, s.joint_vel[:, :12], c.soft_vel_limit)
+    return _hinge(s, s.leg_vel, c.soft_vel_limit)
 
 
 def _cost_torque_limit(s: BatchState, c: RewardContext) -> Any:
     """N m by which leg torques exceed ``soft_torque_limit`` of their limits."""
-    return _hinge(s, s.actuator_force[:, :12], c.soft_torque_limit)
+    return _hinge(s, s.leg_torque, c.soft_torque_limit)
 
 
 # ---------------------------------------------------------------------------------- table
+@dataclass(frozen=True)
+class SumSq:
+    """The shape of a term ``sum (a - b)^2 / divisor`` over :class:`BatchState` fields.
+
+    The fused evaluation (:mod:`.fused_step`) computes every term of this shape at once;
+    ``tests/envs/test_fused_step.py`` checks that it equals the term's function.
+    """
+
+    a: str
+    b: str | None = None
+    """Field subtracted from ``a`` (``None``: 0)."""
+    divisor: str | None = None
+    """:class:`RewardContext` attribute the sum is divided by (``None``: 1)."""
+
+
+@dataclass(frozen=True)
+class HingeSum:
+    """The shape of a term ``sum max(|x| - threshold, 0)`` (``x - offset`` with an offset)."""
+
+    x: str
+    threshold: str
+    """:class:`RewardContext` attribute."""
+    offset: str | None = None
+    """:class:`RewardContext` attribute subtracted from ``x`` (``None``: 0)."""
+
+
 @dataclass(frozen=True)
 class Term:
     """One reward term: ``w exp(-k e)`` (kind "reward") or ``w c`` (kind "cost")."""
@@ -141,6 +172,8 @@ class Term:
     """Where the term and its default weight come from."""
     weight_field: str
     scale_field: str | None = None
+    shape: SumSq | HingeSum | None = None
+    """What ``fn`` computes, for the fused evaluation (``None``: it calls ``fn``)."""
 
     @property
     def kind(self) -> str:
@@ -153,31 +186,33 @@ class Term:
 
 TERMS: tuple[Term, ...] = (
     Term("reward_joint_pos", _reward_joint_pos, "rad^2", "MimicKit pose",
-         "joint_pos_weight", "joint_pos_scale"),
+         "joint_pos_weight", "joint_pos_scale", SumSq("joint_pos", "ref_joint_pos")),
     Term("reward_joint_vel", _reward_joint_vel, "(rad/s)^2", "MimicKit DoF velocity",
-         "joint_vel_weight", "joint_vel_scale"),
+         "joint_vel_weight", "joint_vel_scale", SumSq("joint_vel", "ref_joint_vel")),
     Term("reward_root_pos", _reward_root_pos, "m^2", "MimicKit root pose (position half)",
-         "root_pos_weight", "root_pos_scale"),
+         "root_pos_weight", "root_pos_scale", SumSq("root_pos", "ref_root_pos")),
     Term("reward_root_rot", _reward_root_rot, "rad^2", "MimicKit root pose (rotation half)",
          "root_rot_weight", "root_rot_scale"),
     Term("reward_root_lin_vel", _reward_root_lin_vel, "(m/s)^2", "MimicKit root velocity",
-         "root_lin_vel_weight", "root_lin_vel_scale"),
+         "root_lin_vel_weight", "root_lin_vel_scale", SumSq("root_lin_vel", "ref_root_lin_vel")),
     Term("reward_root_ang_vel", _reward_root_ang_vel, "(rad/s)^2",
-         "MimicKit root velocity (angular)", "root_ang_vel_weight", "root_ang_vel_scale"),
+         "MimicKit root velocity (angular)", "root_ang_vel_weight", "root_ang_vel_scale",
+         SumSq("root_ang_vel", "ref_root_ang_vel")),
     Term("reward_end_effector", _reward_end_effector, "m^2", "MimicKit key bodies",
-         "end_effector_weight", "end_effector_scale"),
+         "end_effector_weight", "end_effector_scale", SumSq("ee_rel", "ref_ee_rel")),
     Term("cost_action_rate", _cost_action_rate, "-", "legged_gym action_rate",
-         "action_rate_weight"),
+         "action_rate_weight", shape=SumSq("action", "last_action")),
     Term("cost_joint_vel", _cost_joint_vel, "(rad/s)^2", "legged_gym dof_vel",
-         "joint_vel_cost_weight"),
+         "joint_vel_cost_weight", shape=SumSq("leg_vel")),
     Term("cost_joint_acc", _cost_joint_acc, "(rad/s^2)^2", "legged_gym dof_acc",
-         "joint_acc_weight"),
+         "joint_acc_weight", shape=SumSq("leg_vel", "prev_leg_vel", "dt_sq")),
     Term("cost_joint_pos_limit", _cost_joint_pos_limit, "rad", "legged_gym dof_pos_limits",
-         "joint_pos_limit_weight"),
+         "joint_pos_limit_weight",
+         shape=HingeSum("joint_pos", "joint_soft_half", "joint_mid")),
     Term("cost_joint_vel_limit", _cost_joint_vel_limit, "rad/s", "legged_gym dof_vel_limits",
-         "joint_vel_limit_weight"),
+         "joint_vel_limit_weight", shape=HingeSum("leg_vel", "soft_vel_limit")),
     Term("cost_torque_limit", _cost_torque_limit, "N m", "legged_gym torque_limits",
-         "torque_limit_weight"),
+         "torque_limit_weight", shape=HingeSum("leg_torque", "soft_torque_limit")),
 )  # fmt: skip
 TERM_NAMES: tuple[str, ...] = tuple(t.name for t in TERMS)
 """Keys of ``info["reward_terms"]``: ``reward_*`` bonuses (>= 0), ``cost_*`` penalties (<= 0)."""
@@ -223,16 +258,22 @@ class TrackingError:
     fn: Callable[[BatchState, dict[str, Any]], Any]
     unit: str
     meaning: str
+    sqrt_of: str | None = None
+    """The term whose raw value ``fn`` takes the square root of (for the fused evaluation)."""
 
 
 TRACKING: tuple[TrackingError, ...] = (
-    TrackingError("E_RP", _err_root_pos, "m", "base position error |p - p_ref|"),
-    TrackingError("E_RR", _err_root_rot, "rad", "base orientation error angle"),
+    TrackingError("E_RP", _err_root_pos, "m", "base position error |p - p_ref|",
+                  "reward_root_pos"),
+    TrackingError("E_RR", _err_root_rot, "rad", "base orientation error angle",
+                  "reward_root_rot"),
     TrackingError("E_JR", _err_joint_pos, "rad", "mean abs leg joint angle error"),
     TrackingError("E_JV", _err_joint_vel, "rad/s", "mean abs joint (+ wheel) velocity error"),
-    TrackingError("E_LV", _err_lin_vel, "m/s", "base linear velocity error, world"),
-    TrackingError("E_AV", _err_ang_vel, "rad/s", "base angular velocity error, world"),
-)
+    TrackingError("E_LV", _err_lin_vel, "m/s", "base linear velocity error, world",
+                  "reward_root_lin_vel"),
+    TrackingError("E_AV", _err_ang_vel, "rad/s", "base angular velocity error, world",
+                  "reward_root_ang_vel"),
+)  # fmt: skip
 TRACKING_ERRORS: tuple[str, ...] = tuple(t.name for t in TRACKING)
 """Keys of ``info["tracking_errors"]`` (the paper's metrics)."""
 
