@@ -76,4 +76,3 @@ def leg_points(spec: RobotSpec, joint_pos: np.ndarray) -> np.ndarray:
     ee[..., 1] = d_ch - z * sh + hip[:, 1]
     ee[..., 2] = d_sh + z * ch + hip[:, 2]
     return out
-

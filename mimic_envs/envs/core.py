@@ -23,7 +23,7 @@ from mimic_envs.envs.batch_state import NUM_LEG_JOINTS, BatchState, array_namesp
 from mimic_envs.envs.body_kinematics import EE_ROWS, leg_points, quat_to_matrix
 from mimic_envs.envs.config import MimicEnvConfig
 from mimic_envs.envs.control import ActionMapper
-from mimic_envs.envs.fused_step import FusedPool, FusedRewards
+from mimic_envs.envs.fused_step import FlatState, FusedPool, FusedRewards
 from mimic_envs.envs.observations import (
     GOAL_STEP,
     ObservationAssembler,
@@ -133,12 +133,11 @@ class MimicCore:
         self.dr_params = np.zeros((n, len(dr.DR_PARAM_NAMES)))
         self.ctrl = np.zeros((n, model.nu))
         # the tables compiled into a few whole-batch calls, for numpy arrays (fused_step)
-        self._fused_rewards: FusedRewards | None = None
-        self._fused_pool: FusedPool | None = None
+        self.flat_state: FlatState | None = None
         if self._xp is np:
-            probe = self.state(slice(None), self.last_action)
-            self._fused_rewards = FusedRewards(self.params, self.reward_context, probe)
-            self._fused_pool = FusedPool(self.layouts, probe)
+            self.flat_state = FlatState(self, self.state(slice(None), self.last_action))
+            self._fused_rewards = FusedRewards(self.params, self.reward_context, self.flat_state)
+            self._fused_pool = FusedPool(self.layouts, self.flat_state)
 
     def _setup_randomization(self, m: Any) -> None:
         import mujoco
@@ -244,7 +243,7 @@ class MimicCore:
         tr, n = self.track, self.track.num_steps
         self.index += 1
         if tr.cyclic:
-            wrapped = np.flatnonzero(self.index >= n)
+            wrapped = (self.index >= n).nonzero()[0]
             for i in wrapped.tolist():
                 self.index[i] -= n
                 self.cycle[i] += 1
@@ -305,18 +304,22 @@ class MimicCore:
             xp=self._xp,
         )
 
-    def evaluate(self, s: BatchState) -> tuple[Any, dict[str, Any], dict[str, Any]]:
-        """Reward, weighted terms and tracking errors of ``s`` (:func:`rewards.evaluate`)."""
-        if self._fused_rewards is None or s.xp is not np:
+    def evaluate(
+        self, s: BatchState, flat: np.ndarray | None = None
+    ) -> tuple[Any, dict[str, Any], dict[str, Any]]:
+        """Reward, weighted terms and tracking errors of ``s`` (:func:`rewards.evaluate`);
+        fused when ``flat`` is the :class:`FlatState` array that ``s`` views."""
+        if flat is None:
             return rewards.evaluate(s, self.params, self.reward_context)
-        reward, values, errors = self._fused_rewards(s)
+        reward, values, errors = self._fused_rewards(s, flat)
         return reward, dict(zip(rewards.TERM_NAMES, values.T, strict=True)), errors
 
-    def pool(self, s: BatchState) -> Any:
-        """Every observation channel of ``s`` (:func:`observations.compute_pool`)."""
-        if self._fused_pool is None or s.xp is not np:
+    def pool(self, s: BatchState, flat: np.ndarray | None = None) -> Any:
+        """Every observation channel of ``s`` (:func:`observations.compute_pool`); fused
+        when ``flat`` is the :class:`FlatState` array that ``s`` views."""
+        if flat is None:
             return compute_pool(s, self.layouts)
-        return self._fused_pool(s)
+        return self._fused_pool(s, flat)
 
     def _add_noise(self, pool: np.ndarray, rows: Any) -> None:
         if not self._noise_on:
@@ -331,9 +334,11 @@ class MimicCore:
         v = self.backend.qvel
         with np.errstate(invalid="ignore", over="ignore"):
             diverged = failed | ~(np.vecdot(v, v) < self._max_qvel_sq)
-            s = self.state(slice(None), a)
-            reward, terms, errors = self.evaluate(s)
-            pool = self.pool(s)
+            fs = self.flat_state
+            s = self.state(slice(None), a) if fs is None else fs.fill(a)
+            flat = None if fs is None else fs.flat
+            reward, terms, errors = self.evaluate(s, flat)
+            pool = self.pool(s, flat)
         if diverged.any():
             pool[diverged] = np.nan_to_num(pool[diverged], nan=0.0, posinf=0.0, neginf=0.0)
             reward = np.where(diverged, 0.0, reward)

@@ -4,188 +4,435 @@
 declare every reward term and observation channel as one named function over a
 :class:`~mimic_envs.envs.batch_state.BatchState`; evaluated one by one they cost a few numpy
 calls each, which at small N (``MimicEnv`` is N = 1) is most of a control step. This module
-reads the same tables once, at construction, and evaluates them in a fixed handful of calls:
+reads the same tables once, at construction, and evaluates them in a fixed handful of calls
+over one preallocated (N, F) array that holds every field of the state side by side
+(:class:`FlatState`; the :class:`BatchState` it hands out are views of it):
 
-- every term of shape :class:`~mimic_envs.envs.rewards.SumSq`: one concatenation of their
-  ``a`` fields, one of their ``b`` fields, one subtraction, one square, one segmented sum;
-- every :class:`~mimic_envs.envs.rewards.HingeSum` term: the same with one offset and one
-  threshold vector;
+- every term of shape :class:`~mimic_envs.envs.rewards.SumSq`: one gather of their ``a``
+  columns, one of their ``b`` columns, one subtraction, one square, one segmented sum;
+- every :class:`~mimic_envs.envs.rewards.HingeSum` term: one gather, one offset and one
+  threshold vector, one segmented sum;
 - the terms without a declared shape (the rotation angle): their own function;
 - the kernels: one ``exp`` over every ``reward_*`` column, one weight vector for all;
 - the tracking errors declared as a square root of a term: one ``sqrt``;
-- the observation pool: every ``body`` channel in one rotation into the base frame, then one
-  concatenation of every channel in pool order.
+- the observation pool: one rotation of every ``body`` channel into the base frame, then
+  one gather of every ``field`` and ``body`` channel in pool order.
 
-Nothing here restates a formula: the fields, context constants, weights and pool order all
+Nothing here restates a formula: fields, context constants, weights and the pool order all
 come from the tables, and ``tests/envs/test_fused_step.py`` checks the results against the
 term and channel functions (to 1e-12) for both robots and every observation mode. The fused
-path is numpy only (it uses ``np.add.reduceat``); the core evaluates the tables term by term
-(:func:`mimic_envs.envs.rewards.evaluate`, :func:`~mimic_envs.envs.observations.compute_pool`)
-for arrays of any other module.
+path is numpy only (``np.add.reduceat``, ``out=``); for arrays of any other module the core
+evaluates the tables term by term (:func:`mimic_envs.envs.rewards.evaluate`,
+:func:`mimic_envs.envs.observations.compute_pool`).
 """
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 from typing import Any
 
 import numpy as np
 
 from mimic_envs.envs import rewards
 from mimic_envs.envs.batch_state import BatchState
+from mimic_envs.envs.body_kinematics import _EYE, _Q2M, EE_ROWS
 from mimic_envs.envs.observations import CHANNELS, POOL, Layouts
+from mimic_envs.robots import LEGS, RobotSpec
+
+_FROM_BACKEND = ("contacts", "fell", "actuator_force")  # BatchState fields read as they are
+_ZERO, _MINUS_ONE = "zero", "minus_one"  # the constant columns
 
 
-def _width(x: Any) -> int:
-    return int(np.prod(np.shape(x)[1:], dtype=int))
+class LegPointMap:
+    """:func:`~mimic_envs.envs.body_kinematics.leg_points` as one linear map of per-leg
+    trigonometric features, flattened: (N, 12) joint angles -> (N, 36) points.
+
+    Every coordinate of the thigh, calf and end-effector points is a hip offset plus link
+    lengths times products of sines and cosines of the hip angle h, the thigh angle t and the
+    knee angle theta = t + calf, so with the features ``(cos h, sin h, sin t, cos theta,
+    sin theta)`` and ``(cos t, sin theta, cos theta) x (sin h, cos h)`` of every leg the
+    points are ``features @ C + offset``, C built here from the spec (the tests compare it
+    with ``leg_points``).
+    """
+
+    def __init__(self, spec: RobotSpec) -> None:
+        legs = len(LEGS)
+        d, l1, l2, fx = (
+            spec.thigh_offsets_y,
+            spec.thigh_length,
+            spec.calf_length,
+            spec.foot_offset_x,
+        )
+        # angles: the leg joints (leg-major: h, t, calf), then theta of each leg; cs = (cos, sin)
+        nang = 4 * legs
+
+        def cos(leg: int, j: int) -> int:  # j: 0 h, 1 t, 3 theta
+            return 3 * legs + leg if j == 3 else 3 * leg + j
+
+        def sin(leg: int, j: int) -> int:
+            return nang + cos(leg, j)
+
+        lin = [[cos(g, 0), sin(g, 0), sin(g, 1), cos(g, 3), sin(g, 3)] for g in range(legs)]
+        u = [[cos(g, 1), sin(g, 3), cos(g, 3)] for g in range(legs)]
+        w = [[sin(g, 0), cos(g, 0)] for g in range(legs)]
+        self._lin = np.array(lin).ravel()
+        self._u = np.array([[a for a in ug for _ in wg] for ug, wg in zip(u, w, strict=True)])
+        self._w = np.array([[b for _ in ug for b in wg] for ug, wg in zip(u, w, strict=True)])
+        self._u, self._w = self._u.ravel(), self._w.ravel()
+        # C: features (legs x [5 linear, 6 products]) -> points (3 kinds x legs x xyz)
+        c_lin = np.zeros((legs, 5, 3, legs, 3))
+        c_prod = np.zeros((legs, 3, 2, 3, legs, 3))  # u (ct, sth, cth) x w (sh, ch)
+        for g in range(legs):
+            for p in range(3):  # every point from the thigh joint: y += d ch, z += d sh
+                c_lin[g, 0, p, g, 1] = c_lin[g, 1, p, g, 2] = d[g]
+            for p in (1, 2):  # the knee: x -= l1 st, y += l1 ct sh, z -= l1 ct ch
+                c_lin[g, 2, p, g, 0] = -l1
+                c_prod[g, 0, 0, p, g, 1], c_prod[g, 0, 1, p, g, 2] = l1, -l1
+            # the end effector from the knee: x += fx cth - l2 sth,
+            # y += (fx sth + l2 cth) sh, z -= (fx sth + l2 cth) ch
+            c_lin[g, 3, 2, g, 0], c_lin[g, 4, 2, g, 0] = fx, -l2
+            c_prod[g, 1, 0, 2, g, 1], c_prod[g, 2, 0, 2, g, 1] = fx, l2
+            c_prod[g, 1, 1, 2, g, 2], c_prod[g, 2, 1, 2, g, 2] = -fx, -l2
+        self._c_lin = c_lin.reshape(legs * 5, 3 * legs * 3)
+        self._c_prod = c_prod.reshape(legs * 6, 3 * legs * 3)
+        self._offset = np.tile(spec.hip_offsets, (3, 1)).ravel()
+        self._theta = (np.arange(legs) * 3 + 1, np.arange(legs) * 3 + 2)
+
+    def __call__(self, joint_pos: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """Flattened points (N, 36): thighs, calves, end effectors, each FL FR RL RR x xyz."""
+        theta = joint_pos[:, self._theta[0]] + joint_pos[:, self._theta[1]]
+        angles = np.concatenate((joint_pos, theta), axis=1)
+        cs = np.concatenate((np.cos(angles), np.sin(angles)), axis=1)
+        prod = cs.take(self._u, axis=1) * cs.take(self._w, axis=1)
+        points = cs.take(self._lin, axis=1) @ self._c_lin
+        points += prod @ self._c_prod
+        return np.add(points, self._offset, out=out)
+
+
+class FlatState:
+    """Every :class:`BatchState` field of N robots in one preallocated (N, F) array.
+
+    :meth:`fill` computes what ``MimicCore.state`` computes, with a few bulk calls that write
+    into the array; the :class:`BatchState` it returns holds views of it. :meth:`columns`
+    gives the columns of a field, so that the fused evaluations below gather any set of fields
+    in one call.
+
+    Args:
+        core: the env core (its backend, reference track and per-robot episode arrays).
+        probe: a state of the core (sets every field's shape).
+    """
+
+    def __init__(self, core: Any, probe: BatchState) -> None:
+        self._core = core
+        n = core.num_envs
+        self._shapes: dict[str, tuple[int, ...]] = {}
+        for f in dataclasses.fields(BatchState):
+            if f.name not in ("xp", *_FROM_BACKEND):
+                self._shapes[f.name] = tuple(np.shape(getattr(probe, f.name))[1:])
+        self._shapes[_ZERO] = self._shapes[_MINUS_ONE] = (1,)
+        # the reference rows (now, goal, lookahead) and their moves as whole blocks
+        self._k = k = len(core._rows_ahead)
+        self._w = w = core._ref_table.shape[1]
+        regions = {"qpos": 7 + probe.joint_pos.shape[1], "qvel": 6 + probe.joint_vel.shape[1],
+                   "table": k * w, "vectors": k * 7 * 3, "quat": k * 4}  # fmt: skip
+        own = ("root_rot", "root_ang_vel", "link_pos_body", "ee_rel", "action", "last_action",
+               "prev_leg_vel", "dr_params", "goal_ee_pos", _ZERO, _MINUS_ONE)  # fmt: skip
+        widths = {**regions, **{f: int(np.prod(self._shapes[f])) for f in own}}
+        widths["contacts"] = probe.contacts.shape[1]
+        widths["actuator_force"] = probe.actuator_force.shape[1]
+        starts = np.cumsum([0, *widths.values()]).tolist()
+        self._at = {
+            name: (a, a + wd)
+            for name, a, wd in zip(widths, starts[:-1], widths.values(), strict=True)
+        }
+        self.width = starts[-1]
+        self.flat = np.zeros((n, self.width))
+        self.flat[:, self._at[_MINUS_ONE][0]] = -1.0
+        self._views = self._field_views(self.flat)
+        self._index_array = np.arange(self.width, dtype=np.intp)[None, :]
+        self._index = self._field_views(self._index_array)
+        fields = {f: self._index[f] for f in self._shapes if f not in (_ZERO, _MINUS_ONE)}
+        self._index_state = BatchState(
+            **fields,
+            contacts=self._index["contacts"],
+            fell=None,
+            actuator_force=self._index["actuator_force"],
+            xp=np,
+        )
+        self._qpos_index = np.concatenate([np.arange(7), core.leg_qpos]).astype(np.intp)
+        self._qvel_index = np.concatenate([np.arange(6), core.joint_dofs]).astype(np.intp)
+        self._products = np.empty((n, 4, 4))
+        self._ahead = np.empty((n, k), dtype=np.intp)
+        self._legs = LegPointMap(core.spec)
+        self._track = core.track
+        self._shift = core.shift.reshape(n, 1, 3)  # a view, for the (N, K, 3) positions
+        # the regions the fill writes, as views (made once)
+        flat, v = self.flat, self._views
+        self._out = {name: self._region(flat, name) for name in self._at}
+        self._out["table"] = self._out["table"].reshape(n, k, w)
+        self._out["vectors"] = self._out["vectors"].reshape(n, k, 7, 3)
+        self._out["quat"] = self._out["quat"].reshape(n, k, 4)
+        self._out["ang"] = v["root_ang_vel"][:, :, None]
+        self._out["ang_body"] = v["root_ang_vel_body"][:, :, None]
+        self._out["products"] = self._products.reshape(n, 16)
+        self._out["ee_links"] = v["link_pos_body"][:, EE_ROWS]
+        self._out["rot_t"] = v["root_rot"].transpose(0, 2, 1)
+        self._out["goal_ee"] = (self._out["vectors"][:, 1, 3:], self._out["vectors"][:, 1, 0, None])
+        # one state object whose fields are views of the flat array; only ``fell`` and the
+        # cached joint errors change from step to step
+        self._state = self.state(np.zeros(n, dtype=bool))
+        cached = [
+            k for k, a in vars(BatchState).items() if isinstance(a, functools.cached_property)
+        ]
+        self._recomputed = [k for k in cached
+                            if not np.shares_memory(getattr(self._state, k), flat)]  # fmt: skip
+
+    def _region(self, x: np.ndarray, name: str) -> np.ndarray:
+        a, b = self._at[name]
+        return x[:, a:b]
+
+    def _field_views(self, x: np.ndarray) -> dict[str, np.ndarray]:
+        """Every field as a view of ``x`` (the flat array, or its column numbers)."""
+        n, k, w = x.shape[0], self._k, self._w
+        col = self._core._ref_cols
+        qpos, qvel = self._region(x, "qpos"), self._region(x, "qvel")
+        table = self._region(x, "table").reshape(n, k, w)
+        vec = self._region(x, "vectors").reshape(n, k, 7, 3)
+        quat = self._region(x, "quat").reshape(n, k, 1, 4)  # (N, K, 1, 4): a view of (N, K, 4)
+        views = {
+            "root_pos": qpos[:, 0:3], "root_quat": qpos[:, 3:7], "joint_pos": qpos[:, 7:],
+            "root_lin_vel": qvel[:, 0:3], "root_ang_vel_body": qvel[:, 3:6],
+            "joint_vel": qvel[:, 6:],
+            "ref_root_pos": vec[:, 0, 0], "ref_root_quat": quat[:, 0, 0],
+            "ref_root_lin_vel": vec[:, 0, 1], "ref_root_ang_vel": vec[:, 0, 2],
+            "ref_joint_pos": table[:, 0, col["joint_pos"]],
+            "ref_joint_vel": table[:, 0, col["joint_vel"]], "ref_ee_rel": vec[:, 0, 3:],
+            "goal_root_pos": vec[:, 1, 0], "goal_root_quat": quat[:, 1, 0],
+            "goal_lin_vel_body": table[:, 1, col["lin_vel_body"]],
+            "goal_ang_vel_body": table[:, 1, col["ang_vel_body"]],
+            "goal_joint_pos": table[:, 1, col["joint_pos"]],
+            "goal_joint_vel": table[:, 1, col["joint_vel"]],
+            "goal_phase": table[:, 1, col["phase"]], "goal_gravity": table[:, 1, col["gravity"]],
+            "look_root_pos": vec[:, 2:, 0], "look_joint_pos": table[:, 2:, col["joint_pos"]],
+            "contacts": self._region(x, "contacts"),
+            "actuator_force": self._region(x, "actuator_force"),
+        }  # fmt: skip
+        for name, shape in self._shapes.items():
+            if name not in views:
+                views[name] = self._region(x, name).reshape(n, *shape)
+        return views
+
+    def columns(self, name: str) -> np.ndarray:
+        """The flat-array columns of field ``name``, in the field's own C order: a field, a
+        property of :class:`BatchState` that is a view of fields (``leg_vel``), or the
+        constants ``"zero"`` / ``"minus_one"``."""
+        if name in self._index:
+            return self._index[name].reshape(-1)
+        x = getattr(self._index_state, name)
+        if not np.shares_memory(x, self._index_array):
+            raise ValueError(
+                f"BatchState.{name} is computed, not a view of fields: declare the term or "
+                "channel with a function instead of a shape"
+            )
+        return np.asarray(x).reshape(-1)
+
+    def state(self, fell: Any) -> BatchState:
+        """The :class:`BatchState` whose fields are views of :attr:`flat`."""
+        v = self._views
+        fields = {f: v[f] for f in self._shapes if f not in (_ZERO, _MINUS_ONE)}
+        return BatchState(**fields, contacts=v["contacts"], fell=fell,
+                          actuator_force=v["actuator_force"], xp=np)  # fmt: skip
+
+    def load(self, s: BatchState) -> BatchState:
+        """Copy every field of ``s`` into the flat array (N must match); returns its views."""
+        for name, view in self._views.items():
+            if name not in (_ZERO, _MINUS_ONE):
+                view[...] = getattr(s, name)
+        return self.state(s.fell)
+
+    def fill(self, action: np.ndarray) -> BatchState:
+        """The state of every robot after a step (``action``: the action just applied).
+
+        The returned object is the same at every call (its arrays are overwritten)."""
+        c, b, v, out = self._core, self._core.backend, self._views, self._out
+        np.take(b.qpos, self._qpos_index, axis=1, out=out["qpos"])
+        np.take(b.qvel, self._qvel_index, axis=1, out=out["qvel"])
+        quat = v["root_quat"]
+        np.multiply(quat[:, :, None], quat[:, None, :], out=self._products)
+        rot_flat = out["root_rot"]
+        np.matmul(out["products"], _Q2M, out=rot_flat)
+        rot_flat += _EYE
+        np.matmul(v["root_rot"], out["ang_body"], out=out["ang"])
+        self._legs(v["joint_pos"], out=out["link_pos_body"])
+        np.matmul(out["ee_links"], out["rot_t"], out=v["ee_rel"])
+        np.add(c.index[:, None], c._rows_ahead, out=self._ahead)
+        np.take(c._ref_table, self._ahead, axis=0, out=out["table"])
+        self._track.world_moved_into(self._ahead, c._rz_t, c._lz_t, self._shift,
+                                     out["vectors"], out["quat"])  # fmt: skip
+        np.add(*out["goal_ee"], out=v["goal_ee_pos"])
+        out["contacts"][...] = b.contacts
+        out["actuator_force"][...] = b.actuator_force
+        out["action"][...] = action
+        out["last_action"][...] = c.last_action
+        out["prev_leg_vel"][...] = c.prev_leg_vel
+        out["dr_params"][...] = c.dr_params
+        s = self._state
+        s.fell = b.fell
+        cache = s.__dict__
+        for name in self._recomputed:  # derived values (not views): computed afresh
+            cache.pop(name, None)
+        return s
 
 
 class FusedRewards:
-    """:func:`rewards.evaluate` for numpy states, in a fixed number of array calls.
+    """:func:`rewards.evaluate` over a :class:`FlatState`, in a fixed number of array calls.
 
     Args:
         params: weights and kernel scales.
         ctx: the per-model constants of the costs.
-        probe: any state of the robot (sets the field widths).
+        flat: the flat state whose columns it gathers.
     """
 
     def __init__(
-        self, params: rewards.RewardParams, ctx: rewards.RewardContext, probe: BatchState
+        self, params: rewards.RewardParams, ctx: rewards.RewardContext, flat: FlatState
     ) -> None:
         terms = rewards.TERMS
         self._ctx = ctx
-        self._sq = [(k, t.shape) for k, t in enumerate(terms) if isinstance(t.shape, rewards.SumSq)]
-        self._hinge = [(k, t.shape) for k, t in enumerate(terms)
-                       if isinstance(t.shape, rewards.HingeSum)]  # fmt: skip
+        sq = [(k, t.shape) for k, t in enumerate(terms) if isinstance(t.shape, rewards.SumSq)]
+        hinge = [(k, t.shape) for k, t in enumerate(terms) if isinstance(t.shape, rewards.HingeSum)]
         self._other = [(k, t.fn) for k, t in enumerate(terms) if t.shape is None]
-        self._sq_cols = np.array([k for k, _ in self._sq], dtype=np.intp)
-        self._hinge_cols = np.array([k for k, _ in self._hinge], dtype=np.intp)
-        widths = [_width(getattr(probe, f.a)) for _, f in self._sq]
-        self._sq_starts = np.cumsum([0, *widths[:-1]]).astype(np.intp)
+        self._sq_cols = np.array([k for k, _ in sq], dtype=np.intp)
+        self._hinge_cols = np.array([k for k, _ in hinge], dtype=np.intp)
+        a_cols = [flat.columns(f.a) for _, f in sq]
+        zero = flat.columns(_ZERO)
+        b_cols = [flat.columns(f.b) if f.b else np.repeat(zero, len(a)) for (_, f), a
+                  in zip(sq, a_cols, strict=True)]  # fmt: skip
+        if any(len(a) != len(b) for a, b in zip(a_cols, b_cols, strict=True)):
+            raise ValueError("SumSq fields a and b must have the same size")
+        self._a, self._b = np.concatenate(a_cols), np.concatenate(b_cols)
+        self._sq_starts = np.cumsum([0, *map(len, a_cols[:-1])]).astype(np.intp)
         self._sq_divisor = np.array(
-            [1.0 if f.divisor is None else float(getattr(ctx, f.divisor)) for _, f in self._sq]
+            [1.0 if f.divisor is None else float(getattr(ctx, f.divisor)) for _, f in sq]
         )
-        self._sq_b_width = {k: w for (k, f), w in zip(self._sq, widths, strict=True) if f.b is None}
-        self._zeros: dict[tuple[int, int], np.ndarray] = {}
-        h_widths = [_width(getattr(probe, f.x)) for _, f in self._hinge]
-        self._hinge_starts = np.cumsum([0, *h_widths[:-1]]).astype(np.intp)
+        x_cols = [flat.columns(f.x) for _, f in hinge]
+        self._x = np.concatenate(x_cols)
+        self._hinge_starts = np.cumsum([0, *map(len, x_cols[:-1])]).astype(np.intp)
 
         def ctx_vector(name: str | None, width: int) -> np.ndarray:
             value = 0.0 if name is None else getattr(ctx, name)
             return np.broadcast_to(np.asarray(value, dtype=float), (width,))
 
-        self._hinge_offset = np.concatenate(
-            [ctx_vector(f.offset, w) for (_, f), w in zip(self._hinge, h_widths, strict=True)]
-        )
-        self._hinge_threshold = np.concatenate(
-            [ctx_vector(f.threshold, w) for (_, f), w in zip(self._hinge, h_widths, strict=True)]
-        )
-        self._kernel = np.array([t.kind == "reward" for t in terms])
-        self._kernel_cols = np.flatnonzero(self._kernel)
-        self._neg_scale = -np.array([params.scales[t.name] for t in terms])[self._kernel]
+        pairs = list(zip(hinge, map(len, x_cols), strict=True))
+        self._offset = np.concatenate([ctx_vector(f.offset, w) for (_, f), w in pairs])
+        self._threshold = np.concatenate([ctx_vector(f.threshold, w) for (_, f), w in pairs])
+        kernel = np.array([t.kind == "reward" for t in terms])
+        self._kernel_cols = np.flatnonzero(kernel)
+        self._neg_scale = -np.array([params.scales[t.name] for t in terms])[kernel]
         self._weight = np.array([params.weights[t.name] for t in terms])
-        self._kernel_weight = self._weight[self._kernel]
+        self._kernel_weight = self._weight[kernel]
         index = {t.name: k for k, t in enumerate(terms)}
-        self._sqrt = [(e.name, index[e.sqrt_of]) for e in rewards.TRACKING if e.sqrt_of]
-        self._sqrt_cols = np.array([k for _, k in self._sqrt], dtype=np.intp)
-        self._error_fns = [(e.name, e.fn) for e in rewards.TRACKING if not e.sqrt_of]
+        tracking = rewards.TRACKING
+        self._sqrt = [e.name for e in tracking if e.sqrt_of]
+        self._sqrt_cols = np.array([index[e.sqrt_of] for e in tracking if e.sqrt_of])
+        # mean |a - b| of a SumSq term: a segmented sum of |d| over that term's columns
+        segment = {k: (start, len(a)) for (k, _), start, a
+                   in zip(sq, self._sq_starts.tolist(), a_cols, strict=True)}  # fmt: skip
+        mean_abs = [(e.name, segment[index[e.mean_abs_of]]) for e in tracking if e.mean_abs_of]
+        self._mean_abs = [name for name, _ in mean_abs]
+        self._mean_abs_cols = np.concatenate(
+            [np.arange(a, a + w) for _, (a, w) in mean_abs] or [np.zeros(0, np.intp)]
+        )
+        self._mean_abs_starts = np.cumsum([0] + [w for _, (_, w) in mean_abs[:-1]]).astype(np.intp)
+        self._mean_abs_width = np.array([w for _, (_, w) in mean_abs], dtype=float)
+        self._error_fns = [(e.name, e.fn) for e in tracking if not (e.sqrt_of or e.mean_abs_of)]
 
-    def _flat(self, s: BatchState, name: str) -> np.ndarray:
-        x = getattr(s, name)
-        return x if x.ndim == 2 else x.reshape(len(x), -1)
-
-    def raw(self, s: BatchState) -> np.ndarray:
-        """(N, T) unweighted values of every term (e or c), in :data:`rewards.TERMS` order."""
-        n = s.num_envs
-        out = np.empty((n, len(rewards.TERMS)))
-        a = np.concatenate([self._flat(s, f.a) for _, f in self._sq], axis=1)
-        b = np.concatenate([self._flat(s, f.b) if f.b else self._zero(n, k) for k, f in self._sq],
-                           axis=1)  # fmt: skip
-        d = a - b
-        sums = np.add.reduceat(d * d, self._sq_starts, axis=1)
-        out[:, self._sq_cols] = sums / self._sq_divisor
-        x = np.concatenate([self._flat(s, f.x) for _, f in self._hinge], axis=1)
-        excess = np.maximum(np.abs(x - self._hinge_offset) - self._hinge_threshold, 0.0)
-        out[:, self._hinge_cols] = np.add.reduceat(excess, self._hinge_starts, axis=1)
+    def raw(self, s: BatchState, flat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(N, T) unweighted values of every term (e or c), in :data:`rewards.TERMS` order, and
+        the ``a - b`` columns of the mean-abs tracking errors."""
+        out = np.empty((len(flat), len(rewards.TERMS)))
+        d = flat.take(self._a, axis=1) - flat.take(self._b, axis=1)
+        diffs = d.take(self._mean_abs_cols, axis=1)
+        d *= d
+        out[:, self._sq_cols] = np.add.reduceat(d, self._sq_starts, axis=1) / self._sq_divisor
+        x = np.abs(flat.take(self._x, axis=1) - self._offset)
+        x -= self._threshold
+        np.maximum(x, 0.0, out=x)
+        out[:, self._hinge_cols] = np.add.reduceat(x, self._hinge_starts, axis=1)
         for k, fn in self._other:
             out[:, k] = fn(s, self._ctx)
-        return out
+        return out, diffs
 
-    def _zero(self, n: int, k: int) -> np.ndarray:
-        z = self._zeros.get((n, k))
-        if z is None:
-            z = self._zeros[n, k] = np.zeros((n, self._sq_b_width[k]))
-        return z
-
-    def __call__(self, s: BatchState) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
-        """(reward (N,), weighted terms (N, T) in TERMS order, tracking errors {E_*: (N,)})."""
-        raw = self.raw(s)
+    def __call__(
+        self, s: BatchState, flat: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
+        """(reward (N,), weighted terms (N, T) in TERMS order, tracking errors {E_*: (N,)})
+        of the state ``s`` whose fields are the columns of ``flat``."""
+        raw, diffs = self.raw(s, flat)
         values = raw * self._weight
-        values[:, self._kernel_cols] = self._kernel_weight * np.exp(
-            raw[:, self._kernel_cols] * self._neg_scale
-        )
+        kern = self._kernel_cols
+        values[:, kern] = self._kernel_weight * np.exp(raw[:, kern] * self._neg_scale)
         reward = np.cumsum(values, axis=1)[:, -1]  # in TERMS order, as the terms add up
         roots = np.sqrt(raw[:, self._sqrt_cols])
-        errors = {name: roots[:, j] for j, (name, _) in enumerate(self._sqrt)}
+        errors = dict(zip(self._sqrt, roots.T, strict=True))
+        if self._mean_abs:
+            np.abs(diffs, out=diffs)
+            means = np.add.reduceat(diffs, self._mean_abs_starts, axis=1) / self._mean_abs_width
+            errors.update(zip(self._mean_abs, means.T, strict=True))
         if self._error_fns:
             named = dict(zip(rewards.TERM_NAMES, raw.T, strict=True))
             for name, fn in self._error_fns:
                 errors[name] = fn(s, named)
-        errors = {e.name: errors[e.name] for e in rewards.TRACKING}  # declared order
-        return reward, values, errors
+        return reward, values, {e: errors[e] for e in rewards.TRACKING_ERRORS}
 
 
 class FusedPool:
-    """:func:`observations.compute_pool` for numpy states: one rotation of every ``body``
-    channel into the base frame, then one concatenation in pool order.
+    """:func:`observations.compute_pool` over a :class:`FlatState`: one rotation of every
+    ``body`` channel into the base frame, one gather of every ``field`` and ``body`` channel.
 
     Args:
         layouts: the channel layouts (their pool order is :data:`POOL`).
-        probe: any state of the robot (sets the number of vectors of each ``body`` channel).
+        flat: the flat state whose columns it gathers.
     """
 
-    def __init__(self, layouts: Layouts, probe: BatchState) -> None:
-        self._size = layouts.pool_size
+    def __init__(self, layouts: Layouts, flat: FlatState) -> None:
         body = [n for n in POOL if CHANNELS[n].body is not None]
-        counts = []
+        world, origin, spans, at = [], [], {}, 0
         for name in body:
-            w = getattr(probe, CHANNELS[name].body[0])
-            counts.append(1 if w.ndim == 2 else w.shape[1])
-        ends = np.cumsum(counts).tolist()
-        self._body = {n: (e - c, e) for n, c, e in zip(body, counts, ends, strict=True)}
-        self._body_names = body
-        origin = np.zeros((ends[-1] if ends else 0, 1))
-        for name, (lo, hi) in self._body.items():
-            origin[lo:hi] = CHANNELS[name].body[1] is not None
-        self._origin_mask = origin
-        if any(CHANNELS[n].body[1] not in (None, "root_pos") for n in body):
-            raise ValueError("fused body channels take vectors relative to root_pos only")
-        self._pieces = [
-            ("field", CHANNELS[n].field) if CHANNELS[n].field is not None
-            else ("body", self._body[n]) if n in self._body
-            else ("fn", CHANNELS[n].fn)
-            for n in POOL
-        ]  # fmt: skip
+            w_name, o_name = CHANNELS[name].body
+            w = flat.columns(w_name).reshape(-1, 3)
+            o = flat.columns(o_name) if o_name else np.repeat(flat.columns(_ZERO), 3)
+            world.append(w)
+            origin.append(np.tile(o, (len(w), 1)))
+            spans[name] = (at, at + len(w))
+            at += len(w)
+        self._world = np.concatenate(world).ravel() if body else np.zeros(0, np.intp)
+        self._origin = np.concatenate(origin).ravel() if body else np.zeros(0, np.intp)
+        self._num_vectors = at
+        gather, self._computed = [], []
+        width = flat.width
+        for name in POOL:
+            c = CHANNELS[name]
+            if c.field is not None:
+                gather.append(flat.columns(c.field))
+            elif name in spans:
+                a, b = spans[name]
+                gather.append(width + np.arange(3 * a, 3 * b))
+            else:  # a channel with its own function: computed, then written in place
+                start = sum(map(len, gather))
+                size = layouts.pool[name].stop - layouts.pool[name].start
+                gather.append(np.repeat(flat.columns(_ZERO), size))
+                self._computed.append((slice(start, start + size), c.fn))
+        self._gather = np.concatenate(gather)
+        if len(self._gather) != layouts.pool_size:
+            raise ValueError("the fused pool does not match the channel layouts")
 
-    def __call__(self, s: BatchState) -> np.ndarray:
+    def __call__(self, s: BatchState, flat: np.ndarray) -> np.ndarray:
         """Every channel of every robot: (N, pool_size) float64."""
-        n = s.num_envs
-        if self._body_names:
-            world = np.concatenate(
-                [_vectors(getattr(s, CHANNELS[b].body[0])) for b in self._body_names], axis=1
-            )
-            world -= self._origin_mask * s.root_pos[:, None, :]
-            body = np.matmul(world, s.root_rot)  # R^T v of every vector at once
-        parts = []
-        for kind, what in self._pieces:
-            if kind == "field":
-                x = getattr(s, what)
-                parts.append(x if x.ndim == 2 else x.reshape(n, -1))
-            elif kind == "body":
-                parts.append(body[:, what[0] : what[1]].reshape(n, -1))
-            else:
-                parts.append(what(s))
-        return np.concatenate(parts, axis=1)
-
-
-def _vectors(x: np.ndarray) -> np.ndarray:
-    return x[:, None, :] if x.ndim == 2 else x
+        n = len(flat)
+        w = flat.take(self._world, axis=1) - flat.take(self._origin, axis=1)
+        body = np.matmul(w.reshape(n, self._num_vectors, 3), s.root_rot)  # R^T v, all at once
+        pool = np.concatenate((flat, body.reshape(n, -1)), axis=1).take(self._gather, axis=1)
+        for sl, fn in self._computed:
+            pool[:, sl] = fn(s)
+        return pool

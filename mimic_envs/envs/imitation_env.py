@@ -268,8 +268,8 @@ class MimicEnv(gym.Env):
         obs, reward, terminated, truncated, info = out
         core = self.core
         info = {
-            "reward_terms": {k: v.item() for k, v in info["reward_terms"].items()},
-            "tracking_errors": {k: v.item() for k, v in info["tracking_errors"].items()},
+            "reward_terms": _floats(info["reward_terms"]),
+            "tracking_errors": _floats(info["tracking_errors"]),
             "termination_reason": REASONS[int(info["termination_reason"][0])],
             "diverged": bool(info["diverged"][0]),
             "action_nan": bool(info["action_nan"][0]),
@@ -338,6 +338,11 @@ MimicEnv.__doc__ = (MimicEnv.__doc__ or "").replace(
     "{observation_table}", _indent(observations.markdown_table())
 ).replace("{reward_table}", _indent(rewards.markdown_table(rewards.RewardParams.from_config(
     RewardConfig()))))  # fmt: skip
+
+
+def _floats(values: dict[str, np.ndarray]) -> dict[str, float]:
+    """{name: (1,) array} -> {name: float}, in one conversion."""
+    return dict(zip(values, np.concatenate(list(values.values())).tolist(), strict=True))
 
 
 def _first(obs: Any) -> Any:

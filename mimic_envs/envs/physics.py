@@ -165,6 +165,11 @@ class MujocoCpuBackend:
         self._out_sens: np.ndarray | None = None
         self._ctrl: np.ndarray | None = None
         self._nq, self._nv = nq, nv
+        # views of the first MjData's arrays, kept (each attribute read makes a new view)
+        d0 = self._datas[0]
+        self._d_qvel, self._d_ctrl = d0.qvel, d0.ctrl
+        self._d_warm, self._d_sens = d0.qacc_warmstart, d0.sensordata
+        self._substep = float(model.opt.timestep)
 
     # the arrays the terms read
     @property
@@ -180,35 +185,36 @@ class MujocoCpuBackend:
         return self.sensordata[:, self._force]
 
     def step(self, ctrl: np.ndarray, nstep: int) -> np.ndarray:
-        m = self._model
-        t_expected = self.time + nstep * m.opt.timestep
+        span = nstep * self._substep
+        t_expected = self.time + span
         if self.num_envs == 1:
             self._step_one(ctrl, nstep)
         else:
             self._step_rollout(ctrl, nstep)
         # MuJoCo resets a robot whose simulation became unstable (time restarts at 0)
-        failed = np.abs(self.time - t_expected) > 1e-6 * max(1.0, nstep * m.opt.timestep)
+        failed = np.abs(self.time - t_expected) > 1e-6 * max(1.0, span)
         ws = self.warmstart
-        bad = ~np.isfinite(ws).all(axis=1)
-        if bad.any():
-            ws[bad] = 0.0
+        if not np.isfinite(ws).all():
+            ws[~np.isfinite(ws).all(axis=1)] = 0.0
         return failed
 
     def _step_one(self, ctrl: np.ndarray, nstep: int) -> None:
         """N = 1: ``mj_step`` on one ``MjData``: what ``rollout`` does for each robot (same
         state, sensors and carried warm start, bit for bit) without its per-call setup."""
         m, d = self.models[0], self._datas[0]
-        mujoco.mj_setState(m, d, self.state[0], _STATE)
-        d.qacc_warmstart[:] = self.warmstart[0]
-        d.ctrl[:] = ctrl[0]
+        state = self.state[0]
+        mujoco.mj_setState(m, d, state, _STATE)
+        self._d_warm[:] = self.warmstart[0]
+        self._d_ctrl[:] = ctrl[0]
         if nstep > 1:
             mujoco.mj_step(m, d, nstep - 1)
-        v_prev = d.qvel.copy()
+        v_prev = self._d_qvel.copy()
         mujoco.mj_step(m, d)
-        mujoco.mj_getState(m, d, self.state[0], _STATE)
-        self.sensordata[0] = d.sensordata
+        mujoco.mj_getState(m, d, state, _STATE)
+        self.sensordata[0] = self._d_sens
         # the warm start carried on, computed exactly as after a rollout
-        np.divide(self.qvel[0] - v_prev, m.opt.timestep, out=self.warmstart[0])
+        v_prev -= self._d_qvel
+        np.divide(v_prev, -self._substep, out=self.warmstart[0])
 
     def _step_rollout(self, ctrl: np.ndarray, nstep: int) -> None:
         n, m = self.num_envs, self._model

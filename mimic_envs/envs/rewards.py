@@ -260,6 +260,8 @@ class TrackingError:
     meaning: str
     sqrt_of: str | None = None
     """The term whose raw value ``fn`` takes the square root of (for the fused evaluation)."""
+    mean_abs_of: str | None = None
+    """The :class:`SumSq` term whose ``a - b`` ``fn`` takes the mean absolute value of."""
 
 
 TRACKING: tuple[TrackingError, ...] = (
@@ -267,8 +269,10 @@ TRACKING: tuple[TrackingError, ...] = (
                   "reward_root_pos"),
     TrackingError("E_RR", _err_root_rot, "rad", "base orientation error angle",
                   "reward_root_rot"),
-    TrackingError("E_JR", _err_joint_pos, "rad", "mean abs leg joint angle error"),
-    TrackingError("E_JV", _err_joint_vel, "rad/s", "mean abs joint (+ wheel) velocity error"),
+    TrackingError("E_JR", _err_joint_pos, "rad", "mean abs leg joint angle error",
+                  mean_abs_of="reward_joint_pos"),
+    TrackingError("E_JV", _err_joint_vel, "rad/s", "mean abs joint (+ wheel) velocity error",
+                  mean_abs_of="reward_joint_vel"),
     TrackingError("E_LV", _err_lin_vel, "m/s", "base linear velocity error, world",
                   "reward_root_lin_vel"),
     TrackingError("E_AV", _err_ang_vel, "rad/s", "base angular velocity error, world",
