@@ -151,23 +151,25 @@ def time_async(make: Any, num_envs: int, actions: np.ndarray, seed: int) -> floa
 
 
 # --------------------------------------------------------------------------- batched env
-def time_batched(venv: Any, actions: np.ndarray, seed: int) -> tuple[float, float]:
-    """(steps/s of the batched env, steps/s of its physics alone) over ``actions`` (K, N, na).
+def time_batched(
+    venv: Any, actions: np.ndarray, seed: int, chunk: int = 4
+) -> tuple[float, float, float]:
+    """(steps/s of the batched env, steps/s of its physics alone, share of the env's step
+    time spent inside its own physics call) over ``actions`` (K, N, na).
 
     The physics limit replays, through a rollout pool with the env's thread count, the states,
-    controls and warm starts that each of the env's steps handed to the physics."""
+    controls and warm starts that each of the env's steps handed to the physics. A first pass
+    records them (episodes are deterministic given the seed and actions); the timed pass then
+    alternates ``chunk`` env steps with the replay of those same steps, so that both see the
+    same load on a shared machine. The share is measured inside the timed env steps
+    themselves (time in ``backend.step`` over time in ``venv.step``): unlike the replay ratio
+    it does not depend on the load changing between two timings."""
     core = venv.unwrapped.core
     b = core.backend
     venv.reset(seed=seed)
     for a in actions[:3]:
         venv.step(a)
-    venv.reset(seed=seed)
     states, ctrls, warm = [], [], []
-    t0 = time.perf_counter()
-    for a in actions:
-        venv.step(a)
-    env_sps = actions.shape[0] * actions.shape[1] / (time.perf_counter() - t0)
-    # record the physics inputs of the same run (a second pass, outside the timing)
     step = b.step
 
     def recording_step(ctrl: np.ndarray, nstep: int) -> np.ndarray:
@@ -188,18 +190,37 @@ def time_batched(venv: Any, actions: np.ndarray, seed: int) -> tuple[float, floa
     n, fs = actions.shape[1], core.frame_skip
     out_s = np.zeros((n, fs, b.nstate))
     out_d = np.zeros((n, fs, b.models[0].nsensordata))
-    t0 = time.perf_counter()
-    for s, c, w in zip(states, ctrls, warm, strict=True):
-        kw = {"nstep": fs, "initial_warmstart": w, "state": out_s, "sensordata": out_d,
-              "skip_checks": True}  # fmt: skip
-        if pool is not None:
-            pool.rollout(b.models, datas, s, c, **kw)
-        else:
-            rollout.rollout(b.models, datas, s, c, **kw)
-    phys_sps = len(states) * n / (time.perf_counter() - t0)
+    kw = {"nstep": fs, "state": out_s, "sensordata": out_d, "skip_checks": True}
+    env_time = phys_time = 0.0
+    in_physics = [0.0]
+
+    def timed_step(ctrl: np.ndarray, nstep: int) -> np.ndarray:
+        t = time.perf_counter()
+        out = step(ctrl, nstep)
+        in_physics[0] += time.perf_counter() - t
+        return out
+
+    b.step = timed_step
+    venv.reset(seed=seed)
+    in_physics[0] = 0.0
+    for lo in range(0, len(actions), chunk):
+        t0 = time.perf_counter()
+        for a in actions[lo : lo + chunk]:
+            venv.step(a)
+        t1 = time.perf_counter()
+        for s, c, w in zip(states[lo : lo + chunk], ctrls[lo : lo + chunk],
+                           warm[lo : lo + chunk], strict=True):  # fmt: skip
+            if pool is not None:
+                pool.rollout(b.models, datas, s, c, initial_warmstart=w, **kw)
+            else:
+                rollout.rollout(b.models, datas, s, c, initial_warmstart=w, **kw)
+        phys_time += time.perf_counter() - t1
+        env_time += t1 - t0
+    del b.step
     if pool is not None:
         pool.close()
-    return env_sps, phys_sps
+    steps = actions.shape[0] * n
+    return steps / env_time, steps / phys_time, in_physics[0] / env_time
 
 
 def memory_mib(env_id: str, num_envs: int) -> float:
@@ -269,28 +290,34 @@ def main() -> None:
             plan.append((f"{args.peer} gym.make_vec N={args.peer_envs}", args.peer,
                          args.peer_envs, 1, time_peer))  # fmt: skip
 
-    best: dict[tuple[str, int], float] = {}
-    best_phys: dict[tuple[str, int], float] = {}
+    runs: dict[tuple[str, int], list[tuple[float, float | None, float | None]]] = {}
     for r in range(args.repeats):
         for name, _, _, th, fn in plan:
             out = fn()
-            sps, phys = out if isinstance(out, tuple) else (out, None)
-            best[name, th] = max(best.get((name, th), 0.0), sps)
-            if phys is not None:
-                best_phys[name, th] = max(best_phys.get((name, th), 0.0), phys)
+            runs.setdefault((name, th), []).append(out if isinstance(out, tuple) else
+                                                   (out, None, None))  # fmt: skip
         print(f"repeat {r + 1}/{args.repeats} done", flush=True)
+    best = {k: max(x[0] for x in v) for k, v in runs.items()}
 
     # ---- report ----
     rows = []
     for name, group, n, th, _ in plan:
         single = best.get((f"{group} teacher", 1))
         bare = next((best[k] for k in best if k[0].startswith(f"{group} bare")), None)
-        sps = best[name, th]
-        phys = best_phys.get((name, th), bare if name == f"{group} teacher" else None)
+        sps, runs_here = best[name, th], runs[name, th]
+        # the ratio of each repeat comes from one interleaved call: their median and range
+        ratios = [x[0] / x[1] for x in runs_here if x[1]]
+        if not ratios and name == f"{group} teacher" and bare:
+            ratios = [sps / bare]
+        phys = max((x[1] for x in runs_here if x[1]), default=bare if ratios else None)
+        shares = [x[2] for x in runs_here if x[2] is not None]
         rows.append({
             "name": name, "group": group, "num_envs": n, "threads": th,
-            "perf/steps_per_sec": sps, "perf/physics_steps_per_sec": phys,
-            "perf/ratio_to_physics": sps / phys if phys else None,
+            "perf/steps_per_sec": sps, "perf/steps_per_sec_all": [x[0] for x in runs_here],
+            "perf/physics_steps_per_sec": phys,
+            "perf/ratio_to_physics": float(np.median(ratios)) if ratios else None,
+            "perf/ratio_to_physics_range": [min(ratios), max(ratios)] if ratios else None,
+            "perf/in_physics_share": float(np.median(shares)) if shares else None,
             "perf/ratio_to_single_env": sps / single if single else None,
         })  # fmt: skip
     mem = None
@@ -299,18 +326,24 @@ def main() -> None:
         if mem_id is not None and mem_id in registered_ids():
             mem = memory_mib(mem_id, args.memory_envs)
     print()
-    head = f"{'measurement':44s} {'thr':>3s} {'steps/s':>9s} {'physics':>9s} {'/phys':>6s}"
-    head += f" {'/single':>7s}"
+    head = f"{'measurement':40s} {'thr':>3s} {'steps/s':>8s} {'physics':>8s} {'/phys':>5s}"
+    head += f" {'(range)':>11s} {'in-phys':>7s} {'/single':>7s}"
     print(head)
     print("-" * len(head))
+    nan = float("nan")
     for row in rows:
-        phys, rp, rs = (row[k] for k in ("perf/physics_steps_per_sec", "perf/ratio_to_physics",
-                                         "perf/ratio_to_single_env"))  # fmt: skip
-        print(f"{row['name']:44s} {row['threads']:3d} {row['perf/steps_per_sec']:9.0f} "
-              f"{phys or float('nan'):9.0f} {rp or float('nan'):6.2f} "
-              f"{rs or float('nan'):7.2f}")  # fmt: skip
-    print(f"(steps/s: robot steps; physics: mujoco bare / rollout of the same inputs and threads; "
-          f"/single: against the single MimicEnv teacher row; {cores} usable cores)")  # fmt: skip
+        phys, rp, rr, share, rs = (row[k] for k in (
+            "perf/physics_steps_per_sec", "perf/ratio_to_physics", "perf/ratio_to_physics_range",
+            "perf/in_physics_share", "perf/ratio_to_single_env"))  # fmt: skip
+        spread = f"{rr[0]:.2f}-{rr[1]:.2f}" if rr else ""
+        print(f"{row['name']:40s} {row['threads']:3d} {row['perf/steps_per_sec']:8.0f} "
+              f"{phys or nan:8.0f} {rp or nan:5.2f} {spread:>11s} {share or nan:7.2f} "
+              f"{rs or nan:7.2f}")  # fmt: skip
+    print(f"(steps/s: robot steps, best of {args.repeats}; physics: mujoco bare / rollout of the "
+          "same inputs and threads, interleaved with the env's own steps; /phys: median and "
+          "range over the repeats of env / physics; in-phys: share of the env's step time "
+          f"inside its physics call; /single: against the single MimicEnv teacher row; {cores} "
+          "usable cores)")  # fmt: skip
     if mem is not None:
         print(f"memory: {args.memory_envs} randomized Go2-W robots, peak RSS {mem:.0f} MiB")
     meta = dataclasses.asdict(args) | {"cpus": cores, "mimicagent": mimic_envs.__version__,

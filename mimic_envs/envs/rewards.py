@@ -72,7 +72,7 @@ def root_rot_angle(s: BatchState) -> Any:
     """Angle of the rotation from the reference base orientation to the base's, rad."""
     xp = s.xp
     dot = xp.abs(xp.vecdot(s.root_quat, s.ref_root_quat, axis=-1))
-    return 2.0 * xp.acos(xp.clip(dot, 0.0, 1.0))
+    return 2.0 * xp.acos(xp.minimum(dot, 1.0))  # |dot| >= 0: only the upper clip is needed
 
 
 def _reward_root_rot(s: BatchState, c: RewardContext) -> Any:
