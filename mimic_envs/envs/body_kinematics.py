@@ -52,7 +52,7 @@ def leg_points(spec: RobotSpec, joint_pos: np.ndarray) -> np.ndarray:
     Rows 0-3 thighs, 4-7 calves, 8-11 end effectors, each FL, FR, RL, RR.
     """
     n = len(joint_pos)
-    q = joint_pos.reshape(n, 4, 3)
+    q = joint_pos.reshape(n, len(LEGS), 3)
     cos, sin = np.cos(q), np.sin(q)
     ch, sh, ct, st = cos[..., 0], sin[..., 0], cos[..., 1], sin[..., 1]
     theta = q[..., 1] + q[..., 2]
@@ -60,7 +60,7 @@ def leg_points(spec: RobotSpec, joint_pos: np.ndarray) -> np.ndarray:
     d, l1, l2, fx = spec.thigh_offsets_y, spec.thigh_length, spec.calf_length, spec.foot_offset_x
     hip = spec.hip_offsets
     out = np.empty((n, NUM_LINK_POINTS, 3))
-    thigh, calf, ee = out[:, 0:4], out[:, 4:8], out[:, EE_ROWS]
+    thigh, calf, ee = out[:, : len(LEGS)], out[:, len(LEGS) : EE_ROWS.start], out[:, EE_ROWS]
     thigh[..., 0] = hip[:, 0]
     d_ch, d_sh = d * ch, d * sh
     thigh[..., 1] = hip[:, 1] + d_ch

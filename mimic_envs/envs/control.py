@@ -17,13 +17,13 @@ from mimic_envs.envs.config import ControlConfig
 from mimic_envs.robots import RobotSpec
 
 
-def _per_joint(value: float | tuple[float, ...], key: str) -> np.ndarray:
+def _per_joint(value: float | tuple[float, ...], key: str, num_joints: int) -> np.ndarray:
     arr = np.asarray(value, dtype=float)
     if arr.ndim == 0:
-        return np.full(12, float(arr))
-    if arr.shape != (12,):
+        return np.full(num_joints, float(arr))
+    if arr.shape != (num_joints,):
         raise ValueError(
-            f"config {key} must be one number or 12 (one per leg joint), got {arr.size}"
+            f"config {key} must be one number or {num_joints} (one per leg joint), got {arr.size}"
         )
     return arr.copy()
 
@@ -38,17 +38,17 @@ class ActionMapper:
     """
 
     def __init__(self, spec: RobotSpec, cfg: ControlConfig, goal_step: int = 1) -> None:
-        nw = spec.num_wheels
+        nw, nj = spec.num_wheels, spec.num_joints
         lower, upper, q0 = spec.joint_lower, spec.joint_upper, spec.default_pose
         if cfg.reference_feedforward:
-            leg = _per_joint(cfg.residual_action_scale, "control__residual_action_scale")
+            leg = _per_joint(cfg.residual_action_scale, "control__residual_action_scale", nj)
         elif cfg.action_scale is None:
             leg = np.maximum(upper - q0, q0 - lower)  # reach the farther limit at |a| = 1
         else:
-            leg = _per_joint(cfg.action_scale, "control__action_scale")
+            leg = _per_joint(cfg.action_scale, "control__action_scale", nj)
         limit = spec.wheel_velocity_limit
         wheel = limit if cfg.wheel_action_scale is None else cfg.wheel_action_scale
-        self.num_actions = 12 + nw
+        self.num_actions = nj + nw
         self.leg_action_scale = leg.copy()
         """Leg target offset per unit action, rad (12,)."""
         self.wheel_action_scale = float(wheel) if nw else 0.0
@@ -61,6 +61,7 @@ class ActionMapper:
         self._wheel_ff = cfg.wheel_feedforward and nw > 0
         self._goal_step = goal_step
         self._name = spec.env_name
+        self._nj, self._nw = nj, nw
 
     def process(self, actions: Any, num_envs: int) -> tuple[np.ndarray, np.ndarray]:
         """Validate a batch of actions: NaN entries -> 0 (reported per robot), all clipped.
@@ -79,10 +80,9 @@ class ActionMapper:
         n = self.num_actions
         if a.shape != (num_envs, n):
             if a.size != num_envs * n:
-                wheels = " + 4 wheels" if n == 16 else ""
                 raise ValueError(
                     f"actions must have shape ({num_envs}, {n}) for {num_envs} {self._name} "
-                    f"robot(s) (12 leg joints{wheels}), got {a.shape}"
+                    f"robot(s) ({self.describe_actions()}), got {a.shape}"
                 )
             a = a.reshape(num_envs, n)
         bad = np.isnan(a)
@@ -91,16 +91,21 @@ class ActionMapper:
             a = np.where(bad, 0.0, a)
         return np.minimum(np.maximum(a, -1.0), 1.0), nan  # = np.clip (no NaN left), cheaper
 
+    def describe_actions(self) -> str:
+        """What the action entries drive, e.g. "12 leg joints + 4 wheels"."""
+        return f"{self._nj} leg joints" + (f" + {self._nw} wheels" if self._nw else "")
+
     def targets(
         self, a: np.ndarray, ref_joint_pos: np.ndarray, ref_wheel_vel: np.ndarray
     ) -> np.ndarray:
         """Clipped actuator targets (N, nu) of actions ``a`` (N, na); ``ref_*`` are the
         reference one goal step ahead (used with feed-forward)."""
         t = self._scale * a
+        nj = self._nj
         if self._leg_ff:
-            t[:, :12] += ref_joint_pos
+            t[:, :nj] += ref_joint_pos
         else:
-            t[:, :12] += self._offset[:12]
+            t[:, :nj] += self._offset[:nj]
         if self._wheel_ff:
-            t[:, 12:] += ref_wheel_vel
+            t[:, nj:] += ref_wheel_vel
         return np.minimum(np.maximum(t, self.low), self.high)

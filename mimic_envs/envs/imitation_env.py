@@ -12,7 +12,7 @@ from gymnasium import spaces
 
 from mimic_envs import references, robots
 from mimic_envs.envs import observations, rewards
-from mimic_envs.envs.config import MimicEnvConfig, RewardConfig, make_config
+from mimic_envs.envs.config import MimicEnvConfig, ObservationConfig, RewardConfig, make_config
 from mimic_envs.envs.core import REASONS, MimicCore
 from mimic_envs.references import Reference
 
@@ -61,8 +61,9 @@ class MimicEnv(gym.Env):
     ``control__wheel_feedforward=True`` wheels ``w* = w_ref + s_w a``.
 
     ## Observation Space
-    ``Box(-inf, inf, (N,), float32)``: teacher N = 191 (Go2) / 203 (Go2-W), student 2190 /
-    2602; ``obs_mode="dict"`` gives ``Dict(teacher, student, privileged (96))``.
+    ``Box(-inf, inf, (N,), float32)``: teacher N = {teacher_sizes},
+    student {student_sizes}; ``obs_mode="dict"`` gives
+    ``Dict(teacher, student, privileged ({privileged_size}))``.
     ``env.unwrapped.obs_layout`` maps every channel to its slice. Frames: "body" is the base
     frame, "ref" the reference base frame; quaternions (w, x, y, z). The goal block describes
     the reference one control step ahead (the target the next action is rewarded against);
@@ -70,9 +71,9 @@ class MimicEnv(gym.Env):
 
     {observation_table}
 
-    The history holds the student proprio frames (42 / 50 values) of the previous 50 control
-    steps, oldest first, filled with the first frame at reset. With observation noise on,
-    the proprio channels (and so the history) carry uniform noise.
+    The history holds the student proprio frames ({frame_sizes} values) of the
+    previous {history} control steps, oldest first, filled with the first frame at reset. With
+    observation noise on, the proprio channels (and so the history) carry uniform noise.
 
     ## Rewards
     ``r = sum_m w_m exp(-k_m e_m) + sum_n w_n c_n``. Every weighted term is in
@@ -246,10 +247,9 @@ class MimicEnv(gym.Env):
         a = np.asarray(action, dtype=np.float64)
         n = self.core.actions.num_actions
         if a.size != n:
-            wheels = " + 4 wheels" if n == 16 else ""
             raise ValueError(
-                f"action must have shape ({n},) for {self.robot_spec.env_name} (12 leg joints"
-                f"{wheels}), got {a.shape}"
+                f"action must have shape ({n},) for {self.robot_spec.env_name} "
+                f"({self.core.actions.describe_actions()}), got {a.shape}"
             )
         self._take_data()
         return self._single(self.core.step(a.reshape(1, n)))
@@ -334,10 +334,35 @@ def _indent(text: str) -> str:
     return text.replace("\n", "\n    ")
 
 
-MimicEnv.__doc__ = (MimicEnv.__doc__ or "").replace(
-    "{observation_table}", _indent(observations.markdown_table())
-).replace("{reward_table}", _indent(rewards.markdown_table(rewards.RewardParams.from_config(
-    RewardConfig()))))  # fmt: skip
+def _doc_sizes() -> dict[str, str]:
+    """The observation sizes the docstring quotes, from the channel table (Go2 / Go2-W)."""
+    oc = ObservationConfig()
+    layouts = observations.robot_layouts(len(oc.lookahead_steps), oc.history_length)
+    go2, go2w = layouts
+
+    def pair(size: Any) -> str:
+        return f"{size(go2)} (Go2) / {size(go2w)} (Go2-W)"
+
+    return {
+        "{teacher_sizes}": pair(lambda lay: lay.teacher_size),
+        "{student_sizes}": pair(lambda lay: lay.student_size),
+        "{privileged_size}": str(len(go2.privileged_index)),
+        "{frame_sizes}": pair(lambda lay: len(lay.student_proprio_index)),
+        "{history}": str(oc.history_length),
+        "{observation_table}": _indent(observations.markdown_table(len(oc.lookahead_steps),
+                                                                   oc.history_length)),
+        "{reward_table}": _indent(rewards.markdown_table(
+            rewards.RewardParams.from_config(RewardConfig()))),
+    }  # fmt: skip
+
+
+def _fill_doc(doc: str) -> str:
+    for key, value in _doc_sizes().items():
+        doc = doc.replace(key, value)
+    return doc
+
+
+MimicEnv.__doc__ = _fill_doc(MimicEnv.__doc__ or "")
 
 
 def _floats(values: dict[str, np.ndarray]) -> dict[str, float]:

@@ -127,7 +127,7 @@ CHANNELS: dict[str, Channel] = {c.name: c for c in (
     Channel("privileged/base_lin_vel", _n(3), "m/s", "base linear velocity, body",
             body=("root_lin_vel", None)),
     Channel("privileged/link_pos", _n(3 * NUM_LINK_POINTS), "m",
-            "thighs, calves, end effectors (12 x 3), body", field="link_pos_body"),
+            f"thighs, calves, end effectors ({NUM_LINK_POINTS} x 3), body", field="link_pos_body"),
     Channel("privileged/base_height", _n(1), "m", "base height above the floor",
             field="base_height"),
     Channel("privileged/contacts", _n(NUM_LEGS), "-", "end-effector ground contact (0/1)",
@@ -217,8 +217,8 @@ def build_layouts(
     """Channel layouts for a robot with ``num_joint_vel`` velocity channels and ``num_actions``.
 
     Args:
-        num_joint_vel: 12 (Go2) or 16 (Go2-W: legs + wheels).
-        num_actions: 12 or 16.
+        num_joint_vel: leg joints (12), plus the wheels on the Go2-W.
+        num_actions: the same count.
         num_lookahead: number of lookahead steps.
         history: student history length H.
     """
@@ -267,10 +267,20 @@ def compute_pool(s: BatchState, layouts: Layouts) -> Any:
     return s.xp.concat([fn(s) for fn in _POOL_FNS], axis=1)
 
 
+GO2W_WHEELS = NUM_LEGS
+"""The Go2-W drives one wheel per leg (joint velocity channels and actions: 12 + 4)."""
+
+
+def robot_layouts(num_lookahead: int = 3, history: int = 50) -> tuple[Layouts, Layouts]:
+    """The layouts of the Go2 (12 joint velocities and actions) and the Go2-W (+ 4 wheels)."""
+    nj, nw = NUM_LEG_JOINTS, GO2W_WHEELS
+    return (build_layouts(nj, nj, num_lookahead, history),
+            build_layouts(nj + nw, nj + nw, num_lookahead, history))  # fmt: skip
+
+
 def markdown_table(num_lookahead: int = 3, history: int = 50) -> str:
     """The channels as a markdown table with their teacher and student indices (Go2 / Go2-W)."""
-    go2, go2w = build_layouts(12, 12, num_lookahead, history), build_layouts(16, 16, num_lookahead,
-                                                                             history)  # fmt: skip
+    go2, go2w = robot_layouts(num_lookahead, history)
 
     def idx(lay: dict[str, slice], lay_w: dict[str, slice], name: str) -> str:
         if name not in lay:
@@ -285,18 +295,6 @@ def markdown_table(num_lookahead: int = 3, history: int = 50) -> str:
         unit, meaning = CHANNEL_DOCS[name]
         rows.append(f"| {name} | {idx(go2.teacher, go2w.teacher, name)} | "
                     f"{idx(go2.student, go2w.student, name)} | {unit} | {meaning} |")  # fmt: skip
-    return "\n".join(rows)
-
-
-def layout_table(layout: dict[str, slice]) -> str:
-    """A plain-text table of a layout (index range, size, unit, meaning) for docs and logs."""
-    rows = []
-    for name, sl in layout.items():
-        unit, meaning = CHANNEL_DOCS.get(name, ("-", ""))
-        rows.append(
-            f"{sl.start:5d}-{sl.stop - 1:<5d} {sl.stop - sl.start:5d}  {name:36s} {unit:6s} "
-            + meaning
-        )
     return "\n".join(rows)
 
 

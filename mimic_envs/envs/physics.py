@@ -158,8 +158,8 @@ class MujocoCpuBackend:
         self.warmstart = np.zeros((n, nv))
         self.sensordata = np.zeros((n, model.nsensordata))
         s0 = sensor_start
-        self._contact = slice(s0, s0 + 4)
-        self._fall = slice(s0 + 4, model.nsensordata - nu)
+        self._contact = slice(s0, s0 + len(LEGS))  # one per end effector
+        self._fall = slice(s0 + len(LEGS), model.nsensordata - nu)
         self._force = slice(model.nsensordata - nu, model.nsensordata)
         self._out_state: np.ndarray | None = None
         self._out_sens: np.ndarray | None = None

@@ -67,3 +67,23 @@ def test_spaces_match_the_paper_sizes(make_env):
         "go2": {"teacher": 191, "student": 2190, "privileged": 96},
         "go2w": {"teacher": 203, "student": 2602, "privileged": 96},
     }
+
+
+def test_the_docstring_sizes_and_tables_are_the_envs_own(make_env):
+    """The observation sizes and tables in MimicEnv's docstring are those of real envs."""
+    from mimic_envs.envs import MimicEnv, observations
+
+    doc = " ".join((MimicEnv.__doc__ or "").split())
+    spaces = {r: make_env(f"{r}_trot", obs_mode="dict").observation_space for r in ("go2", "go2w")}
+    t, s = (spaces[r]["teacher"].shape[0] for r in spaces), (spaces[r]["student"].shape[0]
+                                                             for r in spaces)  # fmt: skip
+    assert "teacher N = {} (Go2) / {} (Go2-W)".format(*t) in doc
+    assert "student {} (Go2) / {} (Go2-W)".format(*s) in doc
+    assert f"privileged ({spaces['go2']['privileged'].shape[0]})" in doc
+    for name in observations.POOL:
+        assert f"| {name} |" in doc
+    env = make_env("go2_trot", obs_mode="teacher")
+    for name, sl in env.unwrapped.obs_layout.items():
+        span = f"{sl.start}" if sl.stop - sl.start == 1 else f"{sl.start}-{sl.stop - 1}"
+        row = next(r for r in (MimicEnv.__doc__ or "").splitlines() if f"| {name} |" in r)
+        assert f"| {span}" in row, (name, row)
