@@ -50,64 +50,64 @@ class LegPointMap:
 
     Every coordinate of the thigh, calf and end-effector points is a hip offset plus link
     lengths times products of sines and cosines of the hip angle h, the thigh angle t and the
-    knee angle theta = t + calf, so with the features ``(cos h, sin h, sin t, cos theta,
-    sin theta)`` and ``(cos t, sin theta, cos theta) x (sin h, cos h)`` of every leg the
-    points are ``features @ C + offset``, C built here from the spec (the tests compare it
-    with ``leg_points``).
+    knee angle theta = t + calf. One matrix product gives the angles (with cosines as sines
+    shifted by pi/2, and a constant pi/2 whose sine is 1), one ``sin`` their sines, and every
+    feature is a product of two of them: ``(cos h, sin h, sin t, cos theta, sin theta) x 1``
+    and ``(cos t, sin theta, cos theta) x (sin h, cos h)``. The points are then
+    ``features @ C + offset``, with C built here from the spec (the tests compare the map with
+    ``leg_points``).
     """
 
     def __init__(self, spec: RobotSpec) -> None:
-        legs = len(LEGS)
-        d, l1, l2, fx = (
-            spec.thigh_offsets_y,
-            spec.thigh_length,
-            spec.calf_length,
-            spec.foot_offset_x,
-        )
-        # angles: the leg joints (leg-major: h, t, calf), then theta of each leg; cs = (cos, sin)
-        nang = 4 * legs
+        legs, nj = len(LEGS), spec.num_joints
+        d, fx = spec.thigh_offsets_y, spec.foot_offset_x
+        l1, l2 = spec.thigh_length, spec.calf_length
+        # angle columns: for each leg h, t, theta as cosines, then as sines; last: the constant
+        names = [(g, j, f) for f in ("cos", "sin") for g in range(legs) for j in ("h", "t", "th")]
+        col = {key: k for k, key in enumerate(names)}
+        one = len(names)
+        angle_map = np.zeros((nj, one + 1))
+        phase = np.zeros(one + 1)
+        for (g, j, f), k in col.items():
+            for joint in {"h": (0,), "t": (1,), "th": (1, 2)}[j]:
+                angle_map[3 * g + joint, k] = 1.0
+            phase[k] = np.pi / 2 if f == "cos" else 0.0
+        phase[one] = np.pi / 2  # sin(pi / 2) = 1: the linear features' second factor
+        self._angle_map, self._phase = angle_map, phase
+        # features: (u, w) column pairs; C maps them to (3 points x legs x xyz)
+        pairs, coef = [], []
 
-        def cos(leg: int, j: int) -> int:  # j: 0 h, 1 t, 3 theta
-            return 3 * legs + leg if j == 3 else 3 * leg + j
+        def feature(u: tuple[str, str], w: tuple[str, str] | None, terms: list[tuple]) -> None:
+            for g in range(legs):
+                pairs.append((col[g, u[1], u[0]], one if w is None else col[g, w[1], w[0]]))
+                c = np.zeros((3, legs, 3))
+                for point, axis, value in terms:
+                    c[point, g, axis] = value(g)
+                coef.append(c.ravel())
 
-        def sin(leg: int, j: int) -> int:
-            return nang + cos(leg, j)
-
-        lin = [[cos(g, 0), sin(g, 0), sin(g, 1), cos(g, 3), sin(g, 3)] for g in range(legs)]
-        u = [[cos(g, 1), sin(g, 3), cos(g, 3)] for g in range(legs)]
-        w = [[sin(g, 0), cos(g, 0)] for g in range(legs)]
-        self._lin = np.array(lin).ravel()
-        self._u = np.array([[a for a in ug for _ in wg] for ug, wg in zip(u, w, strict=True)])
-        self._w = np.array([[b for _ in ug for b in wg] for ug, wg in zip(u, w, strict=True)])
-        self._u, self._w = self._u.ravel(), self._w.ravel()
-        # C: features (legs x [5 linear, 6 products]) -> points (3 kinds x legs x xyz)
-        c_lin = np.zeros((legs, 5, 3, legs, 3))
-        c_prod = np.zeros((legs, 3, 2, 3, legs, 3))  # u (ct, sth, cth) x w (sh, ch)
-        for g in range(legs):
-            for p in range(3):  # every point from the thigh joint: y += d ch, z += d sh
-                c_lin[g, 0, p, g, 1] = c_lin[g, 1, p, g, 2] = d[g]
-            for p in (1, 2):  # the knee: x -= l1 st, y += l1 ct sh, z -= l1 ct ch
-                c_lin[g, 2, p, g, 0] = -l1
-                c_prod[g, 0, 0, p, g, 1], c_prod[g, 0, 1, p, g, 2] = l1, -l1
-            # the end effector from the knee: x += fx cth - l2 sth,
-            # y += (fx sth + l2 cth) sh, z -= (fx sth + l2 cth) ch
-            c_lin[g, 3, 2, g, 0], c_lin[g, 4, 2, g, 0] = fx, -l2
-            c_prod[g, 1, 0, 2, g, 1], c_prod[g, 2, 0, 2, g, 1] = fx, l2
-            c_prod[g, 1, 1, 2, g, 2], c_prod[g, 2, 1, 2, g, 2] = -fx, -l2
-        self._c_lin = c_lin.reshape(legs * 5, 3 * legs * 3)
-        self._c_prod = c_prod.reshape(legs * 6, 3 * legs * 3)
+        dy = lambda g: d[g]  # noqa: E731
+        knee, ee = (1, 2), (2,)
+        feature(("cos", "h"), None, [(p, 1, dy) for p in range(3)])  # y += d ch
+        feature(("sin", "h"), None, [(p, 2, dy) for p in range(3)])  # z += d sh
+        feature(("sin", "t"), None, [(p, 0, lambda g: -l1) for p in knee])  # x -= l1 st
+        feature(("cos", "th"), None, [(p, 0, lambda g: fx) for p in ee])  # x += fx cth
+        feature(("sin", "th"), None, [(p, 0, lambda g: -l2) for p in ee])  # x -= l2 sth
+        feature(("cos", "t"), ("sin", "h"), [(p, 1, lambda g: l1) for p in knee])
+        feature(("cos", "t"), ("cos", "h"), [(p, 2, lambda g: -l1) for p in knee])
+        feature(("sin", "th"), ("sin", "h"), [(p, 1, lambda g: fx) for p in ee])
+        feature(("cos", "th"), ("sin", "h"), [(p, 1, lambda g: l2) for p in ee])
+        feature(("sin", "th"), ("cos", "h"), [(p, 2, lambda g: -fx) for p in ee])
+        feature(("cos", "th"), ("cos", "h"), [(p, 2, lambda g: -l2) for p in ee])
+        self._u = np.array([u for u, _ in pairs], dtype=np.intp)
+        self._w = np.array([w for _, w in pairs], dtype=np.intp)
+        self._coef = np.array(coef)
         self._offset = np.tile(spec.hip_offsets, (3, 1)).ravel()
-        self._theta = (np.arange(legs) * 3 + 1, np.arange(legs) * 3 + 2)
 
     def __call__(self, joint_pos: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Flattened points (N, 36): thighs, calves, end effectors, each FL FR RL RR x xyz."""
-        theta = joint_pos[:, self._theta[0]] + joint_pos[:, self._theta[1]]
-        angles = np.concatenate((joint_pos, theta), axis=1)
-        cs = np.concatenate((np.cos(angles), np.sin(angles)), axis=1)
-        prod = cs.take(self._u, axis=1) * cs.take(self._w, axis=1)
-        points = cs.take(self._lin, axis=1) @ self._c_lin
-        points += prod @ self._c_prod
-        return np.add(points, self._offset, out=out)
+        sines = np.sin(joint_pos @ self._angle_map + self._phase)
+        features = sines.take(self._u, axis=1) * sines.take(self._w, axis=1)
+        return np.add(features @ self._coef, self._offset, out=out)
 
 
 class FlatState:
