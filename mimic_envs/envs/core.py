@@ -7,6 +7,13 @@ termination and truncation. Only what is drawn from a robot's own random generat
 randomization at reset, pushes when due, observation noise) touches robots one at a time, so
 robot i's episode depends only on its own seed. :class:`~mimic_envs.envs.MimicEnv` is this
 core with N = 1 and :class:`~mimic_envs.envs.MimicVecEnv` with N robots.
+
+With numpy arrays (the CPU backend) the step's state, reward and observations go through
+:mod:`.fused_step`, which compiles the term and channel tables into a few whole-batch calls
+over one flat state array; for any other array module (a GPU backend's tensors) the core
+builds the :class:`BatchState` and evaluates the tables term by term (:meth:`MimicCore.state`,
+:func:`.rewards.evaluate`, :func:`.observations.compute_pool`). Both give the same numbers
+(``tests/envs/test_fused_step.py``); resets always take the term-by-term path.
 """
 
 from __future__ import annotations

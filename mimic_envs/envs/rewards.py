@@ -12,7 +12,10 @@ paper (:data:`TRACKING`) are declared the same way.
 
 Functions take their array module from the state (``s.xp``, looked up once per step), never
 ``np.``; quantities several terms read (the joint errors) are computed once per step by the
-state (:class:`BatchState`).
+state (:class:`BatchState`). A term may also declare its ``shape`` (:class:`SumSq`,
+:class:`HingeSum`): the fields it reads, so that :mod:`.fused_step` evaluates all terms of
+one shape in a few calls; the function stays the definition, and the tests check that both
+agree.
 """
 
 from __future__ import annotations
