@@ -207,7 +207,7 @@ class MimicCore:
     def observe_rows(self, rows: np.ndarray) -> Any:
         """Observations of robots ``rows`` just reset (their history starts here)."""
         s = self.state(rows, self.last_action[rows])
-        pool = self.pool(s)
+        pool = self.observation_pool(s, rows)
         self._add_noise(pool, rows)
         return self.assembler.first(pool, rows)
 
@@ -311,22 +311,34 @@ class MimicCore:
             xp=self._xp,
         )
 
-    def evaluate(
-        self, s: BatchState, flat: np.ndarray | None = None
+    # Two hooks for envs that keep this task but not its reward or observation (the Eureka
+    # envs of reference_gen.eureka.env): a subclass overrides them, nothing else changes.
+    def evaluate_reward(
+        self, s: BatchState, diverged: np.ndarray | None
     ) -> tuple[Any, dict[str, Any], dict[str, Any]]:
-        """Reward, weighted terms and tracking errors of ``s`` (:func:`rewards.evaluate`);
-        fused when ``flat`` is the :class:`FlatState` array that ``s`` views."""
-        if flat is None:
+        """(reward (N,), reward terms {name: (N,)}, tracking errors {name: (N,)}) of state ``s``.
+
+        ``diverged`` marks robots whose state is not finite (their outputs are zeroed
+        afterwards). The default is the imitation reward of :mod:`.rewards`: fused
+        (:mod:`.fused_step`) when ``s`` is the core's flat state, term by term otherwise.
+        """
+        fs = self.flat_state
+        if fs is None or not fs.holds(s):
             return rewards.evaluate(s, self.params, self.reward_context)
-        reward, values, errors = self._fused_rewards(s, flat)
+        reward, values, errors = self._fused_rewards(s, fs.flat)
         return reward, dict(zip(rewards.TERM_NAMES, values.T, strict=True)), errors
 
-    def pool(self, s: BatchState, flat: np.ndarray | None = None) -> Any:
-        """Every observation channel of ``s`` (:func:`observations.compute_pool`); fused
-        when ``flat`` is the :class:`FlatState` array that ``s`` views."""
-        if flat is None:
+    def observation_pool(self, s: BatchState, rows: Any) -> Any:
+        """Every observation channel of robots ``rows`` of state ``s``: (N, pool size).
+
+        The default computes the channels of :mod:`.observations` that ``self.layouts`` lays
+        out (fused when ``s`` is the core's flat state); a subclass that replaces
+        ``self.layouts`` computes its own channels here.
+        """
+        fs = self.flat_state
+        if fs is None or not fs.holds(s):
             return compute_pool(s, self.layouts)
-        return self._fused_pool(s, flat)
+        return self._fused_pool(s, fs.flat)
 
     def _add_noise(self, pool: np.ndarray, rows: Any) -> None:
         if not self._noise_on:
@@ -343,9 +355,8 @@ class MimicCore:
             diverged = failed | ~(np.vecdot(v, v) < self._max_qvel_sq)
             fs = self.flat_state
             s = self.state(slice(None), a) if fs is None else fs.fill(a)
-            flat = None if fs is None else fs.flat
-            reward, terms, errors = self.evaluate(s, flat)
-            pool = self.pool(s, flat)
+            reward, terms, errors = self.evaluate_reward(s, diverged)
+            pool = self.observation_pool(s, slice(None))
         if diverged.any():
             pool[diverged] = np.nan_to_num(pool[diverged], nan=0.0, posinf=0.0, neginf=0.0)
             reward = np.where(diverged, 0.0, reward)

@@ -244,12 +244,17 @@ class FlatState:
         return BatchState(**fields, contacts=v["contacts"], fell=fell,
                           actuator_force=v["actuator_force"], xp=np)  # fmt: skip
 
+    def holds(self, s: BatchState) -> bool:
+        """Whether ``s`` is the state whose fields are views of :attr:`flat`."""
+        return s is self._state
+
     def load(self, s: BatchState) -> BatchState:
-        """Copy every field of ``s`` into the flat array (N must match); returns its views."""
+        """Copy every field of ``s`` into the flat array (N must match); returns the state
+        that views it (as :meth:`fill` does)."""
         for name, view in self._views.items():
             if name not in (_ZERO, _MINUS_ONE):
                 view[...] = getattr(s, name)
-        return self.state(s.fell)
+        return self._refresh(s.fell)
 
     def fill(self, action: np.ndarray) -> BatchState:
         """The state of every robot after a step (``action``: the action just applied).
@@ -277,8 +282,11 @@ class FlatState:
         out["last_action"][...] = c.last_action
         out["prev_leg_vel"][...] = c.prev_leg_vel
         out["dr_params"][...] = c.dr_params
+        return self._refresh(b.fell)
+
+    def _refresh(self, fell: Any) -> BatchState:
         s = self._state
-        s.fell = b.fell
+        s.fell = fell
         cache = s.__dict__
         for name in self._recomputed:  # derived values (not views): computed afresh
             cache.pop(name, None)

@@ -52,9 +52,8 @@ def test_fused_path_equals_the_term_and_channel_functions(env_id, mode):
         for _ in range(5):
             s = _random_state(core, rng)
             flat_s = core.flat_state.load(s)
-            flat = core.flat_state.flat
             reward, terms, errors = rewards.evaluate(s, core.params, core.reward_context)
-            f_reward, f_terms, f_errors = core.evaluate(flat_s, flat)
+            f_reward, f_terms, f_errors = core.evaluate_reward(flat_s, None)
             np.testing.assert_allclose(f_reward, reward, **TOL)
             assert list(f_terms) == list(rewards.TERM_NAMES) == list(terms)
             for t in rewards.TERMS:
@@ -67,7 +66,7 @@ def test_fused_path_equals_the_term_and_channel_functions(env_id, mode):
             for k in rewards.TRACKING_ERRORS:
                 np.testing.assert_allclose(f_errors[k], errors[k], **TOL, err_msg=k)
             np.testing.assert_allclose(
-                core.pool(flat_s, flat), compute_pool(s, core.layouts), **TOL
+                core.observation_pool(flat_s, slice(None)), compute_pool(s, core.layouts), **TOL
             )
         venv.close()
 
