@@ -11,7 +11,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from mimic_envs.robots import RobotSpec
+from mimic_envs.robots import LEGS, RobotSpec
+
+NUM_LINK_POINTS = 3 * len(LEGS)
+"""Rows of :func:`leg_points`: 4 thighs, 4 calves, 4 end effectors."""
+EE_ROWS = slice(2 * len(LEGS), 3 * len(LEGS))
+"""The end-effector rows of :func:`leg_points`."""
 
 
 def _quat_products_to_matrix() -> tuple[np.ndarray, np.ndarray]:
@@ -47,15 +52,15 @@ def leg_points(spec: RobotSpec, joint_pos: np.ndarray) -> np.ndarray:
     Rows 0-3 thighs, 4-7 calves, 8-11 end effectors, each FL, FR, RL, RR.
     """
     n = len(joint_pos)
-    q = joint_pos.reshape(n, 4, 3)
+    q = joint_pos.reshape(n, len(LEGS), 3)
     cos, sin = np.cos(q), np.sin(q)
     ch, sh, ct, st = cos[..., 0], sin[..., 0], cos[..., 1], sin[..., 1]
     theta = q[..., 1] + q[..., 2]
     cth, sth = np.cos(theta), np.sin(theta)
     d, l1, l2, fx = spec.thigh_offsets_y, spec.thigh_length, spec.calf_length, spec.foot_offset_x
     hip = spec.hip_offsets
-    out = np.empty((n, 12, 3))
-    thigh, calf, ee = out[:, 0:4], out[:, 4:8], out[:, 8:12]
+    out = np.empty((n, NUM_LINK_POINTS, 3))
+    thigh, calf, ee = out[:, : len(LEGS)], out[:, len(LEGS) : EE_ROWS.start], out[:, EE_ROWS]
     thigh[..., 0] = hip[:, 0]
     d_ch, d_sh = d * ch, d * sh
     thigh[..., 1] = hip[:, 1] + d_ch

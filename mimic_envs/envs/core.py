@@ -7,6 +7,13 @@ termination and truncation. Only what is drawn from a robot's own random generat
 randomization at reset, pushes when due, observation noise) touches robots one at a time, so
 robot i's episode depends only on its own seed. :class:`~mimic_envs.envs.MimicEnv` is this
 core with N = 1 and :class:`~mimic_envs.envs.MimicVecEnv` with N robots.
+
+With numpy arrays (the CPU backend) the step's state, reward and observations go through
+:mod:`.fused_step`, which compiles the term and channel tables into a few whole-batch calls
+over one flat state array; for any other array module (a GPU backend's tensors) the core
+builds the :class:`BatchState` and evaluates the tables term by term (:meth:`MimicCore.state`,
+:func:`.rewards.evaluate`, :func:`.observations.compute_pool`). Both give the same numbers
+(``tests/envs/test_fused_step.py``); resets always take the term-by-term path.
 """
 
 from __future__ import annotations
@@ -19,10 +26,11 @@ import numpy as np
 from mimic_envs import robots
 from mimic_envs.envs import randomization as dr
 from mimic_envs.envs import rewards
-from mimic_envs.envs.batch_state import BatchState, array_namespace
-from mimic_envs.envs.body_kinematics import leg_points, quat_to_matrix
+from mimic_envs.envs.batch_state import NUM_LEG_JOINTS, BatchState, array_namespace
+from mimic_envs.envs.body_kinematics import EE_ROWS, leg_points, quat_to_matrix
 from mimic_envs.envs.config import MimicEnvConfig
 from mimic_envs.envs.control import ActionMapper
+from mimic_envs.envs.fused_step import FlatState, FusedPool, FusedRewards
 from mimic_envs.envs.observations import (
     GOAL_STEP,
     ObservationAssembler,
@@ -81,7 +89,7 @@ class MimicCore:
         self.actions = ActionMapper(spec, cfg.control, GOAL_STEP)
         na = self.actions.num_actions
         self.layouts = build_layouts(
-            12 + spec.num_wheels, na, len(look), cfg.observation.history_length
+            spec.num_joints + spec.num_wheels, na, len(look), cfg.observation.history_length
         )
         self.assembler = ObservationAssembler(self.layouts, cfg.observation.mode, n)
         self.params = rewards.RewardParams.from_config(cfg.reward)
@@ -128,9 +136,15 @@ class MimicCore:
         self.steps = np.zeros(n, dtype=np.intp)
         self.next_push = np.zeros(n, dtype=np.intp)
         self.last_action = np.zeros((n, na))
-        self.prev_leg_vel = np.zeros((n, 12))
+        self.prev_leg_vel = np.zeros((n, NUM_LEG_JOINTS))
         self.dr_params = np.zeros((n, len(dr.DR_PARAM_NAMES)))
         self.ctrl = np.zeros((n, model.nu))
+        # the tables compiled into a few whole-batch calls, for numpy arrays (fused_step)
+        self.flat_state: FlatState | None = None
+        if self._xp is np:
+            self.flat_state = FlatState(self, self.state(slice(None), self.last_action))
+            self._fused_rewards = FusedRewards(self.params, self.reward_context, self.flat_state)
+            self._fused_pool = FusedPool(self.layouts, self.flat_state)
 
     def _setup_randomization(self, m: Any) -> None:
         import mujoco
@@ -143,7 +157,7 @@ class MimicCore:
             friction_geoms=np.array([mujoco.mj_name2id(m, geom, "floor"), *ee_geoms]),
             base_body=base,
             link_bodies=np.flatnonzero((m.body_rootid == base) & (np.arange(m.nbody) != base)),
-            leg_actuators=np.arange(12),
+            leg_actuators=np.arange(spec.num_joints),
             all_actuators=np.arange(m.nu),
         )
         self._nominal = dr.NominalModel.capture(m)
@@ -174,7 +188,7 @@ class MimicCore:
         self.set_state_from_reference(rows)
         self.last_action[rows] = 0.0
         self.ctrl[rows] = self._targets(self.last_action[rows], rows)
-        self.prev_leg_vel[rows] = b.qvel[rows][:, self.joint_dofs[:12]]
+        self.prev_leg_vel[rows] = b.qvel[rows][:, self.joint_dofs[:NUM_LEG_JOINTS]]
 
     def set_state_from_reference(self, rows: np.ndarray, offset: int = 0) -> None:
         """Write the reference state ``offset`` steps ahead into robots ``rows`` (base pose,
@@ -236,7 +250,7 @@ class MimicCore:
         tr, n = self.track, self.track.num_steps
         self.index += 1
         if tr.cyclic:
-            wrapped = np.flatnonzero(self.index >= n)
+            wrapped = (self.index >= n).nonzero()[0]
             for i in wrapped.tolist():
                 self.index[i] -= n
                 self.cycle[i] += 1
@@ -268,7 +282,7 @@ class MimicCore:
             joint_pos=jp,
             joint_vel=qvel[:, self._joint_v],
             link_pos_body=links,
-            ee_rel=np.matmul(links[:, 8:], rot.transpose(0, 2, 1)),
+            ee_rel=np.matmul(links[:, EE_ROWS], rot.transpose(0, 2, 1)),
             contacts=b.contacts[rows],
             fell=b.fell[rows],
             actuator_force=b.actuator_force[rows],
@@ -300,22 +314,31 @@ class MimicCore:
     # Two hooks for envs that keep this task but not its reward or observation (the Eureka
     # envs of reference_gen.eureka.env): a subclass overrides them, nothing else changes.
     def evaluate_reward(
-        self, s: BatchState, diverged: np.ndarray
+        self, s: BatchState, diverged: np.ndarray | None
     ) -> tuple[Any, dict[str, Any], dict[str, Any]]:
         """(reward (N,), reward terms {name: (N,)}, tracking errors {name: (N,)}) of state ``s``.
 
         ``diverged`` marks robots whose state is not finite (their outputs are zeroed
-        afterwards). The default is the imitation reward of :mod:`.rewards`.
+        afterwards). The default is the imitation reward of :mod:`.rewards`: fused
+        (:mod:`.fused_step`) when ``s`` is the core's flat state, term by term otherwise.
         """
-        return rewards.evaluate(s, self.params, self.reward_context)
+        fs = self.flat_state
+        if fs is None or not fs.holds(s):
+            return rewards.evaluate(s, self.params, self.reward_context)
+        reward, values, errors = self._fused_rewards(s, fs.flat)
+        return reward, dict(zip(rewards.TERM_NAMES, values.T, strict=True)), errors
 
     def observation_pool(self, s: BatchState, rows: Any) -> Any:
         """Every observation channel of robots ``rows`` of state ``s``: (N, pool size).
 
         The default computes the channels of :mod:`.observations` that ``self.layouts`` lays
-        out; a subclass that replaces ``self.layouts`` computes its own channels here.
+        out (fused when ``s`` is the core's flat state); a subclass that replaces
+        ``self.layouts`` computes its own channels here.
         """
-        return compute_pool(s, self.layouts)
+        fs = self.flat_state
+        if fs is None or not fs.holds(s):
+            return compute_pool(s, self.layouts)
+        return self._fused_pool(s, fs.flat)
 
     def _add_noise(self, pool: np.ndarray, rows: Any) -> None:
         if not self._noise_on:
@@ -330,7 +353,8 @@ class MimicCore:
         v = self.backend.qvel
         with np.errstate(invalid="ignore", over="ignore"):
             diverged = failed | ~(np.vecdot(v, v) < self._max_qvel_sq)
-            s = self.state(slice(None), a)
+            fs = self.flat_state
+            s = self.state(slice(None), a) if fs is None else fs.fill(a)
             reward, terms, errors = self.evaluate_reward(s, diverged)
             pool = self.observation_pool(s, slice(None))
         if diverged.any():
@@ -350,7 +374,7 @@ class MimicCore:
         reason[checked & s.fell] = 1
         reason[diverged] = 3
         self.last_action[:] = a
-        self.prev_leg_vel[:] = s.joint_vel[:, :12]
+        self.prev_leg_vel[:] = s.leg_vel
         info = {
             "reward_terms": terms,
             "tracking_errors": errors,

@@ -21,13 +21,17 @@ from typing import Any
 
 import numpy as np
 
-from mimic_envs.envs.batch_state import BatchState
+from mimic_envs.envs.batch_state import NUM_LEG_JOINTS, BatchState
+from mimic_envs.envs.body_kinematics import EE_ROWS, NUM_LINK_POINTS
+from mimic_envs.envs.randomization import DR_PARAM_NAMES
+from mimic_envs.robots import LEGS
 
 GOAL_STEP = 1
 """The goal block describes the reference this many control steps ahead: the target that the
 next action is rewarded against."""
 
-NUM_DR_PARAMS = 7
+NUM_DR_PARAMS = len(DR_PARAM_NAMES)
+NUM_LEGS = len(LEGS)
 
 
 def _flat(s: BatchState, x: Any) -> Any:
@@ -38,71 +42,104 @@ def _gravity_body(s: BatchState) -> Any:
     return -s.root_rot[:, 2, :]  # R^T (0, 0, -1)
 
 
+def _ee_error(s: BatchState) -> Any:
+    ee_goal = s.to_body(s.goal_ee_pos - s.root_pos[:, None, :])
+    return _flat(s, ee_goal - s.link_pos_body[:, EE_ROWS])
+
+
 @dataclass(frozen=True)
 class Channel:
-    """One observation channel."""
+    """One observation channel: a :class:`BatchState` field (``field``), a world-frame field
+    in the base frame (``body``), or any function of the state (``fn``)."""
 
     name: str
     size: Callable[[int, int, int], int]
     """Size from (joint velocity channels, actions, lookahead steps)."""
     unit: str
     meaning: str
-    fn: Callable[[BatchState], Any]
+    fn: Callable[[BatchState], Any] | None = None
+    """The channel's values (N, size); derived from ``field`` or ``body`` when they are set."""
     noise: str | None = None
     """:class:`~mimic_envs.envs.config.NoiseConfig` field of its noise half-width."""
+    field: str | None = None
+    """The channel is this field, flattened to (N, size)."""
+    body: tuple[str, str | None] | None = None
+    """(world field, origin field): the channel is ``R^T (world - origin)``, flattened; the
+    world field has shape (N, 3) or (N, K, 3), the origin (N, 3) or ``None`` (0)."""
+
+    def __post_init__(self) -> None:
+        if self.fn is None:
+            object.__setattr__(self, "fn", self._derived_fn())
+
+    def _derived_fn(self) -> Callable[[BatchState], Any]:
+        if self.field is not None:
+            name = self.field
+            return lambda s: _flat(s, getattr(s, name))
+        if self.body is not None:
+            world, origin = self.body
+
+            def body(s: BatchState) -> Any:
+                w = getattr(s, world)
+                w = w[:, None, :] if w.ndim == 2 else w
+                if origin is not None:
+                    w = w - getattr(s, origin)[:, None, :]
+                return _flat(s, s.to_body(w))
+
+            return body
+        raise ValueError(f"channel {self.name!r} needs fn, field or body")
 
 
 def _n(k: int) -> Callable[[int, int, int], int]:
     return lambda nj, na, nl: k
 
 
+_NJ = NUM_LEG_JOINTS
 CHANNELS: dict[str, Channel] = {c.name: c for c in (
     Channel("proprio/root_quat", _n(4), "-", "base orientation, world",
-            lambda s: s.root_quat, "root_quat"),
+            noise="root_quat", field="root_quat"),
     Channel("proprio/projected_gravity", _n(3), "-", "gravity direction, body",
             _gravity_body, "projected_gravity"),
     Channel("proprio/root_ang_vel", _n(3), "rad/s", "base angular velocity, body",
-            lambda s: s.root_ang_vel_body, "root_ang_vel"),
-    Channel("proprio/joint_pos", _n(12), "rad", "12 leg joint angles",
-            lambda s: s.joint_pos, "joint_pos"),
+            noise="root_ang_vel", field="root_ang_vel_body"),
+    Channel("proprio/joint_pos", _n(_NJ), "rad", f"{_NJ} leg joint angles",
+            noise="joint_pos", field="joint_pos"),
     Channel("proprio/joint_vel", lambda nj, na, nl: nj, "rad/s",
-            "leg joint velocities (+ 4 wheels on Go2-W)", lambda s: s.joint_vel, "joint_vel"),
+            "leg joint velocities (+ 4 wheels on Go2-W)", noise="joint_vel", field="joint_vel"),
     Channel("proprio/last_action", lambda nj, na, nl: na, "-", "previous action, clipped",
-            lambda s: s.action),
+            field="action"),
     Channel("goal/root_pos_error", _n(3), "m", "reference minus base position, body",
-            lambda s: s.to_body((s.goal_root_pos - s.root_pos)[:, None, :])[:, 0]),
+            body=("goal_root_pos", "root_pos")),
     Channel("goal/ref_root_quat", _n(4), "-", "reference orientation, world",
-            lambda s: s.goal_root_quat),
+            field="goal_root_quat"),
     Channel("goal/ref_projected_gravity", _n(3), "-", "gravity direction, ref",
-            lambda s: s.goal_gravity),
+            field="goal_gravity"),
     Channel("goal/ref_lin_vel", _n(3), "m/s", "reference velocity, ref",
-            lambda s: s.goal_lin_vel_body),
+            field="goal_lin_vel_body"),
     Channel("goal/ref_ang_vel", _n(3), "rad/s", "reference angular velocity, ref",
-            lambda s: s.goal_ang_vel_body),
-    Channel("goal/ref_joint_pos", _n(12), "rad", "reference leg joint angles",
-            lambda s: s.goal_joint_pos),
+            field="goal_ang_vel_body"),
+    Channel("goal/ref_joint_pos", _n(_NJ), "rad", "reference leg joint angles",
+            field="goal_joint_pos"),
     Channel("goal/ref_joint_vel", lambda nj, na, nl: nj, "rad/s",
-            "reference joint (+ wheel) velocities", lambda s: s.goal_joint_vel),
-    Channel("goal/phase", _n(3), "-", "phi, sin 2 pi phi, cos 2 pi phi", lambda s: s.goal_phase),
-    Channel("goal/ee_error", _n(12), "m", "reference minus actual end effectors (4 x 3), body",
-            lambda s: _flat(s, s.to_body(s.goal_ee_pos - s.root_pos[:, None, :])
-                            - s.link_pos_body[:, 8:])),
+            "reference joint (+ wheel) velocities", field="goal_joint_vel"),
+    Channel("goal/phase", _n(3), "-", "phi, sin 2 pi phi, cos 2 pi phi", field="goal_phase"),
+    Channel("goal/ee_error", _n(3 * NUM_LEGS), "m",
+            "reference minus actual end effectors (4 x 3), body", _ee_error),
     Channel("privileged/base_lin_vel", _n(3), "m/s", "base linear velocity, body",
-            lambda s: s.to_body(s.root_lin_vel[:, None, :])[:, 0]),
-    Channel("privileged/link_pos", _n(36), "m", "thighs, calves, end effectors (12 x 3), body",
-            lambda s: _flat(s, s.link_pos_body)),
+            body=("root_lin_vel", None)),
+    Channel("privileged/link_pos", _n(3 * NUM_LINK_POINTS), "m",
+            f"thighs, calves, end effectors ({NUM_LINK_POINTS} x 3), body", field="link_pos_body"),
     Channel("privileged/base_height", _n(1), "m", "base height above the floor",
-            lambda s: s.root_pos[:, 2:3]),
-    Channel("privileged/contacts", _n(4), "-", "end-effector ground contact (0/1)",
-            lambda s: s.contacts),
+            field="base_height"),
+    Channel("privileged/contacts", _n(NUM_LEGS), "-", "end-effector ground contact (0/1)",
+            field="contacts"),
     Channel("privileged/lookahead_root_offset", lambda nj, na, nl: 3 * nl, "m",
             "reference minus base position at each lookahead, body",
-            lambda s: _flat(s, s.to_body(s.look_root_pos - s.root_pos[:, None, :]))),
-    Channel("privileged/lookahead_joint_pos", lambda nj, na, nl: 12 * nl, "rad",
-            "reference leg joint angles at each lookahead", lambda s: _flat(s, s.look_joint_pos)),
+            body=("look_root_pos", "root_pos")),
+    Channel("privileged/lookahead_joint_pos", lambda nj, na, nl: _NJ * nl, "rad",
+            "reference leg joint angles at each lookahead", field="look_joint_pos"),
     Channel("privileged/dr_params", _n(NUM_DR_PARAMS), "-",
             "randomization: friction, base mass, link mass, motor strength, kp, kd, push "
-            "(0 = nominal)", lambda s: s.dr_params),
+            "(0 = nominal)", field="dr_params"),
 )}  # fmt: skip
 
 PRIVILEGED: tuple[str, ...] = (
@@ -180,8 +217,8 @@ def build_layouts(
     """Channel layouts for a robot with ``num_joint_vel`` velocity channels and ``num_actions``.
 
     Args:
-        num_joint_vel: 12 (Go2) or 16 (Go2-W: legs + wheels).
-        num_actions: 12 or 16.
+        num_joint_vel: leg joints (12), plus the wheels on the Go2-W.
+        num_actions: the same count.
         num_lookahead: number of lookahead steps.
         history: student history length H.
     """
@@ -230,10 +267,20 @@ def compute_pool(s: BatchState, layouts: Layouts) -> Any:
     return s.xp.concat([fn(s) for fn in _POOL_FNS], axis=1)
 
 
+GO2W_WHEELS = NUM_LEGS
+"""The Go2-W drives one wheel per leg (joint velocity channels and actions: 12 + 4)."""
+
+
+def robot_layouts(num_lookahead: int = 3, history: int = 50) -> tuple[Layouts, Layouts]:
+    """The layouts of the Go2 (12 joint velocities and actions) and the Go2-W (+ 4 wheels)."""
+    nj, nw = NUM_LEG_JOINTS, GO2W_WHEELS
+    return (build_layouts(nj, nj, num_lookahead, history),
+            build_layouts(nj + nw, nj + nw, num_lookahead, history))  # fmt: skip
+
+
 def markdown_table(num_lookahead: int = 3, history: int = 50) -> str:
     """The channels as a markdown table with their teacher and student indices (Go2 / Go2-W)."""
-    go2, go2w = build_layouts(12, 12, num_lookahead, history), build_layouts(16, 16, num_lookahead,
-                                                                             history)  # fmt: skip
+    go2, go2w = robot_layouts(num_lookahead, history)
 
     def idx(lay: dict[str, slice], lay_w: dict[str, slice], name: str) -> str:
         if name not in lay:
@@ -248,18 +295,6 @@ def markdown_table(num_lookahead: int = 3, history: int = 50) -> str:
         unit, meaning = CHANNEL_DOCS[name]
         rows.append(f"| {name} | {idx(go2.teacher, go2w.teacher, name)} | "
                     f"{idx(go2.student, go2w.student, name)} | {unit} | {meaning} |")  # fmt: skip
-    return "\n".join(rows)
-
-
-def layout_table(layout: dict[str, slice]) -> str:
-    """A plain-text table of a layout (index range, size, unit, meaning) for docs and logs."""
-    rows = []
-    for name, sl in layout.items():
-        unit, meaning = CHANNEL_DOCS.get(name, ("-", ""))
-        rows.append(
-            f"{sl.start:5d}-{sl.stop - 1:<5d} {sl.stop - sl.start:5d}  {name:36s} {unit:6s} "
-            + meaning
-        )
     return "\n".join(rows)
 
 
