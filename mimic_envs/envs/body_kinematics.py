@@ -9,8 +9,11 @@ whole-array operations: at small N their cost is the number of numpy calls, not 
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
+from mimic_envs.envs.batch_state import array_namespace
 from mimic_envs.robots import RobotSpec
 
 
@@ -35,26 +38,48 @@ def _quat_products_to_matrix() -> tuple[np.ndarray, np.ndarray]:
 _Q2M, _EYE = _quat_products_to_matrix()
 
 
-def quat_to_matrix(q: np.ndarray) -> np.ndarray:
+_DEVICE_CONSTS: dict[tuple[Any, ...], Any] = {}
+
+
+def _like(x: np.ndarray, q: Any) -> Any:
+    """Constant ``x`` as an array of ``q``'s type, device and dtype (moved once, then cached)."""
+    key = (id(x), str(q.device), str(q.dtype))
+    hit = _DEVICE_CONSTS.get(key)
+    if hit is None or hit[0] is not x:  # the array itself is kept, so its id stays its own
+        xp = array_namespace(q)
+        hit = _DEVICE_CONSTS[key] = (x, xp.asarray(x, dtype=q.dtype, device=q.device))
+    return hit[1]
+
+
+def quat_to_matrix(q: Any) -> Any:
     """Rotation matrices (N, 3, 3), body -> world, of unit quaternions (N, 4) (w, x, y, z)."""
-    products = (q[:, :, None] * q[:, None, :]).reshape(len(q), 16)
-    return (products @ _Q2M + _EYE).reshape(len(q), 3, 3)
+    n = q.shape[0]
+    products = (q[:, :, None] * q[:, None, :]).reshape(n, 16)
+    if isinstance(q, np.ndarray):
+        return (products @ _Q2M + _EYE).reshape(n, 3, 3)
+    return (products @ _like(_Q2M, q) + _like(_EYE, q)).reshape(n, 3, 3)
 
 
-def leg_points(spec: RobotSpec, joint_pos: np.ndarray) -> np.ndarray:
+def leg_points(spec: RobotSpec, joint_pos: Any) -> Any:
     """Thigh and calf body origins and end-effector points (N, 12, 3) in the base frame.
 
     Rows 0-3 thighs, 4-7 calves, 8-11 end effectors, each FL, FR, RL, RR.
     """
-    n = len(joint_pos)
+    n = joint_pos.shape[0]
     q = joint_pos.reshape(n, 4, 3)
-    cos, sin = np.cos(q), np.sin(q)
+    on_host = isinstance(joint_pos, np.ndarray)
+    xp = np if on_host else array_namespace(joint_pos)
+    cos, sin = xp.cos(q), xp.sin(q)
     ch, sh, ct, st = cos[..., 0], sin[..., 0], cos[..., 1], sin[..., 1]
     theta = q[..., 1] + q[..., 2]
-    cth, sth = np.cos(theta), np.sin(theta)
+    cth, sth = xp.cos(theta), xp.sin(theta)
     d, l1, l2, fx = spec.thigh_offsets_y, spec.thigh_length, spec.calf_length, spec.foot_offset_x
     hip = spec.hip_offsets
-    out = np.empty((n, 12, 3))
+    if on_host:
+        out = np.empty((n, 12, 3))
+    else:  # the spec's arrays on the device, in the state's dtype
+        d, hip = _like(d, joint_pos), _like(hip, joint_pos)
+        out = xp.empty((n, 12, 3), dtype=joint_pos.dtype, device=joint_pos.device)
     thigh, calf, ee = out[:, 0:4], out[:, 4:8], out[:, 8:12]
     thigh[..., 0] = hip[:, 0]
     d_ch, d_sh = d * ch, d * sh

@@ -11,6 +11,7 @@ core with N = 1 and :class:`~mimic_envs.envs.MimicVecEnv` with N robots.
 
 from __future__ import annotations
 
+import copy
 import math
 from typing import Any
 
@@ -23,6 +24,7 @@ from mimic_envs.envs.batch_state import BatchState, array_namespace
 from mimic_envs.envs.body_kinematics import leg_points, quat_to_matrix
 from mimic_envs.envs.config import MimicEnvConfig
 from mimic_envs.envs.control import ActionMapper
+from mimic_envs.envs.device_arrays import DeviceArrays, arrays_for
 from mimic_envs.envs.observations import (
     GOAL_STEP,
     ObservationAssembler,
@@ -30,13 +32,21 @@ from mimic_envs.envs.observations import (
     compute_pool,
     noise_scales,
 )
-from mimic_envs.envs.physics import MujocoCpuBackend, compile_with_sensors, fall_body_names
+from mimic_envs.envs.physics import compile_with_sensors, fall_body_names, make_backend
 from mimic_envs.envs.reference_track import ReferenceTrack
 from mimic_envs.references import Reference
 
 REASONS: tuple[str | None, ...] = (None, "fell", "pose_deviation", "diverged", "reference_end",
                                    "timeout")  # fmt: skip
 """``info["termination_reason"]`` values by code; codes 1-3 terminate, 4-5 truncate."""
+
+
+def _params_on(params: rewards.RewardParams, dev: DeviceArrays) -> rewards.RewardParams:
+    """``params`` with its (T, 1) columns moved to the device (read by ``rewards.evaluate``)."""
+    out = copy.copy(params)
+    for name in ("weight_column", "kernel_column", "imitation_column"):
+        object.__setattr__(out, name, dev.put(getattr(params, name)))
+    return out
 
 
 def _as_slice(index: np.ndarray) -> slice | np.ndarray:
@@ -53,7 +63,10 @@ class MimicCore:
         reference: the reference to imitate.
         config: the env configuration.
         num_envs: N.
-        num_threads: physics threads (``None``: every usable core).
+        num_threads: physics threads (``None``: every usable core; CPU backend only).
+        backend: ``"mujoco"`` (CPU MuJoCo, numpy arrays) or ``"warp"`` (MuJoCo Warp; then the
+            per-step work runs on torch tensors on ``device``, see :mod:`.device_arrays`).
+        device: the Warp backend's device (``"cpu"``, ``"cuda:0"``).
     """
 
     def __init__(
@@ -62,6 +75,8 @@ class MimicCore:
         config: MimicEnvConfig,
         num_envs: int,
         num_threads: int | None = None,
+        backend: str = "mujoco",
+        device: str = "cpu",
     ) -> None:
         cfg = self.config = config
         self.reference = reference
@@ -73,9 +88,11 @@ class MimicCore:
         )
         self.frame_skip = cfg.sim.frame_skip
         self.dt = float(model.opt.timestep) * self.frame_skip
-        self.backend = MujocoCpuBackend(
-            model, s0, n, num_threads, per_robot_models=cfg.randomization.enabled
+        self.backend = make_backend(
+            backend, model, s0, n, num_threads, device, per_robot_models=cfg.randomization.enabled
         )
+        # the host / device boundary (a pass-through for the CPU backend's numpy arrays)
+        self._dev = dev = arrays_for(self.backend.qpos)
         look = tuple(cfg.observation.lookahead_steps)
         self.track = ReferenceTrack(reference, spec, self.dt, look, GOAL_STEP)
         self.actions = ActionMapper(spec, cfg.control, GOAL_STEP)
@@ -88,12 +105,15 @@ class MimicCore:
         rc = cfg.reward
         self.reward_context = rewards.RewardContext(
             dt=self.dt,
-            joint_mid=0.5 * (spec.joint_lower + spec.joint_upper),
-            joint_soft_half=0.5 * (spec.joint_upper - spec.joint_lower) * rc.soft_joint_pos_limit,
-            soft_vel_limit=rc.soft_joint_vel_limit * spec.velocity_limit,
-            soft_torque_limit=rc.soft_torque_limit * spec.torque_limit,
+            joint_mid=dev.put(0.5 * (spec.joint_lower + spec.joint_upper)),
+            joint_soft_half=dev.put(
+                0.5 * (spec.joint_upper - spec.joint_lower) * rc.soft_joint_pos_limit
+            ),
+            soft_vel_limit=dev.put(rc.soft_joint_vel_limit * spec.velocity_limit),
+            soft_torque_limit=dev.put(rc.soft_torque_limit * spec.torque_limit),
         )
-        self._noise = noise_scales(self.layouts, cfg.noise)
+        self._params_xp = self.params if dev.on_host else _params_on(self.params, dev)
+        self._noise = noise_scales(self.layouts, cfg.noise)  # host: drawn per robot
         self._noise_on = cfg.noise_enabled
         r = cfg.randomization
         self._push_on = r.enabled and r.push_interval_s is not None and r.push_velocity > 0
@@ -168,13 +188,14 @@ class MimicCore:
         self.shift[rows] = 0.0
         self._rz_t[rows], self._lz_t[rows] = tr.cycle_matrices(self.yaw[rows])
         self.steps[rows] = 0
+        dev = self._dev
         b.time[rows] = 0.0
-        b.qpos[rows] = self._qpos0
+        b.qpos[rows] = dev.put(self._qpos0)
         b.qvel[rows] = 0.0
         self.set_state_from_reference(rows)
         self.last_action[rows] = 0.0
         self.ctrl[rows] = self._targets(self.last_action[rows], rows)
-        self.prev_leg_vel[rows] = b.qvel[rows][:, self.joint_dofs[:12]]
+        self.prev_leg_vel[rows] = dev.host(b.qvel[rows][:, self.joint_dofs[:12]])
 
     def set_state_from_reference(self, rows: np.ndarray, offset: int = 0) -> None:
         """Write the reference state ``offset`` steps ahead into robots ``rows`` (base pose,
@@ -182,11 +203,12 @@ class MimicCore:
         tr, b = self.track, self.backend
         r = self.index[rows] + offset
         w = tr.world_moved(r, self._rz_t[rows], self._lz_t[rows], self.shift[rows])
+        put = self._dev.put
         qpos, qvel = b.qpos[rows], b.qvel[rows]
-        qpos[:, 0:3], qpos[:, 3:7] = w["pos"], w["quat"]
-        qpos[:, self.leg_qpos] = tr.joint_pos[r]
-        qvel[:, 0:3], qvel[:, 3:6] = w["lin_vel"], tr.ang_vel_body[r]
-        qvel[:, self.joint_dofs] = tr.joint_vel[r]
+        qpos[:, 0:3], qpos[:, 3:7] = put(w["pos"]), put(w["quat"])
+        qpos[:, self.leg_qpos] = put(tr.joint_pos[r])
+        qvel[:, 0:3], qvel[:, 3:6] = put(w["lin_vel"]), put(tr.ang_vel_body[r])
+        qvel[:, self.joint_dofs] = put(tr.joint_vel[r])
         b.qpos[rows], b.qvel[rows] = qpos, qvel
         b.forward(rows)
 
@@ -206,13 +228,14 @@ class MimicCore:
     def step(self, actions: Any) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """One control step of every robot; returns (obs, reward, terminated, truncated, info)
         with arrays of leading axis N (no resets here: the caller resets finished robots)."""
-        a, nan = self.actions.process(actions, self.num_envs)
+        # PD targets are computed on the host (from the reference rows)
+        a, nan = self.actions.process(self._dev.host(actions), self.num_envs)
         b = self.backend
         if self._push_on:
             r = self.config.randomization
             for i in np.flatnonzero(self.steps >= self.next_push).tolist():
                 rng = self.rngs[i]
-                b.qvel[i, 0:2] += dr.sample_push(rng, r.push_velocity)
+                b.qvel[i, 0:2] += self._dev.put(dr.sample_push(rng, r.push_velocity))
                 self.next_push[i] = self.steps[i] + dr.sample_push_delay(
                     rng, r.push_interval_s, self.dt
                 )
@@ -258,20 +281,25 @@ class MimicCore:
         ref = tr.world_moved(ahead, self._rz_t[rows], self._lz_t[rows], self.shift[rows])
         table, col = self._ref_table[ahead], self._ref_cols
         now, goal = table[:, 0], table[:, 1]
-        return BatchState(
+        xp = self._xp
+        sim = dict(
             root_pos=qpos[:, 0:3],
             root_quat=quat,
             root_rot=rot,
             root_lin_vel=qvel[:, 0:3],
             root_ang_vel_body=ang_b,
-            root_ang_vel=np.matmul(rot, ang_b[:, :, None])[:, :, 0],
+            root_ang_vel=xp.matmul(rot, ang_b[:, :, None])[:, :, 0],
             joint_pos=jp,
             joint_vel=qvel[:, self._joint_v],
             link_pos_body=links,
-            ee_rel=np.matmul(links[:, 8:], rot.transpose(0, 2, 1)),
+            ee_rel=xp.matmul(links[:, 8:], rot.swapaxes(1, 2)),
             contacts=b.contacts[rows],
             fell=b.fell[rows],
             actuator_force=b.actuator_force[rows],
+        )
+        # the reference and the robots' bookkeeping live on the host (numpy); on a device
+        # backend they cross the boundary here, once per step
+        host = dict(
             action=action,
             last_action=self.last_action[rows],
             prev_leg_vel=self.prev_leg_vel[rows],
@@ -294,27 +322,39 @@ class MimicCore:
             goal_ee_pos=ref["ee_rel"][:, 1] + ref["pos"][:, 1, None, :],
             look_root_pos=ref["pos"][:, 2:],
             look_joint_pos=table[:, 2:, col["joint_pos"]],
-            xp=self._xp,
         )
+        if not self._dev.on_host:
+            host = {k: self._dev.put(v) for k, v in host.items()}
+        return BatchState(**sim, **host, xp=xp)
 
-    def _add_noise(self, pool: np.ndarray, rows: Any) -> None:
+    def _add_noise(self, pool: Any, rows: Any) -> None:
         if not self._noise_on:
             return
         ids = range(self.num_envs) if isinstance(rows, slice) else rows.tolist()
+        if not self._dev.on_host:  # drawn on the host (each robot's generator), moved at once
+            draws = [dr.sample_observation_noise(self.rngs[i], self._noise) for i in ids]
+            pool += self._dev.put(np.stack(draws))
+            return
         for k, i in enumerate(ids):
             pool[k] += dr.sample_observation_noise(self.rngs[i], self._noise)
 
     def _finish(
         self, a: np.ndarray, nan: np.ndarray, failed: np.ndarray
     ) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        v = self.backend.qvel
+        v, dev, xp = self.backend.qvel, self._dev, self._xp
         with np.errstate(invalid="ignore", over="ignore"):
-            diverged = failed | ~(np.vecdot(v, v) < self._max_qvel_sq)
+            diverged = failed | ~(xp.vecdot(v, v) < self._max_qvel_sq)
             s = self.state(slice(None), a)
-            reward, terms, errors = rewards.evaluate(s, self.params, self.reward_context)
+            reward, terms, errors = rewards.evaluate(s, self._params_xp, self.reward_context)
             pool = compute_pool(s, self.layouts)
+        fell, leg_vel = s.fell, s.joint_vel[:, :12]
+        if not dev.on_host:  # the observations stay on the device; the rest is bookkeeping
+            pool = xp.where(diverged[:, None] & ~xp.isfinite(pool), 0.0, pool)
+            diverged, fell, leg_vel = dev.host(diverged), dev.host(fell), dev.host(leg_vel)
+            reward, terms, errors = dev.host(reward), dev.host(terms), dev.host(errors)
         if diverged.any():
-            pool[diverged] = np.nan_to_num(pool[diverged], nan=0.0, posinf=0.0, neginf=0.0)
+            if dev.on_host:
+                pool[diverged] = np.nan_to_num(pool[diverged], nan=0.0, posinf=0.0, neginf=0.0)
             reward = np.where(diverged, 0.0, reward)
             terms = {k: np.where(diverged, 0.0, x) for k, x in terms.items()}
             errors = {k: np.where(diverged, np.nan, x) for k, x in errors.items()}
@@ -327,10 +367,10 @@ class MimicCore:
             reason[self.index >= tr.num_steps] = 4
         pose = (errors["E_RP"] > self._max_rp) | (errors["E_RR"] > self._max_rr)
         reason[checked & pose] = 2
-        reason[checked & s.fell] = 1
+        reason[checked & fell] = 1
         reason[diverged] = 3
         self.last_action[:] = a
-        self.prev_leg_vel[:] = s.joint_vel[:, :12]
+        self.prev_leg_vel[:] = leg_vel
         info = {
             "reward_terms": terms,
             "tracking_errors": errors,

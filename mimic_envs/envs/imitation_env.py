@@ -356,6 +356,8 @@ def build_core(
     overrides: dict[str, Any],
     num_envs: int,
     num_threads: int | None,
+    backend: str = "mujoco",
+    device: str = "cpu",
 ) -> MimicCore:
     """The core for the constructor arguments shared by ``MimicEnv`` and ``MimicVecEnv``."""
     cfg = make_config(config, **overrides)
@@ -363,7 +365,8 @@ def build_core(
         cfg = make_config(cfg, observation__mode=obs_mode)
     if randomize is not None:
         cfg = make_config(cfg, randomization__enabled=bool(randomize))
-    return MimicCore(_resolve_reference(robot, skill, reference), cfg, num_envs, num_threads)
+    ref = _resolve_reference(robot, skill, reference)
+    return MimicCore(ref, cfg, num_envs, num_threads, backend, device)
 
 
 def _resolve_reference(

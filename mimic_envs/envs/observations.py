@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from mimic_envs.envs.batch_state import BatchState
+from mimic_envs.envs.batch_state import BatchState, array_namespace
 
 GOAL_STEP = 1
 """The goal block describes the reference this many control steps ahead: the target that the
@@ -282,20 +282,34 @@ class ObservationAssembler:
         self._history = np.zeros((num_envs, h, p))
         self._next = 0
 
-    def _student(self, pool: np.ndarray, history: np.ndarray) -> np.ndarray:
-        n = len(pool)
-        return np.concatenate((pool[:, self._lay.student_index], history.reshape(n, -1)), axis=1)
+    def _xp(self, pool: Any) -> Any:
+        """numpy, or the namespace of a device pool (the history moves there on first use)."""
+        if isinstance(pool, np.ndarray):
+            return np
+        xp = array_namespace(pool)
+        if isinstance(self._history, np.ndarray):
+            self._history = xp.asarray(self._history, dtype=pool.dtype, device=pool.device)
+        return xp
 
-    def _pack(self, pool: np.ndarray, student: np.ndarray | None) -> Any:
+    def _student(self, pool: Any, history: Any) -> Any:
+        n = pool.shape[0]
+        parts = (pool[:, self._lay.student_index], history.reshape(n, -1))
+        if isinstance(pool, np.ndarray):
+            return np.concatenate(parts, axis=1)
+        return array_namespace(pool).concat(parts, axis=1)
+
+    def _pack(self, pool: Any, student: Any) -> Any:
         lay = self._lay
+        xp = np if isinstance(pool, np.ndarray) else array_namespace(pool)
+        f32 = xp.float32
         if self._mode == "teacher":
-            return pool[:, : lay.teacher_size].astype(np.float32)
+            return xp.astype(pool[:, : lay.teacher_size], f32)
         if self._mode == "student":
-            return student.astype(np.float32)
+            return xp.astype(student, f32)
         return {
-            "teacher": pool[:, : lay.teacher_size].astype(np.float32),
-            "student": student.astype(np.float32),
-            "privileged": pool[:, lay.privileged_index].astype(np.float32),
+            "teacher": xp.astype(pool[:, : lay.teacher_size], f32),
+            "student": xp.astype(student, f32),
+            "privileged": xp.astype(pool[:, lay.privileged_index], f32),
         }
 
     def first(self, pool: np.ndarray, rows: np.ndarray) -> Any:
@@ -303,6 +317,7 @@ class ObservationAssembler:
         episode: their first proprio frame fills their whole history."""
         if self._mode == "teacher":
             return self._pack(pool, None)
+        self._xp(pool)
         proprio = pool[:, self._lay.student_proprio_index]
         self._history[rows] = proprio[:, None, :]
         return self._pack(pool, self._student(pool, self._history[rows]))
@@ -311,8 +326,11 @@ class ObservationAssembler:
         """Observations (float32, leading axis N) of every robot; advances the history."""
         if self._mode == "teacher":
             return self._pack(pool, None)
+        xp = self._xp(pool)
         h, k = self._history, self._next
-        student = self._student(pool, np.concatenate((h[:, k:], h[:, :k]), axis=1))
+        ring = (h[:, k:], h[:, :k])
+        hist = np.concatenate(ring, axis=1) if xp is np else xp.concat(ring, axis=1)
+        student = self._student(pool, hist)
         if h.shape[1]:
             h[:, k] = pool[:, self._lay.student_proprio_index]
             self._next = (k + 1) % h.shape[1]

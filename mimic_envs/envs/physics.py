@@ -4,7 +4,8 @@ The env core talks to one backend object (:class:`PhysicsBackend`). The CPU back
 :class:`MujocoCpuBackend`, steps all N robots in one call of MuJoCo's multithreaded
 ``mujoco.rollout.Rollout`` (a persistent C++ thread pool; no Python loop over robots), one
 ``MjModel`` per robot so that friction, masses, motor strength and PD gains can differ per
-robot. A MuJoCo Warp (GPU) backend would be a second class with the same attributes.
+robot. The MuJoCo Warp backend (:mod:`.warp_backend`, GPU or Warp's CPU device) is a second
+class with the same attributes, its arrays torch tensors; :func:`make_backend` picks one.
 
 What the backend returns, per robot: the full physics state (``qpos``, ``qvel``, time) after
 the last substep, and sensors added to the model at construction, read at the last
@@ -263,3 +264,30 @@ class MujocoCpuBackend:
         if self._pool is not None:
             self._pool.close()
             self._pool = None
+
+
+BACKENDS: tuple[str, ...] = ("mujoco", "warp")
+"""``backend=`` values: CPU MuJoCo (numpy arrays) or MuJoCo Warp (torch tensors on a device)."""
+
+
+def make_backend(
+    name: str,
+    model: mujoco.MjModel,
+    sensor_start: int,
+    num_envs: int,
+    num_threads: int | None = None,
+    device: str = "cpu",
+    per_robot_models: bool = False,
+) -> PhysicsBackend:
+    """The backend called ``name`` (:data:`BACKENDS`); errors say what to pass or install."""
+    if name == "mujoco":
+        if str(device) != "cpu":
+            raise ValueError(
+                f'device={device!r} needs backend="warp"; the "mujoco" backend runs on the CPU'
+            )
+        return MujocoCpuBackend(model, sensor_start, num_envs, num_threads, per_robot_models)
+    if name == "warp":
+        from mimic_envs.envs.warp_backend import WarpBackend
+
+        return WarpBackend(model, sensor_start, num_envs, str(device), per_robot_models)
+    raise ValueError(f"backend={name!r} is not one of {', '.join(map(repr, BACKENDS))}")

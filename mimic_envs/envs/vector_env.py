@@ -1,7 +1,9 @@
 """`MimicVecEnv`: N robots of one skill in one process, as a Gymnasium vector env.
 
 ``gym.make_vec("MimicGo2-Trot-v0", num_envs=64)`` returns it (it is the ``vector_entry_point``
-of every Mimic id) and takes the keyword arguments of ``gym.make`` plus ``num_threads``.
+of every Mimic id) and takes the keyword arguments of ``gym.make`` plus ``num_threads``,
+``backend`` and ``device`` (``backend="warp", device="cuda:0"``: MuJoCo Warp, observations as
+torch tensors on that device; see docs/gpu.md).
 """
 
 from __future__ import annotations
@@ -58,7 +60,11 @@ class MimicVecEnv(gym.vector.VectorEnv):
 
         ## Arguments
         Those of :class:`MimicEnv`, plus ``num_envs`` (N >= 1) and ``num_threads`` (physics
-        threads, 1 .. usable cores; default all of them).
+        threads, 1 .. usable cores; default all of them), ``backend`` (``"mujoco"``, the
+        default, or ``"warp"``: MuJoCo Warp, installed by the ``gpu`` extra) and ``device``
+        (the Warp backend's ``"cpu"`` or ``"cuda:0"``). With ``backend="warp"`` observations
+        are float32 torch tensors on ``device``; rewards, terminated, truncated and the info
+        stay numpy arrays on the host.
     """
 
     metadata: ClassVar[dict[str, Any]] = {
@@ -74,6 +80,8 @@ class MimicVecEnv(gym.vector.VectorEnv):
         *,
         num_envs: int = 1,
         num_threads: int | None = None,
+        backend: str = "mujoco",
+        device: str = "cpu",
         obs_mode: str | None = None,
         render_mode: str | None = None,
         randomize: bool | None = None,
@@ -86,9 +94,8 @@ class MimicVecEnv(gym.vector.VectorEnv):
                 "MimicVecEnv does not render; render one robot with gym.make(..., "
                 "render_mode='rgb_array')"
             )
-        self.core: MimicCore = build_core(
-            robot, skill, reference, obs_mode, randomize, config, overrides, n, num_threads
-        )
+        args = (robot, skill, reference, obs_mode, randomize, config, overrides)
+        self.core: MimicCore = build_core(*args, n, num_threads, backend, device)
         self.num_envs = n
         self.autoreset_mode = AutoresetMode.SAME_STEP
         """Where finished episodes go (see "Autoreset"); torchrl reads this attribute."""
@@ -187,8 +194,12 @@ class MimicVecEnv(gym.vector.VectorEnv):
 
 def _row(obs: Any, i: int) -> Any:
     if isinstance(obs, dict):
-        return {k: v[i].copy() for k, v in obs.items()}
-    return obs[i].copy()
+        return {k: _copy(v[i]) for k, v in obs.items()}
+    return _copy(obs[i])
+
+
+def _copy(x: Any) -> Any:
+    return x.copy() if isinstance(x, np.ndarray) else x.clone()  # numpy or a torch tensor
 
 
 def _put_rows(obs: Any, rows: np.ndarray, values: Any) -> None:
