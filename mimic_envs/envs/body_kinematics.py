@@ -47,7 +47,7 @@ def _like(x: np.ndarray, q: Any) -> Any:
     hit = _DEVICE_CONSTS.get(key)
     if hit is None or hit[0] is not x:  # the array itself is kept, so its id stays its own
         xp = array_namespace(q)
-        hit = _DEVICE_CONSTS[key] = (x, xp.asarray(x, dtype=q.dtype, device=q.device))
+        hit = _DEVICE_CONSTS[key] = (x, xp.asarray(np.array(x), dtype=q.dtype, device=q.device))
     return hit[1]
 
 
