@@ -18,6 +18,12 @@ Mimic envs hold the default pose (zero action) by default: episodes end by pose 
 the reference trots away, so resets are part of the measurement. Ant-v5 gets random actions.
 
     python benchmarks/env_throughput.py [--steps 2000] [--repeats 2] [--num-envs-list 1,16,64,256]
+
+``--backend warp`` measures the MuJoCo Warp backend instead (:func:`warp_section`): the
+batched env on Warp and its bare ``backend.step`` beside the CPU backend's batched env at the
+same N in the same run, for N in ``--warp-num-envs`` (default 4,16 on Warp's CPU device and
+1024,4096,16384,32768 when a CUDA device is present), plus the first-use kernel build time
+and, on CUDA, the device memory in use.
 """
 
 from __future__ import annotations
@@ -71,6 +77,14 @@ class Args:
     """Copies of the peer in ``gym.make_vec``."""
     memory_envs: int = 256
     """Randomized Go2-W robots whose process memory is measured (0 skips)."""
+    backend: str = "mujoco"
+    """"mujoco": the measurements above; "warp": the MuJoCo Warp section (warp_section)."""
+    warp_device: str = ""
+    """Device of the Warp backend ("": cuda:0 when CUDA is available, else cpu)."""
+    warp_num_envs: str = ""
+    """N of the Warp section ("": 4,16 on cpu; 1024,4096,16384,32768 on cuda)."""
+    warp_steps: int = 20
+    """Control steps per Warp-section measurement (after 3 warm-up steps)."""
 
 
 def _fallback(env_id: str, folder: Path) -> tuple[str, dict[str, Any]]:
@@ -216,10 +230,92 @@ def memory_mib(env_id: str, num_envs: int) -> float:
     return float(out.stdout.strip().splitlines()[-1])
 
 
+def _time_steps(step: Any, actions: np.ndarray, sync: Any) -> float:
+    """Robot steps per second of ``step(a)`` over ``actions`` (K, N, na) after 3 warm-ups."""
+    for a in actions[:3]:
+        step(a)
+    sync()
+    t0 = time.perf_counter()
+    for a in actions[3:]:
+        step(a)
+    sync()
+    return (actions.shape[0] - 3) * actions.shape[1] / (time.perf_counter() - t0)
+
+
+def _physics_only(backend: Any, ctrl: Any, nstep: int) -> Any:
+    """A step function that runs only the backend's physics (the env's last controls)."""
+    return lambda _actions: backend.step(ctrl, nstep)
+
+
+def warp_section(args: Args, tmp: Path) -> None:
+    """The MuJoCo Warp backend beside the CPU backend (see the module docstring)."""
+    import torch
+
+    device = args.warp_device or ("cuda:0" if torch.cuda.is_available() else "cpu")
+    cuda = device.startswith("cuda")
+    default_ns = "1024,4096,16384,32768" if cuda else "4,16"
+    ns = [int(x) for x in (args.warp_num_envs or default_ns).split(",") if x]
+    sync = torch.cuda.synchronize if cuda else (lambda: None)
+    rows, build_s = [], None
+    for env_id in [e for e in args.env_ids.split(",") if e]:
+        make_id, kwargs = _fallback(env_id, tmp)
+        for n in ns:
+            row: dict[str, Any] = {"name": f"{env_id} N={n}", "num_envs": n, "device": device}
+            t0 = time.perf_counter()
+            venv = gym.make_vec(make_id, num_envs=n, vectorization_mode="vector_entry_point",
+                                backend="warp", device=device, **kwargs)  # fmt: skip
+            space = venv.single_action_space
+            acts = _actions(space, args.policy, (args.warp_steps + 3, n), args.seed)
+            venv.reset(seed=args.seed)
+            venv.step(acts[0])
+            sync()
+            if build_s is None:  # kernels built (or loaded from the cache) by this first env
+                build_s = time.perf_counter() - t0
+            venv.reset(seed=args.seed)
+            row["perf/warp_env_steps_per_sec"] = _time_steps(venv.step, acts, sync)
+            b, core = venv.unwrapped.core.backend, venv.unwrapped.core
+            ctrl = torch.as_tensor(core.ctrl, dtype=b.ctrl_buffer.dtype, device=b.device)
+            physics = _physics_only(b, ctrl, core.frame_skip)
+            row["perf/warp_physics_steps_per_sec"] = _time_steps(physics, acts, sync)
+            if cuda:
+                free, total = torch.cuda.mem_get_info()
+                row["gpu_memory_used_mib"] = (total - free) / 2**20
+            venv.close()
+            cpu = gym.make_vec(make_id, num_envs=n, vectorization_mode="vector_entry_point",
+                               **kwargs)  # fmt: skip
+            cpu.reset(seed=args.seed)
+            row["perf/cpu_env_steps_per_sec"] = _time_steps(cpu.step, acts, lambda: None)
+            cpu.close()
+            rows.append(row)
+            print(row, flush=True)
+    print()
+    head = f"{'measurement':34s} {'device':>7s} {'warp env':>9s} {'warp phys':>9s} {'cpu env':>9s}"
+    print(head + ("  GPU MiB" if cuda else ""))
+    print("-" * (len(head) + (9 if cuda else 0)))
+    for r in rows:
+        line = (f"{r['name']:34s} {device:>7s} {r['perf/warp_env_steps_per_sec']:9.0f} "
+                f"{r['perf/warp_physics_steps_per_sec']:9.0f} "
+                f"{r['perf/cpu_env_steps_per_sec']:9.0f}")  # fmt: skip
+        print(line + (f" {r['gpu_memory_used_mib']:8.0f}" if cuda else ""))
+    print(
+        f"(robot steps/s; warp phys: WarpBackend.step alone; cpu env: the mujoco backend, "
+        f"{usable_cores()} usable cores; first Warp env built its kernels in {build_s:.0f} s "
+        f"(cached afterwards); device {device}{'' if cuda else ': no GPU measured'})"
+    )
+    meta = dataclasses.asdict(args) | {"cpus": usable_cores(), "device": device,
+                                       "kernel_build_s": build_s}  # fmt: skip
+    print(f"wrote {save_results('env_throughput_warp', meta, rows)}")
+
+
 def main() -> None:
     args = parse_args(Args, __doc__)
     os.environ.setdefault("MUJOCO_GL", "egl")
     tmp = Path(tempfile.mkdtemp(prefix="env_throughput_"))
+    if args.backend == "warp":
+        warp_section(args, tmp)
+        return
+    if args.backend != "mujoco":
+        raise SystemExit(f"--backend {args.backend!r}: pass mujoco or warp")
     cores = usable_cores()
     thread_counts = sorted({cores if t == "all" else int(t) for t in args.threads.split(",") if t})
     ns = [int(x) for x in args.num_envs_list.split(",") if x]

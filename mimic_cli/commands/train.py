@@ -33,6 +33,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="env constructor argument (JSON value), e.g. --env-arg reference=ref.npz "
         "or --env-arg control__reference_feedforward=true",
     )
+    p.add_argument(
+        "--backend",
+        choices=("mujoco", "warp"),
+        help="physics of the batched env (torchrl-ppo): mujoco (CPU, default) or warp "
+        '(MuJoCo Warp on --device; pip install "mimicagent[gpu]")',
+    )
+    p.add_argument("--device", help="torch device of the trainer (and the warp env), e.g. cuda:0")
     p.add_argument("--teacher", type=Path, help="teacher policy folder (dagger)")
     p.add_argument(
         "--randomize",
@@ -66,6 +73,9 @@ def parse_overrides(args: argparse.Namespace) -> dict:
     overrides.update(parse_pairs(args.set, "--set"))
     if getattr(args, "teacher", None):
         overrides["teacher"] = str(args.teacher)
+    for key in ("backend", "device"):  # --backend / --device: trainer config fields
+        if getattr(args, key, None):
+            overrides[key] = getattr(args, key)
     return overrides
 
 

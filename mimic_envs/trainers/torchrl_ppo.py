@@ -120,7 +120,10 @@ class TorchRLPPOConfig:
     torch_threads: int = 1
     """Torch intra-op threads of the trainer process (2 measured no faster on 2 cores)."""
     device: str = "cpu"
-    """Torch device of the learner (collection runs on the CPU)."""
+    """Torch device of the learner (and of the env with ``backend="warp"``)."""
+    backend: str = "mujoco"
+    """Physics of the batched env: ``"mujoco"`` (CPU) or ``"warp"`` (MuJoCo Warp on ``device``:
+    observations, collector, GAE, loss and optimizer all on that device; ``gpu`` extra)."""
 
 
 class MimicMetricsInfo(gym.Wrapper):
@@ -187,17 +190,25 @@ class VecMetricsInfo(gym.vector.VectorWrapper):
 
 
 def make_batched_env(
-    env_id: str, env_kwargs: dict[str, Any], n: int, num_threads: int | None = None
+    env_id: str,
+    env_kwargs: dict[str, Any],
+    n: int,
+    num_threads: int | None = None,
+    backend: str = "mujoco",
+    device: str = "cpu",
 ) -> Any:
-    """torchrl's ``GymWrapper`` around ``gym.make_vec(env_id, num_envs=n)`` (one process)."""
+    """torchrl's ``GymWrapper`` around ``gym.make_vec(env_id, num_envs=n)`` (one process);
+    with ``backend="warp"`` the env lives on ``device``."""
     from torchrl.data import Unbounded
     from torchrl.envs import GymWrapper
     from torchrl.envs.gym_like import default_info_dict_reader
 
     make_id = env_id if ":" in env_id else f"mimic_envs:{env_id}"
+    where = {"num_threads": num_threads} if backend == "mujoco" else {"device": device}
     venv = gym.make_vec(make_id, num_envs=n, vectorization_mode="vector_entry_point",
-                        num_threads=num_threads, **env_kwargs)  # fmt: skip
-    env = GymWrapper(VecMetricsInfo(venv))
+                        backend=backend, **where, **env_kwargs)  # fmt: skip
+    on_device = {"device": device} if backend == "warp" else {}
+    env = GymWrapper(VecMetricsInfo(venv), **on_device)
     spec = {"mimic_metrics": Unbounded(shape=(n, len(METRIC_NAMES)), dtype=torch.float32)}
     env.set_info_dict_reader(default_info_dict_reader(["mimic_metrics"], spec=spec))
     return env
@@ -290,8 +301,11 @@ class TorchRLPPOTrainer(Trainer):
         # ---- environments: (ParallelEnv of) SerialEnv, fixed observation normalization ------
         per_worker = config.n_envs // config.n_workers
         env_fn = functools.partial(make_env_fn, env_id, env_kwargs, per_worker)
+        if config.backend != "mujoco" and config.vec_env != "batched":
+            raise ValueError(f'backend={config.backend!r} needs vec_env="batched"')
         if config.vec_env == "batched":
-            base = make_batched_env(env_id, env_kwargs, config.n_envs, config.num_threads)
+            base = make_batched_env(env_id, env_kwargs, config.n_envs, config.num_threads,
+                                    config.backend, config.device)  # fmt: skip
         elif config.n_workers > 1:
             # use_buffers=False: with shared buffers the main process spin-waits on the
             # workers, stealing a core from them (and from the learner) on a small machine.
@@ -307,7 +321,7 @@ class TorchRLPPOTrainer(Trainer):
             # ObservationNorm.init_stats would use uniform random actions, whose violent joint
             # velocities give scales far wider than what the policy ever sees.
             def warmup_policy(td: Any) -> Any:
-                noise = config.init_std * torch.randn(action_spec.shape)
+                noise = config.init_std * torch.randn(action_spec.shape, device=base.device)
                 return td.set("action", torch.tanh(noise))
 
             n_warm = max(2, math.ceil(config.obs_norm_steps / config.n_envs))

@@ -217,3 +217,30 @@ def test_warp_randomization_is_per_robot(warp_kernels: float, ref_paths: dict) -
     assert kp[0, 0] != kp[1, 0]
     for e in envs.values():
         e.close()
+
+
+@needs_warp
+@pytest.mark.slow
+def test_torchrl_ppo_trains_on_the_warp_backend(
+    warp_kernels: float, ref_paths: dict, tmp_path
+) -> None:
+    """``torchrl-ppo`` with ``backend="warp"``: the env hands torch tensors on its device to the
+    collector, and a short run completes."""
+    from mimic_envs import trainers
+
+    trainer = trainers.get_trainer("torchrl-ppo")
+    small = {"n_envs": N, "backend": "warp", "device": "cpu", "frames_per_batch": 64,
+             "minibatch_size": 32, "epochs": 1, "hidden_sizes": (32,), "obs_norm_steps": 8,
+             "checkpoint_every": 0}  # fmt: skip
+    config = trainer.make_config("MimicGo2-Custom-v0", small)
+    result = trainer.train(
+        "MimicGo2-Custom-v0",
+        config,
+        tmp_path / "run",
+        seed=0,
+        steps=128,
+        env_kwargs={"reference": str(ref_paths["go2_trot"])},
+        progress=False,
+    )
+    assert result.env_steps >= 128 and result.policy_dir.is_dir()
+    assert np.isfinite(result.metrics["charts/step_reward"])
