@@ -107,6 +107,8 @@ class WarpBackend:
         njmax: int = 160,
     ) -> None:
         wp, mjw = import_warp()
+        import torch
+
         self._wp, self._mjw = wp, mjw
         self.num_envs = n = num_envs
         self.device_name = device
@@ -128,6 +130,10 @@ class WarpBackend:
         self.ctrl_buffer = to_torch(d.ctrl)
         self.sensordata = to_torch(d.sensordata)
         self.warmstart = to_torch(d.qacc_warmstart)
+        self._overflow = to_torch(d.overflow)  # per world, OR-ed by MuJoCo Warp's kernels
+        self.overflowed = torch.zeros(n, dtype=torch.bool, device=self.qpos.device)
+        """(N,) bool: the robot's contact or constraint buffers overflowed at some step (that
+        step counted as a failed simulation)."""
         self._fields = {f: to_torch(getattr(self.m, f)) for f in RANDOMIZED_FIELDS}
         self.device = self.qpos.device
         nu, ns = model.nu, model.nsensordata
@@ -190,18 +196,21 @@ class WarpBackend:
 
     def step(self, ctrl: Any, nstep: int) -> Any:
         """Simulate ``nstep`` substeps of every robot with controls ``ctrl`` (N, nu) (numpy or
-        torch); returns a (N,) bool tensor of robots whose state became non-finite (their
-        state is zeroed so that the caller can reset them)."""
+        torch); returns a (N,) bool tensor of robots whose simulation failed: a non-finite
+        state (then zeroed, for the caller to reset) or an overflow of the contact /
+        constraint buffers (``nconmax`` / ``njmax``: contacts were dropped)."""
         import torch
 
         self.ctrl_buffer.copy_(torch.as_tensor(ctrl), non_blocking=True)
         self._first_use(lambda: self._launch(nstep))
         ok = torch.isfinite(self.qpos).all(dim=1) & torch.isfinite(self.qvel).all(dim=1)
-        failed = ~ok
+        over = self._overflow != 0
+        self.overflowed |= over
+        self._overflow.zero_()
         # nothing is read from the host here: the zeroing is masked, not branched on
         for x in (self.qpos, self.qvel, self.warmstart, self.sensordata):
-            x.masked_fill_(failed[:, None], 0.0)
-        return failed
+            x.masked_fill_(~ok[:, None], 0.0)
+        return ~ok | over
 
     def forward(self, rows: Any) -> None:
         """After a reset of robots ``rows``: write their randomized model rows to the device,

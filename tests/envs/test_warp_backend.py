@@ -32,6 +32,15 @@ needs_warp = pytest.mark.skipif(
     not HAVE_WARP,
     reason='MuJoCo Warp is not installed (pip install "mimicagent[gpu]"): warp backend untested',
 )
+
+
+# the first of these builds every kernel (about 40-50 s of CPU time, minutes of wall time on
+# a loaded machine): more than pytest's default 300 s limit is allowed for it
+def warp_test(fn: Any) -> Any:
+    """A test of the Warp backend: skipped without MuJoCo Warp, slow, 900 s time limit."""
+    return needs_warp(pytest.mark.slow(pytest.mark.timeout(900)(fn)))
+
+
 needs_compat = pytest.mark.skipif(
     find_spec("array_api_compat") is None, reason="array-api-compat is not installed (gpu extra)"
 )
@@ -125,8 +134,7 @@ def test_terms_and_channels_on_torch_equal_numpy(ref_paths: dict) -> None:
 
 
 # ----------------------------------------------------------------------- the Warp backend
-@needs_warp
-@pytest.mark.slow
+@warp_test
 @pytest.mark.parametrize("name", ["go2_trot", "go2w_trot"])
 def test_warp_agrees_with_cpu_on_first_steps(warp_kernels: float, ref_paths: dict, name) -> None:
     """Same seeds (so the same start states) and actions: qpos, qvel, contacts, every reward
@@ -161,8 +169,7 @@ def test_warp_agrees_with_cpu_on_first_steps(warp_kernels: float, ref_paths: dic
         e.close()
 
 
-@needs_warp
-@pytest.mark.slow
+@warp_test
 @pytest.mark.parametrize("name", ["go2_trot", "go2w_trot"])
 def test_warp_episodes_with_resets_stay_finite(warp_kernels: float, ref_paths: dict, name) -> None:
     """Short episodes (0.3 s) end and restart (SAME_STEP autoreset); nothing is ever NaN."""
@@ -182,11 +189,11 @@ def test_warp_episodes_with_resets_stay_finite(warp_kernels: float, ref_paths: d
             for i in np.flatnonzero(info["_final_obs"]):
                 assert torch.isfinite(info["final_obs"][i]).all()
     assert resets >= 2 * N  # every robot finished at least two episodes
+    assert not env.core.backend.overflowed.any()  # nconmax / njmax are large enough
     env.close()
 
 
-@needs_warp
-@pytest.mark.slow
+@warp_test
 def test_warp_randomization_is_per_robot(warp_kernels: float, ref_paths: dict) -> None:
     """Each robot's device model rows are its own randomized host model; the draws are those
     of the CPU backend with the same seeds; what randomization leaves alone stays nominal."""
@@ -219,8 +226,7 @@ def test_warp_randomization_is_per_robot(warp_kernels: float, ref_paths: dict) -
         e.close()
 
 
-@needs_warp
-@pytest.mark.slow
+@warp_test
 def test_torchrl_ppo_trains_on_the_warp_backend(
     warp_kernels: float, ref_paths: dict, tmp_path
 ) -> None:
