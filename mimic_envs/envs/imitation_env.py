@@ -142,6 +142,11 @@ class MimicEnv(gym.Env):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         num_threads = overrides.pop("num_threads", 1)
+        if "backend" in overrides or "device" in overrides:
+            raise ValueError(
+                "backend= and device= select the physics of the batched env: gym.make_vec(id, "
+                'num_envs=N, vectorization_mode="vector_entry_point", backend="warp", ...)'
+            )
         self.core = core = build_core(
             robot, skill, reference, obs_mode, randomize, config, overrides, 1, num_threads
         )

@@ -90,6 +90,10 @@ def test_bad_backend_and_device_say_what_to_pass(ref_paths: dict) -> None:
         _env(ref_paths, "go2_trot", "jax")
     with pytest.raises(ValueError, match='needs backend="warp"'):
         _env(ref_paths, "go2_trot", "mujoco", device="cuda:0")
+    import gymnasium as gym
+
+    with pytest.raises(ValueError, match="gym.make_vec"):
+        gym.make("MimicGo2-Custom-v0", reference=str(ref_paths["go2_trot"]), backend="warp")
 
 
 # --------------------------------------------------- array-API path on torch, no Warp needed
