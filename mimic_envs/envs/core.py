@@ -118,9 +118,8 @@ class MimicCore:
         r = cfg.randomization
         self._push_on = r.enabled and r.push_interval_s is not None and r.push_velocity > 0
         self._setup_randomization(model)
-        self.leg_qpos = np.array(
-            spec.leg_qpos_adr, dtype=np.intp
-        )  # writable: torch indexes with it
+        # a writable copy: torch (the Warp backend's arrays) indexes with it
+        self.leg_qpos = np.array(spec.leg_qpos_adr, dtype=np.intp)
         self.joint_dofs = np.concatenate([spec.leg_dof_adr, spec.wheel_dof_adr]).astype(np.intp)
         self._max_qvel_sq = cfg.sim.max_qvel**2
         self._max_steps = max(1, round(t.episode_length_s / self.dt))

@@ -179,20 +179,33 @@ class WarpBackend:
         for _ in range(nstep):
             self._mjw.step(self.m, self.d)
 
-    def _launch(self, nstep: int) -> None:
+    def _run_on_device(self, run: Callable[[], None]) -> None:
+        """``run()`` (Warp launches) ordered after the torch work queued before it and before
+        the torch work queued after it: on CUDA, torch and Warp use different streams."""
         wp = self._wp
         with wp.ScopedDevice(self._wp_device):
-            if not self._use_graph:
+            if not self._wp_device.is_cuda:
+                run()
+                return
+            import torch
+
+            torch.cuda.current_stream(self.device).synchronize()
+            run()
+            wp.synchronize_stream(wp.get_stream(self._wp_device))
+
+    def _launch(self, nstep: int) -> None:
+        if not self._use_graph:
+            self._substeps(nstep)
+            return
+        wp = self._wp
+        graph = self._graphs.get(nstep)
+        if graph is None:
+            self._substeps(nstep)  # compile / load every kernel before capturing
+            with wp.ScopedCapture() as capture:
                 self._substeps(nstep)
-                return
-            graph = self._graphs.get(nstep)
-            if graph is None:
-                self._substeps(nstep)  # compile / load every kernel before capturing
-                with wp.ScopedCapture() as capture:
-                    self._substeps(nstep)
-                graph = self._graphs[nstep] = capture.graph
-                return
-            wp.capture_launch(graph)
+            self._graphs[nstep] = capture.graph
+            return
+        wp.capture_launch(graph)
 
     def step(self, ctrl: Any, nstep: int) -> Any:
         """Simulate ``nstep`` substeps of every robot with controls ``ctrl`` (N, nu) (numpy or
@@ -202,7 +215,7 @@ class WarpBackend:
         import torch
 
         self.ctrl_buffer.copy_(torch.as_tensor(ctrl), non_blocking=True)
-        self._first_use(lambda: self._launch(nstep))
+        self._first_use(lambda: self._run_on_device(lambda: self._launch(nstep)))
         ok = torch.isfinite(self.qpos).all(dim=1) & torch.isfinite(self.qvel).all(dim=1)
         over = self._overflow != 0
         self.overflowed |= over
@@ -225,11 +238,7 @@ class WarpBackend:
                 dst[idx] = torch.as_tensor(host, dtype=dst.dtype, device=self.device)
         keep = self.sensordata.clone()
 
-        def run() -> None:
-            with self._wp.ScopedDevice(self._wp_device):
-                self._mjw.forward(self.m, self.d)
-
-        self._first_use(run)
+        self._first_use(lambda: self._run_on_device(lambda: self._mjw.forward(self.m, self.d)))
         fresh = self.sensordata[idx]
         self.sensordata.copy_(keep)
         self.sensordata[idx] = fresh

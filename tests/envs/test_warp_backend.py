@@ -92,7 +92,7 @@ def test_bad_backend_and_device_say_what_to_pass(ref_paths: dict) -> None:
         _env(ref_paths, "go2_trot", "mujoco", device="cuda:0")
     import gymnasium as gym
 
-    with pytest.raises(ValueError, match="gym.make_vec"):
+    with pytest.raises(ValueError, match=r"gym\.make_vec"):
         gym.make("MimicGo2-Custom-v0", reference=str(ref_paths["go2_trot"]), backend="warp")
 
 
@@ -173,25 +173,39 @@ def test_warp_agrees_with_cpu_on_first_steps(warp_kernels: float, ref_paths: dic
         e.close()
 
 
-@warp_test
-@pytest.mark.parametrize("name", ["go2_trot", "go2w_trot"])
-def test_warp_episodes_with_resets_stay_finite(warp_kernels: float, ref_paths: dict, name) -> None:
-    """Short episodes (0.3 s) end and restart (SAME_STEP autoreset); nothing is ever NaN."""
+def _finite(obs: Any) -> bool:
     import torch
 
-    env = _env(ref_paths, name, "warp", randomize=True, termination__episode_length_s=0.3)
+    parts = obs.values() if isinstance(obs, dict) else [obs]
+    return all(isinstance(x, torch.Tensor) and bool(torch.isfinite(x).all()) for x in parts)
+
+
+@warp_test
+@pytest.mark.parametrize(("name", "mode"), [("go2_trot", "teacher"), ("go2w_trot", "dict")])
+def test_warp_episodes_with_resets_stay_finite(
+    warp_kernels: float, ref_paths: dict, name: str, mode: str
+) -> None:
+    """Short episodes (0.3 s) end and restart (SAME_STEP autoreset), randomized, with noise;
+    nothing is ever NaN (teacher observations on Go2, all three on Go2-W: the student's
+    history on the device)."""
+    import torch
+
+    env = _env(
+        ref_paths, name, "warp", randomize=True, obs_mode=mode, termination__episode_length_s=0.3
+    )
     obs, _ = env.reset(seed=5)
+    assert _finite(obs)
     rng = np.random.default_rng(5)
     na = env.single_action_space.shape[0]
     resets = 0
     for _ in range(2 * round(0.3 / env.dt) + 2):
         obs, reward, _, _, info = env.step(rng.uniform(-1, 1, (N, na)))
-        assert torch.isfinite(obs).all() and np.isfinite(reward).all()
+        assert _finite(obs) and np.isfinite(reward).all()
         assert torch.isfinite(env.core.backend.qpos).all()
         if "_final_obs" in info:
             resets += int(info["_final_obs"].sum())
             for i in np.flatnonzero(info["_final_obs"]):
-                assert torch.isfinite(info["final_obs"][i]).all()
+                assert _finite(info["final_obs"][i])
     assert resets >= 2 * N  # every robot finished at least two episodes
     assert not env.core.backend.overflowed.any()  # nconmax / njmax are large enough
     env.close()
