@@ -47,7 +47,6 @@ class DeviceArrays:
         self.device = like.device
         self.dtype = like.dtype
         self.xp = array_namespace(like)
-        self._cache: dict[int, Any] = {}
 
     def put(self, x: Any) -> Any:
         """numpy (or scalar) ``x`` as a tensor on the device; floats in the backend's dtype,
@@ -60,14 +59,6 @@ class DeviceArrays:
             a = a.copy()
         dtype = self.dtype if a.dtype.kind == "f" else None
         return t.as_tensor(a, dtype=dtype, device=self.device)
-
-    def const(self, x: np.ndarray) -> Any:
-        """:meth:`put` of a constant array, moved once (cached by identity; keep ``x`` alive)."""
-        key = id(x)
-        hit = self._cache.get(key)
-        if hit is None or hit[0] is not x:
-            hit = self._cache[key] = (x, self.put(x))
-        return hit[1]
 
     def host(self, x: Any) -> Any:
         """Tensors (and dicts of them) as numpy arrays; anything else unchanged."""

@@ -94,7 +94,8 @@ def fall_body_names(spec: RobotSpec, fall_contact: bool, hip_contact: bool) -> l
 
 
 class PhysicsBackend(Protocol):
-    """What the env core needs from a physics engine (arrays with a leading axis N)."""
+    """What the env core needs from a physics engine (arrays with a leading axis N: numpy for
+    :class:`MujocoCpuBackend`, torch tensors on the device for the Warp backend)."""
 
     num_envs: int
     models: list[mujoco.MjModel]
