@@ -143,6 +143,11 @@ class MimicEnv(gym.Env):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         num_threads = overrides.pop("num_threads", 1)
+        if "backend" in overrides or "device" in overrides:
+            raise ValueError(
+                "backend= and device= select the physics of the batched env: gym.make_vec(id, "
+                'num_envs=N, vectorization_mode="vector_entry_point", backend="warp", ...)'
+            )
         self.core = core = build_core(
             robot, skill, reference, obs_mode, randomize, config, overrides, 1, num_threads
         )
@@ -386,6 +391,8 @@ def build_core(
     overrides: dict[str, Any],
     num_envs: int,
     num_threads: int | None,
+    backend: str = "mujoco",
+    device: str = "cpu",
 ) -> MimicCore:
     """The core for the constructor arguments shared by ``MimicEnv`` and ``MimicVecEnv``."""
     cfg = make_config(config, **overrides)
@@ -393,7 +400,8 @@ def build_core(
         cfg = make_config(cfg, observation__mode=obs_mode)
     if randomize is not None:
         cfg = make_config(cfg, randomization__enabled=bool(randomize))
-    return MimicCore(_resolve_reference(robot, skill, reference), cfg, num_envs, num_threads)
+    ref = _resolve_reference(robot, skill, reference)
+    return MimicCore(ref, cfg, num_envs, num_threads, backend, device)
 
 
 def _resolve_reference(

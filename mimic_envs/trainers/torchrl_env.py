@@ -96,17 +96,25 @@ class VecMetricsInfo(gym.vector.VectorWrapper):
 
 
 def make_batched_env(
-    env_id: str, env_kwargs: dict[str, Any], n: int, num_threads: int | None = None
+    env_id: str,
+    env_kwargs: dict[str, Any],
+    n: int,
+    num_threads: int | None = None,
+    backend: str = "mujoco",
+    device: str = "cpu",
 ) -> Any:
-    """torchrl's ``GymWrapper`` around ``gym.make_vec(env_id, num_envs=n)`` (one process)."""
+    """torchrl's ``GymWrapper`` around ``gym.make_vec(env_id, num_envs=n)`` (one process);
+    with ``backend="warp"`` the env lives on ``device``."""
     from torchrl.data import Unbounded
     from torchrl.envs import GymWrapper
     from torchrl.envs.gym_like import default_info_dict_reader
 
     make_id = env_make_id(env_id)
+    where = {"num_threads": num_threads} if backend == "mujoco" else {"device": device}
     venv = gym.make_vec(make_id, num_envs=n, vectorization_mode="vector_entry_point",
-                        num_threads=num_threads, **env_kwargs)  # fmt: skip
-    env = GymWrapper(VecMetricsInfo(venv))
+                        backend=backend, **where, **env_kwargs)  # fmt: skip
+    on_device = {"device": device} if backend == "warp" else {}
+    env = GymWrapper(VecMetricsInfo(venv), **on_device)
     spec = {"mimic_metrics": Unbounded(shape=(n, len(METRIC_NAMES)), dtype=torch.float32)}
     env.set_info_dict_reader(default_info_dict_reader(["mimic_metrics"], spec=spec))
     return env

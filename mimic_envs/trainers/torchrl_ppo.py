@@ -87,6 +87,9 @@ class TorchRLPPOConfig(PPOConfig):
     obs_norm_steps: int = 2000
     """Warm-up env steps whose observations fit the fixed normalizer (actions tanh of
     N(0, init_std), like the initial policy's)."""
+    backend: str = "mujoco"
+    """Physics of the batched env: ``"mujoco"`` (CPU) or ``"warp"`` (MuJoCo Warp on ``device``:
+    observations, collector, GAE, loss and optimizer all on that device; ``gpu`` extra)."""
 
 
 class TorchRLPPOTrainer(Trainer):
@@ -130,8 +133,11 @@ class TorchRLPPOTrainer(Trainer):
         device = torch.device(config.device)
 
         # ---- environment: the batched env (or the old per-robot path) ----------------------
+        if config.backend != "mujoco" and config.vec_env != "batched":
+            raise ValueError(f'backend={config.backend!r} needs vec_env="batched"')
         if config.vec_env == "batched":
-            env = make_batched_env(env_id, run.env_kwargs, config.num_envs, config.num_threads)
+            env = make_batched_env(env_id, run.env_kwargs, config.num_envs, config.num_threads,
+                                   config.backend, config.device)  # fmt: skip
         elif config.vec_env == "subproc":
             per_worker = config.num_envs // config.num_workers
             env_fn = functools.partial(make_env_fn, env_id, run.env_kwargs, per_worker)
@@ -316,7 +322,8 @@ def _fit_normalizer(env: Any, config: TorchRLPPOConfig) -> tuple[torch.Tensor, t
     shape = env.action_spec.shape
 
     def warmup_policy(td: Any) -> Any:
-        return td.set("action", torch.tanh(config.init_std * torch.randn(shape)))
+        noise = config.init_std * torch.randn(shape, device=env.device)
+        return td.set("action", torch.tanh(noise))
 
     n_warm = max(2, math.ceil(config.obs_norm_steps / config.num_envs))
     warm = env.rollout(n_warm, warmup_policy, break_when_any_done=False)
