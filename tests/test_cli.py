@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -108,16 +110,35 @@ def test_render_unknown_skill(capsys):
     assert "no reference named 'NoSuchSkill'" in capsys.readouterr().err
 
 
+def _console_script() -> str:
+    """The installed ``mimic`` script: the venv's bin next to this Python, else PATH."""
+    beside = Path(sys.executable).with_name("mimic")
+    found = str(beside) if beside.is_file() else shutil.which("mimic")
+    assert found, "no `mimic` console script: install the package (pip install -e '.[all]')"
+    return found
+
+
 def test_console_script_runs_in_a_fresh_process():
+    """The `mimic` entry point of pyproject.toml itself (not `python -m`), as a user runs it."""
     out = subprocess.run(
-        [sys.executable, "-m", "mimic_cli.main", "--help"],
+        [_console_script(), "--help"],
         capture_output=True,
         text=True,
         env={**os.environ},
         check=True,
     ).stdout
-    for cmd in ("list", "info", "check", "render"):
+    for cmd in ("list", "info", "check", "render", "generate", "train", "eval", "demo"):
         assert cmd in out
+    listed = subprocess.run(
+        [_console_script(), "list", "--robot", "go2"], capture_output=True, text=True
+    )
+    assert listed.returncode == 0, listed.stderr
+    assert "MimicGo2-Trot-v0" in listed.stdout and "MimicGo2-Bound-v0" in listed.stdout
+    bad = subprocess.run(
+        [_console_script(), "render", "NoSuchSkill", "-o", "x.mp4"], capture_output=True, text=True
+    )
+    assert bad.returncode == 2 and "no reference named 'NoSuchSkill'" in bad.stderr
+    assert "Traceback" not in bad.stderr
 
 
 def test_render_without_gl_is_a_one_line_error(tmp_path):

@@ -98,24 +98,31 @@ class RewardConfig:
     """
 
     joint_pos_weight: float = 0.5
+    """Weight of the joint-position kernel (MimicKit's pose term)."""
     joint_pos_scale: float = 0.25
     """e = sum over the 12 leg joints of squared angle errors, rad^2."""
     joint_vel_weight: float = 0.1
+    """Weight of the joint-velocity kernel."""
     joint_vel_scale: float = 0.01
     """e = sum of squared velocity errors over leg joints (and wheels on Go2-W), (rad/s)^2."""
     root_pos_weight: float = 0.075
+    """Weight of the base-position kernel (half of MimicKit's root-pose weight)."""
     root_pos_scale: float = 5.0
     """e = squared base position error, world frame, m^2."""
     root_rot_weight: float = 0.075
+    """Weight of the base-orientation kernel (the other half of the root-pose weight)."""
     root_rot_scale: float = 0.5
     """e = squared base orientation error angle, rad^2."""
     root_lin_vel_weight: float = 0.05
+    """Weight of the base linear-velocity kernel (half of MimicKit's root-velocity weight)."""
     root_lin_vel_scale: float = 1.0
     """e = squared base linear velocity error, world frame, (m/s)^2."""
     root_ang_vel_weight: float = 0.05
+    """Weight of the base angular-velocity kernel (the other half)."""
     root_ang_vel_scale: float = 0.1
     """e = squared base angular velocity error, world frame, (rad/s)^2."""
     end_effector_weight: float = 0.15
+    """Weight of the end-effector kernel."""
     end_effector_scale: float = 10.0
     """e = sum over the 4 end effectors of squared errors of their position relative to the
     base, world frame, m^2 (MimicKit's key-body term)."""
@@ -194,7 +201,9 @@ class NoiseConfig:
     enabled: bool | None = None
     """``None`` follows ``randomization.enabled``."""
     root_quat: float = 0.02
+    """Base orientation quaternion, per component."""
     projected_gravity: float = 0.05
+    """Gravity direction in the base frame (a unit vector), per component."""
     root_ang_vel: float = 0.2
     """rad/s."""
     joint_pos: float = 0.01
@@ -230,7 +239,9 @@ class RenderConfig:
     """Offscreen ``rgb_array`` rendering."""
 
     width: int = 640
+    """Image width, px (at most the model's offscreen buffer width)."""
     height: int = 480
+    """Image height, px (at most the model's offscreen buffer height)."""
     camera_distance: float = 1.6
     """Tracking camera distance from the base, m."""
     camera_elevation: float = -20.0
@@ -240,6 +251,7 @@ class RenderConfig:
     ghost: bool = True
     """Draw a translucent ghost of the reference pose."""
     ghost_rgba: tuple[float, float, float, float] = (0.2, 0.85, 0.3, 0.35)
+    """Colour and opacity of the ghost, RGBA in [0, 1]."""
 
 
 @dataclass(frozen=True)

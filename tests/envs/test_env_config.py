@@ -5,12 +5,14 @@ from __future__ import annotations
 import dataclasses
 
 import pytest
+from field_docs import undocumented_fields
 
 from mimic_envs.envs import MimicEnvConfig, make_config
 from mimic_envs.envs.config import GROUPS, RewardConfig, UnknownConfigKeyError, valid_keys
 
 
 def test_every_field_is_typed_and_documented_with_a_default():
+    undocumented = []
     for group in dataclasses.fields(MimicEnvConfig):
         sub = group.default_factory()
         for f in dataclasses.fields(sub):
@@ -18,7 +20,20 @@ def test_every_field_is_typed_and_documented_with_a_default():
             assert (
                 f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING
             )
+        undocumented += [f"{group.name}__{name}" for name in undocumented_fields(type(sub))]
+    assert undocumented == [], "fields without a docstring below them"
     assert "reward__joint_pos_weight" in valid_keys() and len(GROUPS) == 9
+
+
+def test_the_docstring_check_sees_a_missing_docstring():
+    @dataclasses.dataclass
+    class Half:
+        documented: int = 1
+        """One."""
+        bare: float = 2.0
+        also_bare: str = ""
+
+    assert undocumented_fields(Half) == ["also_bare", "bare"]
 
 
 def test_override_forms_agree():

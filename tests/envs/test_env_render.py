@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from mimic_envs.envs.rendering import RenderingUnavailableError
+
 
 @pytest.fixture
 def rendering_env(make_env):
@@ -12,9 +14,23 @@ def rendering_env(make_env):
     env.reset(seed=0)
     try:
         env.render()
-    except Exception as exc:  # no usable GL backend on this machine
-        pytest.skip(f"offscreen rendering unavailable (MUJOCO_GL=egl or osmesa needed): {exc}")
+    except RenderingUnavailableError as exc:  # no GL context here; any other error fails
+        pytest.skip(str(exc))
     return env
+
+
+def test_a_renderer_bug_is_an_error_not_a_skip(rendering_env, monkeypatch):
+    """Only RenderingUnavailableError skips (the fixture): an error while drawing reaches the
+    caller as itself."""
+    import mujoco
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("update_scene bug")
+
+    monkeypatch.setattr(mujoco.Renderer, "update_scene", broken)
+    with pytest.raises(RuntimeError, match="update_scene bug") as info:
+        rendering_env.render()
+    assert not isinstance(info.value, RenderingUnavailableError)
 
 
 def test_render_returns_an_rgb_frame(rendering_env):

@@ -126,8 +126,37 @@ def test_env_accepts_a_reference_object(references):
     assert env.robot_spec.name == "go2w" and env.action_space.shape == (16,)
 
 
-def test_builtin_references_are_registered():
-    valid = [e for e in references.list_references(include_invalid=False) if e.source == "builtin"]
-    ids = set(registered_ids())
-    assert {e.env_id for e in valid} <= ids
+BUILTIN_FILES = sorted(references.BUILTIN_DIR.glob("*/*.npz"))
+
+
+def test_every_builtin_file_is_valid_and_registered():
+    """Each shipped file is listed without an error and is an env id, so the smoke test of every
+    id above runs it (an invalid file would silently drop out of ``include_invalid=False``)."""
+    on_disk = {(p.parent.name, p.stem) for p in BUILTIN_FILES}
+    assert {("go2", "Trot"), ("go2", "Bound"), ("go2w", "FrontFlip")} <= on_disk
+    listed = {(e.robot, e.skill): e for e in references.list_references() if e.source == "builtin"}
+    assert listed.keys() == on_disk
+    assert {k: e.error for k, e in listed.items() if e.error is not None} == {}
+    valid = {(e.robot, e.skill) for e in references.list_references(include_invalid=False)}
+    assert on_disk <= valid
+    builtin_ids = {references.env_id(robot, skill) for robot, skill in on_disk}
+    assert builtin_ids <= set(registered_ids())
+    assert builtin_ids <= set(REGISTERED)  # the parametrisation of test_every_registered_id
     assert {"MimicGo2-Custom-v0", "MimicGo2W-Custom-v0"} <= set(registered_ids(include_custom=True))
+
+
+def test_an_invalid_builtin_is_listed_with_its_error(tmp_path, monkeypatch):
+    """What the test above relies on: a broken shipped file shows up as an error entry (and
+    drops out of the valid ones), it does not vanish from the listing."""
+    import shutil
+
+    from mimic_envs.references import registry
+
+    fake = tmp_path / "data"
+    shutil.copytree(references.BUILTIN_DIR / "go2", fake / "go2")
+    (fake / "go2" / "Trot.npz").write_bytes(b"not a zip")
+    monkeypatch.setattr(registry, "BUILTIN_DIR", fake)
+    entries = {e.skill: e for e in references.list_references("go2")}
+    assert entries["Trot"].error and "Trot.npz" in entries["Trot"].error
+    assert entries["Bound"].error is None
+    assert [e.skill for e in references.list_references("go2", include_invalid=False)] == ["Bound"]

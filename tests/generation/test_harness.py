@@ -252,7 +252,8 @@ def test_transcript_and_meta_record_everything():
         assert call["model"] == "test-model"
         assert call["usage"] == {"input_tokens": 10, "output_tokens": 5}
         assert isinstance(call["response"], str) and call["seconds"] >= 0
-    assert [c["role"] for c in data["calls"]] == client.roles
+    assert [c["role"] for c in data["calls"]] == ["planner", "coder", "diagnosis", "modifier"]
+    assert client.roles == ["planner", "coder", "diagnosis", "modifier"]
     assert [a["program"] for a in data["attempts"]] == [LOW.lstrip("\n"), GOOD.lstrip("\n")]
     assert data["attempts"][0]["report"]["passed"] is False
     assert data["attempts"][1]["report"]["passed"] is True

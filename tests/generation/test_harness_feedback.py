@@ -68,8 +68,10 @@ class Client:
         return Message([TextBlock(text)], Usage(100, 50), model, stop)
 
     @property
-    def roles(self) -> list[str]:
-        return [r["system"].split("\n", 1)[0].removeprefix("ROLE: ") for r in self.requests]
+    def roles(self) -> list[str | None]:
+        """Each request's role from its first system line (None when it is not ``ROLE: ...``)."""
+        first = [r["system"].split("\n", 1)[0] for r in self.requests]
+        return [line[len("ROLE: ") :] if line.startswith("ROLE: ") else None for line in first]
 
     def user(self, i: int) -> str:
         return self.requests[i]["user"]

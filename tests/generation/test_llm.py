@@ -244,9 +244,12 @@ def test_every_request_builder_renders_with_its_role():
         agents.unit_test_proposer_request("flip", spec, "plan"),
         agents.coder_request("flip", spec, "plan", config="C5", skill_tests="def check_x(r): ..."),
     ]
-    assert {r.role for r in reqs} == set(agents.ROLES)
-    for r in reqs:
-        assert r.system.startswith(f"ROLE: {r.role}\n")
+    expected = ["planner", "coder", "coder", "diagnosis", "modifier", "skill_proposer",
+                "unit_test_proposer", "coder"]  # fmt: skip
+    assert set(expected) == set(agents.ROLES)
+    assert [r.role for r in reqs] == expected
+    for r, role in zip(reqs, expected, strict=True):
+        assert r.system.startswith(f"ROLE: {role}\n")
         assert "{{" not in r.system and "{{" not in r.user_text
         assert r.max_tokens <= 16000  # SDK non-streaming limit
         kwargs = r.create_kwargs("m")

@@ -37,12 +37,11 @@ def test_existing_skill_is_not_overwritten(isolated_mimic_home):
 
 def test_builtin_skill_is_not_shadowed_silently(isolated_mimic_home):
     builtin = [e for e in references.list_references() if e.source == "builtin"]
-    if not builtin:
-        pytest.skip("no built-in references shipped yet")
-    e = builtin[0]
-    ref = make_reference(e.robot, skill=e.skill)
-    with pytest.raises(ReferenceExistsError):
-        references.save(ref)
+    assert builtin, "no built-in references listed"
+    for e in (builtin[0], builtin[-1]):
+        with pytest.raises(ReferenceExistsError, match=f"{e.robot}/{e.skill} already exists"):
+            references.save(make_reference(e.robot, skill=e.skill))
+        assert not (isolated_mimic_home / "references" / e.robot / f"{e.skill}.npz").exists()
 
 
 def test_save_under_another_name(isolated_mimic_home):

@@ -75,6 +75,14 @@ def test_builtin_trainers_are_listed():
     assert {"sb3-ppo", "torchrl-ppo", "dagger"} <= set(available_trainers())
 
 
+@pytest.mark.parametrize("name", ["sb3-ppo", "torchrl-ppo", "dagger"])
+def test_builtin_trainer_configs_document_every_field(name):
+    """`mimic train --set` keys are these fields: each has a docstring saying what it does."""
+    from field_docs import undocumented_fields
+
+    assert undocumented_fields(get_trainer(name).config_class) == []
+
+
 def test_entry_point_trainer_is_found(toy_plugin):
     assert available_trainers()["toy"] == "toy_trainers:ToyTrainer"
     assert get_trainer("toy").name == "toy"

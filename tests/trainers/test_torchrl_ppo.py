@@ -92,9 +92,12 @@ def test_bad_worker_split_is_a_clear_error(tmp_path):
 def test_config_fields_are_documented():
     import dataclasses
 
+    from field_docs import undocumented_fields
+
     assert trainers.get_trainer("torchrl-ppo").config_class is TorchRLPPOConfig
     names = {f.name for f in dataclasses.fields(TorchRLPPOConfig)}
     assert {"total_steps", "n_envs", "frames_per_batch", "hidden_sizes", "obs_mode"} <= names
+    assert undocumented_fields(TorchRLPPOConfig) == []
 
 
 @pytest.mark.slow
