@@ -146,10 +146,10 @@ def main() -> None:
 
 
 def _plot(progress_csv: Path, args: Args) -> Path | None:
-    from mimic_cli.demo import write_summary_plot
+    from mimic_envs.training_curves import plot_training_curves
 
     RESULTS_DIR.mkdir(parents=True, exist_ok=True)
-    return write_summary_plot(
+    return plot_training_curves(
         progress_csv,
         RESULTS_DIR / f"learning_curve-{time.strftime('%Y%m%d-%H%M%S')}.png",
         f"sb3-ppo on {args.env_id}, {args.budget_min:g} min CPU budget",

@@ -160,13 +160,14 @@ def run_demo(args: DemoArgs) -> dict[str, Any]:
     """Run the demo; returns the evaluation figures (also written to ``out/eval.json``)."""
     import gymnasium as gym
 
-    from mimic_cli.demo_summary import headline, write_summary_md, write_summary_plot
+    from mimic_cli.demo_summary import headline, write_summary_md
     from mimic_cli.report_text import format_unit_tests
     from mimic_envs.envs.registration import register_envs
     from mimic_envs.evaluation import evaluate_policy
     from mimic_envs.references import ReferenceNotFoundError
     from mimic_envs.references import load as load_reference
     from mimic_envs.trainers import get_trainer, load_policy
+    from mimic_envs.training_curves import plot_training_curves
     from mimic_envs.video import progress_bar, record_rollout, render_reference, render_rollout
     from reference_gen import generate, run_unit_tests
     from reference_gen.library import match_prompt
@@ -298,7 +299,7 @@ def run_demo(args: DemoArgs) -> dict[str, Any]:
         still_s = min(STILL_AT_S, rollout.seconds / 2)  # a robot that fell: mid-episode
         _write_png(frames[min(len(frames) - 1, round(still_s * VIDEO_FPS))], still)
     with clock.phase("summary"):
-        plot = write_summary_plot(run_dir / "tb" / "progress.csv", out / "summary.png", env_id)
+        plot = plot_training_curves(run_dir / "tb" / "progress.csv", out / "summary.png", env_id)
     clock.seconds["total"] = clock.total
     write_summary_md(
         out / "summary.md",

@@ -3,8 +3,8 @@
 :class:`GenerationResult` is what :func:`reference_gen.harness.generate` returns. This module
 also holds what happens around the loop: the run's transcript (started by
 :func:`new_transcript`, closed by :func:`finish_result`, written by :func:`write_transcript`),
-saving the reference to the user registry (:func:`save_result`) and skill-name lookups
-(:func:`skill_exists`, :func:`free_skill_name`).
+saving the reference to the user registry (:func:`save_result`) and picking a free skill name
+(:func:`free_skill_name`, which asks the registry's :func:`mimic_envs.references.find`).
 """
 
 from __future__ import annotations
@@ -16,8 +16,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from mimic_envs.files import write_json_atomic
-from mimic_envs.references import ReferenceExistsError, env_id, save, user_reference_dir
-from mimic_envs.references.registry import BUILTIN_DIR
+from mimic_envs.references import ReferenceExistsError, env_id, find, save, user_reference_dir
 from mimic_envs.robots import RobotSpec
 
 if TYPE_CHECKING:
@@ -159,21 +158,12 @@ def env_id_for(spec: RobotSpec, skill: str) -> str:
     return env_id(spec.name, skill)
 
 
-def skill_exists(robot: str, skill: str) -> Path | None:
-    """The existing reference file of ``robot``/``skill`` (user or built-in), or None."""
-    for root in (user_reference_dir(), BUILTIN_DIR):
-        path = root / robot / f"{skill}.npz"
-        if path.exists():
-            return path
-    return None
-
-
 def free_skill_name(robot: str, base: str, overwrite: bool) -> str:
     """``base``, or ``base2``, ``base3``, ... when taken (``base`` itself when ``overwrite``)."""
-    if overwrite or skill_exists(robot, base) is None:
+    if overwrite or find(robot, base) is None:
         return base
     k = 2
-    while skill_exists(robot, f"{base}{k}") is not None:
+    while find(robot, f"{base}{k}") is not None:
         k += 1
     return f"{base}{k}"
 

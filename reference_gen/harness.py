@@ -34,7 +34,7 @@ import contextlib
 import time
 from typing import Any
 
-from mimic_envs.references import ReferenceExistsError
+from mimic_envs.references import ReferenceExistsError, find
 from mimic_envs.robots import RobotSpec
 from mimic_envs.robots import load as load_robot
 from reference_gen import agents
@@ -51,7 +51,6 @@ from reference_gen.generation_result import (
     free_skill_name,
     new_transcript,
     save_result,
-    skill_exists,
     write_transcript,
 )
 from reference_gen.llm import (
@@ -78,7 +77,6 @@ __all__ = [
     "LLMRequestError",
     "env_id_for",
     "generate",
-    "skill_exists",
 ]
 
 MODES: tuple[str, ...] = ("harness", "direct")
@@ -207,7 +205,7 @@ def generate(
                 f"skill name {name!r} is not CamelCase (letters and digits, starting upper-case),"
                 " e.g. 'FrontFlip'; it becomes the env id Mimic<Robot>-<Skill>-v0"
             )
-        existing = skill_exists(spec.name, name) if save and not overwrite else None
+        existing = find(spec.name, name) if save and not overwrite else None
         if existing is not None:
             raise ReferenceExistsError(
                 f"reference {spec.name}/{name} already exists at {existing}; pass overwrite=True "

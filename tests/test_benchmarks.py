@@ -58,3 +58,54 @@ def test_render_speed(tmp_path):
     assert "GhostRenderer takes" in text
     result = json.loads(next(tmp_path.glob("render_speed-*.json")).read_text())
     assert {r["settings"] for r in result["results"]["rows"]} == {"models' own", "GhostRenderer"}
+
+
+def test_benchmarks_import_nothing_from_the_cli():
+    """Benchmarks use the libraries (mimic_envs, reference_gen) and benchmarks/_common only."""
+    import ast
+
+    scripts = sorted(BENCH.glob("*.py"))
+    assert len(scripts) >= 5
+    for script in scripts:
+        for node in ast.walk(ast.parse(script.read_text())):
+            names = []
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                names = [node.module or ""]
+            assert not [n for n in names if n.split(".")[0] == "mimic_cli"], script.name
+
+
+def test_learning_curve_plot(tmp_path):
+    """The learning-curve benchmark's figure, from a small progress.csv (no training)."""
+    csv = tmp_path / "progress.csv"
+    csv.write_text(
+        "time/total_timesteps,charts/episode_length,charts/episode_reward,"
+        "reward/reward_joint_pos,charts/step_reward,err/E_RP_norm\n"
+        "1000,50,20.0,0.4,0.35,0.05\n2000,120,60.0,0.45,0.4,0.04\n"
+    )
+    code = (
+        "import sys; sys.path.insert(0, sys.argv[1]); import learning_curve as lc\n"
+        "print(lc._plot(__import__('pathlib').Path(sys.argv[2]), lc.Args()))\n"
+    )
+    env = {**os.environ, "MIMIC_BENCH_RESULTS": str(tmp_path / "results")}
+    out = subprocess.run([sys.executable, "-c", code, str(BENCH), str(csv)], capture_output=True,
+                         text=True, env=env, timeout=120)  # fmt: skip
+    assert out.returncode == 0, out.stderr[-2000:]
+    png = Path(out.stdout.strip())
+    assert png.parent == tmp_path / "results" and png.suffix == ".png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_training_curves_need_a_step_column(tmp_path):
+    from mimic_envs.training_curves import plot_training_curves, read_progress
+
+    csv = tmp_path / "progress.csv"
+    csv.write_text("charts/episode_length,other\n50,x\n")
+    assert read_progress(csv) == {
+        "charts/episode_length": [50.0],
+        "other": [pytest.approx(float("nan"), nan_ok=True)],
+    }
+    assert plot_training_curves(csv, tmp_path / "x.png", "t") is None
+    assert read_progress(tmp_path / "missing.csv") == {}
+    assert not (tmp_path / "x.png").exists()

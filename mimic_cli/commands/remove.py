@@ -22,17 +22,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from mimic_envs.references import (
-        BUILTIN_DIR,
-        env_id,
-        remove,
-        user_reference_dir,
-    )
+    from mimic_envs.references import env_id, find, remove
     from mimic_envs.robots import normalize_name
 
     robot = normalize_name(args.robot)
-    path = user_reference_dir() / robot / f"{args.skill}.npz"
-    if path.is_file() and not args.yes:
+    path = find(robot, args.skill, source="user")
+    if path is not None and not args.yes:
         if not sys.stdin.isatty():
             raise ValueError(
                 f"not removing {path} without confirmation: no terminal to ask on; pass --yes"
@@ -47,6 +42,6 @@ def run(args: argparse.Namespace) -> int:
     removed = remove(robot, args.skill)
     for p in removed:
         print(f"removed {p}")
-    if (BUILTIN_DIR / robot / f"{args.skill}.npz").is_file():
+    if find(robot, args.skill, source="builtin") is not None:
         print(f"the built-in {env_id(robot, args.skill)} is visible again")
     return 0

@@ -1,6 +1,7 @@
 """The reference registry: built-in references shipped with the package plus the user's own.
 
-Layout, in both places: ``<root>/<robot>/<Skill>.npz``.
+Layout, in both places: ``<root>/<robot>/<Skill>.npz``; :func:`find` answers where a skill's
+file is, so callers never rebuild that layout.
 
 * built-in: ``mimic_envs/references/data/`` inside the installed package (read-only);
 * user: ``$MIMIC_HOME/references/`` where ``MIMIC_HOME`` defaults to
@@ -154,6 +155,40 @@ def list_references(robot: str | None = None, include_invalid: bool = True) -> l
     return out
 
 
+SOURCES: tuple[str, ...] = ("user", "builtin")
+"""Where a reference lives, in lookup order: the user folder shadows the built-ins."""
+
+
+def _file(root: Path, robot: str, skill: str) -> Path:
+    """The registry layout, in one place: ``<root>/<robot>/<Skill>.npz``."""
+    return root / robot / f"{skill}.npz"
+
+
+def _root(source: str) -> Path:
+    return user_reference_dir() if source == "user" else BUILTIN_DIR
+
+
+def find(robot: str, skill: str, *, source: str | None = None) -> Path | None:
+    """The registered file of ``robot``/``skill``, or None when there is none (nothing read).
+
+    Without ``source`` this is the file :func:`load` reads: the user's reference, else the
+    built-in one. ``source="user"`` or ``"builtin"`` looks in that folder only.
+
+    Raises:
+        ValueError: the skill name is not CamelCase, or ``source`` is not ``"user"`` /
+            ``"builtin"``.
+    """
+    name = normalize_name(robot)
+    _check_skill_name(skill)
+    if source is not None and source not in SOURCES:
+        raise ValueError(f"unknown source {source!r}; choose one of {', '.join(SOURCES)}")
+    for where in SOURCES if source is None else (source,):
+        path = _file(_root(where), name, skill)
+        if path.is_file():
+            return path
+    return None
+
+
 def load(robot: str, skill: str) -> Reference:
     """Load a registered reference by robot and skill name (user folder first).
 
@@ -162,20 +197,18 @@ def load(robot: str, skill: str) -> Reference:
         InvalidReferenceError: the file exists but is malformed.
     """
     name = normalize_name(robot)
-    _check_skill_name(skill)
-    for root in (user_reference_dir(), BUILTIN_DIR):
-        path = root / name / f"{skill}.npz"
-        if path.is_file():
-            ref = _cached_read(path)
-            if ref.robot != name or ref.skill != skill:
-                raise InvalidReferenceError(
-                    str(path),
-                    "meta",
-                    f"says robot={ref.robot!r}, skill={ref.skill!r} but the "
-                    f"file is stored as {name}/{skill}.npz",
-                    "rename the file or fix its meta",
-                )
-            return ref
+    path = find(name, skill)
+    if path is not None:
+        ref = _cached_read(path)
+        if ref.robot != name or ref.skill != skill:
+            raise InvalidReferenceError(
+                str(path),
+                "meta",
+                f"says robot={ref.robot!r}, skill={ref.skill!r} but the "
+                f"file is stored as {name}/{skill}.npz",
+                "rename the file or fix its meta",
+            )
+        return ref
     known = [e.skill for e in list_references(name, include_invalid=False)]
     raise ReferenceNotFoundError(
         f"no reference '{skill}' for robot '{name}'; known: {', '.join(known) or 'none'}. "
@@ -225,10 +258,9 @@ def save(
             "reference=PATH); choose another name"
         )
     root = Path(folder) if folder is not None else user_reference_dir()
-    target = root / reference.robot / f"{name}.npz"
+    target = _file(root, reference.robot, name)
     if not overwrite:
-        builtin = BUILTIN_DIR / reference.robot / f"{name}.npz"
-        for existing in (target, builtin):
+        for existing in (target, _file(BUILTIN_DIR, reference.robot, name)):
             if existing.exists():
                 raise ReferenceExistsError(
                     f"reference {reference.robot}/{name} already exists at {existing}; pass "
@@ -299,9 +331,9 @@ def remove(robot: str, skill: str) -> list[Path]:
     name = normalize_name(robot)
     _check_skill_name(skill)
     folder = user_reference_dir() / name
-    path = folder / f"{skill}.npz"
+    path = _file(user_reference_dir(), name, skill)
     if not path.is_file():
-        if (BUILTIN_DIR / name / f"{skill}.npz").is_file():
+        if find(name, skill, source="builtin") is not None:
             raise BuiltinReferenceError(
                 f"{env_id(name, skill)} is a built-in reference; built-ins ship with the package "
                 "and cannot be removed"

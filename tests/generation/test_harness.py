@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from mimic_cli.main import main as mimic_main
-from mimic_envs.references import ReferenceExistsError, load, user_reference_dir
+from mimic_envs.references import ReferenceExistsError, load, save, user_reference_dir
 from reference_gen import GenerationResult, generate
 from reference_gen.harness import LLMRequestError
 from reference_gen.llm import OfflinePromptError, text_message
@@ -291,6 +291,16 @@ def test_existing_name_is_refused_before_any_llm_call():
         result.path.name == "SoftBounce.npz"
         and load("go2w", "SoftBounce").meta["prompt"] == "bounce"
     )
+
+
+def test_generated_names_avoid_every_registered_skill():
+    from reference_gen.generation_result import free_skill_name
+
+    assert free_skill_name("go2", "Trot", overwrite=False) == "Trot2"  # a built-in name
+    save(load("go2", "Trot").with_meta(skill="Trot2"))
+    assert free_skill_name("go2", "Trot", overwrite=False) == "Trot3"
+    assert free_skill_name("go2", "Trot", overwrite=True) == "Trot"
+    assert free_skill_name("go2w", "Trot2", overwrite=False) == "Trot2"  # names are per robot
 
 
 def test_name_falls_back_to_the_prompt_words():

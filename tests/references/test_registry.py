@@ -125,3 +125,23 @@ def test_reserved_and_malformed_skill_names(isolated_mimic_home):
 def test_env_id():
     assert references.env_id("go2w", "FrontFlip") == "MimicGo2W-FrontFlip-v0"
     assert references.env_id("go2", "Trot") == "MimicGo2-Trot-v0"
+
+
+def test_find_answers_where_a_skill_lives(isolated_mimic_home):
+    builtin = references.BUILTIN_DIR / "go2" / "Trot.npz"
+    assert references.find("go2", "Trot") == builtin
+    assert references.find("Go2", "Trot", source="builtin") == builtin
+    assert references.find("go2", "Trot", source="user") is None
+    assert references.find("go2", "Sway") is None
+    mine = references.save(make_reference(skill="Sway"))
+    assert references.find("go2", "Sway") == mine == references.find("go2", "Sway", source="user")
+    assert references.find("go2", "Sway", source="builtin") is None
+    assert references.find("go2w", "Sway") is None  # per robot
+    shadow = references.save(make_reference(skill="Trot"), overwrite=True)
+    assert references.find("go2", "Trot") == shadow  # the user's copy shadows the built-in
+    assert references.find("go2", "Trot", source="builtin") == builtin
+    assert references.load("go2", "Trot").source == str(shadow)  # what load reads
+    with pytest.raises(ValueError, match="CamelCase"):
+        references.find("go2", "../go2w/Trot")
+    with pytest.raises(ValueError, match="unknown source"):
+        references.find("go2", "Trot", source="elsewhere")
