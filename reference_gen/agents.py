@@ -51,7 +51,7 @@ from reference_gen.replies import (
 )
 from reference_gen.robot_facts import robot_context
 from reference_gen.taxonomy import CATEGORIES
-from reference_gen.test_rules import contact_rule, contract_rules, unit_test_rows
+from reference_gen.test_rules import contact_cm, contact_rule, contract_rules, unit_test_rows
 from reference_gen.unit_tests import UnitTestSettings
 
 if TYPE_CHECKING:
@@ -213,6 +213,7 @@ def _shared(spec: RobotSpec, config: str, skill_tests: str | None) -> dict[str, 
         "program_contract": render(
             load_prompt("program_contract"),
             contact_rule=contact_rule(),
+            contact_cm=contact_cm(),
             checked_rules=contract_rules(spec, config),
         ).strip(),
         "unit_tests": unit_test_context(spec, config, skill_tests),

@@ -9,12 +9,13 @@ tests could disagree with, and a configuration's prompt describes exactly the te
   section of the system prompts);
 * :func:`contract_rules` -- the checked physical rules of the program contract;
 * :func:`contact_rule` -- the contact-flag rule (the same under every configuration: it is how
-  every reference is built).
+  every reference is built), and :func:`contact_cm`, its distance as the contract prints it.
 """
 
 from __future__ import annotations
 
 from mimic_envs.robots import RobotSpec
+from reference_gen.plausibility import FRICTION
 from reference_gen.unit_tests import CONFIGS, UnitTestSettings
 
 
@@ -22,6 +23,7 @@ def _values(spec: RobotSpec, s: UnitTestSettings) -> dict[str, float]:
     return {
         "lo": s.min_base_height,
         "hi": s.max_height_factor * spec.standing_height,
+        "factor": s.max_height_factor,
         "contact_cm": s.contact_tolerance * 100,
         "planted": s.planted_speed,
         "frac": s.min_contact_fraction,
@@ -32,12 +34,13 @@ def _values(spec: RobotSpec, s: UnitTestSettings) -> dict[str, float]:
         "peak": s.peak_residual,
         "over": s.max_frames_over_fraction,
         "torque": s.max_torque_ratio,
+        "friction": FRICTION,
     }
 
 
 _ROWS = {
     "base_height": "`base_height` (+1 / -1): the trunk centre stays within [{lo:.2f}, {hi:.2f}] m "
-    "above the ground (0.1 m to twice the standing height) in every frame.",
+    "above the ground ({lo:g} m to {factor:g} x the standing height) in every frame.",
     "joint_limits": "`joint_limits` (-N): N = number of leg joints that leave their range in any "
     "frame; passes only at 0.",
     "feet_air_time": "`feet_air_time` (+1 / -1): unless AERIAL is True, at least one end effector "
@@ -55,15 +58,15 @@ _ROWS = {
     "joint_speed": "`joint_speed` (-N): N = number of leg joints and wheels whose speed, by "
     "finite differences between frames, exceeds its velocity limit; passes only at 0.",
     "dynamic_plausibility": "`dynamic_plausibility` (+1 / -1): inverse dynamics of the motion "
-    "with forces only at the end effectors in contact (friction 0.8): the outside force the base "
-    "would need averages at most {mean:.2f} x the robot's weight, exceeds {peak:.1f} x its "
-    "weight in at most {over:.0%} of the frames, and no joint needs more than {torque:.0f} x its "
-    "torque limit.",
+    "with forces only at the end effectors in contact (friction {friction:g}): the outside "
+    "force the base would need averages at most {mean:.2f} x the robot's weight, exceeds "
+    "{peak:.1f} x its weight in at most {over:.0%} of the frames, and no joint needs more than "
+    "{torque:.0f} x its torque limit.",
 }
 
 _CONTRACT = {
-    "base_height": "- **Base height.** The trunk centre must stay between {lo:.1f} m and "
-    "{hi:.3f} m (twice the standing height) above the ground at every phase.",
+    "base_height": "- **Base height.** The trunk centre must stay between {lo:g} m and "
+    "{hi:.3f} m ({factor:g} x the standing height) above the ground at every phase.",
     "feet_air_time": "- **Air time.** Unless AERIAL is True, at least one end effector must be in "
     "contact in at least {frac:.0%} of the frames.",
     "ground_penetration": "- **No penetration.** No end effector's lowest point may sink more "
@@ -106,12 +109,17 @@ def contract_rules(spec: RobotSpec, config: str, settings: UnitTestSettings | No
     return "\n".join(lines)
 
 
+def contact_cm(settings: UnitTestSettings | None = None) -> str:
+    """The contact distance in cm as the prompts print it (``"1.5"`` by default)."""
+    return f"{(settings or UnitTestSettings()).contact_tolerance * 100:.1f}"
+
+
 def contact_rule(settings: UnitTestSettings | None = None) -> str:
     """The contact-flag rule in one sentence (how every reference marks its contacts)."""
     s = settings or UnitTestSettings()
     return (
         f'marks an end effector as "in contact" when its lowest point is within '
-        f"{s.contact_tolerance * 100:.1f} cm of the ground and it is planted: its contact point "
+        f"{contact_cm(s)} cm of the ground and it is planted: its contact point "
         f"slides at most {s.planted_speed:g} m/s (on Go2-W along the wheel's rolling direction, "
         "so a wheel that rolls without slipping is planted). A foot that skims the ground is "
         "not in contact; the imitation env later rewards exactly these flags, so stance "

@@ -1,6 +1,8 @@
 """Task-agnostic unit tests of a reference trajectory (paper, "Task-Agnostic Unit Tests").
 
-Each test maps a reference to a scalar reward and a verdict:
+Each test maps a reference to a scalar reward and a verdict (the numbers are the defaults of
+:class:`UnitTestSettings`, the one place they are set; the agents' prompts and the keyframe
+editor's failing frames are built from it):
 
 ==================== =============== ==================================================
 name                 value           passes when
@@ -134,12 +136,39 @@ def clearance_from_arrays(
     return centre_z - r * np.sqrt(np.clip(1.0 - nz**2, 0.0, 1.0))
 
 
+def base_height_violations(
+    ref: Reference, spec: RobotSpec, s: UnitTestSettings
+) -> tuple[np.ndarray, np.ndarray]:
+    """(T+1,) masks of the frames whose base is below ``min_base_height`` and above
+    ``max_height_factor`` x the standing height."""
+    z = ref.base_pos[:, 2]
+    return z < s.min_base_height, z > s.max_height_factor * spec.standing_height
+
+
+def joint_limit_violations(ref: Reference, spec: RobotSpec, s: UnitTestSettings) -> np.ndarray:
+    """(T+1, 12) mask of the leg joint angles outside their range (plus ``joint_tolerance``)."""
+    q = ref.joint_pos
+    return (q < spec.joint_lower - s.joint_tolerance) | (q > spec.joint_upper + s.joint_tolerance)
+
+
+def penetrating(clearance: np.ndarray, s: UnitTestSettings) -> np.ndarray:
+    """(T+1, 4) mask of the end effectors deeper than ``penetration_tolerance`` below z = 0."""
+    return clearance < -s.penetration_tolerance
+
+
+def air_time_fails(ref: Reference, s: UnitTestSettings, contacts: np.ndarray) -> bool:
+    """Whether ``feet_air_time`` fails: a non-aerial skill with an end effector in contact in
+    fewer than ``min_contact_fraction`` of its frames."""
+    return (not ref.aerial) and float(contacts.any(axis=1).mean()) < s.min_contact_fraction
+
+
 def check_base_height(ref: Reference, spec: RobotSpec, s: UnitTestSettings) -> TestResult:
-    """+1 when the base stays within [0.1 m, 2 x standing height] in every frame, else -1."""
+    """+1 when the base stays within [min_base_height, max_height_factor x standing height] in
+    every frame, else -1."""
     z = ref.base_pos[:, 2]
     hi = s.max_height_factor * spec.standing_height
-    low = np.flatnonzero(z < s.min_base_height)
-    high = np.flatnonzero(z > hi)
+    low_mask, high_mask = base_height_violations(ref, spec, s)
+    low, high = np.flatnonzero(low_mask), np.flatnonzero(high_mask)
     if low.size == 0 and high.size == 0:
         return TestResult(
             1.0,
@@ -154,7 +183,8 @@ def check_base_height(ref: Reference, spec: RobotSpec, s: UnitTestSettings) -> T
         )
     if high.size:
         parts.append(
-            f"above 2x standing height {hi:.3f} m at frames {_frames(high)} (max {z.max():.3f} m)"
+            f"above {s.max_height_factor:g}x standing height {hi:.3f} m at frames "
+            f"{_frames(high)} (max {z.max():.3f} m)"
         )
     return TestResult(-1.0, False, "base height " + "; ".join(parts))
 
@@ -162,9 +192,7 @@ def check_base_height(ref: Reference, spec: RobotSpec, s: UnitTestSettings) -> T
 def check_joint_limits(ref: Reference, spec: RobotSpec, s: UnitTestSettings) -> TestResult:
     """-N where N is the number of leg joints that leave their range in any frame."""
     q = ref.joint_pos
-    below = q < spec.joint_lower - s.joint_tolerance
-    above = q > spec.joint_upper + s.joint_tolerance
-    bad = below | above
+    bad = joint_limit_violations(ref, spec, s)
     joints = np.flatnonzero(bad.any(axis=0))
     if joints.size == 0:
         return TestResult(0.0, True, "all 12 leg joints within their ranges")
@@ -187,14 +215,15 @@ def check_joint_limits(ref: Reference, spec: RobotSpec, s: UnitTestSettings) -> 
 def check_feet_air_time(
     ref: Reference, spec: RobotSpec, s: UnitTestSettings, contacts: np.ndarray
 ) -> TestResult:
-    """Non-aerial skills: +1 when >= 1 foot touches the ground in >= half the frames, else -1."""
+    """Non-aerial skills: +1 when >= 1 end effector is in contact in at least
+    ``min_contact_fraction`` of the frames, else -1."""
     grounded = contacts.any(axis=1)
     frac = float(grounded.mean())
     if ref.aerial:
         return TestResult(
             1.0, True, f"skipped: aerial skill (a foot is down in {frac:.0%} of frames)"
         )
-    if frac >= s.min_contact_fraction:
+    if not air_time_fails(ref, s, contacts):
         return TestResult(1.0, True, f"at least one foot on the ground in {frac:.0%} of frames")
     airborne = np.flatnonzero(~grounded)
     return TestResult(
@@ -211,7 +240,7 @@ def check_ground_penetration(
     ref: Reference, spec: RobotSpec, s: UnitTestSettings, clearance: np.ndarray
 ) -> TestResult:
     """+1 without penetration; else -(max end effectors penetrating at once) / 4, in [-1, -0.25]."""
-    pen = clearance < -s.penetration_tolerance
+    pen = penetrating(clearance, s)
     count = pen.sum(axis=1)
     if not count.any():
         return TestResult(
@@ -323,3 +352,41 @@ def contact_flags(
     s = settings or UnitTestSettings()
     kin = reference_contact_kinematics(reference, spec)
     return planted_contacts(kin, s.contact_tolerance, s.planted_speed)
+
+
+def frame_violations(
+    reference: Reference,
+    config: str = DEFAULT_CONFIG,
+    *,
+    spec: RobotSpec | None = None,
+    settings: UnitTestSettings | None = None,
+) -> dict[str, np.ndarray]:
+    """(T+1,) mask of the frames where each per-frame test of ``config`` is violated.
+
+    The same rules and thresholds as the tests themselves (the keyframe editor highlights
+    these frames). ``feet_air_time`` is a whole-motion test: its mask is the frames without an
+    end effector in contact, and only when the test fails. The tests beyond the paper have no
+    per-frame mask here (their messages name their frames).
+    """
+    if config not in CONFIGS:
+        raise ValueError(
+            f"unknown unit-test configuration {config!r}; choose one of {', '.join(CONFIGS)}"
+        )
+    spec = spec or load_robot(reference.robot)
+    s = settings or UnitTestSettings()
+    active = CONFIGS[config]
+    masks: dict[str, np.ndarray] = {}
+    if "base_height" in active:
+        low, high = base_height_violations(reference, spec, s)
+        masks["base_height"] = low | high
+    if "joint_limits" in active:
+        masks["joint_limits"] = joint_limit_violations(reference, spec, s).any(axis=1)
+    if "feet_air_time" in active:
+        contacts = contact_flags(reference, spec, s)
+        airborne = ~contacts.any(axis=1)
+        fails = air_time_fails(reference, s, contacts)
+        masks["feet_air_time"] = airborne if fails else np.zeros_like(airborne)
+    if "ground_penetration" in active:
+        clearance = end_effector_clearance(reference, spec)
+        masks["ground_penetration"] = penetrating(clearance, s).any(axis=1)
+    return masks

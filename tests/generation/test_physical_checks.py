@@ -5,6 +5,8 @@ Planted programs: each fails exactly the check it is built to fail under C7 and 
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -280,3 +282,48 @@ def test_cli_check_and_generate_accept_c7(tmp_path, capsys, monkeypatch):
     args = ["generate", "trot", "--robot", "go2", "--backend", "offline", "--no-save"]
     assert main([*args, "--config", "C7"]) == 0
     assert "dynamic_plausibility" in capsys.readouterr().out
+
+
+def test_prompts_print_the_thresholds_the_tests_use(monkeypatch):
+    """Every unit-test number the agents read comes from UnitTestSettings: with every
+    threshold moved, the rendered prompts show the new values and none of the defaults."""
+    import dataclasses
+
+    from reference_gen import agents, test_rules
+
+    moved = UnitTestSettings(
+        min_base_height=0.13,
+        max_height_factor=1.7,
+        penetration_tolerance=0.03,
+        contact_tolerance=0.023,
+        min_contact_fraction=0.6,
+        max_slip_distance=0.04,
+        max_mean_residual=0.45,
+        peak_residual=1.3,
+        max_frames_over_fraction=0.25,
+        max_torque_ratio=4.0,
+    )
+    default = UnitTestSettings()
+    assert all(
+        getattr(moved, f.name) != getattr(default, f.name)
+        for f in dataclasses.fields(UnitTestSettings)
+        if f.name not in ("joint_tolerance", "planted_speed", "max_speed_ratio")
+    )
+    monkeypatch.setattr(test_rules, "UnitTestSettings", lambda: moved)
+    spec = load_robot("go2w")
+    systems = [
+        agents.coder_request("trot", spec, plan="plan", config="C7").system,
+        agents.planner_request("trot", spec, config="C7").system,
+        agents.diagnosis_request(
+            "trot", spec, "plan", "code", "FAILED", attempt=1, max_attempts=4, config="C7"
+        ).system,
+    ]
+    for text in systems:
+        for new in ("0.13 m", "1.7 x the standing height", "2.3 cm", "60%", "3 cm below",
+                    "4 cm over one contact", "0.45 x the robot's weight", "25%", "4 x its torque"):  # fmt: skip
+            assert new in text, new
+        for old in ("1.5 cm", "twice", "50%", "1 cm below", "2 cm over", "0.35 x",
+                    "15%", "3 x its torque"):  # fmt: skip
+            assert old not in text, old
+        # the base-height floor (not the planted speed 0.1 m/s, nor a swing of 0.05-0.10 m)
+        assert not re.search(r"(?<![-\d.])0\.10? m(?!/s)", text)

@@ -149,8 +149,9 @@ def test_program_contract_states_the_rules_the_trial_found_missing():
     assert "skid-steer scrub is expected and allowed" in contract
     assert "The rolling part must be exact" in contract
     assert "wheel velocity is `-w * y / wheel_radius`" in contract
-    # contact flags: within 1.5 cm and planted, and what that does to the duty factor
-    assert "within 1.5 cm of the ground and it is planted" in contract
+    # contact flags: within the contact distance (filled in from the unit-test settings) and
+    # planted, and what that does to the duty factor
+    assert "within {{contact_cm}} cm of the ground and it is planted" in contract
     assert "longer than the intended duty factor" in contract
     # AERIAL: the plan decides
     assert "is aerial is decided by the plan's contact phases" in contract
