@@ -1,8 +1,9 @@
-"""One run's LLM calls: send each agent request, record it in the transcript, count tokens.
+"""One run's LLM calls: send each agent request, record it, count tokens.
 
 :class:`RunState` is the state the harness loop (:mod:`reference_gen.harness`) threads through
-a generation: the client, the model, the :class:`~reference_gen.llm.TokenBudget`, the
-transcript and the progress callback. :meth:`RunState.call` turns client failures into
+a generation: the client, the model, the :class:`~reference_gen.llm.TokenBudget`, the list the
+calls are recorded in (the run's ``GenerationResult.calls``, or a search's transcript) and the
+progress callback. :meth:`RunState.call` turns client failures into
 :class:`LLMRequestError` (the API refused for good) or :class:`LLMCallFailed` (anything else;
 the run stops with the reason).
 """
@@ -42,20 +43,21 @@ def _is_fatal_api_error(exc: BaseException) -> bool:
 
 
 class RunState:
-    """State of one generation: the client, the budget, the transcript and the events."""
+    """State of one generation: the client, the budget, the call records and the events."""
 
     def __init__(
         self,
         client: Any,
         model: str,
         budget: TokenBudget,
-        transcript: dict[str, Any],
+        calls: list[dict[str, Any]],
         on_event: EventHandler | None,
     ) -> None:
         self.client = client
         self.model = model
         self.budget = budget
-        self.transcript = transcript
+        self.calls = calls
+        """Every request with its reply, usage, time and error, appended as it is sent."""
         self.on_event = on_event
         self.by_role: dict[str, dict[str, int]] = {}
         self.last_stop_reason: str | None = None
@@ -67,7 +69,7 @@ class RunState:
             self.on_event(kind, data)
 
     def call(self, request: agents.Request, attempt: int | None = None) -> str:
-        """Send one request; record it, its reply, usage and time in the transcript.
+        """Send one request; record it, its reply, usage and time in :attr:`calls`.
 
         Raises:
             TokenBudgetExceeded: the budget was spent before this call.
@@ -79,7 +81,7 @@ class RunState:
         self.last_stop_reason = None
         kwargs = request.create_kwargs(self.model)
         entry: dict[str, Any] = {
-            "index": len(self.transcript["calls"]),
+            "index": len(self.calls),
             "role": request.role,
             "attempt": attempt,
             "model": self.model,
@@ -87,7 +89,7 @@ class RunState:
             "system": request.system,
             "messages": kwargs["messages"],
         }
-        self.transcript["calls"].append(entry)
+        self.calls.append(entry)
         t0 = time.perf_counter()
         try:
             response = self.client.messages.create(**kwargs)
@@ -128,6 +130,14 @@ class RunState:
             total_tokens=self.budget.total,
         )
         return text
+
+    def attempt_tokens(self, attempt: int) -> dict[str, int]:
+        """``{"input", "output"}`` of the calls recorded for ``attempt`` so far."""
+        mine = [c for c in self.calls if c.get("attempt") == attempt and c.get("usage")]
+        return {
+            "input": sum(c["usage"]["input_tokens"] for c in mine),
+            "output": sum(c["usage"]["output_tokens"] for c in mine),
+        }
 
     def tokens(self) -> dict[str, int]:
         """``{"input", "output", "total", "calls"}`` used so far."""

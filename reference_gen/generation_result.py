@@ -1,16 +1,18 @@
-"""The outcome of one generation run and its bookkeeping on disk.
+"""The record of one generation run, and its bookkeeping on disk.
 
-:class:`GenerationResult` is what :func:`reference_gen.harness.generate` returns. This module
-also holds what happens around the loop: the run's transcript (started by
-:func:`new_transcript`, closed by :func:`finish_result`, written by :func:`write_transcript`),
-saving the reference to the user registry (:func:`save_result`) and picking a free skill name
-(:func:`free_skill_name`, which asks the registry's :func:`mimic_envs.references.find`).
+:class:`GenerationResult` is what :func:`reference_gen.harness.run_generation` (and
+:func:`~reference_gen.harness.generate`) returns: the :class:`GenerationRequest` it ran, every
+LLM call, every :class:`Attempt` (program, unit-test report, the diagnosis of its failure,
+tokens, seconds), the plan versions and the outcome. It is the run's one record: the
+transcript written beside the reference is :meth:`GenerationResult.to_transcript`, built from
+it when written. This module also saves the reference to the user registry
+(:func:`save_result`) and picks free skill names (:func:`free_skill_name`, which asks the
+registry's :func:`mimic_envs.references.find`).
 """
 
 from __future__ import annotations
 
 import datetime as _dt
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -18,33 +20,84 @@ from typing import TYPE_CHECKING, Any
 from mimic_envs.files import write_json_atomic
 from mimic_envs.references import ReferenceExistsError, env_id, find, save, user_reference_dir
 from mimic_envs.robots import RobotSpec
+from reference_gen.generation_request import GenerationRequest
 
 if TYPE_CHECKING:
     from mimic_envs.references import Reference
     from reference_gen.replies import Plan
 
-TRANSCRIPT_VERSION = 2
-"""2: ``plan`` is the plan the final program follows; ``plans`` lists every version (planner,
-then modifier revisions) and each attempt records its ``plan_version``, ``aerial`` decision and
-``stop_reason`` (and ``unclosed_program`` when its code block was not closed)."""
+TRANSCRIPT_VERSION = 3
+"""3: every attempt records the ``diagnosis`` of its failure and its ``tokens``, and the
+transcript holds the ``request`` it ran. 2: ``plan`` is the plan the final program follows;
+``plans`` lists every version (planner, then modifier revisions) and each attempt records its
+``plan_version``, ``aerial`` decision and ``stop_reason`` (and ``unclosed_program`` when its
+code block was not closed)."""
+
+
+@dataclass
+class Attempt:
+    """One checked program of a run: attempt 0 is the coder's, attempt ``i >= 1`` the program
+    after the ``i``-th repair loop (diagnosis + modifier)."""
+
+    index: int
+    program: str | None
+    """The program checked (None where the reply had no usable code block)."""
+    report: dict[str, Any]
+    """Its unit-test report (the JSON contract of :class:`~reference_gen.UnitTestReport`)."""
+    summary: str
+    """The report in a few lines, as the agents and the CLI print it."""
+    seconds: float = 0.0
+    """Time to obtain and check the program (the LLM call included), s."""
+    tokens: dict[str, int] = field(default_factory=lambda: {"input": 0, "output": 0})
+    """Tokens of the calls made for this attempt: the reply carrying its program and, when it
+    failed, the diagnosis of that failure."""
+    diagnosis: str | None = None
+    """The diagnosis agent's reading of this attempt's failure (None when it passed or was the
+    last one)."""
+    plan_version: int | None = None
+    """Index into :attr:`GenerationResult.plans` of the plan it follows."""
+    aerial: dict[str, Any] = field(default_factory=dict)
+    """The aerial decision it was checked under (``used``, ``source``, ``program``)."""
+    stop_reason: str | None = None
+    """The LLM's ``stop_reason`` for the reply carrying the program (``max_tokens``: cut off)."""
+    unclosed_program: str | None = None
+    """The body of a code block the reply did not close (it ran out of tokens)."""
+
+    @property
+    def passed(self) -> bool:
+        return bool(self.report.get("passed"))
+
+    def to_dict(self) -> dict[str, Any]:
+        """The transcript's entry for this attempt."""
+        entry: dict[str, Any] = {
+            "index": self.index,
+            "program": self.program,
+            "plan_version": self.plan_version,
+            "aerial": self.aerial,
+            "stop_reason": self.stop_reason,
+            "report": self.report,
+            "summary": self.summary,
+            "diagnosis": self.diagnosis,
+            "tokens": dict(self.tokens),
+            "seconds": round(self.seconds, 3),
+        }
+        if self.unclosed_program is not None:
+            entry["unclosed_program"] = self.unclosed_program
+        return entry
 
 
 @dataclass
 class GenerationResult:
-    """Outcome of :func:`generate`.
+    """The record of one run of :func:`~reference_gen.harness.run_generation`."""
 
-    ``attempts`` are numbered from 0: attempt 0 is the coder's program, attempt ``i >= 1`` the
-    program after the ``i``-th repair loop (diagnosis + modifier).
-    """
-
-    prompt: str
-    robot: str
-    skill: str
-    mode: str
-    config: str
+    request: GenerationRequest
+    """What the run was asked to do (prompt, robot, name, options)."""
     model: str
+    """The model id used (resolved from the request, the environment or the default)."""
     backend: str
-    max_loops: int
+    """``"anthropic"``, ``"offline"``, ``"custom"`` (a client passed in) or the name given."""
+    skill: str = ""
+    """The skill name: the request's, else the planner's / coder's, made free in the registry."""
     passed: bool = False
     """Some attempt passed every unit test."""
     loops_used: int = 0
@@ -60,16 +113,28 @@ class GenerationResult:
     """The passing program, else the last one written."""
     plan: str | None = None
     """The plan that ``program`` follows: the planner's, or a modifier's revision of it."""
-    reports: list[dict[str, Any]] = field(default_factory=list)
-    """The unit-test report (JSON contract) of every attempt."""
-    programs: list[str | None] = field(default_factory=list)
-    """The program of every attempt (None where the reply had no code block)."""
+    plan_version: int | None = None
+    """Index of ``plan`` in ``plans``."""
+    plans: list[dict[str, Any]] = field(default_factory=list)
+    """Every plan version: ``{"source": "planner" | "modifier", "attempt", "aerial", "text"}``."""
+    attempts: list[Attempt] = field(default_factory=list)
+    """Every checked program, in order."""
+    calls: list[dict[str, Any]] = field(default_factory=list)
+    """Every LLM request and its reply, usage and time (:class:`reference_gen.calls.RunState`)."""
     skill_tests: str | None = None
     """The C5 skill-test program, when one was proposed and accepted."""
+    skill_test_names: list[str] = field(default_factory=list)
+    """The ``check_<name>`` tests of ``skill_tests``."""
+    skill_test_error: str | None = None
+    """Why the proposed skill tests were not used (C5 then runs as C4)."""
     tokens: dict[str, int] = field(default_factory=dict)
     """``{"input", "output", "total", "calls"}`` summed over every call's ``usage``."""
+    tokens_by_role: dict[str, dict[str, int]] = field(default_factory=dict)
+    """The same per agent role."""
+    started: str = ""
+    """UTC start time, ISO 8601."""
+    finished: str | None = None
     seconds: float = 0.0
-    transcript: dict[str, Any] = field(default_factory=dict)
     path: Path | None = None
     """The saved reference file (None when not saved)."""
     transcript_path: Path | None = None
@@ -77,16 +142,46 @@ class GenerationResult:
     """``Mimic<Robot>-<Skill>-v0``, set when the reference was saved to the registry."""
 
     @property
-    def attempts(self) -> int:
-        """Programs checked (1 + repair loops, or fewer when stopped early)."""
-        return len(self.reports)
+    def prompt(self) -> str:
+        return self.request.prompt
+
+    @property
+    def robot(self) -> str:
+        return self.request.robot
+
+    @property
+    def mode(self) -> str:
+        return self.request.options.mode
+
+    @property
+    def config(self) -> str:
+        return self.request.options.config
+
+    @property
+    def max_loops(self) -> int:
+        return self.request.options.max_loops
+
+    @property
+    def reports(self) -> list[dict[str, Any]]:
+        """The unit-test report (JSON contract) of every attempt."""
+        return [a.report for a in self.attempts]
+
+    @property
+    def programs(self) -> list[str | None]:
+        """The program of every attempt (None where the reply had no code block)."""
+        return [a.program for a in self.attempts]
 
     @property
     def passed_by_loop(self) -> list[bool]:
         """Cumulative success after ``i`` loops, for ``i = 0 .. max_loops`` (paper's table)."""
-        n = 1 if self.mode == "direct" else self.max_loops + 1
+        n = self.request.options.max_attempts
         at = self.passed_at_loop
         return [at is not None and at <= i for i in range(n)]
+
+    @property
+    def transcript(self) -> dict[str, Any]:
+        """The run's transcript (:meth:`to_transcript`)."""
+        return self.to_transcript()
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready summary (without the transcript and the reference arrays)."""
@@ -112,42 +207,85 @@ class GenerationResult:
             "env_id": self.env_id,
         }
 
+    def to_transcript(self) -> dict[str, Any]:
+        """Everything the run did, as the JSON transcript saved beside the reference: the
+        request, every call, every attempt, every plan version and the outcome."""
+        if self.skill_tests is not None:
+            skill_tests: dict[str, Any] | None = {
+                "source": self.skill_tests,
+                "names": list(self.skill_test_names),
+            }
+        elif self.skill_test_error is not None:
+            skill_tests = {"source": None, "error": self.skill_test_error}
+        else:
+            skill_tests = None
+        options = self.request.options
+        return {
+            "version": TRANSCRIPT_VERSION,
+            "request": self.request.to_dict(),
+            "prompt": self.prompt,
+            "robot": self.robot,
+            "skill": self.skill or None,
+            "mode": self.mode,
+            "config": self.config,
+            "backend": self.backend,
+            "model": self.model,
+            "max_loops": self.max_loops,
+            "token_budget": options.token_budget,
+            "started": self.started,
+            "finished": self.finished,
+            "seconds": round(self.seconds, 3),
+            "plan": self.plan,
+            "plan_version": self.plan_version,
+            "plans": self.plans,
+            "skill_tests": skill_tests,
+            "calls": self.calls,
+            "attempts": [a.to_dict() for a in self.attempts],
+            "passed": self.passed,
+            "passed_at_loop": self.passed_at_loop,
+            "loops_used": self.loops_used,
+            "stop_reason": self.stop_reason,
+            "tokens": dict(self.tokens),
+            "tokens_by_role": self.tokens_by_role,
+            "reference_path": str(self.path) if self.path else None,
+            "env_id": self.env_id,
+        }
+
 
 # --------------------------------------------------------------------------- plans
 
 
 class PlanHistory:
-    """The plan versions of a run: the planner's, then each one a modifier returned.
+    """The plan versions of a run (``result.plans``): the planner's, then each one a modifier
+    returned.
 
     ``text`` / ``aerial`` are the current plan's; :meth:`follow` marks the current plan as
-    the one the run's latest program follows (``result.plan`` and the transcript's ``plan``).
+    the one the run's latest program follows (``result.plan`` and ``result.plan_version``).
     """
 
-    def __init__(self, transcript: dict[str, Any], result: GenerationResult) -> None:
-        self.transcript = transcript
+    def __init__(self, result: GenerationResult) -> None:
         self.result = result
-        self.versions: list[dict[str, Any]] = transcript.setdefault("plans", [])
         self.text: str | None = None
         self.aerial: bool | None = None
 
     @property
     def version(self) -> int | None:
-        """Index of the current plan in the transcript's ``plans`` (None without a plan)."""
-        return len(self.versions) - 1 if self.versions else None
+        """Index of the current plan in ``result.plans`` (None without a plan)."""
+        return len(self.result.plans) - 1 if self.result.plans else None
 
     def add(self, plan: Plan, source: str, attempt: int | None) -> None:
         """A new plan version (``source`` ``"planner"`` or ``"modifier"``) becomes current."""
         self.text, self.aerial = plan.text, plan.aerial
-        self.versions.append(
+        self.result.plans.append(
             {"source": source, "attempt": attempt, "aerial": plan.aerial, "text": plan.text}
         )
-        if len(self.versions) == 1:
+        if len(self.result.plans) == 1:
             self.follow()
 
     def follow(self) -> None:
         """The current plan is the one the run's latest program follows."""
-        self.result.plan = self.transcript["plan"] = self.text
-        self.transcript["plan_version"] = self.version
+        self.result.plan = self.text
+        self.result.plan_version = self.version
 
 
 # --------------------------------------------------------------------------- names
@@ -173,74 +311,18 @@ def now_iso() -> str:
     return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
 
 
-# --------------------------------------------------------------------------- transcript and saving
+# --------------------------------------------------------------------------- saving
 
 
-def new_transcript(
-    *,
-    prompt: str,
-    robot: str,
-    skill: str | None,
-    mode: str,
-    config: str,
-    backend: str,
-    model: str,
-    max_loops: int,
-    token_budget: int | None,
-) -> dict[str, Any]:
-    """The transcript of a run that is starting (calls and attempts are appended later)."""
-    return {
-        "version": TRANSCRIPT_VERSION,
-        "prompt": prompt,
-        "robot": robot,
-        "skill": skill,
-        "mode": mode,
-        "config": config,
-        "backend": backend,
-        "model": model,
-        "max_loops": max_loops,
-        "token_budget": token_budget,
-        "started": now_iso(),
-        "plan": None,
-        "plan_version": None,
-        "plans": [],
-        "skill_tests": None,
-        "calls": [],
-        "attempts": [],
-    }
-
-
-def finish_result(
-    result: GenerationResult,
-    transcript: dict[str, Any],
-    tokens: dict[str, int],
-    tokens_by_role: dict[str, dict[str, int]],
-    t_start: float,
-) -> None:
-    """Close a run: fill ``result``'s time and tokens and the transcript's summary fields."""
-    result.seconds = time.perf_counter() - t_start
-    result.tokens = tokens
-    t = transcript
-    t.update(
-        finished=now_iso(),
-        seconds=round(result.seconds, 3),
-        skill=result.skill or t.get("skill"),
-        passed=result.passed,
-        passed_at_loop=result.passed_at_loop,
-        loops_used=result.loops_used,
-        stop_reason=result.stop_reason,
-        tokens=result.tokens,
-        tokens_by_role=tokens_by_role,
-    )
-    result.transcript = t
-
-
-def save_result(
-    result: GenerationResult, spec: RobotSpec, named: bool, overwrite: bool, save_failed: bool
-) -> None:
-    """Save the run's reference to the user registry (when it passed, or ``save_failed``)."""
+def save_result(result: GenerationResult, spec: RobotSpec) -> None:
+    """Save the run's reference to the user registry (when it passed, or the request's
+    ``save_failed``). ``overwrite`` applies to an explicit name only; a derived name that
+    appeared meanwhile moves on to the next free one."""
+    options = result.request.options
+    named = result.request.named
+    overwrite = options.overwrite and named
     ref = result.reference
-    if ref is None or not (result.passed or save_failed):
+    if ref is None or not (result.passed or options.save_failed):
         return
     ref = ref.with_meta(
         skill=result.skill,
@@ -263,20 +345,18 @@ def save_result(
         return
     result.reference = ref
     result.env_id = env_id_for(spec, result.skill)
-    result.transcript["skill"] = result.skill
 
 
-def write_transcript(result: GenerationResult, spec: RobotSpec, save: bool) -> None:
-    """Write the run's transcript next to its reference (or under ``failed/``)."""
-    if not save:
+def write_transcript(result: GenerationResult) -> None:
+    """Write :meth:`GenerationResult.to_transcript` next to the reference (or under
+    ``failed/`` when none was saved); nothing when the request does not save."""
+    if not result.request.options.save:
         return
     skill = result.skill or "Unnamed"
-    folder = user_reference_dir() / spec.name
+    folder = user_reference_dir() / result.robot
     if result.path is not None:
         target = folder / f"{skill}.transcript.json"
     else:
         stamp = _dt.datetime.now(_dt.UTC).strftime("%Y%m%dT%H%M%S")
         target = folder / "failed" / f"{skill}-{stamp}.transcript.json"
-    result.transcript["reference_path"] = str(result.path) if result.path else None
-    result.transcript["env_id"] = result.env_id
-    result.transcript_path = write_json_atomic(target, result.transcript, indent=1)
+    result.transcript_path = write_json_atomic(target, result.to_transcript(), indent=1)

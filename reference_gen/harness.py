@@ -23,9 +23,14 @@ diagnosis agent. A modifier that changes the motion returns a revised plan, whic
 loops, the transcript and the saved reference then record: the plan of a run is always the
 plan that its final program follows.
 
-This module is the loop; the run's LLM calls and their recording are in
-:mod:`reference_gen.calls`, the :class:`GenerationResult`, the transcript and saving in
-:mod:`reference_gen.generation_result` (their public names are re-exported here).
+A run is one record in, one record out: a :class:`GenerationRequest` (what to make, with its
+:class:`GenerationOptions`; :mod:`reference_gen.generation_request`) goes to
+:func:`run_generation`, which returns the :class:`GenerationResult`
+(:mod:`reference_gen.generation_result`): every call, every :class:`Attempt`, every plan
+version. The transcript saved beside the reference is written from it
+(:meth:`GenerationResult.to_transcript`). :func:`generate` is the keyword front door that
+builds the request. This module is the loop; sending and recording the LLM calls is
+:mod:`reference_gen.calls` (the public names of these modules are re-exported here).
 """
 
 from __future__ import annotations
@@ -42,14 +47,21 @@ from reference_gen.aerial import aerial_note, decide_aerial
 from reference_gen.calls import EventHandler, LLMCallFailed, LLMRequestError, RunState
 from reference_gen.check import check_program
 from reference_gen.executor import DEFAULT_FRAMES
+from reference_gen.generation_request import (
+    DEFAULT_MAX_LOOPS,
+    DEFAULT_TOKEN_BUDGET,
+    MODES,
+    GenerationOptions,
+    GenerationRequest,
+)
 from reference_gen.generation_result import (
     TRANSCRIPT_VERSION,
+    Attempt,
     GenerationResult,
     PlanHistory,
     env_id_for,
-    finish_result,
     free_skill_name,
-    new_transcript,
+    now_iso,
     save_result,
     write_transcript,
 )
@@ -72,18 +84,16 @@ __all__ = [
     "DEFAULT_TOKEN_BUDGET",
     "MODES",
     "TRANSCRIPT_VERSION",
+    "Attempt",
     "EventHandler",
+    "GenerationOptions",
+    "GenerationRequest",
     "GenerationResult",
     "LLMRequestError",
     "env_id_for",
     "generate",
+    "run_generation",
 ]
-
-MODES: tuple[str, ...] = ("harness", "direct")
-DEFAULT_MAX_LOOPS = 3
-"""Repair loops after the first attempt (paper: N = 3)."""
-DEFAULT_TOKEN_BUDGET = 400_000
-"""Tokens (input + output) one run may use; the paper's harness averages ~17K per skill."""
 
 
 # --------------------------------------------------------------------------- helpers
@@ -144,100 +154,87 @@ def generate(
 ) -> GenerationResult:
     """Generate a reference trajectory for a skill prompt with the MimicAgent harness.
 
+    The front door of :func:`run_generation`: it builds the :class:`GenerationRequest`
+    (``prompt``, ``robot``, ``name``, ``aerial``) and its :class:`GenerationOptions` (every
+    other keyword but ``client`` and ``on_event``) and runs it. The keywords are documented on
+    those two classes.
+
     Args:
         prompt: the skill in natural language.
         robot: ``"go2"`` or ``"go2w"``.
         client: an LLM client (``anthropic.Anthropic`` or anything with its
             ``messages.create``); built from ``backend`` when None.
-        backend: the client to build when ``client`` is None: ``"anthropic"`` (the default;
-            needs ``ANTHROPIC_API_KEY``) or ``"offline"`` (the built-in library; only its own
-            skills). With a ``client``, the name recorded for it (default ``"custom"``).
-        model: model id (default ``$MIMIC_MODEL`` or :data:`reference_gen.llm.DEFAULT_MODEL`).
-        max_loops: repair loops after the first attempt (paper: N = 3).
-        mode: ``"harness"`` (planner + repair loop) or ``"direct"`` (one coder call).
-        name: CamelCase skill name; derived from the planner's ``NAME:`` line (or the prompt)
-            when None, with a numeric suffix if that name is taken.
-        save: save a passing reference (and the transcript) to the user registry.
-        config: unit-test configuration ``"C0"`` ... ``"C5"``; C5 adds LLM-proposed
-            skill-specific tests (harness mode only).
-        overwrite: replace an existing reference of the same name.
-        token_budget: tokens (input + output) the run may use; None for no limit. When it runs
-            out the run stops with ``stop_reason="token_budget: ..."``.
-        save_failed: also save the last executable reference when nothing passed (its meta
-            records the failing report).
-        frames: keyframes per reference (T + 1).
-        aerial: the skill proposer's flag (True: the skill has flight phases). The plan's
-            own ``AERIAL:`` line or contact phases take precedence; without a plan or flag the
-            program's ``AERIAL`` counts. A program that disagrees is overridden and told why.
         on_event: progress callback ``on_event(kind, data)`` (see :data:`EventHandler`).
-        unsafe_no_isolation: run LLM-written code even where the sandbox's seccomp layer is
-            unavailable (process-wide; not recommended).
 
     Returns:
         The :class:`GenerationResult`.
 
     Raises:
-        ValueError: bad arguments (mode, config, loops, name, robot, backend).
-        ReferenceExistsError: ``name`` is taken and ``overwrite`` is False (raised before any
-            LLM call).
+        The errors of :func:`run_generation`, and ``ValueError`` for a bad argument.
+    """
+    options = GenerationOptions(
+        backend=backend,
+        model=model,
+        mode=mode,
+        config=config,
+        max_loops=max_loops,
+        token_budget=token_budget,
+        save=save,
+        overwrite=overwrite,
+        save_failed=save_failed,
+        frames=frames,
+        unsafe_no_isolation=unsafe_no_isolation,
+    )
+    request = GenerationRequest(prompt, robot, name=name, aerial=aerial, options=options)
+    return run_generation(request, client=client, on_event=on_event)
+
+
+def run_generation(
+    request: GenerationRequest, *, client: Any = None, on_event: EventHandler | None = None
+) -> GenerationResult:
+    """Run one generation: plan, write, check and repair a trajectory program, save the
+    reference that passes, and write the transcript from the returned record.
+
+    Args:
+        request: what to generate and how (:class:`GenerationRequest`).
+        client: an LLM client (``anthropic.Anthropic`` or anything with its
+            ``messages.create``); built from ``request.options.backend`` when None.
+        on_event: progress callback ``on_event(kind, data)`` (see :data:`EventHandler`).
+
+    Returns:
+        The :class:`GenerationResult`; its transcript is :meth:`GenerationResult.to_transcript`.
+
+    Raises:
+        ReferenceExistsError: ``request.name`` is taken and ``overwrite`` is False (raised
+            before any LLM call).
         OfflinePromptError: offline backend and a prompt the built-in library does not know.
         MissingAPIKeyError: anthropic backend without ``ANTHROPIC_API_KEY``.
         LLMRequestError: the API refused a request for good (bad key, unknown model).
         IsolationUnavailableError: no seccomp here and not ``unsafe_no_isolation`` (raised
             before any LLM call).
+        ValueError: an unknown backend.
     """
-    if mode not in MODES:
-        raise ValueError(f"unknown mode {mode!r}; choose one of {', '.join(MODES)}")
-    if config not in CONFIGS:
-        raise ValueError(
-            f"unknown unit-test configuration {config!r}; choose one of {', '.join(CONFIGS)}"
-        )
-    if not isinstance(max_loops, int) or max_loops < 0:
-        raise ValueError(f"max_loops must be a non-negative integer, got {max_loops!r}")
-    if not isinstance(prompt, str) or not prompt.strip():
-        raise ValueError("the skill prompt is empty; describe the skill in a sentence")
-    prompt = prompt.strip()
-    require_isolation(unsafe_no_isolation)
-    spec = load_robot(robot)
-    if name is not None:
-        if not agents.SKILL_NAME.match(name):
-            raise ValueError(
-                f"skill name {name!r} is not CamelCase (letters and digits, starting upper-case),"
-                " e.g. 'FrontFlip'; it becomes the env id Mimic<Robot>-<Skill>-v0"
-            )
-        existing = find(spec.name, name) if save and not overwrite else None
+    options = request.options
+    require_isolation(options.unsafe_no_isolation)
+    spec = load_robot(request.robot)
+    name = request.name
+    if name is not None and options.save and not options.overwrite:
+        existing = find(spec.name, name)
         if existing is not None:
             raise ReferenceExistsError(
                 f"reference {spec.name}/{name} already exists at {existing}; pass overwrite=True "
                 "(CLI: --overwrite) to replace it, or choose another --name"
             )
-    client, model, backend = _resolve_client(client, backend, model, prompt, spec.name)
-
-    transcript = new_transcript(
-        prompt=prompt,
-        robot=spec.name,
-        skill=name,
-        mode=mode,
-        config=config,
-        backend=backend,
-        model=model,
-        max_loops=max_loops,
-        token_budget=token_budget,
+    client, model, backend = _resolve_client(
+        client, options.backend, options.model, request.prompt, spec.name
     )
-    run = RunState(client, model, TokenBudget(token_budget), transcript, on_event)
     result = GenerationResult(
-        prompt=prompt,
-        robot=spec.name,
-        skill=name or "",
-        mode=mode,
-        config=config,
-        model=model,
-        backend=backend,
-        max_loops=max_loops,
+        request=request, model=model, backend=backend, skill=name or "", started=now_iso()
     )
+    run = RunState(client, model, TokenBudget(options.token_budget), result.calls, on_event)
     t_start = time.perf_counter()
     try:
-        _loop(run, result, spec, name, frames, aerial)
+        _loop(run, result, spec)
     except TokenBudgetExceeded as exc:
         result.stop_reason = f"token_budget: {exc}"
     except LLMCallFailed as exc:  # an API failure that retries did not cure
@@ -245,29 +242,25 @@ def generate(
     except BaseException:  # refusals (LLMRequestError, OfflinePromptError), interrupts, bugs
         _finish(run, result, t_start)
         with contextlib.suppress(OSError):  # never mask the original error
-            write_transcript(result, spec, save)
+            write_transcript(result)
         raise
     _finish(run, result, t_start)
-    if save:
-        save_result(result, spec, name is not None, overwrite and name is not None, save_failed)
-        write_transcript(result, spec, save)
+    if options.save:
+        save_result(result, spec)
+        write_transcript(result)
         if result.path is not None:
             run.emit("saved", path=result.path, env_id=result.env_id)
     run.emit("done", result=result)
     return result
 
 
-def _loop(
-    run: RunState,
-    result: GenerationResult,
-    spec: RobotSpec,
-    name: str | None,
-    frames: int,
-    proposer_aerial: bool | None,
-) -> None:
+def _loop(run: RunState, result: GenerationResult, spec: RobotSpec) -> None:
     """Plan, code, check and repair; fills ``result`` as it goes."""
-    prompt, config = result.prompt, result.config
-    plans = PlanHistory(run.transcript, result)
+    request = result.request
+    options = request.options
+    prompt, config, frames = request.prompt, options.config, options.frames
+    name, proposer_aerial = request.name, request.aerial
+    plans = PlanHistory(result)
     suite = None
     if result.mode == "harness":
         reply = run.call(
@@ -278,13 +271,12 @@ def _loop(
         if name is None:
             # overwrite applies to explicit names only
             name = free_skill_name(spec.name, plan.name or agents.name_from_prompt(prompt), False)
-        _set_skill(run, result, name)
+        result.skill = name
         run.emit("plan", name=name, plan=plan.text)
         if config == "C5":
-            suite = _propose_skill_tests(run, prompt, spec, plan.text)
-            result.skill_tests = suite.source if suite is not None else None
+            suite = _propose_skill_tests(run, result, spec, plan.text)
     else:  # direct mode: the coder's NAME line names the skill (provisionally the prompt's words)
-        _set_skill(run, result, name or agents.name_from_prompt(prompt))
+        result.skill = name or agents.name_from_prompt(prompt)
     extra = suite.extra_tests() if suite is not None else None
     skill_src = suite.source if suite is not None else None
     generator = (
@@ -301,12 +293,14 @@ def _loop(
         meta["skill_tests"] = skill_src
     air_time_active = "feet_air_time" in CONFIGS[config]
 
-    n_attempts = 1 if result.mode == "direct" else 1 + result.max_loops
-    request = agents.coder_request(prompt, spec, plans.text, config=config, skill_tests=skill_src)
+    n_attempts = options.max_attempts
+    llm_request = agents.coder_request(
+        prompt, spec, plans.text, config=config, skill_tests=skill_src
+    )
     program: str | None = None
     for attempt in range(n_attempts):
         t0 = time.perf_counter()
-        reply = run.call(request, attempt)
+        reply = run.call(llm_request, attempt)
         stop = run.last_stop_reason
         if attempt > 0:  # a modifier reply: it may revise the plan along with the program
             revised, reply = agents.split_revised_plan(reply)
@@ -316,7 +310,7 @@ def _loop(
         if name is None:  # direct mode: the coder's NAME line, else the prompt's words
             base = agents.reply_name(reply) or agents.name_from_prompt(prompt)
             name = free_skill_name(spec.name, base, False)
-            _set_skill(run, result, name)
+            result.skill = name
         decision = decide_aerial(plans.aerial, proposer_aerial, None)
         unclosed: str | None = None
         try:
@@ -345,27 +339,24 @@ def _loop(
         except agents.ReplyFormatError as exc:
             report = _failed_report(exc.kind, str(exc), config)
             candidate = None
-        seconds = time.perf_counter() - t0
-        result.reports.append(report.to_dict())
-        result.programs.append(candidate)
         if report.reference is not None:  # keep the last executable reference
             result.reference = report.reference
         if candidate is not None:
             result.program = candidate
             plans.follow()  # the run's plan is the plan its final program follows
-        entry: dict[str, Any] = {
-            "index": attempt,
-            "program": candidate,
-            "plan_version": plans.version,
-            "aerial": decision.to_dict(),
-            "stop_reason": stop,
-            "report": report.to_dict(),
-            "summary": report.summary(),
-            "seconds": round(seconds, 3),
-        }
-        if unclosed is not None:
-            entry["unclosed_program"] = unclosed
-        run.transcript["attempts"].append(entry)
+        record = Attempt(
+            index=attempt,
+            program=candidate,
+            report=report.to_dict(),
+            summary=report.summary(),
+            seconds=time.perf_counter() - t0,
+            tokens=run.attempt_tokens(attempt),
+            plan_version=plans.version,
+            aerial=decision.to_dict(),
+            stop_reason=stop,
+            unclosed_program=unclosed,
+        )
+        result.attempts.append(record)
         result.loops_used = attempt
         note = aerial_note(decision, air_time_active)
         run.emit(
@@ -390,6 +381,7 @@ def _loop(
         )
         if unclosed is not None:
             program = unclosed
+        t_diag = time.perf_counter()
         feedback = run.call(
             agents.diagnosis_request(
                 prompt,
@@ -404,7 +396,10 @@ def _loop(
             ),
             attempt,
         )
-        request = agents.modifier_request(
+        record.diagnosis = feedback
+        record.tokens = run.attempt_tokens(attempt)
+        record.seconds += time.perf_counter() - t_diag
+        llm_request = agents.modifier_request(
             prompt,
             spec,
             plans.text,
@@ -429,25 +424,28 @@ def _loop(
         )
 
 
-def _set_skill(run: RunState, result: GenerationResult, name: str) -> None:
-    result.skill = run.transcript["skill"] = name
-
-
-def _propose_skill_tests(run: RunState, prompt: str, spec: RobotSpec, plan: str) -> Any:
+def _propose_skill_tests(
+    run: RunState, result: GenerationResult, spec: RobotSpec, plan: str
+) -> Any:
     """C5: ask for skill-specific tests; returns a SkillTestSuite or None (recorded why)."""
     from reference_gen.skill_tests import SkillTestSuite
 
-    reply = run.call(agents.unit_test_proposer_request(prompt, spec, plan))
+    reply = run.call(agents.unit_test_proposer_request(result.prompt, spec, plan))
     try:
         suite = SkillTestSuite(agents.extract_python(reply), spec)
     except ValueError as exc:  # ReplyFormatError included: C5 then runs as C4
-        run.transcript["skill_tests"] = {"source": None, "error": str(exc)}
+        result.skill_test_error = str(exc)
         run.emit("skill_tests", names=[], error=str(exc))
         return None
-    run.transcript["skill_tests"] = {"source": suite.source, "names": list(suite.names)}
+    result.skill_tests = suite.source
+    result.skill_test_names = list(suite.names)
     run.emit("skill_tests", names=list(suite.names), error=None)
     return suite
 
 
 def _finish(run: RunState, result: GenerationResult, t_start: float) -> None:
-    finish_result(result, run.transcript, run.tokens(), run.by_role, t_start)
+    """Close the record: time, tokens, the finish stamp."""
+    result.seconds = time.perf_counter() - t_start
+    result.tokens = run.tokens()
+    result.tokens_by_role = run.by_role
+    result.finished = now_iso()

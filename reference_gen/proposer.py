@@ -7,8 +7,10 @@ it does not repeat itself, until the target number of unique skills is reached. 
 proposal carries its motion regime (``tag``; Go2-W: "Active wheel-driven", "Passive
 limb-driven" or "Hybrid"), one of six taxonomy categories (our reading of the paper's six:
 the diversity axes, :mod:`reference_gen.taxonomy`) and an aerial flag. MimicAgent then runs
-the harness on each prompt independently (:func:`generate_proposals`, a bounded thread pool),
-passing the aerial flag on to the planner.
+the harness on each prompt independently (:func:`generate_proposals`, a bounded thread pool):
+one :class:`~reference_gen.generation_request.GenerationOptions` for the batch, one
+:class:`~reference_gen.generation_request.GenerationRequest` per proposal (its prompt, name and
+aerial flag, which the planner sees).
 
 With the offline backend the proposer can only propose the built-in library's skills (and
 only those not already in the registry).
@@ -16,6 +18,7 @@ only those not already in the registry).
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as _dt
 import sys
 import threading
@@ -32,10 +35,11 @@ from mimic_envs.robots import load as load_robot
 from reference_gen import agents
 from reference_gen.agents import Proposal
 from reference_gen.harness import (
-    DEFAULT_MAX_LOOPS,
     DEFAULT_TOKEN_BUDGET,
+    GenerationOptions,
+    GenerationRequest,
     GenerationResult,
-    generate,
+    run_generation,
 )
 from reference_gen.llm import (
     OfflineClient,
@@ -271,56 +275,40 @@ class _Progress:
 def generate_proposals(
     proposals: Sequence[Proposal],
     robot: str,
+    options: GenerationOptions | None = None,
     *,
     client: Any = None,
-    backend: str | None = None,
-    model: str | None = None,
     concurrency: int = 4,
-    max_loops: int = DEFAULT_MAX_LOOPS,
-    mode: str = "harness",
-    config: str = "C4",
-    token_budget: int | None = DEFAULT_TOKEN_BUDGET,
-    save: bool = True,
     progress: bool = True,
-    unsafe_no_isolation: bool = False,
 ) -> list[SkillOutcome]:
-    """Run :func:`reference_gen.generate` on every proposal, ``concurrency`` at a time.
+    """Run :func:`reference_gen.harness.run_generation` on every proposal, ``concurrency`` at
+    a time: one :class:`GenerationRequest` per proposal (its prompt, name and aerial flag) with
+    the batch's ``options`` (default :class:`GenerationOptions`).
 
     A skill that raises (name taken, prompt unknown offline, API refusal) becomes an outcome
-    with ``error`` set; the others go on. Outcomes come back in the proposals' order. Each
-    proposal's aerial flag goes to :func:`generate` (the planner sees it; the plan decides).
-    ``unsafe_no_isolation`` runs the programs even without the sandbox's seccomp layer.
+    with ``error`` set; the others go on. Outcomes come back in the proposals' order. The
+    client is built once from ``options.backend`` when none is passed.
 
     Raises:
         ValueError: ``concurrency`` below 1.
-        IsolationUnavailableError: no seccomp here and not ``unsafe_no_isolation``.
+        IsolationUnavailableError: no seccomp here and not ``options.unsafe_no_isolation``.
     """
     if concurrency < 1:
         raise ValueError(f"concurrency must be >= 1, got {concurrency}")
     from reference_gen.sandbox import require_isolation
 
-    require_isolation(unsafe_no_isolation)
-    client, model, backend = _client_for(client, backend, model)
+    options = options or GenerationOptions()
+    require_isolation(options.unsafe_no_isolation)
+    client, model, backend = _client_for(client, options.backend, options.model)
+    options = dataclasses.replace(options, backend=backend, model=model)  # one client for all
     bar = _Progress(len(proposals), progress)
 
     def one(p: Proposal) -> SkillOutcome:
         try:
-            result = generate(
-                p.prompt,
-                robot,
-                client=client,
-                backend=backend,
-                model=model,
-                max_loops=max_loops,
-                mode=mode,
-                name=p.name,
-                save=save,
-                config=config,
-                token_budget=token_budget,
-                aerial=p.aerial,
-                unsafe_no_isolation=unsafe_no_isolation,
+            request = GenerationRequest(
+                p.prompt, robot, name=p.name, aerial=p.aerial, options=options
             )
-            return SkillOutcome(p, result)
+            return SkillOutcome(p, run_generation(request, client=client))
         except Exception as exc:
             return SkillOutcome(p, error=f"{type(exc).__name__}: {exc}")
 

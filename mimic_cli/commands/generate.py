@@ -113,26 +113,30 @@ class _Printer:
         w.flush()
 
 
-def run(args: argparse.Namespace) -> int:
-    from reference_gen.harness import generate
+def request_from_args(args: argparse.Namespace) -> Any:
+    """The :class:`~reference_gen.harness.GenerationRequest` the command line asks for."""
+    from reference_gen.harness import GenerationOptions, GenerationRequest
 
-    status = sys.stderr if args.json else sys.stdout
-    result = generate(
-        args.prompt,
-        args.robot,
+    options = GenerationOptions(
         backend=args.backend,
         model=args.model,
-        max_loops=args.max_loops,
         mode=args.mode,
-        name=args.name,
-        save=not args.no_save,
         config=args.config,
-        overwrite=args.overwrite,
+        max_loops=args.max_loops,
         token_budget=args.token_budget or None,
+        save=not args.no_save,
+        overwrite=args.overwrite,
         save_failed=args.save_failed,
-        on_event=_Printer(status),
         unsafe_no_isolation=args.unsafe_no_isolation,
     )
+    return GenerationRequest(args.prompt, args.robot, name=args.name, options=options)
+
+
+def run(args: argparse.Namespace) -> int:
+    from reference_gen.harness import run_generation
+
+    status = sys.stderr if args.json else sys.stdout
+    result = run_generation(request_from_args(args), on_event=_Printer(status))
     if args.json:
         print(json.dumps(result.to_dict(), indent=1))
         return 0 if result.passed else 1

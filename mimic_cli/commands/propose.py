@@ -58,10 +58,19 @@ def _proposal_table(proposals: list) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from reference_gen import proposer
+    from reference_gen.harness import GenerationOptions
 
     if args.n < 1:
         raise ValueError(f"--n must be >= 1, got {args.n}")
-    budget = args.token_budget or None
+    options = GenerationOptions(  # checked before any proposal call
+        backend=args.backend,
+        model=args.model,
+        mode=args.mode,
+        config=args.config,
+        max_loops=args.max_loops,
+        token_budget=args.token_budget or None,
+        unsafe_no_isolation=args.unsafe_no_isolation,
+    )
     batch = proposer.propose_skills(
         args.robot,
         args.n,
@@ -84,14 +93,8 @@ def run(args: argparse.Namespace) -> int:
         outcomes = proposer.generate_proposals(
             batch.proposals,
             args.robot,
-            backend=args.backend,
-            model=args.model,
+            options,
             concurrency=args.concurrency,
-            max_loops=args.max_loops,
-            unsafe_no_isolation=args.unsafe_no_isolation,
-            mode=args.mode,
-            config=args.config,
-            token_budget=budget,
             progress=not args.no_progress,
         )
         print(proposer.format_table(outcomes))

@@ -243,7 +243,7 @@ def run_search(
     folder.write_json("config.json", config.to_dict() | {"task": task})
     transcript: dict[str, Any] = {"calls": []}
     model = config.model or getattr(client, "model", None) or resolve_model("anthropic")
-    state = RunState(client, model, TokenBudget(config.token_budget), transcript, on_event)
+    state = RunState(client, model, TokenBudget(config.token_budget), transcript["calls"], on_event)
     duration, cyclic = _skill_clock(config.robot, config.skill)
     first = reward_writer.first_request(
         spec, config.skill, task, duration_s=duration, cyclic=cyclic
