@@ -8,7 +8,6 @@ saved reference and returns a :class:`GenerationResult` (the run's one record: i
 :class:`GenerationRequest` built beforehand (what :func:`generate` builds from its keywords).
 """
 
-from reference_gen.check import check_program
 from reference_gen.harness import (
     Attempt,
     GenerationOptions,
@@ -17,8 +16,10 @@ from reference_gen.harness import (
     generate,
     run_generation,
 )
-from reference_gen.report import ProgramError, TestResult, UnitTestReport
-from reference_gen.unit_tests import CONFIGS, run_unit_tests
+from reference_gen.sandbox.results import ProgramError
+from reference_gen.validation.check import check_program
+from reference_gen.validation.report import TestResult, UnitTestReport
+from reference_gen.validation.unit_tests import CONFIGS, run_unit_tests
 
 __all__ = [
     "CONFIGS",

@@ -20,8 +20,8 @@ from typing import Any
 
 from mimic_envs.references import SKILL_NAME
 from mimic_envs.robots import normalize_name
-from reference_gen.executor import DEFAULT_FRAMES
-from reference_gen.unit_tests import CONFIGS, DEFAULT_CONFIG
+from reference_gen.validation.executor import DEFAULT_FRAMES
+from reference_gen.validation.settings import CONFIGS, DEFAULT_CONFIG
 
 MODES: tuple[str, ...] = ("harness", "direct")
 """``harness``: planner + repair loop; ``direct``: the paper's one-call zero-shot baseline."""
@@ -44,7 +44,7 @@ class GenerationOptions:
     ``ANTHROPIC_API_KEY``) or ``"offline"`` (the built-in library; only its own skills). With a
     client passed in, the name recorded for it (default ``"custom"``)."""
     model: str | None = None
-    """Model id (default ``$MIMIC_MODEL`` or :data:`reference_gen.llm.DEFAULT_MODEL`)."""
+    """Model id (default ``$MIMIC_MODEL`` or :data:`reference_gen.agents.llm.DEFAULT_MODEL`)."""
     mode: str = "harness"
     """``"harness"`` (planner + repair loop) or ``"direct"`` (one coder call)."""
     config: str = DEFAULT_CONFIG

@@ -17,14 +17,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from mimic_envs.files import write_json_atomic
+from mimic_envs.ground.files import write_json_atomic
 from mimic_envs.references import ReferenceExistsError, env_id, find, save, user_reference_dir
 from mimic_envs.robots import RobotSpec
 from reference_gen.generation_request import GenerationRequest
 
 if TYPE_CHECKING:
     from mimic_envs.references import Reference
-    from reference_gen.replies import Plan
+    from reference_gen.agents.replies import Plan
 
 TRANSCRIPT_VERSION = 3
 """3: every attempt records the ``diagnosis`` of its failure and its ``tokens``, and the
@@ -120,7 +120,8 @@ class GenerationResult:
     attempts: list[Attempt] = field(default_factory=list)
     """Every checked program, in order."""
     calls: list[dict[str, Any]] = field(default_factory=list)
-    """Every LLM request and its reply, usage and time (:class:`reference_gen.calls.RunState`)."""
+    """Every LLM request and its reply, usage and time
+    (:class:`reference_gen.agents.calls.RunState`)."""
     skill_tests: str | None = None
     """The C5 skill-test program, when one was proposed and accepted."""
     skill_test_names: list[str] = field(default_factory=list)

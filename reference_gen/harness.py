@@ -30,7 +30,7 @@ A run is one record in, one record out: a :class:`GenerationRequest` (what to ma
 version. The transcript saved beside the reference is written from it
 (:meth:`GenerationResult.to_transcript`). :func:`generate` is the keyword front door that
 builds the request. This module is the loop; sending and recording the LLM calls is
-:mod:`reference_gen.calls` (the public names of these modules are re-exported here).
+:mod:`reference_gen.agents.calls` (the public names of these modules are re-exported here).
 """
 
 from __future__ import annotations
@@ -42,11 +42,19 @@ from typing import Any
 from mimic_envs.references import ReferenceExistsError, find
 from mimic_envs.robots import RobotSpec
 from mimic_envs.robots import load as load_robot
-from reference_gen import agents
 from reference_gen.aerial import aerial_note, decide_aerial
-from reference_gen.calls import EventHandler, LLMCallFailed, LLMRequestError, RunState
-from reference_gen.check import check_program
-from reference_gen.executor import DEFAULT_FRAMES
+from reference_gen.agents import requests as agents
+from reference_gen.agents.calls import EventHandler, LLMCallFailed, LLMRequestError, RunState
+from reference_gen.agents.llm import (
+    OfflineClient,
+    TokenBudget,
+    TokenBudgetExceeded,
+    check_backend,
+    make_client,
+    match_library,
+    offline_prompt_error,
+    resolve_model,
+)
 from reference_gen.generation_request import (
     DEFAULT_MAX_LOOPS,
     DEFAULT_TOKEN_BUDGET,
@@ -65,19 +73,11 @@ from reference_gen.generation_result import (
     save_result,
     write_transcript,
 )
-from reference_gen.llm import (
-    OfflineClient,
-    TokenBudget,
-    TokenBudgetExceeded,
-    check_backend,
-    make_client,
-    match_library,
-    offline_prompt_error,
-    resolve_model,
-)
-from reference_gen.report import ProgramError, UnitTestReport
 from reference_gen.sandbox import require_isolation
-from reference_gen.unit_tests import CONFIGS
+from reference_gen.validation.check import check_program
+from reference_gen.validation.executor import DEFAULT_FRAMES
+from reference_gen.validation.report import ProgramError, UnitTestReport
+from reference_gen.validation.unit_tests import CONFIGS
 
 __all__ = [
     "DEFAULT_MAX_LOOPS",
@@ -428,7 +428,7 @@ def _propose_skill_tests(
     run: RunState, result: GenerationResult, spec: RobotSpec, plan: str
 ) -> Any:
     """C5: ask for skill-specific tests; returns a SkillTestSuite or None (recorded why)."""
-    from reference_gen.skill_tests import SkillTestSuite
+    from reference_gen.validation.skill_tests import SkillTestSuite
 
     reply = run.call(agents.unit_test_proposer_request(result.prompt, spec, plan))
     try:

@@ -1,8 +1,8 @@
 """Where each task-agnostic unit test fails, frame by frame (the editor highlights them).
 
 The rules and thresholds are the unit tests' own
-(:func:`reference_gen.unit_tests.frame_violations`), so the editor never disagrees with the
-verdict it shows.
+(:func:`reference_gen.validation.unit_tests.frame_violations`), so the editor never disagrees
+with the verdict it shows.
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import numpy as np
 
 from mimic_envs.references import Reference
 from mimic_envs.robots import RobotSpec
-from reference_gen.unit_tests import UnitTestSettings, frame_violations
+from reference_gen.validation.unit_tests import UnitTestSettings, frame_violations
 
 
 def failing_frames(

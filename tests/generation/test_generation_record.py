@@ -19,7 +19,7 @@ from reference_gen import (
     proposer,
     run_generation,
 )
-from reference_gen.agents import Proposal
+from reference_gen.agents.requests import Proposal
 from reference_gen.generation_result import TRANSCRIPT_VERSION
 
 DIAGNOSIS = "1. Symptom: base too low. Fix: raise HEIGHT to 0.40 m."

@@ -12,16 +12,12 @@ import pytest
 
 from mimic_envs import references
 from mimic_envs.robots import load as load_robot
-from reference_gen import check_program, library, run_unit_tests
-from reference_gen.agents import coder_request, unit_test_context
-from reference_gen.test_rules import contract_rules
-from reference_gen.unit_tests import (
-    CONFIGS,
-    PAPER_CONFIGS,
-    UnitTestSettings,
-    contact_flags,
-    end_effector_clearance,
-)
+from reference_gen import check_program, run_unit_tests
+from reference_gen.agents.requests import coder_request, unit_test_context
+from reference_gen.agents.unit_test_rules import contract_rules
+from reference_gen.library import catalogue as library
+from reference_gen.validation.settings import CONFIGS, PAPER_CONFIGS, UnitTestSettings
+from reference_gen.validation.unit_tests import contact_flags, end_effector_clearance
 
 HOVER = """
 import math
@@ -289,7 +285,8 @@ def test_prompts_print_the_thresholds_the_tests_use(monkeypatch):
     threshold moved, the rendered prompts show the new values and none of the defaults."""
     import dataclasses
 
-    from reference_gen import agents, test_rules
+    from reference_gen.agents import requests as agents
+    from reference_gen.agents import unit_test_rules as test_rules
 
     moved = UnitTestSettings(
         min_base_height=0.13,
