@@ -50,7 +50,12 @@ from reference_gen.agents.replies import (
     split_revised_plan,
 )
 from reference_gen.agents.robot_facts import robot_context
-from reference_gen.agents.unit_test_rules import contact_rule, contract_rules, unit_test_rows
+from reference_gen.agents.unit_test_rules import (
+    contact_cm,
+    contact_rule,
+    contract_rules,
+    unit_test_rows,
+)
 from reference_gen.library.taxonomy import CATEGORIES
 from reference_gen.validation.unit_tests import UnitTestSettings
 
@@ -214,6 +219,7 @@ def _shared(spec: RobotSpec, config: str, skill_tests: str | None) -> dict[str, 
         "program_contract": render(
             load_prompt("program_contract"),
             contact_rule=contact_rule(),
+            contact_cm=contact_cm(),
             checked_rules=contract_rules(spec, config),
         ).strip(),
         "unit_tests": unit_test_context(spec, config, skill_tests),

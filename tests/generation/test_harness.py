@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from mimic_cli.main import main as mimic_main
-from mimic_envs.references import ReferenceExistsError, load, user_reference_dir
+from mimic_envs.references import ReferenceExistsError, load, save, user_reference_dir
 from reference_gen import GenerationResult, generate
 from reference_gen.agents.llm import OfflinePromptError, text_message
 from reference_gen.harness import LLMRequestError
@@ -252,7 +252,8 @@ def test_transcript_and_meta_record_everything():
         assert call["model"] == "test-model"
         assert call["usage"] == {"input_tokens": 10, "output_tokens": 5}
         assert isinstance(call["response"], str) and call["seconds"] >= 0
-    assert [c["role"] for c in data["calls"]] == client.roles
+    assert [c["role"] for c in data["calls"]] == ["planner", "coder", "diagnosis", "modifier"]
+    assert client.roles == ["planner", "coder", "diagnosis", "modifier"]
     assert [a["program"] for a in data["attempts"]] == [LOW.lstrip("\n"), GOOD.lstrip("\n")]
     assert data["attempts"][0]["report"]["passed"] is False
     assert data["attempts"][1]["report"]["passed"] is True
@@ -290,6 +291,16 @@ def test_existing_name_is_refused_before_any_llm_call():
         result.path.name == "SoftBounce.npz"
         and load("go2w", "SoftBounce").meta["prompt"] == "bounce"
     )
+
+
+def test_generated_names_avoid_every_registered_skill():
+    from reference_gen.generation_result import free_skill_name
+
+    assert free_skill_name("go2", "Trot", overwrite=False) == "Trot2"  # a built-in name
+    save(load("go2", "Trot").with_meta(skill="Trot2"))
+    assert free_skill_name("go2", "Trot", overwrite=False) == "Trot3"
+    assert free_skill_name("go2", "Trot", overwrite=True) == "Trot"
+    assert free_skill_name("go2w", "Trot2", overwrite=False) == "Trot2"  # names are per robot
 
 
 def test_name_falls_back_to_the_prompt_words():

@@ -37,12 +37,11 @@ def test_existing_skill_is_not_overwritten(isolated_mimic_home):
 
 def test_builtin_skill_is_not_shadowed_silently(isolated_mimic_home):
     builtin = [e for e in references.list_references() if e.source == "builtin"]
-    if not builtin:
-        pytest.skip("no built-in references shipped yet")
-    e = builtin[0]
-    ref = make_reference(e.robot, skill=e.skill)
-    with pytest.raises(ReferenceExistsError):
-        references.save(ref)
+    assert builtin, "no built-in references listed"
+    for e in (builtin[0], builtin[-1]):
+        with pytest.raises(ReferenceExistsError, match=f"{e.robot}/{e.skill} already exists"):
+            references.save(make_reference(e.robot, skill=e.skill))
+        assert not (isolated_mimic_home / "references" / e.robot / f"{e.skill}.npz").exists()
 
 
 def test_save_under_another_name(isolated_mimic_home):
@@ -126,3 +125,23 @@ def test_reserved_and_malformed_skill_names(isolated_mimic_home):
 def test_env_id():
     assert references.env_id("go2w", "FrontFlip") == "MimicGo2W-FrontFlip-v0"
     assert references.env_id("go2", "Trot") == "MimicGo2-Trot-v0"
+
+
+def test_find_answers_where_a_skill_lives(isolated_mimic_home):
+    builtin = references.BUILTIN_DIR / "go2" / "Trot.npz"
+    assert references.find("go2", "Trot") == builtin
+    assert references.find("Go2", "Trot", source="builtin") == builtin
+    assert references.find("go2", "Trot", source="user") is None
+    assert references.find("go2", "Sway") is None
+    mine = references.save(make_reference(skill="Sway"))
+    assert references.find("go2", "Sway") == mine == references.find("go2", "Sway", source="user")
+    assert references.find("go2", "Sway", source="builtin") is None
+    assert references.find("go2w", "Sway") is None  # per robot
+    shadow = references.save(make_reference(skill="Trot"), overwrite=True)
+    assert references.find("go2", "Trot") == shadow  # the user's copy shadows the built-in
+    assert references.find("go2", "Trot", source="builtin") == builtin
+    assert references.load("go2", "Trot").source == str(shadow)  # what load reads
+    with pytest.raises(ValueError, match="CamelCase"):
+        references.find("go2", "../go2w/Trot")
+    with pytest.raises(ValueError, match="unknown source"):
+        references.find("go2", "Trot", source="elsewhere")
