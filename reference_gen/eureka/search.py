@@ -59,10 +59,17 @@ class SearchConfig:
         max_retries: extra samples for a candidate slot whose sample failed.
         budget: the training budget of every candidate.
         workers: candidates trained at once (threads calling ``train_candidate``; Eureka
-            trains its K candidates in parallel). 1 trains them one after another.
+            trains its K candidates in parallel, and
+            :class:`~reference_gen.eureka.ppo_trainer.PPOCandidateTrainer` trains each in its
+            own process). 1 trains them one after another.
         model: the LLM model (default :func:`reference_gen.llm.resolve_model`).
         token_budget: stop once this many tokens were used (None: no limit).
         out_dir: the folder that receives the run folder.
+        register: register the best program at the end
+            (:func:`reference_gen.eureka.registered.register_reward`), so that
+            ``gym.make("Eureka{Robot}-{Skill}-v0")`` uses it from then on.
+        replace: when registering, replace a program registered earlier (without it an
+            earlier one is kept and the result says so).
     """
 
     robot: str
@@ -76,6 +83,8 @@ class SearchConfig:
     model: str | None = None
     token_budget: int | None = None
     out_dir: Path = Path("runs/eureka")
+    register: bool = False
+    replace: bool = False
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "robot", normalize_name(self.robot))
@@ -103,6 +112,8 @@ class SearchConfig:
             },
             "model": self.model,
             "token_budget": self.token_budget,
+            "register": self.register,
+            "replace": self.replace,
         }
 
 
@@ -189,6 +200,10 @@ class SearchResult:
     transcript: dict[str, Any]
     stopped: str | None = None
     """Why the search ended early (token budget), or None."""
+    registered: Path | None = None
+    """Where the best program was registered (``config.register``), or None."""
+    register_note: str | None = None
+    """Why it was not registered, when ``config.register`` was set and it was not."""
 
     def table(self) -> list[dict[str, Any]]:
         """One row per iteration: iteration, best fitness, success, tokens, failed samples."""
@@ -280,6 +295,8 @@ def run_search(
     result = SearchResult(
         config, iterations, best, state.tokens(), folder.path, transcript, stopped
     )
+    if config.register:
+        result.registered, result.register_note = _register_best(result, model)
     folder.write_json(
         "summary.json",
         {
@@ -288,10 +305,42 @@ def run_search(
             "tokens": result.tokens,
             "tokens_by_role": state.by_role,
             "stopped": stopped,
+            "registered": None if result.registered is None else str(result.registered),
+            "register_note": result.register_note,
         },
     )
     state.emit("done", tokens=result.tokens["total"], best=_fitness_value(best))
     return result
+
+
+def _register_best(result: SearchResult, model: str) -> tuple[Path | None, str | None]:
+    """Register the search's best program; (path, None) or (None, why not)."""
+    from reference_gen.eureka import registered
+
+    config, best = result.config, result.best
+    if best is None or best.source is None or best.fitness is None:
+        return None, "no candidate was trained and scored: nothing to register"
+    existing = registered.registered_reward(config.robot, config.skill)
+    if existing is not None and not config.replace:
+        return None, (
+            f"kept the reward program registered earlier at {existing}; this run's best is "
+            f"{result.run_dir / 'best_program.py'} (pass --replace to register it instead)"
+        )
+    meta = {
+        "origin": "eureka search",
+        "run_dir": str(result.run_dir),
+        "iteration": best.iteration,
+        "candidate": best.index,
+        "retry": best.retry,
+        "fitness": best.fitness.to_dict(),
+        "model": model,
+        "tokens": result.tokens,
+        "budget_env_steps": config.budget.env_steps,
+    }
+    path = registered.register_reward(
+        config.robot, config.skill, best.source, meta, replace=existing is not None
+    )
+    return Path(path), None
 
 
 def _skill_clock(robot: str, skill: str) -> tuple[float | None, bool | None]:
@@ -325,18 +374,31 @@ def _run_iteration(
         batch = [
             _sample(state, req, folder, iteration, index, retry) for index, req in pending.items()
         ]
-        ready = [c for c in batch if _check(config, c, sandbox)]
+
+        def finish(cand: Candidate) -> None:
+            # saved and reported as soon as it is settled (progress bars see each one)
+            _save(folder, cand)
+            state.emit("candidate", **{k: v for k, v in cand.to_dict().items() if k != "training"})
+
+        def train(cand: Candidate) -> None:
+            _train(config, cand, train_candidate)
+            finish(cand)
+
+        ready = []
+        for cand in batch:
+            if _check(config, cand, sandbox):
+                ready.append(cand)
+            else:
+                finish(cand)
         if config.workers > 1 and len(ready) > 1:
             with ThreadPoolExecutor(max_workers=config.workers) as pool:
-                list(pool.map(lambda c: _train(config, c, train_candidate), ready))
+                list(pool.map(train, ready))
         else:
             for cand in ready:
-                _train(config, cand, train_candidate)
+                train(cand)
         pending = {}
         for cand in batch:
-            _save(folder, cand)
             out.append(cand)
-            state.emit("candidate", **{k: v for k, v in cand.to_dict().items() if k != "training"})
             if not cand.ok:
                 assert cand.error is not None
                 pending[cand.index] = reward_writer.error_request(

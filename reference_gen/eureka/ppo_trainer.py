@@ -1,0 +1,261 @@
+"""The search's real trainer: PPO on the batched ``Eureka…`` env with the candidate's reward.
+
+:class:`PPOCandidateTrainer` is a :class:`~reference_gen.eureka.training.CandidateTrainer`.
+For one candidate it
+
+1. trains a policy with a trainer plug-in (``sb3-ppo`` by default, through the public
+   :mod:`mimic_envs.trainers` API) on ``gym.make_vec(Eureka{Robot}-{Skill}-v0, n_envs,
+   reward=program)`` for the budget's env steps, the env wrapped in a
+   :class:`~reference_gen.eureka.training_recorder.RecordingVecEnv` that records, at the
+   budget's checkpoints, the mean episode return and every component's mean per-step value
+   (the reward reflection's input);
+2. runs the final policy deterministically on a few robots of the same env, one episode each,
+   and hands back that rollout (:func:`~reference_gen.eureka.policy_rollout.policy_rollout`),
+   which the search scores with the task fitness F.
+
+Each candidate trains in a fresh child process (``spawn``), so the K candidates of an
+iteration, which the search hands out ``workers`` at a time, train in parallel on separate
+cores: each child gets ``usable_cores // workers`` physics threads and one torch thread.
+A reward program that raises or returns NaN during training or the rollout makes the env raise
+:class:`~reference_gen.eureka.reward_program.RewardProgramError`; the child reports it and this
+trainer raises it again in the search's process, where it ends that candidate only. Any other
+failure (the child died, the trainer raised) is raised as a ``RuntimeError`` naming it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+import shutil
+import tempfile
+import threading
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+from reference_gen.eureka.reward_program import RewardProgramError
+from reference_gen.eureka.training import CandidateTraining, TrainingBudget
+
+__all__ = ["PPOCandidateTrainer", "eureka_env_id"]
+
+
+def eureka_env_id(robot: str, skill: str) -> str:
+    """``Eureka{Robot}-{Skill}-v0`` for a registry robot name (``go2w`` -> ``Go2W``)."""
+    from mimic_envs.robots import load
+
+    return f"Eureka{load(robot).env_name}-{skill}-v0"
+
+
+@dataclass
+class PPOCandidateTrainer:
+    """Trains each reward candidate with PPO; see the module docstring.
+
+    Attributes:
+        robot: registry robot name.
+        skill: the skill.
+        trainer: the trainer plug-in (``mimic_envs.trainers.get_trainer`` name).
+        n_envs: robots simulated together while training (Eureka's "parallel envs").
+        workers: candidates training at once (the search's ``workers``); sets each child's
+            physics threads to ``usable_cores // workers``.
+        overrides: trainer config overrides (``make_config``), e.g. ``{"n_steps": 64}``.
+        rollout_robots: robots in the final policy's rollout (one episode each).
+        work_dir: where each candidate's trainer run folder goes (``train_000/`` ...); a
+            temporary folder, deleted afterwards, when None.
+        env_id: the env to train on (default ``Eureka{Robot}-{Skill}-v0``).
+        in_process: train in this process instead of a child (debugging; no parallelism).
+    """
+
+    robot: str
+    skill: str
+    trainer: str = "sb3-ppo"
+    n_envs: int = 16
+    workers: int = 1
+    overrides: dict[str, Any] = field(default_factory=dict)
+    rollout_robots: int = 4
+    work_dir: Path | None = None
+    env_id: str | None = None
+    in_process: bool = False
+    _counter: Any = field(default_factory=itertools.count, init=False, repr=False)
+    _lock: Any = field(default_factory=threading.Lock, init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.n_envs < 1 or self.workers < 1 or self.rollout_robots < 1:
+            raise ValueError(
+                f"n_envs, workers and rollout_robots must be >= 1, got {self.n_envs}, "
+                f"{self.workers}, {self.rollout_robots}"
+            )
+        if self.env_id is None:
+            self.env_id = eureka_env_id(self.robot, self.skill)
+
+    def physics_threads(self) -> int:
+        """Physics threads of each candidate's env: the usable cores shared by the workers."""
+        from mimic_envs.envs.physics import usable_cores
+
+        return max(1, usable_cores() // self.workers)
+
+    def __call__(self, program_source: str, budget: TrainingBudget) -> CandidateTraining:
+        """Train one candidate; see the module docstring."""
+        with self._lock:
+            number = next(self._counter)
+        temp = None
+        if self.work_dir is None:
+            temp = tempfile.mkdtemp(prefix="eureka-train-")
+            out = Path(temp)
+        else:
+            out = Path(self.work_dir) / f"train_{number:03d}"
+        job = _Job(
+            env_id=str(self.env_id),
+            robot=self.robot,
+            skill=self.skill,
+            source=program_source,
+            budget=dataclasses.asdict(budget),
+            trainer=self.trainer,
+            n_envs=self.n_envs,
+            num_threads=self.physics_threads(),
+            overrides=dict(self.overrides),
+            rollout_robots=self.rollout_robots,
+            out_dir=str(out),
+        )
+        try:
+            if self.in_process:
+                outcome = _run_job(job)
+            else:
+                with ProcessPoolExecutor(1, mp_context=get_context("spawn")) as pool:
+                    outcome = pool.submit(_run_job, job).result()
+        finally:
+            if temp is not None:
+                shutil.rmtree(temp, ignore_errors=True)
+        kind = outcome["status"]
+        if kind == "reward_error":
+            raise RewardProgramError(**outcome["error"])
+        if kind == "error":
+            raise RuntimeError(outcome["message"])
+        training: CandidateTraining = outcome["training"]
+        if temp is None:
+            training.info["run_dir"] = str(out)
+        return training
+
+
+@dataclass(frozen=True)
+class _Job:
+    """What a child needs to train one candidate (picklable)."""
+
+    env_id: str
+    robot: str
+    skill: str
+    source: str
+    budget: dict[str, Any]
+    trainer: str
+    n_envs: int
+    num_threads: int
+    overrides: dict[str, Any]
+    rollout_robots: int
+    out_dir: str
+
+
+def _run_job(job: _Job) -> dict[str, Any]:
+    """Train, record and roll out one candidate (in the child); never raises."""
+    try:
+        return {"status": "ok", "training": _train(job)}
+    except RewardProgramError as exc:
+        return {"status": "reward_error", "error": exc.to_dict()}
+    except Exception as exc:
+        return {"status": "error", "message": f"{type(exc).__name__}: {exc}"}
+
+
+def _train(job: _Job) -> CandidateTraining:
+    import gymnasium as gym
+
+    from mimic_envs import trainers
+    from reference_gen.eureka import training_recorder
+    from reference_gen.eureka.policy_rollout import policy_rollout
+
+    budget = TrainingBudget(**job.budget)
+    out = Path(job.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    record = out / "checkpoints.json"
+    plugin = trainers.get_trainer(job.trainer)
+    recorded_id = f"{training_recorder.__name__}:{training_recorder.RECORDED_ID}"
+    cfg = plugin.make_config(recorded_id)
+    wanted = {
+        "n_envs": job.n_envs,
+        "num_threads": job.num_threads,
+        "vec_env": "batched",
+        "checkpoint_every": 0,
+        "torch_threads": 1,
+    }
+    known = {f.name for f in dataclasses.fields(cfg)}
+    cfg = plugin.make_config(
+        recorded_id, {k: v for k, v in wanted.items() if k in known} | job.overrides
+    )
+    env_kwargs = {
+        "eureka_id": job.env_id,
+        "record_path": str(record),
+        "checkpoints": budget.checkpoint_steps(),
+        "reward": job.source,
+    }
+    t0 = time.perf_counter()
+    result = plugin.train(
+        recorded_id,
+        cfg,
+        out,
+        seed=budget.seed,
+        steps=budget.env_steps,
+        env_kwargs=env_kwargs,
+        progress=False,
+    )
+    train_s = time.perf_counter() - t0
+    records = training_recorder.read_records(record)
+    if not records:
+        raise RuntimeError(f"training recorded no checkpoint (see {out})")
+    policy = plugin.load_policy(result.policy_dir)
+    env = gym.make_vec(
+        job.env_id,
+        num_envs=job.rollout_robots,
+        vectorization_mode="vector_entry_point",
+        num_threads=1,
+        reward=job.source,
+    )
+    try:
+        rollout = policy_rollout(
+            policy, env, robot=job.robot, skill=job.skill, seed=budget.seed + 10_000
+        )
+    finally:
+        env.close()
+    names = [k for k in records[0].components if all(k in r.components for r in records)]
+    return CandidateTraining(
+        checkpoints=tuple(r.env_steps for r in records),
+        episode_return=tuple(_finite(r.episode_return) for r in records),
+        components={k: tuple(_finite(r.components[k]) for r in records) for k in names},
+        final_rollout=rollout,
+        env_steps=int(result.env_steps),
+        wall_s=train_s,
+        info={
+            "trainer": job.trainer,
+            "n_envs": job.n_envs,
+            "physics_threads": job.num_threads,
+            "ppo_iterations": _ppo_iterations(cfg, job.n_envs, budget.env_steps, result.env_steps),
+            "episode_length": [r.episode_length for r in records],
+            "episodes": [r.episodes for r in records],
+            "rollout_steps": rollout.num_steps,
+            "rollout_robots": rollout.num_robots,
+        },
+    )
+
+
+def _finite(x: float) -> float:
+    return float(x) if math.isfinite(x) else 0.0
+
+
+def _ppo_iterations(cfg: Any, n_envs: int, budget_steps: int, trained: int) -> int | None:
+    """PPO iterations (rollout + update rounds) of the run, for a config with ``n_steps``
+    (the ``sb3-ppo`` rule: ``min(n_steps, max(8, budget // n_envs))`` steps per robot)."""
+    n_steps = getattr(cfg, "n_steps", None)
+    if not n_steps:
+        return None
+    per = min(int(n_steps), max(8, budget_steps // n_envs)) * n_envs
+    return max(1, round(int(trained) / per))
