@@ -40,7 +40,7 @@ from typing import Any
 from reference_gen.eureka.reward_program import RewardProgramError
 from reference_gen.eureka.training import CandidateTraining, TrainingBudget
 
-__all__ = ["PPOCandidateTrainer", "eureka_env_id"]
+__all__ = ["PPOCandidateTrainer", "env_exists", "eureka_env_id"]
 
 
 def eureka_env_id(robot: str, skill: str) -> str:
@@ -48,6 +48,27 @@ def eureka_env_id(robot: str, skill: str) -> str:
     from mimic_envs.robots import load
 
     return f"Eureka{load(robot).env_name}-{skill}-v0"
+
+
+def env_exists(env_id: str) -> bool:
+    """Whether ``gym.make_vec(env_id)`` finds the id (``module:Id`` imports the module)."""
+    import importlib
+
+    import gymnasium as gym
+
+    import mimic_envs  # noqa: F401  (registers the ids)
+
+    module, _, name = env_id.rpartition(":")
+    if module:
+        try:
+            importlib.import_module(module)
+        except ImportError:
+            return False
+    try:
+        gym.spec(name)
+    except gym.error.Error:
+        return False
+    return True
 
 
 @dataclass

@@ -1,0 +1,79 @@
+"""``mimic eureka``: bad inputs give one line; an offline run goes end to end on a tiny budget."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import gymnasium as gym
+import pytest
+from fake_eureka_env import FAKE_ID
+
+from mimic_cli.main import main
+from reference_gen.eureka import ppo_trainer
+
+
+def one_error_line(capsys) -> str:
+    err = capsys.readouterr().err.strip()
+    assert "Traceback" not in err
+    assert len(err.splitlines()) == 1, err
+    assert err.startswith("error: ")
+    return err
+
+
+@pytest.fixture
+def fake_env(monkeypatch):
+    """``Eureka{Robot}-{Skill}-v0`` resolved to the point-robot stand-in env."""
+    fake = f"fake_eureka_env:{FAKE_ID}"  # importable in the training child too
+    monkeypatch.setattr(ppo_trainer, "eureka_env_id", lambda robot, skill: fake)
+    assert FAKE_ID in gym.registry
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["Trot", "--robot", "go3"], "unknown robot 'go3'; choose one of: go2, go2w"),
+        (["Moonwalk", "--robot", "go2"], "no task fitness function for 'Moonwalk' on go2"),
+        (["Trot", "--robot", "go2", "--samples", "0"], "--samples must be >= 1, got 0"),
+        (["Trot", "--robot", "go2", "--iterations", "-1"], "--iterations must be >= 1"),
+        (["Trot", "--robot", "go2", "--train-steps", "0"], "--train-steps must be >= 1"),
+        (["Trot", "--robot", "go2", "--workers", "0"], "--workers must be >= 1"),
+    ],
+)
+def test_bad_inputs_are_one_line(args, message, capsys, tmp_path):
+    out = tmp_path / "runs"
+    assert main(["eureka", *args, "--backend", "offline", "--out", str(out)]) == 2
+    assert message in one_error_line(capsys)
+    assert not out.exists()
+
+
+def test_a_missing_api_key_is_one_line(capsys, monkeypatch, tmp_path):
+    monkeypatch.delenv("ANTHROPIC_API_KEY", raising=False)
+    out = tmp_path / "runs"
+    assert main(["eureka", "Trot", "--robot", "go2", "--out", str(out)]) == 2
+    assert "ANTHROPIC_API_KEY is not set" in one_error_line(capsys)
+    assert not out.exists()
+
+
+def test_a_missing_env_is_one_line(capsys, monkeypatch, tmp_path):
+    monkeypatch.setattr(ppo_trainer, "eureka_env_id", lambda robot, skill: "EurekaNone-Trot-v0")
+    args = ["eureka", "Trot", "--robot", "go2", "--backend", "offline", "--out", str(tmp_path)]
+    assert main(args) == 2
+    assert "no env EurekaNone-Trot-v0" in one_error_line(capsys)
+
+
+@pytest.mark.slow
+def test_an_offline_run_goes_end_to_end(capsys, fake_env, tmp_path):
+    out = tmp_path / "runs"
+    args = ["eureka", "Trot", "--robot", "go2", "--backend", "offline", "--samples", "2",
+            "--iterations", "1", "--train-steps", "200", "--n-envs", "4", "--workers", "2",
+            "--out", str(out), "--no-progress", "--no-register"]  # fmt: skip
+    assert main(args) == 0
+    printed = capsys.readouterr().out
+    assert "serves the built-in hand-written reward programs with scripted weight" in printed
+    assert "iteration  best fitness  success  tokens  failed samples" in printed
+    run_dir = Path(printed.strip().splitlines()[-1].removeprefix("run folder: "))
+    assert run_dir.parent == out and (run_dir / "best_program.py").is_file()
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert len(summary["iterations"]) == 1 and summary["best"]["ok"]
+    assert summary["registered"] is None
