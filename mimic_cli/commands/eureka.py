@@ -79,10 +79,10 @@ class _Progress:
         if kind == "iteration":
             self._close()
             if self.enabled:
-                from mimic_envs.trainers.rollout_stats import make_progress
+                from tqdm.auto import tqdm
 
-                self.bar = make_progress(self.samples, f"iteration {data['iteration'] + 1}/"
-                                         f"{data['of']}")  # fmt: skip
+                desc = f"iteration {data['iteration'] + 1}/{data['of']}"
+                self.bar = tqdm(total=self.samples, desc=desc, unit="candidate")
         elif kind == "candidate" and self.bar is not None:
             settled = data["ok"] or data["retry"] >= self.max_retries
             if settled:

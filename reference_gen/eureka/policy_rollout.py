@@ -3,9 +3,10 @@
 :func:`policy_rollout` runs a deterministic policy on N robots of the batched env (one
 episode each) and stacks the env's step views into a
 :class:`~reference_gen.eureka.rollout.Rollout` of shape (T, N, ...). A robot whose episode
-ended (fell, or its time ran out) before the others is held where it was, at rest, for the
-remaining steps: the autoreset has already moved it to a new episode, which belongs to no
-rollout.
+ended (fell, or its time ran out) before the others is held where its episode ended, at rest,
+for the remaining steps: the autoreset has already moved it to a new episode, which belongs to
+no rollout. The env's step view must show the state a step ended in, before any autoreset (as
+``EurekaVecEnv.step_view()`` does).
 """
 
 from __future__ import annotations
@@ -82,15 +83,14 @@ def policy_rollout(
         done = (np.asarray(terminated) | np.asarray(truncated)) & running
         if held is None:
             held = {k: v.copy() for k, v in fresh.items()}
-        # finished robots: their last state of the episode, at rest (the view now shows the
-        # autoreset's new episode)
-        for i in np.flatnonzero(done).tolist():
-            for name in _AT_REST:
-                held[name][i] = 0.0
-        running &= ~done
+        # the view is the state the step ended in (before the autoreset), the last one of a
+        # finished episode included; from then on that robot is held there, at rest
         for name, value in fresh.items():
             held[name][running] = value[running]
         rows.append({k: v.copy() for k, v in held.items()})
+        running &= ~done
+        for name in _AT_REST:
+            held[name][done] = 0.0
         if not running.any():
             break
     arrays = {k: np.stack([r[k] for r in rows]) for k in rows[0]}

@@ -133,10 +133,10 @@ def make_recorded(
 ) -> RecordingVecEnv:
     """``gym.make_vec(eureka_id, num_envs)`` wrapped in a :class:`RecordingVecEnv`.
 
-    ``obs_mode`` (which the Mimic trainers always pass) is dropped: an ``Eureka…`` env has one
-    observation, proprioception without the reference channels. The other keyword arguments
-    (``reward=`` ...) go to the env.
+    The other keyword arguments (``reward=``, ``obs_mode=`` ...) go to the env.
     """
+    if obs_mode is not None:
+        kwargs["obs_mode"] = obs_mode
     env = gym.make_vec(
         eureka_id,
         num_envs=num_envs,

@@ -29,7 +29,7 @@ EPISODE_STEPS = 25
 class FakeEurekaVecEnv(gym.vector.VectorEnv):
     metadata: ClassVar[dict[str, Any]] = {"autoreset_mode": AutoresetMode.SAME_STEP}
 
-    def __init__(self, num_envs: int = 1, reward: str = "", num_threads: int | None = None):
+    def __init__(self, num_envs: int = 1, reward: str = "", **_: Any):
         self.num_envs = n = num_envs
         self.single_observation_space = gym.spaces.Box(-np.inf, np.inf, (3,), np.float32)
         self.single_action_space = gym.spaces.Box(-1.0, 1.0, (12,), np.float32)

@@ -9,8 +9,6 @@ is registered.
 from __future__ import annotations
 
 import json
-import sys
-import types
 from pathlib import Path
 
 import gymnasium as gym
@@ -18,6 +16,7 @@ import pytest
 from fake_eureka_env import FAKE_ID
 from test_search import PROGRAM, ScriptedClient, reply
 
+from reference_gen.eureka import registered
 from reference_gen.eureka.ppo_trainer import PPOCandidateTrainer, eureka_env_id
 from reference_gen.eureka.search import SearchConfig, run_search
 from reference_gen.eureka.training import TrainingBudget
@@ -60,41 +59,7 @@ def config(tmp_path, **kw) -> SearchConfig:
     return SearchConfig(**(base | kw))
 
 
-@pytest.fixture
-def registry(monkeypatch, tmp_path):
-    """The registered-reward module: the env's own when it exists, else a stand-in with the
-    same two functions writing into the test's MIMIC_HOME."""
-    try:
-        from reference_gen.eureka import registered
-
-        return registered
-    except ImportError:
-        pass
-    store: dict = {}
-    fake = types.ModuleType("reference_gen.eureka.registered")
-
-    def registered_reward(robot, skill):
-        return store.get((robot, skill))
-
-    def register_reward(robot, skill, source, meta, replace=False):
-        if (robot, skill) in store and not replace:
-            raise FileExistsError(f"a reward program is registered for {robot} {skill}")
-        path = tmp_path / "rewards" / f"{robot}-{skill}.py"
-        path.parent.mkdir(exist_ok=True)
-        path.write_text(source)
-        path.with_suffix(".json").write_text(json.dumps(meta))
-        store[(robot, skill)] = path
-        return path
-
-    fake.registered_reward, fake.register_reward = registered_reward, register_reward
-    monkeypatch.setitem(sys.modules, fake.__name__, fake)
-    import reference_gen.eureka as package
-
-    monkeypatch.setattr(package, "registered", fake, raising=False)
-    return fake
-
-
-def test_one_iteration_with_ppo_keeps_the_better_candidate(tmp_path, sandbox, registry):
+def test_one_iteration_with_ppo_keeps_the_better_candidate(tmp_path, sandbox):
     # iteration 1: two programs, trained in parallel; iteration 2: two replies without code,
     # so that the test sees the reflection request without training again
     client = ScriptedClient([reply(0.2), reply(0.6), "no code", "no code either"])
@@ -130,7 +95,7 @@ def test_one_iteration_with_ppo_keeps_the_better_candidate(tmp_path, sandbox, re
 
     # the best program is registered
     assert result.registered is not None and result.register_note is None
-    assert registry.registered_reward("go2", "Trot") == result.registered
+    assert registered.registered_reward("go2", "Trot") == result.registered
     assert Path(result.registered).read_text() == result.best.source
     summary = json.loads((result.run_dir / "summary.json").read_text())
     assert summary["registered"] == str(result.registered)
