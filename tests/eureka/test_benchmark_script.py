@@ -24,3 +24,21 @@ def test_eureka_reward_eval_runs(tmp_path):
     assert "go2/Trot" in out.stdout and "True" in out.stdout
     saved = json.loads(next(tmp_path.glob("eureka_reward_eval-*.json")).read_text())
     assert saved["results"][0]["same_rewards"] is True
+
+
+@pytest.mark.slow
+def test_eureka_vs_mimic_runs(tmp_path):
+    env = {**os.environ, "MIMIC_BENCH_RESULTS": str(tmp_path)}
+    out = subprocess.run(
+        [sys.executable, str(BENCH / "eureka_vs_mimic.py"), "--skills", "Trot", "--robot", "go2",
+         "--budget-min", "0.05", "--samples", "1", "--iterations", "1", "--n-envs", "4",
+         "--rollout-robots", "1", "--out", str(tmp_path / "runs")],
+        capture_output=True, text=True, env=env, cwd=BENCH, timeout=400,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "go2 Trot" in out.stdout and "CPU-hours" in out.stdout
+    saved = json.loads(next(tmp_path.glob("eureka_vs_mimic-*.json")).read_text())
+    row = saved["results"]["skills"]["Trot"]
+    assert row["mimic"]["env_steps"] > 0 and row["eureka"]["candidates"] == 1
+    assert row["eureka"]["fitness"] is not None and "value" in row["mimic"]["fitness"]
+    assert next(tmp_path.glob("eureka_vs_mimic-*.png")).is_file()

@@ -1,0 +1,267 @@
+"""MimicAgent vs Eureka: the paper's "Compute and Token Comparison" and the task fitness F.
+
+For every skill of ``--skills``, in one run, this script
+
+1. trains a MimicAgent policy: ``sb3-ppo`` on ``Mimic{Robot}-{Skill}-v0`` (the reference from
+   the registry) for ``--budget-min`` minutes of wall clock (the CPU budget per policy);
+2. runs a Eureka search (``--samples`` K x ``--iterations`` N candidates, PPO on
+   ``Eureka{Robot}-{Skill}-v0``) whose candidates together get the env steps the MimicAgent
+   policy trained for (each ``steps // (K N)``, at least ``--min-candidate-steps``);
+3. rolls both final policies out the same way (``--rollout-robots`` robots, one episode each,
+   from the start of the skill, the same seed) and scores them with the skill's task fitness F;
+
+and reports, per skill and averaged, the paper's table rows for both methods: parallel envs,
+PPO iterations, wall clock, CPU-hours (process CPU time of this script and its finished
+children, from ``getrusage``), LLM tokens (MimicAgent: those its reference's generation used,
+from the reference's metadata; Eureka: the search's), plus env steps trained and F. Writes
+JSON to ``benchmarks/results/`` and a plot next to it. Every figure comes from this run. The
+offline backend (default) serves the hand-written rewards with scripted variations and uses
+no tokens; ``--backend anthropic`` uses the LLM.
+
+    python benchmarks/eureka_vs_mimic.py [--skills Trot,FrontFlip] [--robot go2w]
+        [--budget-min 10] [--samples 16] [--iterations 5] [--backend offline]
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import resource
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from _common import parse_args, save_results
+
+
+@dataclass
+class Args:
+    skills: str = "Trot,FrontFlip"
+    """Comma-separated built-in skills."""
+    robot: str = "go2w"
+    """go2 or go2w."""
+    budget_min: float = 10.0
+    """Wall-clock training budget of each MimicAgent policy, minutes."""
+    samples: int = 16
+    """Eureka's K, candidates per iteration."""
+    iterations: int = 5
+    """Eureka's N, iterations."""
+    n_envs: int = 16
+    """Robots simulated together in every PPO run (both methods)."""
+    workers: int = 0
+    """Eureka candidates trained at once (0: the usable cores)."""
+    min_candidate_steps: int = 256
+    """Fewest env steps a Eureka candidate trains for."""
+    backend: str = "offline"
+    """Eureka's reward writer: offline or anthropic."""
+    rollout_robots: int = 4
+    """Robots in each final policy's scoring rollout."""
+    seed: int = 0
+    """Training and rollout seed."""
+    out: str = ""
+    """Folder of the training runs (default: a temporary folder)."""
+
+
+def cpu_seconds() -> float:
+    """User + system CPU time of this process and its finished children, s."""
+    total = 0.0
+    for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN):
+        ru = resource.getrusage(who)
+        total += ru.ru_utime + ru.ru_stime
+    return total
+
+
+def fmt_wall(seconds: float) -> str:
+    m, s = divmod(round(seconds), 60)
+    h, m = divmod(m, 60)
+    return f"{h} h {m:02d} min" if h else f"{m} min {s:02d} s"
+
+
+def run_mimic(args: Args, skill: str, out: Path) -> dict[str, Any]:
+    """Train the MimicAgent policy for the budget and score it with F."""
+    from mimic_envs import references
+    from mimic_envs.trainers import get_trainer, load_policy
+    from reference_gen.eureka.fitness import evaluate_fitness
+    from reference_gen.eureka.mimic_rollout import mimic_policy_rollout
+
+    env_id = references.env_id(args.robot, skill)
+    ref = references.load(args.robot, skill)
+    tokens = int(((ref.meta or {}).get("tokens") or {}).get("total") or 0)
+    trainer = get_trainer("sb3-ppo")
+    cfg = trainer.make_config(
+        env_id,
+        {"time_budget_s": args.budget_min * 60, "checkpoint_every": 0, "n_envs": args.n_envs},
+    )
+    cpu0, t0 = cpu_seconds(), time.perf_counter()
+    run = trainer.train(env_id, cfg, out, seed=args.seed, steps=10**9, progress=False)
+    wall, cpu = time.perf_counter() - t0, cpu_seconds() - cpu0
+    rollout = mimic_policy_rollout(
+        load_policy(run.policy_dir), env_id, robots=args.rollout_robots, seed=args.seed + 10_000
+    )
+    fit = evaluate_fitness(rollout, skill)
+    return {
+        "env_id": env_id,
+        "parallel_envs": cfg.n_envs,
+        "ppo_iterations": max(1, round(run.env_steps / (cfg.n_steps * cfg.n_envs))),
+        "env_steps": run.env_steps,
+        "wall_s": wall,
+        "cpu_hours": cpu / 3600,
+        "llm_tokens": tokens,
+        "tokens_source": f"reference metadata ({(ref.meta or {}).get('generator', '?')})",
+        "fitness": fit.to_dict(),
+    }
+
+
+def run_eureka(args: Args, skill: str, total_steps: int, out: Path) -> dict[str, Any]:
+    """The Eureka search with ``total_steps`` env steps over all its candidates."""
+    from mimic_envs.envs.physics import usable_cores
+    from reference_gen.eureka.offline_writer import OfflineRewardWriter
+    from reference_gen.eureka.ppo_trainer import PPOCandidateTrainer, eureka_env_id
+    from reference_gen.eureka.search import SearchConfig, run_search
+    from reference_gen.eureka.training import TrainingBudget
+    from reference_gen.llm import make_client
+
+    k, n = args.samples, args.iterations
+    per = max(args.min_candidate_steps, total_steps // (k * n))
+    workers = args.workers or max(1, min(k, usable_cores()))
+    config = SearchConfig(
+        robot=args.robot,
+        skill=skill,
+        samples=k,
+        iterations=n,
+        budget=TrainingBudget(env_steps=per, seed=args.seed),
+        workers=workers,
+        out_dir=out,
+    )
+    trainer = PPOCandidateTrainer(
+        args.robot, skill, n_envs=args.n_envs, workers=workers,
+        rollout_robots=args.rollout_robots,
+    )  # fmt: skip
+    client = OfflineRewardWriter() if args.backend == "offline" else make_client("anthropic")
+    cpu0, t0 = cpu_seconds(), time.perf_counter()
+    result = run_search(config, client, trainer)
+    wall, cpu = time.perf_counter() - t0, cpu_seconds() - cpu0
+    trained = [c for it in result.iterations for c in it.candidates if c.training is not None]
+    best = result.best
+    return {
+        "env_id": eureka_env_id(args.robot, skill),
+        "parallel_envs": args.n_envs,
+        "candidates_at_once": workers,
+        "candidates": sum(len(it.candidates) for it in result.iterations),
+        "failed": sum(it.failed for it in result.iterations),
+        "steps_per_candidate": per,
+        "ppo_iterations": sum(int(c.training.info.get("ppo_iterations") or 0) for c in trained),
+        "env_steps": sum(c.training.env_steps for c in trained),
+        "wall_s": wall,
+        "cpu_hours": cpu / 3600,
+        "llm_tokens": int(result.tokens["total"]),
+        "tokens_source": f"search ({args.backend} backend)",
+        "fitness": None if best is None or best.fitness is None else best.fitness.to_dict(),
+        "best_iterations": [row["best_fitness"] for row in result.table()],
+        "run_dir": str(result.run_dir),
+    }
+
+
+ROWS = (
+    ("Parallel envs", "parallel_envs", "{:,.0f}"),
+    ("PPO iterations", "ppo_iterations", "{:,.0f}"),
+    ("Env steps", "env_steps", "{:,.0f}"),
+    ("Wall clock", "wall_s", None),
+    ("CPU-hours", "cpu_hours", "{:.3f}"),
+    ("LLM tokens", "llm_tokens", "{:,.0f}"),
+)
+
+
+def table(eureka: dict[str, Any], mimic: dict[str, Any], title: str) -> str:
+    from reference_gen.text_table import text_table
+
+    cells = [(title, "Eureka", "MimicAgent")]
+    for label, key, spec in ROWS:
+        cell = [fmt_wall(d[key]) if spec is None else spec.format(d[key]) for d in (eureka, mimic)]
+        cells.append((label, *cell))
+    for label, part in (("Task fitness F", "value"), ("F success", "success")):
+        row = []
+        for d in (eureka, mimic):
+            f = d.get("fitness")
+            row.append("-" if f is None else (f"{f[part]:.4f}" if part == "value" else
+                                              ("yes" if f[part] else "no")))  # fmt: skip
+        cells.append((label, *row))
+    return text_table(cells)
+
+
+def average(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {k: sum(r[k] for r in rows) / len(rows) for _, k, _ in ROWS}
+    fits = [r["fitness"]["value"] for r in rows if r.get("fitness")]
+    succ = [r["fitness"]["success"] for r in rows if r.get("fitness")]
+    out["fitness"] = (
+        {"value": sum(fits) / len(fits), "success": all(succ)} if len(fits) == len(rows) else None
+    )
+    return out
+
+
+def save_plot(path: Path, skills: list[str], per_skill: dict[str, Any]) -> Path | None:
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return None
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.6))
+    panels = (
+        ("task fitness F", lambda d: (d.get("fitness") or {}).get("value", 0.0)),
+        ("CPU-hours", lambda d: d["cpu_hours"]),
+        ("LLM tokens", lambda d: d["llm_tokens"]),
+    )
+    x = range(len(skills))
+    for ax, (name, get) in zip(axes, panels, strict=True):
+        for j, method in enumerate(("eureka", "mimic")):
+            values = [get(per_skill[s][method]) for s in skills]
+            ax.bar([i + 0.38 * (j - 0.5) for i in x], values, width=0.38,
+                   label="Eureka" if method == "eureka" else "MimicAgent")  # fmt: skip
+        ax.set_xticks(list(x), skills)
+        ax.set_title(name)
+    axes[0].legend()
+    fig.suptitle("MimicAgent vs Eureka (same env-step budget per skill)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def main() -> None:
+    args = parse_args(Args, __doc__)
+    import mimic_envs  # noqa: F401  (registers the ids)
+    from mimic_envs.robots import normalize_name
+
+    args = dataclasses.replace(args, robot=normalize_name(args.robot))
+    skills = [s.strip() for s in args.skills.split(",") if s.strip()]
+    out = Path(args.out or tempfile.mkdtemp(prefix="eureka_vs_mimic-"))
+    per_skill: dict[str, Any] = {}
+    for skill in skills:
+        print(f"[{skill}] MimicAgent: sb3-ppo for {args.budget_min:g} min ...", flush=True)
+        mimic = run_mimic(args, skill, out / "mimic" / skill)
+        print(
+            f"[{skill}] Eureka: {args.samples} x {args.iterations} candidates sharing "
+            f"{mimic['env_steps']:,} env steps ...",
+            flush=True,
+        )
+        eureka = run_eureka(args, skill, mimic["env_steps"], out / "eureka")
+        per_skill[skill] = {"mimic": mimic, "eureka": eureka}
+        print(table(eureka, mimic, f"{args.robot} {skill}") + "\n", flush=True)
+    avg = {m: average([per_skill[s][m] for s in skills]) for m in ("eureka", "mimic")}
+    print(table(avg["eureka"], avg["mimic"], f"average over {len(skills)} skill(s)"))
+    print(
+        "CPU-hours: CPU time of this script and its children (getrusage); the machine may be "
+        f"shared. Eureka's reward writer: {args.backend}."
+    )
+    path = save_results(
+        "eureka_vs_mimic", dataclasses.asdict(args), {"skills": per_skill, "average": avg}
+    )
+    plot = save_plot(path.with_suffix(".png"), skills, per_skill)
+    print(f"results: {path}" + (f"\nplot: {plot}" if plot else ""))
+
+
+if __name__ == "__main__":
+    main()
