@@ -18,6 +18,10 @@ module                      job
 ``human_rewards``           the hand-written reward of every built-in skill (``rewards/``)
 ``fitness``                 the task fitness function of every built-in skill
 ``training``                :class:`CandidateTraining`, what a trainer hands back
+``ppo_trainer``             :class:`PPOCandidateTrainer`, PPO per candidate in a child process
+``training_recorder``       per-checkpoint episode return and component means while training
+``policy_rollout``          a trained policy's rollout from an env's step views, for F
+``mimic_rollout``           the same for a MimicAgent policy on a Mimic env (the benchmark)
 ``reflection``              the reward-reflection text
 ``reward_writer``           the ``ROLE: reward_writer`` requests and reply parsing
 ``offline_writer``          :class:`OfflineRewardWriter`, the no-LLM reward writer
@@ -29,6 +33,7 @@ module                      job
 from reference_gen.eureka.fitness import FITNESS, Fitness, evaluate_fitness, fitness_function
 from reference_gen.eureka.human_rewards import human_reward, human_reward_skills
 from reference_gen.eureka.offline_writer import OfflineRewardWriter
+from reference_gen.eureka.ppo_trainer import PPOCandidateTrainer
 from reference_gen.eureka.replay import reference_replay, replay_pair, standing_still
 from reference_gen.eureka.reward_program import RewardProgramError, static_problems
 from reference_gen.eureka.reward_runner import (
@@ -50,6 +55,7 @@ __all__ = [
     "ComponentStats",
     "Fitness",
     "OfflineRewardWriter",
+    "PPOCandidateTrainer",
     "RewardProgramError",
     "RewardRunner",
     "Rollout",

@@ -1,12 +1,11 @@
 """What training one reward candidate produced, and the trainer interface the search calls.
 
 The search (:mod:`reference_gen.eureka.search`) does not train policies itself: it calls a
-:class:`CandidateTrainer`, ``train_candidate(program_source, budget) -> CandidateTraining``.
-Tests plug in a fake. No PPO trainer exists yet: it needs the ``Eureka…`` envs, which are
-not built. A trainer records, at checkpoints
-during training, the mean episode return and the mean per-step value of every reward component
-(Eureka's reward reflection reports on them), and hands back a rollout of the final policy
-for the task fitness function. A trainer reports a reward program that fails during training
+:class:`CandidateTrainer`, ``train_candidate(program_source, budget) -> CandidateTraining``:
+:class:`~reference_gen.eureka.ppo_trainer.PPOCandidateTrainer` (PPO on the ``Eureka…`` env),
+or a fake in tests. A trainer records, at checkpoints during training, the mean episode return
+and the mean per-step value of every reward component (Eureka's reward reflection reports on
+them), and hands back a rollout of the final policy for the task fitness function. A trainer reports a reward program that fails during training
 by raising :class:`~reference_gen.eureka.reward_program.RewardProgramError`; any other
 exception is a training failure. Both end only that candidate.
 """
