@@ -5,9 +5,10 @@ The search (:mod:`reference_gen.eureka.search`) does not train policies itself: 
 :class:`~reference_gen.eureka.ppo_trainer.PPOCandidateTrainer` (PPO on the ``Eureka…`` env),
 or a fake in tests. A trainer records, at checkpoints during training, the mean episode return
 and the mean per-step value of every reward component (Eureka's reward reflection reports on
-them), and hands back a rollout of the final policy for the task fitness function. A trainer reports a reward program that fails during training
-by raising :class:`~reference_gen.eureka.reward_program.RewardProgramError`; any other
-exception is a training failure. Both end only that candidate.
+them), and hands back a rollout of the final policy for the task fitness function. A trainer
+reports a reward program that fails during training by raising
+:class:`~reference_gen.eureka.reward_program.RewardProgramError`; any other exception is a
+training failure. Both end only that candidate.
 """
 
 from __future__ import annotations

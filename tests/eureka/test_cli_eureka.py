@@ -5,12 +5,10 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import gymnasium as gym
 import pytest
-from fake_eureka_env import FAKE_ID
 
 from mimic_cli.main import main
-from reference_gen.eureka import ppo_trainer
+from reference_gen.eureka import ppo_trainer, registered
 
 
 def one_error_line(capsys) -> str:
@@ -19,14 +17,6 @@ def one_error_line(capsys) -> str:
     assert len(err.splitlines()) == 1, err
     assert err.startswith("error: ")
     return err
-
-
-@pytest.fixture
-def fake_env(monkeypatch):
-    """``Eureka{Robot}-{Skill}-v0`` resolved to the point-robot stand-in env."""
-    fake = f"fake_eureka_env:{FAKE_ID}"  # importable in the training child too
-    monkeypatch.setattr(ppo_trainer, "eureka_env_id", lambda robot, skill: fake)
-    assert FAKE_ID in gym.registry
 
 
 @pytest.mark.parametrize(
@@ -63,11 +53,11 @@ def test_a_missing_env_is_one_line(capsys, monkeypatch, tmp_path):
 
 
 @pytest.mark.slow
-def test_an_offline_run_goes_end_to_end(capsys, fake_env, tmp_path):
+def test_an_offline_run_goes_end_to_end(capsys, tmp_path):
     out = tmp_path / "runs"
     args = ["eureka", "Trot", "--robot", "go2", "--backend", "offline", "--samples", "2",
             "--iterations", "1", "--train-steps", "200", "--n-envs", "4", "--workers", "2",
-            "--out", str(out), "--no-progress", "--no-register"]  # fmt: skip
+            "--out", str(out), "--no-progress"]  # fmt: skip
     assert main(args) == 0
     printed = capsys.readouterr().out
     assert "serves the built-in hand-written reward programs with scripted weight" in printed
@@ -76,4 +66,5 @@ def test_an_offline_run_goes_end_to_end(capsys, fake_env, tmp_path):
     assert run_dir.parent == out and (run_dir / "best_program.py").is_file()
     summary = json.loads((run_dir / "summary.json").read_text())
     assert len(summary["iterations"]) == 1 and summary["best"]["ok"]
-    assert summary["registered"] is None
+    assert summary["registered"] == str(registered.registered_reward("go2", "Trot"))
+    assert f"registered: {summary['registered']} (EurekaGo2-Trot-v0 uses it" in printed
