@@ -42,3 +42,18 @@ def test_eureka_vs_mimic_runs(tmp_path):
     assert row["mimic"]["env_steps"] > 0 and row["eureka"]["candidates"] == 1
     assert row["eureka"]["fitness"] is not None and "value" in row["mimic"]["fitness"]
     assert next(tmp_path.glob("eureka_vs_mimic-*.png")).is_file()
+
+
+@pytest.mark.slow
+def test_eureka_env_steps_runs(tmp_path):
+    env = {**os.environ, "MIMIC_BENCH_RESULTS": str(tmp_path)}
+    out = subprocess.run(
+        [sys.executable, str(BENCH / "eureka_env_steps.py"), "--num-envs", "1,2", "--steps", "5",
+         "--repeats", "1", "--skill", "go2/Trot"],
+        capture_output=True, text=True, env=env, cwd=BENCH, timeout=300,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "EurekaVecEnv" in out.stdout
+    rows = json.loads(next(tmp_path.glob("eureka_env_steps-*.json")).read_text())["results"]
+    assert [r["num_envs"] for r in rows] == [1, 2]
+    assert all(r["reward_calls_per_step"] == 1.0 for r in rows)
