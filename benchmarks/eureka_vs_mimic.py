@@ -6,7 +6,8 @@ For every skill of ``--skills``, in one run, this script
    the registry) for ``--budget-min`` minutes of wall clock (the CPU budget per policy);
 2. runs a Eureka search (``--samples`` K x ``--iterations`` N candidates, PPO on
    ``Eureka{Robot}-{Skill}-v0``) whose candidates together get the env steps the MimicAgent
-   policy trained for (each ``steps // (K N)``, at least ``--min-candidate-steps``);
+   policy trained for (each ``steps // (K N)`` rounded to whole PPO rollouts, at least
+   ``--min-candidate-steps``);
 3. rolls both final policies out the same way (``--rollout-robots`` robots, one episode each,
    from the start of the skill, the same seed) and scores them with the skill's task fitness F;
 
@@ -113,6 +114,19 @@ def run_mimic(args: Args, skill: str, out: Path) -> dict[str, Any]:
     }
 
 
+def candidate_steps(share: int, args: Args) -> int:
+    """A candidate's env steps: its share rounded to whole PPO rollouts (sb3-ppo trains whole
+    rollouts of ``n_steps x n_envs``, so this keeps the search's total nearest the budget), at
+    least ``--min-candidate-steps``."""
+    from mimic_envs.trainers import get_trainer
+
+    n_steps = get_trainer("sb3-ppo").make_config("EurekaGo2-Trot-v0").n_steps
+    rollout = n_steps * args.n_envs
+    if share >= rollout:
+        share = round(share / rollout) * rollout
+    return max(args.min_candidate_steps, share)
+
+
 def run_eureka(args: Args, skill: str, total_steps: int, out: Path) -> dict[str, Any]:
     """The Eureka search with ``total_steps`` env steps over all its candidates."""
     from mimic_envs.envs.physics import usable_cores
@@ -123,7 +137,7 @@ def run_eureka(args: Args, skill: str, total_steps: int, out: Path) -> dict[str,
     from reference_gen.llm import make_client
 
     k, n = args.samples, args.iterations
-    per = max(args.min_candidate_steps, total_steps // (k * n))
+    per = candidate_steps(total_steps // (k * n), args)
     workers = args.workers or max(1, min(k, usable_cores()))
     config = SearchConfig(
         robot=args.robot,
