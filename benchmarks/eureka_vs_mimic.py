@@ -12,12 +12,12 @@ For every skill of ``--skills``, in one run, this script
    from the start of the skill, the same seed) and scores them with the skill's task fitness F;
 
 and reports, per skill and averaged, the paper's table rows for both methods: parallel envs,
-PPO iterations, wall clock, CPU-hours (process CPU time of this script and its finished
-children, from ``getrusage``), LLM tokens (MimicAgent: those its reference's generation used,
-from the reference's metadata; Eureka: the search's), plus env steps trained and F. Writes
-JSON to ``benchmarks/results/`` and a plot next to it. Every figure comes from this run. The
-offline backend (default) serves the hand-written rewards with scripted variations and uses
-no tokens; ``--backend anthropic`` uses the LLM.
+PPO iterations (all candidates together, and per trained policy), wall clock, CPU-hours
+(process CPU time of this script and its finished children, from ``getrusage``), LLM tokens
+(MimicAgent: those its reference's generation used, from the reference's metadata; Eureka: the
+search's), plus env steps trained and F. Writes JSON to ``benchmarks/results/`` and a plot next
+to it. Every figure comes from this run. The offline backend (default) serves the hand-written
+rewards with scripted variations and uses no tokens; ``--backend anthropic`` uses the LLM.
 
     python benchmarks/eureka_vs_mimic.py [--skills Trot,FrontFlip] [--robot go2w]
         [--budget-min 10] [--samples 16] [--iterations 5] [--backend offline]
@@ -101,10 +101,12 @@ def run_mimic(args: Args, skill: str, out: Path) -> dict[str, Any]:
         load_policy(run.policy_dir), env_id, robots=args.rollout_robots, seed=args.seed + 10_000
     )
     fit = evaluate_fitness(rollout, skill)
+    iters = max(1, round(run.env_steps / (cfg.n_steps * cfg.n_envs)))
     return {
         "env_id": env_id,
         "parallel_envs": cfg.n_envs,
-        "ppo_iterations": max(1, round(run.env_steps / (cfg.n_steps * cfg.n_envs))),
+        "ppo_iterations": iters,
+        "ppo_iterations_per_policy": iters,
         "env_steps": run.env_steps,
         "wall_s": wall,
         "cpu_hours": cpu / 3600,
@@ -157,6 +159,7 @@ def run_eureka(args: Args, skill: str, total_steps: int, out: Path) -> dict[str,
     result = run_search(config, client, trainer)
     wall, cpu = time.perf_counter() - t0, cpu_seconds() - cpu0
     trained = [c for it in result.iterations for c in it.candidates if c.training is not None]
+    iters = sum(int(c.training.info.get("ppo_iterations") or 0) for c in trained)
     best = result.best
     return {
         "env_id": eureka_env_id(args.robot, skill),
@@ -165,7 +168,8 @@ def run_eureka(args: Args, skill: str, total_steps: int, out: Path) -> dict[str,
         "candidates": sum(len(it.candidates) for it in result.iterations),
         "failed": sum(it.failed for it in result.iterations),
         "steps_per_candidate": per,
-        "ppo_iterations": sum(int(c.training.info.get("ppo_iterations") or 0) for c in trained),
+        "ppo_iterations": iters,
+        "ppo_iterations_per_policy": iters / max(1, len(trained)),
         "env_steps": sum(c.training.env_steps for c in trained),
         "wall_s": wall,
         "cpu_hours": cpu / 3600,
@@ -180,6 +184,7 @@ def run_eureka(args: Args, skill: str, total_steps: int, out: Path) -> dict[str,
 ROWS = (
     ("Parallel envs", "parallel_envs", "{:,.0f}"),
     ("PPO iterations", "ppo_iterations", "{:,.0f}"),
+    ("PPO iterations / policy", "ppo_iterations_per_policy", "{:,.1f}"),
     ("Env steps", "env_steps", "{:,.0f}"),
     ("Wall clock", "wall_s", None),
     ("CPU-hours", "cpu_hours", "{:.3f}"),

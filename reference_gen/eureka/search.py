@@ -337,9 +337,12 @@ def _register_best(result: SearchResult, model: str) -> tuple[Path | None, str |
         "tokens": result.tokens,
         "budget_env_steps": config.budget.env_steps,
     }
-    path = registered.register_reward(
-        config.robot, config.skill, best.source, meta, replace=existing is not None
-    )
+    try:
+        path = registered.register_reward(
+            config.robot, config.skill, best.source, meta, replace=existing is not None
+        )
+    except OSError as exc:  # the search's results stay in the run folder either way
+        return None, f"could not register the best program: {exc}"
     return Path(path), None
 
 
