@@ -4,9 +4,10 @@ What is left out, and why, is marked in the README itself with an HTML comment o
 above the block (invisible when rendered):
 
 * ``<!-- readme-test: skip (reason) -->`` — the Quick-start line (it installs packages and
-  ends in ``mimic demo``, which ``tests/test_demo.py`` runs end to end), the API-key block and the
+  ends in ``mimic demo``, which ``tests/test_demo.py`` runs end to end), the API-key block, the
   ``mimic keyframe`` / ``mimic view`` servers (which run until stopped; ``tests/ui`` starts
-  them and drives them in a real browser);
+  them and drives them in a real browser) and the ``mimic eureka`` search (it trains PPO;
+  ``tests/eureka/test_cli_eureka.py`` runs it end to end);
 * ``<!-- test-command: ... -->`` — the test suite's own command (it would run this test).
 
 The one change made to the blocks that run: the long jobs get tiny budgets (:data:`TINY`):
@@ -70,8 +71,9 @@ def shrink(line: str) -> str:
 def test_readme_blocks_are_found():
     blocks = readme_blocks()
     skipped = [b for b in blocks if b[3]]
-    # install, test command, API key, and the browser servers (tests/ui drives those)
-    assert len(skipped) == 4, [b[0] for b in skipped]
+    # install, test command, API key, the browser servers (tests/ui drives those) and the
+    # Eureka search (tests/eureka/test_cli_eureka.py runs it)
+    assert len(skipped) == 5, [b[0] for b in skipped]
     assert any("ANTHROPIC_API_KEY" in b[2] for b in skipped)
     assert any(b[2].startswith("mimic keyframe") for b in skipped)
     assert sum(not b[3] for b in blocks) >= 5

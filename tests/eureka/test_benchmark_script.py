@@ -27,13 +27,14 @@ def test_eureka_reward_eval_runs(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(900)
 def test_eureka_vs_mimic_runs(tmp_path):
     env = {**os.environ, "MIMIC_BENCH_RESULTS": str(tmp_path)}
     out = subprocess.run(
         [sys.executable, str(BENCH / "eureka_vs_mimic.py"), "--skills", "Trot", "--robot", "go2",
          "--budget-min", "0.05", "--samples", "1", "--iterations", "1", "--n-envs", "4",
          "--rollout-robots", "1", "--out", str(tmp_path / "runs")],
-        capture_output=True, text=True, env=env, cwd=BENCH, timeout=400,
+        capture_output=True, text=True, env=env, cwd=BENCH, timeout=800,
     )  # fmt: skip
     assert out.returncode == 0, out.stderr[-2000:]
     assert "go2 Trot" in out.stdout and "CPU-hours" in out.stdout

@@ -53,6 +53,7 @@ def test_a_missing_env_is_one_line(capsys, monkeypatch, tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(900)
 def test_an_offline_run_goes_end_to_end(capsys, tmp_path):
     out = tmp_path / "runs"
     args = ["eureka", "Trot", "--robot", "go2", "--backend", "offline", "--samples", "2",

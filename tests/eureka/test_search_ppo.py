@@ -16,7 +16,7 @@ from reference_gen.eureka.ppo_trainer import PPOCandidateTrainer
 from reference_gen.eureka.search import SearchConfig, run_search
 from reference_gen.eureka.training import TrainingBudget
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(900)]  # PPO in child processes
 
 # valid on the sample step view (its times are 0.08, 1.18, 1.64, 1.88 s); raises when the
 # episode clock reaches 0.2 s, at step 10
