@@ -132,11 +132,11 @@ def candidate_steps(share: int, args: Args) -> int:
 def run_eureka(args: Args, skill: str, total_steps: int, out: Path) -> dict[str, Any]:
     """The Eureka search with ``total_steps`` env steps over all its candidates."""
     from mimic_envs.envs.physics import usable_cores
+    from reference_gen.agents.llm import make_client
     from reference_gen.eureka.offline_writer import OfflineRewardWriter
     from reference_gen.eureka.ppo_trainer import PPOCandidateTrainer, eureka_env_id
     from reference_gen.eureka.search import SearchConfig, run_search
     from reference_gen.eureka.training import TrainingBudget
-    from reference_gen.llm import make_client
 
     k, n = args.samples, args.iterations
     per = candidate_steps(total_steps // (k * n), args)

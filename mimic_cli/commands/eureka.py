@@ -140,7 +140,7 @@ def run(args: argparse.Namespace) -> int:
         client: Any = OfflineRewardWriter()
         print(OFFLINE_NOTE)
     else:
-        from reference_gen.llm import make_client
+        from reference_gen.agents.llm import make_client
 
         client = make_client("anthropic")  # a missing API key: one line naming the fix
     env_id = eureka_env_id(robot, args.skill)

@@ -21,7 +21,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from mimic_envs.files import write_json_atomic
+from mimic_envs.ground.files import write_json_atomic
 
 __all__ = ["RECORDED_ID", "CheckpointRecord", "RecordingVecEnv", "make_recorded", "read_records"]
 
