@@ -25,6 +25,10 @@ module                      job
 ``human_rewards``           the hand-written reward of every built-in skill (``rewards/``)
 ``fitness``                 the task fitness function of every built-in skill
 ``training``                :class:`CandidateTraining`, what a trainer hands back
+``ppo_trainer``             :class:`PPOCandidateTrainer`, PPO per candidate in a child process
+``training_recorder``       per-checkpoint episode return and component means while training
+``policy_rollout``          a trained policy's rollout from an env's step views, for F
+``mimic_rollout``           the same for a MimicAgent policy on a Mimic env (the benchmark)
 ``reflection``              the reward-reflection text
 ``reward_writer``           the ``ROLE: reward_writer`` requests and reply parsing
 ``offline_writer``          :class:`OfflineRewardWriter`, the no-LLM reward writer
@@ -36,6 +40,7 @@ module                      job
 from reference_gen.eureka.fitness import FITNESS, Fitness, evaluate_fitness, fitness_function
 from reference_gen.eureka.human_rewards import human_reward, human_reward_skills
 from reference_gen.eureka.offline_writer import OfflineRewardWriter
+from reference_gen.eureka.ppo_trainer import PPOCandidateTrainer
 from reference_gen.eureka.registered import register_reward, registered_reward
 from reference_gen.eureka.replay import reference_replay, replay_pair, standing_still
 from reference_gen.eureka.reward_program import RewardProgramError, static_problems
@@ -60,6 +65,7 @@ __all__ = [
     "Fitness",
     "IsolatedRewardRunner",
     "OfflineRewardWriter",
+    "PPOCandidateTrainer",
     "RewardProgramError",
     "RewardRunner",
     "Rollout",
