@@ -48,7 +48,7 @@ class Args:
     """Eureka's K, candidates per iteration."""
     iterations: int = 5
     """Eureka's N, iterations."""
-    n_envs: int = 16
+    num_envs: int = 16
     """Robots simulated together in every PPO run (both methods)."""
     workers: int = 0
     """Eureka candidates trained at once (0: the usable cores)."""
@@ -92,7 +92,7 @@ def run_mimic(args: Args, skill: str, out: Path) -> dict[str, Any]:
     trainer = get_trainer("sb3-ppo")
     cfg = trainer.make_config(
         env_id,
-        {"time_budget_s": args.budget_min * 60, "checkpoint_every": 0, "n_envs": args.n_envs},
+        {"time_budget_s": args.budget_min * 60, "checkpoint_every": 0, "num_envs": args.num_envs},
     )
     cpu0, t0 = cpu_seconds(), time.perf_counter()
     run = trainer.train(env_id, cfg, out, seed=args.seed, steps=10**9, progress=False)
@@ -101,10 +101,10 @@ def run_mimic(args: Args, skill: str, out: Path) -> dict[str, Any]:
         load_policy(run.policy_dir), env_id, robots=args.rollout_robots, seed=args.seed + 10_000
     )
     fit = evaluate_fitness(rollout, skill)
-    iters = max(1, round(run.env_steps / (cfg.n_steps * cfg.n_envs)))
+    iters = max(1, round(run.env_steps / (cfg.num_steps * cfg.num_envs)))
     return {
         "env_id": env_id,
-        "parallel_envs": cfg.n_envs,
+        "parallel_envs": cfg.num_envs,
         "ppo_iterations": iters,
         "ppo_iterations_per_policy": iters,
         "env_steps": run.env_steps,
@@ -118,12 +118,12 @@ def run_mimic(args: Args, skill: str, out: Path) -> dict[str, Any]:
 
 def candidate_steps(share: int, args: Args) -> int:
     """A candidate's env steps: its share rounded to whole PPO rollouts (sb3-ppo trains whole
-    rollouts of ``n_steps x n_envs``, so this keeps the search's total nearest the budget), at
+    rollouts of ``num_steps x num_envs``, so this keeps the search's total nearest the budget), at
     least ``--min-candidate-steps``."""
     from mimic_envs.trainers import get_trainer
 
-    n_steps = get_trainer("sb3-ppo").make_config("EurekaGo2-Trot-v0").n_steps
-    rollout = n_steps * args.n_envs
+    num_steps = get_trainer("sb3-ppo").make_config("EurekaGo2-Trot-v0").num_steps
+    rollout = num_steps * args.num_envs
     if share >= rollout:
         share = round(share / rollout) * rollout
     return max(args.min_candidate_steps, share)
@@ -151,7 +151,7 @@ def run_eureka(args: Args, skill: str, total_steps: int, out: Path) -> dict[str,
         out_dir=out,
     )
     trainer = PPOCandidateTrainer(
-        args.robot, skill, n_envs=args.n_envs, workers=workers,
+        args.robot, skill, num_envs=args.num_envs, workers=workers,
         rollout_robots=args.rollout_robots,
     )  # fmt: skip
     client = OfflineRewardWriter() if args.backend == "offline" else make_client("anthropic")
@@ -163,7 +163,7 @@ def run_eureka(args: Args, skill: str, total_steps: int, out: Path) -> dict[str,
     best = result.best
     return {
         "env_id": eureka_env_id(args.robot, skill),
-        "parallel_envs": args.n_envs,
+        "parallel_envs": args.num_envs,
         "candidates_at_once": workers,
         "candidates": sum(len(it.candidates) for it in result.iterations),
         "failed": sum(it.failed for it in result.iterations),

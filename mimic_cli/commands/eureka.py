@@ -41,7 +41,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--workers", type=int, help="candidates trained at once (default: the usable cores)"
     )
-    p.add_argument("--n-envs", type=int, default=16, help="robots per candidate's PPO (16)")
+    p.add_argument("--num-envs", type=int, default=16, help="robots per candidate's PPO (16)")
     p.add_argument("--max-retries", type=int, default=1, help="resamples of a failed slot (1)")
     p.add_argument("--token-budget", type=int, default=0, help="stop after N tokens (0: none)")
     p.add_argument("--seed", type=int, default=0, help="training seed of every candidate")
@@ -58,7 +58,7 @@ def _check_args(args: argparse.Namespace) -> None:
         ("--samples", args.samples),
         ("--iterations", args.iterations),
         ("--train-steps", args.train_steps),
-        ("--n-envs", args.n_envs),
+        ("--num-envs", args.num_envs),
     ):
         if value < 1:
             raise ValueError(f"{flag} must be >= 1, got {value}")
@@ -164,11 +164,11 @@ def run(args: argparse.Namespace) -> int:
         register=not args.no_register,
         replace=args.replace,
     )
-    trainer = PPOCandidateTrainer(robot, args.skill, n_envs=args.n_envs, workers=workers)
+    trainer = PPOCandidateTrainer(robot, args.skill, num_envs=args.num_envs, workers=workers)
     print(
         f"Eureka search for {args.skill} on {robot}: {args.samples} samples x "
         f"{args.iterations} iterations, {args.train_steps:,} PPO env steps each "
-        f"({args.n_envs} parallel envs), {workers} at a time"
+        f"({args.num_envs} parallel envs), {workers} at a time"
     )
     progress = _Progress(args.samples, args.max_retries, not args.no_progress)
     result = run_search(config, client, trainer, on_event=progress)

@@ -4,7 +4,7 @@
 For one candidate it
 
 1. trains a policy with a trainer plug-in (``sb3-ppo`` by default, through the public
-   :mod:`mimic_envs.trainers` API) on ``gym.make_vec(Eureka{Robot}-{Skill}-v0, n_envs,
+   :mod:`mimic_envs.trainers` API) on ``gym.make_vec(Eureka{Robot}-{Skill}-v0, num_envs,
    reward=program)`` for the budget's env steps, the env wrapped in a
    :class:`~reference_gen.eureka.training_recorder.RecordingVecEnv` that records, at the
    budget's checkpoints, the mean episode return and every component's mean per-step value
@@ -79,10 +79,10 @@ class PPOCandidateTrainer:
         robot: registry robot name.
         skill: the skill.
         trainer: the trainer plug-in (``mimic_envs.trainers.get_trainer`` name).
-        n_envs: robots simulated together while training (Eureka's "parallel envs").
+        num_envs: robots simulated together while training (Eureka's "parallel envs").
         workers: candidates training at once (the search's ``workers``); sets each child's
             physics threads to ``usable_cores // workers``.
-        overrides: trainer config overrides (``make_config``), e.g. ``{"n_steps": 64}``.
+        overrides: trainer config overrides (``make_config``), e.g. ``{"num_steps": 64}``.
         rollout_robots: robots in the final policy's rollout (one episode each).
         work_dir: where each candidate's trainer run folder goes (``train_000/`` ...); a
             temporary folder, deleted afterwards, when None.
@@ -93,7 +93,7 @@ class PPOCandidateTrainer:
     robot: str
     skill: str
     trainer: str = "sb3-ppo"
-    n_envs: int = 16
+    num_envs: int = 16
     workers: int = 1
     overrides: dict[str, Any] = field(default_factory=dict)
     rollout_robots: int = 4
@@ -104,9 +104,9 @@ class PPOCandidateTrainer:
     _lock: Any = field(default_factory=threading.Lock, init=False, repr=False)
 
     def __post_init__(self) -> None:
-        if self.n_envs < 1 or self.workers < 1 or self.rollout_robots < 1:
+        if self.num_envs < 1 or self.workers < 1 or self.rollout_robots < 1:
             raise ValueError(
-                f"n_envs, workers and rollout_robots must be >= 1, got {self.n_envs}, "
+                f"num_envs, workers and rollout_robots must be >= 1, got {self.num_envs}, "
                 f"{self.workers}, {self.rollout_robots}"
             )
         if self.env_id is None:
@@ -135,7 +135,7 @@ class PPOCandidateTrainer:
             source=program_source,
             budget=dataclasses.asdict(budget),
             trainer=self.trainer,
-            n_envs=self.n_envs,
+            num_envs=self.num_envs,
             num_threads=self.physics_threads(),
             overrides=dict(self.overrides),
             rollout_robots=self.rollout_robots,
@@ -171,7 +171,7 @@ class _Job:
     source: str
     budget: dict[str, Any]
     trainer: str
-    n_envs: int
+    num_envs: int
     num_threads: int
     overrides: dict[str, Any]
     rollout_robots: int
@@ -203,7 +203,7 @@ def _train(job: _Job) -> CandidateTraining:
     recorded_id = f"{training_recorder.__name__}:{training_recorder.RECORDED_ID}"
     cfg = plugin.make_config(recorded_id)
     wanted = {
-        "n_envs": job.n_envs,
+        "num_envs": job.num_envs,
         "num_threads": job.num_threads,
         "vec_env": "batched",
         "checkpoint_every": 0,
@@ -257,9 +257,11 @@ def _train(job: _Job) -> CandidateTraining:
         wall_s=train_s,
         info={
             "trainer": job.trainer,
-            "n_envs": job.n_envs,
+            "num_envs": job.num_envs,
             "physics_threads": job.num_threads,
-            "ppo_iterations": _ppo_iterations(cfg, job.n_envs, budget.env_steps, result.env_steps),
+            "ppo_iterations": _ppo_iterations(
+                cfg, job.num_envs, budget.env_steps, result.env_steps
+            ),
             "episode_length": [r.episode_length for r in records],
             "episodes": [r.episodes for r in records],
             "rollout_steps": rollout.num_steps,
@@ -272,11 +274,11 @@ def _finite(x: float) -> float:
     return float(x) if math.isfinite(x) else 0.0
 
 
-def _ppo_iterations(cfg: Any, n_envs: int, budget_steps: int, trained: int) -> int | None:
-    """PPO iterations (rollout + update rounds) of the run, for a config with ``n_steps``
-    (the ``sb3-ppo`` rule: ``min(n_steps, max(8, budget // n_envs))`` steps per robot)."""
-    n_steps = getattr(cfg, "n_steps", None)
-    if not n_steps:
+def _ppo_iterations(cfg: Any, num_envs: int, budget_steps: int, trained: int) -> int | None:
+    """PPO iterations (rollout + update rounds) of the run, for a config with ``num_steps``
+    (the ``sb3-ppo`` rule: ``min(num_steps, max(8, budget // num_envs))`` steps per robot)."""
+    num_steps = getattr(cfg, "num_steps", None)
+    if not num_steps:
         return None
-    per = min(int(n_steps), max(8, budget_steps // n_envs)) * n_envs
+    per = min(int(num_steps), max(8, budget_steps // num_envs)) * num_envs
     return max(1, round(int(trained) / per))

@@ -32,7 +32,7 @@ def test_eureka_vs_mimic_runs(tmp_path):
     env = {**os.environ, "MIMIC_BENCH_RESULTS": str(tmp_path)}
     out = subprocess.run(
         [sys.executable, str(BENCH / "eureka_vs_mimic.py"), "--skills", "Trot", "--robot", "go2",
-         "--budget-min", "0.05", "--samples", "1", "--iterations", "1", "--n-envs", "4",
+         "--budget-min", "0.05", "--samples", "1", "--iterations", "1", "--num-envs", "4",
          "--rollout-robots", "1", "--out", str(tmp_path / "runs")],
         capture_output=True, text=True, env=env, cwd=BENCH, timeout=800,
     )  # fmt: skip

@@ -57,7 +57,7 @@ def test_a_missing_env_is_one_line(capsys, monkeypatch, tmp_path):
 def test_an_offline_run_goes_end_to_end(capsys, tmp_path):
     out = tmp_path / "runs"
     args = ["eureka", "Trot", "--robot", "go2", "--backend", "offline", "--samples", "2",
-            "--iterations", "1", "--train-steps", "200", "--n-envs", "4", "--workers", "2",
+            "--iterations", "1", "--train-steps", "200", "--num-envs", "4", "--workers", "2",
             "--out", str(out), "--no-progress"]  # fmt: skip
     assert main(args) == 0
     printed = capsys.readouterr().out

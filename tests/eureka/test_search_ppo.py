@@ -50,7 +50,7 @@ def test_one_iteration_with_ppo_on_the_eureka_env(tmp_path, sandbox):
         register=True,
     )
     trainer = PPOCandidateTrainer(
-        "go2", "Trot", n_envs=4, workers=2, rollout_robots=2, work_dir=tmp_path / "train"
+        "go2", "Trot", num_envs=4, workers=2, rollout_robots=2, work_dir=tmp_path / "train"
     )
     result = run_search(config, client, trainer, sandbox=sandbox)
 
@@ -64,7 +64,7 @@ def test_one_iteration_with_ppo_on_the_eureka_env(tmp_path, sandbox):
         assert len(t.checkpoints) == 2 and t.checkpoints[-1] >= 256
         assert set(t.components) == {"speed", "upright"}
         assert t.final_rollout.num_robots == 2 and t.final_rollout.label == "policy"
-        assert t.info["trainer"] == "sb3-ppo" and t.info["n_envs"] == 4
+        assert t.info["trainer"] == "sb3-ppo" and t.info["num_envs"] == 4
         assert Path(t.info["run_dir"], "policy", "policy.json").is_file()
 
     # the program that raises mid-training fails alone, with a structured error

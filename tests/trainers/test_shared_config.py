@@ -54,7 +54,7 @@ def test_ppo_trainers_take_the_same_keys():
     assert shared <= keys[0] and shared <= keys[1]
     # what one has beyond the shared set is a library knob, not a PPO hyperparameter
     assert keys[0] - shared == set()
-    assert keys[1] - shared == {"num_workers", "obs_norm_steps"}
+    assert keys[1] - shared == {"num_workers", "obs_norm_steps", "backend"}
 
 
 @pytest.mark.parametrize("name", [*PPO_TRAINERS, "dagger"])
