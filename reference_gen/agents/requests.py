@@ -54,6 +54,7 @@ from reference_gen.agents.unit_test_rules import (
     contact_cm,
     contact_rule,
     contract_rules,
+    planted_speed,
     unit_test_rows,
 )
 from reference_gen.library.taxonomy import CATEGORIES
@@ -220,6 +221,7 @@ def _shared(spec: RobotSpec, config: str, skill_tests: str | None) -> dict[str, 
             load_prompt("program_contract"),
             contact_rule=contact_rule(),
             contact_cm=contact_cm(),
+            planted=planted_speed(),
             checked_rules=contract_rules(spec, config),
         ).strip(),
         "unit_tests": unit_test_context(spec, config, skill_tests),

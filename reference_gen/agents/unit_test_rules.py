@@ -115,6 +115,11 @@ def contact_cm(settings: UnitTestSettings | None = None) -> str:
     return f"{(settings or UnitTestSettings()).contact_tolerance * 100:.1f}"
 
 
+def planted_speed(settings: UnitTestSettings | None = None) -> str:
+    """The planted-speed bound in m/s as the prompts print it (``"0.1"`` by default)."""
+    return f"{(settings or UnitTestSettings()).planted_speed:g}"
+
+
 def contact_rule(settings: UnitTestSettings | None = None) -> str:
     """The contact-flag rule in one sentence (how every reference marks its contacts)."""
     s = settings or UnitTestSettings()

@@ -153,4 +153,4 @@ def test_static_check_of_200_kb_is_fast(unit):
     elapsed = time.thread_time() - t0
     # a complexity check, not a benchmark: the cubic version took most of an hour. CPU time of
     # this thread, so that other load on a shared machine does not count
-    assert elapsed < 1.0, elapsed
+    assert elapsed < 2.0, elapsed  # ~0.5 s alone; up to 1.35 s measured beside other busy processes
