@@ -13,14 +13,15 @@ from __future__ import annotations
 
 import inspect
 import json
-from typing import TYPE_CHECKING
+from collections.abc import Sequence
 
 import numpy as np
 
+from mimic_envs.references import Reference
+from mimic_envs.robots import RobotSpec
 from reference_gen.keyframes import interpolation
-
-if TYPE_CHECKING:
-    from reference_gen.keyframes.session import KeyframeSession
+from reference_gen.keyframes.keyframe import Keyframe
+from reference_gen.keyframes.tracks import Timing
 
 _COPIED = (
     interpolation.pchip_slopes,
@@ -38,13 +39,14 @@ def _lit(a: np.ndarray | list | float) -> str:
     return json.dumps(np.asarray(a, dtype=float).tolist())
 
 
-def to_program(session: KeyframeSession) -> str:
-    """Python source of a trajectory program reproducing ``session``'s motion."""
-    kfs, timing = session.snapshot()
-    ref = session.to_reference()
+def to_program(
+    spec: RobotSpec, skill: str, kfs: Sequence[Keyframe], timing: Timing, ref: Reference
+) -> str:
+    """Python source of a trajectory program reproducing a keyframed motion: its keyframes and
+    timing, and ``ref``, the reference they make (its wheel speeds are tabulated)."""
     dx, dy, dyaw = timing.cycle_offset
     header = (
-        f'"""{session.spec.env_name} {session.skill}: a motion keyframed by hand '
+        f'"""{spec.env_name} {skill}: a motion keyframed by hand '
         f"({len(kfs)} keyframes), written out by the keyframe editor.\n\n"
         "Base position and base-frame foot targets interpolate between the keyframes with\n"
         "monotone cubics (PCHIP), the base orientation by slerp; cyclic motions wrap with the\n"
@@ -62,7 +64,7 @@ def to_program(session: KeyframeSession) -> str:
         f"BASE_RPY = np.array({_lit([k.base_rpy for k in kfs])})",
         f"FEET = np.array({_lit([k.feet for k in kfs])})  # (keyframes, 4, 3), base frame",
     ]
-    if session.spec.has_wheels:
+    if spec.has_wheels:
         consts += [
             f"WHEEL_PHASES = np.linspace(0.0, 1.0, {ref.num_frames})",
             f"WHEEL_TABLE = np.array({_lit(np.round(ref.wheel_vel, 9))})",
@@ -85,7 +87,7 @@ def foot_positions(phi):
     """End effectors FL, FR, RL, RR in the base frame, m."""
     return interpolate_track(PHASES, FEET, np.array([phi]), CYCLIC, 0.0)[0]
 '''
-    if session.spec.has_wheels:
+    if spec.has_wheels:
         contract += '''
 
 def wheel_velocities(phi):

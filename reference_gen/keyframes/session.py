@@ -28,7 +28,16 @@ from mimic_envs.references import save as save_reference
 from mimic_envs.robots import LEGS, RobotSpec
 from mimic_envs.robots import load as load_robot
 from reference_gen.keyframes.keyframe import MIRROR_PLANES, Keyframe
+from reference_gen.keyframes.program import to_program
+from reference_gen.keyframes.session_file import (
+    read_session,
+    session_from_dict,
+    session_to_dict,
+    write_session,
+)
+from reference_gen.keyframes.simplify import load_motion, nearest_euler, session_from_reference
 from reference_gen.keyframes.solve import (
+    UnreachableTargetError,
     check_joint_limits,
     feet_of_joints,
     solve_legs,
@@ -96,8 +105,6 @@ class KeyframeSession:
     def from_reference(cls, ref: Reference, **kwargs) -> KeyframeSession:
         """A session reproducing ``ref``: its stored keyframes when it was made with this tool,
         else keyframes picked from its frames (see :func:`keyframes_from_reference`)."""
-        from reference_gen.keyframes.simplify import session_from_reference
-
         return session_from_reference(cls, ref, **kwargs)
 
     @classmethod
@@ -109,11 +116,7 @@ class KeyframeSession:
             FileNotFoundError, InvalidReferenceError, ValueError: with a message naming the
                 file and what is wrong.
         """
-        from reference_gen.keyframes.simplify import load_motion
-
         if Path(path).suffix == ".json" and Path(path).is_file():
-            from reference_gen.keyframes.session_file import read_session
-
             return read_session(cls, path)
         return cls.from_reference(load_motion(path, robot), **kwargs)
 
@@ -252,8 +255,6 @@ class KeyframeSession:
     def _unwrapped_rpy(self, phase: float, rpy: np.ndarray) -> np.ndarray:
         """``rpy`` as the equivalent Euler angles nearest the previous keyframe's (a flip keeps
         counting its pitch up instead of jumping back)."""
-        from reference_gen.keyframes.simplify import nearest_euler
-
         prev = [k for k in self._keyframes if k.phase <= phase] or self._keyframes[:1]
         return nearest_euler(rpy, prev[-1].base_rpy)
 
@@ -421,8 +422,6 @@ class KeyframeSession:
 
         Never raises for an unreachable target: the report then carries it as ``error``.
         """
-        from reference_gen.keyframes.solve import UnreachableTargetError
-
         try:
             ref = self.to_reference(frames)
         except UnreachableTargetError as exc:
@@ -457,27 +456,20 @@ class KeyframeSession:
     def to_program(self) -> str:
         """A trajectory program reproducing this motion (for ``mimic check`` and the LLM
         repair loop); see :func:`reference_gen.keyframes.program.to_program`."""
-        from reference_gen.keyframes.program import to_program
-
-        return to_program(self)
+        kfs, timing = self.snapshot()
+        return to_program(self.spec, self.skill, kfs, timing, self.to_reference())
 
     def to_dict(self) -> dict:
         """The session as JSON-ready data (see :mod:`reference_gen.keyframes.session_file`)."""
-        from reference_gen.keyframes.session_file import session_to_dict
-
         return session_to_dict(self)
 
     @classmethod
     def from_dict(cls, d: dict, source: str = "<session>") -> KeyframeSession:
         """Inverse of :meth:`to_dict`; ValueError naming ``source`` when malformed."""
-        from reference_gen.keyframes.session_file import session_from_dict
-
         return session_from_dict(cls, d, source)
 
     def save_session(self, path: str | Path) -> Path:
         """Write the session to a ``.json`` file atomically (the editor's autosave)."""
-        from reference_gen.keyframes.session_file import write_session
-
         return write_session(self, path)
 
     def replace_with(self, other: KeyframeSession) -> None:
