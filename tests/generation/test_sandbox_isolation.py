@@ -208,9 +208,34 @@ def test_nothing_survives_a_check(box):
         time.sleep(0.01)
     assert _descendants(box._worker.proc.pid) == []
     if os.getuid() == 0:
-        while _processes_of(isolation.SANDBOX_UID) and time.monotonic() < deadline:
+        while _strays(isolation.SANDBOX_UID) and time.monotonic() < deadline:
             time.sleep(0.01)
-        assert _processes_of(isolation.SANDBOX_UID) == []
+        assert _strays(isolation.SANDBOX_UID) == []
+
+
+def _strays(uid: int) -> list[int]:
+    """Sandbox-uid processes that escaped: orphans (re-parented to init or to a subreaper
+    above this test process) or still under it. Other sandboxes on the machine (another test
+    run, an Eureka env) have a live parent of their own and are not this test's business."""
+    mine = set(_descendants(os.getpid()))
+    above, pid = {0, 1}, os.getpid()
+    while pid > 1:
+        above.add(pid)
+        try:
+            with open(f"/proc/{pid}/stat") as f:
+                pid = int(f.read().rsplit(")", 1)[1].split()[1])
+        except (OSError, ValueError, IndexError):
+            break
+    out = []
+    for pid in _processes_of(uid):
+        try:
+            with open(f"/proc/{pid}/stat") as f:
+                ppid = int(f.read().rsplit(")", 1)[1].split()[1])
+        except (OSError, ValueError, IndexError):
+            continue
+        if ppid in above or pid in mine:
+            out.append(pid)
+    return out
 
 
 def test_without_seccomp_programs_are_refused_unless_unsafe():
