@@ -15,7 +15,7 @@ Go2-W wheels.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -281,6 +281,14 @@ def robot_layouts(num_lookahead: int = 3, history: int = 50) -> tuple[Layouts, L
 def markdown_table(num_lookahead: int = 3, history: int = 50) -> str:
     """The channels as a markdown table with their teacher and student indices (Go2 / Go2-W)."""
     go2, go2w = robot_layouts(num_lookahead, history)
+    return channel_table(go2, go2w, (*POOL, HISTORY), CHANNEL_DOCS)
+
+
+def channel_table(
+    go2: Layouts, go2w: Layouts, names: Sequence[str], docs: dict[str, tuple[str, str]]
+) -> str:
+    """A markdown table of ``names`` with their teacher and student indices in the Go2 / Go2-W
+    layouts (one figure where both agree) and each channel's unit and meaning from ``docs``."""
 
     def idx(lay: dict[str, slice], lay_w: dict[str, slice], name: str) -> str:
         if name not in lay:
@@ -291,8 +299,8 @@ def markdown_table(num_lookahead: int = 3, history: int = 50) -> str:
         return one if one == other else f"{one} / {other}"
 
     rows = ["| channel | teacher idx | student idx | unit | meaning |", "|---" * 5 + "|"]
-    for name in (*POOL, HISTORY):
-        unit, meaning = CHANNEL_DOCS[name]
+    for name in names:
+        unit, meaning = docs[name]
         rows.append(f"| {name} | {idx(go2.teacher, go2w.teacher, name)} | "
                     f"{idx(go2.student, go2w.student, name)} | {unit} | {meaning} |")  # fmt: skip
     return "\n".join(rows)

@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from mimic_envs.envs.batch_state import BatchState
-from mimic_envs.envs.observations import CHANNELS, HISTORY, HISTORY_DOC, Layouts
+from mimic_envs.envs.observations import CHANNELS, HISTORY, HISTORY_DOC, Layouts, channel_table
 from mimic_envs.envs.reference_track import ReferenceTrack
 
 __all__ = [
@@ -188,19 +188,5 @@ def markdown_table(history: int = 50) -> str:
     after it move 3 places down.
     """
     go2, go2w = EurekaObservation(12, history, True), EurekaObservation(16, history, True)
-
-    def idx(a_lay: dict[str, slice], b_lay: dict[str, slice], name: str) -> str:
-        if name not in a_lay:
-            return ""
-        a, b = a_lay[name], b_lay[name]
-        one = f"{a.start}" if a.stop - a.start == 1 else f"{a.start}-{a.stop - 1}"
-        other = f"{b.start}" if b.stop - b.start == 1 else f"{b.start}-{b.stop - 1}"
-        return one if one == other else f"{one} / {other}"
-
-    rows = ["| channel | teacher idx | student idx | unit | meaning |", "|---" * 5 + "|"]
-    for name in (*go2.pool_names, HISTORY):
-        unit, meaning = EUREKA_CHANNEL_DOCS[name]
-        t = idx(go2.layouts.teacher, go2w.layouts.teacher, name)
-        st = idx(go2.layouts.student, go2w.layouts.student, name)
-        rows.append(f"| {name} | {t} | {st} | {unit} | {meaning} |")
-    return "\n".join(rows)
+    names = (*go2.pool_names, HISTORY)
+    return channel_table(go2.layouts, go2w.layouts, names, EUREKA_CHANNEL_DOCS)
