@@ -210,6 +210,11 @@ def _train(job: _Job) -> CandidateTraining:
         "torch_threads": 1,
     }
     known = {f.name for f in dataclasses.fields(cfg)}
+    if "num_envs" not in known:  # the budget is split over num_envs robots: never drop it
+        raise ValueError(
+            f"trainer {job.trainer!r} has no num_envs field; Eureka candidates need a PPO "
+            "trainer on the batched env (sb3-ppo or torchrl-ppo)"
+        )
     cfg = plugin.make_config(
         recorded_id, {k: v for k, v in wanted.items() if k in known} | job.overrides
     )
@@ -257,7 +262,7 @@ def _train(job: _Job) -> CandidateTraining:
         wall_s=train_s,
         info={
             "trainer": job.trainer,
-            "num_envs": job.num_envs,
+            "num_envs": cfg.num_envs,  # what the trainer really ran (not just what was asked)
             "physics_threads": job.num_threads,
             "ppo_iterations": _ppo_iterations(
                 cfg, job.num_envs, budget.env_steps, result.env_steps
