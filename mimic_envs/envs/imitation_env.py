@@ -140,17 +140,29 @@ class MimicEnv(gym.Env):
         config: MimicEnvConfig | dict[str, Any] | None = None,
         **overrides: Any,
     ) -> None:
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.check_render_mode(render_mode)
         num_threads = overrides.pop("num_threads", 1)
         if "backend" in overrides or "device" in overrides:
             raise ValueError(
                 "backend= and device= select the physics of the batched env: gym.make_vec(id, "
                 'num_envs=N, vectorization_mode="vector_entry_point", backend="warp", ...)'
             )
-        self.core = core = build_core(
+        core = build_core(
             robot, skill, reference, obs_mode, randomize, config, overrides, 1, num_threads
         )
+        self.attach(core, render_mode)
+
+    # ---------------------------------------------------------------------- construction
+    @classmethod
+    def check_render_mode(cls, render_mode: str | None) -> None:
+        """ValueError unless ``render_mode`` is None or one of ``metadata["render_modes"]``."""
+        if render_mode is not None and render_mode not in cls.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+
+    def attach(self, core: MimicCore, render_mode: str | None) -> None:
+        """Make ``core`` (N = 1) this env's: its spaces, spec and render state (a subclass that
+        builds a core of its own, as the Eureka envs do, calls this)."""
+        self.core = core
         self.config = core.config
         self.render_mode = render_mode
         self.reference = core.reference
@@ -163,7 +175,6 @@ class MimicEnv(gym.Env):
         self._data_live = False
         self._renderer: Any = None
 
-    # ---------------------------------------------------------------------- construction
     @staticmethod
     def spaces_of(core: MimicCore) -> tuple[spaces.Box, spaces.Space]:
         """(action space, observation space) of one robot of ``core``."""

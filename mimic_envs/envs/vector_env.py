@@ -95,18 +95,23 @@ class MimicVecEnv(gym.vector.VectorEnv):
                 "render_mode='rgb_array')"
             )
         args = (robot, skill, reference, obs_mode, randomize, config, overrides)
-        self.core: MimicCore = build_core(*args, n, num_threads, backend, device)
-        self.num_envs = n
+        self.attach(build_core(*args, n, num_threads, backend, device))
+
+    def attach(self, core: MimicCore) -> None:
+        """Make ``core`` (N robots) this env's: its spaces and spec (a subclass that builds a
+        core of its own, as the Eureka envs do, calls this)."""
+        self.core = core
+        self.num_envs = n = core.num_envs
         self.autoreset_mode = AutoresetMode.SAME_STEP
         """Where finished episodes go (see "Autoreset"); torchrl reads this attribute."""
         self.render_mode = None
-        probe = MimicEnv.spaces_of(self.core)
+        probe = MimicEnv.spaces_of(core)
         self.single_action_space, self.single_observation_space = probe
         self.action_space = batch_space(self.single_action_space, n)
         self.observation_space = batch_space(self.single_observation_space, n)
-        self.config = self.core.config
-        self.reference = self.core.reference
-        self.robot_spec = self.core.spec
+        self.config = core.config
+        self.reference = core.reference
+        self.robot_spec = core.spec
         self._np_random_seed = None
 
     # ----------------------------------------------------------------------- properties

@@ -18,10 +18,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import mujoco
 import numpy as np
 from gymnasium.vector import AutoresetMode
-from gymnasium.vector.utils import batch_space
 
 from mimic_envs.envs.config import MimicEnvConfig
 from mimic_envs.envs.imitation_env import MimicEnv
@@ -90,6 +88,8 @@ class EurekaVecEnv(MimicVecEnv):
         unsafe_no_isolation: serve the program where seccomp is unavailable (not recommended).
     """
 
+    core: EurekaCore
+
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.SAME_STEP}  # noqa: RUF012
 
     def __init__(
@@ -114,20 +114,10 @@ class EurekaVecEnv(MimicVecEnv):
                 "EurekaVecEnv does not render; render one robot with gym.make(..., "
                 "render_mode='rgb_array')"
             )
-        self.core: EurekaCore = build_eureka_core(
+        self.attach(build_eureka_core(
             robot, skill, reference, reward, obs_mode, randomize, config, overrides, n,
             num_threads, unsafe_no_isolation,
-        )  # fmt: skip
-        self.num_envs = n
-        self.autoreset_mode = AutoresetMode.SAME_STEP
-        self.render_mode = None
-        self.single_action_space, self.single_observation_space = MimicEnv.spaces_of(self.core)
-        self.action_space = batch_space(self.single_action_space, n)
-        self.observation_space = batch_space(self.single_observation_space, n)
-        self.config = self.core.config
-        self.reference = self.core.reference
-        self.robot_spec = self.core.spec
-        self._np_random_seed = None
+        ))  # fmt: skip
         self.steps_since_reset = 0
         """``step()`` calls since the last ``reset()`` (what a RewardProgramError's step names)."""
 
@@ -191,6 +181,8 @@ class EurekaEnv(MimicEnv):
         unsafe_no_isolation: serve the program where seccomp is unavailable (not recommended).
     """
 
+    core: EurekaCore
+
     def __init__(
         self,
         robot: str | None = None,
@@ -205,24 +197,13 @@ class EurekaEnv(MimicEnv):
         unsafe_no_isolation: bool = False,
         **overrides: Any,
     ) -> None:
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.check_render_mode(render_mode)
         num_threads = overrides.pop("num_threads", 1)
-        self.core: EurekaCore = build_eureka_core(
+        core = build_eureka_core(
             robot, skill, reference, reward, obs_mode, randomize, config, overrides, 1,
             num_threads, unsafe_no_isolation,
         )  # fmt: skip
-        core = self.core
-        self.config = core.config
-        self.render_mode = render_mode
-        self.reference = core.reference
-        self.robot_spec = core.spec
-        self.frame_skip = core.frame_skip
-        self.leg_action_scale = core.actions.leg_action_scale
-        self.action_space, self.observation_space = self.spaces_of(core)
-        self._data = mujoco.MjData(core.backend.models[0])
-        self._data_live = False
-        self._renderer: Any = None
+        self.attach(core, render_mode)
         self.steps_since_reset = 0
         """``step()`` calls since the last ``reset()`` (what a RewardProgramError's step names)."""
 
