@@ -203,7 +203,8 @@ class Layouts:
         return len(self.student_index) + self.history_length * len(self.student_proprio_index)
 
 
-def _slices(channels: list[tuple[str, int]]) -> tuple[dict[str, slice], int]:
+def channel_slices(channels: list[tuple[str, int]]) -> tuple[dict[str, slice], int]:
+    """Consecutive slices of ``(name, size)`` channels laid end to end, and the total size."""
     out, start = {}, 0
     for name, size in channels:
         out[name] = slice(start, start + size)
@@ -226,11 +227,11 @@ def build_layouts(
     def sized(names: tuple[str, ...]) -> list[tuple[str, int]]:
         return [(n, CHANNELS[n].size(num_joint_vel, num_actions, num_lookahead)) for n in names]
 
-    pool, pool_size = _slices(sized(POOL))
-    teacher, teacher_size = _slices(sized(TEACHER))
+    pool, pool_size = channel_slices(sized(POOL))
+    teacher, teacher_size = channel_slices(sized(TEACHER))
     proprio_size = sum(s for _, s in sized(STUDENT_PROPRIO))
-    student, _ = _slices(sized(STUDENT) + [(HISTORY, history * proprio_size)])
-    privileged, _ = _slices(sized(PRIVILEGED))
+    student, _ = channel_slices(sized(STUDENT) + [(HISTORY, history * proprio_size)])
+    privileged, _ = channel_slices(sized(PRIVILEGED))
 
     def gather(names: tuple[str, ...]) -> np.ndarray:
         return np.concatenate([np.arange(pool[n].start, pool[n].stop) for n in names])

@@ -31,7 +31,14 @@ from typing import Any
 import numpy as np
 
 from mimic_envs.envs.batch_state import BatchState
-from mimic_envs.envs.observations import CHANNELS, HISTORY, HISTORY_DOC, Layouts, channel_table
+from mimic_envs.envs.observations import (
+    CHANNELS,
+    HISTORY,
+    HISTORY_DOC,
+    Layouts,
+    channel_slices,
+    channel_table,
+)
 from mimic_envs.envs.reference_track import ReferenceTrack
 
 __all__ = [
@@ -84,14 +91,6 @@ def command_of(track: ReferenceTrack) -> np.ndarray | None:
     return command
 
 
-def _slices(channels: list[tuple[str, int]]) -> tuple[dict[str, slice], int]:
-    out, start = {}, 0
-    for name, size in channels:
-        out[name] = slice(start, start + size)
-        start += size
-    return out, start
-
-
 @dataclass(frozen=True)
 class _Task:
     """What the task channels read besides the state: the rows' clock, time and command."""
@@ -126,11 +125,11 @@ class EurekaObservation:
         def sized(names: tuple[str, ...]) -> list[tuple[str, int]]:
             return [(n, size(n)) for n in names]
 
-        pool, pool_size = _slices(sized(self.pool_names))
-        teacher, teacher_size = _slices(sized(self.teacher_names))
+        pool, pool_size = channel_slices(sized(self.pool_names))
+        teacher, teacher_size = channel_slices(sized(self.teacher_names))
         proprio_size = sum(s for _, s in sized(self.proprio_names))
-        student, _ = _slices(sized(self.student_names) + [(HISTORY, history * proprio_size)])
-        privileged, _ = _slices(sized(_PRIVILEGED))
+        student, _ = channel_slices(sized(self.student_names) + [(HISTORY, history * proprio_size)])
+        privileged, _ = channel_slices(sized(_PRIVILEGED))
 
         def gather(names: tuple[str, ...]) -> np.ndarray:
             return np.concatenate([np.arange(pool[n].start, pool[n].stop) for n in names])
