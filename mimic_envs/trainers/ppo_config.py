@@ -11,6 +11,8 @@ num_steps         ``n_steps``                           ``frames_per_batch / num
 minibatch_size    ``batch_size``                        replay buffer ``batch_size``
 update_epochs     ``n_epochs``                          passes of the update loop
 learning_rate     ``learning_rate``                     ``Adam(lr=...)``
+lr_schedule       ``lr_schedule`` (set per update)      ``param_groups[...]["lr"]`` per update
+desired_kl        (the ``adaptive`` schedule's KL)      (the same)
 gamma             ``gamma``                             ``GAE(gamma=...)``
 gae_lambda        ``gae_lambda``                        ``GAE(lmbda=...)``
 clip_coef         ``clip_range``                        ``ClipPPOLoss(clip_epsilon=...)``
@@ -21,6 +23,7 @@ target_kl         ``target_kl``                         the same early stop (1.5
 init_std          ``log_std_init = log(init_std)``      ``biased_softplus_{init_std}`` scale
 hidden_sizes      ``net_arch`` (pi and vf)              ``build_mlp`` of actor and critic
 normalize_obs     ``VecNormalize`` (running mean/std)   fixed mean/std of a warm-up rollout
+normalize_reward  ``VecNormalize(norm_reward=True)``    :class:`ReturnScaler` on each batch
 obs_clip          ``VecNormalize(clip_obs=...)``        clip of the normalized observation
 ================  ====================================  ========================================
 
@@ -32,6 +35,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
+
+from mimic_envs.trainers.adaptive_lr import LR_SCHEDULES
 
 __all__ = ["RENAMED_PPO_KEYS", "PPOConfig"]
 
@@ -88,7 +93,14 @@ class PPOConfig:
     update_epochs: int = 5
     """Passes over each rollout."""
     learning_rate: float = 3e-4
-    """Adam step size."""
+    """Adam step size (the initial one with ``lr_schedule="adaptive"``)."""
+    lr_schedule: str = "linear"
+    """``"linear"``: ``learning_rate`` annealed to 0 over the run's steps or time budget;
+    ``"adaptive"``: after each update the step size follows the measured KL toward
+    ``desired_kl``; ``"constant"``: ``learning_rate`` throughout
+    (:mod:`~mimic_envs.trainers.adaptive_lr`)."""
+    desired_kl: float = 0.01
+    """KL per update that the ``adaptive`` schedule steers to."""
     gamma: float = 0.99
     """Discount factor (50 Hz control: a 2 s horizon)."""
     gae_lambda: float = 0.95
@@ -114,6 +126,10 @@ class PPOConfig:
     """Standardize observations (saved with the policy)."""
     obs_clip: float = 10.0
     """Normalized observations are clipped to +-this."""
+    normalize_reward: bool = True
+    """Divide rewards by a running standard deviation of the discounted return, so the value
+    targets stay near unit scale (an imitation reward near 1 per step otherwise gives
+    returns near 1 / (1 - gamma) = 100, whose value gradients dominate ``max_grad_norm``)."""
     time_budget_s: float | None = None
     """Stop after this much wall-clock training time, s (None: train for all the steps)."""
     checkpoint_every: int = 200_000
@@ -122,3 +138,8 @@ class PPOConfig:
     """Torch intra-op threads of the learner (the physics threads use the cores)."""
     device: str = "cpu"
     """Torch device of the learner."""
+
+    def __post_init__(self) -> None:
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ValueError(f"lr_schedule must be one of {', '.join(LR_SCHEDULES)}, got "
+                             f"{self.lr_schedule!r}")  # fmt: skip

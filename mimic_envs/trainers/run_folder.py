@@ -196,6 +196,15 @@ class RunFolder:
         steps = self.env_steps if env_steps is None else env_steps
         return self.checkpoint_dir / f"step_{steps}{suffix}"
 
+    @property
+    def progress(self) -> float:
+        """Share of the run done, 0 to 1: of its steps, or of its time budget if that is
+        further along."""
+        done = self.env_steps / max(self.total, 1)
+        if self._budget:
+            done = max(done, self.seconds / self._budget)
+        return min(done, 1.0)
+
     def out_of_time(self) -> bool:
         """True once the config's ``time_budget_s`` (if any) is spent."""
         return self._budget is not None and self.seconds > self._budget

@@ -15,6 +15,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from mimic_envs.trainers.adaptive_lr import StepSizeSchedule
 from mimic_envs.trainers.base import (
     Trainer,
     TrainResult,
@@ -84,6 +85,17 @@ class SB3Policy:
         return np.asarray(action, dtype=np.float32)
 
 
+@dataclass(frozen=True)
+class ConstantStepSize:
+    """SB3's ``lr_schedule`` (a function of the remaining progress) that returns ``lr``; a
+    class, not a lambda, so that a saved model pickles it."""
+
+    lr: float
+
+    def __call__(self, _progress_remaining: float) -> float:
+        return self.lr
+
+
 class SB3PPOTrainer(Trainer):
     """stable-baselines3 PPO (``mimic train ENV --trainer sb3-ppo``)."""
 
@@ -139,8 +151,10 @@ class SB3PPOTrainer(Trainer):
             venv = make_vec_env(make_id, n_envs=config.num_envs, seed=seed,
                                 vec_env_cls=SubprocVecEnv if subproc else DummyVecEnv,
                                 env_kwargs=run.env_kwargs)  # fmt: skip
-        if config.normalize_obs:
-            venv = VecNormalize(venv, norm_obs=True, norm_reward=False, clip_obs=config.obs_clip)
+        if config.normalize_obs or config.normalize_reward:
+            venv = VecNormalize(venv, norm_obs=config.normalize_obs,
+                                norm_reward=config.normalize_reward, clip_obs=config.obs_clip,
+                                gamma=config.gamma)  # fmt: skip
 
         # ---- PPO: the shared names mapped to SB3's (table in ppo_config) -------------------
         n_steps = min(config.num_steps, max(8, run.total // config.num_envs))
@@ -169,21 +183,32 @@ class SB3PPOTrainer(Trainer):
         )
         model.set_logger(configure(str(run.tb_dir), ["tensorboard", "csv"]))
         stats = RolloutStats()
+        step_size = StepSizeSchedule(config.lr_schedule, config.learning_rate, config.desired_kl)
 
         class _Callback(BaseCallback):
-            """Per step: statistics, progress, checkpoints, the time budget."""
+            """Per step: statistics, progress, checkpoints, the time budget; per rollout: the
+            step size of the next update."""
 
             def _on_step(self) -> bool:
+                rewards = self.locals["rewards"]
+                if isinstance(venv, VecNormalize) and venv.norm_reward:
+                    rewards = venv.get_original_reward()  # the statistics show the env's reward
                 if batched is not None:
-                    stats.add_batch(batched.last_info, self.locals["rewards"], self.locals["dones"])
+                    stats.add_batch(batched.last_info, rewards, self.locals["dones"])
                 else:
-                    stats.add(self.locals["infos"], self.locals["rewards"], self.locals["dones"])
+                    stats.add(self.locals["infos"], rewards, self.locals["dones"])
                 run.advance(self.training_env.num_envs)
                 if run.checkpoint_due(self.num_timesteps):
                     self.model.save(run.checkpoint_path(".zip", self.num_timesteps))
                 return not run.out_of_time()  # SB3 stops learning when this is False
 
             def _on_rollout_end(self) -> None:
+                # SB3 writes the last update's train/* values out after this rollout: the KL
+                # of that update is still in the logger here, and PPO.train() reads the
+                # step size for the next update from lr_schedule
+                kl = self.logger.name_to_value.get("train/approx_kl")
+                lr = step_size.next(run.progress, None if kl is None else float(kl))
+                self.model.lr_schedule = ConstantStepSize(lr)
                 for key, value in stats.flush().items():
                     self.logger.record(key, value)
                 run.last.update(stats.last)
@@ -203,7 +228,7 @@ class SB3PPOTrainer(Trainer):
         run.env_steps = int(model.num_timesteps)
         model.save(run.checkpoint_path(".zip"))
         model.save(run.policy_dir / "model.zip")
-        if isinstance(venv, VecNormalize):
+        if isinstance(venv, VecNormalize) and venv.norm_obs:
             rms = venv.obs_rms
             np.savez(run.policy_dir / "obs_norm.npz", mean=rms.mean, var=rms.var,
                      clip=venv.clip_obs, epsilon=venv.epsilon)  # fmt: skip

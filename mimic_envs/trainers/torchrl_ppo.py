@@ -36,9 +36,11 @@ import torch
 from torch import nn
 
 from mimic_envs.envs.rewards import TERM_NAMES
+from mimic_envs.trainers.adaptive_lr import StepSizeSchedule
 from mimic_envs.trainers.base import Trainer, TrainResult
 from mimic_envs.trainers.networks import Standardize, build_mlp
 from mimic_envs.trainers.ppo_config import PPOConfig
+from mimic_envs.trainers.return_scaler import ReturnScaler
 from mimic_envs.trainers.run_folder import RunFolder
 from mimic_envs.trainers.torch_policy import (
     TorchMLPPolicy,
@@ -200,6 +202,8 @@ class TorchRLPPOTrainer(Trainer):
             normalize_advantage=True,
         )
         optim = torch.optim.Adam(loss_module.parameters(), lr=config.learning_rate)
+        step_size = StepSizeSchedule(config.lr_schedule, config.learning_rate, config.desired_kl)
+        scale_reward = ReturnScaler(config.gamma) if config.normalize_reward else None
         buffer = ReplayBuffer(
             storage=LazyTensorStorage(fpb, device=device),
             sampler=SamplerWithoutReplacement(),
@@ -232,15 +236,23 @@ class TorchRLPPOTrainer(Trainer):
                 # ALGO LOGIC: advantages once per batch (as SB3 and CleanRL), then epochs of
                 # clipped-PPO minibatch updates
                 batch = batch.to(device)
+                if scale_reward is not None:
+                    nxt = batch["next"]
+                    nxt["reward"] = scale_reward(nxt["reward"].reshape(-1, batch.shape[-1]),
+                                                 nxt["done"].reshape(-1, batch.shape[-1])
+                                                 ).reshape(nxt["reward"].shape)  # fmt: skip
                 with torch.no_grad():
                     advantage(batch)
                 buffer.extend(batch.reshape(-1))
                 sums: dict[str, float] = {}
                 n_updates = 0
+                epoch_kls: list[float] = []
                 for _ in range(config.update_epochs):
+                    epoch_kls = []
                     for _ in range(fpb // minibatch):
                         losses = loss_module(buffer.sample())
                         kl = float(losses["kl_approx"].detach().mean())
+                        epoch_kls.append(kl)
                         if config.target_kl is not None and kl > 1.5 * config.target_kl:
                             break  # SB3's early stop: this minibatch is not applied
                         loss = losses["loss_objective"] + losses["loss_critic"]
@@ -258,6 +270,11 @@ class TorchRLPPOTrainer(Trainer):
                         continue
                     break
                 collector.update_policy_weights_()
+                # the step size of the next update, from the last epoch's KL (as SB3 logs it)
+                kl = sum(epoch_kls) / len(epoch_kls) if epoch_kls else None
+                for group in optim.param_groups:
+                    group["lr"] = step_size.next(run.progress, kl)
+                scalars["train/learning_rate"] = optim.param_groups[0]["lr"]
 
                 # logging, checkpoints, time budget
                 for key, value in sums.items():
