@@ -5,6 +5,9 @@ In one run this script
 1. trains ``sb3-ppo`` for ``--budget-min`` minutes of wall clock (the CPU budget),
 2. evaluates the trained policy, a random policy and the zero-action policy with the same
    episodes: imitation reward per step and the tracking errors E_RP ... E_AV (the paper's MSEs),
+   and, for a skill with a task fitness (the Eureka baseline's, e.g. a flip's total pitch and
+   upright four-wheels-down landing), whether each robot of ``--fitness-robots`` rollouts
+   from the reference's first frame performs the skill, beside the reference replayed,
 3. measures the training throughput (env steps/s) of every built-in trainer on the same env
    over ``--throughput-steps`` steps, on the old path (one process or env object per robot,
    the old defaults) and on the new batched env (the defaults), same network sizes, old and
@@ -40,6 +43,8 @@ class Args:
     """Wall-clock training budget of the PPO run, minutes."""
     episodes: int = 5
     """Evaluation episodes per policy."""
+    fitness_robots: int = 8
+    """Robots of the task-fitness rollouts (0 skips them)."""
     throughput_steps: int = 20_000
     """Env steps of each trainer's throughput run."""
     throughput_only: bool = False
@@ -93,6 +98,7 @@ def main() -> None:
             evals[name] = evaluate_policy(
                 args.env_id, pol, episodes=args.episodes, robustness_episodes=0, seed=args.seed
             )
+        fitness = _task_fitness(args, {k: policies[k] for k in ("ppo", "zero")})
 
     # 3. throughput of every trainer, old path (a process or an env object per robot, the old
     #    defaults) and new (the batched env, the defaults), same network sizes, alternating
@@ -108,7 +114,9 @@ def main() -> None:
         raise SystemExit(f"error: --trainers: unknown {', '.join(unknown)}; known: "
                          f"{', '.join(paths)}")  # fmt: skip
     runs: dict[str, list[float]] = {}
-    if not args.throughput_only:
+    if args.throughput_only:
+        fitness = {}
+    else:
         runs["sb3-ppo (budget run)"] = [run.steps_per_second]
     for name in chosen:
         old, new = paths[name]
@@ -127,6 +135,8 @@ def main() -> None:
     print("envs in turn with the old defaults, new path: the batched MimicVecEnv, the defaults)")
     print(f"load average during the runs: {load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f} "
           f"on {os.cpu_count()} cores")  # fmt: skip
+    if fitness:
+        _print_fitness(args, fitness)
     throughput = {k: statistics.median(v) for k, v in runs.items()}
     for key, values in runs.items():
         spread = ", ".join(f"{v:.0f}" for v in values)
@@ -147,6 +157,7 @@ def main() -> None:
             "ppo_steps": run.env_steps,
             "ppo_seconds": run.seconds,
             "evaluation": evals,
+            "task_fitness": fitness,
             "throughput_steps_per_s": throughput,
             "throughput_runs": runs,
             "throughput_new_over_old": ratios,
@@ -170,6 +181,42 @@ def _throughput(name: str, args: Args, overrides: dict, out: Path) -> float:
     except Exception as exc:
         print(f"  {name} {overrides}: failed ({type(exc).__name__}: {exc})")
         return float("nan")
+
+
+def _task_fitness(args: Args, policies: dict) -> dict[str, dict]:
+    """Task fitness ({policy: Fitness.to_dict() + per-robot values}) of ``policies`` and of the
+    reference replayed; empty when the skill has none or ``--fitness-robots`` is 0."""
+    import gymnasium as gym
+
+    from reference_gen.eureka import reference_replay
+    from reference_gen.eureka.fitness import FITNESS, evaluate_fitness
+    from reference_gen.eureka.mimic_rollout import mimic_policy_rollout
+
+    env = gym.make(args.env_id)
+    core = env.unwrapped.core
+    robot, reference = core.spec.name, core.reference
+    env.close()
+    if not args.fitness_robots or (robot, reference.skill) not in FITNESS:
+        return {}
+    out: dict[str, dict] = {}
+    rollouts = {name: mimic_policy_rollout(pol, args.env_id, robots=args.fitness_robots,
+                                           seed=args.seed)
+                for name, pol in policies.items()}  # fmt: skip
+    rollouts["reference replay"] = reference_replay(reference)
+    for name, rollout in rollouts.items():
+        fit = evaluate_fitness(rollout)
+        out[name] = {**fit.to_dict(), "robots": rollout.num_robots,
+                     "seconds": rollout.duration_s}  # fmt: skip
+    return out
+
+
+def _print_fitness(args: Args, fitness: dict[str, dict]) -> None:
+    print(f"\n{args.env_id}: task fitness (the Eureka baseline's, one episode per robot from "
+          "the reference's first frame)")  # fmt: skip
+    for name, f in fitness.items():
+        details = ", ".join(f"{k} {v:.3f}" for k, v in f["details"].items())
+        print(f"  {name:17s} F {f['value']:.3f}  success {f['success_rate']:.0%} of "
+              f"{f['robots']} robots over {f['seconds']:.2f} s  ({details})")  # fmt: skip
 
 
 def _print_evaluation(args: Args, run, evals: dict[str, dict]) -> None:

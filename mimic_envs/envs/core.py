@@ -48,6 +48,11 @@ REASONS: tuple[str | None, ...] = (None, "fell", "pose_deviation", "diverged", "
                                    "timeout")  # fmt: skip
 """``info["termination_reason"]`` values by code; codes 1-3 terminate, 4-5 truncate."""
 
+RESET_BLOCK = 8
+"""Robots whose first observation after a reset is computed in one fused block (numpy). A few
+robots finish at most steps (a fall, the end of a flip): the fused calls over 8 rows cost a
+fraction of the term-by-term path over the same robots; larger resets take that path."""
+
 
 def _params_on(params: rewards.RewardParams, dev: DeviceArrays) -> rewards.RewardParams:
     """``params`` with its (T, 1) columns moved to the device (read by ``rewards.evaluate``)."""
@@ -154,6 +159,9 @@ class MimicCore:
         self.shift = np.zeros((n, 3))
         # each robot's cycle move as matrices (ReferenceTrack.cycle_matrices of self.yaw)
         self._rz_t, self._lz_t = self.track.cycle_matrices(self.yaw)
+        self._rz0, self._lz0 = self._rz_t[0].copy(), self._lz_t[0].copy()  # cycle 0: identity
+        # the cycle moves of one episode, looked up by cycle number when a cycle starts
+        self._moves = self.track.cycle_moves(self._max_steps // max(self.track.num_steps, 1) + 2)
         self.steps = np.zeros(n, dtype=np.intp)
         self.next_push = np.zeros(n, dtype=np.intp)
         self.last_action = np.zeros((n, na))
@@ -162,10 +170,14 @@ class MimicCore:
         self.ctrl = np.zeros((n, model.nu))
         # the tables compiled into a few whole-batch calls, for numpy arrays (fused_step)
         self.flat_state: FlatState | None = None
+        self._reset_state: FlatState | None = None
         if self._xp is np:
-            self.flat_state = FlatState(self, self.state(slice(None), self.last_action))
+            probe = self.state(slice(None), self.last_action)
+            self.flat_state = FlatState(self, probe)
             self._fused_rewards = FusedRewards(self.params, self.reward_context, self.flat_state)
             self._fused_pool = FusedPool(self.layouts, self.flat_state)
+            if n > RESET_BLOCK:  # the robots just reset, RESET_BLOCK at a time (same columns)
+                self._reset_state = FlatState(self, probe, rows=RESET_BLOCK)
 
     def _setup_randomization(self, m: Any) -> None:
         import mujoco
@@ -188,11 +200,15 @@ class MimicCore:
     def reset_rows(self, rows: np.ndarray, phase: float | None = None) -> None:
         """Start new episodes for robots ``rows`` (RSI), drawing from each robot's generator."""
         cfg, tr, b = self.config, self.track, self.backend
-        for i in rows.tolist():
+        randomize = cfg.randomization.enabled
+        if not randomize:  # one model shared by every robot: its nominal values, once
+            self._nominal.restore(b.models[0])
+        for i in rows.tolist():  # each robot's draws from its own generator, in a fixed order
             rng = self.rngs[i]
-            self.dr_params[i] = dr.randomize_model(
-                b.models[i], self._nominal, rng, cfg.randomization, self._dr_ids
-            )
+            if randomize:
+                self.dr_params[i] = dr.randomize_model(
+                    b.models[i], self._nominal, rng, cfg.randomization, self._dr_ids
+                )
             self.index[i] = tr.start_index(cfg.reference.init_phase, rng, phase)
             if self._push_on:
                 self.next_push[i] = dr.sample_push_delay(
@@ -201,15 +217,15 @@ class MimicCore:
         self.cycle[rows] = 0
         self.yaw[rows] = 0.0
         self.shift[rows] = 0.0
-        self._rz_t[rows], self._lz_t[rows] = tr.cycle_matrices(self.yaw[rows])
+        self._rz_t[rows], self._lz_t[rows] = self._rz0, self._lz0
         self.steps[rows] = 0
         dev = self._dev
         b.time[rows] = 0.0
         b.qpos[rows] = dev.put(self._qpos0)
         b.qvel[rows] = 0.0
-        self.set_state_from_reference(rows)
         self.last_action[rows] = 0.0
         self.ctrl[rows] = self._targets(self.last_action[rows], rows)
+        self.set_state_from_reference(rows)
         self.prev_leg_vel[rows] = dev.host(b.qvel[rows][:, self.joint_dofs[:NUM_LEG_JOINTS]])
 
     def set_state_from_reference(self, rows: np.ndarray, offset: int = 0) -> None:
@@ -225,12 +241,19 @@ class MimicCore:
         qvel[:, 0:3], qvel[:, 3:6] = put(w["lin_vel"]), put(tr.ang_vel_body[r])
         qvel[:, self.joint_dofs] = put(tr.joint_vel[r])
         b.qpos[rows], b.qvel[rows] = qpos, qvel
-        b.forward(rows)
+        b.forward(rows, self.ctrl[rows])
 
     def observe_rows(self, rows: np.ndarray) -> Any:
         """Observations of robots ``rows`` just reset (their history starts here)."""
-        s = self.state(rows, self.last_action[rows])
-        pool = self.observation_pool(s, rows)
+        rs = self._reset_state
+        if rs is not None and len(rows) <= RESET_BLOCK:
+            # fused over a block of RESET_BLOCK rows (the last robot repeated to fill it)
+            block = np.concatenate([rows, np.repeat(rows[-1:], RESET_BLOCK - len(rows))])
+            s = rs.fill(self.last_action[block], block)
+            pool = self.observation_pool(s, block)[: len(rows)]
+        else:
+            s = self.state(rows, self.last_action[rows])
+            pool = self.observation_pool(s, rows)
         self._add_noise(pool, rows)
         return self.assembler.first(pool, rows)
 
@@ -275,11 +298,15 @@ class MimicCore:
         self.index += 1
         if tr.cyclic:
             wrapped = (self.index >= n).nonzero()[0]
-            for i in wrapped.tolist():
-                self.index[i] -= n
-                self.cycle[i] += 1
-                self.yaw[i], self.shift[i] = tr.cycle_transform(int(self.cycle[i]))
-                self._rz_t[i], self._lz_t[i] = tr.cycle_matrices(self.yaw[i : i + 1])
+            if len(wrapped):
+                self.index[wrapped] -= n
+                self.cycle[wrapped] += 1
+                cycles = self.cycle[wrapped]
+                if cycles.max() >= len(self._moves[0]):  # past the episode length (playback)
+                    self._moves = tr.cycle_moves(2 * int(cycles.max()) + 1)
+                yaw, shift, rz_t, lz_t = self._moves
+                self.yaw[wrapped], self.shift[wrapped] = yaw[cycles], shift[cycles]
+                self._rz_t[wrapped], self._lz_t[wrapped] = rz_t[cycles], lz_t[cycles]
         else:
             np.minimum(self.index, n, out=self.index)
 
@@ -366,10 +393,10 @@ class MimicCore:
         out (fused when ``s`` is the core's flat state); a subclass that replaces
         ``self.layouts`` computes its own channels here.
         """
-        fs = self.flat_state
-        if fs is None or not fs.holds(s):
-            return compute_pool(s, self.layouts)
-        return self._fused_pool(s, fs.flat)
+        for fs in (self.flat_state, self._reset_state):
+            if fs is not None and fs.holds(s):
+                return self._fused_pool(s, fs.flat)
+        return compute_pool(s, self.layouts)
 
     def _add_noise(self, pool: Any, rows: Any) -> None:
         if not self._noise_on:

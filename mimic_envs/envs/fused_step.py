@@ -121,11 +121,15 @@ class FlatState:
     Args:
         core: the env core (its backend, reference track and per-robot episode arrays).
         probe: a state of the core (sets every field's shape).
+        rows: None: the array holds every robot of the core; an int R: it holds R robots
+            picked at each :meth:`fill` (the few robots just reset, at the cost of the fused
+            calls over R rows instead of the term-by-term path).
     """
 
-    def __init__(self, core: Any, probe: BatchState) -> None:
+    def __init__(self, core: Any, probe: BatchState, rows: int | None = None) -> None:
         self._core = core
-        n = core.num_envs
+        self.picks = rows is not None
+        n = core.num_envs if rows is None else rows
         self._shapes: dict[str, tuple[int, ...]] = {}
         for f in dataclasses.fields(BatchState):
             if f.name not in ("xp", *_FROM_BACKEND):
@@ -166,7 +170,8 @@ class FlatState:
         self._ahead = np.empty((n, k), dtype=np.intp)
         self._legs = LegPointMap(core.spec)
         self._track = core.track
-        self._shift = core.shift.reshape(n, 1, 3)  # a view, for the (N, K, 3) positions
+        if not self.picks:
+            self._shift = core.shift.reshape(n, 1, 3)  # a view, for the (N, K, 3) positions
         # the regions the fill writes, as views (made once)
         flat, v = self.flat, self._views
         self._out = {name: self._region(flat, name) for name in self._at}
@@ -256,13 +261,24 @@ class FlatState:
                 view[...] = getattr(s, name)
         return self._refresh(s.fell)
 
-    def fill(self, action: np.ndarray) -> BatchState:
-        """The state of every robot after a step (``action``: the action just applied).
+    def fill(self, action: np.ndarray, rows: np.ndarray | None = None) -> BatchState:
+        """The state of every robot after a step (``action``: the action just applied), or
+        of robots ``rows`` (as many as the array holds) when it was built with ``rows``.
 
         The returned object is the same at every call (its arrays are overwritten)."""
         c, b, v, out = self._core, self._core.backend, self._views, self._out
-        np.take(b.qpos, self._qpos_index, axis=1, out=out["qpos"])
-        np.take(b.qvel, self._qvel_index, axis=1, out=out["qvel"])
+        if rows is None:
+            qpos, qvel, index, rz_t, lz_t = b.qpos, b.qvel, c.index, c._rz_t, c._lz_t
+            shift, last, prev, dr_params = self._shift, c.last_action, c.prev_leg_vel, c.dr_params
+            contacts, force, fell = b.contacts, b.actuator_force, b.fell
+        else:
+            qpos, qvel, index, rz_t, lz_t = (x[rows] for x in (b.qpos, b.qvel, c.index,
+                                                               c._rz_t, c._lz_t))  # fmt: skip
+            shift = c.shift[rows].reshape(len(rows), 1, 3)
+            last, prev, dr_params = c.last_action[rows], c.prev_leg_vel[rows], c.dr_params[rows]
+            contacts, force, fell = b.contacts[rows], b.actuator_force[rows], b.fell[rows]
+        np.take(qpos, self._qpos_index, axis=1, out=out["qpos"])
+        np.take(qvel, self._qvel_index, axis=1, out=out["qvel"])
         quat = v["root_quat"]
         np.multiply(quat[:, :, None], quat[:, None, :], out=self._products)
         rot_flat = out["root_rot"]
@@ -271,18 +287,18 @@ class FlatState:
         np.matmul(v["root_rot"], out["ang_body"], out=out["ang"])
         self._legs(v["joint_pos"], out=out["link_pos_body"])
         np.matmul(out["ee_links"], out["rot_t"], out=v["ee_rel"])
-        np.add(c.index[:, None], c._rows_ahead, out=self._ahead)
+        np.add(index[:, None], c._rows_ahead, out=self._ahead)
         np.take(c._ref_table, self._ahead, axis=0, out=out["table"])
-        self._track.world_moved_into(self._ahead, c._rz_t, c._lz_t, self._shift,
-                                     out["vectors"], out["quat"])  # fmt: skip
+        self._track.world_moved_into(self._ahead, rz_t, lz_t, shift, out["vectors"],
+                                     out["quat"])  # fmt: skip
         np.add(*out["goal_ee"], out=v["goal_ee_pos"])
-        out["contacts"][...] = b.contacts
-        out["actuator_force"][...] = b.actuator_force
+        out["contacts"][...] = contacts
+        out["actuator_force"][...] = force
         out["action"][...] = action
-        out["last_action"][...] = c.last_action
-        out["prev_leg_vel"][...] = c.prev_leg_vel
-        out["dr_params"][...] = c.dr_params
-        return self._refresh(b.fell)
+        out["last_action"][...] = last
+        out["prev_leg_vel"][...] = prev
+        out["dr_params"][...] = dr_params
+        return self._refresh(fell)
 
     def _refresh(self, fell: Any) -> BatchState:
         s = self._state

@@ -117,8 +117,9 @@ class PhysicsBackend(Protocol):
         (N,) bool mask of robots whose simulation failed (MuJoCo reset them)."""
         ...
 
-    def forward(self, rows: np.ndarray) -> None:
-        """Recompute the sensors of robots ``rows`` at their current state (after a reset)."""
+    def forward(self, rows: np.ndarray, ctrl: np.ndarray) -> None:
+        """Recompute the sensors of robots ``rows`` at their current state and controls
+        ``ctrl`` (len(rows), nu) (after a reset), and clear their warm start."""
         ...
 
 
@@ -241,11 +242,12 @@ class MujocoCpuBackend:
         self.state[:] = out[:, -1]
         self.sensordata[:] = self._out_sens[:, -1]
 
-    def forward(self, rows: np.ndarray) -> None:
+    def forward(self, rows: np.ndarray, ctrl: np.ndarray) -> None:
         d = self._datas[0]
-        for i in np.asarray(rows).tolist():
+        for k, i in enumerate(np.asarray(rows).tolist()):
             m = self.models[i]
             mujoco.mj_setState(m, d, self.state[i], _STATE)
+            d.ctrl[:] = ctrl[k]  # the actuator-force sensors read them
             mujoco.mj_forward(m, d)
             self.sensordata[i] = d.sensordata
             self.warmstart[i] = 0.0

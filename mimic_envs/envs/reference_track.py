@@ -129,6 +129,14 @@ class ReferenceTrack:
             out = self._transforms[cycle] = (float(yaw), np.asarray(t, dtype=float))
         return out
 
+    def cycle_moves(self, count: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The moves of cycles 0 .. count - 1 as tables indexed by cycle: yaw (C,), shift
+        (C, 3) and their :meth:`cycle_matrices` (C, 3, 3), (C, 4, 4)."""
+        moves = [self.cycle_transform(c) for c in range(count)]
+        yaw = np.array([y for y, _ in moves])
+        shift = np.array([t for _, t in moves]).reshape(count, 3)
+        return (yaw, shift, *self.cycle_matrices(yaw))
+
     @staticmethod
     def cycle_matrices(yaw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The moves by ``Rz(yaw)`` (N,) as right-multiplied matrices: ``v @ Rz^T`` (N, 3, 3)

@@ -225,13 +225,16 @@ class WarpBackend:
             x.masked_fill_(~ok[:, None], 0.0)
         return ~ok | over
 
-    def forward(self, rows: Any) -> None:
-        """After a reset of robots ``rows``: write their randomized model rows to the device,
-        recompute their sensors at the current state and clear their warm start. The other
-        robots keep their sensors of the last substep."""
+    def forward(self, rows: Any, ctrl: Any) -> None:
+        """After a reset of robots ``rows``: write their randomized model rows and their
+        controls ``ctrl`` (len(rows), nu) to the device, recompute their sensors at the current
+        state and clear their warm start. The other robots keep their sensors of the last
+        substep."""
         import torch
 
         idx = torch.as_tensor(np.asarray(rows, dtype=np.int64), device=self.device)
+        self.ctrl_buffer[idx] = torch.as_tensor(ctrl, dtype=self.ctrl_buffer.dtype,
+                                                device=self.device)  # fmt: skip
         if self._per_robot:
             for name, dst in self._fields.items():
                 host = np.stack([getattr(self.models[i], name) for i in np.asarray(rows)])

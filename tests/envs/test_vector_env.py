@@ -33,7 +33,21 @@ def test_robot_i_lives_the_episode_of_gym_make_with_seed_plus_i(env_id, mode):
     reduction may vectorize differently from a (1, k) one), hence the 1e-9 tolerance; the
     physics of robot i does not depend on N (explicit per-robot solver warm start).
     """
-    n, seed = 3, 11
+    _check_robots_live_their_gym_make_episodes(env_id, mode, n=3, steps=300)
+
+
+@pytest.mark.parametrize("env_id", IDS)
+@pytest.mark.parametrize("mode", ["teacher", "student"])
+def test_fused_reset_block_matches_gym_make(env_id, mode):
+    """Above ``RESET_BLOCK`` robots the first observation after a reset comes from the fused
+    block (the term-by-term path below it and in ``gym.make``): the same episodes."""
+    from mimic_envs.envs.core import RESET_BLOCK
+
+    _check_robots_live_their_gym_make_episodes(env_id, mode, n=RESET_BLOCK + 2, steps=120)
+
+
+def _check_robots_live_their_gym_make_episodes(env_id: str, mode: str, n: int, steps: int):
+    seed = 11
     venv = gym.make_vec(env_id, num_envs=n, obs_mode=mode, randomize=True)
     envs = [gym.make(env_id, obs_mode=mode, randomize=True) for _ in range(n)]
     obs_v, info_v = venv.reset(seed=seed)
@@ -43,7 +57,7 @@ def test_robot_i_lives_the_episode_of_gym_make_with_seed_plus_i(env_id, mode):
         np.testing.assert_array_equal(info["dr_params"], info_v["dr_params"][i])
     rng = np.random.default_rng(0)
     resets = 0
-    for _ in range(300):
+    for _ in range(steps):
         actions = rng.uniform(-0.6, 0.6, (n, *venv.single_action_space.shape))
         obs_v, rew_v, term_v, trunc_v, info_v = venv.step(actions)
         for i, env in enumerate(envs):

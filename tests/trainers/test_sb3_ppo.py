@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 
 import numpy as np
@@ -50,6 +51,10 @@ def test_sb3_ppo_trains_and_eval_reports_every_metric(trot_file, tmp_path, capsy
     assert list((out / "tb").glob("events.out.tfevents.*")), "no TensorBoard events"
     scalars = (out / "tb" / "progress.csv").read_text().splitlines()[0]
     assert "reward/reward_joint_pos" in scalars and "err/E_JR" in scalars
+    with open(out / "tb" / "progress.csv") as f:  # the default linear schedule, per update
+        lrs = [float(r["train/learning_rate"]) for r in csv.DictReader(f)
+               if r.get("train/learning_rate")]  # fmt: skip
+    assert len(lrs) >= 2 and lrs == sorted(lrs, reverse=True) and lrs[-1] < 3e-4
 
     policy = load_policy(out)  # the run folder works as well as run/policy
     assert policy.obs_mode == "teacher"
