@@ -98,7 +98,7 @@ def main() -> None:
             evals[name] = evaluate_policy(
                 args.env_id, pol, episodes=args.episodes, robustness_episodes=0, seed=args.seed
             )
-        fitness = _task_fitness(args, {k: policies[k] for k in ("ppo", "zero")})
+        fitness = _task_fitness(args, {"ppo": policies["ppo"]})
 
     # 3. throughput of every trainer, old path (a process or an env object per robot, the old
     #    defaults) and new (the batched env, the defaults), same network sizes, alternating
@@ -130,13 +130,13 @@ def main() -> None:
     # report
     if evals:
         _print_evaluation(args, run, evals)
+    if fitness:
+        _print_fitness(args, fitness)
     load = os.getloadavg()
     print("\ntraining throughput (env steps/s, this machine; old path: SubprocVecEnv / SerialEnv /")
     print("envs in turn with the old defaults, new path: the batched MimicVecEnv, the defaults)")
     print(f"load average during the runs: {load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f} "
           f"on {os.cpu_count()} cores")  # fmt: skip
-    if fitness:
-        _print_fitness(args, fitness)
     throughput = {k: statistics.median(v) for k, v in runs.items()}
     for key, values in runs.items():
         spread = ", ".join(f"{v:.0f}" for v in values)
