@@ -20,6 +20,12 @@ PPO policy trained for a few thousand steps).
 
     python benchmarks/learning_curve.py [--budget-min 15] [--env-id MimicGo2-Trot-v0]
     python benchmarks/learning_curve.py --throughput-only [--repeats 3] [--trainers torchrl-ppo]
+    python benchmarks/learning_curve.py --backend warp [--device cuda:0] [--warp-num-envs 4096]
+
+``--backend warp`` measures instead ``torchrl-ppo`` on MuJoCo Warp (the whole loop on
+``--device``; default ``cuda:0`` when torch sees a GPU, else Warp's CPU device) beside the same
+trainer on the CPU MuJoCo backend at the same number of robots, in one run: training env
+steps/s and, on a GPU, the peak GPU memory.
 """
 
 from __future__ import annotations
@@ -57,6 +63,13 @@ class Args:
     """Seed of training and evaluation."""
     out: str = ""
     """Run folder (default: a temporary folder)."""
+    backend: str = "mujoco"
+    """``warp``: the MuJoCo Warp training throughput section instead (module docstring)."""
+    device: str = ""
+    """``--backend warp``: torch / Warp device (default: cuda:0 if available, else cpu)."""
+    warp_num_envs: str = ""
+    """``--backend warp``: comma-separated robot counts (default 4096,32768 on a GPU, 16 on
+    the CPU device)."""
 
 
 def main() -> None:
@@ -69,6 +82,10 @@ def main() -> None:
     from mimic_envs.trainers import get_trainer, load_policy
 
     out = Path(args.out or tempfile.mkdtemp(prefix="learning_curve-"))
+    if args.backend == "warp":
+        return warp_section(args, out)
+    if args.backend != "mujoco":
+        raise SystemExit(f"error: --backend must be mujoco or warp, got {args.backend!r}")
     env = gym.make(args.env_id)
     act_dim = env.action_space.shape[0]
     env.close()
@@ -166,6 +183,51 @@ def main() -> None:
         },
     )
     print(f"\nresults: {path}")
+
+
+def warp_section(args: Args, out: Path) -> None:
+    """torchrl-ppo's training throughput on MuJoCo Warp beside the CPU backend (same N)."""
+    import torch
+
+    device = args.device or ("cuda:0" if torch.cuda.is_available() else "cpu")
+    cuda = device.startswith("cuda")
+    ns = [int(x) for x in (args.warp_num_envs or ("4096,32768" if cuda else "16")).split(",")]
+    rows = []
+    for n in ns:
+        row: dict = {"num_envs": n, "device": device}
+        # 24 (GPU) or 32 steps per robot per batch, 4 minibatches: massively parallel PPO's
+        shape = {"num_envs": n, "num_steps": 24 if cuda else 32,
+                 "minibatch_size": max(64, n * (24 if cuda else 32) // 4)}  # fmt: skip
+        steps = max(args.throughput_steps, 3 * n * shape["num_steps"])
+        for label, extra in (("warp", {"backend": "warp", "device": device}), ("cpu", {})):
+            if cuda and label == "warp":
+                torch.cuda.reset_peak_memory_stats()
+            tp_args = dataclasses.replace(args, throughput_steps=steps)
+            row[f"{label}_ppo_steps_per_s"] = _throughput(
+                "torchrl-ppo", tp_args, {**shape, **extra}, out / f"tp-{label}-{n}"
+            )
+            if cuda and label == "warp":  # torch's allocator and Warp's (MuJoCo Warp's data)
+                import warp as wp
+
+                try:  # a high-water mark: N runs in increasing order, so it is this N's peak
+                    warp_high = wp.get_mempool_used_mem_high(device)
+                except RuntimeError:  # no CUDA memory pool: what the device has in use now
+                    free, total = torch.cuda.mem_get_info(torch.device(device))
+                    warp_high = total - free
+                torch_high = torch.cuda.max_memory_allocated(torch.device(device))
+                row["gpu_peak_memory_mib"] = (warp_high + torch_high) / 2**20
+            print(f"  torchrl-ppo N={n} {label:4s}: {row[f'{label}_ppo_steps_per_s']:8.0f} "
+                  "env steps/s", flush=True)  # fmt: skip
+        rows.append(row)
+    print(f"\ntorchrl-ppo on {args.env_id}: MuJoCo Warp on {device} beside CPU MuJoCo "
+          f"({os.cpu_count()} cores), training env steps/s")  # fmt: skip
+    for r in rows:
+        mem = f"  peak GPU memory {r['gpu_peak_memory_mib']:.0f} MiB" if cuda else ""
+        print(f"  N={r['num_envs']:6d}  warp {r['warp_ppo_steps_per_s']:8.0f}  cpu "
+              f"{r['cpu_ppo_steps_per_s']:8.0f}{mem}")  # fmt: skip
+    if not cuda:
+        print("  (Warp's CPU device: a correctness path, not a GPU figure)")
+    print(f"\nresults: {save_results('learning_curve_warp', dataclasses.asdict(args), rows)}")
 
 
 def _throughput(name: str, args: Args, overrides: dict, out: Path) -> float:

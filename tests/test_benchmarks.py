@@ -109,3 +109,25 @@ def test_training_curves_need_a_step_column(tmp_path):
     assert plot_training_curves(csv, tmp_path / "x.png", "t") is None
     assert read_progress(tmp_path / "missing.csv") == {}
     assert not (tmp_path / "x.png").exists()
+
+
+def test_learning_curve_task_fitness(tmp_path):
+    """The flip measurement of the learning-curve benchmark: a policy's task fitness from the
+    reference's first frame beside the reference replayed (a zero policy here: no flip)."""
+    code = (
+        "import sys, json, numpy as np; sys.path.insert(0, sys.argv[1]); import learning_curve"
+        " as lc\n"
+        "class Zero:\n"
+        "    obs_mode = 'teacher'\n"
+        "    def act(self, obs): return np.zeros((len(obs), 16), dtype=np.float32)\n"
+        "args = lc.Args(env_id='MimicGo2W-FrontFlip-v0', fitness_robots=2)\n"
+        "print(json.dumps(lc._task_fitness(args, {'zero': Zero()})))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code, str(BENCH)], capture_output=True,
+                         text=True, timeout=120)  # fmt: skip
+    assert out.returncode == 0, out.stderr[-2000:]
+    fit = json.loads(out.stdout.strip().splitlines()[-1])
+    assert fit["zero"]["robots"] == 2 and not fit["zero"]["success"]
+    assert fit["zero"]["details"]["pitch_rad"] < 1.0
+    replay = fit["reference replay"]
+    assert replay["success"] and replay["details"]["pitch_rad"] > 5.5

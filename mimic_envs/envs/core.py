@@ -289,8 +289,9 @@ class MimicCore:
         self.steps += 1
         self._advance()
         self.backend.time[:] += self.dt
-        self.set_state_from_reference(rows)
         a = np.zeros_like(self.last_action)
+        self.ctrl[:] = self._targets(a, slice(None))  # the sensors' actuator forces read them
+        self.set_state_from_reference(rows)
         return self._finish(a, np.zeros(self.num_envs, dtype=bool), np.zeros(self.num_envs, bool))
 
     def _advance(self) -> None:

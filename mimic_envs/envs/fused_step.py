@@ -267,6 +267,8 @@ class FlatState:
 
         The returned object is the same at every call (its arrays are overwritten)."""
         c, b, v, out = self._core, self._core.backend, self._views, self._out
+        if (rows is None) == self.picks:
+            raise ValueError("FlatState.fill: pass rows exactly when the state was built with rows")
         if rows is None:
             qpos, qvel, index, rz_t, lz_t = b.qpos, b.qvel, c.index, c._rz_t, c._lz_t
             shift, last, prev, dr_params = self._shift, c.last_action, c.prev_leg_vel, c.dr_params

@@ -19,10 +19,11 @@ class ReturnScaler:
     Args:
         gamma: the discount of the return.
         epsilon: added to the variance before the square root.
+        clip: scaled rewards are clipped to +-this (SB3's ``VecNormalize`` default).
     """
 
-    def __init__(self, gamma: float, epsilon: float = 1e-8) -> None:
-        self.gamma, self.epsilon = gamma, epsilon
+    def __init__(self, gamma: float, epsilon: float = 1e-8, clip: float = 10.0) -> None:
+        self.gamma, self.epsilon, self.clip = gamma, epsilon, clip
         self._ret: torch.Tensor | None = None
         self._count, self._mean, self._m2 = 0, 0.0, 0.0
 
@@ -35,7 +36,8 @@ class ReturnScaler:
 
     def __call__(self, reward: torch.Tensor, done: torch.Tensor) -> torch.Tensor:
         """``reward`` (robots, time) divided by the scale after this batch's returns are
-        counted; ``done`` (robots, time) marks the steps that end an episode."""
+        counted, clipped to +-``clip``; ``done`` (robots, time) marks the steps that end an
+        episode."""
         if self._ret is None or self._ret.shape[0] != reward.shape[0]:
             self._ret = torch.zeros(reward.shape[0], dtype=torch.float64, device=reward.device)
         returns = torch.empty(reward.shape, dtype=torch.float64, device=reward.device)
@@ -44,7 +46,7 @@ class ReturnScaler:
             returns[:, t] = self._ret
             self._ret = torch.where(done[:, t], 0.0, self._ret)
         self._update(returns.reshape(-1))
-        return reward / self.std
+        return (reward / self.std).clamp(-self.clip, self.clip)
 
     def _update(self, x: torch.Tensor) -> None:
         """Chan's parallel update of the running mean and sum of squared deviations."""

@@ -201,8 +201,8 @@ class RunFolder:
         """Share of the run done, 0 to 1: of its steps, or of its time budget if that is
         further along."""
         done = self.env_steps / max(self.total, 1)
-        if self._budget:
-            done = max(done, self.seconds / self._budget)
+        if self._budget is not None:
+            done = max(done, self.seconds / max(self._budget, 1e-9))
         return min(done, 1.0)
 
     def out_of_time(self) -> bool:

@@ -202,13 +202,16 @@ class SB3PPOTrainer(Trainer):
                     self.model.save(run.checkpoint_path(".zip", self.num_timesteps))
                 return not run.out_of_time()  # SB3 stops learning when this is False
 
-            def _on_rollout_end(self) -> None:
-                # SB3 writes the last update's train/* values out after this rollout: the KL
-                # of that update is still in the logger here, and PPO.train() reads the
-                # step size for the next update from lr_schedule
+            def _on_rollout_start(self) -> None:
+                # the step size of the update after this rollout, from the progress before it
+                # (first update: learning_rate; as CleanRL anneals) and the last update's KL
+                # (SB3 writes train/* out only after the rollout: still in the logger here);
+                # PPO.train() reads it from lr_schedule
                 kl = self.logger.name_to_value.get("train/approx_kl")
                 lr = step_size.next(run.progress, None if kl is None else float(kl))
                 self.model.lr_schedule = ConstantStepSize(lr)
+
+            def _on_rollout_end(self) -> None:
                 for key, value in stats.flush().items():
                     self.logger.record(key, value)
                 run.last.update(stats.last)

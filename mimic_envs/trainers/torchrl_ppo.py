@@ -270,11 +270,13 @@ class TorchRLPPOTrainer(Trainer):
                         continue
                     break
                 collector.update_policy_weights_()
-                # the step size of the next update, from the last epoch's KL (as SB3 logs it)
+                # the step size of the next update, from the last epoch's KL (as SB3 logs it;
+                # torchrl's kl_approx is the mean log-ratio, SB3's the (r - 1) - log r form)
+                scalars["train/learning_rate"] = optim.param_groups[0]["lr"]  # the one used
                 kl = sum(epoch_kls) / len(epoch_kls) if epoch_kls else None
+                lr = step_size.next(run.progress, kl)
                 for group in optim.param_groups:
-                    group["lr"] = step_size.next(run.progress, kl)
-                scalars["train/learning_rate"] = optim.param_groups[0]["lr"]
+                    group["lr"] = lr
 
                 # logging, checkpoints, time budget
                 for key, value in sums.items():

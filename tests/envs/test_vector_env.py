@@ -43,12 +43,26 @@ def test_fused_reset_block_matches_gym_make(env_id, mode):
     block (the term-by-term path below it and in ``gym.make``): the same episodes."""
     from mimic_envs.envs.core import RESET_BLOCK
 
-    _check_robots_live_their_gym_make_episodes(env_id, mode, n=RESET_BLOCK + 2, steps=120)
+    blocks = _check_robots_live_their_gym_make_episodes(env_id, mode, n=RESET_BLOCK + 2,
+                                                        steps=120)  # fmt: skip
+    assert blocks > 0, "no reset went through the fused block"
 
 
 def _check_robots_live_their_gym_make_episodes(env_id: str, mode: str, n: int, steps: int):
+    """Robot i of a batched env against ``gym.make`` with seed + i; returns how many resets
+    computed their first observation in the fused reset block."""
     seed = 11
     venv = gym.make_vec(env_id, num_envs=n, obs_mode=mode, randomize=True)
+    blocks = [0]
+    block_state = venv.unwrapped.core._reset_state
+    if block_state is not None:
+        fill = block_state.fill
+
+        def counted_fill(*args, **kwargs):
+            blocks[0] += 1
+            return fill(*args, **kwargs)
+
+        block_state.fill = counted_fill
     envs = [gym.make(env_id, obs_mode=mode, randomize=True) for _ in range(n)]
     obs_v, info_v = venv.reset(seed=seed)
     for i, env in enumerate(envs):
@@ -76,6 +90,7 @@ def _check_robots_live_their_gym_make_episodes(env_id: str, mode: str, n: int, s
             np.testing.assert_allclose(_flat(obs), _flat(_row(obs_v, i)), rtol=0, atol=1e-6)
     assert resets > 0
     venv.close()
+    return blocks[0]
 
 
 def test_autoreset_is_same_step_with_the_final_observation_in_info():

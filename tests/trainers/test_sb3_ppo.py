@@ -54,7 +54,8 @@ def test_sb3_ppo_trains_and_eval_reports_every_metric(trot_file, tmp_path, capsy
     with open(out / "tb" / "progress.csv") as f:  # the default linear schedule, per update
         lrs = [float(r["train/learning_rate"]) for r in csv.DictReader(f)
                if r.get("train/learning_rate")]  # fmt: skip
-    assert len(lrs) >= 2 and lrs == sorted(lrs, reverse=True) and lrs[-1] < 3e-4
+    assert len(lrs) >= 2 and lrs == sorted(lrs, reverse=True)
+    assert lrs[0] == pytest.approx(3e-4) and 0 < lrs[-1] < 3e-4  # first update: the full step
 
     policy = load_policy(out)  # the run folder works as well as run/policy
     assert policy.obs_mode == "teacher"
