@@ -222,6 +222,39 @@ def test_vector_robot_i_equals_the_single_env():
     venv.close()
 
 
+def test_vector_resets_in_the_fused_block_equal_the_single_env():
+    """More robots than the core's reset block: the first observation of the few robots
+    reset at a step comes from the fused block through the Eureka observation hook."""
+    from mimic_envs.envs.core import RESET_BLOCK
+
+    n, steps = RESET_BLOCK + 2, 100
+    venv = EurekaVecEnv("go2w", "FrontFlip", num_envs=n)  # the flip ends: robots truncate
+    vobs, _ = venv.reset(seed=5)
+    blocks, block_state = [], venv.core._reset_state
+    fill = block_state.fill
+    block_state.fill = lambda *a, **k: blocks.append(1) or fill(*a, **k)
+    envs = [EurekaEnv("go2w", "FrontFlip") for _ in range(n)]
+    for i, env in enumerate(envs):
+        obs, _ = env.reset(seed=5 + i)
+        np.testing.assert_allclose(obs, vobs[i], rtol=1e-6, atol=1e-6)
+    actions = np.random.default_rng(1).uniform(-0.2, 0.2, (steps, n, 16)).astype(np.float32)
+    resets = 0
+    for t in range(steps):
+        vo, vr, vterm, vtrunc, _ = venv.step(actions[t])
+        for i, env in enumerate(envs):
+            obs, reward, terminated, truncated, _ = env.step(actions[t, i])
+            assert (terminated, truncated) == (vterm[i], vtrunc[i])
+            assert reward == pytest.approx(vr[i], rel=1e-9, abs=1e-12)
+            if terminated or truncated:
+                obs, _ = env.reset()
+                resets += 1
+            np.testing.assert_allclose(obs, vo[i], rtol=1e-6, atol=1e-6)
+    assert resets > 0 and blocks, "no reset went through the fused block"
+    for env in envs:
+        env.close()
+    venv.close()
+
+
 def test_close_stops_the_reward_child():
     for env in (
         gym.make("EurekaGo2-Trot-v0"),
