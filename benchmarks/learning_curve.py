@@ -122,7 +122,8 @@ def main() -> None:
     paths = {
         "sb3-ppo": ({"vec_env": "subproc", "num_envs": 2, "num_steps": 1024}, {}),
         "torchrl-ppo": ({"vec_env": "serial", "num_envs": 16, "num_steps": 256}, {}),
-        "dagger": ({"vec_env": "serial", "num_envs": 8, "teacher": str(run.policy_dir)},
+        "dagger": ({"vec_env": "serial", "num_envs": 8, "rollout_steps": 512,
+                    "teacher": str(run.policy_dir)},
                    {"teacher": str(run.policy_dir)}),
     }  # fmt: skip
     chosen = [n.strip() for n in args.trainers.split(",") if n.strip()]

@@ -153,6 +153,13 @@ def _train_overrides(trainer: Any, env_id: str, seconds: float) -> dict[str, Any
         overrides["checkpoint_every"] = 0
     if "time_budget_s" in fields:
         overrides["time_budget_s"] = seconds
+    # A 200k-step run keeps the full step size and the raw reward: with them the policy of
+    # both seeds tried tracked 20 s Trot episodes after 200k steps, with the long-run defaults
+    # (linear annealing, reward scaling) one seed of two did (sb3-ppo, 2-core machine)
+    if "lr_schedule" in fields:
+        overrides["lr_schedule"] = "constant"
+    if "normalize_reward" in fields:
+        overrides["normalize_reward"] = False
     return overrides
 
 

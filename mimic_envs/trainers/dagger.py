@@ -43,8 +43,12 @@ class DAggerConfig:
     Required: ``mimic train ENV --trainer dagger --teacher DIR``."""
     total_steps: int = 500_000
     """Environment steps to train for (``--steps`` overrides)."""
-    num_envs: int = 8
-    """Robots rolled out together; teacher and student act on them as one batch."""
+    num_envs: int = 64
+    """Robots rolled out together; teacher and student act on them as one batch. Measured on
+    the 2-core development machine (nothing else running, ``MimicGo2-Trot-v0``, 16k-step runs
+    at the same 4096 env steps per iteration, two alternating runs each): 8 robots x 512
+    steps (the previous default) -> 1688 / 2137 env steps/s, 32 x 128 -> 2575 / 2988,
+    64 x 64 -> 2907 / 3698."""
     vec_env: str = "batched"
     """``"batched"``: one :class:`~mimic_envs.envs.MimicVecEnv` (``gym.make_vec``, physics on
     every core); ``"serial"``: the old path, ``num_envs`` ``gym.make`` envs stepped in turn."""
@@ -53,7 +57,7 @@ class DAggerConfig:
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     """Keyword arguments of ``gym.make`` / ``gym.make_vec``; they override the teacher's
     recorded ones, and the ``env_kwargs`` argument of ``train()`` wins over both."""
-    rollout_steps: int = 512
+    rollout_steps: int = 64
     """Steps per env per DAgger iteration (``num_envs * rollout_steps`` env steps each)."""
     beta_decay_iterations: int = 10
     """beta, the probability that an env step executes the teacher's action, falls linearly
