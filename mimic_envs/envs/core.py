@@ -159,8 +159,8 @@ class MimicCore:
         self.shift = np.zeros((n, 3))
         # each robot's cycle move as matrices (ReferenceTrack.cycle_matrices of self.yaw)
         self._rz_t, self._lz_t = self.track.cycle_matrices(self.yaw)
-        self._rz0, self._lz0 = self._rz_t[0].copy(), self._lz_t[0].copy()  # cycle 0: identity
-        # the cycle moves of one episode, looked up by cycle number when a cycle starts
+        # the cycle moves of one episode, looked up by cycle number when a cycle starts (and
+        # cycle 0's at a reset)
         self._moves = self.track.cycle_moves(self._max_steps // max(self.track.num_steps, 1) + 2)
         self.steps = np.zeros(n, dtype=np.intp)
         self.next_push = np.zeros(n, dtype=np.intp)
@@ -217,7 +217,7 @@ class MimicCore:
         self.cycle[rows] = 0
         self.yaw[rows] = 0.0
         self.shift[rows] = 0.0
-        self._rz_t[rows], self._lz_t[rows] = self._rz0, self._lz0
+        self._rz_t[rows], self._lz_t[rows] = self._moves[2][0], self._moves[3][0]
         self.steps[rows] = 0
         dev = self._dev
         b.time[rows] = 0.0

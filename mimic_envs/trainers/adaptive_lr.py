@@ -20,10 +20,17 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-__all__ = ["LR_SCHEDULES", "StepSizeSchedule"]
+__all__ = ["LR_SCHEDULES", "StepSizeSchedule", "check_lr_schedule"]
 
 LR_SCHEDULES: tuple[str, ...] = ("constant", "linear", "adaptive")
 """``lr_schedule`` values (see the module docstring)."""
+
+
+def check_lr_schedule(schedule: str) -> None:
+    """Refuse an ``lr_schedule`` that is not one of :data:`LR_SCHEDULES`, naming them."""
+    if schedule not in LR_SCHEDULES:
+        raise ValueError(f"lr_schedule must be one of {', '.join(LR_SCHEDULES)}, got "
+                         f"{schedule!r}")  # fmt: skip
 
 
 @dataclass
@@ -45,9 +52,7 @@ class StepSizeSchedule:
     max_lr: float = 1e-2
 
     def __post_init__(self) -> None:
-        if self.schedule not in LR_SCHEDULES:
-            raise ValueError(f"lr_schedule must be one of {', '.join(LR_SCHEDULES)}, got "
-                             f"{self.schedule!r}")  # fmt: skip
+        check_lr_schedule(self.schedule)
         self._initial = self.lr
 
     def next(self, progress: float, kl: float | None) -> float:

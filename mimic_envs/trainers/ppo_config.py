@@ -36,7 +36,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
-from mimic_envs.trainers.adaptive_lr import LR_SCHEDULES
+from mimic_envs.trainers.adaptive_lr import check_lr_schedule
 
 __all__ = ["RENAMED_PPO_KEYS", "PPOConfig"]
 
@@ -146,6 +146,4 @@ class PPOConfig:
     """Torch device of the learner."""
 
     def __post_init__(self) -> None:
-        if self.lr_schedule not in LR_SCHEDULES:
-            raise ValueError(f"lr_schedule must be one of {', '.join(LR_SCHEDULES)}, got "
-                             f"{self.lr_schedule!r}")  # fmt: skip
+        check_lr_schedule(self.lr_schedule)
