@@ -51,7 +51,8 @@ REASONS: tuple[str | None, ...] = (None, "fell", "pose_deviation", "diverged", "
 RESET_BLOCK = 8
 """Robots whose first observation after a reset is computed in one fused block (numpy). A few
 robots finish at most steps (a fall, the end of a flip): the fused calls over 8 rows cost a
-fraction of the term-by-term path over the same robots; larger resets take that path."""
+fraction of the term-by-term path over the same robots; more robots take several blocks.
+With N <= RESET_BLOCK (``MimicEnv``) resets take the term-by-term path."""
 
 
 def _params_on(params: rewards.RewardParams, dev: DeviceArrays) -> rewards.RewardParams:
@@ -162,6 +163,7 @@ class MimicCore:
         # the cycle moves of one episode, looked up by cycle number when a cycle starts (and
         # cycle 0's at a reset)
         self._moves = self.track.cycle_moves(self._max_steps // max(self.track.num_steps, 1) + 2)
+        self._build_row_table()
         self.steps = np.zeros(n, dtype=np.intp)
         self.next_push = np.zeros(n, dtype=np.intp)
         self.last_action = np.zeros((n, na))
@@ -178,6 +180,25 @@ class MimicCore:
             self._fused_pool = FusedPool(self.layouts, self.flat_state)
             if n > RESET_BLOCK:  # the robots just reset, RESET_BLOCK at a time (same columns)
                 self._reset_state = FlatState(self, probe, rows=RESET_BLOCK)
+
+    def _build_row_table(self) -> None:
+        """Every reference row of every cycle of ``self._moves``, ready to read: row
+        ``cycle * num_rows + index`` holds the cycle-invariant columns (``self._ref_table``),
+        then the world-frame vectors moved into that cycle (base position, linear and
+        angular velocity, the 4 end effectors minus the base: 7 x 3), the base quaternion (4)
+        and the end effectors in the world (4 x 3). The fused step reads every reference row
+        it needs (now, goal, lookahead) in one gather instead of moving them each step."""
+        tr, table = self.track, self._ref_table
+        yaw, shift, rz_t, lz_t = self._moves
+        c, r = len(yaw), tr.num_rows
+        w = tr.world_moved(np.broadcast_to(np.arange(r), (c, r)), rz_t, lz_t, shift)
+        vectors = np.concatenate(
+            [w["pos"][:, :, None], w["lin_vel"][:, :, None], w["ang_vel"][:, :, None],
+             w["ee_rel"]], axis=2)  # fmt: skip
+        ee_world = w["ee_rel"] + w["pos"][:, :, None, :]
+        self._row_table = np.concatenate(
+            [np.broadcast_to(table, (c, *table.shape)), vectors.reshape(c, r, 21), w["quat"],
+             ee_world.reshape(c, r, 12)], axis=2).reshape(c * r, -1)  # fmt: skip
 
     def _setup_randomization(self, m: Any) -> None:
         import mujoco
@@ -246,11 +267,14 @@ class MimicCore:
     def observe_rows(self, rows: np.ndarray) -> Any:
         """Observations of robots ``rows`` just reset (their history starts here)."""
         rs = self._reset_state
-        if rs is not None and len(rows) <= RESET_BLOCK:
-            # fused over a block of RESET_BLOCK rows (the last robot repeated to fill it)
-            block = np.concatenate([rows, np.repeat(rows[-1:], RESET_BLOCK - len(rows))])
-            s = rs.fill(self.last_action[block], block)
-            pool = self.observation_pool(s, block)[: len(rows)]
+        if rs is not None:  # fused, RESET_BLOCK robots at a time (the last one repeated to fill)
+            pad = -len(rows) % RESET_BLOCK
+            padded = np.concatenate([rows, np.repeat(rows[-1:], pad)]) if pad else rows
+            blocks = []
+            for block in padded.reshape(-1, RESET_BLOCK):
+                s = rs.fill(self.last_action[block], block)
+                blocks.append(self.observation_pool(s, block))
+            pool = np.concatenate(blocks)[: len(rows)]
         else:
             s = self.state(rows, self.last_action[rows])
             pool = self.observation_pool(s, rows)
@@ -305,6 +329,7 @@ class MimicCore:
                 cycles = self.cycle[wrapped]
                 if cycles.max() >= len(self._moves[0]):  # past the episode length (playback)
                     self._moves = tr.cycle_moves(2 * int(cycles.max()) + 1)
+                    self._build_row_table()
                 yaw, shift, rz_t, lz_t = self._moves
                 self.yaw[wrapped], self.shift[wrapped] = yaw[cycles], shift[cycles]
                 self._rz_t[wrapped], self._lz_t[wrapped] = rz_t[cycles], lz_t[cycles]

@@ -136,12 +136,16 @@ class FlatState:
                 self._shapes[f.name] = tuple(np.shape(getattr(probe, f.name))[1:])
         self._shapes[_ZERO] = self._shapes[_MINUS_ONE] = (1,)
         # the reference rows (now, goal, lookahead) and their moves as whole blocks
+        c = core
         self._k = k = len(core._rows_ahead)
-        self._w = w = core._ref_table.shape[1]
+        self._w = core._ref_table.shape[1]
+        # per reference row: the core's row table (cycle-invariant columns, moved vectors,
+        # quaternion, world end effectors), read in one gather
+        self._row_width = c._row_table.shape[1]
         regions = {"qpos": 7 + probe.joint_pos.shape[1], "qvel": 6 + probe.joint_vel.shape[1],
-                   "table": k * w, "vectors": k * 7 * 3, "quat": k * 4}  # fmt: skip
+                   "reference": k * self._row_width}  # fmt: skip
         own = ("root_rot", "root_ang_vel", "link_pos_body", "ee_rel", "action", "last_action",
-               "prev_leg_vel", "dr_params", "goal_ee_pos", _ZERO, _MINUS_ONE)  # fmt: skip
+               "prev_leg_vel", "dr_params", _ZERO, _MINUS_ONE)  # fmt: skip
         widths = {**regions, **{f: int(np.prod(self._shapes[f])) for f in own}}
         widths["contacts"] = probe.contacts.shape[1]
         widths["actuator_force"] = probe.actuator_force.shape[1]
@@ -167,23 +171,19 @@ class FlatState:
         self._qpos_index = np.concatenate([np.arange(7), core.leg_qpos]).astype(np.intp)
         self._qvel_index = np.concatenate([np.arange(6), core.joint_dofs]).astype(np.intp)
         self._products = np.empty((n, 4, 4))
+        self._key = np.empty(n, dtype=np.intp)
         self._ahead = np.empty((n, k), dtype=np.intp)
         self._legs = LegPointMap(core.spec)
         self._track = core.track
-        if not self.picks:
-            self._shift = core.shift.reshape(n, 1, 3)  # a view, for the (N, K, 3) positions
         # the regions the fill writes, as views (made once)
         flat, v = self.flat, self._views
         self._out = {name: self._region(flat, name) for name in self._at}
-        self._out["table"] = self._out["table"].reshape(n, k, w)
-        self._out["vectors"] = self._out["vectors"].reshape(n, k, 7, 3)
-        self._out["quat"] = self._out["quat"].reshape(n, k, 4)
+        self._out["reference"] = self._out["reference"].reshape(n, k, self._row_width)
         self._out["ang"] = v["root_ang_vel"][:, :, None]
         self._out["ang_body"] = v["root_ang_vel_body"][:, :, None]
         self._out["products"] = self._products.reshape(n, 16)
         self._out["ee_links"] = v["link_pos_body"][:, EE_ROWS]
         self._out["rot_t"] = v["root_rot"].transpose(0, 2, 1)
-        self._out["goal_ee"] = (self._out["vectors"][:, 1, 3:], self._out["vectors"][:, 1, 0, None])
         # one state object whose fields are views of the flat array; only ``fell`` and the
         # cached joint errors change from step to step
         self._state = self.state(np.zeros(n, dtype=bool))
@@ -202,9 +202,11 @@ class FlatState:
         n, k, w = x.shape[0], self._k, self._w
         col = self._core._ref_cols
         qpos, qvel = self._region(x, "qpos"), self._region(x, "qvel")
-        table = self._region(x, "table").reshape(n, k, w)
-        vec = self._region(x, "vectors").reshape(n, k, 7, 3)
-        quat = self._region(x, "quat").reshape(n, k, 1, 4)  # (N, K, 1, 4): a view of (N, K, 4)
+        ref = self._region(x, "reference").reshape(n, k, self._row_width)
+        table = ref[:, :, :w]
+        vec = ref[:, :, w : w + 21].reshape(n, k, 7, 3)
+        quat = ref[:, :, w + 21 : w + 25].reshape(n, k, 1, 4)  # (N, K, 1, 4): a view
+        ee_world = ref[:, :, w + 25 : w + 37].reshape(n, k, 4, 3)
         views = {
             "root_pos": qpos[:, 0:3], "root_quat": qpos[:, 3:7], "joint_pos": qpos[:, 7:],
             "root_lin_vel": qvel[:, 0:3], "root_ang_vel_body": qvel[:, 3:6],
@@ -220,6 +222,7 @@ class FlatState:
             "goal_joint_vel": table[:, 1, col["joint_vel"]],
             "goal_phase": table[:, 1, col["phase"]], "goal_gravity": table[:, 1, col["gravity"]],
             "look_root_pos": vec[:, 2:, 0], "look_joint_pos": table[:, 2:, col["joint_pos"]],
+            "goal_ee_pos": ee_world[:, 1],
             "contacts": self._region(x, "contacts"),
             "actuator_force": self._region(x, "actuator_force"),
         }  # fmt: skip
@@ -270,13 +273,11 @@ class FlatState:
         if (rows is None) == self.picks:
             raise ValueError("FlatState.fill: pass rows exactly when the state was built with rows")
         if rows is None:
-            qpos, qvel, index, rz_t, lz_t = b.qpos, b.qvel, c.index, c._rz_t, c._lz_t
-            shift, last, prev, dr_params = self._shift, c.last_action, c.prev_leg_vel, c.dr_params
+            qpos, qvel, index, cycle = b.qpos, b.qvel, c.index, c.cycle
+            last, prev, dr_params = c.last_action, c.prev_leg_vel, c.dr_params
             contacts, force, fell = b.contacts, b.actuator_force, b.fell
         else:
-            qpos, qvel, index, rz_t, lz_t = (x[rows] for x in (b.qpos, b.qvel, c.index,
-                                                               c._rz_t, c._lz_t))  # fmt: skip
-            shift = c.shift[rows].reshape(len(rows), 1, 3)
+            qpos, qvel, index, cycle = (x[rows] for x in (b.qpos, b.qvel, c.index, c.cycle))
             last, prev, dr_params = c.last_action[rows], c.prev_leg_vel[rows], c.dr_params[rows]
             contacts, force, fell = b.contacts[rows], b.actuator_force[rows], b.fell[rows]
         np.take(qpos, self._qpos_index, axis=1, out=out["qpos"])
@@ -289,11 +290,11 @@ class FlatState:
         np.matmul(v["root_rot"], out["ang_body"], out=out["ang"])
         self._legs(v["joint_pos"], out=out["link_pos_body"])
         np.matmul(out["ee_links"], out["rot_t"], out=v["ee_rel"])
-        np.add(index[:, None], c._rows_ahead, out=self._ahead)
-        np.take(c._ref_table, self._ahead, axis=0, out=out["table"])
-        self._track.world_moved_into(self._ahead, rz_t, lz_t, shift, out["vectors"],
-                                     out["quat"])  # fmt: skip
-        np.add(*out["goal_ee"], out=v["goal_ee_pos"])
+        key = self._key  # the row of (cycle, index) in the core's row table
+        np.multiply(cycle, self._track.num_rows, out=key)
+        key += index
+        np.add(key[:, None], c._rows_ahead, out=self._ahead)
+        np.take(c._row_table, self._ahead, axis=0, out=out["reference"], mode="clip")
         out["contacts"][...] = contacts
         out["actuator_force"][...] = force
         out["action"][...] = action

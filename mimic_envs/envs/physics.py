@@ -148,6 +148,9 @@ class MujocoCpuBackend:
         self.models = [copy.copy(model) for _ in range(n)] if per_robot_models else [model] * n
         self._model = model
         self._datas = [mujoco.MjData(model) for _ in range(self.num_threads)]
+        # resets' forward passes run on the calling thread: a data of its own stays in its
+        # cache (one of the pool's is warm in a worker's; 2-3x slower here, measured)
+        self._forward_data = mujoco.MjData(model) if self.num_threads > 1 else self._datas[0]
         self._pool = rollout.Rollout(nthread=self.num_threads) if self.num_threads > 1 else None
         self.nstate = mujoco.mj_stateSize(model, _STATE)
         nq, nv, nu = model.nq, model.nv, model.nu
@@ -164,6 +167,12 @@ class MujocoCpuBackend:
         self._contact = slice(s0, s0 + len(LEGS))  # one per end effector
         self._fall = slice(s0 + len(LEGS), model.nsensordata - nu)
         self._force = slice(model.nsensordata - nu, model.nsensordata)
+        self.contacts = np.zeros((n, len(LEGS)))
+        """(N, 4) end-effector ground contacts (0/1)."""
+        self.fell = np.zeros(n, dtype=bool)
+        """(N,) a fall geom touches the ground."""
+        self.actuator_force = self.sensordata[:, self._force]
+        """(N, nu) actuator forces (a view of ``sensordata``)."""
         self._out_state: np.ndarray | None = None
         self._out_sens: np.ndarray | None = None
         self._ctrl: np.ndarray | None = None
@@ -174,18 +183,12 @@ class MujocoCpuBackend:
         self._d_warm, self._d_sens = d0.qacc_warmstart, d0.sensordata
         self._substep = float(model.opt.timestep)
 
-    # the arrays the terms read
-    @property
-    def contacts(self) -> np.ndarray:
-        return np.minimum(self.sensordata[:, self._contact], 1.0)
-
-    @property
-    def fell(self) -> np.ndarray:
-        return self.sensordata[:, self._fall].sum(axis=1) > 0
-
-    @property
-    def actuator_force(self) -> np.ndarray:
-        return self.sensordata[:, self._force]
+    def _read_sensors(self, rows: np.ndarray | slice) -> None:
+        """Update the arrays the terms read, ``contacts`` and ``fell``, from ``sensordata`` of
+        robots ``rows`` (``actuator_force`` is a view of it): once per step, not per read."""
+        sd = self.sensordata[rows]
+        self.contacts[rows] = np.minimum(sd[:, self._contact], 1.0)
+        self.fell[rows] = sd[:, self._fall].sum(axis=1) > 0
 
     def step(self, ctrl: np.ndarray, nstep: int) -> np.ndarray:
         span = nstep * self._substep
@@ -194,6 +197,7 @@ class MujocoCpuBackend:
             self._step_one(ctrl, nstep)
         else:
             self._step_rollout(ctrl, nstep)
+        self._read_sensors(slice(None))
         # MuJoCo resets a robot whose simulation became unstable (time restarts at 0)
         failed = np.abs(self.time - t_expected) > 1e-6 * max(1.0, span)
         ws = self.warmstart
@@ -235,22 +239,36 @@ class MujocoCpuBackend:
             rollout.rollout(*args, **kw)
         out = self._out_state
         nq = self._nq
-        v_last = out[:, -1, 1 + nq : 1 + nq + self._nv]
+        ws = self.warmstart
         v_prev = out[:, -2, 1 + nq : 1 + nq + self._nv] if nstep > 1 else self.qvel
+        np.subtract(v_prev, out[:, -1, 1 + nq : 1 + nq + self._nv], out=ws)
         # the last substep's acceleration: what mj_step leaves in qacc_warmstart
-        np.divide(v_last - v_prev, m.opt.timestep, out=self.warmstart)
+        np.divide(ws, -self._substep, out=ws)
         self.state[:] = out[:, -1]
         self.sensordata[:] = self._out_sens[:, -1]
 
     def forward(self, rows: np.ndarray, ctrl: np.ndarray) -> None:
-        d = self._datas[0]
-        for k, i in enumerate(np.asarray(rows).tolist()):
-            m = self.models[i]
-            mujoco.mj_setState(m, d, self.state[i], _STATE)
-            d.ctrl[:] = ctrl[k]  # the actuator-force sensors read them
-            mujoco.mj_forward(m, d)
-            self.sensordata[i] = d.sensordata
-            self.warmstart[i] = 0.0
+        rows = np.asarray(rows)
+        models = {id(self.models[i]): self.models[i] for i in rows.tolist()}.values()
+        # Only the sensors are kept, and the contacts found and actuator forces do not depend
+        # on the constraint solver: skipping its iterations (their warm start is arbitrary
+        # here) makes this forward pass 2-3x cheaper and gives the same sensors
+        # (tests/envs/test_physics_backend.py).
+        iterations = [m.opt.iterations for m in models]
+        for m in models:
+            m.opt.iterations = 0
+        d = self._forward_data
+        try:
+            for k, i in enumerate(rows.tolist()):
+                mujoco.mj_setState(self.models[i], d, self.state[i], _STATE)
+                d.ctrl[:] = ctrl[k]  # the actuator-force sensors read them
+                mujoco.mj_forward(self.models[i], d)
+                self.sensordata[i] = d.sensordata
+        finally:
+            for m, n in zip(models, iterations, strict=True):
+                m.opt.iterations = n
+        self.warmstart[rows] = 0.0
+        self._read_sensors(rows)
 
     def sync_data(self, row: int, data: mujoco.MjData, ctrl: np.ndarray) -> None:
         """Write robot ``row``'s state into ``data`` and recompute its derived quantities

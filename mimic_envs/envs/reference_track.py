@@ -179,23 +179,6 @@ class ReferenceTrack:
             "ee_rel": v[..., 3:, :],
         }
 
-    def world_moved_into(
-        self,
-        rows: np.ndarray,
-        rz_t: np.ndarray,
-        lz_t: np.ndarray,
-        shift: np.ndarray,
-        vectors: np.ndarray,
-        quat: np.ndarray,
-    ) -> None:
-        """:meth:`world_moved` of rows (N, K) written into preallocated arrays: ``vectors``
-        (N, K, 7, 3) = pos, lin_vel, ang_vel, then the 4 end effectors minus the base;
-        ``quat`` (N, K, 4). ``rz_t`` (N, 3, 3), ``lz_t`` (N, 4, 4), ``shift`` (N, 1, 3)."""
-        n, k = rows.shape
-        np.matmul(self._vectors0[rows].reshape(n, k * 7, 3), rz_t, out=vectors.reshape(n, k * 7, 3))
-        np.add(vectors[:, :, 0], shift, out=vectors[:, :, 0])
-        np.matmul(self._quat0[rows], lz_t, out=quat)
-
     def start_index(self, mode: str, rng: np.random.Generator, phase: float | None = None) -> int:
         """The row to start an episode at.
 

@@ -67,7 +67,9 @@ def _check_robots_live_their_gym_make_episodes(env_id: str, mode: str, n: int, s
     obs_v, info_v = venv.reset(seed=seed)
     for i, env in enumerate(envs):
         obs, info = env.reset(seed=seed + i)
-        np.testing.assert_array_equal(_flat(obs), _flat(_row(obs_v, i)))
+        # the batched reset goes through the fused blocks (gym.make: term by term), whose
+        # matrix products may round differently in the last bit
+        np.testing.assert_allclose(_flat(obs), _flat(_row(obs_v, i)), rtol=0, atol=1e-12)
         np.testing.assert_array_equal(info["dr_params"], info_v["dr_params"][i])
     rng = np.random.default_rng(0)
     resets = 0
