@@ -76,7 +76,7 @@ class ActionMapper:
         Raises:
             ValueError: the actions have the wrong shape.
         """
-        a = np.asarray(actions, dtype=np.float64)
+        a = np.array(actions, dtype=np.float64)  # a copy: clipped in place below
         n = self.num_actions
         if a.shape != (num_envs, n):
             if a.size != num_envs * n:
@@ -88,24 +88,38 @@ class ActionMapper:
         bad = np.isnan(a)
         nan = bad.any(axis=1)
         if nan.any():
-            a = np.where(bad, 0.0, a)
-        return np.minimum(np.maximum(a, -1.0), 1.0), nan  # = np.clip (no NaN left), cheaper
+            a[bad] = 0.0
+        np.maximum(a, -1.0, out=a)  # = np.clip (no NaN left), cheaper
+        np.minimum(a, 1.0, out=a)
+        return a, nan
 
     def describe_actions(self) -> str:
         """What the action entries drive, e.g. "12 leg joints + 4 wheels"."""
         return f"{self._nj} leg joints" + (f" + {self._nw} wheels" if self._nw else "")
 
+    @property
+    def needs_reference(self) -> bool:
+        """Whether :meth:`targets` reads the reference (feed-forward of legs or wheels)."""
+        return self._leg_ff or self._wheel_ff
+
     def targets(
-        self, a: np.ndarray, ref_joint_pos: np.ndarray, ref_wheel_vel: np.ndarray
+        self,
+        a: np.ndarray,
+        ref_joint_pos: np.ndarray | None = None,
+        ref_wheel_vel: np.ndarray | None = None,
     ) -> np.ndarray:
         """Clipped actuator targets (N, nu) of actions ``a`` (N, na); ``ref_*`` are the
-        reference one goal step ahead (used with feed-forward)."""
+        reference one goal step ahead, needed with feed-forward (:attr:`needs_reference`)."""
         t = self._scale * a
         nj = self._nj
         if self._leg_ff:
             t[:, :nj] += ref_joint_pos
-        else:
+            if self._wheel_ff:
+                t[:, nj:] += ref_wheel_vel
+        elif self._wheel_ff:
             t[:, :nj] += self._offset[:nj]
-        if self._wheel_ff:
             t[:, nj:] += ref_wheel_vel
-        return np.minimum(np.maximum(t, self.low), self.high)
+        else:
+            t += self._offset  # zero for the wheels
+        np.maximum(t, self.low, out=t)
+        return np.minimum(t, self.high, out=t)

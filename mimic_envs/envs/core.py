@@ -32,7 +32,7 @@ from mimic_envs.envs.body_kinematics import EE_ROWS, leg_points, quat_to_matrix
 from mimic_envs.envs.config import MimicEnvConfig
 from mimic_envs.envs.control import ActionMapper
 from mimic_envs.envs.device_arrays import DeviceArrays, arrays_for
-from mimic_envs.envs.fused_step import FlatState, FusedPool, FusedRewards
+from mimic_envs.envs.fused_step import FlatState, FusedPool, FusedRewards, as_slice
 from mimic_envs.envs.observations import (
     GOAL_STEP,
     ObservationAssembler,
@@ -61,13 +61,6 @@ def _params_on(params: rewards.RewardParams, dev: DeviceArrays) -> rewards.Rewar
     for name in ("weight_column", "kernel_column", "imitation_column"):
         object.__setattr__(out, name, dev.put(getattr(params, name)))
     return out
-
-
-def _as_slice(index: np.ndarray) -> slice | np.ndarray:
-    """``index`` as a slice when it is a contiguous run (a view instead of a gather)."""
-    if len(index) and np.array_equal(index, np.arange(index[0], index[0] + len(index))):
-        return slice(int(index[0]), int(index[0]) + len(index))
-    return index
 
 
 class MimicCore:
@@ -150,16 +143,12 @@ class MimicCore:
         self._ref_cols = {k: slice(e - p.shape[1], e)
                           for (k, p), e in zip(parts.items(), ends, strict=True)}  # fmt: skip
         self._xp = array_namespace(self.backend.qpos)  # the backend's arrays keep their type
-        self._leg_q = _as_slice(self.leg_qpos)
-        self._joint_v = _as_slice(self.joint_dofs)
+        self._leg_q = as_slice(self.leg_qpos)
+        self._joint_v = as_slice(self.joint_dofs)
         # per-robot episode state
         self.rngs: list[np.random.Generator] = [np.random.default_rng() for _ in range(n)]
         self.index = np.zeros(n, dtype=np.intp)
         self.cycle = np.zeros(n, dtype=np.intp)
-        self.yaw = np.zeros(n)
-        self.shift = np.zeros((n, 3))
-        # each robot's cycle move as matrices (ReferenceTrack.cycle_matrices of self.yaw)
-        self._rz_t, self._lz_t = self.track.cycle_matrices(self.yaw)
         # the cycle moves of one episode, looked up by cycle number when a cycle starts (and
         # cycle 0's at a reset)
         self._moves = self.track.cycle_moves(self._max_steps // max(self.track.num_steps, 1) + 2)
@@ -236,9 +225,6 @@ class MimicCore:
                     rng, cfg.randomization.push_interval_s, self.dt
                 )
         self.cycle[rows] = 0
-        self.yaw[rows] = 0.0
-        self.shift[rows] = 0.0
-        self._rz_t[rows], self._lz_t[rows] = self._moves[2][0], self._moves[3][0]
         self.steps[rows] = 0
         dev = self._dev
         b.time[rows] = 0.0
@@ -254,7 +240,7 @@ class MimicCore:
         world linear / body angular velocity, joints, wheels) and recompute their sensors."""
         tr, b = self.track, self.backend
         r = self.index[rows] + offset
-        w = tr.world_moved(r, self._rz_t[rows], self._lz_t[rows], self.shift[rows])
+        w = tr.world_moved(r, *self.cycle_moves(rows))
         put = self._dev.put
         qpos, qvel = b.qpos[rows], b.qvel[rows]
         qpos[:, 0:3], qpos[:, 3:7] = put(w["pos"]), put(w["quat"])
@@ -283,6 +269,8 @@ class MimicCore:
 
     # ------------------------------------------------------------------------------ steps
     def _targets(self, a: np.ndarray, rows: Any) -> np.ndarray:
+        if not self.actions.needs_reference:
+            return self.actions.targets(a)
         g = self.index[rows] + GOAL_STEP
         tr = self.track
         return self.actions.targets(a, tr.joint_pos[g], tr.wheel_vel[g])
@@ -318,21 +306,26 @@ class MimicCore:
         self.set_state_from_reference(rows)
         return self._finish(a, np.zeros(self.num_envs, dtype=bool), np.zeros(self.num_envs, bool))
 
+    def cycle_moves(self, rows: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The moves of robots ``rows`` from cycle 0 into their current cycle, as
+        :meth:`ReferenceTrack.world_moved` takes them: ``Rz^T`` (R, 3, 3), ``Lz^T`` (R, 4, 4)
+        and the shift (R, 3)."""
+        _, shift, rz_t, lz_t = self._moves
+        c = self.cycle[rows]
+        return rz_t[c], lz_t[c], shift[c]
+
     def _advance(self) -> None:
         tr, n = self.track, self.track.num_steps
         self.index += 1
         if tr.cyclic:
-            wrapped = (self.index >= n).nonzero()[0]
-            if len(wrapped):
+            wrapped = self.index >= n
+            if wrapped.any():
                 self.index[wrapped] -= n
                 self.cycle[wrapped] += 1
-                cycles = self.cycle[wrapped]
-                if cycles.max() >= len(self._moves[0]):  # past the episode length (playback)
-                    self._moves = tr.cycle_moves(2 * int(cycles.max()) + 1)
+                top = int(self.cycle.max())
+                if top >= len(self._moves[0]):  # past the episode length (playback)
+                    self._moves = tr.cycle_moves(2 * top + 1)
                     self._build_row_table()
-                yaw, shift, rz_t, lz_t = self._moves
-                self.yaw[wrapped], self.shift[wrapped] = yaw[cycles], shift[cycles]
-                self._rz_t[wrapped], self._lz_t[wrapped] = rz_t[cycles], lz_t[cycles]
         else:
             np.minimum(self.index, n, out=self.index)
 
@@ -346,7 +339,7 @@ class MimicCore:
         ang_b = qvel[:, 3:6]
         links = leg_points(self.spec, jp)
         ahead = self.index[rows][:, None] + self._rows_ahead  # now, goal, lookahead steps
-        ref = tr.world_moved(ahead, self._rz_t[rows], self._lz_t[rows], self.shift[rows])
+        ref = tr.world_moved(ahead, *self.cycle_moves(rows))
         table, col = self._ref_table[ahead], self._ref_cols
         now, goal = table[:, 0], table[:, 1]
         xp = self._xp

@@ -42,6 +42,14 @@ from mimic_envs.robots import LEGS, RobotSpec
 
 _FROM_BACKEND = ("contacts", "fell", "actuator_force")  # BatchState fields read as they are
 _ZERO, _MINUS_ONE = "zero", "minus_one"  # the constant columns
+_POOL_BODY = "pool_body"  # FusedPool's base-frame vectors
+
+
+def as_slice(index: np.ndarray) -> slice | np.ndarray:
+    """``index`` as a slice when it is a contiguous run (a view instead of a gather)."""
+    if len(index) and np.array_equal(index, np.arange(index[0], index[0] + len(index))):
+        return slice(int(index[0]), int(index[0]) + len(index))
+    return index
 
 
 class LegPointMap:
@@ -147,6 +155,12 @@ class FlatState:
         own = ("root_rot", "root_ang_vel", "link_pos_body", "ee_rel", "action", "last_action",
                "prev_leg_vel", "dr_params", _ZERO, _MINUS_ONE)  # fmt: skip
         widths = {**regions, **{f: int(np.prod(self._shapes[f])) for f in own}}
+        # the observation channels rotated into the base frame (FusedPool writes them here)
+        widths[_POOL_BODY] = 3 * sum(
+            int(np.prod(self._shapes[CHANNELS[c].body[0]])) // 3
+            for c in POOL
+            if CHANNELS[c].body is not None
+        )
         widths["contacts"] = probe.contacts.shape[1]
         widths["actuator_force"] = probe.actuator_force.shape[1]
         starts = np.cumsum([0, *widths.values()]).tolist()
@@ -192,6 +206,10 @@ class FlatState:
         ]
         self._recomputed = [k for k in cached
                             if not np.shares_memory(getattr(self._state, k), flat)]  # fmt: skip
+
+    def region_columns(self, name: str) -> slice:
+        """The columns of region ``name`` (a field, or ``"pool_body"``) of :attr:`flat`."""
+        return slice(*self._at[name])
 
     def _region(self, x: np.ndarray, name: str) -> np.ndarray:
         a, b = self._at[name]
@@ -373,19 +391,30 @@ class FusedRewards:
         self._mean_abs_starts = np.cumsum([0] + [w for _, (_, w) in mean_abs[:-1]]).astype(np.intp)
         self._mean_abs_width = np.array([w for _, (_, w) in mean_abs], dtype=float)
         self._error_fns = [(e.name, e.fn) for e in tracking if not (e.sqrt_of or e.mean_abs_of)]
+        # the SumSq and HingeSum columns side by side: one gather of [a | x], one of
+        # [b | zero], one subtraction and one segmented sum for both kinds
+        self._nsq = len(self._a)
+        self._left = np.concatenate([self._a, self._x])
+        self._right = np.concatenate([self._b, np.repeat(zero, len(self._x))])
+        self._starts = np.concatenate([self._sq_starts, self._nsq + self._hinge_starts])
+        self._summed_cols = np.concatenate([self._sq_cols, self._hinge_cols])
+        self._divisor = np.concatenate([self._sq_divisor, np.ones(len(self._hinge_cols))])
+        self._kernel = as_slice(self._kernel_cols)
 
     def raw(self, s: BatchState, flat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(N, T) unweighted values of every term (e or c), in :data:`rewards.TERMS` order, and
         the ``a - b`` columns of the mean-abs tracking errors."""
-        out = np.empty((len(flat), len(rewards.TERMS)))
-        d = flat.take(self._a, axis=1) - flat.take(self._b, axis=1)
+        d = flat.take(self._left, axis=1)
+        d -= flat.take(self._right, axis=1)
         diffs = d.take(self._mean_abs_cols, axis=1)
-        d *= d
-        out[:, self._sq_cols] = np.add.reduceat(d, self._sq_starts, axis=1) / self._sq_divisor
-        x = np.abs(flat.take(self._x, axis=1) - self._offset)
-        x -= self._threshold
-        np.maximum(x, 0.0, out=x)
-        out[:, self._hinge_cols] = np.add.reduceat(x, self._hinge_starts, axis=1)
+        sq, hinge = d[:, : self._nsq], d[:, self._nsq :]
+        np.multiply(sq, sq, out=sq)
+        hinge -= self._offset
+        np.abs(hinge, out=hinge)
+        hinge -= self._threshold
+        np.maximum(hinge, 0.0, out=hinge)
+        out = np.empty((len(flat), len(rewards.TERMS)))
+        out[:, self._summed_cols] = np.add.reduceat(d, self._starts, axis=1) / self._divisor
         for k, fn in self._other:
             out[:, k] = fn(s, self._ctx)
         return out, diffs
@@ -397,8 +426,11 @@ class FusedRewards:
         of the state ``s`` whose fields are the columns of ``flat``."""
         raw, diffs = self.raw(s, flat)
         values = raw * self._weight
-        kern = self._kernel_cols
-        values[:, kern] = self._kernel_weight * np.exp(raw[:, kern] * self._neg_scale)
+        kern = self._kernel
+        e = raw[:, kern] * self._neg_scale
+        np.exp(e, out=e)
+        e *= self._kernel_weight
+        values[:, kern] = e
         reward = np.cumsum(values, axis=1)[:, -1]  # in TERMS order, as the terms add up
         roots = np.sqrt(raw[:, self._sqrt_cols])
         errors = dict(zip(self._sqrt, roots.T, strict=True))
@@ -436,15 +468,17 @@ class FusedPool:
         self._world = np.concatenate(world).ravel() if body else np.zeros(0, np.intp)
         self._origin = np.concatenate(origin).ravel() if body else np.zeros(0, np.intp)
         self._num_vectors = at
+        self._body = body_cols = flat.region_columns(_POOL_BODY)
+        if body_cols.stop - body_cols.start != 3 * at:
+            raise ValueError("the flat state's pool_body region does not fit the body channels")
         gather, self._computed = [], []
-        width = flat.width
         for name in POOL:
             c = CHANNELS[name]
             if c.field is not None:
                 gather.append(flat.columns(c.field))
             elif name in spans:
                 a, b = spans[name]
-                gather.append(width + np.arange(3 * a, 3 * b))
+                gather.append(body_cols.start + np.arange(3 * a, 3 * b))
             else:  # a channel with its own function: computed, then written in place
                 start = sum(map(len, gather))
                 size = layouts.pool[name].stop - layouts.pool[name].start
@@ -456,10 +490,11 @@ class FusedPool:
 
     def __call__(self, s: BatchState, flat: np.ndarray) -> np.ndarray:
         """Every channel of every robot: (N, pool_size) float64."""
-        n = len(flat)
+        n, v = len(flat), self._num_vectors
         w = flat.take(self._world, axis=1) - flat.take(self._origin, axis=1)
-        body = np.matmul(w.reshape(n, self._num_vectors, 3), s.root_rot)  # R^T v, all at once
-        pool = np.concatenate((flat, body.reshape(n, -1)), axis=1).take(self._gather, axis=1)
+        body = flat[:, self._body].reshape(n, v, 3)  # a view: written in place
+        np.matmul(w.reshape(n, v, 3), s.root_rot, out=body)  # R^T v, all at once
+        pool = flat.take(self._gather, axis=1)
         for sl, fn in self._computed:
             pool[:, sl] = fn(s)
         return pool

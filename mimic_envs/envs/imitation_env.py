@@ -313,7 +313,7 @@ class MimicEnv(gym.Env):
         """
         core = self.core
         tr, row = core.track, int(core.index[0]) + offset
-        w = tr.world(np.array([row]), core.yaw[:1], core.shift[:1])
+        w = tr.world_moved(np.array([row]), *core.cycle_moves(slice(0, 1)))
         return {
             "base_pos": w["pos"][0], "base_quat": w["quat"][0],
             "base_lin_vel": w["lin_vel"][0], "base_ang_vel": w["ang_vel"][0],

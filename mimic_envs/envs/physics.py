@@ -198,11 +198,11 @@ class MujocoCpuBackend:
         else:
             self._step_rollout(ctrl, nstep)
         self._read_sensors(slice(None))
-        # MuJoCo resets a robot whose simulation became unstable (time restarts at 0)
+        # MuJoCo resets a robot whose simulation became unstable (time restarts at 0): its
+        # carried warm start (a velocity difference across the reset) is meaningless
         failed = np.abs(self.time - t_expected) > 1e-6 * max(1.0, span)
-        ws = self.warmstart
-        if not np.isfinite(ws).all():
-            ws[~np.isfinite(ws).all(axis=1)] = 0.0
+        if failed.any():
+            self.warmstart[failed] = 0.0
         return failed
 
     def _step_one(self, ctrl: np.ndarray, nstep: int) -> None:

@@ -186,7 +186,7 @@ class MimicVecEnv(gym.vector.VectorEnv):
             for i in rows.tolist():
                 final_obs[i] = _row(obs, i)
             info["final_obs"], info["_final_obs"] = final_obs, done.copy()
-            info["final_info"] = _copy_info(info)
+            info["final_info"] = _info_view(info)
             info["_final_info"] = done.copy()
             core.reset_rows(rows)
             first = core.observe_rows(rows)
@@ -215,6 +215,8 @@ def _put_rows(obs: Any, rows: np.ndarray, values: Any) -> None:
         obs[rows] = values
 
 
-def _copy_info(info: dict[str, Any]) -> dict[str, Any]:
-    return {k: _copy_info(v) if isinstance(v, dict) else np.copy(v) for k, v in info.items()
+def _info_view(info: dict[str, Any]) -> dict[str, Any]:
+    """The step's info as ``final_info``: the same arrays (the resets that follow write only
+    the core's own arrays, of which the info holds copies), in dicts of their own."""
+    return {k: _info_view(v) if isinstance(v, dict) else v for k, v in info.items()
             if not k.startswith(("final_", "_final_"))}  # fmt: skip
