@@ -123,6 +123,12 @@ class BatchState:
         return self.joint_vel[:, :NUM_LEG_JOINTS]
 
     @cached_property
+    def ee_pos_body(self) -> Any:
+        """(N, 4, 3) end-effector points in the base frame (the last 4 rows of
+        ``link_pos_body``), m."""
+        return self.link_pos_body[:, 2 * len(LEGS) :]
+
+    @cached_property
     def leg_torque(self) -> Any:
         """(N, 12) leg actuator forces (actuators are legs first, then wheels), N m."""
         return self.actuator_force[:, :NUM_LEG_JOINTS]

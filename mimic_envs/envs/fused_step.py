@@ -8,15 +8,20 @@ reads the same tables once, at construction, and evaluates them in a fixed handf
 over one preallocated (N, F) array that holds every field of the state side by side
 (:class:`FlatState`; the :class:`BatchState` it hands out are views of it):
 
+- the state: the reference rows of every robot (now, goal, lookahead) in one gather from the
+  core's table of every row of every cycle, already moved into that cycle;
 - every term of shape :class:`~mimic_envs.envs.rewards.SumSq`: one gather of their ``a``
-  columns, one of their ``b`` columns, one subtraction, one square, one segmented sum;
+  columns, one of their ``b`` columns, one subtraction, one square, and one matrix product
+  that sums each term's columns into its own column of the (N, T) values;
 - every :class:`~mimic_envs.envs.rewards.HingeSum` term: one gather, one offset and one
-  threshold vector, one segmented sum;
+  threshold vector, one matrix product;
 - the terms without a declared shape (the rotation angle): their own function;
 - the kernels: one ``exp`` over every ``reward_*`` column, one weight vector for all;
-- the tracking errors declared as a square root of a term: one ``sqrt``;
-- the observation pool: one rotation of every ``body`` channel into the base frame, then
-  one gather of every ``field`` and ``body`` channel in pool order.
+- the tracking errors declared as a square root of a term: one ``sqrt``; the mean absolute
+  ones: one matrix product;
+- the observation pool: one rotation of every ``body`` channel into the base frame (written
+  into the flat array, minus the base-frame fields some channels subtract), then one gather
+  of every ``field`` and ``body`` channel in pool order.
 
 Nothing here restates a formula: fields, context constants, weights and the pool order all
 come from the tables, and ``tests/envs/test_fused_step.py`` checks the results against the
@@ -333,6 +338,12 @@ class FlatState:
 class FusedRewards:
     """:func:`rewards.evaluate` over a :class:`FlatState`, in a fixed number of array calls.
 
+    The segmented sums are matrix products: column j of the gathered ``(a - b)^2`` (or of the
+    clipped hinge excess) adds to its term's column of the (N, T) values with weight
+    1 / divisor (or 1), and the mean-abs tracking errors are ``|a - b|`` times a matrix of
+    1 / width. Sums therefore round as BLAS adds them (1e-15 of the term-by-term sums; the
+    tests compare to 1e-12).
+
     Args:
         params: weights and kernel scales.
         ctx: the per-model constants of the costs.
@@ -347,32 +358,30 @@ class FusedRewards:
         sq = [(k, t.shape) for k, t in enumerate(terms) if isinstance(t.shape, rewards.SumSq)]
         hinge = [(k, t.shape) for k, t in enumerate(terms) if isinstance(t.shape, rewards.HingeSum)]
         self._other = [(k, t.fn) for k, t in enumerate(terms) if t.shape is None]
-        self._sq_cols = np.array([k for k, _ in sq], dtype=np.intp)
-        self._hinge_cols = np.array([k for k, _ in hinge], dtype=np.intp)
         a_cols = [flat.columns(f.a) for _, f in sq]
         zero = flat.columns(_ZERO)
         b_cols = [flat.columns(f.b) if f.b else np.repeat(zero, len(a)) for (_, f), a
                   in zip(sq, a_cols, strict=True)]  # fmt: skip
         if any(len(a) != len(b) for a, b in zip(a_cols, b_cols, strict=True)):
             raise ValueError("SumSq fields a and b must have the same size")
-        self._a, self._b = np.concatenate(a_cols), np.concatenate(b_cols)
-        self._sq_starts = np.cumsum([0, *map(len, a_cols[:-1])]).astype(np.intp)
-        self._sq_divisor = np.array(
-            [1.0 if f.divisor is None else float(getattr(ctx, f.divisor)) for _, f in sq]
+        self._a, self._b = _joined(a_cols), _joined(b_cols)
+        divisors = [1.0 if f.divisor is None else float(getattr(ctx, f.divisor)) for _, f in sq]
+        self._sq_map = _segment_map(
+            [k for k, _ in sq], list(map(len, a_cols)), len(terms), divisors
         )
         x_cols = [flat.columns(f.x) for _, f in hinge]
-        self._x = np.concatenate(x_cols)
-        self._hinge_starts = np.cumsum([0, *map(len, x_cols[:-1])]).astype(np.intp)
+        self._x = _joined(x_cols)
+        self._hinge_map = _segment_map([k for k, _ in hinge], list(map(len, x_cols)), len(terms))
 
         def ctx_vector(name: str | None, width: int) -> np.ndarray:
             value = 0.0 if name is None else getattr(ctx, name)
             return np.broadcast_to(np.asarray(value, dtype=float), (width,))
 
         pairs = list(zip(hinge, map(len, x_cols), strict=True))
-        self._offset = np.concatenate([ctx_vector(f.offset, w) for (_, f), w in pairs])
-        self._threshold = np.concatenate([ctx_vector(f.threshold, w) for (_, f), w in pairs])
+        self._offset = _joined([ctx_vector(f.offset, w) for (_, f), w in pairs], float)
+        self._threshold = _joined([ctx_vector(f.threshold, w) for (_, f), w in pairs], float)
         kernel = np.array([t.kind == "reward" for t in terms])
-        self._kernel_cols = np.flatnonzero(kernel)
+        self._kernel = as_slice(np.flatnonzero(kernel))
         self._neg_scale = -np.array([params.scales[t.name] for t in terms])[kernel]
         self._weight = np.array([params.weights[t.name] for t in terms])
         self._kernel_weight = self._weight[kernel]
@@ -380,51 +389,40 @@ class FusedRewards:
         tracking = rewards.TRACKING
         self._sqrt = [e.name for e in tracking if e.sqrt_of]
         self._sqrt_cols = np.array([index[e.sqrt_of] for e in tracking if e.sqrt_of])
-        # mean |a - b| of a SumSq term: a segmented sum of |d| over that term's columns
-        segment = {k: (start, len(a)) for (k, _), start, a
-                   in zip(sq, self._sq_starts.tolist(), a_cols, strict=True)}  # fmt: skip
+        # mean |a - b| over a SumSq term's columns: |d| @ (1 / width at those columns)
+        starts = np.cumsum([0, *map(len, a_cols)]).tolist()
+        segment = {k: (starts[j], starts[j + 1]) for j, (k, _) in enumerate(sq)}
         mean_abs = [(e.name, segment[index[e.mean_abs_of]]) for e in tracking if e.mean_abs_of]
         self._mean_abs = [name for name, _ in mean_abs]
-        self._mean_abs_cols = np.concatenate(
-            [np.arange(a, a + w) for _, (a, w) in mean_abs] or [np.zeros(0, np.intp)]
-        )
-        self._mean_abs_starts = np.cumsum([0] + [w for _, (_, w) in mean_abs[:-1]]).astype(np.intp)
-        self._mean_abs_width = np.array([w for _, (_, w) in mean_abs], dtype=float)
+        self._mean_map = np.zeros((len(self._a), len(mean_abs)))
+        for j, (_, (lo, hi)) in enumerate(mean_abs):
+            self._mean_map[lo:hi, j] = 1.0 / (hi - lo)
         self._error_fns = [(e.name, e.fn) for e in tracking if not (e.sqrt_of or e.mean_abs_of)]
-        # the SumSq and HingeSum columns side by side: one gather of [a | x], one of
-        # [b | zero], one subtraction and one segmented sum for both kinds
-        self._nsq = len(self._a)
-        self._left = np.concatenate([self._a, self._x])
-        self._right = np.concatenate([self._b, np.repeat(zero, len(self._x))])
-        self._starts = np.concatenate([self._sq_starts, self._nsq + self._hinge_starts])
-        self._summed_cols = np.concatenate([self._sq_cols, self._hinge_cols])
-        self._divisor = np.concatenate([self._sq_divisor, np.ones(len(self._hinge_cols))])
-        self._kernel = as_slice(self._kernel_cols)
 
     def raw(self, s: BatchState, flat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(N, T) unweighted values of every term (e or c), in :data:`rewards.TERMS` order, and
-        the ``a - b`` columns of the mean-abs tracking errors."""
-        d = flat.take(self._left, axis=1)
-        d -= flat.take(self._right, axis=1)
-        diffs = d.take(self._mean_abs_cols, axis=1)
-        sq, hinge = d[:, : self._nsq], d[:, self._nsq :]
-        np.multiply(sq, sq, out=sq)
-        hinge -= self._offset
-        np.abs(hinge, out=hinge)
-        hinge -= self._threshold
-        np.maximum(hinge, 0.0, out=hinge)
-        out = np.empty((len(flat), len(rewards.TERMS)))
-        out[:, self._summed_cols] = np.add.reduceat(d, self._starts, axis=1) / self._divisor
+        the (N, E) mean-abs tracking errors (``self._mean_abs`` order)."""
+        d = flat.take(self._a, axis=1)
+        d -= flat.take(self._b, axis=1)
+        means = np.abs(d) @ self._mean_map
+        d *= d
+        raw = d @ self._sq_map
+        h = flat.take(self._x, axis=1)
+        h -= self._offset
+        np.abs(h, out=h)
+        h -= self._threshold
+        np.maximum(h, 0.0, out=h)
+        raw += h @ self._hinge_map
         for k, fn in self._other:
-            out[:, k] = fn(s, self._ctx)
-        return out, diffs
+            raw[:, k] = fn(s, self._ctx)
+        return raw, means
 
     def __call__(
         self, s: BatchState, flat: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
         """(reward (N,), weighted terms (N, T) in TERMS order, tracking errors {E_*: (N,)})
         of the state ``s`` whose fields are the columns of ``flat``."""
-        raw, diffs = self.raw(s, flat)
+        raw, means = self.raw(s, flat)
         values = raw * self._weight
         kern = self._kernel
         e = raw[:, kern] * self._neg_scale
@@ -432,17 +430,30 @@ class FusedRewards:
         e *= self._kernel_weight
         values[:, kern] = e
         reward = np.cumsum(values, axis=1)[:, -1]  # in TERMS order, as the terms add up
-        roots = np.sqrt(raw[:, self._sqrt_cols])
-        errors = dict(zip(self._sqrt, roots.T, strict=True))
-        if self._mean_abs:
-            np.abs(diffs, out=diffs)
-            means = np.add.reduceat(diffs, self._mean_abs_starts, axis=1) / self._mean_abs_width
-            errors.update(zip(self._mean_abs, means.T, strict=True))
+        errors = dict(zip(self._sqrt, np.sqrt(raw[:, self._sqrt_cols]).T, strict=True))
+        errors.update(zip(self._mean_abs, means.T, strict=True))
         if self._error_fns:
             named = dict(zip(rewards.TERM_NAMES, raw.T, strict=True))
             for name, fn in self._error_fns:
                 errors[name] = fn(s, named)
         return reward, values, {e: errors[e] for e in rewards.TRACKING_ERRORS}
+
+
+def _joined(parts: list[np.ndarray], dtype: Any = np.intp) -> np.ndarray:
+    return np.concatenate(parts) if parts else np.zeros(0, dtype=dtype)
+
+
+def _segment_map(
+    targets: list[int], widths: list[int], num_terms: int, divisors: list[float] | None = None
+) -> np.ndarray:
+    """(sum of widths, num_terms): rows of segment j add to column ``targets[j]``, weighted
+    1 / ``divisors[j]``."""
+    out = np.zeros((sum(widths), num_terms))
+    lo = 0
+    for j, (k, w) in enumerate(zip(targets, widths, strict=True)):
+        out[lo : lo + w, k] = 1.0 / (divisors[j] if divisors else 1.0)
+        lo += w
+    return out
 
 
 class FusedPool:
@@ -457,14 +468,20 @@ class FusedPool:
     def __init__(self, layouts: Layouts, flat: FlatState) -> None:
         body = [n for n in POOL if CHANNELS[n].body is not None]
         world, origin, spans, at = [], [], {}, 0
+        minus, minus_at = [], []  # the fields subtracted after the rotation, and where
         for name in body:
             w_name, o_name = CHANNELS[name].body
             w = flat.columns(w_name).reshape(-1, 3)
             o = flat.columns(o_name) if o_name else np.repeat(flat.columns(_ZERO), 3)
             world.append(w)
             origin.append(np.tile(o, (len(w), 1)))
+            if CHANNELS[name].minus is not None:
+                minus.append(flat.columns(CHANNELS[name].minus))
+                minus_at.append(np.arange(3 * at, 3 * (at + len(w))))
             spans[name] = (at, at + len(w))
             at += len(w)
+        self._minus = np.concatenate(minus) if minus else None
+        self._minus_at = as_slice(np.concatenate(minus_at)) if minus else None
         self._world = np.concatenate(world).ravel() if body else np.zeros(0, np.intp)
         self._origin = np.concatenate(origin).ravel() if body else np.zeros(0, np.intp)
         self._num_vectors = at
@@ -494,6 +511,9 @@ class FusedPool:
         w = flat.take(self._world, axis=1) - flat.take(self._origin, axis=1)
         body = flat[:, self._body].reshape(n, v, 3)  # a view: written in place
         np.matmul(w.reshape(n, v, 3), s.root_rot, out=body)  # R^T v, all at once
+        if self._minus is not None:
+            flat_body = body.reshape(n, 3 * v)
+            flat_body[:, self._minus_at] -= flat.take(self._minus, axis=1)
         pool = flat.take(self._gather, axis=1)
         for sl, fn in self._computed:
             pool[:, sl] = fn(s)

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from mimic_envs.envs.batch_state import NUM_LEG_JOINTS, BatchState, array_namespace
-from mimic_envs.envs.body_kinematics import EE_ROWS, NUM_LINK_POINTS
+from mimic_envs.envs.body_kinematics import NUM_LINK_POINTS
 from mimic_envs.envs.randomization import DR_PARAM_NAMES
 from mimic_envs.robots import LEGS
 
@@ -40,11 +40,6 @@ def _flat(s: BatchState, x: Any) -> Any:
 
 def _gravity_body(s: BatchState) -> Any:
     return -s.root_rot[:, 2, :]  # R^T (0, 0, -1)
-
-
-def _ee_error(s: BatchState) -> Any:
-    ee_goal = s.to_body(s.goal_ee_pos - s.root_pos[:, None, :])
-    return _flat(s, ee_goal - s.link_pos_body[:, EE_ROWS])
 
 
 @dataclass(frozen=True)
@@ -66,6 +61,8 @@ class Channel:
     body: tuple[str, str | None] | None = None
     """(world field, origin field): the channel is ``R^T (world - origin)``, flattened; the
     world field has shape (N, 3) or (N, K, 3), the origin (N, 3) or ``None`` (0)."""
+    minus: str | None = None
+    """A base-frame field of the body vectors' shape, subtracted after the rotation."""
 
     def __post_init__(self) -> None:
         if self.fn is None:
@@ -76,14 +73,15 @@ class Channel:
             name = self.field
             return lambda s: _flat(s, getattr(s, name))
         if self.body is not None:
-            world, origin = self.body
+            (world, origin), minus = self.body, self.minus
 
             def body(s: BatchState) -> Any:
                 w = getattr(s, world)
                 w = w[:, None, :] if w.ndim == 2 else w
                 if origin is not None:
                     w = w - getattr(s, origin)[:, None, :]
-                return _flat(s, s.to_body(w))
+                b = s.to_body(w)
+                return _flat(s, b if minus is None else b - getattr(s, minus))
 
             return body
         raise ValueError(f"channel {self.name!r} needs fn, field or body")
@@ -123,7 +121,8 @@ CHANNELS: dict[str, Channel] = {c.name: c for c in (
             "reference joint (+ wheel) velocities", field="goal_joint_vel"),
     Channel("goal/phase", _n(3), "-", "phi, sin 2 pi phi, cos 2 pi phi", field="goal_phase"),
     Channel("goal/ee_error", _n(3 * NUM_LEGS), "m",
-            "reference minus actual end effectors (4 x 3), body", _ee_error),
+            "reference minus actual end effectors (4 x 3), body",
+            body=("goal_ee_pos", "root_pos"), minus="ee_pos_body"),
     Channel("privileged/base_lin_vel", _n(3), "m/s", "base linear velocity, body",
             body=("root_lin_vel", None)),
     Channel("privileged/link_pos", _n(3 * NUM_LINK_POINTS), "m",
