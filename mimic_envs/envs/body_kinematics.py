@@ -22,25 +22,26 @@ EE_ROWS = slice(2 * len(LEGS), 3 * len(LEGS))
 """The end-effector rows of :func:`leg_points`."""
 
 
-def _quat_products_to_matrix() -> tuple[np.ndarray, np.ndarray]:
-    # R = I + P C: P = the 16 products q_a q_b of (w, x, y, z), C their weights in each of the
-    # 9 entries (the standard formula, e.g. R_00 = 1 - 2 (y y + z z)); every weight is +-2, so
-    # the sums round exactly as the textbook expressions do
+def _quat_products_to_matrix() -> np.ndarray:
+    # R = P C: P = the 16 products q_a q_b of (w, x, y, z), C their weights in each of the 9
+    # entries: the homogeneous form of the standard formula (R_00 = ww + xx - yy - zz, the
+    # 1 of 1 - 2 (yy + zz) written as |q|^2 = 1 for a unit quaternion), so that no identity
+    # is added afterwards
     c = np.zeros((4, 4, 3, 3))
     w, x, y, z = range(4)
     for (i, j), terms in {
-        (0, 0): ((y, y, -2), (z, z, -2)), (0, 1): ((x, y, 2), (w, z, -2)),
+        (0, 0): ((w, w, 1), (x, x, 1), (y, y, -1), (z, z, -1)), (0, 1): ((x, y, 2), (w, z, -2)),
         (0, 2): ((x, z, 2), (w, y, 2)), (1, 0): ((x, y, 2), (w, z, 2)),
-        (1, 1): ((x, x, -2), (z, z, -2)), (1, 2): ((y, z, 2), (w, x, -2)),
+        (1, 1): ((w, w, 1), (x, x, -1), (y, y, 1), (z, z, -1)), (1, 2): ((y, z, 2), (w, x, -2)),
         (2, 0): ((x, z, 2), (w, y, -2)), (2, 1): ((y, z, 2), (w, x, 2)),
-        (2, 2): ((x, x, -2), (y, y, -2)),
+        (2, 2): ((w, w, 1), (x, x, -1), (y, y, -1), (z, z, 1)),
     }.items():  # fmt: skip
         for a, b, weight in terms:
             c[a, b, i, j] = weight
-    return c.reshape(16, 9), np.eye(3).reshape(9)
+    return c.reshape(16, 9)
 
 
-_Q2M, _EYE = _quat_products_to_matrix()
+_Q2M = _quat_products_to_matrix()
 
 
 _DEVICE_CONSTS: dict[tuple[Any, ...], Any] = {}
@@ -61,8 +62,8 @@ def quat_to_matrix(q: Any) -> Any:
     n = q.shape[0]
     products = (q[:, :, None] * q[:, None, :]).reshape(n, 16)
     if isinstance(q, np.ndarray):
-        return (products @ _Q2M + _EYE).reshape(n, 3, 3)
-    return (products @ _like(_Q2M, q) + _like(_EYE, q)).reshape(n, 3, 3)
+        return (products @ _Q2M).reshape(n, 3, 3)
+    return (products @ _like(_Q2M, q)).reshape(n, 3, 3)
 
 
 def leg_points(spec: RobotSpec, joint_pos: Any) -> Any:

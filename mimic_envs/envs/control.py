@@ -85,10 +85,12 @@ class ActionMapper:
                     f"robot(s) ({self.describe_actions()}), got {a.shape}"
                 )
             a = a.reshape(num_envs, n)
-        bad = np.isnan(a)
-        nan = bad.any(axis=1)
-        if nan.any():
+        if np.isnan(a.sum()):  # one reduction in the common case of no NaN at all
+            bad = np.isnan(a)
+            nan = bad.any(axis=1)
             a[bad] = 0.0
+        else:
+            nan = np.zeros(num_envs, dtype=bool)
         np.maximum(a, -1.0, out=a)  # = np.clip (no NaN left), cheaper
         np.minimum(a, 1.0, out=a)
         return a, nan

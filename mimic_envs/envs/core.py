@@ -320,8 +320,8 @@ class MimicCore:
         if tr.cyclic:
             wrapped = self.index >= n
             if wrapped.any():
-                self.index[wrapped] -= n
-                self.cycle[wrapped] += 1
+                np.subtract(self.index, n, out=self.index, where=wrapped)
+                self.cycle += wrapped
                 top = int(self.cycle.max())
                 if top >= len(self._moves[0]):  # past the episode length (playback)
                     self._moves = tr.cycle_moves(2 * top + 1)

@@ -41,7 +41,7 @@ import numpy as np
 
 from mimic_envs.envs import rewards
 from mimic_envs.envs.batch_state import BatchState
-from mimic_envs.envs.body_kinematics import _EYE, _Q2M, EE_ROWS
+from mimic_envs.envs.body_kinematics import _Q2M, EE_ROWS
 from mimic_envs.envs.observations import CHANNELS, POOL, Layouts
 from mimic_envs.robots import LEGS, RobotSpec
 
@@ -303,13 +303,12 @@ class FlatState:
             qpos, qvel, index, cycle = (x[rows] for x in (b.qpos, b.qvel, c.index, c.cycle))
             last, prev, dr_params = c.last_action[rows], c.prev_leg_vel[rows], c.dr_params[rows]
             contacts, force, fell = b.contacts[rows], b.actuator_force[rows], b.fell[rows]
-        np.take(qpos, self._qpos_index, axis=1, out=out["qpos"])
-        np.take(qvel, self._qvel_index, axis=1, out=out["qvel"])
+        # (mode="clip": the indices are valid, and "raise" would buffer the output)
+        qpos.take(self._qpos_index, axis=1, out=out["qpos"], mode="clip")
+        qvel.take(self._qvel_index, axis=1, out=out["qvel"], mode="clip")
         quat = v["root_quat"]
         np.multiply(quat[:, :, None], quat[:, None, :], out=self._products)
-        rot_flat = out["root_rot"]
-        np.matmul(out["products"], _Q2M, out=rot_flat)
-        rot_flat += _EYE
+        np.matmul(out["products"], _Q2M, out=out["root_rot"])
         np.matmul(v["root_rot"], out["ang_body"], out=out["ang"])
         self._legs(v["joint_pos"], out=out["link_pos_body"])
         np.matmul(out["ee_links"], out["rot_t"], out=v["ee_rel"])
@@ -317,7 +316,7 @@ class FlatState:
         np.multiply(cycle, self._track.num_rows, out=key)
         key += index
         np.add(key[:, None], c._rows_ahead, out=self._ahead)
-        np.take(c._row_table, self._ahead, axis=0, out=out["reference"], mode="clip")
+        c._row_table.take(self._ahead, axis=0, out=out["reference"], mode="clip")
         out["contacts"][...] = contacts
         out["actuator_force"][...] = force
         out["action"][...] = action
