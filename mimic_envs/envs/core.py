@@ -48,11 +48,12 @@ REASONS: tuple[str | None, ...] = (None, "fell", "pose_deviation", "diverged", "
                                    "timeout")  # fmt: skip
 """``info["termination_reason"]`` values by code; codes 1-3 terminate, 4-5 truncate."""
 
-RESET_BLOCK = 8
+RESET_BLOCK = 16
 """Robots whose first observation after a reset is computed in one fused block (numpy). A few
-robots finish at most steps (a fall, the end of a flip): the fused calls over 8 rows cost a
-fraction of the term-by-term path over the same robots; more robots take several blocks.
-With N <= RESET_BLOCK (``MimicEnv``) resets take the term-by-term path."""
+robots finish at most steps (a fall, the end of a flip): the fused calls cost about the same
+for 1 to 16 rows (70-75 us here), a fraction of the term-by-term path over the same robots;
+more robots take several blocks (N robots at most). ``MimicEnv`` (N = 1) resets take the
+term-by-term path."""
 
 
 def _params_on(params: rewards.RewardParams, dev: DeviceArrays) -> rewards.RewardParams:
@@ -153,6 +154,13 @@ class MimicCore:
         # cycle 0's at a reset)
         self._moves = self.track.cycle_moves(self._max_steps // max(self.track.num_steps, 1) + 2)
         self._build_row_table()
+        # the state a robot starts an episode in at each reference row (RSI, cycle 0)
+        rows = np.arange(self.track.num_rows)
+        self._start_qpos = np.tile(self._qpos0, (len(rows), 1))
+        self._start_qvel = np.zeros((len(rows), model.nv))
+        zero = np.zeros(len(rows), dtype=np.intp)
+        moves = (self._moves[2][zero], self._moves[3][zero], self._moves[1][zero])
+        self._write_reference(rows, moves, self._start_qpos, self._start_qvel)
         self.steps = np.zeros(n, dtype=np.intp)
         self.next_push = np.zeros(n, dtype=np.intp)
         self.last_action = np.zeros((n, na))
@@ -167,8 +175,8 @@ class MimicCore:
             self.flat_state = FlatState(self, probe)
             self._fused_rewards = FusedRewards(self.params, self.reward_context, self.flat_state)
             self._fused_pool = FusedPool(self.layouts, self.flat_state)
-            if n > RESET_BLOCK:  # the robots just reset, RESET_BLOCK at a time (same columns)
-                self._reset_state = FlatState(self, probe, rows=RESET_BLOCK)
+            if n > 1:  # the robots just reset, RESET_BLOCK (or N) at a time (same columns)
+                self._reset_state = FlatState(self, probe, rows=min(RESET_BLOCK, n))
 
     def _build_row_table(self) -> None:
         """Every reference row of every cycle of ``self._moves``, ready to read: row
@@ -226,38 +234,47 @@ class MimicCore:
                 )
         self.cycle[rows] = 0
         self.steps[rows] = 0
+        start = self.index[rows]
         dev = self._dev
         b.time[rows] = 0.0
-        b.qpos[rows] = dev.put(self._qpos0)
-        b.qvel[rows] = 0.0
+        b.qpos[rows] = dev.put(self._start_qpos[start])
+        b.qvel[rows] = dev.put(self._start_qvel[start])
         self.last_action[rows] = 0.0
         self.ctrl[rows] = self._targets(self.last_action[rows], rows)
-        self.set_state_from_reference(rows)
-        self.prev_leg_vel[rows] = dev.host(b.qvel[rows][:, self.joint_dofs[:NUM_LEG_JOINTS]])
+        b.forward(rows, self.ctrl[rows])
+        self.prev_leg_vel[rows] = self._start_qvel[start][:, self.joint_dofs[:NUM_LEG_JOINTS]]
 
     def set_state_from_reference(self, rows: np.ndarray, offset: int = 0) -> None:
         """Write the reference state ``offset`` steps ahead into robots ``rows`` (base pose,
         world linear / body angular velocity, joints, wheels) and recompute their sensors."""
-        tr, b = self.track, self.backend
-        r = self.index[rows] + offset
-        w = tr.world_moved(r, *self.cycle_moves(rows))
-        put = self._dev.put
-        qpos, qvel = b.qpos[rows], b.qvel[rows]
-        qpos[:, 0:3], qpos[:, 3:7] = put(w["pos"]), put(w["quat"])
-        qpos[:, self.leg_qpos] = put(tr.joint_pos[r])
-        qvel[:, 0:3], qvel[:, 3:6] = put(w["lin_vel"]), put(tr.ang_vel_body[r])
-        qvel[:, self.joint_dofs] = put(tr.joint_vel[r])
-        b.qpos[rows], b.qvel[rows] = qpos, qvel
+        b, dev = self.backend, self._dev
+        qpos, qvel = dev.host(b.qpos[rows]), dev.host(b.qvel[rows])
+        self._write_reference(self.index[rows] + offset, self.cycle_moves(rows), qpos, qvel)
+        b.qpos[rows], b.qvel[rows] = dev.put(qpos), dev.put(qvel)
         b.forward(rows, self.ctrl[rows])
+
+    def _write_reference(
+        self, r: np.ndarray, moves: tuple[np.ndarray, ...], qpos: np.ndarray, qvel: np.ndarray
+    ) -> None:
+        """Write reference rows ``r`` moved by ``moves`` (:meth:`cycle_moves`) into the states
+        ``qpos`` (R, nq), ``qvel`` (R, nv): base pose, world linear / body angular velocity,
+        joints and wheels (the other entries are kept)."""
+        tr = self.track
+        w = tr.world_moved(r, *moves)
+        qpos[:, 0:3], qpos[:, 3:7] = w["pos"], w["quat"]
+        qpos[:, self.leg_qpos] = tr.joint_pos[r]
+        qvel[:, 0:3], qvel[:, 3:6] = w["lin_vel"], tr.ang_vel_body[r]
+        qvel[:, self.joint_dofs] = tr.joint_vel[r]
 
     def observe_rows(self, rows: np.ndarray) -> Any:
         """Observations of robots ``rows`` just reset (their history starts here)."""
         rs = self._reset_state
-        if rs is not None:  # fused, RESET_BLOCK robots at a time (the last one repeated to fill)
-            pad = -len(rows) % RESET_BLOCK
+        if rs is not None:  # fused, a block of robots at a time (the last one repeated to fill)
+            size = len(rs.flat)
+            pad = -len(rows) % size
             padded = np.concatenate([rows, np.repeat(rows[-1:], pad)]) if pad else rows
             blocks = []
-            for block in padded.reshape(-1, RESET_BLOCK):
+            for block in padded.reshape(-1, size):
                 s = rs.fill(self.last_action[block], block)
                 blocks.append(self.observation_pool(s, block))
             pool = np.concatenate(blocks)[: len(rows)]

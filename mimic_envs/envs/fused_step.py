@@ -298,11 +298,10 @@ class FlatState:
         if rows is None:
             qpos, qvel, index, cycle = b.qpos, b.qvel, c.index, c.cycle
             last, prev, dr_params = c.last_action, c.prev_leg_vel, c.dr_params
-            contacts, force, fell = b.contacts, b.actuator_force, b.fell
         else:
             qpos, qvel, index, cycle = (x[rows] for x in (b.qpos, b.qvel, c.index, c.cycle))
             last, prev, dr_params = c.last_action[rows], c.prev_leg_vel[rows], c.dr_params[rows]
-            contacts, force, fell = b.contacts[rows], b.actuator_force[rows], b.fell[rows]
+        fell = b.sensors_into(out["contacts"], out["actuator_force"], rows)
         # (mode="clip": the indices are valid, and "raise" would buffer the output)
         qpos.take(self._qpos_index, axis=1, out=out["qpos"], mode="clip")
         qvel.take(self._qvel_index, axis=1, out=out["qvel"], mode="clip")
@@ -317,8 +316,6 @@ class FlatState:
         key += index
         np.add(key[:, None], c._rows_ahead, out=self._ahead)
         c._row_table.take(self._ahead, axis=0, out=out["reference"], mode="clip")
-        out["contacts"][...] = contacts
-        out["actuator_force"][...] = force
         out["action"][...] = action
         out["last_action"][...] = last
         out["prev_leg_vel"][...] = prev

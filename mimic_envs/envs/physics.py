@@ -167,12 +167,6 @@ class MujocoCpuBackend:
         self._contact = slice(s0, s0 + len(LEGS))  # one per end effector
         self._fall = slice(s0 + len(LEGS), model.nsensordata - nu)
         self._force = slice(model.nsensordata - nu, model.nsensordata)
-        self.contacts = np.zeros((n, len(LEGS)))
-        """(N, 4) end-effector ground contacts (0/1)."""
-        self.fell = np.zeros(n, dtype=bool)
-        """(N,) a fall geom touches the ground."""
-        self.actuator_force = self.sensordata[:, self._force]
-        """(N, nu) actuator forces (a view of ``sensordata``)."""
         self._out_state: np.ndarray | None = None
         self._out_sens: np.ndarray | None = None
         self._ctrl: np.ndarray | None = None
@@ -183,12 +177,28 @@ class MujocoCpuBackend:
         self._d_warm, self._d_sens = d0.qacc_warmstart, d0.sensordata
         self._substep = float(model.opt.timestep)
 
-    def _read_sensors(self, rows: np.ndarray | slice) -> None:
-        """Update the arrays the terms read, ``contacts`` and ``fell``, from ``sensordata`` of
-        robots ``rows`` (``actuator_force`` is a view of it): once per step, not per read."""
-        sd = self.sensordata[rows]
-        self.contacts[rows] = np.minimum(sd[:, self._contact], 1.0)
-        self.fell[rows] = sd[:, self._fall].sum(axis=1) > 0
+    # the arrays the terms read, from the sensors
+    @property
+    def contacts(self) -> np.ndarray:
+        return np.minimum(self.sensordata[:, self._contact], 1.0)
+
+    @property
+    def fell(self) -> np.ndarray:
+        return self.sensordata[:, self._fall].sum(axis=1) > 0
+
+    @property
+    def actuator_force(self) -> np.ndarray:
+        return self.sensordata[:, self._force]
+
+    def sensors_into(
+        self, contacts: np.ndarray, actuator_force: np.ndarray, rows: np.ndarray | None = None
+    ) -> np.ndarray:
+        """:attr:`contacts` and :attr:`actuator_force` of every robot (or of ``rows``) written
+        into the given arrays (the fused step's flat state); returns :attr:`fell`."""
+        sd = self.sensordata if rows is None else self.sensordata[rows]
+        np.minimum(sd[:, self._contact], 1.0, out=contacts)
+        actuator_force[...] = sd[:, self._force]
+        return sd[:, self._fall].sum(axis=1) > 0
 
     def step(self, ctrl: np.ndarray, nstep: int) -> np.ndarray:
         span = nstep * self._substep
@@ -197,7 +207,6 @@ class MujocoCpuBackend:
             self._step_one(ctrl, nstep)
         else:
             self._step_rollout(ctrl, nstep)
-        self._read_sensors(slice(None))
         # MuJoCo resets a robot whose simulation became unstable (time restarts at 0): its
         # carried warm start (a velocity difference across the reset) is meaningless
         failed = np.abs(self.time - t_expected) > 1e-6 * max(1.0, span)
@@ -268,7 +277,6 @@ class MujocoCpuBackend:
             for m, n in zip(models, iterations, strict=True):
                 m.opt.iterations = n
         self.warmstart[rows] = 0.0
-        self._read_sensors(rows)
 
     def sync_data(self, row: int, data: mujoco.MjData, ctrl: np.ndarray) -> None:
         """Write robot ``row``'s state into ``data`` and recompute its derived quantities

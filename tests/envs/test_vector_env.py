@@ -39,8 +39,9 @@ def test_robot_i_lives_the_episode_of_gym_make_with_seed_plus_i(env_id, mode):
 @pytest.mark.parametrize("env_id", IDS)
 @pytest.mark.parametrize("mode", ["teacher", "student"])
 def test_fused_reset_block_matches_gym_make(env_id, mode):
-    """Above ``RESET_BLOCK`` robots the first observation after a reset comes from the fused
-    block (the term-by-term path below it and in ``gym.make``): the same episodes."""
+    """The first observation after a reset comes from the fused block (term by term in
+    ``gym.make``), in two blocks at the first reset of ``RESET_BLOCK + 2`` robots: the same
+    episodes."""
     from mimic_envs.envs.core import RESET_BLOCK
 
     blocks = _check_robots_live_their_gym_make_episodes(env_id, mode, n=RESET_BLOCK + 2,

@@ -223,8 +223,8 @@ def test_vector_robot_i_equals_the_single_env():
 
 
 def test_vector_resets_in_the_fused_block_equal_the_single_env():
-    """More robots than the core's reset block: the first observation of the few robots
-    reset at a step comes from the fused block through the Eureka observation hook."""
+    """The first observation of the few robots reset at a step comes from the core's fused
+    reset block through the Eureka observation hook (two blocks at the first reset)."""
     from mimic_envs.envs.core import RESET_BLOCK
 
     n, steps = RESET_BLOCK + 2, 100
