@@ -113,13 +113,18 @@ class LegPointMap:
         feature(("cos", "th"), ("cos", "h"), [(p, 2, lambda g: -l2) for p in ee])
         self._u = np.array([u for u, _ in pairs], dtype=np.intp)
         self._w = np.array([w for _, w in pairs], dtype=np.intp)
+        self._uw = np.concatenate([self._u, self._w])
         self._coef = np.array(coef)
         self._offset = np.tile(spec.hip_offsets, (3, 1)).ravel()
 
     def __call__(self, joint_pos: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Flattened points (N, 36): thighs, calves, end effectors, each FL FR RL RR x xyz."""
-        sines = np.sin(joint_pos @ self._angle_map + self._phase)
-        features = sines.take(self._u, axis=1) * sines.take(self._w, axis=1)
+        sines = joint_pos @ self._angle_map
+        sines += self._phase
+        np.sin(sines, out=sines)
+        pairs = sines.take(self._uw, axis=1)  # each feature's two factors, side by side
+        m = len(self._u)
+        features = pairs[:, :m] * pairs[:, m:]
         return np.add(features @ self._coef, self._offset, out=out)
 
 
@@ -187,8 +192,14 @@ class FlatState:
             actuator_force=self._index["actuator_force"],
             xp=np,
         )
-        self._qpos_index = np.concatenate([np.arange(7), core.leg_qpos]).astype(np.intp)
-        self._qvel_index = np.concatenate([np.arange(6), core.joint_dofs]).astype(np.intp)
+        # the "qpos" and "qvel" regions side by side, gathered from the physics state (time,
+        # qpos, qvel, ...) in one take
+        nq = core.backend.qpos.shape[1]
+        self._state_index = np.concatenate(
+            [1 + np.arange(7), 1 + core.leg_qpos, 1 + nq + np.arange(6), 1 + nq + core.joint_dofs]
+        ).astype(np.intp)
+        if self._at["qvel"][0] != self._at["qpos"][1]:
+            raise ValueError("the qpos and qvel regions must be adjacent")
         self._products = np.empty((n, 4, 4))
         self._key = np.empty(n, dtype=np.intp)
         self._ahead = np.empty((n, k), dtype=np.intp)
@@ -198,6 +209,7 @@ class FlatState:
         flat, v = self.flat, self._views
         self._out = {name: self._region(flat, name) for name in self._at}
         self._out["reference"] = self._out["reference"].reshape(n, k, self._row_width)
+        self._out_state = flat[:, self._at["qpos"][0] : self._at["qvel"][1]]
         self._out["ang"] = v["root_ang_vel"][:, :, None]
         self._out["ang_body"] = v["root_ang_vel_body"][:, :, None]
         self._out["products"] = self._products.reshape(n, 16)
@@ -296,15 +308,14 @@ class FlatState:
         if (rows is None) == self.picks:
             raise ValueError("FlatState.fill: pass rows exactly when the state was built with rows")
         if rows is None:
-            qpos, qvel, index, cycle = b.qpos, b.qvel, c.index, c.cycle
+            state, index, cycle = b.state, c.index, c.cycle
             last, prev, dr_params = c.last_action, c.prev_leg_vel, c.dr_params
         else:
-            qpos, qvel, index, cycle = (x[rows] for x in (b.qpos, b.qvel, c.index, c.cycle))
+            state, index, cycle = (x[rows] for x in (b.state, c.index, c.cycle))
             last, prev, dr_params = c.last_action[rows], c.prev_leg_vel[rows], c.dr_params[rows]
         fell = b.sensors_into(out["contacts"], out["actuator_force"], rows)
         # (mode="clip": the indices are valid, and "raise" would buffer the output)
-        qpos.take(self._qpos_index, axis=1, out=out["qpos"], mode="clip")
-        qvel.take(self._qvel_index, axis=1, out=out["qvel"], mode="clip")
+        state.take(self._state_index, axis=1, out=self._out_state, mode="clip")
         quat = v["root_quat"]
         np.multiply(quat[:, :, None], quat[:, None, :], out=self._products)
         np.matmul(out["products"], _Q2M, out=out["root_rot"])
@@ -384,7 +395,7 @@ class FusedRewards:
         index = {t.name: k for k, t in enumerate(terms)}
         tracking = rewards.TRACKING
         self._sqrt = [e.name for e in tracking if e.sqrt_of]
-        self._sqrt_cols = np.array([index[e.sqrt_of] for e in tracking if e.sqrt_of])
+        self._sqrt_cols = as_slice(np.array([index[e.sqrt_of] for e in tracking if e.sqrt_of]))
         # mean |a - b| over a SumSq term's columns: |d| @ (1 / width at those columns)
         starts = np.cumsum([0, *map(len, a_cols)]).tolist()
         segment = {k: (starts[j], starts[j + 1]) for j, (k, _) in enumerate(sq)}
@@ -425,7 +436,7 @@ class FusedRewards:
         np.exp(e, out=e)
         e *= self._kernel_weight
         values[:, kern] = e
-        reward = np.cumsum(values, axis=1)[:, -1]  # in TERMS order, as the terms add up
+        reward = np.cumsum(values, axis=1)[:, -1]  # in TERMS order: sum(terms) is the reward
         errors = dict(zip(self._sqrt, np.sqrt(raw[:, self._sqrt_cols]).T, strict=True))
         errors.update(zip(self._mean_abs, means.T, strict=True))
         if self._error_fns:
