@@ -17,7 +17,7 @@ Every measurement is repeated ``--repeats`` times, interleaved, and the best is 
 Mimic envs hold the default pose (zero action) by default: episodes end by pose deviation as
 the reference trots away, so resets are part of the measurement. Ant-v5 gets random actions.
 
-    python benchmarks/env_throughput.py [--steps 2000] [--repeats 2] [--num-envs-list 1,16,64,256]
+    python benchmarks/env_throughput.py [--steps 2000] [--repeats 3] [--num-envs-list 1,16,64,256]
 
 ``--backend warp`` measures the MuJoCo Warp backend instead (:func:`warp_section`): the
 batched env on Warp and its bare ``backend.step`` beside the CPU backend's batched env at the
@@ -57,10 +57,14 @@ class Args:
     env_ids: str = "MimicGo2-Trot-v0,MimicGo2W-Trot-v0"
     """Comma-separated Mimic ids (a missing built-in falls back to a synthetic trot)."""
     steps: int = 2000
-    """Control steps of each single-env measurement; batched runs take 4x as many robot steps
-    (at least 3 batched steps)."""
-    repeats: int = 2
-    """Interleaved repetitions; the best throughput of each measurement is reported."""
+    """Control steps of each single-env measurement; batched runs take 4x as many robot steps,
+    and at least ``batched_steps_min`` batched steps."""
+    batched_steps_min: int = 200
+    """Fewest batched steps of a batched measurement (N = 256 otherwise takes 31: a ratio
+    over 0.2 s varies with the machine's load from one repeat to the next)."""
+    repeats: int = 3
+    """Interleaved repetitions; the best throughput of each measurement is reported, and the
+    median (with the range) of each batched env / physics ratio."""
     num_envs_list: str = "1,16,64,256"
     """Robot counts N of the batched env ("" skips the batched measurements)."""
     threads: str = "1,all"
@@ -355,7 +359,7 @@ def main() -> None:
             plan.append((f"{env_id} {mode}", env_id, 1, 1,
                          functools.partial(time_env, env, acts, args.seed)))  # fmt: skip
         for n in ns:
-            k = max(3, 4 * args.steps // n)
+            k = max(3, args.batched_steps_min, 4 * args.steps // n)
             batch_acts = _actions(space, args.policy, (k, n), args.seed)
             for th in thread_counts:
                 venv = gym.make_vec(make_id, num_envs=n, num_threads=min(th, cores), **kwargs)

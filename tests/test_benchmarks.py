@@ -49,7 +49,8 @@ def test_harness_pass_rate_offline(tmp_path):
 @pytest.mark.slow
 def test_env_throughput(tmp_path):
     text = run_script("env_throughput.py", "--steps", "100", "--repeats", "1",
-                      "--env-ids", "MimicGo2-Trot-v0", tmp_path=tmp_path)  # fmt: skip
+                      "--batched-steps-min", "3", "--env-ids", "MimicGo2-Trot-v0",
+                      tmp_path=tmp_path)  # fmt: skip
     assert "MimicGo2-Trot-v0 teacher" in text and "Ant-v5" in text
 
 

@@ -38,9 +38,10 @@ class MimicVecEnv(gym.vector.VectorEnv):
 
         Everything is computed for all robots at once by one core (:mod:`mimic_envs.envs.core`,
         which ``MimicEnv`` runs with N = 1): physics by MuJoCo's multithreaded rollout,
-        everything else by array operations. Robot i behaves exactly like a ``gym.make`` env: with
-        the same seeds and actions it gives the same observations, rewards, terminations and
-        resets; robot i of ``reset(seed=s)`` lives the episode of ``gym.make(...).reset(seed=s +
+        everything else by array operations. Robot i behaves like a ``gym.make`` env: with the
+        same seeds and actions it gives the same physics (bit for bit), observations, rewards,
+        terminations and resets (the fused computations of a batch may round differently from
+        one robot's in the last bits: within 1e-12, tested); robot i of ``reset(seed=s)`` lives the episode of ``gym.make(...).reset(seed=s +
         i)`` (Gymnasium's convention for vector seeds), with its own randomized model.
 
         ## Autoreset
@@ -48,9 +49,10 @@ class MimicVecEnv(gym.vector.VectorEnv):
         truncates, ``step`` resets it at once (drawing from its own generator) and returns its
         first observation of the new episode; the last observation of the finished episode is in
         ``info["final_obs"][i]`` and that step's info in ``info["final_info"]`` (both masked by
-        ``info["_final_obs"]``). Rewards, terminated and truncated describe the finished step.
-    ``reset`` returns an info with the same keys as ``step`` (terms and errors NaN), so that
-    libraries which infer fixed info specs (torchrl's ``GymWrapper``) read it as is.
+        ``info["_final_obs"]``; ``final_info`` holds the step info's own arrays, not copies).
+        Rewards, terminated and truncated describe the finished step. ``reset`` returns an info
+        with the same keys as ``step`` (terms and errors NaN), so that libraries which infer
+        fixed info specs (torchrl's ``GymWrapper``) read it as is.
 
         ## Info
         Arrays of shape (N,): ``reward_terms`` and ``tracking_errors`` (dicts of them, as in
