@@ -36,37 +36,38 @@ def check_num_envs(num_envs: Any) -> int:
 class MimicVecEnv(gym.vector.VectorEnv):
     r"""N robots imitating one reference, stepped together (see :class:`MimicEnv` for the task).
 
-        Everything is computed for all robots at once by one core (:mod:`mimic_envs.envs.core`,
-        which ``MimicEnv`` runs with N = 1): physics by MuJoCo's multithreaded rollout,
-        everything else by array operations. Robot i behaves like a ``gym.make`` env: with the
-        same seeds and actions it gives the same physics (bit for bit), observations, rewards,
-        terminations and resets (the fused computations of a batch may round differently from
-        one robot's in the last bits: within 1e-12, tested); robot i of ``reset(seed=s)`` lives the episode of ``gym.make(...).reset(seed=s +
-        i)`` (Gymnasium's convention for vector seeds), with its own randomized model.
+    Everything is computed for all robots at once by one core (:mod:`mimic_envs.envs.core`,
+    which ``MimicEnv`` runs with N = 1): physics by MuJoCo's multithreaded rollout,
+    everything else by array operations. Robot i behaves like a ``gym.make`` env: with the
+    same seeds and actions it gives the same physics (bit for bit), observations, rewards,
+    terminations and resets (the fused computations of a batch may round differently from
+    one robot's in the last bits: within 1e-12, tested); robot i of ``reset(seed=s)`` lives
+    the episode of ``gym.make(...).reset(seed=s + i)`` (Gymnasium's convention for vector
+    seeds), with its own randomized model.
 
-        ## Autoreset
-        ``metadata["autoreset_mode"]`` is ``AutoresetMode.SAME_STEP``: when robot i terminates or
-        truncates, ``step`` resets it at once (drawing from its own generator) and returns its
-        first observation of the new episode; the last observation of the finished episode is in
-        ``info["final_obs"][i]`` and that step's info in ``info["final_info"]`` (both masked by
-        ``info["_final_obs"]``; ``final_info`` holds the step info's own arrays, not copies).
-        Rewards, terminated and truncated describe the finished step. ``reset`` returns an info
-        with the same keys as ``step`` (terms and errors NaN), so that libraries which infer
-        fixed info specs (torchrl's ``GymWrapper``) read it as is.
+    ## Autoreset
+    ``metadata["autoreset_mode"]`` is ``AutoresetMode.SAME_STEP``: when robot i terminates or
+    truncates, ``step`` resets it at once (drawing from its own generator) and returns its
+    first observation of the new episode; the last observation of the finished episode is in
+    ``info["final_obs"][i]`` and that step's info in ``info["final_info"]`` (both masked by
+    ``info["_final_obs"]``; ``final_info`` holds the step info's own arrays, not copies).
+    Rewards, terminated and truncated describe the finished step. ``reset`` returns an info
+    with the same keys as ``step`` (terms and errors NaN), so that libraries which infer
+    fixed info specs (torchrl's ``GymWrapper``) read it as is.
 
-        ## Info
-        Arrays of shape (N,): ``reward_terms`` and ``tracking_errors`` (dicts of them, as in
-        ``MimicEnv``), ``termination_reason`` (strings; ``""`` where ``MimicEnv`` says None),
-        ``diverged``, ``action_nan``, ``phase``, ``cycle``, ``reference_index``, and
-        ``dr_params`` (N, 7).
+    ## Info
+    Arrays of shape (N,): ``reward_terms`` and ``tracking_errors`` (dicts of them, as in
+    ``MimicEnv``), ``termination_reason`` (strings; ``""`` where ``MimicEnv`` says None),
+    ``diverged``, ``action_nan``, ``phase``, ``cycle``, ``reference_index``, and
+    ``dr_params`` (N, 7).
 
-        ## Arguments
-        Those of :class:`MimicEnv`, plus ``num_envs`` (N >= 1) and ``num_threads`` (physics
-        threads, 1 .. usable cores; default all of them), ``backend`` (``"mujoco"``, the
-        default, or ``"warp"``: MuJoCo Warp, installed by the ``gpu`` extra) and ``device``
-        (the Warp backend's ``"cpu"`` or ``"cuda:0"``). With ``backend="warp"`` observations
-        are float32 torch tensors on ``device``; rewards, terminated, truncated and the info
-        stay numpy arrays on the host.
+    ## Arguments
+    Those of :class:`MimicEnv`, plus ``num_envs`` (N >= 1) and ``num_threads`` (physics
+    threads, 1 .. usable cores; default all of them), ``backend`` (``"mujoco"``, the
+    default, or ``"warp"``: MuJoCo Warp, installed by the ``gpu`` extra) and ``device``
+    (the Warp backend's ``"cpu"`` or ``"cuda:0"``). With ``backend="warp"`` observations
+    are float32 torch tensors on ``device``; rewards, terminated, truncated and the info
+    stay numpy arrays on the host.
     """
 
     metadata: ClassVar[dict[str, Any]] = {
