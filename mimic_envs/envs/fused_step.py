@@ -26,7 +26,7 @@ over one preallocated (N, F) array that holds every field of the state side by s
 Nothing here restates a formula: fields, context constants, weights and the pool order all
 come from the tables, and ``tests/envs/test_fused_step.py`` checks the results against the
 term and channel functions (to 1e-12) for both robots and every observation mode. The fused
-path is numpy only (``np.add.reduceat``, ``out=``); for arrays of any other module the core
+path is numpy only (it writes in place, ``out=``); for arrays of any other module the core
 evaluates the tables term by term (:func:`mimic_envs.envs.rewards.evaluate`,
 :func:`mimic_envs.envs.observations.compute_pool`).
 """
