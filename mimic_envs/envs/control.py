@@ -85,8 +85,8 @@ class ActionMapper:
                     f"robot(s) ({self.describe_actions()}), got {a.shape}"
                 )
             a = a.reshape(num_envs, n)
-        if np.isnan(a.sum()):  # one reduction in the common case of no NaN at all
-            bad = np.isnan(a)
+        bad = np.isnan(a)
+        if bad.any():
             nan = bad.any(axis=1)
             a[bad] = 0.0
         else:

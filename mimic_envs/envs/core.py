@@ -13,7 +13,8 @@ With numpy arrays (the CPU backend) the step's state, reward and observations go
 over one flat state array; for any other array module (a GPU backend's tensors) the core
 builds the :class:`BatchState` and evaluates the tables term by term (:meth:`MimicCore.state`,
 :func:`.rewards.evaluate`, :func:`.observations.compute_pool`). Both give the same numbers
-(``tests/envs/test_fused_step.py``); resets always take the term-by-term path.
+to 1e-12 (``tests/envs/test_fused_step.py``); the first observations after a reset are fused
+in blocks of robots for N > 1 and term by term for ``MimicEnv`` (N = 1).
 """
 
 from __future__ import annotations

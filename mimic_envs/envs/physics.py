@@ -85,6 +85,17 @@ def compile_with_sensors(
     return model, base.nsensordata
 
 
+def solver_free_sensors(model: mujoco.MjModel) -> bool:
+    """Whether no sensor of ``model`` reads the constraint solver's result: only actuator
+    forces and contact sensors that report contacts found (not their forces)."""
+    sens = mujoco.mjtSensor
+    for kind, prm in zip(model.sensor_type.tolist(), model.sensor_intprm.tolist(), strict=True):
+        if kind == sens.mjSENS_ACTUATORFRC or (kind == sens.mjSENS_CONTACT and prm[0] == 1):
+            continue
+        return False
+    return True
+
+
 def fall_body_names(spec: RobotSpec, fall_contact: bool, hip_contact: bool) -> list[str]:
     """Bodies whose ground contact is a fall (base and thighs; hips on request)."""
     out = [spec.base_body, *spec.thigh_bodies] if fall_contact else []
@@ -126,6 +137,10 @@ class PhysicsBackend(Protocol):
 class MujocoCpuBackend:
     """N robots on CPU MuJoCo, stepped by a persistent ``mujoco.rollout.Rollout`` pool.
 
+    Beyond :class:`PhysicsBackend`, the fused numpy step (:mod:`.fused_step`) reads the whole
+    physics state ``state`` (N, time + qpos + qvel + ...) and writes the sensors straight into
+    its own arrays with :meth:`sensors_into`.
+
     Args:
         model: the robot's model with sensors (:func:`compile_with_sensors`).
         sensor_start: index of the first added sensor in ``sensordata``.
@@ -151,6 +166,7 @@ class MujocoCpuBackend:
         # resets' forward passes run on the calling thread: a data of its own stays in its
         # cache (one of the pool's is warm in a worker's; 2-3x slower here, measured)
         self._forward_data = mujoco.MjData(model) if self.num_threads > 1 else self._datas[0]
+        self._solver_free = solver_free_sensors(model)
         self._pool = rollout.Rollout(nthread=self.num_threads) if self.num_threads > 1 else None
         self.nstate = mujoco.mj_stateSize(model, _STATE)
         nq, nv, nu = model.nq, model.nv, model.nu
@@ -210,8 +226,9 @@ class MujocoCpuBackend:
         # MuJoCo resets a robot whose simulation became unstable (time restarts at 0): its
         # carried warm start (a velocity difference across the reset) is meaningless
         failed = np.abs(self.time - t_expected) > 1e-6 * max(1.0, span)
-        if failed.any():
-            self.warmstart[failed] = 0.0
+        ws = self.warmstart
+        if failed.any() or not np.isfinite(ws.sum()):  # (a reset the time check misses)
+            ws[failed | ~np.isfinite(ws).all(axis=1)] = 0.0
         return failed
 
     def _step_one(self, ctrl: np.ndarray, nstep: int) -> None:
@@ -262,10 +279,11 @@ class MujocoCpuBackend:
         # Only the sensors are kept, and the contacts found and actuator forces do not depend
         # on the constraint solver: skipping its iterations (their warm start is arbitrary
         # here) makes this forward pass 2-3x cheaper and gives the same sensors
-        # (tests/envs/test_physics_backend.py).
+        # (tests/envs/test_physics_backend.py); a model with any other sensor (a robot XML's
+        # own) keeps the full solve (solver_free_sensors).
         iterations = [m.opt.iterations for m in models]
         for m in models:
-            m.opt.iterations = 0
+            m.opt.iterations = 0 if self._solver_free else m.opt.iterations
         d = self._forward_data
         try:
             for k, i in enumerate(rows.tolist()):

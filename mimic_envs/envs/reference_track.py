@@ -161,8 +161,8 @@ class ReferenceTrack:
     def world_moved(
         self, rows: np.ndarray, rz_t: np.ndarray, lz_t: np.ndarray, shift: np.ndarray
     ) -> dict[str, np.ndarray]:
-        """:meth:`world` with the cycle moves given as :meth:`cycle_matrices` (kept by a
-        caller that looks up every step, since they change only when a cycle starts)."""
+        """:meth:`world` with the cycle moves given as :meth:`cycle_matrices` (a caller's
+        table of them, looked up by cycle number: :meth:`cycle_moves`)."""
         extra = (1,) * (rows.ndim - 1)
         v = self._vectors0[rows]  # (..., 7, 3): pos, lin_vel, ang_vel, 4 end effectors
         if extra:

@@ -56,3 +56,18 @@ def test_reset_forward_gives_the_sensors_of_a_full_mj_forward(threads):
     assert b.sensordata[:, s0 : s0 + 4].sum() > 0, "no contact: the test checks nothing"
     assert model.opt.iterations == mujoco.MjModel.from_xml_path(str(spec.xml_path)).opt.iterations
     b.close()
+
+
+def test_solver_free_sensors_recognizes_the_env_sensors_only():
+    import mujoco
+
+    from mimic_envs.envs.physics import solver_free_sensors
+
+    spec = robots.load("go2")
+    model, _ = compile_with_sensors(spec, fall_body_names(spec, True, False), None)
+    assert solver_free_sensors(model)
+    ms = mujoco.MjSpec.from_file(str(spec.xml_path))
+    s = ms.add_sensor()
+    s.type, s.objtype, s.objname = (mujoco.mjtSensor.mjSENS_ACCELEROMETER,
+                                    mujoco.mjtObj.mjOBJ_SITE, ms.sites[0].name)  # fmt: skip
+    assert not solver_free_sensors(ms.compile())
