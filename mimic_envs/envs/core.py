@@ -159,9 +159,8 @@ class MimicCore:
         rows = np.arange(self.track.num_rows)
         self._start_qpos = np.tile(self._qpos0, (len(rows), 1))
         self._start_qvel = np.zeros((len(rows), model.nv))
-        zero = np.zeros(len(rows), dtype=np.intp)
-        moves = (self._moves[2][zero], self._moves[3][zero], self._moves[1][zero])
-        self._write_reference(rows, moves, self._start_qpos, self._start_qvel)
+        cycle0 = self._moves_of(np.zeros(len(rows), dtype=np.intp))
+        self._write_reference(rows, cycle0, self._start_qpos, self._start_qvel)
         self.steps = np.zeros(n, dtype=np.intp)
         self.next_push = np.zeros(n, dtype=np.intp)
         self.last_action = np.zeros((n, na))
@@ -194,9 +193,14 @@ class MimicCore:
             [w["pos"][:, :, None], w["lin_vel"][:, :, None], w["ang_vel"][:, :, None],
              w["ee_rel"]], axis=2)  # fmt: skip
         ee_world = w["ee_rel"] + w["pos"][:, :, None, :]
-        self._row_table = np.concatenate(
-            [np.broadcast_to(table, (c, *table.shape)), vectors.reshape(c, r, 21), w["quat"],
-             ee_world.reshape(c, r, 12)], axis=2).reshape(c * r, -1)  # fmt: skip
+        parts = {"table": np.broadcast_to(table, (c, *table.shape)),
+                 "vectors": vectors.reshape(c, r, 21), "quat": w["quat"],
+                 "ee_world": ee_world.reshape(c, r, 12)}  # fmt: skip
+        self._row_table = np.concatenate(list(parts.values()), axis=2).reshape(c * r, -1)
+        ends = np.cumsum([p.shape[2] for p in parts.values()]).tolist()
+        self.row_columns = {k: slice(e - p.shape[2], e)
+                            for (k, p), e in zip(parts.items(), ends, strict=True)}  # fmt: skip
+        """Column slices of the row table's parts: table, vectors, quat, ee_world."""
 
     def _setup_randomization(self, m: Any) -> None:
         import mujoco
@@ -328,9 +332,12 @@ class MimicCore:
         """The moves of robots ``rows`` from cycle 0 into their current cycle, as
         :meth:`ReferenceTrack.world_moved` takes them: ``Rz^T`` (R, 3, 3), ``Lz^T`` (R, 4, 4)
         and the shift (R, 3)."""
+        return self._moves_of(self.cycle[rows])
+
+    def _moves_of(self, cycles: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`cycle_moves` of cycle numbers ``cycles``."""
         _, shift, rz_t, lz_t = self._moves
-        c = self.cycle[rows]
-        return rz_t[c], lz_t[c], shift[c]
+        return rz_t[cycles], lz_t[cycles], shift[cycles]
 
     def _advance(self) -> None:
         tr, n = self.track, self.track.num_steps

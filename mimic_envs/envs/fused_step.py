@@ -154,12 +154,10 @@ class FlatState:
                 self._shapes[f.name] = tuple(np.shape(getattr(probe, f.name))[1:])
         self._shapes[_ZERO] = self._shapes[_MINUS_ONE] = (1,)
         # the reference rows (now, goal, lookahead) and their moves as whole blocks
-        c = core
         self._k = k = len(core._rows_ahead)
-        self._w = core._ref_table.shape[1]
         # per reference row: the core's row table (cycle-invariant columns, moved vectors,
         # quaternion, world end effectors), read in one gather
-        self._row_width = c._row_table.shape[1]
+        self._row_width = core._row_table.shape[1]
         regions = {"qpos": 7 + probe.joint_pos.shape[1], "qvel": 6 + probe.joint_vel.shape[1],
                    "reference": k * self._row_width}  # fmt: skip
         own = ("root_rot", "root_ang_vel", "link_pos_body", "ee_rel", "action", "last_action",
@@ -234,14 +232,15 @@ class FlatState:
 
     def _field_views(self, x: np.ndarray) -> dict[str, np.ndarray]:
         """Every field as a view of ``x`` (the flat array, or its column numbers)."""
-        n, k, w = x.shape[0], self._k, self._w
+        n, k = x.shape[0], self._k
         col = self._core._ref_cols
         qpos, qvel = self._region(x, "qpos"), self._region(x, "qvel")
         ref = self._region(x, "reference").reshape(n, k, self._row_width)
-        table = ref[:, :, :w]
-        vec = ref[:, :, w : w + 21].reshape(n, k, 7, 3)
-        quat = ref[:, :, w + 21 : w + 25].reshape(n, k, 1, 4)  # (N, K, 1, 4): a view
-        ee_world = ref[:, :, w + 25 : w + 37].reshape(n, k, 4, 3)
+        part = self._core.row_columns
+        table = ref[:, :, part["table"]]
+        vec = ref[:, :, part["vectors"]].reshape(n, k, 7, 3)
+        quat = ref[:, :, part["quat"]].reshape(n, k, 1, 4)  # (N, K, 1, 4): a view
+        ee_world = ref[:, :, part["ee_world"]].reshape(n, k, 4, 3)
         views = {
             "root_pos": qpos[:, 0:3], "root_quat": qpos[:, 3:7], "joint_pos": qpos[:, 7:],
             "root_lin_vel": qvel[:, 0:3], "root_ang_vel_body": qvel[:, 3:6],

@@ -275,15 +275,19 @@ class MujocoCpuBackend:
 
     def forward(self, rows: np.ndarray, ctrl: np.ndarray) -> None:
         rows = np.asarray(rows)
-        models = {id(self.models[i]): self.models[i] for i in rows.tolist()}.values()
         # Only the sensors are kept, and the contacts found and actuator forces do not depend
         # on the constraint solver: skipping its iterations (their warm start is arbitrary
         # here) makes this forward pass 2-3x cheaper and gives the same sensors
         # (tests/envs/test_physics_backend.py); a model with any other sensor (a robot XML's
         # own) keeps the full solve (solver_free_sensors).
+        models = (
+            []
+            if not self._solver_free
+            else list({id(self.models[i]): self.models[i] for i in rows.tolist()}.values())
+        )
         iterations = [m.opt.iterations for m in models]
         for m in models:
-            m.opt.iterations = 0 if self._solver_free else m.opt.iterations
+            m.opt.iterations = 0
         d = self._forward_data
         try:
             for k, i in enumerate(rows.tolist()):
