@@ -32,12 +32,26 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--robustness-episodes", type=int, help="randomized episodes (default: same)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", type=Path, help="also write the figures to this file")
+    p.add_argument("--description", type=Path, help="its description (default: beside it)")
     args = p.parse_args(argv)
 
-    policy = OnnxPolicy(args.model)
+    try:
+        policy = OnnxPolicy(args.model, description=args.description)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     d = policy.description
     if not d:
-        print(f"error: no policy.json beside {args.model}; export with `mimic export`")
+        print(
+            f"error: no description beside {args.model}; export with `mimic export`",
+            file=sys.stderr,
+        )
+        return 2
+    if args.json is not None and args.json.resolve() == policy.description_path.resolve():
+        print(
+            f"error: --json {args.json} is the policy's description; choose another file",
+            file=sys.stderr,
+        )
         return 2
     env_kwargs = {k: v for k, v in d["env_kwargs"].items() if k != "obs_mode"}
     obs = np.zeros(d["input"]["shape"][1], dtype=np.float32)

@@ -23,6 +23,7 @@ Run an exported policy with :class:`mimic_envs.onnx_policy.OnnxPolicy` (numpy + 
 from __future__ import annotations
 
 import dataclasses
+import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -291,6 +292,24 @@ def describe_deployment(env: Any) -> dict[str, Any]:
     }
 
 
+def described_model(path: Path) -> str | None:
+    """The ``model_file`` that the description ``path`` names (None: no such file or key)."""
+    try:
+        return json.loads(path.read_text()).get("model_file")
+    except (OSError, ValueError, AttributeError):
+        return None
+
+
+def default_description_path(model: Path) -> Path:
+    """Where the description of ``model`` goes: ``policy.json`` beside it, unless that file
+    describes another model of the folder; then ``<model stem>.json`` (two exports in one
+    folder keep a description each)."""
+    shared = model.with_name(DESCRIPTION_FILE)
+    if shared.is_file() and described_model(shared) not in (None, model.name):
+        return model.with_suffix(".json")
+    return shared
+
+
 # ------------------------------------------------------------------- the whole export
 
 
@@ -304,7 +323,8 @@ def export_policy(
 ) -> ExportResult:
     """Export the policy of a training run (student of ``mimic distill`` or teacher of
     ``mimic train``) to ``out`` and its description to ``description`` (default:
-    ``policy.json`` beside ``out``).
+    :func:`default_description_path`: ``policy.json`` beside ``out``, or ``<stem>.json`` when
+    ``policy.json`` describes another model there).
 
     Raises:
         FileNotFoundError: no policy in ``run_dir``.
@@ -319,9 +339,15 @@ def export_policy(
     if fmt not in FORMATS:
         raise ValueError(f"unknown export format {fmt!r}; supported: {', '.join(FORMATS)}")
     out = Path(out)
-    desc_path = Path(description) if description else out.with_name(DESCRIPTION_FILE)
+    desc_path = Path(description) if description else default_description_path(out)
     for path in (out, desc_path):
         if path.exists() and not overwrite:
+            other = described_model(path) if path == desc_path else None
+            if other not in (None, out.name):
+                raise FileExistsError(
+                    f"{path} describes {other}; pass --description FILE for {out.name}'s "
+                    "description, or choose another -o folder"
+                )
             raise FileExistsError(f"{path} exists; pass --overwrite or choose another -o")
     info = read_policy_info(run_dir)
     policy = load_policy(run_dir)

@@ -3,9 +3,10 @@
 >>> policy = OnnxPolicy("policy.onnx")          # doctest: +SKIP
 >>> action = policy.act(obs)                     # (obs_dim,) or (B, obs_dim) -> [-1, 1]
 
-``policy.json`` beside the model (written by ``mimic export``) gives the env id, env
-arguments and observation mode the policy was trained with (:attr:`OnnxPolicy.description`),
-so the same object plugs into :func:`mimic_envs.evaluation.evaluate_policy`.
+The description beside the model (written by ``mimic export``: ``<model stem>.json`` if
+present, else ``policy.json``) gives the env id, env arguments and observation mode the policy
+was trained with (:attr:`OnnxPolicy.description`), so the same object plugs into
+:func:`mimic_envs.evaluation.evaluate_policy`.
 """
 
 from __future__ import annotations
@@ -22,8 +23,13 @@ class OnnxPolicy:
 
     Args:
         model_path: the ``.onnx`` file.
-        description: its ``policy.json`` (default: ``policy.json`` beside the model; optional).
+        description: its description file (default: ``<model stem>.json`` beside the model
+            if it exists, else ``policy.json`` there; optional).
         threads: onnxruntime intra-op threads.
+
+    Raises:
+        ValueError: the description names another model file (``model_file``), or gives an
+            observation size other than the model's.
     """
 
     def __init__(
@@ -37,8 +43,15 @@ class OnnxPolicy:
                 "`pip install 'mimicagent[export]'`"
             ) from None
         model_path = Path(model_path)
-        desc = Path(description) if description else model_path.with_name("policy.json")
+        desc = Path(description) if description else default_description(model_path)
+        self.description_path = desc
         self.description: dict[str, Any] = json.loads(desc.read_text()) if desc.is_file() else {}
+        named = self.description.get("model_file")
+        if named not in (None, model_path.name):
+            raise ValueError(
+                f"{desc} describes {named}, not {model_path.name}; pass the description "
+                f"written with it (OnnxPolicy({str(model_path)!r}, description=...))"
+            )
         self.env_id: str = self.description.get("env_id", "")
         self.obs_mode: str = self.description.get("obs_mode", "student")
         options = ort.SessionOptions()
@@ -47,11 +60,37 @@ class OnnxPolicy:
         self._session = ort.InferenceSession(
             str(model_path), options, providers=["CPUExecutionProvider"]
         )
-        self._input = self._session.get_inputs()[0].name
+        first = self._session.get_inputs()[0]
+        self._input = first.name
+        self.obs_dim: int | None = first.shape[-1] if isinstance(first.shape[-1], int) else None
+        described = self.description.get("input", {}).get("shape", [None, None])[-1]
+        if None not in (described, self.obs_dim) and described != self.obs_dim:
+            raise ValueError(
+                f"{desc} gives observations of size {described}, but {model_path.name} takes "
+                f"{self.obs_dim}: they come from different exports"
+            )
 
     def act(self, obs: Any) -> np.ndarray:
         """Action for one observation ``(obs_dim,)`` or a batch ``(B, obs_dim)``."""
         x = np.asarray(obs, dtype=np.float32)
+        if self.obs_dim is not None and x.shape[-1:] != (self.obs_dim,):
+            raise ValueError(
+                f"observation of shape {x.shape}: the policy takes ({self.obs_dim},) or "
+                f"(B, {self.obs_dim}) (obs_mode {self.obs_mode!r})"
+            )
         single = x.ndim == 1
         out = self._session.run(None, {self._input: x[None] if single else x})[0]
         return out[0] if single else out
+
+
+def default_description(model_path: Path) -> Path:
+    """The description file of ``model_path`` when none is given: ``<stem>.json`` beside the
+    model if it describes this model (a second export into the same folder), else
+    ``policy.json``."""
+    own = model_path.with_suffix(".json")
+    try:
+        if json.loads(own.read_text()).get("model_file") == model_path.name:
+            return own
+    except (OSError, ValueError, AttributeError):
+        pass
+    return model_path.with_name("policy.json")

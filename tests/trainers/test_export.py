@@ -154,3 +154,25 @@ def test_exported_student_runs_in_the_sim_without_torch(student_dir, tmp_path):
     figures = json.loads((tmp_path / "figures.json").read_text())
     assert figures["torch_imported"] is False
     assert figures["E_RP"] >= 0 and figures["E_JR"] >= 0
+
+
+def test_two_exports_in_one_folder_keep_a_description_each(student_dir, teacher_dir, tmp_path):
+    first = export_policy(student_dir, tmp_path / "student.onnx")
+    second = export_policy(teacher_dir, tmp_path / "teacher.onnx")
+    assert first.description_path.name == "policy.json"
+    assert second.description_path.name == "teacher.json"  # policy.json is the student's
+    for result in (first, second):
+        policy = OnnxPolicy(result.model_path)
+        assert policy.description["model_file"] == result.model_path.name
+        assert policy.obs_dim == result.obs_dim
+        policy.act(np.zeros(result.obs_dim, dtype=np.float32))
+    with pytest.raises(ValueError, match="policy takes"):
+        OnnxPolicy(second.model_path).act(np.zeros(first.obs_dim, dtype=np.float32))
+    with pytest.raises(ValueError, match=r"describes student\.onnx, not teacher\.onnx"):
+        OnnxPolicy(second.model_path, description=first.description_path)
+    # --overwrite of the teacher replaces its own description, never the student's
+    again = export_policy(teacher_dir, tmp_path / "teacher.onnx", overwrite=True)
+    assert again.description_path == second.description_path
+    assert OnnxPolicy(first.model_path).description["model_file"] == "student.onnx"
+    with pytest.raises(FileExistsError, match=r"describes student\.onnx"):
+        export_policy(teacher_dir, tmp_path / "other.onnx", description=first.description_path)
