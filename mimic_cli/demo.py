@@ -185,6 +185,9 @@ def run_demo(args: DemoArgs) -> dict[str, Any]:
         raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
     if args.minutes <= 0:
         raise ValueError(f"--minutes must be > 0, got {args.minutes}")
+    from mimic_envs.robots import normalize_name
+
+    args = dataclasses.replace(args, robot=normalize_name(args.robot))  # or: unknown robot ...
     clock = PhaseClock()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -232,8 +235,9 @@ def run_demo(args: DemoArgs) -> dict[str, Any]:
     train_s = max(MIN_TRAIN_S, args.minutes * 60 - SAFETY_S - clock.total - rest_s)
     eta_s = clock.total + train_s + rest_s
     print(
-        f"\nETA: at most {eta_s / 60:.1f} min in all (budget {args.minutes:g} min). Training "
-        f"stops at {args.steps:,} steps or after {train_s / 60:.1f} min, whichever comes first; "
+        f"\nETA: at most {eta_s / 60:.1f} min in all (budget {args.minutes:g} min; less if "
+        f"{args.steps:,} steps train sooner). Training stops at {args.steps:,} steps or after "
+        f"{train_s / 60:.1f} min, whichever comes first; "
         f"evaluation and videos take about {rest_s:.0f} s (measured here just now: "
         f"{1 / frame_s:.1f} video frames/s, {1 / step_s:.0f} evaluation steps/s)",
         flush=True,

@@ -144,7 +144,7 @@ def write_summary_md(
             "",
             f"{m} episodes with domain randomization (masses, friction, gains, latency), "
             "observation noise and random pushes. The demo trains without randomization, so "
-            "expect failures here; train with `--randomize` for robustness.",
+            "expect failures here; `mimic train` (randomized by default) trains for them.",
             "",
             header,
             *randomized,

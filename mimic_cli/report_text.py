@@ -26,15 +26,23 @@ def format_unit_tests(report: Any) -> str:
     if error:
         return f"FAILED to execute: {error.get('kind')}: {error.get('message')}"
     tests = report.get("tests") or {}
-    passed = sum(bool(t.get("passed")) for t in tests.values())
+
+    def skipped(t: dict) -> bool:  # passed without being checked (e.g. air time of a flip)
+        return bool(t.get("passed")) and str(t.get("message", "")).startswith("skipped")
+
+    n_skipped = sum(skipped(t) for t in tests.values())
+    passed = sum(bool(t.get("passed")) for t in tests.values()) - n_skipped
     verdict = "PASSED" if report.get("passed") else "FAILED"
+    checked = f"{passed} of {len(tests) - n_skipped} unit tests pass"
+    if n_skipped:
+        checked += f", {n_skipped} skipped"
     lines = [
-        f"{verdict}: {passed} of {len(tests)} unit tests pass (configuration "
+        f"{verdict}: {checked} (configuration "
         f"{report.get('config')}, total score {float(report.get('score', 0.0)):+.2f})"
     ]
     for name, t in tests.items():
         scale = PASS_SCORE.get(name)
         score = f"score {float(t.get('value', 0.0)):+g}" + (f"; {scale}" if scale else "")
-        mark = "pass" if t.get("passed") else "FAIL"
+        mark = "skip" if skipped(t) else "pass" if t.get("passed") else "FAIL"
         lines.append(f"  [{mark}] {name}: {t.get('message', '')} ({score})")
     return "\n".join(lines)

@@ -79,9 +79,12 @@ def plot_training_curves(
     ax.legend(loc="lower left")
 
     ax = axes[1, 1]
+    from mimic_envs.evaluation import PER_STEP_KEYS  # the per-step names of mimic eval
+
     errors = sorted(k for k in cols if k.startswith("err/"))
     for k in errors:
-        ax.plot(steps, cols[k], label=k.split("/", 1)[1])
+        name = k.split("/", 1)[1]
+        ax.plot(steps, cols[k], label=PER_STEP_KEYS.get(name, name))
     if errors:
         ax.set_yscale("log")
         ax.legend(loc="best", ncol=3, fontsize=8)

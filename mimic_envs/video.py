@@ -32,6 +32,18 @@ HOLD_SECONDS = 0.5
 """A non-cyclic reference holds its last frame this long at the end, s."""
 
 
+def check_video_path(path: str | Path, flag: str = "video path") -> Path:
+    """``path`` as a Path if it ends in ``.mp4`` or ``.gif``; check it before drawing frames.
+
+    Raises:
+        ValueError: another extension (the message names ``flag``).
+    """
+    path = Path(path)
+    if path.suffix.lower() not in (".mp4", ".gif"):
+        raise ValueError(f"{flag} {path} must end in .mp4 or .gif")
+    return path
+
+
 def write_video(frames: Iterable[np.ndarray], path: str | Path, fps: float = 30.0) -> Path:
     """Write RGB frames (H, W, 3 uint8) to ``.mp4`` or ``.gif``.
 
@@ -40,10 +52,8 @@ def write_video(frames: Iterable[np.ndarray], path: str | Path, fps: float = 30.
         ImportError: imageio (or its ffmpeg plugin for mp4) is missing; the message says what
             to install.
     """
-    path = Path(path)
+    path = check_video_path(path)
     suffix = path.suffix.lower()
-    if suffix not in (".mp4", ".gif"):
-        raise ValueError(f"video path {path} must end in .mp4 or .gif")
     try:
         import imageio.v2 as imageio
     except ImportError:

@@ -186,7 +186,12 @@ def run(args: argparse.Namespace) -> int:
             f"{result.tokens['total']:,} tokens in {result.tokens.get('calls', 0)} calls"
         )
     if result.registered is not None:
-        print(f"registered: {result.registered} ({env_id} uses it from now on)")
+        print(
+            f"registered: {result.registered} ({env_id} uses it from now on; delete that file "
+            "to return to the hand-written reward)"
+        )
+        if best is not None and best.fitness is not None and not best.fitness.success:
+            print("  note: that candidate did not succeed at the skill (see its fitness above)")
     elif result.register_note:
         print(f"not registered: {result.register_note}", file=sys.stderr)
     print(f"run folder: {result.run_dir}")

@@ -23,7 +23,7 @@ ORDER = 21
 
 _BACKENDS = ("anthropic", "offline")
 _MODES = ("harness", "direct")
-_CONFIGS = ("C0", "C1", "C2", "C3", "C4", "C5")
+_CONFIGS = ("C0", "C1", "C2", "C3", "C4", "C5", "C6", "C7")  # as mimic generate
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -36,7 +36,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--dry-run", action="store_true", help="only propose; generate nothing")
     p.add_argument("--max-loops", type=int, default=3, help="repair loops per skill")
     p.add_argument("--mode", choices=_MODES, default="harness")
-    p.add_argument("--config", choices=_CONFIGS, default="C4")
+    p.add_argument(
+        "--config",
+        choices=_CONFIGS,
+        default="C4",
+        help="unit-test configuration (as mimic generate): C0-C5 the paper's, C6 + slip, "
+        "C7 + joint speed and dynamics; default C4",
+    )
     p.add_argument(
         "--token-budget", type=int, default=400_000, help="tokens per skill (0 = no limit)"
     )

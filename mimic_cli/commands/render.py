@@ -49,8 +49,9 @@ def resolve_reference(name: str, robot: str | None = None):
 def run(args: argparse.Namespace) -> int:
     import math
 
-    from mimic_envs.video import MIN_CYCLIC_SECONDS, render_reference
+    from mimic_envs.video import MIN_CYCLIC_SECONDS, check_video_path, render_reference
 
+    check_video_path(args.output, "-o")
     if args.loops is not None and args.loops <= 0:
         raise ValueError(f"--loops must be >= 1, got {args.loops}")
     if args.fps <= 0 or args.width <= 0 or args.height <= 0:

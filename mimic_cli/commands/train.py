@@ -79,6 +79,42 @@ def parse_overrides(args: argparse.Namespace) -> dict:
     return overrides
 
 
+def check_trainer_flags(args: argparse.Namespace) -> None:
+    """--backend / --device are fields of some trainers' configs: name the trainers that have
+    one when the chosen trainer does not (instead of an unknown-config-key error)."""
+    import dataclasses
+
+    from mimic_envs.trainers import available_trainers, get_trainer
+
+    def fields(name: str) -> set[str]:
+        cls = get_trainer(name).config_class
+        return {f.name for f in dataclasses.fields(cls)} if dataclasses.is_dataclass(cls) else set()
+
+    for flag in ("backend", "device"):
+        if getattr(args, flag, None) and flag not in fields(args.trainer):
+            having = [name for name in available_trainers() if flag in fields(name)]
+            raise ValueError(
+                f"--{flag} is a setting of {' and '.join(having) or 'no trainer'}, not of "
+                f"{args.trainer}" + (f"; add --trainer {having[0]}" if having else "")
+            )
+
+
+def check_device(device: str | None) -> None:
+    """A --device that torch cannot use here is one clear error before training starts."""
+    if not device:
+        return
+    import torch
+
+    try:
+        parsed = torch.device(device)
+    except RuntimeError as exc:
+        raise ValueError(f"--device {device!r}: {exc}") from None
+    if parsed.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError(f"--device {device}: this machine has no CUDA device (use cpu)")
+    if parsed.type == "cuda" and (parsed.index or 0) >= torch.cuda.device_count():
+        raise ValueError(f"--device {device}: only {torch.cuda.device_count()} CUDA device(s)")
+
+
 def run(args: argparse.Namespace) -> int:
     import gymnasium as gym
 
@@ -97,6 +133,7 @@ def run(args: argparse.Namespace) -> int:
         env = args.env_id.split(":")[-1]
         check_robot(policy_record(args.teacher), env, args.teacher, "distil it on")
     trainer = get_trainer(args.trainer)
+    check_trainer_flags(args)
     config = trainer.make_config(args.env_id, parse_overrides(args))
     out = args.out or Path("runs") / f"{args.env_id.split(':')[-1]}-{args.trainer}-s{args.seed}"
     env_kwargs = parse_pairs(args.env_arg, "--env-arg")
@@ -107,6 +144,10 @@ def run(args: argparse.Namespace) -> int:
     # overrides: dagger completes the constructor arguments from its teacher's run.)
     constructor = {"robot", "skill", "reference", "obs_mode", "render_mode", "randomize", "config"}
     make_config(None, **{k: v for k, v in env_kwargs.items() if k not in constructor})
+    reference = env_kwargs.get("reference")
+    if isinstance(reference, str) and reference.endswith(".npz") and not Path(reference).is_file():
+        raise FileNotFoundError(f"reference file not found: {reference} (--env-arg reference=)")
+    check_device(getattr(args, "device", None))
     result = trainer.train(
         args.env_id,
         config,

@@ -203,6 +203,11 @@ def policy_folder(path: str | Path) -> Path:
         return p
     if (p / "policy" / POLICY_FILE).is_file():
         return p / "policy"
+    if not p.exists():
+        raise FileNotFoundError(
+            f"policy folder not found: {path}; pass the --out folder of `mimic train` (or "
+            "`mimic distill`) or its policy/ subfolder"
+        )
     raise FileNotFoundError(
         f"no {POLICY_FILE} in {path}; pass the --out folder of `mimic train` or its policy/ "
         "subfolder"

@@ -109,7 +109,8 @@ class RolloutStats:
 
 def progress_postfix(scalars: Mapping[str, float]) -> dict[str, str]:
     """The progress bar's figures: mean episode length (steps), imitation reward per step,
-    E_RP (m); ``-`` until known."""
+    the mean base position error per step (m; ``mimic eval`` calls it ``E_RP_norm``, its
+    ``E_RP`` is the paper's mean squared error); ``-`` until known."""
 
     def fmt(key: str, spec: str) -> str:
         v = scalars.get(key)
@@ -118,7 +119,7 @@ def progress_postfix(scalars: Mapping[str, float]) -> dict[str, str]:
     return {
         "ep_len": fmt("charts/episode_length", ".0f"),
         "imit/step": fmt("charts/imitation_reward", ".3f"),
-        "E_RP": fmt("err/E_RP", ".3f"),
+        "E_RP_norm": fmt("err/E_RP", ".3f"),
     }
 
 
