@@ -14,12 +14,15 @@ Change a value without editing code, in any of these forms::
 
 An unknown group or field raises :class:`UnknownConfigKeyError` (a ``ValueError``, and a
 ``TypeError`` like any unexpected keyword argument, which is what wrappers such as torchrl's
-``GymEnv`` probe for) listing the valid names; a value of the wrong type raises ``TypeError``.
+``GymEnv`` probe for): one line naming the key passed and the closest valid names (the env's
+keywords and ``group__field`` keys; :func:`valid_keys` lists them all); a value of the wrong
+type raises ``TypeError``.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import types
 import typing
 from dataclasses import dataclass, field
@@ -290,12 +293,100 @@ class MimicEnvConfig:
 GROUPS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(MimicEnvConfig))
 
 
-def valid_keys() -> list[str]:
-    """Every ``group__field`` override key."""
+ENV_KEYWORDS: tuple[str, ...] = (
+    "obs_mode", "randomize", "reference", "robot", "skill", "render_mode", "config", "num_threads"
+)  # fmt: skip
+"""The keyword arguments of ``MimicEnv`` other than config overrides (the error for an unknown
+key names them and suggests the closest; a test checks them against the signature)."""
+VECTOR_ENV_KEYWORDS: tuple[str, ...] = (*ENV_KEYWORDS, "num_envs", "backend", "device")
+"""The keyword arguments of ``MimicVecEnv`` other than config overrides."""
+_FIELDS_HINT = "config fields as group__field, e.g. reward__joint_pos_weight"
+
+
+def valid_keys(group: str | None = None) -> list[str]:
+    """Every ``group__field`` override key (of one group, if given)."""
     out = []
     for g in dataclasses.fields(MimicEnvConfig):
-        out += [f"{g.name}__{f.name}" for f in dataclasses.fields(g.default_factory())]
+        if group is None or g.name == group:
+            out += [f"{g.name}__{f.name}" for f in dataclasses.fields(g.default_factory())]
     return out
+
+
+def close_matches(word: str, candidates: typing.Iterable[str], n: int = 3) -> list[str]:
+    """Up to ``n`` candidates close to ``word`` (difflib), only those about as close as the best."""
+    candidates = list(candidates)
+    found = difflib.get_close_matches(word, candidates, n=n, cutoff=0.6)
+    if not found:
+        return []
+    ratio = [difflib.SequenceMatcher(None, word, c).ratio() for c in found]
+    return [c for c, r in zip(found, ratio, strict=True) if r >= ratio[0] - 0.1]
+
+
+def did_you_mean(names: typing.Sequence[str]) -> str:
+    """``"did you mean 'a'?"``, ``"did you mean 'a' or 'b'?"``, ...; ``""`` for no names."""
+    if not names:
+        return ""
+    quoted = [repr(n) for n in names]
+    alternatives = quoted[0] if len(quoted) == 1 else f"{', '.join(quoted[:-1])} or {quoted[-1]}"
+    return f"did you mean {alternatives}?"
+
+
+def unknown_key_message(
+    key: str, keywords: typing.Sequence[str] = ENV_KEYWORDS, target: str | None = None
+) -> str:
+    """The one-line error for an override ``key`` that is no config key.
+
+    Args:
+        key: the keyword as the user passed it (``group__field`` for the group-dict form).
+        keywords: the constructor's own keyword arguments, suggested along with config keys.
+        target: what was being made (an env id), named in the message.
+    """
+    head = f"unexpected keyword argument {key!r}" + (f" for {target}" if target else "")
+    group, sep, name = key.partition("__")
+    if sep and group in GROUPS:
+        fields = [f.name for f in dataclasses.fields(getattr(MimicEnvConfig(), group))]
+        close = close_matches(name, fields)
+        if close:
+            return (
+                f"{head}; {did_you_mean([f'{group}__{n}' for n in close])} ({group!r} has no "
+                f"field {name!r}; list all {len(fields)} with "
+                f"mimic_envs.envs.config.valid_keys({group!r}))"
+            )
+        return (
+            f"{head}: {group!r} has no field {name!r}; valid fields of {group!r} are: "
+            + ", ".join(f"{group}__{n}" for n in fields)
+        )
+    if key in keywords:  # a constructor argument handed to make_config itself
+        return f"{head}: {key} is an argument of the env, not a config key ({_FIELDS_HINT})"
+    close = close_matches(key, [*keywords, *valid_keys()])
+    hint = f"; {did_you_mean(close)}" if close else ""
+    return (
+        f"{head}{hint} (keywords: {', '.join(keywords)}; {_FIELDS_HINT}; valid groups are "
+        f"{', '.join(GROUPS)})"
+    )
+
+
+def check_keys(
+    overrides: dict[str, Any],
+    keywords: typing.Sequence[str] = ENV_KEYWORDS,
+    target: str | None = None,
+) -> None:
+    """Raise :class:`UnknownConfigKeyError` (:func:`unknown_key_message`) for the first
+    override that is no ``group__field`` key; overrides in any :func:`make_config` form."""
+    for key in _flatten(overrides):
+        group, _, name = key.partition("__")
+        if group not in GROUPS or name not in {
+            f.name for f in dataclasses.fields(getattr(MimicEnvConfig(), group))
+        }:
+            raise UnknownConfigKeyError(unknown_key_message(key, keywords, target))
+
+
+def check_value(label: str, key: str, value: Any) -> Any:
+    """``value`` checked (and coerced) as config key ``key``; a wrong one raises
+    :class:`ConfigValueTypeError` naming ``label``, the argument the user passed."""
+    group, _, name = key.partition("__")
+    hint = typing.get_type_hints(type(getattr(MimicEnvConfig(), group)))[name]
+    return _coerce(key, value, hint, label)
 
 
 def make_config(
@@ -308,7 +399,7 @@ def make_config(
         **overrides: ``group__field=value`` keys, or ``group={field: value}`` dicts.
 
     Raises:
-        UnknownConfigKeyError: an unknown group or field (the message lists the valid ones).
+        UnknownConfigKeyError: an unknown group or field (the message suggests the closest).
         TypeError: a value of the wrong type.
     """
     if config is None:
@@ -321,21 +412,11 @@ def make_config(
         raise ConfigValueTypeError(
             f"config must be a MimicEnvConfig, a nested dict or None, got {type(config).__name__}"
         )
+    flat = _flatten(overrides)
+    check_keys(flat)
     per_group: dict[str, dict[str, Any]] = {}
-    for key, value in _flatten(overrides).items():
+    for key, value in flat.items():
         group, _, name = key.partition("__")
-        if group not in GROUPS:
-            raise UnknownConfigKeyError(
-                f"unexpected keyword argument {key!r}: not a config key; valid groups are "
-                f"{', '.join(GROUPS)} (use group__field=value, e.g. reward__joint_pos_weight=0.6)"
-            )
-        sub = getattr(config, group)
-        names = [f.name for f in dataclasses.fields(sub)]
-        if name not in names:
-            raise UnknownConfigKeyError(
-                f"unexpected keyword argument {key!r}: unknown config key; valid fields of "
-                f"{group!r} are: " + ", ".join(f"{group}__{n}" for n in names)
-            )
         per_group.setdefault(group, {})[name] = value
     updates = {}
     for group, values in per_group.items():
@@ -364,11 +445,20 @@ def _flatten(d: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def _coerce(key: str, value: Any, hint: Any) -> Any:
-    """Check ``value`` against a field's annotation; lists become tuples, ints floats."""
+def _coerce(key: str, value: Any, hint: Any, label: str | None = None) -> Any:
+    """Check ``value`` against a field's annotation; lists become tuples, ints floats.
+    The error names ``label`` (the argument passed) if given, else ``config <key>``."""
     ok, out = _match(value, hint)
     if not ok:
-        raise ConfigValueTypeError(f"config {key} must be {_describe(hint)}, got {value!r}")
+        label = label or f"config {key}"
+        if typing.get_origin(hint) is Literal:  # choices: list them, suggest the closest
+            choices = typing.get_args(hint)
+            close = close_matches(value, map(str, choices)) if isinstance(value, str) else []
+            hint_ = f" ({did_you_mean(close)})" if close else ""
+            raise ConfigValueTypeError(
+                f"{label} must be one of {', '.join(map(repr, choices))}; got {value!r}{hint_}"
+            )
+        raise ConfigValueTypeError(f"{label} must be {_describe(hint)}, got {value!r}")
     return out
 
 

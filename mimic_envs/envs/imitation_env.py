@@ -12,7 +12,16 @@ from gymnasium import spaces
 
 from mimic_envs import references, robots
 from mimic_envs.envs import observations, rewards
-from mimic_envs.envs.config import MimicEnvConfig, ObservationConfig, RewardConfig, make_config
+from mimic_envs.envs.config import (
+    ENV_KEYWORDS,
+    VECTOR_ENV_KEYWORDS,
+    MimicEnvConfig,
+    ObservationConfig,
+    RewardConfig,
+    check_keys,
+    check_value,
+    make_config,
+)
 from mimic_envs.envs.core import REASONS, MimicCore
 from mimic_envs.references import Reference
 
@@ -147,9 +156,8 @@ class MimicEnv(gym.Env):
                 "backend= and device= select the physics of the batched env: gym.make_vec(id, "
                 'num_envs=N, vectorization_mode="vector_entry_point", backend="warp", ...)'
             )
-        core = build_core(
-            robot, skill, reference, obs_mode, randomize, config, overrides, 1, num_threads
-        )
+        args = (robot, skill, reference, obs_mode, randomize, config, overrides)
+        core = build_core(*args, 1, num_threads, keywords=ENV_KEYWORDS)
         self.attach(core, render_mode)
 
     # ---------------------------------------------------------------------- construction
@@ -404,8 +412,18 @@ def build_core(
     num_threads: int | None,
     backend: str = "mujoco",
     device: str = "cpu",
+    *,
+    keywords: tuple[str, ...] = VECTOR_ENV_KEYWORDS,
 ) -> MimicCore:
-    """The core for the constructor arguments shared by ``MimicEnv`` and ``MimicVecEnv``."""
+    """The core for the constructor arguments shared by ``MimicEnv`` and ``MimicVecEnv``.
+
+    ``keywords`` are the calling constructor's own keyword arguments (``MimicEnv`` passes
+    ``ENV_KEYWORDS``): an unknown override's error suggests the closest of them and of the
+    config keys and names the env id.
+    """
+    check_keys(overrides, keywords, _target_id(robot, skill))
+    if obs_mode is not None:
+        check_value("obs_mode", "observation__mode", obs_mode)
     cfg = make_config(config, **overrides)
     if obs_mode is not None:
         cfg = make_config(cfg, observation__mode=obs_mode)
@@ -413,6 +431,16 @@ def build_core(
         cfg = make_config(cfg, randomization__enabled=bool(randomize))
     ref = _resolve_reference(robot, skill, reference)
     return MimicCore(ref, cfg, num_envs, num_threads, backend, device)
+
+
+def _target_id(robot: str | None, skill: str | None) -> str | None:
+    """The env id that the constructor arguments make, for error messages (None if unknown)."""
+    if robot is None:
+        return None
+    try:
+        return references.env_id(robot, skill or "Custom")
+    except (ValueError, LookupError, OSError):  # a bad robot name gets its own error later
+        return None
 
 
 def _resolve_reference(

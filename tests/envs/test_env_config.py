@@ -47,9 +47,7 @@ def test_override_forms_agree():
 
 
 def test_unknown_keys_list_the_valid_ones():
-    with pytest.raises(
-        ValueError, match=r"valid fields of 'reward' are: .*reward__joint_pos_weight"
-    ):
+    with pytest.raises(ValueError, match=r"did you mean 'reward__joint_pos_weight'\?"):
         make_config(reward__joint_pos_wieght=0.6)
     with pytest.raises(ValueError, match=r"valid groups are sim, control, reward"):
         make_config(rewards__joint_pos_weight=0.6)
