@@ -119,7 +119,7 @@ def run(args: argparse.Namespace) -> int:
     import gymnasium as gym
 
     import mimic_envs  # noqa: F401  (registers the env ids)
-    from mimic_envs.envs.config import make_config
+    from mimic_envs.envs.config import VECTOR_ENV_KEYWORDS, check_keys, make_config
     from mimic_envs.trainers import get_trainer
 
     if args.steps is not None and args.steps <= 0:
@@ -143,7 +143,9 @@ def run(args: argparse.Namespace) -> int:
     # clear error, not a traceback from every worker process the trainer starts. (Only the
     # overrides: dagger completes the constructor arguments from its teacher's run.)
     constructor = {"robot", "skill", "reference", "obs_mode", "render_mode", "randomize", "config"}
-    make_config(None, **{k: v for k, v in env_kwargs.items() if k not in constructor})
+    overrides = {k: v for k, v in env_kwargs.items() if k not in constructor}
+    check_keys(overrides, VECTOR_ENV_KEYWORDS, args.env_id.split(":")[-1])
+    make_config(None, **overrides)
     reference = env_kwargs.get("reference")
     if isinstance(reference, str) and reference.endswith(".npz") and not Path(reference).is_file():
         raise FileNotFoundError(f"reference file not found: {reference} (--env-arg reference=)")
