@@ -33,12 +33,13 @@ The library names are refused with the new key named (:data:`RENAMED_PPO_KEYS`),
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 from mimic_envs.trainers.adaptive_lr import check_lr_schedule
 
-__all__ = ["RENAMED_PPO_KEYS", "PPOConfig"]
+__all__ = ["MIN_ROLLOUT_STEPS", "RENAMED_PPO_KEYS", "PPOConfig", "rollout_sizes"]
 
 RENAMED_PPO_KEYS: dict[str, str] = {
     "n_envs": "num_envs",
@@ -147,3 +148,29 @@ class PPOConfig:
 
     def __post_init__(self) -> None:
         check_lr_schedule(self.lr_schedule)
+
+
+MIN_ROLLOUT_STEPS = 2
+"""Fewest steps per robot in a rollout of a short run (even one robot's rollout then holds the
+two samples that advantage normalization needs; SB3 refuses one)."""
+
+
+def rollout_sizes(
+    total: int, num_envs: int, num_steps: int, minibatch_size: int
+) -> tuple[int, int]:
+    """``(steps per robot of a rollout, minibatch size)`` for a run of ``total`` env steps.
+
+    A budget of at least one full rollout keeps ``num_steps``; a shorter one gets the
+    shortest rollout that covers it (ceil division, at least :data:`MIN_ROLLOUT_STEPS`), so
+    the run trains one rollout, not two of a rounded-down one. The minibatch is the largest
+    divisor of the rollout (``steps x num_envs``) not above ``minibatch_size`` (the configured
+    size itself when it divides), so no minibatch is truncated; where the only such divisor
+    is 1 (a prime rollout), the whole rollout is one minibatch.
+    """
+    steps = min(num_steps, max(MIN_ROLLOUT_STEPS, math.ceil(total / num_envs)))
+    rollout = steps * num_envs
+    cap = min(max(minibatch_size, 1), rollout)
+    minibatch = next(d for d in range(cap, 0, -1) if rollout % d == 0)
+    if minibatch == 1 and rollout > 1:
+        minibatch = rollout
+    return steps, minibatch

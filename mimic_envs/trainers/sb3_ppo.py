@@ -23,7 +23,7 @@ from mimic_envs.trainers.base import (
     read_policy_info,
     write_policy_info,
 )
-from mimic_envs.trainers.ppo_config import PPOConfig
+from mimic_envs.trainers.ppo_config import PPOConfig, rollout_sizes
 from mimic_envs.trainers.rollout_stats import RolloutStats
 from mimic_envs.trainers.run_folder import RunFolder, env_make_id
 
@@ -157,12 +157,15 @@ class SB3PPOTrainer(Trainer):
                                 gamma=config.gamma)  # fmt: skip
 
         # ---- PPO: the shared names mapped to SB3's (table in ppo_config) -------------------
-        n_steps = min(config.num_steps, max(8, run.total // config.num_envs))
+        # a budget under one rollout: the shortest rollout covering it; the minibatch divides
+        # the rollout (SB3 warns of a truncated one)
+        n_steps, minibatch = rollout_sizes(run.total, config.num_envs, config.num_steps,
+                                           config.minibatch_size)  # fmt: skip
         model = PPO(
             "MlpPolicy",
             venv,
             n_steps=n_steps,
-            batch_size=min(config.minibatch_size, n_steps * config.num_envs),
+            batch_size=minibatch,
             n_epochs=config.update_epochs,
             learning_rate=config.learning_rate,
             gamma=config.gamma,

@@ -14,6 +14,7 @@ tracking errors of ``info`` into one float32 vector, ``info["mimic_metrics"]``, 
 from __future__ import annotations
 
 import functools
+import logging
 from typing import Any
 
 import gymnasium as gym
@@ -23,13 +24,49 @@ import torch
 from mimic_envs.envs.rewards import TERM_NAMES, TRACKING_ERRORS
 from mimic_envs.trainers.run_folder import env_make_id
 
-__all__ = ["METRIC_NAMES", "MimicMetricsInfo", "VecMetricsInfo", "make_batched_env",
-           "make_env_fn"]  # fmt: skip
+__all__ = ["METRIC_NAMES", "MimicMetricsInfo", "QuietTorchRL", "VecMetricsInfo",
+           "make_batched_env", "make_env_fn"]  # fmt: skip
 
 METRIC_NAMES: tuple[str, ...] = tuple(f"reward/{n}" for n in TERM_NAMES) + tuple(
     f"err/{n}" for n in TRACKING_ERRORS
 )
 """TensorBoard names of the entries of ``info["mimic_metrics"]``, in order."""
+
+
+QUIET_MESSAGES: tuple[str, ...] = (
+    # GymWrapper of a vector env registers its own reader of the final observations, with no
+    # spec (nothing lets a caller pass one), so it probes the env and says so, then checks
+    # the specs; the replay buffer says when it allocates its storage
+    "The info_dict_reader does not have specs",
+    "check_env_specs succeeded",
+    "Initialized LazyTensorStorage",
+)
+"""Starts of the INFO messages of torchrl's logger that :class:`QuietTorchRL` drops."""
+
+
+class QuietTorchRL(logging.Filter):
+    """Drops torchrl's INFO lines of :data:`QUIET_MESSAGES` (printed to stdout, over the
+    progress bar) while attached to the ``torchrl`` logger: ``with QuietTorchRL(): ...`` or
+    :meth:`attach` / :meth:`detach`. Other torchrl messages, and every warning, pass; the
+    logger's level and handlers stay as the user set them."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not (
+            record.levelno == logging.INFO and record.getMessage().startswith(QUIET_MESSAGES)
+        )
+
+    def attach(self) -> QuietTorchRL:
+        logging.getLogger("torchrl").addFilter(self)
+        return self
+
+    def detach(self) -> None:
+        logging.getLogger("torchrl").removeFilter(self)
+
+    def __enter__(self) -> QuietTorchRL:
+        return self.attach()
+
+    def __exit__(self, *exc: object) -> None:
+        self.detach()
 
 
 class MimicMetricsInfo(gym.Wrapper):
@@ -114,7 +151,8 @@ def make_batched_env(
     venv = gym.make_vec(make_id, num_envs=n, vectorization_mode="vector_entry_point",
                         backend=backend, **where, **env_kwargs)  # fmt: skip
     on_device = {"device": device} if backend == "warp" else {}
-    env = GymWrapper(VecMetricsInfo(venv), **on_device)
+    with QuietTorchRL():  # its reader of the final observations comes without a spec
+        env = GymWrapper(VecMetricsInfo(venv), **on_device)
     spec = {"mimic_metrics": Unbounded(shape=(n, len(METRIC_NAMES)), dtype=torch.float32)}
     env.set_info_dict_reader(default_info_dict_reader(["mimic_metrics"], spec=spec))
     return env

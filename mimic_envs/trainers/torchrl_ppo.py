@@ -39,7 +39,7 @@ from mimic_envs.envs.rewards import TERM_NAMES
 from mimic_envs.trainers.adaptive_lr import StepSizeSchedule
 from mimic_envs.trainers.base import Trainer, TrainResult
 from mimic_envs.trainers.networks import Standardize, build_mlp
-from mimic_envs.trainers.ppo_config import PPOConfig
+from mimic_envs.trainers.ppo_config import PPOConfig, rollout_sizes
 from mimic_envs.trainers.return_scaler import ReturnScaler
 from mimic_envs.trainers.run_folder import RunFolder
 from mimic_envs.trainers.torch_policy import (
@@ -48,7 +48,12 @@ from mimic_envs.trainers.torch_policy import (
     policy_weights,
     save_torch_policy,
 )
-from mimic_envs.trainers.torchrl_env import METRIC_NAMES, make_batched_env, make_env_fn
+from mimic_envs.trainers.torchrl_env import (
+    METRIC_NAMES,
+    QuietTorchRL,
+    make_batched_env,
+    make_env_fn,
+)
 
 WEIGHTS_FILE = "actor.pt"
 VEC_ENVS = ("batched", "serial", "subproc")
@@ -126,7 +131,11 @@ class TorchRLPPOTrainer(Trainer):
                         env_kwargs={"obs_mode": config.obs_mode, **(env_kwargs or {})},
                         progress=progress)  # fmt: skip
         config = run.config
-        fpb = config.num_envs * config.num_steps  # frames per batch
+        # a budget under one rollout: the shortest rollout covering it (as sb3-ppo); the
+        # minibatch divides the rollout (no frames left out of an epoch)
+        num_steps, minibatch = rollout_sizes(run.total, config.num_envs, config.num_steps,
+                                             config.minibatch_size)  # fmt: skip
+        fpb = config.num_envs * num_steps  # frames per batch
         n_batches = max(1, math.ceil(run.total / fpb))
         run.start(bar_total=n_batches * fpb)
         torch.set_num_threads(config.torch_threads)
@@ -187,7 +196,6 @@ class TorchRLPPOTrainer(Trainer):
         critic = critic.to(device)
 
         # ---- PPO pieces: GAE, clipped loss, optimizer, minibatch sampler --------------------
-        minibatch = min(config.minibatch_size, fpb)
         advantage = GAE(
             gamma=config.gamma, lmbda=config.gae_lambda, value_network=critic, average_gae=False
         )
@@ -228,6 +236,7 @@ class TorchRLPPOTrainer(Trainer):
         # ---- training loop -------------------------------------------------------------------
         episodes = EpisodeCounter()
         run.start_clock()  # steps/s and the time budget count from here
+        quiet = QuietTorchRL().attach()  # no torchrl INFO line over the progress bar
         try:
             for batch in collector:
                 run.advance(batch.numel())
@@ -287,6 +296,7 @@ class TorchRLPPOTrainer(Trainer):
                 if run.out_of_time():
                     break
         finally:
+            quiet.detach()
             collector.shutdown()
             if not env.is_closed:
                 env.close()
