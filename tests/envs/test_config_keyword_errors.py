@@ -105,5 +105,5 @@ def test_cli_env_arg_gives_the_same_one_line_error(capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1
     assert err[0].startswith(
-        "error: unexpected keyword argument 'obs_mod'; did you mean 'obs_mode'?"
+        f"error: unexpected keyword argument 'obs_mod' for {ENV_ID}; did you mean 'obs_mode'?"
     )
