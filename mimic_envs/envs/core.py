@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import copy
 import math
+import warnings
 from typing import Any
 
 import numpy as np
@@ -91,6 +92,7 @@ class MimicCore:
         self.reference = reference
         self.num_envs = n = num_envs
         self.spec = spec = robots.load(reference.robot)
+        warn_joint_range(reference, spec)
         t = cfg.termination
         model, s0 = compile_with_sensors(
             spec, fall_body_names(spec, t.fall_contact, t.hip_contact), cfg.sim.timestep
@@ -254,7 +256,7 @@ class MimicCore:
         world linear / body angular velocity, joints, wheels) and recompute their sensors."""
         b, dev = self.backend, self._dev
         qpos, qvel = dev.host(b.qpos[rows]), dev.host(b.qvel[rows])
-        self._write_reference(self.index[rows] + offset, self.cycle_moves(rows), qpos, qvel)
+        self._write_reference(*self.rows_ahead(rows, offset), qpos, qvel)
         b.qpos[rows], b.qvel[rows] = dev.put(qpos), dev.put(qvel)
         b.forward(rows, self.ctrl[rows])
 
@@ -333,6 +335,26 @@ class MimicCore:
         :meth:`ReferenceTrack.world_moved` takes them: ``Rz^T`` (R, 3, 3), ``Lz^T`` (R, 4, 4)
         and the shift (R, 3)."""
         return self._moves_of(self.cycle[rows])
+
+    def rows_ahead(
+        self, rows: Any, offset: int
+    ) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """The track rows ``offset`` control steps from robots ``rows``' current ones (any
+        offset, negative too) and the moves of the cycles they fall in (:meth:`cycle_moves`).
+
+        A cyclic reference continues into earlier and later cycles, each moved by the
+        reference's root offset; a non-cyclic one holds its first frame before the start and
+        its last after the end."""
+        tr, n = self.track, self.track.num_steps
+        ahead = self.index[rows] + int(offset)
+        if not tr.cyclic:
+            return np.clip(ahead, 0, n), self.cycle_moves(rows)
+        cycles, local = np.divmod(self.cycle[rows] * n + ahead, n)
+        moves = [_cycle_transform(tr, c) for c in cycles.tolist()]
+        yaw = np.array([y for y, _ in moves])
+        shift = np.array([t for _, t in moves]).reshape(-1, 3)
+        rz_t, lz_t = tr.cycle_matrices(yaw)
+        return local, (rz_t, lz_t, shift)
 
     def _moves_of(self, cycles: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`cycle_moves` of cycle numbers ``cycles``."""
@@ -503,3 +525,41 @@ class MimicCore:
     def close(self) -> None:
         """Stop the physics threads."""
         self.backend.close()
+
+
+def _cycle_transform(track: ReferenceTrack, cycle: int) -> tuple[float, np.ndarray]:
+    """(yaw, shift) moving cycle 0 to ``cycle``, earlier cycles (negative) included."""
+    if cycle >= 0:
+        return track.cycle_transform(cycle)
+    from mimic_envs.ground.rotations import rot_z
+
+    yaw1, t1 = track.cycle_transform(1)  # one cycle forward: x -> Rz(yaw1) x + t1
+    yaw, shift = 0.0, np.zeros(3)
+    for _ in range(-cycle):  # one cycle back: x -> Rz(-yaw1) (x - t1)
+        yaw, shift = yaw - yaw1, rot_z(-yaw1) @ (shift - t1)
+    return yaw, shift
+
+
+JOINT_RANGE_TOLERANCE = 1e-3
+"""rad a reference's leg joint may leave its range by before :func:`warn_joint_range` warns
+(the tolerance of the ``joint_limits`` unit test)."""
+
+
+def warn_joint_range(reference: Reference, spec: robots.RobotSpec) -> None:
+    """Warn (once per reference and place) when leg joints of ``reference`` leave their
+    range: the robot cannot follow those frames, so even ``playback_step()`` scores below the
+    maximum. References from ``mimic generate`` pass this unit test; a hand-made one may not."""
+    q = reference.joint_pos
+    over = np.maximum(spec.joint_lower - q, q - spec.joint_upper).max(axis=0)
+    bad = np.flatnonzero(over > JOINT_RANGE_TOLERANCE)
+    if bad.size == 0:
+        return
+    worst = ", ".join(f"{spec.joint_names[j]} by {over[j]:.3f} rad" for j in bad[:3].tolist())
+    more = f" and {bad.size - 3} more" if bad.size > 3 else ""
+    warnings.warn(
+        f"reference {reference.robot} {reference.skill}: {bad.size} leg joint(s) leave their "
+        f"range ({worst}{more}); the robot cannot follow those frames (check the reference "
+        "with reference_gen.run_unit_tests(reference))",
+        UserWarning,
+        stacklevel=3,
+    )

@@ -313,15 +313,18 @@ class MimicEnv(gym.Env):
         self.core.set_state_from_reference(np.zeros(1, dtype=np.intp), offset)
 
     def reference_target(self, offset: int = 0) -> dict[str, Any]:
-        """The reference state ``offset`` control steps ahead (world frame, cycle offset applied).
+        """The reference state ``offset`` control steps ahead (world frame, cycle offset applied;
+        any offset: a cyclic reference continues into earlier and later cycles, a non-cyclic
+        one holds its first frame before the start and its last after the end).
 
         Returns:
             ``base_pos``, ``base_quat``, ``base_lin_vel``, ``base_ang_vel`` (world),
             ``joint_pos``, ``joint_vel`` (legs then wheels), ``ee_pos`` (4, 3) world, ``phase``.
         """
         core = self.core
-        tr, row = core.track, int(core.index[0]) + offset
-        w = tr.world_moved(np.array([row]), *core.cycle_moves(slice(0, 1)))
+        rows, moves = core.rows_ahead(slice(0, 1), offset)
+        tr, row = core.track, int(rows[0])
+        w = tr.world_moved(rows, *moves)
         return {
             "base_pos": w["pos"][0], "base_quat": w["quat"][0],
             "base_lin_vel": w["lin_vel"][0], "base_ang_vel": w["ang_vel"][0],
