@@ -93,6 +93,11 @@ def resolve_reward(robot: str, skill: str, reward: str | Path | None) -> tuple[s
             f"reward must be a path to a .py file or the program's source, got "
             f"{type(reward).__name__}"
         )
+    if "\n" not in reward and "compute_reward" not in reward:  # a name, not a program
+        raise ValueError(
+            f"reward={reward!r} is neither a program (no compute_reward) nor a .py file; pass "
+            "the path of a .py file or the program's source"
+        )
     return reward, "given"
 
 

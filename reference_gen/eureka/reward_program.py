@@ -378,7 +378,7 @@ def _as_row(value: Any, n: int, what: str) -> np.ndarray:
         bad = int(np.argmax(~np.isfinite(arr)))
         raise RewardProgramError(
             "non_finite",
-            f"{what} is {arr[bad]!r} for robot row {bad}; guard divisions and logs "
+            f"{what} is {float(arr[bad])} for robot row {bad}; guard divisions and logs "
             "(np.maximum(x, 1e-6)) and clip exponents",
         )
     return arr
@@ -406,8 +406,20 @@ def check_output(value: Any, n: int) -> tuple[np.ndarray, dict[str, np.ndarray]]
             "shape",
             f"{FUNCTION}(s) must return a pair (reward, components), got {_kind_of(value)}",
         )
-    reward = _as_row(value[0], n, "the reward")
     components = value[1]
+    try:
+        reward = _as_row(value[0], n, "the reward")
+    except RewardProgramError as exc:
+        if exc.kind == "non_finite" and isinstance(components, dict):
+            for name, comp in components.items():  # name the component it came from
+                try:
+                    _as_row(comp, n, f"component {name!r}")
+                except RewardProgramError as inner:
+                    if inner.kind == "non_finite":
+                        raise RewardProgramError(
+                            inner.kind, inner.message, component=str(name)
+                        ) from None
+        raise
     if not isinstance(components, dict) or not components:
         raise RewardProgramError(
             "shape",

@@ -329,7 +329,13 @@ class KeyframeSession:
             if joint_pos is None:
                 self._replace(index, k.replace(joint_pos=None))
                 return
-            q = np.asarray(joint_pos, dtype=float).reshape(12)
+            q = np.asarray(joint_pos, dtype=float)
+            if q.size != 12:
+                raise ValueError(
+                    f"set_joints({index}, ...): give the 12 leg joint angles (rad; legs FL, "
+                    f"FR, RL, RR, each hip, thigh, calf), got {q.size} value(s)"
+                )
+            q = q.reshape(12)
             check_joint_limits(self.spec, q, k.phase)
             self._replace(index, k.replace(joint_pos=q, feet=feet_of_joints(self.spec, q)))
 
@@ -418,7 +424,8 @@ class KeyframeSession:
         )
 
     def check(self, config: str = DEFAULT_CONFIG, frames: int | None = None) -> UnitTestReport:
-        """Run the unit tests of ``config`` (C0-C4) on the motion, as for generated references.
+        """Run the unit tests of ``config`` (C0-C7) on the motion, as for generated references
+        (C5 adds LLM-proposed skill tests to C4's; none are proposed here, so it runs C4's).
 
         Never raises for an unreachable target: the report then carries it as ``error``.
         """

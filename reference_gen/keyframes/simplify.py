@@ -176,5 +176,11 @@ def session_from_reference(cls, ref: Reference, *, max_keyframes: int | None = N
         "skill": ref.skill,
         "editing_time_s": float(meta.get("editing_time_s", 0.0)) if stored else 0.0,
     }
+    robot = kwargs.pop("robot", None)
+    if robot is not None and load_robot(robot).name != spec.name:
+        raise ValueError(
+            f"that reference is a {spec.name} motion; a session edits its reference's robot "
+            f"(got robot={robot!r}): load a {robot} reference instead"
+        )
     args.update(kwargs)
     return cls(spec, **args)
