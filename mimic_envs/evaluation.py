@@ -24,9 +24,12 @@ Three groups of figures, named as in the paper's tables:
   theta, rad), ``E_JR_mae`` and ``E_JV_mae`` (mean |q - q*| and |dq - dq*| over steps and
   joints), ``E_LV_norm`` and ``E_AV_norm`` (mean ||v - v*||, ||w - w*||). The same tracking
   figures over the randomized episodes are reported with the prefix ``randomized_``;
-* **gait** (table "Comparison with Walk-These-Ways"), for cyclic references: mean velocity,
-  velocity error against the reference's speed, periodic stability, stance duty, cycle
-  duration (see :mod:`mimic_envs.ground.gait`);
+* **gait** (table "Comparison with Walk-These-Ways"), for cyclic references: mean velocity
+  (the base velocity projected on the reference's direction of travel, so running backward
+  scores negative), velocity error against the reference's speed (``commanded_velocity``),
+  periodic stability, stance duty, cycle duration (see :mod:`mimic_envs.ground.gait`); a
+  reference travelling less than ``IN_PLACE_DISTANCE`` per cycle commands no direction and
+  its two speed figures are the robot's drift along its own mean travel direction;
 * **robustness** (table "Sim-to-Real Robustness", RMA's conventions), over episodes with
   domain randomization, observation noise and random pushes: success rate (no fall, no pose
   deviation, no divergence), normalized time to failure (steps survived / episode steps) and
@@ -241,7 +244,10 @@ def evaluate_policy(
     if ref.cyclic:
         gait = [
             analyze_gait(
-                np.array(t.base_lin_vel), np.array(t.joint_pos), np.array(t.contacts), ref_speed
+                np.array(t.base_lin_vel),
+                np.array(t.joint_pos),
+                np.array(t.contacts),
+                _commanded_velocity(ref, t.length, dt),
             )
             for t in traces
             if t.length > 10
@@ -266,6 +272,25 @@ def evaluate_policy(
         write_video(frames, video, fps=1.0 / dt)
         out["video"] = str(video)
     return out
+
+
+def _commanded_velocity(ref, steps: int, dt: float) -> np.ndarray:
+    """The velocity a cyclic reference commands at each of an episode's ``steps`` control
+    steps from phase 0: (steps, 2), world frame, for :func:`analyze_gait`.
+
+    Its speed is the reference's (cycle displacement / cycle duration) and its direction the
+    cycle's displacement, turned by the cycle's yaw change once per cycle played, as the
+    reference track moves the reference. A reference travelling less than
+    :data:`IN_PLACE_DISTANCE` per cycle commands no velocity (zeros): it has no direction.
+    """
+    offset, dyaw = ref.cycle_offset
+    if np.linalg.norm(offset[:2]) < IN_PLACE_DISTANCE:
+        return np.zeros((steps, 2))
+    per_cycle = max(round(ref.duration_s / dt), 1)
+    yaw = dyaw * ((np.arange(steps) + 1) // per_cycle)  # step i scores reference row i + 1
+    c, s = np.cos(yaw), np.sin(yaw)
+    v = offset[:2] / ref.duration_s
+    return np.stack([c * v[0] - s * v[1], s * v[0] + c * v[1]], axis=1)
 
 
 def _robustness(
