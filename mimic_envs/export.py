@@ -348,7 +348,9 @@ def export_policy(
                     f"{path} describes {other}; pass --description FILE for {out.name}'s "
                     "description, or choose another -o folder"
                 )
-            raise FileExistsError(f"{path} exists; pass --overwrite or choose another -o")
+            raise FileExistsError(
+                f"{path} exists; pass --overwrite (overwrite=True) or choose another -o (out)"
+            )
     info = read_policy_info(run_dir)
     policy = load_policy(run_dir)
     env_id = info["env_id"]
