@@ -4,9 +4,10 @@
 (built-in and the user's, so a reference saved by ``mimic generate`` is an id in every new
 process) plus ``MimicGo2-Custom-v0`` / ``MimicGo2W-Custom-v0``, which load any file given as
 ``reference=PATH``; each id has ``MimicEnv`` as its entry point and ``MimicVecEnv`` as its
-vector entry point (``gym.make_vec(id, num_envs=N)``). Calling it again (after saving a reference
-in this process, or on
-re-import) registers only what is new and never warns about existing ids.
+vector entry point (``gym.make_vec(id, num_envs=N)``). Calling it again (on re-import, or after
+files appeared by other means) registers only what is new and never warns about existing ids.
+A reference saved with :func:`mimic_envs.references.save` into the user registry is registered
+at once, and :func:`mimic_envs.references.remove` unregisters it (:func:`sync_reference_ids`).
 
 It also registers ``Eureka{Robot}-{Skill}-v0``, the Eureka baseline's envs (the same skill
 rewarded by a reward program, no reference in the observation), for every built-in reference
@@ -23,7 +24,7 @@ from pathlib import Path
 
 import gymnasium as gym
 
-from mimic_envs.references import env_id, list_references, mimic_home
+from mimic_envs.references import env_id, find, list_references, mimic_home
 from mimic_envs.robots import ROBOT_NAMES
 
 ENTRY_POINT = "mimic_envs.envs:MimicEnv"
@@ -48,6 +49,7 @@ __all__ = [
     "register_envs",
     "registered_eureka_ids",
     "registered_ids",
+    "sync_reference_ids",
 ]
 
 
@@ -122,6 +124,39 @@ def register_envs() -> list[str]:
         has_reward = e.source == "builtin" or eureka_reward_path(e.robot, e.skill).is_file()
         if has_reward and _register(eureka, kwargs, EUREKA_ENTRY_POINT, EUREKA_VECTOR_ENTRY_POINT):
             new.append(eureka)
+    return new
+
+
+def sync_reference_ids(robot: str, skill: str) -> list[str]:
+    """Bring the ids of one reference up to date after it was saved or removed (what
+    :func:`mimic_envs.references.save` and ``remove`` call).
+
+    Does nothing unless :func:`register_envs` ran in this process (``import mimic_envs``). A
+    registered reference (user or built-in) gets its ``Mimic`` id, and its ``Eureka`` id when
+    it is built in or has a registered reward program; one no longer registered loses both.
+
+    Returns:
+        The ids registered or unregistered by this call.
+    """
+    if not any(env_id(r, CUSTOM_SKILL) in gym.registry for r in ROBOT_NAMES):
+        return []
+    mimic, eureka = env_id(robot, skill), eureka_env_id(robot, skill)
+    path = find(robot, skill)
+    if path is None:
+        ours = {mimic: ENTRY_POINT, eureka: EUREKA_ENTRY_POINT}
+        gone = [
+            i for i, ep in ours.items() if getattr(gym.registry.get(i), "entry_point", None) == ep
+        ]
+        for id_ in gone:
+            del gym.registry[id_]
+        return gone
+    kwargs = {"robot": robot, "skill": skill}
+    new = [mimic] if _register(mimic, kwargs) else []
+    builtin = find(robot, skill, source="builtin") is not None
+    if (builtin or eureka_reward_path(robot, skill).is_file()) and _register(
+        eureka, kwargs, EUREKA_ENTRY_POINT, EUREKA_VECTOR_ENTRY_POINT
+    ):
+        new.append(eureka)
     return new
 
 

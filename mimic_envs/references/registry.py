@@ -12,6 +12,7 @@ file is, so callers never rebuild that layout.
 from __future__ import annotations
 
 import os
+import sys
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -128,7 +129,10 @@ _CACHE: dict[Path, tuple[float, int, Reference]] = {}
 
 
 def _cached_read(path: Path) -> Reference:
-    """Read a reference, reusing the last read while the file's mtime and size are unchanged."""
+    """Read a reference, reusing the last read while the file's mtime and size are unchanged.
+
+    The cached object is private to this module: :func:`load` hands out a copy of it.
+    """
     st = path.stat()
     hit = _CACHE.get(path)
     if hit is not None and hit[0] == st.st_mtime and hit[1] == st.st_size:
@@ -192,6 +196,9 @@ def find(robot: str, skill: str, *, source: str | None = None) -> Path | None:
 def load(robot: str, skill: str) -> Reference:
     """Load a registered reference by robot and skill name (user folder first).
 
+    Every call returns a new object (the file is read once and copied while it is unchanged):
+    editing its ``meta`` never changes what later loads, listings or envs see.
+
     Raises:
         ReferenceNotFoundError: nothing of that name; the message lists what exists.
         InvalidReferenceError: the file exists but is malformed.
@@ -208,7 +215,7 @@ def load(robot: str, skill: str) -> Reference:
                 f"file is stored as {name}/{skill}.npz",
                 "rename the file or fix its meta",
             )
-        return ref
+        return ref.copy()
     known = [e.skill for e in list_references(name, include_invalid=False)]
     raise ReferenceNotFoundError(
         f"no reference '{skill}' for robot '{name}'; known: {', '.join(known) or 'none'}. "
@@ -232,7 +239,13 @@ def save(
 
     The write is atomic (temporary file + rename in the same folder), and an existing
     reference of the same robot and skill, built-in or user, is never replaced unless
-    ``overwrite=True``.
+    ``overwrite=True``: saving into the user registry under a built-in's name (which would
+    shadow it) needs ``overwrite=True`` too; saving into another ``folder`` checks only that
+    folder.
+
+    A reference saved into the user registry is an env id at once: ``Mimic<Robot>-<Skill>-v0``
+    (and its Eureka id when a reward program is registered for it) is registered in this
+    process when ``import mimic_envs`` registered the ids.
 
     Args:
         reference: the reference to save.
@@ -246,6 +259,7 @@ def save(
     Raises:
         ReferenceExistsError: the skill exists and ``overwrite`` is False.
         PermissionError: the folder is not writable (the message says how to pick another).
+        NotADirectoryError: the folder (or ``MIMIC_HOME``) is a file.
         ValueError: the skill name is not CamelCase.
     """
     if skill is not None and skill != reference.skill:
@@ -257,16 +271,68 @@ def save(
             f"skill name {name!r} is reserved (Mimic<Robot>-{name}-v0 loads any file given as "
             "reference=PATH); choose another name"
         )
-    root = Path(folder) if folder is not None else user_reference_dir()
+    user_root = user_reference_dir()
+    root = Path(folder).expanduser() if folder is not None else user_root
+    into_user = folder is None or _same_folder(root, user_root)
     target = _file(root, reference.robot, name)
+    _check_folder(target.parent, folder)
     if not overwrite:
-        for existing in (target, _file(BUILTIN_DIR, reference.robot, name)):
+        candidates = [target]
+        if into_user:  # a user reference would shadow the built-in one
+            candidates.append(_file(BUILTIN_DIR, reference.robot, name))
+        for existing in candidates:
             if existing.exists():
                 raise ReferenceExistsError(
                     f"reference {reference.robot}/{name} already exists at {existing}; pass "
                     "overwrite=True (CLI: --overwrite) to replace it, or choose another name"
                 )
-    return write_npz_atomic(reference, target, overwrite=overwrite)
+    path = write_npz_atomic(reference, target, overwrite=overwrite)
+    if into_user:
+        _sync_env_ids(reference.robot, name)
+    return path
+
+
+def _same_folder(a: Path, b: Path) -> bool:
+    try:
+        return a.resolve() == b.resolve()
+    except OSError:
+        return a.absolute() == b.absolute()
+
+
+def _not_a_folder(folder: Path) -> Path | None:
+    """The first of ``folder`` and its parents that exists but is not a folder, if any."""
+    for p in (folder, *folder.parents):
+        if p.exists():
+            return None if p.is_dir() else p
+    return None
+
+
+def _check_folder(folder: Path, given: str | Path | None) -> None:
+    """Refuse, in one line, a save whose folder (or a parent of it) is a file."""
+    bad = _not_a_folder(folder)
+    if bad is None:
+        return
+    env = os.environ.get("MIMIC_HOME")
+    if given is not None:
+        where = f"folder={str(given)!r}" + ("" if bad == Path(given).expanduser() else f" ({bad})")
+        fix = "pass a folder (or a path that does not exist yet) as folder="
+    elif env and (bad == mimic_home() or mimic_home() in bad.parents):
+        where = f"MIMIC_HOME={env}" + ("" if bad == mimic_home() else f" ({bad})")
+        fix = "point MIMIC_HOME at a folder (export MIMIC_HOME=/path/to/folder) or move the file"
+    else:
+        where = str(bad)
+        fix = "move the file away or point MIMIC_HOME at another folder (export MIMIC_HOME=...)"
+    raise NotADirectoryError(
+        f"cannot save references to {folder}: {where} is a file, not a folder; {fix}"
+    )
+
+
+def _sync_env_ids(robot: str, skill: str) -> None:
+    """Bring this process's Gymnasium ids of ``robot``/``skill`` up to date after a save or
+    remove. Nothing is imported: without the registration module loaded no id exists."""
+    registration = sys.modules.get("mimic_envs.envs.registration")
+    if registration is not None:
+        registration.sync_reference_ids(robot, skill)
 
 
 def write_npz_atomic(reference: Reference, target: str | Path, *, overwrite: bool = False) -> Path:
@@ -281,6 +347,14 @@ def write_npz_atomic(reference: Reference, target: str | Path, *, overwrite: boo
         raise PermissionError(
             f"cannot write references to {target.parent}: permission denied; make the folder "
             "writable or point MIMIC_HOME at a folder you can write to (export MIMIC_HOME=...)"
+        ) from None
+    except (NotADirectoryError, FileExistsError):
+        bad = _not_a_folder(target.parent)
+        if bad is None:
+            raise
+        raise NotADirectoryError(
+            f"cannot write references to {target.parent}: {bad} is a file, not a folder; "
+            "move it away or choose another folder"
         ) from None
     tmp = Path(tmp_name)
     os.chmod(tmp, FILE_MODE)  # mkstemp creates 0600; give the file the usual mode
@@ -318,7 +392,8 @@ def remove(robot: str, skill: str) -> list[Path]:
     """Delete a user reference and the generation transcript saved beside it.
 
     Built-in references cannot be removed. Removing a user reference that shadowed a
-    built-in one of the same name makes the built-in one visible again.
+    built-in one of the same name makes the built-in one visible again; otherwise its env ids
+    are unregistered in this process (``gym.make`` then raises gymnasium's ``NameNotFound``).
 
     Returns:
         The deleted files.
@@ -349,4 +424,5 @@ def remove(robot: str, skill: str) -> list[Path]:
             p.unlink()
             removed.append(p)
     _CACHE.pop(path, None)
+    _sync_env_ids(name, skill)
     return removed

@@ -66,10 +66,10 @@ def test_saved_reference_becomes_an_id(isolated_mimic_home, references):
     references_mod = references  # the fixture's dict of synthetic references
     from mimic_envs import references as registry
 
-    registry.save(references_mod["go2_trot"].with_meta(skill="SavedTrot"))
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        assert register_envs() == ["MimicGo2-SavedTrot-v0"]
+        registry.save(references_mod["go2_trot"].with_meta(skill="SavedTrot"))
+        assert "MimicGo2-SavedTrot-v0" in gym.registry  # registered by the save itself
         assert register_envs() == []  # idempotent, no "overriding" warning
     env = gym.make("MimicGo2-SavedTrot-v0")
     _smoke(env)
