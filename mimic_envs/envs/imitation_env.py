@@ -459,6 +459,17 @@ def _resolve_reference(
                 f"reference {ref.source} is for robot {ref.robot!r} but the env was made for "
                 f"{name!r}; use Mimic{env_name}-Custom-v0 or robot={ref.robot!r}"
             )
+        if skill not in (None, "Custom", ref.skill):
+            import warnings
+
+            env_name = robots.load(ref.robot).env_name
+            warnings.warn(
+                f"Mimic{env_name}-{skill}-v0 was given a {ref.skill} reference ({ref.source}): "
+                f"the env tracks {ref.skill} though its id says {skill}; make "
+                f"Mimic{env_name}-Custom-v0 with it to keep run names honest",
+                UserWarning,
+                stacklevel=4,
+            )
         return ref
     if skill is not None:
         if name is None:
