@@ -281,9 +281,10 @@ class MimicEnv(gym.Env):
     def playback_step(self) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         """Advance one control step with the state set to the reference (no physics).
 
-        The robot follows the reference kinematically, so the step earns the maximum
-        imitation reward; useful to check a reference, the reward and the observations, and
-        to render the reference itself. The action counts as zero.
+        The robot follows the reference kinematically, so the step's imitation terms are at
+        their maximum (the regularization costs still count: e.g. the joint acceleration from
+        a state that was not the reference's); useful to check a reference, the reward and the
+        observations, and to render the reference itself. The action counts as zero.
         """
         self._take_data()
         return self._single(self.core.playback_step())
