@@ -1,14 +1,18 @@
-"""Bookkeeping shared by the benchmark scripts: versions, git SHA, JSON results."""
+"""Bookkeeping shared by the benchmark scripts: flags, versions, machine, git SHA, results."""
 
 from __future__ import annotations
 
 import argparse
+import ast
 import contextlib
 import dataclasses
+import inspect
+import itertools
 import json
 import os
 import platform
 import subprocess
+import textwrap
 import time
 from pathlib import Path
 from typing import Any
@@ -19,17 +23,59 @@ RESULTS_DIR = Path(
 """Where results go (``MIMIC_BENCH_RESULTS`` overrides ``benchmarks/results/``)."""
 
 
-def parse_args(args_class: type, doc: str | None) -> Any:
-    """Command-line flags from a dataclass: ``field_name`` becomes ``--field-name``, with the
-    field's type and default; the first paragraph of ``doc`` is the description."""
+def field_docs(cls: type) -> dict[str, str]:
+    """The attribute docstrings of a dataclass (the string literal right after each field),
+    whitespace collapsed; empty when the class's source cannot be read or parsed."""
+    try:
+        tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
+    except (OSError, TypeError, SyntaxError):
+        return {}
+    node = next((n for n in tree.body if isinstance(n, ast.ClassDef)), None)
+    docs: dict[str, str] = {}
+    body = node.body if node is not None else []
+    for stmt, after in itertools.pairwise(body):
+        if (
+            isinstance(stmt, ast.AnnAssign)
+            and isinstance(stmt.target, ast.Name)
+            and isinstance(after, ast.Expr)
+            and isinstance(after.value, ast.Constant)
+            and isinstance(after.value.value, str)
+        ):
+            docs[stmt.target.id] = " ".join(after.value.value.split())
+    return docs
+
+
+def _shown(value: Any) -> str:
+    return repr(value) if value == "" else str(value)
+
+
+def build_parser(args_class: type, doc: str | None) -> argparse.ArgumentParser:
+    """The parser of :func:`parse_args`: ``field_name`` becomes ``--field-name``, with the
+    field's type and default and, as its help, the field's docstring and default."""
     parser = argparse.ArgumentParser(description=(doc or "").split("\n\n")[0])
+    docs = field_docs(args_class)
     for f in dataclasses.fields(args_class):
         flag = f"--{f.name.replace('_', '-')}"
+        text = docs.get(f.name, "").replace("%", "%%")  # argparse %-formats help
+        help_ = f"{text} (default: {_shown(f.default)})".strip()
         if isinstance(f.default, bool):  # --flag / --no-flag
-            parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=f.default)
+            action = parser.add_argument(
+                flag, action=argparse.BooleanOptionalAction, default=f.default, help=help_
+            )
+            # some Pythons' BooleanOptionalAction append their own "(default: ...)"
+            action.help = help_
         else:
-            parser.add_argument(flag, type=type(f.default), default=f.default)
-    return args_class(**vars(parser.parse_args()))
+            parser.add_argument(flag, type=type(f.default), default=f.default, help=help_)
+    return parser
+
+
+def parse_args(args_class: type, doc: str | None) -> Any:
+    """Command-line flags from a dataclass (see :func:`build_parser`); the first paragraph of
+    ``doc`` is the description. Records the machine's load at the start of the run."""
+    args = args_class(**vars(build_parser(args_class, doc).parse_args()))
+    global _START_LOAD
+    _START_LOAD = _load_1min()
+    return args
 
 
 def git_sha() -> str:
@@ -48,27 +94,106 @@ def git_sha() -> str:
 
 def versions() -> dict[str, str]:
     """Versions of the libraries a benchmark depends on."""
-    out = {"python": platform.python_version(), "machine": platform.machine()}
+    out = {"python": platform.python_version()}
     for mod in ("numpy", "mujoco", "gymnasium", "torch", "stable_baselines3", "torchrl"):
         with contextlib.suppress(Exception):
             out[mod] = __import__(mod).__version__
     return out
 
 
-def save_results(name: str, args: dict[str, Any], results: Any) -> Path:
-    """Write ``benchmarks/results/<name>-<timestamp>.json`` with args, versions and git SHA."""
+def _load_1min() -> float | None:
+    try:
+        return os.getloadavg()[0]
+    except (OSError, AttributeError):  # not available on this platform
+        return None
+
+
+_START_LOAD = _load_1min()
+"""1-minute load average when the run started (import, then :func:`parse_args`)."""
+
+
+def _cpu_model() -> str:
+    with contextlib.suppress(OSError):
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.lower().startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    return platform.processor() or platform.machine() or "unknown"
+
+
+def _memory_gib() -> float | None:
+    with contextlib.suppress(OSError, ValueError, IndexError):
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemTotal:"):
+                return round(int(line.split()[1]) / 2**20, 1)  # kB
+    with contextlib.suppress(ValueError, OSError, AttributeError):
+        return round(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30, 1)
+    return None
+
+
+def _gpu_name() -> str | None:
+    """The first CUDA device torch sees (None without torch or CUDA; torch is imported only
+    when it is installed, and only here, after the measurements)."""
+    try:
+        import torch
+
+        return torch.cuda.get_device_name(0) if torch.cuda.is_available() else None
+    except Exception:
+        return None
+
+
+def usable_cores() -> int:
+    """CPU cores this process may run on (as ``mimic_envs.envs.physics.usable_cores``)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+def machine() -> dict[str, Any]:
+    """The machine a result was measured on: CPU model, usable cores, total memory, the
+    1-minute load average at the start of the run, GPU (if torch sees CUDA), architecture."""
+    return {
+        "cpu": _cpu_model(),
+        "cores": usable_cores(),
+        "memory_gib": _memory_gib(),
+        "load_1min_at_start": _START_LOAD,
+        "gpu": _gpu_name(),
+        "arch": platform.machine(),
+        "os": platform.platform(),
+    }
+
+
+def machine_line(info: dict[str, Any]) -> str:
+    """``machine: <cpu model>, <n> cores, load <x>`` (and the GPU when there is one)."""
+    load = "?" if info["load_1min_at_start"] is None else f"{info['load_1min_at_start']:.2f}"
+    gpu = f", GPU {info['gpu']}" if info.get("gpu") else ""
+    return f"machine: {info['cpu']}, {info['cores']} cores, load {load}{gpu}"
+
+
+def results_path(name: str) -> Path:
+    """``benchmarks/results/<name>-<timestamp>.json`` (a plot goes at its ``.png`` suffix)."""
+    return RESULTS_DIR / f"{name}-{time.strftime('%Y%m%d-%H%M%S')}.json"
+
+
+def save_results(name: str, args: dict[str, Any], results: Any, path: Path | None = None) -> Path:
+    """Write ``benchmarks/results/<name>-<timestamp>.json`` (or ``path``, from
+    :func:`results_path`) with args, versions, machine and git SHA; prints the machine line."""
     RESULTS_DIR.mkdir(parents=True, exist_ok=True)
-    stamp = time.strftime("%Y%m%d-%H%M%S")
-    path = RESULTS_DIR / f"{name}-{stamp}.json"
+    path = path or results_path(name)
+    stamp = path.stem.removeprefix(f"{name}-")
+    info = machine()
     payload = {
         "benchmark": name,
         "args": args,
         "versions": versions(),
+        "machine": info,
         "git_sha": git_sha(),
         "created": stamp,
         "results": results,
     }
+    path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(payload, indent=2, default=str))
+    print(machine_line(info), flush=True)
     return path
 
 
@@ -88,7 +213,8 @@ def save_bar_plot(
     ax.set_yticks(range(len(labels)), labels)
     ax.invert_yaxis()
     ax.set_xlabel(xlabel)
-    ax.set_title(title)
+    # over the whole figure (the axes are narrowed by long labels), long lines wrapped
+    fig.suptitle("\n".join(textwrap.fill(line, 90) for line in title.splitlines()))
     for i, v in enumerate(values):
         ax.text(v, i, f" {v:.4g}", va="center")
     fig.tight_layout()

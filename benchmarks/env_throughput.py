@@ -22,8 +22,9 @@ the reference trots away, so resets are part of the measurement. Ant-v5 gets ran
 ``--backend warp`` measures the MuJoCo Warp backend instead (:func:`warp_section`): the
 batched env on Warp and its bare ``backend.step`` beside the CPU backend's batched env at the
 same N in the same run, for N in ``--warp-num-envs`` (default 4,16 on Warp's CPU device and
-1024,4096,16384,32768 when a CUDA device is present), plus the first-use kernel build time
-and, on CUDA, the device memory in use.
+1024,4096,16384,32768 when a CUDA device is present), plus the time until the first Warp env
+is ready (its kernels built or loaded from the cache, make_vec, reset and one step) and, on
+CUDA, the device memory in use.
 """
 
 from __future__ import annotations
@@ -89,6 +90,10 @@ class Args:
     """N of the Warp section ("": 4,16 on cpu; 1024,4096,16384,32768 on cuda)."""
     warp_steps: int = 20
     """Control steps per Warp-section measurement (after 3 warm-up steps)."""
+
+
+POLICIES = ("zero", "random")
+"""Valid ``--policy`` values."""
 
 
 def _fallback(env_id: str, folder: Path) -> tuple[str, dict[str, Any]]:
@@ -324,8 +329,9 @@ def warp_section(args: Args, tmp: Path) -> None:
         print(line + (f" {r['gpu_memory_used_mib']:8.0f}" if cuda else ""))
     print(
         f"(robot steps/s; warp phys: WarpBackend.step alone; cpu env: the mujoco backend, "
-        f"{usable_cores()} usable cores; first Warp env built its kernels in {build_s:.0f} s "
-        f"(cached afterwards); device {device}{'' if cuda else ': no GPU measured'})"
+        f"{usable_cores()} usable cores; first Warp env ready (kernels built or loaded from "
+        f"cache, make_vec + reset + one step) in {build_s:.0f} s; device {device}"
+        f"{'' if cuda else ': no GPU measured'})"
     )
     meta = dataclasses.asdict(args) | {"cpus": usable_cores(), "device": device,
                                        "kernel_build_s": build_s}  # fmt: skip
@@ -334,6 +340,8 @@ def warp_section(args: Args, tmp: Path) -> None:
 
 def main() -> None:
     args = parse_args(Args, __doc__)
+    if args.policy not in POLICIES:
+        raise SystemExit(f"error: --policy {args.policy!r}: pass one of {', '.join(POLICIES)}")
     os.environ.setdefault("MUJOCO_GL", "egl")
     tmp = Path(tempfile.mkdtemp(prefix="env_throughput_"))
     if args.backend == "warp":
@@ -368,7 +376,8 @@ def main() -> None:
         if args.async_envs:
             make = functools.partial(gym.make, make_id, obs_mode="teacher", **kwargs)
             timer = functools.partial(time_async, make, args.async_envs, acts, args.seed)
-            plan.append((f"{env_id} teacher AsyncVectorEnv", env_id, args.async_envs, 1, timer))
+            plan.append((f"{env_id} teacher AsyncVectorEnv N={args.async_envs} procs", env_id,
+                         args.async_envs, 1, timer))  # fmt: skip
     if args.peer:
         peer = gym.make(args.peer)
         acts = _actions(peer.action_space, "random", (args.steps,), args.seed)
@@ -420,13 +429,18 @@ def main() -> None:
             "perf/in_physics_share": float(np.median(shares)) if shares else None,
             "perf/ratio_to_single_env": sps / single if single else None,
         })  # fmt: skip
-    mem = None
+    mem = mem_skipped = None
     if args.memory_envs:
         mem_id = next((e for e in args.env_ids.split(",") if e.startswith("MimicGo2W")), None)
         if mem_id is not None and mem_id in registered_ids():
             mem = memory_mib(mem_id, args.memory_envs)
+        elif mem_id is None:
+            mem_skipped = f"--env-ids {args.env_ids!r} has no MimicGo2W id"
+        else:
+            mem_skipped = f"{mem_id} is not registered"
     print()
-    head = f"{'measurement':40s} {'thr':>3s} {'steps/s':>8s} {'physics':>8s} {'/phys':>5s}"
+    width = max([40] + [len(r["name"]) for r in rows])
+    head = f"{'measurement':{width}s} {'thr':>3s} {'steps/s':>8s} {'physics':>8s} {'/phys':>5s}"
     head += f" {'(range)':>11s} {'in-phys':>7s} {'/single':>7s}"
     print(head)
     print("-" * len(head))
@@ -436,7 +450,7 @@ def main() -> None:
             "perf/physics_steps_per_sec", "perf/ratio_to_physics", "perf/ratio_to_physics_range",
             "perf/in_physics_share", "perf/ratio_to_single_env"))  # fmt: skip
         spread = f"{rr[0]:.2f}-{rr[1]:.2f}" if rr else ""
-        print(f"{row['name']:40s} {row['threads']:3d} {row['perf/steps_per_sec']:8.0f} "
+        print(f"{row['name']:{width}s} {row['threads']:3d} {row['perf/steps_per_sec']:8.0f} "
               f"{phys or nan:8.0f} {rp or nan:5.2f} {spread:>11s} {share or nan:7.2f} "
               f"{rs or nan:7.2f}")  # fmt: skip
     print(f"(steps/s: robot steps, best of {args.repeats}; physics: mujoco bare / rollout of the "
@@ -446,13 +460,17 @@ def main() -> None:
           "usable cores)")  # fmt: skip
     if mem is not None:
         print(f"memory: {args.memory_envs} randomized Go2-W robots, peak RSS {mem:.0f} MiB")
+    elif mem_skipped:
+        print(f"memory: skipped: {mem_skipped} (the figure is of randomized Go2-W robots)")
     meta = dataclasses.asdict(args) | {"cpus": cores, "mimicagent": mimic_envs.__version__,
-                                       "memory_mib": mem}  # fmt: skip
+                                       "memory_mib": mem,
+                                       "memory_skipped": mem_skipped}  # fmt: skip
     path = save_results("env_throughput", meta, rows)
     labels = [f"{r['name']} ({r['threads']}t)" for r in rows]
     values = [r["perf/steps_per_sec"] for r in rows]
-    plot = save_bar_plot(path.with_suffix(".png"), labels, values, "env steps / s",
-                         "batched env vs MimicEnv vs physics vs Ant-v5")  # fmt: skip
+    title = ("robot steps/s of every row, best of the repeats\n(physics: the bare mj_step "
+             "rows only; the batched env's rollout limit is in the table)")  # fmt: skip
+    plot = save_bar_plot(path.with_suffix(".png"), labels, values, "env steps / s", title)
     print(f"wrote {path}" + (f" and {plot}" if plot else ""))
 
 

@@ -34,11 +34,10 @@ import dataclasses
 import os
 import statistics
 import tempfile
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from _common import RESULTS_DIR, parse_args, save_results
+from _common import parse_args, results_path, save_results
 
 
 @dataclass
@@ -167,7 +166,12 @@ def main() -> None:
         print(f"  {name:26s} new / old = {ratios[name]['median']:.2f} "
               f"(pairs {min(pairs):.2f} - {max(pairs):.2f})")  # fmt: skip
 
-    plot = None if args.throughput_only else _plot(out / "ppo" / "tb" / "progress.csv", args)
+    path = results_path("learning_curve")
+    plot = (
+        None
+        if args.throughput_only
+        else _plot(out / "ppo" / "tb" / "progress.csv", args, path.with_suffix(".png"))
+    )
     path = save_results(
         "learning_curve",
         dataclasses.asdict(args),
@@ -182,8 +186,11 @@ def main() -> None:
             "load_average": load,
             "plot": str(plot) if plot else None,
         },
+        path=path,
     )
     print(f"\nresults: {path}")
+    if plot:
+        print(f"plot: {plot}")
 
 
 def warp_section(args: Args, out: Path) -> None:
@@ -300,20 +307,30 @@ def _print_evaluation(args: Args, run, evals: dict[str, dict]) -> None:
             + f" {ev['episode_length_s']:8.2f} {ev.get('mean_velocity', float('nan')):8.3f}"
         )
     print("(errors are means over the steps each policy survived; episodes end on a fall)")
+    print("(units: imit/step unitless; E_RP m^2, E_RR rad^2, E_JR rad^2, E_JV (rad/s)^2, "
+          "E_LV (m/s)^2, E_AV (rad/s)^2; ep len s; vel m/s)")  # fmt: skip
+    print("(nan: the episode was too short to measure; gait figures need over 10 control steps)")
     print(
         f"(maximum imitation reward per step: {evals['ppo']['max_imitation_reward_per_step']:.3f})"
     )
 
 
-def _plot(progress_csv: Path, args: Args) -> Path | None:
+def _plot(progress_csv: Path, args: Args, path: Path) -> Path | None:
+    """The learning curve of ``progress_csv`` at ``path`` (beside the results JSON)."""
     from mimic_envs.training_curves import plot_training_curves
 
-    RESULTS_DIR.mkdir(parents=True, exist_ok=True)
-    return plot_training_curves(
-        progress_csv,
-        RESULTS_DIR / f"learning_curve-{time.strftime('%Y%m%d-%H%M%S')}.png",
-        f"sb3-ppo on {args.env_id}, {args.budget_min:g} min CPU budget",
-    )
+    try:
+        import matplotlib
+    except ImportError:  # no figure without matplotlib
+        return None
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    # plot_training_curves appends a sentence to the title: the env id on a line of its own
+    # and a smaller title font keep the whole of it inside the figure
+    with matplotlib.rc_context({"figure.titlesize": "medium"}):
+        return plot_training_curves(
+            progress_csv, path, f"sb3-ppo on {args.env_id}\n{args.budget_min:g} min CPU budget"
+        )
 
 
 if __name__ == "__main__":

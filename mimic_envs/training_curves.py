@@ -95,8 +95,9 @@ def plot_training_curves(
         ax.set_xlabel("env steps")
         ax.grid(alpha=0.3)
     fig.suptitle(
-        f"{title}: training. Errors and per-step reward average over the steps survived, so "
-        "they can worsen while episodes get longer."
+        f"{title}: training\nerrors and per-step reward average over the steps survived, so "
+        "they can worsen while episodes get longer",
+        fontsize=11,
     )
     fig.tight_layout()
     fig.savefig(path, dpi=90)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import platform
 import subprocess
 import sys
 from pathlib import Path
@@ -52,6 +53,109 @@ def test_env_throughput(tmp_path):
                       "--batched-steps-min", "3", "--env-ids", "MimicGo2-Trot-v0",
                       tmp_path=tmp_path)  # fmt: skip
     assert "MimicGo2-Trot-v0 teacher" in text and "Ant-v5" in text
+    assert "MimicGo2-Trot-v0 teacher AsyncVectorEnv N=2 procs" in text
+    assert "memory: skipped: --env-ids 'MimicGo2-Trot-v0' has no MimicGo2W id" in text
+    assert text.count("machine: ") == 1
+
+
+def test_env_throughput_rejects_an_unknown_policy(tmp_path):
+    env = {**os.environ, "MIMIC_BENCH_RESULTS": str(tmp_path)}
+    out = subprocess.run([sys.executable, str(BENCH / "env_throughput.py"), "--policy", "bogus"],
+                         capture_output=True, text=True, env=env, cwd=BENCH, timeout=120)  # fmt: skip
+    assert out.returncode == 1
+    assert out.stderr.strip() == "error: --policy 'bogus': pass one of zero, random"
+    assert not list(tmp_path.iterdir())
+
+
+HELP_OF_EVERY_SCRIPT = """
+import importlib, json, sys
+sys.path.insert(0, sys.argv[1])
+import _common
+out = {}
+for name in sys.argv[2:]:
+    mod = importlib.import_module(name)
+    parser = _common.build_parser(mod.Args, mod.__doc__)
+    out[name] = {"help": parser.format_help(), "options": {
+        a.option_strings[0]: a.help for a in parser._actions if a.dest != "help"}}
+print(json.dumps(out))
+"""
+
+
+def test_every_benchmark_option_has_a_description():
+    """``--help`` of every script gives each option its field's docstring and default."""
+    names = sorted(p.stem for p in BENCH.glob("*.py") if "\nclass Args" in p.read_text())
+    assert len(names) >= 9
+    out = subprocess.run([sys.executable, "-c", HELP_OF_EVERY_SCRIPT, str(BENCH), *names],
+                         capture_output=True, text=True, cwd=BENCH, timeout=240)  # fmt: skip
+    assert out.returncode == 0, out.stderr[-2000:]
+    helps = json.loads(out.stdout.strip().splitlines()[-1])
+    assert sorted(helps) == names
+    for name, h in helps.items():
+        assert h["options"], name
+        for flag, text in h["options"].items():
+            doc, _, default = text.rpartition(" (default: ")
+            assert doc.strip() and default.endswith(")"), (name, flag, text)
+    render = helps["render_speed"]
+    assert render["options"]["--frames"] == (
+        "Frames timed per setting and size (after one warm-up frame). (default: 20)"
+    )
+    lc = helps["learning_curve"]["options"]
+    assert lc["--throughput-only"].endswith("(default: False)")
+    assert lc["--out"].endswith("(default: '')")
+    assert lc["--warp-num-envs"].count("(default") == 2  # the docstring's own and the flag's
+
+
+def test_render_speed_help_runs():
+    out = subprocess.run([sys.executable, str(BENCH / "render_speed.py"), "--help"],
+                         capture_output=True, text=True, cwd=BENCH, timeout=120)  # fmt: skip
+    assert out.returncode == 0, out.stderr[-2000:]
+    text = " ".join(out.stdout.split())
+    assert "--sizes SIZES Comma-separated WIDTHxHEIGHT. (default: 480x360,640x480)" in text
+    assert "--robot ROBOT Robot drawn. (default: go2)" in text
+
+
+def _common_module():
+    sys.path.insert(0, str(BENCH))
+    try:
+        import _common
+    finally:
+        sys.path.remove(str(BENCH))
+    return _common
+
+
+def test_parse_args_without_source(monkeypatch):
+    """A dataclass whose source cannot be read still gets its flags, typed, with defaults."""
+    import dataclasses
+
+    common = _common_module()
+    args_class = dataclasses.make_dataclass(
+        "Args", [("n", int, 3), ("flag", bool, True), ("name", str, "")]
+    )
+    assert common.field_docs(args_class) == {}
+    parser = common.build_parser(args_class, "Doc.\n\nMore.")
+    helps = {a.dest: a.help for a in parser._actions}
+    assert helps["n"] == "(default: 3)" and helps["name"] == "(default: '')"
+    monkeypatch.setattr(sys, "argv", ["x", "--n", "5", "--no-flag"])
+    assert common.parse_args(args_class, None) == args_class(n=5, flag=False, name="")
+
+
+def test_results_record_the_machine(tmp_path, monkeypatch, capsys):
+    common = _common_module()
+    monkeypatch.setattr(common, "RESULTS_DIR", tmp_path)
+    path = common.save_results("demo", {"a": 1}, [1])
+    machine = json.loads(path.read_text())["machine"]
+    assert set(machine) >= {"cpu", "cores", "memory_gib", "load_1min_at_start", "gpu", "arch"}
+    assert machine["cpu"] and machine["arch"] == platform.machine()
+    assert machine["cores"] == len(os.sched_getaffinity(0))
+    assert machine["memory_gib"] > 0
+    assert "machine" not in json.loads(path.read_text())["versions"]
+    line = capsys.readouterr().out.strip()
+    assert line.startswith(f"machine: {machine['cpu']}, {machine['cores']} cores, load ")
+    # a plot beside it shares its stem
+    named = common.results_path("demo")
+    assert named.parent == tmp_path and named.name.startswith("demo-")
+    assert common.save_results("demo", {}, [], path=named) == named
+    assert json.loads(named.read_text())["created"] == named.stem.removeprefix("demo-")
 
 
 def test_render_speed(tmp_path):
@@ -87,14 +191,15 @@ def test_learning_curve_plot(tmp_path):
     )
     code = (
         "import sys; sys.path.insert(0, sys.argv[1]); import learning_curve as lc\n"
-        "print(lc._plot(__import__('pathlib').Path(sys.argv[2]), lc.Args()))\n"
+        "from pathlib import Path\n"
+        "print(lc._plot(Path(sys.argv[2]), lc.Args(), Path(sys.argv[3])))\n"
     )
-    env = {**os.environ, "MIMIC_BENCH_RESULTS": str(tmp_path / "results")}
-    out = subprocess.run([sys.executable, "-c", code, str(BENCH), str(csv)], capture_output=True,
-                         text=True, env=env, timeout=120)  # fmt: skip
+    target = tmp_path / "results" / "learning_curve-20250101-000000.png"
+    out = subprocess.run([sys.executable, "-c", code, str(BENCH), str(csv), str(target)],
+                         capture_output=True, text=True, timeout=120)  # fmt: skip
     assert out.returncode == 0, out.stderr[-2000:]
     png = Path(out.stdout.strip())
-    assert png.parent == tmp_path / "results" and png.suffix == ".png"
+    assert png == target
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
