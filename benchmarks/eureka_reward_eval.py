@@ -1,10 +1,16 @@
 """Eureka reward programs: what scoring a rollout costs through the sandbox, batched vs per step.
 
 For each skill's hand-written reward program and a kinematic replay of its reference, times in
-one run (median of ``--repeats``): one sandbox call per control step (how a per-step reward in
-the env would run on today's sandbox, a fresh child per call) against the whole rollout in as
-few calls as possible (all T x N rows at once), and checks that both give the same rewards.
-The gap is what a long-lived isolated child for per-step rewards has to close.
+one run (median of ``--repeats``) :class:`~reference_gen.eureka.SandboxRewardRunner`, the
+sandbox runner that starts a fresh resource-limited child for every call (the one the search's
+:func:`~reference_gen.eureka.reward_runner.validate_reward_program` uses), two ways: the whole
+rollout in as few calls as possible (:func:`~reference_gen.eureka.evaluate_rollout`, all T x N
+rows at once, in chunks) against one call per control step (``chunk_steps=1``), and checks that
+both give the same rewards. The per-step column is what per-step rewards would cost on fresh
+children, i.e. why the ``Eureka…`` envs (``EurekaVecEnv``) do not compute them this way: they
+load the program once into a long-lived isolated child
+(:class:`~reference_gen.eureka.step_reward.IsolatedRewardRunner`), one round trip per env step,
+whose cost ``eureka_env_steps.py`` measures and this script does not.
 
     python benchmarks/eureka_reward_eval.py [--repeats 5] [--skills go2/Trot,go2w/FrontFlip]
 """

@@ -17,7 +17,10 @@ PPO iterations (all candidates together, and per trained policy), wall clock, CP
 (MimicAgent: those its reference's generation used, from the reference's metadata; Eureka: the
 search's), plus env steps trained and F. Writes JSON to ``benchmarks/results/`` and a plot next
 to it. Every figure comes from this run. The offline backend (default) serves the hand-written
-rewards with scripted variations and uses no tokens; ``--backend anthropic`` uses the LLM.
+rewards with scripted variations and uses no tokens; ``--backend anthropic`` uses the LLM. The
+token row says where a zero comes from (a built-in reference records no generation; the offline
+writer is no LLM), and the plot marks a figure that does not exist (no generation recorded, no
+fitness) "n/a" rather than drawing it as 0.
 
     python benchmarks/eureka_vs_mimic.py [--skills Trot,FrontFlip] [--robot go2w]
         [--budget-min 10] [--samples 16] [--iterations 5] [--backend offline]
@@ -88,7 +91,8 @@ def run_mimic(args: Args, skill: str, out: Path) -> dict[str, Any]:
 
     env_id = references.env_id(args.robot, skill)
     ref = references.load(args.robot, skill)
-    tokens = int(((ref.meta or {}).get("tokens") or {}).get("total") or 0)
+    meta = ref.meta or {}
+    tokens = int((meta.get("tokens") or {}).get("total") or 0)
     trainer = get_trainer("sb3-ppo")
     cfg = trainer.make_config(
         env_id,
@@ -111,9 +115,25 @@ def run_mimic(args: Args, skill: str, out: Path) -> dict[str, Any]:
         "wall_s": wall,
         "cpu_hours": cpu / 3600,
         "llm_tokens": tokens,
-        "tokens_source": f"reference metadata ({(ref.meta or {}).get('generator', '?')})",
+        "tokens_source": f"reference metadata ({meta.get('generator', '?')})",
+        "tokens_note": mimic_tokens_note(meta),
         "fitness": fit.to_dict(),
     }
+
+
+BUILTIN_NOTE = "built-in reference: no generation recorded"
+"""Token note of a MimicAgent reference from the built-in library (written by hand, no LLM)."""
+
+
+def mimic_tokens_note(meta: dict[str, Any]) -> str | None:
+    """Why a reference's token figure is no generation's (None when it is one's)."""
+    from reference_gen.library.build import GENERATOR
+
+    if meta.get("generator") == GENERATOR:
+        return BUILTIN_NOTE
+    if not meta.get("tokens"):
+        return "no generation recorded"
+    return None
 
 
 def candidate_steps(share: int, args: Args) -> int:
@@ -175,6 +195,7 @@ def run_eureka(args: Args, skill: str, total_steps: int, out: Path) -> dict[str,
         "cpu_hours": cpu / 3600,
         "llm_tokens": int(result.tokens["total"]),
         "tokens_source": f"search ({args.backend} backend)",
+        "tokens_note": "offline writer: no LLM" if args.backend == "offline" else None,
         "fitness": None if best is None or best.fitness is None else best.fitness.to_dict(),
         "best_iterations": [row["best_fitness"] for row in result.table()],
         "run_dir": str(result.run_dir),
@@ -192,13 +213,21 @@ ROWS = (
 )
 
 
+def fmt_cell(d: dict[str, Any], key: str, spec: str | None) -> str:
+    """One method's cell of a table row; the token figure names its source when it is no
+    generation's (e.g. ``0 (built-in reference: no generation recorded)``)."""
+    text = fmt_wall(d[key]) if spec is None else spec.format(d[key])
+    if key == "llm_tokens" and d.get("tokens_note"):
+        text += f" ({d['tokens_note']})"
+    return text
+
+
 def table(eureka: dict[str, Any], mimic: dict[str, Any], title: str) -> str:
     from reference_gen.text_table import text_table
 
     cells = [(title, "Eureka", "MimicAgent")]
     for label, key, spec in ROWS:
-        cell = [fmt_wall(d[key]) if spec is None else spec.format(d[key]) for d in (eureka, mimic)]
-        cells.append((label, *cell))
+        cells.append((label, *(fmt_cell(d, key, spec) for d in (eureka, mimic))))
     for label, part in (("Task fitness F", "value"), ("F success", "success")):
         row = []
         for d in (eureka, mimic):
@@ -216,7 +245,20 @@ def average(rows: list[dict[str, Any]]) -> dict[str, Any]:
     out["fitness"] = (
         {"value": sum(fits) / len(fits), "success": all(succ)} if len(fits) == len(rows) else None
     )
+    notes = {r.get("tokens_note") for r in rows}
+    out["tokens_note"] = notes.pop() if len(notes) == 1 else "mixed sources, see per skill"
     return out
+
+
+def plot_value(d: dict[str, Any], panel: str) -> float | None:
+    """A method's figure in a plot panel, None where it does not exist (no fitness; no
+    generation recorded for the tokens)."""
+    if panel == "task fitness F":
+        return (d.get("fitness") or {}).get("value")
+    if panel == "CPU-hours":
+        return d["cpu_hours"]
+    recorded = d.get("tokens_note") not in (BUILTIN_NOTE, "no generation recorded")
+    return d["llm_tokens"] if recorded else None
 
 
 def save_plot(path: Path, skills: list[str], per_skill: dict[str, Any]) -> Path | None:
@@ -228,19 +270,22 @@ def save_plot(path: Path, skills: list[str], per_skill: dict[str, Any]) -> Path 
     except ImportError:
         return None
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.6))
-    panels = (
-        ("task fitness F", lambda d: (d.get("fitness") or {}).get("value", 0.0)),
-        ("CPU-hours", lambda d: d["cpu_hours"]),
-        ("LLM tokens", lambda d: d["llm_tokens"]),
-    )
     x = range(len(skills))
-    for ax, (name, get) in zip(axes, panels, strict=True):
+    for ax, name in zip(axes, ("task fitness F", "CPU-hours", "LLM tokens"), strict=True):
+        shown = []
         for j, method in enumerate(("eureka", "mimic")):
-            values = [get(per_skill[s][method]) for s in skills]
-            ax.bar([i + 0.38 * (j - 0.5) for i in x], values, width=0.38,
-                   label="Eureka" if method == "eureka" else "MimicAgent")  # fmt: skip
+            values = [plot_value(per_skill[s][method], name) for s in skills]
+            shown += [v for v in values if v is not None]
+            pos = [i + 0.38 * (j - 0.5) for i in x]
+            bars = ax.bar(pos, [0.0 if v is None else v for v in values], width=0.38,
+                          label="Eureka" if method == "eureka" else "MimicAgent")  # fmt: skip
+            labels = ["n/a" if v is None else f"{v:.3g}" for v in values]
+            ax.bar_label(bars, labels=labels, fontsize=8)
         ax.set_xticks(list(x), skills)
         ax.set_title(name)
+        if not any(shown):  # nothing but zeros and n/a: an axis from 0, not around 0
+            ax.set_ylim(0, 1)
+        ax.margins(y=0.15)
     axes[0].legend()
     fig.suptitle("MimicAgent vs Eureka (same env-step budget per skill)")
     fig.tight_layout()

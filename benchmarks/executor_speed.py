@@ -6,11 +6,11 @@ the total of a warm ``check_program`` call. Target: total < 50 ms once the sandb
 the repair loop is bound by the LLM alone.
 
 Side by side, interleaved in the same run: the warm sandbox round trip and ``check_program``
-total with the OS isolation layer (seccomp, unprivileged uid, namespaces, empty root) and
-without it (a baseline worker started with the layer off), i.e. the cost the isolation adds;
-and the per-call cost of a long-lived isolated child (:class:`IsolatedFunction`) computing a
-small batched reward for N = 1 and N = 64 robots, next to the same numpy code called in
-process.
+total (under ``--config``, as above) with the OS isolation layer (seccomp, unprivileged uid,
+namespaces, empty root) and without it (a baseline worker started with the layer off), i.e.
+the cost the isolation adds; and the per-call cost of a long-lived isolated child
+(:class:`IsolatedFunction`) computing a small batched reward for N = 1 and N = 64 robots,
+next to the same numpy code called in process.
 
     python benchmarks/executor_speed.py [--repeats 30] [--robot go2w] [--frames 150] [--config C7]
 """
@@ -107,7 +107,9 @@ def _isolation_cost(source: str, args: Args) -> dict:
                 out[f"run_{key}"].append((time.perf_counter() - t0) * 1e3)
                 sandbox._shared = box  # check_program uses the shared sandbox
                 try:
-                    report = check_program(source, args.robot, frames=args.frames)
+                    report = check_program(
+                        source, args.robot, frames=args.frames, config=args.config
+                    )
                 finally:
                     sandbox._shared = shared
                 out[f"chk_{key}"].append(report.timings_ms["total"])
@@ -218,7 +220,9 @@ def main() -> None:
     )
 
     iso = _isolation_cost(source, args)
-    print(f"\nOS isolation layer, median of {args.repeats} interleaved warm runs (ms)")
+    print(
+        f"\nOS isolation layer, {args.config}, median of {args.repeats} interleaved warm runs (ms)"
+    )
     print(f"{'':28s} {'isolated':>9s} {'no layer':>9s} {'added':>9s}")
     for label, a, b in (
         ("sandbox.run round trip", iso["run_iso"], iso["run_base"]),

@@ -10,7 +10,11 @@ paper's ablation.
 Prompts come from ``--prompts FILE`` (one per line, or a JSON list of strings / objects with
 "prompt"), else from the skill proposer (``--propose N``), else the built-in library's.
 Needs ``ANTHROPIC_API_KEY`` for ``--backend anthropic``; ``--backend offline`` only serves the
-built-in library (every skill passes at once), which checks the plumbing, not a model.
+built-in library (every skill passes at once), which checks the plumbing, not a model; its
+table says so. The direct baseline is judged under C4 (the paper's default configuration)
+whatever ``--configs`` lists: the ablation is of the harness. A missing key, an unknown
+backend, robot or configuration, or (offline) a prompt the library does not know is one
+``error:`` line and exit status 2, before any generation starts.
 
     python benchmarks/harness_pass_rate.py --robot go2w --propose 65 [--model M]
     python benchmarks/harness_pass_rate.py --backend offline
@@ -20,11 +24,26 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 from _common import parse_args, save_results
+
+DIRECT_CONFIG = "C4"
+"""Unit-test configuration of the direct baseline (the paper's default; only the harness is
+ablated over ``--configs``)."""
+
+OFFLINE_NOTE = (
+    "offline backend: every program is the built-in library's own, served for its built-in "
+    "prompt (no model, no tokens); this checks the plumbing, not a model"
+)
+"""Printed beside the table (and stored in the JSON) for ``--backend offline``."""
+
+
+class UsageError(Exception):
+    """A setting the run cannot start with: printed as one ``error:`` line, exit status 2."""
 
 
 @dataclass
@@ -67,6 +86,61 @@ def load_prompts(args: Args) -> list[str]:
     return [r.prompt for r in list_skills(args.robot)]
 
 
+def configs_of(args: Args) -> list[str]:
+    """The configurations of ``--configs``, in order."""
+    return [c.strip() for c in args.configs.split(",") if c.strip()]
+
+
+def check_setup(args: Args) -> None:
+    """Refuse, before any work, a backend, key, robot or configuration that cannot run.
+
+    Raises:
+        UsageError: unknown backend, robot or configuration, or the anthropic backend
+            without ``ANTHROPIC_API_KEY`` (or without the ``anthropic`` package).
+        IsolationUnavailableError: no seccomp here (generation would refuse to start).
+    """
+    from mimic_envs.robots import load as load_robot
+    from reference_gen.agents.llm import make_client
+    from reference_gen.sandbox.api import require_isolation
+    from reference_gen.validation.unit_tests import CONFIGS
+
+    try:
+        make_client(args.backend)  # checks the backend, the key and the SDK; sends nothing
+        load_robot(args.robot)
+    except ValueError as exc:  # MissingAPIKeyError, MissingDependencyError are ValueErrors
+        raise UsageError(str(exc)) from None
+    unknown = [c for c in configs_of(args) if c not in CONFIGS]
+    if unknown:
+        raise UsageError(
+            f"unknown unit-test configuration(s) {', '.join(unknown)} in --configs; choose from "
+            f"{', '.join(CONFIGS)}"
+        )
+    require_isolation()
+
+
+def check_prompts(prompts: list[str], args: Args) -> None:
+    """Refuse, before any work, no prompts or (offline) prompts the built-in library lacks.
+
+    Raises:
+        UsageError: no prompts, or the offline backend and a prompt it has no program for.
+    """
+    from mimic_envs.robots import load as load_robot
+    from reference_gen.agents.offline_client import match_library, offline_prompt_error
+
+    if not prompts:
+        raise UsageError("no prompts to evaluate" + (f" in {args.prompts}" if args.prompts else ""))
+    if args.backend != "offline":
+        return
+    robot = load_robot(args.robot).name
+    unknown = [p for p in prompts if match_library(p, robot) is None]
+    if unknown:
+        count = f" ({len(unknown)} of {len(prompts)} prompts are not built in)"
+        raise UsageError(
+            f"{offline_prompt_error(unknown[0], robot)}{count if len(unknown) > 1 else ''}; or "
+            "pass only built-in prompts with --backend offline"
+        )
+
+
 def run_mode(prompts: list[str], args: Args, mode: str, config: str) -> dict:
     """Generate every prompt in one mode; per-loop cumulative pass rates and totals."""
     from reference_gen import generate
@@ -96,14 +170,43 @@ def run_mode(prompts: list[str], args: Args, mode: str, config: str) -> dict:
     }
 
 
-def main() -> None:
+def main() -> int:
     args = parse_args(Args, __doc__)
-    prompts = load_prompts(args)
+    from reference_gen.agents.calls import LLMRequestError
+    from reference_gen.agents.llm import MissingAPIKeyError, MissingDependencyError
+    from reference_gen.agents.offline_client import OfflinePromptError
+    from reference_gen.sandbox.api import IsolationUnavailableError
+
+    try:
+        check_setup(args)
+        try:
+            prompts = load_prompts(args)
+        except (OSError, KeyError, TypeError) as exc:
+            if not args.prompts:
+                raise
+            raise UsageError(f"cannot read prompts from {args.prompts}: {exc}") from None
+        check_prompts(prompts, args)
+        run(args, prompts)
+    except (
+        UsageError,
+        MissingAPIKeyError,
+        MissingDependencyError,
+        OfflinePromptError,
+        LLMRequestError,
+        IsolationUnavailableError,
+    ) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+def run(args: Args, prompts: list[str]) -> None:
+    """Run every mode, print the table and save the results."""
     print(f"{len(prompts)} prompts, robot {args.robot}, backend {args.backend}")
     runs = []
     if not args.skip_direct:
-        runs.append(run_mode(prompts, args, "direct", "C4"))
-    for config in [c.strip() for c in args.configs.split(",") if c.strip()]:
+        runs.append(run_mode(prompts, args, "direct", DIRECT_CONFIG))
+    for config in configs_of(args):
         runs.append(run_mode(prompts, args, "harness", config))
 
     width = args.max_loops + 1
@@ -114,15 +217,17 @@ def main() -> None:
     print("-" * (len(header) + 19))
     for r in runs:
         cells = [f"{100 * v:7.1f}%" for v in r["rates"]] + [f"{'':>8s}"] * (width - len(r["rates"]))
-        name = "direct" if r["mode"] == "direct" else f"harness {r['config']}"
+        name = f"direct ({r['config']})" if r["mode"] == "direct" else f"harness {r['config']}"
         tok = r["tokens"]["input"] + r["tokens"]["output"]
         print(f"{name:16s} " + " ".join(cells) + f" {tok:10d} {r['seconds']:7.1f}")
     print("(unit-test pass rates, cumulative over repair loops; semantic alignment needs a person)")
-    path = save_results(
-        "harness_pass_rate", dataclasses.asdict(args), {"prompts": prompts, "runs": runs}
-    )
+    note = OFFLINE_NOTE if args.backend == "offline" else None
+    if note:
+        print(f"({note})")
+    results = {"prompts": prompts, "runs": runs} | ({"note": note} if note else {})
+    path = save_results("harness_pass_rate", dataclasses.asdict(args), results)
     print(f"results: {path}")
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -1,4 +1,4 @@
-"""Plausibility figures of every built-in reference (issue: references a robot can perform).
+"""Plausibility figures of every built-in reference: can the robot perform the motion?
 
 For each built-in skill, built fresh from its program: contact duty per end effector with the
 height-only rule (before) and with the planted rule (after), the worst slide within the
@@ -17,8 +17,10 @@ step x episode steps)``, 1 for exact tracking to the end, and ``learned = (R_ppo
 the policy tracks and how long it stays up). The table lists it with the per-step reward over
 its maximum and the episode-length fraction of both policies, next to the mean and peak root
 residual / weight, and gives Spearman's rank correlation of ``learned`` with each residual
-figure, with a two-sided permutation p-value. Short runs on a shared CPU learn little and
-noisily; the correlation is a measurement of this run, honest either way.
+figure, with a two-sided permutation p-value (flagged not meaningful for fewer than
+``MIN_CORRELATION_N`` skills: with so few ranks no p-value can be small). Short runs on a
+shared CPU learn little and noisily; the correlation is a measurement of this run, honest
+either way.
 
     python benchmarks/plausibility.py [--skills Trot,Bound] [--ppo-seconds 50] [--no-ppo]
 """
@@ -33,6 +35,10 @@ from pathlib import Path
 
 import numpy as np
 from _common import parse_args, save_results
+
+MIN_CORRELATION_N = 5
+"""Fewest skills for which a rank correlation is reported without a warning (with 4 ranks the
+smallest two-sided permutation p is 2/24)."""
 
 
 @dataclass
@@ -173,12 +179,16 @@ def print_learnability(rows: list[dict], args: Args) -> dict:
         "length; learned = (R_ppo - R_zero) / (1 - R_zero), R = reward x len)"
     )
     learned = np.array([r["ppo"]["learned"] for r in rows])
+    n = len(rows)
+    warning = f"  (n < {MIN_CORRELATION_N}: not meaningful)" if n < MIN_CORRELATION_N else ""
     out = {}
     for key in ("mean_residual", "peak_residual", "peak_speed_ratio", "peak_torque_ratio"):
         rho, p = spearman(learned, np.array([r[key] for r in rows]))
-        out[key] = {"spearman_rho": rho, "permutation_p": p}
+        out[key] = {"spearman_rho": rho, "permutation_p": p, "n": n,
+                    "meaningful": n >= MIN_CORRELATION_N}  # fmt: skip
         print(
-            f"Spearman rho(learned, {key}) = {rho:+.2f}  (permutation p = {p:.2f}, n = {len(rows)})"
+            f"Spearman rho(learned, {key}) = {rho:+.2f}  (permutation p = {p:.2f}, n = {n})"
+            + warning
         )
     return out
 
