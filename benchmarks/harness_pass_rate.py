@@ -69,7 +69,7 @@ class Args:
 def load_prompts(args: Args) -> list[str]:
     """The prompts to evaluate, from a file, the proposer or the built-in library."""
     if args.prompts:
-        text = Path(args.prompts).read_text()
+        text = Path(args.prompts).read_text(encoding="utf-8")
         try:
             items = json.loads(text)
             return [i["prompt"] if isinstance(i, dict) else str(i) for i in items]
@@ -181,7 +181,7 @@ def main() -> int:
         check_setup(args)
         try:
             prompts = load_prompts(args)
-        except (OSError, KeyError, TypeError) as exc:
+        except (OSError, KeyError, TypeError, UnicodeDecodeError) as exc:
             if not args.prompts:
                 raise
             raise UsageError(f"cannot read prompts from {args.prompts}: {exc}") from None

@@ -261,7 +261,9 @@ def evaluate_policy(
             "cycle_duration_std",
         ):
             out[key] = _mean([getattr(g, key) for g in gait])
-        out["commanded_velocity"] = ref_speed
+        # the speed the figures were measured against (0: an in-place reference, no direction)
+        in_place = np.linalg.norm(ref.cycle_offset[0][:2]) < IN_PLACE_DISTANCE
+        out["commanded_velocity"] = 0.0 if in_place else ref_speed
     out["conditions"] = {"nominal": CONDITIONS["nominal"]}
     if n_rob:
         out["conditions"]["randomized"] = CONDITIONS["randomized"]

@@ -302,11 +302,12 @@ def described_model(path: Path) -> str | None:
 
 def default_description_path(model: Path) -> Path:
     """Where the description of ``model`` goes: ``policy.json`` beside it, unless that file
-    describes another model of the folder; then ``<model stem>.json`` (two exports in one
-    folder keep a description each)."""
+    describes another model of the folder; then ``<model stem>.json`` (``policy.onnx.json``
+    for a model named ``policy.onnx``): two exports in one folder keep a description each."""
     shared = model.with_name(DESCRIPTION_FILE)
     if shared.is_file() and described_model(shared) not in (None, model.name):
-        return model.with_suffix(".json")
+        own = model.with_suffix(".json")
+        return own if own != shared else model.with_name(model.name + ".json")
     return shared
 
 
@@ -340,6 +341,8 @@ def export_policy(
         raise ValueError(f"unknown export format {fmt!r}; supported: {', '.join(FORMATS)}")
     out = Path(out)
     desc_path = Path(description) if description else default_description_path(out)
+    if out.resolve() == desc_path.resolve():
+        raise ValueError(f"the description {desc_path} would overwrite the model; pass another")
     for path in (out, desc_path):
         if path.exists() and not overwrite:
             other = described_model(path) if path == desc_path else None

@@ -47,7 +47,15 @@ class OnnxPolicy:
         self.description_path = desc
         self.description: dict[str, Any] = json.loads(desc.read_text()) if desc.is_file() else {}
         named = self.description.get("model_file")
-        if named not in (None, model_path.name):
+        # a default description that names another model of the folder is that model's (a
+        # renamed or copied model, or an explicit description=, is checked by size only)
+        other = desc.with_name(named) if isinstance(named, str) else None
+        if (
+            description is None
+            and named != model_path.name
+            and other is not None
+            and (other.is_file() and other.read_bytes() != model_path.read_bytes())
+        ):
             raise ValueError(
                 f"{desc} describes {named}, not {model_path.name}; pass the description "
                 f"written with it (OnnxPolicy({str(model_path)!r}, description=...))"
@@ -84,13 +92,13 @@ class OnnxPolicy:
 
 
 def default_description(model_path: Path) -> Path:
-    """The description file of ``model_path`` when none is given: ``<stem>.json`` beside the
-    model if it describes this model (a second export into the same folder), else
-    ``policy.json``."""
-    own = model_path.with_suffix(".json")
-    try:
-        if json.loads(own.read_text()).get("model_file") == model_path.name:
-            return own
-    except (OSError, ValueError, AttributeError):
-        pass
+    """The description file of ``model_path`` when none is given: ``<stem>.json`` (or, for a
+    model named ``policy.onnx``, ``policy.onnx.json``) beside the model if it describes this
+    model (a second export into the same folder), else ``policy.json``."""
+    for own in (model_path.with_suffix(".json"), model_path.with_name(model_path.name + ".json")):
+        try:
+            if json.loads(own.read_text()).get("model_file") == model_path.name:
+                return own
+        except (OSError, ValueError, AttributeError):
+            pass
     return model_path.with_name("policy.json")

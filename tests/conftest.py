@@ -3,9 +3,14 @@
 from __future__ import annotations
 
 import os
+import tempfile
 
 # Rendering is offscreen; choose the GL backend before anything imports mujoco.
 os.environ.setdefault("MUJOCO_GL", "egl")
+# `import mimic_envs` registers an env id per reference of $MIMIC_HOME: point it at an empty
+# folder before any test module imports it, so that a developer's own references never
+# become test ids (the per-test fixture below isolates each test again).
+os.environ["MIMIC_HOME"] = tempfile.mkdtemp(prefix="mimic_home_session_")
 
 import pytest
 

@@ -144,10 +144,18 @@ def run(args: argparse.Namespace) -> int:
     # overrides: dagger completes the constructor arguments from its teacher's run.)
     constructor = {"robot", "skill", "reference", "obs_mode", "render_mode", "randomize", "config"}
     overrides = {k: v for k, v in env_kwargs.items() if k not in constructor}
+    for key in ("num_envs", "num_threads", "backend", "device"):
+        if key in overrides:  # the trainer makes the env with its own
+            flag = f"--{key}" if key in ("backend", "device") else f"--set {key}="
+            raise ValueError(f"--env-arg {key}= is the trainer's to set: pass {flag}...")
     check_keys(overrides, VECTOR_ENV_KEYWORDS, args.env_id.split(":")[-1])
     make_config(None, **overrides)
     reference = env_kwargs.get("reference")
-    if isinstance(reference, str) and reference.endswith(".npz") and not Path(reference).is_file():
+    if (
+        isinstance(reference, str)
+        and reference.endswith(".npz")
+        and not (Path(reference).expanduser().is_file())
+    ):
         raise FileNotFoundError(f"reference file not found: {reference} (--env-arg reference=)")
     check_device(getattr(args, "device", None))
     result = trainer.train(

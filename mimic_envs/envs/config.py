@@ -360,10 +360,8 @@ def unknown_key_message(
         return f"{head}: {key} is an argument of the env, not a config key ({_FIELDS_HINT})"
     close = close_matches(key, [*keywords, *valid_keys()])
     hint = f"; {did_you_mean(close)}" if close else ""
-    return (
-        f"{head}{hint} (keywords: {', '.join(keywords)}; {_FIELDS_HINT}; valid groups are "
-        f"{', '.join(GROUPS)})"
-    )
+    listed = f"keywords: {', '.join(keywords)}; " if keywords else ""
+    return f"{head}{hint} ({listed}{_FIELDS_HINT}; valid groups are {', '.join(GROUPS)})"
 
 
 def check_keys(
@@ -413,7 +411,10 @@ def make_config(
             f"config must be a MimicEnvConfig, a nested dict or None, got {type(config).__name__}"
         )
     flat = _flatten(overrides)
-    check_keys(flat)
+    for key in flat:  # an env's own argument, given to make_config: say so
+        if key in VECTOR_ENV_KEYWORDS:
+            raise UnknownConfigKeyError(unknown_key_message(key, VECTOR_ENV_KEYWORDS))
+    check_keys(flat, keywords=())  # make_config takes config keys only: suggest only those
     per_group: dict[str, dict[str, Any]] = {}
     for key, value in flat.items():
         group, _, name = key.partition("__")

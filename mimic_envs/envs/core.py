@@ -350,6 +350,8 @@ class MimicCore:
         if not tr.cyclic:
             return np.clip(ahead, 0, n), self.cycle_moves(rows)
         cycles, local = np.divmod(self.cycle[rows] * n + ahead, n)
+        if ((cycles >= 0) & (cycles < len(self._moves[0]))).all():  # the episode's table
+            return local, self._moves_of(cycles)
         moves = [_cycle_transform(tr, c) for c in cycles.tolist()]
         yaw = np.array([y for y, _ in moves])
         shift = np.array([t for _, t in moves]).reshape(-1, 3)

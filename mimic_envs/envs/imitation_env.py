@@ -156,6 +156,11 @@ class MimicEnv(gym.Env):
                 "backend= and device= select the physics of the batched env: gym.make_vec(id, "
                 'num_envs=N, vectorization_mode="vector_entry_point", backend="warp", ...)'
             )
+        if "num_envs" in overrides:
+            raise ValueError(
+                "num_envs= makes a batched env: gym.make_vec(id, num_envs=N, "
+                'vectorization_mode="vector_entry_point"); gym.make makes one robot'
+            )
         args = (robot, skill, reference, obs_mode, randomize, config, overrides)
         core = build_core(*args, 1, num_threads, keywords=ENV_KEYWORDS)
         self.attach(core, render_mode)

@@ -302,8 +302,11 @@ def _same_folder(a: Path, b: Path) -> bool:
 def _not_a_folder(folder: Path) -> Path | None:
     """The first of ``folder`` and its parents that exists but is not a folder, if any."""
     for p in (folder, *folder.parents):
-        if p.exists():
-            return None if p.is_dir() else p
+        try:
+            if p.exists():
+                return None if p.is_dir() else p
+        except OSError:  # e.g. no permission to look: the write reports it
+            return None
     return None
 
 

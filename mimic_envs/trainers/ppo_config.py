@@ -160,17 +160,21 @@ def rollout_sizes(
 ) -> tuple[int, int]:
     """``(steps per robot of a rollout, minibatch size)`` for a run of ``total`` env steps.
 
-    A budget of at least one full rollout keeps ``num_steps``; a shorter one gets the
-    shortest rollout that covers it (ceil division, at least :data:`MIN_ROLLOUT_STEPS`), so
-    the run trains one rollout, not two of a rounded-down one. The minibatch is the largest
-    divisor of the rollout (``steps x num_envs``) not above ``minibatch_size`` (the configured
-    size itself when it divides), so no minibatch is truncated; where the only such divisor
-    is 1 (a prime rollout), the whole rollout is one minibatch.
+    A budget of at least one full rollout keeps the configured ``num_steps`` and
+    ``minibatch_size`` unchanged. A shorter one gets the shortest rollout that covers it
+    (ceil division, at least :data:`MIN_ROLLOUT_STEPS` per robot), so the run trains one
+    rollout, not two of a rounded-down one; its minibatch is the whole rollout when that is
+    no larger than ``minibatch_size``, else the largest divisor of the rollout between half
+    of ``minibatch_size`` and ``minibatch_size`` (no truncated minibatch), else
+    ``minibatch_size`` itself (one truncated minibatch per epoch, as the trainers' libraries
+    handle it).
     """
-    steps = min(num_steps, max(MIN_ROLLOUT_STEPS, math.ceil(total / num_envs)))
+    if math.ceil(total / num_envs) >= num_steps:
+        return num_steps, minibatch_size
+    steps = max(MIN_ROLLOUT_STEPS, math.ceil(total / num_envs))
     rollout = steps * num_envs
-    cap = min(max(minibatch_size, 1), rollout)
-    minibatch = next(d for d in range(cap, 0, -1) if rollout % d == 0)
-    if minibatch == 1 and rollout > 1:
-        minibatch = rollout
-    return steps, minibatch
+    if rollout <= minibatch_size:
+        return steps, rollout
+    low = max(1, math.ceil(minibatch_size / 2))
+    divisor = next((d for d in range(minibatch_size, low - 1, -1) if rollout % d == 0), None)
+    return steps, divisor or minibatch_size

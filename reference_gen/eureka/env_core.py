@@ -30,7 +30,7 @@ import numpy as np
 from mimic_envs import robots
 from mimic_envs.envs import rewards
 from mimic_envs.envs.batch_state import BatchState
-from mimic_envs.envs.config import MimicEnvConfig, make_config
+from mimic_envs.envs.config import MimicEnvConfig, check_keys, make_config
 from mimic_envs.envs.core import MimicCore
 from mimic_envs.envs.imitation_env import _resolve_reference
 from mimic_envs.envs.observations import ObservationAssembler
@@ -209,6 +209,13 @@ class EurekaCore(MimicCore):
         super().close()
 
 
+EUREKA_KEYWORDS: tuple[str, ...] = (
+    "reward", "obs_mode", "randomize", "reference", "robot", "skill", "render_mode", "config",
+    "num_threads", "num_envs", "unsafe_no_isolation",
+)  # fmt: skip
+"""The Eureka envs' own keyword arguments (an unknown one's error suggests the closest)."""
+
+
 def build_eureka_core(
     robot: str | None,
     skill: str | None,
@@ -227,6 +234,8 @@ def build_eureka_core(
     :data:`EUREKA_DEFAULTS` apply unless ``config`` is a full :class:`MimicEnvConfig` (then
     it is taken as it is) or ``overrides`` set the same keys.
     """
+    target = f"Eureka{robots.load(robot).env_name}-{skill}-v0" if robot and skill else None
+    check_keys(overrides, EUREKA_KEYWORDS, target)
     if isinstance(config, MimicEnvConfig):
         cfg = make_config(config, **overrides)
     else:

@@ -168,8 +168,17 @@ def test_two_exports_in_one_folder_keep_a_description_each(student_dir, teacher_
         policy.act(np.zeros(result.obs_dim, dtype=np.float32))
     with pytest.raises(ValueError, match="policy takes"):
         OnnxPolicy(second.model_path).act(np.zeros(first.obs_dim, dtype=np.float32))
-    with pytest.raises(ValueError, match=r"describes student\.onnx, not teacher\.onnx"):
+    with pytest.raises(ValueError, match="they come from different exports"):
         OnnxPolicy(second.model_path, description=first.description_path)
+    # policy.json beside a model it does not describe (another model of the folder)
+    (tmp_path / "teacher.json").rename(tmp_path / "elsewhere.json")
+    with pytest.raises(ValueError, match=r"describes student\.onnx, not teacher\.onnx"):
+        OnnxPolicy(second.model_path)
+    (tmp_path / "elsewhere.json").rename(tmp_path / "teacher.json")
+    # a copy of a model reads the description of the original
+    copy = tmp_path / "student_copy.onnx"
+    copy.write_bytes(first.model_path.read_bytes())
+    assert OnnxPolicy(copy).obs_dim == first.obs_dim
     # --overwrite of the teacher replaces its own description, never the student's
     again = export_policy(teacher_dir, tmp_path / "teacher.onnx", overwrite=True)
     assert again.description_path == second.description_path

@@ -48,8 +48,20 @@ def test_rollout_covers_a_short_budget_and_the_minibatch_divides_it(
     if total < 32 * num_envs:  # under one default rollout: the one shortest covering it
         assert trained == rollout
         assert steps == max(MIN_ROLLOUT_STEPS, math.ceil(total / num_envs))
-    assert rollout % minibatch == 0 and minibatch > 1
-    assert minibatch <= minibatch_size or minibatch == rollout
+    if total >= 32 * num_envs:  # a full rollout: the configured sizes, untouched
+        assert (steps, minibatch) == (32, minibatch_size)
+    elif rollout <= minibatch_size:
+        assert minibatch == rollout
+    else:  # never a tiny minibatch: a divisor of at least half the size, or the size itself
+        assert minibatch_size / 2 <= minibatch <= minibatch_size
+        assert rollout % minibatch == 0 or minibatch == minibatch_size
+
+
+def test_a_prime_rollout_keeps_a_sensible_minibatch():
+    assert rollout_sizes(1994, 1, 2048, 64) == (1994, 64)  # 2 x 997: no divisor near 64
+    assert rollout_sizes(2_000_000, 2, 997, 64) == (997, 64)  # a full rollout: as configured
+    assert rollout_sizes(2_000_000, 10, 128, 512) == (128, 512)
+    assert rollout_sizes(100, 6, 32, 512) == (17, 102)  # one minibatch: the whole rollout
 
 
 @pytest.mark.slow
