@@ -24,7 +24,9 @@ def format_unit_tests(report: Any) -> str:
         report = report.to_dict()
     error = report.get("error")
     if error:
-        return f"FAILED to execute: {error.get('kind')}: {error.get('message')}"
+        # the program's message, indented: none of its lines can pass for a report line
+        message = str(error.get("message")).replace("\n", "\n    ")
+        return f"FAILED to execute: {error.get('kind')}: {message}"
     tests = report.get("tests") or {}
 
     def skipped(t: dict) -> bool:  # passed without being checked (e.g. air time of a flip)

@@ -8,6 +8,7 @@
 """
 
 from mimic_envs.references.reference import (
+    MIN_DURATION_S,
     SKILL_NAME,
     InvalidReferenceError,
     Reference,
@@ -33,6 +34,7 @@ from mimic_envs.references.registry import (
 
 __all__ = [
     "BUILTIN_DIR",
+    "MIN_DURATION_S",
     "SKILL_NAME",
     "BuiltinReferenceError",
     "InvalidReferenceError",

@@ -52,6 +52,9 @@ ARRAY_KEYS: tuple[str, ...] = (
     "contacts",
 )
 REQUIRED_META: tuple[str, ...] = ("robot", "skill", "duration_s", "cyclic", "aerial")
+MIN_DURATION_S = 0.1
+"""Shortest reference, seconds (5 control steps at 50 Hz): velocities are finite differences
+over ``duration_s / T``, and a motion of a few microseconds would make them overflow."""
 NUM_LEG_JOINTS = 12
 NUM_WHEELS = {"go2": 0, "go2w": 4}
 QUAT_NORM_TOL = 1e-3
@@ -444,11 +447,12 @@ def _validate_meta(meta: Any, src: str) -> dict[str, Any]:
         duration = float(meta["duration_s"])
     except (TypeError, ValueError):
         duration = float("nan")
-    if not math.isfinite(duration) or duration <= 0:
+    if not math.isfinite(duration) or duration < MIN_DURATION_S:
         raise InvalidReferenceError(
             src,
             "meta.duration_s",
-            f"must be a positive number of seconds, got {meta['duration_s']!r}",
+            f"must be a number of seconds of at least {MIN_DURATION_S:g}, got "
+            f"{meta['duration_s']!r}",
         )
     out["duration_s"] = duration
     for key in ("cyclic", "aerial"):

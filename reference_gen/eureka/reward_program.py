@@ -32,6 +32,8 @@ from typing import Any
 
 import numpy as np
 
+from reference_gen.sandbox.results import printable
+
 __all__ = [
     "ENTRY",
     "ERROR_KINDS",
@@ -99,6 +101,11 @@ _NUMPY_IO = frozenset(
 )
 
 
+MAX_COMPONENTS = 64
+"""Most reward components a program may return (each is a TensorBoard curve and an info
+entry; the isolated child refuses more before sending them)."""
+
+
 class RewardProgramError(Exception):
     """A structured failure of a reward program, readable by a person and by an LLM.
 
@@ -119,6 +126,7 @@ class RewardProgramError(Exception):
         step: int | None = None,
         component: str | None = None,
     ) -> None:
+        message = printable(str(message))
         super().__init__(kind, message)
         self.kind = kind
         self.message = message
@@ -425,6 +433,12 @@ def check_output(value: Any, n: int) -> tuple[np.ndarray, dict[str, np.ndarray]]
             "shape",
             "components must be a non-empty dict {name: array of shape (N,)} whose values sum "
             f"to the reward, got {type(components).__name__}",
+        )
+    if len(components) > MAX_COMPONENTS:
+        raise RewardProgramError(
+            "shape",
+            f"{FUNCTION}(s) returned {len(components)} components; at most {MAX_COMPONENTS} "
+            "(group the small terms into one component)",
         )
     out: dict[str, np.ndarray] = {}
     for name, comp in components.items():

@@ -30,6 +30,7 @@ from reference_gen.eureka.reward_program import (
     _RECORD_CLASS,
     ENTRY,
     FUNCTION,
+    MAX_COMPONENTS,
     RewardProgramError,
     check_output,
     static_problems,
@@ -51,6 +52,7 @@ _NOT_A_PAIR = "!pair"
 _BAD_NAME = "!name"
 _SCALAR = "!scalar:"  # + the component's name ("" for the reward)
 _MAX_NAME = 60  # the child's reply keys are at most 64 characters
+_TOO_MANY = "!many"
 
 
 class FieldPacking:
@@ -115,6 +117,8 @@ def serving_source(source: str, packing: FieldPacking) -> str:
         return {{{_NOT_A_PAIR!r}: 0.0}}
     if not isinstance(out[1], dict):
         return {{{_NOT_A_PAIR!r}: 1.0}}
+    if len(out[1]) > {MAX_COMPONENTS}:
+        return {{{_TOO_MANY!r}: float(len(out[1]))}}
     flat = {{}}
     for i, (name, value) in enumerate([({_REWARD_KEY!r}, out[0])] + list(out[1].items())):
         if i and not (isinstance(name, str) and 0 < len(name) <= {_MAX_NAME}):
@@ -160,6 +164,12 @@ def _unpack(reply: object, n: int) -> tuple[np.ndarray, dict[str, np.ndarray]]:
             f"{what} is a single number; return one value per robot, an array of shape (N,) = "
             f"({n},) (e.g. computed from s.base_pos[:, 0])",
             component=scalar or None,
+        )
+    if _TOO_MANY in reply:
+        raise RewardProgramError(
+            "shape",
+            f"{FUNCTION}(s) returned {int(float(np.ravel(reply[_TOO_MANY])[0]))} components; "
+            f"at most {MAX_COMPONENTS} (group the small terms into one component)",
         )
     if _BAD_NAME in reply:
         raise RewardProgramError(

@@ -145,12 +145,12 @@ def trajectory_output(
         not isinstance(duration, (int, float))
         or isinstance(duration, bool)
         or not math.isfinite(duration)
-        or not 0.0 < duration <= policy.MAX_DURATION_S
+        or not policy.MIN_DURATION_S <= duration <= policy.MAX_DURATION_S
     ):
         return None, ProgramError(
             "bad_constant",
-            f"DURATION must be a positive number of seconds, at most {policy.MAX_DURATION_S:g}, "
-            f"got {duration!r}",
+            f"DURATION must be a number of seconds between {policy.MIN_DURATION_S:g} and "
+            f"{policy.MAX_DURATION_S:g}, got {duration!r}",
             def_lines.get("DURATION"),
             "DURATION",
         )

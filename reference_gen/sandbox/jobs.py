@@ -288,11 +288,12 @@ def _constants(g: dict[str, Any], np: Any) -> dict[str, Any]:
                 function="DURATION",
             )
         )
-    if fd > policy.MAX_DURATION_S:
+    if not policy.MIN_DURATION_S <= fd <= policy.MAX_DURATION_S:
         raise Failed(
             error(
                 "bad_constant",
-                f"DURATION must be at most {policy.MAX_DURATION_S:g} s, got {fd:g}",
+                f"DURATION must be between {policy.MIN_DURATION_S:g} and "
+                f"{policy.MAX_DURATION_S:g} s, got {fd:g}",
                 function="DURATION",
             )
         )

@@ -320,6 +320,9 @@ def wall_limit_message(wall_s: float, detail: str = "", *, subject: str = "the p
 
 MAX_DURATION_S = 60.0
 """Longest ``DURATION`` of a trajectory program, seconds."""
+MIN_DURATION_S = 0.1
+"""Shortest ``DURATION``, seconds: ``mimic_envs.references.MIN_DURATION_S``, the shortest
+reference (kept literal: the sandbox child imports this module; a test checks they agree)."""
 
 SHAPES: dict[str, tuple[tuple[int, ...], str]] = {
     "base_position": ((3,), "(x, y, z)"),

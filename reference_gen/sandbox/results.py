@@ -14,6 +14,13 @@ from typing import Any
 import numpy as np
 
 
+def printable(text: str) -> str:
+    """``text`` with every control character but newline and tab escaped (``\\x1b``): a
+    program's own message then cannot move the cursor, clear the screen or colour the
+    terminal it is printed to."""
+    return "".join(c if c in "\n\t" or c.isprintable() else repr(c)[1:-1] for c in text)
+
+
 @dataclass(frozen=True)
 class ProgramError:
     """A structured failure of a trajectory program, readable by a person and by an LLM."""
@@ -26,6 +33,9 @@ class ProgramError:
     """Line in the program source the error points at, when known."""
     function: str | None = None
     """The program function involved (``"foot_positions"`` ...), when known."""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "message", printable(str(self.message)))
 
     def to_dict(self) -> dict[str, Any]:
         """JSON form: ``{"kind", "message", "line", "function"}``."""
