@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import copy
 import math
-import warnings
 from typing import Any
 
 import numpy as np
@@ -43,7 +42,7 @@ from mimic_envs.envs.observations import (
     noise_scales,
 )
 from mimic_envs.envs.physics import compile_with_sensors, fall_body_names, make_backend
-from mimic_envs.envs.reference_track import ReferenceTrack
+from mimic_envs.envs.reference_track import ReferenceTrack, warn_joint_range
 from mimic_envs.references import Reference
 
 REASONS: tuple[str | None, ...] = (None, "fell", "pose_deviation", "diverged", "reference_end",
@@ -352,7 +351,7 @@ class MimicCore:
         cycles, local = np.divmod(self.cycle[rows] * n + ahead, n)
         if ((cycles >= 0) & (cycles < len(self._moves[0]))).all():  # the episode's table
             return local, self._moves_of(cycles)
-        moves = [_cycle_transform(tr, c) for c in cycles.tolist()]
+        moves = [tr.cycle_transform(c) for c in cycles.tolist()]
         yaw = np.array([y for y, _ in moves])
         shift = np.array([t for _, t in moves]).reshape(-1, 3)
         rz_t, lz_t = tr.cycle_matrices(yaw)
@@ -527,41 +526,3 @@ class MimicCore:
     def close(self) -> None:
         """Stop the physics threads."""
         self.backend.close()
-
-
-def _cycle_transform(track: ReferenceTrack, cycle: int) -> tuple[float, np.ndarray]:
-    """(yaw, shift) moving cycle 0 to ``cycle``, earlier cycles (negative) included."""
-    if cycle >= 0:
-        return track.cycle_transform(cycle)
-    from mimic_envs.ground.rotations import rot_z
-
-    yaw1, t1 = track.cycle_transform(1)  # one cycle forward: x -> Rz(yaw1) x + t1
-    yaw, shift = 0.0, np.zeros(3)
-    for _ in range(-cycle):  # one cycle back: x -> Rz(-yaw1) (x - t1)
-        yaw, shift = yaw - yaw1, rot_z(-yaw1) @ (shift - t1)
-    return yaw, shift
-
-
-JOINT_RANGE_TOLERANCE = 1e-3
-"""rad a reference's leg joint may leave its range by before :func:`warn_joint_range` warns
-(the tolerance of the ``joint_limits`` unit test)."""
-
-
-def warn_joint_range(reference: Reference, spec: robots.RobotSpec) -> None:
-    """Warn (once per reference and place) when leg joints of ``reference`` leave their
-    range: the robot cannot follow those frames, so even ``playback_step()`` scores below the
-    maximum. References from ``mimic generate`` pass this unit test; a hand-made one may not."""
-    q = reference.joint_pos
-    over = np.maximum(spec.joint_lower - q, q - spec.joint_upper).max(axis=0)
-    bad = np.flatnonzero(over > JOINT_RANGE_TOLERANCE)
-    if bad.size == 0:
-        return
-    worst = ", ".join(f"{spec.joint_names[j]} by {over[j]:.3f} rad" for j in bad[:3].tolist())
-    more = f" and {bad.size - 3} more" if bad.size > 3 else ""
-    warnings.warn(
-        f"reference {reference.robot} {reference.skill}: {bad.size} leg joint(s) leave their "
-        f"range ({worst}{more}); the robot cannot follow those frames (check the reference "
-        "with reference_gen.run_unit_tests(reference))",
-        UserWarning,
-        stacklevel=3,
-    )

@@ -20,6 +20,8 @@ cycle. The track holds no playback state: each robot's row and cycle live in the
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 from mimic_envs.ground import rotations
@@ -197,3 +199,28 @@ class ReferenceTrack:
         if mode == "zero":
             return 0
         return int(rng.integers(0, n))
+
+
+JOINT_RANGE_TOLERANCE = 1e-3
+"""rad a reference's leg joint may leave its range by before :func:`warn_joint_range` warns
+(the tolerance of the ``joint_limits`` unit test)."""
+
+
+def warn_joint_range(reference: Reference, spec: RobotSpec) -> None:
+    """Warn (once per reference and place) when leg joints of ``reference`` leave their
+    range: the robot cannot follow those frames, so even ``playback_step()`` scores below the
+    maximum. References from ``mimic generate`` pass this unit test; a hand-made one may not."""
+    q = reference.joint_pos
+    over = np.maximum(spec.joint_lower - q, q - spec.joint_upper).max(axis=0)
+    bad = np.flatnonzero(over > JOINT_RANGE_TOLERANCE)
+    if bad.size == 0:
+        return
+    worst = ", ".join(f"{spec.joint_names[j]} by {over[j]:.3f} rad" for j in bad[:3].tolist())
+    more = f" and {bad.size - 3} more" if bad.size > 3 else ""
+    warnings.warn(
+        f"reference {reference.robot} {reference.skill}: {bad.size} leg joint(s) leave their "
+        f"range ({worst}{more}); the robot cannot follow those frames (check the reference "
+        "with reference_gen.run_unit_tests(reference))",
+        UserWarning,
+        stacklevel=3,
+    )

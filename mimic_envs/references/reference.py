@@ -259,7 +259,8 @@ class Reference:
         A world point ``x`` of the first cycle sits at ``Rz(yaw) @ x + translation`` in cycle
         ``cycles``: each cycle turns the motion by the cycle's yaw change about the start
         position and shifts it by the cycle's horizontal displacement (the height does not
-        accumulate). Non-cyclic references return the identity.
+        accumulate); negative ``cycles`` are the cycles before the first. Non-cyclic
+        references return the identity.
         """
         if not self.cyclic or cycles == 0:
             return 0.0, np.zeros(3)
@@ -270,6 +271,8 @@ class Reference:
         translation = np.zeros(3)
         for _ in range(int(cycles)):
             translation = rotations.rot_z(dyaw) @ translation + t1
+        for _ in range(-int(cycles)):  # one cycle back: x -> Rz(-dyaw) (x - t1)
+            translation = rotations.rot_z(-dyaw) @ (translation - t1)
         return cycles * dyaw, translation
 
     # ---------------------------------------------------------------------- interpolation

@@ -62,7 +62,7 @@ def test_a_reference_outside_the_joint_range_warns(references, tmp_path):
 
     from mimic_envs import references as registry
     from mimic_envs.envs import MimicEnv
-    from mimic_envs.envs.core import warn_joint_range
+    from mimic_envs.envs.reference_track import warn_joint_range
     from mimic_envs.references import write_npz_atomic
     from mimic_envs.robots import load as load_robot
 
