@@ -95,10 +95,9 @@ def default_description(model_path: Path) -> Path:
     """The description file of ``model_path`` when none is given: ``<stem>.json`` (or, for a
     model named ``policy.onnx``, ``policy.onnx.json``) beside the model if it describes this
     model (a second export into the same folder), else ``policy.json``."""
+    from mimic_envs.export import DESCRIPTION_FILE, described_model  # numpy only, no onnx
+
     for own in (model_path.with_suffix(".json"), model_path.with_name(model_path.name + ".json")):
-        try:
-            if json.loads(own.read_text()).get("model_file") == model_path.name:
-                return own
-        except (OSError, ValueError, AttributeError):
-            pass
-    return model_path.with_name("policy.json")
+        if described_model(own) == model_path.name:
+            return own
+    return model_path.with_name(DESCRIPTION_FILE)

@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 
 from mimic_envs.ground import rotations
+from mimic_envs.references.meta_json import JSON_FIX, UnstorableMetaError, meta_json
 from mimic_envs.robots import normalize_name
 
 ARRAY_KEYS: tuple[str, ...] = (
@@ -327,13 +328,10 @@ class Reference:
         """
         out = {k: np.asarray(getattr(self, k)) for k in ARRAY_KEYS}
         try:
-            text = json.dumps(self.meta, sort_keys=True, default=_json_default)
-        except (TypeError, ValueError):
-            problem = _json_problem(self.meta, "meta")
-            if problem is None:
-                raise
+            text = meta_json(self.meta)
+        except UnstorableMetaError as exc:
             raise TypeError(
-                f"cannot save reference {self.source}: {problem[0]} {problem[1]}; {JSON_FIX}"
+                f"cannot save reference {self.source}: {exc.where} {exc.why}; {JSON_FIX}"
             ) from None
         out["meta"] = np.array(text)
         return out
@@ -464,42 +462,11 @@ def _validate_meta(meta: Any, src: str) -> dict[str, Any]:
                 src, f"meta.{key}", f"must be true or false, got {meta[key]!r}"
             )
         out[key] = bool(meta[key])
-    problem = _json_problem(out, "meta")
-    if problem is not None:
-        raise InvalidReferenceError(src, problem[0], problem[1], JSON_FIX)
+    try:
+        meta_json(out)
+    except UnstorableMetaError as exc:
+        raise InvalidReferenceError(src, exc.where, exc.why, JSON_FIX) from None
     return out
-
-
-JSON_FIX = (
-    "store a str, number, bool, None, list or dict there (numpy arrays and paths are converted)"
-)
-
-
-def _json_problem(
-    value: Any, where: str, seen: frozenset[int] = frozenset()
-) -> tuple[str, str] | None:
-    """The first part of ``value`` the file's JSON meta cannot hold: (its key path, why)."""
-    if value is None or isinstance(value, str | bool | int | float | np.generic | Path):
-        return None
-    if isinstance(value, np.ndarray):
-        return _json_problem(value.tolist(), where, seen) if value.dtype == object else None
-    if id(value) in seen:
-        return where, "contains itself (a circular reference)"
-    if isinstance(value, dict):
-        for k, v in value.items():
-            if not (k is None or isinstance(k, str | bool | int | float)):
-                return where, f"has a key {k!r} of type {type(k).__name__}, which JSON cannot store"
-            found = _json_problem(v, f"{where}.{k}", seen | {id(value)})
-            if found is not None:
-                return found
-        return None
-    if isinstance(value, list | tuple):
-        for i, v in enumerate(value):
-            found = _json_problem(v, f"{where}[{i}]", seen | {id(value)})
-            if found is not None:
-                return found
-        return None
-    return where, f"is of type {type(value).__name__}, which JSON cannot store"
 
 
 def _copy_meta(meta: dict[str, Any]) -> dict[str, Any]:
@@ -555,13 +522,3 @@ def _derive_velocities(ref: Reference) -> dict[str, np.ndarray]:
     for arr in derived.values():
         arr.setflags(write=False)
     return derived
-
-
-def _json_default(o: Any) -> Any:
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, Path):
-        return str(o)
-    raise TypeError(f"meta value of type {type(o).__name__} is not JSON serializable")
