@@ -15,9 +15,8 @@ from typing import Any
 
 from mimic_cli.glossary import FIGURES, Metric, format_value, tracking_metrics
 from mimic_cli.report_text import format_unit_tests
+from mimic_envs.envs.endings import FAILURES
 
-FAILURES = frozenset({"fell", "pose_deviation", "diverged"})
-"""Episode ends that count as failures (the others are time limits and reference ends)."""
 NOMINAL_KEYS = (
     "mean_velocity",
     "velocity_error",

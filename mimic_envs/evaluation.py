@@ -31,10 +31,11 @@ Three groups of figures, named as in the paper's tables:
   reference travelling less than ``IN_PLACE_DISTANCE`` per cycle commands no direction and
   its two speed figures are the robot's drift along its own mean travel direction;
 * **robustness** (table "Sim-to-Real Robustness", RMA's conventions), over episodes with
-  domain randomization, observation noise and random pushes: success rate (no fall, no pose
-  deviation, no divergence), normalized time to failure (steps survived / episode steps) and
-  normalized distance travelled (base displacement / the reference's over the same time;
-  ``None`` for in-place skills).
+  domain randomization, observation noise and random pushes: success rate (no ending that
+  counts as a failure, :data:`FAILURES` from :data:`mimic_envs.envs.endings.ENDINGS`: a fall, a
+  pose deviation or a divergence), normalized time to failure (steps survived / episode
+  steps) and normalized distance travelled (base displacement / the reference's over the
+  same time; ``None`` for in-place skills).
 
 ``conditions`` in the result names the two settings (``nominal``, ``randomized``).
 """
@@ -51,6 +52,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
+from mimic_envs.envs.endings import FAILURES
 from mimic_envs.ground import rotations
 from mimic_envs.ground.gait import analyze_gait
 
@@ -70,7 +72,6 @@ CONDITIONS = {
     "nominal": "phase 0, no domain randomization, no observation noise, no pushes",
     "randomized": "domain randomization, observation noise and random pushes",
 }
-FAILURES = frozenset({"fell", "pose_deviation", "diverged"})
 IN_PLACE_DISTANCE = 0.05
 """A reference travelling less than this (m) has no distance-travelled figure."""
 

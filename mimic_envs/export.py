@@ -270,11 +270,11 @@ def describe_deployment(env: Any) -> dict[str, Any]:
         "(w, x, y, z); joints in joint_order",
     }
     if "history" in layout:
-        proprio = [c for c in channels if c["name"].startswith("proprio/")]
+        layouts = u.core.layouts
         observation["history"] = {
             "length": cfg.observation.history_length,
-            "frame": [c["name"] for c in proprio],
-            "frame_size": sum(c["size"] for c in proprio),
+            "frame": history_frame(layouts),
+            "frame_size": len(layouts.student_proprio_index),
             "order": "oldest first; at reset every frame is the first observation's",
         }
     return {
@@ -290,6 +290,13 @@ def describe_deployment(env: Any) -> dict[str, Any]:
         "pd_gains": gains,
         "observation": observation,
     }
+
+
+def history_frame(layouts: Any) -> list[str]:
+    """The channels of one history frame, in order: those whose pool columns make up
+    ``layouts.student_proprio_index`` (:class:`~mimic_envs.envs.observations.Layouts`)."""
+    owner = {col: n for n, sl in layouts.pool.items() for col in range(sl.start, sl.stop)}
+    return list(dict.fromkeys(owner[col] for col in layouts.student_proprio_index.tolist()))
 
 
 def described_model(path: Path) -> str | None:

@@ -12,6 +12,7 @@ could run on torch or other Python-array-API arrays from a GPU physics backend l
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from functools import cached_property
 from types import ModuleType
@@ -146,3 +147,36 @@ class BatchState:
     def to_body(self, world_vectors: Any) -> Any:
         """World-frame vectors (N, K, 3) in the base frame: ``R^T v`` for each robot."""
         return self.xp.matmul(world_vectors, self.root_rot)
+
+
+def field_shapes(s: BatchState) -> dict[str, tuple[int, ...]]:
+    """Every field of ``s`` (``xp`` aside) -> its shape without the leading N axis."""
+    return {
+        f.name: tuple(np.shape(getattr(s, f.name))[1:])
+        for f in dataclasses.fields(s)
+        if f.name != "xp"
+    }
+
+
+_MAGNITUDES = np.array([0.01, 1.0, 30.0, 100.0])
+
+
+def random_state(
+    shapes: dict[str, tuple[int, ...]], num_envs: int, rng: np.random.Generator
+) -> BatchState:
+    """A numpy state of ``num_envs`` robots with every field of :func:`field_shapes` random.
+
+    For checks that compare two computations of the same values: entries are normal draws
+    times magnitudes from 0.01 to 100 (so that the soft-limit hinges are crossed, and small
+    and large values both occur), quaternions are unit, ``contacts`` 0/1 and ``fell`` bool.
+    """
+    fields: dict[str, Any] = {}
+    for name, shape in shapes.items():
+        size = (num_envs, *shape)
+        fields[name] = rng.normal(size=size) * rng.choice(_MAGNITUDES, size=size)
+        if name.endswith("_quat"):
+            q = fields[name]
+            fields[name] = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    fields["contacts"] = (fields["contacts"] > 0).astype(float)
+    fields["fell"] = fields["fell"] > 0
+    return BatchState(**fields, xp=np)

@@ -5,6 +5,8 @@ for the MJCF models: the tests compare them with MuJoCo's own ``xpos`` / ``site_
 end effectors with :func:`~mimic_envs.robots.kinematics.leg_fk`), so the env needs no
 ``mj_kinematics`` call per robot after the physics step. Both functions are written as a few
 whole-array operations: at small N their cost is the number of numpy calls, not the data.
+:class:`LegPointMap` is :func:`leg_points` again as one linear map of trigonometric features
+(fewer calls still), for the fused numpy step of :mod:`.fused_step`.
 """
 
 from __future__ import annotations
@@ -102,3 +104,74 @@ def leg_points(spec: RobotSpec, joint_pos: Any) -> Any:
     ee[..., 1] = d_ch - z * sh + hip[:, 1]
     ee[..., 2] = d_sh + z * ch + hip[:, 2]
     return out
+
+
+class LegPointMap:
+    """:func:`~mimic_envs.envs.body_kinematics.leg_points` as one linear map of per-leg
+    trigonometric features, flattened: (N, 12) joint angles -> (N, 36) points.
+
+    Every coordinate of the thigh, calf and end-effector points is a hip offset plus link
+    lengths times products of sines and cosines of the hip angle h, the thigh angle t and the
+    knee angle theta = t + calf. One matrix product gives the angles (with cosines as sines
+    shifted by pi/2, and a constant pi/2 whose sine is 1), one ``sin`` their sines, and every
+    feature is a product of two of them: ``(cos h, sin h, sin t, cos theta, sin theta) x 1``
+    and ``(cos t, sin theta, cos theta) x (sin h, cos h)``. The points are then
+    ``features @ C + offset``, with C built here from the spec (the tests compare the map with
+    ``leg_points``).
+    """
+
+    def __init__(self, spec: RobotSpec) -> None:
+        legs, nj = len(LEGS), spec.num_joints
+        d, fx = spec.thigh_offsets_y, spec.foot_offset_x
+        l1, l2 = spec.thigh_length, spec.calf_length
+        # angle columns: for each leg h, t, theta as cosines, then as sines; last: the constant
+        names = [(g, j, f) for f in ("cos", "sin") for g in range(legs) for j in ("h", "t", "th")]
+        col = {key: k for k, key in enumerate(names)}
+        one = len(names)
+        angle_map = np.zeros((nj, one + 1))
+        phase = np.zeros(one + 1)
+        for (g, j, f), k in col.items():
+            for joint in {"h": (0,), "t": (1,), "th": (1, 2)}[j]:
+                angle_map[3 * g + joint, k] = 1.0
+            phase[k] = np.pi / 2 if f == "cos" else 0.0
+        phase[one] = np.pi / 2  # sin(pi / 2) = 1: the linear features' second factor
+        self._angle_map, self._phase = angle_map, phase
+        # features: (u, w) column pairs; C maps them to (3 points x legs x xyz)
+        pairs, coef = [], []
+
+        def feature(u: tuple[str, str], w: tuple[str, str] | None, terms: list[tuple]) -> None:
+            for g in range(legs):
+                pairs.append((col[g, u[1], u[0]], one if w is None else col[g, w[1], w[0]]))
+                c = np.zeros((3, legs, 3))
+                for point, axis, value in terms:
+                    c[point, g, axis] = value(g)
+                coef.append(c.ravel())
+
+        dy = lambda g: d[g]  # noqa: E731
+        knee, ee = (1, 2), (2,)
+        feature(("cos", "h"), None, [(p, 1, dy) for p in range(3)])  # y += d ch
+        feature(("sin", "h"), None, [(p, 2, dy) for p in range(3)])  # z += d sh
+        feature(("sin", "t"), None, [(p, 0, lambda g: -l1) for p in knee])  # x -= l1 st
+        feature(("cos", "th"), None, [(p, 0, lambda g: fx) for p in ee])  # x += fx cth
+        feature(("sin", "th"), None, [(p, 0, lambda g: -l2) for p in ee])  # x -= l2 sth
+        feature(("cos", "t"), ("sin", "h"), [(p, 1, lambda g: l1) for p in knee])
+        feature(("cos", "t"), ("cos", "h"), [(p, 2, lambda g: -l1) for p in knee])
+        feature(("sin", "th"), ("sin", "h"), [(p, 1, lambda g: fx) for p in ee])
+        feature(("cos", "th"), ("sin", "h"), [(p, 1, lambda g: l2) for p in ee])
+        feature(("sin", "th"), ("cos", "h"), [(p, 2, lambda g: -fx) for p in ee])
+        feature(("cos", "th"), ("cos", "h"), [(p, 2, lambda g: -l2) for p in ee])
+        self._u = np.array([u for u, _ in pairs], dtype=np.intp)
+        self._w = np.array([w for _, w in pairs], dtype=np.intp)
+        self._uw = np.concatenate([self._u, self._w])
+        self._coef = np.array(coef)
+        self._offset = np.tile(spec.hip_offsets, (3, 1)).ravel()
+
+    def __call__(self, joint_pos: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """Flattened points (N, 36): thighs, calves, end effectors, each FL FR RL RR x xyz."""
+        sines = joint_pos @ self._angle_map
+        sines += self._phase
+        np.sin(sines, out=sines)
+        pairs = sines.take(self._uw, axis=1)  # each feature's two factors, side by side
+        m = len(self._u)
+        features = pairs[:, :m] * pairs[:, m:]
+        return np.add(features @ self._coef, self._offset, out=out)

@@ -28,6 +28,8 @@ import typing
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+from mimic_envs.envs.config_validation import validate
+
 Range = tuple[float, float]
 
 
@@ -272,7 +274,7 @@ class MimicEnvConfig:
     render: RenderConfig = field(default_factory=RenderConfig)
 
     def __post_init__(self) -> None:
-        _validate(self)
+        validate(self)
 
     @property
     def noise_enabled(self) -> bool:
@@ -343,6 +345,12 @@ def unknown_key_message(
     """
     head = f"unexpected keyword argument {key!r}" + (f" for {target}" if target else "")
     group, sep, name = key.partition("__")
+    term_key = _term_key(name if sep and group == "reward" else key)
+    if term_key is not None:  # a reward term's name: its fields are not always named alike
+        return (
+            f"{head}; did you mean {term_key!r}? (reward term names are not config keys; "
+            "mimic_envs.envs.rewards.markdown_table lists every term's config keys)"
+        )
     if sep and group in GROUPS:
         fields = [f.name for f in dataclasses.fields(getattr(MimicEnvConfig(), group))]
         close = close_matches(name, fields)
@@ -362,6 +370,14 @@ def unknown_key_message(
     hint = f"; {did_you_mean(close)}" if close else ""
     listed = f"keywords: {', '.join(keywords)}; " if keywords else ""
     return f"{head}{hint} ({listed}{_FIELDS_HINT}; valid groups are {', '.join(GROUPS)})"
+
+
+def _term_key(name: str) -> str | None:
+    """The config key a reward term's name means (``cost_joint_vel_weight`` ->
+    ``reward__joint_vel_cost_weight``), or None."""
+    from mimic_envs.envs.rewards import term_config_key  # rewards imports this module
+
+    return term_config_key(name)
 
 
 def check_keys(
@@ -504,45 +520,3 @@ def _describe(hint: Any) -> str:
     if isinstance(hint, type):  # plain classes print as <class 'float'> otherwise
         return hint.__name__
     return str(hint).replace("typing.", "")
-
-
-def _validate(cfg: MimicEnvConfig) -> None:
-    def fail(key: str, msg: str) -> None:
-        raise ValueError(f"config {key} {msg}")
-
-    if cfg.sim.frame_skip < 1:
-        fail("sim__frame_skip", f"must be >= 1, got {cfg.sim.frame_skip}")
-    if cfg.sim.timestep is not None and cfg.sim.timestep <= 0:
-        fail("sim__timestep", f"must be positive, got {cfg.sim.timestep}")
-    if cfg.observation.history_length < 0:
-        fail("observation__history_length", f"must be >= 0, got {cfg.observation.history_length}")
-    if any(d < 1 for d in cfg.observation.lookahead_steps):
-        fail(
-            "observation__lookahead_steps",
-            f"must be positive, got {cfg.observation.lookahead_steps}",
-        )
-    if cfg.observation.mode not in ("teacher", "student", "dict"):
-        fail(
-            "observation__mode",
-            f"must be 'teacher', 'student' or 'dict', got {cfg.observation.mode!r}",
-        )
-    if cfg.reference.init_phase not in ("random", "zero"):
-        fail(
-            "reference__init_phase", f"must be 'random' or 'zero', got {cfg.reference.init_phase!r}"
-        )
-    if cfg.termination.episode_length_s <= 0:
-        fail("termination__episode_length_s", "must be positive")
-    for f in dataclasses.fields(RandomizationConfig):
-        value = getattr(cfg.randomization, f.name)
-        if f.name.endswith(("_range", "_interval_s")) and value is not None and value[0] > value[1]:
-            fail(f"randomization__{f.name}", f"must be (low, high) with low <= high, got {value}")
-    for f in dataclasses.fields(RewardConfig):
-        if f.name.endswith("_scale") and getattr(cfg.reward, f.name) < 0:
-            fail(
-                f"reward__{f.name}",
-                f"must be >= 0 (a kernel exp(-k e)), got {getattr(cfg.reward, f.name)}",
-            )
-    for name in ("soft_joint_pos_limit", "soft_joint_vel_limit", "soft_torque_limit"):
-        v = getattr(cfg.reward, name)
-        if not 0 < v <= 1:
-            fail(f"reward__{name}", f"must be in (0, 1], got {v}")

@@ -33,6 +33,7 @@ from mimic_envs.envs.body_kinematics import EE_ROWS, leg_points, quat_to_matrix
 from mimic_envs.envs.config import MimicEnvConfig
 from mimic_envs.envs.control import ActionMapper
 from mimic_envs.envs.device_arrays import DeviceArrays, arrays_for
+from mimic_envs.envs.endings import CODES, TERMINATES, TRUNCATES
 from mimic_envs.envs.fused_step import FlatState, FusedPool, FusedRewards, as_slice
 from mimic_envs.envs.observations import (
     GOAL_STEP,
@@ -44,10 +45,6 @@ from mimic_envs.envs.observations import (
 from mimic_envs.envs.physics import compile_with_sensors, fall_body_names, make_backend
 from mimic_envs.envs.reference_track import ReferenceTrack, warn_joint_range
 from mimic_envs.references import Reference
-
-REASONS: tuple[str | None, ...] = (None, "fell", "pose_deviation", "diverged", "reference_end",
-                                   "timeout")  # fmt: skip
-"""``info["termination_reason"]`` values by code; codes 1-3 terminate, 4-5 truncate."""
 
 RESET_BLOCK = 16
 """Robots whose first observation after a reset is computed in one fused block (numpy). A few
@@ -501,13 +498,14 @@ class MimicCore:
         checked = self.steps > self.config.termination.grace_steps
         reason = np.zeros(self.num_envs, dtype=np.int8)
         tr = self.track
-        reason[self.steps >= self._max_steps] = 5
+        # the lowest priority first: a later ending overwrites an earlier one
+        reason[self.steps >= self._max_steps] = CODES["timeout"]
         if not tr.cyclic:
-            reason[self.index >= tr.num_steps] = 4
+            reason[self.index >= tr.num_steps] = CODES["reference_end"]
         pose = (errors["E_RP"] > self._max_rp) | (errors["E_RR"] > self._max_rr)
-        reason[checked & pose] = 2
-        reason[checked & fell] = 1
-        reason[diverged] = 3
+        reason[checked & pose] = CODES["pose_deviation"]
+        reason[checked & fell] = CODES["fell"]
+        reason[diverged] = CODES["diverged"]
         self.last_action[:] = a
         self.prev_leg_vel[:] = leg_vel
         info = {
@@ -519,8 +517,7 @@ class MimicCore:
             "phase": tr.phase[self.index],
             "cycle": self.cycle.copy(),
         }
-        terminated = (reason >= 1) & (reason <= 3)
-        truncated = reason >= 4
+        terminated, truncated = TERMINATES[reason], TRUNCATES[reason]
         return self.assembler(pool), np.asarray(reward, dtype=float), terminated, truncated, info
 
     def close(self) -> None:

@@ -23,27 +23,30 @@ over one preallocated (N, F) array that holds every field of the state side by s
   into the flat array, minus the base-frame fields some channels subtract), then one gather
   of every ``field`` and ``body`` channel in pool order.
 
-Nothing here restates a formula: fields, context constants, weights and the pool order all
-come from the tables, and ``tests/envs/test_fused_step.py`` checks the results against the
-term and channel functions (to 1e-12) for both robots and every observation mode. The fused
-path is numpy only (it writes in place, ``out=``); for arrays of any other module the core
-evaluates the tables term by term (:func:`mimic_envs.envs.rewards.evaluate`,
+What is compiled and what is restated: the rewards and the pool restate no formula (fields,
+context constants, weights and the pool order all come from the tables), but they evaluate a
+term's declared shape instead of its function; :meth:`FlatState.fill` is a second
+implementation of ``MimicCore.state`` (the same fields, computed with bulk in-place calls).
+Both are compared with what they stand for when they are built, on a random state, and a
+disagreement raises ``ValueError`` naming the term or field (:mod:`.fused_checks`: once per
+process per robot and layout); ``tests/envs/test_fused_step.py`` checks the results against
+the term and channel functions (to 1e-12) for both robots and every observation mode. The
+fused path is numpy only (it writes in place, ``out=``); for arrays of any other module the
+core evaluates the tables term by term (:func:`mimic_envs.envs.rewards.evaluate`,
 :func:`mimic_envs.envs.observations.compute_pool`).
 """
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 from typing import Any
 
 import numpy as np
 
-from mimic_envs.envs import rewards
-from mimic_envs.envs.batch_state import BatchState
-from mimic_envs.envs.body_kinematics import _Q2M, EE_ROWS
+from mimic_envs.envs import fused_checks, rewards
+from mimic_envs.envs.batch_state import BatchState, field_shapes
+from mimic_envs.envs.body_kinematics import _Q2M, EE_ROWS, LegPointMap
 from mimic_envs.envs.observations import CHANNELS, POOL, Layouts
-from mimic_envs.robots import LEGS, RobotSpec
 
 _FROM_BACKEND = ("contacts", "fell", "actuator_force")  # BatchState fields read as they are
 _ZERO, _MINUS_ONE = "zero", "minus_one"  # the constant columns
@@ -57,84 +60,16 @@ def as_slice(index: np.ndarray) -> slice | np.ndarray:
     return index
 
 
-class LegPointMap:
-    """:func:`~mimic_envs.envs.body_kinematics.leg_points` as one linear map of per-leg
-    trigonometric features, flattened: (N, 12) joint angles -> (N, 36) points.
-
-    Every coordinate of the thigh, calf and end-effector points is a hip offset plus link
-    lengths times products of sines and cosines of the hip angle h, the thigh angle t and the
-    knee angle theta = t + calf. One matrix product gives the angles (with cosines as sines
-    shifted by pi/2, and a constant pi/2 whose sine is 1), one ``sin`` their sines, and every
-    feature is a product of two of them: ``(cos h, sin h, sin t, cos theta, sin theta) x 1``
-    and ``(cos t, sin theta, cos theta) x (sin h, cos h)``. The points are then
-    ``features @ C + offset``, with C built here from the spec (the tests compare the map with
-    ``leg_points``).
-    """
-
-    def __init__(self, spec: RobotSpec) -> None:
-        legs, nj = len(LEGS), spec.num_joints
-        d, fx = spec.thigh_offsets_y, spec.foot_offset_x
-        l1, l2 = spec.thigh_length, spec.calf_length
-        # angle columns: for each leg h, t, theta as cosines, then as sines; last: the constant
-        names = [(g, j, f) for f in ("cos", "sin") for g in range(legs) for j in ("h", "t", "th")]
-        col = {key: k for k, key in enumerate(names)}
-        one = len(names)
-        angle_map = np.zeros((nj, one + 1))
-        phase = np.zeros(one + 1)
-        for (g, j, f), k in col.items():
-            for joint in {"h": (0,), "t": (1,), "th": (1, 2)}[j]:
-                angle_map[3 * g + joint, k] = 1.0
-            phase[k] = np.pi / 2 if f == "cos" else 0.0
-        phase[one] = np.pi / 2  # sin(pi / 2) = 1: the linear features' second factor
-        self._angle_map, self._phase = angle_map, phase
-        # features: (u, w) column pairs; C maps them to (3 points x legs x xyz)
-        pairs, coef = [], []
-
-        def feature(u: tuple[str, str], w: tuple[str, str] | None, terms: list[tuple]) -> None:
-            for g in range(legs):
-                pairs.append((col[g, u[1], u[0]], one if w is None else col[g, w[1], w[0]]))
-                c = np.zeros((3, legs, 3))
-                for point, axis, value in terms:
-                    c[point, g, axis] = value(g)
-                coef.append(c.ravel())
-
-        dy = lambda g: d[g]  # noqa: E731
-        knee, ee = (1, 2), (2,)
-        feature(("cos", "h"), None, [(p, 1, dy) for p in range(3)])  # y += d ch
-        feature(("sin", "h"), None, [(p, 2, dy) for p in range(3)])  # z += d sh
-        feature(("sin", "t"), None, [(p, 0, lambda g: -l1) for p in knee])  # x -= l1 st
-        feature(("cos", "th"), None, [(p, 0, lambda g: fx) for p in ee])  # x += fx cth
-        feature(("sin", "th"), None, [(p, 0, lambda g: -l2) for p in ee])  # x -= l2 sth
-        feature(("cos", "t"), ("sin", "h"), [(p, 1, lambda g: l1) for p in knee])
-        feature(("cos", "t"), ("cos", "h"), [(p, 2, lambda g: -l1) for p in knee])
-        feature(("sin", "th"), ("sin", "h"), [(p, 1, lambda g: fx) for p in ee])
-        feature(("cos", "th"), ("sin", "h"), [(p, 1, lambda g: l2) for p in ee])
-        feature(("sin", "th"), ("cos", "h"), [(p, 2, lambda g: -fx) for p in ee])
-        feature(("cos", "th"), ("cos", "h"), [(p, 2, lambda g: -l2) for p in ee])
-        self._u = np.array([u for u, _ in pairs], dtype=np.intp)
-        self._w = np.array([w for _, w in pairs], dtype=np.intp)
-        self._uw = np.concatenate([self._u, self._w])
-        self._coef = np.array(coef)
-        self._offset = np.tile(spec.hip_offsets, (3, 1)).ravel()
-
-    def __call__(self, joint_pos: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-        """Flattened points (N, 36): thighs, calves, end effectors, each FL FR RL RR x xyz."""
-        sines = joint_pos @ self._angle_map
-        sines += self._phase
-        np.sin(sines, out=sines)
-        pairs = sines.take(self._uw, axis=1)  # each feature's two factors, side by side
-        m = len(self._u)
-        features = pairs[:, :m] * pairs[:, m:]
-        return np.add(features @ self._coef, self._offset, out=out)
-
-
 class FlatState:
     """Every :class:`BatchState` field of N robots in one preallocated (N, F) array.
 
     :meth:`fill` computes what ``MimicCore.state`` computes, with a few bulk calls that write
     into the array; the :class:`BatchState` it returns holds views of it. :meth:`columns`
     gives the columns of a field, so that the fused evaluations below gather any set of fields
-    in one call.
+    in one call. Every field has a place: a part of the ``qpos`` / ``qvel`` / ``reference``
+    regions (:meth:`_field_views`), a region of its own (``own`` in ``__init__``) or the
+    sensors; a field with none, or one that :meth:`fill` computes differently from
+    ``MimicCore.state``, raises ``ValueError`` naming it when the state is built.
 
     Args:
         core: the env core (its backend, reference track and per-robot episode arrays).
@@ -148,10 +83,10 @@ class FlatState:
         self._core = core
         self.picks = rows is not None
         n = core.num_envs if rows is None else rows
-        self._shapes: dict[str, tuple[int, ...]] = {}
-        for f in dataclasses.fields(BatchState):
-            if f.name not in ("xp", *_FROM_BACKEND):
-                self._shapes[f.name] = tuple(np.shape(getattr(probe, f.name))[1:])
+        self.field_shapes = field_shapes(probe)
+        """Every :class:`BatchState` field's shape without the N axis."""
+        self._shapes = {f: shape for f, shape in self.field_shapes.items()
+                        if f not in _FROM_BACKEND}  # fmt: skip
         self._shapes[_ZERO] = self._shapes[_MINUS_ONE] = (1,)
         # the reference rows (now, goal, lookahead) and their moves as whole blocks
         self._k = k = len(core._rows_ahead)
@@ -162,6 +97,12 @@ class FlatState:
                    "reference": k * self._row_width}  # fmt: skip
         own = ("root_rot", "root_ang_vel", "link_pos_body", "ee_rel", "action", "last_action",
                "prev_leg_vel", "dr_params", _ZERO, _MINUS_ONE)  # fmt: skip
+        for name in own:
+            if name not in self._shapes:
+                raise ValueError(
+                    f"FlatState's own region {name!r} is no BatchState field: remove it from "
+                    "`own` in FlatState.__init__ (mimic_envs/envs/fused_step.py)"
+                )
         widths = {**regions, **{f: int(np.prod(self._shapes[f])) for f in own}}
         # the observation channels rotated into the base frame (FusedPool writes them here)
         widths[_POOL_BODY] = 3 * sum(
@@ -177,6 +118,8 @@ class FlatState:
             for name, a, wd in zip(widths, starts[:-1], widths.values(), strict=True)
         }
         self.width = starts[-1]
+        self.layout_key = (self.width, tuple(self.field_shapes.items()))
+        """What the column layout depends on (a key of the construction checks' cache)."""
         self.flat = np.zeros((n, self.width))
         self.flat[:, self._at[_MINUS_ONE][0]] = -1.0
         self._views = self._field_views(self.flat)
@@ -221,6 +164,8 @@ class FlatState:
         ]
         self._recomputed = [k for k in cached
                             if not np.shares_memory(getattr(self._state, k), flat)]  # fmt: skip
+        if not self.picks:
+            fused_checks.check_fill(core, self)
 
     def region_columns(self, name: str) -> slice:
         """The columns of region ``name`` (a field, or ``"pool_body"``) of :attr:`flat`."""
@@ -262,8 +207,31 @@ class FlatState:
         }  # fmt: skip
         for name, shape in self._shapes.items():
             if name not in views:
+                if name not in self._at:
+                    raise ValueError(
+                        f"BatchState.{name} has no columns in FlatState: add it to `own` in "
+                        "FlatState.__init__ and write it in FlatState.fill "
+                        "(mimic_envs/envs/fused_step.py), or view it in FlatState._field_views "
+                        "if it is part of qpos, qvel or a reference row"
+                    )
                 views[name] = self._region(x, name).reshape(n, *shape)
+        extra = sorted(views.keys() - self.field_shapes.keys() - {_ZERO, _MINUS_ONE})
+        if extra:
+            raise ValueError(
+                f"FlatState._field_views views {extra[0]!r}, which is no BatchState field: "
+                "remove it there (mimic_envs/envs/fused_step.py)"
+            )
         return views
+
+    def array_of(self, s: BatchState) -> np.ndarray:
+        """A new (N, F) array of ``s``'s fields in this layout (for checks: :attr:`flat` is
+        left as it is)."""
+        x = np.zeros((s.num_envs, self.width))
+        x[:, self._at[_MINUS_ONE][0]] = -1.0
+        for name, view in self._field_views(x).items():
+            if name not in (_ZERO, _MINUS_ONE):
+                view[...] = getattr(s, name)
+        return x
 
     def columns(self, name: str) -> np.ndarray:
         """The flat-array columns of field ``name``, in the field's own C order: a field, a
@@ -393,17 +361,29 @@ class FusedRewards:
         self._kernel_weight = self._weight[kernel]
         index = {t.name: k for k, t in enumerate(terms)}
         tracking = rewards.TRACKING
+        for e in tracking:
+            for label, term in (("sqrt_of", e.sqrt_of), ("mean_abs_of", e.mean_abs_of)):
+                if term is not None and term not in index:
+                    raise ValueError(
+                        f"{e.name}: {label}={term!r} names no reward term; name one of "
+                        "rewards.TERMS or drop it (mimic_envs/envs/rewards.py)"
+                    )
         self._sqrt = [e.name for e in tracking if e.sqrt_of]
-        self._sqrt_cols = as_slice(np.array([index[e.sqrt_of] for e in tracking if e.sqrt_of]))
-        # mean |a - b| over a SumSq term's columns: |d| @ (1 / width at those columns)
+        sqrt_cols = np.array([index[e.sqrt_of] for e in tracking if e.sqrt_of], dtype=np.intp)
+        self._sqrt_cols = as_slice(sqrt_cols)
+        # mean |a - b| over a SumSq term's columns: |d| @ (1 / width at those columns); a term
+        # without that shape leaves the error to its function
         starts = np.cumsum([0, *map(len, a_cols)]).tolist()
         segment = {k: (starts[j], starts[j + 1]) for j, (k, _) in enumerate(sq)}
-        mean_abs = [(e.name, segment[index[e.mean_abs_of]]) for e in tracking if e.mean_abs_of]
+        mean_abs = [(e.name, segment[index[e.mean_abs_of]]) for e in tracking
+                    if e.mean_abs_of and index[e.mean_abs_of] in segment]  # fmt: skip
         self._mean_abs = [name for name, _ in mean_abs]
         self._mean_map = np.zeros((len(self._a), len(mean_abs)))
         for j, (_, (lo, hi)) in enumerate(mean_abs):
             self._mean_map[lo:hi, j] = 1.0 / (hi - lo)
-        self._error_fns = [(e.name, e.fn) for e in tracking if not (e.sqrt_of or e.mean_abs_of)]
+        fused = {*self._sqrt, *self._mean_abs}
+        self._error_fns = [(e.name, e.fn) for e in tracking if e.name not in fused]
+        fused_checks.check_shapes(self, flat, ctx)
 
     def raw(self, s: BatchState, flat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(N, T) unweighted values of every term (e or c), in :data:`rewards.TERMS` order, and
@@ -436,13 +416,17 @@ class FusedRewards:
         e *= self._kernel_weight
         values[:, kern] = e
         reward = np.cumsum(values, axis=1)[:, -1]  # in TERMS order: sum(terms) is the reward
+        return reward, values, self.errors(s, raw, means)
+
+    def errors(self, s: BatchState, raw: np.ndarray, means: np.ndarray) -> dict[str, Any]:
+        """The tracking errors {E_*: (N,)} from the outputs of :meth:`raw`."""
         errors = dict(zip(self._sqrt, np.sqrt(raw[:, self._sqrt_cols]).T, strict=True))
         errors.update(zip(self._mean_abs, means.T, strict=True))
         if self._error_fns:
             named = dict(zip(rewards.TERM_NAMES, raw.T, strict=True))
             for name, fn in self._error_fns:
                 errors[name] = fn(s, named)
-        return reward, values, {e: errors[e] for e in rewards.TRACKING_ERRORS}
+        return {e: errors[e] for e in rewards.TRACKING_ERRORS}
 
 
 def _joined(parts: list[np.ndarray], dtype: Any = np.intp) -> np.ndarray:

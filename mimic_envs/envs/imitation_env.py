@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+import textwrap
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -18,11 +20,13 @@ from mimic_envs.envs.config import (
     MimicEnvConfig,
     ObservationConfig,
     RewardConfig,
+    TerminationConfig,
     check_keys,
     check_value,
     make_config,
 )
-from mimic_envs.envs.core import REASONS, MimicCore
+from mimic_envs.envs.core import MimicCore
+from mimic_envs.envs.endings import ENDINGS, REASONS
 from mimic_envs.references import Reference
 
 
@@ -76,7 +80,8 @@ class MimicEnv(gym.Env):
     ``env.unwrapped.obs_layout`` maps every channel to its slice. Frames: "body" is the base
     frame, "ref" the reference base frame; quaternions (w, x, y, z). The goal block describes
     the reference one control step ahead (the target the next action is rewarded against);
-    the lookahead rows are +1, +5, +10 steps ahead. Values are raw physical quantities.
+    the lookahead rows are {lookahead} steps ahead (``observation__lookahead_steps``). Values
+    are raw physical quantities.
 
     {observation_table}
 
@@ -87,8 +92,8 @@ class MimicEnv(gym.Env):
     ## Rewards
     ``r = sum_m w_m exp(-k_m e_m) + sum_n w_n c_n``. Every weighted term is in
     ``info["reward_terms"]`` and they sum to the reward exactly. Defaults follow MimicKit's
-    DeepMimic env (see :class:`~mimic_envs.envs.config.RewardConfig`); each is the config
-    field ``reward__<term>_weight`` / ``reward__<term>_scale``.
+    DeepMimic env (see :class:`~mimic_envs.envs.config.RewardConfig`); the table's config
+    keys set each term's weight and scale (they do not always follow the term's name).
 
     {reward_table}
 
@@ -107,14 +112,7 @@ class MimicEnv(gym.Env):
     ## Episode End
     ``info["termination_reason"]`` is one of:
 
-    - ``"fell"`` (terminated): a base or thigh geom (hips with ``termination__hip_contact``)
-      touches the ground;
-    - ``"pose_deviation"`` (terminated): base position error > 0.5 m or orientation error >
-      1.0 rad (``termination__max_root_pos_error`` / ``max_root_rot_error``);
-    - ``"diverged"`` (terminated, ``info["diverged"]`` True, reward 0, tracking errors NaN):
-      NaN or huge velocities or a MuJoCo bad-state warning; the next ``reset()`` is clean;
-    - ``"reference_end"`` (truncated): a non-cyclic reference reached its last frame;
-    - ``"timeout"`` (truncated): ``termination__episode_length_s`` (20 s) elapsed;
+    {endings}
     - ``None``: the episode goes on.
 
     Falls and pose deviations are not checked on the first step after a reset.
@@ -386,7 +384,20 @@ def _doc_sizes() -> dict[str, str]:
                                                                    oc.history_length)),
         "{reward_table}": _indent(rewards.markdown_table(
             rewards.RewardParams.from_config(RewardConfig()))),
+        "{lookahead}": ", ".join(f"+{k}" for k in oc.lookahead_steps),
+        "{endings}": _indent(_endings_list()),
     }  # fmt: skip
+
+
+def _endings_list() -> str:
+    """The docstring's list of episode endings, from :data:`~.endings.ENDINGS`."""
+    defaults = dataclasses.asdict(TerminationConfig())
+    items = (
+        f'- ``"{e.name}"`` ({"truncated" if e.truncates else "terminated"}'
+        f"{', a failure' if e.failure else ''}): {e.meaning.format(**defaults)};"
+        for e in ENDINGS
+    )
+    return "\n".join(textwrap.fill(item, 92, subsequent_indent="  ") for item in items)
 
 
 def _fill_doc(doc: str) -> str:

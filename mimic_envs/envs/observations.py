@@ -170,8 +170,9 @@ STUDENT: tuple[str, ...] = (*STUDENT_PROPRIO, "goal/ref_projected_gravity", *_GO
 """Channels of the student observation, in order, before the history."""
 HISTORY = "history"
 HISTORY_DOC = ("-", "student proprio of the previous H control steps, oldest first (H x P)")
-POOL: tuple[str, ...] = TEACHER + ("proprio/projected_gravity", "goal/ref_projected_gravity")
-"""Every channel, computed once per step (teacher channels first)."""
+POOL: tuple[str, ...] = tuple(dict.fromkeys((*TEACHER, *STUDENT, *PRIVILEGED)))
+"""Every channel an observation uses, computed once per step: the teacher's, then those of the
+student (and the privileged block) that the teacher lacks, in their order."""
 
 CHANNEL_DOCS: dict[str, tuple[str, str]] = {
     **{n: (c.unit, c.meaning) for n, c in CHANNELS.items()},

@@ -5,17 +5,21 @@
 Each term is one small function ``_reward_<name>`` (an imitation error e_m >= 0, turned into
 ``w exp(-k e)``) or ``_cost_<name>`` (a penalty c_n >= 0 with a negative weight w_n), in the
 style of MuJoCo Playground, over arrays of shape (N, ...): N robots at once. :data:`TERMS`
-lists them with their weight and scale (the config fields ``reward__<name>_weight`` /
-``_scale``), unit and where the definition comes from; ``info["reward_terms"]``, the env
-docstring's table and ``max_imitation_reward`` all come from it. The tracking errors of the
-paper (:data:`TRACKING`) are declared the same way.
+lists them with the :class:`~mimic_envs.envs.config.RewardConfig` fields of their weight and
+scale (``Term.weight_field`` / ``scale_field``, set as ``reward__<field>``; the names mostly
+follow the term's, not always: ``cost_joint_vel`` is ``joint_vel_cost_weight``), unit and
+where the definition comes from; ``info["reward_terms"]``, the env docstring's table (with a
+column of the config fields) and ``max_imitation_reward`` all come from it. The tracking
+errors of the paper (:data:`TRACKING`) are declared the same way.
 
 Functions take their array module from the state (``s.xp``, looked up once per step), never
 ``np.``; quantities several terms read (the joint errors) are computed once per step by the
 state (:class:`BatchState`). A term may also declare its ``shape`` (:class:`SumSq`,
 :class:`HingeSum`): the fields it reads, so that :mod:`.fused_step` evaluates all terms of
-one shape in a few calls; the function stays the definition, and the tests check that both
-agree.
+one shape in a few calls, and the numpy envs then evaluate the shape, not the function. The
+two must agree: building the fused evaluation compares them on a random state and raises
+``ValueError`` naming the term when they differ (edit a shaped term's function, and update its
+shape or drop it). The same holds for a tracking error's ``sqrt_of`` / ``mean_abs_of``.
 """
 
 from __future__ import annotations
@@ -140,8 +144,8 @@ def _cost_torque_limit(s: BatchState, c: RewardContext) -> Any:
 class SumSq:
     """The shape of a term ``sum (a - b)^2 / divisor`` over :class:`BatchState` fields.
 
-    The fused evaluation (:mod:`.fused_step`) computes every term of this shape at once;
-    ``tests/envs/test_fused_step.py`` checks that it equals the term's function.
+    The fused evaluation (:mod:`.fused_step`) computes every term of this shape at once, and
+    checks at construction that it equals the term's function.
     """
 
     a: str
@@ -174,13 +178,31 @@ class Term:
     source: str
     """Where the term and its default weight come from."""
     weight_field: str
+    """:class:`RewardConfig` field of the weight (config key ``reward__<weight_field>``)."""
     scale_field: str | None = None
+    """:class:`RewardConfig` field of the kernel scale k: set for an imitation term (kind
+    "reward"), ``None`` for a cost."""
     shape: SumSq | HingeSum | None = None
     """What ``fn`` computes, for the fused evaluation (``None``: it calls ``fn``)."""
 
+    def __post_init__(self) -> None:
+        if not self.name.startswith(f"{self.kind}_"):
+            has = "has a scale_field" if self.scale_field else "has no scale_field"
+            raise ValueError(
+                f"reward term {self.name!r} {has}, so it is a {self.kind}: name it "
+                f"'{self.kind}_...' (or {'drop' if self.scale_field else 'give it'} the scale)"
+            )
+
     @property
     def kind(self) -> str:
+        """``"reward"`` (an imitation kernel, it has a scale) or ``"cost"``."""
         return "reward" if self.scale_field else "cost"
+
+    @property
+    def config_keys(self) -> tuple[str, ...]:
+        """The ``reward__<field>`` config keys of its weight (and scale)."""
+        fields = (self.weight_field, self.scale_field) if self.scale_field else (self.weight_field,)
+        return tuple(f"reward__{f}" for f in fields)
 
     @property
     def formula(self) -> str:
@@ -223,7 +245,21 @@ IMITATION_KEYS: tuple[str, ...] = tuple(t.name for t in TERMS if t.kind == "rewa
 """The ``reward_*`` keys of ``info["reward_terms"]``."""
 COST_KEYS: tuple[str, ...] = tuple(t.name for t in TERMS if t.kind == "cost")
 IMITATION_TERMS: tuple[str, ...] = tuple(n.removeprefix("reward_") for n in IMITATION_KEYS)
-"""Imitation term names without the prefix (config fields ``reward__<name>_weight``)."""
+"""Imitation term names without the prefix (``Term.config_keys`` names their config fields)."""
+
+
+def term_config_key(name: str) -> str | None:
+    """The config key that a term-based name means, or None: a term's name (its weight), or
+    a term's name with ``_weight`` / ``_scale`` (``cost_joint_vel_weight`` ->
+    ``reward__joint_vel_cost_weight``, ``reward_joint_pos_scale`` -> ``reward__joint_pos_scale``).
+    """
+    for t in TERMS:
+        keys = t.config_keys
+        if name in (t.name, f"{t.name}_weight"):
+            return keys[0]
+        if len(keys) == 2 and name == f"{t.name}_scale":
+            return keys[1]
+    return None
 
 
 # ------------------------------------------------------------------------ tracking errors
@@ -264,7 +300,8 @@ class TrackingError:
     sqrt_of: str | None = None
     """The term whose raw value ``fn`` takes the square root of (for the fused evaluation)."""
     mean_abs_of: str | None = None
-    """The :class:`SumSq` term whose ``a - b`` ``fn`` takes the mean absolute value of."""
+    """The :class:`SumSq` term whose ``a - b`` ``fn`` takes the mean absolute value of (a
+    term of another shape, or none: the fused evaluation calls ``fn``)."""
 
 
 TRACKING: tuple[TrackingError, ...] = (
@@ -340,14 +377,16 @@ def evaluate(
 
 
 def markdown_table(params: RewardParams) -> str:
-    """The terms as a markdown table (term, e or c, unit, weight, scale, source)."""
+    """The terms as a markdown table (term, e or c, unit, weight, scale, their config keys,
+    source)."""
     rows = [
-        "| term | e (imitation) or c (cost) | unit | w | k | source |",
-        "|---|---|---|---|---|---|",
+        "| term | e (imitation) or c (cost) | unit | w | k | config keys (w, k) | source |",
+        "|---|---|---|---|---|---|---|",
     ]
     for t in TERMS:
         k = f"{params.scales[t.name]:g}" if t.kind == "reward" else ""
         formula = t.formula.rstrip(".").replace("|", "\\|")
+        keys = ", ".join(f"``{key}``" for key in t.config_keys)
         rows.append(f"| {t.name} | {formula} | {t.unit} | {params.weights[t.name]:g} | {k} | "
-                    f"{t.source} |")  # fmt: skip
+                    f"{keys} | {t.source} |")  # fmt: skip
     return "\n".join(rows)

@@ -19,7 +19,8 @@ from gymnasium.vector.utils import batch_space
 
 from mimic_envs.envs import rewards
 from mimic_envs.envs.config import MimicEnvConfig
-from mimic_envs.envs.core import REASONS, MimicCore
+from mimic_envs.envs.core import MimicCore
+from mimic_envs.envs.endings import REASONS
 from mimic_envs.envs.imitation_env import MimicEnv, build_core
 from mimic_envs.references import Reference
 

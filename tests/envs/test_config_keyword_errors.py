@@ -107,3 +107,44 @@ def test_cli_env_arg_gives_the_same_one_line_error(capsys):
     assert err[0].startswith(
         f"error: unexpected keyword argument 'obs_mod' for {ENV_ID}; did you mean 'obs_mode'?"
     )
+
+
+@pytest.mark.parametrize("how", ["make", "make_vec"])
+@pytest.mark.parametrize(
+    ("kwargs", "passed", "suggestion"),
+    [
+        # the cost's weight is joint_vel_cost_weight; joint_vel_weight is the kernel's
+        ({"reward__cost_joint_vel_weight": 0.0}, "reward__cost_joint_vel_weight",
+         "reward__joint_vel_cost_weight"),
+        ({"cost_joint_vel_weight": 0.0}, "cost_joint_vel_weight", "reward__joint_vel_cost_weight"),
+        ({"reward": {"cost_joint_vel": 0.0}}, "reward__cost_joint_vel",
+         "reward__joint_vel_cost_weight"),
+        ({"reward__reward_joint_pos_scale": 1.0}, "reward__reward_joint_pos_scale",
+         "reward__joint_pos_scale"),
+        ({"reward__cost_action_rate_weight": 0.0}, "reward__cost_action_rate_weight",
+         "reward__action_rate_weight"),
+    ],
+)  # fmt: skip
+def test_a_reward_term_name_suggests_the_terms_own_config_key(how, kwargs, passed, suggestion):
+    with pytest.raises(UnknownConfigKeyError) as exc:
+        _make(how, **kwargs)
+    msg = str(exc.value)
+    assert f"unexpected keyword argument {passed!r} for {ENV_ID}; did you mean {suggestion!r}?" in (
+        msg
+    )
+    assert "rewards.markdown_table" in msg and "\n" not in msg
+
+
+def test_the_reward_table_names_every_terms_config_keys():
+    from mimic_envs.envs import rewards
+
+    table = rewards.markdown_table(rewards.RewardParams.from_config(make_config().reward))
+    header, _, *rows = table.splitlines()
+    assert "config keys (w, k)" in header
+    keys = set(valid_keys("reward"))
+    for t, row in zip(rewards.TERMS, rows, strict=True):
+        assert row.startswith(f"| {t.name} |")
+        expected = [f"reward__{f}" for f in (t.weight_field, t.scale_field) if f]
+        assert all(f"``{k}``" in row for k in expected) and set(expected) <= keys
+    cost_row = next(r for r in rows if r.startswith("| cost_joint_vel |"))
+    assert "``reward__joint_vel_cost_weight``" in cost_row

@@ -11,9 +11,8 @@ import pytest
 import mimic_envs  # noqa: F401
 from mimic_envs import robots
 from mimic_envs.envs import rewards
-from mimic_envs.envs.batch_state import BatchState
-from mimic_envs.envs.body_kinematics import leg_points
-from mimic_envs.envs.fused_step import LegPointMap
+from mimic_envs.envs.batch_state import BatchState, field_shapes, random_state
+from mimic_envs.envs.body_kinematics import LegPointMap, leg_points
 from mimic_envs.envs.observations import compute_pool
 
 IDS = ("MimicGo2-Trot-v0", "MimicGo2W-FrontFlip-v0")
@@ -27,19 +26,7 @@ def _vec(env_id: str, n: int, **kwargs):
 def _random_state(core, rng: np.random.Generator) -> BatchState:
     """A batch state of the core's N robots with every field random."""
     probe = core.state(slice(None), core.last_action)
-    fields = {}
-    for f in dataclasses.fields(BatchState):
-        if f.name == "xp":
-            continue
-        x = np.asarray(getattr(probe, f.name))
-        if x.dtype == bool:
-            fields[f.name] = rng.random(x.shape) < 0.5
-        else:
-            fields[f.name] = rng.normal(size=x.shape) * rng.choice([0.01, 1.0, 30.0])
-    q = fields["root_quat"]
-    fields["root_quat"] = q / np.linalg.norm(q, axis=1, keepdims=True)
-    fields["contacts"] = (fields["contacts"] > 0).astype(float)
-    return BatchState(**fields, xp=np)
+    return random_state(field_shapes(probe), core.num_envs, rng)
 
 
 @pytest.mark.parametrize("env_id", IDS)
