@@ -2,7 +2,9 @@
 
 Scores are on each test's own scale (``joint_limits`` scores 0 when no joint leaves its
 range, ``base_height`` +1 on a pass), so a bare ``+0.000`` beside a pass reads like a zero
-mark; each score is printed with what a pass scores.
+mark; each score is printed with what a pass scores. The checks beyond the paper that the
+configuration reports but does not gate on are printed when they fail or warn, as ``[info]``
+lines naming the configuration that gates them.
 """
 
 from __future__ import annotations
@@ -47,4 +49,27 @@ def format_unit_tests(report: Any) -> str:
         score = f"score {float(t.get('value', 0.0)):+g}" + (f"; {scale}" if scale else "")
         mark = "skip" if skipped(t) else "pass" if t.get("passed") else "FAIL"
         lines.append(f"  [{mark}] {name}: {t.get('message', '')} ({score})")
+    lines += failing_figures(report)
     return "\n".join(lines)
+
+
+def failing_figures(report: dict[str, Any]) -> list[str]:
+    """``[info]`` lines for the reported checks this configuration does not gate on (slip,
+    joint speed, dynamics) that fail or pass with a warning: a PASSED verdict must not hide
+    them."""
+    failing = {
+        k: t
+        for k, t in (report.get("figures") or {}).items()
+        if not t.get("passed") or (t.get("details") or {}).get("warning")
+    }
+    if not failing:
+        return []
+    from reference_gen.validation.settings import CONFIGS
+
+    config = report.get("config")
+    lines = []
+    for name, t in failing.items():
+        gate = next((c for c, tests in CONFIGS.items() if name in tests), None)
+        where = f"; --config {gate} gates it" if gate else ""
+        lines.append(f"  [info] {name}: {t.get('message', '')} (not gating under {config}{where})")
+    return lines

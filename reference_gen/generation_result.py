@@ -13,12 +13,16 @@ registry's :func:`mimic_envs.references.find`).
 from __future__ import annotations
 
 import datetime as _dt
+import json
+import os
+import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from mimic_envs.ground.files import write_json_atomic
+from mimic_envs.ground.files import FILE_MODE, json_default, write_json_atomic
 from mimic_envs.references import ReferenceExistsError, env_id, find, save, user_reference_dir
+from mimic_envs.references.registry import RESERVED_SKILLS
 from mimic_envs.robots import RobotSpec
 from reference_gen.generation_request import GenerationRequest
 
@@ -307,6 +311,36 @@ def free_skill_name(robot: str, base: str, overwrite: bool) -> str:
     return f"{base}{k}"
 
 
+def taken_name_error(robot: str, skill: str, flag: str) -> ReferenceExistsError | None:
+    """The error to raise before saving ``robot``/``skill`` without ``flag`` (the caller's
+    overwrite switch), or ``None`` when the name is free.
+
+    A user reference would be replaced; a built-in one cannot be: a user reference of its
+    name shadows it, which the message says.
+
+    Raises:
+        ValueError: the name is not CamelCase, or reserved.
+    """
+    if skill in RESERVED_SKILLS:
+        raise ValueError(
+            f"skill name {skill!r} is reserved (Mimic<Robot>-{skill}-v0 loads any file given as "
+            "reference=PATH); choose another name"
+        )
+    mine = find(robot, skill, source="user")  # raises ValueError for a non-CamelCase name
+    if mine is not None:
+        return ReferenceExistsError(
+            f"reference {robot}/{skill} already exists at {mine}; pass {flag} to replace it, "
+            "or choose another name"
+        )
+    if find(robot, skill, source="builtin") is not None:
+        return ReferenceExistsError(
+            f"{robot}/{skill} is a built-in reference; pass {flag} to save yours under that "
+            f"name and shadow it (the built-in stays installed: `mimic remove {skill} --robot "
+            f"{robot}` brings it back), or choose another name"
+        )
+    return None
+
+
 def now_iso() -> str:
     """The current UTC time, ISO 8601 to the second (transcript time stamps)."""
     return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
@@ -357,7 +391,53 @@ def write_transcript(result: GenerationResult) -> None:
     folder = user_reference_dir() / result.robot
     if result.path is not None:
         target = folder / f"{skill}.transcript.json"
-    else:
-        stamp = _dt.datetime.now(_dt.UTC).strftime("%Y%m%dT%H%M%S")
-        target = folder / "failed" / f"{skill}-{stamp}.transcript.json"
-    result.transcript_path = write_json_atomic(target, result.to_transcript(), indent=1)
+        result.transcript_path = write_json_atomic(target, result.to_transcript(), indent=1)
+        return
+    stamp = _dt.datetime.now(_dt.UTC).strftime("%Y%m%dT%H%M%S")
+    result.transcript_path = _write_new_json(
+        folder / "failed", f"{skill}-{stamp}", ".transcript.json", result.to_transcript()
+    )
+
+
+def _write_new_json(folder: Path, stem: str, suffix: str, payload: Any) -> Path:
+    """Write ``payload`` as JSON to a file of its own in ``folder``: ``<stem><suffix>``, or
+    ``<stem>-2<suffix>``, ``-3``, ... when taken, returning its path.
+
+    The file is written in full to a temporary file and then hard-linked to its name, which
+    fails rather than replaces when the name exists (as
+    :func:`mimic_envs.references.write_npz_atomic` does): runs failing in the same second, in
+    one process or several, each keep their transcript.
+    """
+    folder.mkdir(parents=True, exist_ok=True)
+    data = (json.dumps(payload, indent=1, default=json_default) + "\n").encode("utf-8")
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{stem}.", suffix=".tmp", dir=folder)
+    tmp = Path(tmp_name)
+    try:
+        os.fchmod(fd, FILE_MODE)
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        for k in range(1, 1000):
+            target = folder / (f"{stem}{suffix}" if k == 1 else f"{stem}-{k}{suffix}")
+            if _link_new(tmp, target):
+                return target
+    finally:
+        tmp.unlink(missing_ok=True)
+    raise FileExistsError(f"no free transcript name for {stem} in {folder}; remove old ones")
+
+
+def _link_new(tmp: Path, target: Path) -> bool:
+    """Give ``tmp``'s content the name ``target`` unless it exists; whether it did."""
+    try:
+        os.link(tmp, target)
+        return True
+    except FileExistsError:
+        return False
+    except OSError:  # file systems without hard links: exclusive create, then copy
+        try:
+            with open(target, "xb") as fh:
+                fh.write(tmp.read_bytes())
+        except FileExistsError:
+            return False
+        return True

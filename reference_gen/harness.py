@@ -12,10 +12,10 @@ Harness"): one coder call with the prompt only, no planner, no repair. ``config=
 skill-specific tests written by the unit_test_proposer agent right after planning.
 
 Every failure of a program (syntax, forbidden import, time-out, exception, unreachable IK,
-failing unit tests) and every malformed reply (no or several ```python blocks) becomes an
-attempt with a report that is fed to the diagnosis and modifier agents; nothing a program or
-an LLM does crashes the caller. Generated programs only ever run in the sandbox
-(:mod:`reference_gen.sandbox`).
+an open cycle or a jump between frames, failing unit tests) and every malformed reply (no or
+several ```python blocks) becomes an attempt with a report that is fed to the diagnosis and
+modifier agents; nothing a program or an LLM does crashes the caller. Generated programs
+only ever run in the sandbox (:mod:`reference_gen.sandbox`).
 
 Whether a skill is aerial is decided by the plan (or the proposer's flag), not by the
 program's ``AERIAL`` (:mod:`reference_gen.aerial`); a disagreement is reported to the
@@ -39,7 +39,6 @@ import contextlib
 import time
 from typing import Any
 
-from mimic_envs.references import ReferenceExistsError, find
 from mimic_envs.robots import RobotSpec
 from mimic_envs.robots import load as load_robot
 from reference_gen.aerial import aerial_note, decide_aerial
@@ -71,6 +70,7 @@ from reference_gen.generation_result import (
     free_skill_name,
     now_iso,
     save_result,
+    taken_name_error,
     write_transcript,
 )
 from reference_gen.sandbox import require_isolation
@@ -212,19 +212,17 @@ def run_generation(
         LLMRequestError: the API refused a request for good (bad key, unknown model).
         IsolationUnavailableError: no seccomp here and not ``unsafe_no_isolation`` (raised
             before any LLM call).
-        ValueError: an unknown backend.
+        ValueError: an unknown backend, or a ``request.name`` that is reserved (raised before
+            any LLM call).
     """
     options = request.options
     require_isolation(options.unsafe_no_isolation)
     spec = load_robot(request.robot)
     name = request.name
-    if name is not None and options.save and not options.overwrite:
-        existing = find(spec.name, name)
-        if existing is not None:
-            raise ReferenceExistsError(
-                f"reference {spec.name}/{name} already exists at {existing}; pass overwrite=True "
-                "(CLI: --overwrite) to replace it, or choose another --name"
-            )
+    if name is not None and options.save:
+        taken = taken_name_error(spec.name, name, "overwrite=True (CLI: --overwrite)")
+        if taken is not None and not options.overwrite:
+            raise taken
     client, model, backend = _resolve_client(
         client, options.backend, options.model, request.prompt, spec.name
     )

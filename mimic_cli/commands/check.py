@@ -1,7 +1,9 @@
 """``mimic check PROGRAM.py --robot go2w``: execute a trajectory program and unit-test it.
 
 Exit status: 0 passed, 1 failed a unit test, 2 error (the program could not execute, or a
-usage error). ``--json`` includes ``"isolation"``: the sandbox's active OS layers.
+usage error). ``--json`` includes ``"isolation"``: the sandbox's active OS layers. ``--save
+SKILL`` refuses a taken name before the program runs (``--overwrite`` replaces your reference
+of that name, or shadows a built-in one) and says ``not saved`` when the check fails.
 """
 
 from __future__ import annotations
@@ -30,7 +32,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--save", metavar="SKILL", help="save the reference under this skill name if it passes"
     )
     p.add_argument(
-        "--overwrite", action="store_true", help="with --save: replace an existing skill"
+        "--overwrite",
+        action="store_true",
+        help="with --save: replace your reference of that name, or shadow a built-in one",
     )
     p.add_argument(
         "--unsafe-no-isolation",
@@ -43,6 +47,7 @@ def run(args: argparse.Namespace) -> int:
     from mimic_envs import references
     from mimic_envs.robots import normalize_name
     from reference_gen import CONFIGS, check_program
+    from reference_gen.generation_result import taken_name_error
     from reference_gen.sandbox import require_isolation
 
     robot = normalize_name(args.robot)
@@ -54,6 +59,10 @@ def run(args: argparse.Namespace) -> int:
     if not args.program.is_file():
         raise FileNotFoundError(f"program file not found: {args.program}")
     source = args.program.read_text()
+    if args.save:  # a taken or invalid name is refused before the program runs
+        taken = taken_name_error(robot, args.save, "--overwrite")
+        if taken is not None and not args.overwrite:
+            raise taken
     require_isolation(args.unsafe_no_isolation)  # one line and exit 2 where seccomp is missing
     aerial = None if args.aerial is None else args.aerial == "yes"
     skill = args.save or "Custom"
@@ -79,6 +88,11 @@ def run(args: argparse.Namespace) -> int:
         path = references.save(report.reference, overwrite=args.overwrite)
         if not args.json:
             print(f"saved {path}; env id: {references.env_id(robot, skill)}")
+    elif args.save and not args.json:
+        why = (
+            "the program did not execute" if report.error else "the reference failed its unit tests"
+        )
+        print(f"not saved: {why}")
     if report.error is not None:
         return 2  # the program did not execute (the report says why)
     return 0 if report.passed else 1

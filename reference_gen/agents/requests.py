@@ -58,6 +58,7 @@ from reference_gen.agents.unit_test_rules import (
     unit_test_rows,
 )
 from reference_gen.library.taxonomy import CATEGORIES
+from reference_gen.sandbox.policy import SandboxLimits
 from reference_gen.validation.unit_tests import UnitTestSettings
 
 if TYPE_CHECKING:
@@ -223,6 +224,7 @@ def _shared(spec: RobotSpec, config: str, skill_tests: str | None) -> dict[str, 
             contact_cm=contact_cm(),
             planted=planted_speed(),
             checked_rules=contract_rules(spec, config),
+            cpu_s=f"{SandboxLimits().cpu_s:g}",
         ).strip(),
         "unit_tests": unit_test_context(spec, config, skill_tests),
     }

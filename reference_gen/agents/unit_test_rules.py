@@ -52,7 +52,8 @@ _ROWS = {
     "/ 4.",
     "foot_slip": "`foot_slip` (+1 / -N/4): Go2: no foot slides more than {slip_cm:.0f} cm "
     "horizontally while its lowest point is within {contact_cm:.1f} cm of the ground (one "
-    "contact). Go2-W: the wheels' sideways scrub is reported, never failed.",
+    "contact). Go2-W: how far a wheel slides sideways beyond the turning scrub (the base's "
+    "yaw rate x the wheel's lever along its heading) is reported, not failed.",
     "wheel_slip": "`wheel_slip` (+1 / -N/4): Go2-W: no wheel slides more than {slip_cm:.0f} cm "
     "along its rolling direction while within {contact_cm:.1f} cm of the ground (one contact): "
     "its wheel velocity must match the ground speed of its contact point.",
@@ -74,9 +75,10 @@ _CONTRACT = {
     "than {pen_cm:.0f} cm below z = 0.",
     "foot_slip": "- **No skidding.** An end effector within {contact_cm:.1f} cm of the ground "
     "may slide at most {slip_cm:.0f} cm over one contact (a Go2 foot horizontally, a Go2-W wheel "
-    "along its rolling direction). Skid-steer scrub sideways while turning in place on wheels "
-    "is expected and not counted; the rolling part must be exact (leave `wheel_velocities` "
-    "out to have the executor derive it).",
+    "along its rolling direction). Skid-steer scrub sideways while the body turns on its "
+    "wheels is expected and not counted; a planted wheel's sideways slide beyond it is "
+    "reported, not failed, but breaks the sideways rule all the same. The rolling part must "
+    "be exact (leave `wheel_velocities` out to have the executor derive it).",
     "joint_speed": "- **Joint speeds.** Every leg joint and wheel stays within the velocity "
     "limits of the robot description, measured between consecutive frames: fast motions need "
     "a long enough DURATION.",

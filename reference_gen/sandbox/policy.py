@@ -226,6 +226,10 @@ ERROR_KINDS: tuple[str, ...] = (
     "bad_shape",  # a function returned the wrong shape
     "non_finite",  # a function returned NaN or inf
     "unreachable",  # inverse kinematics could not reach the requested foot positions
+    "not_closed",  # a CYCLIC program whose pose at phi = 1 does not repeat phi = 0
+    "discontinuity",  # a jump between neighbouring frames (a teleporting base or joint)
+    "ambiguous_legs",  # both foot_positions and joint_positions are defined
+    "wrong_robot",  # a Go2 program defines wheel_velocities (written for the Go2-W)
     "sandbox",  # the sandbox itself failed (worker crashed...)
 )
 """The kinds of :class:`~reference_gen.sandbox.results.ProgramError`: one per way a program

@@ -32,8 +32,10 @@ def check_program(
     """Execute ``source`` in the sandbox, build its reference and run the unit tests.
 
     Never raises for a bad program: syntax errors, forbidden imports, exceptions, time-outs,
-    bad shapes and unreachable foot targets come back as ``report.error`` (with
-    ``report.passed`` False), ready to be fed to the diagnosis agent.
+    bad shapes, unreachable foot targets and the executor's structural refusals (a cyclic
+    motion that does not close, a jump between frames, both leg functions, wheel speeds for
+    a robot without wheels) come back as ``report.error`` (with ``report.passed`` False),
+    under every configuration, ready to be fed to the diagnosis agent.
 
     Args:
         source: trajectory-program source (contract in docs/design.md).

@@ -2,22 +2,25 @@
 
 No physics is simulated (paper: "we do not perform any physics simulation"). The executor
 
-1. samples the program at T+1 phases ``phi_t = t / T`` (in the sandbox),
+1. samples the program at T+1 phases ``phi_t = t / T`` (in the sandbox; the last frame is
+   phi = 1) and refuses a program that defines both ``foot_positions`` and
+   ``joint_positions``, or ``wheel_velocities`` for a robot without wheels,
 2. turns base-frame foot positions into joint angles with the exact analytic leg IK
    (:mod:`mimic_envs.robots.kinematics`) unless the program gave joint angles,
-3. runs MuJoCo forward kinematics (``mj_kinematics``) for the world-frame end-effector points,
+3. runs MuJoCo forward kinematics (``mj_kinematics``) for the world-frame end-effector points
+   and refuses a motion that jumps between neighbouring frames or, when ``CYCLIC``, does not
+   close (:mod:`reference_gen.validation.continuity`),
 4. on Go2-W, when the program omits ``wheel_velocities``, derives them for the wheels near the
    ground so that each rolls without slipping along its rolling direction (axle motion and
    calf pitch included; :func:`reference_gen.validation.slip.rolling_wheel_velocities`); wheels
-   in the
-   air get 0,
+   in the air get 0,
 5. derives the contact flags: an end effector is in contact when its lowest point is within
    the contact tolerance (1.5 cm) of the floor **and** it is planted, its contact point
    sliding at most 0.1 m/s (a wheel's along its rolling direction;
    :mod:`reference_gen.validation.slip`),
 
-and returns the reference with its provenance in ``meta`` (``meta["wheel_velocities"]`` says
-whether the program gave them or the executor derived them).
+and returns the reference with its provenance in ``meta`` (``meta["wheel_velocity_source"]``
+says whether the program gave the wheel speeds or the executor derived them).
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ from mimic_envs.robots import LEGS, RobotSpec
 from mimic_envs.robots import load as load_robot
 from mimic_envs.robots.kinematics import leg_ik
 from reference_gen.sandbox import ProgramError, ProgramOutput, SandboxLimits, run_program
+from reference_gen.validation.continuity import closure_error, discontinuity_error
 from reference_gen.validation.slip import (
     contact_kinematics,
     planted_contacts,
@@ -109,6 +113,9 @@ def build_reference(
     """Turn sampled program output into a reference (IK + FK + contacts)."""
     timings = timings_ms if timings_ms is not None else {}
     s = settings or UnitTestSettings()
+    contract_error = _contract_error(output, spec)
+    if contract_error is not None:
+        return None, contract_error
     t0 = time.perf_counter()
     base_quat = rotations.quat_from_euler(output.base_orientation)
     if output.joint_positions is not None:
@@ -143,6 +150,12 @@ def build_reference(
     base_pos = np.asarray(output.base_position, dtype=float)
     foot_world = forward_kinematics(spec, base_pos, base_quat, joint_pos)
     timings["fk"] = (time.perf_counter() - t0) * 1e3
+    dt = float(output.duration) / (base_pos.shape[0] - 1)
+    shape_error = discontinuity_error(spec, output.phases, dt, base_pos, base_quat, joint_pos)
+    if shape_error is None and output.cyclic:
+        shape_error = closure_error(spec, base_pos, base_quat, joint_pos, foot_world)
+    if shape_error is not None:
+        return None, shape_error
     full_meta = {
         "robot": spec.name,
         "skill": skill,
@@ -198,6 +211,30 @@ def build_reference(
     return ref, None
 
 
+def _contract_error(output: ProgramOutput, spec: RobotSpec) -> ProgramError | None:
+    """A program that defines what its robot cannot use, or two ways to place the legs."""
+    if output.joint_positions is not None and output.foot_positions is not None:
+        return ProgramError(
+            kind="ambiguous_legs",
+            function="joint_positions",
+            message=(
+                "the program defines both foot_positions and joint_positions; define only one "
+                "of them (the executor would otherwise have to pick one and ignore the other)"
+            ),
+        )
+    if output.wheel_velocities is not None and not spec.has_wheels:
+        return ProgramError(
+            kind="wrong_robot",
+            function="wheel_velocities",
+            message=(
+                f"the program defines wheel_velocities but {spec.name} has no wheels: this "
+                "program looks written for go2w: pass --robot go2w (or remove "
+                "wheel_velocities)"
+            ),
+        )
+    return None
+
+
 def execute_program(
     source: str,
     robot: str | RobotSpec,
@@ -224,7 +261,8 @@ def execute_program(
         raise ValueError(f"frames must be >= 2, got {frames}")
     t_start = time.perf_counter()
     phases = np.linspace(0.0, 1.0, frames)
-    result = run_program(source, phases, limits=limits or SandboxLimits(), wheels=spec.has_wheels)
+    # wheel_velocities is sampled on Go2 too, so a Go2-W program run on Go2 is refused
+    result = run_program(source, phases, limits=limits or SandboxLimits(), wheels=True)
     timings = dict(result.timings_ms)
     timings["sandbox"] = (time.perf_counter() - t_start) * 1e3  # start-up (if cold) + round trip
     if result.error is not None or result.output is None:

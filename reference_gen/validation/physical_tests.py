@@ -5,8 +5,9 @@ name                      value        passes when
 ========================= ============ ===================================================
 foot_slip                 +1 / -N/4    Go2: no foot within the contact height slides more
                                        than 2 cm over one contact (N = feet that do).
-                                       Go2-W: the wheels' sideways scrub is reported, never
-                                       failed (skid-steer turning on four wheels needs it)
+                                       Go2-W: how far a wheel slides sideways beyond the
+                                       scrub its base's yaw rate explains (wheels that cannot
+                                       steer scrub when the body turns) is reported, not failed
 wheel_slip                +1 / -N/4    Go2-W: no wheel within the contact height slides
                                        more than 2 cm along its rolling direction over one
                                        contact (N = wheels that do); Go2: +1 (no wheels)
@@ -32,7 +33,7 @@ from mimic_envs.robots import LEGS, RobotSpec
 from reference_gen.validation.plausibility import Plausibility
 from reference_gen.validation.report import TestResult, frame_list
 from reference_gen.validation.settings import UnitTestSettings
-from reference_gen.validation.slip import ContactKinematics
+from reference_gen.validation.slip import ContactKinematics, turning_scrub
 
 
 def _runs(mask: np.ndarray, cyclic: bool) -> list[tuple[int, np.ndarray]]:
@@ -97,7 +98,7 @@ def _slip_result(
         return TestResult(1.0, True, f"no end effector near the ground: no {kind}", details)
     where = f"{LEGS[worst[1]]} at frames {frame_list(worst[2])}"
     if not bad:
-        note = "" if gating else " (reported, not failed: skid-steer turning scrubs sideways)"
+        note = "" if gating else " (reported, not failed)"
         return TestResult(
             1.0,
             True,
@@ -105,9 +106,7 @@ def _slip_result(
             f"{s.max_slip_distance * 100:.0f} cm), peak {peak_frame * 1e3:.1f} mm/frame{note}",
             details,
         )
-    parts = [
-        f"{LEGS[leg]} slides {d * 100:.1f} cm at frames {frame_list(f, 3)}" for d, leg, f in bad
-    ]
+    parts = [_slide_text(d, leg, f, per_frame) for d, leg, f in bad]
     return TestResult(
         -len(bad) / 4.0,
         False,
@@ -117,13 +116,34 @@ def _slip_result(
     )
 
 
+def _slide_text(dist: float, leg: int, frames: np.ndarray, per_frame: np.ndarray) -> str:
+    """One slide as the failure message names it: its length, frames and fastest frame (a
+    slide that is one huge frame is a jump, not a drift)."""
+    k = int(frames[np.argmax(per_frame[frames, leg])])
+    return (
+        f"{LEGS[leg]} slides {dist * 100:.1f} cm at frames {frame_list(frames, 3)} (peak "
+        f"{per_frame[k, leg] * 1e3:.1f} mm/frame at frame {k})"
+    )
+
+
 def check_foot_slip(
     ref: Reference, spec: RobotSpec, s: UnitTestSettings, kin: ContactKinematics
 ) -> TestResult:
-    """Go2: feet must not slide over a contact; Go2-W: report the wheels' sideways scrub."""
+    """Go2: feet must not slide over a contact; Go2-W: report how far the wheels slide
+    sideways beyond the scrub the base's yaw rate explains (:func:`.slip.turning_scrub`)."""
     low = kin.clearance <= s.contact_tolerance
     if spec.has_wheels:
-        return _slip_result("sideways wheel scrub", kin.lateral, ref, low, s, gating=False)
+        scrub = turning_scrub(
+            spec,
+            base_pos=ref.base_pos,
+            base_quat=ref.base_quat,
+            base_ang_vel=ref.base_ang_vel,
+            joint_pos=ref.joint_pos,
+            foot_pos=ref.foot_pos,
+        )
+        sideways = np.maximum(kin.lateral - scrub, 0.0)
+        kind = "sideways wheel slide beyond turning scrub"
+        return _slip_result(kind, sideways, ref, low, s, gating=False)
     return _slip_result("foot slip", kin.along, ref, low, s)
 
 
@@ -183,9 +203,21 @@ def check_joint_speed(ref: Reference, spec: RobotSpec, s: UnitTestSettings) -> T
 
 
 def check_dynamic_plausibility(
-    ref: Reference, spec: RobotSpec, s: UnitTestSettings, dyn: Plausibility
+    ref: Reference,
+    spec: RobotSpec,
+    s: UnitTestSettings,
+    dyn: Plausibility,
+    contacts: np.ndarray,
+    low: np.ndarray,
 ) -> TestResult:
-    """+1 when the inverse-dynamics root residual and joint torques are within bounds."""
+    """+1 when the inverse-dynamics root residual and joint torques are within bounds.
+
+    Args:
+        contacts: (T+1, 4) the contact flags the inverse dynamics put forces at.
+        low: (T+1, 4) end effectors within the contact height (planted or not): with
+            ``contacts`` they tell why a frame needs an outside force (flight, end effectors
+            at the ground sliding, or more than planted contacts can push).
+    """
     over = dyn.frames_over(s.peak_residual)
     allowed = int(np.floor(s.max_frames_over_fraction * ref.num_frames))
     worst = int(np.argmax(dyn.residual))
@@ -207,17 +239,54 @@ def check_dynamic_plausibility(
         f"{allowed}); peak torque {tmax[tj]:.2f} x limit "
         f"({dyn.joint_names[tj]} at frame {tframe}, bound {s.max_torque_ratio:.1f} x)"
     )
+    if 1.0 < tmax[tj] <= s.max_torque_ratio:
+        details["warning"] = (
+            f"needs {tmax[tj]:.1f} x {dyn.joint_names[tj]} torque at frame {tframe}: over the "
+            "motor limit; a PD policy will not reproduce it"
+        )
+        figures += "; warning: " + details["warning"]
     problems = []
     if dyn.mean_residual > s.max_mean_residual or over.size > allowed:
-        worst_frames = np.flatnonzero(dyn.residual > s.max_mean_residual)
-        problems.append(
-            f"the motion needs an outside force on the base, {dyn.mean_residual:.0%} of the "
-            f"robot's weight on average (most at frames {frame_list(worst_frames)}): in "
-            "flight the base must follow a ballistic path, and it can only be held up or "
-            "pushed through end effectors planted on the ground"
-        )
+        problems.append(_residual_problem(dyn, s, contacts, low))
     if tmax[tj] > s.max_torque_ratio:
         problems.append(f"{dyn.joint_names[tj]} needs {tmax[tj]:.1f} x its torque limit")
     if not problems:
         return TestResult(1.0, True, figures, details)
     return TestResult(-1.0, False, "; ".join(problems) + " -- " + figures, details)
+
+
+def _residual_problem(
+    dyn: Plausibility, s: UnitTestSettings, contacts: np.ndarray, low: np.ndarray
+) -> str:
+    """Why the motion needs an outside force on its base, by cause, with the frames of each."""
+    heavy = dyn.residual > s.max_mean_residual
+    planted = contacts.any(axis=1)
+    near = low.any(axis=1)
+    causes = []
+    flight = np.flatnonzero(heavy & ~near)
+    if flight.size:
+        causes.append(
+            f"at frames {frame_list(flight)}, in flight (no end effector within "
+            f"{s.contact_tolerance * 100:.1f} cm of the ground), where the base must follow a "
+            "ballistic path"
+        )
+    sliding = np.flatnonzero(heavy & near & ~planted)
+    if sliding.size:
+        causes.append(
+            f"at frames {frame_list(sliding)}, where end effectors are at the ground but none is "
+            f"planted (each slides faster than {s.planted_speed:g} m/s), so none can carry the "
+            "robot: keep stance feet still, let wheels roll (leave wheel_velocities out)"
+        )
+    pushing = np.flatnonzero(heavy & planted)
+    if pushing.size:
+        causes.append(
+            f"at frames {frame_list(pushing)}, where the end effectors in contact cannot "
+            "supply it: they only push on the ground, within friction, so the base may not "
+            "accelerate downward faster than gravity or sideways harder than friction allows "
+            "(slow the base's accelerations there)"
+        )
+    return (
+        f"the motion needs an outside force on the base, {dyn.mean_residual:.0%} of the "
+        f"robot's weight on average; over {s.max_mean_residual:.2f} x its weight "
+        + "; ".join(causes)
+    )

@@ -93,6 +93,12 @@ def wheel_disc_offsets(spec: RobotSpec) -> np.ndarray:
     return np.array([float(model.geom(f"{leg}_wheel").pos[1]) for leg in LEGS])
 
 
+def _rolling_direction(axis: np.ndarray) -> np.ndarray:
+    """(…, 3) unit horizontal direction a wheel of spin axis ``axis`` rolls along."""
+    h = np.cross(axis, np.array([0.0, 0.0, 1.0]))
+    return h / np.maximum(np.linalg.norm(h, axis=-1, keepdims=True), 1e-9)
+
+
 def contact_arms(spec: RobotSpec, joint_pos: np.ndarray, base_quat: np.ndarray) -> np.ndarray:
     """(N, 4, 3) vector from each wheel axle site to its tyre's contact point, world frame, m."""
     n = wheel_axes(spec, joint_pos, base_quat)
@@ -120,8 +126,7 @@ def _wheel_terms(
         + pitch_rate[..., None] * n
     )
     v_calf = foot_vel + np.cross(w_calf, arm)  # contact point moving with the calf
-    h = np.cross(n, np.array([0.0, 0.0, 1.0]))
-    h /= np.maximum(np.linalg.norm(h, axis=-1, keepdims=True), 1e-9)
+    h = _rolling_direction(n)
     lever = np.einsum("...i,...i->...", h, np.cross(n, arm))  # d(along)/d(wheel rate), -r upright
     return h, v_calf, lever, n
 
@@ -199,6 +204,28 @@ def rolling_wheel_velocities(
     along = np.einsum("...i,...i->...", h, v_calf)
     ok = np.abs(lever) > _MIN_ROLL_ARM
     return np.where(ok, -along / np.where(ok, lever, 1.0), 0.0)
+
+
+def turning_scrub(
+    spec: RobotSpec,
+    *,
+    base_pos: np.ndarray,
+    base_quat: np.ndarray,
+    base_ang_vel: np.ndarray,
+    joint_pos: np.ndarray,
+    foot_pos: np.ndarray,
+) -> np.ndarray:
+    """(N, 4) sideways speed of each wheel's contact point that the base's yaw rate explains,
+    m/s: ``|yaw rate| x`` the contact point's lever from the base along the rolling direction.
+
+    Wheels that cannot steer scrub sideways when the body turns: a contact point a lever ``d``
+    ahead of (or behind) the base's vertical axis moves sideways at ``yaw rate x d`` while the
+    body yaws. What a wheel slides sideways beyond this is a slide, not turning scrub.
+    """
+    h = _rolling_direction(wheel_axes(spec, joint_pos, base_quat))
+    contact = foot_pos + contact_arms(spec, joint_pos, base_quat)
+    lever = np.einsum("...i,...i->...", contact - base_pos[:, None, :], h)
+    return np.abs(base_ang_vel[:, 2:3]) * np.abs(lever)
 
 
 def planted_contacts(

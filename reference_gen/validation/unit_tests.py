@@ -253,7 +253,12 @@ def run_unit_tests(
         "wheel_slip": lambda: physical_tests.check_wheel_slip(reference, spec, s, kin),
         "joint_speed": lambda: physical_tests.check_joint_speed(reference, spec, s),
         "dynamic_plausibility": lambda: physical_tests.check_dynamic_plausibility(
-            reference, spec, s, inverse_dynamics(reference, spec, contacts)
+            reference,
+            spec,
+            s,
+            inverse_dynamics(reference, spec, contacts),
+            contacts,
+            clearance <= s.contact_tolerance,
         ),
     }
     tests = {name: run[name]() for name in CONFIGS[config]}

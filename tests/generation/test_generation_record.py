@@ -176,3 +176,41 @@ def test_mimic_propose_hands_the_proposer_one_options_record(monkeypatch, tmp_pa
     assert options == GenerationOptions(
         backend="anthropic", config="C5", max_loops=2, mode="direct", token_budget=None
     )
+
+
+def test_failed_runs_in_the_same_second_each_keep_their_transcript(monkeypatch):
+    import datetime
+
+    from mimic_envs.references import user_reference_dir
+    from reference_gen import generation_result
+
+    class Frozen(datetime.datetime):
+        @classmethod
+        def now(cls, tz=None):
+            return datetime.datetime(2026, 1, 1, 12, 0, 0, tzinfo=tz)
+
+    monkeypatch.setattr(generation_result._dt, "datetime", Frozen)
+    paths = []
+    for _ in range(3):
+        client = ScriptedClient([PLAN, block(LOW)])
+        result = generate("bounce the body softly", "go2w", client=client, max_loops=0, name="Sq")
+        assert not result.passed
+        paths.append(result.transcript_path)
+    assert [p.name for p in paths] == [
+        "Sq-20260101T120000.transcript.json",
+        "Sq-20260101T120000-2.transcript.json",
+        "Sq-20260101T120000-3.transcript.json",
+    ]
+    folder = user_reference_dir() / "go2w" / "failed"
+    assert sorted(folder.iterdir()) == sorted(paths)  # no temporary file left behind
+    for path in paths:
+        assert json.loads(path.read_text())["request"]["name"] == "Sq"
+
+
+def test_a_built_in_name_is_refused_before_any_call_and_the_message_says_shadow():
+    from mimic_envs.references import ReferenceExistsError
+
+    client = ScriptedClient([])
+    with pytest.raises(ReferenceExistsError, match=r"built-in reference.*shadow it"):
+        generate("trot", "go2", client=client, name="Trot")
+    assert client.requests == []

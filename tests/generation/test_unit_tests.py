@@ -93,7 +93,7 @@ def test_base_too_high_fails_base_height():
 
 JOINT_PROGRAM = """
 DURATION = 1.0
-CYCLIC = True
+CYCLIC = False
 AERIAL = True
 
 def base_position(phi):
@@ -104,7 +104,7 @@ def base_orientation(phi):
 
 def joint_positions(phi):
     q = [0.0, 0.9, -1.8] * 4
-    q[2] = -0.5 if phi > 0.5 else -1.8   # FL calf past its -0.838 upper limit
+    q[2] = -1.8 + 1.3 * min(max((phi - 0.3) / 0.2, 0.0), 1.0)  # FL calf past its -0.838 limit
     q[6] = 1.2                            # RL hip past its 1.047 limit
     return q
 """
@@ -116,7 +116,7 @@ def test_joint_violation_counts_joints():
     assert not t.passed and t.value == -2.0
     assert "2 joint(s) violate their limits" in t.message
     assert (
-        "FL_calf_joint (range -2.723..-0.838, off by up to 0.338 rad at frames 75-149)" in t.message
+        "FL_calf_joint (range -2.723..-0.838, off by up to 0.338 rad at frames 67-149)" in t.message
     )
     assert "RL_hip_joint" in t.message
 
@@ -142,17 +142,19 @@ def test_wheel_penetration_uses_the_wheel_rim():
 
 
 def test_feet_in_the_air_fail_air_time_unless_aerial():
-    extra = "feet[:, 2] += 0.1 if phi > 0.3 else 0.0"
-    report = check_program(program(extra=extra), "go2")
+    extra = "feet[:, 2] += 0.1 * min(max((phi - 0.25) / 0.1, 0.0), 1.0)"
+    report = check_program(program(extra=extra, cyclic=False), "go2")
     t = report.tests["feet_air_time"]
     assert not t.passed and t.value == -1.0
     assert (
-        "no end effector in contact in 70% of frames" in t.message and "AERIAL = True" in t.message
+        "no end effector in contact in 73% of frames" in t.message and "AERIAL = True" in t.message
     )
-    aerial = check_program(program(extra=extra, aerial=True), "go2").tests["feet_air_time"]
-    assert aerial.passed and "skipped: aerial skill" in aerial.message
+    aerial = check_program(program(extra=extra, cyclic=False, aerial=True), "go2")
+    assert aerial.tests["feet_air_time"].passed
+    assert "skipped: aerial skill" in aerial.tests["feet_air_time"].message
     # the aerial= argument overrides the program's constant
-    assert check_program(program(extra=extra), "go2", aerial=True).tests["feet_air_time"].passed
+    overridden = check_program(program(extra=extra, cyclic=False), "go2", aerial=True)
+    assert overridden.tests["feet_air_time"].passed
 
 
 def test_unreachable_foot_targets_are_an_error():

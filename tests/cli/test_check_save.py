@@ -1,0 +1,115 @@
+"""`mimic check`: what it prints beside the verdict (non-gating figures that fail, warnings)
+and how `--save` treats names (checked before the program runs; built-ins are shadowed)."""
+
+from __future__ import annotations
+
+import pytest
+
+from mimic_cli.main import main
+from mimic_cli.report_text import format_unit_tests
+from mimic_envs import references
+from reference_gen import run_unit_tests
+
+STAND = """
+import numpy as np
+DURATION = 1.0
+CYCLIC = True
+AERIAL = False
+def base_position(phi):
+    return (0.0, 0.0, 0.28)
+def base_orientation(phi):
+    return (0.0, 0.0, 0.0)
+def foot_positions(phi):
+    z = 0.022 - 0.28
+    return np.array([[0.19, 0.142, z], [0.19, -0.142, z], [-0.19, 0.142, z], [-0.19, -0.142, z]])
+"""
+
+# Bounces 40 times in 2 s on planted feet: passes C4, fails joint speed and dynamics (C7).
+BOUNCE = """
+import math
+import numpy as np
+DURATION = 2.0
+CYCLIC = True
+AERIAL = False
+XY = np.array([[0.1934, 0.142], [0.1934, -0.142], [-0.1934, 0.142], [-0.1934, -0.142]])
+def base_position(phi):
+    return (0.0, 0.0, 0.28 - 0.08 * (0.5 - 0.5 * math.cos(2 * math.pi * 40 * phi)))
+def base_orientation(phi):
+    return (0.0, 0.0, 0.0)
+def foot_positions(phi):
+    z = base_position(phi)[2]
+    return [[p[0], p[1], 0.022 - z] for p in XY]
+"""
+
+
+@pytest.fixture
+def write(tmp_path):
+    def _write(source: str) -> str:
+        path = tmp_path / "program.py"
+        path.write_text(source)
+        return str(path)
+
+    return _write
+
+
+def test_a_pass_under_c4_shows_the_failing_figures_it_does_not_gate_on(write, capsys):
+    assert main(["check", write(BOUNCE), "--robot", "go2"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("PASSED")
+    speed = next(line for line in out.splitlines() if "[info] joint_speed" in line)
+    assert "FL_calf_joint reaches 16.24 rad/s (limit 15.70)" in speed
+    assert speed.endswith("(not gating under C4; --config C7 gates it)")
+    dynamics = next(line for line in out.splitlines() if "[info] dynamic_plausibility" in line)
+    assert "needs 3.7 x its torque limit" in dynamics and "615%" in dynamics
+    assert "[info] foot_slip" not in out  # a figure that passes is not printed
+
+
+def test_slip_figures_name_c6_and_torque_warnings_show_on_a_pass():
+    ref = references.load("go2w", "FrontFlip")
+    text = format_unit_tests(run_unit_tests(ref, "C4"))
+    line = next(x for x in text.splitlines() if "[info] dynamic_plausibility" in x)
+    assert "warning: needs 2.6 x RL_thigh_joint torque at frame 100: over the motor limit" in line
+    report = {
+        "passed": True,
+        "config": "C0",
+        "score": 0.0,
+        "tests": {},
+        "figures": {"wheel_slip": {"passed": False, "value": -0.25, "message": "FL slides"}},
+    }
+    assert "(not gating under C0; --config C6 gates it)" in format_unit_tests(report)
+
+
+def test_save_says_not_saved_when_the_check_fails(write, capsys):
+    floor = STAND.replace("z = 0.022 - 0.28", "z = -0.03 - 0.28")  # all four feet 5 cm deep
+    assert main(["check", write(floor), "--robot", "go2", "--save", "Bad"]) == 1
+    out = capsys.readouterr().out
+    assert out.startswith("FAILED") and "not saved: the reference failed its unit tests" in out
+    assert references.find("go2", "Bad") is None
+
+
+def test_save_refuses_a_taken_name_before_running_the_program(write, capsys):
+    assert main(["check", write(STAND), "--robot", "go2", "--save", "Stand"]) == 0
+    assert "saved" in capsys.readouterr().out
+    # a program that cannot even run: the name is refused first, so it is never executed
+    assert main(["check", write("syntax error ("), "--robot", "go2", "--save", "Stand"]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert "reference go2/Stand already exists" in captured.err
+    assert "--overwrite to replace it" in captured.err
+
+
+def test_a_built_in_name_is_shadowed_not_replaced(write, capsys):
+    assert main(["check", write(STAND), "--robot", "go2", "--save", "Trot"]) == 2
+    err = capsys.readouterr().err
+    assert "go2/Trot is a built-in reference" in err and "shadow it" in err
+    assert "replace" not in err
+    assert main(["check", write(STAND), "--robot", "go2", "--save", "Trot", "--overwrite"]) == 0
+    assert references.find("go2", "Trot", source="user") is not None
+    assert references.find("go2", "Trot", source="builtin") is not None  # still installed
+
+
+def test_save_refuses_a_reserved_or_malformed_name_first(write, capsys):
+    for name in ("Custom", "bad_name"):
+        assert main(["check", write("syntax error ("), "--robot", "go2", "--save", name]) == 2
+        captured = capsys.readouterr()
+        assert captured.out == "" and "error: skill name" in captured.err
