@@ -38,7 +38,11 @@ class KeyframeEditor:
         loader: turns the panel's Load text (skill name or file path) into a session; its
             errors are shown in the panel.
         ghost_loader: turns a name into a reference to show as a ghost.
-        autosave: write the session (``.json``) here after every edit.
+        autosave: write the session (``.json``) here after every edit (atomically; never before
+            the first edit, so opening the editor does not touch the file).
+
+    Raises:
+        ValueError: ``autosave`` does not end in ``.json``.
     """
 
     def __init__(
@@ -50,6 +54,8 @@ class KeyframeEditor:
         ghost_loader: Callable[[str], Reference] | None = None,
         autosave: Path | None = None,
     ) -> None:
+        if autosave is not None and Path(autosave).suffix != ".json":
+            raise ValueError(f"autosave file {autosave} must end in .json (a keyframe session)")
         self.server = server
         self.session = session
         self.spec = session.spec
@@ -72,8 +78,10 @@ class KeyframeEditor:
         self._make_gizmos()
         self.panel = EditorPanel(server, self)
         self.player = Player(self.panel.phase, lambda: self.session.duration_s)
-        session.add_listener(self.refresh)
+        session.add_listener(self._on_change)
         self.refresh()
+        if session.open_note:
+            self.message(_escape(session.open_note))
 
     # ----------------------------------------------------------------- gizmos
     def _make_gizmos(self) -> None:
@@ -93,7 +101,8 @@ class KeyframeEditor:
             return
         k = self.session.keyframes[self.selected]
         rpy = nearest_euler(rotations.quat_to_euler(np.asarray(self.base_gizmo.wxyz)), k.base_rpy)
-        self.session.set_base_pose(self.selected, pos=np.asarray(self.base_gizmo.position), rpy=rpy)
+        pos = np.asarray(self.base_gizmo.position)
+        self.session.set_base_pose(self.selected, pos=pos, rpy=rpy, group=("base", self.selected))
 
     def _on_foot_gizmo(self, event, leg: str) -> None:
         if self._syncing:
@@ -102,19 +111,22 @@ class KeyframeEditor:
         quat = rotations.quat_from_euler(k.base_rpy)
         world = np.asarray(self.foot_gizmos[leg].position, dtype=float)
         local = rotations.quat_rotate_inverse(quat, world - k.base_pos)
-        self.session.set_foot(self.selected, leg, local)
+        self.session.set_foot(self.selected, leg, local, group=("foot", self.selected, leg))
 
     # ----------------------------------------------------------------- errors
     def _guard(self, fn: Callable, where: str = "status") -> Callable:
         """Run a callback; show any failure in the panel instead of losing the server.
 
         ``where``: the panel's message area next to the control (``"status"`` at the top,
-        ``"file_status"`` under the file buttons)."""
+        ``"file_status"`` under the file buttons). A user's action clears the message first;
+        the updates the server makes itself (a control set back after a failed edit fires its
+        callback with no client) leave the message, and where it goes, alone."""
 
         def wrapped(*args, **kwargs):
-            self._where = where
-            try:
+            if not _from_server(args):
+                self._where = where
                 self.message("")
+            try:
                 return fn(*args, **kwargs)
             except UnreachableTargetError as exc:
                 self.message(f"**cannot do that:** {_escape(exc)}")
@@ -144,8 +156,17 @@ class KeyframeEditor:
             self.panel.phase.value = round(phase, 4)
         self.show_phase(phase)
 
+    def _on_change(self) -> None:
+        """The session changed: redraw, and autosave."""
+        self.refresh()
+        if self.autosave is not None:
+            try:
+                self.session.save_session(self.autosave)
+            except OSError as exc:
+                self.message(f"**autosave to `{self.autosave}` failed:** {_escape(exc)}")
+
     def refresh(self) -> None:
-        """Recompute the reference and verdict after a change; redraw everything."""
+        """Recompute the reference and verdict (for the panel's unit-test config); redraw."""
         with self._lock:
             n = len(self.session.keyframes)
             self.selected = min(self.selected, n - 1)
@@ -159,8 +180,6 @@ class KeyframeEditor:
             self._draw_trails(fails)
             self.sync_controls()
             self.show_phase(self.panel.phase.value)
-            if self.autosave is not None:
-                self.session.save_session(self.autosave)
 
     def _draw_trails(self, fails: dict[str, np.ndarray]) -> None:
         ref = self.reference
@@ -234,10 +253,22 @@ class KeyframeEditor:
 
     # ----------------------------------------------------------------- file actions
     def save(self, skill: str, overwrite: bool) -> None:
-        from mimic_envs.references import env_id
+        """Save into the registry, with the verdict of the panel's unit-test config."""
+        from mimic_envs.references import ReferenceExistsError, env_id
 
-        path = self.session.save(skill.strip(), overwrite=overwrite)
-        self.message(f"saved `{path}`; env id **{env_id(self.spec.name, self.session.skill)}**")
+        skill = skill.strip()
+        config = self.panel.config.value
+        try:
+            path = self.session.save(skill, overwrite=overwrite, config=config)
+        except ReferenceExistsError:
+            raise FileExistsError(
+                f"reference {self.spec.name}/{skill} already exists; tick Overwrite to replace "
+                "it, or type another skill name"
+            ) from None
+        self.message(
+            f"saved `{path}` (unit tests {config}); env id "
+            f"**{env_id(self.spec.name, self.session.skill)}**"
+        )
 
     def save_program(self, path_text: str, overwrite: bool) -> None:
         path = Path(path_text.strip()).expanduser()
@@ -250,12 +281,16 @@ class KeyframeEditor:
         self.message(f"wrote `{path}`; check it with `mimic check {path} --robot {self.spec.name}`")
 
     def load(self, text: str) -> None:
+        """Replace the session's motion with the one ``text`` names (undoable)."""
         if self.loader is None or not text.strip():
             raise ValueError("type a skill name or a file path to load")
         other = self.loader(text.strip())
         self.session.replace_with(other)
+        with self._sync():
+            self.panel.skill.value = self.session.skill
         self.select(0)
-        self.message(f"loaded **{text.strip()}** ({len(other.keyframes)} keyframes)")
+        note = f"; {_escape(other.open_note)}" if other.open_note else ""
+        self.message(f"loaded **{text.strip()}** ({len(other.keyframes)} keyframes){note}")
 
     def set_ghost(self, text: str, show: bool) -> None:
         if show and text.strip():
@@ -269,8 +304,13 @@ class KeyframeEditor:
         self.player.stop()
 
 
-def _escape(exc: BaseException) -> str:
-    """An exception's message as markdown text (``<file>`` is not an HTML tag)."""
+def _from_server(args: tuple) -> bool:
+    """True for a GUI event the server fired itself (a value set in code: no client)."""
+    return bool(args) and hasattr(args[0], "client") and args[0].client is None
+
+
+def _escape(exc: BaseException | str) -> str:
+    """An exception's message (or a text) as markdown text (``<file>`` is not an HTML tag)."""
     text = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(exc)
     return str(text).replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
 

@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from mimic_cli.ui.timeline import timeline_html
+from mimic_envs.references import MIN_DURATION_S
 from mimic_envs.robots import LEGS
 
 if TYPE_CHECKING:
@@ -21,6 +22,9 @@ BASE_RANGE = {"x": (-3.0, 3.0), "y": (-3.0, 3.0), "z": (0.0, 1.2)}
 ANGLE_LIMIT = 2.0 * math.pi + 0.5  # room for a flip's pitch counting past pi
 SLIDER_TOL = 5e-4
 """A slider within this of the value it was set to has not been moved."""
+CONFIGS = ("C1", "C2", "C3", "C4", "C6", "C7")
+"""Unit-test configs offered (C5 runs C4's tests here; C6 adds the slip tests, C7 also joint
+speed and dynamic plausibility)."""
 
 
 def slider_edit(shown, actual, lo, hi) -> np.ndarray:
@@ -68,12 +72,14 @@ class EditorPanel:
         with gui.add_folder("Mirror"):
             self.mirror = gui.add_button_group("Mirror", ("left <-> right", "front <-> rear"))
         with gui.add_folder("Motion"):
-            self.duration = gui.add_number("Duration (s)", 1.0, min=0.05, max=60.0, step=0.05)
+            self.duration = gui.add_number(
+                "Duration (s)", 1.0, min=MIN_DURATION_S, max=60.0, step=0.05
+            )
             self.cyclic = gui.add_checkbox("Cyclic", False)
             self.aerial = gui.add_checkbox("Aerial", False)
             self.offset = gui.add_vector3("Cycle offset (x, y, yaw)", (0.0, 0.0, 0.0), step=0.01)
         with gui.add_folder("Unit tests"):
-            self.config = gui.add_dropdown("Config", ("C1", "C2", "C3", "C4"), initial_value="C4")
+            self.config = gui.add_dropdown("Config", CONFIGS, initial_value="C4")
             self.verdict = gui.add_markdown("")
         with gui.add_folder("File"):
             self.skill = gui.add_text("Skill name", editor.session.skill)
@@ -96,14 +102,17 @@ class EditorPanel:
         s = ed.session
 
         def edit(fn):
-            """A control callback that edits the session (ignores programmatic updates)."""
+            """A control callback that edits the session. Updates the server makes itself (no
+            client: a control set back after a failed edit) are dropped before the guard, so
+            they neither edit nor clear the message that failure left."""
+            guarded = g(fn)
 
             def cb(event):
                 if ed._syncing or event.client is None:
                     return
-                fn(event)
+                guarded(event)
 
-            return g(cb)
+            return cb
 
         self.phase.on_update(g(lambda e: ed.show_phase(float(self.phase.value))))
         self.keyframe.on_update(edit(lambda e: ed.select(int(self.keyframe.value.split(":")[0]))))
@@ -158,7 +167,7 @@ class EditorPanel:
         if not np.allclose(pos, k.base_pos, atol=SLIDER_TOL) or not np.allclose(
             rpy, k.base_rpy, atol=SLIDER_TOL
         ):
-            ed.session.set_base_pose(ed.selected, pos=pos, rpy=rpy)
+            ed.session.set_base_pose(ed.selected, pos=pos, rpy=rpy, group=("base", ed.selected))
 
     def edit_foot(self, leg: str) -> None:
         """Apply ``leg``'s foot sliders to the selected keyframe (a slider moved by the user)."""
@@ -166,7 +175,8 @@ class EditorPanel:
         k = ed.session.keyframes[ed.selected]
         lo, hi = np.array([FOOT_RANGE[a] for a in AXES]).T
         shown = [self.feet[(leg, a)].value for a in AXES]
-        ed.session.set_foot(ed.selected, leg, slider_edit(shown, k.feet[LEGS.index(leg)], lo, hi))
+        target = slider_edit(shown, k.feet[LEGS.index(leg)], lo, hi)
+        ed.session.set_foot(ed.selected, leg, target, group=("foot", ed.selected, leg))
 
     # ------------------------------------------------------------------ display
     def show_keyframe(self, index: int, k: Keyframe, session: KeyframeSession) -> None:

@@ -21,10 +21,49 @@ FR<->RR)."""
 _SWAP = {"left-right": [1, 0, 3, 2], "front-rear": [2, 3, 0, 1]}
 
 
-def _ro(x: Any, shape: tuple[int, ...]) -> np.ndarray:
-    a = np.array(x, dtype=float).reshape(shape)
+_SHAPE_HINT = {
+    (3,): "3 values (x, y, z)",
+    (4,): "4 values (FL, FR, RL, RR)",
+    (12,): "12 values (FL, FR, RL, RR; each hip, thigh, calf)",
+    (4, 3): "4 x 3 values (FL, FR, RL, RR; each x, y, z)",
+}
+
+
+def finite_array(
+    x: Any, shape: tuple[int, ...], name: str, labels: str | None = None
+) -> np.ndarray:
+    """``x`` as a read-only float array of ``shape``.
+
+    Raises:
+        ValueError: wrong number of values (``labels`` says which are wanted, e.g.
+            ``"x, y, yaw"``), or a NaN / infinite one; the message names ``name``.
+    """
+    try:
+        a = np.array(x, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be numbers, got {x!r}") from None
+    if a.size != int(np.prod(shape)):
+        n = int(np.prod(shape))
+        want = f"{n} values ({labels})" if labels else _SHAPE_HINT.get(shape, f"{n} values")
+        raise ValueError(f"{name} needs {want}, got {a.size}")
+    a = a.reshape(shape)
+    if not np.isfinite(a).all():
+        raise ValueError(f"{name} has a non-finite value (NaN or inf): {a.tolist()}; give numbers")
     a.setflags(write=False)
     return a
+
+
+def _contact_flags(contacts: Any) -> tuple[bool | None, ...] | None:
+    c = tuple(contacts)
+    if len(c) != 4:
+        raise ValueError(f"contacts needs 4 entries (FL, FR, RL, RR), got {len(c)}")
+    for v in c:
+        if v is not None and not isinstance(v, bool | np.bool_):
+            raise ValueError(
+                f"contacts entries must be True, False or None (derived from height), got {v!r}"
+            )
+    flags = tuple(None if v is None else bool(v) for v in c)
+    return None if all(v is None for v in flags) else flags
 
 
 @dataclass(frozen=True, eq=False)
@@ -42,24 +81,28 @@ class Keyframe:
     joint_pos: np.ndarray | None = None
     """(12,) direct leg joint angles, or None (the feet are solved by IK)."""
     contacts: tuple[bool | None, ...] | None = None
-    """Per-leg contact override (None entries: derived from height), or None."""
+    """Per-leg contact override (None entries: derived from height), or None. It holds on the
+    frames nearer this keyframe than any other (half-way to its neighbours)."""
     wheel_vel: np.ndarray | None = None
-    """(4,) wheel speeds, rad/s, or None (Go2-W: derived as rolling)."""
+    """(4,) wheel speeds at this phase, rad/s, or None (Go2-W: derived as rolling). Between
+    keyframes the difference from rolling is interpolated (None counts as no difference)."""
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "phase", float(self.phase))
-        object.__setattr__(self, "base_pos", _ro(self.base_pos, (3,)))
-        object.__setattr__(self, "base_rpy", _ro(self.base_rpy, (3,)))
-        object.__setattr__(self, "feet", _ro(self.feet, (4, 3)))
-        if self.joint_pos is not None:
-            object.__setattr__(self, "joint_pos", _ro(self.joint_pos, (12,)))
-        if self.wheel_vel is not None:
-            object.__setattr__(self, "wheel_vel", _ro(self.wheel_vel, (4,)))
+        """Validate and freeze the fields.
+
+        Raises:
+            ValueError: a field with the wrong number of values, a NaN or infinite value, or a
+                contact flag that is not True / False / None (the message names the field).
+        """
+        phase = float(finite_array(self.phase, (1,), "keyframe phase")[0])
+        object.__setattr__(self, "phase", phase)
+        for name, shape in (("base_pos", (3,)), ("base_rpy", (3,)), ("feet", (4, 3))):
+            object.__setattr__(self, name, finite_array(getattr(self, name), shape, name))
+        for name, shape in (("joint_pos", (12,)), ("wheel_vel", (4,))):
+            if getattr(self, name) is not None:
+                object.__setattr__(self, name, finite_array(getattr(self, name), shape, name))
         if self.contacts is not None:
-            c = tuple(None if v is None else bool(v) for v in self.contacts)
-            if len(c) != 4:
-                raise ValueError(f"contacts needs 4 entries (FL, FR, RL, RR), got {len(c)}")
-            object.__setattr__(self, "contacts", None if all(v is None for v in c) else c)
+            object.__setattr__(self, "contacts", _contact_flags(self.contacts))
 
     def replace(self, **changes: Any) -> Keyframe:
         """A copy with some fields changed."""

@@ -2,11 +2,14 @@
 
 The program holds the keyframes as literal arrays and the interpolation functions of
 :mod:`reference_gen.keyframes.interpolation`, copied verbatim, so executing it (``mimic check``,
-the sandbox) gives the session's reference again. Two things become data rather than rules:
-the wheel speeds are a table of the session's own (rolling-derived or keyed) speeds at its
-frames, interpolated linearly, and a keyframe's direct joint angles are represented by the
-foot points they reach (the same pose, solved again by the executor's IK; per-leg contact
-overrides are not part of the program contract and are derived from height again).
+the sandbox) gives the session's reference again; its ``ROBOT`` constant names the robot it
+is for (``mimic keyframe`` refuses to open it for another). Two things become data rather
+than rules: the wheel speeds are a table of the session's own (rolling-derived or keyed)
+speeds at its frames, interpolated linearly, and a keyframe's direct joint angles are
+represented by the foot points they reach (the same pose, solved again by the executor's IK,
+which takes the usual solution with the foot below the hip: a leg swung over its hip comes
+out the other way; per-leg contact overrides are not part of the program contract and are
+derived from height again).
 """
 
 from __future__ import annotations
@@ -55,6 +58,7 @@ def to_program(
         "import math  # noqa: F401\n\nimport numpy as np\n\n"
     )
     consts = [
+        f"ROBOT = {spec.name!r}  # `mimic keyframe` opens the program for this robot",
         f"DURATION = {timing.duration_s!r}",
         f"CYCLIC = {timing.cyclic!r}",
         f"AERIAL = {timing.aerial!r}",

@@ -23,11 +23,11 @@ from pathlib import Path
 import numpy as np
 
 from mimic_envs.ground import rotations
-from mimic_envs.references import Reference
+from mimic_envs.references import InvalidReferenceError, Reference
 from mimic_envs.references import save as save_reference
 from mimic_envs.robots import LEGS, RobotSpec
 from mimic_envs.robots import load as load_robot
-from reference_gen.keyframes.keyframe import MIRROR_PLANES, Keyframe
+from reference_gen.keyframes.keyframe import MIRROR_PLANES, Keyframe, finite_array
 from reference_gen.keyframes.program import to_program
 from reference_gen.keyframes.session_file import (
     read_session,
@@ -42,7 +42,14 @@ from reference_gen.keyframes.solve import (
     feet_of_joints,
     solve_legs,
 )
-from reference_gen.keyframes.tracks import Pose, Timing, build_reference, sample_pose
+from reference_gen.keyframes.tracks import (
+    Pose,
+    Timing,
+    build_reference,
+    check_turns,
+    default_frames,
+    sample_pose,
+)
 from reference_gen.validation.report import ProgramError, UnitTestReport
 from reference_gen.validation.unit_tests import DEFAULT_CONFIG, run_unit_tests
 
@@ -54,7 +61,7 @@ MIN_GAP = 1e-6
 """Two keyframes closer than this in phase are one keyframe."""
 UNDO_DEPTH = 200
 GROUP_S = 1.0
-"""Edits of one control closer together than this are one undo step (a drag)."""
+"""Edits of one ``group`` closer together than this are one undo step (a drag)."""
 
 
 class KeyframeSession:
@@ -68,8 +75,14 @@ class KeyframeSession:
         aerial: the motion has flight phases.
         cycle_offset: cyclic motions: (x, y, yaw) displacement of the base per cycle.
         keyframes: initial keyframes; default one standing keyframe at phase 0.
-        frames: default number of frames of :meth:`to_reference`.
+        frames: number of frames of :meth:`to_reference` and :meth:`save`; default None: one
+            per 50 Hz control step, at least 150 (follows the duration).
         skill: default skill name of :meth:`save`.
+        editing_time_s: editing time already spent (a reopened session).
+
+    Attributes:
+        open_note: set when the session was opened from a reference that its keyframes
+            reproduce only coarsely (``max_keyframes``): by how much; else None.
     """
 
     def __init__(
@@ -81,7 +94,7 @@ class KeyframeSession:
         aerial: bool = False,
         cycle_offset: Sequence[float] = (0.0, 0.0, 0.0),
         keyframes: Sequence[Keyframe] | None = None,
-        frames: int = 150,
+        frames: int | None = None,
         skill: str = "Custom",
         editing_time_s: float = 0.0,
     ) -> None:
@@ -91,8 +104,9 @@ class KeyframeSession:
         kfs = list(keyframes) if keyframes else [self.standing_keyframe(0.0)]
         self._keyframes: list[Keyframe] = sorted(kfs, key=lambda k: k.phase)
         self._check_phases(self._keyframes)
-        self.frames = int(frames)
+        self.frames = frames
         self.skill = skill
+        self.open_note: str | None = None
         self._undo: list[tuple[list[Keyframe], Timing]] = []
         self._redo: list[tuple[list[Keyframe], Timing]] = []
         self._editing_s = float(editing_time_s)
@@ -136,6 +150,22 @@ class KeyframeSession:
         """The keyframes, sorted by phase."""
         with self._lock:
             return tuple(self._keyframes)
+
+    @property
+    def frames(self) -> int:
+        """Frames of :meth:`to_reference` and :meth:`save` (set None to follow the duration)."""
+        return self._frames or default_frames(self._timing.duration_s)
+
+    @frames.setter
+    def frames(self, frames: int | None) -> None:
+        if frames is not None and int(frames) < 2:
+            raise ValueError(f"frames must be >= 2 (or None: one per control step), got {frames}")
+        self._frames = None if frames is None else int(frames)
+
+    @property
+    def fixed_frames(self) -> int | None:
+        """The frames set explicitly, or None when they follow the duration."""
+        return self._frames
 
     @property
     def timing(self) -> Timing:
@@ -187,8 +217,8 @@ class KeyframeSession:
     def _commit(
         self, keyframes: list[Keyframe], timing: Timing | None = None, group: object = None
     ) -> None:
-        """Apply an edit. Consecutive edits of the same ``group`` (one drag of a slider or
-        gizmo) within ``GROUP_S`` seconds are one step of the undo history."""
+        """Apply an edit. Consecutive edits of the same ``group`` (not None: one drag of a
+        slider or gizmo) within ``GROUP_S`` seconds are one step of the undo history."""
         with self._lock:
             keyframes = sorted(keyframes, key=lambda k: k.phase)
             self._check_phases(keyframes, timing or self._timing)
@@ -222,6 +252,7 @@ class KeyframeSession:
             raise ValueError(
                 f"two keyframes at phase {keyframes[i].phase:.4f}; move or delete one of them"
             )
+        check_turns(keyframes, timing)
 
     def _get(self, index: int) -> Keyframe:
         n = len(self._keyframes)
@@ -277,10 +308,23 @@ class KeyframeSession:
             return self.add_keyframe(phase, self._get(index))
 
     def set_base_pose(
-        self, index: int, pos: Sequence[float] | None = None, rpy: Sequence[float] | None = None
+        self,
+        index: int,
+        pos: Sequence[float] | None = None,
+        rpy: Sequence[float] | None = None,
+        *,
+        group: object = None,
     ) -> None:
         """Set keyframe ``index``'s base position (world, m) and / or roll, pitch, yaw (rad).
-        The feet stay where they are in the base frame."""
+        The feet stay where they are in the base frame.
+
+        ``group``: edits with the same (not None) group less than ``GROUP_S`` apart are one
+        undo step (the editor passes one per drag); by default every call is its own step.
+
+        Raises:
+            ValueError: not 3 finite numbers, or a turn of half a turn or more from a
+                neighbouring keyframe.
+        """
         with self._lock:
             k = self._get(index)
             self._replace(
@@ -289,25 +333,28 @@ class KeyframeSession:
                     base_pos=k.base_pos if pos is None else pos,
                     base_rpy=k.base_rpy if rpy is None else rpy,
                 ),
-                group=("base", index),
+                group=group,
             )
 
-    def set_foot(self, index: int, leg: str, pos: Sequence[float]) -> None:
+    def set_foot(self, index: int, leg: str, pos: Sequence[float], *, group: object = None) -> None:
         """Put ``leg``'s end effector of keyframe ``index`` at ``pos`` (base frame, m).
 
         The leg is solved by IK at once; direct joint angles of the keyframe are replaced by
-        the solution (the other legs keep their angles).
+        the solution (the other legs keep their angles). ``group``: as in
+        :meth:`set_base_pose`.
 
         Raises:
             UnreachableTargetError: the target is out of reach or needs a joint past its
                 limit; the message names the leg and the distance. The keyframe is unchanged.
+            ValueError: ``pos`` is not 3 finite numbers.
         """
         if leg not in LEGS:
             raise ValueError(f"unknown leg {leg!r}; choose one of {', '.join(LEGS)}")
+        target = finite_array(pos, (3,), f"{leg} foot target")
         with self._lock:
             k = self._get(index)
             feet = np.array(k.feet)
-            feet[LEGS.index(leg)] = np.asarray(pos, dtype=float)
+            feet[LEGS.index(leg)] = target
             q = solve_legs(self.spec, feet[None], np.array([k.phase]))[0]
             check_joint_limits(self.spec, q, k.phase)
             joints = None
@@ -315,7 +362,7 @@ class KeyframeSession:
                 joints = np.array(k.joint_pos)
                 j = LEGS.index(leg)
                 joints[3 * j : 3 * j + 3] = q[3 * j : 3 * j + 3]
-            self._replace(index, k.replace(feet=feet, joint_pos=joints), group=("foot", index, leg))
+            self._replace(index, k.replace(feet=feet, joint_pos=joints), group=group)
 
     def set_joints(self, index: int, joint_pos: Sequence[float] | None) -> None:
         """Give keyframe ``index`` direct leg joint angles (12,), or None to solve its feet by IK
@@ -340,7 +387,13 @@ class KeyframeSession:
             self._replace(index, k.replace(joint_pos=q, feet=feet_of_joints(self.spec, q)))
 
     def set_contacts(self, index: int, contacts: Sequence[bool | None] | None) -> None:
-        """Override keyframe ``index``'s contact flags (None entries: derived from height)."""
+        """Override keyframe ``index``'s contact flags FL, FR, RL, RR (True / False; None
+        entries: derived from height). An override holds on the frames nearer this keyframe
+        than any other, up to half-way to its neighbours (add keyframes to narrow it).
+
+        Raises:
+            ValueError: not 4 entries, or an entry that is not True, False or None.
+        """
         with self._lock:
             self._replace(index, self._get(index).replace(contacts=contacts))
 
@@ -392,6 +445,7 @@ class KeyframeSession:
                 return False
             target.append((list(self._keyframes), self._timing))
             self._keyframes, self._timing = source.pop()
+            self._group = None  # the next edit is a step of its own, never merged into this
         for fn in list(self._listeners):
             fn()
         return True
@@ -412,7 +466,7 @@ class KeyframeSession:
             "editing_time_s": round(self.editing_time_s, 1),
             "keyframes": [k.to_dict() for k in kfs],
             "cycle_offset": list(timing.cycle_offset),
-            "frames": int(frames or self.frames),
+            "frames": self._frames,  # None: one per control step (follows the duration)
         }
         return build_reference(
             self.spec,
@@ -427,12 +481,16 @@ class KeyframeSession:
         """Run the unit tests of ``config`` (C0-C7) on the motion, as for generated references
         (C5 adds LLM-proposed skill tests to C4's; none are proposed here, so it runs C4's).
 
-        Never raises for an unreachable target: the report then carries it as ``error``.
+        Never raises for a motion it cannot make (an unreachable target, values that overflow
+        the reference's checks): the report then carries it as ``error``.
         """
         try:
             ref = self.to_reference(frames)
         except UnreachableTargetError as exc:
             err = ProgramError(kind="unreachable", message=str(exc), function="keyframes")
+            return UnitTestReport(passed=False, score=0.0, config=config, error=err)
+        except InvalidReferenceError as exc:
+            err = ProgramError(kind="non_finite", message=str(exc), function="keyframes")
             return UnitTestReport(passed=False, score=0.0, config=config, error=err)
         return run_unit_tests(ref, config, spec=self.spec)
 
@@ -489,7 +547,8 @@ class KeyframeSession:
         kfs, timing = other.snapshot()
         self._commit(list(kfs), timing)
         self.skill = other.skill
-        self.frames = other.frames
+        self.frames = other.fixed_frames
+        self.open_note = other.open_note
 
     def snapshot(self) -> tuple[tuple[Keyframe, ...], Timing]:
         """The keyframes and timing, consistently read together."""

@@ -1,7 +1,8 @@
 """Session files (``.json``): a keyframe session's keyframes and timing, for autosave and reopening.
 
 Layout: ``{"format": "mimic-keyframes/1", "robot", "skill", "duration_s", "cyclic", "aerial",
-"cycle_offset": [x, y, yaw], "frames", "editing_time_s", "keyframes": [Keyframe.to_dict()]}``.
+"cycle_offset": [x, y, yaw], "frames", "editing_time_s", "keyframes": [Keyframe.to_dict()]}``
+(``frames`` null: one per control step, following the duration).
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ def session_to_dict(session) -> dict:
         "cyclic": t.cyclic,
         "aerial": t.aerial,
         "cycle_offset": list(t.cycle_offset),
-        "frames": session.frames,
+        "frames": session.fixed_frames,
         "editing_time_s": round(session.editing_time_s, 1),
         "keyframes": [k.to_dict() for k in kfs],
     }
@@ -49,7 +50,7 @@ def session_from_dict(cls, d: dict, source: str = "<session>"):
             aerial=d["aerial"],
             cycle_offset=d["cycle_offset"],
             keyframes=[Keyframe.from_dict(k) for k in d["keyframes"]],
-            frames=d.get("frames", 150),
+            frames=d.get("frames"),
             skill=d.get("skill", "Custom"),
             editing_time_s=d.get("editing_time_s", 0.0),
         )

@@ -65,6 +65,27 @@ def solve_legs(spec: RobotSpec, feet: np.ndarray, phases: np.ndarray | None = No
     return wrap_into_range(spec, ik.joint_pos)
 
 
+def alternative_branch(spec: RobotSpec, feet: np.ndarray, usual: np.ndarray) -> np.ndarray:
+    """The other IK solution (N, 12) of base-frame targets ``feet`` (N, 4, 3) whose usual
+    solution (:func:`solve_legs`) is ``usual``: each foot on the other side of its hip's
+    sideways plane (the leg swung over, e.g. a thigh past pi / 2 with the foot above the hip).
+
+    The two meet where that plane holds the foot. Angles wrapped into range where possible.
+    """
+    feet = np.asarray(feet, dtype=float).reshape(-1, 4, 3)
+    p = feet - spec.hip_offsets
+    d = spec.thigh_offsets_y
+    lateral = np.sqrt(np.maximum(p[..., 1] ** 2 + p[..., 2] ** 2 - d * d, 0.0))
+    hip = np.arctan2(p[..., 2], p[..., 1]) - np.arctan2(lateral, d)
+    # The leg's own plane holds the foot at (x, +lateral) instead of (x, -lateral): the usual
+    # thigh / calf solution of the point turned half a turn about the thigh axis, thigh + pi.
+    turned = spec.hip_offsets + np.stack([-p[..., 0], np.broadcast_to(d, hip.shape), -lateral], -1)
+    q = leg_ik(spec, turned).joint_pos.reshape(-1, 4, 3).copy()
+    q[..., 0] = (hip + np.pi) % (2.0 * np.pi) - np.pi
+    q[..., 1] += np.pi
+    return wrap_into_range(spec, q.reshape(-1, 12))
+
+
 def unreachable_error(
     spec: RobotSpec,
     leg: str,
@@ -73,30 +94,68 @@ def unreachable_error(
     phase: float | None,
     frames: int = 1,
 ) -> UnreachableTargetError:
-    """The error for one out-of-reach target, with the reach of the leg in the message."""
+    """The error for one out-of-reach target: too far from the hip (with the leg's reach), too
+    close to it (with the nearest the folded calf allows), or inside the thigh's sideways
+    offset."""
     k = LEGS.index(leg)
-    reach = spec.thigh_length + np.hypot(spec.calf_length, spec.foot_offset_x)
+    l1, l2e = spec.thigh_length, float(np.hypot(spec.calf_length, spec.foot_offset_x))
+    reach = l1 + l2e
     hip = spec.hip_offsets[k]
+    p = np.asarray(target, dtype=float) - hip
+    d = abs(float(spec.thigh_offsets_y[k]))
+    side = float(np.hypot(p[1], p[2]))
+    span = float(np.hypot(p[0], np.sqrt(max(side * side - d * d, 0.0))))
+    # the calf folded to its limit brings the foot nearest to the thigh joint
+    beta = float(np.arctan2(-spec.foot_offset_x, spec.calf_length))
+    calf_lo = float(spec.joint_lower[3 * k + 2])
+    nearest = float(np.sqrt(l1 * l1 + l2e * l2e + 2.0 * l1 * l2e * np.cos(calf_lo + beta)))
     where = "" if phase is None else f" at phase {phase:.3f}"
     more = f" ({frames} frames in all)" if frames > 1 else ""
-    msg = (
+    head = (
         f"{leg} foot target ({target[0]:+.3f}, {target[1]:+.3f}, {target[2]:+.3f}) m "
-        f"(base frame){where}{more} is {distance:.3f} m out of reach; the {leg} leg reaches "
-        f"at most {reach:.3f} m from its thigh joint (hip at {hip[0]:+.3f}, {hip[1]:+.3f}, "
-        f"{hip[2]:+.3f}); move the target closer to the hip"
+        f"(base frame){where}{more}"
+    )
+    at = f"hip at {hip[0]:+.3f}, {hip[1]:+.3f}, {hip[2]:+.3f}"
+    if side < d - REACH_TOLERANCE:
+        short = d - side
+        msg = (
+            f"{head} is {side:.3f} m from the {leg} hip's rotation axis (the x axis through the "
+            f"{at}); the thigh sits {d:.4f} m out sideways, so the foot stays at least that far "
+            f"from the axis ({short:.3f} m short): move the target out sideways or down"
+        )
+        return UnreachableTargetError(leg, short, msg, phase)
+    if span < nearest:
+        short = nearest - span
+        cos_knee = np.clip((span * span - l1 * l1 - l2e * l2e) / (2.0 * l1 * l2e), -1.0, 1.0)
+        needs = -float(np.arccos(cos_knee)) - beta
+        msg = (
+            f"{head} is {span:.3f} m from the {leg} thigh joint, {short:.3f} m too close: it "
+            f"needs the calf at {needs:+.3f} rad, past its limit {calf_lo:+.3f}, which keeps "
+            f"the foot at least {nearest:.3f} m from that joint ({at}); move the target away "
+            "from the hip"
+        )
+        return UnreachableTargetError(leg, short, msg, phase)
+    msg = (
+        f"{head} is {distance:.3f} m out of reach; the {leg} leg reaches at most {reach:.3f} m "
+        f"from its thigh joint ({at}); move the target closer to the hip"
     )
     return UnreachableTargetError(leg, distance, msg, phase)
 
 
 def check_joint_limits(spec: RobotSpec, joint_pos: np.ndarray, phase: float | None) -> None:
-    """Raise :class:`UnreachableTargetError` when a keyframe's joint angles leave their range."""
+    """Raise :class:`UnreachableTargetError` when a keyframe's joint angles leave their range
+    (a NaN or infinite angle is out of range)."""
     q = np.asarray(joint_pos, dtype=float).reshape(12)
     lo, hi = spec.joint_lower, spec.joint_upper
-    off = np.maximum(lo - q, q - hi)
+    off = np.where(np.isfinite(q), np.maximum(lo - q, q - hi), np.inf)
     j = int(np.argmax(off))
     if off[j] > LIMIT_TOLERANCE:
         leg = LEGS[j // 3]
         where = "" if phase is None else f" at phase {phase:.3f}"
+        if not np.isfinite(q[j]):
+            raise UnreachableTargetError(
+                leg, 0.0, f"{spec.joint_names[j]}{where} is {q[j]}; give a finite angle", phase
+            )
         raise UnreachableTargetError(
             leg,
             0.0,

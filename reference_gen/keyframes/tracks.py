@@ -8,11 +8,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mimic_envs.references import Reference
+from mimic_envs.references import MIN_DURATION_S, Reference
 from mimic_envs.robots import RobotSpec
 from reference_gen.keyframes.interpolation import interpolate_rotation, interpolate_track
-from reference_gen.keyframes.keyframe import Keyframe
-from reference_gen.keyframes.solve import solve_legs
+from reference_gen.keyframes.keyframe import Keyframe, finite_array
+from reference_gen.keyframes.solve import alternative_branch, solve_legs
 from reference_gen.validation.executor import forward_kinematics
 from reference_gen.validation.slip import rolling_wheel_velocities
 from reference_gen.validation.unit_tests import (
@@ -23,6 +23,19 @@ from reference_gen.validation.unit_tests import (
 
 PHASE_MATCH = 1e-9
 """A sampled phase this close to a keyframe's phase takes that keyframe's exact pose."""
+MAX_DURATION_S = 60.0
+"""Longest keyframed motion, seconds."""
+MIN_FRAMES = 150
+FRAME_RATE_HZ = 50.0
+"""Default frames of a reference: one per 50 Hz control step, at least ``MIN_FRAMES``."""
+MAX_TURN_RAD = np.pi - 0.01
+"""Consecutive keyframes must turn the base by less than this (slerp takes the shorter arc)."""
+_TURN_SAMPLES = 64
+
+
+def default_frames(duration_s: float) -> int:
+    """Frames of a reference of ``duration_s`` seconds: one per control step, at least 150."""
+    return max(MIN_FRAMES, round(duration_s * FRAME_RATE_HZ) + 1)
 
 
 @dataclass(frozen=True)
@@ -39,11 +52,21 @@ class Timing:
     """Cyclic motions: base displacement per cycle (forward x, sideways y, m; yaw, rad)."""
 
     def __post_init__(self) -> None:
+        """Validate the values.
+
+        Raises:
+            ValueError: a duration outside [0.1, 60] s, or a cycle offset that is not 3 finite
+                numbers.
+        """
         d = float(self.duration_s)
-        if not (np.isfinite(d) and 0.0 < d <= 60.0):
-            raise ValueError(f"duration must be in (0, 60] seconds, got {self.duration_s!r}")
+        if not (np.isfinite(d) and MIN_DURATION_S <= d <= MAX_DURATION_S):
+            raise ValueError(
+                f"duration must be between {MIN_DURATION_S:g} and {MAX_DURATION_S:g} seconds, "
+                f"got {self.duration_s!r}"
+            )
         object.__setattr__(self, "duration_s", d)
-        object.__setattr__(self, "cycle_offset", tuple(float(v) for v in self.cycle_offset))
+        offset = finite_array(self.cycle_offset, (3,), "cycle_offset", "x, y, yaw")
+        object.__setattr__(self, "cycle_offset", tuple(float(v) for v in offset))
 
 
 @dataclass(frozen=True)
@@ -57,6 +80,52 @@ class Pose:
     """(N, 4) (w, x, y, z)."""
     feet: np.ndarray
     """(N, 4, 3) base frame."""
+
+
+def euler_turn(a: np.ndarray, b: np.ndarray) -> float:
+    """How far (rad) the base turns from roll / pitch / yaw ``a`` to ``b`` with each angle
+    counting linearly: the length of that path of rotations.
+
+    The base's angular speed along it is ``sqrt(r'^2 + p'^2 + y'^2 - 2 r' y' sin(pitch))``
+    (R = Rz(yaw) Ry(pitch) Rx(roll)); below pi, slerp's shorter arc turns the same way.
+    """
+    d = np.asarray(b, dtype=float) - np.asarray(a, dtype=float)
+    t = (np.arange(_TURN_SAMPLES) + 0.5) / _TURN_SAMPLES
+    pitch = float(np.asarray(a, dtype=float)[1]) + t * d[1]
+    rate2 = float(d @ d) - 2.0 * d[0] * d[2] * np.sin(pitch)
+    return float(np.mean(np.sqrt(np.maximum(rate2, 0.0))))
+
+
+def check_turns(keyframes: Sequence[Keyframe], timing: Timing) -> None:
+    """Refuse consecutive keyframes (cyclic: the last and the first one cycle later) that turn
+    the base by ``MAX_TURN_RAD`` or more: slerp would take the shorter arc, the other way.
+
+    Raises:
+        ValueError: naming both keyframes and the turn.
+    """
+    n = len(keyframes)
+    pairs = [(i, i + 1) for i in range(n - 1)]
+    if timing.cyclic:
+        pairs.append((n - 1, 0))
+    yaw = np.array([0.0, 0.0, timing.cycle_offset[2]])
+    for i, j in pairs:
+        a, b = keyframes[i], keyframes[j]
+        wrap = timing.cyclic and j == 0
+        target = b.base_rpy + yaw if wrap else b.base_rpy
+        turn = euler_turn(a.base_rpy, target)
+        if turn >= MAX_TURN_RAD:
+            later = " one cycle later (with the cycle's yaw offset)" if wrap else ""
+            raise ValueError(
+                f"keyframes {i} (phase {a.phase:.3f}) and {j} (phase {b.phase:.3f}){later} turn "
+                f"the base by {np.degrees(turn):.0f} deg (roll / pitch / yaw "
+                f"{_angles(a.base_rpy)} -> {_angles(target)} rad); the orientation is "
+                "interpolated along the shorter arc, so consecutive keyframes must turn it by "
+                "less than 180 deg: add a keyframe between them"
+            )
+
+
+def _angles(rpy: np.ndarray) -> str:
+    return "(" + ", ".join(f"{v:+.2f}" for v in rpy) + ")"
 
 
 def sample_pose(keyframes: Sequence[Keyframe], timing: Timing, phases: np.ndarray) -> Pose:
@@ -98,15 +167,116 @@ def joint_angles(
 ) -> np.ndarray:
     """(N, 12) leg angles: IK of the interpolated feet; a keyframe's direct angles at its phase.
 
+    A leg has two IK solutions (its foot below or above the hip's sideways plane); the usual
+    one is below. Around a keyframe whose direct angles are the other solution, that one is
+    followed, switching where the two meet (closest) between it and its neighbours.
+
     Raises:
         UnreachableTargetError: an interpolated target is out of reach (leg, phase, distance).
     """
     q = solve_legs(spec, pose.feet, pose.phases)
+    if any(k.joint_pos is not None for k in keyframes):
+        q = _follow_direct_branches(spec, keyframes, pose, q, cyclic)
     at = _keyframe_at(keyframes, pose.phases, cyclic)
     for n, i in enumerate(at):
         if i >= 0 and keyframes[i].joint_pos is not None:
             q[n] = keyframes[i].joint_pos
     return q
+
+
+def _keyframe_branches(spec: RobotSpec, keyframes: Sequence[Keyframe]) -> np.ndarray:
+    """(K, 4) True where keyframe k's direct angles of a leg are the alternative IK solution."""
+    out = np.zeros((len(keyframes), 4), dtype=bool)
+    for i, k in enumerate(keyframes):
+        if k.joint_pos is None:
+            continue
+        usual = solve_legs(spec, k.feet[None])[0].reshape(4, 3)
+        other = alternative_branch(spec, k.feet[None], usual.reshape(1, 12))[0].reshape(4, 3)
+        mine = k.joint_pos.reshape(4, 3)
+        out[i] = np.abs(mine - other).max(axis=1) < np.abs(mine - usual).max(axis=1)
+    return out
+
+
+def _follow_direct_branches(
+    spec: RobotSpec, keyframes: Sequence[Keyframe], pose: Pose, q: np.ndarray, cyclic: bool
+) -> np.ndarray:
+    """``q`` with each leg on the IK solution of its nearest keyframes (see joint_angles)."""
+    wants = _keyframe_branches(spec, keyframes)
+    if not wants.any():
+        return q
+    other = alternative_branch(spec, pose.feet, q)
+    n = len(pose.phases)
+    anchors = np.rint(np.array([k.phase for k in keyframes]) * (n - 1)).astype(int)
+    if cyclic:
+        anchors %= n - 1
+    out = q.copy()
+    for leg in range(4):
+        js = slice(3 * leg, 3 * leg + 3)
+        gap = np.abs(q[:, js] - other[:, js]).max(axis=1)
+        use = _branch_per_frame(anchors, wants[:, leg], gap, cyclic)
+        out[use, js] = other[use, js]
+    return out
+
+
+def _branch_per_frame(
+    anchors: np.ndarray, wants: np.ndarray, gap: np.ndarray, cyclic: bool
+) -> np.ndarray:
+    """(N,) True on the frames that take the alternative solution: each keyframe's frame takes
+    the one it wants; between two keyframes that differ, the switch is at the frame where the
+    two solutions are closest (``gap``); before the first / after the last keyframe (cyclic:
+    across the wrap) frames follow the nearest one."""
+    n = len(gap)
+    order = np.argsort(anchors, kind="stable")
+    a, w = anchors[order], wants[order]
+    use = np.zeros(n, dtype=bool)
+    use[: a[0] + 1] = w[0]
+    use[a[-1] :] = w[-1]
+    spans = list(zip(a[:-1], a[1:], w[:-1], w[1:], strict=True))
+    if cyclic:
+        # frame n - 1 is phase 1 = phase 0: the wrap runs over frames a[-1] .. n - 2, 0 .. a[0]
+        spans.append((a[-1], a[0] + n - 1, w[-1], w[0]))
+    for lo, hi, w_lo, w_hi in spans:
+        idx = np.arange(lo, hi + 1) % (n - 1) if cyclic else np.arange(lo, hi + 1)
+        if w_lo == w_hi:
+            use[idx] = w_lo
+            continue
+        cut = 1 + int(np.argmin(gap[idx[1:-1]])) if len(idx) > 2 else 1
+        use[idx[:cut]] = w_lo
+        use[idx[cut:]] = w_hi
+    if cyclic:
+        use[n - 1] = use[0]
+    return use
+
+
+def rolling_wheels(spec: RobotSpec, ref: Reference, low: np.ndarray) -> np.ndarray:
+    """(N, 4) wheel speeds, rad/s, of rolling without slip where a wheel is ``low`` (touching
+    the ground), else 0 (as the executor derives them)."""
+    rolling = rolling_wheel_velocities(
+        spec,
+        joint_pos=ref.joint_pos,
+        base_quat=ref.base_quat,
+        base_ang_vel=ref.base_ang_vel,
+        joint_vel=ref.joint_vel,
+        foot_vel=ref.foot_vel,
+    )
+    return np.where(low, rolling, 0.0)
+
+
+def keyed_wheels(
+    keyframes: Sequence[Keyframe], phases: np.ndarray, rolling: np.ndarray, cyclic: bool
+) -> np.ndarray:
+    """Wheel speeds (N, 4): ``rolling`` plus the keyed keyframes' differences from it,
+    interpolated between keyframes (one without wheel speeds differs by 0, so it rolls)."""
+    if all(k.wheel_vel is None for k in keyframes):
+        return rolling
+    diff = [
+        np.zeros(4)
+        if k.wheel_vel is None
+        else k.wheel_vel - [np.interp(k.phase, phases, rolling[:, w]) for w in range(4)]
+        for k in keyframes
+    ]
+    kp = [k.phase for k in keyframes]
+    return rolling + interpolate_track(kp, diff, phases, cyclic, 0.0)
 
 
 def build_reference(
@@ -156,24 +326,8 @@ def build_reference(
     ref = Reference(wheel_vel=np.zeros((len(phases), spec.num_wheels)), contacts=low, **arrays)
     wheels = ref.wheel_vel
     if spec.has_wheels:
-        rolling = rolling_wheel_velocities(
-            spec,
-            joint_pos=ref.joint_pos,
-            base_quat=ref.base_quat,
-            base_ang_vel=ref.base_ang_vel,
-            joint_vel=ref.joint_vel,
-            foot_vel=ref.foot_vel,
-        )
-        wheels = np.where(low, rolling, 0.0)
-        if any(k.wheel_vel is not None for k in keyframes):
-            values = [
-                k.wheel_vel
-                if k.wheel_vel is not None
-                else wheels[np.argmin(np.abs(phases - k.phase))]
-                for k in keyframes
-            ]
-            kp = [k.phase for k in keyframes]
-            wheels = interpolate_track(kp, values, phases, timing.cyclic, 0.0)
+        rolling = rolling_wheels(spec, ref, low)
+        wheels = keyed_wheels(keyframes, phases, rolling, timing.cyclic)
     contacts = contact_flags(Reference(wheel_vel=wheels, contacts=low, **arrays), spec, s)
     near = _nearest_keyframe(keyframes, phases, timing.cyclic)
     for n, i in enumerate(near):

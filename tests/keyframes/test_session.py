@@ -165,7 +165,9 @@ def test_wheels_roll_where_the_axle_moves_on_the_ground():
     np.testing.assert_allclose(ref.wheel_vel[25], speed[25] / 0.086, rtol=1e-2)
     s.set_wheel_vel(0, (0.0, 0.0, 0.0, 0.0))
     s.set_wheel_vel(1, (0.0, 0.0, 0.0, 0.0))
-    assert np.abs(s.to_reference(frames=51).wheel_vel).max() == 0.0
+    # both keyed at 0 of a constant-speed roll: the difference from rolling is the same
+    # everywhere, so the wheels hold still throughout
+    assert np.abs(s.to_reference(frames=51).wheel_vel).max() < 1e-9
 
 
 def test_keyframe_dict_round_trip():

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from selenium.webdriver.common.by import By
 
+from reference_gen.keyframes import KeyframeSession
 from tests.ui.conftest import (
     Server,
     canvas_pixels,
@@ -28,6 +29,8 @@ pytestmark = [pytest.mark.slow, pytest.mark.timeout(600)]
 
 
 def _foot_z(autosave, leg=0):
+    if not autosave.is_file():  # nothing edited yet: the new motion's standing keyframe
+        return float(KeyframeSession("go2w").keyframes[0].feet[leg][2])
     data = json.loads(autosave.read_text())
     return data["keyframes"][0]["feet"][leg][2]
 
@@ -39,7 +42,7 @@ def editor(tmp_path, isolated_mimic_home):
         ["keyframe", "--robot", "go2w", "--port", str(free_port()), "--autosave", str(autosave)],
         isolated_mimic_home,
     )
-    wait_for(autosave.is_file, 60, "the first autosave")
+    assert not autosave.exists()  # opening the editor writes nothing before the first edit
     yield server, autosave
     server.stop()
 
@@ -58,6 +61,14 @@ def test_keyframe_editor_draws_the_robot_and_a_slider_moves_the_foot(editor, bro
     wait_for(lambda: _foot_z(autosave) > before + 0.01, 30, "the session's FL target to rise")
     after = canvas_pixels(d, shots / "keyframe_editor_after_slider.png")
     assert np.abs(after.astype(int) - img.astype(int)).sum() > 0  # the leg moved on screen
+
+    # pushing the foot beyond what the leg can do (past the calf's range, then out of reach):
+    # the error stays in the panel (the slider set back fires its callback with no client,
+    # which must not clear it)
+    nudge(d, "FL X", 120)
+    wait_for(lambda: "cannot do that" in d.page_source, 30, "the refused edit's message")
+    time.sleep(1.5)
+    assert "cannot do that" in d.page_source and "FL" in d.page_source
     assert server.alive
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -122,3 +123,132 @@ def test_a_slider_edit_keeps_the_values_the_sliders_show_clipped(editor):
     panel.feet[("FL", "Z")].value = float(feet[0, 2] + 0.01)
     panel.edit_foot("FL")
     np.testing.assert_allclose(s.keyframes[0].feet[0], feet[0] + [0.0, 0.0, 0.01], atol=1e-9)
+
+
+# ---------------------------------------------------------------- review fixes
+def _user_moves(handle, value) -> None:
+    """What viser does when a browser moves a control: set the value, then run the callbacks
+    with that client (a value set in code runs them with no client)."""
+    from viser import GuiEvent
+
+    handle._impl.value = type(handle._impl.value)(value)
+    for cb in handle._impl.update_cb:
+        cb(GuiEvent(client=object(), client_id=1, target=handle))
+
+
+def test_opening_the_editor_writes_no_autosave(editor, tmp_path):
+    assert not (tmp_path / "s.json").exists()  # no edit yet: the file is not touched
+    _user_moves(editor.panel.base["z"], 0.30)
+    assert KeyframeSession.from_file(tmp_path / "s.json").keyframes[0].base_pos[2] == 0.30
+
+
+def test_a_failed_slider_edit_keeps_its_error_in_the_panel(editor):
+    s = editor.session
+    before = s.keyframes[0]
+    slider = editor.panel.feet[("FL", "X")]
+    _user_moves(slider, 0.7)  # out of reach: the slider is set back, firing its callback
+    status = editor.panel.status.content
+    assert "cannot do that" in status and "FL" in status and "out of reach" in status
+    assert slider.value == pytest.approx(before.feet[0, 0], abs=1e-9)
+    assert s.keyframes[0].same_as(before)
+    _user_moves(editor.panel.feet[("FL", "Z")], float(before.feet[0, 2] + 0.01))
+    assert editor.panel.status.content == ""  # the next user action clears it
+
+
+def test_slider_drags_are_one_undo_step_each(editor):
+    s = editor.session
+    z0 = s.keyframes[0].base_pos[2]
+    for z in (0.36, 0.35, 0.34):
+        _user_moves(editor.panel.base["z"], z)
+    assert s.keyframes[0].base_pos[2] == pytest.approx(0.34)
+    assert s.undo() and s.keyframes[0].base_pos[2] == pytest.approx(z0)
+
+
+def test_the_slip_configs_are_offered_and_save_records_the_one_chosen(editor, isolated_mimic_home):
+    from mimic_envs import references
+
+    assert {"C6", "C7"} <= set(editor.panel.config.options)
+    editor.panel.config.value = "C6"
+    assert "(C6," in editor.panel.verdict.content and "wheel_slip" in editor.panel.verdict.content
+    editor._guard(editor.save, "file_status")("KfStand", False)
+    assert "C6" in editor.panel.file_status.content, editor.panel.file_status.content
+    assert references.load("go2w", "KfStand").meta["unit_tests"]["config"] == "C6"
+    editor._guard(editor.save, "file_status")("KfStand", False)
+    msg = editor.panel.file_status.content
+    assert "tick Overwrite" in msg and "--overwrite" not in msg
+
+
+def test_load_puts_the_loaded_skill_in_the_skill_box(editor):
+    editor._guard(editor.load, "file_status")("WheelieRoll")
+    assert editor.panel.skill.value == "WheelieRoll" == editor.session.skill
+
+
+def test_the_duration_box_starts_at_the_shortest_reference():
+    from mimic_cli.ui.panel import CONFIGS
+    from mimic_envs.references import MIN_DURATION_S
+
+    pytest.importorskip("viser")
+    from mimic_cli.ui import start_server
+    from mimic_cli.ui.editor import KeyframeEditor
+
+    server, _ = start_server("127.0.0.1", free_port())
+    try:
+        ed = KeyframeEditor(server, KeyframeSession("go2w"))
+        assert ed.panel.duration.min == MIN_DURATION_S
+        assert ed.panel.config.options == CONFIGS
+        ed._guard(ed.session.set_timing)(duration_s=0.05)
+        assert "between 0.1 and 60 seconds" in ed.panel.status.content
+        assert ed.session.duration_s == 1.0 and "PASSED" in ed.panel.verdict.content
+        with pytest.raises(ValueError, match=r"must end in \.json"):
+            KeyframeEditor(server, KeyframeSession("go2w"), autosave=Path("notes.txt"))
+        ed.close()
+    finally:
+        server.stop()
+
+
+def test_an_autosave_that_would_lose_a_file_is_refused_at_once(tmp_path, capsys):
+    pytest.importorskip("viser")
+    from mimic_cli.commands.keyframe import check_autosave
+    from mimic_envs import references
+
+    flip = references.load("go2w", "FrontFlip")
+    npz = references.save(flip, skill="Flip2", folder=tmp_path)  # <robot>/<Skill>.npz, as saved
+    before = npz.read_bytes()
+    assert main(["keyframe", str(npz), "--autosave", str(npz)]) == 2
+    assert "must end in .json" in capsys.readouterr().err
+    assert npz.read_bytes() == before
+    notes = tmp_path / "notes.txt"
+    notes.write_text("mine")
+    assert main(["keyframe", "--autosave", str(notes)]) == 2
+    assert notes.read_text() == "mine"
+    capsys.readouterr()
+    day1 = tmp_path / "flip.json"
+    KeyframeSession("go2w").save_session(day1)
+    kept = day1.read_text()
+    assert main(["keyframe", "FrontFlip", "--autosave", str(day1)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == (
+        f"error: {day1} exists; resume with `mimic keyframe {day1} --autosave {day1}` "
+        "or pick a new path"
+    )
+    assert day1.read_text() == kept
+    assert check_autosave(day1, str(day1)) == day1  # resuming that session is fine
+    with pytest.raises(ValueError, match="does not exist"):
+        check_autosave(tmp_path / "nodir" / "s.json", None)
+
+
+def test_a_too_short_new_motion_is_a_one_line_error(capsys):
+    pytest.importorskip("viser")
+    assert main(["keyframe", "--duration", "0.05"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == "error: duration must be between 0.1 and 60 seconds, got 0.05"
+
+
+def test_an_explicit_robot_must_match_a_session_file(tmp_path):
+    from mimic_cli.commands.keyframe import open_session
+
+    path = tmp_path / "go2.json"
+    KeyframeSession("go2").save_session(path)
+    assert open_session(str(path), None).spec.name == "go2"
+    with pytest.raises(ValueError, match="is a go2 session; open it with --robot go2"):
+        open_session(str(path), "go2w")
