@@ -1,13 +1,15 @@
 """Eureka env throughput: EurekaVecEnv against MimicVecEnv of the same skill, side by side.
 
 For each N in ``--num-envs``, steps ``MimicVecEnv`` (imitation reward computed in-process) and
-``EurekaVecEnv`` (the skill's hand-written reward program, served by one isolated child, one
-round trip per step for all N robots) with the same random actions, alternating the two in
+``EurekaVecEnv`` (the skill's hand-written reward program, passed explicitly so that a program
+a reward search registered for the skill is never the one timed; served by one isolated child,
+one round trip per step for all N robots) with the same random actions, alternating the two in
 ``--repeats`` timed runs (the median is reported), and prints robot-steps per second, the
 ratio, the reward child's round trips per env step (1 by design) and the median time of one
-round trip (the reward program included) on the last step's view. The figures come from this
-run only; on a shared machine they are noisy (a blocking round trip waits for the scheduler),
-the medians and the ratio less so.
+round trip (the reward program included) on the last step's view. The header names the reward
+program that ran. The figures come from this run only; on a shared machine they are noisy (a
+blocking round trip waits for the scheduler), the medians and the ratio less so. A bad flag is
+one ``error:`` line, exit status 2.
 
     python benchmarks/eureka_env_steps.py [--skill go2w/Trot] [--num-envs 1,16,64]
         [--steps 200] [--repeats 3] [--num-threads 1]
@@ -16,6 +18,7 @@ the medians and the ratio less so.
 from __future__ import annotations
 
 import statistics
+import sys
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -47,17 +50,70 @@ def _time(env: Any, actions: np.ndarray) -> float:
     return actions.shape[0] * actions.shape[1] / (time.perf_counter() - t0)
 
 
-def main() -> None:
+class UsageError(Exception):
+    """A flag the run cannot start with: printed as one ``error:`` line, exit status 2."""
+
+
+def check_args(args: Args) -> tuple[str, str, list[int]]:
+    """``(robot, skill, [N ...])`` from the flags.
+
+    Raises:
+        UsageError: a malformed ``--skill`` or ``--num-envs``, a count below 1, or a skill
+            without a reference or hand-written reward.
+    """
+    from mimic_envs import references
+    from mimic_envs.robots import normalize_name
+    from reference_gen.eureka.human_rewards import human_reward_skills
+
+    robot, sep, skill = args.skill.partition("/")
+    if not sep or not robot or not skill:
+        raise UsageError(f"--skill must be robot/Skill, e.g. go2w/Trot; got {args.skill!r}")
+    try:
+        robot = normalize_name(robot)
+        references.load(robot, skill)
+    except (ValueError, LookupError) as exc:
+        raise UsageError(str(exc).strip("'\"")) from None
+    if skill not in human_reward_skills(robot):
+        raise UsageError(
+            f"no hand-written reward for {robot}/{skill}; hand-written rewards exist for "
+            + ", ".join(f"{robot}/{s}" for s in human_reward_skills(robot))
+        )
+    try:
+        sizes = [int(x) for x in args.num_envs.split(",") if x.strip()]
+    except ValueError:
+        raise UsageError(
+            f"--num-envs must be comma-separated integers, got {args.num_envs!r}"
+        ) from None
+    counts = [("--steps", args.steps), ("--repeats", args.repeats)]
+    counts += [("--num-threads", args.num_threads)] + [("--num-envs", n) for n in sizes]
+    for flag, value in counts:
+        if value < 1:
+            raise UsageError(f"{flag} must be >= 1, got {value}")
+    if not sizes:
+        raise UsageError("--num-envs names no N (e.g. --num-envs 1,16,64)")
+    return robot, skill, sizes
+
+
+def main() -> int:
     args = parse_args(Args, __doc__)
+    try:
+        robot, skill, sizes = check_args(args)
+    except UsageError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
 
     from mimic_envs.envs import MimicVecEnv
     from reference_gen.eureka.env import EurekaVecEnv
+    from reference_gen.eureka.human_rewards import human_reward
 
-    robot, skill = args.skill.split("/")
+    program = human_reward(robot, skill)
+    origin = f"the hand-written reward program of {robot}/{skill}"
     rows = []
-    for n in [int(x) for x in args.num_envs.split(",")]:
+    for n in sizes:
         mimic = MimicVecEnv(robot, skill, num_envs=n, num_threads=args.num_threads)
-        eureka = EurekaVecEnv(robot, skill, num_envs=n, num_threads=args.num_threads)
+        eureka = EurekaVecEnv(
+            robot, skill, num_envs=n, num_threads=args.num_threads, reward=program
+        )
         rng = np.random.default_rng(0)
         actions = rng.uniform(-0.3, 0.3, (args.steps, *mimic.action_space.shape))
         actions = actions.astype(np.float32)
@@ -85,15 +141,15 @@ def main() -> None:
                 "eureka_over_mimic": med["eureka"] / med["mimic"],
                 "reward_calls_per_step": calls / args.steps,
                 "reward_call_ms_median": statistics.median(call_ms),
-                "reward_program": eureka.reward_origin,
+                "reward_program": "hand-written",
             }
         )
         mimic.close()
         eureka.close()
 
     print(
-        f"{args.skill}: robot-steps/s, median of {args.repeats} runs of {args.steps} steps, "
-        f"{args.num_threads} physics thread(s)"
+        f"{robot}/{skill}: robot-steps/s, median of {args.repeats} runs of {args.steps} steps, "
+        f"{args.num_threads} physics thread(s); EurekaVecEnv reward: {origin}"
     )
     print(
         f"{'N':>4s} {'MimicVecEnv':>12s} {'EurekaVecEnv':>13s} {'ratio':>6s} {'calls/step':>11s} "
@@ -107,7 +163,8 @@ def main() -> None:
         )
     path = save_results("eureka_env_steps", vars(args), rows)
     print(f"saved {path}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -10,7 +10,8 @@ both give the same rewards. The per-step column is what per-step rewards would c
 children, i.e. why the ``Eureka…`` envs (``EurekaVecEnv``) do not compute them this way: they
 load the program once into a long-lived isolated child
 (:class:`~reference_gen.eureka.step_reward.IsolatedRewardRunner`), one round trip per env step,
-whose cost ``eureka_env_steps.py`` measures and this script does not.
+whose cost ``eureka_env_steps.py`` measures and this script does not. A bad flag is one
+``error:`` line, exit status 2.
 
     python benchmarks/eureka_reward_eval.py [--repeats 5] [--skills go2/Trot,go2w/FrontFlip]
 """
@@ -18,6 +19,7 @@ whose cost ``eureka_env_steps.py`` measures and this script does not.
 from __future__ import annotations
 
 import statistics
+import sys
 import time
 from dataclasses import dataclass
 
@@ -33,8 +35,49 @@ class Args:
     """Comma-separated robot/Skill pairs."""
 
 
-def main() -> None:
+class UsageError(Exception):
+    """A flag the run cannot start with: printed as one ``error:`` line, exit status 2."""
+
+
+def check_args(args: Args) -> list[tuple[str, str]]:
+    """The ``(robot, skill)`` pairs of ``--skills``.
+
+    Raises:
+        UsageError: ``--repeats`` below 1, or a pair that is not robot/Skill of a skill with a
+            reference and a hand-written reward.
+    """
+    from mimic_envs import references
+    from mimic_envs.robots import normalize_name
+    from reference_gen.eureka.human_rewards import human_reward_skills
+
+    if args.repeats < 1:
+        raise UsageError(f"--repeats must be >= 1, got {args.repeats}")
+    pairs = []
+    for pair in (p.strip() for p in args.skills.split(",")):
+        robot, sep, skill = pair.partition("/")
+        if not sep or not robot or not skill:
+            raise UsageError(f"--skills takes robot/Skill pairs, e.g. go2/Trot; got {pair!r}")
+        try:
+            robot = normalize_name(robot)
+            references.load(robot, skill)
+        except (ValueError, LookupError) as exc:
+            raise UsageError(str(exc).strip("'\"")) from None
+        if skill not in human_reward_skills(robot):
+            raise UsageError(
+                f"no hand-written reward for {robot}/{skill}; hand-written rewards exist for "
+                + ", ".join(f"{robot}/{s}" for s in human_reward_skills(robot))
+            )
+        pairs.append((robot, skill))
+    return pairs
+
+
+def main() -> int:
     args = parse_args(Args, __doc__)
+    try:
+        pairs = check_args(args)
+    except UsageError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
 
     from mimic_envs import references
     from reference_gen.eureka import SandboxRewardRunner, evaluate_rollout, human_reward
@@ -44,8 +87,7 @@ def main() -> None:
     sandbox = Sandbox()
     rows = []
     try:
-        for pair in args.skills.split(","):
-            robot, skill = pair.strip().split("/")
+        for robot, skill in pairs:
             replay = reference_replay(references.load(robot, skill))
             runner = SandboxRewardRunner(human_reward(robot, skill), sandbox=sandbox)
             batched = evaluate_rollout(runner, replay)  # warm-up and reference values
@@ -83,7 +125,8 @@ def main() -> None:
         )
     path = save_results("eureka_reward_eval", vars(args), rows)
     print(f"saved {path}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

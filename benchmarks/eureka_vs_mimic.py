@@ -5,22 +5,35 @@ For every skill of ``--skills``, in one run, this script
 1. trains a MimicAgent policy: ``sb3-ppo`` on ``Mimic{Robot}-{Skill}-v0`` (the reference from
    the registry) for ``--budget-min`` minutes of wall clock (the CPU budget per policy);
 2. runs a Eureka search (``--samples`` K x ``--iterations`` N candidates, PPO on
-   ``Eureka{Robot}-{Skill}-v0``) whose candidates together get the env steps the MimicAgent
-   policy trained for (each ``steps // (K N)`` rounded to whole PPO rollouts, at least
-   ``--min-candidate-steps``);
-3. rolls both final policies out the same way (``--rollout-robots`` robots, one episode each,
-   from the start of the skill, the same seed) and scores them with the skill's task fitness F;
+   ``Eureka{Robot}-{Skill}-v0``) whose candidates share the env steps the MimicAgent policy
+   trained for (each ``steps // (K N)`` rounded to whole PPO rollouts, at least
+   ``--min-candidate-steps``, so Eureka's total can differ: the table shows both totals); the
+   search picks its best candidate by F on one rollout of every candidate's policy;
+3. rolls both final policies out the same way and scores them with the skill's task fitness F:
+   ``--rollout-robots`` robots, one episode each, from the start of the skill, on the same
+   fresh seed (one neither training nor the search's selection used), every episode ending
+   only on a fall, a divergence or the time limit (the Mimic env's terminations on deviation
+   from the reference are off, as in the Eureka envs). Eureka's F is its best candidate's
+   policy on that fresh rollout; the selection F (the best of K x N, biased upward) is a
+   separate row.
 
-and reports, per skill and averaged, the paper's table rows for both methods: parallel envs,
-PPO iterations (all candidates together, and per trained policy), wall clock, CPU-hours
-(process CPU time of this script and its finished children, from ``getrusage``), LLM tokens
-(MimicAgent: those its reference's generation used, from the reference's metadata; Eureka: the
-search's), plus env steps trained and F. Writes JSON to ``benchmarks/results/`` and a plot next
-to it. Every figure comes from this run. The offline backend (default) serves the hand-written
-rewards with scripted variations and uses no tokens; ``--backend anthropic`` uses the LLM. The
-token row says where a zero comes from (a built-in reference records no generation; the offline
-writer is no LLM), and the plot marks a figure that does not exist (no generation recorded, no
-fitness) "n/a" rather than drawing it as 0.
+It reports, per skill and averaged, the paper's table rows for both methods: parallel envs,
+PPO iterations (all candidates together, and per trained policy), wall clock, CPU-hours, LLM
+tokens (MimicAgent: those its reference's generation used, from the reference's metadata;
+Eureka: the search's), env steps trained, F, F success, the selection F and the scoring
+rollout's length (steps, seconds, each robot's episode). CPU-hours are the user + system CPU
+time of this script and of its child processes once they have exited and been reaped
+(``getrusage`` ``RUSAGE_SELF`` + ``RUSAGE_CHILDREN``): the candidates' training processes, every
+env's reward-program child and the search's validation sandbox are all closed before the
+figure is read. Every figure comes from this run. The JSON goes to ``benchmarks/results/``
+after every skill (a crash keeps the skills done) and a plot next to it at the end. The
+offline backend (default) serves the hand-written rewards with scripted variations and uses
+no tokens; ``--backend anthropic`` uses the LLM (``ANTHROPIC_API_KEY``). Every setting is
+checked before anything trains (each skill's reference, fitness function and, offline,
+hand-written reward; counts >= 1; the backend and its key): a bad one is one ``error:`` line,
+exit status 2. The token row says where a zero comes from (a built-in reference records no
+generation; the offline writer is no LLM), and the plot marks a figure that does not exist (no
+generation recorded, no fitness) "n/a" rather than drawing it as 0.
 
     python benchmarks/eureka_vs_mimic.py [--skills Trot,FrontFlip] [--robot go2w]
         [--budget-min 10] [--samples 16] [--iterations 5] [--backend offline]
@@ -30,13 +43,31 @@ from __future__ import annotations
 
 import dataclasses
 import resource
+import sys
 import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from _common import parse_args, save_results
+from _common import parse_args, results_path, save_results
+
+BACKENDS = ("offline", "anthropic")
+"""Eureka's reward writers."""
+
+SCORING_SEED_OFFSET = 20_000
+"""Both final policies are scored on a rollout reset with ``--seed`` plus this: a seed neither
+training nor the search's selection rollout (``--seed`` + 10 000) used."""
+
+CPU_NOTE = (
+    "CPU-hours: user + system CPU time of this script and of its child processes once they "
+    "exited and were reaped (getrusage RUSAGE_SELF + RUSAGE_CHILDREN: training processes, "
+    "reward-program children, the validation sandbox); the machine may be shared."
+)
+
+
+class UsageError(Exception):
+    """A setting the run cannot start with: printed as one ``error:`` line, exit status 2."""
 
 
 @dataclass
@@ -58,7 +89,7 @@ class Args:
     min_candidate_steps: int = 256
     """Fewest env steps a Eureka candidate trains for."""
     backend: str = "offline"
-    """Eureka's reward writer: offline or anthropic."""
+    """Eureka's reward writer: offline or anthropic (needs ANTHROPIC_API_KEY)."""
     rollout_robots: int = 4
     """Robots in each final policy's scoring rollout."""
     seed: int = 0
@@ -68,7 +99,7 @@ class Args:
 
 
 def cpu_seconds() -> float:
-    """User + system CPU time of this process and its finished children, s."""
+    """User + system CPU time of this process and its reaped children, s (see ``CPU_NOTE``)."""
     total = 0.0
     for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN):
         ru = resource.getrusage(who)
@@ -82,12 +113,91 @@ def fmt_wall(seconds: float) -> str:
     return f"{h} h {m:02d} min" if h else f"{m} min {s:02d} s"
 
 
+# --------------------------------------------------------------------------- checks
+
+
+def check_counts(args: Args) -> None:
+    """Counts and budgets a run needs (raises :class:`UsageError`)."""
+    for flag, value in (
+        ("--samples", args.samples),
+        ("--iterations", args.iterations),
+        ("--num-envs", args.num_envs),
+        ("--rollout-robots", args.rollout_robots),
+        ("--min-candidate-steps", args.min_candidate_steps),
+    ):
+        if value < 1:
+            raise UsageError(f"{flag} must be >= 1, got {value}")
+    if args.workers < 0:
+        raise UsageError(f"--workers must be >= 0 (0: the usable cores), got {args.workers}")
+    if not args.budget_min > 0:
+        raise UsageError(f"--budget-min must be > 0 minutes, got {args.budget_min:g}")
+    if args.backend not in BACKENDS:
+        raise UsageError(f"--backend must be one of {', '.join(BACKENDS)}, got {args.backend!r}")
+
+
+def check_skill(args: Args, skill: str) -> None:
+    """Everything a skill needs before anything trains: its reference (the MimicAgent
+    policy's), its task fitness function, both envs and, offline, a hand-written reward."""
+    from mimic_envs import references
+    from reference_gen.eureka.fitness import fitness_function
+    from reference_gen.eureka.human_rewards import human_reward_skills
+    from reference_gen.eureka.ppo_trainer import env_exists, eureka_env_id
+
+    try:
+        references.load(args.robot, skill)
+    except LookupError as exc:
+        raise UsageError(str(exc).strip("'\"")) from None
+    try:
+        fitness_function(args.robot, skill)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    for env_id in (references.env_id(args.robot, skill), eureka_env_id(args.robot, skill)):
+        if not env_exists(env_id):
+            raise UsageError(f"no env {env_id} in this installation (update MimicAgent)")
+    if args.backend == "offline" and skill not in human_reward_skills(args.robot):
+        raise UsageError(
+            f"the offline backend has no hand-written reward for {skill} on {args.robot}; use "
+            "--backend anthropic (with ANTHROPIC_API_KEY set)"
+        )
+
+
+def setup(args: Args) -> tuple[Args, list[str], Any]:
+    """The checked arguments, the skills and the reward writer's client, before any training.
+
+    Raises:
+        UsageError: a setting the run cannot start with (one line).
+    """
+    import mimic_envs  # noqa: F401  (registers the ids)
+    from mimic_envs.robots import normalize_name
+    from reference_gen.agents.llm import MissingAPIKeyError, MissingDependencyError, make_client
+    from reference_gen.eureka.offline_writer import OfflineRewardWriter
+    from reference_gen.sandbox import IsolationUnavailableError, require_isolation
+
+    check_counts(args)
+    try:
+        args = dataclasses.replace(args, robot=normalize_name(args.robot))
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    skills = [s.strip() for s in args.skills.split(",") if s.strip()]
+    if not skills:
+        raise UsageError("--skills names no skill (e.g. --skills Trot,FrontFlip)")
+    for skill in skills:
+        check_skill(args, skill)
+    try:
+        require_isolation()  # the Eureka envs run LLM-written reward programs
+        client = OfflineRewardWriter() if args.backend == "offline" else make_client("anthropic")
+    except (MissingAPIKeyError, MissingDependencyError, IsolationUnavailableError) as exc:
+        raise UsageError(str(exc)) from None
+    return args, skills, client
+
+
+# --------------------------------------------------------------------------- the two methods
+
+
 def run_mimic(args: Args, skill: str, out: Path) -> dict[str, Any]:
     """Train the MimicAgent policy for the budget and score it with F."""
     from mimic_envs import references
     from mimic_envs.trainers import get_trainer, load_policy
-    from reference_gen.eureka.fitness import evaluate_fitness
-    from reference_gen.eureka.mimic_rollout import mimic_policy_rollout
 
     env_id = references.env_id(args.robot, skill)
     ref = references.load(args.robot, skill)
@@ -101,10 +211,6 @@ def run_mimic(args: Args, skill: str, out: Path) -> dict[str, Any]:
     cpu0, t0 = cpu_seconds(), time.perf_counter()
     run = trainer.train(env_id, cfg, out, seed=args.seed, steps=10**9, progress=False)
     wall, cpu = time.perf_counter() - t0, cpu_seconds() - cpu0
-    rollout = mimic_policy_rollout(
-        load_policy(run.policy_dir), env_id, robots=args.rollout_robots, seed=args.seed + 10_000
-    )
-    fit = evaluate_fitness(rollout, skill)
     iters = max(1, round(run.env_steps / (cfg.num_steps * cfg.num_envs)))
     return {
         "env_id": env_id,
@@ -117,8 +223,30 @@ def run_mimic(args: Args, skill: str, out: Path) -> dict[str, Any]:
         "llm_tokens": tokens,
         "tokens_source": f"reference metadata ({meta.get('generator', '?')})",
         "tokens_note": mimic_tokens_note(meta),
-        "fitness": fit.to_dict(),
+        **score(args, skill, load_policy(run.policy_dir), mimic_env=env_id),
     }
+
+
+def score(
+    args: Args, skill: str, policy: Any, *, mimic_env: str | None = None, reward: str = ""
+) -> dict[str, Any]:
+    """F of ``policy`` on the scoring rollout (see the module docstring), with the rollout's
+    length: a Mimic env's (``mimic_env``) or the Eureka env's (rewarded by ``reward``)."""
+    from reference_gen.eureka.fitness import evaluate_fitness
+    from reference_gen.eureka.mimic_rollout import mimic_policy_rollout
+    from reference_gen.eureka.policy_rollout import eureka_policy_rollout
+    from reference_gen.eureka.ppo_trainer import eureka_env_id
+
+    seed = args.seed + SCORING_SEED_OFFSET
+    if mimic_env is not None:
+        rollout = mimic_policy_rollout(policy, mimic_env, robots=args.rollout_robots, seed=seed)
+    else:
+        rollout = eureka_policy_rollout(
+            policy, eureka_env_id(args.robot, skill), reward=reward, robot=args.robot,
+            skill=skill, robots=args.rollout_robots, seed=seed,
+        )  # fmt: skip
+    fit = evaluate_fitness(rollout, skill)
+    return {"fitness": fit.to_dict(), "rollout": rollout.length_summary() | {"seed": seed}}
 
 
 BUILTIN_NOTE = "built-in reference: no generation recorded"
@@ -149,14 +277,15 @@ def candidate_steps(share: int, args: Args) -> int:
     return max(args.min_candidate_steps, share)
 
 
-def run_eureka(args: Args, skill: str, total_steps: int, out: Path) -> dict[str, Any]:
-    """The Eureka search with ``total_steps`` env steps over all its candidates."""
+def run_eureka(args: Args, skill: str, total_steps: int, out: Path, client: Any) -> dict[str, Any]:
+    """The Eureka search with ``total_steps`` env steps over all its candidates, then its best
+    candidate's policy scored on the fresh rollout."""
     from mimic_envs.envs.physics import usable_cores
-    from reference_gen.agents.llm import make_client
-    from reference_gen.eureka.offline_writer import OfflineRewardWriter
+    from mimic_envs.trainers import load_policy
     from reference_gen.eureka.ppo_trainer import PPOCandidateTrainer, eureka_env_id
     from reference_gen.eureka.search import SearchConfig, run_search
     from reference_gen.eureka.training import TrainingBudget
+    from reference_gen.sandbox import Sandbox
 
     k, n = args.samples, args.iterations
     per = candidate_steps(total_steps // (k * n), args)
@@ -172,16 +301,15 @@ def run_eureka(args: Args, skill: str, total_steps: int, out: Path) -> dict[str,
     )
     trainer = PPOCandidateTrainer(
         args.robot, skill, num_envs=args.num_envs, workers=workers,
-        rollout_robots=args.rollout_robots,
+        rollout_robots=args.rollout_robots, work_dir=out / f"{skill}-policies",
     )  # fmt: skip
-    client = OfflineRewardWriter() if args.backend == "offline" else make_client("anthropic")
     cpu0, t0 = cpu_seconds(), time.perf_counter()
-    result = run_search(config, client, trainer)
+    with Sandbox() as validation:  # closed (its worker reaped) before the CPU time is read
+        result = run_search(config, client, trainer, sandbox=validation)
     wall, cpu = time.perf_counter() - t0, cpu_seconds() - cpu0
     trained = [c for it in result.iterations for c in it.candidates if c.training is not None]
     iters = sum(int(c.training.info.get("ppo_iterations") or 0) for c in trained)
-    best = result.best
-    return {
+    row: dict[str, Any] = {
         "env_id": eureka_env_id(args.robot, skill),
         "parallel_envs": args.num_envs,
         "candidates_at_once": workers,
@@ -196,10 +324,31 @@ def run_eureka(args: Args, skill: str, total_steps: int, out: Path) -> dict[str,
         "llm_tokens": int(result.tokens["total"]),
         "tokens_source": f"search ({args.backend} backend)",
         "tokens_note": "offline writer: no LLM" if args.backend == "offline" else None,
-        "fitness": None if best is None or best.fitness is None else best.fitness.to_dict(),
+        "fitness": None,
+        "selection_fitness": None,
+        "rollout": None,
         "best_iterations": [row["best_fitness"] for row in result.table()],
         "run_dir": str(result.run_dir),
     }
+    best = result.best
+    if best is None or best.fitness is None or best.training is None:
+        return row
+    policy_dir = best.training.info["policy_dir"]
+    assert best.folder is not None and best.source is not None
+    row |= {
+        "best_candidate": str(best.folder.relative_to(result.run_dir)),
+        "best_policy": policy_dir,
+        "selection_fitness": best.fitness.to_dict(),
+        "selection_rollout": {
+            "steps": best.training.final_rollout.num_steps,
+            "episode_steps": list(best.training.final_rollout.episode_steps or ()),
+        },
+        **score(args, skill, load_policy(policy_dir), reward=best.source),
+    }
+    return row
+
+
+# --------------------------------------------------------------------------- report
 
 
 ROWS = (
@@ -222,28 +371,70 @@ def fmt_cell(d: dict[str, Any], key: str, spec: str | None) -> str:
     return text
 
 
-def table(eureka: dict[str, Any], mimic: dict[str, Any], title: str) -> str:
+def fitness_cell(fitness: dict[str, Any] | None, part: str) -> str:
+    """An F value (4 decimals) or success (yes / no); ``-`` without a fitness."""
+    if fitness is None:
+        return "-"
+    if part == "value":
+        return f"{fitness['value']:.4f}"
+    return "yes" if fitness["success"] else "no"
+
+
+def rollout_cell(d: dict[str, Any]) -> str:
+    """The scoring rollout's length: ``T steps (T dt s)`` and the robots' episode lengths."""
+    r = d.get("rollout")
+    if not r:
+        return "-"
+    text = f"{r['steps']:,.0f} steps ({r['seconds']:.2f} s)"
+    episodes = r.get("episode_steps")
+    if episodes:
+        lo, hi = min(episodes), max(episodes)
+        text += f", episodes {lo}" + (f"-{hi}" if hi != lo else "") + " steps"
+    return text
+
+
+def table(
+    eureka: dict[str, Any], mimic: dict[str, Any], title: str, *, averaged: bool = False
+) -> str:
+    """The comparison table of one skill (or, ``averaged``, of the averages over skills)."""
     from reference_gen.text_table import text_table
 
     cells = [(title, "Eureka", "MimicAgent")]
     for label, key, spec in ROWS:
         cells.append((label, *(fmt_cell(d, key, spec) for d in (eureka, mimic))))
-    for label, part in (("Task fitness F", "value"), ("F success", "success")):
-        row = []
-        for d in (eureka, mimic):
-            f = d.get("fitness")
-            row.append("-" if f is None else (f"{f[part]:.4f}" if part == "value" else
-                                              ("yes" if f[part] else "no")))  # fmt: skip
-        cells.append((label, *row))
+    pair = (eureka, mimic)
+    cells.append(("Task fitness F", *(fitness_cell(d.get("fitness"), "value") for d in pair)))
+    success = "F success (every skill)" if averaged else "F success"
+    cells.append((success, *(fitness_cell(d.get("fitness"), "success") for d in pair)))
+    selection = fitness_cell(eureka.get("selection_fitness"), "value")
+    cells.append(("Selection F (best of K x N)", selection, "-"))
+    cells.append(("Scoring rollout", *(rollout_cell(d) for d in pair)))
     return text_table(cells)
 
 
+def _mean_fitness(rows: list[dict[str, Any]], key: str) -> dict[str, Any] | None:
+    """The mean F value over skills and whether every skill succeeded (None unless every
+    skill has one)."""
+    fits = [r.get(key) for r in rows]
+    if not fits or any(f is None for f in fits):
+        return None
+    return {
+        "value": sum(f["value"] for f in fits) / len(fits),
+        "success": all(f["success"] for f in fits),
+    }
+
+
 def average(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """One method's figures averaged over skills; ``fitness["success"]`` is whether every skill
+    succeeded."""
     out: dict[str, Any] = {k: sum(r[k] for r in rows) / len(rows) for _, k, _ in ROWS}
-    fits = [r["fitness"]["value"] for r in rows if r.get("fitness")]
-    succ = [r["fitness"]["success"] for r in rows if r.get("fitness")]
-    out["fitness"] = (
-        {"value": sum(fits) / len(fits), "success": all(succ)} if len(fits) == len(rows) else None
+    out["fitness"] = _mean_fitness(rows, "fitness")
+    out["selection_fitness"] = _mean_fitness(rows, "selection_fitness")
+    lengths = [r.get("rollout") for r in rows]
+    out["rollout"] = (
+        None
+        if not lengths or any(x is None for x in lengths)
+        else {k: sum(x[k] for x in lengths) / len(lengths) for k in ("steps", "seconds")}
     )
     notes = {r.get("tokens_note") for r in rows}
     out["tokens_note"] = notes.pop() if len(notes) == 1 else "mixed sources, see per skill"
@@ -259,6 +450,12 @@ def plot_value(d: dict[str, Any], panel: str) -> float | None:
         return d["cpu_hours"]
     recorded = d.get("tokens_note") not in (BUILTIN_NOTE, "no generation recorded")
     return d["llm_tokens"] if recorded else None
+
+
+PLOT_TITLE = (
+    "MimicAgent vs Eureka (Eureka's candidates share MimicAgent's env steps, rounded to whole "
+    "PPO rollouts: both totals are in the table)"
+)
 
 
 def save_plot(path: Path, skills: list[str], per_skill: dict[str, Any]) -> Path | None:
@@ -287,21 +484,22 @@ def save_plot(path: Path, skills: list[str], per_skill: dict[str, Any]) -> Path 
             ax.set_ylim(0, 1)
         ax.margins(y=0.15)
     axes[0].legend()
-    fig.suptitle("MimicAgent vs Eureka (same env-step budget per skill)")
+    fig.suptitle(PLOT_TITLE, fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
     return path
 
 
-def main() -> None:
+def main() -> int:
     args = parse_args(Args, __doc__)
-    import mimic_envs  # noqa: F401  (registers the ids)
-    from mimic_envs.robots import normalize_name
-
-    args = dataclasses.replace(args, robot=normalize_name(args.robot))
-    skills = [s.strip() for s in args.skills.split(",") if s.strip()]
+    try:
+        args, skills, client = setup(args)
+    except UsageError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     out = Path(args.out or tempfile.mkdtemp(prefix="eureka_vs_mimic-"))
+    path = results_path("eureka_vs_mimic")
     per_skill: dict[str, Any] = {}
     for skill in skills:
         print(f"[{skill}] MimicAgent: sb3-ppo for {args.budget_min:g} min ...", flush=True)
@@ -311,21 +509,26 @@ def main() -> None:
             f"{mimic['env_steps']:,} env steps ...",
             flush=True,
         )
-        eureka = run_eureka(args, skill, mimic["env_steps"], out / "eureka")
+        eureka = run_eureka(args, skill, mimic["env_steps"], out / "eureka", client)
         per_skill[skill] = {"mimic": mimic, "eureka": eureka}
         print(table(eureka, mimic, f"{args.robot} {skill}") + "\n", flush=True)
+        done = {"skills": per_skill, "average": None, "complete": False}
+        save_results("eureka_vs_mimic", dataclasses.asdict(args), done, path)
     avg = {m: average([per_skill[s][m] for s in skills]) for m in ("eureka", "mimic")}
-    print(table(avg["eureka"], avg["mimic"], f"average over {len(skills)} skill(s)"))
+    title = f"average over {len(skills)} skill(s)"
+    print(table(avg["eureka"], avg["mimic"], title, averaged=True))
     print(
-        "CPU-hours: CPU time of this script and its children (getrusage); the machine may be "
-        f"shared. Eureka's reward writer: {args.backend}."
+        f"Task fitness F: each final policy on a fresh rollout (seed {args.seed} + "
+        f"{SCORING_SEED_OFFSET:,}; Eureka: its best candidate's policy); selection F: the "
+        "search's best-of-K x N score it was picked by (biased upward)."
     )
-    path = save_results(
-        "eureka_vs_mimic", dataclasses.asdict(args), {"skills": per_skill, "average": avg}
-    )
+    print(f"{CPU_NOTE} Eureka's reward writer: {args.backend}.")
+    results = {"skills": per_skill, "average": avg, "complete": True, "cpu_measure": CPU_NOTE}
+    save_results("eureka_vs_mimic", dataclasses.asdict(args), results, path)
     plot = save_plot(path.with_suffix(".png"), skills, per_skill)
     print(f"results: {path}" + (f"\nplot: {plot}" if plot else ""))
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -81,7 +81,8 @@ class _Progress:
             if self.enabled:
                 from tqdm.auto import tqdm
 
-                desc = f"iteration {data['iteration'] + 1}/{data['of']}"
+                i = data["iteration"]
+                desc = f"iter_{i:02d} ({i + 1} of {data['of']})"
                 self.bar = tqdm(total=self.samples, desc=desc, unit="candidate")
         elif kind == "candidate" and self.bar is not None:
             settled = data["ok"] or data["retry"] >= self.max_retries
@@ -100,6 +101,7 @@ class _Progress:
 
 
 def _table(rows: list[dict[str, Any]]) -> str:
+    """One row per iteration, named by its folder in the run folder (``iter_00`` ...)."""
     from reference_gen.text_table import text_table
 
     cells = [("iteration", "best fitness", "success", "tokens", "failed samples")]
@@ -107,7 +109,7 @@ def _table(rows: list[dict[str, Any]]) -> str:
         best = r["best_fitness"]
         cells.append(
             (
-                str(r["iteration"] + 1),
+                f"iter_{r['iteration']:02d}",
                 "-" if best is None else f"{best:.4f}",
                 "yes" if r["success"] else "no",
                 f"{r['tokens']:,}",
@@ -180,9 +182,10 @@ def run(args: argparse.Namespace) -> int:
     if best is None or best.fitness is None:
         print("no candidate was trained and scored; see the errors in the run folder")
     else:
+        where = best.folder.relative_to(result.run_dir) if best.folder else "?"
         print(
-            f"best: iteration {best.iteration + 1}, candidate {best.index}, fitness "
-            f"{best.fitness.value:.4f} (success: {'yes' if best.fitness.success else 'no'}); "
+            f"best: {where}, fitness {best.fitness.value:.4f} (success: "
+            f"{'yes' if best.fitness.success else 'no'}); "
             f"{result.tokens['total']:,} tokens in {result.tokens.get('calls', 0)} calls"
         )
     if result.registered is not None:

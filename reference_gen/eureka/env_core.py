@@ -236,6 +236,7 @@ def build_eureka_core(
     """
     target = f"Eureka{robots.load(robot).env_name}-{skill}-v0" if robot and skill else None
     check_keys(overrides, EUREKA_KEYWORDS, target)
+    _refuse_reward_keys(config, overrides)
     if isinstance(config, MimicEnvConfig):
         cfg = make_config(config, **overrides)
     else:
@@ -247,6 +248,45 @@ def build_eureka_core(
         cfg = make_config(cfg, randomization__enabled=bool(randomize))
     ref = _resolve_reference(robot, skill, reference)
     source, origin = resolve_reward(ref.robot, skill or ref.skill, reward)
-    return EurekaCore(
-        ref, cfg, num_envs, num_threads, source, origin, unsafe_no_isolation=unsafe_no_isolation
-    )
+    try:
+        return EurekaCore(
+            ref, cfg, num_envs, num_threads, source, origin,
+            unsafe_no_isolation=unsafe_no_isolation,
+        )  # fmt: skip
+    except RewardProgramError as exc:
+        where = _origin_note(origin)
+        if where:
+            exc.message += where
+        raise
+
+
+def _origin_note(origin: str) -> str:
+    """Where a failing program came from, when it is a file (a registered one or ``reward=``
+    a path): the message of its error names the file."""
+    kind, _, path = origin.partition(" ")
+    if kind == "registered":
+        return (
+            f" (in the reward program registered at {path}: fix or delete that file, or pass "
+            "reward=PATH_OR_SOURCE)"
+        )
+    if kind == "file":
+        return f" (in {path})"
+    return ""
+
+
+def _refuse_reward_keys(
+    config: MimicEnvConfig | dict[str, Any] | None, overrides: dict[str, Any]
+) -> None:
+    """The Mimic envs' imitation-reward settings do nothing here: refuse them, in one line.
+
+    Raises:
+        ValueError: a ``reward__*`` override or a ``reward`` group in a ``config`` dict.
+    """
+    keys = [k for k in overrides if k.startswith("reward__")]
+    if isinstance(config, dict):
+        keys += [f"config[{k!r}]" for k in config if k == "reward" or k.startswith("reward__")]
+    if keys:
+        raise ValueError(
+            f"{', '.join(keys)}: the Eureka envs' reward is the reward program (reward=); the "
+            "Mimic envs' imitation-reward settings (reward__*) have no effect here"
+        )

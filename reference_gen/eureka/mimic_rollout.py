@@ -1,7 +1,12 @@
 """Rollouts of MimicAgent policies for the task fitness F: the Mimic env with step views.
 
 The MimicAgent-vs-Eureka comparison scores both methods' final policies with the same F over
-the same kind of rollout. :class:`MimicStepViews` wraps a batched Mimic env
+the same kind of rollout: from the reference's first frame, ending only on a fall, a
+divergence or the episode's time limit. The Mimic env's terminations on deviation from the
+reference (``termination__max_root_pos_error`` / ``max_root_rot_error``) are therefore off in
+:func:`mimic_policy_rollout`, as they are in the ``Eureka…`` envs: left on, they would end a
+MimicAgent episode early and F (a speed is displacement over the rollout's duration) would be
+measured over a different horizon than Eureka's. :class:`MimicStepViews` wraps a batched Mimic env
 (``gym.make_vec("MimicGo2W-FrontFlip-v0", ...)``) so that, like an ``Eureka…`` env, it shows
 after every step the :class:`~reference_gen.eureka.step_view.StepView` of the state the step
 ended in (before any autoreset): it listens on the core's documented reward hook
@@ -21,7 +26,7 @@ from reference_gen.eureka.policy_rollout import policy_rollout
 from reference_gen.eureka.rollout import Rollout
 from reference_gen.eureka.step_view import StepView
 
-__all__ = ["MimicStepViews", "mimic_policy_rollout"]
+__all__ = ["ROLLOUT_DEFAULTS", "MimicStepViews", "mimic_policy_rollout"]
 
 
 class MimicStepViews(gym.vector.VectorWrapper):
@@ -50,14 +55,25 @@ class MimicStepViews(gym.vector.VectorWrapper):
         return StepViewBuilder.view(self._arrays, self._dt)
 
 
+ROLLOUT_DEFAULTS: dict[str, Any] = {
+    "reference__init_phase": "zero",
+    "termination__max_root_pos_error": None,
+    "termination__max_root_rot_error": None,
+    "num_threads": 1,
+}
+"""The Mimic env settings of a scoring rollout (the ``Eureka…`` envs' episode rules)."""
+
+
 def mimic_policy_rollout(
     policy: Any, env_id: str, *, robots: int = 4, seed: int = 0, **env_kwargs: Any
 ) -> Rollout:
     """Roll ``policy`` out on ``robots`` robots of the Mimic env ``env_id``, one episode each,
-    from the reference's first frame (``reference__init_phase="zero"``)."""
+    with the ``Eureka…`` envs' episode rules (:data:`ROLLOUT_DEFAULTS`): from the reference's
+    first frame, no termination on deviation from the reference. ``env_kwargs`` override them.
+    """
     import mimic_envs  # noqa: F401  (registers the ids)
 
-    kwargs = {"reference__init_phase": "zero", "num_threads": 1, **env_kwargs}
+    kwargs = {**ROLLOUT_DEFAULTS, **env_kwargs}
     if getattr(policy, "obs_mode", None):
         kwargs.setdefault("obs_mode", policy.obs_mode)
     venv = gym.make_vec(env_id, num_envs=robots, vectorization_mode="vector_entry_point", **kwargs)

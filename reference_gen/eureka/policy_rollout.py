@@ -6,7 +6,8 @@ episode each) and stacks the env's step views into a
 ended (fell, or its time ran out) before the others is held where its episode ended, at rest,
 for the remaining steps: the autoreset has already moved it to a new episode, which belongs to
 no rollout. The env's step view must show the state a step ended in, before any autoreset (as
-``EurekaVecEnv.step_view()`` does).
+``EurekaVecEnv.step_view()`` does). :func:`eureka_policy_rollout` makes the batched ``Eureka…``
+env for it; the rollout records each robot's episode length (``Rollout.episode_steps``).
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import numpy as np
 from reference_gen.eureka.rollout import Rollout
 from reference_gen.eureka.step_view import FIELDS, StepView
 
-__all__ = ["MAX_ROLLOUT_STEPS", "current_view", "policy_rollout"]
+__all__ = ["MAX_ROLLOUT_STEPS", "current_view", "eureka_policy_rollout", "policy_rollout"]
 
 MAX_ROLLOUT_STEPS = 1500
 """A rollout stops after this many control steps (30 s at 50 Hz) even if no episode ended."""
@@ -73,6 +74,7 @@ def policy_rollout(
     rows: list[dict[str, np.ndarray]] = []
     held: dict[str, np.ndarray] | None = None
     running = np.ones(n, dtype=bool)
+    lengths = np.zeros(n, dtype=int)
     dt = 0.02
     for _ in range(max_steps):
         action = np.asarray(policy.act(obs), dtype=np.float32).reshape(env.action_space.shape)
@@ -88,10 +90,45 @@ def policy_rollout(
         for name, value in fresh.items():
             held[name][running] = value[running]
         rows.append({k: v.copy() for k, v in held.items()})
+        lengths[running] += 1
         running &= ~done
         for name in _AT_REST:
             held[name][done] = 0.0
         if not running.any():
             break
     arrays = {k: np.stack([r[k] for r in rows]) for k in rows[0]}
-    return Rollout(**arrays, dt=dt, robot=robot, skill=skill, label="policy")
+    return Rollout(
+        **arrays,
+        dt=dt,
+        robot=robot,
+        skill=skill,
+        label="policy",
+        episode_steps=tuple(lengths.tolist()),
+    )
+
+
+def eureka_policy_rollout(
+    policy: Any,
+    env_id: str,
+    *,
+    reward: str,
+    robot: str,
+    skill: str,
+    robots: int = 4,
+    seed: int = 0,
+) -> Rollout:
+    """Roll ``policy`` out on ``robots`` robots of the ``Eureka…`` env ``env_id`` (rewarded by
+    the program ``reward``, which F does not read), one episode each, with reset ``seed``."""
+    import mimic_envs  # noqa: F401  (registers the ids)
+
+    env = gym.make_vec(
+        env_id,
+        num_envs=robots,
+        vectorization_mode="vector_entry_point",
+        num_threads=1,
+        reward=reward,
+    )
+    try:
+        return policy_rollout(policy, env, robot=robot, skill=skill, seed=seed)
+    finally:
+        env.close()

@@ -28,6 +28,7 @@ import dataclasses
 import itertools
 import math
 import shutil
+import sys
 import tempfile
 import threading
 import time
@@ -38,9 +39,14 @@ from pathlib import Path
 from typing import Any
 
 from reference_gen.eureka.reward_program import RewardProgramError
+from reference_gen.eureka.script_guard import unguarded_main_line
 from reference_gen.eureka.training import CandidateTraining, TrainingBudget
 
-__all__ = ["PPOCandidateTrainer", "env_exists", "eureka_env_id"]
+__all__ = ["SELECTION_SEED_OFFSET", "PPOCandidateTrainer", "env_exists", "eureka_env_id"]
+
+SELECTION_SEED_OFFSET = 10_000
+"""The final policy's rollout, which the search scores with F, is reset with the budget's
+seed plus this (a seed training never used)."""
 
 
 def eureka_env_id(robot: str, skill: str) -> str:
@@ -84,7 +90,8 @@ class PPOCandidateTrainer:
             physics threads to ``usable_cores // workers``.
         overrides: trainer config overrides (``make_config``), e.g. ``{"num_steps": 64}``.
         rollout_robots: robots in the final policy's rollout (one episode each).
-        work_dir: where each candidate's trainer run folder goes (``train_000/`` ...); a
+        work_dir: where each candidate's trainer run folder goes (``train_000/`` ...), its
+            policy included (``training.info["policy_dir"]``, to roll it out again); a
             temporary folder, deleted afterwards, when None.
         env_id: the env to train on (default ``Eureka{Robot}-{Skill}-v0``).
         in_process: train in this process instead of a child (debugging; no parallelism).
@@ -111,6 +118,13 @@ class PPOCandidateTrainer:
             )
         if self.env_id is None:
             self.env_id = eureka_env_id(self.robot, self.skill)
+        line = None if self.in_process else unguarded_main_line()
+        if line is not None:
+            raise RuntimeError(
+                f"{sys.modules['__main__'].__file__}, line {line}: each candidate trains in a "
+                "spawned process, which runs this script's top level again; put the script's "
+                'code under `if __name__ == "__main__":` (or pass in_process=True)'
+            )
 
     def physics_threads(self) -> int:
         """Physics threads of each candidate's env: the usable cores shared by the workers."""
@@ -158,6 +172,8 @@ class PPOCandidateTrainer:
         training: CandidateTraining = outcome["training"]
         if temp is None:
             training.info["run_dir"] = str(out)
+        else:  # deleted with the temporary folder
+            training.info.pop("policy_dir", None)
         return training
 
 
@@ -189,11 +205,9 @@ def _run_job(job: _Job) -> dict[str, Any]:
 
 
 def _train(job: _Job) -> CandidateTraining:
-    import gymnasium as gym
-
     from mimic_envs import trainers
     from reference_gen.eureka import training_recorder
-    from reference_gen.eureka.policy_rollout import policy_rollout
+    from reference_gen.eureka.policy_rollout import eureka_policy_rollout
 
     budget = TrainingBudget(**job.budget)
     out = Path(job.out_dir)
@@ -239,19 +253,15 @@ def _train(job: _Job) -> CandidateTraining:
     if not records:
         raise RuntimeError(f"training recorded no checkpoint (see {out})")
     policy = plugin.load_policy(result.policy_dir)
-    env = gym.make_vec(
+    rollout = eureka_policy_rollout(
+        policy,
         job.env_id,
-        num_envs=job.rollout_robots,
-        vectorization_mode="vector_entry_point",
-        num_threads=1,
         reward=job.source,
+        robot=job.robot,
+        skill=job.skill,
+        robots=job.rollout_robots,
+        seed=budget.seed + SELECTION_SEED_OFFSET,
     )
-    try:
-        rollout = policy_rollout(
-            policy, env, robot=job.robot, skill=job.skill, seed=budget.seed + 10_000
-        )
-    finally:
-        env.close()
     names = [k for k in records[0].components if all(k in r.components for r in records)]
     return CandidateTraining(
         checkpoints=tuple(r.env_steps for r in records),
@@ -271,6 +281,8 @@ def _train(job: _Job) -> CandidateTraining:
             "episodes": [r.episodes for r in records],
             "rollout_steps": rollout.num_steps,
             "rollout_robots": rollout.num_robots,
+            "rollout_episode_steps": list(rollout.episode_steps or ()),
+            "policy_dir": str(result.policy_dir),
         },
     )
 

@@ -3,7 +3,10 @@
 Eureka's reflection tells the LLM, for the best candidate of an iteration, the task fitness
 and success and, for every reward component, its values at the training checkpoints with
 their maximum, mean and minimum, so that it can rescale, rewrite or drop terms. Ours adds each
-component's trend (last checkpoint minus first) and the episode-return curve.
+component's trend (last checkpoint minus first) and the episode-return curve. The episode
+return of a checkpoint at which no episode had finished yet is only the return so far of the
+running episodes: such checkpoints are left out of the episode-return line, and when no episode
+finished at all the line says that its values are returns so far.
 """
 
 from __future__ import annotations
@@ -44,11 +47,31 @@ def reflection_text(training: CandidateTraining, fitness: Fitness) -> str:
     lines = [
         f"task fitness: {_fmt(fitness.value)} (success: {'yes' if fitness.success else 'no'}, "
         f"success rate {fitness.success_rate:.2f}" + (f"; {details}" if details else "") + ")",
-        _stats_line("episode_return", ComponentStats.of(training.episode_return)),
+        _return_line(training.episode_return, training.info.get("episodes")),
     ]
     for name, stats in training.component_stats().items():
         lines.append(_stats_line(name, stats))
     return "\n".join(lines)
+
+
+def _return_line(returns: tuple[float, ...], episodes: object) -> str:
+    """The episode-return line over the checkpoints at which an episode had finished
+    (``episodes``: episodes finished per checkpoint, when the trainer recorded them)."""
+    counts = episodes if isinstance(episodes, (list, tuple)) else None
+    if counts is None or len(counts) != len(returns):
+        return _stats_line("episode_return", ComponentStats.of(returns))
+    finished = tuple(r for r, n in zip(returns, counts, strict=True) if n)
+    if not finished:
+        return (
+            _stats_line("episode_return", ComponentStats.of(returns))
+            + "; no episode had finished at any checkpoint: these are returns so far of the "
+            "running episodes"
+        )
+    line = _stats_line("episode_return", ComponentStats.of(finished))
+    left_out = len(returns) - len(finished)
+    if left_out:
+        line += f"; {left_out} checkpoint(s) without a finished episode left out"
+    return line
 
 
 def _stats_line(name: str, stats: ComponentStats) -> str:

@@ -18,6 +18,8 @@ of the right shape and sum to the reward.
 
 from __future__ import annotations
 
+import difflib
+import re
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
@@ -26,6 +28,7 @@ import numpy as np
 from mimic_envs.robots import RobotSpec
 from mimic_envs.robots import load as load_spec
 from reference_gen.eureka.reward_program import (
+    _RECORD_CLASS,
     ENTRY,
     FUNCTION,
     RewardProgramError,
@@ -46,6 +49,7 @@ __all__ = [
 ]
 
 _FIELD_NAMES = tuple(f.name for f in FIELDS) + ("dt",)
+_NO_FIELD = re.compile(rf"AttributeError: '{_RECORD_CLASS}' object has no attribute '(\w+)'")
 _FIRST_CHUNK_ROWS = 256
 _REPLY_BYTES = 400_000  # target JSON reply per call, well under the sandbox's 1 MiB limit
 _BYTES_PER_VALUE = 26  # a float64 in JSON, with its separator, at most
@@ -140,10 +144,23 @@ def translate_error(error: object, program_lines: int) -> RewardProgramError:
             "; guard divisions, logs and square roots (np.maximum(x, 1e-6)) and clip the "
             "arguments of np.exp"
         )
+    message = _NO_FIELD.sub(_unknown_field, message)
     line = getattr(error, "line", None)
     if not isinstance(line, int) or line > program_lines:
         line = None
     return RewardProgramError(kind, message, line)
+
+
+def _unknown_field(match: re.Match[str]) -> str:
+    """An unknown step-view field, named with the closest field and every valid one."""
+    name = match.group(1)
+    close = difflib.get_close_matches(name, _FIELD_NAMES, n=1)
+    hint = f"; did you mean s.{close[0]}?" if close else ""
+    return (
+        f"AttributeError: the step view s has no field {name!r}{hint} (its fields: "
+        + ", ".join(_FIELD_NAMES)
+        + ")"
+    )
 
 
 # --------------------------------------------------------------------------- rollouts

@@ -26,7 +26,9 @@ class Rollout:
 
     Every array is read-only. ``dt`` is the control period, s; ``robot`` the registry robot
     name (``"go2"`` / ``"go2w"``), ``skill`` the skill it was made for and ``label`` what made
-    it (``"reference replay"``, ``"standing still"``, ``"policy"`` ...).
+    it (``"reference replay"``, ``"standing still"``, ``"policy"`` ...). ``episode_steps``, when
+    known (a policy rollout), is each robot's episode length in control steps: a robot whose
+    episode ended before step T is held at rest where it ended for the remaining steps.
 
     Raises:
         ValueError: a field has the wrong shape or a non-finite value, the leading axes differ,
@@ -56,12 +58,21 @@ class Rollout:
     robot: str
     skill: str = ""
     label: str = field(default="", compare=False)
+    episode_steps: tuple[int, ...] | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
         arrays, _ = check_arrays({f.name: getattr(self, f.name) for f in FIELDS}, 2, "Rollout")
         for name, arr in arrays.items():
             object.__setattr__(self, name, arr)
         object.__setattr__(self, "dt", _check_dt(self.dt, "Rollout"))
+        if self.episode_steps is not None:
+            steps = tuple(int(k) for k in self.episode_steps)
+            if len(steps) != self.num_robots or not all(0 < k <= self.num_steps for k in steps):
+                raise ValueError(
+                    f"Rollout.episode_steps needs one length in 1..{self.num_steps} per robot "
+                    f"({self.num_robots}), got {self.episode_steps}"
+                )
+            object.__setattr__(self, "episode_steps", steps)
 
     @property
     def num_steps(self) -> int:
@@ -77,6 +88,18 @@ class Rollout:
     def duration_s(self) -> float:
         """T * dt, seconds."""
         return self.num_steps * self.dt
+
+    def length_summary(self) -> dict[str, object]:
+        """How long the rollout ran: ``{"steps": T, "seconds": T dt, "episode_steps": [...]
+        or None, "mean_episode_s": ... or None}`` (JSON-compatible)."""
+        episodes = None if self.episode_steps is None else list(self.episode_steps)
+        mean_s = None if episodes is None else sum(episodes) / len(episodes) * self.dt
+        return {
+            "steps": self.num_steps,
+            "seconds": self.duration_s,
+            "episode_steps": episodes,
+            "mean_episode_s": mean_s,
+        }
 
     def step(self, t: int) -> StepView:
         """The step view of control step ``t`` (all N robots)."""

@@ -6,7 +6,8 @@ program in the env's own process is not safe, so the program is loaded once into
 isolated child
 (:class:`reference_gen.sandbox.isolated_function.IsolatedFunction`: the sandbox's static check,
 restricted builtins, a numpy without file or foreign-function access, seccomp, a dropped uid
-and namespaces) and each step is **one round trip** over its pipes: the step view's fields
+and namespaces; the program's top level runs afresh before every call, so it keeps no
+state between calls) and each step is **one round trip** over its pipes: the step view's fields
 go in packed as one (N, K) float64 matrix plus the (N, 4) contact flags (two raw byte blocks: a
 view's twenty separate arrays cost the child more to decode than the reward itself), the entry
 point slices them back into read-only fields, and ``reward`` and the components come back as

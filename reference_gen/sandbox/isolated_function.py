@@ -13,9 +13,14 @@ pickled; every reply's length is capped before it is read.
         r = reward({"joint_pos": q, "ref_joint_pos": q_ref})    # (N,) float64
 
 The function receives a read-only mapping of the arrays and returns an array, or a dict of
-named arrays (then the call returns a dict). A call that raises, returns something else or
-exceeds ``limits.cpu_s`` raises :class:`IsolatedFunctionError` and the child keeps serving; one
-that exceeds ``limits.wall_s`` kills the child (the next call needs a new :meth:`start`).
+named arrays (then the call returns a dict). It keeps no state between calls: each call runs in
+a namespace of its own, the program's top level executed afresh (:mod:`.serving`). A call that
+raises, returns something else or exceeds ``limits.cpu_s`` raises :class:`IsolatedFunctionError`
+and the child keeps serving; one that exceeds ``limits.wall_s`` kills the child (the next call
+needs a new :meth:`start`).
+:meth:`IsolatedFunction.close` ends the child by closing its pipe, so that its worker reaps it
+and exits and this process reaps the worker: the child's CPU time then counts in this
+process's ``RUSAGE_CHILDREN``.
 """
 
 from __future__ import annotations
@@ -138,7 +143,7 @@ class IsolatedFunction:
                 raise ValueError("the reply header is not an object")
             return header, body
         except TimeoutError:
-            self.close()
+            self._kill()
             raise IsolatedFunctionError(
                 ProgramError(
                     "timeout",
@@ -150,13 +155,22 @@ class IsolatedFunction:
                 )
             ) from None
         except (_WorkerDied, ValueError) as exc:
-            self.close()
+            self._kill()
             raise IsolatedFunctionError(
                 ProgramError("sandbox", f"the isolated child failed: {exc}")
             ) from None
 
     def close(self) -> None:
-        """Stop the child (closing its pipe ends it; the worker is killed if it lingers)."""
+        """Stop the child: closing its pipe ends it, and the worker reaps it and exits (killed
+        if it lingers), so the child's CPU time reaches this process's ``RUSAGE_CHILDREN``."""
+        worker, self._worker = self._worker, None
+        self.function = None
+        if worker is not None:
+            worker.close()
+
+    def _kill(self) -> None:
+        """Stop a child that may be busy (a call past its wall-clock limit, a broken reply):
+        the worker is killed at once, and the child with it (its parent-death signal)."""
         worker, self._worker = self._worker, None
         self.function = None
         if worker is not None:

@@ -162,6 +162,11 @@ def hidden_violation() -> dict[str, Any] | None:
 # --------------------------------------------------------------------------- the one path
 
 
+def program_globals(env: restricted.Environment) -> dict[str, Any]:
+    """A fresh, empty namespace for the program's top level, with the restricted builtins."""
+    return {"__builtins__": env.builtins, "__name__": "trajectory_program"}
+
+
 def load(job: Job) -> dict[str, Any]:
     """Arm the CPU timer and execute the program's top level with the restricted builtins;
     returns its globals (the timer keeps running).
@@ -171,7 +176,7 @@ def load(job: Job) -> dict[str, Any]:
     """
     restricted.arm(job.limits["cpu_s"])
     t0 = time.perf_counter()
-    g: dict[str, Any] = {"__builtins__": job.env.builtins, "__name__": "trajectory_program"}
+    g = program_globals(job.env)
     try:
         code = compile(job.source, policy.PROGRAM_FILENAME, "exec", dont_inherit=True)
         exec(code, g)

@@ -1,5 +1,12 @@
 """The serving child of an :class:`~reference_gen.sandbox.isolated_function.IsolatedFunction`
-(worker side): one program loaded once, its function called on every request.
+(worker side): one program loaded and checked once, its function called on every request.
+
+No state survives from one call to the next: every call gets a namespace of its own, the
+program's top level executed afresh (its compiled code kept from the load), so a module-level
+list a call appends to, a counter in a dict or a mutable default argument start over each time,
+and the same inputs always give the same outputs. The next call's namespace is made right after
+a reply is sent, under the same CPU timer and restricted builtins as a call, while the caller
+works with the reply; an error it raises is that call's error.
 
 Imports the standard library and its siblings only: the worker loads it by its path.
 """
@@ -55,6 +62,9 @@ def serve(raw: dict[str, Any], env: restricted.Environment, out_fd: int) -> None
         os._exit(0)
     job.function = name
     job.call = f"{name}(ref)"
+    code = compile(job.source, policy.PROGRAM_FILENAME, "exec", dont_inherit=True)
+    namespace: dict[str, Any] | BaseException = g  # the loaded one serves the first call
+    restricted.violations.clear()
     while True:
         head = framing.read_exact(isolation.READ_FD, 8)
         if head is None or framing.length(head) > _MAX_CALL_BYTES:
@@ -64,33 +74,55 @@ def serve(raw: dict[str, Any], env: restricted.Environment, out_fd: int) -> None
             os._exit(0)
         call, data = framing.split(payload)
         ref = jobs.decode_arrays(call, data, np)
-        restricted.violations.clear()
-        t0 = time.perf_counter()
-        restricted.arm(job.limits["cpu_s"])
-        try:
-            value = fn(ref)  # type: ignore[misc]
-            parts = _float_arrays(value if isinstance(value, dict) else {"": value}, np)
-            restricted.disarm()
-            hidden = jobs.hidden_violation()
-        except jobs.BadValue as exc:
-            restricted.disarm()
-            reply(
-                {
-                    "ok": False,
-                    "error": jobs.error(exc.kind, f"{name}(ref) returned {exc}", None, name),
-                }
-            )
-            continue
-        except BaseException as exc:
-            restricted.disarm()
-            reply({"ok": False, "error": job.exception_error(exc)})
-            continue
-        if hidden is not None:
-            reply({"ok": False, "error": hidden})
-            continue
-        specs, blob = framing.lay_out(parts)
-        ms = (time.perf_counter() - t0) * 1e3
-        reply({"ok": True, "arrays": specs, "dict": isinstance(value, dict), "call_ms": ms}, blob)
+        reply(*_answer(job, namespace, ref))
+        del namespace, ref
+        namespace = _fresh_namespace(job, code)
+
+
+def _fresh_namespace(job: jobs.Job, code: Any) -> dict[str, Any] | BaseException:
+    """The program's top level executed in a new namespace (armed as a call is), or what it
+    raised; restricted violations recorded from here on count against the next call."""
+    restricted.violations.clear()
+    g = jobs.program_globals(job.env)
+    restricted.arm(job.limits["cpu_s"])
+    try:
+        exec(code, g)
+        restricted.disarm()
+    except BaseException as exc:
+        restricted.disarm()
+        return exc
+    return g
+
+
+def _answer(
+    job: jobs.Job, namespace: dict[str, Any] | BaseException, ref: Any
+) -> tuple[dict[str, Any], bytes]:
+    """The reply to one call: ``job.function(ref)`` in ``namespace``, its value as float64
+    arrays, or the error (the namespace's own, when making it failed)."""
+    name = str(job.function)
+    if isinstance(namespace, BaseException):
+        return {"ok": False, "error": job.exception_error(namespace)}, b""
+    t0 = time.perf_counter()
+    restricted.arm(job.limits["cpu_s"])
+    try:
+        value = namespace[name](ref)
+        parts = _float_arrays(value if isinstance(value, dict) else {"": value}, job.env.np)
+        restricted.disarm()
+        hidden = jobs.hidden_violation()
+    except jobs.BadValue as exc:
+        restricted.disarm()
+        return {
+            "ok": False,
+            "error": jobs.error(exc.kind, f"{name}(ref) returned {exc}", None, name),
+        }, b""
+    except BaseException as exc:
+        restricted.disarm()
+        return {"ok": False, "error": job.exception_error(exc)}, b""
+    if hidden is not None:
+        return {"ok": False, "error": hidden}, b""
+    specs, blob = framing.lay_out(parts)
+    ms = (time.perf_counter() - t0) * 1e3
+    return {"ok": True, "arrays": specs, "dict": isinstance(value, dict), "call_ms": ms}, blob
 
 
 def _float_arrays(outputs: dict[Any, Any], np: Any) -> list[tuple[dict[str, Any], bytes]]:

@@ -63,9 +63,36 @@ def test_an_offline_run_goes_end_to_end(capsys, tmp_path):
     printed = capsys.readouterr().out
     assert "serves the built-in hand-written reward programs with scripted weight" in printed
     assert "iteration  best fitness  success  tokens  failed samples" in printed
+    assert "\niter_00    " in printed  # the rows are named as the run folder's iterations
     run_dir = Path(printed.strip().splitlines()[-1].removeprefix("run folder: "))
     assert run_dir.parent == out and (run_dir / "best_program.py").is_file()
     summary = json.loads((run_dir / "summary.json").read_text())
     assert len(summary["iterations"]) == 1 and summary["best"]["ok"]
     assert summary["registered"] == str(registered.registered_reward("go2", "Trot"))
     assert f"registered: {summary['registered']} (EurekaGo2-Trot-v0 uses it" in printed
+    best = summary["best"]
+    folder = f"iter_{best['iteration']:02d}/cand_{best['index']:02d}"
+    assert f"best: {folder}, fitness " in printed and (run_dir / folder / "program.py").is_file()
+    meta = json.loads(
+        (registered.registered_reward("go2", "Trot").parent / "meta.json").read_text()
+    )
+    assert (meta["iteration"], meta["candidate"]) == (best["iteration"], best["index"])
+
+
+def test_the_table_names_iterations_as_their_folders():
+    from mimic_cli.commands.eureka import _table
+
+    rows = [
+        {
+            "iteration": i,
+            "best_fitness": f,
+            "success": False,
+            "tokens": 0,
+            "failed": 0,
+            "samples": 2,
+        }
+        for i, f in ((0, 0.25), (1, None))
+    ]
+    lines = _table(rows).splitlines()
+    assert lines[2].split()[:2] == ["iter_00", "0.2500"]
+    assert lines[3].split()[:2] == ["iter_01", "-"]
