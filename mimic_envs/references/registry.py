@@ -282,9 +282,12 @@ def save(
             candidates.append(_file(BUILTIN_DIR, reference.robot, name))
         for existing in candidates:
             if existing.exists():
+                builtin = existing.parent.parent == BUILTIN_DIR
+                action = ("shadow the built-in one (removing yours brings it back)" if builtin
+                          else "replace it")  # fmt: skip
                 raise ReferenceExistsError(
                     f"reference {reference.robot}/{name} already exists at {existing}; pass "
-                    "overwrite=True (CLI: --overwrite) to replace it, or choose another name"
+                    f"overwrite=True to {action}, or choose another name"
                 )
     path = write_npz_atomic(reference, target, overwrite=overwrite)
     if into_user:
