@@ -216,12 +216,13 @@ def test_every_reader_of_the_failures_reads_the_core_table():
     assert demo_summary.FAILURES is endings.FAILURES
 
 
-def test_a_new_failure_counts_in_the_demo_summary(monkeypatch):
+def test_the_demo_summary_counts_every_failure_of_the_table_and_nothing_else():
     from mimic_cli import demo_summary
 
-    monkeypatch.setattr(demo_summary, "FAILURES", endings.FAILURES | {"slipped"})
-    figures = {"episodes": 3, "termination_reasons": {"timeout": 1, "slipped": 2}}
-    assert demo_summary.survived(figures) == (1, 3)
+    for e in endings.ENDINGS:
+        figures = {"episodes": 3, "termination_reasons": {e.name: 2, "timeout": 1}}
+        survived = 1 if e.failure else 3
+        assert demo_summary.survived(figures) == (survived, 3), e.name
 
 
 # ------------------------------------------------------------------------------- POOL
