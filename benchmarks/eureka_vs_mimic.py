@@ -209,7 +209,8 @@ def run_mimic(args: Args, skill: str, out: Path) -> dict[str, Any]:
         {"time_budget_s": args.budget_min * 60, "checkpoint_every": 0, "num_envs": args.num_envs},
     )
     cpu0, t0 = cpu_seconds(), time.perf_counter()
-    run = trainer.train(env_id, cfg, out, seed=args.seed, steps=10**9, progress=False)
+    run = trainer.train(env_id, cfg, out, seed=args.seed, steps=10**9, progress=False,
+                        overwrite=True)  # fmt: skip
     wall, cpu = time.perf_counter() - t0, cpu_seconds() - cpu0
     iters = max(1, round(run.env_steps / (cfg.num_steps * cfg.num_envs)))
     return {

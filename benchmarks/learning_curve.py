@@ -94,7 +94,7 @@ def main() -> None:
     if args.throughput_only:  # a barely trained teacher for dagger's throughput runs
         cfg = trainer.make_config(args.env_id, {"checkpoint_every": 0})
         run = trainer.train(args.env_id, cfg, out / "ppo", seed=args.seed, steps=4096,
-                            progress=False)  # fmt: skip
+                            progress=False, overwrite=True)  # fmt: skip
     else:
         # 1. PPO for a fixed wall-clock budget
         cfg = trainer.make_config(
@@ -102,7 +102,7 @@ def main() -> None:
         )
         print(f"training sb3-ppo on {args.env_id} for {args.budget_min:g} min ...", flush=True)
         run = trainer.train(args.env_id, cfg, out / "ppo", seed=args.seed, steps=10**9,
-                            progress=False)  # fmt: skip
+                            progress=False, overwrite=True)  # fmt: skip
 
         # 2. the same evaluation for the trained policy and the baselines
         policies = {
@@ -246,7 +246,7 @@ def _throughput(name: str, args: Args, overrides: dict, out: Path) -> float:
         tr = get_trainer(name)
         cfg = tr.make_config(args.env_id, {"checkpoint_every": 0, **overrides})
         res = tr.train(args.env_id, cfg, out, seed=args.seed, steps=args.throughput_steps,
-                       progress=False)  # fmt: skip
+                       progress=False, overwrite=True)  # fmt: skip
         return res.steps_per_second
     except Exception as exc:
         print(f"  {name} {overrides}: failed ({type(exc).__name__}: {exc})")

@@ -110,7 +110,9 @@ def learnability(record, args: Args, out: Path) -> dict:
     env.close()
     trainer = get_trainer("sb3-ppo")
     cfg = trainer.make_config(env_id, {"time_budget_s": args.ppo_seconds, "checkpoint_every": 0})
-    run = trainer.train(env_id, cfg, out / env_id, seed=args.seed, steps=10**9, progress=False)
+    run = trainer.train(
+        env_id, cfg, out / env_id, seed=args.seed, steps=10**9, progress=False, overwrite=True
+    )
     kwargs = {"termination__episode_length_s": args.eval_seconds}
     row: dict = {"ppo_steps": run.env_steps, "ppo_seconds": run.seconds}
     for name, policy in (("ppo", load_policy(run.policy_dir)), ("zero", ZeroPolicy(act_dim))):

@@ -98,6 +98,7 @@ class _CountingPolicy:
         self._bar = bar
         self.obs_mode = policy.obs_mode
         self.env_id = getattr(policy, "env_id", "")
+        self.env_kwargs = getattr(policy, "env_kwargs", {})
 
     def act(self, obs: Any) -> Any:
         self._bar.update(1)
@@ -269,7 +270,13 @@ def run_demo(args: DemoArgs) -> dict[str, Any]:
         cfg = trainer.make_config(env_id, _train_overrides(trainer, env_id, train_s))
         run_dir = out / "run"
         train = trainer.train(
-            env_id, cfg, run_dir, seed=args.seed, steps=args.steps, progress=args.progress
+            env_id,
+            cfg,
+            run_dir,
+            seed=args.seed,
+            steps=args.steps,
+            progress=args.progress,
+            overwrite=True,  # the demo owns its folder: a second run replaces the first
         )
     sps = train.steps_per_second
     stopped = " (time cap reached)" if train.env_steps < args.steps else ""

@@ -42,7 +42,15 @@ def survived(figures: dict) -> tuple[int, int]:
 def headline(figures: dict, episode_s: float = 10.0, trained_randomized: bool = False) -> str:
     """One sentence: nominal survival and speed, then survival under randomization."""
     ok, n = survived(figures)
-    text = f"{ok}/{n} nominal episodes survived {episode_s:g} s"
+    if figures.get("nominal_deterministic") and n == 1:  # the requested episodes were one rollout
+        asked = figures.get("episodes_requested", n)
+        verdict = "survived" if ok else "did not survive"
+        text = (
+            f"the nominal rollout {verdict} {episode_s:g} s "
+            f"(deterministic: the {asked} requested episodes are one)"
+        )
+    else:
+        text = f"{ok}/{n} nominal episodes survived {episode_s:g} s"
     if ok < n and _finite(figures.get("episode_length_s")):
         text += f" (they lasted {figures['episode_length_s']:.1f} s on average)"
     if _finite(figures.get("mean_velocity")) and _finite(figures.get("commanded_velocity")):

@@ -96,21 +96,42 @@ def check_fits(policy: Any, info: dict[str, Any], env: Any, env_id: str, where: 
         )
     obs, _ = env.reset(seed=0)
     size = _size(obs)
+    # the same env: its recorded arguments no longer give the sizes the network was built for
+    same = trained_on.split(":")[-1] == env_id.split(":")[-1]
+    fix = (
+        "retrain it, or fix the env arguments in its policy.json"
+        if same
+        else f"evaluate it on {trained_on} or train a policy for {env_id}"
+    )
     try:
         action = np.asarray(policy.act(obs))
     except (ValueError, RuntimeError) as exc:  # numpy broadcast / torch shape errors
+        takes = _input_size(policy)
+        network = f"; its network takes {takes} inputs" if takes is not None else ""
         raise PolicyMismatchError(
             f"policy {where} was trained on {trained_on} and does not take {env_id}'s "
-            f"{policy.obs_mode} observations of size {size} ({type(exc).__name__}); evaluate it "
-            f"on {trained_on} or train a policy for {env_id}"
+            f"{policy.obs_mode} observations of size {size} ({type(exc).__name__}){network}; "
+            f"{fix}"
         ) from None
     want = env.action_space.shape
     if action.shape != want:
         raise PolicyMismatchError(
             f"policy {where} was trained on {trained_on} and outputs actions of shape "
-            f"{action.shape}; {env_id} takes {want}; evaluate it on {trained_on} or train a "
-            f"policy for {env_id}"
+            f"{action.shape}; {env_id} takes {want}; {fix}"
         )
+
+
+def _input_size(policy: Any) -> int | None:
+    """The observation size a loaded policy's network takes (None: not known here)."""
+    net = getattr(policy, "net", None)  # TorchMLPPolicy
+    if net is not None and hasattr(net[0], "in_features"):
+        return int(net[0].in_features)
+    model = getattr(policy, "model", None)  # SB3Policy
+    shape = getattr(getattr(model, "observation_space", None), "shape", None)
+    if shape:
+        return int(shape[-1])
+    size = getattr(policy, "obs_dim", None)  # OnnxPolicy
+    return int(size) if isinstance(size, int) else None
 
 
 def _size(obs: Any) -> str:

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -38,6 +39,11 @@ IR_VERSION = 8
 """ONNX IR version of the written file (opset 17 needs >= 8; older runtimes read it)."""
 INPUT_NAME, OUTPUT_NAME = "obs", "action"
 DESCRIPTION_FILE = "policy.json"
+TEACHER_WARNING = (
+    "this policy acts on obs_mode='teacher' observations, privileged simulator state a real "
+    "robot does not measure: it cannot be deployed; distil it first (mimic distill ENV "
+    "--teacher RUN) and export the student"
+)
 
 
 @dataclass(frozen=True)
@@ -299,6 +305,16 @@ def history_frame(layouts: Any) -> list[str]:
     return list(dict.fromkeys(owner[col] for col in layouts.student_proprio_index.tolist()))
 
 
+def is_training_record(path: Path) -> bool:
+    """True when ``path`` is the ``policy.json`` a trainer wrote (it names a trainer and no
+    exported ``model_file``): a description must never replace it."""
+    try:
+        info = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return False
+    return isinstance(info, dict) and "trainer" in info and "model_file" not in info
+
+
 def described_model(path: Path) -> str | None:
     """The ``model_file`` that the description ``path`` names (None: no such file or key)."""
     try:
@@ -309,10 +325,12 @@ def described_model(path: Path) -> str | None:
 
 def default_description_path(model: Path) -> Path:
     """Where the description of ``model`` goes: ``policy.json`` beside it, unless that file
-    describes another model of the folder; then ``<model stem>.json`` (``policy.onnx.json``
-    for a model named ``policy.onnx``): two exports in one folder keep a description each."""
+    describes another model of the folder or is a trainer's own record (an export into a
+    policy folder); then ``<model stem>.json`` (``policy.onnx.json`` for a model named
+    ``policy.onnx``): two exports in one folder keep a description each."""
     shared = model.with_name(DESCRIPTION_FILE)
-    if shared.is_file() and described_model(shared) not in (None, model.name):
+    taken = described_model(shared) not in (None, model.name) or is_training_record(shared)
+    if shared.is_file() and taken:
         own = model.with_suffix(".json")
         return own if own != shared else model.with_name(model.name + ".json")
     return shared
@@ -334,10 +352,16 @@ def export_policy(
     :func:`default_description_path`: ``policy.json`` beside ``out``, or ``<stem>.json`` when
     ``policy.json`` describes another model there).
 
+    A policy of ``obs_mode`` "teacher" is exported with a :class:`UserWarning`
+    (:data:`TEACHER_WARNING`: it needs privileged state) and ``"deployable": false`` in its
+    description.
+
     Raises:
         FileNotFoundError: no policy in ``run_dir``.
-        FileExistsError: an output exists and ``overwrite`` is False.
-        ValueError: an unknown format or trainer.
+        FileExistsError: an output exists and ``overwrite`` is False, or an output is a file
+            of a training run's policy folder (its ``policy.json`` or weights), whatever
+            ``overwrite`` says.
+        ValueError: an unknown format or trainer, or a corrupt policy file.
     """
     import gymnasium as gym
 
@@ -350,6 +374,7 @@ def export_policy(
     desc_path = Path(description) if description else default_description_path(out)
     if out.resolve() == desc_path.resolve():
         raise ValueError(f"the description {desc_path} would overwrite the model; pass another")
+    _refuse_training_files(run_dir, (out, desc_path))
     for path in (out, desc_path):
         if path.exists() and not overwrite:
             other = described_model(path) if path == desc_path else None
@@ -363,6 +388,8 @@ def export_policy(
             )
     info = read_policy_info(run_dir)
     policy = load_policy(run_dir)
+    if info["obs_mode"] == "teacher":
+        warnings.warn(TEACHER_WARNING, UserWarning, stacklevel=2)
     env_id = info["env_id"]
     make_id = env_id if ":" in env_id else f"mimic_envs:{env_id}"
     env_kwargs = {**(info.get("env_kwargs") or {}), "obs_mode": info["obs_mode"]}
@@ -389,8 +416,30 @@ def export_policy(
         "env_kwargs": env_kwargs,
         "trainer": info["trainer"],
         "obs_mode": info["obs_mode"],
+        "deployable": info["obs_mode"] != "teacher",
         "source": str(policy_folder(run_dir)),
         **deployment,
     }  # fmt: skip
     write_json_atomic(desc_path, payload)
     return ExportResult(out, desc_path, info["trainer"], info["obs_mode"], obs_dim, act_dim)
+
+
+def _refuse_training_files(run_dir: str | Path, outputs: tuple[Path, ...]) -> None:
+    """Refuse an output that would replace a file a training run's policy folder needs: the
+    source's ``policy.json`` and weights, or any trainer's ``policy.json`` (even with
+    ``overwrite``)."""
+    from mimic_envs.trainers import policy_folder
+
+    try:
+        source = policy_folder(run_dir).resolve()
+        named = json.loads((source / DESCRIPTION_FILE).read_text()).get("weights")
+    except (OSError, ValueError, AttributeError):
+        return  # read_policy_info says what is wrong with the source
+    needed = {source / n for n in (DESCRIPTION_FILE, "model.zip", "obs_norm.npz", named) if n}
+    for path in outputs:
+        if path.resolve() in needed or is_training_record(path):
+            raise FileExistsError(
+                f"{path} belongs to a training run's policy folder (its policy.json or "
+                "weights); write the export elsewhere (-o OTHER/policy.onnx) or pass "
+                "--description FILE"
+            )

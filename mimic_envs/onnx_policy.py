@@ -5,7 +5,8 @@
 
 The description beside the model (written by ``mimic export``: ``<model stem>.json`` if
 present, else ``policy.json``) gives the env id, env arguments and observation mode the policy
-was trained with (:attr:`OnnxPolicy.description`), so the same object plugs into
+was trained with (:attr:`OnnxPolicy.description`; :attr:`OnnxPolicy.env_kwargs` for
+``gym.make(policy.env_id, **policy.env_kwargs)``), so the same object plugs into
 :func:`mimic_envs.evaluation.evaluate_policy`.
 """
 
@@ -17,6 +18,8 @@ from typing import Any
 
 import numpy as np
 
+from mimic_envs.trainers.base import corrupt_file_error  # numpy only, no torch
+
 
 class OnnxPolicy:
     """An exported policy: ``act(obs)`` runs the ONNX model (normalization included).
@@ -27,9 +30,15 @@ class OnnxPolicy:
             if it exists, else ``policy.json`` there; optional).
         threads: onnxruntime intra-op threads.
 
+    Attributes:
+        env_id, obs_mode: from the description (``""`` and ``"student"`` without one).
+        env_kwargs: the env keyword arguments recorded at training, as the description
+            gives them (``obs_mode`` among them; domain randomization left out).
+
     Raises:
-        ValueError: the description names another model file (``model_file``), or gives an
-            observation size other than the model's.
+        ValueError: the description names another model file (``model_file``), gives an
+            observation size other than the model's, or the model or the description is
+            unreadable or corrupt.
     """
 
     def __init__(
@@ -45,7 +54,7 @@ class OnnxPolicy:
         model_path = Path(model_path)
         desc = Path(description) if description else default_description(model_path)
         self.description_path = desc
-        self.description: dict[str, Any] = json.loads(desc.read_text()) if desc.is_file() else {}
+        self.description: dict[str, Any] = _read_description(desc) if desc.is_file() else {}
         named = self.description.get("model_file")
         # a default description that names another model of the folder is that model's (a
         # renamed or copied model, or an explicit description=, is checked by size only)
@@ -62,12 +71,19 @@ class OnnxPolicy:
             )
         self.env_id: str = self.description.get("env_id", "")
         self.obs_mode: str = self.description.get("obs_mode", "student")
+        recorded = self.description.get("env_kwargs") or {}
+        self.env_kwargs: dict[str, Any] = {"obs_mode": self.obs_mode, **recorded}
         options = ort.SessionOptions()
         options.intra_op_num_threads = threads
         options.inter_op_num_threads = 1
-        self._session = ort.InferenceSession(
-            str(model_path), options, providers=["CPUExecutionProvider"]
-        )
+        if not model_path.is_file():
+            raise FileNotFoundError(f"ONNX model not found: {model_path}")
+        try:
+            self._session = ort.InferenceSession(
+                str(model_path), options, providers=["CPUExecutionProvider"]
+            )
+        except Exception as exc:  # onnxruntime raises its own Fail / InvalidProtobuf types
+            raise corrupt_file_error(model_path, exc) from None
         first = self._session.get_inputs()[0]
         self._input = first.name
         self.obs_dim: int | None = first.shape[-1] if isinstance(first.shape[-1], int) else None
@@ -89,6 +105,17 @@ class OnnxPolicy:
         single = x.ndim == 1
         out = self._session.run(None, {self._input: x[None] if single else x})[0]
         return out[0] if single else out
+
+
+def _read_description(path: Path) -> dict[str, Any]:
+    """The description file as a dict (one line naming the file when it does not parse)."""
+    try:
+        info = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise corrupt_file_error(path, exc) from None
+    if not isinstance(info, dict):
+        raise ValueError(f"{path} is not a JSON object; re-export it (mimic export)")
+    return info
 
 
 def default_description(model_path: Path) -> Path:

@@ -28,6 +28,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="domain randomization and observation noise while distilling, as the paper "
         "trains both stages (default on; --no-randomize turns them off)",
     )
+    from mimic_cli.commands.train import add_overwrite
+
+    add_overwrite(p)
     p.add_argument("--no-progress", action="store_true")
 
 

@@ -41,7 +41,7 @@ def run(args: argparse.Namespace) -> int:
 
     import mimic_envs  # noqa: F401  (registers the env ids)
     from mimic_cli.policy_check import check_fits, check_robot, policy_record
-    from mimic_envs.evaluation import TRACKING_KEYS, evaluate_policy
+    from mimic_envs.evaluation import TRACKING_KEYS, condition_env_kwargs, evaluate_policy
     from mimic_envs.trainers import load_policy
 
     if args.episodes <= 0:
@@ -57,10 +57,11 @@ def run(args: argparse.Namespace) -> int:
     info = policy_record(args.policy)
     check_robot(info, short, args.policy)
     policy = load_policy(args.policy)
+    # the recorded env arguments (policy.json, else the run's config.json); evaluate_policy
+    # merges them and forces each condition's switches (condition_env_kwargs), here too
     env_kwargs = dict(info.get("env_kwargs") or {})
-    env_kwargs.pop("randomize", None)
-    probe_kwargs = {**env_kwargs, "obs_mode": policy.obs_mode}
-    probe = gym.make(f"mimic_envs:{short}", **probe_kwargs)
+    nominal = condition_env_kwargs(policy, env_kwargs, "nominal")
+    probe = gym.make(f"mimic_envs:{short}", **nominal)
     try:
         check_fits(policy, info, probe, short, args.policy)
     finally:
@@ -90,6 +91,7 @@ def run(args: argparse.Namespace) -> int:
     f = {k: _fmt(v) for k, v in figures.items()}
     print(f"{args.env_id}  policy {args.policy} ({info.get('trainer')}, obs {policy.obs_mode})")
     print("tracking  nominal (MSE)     " + "  ".join(f"{k} {f[k]}" for k in TRACKING_KEYS))
+    print("          " + nominal_note(figures))
     if "randomized_E_RP" in figures:
         print(
             "          randomized (MSE)  "
@@ -115,6 +117,17 @@ def run(args: argparse.Namespace) -> int:
     if args.video:
         print(f"video     {args.video}")
     return 0
+
+
+def nominal_note(figures: dict) -> str:
+    """What the nominal figures pool: how many distinct rollouts, and why."""
+    n, asked = figures["episodes"], figures.get("episodes_requested", figures["episodes"])
+    if figures.get("nominal_deterministic"):
+        return (
+            f"nominal episodes are deterministic: 1 distinct rollout ({asked} requested; "
+            "phase 0, no randomization, a deterministic policy)"
+        )
+    return f"nominal episodes: {n} rollout{'s' if n != 1 else ''}"
 
 
 def _fmt(v) -> str:

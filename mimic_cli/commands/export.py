@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import sys
+import warnings
 from pathlib import Path
 
 NAME = "export"
@@ -31,16 +33,21 @@ def run(args: argparse.Namespace) -> int:
         ) from None
     out = args.out or args.run_dir / "export" / "policy.onnx"
     try:
-        result = export_policy(
-            args.run_dir, out, fmt=args.format, description=args.description,
-            overwrite=args.overwrite,
-        )  # fmt: skip
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", UserWarning)
+            result = export_policy(
+                args.run_dir, out, fmt=args.format, description=args.description,
+                overwrite=args.overwrite,
+            )  # fmt: skip
     except ModuleNotFoundError as exc:
         if exc.name and exc.name.split(".")[0] in {"onnx", "onnxruntime"}:
             raise ImportError(
                 f"mimic export needs {exc.name}; run `pip install 'mimicagent[export]'`"
             ) from None
         raise
+    for warning in caught:
+        if issubclass(warning.category, UserWarning):
+            print(f"warning: {warning.message}", file=sys.stderr)
     print(
         f"wrote {result.model_path} ({result.trainer} policy, obs_mode {result.obs_mode}, "
         f"{result.obs_dim} -> {result.act_dim}) and {result.description_path}"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import inspect
 import json
 from pathlib import Path
 
@@ -48,7 +49,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="domain randomization and observation noise while training, as the paper trains "
         "(default on; --no-randomize trains on the nominal model)",
     )
+    add_overwrite(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def add_overwrite(p: argparse.ArgumentParser) -> None:
+    """``--overwrite``: replace the earlier run in ``--out`` (else such a folder is refused)."""
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="train into an --out that holds an earlier run, deleting its policy/, "
+        "checkpoints/, tb/ and config.json first (without it such a folder is refused)",
+    )
 
 
 def parse_pairs(items: list[str], flag: str) -> dict:
@@ -120,7 +132,7 @@ def run(args: argparse.Namespace) -> int:
 
     import mimic_envs  # noqa: F401  (registers the env ids)
     from mimic_envs.envs.config import VECTOR_ENV_KEYWORDS, check_keys, make_config
-    from mimic_envs.trainers import get_trainer
+    from mimic_envs.trainers import get_trainer, prepare_run_folder
 
     if args.steps is not None and args.steps <= 0:
         raise ValueError(f"--steps must be a positive number of env steps, got {args.steps}")
@@ -158,6 +170,14 @@ def run(args: argparse.Namespace) -> int:
     ):
         raise FileNotFoundError(f"reference file not found: {reference} (--env-arg reference=)")
     check_device(getattr(args, "device", None))
+    overwrite = bool(getattr(args, "overwrite", False))
+    if not overwrite:
+        prepare_run_folder(out)  # an earlier run there: one line before training
+    extra = {}
+    if "overwrite" in inspect.signature(trainer.train).parameters:
+        extra["overwrite"] = overwrite  # the trainer clears the folder itself (after its checks)
+    elif overwrite:
+        prepare_run_folder(out, overwrite=True)  # a plug-in written before overwrite existed
     result = trainer.train(
         args.env_id,
         config,
@@ -166,6 +186,7 @@ def run(args: argparse.Namespace) -> int:
         steps=args.steps,
         env_kwargs=env_kwargs,
         progress=not args.no_progress,
+        **extra,
     )
     print(
         f"trained {result.env_steps} steps in {result.seconds:.0f} s "

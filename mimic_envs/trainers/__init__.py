@@ -23,6 +23,7 @@ from mimic_envs.trainers.base import (
     TrainResult,
     apply_overrides,
     policy_folder,
+    prepare_run_folder,
     read_config_file,
     read_policy_info,
 )
@@ -46,6 +47,7 @@ __all__ = [
     "get_trainer",
     "load_policy",
     "policy_folder",
+    "prepare_run_folder",
     "read_config_file",
     "read_policy_info",
 ]

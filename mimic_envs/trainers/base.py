@@ -11,18 +11,25 @@ Run folder (``--out DIR``)::
 
     DIR/config.json        trainer, env id, seed, steps and the full trainer config
     DIR/tb/                TensorBoard scalars: charts/episode_reward, reward/<term>, err/<E_*>
-    DIR/checkpoints/       intermediate checkpoints (trainer-specific format)
+    DIR/checkpoints/step_<N>/  the policy after N env steps, a policy folder like policy/
     DIR/policy/            the final policy: policy.json + the trainer's weight files
 
 ``policy.json`` names the trainer that wrote it, so :func:`mimic_envs.trainers.load_policy`
-can ask that trainer to load it, whatever RL library it used.
+can ask that trainer to load it, whatever RL library it used. Checkpoints are policies to
+evaluate or export, not resumable training state (no optimizer or critic is saved).
+
+A run folder is never trained into twice by accident: ``train(..., overwrite=False)`` refuses
+an ``out_dir`` that already holds a run (:func:`prepare_run_folder`).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import shutil
 import tomllib
+import types
+import typing
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,6 +40,17 @@ import numpy as np
 from mimic_envs.ground.files import write_json_atomic
 
 POLICY_FILE = "policy.json"
+RUN_ENTRIES = ("config.json", "policy", "checkpoints", "tb")
+"""What a training run writes into its folder (:func:`prepare_run_folder` clears them)."""
+POSITIVE_KEYS = frozenset({
+    "total_steps", "num_envs", "num_steps", "minibatch_size", "update_epochs", "rollout_steps",
+    "bc_epochs", "dataset_size", "num_workers", "num_threads", "torch_threads", "hidden_sizes",
+    "learning_rate", "desired_kl", "max_grad_norm", "target_kl", "init_std", "obs_clip",
+    "time_budget_s",
+})  # fmt: skip
+"""Config keys whose values (each entry, for a tuple) must be > 0 when set."""
+NON_NEGATIVE_KEYS = frozenset({"checkpoint_every", "ent_coef", "vf_coef", "beta_decay_iterations"})
+"""Config keys whose values must be >= 0 when set."""
 
 __all__ = [
     "POLICY_FILE",
@@ -40,7 +58,9 @@ __all__ = [
     "TrainResult",
     "Trainer",
     "apply_overrides",
+    "corrupt_file_error",
     "policy_folder",
+    "prepare_run_folder",
     "read_config_file",
     "read_policy_info",
     "write_json_atomic",
@@ -106,6 +126,7 @@ class Trainer(ABC):
         steps: int | None = None,
         env_kwargs: dict[str, Any] | None = None,
         progress: bool = True,
+        overwrite: bool = False,
     ) -> TrainResult:
         """Train on ``env_id`` and write the run folder (see the module docstring).
 
@@ -119,6 +140,12 @@ class Trainer(ABC):
                 override, a reference file, ``randomize``, ``group__field`` overrides); they
                 win per key over the config's ``env_kwargs`` field where it has one.
             progress: show a progress bar.
+            overwrite: train into an ``out_dir`` that holds an earlier run, deleting its
+                ``policy/``, ``checkpoints/``, ``tb/`` and ``config.json`` first; without it
+                such a folder is refused (:func:`prepare_run_folder`).
+
+        Raises:
+            FileExistsError: ``out_dir`` holds an earlier run and ``overwrite`` is False.
         """
 
     @abstractmethod
@@ -130,14 +157,19 @@ class Trainer(ABC):
 def apply_overrides(cfg: Any, overrides: dict[str, Any], where: str = "config") -> Any:
     """Return a copy of dataclass ``cfg`` with ``overrides`` (nested dicts allowed) applied.
 
-    A config class may name its retired keys in a ``renamed_keys`` class attribute (old ->
-    new); such a key is refused with the new name, never mapped silently.
+    Each value is checked against its field's type (an int where a float is expected is
+    converted; a list where a tuple is expected too), and the sizes, step sizes and budgets
+    of :data:`POSITIVE_KEYS` / :data:`NON_NEGATIVE_KEYS` against their sign, so that a bad
+    ``--set`` is one line before anything is written. A config class may name its retired
+    keys in a ``renamed_keys`` class attribute (old -> new); such a key is refused with the
+    new name, never mapped silently.
 
     Raises:
         ValueError: an override names a field that does not exist (the message lists them, or
-            names the key that replaced a retired one).
+            names the key that replaced a retired one), or has the wrong type or sign.
     """
     names = {f.name: f for f in dataclasses.fields(cfg)}
+    hints = typing.get_type_hints(type(cfg))
     renamed = getattr(type(cfg), "renamed_keys", {})
     changes: dict[str, Any] = {}
     for key, value in overrides.items():
@@ -148,9 +180,77 @@ def apply_overrides(cfg: Any, overrides: dict[str, Any], where: str = "config") 
         current = getattr(cfg, key)
         if dataclasses.is_dataclass(current) and isinstance(value, dict):
             changes[key] = apply_overrides(current, value, where=f"{where}.{key}")
-        else:
-            changes[key] = tuple(value) if isinstance(current, tuple) else value
+            continue
+        checked = _checked_value(value, hints.get(key, Any))
+        if checked is _WRONG:
+            raise ValueError(
+                f"{where} key {key} must be {_type_name(hints.get(key, Any))}, got {value!r}"
+            )
+        _check_sign(key, checked, where)
+        changes[key] = checked
     return dataclasses.replace(cfg, **changes)
+
+
+_WRONG = object()
+""":func:`_checked_value`'s answer for a value of the wrong type."""
+
+
+def _checked_value(value: Any, hint: Any) -> Any:
+    """``value`` as the type ``hint`` says (int -> float, list -> tuple), or :data:`_WRONG`."""
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if hint is Any or hint is object:
+        return value
+    if origin in (typing.Union, types.UnionType):
+        if value is None and type(None) in args:
+            return None
+        for arg in (a for a in args if a is not type(None)):
+            checked = _checked_value(value, arg)
+            if checked is not _WRONG:
+                return checked
+        return _WRONG
+    if hint is bool:
+        return value if isinstance(value, bool) else _WRONG
+    if hint is int:
+        return value if isinstance(value, int) and not isinstance(value, bool) else _WRONG
+    if hint is float:
+        ok = isinstance(value, int | float) and not isinstance(value, bool)
+        return float(value) if ok else _WRONG
+    if hint is str:
+        return value if isinstance(value, str) else _WRONG
+    if origin is tuple:
+        if not isinstance(value, list | tuple):
+            return _WRONG
+        item = args[0] if args else Any
+        items = [_checked_value(v, item) for v in value]
+        return _WRONG if any(v is _WRONG for v in items) else tuple(items)
+    if origin is dict or hint is dict:
+        return value if isinstance(value, dict) else _WRONG
+    return value  # a type this check does not know: the trainer's own checks decide
+
+
+def _type_name(hint: Any) -> str:
+    """How an error message names the type ``hint``."""
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin in (typing.Union, types.UnionType):
+        return " or ".join(_type_name(a) for a in args)
+    if origin is tuple:
+        return f"a list of {_type_name(args[0]) if args else 'values'}"
+    if origin is dict or hint is dict:
+        return "a JSON object"
+    names = {bool: "true or false", int: "an integer", float: "a number", str: "a string",
+             type(None): "null"}  # fmt: skip
+    return names.get(hint, getattr(hint, "__name__", str(hint)))
+
+
+def _check_sign(key: str, value: Any, where: str) -> None:
+    """Refuse a size, step size or budget of :data:`POSITIVE_KEYS` that is not > 0 (and one of
+    :data:`NON_NEGATIVE_KEYS` below 0)."""
+    values = value if isinstance(value, tuple) else (value,)
+    numbers = [v for v in values if isinstance(v, int | float) and not isinstance(v, bool)]
+    if key in POSITIVE_KEYS and any(v <= 0 for v in numbers):
+        raise ValueError(f"{where} key {key} must be > 0, got {value!r}")
+    if key in NON_NEGATIVE_KEYS and any(v < 0 for v in numbers):
+        raise ValueError(f"{where} key {key} must be >= 0, got {value!r}")
 
 
 def read_config_file(path: str | Path) -> dict[str, Any]:
@@ -201,6 +301,11 @@ def policy_folder(path: str | Path) -> Path:
     p = Path(path)
     if (p / POLICY_FILE).is_file():
         return p
+    if p.is_file():
+        raise FileNotFoundError(
+            f"{path} is a file; pass the folder that holds its {POLICY_FILE} (a run folder, "
+            "its policy/ or one of its checkpoints/step_<N>/ folders)"
+        )
     if (p / "policy" / POLICY_FILE).is_file():
         return p / "policy"
     if not p.exists():
@@ -215,5 +320,55 @@ def policy_folder(path: str | Path) -> Path:
 
 
 def read_policy_info(policy_dir: str | Path) -> dict[str, Any]:
-    """Read ``policy.json`` of a policy folder (or of ``RUN/policy`` given the run folder)."""
-    return json.loads((policy_folder(policy_dir) / POLICY_FILE).read_text())
+    """Read ``policy.json`` of a policy folder (or of ``RUN/policy`` given the run folder).
+
+    Raises:
+        FileNotFoundError: no ``policy.json`` (:func:`policy_folder`).
+        ValueError: ``policy.json`` is not a JSON object naming its trainer and observation
+            mode (a truncated or hand-broken file).
+    """
+    path = policy_folder(policy_dir) / POLICY_FILE
+    try:
+        info = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise corrupt_file_error(path, exc) from None
+    if not isinstance(info, dict):
+        raise ValueError(f"{path} is not a JSON object; re-export or retrain")
+    missing = [k for k in ("trainer", "obs_mode") if not isinstance(info.get(k), str)]
+    if missing:
+        raise ValueError(f"{path} names no {', '.join(missing)}; re-export or retrain")
+    return info
+
+
+def corrupt_file_error(path: Path, exc: BaseException) -> ValueError:
+    """The one-line error of a policy file that does not load: ``<path> is unreadable or
+    corrupt (<exception type>); re-export or retrain``."""
+    kind = type(exc).__name__
+    return ValueError(f"{path} is unreadable or corrupt ({kind}); re-export or retrain")
+
+
+def prepare_run_folder(out_dir: str | Path, overwrite: bool = False) -> None:
+    """Make ``out_dir`` ready for a new run: refuse one that holds an earlier run (any of
+    :data:`RUN_ENTRIES`), or with ``overwrite`` delete those entries (other files stay).
+
+    Raises:
+        FileExistsError: ``out_dir`` holds an earlier run and ``overwrite`` is False, or is
+            a file.
+    """
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise FileExistsError(f"run folder {out} is a file; pass another --out")
+    found = [name for name in RUN_ENTRIES if (out / name).exists()]
+    if not found:
+        return
+    if not overwrite:
+        raise FileExistsError(
+            f"run folder {out} already holds a run ({', '.join(found)}); pass --overwrite "
+            "(overwrite=True) to replace it, or choose another --out"
+        )
+    for name in found:
+        entry = out / name
+        if entry.is_dir() and not entry.is_symlink():
+            shutil.rmtree(entry)
+        else:
+            entry.unlink()

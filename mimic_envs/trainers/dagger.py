@@ -17,7 +17,14 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from mimic_envs.trainers.base import Policy, Trainer, TrainResult, read_policy_info
+from mimic_envs.trainers.base import (
+    RUN_ENTRIES,
+    Policy,
+    Trainer,
+    TrainResult,
+    policy_folder,
+    read_policy_info,
+)
 from mimic_envs.trainers.networks import build_mlp
 from mimic_envs.trainers.rollout_stats import RolloutStats
 from mimic_envs.trainers.run_folder import RunFolder, env_make_id
@@ -164,8 +171,11 @@ class DAggerTrainer(Trainer):
         steps: int | None = None,
         env_kwargs: dict[str, Any] | None = None,
         progress: bool = True,
+        overwrite: bool = False,
     ) -> TrainResult:
         teacher, teacher_info = _load_teacher(config.teacher)
+        if overwrite:
+            _check_teacher_outside(config.teacher, out_dir)
         if config.vec_env not in ("batched", "serial"):
             raise ValueError(f"vec_env must be 'batched' or 'serial', got {config.vec_env!r}")
 
@@ -182,7 +192,7 @@ class DAggerTrainer(Trainer):
         env_kwargs = {**inherited, **config.env_kwargs, **(env_kwargs or {}), "obs_mode": "dict"}
         config = dataclasses.replace(config, env_kwargs={})  # merged into env_kwargs above
         run = RunFolder(self.name, env_id, out_dir, config, seed=seed, steps=steps,
-                        env_kwargs=env_kwargs, progress=progress)  # fmt: skip
+                        env_kwargs=env_kwargs, progress=progress, overwrite=overwrite)  # fmt: skip
         config = run.config
         per_iter = config.num_envs * config.rollout_steps
         n_iters = max(1, math.ceil(run.total / per_iter))
@@ -237,6 +247,13 @@ class DAggerTrainer(Trainer):
                 obs_clip=config.obs_clip,
                 hidden_sizes=config.hidden_sizes,
             )
+
+        def save_policy(folder: Path) -> None:
+            """A policy folder: the student's weights and policy.json (obs_mode "student")."""
+            save_torch_policy(folder, WEIGHTS_FILE, weights(), trainer=self.name, env_id=env_id,
+                              obs_mode="student", env_kwargs={**env_kwargs, "obs_mode": "student"},
+                              env_steps=run.env_steps, teacher=str(config.teacher),
+                              config=dataclasses.asdict(config))  # fmt: skip
 
         stats = RolloutStats()
         run.start_clock()  # steps/s and the time budget count from here
@@ -294,7 +311,7 @@ class DAggerTrainer(Trainer):
                 scalars["charts/dataset_size"] = float(dataset.size)
                 run.log(scalars, bc=f"{scalars['losses/bc']:.4f}", beta=f"{beta:.2f}")
                 if run.checkpoint_due():
-                    torch.save(weights(), run.checkpoint_path(".pt"))
+                    save_policy(run.checkpoint_folder())
                 if run.out_of_time():
                     break
         finally:
@@ -302,18 +319,8 @@ class DAggerTrainer(Trainer):
             envs.close()
 
         # ---- final checkpoint and policy: the student, obs_mode "student" ------------------
-        torch.save(weights(), run.checkpoint_path(".pt"))
-        save_torch_policy(
-            run.policy_dir,
-            WEIGHTS_FILE,
-            weights(),
-            trainer=self.name,
-            env_id=env_id,
-            obs_mode="student",
-            env_kwargs={**env_kwargs, "obs_mode": "student"},
-            teacher=str(config.teacher),
-            config=dataclasses.asdict(config),
-        )
+        save_policy(run.checkpoint_folder())
+        save_policy(run.policy_dir)
         return run.finish()
 
     def load_policy(self, policy_dir: Path) -> TorchMLPPolicy:
@@ -373,3 +380,15 @@ def _load_teacher(path: str) -> tuple[Policy, dict[str, Any]]:
             "sb3-ppo and torchrl-ppo)"
         )
     return load_policy(path), info
+
+
+def _check_teacher_outside(teacher: str, out_dir: str | Path) -> None:
+    """Refuse an ``overwrite`` that would delete the teacher (a teacher inside the run folder
+    being replaced)."""
+    folder = policy_folder(teacher).resolve()
+    out = Path(out_dir).resolve()
+    if any(folder.is_relative_to(out / name) for name in RUN_ENTRIES):
+        raise ValueError(
+            f"the teacher {teacher} lies inside the run folder {out_dir} that --overwrite "
+            "(overwrite=True) would clear; choose another --out"
+        )

@@ -5,25 +5,28 @@ with the steps asked for, rewritten at the end with ``trained_steps`` and ``seco
 seeding, the TensorBoard writer, the progress bar, the checkpoint schedule, the time budget,
 the final policy folder and the :class:`~mimic_envs.trainers.base.TrainResult`. Layout::
 
-    DIR/config.json                 trainer, env id, seed, steps, trained_steps, seconds, config
-    DIR/tb/                         TensorBoard scalars
-    DIR/checkpoints/step_<N>.<ext>  every ``checkpoint_every`` env steps, and the final one
-    DIR/policy/                     the final policy: policy.json + the trainer's weight files
+    DIR/config.json               trainer, env id, seed, steps, trained_steps, seconds, config
+    DIR/tb/                       TensorBoard scalars
+    DIR/checkpoints/step_<N>/     every ``checkpoint_every`` env steps, and the final one: a
+                                  policy folder (policy.json + weights), like policy/
+    DIR/policy/                   the final policy: policy.json + the trainer's weight files
 
-A trainer's ``train()`` then reads::
+:meth:`RunFolder.start` refuses a folder that holds an earlier run unless ``overwrite``
+(:func:`~mimic_envs.trainers.base.prepare_run_folder`). A trainer's ``train()`` then reads::
 
     run = RunFolder(self.name, env_id, out_dir, config, seed=seed, steps=steps,
-                    env_kwargs=env_kwargs, progress=progress)
+                    env_kwargs=env_kwargs, progress=progress, overwrite=overwrite)
+    run.start()
     ...build envs and networks...
     run.start_clock()
     for batch in ...:
         run.advance(n)                       # progress bar, env-step count
         run.log(scalars)                     # TensorBoard + progress-bar figures
         if run.checkpoint_due():
-            save(run.checkpoint_path(".pt"))
+            save_policy(run.checkpoint_folder())
         if run.out_of_time():
             break
-    save(run.checkpoint_path(".pt"))         # the final one
+    save_policy(run.checkpoint_folder())     # the final one
     save_policy(run.policy_dir)
     return run.finish(metrics)
 """
@@ -38,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from mimic_envs.trainers.base import TrainResult, write_run_config
+from mimic_envs.trainers.base import TrainResult, prepare_run_folder, write_run_config
 from mimic_envs.trainers.rollout_stats import make_progress, progress_postfix
 
 __all__ = ["RunFolder", "env_make_id", "seed_everything"]
@@ -76,6 +79,9 @@ class RunFolder:
         progress: show a progress bar.
         tensorboard: open a :class:`torch.utils.tensorboard.SummaryWriter` on ``tb/`` (a
             trainer whose library logs itself, as SB3 does, passes False).
+        overwrite: let :meth:`start` replace an earlier run in ``out_dir`` (its ``policy/``,
+            ``checkpoints/``, ``tb/`` and ``config.json``); without it such a folder is
+            refused.
     """
 
     def __init__(
@@ -90,6 +96,7 @@ class RunFolder:
         env_kwargs: dict[str, Any] | None = None,
         progress: bool = True,
         tensorboard: bool = True,
+        overwrite: bool = False,
     ) -> None:
         self.trainer, self.env_id, self.seed = trainer, env_id, seed
         self.out_dir = Path(out_dir)
@@ -109,6 +116,7 @@ class RunFolder:
         self._bar: Any = None
         self.writer: Any = None
         self._tensorboard = tensorboard
+        self._overwrite = overwrite
         self.t0 = time.perf_counter()
 
     @property
@@ -127,11 +135,16 @@ class RunFolder:
         return path
 
     def start(self, bar_total: int | None = None) -> RunFolder:
-        """Write ``config.json``, seed, open the writer and the progress bar.
+        """Refuse (or, with ``overwrite``, clear) an earlier run in the folder, write
+        ``config.json``, seed, open the writer and the progress bar.
 
         ``bar_total``: the progress bar's length when the loop runs past the steps asked for
         (whole batches).
+
+        Raises:
+            FileExistsError: the folder holds an earlier run and ``overwrite`` is False.
         """
+        prepare_run_folder(self.out_dir, overwrite=self._overwrite)
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self._write_config()
         seed_everything(self.seed)
@@ -190,11 +203,14 @@ class RunFolder:
             self._next_ckpt += self._every
         return True
 
-    def checkpoint_path(self, suffix: str, env_steps: int | None = None) -> Path:
-        """``checkpoints/step_<N><suffix>`` (the folder created)."""
-        self.checkpoint_dir.mkdir(parents=True, exist_ok=True)
+    def checkpoint_folder(self, env_steps: int | None = None) -> Path:
+        """``checkpoints/step_<N>/`` (created), where a checkpoint is saved as a policy folder
+        (policy.json + weights) that ``load_policy``, ``mimic eval`` and ``mimic export``
+        take like ``policy/``."""
         steps = self.env_steps if env_steps is None else env_steps
-        return self.checkpoint_dir / f"step_{steps}{suffix}"
+        folder = self.checkpoint_dir / f"step_{steps}"
+        folder.mkdir(parents=True, exist_ok=True)
+        return folder
 
     @property
     def progress(self) -> float:

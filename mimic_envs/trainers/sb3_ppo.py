@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import pickle
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -19,6 +21,7 @@ from mimic_envs.trainers.adaptive_lr import StepSizeSchedule
 from mimic_envs.trainers.base import (
     Trainer,
     TrainResult,
+    corrupt_file_error,
     policy_folder,
     read_policy_info,
     write_policy_info,
@@ -53,24 +56,56 @@ def make_batched(make_id: str, n: int, num_threads: int | None, env_kwargs: dict
 
 
 VEC_ENVS = ("batched", "serial", "subproc")
+MODEL_FILE, NORM_FILE = "model.zip", "obs_norm.npz"
+_LOAD_ERRORS = (AssertionError, RuntimeError, EOFError, OSError, pickle.UnpicklingError,
+                zipfile.BadZipFile, ValueError, KeyError, TypeError, AttributeError)  # fmt: skip
+"""What ``PPO.load`` and ``np.load`` raise on a truncated, garbage or foreign file."""
 
 
 class SB3Policy:
-    """A trained SB3 PPO policy with its observation normalizer (deterministic actions)."""
+    """A trained SB3 PPO policy with its observation normalizer (deterministic actions).
+
+    The normalizer (``obs_norm.npz``) is applied when ``policy.json``'s config says
+    ``normalize_obs`` (a folder without a recorded config: when the file is there).
+    ``env_kwargs``: the env keyword arguments recorded at training (``obs_mode`` among them).
+
+    Raises:
+        FileNotFoundError: ``model.zip``, or the ``obs_norm.npz`` that the config asks for, is
+            missing.
+        ValueError: one of them is truncated, garbage or not of this format.
+    """
 
     def __init__(self, policy_dir: Path, info: dict[str, Any]) -> None:
         from stable_baselines3 import PPO
 
-        self.env_id: str = info["env_id"]
+        self.env_id: str = info.get("env_id", "")
         self.obs_mode: str = info["obs_mode"]
-        self.model = PPO.load(policy_dir / "model.zip", device="cpu")
-        norm = policy_dir / "obs_norm.npz"
-        if norm.is_file():
+        self.env_kwargs: dict[str, Any] = {"obs_mode": self.obs_mode,
+                                           **(info.get("env_kwargs") or {})}  # fmt: skip
+        model = policy_dir / MODEL_FILE
+        if not model.is_file():
+            raise FileNotFoundError(f"{policy_dir} has a policy.json but no {MODEL_FILE}; copy "
+                                    "the whole policy folder of the run")  # fmt: skip
+        try:
+            self.model = PPO.load(model, device="cpu")
+        except _LOAD_ERRORS as exc:
+            raise corrupt_file_error(model, exc) from None
+        norm = policy_dir / NORM_FILE
+        normalized = (info.get("config") or {}).get("normalize_obs", norm.is_file())
+        self._mean: np.ndarray | None = None
+        if not normalized:
+            return
+        if not norm.is_file():
+            raise FileNotFoundError(
+                f"{policy_dir}/policy.json records normalize_obs=true but {NORM_FILE} is "
+                "missing; copy the whole policy folder of the run"
+            )
+        try:
             with np.load(norm) as d:
                 self._mean, self._var = d["mean"], d["var"]
                 self._clip, self._eps = float(d["clip"]), float(d["epsilon"])
-        else:
-            self._mean = None
+        except _LOAD_ERRORS as exc:
+            raise corrupt_file_error(norm, exc) from None
 
     def normalize(self, obs: np.ndarray) -> np.ndarray:
         """Apply the training-time observation normalization."""
@@ -112,6 +147,7 @@ class SB3PPOTrainer(Trainer):
         steps: int | None = None,
         env_kwargs: dict[str, Any] | None = None,
         progress: bool = True,
+        overwrite: bool = False,
     ) -> TrainResult:
         import torch
         from stable_baselines3 import PPO
@@ -133,6 +169,7 @@ class SB3PPOTrainer(Trainer):
             env_kwargs={"obs_mode": config.obs_mode, **(env_kwargs or {})},
             progress=progress,
             tensorboard=False,
+            overwrite=overwrite,
         )  # SB3 writes tb/ itself
         config = run.config
         run.start()
@@ -186,6 +223,21 @@ class SB3PPOTrainer(Trainer):
         )
         model.set_logger(configure(str(run.tb_dir), ["tensorboard", "csv"]))
         stats = RolloutStats()
+
+        def save_policy(folder: Path, env_steps: int) -> None:
+            """A policy folder: model.zip, the normalizer (when on) and policy.json."""
+            model.save(folder / MODEL_FILE)
+            norm = folder / NORM_FILE
+            if isinstance(venv, VecNormalize) and venv.norm_obs:
+                rms = venv.obs_rms
+                np.savez(norm, mean=rms.mean, var=rms.var, clip=venv.clip_obs,
+                         epsilon=venv.epsilon)  # fmt: skip
+            else:  # never a normalizer that policy.json does not ask for
+                norm.unlink(missing_ok=True)
+            write_policy_info(folder, self.name, env_id, config.obs_mode,
+                              env_kwargs=run.env_kwargs, env_steps=env_steps,
+                              config=dataclasses.asdict(config))  # fmt: skip
+
         step_size = StepSizeSchedule(config.lr_schedule, config.learning_rate, config.desired_kl)
 
         class _Callback(BaseCallback):
@@ -202,7 +254,7 @@ class SB3PPOTrainer(Trainer):
                     stats.add(self.locals["infos"], rewards, self.locals["dones"])
                 run.advance(self.training_env.num_envs)
                 if run.checkpoint_due(self.num_timesteps):
-                    self.model.save(run.checkpoint_path(".zip", self.num_timesteps))
+                    save_policy(run.checkpoint_folder(self.num_timesteps), self.num_timesteps)
                 return not run.out_of_time()  # SB3 stops learning when this is False
 
             def _on_rollout_start(self) -> None:
@@ -232,14 +284,8 @@ class SB3PPOTrainer(Trainer):
 
         # ---- final checkpoint and policy: model.zip + the observation normalizer ------------
         run.env_steps = int(model.num_timesteps)
-        model.save(run.checkpoint_path(".zip"))
-        model.save(run.policy_dir / "model.zip")
-        if isinstance(venv, VecNormalize) and venv.norm_obs:
-            rms = venv.obs_rms
-            np.savez(run.policy_dir / "obs_norm.npz", mean=rms.mean, var=rms.var,
-                     clip=venv.clip_obs, epsilon=venv.epsilon)  # fmt: skip
-        write_policy_info(run.policy_dir, self.name, env_id, config.obs_mode,
-                          env_kwargs=run.env_kwargs, config=dataclasses.asdict(config))  # fmt: skip
+        save_policy(run.checkpoint_folder(), run.env_steps)
+        save_policy(run.policy_dir, run.env_steps)
         venv.close()
         return run.finish({**stats.last})
 

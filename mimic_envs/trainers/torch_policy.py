@@ -17,6 +17,8 @@ Loading needs torch only (no torchrl).
 
 from __future__ import annotations
 
+import pickle
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -24,24 +26,40 @@ import numpy as np
 import torch
 from torch import nn
 
-from mimic_envs.trainers.base import POLICY_FILE, read_policy_info, write_policy_info
+from mimic_envs.trainers.base import (
+    POLICY_FILE,
+    corrupt_file_error,
+    read_policy_info,
+    write_policy_info,
+)
 from mimic_envs.trainers.networks import build_mlp
 
 __all__ = ["HEADS", "TorchMLPPolicy", "load_torch_policy", "policy_weights", "save_torch_policy"]
 
 HEADS = ("tanh", "clip")
 _LEGACY_WEIGHTS = ("actor.pt", "student.pt")  # folders written before policy.json named it
+_LOAD_ERRORS = (RuntimeError, EOFError, OSError, pickle.UnpicklingError, zipfile.BadZipFile,
+                ValueError, KeyError, TypeError, AttributeError, IndexError)  # fmt: skip
+"""What torch.load and the network build raise on a truncated, garbage or foreign file."""
 
 
 class TorchMLPPolicy:
     """A torch trainer's policy: deterministic actions for one observation or a batch.
 
     Attributes (read by :mod:`mimic_envs.export`): ``net``, ``obs_loc``, ``obs_scale``,
-    ``obs_clip``, ``head``, ``act_dim``, ``action_low``, ``action_high``.
+    ``obs_clip``, ``head``, ``act_dim``, ``action_low``, ``action_high``; ``env_kwargs``: the
+    env keyword arguments recorded at training (``policy.json``; ``obs_mode`` among them).
     """
 
-    def __init__(self, weights: dict[str, Any], env_id: str, obs_mode: str) -> None:
+    def __init__(
+        self,
+        weights: dict[str, Any],
+        env_id: str,
+        obs_mode: str,
+        env_kwargs: dict[str, Any] | None = None,
+    ) -> None:
         self.env_id, self.obs_mode = env_id, obs_mode
+        self.env_kwargs: dict[str, Any] = {"obs_mode": obs_mode, **(env_kwargs or {})}
         self.act_dim = int(weights["act_dim"])
         self.head = weights.get("head") or ("tanh" if "action_low" in weights else "clip")
         if self.head not in HEADS:
@@ -119,7 +137,13 @@ def save_torch_policy(
 
 
 def load_torch_policy(policy_dir: str | Path) -> TorchMLPPolicy:
-    """Load the policy of a torch trainer from its folder (or the run folder above it)."""
+    """Load the policy of a torch trainer from its folder (or the run folder above it).
+
+    Raises:
+        FileNotFoundError: no ``policy.json`` or no weights file.
+        ValueError: ``policy.json`` or the weights file is truncated, garbage or not a
+            policy of this format (one line naming the file).
+    """
     from mimic_envs.trainers.base import policy_folder
 
     folder = policy_folder(policy_dir)
@@ -130,5 +154,10 @@ def load_torch_policy(policy_dir: str | Path) -> TorchMLPPolicy:
             f"{folder} has a {POLICY_FILE} but no weights file ({name or 'actor.pt'}); copy "
             "the whole policy/ folder of the run"
         )
-    weights = torch.load(folder / name, map_location="cpu", weights_only=True)
-    return TorchMLPPolicy(weights, info["env_id"], info["obs_mode"])
+    path = folder / name
+    try:
+        weights = torch.load(path, map_location="cpu", weights_only=True)
+        return TorchMLPPolicy(weights, info.get("env_id", ""), info["obs_mode"],
+                              info.get("env_kwargs"))  # fmt: skip
+    except _LOAD_ERRORS as exc:
+        raise corrupt_file_error(path, exc) from None

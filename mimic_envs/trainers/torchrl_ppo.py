@@ -115,6 +115,7 @@ class TorchRLPPOTrainer(Trainer):
         steps: int | None = None,
         env_kwargs: dict[str, Any] | None = None,
         progress: bool = True,
+        overwrite: bool = False,
     ) -> TrainResult:
         # torchrl is imported here so that loading a policy (and listing trainers) needs none.
         from tensordict.nn import NormalParamExtractor, TensorDictModule
@@ -129,7 +130,7 @@ class TorchRLPPOTrainer(Trainer):
         _check(config)
         run = RunFolder(self.name, env_id, out_dir, config, seed=seed, steps=steps,
                         env_kwargs={"obs_mode": config.obs_mode, **(env_kwargs or {})},
-                        progress=progress)  # fmt: skip
+                        progress=progress, overwrite=overwrite)  # fmt: skip
         config = run.config
         # a budget under one rollout: the shortest rollout covering it (as sb3-ppo); the
         # minibatch divides the rollout (no frames left out of an epoch)
@@ -228,10 +229,16 @@ class TorchRLPPOTrainer(Trainer):
             track_traj_ids=False,  # nothing here splits trajectories: skip the per-step ids
         )
 
-        def save_checkpoint(path: Path) -> None:
-            torch.save({"actor": actor_net.state_dict(), "critic": critic_net.state_dict(),
-                        "optimizer": optim.state_dict(), "obs_loc": obs_loc,
-                        "obs_scale": obs_scale, "env_steps": run.env_steps}, path)  # fmt: skip
+        def save_policy(folder: Path) -> None:
+            """A policy folder: the actor's weights, architecture, normalizer, policy.json."""
+            weights = policy_weights(actor_net, head="tanh", obs_loc=obs_loc,
+                                     obs_scale=obs_scale, obs_clip=config.obs_clip,
+                                     hidden_sizes=config.hidden_sizes, action_low=low,
+                                     action_high=high)  # fmt: skip
+            save_torch_policy(folder, WEIGHTS_FILE, weights, trainer=self.name, env_id=env_id,
+                              obs_mode=config.obs_mode, env_kwargs=run.env_kwargs,
+                              env_steps=run.env_steps,
+                              config=dataclasses.asdict(config))  # fmt: skip
 
         # ---- training loop -------------------------------------------------------------------
         episodes = EpisodeCounter()
@@ -292,7 +299,7 @@ class TorchRLPPOTrainer(Trainer):
                     scalars[f"losses/{_LOSS_NAMES[key]}"] = value / max(n_updates, 1)
                 run.log(scalars)
                 if run.checkpoint_due():
-                    save_checkpoint(run.checkpoint_path(".pt"))
+                    save_policy(run.checkpoint_folder())
                 if run.out_of_time():
                     break
         finally:
@@ -303,20 +310,8 @@ class TorchRLPPOTrainer(Trainer):
             run.close()
 
         # ---- final checkpoint and policy: actor weights, architecture, normalizer ----------
-        save_checkpoint(run.checkpoint_path(".pt"))
-        weights = policy_weights(actor_net, head="tanh", obs_loc=obs_loc, obs_scale=obs_scale,
-                                 obs_clip=config.obs_clip, hidden_sizes=config.hidden_sizes,
-                                 action_low=low, action_high=high)  # fmt: skip
-        save_torch_policy(
-            run.policy_dir,
-            WEIGHTS_FILE,
-            weights,
-            trainer=self.name,
-            env_id=env_id,
-            obs_mode=config.obs_mode,
-            env_kwargs=run.env_kwargs,
-            config=dataclasses.asdict(config),
-        )
+        save_policy(run.checkpoint_folder())
+        save_policy(run.policy_dir)
         return run.finish()
 
     def load_policy(self, policy_dir: Path) -> TorchMLPPolicy:

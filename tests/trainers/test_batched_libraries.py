@@ -72,4 +72,4 @@ def test_run_folder_records_trained_steps_and_writes_a_checkpoint(reference_path
     config = json.loads((tmp_path / "run" / "config.json").read_text())
     assert config["steps"] == config["config"]["total_steps"] == 256
     assert config["trained_steps"] == run.env_steps >= 256
-    assert list((tmp_path / "run" / "checkpoints").glob("step_*.zip"))
+    assert list((tmp_path / "run" / "checkpoints").glob("step_*/model.zip"))

@@ -107,7 +107,8 @@ def test_run_folder_schedule_and_records(tmp_path):
         run.advance(64)
         due.append(run.checkpoint_due())
     assert due == [False, True, False, True, True, False]  # 128 >= 100, 256 >= 200, 320 >= 300
-    assert run.checkpoint_path(".pt") == tmp_path / "checkpoints" / "step_384.pt"
+    assert run.checkpoint_folder() == tmp_path / "checkpoints" / "step_384"
+    assert run.checkpoint_folder().is_dir()
     result = run.finish({"a": 1.0})
     record = json.loads((tmp_path / "config.json").read_text())
     assert record["trained_steps"] == result.env_steps == 384

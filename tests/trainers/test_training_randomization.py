@@ -56,7 +56,8 @@ def recorded(monkeypatch) -> list[dict]:
 def test_cli_trains_randomized_unless_told_not_to(recorded, tmp_path, argv, randomize, capsys):
     teacher = tmp_path / "teacher" / "policy"  # a teacher folder as `mimic train` leaves it
     teacher.mkdir(parents=True)
-    (teacher / POLICY_FILE).write_text(json.dumps({"env_id": "MimicGo2-Trot-v0"}))
+    record = {"trainer": "sb3-ppo", "env_id": "MimicGo2-Trot-v0", "obs_mode": "teacher"}
+    (teacher / POLICY_FILE).write_text(json.dumps(record))
     argv = [str(teacher.parent) if a == TEACHER else a for a in argv]
     assert main([*argv, "--out", str(tmp_path / "run"), "--no-progress"]) == 0
     assert recorded[-1]["randomize"] is randomize
