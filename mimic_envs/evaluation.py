@@ -37,7 +37,17 @@ Three groups of figures, named as in the paper's tables:
   steps) and normalized distance travelled (base displacement / the reference's over the
   same time; ``None`` for in-place skills).
 
-``conditions`` in the result names the two settings (``nominal``, ``randomized``).
+``conditions`` in the result names the two settings (``nominal``, ``randomized``). The env
+arguments of both are the policy's own (``policy.env_kwargs``, recorded at training), then the
+caller's, with the condition's switches forced last (:func:`condition_env_kwargs`): a policy
+trained with randomization is still evaluated nominally, and one trained without it is still
+pushed in the robustness episodes.
+
+Nominal episodes differ only by their seed, which nothing in them draws from (phase 0, no
+randomization, noise or pushes): a deterministic policy plays the same rollout every time. So
+the second one is compared with the first, and when the two are identical the figures are
+those of that one rollout (``episodes`` 1, ``nominal_deterministic`` true) instead of one
+rollout counted ``episodes`` times.
 """
 
 from __future__ import annotations
@@ -74,6 +84,8 @@ CONDITIONS = {
 }
 IN_PLACE_DISTANCE = 0.05
 """A reference travelling less than this (m) has no distance-travelled figure."""
+_SWITCHES = ("randomize", "randomization__enabled", "noise__enabled")
+"""The env arguments that switch randomization (and with it pushes) and noise on or off."""
 
 
 @dataclass
@@ -189,6 +201,60 @@ def _mean(values: list[float]) -> float:
     return float(np.mean(finite)) if finite else float("nan")
 
 
+def condition_env_kwargs(
+    policy: Any, env_kwargs: dict[str, Any] | None = None, condition: str = "nominal"
+) -> dict[str, Any]:
+    """The ``gym.make`` keyword arguments of one evaluation condition.
+
+    The policy's recorded env arguments (``policy.env_kwargs``, none if it has no such
+    attribute), overridden key by key by ``env_kwargs``, then: the policy's observation mode,
+    phase-0 starts, and for ``"nominal"`` randomization and observation noise off (pushes come
+    with randomization), for ``"randomized"`` both on, with the default pushes where the
+    arguments switch pushes off. Group dicts (``randomization={...}``) are spelled as
+    ``group__field`` keys, so that the forced switches replace them.
+
+    Args:
+        policy: the evaluated policy (``obs_mode``, ``env_kwargs`` read when present).
+        env_kwargs: the caller's env arguments; they win over the policy's.
+        condition: ``"nominal"`` or ``"randomized"`` (:data:`CONDITIONS`).
+    """
+    from mimic_envs.envs.config import RandomizationConfig, flatten_overrides, make_config
+
+    if condition not in CONDITIONS:
+        raise ValueError(f"condition must be one of {', '.join(CONDITIONS)}, got {condition!r}")
+    recorded = getattr(policy, "env_kwargs", None) or {}
+    kwargs = {**flatten_overrides(dict(recorded)), **flatten_overrides(dict(env_kwargs or {}))}
+    for key in (*_SWITCHES, "render_mode"):  # rendering is the evaluation's choice
+        kwargs.pop(key, None)
+    on = condition == "randomized"
+    kwargs.update(
+        obs_mode=getattr(policy, "obs_mode", "teacher"),
+        reference__init_phase="zero",
+        randomization__enabled=on,
+        noise__enabled=on,
+    )
+    if on:
+        overrides = {k: v for k, v in kwargs.items() if "__" in k}
+        r = make_config(kwargs.get("config"), **overrides).randomization
+        if r.push_interval_s is None or r.push_velocity <= 0:
+            default = RandomizationConfig()
+            kwargs["randomization__push_interval_s"] = default.push_interval_s
+            kwargs["randomization__push_velocity"] = default.push_velocity
+    return kwargs
+
+
+def _same_rollout(a: EpisodeTrace, b: EpisodeTrace) -> bool:
+    """Whether two episodes are the same rollout (every recorded state equal)."""
+    return (
+        a.length == b.length
+        and a.rewards == b.rewards
+        and all(
+            np.array_equal(np.asarray(x), np.asarray(y))
+            for x, y in ((a.base_pos, b.base_pos), (a.joint_pos, b.joint_pos))
+        )
+    )
+
+
 def evaluate_policy(
     env_id: str,
     policy: Any,
@@ -205,33 +271,47 @@ def evaluate_policy(
         env_id: a registered Mimic env id.
         policy: anything with ``act(obs) -> action`` for the env's observation mode (e.g.
             :func:`mimic_envs.trainers.load_policy`); ``policy.obs_mode`` picks the mode.
-        episodes: nominal episodes (phase 0, no randomization) for tracking and gait.
+        episodes: nominal episodes (phase 0, no randomization) for tracking and gait; when
+            the first two are the same rollout, one (see the module docstring).
         robustness_episodes: randomized episodes with pushes (default: ``episodes``; 0 skips).
         seed: first episode seed; episode ``i`` uses ``seed + i``.
-        env_kwargs: extra env arguments (e.g. the ones the policy was trained with).
+        env_kwargs: env arguments over the policy's own (``policy.env_kwargs``); either way
+            the condition's switches win (:func:`condition_env_kwargs`).
         video: write the first nominal episode, with the reference ghost, to this file.
+
+    Returns:
+        The figures; ``episodes`` is the number of nominal episodes they pool,
+        ``episodes_requested`` the number asked for and ``nominal_deterministic`` whether
+        the nominal episodes were one repeated rollout (``None``: one episode, not known).
     """
     import mimic_envs  # noqa: F401  (registers ids)
 
     make_id = env_id if ":" in env_id else f"mimic_envs:{env_id}"
-    kwargs = {**(env_kwargs or {}), "obs_mode": getattr(policy, "obs_mode", "teacher")}
-    kwargs.pop("randomize", None)
+    kwargs = condition_env_kwargs(policy, env_kwargs, "nominal")
     n_rob = episodes if robustness_episodes is None else robustness_episodes
 
-    env = gym.make(
-        make_id, reference__init_phase="zero", render_mode="rgb_array" if video else None, **kwargs
-    )
+    env = gym.make(make_id, render_mode="rgb_array" if video else None, **kwargs)
     u = env.unwrapped
     ref = u.reference
     frames: list = []
-    traces = [
-        run_episode(env, policy, seed + i, frames if (video and i == 0) else None)
-        for i in range(episodes)
-    ]
+    traces: list[EpisodeTrace] = []
+    deterministic = None  # not known from a single episode
+    for i in range(episodes):
+        traces.append(run_episode(env, policy, seed + i, frames if (video and i == 0) else None))
+        if i == 1:
+            deterministic = _same_rollout(traces[0], traces[1])
+            if deterministic:
+                traces = traces[:1]
+                break
     dt = u.dt
     env.close()
 
-    out: dict[str, Any] = {"env_id": env_id, "episodes": episodes}
+    out: dict[str, Any] = {
+        "env_id": env_id,
+        "episodes": len(traces),
+        "episodes_requested": episodes,
+        "nominal_deterministic": deterministic,
+    }
     out.update(tracking_figures(traces))
     out["episode_reward"] = _mean([sum(t.rewards) for t in traces])
     out["episode_length_s"] = _mean([t.length * dt for t in traces])
@@ -268,7 +348,8 @@ def evaluate_policy(
     out["conditions"] = {"nominal": CONDITIONS["nominal"]}
     if n_rob:
         out["conditions"]["randomized"] = CONDITIONS["randomized"]
-        out.update(_robustness(make_id, policy, kwargs, n_rob, seed + 1000, ref, dt))
+        robust = condition_env_kwargs(policy, env_kwargs, "randomized")
+        out.update(_robustness(make_id, policy, robust, n_rob, seed + 1000, ref, dt))
     if video and frames:
         from mimic_envs.video import write_video
 
@@ -299,7 +380,7 @@ def _commanded_velocity(ref, steps: int, dt: float) -> np.ndarray:
 def _robustness(
     make_id: str, policy: Any, kwargs: dict, episodes: int, seed: int, ref, dt: float
 ) -> dict:
-    env = gym.make(make_id, randomize=True, **kwargs)
+    env = gym.make(make_id, **kwargs)
     u = env.unwrapped
     max_steps = round(u.config.termination.episode_length_s / dt)
     if not ref.cyclic:

@@ -250,16 +250,18 @@ def record_rollout(
     """Run ``policy`` for one nominal episode from phase 0 and record its states.
 
     The same episode as the first nominal one of :func:`mimic_envs.evaluation.evaluate_policy`
-    with the same seed (no randomization; deterministic policies replay it exactly).
+    with the same seed and env arguments (the policy's recorded ``env_kwargs`` under
+    ``env_kwargs``, with randomization, noise and pushes off:
+    :func:`~mimic_envs.evaluation.condition_env_kwargs`; deterministic policies replay it
+    exactly).
     """
     import gymnasium as gym
 
     import mimic_envs  # noqa: F401  (registers ids)
+    from mimic_envs.evaluation import condition_env_kwargs
 
     make_id = env_id if ":" in env_id else f"mimic_envs:{env_id}"
-    kwargs = {**(env_kwargs or {}), "obs_mode": getattr(policy, "obs_mode", "teacher")}
-    kwargs.pop("randomize", None)
-    env = gym.make(make_id, reference__init_phase="zero", **kwargs)
+    env = gym.make(make_id, **condition_env_kwargs(policy, env_kwargs, "nominal"))
     u = env.unwrapped
     leg = u.robot_spec.leg_qpos_adr
     qpos, ghost = [], []

@@ -14,7 +14,9 @@ from mimic_envs.evaluation import (
     PER_STEP_KEYS,
     TRACKING_KEYS,
     EpisodeTrace,
+    RandomPolicy,
     ZeroPolicy,
+    condition_env_kwargs,
     evaluate_policy,
     squared_tracking_errors,
     tracking_figures,
@@ -105,3 +107,90 @@ def test_eval_reports_nominal_and_randomized_figures_labelled():
     assert figures["E_RP"] >= figures["E_RP_norm"] ** 2 - 1e-12  # Jensen
     assert set(figures["conditions"]) == {"nominal", "randomized"}
     assert "success_rate" in figures
+
+
+# ------------------------------------------------------------ the conditions' env arguments
+class _Recorded(ZeroPolicy):
+    """The zero policy, with env arguments recorded as a trained policy's are."""
+
+    def __init__(self, env_kwargs: dict, action_dim: int = 12) -> None:
+        super().__init__(action_dim)
+        self.env_kwargs = env_kwargs
+
+
+_TRAINED_RANDOMIZED = {
+    "obs_mode": "teacher",
+    "randomize": True,
+    "randomization__enabled": True,
+    "noise__enabled": True,
+    "reference__init_phase": "zero",
+    "randomization": {"push_velocity": 0.0},  # pushes off, in the group-dict form
+}
+
+
+def test_nominal_forces_randomization_noise_and_pushes_off():
+    kwargs = condition_env_kwargs(_Recorded(_TRAINED_RANDOMIZED), None, "nominal")
+    assert "randomize" not in kwargs and "randomization" not in kwargs
+    assert kwargs["randomization__enabled"] is False and kwargs["noise__enabled"] is False
+    assert kwargs["reference__init_phase"] == "zero" and kwargs["obs_mode"] == "teacher"
+    env = gym.make("mimic_envs:MimicGo2-Trot-v0", **kwargs)
+    cfg = env.unwrapped.config
+    assert not cfg.randomization.enabled and not cfg.noise_enabled
+    env.close()
+
+
+def test_randomized_forces_randomization_noise_and_pushes_on():
+    trained_nominal = {"randomize": False, "noise__enabled": False,
+                       "randomization__push_interval_s": None}  # fmt: skip
+    for recorded in (_TRAINED_RANDOMIZED, trained_nominal, {}):
+        kwargs = condition_env_kwargs(_Recorded(recorded), None, "randomized")
+        env = gym.make("mimic_envs:MimicGo2-Trot-v0", **kwargs)
+        r = env.unwrapped.config.randomization
+        assert r.enabled and env.unwrapped.config.noise_enabled, recorded
+        assert r.push_interval_s is not None and r.push_velocity > 0, recorded
+        env.close()
+
+
+def test_explicit_env_kwargs_win_over_the_policys_own():
+    policy = _Recorded({"control__reference_feedforward": True, "reward__root_pos_weight": 0.1})
+    kwargs = condition_env_kwargs(policy, {"reward__root_pos_weight": 0.2})
+    assert kwargs["control__reference_feedforward"] is True
+    assert kwargs["reward__root_pos_weight"] == 0.2
+    with pytest.raises(ValueError, match="condition must be one of nominal, randomized"):
+        condition_env_kwargs(policy, None, "noisy")
+
+
+def test_nominal_figures_of_a_policy_trained_randomized_do_not_depend_on_the_seed():
+    """A run trained with randomization__enabled=true and reference__init_phase=zero: its
+    nominal episodes are nominal (the same for every seed), and the phase key is no
+    duplicate keyword of gym.make."""
+    policy = _Recorded(_TRAINED_RANDOMIZED)
+    a, b = (evaluate_policy("MimicGo2-Trot-v0", policy, episodes=1, robustness_episodes=0,
+                            seed=seed) for seed in (0, 7))  # fmt: skip
+    for key in TRACKING_KEYS:
+        assert a[key] == b[key], key
+    plain = evaluate_policy("MimicGo2-Trot-v0", ZeroPolicy(12), episodes=1, robustness_episodes=0)
+    assert a["E_RP"] == plain["E_RP"]  # the randomized training changes nothing nominal
+
+
+def test_the_policys_recorded_env_kwargs_are_used_by_default():
+    ff = {"control__reference_feedforward": True}
+    recorded = evaluate_policy("MimicGo2-Trot-v0", _Recorded(ff), episodes=1, robustness_episodes=0)
+    explicit = evaluate_policy(
+        "MimicGo2-Trot-v0", ZeroPolicy(12), episodes=1, robustness_episodes=0, env_kwargs=ff
+    )
+    plain = evaluate_policy("MimicGo2-Trot-v0", ZeroPolicy(12), episodes=1, robustness_episodes=0)
+    assert recorded["E_RP"] == explicit["E_RP"] != plain["E_RP"]
+
+
+def test_deterministic_nominal_episodes_are_counted_once():
+    det = evaluate_policy("MimicGo2-Trot-v0", ZeroPolicy(12), episodes=4, robustness_episodes=0)
+    assert det["nominal_deterministic"] is True
+    assert det["episodes"] == 1 and det["episodes_requested"] == 4
+    assert sum(det["termination_reasons"].values()) == 1
+    one = evaluate_policy("MimicGo2-Trot-v0", ZeroPolicy(12), episodes=1, robustness_episodes=0)
+    assert one["nominal_deterministic"] is None and one["E_RP"] == det["E_RP"]
+    noisy = evaluate_policy(
+        "MimicGo2-Trot-v0", RandomPolicy(12, seed=0), episodes=3, robustness_episodes=0
+    )
+    assert noisy["nominal_deterministic"] is False and noisy["episodes"] == 3

@@ -100,6 +100,9 @@ class BatchState:
     """(N, 3) gravity direction in the reference base frame."""
     goal_ee_pos: Any
     """(N, 4, 3) reference end-effector points, world frame, m."""
+    goal_ee_body: Any
+    """(N, 4, 3) reference end-effector points in the reference base frame, m (from the
+    reference's joint angles alone: no world position or heading)."""
     look_root_pos: Any
     """(N, L, 3) reference base positions at the lookahead steps, world frame, m."""
     look_joint_pos: Any

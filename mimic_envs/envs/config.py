@@ -387,7 +387,7 @@ def check_keys(
 ) -> None:
     """Raise :class:`UnknownConfigKeyError` (:func:`unknown_key_message`) for the first
     override that is no ``group__field`` key; overrides in any :func:`make_config` form."""
-    for key in _flatten(overrides):
+    for key in flatten_overrides(overrides):
         group, _, name = key.partition("__")
         if group not in GROUPS or name not in {
             f.name for f in dataclasses.fields(getattr(MimicEnvConfig(), group))
@@ -421,12 +421,12 @@ def make_config(
     elif isinstance(config, dict):
         nested = config
         config = MimicEnvConfig()
-        overrides = {**_flatten(nested), **overrides}
+        overrides = {**flatten_overrides(nested), **overrides}
     elif not isinstance(config, MimicEnvConfig):
         raise ConfigValueTypeError(
             f"config must be a MimicEnvConfig, a nested dict or None, got {type(config).__name__}"
         )
-    flat = _flatten(overrides)
+    flat = flatten_overrides(overrides)
     for key in flat:  # an env's own argument, given to make_config: say so
         if key in VECTOR_ENV_KEYWORDS:
             raise UnknownConfigKeyError(unknown_key_message(key, VECTOR_ENV_KEYWORDS))
@@ -444,10 +444,18 @@ def make_config(
     return dataclasses.replace(config, **updates)
 
 
-def _flatten(d: dict[str, Any]) -> dict[str, Any]:
+def flatten_overrides(d: dict[str, Any]) -> dict[str, Any]:
+    """``d`` with every ``group={field: value}`` entry spelled as ``group__field`` keys; other
+    keys (``group__field`` overrides, the env's own arguments) as they are.
+
+    ``reference`` is both a group and the env's reference argument (a file or a
+    :class:`~mimic_envs.references.Reference`): only a dict or config object is the group."""
     out: dict[str, Any] = {}
     for key, value in d.items():
-        if "__" not in key and key in GROUPS:
+        is_group_value = isinstance(value, dict) or dataclasses.is_dataclass(value)
+        if key in ENV_KEYWORDS and not is_group_value:
+            out[key] = value
+        elif "__" not in key and key in GROUPS:
             if dataclasses.is_dataclass(value):
                 value = dataclasses.asdict(value)
             if not isinstance(value, dict):

@@ -137,7 +137,8 @@ class MimicCore:
         tr = self.track
         parts = {"joint_pos": tr.joint_pos, "joint_vel": tr.joint_vel,
                  "lin_vel_body": tr.lin_vel_body, "ang_vel_body": tr.ang_vel_body,
-                 "phase": tr.phase_features, "gravity": tr.projected_gravity}  # fmt: skip
+                 "phase": tr.phase_features, "gravity": tr.projected_gravity,
+                 "ee_body": tr.ee_pos_body.reshape(tr.num_rows, -1)}  # fmt: skip
         self._ref_table = np.concatenate(list(parts.values()), axis=1)
         ends = np.cumsum([p.shape[1] for p in parts.values()]).tolist()
         self._ref_cols = {k: slice(e - p.shape[1], e)
@@ -426,6 +427,7 @@ class MimicCore:
             goal_phase=goal[:, col["phase"]],
             goal_gravity=goal[:, col["gravity"]],
             goal_ee_pos=ref["ee_rel"][:, 1] + ref["pos"][:, 1, None, :],
+            goal_ee_body=goal[:, col["ee_body"]].reshape(len(goal), -1, 3),
             look_root_pos=ref["pos"][:, 2:],
             look_joint_pos=table[:, 2:, col["joint_pos"]],
         )

@@ -21,7 +21,8 @@ over one preallocated (N, F) array that holds every field of the state side by s
   ones: one matrix product;
 - the observation pool: one rotation of every ``body`` channel into the base frame (written
   into the flat array, minus the base-frame fields some channels subtract), then one gather
-  of every ``field`` and ``body`` channel in pool order.
+  of every ``field`` and ``body`` channel in pool order, and one subtraction of the fields
+  that ``field`` channels with a ``minus`` subtract.
 
 What is compiled and what is restated: the rewards and the pool restate no formula (fields,
 context constants, weights and the pool order all come from the tables), but they evaluate a
@@ -202,6 +203,7 @@ class FlatState:
             "goal_phase": table[:, 1, col["phase"]], "goal_gravity": table[:, 1, col["gravity"]],
             "look_root_pos": vec[:, 2:, 0], "look_joint_pos": table[:, 2:, col["joint_pos"]],
             "goal_ee_pos": ee_world[:, 1],
+            "goal_ee_body": table[:, 1, col["ee_body"]].reshape(n, -1, 3),
             "contacts": self._region(x, "contacts"),
             "actuator_force": self._region(x, "actuator_force"),
         }  # fmt: skip
@@ -448,7 +450,8 @@ def _segment_map(
 
 class FusedPool:
     """:func:`observations.compute_pool` over a :class:`FlatState`: one rotation of every
-    ``body`` channel into the base frame, one gather of every ``field`` and ``body`` channel.
+    ``body`` channel into the base frame, one gather of every ``field`` and ``body`` channel,
+    one subtraction for the ``field`` channels with a ``minus``.
 
     Args:
         layouts: the channel layouts (their pool order is :data:`POOL`).
@@ -479,9 +482,14 @@ class FusedPool:
         if body_cols.stop - body_cols.start != 3 * at:
             raise ValueError("the flat state's pool_body region does not fit the body channels")
         gather, self._computed = [], []
+        field_minus, field_minus_at = [], []  # ``field - minus`` channels: subtracted after
         for name in POOL:
             c = CHANNELS[name]
             if c.field is not None:
+                if c.minus is not None:
+                    start = sum(map(len, gather))
+                    field_minus.append(flat.columns(c.minus))
+                    field_minus_at.append(start + np.arange(len(field_minus[-1])))
                 gather.append(flat.columns(c.field))
             elif name in spans:
                 a, b = spans[name]
@@ -492,6 +500,8 @@ class FusedPool:
                 gather.append(np.repeat(flat.columns(_ZERO), size))
                 self._computed.append((slice(start, start + size), c.fn))
         self._gather = np.concatenate(gather)
+        self._field_minus = np.concatenate(field_minus) if field_minus else None
+        self._field_minus_at = as_slice(np.concatenate(field_minus_at)) if field_minus else None
         if len(self._gather) != layouts.pool_size:
             raise ValueError("the fused pool does not match the channel layouts")
 
@@ -505,6 +515,8 @@ class FusedPool:
             flat_body = body.reshape(n, 3 * v)
             flat_body[:, self._minus_at] -= flat.take(self._minus, axis=1)
         pool = flat.take(self._gather, axis=1)
+        if self._field_minus is not None:
+            pool[:, self._field_minus_at] -= flat.take(self._field_minus, axis=1)
         for sl, fn in self._computed:
             pool[:, sl] = fn(s)
         return pool

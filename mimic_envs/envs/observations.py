@@ -62,7 +62,8 @@ class Channel:
     """(world field, origin field): the channel is ``R^T (world - origin)``, flattened; the
     world field has shape (N, 3) or (N, K, 3), the origin (N, 3) or ``None`` (0)."""
     minus: str | None = None
-    """A base-frame field of the body vectors' shape, subtracted after the rotation."""
+    """A field of the channel's vectors' shape, subtracted from ``field`` or, for ``body``,
+    after the rotation."""
 
     def __post_init__(self) -> None:
         if self.fn is None:
@@ -70,8 +71,10 @@ class Channel:
 
     def _derived_fn(self) -> Callable[[BatchState], Any]:
         if self.field is not None:
-            name = self.field
-            return lambda s: _flat(s, getattr(s, name))
+            name, minus = self.field, self.minus
+            if minus is None:
+                return lambda s: _flat(s, getattr(s, name))
+            return lambda s: _flat(s, getattr(s, name) - getattr(s, minus))
         if self.body is not None:
             (world, origin), minus = self.body, self.minus
 
@@ -121,8 +124,11 @@ CHANNELS: dict[str, Channel] = {c.name: c for c in (
             "reference joint (+ wheel) velocities", field="goal_joint_vel"),
     Channel("goal/phase", _n(3), "-", "phi, sin 2 pi phi, cos 2 pi phi", field="goal_phase"),
     Channel("goal/ee_error", _n(3 * NUM_LEGS), "m",
-            "reference minus actual end effectors (4 x 3), body",
+            "reference minus actual end-effector world positions (4 x 3), in the body frame",
             body=("goal_ee_pos", "root_pos"), minus="ee_pos_body"),
+    Channel("goal/ee_error_body", _n(3 * NUM_LEGS), "m",
+            "reference minus actual end effectors (4 x 3), each in its own base frame",
+            field="goal_ee_body", minus="ee_pos_body"),
     Channel("privileged/base_lin_vel", _n(3), "m/s", "base linear velocity, body",
             body=("root_lin_vel", None)),
     Channel("privileged/link_pos", _n(3 * NUM_LINK_POINTS), "m",
@@ -148,7 +154,7 @@ PRIVILEGED: tuple[str, ...] = (
 )  # fmt: skip
 _GOAL: tuple[str, ...] = (
     "goal/ref_lin_vel", "goal/ref_ang_vel", "goal/ref_joint_pos", "goal/ref_joint_vel",
-    "goal/phase", "goal/ee_error",
+    "goal/phase",
 )  # fmt: skip
 _PROPRIO: tuple[str, ...] = (
     "proprio/root_ang_vel",
@@ -162,12 +168,21 @@ TEACHER: tuple[str, ...] = (
     "goal/root_pos_error",
     "goal/ref_root_quat",
     *_GOAL,
+    "goal/ee_error",
 ) + PRIVILEGED
 """Channels of the teacher observation, in order."""
 STUDENT_PROPRIO: tuple[str, ...] = ("proprio/projected_gravity", *_PROPRIO)
 """One frame of the student's history."""
-STUDENT: tuple[str, ...] = (*STUDENT_PROPRIO, "goal/ref_projected_gravity", *_GOAL)
-"""Channels of the student observation, in order, before the history."""
+STUDENT: tuple[str, ...] = (
+    *STUDENT_PROPRIO,
+    "goal/ref_projected_gravity",
+    *_GOAL,
+    "goal/ee_error_body",
+)
+"""Channels of the student observation, in order, before the history. Each is computable on
+the robot (IMU, joint encoders, the previous action) and the reference: none depends on the
+base's world position or heading (the teacher's ``goal/ee_error`` does, so the student gets
+``goal/ee_error_body``, both end-effector sets in their own base frame)."""
 HISTORY = "history"
 HISTORY_DOC = ("-", "student proprio of the previous H control steps, oldest first (H x P)")
 POOL: tuple[str, ...] = tuple(dict.fromkeys((*TEACHER, *STUDENT, *PRIVILEGED)))

@@ -233,18 +233,32 @@ POOL_BEFORE = (
     "goal/ee_error", "privileged/base_lin_vel", "privileged/link_pos", "privileged/base_height",
     "privileged/contacts", "privileged/lookahead_root_offset",
     "privileged/lookahead_joint_pos", "privileged/dr_params", "proprio/projected_gravity",
-    "goal/ref_projected_gravity",
+    "goal/ref_projected_gravity", "goal/ee_error_body",
 )  # fmt: skip
-"""The pool order when it was written out by hand (the layouts of today's envs)."""
+"""The pool order when it was written out by hand (the layouts of today's envs), plus the
+student's own end-effector error (its last 12 columns)."""
 
 
 def test_the_pool_layout_is_unchanged():
     """POOL is derived from the observations' channel lists; today's order is kept."""
     assert observations.POOL == POOL_BEFORE
     go2, go2w = observations.robot_layouts()
-    assert (go2.pool_size, go2w.pool_size) == (197, 209)
+    assert (go2.pool_size, go2w.pool_size) == (209, 221)
     assert go2.pool["proprio/projected_gravity"] == slice(191, 194)
     assert go2w.pool["goal/ref_projected_gravity"] == slice(206, 209)
+    assert go2w.pool["goal/ee_error_body"] == slice(209, 221)
+
+
+def test_the_student_layout_keeps_its_sizes_and_order():
+    """The student's end-effector error took the place of the world-frame one it had."""
+    go2, go2w = observations.robot_layouts()
+    assert (go2.student_size, go2w.student_size) == (2190, 2602)
+    for lay in (go2, go2w):
+        names = list(lay.student)
+        assert names[-2:] == ["goal/ee_error_body", "history"] and "goal/ee_error" not in names
+        assert (
+            lay.student["goal/ee_error_body"].stop - lay.student["goal/ee_error_body"].start == 12
+        )
 
 
 def test_every_channel_an_observation_uses_is_in_the_pool_once():
