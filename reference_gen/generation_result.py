@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Any
 
 from mimic_envs.ground.files import FILE_MODE, json_default, write_json_atomic
 from mimic_envs.references import ReferenceExistsError, env_id, find, save, user_reference_dir
-from mimic_envs.references.registry import RESERVED_SKILLS
+from mimic_envs.references.registry import exists_message, refuse_reserved
 from mimic_envs.robots import RobotSpec
 from reference_gen.generation_request import GenerationRequest
 
@@ -313,32 +313,19 @@ def free_skill_name(robot: str, base: str, overwrite: bool) -> str:
 
 def taken_name_error(robot: str, skill: str, flag: str) -> ReferenceExistsError | None:
     """The error to raise before saving ``robot``/``skill`` without ``flag`` (the caller's
-    overwrite switch), or ``None`` when the name is free.
-
-    A user reference would be replaced; a built-in one cannot be: a user reference of its
-    name shadows it, which the message says.
+    overwrite switch), or ``None`` when the name is free; its message is the registry's
+    (:func:`mimic_envs.references.registry.exists_message`), naming ``mimic remove`` as the way
+    back to a shadowed built-in.
 
     Raises:
         ValueError: the name is not CamelCase, or reserved.
     """
-    if skill in RESERVED_SKILLS:
-        raise ValueError(
-            f"skill name {skill!r} is reserved (Mimic<Robot>-{skill}-v0 loads any file given as "
-            "reference=PATH); choose another name"
-        )
-    mine = find(robot, skill, source="user")  # raises ValueError for a non-CamelCase name
-    if mine is not None:
-        return ReferenceExistsError(
-            f"reference {robot}/{skill} already exists at {mine}; pass {flag} to replace it, "
-            "or choose another name"
-        )
-    if find(robot, skill, source="builtin") is not None:
-        return ReferenceExistsError(
-            f"{robot}/{skill} is a built-in reference; pass {flag} to save yours under that "
-            f"name and shadow it (the built-in stays installed: `mimic remove {skill} --robot "
-            f"{robot}` brings it back), or choose another name"
-        )
-    return None
+    refuse_reserved(skill)
+    existing = find(robot, skill)  # the user's file, else the built-in; ValueError if not CamelCase
+    if existing is None:
+        return None
+    remove = f"`mimic remove {skill} --robot {robot}`"
+    return ReferenceExistsError(exists_message(robot, skill, existing, flag=flag, remove=remove))
 
 
 def now_iso() -> str:

@@ -246,11 +246,20 @@ class Reference:
     def cycle_offset(self) -> tuple[np.ndarray, float]:
         """Root displacement over one cycle: (world xy-z translation (3,), yaw change rad).
 
-        A cyclic reference repeats with its root shifted by this much each cycle.
+        A cyclic reference repeats with its root shifted by this much each cycle. The yaw
+        change is that of the base x axis's heading; where that axis is vertical at either end
+        (pitch +-90 deg, a handstand), which leaves its heading undefined, it is the turn about
+        world z that best carries the first orientation onto the last (the same angle whenever
+        the two differ by a turn about z, as a closed cycle's do).
         """
-        delta_yaw = float(
-            rotations.quat_yaw(self.base_quat[-1]) - rotations.quat_yaw(self.base_quat[0])
-        )
+        q0, q1 = self.base_quat[0], self.base_quat[-1]
+        # cos(pitch): the length of the base x axis's horizontal part, whose heading is yaw
+        level = np.cos(rotations.quat_to_euler(self.base_quat[[0, -1]])[:, 1])
+        if level.min() > 1e-6:
+            delta_yaw = float(rotations.quat_yaw(q1) - rotations.quat_yaw(q0))
+        else:
+            turn = rotations.quat_mul(q1, rotations.quat_conj(q0))  # world frame: q1 = turn q0
+            delta_yaw = 2.0 * math.atan2(turn[3], turn[0])  # its twist about world z
         delta_yaw = (delta_yaw + math.pi) % (2 * math.pi) - math.pi
         return self.base_pos[-1] - self.base_pos[0], delta_yaw
 

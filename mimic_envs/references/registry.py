@@ -266,11 +266,7 @@ def save(
         reference = reference.with_meta(skill=skill)
     name = reference.skill
     _check_skill_name(name)
-    if name in RESERVED_SKILLS:
-        raise ValueError(
-            f"skill name {name!r} is reserved (Mimic<Robot>-{name}-v0 loads any file given as "
-            "reference=PATH); choose another name"
-        )
+    refuse_reserved(name)
     user_root = user_reference_dir()
     root = Path(folder).expanduser() if folder is not None else user_root
     into_user = folder is None or _same_folder(root, user_root)
@@ -282,17 +278,47 @@ def save(
             candidates.append(_file(BUILTIN_DIR, reference.robot, name))
         for existing in candidates:
             if existing.exists():
-                builtin = existing.parent.parent == BUILTIN_DIR
-                action = ("shadow the built-in one (removing yours brings it back)" if builtin
-                          else "replace it")  # fmt: skip
-                raise ReferenceExistsError(
-                    f"reference {reference.robot}/{name} already exists at {existing}; pass "
-                    f"overwrite=True to {action}, or choose another name"
-                )
+                raise ReferenceExistsError(exists_message(reference.robot, name, existing))
     path = write_npz_atomic(reference, target, overwrite=overwrite)
     if into_user:
         _sync_env_ids(reference.robot, name)
     return path
+
+
+def refuse_reserved(skill: str) -> None:
+    """Raise ``ValueError`` when ``skill`` is a name no reference may take
+    (:data:`RESERVED_SKILLS`)."""
+    if skill in RESERVED_SKILLS:
+        raise ValueError(
+            f"skill name {skill!r} is reserved (Mimic<Robot>-{skill}-v0 loads any file given as "
+            "reference=PATH); choose another name"
+        )
+
+
+def exists_message(
+    robot: str,
+    skill: str,
+    existing: Path,
+    *,
+    flag: str = "overwrite=True",
+    remove: str = "removing yours",
+) -> str:
+    """Why ``robot``/``skill`` is not saved without ``flag`` (the caller's overwrite switch),
+    ``existing`` being the file in the way: one line naming it and the fix.
+
+    A user reference would be replaced. A built-in one never is: a user reference of its name
+    shadows it, and ``remove`` (how the caller removes that one) brings it back.
+    """
+    if existing.parent.parent == BUILTIN_DIR:
+        return (
+            f"the built-in reference {robot}/{skill} already exists at {existing}; pass {flag} "
+            f"to save yours under that name and shadow it (the built-in stays installed: "
+            f"{remove} brings it back), or choose another name"
+        )
+    return (
+        f"reference {robot}/{skill} already exists at {existing}; pass {flag} to replace it, "
+        "or choose another name"
+    )
 
 
 def _same_folder(a: Path, b: Path) -> bool:

@@ -24,6 +24,7 @@ The parsers live in :mod:`reference_gen.agents.replies`; their names are re-expo
 
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import dataclass
 from functools import cache
@@ -59,6 +60,7 @@ from reference_gen.agents.unit_test_rules import (
 )
 from reference_gen.library.taxonomy import CATEGORIES
 from reference_gen.sandbox.policy import SandboxLimits
+from reference_gen.validation.continuity import CLOSURE_TOLERANCE, JUMP_BOUNDS
 from reference_gen.validation.unit_tests import UnitTestSettings
 
 if TYPE_CHECKING:
@@ -225,8 +227,19 @@ def _shared(spec: RobotSpec, config: str, skill_tests: str | None) -> dict[str, 
             planted=planted_speed(),
             checked_rules=contract_rules(spec, config),
             cpu_s=f"{SandboxLimits().cpu_s:g}",
+            **_structural_bounds(),
         ).strip(),
         "unit_tests": unit_test_context(spec, config, skill_tests),
+    }
+
+
+def _structural_bounds() -> dict[str, str]:
+    """The executor's jump and closure bounds, as the program contract prints them."""
+    return {
+        "jump_speed": f"{JUMP_BOUNDS['base_speed']:g}",
+        "jump_joint_factor": f"{JUMP_BOUNDS['joint_factor']:g}",
+        "closure_cm": f"{CLOSURE_TOLERANCE['height'] * 100:g}",
+        "closure_deg": f"{math.degrees(CLOSURE_TOLERANCE['angle']):.1f}",
     }
 
 

@@ -5,8 +5,9 @@ ablation included) refuses a motion that fails them, as it refuses a non-finite 
 
 * **closure** (``CYCLIC = True``): the env loops a cyclic reference with its x, y and yaw
   carried forward, so the pose at phi = 1 (the executor's last frame) must repeat the pose at
-  phi = 0 once that offset is removed: base height, roll and pitch, the leg joint angles and
-  the end effectors in the base frame. Wheel spin is no part of a pose (wheels roll).
+  phi = 0 once that offset is removed: base height, tilt (gravity in the base frame, which a
+  turn about world z leaves unchanged at any pitch, +-90 deg included), the leg joint angles
+  and the end effectors in the base frame. Wheel spin is no part of a pose (wheels roll).
 * **discontinuity**: a step between neighbouring frames that stands out from the motion's own
   steps *and* implies a speed no robot of this size reaches is a jump (a piecewise function
   whose pieces do not meet, a teleport), not fast motion.
@@ -68,6 +69,7 @@ def closure_error(
     tol_h, tol_a = CLOSURE_TOLERANCE["height"], CLOSURE_TOLERANCE["angle"]
     cm, deg = f"{tol_h * 100:.0f} cm", f"{np.degrees(tol_a):.1f} deg"
     rpy0, rpy1 = rotations.quat_to_euler(base_quat[0]), rotations.quat_to_euler(base_quat[-1])
+    tilt = _tilt_change(base_quat[0], base_quat[-1])
     dq = np.abs(joint_pos[-1] - joint_pos[0])
     j = int(np.argmax(dq))
     gap = np.linalg.norm(feet[-1] - feet[0], axis=-1)
@@ -79,9 +81,10 @@ def closure_error(
             cm,
         ),
         (
-            _tilt_change(base_quat[0], base_quat[-1]) / tol_a,
-            f"base roll / pitch are {np.degrees(rpy1[0]):+.1f} / {np.degrees(rpy1[1]):+.1f} deg "
-            f"at phi=1, {np.degrees(rpy0[0]):+.1f} / {np.degrees(rpy0[1]):+.1f} deg",
+            tilt / tol_a,
+            f"the base tilt differs by {np.degrees(tilt):.1f} deg (turns about z aside), roll / "
+            f"pitch {np.degrees(rpy1[0]):+.1f} / {np.degrees(rpy1[1]):+.1f} deg at phi=1, "
+            f"{np.degrees(rpy0[0]):+.1f} / {np.degrees(rpy0[1]):+.1f} deg",
             deg,
         ),
         (
@@ -195,11 +198,12 @@ def _jump(step: np.ndarray, speed: np.ndarray, bound: float) -> int | None:
 
 
 def _tilt_change(q0: np.ndarray, q1: np.ndarray) -> float:
-    """Angle (rad) between two orientations once the heading change from ``q0`` to ``q1`` is
-    removed (the env carries the cycle's yaw forward, as :attr:`Reference.cycle_offset`)."""
-    dyaw = float(rotations.quat_yaw(q1) - rotations.quat_yaw(q0))
-    turned = rotations.quat_mul(rotations.quat_from_yaw(dyaw), q0)
-    return float(rotations.quat_angle(turned, q1))
+    """Angle (rad) between the gravity directions in the base frame at ``q0`` and ``q1``: the
+    smallest rotation left once any turn about world z is removed (the env carries the cycle's
+    yaw forward, as :attr:`Reference.cycle_offset`), and zero exactly when the two differ by
+    such a turn. Unlike a heading difference it is defined at pitch +-90 deg too."""
+    g0, g1 = rotations.projected_gravity(q0), rotations.projected_gravity(q1)
+    return float(np.arctan2(np.linalg.norm(np.cross(g0, g1)), np.dot(g0, g1)))
 
 
 def _xyz(v: np.ndarray) -> str:

@@ -227,9 +227,9 @@ def _contract_error(output: ProgramOutput, spec: RobotSpec) -> ProgramError | No
             kind="wrong_robot",
             function="wheel_velocities",
             message=(
-                f"the program defines wheel_velocities but {spec.name} has no wheels: this "
-                "program looks written for go2w: pass --robot go2w (or remove "
-                "wheel_velocities)"
+                f"the program defines wheel_velocities but {spec.name} has no wheels: remove "
+                "wheel_velocities (a program meant for the wheeled Go2-W is checked with "
+                "`mimic check PROGRAM --robot go2w`)"
             ),
         )
     return None

@@ -101,7 +101,8 @@ def test_save_refuses_a_taken_name_before_running_the_program(write, capsys):
 def test_a_built_in_name_is_shadowed_not_replaced(write, capsys):
     assert main(["check", write(STAND), "--robot", "go2", "--save", "Trot"]) == 2
     err = capsys.readouterr().err
-    assert "go2/Trot is a built-in reference" in err and "shadow it" in err
+    assert "the built-in reference go2/Trot already exists at " in err and "shadow it" in err
+    assert "`mimic remove Trot --robot go2` brings it back" in err
     assert "replace" not in err
     assert main(["check", write(STAND), "--robot", "go2", "--save", "Trot", "--overwrite"]) == 0
     assert references.find("go2", "Trot", source="user") is not None

@@ -3,9 +3,13 @@ defines only what its robot uses. Every configuration refuses what they refuse."
 
 from __future__ import annotations
 
+import math
+
 import pytest
 
+from mimic_envs.robots import load as load_robot
 from reference_gen import check_program
+from reference_gen.agents import requests as agents
 from reference_gen.validation.continuity import CLOSURE_TOLERANCE, JUMP_BOUNDS
 from reference_gen.validation.settings import CONFIGS
 
@@ -105,6 +109,26 @@ def joint_positions(phi):
 """
 
 
+# A handstand (pitch PITCH_0 at phi=0, PITCH_1 at phi=1) turning 0.5 rad about world z per
+# cycle; at pitch +-90 deg the base x axis is vertical and has no heading.
+HANDSTAND_TURN = """
+def base_position(phi):
+    return (0.0, 0.0, 0.45)
+
+def base_orientation(phi):
+    return (0.0, PITCH_0 + (PITCH_1 - PITCH_0) * (0.5 - 0.5 * math.cos(math.pi * phi)), 0.5 * phi)
+
+def joint_positions(phi):
+    return [0.0, 1.2, -1.5] * 4
+"""
+
+
+def handstand(pitch_0: float, pitch_1: float | None = None) -> str:
+    pitch_1 = pitch_0 if pitch_1 is None else pitch_1
+    body = HANDSTAND_TURN.replace("PITCH_0", repr(pitch_0)).replace("PITCH_1", repr(pitch_1))
+    return program(body)
+
+
 def program(body: str, cyclic: bool = True, duration: float = 2.0) -> str:
     head = HEADER.format(cyclic=cyclic).replace("DURATION = 2.0", f"DURATION = {duration}")
     return head + body
@@ -140,6 +164,20 @@ def test_a_cycle_may_advance_x_y_and_yaw():
     assert offset[:2] == pytest.approx([0.3, 0.1]) and dyaw == pytest.approx(0.4)
 
 
+@pytest.mark.parametrize("pitch", [math.pi / 2, -math.pi / 2, 1.55])
+def test_a_handstand_turning_about_z_closes_at_any_pitch(pitch):
+    report = check_program(handstand(pitch), "go2w", config="C0")
+    assert report.error is None, report.error
+    assert report.reference.cycle_offset[1] == pytest.approx(0.5, abs=1e-9)
+
+
+def test_a_tilt_change_at_pitch_90_is_still_refused_and_says_by_how_much():
+    err = check_program(handstand(math.pi / 2, math.pi / 2 - 0.2), "go2w", config="C0").error
+    assert err is not None and err.kind == "not_closed"
+    assert "the base tilt differs by 11.5 deg (turns about z aside), roll / pitch " in err.message
+    assert "+0.0 / +78.5 deg at phi=1, +0.0 / +90.0 deg at phi=0" in err.message
+
+
 def test_a_wrapped_yaw_is_neither_a_jump_nor_an_open_cycle():
     report = check_program(program(WRAPPED_SPIN), "go2")
     assert report.error is None, report.error
@@ -168,11 +206,16 @@ def test_a_joint_that_jumps_is_named():
     assert "FR_calf_joint moves 0.600 rad in one frame" in err.message
 
 
-def test_wheel_velocities_on_go2_say_which_robot_the_program_is_for():
+def test_wheel_velocities_on_go2_lead_with_removing_them():
+    # `mimic generate --robot go2` feeds this to the diagnosis agent, whose only fix is the
+    # removal; the robot flag is for a person running `mimic check`, so it comes second
     report = check_program(program(ADVANCING + WHEELS), "go2")
     assert report.error is not None and report.error.kind == "wrong_robot"
-    assert "pass --robot go2w" in report.error.message
-    assert "\n" not in report.error.message
+    message = report.error.message
+    assert "go2 has no wheels: remove wheel_velocities (" in message
+    assert message.index("remove wheel_velocities") < message.index("--robot go2w")
+    assert "`mimic check PROGRAM --robot go2w`" in message
+    assert "\n" not in message
 
 
 def test_both_leg_definitions_are_refused():
@@ -182,5 +225,16 @@ def test_both_leg_definitions_are_refused():
 
 
 def test_the_tolerances_are_those_the_prompt_states():
-    assert CLOSURE_TOLERANCE == {"height": 0.01, "angle": 0.05}
-    assert JUMP_BOUNDS["base_speed"] == 10.0 and JUMP_BOUNDS["joint_factor"] == 2.0
+    contract = " ".join(agents.coder_request("trot", load_robot("go2"), plan="plan").system.split())
+    jump = (
+        f"(a base faster than {JUMP_BOUNDS['base_speed']:g} m/s, a joint faster than "
+        f"{JUMP_BOUNDS['joint_factor']:g} x its velocity limit) is refused with a "
+        "`discontinuity` error"
+    )
+    assert jump in contract
+    closure = (
+        f"differs from phi = 0 (x, y and yaw aside) by more than "
+        f"{CLOSURE_TOLERANCE['height'] * 100:g} cm or "
+        f"{math.degrees(CLOSURE_TOLERANCE['angle']):.1f} deg with a `not_closed` error"
+    )
+    assert closure in contract

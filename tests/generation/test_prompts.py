@@ -183,22 +183,13 @@ def test_planner_and_modifier_prompts_ask_for_what_the_harness_parses():
     assert "NAME: <SkillName>" in direct
 
 
-def test_program_contract_states_the_sandbox_and_structural_limits_the_code_uses():
-    """The contract's literal numbers are those of the sandbox and the executor's checks."""
-    import math
-
+def test_program_contract_states_the_sandbox_limits_the_code_uses():
+    """The contract's CPU limit is the sandbox's (its jump and closure bounds:
+    tests/generation/test_continuity.py)."""
     from reference_gen.sandbox import SandboxLimits
-    from reference_gen.validation.continuity import CLOSURE_TOLERANCE, JUMP_BOUNDS
 
     spec = load_robot("go2")
     contract = _flat(agents.coder_request("trot", spec, plan="plan", config="C4").system)
     assert "few seconds" not in contract
     assert f"may use {SandboxLimits().cpu_s:g} s of CPU time" in contract
-    assert f"a base faster than {JUMP_BOUNDS['base_speed']:g} m/s" in contract
-    assert f"a joint faster than {JUMP_BOUNDS['joint_factor']:g} x its velocity limit" in contract
-    closure = (
-        f"by more than {CLOSURE_TOLERANCE['height'] * 100:g} cm or "
-        f"{math.degrees(CLOSURE_TOLERANCE['angle']):.1f} deg with a `not_closed` error"
-    )
-    assert closure in contract
     assert "Define either `foot_positions` or `joint_positions`, not both" in contract

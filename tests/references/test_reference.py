@@ -123,6 +123,49 @@ def test_cycle_offset():
     assert yaw == pytest.approx(0.3)
 
 
+def _with_orientation(ref: Reference, rpy: np.ndarray) -> Reference:
+    return Reference(
+        base_pos=ref.base_pos,
+        base_quat=rotations.quat_from_euler(rpy),
+        joint_pos=ref.joint_pos,
+        foot_pos=ref.foot_pos,
+        contacts=ref.contacts,
+        meta=ref.meta,
+    )
+
+
+@pytest.mark.parametrize("pitch", [np.pi / 2, -np.pi / 2])
+def test_cycle_offset_of_a_handstand_turning_at_pitch_90(pitch):
+    """At pitch +-90 deg the base x axis is vertical and has no heading: the yaw change is the
+    turn about world z that carries the first orientation onto the last."""
+    ref = make_reference()
+    t = np.linspace(0.0, 1.0, ref.num_frames)
+    for roll in (0.0, 0.3):
+        rpy = np.stack([np.full_like(t, roll), np.full_like(t, pitch), 0.5 * t], 1)
+        rpy[:, 1] += 0.2 * np.sin(np.pi * t)  # leaves the handstand and comes back
+        assert _with_orientation(ref, rpy).cycle_offset[1] == pytest.approx(0.5, abs=1e-12)
+        wrapped = rpy * [1.0, 1.0, 7.0]  # 3.5 rad: the same as -2.78
+        dyaw = _with_orientation(ref, wrapped).cycle_offset[1]
+        assert dyaw == pytest.approx(3.5 - 2 * np.pi, abs=1e-12)
+
+
+def test_cycle_offsets_of_the_built_in_references_are_their_heading_changes():
+    """Away from pitch +-90 deg the yaw change is the base x axis's change of heading, bit for
+    bit as before the handstand case was added."""
+    from mimic_envs import references
+
+    builtins = [e for e in references.list_references() if e.source == "builtin"]
+    assert builtins
+    for entry in builtins:
+        ref = references.load_file(entry.path)
+        heading = float(
+            rotations.quat_yaw(ref.base_quat[-1]) - rotations.quat_yaw(ref.base_quat[0])
+        )
+        shift, dyaw = ref.cycle_offset
+        assert dyaw == (heading + np.pi) % (2 * np.pi) - np.pi, entry.skill
+        assert np.array_equal(shift, ref.base_pos[-1] - ref.base_pos[0])
+
+
 def _corrupt(tmp_path, **changes):
     ref = make_reference()
     arrays = ref.to_npz_dict()

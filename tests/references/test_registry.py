@@ -44,6 +44,37 @@ def test_builtin_skill_is_not_shadowed_silently(isolated_mimic_home):
         assert not (isolated_mimic_home / "references" / e.robot / f"{e.skill}.npz").exists()
 
 
+def test_the_exists_message_is_the_registry_one_in_save_and_before_a_generation(
+    isolated_mimic_home,
+):
+    """save() and the check made before a run or `mimic check --save` word it once
+    (registry.exists_message); only the overwrite switch and how to remove yours differ."""
+    from mimic_envs.references.registry import exists_message
+    from reference_gen.generation_result import taken_name_error
+
+    mine = references.save(make_reference(skill="Sway"))
+    builtin = references.find("go2", "Trot", source="builtin")
+    for skill, existing in (("Sway", mine), ("Trot", builtin)):
+        with pytest.raises(ReferenceExistsError) as raised:
+            references.save(make_reference(skill=skill))
+        assert str(raised.value) == exists_message("go2", skill, existing)
+        remove = f"`mimic remove {skill} --robot go2`"
+        taken = taken_name_error("go2", skill, "--overwrite")
+        assert str(taken) == exists_message(
+            "go2", skill, existing, flag="--overwrite", remove=remove
+        )
+    shadow = exists_message("go2", "Trot", builtin)
+    assert shadow.startswith(f"the built-in reference go2/Trot already exists at {builtin}; ")
+    assert "pass overwrite=True to save yours under that name and shadow it" in shadow
+    assert "removing yours brings it back" in shadow and "replace" not in shadow
+    assert "mimic remove" not in shadow and "--overwrite" not in shadow  # names no CLI
+    replace = exists_message("go2", "Sway", mine)
+    assert replace == (
+        f"reference go2/Sway already exists at {mine}; pass overwrite=True to replace it, or "
+        "choose another name"
+    )
+
+
 def test_save_under_another_name(isolated_mimic_home):
     path = references.save(make_reference(skill="Sway"), skill="SwayTwo")
     assert path.stem == "SwayTwo" and references.load("go2", "SwayTwo").skill == "SwayTwo"
