@@ -7,8 +7,9 @@ two keyframes. A foot held on the ground at two consecutive keyframes therefore 
 ground between them instead of dipping below it, as a plain cubic spline would.
 
 The base orientation is interpolated by spherical linear interpolation (slerp) between
-consecutive keyframes' quaternions, along the shorter arc: two consecutive keyframes must
-turn the base by less than 180 degrees (add keyframes in between for a flip).
+consecutive keyframes' quaternions, along the shorter arc; whether that turns the base the way
+the keyframes' angles say is :mod:`reference_gen.keyframes.turns`' concern (a flip needs
+keyframes in between).
 
 Cyclic motions wrap around: the keyframe at phase 0 is repeated at phase 1, shifted by the
 cycle's root offset (forward / sideways displacement and yaw change per cycle), and the slopes

@@ -35,7 +35,7 @@ from reference_gen.keyframes.session_file import (
     session_to_dict,
     write_session,
 )
-from reference_gen.keyframes.simplify import load_motion, nearest_euler, session_from_reference
+from reference_gen.keyframes.simplify import load_motion, session_from_reference
 from reference_gen.keyframes.solve import (
     UnreachableTargetError,
     check_joint_limits,
@@ -46,10 +46,10 @@ from reference_gen.keyframes.tracks import (
     Pose,
     Timing,
     build_reference,
-    check_turns,
     default_frames,
     sample_pose,
 )
+from reference_gen.keyframes.turns import check_edit, follows, nearest_euler, open_turns
 from reference_gen.validation.report import ProgramError, UnitTestReport
 from reference_gen.validation.unit_tests import DEFAULT_CONFIG, run_unit_tests
 
@@ -74,15 +74,20 @@ class KeyframeSession:
             shifted by ``cycle_offset``).
         aerial: the motion has flight phases.
         cycle_offset: cyclic motions: (x, y, yaw) displacement of the base per cycle.
-        keyframes: initial keyframes; default one standing keyframe at phase 0.
+        keyframes: initial keyframes; default one standing keyframe at phase 0. They are
+            opened, never refused for their turns: a gap the interpolation does not turn the
+            way the angles say is re-expressed as the same orientations where that fixes it,
+            else kept (see :mod:`reference_gen.keyframes.turns`); ``open_note`` says which.
         frames: number of frames of :meth:`to_reference` and :meth:`save`; default None: one
             per 50 Hz control step, at least 150 (follows the duration).
         skill: default skill name of :meth:`save`.
         editing_time_s: editing time already spent (a reopened session).
 
     Attributes:
-        open_note: set when the session was opened from a reference that its keyframes
-            reproduce only coarsely (``max_keyframes``): by how much; else None.
+        open_note: one line set when the motion opened with a change or a caveat: turns
+            re-expressed or kept (above), a reference its keyframes reproduce only coarsely
+            (``max_keyframes``: by how much), a session file's duration raised to the
+            shortest reference; else None.
     """
 
     def __init__(
@@ -102,11 +107,13 @@ class KeyframeSession:
         self._lock = threading.RLock()
         self._timing = Timing(duration_s, bool(cyclic), bool(aerial), tuple(cycle_offset))
         kfs = list(keyframes) if keyframes else [self.standing_keyframe(0.0)]
-        self._keyframes: list[Keyframe] = sorted(kfs, key=lambda k: k.phase)
-        self._check_phases(self._keyframes)
+        kfs = sorted(kfs, key=lambda k: k.phase)
+        self._check_phases(kfs, self._timing)
+        kfs, self._timing, notes = open_turns(kfs, self._timing)
+        self._keyframes: list[Keyframe] = kfs
         self.frames = frames
         self.skill = skill
-        self.open_note: str | None = None
+        self.open_note: str | None = "; ".join(notes) or None
         self._undo: list[tuple[list[Keyframe], Timing]] = []
         self._redo: list[tuple[list[Keyframe], Timing]] = []
         self._editing_s = float(editing_time_s)
@@ -215,13 +222,25 @@ class KeyframeSession:
         self._listeners.append(fn)
 
     def _commit(
-        self, keyframes: list[Keyframe], timing: Timing | None = None, group: object = None
+        self,
+        keyframes: list[Keyframe],
+        timing: Timing | None = None,
+        group: object = None,
+        *,
+        opened: bool = False,
     ) -> None:
         """Apply an edit. Consecutive edits of the same ``group`` (not None: one drag of a
-        slider or gizmo) within ``GROUP_S`` seconds are one step of the undo history."""
+        slider or gizmo) within ``GROUP_S`` seconds are one step of the undo history.
+
+        An edit may not make a gap between keyframes that the interpolation does not turn the
+        way the angles say (gaps it leaves as they were pass); ``opened``: the keyframes come
+        from an opened motion, whose turns were settled when it opened.
+        """
         with self._lock:
             keyframes = sorted(keyframes, key=lambda k: k.phase)
             self._check_phases(keyframes, timing or self._timing)
+            if not opened:
+                check_edit((self._keyframes, self._timing), keyframes, timing or self._timing)
             now = time.monotonic()
             merge = group is not None and group == self._group and now - self._last_edit < GROUP_S
             if not merge:
@@ -237,8 +256,8 @@ class KeyframeSession:
         for fn in list(self._listeners):
             fn()
 
-    def _check_phases(self, keyframes: list[Keyframe], timing: Timing | None = None) -> None:
-        timing = timing or self._timing
+    @staticmethod
+    def _check_phases(keyframes: list[Keyframe], timing: Timing) -> None:
         if not keyframes:
             raise ValueError("a motion needs at least one keyframe; the last one cannot go")
         for k in keyframes:
@@ -252,7 +271,6 @@ class KeyframeSession:
             raise ValueError(
                 f"two keyframes at phase {keyframes[i].phase:.4f}; move or delete one of them"
             )
-        check_turns(keyframes, timing)
 
     def _get(self, index: int) -> Keyframe:
         n = len(self._keyframes)
@@ -276,18 +294,35 @@ class KeyframeSession:
                 keyframe = Keyframe(
                     phase,
                     pose.base_pos[0],
-                    self._unwrapped_rpy(phase, rotations.quat_to_euler(pose.base_quat[0])),
+                    self._inserted_rpy(phase, rotations.quat_to_euler(pose.base_quat[0])),
                     pose.feet[0],
                 )
             kf = keyframe.replace(phase=float(phase))
             self._commit([*self._keyframes, kf])
             return self._keyframes.index(kf)
 
-    def _unwrapped_rpy(self, phase: float, rpy: np.ndarray) -> np.ndarray:
-        """``rpy`` as the equivalent Euler angles nearest the previous keyframe's (a flip keeps
-        counting its pitch up instead of jumping back)."""
-        prev = [k for k in self._keyframes if k.phase <= phase] or self._keyframes[:1]
-        return nearest_euler(rpy, prev[-1].base_rpy)
+    def _inserted_rpy(self, phase: float, rpy: np.ndarray) -> np.ndarray:
+        """``rpy`` (an interpolated orientation) as the equivalent Euler angles nearest the
+        previous keyframe's (a flip keeps counting its pitch up instead of jumping back), or
+        failing that as written or nearest the next one's: the first with which the
+        interpolation turns the way the angles say on both sides."""
+        prev, nxt = self._neighbour_rpy(phase)
+        written = np.asarray(rpy, dtype=float)
+        for cand in (nearest_euler(rpy, prev), written, nearest_euler(rpy, nxt)):
+            if follows(prev, cand) and follows(cand, nxt):
+                return cand
+        return nearest_euler(rpy, prev)
+
+    def _neighbour_rpy(self, phase: float) -> tuple[np.ndarray, np.ndarray]:
+        """Roll / pitch / yaw of the keyframes before and after ``phase`` (cyclic: across the
+        wrap, turned by the cycle's yaw; else the end keyframe itself where there is none)."""
+        kfs, t = self._keyframes, self._timing
+        turn = np.array([0.0, 0.0, t.cycle_offset[2]]) if t.cyclic else np.zeros(3)
+        before = [k.base_rpy for k in kfs if k.phase <= phase]
+        after = [k.base_rpy for k in kfs if k.phase > phase]
+        prev = before[-1] if before else (kfs[-1].base_rpy - turn if t.cyclic else kfs[0].base_rpy)
+        nxt = after[0] if after else (kfs[0].base_rpy + turn if t.cyclic else kfs[-1].base_rpy)
+        return prev, nxt
 
     def delete_keyframe(self, index: int) -> None:
         """Remove keyframe ``index`` (not the last one left)."""
@@ -322,8 +357,10 @@ class KeyframeSession:
         undo step (the editor passes one per drag); by default every call is its own step.
 
         Raises:
-            ValueError: not 3 finite numbers, or a turn of half a turn or more from a
-                neighbouring keyframe.
+            ValueError: not 3 finite numbers, or angles that make the base turn, to or from a
+                neighbouring keyframe, differently from how they count (half a turn or more
+                that the interpolation takes the shorter way; see
+                :mod:`reference_gen.keyframes.turns`). The message names the fixes.
         """
         with self._lock:
             k = self._get(index)
@@ -545,7 +582,7 @@ class KeyframeSession:
                 f"start the editor with --robot {other.spec.name}"
             )
         kfs, timing = other.snapshot()
-        self._commit(list(kfs), timing)
+        self._commit(list(kfs), timing, opened=True)
         self.skill = other.skill
         self.frames = other.fixed_frames
         self.open_note = other.open_note

@@ -3,6 +3,10 @@
 Layout: ``{"format": "mimic-keyframes/1", "robot", "skill", "duration_s", "cyclic", "aerial",
 "cycle_offset": [x, y, yaw], "frames", "editing_time_s", "keyframes": [Keyframe.to_dict()]}``
 (``frames`` null: one per control step, following the duration).
+
+A file whose duration is under the shortest reference (0.1 s; earlier versions wrote them,
+though no reference could be made of one) opens with that duration and says so in the
+session's ``open_note``.
 """
 
 from __future__ import annotations
@@ -11,6 +15,7 @@ import json
 from pathlib import Path
 
 from mimic_envs.ground.files import write_json_atomic
+from mimic_envs.references import MIN_DURATION_S
 from reference_gen.keyframes.keyframe import Keyframe
 
 FORMAT = "mimic-keyframes/1"
@@ -43,9 +48,10 @@ def session_from_dict(cls, d: dict, source: str = "<session>"):
     if not isinstance(d, dict) or d.get("format") != FORMAT:
         raise ValueError(f"{source} is not a keyframe session file (format {FORMAT!r})")
     try:
-        return cls(
+        duration, note = _opened_duration(d["duration_s"])
+        session = cls(
             d["robot"],
-            duration_s=d["duration_s"],
+            duration_s=duration,
             cyclic=d["cyclic"],
             aerial=d["aerial"],
             cycle_offset=d["cycle_offset"],
@@ -58,6 +64,24 @@ def session_from_dict(cls, d: dict, source: str = "<session>"):
         raise ValueError(
             f"{source}: malformed keyframe session ({type(exc).__name__}: {exc})"
         ) from None
+    session.open_note = "; ".join(n for n in (note, session.open_note) if n) or None
+    return session
+
+
+def _opened_duration(duration: object) -> tuple[object, str | None]:
+    """A file's duration, raised to ``MIN_DURATION_S`` (with a note) when it is positive but
+    shorter; other values are left for the session to refuse."""
+    try:
+        d = float(duration)
+    except (TypeError, ValueError):
+        return duration, None
+    if not 0.0 < d < MIN_DURATION_S:
+        return duration, None
+    return MIN_DURATION_S, (
+        f"the duration {d:g} s is under the shortest reference ({MIN_DURATION_S:g} s), so no "
+        f"reference could be made of it; opened as {MIN_DURATION_S:g} s (set the duration you "
+        "want)"
+    )
 
 
 def read_session(cls, path: str | Path):

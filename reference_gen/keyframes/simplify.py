@@ -1,11 +1,14 @@
 """Opening an existing motion for editing: a reference file or a trajectory program -> keyframes.
 
 A reference saved by the keyframe editor carries its keyframes in ``meta["keyframes"]`` and is
-restored exactly. Any other reference (generated, built-in) is turned into as few keyframes as
-reproduce it: starting from its end frames (and enough frames between them that no two
-consecutive keyframes turn the base by half a turn), the frame that the interpolation misses
-worst in each gap between keyframes is added until every frame is within the tolerances. A
-keyframe keys the wheel speeds only where they differ from rolling without slip.
+restored exactly (as any opened session, a gap whose angles the interpolation does not follow
+is re-expressed as the same orientations, see :mod:`reference_gen.keyframes.turns`). Any
+other reference (generated, built-in) is turned into as few keyframes as reproduce it:
+starting from its end frames (and enough frames between them that no two consecutive
+keyframes turn the base by half a turn as its frames count it; a cyclic one's yaw offset
+counts the whole turns of its cycle), the frame that the interpolation misses worst in each
+gap between keyframes is added until every frame is within the tolerances. A keyframe keys
+the wheel speeds only where they differ from rolling without slip.
 """
 
 from __future__ import annotations
@@ -24,13 +27,8 @@ from mimic_envs.robots import load as load_robot
 from mimic_envs.robots.kinematics import leg_fk, leg_ik
 from reference_gen.keyframes.keyframe import Keyframe
 from reference_gen.keyframes.solve import UnreachableTargetError, wrap_into_range
-from reference_gen.keyframes.tracks import (
-    MAX_TURN_RAD,
-    Timing,
-    build_reference,
-    euler_turn,
-    rolling_wheels,
-)
+from reference_gen.keyframes.tracks import Timing, build_reference, rolling_wheels
+from reference_gen.keyframes.turns import MAX_TURN_RAD, euler_turn, nearest_euler
 from reference_gen.validation.unit_tests import UnitTestSettings, clearance_from_arrays
 
 TOLERANCE_M = 0.0005
@@ -44,23 +42,6 @@ ROLLING_TOLERANCE = 0.5
 rolling, unkeyed: a program's approximate rolling (WheelieRoll's constant 5.81 rad/s against
 5.75-5.88) keeps rolling when the motion is retimed; genuine keys (a wheel spun in the air)
 differ by whole rad/s."""
-
-
-def nearest_euler(rpy: np.ndarray, near: np.ndarray) -> np.ndarray:
-    """The (roll, pitch, yaw) of the same rotation as ``rpy`` that is closest to ``near``.
-
-    Each rotation has two Euler triples, (r, p, y) and (r + pi, pi - p, y + pi), each up to
-    multiples of 2 pi; picking the nearest keeps a flip's pitch counting past pi.
-    """
-    r, p, y = np.asarray(rpy, dtype=float)
-    near = np.asarray(near, dtype=float)
-    best, best_d = None, np.inf
-    for cand in (np.array([r, p, y]), np.array([r + np.pi, np.pi - p, y + np.pi])):
-        cand = cand + 2.0 * np.pi * np.round((near - cand) / (2.0 * np.pi))
-        d = float(np.sum((cand - near) ** 2))
-        if d < best_d:
-            best, best_d = cand, d
-    return best
 
 
 def load_motion(path: str | Path, robot: str | None = None) -> Reference:
@@ -136,12 +117,28 @@ def _wheel_keys(spec: RobotSpec, ref: Reference) -> np.ndarray:
     return np.abs(ref.wheel_vel - rolling).max(axis=1) > ROLLING_TOLERANCE
 
 
-def _frame_keyframes(spec: RobotSpec, ref: Reference, keyed: np.ndarray) -> list[Keyframe]:
-    """One candidate keyframe per frame of ``ref``; wheel speeds keyed on the ``keyed`` frames
-    only (elsewhere they roll)."""
+def _counted_rpy(ref: Reference) -> np.ndarray:
+    """(N, 3) roll / pitch / yaw of ``ref``'s frames, each the Euler angles nearest the previous
+    frame's (a flip's pitch or a spin's yaw counts on past pi)."""
     rpy = rotations.quat_to_euler(ref.base_quat)
     for t in range(1, len(rpy)):
         rpy[t] = nearest_euler(rpy[t], rpy[t - 1])
+    return rpy
+
+
+def _counted_yaw_offset(ref: Reference, yaw: float) -> float:
+    """A cyclic ``ref``'s yaw change per cycle as its frames count it: ``yaw`` (the change
+    within [-pi, pi)) plus the whole turns the base makes in the cycle (a spin in place
+    turns 2 pi, not 0)."""
+    rpy = _counted_rpy(ref)
+    turned = float(rpy[-1, 2] - rpy[0, 2])
+    return yaw + 2.0 * np.pi * round((turned - yaw) / (2.0 * np.pi))
+
+
+def _frame_keyframes(spec: RobotSpec, ref: Reference, keyed: np.ndarray) -> list[Keyframe]:
+    """One candidate keyframe per frame of ``ref``; wheel speeds keyed on the ``keyed`` frames
+    only (elsewhere they roll)."""
+    rpy = _counted_rpy(ref)
     feet = leg_fk(spec, ref.joint_pos)
     ik = leg_ik(spec, feet)
     q_ik = wrap_into_range(spec, ik.joint_pos)
@@ -280,7 +277,7 @@ def session_from_reference(cls, ref: Reference, *, max_keyframes: int | None = N
     offset = (0.0, 0.0, 0.0)
     if ref.cyclic:
         d, dyaw = ref.cycle_offset
-        offset = (float(d[0]), float(d[1]), float(dyaw))
+        offset = (float(d[0]), float(d[1]), _counted_yaw_offset(ref, float(dyaw)))
     if stored:
         offset = tuple(meta.get("cycle_offset", offset))
     timing = Timing(ref.duration_s, ref.cyclic, ref.aerial, offset)
@@ -308,5 +305,5 @@ def session_from_reference(cls, ref: Reference, *, max_keyframes: int | None = N
         )
     args.update(kwargs)
     session = cls(spec, **args)
-    session.open_note = note
+    session.open_note = "; ".join(n for n in (session.open_note, note) if n) or None
     return session

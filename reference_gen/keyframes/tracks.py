@@ -28,9 +28,6 @@ MAX_DURATION_S = 60.0
 MIN_FRAMES = 150
 FRAME_RATE_HZ = 50.0
 """Default frames of a reference: one per 50 Hz control step, at least ``MIN_FRAMES``."""
-MAX_TURN_RAD = np.pi - 0.01
-"""Consecutive keyframes must turn the base by less than this (slerp takes the shorter arc)."""
-_TURN_SAMPLES = 64
 
 
 def default_frames(duration_s: float) -> int:
@@ -80,52 +77,6 @@ class Pose:
     """(N, 4) (w, x, y, z)."""
     feet: np.ndarray
     """(N, 4, 3) base frame."""
-
-
-def euler_turn(a: np.ndarray, b: np.ndarray) -> float:
-    """How far (rad) the base turns from roll / pitch / yaw ``a`` to ``b`` with each angle
-    counting linearly: the length of that path of rotations.
-
-    The base's angular speed along it is ``sqrt(r'^2 + p'^2 + y'^2 - 2 r' y' sin(pitch))``
-    (R = Rz(yaw) Ry(pitch) Rx(roll)); below pi, slerp's shorter arc turns the same way.
-    """
-    d = np.asarray(b, dtype=float) - np.asarray(a, dtype=float)
-    t = (np.arange(_TURN_SAMPLES) + 0.5) / _TURN_SAMPLES
-    pitch = float(np.asarray(a, dtype=float)[1]) + t * d[1]
-    rate2 = float(d @ d) - 2.0 * d[0] * d[2] * np.sin(pitch)
-    return float(np.mean(np.sqrt(np.maximum(rate2, 0.0))))
-
-
-def check_turns(keyframes: Sequence[Keyframe], timing: Timing) -> None:
-    """Refuse consecutive keyframes (cyclic: the last and the first one cycle later) that turn
-    the base by ``MAX_TURN_RAD`` or more: slerp would take the shorter arc, the other way.
-
-    Raises:
-        ValueError: naming both keyframes and the turn.
-    """
-    n = len(keyframes)
-    pairs = [(i, i + 1) for i in range(n - 1)]
-    if timing.cyclic:
-        pairs.append((n - 1, 0))
-    yaw = np.array([0.0, 0.0, timing.cycle_offset[2]])
-    for i, j in pairs:
-        a, b = keyframes[i], keyframes[j]
-        wrap = timing.cyclic and j == 0
-        target = b.base_rpy + yaw if wrap else b.base_rpy
-        turn = euler_turn(a.base_rpy, target)
-        if turn >= MAX_TURN_RAD:
-            later = " one cycle later (with the cycle's yaw offset)" if wrap else ""
-            raise ValueError(
-                f"keyframes {i} (phase {a.phase:.3f}) and {j} (phase {b.phase:.3f}){later} turn "
-                f"the base by {np.degrees(turn):.0f} deg (roll / pitch / yaw "
-                f"{_angles(a.base_rpy)} -> {_angles(target)} rad); the orientation is "
-                "interpolated along the shorter arc, so consecutive keyframes must turn it by "
-                "less than 180 deg: add a keyframe between them"
-            )
-
-
-def _angles(rpy: np.ndarray) -> str:
-    return "(" + ", ".join(f"{v:+.2f}" for v in rpy) + ")"
 
 
 def sample_pose(keyframes: Sequence[Keyframe], timing: Timing, phases: np.ndarray) -> Pose:

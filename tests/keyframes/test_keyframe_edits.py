@@ -11,7 +11,7 @@ from mimic_envs.ground import rotations
 from mimic_envs.references import MIN_DURATION_S
 from reference_gen.keyframes import Keyframe, KeyframeSession, Timing, UnreachableTargetError
 from reference_gen.keyframes.simplify import load_motion
-from reference_gen.keyframes.tracks import euler_turn
+from reference_gen.keyframes.turns import euler_turn
 
 
 # ---------------------------------------------------------------- validation

@@ -252,3 +252,33 @@ def test_an_explicit_robot_must_match_a_session_file(tmp_path):
     assert open_session(str(path), None).spec.name == "go2"
     with pytest.raises(ValueError, match="is a go2 session; open it with --robot go2"):
         open_session(str(path), "go2w")
+
+
+def test_load_opens_an_old_spin_session_and_shows_the_note(editor, tmp_path):
+    import json
+
+    two_pi = 2.0 * np.pi
+    k0 = editor.session.standing_keyframe(0.0)
+    kfs = [k0.replace(phase=p, base_rpy=(0.0, 0.0, y)) for p, y in ((0, 0), (1 / 3, two_pi / 3))]
+    kfs.append(k0.replace(phase=2 / 3, base_rpy=(0.0, 0.0, 2 * two_pi / 3)))
+    old = KeyframeSession("go2w", duration_s=3.0, cyclic=True, keyframes=kfs).to_dict()
+    old["cycle_offset"] = [0.0, 0.0, 0.0]  # as the tool wrote it before turns were checked
+    path = tmp_path / "spin.json"
+    path.write_text(json.dumps(old))
+    editor._guard(editor.load, "file_status")(str(path))
+    assert "loaded" in editor.panel.file_status.content and "the same loop" in (
+        editor.panel.file_status.content
+    )
+    assert editor.session.timing.cycle_offset[2] == pytest.approx(two_pi)
+    assert editor.panel.offset.value[2] == pytest.approx(two_pi)
+    editor._guard(editor.session.set_base_pose)(2, rpy=(0.0, 0.0, 4.3))  # it edits on
+    assert editor.session.keyframes[2].base_rpy[2] == 4.3
+
+
+def test_a_flip_opened_with_two_keyframes_is_still_a_flip():
+    from mimic_cli.commands.keyframe import open_session
+
+    s = open_session("FrontFlip", "go2w", max_keyframes=2)
+    pitch = [k.base_rpy[1] for k in s.keyframes]
+    assert pitch[-1] - pitch[0] == pytest.approx(2 * np.pi, abs=0.05)
+    assert max(np.diff(pitch)) < np.pi
