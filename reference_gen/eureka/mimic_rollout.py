@@ -21,6 +21,7 @@ from typing import Any
 
 import gymnasium as gym
 
+from reference_gen.eureka.env_core import EUREKA_DEFAULTS
 from reference_gen.eureka.env_view import StepViewBuilder
 from reference_gen.eureka.policy_rollout import policy_rollout
 from reference_gen.eureka.rollout import Rollout
@@ -55,13 +56,11 @@ class MimicStepViews(gym.vector.VectorWrapper):
         return StepViewBuilder.view(self._arrays, self._dt)
 
 
-ROLLOUT_DEFAULTS: dict[str, Any] = {
-    "reference__init_phase": "zero",
-    "termination__max_root_pos_error": None,
-    "termination__max_root_rot_error": None,
-    "num_threads": 1,
-}
-"""The Mimic env settings of a scoring rollout (the ``Eureka…`` envs' episode rules)."""
+ROLLOUT_DEFAULTS: dict[str, Any] = {**EUREKA_DEFAULTS, "num_threads": 1}
+"""The Mimic env settings of a scoring rollout: the ``Eureka…`` envs' own settings
+(:data:`~reference_gen.eureka.env_core.EUREKA_DEFAULTS`: from the reference's first frame, no
+termination on deviation from it), so that both methods' policies are scored on the same
+episode rules, and one physics thread."""
 
 
 def mimic_policy_rollout(

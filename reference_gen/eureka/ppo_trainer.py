@@ -33,13 +33,14 @@ import tempfile
 import threading
 import time
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
 from reference_gen.eureka.reward_program import RewardProgramError
-from reference_gen.eureka.script_guard import unguarded_main_line
+from reference_gen.eureka.script_guard import reimported_main_line, unguarded_main_line
 from reference_gen.eureka.training import CandidateTraining, TrainingBudget
 
 __all__ = ["SELECTION_SEED_OFFSET", "PPOCandidateTrainer", "env_exists", "eureka_env_id"]
@@ -116,6 +117,7 @@ class PPOCandidateTrainer:
                 f"num_envs, workers and rollout_robots must be >= 1, got {self.num_envs}, "
                 f"{self.workers}, {self.rollout_robots}"
             )
+        _refuse_reimported_search()
         if self.env_id is None:
             self.env_id = eureka_env_id(self.robot, self.skill)
         line = None if self.in_process else unguarded_main_line()
@@ -156,11 +158,7 @@ class PPOCandidateTrainer:
             out_dir=str(out),
         )
         try:
-            if self.in_process:
-                outcome = _run_job(job)
-            else:
-                with ProcessPoolExecutor(1, mp_context=get_context("spawn")) as pool:
-                    outcome = pool.submit(_run_job, job).result()
+            outcome = _run_job(job) if self.in_process else _run_in_child(job)
         finally:
             if temp is not None:
                 shutil.rmtree(temp, ignore_errors=True)
@@ -175,6 +173,33 @@ class PPOCandidateTrainer:
         else:  # deleted with the temporary folder
             training.info.pop("policy_dir", None)
         return training
+
+
+def _refuse_reimported_search() -> None:
+    """In a candidate's spawned process, while it imports the parent's script again: the
+    script's top level reached a trainer (its guard, if any, does not hold there)."""
+    line = reimported_main_line()
+    if line is not None:
+        main = sys.modules.get("__mp_main__") or sys.modules.get("__main__")
+        path = getattr(main, "__file__", None) or "the script"
+        raise RuntimeError(
+            f"{path}, line {line}: this line ran again in a candidate's spawned process, which "
+            "imports the script again first; put the script's code under "
+            '`if __name__ == "__main__":`'
+        )
+
+
+def _run_in_child(job: _Job) -> dict[str, Any]:
+    """:func:`_run_job` in a fresh ``spawn`` process."""
+    try:
+        with ProcessPoolExecutor(1, mp_context=get_context("spawn")) as pool:
+            return pool.submit(_run_job, job).result()
+    except BrokenProcessPool as exc:
+        raise RuntimeError(
+            f"the candidate's training process died ({exc}); a spawned process first imports "
+            "the calling script again: if the error printed above comes from that script's "
+            'top level, put its code under `if __name__ == "__main__":`'
+        ) from None
 
 
 @dataclass(frozen=True)

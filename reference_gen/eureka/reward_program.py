@@ -12,8 +12,9 @@ are attributes: ``s.base_lin_vel_b[:, 0]``), ``reward`` is an array of shape (N,
 reflection reports on. **The components must sum to the reward** (within 1e-6 per robot): Eureka's
 reward functions do this by convention, and here it is checked, so that the reflection's
 per-component statistics account for the whole reward. A program may import only ``math``,
-``numpy`` and ``numpy.linalg``; it must be a pure function of ``s`` (no state kept between
-calls): rollouts are scored in one call over all steps.
+``numpy`` and ``numpy.linalg`` (``np.random`` is refused); it must be a deterministic function
+of ``s`` (no state kept between calls, no random draws): rollouts are scored in one call over
+all steps, and the same seed and actions must give the same rewards.
 
 :func:`static_problems` checks a program without running it: syntax, imports, forbidden
 builtins (``open``, ``exec``, ``eval``, ``compile``, ``__import__``, ``globals``, ``locals``,
@@ -94,7 +95,10 @@ _FORBIDDEN_BUILTINS: dict[str, str] = {
     "super": "super() is not available",
 }
 _FRAME_PREFIXES = ("f_", "tb_", "gi_", "cr_", "ag_", "co_")
-_FORBIDDEN_ATTRIBUTES = frozenset({"mro", "ctypes", "tofile", "dump", "dumps", "func_globals"})
+_FORBIDDEN_ATTRIBUTES = frozenset(
+    {"mro", "ctypes", "tofile", "dump", "dumps"}
+    | {"func_globals", "func_code", "func_dict", "func_closure", "func_defaults"}
+)
 _NUMPY_IO = frozenset(
     {"load", "save", "savez", "savez_compressed", "loadtxt", "savetxt", "genfromtxt", "fromfile"}
     | {"fromregex", "memmap", "DataSource", "lib", "ctypeslib", "testing", "f2py", "distutils"}
@@ -178,6 +182,14 @@ def _import_problem(name: str, line: int) -> RewardProgramError | None:
 
 
 def _attribute_problem(attr: str, line: int | None) -> RewardProgramError | None:
+    if attr == "random":
+        return RewardProgramError(
+            "forbidden_construct",
+            "`np.random` is not available in a reward program: a reward is a deterministic "
+            "function of the step view (the same s always gives the same reward); compute it "
+            "from s's fields",
+            line,
+        )
     if attr.startswith("__") and attr.endswith("__"):
         what = f"dunder attribute access `.{attr}`"
     elif attr.startswith("_"):

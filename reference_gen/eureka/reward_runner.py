@@ -13,7 +13,8 @@ the same interface with one long-lived isolated child, for per-step rewards at f
 once, in chunks) and, when a chunk fails, replays it step by step to name the first failing
 control step. :func:`validate_reward_program` is the full check a candidate passes before
 training: the static check, then one call on a sample step view whose output must be finite,
-of the right shape and sum to the reward.
+of the right shape and sum to the reward, and whose top level is cheap enough to run before
+every call of the env's child (:data:`~reference_gen.sandbox.isolated_function.MAX_TOP_LEVEL_S`).
 """
 
 from __future__ import annotations
@@ -38,6 +39,8 @@ from reference_gen.eureka.reward_program import (
 )
 from reference_gen.eureka.rollout import Rollout
 from reference_gen.eureka.step_view import FIELDS, StepView, sample_view
+from reference_gen.sandbox.isolated_function import MAX_TOP_LEVEL_S
+from reference_gen.sandbox.policy import top_level_cost_message
 
 __all__ = [
     "RewardRunner",
@@ -110,11 +113,14 @@ class SandboxRewardRunner:
             sandbox_module.run_function if sandbox is None else sandbox.run_function  # type: ignore[attr-defined]
         )
         self.calls = 0
+        self.top_level_ms: float | None = None
+        """CPU time of the program's top level in the last call's child, ms (None: unknown)."""
 
     def __call__(self, view: StepView) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """The program's ``(reward, components)`` for the rows of ``view``."""
         self.calls += 1
         result = self._run_function(self._wrapped, ENTRY, view.arrays(), scalars={"dt": view.dt})
+        self.top_level_ms = result.timings_ms.get("top_level")
         if not result.ok:
             raise translate_error(result.error, self._program_lines)
         return check_output(result.value, view.num_robots)
@@ -272,4 +278,8 @@ def validate_reward_program(
             if v.num_robots == 1 and len(views) > 1:
                 exc.message += " (with N = 1 robot)"
             return [exc]
+    top_level_s = (runner.top_level_ms or 0.0) / 1e3
+    if top_level_s > MAX_TOP_LEVEL_S:  # the env's child would refuse it
+        message = top_level_cost_message(top_level_s, MAX_TOP_LEVEL_S, f"{FUNCTION}(s)")
+        return [RewardProgramError("timeout", message)]
     return []

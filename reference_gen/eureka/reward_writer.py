@@ -20,6 +20,7 @@ from reference_gen.eureka.reflection import reflection_text
 from reference_gen.eureka.reward_program import SUM_TOLERANCE, RewardProgramError
 from reference_gen.eureka.step_view import describe
 from reference_gen.eureka.training import CandidateTraining
+from reference_gen.sandbox.isolated_function import MAX_TOP_LEVEL_S
 
 __all__ = [
     "MAX_TOKENS",
@@ -38,7 +39,11 @@ MAX_TOKENS = 8000
 
 def system_prompt() -> str:
     """The reward writer's system prompt; its first line is ``ROLE: reward_writer``."""
-    body = render(load_prompt("reward_writer"), sum_tolerance=f"{SUM_TOLERANCE:g}")
+    body = render(
+        load_prompt("reward_writer"),
+        sum_tolerance=f"{SUM_TOLERANCE:g}",
+        top_level_ms=f"{MAX_TOP_LEVEL_S * 1e3:g}",
+    )
     return f"ROLE: {ROLE}\n\n{body.strip()}\n"
 
 

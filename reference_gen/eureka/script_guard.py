@@ -1,36 +1,42 @@
-"""Whether the running script keeps its code under ``if __name__ == "__main__":``.
+"""Whether the running script would start a search again in each candidate's spawned process.
 
-A process started with ``spawn`` (each Eureka candidate trains in one) imports the calling
-script again, so the script's top-level code outside that guard runs once more in every child:
-a search started there would start another search per candidate. :func:`unguarded_main_line`
-finds such a call, so that it can be refused before any child starts.
+A process started with ``spawn`` (each Eureka candidate trains in one) first imports the calling
+script again (as ``__mp_main__``), so the script's top-level code outside an
+``if __name__ == "__main__":`` block runs once more in every child: a search started there
+would start another search per candidate. Two checks find that, with no false refusals:
+
+- :func:`unguarded_main_line`, in the script's own process, before any child starts: the
+  top-level statement running now is one a re-import surely runs again (it is not inside any
+  ``if``, ``match``, loop or ``except`` block, whatever their test);
+- :func:`reimported_main_line`, in a spawned child, while it imports the script again: the
+  re-import itself reached the search (a guard that does not hold there, such as
+  ``if len(sys.argv) > 1:``).
 """
 
 from __future__ import annotations
 
 import ast
 import sys
+from types import FrameType
 
-__all__ = ["unguarded_main_line"]
+__all__ = ["reimported_main_line", "unguarded_main_line"]
+
+_REIMPORT_NAME = "__mp_main__"
+"""The name a spawned child runs the parent's main script under."""
 
 
 def unguarded_main_line() -> int | None:
-    """The line of the running script (``__main__``) whose top level is executing now, when it
-    is outside an ``if __name__ == "__main__":`` block; None when it is inside one, or there is
-    no script file (an interactive session, ``python -c``).
-
-    A ``spawn`` child imports the script again, so top-level code outside the guard runs once
-    more in every candidate's process (a second search per candidate).
+    """The line of the running script (``__main__``) whose top level is executing now, when a
+    spawned child's re-import of the script surely executes that statement too; None when it is
+    inside any conditional block (an ``if``, ``match``, loop, ``except`` or ``else`` block:
+    ``if __name__ == "__main__" and ...:``, a ``multiprocessing.current_process()`` test ...),
+    or there is no script file (an interactive session, ``python -c``).
     """
     main = sys.modules.get("__main__")
     path = getattr(main, "__file__", None)
     if main is None or not path:
         return None
-    frame, line = sys._getframe(1), None
-    while frame is not None:  # the outermost frame running the script's top level
-        if frame.f_code.co_name == "<module>" and frame.f_globals is vars(main):
-            line = frame.f_lineno
-        frame = frame.f_back
+    line = _outermost_module_line(sys._getframe(1), vars(main))
     if line is None:
         return None
     try:
@@ -38,22 +44,60 @@ def unguarded_main_line() -> int | None:
             tree = ast.parse(f.read())
     except (OSError, UnicodeDecodeError, SyntaxError, ValueError):
         return None
-    guarded = any(
-        isinstance(node, ast.If)
-        and _is_main_test(node.test)
-        and node.lineno <= line <= (node.end_lineno or node.lineno)
-        for node in ast.walk(tree)
-    )
-    return None if guarded else line
+    return line if _runs_unconditionally(tree.body, line) else None
 
 
-def _is_main_test(test: ast.expr) -> bool:
-    """``__name__ == "__main__"`` (either way round)."""
-    if not (isinstance(test, ast.Compare) and len(test.ops) == 1):
-        return False
-    if not isinstance(test.ops[0], ast.Eq):
-        return False
-    sides = [test.left, test.comparators[0]]
-    names = [s.id for s in sides if isinstance(s, ast.Name)]
-    values = [s.value for s in sides if isinstance(s, ast.Constant)]
-    return names == ["__name__"] and values == ["__main__"]
+def reimported_main_line() -> int | None:
+    """The line of the parent's main script that a ``multiprocessing`` re-import of it (a
+    ``spawn`` child's first step, before the child's task: the script runs as ``__mp_main__``)
+    is executing now; None anywhere else (the main process, a ``fork`` child, a child past its
+    start-up). ``multiprocessing.parent_process()`` is still None at that point, so the
+    re-import is recognised by its module frame."""
+    frame: FrameType | None = sys._getframe(1)
+    line = None
+    while frame is not None:
+        if frame.f_code.co_name == "<module>" and frame.f_globals.get("__name__") == _REIMPORT_NAME:
+            line = frame.f_lineno
+        frame = frame.f_back
+    return line
+
+
+def _outermost_module_line(frame: FrameType | None, main_globals: dict[str, object]) -> int | None:
+    """The current line of the outermost frame running the script's top level."""
+    line = None
+    while frame is not None:
+        if frame.f_code.co_name == "<module>" and frame.f_globals is main_globals:
+            line = frame.f_lineno
+        frame = frame.f_back
+    return line
+
+
+def _runs_unconditionally(body: list[ast.stmt], line: int) -> bool:
+    """Whether the statement of ``body`` holding ``line`` surely runs whenever ``body`` runs to
+    its end: a simple statement does; ``with`` bodies and ``try`` bodies (and ``finally``
+    blocks) are followed; an ``if``, ``match``, loop, ``except`` or ``else`` block counts as a
+    guard, and so (not looked into) does a class or function definition."""
+    for stmt in body:
+        if not stmt.lineno <= line <= (stmt.end_lineno or stmt.lineno):
+            continue
+        if isinstance(stmt, (ast.With, ast.AsyncWith)):
+            return _runs_unconditionally(stmt.body, line)
+        if isinstance(stmt, (ast.Try, ast.TryStar)):
+            return _runs_unconditionally(stmt.body, line) or _runs_unconditionally(
+                stmt.finalbody, line
+            )
+        return not isinstance(stmt, _COMPOUND)
+    return False
+
+
+_COMPOUND = (
+    ast.If,
+    ast.Match,
+    ast.For,
+    ast.AsyncFor,
+    ast.While,
+    ast.ClassDef,
+    ast.FunctionDef,
+    ast.AsyncFunctionDef,
+)
+"""Statements whose inner lines may not run when the statement does."""

@@ -6,12 +6,14 @@ program in the env's own process is not safe, so the program is loaded once into
 isolated child
 (:class:`reference_gen.sandbox.isolated_function.IsolatedFunction`: the sandbox's static check,
 restricted builtins, a numpy without file or foreign-function access, seccomp, a dropped uid
-and namespaces; the program's top level runs afresh before every call, so it keeps no
-state between calls) and each step is **one round trip** over its pipes: the step view's fields
-go in packed as one (N, K) float64 matrix plus the (N, 4) contact flags (two raw byte blocks: a
-view's twenty separate arrays cost the child more to decode than the reward itself), the entry
-point slices them back into read-only fields, and ``reward`` and the components come back as
-float64 arrays.
+and namespaces; the program's top level runs afresh before every call, numpy's global
+generator reseeded, and what the calls share refuses attributes, so it keeps no state between
+calls; a top level over :data:`~reference_gen.sandbox.isolated_function.MAX_TOP_LEVEL_S` of
+CPU is refused at the start) and each step is **one round trip** over its pipes: the step
+view's fields go in packed as one (N, K) float64 matrix plus the (N, 4) contact flags (two raw
+byte blocks: a view's twenty separate arrays cost the child more to decode than the reward
+itself), the entry point slices them back into read-only fields, and ``reward`` and the
+components come back as float64 arrays.
 
 The runner implements :class:`~reference_gen.eureka.reward_runner.RewardRunner` (it scores a
 :class:`~reference_gen.eureka.step_view.StepView`, as the sandbox runner does) and, for the

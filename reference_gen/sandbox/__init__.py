@@ -25,7 +25,10 @@ the Python-level layers are defence in depth and the source of good error messag
 2. **Restricted execution** (in the child): a small ``__builtins__`` (``print`` discards;
    ``getattr`` / ``hasattr`` take only exact ``str`` names and refuse the attributes above),
    an ``__import__`` handing out proxies of ``math`` and ``numpy`` without file IO, and a CPU
-   timer that interrupts the program with a precise time-out message.
+   timer that interrupts the program with a precise time-out message. A function program
+   (:meth:`Sandbox.run_function`, an ``IsolatedFunction``) may change attributes only of what
+   it made itself, so that a serving child's namespaces share nothing that holds state
+   (:mod:`.restricted`).
 3. **OS isolation** (:mod:`reference_gen.sandbox.isolation`): a warm worker (``python -I``, a
    minimal
    environment without the caller's secrets, not dumpable, in its own network / IPC / UTS /

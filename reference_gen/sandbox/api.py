@@ -233,7 +233,8 @@ class Sandbox:
             head = {"kind": "function", "function": function, "arrays": specs}
             head["scalars"] = scalar_values
             cap = policy.FUNCTION_REPLY_CAP
-            reply = self._submit(source, head, data, limits, timings, cap, ("exec", "call"), _fault)
+            keys = ("exec", "top_level", "call")
+            reply = self._submit(source, head, data, limits, timings, cap, keys, _fault)
             if isinstance(reply, ProgramError):
                 return None, reply
             header, _, def_lines = reply

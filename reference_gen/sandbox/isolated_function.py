@@ -14,13 +14,18 @@ pickled; every reply's length is capped before it is read.
 
 The function receives a read-only mapping of the arrays and returns an array, or a dict of
 named arrays (then the call returns a dict). It keeps no state between calls: each call runs in
-a namespace of its own, the program's top level executed afresh (:mod:`.serving`). A call that
-raises, returns something else or exceeds ``limits.cpu_s`` raises :class:`IsolatedFunctionError`
-and the child keeps serving; one that exceeds ``limits.wall_s`` kills the child (the next call
-needs a new :meth:`start`).
+a namespace of its own, the program's top level executed afresh, with numpy's global generator
+reseeded, and nothing the namespaces share takes attributes (:mod:`.serving`,
+:mod:`.restricted`); the same inputs give the same outputs, unless the program draws OS
+entropy (an unseeded ``np.random.default_rng()``). Since the top level runs before every call,
+:meth:`IsolatedFunction.start` refuses a program whose top level takes more than
+``max_top_level_s`` of CPU. A call that raises, returns something else or exceeds
+``limits.cpu_s`` raises :class:`IsolatedFunctionError` and the child keeps serving; one that
+exceeds ``limits.wall_s`` kills the child (the next call needs a new :meth:`start`).
 :meth:`IsolatedFunction.close` ends the child by closing its pipe, so that its worker reaps it
 and exits and this process reaps the worker: the child's CPU time then counts in this
-process's ``RUSAGE_CHILDREN``.
+process's ``RUSAGE_CHILDREN`` (unless the child is still busy after the worker's one-second
+grace: then both are killed, so that close never hangs, and that child's time is not counted).
 """
 
 from __future__ import annotations
@@ -43,6 +48,14 @@ _LIFETIME_CPU_S = 7 * 24 * 3600.0
 """RLIMIT_CPU backstop of a serving child (each call has its own CPU timer)."""
 
 
+MAX_TOP_LEVEL_S = 0.01
+"""Default CPU time a served program's top level may take (measured when it loads), seconds.
+It runs again before every call, so it is a cost per call: 10 ms is ~45 times the costliest
+hand-written reward program's top level at its load in the child (76-221 us: the first
+execution, the dearest), so imports, constants and tables of that kind pass with room to
+spare, while a top level at the bound already costs several control steps of the ``Eureka…``
+envs (1-3 ms each at N = 1-16 on the 2-core development machine)."""
+
 _DEFAULT_LIMITS = SandboxLimits(cpu_s=1.0, wall_s=5.0)
 _MAX_CALL_REPLY = 64 << 20
 """Largest reply of one call, bytes (declared longer: the child is killed, nothing read)."""
@@ -62,6 +75,8 @@ class IsolatedFunction:
     Args:
         limits: ``cpu_s`` and ``wall_s`` bound each call (and the program's loading),
             ``memory_bytes`` the child's address space, ``max_source_bytes`` the source.
+        max_top_level_s: CPU time the program's top level may take (it runs before every
+            call); :meth:`start` refuses a program whose top level took longer at its load.
         unsafe_no_isolation: run even where seccomp is unavailable (not recommended).
     """
 
@@ -69,9 +84,11 @@ class IsolatedFunction:
         self,
         limits: SandboxLimits = _DEFAULT_LIMITS,
         *,
+        max_top_level_s: float = MAX_TOP_LEVEL_S,
         unsafe_no_isolation: bool = False,
     ) -> None:
         self.limits = limits
+        self.max_top_level_s = float(max_top_level_s)
         self.unsafe_no_isolation = unsafe_no_isolation
         self._worker: _Worker | None = None
         self.function: str | None = None
@@ -88,7 +105,9 @@ class IsolatedFunction:
 
         Raises:
             IsolatedFunctionError: the program fails the static check, cannot be loaded,
-                does not define ``function``, or seccomp is unavailable (and not unsafe).
+                does not define ``function``, its top level takes more than
+                ``max_top_level_s`` (kind ``timeout``), or seccomp is unavailable (and not
+                unsafe).
         """
         self.close()
         packed = pack_function_inputs(function, {}, None)
@@ -103,7 +122,11 @@ class IsolatedFunction:
             worker.kill()
             why = "; ".join(worker.isolation["problems"]) or "seccomp unavailable"
             raise IsolatedFunctionError(ProgramError("sandbox", NO_ISOLATION.format(why=why)))
-        limits = {**limits_json(self.limits), "total_cpu_s": _LIFETIME_CPU_S}
+        limits = {
+            **limits_json(self.limits),
+            "total_cpu_s": _LIFETIME_CPU_S,
+            "top_level_cpu_s": self.max_top_level_s,
+        }
         job = {"kind": "serve", "source": source, "function": function, "limits": limits}
         self._worker = worker
         header, _ = self._exchange(framing.with_arrays(job))

@@ -1,14 +1,16 @@
 """One job in the sandbox's child (worker side): load the program, do the job, say what failed.
 
 Every job takes one path (:func:`run`): the program's top level is executed with the
-restricted builtins under the CPU timer (:func:`load`), then the job kind's body does its
-work on the program's globals -- a trajectory job samples the trajectory functions at the
+restricted builtins under the CPU timer (:func:`load`; its code compiled with its attribute
+assignments guarded, in a fresh namespace and context, numpy's global generator reseeded:
+:func:`.restricted.new_namespace`), then the job kind's body does its work on the program's
+globals, in the same context -- a trajectory job samples the trajectory functions at the
 requested phases (:func:`_sample_trajectory`), a function job calls ``function(ref)`` once
 (:func:`_call_function`) -- and whatever the program hid from us (a violation swallowed by a
 bare ``except:``) is checked last. Errors come back as ``{"kind", "message", "line",
 "function"}`` dicts saying where the program was (which function, which phase) when it
 failed. The serving child of :mod:`.serving` loads its program the same way (:func:`load`)
-and then answers calls.
+and then answers calls, each in a namespace of its own (:func:`execute_top_level`).
 
 Imports the standard library and its siblings only (numpy comes with the environment): the
 worker loads it by its path.
@@ -17,6 +19,7 @@ worker loads it by its path.
 from __future__ import annotations
 
 import builtins
+import contextvars
 import json
 import math
 import time
@@ -61,6 +64,17 @@ class Job:
         """The phase being sampled (trajectory jobs)."""
         self.call: str | None = None
         """Set while a function job's function is called: ``"check(ref)"``."""
+        self.code: types.CodeType | None = None
+        """The program's compiled top level (:func:`load`)."""
+        self.context = contextvars.Context()
+        """The context the current namespace's top level and calls run in."""
+        self.top_level_cpu_s = 0.0
+        """CPU time the last execution of the top level took, seconds."""
+        self.loaded = False
+        """Set once a serving child has loaded the program: its top level then runs again for
+        every call."""
+        self.sealed = job.get("kind") in ("function", "serve")
+        """A function program: it may change only what it made itself (:mod:`.restricted`)."""
 
     def program_line(self, exc: BaseException) -> tuple[int | None, str]:
         """The program line ``exc`` was raised at (its innermost program frame) and its text."""
@@ -123,7 +137,8 @@ class Job:
         elif fn is not None and self.phi is not None:
             head = f"{fn}(phi={_fmt_phi(self.phi)}) raised {message}"
         else:
-            head = f"the program raised {message} while loading ({where})"
+            when = "while its top level ran again for a call" if self.loaded else "while loading"
+            head = f"the program raised {message} {when} ({where})"
             return error("exception", head, line, fn)
         if line is not None:
             head += f" at line {line}" + (f": `{text}`" if text else "")
@@ -162,28 +177,37 @@ def hidden_violation() -> dict[str, Any] | None:
 # --------------------------------------------------------------------------- the one path
 
 
-def program_globals(env: restricted.Environment) -> dict[str, Any]:
-    """A fresh, empty namespace for the program's top level, with the restricted builtins."""
-    return {"__builtins__": env.builtins, "__name__": "trajectory_program"}
-
-
 def load(job: Job) -> dict[str, Any]:
-    """Arm the CPU timer and execute the program's top level with the restricted builtins;
-    returns its globals (the timer keeps running).
+    """Arm the CPU timer, compile the program and execute its top level with the restricted
+    builtins; returns its globals (the timer keeps running).
 
     Raises:
-        Failed: the program does not compile or raises while loading.
+        Failed: the program does not compile (what its top level raises propagates).
     """
+    restricted.sealed = job.sealed
     restricted.arm(job.limits["cpu_s"])
     t0 = time.perf_counter()
-    g = program_globals(job.env)
     try:
-        code = compile(job.source, policy.PROGRAM_FILENAME, "exec", dont_inherit=True)
-        exec(code, g)
+        job.code = restricted.compile_program(job.source, guard_attributes=job.sealed)
     except SyntaxError as exc:
         restricted.disarm()
         raise Failed(error("syntax", f"SyntaxError: {exc.msg}", exc.lineno)) from None
+    g = execute_top_level(job)
     job.timings["exec"] = (time.perf_counter() - t0) * 1e3
+    job.timings["top_level"] = job.top_level_cpu_s * 1e3
+    return g
+
+
+def execute_top_level(job: Job) -> dict[str, Any]:
+    """The program's compiled top level executed in a new namespace and context
+    (:func:`.restricted.new_namespace`, which becomes ``job.context``); its CPU time is
+    ``job.top_level_cpu_s``. The caller arms the CPU timer; what the program raises propagates.
+    """
+    g, job.context = restricted.new_namespace(job.env)
+    # the thread's clock: with the CPU timer armed, the process's clock advances in 4 ms ticks
+    cpu0 = time.thread_time()
+    job.context.run(exec, job.code, g)
+    job.top_level_cpu_s = time.thread_time() - cpu0
     return g
 
 
@@ -204,7 +228,7 @@ def run(
         body = _trajectory_body(raw)
     try:
         g = load(job)
-        header, blobs = body(job, g)
+        header, blobs = job.context.run(body, job, g)
         restricted.disarm()
     except Failed as failed:
         restricted.disarm()

@@ -85,9 +85,12 @@ NUMPY_REFUSED_NAMES: frozenset[str] = frozenset(
         "source",
         "lookfor",
         "get_include",
+        "get_bit_generator",
+        "set_bit_generator",
     }
 )
-"""Other numpy names that are not math and are refused."""
+"""Other numpy names that are not math and are refused (``np.random``'s global bit generator
+included: every namespace of a serving child shares it, and it is reseeded for each one)."""
 
 FORBIDDEN_NAMES: dict[str, str] = {
     "eval": "eval() is not available: write the computation directly",
@@ -111,8 +114,11 @@ FORBIDDEN_NAMES: dict[str, str] = {
 
 FORBIDDEN_ATTRIBUTE_PREFIXES: tuple[str, ...] = ("_", "f_", "tb_", "gi_", "cr_", "ag_", "co_")
 FORBIDDEN_ATTRIBUTES: frozenset[str] = frozenset(
-    {"mro", "ctypes", "cffi", "tofile", "dump", "dumps", "func_globals", "func_code"}
+    {"mro", "ctypes", "cffi", "tofile", "dump", "dumps"}
+    | {"func_globals", "func_code", "func_dict", "func_closure", "func_defaults"}
 )
+"""Cython functions (``np.random.seed``) expose their globals, attribute dict, closure and
+defaults under these ``func_`` names."""
 
 SAFE_BUILTIN_NAMES: tuple[str, ...] = (
     "abs",
@@ -313,6 +319,17 @@ def memory_limit_message(memory_bytes: float, detail: str = "", *, advice: bool 
     """The program ran out of memory."""
     text = f"the program exceeded the memory limit of {mib(memory_bytes)}{detail}"
     return f"{text}; {SMALLER}" if advice else text
+
+
+def top_level_cost_message(cpu_s: float, limit_s: float, call: str) -> str:
+    """A served program's top level costs more CPU than ``limit_s`` (it runs before every
+    call); ``call`` is how the message names the function: ``"f(ref)"``."""
+    return (
+        f"the program's top level takes {cpu_s * 1e3:.0f} ms of CPU and runs before every call "
+        f"(each call gets a fresh namespace), more than the {limit_s * 1e3:g} ms allowed; keep "
+        f"module-level code to imports, constants and small tables, and compute the rest inside "
+        f"{call}"
+    )
 
 
 def wall_limit_message(wall_s: float, detail: str = "", *, subject: str = "the program") -> str:

@@ -8,12 +8,27 @@ network entry points once the child is isolated. What the program reaches for an
 raises a :class:`Violation` and is recorded in :data:`violations`, so a bare ``except:`` in
 the program cannot hide it.
 
+A serving child runs many namespaces of one program against the same environment, so nothing
+in it the program can reach holds state from one namespace to the next: the restricted
+builtins are callables without attributes, numpy's mutable module-level tables and the
+polynomial classes' default arrays are read-only copies, ``np.empty`` / ``np.empty_like`` hand
+out zeroed memory (not what an earlier call left there), and :func:`new_namespace` reseeds
+numpy's global generator and starts a fresh context (numpy's error and print settings) before
+each namespace's top level runs. A function program (a function job, or one a serving child
+serves) is also :data:`sealed`: the module proxies refuse attribute changes, and
+:func:`compile_program` routes every attribute assignment or deletion of the program through
+:data:`ATTRIBUTE_GUARD`, which lets it change only objects the program made itself (instances
+of its classes, its classes and functions, new arrays), never numpy's functions, ufuncs or
+cached objects. A trajectory program runs once in a child of its own and is not sealed.
+
 Imports the standard library, numpy and its siblings only: the worker loads it by its path.
 """
 
 from __future__ import annotations
 
+import ast
 import builtins
+import contextvars
 import ctypes
 import io
 import math
@@ -69,9 +84,30 @@ def violation(kind: str, message: str) -> Violation:
 _PROXY_INFO: dict[int, tuple[str, types.ModuleType]] = {}
 """Proxy id -> (path relative to numpy, real module); kept out of the proxies' namespaces."""
 
+_ZEROED = {"empty": numpy.zeros, "empty_like": numpy.zeros_like}
+"""numpy names whose uninitialised memory could show what an earlier call left there."""
+
+sealed = False
+"""Whether this child's program may change only what it made itself (a function program:
+:mod:`.jobs` sets it before loading); see the module docstring."""
+
+shared_arrays: set[int] = set()
+"""Ids of the read-only arrays every namespace shares (numpy's polynomial defaults): their
+``shape`` / ``dtype`` cannot be reassigned either (:data:`ATTRIBUTE_GUARD`)."""
+
+
+def _shared_change_message(what: str, name: str) -> str:
+    return (
+        f"changing attribute {name!r} of {what} is not allowed: it is shared by every call, "
+        "and a program keeps no state between calls; keep values in your own variables, "
+        "classes or their instances"
+    )
+
 
 class ModuleProxy(types.ModuleType):
-    """A copy of a module's allowed attributes; refused names raise a clear violation."""
+    """A copy of a module's allowed attributes; refused names raise a clear violation, and a
+    :data:`sealed` program cannot set or delete its attributes (it is shared by every
+    namespace)."""
 
     def __getattr__(self, name: str) -> Any:
         rel_path, real = _PROXY_INFO.get(id(self), ("", None))
@@ -91,8 +127,20 @@ class ModuleProxy(types.ModuleType):
                 raise violation("forbidden_call", reason)
         raise AttributeError(f"module {self.__name__!r} has no attribute {name!r}")
 
+    def __setattr__(self, name: str, value: Any) -> None:
+        if sealed:
+            raise violation("forbidden_call", _shared_change_message(_describe(self), name))
+        super().__setattr__(name, value)
+
+    def __delattr__(self, name: str) -> None:
+        if sealed:
+            raise violation("forbidden_call", _shared_change_message(_describe(self), name))
+        super().__delattr__(name)
+
 
 def make_proxy(module: types.ModuleType, name: str, rel: str = "") -> ModuleProxy:
+    """A proxy of ``module``'s allowed attributes (numpy submodules proxied in turn), with its
+    mutable values frozen (:func:`_frozen`)."""
     proxy = ModuleProxy(name)
     _PROXY_INFO[id(proxy)] = (rel, module)
     is_numpy = name.startswith("numpy")
@@ -113,10 +161,199 @@ def make_proxy(module: types.ModuleType, name: str, rel: str = "") -> ModuleProx
                 if sub in policy.ALLOWED_NUMPY_SUBMODULES:
                     proxy.__dict__[attr] = make_proxy(value, f"numpy.{sub}", sub)
                 continue
+            if sub in _ZEROED:
+                value = _ZEROED[sub]
         elif isinstance(value, types.ModuleType):
             continue
-        proxy.__dict__[attr] = value
+        proxy.__dict__[attr] = _frozen(value)
     return proxy
+
+
+def _frozen(value: Any) -> Any:
+    """``value`` as every namespace may share it: a dict, list or set as its immutable copy, an
+    array as a read-only copy (one that cannot be made writable again), a class with its
+    array attributes so frozen; anything else as it is."""
+    if isinstance(value, dict):
+        return types.MappingProxyType(dict(value))
+    if isinstance(value, list):
+        return tuple(value)
+    if isinstance(value, set):
+        return frozenset(value)
+    if _numeric_array(value):
+        return _read_only(value)
+    if isinstance(value, type) and not value.__flags__ & _IMMUTABLE_TYPE:
+        for key, attr in list(vars(value).items()):
+            if _numeric_array(attr) and id(attr) not in shared_arrays:
+                setattr(value, key, _read_only(attr))
+    return value
+
+
+def _numeric_array(value: Any) -> bool:
+    return isinstance(value, numpy.ndarray) and not value.dtype.hasobject
+
+
+_IMMUTABLE_TYPE = 1 << 8
+"""``Py_TPFLAGS_IMMUTABLETYPE``: a builtin or extension type, whose attributes are fixed."""
+
+
+def _read_only(a: numpy.ndarray) -> numpy.ndarray:
+    """A copy of ``a`` over immutable bytes: ``setflags(write=True)`` cannot undo it."""
+    if id(a) in shared_arrays:
+        return a
+    out = numpy.frombuffer(a.tobytes(), dtype=a.dtype).reshape(a.shape)
+    shared_arrays.add(id(out))
+    return out
+
+
+class _Builtin:
+    """A restricted builtin: a callable with no attributes, so that no namespace can leave
+    anything on it for the next one."""
+
+    __slots__ = ()
+    label = "builtin"
+    """The builtin's name, for messages."""
+
+
+class _Print(_Builtin):
+    """``print`` inside the sandbox: output is discarded."""
+
+    __slots__ = ()
+    label = "print"
+
+    def __call__(self, *args: Any, **kwargs: Any) -> None:
+        return None
+
+
+class _GetAttr(_Builtin):
+    """``getattr`` that refuses private and frame attributes."""
+
+    __slots__ = ()
+    label = "getattr"
+
+    def __call__(self, obj: Any, name: str, *default: Any) -> Any:
+        reason = _dynamic_attribute_reason(name, "getattr")
+        if reason is not None:
+            raise violation("forbidden_call", f"getattr(): {reason}")
+        return getattr(obj, name, *default)
+
+
+class _HasAttr(_Builtin):
+    """``hasattr`` that refuses private and frame attributes."""
+
+    __slots__ = ()
+    label = "hasattr"
+
+    def __call__(self, obj: Any, name: str) -> bool:
+        reason = _dynamic_attribute_reason(name, "hasattr")
+        if reason is not None:
+            raise violation("forbidden_call", f"hasattr(): {reason}")
+        return hasattr(obj, name)
+
+
+program_classes: set[type] = set()
+"""The classes the current namespace's program has created (:class:`_BuildClass`); cleared by
+:func:`new_namespace`."""
+
+_REAL_BUILD_CLASS = builtins.__build_class__
+
+
+class _BuildClass(_Builtin):
+    """``__build_class__`` (what a ``class`` statement calls), recording the class as the
+    program's own: :data:`ATTRIBUTE_GUARD` lets the program change it and its instances."""
+
+    __slots__ = ()
+    label = "__build_class__"
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        cls = _REAL_BUILD_CLASS(*args, **kwargs)
+        program_classes.add(cls)
+        return cls
+
+
+class _AttributeGuard(_Builtin):
+    """``obj`` when the program may set or delete its attribute ``name``, else a violation.
+
+    The program may change what it made itself: instances of its own classes, those classes,
+    its functions and arrays that are not shared. Everything else it can reach (modules,
+    numpy's functions and ufuncs, cached objects such as ``np.finfo(float)``, the builtins) is
+    shared by every namespace of a serving child, so an attribute left there would carry state
+    from one call to the next.
+    """
+
+    __slots__ = ()
+    label = "attribute guard"
+
+    def __call__(self, obj: Any, name: str) -> Any:
+        cls = type(obj)
+        if cls in program_classes:
+            return obj
+        if cls is numpy.ndarray and id(obj) not in shared_arrays:
+            return obj
+        if isinstance(obj, type) and obj in program_classes:
+            return obj
+        if cls is types.FunctionType and obj.__code__.co_filename == policy.PROGRAM_FILENAME:
+            return obj
+        raise violation("forbidden_call", _shared_change_message(_describe(obj), name))
+
+
+def _describe(obj: Any) -> str:
+    """How a refused attribute change names its object: ``ufunc 'sin'``, ``module 'math'``."""
+    if isinstance(obj, types.ModuleType):
+        return f"module {obj.__name__!r}"
+    if isinstance(obj, _Builtin):
+        return f"the builtin {obj.label}"
+    if isinstance(obj, type):
+        return f"class {obj.__qualname__!r}"
+    label = type(obj).__name__
+    own = getattr(obj, "__name__", None) if callable(obj) else None
+    if not isinstance(own, str):
+        return f"a {label} object"
+    return f"{'ufunc' if isinstance(obj, numpy.ufunc) else 'function'} {own!r}"
+
+
+ATTRIBUTE_GUARD = "__sandbox_attribute_target__"
+"""The builtin every attribute assignment or deletion of the program goes through
+(:func:`compile_program`); a dunder name, so the program itself can never name it."""
+
+
+class _GuardAttributeTargets(ast.NodeTransformer):
+    """``obj.name = v``, ``obj.name += v`` and ``del obj.name`` (in any target position) become
+    ``ATTRIBUTE_GUARD(obj, "name").name ...``: ``obj`` is evaluated once, as before."""
+
+    def visit_Attribute(self, node: ast.Attribute) -> ast.AST:
+        self.generic_visit(node)
+        if isinstance(node.ctx, (ast.Store, ast.Del)):
+            guard = ast.Call(
+                func=ast.Name(ATTRIBUTE_GUARD, ast.Load()),
+                args=[node.value, ast.Constant(node.attr)],
+                keywords=[],
+            )
+            node.value = ast.copy_location(guard, node.value)
+        return node
+
+
+def compile_program(source: str, *, guard_attributes: bool) -> types.CodeType:
+    """The program's code; with ``guard_attributes``, its attribute assignments and deletions
+    go through :data:`ATTRIBUTE_GUARD`. Raises ``SyntaxError`` as ``compile`` does."""
+    if not guard_attributes:
+        return compile(source, policy.PROGRAM_FILENAME, "exec", dont_inherit=True)
+    tree = ast.parse(source, policy.PROGRAM_FILENAME)
+    tree = ast.fix_missing_locations(_GuardAttributeTargets().visit(tree))
+    return compile(tree, policy.PROGRAM_FILENAME, "exec", dont_inherit=True)
+
+
+RANDOM_SEED = 0
+"""What numpy's global generator is seeded with before each namespace's top level runs."""
+
+
+def new_namespace(env: Environment) -> tuple[dict[str, Any], contextvars.Context]:
+    """A fresh, empty namespace for the program's top level and the context it and its calls
+    run in; numpy's global generator reseeded (:data:`RANDOM_SEED`), so a program that draws
+    from it gives the same values in every namespace."""
+    program_classes.clear()
+    numpy.random.seed(RANDOM_SEED)
+    g = {"__builtins__": env.builtins, "__name__": "trajectory_program"}
+    return g, env.context.copy()
 
 
 class Environment:
@@ -132,15 +369,19 @@ class Environment:
         self.allow_unguarded = False
         self.math_proxy = make_proxy(math, "math")
         self.numpy_proxy = make_proxy(numpy, "numpy")
+        self.context = contextvars.copy_context()
+        """numpy's default error and print settings, which every namespace starts from."""
         self.builtins: dict[str, Any] = {
             n: getattr(builtins, n) for n in policy.SAFE_BUILTIN_NAMES if hasattr(builtins, n)
         }
         self.builtins.update(
             __import__=self._import,
-            print=_noop_print,
-            getattr=_safe_getattr,
-            hasattr=_safe_hasattr,
+            __build_class__=_BuildClass(),
+            print=_Print(),
+            getattr=_GetAttr(),
+            hasattr=_HasAttr(),
         )
+        self.builtins[ATTRIBUTE_GUARD] = _AttributeGuard()
 
     def _import(
         self,
@@ -208,10 +449,6 @@ def _called_by_import_statement() -> bool:
         return True
 
 
-def _noop_print(*args: Any, **kwargs: Any) -> None:
-    """``print`` inside the sandbox: output is discarded."""
-
-
 _DYNAMIC_REFUSED = frozenset({"format", "format_map"})
 """Attributes refused through getattr/hasattr only (the static check vets their direct use)."""
 
@@ -225,20 +462,6 @@ def _dynamic_attribute_reason(name: Any, fn: str) -> str | None:
     if name in _DYNAMIC_REFUSED:
         return f"access to attribute {name!r} through {fn}() is not allowed"
     return policy.forbidden_attribute(name)
-
-
-def _safe_getattr(obj: Any, name: str, *default: Any) -> Any:
-    reason = _dynamic_attribute_reason(name, "getattr")
-    if reason is not None:
-        raise violation("forbidden_call", f"getattr(): {reason}")
-    return getattr(obj, name, *default)
-
-
-def _safe_hasattr(obj: Any, name: str) -> bool:
-    reason = _dynamic_attribute_reason(name, "hasattr")
-    if reason is not None:
-        raise violation("forbidden_call", f"hasattr(): {reason}")
-    return hasattr(obj, name)
 
 
 def arm(cpu_s: float) -> None:

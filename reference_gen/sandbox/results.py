@@ -100,7 +100,8 @@ class FunctionResult:
 
     ``value`` is plain JSON data (``None``, bools, ints, finite floats, strings, lists and
     dicts with string keys). ``timings_ms`` holds ``startup``, ``exec`` (loading the program),
-    ``call`` (calling the function), ``child`` and ``total``, as in :class:`SandboxResult`.
+    ``top_level`` (the CPU time of its top level), ``call`` (calling the function), ``child``
+    and ``total``, as in :class:`SandboxResult`.
     """
 
     value: Any

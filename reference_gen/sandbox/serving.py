@@ -2,17 +2,28 @@
 (worker side): one program loaded and checked once, its function called on every request.
 
 No state survives from one call to the next: every call gets a namespace of its own, the
-program's top level executed afresh (its compiled code kept from the load), so a module-level
-list a call appends to, a counter in a dict or a mutable default argument start over each time,
-and the same inputs always give the same outputs. The next call's namespace is made right after
-a reply is sent, under the same CPU timer and restricted builtins as a call, while the caller
-works with the reply; an error it raises is that call's error.
+program's top level executed afresh (its compiled code kept from the load) in a new context,
+numpy's global generator reseeded (:func:`.restricted.new_namespace`), so a module-level list a
+call appends to, a counter in a dict, a mutable default argument, ``np.seterr`` or a draw from
+``np.random`` start over each time. What every namespace shares (the module proxies, the
+builtins, numpy's functions) refuses attributes (:mod:`.restricted`), so the same inputs give
+the same outputs (an unseeded ``np.random.default_rng()`` draws fresh OS entropy and is the
+exception). The next call's namespace is made right after a reply is sent, under the same CPU
+timer and restricted builtins as a call, while the caller works with the reply; an error it
+raises is reported as the top level's, with the next call. The namespace a call used is
+emptied before the next is made, so the child holds one at a time; what a namespace left in
+reference cycles is collected when memory runs out, and that top level or call tried again.
+
+Because the top level runs before every call, a program whose top level took more than the
+job's ``top_level_cpu_s`` at the load is refused there, with one line saying so.
 
 Imports the standard library and its siblings only: the worker loads it by its path.
 """
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import os
 import time
 from typing import Any
@@ -22,6 +33,9 @@ from . import framing, isolation, jobs, policy, restricted
 _MAX_CALL_BYTES = 1 << 28
 """Largest request a serving child accepts, bytes."""
 
+Namespace = dict[str, Any] | jobs.Failed
+"""A namespace's globals, or how making it failed."""
+
 
 def serve(raw: dict[str, Any], env: restricted.Environment, out_fd: int) -> None:
     """Body of a serving child: load the program, say whether it loaded, then answer calls
@@ -30,40 +44,14 @@ def serve(raw: dict[str, Any], env: restricted.Environment, out_fd: int) -> None
     ``out_fd`` until its input closes; never returns."""
     np = env.np
     job = jobs.Job(raw, env)
-    name = str(raw["function"])
 
     def reply(header: dict[str, Any], data: bytes = b"") -> None:
         framing.write_all(out_fd, framing.frame(framing.with_arrays(header, data)))
 
-    fn = None
-    try:
-        g = jobs.load(job)
-        restricted.disarm()
-        fn = g.get(name)
-        err = (
-            None
-            if callable(fn)
-            else jobs.error(
-                "missing_function",
-                f"the program does not define {name}(ref) as a function",
-                None,
-                name,
-            )
-        )
-    except jobs.Failed as failed:
-        err = failed.error
-    except BaseException as exc:
-        restricted.disarm()
-        err = job.exception_error(exc)
-    if err is None:
-        err = jobs.hidden_violation()
+    namespace, err = _load(job, str(raw["function"]))
     reply({"ok": err is None, "error": err, "timings": job.timings})
     if err is not None:
         os._exit(0)
-    job.function = name
-    job.call = f"{name}(ref)"
-    code = compile(job.source, policy.PROGRAM_FILENAME, "exec", dont_inherit=True)
-    namespace: dict[str, Any] | BaseException = g  # the loaded one serves the first call
     restricted.violations.clear()
     while True:
         head = framing.read_exact(isolation.READ_FD, 8)
@@ -74,38 +62,101 @@ def serve(raw: dict[str, Any], env: restricted.Environment, out_fd: int) -> None
             os._exit(0)
         call, data = framing.split(payload)
         ref = jobs.decode_arrays(call, data, np)
-        reply(*_answer(job, namespace, ref))
-        del namespace, ref
-        namespace = _fresh_namespace(job, code)
+        header, blob = _answer(job, namespace, ref)
+        if _out_of_memory(header):  # maybe garbage of earlier namespaces: collect, try again
+            _drop(namespace)
+            gc.collect()
+            namespace = _fresh_namespace(job)
+            header, blob = _answer(job, namespace, ref)
+        reply(header, blob)
+        del ref, call, data, payload, header, blob
+        _drop(namespace)
+        namespace = _fresh_namespace(job)
 
 
-def _fresh_namespace(job: jobs.Job, code: Any) -> dict[str, Any] | BaseException:
-    """The program's top level executed in a new namespace (armed as a call is), or what it
-    raised; restricted violations recorded from here on count against the next call."""
-    restricted.violations.clear()
-    g = jobs.program_globals(job.env)
-    restricted.arm(job.limits["cpu_s"])
+def _load(job: jobs.Job, name: str) -> tuple[Namespace, dict[str, Any] | None]:
+    """The loaded namespace (it serves the first call) and the load's error, if any: the
+    program failed to load, does not define ``name``, hid a violation, or its top level costs
+    more than ``job.limits["top_level_cpu_s"]``."""
+    g: dict[str, Any] = {}
     try:
-        exec(code, g)
+        g = jobs.load(job)
         restricted.disarm()
+    except jobs.Failed as failed:
+        return g, failed.error
     except BaseException as exc:
         restricted.disarm()
-        return exc
-    return g
+        return g, job.exception_error(exc)
+    job.function = name
+    job.call = f"{name}(ref)"
+    if not callable(g.get(name)):
+        message = f"the program does not define {name}(ref) as a function"
+        return g, jobs.error("missing_function", message, None, name)
+    hidden = jobs.hidden_violation()
+    if hidden is not None:
+        return g, hidden
+    limit_s = job.limits.get("top_level_cpu_s")
+    if limit_s is not None and job.top_level_cpu_s > float(limit_s):
+        message = policy.top_level_cost_message(job.top_level_cpu_s, float(limit_s), f"{name}(ref)")
+        return g, jobs.error("timeout", message)
+    job.loaded = True
+    return g, None
 
 
-def _answer(
-    job: jobs.Job, namespace: dict[str, Any] | BaseException, ref: Any
-) -> tuple[dict[str, Any], bytes]:
-    """The reply to one call: ``job.function(ref)`` in ``namespace``, its value as float64
-    arrays, or the error (the namespace's own, when making it failed)."""
+def _out_of_memory(header: dict[str, Any]) -> bool:
+    return not header["ok"] and header["error"]["kind"] == "memory"
+
+
+def _fresh_namespace(job: jobs.Job) -> Namespace:
+    """The program's top level executed in a new namespace (armed as a call is), or what it
+    raised, named as the top level's error; out of memory, it collects the garbage (cycles
+    left by earlier namespaces) and tries once more. Restricted violations recorded from here
+    on count against the next call."""
+    namespace = _execute_top_level(job)
+    if isinstance(namespace, jobs.Failed) and namespace.error["kind"] == "memory":
+        gc.collect()
+        namespace = _execute_top_level(job)
+    return namespace
+
+
+def _execute_top_level(job: jobs.Job) -> Namespace:
+    restricted.violations.clear()
+    function, call = job.function, job.call
+    job.function = job.call = None  # an error now is the top level's, not the function's
+    restricted.arm(job.limits["cpu_s"])
+    try:
+        return jobs.execute_top_level(job)
+    except BaseException as exc:
+        restricted.disarm()
+        return jobs.Failed(job.exception_error(exc))
+    finally:
+        restricted.disarm()
+        job.function, job.call = function, call
+
+
+def _drop(namespace: Namespace) -> None:
+    """Empty a namespace that has served its call: its functions' ``__globals__`` and its
+    classes' attributes hold it and its tables in reference cycles, which would otherwise
+    keep them in memory until the garbage collector's next full pass."""
+    for cls in restricted.program_classes:
+        for key in [k for k in vars(cls) if not k.startswith("__")]:
+            with contextlib.suppress(AttributeError, TypeError):
+                delattr(cls, key)
+    restricted.program_classes.clear()
+    if isinstance(namespace, dict):
+        namespace.clear()
+
+
+def _answer(job: jobs.Job, namespace: Namespace, ref: Any) -> tuple[dict[str, Any], bytes]:
+    """The reply to one call: ``job.function(ref)`` in ``namespace`` and its context, its value
+    as float64 arrays, or the error (the namespace's own, when making it failed)."""
     name = str(job.function)
-    if isinstance(namespace, BaseException):
-        return {"ok": False, "error": job.exception_error(namespace)}, b""
+    if isinstance(namespace, jobs.Failed):
+        return {"ok": False, "error": namespace.error}, b""
     t0 = time.perf_counter()
     restricted.arm(job.limits["cpu_s"])
     try:
-        value = namespace[name](ref)
+        value = job.context.run(namespace[name], ref)
         parts = _float_arrays(value if isinstance(value, dict) else {"": value}, job.env.np)
         restricted.disarm()
         hidden = jobs.hidden_violation()

@@ -9,6 +9,7 @@ import pytest
 
 import mimic_envs  # noqa: F401  (registers the ids)
 from mimic_envs.robots import load
+from reference_gen.eureka.env_core import EUREKA_DEFAULTS
 from reference_gen.eureka.fitness import evaluate_fitness
 from reference_gen.eureka.mimic_rollout import ROLLOUT_DEFAULTS, mimic_policy_rollout
 from reference_gen.eureka.policy_rollout import eureka_policy_rollout, policy_rollout
@@ -23,6 +24,22 @@ class Zero:
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         return np.zeros((obs.shape[0], 12))
+
+
+@pytest.mark.skipif(isolation.machine() is None, reason="the Eureka envs need seccomp")
+def test_the_scoring_rollout_takes_the_eureka_envs_own_settings():
+    assert ROLLOUT_DEFAULTS == {**EUREKA_DEFAULTS, "num_threads": 1}
+    kwargs = {"num_envs": 1, "vectorization_mode": "vector_entry_point"}
+    mimic = gym.make_vec("MimicGo2-Trot-v0", **kwargs, **ROLLOUT_DEFAULTS)
+    eureka = gym.make_vec("EurekaGo2-Trot-v0", **kwargs)
+    try:
+        for key in EUREKA_DEFAULTS:
+            group, _, name = key.partition("__")
+            configs = (env.unwrapped.config for env in (mimic, eureka))
+            assert len({getattr(getattr(c, group), name) for c in configs}) == 1, key
+    finally:
+        mimic.close()
+        eureka.close()
 
 
 def test_a_mimic_rollout_has_no_termination_on_tracking_error():

@@ -204,11 +204,26 @@ def test_allowed_imports_and_numpy_math(sandbox):
         "np.interp(0.3, [0, 1], [0, 2])",
         "np.random.default_rng().normal(size=3)",
         "np.polynomial.Polynomial([1, 2])(3)",
+        "np.polynomial.Polynomial.fit([0, 1, 2], [0, 1, 4], 2).convert().coef",
+        "np.polynomial.Chebyshev([1, 2]).domain + np.polynomial.polynomial.polyx",
         "np.einsum('ij,jk->ik', np.eye(3), np.eye(3), optimize=True)",
+        "np.typecodes['Float'] + str(np.sctypeDict['float64'])",
     ],
 )
 def test_numpy_functions_work_in_the_child(sandbox, expr):
     result = sandbox.run(STAND + f"\nX = {expr}\n", PHASES)
+    assert result.ok, result.error
+
+
+def test_a_trajectory_program_leaves_nothing_for_the_next_job(sandbox):
+    """A trajectory program runs once, in a child of its own: what it changes on the numpy
+    proxy or numpy's global generator is gone for the next job (whose generator starts from
+    the same seed)."""
+    tagged = sandbox.run(STAND + "\nnp.tag_5c1e = np.random.rand()\nnp.random.seed(7)\n", PHASES)
+    assert tagged.ok, tagged.error
+    src = STAND + "\nassert not hasattr(np, 'tag_5c1e')\nX = np.random.rand()\n"
+    src += "assert X == np.random.RandomState(0).rand(), X\n"
+    result = sandbox.run(src, PHASES)
     assert result.ok, result.error
 
 
@@ -336,6 +351,11 @@ def test_forbidden_numpy_submodule_import(sandbox):
         ("np.ctypeslib", "numpy.ctypeslib"),
         ("np.zeros(3).ctypes", "ctypes"),
         ("np._core", "_core"),
+        ("np.random.seed.func_dict", "func_dict"),
+        ("np.random.seed.func_closure", "func_closure"),
+        ("np.random.seed.func_defaults", "func_defaults"),
+        ("np.random.get_bit_generator()", "numpy.random.get_bit_generator"),
+        ("np.random.set_bit_generator", "numpy.random.set_bit_generator"),
     ],
 )
 def test_forbidden_call_static(sandbox, snippet, phrase):
