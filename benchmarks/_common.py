@@ -78,6 +78,33 @@ def parse_args(args_class: type, doc: str | None) -> Any:
     return args
 
 
+class UsageError(Exception):
+    """A flag or setting the run cannot start with: printed as one ``error:`` line, exit 2."""
+
+
+def hand_written_skill(pair: str, flag: str) -> tuple[str, str]:
+    """``(robot, Skill)`` of a ``robot/Skill`` flag value that has a reference and a
+    hand-written Eureka reward; :class:`UsageError` naming ``flag`` otherwise."""
+    from mimic_envs import references
+    from mimic_envs.robots import normalize_name
+    from reference_gen.eureka.human_rewards import human_reward_skills
+
+    robot, sep, skill = pair.partition("/")
+    if not sep or not robot or not skill:
+        raise UsageError(f"{flag} takes robot/Skill, e.g. go2w/Trot; got {pair!r}")
+    try:
+        robot = normalize_name(robot)
+        references.load(robot, skill)
+    except (ValueError, LookupError) as exc:
+        raise UsageError(str(exc).strip("'\"")) from None
+    if skill not in human_reward_skills(robot):
+        raise UsageError(
+            f"no hand-written reward for {robot}/{skill}; hand-written rewards exist for "
+            + ", ".join(f"{robot}/{s}" for s in human_reward_skills(robot))
+        )
+    return robot, skill
+
+
 def git_sha() -> str:
     """The repository's HEAD commit, or 'unknown'."""
     try:

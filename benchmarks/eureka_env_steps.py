@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from _common import parse_args, save_results
+from _common import UsageError, hand_written_skill, parse_args, save_results
 
 
 @dataclass
@@ -50,10 +50,6 @@ def _time(env: Any, actions: np.ndarray) -> float:
     return actions.shape[0] * actions.shape[1] / (time.perf_counter() - t0)
 
 
-class UsageError(Exception):
-    """A flag the run cannot start with: printed as one ``error:`` line, exit status 2."""
-
-
 def check_args(args: Args) -> tuple[str, str, list[int]]:
     """``(robot, skill, [N ...])`` from the flags.
 
@@ -61,23 +57,7 @@ def check_args(args: Args) -> tuple[str, str, list[int]]:
         UsageError: a malformed ``--skill`` or ``--num-envs``, a count below 1, or a skill
             without a reference or hand-written reward.
     """
-    from mimic_envs import references
-    from mimic_envs.robots import normalize_name
-    from reference_gen.eureka.human_rewards import human_reward_skills
-
-    robot, sep, skill = args.skill.partition("/")
-    if not sep or not robot or not skill:
-        raise UsageError(f"--skill must be robot/Skill, e.g. go2w/Trot; got {args.skill!r}")
-    try:
-        robot = normalize_name(robot)
-        references.load(robot, skill)
-    except (ValueError, LookupError) as exc:
-        raise UsageError(str(exc).strip("'\"")) from None
-    if skill not in human_reward_skills(robot):
-        raise UsageError(
-            f"no hand-written reward for {robot}/{skill}; hand-written rewards exist for "
-            + ", ".join(f"{robot}/{s}" for s in human_reward_skills(robot))
-        )
+    robot, skill = hand_written_skill(args.skill, "--skill")
     try:
         sizes = [int(x) for x in args.num_envs.split(",") if x.strip()]
     except ValueError:

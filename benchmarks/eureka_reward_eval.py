@@ -24,7 +24,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from _common import parse_args, save_results
+from _common import UsageError, hand_written_skill, parse_args, save_results
 
 
 @dataclass
@@ -35,10 +35,6 @@ class Args:
     """Comma-separated robot/Skill pairs."""
 
 
-class UsageError(Exception):
-    """A flag the run cannot start with: printed as one ``error:`` line, exit status 2."""
-
-
 def check_args(args: Args) -> list[tuple[str, str]]:
     """The ``(robot, skill)`` pairs of ``--skills``.
 
@@ -46,27 +42,12 @@ def check_args(args: Args) -> list[tuple[str, str]]:
         UsageError: ``--repeats`` below 1, or a pair that is not robot/Skill of a skill with a
             reference and a hand-written reward.
     """
-    from mimic_envs import references
-    from mimic_envs.robots import normalize_name
-    from reference_gen.eureka.human_rewards import human_reward_skills
 
     if args.repeats < 1:
         raise UsageError(f"--repeats must be >= 1, got {args.repeats}")
     pairs = []
     for pair in (p.strip() for p in args.skills.split(",")):
-        robot, sep, skill = pair.partition("/")
-        if not sep or not robot or not skill:
-            raise UsageError(f"--skills takes robot/Skill pairs, e.g. go2/Trot; got {pair!r}")
-        try:
-            robot = normalize_name(robot)
-            references.load(robot, skill)
-        except (ValueError, LookupError) as exc:
-            raise UsageError(str(exc).strip("'\"")) from None
-        if skill not in human_reward_skills(robot):
-            raise UsageError(
-                f"no hand-written reward for {robot}/{skill}; hand-written rewards exist for "
-                + ", ".join(f"{robot}/{s}" for s in human_reward_skills(robot))
-            )
+        robot, skill = hand_written_skill(pair, "--skills")
         pairs.append((robot, skill))
     return pairs
 

@@ -50,7 +50,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from _common import parse_args, results_path, save_results
+from _common import UsageError, parse_args, results_path, save_results
 
 BACKENDS = ("offline", "anthropic")
 """Eureka's reward writers."""
@@ -64,10 +64,6 @@ CPU_NOTE = (
     "exited and were reaped (getrusage RUSAGE_SELF + RUSAGE_CHILDREN: training processes, "
     "reward-program children, the validation sandbox); the machine may be shared."
 )
-
-
-class UsageError(Exception):
-    """A setting the run cannot start with: printed as one ``error:`` line, exit status 2."""
 
 
 @dataclass

@@ -29,7 +29,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from _common import parse_args, save_results
+from _common import UsageError, parse_args, save_results
 
 DIRECT_CONFIG = "C4"
 """Unit-test configuration of the direct baseline (the paper's default; only the harness is
@@ -40,10 +40,6 @@ OFFLINE_NOTE = (
     "prompt (no model, no tokens); this checks the plumbing, not a model"
 )
 """Printed beside the table (and stored in the JSON) for ``--backend offline``."""
-
-
-class UsageError(Exception):
-    """A setting the run cannot start with: printed as one ``error:`` line, exit status 2."""
 
 
 @dataclass

@@ -116,7 +116,7 @@ def test_eureka_vs_mimic_table_reports_fresh_and_selection_f_and_rollout_lengths
     [
         (["--repeats", "0"], "--repeats must be >= 1, got 0"),
         (["--skills", "go2/Trott"], "no reference 'Trott' for robot 'go2'"),
-        (["--skills", "go2-Trot"], "--skills takes robot/Skill pairs"),
+        (["--skills", "go2-Trot"], "--skills takes robot/Skill, e.g."),
     ],
 )
 def test_eureka_reward_eval_refuses_bad_flags_in_one_line(tmp_path, args, message):
@@ -126,7 +126,7 @@ def test_eureka_reward_eval_refuses_bad_flags_in_one_line(tmp_path, args, messag
 @pytest.mark.parametrize(
     "args, message",
     [
-        (["--skill", "Trot"], "--skill must be robot/Skill"),
+        (["--skill", "Trot"], "--skill takes robot/Skill, e.g."),
         (["--num-envs", "1,0"], "--num-envs must be >= 1, got 0"),
         (["--repeats", "0"], "--repeats must be >= 1, got 0"),
     ],
