@@ -16,9 +16,9 @@ every operation, so several browser clients can edit one session.
 from __future__ import annotations
 
 import threading
-import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -27,6 +27,7 @@ from mimic_envs.references import InvalidReferenceError, Reference
 from mimic_envs.references import save as save_reference
 from mimic_envs.robots import LEGS, RobotSpec
 from mimic_envs.robots import load as load_robot
+from reference_gen.keyframes.edit_history import EditHistory
 from reference_gen.keyframes.keyframe import MIRROR_PLANES, Keyframe, finite_array
 from reference_gen.keyframes.program import to_program
 from reference_gen.keyframes.session_file import (
@@ -55,13 +56,8 @@ from reference_gen.validation.unit_tests import DEFAULT_CONFIG, run_unit_tests
 
 GENERATOR = "keyframe"
 """``meta["generator"]`` of references saved from a session."""
-IDLE_CAP_S = 120.0
-"""Editing time counts the gaps between edits, each capped at this (a break is not work)."""
 MIN_GAP = 1e-6
 """Two keyframes closer than this in phase are one keyframe."""
-UNDO_DEPTH = 200
-GROUP_S = 1.0
-"""Edits of one ``group`` closer together than this are one undo step (a drag)."""
 
 
 class KeyframeSession:
@@ -114,12 +110,8 @@ class KeyframeSession:
         self.frames = frames
         self.skill = skill
         self.open_note: str | None = "; ".join(notes) or None
-        self._undo: list[tuple[list[Keyframe], Timing]] = []
-        self._redo: list[tuple[list[Keyframe], Timing]] = []
-        self._editing_s = float(editing_time_s)
-        self._last_edit = time.monotonic()
+        self._history = EditHistory(editing_time_s)
         self._listeners: list = []
-        self._group: object = None
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -193,9 +185,10 @@ class KeyframeSession:
 
     @property
     def editing_time_s(self) -> float:
-        """Seconds spent editing so far (gaps between edits capped at ``IDLE_CAP_S``)."""
+        """Seconds spent editing so far (gaps between edits capped at
+        :data:`~.edit_history.IDLE_CAP_S`)."""
         with self._lock:
-            return self._editing_s + min(time.monotonic() - self._last_edit, IDLE_CAP_S)
+            return self._history.editing_time_s
 
     def index_at(self, phase: float, tol: float = MIN_GAP) -> int | None:
         """Index of the keyframe at ``phase``, or None."""
@@ -230,7 +223,8 @@ class KeyframeSession:
         opened: bool = False,
     ) -> None:
         """Apply an edit. Consecutive edits of the same ``group`` (not None: one drag of a
-        slider or gizmo) within ``GROUP_S`` seconds are one step of the undo history.
+        slider or gizmo) within :data:`~.edit_history.GROUP_S` seconds are one step of the undo
+        history.
 
         An edit may not make a gap between keyframes that the interpolation does not turn the
         way the angles say (gaps it leaves as they were pass); ``opened``: the keyframes come
@@ -241,18 +235,10 @@ class KeyframeSession:
             self._check_phases(keyframes, timing or self._timing)
             if not opened:
                 check_edit((self._keyframes, self._timing), keyframes, timing or self._timing)
-            now = time.monotonic()
-            merge = group is not None and group == self._group and now - self._last_edit < GROUP_S
-            if not merge:
-                self._undo.append((list(self._keyframes), self._timing))
-                del self._undo[:-UNDO_DEPTH]
-            self._group = group
-            self._redo.clear()
+            self._history.record((list(self._keyframes), self._timing), group)
             self._keyframes = keyframes
             if timing is not None:
                 self._timing = timing
-            self._editing_s += min(now - self._last_edit, IDLE_CAP_S)
-            self._last_edit = now
         for fn in list(self._listeners):
             fn()
 
@@ -353,8 +339,9 @@ class KeyframeSession:
         """Set keyframe ``index``'s base position (world, m) and / or roll, pitch, yaw (rad).
         The feet stay where they are in the base frame.
 
-        ``group``: edits with the same (not None) group less than ``GROUP_S`` apart are one
-        undo step (the editor passes one per drag); by default every call is its own step.
+        ``group``: edits with the same (not None) group less than
+        :data:`~.edit_history.GROUP_S` apart are one undo step (the editor passes one per
+        drag); by default every call is its own step.
 
         Raises:
             ValueError: not 3 finite numbers, or angles that make the base turn, to or from a
@@ -470,19 +457,18 @@ class KeyframeSession:
 
     def undo(self) -> bool:
         """Undo the last edit; False when there is nothing to undo."""
-        return self._step(self._undo, self._redo)
+        return self._step(self._history.undo)
 
     def redo(self) -> bool:
         """Redo the last undone edit; False when there is nothing to redo."""
-        return self._step(self._redo, self._undo)
+        return self._step(self._history.redo)
 
-    def _step(self, source: list, target: list) -> bool:
+    def _step(self, move: Callable[[Any], Any]) -> bool:
         with self._lock:
-            if not source:
+            state = move((list(self._keyframes), self._timing))
+            if state is None:
                 return False
-            target.append((list(self._keyframes), self._timing))
-            self._keyframes, self._timing = source.pop()
-            self._group = None  # the next edit is a step of its own, never merged into this
+            self._keyframes, self._timing = state
         for fn in list(self._listeners):
             fn()
         return True
