@@ -468,12 +468,18 @@ class MimicCore:
         if not self._noise_on:
             return
         ids = range(self.num_envs) if isinstance(rows, slice) else rows.tolist()
+        # one draw per noisy entry: a noise-free channel, added or removed, leaves every
+        # robot's random stream (and so its pushes and later noise) as it was
+        at = np.flatnonzero(self._noise)
+        widths = self._noise[at]
         if not self._dev.on_host:  # drawn on the host (each robot's generator), moved at once
-            draws = [dr.sample_observation_noise(self.rngs[i], self._noise) for i in ids]
-            pool += self._dev.put(np.stack(draws))
+            draws = np.zeros((len(ids), len(self._noise)))
+            for k, i in enumerate(ids):
+                draws[k, at] = dr.sample_observation_noise(self.rngs[i], widths)
+            pool += self._dev.put(draws)
             return
         for k, i in enumerate(ids):
-            pool[k] += dr.sample_observation_noise(self.rngs[i], self._noise)
+            pool[k, at] += dr.sample_observation_noise(self.rngs[i], widths)
 
     def _finish(
         self, a: np.ndarray, nan: np.ndarray, failed: np.ndarray

@@ -172,7 +172,8 @@ def sample_push_delay(rng: np.random.Generator, interval_s: Range, control_dt: f
 
 
 def sample_observation_noise(rng: np.random.Generator, half_widths: np.ndarray) -> np.ndarray:
-    """Uniform noise U(-s, s) per entry (s = 0 where a channel is noise-free)."""
+    """Uniform noise U(-s, s) per entry of ``half_widths`` (the env passes only its noisy
+    entries, so that noise-free channels draw nothing from the robot's generator)."""
     return half_widths * rng.uniform(-1.0, 1.0, size=half_widths.shape)
 
 
