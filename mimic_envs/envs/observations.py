@@ -183,6 +183,11 @@ STUDENT: tuple[str, ...] = (
 the robot (IMU, joint encoders, the previous action) and the reference: none depends on the
 base's world position or heading (the teacher's ``goal/ee_error`` does, so the student gets
 ``goal/ee_error_body``, both end-effector sets in their own base frame)."""
+OBSERVATION_VERSION = 2
+"""Raised when a student channel changes meaning at the same size; ``policy.json`` records it,
+and loading a Mimic student of an older version is refused. Version 1 (not recorded): the
+student's end-effector error was the world-frame ``goal/ee_error``, since replaced by
+``goal/ee_error_body``."""
 HISTORY = "history"
 HISTORY_DOC = ("-", "student proprio of the previous H control steps, oldest first (H x P)")
 POOL: tuple[str, ...] = tuple(dict.fromkeys((*TEACHER, *STUDENT, *PRIVILEGED)))

@@ -22,6 +22,7 @@ from mimic_envs.trainers.base import (
     Trainer,
     TrainResult,
     apply_overrides,
+    check_observation_version,
     policy_folder,
     prepare_run_folder,
     read_config_file,
@@ -99,4 +100,6 @@ def get_trainer(name: str) -> Trainer:
 def load_policy(policy_dir: str | Path) -> Policy:
     """Load a trained policy from its folder (or the run folder above it), whatever trainer."""
     folder = policy_folder(policy_dir)
-    return get_trainer(read_policy_info(folder)["trainer"]).load_policy(folder)
+    info = read_policy_info(folder)
+    check_observation_version(info, folder)
+    return get_trainer(info["trainer"]).load_policy(folder)

@@ -284,11 +284,35 @@ def write_run_config(
 def write_policy_info(
     policy_dir: Path, trainer: str, env_id: str, obs_mode: str, **extra: Any
 ) -> None:
-    """Write ``policy.json``, which tells :func:`load_policy` which trainer reads the folder."""
+    """Write ``policy.json``, which tells :func:`load_policy` which trainer reads the folder
+    (and which observation version the policy was trained on)."""
+    from mimic_envs.envs.observations import OBSERVATION_VERSION
+
     write_json_atomic(
         policy_dir / POLICY_FILE,
-        {"trainer": trainer, "env_id": env_id, "obs_mode": obs_mode, **extra},
-    )
+        {"trainer": trainer, "env_id": env_id, "obs_mode": obs_mode,
+         "observation_version": OBSERVATION_VERSION, **extra},
+    )  # fmt: skip
+
+
+def check_observation_version(info: dict[str, Any], where: Path) -> None:
+    """Refuse a Mimic student trained on an older student observation (same size, another
+    meaning: see :data:`~mimic_envs.envs.observations.OBSERVATION_VERSION`)."""
+    from mimic_envs.envs.observations import OBSERVATION_VERSION
+
+    env = str(info.get("env_id") or "").split(":")[-1]
+    version = info.get("observation_version", 1)
+    if (
+        info.get("obs_mode") == "student"
+        and env.startswith("Mimic")
+        and (not isinstance(version, int) or version < OBSERVATION_VERSION)
+    ):
+        raise ValueError(
+            f"{where} is a student trained on observation version {version} (its goal/ee_error "
+            "input was the world-frame end-effector error, which the robot cannot measure); "
+            f"this version is {OBSERVATION_VERSION}: distil it again (mimic distill {env} "
+            "--teacher TEACHER_RUN)"
+        )
 
 
 def policy_folder(path: str | Path) -> Path:
@@ -301,6 +325,12 @@ def policy_folder(path: str | Path) -> Path:
     p = Path(path)
     if (p / POLICY_FILE).is_file():
         return p
+    if p.is_file() and p.parent.name == "checkpoints" and p.suffix in (".zip", ".pt"):
+        raise FileNotFoundError(
+            f"{path} is a checkpoint of the old format (weights only, written before "
+            "checkpoints were policy folders) and cannot be loaded; evaluate the run's policy/ "
+            "or retrain"
+        )
     if p.is_file():
         raise FileNotFoundError(
             f"{path} is a file; pass the folder that holds its {POLICY_FILE} (a run folder, "
