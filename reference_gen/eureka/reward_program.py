@@ -208,10 +208,43 @@ def _attribute_problem(attr: str, line: int | None) -> RewardProgramError | None
     )
 
 
+_UNINITIALISED = ("ndarray", "recarray")
+"""Constructors that hand out uninitialised memory (what an earlier call left there)."""
+_WHERE_REDUCTIONS = frozenset({
+    "sum", "mean", "max", "min", "prod", "any", "all", "amax", "amin", "std", "var",
+    "nansum", "nanmean", "nanmax", "nanmin", "nanprod", "nanstd", "nanvar", "count_nonzero",
+})  # fmt: skip
+"""Functions whose ``where=`` leaves nothing uninitialised (it masks what they reduce)."""
+
+
+def _uninitialised_problem(node: ast.Call) -> RewardProgramError | None:
+    """A call whose result holds uninitialised memory: a reward must be the same for the same
+    ``s``, and such memory holds whatever an earlier call left."""
+    f = node.func
+    name = f.attr if isinstance(f, ast.Attribute) else f.id if isinstance(f, ast.Name) else ""
+    if name in _UNINITIALISED:
+        return RewardProgramError(
+            "forbidden_construct",
+            f"`{name}(...)` returns uninitialised memory (whatever an earlier call left); "
+            "use np.zeros(shape) or np.full(shape, value)",
+            node.lineno,
+        )
+    keywords = {k.arg for k in node.keywords}
+    if "where" in keywords and "out" not in keywords and name not in _WHERE_REDUCTIONS:
+        return RewardProgramError(
+            "forbidden_construct",
+            f"`{name}(..., where=...)` without `out=` leaves the entries where the condition is "
+            "False uninitialised (whatever an earlier call left); pass out=np.zeros_like(x), "
+            "or use np.where(condition, a, b)",
+            node.lineno,
+        )
+    return None
+
+
 def _call_problem(node: ast.Call) -> RewardProgramError | None:
     f = node.func
     if not (isinstance(f, ast.Name) and f.id in ("getattr", "hasattr")):
-        return None
+        return _uninitialised_problem(node)
     name = node.args[1] if len(node.args) >= 2 else None
     if isinstance(name, ast.Constant) and isinstance(name.value, str):
         return _attribute_problem(name.value, node.lineno)

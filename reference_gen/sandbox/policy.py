@@ -87,10 +87,12 @@ NUMPY_REFUSED_NAMES: frozenset[str] = frozenset(
         "get_include",
         "get_bit_generator",
         "set_bit_generator",
+        "set_default_printstyle",
     }
 )
 """Other numpy names that are not math and are refused (``np.random``'s global bit generator
-included: every namespace of a serving child shares it, and it is reseeded for each one)."""
+and ``np.polynomial.set_default_printstyle``, which writes a class attribute, included: every
+namespace of a serving child shares them)."""
 
 FORBIDDEN_NAMES: dict[str, str] = {
     "eval": "eval() is not available: write the computation directly",
