@@ -14,7 +14,7 @@ from reference_gen.keyframes.interpolation import interpolate_rotation, interpol
 from reference_gen.keyframes.keyframe import Keyframe, finite_array
 from reference_gen.keyframes.solve import alternative_branch, solve_legs
 from reference_gen.validation.executor import forward_kinematics
-from reference_gen.validation.slip import rolling_wheel_velocities
+from reference_gen.validation.slip import rolling_wheels
 from reference_gen.validation.unit_tests import (
     UnitTestSettings,
     clearance_from_arrays,
@@ -197,20 +197,6 @@ def _branch_per_frame(
     if cyclic:
         use[n - 1] = use[0]
     return use
-
-
-def rolling_wheels(spec: RobotSpec, ref: Reference, low: np.ndarray) -> np.ndarray:
-    """(N, 4) wheel speeds, rad/s, of rolling without slip where a wheel is ``low`` (touching
-    the ground), else 0 (as the executor derives them)."""
-    rolling = rolling_wheel_velocities(
-        spec,
-        joint_pos=ref.joint_pos,
-        base_quat=ref.base_quat,
-        base_ang_vel=ref.base_ang_vel,
-        joint_vel=ref.joint_vel,
-        foot_vel=ref.foot_vel,
-    )
-    return np.where(low, rolling, 0.0)
 
 
 def keyed_wheels(

@@ -43,7 +43,7 @@ from reference_gen.validation.continuity import closure_error, discontinuity_err
 from reference_gen.validation.slip import (
     contact_kinematics,
     planted_contacts,
-    rolling_wheel_velocities,
+    rolling_wheels,
 )
 from reference_gen.validation.unit_tests import UnitTestSettings, clearance_from_arrays
 
@@ -185,15 +185,7 @@ def build_reference(
     # itself will derive; the contact flags (and derived wheel speeds) come from them.
     ref = Reference(wheel_vel=wheel, contacts=low, **arrays)
     if spec.has_wheels and output.wheel_velocities is None:
-        rolling = rolling_wheel_velocities(
-            spec,
-            joint_pos=ref.joint_pos,
-            base_quat=ref.base_quat,
-            base_ang_vel=ref.base_ang_vel,
-            joint_vel=ref.joint_vel,
-            foot_vel=ref.foot_vel,
-        )
-        wheel = np.where(low, rolling, 0.0)
+        wheel = rolling_wheels(spec, ref, low)
     kin = contact_kinematics(
         spec,
         clearance=clearance,

@@ -39,6 +39,7 @@ from functools import cache
 import numpy as np
 
 from mimic_envs.ground import rotations
+from mimic_envs.references import Reference
 from mimic_envs.robots import LEGS, RobotSpec
 
 PLANTED_SPEED = 0.1
@@ -235,3 +236,18 @@ def planted_contacts(
 ) -> np.ndarray:
     """(N, 4) bool contact flags: low (clearance <= tolerance) and planted (slow)."""
     return (kin.clearance <= contact_tolerance) & (kin.slip_speed <= planted_speed)
+
+
+def rolling_wheels(spec: RobotSpec, ref: Reference, low: np.ndarray) -> np.ndarray:
+    """(N, 4) wheel speeds, rad/s, of rolling without slip (:func:`rolling_wheel_velocities`
+    of ``ref``'s motion) where a wheel is ``low`` (touching the ground), else 0: what the
+    executor derives for a program without ``wheel_velocities``."""
+    rolling = rolling_wheel_velocities(
+        spec,
+        joint_pos=ref.joint_pos,
+        base_quat=ref.base_quat,
+        base_ang_vel=ref.base_ang_vel,
+        joint_vel=ref.joint_vel,
+        foot_vel=ref.foot_vel,
+    )
+    return np.where(low, rolling, 0.0)
