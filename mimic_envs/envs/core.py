@@ -14,7 +14,7 @@ over one flat state array; for any other array module (a GPU backend's tensors) 
 builds the :class:`BatchState` and evaluates the tables term by term (:meth:`MimicCore.state`,
 :func:`.rewards.evaluate`, :func:`.observations.compute_pool`). Both give the same numbers
 to 1e-12 (``tests/envs/test_fused_step.py``); the first observations after a reset are fused
-in blocks of robots for N > 1 and term by term for ``MimicEnv`` (N = 1).
+too (in blocks of robots for N > 1).
 """
 
 from __future__ import annotations
@@ -50,8 +50,8 @@ RESET_BLOCK = 16
 """Robots whose first observation after a reset is computed in one fused block (numpy). A few
 robots finish at most steps (a fall, the end of a flip): the fused calls cost about the same
 for 1 to 16 rows (70-75 us here), a fraction of the term-by-term path over the same robots;
-more robots take several blocks (N robots at most). ``MimicEnv`` (N = 1) resets take the
-term-by-term path."""
+more robots take several blocks (N robots at most). ``MimicEnv`` (N = 1) fills the step's own
+flat state instead."""
 
 
 def _params_on(params: rewards.RewardParams, dev: DeviceArrays) -> rewards.RewardParams:
@@ -273,7 +273,10 @@ class MimicCore:
     def observe_rows(self, rows: np.ndarray) -> Any:
         """Observations of robots ``rows`` just reset (their history starts here)."""
         rs = self._reset_state
-        if rs is not None:  # fused, a block of robots at a time (the last one repeated to fill)
+        if rs is None and self.flat_state is not None and len(rows) == 1:  # N = 1, fused
+            s = self.flat_state.fill(self.last_action)
+            pool = self.observation_pool(s, rows)
+        elif rs is not None:  # fused, a block of robots at a time (the last one repeated to fill)
             size = len(rs.flat)
             pad = -len(rows) % size
             padded = np.concatenate([rows, np.repeat(rows[-1:], pad)]) if pad else rows

@@ -417,7 +417,7 @@ class FusedRewards:
         np.exp(e, out=e)
         e *= self._kernel_weight
         values[:, kern] = e
-        reward = np.cumsum(values, axis=1)[:, -1]  # in TERMS order: sum(terms) is the reward
+        reward = np.add.accumulate(values, axis=1)[:, -1]  # TERMS order: sum(terms)
         return reward, values, self.errors(s, raw, means)
 
     def errors(self, s: BatchState, raw: np.ndarray, means: np.ndarray) -> dict[str, Any]:

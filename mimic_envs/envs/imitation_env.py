@@ -414,8 +414,8 @@ MimicEnv.__doc__ = _fill_doc(MimicEnv.__doc__ or "")
 
 
 def _floats(values: dict[str, np.ndarray]) -> dict[str, float]:
-    """{name: (1,) array} -> {name: float}, in one conversion."""
-    return dict(zip(values, np.concatenate(list(values.values())).tolist(), strict=True))
+    """{name: (1,) array} -> {name: float}."""
+    return {name: x.item() for name, x in values.items()}
 
 
 def _first(obs: Any) -> Any:

@@ -21,6 +21,7 @@ which thread or which batch it ran in: robot i of N steps exactly as a lone robo
 from __future__ import annotations
 
 import copy
+import math
 import os
 from typing import Protocol
 
@@ -214,7 +215,7 @@ class MujocoCpuBackend:
         sd = self.sensordata if rows is None else self.sensordata[rows]
         np.minimum(sd[:, self._contact], 1.0, out=contacts)
         actuator_force[...] = sd[:, self._force]
-        return sd[:, self._fall].sum(axis=1) > 0
+        return np.add.reduce(sd[:, self._fall], axis=1) > 0
 
     def step(self, ctrl: np.ndarray, nstep: int) -> np.ndarray:
         span = nstep * self._substep
@@ -227,7 +228,8 @@ class MujocoCpuBackend:
         # carried warm start (a velocity difference across the reset) is meaningless
         failed = np.abs(self.time - t_expected) > 1e-6 * max(1.0, span)
         ws = self.warmstart
-        if failed.any() or not np.isfinite(ws.sum()):  # (a reset the time check misses)
+        # (a reset the time check misses: a warm start that is not finite)
+        if np.logical_or.reduce(failed) or not math.isfinite(np.add.reduce(ws, axis=None)):
             ws[failed | ~np.isfinite(ws).all(axis=1)] = 0.0
         return failed
 
