@@ -187,6 +187,11 @@ def run(args: argparse.Namespace) -> int:
         if key in overrides:  # the trainer makes the env with its own
             flag = f"--{key}" if key in ("backend", "device") else f"--set {key}="
             raise ValueError(f"--env-arg {key}= is the trainer's to set: pass {flag}...")
+    if "autoreset_mode" in overrides:
+        raise ValueError(
+            "--env-arg autoreset_mode= is the trainer's to set: the trainers run SAME_STEP "
+            "autoreset (what SB3 and torchrl expect)"
+        )
     check_keys(overrides, VECTOR_ENV_KEYWORDS, args.env_id.split(":")[-1])
     make_config(None, **overrides)
     reference = env_kwargs.get("reference")

@@ -303,7 +303,13 @@ ENV_KEYWORDS: tuple[str, ...] = (
 )  # fmt: skip
 """The keyword arguments of ``MimicEnv`` other than config overrides (the error for an unknown
 key names them and suggests the closest; a test checks them against the signature)."""
-VECTOR_ENV_KEYWORDS: tuple[str, ...] = (*ENV_KEYWORDS, "num_envs", "backend", "device")
+VECTOR_ENV_KEYWORDS: tuple[str, ...] = (
+    *ENV_KEYWORDS,
+    "num_envs",
+    "autoreset_mode",
+    "backend",
+    "device",
+)
 """The keyword arguments of ``MimicVecEnv`` other than config overrides."""
 _FIELDS_HINT = "config fields as group__field, e.g. reward__joint_pos_weight"
 

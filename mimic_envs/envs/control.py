@@ -78,13 +78,11 @@ class ActionMapper:
         """
         a = np.array(actions, dtype=np.float64)  # a copy: clipped in place below
         n = self.num_actions
-        if a.shape != (num_envs, n):
-            if a.size != num_envs * n:
-                raise ValueError(
-                    f"actions must have shape ({num_envs}, {n}) for {num_envs} {self._name} "
-                    f"robot(s) ({self.describe_actions()}), got {a.shape}"
-                )
-            a = a.reshape(num_envs, n)
+        if a.shape != (num_envs, n):  # no reshaping: (n, N) or (N * n,) would mix up robots
+            raise ValueError(
+                f"actions must have shape ({num_envs}, {n}) for {num_envs} {self._name} "
+                f"robot(s) ({self.describe_actions()}), got {a.shape}"
+            )
         bad = np.isnan(a)
         if bad.any():
             nan = bad.any(axis=1)

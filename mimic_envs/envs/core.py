@@ -43,7 +43,7 @@ from mimic_envs.envs.observations import (
     noise_scales,
 )
 from mimic_envs.envs.physics import compile_with_sensors, fall_body_names, make_backend
-from mimic_envs.envs.reference_track import ReferenceTrack, warn_joint_range
+from mimic_envs.envs.reference_track import ReferenceTrack, check_phase, warn_joint_range
 from mimic_envs.references import Reference
 
 RESET_BLOCK = 16
@@ -222,6 +222,8 @@ class MimicCore:
     def reset_rows(self, rows: np.ndarray, phase: float | None = None) -> None:
         """Start new episodes for robots ``rows`` (RSI), drawing from each robot's generator."""
         cfg, tr, b = self.config, self.track, self.backend
+        if phase is not None:  # before any robot draws from its generator
+            check_phase(phase)
         randomize = cfg.randomization.enabled
         if not randomize:  # one model shared by every robot: its nominal values, once
             self._nominal.restore(b.models[0])
@@ -299,15 +301,24 @@ class MimicCore:
         tr = self.track
         return self.actions.targets(a, tr.joint_pos[g], tr.wheel_vel[g])
 
-    def step(self, actions: Any) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+    def step(
+        self, actions: Any, frozen: np.ndarray | None = None
+    ) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """One control step of every robot; returns (obs, reward, terminated, truncated, info)
-        with arrays of leading axis N (no resets here: the caller resets finished robots)."""
+        with arrays of leading axis N (no resets here: the caller resets finished robots).
+
+        ``frozen`` (N,) marks robots the caller resets right after this step (a NEXT_STEP
+        autoreset): they draw nothing from their generators (no push, no observation noise),
+        so that their next episode draws what a ``gym.make`` env's ``reset()`` would."""
         # PD targets are computed on the host (from the reference rows)
         a, nan = self.actions.process(self._dev.host(actions), self.num_envs)
         b = self.backend
         if self._push_on:
             r = self.config.randomization
-            for i in np.flatnonzero(self.steps >= self.next_push).tolist():
+            due = self.steps >= self.next_push
+            if frozen is not None:
+                due &= ~frozen
+            for i in np.flatnonzero(due).tolist():
                 rng = self.rngs[i]
                 b.qvel[i, 0:2] += self._dev.put(dr.sample_push(rng, r.push_velocity))
                 self.next_push[i] = self.steps[i] + dr.sample_push_delay(
@@ -317,7 +328,7 @@ class MimicCore:
         failed = b.step(self.ctrl, self.frame_skip)
         self.steps += 1
         self._advance()
-        return self._finish(a, nan, failed)
+        return self._finish(a, nan, failed, frozen)
 
     def playback_step(self) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """One control step with every robot set to the reference kinematically (no physics)."""
@@ -485,7 +496,7 @@ class MimicCore:
             pool[k, at] += dr.sample_observation_noise(self.rngs[i], widths)
 
     def _finish(
-        self, a: np.ndarray, nan: np.ndarray, failed: np.ndarray
+        self, a: np.ndarray, nan: np.ndarray, failed: np.ndarray, frozen: np.ndarray | None = None
     ) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         v, dev, xp = self.backend.qvel, self._dev, self._xp
         with np.errstate(invalid="ignore", over="ignore"):
@@ -505,7 +516,13 @@ class MimicCore:
             reward = np.where(diverged, 0.0, reward)
             terms = {k: np.where(diverged, 0.0, x) for k, x in terms.items()}
             errors = {k: np.where(diverged, np.nan, x) for k, x in errors.items()}
-        self._add_noise(pool, slice(None))
+        if frozen is None or not frozen.any():
+            self._add_noise(pool, slice(None))
+        elif self._noise_on:
+            live = np.flatnonzero(~frozen)
+            part = pool[live]
+            self._add_noise(part, live)
+            pool[live] = part
         checked = self.steps > self.config.termination.grace_steps
         reason = np.zeros(self.num_envs, dtype=np.int8)
         tr = self.track

@@ -277,7 +277,7 @@ class MimicEnv(gym.Env):
         """Apply one 50 Hz action, simulate ``frame_skip`` physics steps, score the result."""
         a = np.asarray(action, dtype=np.float64)
         n = self.core.actions.num_actions
-        if a.size != n:
+        if a.shape != (n,):
             raise ValueError(
                 f"action must have shape ({n},) for {self.robot_spec.env_name} "
                 f"({self.core.actions.describe_actions()}), got {a.shape}"

@@ -21,6 +21,7 @@ cycle. The track holds no playback state: each robot's row and cycle live in the
 from __future__ import annotations
 
 import warnings
+from typing import Any
 
 import numpy as np
 
@@ -192,13 +193,22 @@ class ReferenceTrack:
         """
         n = self.num_steps
         if phase is not None:
-            if not 0.0 <= float(phase) <= 1.0:
-                raise ValueError(f"reset option 'phase' must be in [0, 1], got {phase}")
-            k = round(float(phase) * n)
+            k = round(check_phase(phase) * n)
             return k % n if self.cyclic else min(k, n - 1)
         if mode == "zero":
             return 0
         return int(rng.integers(0, n))
+
+
+def check_phase(phase: Any) -> float:
+    """The reset option ``phase`` as a float in [0, 1], or a ValueError saying what to pass."""
+    real = isinstance(phase, int | float | np.integer | np.floating) and not isinstance(phase, bool)
+    if not real or not 0.0 <= float(phase) <= 1.0:
+        raise ValueError(
+            "reset option 'phase' must be a number in [0, 1] (one start phase for every robot), "
+            f"got {phase!r}"
+        )
+    return float(phase)
 
 
 JOINT_RANGE_TOLERANCE = 1e-3

@@ -22,6 +22,7 @@ from mimic_envs.envs.config import MimicEnvConfig
 from mimic_envs.envs.core import MimicCore
 from mimic_envs.envs.endings import REASONS
 from mimic_envs.envs.imitation_env import MimicEnv, build_core
+from mimic_envs.envs.reference_track import check_phase
 from mimic_envs.references import Reference
 
 _REASON_NAMES = np.array([r or "" for r in REASONS])
@@ -47,28 +48,43 @@ class MimicVecEnv(gym.vector.VectorEnv):
     seeds), with its own randomized model.
 
     ## Autoreset
-    ``metadata["autoreset_mode"]`` is ``AutoresetMode.SAME_STEP``: when robot i terminates or
-    truncates, ``step`` resets it at once (drawing from its own generator) and returns its
-    first observation of the new episode; the last observation of the finished episode is in
-    ``info["final_obs"][i]`` and that step's info in ``info["final_info"]`` (both masked by
-    ``info["_final_obs"]``; ``final_info`` holds the step info's own arrays, not copies).
-    Rewards, terminated and truncated describe the finished step. ``reset`` returns an info
-    with the same keys as ``step`` (terms and errors NaN), so that libraries which infer
-    fixed info specs (torchrl's ``GymWrapper``) read it as is.
+    ``autoreset_mode`` (also ``metadata["autoreset_mode"]``) is Gymnasium's
+    ``AutoresetMode.SAME_STEP`` by default (what SB3 and torchrl expect), or ``NEXT_STEP``
+    (``gym.make_vec(..., autoreset_mode="NextStep")``: Gymnasium's own default, which its
+    vector observation wrappers such as ``NormalizeObservation`` require):
+
+    - ``SAME_STEP``: when robot i terminates or truncates, ``step`` resets it at once (drawing
+      from its own generator) and returns its first observation of the new episode. The last
+      observation of the finished episode is in ``info["final_obs"][i]`` and that step's whole
+      info in ``info["final_info"]`` (copies; both masked by ``info["_final_obs"]``). Reward,
+      terminated and truncated describe the finished step, and so do the step keys of the
+      info (``reward_terms``, ``tracking_errors``, ``termination_reason``, ``diverged``,
+      ``action_nan``); the state keys (``phase``, ``cycle``, ``reference_index``,
+      ``dr_params``) describe the state the returned observation is of: the new episode's.
+    - ``NEXT_STEP``: the step that ends robot i's episode returns its last observation, and
+      the next ``step`` resets it instead of stepping it (its action is ignored), returning
+      its first observation, reward 0, terminated and truncated False, and the reset's info
+      row (terms and errors NaN). No ``final_obs`` / ``final_info``.
+
+    Either way robot i draws from its generator exactly what a ``gym.make`` env reset after
+    each episode draws. ``reset`` returns an info with the same keys as ``step`` (terms and
+    errors NaN), so that libraries which infer fixed info specs (torchrl's ``GymWrapper``)
+    read it as is.
 
     ## Info
     Arrays of shape (N,): ``reward_terms`` and ``tracking_errors`` (dicts of them, as in
     ``MimicEnv``), ``termination_reason`` (strings; ``""`` where ``MimicEnv`` says None),
     ``diverged``, ``action_nan``, ``phase``, ``cycle``, ``reference_index``, and
-    ``dr_params`` (N, 7).
+    ``dr_params`` (N, 7). Every key holds every robot, so there are no ``_key`` masks beside
+    them (only ``_final_obs`` / ``_final_info``).
 
     ## Arguments
-    Those of :class:`MimicEnv`, plus ``num_envs`` (N >= 1) and ``num_threads`` (physics
-    threads, 1 .. usable cores; default all of them), ``backend`` (``"mujoco"``, the
-    default, or ``"warp"``: MuJoCo Warp, installed by the ``gpu`` extra) and ``device``
-    (the Warp backend's ``"cpu"`` or ``"cuda:0"``). With ``backend="warp"`` observations
-    are float32 torch tensors on ``device``; rewards, terminated, truncated and the info
-    stay numpy arrays on the host.
+    Those of :class:`MimicEnv`, plus ``num_envs`` (N >= 1), ``autoreset_mode`` (above),
+    ``num_threads`` (physics threads, 1 .. usable cores; default all of them), ``backend``
+    (``"mujoco"``, the default, or ``"warp"``: MuJoCo Warp, installed by the ``gpu`` extra)
+    and ``device`` (the Warp backend's ``"cpu"`` or ``"cuda:0"``). With ``backend="warp"``
+    observations are float32 torch tensors on ``device``; rewards, terminated, truncated and
+    the info stay numpy arrays on the host.
     """
 
     metadata: ClassVar[dict[str, Any]] = {
@@ -83,6 +99,7 @@ class MimicVecEnv(gym.vector.VectorEnv):
         reference: Reference | str | Path | None = None,
         *,
         num_envs: int = 1,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.SAME_STEP,
         num_threads: int | None = None,
         backend: str = "mujoco",
         device: str = "cpu",
@@ -93,21 +110,27 @@ class MimicVecEnv(gym.vector.VectorEnv):
         **overrides: Any,
     ) -> None:
         n = check_num_envs(num_envs)
+        mode = check_autoreset_mode(autoreset_mode)
         if render_mode is not None:
             raise ValueError(
                 "MimicVecEnv does not render; render one robot with gym.make(..., "
                 "render_mode='rgb_array')"
             )
         args = (robot, skill, reference, obs_mode, randomize, config, overrides)
-        self.attach(build_core(*args, n, num_threads, backend, device))
+        self.attach(build_core(*args, n, num_threads, backend, device), mode)
 
-    def attach(self, core: MimicCore) -> None:
+    def attach(
+        self, core: MimicCore, autoreset_mode: AutoresetMode = AutoresetMode.SAME_STEP
+    ) -> None:
         """Make ``core`` (N robots) this env's: its spaces and spec (a subclass that builds a
         core of its own, as the Eureka envs do, calls this)."""
         self.core = core
         self.num_envs = n = core.num_envs
-        self.autoreset_mode = AutoresetMode.SAME_STEP
+        self.autoreset_mode = autoreset_mode
         """Where finished episodes go (see "Autoreset"); torchrl reads this attribute."""
+        self.metadata = {**type(self).metadata, "autoreset_mode": autoreset_mode}
+        self._pending = np.zeros(n, dtype=bool)  # NEXT_STEP: robots to reset at the next step
+        self._needs_reset = True
         self.render_mode = None
         probe = MimicEnv.spaces_of(core)
         self.single_action_space, self.single_observation_space = probe
@@ -140,23 +163,32 @@ class MimicVecEnv(gym.vector.VectorEnv):
     ) -> tuple[Any, dict[str, Any]]:
         """Reset every robot; robot i is seeded with ``seed + i`` (or ``seed[i]``)."""
         n, core = self.num_envs, self.core
+        options = dict(options or {})
+        phase = options.pop("phase", None)
+        if options:
+            raise ValueError(f"unknown reset options {sorted(options)}; the only option is 'phase'")
+        if phase is not None:
+            check_phase(phase)
         if seed is None:
             seeds: list[int | None] = [None] * n
-        elif isinstance(seed, int | np.integer):
+        elif isinstance(seed, int | np.integer) and not isinstance(seed, bool):
             seeds = [int(seed) + i for i in range(n)]
         else:
             seeds = list(seed)
             if len(seeds) != n:
                 raise ValueError(f"reset(seed=...) got {len(seeds)} seeds for {n} robots")
-        for i, s in enumerate(seeds):
-            if s is not None or core.rngs[i] is None:
-                core.rngs[i], _ = seeding.np_random(s)
-        options = dict(options or {})
-        phase = options.pop("phase", None)
-        if options:
-            raise ValueError(f"unknown reset options {sorted(options)}; the only option is 'phase'")
+        # every seed is checked before any robot's generator changes
+        generators = [seeding.np_random(s)[0] if s is not None or core.rngs[i] is None else None
+                      for i, s in enumerate(seeds)]  # fmt: skip
+        for i, rng in enumerate(generators):
+            if rng is not None:
+                core.rngs[i] = rng
+        if isinstance(seed, int | np.integer) and not isinstance(seed, bool):
+            self._np_random, self._np_random_seed = seeding.np_random(int(seed))
         rows = np.arange(n)
         core.reset_rows(rows, phase)
+        self._pending[:] = False
+        self._needs_reset = False
         obs = core.observe_rows(rows)
         return obs, self._reset_info()
 
@@ -177,27 +209,66 @@ class MimicVecEnv(gym.vector.VectorEnv):
         }
 
     def step(self, actions: Any) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        """Step every robot; finished robots are reset in the same call (SAME_STEP)."""
+        """Step every robot; finished robots are reset in the same call (SAME_STEP) or in the
+        next one (NEXT_STEP; see "Autoreset")."""
+        if self._needs_reset:
+            raise gym.error.ResetNeeded("call reset() before step() (and after close())")
+        if self.autoreset_mode is AutoresetMode.NEXT_STEP:
+            return self._step_next(actions)
         core = self.core
         obs, reward, terminated, truncated, info = core.step(actions)
-        info["termination_reason"] = _REASON_NAMES[info["termination_reason"]]
-        info["reference_index"] = core.index.copy()
-        info["dr_params"] = core.dr_params.copy()
+        self._name_reasons(info)
         done = terminated | truncated
         if done.any():
             rows = np.flatnonzero(done)
             final_obs = np.full(self.num_envs, None, dtype=object)
             for i in rows.tolist():
                 final_obs[i] = _row(obs, i)
-            info["final_obs"], info["_final_obs"] = final_obs, done.copy()
-            info["final_info"] = _info_view(info)
-            info["_final_info"] = done.copy()
+            final_info = _info_copy(info)
             core.reset_rows(rows)
-            first = core.observe_rows(rows)
-            _put_rows(obs, rows, first)
+            _put_rows(obs, rows, core.observe_rows(rows))
+            self._state_keys(info)  # the new episodes' (the step keys stay the finished step's)
+            info["final_obs"], info["_final_obs"] = final_obs, done.copy()
+            info["final_info"], info["_final_info"] = final_info, done.copy()
         return obs, reward, terminated, truncated, info
 
+    def _step_next(self, actions: Any) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, dict]:
+        """NEXT_STEP: the robots that finished at the last step are reset instead of stepped
+        (stepped with the others, drawing nothing, then reset over that step)."""
+        core, pending = self.core, self._pending
+        frozen = pending.copy() if pending.any() else None
+        obs, reward, terminated, truncated, info = core.step(actions, frozen)
+        self._name_reasons(info)
+        if frozen is not None:
+            rows = np.flatnonzero(frozen)
+            core.reset_rows(rows)
+            _put_rows(obs, rows, core.observe_rows(rows))
+            reward[rows] = 0.0
+            terminated[rows] = truncated[rows] = False
+            for group in ("reward_terms", "tracking_errors"):
+                info[group] = {k: v.copy() for k, v in info[group].items()}
+                for v in info[group].values():
+                    v[rows] = np.nan
+            info["termination_reason"][rows] = ""
+            info["diverged"][rows] = info["action_nan"][rows] = False
+            self._state_keys(info)
+        self._pending = terminated | truncated
+        return obs, reward, terminated, truncated, info
+
+    def _name_reasons(self, info: dict[str, Any]) -> None:
+        """The core's step info as this env's: reasons by name, and the state keys."""
+        info["termination_reason"] = _REASON_NAMES[info["termination_reason"]]
+        self._state_keys(info)
+
+    def _state_keys(self, info: dict[str, Any]) -> None:
+        core = self.core
+        info["phase"] = core.track.phase[core.index]
+        info["cycle"] = core.cycle.copy()
+        info["reference_index"] = core.index.copy()
+        info["dr_params"] = core.dr_params.copy()
+
     def close_extras(self, **kwargs: Any) -> None:
+        self._needs_reset = True
         self.core.close()
 
 
@@ -219,8 +290,24 @@ def _put_rows(obs: Any, rows: np.ndarray, values: Any) -> None:
         obs[rows] = values
 
 
-def _info_view(info: dict[str, Any]) -> dict[str, Any]:
-    """The step's info as ``final_info``: the same arrays (the resets that follow write only
-    the core's own arrays, of which the info holds copies), in dicts of their own."""
-    return {k: _info_view(v) if isinstance(v, dict) else v for k, v in info.items()
+def _info_copy(info: dict[str, Any]) -> dict[str, Any]:
+    """The step's info as ``final_info``: copies of its arrays (the state keys of the step's
+    own info change for the robots reset in the same step)."""
+    return {k: _info_copy(v) if isinstance(v, dict) else v.copy() for k, v in info.items()
             if not k.startswith(("final_", "_final_"))}  # fmt: skip
+
+
+def check_autoreset_mode(mode: Any) -> AutoresetMode:
+    """``mode`` (an ``AutoresetMode`` or its value, e.g. ``"NextStep"``) as one that
+    MimicVecEnv implements, or a ValueError naming them."""
+    choices = (AutoresetMode.SAME_STEP, AutoresetMode.NEXT_STEP)
+    try:
+        m = AutoresetMode(mode)
+    except ValueError:
+        m = None
+    if m not in choices:
+        raise ValueError(
+            f"autoreset_mode must be one of {[c.value for c in choices]} (AutoresetMode."
+            f"SAME_STEP / NEXT_STEP), got {mode!r}"
+        )
+    return m

@@ -59,6 +59,15 @@ def test_an_agreeing_flag_or_no_flag_leaves_the_env_arg(recorded, tmp_path, caps
     assert recorded[-1]["randomize"] is True
 
 
+@pytest.mark.parametrize("key", ["autoreset_mode", "num_envs"])
+def test_an_env_arg_the_trainer_sets_is_refused(recorded, tmp_path, capsys, key):
+    argv = ["train", "MimicGo2-Trot-v0", "--out", str(tmp_path / "run"), "--no-progress"]
+    assert main([*argv, "--env-arg", f"{key}=NextStep"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"--env-arg {key}= is the trainer's to set" in err[0]
+    assert recorded == []
+
+
 def _help(command: str) -> dict[str, str]:
     """``--option`` -> its help text, of one subcommand."""
     parser, _ = build_parser()
