@@ -256,11 +256,14 @@ class MimicVecEnv(gym.vector.VectorEnv):
         return obs, reward, terminated, truncated, info
 
     def _name_reasons(self, info: dict[str, Any]) -> None:
-        """The core's step info as this env's: reasons by name, and the state keys."""
+        """The core's step info as this env's: reasons by name, and the state keys the core
+        leaves out (it gives ``phase`` and ``cycle``)."""
         info["termination_reason"] = _REASON_NAMES[info["termination_reason"]]
-        self._state_keys(info)
+        info["reference_index"] = self.core.index.copy()
+        info["dr_params"] = self.core.dr_params.copy()
 
     def _state_keys(self, info: dict[str, Any]) -> None:
+        """Every state key afresh (after some robots were reset)."""
         core = self.core
         info["phase"] = core.track.phase[core.index]
         info["cycle"] = core.cycle.copy()
