@@ -218,6 +218,13 @@ class MimicCore:
         self._nominal = dr.NominalModel.capture(m)
         self._qpos0 = m.qpos0.copy()
 
+    def __reduce_ex__(self, protocol: Any) -> Any:
+        raise TypeError(
+            "a Mimic env cannot be pickled or copied (it holds MuJoCo models, data and physics "
+            "threads): make another with gym.make(env.spec) (gym.make_vec for a batched one) "
+            "and reset it with the same seed; pass factories, not envs, to process pools"
+        )
+
     # ----------------------------------------------------------------------------- resets
     def reset_rows(self, rows: np.ndarray, phase: float | None = None) -> None:
         """Start new episodes for robots ``rows`` (RSI), drawing from each robot's generator."""
@@ -325,10 +332,29 @@ class MimicCore:
                     rng, r.push_interval_s, self.dt
                 )
         self.ctrl[:] = self._targets(a, slice(None))
+        bad_start = self._bad_first_states()
         failed = b.step(self.ctrl, self.frame_skip)
+        if bad_start is not None:
+            failed |= bad_start
         self.steps += 1
         self._advance()
         return self._finish(a, nan, failed, frozen)
+
+    def _bad_first_states(self) -> np.ndarray | None:
+        """(N,) robots about to take the first step of an episode from a state that is not
+        finite or moves too fast (set by hand, or a bad reference), or None when no robot
+        starts.
+
+        MuJoCo resets such a state to time 0 in the first substep, and from an episode's start
+        (time 0) the CPU backend's time check cannot tell: this check can. (MuJoCo Warp resets
+        nothing; its backend finds a non-finite state itself.)"""
+        start = self.steps == 0
+        if not self._dev.on_host or not start.any():
+            return None
+        v, q = self.backend.qvel, self.backend.qpos
+        with np.errstate(invalid="ignore", over="ignore"):
+            ok = (np.vecdot(v, v) < self._max_qvel_sq) & np.isfinite(np.vecdot(q, q))
+        return start & ~ok
 
     def playback_step(self) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """One control step with every robot set to the reference kinematically (no physics)."""

@@ -76,7 +76,8 @@ class MimicEnv(gym.Env):
     ## Observation Space
     ``Box(-inf, inf, (N,), float32)``: teacher N = {teacher_sizes},
     student {student_sizes}; ``obs_mode="dict"`` gives
-    ``Dict(teacher, student, privileged ({privileged_size}))``.
+    ``Dict(privileged ({privileged_size}), student, teacher)`` (keys sorted, as Gymnasium's
+    ``Dict`` sorts them; the observations and ``obs_layout`` use the same order).
     ``env.unwrapped.obs_layout`` maps every channel to its slice. Frames: "body" is the base
     frame, "ref" the reference base frame; quaternions (w, x, y, z). The goal block describes
     the reference one control step ahead (the target the next action is rewarded against);
@@ -119,7 +120,11 @@ class MimicEnv(gym.Env):
     {endings}
     - ``None``: the episode goes on.
 
-    Falls and pose deviations are not checked on the first step after a reset.
+    Falls and pose deviations are not checked on the first step after a reset. The env
+    truncates itself at the timeout, so its spec has no ``max_episode_steps``; a wrapper that
+    needs the horizon (``TimeAwareObservation``) takes ``gym.make(id,
+    max_episode_steps=round(episode_length_s / dt))`` (1000 steps by default), and a shorter
+    ``max_episode_steps`` truncates with ``termination_reason`` None.
 
     ## Arguments
     | argument | type | default | description |
@@ -186,6 +191,10 @@ class MimicEnv(gym.Env):
         self.leg_action_scale = core.actions.leg_action_scale
         """Leg target offset per unit action in use, rad (12,)."""
         self.action_space, self.observation_space = self.spaces_of(core)
+        # Gymnasium's video wrappers play at render_fps: the control rate of this config
+        fps = 1.0 / core.dt
+        fps = round(fps) if abs(fps - round(fps)) < 1e-6 else fps  # 50, not 49.99999999999999
+        self.metadata = {**type(self).metadata, "render_fps": fps}
         self._data = mujoco.MjData(core.backend.models[0])
         self._data_live = False
         self._renderer: Any = None
@@ -205,9 +214,9 @@ class MimicEnv(gym.Env):
     def layout_of(core: MimicCore) -> dict[str, slice] | dict[str, dict[str, slice]]:
         """Channel name -> slice of one observation of ``core`` (dict mode: one map per key)."""
         lay, mode = core.layouts, core.config.observation.mode
-        if mode == "dict":
-            return {"teacher": dict(lay.teacher), "student": dict(lay.student),
-                    "privileged": dict(lay.privileged)}  # fmt: skip
+        if mode == "dict":  # keys in the observation space's (sorted) order
+            return {"privileged": dict(lay.privileged), "student": dict(lay.student),
+                    "teacher": dict(lay.teacher)}  # fmt: skip
         return dict(lay.teacher if mode == "teacher" else lay.student)
 
     # ------------------------------------------------------------------------ properties
@@ -451,8 +460,9 @@ def build_core(
     cfg = make_config(config, **overrides)
     if obs_mode is not None:
         cfg = make_config(cfg, observation__mode=obs_mode)
-    if randomize is not None:
-        cfg = make_config(cfg, randomization__enabled=bool(randomize))
+    if randomize is not None:  # checked as a bool: "False" or 0 is no way to say False
+        randomize = check_value("randomize", "randomization__enabled", randomize)
+        cfg = make_config(cfg, randomization__enabled=randomize)
     ref = _resolve_reference(robot, skill, reference)
     return MimicCore(ref, cfg, num_envs, num_threads, backend, device)
 

@@ -370,10 +370,10 @@ class ObservationAssembler:
             return xp.astype(pool[:, : lay.teacher_size], f32)
         if self._mode == "student":
             return xp.astype(student, f32)
-        return {
-            "teacher": xp.astype(pool[:, : lay.teacher_size], f32),
-            "student": xp.astype(student, f32),
+        return {  # in the observation space's order (Gymnasium's Dict sorts its keys)
             "privileged": xp.astype(pool[:, lay.privileged_index], f32),
+            "student": xp.astype(student, f32),
+            "teacher": xp.astype(pool[:, : lay.teacher_size], f32),
         }
 
     def first(self, pool: np.ndarray, rows: np.ndarray) -> Any:

@@ -128,7 +128,10 @@ class VecMetricsInfo(gym.vector.VectorWrapper):
         # autoreset): the nested dicts and the object array of reasons stay out
         out = {"mimic_metrics": np.stack(cols, axis=1).astype(np.float32)}
         if "final_obs" in info:
+            # torchrl swaps in each info key's final_info value on the robots that finished
+            # (a missing key reads as zeros): the finished step's own metrics
             out["final_obs"], out["_final_obs"] = info["final_obs"], info["_final_obs"]
+            out["final_info"] = {"mimic_metrics": out["mimic_metrics"].copy()}
         return obs, reward, terminated, truncated, out
 
 
