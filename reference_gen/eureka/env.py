@@ -43,12 +43,13 @@ _DOC = r"""
     :class:`~reference_gen.eureka.step_view.StepView` ``s`` of N robots (``reward`` and every
     component of shape (N,), summing to the reward). It is checked before the env exists:
     the static check (imports, ``open`` / ``exec`` / ``eval`` / ``__import__``, dunder and
-    private attributes, dynamic ``getattr`` ...), then a dry run on sample views of 4 robots
-    and of 1; a problem raises :class:`~reference_gen.eureka.reward_program.RewardProgramError`
-    whose message is written as feedback for the LLM that wrote it. It runs in an isolated
-    child process (seccomp, no files, no network, a dropped uid), never in the env's own
-    process. ``info["reward_terms"]`` holds its components. A program that raises, times out
-    or returns something non-finite or of the wrong shape at a step makes ``step()`` raise
+    private attributes, dynamic ``getattr`` ...), then a dry run on sample views of 4
+    robots, of 1 and of the 4 again (bitwise the same outputs); a problem raises
+    :class:`~reference_gen.eureka.reward_program.RewardProgramError` whose message is
+    written as feedback for the LLM that wrote it. It runs in an isolated child process
+    (seccomp, no files, no network, a dropped uid), never in the env's own process.
+    ``info["reward_terms"]`` holds its components. A program that raises, times out or
+    returns something non-finite or of the wrong shape at a step makes ``step()`` raise
     ``RewardProgramError`` naming the step (``err.step``: ``step()`` calls since the last
     ``reset()``, so the state's ``s.time`` is ``err.step * dt``) and the problem; reset or
     close the env after it. A robot whose simulation diverged gets reward and components 0.

@@ -30,7 +30,7 @@ import numpy as np
 from mimic_envs import robots
 from mimic_envs.envs import rewards
 from mimic_envs.envs.batch_state import BatchState
-from mimic_envs.envs.config import MimicEnvConfig, check_keys, make_config
+from mimic_envs.envs.config import MimicEnvConfig, check_keys, check_value, make_config
 from mimic_envs.envs.core import MimicCore
 from mimic_envs.envs.imitation_env import _resolve_reference
 from mimic_envs.envs.observations import ObservationAssembler
@@ -40,6 +40,7 @@ from reference_gen.eureka.env_view import StepViewBuilder
 from reference_gen.eureka.human_rewards import human_reward, human_reward_skills
 from reference_gen.eureka.registered import registered_reward
 from reference_gen.eureka.reward_program import RewardProgramError
+from reference_gen.eureka.reward_runner import repeat_problem
 from reference_gen.eureka.step_reward import IsolatedRewardRunner
 from reference_gen.eureka.step_view import sample_view
 
@@ -102,15 +103,19 @@ def resolve_reward(robot: str, skill: str, reward: str | Path | None) -> tuple[s
 
 
 def _dry_run(runner: IsolatedRewardRunner, spec: robots.RobotSpec) -> list[str]:
-    """Call the program on sample views of 4 robots and of 1; its component names."""
+    """Call the program on sample views of 4 robots, of 1, and of the 4 again (bitwise the
+    same outputs: no state kept between calls, no uninitialised memory); its component names.
+    ``validate_reward_program`` checks more (a second child); this costs no new child."""
     names: list[str] | None = None
+    first = None
     for n, seed in ((4, 0), (1, 1)):
         try:
-            _, comps = runner(sample_view(spec, n, seed=seed))
+            out = runner(sample_view(spec, n, seed=seed))
         except RewardProgramError as exc:
             if n == 1:
                 exc.message += " (with N = 1 robot)"
             raise
+        comps = out[1]
         if names is not None and list(comps) != names:
             raise RewardProgramError(
                 "shape",
@@ -118,7 +123,11 @@ def _dry_run(runner: IsolatedRewardRunner, spec: robots.RobotSpec) -> list[str]:
                 "the same component names every time",
             )
         names = list(comps)
-    assert names is not None
+        first = out if first is None else first
+    assert names is not None and first is not None
+    problem = repeat_problem(first, runner(sample_view(spec, 4, seed=0)), "on its third call")
+    if problem is not None:
+        raise problem
     return names
 
 
@@ -244,8 +253,9 @@ def build_eureka_core(
         cfg = make_config(make_config(None, **EUREKA_DEFAULTS), **{**(config or {}), **overrides})
     if obs_mode is not None:
         cfg = make_config(cfg, observation__mode=obs_mode)
-    if randomize is not None:
-        cfg = make_config(cfg, randomization__enabled=bool(randomize))
+    if randomize is not None:  # checked as a bool: "False" or 0 is no way to say False
+        randomize = check_value("randomize", "randomization__enabled", randomize)
+        cfg = make_config(cfg, randomization__enabled=randomize)
     ref = _resolve_reference(robot, skill, reference)
     source, origin = resolve_reward(ref.robot, skill or ref.skill, reward)
     try:

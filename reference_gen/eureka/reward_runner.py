@@ -50,6 +50,7 @@ __all__ = [
     "SandboxRewardRunner",
     "determinism_problem",
     "evaluate_rollout",
+    "repeat_problem",
     "translate_error",
     "validate_reward_program",
 ]
@@ -356,6 +357,13 @@ def _difference(a: _Outputs, b: _Outputs) -> str | None:
             row = int(np.argmax(x.view(np.uint64) != y.view(np.uint64)))
             return f"{what} (robot row {row}: {x[row]:.17g} then {y[row]:.17g})"
     return None
+
+
+def repeat_problem(first: _Outputs, again: _Outputs, label: str) -> RewardProgramError | None:
+    """A ``nondeterministic`` error when ``again`` (the same step's outputs, called again:
+    ``label`` says how) is not bitwise ``first``; ``None`` when they are equal."""
+    where = _difference(first, again)
+    return None if where is None else _nondeterministic(where, label)
 
 
 def _nondeterministic(where: str, again: str) -> RewardProgramError:
