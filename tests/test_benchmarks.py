@@ -95,10 +95,11 @@ def test_learning_curve_end_to_end(tmp_path):
 @pytest.mark.slow
 @pytest.mark.timeout(300)
 def test_plausibility_with_ppo(tmp_path):
-    """Short PPO runs (3 s a skill, ~20 s in all): the table and the correlations."""
-    text = run_script("plausibility.py", "--ppo-seconds", "3", "--skills", "Bound,Trot",
-                      tmp_path=tmp_path)  # fmt: skip
-    assert "PPO learnability: sb3-ppo for 3 s" in text and "Spearman rho(learned" in text
+    """Short PPO runs (2 s a skill, a few whole rollouts; one 2 s evaluation episode a
+    policy): the table and the correlations."""
+    text = run_script("plausibility.py", "--ppo-seconds", "2", "--eval-episodes", "1",
+                      "--eval-seconds", "2", "--skills", "Bound,Trot", tmp_path=tmp_path)  # fmt: skip
+    assert "PPO learnability: sb3-ppo for 2 s" in text and "Spearman rho(learned" in text
     assert "(n < 5: not meaningful)" in text
     saved = json.loads(next(tmp_path.glob("plausibility-*.json")).read_text())["results"]
     assert {r["skill"] for r in saved["skills"]} == {"Bound", "Trot"}

@@ -188,9 +188,12 @@ def test_builtins_cannot_be_removed(capsys):
 
 def test_matching_policy_is_evaluated_with_a_video(go2_policy, tmp_path, capsys):
     pytest.importorskip("imageio")
+    # 2 s episodes, recorded with the policy as training would: a 50-frame video, not 500
+    run = _edited_copy(go2_policy, tmp_path, termination__episode_length_s=2.0)
     video = tmp_path / "trot.gif"
-    args = ["eval", "MimicGo2-Trot-v0", "--policy", str(go2_policy), "--episodes", "1",
+    args = ["eval", "MimicGo2-Trot-v0", "--policy", str(run), "--episodes", "1",
             "--robustness-episodes", "0", "--video", str(video), "--no-progress", "--json"]  # fmt: skip
     assert main(args) == 0
     figures = json.loads(capsys.readouterr().out)
+    assert figures["episode_s"] == pytest.approx(2.0)  # eval ran the policy's recorded episode
     assert figures["video"] == str(video) and video.stat().st_size > 0

@@ -12,7 +12,9 @@ above the block (invisible when rendered):
 
 The one change made to the blocks that run: the long jobs get tiny budgets (:data:`TINY`):
 ``mimic demo`` / ``train`` / ``distill`` train for 2048 steps instead of their ``--steps``,
-and ``mimic eval`` runs one episode of each kind. Everything else runs verbatim, in one
+``mimic train`` on 2 s episodes instead of 20 (recorded with the policy, so the student
+distilled from it and ``mimic eval``, whose video is one episode, get them too), and
+``mimic eval`` runs one episode of each kind. Everything else runs verbatim, in one
 scratch folder (so ``runs/trot`` written by one line is there for the next), with ``mimic``
 running this checkout's code.
 """
@@ -32,7 +34,7 @@ README = ROOT / "README.md"
 SKIP_MARKERS = ("<!-- readme-test: skip", "<!-- test-command")
 TINY = {
     "demo": "--steps 2048 --episodes 1 --no-progress",
-    "train": "--steps 2048 --no-progress",
+    "train": "--steps 2048 --no-progress --env-arg termination__episode_length_s=2",
     "distill": "--steps 2048 --no-progress",
     "eval": "--episodes 1 --robustness-episodes 1",
 }
@@ -78,7 +80,8 @@ def test_readme_blocks_are_found():
     assert any(b[2].startswith("mimic keyframe") for b in skipped)
     assert sum(not b[3] for b in blocks) >= 5
     assert shrink("mimic train X --steps 2000000 --out r  # c") == (
-        "mimic train --steps 2048 --no-progress X --out r  # c"
+        "mimic train --steps 2048 --no-progress --env-arg termination__episode_length_s=2 "
+        "X --out r  # c"
     )
 
 

@@ -149,8 +149,9 @@ def wait_for(cond, timeout: float = 60.0, what: str = "condition"):
     raise AssertionError(f"timed out waiting for {what}")
 
 
-def wait_for_scene(d, label: str, timeout: float = 90.0) -> None:
-    """Wait until the panel shows ``label`` and the 3D canvas exists, then let it draw."""
+def wait_for_scene(d, label: str, timeout: float = 90.0, settle: float = 3.0) -> None:
+    """Wait until the panel shows ``label`` and the 3D canvas exists, then let it draw for
+    ``settle`` seconds (what a screenshot of the scene needs; 0 where none is taken)."""
     from selenium.webdriver.common.by import By
 
     wait_for(
@@ -161,7 +162,7 @@ def wait_for_scene(d, label: str, timeout: float = 90.0) -> None:
         timeout,
         f"the panel ({label}) and the canvas",
     )
-    time.sleep(3.0)
+    time.sleep(settle)
 
 
 def canvas_pixels(d, path: Path) -> np.ndarray:
@@ -190,12 +191,13 @@ def slider(d, label: str):
 
 
 def nudge(d, label: str, presses: int, key: str = "ARROW_UP") -> None:
-    """Move a slider through the page: focus its thumb, press an arrow key."""
+    """Move a slider through the page: focus its thumb, press an arrow key ``presses`` times.
+
+    The presses go in one WebDriver command, like a held key: each command waits for the
+    page, which the software-rendered scene keeps busy (about 0.5 s a command)."""
     from selenium.webdriver.common.keys import Keys
 
     thumb = slider(d, label)
     d.execute_script("arguments[0].scrollIntoView({block: 'center'});", thumb)
     thumb.click()
-    for _ in range(presses):
-        thumb.send_keys(getattr(Keys, key))
-        time.sleep(0.02)
+    thumb.send_keys(getattr(Keys, key) * presses)

@@ -76,8 +76,8 @@ def test_editor_survives_disconnects_two_browsers_and_a_bad_file(editor, browser
     server, autosave = editor
     a = browsers.new(server.url)
     b = browsers.new(server.url)
-    wait_for_scene(a, "FR Z")
-    wait_for_scene(b, "FR Z")
+    wait_for_scene(a, "FR Z", settle=0)  # no screenshot of the scene: no time to let it draw
+    wait_for_scene(b, "FR Z", settle=0)
 
     # an edit in one browser shows in the other (one session, shared state)
     start = _foot_z(autosave, 1)
@@ -100,7 +100,7 @@ def test_editor_survives_disconnects_two_browsers_and_a_bad_file(editor, browser
     time.sleep(1.0)
     assert server.alive, server.output()
     c = browsers.new(server.url)
-    wait_for_scene(c, "FR Z")
+    wait_for_scene(c, "FR Z", settle=0)
     z = _foot_z(autosave, 1)
     nudge(c, "FR Z", 4, "ARROW_DOWN")
     wait_for(lambda: _foot_z(autosave, 1) < z - 0.01, 30, "an edit after the disconnect")
