@@ -402,6 +402,7 @@ def main() -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     out = Path(args.out or tempfile.mkdtemp(prefix="eureka_vs_mimic-"))
+    print(f"run folders (policies, TensorBoard logs): {out}", flush=True)
     path = results_path("eureka_vs_mimic")
     per_skill: dict[str, Any] = {}
     for skill in skills:

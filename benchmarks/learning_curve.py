@@ -124,6 +124,7 @@ def main() -> int:
     from mimic_envs.trainers import get_trainer, load_policy
 
     out = Path(args.out or tempfile.mkdtemp(prefix="learning_curve-"))
+    print(f"run folders (policies, TensorBoard logs): {out}", flush=True)
     if args.backend == "warp":
         warp_section(args, out)
         return 0
