@@ -20,20 +20,22 @@ AXES = ("X", "Y", "Z")
 FOOT_RANGE = {"X": (-0.7, 0.7), "Y": (-0.5, 0.5), "Z": (-0.7, 0.3)}
 BASE_RANGE = {"x": (-3.0, 3.0), "y": (-3.0, 3.0), "z": (0.0, 1.2)}
 ANGLE_LIMIT = 2.0 * math.pi + 0.5  # room for a flip's pitch counting past pi
-SLIDER_TOL = 5e-4
-"""A slider within this of the value it was set to has not been moved."""
+POSITION_STEP, ANGLE_STEP = 0.005, 0.01
+"""Steps of the position (m) and angle (rad) sliders."""
 CONFIGS = ("C1", "C2", "C3", "C4", "C6", "C7")
 """Unit-test configs offered (C5 runs C4's tests here; C6 adds the slip tests, C7 also joint
 speed and dynamic plausibility)."""
 
 
-def slider_edit(shown, actual, lo, hi) -> np.ndarray:
+def slider_edit(shown, actual, lo, hi, step: float) -> np.ndarray:
     """The values a group of sliders asks for: a slider the user did not move keeps the
     keyframe's own value, which it may show clipped to the slider's range (a spin's yaw past
-    ``ANGLE_LIMIT``, a base far from the origin)."""
+    ``ANGLE_LIMIT``, a base far from the origin) or rounded to its ``step`` (the browser
+    rounds a value set off the grid, and may send the rounded value back). A move is at least
+    one step; within half a step the slider has not been moved."""
     actual = np.asarray(actual, dtype=float)
     shown = np.asarray(shown, dtype=float)
-    untouched = np.isclose(shown, np.clip(actual, lo, hi), rtol=0.0, atol=SLIDER_TOL)
+    untouched = np.abs(shown - np.clip(actual, lo, hi)) < 0.5 * step
     return np.where(untouched, actual, shown)
 
 
@@ -59,13 +61,14 @@ class EditorPanel:
             self.undo = gui.add_button_group("History", ("Undo", "Redo"))
         with gui.add_folder("Base (world)"):
             self.base = {
-                a: gui.add_slider(f"base {a}", *BASE_RANGE[a], 0.005, 0.0) for a in ("x", "y", "z")
+                a: gui.add_slider(f"base {a}", *BASE_RANGE[a], POSITION_STEP, 0.0)
+                for a in ("x", "y", "z")
             }
             for a in ("roll", "pitch", "yaw"):
-                self.base[a] = gui.add_slider(a, -ANGLE_LIMIT, ANGLE_LIMIT, 0.01, 0.0)
+                self.base[a] = gui.add_slider(a, -ANGLE_LIMIT, ANGLE_LIMIT, ANGLE_STEP, 0.0)
         with gui.add_folder("Feet (base frame)"):
             self.feet = {
-                (leg, a): gui.add_slider(f"{leg} {a}", *FOOT_RANGE[a], 0.005, 0.0)
+                (leg, a): gui.add_slider(f"{leg} {a}", *FOOT_RANGE[a], POSITION_STEP, 0.0)
                 for leg in LEGS
                 for a in AXES
             }
@@ -157,16 +160,11 @@ class EditorPanel:
         ed = self.editor
         k = ed.session.keyframes[ed.selected]
         lo, hi = np.array([BASE_RANGE[a] for a in ("x", "y", "z")]).T
-        pos = slider_edit([self.base[a].value for a in ("x", "y", "z")], k.base_pos, lo, hi)
-        rpy = slider_edit(
-            [self.base[a].value for a in ("roll", "pitch", "yaw")],
-            k.base_rpy,
-            -ANGLE_LIMIT,
-            ANGLE_LIMIT,
-        )
-        if not np.allclose(pos, k.base_pos, atol=SLIDER_TOL) or not np.allclose(
-            rpy, k.base_rpy, atol=SLIDER_TOL
-        ):
+        shown_pos = [self.base[a].value for a in ("x", "y", "z")]
+        pos = slider_edit(shown_pos, k.base_pos, lo, hi, POSITION_STEP)
+        shown_rpy = [self.base[a].value for a in ("roll", "pitch", "yaw")]
+        rpy = slider_edit(shown_rpy, k.base_rpy, -ANGLE_LIMIT, ANGLE_LIMIT, ANGLE_STEP)
+        if not (np.array_equal(pos, k.base_pos) and np.array_equal(rpy, k.base_rpy)):
             ed.session.set_base_pose(ed.selected, pos=pos, rpy=rpy, group=("base", ed.selected))
 
     def edit_foot(self, leg: str) -> None:
@@ -175,7 +173,7 @@ class EditorPanel:
         k = ed.session.keyframes[ed.selected]
         lo, hi = np.array([FOOT_RANGE[a] for a in AXES]).T
         shown = [self.feet[(leg, a)].value for a in AXES]
-        target = slider_edit(shown, k.feet[LEGS.index(leg)], lo, hi)
+        target = slider_edit(shown, k.feet[LEGS.index(leg)], lo, hi, POSITION_STEP)
         ed.session.set_foot(ed.selected, leg, target, group=("foot", ed.selected, leg))
 
     # ------------------------------------------------------------------ display

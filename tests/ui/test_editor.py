@@ -166,6 +166,23 @@ def test_a_failed_slider_edit_keeps_its_error_in_the_panel(editor):
     assert editor.panel.status.content == ""  # the next user action clears it
 
 
+def test_a_slider_sent_back_rounded_to_its_step_does_not_move_the_foot(editor):
+    """The browser rounds a value set off the slider's grid (0.18645 shows as 0.185) and may
+    send it back: that is no edit. One step from the rounded value is."""
+    from mimic_cli.ui.panel import POSITION_STEP
+
+    s = editor.session
+    feet = s.keyframes[0].feet.copy()
+    feet[0, 0] = 0.18645
+    s.set_foot(0, "FL", feet[0])
+    editor.sync_controls()
+    slider = editor.panel.feet[("FL", "X")]
+    _user_moves(slider, 0.185)
+    assert s.keyframes[0].feet[0, 0] == 0.18645
+    _user_moves(slider, 0.185 + POSITION_STEP)
+    assert s.keyframes[0].feet[0, 0] == pytest.approx(0.19)
+
+
 def test_slider_drags_are_one_undo_step_each(editor):
     s = editor.session
     z0 = s.keyframes[0].base_pos[2]
