@@ -29,6 +29,7 @@ skims the ground is not in contact. References made by ``reference_gen`` follow 
 from __future__ import annotations
 
 import copy
+import hashlib
 import json
 import math
 import pickle
@@ -344,6 +345,20 @@ class Reference:
             ) from None
         out["meta"] = np.array(text)
         return out
+
+    @property
+    def fingerprint(self) -> str:
+        """16 hex digits of a SHA-256 over the arrays and ``meta``: the same ones give the same
+        fingerprint wherever they are stored (a run records the one it trained on)."""
+        digest = hashlib.sha256()
+        for key in ARRAY_KEYS:
+            value = getattr(self, key)
+            if value is not None:
+                a = np.ascontiguousarray(value)
+                digest.update(f"{key}:{a.dtype.str}:{a.shape}".encode())
+                digest.update(a.tobytes())
+        digest.update(meta_json(self.meta).encode())
+        return digest.hexdigest()[:16]
 
     def copy(self) -> Reference:
         """A copy whose arrays and ``meta`` (deep-copied) are its own: changing the copy leaves
