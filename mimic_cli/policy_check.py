@@ -81,6 +81,18 @@ def check_robot(
         )
 
 
+def warn_reference_change(info: dict[str, Any], reference: Any, policy: Path) -> None:
+    """Print one warning line (stderr) when ``reference`` (the env's) is not the reference
+    the policy recorded at training (a shadowed built-in, another ``reference=`` file)."""
+    import sys
+
+    from mimic_envs.envs.reference_record import reference_change
+
+    change = reference_change(info.get("reference"), reference)
+    if change:
+        print(f"warning: {policy}: {change}", file=sys.stderr)
+
+
 def check_fits(policy: Any, info: dict[str, Any], env: Any, env_id: str, where: Path) -> None:
     """Refuse a policy whose observation mode or sizes differ from the env's.
 

@@ -66,3 +66,26 @@ def test_the_text_report_says_when_nominal_episodes_repeat(trained_run, capsys):
     assert main(args) == 0
     out = capsys.readouterr().out
     assert "nominal episodes are deterministic: 1 distinct rollout (2 requested" in out
+
+
+def test_eval_warns_when_the_env_tracks_another_reference_than_the_policy_did(
+    trained_run, tmp_path, capsys
+):
+    """A user reference saved under a built-in's name (or another file) makes the same id
+    another motion: the recorded fingerprint says so."""
+    from mimic_envs.envs.reference_record import reference_record
+
+    run = tmp_path / "run"
+    shutil.copytree(trained_run, run)
+    info_path = run / "policy" / "policy.json"
+    info = json.loads(info_path.read_text())
+    bound = reference_record("MimicGo2-Bound-v0")
+    for recorded, warned in ((reference_record("MimicGo2-Trot-v0"), False), (bound, True)):
+        info["reference"] = recorded
+        info_path.write_text(json.dumps(info))
+        capsys.readouterr()
+        args = ["eval", "MimicGo2-Trot-v0", "--policy", str(run), "--episodes", "1",
+                "--robustness-episodes", "0", "--json"]  # fmt: skip
+        assert main(args) == 0
+        err = capsys.readouterr().err
+        assert ("trained on reference go2 Bound" in err) is warned, err

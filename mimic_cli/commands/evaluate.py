@@ -40,7 +40,12 @@ def run(args: argparse.Namespace) -> int:
     import gymnasium as gym
 
     import mimic_envs  # noqa: F401  (registers the env ids)
-    from mimic_cli.policy_check import check_fits, check_robot, policy_record
+    from mimic_cli.policy_check import (
+        check_fits,
+        check_robot,
+        policy_record,
+        warn_reference_change,
+    )
     from mimic_envs.evaluation import condition_env_kwargs, evaluate_policy
     from mimic_envs.trainers import load_policy
 
@@ -64,6 +69,7 @@ def run(args: argparse.Namespace) -> int:
     probe = gym.make(f"mimic_envs:{short}", **nominal)
     try:
         check_fits(policy, info, probe, short, args.policy)
+        warn_reference_change(info, probe.unwrapped.reference, args.policy)
     finally:
         probe.close()
     figures = clean(
