@@ -1,9 +1,11 @@
 """The training-curve figure: four panels of a trainer's ``progress.csv`` against env steps.
 
-Every trainer writes ``<run>/tb/progress.csv`` (one row per logging interval, columns named as
-in TensorBoard: ``time/total_timesteps``, ``charts/episode_length``, ``reward/reward_*``,
-``err/E_*``, ...). :func:`plot_training_curves` draws it for ``mimic demo``'s ``summary.png``
-and for ``benchmarks/learning_curve.py``; each panel says what good looks like.
+Every built-in trainer writes ``<run>/tb/progress.csv`` (sb3-ppo through SB3's CSV logger,
+torchrl-ppo and dagger through :meth:`~mimic_envs.trainers.run_folder.RunFolder.log`; one row
+per update, columns named as in TensorBoard: ``time/total_timesteps`` (env steps),
+``charts/episode_length``, ``reward/reward_*``, ``err/E_*``, ...). :func:`plot_training_curves`
+draws it for ``mimic demo``'s ``summary.png`` and for ``benchmarks/learning_curve.py``; each
+panel says what good looks like.
 """
 
 from __future__ import annotations

@@ -73,12 +73,14 @@ def test_eval_warns_when_the_env_tracks_another_reference_than_the_policy_did(
 ):
     """A user reference saved under a built-in's name (or another file) makes the same id
     another motion: the recorded fingerprint says so."""
-    from mimic_envs.envs.reference_record import reference_record
+    from mimic_envs.envs.reference_record import reference_of, reference_record
 
     run = tmp_path / "run"
     shutil.copytree(trained_run, run)
     info_path = run / "policy" / "policy.json"
     info = json.loads(info_path.read_text())
+    # the trainer recorded the reference it trained on
+    assert info["reference"]["fingerprint"] == reference_of("MimicGo2-Trot-v0").fingerprint
     bound = reference_record("MimicGo2-Bound-v0")
     for recorded, warned in ((reference_record("MimicGo2-Trot-v0"), False), (bound, True)):
         info["reference"] = recorded

@@ -21,11 +21,22 @@ STEPS_HELP = (
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("env_id", help="e.g. MimicGo2-Trot-v0 (see `mimic list`)")
-    p.add_argument("--trainer", default="sb3-ppo", help="trainer plug-in name (default sb3-ppo)")
+    p.add_argument(
+        "--trainer",
+        help="trainer plug-in name (default sb3-ppo, or the trainer of a run's config.json "
+        "given to --config)",
+    )
     p.add_argument("--steps", type=int, help=STEPS_HELP)
     p.add_argument("--out", type=Path, help="run folder (default runs/<env>-<trainer>-s<seed>)")
-    p.add_argument("--seed", type=int, default=0, help="training seed (default 0)")
-    p.add_argument("--config", type=Path, help="JSON or TOML file of trainer overrides")
+    p.add_argument(
+        "--seed", type=int, help="training seed (default 0, or the seed of a --config run)"
+    )
+    p.add_argument(
+        "--config",
+        type=Path,
+        help="JSON or TOML file of trainer overrides, or a run's config.json (reruns that "
+        "run: its trainer, seed, config and env_kwargs; flags still win)",
+    )
     p.add_argument(
         "--set",
         action="append",
@@ -65,7 +76,8 @@ def add_overwrite(p: argparse.ArgumentParser) -> None:
         "--overwrite",
         action="store_true",
         help="train into an --out that holds an earlier run, deleting its policy/, "
-        "checkpoints/, tb/ and config.json first (without it such a folder is refused)",
+        "checkpoints/, tb/ and config.json once the new run has started (a run that fails to "
+        "start leaves them; without --overwrite such a folder is refused)",
     )
 
 
@@ -83,11 +95,53 @@ def parse_pairs(items: list[str], flag: str) -> dict:
     return out
 
 
+def run_record(args: argparse.Namespace) -> dict | None:
+    """The record of the run whose ``config.json`` is --config (it names its ``trainer`` and
+    holds its ``config``), or None for a plain file of overrides (or no --config)."""
+    from mimic_envs.trainers import read_config_file
+
+    if not getattr(args, "config", None):
+        return None
+    data = read_config_file(args.config)
+    is_run = isinstance(data.get("trainer"), str) and isinstance(data.get("config"), dict)
+    return data if is_run else None
+
+
+def apply_run_record(args: argparse.Namespace, record: dict | None) -> dict:
+    """Take the trainer and seed of a --config run unless the flags name them, and return
+    the env_kwargs it ran with (less ``obs_mode``, which the trainer derives from its config;
+    less its randomize keys when --randomize / --no-randomize is given).
+
+    Raises:
+        ValueError: --trainer names another trainer than the run's.
+    """
+    if record is None:
+        args.trainer = args.trainer or "sb3-ppo"
+        args.seed = 0 if args.seed is None else args.seed
+        return {}
+    if args.trainer and args.trainer != record["trainer"]:
+        raise ValueError(
+            f"--config {args.config} is the config.json of a {record['trainer']} run, not of "
+            f"{args.trainer}; drop --trainer {args.trainer} or pass another --config"
+        )
+    args.trainer = record["trainer"]
+    if args.seed is None:
+        args.seed = int(record.get("seed") or 0)
+    env_kwargs = {k: v for k, v in (record.get("env_kwargs") or {}).items() if k != "obs_mode"}
+    if args.randomize is not None:
+        env_kwargs = {k: v for k, v in env_kwargs.items() if k not in RANDOMIZE_KEYS}
+    return env_kwargs
+
+
 def parse_overrides(args: argparse.Namespace) -> dict:
-    """Trainer overrides from --config and --set (later ones win)."""
+    """Trainer overrides from --config (a file of overrides, or a run's config.json: its
+    ``config``) and --set (later ones win)."""
     from mimic_envs.trainers import read_config_file
 
     overrides = read_config_file(args.config) if args.config else {}
+    record = run_record(args)
+    if record is not None:
+        overrides = dict(record["config"])
     overrides.update(parse_pairs(args.set, "--set"))
     if getattr(args, "teacher", None):
         overrides["teacher"] = str(args.teacher)
@@ -139,20 +193,16 @@ def apply_randomize(env_kwargs: dict, flag: bool | None) -> None:
         env_kwargs["randomize"] = True if flag is None else flag
 
 
-def check_device(device: str | None) -> None:
-    """A --device that torch cannot use here is one clear error before training starts."""
+def check_device(device: str | None, flag: str = "--device") -> None:
+    """A device that torch cannot use here is one clear error (naming ``flag``, the argument
+    that set it) before training starts."""
     if not device:
         return
-    import torch
+    from mimic_envs.trainers.base import device_problem
 
-    try:
-        parsed = torch.device(device)
-    except RuntimeError as exc:
-        raise ValueError(f"--device {device!r}: {exc}") from None
-    if parsed.type == "cuda" and not torch.cuda.is_available():
-        raise ValueError(f"--device {device}: this machine has no CUDA device (use cpu)")
-    if parsed.type == "cuda" and (parsed.index or 0) >= torch.cuda.device_count():
-        raise ValueError(f"--device {device}: only {torch.cuda.device_count()} CUDA device(s)")
+    problem = device_problem(device)
+    if problem:
+        raise ValueError(f"{flag} {device}: {problem}")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -172,17 +222,22 @@ def run(args: argparse.Namespace) -> int:
 
         env = args.env_id.split(":")[-1]
         check_robot(policy_record(args.teacher), env, args.teacher, "distil it on")
+    recorded_env = apply_run_record(args, run_record(args))
     trainer = get_trainer(args.trainer)
     check_trainer_flags(args)
     config = trainer.make_config(args.env_id, parse_overrides(args))
     out = args.out or Path("runs") / f"{args.env_id.split(':')[-1]}-{args.trainer}-s{args.seed}"
-    env_kwargs = parse_pairs(args.env_arg, "--env-arg")
-    apply_randomize(env_kwargs, args.randomize)
-    # Check the config overrides among the env arguments here: a bad --env-arg is then one
-    # clear error, not a traceback from every worker process the trainer starts. (Only the
-    # overrides: dagger completes the constructor arguments from its teacher's run.)
+    env_kwargs = {**recorded_env, **parse_pairs(args.env_arg, "--env-arg")}
+    config_env = getattr(config, "env_kwargs", None) or {}
+    if args.randomize is not None or not any(k in config_env for k in RANDOMIZE_KEYS):
+        apply_randomize(env_kwargs, args.randomize)  # else the config's randomize stands
+    # Check the env arguments (--env-arg over the config's env_kwargs, as the trainer merges
+    # them) here: a bad one is then one clear error before the run folder changes, not a
+    # traceback from every worker process the trainer starts. (Only the overrides: dagger
+    # completes the constructor arguments from its teacher's run.)
+    merged = {**config_env, **env_kwargs}
     constructor = {"robot", "skill", "reference", "obs_mode", "render_mode", "randomize", "config"}
-    overrides = {k: v for k, v in env_kwargs.items() if k not in constructor}
+    overrides = {k: v for k, v in merged.items() if k not in constructor}
     for key in ("num_envs", "num_threads", "backend", "device"):
         if key in overrides:  # the trainer makes the env with its own
             flag = f"--{key}" if key in ("backend", "device") else f"--set {key}="
@@ -194,14 +249,28 @@ def run(args: argparse.Namespace) -> int:
         )
     check_keys(overrides, VECTOR_ENV_KEYWORDS, args.env_id.split(":")[-1])
     make_config(None, **overrides)
-    reference = env_kwargs.get("reference")
+    reference = merged.get("reference")
     if (
         isinstance(reference, str)
         and reference.endswith(".npz")
         and not (Path(reference).expanduser().is_file())
     ):
         raise FileNotFoundError(f"reference file not found: {reference} (--env-arg reference=)")
+    if getattr(args, "teacher", None) is not None:  # the teacher learnt another motion?
+        from mimic_cli.policy_check import policy_record, warn_reference_change
+        from mimic_envs.envs.reference_record import reference_of
+
+        record = policy_record(args.teacher)
+        teacher_env = {**(record.get("env_kwargs") or {}), **merged}
+        try:
+            tracked = reference_of(args.env_id, teacher_env)
+        except (ValueError, LookupError, OSError):
+            tracked = None  # the run's own checks say what is wrong with it
+        if tracked is not None:
+            warn_reference_change(record, tracked, args.teacher)
     check_device(getattr(args, "device", None))
+    if getattr(args, "device", None) is None:  # a --set or --config device: check it too
+        check_device(getattr(config, "device", None), flag="the config's device")
     overwrite = bool(getattr(args, "overwrite", False))
     if not overwrite:
         prepare_run_folder(out)  # an earlier run there: one line before training

@@ -10,7 +10,8 @@ A trainer turns an env id into a policy. Built-ins are ``sb3-ppo``, ``torchrl-pp
 Run folder (``--out DIR``)::
 
     DIR/config.json        trainer, env id, seed, steps and the full trainer config
-    DIR/tb/                TensorBoard scalars: charts/episode_reward, reward/<term>, err/<E_*>
+    DIR/tb/                TensorBoard scalars: charts/episode_reward, reward/<term>, err/<E_*>;
+                           the same in tb/progress.csv (time/total_timesteps = env steps)
     DIR/checkpoints/step_<N>/  the policy after N env steps, a policy folder like policy/
     DIR/policy/            the final policy: policy.json + the trainer's weight files
 
@@ -19,7 +20,11 @@ can ask that trainer to load it, whatever RL library it used. Checkpoints are po
 evaluate or export, not resumable training state (no optimizer or critic is saved).
 
 A run folder is never trained into twice by accident: ``train(..., overwrite=False)`` refuses
-an ``out_dir`` that already holds a run (:func:`prepare_run_folder`).
+an ``out_dir`` that already holds a run (:func:`prepare_run_folder`). With ``overwrite`` the
+earlier run is deleted only once the new one has started (its envs and networks built), so a
+run that fails to start leaves the folder as it was. Ctrl-C saves the last finished update
+to ``checkpoints/step_<N>/`` and ``policy/`` and raises
+:class:`~mimic_envs.trainers.run_folder.TrainingInterrupted`.
 """
 
 from __future__ import annotations
@@ -59,6 +64,8 @@ __all__ = [
     "Trainer",
     "apply_overrides",
     "corrupt_file_error",
+    "device_problem",
+    "latest_checkpoint",
     "policy_folder",
     "prepare_run_folder",
     "read_config_file",
@@ -141,11 +148,14 @@ class Trainer(ABC):
                 win per key over the config's ``env_kwargs`` field where it has one.
             progress: show a progress bar.
             overwrite: train into an ``out_dir`` that holds an earlier run, deleting its
-                ``policy/``, ``checkpoints/``, ``tb/`` and ``config.json`` first; without it
-                such a folder is refused (:func:`prepare_run_folder`).
+                ``policy/``, ``checkpoints/``, ``tb/`` and ``config.json`` once the new run
+                has started (envs and networks built; a failed start leaves them); without
+                it such a folder is refused (:func:`prepare_run_folder`).
 
         Raises:
             FileExistsError: ``out_dir`` holds an earlier run and ``overwrite`` is False.
+            TrainingInterrupted: Ctrl-C (a :class:`KeyboardInterrupt`); the last finished
+                update was saved (:class:`~mimic_envs.trainers.run_folder.TrainingInterrupted`).
         """
 
     @abstractmethod
@@ -285,14 +295,17 @@ def write_policy_info(
     policy_dir: Path, trainer: str, env_id: str, obs_mode: str, **extra: Any
 ) -> None:
     """Write ``policy.json``, which tells :func:`load_policy` which trainer reads the folder
-    (and which observation version the policy was trained on)."""
+    (and which observation version the policy was trained on), and the reference the env
+    tracked (robot, skill, fingerprint, file: ``mimic eval`` warns when an env tracks
+    another)."""
     from mimic_envs.envs.observations import OBSERVATION_VERSION
+    from mimic_envs.envs.reference_record import reference_record
 
-    write_json_atomic(
-        policy_dir / POLICY_FILE,
-        {"trainer": trainer, "env_id": env_id, "obs_mode": obs_mode,
-         "observation_version": OBSERVATION_VERSION, **extra},
-    )  # fmt: skip
+    record = {"trainer": trainer, "env_id": env_id, "obs_mode": obs_mode,
+              "observation_version": OBSERVATION_VERSION}  # fmt: skip
+    if "reference" not in extra:
+        record["reference"] = reference_record(env_id, extra.get("env_kwargs"))
+    write_json_atomic(policy_dir / POLICY_FILE, {**record, **extra})
 
 
 def check_observation_version(info: dict[str, Any], where: Path) -> None:
@@ -338,6 +351,10 @@ def policy_folder(path: str | Path) -> Path:
         )
     if (p / "policy" / POLICY_FILE).is_file():
         return p / "policy"
+    if (p / "config.json").is_file():
+        latest = latest_checkpoint(p)
+        where = f"its latest checkpoint: {latest}" if latest else "it has no checkpoint yet"
+        raise FileNotFoundError(f"{path} is an unfinished run (no policy/ yet); {where}")
     if not p.exists():
         raise FileNotFoundError(
             f"policy folder not found: {path}; pass the --out folder of `mimic train` (or "
@@ -347,6 +364,29 @@ def policy_folder(path: str | Path) -> Path:
         f"no {POLICY_FILE} in {path}; pass the --out folder of `mimic train` or its policy/ "
         "subfolder"
     )
+
+
+def latest_checkpoint(run_dir: str | Path) -> Path | None:
+    """``run_dir/checkpoints/step_<N>`` of the largest N that holds a ``policy.json`` (None:
+    no such checkpoint)."""
+    folders = Path(run_dir).glob(f"checkpoints/step_*/{POLICY_FILE}")
+    steps = {int(f.parent.name[5:]): f.parent for f in folders if f.parent.name[5:].isdigit()}
+    return steps[max(steps)] if steps else None
+
+
+def device_problem(device: str) -> str | None:
+    """Why torch cannot use ``device`` on this machine (one clause), or None when it can."""
+    import torch
+
+    try:
+        parsed = torch.device(device)
+    except (RuntimeError, TypeError) as exc:
+        return str(exc)
+    if parsed.type == "cuda" and not torch.cuda.is_available():
+        return "this machine has no CUDA device (use cpu)"
+    if parsed.type == "cuda" and (parsed.index or 0) >= torch.cuda.device_count():
+        return f"only {torch.cuda.device_count()} CUDA device(s)"
+    return None
 
 
 def read_policy_info(policy_dir: str | Path) -> dict[str, Any]:

@@ -6,6 +6,7 @@ bottom like a CleanRL script. Plain numpy and torch: the teacher may come from a
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 import warnings
@@ -22,12 +23,13 @@ from mimic_envs.trainers.base import (
     Policy,
     Trainer,
     TrainResult,
+    device_problem,
     policy_folder,
     read_policy_info,
 )
 from mimic_envs.trainers.networks import build_mlp
 from mimic_envs.trainers.rollout_stats import RolloutStats
-from mimic_envs.trainers.run_folder import RunFolder, env_make_id
+from mimic_envs.trainers.run_folder import RunFolder, TrainingInterrupted, env_make_id
 from mimic_envs.trainers.torch_policy import (
     TorchMLPPolicy,
     load_torch_policy,
@@ -183,6 +185,11 @@ class DAggerTrainer(Trainer):
             _check_teacher_outside(config.teacher, out_dir)
         if config.vec_env not in ("batched", "serial"):
             raise ValueError(f"vec_env must be 'batched' or 'serial', got {config.vec_env!r}")
+        problem = device_problem(config.device)
+        if problem:
+            raise ValueError(f"device {config.device!r}: {problem}")
+        # recorded resolved, so that the run's config.json reruns it from any folder
+        config = dataclasses.replace(config, teacher=str(Path(config.teacher).resolve()))
 
         # ---- run folder, seeding; env kwargs: the teacher's, the config's, the caller's -----
         inherited = dict(teacher_info.get("env_kwargs") or {})
@@ -201,7 +208,7 @@ class DAggerTrainer(Trainer):
         config = run.config
         per_iter = config.num_envs * config.rollout_steps
         n_iters = max(1, math.ceil(run.total / per_iter))
-        run.start(bar_total=n_iters * per_iter)
+        run.prepare()  # refuses a used folder; the folder changes only at run.open()
         rng = np.random.default_rng(seed)
         torch.set_num_threads(config.torch_threads)
         device = torch.device(config.device)
@@ -253,15 +260,20 @@ class DAggerTrainer(Trainer):
                 hidden_sizes=config.hidden_sizes,
             )
 
-        def save_policy(folder: Path) -> None:
-            """A policy folder: the student's weights and policy.json (obs_mode "student")."""
-            save_torch_policy(folder, WEIGHTS_FILE, weights(), trainer=self.name, env_id=env_id,
-                              obs_mode="student", env_kwargs={**env_kwargs, "obs_mode": "student"},
-                              env_steps=run.env_steps, teacher=str(config.teacher),
+        def save_policy(folder: Path, saved: dict[str, Any] | None = None,
+                        env_steps: int | None = None) -> None:  # fmt: skip
+            """A policy folder: ``saved`` (default the current student's :func:`weights`) and
+            policy.json (obs_mode "student")."""
+            save_torch_policy(folder, WEIGHTS_FILE, saved or weights(), trainer=self.name,
+                              env_id=env_id, obs_mode="student",
+                              env_kwargs={**env_kwargs, "obs_mode": "student"},
+                              env_steps=run.env_steps if env_steps is None else env_steps,
+                              teacher=str(config.teacher),
                               config=dataclasses.asdict(config))  # fmt: skip
 
         stats = RolloutStats()
-        run.start_clock()  # steps/s and the time budget count from here
+        run.open(bar_total=n_iters * per_iter)  # envs and networks built: the run has started
+        stopped: TrainingInterrupted | None = None
         try:
             for it in range(n_iters):
                 # ALGO LOGIC: roll out the beta-mixture, teacher labels every visited state
@@ -307,6 +319,7 @@ class DAggerTrainer(Trainer):
                         optim.step()
                         loss_sum += float(loss.detach())
                         n_batches += 1
+                run.update_done(copy.deepcopy(weights()))  # what a Ctrl-C saves
 
                 # logging, checkpoints, time budget
                 scalars = stats.flush()
@@ -319,9 +332,13 @@ class DAggerTrainer(Trainer):
                     save_policy(run.checkpoint_folder())
                 if run.out_of_time():
                     break
+        except KeyboardInterrupt:
+            stopped = run.interrupted(save_policy)  # the last finished iteration, saved
         finally:
             run.close()
             envs.close()
+        if stopped is not None:
+            raise stopped
 
         # ---- final checkpoint and policy: the student, obs_mode "student" ------------------
         save_policy(run.checkpoint_folder())

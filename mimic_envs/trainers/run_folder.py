@@ -3,29 +3,41 @@
 :class:`RunFolder` does what each trainer did by hand: ``config.json`` (written at the start
 with the steps asked for, rewritten at the end with ``trained_steps`` and ``seconds``),
 seeding, the TensorBoard writer, the progress bar, the checkpoint schedule, the time budget,
-the final policy folder and the :class:`~mimic_envs.trainers.base.TrainResult`. Layout::
+the final policy folder, the save on Ctrl-C and the
+:class:`~mimic_envs.trainers.base.TrainResult`. Layout::
 
-    DIR/config.json               trainer, env id, seed, steps, trained_steps, seconds, config
-    DIR/tb/                       TensorBoard scalars
+    DIR/config.json               trainer, env id, seed, steps, env_kwargs, config; at the end
+                                  trained_steps and seconds (and "interrupted": true after a
+                                  Ctrl-C)
+    DIR/tb/                       TensorBoard scalars, and progress.csv (one row per update,
+                                  ``time/total_timesteps`` = env steps)
     DIR/checkpoints/step_<N>/     every ``checkpoint_every`` env steps, and the final one: a
                                   policy folder (policy.json + weights), like policy/
     DIR/policy/                   the final policy: policy.json + the trainer's weight files
 
-:meth:`RunFolder.start` refuses a folder that holds an earlier run unless ``overwrite``
-(:func:`~mimic_envs.trainers.base.prepare_run_folder`). A trainer's ``train()`` then reads::
+:meth:`RunFolder.prepare` refuses a folder that holds an earlier run unless ``overwrite``
+(:func:`~mimic_envs.trainers.base.prepare_run_folder`) and changes nothing on disk; only
+:meth:`RunFolder.open`, once the envs and networks are built, clears the earlier run and
+writes the new one, so a run that fails to start (a bad reference file, a robot mismatch, a
+device this machine lacks) leaves the folder as it was. A trainer's ``train()`` reads::
 
     run = RunFolder(self.name, env_id, out_dir, config, seed=seed, steps=steps,
                     env_kwargs=env_kwargs, progress=progress, overwrite=overwrite)
-    run.start()
+    run.prepare()                            # refuse a used folder, seed; writes nothing
     ...build envs and networks...
-    run.start_clock()
-    for batch in ...:
-        run.advance(n)                       # progress bar, env-step count
-        run.log(scalars)                     # TensorBoard + progress-bar figures
-        if run.checkpoint_due():
-            save_policy(run.checkpoint_folder())
-        if run.out_of_time():
-            break
+    run.open()                               # clear (overwrite), config.json, tb/, clock
+    try:
+        for batch in ...:
+            run.advance(n)                   # progress bar, env-step count
+            ...update...
+            run.update_done(snapshot())      # the weights a Ctrl-C saves
+            run.log(scalars)                 # TensorBoard, progress.csv, progress bar
+            if run.checkpoint_due():
+                save_policy(run.checkpoint_folder())
+            if run.out_of_time():
+                break
+    except KeyboardInterrupt:
+        raise run.interrupted(save_snapshot) from None  # saves the last finished update
     save_policy(run.checkpoint_folder())     # the final one
     save_policy(run.policy_dir)
     return run.finish(metrics)
@@ -33,18 +45,40 @@ the final policy folder and the :class:`~mimic_envs.trainers.base.TrainResult`. 
 
 from __future__ import annotations
 
+import csv
 import dataclasses
 import random
+import shutil
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from mimic_envs.trainers.base import TrainResult, prepare_run_folder, write_run_config
+from mimic_envs.trainers.base import (
+    RUN_ENTRIES,
+    TrainResult,
+    prepare_run_folder,
+    write_run_config,
+)
 from mimic_envs.trainers.rollout_stats import make_progress, progress_postfix
 
-__all__ = ["RunFolder", "env_make_id", "seed_everything"]
+__all__ = ["PROGRESS_CSV", "RunFolder", "TrainingInterrupted", "env_make_id", "seed_everything"]
+
+PROGRESS_CSV = "progress.csv"
+"""``tb/progress.csv``: the scalars of every :meth:`RunFolder.log`, as SB3's CSV logger writes
+them (``time/total_timesteps`` = env steps), which :mod:`mimic_envs.training_curves` plots."""
+
+
+class TrainingInterrupted(KeyboardInterrupt):
+    """Ctrl-C stopped a run; the weights of its last finished update were saved (when one
+    finished). ``str()`` is the one line to print: how many steps were trained, where the
+    policy is."""
+
+    def __init__(self, message: str, out_dir: Path, env_steps: int, policy_dir: Path | None):
+        super().__init__(message)
+        self.out_dir, self.env_steps, self.policy_dir = out_dir, env_steps, policy_dir
 
 
 def seed_everything(seed: int) -> None:
@@ -117,6 +151,10 @@ class RunFolder:
         self.writer: Any = None
         self._tensorboard = tensorboard
         self._overwrite = overwrite
+        self._opened = False
+        self._csv_rows: list[dict[str, float]] = []
+        self._csv_columns: list[str] = []
+        self._trained: tuple[int, Any] = (0, None)
         self.t0 = time.perf_counter()
 
     @property
@@ -135,8 +173,29 @@ class RunFolder:
         return path
 
     def start(self, bar_total: int | None = None) -> RunFolder:
-        """Refuse (or, with ``overwrite``, clear) an earlier run in the folder, write
-        ``config.json``, seed, open the writer and the progress bar.
+        """:meth:`prepare` and :meth:`open` at once (for a run with nothing to build in
+        between)."""
+        return self.prepare().open(bar_total)
+
+    def prepare(self) -> RunFolder:
+        """Refuse a folder that holds an earlier run (unless ``overwrite``) and seed; nothing
+        on disk changes. Call it before building the envs and networks.
+
+        Raises:
+            FileExistsError: the folder holds an earlier run and ``overwrite`` is False, or is
+                a file.
+        """
+        if not self._overwrite:
+            prepare_run_folder(self.out_dir)  # refuses an earlier run, deletes nothing
+        elif self.out_dir.exists() and not self.out_dir.is_dir():
+            raise FileExistsError(f"run folder {self.out_dir} is a file; pass another --out")
+        seed_everything(self.seed)
+        return self
+
+    def open(self, bar_total: int | None = None) -> RunFolder:
+        """The run has started (envs and networks built): clear an earlier run (with
+        ``overwrite``), write ``config.json``, open the writer and the progress bar, and
+        start the clock.
 
         ``bar_total``: the progress bar's length when the loop runs past the steps asked for
         (whole batches).
@@ -146,8 +205,8 @@ class RunFolder:
         """
         prepare_run_folder(self.out_dir, overwrite=self._overwrite)
         self.out_dir.mkdir(parents=True, exist_ok=True)
+        self._opened = True
         self._write_config()
-        seed_everything(self.seed)
         if self._tensorboard:
             from torch.utils.tensorboard import SummaryWriter
 
@@ -180,14 +239,31 @@ class RunFolder:
         return self.env_steps / max(self.seconds, 1e-9)
 
     def log(self, scalars: dict[str, float], **postfix: str) -> None:
-        """Write ``scalars`` at the current env step (plus ``perf/steps_per_sec``) and show
-        the progress-bar figures (:func:`progress_postfix`, plus ``postfix``)."""
+        """Write ``scalars`` at the current env step (plus ``perf/steps_per_sec``) to
+        TensorBoard and ``tb/progress.csv``, and show the progress-bar figures
+        (:func:`progress_postfix`, plus ``postfix``)."""
         scalars = {**scalars, "perf/steps_per_sec": self.steps_per_second}
         if self.writer is not None:
             for key, value in scalars.items():
                 self.writer.add_scalar(key, value, self.env_steps)
+            self._append_csv({"time/total_timesteps": float(self.env_steps), **scalars})
         self.last.update(scalars)
         self.set_postfix(**postfix)
+
+    def _append_csv(self, row: dict[str, float]) -> None:
+        """One row of ``tb/progress.csv``; a column seen for the first time (an episode
+        that ends only later) rewrites the file with the wider header, as SB3's logger does."""
+        path = self.tb_dir / PROGRESS_CSV
+        self._csv_rows.append(row)
+        new = [key for key in row if key not in self._csv_columns]
+        self._csv_columns += new
+        rewrite = bool(new) or not path.is_file()
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with path.open("w" if rewrite else "a", newline="") as fh:
+            writer = csv.DictWriter(fh, self._csv_columns, restval="")
+            if rewrite:
+                writer.writeheader()
+            writer.writerows(self._csv_rows if rewrite else [row])
 
     def set_postfix(self, **postfix: str) -> None:
         """Refresh the progress bar's figures from :attr:`last`."""
@@ -243,6 +319,45 @@ class RunFolder:
         figures = {**(self.last if metrics is None else metrics)}
         figures["perf/steps_per_sec"] = self.env_steps / max(seconds, 1e-9)
         return TrainResult(self.out_dir, self.out_dir / "policy", self.env_steps, seconds, figures)
+
+    def update_done(self, snapshot: Any, env_steps: int | None = None) -> None:
+        """Record that an update finished after ``env_steps`` env steps (default: all so
+        far), with ``snapshot``: what :meth:`interrupted` hands its ``save`` (a copy of the
+        weights, not a view that the next update changes)."""
+        self._trained = (self.env_steps if env_steps is None else int(env_steps), snapshot)
+
+    def interrupted(self, save: Callable[[Path, Any, int], None]) -> TrainingInterrupted:
+        """After a Ctrl-C: save the last finished update (:meth:`update_done`) with
+        ``save(folder, snapshot, env_steps)`` to ``checkpoints/step_<N>/`` and ``policy/``,
+        record ``trained_steps`` and ``"interrupted": true`` in ``config.json``, and return
+        the exception to raise, whose message is the line to print. When no update finished
+        nothing is saved and the entries this run wrote are removed again (the folder no
+        longer holds a run, so it can be trained into without ``overwrite``)."""
+        seconds = self.seconds
+        self.close()
+        steps, snapshot = self._trained
+        if not self._opened:
+            return TrainingInterrupted("interrupted before training started", self.out_dir, 0,
+                                       None)  # fmt: skip
+        if steps <= 0 or snapshot is None:
+            self._remove_entries()
+            message = (f"interrupted before the first update finished: nothing was trained "
+                       f"or saved in {self.out_dir}")  # fmt: skip
+            return TrainingInterrupted(message, self.out_dir, 0, None)
+        self.env_steps = steps
+        save(self.checkpoint_folder(steps), snapshot, steps)
+        save(self.policy_dir, snapshot, steps)
+        self._write_config(trained_steps=steps, seconds=seconds, interrupted=True)
+        message = f"interrupted after {steps} env steps trained; policy saved to {self.policy_dir}"
+        return TrainingInterrupted(message, self.out_dir, steps, self.policy_dir)
+
+    def _remove_entries(self) -> None:
+        for name in RUN_ENTRIES:
+            entry = self.out_dir / name
+            if entry.is_dir() and not entry.is_symlink():
+                shutil.rmtree(entry, ignore_errors=True)
+            else:
+                entry.unlink(missing_ok=True)
 
     def _write_config(self, **extra: Any) -> None:
         write_run_config(self.out_dir, self.trainer, self.env_id, self.seed, self.total,

@@ -6,6 +6,8 @@ The paper does not give network sizes; ours are in :class:`SB3PPOConfig`.
 
 from __future__ import annotations
 
+import contextlib
+import copy
 import dataclasses
 import math
 import pickle
@@ -22,6 +24,7 @@ from mimic_envs.trainers.base import (
     Trainer,
     TrainResult,
     corrupt_file_error,
+    device_problem,
     policy_folder,
     read_policy_info,
     write_policy_info,
@@ -173,7 +176,7 @@ class SB3PPOTrainer(Trainer):
             overwrite=overwrite,
         )  # SB3 writes tb/ itself
         config = run.config
-        run.start()
+        run.prepare()  # refuses a used folder; the folder changes only at run.open()
         torch.set_num_threads(config.torch_threads)
 
         # ---- environment: the batched env (or the old per-robot path), VecNormalize --------
@@ -222,6 +225,7 @@ class SB3PPOTrainer(Trainer):
             device=config.device,
             verbose=0,
         )
+        run.open()  # envs and networks built: the run has started
         model.set_logger(configure(str(run.tb_dir), ["tensorboard", "csv"]))
         stats = RolloutStats()
 
@@ -238,6 +242,20 @@ class SB3PPOTrainer(Trainer):
             write_policy_info(folder, self.name, env_id, config.obs_mode,
                               env_kwargs=run.env_kwargs, env_steps=env_steps,
                               config=dataclasses.asdict(config))  # fmt: skip
+
+        def snapshot() -> tuple[dict[str, Any], Any]:
+            """Copies of the policy weights and the normalizer (the next rollout and update
+            change both in place)."""
+            normalized = isinstance(venv, VecNormalize) and venv.norm_obs
+            rms = venv.obs_rms.copy() if normalized else None
+            return copy.deepcopy(model.policy.state_dict()), rms
+
+        def save_snapshot(folder: Path, snap: tuple[dict[str, Any], Any], env_steps: int) -> None:
+            state, rms = snap
+            model.policy.load_state_dict(state)
+            if rms is not None:
+                venv.obs_rms = rms
+            save_policy(folder, env_steps)
 
         step_size = StepSizeSchedule(config.lr_schedule, config.learning_rate, config.desired_kl)
         rollouts_done = [0]  # rollouts collected in full, each followed by an update
@@ -261,6 +279,8 @@ class SB3PPOTrainer(Trainer):
                 # a checkpoint holds the weights of the updates so far, so it is named (and
                 # scheduled) by the steps trained on, not by the steps collected
                 done = trained_steps(rollouts_done[0], n_steps, config.num_envs)
+                if done:  # an update has finished: what a Ctrl-C saves
+                    run.update_done(snapshot(), done)
                 if run.checkpoint_due(done):
                     save_policy(run.checkpoint_folder(done), done)
                 # the step size of the update after this rollout, from the progress before it
@@ -282,6 +302,10 @@ class SB3PPOTrainer(Trainer):
         run.start_clock()  # steps/s and the time budget count from here
         try:
             model.learn(total_timesteps=run.total, callback=_Callback(), progress_bar=False)
+        except KeyboardInterrupt:
+            interrupted = run.interrupted(save_snapshot)
+            _close_after_interrupt(venv)
+            raise interrupted from None
         except BaseException:
             venv.close()
             raise
@@ -314,8 +338,17 @@ def trained_steps(rollouts_done: int, n_steps: int, num_envs: int) -> int:
     return rollouts_done * n_steps * num_envs
 
 
+def _close_after_interrupt(venv: Any) -> None:
+    """Close the envs after a Ctrl-C, which subprocess workers got too (they may be gone)."""
+    with contextlib.suppress(OSError, EOFError):
+        venv.close()
+
+
 def _check(config: SB3PPOConfig) -> None:
     """One clear line for each config value this trainer cannot run with."""
+    problem = device_problem(config.device)
+    if problem:  # SB3 itself would fall back to the CPU silently
+        raise ValueError(f"device {config.device!r}: {problem}")
     if config.vec_env not in VEC_ENVS:
         hint = " ('dummy' is now 'serial')" if config.vec_env == "dummy" else ""
         raise ValueError(f"vec_env must be one of {', '.join(VEC_ENVS)}, got "

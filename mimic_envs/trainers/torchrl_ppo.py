@@ -25,6 +25,7 @@ ship the new actor weights to their workers; nothing else in the loop changes.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import functools
 import math
@@ -37,11 +38,11 @@ from torch import nn
 
 from mimic_envs.envs.rewards import TERM_NAMES
 from mimic_envs.trainers.adaptive_lr import StepSizeSchedule
-from mimic_envs.trainers.base import Trainer, TrainResult
+from mimic_envs.trainers.base import Trainer, TrainResult, device_problem
 from mimic_envs.trainers.networks import Standardize, build_mlp
 from mimic_envs.trainers.ppo_config import PPOConfig, fit_minibatch, rollout_sizes
 from mimic_envs.trainers.return_scaler import ReturnScaler
-from mimic_envs.trainers.run_folder import RunFolder
+from mimic_envs.trainers.run_folder import RunFolder, TrainingInterrupted
 from mimic_envs.trainers.torch_policy import (
     TorchMLPPolicy,
     load_torch_policy,
@@ -58,15 +59,18 @@ from mimic_envs.trainers.torchrl_env import (
 WEIGHTS_FILE = "actor.pt"
 VEC_ENVS = ("batched", "serial", "subproc")
 _LOSS_NAMES = {
-    "loss_objective": "policy",
-    "loss_critic": "value",
+    "loss_objective": "policy_loss",
+    "loss_critic": "value_loss",
     "loss_entropy": "entropy_loss",
     "entropy": "entropy",
     "kl_approx": "approx_kl",
-    "clip_fraction": "clip_fraction",
+    "clip_fraction": "clipfrac",
     "explained_variance": "explained_variance",
 }
-"""ClipPPOLoss outputs logged as ``losses/<name>`` (CleanRL's names where it has one)."""
+"""ClipPPOLoss outputs logged as ``losses/<name>``: CleanRL's names (``policy_loss``,
+``value_loss``, ``entropy``, ``approx_kl``, ``clipfrac``, ``explained_variance``), and
+``entropy_loss`` (the weighted entropy term, -ent_coef x entropy, as SB3 names it) which
+CleanRL does not log."""
 
 
 @dataclass(frozen=True)
@@ -139,7 +143,7 @@ class TorchRLPPOTrainer(Trainer):
                                              config.minibatch_size)  # fmt: skip
         fpb = config.num_envs * num_steps  # frames per batch
         n_batches = max(1, math.ceil(run.total / fpb))
-        run.start(bar_total=n_batches * fpb)
+        run.prepare()  # refuses a used folder; the folder changes only at run.open()
         torch.set_num_threads(config.torch_threads)
         # Argument validation of torch.distributions costs more than the MLP at small batches.
         torch.distributions.Distribution.set_default_validate_args(False)
@@ -230,21 +234,26 @@ class TorchRLPPOTrainer(Trainer):
             track_traj_ids=False,  # nothing here splits trajectories: skip the per-step ids
         )
 
-        def save_policy(folder: Path) -> None:
-            """A policy folder: the actor's weights, architecture, normalizer, policy.json."""
-            weights = policy_weights(actor_net, head="tanh", obs_loc=obs_loc,
-                                     obs_scale=obs_scale, obs_clip=config.obs_clip,
-                                     hidden_sizes=config.hidden_sizes, action_low=low,
-                                     action_high=high)  # fmt: skip
-            save_torch_policy(folder, WEIGHTS_FILE, weights, trainer=self.name, env_id=env_id,
-                              obs_mode=config.obs_mode, env_kwargs=run.env_kwargs,
-                              env_steps=run.env_steps,
+        def weights() -> dict[str, Any]:
+            """The policy file's dict: the actor's weights, architecture, normalizer."""
+            return policy_weights(actor_net, head="tanh", obs_loc=obs_loc, obs_scale=obs_scale,
+                                  obs_clip=config.obs_clip, hidden_sizes=config.hidden_sizes,
+                                  action_low=low, action_high=high)  # fmt: skip
+
+        def save_policy(folder: Path, saved: dict[str, Any] | None = None,
+                        env_steps: int | None = None) -> None:  # fmt: skip
+            """A policy folder: ``saved`` (default the current :func:`weights`), policy.json."""
+            save_torch_policy(folder, WEIGHTS_FILE, saved or weights(), trainer=self.name,
+                              env_id=env_id, obs_mode=config.obs_mode,
+                              env_kwargs=run.env_kwargs,
+                              env_steps=run.env_steps if env_steps is None else env_steps,
                               config=dataclasses.asdict(config))  # fmt: skip
 
         # ---- training loop -------------------------------------------------------------------
         episodes = EpisodeCounter()
-        run.start_clock()  # steps/s and the time budget count from here
+        run.open(bar_total=n_batches * fpb)  # envs and networks built: the run has started
         quiet = QuietTorchRL().attach()  # no torchrl INFO line over the progress bar
+        stopped: TrainingInterrupted | None = None
         try:
             for batch in collector:
                 run.advance(batch.numel())
@@ -294,6 +303,7 @@ class TorchRLPPOTrainer(Trainer):
                 lr = step_size.next(run.progress, kl)
                 for group in optim.param_groups:
                     group["lr"] = lr
+                run.update_done(copy.deepcopy(weights()))  # what a Ctrl-C saves
 
                 # logging, checkpoints, time budget
                 for key, value in sums.items():
@@ -303,12 +313,14 @@ class TorchRLPPOTrainer(Trainer):
                     save_policy(run.checkpoint_folder())
                 if run.out_of_time():
                     break
+        except KeyboardInterrupt:
+            stopped = run.interrupted(save_policy)  # the last finished update, saved
         finally:
             quiet.detach()
-            collector.shutdown()
-            if not env.is_closed:
-                env.close()
+            _shut_down(collector, env, after_interrupt=stopped is not None)
             run.close()
+        if stopped is not None:
+            raise stopped
 
         # ---- final checkpoint and policy: actor weights, architecture, normalizer ----------
         save_policy(run.checkpoint_folder())
@@ -319,8 +331,23 @@ class TorchRLPPOTrainer(Trainer):
         return load_torch_policy(policy_dir)
 
 
+def _shut_down(collector: Any, env: Any, after_interrupt: bool) -> None:
+    """Stop the collector and close the env; after a Ctrl-C, which subprocess workers got
+    too, a worker already gone is no error."""
+    try:
+        collector.shutdown()
+        if not env.is_closed:
+            env.close()
+    except (OSError, EOFError, RuntimeError):
+        if not after_interrupt:
+            raise
+
+
 def _check(config: TorchRLPPOConfig) -> None:
     """One clear line for each config value this trainer cannot run with."""
+    problem = device_problem(config.device)
+    if problem:
+        raise ValueError(f"device {config.device!r}: {problem}")
     if config.vec_env not in VEC_ENVS:
         hint = " ('dummy' is now 'serial')" if config.vec_env == "dummy" else ""
         raise ValueError(f"vec_env must be one of {', '.join(VEC_ENVS)}, got "

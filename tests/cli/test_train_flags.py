@@ -104,3 +104,19 @@ def test_the_steps_help_gives_each_trainer_default():
     cls = trainers.get_trainer("dagger").config_class
     total = next(f.default for f in dataclasses.fields(cls) if f.name == "total_steps")
     assert f"default {total}" in _help("distill")["--steps"]
+
+
+def test_distill_warns_when_the_teacher_learnt_another_reference(recorded, tmp_path, capsys):
+    from mimic_envs.envs.reference_record import reference_record
+
+    folder = tmp_path / "teacher" / "policy"
+    folder.mkdir(parents=True)
+    record = {"trainer": "sb3-ppo", "env_id": "MimicGo2-Trot-v0", "obs_mode": "teacher"}
+    argv = ["distill", "MimicGo2-Trot-v0", "--teacher", str(folder.parent), "--out",
+            str(tmp_path / "run"), "--no-progress"]  # fmt: skip
+    for skill, warned in (("Trot", False), ("Bound", True)):
+        record["reference"] = reference_record(f"MimicGo2-{skill}-v0")
+        (folder / POLICY_FILE).write_text(json.dumps(record))
+        assert main([*argv, "--overwrite"]) == 0
+        err = capsys.readouterr().err
+        assert ("trained on reference go2 Bound" in err) is warned, err

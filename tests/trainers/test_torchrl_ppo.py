@@ -62,7 +62,7 @@ def test_tensorboard_has_the_sb3_scalars(run):
     events = EventAccumulator(str(run.out_dir / "tb"))
     events.Reload()
     tags = set(events.Tags()["scalars"])
-    assert {"charts/step_reward", "losses/policy", "losses/value", "perf/steps_per_sec",
+    assert {"charts/step_reward", "losses/policy_loss", "losses/value_loss", "perf/steps_per_sec",
             "train/learning_rate"} <= tags  # fmt: skip
     assert {name for name in METRIC_NAMES} <= tags  # reward/<term> and err/<E_*>
 
