@@ -19,7 +19,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--steps", type=int, help="environment steps (default 500000, dagger's total_steps)"
     )
     p.add_argument("--out", type=Path, help="run folder (default runs/<env>-student-s<seed>)")
-    p.add_argument("--seed", type=int, default=0, help="training seed (default 0)")
+    p.add_argument(
+        "--seed", type=int, help="training seed (default 0, or the seed of a --config run)"
+    )
     p.add_argument("--config", type=Path, help="JSON or TOML file of dagger config overrides")
     p.add_argument(
         "--set",
@@ -52,6 +54,8 @@ def run(args: argparse.Namespace) -> int:
     from mimic_cli.commands import train
 
     args.trainer = "dagger"
-    if args.out is None:
-        args.out = Path("runs") / f"{args.env_id.split(':')[-1]}-student-s{args.seed}"
+    if args.out is None:  # named by the seed train.run will use (a --config run's own)
+        record = train.run_record(args) or {}
+        seed = args.seed if args.seed is not None else int(record.get("seed") or 0)
+        args.out = Path("runs") / f"{args.env_id.split(':')[-1]}-student-s{seed}"
     return train.run(args)

@@ -28,6 +28,8 @@ import typing
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+import numpy as np
+
 from mimic_envs.envs.config_validation import validate
 
 Range = tuple[float, float]
@@ -509,12 +511,17 @@ def _match(value: Any, hint: Any) -> tuple[bool, Any]:
         return value in args, value
     if hint is type(None):
         return value is None, value
+    # numpy scalars (np.True_, np.int64, np.float32: what numpy code hands over) count as
+    # Python's and become them
     if hint is bool:
-        return isinstance(value, bool), value
+        ok = isinstance(value, bool | np.bool_)
+        return ok, bool(value) if ok else value
     if hint is int:
-        return isinstance(value, int) and not isinstance(value, bool), value
+        ok = isinstance(value, int | np.integer) and not isinstance(value, bool)
+        return ok, int(value) if ok else value
     if hint is float:
-        ok = isinstance(value, int | float) and not isinstance(value, bool)
+        ok = isinstance(value, int | float | np.integer | np.floating)
+        ok = ok and not isinstance(value, bool)
         return ok, float(value) if ok else value
     if hint is str:
         return isinstance(value, str), value

@@ -23,7 +23,7 @@ from gymnasium.vector import AutoresetMode
 
 from mimic_envs.envs.config import MimicEnvConfig
 from mimic_envs.envs.imitation_env import MimicEnv
-from mimic_envs.envs.vector_env import MimicVecEnv, check_num_envs
+from mimic_envs.envs.vector_env import MimicVecEnv, check_autoreset_mode, check_num_envs
 from mimic_envs.references import Reference
 from reference_gen.eureka import env_observations
 from reference_gen.eureka.env_core import EurekaCore, build_eureka_core
@@ -77,14 +77,15 @@ class EurekaVecEnv(MimicVecEnv):
     """N robots of one skill rewarded by a reward program, stepped together.
 
     Robot i behaves like ``gym.make`` of the same id with seed ``seed + i``; autoreset is
-    ``SAME_STEP`` as in ``MimicVecEnv``, and ``info["reward_terms"]`` holds (N,) arrays of the
-    program's components.
+    ``SAME_STEP`` by default or ``NEXT_STEP`` (``autoreset_mode``, as in ``MimicVecEnv``), and
+    ``info["reward_terms"]`` holds (N,) arrays of the program's components.
 
     Args:
         robot, skill, reference: the skill (as ``MimicVecEnv``; the registered ids pass robot and
             skill).
         reward: the reward program (see "Reward"); ``None`` for the default.
         num_envs: N >= 1. num_threads: physics threads.
+        autoreset_mode: ``"SameStep"`` (default) or ``"NextStep"`` (as ``MimicVecEnv``).
         obs_mode, randomize, config, overrides: as ``MimicVecEnv``.
         unsafe_no_isolation: serve the program where seccomp is unavailable (not recommended).
     """
@@ -101,6 +102,7 @@ class EurekaVecEnv(MimicVecEnv):
         *,
         reward: str | Path | None = None,
         num_envs: int = 1,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.SAME_STEP,
         num_threads: int | None = None,
         obs_mode: str | None = None,
         render_mode: str | None = None,
@@ -110,6 +112,7 @@ class EurekaVecEnv(MimicVecEnv):
         **overrides: Any,
     ) -> None:
         n = check_num_envs(num_envs)
+        mode = check_autoreset_mode(autoreset_mode)
         if render_mode is not None:
             raise ValueError(
                 "EurekaVecEnv does not render; render one robot with gym.make(..., "
@@ -118,7 +121,7 @@ class EurekaVecEnv(MimicVecEnv):
         self.attach(build_eureka_core(
             robot, skill, reference, reward, obs_mode, randomize, config, overrides, n,
             num_threads, unsafe_no_isolation,
-        ))  # fmt: skip
+        ), mode)  # fmt: skip
         self.steps_since_reset = 0
         """``step()`` calls since the last ``reset()`` (what a RewardProgramError's step names)."""
 

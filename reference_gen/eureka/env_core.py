@@ -220,7 +220,7 @@ class EurekaCore(MimicCore):
 
 EUREKA_KEYWORDS: tuple[str, ...] = (
     "reward", "obs_mode", "randomize", "reference", "robot", "skill", "render_mode", "config",
-    "num_threads", "num_envs", "unsafe_no_isolation",
+    "num_threads", "num_envs", "autoreset_mode", "unsafe_no_isolation",
 )  # fmt: skip
 """The Eureka envs' own keyword arguments (an unknown one's error suggests the closest)."""
 

@@ -120,3 +120,19 @@ def test_distill_warns_when_the_teacher_learnt_another_reference(recorded, tmp_p
         assert main([*argv, "--overwrite"]) == 0
         err = capsys.readouterr().err
         assert ("trained on reference go2 Bound" in err) is warned, err
+
+
+def test_distill_names_its_default_folder_by_a_config_runs_seed(tmp_path, monkeypatch):
+    from pathlib import Path
+
+    from mimic_cli.commands import train
+
+    seen = {}
+    monkeypatch.setattr(train, "run", lambda args: seen.update(out=args.out, seed=args.seed) or 0)
+    record = tmp_path / "config.json"
+    record.write_text(json.dumps({"trainer": "dagger", "config": {}, "seed": 7}))
+    argv = ["distill", "MimicGo2-Trot-v0", "--teacher", str(tmp_path), "--config", str(record)]
+    assert main(argv) == 0
+    assert seen == {"out": Path("runs/MimicGo2-Trot-v0-student-s7"), "seed": None}
+    assert main([*argv, "--seed", "3"]) == 0
+    assert seen["out"] == Path("runs/MimicGo2-Trot-v0-student-s3")

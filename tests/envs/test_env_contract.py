@@ -61,3 +61,10 @@ def test_a_bad_state_on_an_episodes_first_step_is_a_divergence():
     assert list(info["final_info"]["diverged"]) == [False, True, False]
     assert list(terminated) == [False, True, False] and reward[1] == 0.0
     venv.close()
+
+
+def test_numpy_scalars_pass_as_the_python_values_they_stand_for():
+    env = gym.make(ENV_ID, randomize=np.True_, sim__frame_skip=np.int64(4))
+    cfg = env.unwrapped.config
+    assert cfg.randomization.enabled is True and type(cfg.sim.frame_skip) is int
+    env.close()
