@@ -6,6 +6,10 @@ import argparse
 import inspect
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from mimic_envs.trainers import TrainResult
 
 NAME = "train"
 HELP = "train a policy on a Mimic env with a trainer plug-in (sb3-ppo, torchrl-ppo, ...)"
@@ -67,7 +71,49 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "(default on; --no-randomize trains on the nominal model)",
     )
     add_overwrite(p)
+    p.add_argument(
+        "--resume",
+        type=Path,
+        metavar="RUN",
+        help="continue the sb3-ppo or torchrl-ppo run in folder RUN from its latest checkpoint, "
+        "with its recorded trainer, config, seed and env arguments, in RUN; --steps is then "
+        "the new total (default: the steps RUN was asked for, when it stopped short of them)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+RESUME_FIXED = ("config", "set", "env_arg", "seed", "out", "randomize", "teacher", "backend",
+                "device", "overwrite")  # fmt: skip
+"""Flags that --resume refuses: a resumed run keeps what its config.json records."""
+
+
+def resume_run(args: argparse.Namespace) -> int:
+    """``mimic train ENV --resume RUN [--steps S]``: continue RUN in RUN (one clear line for a
+    folder that is no run, another trainer's run, dagger, or a flag that would change it)."""
+    from mimic_envs.trainers import get_trainer, read_config_file
+
+    given = [name for name in RESUME_FIXED if getattr(args, name, None) not in (None, [], False)]
+    if given:
+        flags = ", ".join("--" + name.replace("_", "-") for name in given)
+        raise ValueError(f"--resume continues {args.resume} with its recorded config, seed and "
+                         f"env arguments; drop {flags}")  # fmt: skip
+    path = args.resume / "config.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"{args.resume} is not a training run (no config.json); pass "
+                                "the --out folder of a `mimic train` run to --resume")  # fmt: skip
+    recorded = read_config_file(path).get("trainer")
+    if args.trainer and args.trainer != recorded:
+        raise ValueError(f"{args.resume} is a {recorded} run, not a {args.trainer} one; drop "
+                         f"--trainer {args.trainer}")  # fmt: skip
+    if recorded == "dagger":
+        raise ValueError(f"{args.resume} is a dagger run, which cannot be resumed (its dataset "
+                         "is not saved); distil a new run")  # fmt: skip
+    trainer = get_trainer(str(recorded))
+    if "resume" not in inspect.signature(trainer.train).parameters:
+        raise ValueError(f"trainer {recorded} cannot resume a run; train a new one")
+    result = trainer.train(args.env_id, None, args.resume, steps=args.steps,
+                           progress=not args.no_progress, resume=args.resume)  # fmt: skip
+    return report(args, result)
 
 
 def add_overwrite(p: argparse.ArgumentParser) -> None:
@@ -217,6 +263,8 @@ def run(args: argparse.Namespace) -> int:
     if args.env_id.split(":")[-1] not in gym.registry:
         known = sorted(k for k in gym.registry if k.startswith("Mimic"))
         raise LookupError(f"unknown env id {args.env_id!r}; known: {', '.join(known)}")
+    if getattr(args, "resume", None) is not None:
+        return resume_run(args)
     if getattr(args, "teacher", None) is not None:
         from mimic_cli.policy_check import check_robot, policy_record
 
@@ -289,10 +337,15 @@ def run(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         **extra,
     )
-    print(
-        f"trained {result.env_steps} steps in {result.seconds:.0f} s "
-        f"({result.steps_per_second:.0f} steps/s)"
-    )
+    return report(args, result)
+
+
+def report(args: argparse.Namespace, result: TrainResult) -> int:
+    """Print what a run trained and where its policy is."""
+    start = result.resumed_from
+    steps = f"{result.env_steps} steps" if not start else (
+        f"{result.env_steps - start} more steps ({start} -> {result.env_steps})")  # fmt: skip
+    print(f"trained {steps} in {result.seconds:.0f} s ({result.steps_per_second:.0f} steps/s)")
     for key in ("charts/episode_reward", "charts/step_reward"):
         if key in result.metrics:
             print(f"  {key}: {result.metrics[key]:.3f}")

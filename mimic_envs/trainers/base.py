@@ -16,8 +16,10 @@ Run folder (``--out DIR``)::
     DIR/policy/            the final policy: policy.json + the trainer's weight files
 
 ``policy.json`` names the trainer that wrote it, so :func:`mimic_envs.trainers.load_policy`
-can ask that trainer to load it, whatever RL library it used. Checkpoints are policies to
-evaluate or export, not resumable training state (no optimizer or critic is saved).
+can ask that trainer to load it, whatever RL library it used. The PPO trainers also write
+``train_state.pt`` into each of their policy folders (critic, optimizer, normalizer and
+step-size state: :data:`~mimic_envs.trainers.resume.TRAIN_STATE_FILE`), from which
+``train(..., resume=DIR)`` continues the run (:mod:`mimic_envs.trainers.resume`).
 
 A run folder is never trained into twice by accident: ``train(..., overwrite=False)`` refuses
 an ``out_dir`` that already holds a run (:func:`prepare_run_folder`). With ``overwrite`` the
@@ -38,11 +40,14 @@ import typing
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar, Protocol
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 
 import numpy as np
 
 from mimic_envs.ground.files import write_json_atomic
+
+if TYPE_CHECKING:
+    from mimic_envs.trainers.resume import ResumePoint
 
 POLICY_FILE = "policy.json"
 RUN_ENTRIES = ("config.json", "policy", "checkpoints", "tb")
@@ -97,10 +102,13 @@ class TrainResult:
     seconds: float
     metrics: dict[str, float] = field(default_factory=dict)
     """Final figures, e.g. ``charts/episode_reward`` and ``perf/steps_per_sec``."""
+    resumed_from: int = 0
+    """The env steps trained before this run resumed (0: a new run); ``env_steps`` and
+    ``seconds`` are then the total and this run's time."""
 
     @property
     def steps_per_second(self) -> float:
-        return self.env_steps / max(self.seconds, 1e-9)
+        return (self.env_steps - self.resumed_from) / max(self.seconds, 1e-9)
 
 
 class Trainer(ABC):
@@ -134,6 +142,7 @@ class Trainer(ABC):
         env_kwargs: dict[str, Any] | None = None,
         progress: bool = True,
         overwrite: bool = False,
+        resume: str | Path | None = None,
     ) -> TrainResult:
         """Train on ``env_id`` and write the run folder (see the module docstring).
 
@@ -151,12 +160,40 @@ class Trainer(ABC):
                 ``policy/``, ``checkpoints/``, ``tb/`` and ``config.json`` once the new run
                 has started (envs and networks built; a failed start leaves them); without
                 it such a folder is refused (:func:`prepare_run_folder`).
+            resume: a run folder of this trainer (``out_dir`` itself) to continue from its
+                latest checkpoint (:func:`resume_point`) up to ``steps`` env steps in all,
+                with the config, seed and env arguments its ``config.json`` records
+                (``config`` may then be None, and ``seed`` / ``env_kwargs`` are not used).
+                Optional: a plug-in without it cannot resume (``mimic train --resume``
+                says so).
 
         Raises:
             FileExistsError: ``out_dir`` holds an earlier run and ``overwrite`` is False.
+            ValueError, FileNotFoundError: ``resume`` is not a run this trainer can continue
+                to ``steps`` (:func:`resume_point`).
             TrainingInterrupted: Ctrl-C (a :class:`KeyboardInterrupt`); the last finished
                 update was saved (:class:`~mimic_envs.trainers.run_folder.TrainingInterrupted`).
         """
+
+    def resume_config(self, env_id: str, point: ResumePoint, given: Any = None) -> Any:
+        """The config ``point``'s run recorded (:meth:`make_config` of it).
+
+        Raises:
+            ValueError: ``given`` (a config passed to ``train`` beside ``resume``; None: not
+                checked) differs from it in another field than ``total_steps``.
+        """
+        config = self.make_config(env_id, point.config)
+        if given is not None and dataclasses.is_dataclass(given):
+            recorded, passed = dataclasses.asdict(config), dataclasses.asdict(given)
+            differ = sorted(
+                k for k in passed if k != "total_steps" and passed[k] != recorded.get(k)
+            )
+            if differ:
+                raise ValueError(
+                    f"{point.run_dir} was trained with another {', '.join(differ)}; a resumed "
+                    "run keeps its recorded config: pass config=None"
+                )
+        return config
 
     @abstractmethod
     def load_policy(self, policy_dir: Path) -> Policy:
@@ -378,6 +415,8 @@ def device_problem(device: str) -> str | None:
     """Why torch cannot use ``device`` on this machine (one clause), or None when it can."""
     import torch
 
+    if device == "auto":  # SB3's own default: CUDA when there is one, else the CPU
+        return None
     try:
         parsed = torch.device(device)
     except (RuntimeError, TypeError) as exc:
@@ -386,6 +425,8 @@ def device_problem(device: str) -> str | None:
         return "this machine has no CUDA device (use cpu)"
     if parsed.type == "cuda" and (parsed.index or 0) >= torch.cuda.device_count():
         return f"only {torch.cuda.device_count()} CUDA device(s)"
+    if parsed.type == "mps" and not torch.backends.mps.is_available():
+        return "this machine has no MPS device (use cpu)"
     return None
 
 

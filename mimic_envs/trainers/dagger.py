@@ -267,6 +267,7 @@ class DAggerTrainer(Trainer):
             save_torch_policy(folder, WEIGHTS_FILE, saved or weights(), trainer=self.name,
                               env_id=env_id, obs_mode="student",
                               env_kwargs={**env_kwargs, "obs_mode": "student"},
+                              reference=run.reference,
                               env_steps=run.env_steps if env_steps is None else env_steps,
                               teacher=str(config.teacher),
                               config=dataclasses.asdict(config))  # fmt: skip

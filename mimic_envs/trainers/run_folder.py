@@ -4,15 +4,17 @@
 with the steps asked for, rewritten at the end with ``trained_steps`` and ``seconds``),
 seeding, the TensorBoard writer, the progress bar, the checkpoint schedule, the time budget,
 the final policy folder, the save on Ctrl-C and the
-:class:`~mimic_envs.trainers.base.TrainResult`. Layout::
+:class:`~mimic_envs.trainers.base.TrainResult`; and, for a resumed run (``resumed_from=N``),
+the continuation of all of them at env step N in the same folder. Layout::
 
     DIR/config.json               trainer, env id, seed, steps, env_kwargs, config; at the end
                                   trained_steps and seconds (and "interrupted": true after a
-                                  Ctrl-C)
+                                  Ctrl-C; "resumed_from": N in a resumed run)
     DIR/tb/                       TensorBoard scalars, and progress.csv (one row per update,
                                   ``time/total_timesteps`` = env steps)
     DIR/checkpoints/step_<N>/     every ``checkpoint_every`` env steps, and the final one: a
-                                  policy folder (policy.json + weights), like policy/
+                                  policy folder (policy.json + weights, and the PPO
+                                  trainers' train_state.pt), like policy/
     DIR/policy/                   the final policy: policy.json + the trainer's weight files
 
 :meth:`RunFolder.prepare` refuses a folder that holds an earlier run unless ``overwrite``
@@ -64,7 +66,8 @@ from mimic_envs.trainers.base import (
 )
 from mimic_envs.trainers.rollout_stats import make_progress, progress_postfix
 
-__all__ = ["PROGRESS_CSV", "RunFolder", "TrainingInterrupted", "env_make_id", "seed_everything"]
+__all__ = ["PROGRESS_CSV", "RunFolder", "TrainingInterrupted", "env_make_id", "resume_seed",
+           "seed_everything"]  # fmt: skip
 
 PROGRESS_CSV = "progress.csv"
 """``tb/progress.csv``: the scalars of every :meth:`RunFolder.log`, as SB3's CSV logger writes
@@ -89,6 +92,14 @@ def seed_everything(seed: int) -> None:
     np.random.seed(seed % 2**32)
     if "torch" in sys.modules:
         sys.modules["torch"].manual_seed(seed)
+
+
+def resume_seed(seed: int, env_steps: int) -> int:
+    """The seed of a run resumed at ``env_steps``: a fixed function of the run's ``seed`` and
+    ``env_steps`` (so resuming the same checkpoint twice samples alike), another stream than
+    the run's own (whose envs' and networks' generator states were not saved)."""
+    sequence = np.random.SeedSequence([seed % 2**32, int(env_steps)])
+    return int(sequence.generate_state(1, dtype=np.uint32)[0] >> 1)
 
 
 def env_make_id(env_id: str) -> str:
@@ -116,6 +127,11 @@ class RunFolder:
         overwrite: let :meth:`start` replace an earlier run in ``out_dir`` (its ``policy/``,
             ``checkpoints/``, ``tb/`` and ``config.json``); without it such a folder is
             refused.
+        resumed_from: continue the run in ``out_dir`` that trained this many env steps
+            (:func:`~mimic_envs.trainers.resume.resume_point`): nothing is cleared, the step
+            count, checkpoint schedule, TensorBoard and ``progress.csv`` go on from there
+            (rows logged past it by an interrupted run are dropped), ``config.json`` records
+            ``"resumed_from"``, and the seed is :func:`resume_seed` (:attr:`stream_seed`).
     """
 
     def __init__(
@@ -131,6 +147,7 @@ class RunFolder:
         progress: bool = True,
         tensorboard: bool = True,
         overwrite: bool = False,
+        resumed_from: int = 0,
     ) -> None:
         self.trainer, self.env_id, self.seed = trainer, env_id, seed
         self.out_dir = Path(out_dir)
@@ -139,12 +156,16 @@ class RunFolder:
             raise ValueError(f"steps must be a positive number of env steps, got {self.total}")
         self.config = dataclasses.replace(config, total_steps=self.total)
         self.env_kwargs = {**getattr(config, "env_kwargs", {}), **(env_kwargs or {})}
-        self.env_steps = 0
+        self.resumed_from = int(resumed_from)
+        self.env_steps = self.resumed_from
         """Env steps trained so far (:meth:`advance` adds)."""
         self.last: dict[str, float] = {}
         """The latest value of every scalar logged."""
         self._every = int(getattr(config, "checkpoint_every", 0) or 0)
-        self._next_ckpt = self._every or None
+        # the first multiple of checkpoint_every past the steps already trained
+        self._next_ckpt = (
+            (self.resumed_from // self._every + 1) * self._every if self._every else None
+        )
         self._budget = getattr(config, "time_budget_s", None)
         self._progress = progress
         self._bar: Any = None
@@ -154,8 +175,18 @@ class RunFolder:
         self._opened = False
         self._csv_rows: list[dict[str, float]] = []
         self._csv_columns: list[str] = []
-        self._trained: tuple[int, Any] = (0, None)
+        self._trained: tuple[int, Any] = (self.resumed_from, None)
+        self._earlier_config: str | None = None  # a resumed run's config.json as it was
+        self.reference: dict[str, Any] | None = None
+        """The reference the run trains on (:func:`~mimic_envs.envs.reference_record.
+        reference_record`, taken by :meth:`open`): every ``policy.json`` records it."""
         self.t0 = time.perf_counter()
+
+    @property
+    def stream_seed(self) -> int:
+        """The seed of the envs' and networks' generators: ``seed``, or :func:`resume_seed`
+        of a resumed run."""
+        return resume_seed(self.seed, self.resumed_from) if self.resumed_from else self.seed
 
     @property
     def tb_dir(self) -> Path:
@@ -184,12 +215,22 @@ class RunFolder:
         Raises:
             FileExistsError: the folder holds an earlier run and ``overwrite`` is False, or is
                 a file.
+            ValueError: ``env_kwargs`` ask for an autoreset mode other than SAME_STEP (what the
+                trainers' libraries expect).
         """
-        if not self._overwrite:
+        mode = self.env_kwargs.get("autoreset_mode")
+        if mode is not None and str(getattr(mode, "value", mode)) != "SameStep":
+            raise ValueError(
+                f"env_kwargs autoreset_mode={mode!r}: the trainers run SAME_STEP autoreset (what "
+                "SB3 and torchrl expect); drop it"
+            )
+        if self.resumed_from:
+            pass  # the run to continue is there on purpose
+        elif not self._overwrite:
             prepare_run_folder(self.out_dir)  # refuses an earlier run, deletes nothing
         elif self.out_dir.exists() and not self.out_dir.is_dir():
             raise FileExistsError(f"run folder {self.out_dir} is a file; pass another --out")
-        seed_everything(self.seed)
+        seed_everything(self.stream_seed)
         return self
 
     def open(self, bar_total: int | None = None) -> RunFolder:
@@ -203,19 +244,54 @@ class RunFolder:
         Raises:
             FileExistsError: the folder holds an earlier run and ``overwrite`` is False.
         """
-        prepare_run_folder(self.out_dir, overwrite=self._overwrite)
+        from mimic_envs.envs.reference_record import reference_record
+
+        # once, as the envs were just built: a reference saved into the registry later (a
+        # shadowing user one) changes what the id names, not what this run trains on
+        self.reference = reference_record(self.env_id, self.env_kwargs)
+        if self.resumed_from:
+            self._earlier_config = (self.out_dir / "config.json").read_text()
+            self._keep_progress_rows()
+        else:
+            prepare_run_folder(self.out_dir, overwrite=self._overwrite)
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self._opened = True
         self._write_config()
         if self._tensorboard:
             from torch.utils.tensorboard import SummaryWriter
 
-            self.writer = SummaryWriter(str(self.tb_dir))
+            # purge_step: events an interrupted run logged past the resume point are hidden
+            purge = {"purge_step": self.resumed_from + 1} if self.resumed_from else {}
+            self.writer = SummaryWriter(str(self.tb_dir), **purge)
         self._bar = make_progress(
             bar_total or self.total, f"{self.trainer} {self.env_id}", enabled=self._progress
         )
+        if self.resumed_from:
+            self._bar.update(self.resumed_from)
         self.start_clock()
         return self
+
+    @property
+    def progress_rows(self) -> tuple[list[str], list[dict[str, str]]]:
+        """A resumed run's earlier ``progress.csv``: its columns and its rows up to the resume
+        point (after :meth:`open`; empty for a new run), for a trainer whose library writes
+        the file itself to start from."""
+        return list(self._csv_columns), list(self._csv_rows)
+
+    def _keep_progress_rows(self) -> None:
+        """Read ``progress.csv``'s rows up to the resume point, and rewrite it with them."""
+        path = self.tb_dir / PROGRESS_CSV
+        if not path.is_file():
+            return
+        with path.open(newline="") as fh:
+            reader = csv.DictReader(fh)
+            self._csv_columns = list(reader.fieldnames or [])
+            self._csv_rows = [row for row in reader
+                              if _step_of(row) <= self.resumed_from]  # fmt: skip
+        with path.open("w", newline="") as fh:
+            writer = csv.DictWriter(fh, self._csv_columns, restval="")
+            writer.writeheader()
+            writer.writerows(self._csv_rows)
 
     def start_clock(self) -> None:
         """Restart the clock of :attr:`seconds` (steps/s, ``seconds`` in ``config.json``) and
@@ -236,7 +312,8 @@ class RunFolder:
 
     @property
     def steps_per_second(self) -> float:
-        return self.env_steps / max(self.seconds, 1e-9)
+        """Env steps per second of this run (of a resumed one: since it resumed)."""
+        return (self.env_steps - self.resumed_from) / max(self.seconds, 1e-9)
 
     def log(self, scalars: dict[str, float], **postfix: str) -> None:
         """Write ``scalars`` at the current env step (plus ``perf/steps_per_sec``) to
@@ -317,8 +394,9 @@ class RunFolder:
         self.close()
         self._write_config(trained_steps=self.env_steps, seconds=seconds)
         figures = {**(self.last if metrics is None else metrics)}
-        figures["perf/steps_per_sec"] = self.env_steps / max(seconds, 1e-9)
-        return TrainResult(self.out_dir, self.out_dir / "policy", self.env_steps, seconds, figures)
+        figures["perf/steps_per_sec"] = (self.env_steps - self.resumed_from) / max(seconds, 1e-9)
+        return TrainResult(self.out_dir, self.out_dir / "policy", self.env_steps, seconds, figures,
+                           resumed_from=self.resumed_from)  # fmt: skip
 
     def update_done(self, snapshot: Any, env_steps: int | None = None) -> None:
         """Record that an update finished after ``env_steps`` env steps (default: all so
@@ -339,6 +417,12 @@ class RunFolder:
         if not self._opened:
             return TrainingInterrupted("interrupted before training started", self.out_dir, 0,
                                        None)  # fmt: skip
+        if self.resumed_from and snapshot is None:
+            if self._earlier_config is not None:
+                (self.out_dir / "config.json").write_text(self._earlier_config)
+            message = (f"interrupted before the first update of the resumed run finished: "
+                       f"{self.out_dir} is as it was ({steps} env steps trained)")  # fmt: skip
+            return TrainingInterrupted(message, self.out_dir, steps, self.out_dir / "policy")
         if steps <= 0 or snapshot is None:
             self._remove_entries()
             message = (f"interrupted before the first update finished: nothing was trained "
@@ -360,5 +444,15 @@ class RunFolder:
                 entry.unlink(missing_ok=True)
 
     def _write_config(self, **extra: Any) -> None:
+        if self.resumed_from:
+            extra["resumed_from"] = self.resumed_from
         write_run_config(self.out_dir, self.trainer, self.env_id, self.seed, self.total,
                          self.config, env_kwargs=self.env_kwargs, **extra)  # fmt: skip
+
+
+def _step_of(row: dict[str, str]) -> float:
+    """The env step of a ``progress.csv`` row (SB3's and ours: ``time/total_timesteps``)."""
+    try:
+        return float(row.get("time/total_timesteps") or 0.0)
+    except ValueError:
+        return 0.0

@@ -2,12 +2,23 @@
 
 The teacher policy of the paper (PPO on the privileged observation, a symmetric actor-critic).
 The paper does not give network sizes; ours are in :class:`SB3PPOConfig`.
+
+Each policy folder it writes (checkpoints and ``policy/``) holds ``model.zip`` (actor, critic
+and Adam state), ``obs_norm.npz`` (what the policy needs of the normalizer) and
+``train_state.pt``: the full normalizer state (observation and return statistics with their
+counts), the step size and KL of the last update and the update count, from which
+``train(..., resume=RUN)`` continues the run. A resumed run restarts the envs' episodes
+(their physics state is not saved), seeded by
+:func:`~mimic_envs.trainers.run_folder.resume_seed`: it continues the weights, optimizer,
+normalizer, step size and step count exactly, and differs from an uninterrupted run only in
+the rollouts it samples after the resume point.
 """
 
 from __future__ import annotations
 
 import contextlib
 import copy
+import csv
 import dataclasses
 import math
 import pickle
@@ -30,6 +41,13 @@ from mimic_envs.trainers.base import (
     write_policy_info,
 )
 from mimic_envs.trainers.ppo_config import PPOConfig, fit_minibatch, rollout_sizes
+from mimic_envs.trainers.resume import (
+    TRAIN_STATE_FILE,
+    ResumePoint,
+    read_train_state,
+    resume_point,
+    write_train_state,
+)
 from mimic_envs.trainers.rollout_stats import RolloutStats
 from mimic_envs.trainers.run_folder import RunFolder, env_make_id
 
@@ -151,6 +169,7 @@ class SB3PPOTrainer(Trainer):
         env_kwargs: dict[str, Any] | None = None,
         progress: bool = True,
         overwrite: bool = False,
+        resume: str | Path | None = None,
     ) -> TrainResult:
         import torch
         from stable_baselines3 import PPO
@@ -161,8 +180,14 @@ class SB3PPOTrainer(Trainer):
 
         from mimic_envs.trainers.sb3_vec_env import MimicSB3VecEnv
 
+        point: ResumePoint | None = None
+        if resume is not None:  # the run's own config, seed and env arguments
+            point = resume_point(resume, self.name, env_id, steps, out_dir)
+            config, seed, steps = self.resume_config(env_id, point, config), point.seed, point.total
+            env_kwargs = point.env_kwargs
         _check(config)
         config = fit_minibatch(config, steps)
+        start = point.trained_steps if point else 0
         run = RunFolder(
             self.name,
             env_id,
@@ -174,6 +199,7 @@ class SB3PPOTrainer(Trainer):
             progress=progress,
             tensorboard=False,
             overwrite=overwrite,
+            resumed_from=start,
         )  # SB3 writes tb/ itself
         config = run.config
         run.prepare()  # refuses a used folder; the folder changes only at run.open()
@@ -185,11 +211,11 @@ class SB3PPOTrainer(Trainer):
         if config.vec_env == "batched":
             batched = MimicSB3VecEnv(make_batched(make_id, config.num_envs, config.num_threads,
                                                   run.env_kwargs))  # fmt: skip
-            batched.seed(seed)
+            batched.seed(run.stream_seed)
             venv: Any = batched
         else:
             subproc = config.vec_env == "subproc" and config.num_envs > 1
-            venv = make_vec_env(make_id, n_envs=config.num_envs, seed=seed,
+            venv = make_vec_env(make_id, n_envs=config.num_envs, seed=run.stream_seed,
                                 vec_env_cls=SubprocVecEnv if subproc else DummyVecEnv,
                                 env_kwargs=run.env_kwargs)  # fmt: skip
         if config.normalize_obs or config.normalize_reward:
@@ -221,17 +247,24 @@ class SB3PPOTrainer(Trainer):
                 "log_std_init": math.log(config.init_std),
                 "activation_fn": torch.nn.ELU,
             },
-            seed=seed,
+            seed=run.stream_seed,
             device=config.device,
             verbose=0,
         )
+        step_size = StepSizeSchedule(config.lr_schedule, config.learning_rate, config.desired_kl)
+        last_kl = None
+        if point is not None:
+            last_kl = _restore(model, venv, step_size, point.folder, config.device)
         run.open()  # envs and networks built: the run has started
         model.set_logger(configure(str(run.tb_dir), ["tensorboard", "csv"]))
+        _continue_csv(model.logger, *run.progress_rows)
         stats = RolloutStats()
 
-        def save_policy(folder: Path, env_steps: int) -> None:
-            """A policy folder: model.zip, the normalizer (when on) and policy.json."""
+        def save_policy(folder: Path, env_steps: int, kl: float | None = None) -> None:
+            """A policy folder: model.zip, the normalizer (when on), train_state.pt (``kl``:
+            the last update's) and policy.json."""
             model.save(folder / MODEL_FILE)
+            write_train_state(folder, _train_state(model, venv, step_size.lr, kl))
             norm = folder / NORM_FILE
             if isinstance(venv, VecNormalize) and venv.norm_obs:
                 rms = venv.obs_rms
@@ -241,23 +274,31 @@ class SB3PPOTrainer(Trainer):
                 norm.unlink(missing_ok=True)
             write_policy_info(folder, self.name, env_id, config.obs_mode,
                               env_kwargs=run.env_kwargs, env_steps=env_steps,
+                              reference=run.reference,
                               config=dataclasses.asdict(config))  # fmt: skip
 
-        def snapshot() -> tuple[dict[str, Any], Any]:
-            """Copies of the policy weights and the normalizer (the next rollout and update
-            change both in place)."""
-            normalized = isinstance(venv, VecNormalize) and venv.norm_obs
-            rms = venv.obs_rms.copy() if normalized else None
-            return copy.deepcopy(model.policy.state_dict()), rms
+        def snapshot(kl: float | None) -> dict[str, Any]:
+            """Copies of the policy weights, the optimizer, the normalizer and the update
+            count (the next rollout and update change them in place), and ``kl``."""
+            rms = {}
+            if isinstance(venv, VecNormalize):
+                rms = {k: copy.deepcopy(v) for k, v in vars(venv).items()
+                       if k in ("obs_rms", "ret_rms")}  # fmt: skip
+            return {"policy": copy.deepcopy(model.policy.state_dict()),
+                    "optimizer": copy.deepcopy(model.policy.optimizer.state_dict()),
+                    "n_updates": model._n_updates, "lr": step_size.lr, "kl": kl,
+                    **rms}  # fmt: skip
 
-        def save_snapshot(folder: Path, snap: tuple[dict[str, Any], Any], env_steps: int) -> None:
-            state, rms = snap
-            model.policy.load_state_dict(state)
-            if rms is not None:
-                venv.obs_rms = rms
-            save_policy(folder, env_steps)
+        def save_snapshot(folder: Path, snap: dict[str, Any], env_steps: int) -> None:
+            model.policy.load_state_dict(snap["policy"])
+            model.policy.optimizer.load_state_dict(snap["optimizer"])
+            model._n_updates, step_size.lr = snap["n_updates"], snap["lr"]
+            for name in ("obs_rms", "ret_rms"):
+                if name in snap:
+                    setattr(venv, name, snap[name])
+            model.num_timesteps = env_steps  # model.zip's count: the update saved, not the live
+            save_policy(folder, env_steps, snap["kl"])
 
-        step_size = StepSizeSchedule(config.lr_schedule, config.learning_rate, config.desired_kl)
         rollouts_done = [0]  # rollouts collected in full, each followed by an update
 
         class _Callback(BaseCallback):
@@ -278,17 +319,19 @@ class SB3PPOTrainer(Trainer):
             def _on_rollout_start(self) -> None:
                 # a checkpoint holds the weights of the updates so far, so it is named (and
                 # scheduled) by the steps trained on, not by the steps collected
-                done = trained_steps(rollouts_done[0], n_steps, config.num_envs)
-                if done:  # an update has finished: what a Ctrl-C saves
-                    run.update_done(snapshot(), done)
+                done = start + trained_steps(rollouts_done[0], n_steps, config.num_envs)
+                # the last update's KL (SB3 writes train/* out only after the rollout: still
+                # in the logger here; a resumed run's first rollout: the checkpoint's)
+                logged = self.logger.name_to_value.get("train/approx_kl")
+                kl = last_kl if logged is None else float(logged)
+                if done > start:  # an update has finished: what a Ctrl-C saves
+                    run.update_done(snapshot(kl), done)
                 if run.checkpoint_due(done):
-                    save_policy(run.checkpoint_folder(done), done)
+                    save_policy(run.checkpoint_folder(done), done, kl)
                 # the step size of the update after this rollout, from the progress before it
-                # (first update: learning_rate; as CleanRL anneals) and the last update's KL
-                # (SB3 writes train/* out only after the rollout: still in the logger here);
+                # (first update: learning_rate; as CleanRL anneals) and the last update's KL;
                 # PPO.train() reads it from lr_schedule
-                kl = self.logger.name_to_value.get("train/approx_kl")
-                lr = step_size.next(run.progress, None if kl is None else float(kl))
+                lr = step_size.next(run.progress, kl)
                 self.model.lr_schedule = ConstantStepSize(lr)
 
             def _on_rollout_end(self) -> None:
@@ -301,7 +344,11 @@ class SB3PPOTrainer(Trainer):
         # ---- training loop (SB3's) -----------------------------------------------------------
         run.start_clock()  # steps/s and the time budget count from here
         try:
-            model.learn(total_timesteps=run.total, callback=_Callback(), progress_bar=False)
+            # a resumed run: SB3 counts on from the steps trained (reset_num_timesteps=False
+            # adds them to total_timesteps) and resets the envs (_last_obs is None)
+            model.num_timesteps = start
+            model.learn(total_timesteps=run.total - start, callback=_Callback(),
+                        progress_bar=False, reset_num_timesteps=not start)  # fmt: skip
         except KeyboardInterrupt:
             interrupted = run.interrupted(save_snapshot)
             _close_after_interrupt(venv)
@@ -313,9 +360,11 @@ class SB3PPOTrainer(Trainer):
             run.close()
 
         # ---- final checkpoint and policy: model.zip + the observation normalizer ------------
-        run.env_steps = trained_steps(rollouts_done[0], n_steps, config.num_envs)
-        save_policy(run.checkpoint_folder(), run.env_steps)
-        save_policy(run.policy_dir, run.env_steps)
+        run.env_steps = start + trained_steps(rollouts_done[0], n_steps, config.num_envs)
+        logged = model.logger.name_to_value.get("train/approx_kl")
+        kl = last_kl if logged is None else float(logged)
+        save_policy(run.checkpoint_folder(), run.env_steps, kl)
+        save_policy(run.policy_dir, run.env_steps, kl)
         venv.close()
         return run.finish({**stats.last})
 
@@ -336,6 +385,77 @@ def trained_steps(rollouts_done: int, n_steps: int, num_envs: int) -> int:
     trained on.
     """
     return rollouts_done * n_steps * num_envs
+
+
+def _train_state(model: Any, venv: Any, lr: float, kl: float | None) -> dict[str, Any]:
+    """What resuming needs beyond model.zip: the normalizer's full state (observation and
+    return statistics with their counts), the step size and KL of the last update, the
+    update count."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    state: dict[str, Any] = {"format": 1, "lr": float(lr), "n_updates": int(model._n_updates),
+                             "kl": math.nan if kl is None else float(kl)}  # fmt: skip
+    if isinstance(venv, VecNormalize):
+        for name in ("obs_rms", "ret_rms"):
+            rms = vars(venv).get(name)  # no obs_rms without norm_obs (getattr: the env's)
+            if rms is None:
+                continue
+            state[name] = {"mean": _float64_tensor(rms.mean), "var": _float64_tensor(rms.var),
+                           "count": float(rms.count)}  # fmt: skip
+    return state
+
+
+def _float64_tensor(values: Any) -> Any:
+    """``values`` as a float64 torch tensor (a train state loads with ``weights_only``)."""
+    import torch
+
+    return torch.as_tensor(np.asarray(values, dtype=np.float64))
+
+
+def _restore(model: Any, venv: Any, step_size: StepSizeSchedule, folder: Path,
+             device: str) -> float | None:  # fmt: skip
+    """Load a checkpoint's weights, optimizer, normalizer and step size into the freshly
+    built ``model`` and ``venv``; the last update's KL (None: not recorded)."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    state = read_train_state(folder)
+    try:
+        model.set_parameters(str(folder / MODEL_FILE), exact_match=True, device=device)
+    except _LOAD_ERRORS as exc:
+        raise corrupt_file_error(folder / MODEL_FILE, exc) from None
+    model._n_updates = int(state.get("n_updates", 0))
+    model._last_obs = None  # learn() resets the envs
+    step_size.lr = float(state.get("lr", step_size.lr))
+    if isinstance(venv, VecNormalize):
+        for name in ("obs_rms", "ret_rms"):
+            saved, rms = state.get(name), vars(venv).get(name)
+            if rms is None:
+                continue
+            if saved is None:
+                raise ValueError(f"{folder}/{TRAIN_STATE_FILE} has no {name} (normalize_obs or "
+                                 "normalize_reward changed?); train a new run")  # fmt: skip
+            rms.mean = saved["mean"].numpy().astype(rms.mean.dtype)
+            rms.var = saved["var"].numpy().astype(rms.var.dtype)
+            rms.count = float(saved["count"])
+    kl = float(state.get("kl", math.nan))
+    return kl if math.isfinite(kl) else None
+
+
+def _continue_csv(logger: Any, columns: list[str], rows: list[dict[str, str]]) -> None:
+    """Start SB3's ``progress.csv`` (which it opens empty) with a resumed run's earlier rows."""
+    from stable_baselines3.common.logger import CSVOutputFormat
+
+    if not columns:
+        return
+    for fmt in logger.output_formats:
+        if isinstance(fmt, CSVOutputFormat):
+            # SB3 extends this header and pads these lines when new keys come (as it does
+            # its own rows): one "\n" per line, values as written
+            writer = csv.DictWriter(fmt.file, columns, restval="", lineterminator="\n")
+            writer.writeheader()
+            writer.writerows(rows)
+            fmt.file.flush()
+            fmt.keys = list(columns)
 
 
 def _close_after_interrupt(venv: Any) -> None:

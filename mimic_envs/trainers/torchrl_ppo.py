@@ -21,6 +21,14 @@ picklable ``functools.partial``; the normalizer lives in the policy, so every wo
 policy normalizes alike). The training loop already calls
 ``collector.update_policy_weights_()`` after every update, which is how those collectors
 ship the new actor weights to their workers; nothing else in the loop changes.
+
+Resuming: each policy folder it writes (checkpoints and ``policy/``) holds, beside the actor
+(``actor.pt``, with the fixed normalizer), ``train_state.pt``: the critic, the Adam state, the
+return scaler's statistics and the step size and KL of the last update. ``train(...,
+resume=RUN)`` rebuilds the same networks from them (no warm-up refit of the normalizer) and
+continues at the steps trained; the envs restart their episodes (their physics state is not
+saved), seeded by :func:`~mimic_envs.trainers.run_folder.resume_seed`, so a resumed run
+differs from an uninterrupted one only in the rollouts it samples after the resume point.
 """
 
 from __future__ import annotations
@@ -38,9 +46,20 @@ from torch import nn
 
 from mimic_envs.envs.rewards import TERM_NAMES
 from mimic_envs.trainers.adaptive_lr import StepSizeSchedule
-from mimic_envs.trainers.base import Trainer, TrainResult, device_problem
+from mimic_envs.trainers.base import (
+    Trainer,
+    TrainResult,
+    corrupt_file_error,
+    device_problem,
+)
 from mimic_envs.trainers.networks import Standardize, build_mlp
 from mimic_envs.trainers.ppo_config import PPOConfig, fit_minibatch, rollout_sizes
+from mimic_envs.trainers.resume import (
+    ResumePoint,
+    read_train_state,
+    resume_point,
+    write_train_state,
+)
 from mimic_envs.trainers.return_scaler import ReturnScaler
 from mimic_envs.trainers.run_folder import RunFolder, TrainingInterrupted
 from mimic_envs.trainers.torch_policy import (
@@ -120,6 +139,7 @@ class TorchRLPPOTrainer(Trainer):
         env_kwargs: dict[str, Any] | None = None,
         progress: bool = True,
         overwrite: bool = False,
+        resume: str | Path | None = None,
     ) -> TrainResult:
         # torchrl is imported here so that loading a policy (and listing trainers) needs none.
         from tensordict.nn import NormalParamExtractor, TensorDictModule
@@ -131,18 +151,25 @@ class TorchRLPPOTrainer(Trainer):
         from torchrl.objectives import ClipPPOLoss
         from torchrl.objectives.value import GAE
 
+        point: ResumePoint | None = None
+        if resume is not None:  # the run's own config, seed and env arguments
+            point = resume_point(resume, self.name, env_id, steps, out_dir)
+            config, seed, steps = self.resume_config(env_id, point, config), point.seed, point.total
+            env_kwargs = point.env_kwargs
+        start = point.trained_steps if point else 0
         _check(config)
         config = fit_minibatch(config, steps)  # never more than one rollout (else no update runs)
         run = RunFolder(self.name, env_id, out_dir, config, seed=seed, steps=steps,
                         env_kwargs={"obs_mode": config.obs_mode, **(env_kwargs or {})},
-                        progress=progress, overwrite=overwrite)  # fmt: skip
+                        progress=progress, overwrite=overwrite,
+                        resumed_from=start)  # fmt: skip
         config = run.config
         # a budget under one rollout: the shortest rollout covering it (as sb3-ppo); the
         # minibatch divides the rollout (no frames left out of an epoch)
         num_steps, minibatch = rollout_sizes(run.total, config.num_envs, config.num_steps,
                                              config.minibatch_size)  # fmt: skip
         fpb = config.num_envs * num_steps  # frames per batch
-        n_batches = max(1, math.ceil(run.total / fpb))
+        n_batches = max(1, math.ceil((run.total - start) / fpb))
         run.prepare()  # refuses a used folder; the folder changes only at run.open()
         torch.set_num_threads(config.torch_threads)
         # Argument validation of torch.distributions costs more than the MLP at small batches.
@@ -163,7 +190,7 @@ class TorchRLPPOTrainer(Trainer):
             env = ParallelEnv(config.num_workers, env_fn, num_threads=1, use_buffers=False)
         else:
             env = make_env_fn(env_id, run.env_kwargs, config.num_envs)
-        env.set_seed(seed)
+        env.set_seed(run.stream_seed)
         action_spec = env.action_spec
         obs_dim = env.observation_spec["observation"].shape[-1]
         act_dim = action_spec.shape[-1]
@@ -172,7 +199,10 @@ class TorchRLPPOTrainer(Trainer):
 
         # ---- fixed observation normalizer, the first layer of both networks ----------------
         obs_loc, obs_scale = torch.zeros(obs_dim), torch.ones(obs_dim)
-        if config.normalize_obs:
+        saved_actor = _saved_actor(point.folder) if point else None
+        if saved_actor is not None:  # the run's own normalizer, not a refit
+            obs_loc, obs_scale = saved_actor["obs_loc"], saved_actor["obs_scale"]
+        elif config.normalize_obs:
             obs_loc, obs_scale = _fit_normalizer(env, config)
         norm = Standardize(obs_loc, obs_scale, config.obs_clip)
 
@@ -181,6 +211,8 @@ class TorchRLPPOTrainer(Trainer):
         with torch.no_grad():  # near-zero initial mean action: start around the default pose
             actor_net[-1].weight.mul_(0.01)
             actor_net[-1].bias.zero_()
+        if saved_actor is not None:
+            actor_net.load_state_dict(saved_actor["state_dict"])
         actor = ProbabilisticActor(
             TensorDictModule(
                 nn.Sequential(
@@ -198,6 +230,9 @@ class TorchRLPPOTrainer(Trainer):
             return_log_prob=True,
         ).to(device)
         critic_net = build_mlp(obs_dim, config.hidden_sizes, 1)
+        state = read_train_state(point.folder) if point else None
+        if state is not None:
+            critic_net.load_state_dict(state["critic"])
         critic = ValueOperator(nn.Sequential(norm, critic_net), in_keys=["observation"])
         critic = critic.to(device)
 
@@ -218,6 +253,17 @@ class TorchRLPPOTrainer(Trainer):
         optim = torch.optim.Adam(loss_module.parameters(), lr=config.learning_rate)
         step_size = StepSizeSchedule(config.lr_schedule, config.learning_rate, config.desired_kl)
         scale_reward = ReturnScaler(config.gamma) if config.normalize_reward else None
+        last = {"lr": config.learning_rate, "kl": math.nan}  # of the last update
+        if state is not None:
+            optim.load_state_dict(state["optimizer"])
+            if scale_reward is not None:
+                _load_scaler(scale_reward, state["return_scaler"])
+            # the step size of the first update, as the run would have chosen it going on
+            last = {"lr": float(state["lr"]), "kl": float(state["kl"])}
+            step_size.lr = last["lr"]
+            kl = last["kl"] if math.isfinite(last["kl"]) else None
+            for group in optim.param_groups:
+                group["lr"] = step_size.next(run.progress, kl)
         buffer = ReplayBuffer(
             storage=LazyTensorStorage(fpb, device=device),
             sampler=SamplerWithoutReplacement(),
@@ -240,18 +286,30 @@ class TorchRLPPOTrainer(Trainer):
                                   obs_clip=config.obs_clip, hidden_sizes=config.hidden_sizes,
                                   action_low=low, action_high=high)  # fmt: skip
 
-        def save_policy(folder: Path, saved: dict[str, Any] | None = None,
+        def train_state() -> dict[str, Any]:
+            """What resuming needs beyond the actor (:data:`~mimic_envs.trainers.base.
+            TRAIN_STATE_FILE`)."""
+            scaler = _scaler_state(scale_reward) if scale_reward is not None else None
+            return {"format": 1, "critic": {k: v.detach().cpu() for k, v in
+                                            critic_net.state_dict().items()},
+                    "optimizer": optim.state_dict(), "return_scaler": scaler,
+                    "lr": last["lr"], "kl": last["kl"]}  # fmt: skip
+
+        def save_policy(folder: Path, saved: tuple[dict, dict] | None = None,
                         env_steps: int | None = None) -> None:  # fmt: skip
-            """A policy folder: ``saved`` (default the current :func:`weights`), policy.json."""
-            save_torch_policy(folder, WEIGHTS_FILE, saved or weights(), trainer=self.name,
+            """A policy folder: ``saved`` (default the current :func:`weights` and
+            :func:`train_state`), policy.json."""
+            actor_weights, resume_state = saved or (weights(), train_state())
+            write_train_state(folder, resume_state)
+            save_torch_policy(folder, WEIGHTS_FILE, actor_weights, trainer=self.name,
                               env_id=env_id, obs_mode=config.obs_mode,
-                              env_kwargs=run.env_kwargs,
+                              env_kwargs=run.env_kwargs, reference=run.reference,
                               env_steps=run.env_steps if env_steps is None else env_steps,
                               config=dataclasses.asdict(config))  # fmt: skip
 
         # ---- training loop -------------------------------------------------------------------
         episodes = EpisodeCounter()
-        run.open(bar_total=n_batches * fpb)  # envs and networks built: the run has started
+        run.open(bar_total=start + n_batches * fpb)  # envs and networks built: the run has started
         quiet = QuietTorchRL().attach()  # no torchrl INFO line over the progress bar
         stopped: TrainingInterrupted | None = None
         try:
@@ -300,10 +358,11 @@ class TorchRLPPOTrainer(Trainer):
                 # torchrl's kl_approx is the mean log-ratio, SB3's the (r - 1) - log r form)
                 scalars["train/learning_rate"] = optim.param_groups[0]["lr"]  # the one used
                 kl = sum(epoch_kls) / len(epoch_kls) if epoch_kls else None
+                last = {"lr": scalars["train/learning_rate"], "kl": math.nan if kl is None else kl}
                 lr = step_size.next(run.progress, kl)
                 for group in optim.param_groups:
                     group["lr"] = lr
-                run.update_done(copy.deepcopy(weights()))  # what a Ctrl-C saves
+                run.update_done(copy.deepcopy((weights(), train_state())))  # what Ctrl-C saves
 
                 # logging, checkpoints, time budget
                 for key, value in sums.items():
@@ -362,6 +421,26 @@ def _check(config: TorchRLPPOConfig) -> None:
             f"num_envs ({config.num_envs}) must be a positive multiple of num_workers "
             f"({config.num_workers}); e.g. --set num_envs=16 --set num_workers=2"
         )
+
+
+def _saved_actor(folder: Path) -> dict[str, Any]:
+    """The actor weights file of a policy folder (state_dict and normalizer)."""
+    path = folder / WEIGHTS_FILE
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except (RuntimeError, EOFError, OSError) as exc:
+        raise corrupt_file_error(path, exc) from None
+
+
+# ReturnScaler keeps its statistics private; these two are its whole resumable state (the
+# per-robot running returns restart with the episodes).
+def _scaler_state(scaler: ReturnScaler) -> dict[str, float]:
+    return {"count": float(scaler._count), "mean": scaler._mean, "m2": scaler._m2}
+
+
+def _load_scaler(scaler: ReturnScaler, state: dict[str, float] | None) -> None:
+    if state is not None:
+        scaler._count, scaler._mean, scaler._m2 = int(state["count"]), state["mean"], state["m2"]
 
 
 def _fit_normalizer(env: Any, config: TorchRLPPOConfig) -> tuple[torch.Tensor, torch.Tensor]:

@@ -94,6 +94,16 @@ def test_ctrl_c_mid_update_saves_the_last_finished_one(tmp_path, monkeypatch, te
     # the weights of the first update, not the half-done second one
     np.testing.assert_allclose(_actions(out), _actions(tmp_path / "one"), atol=1e-6)
     np.testing.assert_allclose(_actions(out / "checkpoints" / f"step_{BATCH}"), _actions(out))
+    if name == "sb3-ppo":  # model.zip as a whole is the first update's: count and Adam state
+        from stable_baselines3 import PPO
+
+        saved, one = (
+            PPO.load(out / "policy" / "model.zip"),
+            PPO.load(tmp_path / "one" / "policy" / "model.zip"),
+        )
+        assert saved.num_timesteps == BATCH
+        adam = [m.policy.optimizer.state_dict()["state"][0]["step"] for m in (saved, one)]
+        assert float(adam[0]) == float(adam[1]) == STEPS_PER_UPDATE
 
 
 def test_ctrl_c_before_the_first_update_saves_nothing(tmp_path, monkeypatch, capsys):

@@ -128,7 +128,12 @@ def test_sb3_checkpoints_are_policy_folders(sb3_run, tmp_path, capsys):
     folders = sorted((sb3_run / "checkpoints").iterdir())
     assert [p.name for p in folders] == ["step_128", "step_256"]
     for folder in folders:
-        assert {p.name for p in folder.iterdir()} == {"policy.json", "model.zip", "obs_norm.npz"}
+        assert {p.name for p in folder.iterdir()} == {
+            "policy.json",
+            "model.zip",
+            "obs_norm.npz",
+            "train_state.pt",
+        }
         info = trainers.read_policy_info(folder)
         assert info["env_steps"] == int(folder.name.removeprefix("step_"))
         policy = trainers.load_policy(folder)
@@ -157,7 +162,8 @@ def test_torch_checkpoints_are_policy_folders(tmp_path):
         folders = sorted((tmp_path / run / "checkpoints").iterdir())
         assert [p.name for p in folders] == ["step_128", "step_256"]
         for folder in folders:
-            assert {p.name for p in folder.iterdir()} == {"policy.json", weights}
+            resumable = {"train_state.pt"} if run == "trl" else set()
+            assert {p.name for p in folder.iterdir()} == {"policy.json", weights, *resumable}
             policy = trainers.load_policy(folder)
             assert policy.obs_mode == mode and policy.env_kwargs["obs_mode"] == mode
 

@@ -1,0 +1,154 @@
+"""Continuing a run: where it stopped and the training state its checkpoints hold.
+
+``train(..., resume=RUN)`` (``mimic train ENV --resume RUN``) continues an sb3-ppo or
+torchrl-ppo run in its own folder from its latest checkpoint: :func:`resume_point` checks the
+run and finds that checkpoint, and each PPO policy folder holds :data:`TRAIN_STATE_FILE` beside
+the policy (what the policy files do not: critic, optimizer, normalizer counts, step size).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from mimic_envs.ground.files import write_bytes_atomic
+from mimic_envs.trainers.base import (
+    POLICY_FILE,
+    corrupt_file_error,
+    latest_checkpoint,
+    read_policy_info,
+)
+
+__all__ = [
+    "TRAIN_STATE_FILE",
+    "ResumePoint",
+    "read_train_state",
+    "resume_point",
+    "write_train_state",
+]
+
+TRAIN_STATE_FILE = "train_state.pt"
+"""What a resumable trainer saves beside its policy files (``torch.save`` of a dict of
+tensors and numbers): what continuing the run needs that the policy does not hold."""
+
+
+@dataclass(frozen=True)
+class ResumePoint:
+    """Where :func:`resume_point` continues a run from."""
+
+    run_dir: Path
+    record: dict[str, Any]
+    """The run's ``config.json``."""
+    folder: Path
+    """The policy folder (latest checkpoint, else ``policy/``) holding the train state."""
+    trained_steps: int
+    """Env steps trained when ``folder`` was saved: the resumed run starts here."""
+    total: int
+    """Env steps of the resumed run in all (> :attr:`trained_steps`)."""
+
+    @property
+    def config(self) -> dict[str, Any]:
+        """The recorded trainer config (overrides for :meth:`Trainer.make_config`)."""
+        return dict(self.record["config"])
+
+    @property
+    def seed(self) -> int:
+        return int(self.record.get("seed") or 0)
+
+    @property
+    def env_kwargs(self) -> dict[str, Any]:
+        return dict(self.record.get("env_kwargs") or {})
+
+
+def resume_point(
+    run_dir: str | Path,
+    trainer: str,
+    env_id: str,
+    steps: int | None,
+    out_dir: str | Path | None = None,
+) -> ResumePoint:
+    """Check that ``run_dir`` is a ``trainer`` run on ``env_id`` that can continue to ``steps``
+    env steps in all (default: the steps it was asked for, when it stopped short of them),
+    and find its latest checkpoint (else its final ``policy/``) with a
+    :data:`TRAIN_STATE_FILE`.
+
+    Raises:
+        FileNotFoundError: ``run_dir`` holds no ``config.json`` or no checkpoint.
+        ValueError: another trainer's or env's run, ``out_dir`` is another folder, ``steps``
+            is not above the steps trained, or the checkpoint has no train state (a run
+            written before runs could resume). Each a line that says what to do.
+    """
+    run = Path(run_dir)
+    path = run / "config.json"
+    if not path.is_file():
+        raise FileNotFoundError(
+            f"{run} is not a training run (no config.json); pass the --out folder of a "
+            "`mimic train` run to --resume"
+        )
+    try:
+        record = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise corrupt_file_error(path, exc) from None
+    if not (isinstance(record, dict) and isinstance(record.get("config"), dict)):
+        raise ValueError(f"{path} is not the config.json of a run (no trainer config)")
+    if record.get("trainer") != trainer:
+        raise ValueError(
+            f"{run} is a {record.get('trainer')} run, not a {trainer} one; resume it with "
+            f"--trainer {record.get('trainer')} (or drop --trainer)"
+        )
+    if str(record.get("env_id", "")).split(":")[-1] != env_id.split(":")[-1]:
+        raise ValueError(f"{run} trained on {record.get('env_id')}, not {env_id}; resume it "
+                         f"with `mimic train {record.get('env_id')} --resume {run}`")  # fmt: skip
+    if out_dir is not None and Path(out_dir).resolve() != run.resolve():
+        raise ValueError(f"a resumed run stays in its folder: pass out_dir={run} (not {out_dir})")
+    folder = latest_checkpoint(run) or (run / "policy")
+    if not (folder / POLICY_FILE).is_file():
+        raise FileNotFoundError(f"{run} has no checkpoint to resume from; train it anew")
+    if not (folder / TRAIN_STATE_FILE).is_file():
+        raise ValueError(
+            f"{folder} has no {TRAIN_STATE_FILE} (written before runs could resume): it can be "
+            "evaluated or exported but not resumed; train a new run"
+        )
+    trained = int(read_policy_info(folder).get("env_steps") or 0)
+    asked = int(record.get("steps") or 0)
+    if steps is None and trained >= asked:
+        raise ValueError(f"{run} trained all its {trained} env steps; pass --steps S > {trained} "
+                         "(the new total) to train it further")  # fmt: skip
+    total = asked if steps is None else int(steps)
+    if total <= trained:
+        raise ValueError(f"--steps {total} is not more than the {trained} env steps {run} has "
+                         f"trained; pass the new total (> {trained})")  # fmt: skip
+    return ResumePoint(run, record, folder, trained, total)
+
+
+def write_train_state(folder: Path, state: dict[str, Any]) -> None:
+    """Write ``folder/``:data:`TRAIN_STATE_FILE` atomically (``torch.save`` of ``state``)."""
+    import torch
+
+    buffer = io.BytesIO()
+    torch.save(state, buffer)
+    write_bytes_atomic(folder / TRAIN_STATE_FILE, buffer.getvalue())
+
+
+def read_train_state(folder: Path) -> dict[str, Any]:
+    """Read ``folder/``:data:`TRAIN_STATE_FILE` (tensors on the CPU).
+
+    Raises:
+        ValueError: the file is truncated, garbage or not a dict.
+    """
+    import pickle
+    import zipfile
+
+    import torch
+
+    path = folder / TRAIN_STATE_FILE
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except (RuntimeError, EOFError, OSError, pickle.UnpicklingError, zipfile.BadZipFile) as exc:
+        raise corrupt_file_error(path, exc) from None
+    if not isinstance(state, dict):
+        raise ValueError(f"{path} is not a train state (not a dict); train a new run")
+    return state
