@@ -24,6 +24,7 @@ import argparse
 import importlib
 import pkgutil
 import sys
+import warnings
 from collections.abc import Sequence
 from types import ModuleType
 
@@ -71,6 +72,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run ``mimic`` with ``argv`` (default: ``sys.argv[1:]``); returns the exit status."""
     parser, table = build_parser()
     args = parser.parse_args(argv)
+    warnings.formatwarning = _one_line_warning
     if not args.command:
         parser.print_help()
         return EXIT_ERROR
@@ -86,6 +88,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(exc)
         print(f"error: {msg}", file=sys.stderr)
         return EXIT_ERROR
+
+
+def _one_line_warning(
+    message: Warning | str, category: type, *args: object, **kwargs: object
+) -> str:
+    """A warning as the CLI prints it: ``warning: <message>``, one line, no source path."""
+    return f"warning: {message}\n"
 
 
 if __name__ == "__main__":

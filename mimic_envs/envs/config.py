@@ -228,7 +228,7 @@ class ObservationConfig:
 
     mode: Literal["teacher", "student", "dict"] = "teacher"
     """``"teacher"``: proprio + goal + privileged; ``"student"``: deployable channels + history;
-    ``"dict"``: {"teacher", "student", "privileged"}."""
+    ``"dict"``: {"privileged", "student", "teacher"} (sorted keys)."""
     history_length: int = 50
     """Student proprioceptive history, control steps (the paper's H = 50)."""
     lookahead_steps: tuple[int, ...] = (1, 5, 10)

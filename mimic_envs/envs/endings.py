@@ -38,8 +38,9 @@ ENDINGS: tuple[Ending, ...] = (
     Ending("timeout", True, False,
            "``termination__episode_length_s`` ({episode_length_s:g} s) elapsed"),
 )  # fmt: skip
-"""Every ending, in code order: ``info["termination_reason"]`` is code k (``MimicVecEnv``) or
-name k (``MimicEnv``) for ``ENDINGS[k - 1]``, 0 / None while the episode goes on. A step that
+"""Every ending, in code order (code k is ``ENDINGS[k - 1]``, 0 while the episode goes on):
+``info["termination_reason"]`` is the ending's name (``MimicEnv``: None while the episode goes
+on; ``MimicVecEnv``: an (N,) string array, ``""`` while it goes on). A step that
 meets several takes the first of: diverged, fell, pose_deviation, reference_end, timeout."""
 REASONS: tuple[str | None, ...] = (None, *(e.name for e in ENDINGS))
 """``info["termination_reason"]`` values by code."""

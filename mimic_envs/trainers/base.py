@@ -61,6 +61,8 @@ POSITIVE_KEYS = frozenset({
 """Config keys whose values (each entry, for a tuple) must be > 0 when set."""
 NON_NEGATIVE_KEYS = frozenset({"checkpoint_every", "ent_coef", "vf_coef", "beta_decay_iterations"})
 """Config keys whose values must be >= 0 when set."""
+UNIT_INTERVAL_KEYS = frozenset({"gamma", "gae_lambda"})
+"""Config keys whose values must lie in [0, 1] (discount, GAE lambda)."""
 
 __all__ = [
     "POLICY_FILE",
@@ -298,6 +300,8 @@ def _check_sign(key: str, value: Any, where: str) -> None:
         raise ValueError(f"{where} key {key} must be > 0, got {value!r}")
     if key in NON_NEGATIVE_KEYS and any(v < 0 for v in numbers):
         raise ValueError(f"{where} key {key} must be >= 0, got {value!r}")
+    if key in UNIT_INTERVAL_KEYS and any(not 0 <= v <= 1 for v in numbers):
+        raise ValueError(f"{where} key {key} must be in [0, 1], got {value!r}")
 
 
 def read_config_file(path: str | Path) -> dict[str, Any]:

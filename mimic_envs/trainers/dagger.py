@@ -171,7 +171,7 @@ class DAggerTrainer(Trainer):
     def train(
         self,
         env_id: str,
-        config: DAggerConfig,
+        config: DAggerConfig | None,
         out_dir: Path,
         *,
         seed: int = 0,
@@ -180,6 +180,8 @@ class DAggerTrainer(Trainer):
         progress: bool = True,
         overwrite: bool = False,
     ) -> TrainResult:
+        if config is None:
+            config = self.make_config(env_id)
         teacher, teacher_info = _load_teacher(config.teacher)
         if overwrite:
             _check_teacher_outside(config.teacher, out_dir)

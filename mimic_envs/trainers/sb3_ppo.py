@@ -161,7 +161,7 @@ class SB3PPOTrainer(Trainer):
     def train(
         self,
         env_id: str,
-        config: SB3PPOConfig,
+        config: SB3PPOConfig | None,
         out_dir: Path,
         *,
         seed: int = 0,
@@ -181,6 +181,8 @@ class SB3PPOTrainer(Trainer):
         from mimic_envs.trainers.sb3_vec_env import MimicSB3VecEnv
 
         point: ResumePoint | None = None
+        if config is None and resume is None:
+            config = self.make_config(env_id)
         if resume is not None:  # the run's own config, seed and env arguments
             point = resume_point(resume, self.name, env_id, steps, out_dir)
             config, seed, steps = self.resume_config(env_id, point, config), point.seed, point.total

@@ -89,7 +89,7 @@ _LOSS_NAMES = {
 """ClipPPOLoss outputs logged as ``losses/<name>``: CleanRL's names (``policy_loss``,
 ``value_loss``, ``entropy``, ``approx_kl``, ``clipfrac``, ``explained_variance``), and
 ``entropy_loss`` (the weighted entropy term, -ent_coef x entropy, as SB3 names it) which
-CleanRL does not log."""
+CleanRL does not log (``entropy`` and ``entropy_loss`` only when ``ent_coef`` > 0)."""
 
 
 @dataclass(frozen=True)
@@ -131,7 +131,7 @@ class TorchRLPPOTrainer(Trainer):
     def train(
         self,
         env_id: str,
-        config: TorchRLPPOConfig,
+        config: TorchRLPPOConfig | None,
         out_dir: Path,
         *,
         seed: int = 0,
@@ -152,6 +152,8 @@ class TorchRLPPOTrainer(Trainer):
         from torchrl.objectives.value import GAE
 
         point: ResumePoint | None = None
+        if config is None and resume is None:
+            config = self.make_config(env_id)
         if resume is not None:  # the run's own config, seed and env arguments
             point = resume_point(resume, self.name, env_id, steps, out_dir)
             config, seed, steps = self.resume_config(env_id, point, config), point.seed, point.total

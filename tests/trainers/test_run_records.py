@@ -55,3 +55,16 @@ def test_sb3s_auto_device_is_a_device():
     assert device_problem("auto") is None
     assert device_problem("cpu") is None
     assert "no CUDA" in (device_problem("cuda:0") or "no CUDA")
+
+
+@pytest.mark.parametrize("key", ["gamma", "gae_lambda"])
+def test_a_discount_outside_zero_to_one_is_refused(key):
+    with pytest.raises(ValueError, match=rf"{key} must be in \[0, 1\], got 1.5"):
+        trainers.get_trainer("sb3-ppo").make_config(ENV_ID, {key: 1.5})
+
+
+def test_train_without_a_config_takes_the_trainers_defaults(tmp_path):
+    result = trainers.get_trainer("torchrl-ppo").train(
+        ENV_ID, None, tmp_path / "run", steps=64, progress=False, env_kwargs={"randomize": False}
+    )
+    assert result.env_steps >= 64
