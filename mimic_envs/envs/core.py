@@ -134,15 +134,7 @@ class MimicCore:
         self._max_rr = math.inf if t.max_root_rot_error is None else t.max_root_rot_error
         self._rows_ahead = np.array([0, GOAL_STEP, *look])
         # the cycle-invariant reference rows in one table: one lookup per step for all of them
-        tr = self.track
-        parts = {"joint_pos": tr.joint_pos, "joint_vel": tr.joint_vel,
-                 "lin_vel_body": tr.lin_vel_body, "ang_vel_body": tr.ang_vel_body,
-                 "phase": tr.phase_features, "gravity": tr.projected_gravity,
-                 "ee_body": tr.ee_pos_body.reshape(tr.num_rows, -1)}  # fmt: skip
-        self._ref_table = np.concatenate(list(parts.values()), axis=1)
-        ends = np.cumsum([p.shape[1] for p in parts.values()]).tolist()
-        self._ref_cols = {k: slice(e - p.shape[1], e)
-                          for (k, p), e in zip(parts.items(), ends, strict=True)}  # fmt: skip
+        self._ref_table, self._ref_cols = self.track.invariant_table()
         self._xp = array_namespace(self.backend.qpos)  # the backend's arrays keep their type
         self._leg_q = as_slice(self.leg_qpos)
         self._joint_v = as_slice(self.joint_dofs)
@@ -178,28 +170,8 @@ class MimicCore:
                 self._reset_state = FlatState(self, probe, rows=min(RESET_BLOCK, n))
 
     def _build_row_table(self) -> None:
-        """Every reference row of every cycle of ``self._moves``, ready to read: row
-        ``cycle * num_rows + index`` holds the cycle-invariant columns (``self._ref_table``),
-        then the world-frame vectors moved into that cycle (base position, linear and
-        angular velocity, the 4 end effectors minus the base: 7 x 3), the base quaternion (4)
-        and the end effectors in the world (4 x 3). The fused step reads every reference row
-        it needs (now, goal, lookahead) in one gather instead of moving them each step."""
-        tr, table = self.track, self._ref_table
-        yaw, shift, rz_t, lz_t = self._moves
-        c, r = len(yaw), tr.num_rows
-        w = tr.world_moved(np.broadcast_to(np.arange(r), (c, r)), rz_t, lz_t, shift)
-        vectors = np.concatenate(
-            [w["pos"][:, :, None], w["lin_vel"][:, :, None], w["ang_vel"][:, :, None],
-             w["ee_rel"]], axis=2)  # fmt: skip
-        ee_world = w["ee_rel"] + w["pos"][:, :, None, :]
-        parts = {"table": np.broadcast_to(table, (c, *table.shape)),
-                 "vectors": vectors.reshape(c, r, 21), "quat": w["quat"],
-                 "ee_world": ee_world.reshape(c, r, 12)}  # fmt: skip
-        self._row_table = np.concatenate(list(parts.values()), axis=2).reshape(c * r, -1)
-        ends = np.cumsum([p.shape[2] for p in parts.values()]).tolist()
-        self.row_columns = {k: slice(e - p.shape[2], e)
-                            for (k, p), e in zip(parts.items(), ends, strict=True)}  # fmt: skip
-        """Column slices of the row table's parts: table, vectors, quat, ee_world."""
+        """:meth:`ReferenceTrack.row_table` of the episode's cycle moves (``self._moves``)."""
+        self._row_table, self.row_columns = self.track.row_table(self._ref_table, self._moves)
 
     def _setup_randomization(self, m: Any) -> None:
         import mujoco
@@ -341,13 +313,11 @@ class MimicCore:
         return self._finish(a, nan, failed, frozen)
 
     def _bad_first_states(self) -> np.ndarray | None:
-        """(N,) robots about to take the first step of an episode from a state that is not
-        finite or moves too fast (set by hand, or a bad reference), or None when no robot
-        starts.
-
-        MuJoCo resets such a state to time 0 in the first substep, and from an episode's start
-        (time 0) the CPU backend's time check cannot tell: this check can. (MuJoCo Warp resets
-        nothing; its backend finds a non-finite state itself.)"""
+        """(N,) robots about to take an episode's first step from a state not finite or too
+        fast (set by hand, a bad reference), or None when none starts. MuJoCo resets such a
+        state to time 0 in the first substep, which from an episode's start (time 0) the CPU
+        backend's time check cannot see. (MuJoCo Warp resets nothing: its backend finds a
+        non-finite state itself.)"""
         start = self.steps == 0
         if not self._dev.on_host or not start.any():
             return None

@@ -182,6 +182,39 @@ class ReferenceTrack:
             "ee_rel": v[..., 3:, :],
         }
 
+    def invariant_table(self) -> tuple[np.ndarray, dict[str, slice]]:
+        """The cycle-invariant columns of every row side by side, (R, F), and each one's
+        slice: joint_pos, joint_vel, lin_vel_body, ang_vel_body, phase, gravity, ee_body (a
+        step's reads of them are then one lookup for every robot)."""
+        parts = {"joint_pos": self.joint_pos, "joint_vel": self.joint_vel,
+                 "lin_vel_body": self.lin_vel_body, "ang_vel_body": self.ang_vel_body,
+                 "phase": self.phase_features, "gravity": self.projected_gravity,
+                 "ee_body": self.ee_pos_body.reshape(self.num_rows, -1)}  # fmt: skip
+        return _side_by_side(parts, axis=1)
+
+    def row_table(
+        self, invariant: np.ndarray, moves: tuple[np.ndarray, ...]
+    ) -> tuple[np.ndarray, dict[str, slice]]:
+        """Every row of every cycle of ``moves`` (:meth:`cycle_moves`), ready to read: row
+        ``cycle * num_rows + index`` holds the :meth:`invariant_table` columns, then the
+        world-frame vectors moved into that cycle (base position, linear and angular
+        velocity, the 4 end effectors minus the base: 7 x 3), the base quaternion (4) and the
+        end effectors in the world (4 x 3); and the slices of those parts (table, vectors,
+        quat, ee_world). The fused step reads every row it needs (now, goal, lookahead) in
+        one gather instead of moving them each step."""
+        yaw, shift, rz_t, lz_t = moves
+        c, r = len(yaw), self.num_rows
+        w = self.world_moved(np.broadcast_to(np.arange(r), (c, r)), rz_t, lz_t, shift)
+        vectors = np.concatenate(
+            [w["pos"][:, :, None], w["lin_vel"][:, :, None], w["ang_vel"][:, :, None],
+             w["ee_rel"]], axis=2)  # fmt: skip
+        ee_world = w["ee_rel"] + w["pos"][:, :, None, :]
+        parts = {"table": np.broadcast_to(invariant, (c, *invariant.shape)),
+                 "vectors": vectors.reshape(c, r, 21), "quat": w["quat"],
+                 "ee_world": ee_world.reshape(c, r, 12)}  # fmt: skip
+        table, columns = _side_by_side(parts, axis=2)
+        return table.reshape(c * r, -1), columns
+
     def start_index(self, mode: str, rng: np.random.Generator, phase: float | None = None) -> int:
         """The row to start an episode at.
 
@@ -198,6 +231,15 @@ class ReferenceTrack:
         if mode == "zero":
             return 0
         return int(rng.integers(0, n))
+
+
+def _side_by_side(parts: dict[str, np.ndarray], axis: int) -> tuple[np.ndarray, dict[str, slice]]:
+    """``parts`` concatenated along ``axis``, and each part's slice of that axis."""
+    ends = np.cumsum([p.shape[axis] for p in parts.values()]).tolist()
+    columns = {
+        k: slice(e - p.shape[axis], e) for (k, p), e in zip(parts.items(), ends, strict=True)
+    }
+    return np.concatenate(list(parts.values()), axis=axis), columns
 
 
 def check_phase(phase: Any) -> float:
