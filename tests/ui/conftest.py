@@ -181,6 +181,17 @@ def robot_pixels(img: np.ndarray) -> int:
     return int((img.max(axis=2) < 70).sum())
 
 
+def drawn_scene(d, path: Path, timeout: float = 60.0) -> np.ndarray:
+    """:func:`canvas_pixels` once the robot is drawn (its meshes reach a cold browser later
+    than the floor), or the last screenshot after ``timeout`` s, for the caller to assert on."""
+    end = time.monotonic() + timeout
+    while True:
+        img = canvas_pixels(d, path)
+        if robot_pixels(img) > 150 or time.monotonic() > end:
+            return img
+        time.sleep(1.0)
+
+
 def slider(d, label: str):
     """The thumb of the slider labelled ``label``."""
     from selenium.webdriver.common.by import By

@@ -16,6 +16,7 @@ from reference_gen.keyframes import KeyframeSession
 from tests.ui.conftest import (
     Server,
     canvas_pixels,
+    drawn_scene,
     free_port,
     nudge,
     robot_pixels,
@@ -52,7 +53,7 @@ def test_keyframe_editor_draws_the_robot_and_a_slider_moves_the_foot(editor, bro
     d = browsers.new(server.url)
     wait_for_scene(d, "FL Z")
     shots = screenshot_dir(tmp_path)
-    img = canvas_pixels(d, shots / "keyframe_editor.png")
+    img = drawn_scene(d, shots / "keyframe_editor.png")
     assert img.std() > 10, "the canvas is blank"
     assert robot_pixels(img) > 150, "no robot geoms in the scene"
 
@@ -134,7 +135,7 @@ def test_view_plays_a_reference(browsers, tmp_path, isolated_mimic_home):
         d = browsers.new(server.url)
         wait_for_scene(d, "Phase")
         shots = screenshot_dir(tmp_path)
-        img = canvas_pixels(d, shots / "view_reference.png")
+        img = drawn_scene(d, shots / "view_reference.png")
         assert img.std() > 10, "the canvas is blank"
         assert robot_pixels(img) > 150, "no robot geoms in the scene"
         nudge(d, "Phase", 1, "END")  # the end of the flip: landed
