@@ -27,6 +27,7 @@ __all__ = [
     "ResumePoint",
     "read_train_state",
     "resume_point",
+    "run_arguments",
     "write_train_state",
 ]
 
@@ -152,3 +153,32 @@ def read_train_state(folder: Path) -> dict[str, Any]:
     if not isinstance(state, dict):
         raise ValueError(f"{path} is not a train state (not a dict); train a new run")
     return state
+
+
+def run_arguments(
+    trainer: Any,
+    env_id: str,
+    config: Any,
+    out_dir: str | Path,
+    *,
+    seed: int,
+    steps: int | None,
+    env_kwargs: dict[str, Any] | None,
+    resume: str | Path | None,
+) -> tuple[ResumePoint | None, Any, int, int | None, dict[str, Any] | None]:
+    """A PPO trainer's ``train()`` arguments as the run uses them: ``(point, config, seed,
+    steps, env_kwargs)``. A new run keeps them (``config`` None: the trainer's defaults); a
+    resumed one (``resume``) takes its recorded config, seed and env arguments, and ``steps``
+    becomes the new total (:func:`resume_point`, :meth:`~mimic_envs.trainers.base.Trainer.
+    resume_config`)."""
+    if resume is None:
+        return (
+            None,
+            config if config is not None else trainer.make_config(env_id),
+            seed,
+            steps,
+            env_kwargs,
+        )
+    point = resume_point(resume, trainer.name, env_id, steps, out_dir)
+    config = trainer.resume_config(env_id, point, config)
+    return point, config, point.seed, point.total, point.env_kwargs

@@ -43,9 +43,8 @@ from mimic_envs.trainers.base import (
 from mimic_envs.trainers.ppo_config import PPOConfig, fit_minibatch, rollout_sizes
 from mimic_envs.trainers.resume import (
     TRAIN_STATE_FILE,
-    ResumePoint,
     read_train_state,
-    resume_point,
+    run_arguments,
     write_train_state,
 )
 from mimic_envs.trainers.rollout_stats import RolloutStats
@@ -180,13 +179,16 @@ class SB3PPOTrainer(Trainer):
 
         from mimic_envs.trainers.sb3_vec_env import MimicSB3VecEnv
 
-        point: ResumePoint | None = None
-        if config is None and resume is None:
-            config = self.make_config(env_id)
-        if resume is not None:  # the run's own config, seed and env arguments
-            point = resume_point(resume, self.name, env_id, steps, out_dir)
-            config, seed, steps = self.resume_config(env_id, point, config), point.seed, point.total
-            env_kwargs = point.env_kwargs
+        point, config, seed, steps, env_kwargs = run_arguments(
+            self,
+            env_id,
+            config,
+            out_dir,
+            seed=seed,
+            steps=steps,
+            env_kwargs=env_kwargs,
+            resume=resume,
+        )
         _check(config)
         config = fit_minibatch(config, steps)
         start = point.trained_steps if point else 0
