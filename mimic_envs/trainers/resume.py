@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import io
 import json
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -113,7 +114,9 @@ def resume_point(
             f"{folder} has no {TRAIN_STATE_FILE} (written before runs could resume): it can be "
             "evaluated or exported but not resumed; train a new run"
         )
-    trained = int(read_policy_info(folder).get("env_steps") or 0)
+    info = read_policy_info(folder)
+    _warn_reference_change(run, env_id, record, info.get("reference"))
+    trained = int(info.get("env_steps") or 0)
     asked = int(record.get("steps") or 0)
     if steps is None and trained >= asked:
         raise ValueError(f"{run} trained all its {trained} env steps; pass --steps S > {trained} "
@@ -123,6 +126,26 @@ def resume_point(
         raise ValueError(f"--steps {total} is not more than the {trained} env steps {run} has "
                          f"trained; pass the new total (> {trained})")  # fmt: skip
     return ResumePoint(run, record, folder, trained, total)
+
+
+def _warn_reference_change(
+    run: Path, env_id: str, record: dict[str, Any], recorded: dict[str, Any] | None
+) -> None:
+    """Warn when the env now tracks another reference than the one the run trained on (a user
+    reference saved under the skill's name since): the resumed run would go on with it."""
+    from mimic_envs.envs.reference_record import reference_record
+
+    current = reference_record(env_id, record.get("env_kwargs"))
+    if not (recorded and current) or recorded.get("fingerprint") == current["fingerprint"]:
+        return
+    warnings.warn(
+        f"{run} trained on reference {recorded.get('robot')} {recorded.get('skill')} "
+        f"{recorded.get('fingerprint')} ({recorded.get('file')}); {env_id} now tracks "
+        f"{current['fingerprint']} ({current['file']}), another motion, and the resumed run "
+        "trains on that from here; train a new run to keep the two apart",
+        UserWarning,
+        stacklevel=3,
+    )
 
 
 def write_train_state(folder: Path, state: dict[str, Any]) -> None:

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import warnings
 import zipfile
 from pathlib import Path
 
@@ -14,6 +15,7 @@ import pytest
 import torch
 
 from mimic_envs import trainers
+from mimic_envs.envs.reference_record import reference_record
 from mimic_envs.trainers.resume import TRAIN_STATE_FILE, read_train_state, resume_point
 from mimic_envs.trainers.run_folder import TrainingInterrupted, resume_seed
 
@@ -214,3 +216,25 @@ def test_resume_seed_is_fixed_and_another_stream():
     assert resume_seed(0, 128) == resume_seed(0, 128)
     assert len({resume_seed(0, 128), resume_seed(0, 192), resume_seed(1, 128), 0}) == 4
     assert 0 <= resume_seed(2**40, 10**9) < 2**31
+
+
+def test_resume_warns_when_the_env_tracks_another_reference(tmp_path):
+    run = _fake_run(tmp_path / "run")
+    checkpoint = run / "checkpoints" / "step_64"
+    checkpoint.mkdir(parents=True)
+    (checkpoint / TRAIN_STATE_FILE).write_bytes(b"")
+    record = {"robot": "go2", "skill": "Trot", "fingerprint": "0123456789abcdef",
+              "file": "/elsewhere/trot.npz"}  # fmt: skip
+    info = {"trainer": "sb3-ppo", "obs_mode": "teacher", "env_steps": 64, "reference": record}
+    (checkpoint / "policy.json").write_text(json.dumps(info))
+    with pytest.warns(
+        UserWarning,
+        match=r"trained on reference go2 Trot 0123456789abcdef "
+        r"\(/elsewhere/trot.npz\); MimicGo2-Trot-v0 now tracks [0-9a-f]{16}",
+    ):
+        resume_point(run, "sb3-ppo", ENV_ID, 128)
+    info["reference"] = reference_record(ENV_ID)  # the same motion: no warning
+    (checkpoint / "policy.json").write_text(json.dumps(info))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        resume_point(run, "sb3-ppo", ENV_ID, 128)
