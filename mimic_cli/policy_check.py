@@ -62,6 +62,34 @@ def policy_record(policy: Path) -> dict[str, Any]:
     return info
 
 
+def exported_model(policy: Path) -> tuple[Path, Path | None] | None:
+    """The ONNX model and its description that ``--policy`` names, or None (a training run's
+    policy): an ``.onnx`` file (its description: the one beside it), an export folder whose
+    ``policy.json`` names a ``model_file``, or such a description file itself."""
+    from mimic_envs.export import DESCRIPTION_FILE, described_model
+
+    if policy.suffix.lower() == ".onnx" and policy.is_file():
+        return policy, None
+    desc = policy / DESCRIPTION_FILE if policy.is_dir() else policy
+    named = described_model(desc) if desc.suffix == ".json" and desc.is_file() else None
+    return (desc.with_name(named), desc) if isinstance(named, str) else None
+
+
+def exported_record(policy: Any, where: Path) -> dict[str, Any]:
+    """The description of a loaded :class:`~mimic_envs.onnx_policy.OnnxPolicy`, as
+    :func:`policy_record` gives a run's record (env id, env arguments, trainer, reference).
+
+    Raises:
+        FileNotFoundError: the model has no description beside it.
+    """
+    if not policy.description:
+        raise FileNotFoundError(
+            f"no description beside {where} ({policy.description_path}); pass the folder "
+            "`mimic export` wrote, with its policy.json"
+        )
+    return dict(policy.description)
+
+
 def check_robot(
     info: dict[str, Any], env_id: str, policy: Path, use: str = "evaluate it on"
 ) -> None:

@@ -373,7 +373,10 @@ def evaluate_policy(
     Args:
         env_id: a registered Mimic env id.
         policy: anything with ``act(obs) -> action`` for the env's observation mode (e.g.
-            :func:`mimic_envs.trainers.load_policy`); ``policy.obs_mode`` picks the mode.
+            :func:`mimic_envs.trainers.load_policy`); ``policy.obs_mode`` picks the mode. A
+            policy with ``reference_change(reference)`` (an
+            :class:`~mimic_envs.onnx_policy.OnnxPolicy`) gets a :class:`UserWarning` of that
+            line when the env tracks another reference than it was trained on.
         episodes: nominal episodes (phase 0, no randomization) for tracking and gait; when
             the first two are the same rollout, one (see the module docstring).
         robustness_episodes: randomized episodes with pushes (default: ``episodes``; 0 skips).
@@ -403,6 +406,10 @@ def evaluate_policy(
     env = gym.make(make_id, render_mode="rgb_array" if video else None, **kwargs)
     u = env.unwrapped
     ref = u.reference
+    check = getattr(policy, "reference_change", None)  # OnnxPolicy: the description's record
+    change = check(ref) if callable(check) else None
+    if change:
+        warnings.warn(change, UserWarning, stacklevel=2)
     frames: list = []
     traces: list[EpisodeTrace] = []
     deterministic = None  # not known from a single episode

@@ -6,7 +6,9 @@ env produces them for the policy's ``obs_mode``, to ``action`` (B, act_dim) floa
 the trainer's deterministic action head are all inside, so a robot needs only an ONNX runtime
 and the description in ``policy.json``:
 
-* ``robot``, ``joint_order`` (the action's and the joint channels' order), ``actuators``;
+* ``robot``, ``joint_order`` (the action's and the joint channels' order: 12 leg joints,
+  then the Go2-W wheels; not the MuJoCo ``qpos`` order on the Go2-W, nor the Unitree SDK's
+  motor order: map joints by name), ``actuators``;
 * ``action``: how an action becomes PD targets, ``q* = offset + scale * a`` for the legs
   (clipped to ``joint_lower`` / ``joint_upper``), ``w* = scale * a`` for the Go2-W wheels
   (clipped to the wheel velocity limit), with the numbers;
@@ -14,6 +16,13 @@ and the description in ``policy.json``:
 * ``pd_gains``: leg kp / kd and torque limits, wheel velocity gain kv and torque limit;
 * ``observation``: mode, size, and every channel's name, slice, size, unit and meaning, the
   history length and the layout of one history frame;
+* ``reference``: the training run's record of the reference it was trained on (robot, skill,
+  fingerprint, file), and ``reference_file``: that reference written beside the model
+  (``<model stem>.reference.npz``), so that users of the export can check the env they run
+  on tracks the same motion and a robot can build the goal inputs from it;
+* ``goal`` (students): how the ``goal/*`` block is made from that file, one control step
+  ahead (:mod:`mimic_envs.goal_observation` computes it), and ``kinematics``: the leg
+  forward-kinematics constants its ``goal/ee_error_body`` channel needs;
 * ``observation_version``: the observation version the policy was trained on
   (:data:`~mimic_envs.envs.observations.OBSERVATION_VERSION`), also in the ONNX file's own
   metadata (:data:`METADATA_KEYS`), which :class:`~mimic_envs.onnx_policy.OnnxPolicy` checks.
@@ -35,6 +44,18 @@ from typing import Any
 import numpy as np
 
 from mimic_envs.ground.files import write_bytes_atomic, write_json_atomic
+
+REFERENCE_SUFFIX = ".reference.npz"
+"""The reference file beside an exported model: ``<model stem>.reference.npz``."""
+CHANNEL_NOTES = {
+    "proprio/last_action": "; the zero action at an episode's first step",
+}
+"""What the export adds to a channel's meaning (the robot must know it, the env implies it)."""
+JOINT_ORDER_NOTE = (
+    "12 leg joints (FL, FR, RL, RR x hip, thigh, calf), then the Go2-W wheels (FL, FR, RL, RR): "
+    "not the MuJoCo qpos order on the Go2-W (it interleaves each leg's wheel) nor the Unitree "
+    "SDK's motor order; map joints by name"
+)
 
 FORMATS = ("onnx",)
 OPSET = 17
@@ -72,6 +93,7 @@ class ExportResult:
 
     model_path: Path
     description_path: Path
+    reference_path: Path
     trainer: str
     obs_mode: str
     obs_dim: int
@@ -198,6 +220,10 @@ def build_onnx(
                 x = node("Min", [x, const(f"hi_{i}", hi)])
         else:
             raise ValueError(f"unknown export operator {op.kind!r}")
+    # a NaN action becomes 0 and every action is clipped to [-1, 1], as the env applies
+    # actions (ActionMapper.process): a NaN or infinite observation cannot leave the range
+    x = node("Where", [node("IsNaN", [x]), const("nan_action", 0.0), x])
+    x = node("Clip", [x, const("action_lo", -1.0), const("action_hi", 1.0)])
     nodes.append(helper.make_node("Identity", [x], [OUTPUT_NAME], name="output"))
     graph = helper.make_graph(
         nodes,
@@ -282,6 +308,7 @@ def describe_deployment(env: Any) -> dict[str, Any]:
     channels = []
     for name, sl in layout.items():
         unit, meaning = CHANNEL_DOCS.get(name, ("-", ""))
+        meaning += CHANNEL_NOTES.get(name, "")
         channels.append(
             {"name": name, "start": sl.start, "stop": sl.stop, "size": sl.stop - sl.start,
              "unit": unit, "meaning": meaning}
@@ -304,6 +331,7 @@ def describe_deployment(env: Any) -> dict[str, Any]:
     return {
         "robot": spec.name,
         "joint_order": joints,
+        "joint_order_note": JOINT_ORDER_NOTE,
         "actuators": list(spec.actuator_names),
         "action": action,
         "control": {
@@ -368,7 +396,8 @@ def export_policy(
     """Export the policy of a training run (student of ``mimic distill`` or teacher of
     ``mimic train``) to ``out`` and its description to ``description`` (default:
     :func:`default_description_path`: ``policy.json`` beside ``out``, or ``<stem>.json`` when
-    ``policy.json`` describes another model there).
+    ``policy.json`` describes another model there). The reference the policy was trained on
+    goes to ``<out stem>.reference.npz`` (:func:`reference_path`), named in the description.
 
     A policy of ``obs_mode`` "teacher" is exported with a :class:`UserWarning`
     (:data:`TEACHER_WARNING`: it needs privileged state) and ``"deployable": false`` in its
@@ -384,6 +413,9 @@ def export_policy(
     import gymnasium as gym
 
     import mimic_envs  # noqa: F401  (registers the env ids)
+    from mimic_envs.envs.reference_record import training_reference
+    from mimic_envs.goal_observation import goal_entries
+    from mimic_envs.references import write_npz_atomic
     from mimic_envs.trainers import load_policy, policy_folder, read_policy_info
 
     if fmt not in FORMATS:
@@ -392,8 +424,11 @@ def export_policy(
     desc_path = Path(description) if description else default_description_path(out)
     if out.resolve() == desc_path.resolve():
         raise ValueError(f"the description {desc_path} would overwrite the model; pass another")
-    _refuse_training_files(run_dir, (out, desc_path))
-    for path in (out, desc_path):
+    ref_path = reference_path(out)
+    if desc_path.resolve() == ref_path.resolve():
+        raise ValueError(f"the description {desc_path} would overwrite the reference; pass another")
+    _refuse_training_files(run_dir, (out, desc_path, ref_path))
+    for path in (out, desc_path, ref_path):
         if path.exists() and not overwrite:
             other = described_model(path) if path == desc_path else None
             if other not in (None, out.name):
@@ -417,6 +452,8 @@ def export_policy(
         deployment = describe_deployment(env)
         obs_dim = int(env.observation_space.shape[0])
         act_dim = int(env.action_space.shape[0])
+        recorded, reference = training_reference(info, env.unwrapped.reference)
+        goal = goal_entries(env, info["obs_mode"], ref_path.name, reference)
     finally:
         env.close()
     ops = policy_ops(info["trainer"], policy)
@@ -426,13 +463,16 @@ def export_policy(
                 "obs_mode": info["obs_mode"], "trainer": info["trainer"]}  # fmt: skip
     model = build_onnx(ops, obs_dim, act_dim, doc, metadata)
     write_bytes_atomic(out, model.SerializeToString())
+    write_npz_atomic(reference, ref_path, overwrite=True)  # refused above unless asked
     payload = {
         "format": "onnx",
         "model_file": out.name,
         "input": {"name": INPUT_NAME, "shape": ["batch", obs_dim], "dtype": "float32",
                   "normalization": "inside the model: feed the raw observation"},
         "output": {"name": OUTPUT_NAME, "shape": ["batch", act_dim], "dtype": "float32",
-                   "range": [-1.0, 1.0]},
+                   "range": [-1.0, 1.0],
+                   "non_finite": "a NaN action (from a NaN or infinite observation) is 0, as "
+                                 "the env applies a NaN action"},
         "env_id": env_id,
         "env_kwargs": env_kwargs,
         "trainer": info["trainer"],
@@ -440,10 +480,21 @@ def export_policy(
         "observation_version": version,
         "deployable": info["obs_mode"] != "teacher",
         "source": str(policy_folder(run_dir)),
+        "reference": recorded,
+        "reference_file": {"file": ref_path.name, "fingerprint": reference.fingerprint,
+                           "robot": reference.robot, "skill": reference.skill},
         **deployment,
+        **goal,
     }  # fmt: skip
     write_json_atomic(desc_path, payload)
-    return ExportResult(out, desc_path, info["trainer"], info["obs_mode"], obs_dim, act_dim)
+    return ExportResult(
+        out, desc_path, ref_path, info["trainer"], info["obs_mode"], obs_dim, act_dim
+    )
+
+
+def reference_path(model: Path) -> Path:
+    """Where the reference of ``model`` goes: ``<model stem>.reference.npz`` beside it."""
+    return model.with_name(model.stem + REFERENCE_SUFFIX)
 
 
 def _refuse_training_files(run_dir: str | Path, outputs: tuple[Path, ...]) -> None:

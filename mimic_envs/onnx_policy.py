@@ -9,6 +9,12 @@ was trained with (:attr:`OnnxPolicy.description`; :attr:`OnnxPolicy.env_kwargs` 
 ``gym.make(policy.env_id, **policy.env_kwargs)``), so the same object plugs into
 :func:`mimic_envs.evaluation.evaluate_policy`.
 
+The description also records the reference the policy was trained on (``reference``):
+:meth:`OnnxPolicy.reference_change` says, in one line, when an env tracks another motion, and
+:func:`~mimic_envs.evaluation.evaluate_policy` warns with it (as ``mimic eval`` does). The
+goal inputs a robot must build come from the reference file beside the model
+(:mod:`mimic_envs.goal_observation`).
+
 A Mimic student exported before observation version 2 (no ``observation_version`` in the ONNX
 file's metadata, or an older one) is refused: its ``goal/ee_error`` input was the world-frame
 end-effector error, which the robot cannot measure, and the same-size channel now means
@@ -42,6 +48,8 @@ class OnnxPolicy:
         observation_version: from the model's metadata (None where it records none).
         env_kwargs: the env keyword arguments recorded at training, as the description
             gives them (``obs_mode`` among them; domain randomization left out).
+        reference: the description's record of the reference the policy was trained on
+            (``robot``, ``skill``, ``fingerprint``, ``file``; None without one).
 
     Raises:
         ValueError: the description names another model file (``model_file``), gives an
@@ -82,6 +90,7 @@ class OnnxPolicy:
         self.obs_mode: str = self.description.get("obs_mode", "student")
         recorded = self.description.get("env_kwargs") or {}
         self.env_kwargs: dict[str, Any] = {"obs_mode": self.obs_mode, **recorded}
+        self.reference: dict[str, Any] | None = self.description.get("reference") or None
         options = ort.SessionOptions()
         options.intra_op_num_threads = threads
         options.inter_op_num_threads = 1
@@ -107,6 +116,15 @@ class OnnxPolicy:
                 f"{self.obs_dim}: they come from different exports"
             )
 
+    def reference_change(self, env_or_reference: Any) -> str | None:
+        """One line saying that an env (``gym.make(...)``) or a
+        :class:`~mimic_envs.references.Reference` is another motion than the one the policy
+        was trained on (None: the same, or the description records none)."""
+        from mimic_envs.envs.reference_record import reference_change
+
+        ref = getattr(getattr(env_or_reference, "unwrapped", None), "reference", None)
+        return reference_change(self.reference, ref if ref is not None else env_or_reference)
+
     def act(self, obs: Any) -> np.ndarray:
         """Action for one observation ``(obs_dim,)`` or a batch ``(B, obs_dim)``."""
         x = np.asarray(obs, dtype=np.float32)
@@ -119,6 +137,10 @@ class OnnxPolicy:
         out = self._session.run(None, {self._input: x[None] if single else x})[0]
         return out[0] if single else out
 
+
+REFERENCE_WARNING = "the policy was trained on reference"
+"""How :meth:`OnnxPolicy.reference_change`'s line starts: a caller that prints it itself (``mimic
+eval``, ``python -m mimic_envs.onnx_run``) silences evaluate_policy's warning of it with this."""
 
 DOC_PATTERN = re.compile(r"policy for (?P<env_id>\S+) \(obs_mode (?P<obs_mode>\w+)\)")
 """The env id and obs mode in the ``doc_string`` of every ``mimic export`` file (the only

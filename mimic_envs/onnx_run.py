@@ -9,6 +9,9 @@ the ONNX model on it, and turn the action into PD targets (here the env does, wi
 scaling that ``policy.json`` documents). It prints the tracking figures of ``mimic eval``
 (the paper's mean squared errors E_RP ... E_AV, nominal and randomized), robustness, and the
 model's inference time, and checks that torch was never imported (exit status 1 if it was).
+An env it cannot make (an id that is not registered, an unreadable reference) is one
+``error:`` line and exit status 2; an env that tracks another reference than the policy was
+trained on (the description's ``reference``) is one ``warning:`` line, as in ``mimic eval``.
 ``examples/run_onnx_policy.py`` is a copy of this entry point to start a script from.
 """
 
@@ -17,13 +20,53 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+import warnings
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from mimic_envs.evaluation import TRACKING_KEYS, evaluate_policy, tracking_coverage_note
+from mimic_envs.evaluation import (
+    TRACKING_KEYS,
+    condition_env_kwargs,
+    evaluate_policy,
+    tracking_coverage_note,
+)
 from mimic_envs.ground.files import write_json_atomic
-from mimic_envs.onnx_policy import OnnxPolicy
+from mimic_envs.onnx_policy import REFERENCE_WARNING, OnnxPolicy
+
+
+class EnvUnavailableError(LookupError):
+    """The env a policy's description names cannot be made here."""
+
+
+def probe_env(policy: OnnxPolicy, env_kwargs: dict[str, Any]) -> str | None:
+    """Make the policy's env once (the nominal condition) and return the line saying that it
+    tracks another reference than the policy was trained on (None: the same one).
+
+    Raises:
+        EnvUnavailableError: the id is not registered, or the env cannot be made.
+    """
+    import gymnasium as gym
+
+    env_id = policy.env_id
+    short = env_id.split(":")[-1]
+    where = policy.description_path
+    if short not in gym.registry:
+        known = sorted(k for k in gym.registry if k.startswith("Mimic"))
+        raise EnvUnavailableError(
+            f"{where} names env {env_id!r}, which is not registered (an unknown id, or its "
+            f"reference file could not be read); known: {', '.join(known)}"
+        )
+    try:
+        env = gym.make(f"mimic_envs:{short}", **condition_env_kwargs(policy, env_kwargs))
+    except (gym.error.Error, ValueError, OSError, TypeError, KeyError) as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise EnvUnavailableError(f"cannot make {env_id} (named in {where}): {first}") from None
+    try:
+        return policy.reference_change(env)
+    finally:
+        env.close()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -59,20 +102,29 @@ def main(argv: list[str] | None = None) -> int:
         )
         return 2
     env_kwargs = {k: v for k, v in d["env_kwargs"].items() if k != "obs_mode"}
+    try:
+        change = probe_env(policy, env_kwargs)
+    except EnvUnavailableError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if change:
+        print(f"warning: {args.model}: {change}", file=sys.stderr)
     obs = np.zeros(d["input"]["shape"][1], dtype=np.float32)
     t0 = time.perf_counter()
     for _ in range(200):
         policy.act(obs)
     act_ms = (time.perf_counter() - t0) / 200 * 1e3
 
-    figures = evaluate_policy(
-        d["env_id"],
-        policy,
-        episodes=args.episodes,
-        robustness_episodes=args.robustness_episodes,
-        seed=args.seed,
-        env_kwargs=env_kwargs,
-    )
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=REFERENCE_WARNING)  # printed above
+        figures = evaluate_policy(
+            d["env_id"],
+            policy,
+            episodes=args.episodes,
+            robustness_episodes=args.robustness_episodes,
+            seed=args.seed,
+            env_kwargs=env_kwargs,
+        )
     figures["onnx_act_ms"] = act_ms
     figures["torch_imported"] = "torch" in sys.modules
     figures["model"] = str(args.model)

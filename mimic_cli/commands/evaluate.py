@@ -1,10 +1,16 @@
-"""``mimic eval ENV_ID --policy DIR``: tracking errors, gait and robustness of a policy."""
+"""``mimic eval ENV_ID --policy DIR``: tracking errors, gait and robustness of a policy.
+
+``--policy`` is a training run (or its ``policy/`` folder), or an export of ``mimic export``
+(the ``.onnx`` file, or the folder whose ``policy.json`` names it), run with onnxruntime
+through :class:`~mimic_envs.onnx_policy.OnnxPolicy`.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
 import math
+import warnings
 from pathlib import Path
 
 NAME = "eval"
@@ -14,7 +20,12 @@ ORDER = 50
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("env_id", help="e.g. MimicGo2-Trot-v0")
-    p.add_argument("--policy", type=Path, required=True, help="policy folder (or the run folder)")
+    p.add_argument(
+        "--policy",
+        type=Path,
+        required=True,
+        help="policy folder (or the run folder), or an exported .onnx (or its folder)",
+    )
     p.add_argument("--episodes", type=int, default=5, help="nominal episodes (default 5)")
     p.add_argument(
         "--robustness-episodes", type=int, help="randomized episodes (default: --episodes)"
@@ -43,10 +54,13 @@ def run(args: argparse.Namespace) -> int:
     from mimic_cli.policy_check import (
         check_fits,
         check_robot,
+        exported_model,
+        exported_record,
         policy_record,
         warn_reference_change,
     )
     from mimic_envs.evaluation import condition_env_kwargs, evaluate_policy
+    from mimic_envs.onnx_policy import REFERENCE_WARNING
     from mimic_envs.trainers import load_policy
 
     if args.episodes <= 0:
@@ -59,9 +73,17 @@ def run(args: argparse.Namespace) -> int:
     if short not in gym.registry:
         known = sorted(k for k in gym.registry if k.startswith("Mimic"))
         raise LookupError(f"unknown env id {args.env_id!r}; known: {', '.join(known)}")
-    info = policy_record(args.policy)
-    check_robot(info, short, args.policy)
-    policy = load_policy(args.policy)
+    exported = exported_model(args.policy)
+    if exported is not None:  # mimic export's ONNX file: onnxruntime, no torch
+        from mimic_envs.onnx_policy import OnnxPolicy
+
+        policy = OnnxPolicy(*exported)
+        info = exported_record(policy, args.policy)
+        check_robot(info, short, args.policy)
+    else:
+        info = policy_record(args.policy)
+        check_robot(info, short, args.policy)
+        policy = load_policy(args.policy)
     # the recorded env arguments (policy.json, else the run's config.json); evaluate_policy
     # merges them and forces each condition's switches (condition_env_kwargs), here too
     env_kwargs = dict(info.get("env_kwargs") or {})
@@ -72,16 +94,18 @@ def run(args: argparse.Namespace) -> int:
         warn_reference_change(info, probe.unwrapped.reference, args.policy)
     finally:
         probe.close()
-    figures = clean(
-        evaluate_policy(
-            args.env_id,
-            policy,
-            episodes=args.episodes,
-            robustness_episodes=args.robustness_episodes,
-            seed=args.seed,
-            env_kwargs=env_kwargs,
+    with warnings.catch_warnings():  # an OnnxPolicy's reference warning: printed above
+        warnings.filterwarnings("ignore", message=REFERENCE_WARNING)
+        figures = clean(
+            evaluate_policy(
+                args.env_id,
+                policy,
+                episodes=args.episodes,
+                robustness_episodes=args.robustness_episodes,
+                seed=args.seed,
+                env_kwargs=env_kwargs,
+            )
         )
-    )
     if args.video:
         from mimic_envs.video import record_rollout, render_rollout
 

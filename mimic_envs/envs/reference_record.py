@@ -14,8 +14,9 @@ from collections.abc import Mapping
 from typing import Any
 
 from mimic_envs.references import Reference
+from mimic_envs.references.reference import read_npz
 
-__all__ = ["reference_change", "reference_of", "reference_record"]
+__all__ = ["reference_change", "reference_of", "reference_record", "training_reference"]
 
 
 def reference_of(env_id: str, env_kwargs: Mapping[str, Any] | None = None) -> Reference:
@@ -52,3 +53,31 @@ def reference_change(recorded: Mapping[str, Any] | None, current: Reference) -> 
         f"{current.robot} {current.skill} {current.fingerprint} ({current.source}), another "
         "motion: its figures compare the policy with a motion it never saw"
     )
+
+
+def training_reference(info: dict[str, Any], current: Any) -> tuple[dict[str, Any], Any]:
+    """The reference record of a run (its ``policy.json``'s ``reference``; the env's
+    ``current`` one for a run that records none) and the reference to write beside the
+    model: ``current`` when it is the recorded one, else the recorded file when it still holds
+    that motion, else ``current`` with a :class:`UserWarning` (the export then describes
+    another motion than the policy learnt)."""
+    recorded = info.get("reference")
+    if not recorded:
+        return {"robot": current.robot, "skill": current.skill,
+                "fingerprint": current.fingerprint, "file": str(current.source),
+                "recorded": "at export (the run records none)"}, current  # fmt: skip
+    change = reference_change(recorded, current)
+    if change is None:
+        return dict(recorded), current
+    try:
+        kept = read_npz(recorded["file"])
+    except (OSError, ValueError, KeyError, TypeError):
+        kept = None
+    if kept is not None and kept.fingerprint == recorded.get("fingerprint"):
+        return dict(recorded), kept
+    warnings.warn(
+        f"{change}; that file no longer holds it, so the export's reference file is the env's",
+        UserWarning,
+        stacklevel=3,
+    )
+    return dict(recorded), current
