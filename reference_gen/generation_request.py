@@ -20,7 +20,6 @@ from typing import Any
 
 from mimic_envs.references import SKILL_NAME
 from mimic_envs.robots import normalize_name
-from reference_gen.validation.executor import DEFAULT_FRAMES
 from reference_gen.validation.settings import CONFIGS, DEFAULT_CONFIG
 
 MODES: tuple[str, ...] = ("harness", "direct")
@@ -62,8 +61,9 @@ class GenerationOptions:
     save_failed: bool = False
     """Also save the last executable reference when nothing passed (its meta records the
     failing report)."""
-    frames: int = DEFAULT_FRAMES
-    """Keyframes per reference (T + 1)."""
+    frames: int | None = None
+    """Keyframes per reference (T + 1); None: one per control step of the envs, at least 150
+    (:func:`~reference_gen.validation.executor.default_frames` of the program's DURATION)."""
     unsafe_no_isolation: bool = False
     """Run LLM-written code even where the sandbox's seccomp layer is unavailable
     (process-wide; not recommended)."""

@@ -75,7 +75,7 @@ from reference_gen.generation_result import (
 )
 from reference_gen.sandbox import require_isolation
 from reference_gen.validation.check import check_program
-from reference_gen.validation.executor import DEFAULT_FRAMES
+from reference_gen.validation.executor import MIN_FRAMES
 from reference_gen.validation.report import ProgramError, UnitTestReport
 from reference_gen.validation.unit_tests import CONFIGS
 
@@ -147,7 +147,7 @@ def generate(
     overwrite: bool = False,
     token_budget: int | None = DEFAULT_TOKEN_BUDGET,
     save_failed: bool = False,
-    frames: int = DEFAULT_FRAMES,
+    frames: int | None = None,
     aerial: bool | None = None,
     on_event: EventHandler | None = None,
     unsafe_no_isolation: bool = False,
@@ -374,8 +374,9 @@ def _loop(run: RunState, result: GenerationResult, spec: RobotSpec) -> None:
         if attempt + 1 >= n_attempts:
             break
         # Repair loop: diagnosis reads everything, the modifier revises the program.
+        sampled = report.reference.num_frames if report.reference is not None else None
         report_text = agents.feedback_report(
-            report, frames, note, candidate, program, unclosed, stop
+            report, sampled or frames or MIN_FRAMES, note, candidate, program, unclosed, stop
         )
         if unclosed is not None:
             program = unclosed

@@ -6,7 +6,9 @@ passed, 1 failed a unit test, 2 error (the program could not execute, or a usage
 ``--json`` includes ``"isolation"``: the sandbox's active OS layers (empty, with
 ``"isolation_not_reached"`` saying why, when no sandbox child ran the program). ``--save
 SKILL`` refuses a taken name before the program runs (``--overwrite`` replaces your
-reference of that name, or shadows a built-in one) and says ``not saved`` when the check fails.
+reference of that name, deleting its generation transcript, or shadows a built-in one) and says
+``not saved`` when the check fails. ``--frames`` defaults to one frame per env control step
+(at least 150).
 """
 
 from __future__ import annotations
@@ -26,7 +28,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--robot", help="go2 or go2w (default: the program's ROBOT constant, if it has one)"
     )
-    p.add_argument("--frames", type=int, default=150, help="keyframes to sample (default 150)")
+    p.add_argument(
+        "--frames",
+        type=int,
+        help="keyframes to sample (default: one per env control step, at least 150; "
+        "fewer than one per step warns)",
+    )
     p.add_argument(
         "--config",
         default="C4",
@@ -66,8 +73,22 @@ def isolation_line(report: Any) -> str:
     return f"isolation: {'; '.join(layers)}"
 
 
-def run(args: argparse.Namespace) -> int:
+def save_reference(reference: Any, overwrite: bool) -> str:
+    """Save a passing reference to the user registry; the ``saved ...`` line to print (naming
+    the replaced reference's generation transcript when saving deleted it)."""
     from mimic_envs import references
+    from mimic_envs.references.registry import transcript_file
+
+    target = references.user_reference_dir() / reference.robot / f"{reference.skill}.npz"
+    had_transcript = transcript_file(target).is_file()
+    path = references.save(reference, overwrite=overwrite)
+    line = f"saved {path}; env id: {references.env_id(reference.robot, reference.skill)}"
+    if had_transcript:
+        line += f"; deleted {transcript_file(path).name} (it described the replaced reference)"
+    return line
+
+
+def run(args: argparse.Namespace) -> int:
     from mimic_envs.robots import normalize_name
     from reference_gen import CONFIGS, check_program
     from reference_gen.generation_result import taken_name_error
@@ -112,9 +133,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"({report.timings_ms.get('total', float('nan')):.1f} ms)")
         print(isolation_line(report))
     if report.passed and args.save:
-        path = references.save(report.reference, overwrite=args.overwrite)
+        line = save_reference(report.reference, args.overwrite)
         if not args.json:
-            print(f"saved {path}; env id: {references.env_id(robot, skill)}")
+            print(line)
     elif args.save and not args.json:
         why = (
             "the program did not execute" if report.error else "the reference failed its unit tests"

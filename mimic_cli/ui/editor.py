@@ -33,7 +33,7 @@ FAIL_COLOR = (220, 30, 30)
 def check_command(path: Path, session: KeyframeSession) -> str:
     """The ``mimic check`` command line for a program written from ``session``: at the
     session's frame count, since a jump between two close keyframes can fall between the
-    frames of ``mimic check``'s default 150."""
+    frames of ``mimic check``'s default (150, or one per control step past 3 s)."""
     robot = session.spec.name
     return f"mimic check {shlex.quote(str(path))} --robot {robot} --frames {session.frames}"
 

@@ -243,6 +243,10 @@ def save(
     shadow it) needs ``overwrite=True`` too; saving into another ``folder`` checks only that
     folder.
 
+    A generation transcript beside the target (``<Skill>.transcript.json``, which ``mimic
+    generate`` writes after saving) is deleted once the new file is written: it documents how
+    the reference being replaced was made, not this one.
+
     A reference saved into the user registry is an env id at once: ``Mimic<Robot>-<Skill>-v0``
     (and its Eureka id when a reward program is registered for it) is registered in this
     process when ``import mimic_envs`` registered the ids.
@@ -280,9 +284,17 @@ def save(
             if existing.exists():
                 raise ReferenceExistsError(exists_message(reference.robot, name, existing))
     path = write_npz_atomic(reference, target, overwrite=overwrite)
+    transcript_file(path).unlink(missing_ok=True)
     if into_user:
         _sync_env_ids(reference.robot, name)
     return path
+
+
+def transcript_file(reference_file: str | Path) -> Path:
+    """The generation transcript kept beside a reference file: ``<Skill>.transcript.json``
+    in its folder (it may not exist: only ``mimic generate`` writes one)."""
+    path = Path(reference_file)
+    return path.with_name(f"{path.stem}.transcript.json")
 
 
 def refuse_reserved(skill: str) -> None:
@@ -451,7 +463,7 @@ def remove(robot: str, skill: str) -> list[Path]:
             f"{', '.join(mine) or 'none'} (see `mimic list`)"
         )
     removed = []
-    for p in (path, folder / f"{skill}.transcript.json"):
+    for p in (path, transcript_file(path)):
         if p.is_file():
             p.unlink()
             removed.append(p)

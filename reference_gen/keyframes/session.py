@@ -16,6 +16,7 @@ every operation, so several browser clients can edit one session.
 from __future__ import annotations
 
 import threading
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -60,6 +61,16 @@ from reference_gen.validation.unit_tests import DEFAULT_CONFIG, run_unit_tests
 
 GENERATOR = "keyframe"
 """``meta["generator"]`` of references saved from a session."""
+
+
+def _failing_save_warning(path: Path, report: UnitTestReport) -> str:
+    """One line: the reference saved at ``path`` fails ``report``'s unit tests, named."""
+    failing = [name for name, test in report.tests.items() if not test.passed]
+    what = ", ".join(failing) if failing else (report.error.kind if report.error else "?")
+    return (
+        f"saved {path}, but it fails its {report.config} unit test(s) {what}; "
+        f"`mimic check --save` would refuse this motion (see session.check({report.config!r}))"
+    )
 
 
 class KeyframeSession:
@@ -474,6 +485,10 @@ class KeyframeSession:
         ``Mimic<Robot>-<Skill>-v0``), with its unit-test report and the keyframes in ``meta``
         (generator ``"keyframe"``, ``num_keyframes``, ``editing_time_s``).
 
+        A motion that fails the unit tests of ``config`` is saved all the same (your work is
+        never lost; ``mimic list`` marks it FAIL), with a one-line ``UserWarning`` naming the
+        failing tests: ``mimic check --save`` would refuse such a motion.
+
         Raises:
             ReferenceExistsError: the skill exists and ``overwrite`` is False.
             UnreachableTargetError: a foot target is out of reach.
@@ -489,6 +504,8 @@ class KeyframeSession:
         ref = ref.with_meta(unit_tests=report.to_dict())
         path = save_reference(ref, overwrite=overwrite, folder=folder)
         self.skill = skill
+        if not report.passed:
+            warnings.warn(_failing_save_warning(path, report), UserWarning, stacklevel=2)
         return path
 
     def to_program(self) -> str:
@@ -496,9 +513,10 @@ class KeyframeSession:
         repair loop); see :func:`reference_gen.keyframes.program.to_program`.
 
         Check it at the session's frame count, ``mimic check PATH --frames N`` with ``N`` =
-        :attr:`frames` (the program's header names it): ``mimic check`` samples 150 frames
-        unless told, and a jump between two keyframes closer in phase than that spacing can
-        fall between its frames.
+        :attr:`frames` (the program's header names it): ``mimic check`` samples one frame per
+        control step (at least 150) unless told, like the session, but a session given more
+        ``frames`` than that catches jumps between keyframes closer in phase than that spacing,
+        which can fall between the default's frames.
 
         Raises:
             MotionRefusedError: as :meth:`save` (``mimic check PATH --frames N`` would refuse

@@ -35,8 +35,9 @@ GENERATOR = "mimicagent builtin library"
 """``meta["generator"]`` of every built-in reference."""
 BUILTIN_CREATED = "2025-01-01T00:00:00+00:00"
 """Fixed ``meta["created"]`` of the built-in references (keeps recompiling reproducible)."""
-FRAMES = 150
-"""Keyframes per built-in reference (T + 1)."""
+FRAMES: int | None = None
+"""Keyframes per built-in reference (T + 1); None: the executor's default, one per env
+control step and at least 150 (:func:`reference_gen.validation.executor.default_frames`)."""
 
 
 @dataclass
@@ -60,7 +61,7 @@ class CompileResult:
         return self.report.reference
 
 
-def build_reference(record: SkillRecord, frames: int = FRAMES) -> UnitTestReport:
+def build_reference(record: SkillRecord, frames: int | None = FRAMES) -> UnitTestReport:
     """Check a built-in program and build its reference with the library's meta.
 
     Returns:
@@ -136,7 +137,7 @@ def compile_library(
     *,
     robots: Iterable[str] | None = None,
     check: bool = False,
-    frames: int = FRAMES,
+    frames: int | None = FRAMES,
 ) -> list[CompileResult]:
     """Build every (selected) built-in reference and write those that pass the unit tests.
 
@@ -152,7 +153,7 @@ def compile_library(
         robots: robot names to compile (all when None).
         check: write nothing; compare the files in ``out_dir`` with a fresh build instead
             (status ``"ok"``, ``"stale"`` or ``"missing"``).
-        frames: keyframes per reference.
+        frames: keyframes per reference (None: :data:`FRAMES`' default).
 
     Raises:
         KeyError: an unknown skill name.

@@ -6,7 +6,7 @@ import time
 from collections.abc import Mapping
 
 from reference_gen.sandbox import SandboxLimits, isolation_report
-from reference_gen.validation.executor import DEFAULT_FRAMES, execute_program
+from reference_gen.validation.executor import execute_program
 from reference_gen.validation.report import UnitTestReport
 from reference_gen.validation.unit_tests import (
     DEFAULT_CONFIG,
@@ -19,7 +19,7 @@ from reference_gen.validation.unit_tests import (
 def check_program(
     source: str,
     robot: str,
-    frames: int = DEFAULT_FRAMES,
+    frames: int | None = None,
     aerial: bool | None = None,
     *,
     config: str = DEFAULT_CONFIG,
@@ -40,7 +40,9 @@ def check_program(
     Args:
         source: trajectory-program source (contract in docs/design.md).
         robot: ``"go2"`` or ``"go2w"``.
-        frames: keyframes to sample (T+1).
+        frames: keyframes to sample (T+1); None: one per control step of the envs, at
+            least 150 (:func:`~reference_gen.validation.executor.default_frames`). Fewer
+            than one per control step warns (``UserWarning``) and goes on.
         aerial: override the program's ``AERIAL`` constant.
         config: unit-test configuration ``"C0"`` ... ``"C7"`` (C6 / C7 add the slip, joint
             speed and dynamic-plausibility tests; their figures are reported under every

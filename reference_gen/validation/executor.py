@@ -3,7 +3,8 @@
 No physics is simulated (paper: "we do not perform any physics simulation"). The executor
 
 1. samples the program at T+1 phases ``phi_t = t / T`` (in the sandbox; the last frame is
-   phi = 1) and refuses a program that defines both ``foot_positions`` and
+   phi = 1; by default one frame per control step of the envs, at least 150:
+   :func:`default_frames`) and refuses a program that defines both ``foot_positions`` and
    ``joint_positions``, or ``wheel_velocities`` for a robot without wheels,
 2. turns base-frame foot positions into joint angles with the exact analytic leg IK
    (:mod:`mimic_envs.robots.kinematics`) unless the program gave joint angles,
@@ -28,17 +29,25 @@ from __future__ import annotations
 import datetime as _dt
 import threading
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
 
+from mimic_envs.envs.config import SimConfig
 from mimic_envs.ground import rotations
 from mimic_envs.references import Reference
 from mimic_envs.robots import LEGS, RobotSpec
 from mimic_envs.robots import load as load_robot
 from mimic_envs.robots.kinematics import leg_ik
-from reference_gen.sandbox import ProgramError, ProgramOutput, SandboxLimits, run_program
+from reference_gen.sandbox import (
+    ProgramError,
+    ProgramOutput,
+    SandboxLimits,
+    SandboxResult,
+    run_program,
+)
 from reference_gen.validation.continuity import closure_error, discontinuity_error
 from reference_gen.validation.slip import (
     contact_kinematics,
@@ -47,8 +56,8 @@ from reference_gen.validation.slip import (
 )
 from reference_gen.validation.unit_tests import UnitTestSettings, clearance_from_arrays
 
-DEFAULT_FRAMES = 150
-"""Keyframes sampled per program (T + 1)."""
+MIN_FRAMES = 150
+"""Fewest keyframes (T + 1) a program is sampled at by default (:func:`default_frames`)."""
 IK_TOLERANCE = 0.01
 """A foot target further than this (m) from what the leg can reach is an error."""
 
@@ -99,6 +108,45 @@ def forward_kinematics(
         mujoco.mj_kinematics(model, data)
         out[t] = data.site_xpos[sites]
     return out
+
+
+def control_dt(spec: RobotSpec) -> float:
+    """The envs' control period for ``spec``, s: its model's timestep x the default
+    ``SimConfig.frame_skip`` (0.004 s x 5 = 20 ms, 50 Hz), as the env computes it."""
+    model, _, _ = _FK.get(spec)
+    return float(model.opt.timestep) * SimConfig().frame_skip
+
+
+def frames_per_control_step(duration_s: float, spec: RobotSpec) -> int:
+    """Frames (T + 1) that give one sample per control step of a ``duration_s`` motion.
+
+    The env plays a reference in ``n = round(duration_s / control_dt)`` control steps
+    (:class:`mimic_envs.envs.reference_track.ReferenceTrack`); ``n + 1`` frames put a sample
+    on each of them.
+    """
+    return max(1, round(duration_s / control_dt(spec))) + 1
+
+
+def default_frames(duration_s: float, spec: RobotSpec) -> int:
+    """Frames a program of ``duration_s`` seconds is sampled at unless told: one per control
+    step, at least :data:`MIN_FRAMES` (a 4 s motion: 201)."""
+    return max(MIN_FRAMES, frames_per_control_step(duration_s, spec))
+
+
+def _warn_if_coarse(frames: int, duration_s: float, spec: RobotSpec) -> None:
+    """One-line ``UserWarning`` when ``frames`` samples the motion more coarsely than the env
+    plays it (it interpolates between samples, and the unit tests see only the samples)."""
+    minimum = frames_per_control_step(duration_s, spec)
+    if frames < minimum:
+        step_ms = control_dt(spec) * 1e3
+        warnings.warn(
+            f"{frames} frames sample the {duration_s:g} s motion every "
+            f"{duration_s / (frames - 1) * 1e3:.4g} ms, coarser than the envs' {step_ms:g} ms "
+            f"control step (the unit tests see only the samples): use at least {minimum} "
+            f"frames (left out, frames defaults to {default_frames(duration_s, spec)})",
+            UserWarning,
+            stacklevel=3,
+        )
 
 
 def build_reference(
@@ -231,7 +279,7 @@ def execute_program(
     source: str,
     robot: str | RobotSpec,
     *,
-    frames: int = DEFAULT_FRAMES,
+    frames: int | None = None,
     skill: str = "Custom",
     aerial: bool | None = None,
     meta: dict | None = None,
@@ -242,25 +290,34 @@ def execute_program(
     Args:
         source: the program's Python source.
         robot: ``"go2"``, ``"go2w"`` or a spec.
-        frames: number of keyframes T+1 (>= 2).
+        frames: number of keyframes T+1 (>= 2); None: :func:`default_frames` of the
+            program's ``DURATION`` (one per control step, at least 150). Fewer than one per
+            control step is allowed, with a one-line ``UserWarning``.
         skill: CamelCase skill name stored in ``meta``.
         aerial: override the program's ``AERIAL`` constant.
         meta: extra provenance merged into ``meta`` (prompt, generator, ...).
         limits: sandbox limits.
     """
     spec = robot if isinstance(robot, RobotSpec) else load_robot(robot)
-    if frames < 2:
+    if frames is not None and frames < 2:
         raise ValueError(f"frames must be >= 2, got {frames}")
     t_start = time.perf_counter()
-    phases = np.linspace(0.0, 1.0, frames)
-    # wheel_velocities is sampled on Go2 too, so a Go2-W program run on Go2 is refused
-    result = run_program(source, phases, limits=limits or SandboxLimits(), wheels=True)
+    sandbox_limits = limits or SandboxLimits()
+    result = _sample_program(source, frames or MIN_FRAMES, sandbox_limits)
+    if frames is None and result.output is not None:
+        # DURATION is known once the program ran; a longer motion is sampled again, finer
+        frames = default_frames(result.output.duration, spec)
+        if frames > result.output.phases.shape[0]:
+            result = _sample_program(source, frames, sandbox_limits)
+    elif frames is not None and result.output is not None:
+        _warn_if_coarse(frames, result.output.duration, spec)
     timings = dict(result.timings_ms)
     timings["sandbox"] = (time.perf_counter() - t_start) * 1e3  # start-up (if cold) + round trip
     if result.error is not None or result.output is None:
         timings["total"] = (time.perf_counter() - t_start) * 1e3
         return ExecutionResult(None, result.error, timings)
     output = result.output
+    frames = output.phases.shape[0]
     if aerial is not None:
         output = ProgramOutput(**{**output.__dict__, "aerial": bool(aerial)})
     full_meta = {"program": source, "frames": frames}
@@ -268,3 +325,10 @@ def execute_program(
     ref, err = build_reference(output, spec, skill=skill, meta=full_meta, timings_ms=timings)
     timings["total"] = (time.perf_counter() - t_start) * 1e3
     return ExecutionResult(ref, err, timings)
+
+
+def _sample_program(source: str, frames: int, limits: SandboxLimits) -> SandboxResult:
+    """The program sampled at ``frames`` phases evenly spaced over [0, 1]."""
+    phases = np.linspace(0.0, 1.0, frames)
+    # wheel_velocities is sampled on Go2 too, so a Go2-W program run on Go2 is refused
+    return run_program(source, phases, limits=limits, wheels=True)

@@ -109,3 +109,18 @@ def test_save_refuses_a_reserved_or_malformed_name_first(write_program, capsys):
         )
         captured = capsys.readouterr()
         assert captured.out == "" and "error: skill name" in captured.err
+
+
+def test_overwrite_deletes_the_replaced_references_transcript_and_says_so(write_program, capsys):
+    assert main(["check", write_program(STAND), "--robot", "go2", "--save", "Stand"]) == 0
+    out = capsys.readouterr().out
+    assert "deleted" not in out  # nothing was replaced
+    path = references.find("go2", "Stand")
+    transcript = path.with_name("Stand.transcript.json")
+    transcript.write_text('{"prompt": "a generated trot"}')  # as `mimic generate` leaves it
+    args = ["check", write_program(BOUNCE), "--robot", "go2", "--save", "Stand", "--overwrite"]
+    assert main(args) == 0
+    saved = next(line for line in capsys.readouterr().out.splitlines() if line.startswith("saved"))
+    assert saved.endswith("; deleted Stand.transcript.json (it described the replaced reference)")
+    assert not transcript.exists()
+    assert references.load("go2", "Stand").meta["program"] == BOUNCE

@@ -19,6 +19,7 @@ from mimic_envs.robots import load as load_robot
 from reference_gen import check_program, run_unit_tests
 from reference_gen.library import build, matching
 from reference_gen.library import catalogue as library
+from reference_gen.validation.executor import default_frames
 from reference_gen.validation.unit_tests import end_effector_clearance
 
 RECORDS = library.list_skills()
@@ -171,7 +172,8 @@ def test_every_builtin_program_passes_check_program(record):
     assert report.error is None, report.summary()
     assert report.passed and report.config == "C4", report.summary()
     ref = report.reference
-    assert ref.num_frames == build.FRAMES
+    # the executor's default: one frame per env control step, at least 150
+    assert ref.num_frames == default_frames(ref.duration_s, load_robot(record.robot))
     assert ref.aerial == record.aerial
 
 

@@ -107,7 +107,8 @@ def test_a_continuous_motion_saves_and_exports(trot_session, isolated_mimic_home
 
 
 def test_the_program_names_the_frame_count_that_catches_a_close_jump():
-    # 10 s: 501 frames; keyframes 0.5 ms of phase apart fall between mimic check's default 150.
+    # 10 s: 501 frames (also mimic check's default); keyframes 0.5 ms of phase apart fall
+    # between the frames of a check at 150.
     from reference_gen import check_program
     from reference_gen.keyframes.program import to_program
 
@@ -119,5 +120,7 @@ def test_the_program_names_the_frame_count_that_catches_a_close_jump():
     kfs, timing = s.snapshot()
     source = to_program(s.spec, s.skill, kfs, timing, s.to_reference())  # past the gate
     assert "mimic check PROGRAM.py --robot go2w --frames 501" in source
-    assert check_program(source, "go2w").error is None  # the default 150 misses it
+    with pytest.warns(UserWarning, match="use at least 501 frames"):
+        assert check_program(source, "go2w", frames=150).error is None  # 150 misses it
     assert check_program(source, "go2w", frames=501).error.kind == "discontinuity"
+    assert check_program(source, "go2w").error.kind == "discontinuity"  # the default: 501

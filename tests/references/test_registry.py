@@ -35,6 +35,31 @@ def test_existing_skill_is_not_overwritten(isolated_mimic_home):
     assert references.load("go2", "Sway").num_frames == 31
 
 
+def test_overwriting_deletes_the_old_transcript_and_remove_still_deletes_both(
+    isolated_mimic_home,
+):
+    path = references.save(make_reference(skill="Sway"))
+    transcript = path.with_name("Sway.transcript.json")
+    transcript.write_text('{"prompt": "the old motion"}')
+    other = path.with_name("Other.transcript.json")
+    other.write_text("{}")
+    references.save(make_reference(skill="Sway", frames=31), overwrite=True)
+    assert references.load("go2", "Sway").num_frames == 31
+    assert not transcript.exists(), "the old transcript would document the replaced motion"
+    assert other.exists()  # another skill's transcript is left alone
+    transcript.write_text("{}")  # as `mimic generate` writes it after saving
+    assert references.remove("go2", "Sway") == [path, transcript]
+
+
+def test_a_refused_save_keeps_the_transcript(isolated_mimic_home):
+    path = references.save(make_reference(skill="Sway"))
+    transcript = path.with_name("Sway.transcript.json")
+    transcript.write_text("{}")
+    with pytest.raises(ReferenceExistsError):
+        references.save(make_reference(skill="Sway", frames=31))
+    assert transcript.exists()
+
+
 def test_builtin_skill_is_not_shadowed_silently(isolated_mimic_home):
     builtin = [e for e in references.list_references() if e.source == "builtin"]
     assert builtin, "no built-in references listed"
