@@ -51,7 +51,8 @@ def run(args: argparse.Namespace) -> int:
             print(f"warning: {warning.message}", file=sys.stderr)
     print(
         f"wrote {result.model_path} ({result.trainer} policy, obs_mode {result.obs_mode}, "
-        f"{result.obs_dim} -> {result.act_dim}) and {result.description_path}"
+        f"{result.obs_dim} -> {result.act_dim}), {result.description_path} and the reference "
+        f"it was trained on, {result.reference_path}"
     )
     print(f"run it: python -m mimic_envs.onnx_run {shlex.quote(str(result.model_path.resolve()))}")
     return 0
