@@ -4,8 +4,11 @@ Subcommands live one per module in :mod:`mimic_cli.commands`; each module define
 ``HELP``, ``ORDER`` (position in ``mimic --help``), ``add_arguments(parser)`` and
 ``run(args) -> int``. Heavy imports happen inside ``run`` so ``mimic --help`` stays fast.
 
-Errors a user can act on (bad names, missing files, malformed references, a missing API key)
-are printed as one line, ``error: <what> ; <fix>``, and exit with status 2.
+Errors a user can act on (bad names, missing files, malformed references, a missing API key,
+an API request refused for good) are printed as one line, ``error: <what> ; <fix>``, and exit
+with status 2. An LLM API failure that retries did not cure (overload, server errors) is one
+``error:`` line too, exit status 1. When the failed or interrupted run wrote a transcript
+(the exception's ``transcript_path``), the line ends with ``; transcript: <path>``.
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ from types import ModuleType
 from mimic_cli import commands
 
 EXIT_ERROR = 2
+EXIT_FAILED = 1
 
 
 class CommandError(Exception):
@@ -82,12 +86,49 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stderr.close()
         return 0
     except KeyboardInterrupt as exc:  # a trainer's says what it trained and saved
-        print(str(exc) or "interrupted", file=sys.stderr)
+        print((str(exc) or "interrupted") + _transcript_note(exc), file=sys.stderr)
         return 130
     except (CommandError, ValueError, LookupError, OSError, ImportError) as exc:
         msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(exc)
-        print(f"error: {msg}", file=sys.stderr)
+        print(f"error: {msg}{_transcript_note(exc)}", file=sys.stderr)
         return EXIT_ERROR
+    except Exception as exc:
+        line = _llm_error_line(exc)
+        if line is None:
+            raise
+        print(f"error: {line}{_transcript_note(exc)}", file=sys.stderr)
+        return EXIT_ERROR if _is_fatal_status(exc) else EXIT_FAILED
+
+
+def _transcript_note(exc: BaseException) -> str:
+    path = getattr(exc, "transcript_path", None)
+    return f"; transcript: {path}" if path else ""
+
+
+def _is_anthropic_api_error(exc: BaseException) -> bool:
+    """An ``anthropic.APIError`` (status, connection, time-out), without importing the SDK."""
+    return any(
+        c.__name__ == "APIError" and c.__module__.split(".")[0] == "anthropic"
+        for c in type(exc).__mro__
+    )
+
+
+def _is_fatal_status(exc: BaseException) -> bool:
+    from reference_gen.agents.calls import FATAL_STATUS
+
+    return getattr(exc, "status_code", None) in FATAL_STATUS
+
+
+def _llm_error_line(exc: Exception) -> str | None:
+    """The one line of an LLM failure (LLMCallFailed, an SDK error), else None (a bug)."""
+    calls = sys.modules.get("reference_gen.agents.calls")  # loaded by whatever raised one
+    if calls is not None and isinstance(exc, calls.LLMCallFailed):
+        return str(exc)
+    if _is_anthropic_api_error(exc):
+        from reference_gen.agents.calls import describe_api_error
+
+        return describe_api_error(exc)
+    return None
 
 
 def _one_line_warning(

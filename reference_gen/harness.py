@@ -237,10 +237,12 @@ def run_generation(
         result.stop_reason = f"token_budget: {exc}"
     except LLMCallFailed as exc:  # an API failure that retries did not cure
         result.stop_reason = f"llm_error: {exc}"
-    except BaseException:  # refusals (LLMRequestError, OfflinePromptError), interrupts, bugs
+    except BaseException as exc:  # refusals (LLMRequestError, OfflinePromptError), interrupts
         _finish(run, result, t_start)
         with contextlib.suppress(OSError):  # never mask the original error
             write_transcript(result)
+            with contextlib.suppress(AttributeError):  # the CLI's error line names it
+                exc.transcript_path = result.transcript_path
         raise
     _finish(run, result, t_start)
     if options.save:
@@ -264,7 +266,7 @@ def _loop(run: RunState, result: GenerationResult, spec: RobotSpec) -> None:
         reply = run.call(
             agents.planner_request(prompt, spec, config=config, aerial=proposer_aerial)
         )
-        plan = agents.parse_plan(reply)
+        plan = agents.parse_plan(agents.mark_cut_off(reply, run.last_stop_reason, "plan"))
         plans.add(plan, "planner", None)
         if name is None:
             # overwrite applies to explicit names only
@@ -395,6 +397,7 @@ def _loop(run: RunState, result: GenerationResult, spec: RobotSpec) -> None:
             ),
             attempt,
         )
+        feedback = agents.mark_cut_off(feedback, run.last_stop_reason, "diagnosis")
         record.diagnosis = feedback
         record.tokens = run.attempt_tokens(attempt)
         record.seconds += time.perf_counter() - t_diag

@@ -33,6 +33,7 @@ from mimic_envs.ground.files import write_json_atomic
 from mimic_envs.references import list_references, mimic_home
 from mimic_envs.robots import load as load_robot
 from reference_gen.agents import requests as agents
+from reference_gen.agents.calls import LLMCallFailed, RunState
 from reference_gen.agents.llm import (
     OfflineClient,
     TokenBudget,
@@ -40,8 +41,6 @@ from reference_gen.agents.llm import (
     check_backend,
     make_client,
     resolve_model,
-    response_text,
-    response_usage,
 )
 from reference_gen.agents.requests import Proposal
 from reference_gen.harness import (
@@ -69,6 +68,9 @@ class ProposalBatch:
     tokens: dict[str, int] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
     """Why fewer than ``requested`` came back, malformed replies, skipped duplicates..."""
+    error: str | None = None
+    """The LLM failure that stopped the proposing early (the proposals before it are kept)."""
+    model: str = ""
 
     def taxonomy(self) -> dict[str, dict[str, int]]:
         """Proposals per regime, per category and per (regime, category) cell."""
@@ -87,6 +89,8 @@ class ProposalBatch:
             "calls": self.calls,
             "tokens": self.tokens,
             "notes": self.notes,
+            "error": self.error,
+            "model": self.model,
         }
 
 
@@ -158,11 +162,15 @@ def propose_skills(
         on_batch: called with the new proposals of each call.
 
     Returns:
-        The :class:`ProposalBatch` (possibly fewer than ``n`` proposals; ``notes`` says why).
+        The :class:`ProposalBatch` (possibly fewer than ``n`` proposals; ``notes`` says why,
+        and ``error`` names the LLM failure that stopped it, if one did). A reply cut off at
+        ``max_tokens`` halves the number of skills asked for per call from then on; the
+        problem with an unusable reply is told to the next call.
 
     Raises:
         ValueError: ``n`` or ``batch_size`` below 1, unknown robot or backend.
-        MissingAPIKeyError: anthropic backend without ``ANTHROPIC_API_KEY``.
+        MissingAPIKeyError: anthropic backend without credentials.
+        LLMRequestError: the API refused the first call for good (key, model, request).
     """
     if n < 1 or batch_size < 1:
         raise ValueError(f"n and batch_size must be >= 1, got n={n}, batch_size={batch_size}")
@@ -172,29 +180,54 @@ def propose_skills(
         existing = [e.skill for e in list_references(spec.name)]
     seen: dict[str, str] = {name.lower(): "existing" for name in existing}
     already: list[tuple[str, str]] = [(name, "already in the registry") for name in existing]
-    out = ProposalBatch(spec.name, n)
-    budget = TokenBudget(token_budget)
+    out = ProposalBatch(spec.name, n, model=model)
+    run = RunState(client, model, TokenBudget(token_budget), [], None)
     stalls = 0
+    ask = batch_size
+    problem: str | None = None
+    stopped = False
     while len(out.proposals) < n and stalls < max_stalls:
-        count = min(batch_size, n - len(out.proposals))
+        count = min(ask, n - len(out.proposals))
         tags = Counter(p.tag for p in out.proposals)
         categories = Counter(p.category for p in out.proposals if p.category)
         request = agents.skill_proposer_request(
-            spec, count, already, tag_counts=dict(tags), category_counts=dict(categories)
+            spec,
+            count,
+            already,
+            tag_counts=dict(tags),
+            category_counts=dict(categories),
+            problem=problem,
         )
         try:
-            budget.check()
-            response = client.messages.create(**request.create_kwargs(model))
+            text = run.call(request)
         except TokenBudgetExceeded as exc:
             out.notes.append(str(exc))
+            stopped = True
             break
-        budget.add(*response_usage(response))
-        out.calls += 1
+        except LLMCallFailed as exc:  # LLMRequestError (first call) propagates
+            out.error = (
+                f"call {len(run.calls)} failed: {exc}; kept the {len(out.proposals)} "
+                "proposal(s) made before it"
+            )
+            stopped = True
+            break
+        finally:
+            out.calls = len(run.calls)
+        stop = run.last_stop_reason
+        problem = None
         try:
-            items, problems = agents.parse_proposals(response_text(response), spec.name)
+            items, problems = agents.parse_proposals(text, spec.name, stop)
         except agents.ReplyFormatError as exc:
             out.notes.append(f"call {out.calls}: malformed reply ({exc})")
-            stalls += 1
+            problem = str(exc)
+            if stop == "max_tokens" and ask > 1:
+                ask = max(1, count // 2)
+                out.notes.append(
+                    f"call {out.calls}: the reply was cut off at the max_tokens limit; asking "
+                    f"for {ask} skill(s) per call from now on"
+                )
+            else:
+                stalls += 1
             continue
         out.notes.extend(f"call {out.calls}: {p}" for p in problems)
         new = []
@@ -212,9 +245,9 @@ def propose_skills(
         if on_batch is not None and new:
             on_batch(new)
         stalls = 0 if new else stalls + 1
-    t = budget.to_dict()
+    t = run.tokens()
     out.tokens = {"input": t["input"], "output": t["output"], "total": t["total"]}
-    if len(out.proposals) < n:
+    if len(out.proposals) < n and not stopped:
         if backend == "offline":
             from reference_gen.agents.llm import library_records
 

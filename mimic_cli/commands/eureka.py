@@ -153,9 +153,11 @@ def run(args: argparse.Namespace) -> int:
         client: Any = OfflineRewardWriter()
         print(OFFLINE_NOTE)
     else:
-        from reference_gen.agents.llm import make_client
+        from reference_gen.agents.llm import make_client, resolve_model, retry_printer
 
-        client = make_client("anthropic")  # a missing API key: one line naming the fix
+        # a missing API key: one line naming the fix; each retried API call: one stderr line
+        client = make_client("anthropic", on_retry=retry_printer())
+        print(f"model: {resolve_model('anthropic', args.model)}")
     env_id = eureka_env_id(robot, args.skill)
     if not env_exists(env_id):
         raise LookupError(
@@ -209,4 +211,5 @@ def run(args: argparse.Namespace) -> int:
     elif result.register_note:
         print(f"not registered: {result.register_note}", file=sys.stderr)
     print(f"run folder: {result.run_dir}")
-    return 0 if best is not None else 1
+    llm_failed = (result.stopped or "").startswith("llm_error")
+    return 0 if best is not None and not llm_failed else 1

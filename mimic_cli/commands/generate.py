@@ -107,9 +107,11 @@ class _Printer:
             else:
                 print(f"skill-specific tests: {', '.join(data['names'])}", file=w)
         elif kind == "call":
+            stop = data.get("stop_reason")
+            cut = {"max_tokens": "; cut off at max_tokens", "refusal": "; refused"}.get(stop, "")
             print(
                 f"  [{data['role']}] {data['input_tokens']:,} in / {data['output_tokens']:,} out "
-                f"tokens, {data['seconds']:.1f} s (run total {data['total_tokens']:,})",
+                f"tokens, {data['seconds']:.1f} s (run total {data['total_tokens']:,}){cut}",
                 file=w,
             )
         elif kind == "attempt":
@@ -160,11 +162,15 @@ def request_from_args(args: argparse.Namespace) -> Any:
 
 
 def run(args: argparse.Namespace) -> int:
+    from reference_gen.agents.llm import notify_retries, resolve_model, retry_printer
     from reference_gen.harness import run_generation
 
     status = sys.stderr if args.json else sys.stdout
     printer = _Printer(status, args.robot, named=args.name is not None, save=not args.no_save)
-    result = run_generation(request_from_args(args), on_event=printer)
+    request = request_from_args(args)  # bad arguments fail before the model line
+    print(f"model: {resolve_model(args.backend, args.model)}", file=status, flush=True)
+    with notify_retries(retry_printer()):  # one stderr line per retried API call
+        result = run_generation(request, on_event=printer)
     if args.json:
         print(json.dumps(result.to_dict(), indent=1))
         return 0 if result.passed else 1

@@ -74,7 +74,15 @@ def _proposal_table(proposals: list) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    from reference_gen.agents.llm import notify_retries, retry_printer
+
+    with notify_retries(retry_printer()):  # one stderr line per retried API call
+        return _run(args)
+
+
+def _run(args: argparse.Namespace) -> int:
     from reference_gen import proposer
+    from reference_gen.agents.llm import resolve_model
     from reference_gen.harness import GenerationOptions
 
     if args.n < 1:
@@ -88,6 +96,7 @@ def run(args: argparse.Namespace) -> int:
         token_budget=args.token_budget or None,
         unsafe_no_isolation=args.unsafe_no_isolation,
     )
+    print(f"model: {resolve_model(args.backend, args.model)}", flush=True)
     batch = proposer.propose_skills(
         args.robot,
         args.n,
@@ -96,9 +105,15 @@ def run(args: argparse.Namespace) -> int:
         batch_size=args.batch_size,
         token_budget=None,  # bounded by the number of calls: about n / batch-size
     )
-    print(f"proposed {len(batch.proposals)} of {args.n} skills in {batch.calls} call(s)")
+    pt = batch.tokens
+    print(
+        f"proposed {len(batch.proposals)} of {args.n} skills in {batch.calls} call(s), "
+        f"{pt.get('total', 0):,} tokens ({pt.get('input', 0):,} in / {pt.get('output', 0):,} out)"
+    )
     for note in batch.notes:
         print(f"note: {note}", file=sys.stderr)
+    if batch.error:
+        print(f"error: proposing stopped early: {batch.error}", file=sys.stderr)
     if batch.proposals:
         print(_proposal_table(batch.proposals))
         print(f"\ntaxonomy of the {len(batch.proposals)} proposed skills (regime x category):")
@@ -117,14 +132,18 @@ def run(args: argparse.Namespace) -> int:
         print(proposer.format_table(outcomes))
         agg = proposer.summarize(outcomes, args.max_loops, args.robot)
         by_loop = ", ".join(f"loop {i}: {r:.0%}" for i, r in enumerate(agg["pass_rate_by_loop"]))
+        total = agg["tokens"] + pt.get("total", 0)
         print(
             f"passed {agg['passed']}/{agg['skills']} ({agg['pass_rate']:.0%}); cumulative "
-            f"{by_loop}; {agg['tokens']:,} tokens; tags {json.dumps(agg['tags'])}"
+            f"{by_loop}; {total:,} tokens ({pt.get('total', 0):,} proposing, "
+            f"{agg['tokens']:,} generating); tags {json.dumps(agg['tags'])}"
         )
         summary["summary"] = agg
         summary["skills"] = [o.to_dict() for o in outcomes]
     path = proposer.write_summary(summary, args.out or proposer.default_summary_path(args.robot))
     print(f"summary: {path}")
+    if batch.error:
+        return 1
     if args.dry_run:
         return 0 if batch.proposals else 1
     return 0 if any(o.passed for o in outcomes) else 1

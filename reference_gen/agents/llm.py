@@ -10,9 +10,11 @@ A *client* is an ``anthropic.Anthropic`` instance or any object with the same ca
 Tests replace it with a scripted fake; :func:`make_client` builds the two real backends:
 
 ``"anthropic"``
-    The official SDK (imported lazily; ``pip install 'mimicagent[gen]'``), reading
-    ``ANTHROPIC_API_KEY``, wrapped in :class:`RetryingClient` (exponential backoff with jitter
-    on rate-limit, overload, server and connection errors).
+    The official SDK (imported lazily; ``pip install 'mimicagent[gen]'``), with the
+    credentials it resolves itself (``ANTHROPIC_API_KEY``, ``ANTHROPIC_AUTH_TOKEN`` or an SDK
+    credentials profile), wrapped in :class:`RetryingClient` (exponential backoff with jitter
+    on rate-limit, overload, server and connection errors; each retry can be announced with
+    ``on_retry``, see :func:`retry_printer` and :func:`notify_retries`).
 ``"offline"``
     :class:`~reference_gen.agents.offline_client.OfflineClient`, which serves the built-in skill
     library (:mod:`reference_gen.library`) for the prompts it recognises and refuses every
@@ -26,13 +28,16 @@ Token accounting across one run is :class:`TokenBudget`'s job.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import random
+import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextvars import ContextVar
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TextIO
 
 # The offline backend and the response types live in their own modules; their names stay
 # importable from here (``from reference_gen.agents.llm import OfflineClient, text_message``).
@@ -68,23 +73,28 @@ __all__ = [
     "MissingDependencyError",
     "OfflineClient",
     "OfflinePromptError",
+    "OnRetry",
     "RetryPolicy",
     "RetryingClient",
     "TextBlock",
     "TokenBudget",
     "TokenBudgetExceeded",
     "Usage",
+    "calling",
     "check_backend",
+    "current_call",
     "extract_tag",
     "is_retryable",
     "library_records",
     "make_client",
     "match_library",
+    "notify_retries",
     "offline_prompt_error",
     "resolve_model",
     "response_text",
     "response_usage",
     "retry_delay",
+    "retry_printer",
     "text_message",
 ]
 
@@ -112,7 +122,8 @@ _RETRYABLE_NAMES: frozenset[str] = frozenset(
 
 
 class MissingAPIKeyError(ValueError):
-    """The anthropic backend was chosen but ``ANTHROPIC_API_KEY`` is not set."""
+    """The anthropic backend was chosen but the SDK found no credentials (no
+    ``ANTHROPIC_API_KEY``, ``ANTHROPIC_AUTH_TOKEN`` or credentials profile)."""
 
 
 class MissingDependencyError(ImportError, ValueError):
@@ -192,7 +203,10 @@ class RetryPolicy:
     """Exponential backoff with full jitter: ``delay_k = U(0, min(max_delay, base * 2**k))``.
 
     A ``retry-after`` header on the error response, when present, is honoured instead
-    (capped at ``max_delay``).
+    (capped at ``max_delay``). No retry starts once ``max_elapsed_s`` have passed since the
+    first try (a wait that would end later is not begun), so one request gives up after at
+    most ``max_elapsed_s`` plus one request time-out. With the defaults, fast failures (429,
+    529) are retried 6 times within at most 2 + 4 + 8 + 16 + 32 + 60 = 122 s of waiting.
     """
 
     max_retries: int = 6
@@ -201,6 +215,8 @@ class RetryPolicy:
     """Backoff scale, s."""
     max_delay: float = 60.0
     """Longest wait between two tries, s."""
+    max_elapsed_s: float = 600.0
+    """No retry begins later than this many seconds after the first try."""
 
 
 def is_retryable(exc: BaseException) -> bool:
@@ -234,20 +250,84 @@ def retry_delay(
     return (rng or random).uniform(0.0, cap)
 
 
+OnRetry = Callable[[BaseException, int, float], None]
+"""``on_retry(exc, retry_number, delay_s)``: called before each wait of :class:`RetryingClient`."""
+
+_CALL_LABEL: ContextVar[str | None] = ContextVar("mimic_llm_call", default=None)
+_RETRY_NOTIFIER: ContextVar[OnRetry | None] = ContextVar("mimic_llm_on_retry", default=None)
+
+
+@contextlib.contextmanager
+def calling(label: str) -> Iterator[None]:
+    """Name the LLM call made inside the block (e.g. its agent role) for retry messages."""
+    token = _CALL_LABEL.set(label)
+    try:
+        yield
+    finally:
+        _CALL_LABEL.reset(token)
+
+
+def current_call() -> str | None:
+    """The label of the enclosing :func:`calling` block, or None."""
+    return _CALL_LABEL.get()
+
+
+@contextlib.contextmanager
+def notify_retries(on_retry: OnRetry | None) -> Iterator[None]:
+    """Make :func:`make_client` give ``on_retry`` to the clients it builds inside the block
+    (when the caller passes none), so that a command's code paths need not thread it."""
+    token = _RETRY_NOTIFIER.set(on_retry)
+    try:
+        yield
+    finally:
+        _RETRY_NOTIFIER.reset(token)
+
+
+def _status_label(exc: BaseException) -> str:
+    status = getattr(exc, "status_code", None)
+    name = type(exc).__name__
+    return f"{status} {name}" if isinstance(status, int) else name
+
+
+def retry_printer(stream: TextIO | None = None, policy: RetryPolicy | None = None) -> OnRetry:
+    """An ``on_retry`` that prints one line per retry on ``stream`` (default stderr)::
+
+    LLM coder call: 529 OverloadedError; retry 2/6 in 3.4 s
+    """
+    max_retries = (policy or RetryPolicy()).max_retries
+
+    def on_retry(exc: BaseException, retry: int, delay: float) -> None:
+        label = current_call() or "API"
+        print(
+            f"LLM {label} call: {_status_label(exc)}; retry {retry}/{max_retries} in {delay:.1f} s",
+            file=stream or sys.stderr,
+            flush=True,
+        )
+
+    return on_retry
+
+
 class _RetryingMessages:
     def __init__(self, owner: RetryingClient) -> None:
         self._owner = owner
 
     def create(self, **kwargs: Any) -> Any:
         owner = self._owner
+        policy = owner.policy
         attempt = 0
+        start = owner.clock()
         while True:
             try:
                 return owner.client.messages.create(**kwargs)
             except Exception as exc:
-                if not is_retryable(exc) or attempt >= owner.policy.max_retries:
+                if not is_retryable(exc):
                     raise
-                delay = retry_delay(exc, attempt, owner.policy, owner.rng)
+                elapsed = owner.clock() - start
+                delay = retry_delay(exc, attempt, policy, owner.rng)
+                if attempt >= policy.max_retries or elapsed + delay > policy.max_elapsed_s:
+                    if attempt:
+                        exc.add_note(f"gave up after {attempt + 1} tries in {elapsed:.0f} s")
+                    raise
                 if owner.on_retry is not None:
                     owner.on_retry(exc, attempt + 1, delay)
                 owner.sleep(delay)
@@ -263,6 +343,7 @@ class RetryingClient:
         sleep: the wait function (injectable for tests).
         rng: jitter source.
         on_retry: called as ``on_retry(exc, retry_number, delay_s)`` before each wait.
+        clock: monotonic seconds (injectable for tests), for ``policy.max_elapsed_s``.
     """
 
     def __init__(
@@ -272,13 +353,15 @@ class RetryingClient:
         *,
         sleep: Callable[[float], None] = time.sleep,
         rng: random.Random | None = None,
-        on_retry: Callable[[BaseException, int, float], None] | None = None,
+        on_retry: OnRetry | None = None,
+        clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self.client = client
         self.policy = policy or RetryPolicy()
         self.sleep = sleep
         self.rng = rng
         self.on_retry = on_retry
+        self.clock = clock
         self.messages = _RetryingMessages(self)
 
 
@@ -309,6 +392,7 @@ def make_client(
     *,
     retry: RetryPolicy | None = None,
     timeout_s: float = 600.0,
+    on_retry: OnRetry | None = None,
 ) -> Any:
     """Build the client of a backend.
 
@@ -318,24 +402,20 @@ def make_client(
             callers can build a client and resolve a model in one place.
         retry: backoff settings of the anthropic client.
         timeout_s: per-request time-out of the anthropic client, seconds.
+        on_retry: called before each retry of the anthropic client (default: the one set
+            with :func:`notify_retries`, if any).
 
     Returns:
         A client with ``messages.create(...)``.
 
     Raises:
         ValueError: unknown backend.
-        MissingAPIKeyError: ``ANTHROPIC_API_KEY`` is not set (anthropic backend).
+        MissingAPIKeyError: the SDK finds no credentials (anthropic backend).
         MissingDependencyError: the ``anthropic`` package is not installed.
     """
     check_backend(backend)
     if backend == "offline":
         return OfflineClient()
-    if not os.environ.get(API_KEY_ENV):
-        raise MissingAPIKeyError(
-            f"{API_KEY_ENV} is not set: the anthropic backend needs an API key; set "
-            f"{API_KEY_ENV} (export {API_KEY_ENV}=sk-ant-...) or use --backend offline for the "
-            "built-in skills"
-        )
     try:
         import anthropic
     except ImportError:
@@ -345,4 +425,17 @@ def make_client(
         ) from None
     # Retries live in RetryingClient (one place, testable); the SDK's own are switched off.
     sdk = anthropic.Anthropic(max_retries=0, timeout=timeout_s)
-    return RetryingClient(sdk, retry)
+    if not _has_credentials(sdk):
+        raise MissingAPIKeyError(
+            f"{API_KEY_ENV} is not set: the anthropic backend needs an API key; set "
+            f"{API_KEY_ENV} (export {API_KEY_ENV}=sk-ant-...) or use --backend offline for the "
+            "built-in skills"
+        )
+    return RetryingClient(sdk, retry, on_retry=on_retry or _RETRY_NOTIFIER.get())
+
+
+def _has_credentials(sdk: Any) -> bool:
+    """Whether the SDK client resolved any credentials (API key, auth token or provider)."""
+    return any(
+        getattr(sdk, attr, None) is not None for attr in ("api_key", "auth_token", "credentials")
+    )

@@ -77,6 +77,12 @@ _COMPLETE_STOPS = frozenset({"end_turn", "stop_sequence"})
 def _extract_block(
     text: str, langs: tuple[str, ...], label: str, stop_reason: str | None = None
 ) -> str:
+    if not text.strip():
+        why = f" (stop_reason {stop_reason!r})" if stop_reason else ""
+        raise ReplyFormatError(
+            f"the reply is empty{why}: it holds no text at all; reply with exactly one "
+            f"```{label} block"
+        )
     blocks = code_blocks(text)
     wanted = [body for lang, body in blocks if lang in langs]
     if len(wanted) == 1:
@@ -106,8 +112,9 @@ def _extract_block(
         elif stop_reason == "max_tokens":
             why = (
                 f"the ```{label} block in the reply is not closed with ```: the reply was cut "
-                "off at the max_tokens limit (stop_reason 'max_tokens'), so the code is "
-                f"incomplete; reply with one complete, closed ```{label} block and keep it shorter"
+                "off at the max_tokens limit (stop_reason 'max_tokens'), so the "
+                f"{'code' if label == 'python' else 'answer'} is incomplete; reply with one "
+                f"complete, closed ```{label} block and keep it shorter"
             )
         else:
             why = (
@@ -139,13 +146,19 @@ def extract_python(text: str, stop_reason: str | None = None) -> str:
     return _extract_block(text, ("python", "py", "python3"), "python", stop_reason)
 
 
-def extract_json(text: str) -> Any:
+def extract_json(text: str, stop_reason: str | None = None) -> Any:
     """The parsed content of the reply's single ```json block.
 
+    Args:
+        text: the reply.
+        stop_reason: the response's ``stop_reason`` when known (an unclosed block cut off at
+            ``max_tokens`` is then reported as such).
+
     Raises:
-        ReplyFormatError: no block, several blocks, or invalid JSON.
+        UnclosedBlockError: the block is opened but never closed.
+        ReplyFormatError: empty reply, no block, several blocks, or invalid JSON.
     """
-    body = _extract_block(text, ("json",), "json")
+    body = _extract_block(text, ("json",), "json", stop_reason)
     try:
         return json.loads(body)
     except json.JSONDecodeError as exc:
@@ -262,6 +275,20 @@ def reply_name(text: str) -> str | None:
     return camel_case(m.group(1)) if m else None
 
 
+def mark_cut_off(text: str, stop_reason: str | None, what: str) -> str:
+    """``text`` with a note appended when the reply was cut off at ``max_tokens``.
+
+    For replies used as prose (a plan, a diagnosis): the agents that read them then know the
+    end is missing. ``what`` names the reply (``"plan"``, ``"diagnosis"``).
+    """
+    if stop_reason != "max_tokens":
+        return text
+    return (
+        f"{text.rstrip()}\n\n(Note: this {what} was cut off at the max_tokens limit "
+        "(stop_reason 'max_tokens'); its last part is missing.)"
+    )
+
+
 _REVISED_PLAN = re.compile(r"<revised_plan>\s*(.*?)\s*</revised_plan>", re.S | re.I)
 
 
@@ -304,16 +331,19 @@ class Proposal:
         }
 
 
-def parse_proposals(text: str, robot: str) -> tuple[list[Proposal], list[str]]:
+def parse_proposals(
+    text: str, robot: str, stop_reason: str | None = None
+) -> tuple[list[Proposal], list[str]]:
     """The proposals of a skill-proposer reply and the problems with their entries.
 
     An entry without a usable name or prompt is skipped; one whose category is not one of the
-    six is kept with ``category=None`` and a problem noted.
+    six is kept with ``category=None`` and a problem noted. ``stop_reason`` is the response's
+    (see :func:`extract_json`).
 
     Raises:
         ReplyFormatError: no single ```json block, or its content is not a list.
     """
-    data = extract_json(text)
+    data = extract_json(text, stop_reason)
     if isinstance(data, dict):
         data = data.get("skills", data.get("proposals", data))
     if not isinstance(data, list):

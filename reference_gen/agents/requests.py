@@ -43,6 +43,7 @@ from reference_gen.agents.replies import (
     code_blocks,
     extract_json,
     extract_python,
+    mark_cut_off,
     name_from_prompt,
     parse_plan,
     parse_proposals,
@@ -85,6 +86,7 @@ __all__ = [
     "feedback_report",
     "format_report",
     "load_prompt",
+    "mark_cut_off",
     "modifier_request",
     "name_from_prompt",
     "parse_plan",
@@ -397,11 +399,13 @@ def skill_proposer_request(
     *,
     tag_counts: dict[str, int] | None = None,
     category_counts: dict[str, int] | None = None,
+    problem: str | None = None,
 ) -> Request:
     """The skill-proposer call; ``already`` lists earlier (name, label) pairs to avoid.
 
     ``tag_counts`` / ``category_counts`` are the proposals so far per regime and per category;
-    the request then asks for the under-represented ones.
+    the request then asks for the under-represented ones. ``problem`` is why the previous
+    reply could not be used (a parse error), told to the agent so that it does better.
     """
     tags = TAXONOMY.get(spec.name, TAXONOMY["go2w"])
     listing = "\n".join(f"{name} ({tag})" for name, tag in already) or "(none)"
@@ -415,6 +419,17 @@ def skill_proposer_request(
     if balance:
         balance += "Cover every regime and category; favour the ones with few skills.\n\n"
     categories = "\n".join(f'  - "{name}": {what}' for name, what in CATEGORIES.items())
+    user = _user(
+        "skill_proposer_user",
+        robot_name=spec.env_name,
+        robot=spec.name,
+        count=count,
+        already_proposed=listing,
+        balance_note=balance,
+    )
+    if problem:
+        text = f"{user[0]['content']}\n\nYour previous reply could not be used: {problem}"
+        user = ({"role": "user", "content": text},)
     return Request(
         "skill_proposer",
         _system(
@@ -425,14 +440,7 @@ def skill_proposer_request(
             tag_notes=_TAG_NOTES.get(spec.name, ""),
             categories=categories,
         ),
-        _user(
-            "skill_proposer_user",
-            robot_name=spec.env_name,
-            robot=spec.name,
-            count=count,
-            already_proposed=listing,
-            balance_note=balance,
-        ),
+        user,
         MAX_TOKENS["skill_proposer"],
     )
 

@@ -19,7 +19,11 @@ all K x N of them unless ``keep_policies="best"``: then each iteration's best ca
 stays and the others are deleted once the iteration is scored.
 
 LLM calls go through :class:`reference_gen.agents.calls.RunState` (transcript, token accounting,
-:class:`~reference_gen.agents.llm.TokenBudget`), as every other agent's do.
+:class:`~reference_gen.agents.llm.TokenBudget`), as every other agent's do. A spent token budget
+or an LLM call that failed for good after its retries
+(:class:`~reference_gen.agents.calls.LLMCallFailed`, a refusal included) ends the search early:
+the iterations finished before it are kept, their best program is registered and the summary
+written, and :attr:`SearchResult.stopped` says why.
 """
 
 from __future__ import annotations
@@ -34,7 +38,7 @@ from typing import Any
 
 from mimic_envs.robots import load as load_spec
 from mimic_envs.robots import normalize_name
-from reference_gen.agents.calls import EventHandler, RunState
+from reference_gen.agents.calls import EventHandler, LLMCallFailed, RunState
 from reference_gen.agents.llm import TokenBudget, resolve_model
 from reference_gen.agents.replies import ReplyFormatError
 from reference_gen.agents.requests import Request
@@ -217,7 +221,7 @@ class SearchResult:
     run_dir: Path
     transcript: dict[str, Any]
     stopped: str | None = None
-    """Why the search ended early (token budget), or None."""
+    """Why the search ended early (``token budget ...`` or ``llm_error: ...``), or None."""
     registered: Path | None = None
     """Where the best program was registered (``config.register``), or None."""
     register_note: str | None = None
@@ -266,8 +270,13 @@ def run_search(
         clock: time stamp of the run folder name (tests).
 
     Returns:
-        A :class:`SearchResult`. LLM failures other than a spent token budget propagate
-        (:class:`reference_gen.agents.calls.LLMRequestError` / ``LLMCallFailed``).
+        A :class:`SearchResult`; a spent token budget or an :class:`LLMCallFailed` ends the
+        search early (``stopped``).
+
+    Raises:
+        LLMRequestError: the API refused the search's first request for good (key, model);
+            the transcript is written first and its path set as the error's
+            ``transcript_path``.
     """
     from reference_gen.agents.llm import TokenBudgetExceeded
 
@@ -311,6 +320,11 @@ def run_search(
             state.emit("iteration_done", **iteration.to_dict())
     except TokenBudgetExceeded as exc:
         stopped = str(exc)
+    except LLMCallFailed as exc:  # after the client's retries: stop as a spent budget does
+        stopped = f"llm_error: {exc}"
+    except BaseException as exc:
+        exc.transcript_path = folder.path / "transcript.json"  # type: ignore[attr-defined]
+        raise
     finally:
         folder.write_json("transcript.json", transcript)
     result = SearchResult(

@@ -296,3 +296,46 @@ def test_every_offline_variation_is_a_valid_program():
         variants = {vary_weights(source, k)[0] for k in range(6)}
         assert len(variants) == 6, (robot, skill)
         assert all(static_problems(v) == [] for v in variants)
+
+
+class Overloaded(Exception):
+    status_code = 529
+
+
+def test_an_llm_failure_in_a_later_iteration_ends_the_search_and_keeps_the_best(tmp_path, sandbox):
+    class FailingLater(ScriptedClient):
+        def create(self, **kwargs):
+            if not self.replies:
+                self.requests.append(kwargs)
+                raise Overloaded("Overloaded")
+            return super().create(**kwargs)
+
+    result = run_search(
+        config(tmp_path, register=True),
+        FailingLater([reply(0.2), reply(0.6)]),
+        FakeTrainer(sandbox),
+        sandbox=sandbox,
+    )
+    assert result.stopped.startswith("llm_error: Overloaded 529: Overloaded on the reward_writer")
+    assert len(result.iterations) == 1
+    assert result.best.fitness.value == pytest.approx(0.6, abs=0.02)
+    assert result.registered is not None and result.registered.is_file()
+    summary = json.loads((result.run_dir / "summary.json").read_text())
+    assert summary["stopped"] == result.stopped and summary["registered"]
+    assert (result.run_dir / "best_program.py").is_file()
+
+
+def test_a_refused_first_request_propagates_with_the_transcript_path(tmp_path, sandbox):
+    from reference_gen.agents.calls import LLMRequestError
+
+    class Unauthorized(Exception):
+        status_code = 401
+
+    class Refusing(ScriptedClient):
+        def create(self, **kwargs):
+            raise Unauthorized("invalid x-api-key")
+
+    with pytest.raises(LLMRequestError, match="ANTHROPIC_API_KEY") as err:
+        run_search(config(tmp_path), Refusing([]), FakeTrainer(sandbox), sandbox=sandbox)
+    path = err.value.transcript_path
+    assert path.name == "transcript.json" and path.is_file()
