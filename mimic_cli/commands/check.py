@@ -7,14 +7,16 @@ passed, 1 failed a unit test, 2 error (the program could not execute, or a usage
 ``"isolation_not_reached"`` saying why, when no sandbox child ran the program). ``--save
 SKILL`` refuses a taken name before the program runs (``--overwrite`` replaces your
 reference of that name, deleting its generation transcript, or shadows a built-in one) and says
-``not saved`` when the check fails. ``--frames`` defaults to one frame per env control step
-(at least 150).
+``not saved`` when the check fails; with ``--json`` it adds ``"saved"`` (the reference file,
+or null and ``"not_saved"``: why) and ``"deleted"`` (the transcript files it deleted).
+``--frames`` defaults to one frame per env control step (at least 150).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -73,19 +75,55 @@ def isolation_line(report: Any) -> str:
     return f"isolation: {'; '.join(layers)}"
 
 
-def save_reference(reference: Any, overwrite: bool) -> str:
-    """Save a passing reference to the user registry; the ``saved ...`` line to print (naming
-    the replaced reference's generation transcript when saving deleted it)."""
+@dataclass(frozen=True)
+class Saved:
+    """What ``--save`` wrote and what it deleted."""
+
+    path: Path
+    """The reference file saved."""
+    env_id: str
+    deleted: tuple[Path, ...] = ()
+    """The replaced reference's generation transcript, when saving deleted it."""
+
+    def line(self) -> str:
+        """The ``saved ...`` line to print."""
+        text = f"saved {self.path}; env id: {self.env_id}"
+        for gone in self.deleted:
+            text += f"; deleted {gone.name} (it described the replaced reference)"
+        return text
+
+    def to_dict(self) -> dict[str, Any]:
+        """``--json``'s ``"saved"`` (path) and ``"deleted"`` (paths) entries."""
+        return {"saved": str(self.path), "deleted": [str(p) for p in self.deleted]}
+
+
+def save_reference(reference: Any, overwrite: bool) -> Saved:
+    """Save a passing reference to the user registry, naming the replaced reference's
+    generation transcript when saving deleted it."""
     from mimic_envs import references
     from mimic_envs.references.registry import transcript_file
 
     target = references.user_reference_dir() / reference.robot / f"{reference.skill}.npz"
-    had_transcript = transcript_file(target).is_file()
+    transcript = transcript_file(target)
+    had_transcript = transcript.is_file()
     path = references.save(reference, overwrite=overwrite)
-    line = f"saved {path}; env id: {references.env_id(reference.robot, reference.skill)}"
-    if had_transcript:
-        line += f"; deleted {transcript_file(path).name} (it described the replaced reference)"
-    return line
+    deleted = (transcript,) if had_transcript and not transcript.exists() else ()
+    return Saved(path, references.env_id(reference.robot, reference.skill), deleted)
+
+
+def not_saved_reason(report: Any) -> str:
+    """Why ``--save`` saved nothing for a report that did not pass."""
+    return "the program did not execute" if report.error else "the reference failed its unit tests"
+
+
+def save_entries(args: argparse.Namespace, report: Any, saved: Saved | None) -> dict[str, Any]:
+    """``--json``'s entries for ``--save``: ``"saved"`` (the path, or null with
+    ``"not_saved"`` saying why) and ``"deleted"`` (paths); none without ``--save``."""
+    if not args.save:
+        return {}
+    if saved is None:
+        return {"saved": None, "not_saved": not_saved_reason(report), "deleted": []}
+    return saved.to_dict()
 
 
 def run(args: argparse.Namespace) -> int:
@@ -121,26 +159,24 @@ def run(args: argparse.Namespace) -> int:
         skill=skill,
         meta={"generator": "mimic check", "prompt": ""},
     )
+    wants_save = bool(args.save) and report.passed
     if args.json:
+        saved = save_reference(report.reference, args.overwrite) if wants_save else None
         why = isolation_not_reached(report)
         isolation = {"isolation": report.isolation} if why is None else {
             "isolation": [], "isolation_not_reached": why}  # fmt: skip
-        print(json.dumps(report.to_dict() | isolation, indent=2))
+        entries = report.to_dict() | isolation | save_entries(args, report, saved)
+        print(json.dumps(entries, indent=2))
     else:
         from mimic_cli.report_text import format_unit_tests
 
         print(format_unit_tests(report.to_dict()))
         print(f"({report.timings_ms.get('total', float('nan')):.1f} ms)")
         print(isolation_line(report))
-    if report.passed and args.save:
-        line = save_reference(report.reference, args.overwrite)
-        if not args.json:
-            print(line)
-    elif args.save and not args.json:
-        why = (
-            "the program did not execute" if report.error else "the reference failed its unit tests"
-        )
-        print(f"not saved: {why}")
+        if wants_save:  # after the report, so a failed save still shows the verdict
+            print(save_reference(report.reference, args.overwrite).line())
+        elif args.save:
+            print(f"not saved: {not_saved_reason(report)}")
     if report.error is not None:
         return 2  # the program did not execute (the report says why)
     return 0 if report.passed else 1

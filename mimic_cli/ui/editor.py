@@ -23,6 +23,7 @@ from mimic_envs.ground.files import write_text_atomic
 from mimic_envs.references import Reference
 from mimic_envs.robots import LEGS
 from reference_gen.keyframes import KeyframeSession, UnreachableTargetError
+from reference_gen.keyframes.session import failing_tests
 from reference_gen.keyframes.simplify import nearest_euler
 from reference_gen.keyframes.verdict import failing_frames
 
@@ -33,7 +34,8 @@ FAIL_COLOR = (220, 30, 30)
 def check_command(path: Path, session: KeyframeSession) -> str:
     """The ``mimic check`` command line for a program written from ``session``: at the
     session's frame count, since a jump between two close keyframes can fall between the
-    frames of ``mimic check``'s default (150, or one per control step past 3 s)."""
+    frames of ``mimic check``'s default (T + 1 = max(150, round(DURATION / 0.02) + 1): one per
+    20 ms control step, at least 150)."""
     robot = session.spec.name
     return f"mimic check {shlex.quote(str(path))} --robot {robot} --frames {session.frames}"
 
@@ -262,22 +264,29 @@ class KeyframeEditor:
 
     # ----------------------------------------------------------------- file actions
     def save(self, skill: str, overwrite: bool) -> None:
-        """Save into the registry, with the verdict of the panel's unit-test config."""
+        """Save into the registry, with the verdict of the panel's unit-test config; a motion
+        failing it is saved all the same, and the message names the failing tests."""
         from mimic_envs.references import ReferenceExistsError, env_id
 
         skill = skill.strip()
         config = self.panel.config.value
         try:
-            path = self.session.save(skill, overwrite=overwrite, config=config)
+            path, report = self.session.save_with_report(skill, overwrite=overwrite, config=config)
         except ReferenceExistsError:
             raise FileExistsError(
                 f"reference {self.spec.name}/{skill} already exists; tick Overwrite to replace "
                 "it, or type another skill name"
             ) from None
-        self.message(
+        text = (
             f"saved `{path}` (unit tests {config}); env id "
             f"**{env_id(self.spec.name, self.session.skill)}**"
         )
+        if not report.passed:
+            text += (
+                f"; **FAILS {config}:** {failing_tests(report)} "
+                "(`mimic check --save` would refuse it)"
+            )
+        self.message(text)
 
     def save_program(self, path_text: str, overwrite: bool) -> None:
         path = Path(path_text.strip()).expanduser()

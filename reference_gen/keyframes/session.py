@@ -52,10 +52,10 @@ from reference_gen.keyframes.tracks import (
     Pose,
     Timing,
     build_reference,
-    default_frames,
     sample_pose,
 )
 from reference_gen.keyframes.turns import check_edit, open_turns
+from reference_gen.validation.executor import default_frames
 from reference_gen.validation.report import ProgramError, UnitTestReport
 from reference_gen.validation.unit_tests import DEFAULT_CONFIG, run_unit_tests
 
@@ -63,10 +63,16 @@ GENERATOR = "keyframe"
 """``meta["generator"]`` of references saved from a session."""
 
 
+def failing_tests(report: UnitTestReport) -> str:
+    """The gating unit tests ``report`` fails, comma-separated (its error kind when the motion
+    could not be tested)."""
+    failing = [name for name, test in report.tests.items() if not test.passed]
+    return ", ".join(failing) if failing else (report.error.kind if report.error else "?")
+
+
 def _failing_save_warning(path: Path, report: UnitTestReport) -> str:
     """One line: the reference saved at ``path`` fails ``report``'s unit tests, named."""
-    failing = [name for name, test in report.tests.items() if not test.passed]
-    what = ", ".join(failing) if failing else (report.error.kind if report.error else "?")
+    what = failing_tests(report)
     return (
         f"saved {path}, but it fails its {report.config} unit test(s) {what}; "
         f"`mimic check --save` would refuse this motion (see session.check({report.config!r}))"
@@ -88,7 +94,8 @@ class KeyframeSession:
             way the angles say is re-expressed as the same orientations where that fixes it,
             else kept (see :mod:`reference_gen.keyframes.turns`); ``open_note`` says which.
         frames: number of frames of :meth:`to_reference` and :meth:`save`; default None: one
-            per 50 Hz control step, at least 150 (follows the duration).
+            per 50 Hz control step, at least 150, following the duration (the executor's
+            :func:`~reference_gen.validation.executor.default_frames`, as ``mimic check``).
         skill: default skill name of :meth:`save`.
         editing_time_s: editing time already spent (a reopened session).
 
@@ -160,7 +167,7 @@ class KeyframeSession:
     @property
     def frames(self) -> int:
         """Frames of :meth:`to_reference` and :meth:`save` (set None to follow the duration)."""
-        return self._frames or default_frames(self._timing.duration_s)
+        return self._frames or default_frames(self._timing.duration_s, self.spec)
 
     @frames.setter
     def frames(self, frames: int | None) -> None:
@@ -496,6 +503,27 @@ class KeyframeSession:
                 close (the executor's checks of generated programs); nothing is written. The
                 message names the field, the keyframes and the fix.
         """
+        path, report = self.save_with_report(
+            skill, overwrite=overwrite, folder=folder, config=config
+        )
+        if not report.passed:
+            warnings.warn(_failing_save_warning(path, report), UserWarning, stacklevel=2)
+        return path
+
+    def save_with_report(
+        self,
+        skill: str | None = None,
+        *,
+        overwrite: bool = False,
+        folder: str | Path | None = None,
+        config: str = DEFAULT_CONFIG,
+    ) -> tuple[Path, UnitTestReport]:
+        """:meth:`save` without its warning: the saved path and the unit-test report it was
+        saved with, for a caller that shows a failing verdict itself (the browser editor).
+
+        Raises:
+            As :meth:`save`.
+        """
         skill = skill or self.skill
         kfs, timing = self.snapshot()
         ref = self._reference_of(kfs, timing, None, skill)
@@ -504,9 +532,7 @@ class KeyframeSession:
         ref = ref.with_meta(unit_tests=report.to_dict())
         path = save_reference(ref, overwrite=overwrite, folder=folder)
         self.skill = skill
-        if not report.passed:
-            warnings.warn(_failing_save_warning(path, report), UserWarning, stacklevel=2)
-        return path
+        return path, report
 
     def to_program(self) -> str:
         """A trajectory program reproducing this motion (for ``mimic check`` and the LLM

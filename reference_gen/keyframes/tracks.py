@@ -25,14 +25,6 @@ PHASE_MATCH = 1e-9
 """A sampled phase this close to a keyframe's phase takes that keyframe's exact pose."""
 MAX_DURATION_S = 60.0
 """Longest keyframed motion, seconds."""
-MIN_FRAMES = 150
-FRAME_RATE_HZ = 50.0
-"""Default frames of a reference: one per 50 Hz control step, at least ``MIN_FRAMES``."""
-
-
-def default_frames(duration_s: float) -> int:
-    """Frames of a reference of ``duration_s`` seconds: one per control step, at least 150."""
-    return max(MIN_FRAMES, round(duration_s * FRAME_RATE_HZ) + 1)
 
 
 @dataclass(frozen=True)

@@ -27,6 +27,8 @@ says whether the program gave the wheel speeds or the executor derived them).
 from __future__ import annotations
 
 import datetime as _dt
+import os
+import sys
 import threading
 import time
 import warnings
@@ -58,6 +60,8 @@ from reference_gen.validation.unit_tests import UnitTestSettings, clearance_from
 
 MIN_FRAMES = 150
 """Fewest keyframes (T + 1) a program is sampled at by default (:func:`default_frames`)."""
+_PACKAGE_DIR = os.path.dirname(os.path.dirname(os.path.realpath(__file__))) + os.sep
+"""``reference_gen``'s folder: its frames are skipped when a warning names the caller."""
 IK_TOLERANCE = 0.01
 """A foot target further than this (m) from what the leg can reach is an error."""
 
@@ -145,8 +149,19 @@ def _warn_if_coarse(frames: int, duration_s: float, spec: RobotSpec) -> None:
             f"control step (the unit tests see only the samples): use at least {minimum} "
             f"frames (left out, frames defaults to {default_frames(duration_s, spec)})",
             UserWarning,
-            stacklevel=3,
+            stacklevel=_caller_stacklevel(),
         )
+
+
+def _caller_stacklevel() -> int:
+    """``stacklevel`` for a ``warnings.warn`` in the function calling this one that names the
+    first caller outside ``reference_gen`` (the user's ``execute_program`` or
+    ``check_program`` line, however deep the package's own calls go). Python 3.12's
+    ``skip_file_prefixes`` does this; 3.11 has no such argument."""
+    level, frame = 1, sys._getframe(1)
+    while frame is not None and os.path.realpath(frame.f_code.co_filename).startswith(_PACKAGE_DIR):
+        level, frame = level + 1, frame.f_back
+    return level
 
 
 def build_reference(

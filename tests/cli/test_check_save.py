@@ -3,6 +3,8 @@ and how `--save` treats names (checked before the program runs; built-ins are sh
 
 from __future__ import annotations
 
+import json
+
 from mimic_cli.main import main
 from mimic_cli.report_text import format_unit_tests
 from mimic_envs import references
@@ -124,3 +126,29 @@ def test_overwrite_deletes_the_replaced_references_transcript_and_says_so(write_
     assert saved.endswith("; deleted Stand.transcript.json (it described the replaced reference)")
     assert not transcript.exists()
     assert references.load("go2", "Stand").meta["program"] == BOUNCE
+
+
+def test_json_names_the_saved_file_and_the_deleted_transcript(write_program, capsys):
+    args = ["check", write_program(STAND), "--robot", "go2", "--save", "Stand", "--json"]
+    assert main(args) == 0
+    first = json.loads(capsys.readouterr().out)  # stdout is the JSON alone
+    path = references.find("go2", "Stand")
+    assert first["saved"] == str(path) and first["deleted"] == []
+    transcript = path.with_name("Stand.transcript.json")
+    transcript.write_text('{"prompt": "a generated trot"}')  # as `mimic generate` leaves it
+    assert main([*args, "--overwrite"]) == 0
+    again = json.loads(capsys.readouterr().out)
+    assert again["saved"] == str(path) and again["deleted"] == [str(transcript)]
+    assert not transcript.exists()
+
+
+def test_json_says_why_nothing_was_saved_and_has_no_save_entries_without_save(
+    write_program, capsys
+):
+    floor = STAND.replace("z = 0.022 - 0.28", "z = -0.03 - 0.28")  # all four feet 5 cm deep
+    assert main(["check", write_program(floor), "--robot", "go2", "--save", "Bad", "--json"]) == 1
+    failed = json.loads(capsys.readouterr().out)
+    assert failed["saved"] is None and failed["deleted"] == []
+    assert failed["not_saved"] == "the reference failed its unit tests"
+    assert main(["check", write_program(STAND), "--robot", "go2", "--json"]) == 0
+    assert not {"saved", "deleted"} & json.loads(capsys.readouterr().out).keys()

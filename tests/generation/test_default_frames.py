@@ -104,3 +104,11 @@ def test_mimic_check_samples_by_default_and_warns_on_coarse_frames(tmp_path):
     with pytest.warns(UserWarning, match="150 frames sample the 12 s motion every 80.54 ms") as w:
         assert main(["check", program, "--robot", "go2", "--frames", "150"]) == 0
     assert "use at least 601 frames" in str(w[0].message)
+
+
+def test_the_coarse_frames_warning_names_the_callers_line():
+    # execute_program directly, and through check_program (one level deeper in the package)
+    for call in (execute_program, check_program):
+        with pytest.warns(UserWarning, match="use at least 201 frames") as w:
+            call(march(4.0), "go2", frames=100)
+        assert len(w) == 1 and w[0].filename == __file__, (call.__name__, w[0].filename)

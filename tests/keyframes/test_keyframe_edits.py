@@ -12,6 +12,7 @@ from mimic_envs.references import MIN_DURATION_S
 from reference_gen.keyframes import Keyframe, KeyframeSession, Timing, UnreachableTargetError
 from reference_gen.keyframes.simplify import load_motion
 from reference_gen.keyframes.turns import euler_turn
+from reference_gen.validation.executor import default_frames
 
 
 # ---------------------------------------------------------------- validation
@@ -210,6 +211,13 @@ def test_frames_follow_the_duration_at_the_control_rate():
     fixed = KeyframeSession("go2", duration_s=20.0, frames=120)
     assert fixed.frames == 120 and KeyframeSession.from_dict(fixed.to_dict()).frames == 120
     assert KeyframeSession.from_dict(s.to_dict()).fixed_frames is None
+
+
+@pytest.mark.parametrize(("duration", "frames"), [(2.98, 150), (2.99, 151), (3.51, 176)])
+def test_frames_follow_the_executors_rule(duration, frames):
+    # one rule with `mimic check`: n = round(duration / control_dt) steps, n + 1 frames
+    s = KeyframeSession("go2w", duration_s=duration)
+    assert s.frames == default_frames(duration, s.spec) == frames
 
 
 # ---------------------------------------------------------------- unreachable messages

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -204,6 +205,19 @@ def test_the_slip_configs_are_offered_and_save_records_the_one_chosen(editor, is
     editor._guard(editor.save, "file_status")("KfStand", False)
     msg = editor.panel.file_status.content
     assert "tick Overwrite" in msg and "--overwrite" not in msg
+
+
+def test_saving_a_failing_motion_names_the_failing_tests_in_the_panel(editor, isolated_mimic_home):
+    from mimic_envs import references
+
+    s = editor.session
+    s.set_base_pose(s.add_keyframe(0.5), pos=(0.0, 0.0, 0.18))  # feet through the floor
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the panel says it: no warning to the server's stderr
+        editor._guard(editor.save, "file_status")("KfSunk", False)
+    msg = editor.panel.file_status.content
+    assert msg.startswith("saved `") and "; **FAILS C4:** ground_penetration" in msg, msg
+    assert references.load("go2w", "KfSunk").meta["unit_tests"]["passed"] is False  # kept
 
 
 def test_load_puts_the_loaded_skill_in_the_skill_box(editor):
