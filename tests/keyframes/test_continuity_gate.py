@@ -74,7 +74,8 @@ def test_a_cyclic_wrap_jump_says_how_to_close_the_cycle(isolated_mimic_home):
     assert "wraps from keyframe 1 (phase 0.995) back to keyframe 0" in msg
     assert "untick Cyclic (cyclic=False)" in msg
     s.set_timing(cyclic=False)  # the fix it names: the pose then holds after the last keyframe
-    assert s.save("Wrap").is_file()
+    with pytest.warns(UserWarning, match="ground_penetration"):  # saved, with its verdict
+        assert s.save("Wrap").is_file()
 
 
 def test_a_cyclic_motion_that_does_not_close_is_refused_with_the_fix():
