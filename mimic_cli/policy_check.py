@@ -72,7 +72,8 @@ def exported_model(policy: Path) -> tuple[Path, Path | None] | None:
         return policy, None
     desc = policy / DESCRIPTION_FILE if policy.is_dir() else policy
     named = described_model(desc) if desc.suffix == ".json" and desc.is_file() else None
-    return (desc.with_name(named), desc) if isinstance(named, str) else None
+    # model_file is relative to the description's folder (it may name ../other/model.onnx)
+    return (desc.parent / named, desc) if isinstance(named, str) else None
 
 
 def exported_record(policy: Any, where: Path) -> dict[str, Any]:

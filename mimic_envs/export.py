@@ -19,7 +19,9 @@ and the description in ``policy.json``:
 * ``reference``: the training run's record of the reference it was trained on (robot, skill,
   fingerprint, file), and ``reference_file``: that reference written beside the model
   (``<model stem>.reference.npz``), so that users of the export can check the env they run
-  on tracks the same motion and a robot can build the goal inputs from it;
+  on tracks the same motion and a robot can build the goal inputs from it (``model_file`` and
+  the reference file are named relative to the description's folder: their names when the
+  description lies beside the model);
 * ``goal`` (students): how the ``goal/*`` block is made from that file, one control step
   ahead (:mod:`mimic_envs.goal_observation` computes it), and ``kinematics``: the leg
   forward-kinematics constants its ``goal/ee_error_body`` channel needs;
@@ -36,6 +38,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -98,6 +101,9 @@ class ExportResult:
     obs_mode: str
     obs_dim: int
     act_dim: int
+    reference_is_training: bool = True
+    """False when the run's recorded reference file no longer holds the motion it was trained
+    on, so that ``reference_path`` holds the env's reference (with a :class:`UserWarning`)."""
 
 
 # ------------------------------------------------------------------- policies -> operators
@@ -431,7 +437,7 @@ def export_policy(
     for path in (out, desc_path, ref_path):
         if path.exists() and not overwrite:
             other = described_model(path) if path == desc_path else None
-            if other not in (None, out.name):
+            if other not in (None, relative_to_description(out, desc_path)):
                 raise FileExistsError(
                     f"{path} describes {other}; pass --description FILE for {out.name}'s "
                     "description, or choose another -o folder"
@@ -447,13 +453,14 @@ def export_policy(
     make_id = env_id if ":" in env_id else f"mimic_envs:{env_id}"
     env_kwargs = {**(info.get("env_kwargs") or {}), "obs_mode": info["obs_mode"]}
     env_kwargs.pop("randomize", None)  # the deployment description is the nominal model's
+    ref_name = relative_to_description(ref_path, desc_path)
     env = gym.make(make_id, **env_kwargs)
     try:
         deployment = describe_deployment(env)
         obs_dim = int(env.observation_space.shape[0])
         act_dim = int(env.action_space.shape[0])
         recorded, reference = training_reference(info, env.unwrapped.reference)
-        goal = goal_entries(env, info["obs_mode"], ref_path.name, reference)
+        goal = goal_entries(env, info["obs_mode"], ref_name, reference)
     finally:
         env.close()
     ops = policy_ops(info["trainer"], policy)
@@ -466,7 +473,7 @@ def export_policy(
     write_npz_atomic(reference, ref_path, overwrite=True)  # refused above unless asked
     payload = {
         "format": "onnx",
-        "model_file": out.name,
+        "model_file": relative_to_description(out, desc_path),
         "input": {"name": INPUT_NAME, "shape": ["batch", obs_dim], "dtype": "float32",
                   "normalization": "inside the model: feed the raw observation"},
         "output": {"name": OUTPUT_NAME, "shape": ["batch", act_dim], "dtype": "float32",
@@ -481,15 +488,27 @@ def export_policy(
         "deployable": info["obs_mode"] != "teacher",
         "source": str(policy_folder(run_dir)),
         "reference": recorded,
-        "reference_file": {"file": ref_path.name, "fingerprint": reference.fingerprint,
+        "reference_file": {"file": ref_name, "fingerprint": reference.fingerprint,
                            "robot": reference.robot, "skill": reference.skill},
         **deployment,
         **goal,
     }  # fmt: skip
     write_json_atomic(desc_path, payload)
     return ExportResult(
-        out, desc_path, ref_path, info["trainer"], info["obs_mode"], obs_dim, act_dim
-    )
+        out, desc_path, ref_path, info["trainer"], info["obs_mode"], obs_dim, act_dim,
+        reference_is_training=reference.fingerprint == recorded.get("fingerprint"),
+    )  # fmt: skip
+
+
+def relative_to_description(path: Path, description: Path) -> str:
+    """``path`` as a description file names it: relative to the description's folder (its
+    name when they share one), resolved against that folder by the readers
+    (:class:`~mimic_envs.onnx_policy.OnnxPolicy`,
+    :meth:`~mimic_envs.goal_observation.GoalObservation.from_description`)."""
+    try:
+        return Path(os.path.relpath(path, description.parent)).as_posix()
+    except ValueError:  # another drive (Windows): no relative path
+        return str(path.resolve())
 
 
 def reference_path(model: Path) -> Path:

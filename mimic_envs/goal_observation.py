@@ -127,14 +127,24 @@ class GoalObservation:
 
     @classmethod
     def from_description(
-        cls, description: str | Path, reference: str | Path | None = None
+        cls,
+        description: str | Path,
+        reference: str | Path | None = None,
+        *,
+        check_fingerprint: bool = True,
     ) -> GoalObservation:
-        """The goal block of an export: its ``policy.json`` (the reference file it names is
-        read from beside it unless ``reference`` is given).
+        """The goal block of an export: its ``policy.json`` (the reference file it names,
+        relative to the description's folder, is read unless ``reference`` is given).
+
+        Args:
+            check_fingerprint: refuse a reference whose fingerprint is not the one the
+                description records (``goal.reference_fingerprint``); False takes any
+                reference of the recorded length.
 
         Raises:
             ValueError: the description has no ``goal`` record (a teacher, or an export
-                written before it), or the reference's length does not give its ``num_steps``.
+                written before it), the reference is not the recorded one (its fingerprint),
+                or its length does not give the recorded ``num_steps``.
         """
         path = Path(description)
         d = json.loads(path.read_text())
@@ -144,8 +154,15 @@ class GoalObservation:
                 f"{path} has no 'goal' record (a teacher's description, or one exported before "
                 "it); export the student again (mimic export RUN_DIR)"
             )
-        ref_path = Path(reference) if reference else path.with_name(goal["reference_file"])
-        out = cls(ref_path, LegKinematics.from_record(d["kinematics"]), goal["control_dt_s"])
+        ref_path = Path(reference) if reference else path.parent / goal["reference_file"]
+        ref = read_npz(ref_path)
+        recorded = goal.get("reference_fingerprint")
+        if check_fingerprint and recorded not in (None, ref.fingerprint):
+            raise ValueError(
+                f"{ref_path} is reference {ref.fingerprint}, {path} records {recorded}: pass "
+                "the reference file written with this export (or check_fingerprint=False)"
+            )
+        out = cls(ref, LegKinematics.from_record(d["kinematics"]), goal["control_dt_s"])
         if out.num_steps != goal["num_steps"]:
             raise ValueError(
                 f"{ref_path} gives {out.num_steps} control steps per pass, {path} records "

@@ -74,12 +74,13 @@ class OnnxPolicy:
         self.description: dict[str, Any] = _read_description(desc) if desc.is_file() else {}
         named = self.description.get("model_file")
         # a default description that names another model of the folder is that model's (a
-        # renamed or copied model, or an explicit description=, is checked by size only)
-        other = desc.with_name(named) if isinstance(named, str) else None
+        # renamed or copied model, or an explicit description=, is checked by size only);
+        # model_file is relative to the description's folder
+        other = desc.parent / named if isinstance(named, str) else None
         if (
             description is None
-            and named != model_path.name
             and other is not None
+            and other.resolve() != model_path.resolve()
             and (other.is_file() and other.read_bytes() != model_path.read_bytes())
         ):
             raise ValueError(

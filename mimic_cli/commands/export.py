@@ -49,10 +49,16 @@ def run(args: argparse.Namespace) -> int:
     for warning in caught:
         if issubclass(warning.category, UserWarning):
             print(f"warning: {warning.message}", file=sys.stderr)
+    # the recorded file lost the training motion: the env's reference was written (warned above)
+    which = (
+        "the reference it was trained on"
+        if result.reference_is_training
+        else "the env's reference (NOT the one it was trained on)"
+    )
     print(
         f"wrote {result.model_path} ({result.trainer} policy, obs_mode {result.obs_mode}, "
-        f"{result.obs_dim} -> {result.act_dim}), {result.description_path} and the reference "
-        f"it was trained on, {result.reference_path}"
+        f"{result.obs_dim} -> {result.act_dim}), {result.description_path} and {which}, "
+        f"{result.reference_path}"
     )
     print(f"run it: python -m mimic_envs.onnx_run {shlex.quote(str(result.model_path.resolve()))}")
     return 0

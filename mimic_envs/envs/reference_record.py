@@ -44,14 +44,33 @@ def reference_record(env_id: str, env_kwargs: Mapping[str, Any] | None = None) -
 
 def reference_change(recorded: Mapping[str, Any] | None, current: Reference) -> str | None:
     """One line saying that ``current`` is not the reference ``recorded`` (a
-    :func:`reference_record`), or None when it is (or nothing was recorded)."""
+    :func:`reference_record`), or None when it is (or nothing was recorded). A rebuilt file
+    (the same robot, skill and file, another fingerprint) is told apart from another motion."""
+    what = _difference(recorded, current)
+    if what is None:
+        return None
+    line, rebuilt = what
+    motion = "a motion it did not train on, however close" if rebuilt else "a motion it never saw"
+    return f"{line}: its figures compare the policy with {motion}"
+
+
+def _difference(recorded: Mapping[str, Any] | None, current: Reference) -> tuple[str, bool] | None:
+    """What :func:`reference_change` says before its consequence, and whether the recorded
+    file was rebuilt (the same robot, skill and file); None: the same reference."""
     if not recorded or recorded.get("fingerprint") in (None, current.fingerprint):
         return None
-    return (
+    old, new = recorded.get("fingerprint"), current.fingerprint
+    trained = (
         f"the policy was trained on reference {recorded.get('robot')} {recorded.get('skill')} "
-        f"{recorded.get('fingerprint')} ({recorded.get('file')}); this env tracks "
-        f"{current.robot} {current.skill} {current.fingerprint} ({current.source}), another "
-        "motion: its figures compare the policy with a motion it never saw"
+        f"{old} ({recorded.get('file')})"
+    )
+    same = (recorded.get("robot"), recorded.get("skill"), recorded.get("file"))
+    if same == (current.robot, current.skill, str(current.source)):
+        return f"{trained}; that file has changed since training (fingerprint {old} -> {new})", True
+    return (
+        f"{trained}; this env tracks {current.robot} {current.skill} {new} ({current.source}), "
+        "another motion",
+        False,
     )
 
 
@@ -66,8 +85,8 @@ def training_reference(info: dict[str, Any], current: Any) -> tuple[dict[str, An
         return {"robot": current.robot, "skill": current.skill,
                 "fingerprint": current.fingerprint, "file": str(current.source),
                 "recorded": "at export (the run records none)"}, current  # fmt: skip
-    change = reference_change(recorded, current)
-    if change is None:
+    what = _difference(recorded, current)
+    if what is None:
         return dict(recorded), current
     try:
         kept = read_npz(recorded["file"])
@@ -75,9 +94,13 @@ def training_reference(info: dict[str, Any], current: Any) -> tuple[dict[str, An
         kept = None
     if kept is not None and kept.fingerprint == recorded.get("fingerprint"):
         return dict(recorded), kept
-    warnings.warn(
-        f"{change}; that file no longer holds it, so the export's reference file is the env's",
-        UserWarning,
-        stacklevel=3,
+    line, rebuilt = what
+    tail = (
+        ", so the export writes the file as it is now, a motion the policy did not train on, "
+        "however close"
+        if rebuilt
+        else "; that file no longer holds it, so the export writes the env's reference, a motion "
+        "the policy never saw"
     )
+    warnings.warn(line + tail, UserWarning, stacklevel=3)
     return dict(recorded), current

@@ -138,11 +138,18 @@ def _warn_reference_change(
     current = reference_record(env_id, record.get("env_kwargs"))
     if not (recorded and current) or recorded.get("fingerprint") == current["fingerprint"]:
         return
-    warnings.warn(
+    trained = (
         f"{run} trained on reference {recorded.get('robot')} {recorded.get('skill')} "
-        f"{recorded.get('fingerprint')} ({recorded.get('file')}); {env_id} now tracks "
-        f"{current['fingerprint']} ({current['file']}), another motion, and the resumed run "
-        "trains on that from here; train a new run to keep the two apart",
+        f"{recorded.get('fingerprint')} ({recorded.get('file')})"
+    )
+    fields = ("robot", "skill", "file")
+    if all(recorded.get(k) == current[k] for k in fields):  # the same file, rebuilt
+        now = f"that file has changed since (fingerprint now {current['fingerprint']})"
+    else:
+        now = f"{env_id} now tracks {current['fingerprint']} ({current['file']}), another motion"
+    warnings.warn(
+        f"{trained}; {now}, and the resumed run trains on that from here; train a new run to "
+        "keep the two apart",
         UserWarning,
         stacklevel=3,
     )

@@ -41,7 +41,8 @@ def test_export_prints_a_hint_that_works_from_any_folder(monkeypatch, tmp_path, 
 
     def fake_export(run_dir, out, **kwargs):
         return SimpleNamespace(model_path=Path(out), description_path=Path(out).with_suffix(".json"),
-                               reference_path=export.reference_path(Path(out)), trainer="dagger",
+                               reference_path=export.reference_path(Path(out)), reference_is_training=True,
+                               trainer="dagger",
                                obs_mode="student", obs_dim=3, act_dim=2)  # fmt: skip
 
     monkeypatch.setattr(export, "export_policy", fake_export)

@@ -179,3 +179,88 @@ def test_a_teacher_export_has_no_goal_record_but_its_reference(tmp_path):
     assert "goal" not in d and d["reference_file"]["file"] == "teacher.reference.npz"
     with pytest.raises(ValueError, match="has no 'goal' record"):
         GoalObservation.from_description(result.description_path)
+
+
+def test_a_description_in_another_folder_names_the_files_relative_to_it(tmp_path):
+    folder = tiny_policy(tmp_path / "policy")
+    desc = tmp_path / "B" / "desc.json"
+    result = export_policy(folder, tmp_path / "A" / "student.onnx", description=desc)
+    d = json.loads(desc.read_text())
+    assert d["model_file"] == "../A/student.onnx"
+    assert (
+        d["reference_file"]["file"] == "../A/student.reference.npz" == d["goal"]["reference_file"]
+    )
+    goal = GoalObservation.from_description(desc)
+    assert goal.reference.fingerprint == read_npz(result.reference_path).fingerprint
+    assert OnnxPolicy(result.model_path, description=desc).obs_dim == d["input"]["shape"][-1]
+    assert mimic(["eval", ENV_ID, "--policy", str(desc), *ONE]) == 0  # finds ../A/student.onnx
+    # a description beside the model still names them by name alone
+    beside = export_policy(folder, tmp_path / "C" / "student.onnx")
+    d = json.loads(beside.description_path.read_text())
+    assert d["model_file"] == "student.onnx"
+    assert d["goal"]["reference_file"] == "student.reference.npz"
+
+
+def test_another_reference_of_the_same_length_is_refused_unless_asked(export, tmp_path):
+    desc = export.with_name("policy.json")
+    renamed = read_npz(export.with_name("student.reference.npz")).with_meta(skill="TrotCopy")
+    other = tmp_path / "copy.npz"
+    references.write_npz_atomic(renamed, other)
+    with pytest.raises(ValueError, match=r"copy\.npz is reference [0-9a-f]{16}, .* records "):
+        GoalObservation.from_description(desc, reference=other)
+    goal = GoalObservation.from_description(desc, reference=other, check_fingerprint=False)
+    assert goal.reference.skill == "TrotCopy"
+
+
+def recorded_trot(folder: Path, **changes) -> None:
+    """Make ``folder``'s policy.json record the Trot with ``changes`` (a fingerprint that no
+    file holds: the recorded file no longer holds the training motion)."""
+    info_path = folder / "policy.json"
+    info = json.loads(info_path.read_text())
+    info["reference"] = {**info["reference"], "fingerprint": "0123456789abcdef", **changes}
+    info_path.write_text(json.dumps(info))
+
+
+@pytest.mark.parametrize("rebuilt", [True, False])
+def test_export_says_when_it_writes_the_envs_reference(tmp_path, capsys, rebuilt):
+    folder = tiny_policy(tmp_path / "policy")
+    recorded_trot(folder, **({} if rebuilt else {"file": str(tmp_path / "gone.npz")}))
+    out = tmp_path / "exp" / "student.onnx"
+    assert mimic(["export", str(folder), "-o", str(out)]) == 0
+    captured = capsys.readouterr()
+    err = [x for x in captured.err.splitlines() if "trained on reference" in x]
+    assert len(err) == 1 and "figures" not in err[0], err
+    if rebuilt:
+        assert "that file has changed since training (fingerprint 0123456789abcdef -> " in err[0]
+        assert "a motion the policy did not train on, however close" in err[0]
+    else:
+        assert "another motion; that file no longer holds it" in err[0]
+        assert "a motion the policy never saw" in err[0]
+    assert "the env's reference (NOT the one it was trained on)" in captured.out
+    assert read_npz(out.with_name("student.reference.npz")).skill == "Trot"
+    with pytest.warns(UserWarning, match="trained on reference go2w Trot 0123456789abcdef"):
+        result = export_policy(folder, out, overwrite=True)
+    assert result.reference_is_training is False
+
+
+def test_the_export_of_the_training_reference_says_so(tmp_path, capsys):
+    folder = tiny_policy(tmp_path / "policy")
+    assert mimic(["export", str(folder), "-o", str(tmp_path / "exp" / "student.onnx")]) == 0
+    assert "and the reference it was trained on, " in capsys.readouterr().out
+
+
+def test_a_rebuilt_reference_file_is_told_apart_from_another_motion():
+    from mimic_envs.envs.reference_record import reference_change, reference_record
+
+    trot = references.load("go2w", "Trot")
+    record = reference_record(f"mimic_envs:{ENV_ID}")
+    assert reference_change(record, trot) is None
+    rebuilt = reference_change({**record, "fingerprint": "0123456789abcdef"}, trot)
+    assert rebuilt and "\n" not in rebuilt
+    assert (
+        f"that file has changed since training (fingerprint 0123456789abcdef -> {trot.fingerprint})"
+        in rebuilt
+    )
+    assert rebuilt.endswith("a motion it did not train on, however close")
+    other = reference_change(reference_record("mimic_envs:MimicGo2W-FrontFlip-v0"), trot)
+    assert other and "another motion" in other and other.endswith("a motion it never saw")

@@ -233,6 +233,11 @@ def test_resume_warns_when_the_env_tracks_another_reference(tmp_path):
         r"\(/elsewhere/trot.npz\); MimicGo2-Trot-v0 now tracks [0-9a-f]{16}",
     ):
         resume_point(run, "sb3-ppo", ENV_ID, 128)
+    rebuilt = {**reference_record(ENV_ID), "fingerprint": "0123456789abcdef"}
+    info["reference"] = rebuilt  # the same file, since rebuilt
+    (checkpoint / "policy.json").write_text(json.dumps(info))
+    with pytest.warns(UserWarning, match="that file has changed since .fingerprint now"):
+        resume_point(run, "sb3-ppo", ENV_ID, 128)
     info["reference"] = reference_record(ENV_ID)  # the same motion: no warning
     (checkpoint / "policy.json").write_text(json.dumps(info))
     with warnings.catch_warnings():
