@@ -307,6 +307,16 @@ def eta_text(budget: Budget, steps: int, step_s: float, frame_s: float) -> str:
     return text
 
 
+def check_extras() -> None:
+    """The demo trains with ``sb3-ppo`` and writes .mp4 videos: a missing module of the
+    ``[train]`` or ``[render]`` extra is one line before step 1 (which saves a reference)."""
+    from mimic_envs.extras import TRAIN_MODULES, TRAIN_RENDER_INSTALL, require_modules
+    from mimic_envs.video import writer_modules
+
+    modules = (*TRAIN_MODULES, *writer_modules("policy.mp4"))
+    require_modules("mimic demo", modules, TRAIN_RENDER_INSTALL)
+
+
 def run_demo(args: DemoArgs) -> dict[str, Any]:
     """Run the demo; returns the evaluation figures (also written to ``out/eval.json``)."""
     import gymnasium as gym
@@ -330,6 +340,7 @@ def run_demo(args: DemoArgs) -> dict[str, Any]:
         raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
     if args.minutes <= 0:
         raise ValueError(f"--minutes must be > 0, got {args.minutes}")
+    check_extras()
     from mimic_envs.robots import normalize_name
 
     args = dataclasses.replace(args, robot=normalize_name(args.robot))  # or: unknown robot ...

@@ -33,15 +33,27 @@ HOLD_SECONDS = 0.5
 
 
 def check_video_path(path: str | Path, flag: str = "video path") -> Path:
-    """``path`` as a Path if it ends in ``.mp4`` or ``.gif``; check it before drawing frames.
+    """``path`` as a Path if it ends in ``.mp4`` or ``.gif`` and the modules that write it are
+    installed (:func:`writer_modules`); check it before drawing frames.
 
     Raises:
         ValueError: another extension (the message names ``flag``).
+        ImportError: a writer module is missing (the message names ``flag`` and the
+            ``[render]`` extra).
     """
+    from mimic_envs.extras import RENDER_INSTALL, require_modules
+
     path = Path(path)
     if path.suffix.lower() not in (".mp4", ".gif"):
         raise ValueError(f"{flag} {path} must end in .mp4 or .gif")
+    require_modules(f"{flag} {path}", writer_modules(path), RENDER_INSTALL)
     return path
+
+
+def writer_modules(path: str | Path) -> tuple[str, ...]:
+    """The modules :func:`write_video` needs for ``path``: imageio, and imageio-ffmpeg for
+    ``.mp4``."""
+    return ("imageio", "imageio_ffmpeg") if Path(path).suffix.lower() == ".mp4" else ("imageio",)
 
 
 def write_video(frames: Iterable[np.ndarray], path: str | Path, fps: float = 30.0) -> Path:

@@ -130,6 +130,14 @@ def _table(rows: list[dict[str, Any]]) -> str:
     return text_table(cells)
 
 
+def check_extras(progress: bool) -> None:
+    """The candidates train with ``sb3-ppo`` (torch, stable-baselines3) and the progress bars
+    are tqdm's, all of the ``[train]`` extra: a missing one is one line before the search."""
+    from mimic_envs.extras import TRAIN_MODULES, require_modules
+
+    require_modules("mimic eureka", (*TRAIN_MODULES, *(("tqdm",) if progress else ())))
+
+
 def run(args: argparse.Namespace) -> int:
     from mimic_envs.envs.physics import usable_cores
     from mimic_envs.robots import normalize_name
@@ -139,6 +147,7 @@ def run(args: argparse.Namespace) -> int:
     from reference_gen.eureka.training import TrainingBudget
 
     _check_args(args)
+    check_extras(not args.no_progress)
     robot = normalize_name(args.robot)
     fitness_function(robot, args.skill)  # unknown skill: one line listing the known ones
     if args.backend == "offline":

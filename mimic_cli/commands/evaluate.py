@@ -67,8 +67,10 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
     if args.robustness_episodes is not None and args.robustness_episodes < 0:
         raise ValueError(f"--robustness-episodes must be >= 0, got {args.robustness_episodes}")
-    if args.video is not None and args.video.suffix.lower() not in (".mp4", ".gif"):
-        raise ValueError(f"--video {args.video} must end in .mp4 or .gif")
+    if args.video is not None:  # its extension and writer modules, before the evaluation
+        from mimic_envs.video import check_video_path
+
+        check_video_path(args.video, "--video")
     short = args.env_id.split(":")[-1]
     if short not in gym.registry:
         known = sorted(k for k in gym.registry if k.startswith("Mimic"))

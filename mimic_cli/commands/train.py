@@ -239,13 +239,16 @@ def apply_randomize(env_kwargs: dict, flag: bool | None) -> None:
         env_kwargs["randomize"] = True if flag is None else flag
 
 
-def check_device(device: str | None, flag: str = "--device") -> None:
+def check_device(device: str | None, flag: str = "--device", trainer: str | None = None) -> None:
     """A device that torch cannot use here is one clear error (naming ``flag``, the argument
-    that set it) before training starts."""
+    that set it) before training starts; so is a missing torch (naming ``trainer``, whose
+    device it is, and the ``[train]`` extra)."""
     if not device:
         return
+    from mimic_envs.extras import require_modules
     from mimic_envs.trainers.base import device_problem
 
+    require_modules(f"trainer {trainer!r}" if trainer else f"{flag} {device}", ["torch"])
     problem = device_problem(device)
     if problem:
         raise ValueError(f"{flag} {device}: {problem}")
@@ -316,9 +319,9 @@ def run(args: argparse.Namespace) -> int:
             tracked = None  # the run's own checks say what is wrong with it
         if tracked is not None:
             warn_reference_change(record, tracked, args.teacher)
-    check_device(getattr(args, "device", None))
+    check_device(getattr(args, "device", None), trainer=args.trainer)
     if getattr(args, "device", None) is None:  # a --set or --config device: check it too
-        check_device(getattr(config, "device", None), flag="the config's device")
+        check_device(getattr(config, "device", None), "the config's device", args.trainer)
     overwrite = bool(getattr(args, "overwrite", False))
     if not overwrite:
         prepare_run_folder(out)  # an earlier run there: one line before training

@@ -272,7 +272,9 @@ class MimicVecEnv(gym.vector.VectorEnv):
 
     def close_extras(self, **kwargs: Any) -> None:
         self._needs_reset = True
-        self.core.close()
+        core = getattr(self, "core", None)  # None: __init__ failed before attach (then __del__)
+        if core is not None:
+            core.close()
 
 
 def _row(obs: Any, i: int) -> Any:

@@ -85,9 +85,10 @@ def get_trainer(name: str) -> Trainer:
             "torchrl",
             "tensordict",
         }:
+            from mimic_envs.extras import TRAIN_INSTALL
+
             raise ImportError(
-                f"trainer {name!r} needs {exc.name}, which is not installed; run "
-                "`pip install torch==2.13.0 && pip install 'mimicagent[train]'`"
+                f"trainer {name!r} needs {exc.name}, which is not installed; run `{TRAIN_INSTALL}`"
             ) from None
         raise
     cls = getattr(module, attr)

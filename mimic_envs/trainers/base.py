@@ -416,11 +416,18 @@ def latest_checkpoint(run_dir: str | Path) -> Path | None:
 
 
 def device_problem(device: str) -> str | None:
-    """Why torch cannot use ``device`` on this machine (one clause), or None when it can."""
-    import torch
+    """Why torch cannot use ``device`` on this machine (one clause), or None when it can.
 
+    Raises:
+        ImportError: torch is not installed (the message names the ``[train]`` extra).
+    """
     if device == "auto":  # SB3's own default: CUDA when there is one, else the CPU
         return None
+    from mimic_envs.extras import require_modules
+
+    require_modules(f"device {device!r}", ["torch"])
+    import torch
+
     try:
         parsed = torch.device(device)
     except (RuntimeError, TypeError) as exc:

@@ -30,6 +30,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from mimic_envs.extras import TRAIN_MODULES, require_modules
 from mimic_envs.trainers.adaptive_lr import StepSizeSchedule
 from mimic_envs.trainers.base import (
     Trainer,
@@ -170,6 +171,7 @@ class SB3PPOTrainer(Trainer):
         overwrite: bool = False,
         resume: str | Path | None = None,
     ) -> TrainResult:
+        require_modules(f"trainer {self.name!r}", TRAIN_MODULES)  # before any work
         import torch
         from stable_baselines3 import PPO
         from stable_baselines3.common.callbacks import BaseCallback
@@ -373,6 +375,7 @@ class SB3PPOTrainer(Trainer):
         return run.finish({**stats.last})
 
     def load_policy(self, policy_dir: Path) -> SB3Policy:
+        require_modules(f"an {self.name} policy", TRAIN_MODULES)
         folder = policy_folder(policy_dir)
         return SB3Policy(folder, read_policy_info(folder))
 

@@ -7,11 +7,14 @@ import json
 from pathlib import Path
 
 import pytest
+
+pytest.importorskip("torch")
+pytest.importorskip("stable_baselines3")
+
 import torch
 
 from mimic_cli.main import main
 
-pytest.importorskip("stable_baselines3")
 ENV_ID = "MimicGo2-Trot-v0"
 SETS = ("num_envs=4", "num_steps=16", "minibatch_size=32", "update_epochs=1",
         "hidden_sizes=[16]", "checkpoint_every=0")  # fmt: skip

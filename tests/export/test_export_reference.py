@@ -13,6 +13,9 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+
+pytest.importorskip("torch")
+
 import torch
 
 from mimic_cli.main import main as mimic

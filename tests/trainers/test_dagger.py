@@ -6,6 +6,9 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
+pytest.importorskip("torch")
+pytest.importorskip("stable_baselines3")
+
 from mimic_cli.main import main
 from mimic_envs import trainers
 from mimic_envs.trainers.base import write_policy_info

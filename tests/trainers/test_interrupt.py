@@ -14,6 +14,10 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+
+pytest.importorskip("torch")
+pytest.importorskip("stable_baselines3")
+
 import torch
 
 from mimic_cli.main import main
@@ -21,7 +25,6 @@ from mimic_envs import trainers
 from mimic_envs.trainers.base import policy_folder
 from mimic_envs.trainers.run_folder import TrainingInterrupted
 
-pytest.importorskip("stable_baselines3")
 ENV_ID = "MimicGo2-Trot-v0"
 BATCH = 64  # env steps per update of every config below
 CONFIGS = {

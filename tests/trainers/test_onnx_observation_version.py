@@ -11,6 +11,9 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+
+pytest.importorskip("torch")
+
 import torch
 
 from mimic_envs.envs.observations import OBSERVATION_VERSION

@@ -11,6 +11,10 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+
+pytest.importorskip("torch")
+pytest.importorskip("stable_baselines3")
+
 import torch
 
 from mimic_cli.main import main
@@ -18,7 +22,6 @@ from mimic_envs import trainers
 from mimic_envs.trainers.networks import build_mlp
 from mimic_envs.trainers.torch_policy import policy_weights, save_torch_policy
 
-pytest.importorskip("stable_baselines3")
 ENV_ID = "MimicGo2-Trot-v0"
 TINY_SB3 = {"num_envs": 4, "num_steps": 32, "minibatch_size": 64, "update_epochs": 1,
             "hidden_sizes": (32, 32), "checkpoint_every": 128}  # fmt: skip

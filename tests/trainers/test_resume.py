@@ -12,6 +12,10 @@ import zipfile
 from pathlib import Path
 
 import pytest
+
+pytest.importorskip("torch")
+pytest.importorskip("stable_baselines3")
+
 import torch
 
 from mimic_envs import trainers
@@ -19,7 +23,6 @@ from mimic_envs.envs.reference_record import reference_record
 from mimic_envs.trainers.resume import TRAIN_STATE_FILE, read_train_state, resume_point
 from mimic_envs.trainers.run_folder import TrainingInterrupted, resume_seed
 
-pytest.importorskip("stable_baselines3")
 ENV_ID = "MimicGo2-Trot-v0"
 K = 128  # two updates of 4 robots x 16 steps
 COMMON = {"num_envs": 4, "num_steps": 16, "minibatch_size": 32, "update_epochs": 1,

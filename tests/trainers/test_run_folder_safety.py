@@ -10,6 +10,10 @@ import shutil
 from pathlib import Path
 
 import pytest
+
+pytest.importorskip("torch")
+pytest.importorskip("stable_baselines3")
+
 import torch
 
 from mimic_cli.main import main
@@ -18,7 +22,6 @@ from mimic_envs.trainers.ppo_config import PPOConfig
 from mimic_envs.trainers.run_folder import PROGRESS_CSV, RunFolder
 from mimic_envs.training_curves import read_progress
 
-pytest.importorskip("stable_baselines3")
 ENV_ID = "MimicGo2-Trot-v0"
 TINY = {"num_envs": 4, "num_steps": 16, "minibatch_size": 32, "update_epochs": 1,
         "hidden_sizes": [16], "checkpoint_every": 0}  # fmt: skip

@@ -9,6 +9,9 @@ import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode
 
+pytest.importorskip("torch")
+pytest.importorskip("stable_baselines3")
+
 import mimic_envs  # noqa: F401
 from mimic_envs.trainers.sb3_vec_env import MimicSB3VecEnv
 

@@ -10,6 +10,9 @@ import itertools
 import json
 
 import pytest
+
+pytest.importorskip("torch")
+
 import torch
 
 from mimic_cli.main import main

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
+pytest.importorskip("torch")
+
 import torch
 
 from mimic_envs.trainers.adaptive_lr import LR_SCHEDULES, StepSizeSchedule

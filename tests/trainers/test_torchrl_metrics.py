@@ -3,6 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
+
+pytest.importorskip("torch")
+pytest.importorskip("torchrl")
+
 import torch
 
 from mimic_envs.envs.rewards import TERM_NAMES

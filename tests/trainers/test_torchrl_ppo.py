@@ -6,6 +6,9 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
+pytest.importorskip("torch")
+pytest.importorskip("torchrl")
+
 from mimic_envs import trainers
 from mimic_envs.trainers.torchrl_env import METRIC_NAMES
 from mimic_envs.trainers.torchrl_ppo import TorchRLPPOConfig
