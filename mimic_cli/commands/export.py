@@ -60,5 +60,9 @@ def run(args: argparse.Namespace) -> int:
         f"{result.obs_dim} -> {result.act_dim}), {result.description_path} and {which}, "
         f"{result.reference_path}"
     )
-    print(f"run it: python -m mimic_envs.onnx_run {shlex.quote(str(result.model_path.resolve()))}")
+    model, desc = result.model_path.resolve(), result.description_path.resolve()
+    hint = f"python -m mimic_envs.onnx_run {shlex.quote(str(model))}"
+    if desc not in (model.with_name("policy.json"), model.with_suffix(".json")):
+        hint += f" --description {shlex.quote(str(desc))}"  # not where the runner looks
+    print(f"run it: {hint}")
     return 0

@@ -203,10 +203,12 @@ class RetryPolicy:
     """Exponential backoff with full jitter: ``delay_k = U(0, min(max_delay, base * 2**k))``.
 
     A ``retry-after`` header on the error response, when present, is honoured instead
-    (capped at ``max_delay``). No retry starts once ``max_elapsed_s`` have passed since the
-    first try (a wait that would end later is not begun), so one request gives up after at
-    most ``max_elapsed_s`` plus one request time-out. With the defaults, fast failures (429,
-    529) are retried 6 times within at most 2 + 4 + 8 + 16 + 32 + 60 = 122 s of waiting.
+    (capped at ``max_delay``). No retry after the first starts once ``max_elapsed_s`` have
+    passed since the first try (a wait that would end later is not begun; the first retry
+    always runs, so a first try that hit the request time-out is tried again), so one request
+    gives up after at most ``max_elapsed_s`` plus one request time-out. With the defaults, fast
+    failures (429, 529) are retried 6 times within at most 2 + 4 + 8 + 16 + 32 + 60 = 122 s of
+    waiting.
     """
 
     max_retries: int = 6
@@ -324,9 +326,10 @@ class _RetryingMessages:
                     raise
                 elapsed = owner.clock() - start
                 delay = retry_delay(exc, attempt, policy, owner.rng)
-                if attempt >= policy.max_retries or elapsed + delay > policy.max_elapsed_s:
-                    if attempt:
-                        exc.add_note(f"gave up after {attempt + 1} tries in {elapsed:.0f} s")
+                # a first try that ran into the request time-out is still retried once
+                late = attempt > 0 and elapsed + delay > policy.max_elapsed_s
+                if attempt >= policy.max_retries or late:
+                    exc.add_note(f"gave up after {attempt + 1} tries in {elapsed:.0f} s")
                     raise
                 if owner.on_retry is not None:
                     owner.on_retry(exc, attempt + 1, delay)

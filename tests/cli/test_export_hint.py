@@ -39,14 +39,25 @@ def test_export_prints_a_hint_that_works_from_any_folder(monkeypatch, tmp_path, 
     from mimic_cli.main import main
     from mimic_envs import export
 
-    def fake_export(run_dir, out, **kwargs):
-        return SimpleNamespace(model_path=Path(out), description_path=Path(out).with_suffix(".json"),
-                               reference_path=export.reference_path(Path(out)), reference_is_training=True,
-                               trainer="dagger",
-                               obs_mode="student", obs_dim=3, act_dim=2)  # fmt: skip
+    def fake_export(run_dir, out, description=None, **kwargs):
+        out = Path(out)
+        return SimpleNamespace(
+            model_path=out,
+            description_path=Path(description) if description else out.with_suffix(".json"),
+            reference_path=export.reference_path(out),
+            reference_is_training=True,
+            trainer="dagger",
+            obs_mode="student",
+            obs_dim=3,
+            act_dim=2,
+        )
 
     monkeypatch.setattr(export, "export_policy", fake_export)
     monkeypatch.chdir(tmp_path)
     assert main(["export", "run", "-o", "x.onnx"]) == 0
     hint = capsys.readouterr().out.strip().splitlines()[-1]
     assert hint == f"run it: python -m mimic_envs.onnx_run {tmp_path.resolve() / 'x.onnx'}"
+    # a description elsewhere is not where the runner looks: the hint passes it
+    assert main(["export", "run", "-o", "x.onnx", "--description", "d/desc.json"]) == 0
+    hint = capsys.readouterr().out.strip().splitlines()[-1]
+    assert hint.endswith(f"x.onnx --description {tmp_path.resolve() / 'd' / 'desc.json'}")

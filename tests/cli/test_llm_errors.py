@@ -34,7 +34,10 @@ def test_an_llm_call_failure_is_one_error_line_with_exit_1(monkeypatch, capsys):
 
 def sdk_error(status: int, message: str):
     anthropic = pytest.importorskip("anthropic")
-    http = pytest.importorskip("httpx2")  # the SDK's HTTP client
+    try:  # the SDK's HTTP client: httpx2 in recent SDKs, httpx before
+        import httpx2 as http
+    except ImportError:
+        http = pytest.importorskip("httpx")
 
     body = {"type": "error", "error": {"type": "x", "message": message}}
     response = http.Response(

@@ -154,6 +154,24 @@ def test_retries_stop_once_the_elapsed_time_would_pass_the_limit():
     assert err.value.__notes__ == ["gave up after 3 tries in 20 s"]
 
 
+def test_a_first_try_that_hit_the_request_time_out_is_retried_once():
+    clock = Clock()
+
+    class Hangs(Script):  # every try runs into the 600 s request time-out
+        def create(self, **kwargs):
+            clock.now += 600.0
+            return super().create(**kwargs)
+
+    timeout = type("APITimeoutError", (Exception,), {})
+    script = Hangs([timeout("Request timed out."), timeout("Request timed out.")])
+    client = llm.RetryingClient(script, llm.RetryPolicy(), sleep=clock.sleep, clock=clock,
+                                rng=type("Min", (), {"uniform": staticmethod(lambda a, b: a)})())  # fmt: skip
+    with pytest.raises(Exception, match="timed out") as err:
+        client.messages.create()
+    assert script.sent == 2  # the default 600 s limit equals the time-out: one retry still runs
+    assert err.value.__notes__ == ["gave up after 2 tries in 1200 s"]
+
+
 def test_the_retry_printer_names_the_call_status_and_wait():
     out = io.StringIO()
     printer = llm.retry_printer(out)
