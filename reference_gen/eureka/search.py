@@ -22,8 +22,10 @@ LLM calls go through :class:`reference_gen.agents.calls.RunState` (transcript, t
 :class:`~reference_gen.agents.llm.TokenBudget`), as every other agent's do. A spent token budget
 or an LLM call that failed for good after its retries
 (:class:`~reference_gen.agents.calls.LLMCallFailed`, a refusal included) ends the search early:
-the iterations finished before it are kept, their best program is registered and the summary
-written, and :attr:`SearchResult.stopped` says why.
+the iterations finished before it are kept, and so are the candidates of the stopped iteration
+settled in its earlier rounds (scored as a normal iteration, its ``summary.json`` written;
+samples of the round that stopped are not trained). Their best program is registered and the
+summary written, and :attr:`SearchResult.stopped` says why.
 """
 
 from __future__ import annotations
@@ -39,7 +41,7 @@ from typing import Any
 from mimic_envs.robots import load as load_spec
 from mimic_envs.robots import normalize_name
 from reference_gen.agents.calls import EventHandler, LLMCallFailed, RunState
-from reference_gen.agents.llm import TokenBudget, resolve_model
+from reference_gen.agents.llm import TokenBudget, TokenBudgetExceeded, resolve_model
 from reference_gen.agents.replies import ReplyFormatError
 from reference_gen.agents.requests import Request
 from reference_gen.eureka import reward_writer
@@ -271,15 +273,13 @@ def run_search(
 
     Returns:
         A :class:`SearchResult`; a spent token budget or an :class:`LLMCallFailed` ends the
-        search early (``stopped``).
+        search early (``stopped``), keeping the candidates settled before it.
 
     Raises:
         LLMRequestError: the API refused the search's first request for good (key, model);
             the transcript is written first and its path set as the error's
             ``transcript_path``.
     """
-    from reference_gen.agents.llm import TokenBudgetExceeded
-
     spec = load_spec(config.robot)
     task = config.task or _default_task(config.robot, config.skill)
     folder = RunFolder(config.out_dir, config.robot, config.skill, clock=clock)
@@ -299,29 +299,30 @@ def run_search(
         for number in range(config.iterations):
             state.emit("iteration", iteration=number, of=config.iterations)
             t0 = state.budget.total
-            candidates = _run_iteration(
+            candidates, stop = _run_iteration(
                 config, state, request, folder, number, train_candidate, sandbox
             )
-            scored = [c for c in candidates if c.ok]
-            it_best = max(scored, key=_fitness_value) if scored else None
-            if config.keep_policies == "best":
-                _prune_runs(folder, candidates, it_best)
-            iteration = Iteration(number, candidates, it_best, state.budget.total - t0)
-            iterations.append(iteration)
-            folder.write_json(f"iter_{number:02d}/summary.json", iteration.to_dict())
-            if it_best is not None:
-                if best is None or _fitness_value(it_best) > _fitness_value(best):
+            it_best = None
+            if candidates:  # a stop in a retry round keeps the rounds before it
+                iteration = _score_iteration(
+                    config, folder, number, candidates, state.budget.total - t0
+                )
+                iterations.append(iteration)
+                it_best = iteration.best
+                if it_best is not None and (
+                    best is None or _fitness_value(it_best) > _fitness_value(best)
+                ):
                     best = it_best
                     folder.write_text("best_program.py", best.source or "")
+                state.emit("iteration_done", **iteration.to_dict())
+            if stop is not None:
+                stopped = _stop_reason(stop)
+                break
+            if it_best is not None:
                 assert it_best.training is not None and it_best.fitness is not None
                 request = reward_writer.reflection_request(
                     first, it_best.reply, it_best.training, it_best.fitness
                 )
-            state.emit("iteration_done", **iteration.to_dict())
-    except TokenBudgetExceeded as exc:
-        stopped = str(exc)
-    except LLMCallFailed as exc:  # after the client's retries: stop as a spent budget does
-        stopped = f"llm_error: {exc}"
     except BaseException as exc:
         exc.transcript_path = folder.path / "transcript.json"  # type: ignore[attr-defined]
         raise
@@ -346,6 +347,27 @@ def run_search(
     )
     state.emit("done", tokens=result.tokens["total"], best=_fitness_value(best))
     return result
+
+
+def _stop_reason(exc: Exception) -> str:
+    """:attr:`SearchResult.stopped` for a spent token budget or a failed LLM call."""
+    if isinstance(exc, LLMCallFailed):  # after the client's retries: stop as a spent budget does
+        return f"llm_error: {exc}"
+    return str(exc)
+
+
+def _score_iteration(
+    config: SearchConfig, folder: RunFolder, number: int, candidates: list[Candidate], tokens: int
+) -> Iteration:
+    """Pick the iteration's best candidate, prune the others' runs (``keep_policies="best"``)
+    and write ``iter_NN/summary.json``."""
+    scored = [c for c in candidates if c.ok]
+    it_best = max(scored, key=_fitness_value) if scored else None
+    if config.keep_policies == "best":
+        _prune_runs(folder, candidates, it_best)
+    iteration = Iteration(number, candidates, it_best, tokens)
+    folder.write_json(f"iter_{number:02d}/summary.json", iteration.to_dict())
+    return iteration
 
 
 def _register_best(result: SearchResult, model: str) -> tuple[Path | None, str | None]:
@@ -400,18 +422,27 @@ def _run_iteration(
     iteration: int,
     train_candidate: TrainCandidate,
     sandbox: Any,
-) -> list[Candidate]:
+) -> tuple[list[Candidate], TokenBudgetExceeded | LLMCallFailed | None]:
     """The K slots of one iteration, in rounds: every slot is sampled and checked, the valid
     candidates are trained (``config.workers`` at a time), and the slots that failed are
-    sampled again with their error, up to ``max_retries`` more rounds."""
+    sampled again with their error, up to ``max_retries`` more rounds.
+
+    Returns the settled candidates, by slot and retry, and what stopped the search (a spent
+    token budget or a failed LLM call while a round was sampled: the replies that round had
+    received are still checked and trained, and no further round is sampled), or None."""
     out: list[Candidate] = []
     pending = dict.fromkeys(range(config.samples), request)
+    stop: TokenBudgetExceeded | LLMCallFailed | None = None
     for retry in range(config.max_retries + 1):
-        if not pending:
+        if not pending or stop is not None:
             break
-        batch = [
-            _sample(state, req, folder, iteration, index, retry) for index, req in pending.items()
-        ]
+        batch = []
+        for index, req in pending.items():
+            try:
+                batch.append(_sample(state, req, folder, iteration, index, retry))
+            except (TokenBudgetExceeded, LLMCallFailed) as exc:  # the replies paid for count
+                stop = exc
+                break
 
         def finish(cand: Candidate) -> None:
             # saved and reported as soon as it is settled (progress bars see each one)
@@ -443,7 +474,7 @@ def _run_iteration(
                     request, cand.reply, cand.error["message"]
                 )
     out.sort(key=lambda c: (c.index, c.retry))
-    return out
+    return out, stop
 
 
 def _sample(

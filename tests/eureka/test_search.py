@@ -325,6 +325,73 @@ def test_an_llm_failure_in_a_later_iteration_ends_the_search_and_keeps_the_best(
     assert (result.run_dir / "best_program.py").is_file()
 
 
+def test_an_llm_failure_in_a_retry_round_keeps_the_candidates_trained_before_it(tmp_path, sandbox):
+    class FailingLater(ScriptedClient):
+        def create(self, **kwargs):
+            if not self.replies:
+                self.requests.append(kwargs)
+                raise Overloaded("Overloaded")
+            return super().create(**kwargs)
+
+    trainer = FakeTrainer(sandbox)
+    # slot 0 is trained in round 0; slot 1 has no code, and its retry's call fails for good
+    result = run_search(
+        config(tmp_path, iterations=1, register=True),
+        FailingLater([reply(0.6), "no code here"]),
+        trainer,
+        sandbox=sandbox,
+    )
+    assert result.stopped.startswith("llm_error: Overloaded 529: Overloaded on the reward_writer")
+    assert len(trainer.trained) == 1 and len(result.iterations) == 1
+    first = result.iterations[0]
+    assert [(c.index, c.retry, c.ok) for c in first.candidates] == [(0, 0, True), (1, 0, False)]
+    assert result.best is first.best is first.candidates[0]
+    assert result.best.fitness.value == pytest.approx(0.6, abs=0.02)
+    assert result.registered is not None and result.registered.is_file()
+    run = result.run_dir
+    assert (run / "best_program.py").read_text() == PROGRAM.format(speed=0.6)
+    assert json.loads((run / "iter_00" / "summary.json").read_text()) == first.to_dict()
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["stopped"] == result.stopped and summary["registered"]
+    assert summary["iterations"] == [first.to_dict()]
+    assert summary["best"]["fitness"]["value"] == pytest.approx(0.6, abs=0.02)
+
+
+def test_the_replies_of_the_round_a_call_failed_in_are_still_trained(tmp_path, sandbox):
+    class FailsThird(ScriptedClient):
+        def create(self, **kwargs):
+            if len(self.requests) == 2:  # round 0's third call fails for good
+                self.requests.append(kwargs)
+                raise Overloaded("Overloaded")
+            return super().create(**kwargs)
+
+    trainer = FakeTrainer(sandbox)
+    result = run_search(
+        config(tmp_path, iterations=2, samples=3),
+        FailsThird([reply(0.4), reply(0.6), reply(0.5)]),
+        trainer,
+        sandbox=sandbox,
+    )
+    assert result.stopped.startswith("llm_error: Overloaded 529")
+    assert len(trainer.trained) == 2 and len(result.iterations) == 1  # the two paid replies
+    assert [(c.index, c.ok) for c in result.iterations[0].candidates] == [(0, True), (1, True)]
+    assert result.best.fitness.value == pytest.approx(0.6, abs=0.02)
+
+
+def test_a_token_budget_spent_before_a_retry_round_keeps_the_iteration(tmp_path, sandbox):
+    client = ScriptedClient([reply(0.4), "no code here", reply(0.6)])
+    result = run_search(
+        config(tmp_path, token_budget=300), client, FakeTrainer(sandbox), sandbox=sandbox
+    )
+    assert "token budget exhausted" in result.stopped
+    assert len(client.requests) == 2 and result.tokens["total"] == 300
+    assert [it.to_dict()["samples"] for it in result.iterations] == [2]
+    assert result.iterations[0].tokens == 300
+    assert result.best.fitness.value == pytest.approx(0.4, abs=0.02)
+    assert (result.run_dir / "iter_00" / "summary.json").is_file()
+    assert not (result.run_dir / "iter_01").exists()
+
+
 def test_a_refused_first_request_propagates_with_the_transcript_path(tmp_path, sandbox):
     from reference_gen.agents.calls import LLMRequestError
 
