@@ -7,7 +7,9 @@ tokens, seconds), the plan versions and the outcome. It is the run's one record:
 transcript written beside the reference is :meth:`GenerationResult.to_transcript`, built from
 it when written. This module also saves the reference to the user registry
 (:func:`save_result`) and picks free skill names (:func:`free_skill_name`, which asks the
-registry's :func:`mimic_envs.references.find`).
+registry's :func:`mimic_envs.references.find`). A run that cannot save is refused before it
+starts (:func:`unwritable_folder_error`); one whose save still fails keeps its work in a folder
+of its own under the temporary folder (:func:`keep_unsaved`).
 """
 
 from __future__ import annotations
@@ -20,8 +22,19 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from mimic_envs.ground.files import FILE_MODE, json_default, write_json_atomic
-from mimic_envs.references import ReferenceExistsError, env_id, find, save, user_reference_dir
+from mimic_envs.ground.files import FILE_MODE, json_default, write_json_atomic, write_text_atomic
+from mimic_envs.references import (
+    ReferenceExistsError,
+    SkillNameCaseError,
+    case_twin,
+    env_id,
+    find,
+    mimic_home,
+    refuse_case_twin,
+    save,
+    user_reference_dir,
+    write_npz_atomic,
+)
 from mimic_envs.references.registry import exists_message, refuse_reserved
 from mimic_envs.robots import RobotSpec
 from reference_gen.generation_request import GenerationRequest
@@ -36,6 +49,21 @@ transcript holds the ``request`` it ran. 2: ``plan`` is the plan the final progr
 ``plans`` lists every version (planner, then modifier revisions) and each attempt records its
 ``plan_version``, ``aerial`` decision and ``stop_reason`` (and ``unclosed_program`` when its
 code block was not closed)."""
+
+
+class RunNotSavedError(OSError):
+    """A run finished but saving it to the user registry failed; nothing is lost: its
+    reference, program and transcript are kept in ``folder`` (:func:`keep_unsaved`).
+
+    Attributes:
+        result: the run's :class:`GenerationResult` (``path`` None: not in the registry).
+        folder: where the run is kept.
+        transcript_path: the kept transcript (the CLI's error line names it).
+    """
+
+    result: GenerationResult
+    folder: Path
+    transcript_path: Path | None
 
 
 @dataclass
@@ -302,11 +330,18 @@ def env_id_for(spec: RobotSpec, skill: str) -> str:
 
 
 def free_skill_name(robot: str, base: str, overwrite: bool) -> str:
-    """``base``, or ``base2``, ``base3``, ... when taken (``base`` itself when ``overwrite``)."""
-    if overwrite or find(robot, base) is None:
+    """``base``, or ``base2``, ``base3``, ... when taken (``base`` itself when ``overwrite``,
+    unless it differs only in case from another reference, which no save may take)."""
+
+    def taken(name: str) -> bool:
+        return case_twin(robot, name) is not None or (
+            not overwrite and find(robot, name) is not None
+        )
+
+    if not taken(base):
         return base
     k = 2
-    while find(robot, f"{base}{k}") is not None:
+    while taken(f"{base}{k}"):
         k += 1
     return f"{base}{k}"
 
@@ -321,11 +356,51 @@ def taken_name_error(robot: str, skill: str, flag: str) -> ReferenceExistsError 
         ValueError: the name is not CamelCase, or reserved.
     """
     refuse_reserved(skill)
+    refuse_case_twin(robot, skill)  # whatever flag says (one file on macOS, Windows)
     existing = find(robot, skill)  # the user's file, else the built-in; ValueError if not CamelCase
     if existing is None:
         return None
     remove = f"`mimic remove {skill} --robot {robot}`"
     return ReferenceExistsError(exists_message(robot, skill, existing, flag=flag, remove=remove))
+
+
+def unwritable_folder_error(robot: str, flag: str) -> OSError | None:
+    """The error to raise before a run that saves ``robot`` references when the user
+    registry's folder for them cannot be written, or ``None`` when it can: the folder is
+    created and a file is created in it (exclusively) and removed again. ``flag`` is the
+    caller's switch for not saving, named as the other fix.
+
+    The error is of the class the file system raised (``NotADirectoryError``,
+    ``PermissionError``, ``FileExistsError``, ``OSError``), with one line naming the folder,
+    why and the fix.
+    """
+    folder = user_reference_dir() / robot
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=".mimic-write-check.", suffix=".tmp", dir=folder)
+    except OSError as exc:
+        why = _why_unwritable(folder, exc)
+        home = os.environ.get("MIMIC_HOME")
+        where = f"MIMIC_HOME={home}" if home else f"MIMIC_HOME (default {mimic_home()})"
+        return type(exc)(
+            f"cannot save references to {folder}: {why}; point {where} at a folder you can "
+            f"write to (export MIMIC_HOME=/path/to/folder), or pass {flag}"
+        )
+    os.close(fd)
+    os.unlink(probe)
+    return None
+
+
+def _why_unwritable(folder: Path, exc: OSError) -> str:
+    """Why ``folder`` could not be created or written, in words."""
+    for p in (folder, *folder.parents):
+        if p.is_symlink() and not p.exists():
+            return f"{p} is a symbolic link to {os.readlink(p)}, which does not exist"
+        if p.exists():
+            if not p.is_dir():
+                return f"{p} is a file, not a folder"
+            break
+    return exc.strerror or str(exc)
 
 
 def now_iso() -> str:
@@ -336,6 +411,19 @@ def now_iso() -> str:
 # --------------------------------------------------------------------------- saving
 
 
+def _reference_to_save(result: GenerationResult) -> Reference | None:
+    """The run's reference with the meta it is saved with (None when there is none)."""
+    ref = result.reference
+    if ref is None:
+        return None
+    return ref.with_meta(
+        skill=result.skill,
+        tokens=result.tokens,
+        transcript=f"{result.skill}.transcript.json",
+        program=result.program if result.passed else ref.meta.get("program"),
+    )
+
+
 def save_result(result: GenerationResult, spec: RobotSpec) -> None:
     """Save the run's reference to the user registry (when it passed, or the request's
     ``save_failed``). ``overwrite`` applies to an explicit name only; a derived name that
@@ -343,19 +431,19 @@ def save_result(result: GenerationResult, spec: RobotSpec) -> None:
     options = result.request.options
     named = result.request.named
     overwrite = options.overwrite and named
-    ref = result.reference
+    ref = _reference_to_save(result)
     if ref is None or not (result.passed or options.save_failed):
         return
-    ref = ref.with_meta(
-        skill=result.skill,
-        tokens=result.tokens,
-        transcript=f"{result.skill}.transcript.json",
-        program=result.program if result.passed else ref.meta.get("program"),
-    )
     for _ in range(20):
         try:
             result.path = save(ref, skill=result.skill, overwrite=overwrite)
             break
+        except SkillNameCaseError as exc:
+            if named:
+                result.stop_reason += f" (not saved: {exc})"
+                return
+            result.skill = free_skill_name(spec.name, result.skill, False)
+            ref = ref.with_meta(skill=result.skill, transcript=f"{result.skill}.transcript.json")
         except ReferenceExistsError:
             if named:  # an explicit name appeared meanwhile: report, never overwrite
                 result.stop_reason += " (not saved: the name was taken meanwhile)"
@@ -384,6 +472,32 @@ def write_transcript(result: GenerationResult) -> None:
     result.transcript_path = _write_new_json(
         folder / "failed", f"{skill}-{stamp}", ".transcript.json", result.to_transcript()
     )
+
+
+def keep_unsaved(result: GenerationResult) -> Path:
+    """Keep a run that could not be saved to the registry: its reference (``<Skill>.npz``),
+    program (``<Skill>.py``) and transcript (``<Skill>.transcript.json``, which becomes
+    ``result.transcript_path``), those it has, written to a new folder
+    ``mimic-unsaved-<Skill>-<UTC stamp>-<random>`` under :func:`tempfile.gettempdir`.
+
+    Returns:
+        The folder.
+
+    Raises:
+        OSError: not even the temporary folder can be written.
+    """
+    skill = result.skill or "Unnamed"
+    stamp = _dt.datetime.now(_dt.UTC).strftime("%Y%m%dT%H%M%SZ")
+    folder = Path(tempfile.mkdtemp(prefix=f"mimic-unsaved-{skill}-{stamp}-"))
+    ref = _reference_to_save(result)
+    if ref is not None:
+        write_npz_atomic(ref, folder / f"{skill}.npz")
+    if result.program is not None:
+        write_text_atomic(folder / f"{skill}.py", result.program)
+    result.transcript_path = write_json_atomic(
+        folder / f"{skill}.transcript.json", result.to_transcript(), indent=1
+    )
+    return folder
 
 
 def _write_new_json(folder: Path, stem: str, suffix: str, payload: Any) -> Path:

@@ -66,11 +66,14 @@ from reference_gen.generation_result import (
     Attempt,
     GenerationResult,
     PlanHistory,
+    RunNotSavedError,
     env_id_for,
     free_skill_name,
+    keep_unsaved,
     now_iso,
     save_result,
     taken_name_error,
+    unwritable_folder_error,
     write_transcript,
 )
 from reference_gen.sandbox import require_isolation
@@ -90,6 +93,7 @@ __all__ = [
     "GenerationRequest",
     "GenerationResult",
     "LLMRequestError",
+    "RunNotSavedError",
     "env_id_for",
     "generate",
     "run_generation",
@@ -214,6 +218,10 @@ def run_generation(
             before any LLM call).
         ValueError: an unknown backend, or a ``request.name`` that is reserved (raised before
             any LLM call).
+        OSError: the run saves and the user registry's folder cannot be written (raised
+            before any LLM call; ``NotADirectoryError``, ``PermissionError``, ...).
+        RunNotSavedError: the save failed at the end; the run's reference, program and
+            transcript are kept in the error's ``folder`` (its ``result`` is the record).
     """
     options = request.options
     require_isolation(options.unsafe_no_isolation)
@@ -223,6 +231,10 @@ def run_generation(
         taken = taken_name_error(spec.name, name, "overwrite=True (CLI: --overwrite)")
         if taken is not None and not options.overwrite:
             raise taken
+    if options.save:
+        unwritable = unwritable_folder_error(spec.name, "save=False (CLI: --no-save)")
+        if unwritable is not None:
+            raise unwritable
     client, model, backend = _resolve_client(
         client, options.backend, options.model, request.prompt, spec.name
     )
@@ -240,18 +252,42 @@ def run_generation(
     except BaseException as exc:  # refusals (LLMRequestError, OfflinePromptError), interrupts
         _finish(run, result, t_start)
         with contextlib.suppress(OSError):  # never mask the original error
-            write_transcript(result)
+            try:
+                write_transcript(result)
+            except OSError:
+                if options.save:
+                    keep_unsaved(result)
             with contextlib.suppress(AttributeError):  # the CLI's error line names it
                 exc.transcript_path = result.transcript_path
         raise
     _finish(run, result, t_start)
     if options.save:
-        save_result(result, spec)
-        write_transcript(result)
+        try:
+            save_result(result, spec)
+            write_transcript(result)
+        except OSError as exc:  # the folder broke during the run: keep the work elsewhere
+            raise _not_saved(result, exc) from exc
         if result.path is not None:
             run.emit("saved", path=result.path, env_id=result.env_id)
     run.emit("done", result=result)
     return result
+
+
+def _not_saved(result: GenerationResult, exc: OSError) -> OSError:
+    """The error for a run whose save failed with ``exc``, once its work is kept in a folder
+    of its own (``exc`` itself when not even that can be written)."""
+    saved = result.path
+    try:
+        folder = keep_unsaved(result)
+    except OSError:
+        return exc
+    if saved is not None:
+        text = f"saved {saved}, but not its transcript: {exc}; the transcript is kept in {folder}"
+    else:
+        text = f"{exc}; nothing is lost: the reference, program and transcript are in {folder}"
+    err = RunNotSavedError(text)
+    err.result, err.folder, err.transcript_path = result, folder, result.transcript_path
+    return err
 
 
 def _loop(run: RunState, result: GenerationResult, spec: RobotSpec) -> None:

@@ -8,7 +8,8 @@ passed, 1 failed a unit test, 2 error (the program could not execute, or a usage
 SKILL`` refuses a taken name before the program runs (``--overwrite`` replaces your
 reference of that name, deleting its generation transcript, or shadows a built-in one) and says
 ``not saved`` when the check fails; with ``--json`` it adds ``"saved"`` (the reference file,
-or null and ``"not_saved"``: why) and ``"deleted"`` (the transcript files it deleted).
+or null and ``"not_saved"``: why, a save that failed included: that exits 2 after the JSON)
+and ``"deleted"`` (the transcript files it deleted).
 ``--frames`` defaults to one frame per env control step (at least 150).
 """
 
@@ -99,16 +100,40 @@ class Saved:
 
 def save_reference(reference: Any, overwrite: bool) -> Saved:
     """Save a passing reference to the user registry, naming the replaced reference's
-    generation transcript when saving deleted it."""
+    generation transcript when saving deleted it.
+
+    Raises:
+        ReferenceExistsError: the name was taken after the check before the program ran
+            (another process saved it meanwhile); the message names ``--overwrite``.
+    """
     from mimic_envs import references
     from mimic_envs.references.registry import transcript_file
 
     target = references.user_reference_dir() / reference.robot / f"{reference.skill}.npz"
     transcript = transcript_file(target)
     had_transcript = transcript.is_file()
-    path = references.save(reference, overwrite=overwrite)
+    try:
+        path = references.save(reference, overwrite=overwrite)
+    except references.SkillNameCaseError:
+        raise
+    except references.ReferenceExistsError:
+        raise _taken_meanwhile(reference.robot, reference.skill) from None
     deleted = (transcript,) if had_transcript and not transcript.exists() else ()
     return Saved(path, references.env_id(reference.robot, reference.skill), deleted)
+
+
+def _taken_meanwhile(robot: str, skill: str) -> Exception:
+    """The error for a name another process saved after ``--save``'s check, in CLI words."""
+    from mimic_envs.references import ReferenceExistsError
+    from reference_gen.generation_result import taken_name_error
+
+    taken = taken_name_error(robot, skill, "--overwrite")
+    if taken is None:  # saved and removed again meanwhile
+        taken = ReferenceExistsError(
+            f"reference {robot}/{skill} was being saved by another process; run again, "
+            "or choose another name"
+        )
+    return taken
 
 
 def not_saved_reason(report: Any) -> str:
@@ -116,13 +141,17 @@ def not_saved_reason(report: Any) -> str:
     return "the program did not execute" if report.error else "the reference failed its unit tests"
 
 
-def save_entries(args: argparse.Namespace, report: Any, saved: Saved | None) -> dict[str, Any]:
+def save_entries(
+    args: argparse.Namespace, report: Any, saved: Saved | None, failed: OSError | None = None
+) -> dict[str, Any]:
     """``--json``'s entries for ``--save``: ``"saved"`` (the path, or null with
-    ``"not_saved"`` saying why) and ``"deleted"`` (paths); none without ``--save``."""
+    ``"not_saved"`` saying why: the report's failure, else ``failed``, the save's error) and
+    ``"deleted"`` (paths); none without ``--save``."""
     if not args.save:
         return {}
     if saved is None:
-        return {"saved": None, "not_saved": not_saved_reason(report), "deleted": []}
+        why = str(failed) if failed is not None else not_saved_reason(report)
+        return {"saved": None, "not_saved": why, "deleted": []}
     return saved.to_dict()
 
 
@@ -161,12 +190,18 @@ def run(args: argparse.Namespace) -> int:
     )
     wants_save = bool(args.save) and report.passed
     if args.json:
-        saved = save_reference(report.reference, args.overwrite) if wants_save else None
+        failed: OSError | None = None
+        try:
+            saved = save_reference(report.reference, args.overwrite) if wants_save else None
+        except OSError as exc:  # still the documented JSON, then the error line
+            saved, failed = None, exc
         why = isolation_not_reached(report)
         isolation = {"isolation": report.isolation} if why is None else {
             "isolation": [], "isolation_not_reached": why}  # fmt: skip
-        entries = report.to_dict() | isolation | save_entries(args, report, saved)
+        entries = report.to_dict() | isolation | save_entries(args, report, saved, failed)
         print(json.dumps(entries, indent=2))
+        if failed is not None:
+            raise failed
     else:
         from mimic_cli.report_text import format_unit_tests
 

@@ -110,11 +110,15 @@ def run(args: argparse.Namespace) -> int:
 
     require_viser()
     from mimic_cli.commands.render import resolve_reference
-    from mimic_cli.ui.editor import KeyframeEditor, wait_forever
+    from mimic_cli.ui.editor import AutosaveFile, KeyframeEditor, wait_forever
     from mimic_envs.robots import normalize_name
     from reference_gen.keyframes import KeyframeSession
 
-    autosave = None if args.autosave is None else check_autosave(args.autosave, args.motion)
+    autosave = None
+    if args.autosave is not None:
+        path = check_autosave(args.autosave, args.motion)
+        # an existing file is the session being opened: the version read now may be replaced
+        autosave = AutosaveFile(path, resume=path.exists())
     if args.motion:
         if args.max_keyframes is not None and args.max_keyframes < 2:
             raise ValueError(f"--max-keyframes must be >= 2, got {args.max_keyframes}")

@@ -55,6 +55,7 @@ def run(args: argparse.Namespace) -> int:
     if not entries:
         print("(no references registered)")
     for e in broken:
-        print(f"unreadable: {e.path}: {e.error}")
+        # the registry's reason names the file already, as a rule
+        print(f"unreadable: {e.error if str(e.path) in e.error else f'{e.path}: {e.error}'}")
     print(f"\nuser references: {user_reference_dir()}  (set MIMIC_HOME to change)")
     return 0

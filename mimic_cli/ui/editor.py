@@ -7,10 +7,13 @@ tabs connected to the server share the one session and see each other's edits.
 
 from __future__ import annotations
 
+import os
 import shlex
+import tempfile
 import threading
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -40,6 +43,88 @@ def check_command(path: Path, session: KeyframeSession) -> str:
     return f"mimic check {shlex.quote(str(path))} --robot {robot} --frames {session.frames}"
 
 
+class AutosaveConflictError(FileExistsError):
+    """The autosave file on disk is not the one this editor last wrote (or, before its first
+    autosave, it exists): another editor or program wrote it, and it is not replaced."""
+
+
+@dataclass(frozen=True)
+class FileVersion:
+    """One version of a file on disk: its inode, size and modification time (ns)."""
+
+    inode: int
+    size: int
+    mtime_ns: int
+
+    @classmethod
+    def of(cls, path: Path) -> FileVersion | None:
+        """The version of ``path`` now, or None when there is no such file."""
+        try:
+            st = os.stat(path)
+        except FileNotFoundError:
+            return None
+        return cls(st.st_ino, st.st_size, st.st_mtime_ns)
+
+
+class AutosaveFile:
+    """The session file an editor autosaves to; it never replaces a file it did not write.
+
+    The first write creates the file, failing if it exists; a later one replaces it only
+    while it is still the version this object last wrote (after a write, the file on disk is
+    checked just before the atomic rename). A file that changed meanwhile (another editor on
+    the same path, a session copied there) is kept and the write refused.
+
+    Args:
+        path: the ``.json`` file.
+        resume: ``path`` is the session being opened: its version now (read before the
+            session is) is the one the first write may replace.
+    """
+
+    def __init__(self, path: str | Path, *, resume: bool = False) -> None:
+        self.path = Path(path)
+        self._last = FileVersion.of(self.path) if resume else None
+
+    def write(self, session: KeyframeSession) -> Path:
+        """Write ``session`` to the file atomically.
+
+        Raises:
+            AutosaveConflictError: the file is not the one this object last wrote.
+            OSError: the write failed.
+        """
+        fd, tmp_name = tempfile.mkstemp(
+            prefix=f".{self.path.name}.", suffix=".tmp", dir=self.path.parent
+        )
+        os.close(fd)
+        tmp = Path(tmp_name)
+        try:
+            session.save_session(tmp)
+            now = FileVersion.of(self.path)
+            if now is None:  # new, or deleted since: nothing to lose, create it exclusively
+                self._link_new(tmp)
+            elif now != self._last:
+                raise AutosaveConflictError(self._conflict())
+            else:
+                os.replace(tmp, self.path)
+        finally:
+            tmp.unlink(missing_ok=True)
+        self._last = FileVersion.of(self.path)
+        return self.path
+
+    def _link_new(self, tmp: Path) -> None:
+        try:
+            os.link(tmp, self.path)  # atomic, and fails if the file appeared meanwhile
+        except FileExistsError:
+            raise AutosaveConflictError(self._conflict()) from None
+
+    def _conflict(self) -> str:
+        done = "wrote it" if self._last is not None else "started"
+        return (
+            f"{self.path} changed on disk since this editor {done} (another editor or program "
+            "wrote it); it is kept and this edit is not autosaved: save the motion with Save "
+            "to registry or Save as program, or restart with a new --autosave path"
+        )
+
+
 class KeyframeEditor:
     """Serve ``session`` in ``server``'s scene and GUI.
 
@@ -50,7 +135,10 @@ class KeyframeEditor:
             errors are shown in the panel.
         ghost_loader: turns a name into a reference to show as a ghost.
         autosave: write the session (``.json``) here after every edit (atomically; never before
-            the first edit, so opening the editor does not touch the file).
+            the first edit, so opening the editor does not touch the file). A path must be a
+            new file; an :class:`AutosaveFile` with ``resume=True`` may replace the session
+            being opened. A file another program wrote meanwhile is never replaced: the
+            panel says so instead.
 
     Raises:
         ValueError: ``autosave`` does not end in ``.json``.
@@ -63,10 +151,14 @@ class KeyframeEditor:
         *,
         loader: Callable[[str], KeyframeSession] | None = None,
         ghost_loader: Callable[[str], Reference] | None = None,
-        autosave: Path | None = None,
+        autosave: Path | AutosaveFile | None = None,
     ) -> None:
-        if autosave is not None and Path(autosave).suffix != ".json":
-            raise ValueError(f"autosave file {autosave} must end in .json (a keyframe session)")
+        if autosave is not None and not isinstance(autosave, AutosaveFile):
+            autosave = AutosaveFile(autosave)
+        if autosave is not None and autosave.path.suffix != ".json":
+            raise ValueError(
+                f"autosave file {autosave.path} must end in .json (a keyframe session)"
+            )
         self.server = server
         self.session = session
         self.spec = session.spec
@@ -172,9 +264,9 @@ class KeyframeEditor:
         self.refresh()
         if self.autosave is not None:
             try:
-                self.session.save_session(self.autosave)
+                self.autosave.write(self.session)
             except OSError as exc:
-                self.message(f"**autosave to `{self.autosave}` failed:** {_escape(exc)}")
+                self.message(f"**autosave to `{self.autosave.path}` failed:** {_escape(exc)}")
 
     def refresh(self) -> None:
         """Recompute the reference and verdict (for the panel's unit-test config); redraw."""
@@ -265,22 +357,33 @@ class KeyframeEditor:
     # ----------------------------------------------------------------- file actions
     def save(self, skill: str, overwrite: bool) -> None:
         """Save into the registry, with the verdict of the panel's unit-test config; a motion
-        failing it is saved all the same, and the message names the failing tests."""
-        from mimic_envs.references import ReferenceExistsError, env_id
+        failing it is saved all the same, and the message names the failing tests. With
+        ``overwrite`` the message says what was replaced, and the replaced reference's
+        generation transcript when saving deleted it."""
+        from mimic_envs.references import ReferenceExistsError, env_id, find, user_reference_dir
+        from mimic_envs.references.registry import transcript_file
 
         skill = skill.strip()
         config = self.panel.config.value
+        robot = self.spec.name
+        mine = find(robot, skill, source="user") if skill else None
+        shadowed = find(robot, skill, source="builtin") if skill else None
+        transcript = transcript_file(user_reference_dir() / robot / f"{skill}.npz")
+        had_transcript = transcript.is_file()
         try:
             path, report = self.session.save_with_report(skill, overwrite=overwrite, config=config)
         except ReferenceExistsError:
             raise FileExistsError(
-                f"reference {self.spec.name}/{skill} already exists; tick Overwrite to replace "
-                "it, or type another skill name"
+                f"reference {robot}/{skill} already exists; tick Overwrite reference to "
+                "replace it, or type another skill name"
             ) from None
-        text = (
-            f"saved `{path}` (unit tests {config}); env id "
-            f"**{env_id(self.spec.name, self.session.skill)}**"
-        )
+        text = f"{'replaced' if mine else 'saved'} `{path}` (unit tests {config}); env id "
+        text += f"**{env_id(robot, self.session.skill)}**"
+        if shadowed is not None and mine is None:
+            text += f" (it shadows the built-in {skill}; "
+            text += f"`mimic remove {skill} --robot {robot}` brings it back)"
+        if had_transcript and not transcript.exists():
+            text += f"; deleted `{transcript.name}` (it described the replaced reference)"
         if not report.passed:
             text += (
                 f"; **FAILS {config}:** {failing_tests(report)} "
@@ -289,14 +392,18 @@ class KeyframeEditor:
         self.message(text)
 
     def save_program(self, path_text: str, overwrite: bool) -> None:
+        """Write the motion as a trajectory program; an existing file only with
+        ``overwrite``."""
         path = Path(path_text.strip()).expanduser()
         if path.suffix != ".py":
             raise ValueError(f"program file {path} must end in .py")
         if path.exists() and not overwrite:
-            raise FileExistsError(f"{path} exists; tick Overwrite to replace it")
+            raise FileExistsError(f"{path} exists; tick Overwrite program file to replace it")
+        replaced = path.exists()
         source = self.session.to_program()
         write_text_atomic(path, source)
-        self.message(f"wrote `{path}`; check it with `{check_command(path, self.session)}`")
+        verb = "replaced" if replaced else "wrote"
+        self.message(f"{verb} `{path}`; check it with `{check_command(path, self.session)}`")
 
     def load(self, text: str) -> None:
         """Replace the session's motion with the one ``text`` names (undoable)."""

@@ -27,6 +27,14 @@ CONFIGS = ("C1", "C2", "C3", "C4", "C6", "C7")
 speed and dynamic plausibility)."""
 
 
+def take(checkbox) -> bool:
+    """A checkbox's value, unticking it: a tick serves one click of its button (before the
+    action runs, so a failed action unticks it too)."""
+    value = bool(checkbox.value)
+    checkbox.value = False
+    return value
+
+
 def slider_edit(shown, actual, lo, hi, step: float) -> np.ndarray:
     """The values a group of sliders asks for: a slider the user did not move keeps the
     keyframe's own value, which it may show clipped to the slider's range (a spin's yaw past
@@ -85,10 +93,13 @@ class EditorPanel:
             self.config = gui.add_dropdown("Config", CONFIGS, initial_value="C4")
             self.verdict = gui.add_markdown("")
         with gui.add_folder("File"):
+            # one Overwrite per action, unticked after each use: a tick given to replace a
+            # program file must not replace the reference the skill box names, and back
             self.skill = gui.add_text("Skill name", editor.session.skill)
-            self.overwrite = gui.add_checkbox("Overwrite", False)
+            self.overwrite_reference = gui.add_checkbox("Overwrite reference", False)
             self.save = gui.add_button("Save to registry")
             self.program_path = gui.add_text("Program file", "keyframed_motion.py")
+            self.overwrite_program = gui.add_checkbox("Overwrite program file", False)
             self.save_program = gui.add_button("Save as program")
             self.load_text = gui.add_text("Load (skill or file)", "")
             self.load = gui.add_button("Load")
@@ -144,9 +155,13 @@ class EditorPanel:
         def file_action(fn):
             return ed._guard(fn, "file_status")
 
-        self.save.on_click(file_action(lambda e: ed.save(self.skill.value, self.overwrite.value)))
+        self.save.on_click(
+            file_action(lambda e: ed.save(self.skill.value, take(self.overwrite_reference)))
+        )
         self.save_program.on_click(
-            file_action(lambda e: ed.save_program(self.program_path.value, self.overwrite.value))
+            file_action(
+                lambda e: ed.save_program(self.program_path.value, take(self.overwrite_program))
+            )
         )
         self.load.on_click(file_action(lambda e: ed.load(self.load_text.value)))
         self.ghost.on_update(g(lambda e: ed.set_ghost(self.ghost_text.value, self.ghost.value)))

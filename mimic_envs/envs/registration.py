@@ -1,6 +1,6 @@
 """Gymnasium ids for the reference registry: ``Mimic{Robot}-{Skill}-v0``.
 
-``import mimic_envs`` calls :func:`register_envs`, which registers one id per valid reference
+``import mimic_envs`` calls :func:`register_envs`, which registers one id per reference
 (built-in and the user's, so a reference saved by ``mimic generate`` is an id in every new
 process) plus ``MimicGo2-Custom-v0`` / ``MimicGo2W-Custom-v0``, which load any file given as
 ``reference=PATH``; each id has ``MimicEnv`` as its entry point and ``MimicVecEnv`` as its
@@ -8,6 +8,13 @@ vector entry point (``gym.make_vec(id, num_envs=N)``). Calling it again (on re-i
 files appeared by other means) registers only what is new and never warns about existing ids.
 A reference saved with :func:`mimic_envs.references.save` into the user registry is registered
 at once, and :func:`mimic_envs.references.remove` unregisters it (:func:`sync_reference_ids`).
+
+A user file that cannot be read (corrupt, or its meta names another skill) keeps its id too, so
+that ``gym.make`` says why instead of gymnasium's ``NameNotFound``: the id's entry point is
+:func:`unreadable_env`, which raises the file's error (one line: the file, its problem, and
+``mimic remove`` or regenerating as the fix). When such a file shadows a built-in reference, the
+built-in's id raises that error too: nothing falls back silently to the built-in while the
+user's file is in the way. :func:`registered_ids` lists the usable ids only.
 
 It also registers ``Eureka{Robot}-{Skill}-v0``, the Eureka baseline's envs (the same skill
 rewarded by a reward program, no reference in the observation), for every built-in reference
@@ -21,10 +28,12 @@ from __future__ import annotations
 
 import warnings
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
+from gymnasium.envs.registration import load_env_creator
 
-from mimic_envs.references import env_id, find, list_references, mimic_home
+from mimic_envs.references import ReferenceInfo, env_id, find, list_references, load, mimic_home
 from mimic_envs.robots import ROBOT_NAMES
 
 ENTRY_POINT = "mimic_envs.envs:MimicEnv"
@@ -33,6 +42,10 @@ VECTOR_ENTRY_POINT = "mimic_envs.envs:MimicVecEnv"
 EUREKA_ENTRY_POINT = "reference_gen.eureka.env:EurekaEnv"
 EUREKA_VECTOR_ENTRY_POINT = "reference_gen.eureka.env:EurekaVecEnv"
 """``Eureka{Robot}-{Skill}-v0``: the Eureka baseline's envs (see the module docstring)."""
+UNREADABLE_ENTRY_POINT = "mimic_envs.envs.registration:unreadable_env"
+UNREADABLE_VECTOR_ENTRY_POINT = "mimic_envs.envs.registration:unreadable_vec_env"
+"""Entry points of the ids whose user file was unreadable when they were registered."""
+_OURS = (ENTRY_POINT, EUREKA_ENTRY_POINT, UNREADABLE_ENTRY_POINT)
 CUSTOM_SKILL = "Custom"
 """Reserved skill name: ``Mimic{Robot}-Custom-v0`` takes ``reference=PATH``."""
 
@@ -42,6 +55,8 @@ __all__ = [
     "ENTRY_POINT",
     "EUREKA_ENTRY_POINT",
     "EUREKA_VECTOR_ENTRY_POINT",
+    "UNREADABLE_ENTRY_POINT",
+    "UNREADABLE_VECTOR_ENTRY_POINT",
     "VECTOR_ENTRY_POINT",
     "env_id",
     "eureka_env_id",
@@ -50,6 +65,8 @@ __all__ = [
     "registered_eureka_ids",
     "registered_ids",
     "sync_reference_ids",
+    "unreadable_env",
+    "unreadable_vec_env",
 ]
 
 
@@ -65,9 +82,25 @@ def eureka_env_id(robot: str, skill: str) -> str:
     return "Eureka" + env_id(robot, skill).removeprefix("Mimic")
 
 
+def unreadable_env(*, robot: str, skill: str, eureka: bool = False, **kwargs: Any) -> Any:
+    """Entry point of an id whose user reference could not be read when it was registered:
+    raises the file's error (``InvalidReferenceError``, one line naming the file, its problem
+    and the fix), or builds the env when the file was repaired since."""
+    load(robot, skill)
+    entry = EUREKA_ENTRY_POINT if eureka else ENTRY_POINT
+    return load_env_creator(entry)(robot=robot, skill=skill, **kwargs)
+
+
+def unreadable_vec_env(*, robot: str, skill: str, eureka: bool = False, **kwargs: Any) -> Any:
+    """Vector entry point of such an id (:func:`unreadable_env`)."""
+    load(robot, skill)
+    entry = EUREKA_VECTOR_ENTRY_POINT if eureka else VECTOR_ENTRY_POINT
+    return load_env_creator(entry)(robot=robot, skill=skill, **kwargs)
+
+
 def _register(
     id_: str,
-    kwargs: dict[str, str],
+    kwargs: dict[str, Any],
     entry_point: str = ENTRY_POINT,
     vector_entry_point: str = VECTOR_ENTRY_POINT,
 ) -> bool:
@@ -79,7 +112,7 @@ def _register(
             and existing.vector_entry_point == vector_entry_point
         ):
             return False
-        if existing.entry_point != entry_point:
+        if existing.entry_point not in _OURS:
             warnings.warn(
                 f"gymnasium id {id_} is already registered by {existing.entry_point}; "
                 "MimicAgent leaves it alone",
@@ -105,8 +138,8 @@ def register_envs() -> list[str]:
         if _register(id_, {"robot": robot}):
             new.append(id_)
     try:
-        entries = list_references(include_invalid=False)
-    except OSError as exc:  # an unreadable user folder must not break `import mimic_envs`
+        entries = list_references()
+    except Exception as exc:  # an unreadable user folder must not break `import mimic_envs`
         warnings.warn(f"could not list references ({exc}); only the Custom ids exist", stacklevel=2)
         return new
     for e in entries:
@@ -117,13 +150,33 @@ def register_envs() -> list[str]:
                 stacklevel=2,
             )
             continue
-        kwargs = {"robot": e.robot, "skill": e.skill}
-        if _register(e.env_id, kwargs):
-            new.append(e.env_id)
-        eureka = eureka_env_id(e.robot, e.skill)
-        has_reward = e.source == "builtin" or eureka_reward_path(e.robot, e.skill).is_file()
-        if has_reward and _register(eureka, kwargs, EUREKA_ENTRY_POINT, EUREKA_VECTOR_ENTRY_POINT):
-            new.append(eureka)
+        try:
+            new += _register_entry(e)
+        except Exception as exc:  # one entry must not stop the others (or the import)
+            warnings.warn(f"could not register {e.env_id} ({exc})", stacklevel=2)
+    return new
+
+
+def _register_entry(e: ReferenceInfo) -> list[str]:
+    """The ids of one listed reference: usable ones, or :func:`unreadable_env` ones when its
+    file could not be read."""
+    mimic, eureka = e.env_id, eureka_env_id(e.robot, e.skill)
+    has_reward = (
+        e.source == "builtin"
+        or find(e.robot, e.skill, source="builtin") is not None
+        or eureka_reward_path(e.robot, e.skill).is_file()
+    )
+    kwargs: dict[str, Any] = {"robot": e.robot, "skill": e.skill}
+    if e.error is not None:
+        pairs = [(mimic, kwargs)] + ([(eureka, {**kwargs, "eureka": True})] if has_reward else [])
+        return [
+            id_
+            for id_, kw in pairs
+            if _register(id_, kw, UNREADABLE_ENTRY_POINT, UNREADABLE_VECTOR_ENTRY_POINT)
+        ]
+    new = [mimic] if _register(mimic, kwargs) else []
+    if has_reward and _register(eureka, kwargs, EUREKA_ENTRY_POINT, EUREKA_VECTOR_ENTRY_POINT):
+        new.append(eureka)
     return new
 
 
@@ -143,9 +196,8 @@ def sync_reference_ids(robot: str, skill: str) -> list[str]:
     mimic, eureka = env_id(robot, skill), eureka_env_id(robot, skill)
     path = find(robot, skill)
     if path is None:
-        ours = {mimic: ENTRY_POINT, eureka: EUREKA_ENTRY_POINT}
         gone = [
-            i for i, ep in ours.items() if getattr(gym.registry.get(i), "entry_point", None) == ep
+            i for i in (mimic, eureka) if getattr(gym.registry.get(i), "entry_point", None) in _OURS
         ]
         for id_ in gone:
             del gym.registry[id_]

@@ -7,20 +7,30 @@ file is, so callers never rebuild that layout.
 * user: ``$MIMIC_HOME/references/`` where ``MIMIC_HOME`` defaults to
   ``$XDG_DATA_HOME/mimicagent`` (``~/.local/share/mimicagent``). Generated references and their
   transcripts are saved here. A user reference shadows a built-in one of the same name.
+
+Skill names are case-sensitive, but no two may differ only in case (``MyFlip`` and
+``Myflip``): on a case-insensitive file system (macOS, Windows) they would be one file, so
+:func:`save` and :func:`remove` refuse a name that differs only in case from an existing one.
+A file named ``<Skill>.npz`` that is not a regular file (a folder) is not a reference.
 """
 
 from __future__ import annotations
 
+import functools
 import os
 import sys
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
-from mimic_envs.ground.files import FILE_MODE
+from mimic_envs.references import registry_files
 from mimic_envs.references.reference import SKILL_NAME, InvalidReferenceError, Reference, read_npz
+from mimic_envs.references.registry_files import (
+    ReferenceExistsError,
+    describe_not_a_folder,
+    not_a_folder,
+    same_folder,
+    unlink_file,
+)
 from mimic_envs.robots import ROBOT_NAMES, normalize_name
 from mimic_envs.robots import load as load_robot
 
@@ -33,17 +43,30 @@ class ReferenceNotFoundError(LookupError):
     """No reference of that robot and skill is registered. The message lists the known ones."""
 
 
-class ReferenceExistsError(FileExistsError):
-    """Saving would overwrite an existing reference; pass ``overwrite=True`` to replace it."""
+class SkillNameCaseError(ReferenceExistsError):
+    """The skill name differs only in case from an existing reference's (``Myflip`` and
+    ``MyFlip``); refused whatever ``overwrite`` says, as a case-insensitive file system would
+    make them one file."""
 
 
 def mimic_home() -> Path:
-    """The user's MimicAgent folder: ``$MIMIC_HOME``, else ``$XDG_DATA_HOME/mimicagent``."""
+    """The user's MimicAgent folder: ``$MIMIC_HOME``, else ``$XDG_DATA_HOME/mimicagent``.
+
+    Always absolute: a relative value is resolved against the current directory the first
+    time this process sees that value, and kept (a later ``os.chdir`` does not move the
+    registry; setting the variable to another value does).
+    """
     env = os.environ.get("MIMIC_HOME")
     if env:
-        return Path(env).expanduser()
+        return _absolute(env)
     xdg = os.environ.get("XDG_DATA_HOME") or str(Path.home() / ".local" / "share")
-    return Path(xdg).expanduser() / "mimicagent"
+    return _absolute(xdg) / "mimicagent"
+
+
+@functools.lru_cache(maxsize=64)
+def _absolute(value: str) -> Path:
+    """``value`` as an absolute path, resolved once per string (see :func:`mimic_home`)."""
+    return Path(os.path.abspath(Path(value).expanduser()))
 
 
 def user_reference_dir() -> Path:
@@ -88,41 +111,94 @@ def _check_skill_name(skill: str) -> None:
         )
 
 
+def _reference_files(folder: Path) -> list[Path]:
+    """The reference files of one robot's folder, sorted: regular ``*.npz`` files only (a
+    folder named ``X.npz`` is not a reference). Empty when the folder cannot be listed."""
+    try:
+        names = os.listdir(folder)
+    except OSError:
+        return []
+    return sorted(folder / n for n in names if n.endswith(".npz") and (folder / n).is_file())
+
+
+def _is_reference_file(path: Path) -> bool:
+    """Whether ``path`` is a regular file under exactly that name: on a case-insensitive file
+    system ``Myflip.npz`` opens ``MyFlip.npz``, which is not the reference ``Myflip``."""
+    try:
+        return path.is_file() and path.name in os.listdir(path.parent)
+    except OSError:
+        return False
+
+
+def _case_twins(folder: Path, skill: str) -> list[str]:
+    """Skills of ``folder`` whose name differs from ``skill`` only in case."""
+    low = skill.lower()
+    return [p.stem for p in _reference_files(folder) if p.stem.lower() == low and p.stem != skill]
+
+
 def _scan(root: Path, source: str) -> dict[tuple[str, str], ReferenceInfo]:
     found: dict[tuple[str, str], ReferenceInfo] = {}
     if not root.is_dir():
         return found
     for robot in ROBOT_NAMES:
-        folder = root / robot
-        if not folder.is_dir():
-            continue
-        for path in sorted(folder.glob("*.npz")):
-            skill = path.stem
-            try:
-                ref = _cached_read(path)
-            except (InvalidReferenceError, OSError) as exc:
-                found[(robot, skill)] = ReferenceInfo(robot, skill, path, source, error=str(exc))
-                continue
-            if ref.robot != robot or ref.skill != skill:
-                msg = (
-                    f"invalid reference {path}: meta says robot={ref.robot!r}, "
-                    f"skill={ref.skill!r} but the file is stored as {robot}/{skill}.npz; "
-                    "rename the file or fix its meta"
-                )
-                found[(robot, skill)] = ReferenceInfo(robot, skill, path, source, error=msg)
-                continue
-            unit = ref.meta.get("unit_tests") or {}
-            found[(robot, skill)] = ReferenceInfo(
-                robot,
-                skill,
-                path,
-                source,
-                duration_s=ref.duration_s,
-                cyclic=ref.cyclic,
-                aerial=ref.aerial,
-                passed=unit.get("passed") if isinstance(unit, dict) else None,
-            )
+        for path in _reference_files(root / robot):
+            entry = _scan_one(robot, path, source)
+            if entry is not None:
+                found[(robot, path.stem)] = entry
     return found
+
+
+def _scan_one(robot: str, path: Path, source: str) -> ReferenceInfo | None:
+    """One listing entry (``error`` set when the file is unusable); None when it vanished.
+
+    No exception of one file, however pathological, escapes: it would stop the listing and
+    ``import mimic_envs`` with it.
+    """
+    skill = path.stem
+    try:
+        ref = _cached_read(path)
+    except FileNotFoundError:  # removed since the folder was listed
+        return None
+    except InvalidReferenceError as exc:
+        why = str(_with_registry_fix(exc, path, robot, skill) if source == "user" else exc)
+        return ReferenceInfo(robot, skill, path, source, error=why)
+    except Exception as exc:  # OSError, or anything else a broken file provokes
+        why = f"cannot read {path} ({type(exc).__name__}: {exc})"
+        return ReferenceInfo(robot, skill, path, source, error=why)
+    if ref.robot != robot or ref.skill != skill:
+        msg = (
+            f"invalid reference {path}: meta says robot={ref.robot!r}, "
+            f"skill={ref.skill!r} but the file is stored as {robot}/{skill}.npz; "
+            "rename the file or fix its meta"
+        )
+        return ReferenceInfo(robot, skill, path, source, error=msg)
+    unit = ref.meta.get("unit_tests") or {}
+    return ReferenceInfo(
+        robot,
+        skill,
+        path,
+        source,
+        duration_s=ref.duration_s,
+        cyclic=ref.cyclic,
+        aerial=ref.aerial,
+        passed=unit.get("passed") if isinstance(unit, dict) else None,
+    )
+
+
+def _with_registry_fix(
+    exc: InvalidReferenceError, path: Path, robot: str, skill: str
+) -> InvalidReferenceError:
+    """``exc`` of an unreadable user reference, its fix saying how to get rid of the file:
+    removing it brings back the built-in it shadows, else it is regenerated or removed."""
+    remove_it = f"`mimic remove {skill} --robot {robot}`"
+    if _is_reference_file(_file(BUILTIN_DIR, robot, skill)):
+        fix = f"it shadows the built-in {robot}/{skill}: remove it ({remove_it}) to get that back"
+    else:
+        fix = (
+            f"remove it ({remove_it}) or regenerate it "
+            f'(`mimic generate "<prompt>" --robot {robot} --name {skill} --overwrite`)'
+        )
+    return InvalidReferenceError(str(path), exc.field, exc.problem, fix)
 
 
 _CACHE: dict[Path, tuple[float, int, Reference]] = {}
@@ -132,6 +208,10 @@ def _cached_read(path: Path) -> Reference:
     """Read a reference, reusing the last read while the file's mtime and size are unchanged.
 
     The cached object is private to this module: :func:`load` hands out a copy of it.
+
+    Raises:
+        FileNotFoundError: the file does not exist (or vanished while being read).
+        InvalidReferenceError: it exists but is malformed.
     """
     st = path.stat()
     hit = _CACHE.get(path)
@@ -188,7 +268,7 @@ def find(robot: str, skill: str, *, source: str | None = None) -> Path | None:
         raise ValueError(f"unknown source {source!r}; choose one of {', '.join(SOURCES)}")
     for where in SOURCES if source is None else (source,):
         path = _file(_root(where), name, skill)
-        if path.is_file():
+        if _is_reference_file(path):
             return path
     return None
 
@@ -200,13 +280,22 @@ def load(robot: str, skill: str) -> Reference:
     editing its ``meta`` never changes what later loads, listings or envs see.
 
     Raises:
-        ReferenceNotFoundError: nothing of that name; the message lists what exists.
-        InvalidReferenceError: the file exists but is malformed.
+        ReferenceNotFoundError: nothing of that name (or its file vanished while being read);
+            the message lists what exists.
+        InvalidReferenceError: the file exists but is malformed (for a user reference the
+            message says how to remove or regenerate it).
     """
     name = normalize_name(robot)
     path = find(name, skill)
     if path is not None:
-        ref = _cached_read(path)
+        try:
+            ref = _cached_read(path)
+        except FileNotFoundError:
+            raise _not_found(name, skill) from None
+        except InvalidReferenceError as exc:
+            if path.parent.parent == BUILTIN_DIR:
+                raise
+            raise _with_registry_fix(exc, path, name, skill) from None
         if ref.robot != name or ref.skill != skill:
             raise InvalidReferenceError(
                 str(path),
@@ -216,10 +305,14 @@ def load(robot: str, skill: str) -> Reference:
                 "rename the file or fix its meta",
             )
         return ref.copy()
-    known = [e.skill for e in list_references(name, include_invalid=False)]
-    raise ReferenceNotFoundError(
-        f"no reference '{skill}' for robot '{name}'; known: {', '.join(known) or 'none'}. "
-        f'Generate one with: mimic generate "<prompt>" --robot {name} --name {skill}'
+    raise _not_found(name, skill)
+
+
+def _not_found(robot: str, skill: str) -> ReferenceNotFoundError:
+    known = [e.skill for e in list_references(robot, include_invalid=False)]
+    return ReferenceNotFoundError(
+        f"no reference '{skill}' for robot '{robot}'; known: {', '.join(known) or 'none'}. "
+        f'Generate one with: mimic generate "<prompt>" --robot {robot} --name {skill}'
     )
 
 
@@ -244,8 +337,13 @@ def save(
     folder.
 
     A generation transcript beside the target (``<Skill>.transcript.json``, which ``mimic
-    generate`` writes after saving) is deleted once the new file is written: it documents how
-    the reference being replaced was made, not this one.
+    generate`` writes after saving) is deleted once the new file is written, unless the new
+    reference's ``meta["transcript"]`` names it (a reference saved back over itself, or the
+    one ``mimic generate`` saves before it replaces the transcript): otherwise it documents
+    how the reference being replaced was made, not this one.
+
+    A name that differs only in case from an existing reference's (``Myflip`` beside
+    ``MyFlip``) is refused whatever ``overwrite`` says (:class:`SkillNameCaseError`).
 
     A reference saved into the user registry is an env id at once: ``Mimic<Robot>-<Skill>-v0``
     (and its Eureka id when a reward program is registered for it) is registered in this
@@ -262,8 +360,10 @@ def save(
 
     Raises:
         ReferenceExistsError: the skill exists and ``overwrite`` is False.
-        PermissionError: the folder is not writable (the message says how to pick another).
-        NotADirectoryError: the folder (or ``MIMIC_HOME``) is a file.
+        SkillNameCaseError: the name differs only in case from an existing one.
+        PermissionError: the folder is not writable, or on a read-only file system (the
+            message says how to pick another).
+        NotADirectoryError: the folder (or ``MIMIC_HOME``) is a file or a dangling link.
         ValueError: the skill name is not CamelCase.
     """
     if skill is not None and skill != reference.skill:
@@ -273,9 +373,10 @@ def save(
     refuse_reserved(name)
     user_root = user_reference_dir()
     root = Path(folder).expanduser() if folder is not None else user_root
-    into_user = folder is None or _same_folder(root, user_root)
+    into_user = folder is None or same_folder(root, user_root)
     target = _file(root, reference.robot, name)
     _check_folder(target.parent, folder)
+    refuse_case_twin(reference.robot, name, None if into_user else root)
     if not overwrite:
         candidates = [target]
         if into_user:  # a user reference would shadow the built-in one
@@ -284,10 +385,42 @@ def save(
             if existing.exists():
                 raise ReferenceExistsError(exists_message(reference.robot, name, existing))
     path = write_npz_atomic(reference, target, overwrite=overwrite)
-    transcript_file(path).unlink(missing_ok=True)
+    transcript = transcript_file(path)
+    if reference.meta.get("transcript") != transcript.name:
+        unlink_file(transcript, missing_ok=True)
     if into_user:
         _sync_env_ids(reference.robot, name)
     return path
+
+
+def case_twin(robot: str, skill: str, *, folder: str | Path | None = None) -> Path | None:
+    """The existing reference file whose skill name differs from ``skill`` only in case
+    (``MyFlip.npz`` for ``"Myflip"``), or None: :func:`save` refuses such a name.
+
+    Looks in the user registry and the built-ins, or in ``folder`` (a registry root) only.
+    """
+    name = normalize_name(robot)
+    roots = [Path(folder).expanduser()] if folder is not None else [user_reference_dir()]
+    if folder is None or same_folder(roots[0], user_reference_dir()):
+        roots.append(BUILTIN_DIR)
+    for root in roots:
+        twins = _case_twins(root / name, skill)
+        if twins:
+            return _file(root, name, twins[0])
+    return None
+
+
+def refuse_case_twin(robot: str, skill: str, folder: Path | None = None) -> None:
+    """Raise :class:`SkillNameCaseError` when ``skill`` differs only in case from an existing
+    reference (:func:`case_twin`): :func:`save` refuses it whatever ``overwrite`` says."""
+    twin = case_twin(robot, skill, folder=folder)
+    if twin is not None:
+        where = "built-in" if twin.parent.parent == BUILTIN_DIR else "your"
+        raise SkillNameCaseError(
+            f"skill name {skill!r} differs only in case from {where} reference "
+            f"{robot}/{twin.stem} ({twin}); names that differ only in case are one file on "
+            "macOS and Windows: choose another name"
+        )
 
 
 def transcript_file(reference_file: str | Path) -> Path:
@@ -333,27 +466,10 @@ def exists_message(
     )
 
 
-def _same_folder(a: Path, b: Path) -> bool:
-    try:
-        return a.resolve() == b.resolve()
-    except OSError:
-        return a.absolute() == b.absolute()
-
-
-def _not_a_folder(folder: Path) -> Path | None:
-    """The first of ``folder`` and its parents that exists but is not a folder, if any."""
-    for p in (folder, *folder.parents):
-        try:
-            if p.exists():
-                return None if p.is_dir() else p
-        except OSError:  # e.g. no permission to look: the write reports it
-            return None
-    return None
-
-
 def _check_folder(folder: Path, given: str | Path | None) -> None:
-    """Refuse, in one line, a save whose folder (or a parent of it) is a file."""
-    bad = _not_a_folder(folder)
+    """Refuse, in one line, a save whose folder (or a parent of it) is a file or a dangling
+    symbolic link."""
+    bad = not_a_folder(folder)
     if bad is None:
         return
     env = os.environ.get("MIMIC_HOME")
@@ -367,7 +483,7 @@ def _check_folder(folder: Path, given: str | Path | None) -> None:
         where = str(bad)
         fix = "move the file away or point MIMIC_HOME at another folder (export MIMIC_HOME=...)"
     raise NotADirectoryError(
-        f"cannot save references to {folder}: {where} is a file, not a folder; {fix}"
+        f"cannot save references to {folder}: {where} is {describe_not_a_folder(bad)}; {fix}"
     )
 
 
@@ -380,52 +496,18 @@ def _sync_env_ids(robot: str, skill: str) -> None:
 
 
 def write_npz_atomic(reference: Reference, target: str | Path, *, overwrite: bool = False) -> Path:
-    """Write ``reference`` to ``target`` atomically; refuse to replace a file unless asked."""
-    target = Path(target)
-    try:
-        target.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp_name = tempfile.mkstemp(
-            prefix=f".{target.stem}.", suffix=".npz.tmp", dir=target.parent
-        )
-    except PermissionError:
-        raise PermissionError(
-            f"cannot write references to {target.parent}: permission denied; make the folder "
-            "writable or point MIMIC_HOME at a folder you can write to (export MIMIC_HOME=...)"
-        ) from None
-    except (NotADirectoryError, FileExistsError):
-        bad = _not_a_folder(target.parent)
-        if bad is None:
-            raise
-        raise NotADirectoryError(
-            f"cannot write references to {target.parent}: {bad} is a file, not a folder; "
-            "move it away or choose another folder"
-        ) from None
-    tmp = Path(tmp_name)
-    os.chmod(tmp, FILE_MODE)  # mkstemp creates 0600; give the file the usual mode
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez_compressed(fh, **reference.to_npz_dict())
-            fh.flush()
-            os.fsync(fh.fileno())
-        if overwrite:
-            os.replace(tmp, target)
-        else:
-            try:
-                os.link(tmp, target)  # atomic, and fails if the target appeared meanwhile
-            except FileExistsError:
-                raise ReferenceExistsError(
-                    f"{target} already exists; pass overwrite=True to replace it"
-                ) from None
-            except OSError:  # file systems without hard links
-                if target.exists():
-                    raise ReferenceExistsError(
-                        f"{target} already exists; pass overwrite=True to replace it"
-                    ) from None
-                os.replace(tmp, target)
-    finally:
-        tmp.unlink(missing_ok=True)
-    _CACHE.pop(target, None)
-    return target
+    """Write ``reference`` to ``target`` atomically; refuse to replace a file unless asked
+    (:func:`~mimic_envs.references.registry_files.write_npz_atomic`; this process's cached
+    read of ``target`` is dropped).
+
+    Raises:
+        ReferenceExistsError: ``target`` exists and ``overwrite`` is False.
+        PermissionError: the folder is not writable or on a read-only file system.
+        NotADirectoryError: the folder or a parent of it is a file or a dangling link.
+    """
+    path = registry_files.write_npz_atomic(reference, target, overwrite=overwrite)
+    _CACHE.pop(path, None)
+    return path
 
 
 class BuiltinReferenceError(PermissionError):
@@ -442,30 +524,37 @@ def remove(robot: str, skill: str) -> list[Path]:
     Returns:
         The deleted files.
 
+    Only the exact name is removed: a name that differs only in case from one of yours
+    (``Myflip`` for ``MyFlip``) is not found, as on macOS and Windows it would open that one.
+
     Raises:
         BuiltinReferenceError: ``skill`` is a built-in reference with no user copy.
-        ReferenceNotFoundError: no user reference of that name (the message lists them).
+        ReferenceNotFoundError: no user reference of that name (the message lists them, and
+            one differing only in case).
+        PermissionError: the folder is not writable, or on a read-only file system.
         ValueError: the skill name is not CamelCase.
     """
     name = normalize_name(robot)
     _check_skill_name(skill)
     folder = user_reference_dir() / name
     path = _file(user_reference_dir(), name, skill)
-    if not path.is_file():
+    if not _is_reference_file(path):
         if find(name, skill, source="builtin") is not None:
             raise BuiltinReferenceError(
                 f"{env_id(name, skill)} is a built-in reference; built-ins ship with the package "
                 "and cannot be removed"
             )
-        mine = sorted(p.stem for p in folder.glob("*.npz")) if folder.is_dir() else []
+        mine = [p.stem for p in _reference_files(folder)]
+        twins = _case_twins(folder, skill)
+        hint = f"; names are case-sensitive: did you mean {twins[0]}?" if twins else ""
         raise ReferenceNotFoundError(
             f"no user reference '{skill}' for robot '{name}'; your references: "
-            f"{', '.join(mine) or 'none'} (see `mimic list`)"
+            f"{', '.join(mine) or 'none'} (see `mimic list`){hint}"
         )
     removed = []
     for p in (path, transcript_file(path)):
         if p.is_file():
-            p.unlink()
+            unlink_file(p)
             removed.append(p)
     _CACHE.pop(path, None)
     _sync_env_ids(name, skill)

@@ -151,8 +151,8 @@ def load_torch_policy(policy_dir: str | Path) -> TorchMLPPolicy:
     name = info.get("weights") or next((n for n in _LEGACY_WEIGHTS if (folder / n).is_file()), None)
     if name is None or not (folder / name).is_file():
         raise FileNotFoundError(
-            f"{folder} has a {POLICY_FILE} but no weights file ({name or ' or '.join(_LEGACY_WEIGHTS)}); copy "
-            "the whole policy/ folder of the run"
+            f"{folder} has a {POLICY_FILE} but no weights file "
+            f"({name or ' or '.join(_LEGACY_WEIGHTS)}); copy the whole policy/ folder of the run"
         )
     path = folder / name
     try:

@@ -301,6 +301,16 @@ def test_generated_names_avoid_every_registered_skill():
     assert free_skill_name("go2", "Trot", overwrite=False) == "Trot3"
     assert free_skill_name("go2", "Trot", overwrite=True) == "Trot"
     assert free_skill_name("go2w", "Trot2", overwrite=False) == "Trot2"  # names are per robot
+    # a name that differs only in case from another is never free, even to overwrite
+    assert free_skill_name("go2", "BOUND", overwrite=True) == "BOUND2"
+
+
+def test_a_name_that_differs_only_in_case_is_refused_before_any_llm_call():
+    generate("bounce the body softly", "go2w", client=ScriptedClient([PLAN, block(GOOD)]))
+    client = ScriptedClient([PLAN, block(GOOD)])
+    with pytest.raises(ReferenceExistsError, match="differs only in case from your reference"):
+        generate("bounce", "go2w", client=client, name="Softbounce", overwrite=True)
+    assert client.requests == []
 
 
 def test_name_falls_back_to_the_prompt_words():

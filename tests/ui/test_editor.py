@@ -359,3 +359,61 @@ def test_opening_a_refused_motion_prints_why_saving_will_be_refused(tmp_path):
     notes = opening_notes(open_session(str(path), None))  # it opens, with a note
     assert len(notes) == 1 and notes[0].startswith("note: saving or exporting is refused")
     assert "keyframes 1 (phase 0.500) and 2 (phase 0.505)" in notes[0]
+
+
+def _user_clicks(button) -> None:
+    """What viser does when a browser clicks ``button``."""
+    from viser import GuiEvent
+
+    for cb in button._impl.update_cb:
+        cb(GuiEvent(client=object(), client_id=1, target=button))
+
+
+def test_overwriting_a_reference_says_what_it_replaced_and_deleted(editor, isolated_mimic_home):
+    from mimic_envs import references
+
+    panel = editor.panel
+    panel.skill.value = "KfStand"
+    _user_clicks(panel.save)
+    assert panel.file_status.content.startswith("saved `"), panel.file_status.content
+    path = references.find("go2w", "KfStand")
+    transcript = path.with_name("KfStand.transcript.json")
+    transcript.write_text('{"prompt": "a generated stand"}')  # as `mimic generate` leaves it
+    panel.overwrite_reference.value = True
+    _user_clicks(panel.save)
+    msg = panel.file_status.content
+    assert msg.startswith(f"replaced `{path}` (unit tests C4); env id **MimicGo2W-KfStand-v0**")
+    assert msg.endswith("; deleted `KfStand.transcript.json` (it described the replaced reference)")
+    assert not transcript.exists()
+    panel.skill.value = "WheelieRoll"  # a built-in: shadowed, not replaced
+    panel.overwrite_reference.value = True
+    _user_clicks(panel.save)
+    msg = panel.file_status.content
+    assert msg.startswith("saved `") and "shadows the built-in WheelieRoll" in msg, msg
+    assert "`mimic remove WheelieRoll --robot go2w` brings it back" in msg
+
+
+def test_each_file_action_has_its_own_overwrite_unticked_after_use(editor, tmp_path):
+    from mimic_envs import references
+
+    panel = editor.panel
+    panel.skill.value = "KfStand"
+    _user_clicks(panel.save)
+    before = references.find("go2w", "KfStand").read_bytes()
+    program = tmp_path / "prog.py"
+    program.write_text("# mine\n")
+    panel.program_path.value = str(program)
+    panel.overwrite_program.value = True  # the user ticks it to rewrite the program file
+    _user_clicks(panel.save_program)
+    assert panel.file_status.content.startswith(f"replaced `{program}`")
+    assert panel.overwrite_program.value is False and panel.overwrite_reference.value is False
+    _user_clicks(panel.save)  # then Save to registry, the skill box still naming KfStand
+    assert "tick Overwrite reference to replace it" in panel.file_status.content
+    assert references.find("go2w", "KfStand").read_bytes() == before
+    _user_clicks(panel.save_program)  # the tick served one click
+    assert "tick Overwrite program file to replace it" in panel.file_status.content
+    panel.overwrite_reference.value = True
+    editor.session.set_timing(duration_s=0.4)
+    _user_clicks(panel.save_program)  # a reference tick is not a program tick
+    assert "tick Overwrite program file" in panel.file_status.content
+    assert panel.overwrite_reference.value is True  # untouched by the program's button
