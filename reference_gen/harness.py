@@ -39,6 +39,7 @@ import contextlib
 import time
 from typing import Any
 
+from mimic_envs.references.registry import transcript_file
 from mimic_envs.robots import RobotSpec
 from mimic_envs.robots import load as load_robot
 from reference_gen.aerial import aerial_note, decide_aerial
@@ -283,6 +284,11 @@ def _not_saved(result: GenerationResult, exc: OSError) -> OSError:
         return exc
     if saved is not None:
         text = f"saved {saved}, but not its transcript: {exc}; the transcript is kept in {folder}"
+        stale = transcript_file(saved)  # a replaced reference's, which the new meta names
+        if stale.is_file():
+            with contextlib.suppress(OSError):
+                stale.unlink()
+                text += f" (the replaced reference's {stale.name} beside it was deleted)"
     else:
         text = f"{exc}; nothing is lost: the reference, program and transcript are in {folder}"
     err = RunNotSavedError(text)

@@ -83,6 +83,9 @@ class AutosaveFile:
     def __init__(self, path: str | Path, *, resume: bool = False) -> None:
         self.path = Path(path)
         self._last = FileVersion.of(self.path) if resume else None
+        # viser runs callbacks on a thread pool: one write at a time, or a second write would
+        # compare the file with a version the first has not recorded yet
+        self._write_lock = threading.Lock()
 
     def write(self, session: KeyframeSession) -> Path:
         """Write ``session`` to the file atomically.
@@ -91,24 +94,25 @@ class AutosaveFile:
             AutosaveConflictError: the file is not the one this object last wrote.
             OSError: the write failed.
         """
-        fd, tmp_name = tempfile.mkstemp(
-            prefix=f".{self.path.name}.", suffix=".tmp", dir=self.path.parent
-        )
-        os.close(fd)
-        tmp = Path(tmp_name)
-        try:
-            session.save_session(tmp)
-            now = FileVersion.of(self.path)
-            if now is None:  # new, or deleted since: nothing to lose, create it exclusively
-                self._link_new(tmp)
-            elif now != self._last:
-                raise AutosaveConflictError(self._conflict())
-            else:
-                os.replace(tmp, self.path)
-        finally:
-            tmp.unlink(missing_ok=True)
-        self._last = FileVersion.of(self.path)
-        return self.path
+        with self._write_lock:
+            fd, tmp_name = tempfile.mkstemp(
+                prefix=f".{self.path.name}.", suffix=".tmp", dir=self.path.parent
+            )
+            os.close(fd)
+            tmp = Path(tmp_name)
+            try:
+                session.save_session(tmp)
+                now = FileVersion.of(self.path)
+                if now is None:  # new, or deleted since: nothing to lose, create it exclusively
+                    self._link_new(tmp)
+                elif now != self._last:
+                    raise AutosaveConflictError(self._conflict())
+                else:
+                    os.replace(tmp, self.path)
+            finally:
+                tmp.unlink(missing_ok=True)
+            self._last = FileVersion.of(self.path)
+            return self.path
 
     def _link_new(self, tmp: Path) -> None:
         try:
@@ -360,7 +364,13 @@ class KeyframeEditor:
         failing it is saved all the same, and the message names the failing tests. With
         ``overwrite`` the message says what was replaced, and the replaced reference's
         generation transcript when saving deleted it."""
-        from mimic_envs.references import ReferenceExistsError, env_id, find, user_reference_dir
+        from mimic_envs.references import (
+            ReferenceExistsError,
+            SkillNameCaseError,
+            env_id,
+            find,
+            user_reference_dir,
+        )
         from mimic_envs.references.registry import transcript_file
 
         skill = skill.strip()
@@ -372,6 +382,8 @@ class KeyframeEditor:
         had_transcript = transcript.is_file()
         try:
             path, report = self.session.save_with_report(skill, overwrite=overwrite, config=config)
+        except SkillNameCaseError:
+            raise  # its own message: no Overwrite box helps
         except ReferenceExistsError:
             raise FileExistsError(
                 f"reference {robot}/{skill} already exists; tick Overwrite reference to "

@@ -33,7 +33,15 @@ from typing import Any
 import gymnasium as gym
 from gymnasium.envs.registration import load_env_creator
 
-from mimic_envs.references import ReferenceInfo, env_id, find, list_references, load, mimic_home
+from mimic_envs.references import (
+    SKILL_NAME,
+    ReferenceInfo,
+    env_id,
+    find,
+    list_references,
+    load,
+    mimic_home,
+)
 from mimic_envs.robots import ROBOT_NAMES
 
 ENTRY_POINT = "mimic_envs.envs:MimicEnv"
@@ -150,6 +158,8 @@ def register_envs() -> list[str]:
                 stacklevel=2,
             )
             continue
+        if not SKILL_NAME.match(e.skill):  # a stray file (a backup copy): no id can name it
+            continue  # (mimic list reports it)
         try:
             new += _register_entry(e)
         except Exception as exc:  # one entry must not stop the others (or the import)

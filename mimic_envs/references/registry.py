@@ -16,7 +16,6 @@ A file named ``<Skill>.npz`` that is not a regular file (a folder) is not a refe
 
 from __future__ import annotations
 
-import functools
 import os
 import sys
 from dataclasses import dataclass
@@ -52,21 +51,19 @@ class SkillNameCaseError(ReferenceExistsError):
 def mimic_home() -> Path:
     """The user's MimicAgent folder: ``$MIMIC_HOME``, else ``$XDG_DATA_HOME/mimicagent``.
 
-    Always absolute: a relative value is resolved against the current directory the first
-    time this process sees that value, and kept (a later ``os.chdir`` does not move the
-    registry; setting the variable to another value does).
+    Always absolute. A relative ``MIMIC_HOME`` is resolved against the current directory the
+    first time it is read, and written back to the environment as that absolute path: a later
+    ``os.chdir`` does not move the registry, and child processes (vector-env workers) see the
+    same one.
     """
     env = os.environ.get("MIMIC_HOME")
     if env:
-        return _absolute(env)
+        home = Path(os.path.abspath(Path(env).expanduser()))
+        if str(home) != env:
+            os.environ["MIMIC_HOME"] = str(home)
+        return home
     xdg = os.environ.get("XDG_DATA_HOME") or str(Path.home() / ".local" / "share")
-    return _absolute(xdg) / "mimicagent"
-
-
-@functools.lru_cache(maxsize=64)
-def _absolute(value: str) -> Path:
-    """``value`` as an absolute path, resolved once per string (see :func:`mimic_home`)."""
-    return Path(os.path.abspath(Path(value).expanduser()))
+    return Path(os.path.abspath(Path(xdg).expanduser())) / "mimicagent"
 
 
 def user_reference_dir() -> Path:
@@ -394,32 +391,31 @@ def save(
 
 
 def case_twin(robot: str, skill: str, *, folder: str | Path | None = None) -> Path | None:
-    """The existing reference file whose skill name differs from ``skill`` only in case
-    (``MyFlip.npz`` for ``"Myflip"``), or None: :func:`save` refuses such a name.
-
-    Looks in the user registry and the built-ins, or in ``folder`` (a registry root) only.
+    """The existing reference file beside which ``skill`` cannot be saved because their names
+    differ only in case (``MyFlip.npz`` for ``"Myflip"``), or None: :func:`save` refuses such
+    a name. Looks in the user registry, or in ``folder`` (a registry root); the built-ins live
+    in another folder, so a user ``Frontflip`` beside the built-in ``FrontFlip`` is no twin.
+    A folder that already holds ``skill`` itself (twins made before this rule) has none: the
+    user may overwrite their exact name.
     """
     name = normalize_name(robot)
-    roots = [Path(folder).expanduser()] if folder is not None else [user_reference_dir()]
-    if folder is None or same_folder(roots[0], user_reference_dir()):
-        roots.append(BUILTIN_DIR)
-    for root in roots:
-        twins = _case_twins(root / name, skill)
-        if twins:
-            return _file(root, name, twins[0])
-    return None
+    root = Path(folder).expanduser() if folder is not None else user_reference_dir()
+    if (root / name / f"{skill}.npz") in _reference_files(root / name):
+        return None
+    twins = _case_twins(root / name, skill)
+    return _file(root, name, twins[0]) if twins else None
 
 
 def refuse_case_twin(robot: str, skill: str, folder: Path | None = None) -> None:
     """Raise :class:`SkillNameCaseError` when ``skill`` differs only in case from an existing
-    reference (:func:`case_twin`): :func:`save` refuses it whatever ``overwrite`` says."""
+    reference of the same folder (:func:`case_twin`): :func:`save` refuses it whatever
+    ``overwrite`` says."""
     twin = case_twin(robot, skill, folder=folder)
     if twin is not None:
-        where = "built-in" if twin.parent.parent == BUILTIN_DIR else "your"
         raise SkillNameCaseError(
-            f"skill name {skill!r} differs only in case from {where} reference "
-            f"{robot}/{twin.stem} ({twin}); names that differ only in case are one file on "
-            "macOS and Windows: choose another name"
+            f"skill name {skill!r} differs only in case from your reference {robot}/{twin.stem} "
+            f"({twin}); names that differ only in case are one file on macOS and Windows: "
+            "choose another name"
         )
 
 

@@ -91,11 +91,13 @@ def test_save_refuses_a_taken_name_before_running_the_program(write_program, cap
 
 
 def test_a_name_that_differs_only_in_case_is_refused_before_the_program_runs(write_program, capsys):
-    args = ["check", write_program("syntax error ("), "--robot", "go2", "--save", "TROT"]
+    assert main(["check", write_program(STAND), "--robot", "go2", "--save", "Stand"]) == 0
+    capsys.readouterr()
+    args = ["check", write_program("syntax error ("), "--robot", "go2", "--save", "STAND"]
     assert main([*args, "--overwrite"]) == 2
     captured = capsys.readouterr()
     assert captured.out == ""
-    assert "'TROT' differs only in case from built-in reference go2/Trot" in captured.err
+    assert "'STAND' differs only in case from your reference go2/Stand" in captured.err
 
 
 def test_a_built_in_name_is_shadowed_not_replaced(write_program, capsys):

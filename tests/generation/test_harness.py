@@ -302,7 +302,7 @@ def test_generated_names_avoid_every_registered_skill():
     assert free_skill_name("go2", "Trot", overwrite=True) == "Trot"
     assert free_skill_name("go2w", "Trot2", overwrite=False) == "Trot2"  # names are per robot
     # a name that differs only in case from another is never free, even to overwrite
-    assert free_skill_name("go2", "BOUND", overwrite=True) == "BOUND2"
+    assert free_skill_name("go2", "TROT2", overwrite=True) == "TROT22"  # your Trot2
 
 
 def test_a_name_that_differs_only_in_case_is_refused_before_any_llm_call():

@@ -147,6 +147,24 @@ def test_a_transcript_that_fails_after_the_save_is_kept(tmp_root, monkeypatch):
     assert info.value.transcript_path.is_file()
 
 
+def test_an_overwrite_whose_transcript_fails_leaves_no_stale_transcript(tmp_root, monkeypatch):
+    generate("bounce", "go2w", client=ScriptedClient([PLAN, block(GOOD)]), name="SoftBounce")
+    saved = user_reference_dir() / "go2w" / "SoftBounce.npz"
+    old = saved.with_name("SoftBounce.transcript.json")
+    assert old.is_file()
+
+    def transcript_fails(result):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(harness, "write_transcript", transcript_fails)
+    with pytest.raises(RunNotSavedError, match=r"the replaced reference's SoftBounce\.transcript"):
+        generate("bounce", "go2w", client=ScriptedClient([PLAN, block(GOOD)]),
+                 name="SoftBounce", overwrite=True)  # fmt: skip
+    assert not old.exists()  # it described the replaced reference; the new one is kept aside
+    (folder,) = _unsaved_folders(tmp_root)
+    assert (folder / "SoftBounce.transcript.json").is_file()
+
+
 def test_an_interrupted_run_keeps_its_transcript_when_the_registry_broke(tmp_root, monkeypatch):
     class Interrupted(ScriptedClient):
         def create(self, **kwargs):

@@ -9,6 +9,7 @@ import os
 import subprocess
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import gymnasium as gym
@@ -55,16 +56,20 @@ def test_save_refuses_a_name_differing_only_in_case_whatever_overwrite_says(isol
             references.save(make_reference(skill="Myflip", frames=31), overwrite=overwrite)
     assert not mine.with_name("Myflip.npz").exists()
     assert references.load("go2", "MyFlip").num_frames == 21 and transcript.exists()
-    with pytest.raises(SkillNameCaseError, match="differs only in case from built-in reference"):
-        references.save(make_reference(skill="TROT"), overwrite=True)
     assert isinstance(SkillNameCaseError("x"), references.ReferenceExistsError)
     assert references.case_twin("go2", "Myflip") == mine
-    assert references.case_twin("go2", "TROT") == references.find("go2", "Trot")
     assert references.case_twin("go2", "MyFlip") is None  # the exact name is no twin
-    assert references.case_twin("go2", "TROT", folder=isolated_mimic_home / "elsewhere") is None
-    # the exact name behaves as before
+    assert references.case_twin("go2", "Myflip", folder=isolated_mimic_home / "elsewhere") is None
+    # the built-ins are another folder: a user TROT beside the built-in Trot is no twin
+    assert references.case_twin("go2", "TROT") is None
+    references.save(make_reference(skill="TROT"))
+    # the exact name behaves as before, also where twins made before this rule coexist
     references.save(make_reference(skill="MyFlip", frames=31), overwrite=True)
     assert references.load("go2", "MyFlip").num_frames == 31
+    twin = user_folder(isolated_mimic_home) / "MYFLIP.npz"
+    twin.write_bytes(mine.read_bytes())
+    references.save(make_reference(skill="MyFlip", frames=41), overwrite=True)
+    assert references.load("go2", "MyFlip").num_frames == 41
 
 
 def test_remove_refuses_a_name_differing_only_in_case(isolated_mimic_home):
@@ -81,14 +86,33 @@ def test_remove_refuses_a_name_differing_only_in_case(isolated_mimic_home):
 
 
 def test_with_both_spellings_present_only_the_exact_one_is_removed(isolated_mimic_home):
-    """A case-sensitive file system can hold both (copied in by hand): remove takes the exact
-    name only, and no save adds to the pair."""
+    """A case-sensitive file system can hold both (copied in by hand): each exact name may be
+    overwritten, no save adds a third spelling, and remove takes the exact name only."""
     upper = references.save(make_reference(skill="MyFlip"))
     lower = write_raw(isolated_mimic_home, "Myflip")
-    with pytest.raises(SkillNameCaseError, match="from your reference go2/Myflip"):
-        references.save(make_reference(skill="MyFlip"), overwrite=True)
+    references.save(make_reference(skill="MyFlip", frames=31), overwrite=True)
+    assert references.load("go2", "MyFlip").num_frames == 31
+    with pytest.raises(SkillNameCaseError, match="from your reference go2/M"):
+        references.save(make_reference(skill="MYFLIP"), overwrite=True)
     assert references.remove("go2", "Myflip") == [lower]
     assert upper.exists() and not lower.exists()
+
+
+def test_a_relative_mimic_home_is_written_back_for_child_processes(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("MIMIC_HOME", "rel")
+    assert references.mimic_home() == tmp_path / "rel"
+    assert os.environ["MIMIC_HOME"] == str(tmp_path / "rel")  # a worker process inherits it
+
+
+def test_a_stray_file_no_id_can_name_is_left_to_mimic_list(isolated_mimic_home):
+    folder = user_folder(isolated_mimic_home)
+    (folder / "MyTrot_backup.npz").write_bytes(b"not even a zip")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no warning at every import
+        registration.register_envs()
+    listed = [e for e in references.list_references("go2") if e.path.name == "MyTrot_backup.npz"]
+    assert listed and listed[0].error
 
 
 # ------------------------------------------------------------ 4. unreadable files keep an id
@@ -165,7 +189,7 @@ def test_a_relative_mimic_home_is_resolved_once(tmp_path, monkeypatch):
     first.mkdir()
     second.mkdir()
     monkeypatch.chdir(first)
-    name = f"relhome_{tmp_path.name}"  # the resolution is kept per value: one of its own
+    name = f"relhome_{tmp_path.name}"
     monkeypatch.setenv("MIMIC_HOME", name)
     assert references.mimic_home() == first / name
     path = references.save(make_reference(skill="Sway"))

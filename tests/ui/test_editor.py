@@ -220,6 +220,14 @@ def test_saving_a_failing_motion_names_the_failing_tests_in_the_panel(editor, is
     assert references.load("go2w", "KfSunk").meta["unit_tests"]["passed"] is False  # kept
 
 
+def test_a_name_differing_only_in_case_says_so_not_tick_overwrite(editor, isolated_mimic_home):
+    editor._guard(editor.save, "file_status")("KfOne", False)
+    editor._guard(editor.save, "file_status")("Kfone", True)
+    msg = editor.panel.file_status.content
+    assert "'Kfone' differs only in case from your reference go2w/KfOne" in msg, msg
+    assert "tick Overwrite" not in msg
+
+
 def test_load_puts_the_loaded_skill_in_the_skill_box(editor):
     editor._guard(editor.load, "file_status")("WheelieRoll")
     assert editor.panel.skill.value == "WheelieRoll" == editor.session.skill
