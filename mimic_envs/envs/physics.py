@@ -32,7 +32,6 @@ from mujoco import rollout
 from mimic_envs.robots import LEGS, RobotSpec
 
 _STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
-_NO_SENSORS = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
 
 
 def usable_cores() -> int:
@@ -243,14 +242,7 @@ class MujocoCpuBackend:
         self._d_warm[:] = self.warmstart[0]
         self._d_ctrl[:] = ctrl[0]
         if nstep > 1:
-            # only the last substep's sensors are read: the others skip them (the dynamics
-            # never read sensors), 7-9 us of a Go2's ~90 us control step
-            flags = m.opt.disableflags
-            m.opt.disableflags = flags | _NO_SENSORS
-            try:
-                mujoco.mj_step(m, d, nstep - 1)
-            finally:
-                m.opt.disableflags = flags
+            mujoco.mj_step(m, d, nstep - 1)
         v_prev = self._d_qvel.copy()
         mujoco.mj_step(m, d)
         mujoco.mj_getState(m, d, state, _STATE)

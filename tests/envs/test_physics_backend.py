@@ -25,9 +25,6 @@ def test_single_robot_mj_step_path_matches_rollout_bit_for_bit(robot):
         np.testing.assert_array_equal(one.state[0], batch.state[0])
         np.testing.assert_array_equal(one.sensordata[0], batch.sensordata[0])
         np.testing.assert_array_equal(one.warmstart[0], batch.warmstart[0])
-    # the single-robot path skips the sensors of all but the last substep, and puts the
-    # model's flags back as they were
-    assert one.models[0].opt.disableflags == batch.models[0].opt.disableflags == 0
     batch.close()
 
 
