@@ -40,7 +40,7 @@ import numpy as np
 from mimic_envs.envs.observations import GOAL_STEP, STUDENT
 from mimic_envs.envs.reference_track import ReferenceTrack
 from mimic_envs.references import Reference
-from mimic_envs.references.reference import read_npz
+from mimic_envs.references.npz_file import read_npz
 from mimic_envs.robots.kinematics import leg_fk
 
 GOAL_CHANNELS: tuple[str, ...] = tuple(n for n in STUDENT if n.startswith("goal/"))

@@ -26,9 +26,8 @@ from mimic_envs.ground.files import write_text_atomic
 from mimic_envs.references import Reference
 from mimic_envs.robots import LEGS
 from reference_gen.keyframes import KeyframeSession, UnreachableTargetError
-from reference_gen.keyframes.session import failing_tests
 from reference_gen.keyframes.simplify import nearest_euler
-from reference_gen.keyframes.verdict import failing_frames
+from reference_gen.keyframes.verdict import failing_frames, failing_tests
 
 LEG_COLORS = {"FL": (230, 90, 60), "FR": (60, 160, 90), "RL": (70, 110, 220), "RR": (200, 150, 40)}
 FAIL_COLOR = (220, 30, 30)

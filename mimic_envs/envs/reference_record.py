@@ -14,7 +14,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from mimic_envs.references import Reference
-from mimic_envs.references.reference import read_npz
+from mimic_envs.references.npz_file import read_npz
 
 __all__ = ["reference_change", "reference_of", "reference_record", "training_reference"]
 

@@ -22,7 +22,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from mimic_envs.references import registry_files
-from mimic_envs.references.reference import SKILL_NAME, InvalidReferenceError, Reference, read_npz
+from mimic_envs.references.npz_file import read_npz
+from mimic_envs.references.reference import SKILL_NAME, InvalidReferenceError, Reference
 from mimic_envs.references.registry_files import (
     ReferenceExistsError,
     describe_not_a_folder,

@@ -55,28 +55,13 @@ from reference_gen.keyframes.tracks import (
     sample_pose,
 )
 from reference_gen.keyframes.turns import check_edit, open_turns
+from reference_gen.keyframes.verdict import failing_save_warning
 from reference_gen.validation.executor import default_frames
 from reference_gen.validation.report import ProgramError, UnitTestReport
 from reference_gen.validation.unit_tests import DEFAULT_CONFIG, run_unit_tests
 
 GENERATOR = "keyframe"
 """``meta["generator"]`` of references saved from a session."""
-
-
-def failing_tests(report: UnitTestReport) -> str:
-    """The gating unit tests ``report`` fails, comma-separated (its error kind when the motion
-    could not be tested)."""
-    failing = [name for name, test in report.tests.items() if not test.passed]
-    return ", ".join(failing) if failing else (report.error.kind if report.error else "?")
-
-
-def _failing_save_warning(path: Path, report: UnitTestReport) -> str:
-    """One line: the reference saved at ``path`` fails ``report``'s unit tests, named."""
-    what = failing_tests(report)
-    return (
-        f"saved {path}, but it fails its {report.config} unit test(s) {what}; "
-        f"`mimic check --save` would refuse this motion (see session.check({report.config!r}))"
-    )
 
 
 class KeyframeSession:
@@ -507,7 +492,7 @@ class KeyframeSession:
             skill, overwrite=overwrite, folder=folder, config=config
         )
         if not report.passed:
-            warnings.warn(_failing_save_warning(path, report), UserWarning, stacklevel=2)
+            warnings.warn(failing_save_warning(path, report), UserWarning, stacklevel=2)
         return path
 
     def save_with_report(

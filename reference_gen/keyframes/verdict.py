@@ -1,4 +1,5 @@
-"""Where each task-agnostic unit test fails, frame by frame (the editor highlights them).
+"""Where each task-agnostic unit test fails, frame by frame (the editor highlights them), and
+the one line that names the failing tests of a motion saved all the same.
 
 The rules and thresholds are the unit tests' own
 (:func:`reference_gen.validation.unit_tests.frame_violations`), so the editor never disagrees
@@ -7,10 +8,13 @@ with the verdict it shows.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from mimic_envs.references import Reference
 from mimic_envs.robots import RobotSpec
+from reference_gen.validation.report import UnitTestReport
 from reference_gen.validation.unit_tests import UnitTestSettings, frame_violations
 
 
@@ -25,3 +29,19 @@ def failing_frames(
     """
     masks = frame_violations(ref, config, spec=spec, settings=settings)
     return {name: np.flatnonzero(mask) for name, mask in masks.items()}
+
+
+def failing_tests(report: UnitTestReport) -> str:
+    """The gating unit tests ``report`` fails, comma-separated (its error kind when the motion
+    could not be tested)."""
+    failing = [name for name, test in report.tests.items() if not test.passed]
+    return ", ".join(failing) if failing else (report.error.kind if report.error else "?")
+
+
+def failing_save_warning(path: Path, report: UnitTestReport) -> str:
+    """One line: the reference saved at ``path`` fails ``report``'s unit tests, named."""
+    what = failing_tests(report)
+    return (
+        f"saved {path}, but it fails its {report.config} unit test(s) {what}; "
+        f"`mimic check --save` would refuse this motion (see session.check({report.config!r}))"
+    )

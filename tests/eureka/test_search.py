@@ -302,14 +302,17 @@ class Overloaded(Exception):
     status_code = 529
 
 
-def test_an_llm_failure_in_a_later_iteration_ends_the_search_and_keeps_the_best(tmp_path, sandbox):
-    class FailingLater(ScriptedClient):
-        def create(self, **kwargs):
-            if not self.replies:
-                self.requests.append(kwargs)
-                raise Overloaded("Overloaded")
-            return super().create(**kwargs)
+class FailingLater(ScriptedClient):
+    """Answers its scripted replies, then fails every call with a 529 (after its retries)."""
 
+    def create(self, **kwargs):
+        if not self.replies:
+            self.requests.append(kwargs)
+            raise Overloaded("Overloaded")
+        return super().create(**kwargs)
+
+
+def test_an_llm_failure_in_a_later_iteration_ends_the_search_and_keeps_the_best(tmp_path, sandbox):
     result = run_search(
         config(tmp_path, register=True),
         FailingLater([reply(0.2), reply(0.6)]),
@@ -326,13 +329,6 @@ def test_an_llm_failure_in_a_later_iteration_ends_the_search_and_keeps_the_best(
 
 
 def test_an_llm_failure_in_a_retry_round_keeps_the_candidates_trained_before_it(tmp_path, sandbox):
-    class FailingLater(ScriptedClient):
-        def create(self, **kwargs):
-            if not self.replies:
-                self.requests.append(kwargs)
-                raise Overloaded("Overloaded")
-            return super().create(**kwargs)
-
     trainer = FakeTrainer(sandbox)
     # slot 0 is trained in round 0; slot 1 has no code, and its retry's call fails for good
     result = run_search(

@@ -25,7 +25,7 @@ from mimic_envs.export import export_policy
 from mimic_envs.goal_observation import GOAL_CHANNELS, GoalObservation
 from mimic_envs.onnx_policy import OnnxPolicy
 from mimic_envs.onnx_run import main as onnx_run
-from mimic_envs.references.reference import read_npz
+from mimic_envs.references.npz_file import read_npz
 from mimic_envs.trainers.networks import build_mlp
 from mimic_envs.trainers.torch_policy import policy_weights, save_torch_policy
 

@@ -378,7 +378,7 @@ def test_a_save_deletes_temp_files_of_killed_writers_older_than_an_hour(isolated
 def test_a_file_vanishing_mid_read_is_not_found_not_corrupt(isolated_mimic_home, monkeypatch):
     path = references.save(make_reference(skill="Sway"))
     registry._CACHE.clear()
-    from mimic_envs.references import reference as reference_module
+    from mimic_envs.references import npz_file as reference_module
 
     real = reference_module._read_arrays
 
