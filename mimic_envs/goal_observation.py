@@ -185,11 +185,22 @@ class GoalObservation:
 
     def __call__(self, t: int, joint_pos: Any, start_row: int = 0) -> np.ndarray:
         """The goal block (float64) at control step ``t`` (0: the episode's first
-        observation), given the measured leg joint angles ``joint_pos`` (12,) in joint order;
-        cast it to float32 with the rest of the observation."""
+        observation), given the measured leg joint angles ``joint_pos`` (12,) in joint order
+        (the first 12 of ``joint_order``: no wheels); cast it to float32 with the rest of the
+        observation.
+
+        Raises:
+            ValueError: ``joint_pos`` is not 12 angles.
+        """
+        legs = np.asarray(joint_pos, dtype=float)
+        if legs.shape != (12,):
+            raise ValueError(
+                f"joint_pos must be the 12 measured leg joint angles (the first 12 of "
+                f"policy.json's joint_order, rad), got shape {legs.shape}"
+            )
         r = self._table[self.row(t, start_row)]
         ref_ee = r[self._cols["ee_body"]].reshape(-1, 3)
-        measured = leg_fk(self.kinematics, np.asarray(joint_pos, dtype=float))  # type: ignore[arg-type]
+        measured = leg_fk(self.kinematics, legs)  # type: ignore[arg-type]
         parts = {name: r[self._cols[col]] for name, col in TRACK_COLUMNS.items()}
         parts["goal/ee_error_body"] = (ref_ee - measured).reshape(-1)
         return np.concatenate([parts[name] for name in GOAL_CHANNELS])

@@ -40,8 +40,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--backend",
         choices=_BACKENDS,
         default="anthropic",
-        help="reward writer: anthropic (default; needs ANTHROPIC_API_KEY) or offline (the "
-        "built-in rewards with scripted weight variations, no LLM)",
+        help="reward writer: anthropic (default; needs ANTHROPIC_API_KEY or "
+        "ANTHROPIC_AUTH_TOKEN) or offline (the built-in rewards with scripted weight variations, "
+        "no LLM)",
     )
     p.add_argument("--model", help="model id (default $MIMIC_MODEL or the built-in default)")
     p.add_argument(

@@ -38,7 +38,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--backend",
         choices=_BACKENDS,
         default="anthropic",
-        help="anthropic (default; needs ANTHROPIC_API_KEY) or offline (built-in skills only)",
+        help="anthropic (default; needs ANTHROPIC_API_KEY or ANTHROPIC_AUTH_TOKEN) or offline "
+        "(built-in skills only)",
     )
     p.add_argument("--model", help="model id (default $MIMIC_MODEL or the built-in default)")
     p.add_argument("--max-loops", type=int, default=3, help="repair loops (default 3)")

@@ -33,7 +33,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--backend",
         choices=_BACKENDS,
         default="anthropic",
-        help="anthropic (default; needs ANTHROPIC_API_KEY) or offline (built-in skills only)",
+        help="anthropic (default; needs ANTHROPIC_API_KEY or ANTHROPIC_AUTH_TOKEN) or offline "
+        "(built-in skills only)",
     )
     p.add_argument("--model", help="model id (default $MIMIC_MODEL or the built-in default)")
     p.add_argument("--concurrency", type=int, default=4, help="skills generated at once")

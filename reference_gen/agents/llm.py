@@ -208,7 +208,7 @@ class RetryPolicy:
     always runs, so a first try that hit the request time-out is tried again), so one request
     gives up after at most ``max_elapsed_s`` plus one request time-out. With the defaults, fast
     failures (429, 529) are retried 6 times within at most 2 + 4 + 8 + 16 + 32 + 60 = 122 s of
-    waiting.
+    waiting, or 6 x 60 = 360 s when the server asks for it (``retry-after``).
     """
 
     max_retries: int = 6
@@ -431,8 +431,8 @@ def make_client(
     if not _has_credentials(sdk):
         raise MissingAPIKeyError(
             f"{API_KEY_ENV} is not set: the anthropic backend needs an API key; set "
-            f"{API_KEY_ENV} (export {API_KEY_ENV}=sk-ant-...) or use --backend offline for the "
-            "built-in skills"
+            f"{API_KEY_ENV} (export {API_KEY_ENV}=sk-ant-...; or ANTHROPIC_AUTH_TOKEN) or use "
+            "--backend offline for the built-in skills"
         )
     return RetryingClient(sdk, retry, on_retry=on_retry or _RETRY_NOTIFIER.get())
 

@@ -87,3 +87,11 @@ def test_rows_wrap_on_cyclic_and_clamp_on_non_cyclic_references():
     m = once.num_steps
     assert [once.row(t) for t in (0, m - 2, m - 1, m, m + 5)] == [1, m - 1, m, m, m]
     assert once.time_scale != 1.0  # 1.65 s is not a whole number of 20 ms steps
+
+
+def test_joint_pos_must_be_the_12_leg_angles():
+    goal = GoalObservation(
+        references.load("go2w", "Trot"), LegKinematics.of(load_robot("go2w")), 0.02
+    )
+    with pytest.raises(ValueError, match=r"12 measured leg joint angles .* got shape \(16,\)"):
+        goal(0, np.zeros(16))  # Go2-W's joint_order has the wheels too
