@@ -29,6 +29,8 @@ from reference_gen.keyframes import KeyframeSession, UnreachableTargetError
 from reference_gen.keyframes.simplify import nearest_euler
 from reference_gen.keyframes.verdict import failing_frames, failing_tests
 
+EDITED_SINCE = " *(edited since)*"
+"""Appended to the file status at the first edit after a file action."""
 LEG_COLORS = {"FL": (230, 90, 60), "FR": (60, 160, 90), "RL": (70, 110, 220), "RR": (200, 150, 40)}
 FAIL_COLOR = (220, 30, 30)
 
@@ -82,6 +84,9 @@ class AutosaveFile:
     def __init__(self, path: str | Path, *, resume: bool = False) -> None:
         self.path = Path(path)
         self._last = FileVersion.of(self.path) if resume else None
+        self.conflict: str | None = None
+        """Why autosaving stopped: set by the first conflict, after which nothing is written
+        (the file belongs to whoever wrote it; a later write could race them)."""
         # viser runs callbacks on a thread pool: one write at a time, or a second write would
         # compare the file with a version the first has not recorded yet
         self._write_lock = threading.Lock()
@@ -90,28 +95,38 @@ class AutosaveFile:
         """Write ``session`` to the file atomically.
 
         Raises:
-            AutosaveConflictError: the file is not the one this object last wrote.
+            AutosaveConflictError: the file is not the one this object last wrote, now or at
+                an earlier write (:attr:`conflict`): no write is tried after a conflict.
             OSError: the write failed.
         """
         with self._write_lock:
-            fd, tmp_name = tempfile.mkstemp(
-                prefix=f".{self.path.name}.", suffix=".tmp", dir=self.path.parent
-            )
-            os.close(fd)
-            tmp = Path(tmp_name)
+            if self.conflict is not None:
+                raise AutosaveConflictError(self.conflict)
             try:
-                session.save_session(tmp)
-                now = FileVersion.of(self.path)
-                if now is None:  # new, or deleted since: nothing to lose, create it exclusively
-                    self._link_new(tmp)
-                elif now != self._last:
-                    raise AutosaveConflictError(self._conflict())
-                else:
-                    os.replace(tmp, self.path)
-            finally:
-                tmp.unlink(missing_ok=True)
-            self._last = FileVersion.of(self.path)
+                self._write(session)
+            except AutosaveConflictError as exc:
+                self.conflict = str(exc)
+                raise
             return self.path
+
+    def _write(self, session: KeyframeSession) -> None:
+        fd, tmp_name = tempfile.mkstemp(
+            prefix=f".{self.path.name}.", suffix=".tmp", dir=self.path.parent
+        )
+        os.close(fd)
+        tmp = Path(tmp_name)
+        try:
+            session.save_session(tmp)
+            now = FileVersion.of(self.path)
+            if now is None:  # new, or deleted since: nothing to lose, create it exclusively
+                self._link_new(tmp)
+            elif now != self._last:
+                raise AutosaveConflictError(self._conflict())
+            else:
+                os.replace(tmp, self.path)
+        finally:
+            tmp.unlink(missing_ok=True)
+        self._last = FileVersion.of(self.path)
 
     def _link_new(self, tmp: Path) -> None:
         try:
@@ -123,8 +138,8 @@ class AutosaveFile:
         done = "wrote it" if self._last is not None else "started"
         return (
             f"{self.path} changed on disk since this editor {done} (another editor or program "
-            "wrote it); it is kept and this edit is not autosaved: save the motion with Save "
-            "to registry or Save as program, or restart with a new --autosave path"
+            "wrote it); it is kept, and this editor autosaves no more: save the motion with "
+            "Save to registry or Save as program, or restart with a new --autosave path"
         )
 
 
@@ -263,13 +278,32 @@ class KeyframeEditor:
         self.show_phase(phase)
 
     def _on_change(self) -> None:
-        """The session changed: redraw, and autosave."""
+        """The session changed: redraw, mark the file status as out of date, and autosave."""
         self.refresh()
-        if self.autosave is not None:
-            try:
-                self.autosave.write(self.session)
-            except OSError as exc:
-                self.message(f"**autosave to `{self.autosave.path}` failed:** {_escape(exc)}")
+        self._mark_edited()
+        self._autosave()
+
+    def _mark_edited(self) -> None:
+        """A file action's message ("saved ...") no longer describes the motion: say so."""
+        if not hasattr(self, "panel"):
+            return
+        status = self.panel.file_status
+        if status.content and not status.content.endswith(EDITED_SINCE):
+            status.content += EDITED_SINCE
+
+    def _autosave(self) -> None:
+        """Write the autosave file; a failure is a message, a conflict also a lasting line
+        (no later write is tried, and no other action clears it)."""
+        if self.autosave is None:
+            return
+        try:
+            self.autosave.write(self.session)
+        except OSError as exc:
+            self.message(f"**autosave to `{self.autosave.path}` failed:** {_escape(exc)}")
+        if self.autosave.conflict is not None and hasattr(self, "panel"):
+            self.panel.autosave_status.content = (
+                f"**autosave is off:** {_escape(self.autosave.conflict)}"
+            )
 
     def refresh(self) -> None:
         """Recompute the reference and verdict (for the panel's unit-test config); redraw."""
@@ -362,7 +396,8 @@ class KeyframeEditor:
         """Save into the registry, with the verdict of the panel's unit-test config; a motion
         failing it is saved all the same, and the message names the failing tests. With
         ``overwrite`` the message says what was replaced, and the replaced reference's
-        generation transcript when saving deleted it."""
+        generation transcript when saving deleted it. The name saved under becomes the
+        session's and is autosaved (a resumed session comes back under it)."""
         from mimic_envs.references import (
             ReferenceExistsError,
             SkillNameCaseError,
@@ -373,21 +408,32 @@ class KeyframeEditor:
         from mimic_envs.references.registry import transcript_file
 
         skill = skill.strip()
+        if not skill:
+            raise ValueError("type a skill name in the Skill name box to save to the registry")
         config = self.panel.config.value
         robot = self.spec.name
-        mine = find(robot, skill, source="user") if skill else None
-        shadowed = find(robot, skill, source="builtin") if skill else None
+        mine = find(robot, skill, source="user")
+        shadowed = find(robot, skill, source="builtin")
         transcript = transcript_file(user_reference_dir() / robot / f"{skill}.npz")
         had_transcript = transcript.is_file()
+        named = self.session.skill
         try:
             path, report = self.session.save_with_report(skill, overwrite=overwrite, config=config)
         except SkillNameCaseError:
             raise  # its own message: no Overwrite box helps
         except ReferenceExistsError:
+            if mine is None and shadowed is not None:
+                raise FileExistsError(
+                    f"{robot}/{skill} is a built-in reference; tick Overwrite reference to save "
+                    f"yours in its place (`mimic remove {skill} --robot {robot}` brings the "
+                    "built-in back), or type another skill name"
+                ) from None
             raise FileExistsError(
                 f"reference {robot}/{skill} already exists; tick Overwrite reference to "
                 "replace it, or type another skill name"
             ) from None
+        if self.session.skill != named:
+            self._autosave()  # a resumed session comes back under the name saved
         text = f"{'replaced' if mine else 'saved'} `{path}` (unit tests {config}); env id "
         text += f"**{env_id(robot, self.session.skill)}**"
         if shadowed is not None and mine is None:
@@ -404,10 +450,15 @@ class KeyframeEditor:
 
     def save_program(self, path_text: str, overwrite: bool) -> None:
         """Write the motion as a trajectory program; an existing file only with
-        ``overwrite``."""
-        path = Path(path_text.strip()).expanduser()
+        ``overwrite``, never into a folder that does not exist. A relative path is taken from
+        the server's working folder; the message names the absolute one."""
+        path = Path(path_text.strip()).expanduser().resolve()
         if path.suffix != ".py":
             raise ValueError(f"program file {path} must end in .py")
+        if path.is_dir():
+            raise ValueError(f"{path} is a folder; give a .py file name")
+        if not path.parent.is_dir():
+            raise ValueError(f"program file {path}: folder {path.parent} does not exist")
         if path.exists() and not overwrite:
             raise FileExistsError(f"{path} exists; tick Overwrite program file to replace it")
         replaced = path.exists()

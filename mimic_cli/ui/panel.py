@@ -55,6 +55,8 @@ class EditorPanel:
         gui = server.gui
         g = editor._guard
         self.status = gui.add_markdown("")
+        # a lasting state (autosave stopped after a conflict): no action clears it
+        self.autosave_status = gui.add_markdown("")
         with gui.add_folder("Timeline"):
             self.timeline = gui.add_html("")
             self.phase = gui.add_slider("Phase", 0.0, 1.0, 0.001, 0.0)

@@ -41,6 +41,7 @@ from reference_gen.keyframes.pose_edits import (
 )
 from reference_gen.keyframes.program import to_program
 from reference_gen.keyframes.session_file import (
+    DEFAULT_SKILL,
     read_session,
     session_from_dict,
     session_to_dict,
@@ -81,7 +82,7 @@ class KeyframeSession:
         frames: number of frames of :meth:`to_reference` and :meth:`save`; default None: one
             per 50 Hz control step, at least 150, following the duration (the executor's
             :func:`~reference_gen.validation.executor.default_frames`, as ``mimic check``).
-        skill: default skill name of :meth:`save`.
+        skill: default skill name of :meth:`save` (default :data:`DEFAULT_SKILL`).
         editing_time_s: editing time already spent (a reopened session).
 
     Attributes:
@@ -101,7 +102,7 @@ class KeyframeSession:
         cycle_offset: Sequence[float] = (0.0, 0.0, 0.0),
         keyframes: Sequence[Keyframe] | None = None,
         frames: int | None = None,
-        skill: str = "Custom",
+        skill: str = DEFAULT_SKILL,
         editing_time_s: float = 0.0,
     ) -> None:
         self.spec = robot if isinstance(robot, RobotSpec) else load_robot(robot)
@@ -505,6 +506,8 @@ class KeyframeSession:
     ) -> tuple[Path, UnitTestReport]:
         """:meth:`save` without its warning: the saved path and the unit-test report it was
         saved with, for a caller that shows a failing verdict itself (the browser editor).
+        The session's :attr:`skill` becomes the name saved under (no listener is called:
+        the motion did not change; the editor autosaves the new name itself).
 
         Raises:
             As :meth:`save`.
@@ -559,10 +562,19 @@ class KeyframeSession:
                 f"start the editor with --robot {other.spec.name}"
             )
         kfs, timing = other.snapshot()
-        self._commit(list(kfs), timing, opened=True)
-        self.skill = other.skill
-        self.frames = other.fixed_frames
-        self.open_note = other.open_note
+        # set before the commit, whose listeners (the editor's verdict and autosave) must see
+        # the new motion's name and frame count; not under the lock across the commit: the
+        # listeners take the editor's lock, which a redraw holds while it reads the session
+        with self._lock:
+            before = self.skill, self._frames, self.open_note
+            self.skill, self._frames = other.skill, other.fixed_frames
+            self.open_note = other.open_note
+        try:
+            self._commit(list(kfs), timing, opened=True)
+        except BaseException:
+            with self._lock:
+                self.skill, self._frames, self.open_note = before
+            raise
 
     def snapshot(self) -> tuple[tuple[Keyframe, ...], Timing]:
         """The keyframes and timing, consistently read together."""

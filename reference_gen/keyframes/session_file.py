@@ -18,6 +18,10 @@ from mimic_envs.ground.files import write_json_atomic
 from mimic_envs.references import MIN_DURATION_S
 from reference_gen.keyframes.keyframe import Keyframe
 
+DEFAULT_SKILL = "KeyframedMotion"
+"""Skill name of a new session, and of a session file that names none (``Custom`` is reserved:
+``Mimic<Robot>-Custom-v0`` loads any file)."""
+
 FORMAT = "mimic-keyframes/1"
 """``format`` of a session file."""
 
@@ -57,7 +61,7 @@ def session_from_dict(cls, d: dict, source: str = "<session>"):
             cycle_offset=d["cycle_offset"],
             keyframes=[Keyframe.from_dict(k) for k in d["keyframes"]],
             frames=d.get("frames"),
-            skill=d.get("skill", "Custom"),
+            skill=d.get("skill", DEFAULT_SKILL),
             editing_time_s=d.get("editing_time_s", 0.0),
         )
     except (KeyError, TypeError, ValueError) as exc:

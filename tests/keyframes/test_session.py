@@ -181,3 +181,36 @@ def test_reopening_with_fewer_keyframes_is_coarser_but_valid():
     assert len(coarse.keyframes) == 12
     assert coarse.keyframes[0].phase == 0.0 and coarse.keyframes[-1].phase == 1.0
     assert coarse.to_reference().num_frames == original.num_frames
+
+
+def test_replace_with_names_the_new_motion_before_its_listeners_run():
+    session = KeyframeSession("go2w", duration_s=1.0)
+    other = KeyframeSession("go2w", duration_s=2.0, frames=333, skill="OtherMotion")
+    other.add_keyframe(0.5)
+    seen = []
+    session.add_listener(lambda: seen.append((session.skill, session.frames)))
+    session.replace_with(other)
+    assert seen == [("OtherMotion", 333)]
+    assert session.check().reference.num_frames == 333
+
+
+def test_a_failed_replace_with_keeps_the_name_and_frames(monkeypatch):
+    session = KeyframeSession("go2w", frames=200, skill="Mine")
+    other = KeyframeSession("go2w", frames=300, skill="Theirs")
+
+    def refuse(*args, **kwargs):
+        raise ValueError("refused")
+
+    monkeypatch.setattr(session, "_commit", refuse)
+    with pytest.raises(ValueError, match="refused"):
+        session.replace_with(other)
+    assert (session.skill, session.fixed_frames) == ("Mine", 200)
+
+
+def test_a_new_session_saves_under_its_default_name(isolated_mimic_home):
+    from reference_gen.keyframes.session import DEFAULT_SKILL
+
+    session = KeyframeSession("go2w")
+    assert session.skill == DEFAULT_SKILL == "KeyframedMotion"
+    path = session.save()
+    assert path.name == "KeyframedMotion.npz"

@@ -52,7 +52,7 @@ def test_two_editors_on_one_new_path_never_replace_each_other(servers, tmp_path)
     assert _robot_and_count(path) == ("go2w", 2)  # editor 1's session is kept
     msg = second.panel.status.content
     assert msg.startswith(f"**autosave to `{path}` failed:** {path} changed on disk since this")
-    assert "it is kept and this edit is not autosaved" in msg
+    assert "it is kept, and this editor autosaves no more" in msg
     first.session.duplicate_keyframe(0, 0.25)  # the file is still the one editor 1 wrote
     assert _robot_and_count(path) == ("go2w", 3)
     second.session.duplicate_keyframe(0, 0.6)
@@ -127,3 +127,21 @@ def test_the_command_resumes_only_the_version_it_opened(monkeypatch, tmp_path, c
     assert seen["after_edit"] == ("go2w", 2)
     assert _robot_and_count(path) == ("go2w", 1)  # the other program's file is kept
     assert "changed on disk" in seen["message"]
+
+
+def test_a_conflict_stops_autosaving_and_stays_shown(servers, tmp_path):
+    path = tmp_path / "S.json"
+    editor = _editor(servers, KeyframeSession("go2w"), path)
+    path.write_text('{"precious": "yesterday session"}')
+    editor.session.add_keyframe(0.5)
+    sticky = editor.panel.autosave_status.content
+    assert sticky.startswith(f"**autosave is off:** {path} changed on disk since this editor")
+    assert editor.autosave.conflict is not None
+    path.unlink()  # even with nothing left to lose, this editor writes no more
+    editor._guard(editor.select)(1)  # another action clears the status message ...
+    assert editor.panel.status.content == ""
+    editor.session.add_keyframe(0.25)
+    assert not path.exists()
+    assert editor.panel.autosave_status.content == sticky  # ... not the lasting line
+    editor._guard(editor.select)(0)
+    assert editor.panel.autosave_status.content == sticky

@@ -425,3 +425,90 @@ def test_each_file_action_has_its_own_overwrite_unticked_after_use(editor, tmp_p
     _user_clicks(panel.save_program)  # a reference tick is not a program tick
     assert "tick Overwrite program file" in panel.file_status.content
     assert panel.overwrite_reference.value is True  # untouched by the program's button
+
+
+# ---------------------------------------------------------------- second review
+def _autosaved(tmp_path) -> dict:
+    import json
+
+    return json.loads((tmp_path / "s.json").read_text())
+
+
+def test_load_autosaves_the_loaded_motions_name_and_frames(editor, tmp_path):
+    other = KeyframeSession("go2w", duration_s=2.0, frames=321, skill="LongStand")
+    other.add_keyframe(0.5)
+    path = other.save_session(tmp_path / "long.json")
+    editor._guard(editor.load, "file_status")(str(path))
+    assert "loaded" in editor.panel.file_status.content, editor.panel.file_status.content
+    saved = _autosaved(tmp_path)
+    assert (saved["skill"], saved["frames"], len(saved["keyframes"])) == ("LongStand", 321, 2)
+    assert editor.reference.num_frames == 321  # the verdict right after Load: its frames
+
+
+def test_save_autosaves_the_name_saved_under(editor, tmp_path, isolated_mimic_home):
+    editor.session.add_keyframe(0.5)
+    assert _autosaved(tmp_path)["skill"] == "KeyframedMotion"
+    editor._guard(editor.save, "file_status")("KfNamed", False)
+    assert editor.panel.file_status.content.startswith("saved `")
+    assert _autosaved(tmp_path)["skill"] == "KfNamed"
+    assert KeyframeSession.from_file(tmp_path / "s.json").skill == "KfNamed"  # resumed
+
+
+def test_a_new_motions_first_save_uses_its_default_name(editor, isolated_mimic_home):
+    panel = editor.panel
+    assert panel.skill.value == "KeyframedMotion"
+    _user_clicks(panel.save)
+    msg = panel.file_status.content
+    assert msg.startswith("saved `") and "MimicGo2W-KeyframedMotion-v0" in msg, msg
+    panel.skill.value = "  "
+    _user_clicks(panel.save)
+    assert panel.file_status.content == (
+        "**error:** type a skill name in the Skill name box to save to the registry"
+    )
+
+
+def test_an_edit_marks_the_file_status_out_of_date(editor, tmp_path):
+    from mimic_cli.ui.editor import EDITED_SINCE
+
+    target = tmp_path / "prog.py"
+    editor._guard(editor.save_program, "file_status")(str(target), False)
+    wrote = editor.panel.file_status.content
+    assert wrote.startswith("wrote `")
+    _user_moves(editor.panel.base["z"], 0.30)
+    _user_moves(editor.panel.base["z"], 0.31)
+    assert editor.panel.file_status.content == wrote + EDITED_SINCE  # once
+
+
+def test_saving_under_a_builtins_name_says_it_is_a_builtin(editor, isolated_mimic_home):
+    from mimic_envs import references
+
+    editor._guard(editor.save, "file_status")("FrontFlip", False)
+    assert editor.panel.file_status.content == (
+        "**error:** go2w/FrontFlip is a built-in reference; tick Overwrite reference to save "
+        "yours in its place (`mimic remove FrontFlip --robot go2w` brings the built-in back), "
+        "or type another skill name"
+    )
+    assert references.find("go2w", "FrontFlip", source="user") is None
+
+
+def test_save_as_program_refuses_a_folder_and_a_missing_folder(editor, tmp_path):
+    folder = tmp_path / "adir.py"
+    folder.mkdir()
+    editor._guard(editor.save_program, "file_status")(str(folder), True)
+    assert editor.panel.file_status.content == (
+        f"**error:** {folder} is a folder; give a .py file name"
+    )
+    missing = tmp_path / "nodir" / "prog.py"
+    editor._guard(editor.save_program, "file_status")(str(missing), False)
+    assert editor.panel.file_status.content == (
+        f"**error:** program file {missing}: folder {missing.parent} does not exist"
+    )
+    assert not missing.parent.exists()
+
+
+def test_a_relative_program_path_is_named_in_full(editor, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    editor._guard(editor.save_program, "file_status")("keyframed_motion.py", False)
+    full = (tmp_path / "keyframed_motion.py").resolve()
+    msg = editor.panel.file_status.content
+    assert full.is_file() and msg.startswith(f"wrote `{full}`; check it with `mimic check {full} ")
