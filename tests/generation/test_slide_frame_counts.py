@@ -14,6 +14,9 @@ FRAMES = (100, 120, 150, 200)
 # Known: the program's own wheel speeds are exact rates, the measure's ground speeds central
 # differences between frames; at 100 frames (30 ms) its fast yaw swings part by 2.1 cm.
 KNOWN = {("ReverberatingYawPulse", 100, "wheel_slip")}
+# the coarse counts are the point here: their one-line warning (fewer frames than control
+# steps) is expected, and tested in test_default_frames.py
+pytestmark = pytest.mark.filterwarnings("ignore:.*frames sample the .* motion every")
 
 
 @pytest.mark.parametrize("record", GO2W, ids=[r.skill for r in GO2W])
