@@ -16,7 +16,6 @@ import pytest
 
 pytest.importorskip("torch")
 
-import torch
 
 from mimic_cli.main import main as mimic
 from mimic_envs import references
@@ -26,8 +25,7 @@ from mimic_envs.goal_observation import GOAL_CHANNELS, GoalObservation
 from mimic_envs.onnx_policy import OnnxPolicy
 from mimic_envs.onnx_run import main as onnx_run
 from mimic_envs.references.npz_file import read_npz
-from mimic_envs.trainers.networks import build_mlp
-from mimic_envs.trainers.torch_policy import policy_weights, save_torch_policy
+from tests.policy_folders import random_student_folder
 
 pytest.importorskip("onnx")
 pytest.importorskip("onnxruntime")
@@ -39,17 +37,7 @@ ONE = ["--episodes", "1", "--robustness-episodes", "0"]
 def tiny_policy(folder: Path, obs_mode: str = "student") -> Path:
     """A dagger-format policy folder for ``ENV_ID`` with random weights (its policy.json
     records the built-in Trot as the training reference)."""
-    env = gym.make(f"mimic_envs:{ENV_ID}", obs_mode=obs_mode)
-    obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
-    env.close()
-    torch.manual_seed(0)
-    weights = policy_weights(
-        build_mlp(obs_dim, (8,), act_dim), head="clip", obs_loc=torch.zeros(obs_dim),
-        obs_scale=torch.ones(obs_dim), obs_clip=5.0, hidden_sizes=(8,),
-    )  # fmt: skip
-    save_torch_policy(folder, "student.pt", weights, trainer="dagger", env_id=ENV_ID,
-                      obs_mode=obs_mode, env_kwargs={"obs_mode": obs_mode})  # fmt: skip
-    return folder
+    return random_student_folder(folder, ENV_ID, obs_mode)
 
 
 @pytest.fixture(scope="module")

@@ -8,19 +8,16 @@ import importlib.util
 import json
 from pathlib import Path
 
-import gymnasium as gym
 import numpy as np
 import pytest
 
 pytest.importorskip("torch")
 
-import torch
 
 from mimic_envs.envs.observations import OBSERVATION_VERSION
 from mimic_envs.export import Op, build_onnx, export_policy
 from mimic_envs.onnx_policy import OnnxPolicy
-from mimic_envs.trainers.networks import build_mlp
-from mimic_envs.trainers.torch_policy import policy_weights, save_torch_policy
+from tests.policy_folders import random_student_folder
 
 onnx = pytest.importorskip("onnx")
 pytest.importorskip("onnxruntime")
@@ -31,18 +28,7 @@ REFUSED = r"Mimic student whose ONNX metadata .*export it again .*distilled with
 
 def tiny_policy(folder: Path, reference: Path, obs_mode: str) -> Path:
     """A dagger-format policy folder with random weights for ``obs_mode`` observations."""
-    env = gym.make(f"mimic_envs:{ENV_ID}", reference=str(reference), obs_mode=obs_mode)
-    obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
-    env.close()
-    torch.manual_seed(0)
-    weights = policy_weights(
-        build_mlp(obs_dim, (8,), act_dim), head="clip", obs_loc=torch.zeros(obs_dim),
-        obs_scale=torch.ones(obs_dim), obs_clip=5.0, hidden_sizes=(8,),
-    )  # fmt: skip
-    kwargs = {"reference": str(reference), "obs_mode": obs_mode}
-    save_torch_policy(folder, "student.pt", weights, trainer="dagger", env_id=ENV_ID,
-                      obs_mode=obs_mode, env_kwargs=kwargs)  # fmt: skip
-    return folder
+    return random_student_folder(folder, ENV_ID, obs_mode, {"reference": str(reference)})
 
 
 @pytest.fixture(scope="module")
