@@ -479,6 +479,14 @@ class KeyframeEditor:
         note = f"; {_escape(other.open_note)}" if other.open_note else ""
         self.message(f"loaded **{text.strip()}** ({len(other.keyframes)} keyframes){note}")
 
+    def step_history(self, direction: str) -> None:
+        """``"Undo"`` or ``"Redo"``; undoing a Load also brings back its Skill name."""
+        before = self.session.skill
+        moved = self.session.undo() if direction == "Undo" else self.session.redo()
+        if moved and self.session.skill != before:
+            with self._sync():
+                self.panel.skill.value = self.session.skill
+
     def set_ghost(self, text: str, show: bool) -> None:
         if show and text.strip():
             if self.ghost_loader is None:

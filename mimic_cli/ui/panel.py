@@ -140,7 +140,7 @@ class EditorPanel:
         )
         self.move.on_click(g(lambda e: ed.select(s.move_keyframe(ed.selected, self.target.value))))
         self.delete.on_click(g(lambda e: s.delete_keyframe(ed.selected)))
-        self.undo.on_click(g(lambda e: s.undo() if self.undo.value == "Undo" else s.redo()))
+        self.undo.on_click(g(lambda e: ed.step_history(self.undo.value)))
 
         for h in self.base.values():
             h.on_update(edit(lambda e: self.edit_base()))

@@ -54,6 +54,12 @@ class EditHistory:
         """The state the last undo left (``current`` kept for undo), or None."""
         return self._step(self._redo, self._undo, current)
 
+    def peek(self, direction: str) -> Any | None:
+        """The state :meth:`undo` (``direction="undo"``) or :meth:`redo` would return, left in
+        place; None when there is none."""
+        source = self._undo if direction == "undo" else self._redo
+        return source[-1] if source else None
+
     def _step(self, source: list, target: list, current: Any) -> Any | None:
         if not source:
             return None

@@ -17,9 +17,8 @@ from __future__ import annotations
 
 import threading
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -221,6 +220,7 @@ class KeyframeSession:
         group: object = None,
         *,
         opened: bool = False,
+        before: tuple | None = None,
     ) -> None:
         """Apply an edit. Consecutive edits of the same ``group`` (not None: one drag of a
         slider or gizmo) within :data:`~.edit_history.GROUP_S` seconds are one step of the undo
@@ -228,14 +228,15 @@ class KeyframeSession:
 
         An edit may not make a gap between keyframes that the interpolation does not turn the
         way the angles say (gaps it leaves as they were pass); ``opened``: the keyframes come
-        from an opened motion, whose turns were settled when it opened.
+        from an opened motion, whose turns were settled when it opened. ``before``: the state
+        undo returns to, when it is not the current one (:meth:`replace_with`).
         """
         with self._lock:
             keyframes = sorted(keyframes, key=lambda k: k.phase)
             check_phases(keyframes, timing or self._timing)
             if not opened:
                 check_edit((self._keyframes, self._timing), keyframes, timing or self._timing)
-            self._history.record((list(self._keyframes), self._timing), group)
+            self._history.record(before or (list(self._keyframes), self._timing, None), group)
             self._keyframes = keyframes
             if timing is not None:
                 self._timing = timing
@@ -395,18 +396,26 @@ class KeyframeSession:
 
     def undo(self) -> bool:
         """Undo the last edit; False when there is nothing to undo."""
-        return self._step(self._history.undo)
+        return self._step("undo")
 
     def redo(self) -> bool:
         """Redo the last undone edit; False when there is nothing to redo."""
-        return self._step(self._history.redo)
+        return self._step("redo")
 
-    def _step(self, move: Callable[[Any], Any]) -> bool:
+    def _step(self, direction: str) -> bool:
+        # a history state is (keyframes, timing, names): names (skill, frames, open note) only
+        # where a Load replaced them (:meth:`replace_with`), so that undoing any other edit
+        # leaves the name a later save gave the session
         with self._lock:
-            state = move((list(self._keyframes), self._timing))
+            top = self._history.peek(direction)
+            names = None if top is None or top[2] is None else self._names()
+            move = self._history.undo if direction == "undo" else self._history.redo
+            state = move((list(self._keyframes), self._timing, names))
             if state is None:
                 return False
-            self._keyframes, self._timing = state
+            self._keyframes, self._timing, names = state
+            if names is not None:
+                self.skill, self._frames, self.open_note = names
         for fn in list(self._listeners):
             fn()
         return True
@@ -555,7 +564,8 @@ class KeyframeSession:
         return write_session(self, path)
 
     def replace_with(self, other: KeyframeSession) -> None:
-        """Take ``other``'s keyframes and timing (undoable); the robot must be the same."""
+        """Take ``other``'s keyframes, timing, skill name and frame count; the robot must be
+        the same. Undo brings back all four."""
         if other.spec.name != self.spec.name:
             raise ValueError(
                 f"that motion is for {other.spec.name}, this editor edits {self.spec.name}; "
@@ -566,15 +576,19 @@ class KeyframeSession:
         # the new motion's name and frame count; not under the lock across the commit: the
         # listeners take the editor's lock, which a redraw holds while it reads the session
         with self._lock:
-            before = self.skill, self._frames, self.open_note
+            names = self._names()
+            before = (list(self._keyframes), self._timing, names)  # undo brings all back
             self.skill, self._frames = other.skill, other.fixed_frames
             self.open_note = other.open_note
         try:
-            self._commit(list(kfs), timing, opened=True)
+            self._commit(list(kfs), timing, opened=True, before=before)
         except BaseException:
             with self._lock:
-                self.skill, self._frames, self.open_note = before
+                self.skill, self._frames, self.open_note = names
             raise
+
+    def _names(self) -> tuple[str, int | None, str | None]:
+        return self.skill, self._frames, self.open_note
 
     def snapshot(self) -> tuple[tuple[Keyframe, ...], Timing]:
         """The keyframes and timing, consistently read together."""

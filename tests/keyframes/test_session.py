@@ -207,6 +207,30 @@ def test_a_failed_replace_with_keeps_the_name_and_frames(monkeypatch):
     assert (session.skill, session.fixed_frames) == ("Mine", 200)
 
 
+def test_undoing_a_load_brings_back_the_name_and_frames_and_redo_the_loaded_ones():
+    session = KeyframeSession("go2w", duration_s=1.0, frames=200, skill="Mine")
+    session.add_keyframe(0.5)
+    mine = session.keyframes
+    other = KeyframeSession("go2w", duration_s=2.0, frames=300, skill="Theirs")
+    session.replace_with(other)
+    assert session.undo()
+    assert (session.skill, session.fixed_frames, session.keyframes) == ("Mine", 200, mine)
+    assert session.redo()
+    assert (session.skill, session.fixed_frames, session.duration_s) == ("Theirs", 300, 2.0)
+    assert session.undo() and session.skill == "Mine"
+    assert session.undo() and len(session.keyframes) == 1  # the edit before the load
+    assert session.skill == "Mine"
+
+
+def test_undoing_an_edit_keeps_the_name_a_save_gave(isolated_mimic_home):
+    session = KeyframeSession("go2w")
+    session.add_keyframe(0.5)
+    session.save_with_report("SavedName")
+    assert session.undo() and len(session.keyframes) == 1
+    assert session.skill == "SavedName"
+    assert session.redo() and session.skill == "SavedName"
+
+
 def test_a_new_session_saves_under_its_default_name(isolated_mimic_home):
     from reference_gen.keyframes.session import DEFAULT_SKILL
 

@@ -233,6 +233,15 @@ def test_load_puts_the_loaded_skill_in_the_skill_box(editor):
     assert editor.panel.skill.value == "WheelieRoll" == editor.session.skill
 
 
+def test_undoing_a_load_brings_back_the_skill_box(editor):
+    named = editor.session.skill
+    editor._guard(editor.load, "file_status")("WheelieRoll")
+    editor.step_history("Undo")
+    assert editor.panel.skill.value == named == editor.session.skill
+    editor.step_history("Redo")
+    assert editor.panel.skill.value == "WheelieRoll" == editor.session.skill
+
+
 def test_the_duration_box_starts_at_the_shortest_reference():
     from mimic_cli.ui.panel import CONFIGS
     from mimic_envs.references import MIN_DURATION_S
