@@ -243,6 +243,7 @@ def run_generation(
         request=request, model=model, backend=backend, skill=name or "", started=now_iso()
     )
     run = RunState(client, model, TokenBudget(options.token_budget), result.calls, on_event)
+    run.emit("started", model=model, backend=backend)  # the client exists (a key was found)
     t_start = time.perf_counter()
     try:
         _loop(run, result, spec)

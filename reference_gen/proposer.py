@@ -146,6 +146,7 @@ def propose_skills(
     max_stalls: int = 2,
     token_budget: int | None = DEFAULT_TOKEN_BUDGET,
     on_batch: Callable[[list[Proposal]], None] | None = None,
+    on_start: Callable[[str], None] | None = None,
 ) -> ProposalBatch:
     """Ask the skill_proposer agent for ``n`` unique skills, in batches.
 
@@ -160,6 +161,7 @@ def propose_skills(
         max_stalls: stop after this many consecutive calls that brought nothing new.
         token_budget: tokens the proposal calls may use in all.
         on_batch: called with the new proposals of each call.
+        on_start: called with the model id once the client is made (before the first call).
 
     Returns:
         The :class:`ProposalBatch` (possibly fewer than ``n`` proposals; ``notes`` says why,
@@ -176,6 +178,8 @@ def propose_skills(
         raise ValueError(f"n and batch_size must be >= 1, got n={n}, batch_size={batch_size}")
     spec = load_robot(robot)
     client, model, backend = _client_for(client, backend, model)
+    if on_start is not None:
+        on_start(model)
     if existing is None:
         existing = [e.skill for e in list_references(spec.name)]
     seen: dict[str, str] = {name.lower(): "existing" for name in existing}

@@ -92,7 +92,9 @@ class _Printer:
         from mimic_cli.report_text import format_unit_tests
 
         w = self.out
-        if kind == "plan":
+        if kind == "started":
+            print(f"model: {data['model']}", file=w)
+        elif kind == "plan":
             renamed = (
                 None
                 if self.named
@@ -163,13 +165,12 @@ def request_from_args(args: argparse.Namespace) -> Any:
 
 
 def run(args: argparse.Namespace) -> int:
-    from reference_gen.agents.llm import notify_retries, resolve_model, retry_printer
+    from reference_gen.agents.llm import notify_retries, retry_printer
     from reference_gen.harness import run_generation
 
     status = sys.stderr if args.json else sys.stdout
     printer = _Printer(status, args.robot, named=args.name is not None, save=not args.no_save)
-    request = request_from_args(args)  # bad arguments fail before the model line
-    print(f"model: {resolve_model(args.backend, args.model)}", file=status, flush=True)
+    request = request_from_args(args)  # bad arguments, a missing key: before the model line
     with notify_retries(retry_printer()):  # one stderr line per retried API call
         result = run_generation(request, on_event=printer)
     if args.json:

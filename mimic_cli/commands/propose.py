@@ -83,7 +83,6 @@ def run(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     from reference_gen import proposer
-    from reference_gen.agents.llm import resolve_model
     from reference_gen.harness import GenerationOptions
 
     if args.n < 1:
@@ -97,13 +96,13 @@ def _run(args: argparse.Namespace) -> int:
         token_budget=args.token_budget or None,
         unsafe_no_isolation=args.unsafe_no_isolation,
     )
-    print(f"model: {resolve_model(args.backend, args.model)}", flush=True)
     batch = proposer.propose_skills(
         args.robot,
         args.n,
         backend=args.backend,
         model=args.model,
         batch_size=args.batch_size,
+        on_start=lambda model: print(f"model: {model}", flush=True),  # after a key was found
         token_budget=None,  # bounded by the number of calls: about n / batch-size
     )
     pt = batch.tokens

@@ -28,7 +28,8 @@ from reference_gen.agents.llm import (
 )
 
 EventHandler = Callable[[str, dict[str, Any]], None]
-"""``on_event(kind, data)``: progress callback; kinds are ``plan``, ``skill_tests``,
+"""``on_event(kind, data)``: progress callback; kinds are ``started`` (the client is made:
+``model``, ``backend``), ``plan``, ``skill_tests``,
 ``call``, ``plan_revised`` (a modifier changed the plan), ``attempt``, ``saved`` and
 ``done``."""
 

@@ -86,6 +86,20 @@ def test_generate_prints_the_model_first(monkeypatch, capsys):
     assert "check the API key" in captured.err
 
 
+@pytest.mark.parametrize("command", [["generate", "bob the body", "--no-save"],
+                                     ["propose", "--n", "2", "--dry-run"]])  # fmt: skip
+def test_a_missing_api_key_is_the_only_line(monkeypatch, capsys, command):
+    pytest.importorskip("anthropic")
+    from reference_gen.agents import llm
+
+    monkeypatch.setattr(llm, "_has_credentials", lambda sdk: False)
+    assert mimic_main(command) == 2
+    captured = capsys.readouterr()
+    assert "model:" not in captured.out
+    assert captured.err.startswith("error: ANTHROPIC_API_KEY is not set")
+    assert len(captured.err.splitlines()) == 1
+
+
 def test_propose_keeps_what_it_has_when_a_later_call_fails(monkeypatch, capsys, tmp_path):
     from reference_gen import proposer
 
