@@ -88,13 +88,16 @@ def unlink_file(path: Path, *, missing_ok: bool = False) -> None:
 
 
 TEMP_MAX_AGE_S = 3600.0
-"""Temporary files of :func:`write_npz_atomic` older than this are left by a killed writer
-and deleted by the next write into their folder (a younger one may still be being written)."""
-_TEMP_NAME = re.compile(r"^\..+\.[A-Za-z0-9_]{8}\.npz\.tmp$")
+"""Temporary files of the registry's writers older than this are left by a killed writer and
+deleted by the next reference write into their folder (a younger one may still be written)."""
+_TEMP_NAME = re.compile(r"^\..+(\.npz|\.transcript\.json|\.py)\.[A-Za-z0-9_]{8}\.tmp$|"
+                        r"^\..+\.[A-Za-z0-9_]{8}\.npz\.tmp$")  # fmt: skip
+"""A reference's (:func:`write_npz_atomic`), a transcript's or a program's temporary file
+(``mimic_envs.ground.files.write_bytes_atomic``)."""
 
 
 def sweep_stale_temps(folder: Path, now: float | None = None) -> list[Path]:
-    """Delete ``folder``'s temporary files of :func:`write_npz_atomic` older than
+    """Delete ``folder``'s temporary files of references, transcripts and programs older than
     :data:`TEMP_MAX_AGE_S` (best effort); returns those deleted."""
     now = time.time() if now is None else now
     gone = []

@@ -361,16 +361,18 @@ def test_any_exception_of_one_file_leaves_the_listing_standing(isolated_mimic_ho
 # ------------------------------------------------------------------- 9. stale temporary files
 def test_a_save_deletes_temp_files_of_killed_writers_older_than_an_hour(isolated_mimic_home):
     folder = user_folder(isolated_mimic_home)
-    old, young = folder / ".Kill.ab_cd123.npz.tmp", folder / ".Kill.zz99yy00.npz.tmp"
-    others = [folder / ".Kill.transcript.json.ab12cd34.tmp", folder / "Mine.npz.tmp"]
-    for p in (old, young, *others):
+    old = [folder / ".Kill.ab_cd123.npz.tmp", folder / ".Kill.transcript.json.ab12cd34.tmp",
+           folder / ".Kill.py.x1y2z3w4.tmp"]  # fmt: skip
+    young = folder / ".Kill.zz99yy00.npz.tmp"
+    others = [folder / "Mine.npz.tmp", folder / ".notes.txt.ab12cd34.tmp"]  # not the registry's
+    for p in (*old, young, *others):
         p.write_bytes(b"partial")
     hours_ago = time.time() - 2 * 3600
-    for p in (old, *others):
+    for p in (*old, *others):
         os.utime(p, (hours_ago, hours_ago))
     os.utime(young, (time.time() - 3500, time.time() - 3500))  # under the hour: may be writing
     references.save(make_reference(skill="Sway"))
-    assert not old.exists()
+    assert not any(p.exists() for p in old)
     assert young.exists() and all(p.exists() for p in others)
 
 
