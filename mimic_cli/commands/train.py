@@ -293,6 +293,11 @@ def run(args: argparse.Namespace) -> int:
         if key in overrides:  # the trainer makes the env with its own
             flag = f"--{key}" if key in ("backend", "device") else f"--set {key}="
             raise ValueError(f"--env-arg {key}= is the trainer's to set: pass {flag}...")
+    if "max_episode_steps" in overrides:  # the trainers' envs take the episode length
+        raise ValueError(
+            "--env-arg max_episode_steps=K: set the episode length instead, --env-arg "
+            "termination__episode_length_s=S (S = K x 0.02 s at the default 50 Hz control)"
+        )
     if "autoreset_mode" in overrides:
         raise ValueError(
             "--env-arg autoreset_mode= is the trainer's to set: the trainers run SAME_STEP "

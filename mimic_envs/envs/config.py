@@ -306,12 +306,8 @@ ENV_KEYWORDS: tuple[str, ...] = (
 """The keyword arguments of ``MimicEnv`` other than config overrides (the error for an unknown
 key names them and suggests the closest; a test checks them against the signature)."""
 VECTOR_ENV_KEYWORDS: tuple[str, ...] = (
-    *ENV_KEYWORDS,
-    "num_envs",
-    "autoreset_mode",
-    "backend",
-    "device",
-)
+    *ENV_KEYWORDS, "num_envs", "autoreset_mode", "backend", "device", "max_episode_steps"
+)  # fmt: skip
 """The keyword arguments of ``MimicVecEnv`` other than config overrides."""
 _FIELDS_HINT = "config fields as group__field, e.g. reward__joint_pos_weight"
 
@@ -377,7 +373,12 @@ def unknown_key_message(
         )
     if key in keywords:  # a constructor argument handed to make_config itself
         return f"{head}: {key} is an argument of the env, not a config key ({_FIELDS_HINT})"
-    close = close_matches(key, [*keywords, *valid_keys()])
+    fields = {k: k.partition("__")[2] for k in valid_keys()}  # a bare field name: width
+    close = (
+        [k for k, f in fields.items() if f == key]
+        or close_matches(key, [*keywords, *fields])
+        or [k for k, f in fields.items() if f in close_matches(key, sorted(set(fields.values())))]
+    )
     hint = f"; {did_you_mean(close)}" if close else ""
     listed = f"keywords: {', '.join(keywords)}; " if keywords else ""
     return f"{head}{hint} ({listed}{_FIELDS_HINT}; valid groups are {', '.join(GROUPS)})"

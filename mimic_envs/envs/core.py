@@ -169,24 +169,26 @@ class MimicCore:
             if n > 1:  # the robots just reset, RESET_BLOCK (or N) at a time (same columns)
                 self._reset_state = FlatState(self, probe, rows=min(RESET_BLOCK, n))
 
+    @property
+    def episode_steps(self) -> int:
+        """Control steps after which an episode times out (``termination__episode_length_s``)."""
+        return self._max_steps
+
+    def set_episode_steps(self, steps: int) -> None:
+        """Time episodes out after ``steps`` control steps (``max_episode_steps``);
+        ``config.termination.episode_length_s`` becomes ``steps * dt``."""
+        self.config = self.config.replace(termination__episode_length_s=steps * self.dt)
+        self._max_steps = steps
+        self._moves = self.track.cycle_moves(steps // max(self.track.num_steps, 1) + 2)
+        self._build_row_table()
+
     def _build_row_table(self) -> None:
         """:meth:`ReferenceTrack.row_table` of the episode's cycle moves (``self._moves``)."""
         self._row_table, self.row_columns = self.track.row_table(self._ref_table, self._moves)
 
     def _setup_randomization(self, m: Any) -> None:
-        import mujoco
-
-        spec = self.spec
-        body, geom = mujoco.mjtObj.mjOBJ_BODY, mujoco.mjtObj.mjOBJ_GEOM
-        self.base_id = base = mujoco.mj_name2id(m, body, spec.base_body)
-        ee_geoms = [mujoco.mj_name2id(m, geom, g) for g in spec.contact_geoms]
-        self._dr_ids = dr.ModelIds(
-            friction_geoms=np.array([mujoco.mj_name2id(m, geom, "floor"), *ee_geoms]),
-            base_body=base,
-            link_bodies=np.flatnonzero((m.body_rootid == base) & (np.arange(m.nbody) != base)),
-            leg_actuators=np.arange(spec.num_joints),
-            all_actuators=np.arange(m.nu),
-        )
+        self._dr_ids = dr.ModelIds.find(m, self.spec)
+        self.base_id = self._dr_ids.base_body
         self._nominal = dr.NominalModel.capture(m)
         self._qpos0 = m.qpos0.copy()
 
@@ -203,9 +205,7 @@ class MimicCore:
         cfg, tr, b = self.config, self.track, self.backend
         if phase is not None:  # before any robot draws from its generator
             check_phase(phase)
-        randomize = cfg.randomization.enabled
-        if not randomize:  # one model shared by every robot: its nominal values, once
-            self._nominal.restore(b.models[0])
+        randomize = cfg.randomization.enabled  # off: the model keeps the user's edits
         for i in rows.tolist():  # each robot's draws from its own generator, in a fixed order
             rng = self.rngs[i]
             if randomize:

@@ -11,6 +11,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 from gymnasium import spaces
+from gymnasium.envs.registration import EnvSpec
 
 from mimic_envs import references, robots
 from mimic_envs.envs import observations, rewards
@@ -27,6 +28,7 @@ from mimic_envs.envs.config import (
 )
 from mimic_envs.envs.core import MimicCore
 from mimic_envs.envs.endings import ENDINGS, REASONS
+from mimic_envs.envs.registration import warn_id_mismatch
 from mimic_envs.references import Reference
 
 
@@ -124,7 +126,12 @@ class MimicEnv(gym.Env):
     truncates itself at the timeout, so its spec has no ``max_episode_steps``; a wrapper that
     needs the horizon (``TimeAwareObservation``) takes ``gym.make(id,
     max_episode_steps=round(episode_length_s / dt))`` (1000 steps by default), and a shorter
-    ``max_episode_steps`` truncates with ``termination_reason`` None.
+    ``max_episode_steps`` truncates with ``termination_reason`` None. ``gym.make`` hands
+    ``max_episode_steps`` to its ``TimeLimit`` wrapper only (the env never sees it), so a
+    longer one still ends at the env's own timeout: for episodes of K steps pass
+    ``termination__episode_length_s=K * dt`` (``gym.make(id, termination__episode_length_s=40,
+    max_episode_steps=2000)``). ``gym.make_vec(id, num_envs=N, max_episode_steps=K)`` (the
+    vector entry point) sets the timeout itself.
 
     ## Arguments
     | argument | type | default | description |
@@ -143,6 +150,7 @@ class MimicEnv(gym.Env):
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 50}
+    _spec: EnvSpec | None = None
 
     def __init__(
         self,
@@ -227,8 +235,28 @@ class MimicEnv(gym.Env):
 
     @property
     def model(self) -> mujoco.MjModel:
-        """The robot's MuJoCo model (randomized at each reset when randomization is on)."""
+        """The robot's MuJoCo model; edits take effect at the next ``step()``.
+
+        With randomization off, ``reset()`` leaves the model as it is (a user's own
+        system-identification or curriculum edits stay). With it on, every ``reset()``
+        rewrites ``geom_friction``, ``body_mass``, ``body_inertia``, ``actuator_gainprm``,
+        ``actuator_biasprm`` and ``actuator_forcerange`` (all of each array) with the values
+        the model had when the env was made, then samples around them
+        (:mod:`.randomization`); edits to those fields last until the next reset, edits to any
+        other field stay.
+        """
         return self.core.backend.models[0]
+
+    @property
+    def spec(self) -> EnvSpec | None:
+        """The spec ``gym.make`` made this env from (None for an env made directly)."""
+        return self._spec
+
+    @spec.setter
+    def spec(self, value: EnvSpec | None) -> None:
+        # gym.make sets it after construction: the first moment the env knows its id
+        self._spec = value
+        warn_id_mismatch(value)
 
     @property
     def data(self) -> mujoco.MjData:
@@ -338,16 +366,7 @@ class MimicEnv(gym.Env):
             ``base_pos``, ``base_quat``, ``base_lin_vel``, ``base_ang_vel`` (world),
             ``joint_pos``, ``joint_vel`` (legs then wheels), ``ee_pos`` (4, 3) world, ``phase``.
         """
-        core = self.core
-        rows, moves = core.rows_ahead(slice(0, 1), offset)
-        tr, row = core.track, int(rows[0])
-        w = tr.world_moved(rows, *moves)
-        return {
-            "base_pos": w["pos"][0], "base_quat": w["quat"][0],
-            "base_lin_vel": w["lin_vel"][0], "base_ang_vel": w["ang_vel"][0],
-            "joint_pos": tr.joint_pos[row].copy(), "joint_vel": tr.joint_vel[row].copy(),
-            "ee_pos": w["ee_rel"][0] + w["pos"][0], "phase": float(tr.phase[row]),
-        }  # fmt: skip
+        return reference_target(self.core, 0, offset)
 
     def render(self) -> np.ndarray | None:
         """An (H, W, 3) uint8 frame (``render_mode="rgb_array"``) with the reference ghost."""
@@ -372,6 +391,19 @@ class MimicEnv(gym.Env):
             self._renderer.close()
             self._renderer = None
         self.core.close()
+
+
+def reference_target(core: MimicCore, robot: int, offset: int = 0) -> dict[str, Any]:
+    """:meth:`MimicEnv.reference_target` of robot ``robot`` of ``core``."""
+    rows, moves = core.rows_ahead(slice(robot, robot + 1), offset)
+    tr, row = core.track, int(rows[0])
+    w = tr.world_moved(rows, *moves)
+    return {
+        "base_pos": w["pos"][0], "base_quat": w["quat"][0],
+        "base_lin_vel": w["lin_vel"][0], "base_ang_vel": w["ang_vel"][0],
+        "joint_pos": tr.joint_pos[row].copy(), "joint_vel": tr.joint_vel[row].copy(),
+        "ee_pos": w["ee_rel"][0] + w["pos"][0], "phase": float(tr.phase[row]),
+    }  # fmt: skip
 
 
 def _indent(text: str) -> str:

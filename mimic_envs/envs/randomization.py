@@ -2,8 +2,9 @@
 
 All randomness comes from the generator passed in (the env's ``np_random``), so
 ``reset(seed=...)`` reproduces an episode exactly. :func:`randomize_model` first restores the
-nominal parameters captured at construction, then applies every enabled perturbation, so
-samples never compound across resets. Ranges live in
+nominal parameters captured at construction (the :class:`NominalModel` fields), then applies
+every enabled perturbation, so samples never compound across resets. With randomization off
+nothing here runs: the model keeps whatever the user set. Ranges live in
 :class:`~mimic_envs.envs.config.RandomizationConfig`.
 
 The privileged observation receives the sampled values normalized as
@@ -14,11 +15,15 @@ a range centred on nominal (ranges need not be centred, so values may exceed 1).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
 
 from mimic_envs.envs.config import RandomizationConfig, Range
+
+if TYPE_CHECKING:
+    from mimic_envs.robots import RobotSpec
 
 DR_PARAM_NAMES: tuple[str, ...] = (
     "friction",
@@ -76,6 +81,22 @@ class ModelIds:
     """Every robot body except the base."""
     leg_actuators: np.ndarray
     all_actuators: np.ndarray
+
+    @classmethod
+    def find(cls, model: mujoco.MjModel, spec: RobotSpec) -> ModelIds:
+        """The elements of ``model``, the compiled model of robot ``spec``."""
+        body, geom = mujoco.mjtObj.mjOBJ_BODY, mujoco.mjtObj.mjOBJ_GEOM
+        base = mujoco.mj_name2id(model, body, spec.base_body)
+        ee_geoms = [mujoco.mj_name2id(model, geom, g) for g in spec.contact_geoms]
+        return cls(
+            friction_geoms=np.array([mujoco.mj_name2id(model, geom, "floor"), *ee_geoms]),
+            base_body=base,
+            link_bodies=np.flatnonzero(
+                (model.body_rootid == base) & (np.arange(model.nbody) != base)
+            ),
+            leg_actuators=np.arange(spec.num_joints),
+            all_actuators=np.arange(model.nu),
+        )
 
 
 def _half(r: Range) -> float:

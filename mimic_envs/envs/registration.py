@@ -31,7 +31,7 @@ from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
-from gymnasium.envs.registration import load_env_creator
+from gymnasium.envs.registration import EnvSpec, load_env_creator
 
 from mimic_envs.references import (
     SKILL_NAME,
@@ -42,7 +42,7 @@ from mimic_envs.references import (
     load,
     mimic_home,
 )
-from mimic_envs.robots import ROBOT_NAMES
+from mimic_envs.robots import ROBOT_NAMES, normalize_name
 
 ENTRY_POINT = "mimic_envs.envs:MimicEnv"
 VECTOR_ENTRY_POINT = "mimic_envs.envs:MimicVecEnv"
@@ -75,6 +75,7 @@ __all__ = [
     "sync_reference_ids",
     "unreadable_env",
     "unreadable_vec_env",
+    "warn_id_mismatch",
 ]
 
 
@@ -233,3 +234,31 @@ def registered_ids(include_custom: bool = False) -> list[str]:
 def registered_eureka_ids() -> list[str]:
     """Sorted ``Eureka{Robot}-{Skill}-v0`` ids currently registered."""
     return sorted(k for k, s in gym.registry.items() if s.entry_point == EUREKA_ENTRY_POINT)
+
+
+def warn_id_mismatch(spec: EnvSpec | None) -> None:
+    """Warn when an env made from ``spec`` got ``robot=`` / ``skill=`` arguments that name
+    another env than its id (``gym.make("MimicGo2-Trot-v0", robot="go2w")``); a ``Custom``
+    id takes any skill but not another robot. The envs call it when ``gym.make`` /
+    ``gym.make_vec`` set their spec."""
+    registered = gym.registry.get(spec.id) if spec is not None else None
+    if registered is None or "robot" not in registered.kwargs:
+        return
+    robot, skill = registered.kwargs["robot"], registered.kwargs.get("skill", CUSTOM_SKILL)
+    passed = {k: spec.kwargs[k] for k in ("robot", "skill") if k in spec.kwargs}
+    try:
+        given_robot = normalize_name(passed.get("robot", robot))
+    except ValueError:  # the env could not have been made
+        return
+    given_skill = passed.get("skill", skill) if skill != CUSTOM_SKILL else skill
+    if (given_robot, given_skill) == (robot, skill) or not isinstance(given_skill, str):
+        return
+    tracked = (eureka_env_id if spec.id.startswith("Eureka") else env_id)(given_robot, given_skill)
+    differ = {"robot": given_robot != robot, "skill": given_skill != skill}
+    args = ", ".join(f"{k}={v!r}" for k, v in passed.items() if differ[k])
+    warnings.warn(
+        f"{spec.id} was made with {args}: the env is {tracked} though its id says {spec.id}; "
+        f"make {tracked} instead to keep run names honest",
+        UserWarning,
+        stacklevel=4,
+    )

@@ -13,19 +13,34 @@ from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
+from gymnasium.envs.registration import EnvSpec
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 from mimic_envs.envs import rewards
-from mimic_envs.envs.config import MimicEnvConfig
+from mimic_envs.envs.config import MimicEnvConfig, TerminationConfig, flatten_overrides
 from mimic_envs.envs.core import MimicCore
 from mimic_envs.envs.endings import REASONS
-from mimic_envs.envs.imitation_env import MimicEnv, build_core
+from mimic_envs.envs.imitation_env import MimicEnv, build_core, reference_target
 from mimic_envs.envs.reference_track import check_phase
+from mimic_envs.envs.registration import warn_id_mismatch
 from mimic_envs.references import Reference
 
 _REASON_NAMES = np.array([r or "" for r in REASONS])
+SHARED_ATTRIBUTES: tuple[str, ...] = (
+    "config", "dt", "max_imitation_reward", "obs_layout", "reference", "render_mode", "robot_spec"
+)  # fmt: skip
+"""``MimicEnv`` attributes that every robot of a ``MimicVecEnv`` shares
+(:meth:`~MimicVecEnv.get_attr` gives them once per robot)."""
+PER_ROBOT_ATTRIBUTES: tuple[str, ...] = (
+    "action_space", "model", "np_random", "np_random_seed", "observation_space"
+)  # fmt: skip
+"""``MimicEnv`` attributes that :meth:`~MimicVecEnv.get_attr` gives robot by robot."""
+_RENDER_HINT = (
+    'gym.make_vec(id, num_envs=N, vectorization_mode="sync", render_mode="rgb_array") renders '
+    'every robot (N MimicEnvs), gym.make(id, render_mode="rgb_array") one'
+)
 
 
 def check_num_envs(num_envs: Any) -> int:
@@ -78,8 +93,19 @@ class MimicVecEnv(gym.vector.VectorEnv):
     ``dr_params`` (N, 7). Every key holds every robot, so there are no ``_key`` masks beside
     them (only ``_final_obs`` / ``_final_info``).
 
+    ## Sub-env attributes
+    As ``SyncVectorEnv``: ``get_attr(name)`` gives a tuple with one value per robot of the
+    ``MimicEnv`` attributes in :data:`PER_ROBOT_ATTRIBUTES` and :data:`SHARED_ATTRIBUTES`;
+    ``call("reference_target", offset)`` each robot's target and
+    ``call("set_state_from_reference", offset)`` writes it into every robot. ``set_attr`` is
+    refused (the robots share one core and configuration: pass the value to ``make_vec``).
+    ``np_random_seed`` is the seed of the last ``reset(seed=int)`` (``VectorEnv``'s) and, after
+    ``reset(seed=[...])``, the tuple of robot seeds (``SyncVectorEnv``'s; -1 where unknown).
+
     ## Arguments
     Those of :class:`MimicEnv`, plus ``num_envs`` (N >= 1), ``autoreset_mode`` (above),
+    ``max_episode_steps`` (K: episodes time out after K control steps, i.e.
+    ``termination__episode_length_s = K * dt``; ``gym.make_vec`` passes it),
     ``num_threads`` (physics threads, 1 .. usable cores; default all of them), ``backend``
     (``"mujoco"``, the default, or ``"warp"``: MuJoCo Warp, installed by the ``gpu`` extra)
     and ``device`` (the Warp backend's ``"cpu"`` or ``"cuda:0"``). With ``backend="warp"``
@@ -91,6 +117,7 @@ class MimicVecEnv(gym.vector.VectorEnv):
         "render_modes": [],
         "autoreset_mode": AutoresetMode.SAME_STEP,
     }
+    _spec: EnvSpec | None = None
 
     def __init__(
         self,
@@ -103,6 +130,7 @@ class MimicVecEnv(gym.vector.VectorEnv):
         num_threads: int | None = None,
         backend: str = "mujoco",
         device: str = "cpu",
+        max_episode_steps: int | None = None,
         obs_mode: str | None = None,
         render_mode: str | None = None,
         randomize: bool | None = None,
@@ -112,12 +140,12 @@ class MimicVecEnv(gym.vector.VectorEnv):
         n = check_num_envs(num_envs)
         mode = check_autoreset_mode(autoreset_mode)
         if render_mode is not None:
-            raise ValueError(
-                "MimicVecEnv does not render; render one robot with gym.make(..., "
-                "render_mode='rgb_array')"
-            )
+            raise ValueError(f"MimicVecEnv does not render: {_RENDER_HINT}")
         args = (robot, skill, reference, obs_mode, randomize, config, overrides)
-        self.attach(build_core(*args, n, num_threads, backend, device), mode)
+        core = build_core(*args, n, num_threads, backend, device)
+        if max_episode_steps is not None and max_episode_steps != -1:  # -1: no limit of its own
+            set_episode_steps(core, max_episode_steps, config, overrides)
+        self.attach(core, mode)
 
     def attach(
         self, core: MimicCore, autoreset_mode: AutoresetMode = AutoresetMode.SAME_STEP
@@ -140,6 +168,7 @@ class MimicVecEnv(gym.vector.VectorEnv):
         self.reference = core.reference
         self.robot_spec = core.spec
         self._np_random_seed = None
+        self._robot_seeds: list[int] = [-1] * n  # -1: unknown (a generator not seeded by reset)
 
     # ----------------------------------------------------------------------- properties
     @property
@@ -156,6 +185,16 @@ class MimicVecEnv(gym.vector.VectorEnv):
     def max_imitation_reward(self) -> float:
         """Imitation reward of a state matching the reference exactly."""
         return self.core.params.max_imitation_reward
+
+    @property
+    def spec(self) -> EnvSpec | None:
+        """The spec ``gym.make_vec`` made this env from (None for an env made directly)."""
+        return self._spec
+
+    @spec.setter
+    def spec(self, value: EnvSpec | None) -> None:
+        self._spec = value
+        warn_id_mismatch(value)
 
     # --------------------------------------------------------------------------- gym api
     def reset(
@@ -183,8 +222,11 @@ class MimicVecEnv(gym.vector.VectorEnv):
         for i, rng in enumerate(generators):
             if rng is not None:
                 core.rngs[i] = rng
+                self._robot_seeds[i] = -1 if seeds[i] is None else int(seeds[i])
         if isinstance(seed, int | np.integer) and not isinstance(seed, bool):
             self._np_random, self._np_random_seed = seeding.np_random(int(seed))
+        elif seed is not None:  # as SyncVectorEnv reports it: one seed per robot
+            self._np_random_seed = tuple(self._robot_seeds)
         rows = np.arange(n)
         core.reset_rows(rows, phase)
         self._pending[:] = False
@@ -270,6 +312,60 @@ class MimicVecEnv(gym.vector.VectorEnv):
         info["reference_index"] = core.index.copy()
         info["dr_params"] = core.dr_params.copy()
 
+    # ------------------------------------------------------------------ sub-env attributes
+    def get_attr(self, name: str) -> tuple[Any, ...]:
+        """One value per robot of ``MimicEnv`` attribute ``name`` (``SyncVectorEnv.get_attr``):
+        ``model`` (the robots share one model unless randomization is on; with
+        ``backend="warp"``, host copies whose randomized fields alone reach the device, at
+        randomized resets), ``np_random`` and
+        ``np_random_seed`` (each robot's generator and seed), ``action_space`` /
+        ``observation_space`` (one robot's), or one of :data:`SHARED_ATTRIBUTES`, repeated."""
+        n, core = self.num_envs, self.core
+        per_robot = {
+            "model": lambda: tuple(core.backend.models),
+            "np_random": lambda: tuple(core.rngs),
+            "np_random_seed": lambda: tuple(self._robot_seeds),
+            "action_space": lambda: (self.single_action_space,) * n,
+            "observation_space": lambda: (self.single_observation_space,) * n,
+        }
+        if name in per_robot:
+            return per_robot[name]()
+        if name in SHARED_ATTRIBUTES:
+            return (getattr(self, name),) * n
+        raise AttributeError(
+            f"MimicVecEnv.get_attr({name!r}): not an attribute of its robots; they have "
+            f"{', '.join(sorted((*PER_ROBOT_ATTRIBUTES, *SHARED_ATTRIBUTES)))}"
+        )
+
+    def set_attr(self, name: str, values: Any) -> None:
+        """Refused: the robots share one core and configuration (see "Sub-env attributes")."""
+        raise NotImplementedError(
+            f"MimicVecEnv.set_attr({name!r}, ...) is not supported: its robots share one core "
+            "and configuration; pass the value to gym.make_vec (e.g. group__field=value), or "
+            "edit a robot's MuJoCo model in place through get_attr('model')[i]"
+        )
+
+    def call(self, name: str, *args: Any, **kwargs: Any) -> tuple[Any, ...]:
+        """``MimicEnv`` method ``name`` called for every robot, one result each
+        (``SyncVectorEnv.call``): ``reference_target(offset=0)`` and
+        ``set_state_from_reference(offset=0)``; an attribute name gives :meth:`get_attr`."""
+        n, core = self.num_envs, self.core
+        if name == "reference_target":
+            return tuple(reference_target(core, i, *args, **kwargs) for i in range(n))
+        if name == "set_state_from_reference":
+            core.set_state_from_reference(np.arange(n), *args, **kwargs)
+            return (None,) * n
+        if name in (*PER_ROBOT_ATTRIBUTES, *SHARED_ATTRIBUTES) and not args and not kwargs:
+            return self.get_attr(name)
+        raise AttributeError(
+            f"MimicVecEnv.call({name!r}): the methods it calls for every robot are "
+            "reference_target and set_state_from_reference (attributes: get_attr)"
+        )
+
+    def render(self) -> None:
+        """Refused: this env does not render (the error names the env that does)."""
+        raise NotImplementedError(f"MimicVecEnv does not render: {_RENDER_HINT}")
+
     def close_extras(self, **kwargs: Any) -> None:
         self._needs_reset = True
         core = getattr(self, "core", None)  # None: __init__ failed before attach (then __del__)
@@ -300,6 +396,31 @@ def _info_copy(info: dict[str, Any]) -> dict[str, Any]:
     own info change for the robots reset in the same step)."""
     return {k: _info_copy(v) if isinstance(v, dict) else v.copy() for k, v in info.items()
             if not k.startswith(("final_", "_final_"))}  # fmt: skip
+
+
+def set_episode_steps(
+    core: MimicCore,
+    steps: Any,
+    config: MimicEnvConfig | dict[str, Any] | None,
+    overrides: dict[str, Any],
+) -> None:
+    """Make ``core``'s episodes ``steps`` control steps long (``max_episode_steps``), or a
+    ValueError when it is no positive int or ``termination__episode_length_s`` was given too
+    and means another number of steps."""
+    if isinstance(steps, bool) or not isinstance(steps, int | np.integer) or steps < 1:
+        raise ValueError(f"max_episode_steps must be an integer >= 1 (or None), got {steps!r}")
+    key = "termination__episode_length_s"
+    given = {**flatten_overrides(config if isinstance(config, dict) else {}),
+             **flatten_overrides(overrides)}  # fmt: skip
+    length = core.config.termination.episode_length_s
+    explicit = key in given or length != TerminationConfig().episode_length_s
+    if explicit and core.episode_steps != steps:
+        raise ValueError(
+            f"max_episode_steps={steps} and {key}={length:g} disagree ({length:g} s is "
+            f"{core.episode_steps} control steps of {core.dt:g} s): pass one of them "
+            f"(max_episode_steps=K sets {key}=K*dt)"
+        )
+    core.set_episode_steps(int(steps))
 
 
 def check_autoreset_mode(mode: Any) -> AutoresetMode:

@@ -23,7 +23,12 @@ from gymnasium.vector import AutoresetMode
 
 from mimic_envs.envs.config import MimicEnvConfig
 from mimic_envs.envs.imitation_env import MimicEnv
-from mimic_envs.envs.vector_env import MimicVecEnv, check_autoreset_mode, check_num_envs
+from mimic_envs.envs.vector_env import (
+    MimicVecEnv,
+    check_autoreset_mode,
+    check_num_envs,
+    set_episode_steps,
+)
 from mimic_envs.references import Reference
 from reference_gen.eureka import env_observations
 from reference_gen.eureka.env_core import EurekaCore, build_eureka_core
@@ -85,6 +90,7 @@ class EurekaVecEnv(MimicVecEnv):
             skill).
         reward: the reward program (see "Reward"); ``None`` for the default.
         num_envs: N >= 1. num_threads: physics threads.
+        max_episode_steps: episodes time out after this many control steps (as ``MimicVecEnv``).
         autoreset_mode: ``"SameStep"`` (default) or ``"NextStep"`` (as ``MimicVecEnv``).
         obs_mode, randomize, config, overrides: as ``MimicVecEnv``.
         unsafe_no_isolation: serve the program where seccomp is unavailable (not recommended).
@@ -104,6 +110,7 @@ class EurekaVecEnv(MimicVecEnv):
         num_envs: int = 1,
         autoreset_mode: AutoresetMode | str = AutoresetMode.SAME_STEP,
         num_threads: int | None = None,
+        max_episode_steps: int | None = None,
         obs_mode: str | None = None,
         render_mode: str | None = None,
         randomize: bool | None = None,
@@ -118,10 +125,13 @@ class EurekaVecEnv(MimicVecEnv):
                 "EurekaVecEnv does not render; render one robot with gym.make(..., "
                 "render_mode='rgb_array')"
             )
-        self.attach(build_eureka_core(
+        core = build_eureka_core(
             robot, skill, reference, reward, obs_mode, randomize, config, overrides, n,
             num_threads, unsafe_no_isolation,
-        ), mode)  # fmt: skip
+        )  # fmt: skip
+        if max_episode_steps is not None and max_episode_steps != -1:  # -1: no limit of its own
+            set_episode_steps(core, max_episode_steps, config, overrides)
+        self.attach(core, mode)
         self.steps_since_reset = 0
         """``step()`` calls since the last ``reset()`` (what a RewardProgramError's step names)."""
 

@@ -136,3 +136,11 @@ def test_distill_names_its_default_folder_by_a_config_runs_seed(tmp_path, monkey
     assert seen == {"out": Path("runs/MimicGo2-Trot-v0-student-s7"), "seed": None}
     assert main([*argv, "--seed", "3"]) == 0
     assert seen["out"] == Path("runs/MimicGo2-Trot-v0-student-s3")
+
+
+def test_max_episode_steps_as_an_env_arg_names_the_episode_length(recorded, tmp_path, capsys):
+    argv = ["train", "MimicGo2-Trot-v0", "--out", str(tmp_path / "run"), "--no-progress"]
+    assert main([*argv, "--env-arg", "max_episode_steps=300"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "termination__episode_length_s=S" in err[0]
+    assert recorded == []

@@ -119,8 +119,8 @@ def test_zero_gains_collapse_and_fall(make_env, name):
         if terminated:
             break
     assert info["termination_reason"] == "fell"
-    env.reset(seed=0)  # a reset restores the nominal gains
-    assert m.actuator_gainprm[0, 0] == env.unwrapped.robot_spec.kp[0]
+    env.reset(seed=0)  # randomization off: a reset keeps the user's edits
+    assert m.actuator_gainprm[0, 0] == 0.0
 
 
 def test_pose_deviation(make_env):
