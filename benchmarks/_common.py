@@ -282,10 +282,46 @@ def save_results(
     return path
 
 
+def plot_footer() -> str:
+    """The footer of a benchmark plot: the machine line the console prints
+    (:func:`machine_line`), the time it was drawn and the git SHA."""
+    drawn = time.strftime("%Y-%m-%d %H:%M:%S")
+    return f"{machine_line(machine())} | {drawn} | git {git_sha()}"
+
+
+_FOOTER_LINE_PX = 12
+_FOOTER_CHAR_PX = 4.2
+"""Height of a footer line and width of a character at the footer's 6.5 pt, 100 dpi."""
+
+
+def stamp_png(path: Path, text: str | None = None) -> Path:
+    """Add a footer band with ``text`` (default :func:`plot_footer`) under the PNG at
+    ``path``, its pixels unchanged above the band; returns ``path``. Needs matplotlib."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.image as mpimg
+    import matplotlib.pyplot as plt
+
+    image = mpimg.imread(path)
+    h, w = image.shape[:2]
+    lines = textwrap.wrap(text or plot_footer(), max(20, int((w - 8) / _FOOTER_CHAR_PX)))
+    band = _FOOTER_LINE_PX * len(lines) + 6
+    dpi = 100
+    fig = plt.figure(figsize=(w / dpi, (h + band) / dpi), dpi=dpi)
+    fig.figimage(image, xo=0, yo=band, origin="upper")
+    fig.text(4 / w, (band / 2) / (h + band), "\n".join(lines), fontsize=6.5, color="0.3",
+             ha="left", va="center")  # fmt: skip
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path
+
+
 def save_bar_plot(
     path: Path, labels: list[str], values: list[float], xlabel: str, title: str
 ) -> Path | None:
-    """A horizontal bar chart of one figure per row (None when matplotlib is missing)."""
+    """A horizontal bar chart of one figure per row, with :func:`stamp_png`'s footer (None
+    when matplotlib is missing)."""
     try:
         import matplotlib
 
@@ -305,4 +341,4 @@ def save_bar_plot(
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
-    return path
+    return stamp_png(path)

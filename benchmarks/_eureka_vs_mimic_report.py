@@ -6,6 +6,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from _common import stamp_png
+
 BUILTIN_NOTE = "built-in reference: no generation recorded"
 """Token note of a MimicAgent reference from the built-in library (written by hand, no LLM)."""
 
@@ -162,4 +164,4 @@ def save_plot(path: Path, skills: list[str], per_skill: dict[str, Any]) -> Path 
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
-    return path
+    return stamp_png(path)

@@ -22,11 +22,31 @@ class Timing(NamedTuple):
     physics_steps_per_sec: float | None = None
     in_physics_share: float | None = None
     steps_per_episode: float | None = None
-    """Robot steps over the episodes that ended in them (None: none ended, or not counted)."""
+    """Mean length (robot steps) of the episodes that ended in the run, an unfinished last
+    episode left out (None: none ended, or not counted)."""
 
 
-def _per_episode(steps: int, ended: int) -> float | None:
-    return steps / ended if ended else None
+class EpisodeLengths:
+    """The lengths of the completed episodes of ``num_envs`` robots stepped together (a
+    same-step autoreset env): each robot's steps since its last ending, added to the total
+    when it ends again (the steps of an episode still running at the end count nowhere)."""
+
+    def __init__(self, num_envs: int = 1) -> None:
+        self._running = np.zeros(num_envs, dtype=np.int64)
+        self.steps = 0
+        self.ended = 0
+
+    def add(self, done: Any) -> None:
+        """One step of every robot; ``done``: which of them ended their episode with it."""
+        done = np.asarray(done, dtype=bool).reshape(self._running.shape)
+        self._running += 1
+        self.steps += int(self._running[done].sum())
+        self.ended += int(np.count_nonzero(done))
+        self._running[done] = 0
+
+    def mean(self) -> float | None:
+        """Mean steps per completed episode (None: none completed)."""
+        return self.steps / self.ended if self.ended else None
 
 
 def _actions(space: gym.spaces.Box, policy: str, shape: tuple[int, ...], seed: int) -> np.ndarray:
@@ -45,15 +65,16 @@ def time_env(env: gym.Env, actions: np.ndarray, seed: int) -> Timing:
         if term or trunc:
             env.reset()
     env.reset(seed=seed)
-    ended = 0
+    ended = completed_steps = running = 0  # plain ints: the loop is timed
     t0 = time.perf_counter()
     for a in actions:
         _, _, term, trunc, _ = env.step(a)
+        running += 1
         if term or trunc:
-            ended += 1  # only at a reset, which costs far more
+            ended, completed_steps, running = ended + 1, completed_steps + running, 0
             env.reset()
     sps = len(actions) / (time.perf_counter() - t0)
-    return Timing(sps, steps_per_episode=_per_episode(len(actions), ended))
+    return Timing(sps, steps_per_episode=completed_steps / ended if ended else None)
 
 
 def time_bare(env: gym.Env, actions: np.ndarray, seed: int) -> Timing:
@@ -127,12 +148,12 @@ def time_batched(venv: Any, actions: np.ndarray, seed: int, chunk: int = 4) -> T
         return step(ctrl, nstep)
 
     b.step = recording_step
-    ended = 0
+    lengths = EpisodeLengths(actions.shape[1])
     try:
         venv.reset(seed=seed)
         for a in actions:
             _, _, term, trunc, _ = venv.step(a)
-            ended += int(np.count_nonzero(term | trunc))
+            lengths.add(term | trunc)
     finally:
         del b.step
     pool = rollout.Rollout(nthread=b.num_threads) if b.num_threads > 1 else None
@@ -171,7 +192,7 @@ def time_batched(venv: Any, actions: np.ndarray, seed: int, chunk: int = 4) -> T
         pool.close()
     steps = actions.shape[0] * n
     return Timing(steps / env_time, steps / phys_time, in_physics[0] / env_time,
-                  _per_episode(steps, ended))  # fmt: skip
+                  lengths.mean())  # fmt: skip
 
 
 def memory_mib(env_id: str, num_envs: int) -> float:

@@ -16,8 +16,9 @@ Every measurement is repeated ``--repeats`` times, interleaved, and the best is 
 (robust to other load on the machine). Steps/s count robot steps (N per batched step). The
 Mimic envs hold the default pose (zero action) by default: episodes end by pose deviation as
 the reference trots away, so resets are part of the measurement; the table's ``steps/ep``
-column (``steps_per_episode`` in the JSON) gives the mean robot steps per episode each
-measurement saw (its steps over the episodes that ended in them). Ant-v5 gets random actions.
+column (``steps_per_episode`` in the JSON) gives the mean length, in robot steps, of the
+episodes that ended in each measurement (an episode still running at its end left out).
+Ant-v5 gets random actions.
 
 A default id of ``--env-ids`` that is not registered falls back to a synthetic trot, labelled
 ``(synthetic trot)``; any other unregistered id is refused. A bad flag is one ``error:`` line,
@@ -253,7 +254,7 @@ def warp_section(args: Args, checked: Checked, tmp: Path) -> None:
             row["perf/cpu_env_steps_per_sec"] = _time_steps(cpu.step, acts, lambda: None)
             cpu.close()
             rows.append(row)
-            print(row, flush=True)
+            print(warp_row_line(row), flush=True)
     print()
     head = f"{'measurement':34s} {'device':>7s} {'warp env':>9s} {'warp phys':>9s} {'cpu env':>9s}"
     print(head + ("  GPU MiB" if cuda else ""))
@@ -272,6 +273,18 @@ def warp_section(args: Args, checked: Checked, tmp: Path) -> None:
     meta = dataclasses.asdict(args) | {"cpus": usable_cores(), "device": device,
                                        "kernel_build_s": build_s}  # fmt: skip
     print(f"wrote {save_results('env_throughput_warp', meta, rows)}")
+
+
+def warp_row_line(row: dict[str, Any]) -> str:
+    """One measured Warp row as a line of progress, e.g. ``MimicGo2-Trot-v0 N=4 (cpu): warp
+    env 812, warp physics 1,020, cpu env 3,410 robot steps/s``."""
+    line = (f"{row['name']} ({row['device']}): warp env "
+            f"{row['perf/warp_env_steps_per_sec']:,.0f}, warp physics "
+            f"{row['perf/warp_physics_steps_per_sec']:,.0f}, cpu env "
+            f"{row['perf/cpu_env_steps_per_sec']:,.0f} robot steps/s")  # fmt: skip
+    if "gpu_memory_used_mib" in row:
+        line += f", GPU memory in use {row['gpu_memory_used_mib']:,.0f} MiB"
+    return line
 
 
 def main() -> int:
@@ -401,8 +414,8 @@ def measure(args: Args, checked: Checked, tmp: Path) -> None:
           "same inputs and threads, interleaved with the env's own steps; /phys: median and "
           "range over the repeats of env / physics; in-phys: share of the env's step time "
           "inside its physics call; /single: against the single MimicEnv teacher row; steps/ep: "
-          "mean robot steps per episode, its steps over the episodes that ended in them (nan: "
-          f"not counted or none ended); {cores} usable cores)")  # fmt: skip
+          "mean length in robot steps of the episodes that ended, an unfinished last one left "
+          f"out (nan: not counted or none ended); {cores} usable cores)")  # fmt: skip
     if mem is not None:
         print(f"memory: {args.memory_envs} randomized Go2-W robots, peak RSS {mem:.0f} MiB")
     elif mem_skipped:
@@ -415,7 +428,7 @@ def measure(args: Args, checked: Checked, tmp: Path) -> None:
     values = [r["perf/steps_per_sec"] for r in rows]
     title = ("robot steps/s of every row, best of the repeats\n(physics: the bare mj_step "
              "rows only; the batched env's rollout limit is in the table)")  # fmt: skip
-    plot = save_bar_plot(path.with_suffix(".png"), labels, values, "env steps / s", title)
+    plot = save_bar_plot(path.with_suffix(".png"), labels, values, "robot steps/s", title)
     print(f"wrote {path}" + (f" and {plot}" if plot else ""))
 
 

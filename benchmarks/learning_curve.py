@@ -40,8 +40,17 @@ import sys
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
-from _common import UsageError, check_counts, parse_args, refuse, results_path, save_results
+from _common import (
+    UsageError,
+    check_counts,
+    parse_args,
+    refuse,
+    results_path,
+    save_results,
+    stamp_png,
+)
 
 
 @dataclass
@@ -214,8 +223,7 @@ def main() -> int:
         "learning_curve",
         dataclasses.asdict(args),
         {
-            "ppo_steps": run.env_steps,
-            "ppo_seconds": run.seconds,
+            **_budget_run_figures(args, run),
             "evaluation": evals,
             "task_fitness": fitness,
             "throughput_steps_per_s": throughput,
@@ -230,6 +238,16 @@ def main() -> int:
     if plot:
         print(f"plot: {plot}")
     return 0
+
+
+def _budget_run_figures(args: Args, run: Any) -> dict[str, Any]:
+    """The sb3-ppo run's steps and seconds: ``ppo_*``, the ``budget_min`` run's, or with
+    ``--throughput-only`` ``teacher_*``, the short run that only gives dagger a teacher
+    (``ppo_*`` null: no budget run happened)."""
+    if args.throughput_only:
+        return {"ppo_steps": None, "ppo_seconds": None,
+                "teacher_steps": run.env_steps, "teacher_seconds": run.seconds}  # fmt: skip
+    return {"ppo_steps": run.env_steps, "ppo_seconds": run.seconds}
 
 
 def warp_section(args: Args, out: Path) -> None:
@@ -378,9 +396,10 @@ def _plot(progress_csv: Path, args: Args, path: Path) -> Path | None:
     # plot_training_curves appends a sentence to the title: the env id on a line of its own
     # and a smaller title font keep the whole of it inside the figure
     with matplotlib.rc_context({"figure.titlesize": "medium"}):
-        return plot_training_curves(
+        plot = plot_training_curves(
             progress_csv, path, f"sb3-ppo on {args.env_id}\n{args.budget_min:g} min CPU budget"
         )
+    return stamp_png(plot) if plot else None
 
 
 if __name__ == "__main__":

@@ -324,7 +324,7 @@ def run_demo(args: DemoArgs) -> dict[str, Any]:
     from mimic_cli.demo_summary import headline, write_summary_md
     from mimic_cli.report_text import format_unit_tests
     from mimic_envs.envs.registration import register_envs
-    from mimic_envs.evaluation import evaluate_policy
+    from mimic_envs.evaluation import evaluate_policy, inference_threads
     from mimic_envs.ground.files import write_text_atomic
     from mimic_envs.references import ReferenceNotFoundError
     from mimic_envs.references import load as load_reference
@@ -451,7 +451,8 @@ def run_demo(args: DemoArgs) -> dict[str, Any]:
 
     _step(6, "draw the policy with the reference ghost, write the summary")
     with clock.phase("policy video"):
-        rollout = record_rollout(env_id, policy, seed=args.seed, env_kwargs=env_kwargs)
+        with inference_threads():  # as evaluate_policy's rollouts: one thread
+            rollout = record_rollout(env_id, policy, seed=args.seed, env_kwargs=env_kwargs)
         frames = render_rollout(
             rollout,
             args.robot,

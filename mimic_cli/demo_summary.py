@@ -25,6 +25,34 @@ NOMINAL_KEYS = (
     "cycle_duration_frames",
 )
 RANDOMIZED_KEYS = ("success_rate", "time_to_failure", "distance_travelled")
+_RANGE_WORDS = {
+    "friction_range": "friction",
+    "base_mass_offset_range": "base mass",
+    "link_mass_scale_range": "link masses",
+    "motor_strength_range": "motor strength",
+    "kp_scale_range": "PD gains",
+    "kd_scale_range": "PD gains",
+}
+"""How the summary names :class:`~mimic_envs.envs.config.RandomizationConfig`'s ranges (a
+range missing here is named after its field)."""
+
+
+def randomized_quantities() -> str:
+    """What the default domain randomization draws, from
+    :class:`~mimic_envs.envs.config.RandomizationConfig`'s ``*_range`` fields that are on by
+    default, e.g. ``"friction, base mass, link masses, motor strength, PD gains"``."""
+    import dataclasses
+
+    from mimic_envs.envs.config import RandomizationConfig
+
+    words: list[str] = []
+    for f in dataclasses.fields(RandomizationConfig):
+        if not f.name.endswith("_range") or f.default is None:
+            continue
+        word = _RANGE_WORDS.get(f.name, f.name.removesuffix("_range").replace("_", " "))
+        if word not in words:
+            words.append(word)
+    return ", ".join(words)
 
 
 def _finite(v: Any) -> bool:
@@ -186,8 +214,7 @@ def write_summary_md(
         lines += [
             f"## Randomized evaluation ({round(figures['success_rate'] * m)}/{m} survived)",
             "",
-            f"{_plural(m, 'episode')} with domain randomization (masses, friction, gains, "
-            "latency), "
+            f"{_plural(m, 'episode')} with domain randomization ({randomized_quantities()}), "
             "observation noise and random pushes. The demo trains without randomization, so "
             "expect failures here; `mimic train` (randomized by default) trains for them.",
             "",

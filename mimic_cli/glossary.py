@@ -123,7 +123,8 @@ FIGURES: dict[str, Metric] = {
     "distance_travelled": Metric(
         "distance travelled (randomized)",
         "",
-        "base displacement / the reference's over the same time, under randomization",
+        "base displacement from the start to the last step / the reference's travel over a "
+        "full episode, capped at 1, under randomization",
         "1",
     ),
 }

@@ -57,9 +57,10 @@ Three groups of figures, named as in the paper's tables:
   pose deviation, our stand-in for "does not match the skill", or a divergence) before
   :data:`SUCCESS_FRACTION` of its steps. Time to failure is the step of the failure / the
   episode's steps (1.0 without a failure, so a success after 90 % still scores its 0.9x);
-  distance travelled is the base's horizontal displacement from its start to its last step
-  (the failure, if any) / the reference's travel over the full episode (speed x episode
-  time), capped at 1; ``None`` for in-place skills. Both are means over the episodes.
+  distance travelled is the base's horizontal displacement from its reset state to its last
+  step (the failure, if any) / the reference's travel over a full episode (speed x full
+  episode time, whenever the episode ended), capped at 1; ``None`` for in-place skills.
+  Both are means over the episodes.
 
 ``conditions`` in the result names the two settings (``nominal``, ``randomized``). The env
 arguments of both are the policy's own (``policy.env_kwargs``, recorded at training), then the
@@ -76,9 +77,13 @@ rollout counted ``episodes`` times.
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
+import sys
 import warnings
 from collections import Counter
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -125,6 +130,39 @@ NOMINAL_TERMINATION: dict[str, Any] = {
 """Forced in the nominal condition: no pose-deviation ending (see the module docstring)."""
 
 
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS")
+"""Environment variables by which a user sets torch's intra-op threads; when one is set,
+:func:`inference_threads` leaves torch alone."""
+
+
+@contextlib.contextmanager
+def inference_threads(threads: int | None = 1) -> Iterator[None]:
+    """Run torch's intra-op work with at most ``threads`` threads inside the block, then
+    restore the caller's setting.
+
+    A policy acting on one observation at a time gains nothing from several threads and
+    loses much to their synchronization: on a 2-core machine (load average 1.5-3.2), a
+    ``mimic eval`` of an sb3-ppo trot policy (2 nominal + 2 randomized episodes) took 34 s
+    with torch's default 2 threads and 6-10 s with one, its JSON byte-identical. Nothing
+    changes when ``threads``
+    is ``None``, when the user set :data:`THREAD_VARIABLES`, when torch is not imported (an
+    ONNX or numpy policy) or when torch already uses ``threads`` or fewer.
+    """
+    torch = sys.modules.get("torch")
+    if threads is None or torch is None or any(os.environ.get(v) for v in THREAD_VARIABLES):
+        yield
+        return
+    before = torch.get_num_threads()
+    if before <= threads:
+        yield
+        return
+    torch.set_num_threads(threads)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
 @dataclass
 class EpisodeTrace:
     """Per-step record of one evaluation episode."""
@@ -135,6 +173,8 @@ class EpisodeTrace:
     squared: list[np.ndarray] = field(default_factory=list)
     """Per step: the six squared errors of :func:`squared_tracking_errors` (diverged steps
     left out)."""
+    start_pos: np.ndarray | None = None
+    """The base position after the reset, before the first step."""
     base_pos: list[np.ndarray] = field(default_factory=list)
     base_lin_vel: list[np.ndarray] = field(default_factory=list)
     joint_pos: list[np.ndarray] = field(default_factory=list)
@@ -270,6 +310,7 @@ def run_episode(
     contacts = ContactReader(u.model, spec.contact_geoms)
     trace = EpisodeTrace()
     obs, _ = env.reset(seed=seed, options={"phase": phase})
+    trace.start_pos = u.data.qpos[:3].copy()
     while True:
         obs, reward, terminated, truncated, info = env.step(policy.act(obs))
         d = u.data
@@ -367,6 +408,7 @@ def evaluate_policy(
     seed: int = 0,
     env_kwargs: dict[str, Any] | None = None,
     video: str | Path | None = None,
+    torch_threads: int | None = 1,
 ) -> dict[str, Any]:
     """Evaluate a policy on ``env_id``; returns a flat, JSON-ready dict of named figures.
 
@@ -384,6 +426,9 @@ def evaluate_policy(
         env_kwargs: env arguments over the policy's own (``policy.env_kwargs``); either way
             the condition's switches win (:func:`condition_env_kwargs`).
         video: write the first nominal episode, with the reference ghost, to this file.
+        torch_threads: torch's intra-op threads while the policy acts, the caller's setting
+            restored afterwards (:func:`inference_threads`; ``None``: torch's setting as it
+            is). Ignored when ``OMP_NUM_THREADS`` or ``MKL_NUM_THREADS`` is set.
 
     Returns:
         The figures; ``episodes`` is the number of nominal episodes they pool,
@@ -413,13 +458,15 @@ def evaluate_policy(
     frames: list = []
     traces: list[EpisodeTrace] = []
     deterministic = None  # not known from a single episode
-    for i in range(episodes):
-        traces.append(run_episode(env, policy, seed + i, frames if (video and i == 0) else None))
-        if i == 1:
-            deterministic = _same_rollout(traces[0], traces[1])
-            if deterministic:
-                traces = traces[:1]
-                break
+    with inference_threads(torch_threads):
+        for i in range(episodes):
+            frame_list = frames if (video and i == 0) else None
+            traces.append(run_episode(env, policy, seed + i, frame_list))
+            if i == 1:
+                deterministic = _same_rollout(traces[0], traces[1])
+                if deterministic:
+                    traces = traces[:1]
+                    break
     dt = u.dt
     full_steps = full_episode_steps(env)
     env.close()
@@ -468,7 +515,8 @@ def evaluate_policy(
     if n_rob:
         out["conditions"]["randomized"] = CONDITIONS["randomized"]
         robust = condition_env_kwargs(policy, env_kwargs, "randomized")
-        out.update(_robustness(make_id, policy, robust, n_rob, seed + 1000, ref, dt))
+        with inference_threads(torch_threads):
+            out.update(_robustness(make_id, policy, robust, n_rob, seed + 1000, ref, dt))
     if video and frames:
         from mimic_envs.video import write_video
 
@@ -514,7 +562,7 @@ def _robustness(
     if ref_speed * ref.duration_s >= IN_PLACE_DISTANCE:
         ratios = []
         for t in traces:
-            travelled = float(np.linalg.norm(t.base_pos[-1][:2] - t.base_pos[0][:2]))
+            travelled = distance_from_start(t)
             ratios.append(min(1.0, travelled / max(ref_speed * max_steps * dt, 1e-9)))
         dist = _mean(ratios)
     return {
@@ -525,6 +573,12 @@ def _robustness(
         "time_to_failure": _mean([time_to_failure(t, max_steps) for t in traces]),
         "distance_travelled": dist,
     }
+
+
+def distance_from_start(trace: EpisodeTrace) -> float:
+    """The base's horizontal displacement (m) from the reset state to the last step."""
+    start = trace.start_pos if trace.start_pos is not None else trace.base_pos[0]
+    return float(np.linalg.norm(trace.base_pos[-1][:2] - start[:2]))
 
 
 def robust_success(trace: EpisodeTrace, full_steps: int) -> bool:

@@ -109,9 +109,11 @@ def run(args: argparse.Namespace) -> int:
             )
         )
     if args.video:
+        from mimic_envs.evaluation import inference_threads
         from mimic_envs.video import record_rollout, render_rollout
 
-        rollout = record_rollout(args.env_id, policy, seed=args.seed, env_kwargs=env_kwargs)
+        with inference_threads():  # as evaluate_policy's rollouts: one thread
+            rollout = record_rollout(args.env_id, policy, seed=args.seed, env_kwargs=env_kwargs)
         robot = probe.unwrapped.robot_spec.name
         render_rollout(rollout, robot, args.video, progress=not args.no_progress)
         figures["video"] = str(args.video)

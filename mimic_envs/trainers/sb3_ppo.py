@@ -49,7 +49,7 @@ from mimic_envs.trainers.resume import (
     write_train_state,
 )
 from mimic_envs.trainers.rollout_stats import RolloutStats
-from mimic_envs.trainers.run_folder import RunFolder, env_make_id
+from mimic_envs.trainers.run_folder import PROGRESS_CSV, RunFolder, env_make_id
 
 
 @dataclass(frozen=True)
@@ -176,7 +176,6 @@ class SB3PPOTrainer(Trainer):
         from stable_baselines3 import PPO
         from stable_baselines3.common.callbacks import BaseCallback
         from stable_baselines3.common.env_util import make_vec_env
-        from stable_baselines3.common.logger import configure
         from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
 
         from mimic_envs.trainers.sb3_vec_env import MimicSB3VecEnv
@@ -262,7 +261,7 @@ class SB3PPOTrainer(Trainer):
         if point is not None:
             last_kl = _restore(model, venv, step_size, point.folder, config.device)
         run.open()  # envs and networks built: the run has started
-        model.set_logger(configure(str(run.tb_dir), ["tensorboard", "csv"]))
+        model.set_logger(_logger(run.tb_dir))
         _continue_csv(model.logger, *run.progress_rows)
         stats = RolloutStats()
 
@@ -448,6 +447,30 @@ def _restore(model: Any, venv: Any, step_size: StepSizeSchedule, folder: Path,
     return kl if math.isfinite(kl) else None
 
 
+class _SortedKeys(list):
+    """SB3 ``CSVOutputFormat.keys`` whose ``extend`` appends the new keys sorted: SB3 passes
+    them as a set difference, whose order follows the string hash seed, so two runs of the
+    same seed would write ``progress.csv``'s columns in different orders."""
+
+    def extend(self, keys: Any) -> None:
+        super().extend(sorted(keys))
+
+
+def _logger(folder: Path) -> Any:
+    """SB3's TensorBoard and CSV logger in ``folder`` (``configure(folder, ["tensorboard",
+    "csv"])``), the CSV columns in a stable order (:class:`_SortedKeys`)."""
+    from stable_baselines3.common.logger import (
+        CSVOutputFormat,
+        Logger,
+        TensorBoardOutputFormat,
+    )
+
+    folder.mkdir(parents=True, exist_ok=True)
+    progress = CSVOutputFormat(str(folder / PROGRESS_CSV))
+    progress.keys = _SortedKeys()
+    return Logger(str(folder), [TensorBoardOutputFormat(str(folder)), progress])
+
+
 def _continue_csv(logger: Any, columns: list[str], rows: list[dict[str, str]]) -> None:
     """Start SB3's ``progress.csv`` (which it opens empty) with a resumed run's earlier rows."""
     from stable_baselines3.common.logger import CSVOutputFormat
@@ -462,7 +485,7 @@ def _continue_csv(logger: Any, columns: list[str], rows: list[dict[str, str]]) -
             writer.writeheader()
             writer.writerows(rows)
             fmt.file.flush()
-            fmt.keys = list(columns)
+            fmt.keys = _SortedKeys(columns)
 
 
 def _close_after_interrupt(venv: Any) -> None:
