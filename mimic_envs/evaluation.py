@@ -62,6 +62,12 @@ Three groups of figures, named as in the paper's tables:
   episode time, whenever the episode ended), capped at 1; ``None`` for in-place skills.
   Both are means over the episodes.
 
+A policy that outputs NaN (a diverged training run) does not crash the env: it replaces each
+NaN action entry by 0 and flags the step (``info["action_nan"]``), so such a policy would
+score as the zero policy. ``action_nan_fraction`` (and ``randomized_action_nan_fraction``)
+in the result is the share of steps with a NaN action, and :func:`action_nan_note` the line
+``mimic eval`` prints when it is not 0.
+
 ``conditions`` in the result names the two settings (``nominal``, ``randomized``). The env
 arguments of both are the policy's own (``policy.env_kwargs``, recorded at training), then the
 caller's, with the condition's switches forced last (:func:`condition_env_kwargs`): a policy
@@ -180,6 +186,8 @@ class EpisodeTrace:
     joint_pos: list[np.ndarray] = field(default_factory=list)
     contacts: list[np.ndarray] = field(default_factory=list)
     reason: str | None = None
+    nan_actions: int = 0
+    """Steps whose action had a NaN entry (the env ran it as 0, ``info["action_nan"]``)."""
 
     @property
     def length(self) -> int:
@@ -318,6 +326,7 @@ def run_episode(
         terms = info.get("reward_terms", {})
         trace.imitation.append(float(sum(v for k, v in terms.items() if k.startswith("reward_"))))
         trace.errors.append(dict(info.get("tracking_errors", {})))
+        trace.nan_actions += bool(info.get("action_nan", False))
         if not info.get("diverged", False):
             trace.squared.append(squared_tracking_errors(env))
         trace.base_pos.append(d.qpos[:3].copy())
@@ -329,6 +338,31 @@ def run_episode(
         if terminated or truncated:
             trace.reason = info.get("termination_reason")
             return trace
+
+
+def action_nan_fraction(traces: list[EpisodeTrace]) -> float:
+    """The share of the steps of ``traces`` whose action had a NaN entry (0 to 1)."""
+    steps = sum(t.length for t in traces)
+    return sum(t.nan_actions for t in traces) / steps if steps else 0.0
+
+
+def action_nan_note(figures: dict[str, Any]) -> str:
+    """One line when the policy output NaN actions in ``figures`` (:func:`evaluate_policy`'s),
+    e.g. ``the policy output NaN actions in 100 % of the nominal steps and 100 % of the
+    randomized steps: the env ran them as zero actions, so these figures are the zero
+    action's, not the policy's ...``; ``""`` when it never did (or the keys are absent)."""
+    keys = {"nominal": "action_nan_fraction",
+            "randomized": RANDOMIZED_PREFIX + "action_nan_fraction"}  # fmt: skip
+    shares = {label: figures[k] for label, k in keys.items()
+              if isinstance(figures.get(k), int | float)}  # fmt: skip
+    flagged = [f"{100 * v:.3g} % of the {label} steps" for label, v in shares.items() if v > 0]
+    if not flagged:
+        return ""
+    whose = "the zero action's, not the policy's" if all(v == 1 for v in shares.values()) else (
+        "partly the zero action's")  # fmt: skip
+    return (f"the policy output NaN actions in {' and '.join(flagged)}: the env ran them as "
+            f"zero actions, so these figures are {whose} (diverged weights? retrain with a "
+            "lower learning_rate)")  # fmt: skip
 
 
 def _mean(values: list[float]) -> float:
@@ -433,7 +467,9 @@ def evaluate_policy(
     Returns:
         The figures; ``episodes`` is the number of nominal episodes they pool,
         ``episodes_requested`` the number asked for and ``nominal_deterministic`` whether
-        the nominal episodes were one repeated rollout (``None``: one episode, not known).
+        the nominal episodes were one repeated rollout (``None``: one episode, not known);
+        ``action_nan_fraction`` (``randomized_action_nan_fraction``) the share of steps whose
+        action had a NaN entry, run as 0 by the env (:func:`action_nan_note`).
     """
     import mimic_envs  # noqa: F401  (registers ids)
 
@@ -479,6 +515,7 @@ def evaluate_policy(
     }
     out.update(tracking_figures(traces))
     out.update(tracking_coverage(traces, full_steps, dt))
+    out["action_nan_fraction"] = action_nan_fraction(traces)
     out["episode_reward"] = _mean([sum(t.rewards) for t in traces])
     out["episode_length_s"] = _mean([t.length * dt for t in traces])
     out["imitation_reward_per_step"] = _mean([r for t in traces for r in t.imitation])
@@ -568,6 +605,7 @@ def _robustness(
     return {
         **tracking_figures(traces, RANDOMIZED_PREFIX),
         **tracking_coverage(traces, max_steps, dt, RANDOMIZED_PREFIX),
+        RANDOMIZED_PREFIX + "action_nan_fraction": action_nan_fraction(traces),
         "robustness_episodes": episodes,
         "success_rate": float(np.mean([robust_success(t, max_steps) for t in traces])),
         "time_to_failure": _mean([time_to_failure(t, max_steps) for t in traces]),

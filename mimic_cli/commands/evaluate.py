@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 import warnings
 from pathlib import Path
 
@@ -59,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
         policy_record,
         warn_reference_change,
     )
-    from mimic_envs.evaluation import condition_env_kwargs, evaluate_policy
+    from mimic_envs.evaluation import action_nan_note, condition_env_kwargs, evaluate_policy
     from mimic_envs.onnx_policy import REFERENCE_WARNING
     from mimic_envs.trainers import load_policy
 
@@ -119,6 +120,9 @@ def run(args: argparse.Namespace) -> int:
         figures["video"] = str(args.video)
     figures["policy"] = str(args.policy)
     figures["trainer"] = info.get("trainer")
+    nan_note = action_nan_note(figures)
+    if nan_note:  # stderr, so that --json stays parseable
+        print(f"warning: {nan_note}", file=sys.stderr)
     if args.json:
         print(json.dumps(figures, indent=2))
         return 0

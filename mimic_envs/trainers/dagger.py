@@ -32,6 +32,8 @@ from mimic_envs.trainers.rollout_stats import RolloutStats
 from mimic_envs.trainers.run_folder import RunFolder, TrainingInterrupted, env_make_id
 from mimic_envs.trainers.torch_policy import (
     TorchMLPPolicy,
+    check_update,
+    keep_torch_settings,
     load_torch_policy,
     policy_weights,
     save_torch_policy,
@@ -161,6 +163,10 @@ class DAggerTrainer(Trainer):
     before the update), ``charts/beta`` and ``charts/dataset_size``. The student is saved to
     ``out/policy`` with ``obs_mode="student"``; ``load_policy`` gives ``.act(student_obs)``.
 
+    An iteration whose cloning leaves a non-finite loss or weight stops the run with one line
+    (:class:`~mimic_envs.trainers.torch_policy.TrainingDiverged`) before anything of it is
+    saved.
+
     Env kwargs: when ``env_id`` is the teacher's, the teacher's recorded ``env_kwargs`` (its
     reference file, randomization) are the defaults, and the caller's override them.
     """
@@ -168,6 +174,7 @@ class DAggerTrainer(Trainer):
     name = "dagger"
     config_class = DAggerConfig
 
+    @keep_torch_settings()  # the caller's torch threads, back after the run
     def train(
         self,
         env_id: str,
@@ -322,6 +329,10 @@ class DAggerTrainer(Trainer):
                         optim.step()
                         loss_sum += float(loss.detach())
                         n_batches += 1
+                # a diverged update stops the run before anything of it is saved
+                check_update(self.name, it + 1, run.env_steps,
+                             {"bc_loss": loss_sum / max(n_batches, 1)}, [("student", student)],
+                             hint="lower learning_rate")  # fmt: skip
                 run.update_done(copy.deepcopy(weights()))  # what a Ctrl-C saves
 
                 # logging, checkpoints, time budget

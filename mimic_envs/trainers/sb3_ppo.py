@@ -11,7 +11,14 @@ counts), the step size and KL of the last update and the update count, from whic
 (their physics state is not saved), seeded by
 :func:`~mimic_envs.trainers.run_folder.resume_seed`: it continues the weights, optimizer,
 normalizer, step size and step count exactly, and differs from an uninterrupted run only in
-the rollouts it samples after the resume point.
+the rollouts it samples after the resume point. Its logs continue too: TensorBoard hides
+what the interrupted run logged past the resume point (``purge_step``), and ``progress.csv``'s
+``time/iterations`` and ``time/time_elapsed`` count on from its last row kept (the time
+between that row and the interruption is not counted).
+
+An update that leaves a non-finite loss or weight (too large a ``learning_rate`` or
+``max_grad_norm``) stops the run with one line,
+:class:`~mimic_envs.trainers.torch_policy.TrainingDiverged`, before anything of it is saved.
 """
 
 from __future__ import annotations
@@ -22,6 +29,7 @@ import csv
 import dataclasses
 import math
 import pickle
+import re
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -172,6 +180,26 @@ class SB3PPOTrainer(Trainer):
         resume: str | Path | None = None,
     ) -> TrainResult:
         require_modules(f"trainer {self.name!r}", TRAIN_MODULES)  # before any work
+        from mimic_envs.trainers.torch_policy import keep_torch_settings
+
+        with keep_torch_settings():  # the caller's torch threads, back after the run
+            return self._train(env_id, config, out_dir, seed=seed, steps=steps,
+                               env_kwargs=env_kwargs, progress=progress, overwrite=overwrite,
+                               resume=resume)  # fmt: skip
+
+    def _train(
+        self,
+        env_id: str,
+        config: SB3PPOConfig | None,
+        out_dir: Path,
+        *,
+        seed: int = 0,
+        steps: int | None = None,
+        env_kwargs: dict[str, Any] | None = None,
+        progress: bool = True,
+        overwrite: bool = False,
+        resume: str | Path | None = None,
+    ) -> TrainResult:
         import torch
         from stable_baselines3 import PPO
         from stable_baselines3.common.callbacks import BaseCallback
@@ -179,6 +207,11 @@ class SB3PPOTrainer(Trainer):
         from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
 
         from mimic_envs.trainers.sb3_vec_env import MimicSB3VecEnv
+        from mimic_envs.trainers.torch_policy import (
+            TrainingDiverged,
+            check_update,
+            diverged_error,
+        )
 
         point, config, seed, steps, env_kwargs = run_arguments(
             self,
@@ -261,7 +294,7 @@ class SB3PPOTrainer(Trainer):
         if point is not None:
             last_kl = _restore(model, venv, step_size, point.folder, config.device)
         run.open()  # envs and networks built: the run has started
-        model.set_logger(_logger(run.tb_dir))
+        model.set_logger(_logger(run.tb_dir, start, run.progress_rows[1]))
         _continue_csv(model.logger, *run.progress_rows)
         stats = RolloutStats()
 
@@ -306,6 +339,14 @@ class SB3PPOTrainer(Trainer):
 
         rollouts_done = [0]  # rollouts collected in full, each followed by an update
 
+        def check_last_update() -> None:
+            """Stop (TrainingDiverged) when the last update left a non-finite loss or
+            weight, before anything of it is saved."""
+            logged = model.logger.name_to_value
+            losses = {k[6:]: float(logged[k]) for k in _OBJECTIVE if k in logged}
+            done = start + trained_steps(rollouts_done[0], n_steps, config.num_envs)
+            check_update(self.name, rollouts_done[0], done, losses, [("policy", model.policy)])
+
         class _Callback(BaseCallback):
             """Per step: statistics, progress, checkpoints, the time budget; per rollout: the
             step size of the next update."""
@@ -325,6 +366,8 @@ class SB3PPOTrainer(Trainer):
                 # a checkpoint holds the weights of the updates so far, so it is named (and
                 # scheduled) by the steps trained on, not by the steps collected
                 done = start + trained_steps(rollouts_done[0], n_steps, config.num_envs)
+                if done > start:
+                    check_last_update()
                 # the last update's KL (SB3 writes train/* out only after the rollout: still
                 # in the logger here; a resumed run's first rollout: the checkpoint's)
                 logged = self.logger.name_to_value.get("train/approx_kl")
@@ -354,10 +397,21 @@ class SB3PPOTrainer(Trainer):
             model.num_timesteps = start
             model.learn(total_timesteps=run.total - start, callback=_Callback(),
                         progress_bar=False, reset_num_timesteps=not start)  # fmt: skip
+            if rollouts_done[0]:
+                check_last_update()  # the last update is followed by no rollout start
         except KeyboardInterrupt:
             interrupted = run.interrupted(save_snapshot)
             _close_after_interrupt(venv)
             raise interrupted from None
+        except ValueError as exc:
+            venv.close()
+            problem = None if isinstance(exc, TrainingDiverged) else _distribution_problem(exc)
+            if problem is None or not rollouts_done[0]:
+                raise
+            # torch.distributions refused the policy's output (NaN or inf) in the last update
+            # (or the rollout after it, from huge weights): that update diverged
+            done = start + trained_steps(rollouts_done[0], n_steps, config.num_envs)
+            raise diverged_error(self.name, rollouts_done[0], done, problem) from None
         except BaseException:
             venv.close()
             raise
@@ -377,6 +431,21 @@ class SB3PPOTrainer(Trainer):
         require_modules(f"an {self.name} policy", TRAIN_MODULES)
         folder = policy_folder(policy_dir)
         return SB3Policy(folder, read_policy_info(folder))
+
+
+_OBJECTIVE = ("train/policy_gradient_loss", "train/value_loss", "train/entropy_loss")
+"""The losses SB3's update minimizes (its logger's names): a non-finite one means it diverged."""
+_DISTRIBUTION_ERROR = re.compile(r"Expected parameter (\w+) .* of distribution (\w+)", re.S)
+"""The ValueError of torch.distributions on a parameter out of its range (NaN, inf)."""
+
+
+def _distribution_problem(exc: ValueError) -> str | None:
+    """``"the policy output an invalid action scale"`` for torch.distributions' ValueError on
+    a non-finite policy output (its message is several lines and a tensor), else None."""
+    match = _DISTRIBUTION_ERROR.search(str(exc))
+    if match is None:
+        return None
+    return f"the policy output an invalid action {match.group(1)}"
 
 
 def trained_steps(rollouts_done: int, n_steps: int, num_envs: int) -> int:
@@ -456,19 +525,58 @@ class _SortedKeys(list):
         super().extend(sorted(keys))
 
 
-def _logger(folder: Path) -> Any:
+_CONTINUED = ("time/iterations", "time/time_elapsed")
+"""SB3's counters that restart with each ``learn()``: a resumed run adds the earlier run's."""
+
+
+def _logger(
+    folder: Path, resumed_from: int = 0, earlier_rows: list[dict[str, str]] | None = None
+) -> Any:
     """SB3's TensorBoard and CSV logger in ``folder`` (``configure(folder, ["tensorboard",
-    "csv"])``), the CSV columns in a stable order (:class:`_SortedKeys`)."""
+    "csv"])``), the CSV columns in a stable order (:class:`_SortedKeys`).
+
+    A resumed run (``resumed_from`` env steps trained; ``earlier_rows``: ``progress.csv``'s
+    rows kept up to there): TensorBoard hides the events the earlier run logged past
+    ``resumed_from`` (``purge_step``, as the torch trainers' writer), and
+    :data:`_CONTINUED` count on from the last earlier row.
+    """
     from stable_baselines3.common.logger import (
         CSVOutputFormat,
         Logger,
         TensorBoardOutputFormat,
     )
+    from torch.utils.tensorboard import SummaryWriter
+
+    class PurgingTensorBoard(TensorBoardOutputFormat):
+        """SB3's TensorBoard output, whose own ``__init__`` opens the writer without a
+        ``purge_step``."""
+
+        def __init__(self, log_dir: str, purge_step: int | None) -> None:
+            self.writer = SummaryWriter(log_dir=log_dir, purge_step=purge_step)
+            self._is_closed = False
+
+    offsets = _counter_offsets(earlier_rows[-1]) if earlier_rows else {}
+
+    class ContinuedLogger(Logger):
+        """SB3's logger adding the earlier run's :data:`_CONTINUED` counts to the new ones."""
+
+        def record(self, key: str, value: Any, exclude: Any = None) -> None:
+            super().record(key, value + offsets[key] if key in offsets else value, exclude)
 
     folder.mkdir(parents=True, exist_ok=True)
     progress = CSVOutputFormat(str(folder / PROGRESS_CSV))
     progress.keys = _SortedKeys()
-    return Logger(str(folder), [TensorBoardOutputFormat(str(folder)), progress])
+    tensorboard = PurgingTensorBoard(str(folder), resumed_from + 1 if resumed_from else None)
+    return ContinuedLogger(str(folder), [tensorboard, progress])
+
+
+def _counter_offsets(row: dict[str, str]) -> dict[str, int]:
+    """The :data:`_CONTINUED` values of a ``progress.csv`` row (those it has, as numbers)."""
+    out = {}
+    for key in _CONTINUED:
+        with contextlib.suppress(KeyError, TypeError, ValueError):
+            out[key] = int(float(row[key]))
+    return out
 
 
 def _continue_csv(logger: Any, columns: list[str], rows: list[dict[str, str]]) -> None:

@@ -13,12 +13,19 @@ A policy is ``normalize -> MLP -> head``, saved as one ``torch.save`` dict besid
     action_low, action_high                       the action box of the "tanh" head
 
 Loading needs torch only (no torchrl).
+
+Two guards every torch trainer's ``train()`` uses: :func:`keep_torch_settings` (the caller's
+torch settings come back after the run) and :func:`check_update` (an update that left
+non-finite losses or weights stops the run before anything of it is saved).
 """
 
 from __future__ import annotations
 
+import contextlib
+import math
 import pickle
 import zipfile
+from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -34,7 +41,8 @@ from mimic_envs.trainers.base import (
 )
 from mimic_envs.trainers.networks import build_mlp
 
-__all__ = ["HEADS", "TorchMLPPolicy", "load_torch_policy", "policy_weights", "save_torch_policy"]
+__all__ = ["HEADS", "TorchMLPPolicy", "TrainingDiverged", "check_update", "keep_torch_settings",
+           "load_torch_policy", "policy_weights", "save_torch_policy"]  # fmt: skip
 
 HEADS = ("tanh", "clip")
 _LEGACY_WEIGHTS = ("actor.pt", "student.pt")  # folders written before policy.json named it
@@ -161,3 +169,65 @@ def load_torch_policy(policy_dir: str | Path) -> TorchMLPPolicy:
                               info.get("env_kwargs"))  # fmt: skip
     except _LOAD_ERRORS as exc:
         raise corrupt_file_error(path, exc) from None
+
+
+@contextlib.contextmanager
+def keep_torch_settings() -> Iterator[None]:
+    """Restore, on every exit of the block, the torch settings a trainer changes for its run:
+    the intra-op thread count (``torch_threads``) and the default argument validation of
+    ``torch.distributions``. Also a decorator (``@keep_torch_settings()``), as the trainers'
+    ``train`` methods use it, so that a library caller's settings are the same after
+    ``train()`` as before, whether it finished, failed or was interrupted."""
+    threads = torch.get_num_threads()
+    validate = torch.distributions.Distribution._validate_args
+    try:
+        yield
+    finally:
+        torch.set_num_threads(threads)
+        torch.distributions.Distribution.set_default_validate_args(validate)
+
+
+_HINT = "lower learning_rate or max_grad_norm"
+"""What a diverged PPO run should change."""
+
+
+class TrainingDiverged(ValueError):
+    """An update left a non-finite loss or weight: the run stopped before saving that update
+    (its last checkpoint, if any, is the latest). The message is the one line to print."""
+
+
+def update_problem(losses: Mapping[str, float], networks: Iterable[tuple[str, nn.Module]]) -> str:
+    """What is not finite after an update: ``"policy_loss nan"`` (the first non-finite of
+    ``losses``), else ``"non-finite weights in the critic"`` (the first of the named
+    ``networks`` with a non-finite parameter); ``""`` when everything is finite."""
+    for name, value in losses.items():
+        if not math.isfinite(value):
+            return f"{name} {value}"
+    for name, net in networks:
+        if not all(bool(torch.isfinite(p).all()) for p in net.parameters()):
+            return f"non-finite weights in the {name}"
+    return ""
+
+
+def diverged_error(
+    trainer: str, update: int, env_steps: int, problem: str, hint: str = _HINT
+) -> TrainingDiverged:
+    """The one-line :class:`TrainingDiverged` of ``trainer``'s ``update`` (1-based, counted
+    from the start of this ``train()`` call) after ``env_steps``."""
+    return TrainingDiverged(f"{trainer} update {update} (at {env_steps} env steps) diverged "
+                            f"({problem}); {hint}")  # fmt: skip
+
+
+def check_update(
+    trainer: str,
+    update: int,
+    env_steps: int,
+    losses: Mapping[str, float],
+    networks: Iterable[tuple[str, nn.Module]],
+    hint: str = _HINT,
+) -> None:
+    """Raise :func:`diverged_error` when an update left a non-finite loss or weight
+    (:func:`update_problem`); call it after each update, before saving anything of it."""
+    problem = update_problem(losses, networks)
+    if problem:
+        raise diverged_error(trainer, update, env_steps, problem, hint)

@@ -29,6 +29,11 @@ resume=RUN)`` rebuilds the same networks from them (no warm-up refit of the norm
 continues at the steps trained; the envs restart their episodes (their physics state is not
 saved), seeded by :func:`~mimic_envs.trainers.run_folder.resume_seed`, so a resumed run
 differs from an uninterrupted one only in the rollouts it samples after the resume point.
+
+An update that leaves a non-finite loss or weight (too large a ``learning_rate`` or
+``max_grad_norm``) stops the run with one line,
+:class:`~mimic_envs.trainers.torch_policy.TrainingDiverged`, before anything of it is saved:
+the last checkpoint stays the latest.
 """
 
 from __future__ import annotations
@@ -63,6 +68,8 @@ from mimic_envs.trainers.return_scaler import ReturnScaler
 from mimic_envs.trainers.run_folder import RunFolder, TrainingInterrupted
 from mimic_envs.trainers.torch_policy import (
     TorchMLPPolicy,
+    check_update,
+    keep_torch_settings,
     load_torch_policy,
     policy_weights,
     save_torch_policy,
@@ -89,6 +96,8 @@ _LOSS_NAMES = {
 ``value_loss``, ``entropy``, ``approx_kl``, ``clipfrac``, ``explained_variance``), and
 ``entropy_loss`` (the weighted entropy term, -ent_coef x entropy, as SB3 names it) which
 CleanRL does not log (``entropy`` and ``entropy_loss`` only when ``ent_coef`` > 0)."""
+_OBJECTIVE = ("loss_objective", "loss_critic", "loss_entropy")
+"""The losses an update minimizes: a non-finite one means it diverged."""
 
 
 @dataclass(frozen=True)
@@ -127,6 +136,7 @@ class TorchRLPPOTrainer(Trainer):
     name = "torchrl-ppo"
     config_class = TorchRLPPOConfig
 
+    @keep_torch_settings()  # the caller's torch threads and validation, back after the run
     def train(
         self,
         env_id: str,
@@ -316,6 +326,7 @@ class TorchRLPPOTrainer(Trainer):
         run.open(bar_total=start + n_batches * fpb)  # envs and networks built: the run has started
         quiet = QuietTorchRL().attach()  # no torchrl INFO line over the progress bar
         stopped: TrainingInterrupted | None = None
+        updates_done = 0
         try:
             for batch in collector:
                 run.advance(batch.numel())
@@ -357,6 +368,13 @@ class TorchRLPPOTrainer(Trainer):
                     else:
                         continue
                     break
+                # a diverged update stops the run here, before it reaches the collector or
+                # any saved folder (the last checkpoint stays the latest)
+                check_update(self.name, updates_done + 1, run.env_steps,
+                             {_LOSS_NAMES[k]: sums[k] / max(n_updates, 1) for k in _OBJECTIVE
+                              if k in sums},
+                             [("actor", actor_net), ("critic", critic_net)])  # fmt: skip
+                updates_done += 1
                 collector.update_policy_weights_()
                 # the step size of the next update, from the last epoch's KL (as SB3 logs it;
                 # torchrl's kl_approx is the mean log-ratio, SB3's the (r - 1) - log r form)
