@@ -32,6 +32,7 @@ from mimic_envs.envs.batch_state import NUM_LEG_JOINTS, BatchState, array_namesp
 from mimic_envs.envs.body_kinematics import EE_ROWS, leg_points, quat_to_matrix
 from mimic_envs.envs.config import MimicEnvConfig
 from mimic_envs.envs.control import ActionMapper
+from mimic_envs.envs.cycle_rows import CycleRows, Moves
 from mimic_envs.envs.device_arrays import DeviceArrays, arrays_for
 from mimic_envs.envs.endings import CODES, TERMINATES, TRUNCATES
 from mimic_envs.envs.fused_step import FlatState, FusedPool, FusedRewards, as_slice
@@ -133,8 +134,10 @@ class MimicCore:
         self._max_rp = math.inf if t.max_root_pos_error is None else t.max_root_pos_error
         self._max_rr = math.inf if t.max_root_rot_error is None else t.max_root_rot_error
         self._rows_ahead = np.array([0, GOAL_STEP, *look])
+        # the reference rows of the episode's cycles, each moved into its cycle, in one table
+        self.cycle_rows = rows_table = CycleRows(self.track, self._max_steps)
         # the cycle-invariant reference rows in one table: one lookup per step for all of them
-        self._ref_table, self._ref_cols = self.track.invariant_table()
+        self._ref_table, self._ref_cols = rows_table.invariant, rows_table.invariant_columns
         self._xp = array_namespace(self.backend.qpos)  # the backend's arrays keep their type
         self._leg_q = as_slice(self.leg_qpos)
         self._joint_v = as_slice(self.joint_dofs)
@@ -142,15 +145,13 @@ class MimicCore:
         self.rngs: list[np.random.Generator] = [np.random.default_rng() for _ in range(n)]
         self.index = np.zeros(n, dtype=np.intp)
         self.cycle = np.zeros(n, dtype=np.intp)
-        # the cycle moves of one episode, looked up by cycle number when a cycle starts (and
-        # cycle 0's at a reset)
-        self._moves = self.track.cycle_moves(self._max_steps // max(self.track.num_steps, 1) + 2)
-        self._build_row_table()
+        self.past_table = False  # whether a robot's cycle is past those of self.cycle_rows
+        self.closed = False
         # the state a robot starts an episode in at each reference row (RSI, cycle 0)
         rows = np.arange(self.track.num_rows)
         self._start_qpos = np.tile(self._qpos0, (len(rows), 1))
         self._start_qvel = np.zeros((len(rows), model.nv))
-        cycle0 = self._moves_of(np.zeros(len(rows), dtype=np.intp))
+        cycle0 = rows_table.moves_of(np.zeros(len(rows), dtype=np.intp))
         self._write_reference(rows, cycle0, self._start_qpos, self._start_qvel)
         self.steps = np.zeros(n, dtype=np.intp)
         self.next_push = np.zeros(n, dtype=np.intp)
@@ -179,12 +180,8 @@ class MimicCore:
         ``config.termination.episode_length_s`` becomes ``steps * dt``."""
         self.config = self.config.replace(termination__episode_length_s=steps * self.dt)
         self._max_steps = steps
-        self._moves = self.track.cycle_moves(steps // max(self.track.num_steps, 1) + 2)
-        self._build_row_table()
-
-    def _build_row_table(self) -> None:
-        """:meth:`ReferenceTrack.row_table` of the episode's cycle moves (``self._moves``)."""
-        self._row_table, self.row_columns = self.track.row_table(self._ref_table, self._moves)
+        self.cycle_rows.resize(steps)
+        self.past_table = bool(self.cycle.max() >= self.cycle_rows.num_cycles)
 
     def _setup_randomization(self, m: Any) -> None:
         self._dr_ids = dr.ModelIds.find(m, self.spec)
@@ -203,6 +200,7 @@ class MimicCore:
     def reset_rows(self, rows: np.ndarray, phase: float | None = None) -> None:
         """Start new episodes for robots ``rows`` (RSI), drawing from each robot's generator."""
         cfg, tr, b = self.config, self.track, self.backend
+        self.check_open()
         if phase is not None:  # before any robot draws from its generator
             check_phase(phase)
         randomize = cfg.randomization.enabled  # off: the model keeps the user's edits
@@ -218,6 +216,7 @@ class MimicCore:
                     rng, cfg.randomization.push_interval_s, self.dt
                 )
         self.cycle[rows] = 0
+        self.past_table = bool(self.cycle.max() >= self.cycle_rows.num_cycles)
         self.steps[rows] = 0
         start = self.index[rows]
         dev = self._dev
@@ -289,7 +288,7 @@ class MimicCore:
         ``frozen`` (N,) marks robots the caller resets right after this step (a NEXT_STEP
         autoreset): they draw nothing from their generators (no push, no observation noise),
         so that their next episode draws what a ``gym.make`` env's ``reset()`` would."""
-        # PD targets are computed on the host (from the reference rows)
+        self.check_open()  # PD targets are computed on the host (from the reference rows)
         a, nan = self.actions.process(self._dev.host(actions), self.num_envs)
         b = self.backend
         if self._push_on:
@@ -328,6 +327,7 @@ class MimicCore:
 
     def playback_step(self) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """One control step with every robot set to the reference kinematically (no physics)."""
+        self.check_open()
         rows = np.arange(self.num_envs)
         self.steps += 1
         self._advance()
@@ -337,15 +337,13 @@ class MimicCore:
         self.set_state_from_reference(rows)
         return self._finish(a, np.zeros(self.num_envs, dtype=bool), np.zeros(self.num_envs, bool))
 
-    def cycle_moves(self, rows: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def cycle_moves(self, rows: Any) -> Moves:
         """The moves of robots ``rows`` from cycle 0 into their current cycle, as
         :meth:`ReferenceTrack.world_moved` takes them: ``Rz^T`` (R, 3, 3), ``Lz^T`` (R, 4, 4)
         and the shift (R, 3)."""
-        return self._moves_of(self.cycle[rows])
+        return self.cycle_rows.moves_of(self.cycle[rows])
 
-    def rows_ahead(
-        self, rows: Any, offset: int
-    ) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    def rows_ahead(self, rows: Any, offset: int) -> tuple[np.ndarray, Moves]:
         """The track rows ``offset`` control steps from robots ``rows``' current ones (any
         offset, negative too) and the moves of the cycles they fall in (:meth:`cycle_moves`).
 
@@ -357,18 +355,7 @@ class MimicCore:
         if not tr.cyclic:
             return np.clip(ahead, 0, n), self.cycle_moves(rows)
         cycles, local = np.divmod(self.cycle[rows] * n + ahead, n)
-        if ((cycles >= 0) & (cycles < len(self._moves[0]))).all():  # the episode's table
-            return local, self._moves_of(cycles)
-        moves = [tr.cycle_transform(c) for c in cycles.tolist()]
-        yaw = np.array([y for y, _ in moves])
-        shift = np.array([t for _, t in moves]).reshape(-1, 3)
-        rz_t, lz_t = tr.cycle_matrices(yaw)
-        return local, (rz_t, lz_t, shift)
-
-    def _moves_of(self, cycles: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """:meth:`cycle_moves` of cycle numbers ``cycles``."""
-        _, shift, rz_t, lz_t = self._moves
-        return rz_t[cycles], lz_t[cycles], shift[cycles]
+        return local, self.cycle_rows.moves_of(cycles)
 
     def _advance(self) -> None:
         tr, n = self.track, self.track.num_steps
@@ -378,10 +365,8 @@ class MimicCore:
             if wrapped.any():
                 np.subtract(self.index, n, out=self.index, where=wrapped)
                 self.cycle += wrapped
-                top = int(self.cycle.max())
-                if top >= len(self._moves[0]):  # past the episode length (playback)
-                    self._moves = tr.cycle_moves(2 * top + 1)
-                    self._build_row_table()
+                # past the episode's cycles (playback): FlatState computes those robots' rows
+                self.past_table = int(self.cycle.max()) >= self.cycle_rows.num_cycles
         else:
             np.minimum(self.index, n, out=self.index)
 
@@ -544,6 +529,18 @@ class MimicCore:
         terminated, truncated = TERMINATES[reason], TRUNCATES[reason]
         return self.assembler(pool), np.asarray(reward, dtype=float), terminated, truncated, info
 
+    def check_open(self) -> None:
+        """Raise ``gym.error.ClosedEnvironmentError`` once :meth:`close` has run."""
+        if self.closed:
+            from gymnasium.error import ClosedEnvironmentError
+
+            raise ClosedEnvironmentError("this env is closed: make a new one (gym.make)")
+
     def close(self) -> None:
-        """Stop the physics threads."""
+        """Stop the physics threads and drop the tables, states and models (a closed core
+        refuses resets: :meth:`check_open`)."""
+        self.closed = True
         self.backend.close()
+        self.flat_state = self._reset_state = self._fused_rewards = self._fused_pool = None
+        self._start_qpos = self._start_qvel = None
+        self.cycle_rows.release()

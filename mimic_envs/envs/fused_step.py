@@ -9,7 +9,8 @@ over one preallocated (N, F) array that holds every field of the state side by s
 (:class:`FlatState`; the :class:`BatchState` it hands out are views of it):
 
 - the state: the reference rows of every robot (now, goal, lookahead) in one gather from the
-  core's table of every row of every cycle, already moved into that cycle;
+  core's table of every row of the episode's cycles, already moved into that cycle
+  (:class:`~.cycle_rows.CycleRows`; robots past those cycles get theirs computed);
 - every term of shape :class:`~mimic_envs.envs.rewards.SumSq`: one gather of their ``a``
   columns, one of their ``b`` columns, one subtraction, one square, and one matrix product
   that sums each term's columns into its own column of the (N, T) values;
@@ -40,6 +41,7 @@ core evaluates the tables term by term (:func:`mimic_envs.envs.rewards.evaluate`
 from __future__ import annotations
 
 import functools
+import weakref
 from typing import Any
 
 import numpy as np
@@ -81,7 +83,9 @@ class FlatState:
     """
 
     def __init__(self, core: Any, probe: BatchState, rows: int | None = None) -> None:
-        self._core = core
+        # a weak reference: the core holds this state, and a cycle would keep a dropped env's
+        # memory and physics threads until the garbage collector runs
+        self._core = weakref.ref(core)
         self.picks = rows is not None
         n = core.num_envs if rows is None else rows
         self.field_shapes = field_shapes(probe)
@@ -93,7 +97,8 @@ class FlatState:
         self._k = k = len(core._rows_ahead)
         # per reference row: the core's row table (cycle-invariant columns, moved vectors,
         # quaternion, world end effectors), read in one gather
-        self._row_width = core._row_table.shape[1]
+        self._rows = core.cycle_rows
+        self._row_width = self._rows.width
         regions = {"qpos": 7 + probe.joint_pos.shape[1], "qvel": 6 + probe.joint_vel.shape[1],
                    "reference": k * self._row_width}  # fmt: skip
         own = ("root_rot", "root_ang_vel", "link_pos_body", "ee_rel", "action", "last_action",
@@ -179,10 +184,10 @@ class FlatState:
     def _field_views(self, x: np.ndarray) -> dict[str, np.ndarray]:
         """Every field as a view of ``x`` (the flat array, or its column numbers)."""
         n, k = x.shape[0], self._k
-        col = self._core._ref_cols
+        col = self._rows.invariant_columns
         qpos, qvel = self._region(x, "qpos"), self._region(x, "qvel")
         ref = self._region(x, "reference").reshape(n, k, self._row_width)
-        part = self._core.row_columns
+        part = self._rows.columns
         table = ref[:, :, part["table"]]
         vec = ref[:, :, part["vectors"]].reshape(n, k, 7, 3)
         quat = ref[:, :, part["quat"]].reshape(n, k, 1, 4)  # (N, K, 1, 4): a view
@@ -273,7 +278,8 @@ class FlatState:
         of robots ``rows`` (as many as the array holds) when it was built with ``rows``.
 
         The returned object is the same at every call (its arrays are overwritten)."""
-        c, b, v, out = self._core, self._core.backend, self._views, self._out
+        c, v, out = self._core(), self._views, self._out
+        b = c.backend
         if (rows is None) == self.picks:
             raise ValueError("FlatState.fill: pass rows exactly when the state was built with rows")
         if rows is None:
@@ -295,7 +301,9 @@ class FlatState:
         np.multiply(cycle, self._track.num_rows, out=key)
         key += index
         np.add(key[:, None], c._rows_ahead, out=self._ahead)
-        c._row_table.take(self._ahead, axis=0, out=out["reference"], mode="clip")
+        self._rows.table.take(self._ahead, axis=0, out=out["reference"], mode="clip")
+        if c.past_table:  # (their keys were clipped into the table: written over here)
+            self._rows.fill_past(cycle, index, c._rows_ahead, out["reference"])
         out["action"][...] = action
         out["last_action"][...] = last
         out["prev_leg_vel"][...] = prev

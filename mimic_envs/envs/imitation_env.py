@@ -386,10 +386,11 @@ class MimicEnv(gym.Env):
         return self._renderer.render(data, ghost)
 
     def close(self) -> None:
-        """Release the renderer and the physics threads."""
+        """Release the renderer, the physics threads and the env's tables and MuJoCo data."""
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+        self._data, self._data_live = None, False
         self.core.close()
 
 

@@ -319,10 +319,13 @@ class MujocoCpuBackend:
         self.warmstart[row] = data.qacc_warmstart
 
     def close(self) -> None:
-        """Stop the thread pool."""
+        """Stop the thread pool and drop the models and datas (a closed backend steps no more)."""
         if self._pool is not None:
             self._pool.close()
             self._pool = None
+        self.models, self._datas, self._forward_data = [], [], None
+        self._d_qvel = self._d_ctrl = self._d_warm = self._d_sens = None  # views of a data
+        self._out_state = self._out_sens = self._ctrl = None
 
 
 BACKENDS: tuple[str, ...] = ("mujoco", "warp")

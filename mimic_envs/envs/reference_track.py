@@ -101,9 +101,7 @@ class ReferenceTrack:
 
         # ---- world-frame arrays of cycle 0 (rows past one cycle already shifted) ----
         # cycle c is cycle 0 moved by Reference.cycle_transform(c): x -> Rz(yaw_c) x + t_c
-        transforms = [reference.cycle_transform(c) for c in range(int(cycle.max()) + 1)]
-        yaw_m = np.array([yaw for yaw, _ in transforms])
-        t_m = np.array([t for _, t in transforms])
+        yaw_m, t_m = reference.cycle_transforms(np.arange(int(cycle.max()) + 1))
         r_rows = np.stack([rotations.rot_z(yaw_m[c]) for c in cycle])  # (rows, 3, 3)
         t_rows = t_m[cycle]
         qz_rows = rotations.quat_from_yaw(yaw_m[cycle])
@@ -121,23 +119,19 @@ class ReferenceTrack:
                                         axis=1)  # fmt: skip
         self.lookahead = np.asarray(lookahead, dtype=int)
         self.goal_step = goal_step
-        self._transforms: dict[int, tuple[float, np.ndarray]] = {0: (0.0, np.zeros(3))}
 
     # ------------------------------------------------------------------------ lookups
-    def cycle_transform(self, cycle: int) -> tuple[float, np.ndarray]:
-        """(yaw, translation) that moves cycle 0 to cycle ``cycle`` (cached)."""
-        out = self._transforms.get(cycle)
-        if out is None:
-            yaw, t = self.reference.cycle_transform(cycle)
-            out = self._transforms[cycle] = (float(yaw), np.asarray(t, dtype=float))
-        return out
-
     def cycle_moves(self, count: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The moves of cycles 0 .. count - 1 as tables indexed by cycle: yaw (C,), shift
         (C, 3) and their :meth:`cycle_matrices` (C, 3, 3), (C, 4, 4)."""
-        moves = [self.cycle_transform(c) for c in range(count)]
-        yaw = np.array([y for y, _ in moves])
-        shift = np.array([t for _, t in moves]).reshape(count, 3)
+        return self.moves_of_cycles(np.arange(count))
+
+    def moves_of_cycles(
+        self, cycles: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`cycle_moves` of any cycle numbers (C,), negative too: yaw, shift, ``Rz^T``,
+        ``Lz^T`` (:meth:`Reference.cycle_transforms`: the same cost for any cycle)."""
+        yaw, shift = self.reference.cycle_transforms(cycles)
         return (yaw, shift, *self.cycle_matrices(yaw))
 
     @staticmethod
@@ -196,24 +190,38 @@ class ReferenceTrack:
         self, invariant: np.ndarray, moves: tuple[np.ndarray, ...]
     ) -> tuple[np.ndarray, dict[str, slice]]:
         """Every row of every cycle of ``moves`` (:meth:`cycle_moves`), ready to read: row
-        ``cycle * num_rows + index`` holds the :meth:`invariant_table` columns, then the
-        world-frame vectors moved into that cycle (base position, linear and angular
-        velocity, the 4 end effectors minus the base: 7 x 3), the base quaternion (4) and the
-        end effectors in the world (4 x 3); and the slices of those parts (table, vectors,
-        quat, ee_world). The fused step reads every row it needs (now, goal, lookahead) in
-        one gather instead of moving them each step."""
-        yaw, shift, rz_t, lz_t = moves
-        c, r = len(yaw), self.num_rows
-        w = self.world_moved(np.broadcast_to(np.arange(r), (c, r)), rz_t, lz_t, shift)
+        ``cycle * num_rows + index`` holds the :meth:`moved_rows` of that cycle, and the
+        slices of its parts. The fused step reads every row it needs (now, goal, lookahead)
+        in one gather instead of moving them each step."""
+        _, shift, rz_t, lz_t = moves
+        c, r = len(shift), self.num_rows
+        rows = np.broadcast_to(np.arange(r), (c, r))
+        table, columns = self.moved_rows(invariant, rows, rz_t, lz_t, shift)
+        return table.reshape(c * r, -1), columns
+
+    def moved_rows(
+        self,
+        invariant: np.ndarray,
+        rows: np.ndarray,
+        rz_t: np.ndarray,
+        lz_t: np.ndarray,
+        shift: np.ndarray,
+    ) -> tuple[np.ndarray, dict[str, slice]]:
+        """Reference rows ``rows`` (R, K) of R robots, each moved by its own cycle's move
+        (:meth:`cycle_matrices` (R, ...), shift (R, 3)), as (R, K, F): the
+        :meth:`invariant_table` columns, then the world-frame vectors moved into that cycle
+        (base position, linear and angular velocity, the 4 end effectors minus the base:
+        7 x 3), the base quaternion (4) and the end effectors in the world (4 x 3); and the
+        slices of those parts (table, vectors, quat, ee_world)."""
+        w = self.world_moved(rows, rz_t, lz_t, shift)
+        r, k = rows.shape
         vectors = np.concatenate(
             [w["pos"][:, :, None], w["lin_vel"][:, :, None], w["ang_vel"][:, :, None],
              w["ee_rel"]], axis=2)  # fmt: skip
         ee_world = w["ee_rel"] + w["pos"][:, :, None, :]
-        parts = {"table": np.broadcast_to(invariant, (c, *invariant.shape)),
-                 "vectors": vectors.reshape(c, r, 21), "quat": w["quat"],
-                 "ee_world": ee_world.reshape(c, r, 12)}  # fmt: skip
-        table, columns = _side_by_side(parts, axis=2)
-        return table.reshape(c * r, -1), columns
+        parts = {"table": invariant[rows], "vectors": vectors.reshape(r, k, 21),
+                 "quat": w["quat"], "ee_world": ee_world.reshape(r, k, 12)}  # fmt: skip
+        return _side_by_side(parts, axis=2)
 
     def start_index(self, mode: str, rng: np.random.Generator, phase: float | None = None) -> int:
         """The row to start an episode at.

@@ -254,7 +254,9 @@ class MimicVecEnv(gym.vector.VectorEnv):
         """Step every robot; finished robots are reset in the same call (SAME_STEP) or in the
         next one (NEXT_STEP; see "Autoreset")."""
         if self._needs_reset:
-            raise gym.error.ResetNeeded("call reset() before step() (and after close())")
+            raise gym.error.ResetNeeded(
+                "call reset() before step() (a closed env takes no more steps: make a new one)"
+            )
         if self.autoreset_mode is AutoresetMode.NEXT_STEP:
             return self._step_next(actions)
         core = self.core

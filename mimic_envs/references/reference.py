@@ -270,18 +270,31 @@ class Reference:
         accumulate); negative ``cycles`` are the cycles before the first. Non-cyclic
         references return the identity.
         """
-        if not self.cyclic or cycles == 0:
-            return 0.0, np.zeros(3)
+        yaw, translation = self.cycle_transforms(np.array([int(cycles)]))
+        return float(yaw[0]), translation[0]
+
+    def cycle_transforms(self, cycles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`cycle_transform` of many cycle numbers at once: yaw (C,), translation (C, 3).
+
+        In closed form (the same cost for any cycle): one cycle is ``x -> Rz(d) x + t1``, so
+        ``c`` cycles translate by ``(sum_k Rz(k d)) t1``, in the complex plane
+        ``t1 e^(i (c-1) d / 2) sin(c d / 2) / sin(d / 2)`` (``c t1`` when ``d = 0``), which
+        holds for negative ``c`` too.
+        """
+        c = np.asarray(cycles, dtype=float).reshape(-1)
+        if not self.cyclic:
+            return np.zeros_like(c), np.zeros((len(c), 3))
         offset, dyaw = self.cycle_offset
         p0 = np.array([self.base_pos[0, 0], self.base_pos[0, 1], 0.0])
         step = np.array([offset[0], offset[1], 0.0])
-        t1 = p0 + step - rotations.rot_z(dyaw) @ p0  # one cycle: x -> Rz(dyaw) x + t1
-        translation = np.zeros(3)
-        for _ in range(int(cycles)):
-            translation = rotations.rot_z(dyaw) @ translation + t1
-        for _ in range(-int(cycles)):  # one cycle back: x -> Rz(-dyaw) (x - t1)
-            translation = rotations.rot_z(-dyaw) @ (translation - t1)
-        return cycles * dyaw, translation
+        t1 = p0 + step - rotations.rot_z(dyaw) @ p0
+        if dyaw == 0.0:
+            gain = c.astype(complex)
+        else:
+            gain = np.sin(0.5 * c * dyaw) / math.sin(0.5 * dyaw) * np.exp(0.5j * (c - 1) * dyaw)
+        moved = gain * complex(t1[0], t1[1])
+        translation = np.stack([moved.real, moved.imag, np.zeros_like(c)], axis=1)
+        return c * dyaw, translation
 
     # ---------------------------------------------------------------------- interpolation
     def wrap_phase(self, phi: np.ndarray | float) -> np.ndarray:

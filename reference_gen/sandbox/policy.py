@@ -154,6 +154,10 @@ def _interpreter_attributes() -> frozenset[str]:
         if n.startswith(("f_", "tb_", "gi_", "cr_", "ag_", "co_"))
     )
     coro.close()
+    # the frame and traceback would pin the importing call stack (and whatever envs its frames
+    # hold) in a reference cycle until a garbage collection
+    objects.clear()
+    del traceback
     return names | {"f_generator", "ag_suspended"}  # newer Pythons' names
 
 

@@ -10,7 +10,7 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-from mimic_envs.trainers.sb3_ppo import _SortedKeys
+from mimic_envs.trainers.sb3_logger import SortedKeys
 
 _TRAIN = """
 import sys
@@ -24,7 +24,7 @@ trainer.train("MimicGo2-Custom-v0", cfg, sys.argv[1], seed=3, steps=64,
 
 
 def test_sorted_keys_extend_sorted():
-    keys = _SortedKeys(["b"])
+    keys = SortedKeys(["b"])
     keys.extend({"z", "a", "m"})
     assert keys == ["b", "a", "m", "z"]
 
