@@ -83,25 +83,32 @@ rollout counted ``episodes`` times.
 
 from __future__ import annotations
 
-import contextlib
 import math
-import os
-import sys
 import warnings
 from collections import Counter
-from collections.abc import Iterator
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
-import mujoco
 import numpy as np
 
 from mimic_envs.baseline_policies import RandomPolicy, ZeroPolicy  # noqa: F401 (public here)
 from mimic_envs.envs.endings import FAILURES
-from mimic_envs.ground import rotations
+from mimic_envs.episode_trace import (  # noqa: F401 (public here)
+    ContactReader,
+    EpisodeTrace,
+    run_episode,
+    squared_tracking_errors,
+)
 from mimic_envs.ground.gait import analyze_gait
+from mimic_envs.inference_threads import THREAD_VARIABLES, inference_threads  # noqa: F401
+from mimic_envs.robustness import (  # noqa: F401 (public here)
+    IN_PLACE_DISTANCE,
+    SUCCESS_FRACTION,
+    distance_from_start,
+    robust_success,
+    time_to_failure,
+)
 
 TRACKING_KEYS: tuple[str, ...] = ("E_RP", "E_RR", "E_JR", "E_JV", "E_LV", "E_AV")
 """The paper's tracking errors: mean squared errors (see the module docstring)."""
@@ -122,11 +129,6 @@ CONDITIONS = {
     ),
     "randomized": "domain randomization, observation noise and random pushes",
 }
-IN_PLACE_DISTANCE = 0.05
-"""A reference travelling less than this (m) has no distance-travelled figure."""
-SUCCESS_FRACTION = 0.9
-"""A robustness episode whose failure comes after this fraction of its steps is a success
-(the paper's "completes 90 % of an episode")."""
 _SWITCHES = ("randomize", "randomization__enabled", "noise__enabled")
 """The env arguments that switch randomization (and with it pushes) and noise on or off."""
 NOMINAL_TERMINATION: dict[str, Any] = {
@@ -134,108 +136,6 @@ NOMINAL_TERMINATION: dict[str, Any] = {
     "termination__max_root_rot_error": None,
 }
 """Forced in the nominal condition: no pose-deviation ending (see the module docstring)."""
-
-
-THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS")
-"""Environment variables by which a user sets torch's intra-op threads; when one is set,
-:func:`inference_threads` leaves torch alone."""
-
-
-@contextlib.contextmanager
-def inference_threads(threads: int | None = 1) -> Iterator[None]:
-    """Run torch's intra-op work with at most ``threads`` threads inside the block, then
-    restore the caller's setting.
-
-    A policy acting on one observation at a time gains nothing from several threads and
-    loses much to their synchronization: on a 2-core machine (load average 1.5-3.2), a
-    ``mimic eval`` of an sb3-ppo trot policy (2 nominal + 2 randomized episodes) took 34 s
-    with torch's default 2 threads and 6-10 s with one, its JSON byte-identical. Nothing
-    changes when ``threads``
-    is ``None``, when the user set :data:`THREAD_VARIABLES`, when torch is not imported (an
-    ONNX or numpy policy) or when torch already uses ``threads`` or fewer.
-    """
-    torch = sys.modules.get("torch")
-    if threads is None or torch is None or any(os.environ.get(v) for v in THREAD_VARIABLES):
-        yield
-        return
-    before = torch.get_num_threads()
-    if before <= threads:
-        yield
-        return
-    torch.set_num_threads(threads)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(before)
-
-
-@dataclass
-class EpisodeTrace:
-    """Per-step record of one evaluation episode."""
-
-    rewards: list[float] = field(default_factory=list)
-    imitation: list[float] = field(default_factory=list)
-    errors: list[dict[str, float]] = field(default_factory=list)
-    squared: list[np.ndarray] = field(default_factory=list)
-    """Per step: the six squared errors of :func:`squared_tracking_errors` (diverged steps
-    left out)."""
-    start_pos: np.ndarray | None = None
-    """The base position after the reset, before the first step."""
-    base_pos: list[np.ndarray] = field(default_factory=list)
-    base_lin_vel: list[np.ndarray] = field(default_factory=list)
-    joint_pos: list[np.ndarray] = field(default_factory=list)
-    contacts: list[np.ndarray] = field(default_factory=list)
-    reason: str | None = None
-    nan_actions: int = 0
-    """Steps whose action had a NaN entry (the env ran it as 0, ``info["action_nan"]``)."""
-
-    @property
-    def length(self) -> int:
-        return len(self.rewards)
-
-
-class ContactReader:
-    """End-effector ground contacts (4,) from a MuJoCo ``data`` (feet or wheels vs the floor)."""
-
-    def __init__(self, model: mujoco.MjModel, geom_names: tuple[str, ...]) -> None:
-        self._floor = model.geom("floor").id
-        self._slot = {model.geom(g).id: i for i, g in enumerate(geom_names)}
-
-    def __call__(self, data: mujoco.MjData) -> np.ndarray:
-        flags = np.zeros(len(self._slot), dtype=bool)
-        for c in data.contact[: data.ncon]:
-            other = c.geom2 if c.geom1 == self._floor else c.geom1 if c.geom2 == self._floor else -1
-            slot = self._slot.get(int(other))
-            if slot is not None:
-                flags[slot] = True
-        return flags
-
-
-def squared_tracking_errors(env: gym.Env) -> np.ndarray:
-    """The six squared tracking errors of the current step, in :data:`TRACKING_KEYS` order.
-
-    ``||dp||^2``, ``theta^2``, mean over the leg joints of ``dq^2``, mean over the leg joints
-    and wheels of ``d(dq)^2``, ``||dv||^2``, ``||dw||^2``: the simulated state of ``env`` (a
-    Mimic env, after ``step``) against the reference row the step was scored on
-    (``env.unwrapped.reference_target()``). Their means over steps are the E_* figures.
-    """
-    u = env.unwrapped
-    spec, d = u.robot_spec, u.data
-    ref = u.reference_target()
-    dofs = np.concatenate([spec.leg_dof_adr, spec.wheel_dof_adr]).astype(np.intp)
-    quat = d.qpos[3:7]
-    ang_vel_world = rotations.quat_rotate(quat, d.qvel[3:6])  # free joint: body frame
-    theta = float(rotations.quat_angle(quat, ref["base_quat"]))
-    return np.array(
-        [
-            np.sum(np.square(d.qpos[:3] - ref["base_pos"])),
-            theta * theta,
-            np.mean(np.square(d.qpos[spec.leg_qpos_adr] - ref["joint_pos"])),
-            np.mean(np.square(d.qvel[dofs] - ref["joint_vel"])),
-            np.sum(np.square(d.qvel[:3] - ref["base_lin_vel"])),
-            np.sum(np.square(ang_vel_world - ref["base_ang_vel"])),
-        ]
-    )
 
 
 def tracking_figures(traces: list[EpisodeTrace], prefix: str = "") -> dict[str, float]:
@@ -307,37 +207,6 @@ def tracking_coverage_note(figures: dict[str, Any], prefix: str = "") -> str:
     reasons = figures.get("termination_reasons") or {}
     ended = ", ".join(r for r in reasons if r in FAILURES) or "a failure"
     return text + f" (ended: {ended}): not comparable with a policy that completes the episode"
-
-
-def run_episode(
-    env: gym.Env, policy: Any, seed: int, frames: list | None = None, phase: float = 0.0
-) -> EpisodeTrace:
-    """Roll out ``policy`` for one episode from ``phase``, recording what the metrics need."""
-    u = env.unwrapped
-    spec = u.robot_spec
-    contacts = ContactReader(u.model, spec.contact_geoms)
-    trace = EpisodeTrace()
-    obs, _ = env.reset(seed=seed, options={"phase": phase})
-    trace.start_pos = u.data.qpos[:3].copy()
-    while True:
-        obs, reward, terminated, truncated, info = env.step(policy.act(obs))
-        d = u.data
-        trace.rewards.append(float(reward))
-        terms = info.get("reward_terms", {})
-        trace.imitation.append(float(sum(v for k, v in terms.items() if k.startswith("reward_"))))
-        trace.errors.append(dict(info.get("tracking_errors", {})))
-        trace.nan_actions += bool(info.get("action_nan", False))
-        if not info.get("diverged", False):
-            trace.squared.append(squared_tracking_errors(env))
-        trace.base_pos.append(d.qpos[:3].copy())
-        trace.base_lin_vel.append(d.qvel[:3].copy())
-        trace.joint_pos.append(d.qpos[spec.leg_qpos_adr].copy())
-        trace.contacts.append(contacts(d))
-        if frames is not None:
-            frames.append(env.render())
-        if terminated or truncated:
-            trace.reason = info.get("termination_reason")
-            return trace
 
 
 def action_nan_fraction(traces: list[EpisodeTrace]) -> float:
@@ -611,20 +480,3 @@ def _robustness(
         "time_to_failure": _mean([time_to_failure(t, max_steps) for t in traces]),
         "distance_travelled": dist,
     }
-
-
-def distance_from_start(trace: EpisodeTrace) -> float:
-    """The base's horizontal displacement (m) from the reset state to the last step."""
-    start = trace.start_pos if trace.start_pos is not None else trace.base_pos[0]
-    return float(np.linalg.norm(trace.base_pos[-1][:2] - start[:2]))
-
-
-def robust_success(trace: EpisodeTrace, full_steps: int) -> bool:
-    """The paper's trial success: no failure (:data:`FAILURES`) before
-    :data:`SUCCESS_FRACTION` of the episode's ``full_steps``."""
-    return trace.reason not in FAILURES or trace.length >= SUCCESS_FRACTION * full_steps
-
-
-def time_to_failure(trace: EpisodeTrace, full_steps: int) -> float:
-    """Normalized time to failure: the failing step / ``full_steps``; 1.0 without a failure."""
-    return min(1.0, trace.length / full_steps) if trace.reason in FAILURES else 1.0
