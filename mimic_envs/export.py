@@ -40,6 +40,7 @@ import dataclasses
 import json
 import os
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -469,8 +470,6 @@ def export_policy(
     metadata = {"observation_version": str(version), "env_id": env_id,
                 "obs_mode": info["obs_mode"], "trainer": info["trainer"]}  # fmt: skip
     model = build_onnx(ops, obs_dim, act_dim, doc, metadata)
-    write_bytes_atomic(out, model.SerializeToString())
-    write_npz_atomic(reference, ref_path, overwrite=True)  # refused above unless asked
     payload = {
         "format": "onnx",
         "model_file": relative_to_description(out, desc_path),
@@ -493,11 +492,32 @@ def export_policy(
         **deployment,
         **goal,
     }  # fmt: skip
-    write_json_atomic(desc_path, payload)
+    _write_together(
+        [(out, lambda tmp: write_bytes_atomic(tmp, model.SerializeToString())),
+         (ref_path, lambda tmp: write_npz_atomic(reference, tmp, overwrite=True)),
+         (desc_path, lambda tmp: write_json_atomic(tmp, payload))]
+    )  # fmt: skip
     return ExportResult(
         out, desc_path, ref_path, info["trainer"], info["obs_mode"], obs_dim, act_dim,
         reference_is_training=reference.fingerprint == recorded.get("fingerprint"),
     )  # fmt: skip
+
+
+def _write_together(outputs: list[tuple[Path, Callable[[Path], Any]]]) -> None:
+    """Write each ``(path, write)`` to a temporary name beside ``path`` (``write(tmp)``), then
+    rename them all in order (the description last); a failure removes the temporary files
+    and leaves the outputs as they were."""
+    temps: list[tuple[Path, Path]] = []
+    try:
+        for path, write in outputs:
+            tmp = path.with_name(f".{path.stem}.export-{os.getpid()}{path.suffix}")
+            temps.append((tmp, path))
+            write(tmp)
+        for tmp, path in temps:
+            os.replace(tmp, path)
+    finally:
+        for tmp, _ in temps:
+            tmp.unlink(missing_ok=True)
 
 
 def relative_to_description(path: Path, description: Path) -> str:

@@ -15,6 +15,8 @@ Rendering is offscreen through MuJoCo; set ``MUJOCO_GL=egl`` (or ``osmesa``) bef
 from __future__ import annotations
 
 import dataclasses
+import os
+import tempfile
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,6 +25,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from mimic_envs.ground.files import FILE_MODE
 from mimic_envs.references import Reference
 from mimic_envs.robots import load as load_robot
 
@@ -32,12 +35,14 @@ HOLD_SECONDS = 0.5
 """A non-cyclic reference holds its last frame this long at the end, s."""
 
 
-def check_video_path(path: str | Path, flag: str = "video path") -> Path:
+def check_video_path(path: str | Path, flag: str = "video path", *, overwrite: bool = True) -> Path:
     """``path`` as a Path if it ends in ``.mp4`` or ``.gif`` and the modules that write it are
-    installed (:func:`writer_modules`); check it before drawing frames.
+    installed (:func:`writer_modules`), and (``overwrite`` False) names no existing file;
+    check it before drawing frames.
 
     Raises:
         ValueError: another extension (the message names ``flag``).
+        FileExistsError: ``path`` exists and ``overwrite`` is False.
         ImportError: a writer module is missing (the message names ``flag`` and the
             ``[render]`` extra).
     """
@@ -46,6 +51,9 @@ def check_video_path(path: str | Path, flag: str = "video path") -> Path:
     path = Path(path)
     if path.suffix.lower() not in (".mp4", ".gif"):
         raise ValueError(f"{flag} {path} must end in .mp4 or .gif")
+    if not overwrite and (path.exists() or path.is_symlink()):
+        raise FileExistsError(f"{flag} {path} exists; pass --overwrite to replace it, or "
+                              "choose another path")  # fmt: skip
     require_modules(f"{flag} {path}", writer_modules(path), RENDER_INSTALL)
     return path
 
@@ -57,7 +65,9 @@ def writer_modules(path: str | Path) -> tuple[str, ...]:
 
 
 def write_video(frames: Iterable[np.ndarray], path: str | Path, fps: float = 30.0) -> Path:
-    """Write RGB frames (H, W, 3 uint8) to ``.mp4`` or ``.gif``.
+    """Write RGB frames (H, W, 3 uint8) to ``.mp4`` or ``.gif``: into a temporary file beside
+    ``path``, renamed to it once complete (a failed or interrupted write leaves ``path`` as it
+    was).
 
     Raises:
         ValueError: another file extension, or no frames.
@@ -84,11 +94,21 @@ def write_video(frames: Iterable[np.ndarray], path: str | Path, fps: float = 30.
                 "writing .mp4 needs imageio-ffmpeg: pip install 'mimicagent[render]' "
                 "(or write a .gif)"
             ) from None
-        with imageio.get_writer(path, fps=fps, codec="libx264", macro_block_size=8, quality=7) as w:
-            for f in frames:
-                w.append_data(f)
-    else:
-        imageio.mimsave(path, frames, duration=1000.0 / fps, loop=0)
+    fd, name = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
+    tmp = Path(name)
+    try:
+        if suffix == ".mp4":
+            with imageio.get_writer(tmp, fps=fps, codec="libx264", macro_block_size=8,
+                                    quality=7) as w:  # fmt: skip
+                for f in frames:
+                    w.append_data(f)
+        else:
+            imageio.mimsave(tmp, frames, duration=1000.0 / fps, loop=0)
+        os.chmod(tmp, FILE_MODE)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
     return path
 
 

@@ -36,6 +36,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--video", type=Path, help="write the first episode with the reference ghost (.mp4/.gif)"
     )
+    p.add_argument("--overwrite", action="store_true", help="replace an existing --video file")
     p.add_argument("--no-progress", action="store_true", help="no progress bar while drawing")
 
 
@@ -71,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
     if args.video is not None:  # its extension and writer modules, before the evaluation
         from mimic_envs.video import check_video_path
 
-        check_video_path(args.video, "--video")
+        check_video_path(args.video, "--video", overwrite=args.overwrite)
     short = args.env_id.split(":")[-1]
     if short not in gym.registry:
         known = sorted(k for k in gym.registry if k.startswith("Mimic"))

@@ -20,6 +20,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--fps", type=float, default=30.0)
     p.add_argument("--width", type=int, default=640)
     p.add_argument("--height", type=int, default=480)
+    p.add_argument("--overwrite", action="store_true", help="replace an existing -o file")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -51,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
 
     from mimic_envs.video import MIN_CYCLIC_SECONDS, check_video_path, render_reference
 
-    check_video_path(args.output, "-o")
+    check_video_path(args.output, "-o", overwrite=args.overwrite)
     if args.loops is not None and args.loops <= 0:
         raise ValueError(f"--loops must be >= 1, got {args.loops}")
     if args.fps <= 0 or args.width <= 0 or args.height <= 0:

@@ -3,10 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import inspect
 import json
+import signal
+import threading
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from mimic_envs.trainers import TrainResult
@@ -97,6 +101,9 @@ def resume_run(args: argparse.Namespace) -> int:
         flags = ", ".join("--" + name.replace("_", "-") for name in given)
         raise ValueError(f"--resume continues {args.resume} with its recorded config, seed and "
                          f"env arguments; drop {flags}")  # fmt: skip
+    from mimic_envs.trainers.run_folder import refuse_if_in_use
+
+    refuse_if_in_use(args.resume)  # a run training there now (a second --resume)
     path = args.resume / "config.json"
     if not path.is_file():
         raise FileNotFoundError(f"{args.resume} is not a training run (no config.json); pass "
@@ -111,9 +118,42 @@ def resume_run(args: argparse.Namespace) -> int:
     trainer = get_trainer(str(recorded))
     if "resume" not in inspect.signature(trainer.train).parameters:
         raise ValueError(f"trainer {recorded} cannot resume a run; train a new one")
-    result = trainer.train(args.env_id, None, args.resume, steps=args.steps,
-                           progress=not args.no_progress, resume=args.resume)  # fmt: skip
+    result = guarded(args.resume, lambda: trainer.train(
+        args.env_id, None, args.resume, steps=args.steps, progress=not args.no_progress,
+        resume=args.resume))  # fmt: skip
     return report(args, result)
+
+
+@contextlib.contextmanager
+def sigterm_as_interrupt() -> Iterator[None]:
+    """SIGTERM (a time-out, ``docker stop``, Slurm) stops the run as Ctrl-C does, so the trainer
+    saves its last finished update; the previous handler is back afterwards."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def guarded(out: Path, train: Callable[[], TrainResult]) -> TrainResult:
+    """``train()`` with SIGTERM taken as Ctrl-C (:func:`sigterm_as_interrupt`); when it fails
+    before its first checkpoint, the earlier run an ``--overwrite`` moved aside comes back
+    (:func:`~mimic_envs.trainers.run_folder.abandon_run`)."""
+    from mimic_envs.trainers.run_folder import abandon_run
+
+    try:
+        with sigterm_as_interrupt():
+            return train()
+    except BaseException:
+        abandon_run(out)
+        raise
 
 
 def add_overwrite(p: argparse.ArgumentParser) -> None:
@@ -121,9 +161,11 @@ def add_overwrite(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--overwrite",
         action="store_true",
-        help="train into an --out that holds an earlier run, deleting its policy/, "
-        "checkpoints/, tb/ and config.json once the new run has started (a run that fails to "
-        "start leaves them; without --overwrite such a folder is refused)",
+        help="train into an --out that holds an earlier run: its policy/, checkpoints/step_*, "
+        "tb/ and config.json are moved aside to OUT/.replaced-<UTC>/ once the new run has "
+        "started, deleted once it saves its first checkpoint, and moved back if it stops "
+        "before (without --overwrite such a folder is refused; a folder that holds no mimic "
+        "run's config.json is refused even with it)",
     )
 
 
@@ -255,11 +297,15 @@ def check_device(device: str | None, flag: str = "--device", trainer: str | None
 
 
 def run(args: argparse.Namespace) -> int:
+    import shutil
+
     import gymnasium as gym
 
     import mimic_envs  # noqa: F401  (registers the env ids)
     from mimic_envs.envs.config import VECTOR_ENV_KEYWORDS, check_keys, make_config
-    from mimic_envs.trainers import get_trainer, prepare_run_folder
+    from mimic_envs.trainers import get_trainer
+    from mimic_envs.trainers.base import check_run_folder, move_run_aside, restore_replaced_run
+    from mimic_envs.trainers.run_folder import refuse_if_in_use
 
     if args.steps is not None and args.steps <= 0:
         raise ValueError(f"--steps must be a positive number of env steps, got {args.steps}")
@@ -328,23 +374,28 @@ def run(args: argparse.Namespace) -> int:
     if getattr(args, "device", None) is None:  # a --set or --config device: check it too
         check_device(getattr(config, "device", None), "the config's device", args.trainer)
     overwrite = bool(getattr(args, "overwrite", False))
-    if not overwrite:
-        prepare_run_folder(out)  # an earlier run there: one line before training
+    refuse_if_in_use(out)  # a run training there now: one line naming its pid
+    check_run_folder(out, overwrite)  # an earlier run there: one line before training
     extra = {}
+    aside = None
     if "overwrite" in inspect.signature(trainer.train).parameters:
-        extra["overwrite"] = overwrite  # the trainer clears the folder itself (after its checks)
-    elif overwrite:
-        prepare_run_folder(out, overwrite=True)  # a plug-in written before overwrite existed
-    result = trainer.train(
-        args.env_id,
-        config,
-        out,
-        seed=args.seed,
-        steps=args.steps,
-        env_kwargs=env_kwargs,
-        progress=not args.no_progress,
-        **extra,
-    )
+        extra["overwrite"] = overwrite  # the trainer replaces the run itself (after its checks)
+    elif overwrite:  # a plug-in written before overwrite existed: the run is set aside here
+        aside = move_run_aside(out)
+
+    def train() -> TrainResult:
+        return trainer.train(args.env_id, config, out, seed=args.seed, steps=args.steps,
+                             env_kwargs=env_kwargs, progress=not args.no_progress,
+                             **extra)  # fmt: skip
+
+    try:
+        result = guarded(out, train)
+    except BaseException:
+        if aside is not None:
+            restore_replaced_run(out, aside)
+        raise
+    if aside is not None:
+        shutil.rmtree(aside, ignore_errors=True)
     return report(args, result)
 
 

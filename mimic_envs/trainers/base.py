@@ -22,22 +22,34 @@ step-size state: :data:`~mimic_envs.trainers.resume.TRAIN_STATE_FILE`), from whi
 ``train(..., resume=DIR)`` continues the run (:mod:`mimic_envs.trainers.resume`).
 
 A run folder is never trained into twice by accident: ``train(..., overwrite=False)`` refuses
-an ``out_dir`` that already holds a run (:func:`prepare_run_folder`). With ``overwrite`` the
-earlier run is deleted only once the new one has started (its envs and networks built), so a
-run that fails to start leaves the folder as it was. Ctrl-C saves the last finished update
-to ``checkpoints/step_<N>/`` and ``policy/`` and raises
-:class:`~mimic_envs.trainers.run_folder.TrainingInterrupted`.
+an ``out_dir`` that already holds a run (:func:`prepare_run_folder`), and only a folder whose
+``config.json`` is a run's (it names its trainer and config) is ever replaced. With
+``overwrite`` the earlier run is moved aside to ``DIR/.replaced-<UTC>/`` once the new one has
+started (its envs and networks built), moved back if the new run stops before its first
+checkpoint (an error, Ctrl-C), and deleted once the new run has a checkpoint
+(:func:`move_run_aside`); a ``.replaced-*`` folder left by a killed run is named, with how to
+restore it, by the next run into the folder. Ctrl-C saves the last finished update to
+``checkpoints/step_<N>/`` and ``policy/`` and raises
+:class:`~mimic_envs.trainers.run_folder.TrainingInterrupted`. Every policy folder is written
+into a temporary sibling and swapped in whole (:func:`write_policy_folder`), so a reader never
+sees a half-written or mixed one.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
+import os
+import shlex
 import shutil
+import tempfile
+import time
 import tomllib
 import types
 import typing
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar, Protocol
@@ -51,7 +63,11 @@ if TYPE_CHECKING:
 
 POLICY_FILE = "policy.json"
 RUN_ENTRIES = ("config.json", "policy", "checkpoints", "tb")
-"""What a training run writes into its folder (:func:`prepare_run_folder` clears them)."""
+"""What a training run writes into its folder (:func:`move_run_aside` replaces them; inside
+``checkpoints/`` only the ``step_<N>`` folders)."""
+REPLACED_PREFIX = ".replaced-"
+"""``DIR/.replaced-<UTC>/``: the earlier run an ``overwrite`` moved aside
+(:func:`move_run_aside`)."""
 POSITIVE_KEYS = frozenset({
     "total_steps", "num_envs", "num_steps", "minibatch_size", "update_epochs", "rollout_steps",
     "bc_epochs", "dataset_size", "num_workers", "num_threads", "torch_threads", "hidden_sizes",
@@ -72,12 +88,18 @@ __all__ = [
     "apply_overrides",
     "corrupt_file_error",
     "device_problem",
+    "is_run_config",
     "latest_checkpoint",
+    "move_run_aside",
     "policy_folder",
     "prepare_run_folder",
     "read_config_file",
     "read_policy_info",
+    "replaced_note",
+    "replaced_runs",
+    "restore_replaced_run",
     "write_json_atomic",
+    "write_policy_folder",
     "write_policy_info",
     "write_run_config",
 ]
@@ -395,7 +417,9 @@ def policy_folder(path: str | Path) -> Path:
     if (p / "config.json").is_file():
         latest = latest_checkpoint(p)
         where = f"its latest checkpoint: {latest}" if latest else "it has no checkpoint yet"
-        raise FileNotFoundError(f"{path} is an unfinished run (no policy/ yet); {where}")
+        raise FileNotFoundError(
+            f"{path} is an unfinished run (no policy/ yet); {where}{replaced_note(p)}"
+        )
     if not p.exists():
         raise FileNotFoundError(
             f"policy folder not found: {path}; pass the --out folder of `mimic train` (or "
@@ -471,15 +495,35 @@ def corrupt_file_error(path: Path, exc: BaseException) -> ValueError:
 
 def prepare_run_folder(out_dir: str | Path, overwrite: bool = False) -> None:
     """Make ``out_dir`` ready for a new run: refuse one that holds an earlier run (any of
-    :data:`RUN_ENTRIES`), or with ``overwrite`` delete those entries (other files stay).
+    :data:`RUN_ENTRIES`), or with ``overwrite`` delete that run's entries (other files stay;
+    inside ``checkpoints/`` only the ``step_<N>`` folders go). A trainer replaces a run with
+    :func:`move_run_aside` instead, which can put it back.
 
     Raises:
-        FileExistsError: ``out_dir`` holds an earlier run and ``overwrite`` is False, or is
-            a file.
+        FileExistsError: ``out_dir`` is a file, holds an earlier run and ``overwrite`` is
+            False, holds entries of a run but no run's ``config.json`` (not a mimic run:
+            refused even with ``overwrite``), or holds a ``.replaced-*`` folder a killed run
+            left (:func:`replaced_note`).
     """
+    out = Path(out_dir)
+    check_run_folder(out, overwrite)
+    if overwrite:
+        for entry in _run_entries(out):
+            _remove(entry)
+
+
+def check_run_folder(out_dir: str | Path, overwrite: bool = False) -> None:
+    """Refuse what :func:`prepare_run_folder` refuses; changes nothing on disk."""
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise FileExistsError(f"run folder {out} is a file; pass another --out")
+    leftover = replaced_runs(out)
+    if leftover:
+        raise FileExistsError(
+            f"run folder {out} holds {leftover[-1].name}/, an earlier run that --overwrite moved "
+            f"aside for a run that was killed before its first checkpoint: restore it with "
+            f"`{_restore_command(out, leftover[-1])}`, or delete it, then train again"
+        )
     found = [name for name in RUN_ENTRIES if (out / name).exists()]
     if not found:
         return
@@ -488,9 +532,157 @@ def prepare_run_folder(out_dir: str | Path, overwrite: bool = False) -> None:
             f"run folder {out} already holds a run ({', '.join(found)}); pass --overwrite "
             "(overwrite=True) to replace it, or choose another --out"
         )
-    for name in found:
-        entry = out / name
-        if entry.is_dir() and not entry.is_symlink():
-            shutil.rmtree(entry)
-        else:
-            entry.unlink()
+    if not is_run_config(out / "config.json"):
+        raise FileExistsError(
+            f"{out} holds {', '.join(found)} but no config.json of a mimic run, so it is not "
+            "replaced even with --overwrite; choose another --out"
+        )
+
+
+def is_run_config(path: str | Path) -> bool:
+    """True when ``path`` is a run's ``config.json`` (a JSON object naming its ``trainer`` and
+    holding its ``config``), as :func:`write_run_config` writes it."""
+    try:
+        record = json.loads(Path(path).read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return False
+    return (
+        isinstance(record, dict)
+        and isinstance(record.get("trainer"), str)
+        and isinstance(record.get("config"), dict)
+    )
+
+
+def _run_entries(out: Path) -> list[Path]:
+    """The entries of the run in ``out``: config.json, policy/, tb/ and checkpoints/step_<N>/."""
+    entries = [out / name for name in ("config.json", "policy", "tb") if (out / name).exists()]
+    ckpts = out / "checkpoints"
+    if ckpts.is_dir() and not ckpts.is_symlink():
+        entries += sorted(p for p in ckpts.iterdir() if _is_step_name(p.name))
+    return entries
+
+
+def _is_step_name(name: str) -> bool:
+    return name.startswith("step_") and name[5:].isdigit()
+
+
+def _remove(entry: Path) -> None:
+    if entry.is_dir() and not entry.is_symlink():
+        shutil.rmtree(entry)
+    else:
+        entry.unlink(missing_ok=True)
+
+
+def replaced_runs(out_dir: str | Path) -> list[Path]:
+    """The ``.replaced-*`` folders in ``out_dir``, oldest first (:func:`move_run_aside`)."""
+    out = Path(out_dir)
+    if not out.is_dir():
+        return []
+    return sorted(p for p in out.glob(REPLACED_PREFIX + "*") if p.is_dir())
+
+
+def replaced_note(out_dir: str | Path) -> str:
+    """``"; <DIR>/.replaced-<UTC>/ holds ...: restore it with `...`"`` when a run killed after an
+    ``--overwrite`` left one (else ``""``): the clause an error about ``out_dir`` ends with."""
+    leftover = replaced_runs(out_dir)
+    if not leftover:
+        return ""
+    return (
+        f"; {leftover[-1]} holds the run an --overwrite replaced (the replacing run was killed): "
+        f"restore it with `{_restore_command(Path(out_dir), leftover[-1])}`"
+    )
+
+
+def _restore_command(out: Path, aside: Path) -> str:
+    """The shell line that puts the run in ``aside`` back into ``out``."""
+    return (
+        f"cd {shlex.quote(str(out))} && rm -rf config.json policy tb checkpoints/step_* && "
+        f"cp -a {shlex.quote(aside.name)}/. . && rm -rf {shlex.quote(aside.name)}"
+    )
+
+
+def move_run_aside(out_dir: str | Path) -> Path | None:
+    """Move the run in ``out_dir`` (:func:`check_run_folder` with ``overwrite`` passed) into
+    ``out_dir/.replaced-<UTC>/``, keeping its layout; returns that folder (None: no run there).
+    :func:`restore_replaced_run` puts it back; deleting the folder drops it for good."""
+    out = Path(out_dir)
+    entries = _run_entries(out)
+    if not entries:
+        return None
+    stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+    aside = Path(tempfile.mkdtemp(prefix=f"{REPLACED_PREFIX}{stamp}-", dir=out))
+    for entry in entries:
+        dest = aside / entry.relative_to(out)
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        os.replace(entry, dest)
+    with contextlib.suppress(OSError):  # an emptied checkpoints/ goes too (other files stay)
+        (out / "checkpoints").rmdir()
+    return aside
+
+
+def restore_replaced_run(out_dir: str | Path, aside: str | Path) -> None:
+    """Put the run :func:`move_run_aside` moved into ``aside`` back into ``out_dir``, deleting
+    the entries the replacing run wrote there (it saved no checkpoint)."""
+    out, aside = Path(out_dir), Path(aside)
+    for entry in _run_entries(out):
+        _remove(entry)
+    for entry in _run_entries(aside):
+        dest = out / entry.relative_to(aside)
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        os.replace(entry, dest)
+    shutil.rmtree(aside, ignore_errors=True)
+
+
+_STAGING: set[Path] = set()
+"""The temporary folders :func:`write_policy_folder` is filling now."""
+
+
+def write_policy_folder(target: str | Path, write: Callable[[Path], None]) -> Path:
+    """Write the policy folder ``target`` whole or not at all: ``write(folder)`` fills a new
+    temporary sibling (``policy.json`` last), which then replaces ``target`` (the old one moved
+    aside, the new one renamed in, the old one deleted). A ``write`` that fails (an error, a
+    Ctrl-C) leaves ``target`` as it was. Called again inside ``write`` for the folder being
+    filled, it just calls its ``write``.
+
+    Raises:
+        OSError: writing failed (a full disk: the message names ``target``).
+        ValueError: ``write`` wrote no ``policy.json``.
+    """
+    target = Path(target)
+    if target in _STAGING:
+        write(target)
+        return target
+    target.parent.mkdir(parents=True, exist_ok=True)
+    stage = Path(tempfile.mkdtemp(prefix=f".{target.name}.writing-", dir=target.parent))
+    _STAGING.add(stage)
+    try:
+        write(stage)
+        if not (stage / POLICY_FILE).is_file():
+            raise ValueError(f"the trainer wrote no {POLICY_FILE} into {target}")
+        _swap_in(stage, target)
+    except OSError as exc:
+        named = exc.filename is None or Path(exc.filename).is_relative_to(stage)
+        if not named:
+            raise
+        raise OSError(exc.errno, exc.strerror or str(exc), str(target)) from exc
+    finally:
+        _STAGING.discard(stage)
+        shutil.rmtree(stage, ignore_errors=True)
+    return target
+
+
+def _swap_in(stage: Path, target: Path) -> None:
+    """Rename ``stage`` to ``target``; an old ``target`` is moved aside first and deleted
+    after (put back if the rename in fails)."""
+    if not target.exists() or (target.is_dir() and not any(target.iterdir())):
+        os.replace(stage, target)  # a rename replaces an empty folder
+        return
+    old = Path(tempfile.mkdtemp(prefix=f".{target.name}.old-", dir=target.parent))
+    os.rmdir(old)  # a fresh name to move the old folder to
+    os.replace(target, old)
+    try:
+        os.replace(stage, target)
+    except BaseException:
+        os.replace(old, target)
+        raise
+    shutil.rmtree(old, ignore_errors=True)

@@ -269,6 +269,7 @@ class DAggerTrainer(Trainer):
                 hidden_sizes=config.hidden_sizes,
             )
 
+        @run.policy_writer  # each policy folder written whole
         def save_policy(folder: Path, saved: dict[str, Any] | None = None,
                         env_steps: int | None = None) -> None:  # fmt: skip
             """A policy folder: ``saved`` (default the current student's :func:`weights`) and
@@ -348,6 +349,9 @@ class DAggerTrainer(Trainer):
                     break
         except KeyboardInterrupt:
             stopped = run.interrupted(save_policy)  # the last finished iteration, saved
+        except BaseException:
+            run.failed()  # no checkpoint yet: the earlier run is back
+            raise
         finally:
             run.close()
             envs.close()

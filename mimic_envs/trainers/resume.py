@@ -11,6 +11,7 @@ from __future__ import annotations
 import io
 import json
 import warnings
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -19,13 +20,14 @@ from mimic_envs.ground.files import write_bytes_atomic
 from mimic_envs.trainers.base import (
     POLICY_FILE,
     corrupt_file_error,
-    latest_checkpoint,
     read_policy_info,
+    replaced_note,
 )
 
 __all__ = [
     "TRAIN_STATE_FILE",
     "ResumePoint",
+    "checkpoint_problem",
     "read_train_state",
     "resume_point",
     "run_arguments",
@@ -74,8 +76,8 @@ def resume_point(
 ) -> ResumePoint:
     """Check that ``run_dir`` is a ``trainer`` run on ``env_id`` that can continue to ``steps``
     env steps in all (default: the steps it was asked for, when it stopped short of them),
-    and find its latest checkpoint (else its final ``policy/``) with a
-    :data:`TRAIN_STATE_FILE`.
+    and find its latest intact checkpoint (else its final ``policy/``) with a
+    :data:`TRAIN_STATE_FILE` (a corrupt later one is skipped with a warning naming it).
 
     Raises:
         FileNotFoundError: ``run_dir`` holds no ``config.json`` or no checkpoint.
@@ -106,14 +108,7 @@ def resume_point(
                          f"with `mimic train {record.get('env_id')} --resume {run}`")  # fmt: skip
     if out_dir is not None and Path(out_dir).resolve() != run.resolve():
         raise ValueError(f"a resumed run stays in its folder: pass out_dir={run} (not {out_dir})")
-    folder = latest_checkpoint(run) or (run / "policy")
-    if not (folder / POLICY_FILE).is_file():
-        raise FileNotFoundError(f"{run} has no checkpoint to resume from; train it anew")
-    if not (folder / TRAIN_STATE_FILE).is_file():
-        raise ValueError(
-            f"{folder} has no {TRAIN_STATE_FILE} (written before runs could resume): it can be "
-            "evaluated or exported but not resumed; train a new run"
-        )
+    folder = _intact_checkpoint(run)
     info = read_policy_info(folder)
     _warn_reference_change(run, env_id, record, info.get("reference"))
     trained = int(info.get("env_steps") or 0)
@@ -126,6 +121,70 @@ def resume_point(
         raise ValueError(f"--steps {total} is not more than the {trained} env steps {run} has "
                          f"trained; pass the new total (> {trained})")  # fmt: skip
     return ResumePoint(run, record, folder, trained, total)
+
+
+def _intact_checkpoint(run: Path) -> Path:
+    """The newest checkpoint of ``run`` (else its ``policy/``) whose files are intact
+    (:func:`checkpoint_problem`); a newer broken one is skipped with a warning. When none is
+    intact, the newest (loading it says what is wrong).
+
+    Raises:
+        FileNotFoundError: no checkpoint at all.
+        ValueError: the checkpoint chosen has no train state.
+    """
+    steps = {int(p.parent.name[5:]): p.parent for p in run.glob(f"checkpoints/step_*/{POLICY_FILE}")
+             if p.parent.name[5:].isdigit()}  # fmt: skip
+    candidates = [steps[n] for n in sorted(steps, reverse=True)]
+    if (run / "policy" / POLICY_FILE).is_file():
+        candidates.append(run / "policy")
+    if not candidates:
+        raise FileNotFoundError(
+            f"{run} has no checkpoint to resume from; train it anew{replaced_note(run)}"
+        )
+    skipped: list[str] = []
+    for folder in candidates:
+        problem = checkpoint_problem(folder)
+        if problem is None:
+            break
+        skipped.append(problem)
+    else:  # none intact: the newest, whose load then says what is wrong with it
+        folder, skipped = candidates[0], []
+    if skipped:
+        warnings.warn(
+            f"skipped {len(skipped)} broken checkpoint(s) of {run} ({'; '.join(skipped)}): "
+            f"resuming from {folder}",
+            UserWarning,
+            stacklevel=3,
+        )
+    if not (folder / TRAIN_STATE_FILE).is_file():
+        raise ValueError(
+            f"{folder} has no {TRAIN_STATE_FILE} (written before runs could resume): it can be "
+            "evaluated or exported but not resumed; train a new run"
+        )
+    return folder
+
+
+def checkpoint_problem(folder: str | Path) -> str | None:
+    """Why the policy folder ``folder`` is broken, in one clause (None: intact): its
+    ``policy.json`` does not read (:func:`~mimic_envs.trainers.base.read_policy_info`), or one
+    of its weight files (``.pt``, ``.zip``, ``.npz``: zip archives, ``torch.save``'s too) is
+    truncated or fails its checksums."""
+    folder = Path(folder)
+    try:
+        read_policy_info(folder)
+    except (ValueError, FileNotFoundError) as exc:
+        return str(exc)
+    for path in sorted(folder.iterdir()):
+        if path.suffix not in (".pt", ".zip", ".npz") or not path.is_file():
+            continue
+        try:
+            with zipfile.ZipFile(path) as archive:
+                bad = archive.testzip()
+        except (OSError, zipfile.BadZipFile, EOFError) as exc:
+            return str(corrupt_file_error(path, exc))
+        if bad is not None:
+            return f"{path} is unreadable or corrupt (member {bad} fails its checksum)"
+    return None
 
 
 def _warn_reference_change(

@@ -19,15 +19,26 @@ the continuation of all of them at env step N in the same folder. Layout::
 
 :meth:`RunFolder.prepare` refuses a folder that holds an earlier run unless ``overwrite``
 (:func:`~mimic_envs.trainers.base.prepare_run_folder`) and changes nothing on disk; only
-:meth:`RunFolder.open`, once the envs and networks are built, clears the earlier run and
-writes the new one, so a run that fails to start (a bad reference file, a robot mismatch, a
-device this machine lacks) leaves the folder as it was. A trainer's ``train()`` reads::
+:meth:`RunFolder.open`, once the envs and networks are built, moves the earlier run aside
+(``DIR/.replaced-<UTC>/``, :func:`~mimic_envs.trainers.base.move_run_aside`) and writes the
+new one, so a run that fails to start (a bad reference file, a robot mismatch, a device this
+machine lacks) leaves the folder as it was. The earlier run is moved back when the new one
+stops before its first checkpoint (:meth:`RunFolder.failed`, :meth:`RunFolder.interrupted`,
+or at the latest when the process exits) and deleted once the new one has a checkpoint or
+finishes. While a run is open its process holds an exclusive lock on ``DIR/.lock``: a second
+run into the folder (a second ``--resume``, an ``--overwrite``) is refused, naming the pid.
+Every policy folder is written whole (:meth:`RunFolder.policy_writer`,
+:func:`~mimic_envs.trainers.base.write_policy_folder`). A trainer's ``train()`` reads::
 
     run = RunFolder(self.name, env_id, out_dir, config, seed=seed, steps=steps,
                     env_kwargs=env_kwargs, progress=progress, overwrite=overwrite)
     run.prepare()                            # refuse a used folder, seed; writes nothing
     ...build envs and networks...
-    run.open()                               # clear (overwrite), config.json, tb/, clock
+    run.open()                               # lock, earlier run aside, config.json, tb/
+
+    @run.policy_writer                       # each policy folder written whole
+    def save_policy(folder, ...): ...
+
     try:
         for batch in ...:
             run.advance(n)                   # progress bar, env-step count
@@ -40,6 +51,9 @@ device this machine lacks) leaves the folder as it was. A trainer's ``train()`` 
                 break
     except KeyboardInterrupt:
         raise run.interrupted(save_snapshot) from None  # saves the last finished update
+    except BaseException:
+        run.failed()                         # no checkpoint yet: the earlier run is back
+        raise
     save_policy(run.checkpoint_folder())     # the final one
     save_policy(run.policy_dir)
     return run.finish(metrics)
@@ -47,27 +61,49 @@ device this machine lacks) leaves the folder as it was. A trainer's ``train()`` 
 
 from __future__ import annotations
 
+import atexit
+import contextlib
 import csv
 import dataclasses
+import functools
+import io
+import json
+import os
 import random
 import shutil
+import signal
+import sys
+import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from mimic_envs.ground.files import FILE_MODE, write_text_atomic
 from mimic_envs.trainers.base import (
+    POLICY_FILE,
     RUN_ENTRIES,
     TrainResult,
-    prepare_run_folder,
+    check_run_folder,
+    move_run_aside,
+    restore_replaced_run,
+    write_policy_folder,
     write_run_config,
 )
+
+try:
+    import fcntl
+except ImportError:  # Windows: no lock
+    fcntl = None  # type: ignore[assignment]
 from mimic_envs.trainers.rollout_stats import make_progress, progress_postfix
 
-__all__ = ["PROGRESS_CSV", "RunFolder", "TrainingInterrupted", "env_make_id", "resume_seed",
-           "seed_everything"]  # fmt: skip
+__all__ = ["LOCK_FILE", "PROGRESS_CSV", "RunFolder", "TrainingInterrupted", "abandon_run",
+           "env_make_id", "refuse_if_in_use", "resume_seed", "seed_everything"]  # fmt: skip
+
+LOCK_FILE = ".lock"
+"""``DIR/.lock``: held (``flock``, exclusive) by the process training in ``DIR``; holds its pid."""
 
 PROGRESS_CSV = "progress.csv"
 """``tb/progress.csv``: the scalars of every :meth:`RunFolder.log`, as SB3's CSV logger writes
@@ -107,6 +143,125 @@ def env_make_id(env_id: str) -> str:
     return env_id if ":" in env_id else f"mimic_envs:{env_id}"
 
 
+class RunLock:
+    """The exclusive ``flock`` on ``DIR/.lock`` of the process training in ``DIR``."""
+
+    def __init__(self, out_dir: Path) -> None:
+        self.out_dir = out_dir
+        self.path = out_dir / LOCK_FILE
+        self._fd: int | None = None
+
+    @property
+    def held(self) -> bool:
+        return self._fd is not None
+
+    def acquire(self, create: bool) -> None:
+        """Take the lock (``create``: make ``.lock`` when missing; else only an existing one
+        is taken) and write this process's pid into it.
+
+        Raises:
+            FileExistsError: another process holds it (the message names its pid).
+        """
+        if self._fd is not None or fcntl is None:
+            return
+        _take_over(self.path)
+        while True:
+            try:
+                fd = os.open(self.path, os.O_RDWR | (os.O_CREAT if create else 0), FILE_MODE)
+            except FileNotFoundError:
+                return  # no .lock, and none to make
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                pid = os.pread(fd, 32, 0).decode(errors="replace").strip() or "unknown"
+                os.close(fd)
+                raise FileExistsError(
+                    f"run folder {self.out_dir} is in use by another run (pid {pid}); wait for "
+                    "it to end or choose another --out"
+                ) from None
+            if _same_file(fd, self.path):
+                break
+            os.close(fd)  # its holder removed that .lock as this opened it: take the new one
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        self._fd = fd
+
+    def release(self) -> None:
+        """Remove ``.lock`` and let go of it (a run that waits on it opens the new one)."""
+        if self._fd is not None:
+            if _same_file(self._fd, self.path):
+                self.path.unlink(missing_ok=True)
+            os.close(self._fd)
+            self._fd = None
+
+
+def _same_file(fd: int, path: Path) -> bool:
+    try:
+        return os.stat(path).st_ino == os.fstat(fd).st_ino
+    except FileNotFoundError:
+        return False
+
+
+_OPEN: dict[Path, RunFolder] = {}
+"""The runs of this process that hold their folder's lock, by resolved folder."""
+
+
+def _take_over(lock_path: Path) -> None:
+    """A run of this process still holding ``lock_path`` has stopped without saying so (its
+    ``train()`` raised and was caught): it fails now, so a retry in the same process can run."""
+    stale = _OPEN.get(lock_path.parent.resolve())
+    if stale is not None:
+        stale.failed()
+
+
+def refuse_if_in_use(out_dir: str | Path) -> None:
+    """Refuse ``out_dir`` while another process trains in it (its ``.lock`` is held).
+
+    Raises:
+        FileExistsError: the message names the pid of that process.
+    """
+    lock = RunLock(Path(out_dir))
+    lock.acquire(create=False)
+    lock.release()
+
+
+def abandon_run(out_dir: str | Path) -> None:
+    """The run of this process in ``out_dir`` stopped with an error: :meth:`RunFolder.failed`
+    (nothing when no open run of this process trains there)."""
+    run = _OPEN.get(Path(out_dir).resolve())
+    if run is not None:
+        run.failed()
+
+
+@atexit.register
+def _fail_open_runs() -> None:
+    for run in list(_OPEN.values()):
+        run.failed()
+
+
+@contextlib.contextmanager
+def _signals_held() -> Iterator[None]:
+    """Ctrl-C and SIGTERM only say "still saving" while the interrupted run saves."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def note(signum: int, frame: Any) -> None:
+        print("still saving the policy; it stops once that is written", file=sys.stderr)
+
+    held = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        previous = signal.getsignal(sig)
+        if previous is not None:  # None: a handler not set from Python, which stays
+            held[sig] = previous
+            signal.signal(sig, note)
+    try:
+        yield
+    finally:
+        for sig, previous in held.items():
+            signal.signal(sig, previous)
+
+
 class RunFolder:
     """One training run: its folder, its configuration and its clock.
 
@@ -124,9 +279,10 @@ class RunFolder:
         progress: show a progress bar.
         tensorboard: open a :class:`torch.utils.tensorboard.SummaryWriter` on ``tb/`` (a
             trainer whose library logs itself, as SB3 does, passes False).
-        overwrite: let :meth:`start` replace an earlier run in ``out_dir`` (its ``policy/``,
-            ``checkpoints/``, ``tb/`` and ``config.json``); without it such a folder is
-            refused.
+        overwrite: let :meth:`open` replace an earlier run in ``out_dir`` (its ``policy/``,
+            ``checkpoints/step_<N>/``, ``tb/`` and ``config.json``: moved aside, deleted once
+            this run has a checkpoint, moved back if it stops before); without it such a folder
+            is refused, and so is, even with it, a folder whose ``config.json`` is no run's.
         resumed_from: continue the run in ``out_dir`` that trained this many env steps
             (:func:`~mimic_envs.trainers.resume.resume_point`): nothing is cleared, the step
             count, checkpoint schedule, TensorBoard and ``progress.csv`` go on from there
@@ -177,6 +333,9 @@ class RunFolder:
         self._csv_columns: list[str] = []
         self._trained: tuple[int, Any] = (self.resumed_from, None)
         self._earlier_config: str | None = None  # a resumed run's config.json as it was
+        self._lock = RunLock(self.out_dir)
+        self._aside: Path | None = None  # the earlier run, moved aside by open() (overwrite)
+        self._checkpoints: set[Path] = set()  # written by policy_writer
         self.reference: dict[str, Any] | None = None
         """The reference the run trains on (:func:`~mimic_envs.envs.reference_record.
         reference_record`, taken by :meth:`open`): every ``policy.json`` records it."""
@@ -224,37 +383,54 @@ class RunFolder:
                 f"env_kwargs autoreset_mode={mode!r}: the trainers run SAME_STEP autoreset (what "
                 "SB3 and torchrl expect); drop it"
             )
-        if self.resumed_from:
-            pass  # the run to continue is there on purpose
-        elif not self._overwrite:
-            prepare_run_folder(self.out_dir)  # refuses an earlier run, deletes nothing
-        elif self.out_dir.exists() and not self.out_dir.is_dir():
+        if self.out_dir.exists() and not self.out_dir.is_dir():
             raise FileExistsError(f"run folder {self.out_dir} is a file; pass another --out")
+        self._lock.acquire(create=False)  # a run training there now: refused
+        if self._lock.held:
+            _OPEN[self.out_dir.resolve()] = self
+        try:
+            if not self.resumed_from:  # (the run to continue is there on purpose)
+                check_run_folder(self.out_dir, self._overwrite)
+        except BaseException:
+            self._release()
+            raise
         seed_everything(self.stream_seed)
         return self
 
     def open(self, bar_total: int | None = None) -> RunFolder:
-        """The run has started (envs and networks built): clear an earlier run (with
-        ``overwrite``), write ``config.json``, open the writer and the progress bar, and
-        start the clock.
+        """The run has started (envs and networks built): lock the folder, move an earlier run
+        aside (with ``overwrite``; printed), write ``config.json``, open the writer and the
+        progress bar, and start the clock.
 
         ``bar_total``: the progress bar's length when the loop runs past the steps asked for
         (whole batches).
 
         Raises:
-            FileExistsError: the folder holds an earlier run and ``overwrite`` is False.
+            FileExistsError: another process trains in the folder, or it holds an earlier run
+                and ``overwrite`` is False.
         """
         from mimic_envs.envs.reference_record import reference_record
 
         # once, as the envs were just built: a reference saved into the registry later (a
         # shadowing user one) changes what the id names, not what this run trains on
         self.reference = reference_record(self.env_id, self.env_kwargs)
-        if self.resumed_from:
-            self._earlier_config = (self.out_dir / "config.json").read_text()
-            self._keep_progress_rows()
-        else:
-            prepare_run_folder(self.out_dir, overwrite=self._overwrite)
         self.out_dir.mkdir(parents=True, exist_ok=True)
+        self._lock.acquire(create=True)
+        _OPEN[self.out_dir.resolve()] = self
+        try:
+            if self.resumed_from:
+                self._earlier_config = (self.out_dir / "config.json").read_text()
+                self._keep_progress_rows()
+            else:
+                check_run_folder(self.out_dir, self._overwrite)
+                self._aside = move_run_aside(self.out_dir) if self._overwrite else None
+        except BaseException:
+            self._release()
+            raise
+        if self._aside is not None:
+            print(f"moved the earlier run in {self.out_dir} aside to {self._aside}: it is deleted "
+                  "once this run saves its first checkpoint, and moved back if it stops before",
+                  file=sys.stderr)  # fmt: skip
         self._opened = True
         self._write_config()
         if self._tensorboard:
@@ -288,10 +464,7 @@ class RunFolder:
             self._csv_columns = list(reader.fieldnames or [])
             self._csv_rows = [row for row in reader
                               if _step_of(row) <= self.resumed_from]  # fmt: skip
-        with path.open("w", newline="") as fh:
-            writer = csv.DictWriter(fh, self._csv_columns, restval="")
-            writer.writeheader()
-            writer.writerows(self._csv_rows)
+        write_text_atomic(path, _csv_text(self._csv_columns, self._csv_rows))
 
     def start_clock(self) -> None:
         """Restart the clock of :attr:`seconds` (steps/s, ``seconds`` in ``config.json``) and
@@ -334,13 +507,11 @@ class RunFolder:
         self._csv_rows.append(row)
         new = [key for key in row if key not in self._csv_columns]
         self._csv_columns += new
-        rewrite = bool(new) or not path.is_file()
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with path.open("w" if rewrite else "a", newline="") as fh:
-            writer = csv.DictWriter(fh, self._csv_columns, restval="")
-            if rewrite:
-                writer.writeheader()
-            writer.writerows(self._csv_rows if rewrite else [row])
+        if new or not path.is_file():  # the whole file, atomically
+            write_text_atomic(path, _csv_text(self._csv_columns, self._csv_rows))
+            return
+        with path.open("a", newline="") as fh:
+            csv.DictWriter(fh, self._csv_columns, restval="").writerow(row)
 
     def set_postfix(self, **postfix: str) -> None:
         """Refresh the progress bar's figures from :attr:`last`."""
@@ -355,6 +526,26 @@ class RunFolder:
         while self._next_ckpt <= steps:
             self._next_ckpt += self._every
         return True
+
+    def policy_writer(self, save: Callable[..., None]) -> Callable[..., None]:
+        """``save(folder, ...)`` (a trainer's writer of a policy folder) made to write each
+        folder whole (:func:`~mimic_envs.trainers.base.write_policy_folder`); once it has
+        written a checkpoint, the earlier run an ``overwrite`` moved aside is deleted. A
+        checkpoint this run has written already (the final save of a step just checkpointed)
+        is not written again."""
+
+        @functools.wraps(save)
+        def write(folder: Path, *args: Any, **kwargs: Any) -> None:
+            folder = Path(folder)  # (a temporary folder being filled is named .step_<N>.*)
+            checkpoint = folder.parent == self.checkpoint_dir and folder.name.startswith("step_")
+            if checkpoint and folder in self._checkpoints:
+                return  # the final save of a step just checkpointed: the same weights
+            write_policy_folder(folder, lambda stage: save(stage, *args, **kwargs))
+            if checkpoint:
+                self._checkpoints.add(folder)
+                self._drop_aside()
+
+        return write
 
     def checkpoint_folder(self, env_steps: int | None = None) -> Path:
         """``checkpoints/step_<N>/`` (created), where a checkpoint is saved as a policy folder
@@ -388,11 +579,14 @@ class RunFolder:
             self.writer = None
 
     def finish(self, metrics: dict[str, float] | None = None) -> TrainResult:
-        """Rewrite ``config.json`` with the steps trained and the time, close, and return the
-        result (``metrics``: the final figures; default the last logged ones)."""
+        """Rewrite ``config.json`` with the steps trained and the time, delete the earlier run
+        an ``overwrite`` moved aside, close, unlock, and return the result (``metrics``: the
+        final figures; default the last logged ones)."""
         seconds = self.seconds
         self.close()
         self._write_config(trained_steps=self.env_steps, seconds=seconds)
+        self._drop_aside()
+        self._release()
         figures = {**(self.last if metrics is None else metrics)}
         figures["perf/steps_per_sec"] = (self.env_steps - self.resumed_from) / max(seconds, 1e-9)
         return TrainResult(self.out_dir, self.out_dir / "policy", self.env_steps, seconds, figures,
@@ -406,34 +600,99 @@ class RunFolder:
 
     def interrupted(self, save: Callable[[Path, Any, int], None]) -> TrainingInterrupted:
         """After a Ctrl-C: save the last finished update (:meth:`update_done`) with
-        ``save(folder, snapshot, env_steps)`` to ``checkpoints/step_<N>/`` and ``policy/``,
-        record ``trained_steps`` and ``"interrupted": true`` in ``config.json``, and return
-        the exception to raise, whose message is the line to print. When no update finished
-        nothing is saved and the entries this run wrote are removed again (the folder no
-        longer holds a run, so it can be trained into without ``overwrite``)."""
+        ``save(folder, snapshot, env_steps)`` to ``checkpoints/step_<N>/`` (unless that already
+        holds step N, intact) and the same into ``policy/``, record ``trained_steps`` and
+        ``"interrupted": true`` in ``config.json``, unlock, and return the exception to raise,
+        whose message is the line to print. Further Ctrl-Cs wait for the save. When no update
+        finished nothing is saved and the entries this run wrote are removed again (the folder
+        no longer holds a run, so it can be trained into without ``overwrite``), and an earlier
+        run an ``overwrite`` moved aside is moved back."""
         seconds = self.seconds
         self.close()
         steps, snapshot = self._trained
-        if not self._opened:
-            return TrainingInterrupted("interrupted before training started", self.out_dir, 0,
-                                       None)  # fmt: skip
+        try:
+            if not self._opened:
+                return TrainingInterrupted("interrupted before training started", self.out_dir, 0,
+                                           None)  # fmt: skip
+            with _signals_held():
+                return self._save_interrupted(save, steps, snapshot, seconds)
+        finally:
+            self._release()
+
+    def _save_interrupted(
+        self, save: Callable[[Path, Any, int], None], steps: int, snapshot: Any, seconds: float
+    ) -> TrainingInterrupted:
         if self.resumed_from and snapshot is None:
             if self._earlier_config is not None:
-                (self.out_dir / "config.json").write_text(self._earlier_config)
+                write_text_atomic(self.out_dir / "config.json", self._earlier_config)
             message = (f"interrupted before the first update of the resumed run finished: "
                        f"{self.out_dir} is as it was ({steps} env steps trained)")  # fmt: skip
             return TrainingInterrupted(message, self.out_dir, steps, self.out_dir / "policy")
         if steps <= 0 or snapshot is None:
-            self._remove_entries()
+            restored = self._put_back()
             message = (f"interrupted before the first update finished: nothing was trained "
                        f"or saved in {self.out_dir}")  # fmt: skip
+            if restored:
+                message += "; the earlier run there is back"
             return TrainingInterrupted(message, self.out_dir, 0, None)
         self.env_steps = steps
-        save(self.checkpoint_folder(steps), snapshot, steps)
-        save(self.policy_dir, snapshot, steps)
+        folder = self.checkpoint_dir / f"step_{steps}"
+        if not _holds_step(folder, steps):
+            write_policy_folder(folder, lambda stage: save(stage, snapshot, steps))
+        self._drop_aside()
+        write_policy_folder(self.out_dir / "policy", lambda stage: _copy_files(folder, stage))
         self._write_config(trained_steps=steps, seconds=seconds, interrupted=True)
-        message = f"interrupted after {steps} env steps trained; policy saved to {self.policy_dir}"
-        return TrainingInterrupted(message, self.out_dir, steps, self.policy_dir)
+        policy = self.out_dir / "policy"
+        message = f"interrupted after {steps} env steps trained; policy saved to {policy}"
+        return TrainingInterrupted(message, self.out_dir, steps, policy)
+
+    def failed(self) -> None:
+        """The run stopped with an error: when it replaced an earlier run (``overwrite``) and
+        saved no checkpoint, remove what it wrote and move the earlier run back (a resumed run:
+        put its ``config.json`` back; a new run in a free folder keeps what it wrote, its logs
+        to look at); unlock. Safe to call twice, and after :meth:`finish`."""
+        if not self._opened or not self._lock.held:
+            self._release()
+            return
+        self.close()
+        if self.resumed_from:
+            if self._earlier_config is not None and not self._has_new_checkpoint():
+                write_text_atomic(self.out_dir / "config.json", self._earlier_config)
+        elif self._aside is None:
+            pass  # a new run's own entries stay, its logs to look at
+        elif self._has_new_checkpoint():
+            self._drop_aside()
+        elif self._put_back():
+            print(f"the run in {self.out_dir} stopped before its first checkpoint: the earlier "
+                  "run there is back", file=sys.stderr)  # fmt: skip
+        self._release()
+
+    def _has_new_checkpoint(self) -> bool:
+        """A checkpoint of this run is on disk (past the resume point)."""
+        steps = [int(p.parent.name[5:]) for p in self.checkpoint_dir.glob(f"step_*/{POLICY_FILE}")
+                 if p.parent.name[5:].isdigit()]  # fmt: skip
+        return any(n > self.resumed_from for n in steps)
+
+    def _put_back(self) -> bool:
+        """Remove the entries this new run wrote, and move back the earlier run (when one was
+        moved aside); True when one was."""
+        if self._aside is None:
+            self._remove_entries()
+            return False
+        restore_replaced_run(self.out_dir, self._aside)
+        self._aside = None
+        return True
+
+    def _drop_aside(self) -> None:
+        """This run has a checkpoint: delete the earlier run it replaced."""
+        if self._aside is not None:
+            shutil.rmtree(self._aside, ignore_errors=True)
+            self._aside = None
+
+    def _release(self) -> None:
+        self._lock.release()
+        if _OPEN.get(self.out_dir.resolve()) is self:
+            del _OPEN[self.out_dir.resolve()]
 
     def _remove_entries(self) -> None:
         for name in RUN_ENTRIES:
@@ -448,6 +707,34 @@ class RunFolder:
             extra["resumed_from"] = self.resumed_from
         write_run_config(self.out_dir, self.trainer, self.env_id, self.seed, self.total,
                          self.config, env_kwargs=self.env_kwargs, **extra)  # fmt: skip
+
+
+def _holds_step(folder: Path, steps: int) -> bool:
+    """``folder`` is an intact policy folder saved after ``steps`` env steps."""
+    from mimic_envs.trainers.resume import checkpoint_problem
+
+    try:
+        info = json.loads((folder / POLICY_FILE).read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return False
+    return (
+        isinstance(info, dict) and info.get("env_steps") == steps and not checkpoint_problem(folder)
+    )
+
+
+def _copy_files(source: Path, dest: Path) -> None:
+    """Copy the files of policy folder ``source`` into ``dest``, ``policy.json`` last."""
+    files = [p for p in source.iterdir() if p.is_file()]
+    for path in sorted(files, key=lambda p: p.name == POLICY_FILE):
+        shutil.copy2(path, dest / path.name)
+
+
+def _csv_text(columns: list[str], rows: list[dict[str, Any]]) -> str:
+    buffer = io.StringIO(newline="")
+    writer = csv.DictWriter(buffer, columns, restval="")
+    writer.writeheader()
+    writer.writerows(rows)
+    return buffer.getvalue()
 
 
 def _step_of(row: dict[str, str]) -> float:

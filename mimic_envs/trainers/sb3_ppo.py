@@ -298,6 +298,7 @@ class SB3PPOTrainer(Trainer):
         continue_csv(model.logger, *run.progress_rows)
         stats = RolloutStats()
 
+        @run.policy_writer  # each policy folder written whole
         def save_policy(folder: Path, env_steps: int, kl: float | None = None) -> None:
             """A policy folder: model.zip, the normalizer (when on), train_state.pt (``kl``:
             the last update's) and policy.json."""
@@ -404,6 +405,7 @@ class SB3PPOTrainer(Trainer):
             _close_after_interrupt(venv)
             raise interrupted from None
         except ValueError as exc:
+            run.failed()  # no checkpoint yet: the earlier run is back
             venv.close()
             problem = None if isinstance(exc, TrainingDiverged) else _distribution_problem(exc)
             if problem is None or not rollouts_done[0]:
@@ -413,6 +415,7 @@ class SB3PPOTrainer(Trainer):
             done = start + trained_steps(rollouts_done[0], n_steps, config.num_envs)
             raise diverged_error(self.name, rollouts_done[0], done, problem) from None
         except BaseException:
+            run.failed()  # no checkpoint yet: the earlier run is back
             venv.close()
             raise
         finally:

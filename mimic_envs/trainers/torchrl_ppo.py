@@ -309,6 +309,7 @@ class TorchRLPPOTrainer(Trainer):
                     "optimizer": optim.state_dict(), "return_scaler": scaler,
                     "lr": last["lr"], "kl": last["kl"]}  # fmt: skip
 
+        @run.policy_writer  # each policy folder written whole
         def save_policy(folder: Path, saved: tuple[dict, dict] | None = None,
                         env_steps: int | None = None) -> None:  # fmt: skip
             """A policy folder: ``saved`` (default the current :func:`weights` and
@@ -396,6 +397,9 @@ class TorchRLPPOTrainer(Trainer):
                     break
         except KeyboardInterrupt:
             stopped = run.interrupted(save_policy)  # the last finished update, saved
+        except BaseException:
+            run.failed()  # no checkpoint yet: the earlier run is back
+            raise
         finally:
             quiet.detach()
             _shut_down(collector, env, after_interrupt=stopped is not None)

@@ -97,6 +97,9 @@ def test_prepare_run_folder(tmp_path):
     (tmp_path / "tb").mkdir()
     with pytest.raises(FileExistsError, match=r"already holds a run \(tb\)"):
         trainers.prepare_run_folder(tmp_path)
+    with pytest.raises(FileExistsError, match=r"no config\.json of a mimic run"):
+        trainers.prepare_run_folder(tmp_path, overwrite=True)  # not a mimic run: kept
+    (tmp_path / "config.json").write_text('{"trainer": "sb3-ppo", "config": {}}')
     trainers.prepare_run_folder(tmp_path, overwrite=True)
     assert not (tmp_path / "tb").exists() and (tmp_path / "checkpoints.json").is_file()
 

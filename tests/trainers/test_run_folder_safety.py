@@ -105,9 +105,12 @@ def test_overwrite_replaces_the_earlier_run_once_started(tmp_path, earlier):
     before = _tree(out)
     run.prepare()
     assert _tree(out) == before  # nothing changes before the run has started
-    run.open()
-    assert sorted(p.name for p in out.iterdir()) == ["config.json", "notes.txt"]
+    run.open()  # the earlier run is moved aside until this one has a checkpoint
+    (aside,) = out.glob(".replaced-*")
+    assert (aside / "checkpoints" / "step_999").is_dir()
     assert json.loads((out / "config.json").read_text())["trainer"] == "x"
+    run.finish()
+    assert sorted(p.name for p in out.iterdir()) == ["config.json", "notes.txt"]
 
 
 def test_prepare_refuses_a_used_folder_without_overwrite(tmp_path, earlier):
