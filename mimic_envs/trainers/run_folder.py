@@ -18,17 +18,19 @@ the continuation of all of them at env step N in the same folder. Layout::
     DIR/policy/                   the final policy: policy.json + the trainer's weight files
 
 :meth:`RunFolder.prepare` refuses a folder that holds an earlier run unless ``overwrite``
-(:func:`~mimic_envs.trainers.base.prepare_run_folder`) and changes nothing on disk; only
-:meth:`RunFolder.open`, once the envs and networks are built, moves the earlier run aside
-(``DIR/.replaced-<UTC>/``, :func:`~mimic_envs.trainers.base.move_run_aside`) and writes the
-new one, so a run that fails to start (a bad reference file, a robot mismatch, a device this
-machine lacks) leaves the folder as it was. The earlier run is moved back when the new one
-stops before its first checkpoint (:meth:`RunFolder.failed`, :meth:`RunFolder.interrupted`,
-or at the latest when the process exits) and deleted once the new one has a checkpoint or
-finishes. While a run is open its process holds an exclusive lock on ``DIR/.lock``: a second
-run into the folder (a second ``--resume``, an ``--overwrite``) is refused, naming the pid.
-Every policy folder is written whole (:meth:`RunFolder.policy_writer`,
-:func:`~mimic_envs.trainers.base.write_policy_folder`). A trainer's ``train()`` reads::
+(:func:`~mimic_envs.trainers.run_folder_checks.prepare_run_folder`) and changes nothing on
+disk; only :meth:`RunFolder.open`, once the envs and networks are built, moves the earlier run
+aside (``DIR/.replaced-<UTC>/``, :func:`~mimic_envs.trainers.replaced_run.move_run_aside`) and
+writes the new one, so a run that fails to start (a bad reference file, a robot mismatch, a
+device this machine lacks) leaves the folder as it was. The earlier run is moved back when the
+new one stops before its first checkpoint (:meth:`RunFolder.failed`,
+:meth:`RunFolder.interrupted`, or at the latest when the process exits) and deleted once the
+new one has a checkpoint or finishes. While a run is open its process holds an exclusive lock
+on ``DIR/.lock``: a second run into the folder (a second ``--resume``, an ``--overwrite``) is
+refused, naming the pid. Every policy folder is written whole
+(:meth:`RunFolder.policy_writer`,
+:func:`~mimic_envs.trainers.policy_folder_writer.write_policy_folder`). A trainer's
+``train()`` reads::
 
     run = RunFolder(self.name, env_id, out_dir, config, seed=seed, steps=steps,
                     env_kwargs=env_kwargs, progress=progress, overwrite=overwrite)
@@ -61,53 +63,36 @@ Every policy folder is written whole (:meth:`RunFolder.policy_writer`,
 
 from __future__ import annotations
 
-import atexit
-import contextlib
-import csv
 import dataclasses
 import functools
-import io
-import json
-import os
-import random
 import shutil
-import signal
 import sys
-import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from mimic_envs.ground.files import FILE_MODE, write_text_atomic
-from mimic_envs.trainers.base import (
-    POLICY_FILE,
-    RUN_ENTRIES,
-    TrainResult,
-    check_run_folder,
-    move_run_aside,
-    restore_replaced_run,
-    write_policy_folder,
-    write_run_config,
-)
-
-try:
-    import fcntl
-except ImportError:  # Windows: no lock
-    fcntl = None  # type: ignore[assignment]
+from mimic_envs.ground.files import write_text_atomic
+from mimic_envs.trainers.base import TrainResult
+from mimic_envs.trainers.interrupt_save import holds_step, signals_held
+from mimic_envs.trainers.policy_folder_writer import copy_policy_files, write_policy_folder
+from mimic_envs.trainers.policy_records import POLICY_FILE
+from mimic_envs.trainers.progress_csv import PROGRESS_CSV, ProgressRows
+from mimic_envs.trainers.replaced_run import move_run_aside, restore_replaced_run
 from mimic_envs.trainers.rollout_stats import make_progress, progress_postfix
+from mimic_envs.trainers.run_entries import RUN_ENTRIES, write_run_config
+from mimic_envs.trainers.run_folder_checks import check_run_folder
+from mimic_envs.trainers.run_lock import (
+    LOCK_FILE,
+    OPEN_RUNS,
+    RunLock,
+    abandon_run,
+    refuse_if_in_use,
+)
+from mimic_envs.trainers.run_seeds import resume_seed, seed_everything
 
 __all__ = ["LOCK_FILE", "PROGRESS_CSV", "RunFolder", "TrainingInterrupted", "abandon_run",
            "env_make_id", "refuse_if_in_use", "resume_seed", "seed_everything"]  # fmt: skip
-
-LOCK_FILE = ".lock"
-"""``DIR/.lock``: held (``flock``, exclusive) by the process training in ``DIR``; holds its pid."""
-
-PROGRESS_CSV = "progress.csv"
-"""``tb/progress.csv``: the scalars of every :meth:`RunFolder.log`, as SB3's CSV logger writes
-them (``time/total_timesteps`` = env steps), which :mod:`mimic_envs.training_curves` plots."""
 
 
 class TrainingInterrupted(KeyboardInterrupt):
@@ -120,146 +105,9 @@ class TrainingInterrupted(KeyboardInterrupt):
         self.out_dir, self.env_steps, self.policy_dir = out_dir, env_steps, policy_dir
 
 
-def seed_everything(seed: int) -> None:
-    """Seed Python's, numpy's global and torch's generators (torch only when imported)."""
-    import sys
-
-    random.seed(seed)
-    np.random.seed(seed % 2**32)
-    if "torch" in sys.modules:
-        sys.modules["torch"].manual_seed(seed)
-
-
-def resume_seed(seed: int, env_steps: int) -> int:
-    """The seed of a run resumed at ``env_steps``: a fixed function of the run's ``seed`` and
-    ``env_steps`` (so resuming the same checkpoint twice samples alike), another stream than
-    the run's own (whose envs' and networks' generator states were not saved)."""
-    sequence = np.random.SeedSequence([seed % 2**32, int(env_steps)])
-    return int(sequence.generate_state(1, dtype=np.uint32)[0] >> 1)
-
-
 def env_make_id(env_id: str) -> str:
     """The id to pass to ``gym.make``: ``mimic_envs:<id>`` unless a module is named."""
     return env_id if ":" in env_id else f"mimic_envs:{env_id}"
-
-
-class RunLock:
-    """The exclusive ``flock`` on ``DIR/.lock`` of the process training in ``DIR``."""
-
-    def __init__(self, out_dir: Path) -> None:
-        self.out_dir = out_dir
-        self.path = out_dir / LOCK_FILE
-        self._fd: int | None = None
-
-    @property
-    def held(self) -> bool:
-        return self._fd is not None
-
-    def acquire(self, create: bool) -> None:
-        """Take the lock (``create``: make ``.lock`` when missing; else only an existing one
-        is taken) and write this process's pid into it.
-
-        Raises:
-            FileExistsError: another process holds it (the message names its pid).
-        """
-        if self._fd is not None or fcntl is None:
-            return
-        _take_over(self.path)
-        while True:
-            try:
-                fd = os.open(self.path, os.O_RDWR | (os.O_CREAT if create else 0), FILE_MODE)
-            except FileNotFoundError:
-                return  # no .lock, and none to make
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError:
-                pid = os.pread(fd, 32, 0).decode(errors="replace").strip() or "unknown"
-                os.close(fd)
-                raise FileExistsError(
-                    f"run folder {self.out_dir} is in use by another run (pid {pid}); wait for "
-                    "it to end or choose another --out"
-                ) from None
-            if _same_file(fd, self.path):
-                break
-            os.close(fd)  # its holder removed that .lock as this opened it: take the new one
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
-        self._fd = fd
-
-    def release(self) -> None:
-        """Remove ``.lock`` and let go of it (a run that waits on it opens the new one)."""
-        if self._fd is not None:
-            if _same_file(self._fd, self.path):
-                self.path.unlink(missing_ok=True)
-            os.close(self._fd)
-            self._fd = None
-
-
-def _same_file(fd: int, path: Path) -> bool:
-    try:
-        return os.stat(path).st_ino == os.fstat(fd).st_ino
-    except FileNotFoundError:
-        return False
-
-
-_OPEN: dict[Path, RunFolder] = {}
-"""The runs of this process that hold their folder's lock, by resolved folder."""
-
-
-def _take_over(lock_path: Path) -> None:
-    """A run of this process still holding ``lock_path`` has stopped without saying so (its
-    ``train()`` raised and was caught): it fails now, so a retry in the same process can run."""
-    stale = _OPEN.get(lock_path.parent.resolve())
-    if stale is not None:
-        stale.failed()
-
-
-def refuse_if_in_use(out_dir: str | Path) -> None:
-    """Refuse ``out_dir`` while another process trains in it (its ``.lock`` is held).
-
-    Raises:
-        FileExistsError: the message names the pid of that process.
-    """
-    lock = RunLock(Path(out_dir))
-    lock.acquire(create=False)
-    lock.release()
-
-
-def abandon_run(out_dir: str | Path) -> None:
-    """The run of this process in ``out_dir`` stopped with an error: :meth:`RunFolder.failed`
-    (nothing when no open run of this process trains there)."""
-    run = _OPEN.get(Path(out_dir).resolve())
-    if run is not None:
-        run.failed()
-
-
-@atexit.register
-def _fail_open_runs() -> None:
-    for run in list(_OPEN.values()):
-        run.failed()
-
-
-@contextlib.contextmanager
-def _signals_held() -> Iterator[None]:
-    """Ctrl-C and SIGTERM only say "still saving" while the interrupted run saves."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def note(signum: int, frame: Any) -> None:
-        print("still saving the policy; it stops once that is written", file=sys.stderr)
-
-    held = {}
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        previous = signal.getsignal(sig)
-        if previous is not None:  # None: a handler not set from Python, which stays
-            held[sig] = previous
-            signal.signal(sig, note)
-    try:
-        yield
-    finally:
-        for sig, previous in held.items():
-            signal.signal(sig, previous)
 
 
 class RunFolder:
@@ -329,8 +177,7 @@ class RunFolder:
         self._tensorboard = tensorboard
         self._overwrite = overwrite
         self._opened = False
-        self._csv_rows: list[dict[str, float]] = []
-        self._csv_columns: list[str] = []
+        self._csv = ProgressRows(self.tb_dir / PROGRESS_CSV)
         self._trained: tuple[int, Any] = (self.resumed_from, None)
         self._earlier_config: str | None = None  # a resumed run's config.json as it was
         self._lock = RunLock(self.out_dir)
@@ -387,7 +234,7 @@ class RunFolder:
             raise FileExistsError(f"run folder {self.out_dir} is a file; pass another --out")
         self._lock.acquire(create=False)  # a run training there now: refused
         if self._lock.held:
-            _OPEN[self.out_dir.resolve()] = self
+            OPEN_RUNS[self.out_dir.resolve()] = self
         try:
             if not self.resumed_from:  # (the run to continue is there on purpose)
                 check_run_folder(self.out_dir, self._overwrite)
@@ -416,11 +263,11 @@ class RunFolder:
         self.reference = reference_record(self.env_id, self.env_kwargs)
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self._lock.acquire(create=True)
-        _OPEN[self.out_dir.resolve()] = self
+        OPEN_RUNS[self.out_dir.resolve()] = self
         try:
             if self.resumed_from:
                 self._earlier_config = (self.out_dir / "config.json").read_text()
-                self._keep_progress_rows()
+                self._csv.keep_up_to(self.resumed_from)
             else:
                 check_run_folder(self.out_dir, self._overwrite)
                 self._aside = move_run_aside(self.out_dir) if self._overwrite else None
@@ -452,19 +299,7 @@ class RunFolder:
         """A resumed run's earlier ``progress.csv``: its columns and its rows up to the resume
         point (after :meth:`open`; empty for a new run), for a trainer whose library writes
         the file itself to start from."""
-        return list(self._csv_columns), list(self._csv_rows)
-
-    def _keep_progress_rows(self) -> None:
-        """Read ``progress.csv``'s rows up to the resume point, and rewrite it with them."""
-        path = self.tb_dir / PROGRESS_CSV
-        if not path.is_file():
-            return
-        with path.open(newline="") as fh:
-            reader = csv.DictReader(fh)
-            self._csv_columns = list(reader.fieldnames or [])
-            self._csv_rows = [row for row in reader
-                              if _step_of(row) <= self.resumed_from]  # fmt: skip
-        write_text_atomic(path, _csv_text(self._csv_columns, self._csv_rows))
+        return list(self._csv.columns), list(self._csv.rows)
 
     def start_clock(self) -> None:
         """Restart the clock of :attr:`seconds` (steps/s, ``seconds`` in ``config.json``) and
@@ -496,22 +331,9 @@ class RunFolder:
         if self.writer is not None:
             for key, value in scalars.items():
                 self.writer.add_scalar(key, value, self.env_steps)
-            self._append_csv({"time/total_timesteps": float(self.env_steps), **scalars})
+            self._csv.append({"time/total_timesteps": float(self.env_steps), **scalars})
         self.last.update(scalars)
         self.set_postfix(**postfix)
-
-    def _append_csv(self, row: dict[str, float]) -> None:
-        """One row of ``tb/progress.csv``; a column seen for the first time (an episode
-        that ends only later) rewrites the file with the wider header, as SB3's logger does."""
-        path = self.tb_dir / PROGRESS_CSV
-        self._csv_rows.append(row)
-        new = [key for key in row if key not in self._csv_columns]
-        self._csv_columns += new
-        if new or not path.is_file():  # the whole file, atomically
-            write_text_atomic(path, _csv_text(self._csv_columns, self._csv_rows))
-            return
-        with path.open("a", newline="") as fh:
-            csv.DictWriter(fh, self._csv_columns, restval="").writerow(row)
 
     def set_postfix(self, **postfix: str) -> None:
         """Refresh the progress bar's figures from :attr:`last`."""
@@ -529,8 +351,8 @@ class RunFolder:
 
     def policy_writer(self, save: Callable[..., None]) -> Callable[..., None]:
         """``save(folder, ...)`` (a trainer's writer of a policy folder) made to write each
-        folder whole (:func:`~mimic_envs.trainers.base.write_policy_folder`); once it has
-        written a checkpoint, the earlier run an ``overwrite`` moved aside is deleted. A
+        folder whole (:func:`~mimic_envs.trainers.policy_folder_writer.write_policy_folder`);
+        once it has written a checkpoint, the earlier run an ``overwrite`` moved aside is deleted. A
         checkpoint this run has written already (the final save of a step just checkpointed)
         is not written again."""
 
@@ -614,7 +436,7 @@ class RunFolder:
             if not self._opened:
                 return TrainingInterrupted("interrupted before training started", self.out_dir, 0,
                                            None)  # fmt: skip
-            with _signals_held():
+            with signals_held():
                 return self._save_interrupted(save, steps, snapshot, seconds)
         finally:
             self._release()
@@ -637,10 +459,10 @@ class RunFolder:
             return TrainingInterrupted(message, self.out_dir, 0, None)
         self.env_steps = steps
         folder = self.checkpoint_dir / f"step_{steps}"
-        if not _holds_step(folder, steps):
+        if not holds_step(folder, steps):
             write_policy_folder(folder, lambda stage: save(stage, snapshot, steps))
         self._drop_aside()
-        write_policy_folder(self.out_dir / "policy", lambda stage: _copy_files(folder, stage))
+        write_policy_folder(self.out_dir / "policy", lambda stage: copy_policy_files(folder, stage))
         self._write_config(trained_steps=steps, seconds=seconds, interrupted=True)
         policy = self.out_dir / "policy"
         message = f"interrupted after {steps} env steps trained; policy saved to {policy}"
@@ -691,8 +513,8 @@ class RunFolder:
 
     def _release(self) -> None:
         self._lock.release()
-        if _OPEN.get(self.out_dir.resolve()) is self:
-            del _OPEN[self.out_dir.resolve()]
+        if OPEN_RUNS.get(self.out_dir.resolve()) is self:
+            del OPEN_RUNS[self.out_dir.resolve()]
 
     def _remove_entries(self) -> None:
         for name in RUN_ENTRIES:
@@ -707,39 +529,3 @@ class RunFolder:
             extra["resumed_from"] = self.resumed_from
         write_run_config(self.out_dir, self.trainer, self.env_id, self.seed, self.total,
                          self.config, env_kwargs=self.env_kwargs, **extra)  # fmt: skip
-
-
-def _holds_step(folder: Path, steps: int) -> bool:
-    """``folder`` is an intact policy folder saved after ``steps`` env steps."""
-    from mimic_envs.trainers.resume import checkpoint_problem
-
-    try:
-        info = json.loads((folder / POLICY_FILE).read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
-        return False
-    return (
-        isinstance(info, dict) and info.get("env_steps") == steps and not checkpoint_problem(folder)
-    )
-
-
-def _copy_files(source: Path, dest: Path) -> None:
-    """Copy the files of policy folder ``source`` into ``dest``, ``policy.json`` last."""
-    files = [p for p in source.iterdir() if p.is_file()]
-    for path in sorted(files, key=lambda p: p.name == POLICY_FILE):
-        shutil.copy2(path, dest / path.name)
-
-
-def _csv_text(columns: list[str], rows: list[dict[str, Any]]) -> str:
-    buffer = io.StringIO(newline="")
-    writer = csv.DictWriter(buffer, columns, restval="")
-    writer.writeheader()
-    writer.writerows(rows)
-    return buffer.getvalue()
-
-
-def _step_of(row: dict[str, str]) -> float:
-    """The env step of a ``progress.csv`` row (SB3's and ours: ``time/total_timesteps``)."""
-    try:
-        return float(row.get("time/total_timesteps") or 0.0)
-    except ValueError:
-        return 0.0

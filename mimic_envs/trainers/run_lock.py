@@ -1,0 +1,123 @@
+"""Who trains in a run folder now: the exclusive lock on ``DIR/.lock`` that a training process
+holds, and the runs of this process that hold one (failed at exit, or when a retry in the
+same process takes their folder over)."""
+
+from __future__ import annotations
+
+import atexit
+import os
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from mimic_envs.ground.files import FILE_MODE
+
+try:
+    import fcntl
+except ImportError:  # Windows: no lock
+    fcntl = None  # type: ignore[assignment]
+
+if TYPE_CHECKING:
+    from mimic_envs.trainers.run_folder import RunFolder
+
+__all__ = ["LOCK_FILE", "OPEN_RUNS", "RunLock", "abandon_run", "refuse_if_in_use"]
+
+
+LOCK_FILE = ".lock"
+"""``DIR/.lock``: held (``flock``, exclusive) by the process training in ``DIR``; holds its pid."""
+
+
+class RunLock:
+    """The exclusive ``flock`` on ``DIR/.lock`` of the process training in ``DIR``."""
+
+    def __init__(self, out_dir: Path) -> None:
+        self.out_dir = out_dir
+        self.path = out_dir / LOCK_FILE
+        self._fd: int | None = None
+
+    @property
+    def held(self) -> bool:
+        return self._fd is not None
+
+    def acquire(self, create: bool) -> None:
+        """Take the lock (``create``: make ``.lock`` when missing; else only an existing one
+        is taken) and write this process's pid into it.
+
+        Raises:
+            FileExistsError: another process holds it (the message names its pid).
+        """
+        if self._fd is not None or fcntl is None:
+            return
+        _take_over(self.path)
+        while True:
+            try:
+                fd = os.open(self.path, os.O_RDWR | (os.O_CREAT if create else 0), FILE_MODE)
+            except FileNotFoundError:
+                return  # no .lock, and none to make
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                pid = os.pread(fd, 32, 0).decode(errors="replace").strip() or "unknown"
+                os.close(fd)
+                raise FileExistsError(
+                    f"run folder {self.out_dir} is in use by another run (pid {pid}); wait for "
+                    "it to end or choose another --out"
+                ) from None
+            if _same_file(fd, self.path):
+                break
+            os.close(fd)  # its holder removed that .lock as this opened it: take the new one
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        self._fd = fd
+
+    def release(self) -> None:
+        """Remove ``.lock`` and let go of it (a run that waits on it opens the new one)."""
+        if self._fd is not None:
+            if _same_file(self._fd, self.path):
+                self.path.unlink(missing_ok=True)
+            os.close(self._fd)
+            self._fd = None
+
+
+def _same_file(fd: int, path: Path) -> bool:
+    try:
+        return os.stat(path).st_ino == os.fstat(fd).st_ino
+    except FileNotFoundError:
+        return False
+
+
+OPEN_RUNS: dict[Path, RunFolder] = {}
+"""The runs of this process that hold their folder's lock, by resolved folder."""
+
+
+def _take_over(lock_path: Path) -> None:
+    """A run of this process still holding ``lock_path`` has stopped without saying so (its
+    ``train()`` raised and was caught): it fails now, so a retry in the same process can run."""
+    stale = OPEN_RUNS.get(lock_path.parent.resolve())
+    if stale is not None:
+        stale.failed()
+
+
+def refuse_if_in_use(out_dir: str | Path) -> None:
+    """Refuse ``out_dir`` while another process trains in it (its ``.lock`` is held).
+
+    Raises:
+        FileExistsError: the message names the pid of that process.
+    """
+    lock = RunLock(Path(out_dir))
+    lock.acquire(create=False)
+    lock.release()
+
+
+def abandon_run(out_dir: str | Path) -> None:
+    """The run of this process in ``out_dir`` stopped with an error:
+    :meth:`~mimic_envs.trainers.run_folder.RunFolder.failed`
+    (nothing when no open run of this process trains there)."""
+    run = OPEN_RUNS.get(Path(out_dir).resolve())
+    if run is not None:
+        run.failed()
+
+
+@atexit.register
+def _fail_open_runs() -> None:
+    for run in list(OPEN_RUNS.values()):
+        run.failed()
