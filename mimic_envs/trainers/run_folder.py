@@ -9,7 +9,9 @@ the continuation of all of them at env step N in the same folder. Layout::
 
     DIR/config.json               trainer, env id, seed, steps, env_kwargs, config; at the end
                                   trained_steps and seconds (and "interrupted": true after a
-                                  Ctrl-C; "resumed_from": N in a resumed run)
+                                  Ctrl-C; in a resumed run "resumed_from": N, "seconds" this
+                                  session's and "seconds_total" the sessions' that recorded
+                                  theirs, trained_steps counting all of them)
     DIR/tb/                       TensorBoard scalars, and progress.csv (one row per update,
                                   ``time/total_timesteps`` = env steps)
     DIR/checkpoints/step_<N>/     every ``checkpoint_every`` env steps, and the final one: a
@@ -65,6 +67,8 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import json
+import math
 import shutil
 import sys
 import time
@@ -524,8 +528,19 @@ class RunFolder:
             else:
                 entry.unlink(missing_ok=True)
 
+    def _earlier_seconds(self) -> float:
+        """The training seconds the resumed run's ``config.json`` recorded (0 when none)."""
+        try:
+            earlier = json.loads(self._earlier_config or "{}")
+            value = float(earlier.get("seconds_total", earlier.get("seconds", 0.0)))
+        except (ValueError, TypeError, AttributeError):
+            return 0.0
+        return value if math.isfinite(value) and value >= 0 else 0.0
+
     def _write_config(self, **extra: Any) -> None:
         if self.resumed_from:
             extra["resumed_from"] = self.resumed_from
+            if "seconds" in extra:  # beside trained_steps, which counts the earlier sessions
+                extra["seconds_total"] = self._earlier_seconds() + extra["seconds"]
         write_run_config(self.out_dir, self.trainer, self.env_id, self.seed, self.total,
                          self.config, env_kwargs=self.env_kwargs, **extra)  # fmt: skip

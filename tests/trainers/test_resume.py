@@ -88,6 +88,8 @@ def test_a_resumed_run_continues_in_its_folder(runs):
     record = json.loads((resumed / "config.json").read_text())
     assert (record["trained_steps"], record["steps"], record["resumed_from"]) == (2 * K, 2 * K, K)
     assert record["seed"] == 0 and record["env_kwargs"]["randomize"] is False
+    earlier = json.loads((short / "config.json").read_text())["seconds"]
+    assert record["seconds_total"] == pytest.approx(earlier + record["seconds"])
     names = sorted(p.name for p in (resumed / "checkpoints").iterdir())
     assert names == ["step_128", "step_192", "step_256", "step_64"]
     for step in ("step_64", "step_128"):  # the checkpoints it resumed from stay as they were
