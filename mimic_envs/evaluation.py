@@ -313,7 +313,9 @@ def evaluate_policy(
     video: str | Path | None = None,
     torch_threads: int | None = 1,
 ) -> dict[str, Any]:
-    """Evaluate a policy on ``env_id``; returns a flat, JSON-ready dict of named figures.
+    """Evaluate a policy on ``env_id``; returns a dict of named figures that ``json.dumps``
+    takes as it is (numbers, strings, booleans and None, with two nested dicts:
+    ``termination_reasons`` and ``conditions``).
 
     Args:
         env_id: a registered Mimic env id.
@@ -322,8 +324,8 @@ def evaluate_policy(
             policy with ``reference_change(reference)`` (an
             :class:`~mimic_envs.onnx_policy.OnnxPolicy`) gets a :class:`UserWarning` of that
             line when the env tracks another reference than it was trained on.
-        episodes: nominal episodes (phase 0, no randomization) for tracking and gait; when
-            the first two are the same rollout, one (see the module docstring).
+        episodes: nominal episodes (phase 0, no randomization) for tracking and gait, at
+            least 1; when the first two are the same rollout, one (see the module docstring).
         robustness_episodes: randomized episodes with pushes (default: ``episodes``; 0 skips).
         seed: first episode seed; episode ``i`` uses ``seed + i``.
         env_kwargs: env arguments over the policy's own (``policy.env_kwargs``); either way
@@ -339,7 +341,14 @@ def evaluate_policy(
         the nominal episodes were one repeated rollout (``None``: one episode, not known);
         ``action_nan_fraction`` (``randomized_action_nan_fraction``) the share of steps whose
         action had a NaN entry, run as 0 by the env (:func:`action_nan_note`).
+
+    Raises:
+        ValueError: ``episodes`` below 1 or ``robustness_episodes`` below 0 (before any env
+            is built).
     """
+    _check_episode_count("episodes", episodes, 1)
+    if robustness_episodes is not None:
+        _check_episode_count("robustness_episodes", robustness_episodes, 0)
     import mimic_envs  # noqa: F401  (registers ids)
 
     make_id = env_id if ":" in env_id else f"mimic_envs:{env_id}"
@@ -429,6 +438,12 @@ def evaluate_policy(
         write_video(frames, video, fps=1.0 / dt)
         out["video"] = str(video)
     return out
+
+
+def _check_episode_count(name: str, value: Any, minimum: int) -> None:
+    """Refuse an episode count that is not an integer >= ``minimum`` (one line naming it)."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
+        raise ValueError(f"evaluate_policy: {name} must be an integer >= {minimum}, got {value!r}")
 
 
 def _commanded_velocity(ref, steps: int, dt: float) -> np.ndarray:

@@ -4,10 +4,11 @@ A deployed student needs, every control step, the goal block the env gave it in 
 reference one control step ahead. ``mimic export`` writes the reference it was trained on
 beside the model (``<model stem>.reference.npz``) and describes the block in ``policy.json``
 (``goal``: the reference file, the control-rate resampling, which row, the end of the motion,
-and the forward-kinematics constants of the one channel that needs the measured state):
+and the forward-kinematics constants of the one channel that needs the measured state). A
+fragment (it needs an export's ``policy.json`` and the robot's measured joint angles):
 
 >>> goal = GoalObservation.from_description("policy.json")  # doctest: +SKIP
->>> block = goal(t, joint_pos)  # (goal size,) float64; t control steps since the start
+>>> block = goal(t, joint_pos)  # (goal size,) float64; t: steps since start  # doctest: +SKIP
 
 How the env makes the block (:class:`~mimic_envs.envs.reference_track.ReferenceTrack`):
 

@@ -1,13 +1,16 @@
 """Run an exported policy with numpy and onnxruntime only (no torch), as a robot would.
 
->>> policy = OnnxPolicy("policy.onnx")          # doctest: +SKIP
->>> action = policy.act(obs)                     # (obs_dim,) or (B, obs_dim) -> [-1, 1]
+A fragment (it needs an exported model and an observation ``obs`` of its env):
+
+>>> policy = OnnxPolicy("policy.onnx")  # doctest: +SKIP
+>>> action = policy.act(obs)  # (obs_dim,) or (B, obs_dim) -> [-1, 1]  # doctest: +SKIP
 
 The description beside the model (written by ``mimic export``: ``<model stem>.json`` if
 present, else ``policy.json``) gives the env id, env arguments and observation mode the policy
 was trained with (:attr:`OnnxPolicy.description`; :attr:`OnnxPolicy.env_kwargs` for
 ``gym.make(policy.env_id, **policy.env_kwargs)``), so the same object plugs into
-:func:`mimic_envs.evaluation.evaluate_policy`.
+:func:`mimic_envs.evaluation.evaluate_policy`. A model without its description takes the env
+id and observation mode from its ONNX metadata (``mimic export`` records them there too).
 
 The description also records the reference the policy was trained on (``reference``):
 :meth:`OnnxPolicy.reference_change` says, in one line, when an env tracks another motion, and
@@ -44,7 +47,8 @@ class OnnxPolicy:
         threads: onnxruntime intra-op threads.
 
     Attributes:
-        env_id, obs_mode: from the description (``""`` and ``"student"`` without one).
+        env_id, obs_mode: from the description, else the model's ONNX metadata (``""`` and
+            ``"student"`` where neither records them).
         observation_version: from the model's metadata (None where it records none).
         env_kwargs: the env keyword arguments recorded at training, as the description
             gives them (``obs_mode`` among them; domain randomization left out).
@@ -87,10 +91,6 @@ class OnnxPolicy:
                 f"{desc} describes {named}, not {model_path.name}; pass the description "
                 f"written with it (OnnxPolicy({str(model_path)!r}, description=...))"
             )
-        self.env_id: str = self.description.get("env_id", "")
-        self.obs_mode: str = self.description.get("obs_mode", "student")
-        recorded = self.description.get("env_kwargs") or {}
-        self.env_kwargs: dict[str, Any] = {"obs_mode": self.obs_mode, **recorded}
         self.reference: dict[str, Any] | None = self.description.get("reference") or None
         options = ort.SessionOptions()
         options.intra_op_num_threads = threads
@@ -107,6 +107,13 @@ class OnnxPolicy:
         metadata = dict(meta.custom_metadata_map)
         self.observation_version: int | None = _version(metadata.get("observation_version"))
         check_onnx_observation_version(model_path, metadata, self.description, meta.description)
+        # a model without its description still names what it is in its metadata (and, in
+        # exports before the metadata, its doc string)
+        sources = (self.description, metadata, _doc_fields(meta.description))
+        self.env_id: str = _first(sources, "env_id") or ""
+        self.obs_mode: str = _first(sources, "obs_mode") or "student"
+        recorded = self.description.get("env_kwargs") or {}
+        self.env_kwargs: dict[str, Any] = {"obs_mode": self.obs_mode, **recorded}
         first = self._session.get_inputs()[0]
         self._input = first.name
         self.obs_dim: int | None = first.shape[-1] if isinstance(first.shape[-1], int) else None
@@ -163,11 +170,10 @@ def check_onnx_observation_version(
     """
     from mimic_envs.envs.observations import OBSERVATION_VERSION
 
-    found = DOC_PATTERN.search(doc or "")
-    from_doc = found.groupdict() if found else {}
+    sources = (metadata, description, _doc_fields(doc))
 
     def field(key: str) -> str:
-        return str(metadata.get(key) or description.get(key) or from_doc.get(key) or "")
+        return str(_first(sources, key) or "")
 
     env = field("env_id").split(":")[-1]
     if field("obs_mode") != "student" or not env.startswith("Mimic"):
@@ -182,6 +188,17 @@ def check_onnx_observation_version(
         "error); export it again (mimic export RUN_DIR) from a student distilled with this "
         f"version (mimic distill {env} --teacher TEACHER_RUN)"
     )
+
+
+def _doc_fields(doc: str | None) -> dict[str, str]:
+    """The env id and obs mode in a model's doc string (:data:`DOC_PATTERN`; empty if none)."""
+    found = DOC_PATTERN.search(doc or "")
+    return found.groupdict() if found else {}
+
+
+def _first(sources: tuple[dict[str, Any], ...], key: str) -> Any:
+    """The first non-empty value of ``key`` in ``sources`` (None where none has one)."""
+    return next((src[key] for src in sources if src.get(key)), None)
 
 
 def _version(value: str | None) -> int | None:

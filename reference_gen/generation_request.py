@@ -15,11 +15,13 @@ passed to :func:`~reference_gen.harness.run_generation` beside it.
 from __future__ import annotations
 
 import dataclasses
+import numbers
 from dataclasses import dataclass, field
 from typing import Any
 
 from mimic_envs.references import SKILL_NAME
 from mimic_envs.robots import normalize_name
+from reference_gen.agents.llm import check_backend
 from reference_gen.validation.settings import CONFIGS, DEFAULT_CONFIG
 
 MODES: tuple[str, ...] = ("harness", "direct")
@@ -28,6 +30,8 @@ DEFAULT_MAX_LOOPS = 3
 """Repair loops after the first attempt (paper: N = 3)."""
 DEFAULT_TOKEN_BUDGET = 400_000
 """Tokens (input + output) one run may use; the paper's harness averages ~17K per skill."""
+CLIENT_BACKEND = "custom"
+"""The backend name recorded for an LLM client the caller passes in."""
 
 
 @dataclass(frozen=True)
@@ -35,13 +39,14 @@ class GenerationOptions:
     """How a generation runs; one set serves every skill of a ``mimic propose`` batch.
 
     Raises:
-        ValueError: an unknown mode or configuration, or a negative ``max_loops``.
+        ValueError: an unknown backend, mode or configuration, a negative ``max_loops``, a
+            ``token_budget`` below 1 or ``frames`` below 2.
     """
 
     backend: str | None = None
     """The client to build when none is passed: ``"anthropic"`` (the default; needs
-    ``ANTHROPIC_API_KEY``) or ``"offline"`` (the built-in library; only its own skills). With a
-    client passed in, the name recorded for it (default ``"custom"``)."""
+    ``ANTHROPIC_API_KEY``) or ``"offline"`` (the built-in library; only its own skills). A
+    client passed in is recorded as ``"custom"`` (or as one of those two names when given)."""
     model: str | None = None
     """Model id (default ``$MIMIC_MODEL`` or :data:`reference_gen.agents.llm.DEFAULT_MODEL`)."""
     mode: str = "harness"
@@ -69,6 +74,8 @@ class GenerationOptions:
     (process-wide; not recommended)."""
 
     def __post_init__(self) -> None:
+        if self.backend is not None and self.backend != CLIENT_BACKEND:
+            check_backend(self.backend)
         if self.mode not in MODES:
             raise ValueError(f"unknown mode {self.mode!r}; choose one of {', '.join(MODES)}")
         if self.config not in CONFIGS:
@@ -78,6 +85,19 @@ class GenerationOptions:
             )
         if not isinstance(self.max_loops, int) or self.max_loops < 0:
             raise ValueError(f"max_loops must be a non-negative integer, got {self.max_loops!r}")
+        if self.token_budget is not None and not _is_int_at_least(self.token_budget, 1):
+            raise ValueError(
+                f"token_budget must be a positive number of tokens or None (no limit), got "
+                f"{self.token_budget!r}"
+            )
+        if self.frames is not None and not _is_int_at_least(self.frames, 2):
+            raise ValueError(
+                f"frames must be an integer >= 2 (keyframes per reference) or None, got "
+                f"{self.frames!r}"
+            )
+        for name in ("token_budget", "frames"):  # numpy integers stored as Python's (JSON)
+            if getattr(self, name) is not None:
+                object.__setattr__(self, name, int(getattr(self, name)))
 
     @property
     def max_attempts(self) -> int:
@@ -87,6 +107,11 @@ class GenerationOptions:
     def to_dict(self) -> dict[str, Any]:
         """The options as JSON-ready values."""
         return dataclasses.asdict(self)
+
+
+def _is_int_at_least(value: object, minimum: int) -> bool:
+    """An integer (numpy's too), not a bool, of at least ``minimum``."""
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool) and value >= minimum
 
 
 @dataclass(frozen=True)

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import dataclasses
-from typing import TYPE_CHECKING
+import math
+import numbers
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from mimic_envs.envs.config import MimicEnvConfig, RewardConfig
@@ -16,6 +18,7 @@ def validate(cfg: MimicEnvConfig) -> None:
     def fail(key: str, msg: str) -> None:
         raise ValueError(f"config {key} {msg}")
 
+    _validate_finite(cfg)
     if cfg.sim.frame_skip < 1:
         fail("sim__frame_skip", f"must be >= 1, got {cfg.sim.frame_skip}")
     if cfg.sim.timestep is not None and cfg.sim.timestep <= 0:
@@ -53,6 +56,31 @@ def validate(cfg: MimicEnvConfig) -> None:
         v = getattr(cfg.reward, name)
         if not 0 < v <= 1:
             fail(f"reward__{name}", f"must be in (0, 1], got {v}")
+
+
+def _validate_finite(cfg: MimicEnvConfig) -> None:
+    """Refuse NaN and infinity in every float field (and each float of a tuple field): the
+    range and sign checks below let NaN through, and the env would compute NaN rewards."""
+    for group in dataclasses.fields(cfg):
+        section = getattr(cfg, group.name)
+        if not dataclasses.is_dataclass(section):
+            continue
+        for f in dataclasses.fields(section):
+            value = getattr(section, f.name)
+            if any(not math.isfinite(v) for v in _floats(value)):
+                raise ValueError(
+                    f"config {group.name}__{f.name} must be a finite number, got {value!r}"
+                )
+
+
+def _floats(value: Any) -> list[float]:
+    """The floats of a field value (numpy's too): itself, or the items of a tuple or list."""
+    items = value if isinstance(value, tuple | list) else (value,)
+    return [
+        float(v)
+        for v in items
+        if isinstance(v, numbers.Real) and not isinstance(v, numbers.Integral)
+    ]
 
 
 def _validate_weight_signs(reward: RewardConfig) -> None:

@@ -33,6 +33,7 @@ import hashlib
 import math
 import pickle
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -75,6 +76,24 @@ class InvalidReferenceError(ValueError):
         super().__init__(msg)
 
 
+class ReferenceMeta(dict):
+    """A reference's ``meta``: a dict that refuses edits in place (a validated reference's
+    duration, robot or skill cannot change under it); :meth:`Reference.with_meta` makes a
+    copy with keys changed. ``dict(meta)`` or ``meta.copy()`` is a plain, editable dict."""
+
+    def _refuse(self, *args: Any, **kwargs: Any) -> None:
+        raise TypeError(
+            "Reference.meta is read-only; use ref.with_meta(key=value) for a copy with a key "
+            "changed"
+        )
+
+    __setitem__ = __delitem__ = __ior__ = _refuse
+    update = setdefault = pop = popitem = clear = _refuse  # type: ignore[assignment]
+
+    def __reduce__(self) -> tuple[type, tuple[dict[str, Any]]]:
+        return type(self), (dict(self),)  # pickle and deepcopy rebuild it whole
+
+
 @dataclass(frozen=True)
 class ReferenceFrame:
     """The reference state at one phase (or a batch of phases: arrays gain a leading axis)."""
@@ -98,7 +117,9 @@ class Reference:
     """A reference trajectory of T+1 keyframes, validated on construction.
 
     Construct it from arrays (``Reference(base_pos=..., ..., meta={...})``) or load it with
-    :func:`mimic_envs.references.load_file`. Every array is read-only.
+    :func:`mimic_envs.references.load_file`. Every array is read-only, and so is ``meta``
+    (a :class:`ReferenceMeta`, a deep copy of the dict given): :meth:`with_meta` makes a copy
+    with keys changed.
 
     Raises:
         InvalidReferenceError: a field has the wrong shape, a non-finite value, a non-unit
@@ -110,7 +131,7 @@ class Reference:
     joint_pos: np.ndarray
     foot_pos: np.ndarray
     contacts: np.ndarray
-    meta: dict[str, Any]
+    meta: ReferenceMeta
     wheel_vel: np.ndarray | None = None
     source: str = field(default="<in memory>", compare=False)
     """Where the reference came from (a file path), used in error messages."""
@@ -311,7 +332,14 @@ class Reference:
         keyframe. Cyclic references wrap ``phi`` into [0, 1] (without adding the root offset
         of earlier cycles; see :attr:`cycle_offset`); others clip it. At a keyframe phase
         ``t / T`` the keyframe itself is returned.
+
+        Raises:
+            ValueError: a phase is NaN or infinite.
         """
+        finite = np.isfinite(phi)
+        if not finite.all():
+            bad = np.asarray(phi, dtype=float)[~finite].ravel()[0]
+            raise ValueError(f"Reference.sample: phase must be a finite number, got {bad}")
         p = self.wrap_phase(phi)
         last = self.num_frames - 1
         x = p * last
@@ -343,8 +371,8 @@ class Reference:
         """The arrays and JSON meta exactly as written to an ``.npz`` file.
 
         Raises:
-            TypeError: a ``meta`` value (set after construction) cannot be stored as JSON;
-                the message names its key.
+            TypeError: a ``meta`` value (changed inside a nested value after construction)
+                cannot be stored as JSON; the message names its key.
         """
         out = {k: np.asarray(getattr(self, k)) for k in ARRAY_KEYS}
         try:
@@ -376,7 +404,7 @@ class Reference:
         new = copy.copy(self)  # the same fields, validated and derived once already
         for key in ARRAY_KEYS:
             object.__setattr__(new, key, _readonly_copy(getattr(self, key)))
-        object.__setattr__(new, "meta", _copy_meta(self.meta))
+        object.__setattr__(new, "meta", ReferenceMeta(_copy_meta(dict(self.meta))))
         derived = {k: _readonly_copy(v) for k, v in self._derived.items()}
         object.__setattr__(new, "_derived", derived)
         return new
@@ -427,8 +455,8 @@ def _as_array(x: Any, src: str, key: str, boolean: bool = False) -> np.ndarray:
     return arr
 
 
-def _validate_meta(meta: Any, src: str) -> dict[str, Any]:
-    if not isinstance(meta, dict):
+def _validate_meta(meta: Any, src: str) -> ReferenceMeta:
+    if not isinstance(meta, Mapping):
         raise InvalidReferenceError(src, "meta", f"must be a dict, got {type(meta).__name__}")
     for key in REQUIRED_META:
         if key not in meta:
@@ -465,7 +493,7 @@ def _validate_meta(meta: Any, src: str) -> dict[str, Any]:
         meta_json(out)
     except UnstorableMetaError as exc:
         raise InvalidReferenceError(src, exc.where, exc.why, JSON_FIX) from None
-    return out
+    return ReferenceMeta(_copy_meta(out))  # the caller's nested values stay the caller's
 
 
 def _copy_meta(meta: dict[str, Any]) -> dict[str, Any]:

@@ -53,18 +53,27 @@ def load(robot: str, xml_path: str | Path | None = None) -> RobotSpec:
     Args:
         robot: robot name (case-insensitive; ``"Go2W"`` also works).
         xml_path: an alternative MJCF file with the same joints and actuators (for a modified
-            model); the shipped file is used when ``None``.
+            model); the shipped file is used when ``None``. Specs are cached; a file that
+            changed since (its modification time or size) is read again.
 
     Raises:
         ValueError: unknown robot name, or a model that does not compile or does not match.
         FileNotFoundError: ``xml_path`` does not exist.
     """
     name = normalize_name(robot)
-    return _load(name, None if xml_path is None else str(Path(xml_path).resolve()))
+    if xml_path is None:
+        return _load(name, None, None)
+    path = Path(xml_path).resolve()
+    try:
+        stat = path.stat()
+    except OSError:  # compile_model names the missing file and the fix
+        return _load(name, str(path), None)
+    # keyed on the file's modification time and size too: an edited file is read again
+    return _load(name, str(path), (stat.st_mtime_ns, stat.st_size))
 
 
-@functools.cache
-def _load(name: str, xml_path: str | None) -> RobotSpec:
+@functools.lru_cache(maxsize=32)
+def _load(name: str, xml_path: str | None, version: tuple[int, int] | None) -> RobotSpec:
     mod = _MODULES[name]
     return build_spec(
         name=mod.NAME,

@@ -184,6 +184,13 @@ class Trainer(ABC):
     ) -> TrainResult:
         """Train on ``env_id`` and write the run folder (see the module docstring).
 
+        From Python the envs are nominal unless ``env_kwargs`` says otherwise: no domain
+        randomization (``randomize`` is False by default), whereas ``mimic train`` and
+        ``mimic distill`` turn it on unless ``--no-randomize`` is given. Pass
+        ``env_kwargs={"randomize": True}`` to train what the CLI trains. The built-in trainers
+        seed Python's ``random``, numpy's global generator and torch for the run and restore
+        the caller's generator states when it returns (or fails).
+
         Args:
             env_id: a registered Mimic id (``MimicGo2-Trot-v0``) or ``module:id``.
             config: this trainer's config (:meth:`make_config`).

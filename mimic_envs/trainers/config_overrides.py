@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import tomllib
 import types
 import typing
@@ -16,6 +17,7 @@ __all__ = [
     "POSITIVE_KEYS",
     "UNIT_INTERVAL_KEYS",
     "apply_overrides",
+    "check_finite",
     "read_config_file",
 ]
 
@@ -38,7 +40,8 @@ def apply_overrides(cfg: Any, overrides: dict[str, Any], where: str = "config") 
 
     Each value is checked against its field's type (an int where a float is expected is
     converted; a list where a tuple is expected too), and the sizes, step sizes and budgets
-    of :data:`POSITIVE_KEYS` / :data:`NON_NEGATIVE_KEYS` against their sign, so that a bad
+    of :data:`POSITIVE_KEYS` / :data:`NON_NEGATIVE_KEYS` against their sign (and every number
+    against NaN and infinity), so that a bad
     ``--set`` is one line before anything is written. A config class may name its retired
     keys in a ``renamed_keys`` class attribute (old -> new); such a key is refused with the
     new name, never mapped silently.
@@ -121,11 +124,31 @@ def _type_name(hint: Any) -> str:
     return names.get(hint, getattr(hint, "__name__", str(hint)))
 
 
-def _check_sign(key: str, value: Any, where: str) -> None:
-    """Refuse a size, step size or budget of :data:`POSITIVE_KEYS` that is not > 0 (and one of
-    :data:`NON_NEGATIVE_KEYS` below 0)."""
+def check_finite(cfg: Any, where: str = "config") -> None:
+    """Refuse NaN or infinity in any float field of dataclass ``cfg`` (or float of a tuple
+    field); the config classes call it when they are built.
+
+    Raises:
+        ValueError: one line naming the key.
+    """
+    for f in dataclasses.fields(cfg):
+        value = getattr(cfg, f.name)
+        if any(not math.isfinite(v) for v in _numbers(value)):
+            raise ValueError(f"{where} key {f.name} must be a finite number, got {value!r}")
+
+
+def _numbers(value: Any) -> list[int | float]:
+    """The numbers of a config value: itself, or the items of a tuple."""
     values = value if isinstance(value, tuple) else (value,)
-    numbers = [v for v in values if isinstance(v, int | float) and not isinstance(v, bool)]
+    return [v for v in values if isinstance(v, int | float) and not isinstance(v, bool)]
+
+
+def _check_sign(key: str, value: Any, where: str) -> None:
+    """Refuse NaN and infinity, a size, step size or budget of :data:`POSITIVE_KEYS` that is
+    not > 0 (and one of :data:`NON_NEGATIVE_KEYS` below 0)."""
+    numbers = _numbers(value)
+    if any(not math.isfinite(v) for v in numbers):
+        raise ValueError(f"{where} key {key} must be a finite number, got {value!r}")
     if key in POSITIVE_KEYS and any(v <= 0 for v in numbers):
         raise ValueError(f"{where} key {key} must be > 0, got {value!r}")
     if key in NON_NEGATIVE_KEYS and any(v < 0 for v in numbers):

@@ -27,6 +27,7 @@ from mimic_envs.trainers.base import (
     policy_folder,
     read_policy_info,
 )
+from mimic_envs.trainers.config_overrides import check_finite
 from mimic_envs.trainers.networks import build_mlp
 from mimic_envs.trainers.rollout_stats import RolloutStats
 from mimic_envs.trainers.run_folder import RunFolder, TrainingInterrupted, env_make_id
@@ -97,6 +98,9 @@ class DAggerConfig:
     """Torch intra-op threads (rollouts and cloning take turns, so both cores)."""
     device: str = "cpu"
     """Torch device of the student."""
+
+    def __post_init__(self) -> None:
+        check_finite(self, type(self).__name__)
 
 
 class AggregatedDataset:

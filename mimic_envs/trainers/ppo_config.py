@@ -35,11 +35,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import sys
+import warnings
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, TypeVar
 
 from mimic_envs.trainers.adaptive_lr import check_lr_schedule
+from mimic_envs.trainers.config_overrides import check_finite
 
 __all__ = ["MIN_ROLLOUT_STEPS", "RENAMED_PPO_KEYS", "PPOConfig", "rollout_sizes"]
 
@@ -151,6 +152,7 @@ class PPOConfig:
 
     def __post_init__(self) -> None:
         check_lr_schedule(self.lr_schedule)
+        check_finite(self, type(self).__name__)
 
 
 MIN_ROLLOUT_STEPS = 2
@@ -191,17 +193,18 @@ def fit_minibatch(config: _PPO, steps: int | None = None) -> _PPO:
 
     A minibatch larger than the rollout cannot be drawn from it (SB3 warns of a truncated
     minibatch at every update, torchrl's update loop would run none), so it becomes the whole
-    rollout, which divides it, and one line on stderr says so. A smaller one is unchanged, and
-    so is a run of ``steps`` (default ``config.total_steps``) under one rollout, whose sizes
-    :func:`rollout_sizes` chooses.
+    rollout, which divides it, and a one-line :class:`UserWarning` says so. A smaller one is
+    unchanged, and so is a run of ``steps`` (default ``config.total_steps``) under one
+    rollout, whose sizes :func:`rollout_sizes` chooses.
     """
     rollout = config.num_envs * config.num_steps
     total = config.total_steps if steps is None else steps
     if config.minibatch_size <= rollout or math.ceil(total / config.num_envs) < config.num_steps:
         return config
-    print(
-        f"note: minibatch_size {config.minibatch_size} cannot exceed one rollout (num_envs "
+    warnings.warn(
+        f"minibatch_size {config.minibatch_size} cannot exceed one rollout (num_envs "
         f"{config.num_envs} x num_steps {config.num_steps} = {rollout}); using {rollout}",
-        file=sys.stderr,
+        UserWarning,
+        stacklevel=2,
     )
     return dataclasses.replace(config, minibatch_size=rollout)

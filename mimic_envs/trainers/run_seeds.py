@@ -11,7 +11,11 @@ __all__ = ["resume_seed", "seed_everything"]
 
 
 def seed_everything(seed: int) -> None:
-    """Seed Python's, numpy's global and torch's generators (torch only when imported)."""
+    """Seed Python's, numpy's global and torch's generators (torch only when imported).
+
+    Process-wide: the built-in trainers call it inside
+    :func:`~mimic_envs.trainers.torch_policy.keep_torch_settings`, which gives the caller's
+    generator states back when ``train()`` returns."""
     import sys
 
     random.seed(seed)

@@ -420,6 +420,7 @@ class SB3PPOTrainer(Trainer):
             raise
         finally:
             run.close()
+            model.logger.close()  # tb/progress.csv and the TensorBoard events file
 
         # ---- final checkpoint and policy: model.zip + the observation normalizer ------------
         run.env_steps = start + trained_steps(rollouts_done[0], n_steps, config.num_envs)

@@ -15,8 +15,9 @@ A policy is ``normalize -> MLP -> head``, saved as one ``torch.save`` dict besid
 Loading needs torch only (no torchrl).
 
 Two guards every torch trainer's ``train()`` uses: :func:`keep_torch_settings` (the caller's
-torch settings come back after the run) and :func:`check_update` (an update that left
-non-finite losses or weights stops the run before anything of it is saved).
+torch settings and global random generator states come back after the run) and
+:func:`check_update` (an update that left non-finite losses or weights stops the run before
+anything of it is saved).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from __future__ import annotations
 import contextlib
 import math
 import pickle
+import random
 import zipfile
 from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
@@ -173,18 +175,43 @@ def load_torch_policy(policy_dir: str | Path) -> TorchMLPPolicy:
 
 @contextlib.contextmanager
 def keep_torch_settings() -> Iterator[None]:
-    """Restore, on every exit of the block, the torch settings a trainer changes for its run:
-    the intra-op thread count (``torch_threads``) and the default argument validation of
-    ``torch.distributions``. Also a decorator (``@keep_torch_settings()``), as the trainers'
-    ``train`` methods use it, so that a library caller's settings are the same after
-    ``train()`` as before, whether it finished, failed or was interrupted."""
+    """Restore, on every exit of the block, the process-wide state a trainer changes for its
+    run: the intra-op thread count (``torch_threads``), the default argument validation of
+    ``torch.distributions``, and the states of the global random generators that
+    :func:`~mimic_envs.trainers.run_seeds.seed_everything` seeds (Python's ``random``,
+    numpy's ``np.random``, torch's CPU generator and, where CUDA is initialized, its
+    generators). Also a decorator (``@keep_torch_settings()``), as the trainers' ``train``
+    methods use it, so that a library caller's settings and random streams are the same
+    after ``train()`` as before, whether it finished, failed or was interrupted."""
     threads = torch.get_num_threads()
     validate = torch.distributions.Distribution._validate_args
+    random_states = _global_random_states()
     try:
         yield
     finally:
         torch.set_num_threads(threads)
         torch.distributions.Distribution.set_default_validate_args(validate)
+        _set_global_random_states(random_states)
+
+
+def _global_random_states() -> dict[str, Any]:
+    """The states of Python's, numpy's and torch's global generators."""
+    states: dict[str, Any] = {
+        "random": random.getstate(),
+        "numpy": np.random.get_state(),
+        "torch": torch.get_rng_state(),
+    }
+    if torch.cuda.is_initialized():
+        states["cuda"] = torch.cuda.get_rng_state_all()
+    return states
+
+
+def _set_global_random_states(states: dict[str, Any]) -> None:
+    random.setstate(states["random"])
+    np.random.set_state(states["numpy"])
+    torch.set_rng_state(states["torch"])
+    if "cuda" in states:
+        torch.cuda.set_rng_state_all(states["cuda"])
 
 
 _HINT = "lower learning_rate or max_grad_norm"

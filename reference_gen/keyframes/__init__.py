@@ -1,12 +1,15 @@
 """Keyframe authoring: pose the robot at a few phases, get a reference (the paper's human
 baseline, "Keyframing Reference Motion Tool").
 
+>>> from mimic_envs import references
 >>> from reference_gen.keyframes import KeyframeSession
->>> session = KeyframeSession.from_file("flip.npz")     # or KeyframeSession("go2w")
->>> session.set_foot(0, "FL", (0.19, 0.14, -0.30))      # base frame; analytic IK
+>>> flip = references.load("go2w", "FrontFlip")
+>>> session = KeyframeSession.from_reference(flip)  # or .from_file(path), KeyframeSession("go2w")
+>>> session.set_foot(0, "FL", (0.19, 0.14, -0.30))  # base frame; analytic IK
 >>> session.mirror(0, "left-right")
 >>> session.check("C4").passed
->>> session.save("MyFlip")                               # -> MimicGo2W-MyFlip-v0
+True
+>>> path = session.save("MyFlip")  # -> MimicGo2W-MyFlip-v0 (in $MIMIC_HOME)
 
 ``mimic keyframe`` serves the same session in a browser editor.
 """

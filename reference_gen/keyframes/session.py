@@ -5,7 +5,7 @@
 >>> i = s.add_keyframe(0.5)                    # a copy of the pose there
 >>> s.set_foot(i, "FL", (0.19, 0.14, -0.30))   # base frame, solved by the leg IK
 >>> report = s.check("C4")                     # the unit tests of generated references
->>> s.save("MyTrot")                           # -> MimicGo2W-MyTrot-v0
+>>> path = s.save("MyTrot")                    # -> MimicGo2W-MyTrot-v0 (in $MIMIC_HOME)
 
 Every edit goes through this class (the browser editor only calls it), is checked at once
 (an unreachable foot target raises :class:`UnreachableTargetError` naming the leg and the
@@ -54,7 +54,7 @@ from reference_gen.keyframes.tracks import (
 )
 from reference_gen.keyframes.turns import check_edit, open_turns
 from reference_gen.keyframes.verdict import failing_save_warning
-from reference_gen.validation.executor import default_frames
+from reference_gen.validation.executor import _warn_if_coarse, default_frames
 from reference_gen.validation.report import ProgramError, UnitTestReport
 from reference_gen.validation.unit_tests import DEFAULT_CONFIG, run_unit_tests
 
@@ -399,6 +399,8 @@ class KeyframeSession(KeyframeEdits):
         A motion that fails the unit tests of ``config`` is saved all the same (your work is
         never lost; ``mimic list`` marks it FAIL), with a one-line ``UserWarning`` naming the
         failing tests: ``mimic check --save`` would refuse such a motion.
+        A session whose :attr:`frames` sample the motion more coarsely than the envs' control
+        step warns as ``check_program`` does (one line, the frames to use) and saves.
 
         Raises:
             ReferenceExistsError: the skill exists and ``overwrite`` is False.
@@ -410,6 +412,8 @@ class KeyframeSession(KeyframeEdits):
         path, report = self.save_with_report(
             skill, overwrite=overwrite, folder=folder, config=config
         )
+        if self._frames is not None:  # the default follows the duration: never too coarse
+            _warn_if_coarse(self._frames, self._timing.duration_s, self.spec)
         if not report.passed:
             warnings.warn(failing_save_warning(path, report), UserWarning, stacklevel=2)
         return path

@@ -5,9 +5,11 @@ from __future__ import annotations
 import time
 from collections.abc import Mapping
 
+from mimic_envs.references import SKILL_NAME
 from reference_gen.sandbox import SandboxLimits, isolation_report
 from reference_gen.validation.executor import execute_program
 from reference_gen.validation.report import UnitTestReport
+from reference_gen.validation.settings import CONFIGS
 from reference_gen.validation.unit_tests import (
     DEFAULT_CONFIG,
     ExtraTest,
@@ -57,7 +59,12 @@ def check_program(
         The report; ``report.reference`` holds the reference (with the report in
         ``meta["unit_tests"]``) whenever the program executed. ``report.isolation`` lists the
         sandbox's active OS isolation layers (seccomp, unprivileged uid, namespaces, ...).
+
+    Raises:
+        ValueError: a bad argument (unknown configuration or robot, a ``skill`` that is not
+            CamelCase, ``frames`` below 2), before the program runs.
     """
+    _check_arguments(config, skill)
     t0 = time.perf_counter()
     result = execute_program(
         source, robot, frames=frames, skill=skill, aerial=aerial, meta=meta, limits=limits
@@ -82,3 +89,16 @@ def check_program(
     report.isolation = layers
     report.reference = result.reference.with_meta(unit_tests=report.to_dict())
     return report
+
+
+def _check_arguments(config: str, skill: str) -> None:
+    """Refuse a configuration or skill name the run could not use, before the program runs."""
+    if config not in CONFIGS:
+        raise ValueError(
+            f"unknown unit-test configuration {config!r}; choose one of {', '.join(CONFIGS)}"
+        )
+    if not isinstance(skill, str) or not SKILL_NAME.match(skill):
+        raise ValueError(
+            f"skill name {skill!r} is not CamelCase (letters and digits, starting upper-case), "
+            "e.g. 'FrontFlip'"
+        )

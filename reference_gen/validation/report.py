@@ -8,7 +8,7 @@ A program that fails before it can be tested carries the sandbox's or the execut
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
@@ -41,6 +41,8 @@ def frame_list(idx: np.ndarray, limit: int = 6) -> str:
 @dataclass(frozen=True)
 class TestResult:
     """One unit test's outcome: its scalar reward, verdict and a one-line reason."""
+
+    __test__: ClassVar[bool] = False  # not a pytest test class, though its name says Test
 
     value: float
     passed: bool

@@ -233,13 +233,19 @@ def run_unit_tests(
         extra_tests: skill-specific tests, run only under C5.
 
     Raises:
-        ValueError: unknown configuration name.
+        ValueError: unknown configuration name, or a ``spec`` of another robot than the
+            reference's.
     """
     if config not in CONFIGS:
         raise ValueError(
             f"unknown unit-test configuration {config!r}; choose one of {', '.join(CONFIGS)}"
         )
     spec = spec or load_robot(reference.robot)
+    if spec.name != reference.robot:
+        raise ValueError(
+            f"the reference {reference.skill!r} is for robot {reference.robot!r}, the spec for "
+            f"{spec.name!r}; pass spec=robots.load({reference.robot!r}) or leave spec out"
+        )
     s = settings or UnitTestSettings()
     kin = reference_contact_kinematics(reference, spec)
     clearance = kin.clearance

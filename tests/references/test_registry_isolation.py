@@ -28,9 +28,9 @@ def drop_ids():
 def test_editing_a_loaded_reference_leaks_nowhere():
     ref = references.load("go2", "Trot")
     duration = ref.duration_s
-    ref.meta["duration_s"] = 99.0
-    ref.meta["skill"] = "X"
-    ref.meta.setdefault("unit_tests", {})["passed"] = "edited"
+    with pytest.raises(TypeError, match="read-only"):
+        ref.meta["duration_s"] = 99.0
+    ref.meta["unit_tests"]["passed"] = "edited"  # a nested value: this copy only
     again = references.load("go2", "Trot")
     assert again is not ref
     assert again.duration_s == duration and again.skill == "Trot"
@@ -61,8 +61,10 @@ def test_copy_is_independent_and_equal():
     dup = ref.copy()
     assert dup.meta == ref.meta and dup.meta is not ref.meta
     np.testing.assert_array_equal(dup.joint_vel, ref.joint_vel)
-    dup.meta["prompt"] = "changed"
-    assert ref.meta["prompt"] == "sway"
+    r = make_reference().with_meta(extra={"a": [1]})
+    d = r.copy()
+    d.meta["extra"]["a"].append(2)
+    assert r.meta["extra"] == {"a": [1]}
 
 
 # --------------------------------------------------------------- 2. a save is an env id at once
@@ -124,9 +126,9 @@ def test_meta_that_json_cannot_store_is_refused_by_key():
         make_reference().with_meta(a={"b": [1, {2}]})
     ok = make_reference().with_meta(arr=np.arange(3), n=np.float32(1.5))  # converted on save
     assert ok.to_npz_dict()["meta"].item().count("arr") == 1
-    ref = make_reference()
-    ref.meta["foo"] = object()  # set after construction: the save names the key
-    with pytest.raises(TypeError, match=r"meta\.foo is of type object"):
+    ref = make_reference().with_meta(extra={})
+    ref.meta["extra"]["foo"] = object()  # set after construction: the save names the key
+    with pytest.raises(TypeError, match=r"meta\.extra\.foo is of type object"):
         references.save(ref)
 
 
