@@ -54,7 +54,7 @@ from reference_gen.keyframes.tracks import (
 )
 from reference_gen.keyframes.turns import check_edit, open_turns
 from reference_gen.keyframes.verdict import failing_save_warning
-from reference_gen.validation.executor import _warn_if_coarse, default_frames
+from reference_gen.validation.executor import default_frames, warn_if_coarse
 from reference_gen.validation.report import ProgramError, UnitTestReport
 from reference_gen.validation.unit_tests import DEFAULT_CONFIG, run_unit_tests
 
@@ -413,7 +413,7 @@ class KeyframeSession(KeyframeEdits):
             skill, overwrite=overwrite, folder=folder, config=config
         )
         if self._frames is not None:  # the default follows the duration: never too coarse
-            _warn_if_coarse(self._frames, self._timing.duration_s, self.spec)
+            warn_if_coarse(self._frames, self._timing.duration_s, self.spec)
         if not report.passed:
             warnings.warn(failing_save_warning(path, report), UserWarning, stacklevel=2)
         return path

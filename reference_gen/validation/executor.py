@@ -137,7 +137,7 @@ def default_frames(duration_s: float, spec: RobotSpec) -> int:
     return max(MIN_FRAMES, frames_per_control_step(duration_s, spec))
 
 
-def _warn_if_coarse(frames: int, duration_s: float, spec: RobotSpec) -> None:
+def warn_if_coarse(frames: int, duration_s: float, spec: RobotSpec) -> None:
     """One-line ``UserWarning`` when ``frames`` samples the motion more coarsely than the env
     plays it (it interpolates between samples, and the unit tests see only the samples)."""
     minimum = frames_per_control_step(duration_s, spec)
@@ -325,7 +325,7 @@ def execute_program(
         if frames > result.output.phases.shape[0]:
             result = _sample_program(source, frames, sandbox_limits)
     elif frames is not None and result.output is not None:
-        _warn_if_coarse(frames, result.output.duration, spec)
+        warn_if_coarse(frames, result.output.duration, spec)
     timings = dict(result.timings_ms)
     timings["sandbox"] = (time.perf_counter() - t_start) * 1e3  # start-up (if cold) + round trip
     if result.error is not None or result.output is None:
