@@ -72,7 +72,8 @@ def test_layer_imports_only_what_it_may(folder, allowed):
     assert _foreign(folder, allowed) == {}
 
 
-WORKER_SIDE = ("worker", "jobs", "serving", "restricted", "isolation", "policy", "framing")
+WORKER_SIDE = ("worker", "jobs", "serving", "restricted", "isolation", "policy", "framing",
+               "numpy_guards", "violation_log")  # fmt: skip
 """The sandbox modules the worker (``python -I``) loads by their paths."""
 
 

@@ -24,6 +24,11 @@ these rules:
   them is fine.
 - ``**`` unpacking in a call (it would hide a ``where=``).
 
+``out=None``, ``out=...`` and ``out=(None,)`` count as no ``out=``. These rules give the
+program a message before it runs; what makes uninitialised memory impossible whatever the
+program writes (``o = None; np.add(x, 1, out=o, where=m)``) is the sandbox's numpy proxy
+(``reference_gen.sandbox.numpy_guards``: zeros where numpy would leave garbage).
+
 Each rule returns ``(message, line)`` or ``None``; the caller wraps it as a
 ``forbidden_construct``.
 """
@@ -184,6 +189,13 @@ def _own_names(definitions: dict[str, list[Definition]], untrusted: set[str]) ->
     return definitions.keys() - tainted
 
 
+def _no_array(node: ast.AST) -> bool:
+    """``None``, ``...`` or a tuple of them: an ``out=`` that gives the ufunc no array."""
+    if isinstance(node, ast.Tuple):
+        return all(_no_array(e) for e in node.elts)
+    return isinstance(node, ast.Constant) and (node.value is None or node.value is Ellipsis)
+
+
 class MemoryRules:
     """The uninitialised-memory rules of one program, with what they need from its whole
     tree: the nodes in type positions, and the names the program binds (and how)."""
@@ -237,11 +249,7 @@ class MemoryRules:
                 "arguments by name (np.add(a, b, out=out, where=mask))",
                 node.lineno,
             )
-        keywords = {
-            k.arg
-            for k in node.keywords
-            if not (isinstance(k.value, ast.Constant) and k.value.value is None)
-        }  # out=None is no out
+        keywords = {k.arg for k in node.keywords if not _no_array(k.value)}  # out=None: no out
         if "where" not in keywords or "out" in keywords:
             return None
         f = node.func

@@ -21,12 +21,17 @@ the Python-level layers are defence in depth and the source of good error messag
    with ``__`` wherever it appears (no special methods such as ``__array_interface__`` in a
    class body; a function program's class may define ``__init__`` and ``__call__``), any
    attribute starting with ``_``, frame / code attributes, ``.ctypes``,
-   ``.tofile``, numpy's file IO and non-math parts, and ``str.format`` fields that read
+   ``.tofile``, ``.data`` (an array's raw memory), setting ``.strides``, the ``x.resize``
+   method, numpy's file IO and non-math parts, and ``str.format`` fields that read
    attributes or items.
 2. **Restricted execution** (in the child): a small ``__builtins__`` (``print`` discards;
    ``getattr`` / ``hasattr`` take only exact ``str`` names and refuse the attributes above),
    an ``__import__`` handing out proxies of ``math`` and ``numpy`` without file IO, and a CPU
-   timer that interrupts the program with a precise time-out message. A function program
+   timer that interrupts the program with a precise time-out message. The numpy proxy refuses
+   routes to the raw memory of Python objects (``np.frombuffer`` / ``np.ndarray(buffer=...)``
+   over an object array, an object dtype over bytes: forged object pointers would reach the
+   real builtins) and hands out zeros where numpy leaves memory uninitialised (``np.empty``,
+   a ufunc's ``where=``, ``np.pad(mode="empty")``; :mod:`.numpy_guards`). A function program
    (:meth:`Sandbox.run_function`, an ``IsolatedFunction``) may change attributes only of what
    it made itself, so that a serving child's namespaces share nothing that holds state
    (:mod:`.restricted`).
@@ -63,7 +68,9 @@ capped pipes), :mod:`.decode` (replies, re-checked), :mod:`.results` (what comes
 side, run as ``python -s -P reference_gen/sandbox/worker.py`` and importing only the standard
 library and numpy: :mod:`.worker` (fork, limits, reap), :mod:`.jobs` (one path for both job
 kinds), :mod:`.serving` (the long-lived child), :mod:`.restricted` (builtins, imports, numpy
-proxy, CPU timer) and :mod:`.isolation` (the OS layer). Its modules load by their paths, so
+proxy, CPU timer), :mod:`.numpy_guards` (what the numpy proxy holds in place of numpy's
+raw- and uninitialised-memory entry points), :mod:`.violation_log` (what the program may not
+use, recorded) and :mod:`.isolation` (the OS layer). Its modules load by their paths, so
 neither this package nor ``reference_gen/__init__`` (which imports MuJoCo) runs in the worker.
 
 Defaults (:class:`SandboxLimits`): 10 s of CPU, 15 s wall clock, 1 GiB of memory on top of the

@@ -402,11 +402,13 @@ class IsolationUnavailableError(OSError):
 
 def require_isolation(unsafe_no_isolation: bool = False) -> None:
     """Raise :class:`IsolationUnavailableError` (one line) unless the shared sandbox has its
-    seccomp layer or the caller passed ``unsafe_no_isolation`` (which is then applied, see
-    :func:`set_unsafe_no_isolation`). Entry points that will run LLM-written code call this
-    first, so a run stops before spending tokens."""
+    seccomp layer or the caller passed ``unsafe_no_isolation``. Either way the choice is
+    applied (:func:`set_unsafe_no_isolation`): a run without it resets what an earlier run
+    with it set, so one ``--unsafe-no-isolation`` run does not leave the process unisolated.
+    Entry points that will run LLM-written code call this first, so a run stops before
+    spending tokens."""
+    set_unsafe_no_isolation(unsafe_no_isolation)
     if unsafe_no_isolation:
-        set_unsafe_no_isolation(True)
         return
     info = isolation_report()
     if not info["seccomp"]:

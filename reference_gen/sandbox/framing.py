@@ -71,8 +71,10 @@ def locate(spec: Any, data: bytes, itemsize: int) -> tuple[int, int, tuple[int, 
     try:
         shape = tuple(int(d) for d in spec["shape"])
         offset, nbytes = spec["offset"], spec["nbytes"]
-    except (TypeError, KeyError, ValueError):
+    except (TypeError, KeyError, ValueError, OverflowError):
         raise ValueError("malformed array spec") from None
+    if any(d < 0 for d in shape):
+        raise ValueError(f"malformed array {spec.get('name')!r}: a negative dimension")
     count = math.prod(shape)
     if (
         type(offset) is not int

@@ -150,10 +150,17 @@ class IsolatedFunction:
         header, body = self._exchange(framing.with_arrays({"arrays": specs}, data))
         if not header.get("ok"):
             raise IsolatedFunctionError(clean_error(header.get("error"), {}))
-        out: dict[str, np.ndarray] = {}
-        for spec in header.get("arrays") or ():
-            out[str(spec["name"])] = _array(spec, body)
-        return out if header.get("dict") else out.get("", np.empty(0))
+        try:
+            return _reply_value(header, body)
+        except Exception as exc:  # a forged or broken reply: whatever it breaks, stop the child
+            self._kill()
+            raise IsolatedFunctionError(
+                ProgramError(
+                    "sandbox",
+                    f"the isolated child sent a malformed reply ({type(exc).__name__}: "
+                    f"{str(exc)[:200]}) and was stopped",
+                )
+            ) from None
 
     def _exchange(self, payload: bytes) -> tuple[dict[str, Any], bytes]:
         worker = self._worker
@@ -177,7 +184,7 @@ class IsolatedFunction:
                     ),
                 )
             ) from None
-        except (_WorkerDied, ValueError) as exc:
+        except (_WorkerDied, ValueError, RecursionError) as exc:  # RecursionError: deep JSON
             self._kill()
             raise IsolatedFunctionError(
                 ProgramError("sandbox", f"the isolated child failed: {exc}")
@@ -200,12 +207,21 @@ class IsolatedFunction:
             worker.kill()
 
 
-def _array(spec: Any, body: bytes) -> np.ndarray:
-    """One float64 array of a reply, checked against the body's length."""
-    try:
+def _reply_value(header: dict[str, Any], body: bytes) -> Any:
+    """The value of a call's reply: a float64 array, or a dict of them (``header["dict"]``).
+
+    Raises:
+        Exception: the reply is malformed, in any way (the caller stops the child).
+    """
+    specs = header.get("arrays") or []
+    if not isinstance(specs, list) or not all(isinstance(spec, dict) for spec in specs):
+        raise ValueError("the reply's arrays are not a list of specs")
+    out: dict[str, np.ndarray] = {}
+    for spec in specs:
+        name = spec["name"]
+        if not isinstance(name, str):
+            raise ValueError("an array of the reply has no name")
         offset, count, shape = framing.locate(spec, body, 8)
-    except ValueError:
-        raise IsolatedFunctionError(
-            ProgramError("sandbox", "the isolated child sent a bad array")
-        ) from None
-    return np.frombuffer(body, dtype="<f8", count=count, offset=offset).reshape(shape).copy()
+        out[name] = np.frombuffer(body, dtype="<f8", count=count, offset=offset).reshape(shape)
+    out = {name: a.copy() for name, a in out.items()}
+    return out if header.get("dict") else out.get("", np.empty(0))

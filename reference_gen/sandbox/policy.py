@@ -90,11 +90,19 @@ NUMPY_REFUSED_NAMES: frozenset[str] = frozenset(
         "get_bit_generator",
         "set_bit_generator",
         "set_default_printstyle",
+        "ScalarType",
+        "recarray",
+        "nditer",
+        "nested_iters",
+        "from_dlpack",
     }
 )
 """Other numpy names that are not math and are refused (``np.random``'s global bit generator
 and ``np.polynomial.set_default_printstyle``, which writes a class attribute, included: every
-namespace of a serving child shares them)."""
+namespace of a serving child shares them). Also refused, as routes to raw or uninitialised
+memory: ``np.ScalarType`` (``memoryview`` is one of its types), ``np.recarray`` (an array over
+any buffer), ``np.nditer`` / ``np.nested_iters`` (the outputs and write-only buffers they
+allocate start uninitialised) and ``np.from_dlpack``."""
 
 FORBIDDEN_NAMES: dict[str, str] = {
     "eval": "eval() is not available: write the computation directly",
@@ -245,10 +253,44 @@ SAFE_BUILTIN_NAMES: tuple[str, ...] = (
 refuse private and frame attributes)."""
 
 
+RAW_MEMORY_ATTRIBUTES: dict[str, str] = {
+    "data": (
+        "access to attribute 'data' is not allowed: on an array it is the array's raw memory "
+        "(a memoryview); index the array instead (x[...], x.copy()), and give attributes of "
+        "your own another name"
+    ),
+}
+"""Attributes refused on every object, with the reason: what an array exposes its raw memory
+through (an object array's memory holds pointers a program could forge)."""
+
+MODULE_ONLY_ATTRIBUTES: dict[str, str] = {
+    "resize": (
+        "x.resize(...) is not allowed (with refcheck=False it frees memory other arrays still "
+        "use); use np.resize(x, shape) or build a new array"
+    ),
+}
+"""Attributes a program may use only on the numpy module (``np.resize``, not the array
+method), with the reason given elsewhere."""
+
+REFUSED_KEYWORDS: dict[str, str] = {"refcheck": MODULE_ONLY_ATTRIBUTES["resize"]}
+"""Keyword arguments refused in every call, with the reason."""
+
+REFUSED_STORES: dict[str, str] = {
+    "strides": (
+        "setting an array's strides is not allowed (strides that do not fit its memory read "
+        "outside it); make a new array (x[::2], x.reshape(...), np.ascontiguousarray(x))"
+    ),
+}
+"""Attributes a program may read but not assign or delete, with the reason."""
+
+
 def forbidden_attribute(name: str) -> str | None:
     """Why attribute ``name`` is off limits to programs, or ``None`` if it may be used: names
-    starting with ``_``, :data:`INTERPRETER_ATTRIBUTES` and :data:`FORBIDDEN_ATTRIBUTES`. The
-    static check and the child's ``getattr`` / ``hasattr`` both ask this."""
+    starting with ``_``, :data:`INTERPRETER_ATTRIBUTES`, :data:`FORBIDDEN_ATTRIBUTES` and
+    :data:`RAW_MEMORY_ATTRIBUTES`. The static check and the child's ``getattr`` / ``hasattr``
+    both ask this."""
+    if name in RAW_MEMORY_ATTRIBUTES:
+        return RAW_MEMORY_ATTRIBUTES[name]
     if name.startswith("_") or name in INTERPRETER_ATTRIBUTES or name in FORBIDDEN_ATTRIBUTES:
         return (
             f"access to attribute {name!r} is not allowed (attributes starting with '_', "

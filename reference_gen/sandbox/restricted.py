@@ -11,11 +11,12 @@ the program cannot hide it.
 A serving child runs many namespaces of one program against the same environment, so nothing
 in it the program can reach holds state from one namespace to the next: the restricted
 builtins are callables without attributes, numpy's mutable module-level tables and the
-polynomial classes' default arrays are read-only copies, ``np.empty`` / ``np.empty_like`` hand
-out zeroed memory (not what an earlier call left there), and :func:`new_namespace` reseeds
-numpy's global generator and starts a fresh context (numpy's error and print settings) before
-each namespace's top level runs. A function program (a function job, or one a serving child
-serves) is also :data:`sealed`: the module proxies refuse attribute changes, and
+polynomial classes' default arrays are read-only copies, numpy's entry points to uninitialised
+memory hand out zeros (not what an earlier call left there: :mod:`.numpy_guards`, which also
+keeps the raw memory of Python objects out of the program's reach), and :func:`new_namespace`
+reseeds numpy's global generator and starts a fresh context (numpy's error and print
+settings) before each namespace's top level runs. A function program (a function job, or one
+a serving child serves) is also :data:`sealed`: the module proxies refuse attribute changes, and
 :func:`compile_program` routes every attribute assignment or deletion of the program through
 :data:`ATTRIBUTE_GUARD`, which lets it change only objects the program made itself (instances
 of its classes, its classes and functions, new arrays), never numpy's functions, ufuncs or
@@ -44,56 +45,23 @@ from typing import Any
 
 import numpy
 
-from . import isolation, policy
+from . import isolation, numpy_guards, policy, violation_log
 
-
-class Violation(BaseException):
-    """Raised in the child when the program reaches for something it may not use.
-
-    A ``BaseException`` so that ``except Exception`` in the program does not swallow it; every
-    violation is also recorded, so even a bare ``except:`` cannot hide it.
-    """
-
-    def __init__(self, kind: str, message: str, line: int | None = None) -> None:
-        super().__init__(message)
-        self.kind = kind
-        self.message = message
-        self.line = line
+Violation = violation_log.Violation  # (read here by jobs and serving)
+violation = violation_log.violation
+violations = violation_log.violations
 
 
 class CpuTimeLimit(BaseException):
     """Raised in the child by the SIGPROF handler when the CPU budget is spent."""
 
 
-violations: list[Violation] = []
-
-
-def violation(kind: str, message: str) -> Violation:
-    line = None
-    frame = sys._getframe(1)
-    while frame is not None:
-        if frame.f_code.co_filename == policy.PROGRAM_FILENAME:
-            line = frame.f_lineno
-            break
-        frame = frame.f_back
-    v = Violation(kind, message, line)
-    violations.append(v)
-    return v
-
-
 _PROXY_INFO: dict[int, tuple[str, types.ModuleType]] = {}
 """Proxy id -> (path relative to numpy, real module); kept out of the proxies' namespaces."""
-
-_ZEROED = {"empty": numpy.zeros, "empty_like": numpy.zeros_like}
-"""numpy names whose uninitialised memory could show what an earlier call left there."""
 
 sealed = False
 """Whether this child's program may change only what it made itself (a function program:
 :mod:`.jobs` sets it before loading); see the module docstring."""
-
-shared_arrays: set[int] = set()
-"""Ids of the read-only arrays every namespace shares (numpy's polynomial defaults): their
-``shape`` / ``dtype`` cannot be reassigned either (:data:`ATTRIBUTE_GUARD`)."""
 
 
 def _shared_change_message(what: str, name: str) -> str:
@@ -140,7 +108,8 @@ class ModuleProxy(types.ModuleType):
 
 def make_proxy(module: types.ModuleType, name: str, rel: str = "") -> ModuleProxy:
     """A proxy of ``module``'s allowed attributes (numpy submodules proxied in turn), with its
-    mutable values frozen (:func:`_frozen`)."""
+    mutable values frozen and numpy's raw- and uninitialised-memory entry points guarded
+    (:func:`.numpy_guards.replacement`)."""
     proxy = ModuleProxy(name)
     _PROXY_INFO[id(proxy)] = (rel, module)
     is_numpy = name.startswith("numpy")
@@ -161,48 +130,10 @@ def make_proxy(module: types.ModuleType, name: str, rel: str = "") -> ModuleProx
                 if sub in policy.ALLOWED_NUMPY_SUBMODULES:
                     proxy.__dict__[attr] = make_proxy(value, f"numpy.{sub}", sub)
                 continue
-            if sub in _ZEROED:
-                value = _ZEROED[sub]
-        elif isinstance(value, types.ModuleType):
-            continue
-        proxy.__dict__[attr] = _frozen(value)
+            proxy.__dict__[attr] = numpy_guards.replacement(sub, value)
+        elif not isinstance(value, types.ModuleType):
+            proxy.__dict__[attr] = numpy_guards.frozen(value)
     return proxy
-
-
-def _frozen(value: Any) -> Any:
-    """``value`` as every namespace may share it: a dict, list or set as its immutable copy, an
-    array as a read-only copy (one that cannot be made writable again), a class with its
-    array attributes so frozen; anything else as it is."""
-    if isinstance(value, dict):
-        return types.MappingProxyType(dict(value))
-    if isinstance(value, list):
-        return tuple(value)
-    if isinstance(value, set):
-        return frozenset(value)
-    if _numeric_array(value):
-        return _read_only(value)
-    if isinstance(value, type) and not value.__flags__ & _IMMUTABLE_TYPE:
-        for key, attr in list(vars(value).items()):
-            if _numeric_array(attr) and id(attr) not in shared_arrays:
-                setattr(value, key, _read_only(attr))
-    return value
-
-
-def _numeric_array(value: Any) -> bool:
-    return isinstance(value, numpy.ndarray) and not value.dtype.hasobject
-
-
-_IMMUTABLE_TYPE = 1 << 8
-"""``Py_TPFLAGS_IMMUTABLETYPE``: a builtin or extension type, whose attributes are fixed."""
-
-
-def _read_only(a: numpy.ndarray) -> numpy.ndarray:
-    """A copy of ``a`` over immutable bytes: ``setflags(write=True)`` cannot undo it."""
-    if id(a) in shared_arrays:
-        return a
-    out = numpy.frombuffer(a.tobytes(), dtype=a.dtype).reshape(a.shape)
-    shared_arrays.add(id(out))
-    return out
 
 
 class _Builtin:
@@ -231,7 +162,7 @@ class _GetAttr(_Builtin):
     label = "getattr"
 
     def __call__(self, obj: Any, name: str, *default: Any) -> Any:
-        reason = _dynamic_attribute_reason(name, "getattr")
+        reason = _dynamic_attribute_reason(name, "getattr", obj)
         if reason is not None:
             raise violation("forbidden_call", f"getattr(): {reason}")
         return getattr(obj, name, *default)
@@ -244,7 +175,7 @@ class _HasAttr(_Builtin):
     label = "hasattr"
 
     def __call__(self, obj: Any, name: str) -> bool:
-        reason = _dynamic_attribute_reason(name, "hasattr")
+        reason = _dynamic_attribute_reason(name, "hasattr", obj)
         if reason is not None:
             raise violation("forbidden_call", f"hasattr(): {reason}")
         return hasattr(obj, name)
@@ -312,13 +243,16 @@ class _AttributeGuard(_Builtin):
         cls = type(obj)
         if cls in program_classes:
             return obj
-        if cls is numpy.ndarray and id(obj) not in shared_arrays:
+        if cls in _ARRAY_TYPES and id(obj) not in numpy_guards.shared_arrays:
             return obj
         if isinstance(obj, type) and obj in program_classes:
             return obj
         if cls is types.FunctionType and obj.__code__.co_filename == policy.PROGRAM_FILENAME:
             return obj
         raise violation("forbidden_call", _shared_change_message(_describe(obj), name))
+
+
+_ARRAY_TYPES = (numpy.ndarray, numpy_guards.ndarray)
 
 
 def _describe(obj: Any) -> str:
@@ -333,7 +267,8 @@ def _describe(obj: Any) -> str:
     own = getattr(obj, "__name__", None) if callable(obj) else None
     if not isinstance(own, str):
         return f"a {label} object"
-    return f"{'ufunc' if isinstance(obj, numpy.ufunc) else 'function'} {own!r}"
+    kind = "ufunc" if isinstance(obj, (numpy.ufunc, numpy_guards.Ufunc)) else "function"
+    return f"{kind} {own!r}"
 
 
 ATTRIBUTE_GUARD = "__sandbox_attribute_target__"
@@ -388,6 +323,7 @@ class Environment:
         # numpy loads some modules lazily; the child cannot open files, so load them now
         for sub in ("linalg", "fft", "random", "polynomial", "ma", "lib.stride_tricks"):
             __import__(f"numpy.{sub}")
+        numpy_guards.install_method_guards()
         self.np = numpy
         self.libc: Any = ctypes.CDLL(None, use_errno=True)
         self.plan = isolation.IsolationPlan()
@@ -478,7 +414,7 @@ _DYNAMIC_REFUSED = frozenset({"format", "format_map"})
 """Attributes refused through getattr/hasattr only (the static check vets their direct use)."""
 
 
-def _dynamic_attribute_reason(name: Any, fn: str) -> str | None:
+def _dynamic_attribute_reason(name: Any, fn: str, obj: Any) -> str | None:
     if type(name) is not str:  # a str subclass could lie to startswith() and ==
         raise violation(
             "forbidden_call",
@@ -486,6 +422,8 @@ def _dynamic_attribute_reason(name: Any, fn: str) -> str | None:
         )
     if name in _DYNAMIC_REFUSED:
         return f"access to attribute {name!r} through {fn}() is not allowed"
+    if name in policy.MODULE_ONLY_ATTRIBUTES and not isinstance(obj, ModuleProxy):
+        return policy.MODULE_ONLY_ATTRIBUTES[name]
     return policy.forbidden_attribute(name)
 
 

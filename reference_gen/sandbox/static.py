@@ -16,8 +16,11 @@ nodes, attribute chains of at most :data:`MAX_ATTRIBUTE_CHAIN` links, and
 - attributes starting with ``_``, frame / code / traceback / generator / coroutine attributes
   (``gi_frame``, ``f_globals``, ``co_code`` ...: the real names,
   :data:`~reference_gen.sandbox.policy.INTERPRETER_ATTRIBUTES`, so a program's own
-  ``self.f_step`` is fine), ``.ctypes``, ``.tofile``, numpy's file IO and
-  non-math parts (``np.save``, ``np.lib``, ``np.ctypeslib`` ...), also as ``getattr(x, "...")``;
+  ``self.f_step`` is fine), ``.ctypes``, ``.tofile``, ``.data`` (an array's raw memory),
+  numpy's file IO and non-math parts (``np.save``, ``np.lib``, ``np.ctypeslib``,
+  ``np.ScalarType``, ``np.recarray``, ``np.nditer`` ...), also as ``getattr(x, "...")``;
+- memory-unsafe array use: assigning ``.strides``, the ``x.resize`` method (only
+  ``np.resize``) and a ``refcheck=`` keyword;
 - keywords in a ``class`` statement (``class C(metaclass=M)``): a metaclass could hand back a
   shared object (``np.poly1d``) as the program's class;
 - ``str.format`` / ``format_map`` except called directly on a string literal whose fields have
@@ -203,6 +206,9 @@ class _Checker:
             self.add(node, _forbidden_identifier(node.arg, "argument name", line))
         elif isinstance(node, ast.keyword):
             self.add(node, _forbidden_identifier(node.arg, "keyword argument", line))
+            if node.arg in policy.REFUSED_KEYWORDS:
+                reason = policy.REFUSED_KEYWORDS[node.arg]
+                self.add(node, ProgramError("forbidden_call", reason, line))
         elif isinstance(node, (ast.Import, ast.ImportFrom)):
             for err in _import_errors(node):
                 self.add(node, err)
@@ -225,7 +231,7 @@ class _Checker:
     def attribute(self, node: ast.Attribute, line: int | None) -> None:
         if isinstance(node.value, ast.Attribute):
             self.inner.add(id(node.value))
-        reason = policy.forbidden_attribute(node.attr)
+        reason = policy.forbidden_attribute(node.attr) or self.misused_attribute(node)
         if reason:
             self.add(node, ProgramError("forbidden_call", reason, line))
             return
@@ -268,6 +274,18 @@ class _Checker:
             reason = policy.forbidden_numpy_name(f"{prefix}.{rel}" if prefix else rel)
             if reason:
                 self.add(node, ProgramError("forbidden_call", reason, line))
+
+    def misused_attribute(self, node: ast.Attribute) -> str | None:
+        """Why an attribute allowed to read is refused here: assigned or deleted when it may
+        only be read (``x.strides = ...``), or named on anything but the numpy module when it
+        may only be used there (``x.resize``, not ``np.resize``)."""
+        if not isinstance(node.ctx, ast.Load) and node.attr in policy.REFUSED_STORES:
+            return policy.REFUSED_STORES[node.attr]
+        if node.attr in policy.MODULE_ONLY_ATTRIBUTES:
+            base = node.value
+            if not (isinstance(base, ast.Name) and self.aliases.get(base.id) == ""):
+                return policy.MODULE_ONLY_ATTRIBUTES[node.attr]
+        return None
 
     def call(self, node: ast.Call, line: int | None) -> None:
         f = node.func
