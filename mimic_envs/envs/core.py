@@ -534,7 +534,9 @@ class MimicCore:
         if self.closed:
             from gymnasium.error import ClosedEnvironmentError
 
-            raise ClosedEnvironmentError("this env is closed: make a new one (gym.make)")
+            raise ClosedEnvironmentError(
+                "this env is closed: make a new one (gym.make or gym.make_vec)"
+            )
 
     def close(self) -> None:
         """Stop the physics threads and drop the tables, states and models (a closed core

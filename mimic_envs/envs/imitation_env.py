@@ -245,6 +245,7 @@ class MimicEnv(gym.Env):
         (:mod:`.randomization`); edits to those fields last until the next reset, edits to any
         other field stay.
         """
+        self.core.check_open()
         return self.core.backend.models[0]
 
     @property
@@ -268,6 +269,7 @@ class MimicEnv(gym.Env):
         ``step()`` (read ``env.unwrapped.data`` again after each step: the state lives in the
         env's batched core, and this object is refreshed on access).
         """
+        self.core.check_open()
         if not self._data_live:
             self.core.backend.sync_data(0, self._data, self.core.ctrl[0])
             self._data_live = True
@@ -354,6 +356,7 @@ class MimicEnv(gym.Env):
         free joint expects), the leg joint angles and velocities and the wheel speeds, and
         recomputes the contacts and actuator forces of that state.
         """
+        self.core.check_open()
         self._take_data()
         self.core.set_state_from_reference(np.zeros(1, dtype=np.intp), offset)
 

@@ -323,6 +323,7 @@ class MimicVecEnv(gym.vector.VectorEnv):
         ``np_random_seed`` (each robot's generator and seed), ``action_space`` /
         ``observation_space`` (one robot's), or one of :data:`SHARED_ATTRIBUTES`, repeated."""
         n, core = self.num_envs, self.core
+        core.check_open()
         per_robot = {
             "model": lambda: tuple(core.backend.models),
             "np_random": lambda: tuple(core.rngs),
@@ -343,8 +344,9 @@ class MimicVecEnv(gym.vector.VectorEnv):
         """Refused: the robots share one core and configuration (see "Sub-env attributes")."""
         raise NotImplementedError(
             f"MimicVecEnv.set_attr({name!r}, ...) is not supported: its robots share one core "
-            "and configuration; pass the value to gym.make_vec (e.g. group__field=value), or "
-            "edit a robot's MuJoCo model in place through get_attr('model')[i]"
+            "and configuration; pass the value to gym.make_vec (e.g. group__field=value). "
+            "get_attr('model') gives the MuJoCo models to edit in place: without randomization "
+            "all robots share one, with it each reset rewrites the randomized fields"
         )
 
     def call(self, name: str, *args: Any, **kwargs: Any) -> tuple[Any, ...]:
@@ -352,6 +354,7 @@ class MimicVecEnv(gym.vector.VectorEnv):
         (``SyncVectorEnv.call``): ``reference_target(offset=0)`` and
         ``set_state_from_reference(offset=0)``; an attribute name gives :meth:`get_attr`."""
         n, core = self.num_envs, self.core
+        core.check_open()
         if name == "reference_target":
             return tuple(reference_target(core, i, *args, **kwargs) for i in range(n))
         if name == "set_state_from_reference":

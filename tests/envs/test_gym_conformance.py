@@ -247,3 +247,18 @@ def test_eureka_make_vec_takes_max_episode_steps():
         assert venv.unwrapped.core.episode_steps == 33
     finally:
         venv.close()
+
+
+def test_a_closed_env_says_so_for_its_model_data_render_and_reference_state():
+    env = gym.make(ENV_ID, render_mode="rgb_array")
+    env.reset(seed=0)
+    env.close()
+    u = env.unwrapped
+    for call in (lambda: u.model, lambda: u.data, env.render, u.set_state_from_reference):
+        with pytest.raises(gym.error.ClosedEnvironmentError, match="make a new one"):
+            call()
+    venv = gym.make_vec(ENV_ID, num_envs=2)
+    venv.close()
+    for call in (lambda: venv.get_attr("model"), lambda: venv.call("reference_target")):
+        with pytest.raises(gym.error.ClosedEnvironmentError, match=r"gym\.make_vec"):
+            call()
