@@ -26,7 +26,8 @@ a ``class`` statement takes no keywords such as ``metaclass=``), the interpreter
 code attributes, ``np.ndarray`` / ``np.recarray`` anywhere but as a type (``isinstance``'s,
 or in an annotation: they hand out uninitialised memory), a ufunc's ``where=`` without
 ``out=``, ``**`` unpacking in a call (:mod:`~reference_gen.eureka.reward_memory_rules` says
-exactly which), and a top-level ``compute_reward(s)``.
+exactly which), a class derived from a numpy array or scalar type (``class M(np.matrix)``),
+and a top-level ``compute_reward(s)``.
 :func:`~reference_gen.eureka.reward_output.check_output` checks what a call returned. Every
 problem is a :class:`RewardProgramError` whose message names the construct and is written to be
 fed back to the reward-writer LLM. Running a program is
@@ -388,6 +389,9 @@ def static_problems(source: Any, max_source_bytes: int = 100_000) -> list[Reward
         for node in ast.walk(tree)
         for p in _node_problems(node, methods, rules)
     ]
+    for node, message in static.numpy_subclass_problems(list(ast.walk(tree))):
+        where = (node.lineno, node.col_offset, node.end_col_offset or 0)
+        found.append((where, RewardProgramError("forbidden_construct", message, node.lineno)))
     found.sort(key=lambda item: item[0])
     problems = [p for _, p in found]
     entry = _entry_problem(tree)

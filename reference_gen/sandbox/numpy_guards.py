@@ -16,13 +16,18 @@ read memory an earlier call left behind, which :func:`replacement` swaps for gua
   is zero-filled, ``np.pad(..., mode="empty")`` pads with zeros, and every ufunc is a
   :class:`Ufunc` whose ``where=`` leaves zeros (not garbage) in the outputs it allocated;
   :func:`install_method_guards` does the same for ``x.clip(..., where=...)``.
-- **Shared mutable values**: :func:`frozen` copies (see :mod:`.restricted`).
+- **Shared mutable values**: :func:`frozen` copies (see :mod:`.restricted`), and numpy's
+  own caches are emptied before each namespace (:func:`reset_caches`).
+- **Subclasses** of numpy's array and scalar types are refused (:func:`numpy_base`), and the
+  guards read an array's dtype through numpy's own descriptor (:func:`real_dtype`).
 
 Imports the standard library and numpy only: the worker loads it by its path.
 """
 
 from __future__ import annotations
 
+import functools
+import sys
 import types
 from typing import Any
 
@@ -58,7 +63,7 @@ def frozen(value: Any) -> Any:
 
 
 def _numeric_array(value: Any) -> bool:
-    return isinstance(value, numpy.ndarray) and not value.dtype.hasobject
+    return isinstance(value, numpy.ndarray) and not real_dtype(value).hasobject
 
 
 def _read_only(a: numpy.ndarray) -> numpy.ndarray:
@@ -73,21 +78,51 @@ def _read_only(a: numpy.ndarray) -> numpy.ndarray:
 # ----------------------------------------------------------- raw memory of Python objects
 
 
+_NDARRAY_DTYPE = numpy.ndarray.__dict__["dtype"]
+_GENERIC_DTYPE = numpy.generic.__dict__["dtype"]
+ARRAY_TYPES = (numpy.ndarray, numpy.generic)
+"""numpy's array and scalar types: a program may not subclass them (:func:`numpy_base`)."""
+
+
+def real_dtype(value: Any) -> numpy.dtype | None:
+    """The dtype numpy itself holds for array or numpy scalar ``value`` (``None`` for anything
+    else), read through numpy's own descriptor: never ``value.dtype``, which a subclass could
+    answer for."""
+    cls = type(value)
+    if issubclass(cls, numpy.ndarray):
+        return _NDARRAY_DTYPE.__get__(value, cls)
+    if issubclass(cls, numpy.generic):
+        return _GENERIC_DTYPE.__get__(value, cls)
+    return None
+
+
+def numpy_base(cls: type) -> type | None:
+    """The numpy array or scalar type among ``cls``'s bases (its MRO), or ``None``.
+
+    A program's subclass of ``np.ndarray``, ``np.matrix``, ``np.float64`` ... could answer
+    ``dtype``, ``shape`` or ``reshape`` for numpy's own Python code (and for these guards):
+    with a ``dtype`` that says ``uint8`` over an object array, ``np.frombuffer`` would hand
+    out the array's pointers as writable integers."""
+    for k in type.__getattribute__(cls, "__mro__"):
+        if k in ARRAY_TYPES:
+            return k
+    return None
+
+
 def holds_objects(source: Any) -> bool:
     """Whether the memory ``source`` exports holds references to Python objects: an array or
-    numpy scalar whose dtype has objects, or a buffer of such an exporter (or one whose
-    format has objects in it)."""
-    if isinstance(source, (numpy.ndarray, numpy.generic)):
-        return source.dtype.hasobject
+    numpy scalar whose (real) dtype has objects, or a buffer of such an exporter or one whose
+    format has objects in it."""
+    dtype = real_dtype(source)
+    if dtype is not None and dtype.hasobject:
+        return True
     try:
         view = memoryview(source)
-    except TypeError:
-        return False
+    except (TypeError, ValueError, BufferError):
+        return False  # numpy cannot take a buffer from it either
     with view:
-        owner = view.obj
-        if isinstance(owner, (numpy.ndarray, numpy.generic)):
-            return owner.dtype.hasobject
-        return "O" in view.format
+        owner = real_dtype(view.obj)
+        return "O" in view.format or (owner is not None and owner.hasobject)
 
 
 def _check_buffer(buffer: Any, dtype: numpy.dtype, call: str) -> None:
@@ -131,15 +166,15 @@ def _new_array(
     if buffer is not None:
         _check_buffer(buffer, dt, "np.ndarray(..., buffer=...)")
     out = numpy.ndarray.__new__(cls, shape, dt, buffer, offset, strides, order)
-    if buffer is None and not out.dtype.hasobject:  # object arrays start as None
-        numpy.copyto(out, numpy.zeros((), out.dtype))
+    if buffer is None and not dt.hasobject:  # object arrays start as None
+        numpy.copyto(out, numpy.zeros((), dt))
     return out
 
 
 class _NdarrayType(type):
     """The metaclass of the program's ``np.ndarray`` (:class:`ndarray`): every array is an
-    instance of it, and calling it (or a program's subclass of it) goes through
-    :func:`_new_array`."""
+    instance of it, and calling it goes through :func:`_new_array` (a program may not subclass
+    it: :func:`numpy_base`)."""
 
     def __instancecheck__(cls, obj: Any) -> bool:
         return type.__instancecheck__(numpy.ndarray if cls is ndarray else cls, obj)
@@ -148,16 +183,12 @@ class _NdarrayType(type):
         return type.__subclasscheck__(numpy.ndarray if cls is ndarray else cls, sub)
 
     def __call__(cls, *args: Any, **kwargs: Any) -> Any:
-        if cls is ndarray:
-            return _new_array(numpy.ndarray, *args, **kwargs)
-        out = _new_array(cls, *args, **kwargs)
-        type(out).__init__(out, *args, **kwargs)  # as type.__call__ does (a program __init__)
-        return out
+        return _new_array(numpy.ndarray if cls is ndarray else cls, *args, **kwargs)
 
 
 class ndarray(numpy.ndarray, metaclass=_NdarrayType):
-    """``np.ndarray`` as the program sees it: ``isinstance`` / annotations / subclassing as
-    numpy's, the constructor guarded (:func:`_new_array`)."""
+    """``np.ndarray`` as the program sees it: ``isinstance`` / annotations as numpy's, the
+    constructor guarded (:func:`_new_array`)."""
 
     __slots__ = ()
 
@@ -194,10 +225,13 @@ def _fill_unwritten(result: Any, nin: int, nout: int, args: tuple, kwargs: dict)
     results = list(result) if nout > 1 else [result]
     for i in unset:
         r = results[i]
-        if isinstance(r, numpy.ndarray) and not r.dtype.hasobject:
-            numpy.copyto(r, numpy.zeros((), r.dtype), where=masked)
-        elif isinstance(r, numpy.generic) and not r.dtype.hasobject and numpy.all(masked):
-            results[i] = numpy.zeros((), r.dtype)[()]
+        dtype = real_dtype(r)
+        if dtype is None or dtype.hasobject:  # object outputs start as None, not garbage
+            continue
+        if isinstance(r, numpy.ndarray):
+            numpy.copyto(r, numpy.zeros((), dtype), where=masked)
+        elif numpy.all(masked):
+            results[i] = numpy.zeros((), dtype)[()]
     return tuple(results) if nout > 1 else results[0]
 
 
@@ -262,6 +296,51 @@ def install_method_guards() -> None:
         return
     if not isinstance(_methods.um, _GuardedUmath):
         _methods.um = _GuardedUmath(_methods.um)
+
+
+# ------------------------------------------------------------- numpy's process-wide caches
+
+_lru_caches: list[Any] = []
+_dict_caches: list[tuple[dict, dict]] = []  # (numpy's cache, what it held at start)
+
+
+def collect_caches() -> None:
+    """Find numpy's process-wide caches (``functools.lru_cache`` functions and methods, class
+    ``*_cache`` dicts such as ``finfo._finfo_cache``) in the numpy modules loaded now: worker
+    side, once, after numpy's lazy modules are loaded. See :func:`reset_caches`."""
+    _lru_caches.clear()
+    _dict_caches.clear()
+    seen: set[int] = set()
+    for name, module in list(sys.modules.items()):
+        if name != "numpy" and not name.startswith("numpy."):
+            continue
+        for value in list(vars(module).values()):
+            _collect(value, seen)
+            if isinstance(value, type) and str(value.__module__).startswith("numpy"):
+                for key, attr in list(vars(value).items()):
+                    _collect(getattr(attr, "__func__", attr), seen)
+                    if type(attr) is dict and key.endswith("_cache") and id(attr) not in seen:
+                        seen.add(id(attr))
+                        _dict_caches.append((attr, dict(attr)))
+
+
+def _collect(value: Any, seen: set[int]) -> None:
+    if isinstance(value, functools._lru_cache_wrapper) and id(value) not in seen:
+        seen.add(id(value))
+        _lru_caches.append(value)
+
+
+def reset_caches() -> None:
+    """Bring numpy's process-wide caches back to what they held at start (before each
+    namespace of a serving child): ``np.einsum(..., optimize=...)`` caches the objects of its
+    operands' shapes and ``np.finfo`` the dtypes it was given, which would carry state from one
+    call to the next."""
+    for cache in _lru_caches:
+        cache.cache_clear()
+    for cache, start in _dict_caches:
+        if len(cache) != len(start) or any(cache.get(k) is not v for k, v in start.items()):
+            cache.clear()
+            cache.update(start)
 
 
 _REPLACED: dict[str, Any] = {

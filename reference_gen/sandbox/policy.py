@@ -138,6 +138,17 @@ CLASS_KEYWORDS_MESSAGE = (
 metaclass could hand back a shared object, such as ``np.poly1d``, as the program's class)."""
 
 
+def numpy_subclass_message(name: str, base: str) -> str:
+    """Why the class ``name``, derived from numpy's ``base`` (an array or scalar type), is
+    refused (by the static check and in the child)."""
+    return (
+        f"the class {name!r} derives from numpy's {base}: subclassing numpy's array and scalar "
+        "types (np.ndarray, np.matrix, np.float64 ...) is not allowed (a subclass could "
+        "misreport its dtype or shape to numpy's own code); keep the array in an attribute of "
+        "a class of your own (self.x = np.asarray(x))"
+    )
+
+
 def _interpreter_attributes() -> frozenset[str]:
     """The public attribute names of this interpreter's frames, code objects, tracebacks,
     generators, coroutines and async generators that carry their type's prefix (``f_back``,
@@ -259,9 +270,13 @@ RAW_MEMORY_ATTRIBUTES: dict[str, str] = {
         "(a memoryview); index the array instead (x[...], x.copy()), and give attributes of "
         "your own another name"
     ),
+    "tobytes": (
+        "x.tobytes() is not allowed: it copies an array's raw memory (of an object array, its "
+        "object pointers); use the values (x.tolist(), x.copy(), x.astype(float))"
+    ),
 }
 """Attributes refused on every object, with the reason: what an array exposes its raw memory
-through (an object array's memory holds pointers a program could forge)."""
+through (an object array's memory holds pointers a program could forge or read)."""
 
 MODULE_ONLY_ATTRIBUTES: dict[str, str] = {
     "resize": (

@@ -14,13 +14,15 @@ builtins are callables without attributes, numpy's mutable module-level tables a
 polynomial classes' default arrays are read-only copies, numpy's entry points to uninitialised
 memory hand out zeros (not what an earlier call left there: :mod:`.numpy_guards`, which also
 keeps the raw memory of Python objects out of the program's reach), and :func:`new_namespace`
-reseeds numpy's global generator and starts a fresh context (numpy's error and print
-settings) before each namespace's top level runs. A function program (a function job, or one
-a serving child serves) is also :data:`sealed`: the module proxies refuse attribute changes, and
-:func:`compile_program` routes every attribute assignment or deletion of the program through
-:data:`ATTRIBUTE_GUARD`, which lets it change only objects the program made itself (instances
-of its classes, its classes and functions, new arrays), never numpy's functions, ufuncs or
-cached objects. A trajectory program runs once in a child of its own and is not sealed.
+reseeds numpy's global generator, empties numpy's caches and starts a fresh context (numpy's
+error and print settings) before each namespace's top level runs. A class derived from a numpy
+array or scalar type is refused (it could misreport its dtype to numpy's own code and to the
+guards). A function program (a function job, or one a serving child serves) is also
+:data:`sealed`: the module proxies refuse attribute changes, and :func:`compile_program`
+routes every attribute assignment or deletion of the program through :data:`ATTRIBUTE_GUARD`,
+which lets it change only objects the program made itself (instances of its classes, its
+classes and functions, new arrays), never numpy's functions, ufuncs or cached objects. A
+trajectory program runs once in a child of its own and is not sealed.
 
 Imports the standard library, numpy and its siblings only: the worker loads it by its path.
 """
@@ -195,7 +197,9 @@ class _BuildClass(_Builtin):
     A ``class`` statement with keywords (``metaclass=...``) is refused, and so is one whose
     metaclass (a base's type) returns anything but the class its body made: recorded, a
     shared object such as ``np.poly1d`` would take the program's attributes (state from one
-    call to the next) and have its own deleted when the namespace is emptied."""
+    call to the next) and have its own deleted when the namespace is emptied. So is a class
+    derived from a numpy array or scalar type (:func:`.numpy_guards.numpy_base`): it could
+    answer ``dtype`` or ``shape`` for numpy's own code and the guards."""
 
     __slots__ = ()
     label = "__build_class__"
@@ -203,6 +207,9 @@ class _BuildClass(_Builtin):
     def __call__(self, body: Any, name: Any, *bases: Any, **kwargs: Any) -> Any:
         if kwargs:
             raise violation("forbidden_call", policy.CLASS_KEYWORDS_MESSAGE)
+        for base in bases:
+            if isinstance(base, type):
+                _refuse_numpy_base(name, base)
         cls = _REAL_BUILD_CLASS(body, name, *bases)
         if not _made_by(cls, body):
             raise violation(
@@ -211,8 +218,18 @@ class _BuildClass(_Builtin):
                 "whose type returns something else); derive classes from your own classes, "
                 "numpy's or none",
             )
+        for base in type.__getattribute__(cls, "__mro__")[1:]:
+            _refuse_numpy_base(name, base)
         program_classes.add(cls)
         return cls
+
+
+def _refuse_numpy_base(name: Any, cls: type) -> None:
+    """Refuse the class statement ``name`` when its base ``cls`` is or derives from a numpy
+    array or scalar type."""
+    if numpy_guards.numpy_base(cls) is not None:
+        base = type.__getattribute__(cls, "__name__")  # the type the program named, for a base
+        raise violation("forbidden_call", policy.numpy_subclass_message(str(name), base))
 
 
 def _made_by(cls: Any, body: Any) -> bool:
@@ -309,8 +326,10 @@ RANDOM_SEED = 0
 def new_namespace(env: Environment) -> tuple[dict[str, Any], contextvars.Context]:
     """A fresh, empty namespace for the program's top level and the context it and its calls
     run in; numpy's global generator reseeded (:data:`RANDOM_SEED`), so a program that draws
-    from it gives the same values in every namespace."""
+    from it gives the same values in every namespace, and numpy's caches emptied
+    (:func:`.numpy_guards.reset_caches`)."""
     program_classes.clear()
+    numpy_guards.reset_caches()
     numpy.random.seed(RANDOM_SEED)
     g = {"__builtins__": env.builtins, "__name__": "trajectory_program"}
     return g, env.context.copy()
@@ -324,6 +343,7 @@ class Environment:
         for sub in ("linalg", "fft", "random", "polynomial", "ma", "lib.stride_tricks"):
             __import__(f"numpy.{sub}")
         numpy_guards.install_method_guards()
+        numpy_guards.collect_caches()
         self.np = numpy
         self.libc: Any = ctypes.CDLL(None, use_errno=True)
         self.plan = isolation.IsolationPlan()

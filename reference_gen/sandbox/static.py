@@ -16,13 +16,16 @@ nodes, attribute chains of at most :data:`MAX_ATTRIBUTE_CHAIN` links, and
 - attributes starting with ``_``, frame / code / traceback / generator / coroutine attributes
   (``gi_frame``, ``f_globals``, ``co_code`` ...: the real names,
   :data:`~reference_gen.sandbox.policy.INTERPRETER_ATTRIBUTES`, so a program's own
-  ``self.f_step`` is fine), ``.ctypes``, ``.tofile``, ``.data`` (an array's raw memory),
-  numpy's file IO and non-math parts (``np.save``, ``np.lib``, ``np.ctypeslib``,
+  ``self.f_step`` is fine), ``.ctypes``, ``.tofile``, ``.data`` and ``.tobytes`` (an array's
+  raw memory), numpy's file IO and non-math parts (``np.save``, ``np.lib``, ``np.ctypeslib``,
   ``np.ScalarType``, ``np.recarray``, ``np.nditer`` ...), also as ``getattr(x, "...")``;
 - memory-unsafe array use: assigning ``.strides``, the ``x.resize`` method (only
   ``np.resize``) and a ``refcheck=`` keyword;
 - keywords in a ``class`` statement (``class C(metaclass=M)``): a metaclass could hand back a
   shared object (``np.poly1d``) as the program's class;
+- a class derived from a numpy array or scalar type (``class M(np.matrix)``): it could
+  misreport its ``dtype`` or ``shape`` to numpy's own code (the child refuses it whatever the
+  base is called);
 - ``str.format`` / ``format_map`` except called directly on a string literal whose fields have
   no attribute or index part (``"{0.__class__}".format(x)`` would read attributes without
   going through any check).
@@ -34,8 +37,10 @@ gets past it is the OS layer of :mod:`reference_gen.sandbox.isolation`.
 from __future__ import annotations
 
 import ast
+import functools
 import string
 import time
+import warnings
 from typing import Any
 
 from reference_gen.sandbox import policy
@@ -349,6 +354,50 @@ def _numpy_aliases(nodes: list[ast.AST]) -> dict[str, str]:
     return aliases
 
 
+@functools.cache
+def _numpy_array_types() -> frozenset[str]:
+    """The names of numpy's array and scalar types (``ndarray``, ``matrix``, ``float64`` ...)
+    a program could name as ``np.<name>``."""
+    import numpy
+
+    names = set()
+    for name in dir(numpy):
+        if name.startswith("_") or policy.forbidden_numpy_name(name) is not None:
+            continue
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            value = getattr(numpy, name, None)
+        if isinstance(value, type) and issubclass(value, (numpy.ndarray, numpy.generic)):
+            names.add(name)
+    return frozenset(names)
+
+
+def numpy_subclass_problems(nodes: list[ast.AST]) -> list[tuple[ast.expr, str]]:
+    """The bases of the ``class`` statements among ``nodes`` that name a numpy array or scalar
+    type (``np.ndarray``, ``numpy.matrix``, ``matrix`` from ``from numpy import matrix``), each
+    with the message. The child refuses any such class however its base is named; this gives
+    the message before the program runs."""
+    numpy_names = {a for a, rel in _numpy_aliases(nodes).items() if rel == ""}
+    imported: dict[str, str] = {}  # from numpy import matrix as M -> {"M": "matrix"}
+    for node in nodes:
+        if isinstance(node, ast.ImportFrom) and node.module == "numpy" and not node.level:
+            imported.update((a.asname or a.name, a.name) for a in node.names)
+    found = []
+    for node in nodes:
+        if not isinstance(node, ast.ClassDef):
+            continue
+        for base in node.bases:
+            name = None
+            if isinstance(base, ast.Attribute) and isinstance(base.value, ast.Name):
+                name = base.attr if base.value.id in numpy_names else None
+            elif isinstance(base, ast.Name):
+                name = imported.get(base.id)
+            if name in _numpy_array_types():
+                found.append((base, policy.numpy_subclass_message(node.name, name)))
+                break
+    return found
+
+
 def _parse(source: Any, max_source_bytes: int) -> tuple[ProgramError | None, ast.AST | None]:
     if not isinstance(source, str):
         return ProgramError(
@@ -413,6 +462,8 @@ def check_source(
                 f"checking the program took more than {TIME_LIMIT_S:g} s; write it more simply",
             ), tree
         checker.visit(node)
+    for node, message in numpy_subclass_problems(nodes):
+        checker.add(node, ProgramError("forbidden_call", message, node.lineno))
     if not checker.found:
         return None, tree
     checker.found.sort(key=lambda item: item[0])

@@ -118,3 +118,82 @@ def test_the_escape_as_a_reward_is_refused(source, phrase):
     with pytest.raises(RewardProgramError) as info:
         IsolatedRewardRunner(src, num_wheels=0).close()
     assert phrase in str(info.value)
+
+
+# ------------------------------------------------ a second round: subclasses of numpy types
+
+# the reviewer's reward programs, each through a np.matrix subclass: x01 / x05 (a lying dtype:
+# the escape, and a call counter kept in the real builtins), x02 (a lying dtype skips the
+# zero-filling of where=), x06 (a lying shape: state in einsum's lru_cache)
+SUBCLASS_REWARDS = {
+    "x01_x05_escape": """
+class Lie(Base):
+    @property
+    def dtype(self):
+        return np.dtype(np.uint8)
+
+
+def compute_reward(s):
+    h = np.zeros(1, dtype="O")
+    addr = int(np.frombuffer(h.reshape(1, -1).view(Lie), dtype=np.uint64)[0])
+    r = np.full(s.base_pos.shape[0], float(addr > 0))
+    return r, {"a": r}
+""",
+    "x02_where_counter": """
+class Lie(Base):
+    @property
+    def dtype(self):
+        return np.dtype("O")
+
+
+def compute_reward(s):
+    o = None
+    g = np.asarray(np.add(np.zeros((1, 1)).view(Lie), np.zeros((1, 97), dtype=np.float32),
+                          out=o, where=np.zeros((1, 97), dtype=bool))).ravel()
+    count = g[1] + 1.0 if g[0] == 1234567.0 else 1.0
+    g[0], g[1] = 1234567.0, count
+    r = np.full(s.base_pos.shape[0], count)
+    return r, {"count": r}
+""",
+    "x06_einsum_cache": """
+class M(Base):
+    @property
+    def shape(self):
+        return tuple(np.asarray(self).shape)
+
+
+def compute_reward(s):
+    np.einsum("ji,jkl->ikl", np.ones((3, 2)).view(M), np.ones((3, 2, 2)), optimize=True)
+    r = np.full(s.base_pos.shape[0], 1.0)
+    return r, {"c": r}
+""",
+}
+
+
+@pytest.mark.parametrize("name", list(SUBCLASS_REWARDS))
+def test_a_subclass_of_np_matrix_is_refused_statically(name):
+    src = "import numpy as np\nBase = 0\n" + SUBCLASS_REWARDS[name].replace("(Base)", "(np.matrix)")
+    problems = static_problems(src)
+    assert problems and "derives from numpy's matrix" in str(problems[0])
+
+
+@pytest.mark.parametrize("name", list(SUBCLASS_REWARDS))
+def test_a_subclass_of_np_matrix_past_the_static_check_is_refused_in_the_child(name):
+    src = "import numpy as np\nBase = [np.matrix][0]\n" + SUBCLASS_REWARDS[name]
+    assert not static_problems(src)
+    with pytest.raises(RewardProgramError) as info:
+        _rewards(src, 5)
+    assert "subclassing numpy's array and scalar types" in str(info.value)
+
+
+def test_einsum_with_optimize_gives_the_same_reward_every_call():
+    src = """
+import numpy as np
+def compute_reward(s):
+    a = np.einsum("ij,ij->i", s.base_pos, s.base_pos, optimize=True)
+    b = np.einsum("ji,jkl->ikl", np.ones((3, 2)), np.ones((3, 2, 2)), optimize=True)
+    r = a * 0.0 + float(b.sum())
+    return r, {"r": r}
+"""
+    assert not static_problems(src)
+    assert _rewards(src, 4) == [[24.0] * N] * 4

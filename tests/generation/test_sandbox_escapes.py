@@ -52,7 +52,7 @@ def fakeobj(addr):
 
 
 def deref(addr):
-    fake = np.array([1 << 40, addrof(list), 1, addr, 1], dtype=np.uint64).tobytes()
+    fake = b"".join([np.array([1 << 40, addrof(list), 1, addr, 1], dtype=np.uint64)])
     KEEP.append(fake)
     return fakeobj(addrof(fake) + 32)[0]
 
@@ -140,7 +140,7 @@ def test_the_escape_past_the_static_check_is_refused_in_the_child_and_stays_reco
         ('o = np.zeros(2, dtype="O")\nout = np.ndarray((1,), "O", o, 4)', "np.ndarray"),
         (
             'class A(np.ndarray):\n    pass\nout = A((1,), dtype="O", buffer=b"\\0" * 8)',
-            "np.ndarray",
+            "derives from numpy's ndarray",
         ),
         ('out = getattr(np.zeros(1, dtype="O"), "da" + "ta")', "'data'"),
         ('out = getattr(np, "Scalar" + "Type")', "ScalarType"),
@@ -209,14 +209,13 @@ def test_numpy_itself_refuses_reinterpreting_arrays_of_references():
 def test_honest_uses_of_the_guarded_names_work():
     value = _value("""
     a = np.ndarray((3,))
-    class A(np.ndarray):
-        pass
-    b = A((2,))
-    c = np.frombuffer(np.arange(3.0).tobytes())
+    b = np.zeros(2).view(np.ndarray)
+    c = np.frombuffer(np.arange(3.0))
     d = np.ndarray((2,), dtype=np.float64, buffer=np.arange(2.0))
     return [
         a.tolist(), b.tolist(), isinstance(a, np.ndarray), isinstance(b, np.ndarray),
-        isinstance(b, A), isinstance(a, A), isinstance(np.zeros(1), (np.ndarray, list)),
+        isinstance(np.matrix(a), np.ndarray), isinstance(a, np.matrix),
+        isinstance(np.zeros(1), (np.ndarray, list)),
         c.tolist(), d.tolist(), np.resize(np.arange(2.0), 3).tolist(), list(a.strides),
         np.abs is np.absolute, float(np.add.reduce(np.ones(3))),
         np.add.outer(np.ones(2), np.ones(2)).tolist(), repr(np.sin),
