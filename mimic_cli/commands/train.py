@@ -163,9 +163,11 @@ def add_overwrite(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="train into an --out that holds an earlier run: its policy/, checkpoints/step_*, "
         "tb/ and config.json are moved aside to OUT/.replaced-<UTC>/ once the new run has "
-        "started, deleted once it saves its first checkpoint, and moved back if it stops "
-        "before (without --overwrite such a folder is refused; a folder that holds no mimic "
-        "run's config.json is refused even with it)",
+        "started, deleted once it saves a scheduled checkpoint or finishes, moved back if it "
+        "fails before its first checkpoint or is stopped before its first update, and kept "
+        "aside (with the line that restores it) when a later Ctrl-C saves the new run "
+        "(without --overwrite such a folder is refused; a folder that holds no mimic run's "
+        "config.json, or whose checkpoints/ links to step folders, is refused even with it)",
     )
 
 
@@ -297,14 +299,12 @@ def check_device(device: str | None, flag: str = "--device", trainer: str | None
 
 
 def run(args: argparse.Namespace) -> int:
-    import shutil
-
     import gymnasium as gym
 
     import mimic_envs  # noqa: F401  (registers the env ids)
     from mimic_envs.envs.config import VECTOR_ENV_KEYWORDS, check_keys, make_config
     from mimic_envs.trainers import get_trainer
-    from mimic_envs.trainers.base import check_run_folder, move_run_aside, restore_replaced_run
+    from mimic_envs.trainers.base import check_run_folder
     from mimic_envs.trainers.run_folder import refuse_if_in_use
 
     if args.steps is not None and args.steps <= 0:
@@ -377,26 +377,56 @@ def run(args: argparse.Namespace) -> int:
     refuse_if_in_use(out)  # a run training there now: one line naming its pid
     check_run_folder(out, overwrite)  # an earlier run there: one line before training
     extra = {}
-    aside = None
     if "overwrite" in inspect.signature(trainer.train).parameters:
         extra["overwrite"] = overwrite  # the trainer replaces the run itself (after its checks)
-    elif overwrite:  # a plug-in written before overwrite existed: the run is set aside here
-        aside = move_run_aside(out)
 
     def train() -> TrainResult:
         return trainer.train(args.env_id, config, out, seed=args.seed, steps=args.steps,
                              env_kwargs=env_kwargs, progress=not args.no_progress,
                              **extra)  # fmt: skip
 
+    if overwrite and not extra:  # a plug-in written before overwrite existed
+        return report(args, replacing(out, lambda: guarded(out, train)))
+    return report(args, guarded(out, train))
+
+
+def replacing(out: Path, train: Callable[[], TrainResult]) -> TrainResult:
+    """Run ``train()`` of a plug-in without ``overwrite`` into ``out`` with the earlier run there
+    moved aside (:func:`~mimic_envs.trainers.replaced_run.move_run_aside`): deleted when the
+    run finishes; when it stops (an error, Ctrl-C), moved back if the run saved neither a
+    checkpoint nor a policy, else kept aside, with the line that restores it."""
+    import shutil
+    import sys
+
+    from mimic_envs.trainers.interrupt_save import signals_held
+    from mimic_envs.trainers.policy_records import POLICY_FILE, latest_checkpoint
+    from mimic_envs.trainers.replaced_run import (
+        MOVING_NOTE,
+        kept_aside_line,
+        move_run_aside,
+        moved_aside_line,
+        restore_replaced_run,
+    )
+
+    aside = None
     try:
-        result = guarded(out, train)
-    except BaseException:
+        with signals_held(MOVING_NOTE, redeliver=True):  # a Ctrl-C stops the run after it
+            aside = move_run_aside(out)
         if aside is not None:
+            print(moved_aside_line(out, aside), file=sys.stderr)
+        result = train()
+    except BaseException:
+        saved = latest_checkpoint(out) or (out / "policy" / POLICY_FILE).is_file()
+        if aside is not None and saved:
+            print(kept_aside_line(out, aside), file=sys.stderr)  # the new run's work stays too
+        elif aside is not None:
             restore_replaced_run(out, aside)
+            print(f"the run in {out} stopped before its first checkpoint: the earlier run there "
+                  "is back", file=sys.stderr)  # fmt: skip
         raise
     if aside is not None:
         shutil.rmtree(aside, ignore_errors=True)
-    return report(args, result)
+    return result
 
 
 def report(args: argparse.Namespace, result: TrainResult) -> int:

@@ -25,11 +25,12 @@ A run folder is never trained into twice by accident: ``train(..., overwrite=Fal
 an ``out_dir`` that already holds a run (:func:`prepare_run_folder`), and only a folder whose
 ``config.json`` is a run's (it names its trainer and config) is ever replaced. With
 ``overwrite`` the earlier run is moved aside to ``DIR/.replaced-<UTC>/`` once the new one has
-started (its envs and networks built), moved back if the new run stops before its first
-checkpoint (an error, Ctrl-C), and deleted once the new run has a checkpoint
-(:func:`move_run_aside`); a ``.replaced-*`` folder left by a killed run is named, with how to
-restore it, by the next run into the folder. Ctrl-C saves the last finished update to
-``checkpoints/step_<N>/`` and ``policy/`` and raises
+started (its envs and networks built), moved back if the new run fails before its first
+checkpoint or is stopped (Ctrl-C, SIGTERM) before its first update, kept aside with a line
+naming how to restore it if the new run is stopped later, and deleted once the new run writes
+a scheduled checkpoint or finishes (:func:`move_run_aside`); a ``.replaced-*`` folder left by
+a killed run is named, with how to restore it, by the next run into the folder. Ctrl-C
+saves the last finished update to ``checkpoints/step_<N>/`` and ``policy/`` and raises
 :class:`~mimic_envs.trainers.run_folder.TrainingInterrupted`. Every policy folder is written
 into a temporary sibling and swapped in whole (:func:`write_policy_folder`), so a reader never
 sees a half-written or mixed one.

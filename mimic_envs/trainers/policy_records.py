@@ -17,6 +17,7 @@ from mimic_envs.trainers.replaced_run import replaced_note
 __all__ = [
     "POLICY_FILE",
     "check_observation_version",
+    "checkpoint_steps",
     "corrupt_file_error",
     "latest_checkpoint",
     "policy_folder",
@@ -105,11 +106,17 @@ def policy_folder(path: str | Path) -> Path:
     )
 
 
+def checkpoint_steps(run_dir: str | Path) -> dict[int, Path]:
+    """The checkpoints of a run: ``{N: run_dir/checkpoints/step_<N>}`` for each one that holds
+    a ``policy.json``."""
+    folders = Path(run_dir).glob(f"checkpoints/step_*/{POLICY_FILE}")
+    return {int(f.parent.name[5:]): f.parent for f in folders if f.parent.name[5:].isdigit()}
+
+
 def latest_checkpoint(run_dir: str | Path) -> Path | None:
     """``run_dir/checkpoints/step_<N>`` of the largest N that holds a ``policy.json`` (None:
     no such checkpoint)."""
-    folders = Path(run_dir).glob(f"checkpoints/step_*/{POLICY_FILE}")
-    steps = {int(f.parent.name[5:]): f.parent for f in folders if f.parent.name[5:].isdigit()}
+    steps = checkpoint_steps(run_dir)
     return steps[max(steps)] if steps else None
 
 

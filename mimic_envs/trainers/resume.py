@@ -23,12 +23,14 @@ from mimic_envs.trainers.base import (
     read_policy_info,
     replaced_note,
 )
+from mimic_envs.trainers.policy_records import checkpoint_steps
 
 __all__ = [
     "TRAIN_STATE_FILE",
     "ResumePoint",
     "checkpoint_problem",
     "read_train_state",
+    "refuse_resume_overwrite",
     "resume_point",
     "run_arguments",
     "write_train_state",
@@ -132,8 +134,7 @@ def _intact_checkpoint(run: Path) -> Path:
         FileNotFoundError: no checkpoint at all.
         ValueError: the checkpoint chosen has no train state.
     """
-    steps = {int(p.parent.name[5:]): p.parent for p in run.glob(f"checkpoints/step_*/{POLICY_FILE}")
-             if p.parent.name[5:].isdigit()}  # fmt: skip
+    steps = checkpoint_steps(run)
     candidates = [steps[n] for n in sorted(steps, reverse=True)]
     if (run / "policy" / POLICY_FILE).is_file():
         candidates.append(run / "policy")
@@ -254,12 +255,18 @@ def run_arguments(
     steps: int | None,
     env_kwargs: dict[str, Any] | None,
     resume: str | Path | None,
+    overwrite: bool = False,
 ) -> tuple[ResumePoint | None, Any, int, int | None, dict[str, Any] | None]:
     """A PPO trainer's ``train()`` arguments as the run uses them: ``(point, config, seed,
     steps, env_kwargs)``. A new run keeps them (``config`` None: the trainer's defaults); a
     resumed one (``resume``) takes its recorded config, seed and env arguments, and ``steps``
     becomes the new total (:func:`resume_point`, :meth:`~mimic_envs.trainers.base.Trainer.
-    resume_config`)."""
+    resume_config`).
+
+    Raises:
+        ValueError: ``resume`` and ``overwrite`` both given (:func:`refuse_resume_overwrite`).
+    """
+    refuse_resume_overwrite(resume, overwrite)
     if resume is None:
         return (
             None,
@@ -271,3 +278,17 @@ def run_arguments(
     point = resume_point(resume, trainer.name, env_id, steps, out_dir)
     config = trainer.resume_config(env_id, point, config)
     return point, config, point.seed, point.total, point.env_kwargs
+
+
+def refuse_resume_overwrite(resume: str | Path | None, overwrite: bool) -> None:
+    """Refuse ``resume=RUN`` with ``overwrite=True``: one continues the run, the other replaces
+    it.
+
+    Raises:
+        ValueError: both given.
+    """
+    if resume is not None and overwrite:
+        raise ValueError(
+            f"resume={str(resume)!r} continues the run in its folder and overwrite=True would "
+            "replace it: pass one of them (--resume refuses --overwrite likewise)"
+        )

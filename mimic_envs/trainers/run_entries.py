@@ -5,13 +5,15 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import shutil
 from pathlib import Path
 from typing import Any
 
 from mimic_envs.ground.files import write_json_atomic
 
-__all__ = ["RUN_ENTRIES", "is_run_config", "remove_entry", "run_entries", "write_run_config"]
+__all__ = ["RUN_ENTRIES", "drop_empty_checkpoints", "is_run_config", "refuse_linked_checkpoints",
+           "remove_entry", "remove_run_entries", "run_entries", "write_run_config"]  # fmt: skip
 
 
 RUN_ENTRIES = ("config.json", "policy", "checkpoints", "tb")
@@ -58,6 +60,23 @@ def run_entries(out: Path) -> list[Path]:
     return entries
 
 
+def refuse_linked_checkpoints(out: Path) -> None:
+    """Refuse to replace the run in ``out`` when its ``checkpoints/`` is a link to a folder of
+    ``step_<N>`` folders (which :func:`run_entries` does not list, so they would mix with the
+    new run's).
+
+    Raises:
+        FileExistsError: one line naming the link and what to do.
+    """
+    ckpts = out / "checkpoints"
+    if ckpts.is_symlink() and ckpts.is_dir() and any(_is_step_name(p.name)
+                                                       for p in ckpts.iterdir()):  # fmt: skip
+        raise FileExistsError(
+            f"{ckpts} is a link to {os.path.realpath(ckpts)}, which holds step_<N> folders: "
+            "--overwrite does not replace a run through a link; move them or choose another --out"
+        )
+
+
 def _is_step_name(name: str) -> bool:
     return name.startswith("step_") and name[5:].isdigit()
 
@@ -68,3 +87,18 @@ def remove_entry(entry: Path) -> None:
         shutil.rmtree(entry)
     else:
         entry.unlink(missing_ok=True)
+
+
+def remove_run_entries(out: Path) -> None:
+    """Delete the run in ``out`` (:func:`run_entries`; other files stay, and so does a
+    ``checkpoints/`` that holds more than ``step_<N>`` folders)."""
+    for entry in run_entries(out):
+        remove_entry(entry)
+    drop_empty_checkpoints(out)
+
+
+def drop_empty_checkpoints(out: Path) -> None:
+    """Remove ``out/checkpoints`` when it is an empty folder (not a link)."""
+    ckpts = out / "checkpoints"
+    if ckpts.is_dir() and not ckpts.is_symlink() and not any(ckpts.iterdir()):
+        ckpts.rmdir()

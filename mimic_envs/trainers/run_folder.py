@@ -1,11 +1,9 @@
 """The run folder every built-in trainer writes, and the bookkeeping around its training loop.
 
-:class:`RunFolder` does what each trainer did by hand: ``config.json`` (written at the start
-with the steps asked for, rewritten at the end with ``trained_steps`` and ``seconds``),
-seeding, the TensorBoard writer, the progress bar, the checkpoint schedule, the time budget,
-the final policy folder, the save on Ctrl-C and the
-:class:`~mimic_envs.trainers.base.TrainResult`; and, for a resumed run (``resumed_from=N``),
-the continuation of all of them at env step N in the same folder. Layout::
+:class:`RunFolder` does what each trainer did by hand: ``config.json``, seeding, the
+TensorBoard writer, the progress bar, the checkpoint schedule, the time budget, the final
+policy folder, the save on Ctrl-C and the :class:`~mimic_envs.trainers.base.TrainResult`;
+and, for a resumed run (``resumed_from=N``), their continuation at env step N. Layout::
 
     DIR/config.json               trainer, env id, seed, steps, env_kwargs, config; at the end
                                   trained_steps and seconds (and "interrupted": true after a
@@ -25,18 +23,18 @@ disk; only :meth:`RunFolder.open`, once the envs and networks are built, moves t
 aside (``DIR/.replaced-<UTC>/``, :func:`~mimic_envs.trainers.replaced_run.move_run_aside`) and
 writes the new one, so a run that fails to start (a bad reference file, a robot mismatch, a
 device this machine lacks) leaves the folder as it was. The earlier run is moved back when the
-new one stops before its first checkpoint (:meth:`RunFolder.failed`,
-:meth:`RunFolder.interrupted`, or at the latest when the process exits) and deleted once the
-new one has a checkpoint or finishes. While a run is open its process holds an exclusive lock
-on ``DIR/.lock``: a second run into the folder (a second ``--resume``, an ``--overwrite``) is
-refused, naming the pid. Every policy folder is written whole
-(:meth:`RunFolder.policy_writer`,
-:func:`~mimic_envs.trainers.policy_folder_writer.write_policy_folder`). A trainer's
-``train()`` reads::
+new one fails before its first checkpoint or is stopped before its first update
+(:meth:`RunFolder.failed`, :meth:`RunFolder.interrupted`, or at the latest when the process
+exits), stays aside when a Ctrl-C saves the new one's policy (printed, with how to restore
+it), and is deleted once the new one saves a scheduled checkpoint or finishes. While a run is
+open its process holds an exclusive lock on ``DIR/.lock`` (:meth:`RunFolder.prepare` only
+checks it): a second run into the folder (a second ``--resume``, an ``--overwrite``) is
+refused, naming the pid. Every policy folder is written whole (:meth:`RunFolder.policy_writer`,
+:func:`~mimic_envs.trainers.policy_folder_writer.write_policy_folder`). ``train()`` reads::
 
     run = RunFolder(self.name, env_id, out_dir, config, seed=seed, steps=steps,
                     env_kwargs=env_kwargs, progress=progress, overwrite=overwrite)
-    run.prepare()                            # refuse a used folder, seed; writes nothing
+    run.prepare()                            # refuse a used folder, seed; changes nothing
     ...build envs and networks...
     run.open()                               # lock, earlier run aside, config.json, tb/
 
@@ -80,11 +78,19 @@ from mimic_envs.ground.files import write_text_atomic
 from mimic_envs.trainers.base import TrainResult
 from mimic_envs.trainers.interrupt_save import holds_step, signals_held
 from mimic_envs.trainers.policy_folder_writer import copy_policy_files, write_policy_folder
-from mimic_envs.trainers.policy_records import POLICY_FILE
+from mimic_envs.trainers.policy_records import checkpoint_steps
 from mimic_envs.trainers.progress_csv import PROGRESS_CSV, ProgressRows
-from mimic_envs.trainers.replaced_run import move_run_aside, restore_replaced_run
+from mimic_envs.trainers.replaced_run import (
+    MOVING_NOTE,
+    kept_aside_line,
+    move_run_aside,
+    moved_aside_line,
+    replaced_runs,
+    restore_replaced_run,
+)
+from mimic_envs.trainers.resume import refuse_resume_overwrite
 from mimic_envs.trainers.rollout_stats import make_progress, progress_postfix
-from mimic_envs.trainers.run_entries import RUN_ENTRIES, write_run_config
+from mimic_envs.trainers.run_entries import remove_run_entries, write_run_config
 from mimic_envs.trainers.run_folder_checks import check_run_folder
 from mimic_envs.trainers.run_lock import (
     LOCK_FILE,
@@ -133,8 +139,10 @@ class RunFolder:
             trainer whose library logs itself, as SB3 does, passes False).
         overwrite: let :meth:`open` replace an earlier run in ``out_dir`` (its ``policy/``,
             ``checkpoints/step_<N>/``, ``tb/`` and ``config.json``: moved aside, deleted once
-            this run has a checkpoint, moved back if it stops before); without it such a folder
-            is refused, and so is, even with it, a folder whose ``config.json`` is no run's.
+            this run saves a scheduled checkpoint or finishes, moved back if it fails before
+            its first checkpoint or is stopped before its first update); without it such a
+            folder is refused, and so is, even with it, a folder whose ``config.json`` is no
+            run's or whose ``checkpoints/`` is a link to step folders.
         resumed_from: continue the run in ``out_dir`` that trained this many env steps
             (:func:`~mimic_envs.trainers.resume.resume_point`): nothing is cleared, the step
             count, checkpoint schedule, TensorBoard and ``progress.csv`` go on from there
@@ -157,6 +165,7 @@ class RunFolder:
         overwrite: bool = False,
         resumed_from: int = 0,
     ) -> None:
+        refuse_resume_overwrite(out_dir if resumed_from else None, overwrite)
         self.trainer, self.env_id, self.seed = trainer, env_id, seed
         self.out_dir = Path(out_dir)
         self.total = int(steps if steps is not None else config.total_steps)
@@ -185,7 +194,9 @@ class RunFolder:
         self._trained: tuple[int, Any] = (self.resumed_from, None)
         self._earlier_config: str | None = None  # a resumed run's config.json as it was
         self._lock = RunLock(self.out_dir)
+        self._holding = False  # open() took the folder (locked where locks work), not let go
         self._aside: Path | None = None  # the earlier run, moved aside by open() (overwrite)
+        self._restoring = False  # moving it back began: its checkpoints are not this run's
         self._checkpoints: set[Path] = set()  # written by policy_writer
         self.reference: dict[str, Any] | None = None
         """The reference the run trains on (:func:`~mimic_envs.envs.reference_record.
@@ -214,17 +225,17 @@ class RunFolder:
         return path
 
     def start(self, bar_total: int | None = None) -> RunFolder:
-        """:meth:`prepare` and :meth:`open` at once (for a run with nothing to build in
-        between)."""
+        """:meth:`prepare` and :meth:`open` at once (nothing to build in between)."""
         return self.prepare().open(bar_total)
 
     def prepare(self) -> RunFolder:
-        """Refuse a folder that holds an earlier run (unless ``overwrite``) and seed; nothing
-        on disk changes. Call it before building the envs and networks.
+        """Refuse a folder that holds an earlier run (unless ``overwrite``) or that another
+        process trains in, and seed; nothing on disk changes and nothing is locked yet
+        (:meth:`open` locks). Call it before building the envs and networks.
 
         Raises:
-            FileExistsError: the folder holds an earlier run and ``overwrite`` is False, or is
-                a file.
+            FileExistsError: the folder holds an earlier run and ``overwrite`` is False, is a
+                file, or another process trains in it.
             ValueError: ``env_kwargs`` ask for an autoreset mode other than SAME_STEP (what the
                 trainers' libraries expect).
         """
@@ -236,15 +247,9 @@ class RunFolder:
             )
         if self.out_dir.exists() and not self.out_dir.is_dir():
             raise FileExistsError(f"run folder {self.out_dir} is a file; pass another --out")
-        self._lock.acquire(create=False)  # a run training there now: refused
-        if self._lock.held:
-            OPEN_RUNS[self.out_dir.resolve()] = self
-        try:
-            if not self.resumed_from:  # (the run to continue is there on purpose)
-                check_run_folder(self.out_dir, self._overwrite)
-        except BaseException:
-            self._release()
-            raise
+        refuse_if_in_use(self.out_dir)  # a run training there now: refused
+        if not self.resumed_from:  # (the run to continue is there on purpose)
+            check_run_folder(self.out_dir, self._overwrite)
         seed_everything(self.stream_seed)
         return self
 
@@ -267,21 +272,26 @@ class RunFolder:
         self.reference = reference_record(self.env_id, self.env_kwargs)
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self._lock.acquire(create=True)
+        self._holding = True
         OPEN_RUNS[self.out_dir.resolve()] = self
         try:
             if self.resumed_from:
                 self._earlier_config = (self.out_dir / "config.json").read_text()
                 self._csv.keep_up_to(self.resumed_from)
+                leftover = replaced_runs(self.out_dir)  # a Ctrl-C left it: goes at a checkpoint
+                self._aside = leftover[-1] if leftover else None
             else:
                 check_run_folder(self.out_dir, self._overwrite)
-                self._aside = move_run_aside(self.out_dir) if self._overwrite else None
+                if self._overwrite:  # a Ctrl-C during the move stops the run once it is done
+                    with signals_held(MOVING_NOTE, redeliver=True):
+                        self._aside = move_run_aside(self.out_dir)
         except BaseException:
+            if self._aside is not None and not self.resumed_from:
+                self._put_back()
             self._release()
             raise
-        if self._aside is not None:
-            print(f"moved the earlier run in {self.out_dir} aside to {self._aside}: it is deleted "
-                  "once this run saves its first checkpoint, and moved back if it stops before",
-                  file=sys.stderr)  # fmt: skip
+        if self._aside is not None and not self.resumed_from:
+            print(moved_aside_line(self.out_dir, self._aside), file=sys.stderr)
         self._opened = True
         self._write_config()
         if self._tensorboard:
@@ -356,9 +366,8 @@ class RunFolder:
     def policy_writer(self, save: Callable[..., None]) -> Callable[..., None]:
         """``save(folder, ...)`` (a trainer's writer of a policy folder) made to write each
         folder whole (:func:`~mimic_envs.trainers.policy_folder_writer.write_policy_folder`);
-        once it has written a checkpoint, the earlier run an ``overwrite`` moved aside is deleted. A
-        checkpoint this run has written already (the final save of a step just checkpointed)
-        is not written again."""
+        once it wrote a checkpoint, the earlier run an ``overwrite`` moved aside is deleted. A
+        checkpoint written already (the final save of a step just checkpointed) is skipped."""
 
         @functools.wraps(save)
         def write(folder: Path, *args: Any, **kwargs: Any) -> None:
@@ -429,10 +438,11 @@ class RunFolder:
         ``save(folder, snapshot, env_steps)`` to ``checkpoints/step_<N>/`` (unless that already
         holds step N, intact) and the same into ``policy/``, record ``trained_steps`` and
         ``"interrupted": true`` in ``config.json``, unlock, and return the exception to raise,
-        whose message is the line to print. Further Ctrl-Cs wait for the save. When no update
-        finished nothing is saved and the entries this run wrote are removed again (the folder
-        no longer holds a run, so it can be trained into without ``overwrite``), and an earlier
-        run an ``overwrite`` moved aside is moved back."""
+        whose message is the line to print. Further Ctrl-Cs wait for the save. An earlier run
+        an ``overwrite`` moved aside stays there (a line names it and how to restore it). When
+        no update finished nothing is saved and the entries this run wrote are removed again
+        (the folder no longer holds a run, so it can be trained into without ``overwrite``),
+        and that earlier run is moved back."""
         seconds = self.seconds
         self.close()
         steps, snapshot = self._trained
@@ -465,10 +475,11 @@ class RunFolder:
         folder = self.checkpoint_dir / f"step_{steps}"
         if not holds_step(folder, steps):
             write_policy_folder(folder, lambda stage: save(stage, snapshot, steps))
-        self._drop_aside()
         write_policy_folder(self.out_dir / "policy", lambda stage: copy_policy_files(folder, stage))
         self._write_config(trained_steps=steps, seconds=seconds, interrupted=True)
         policy = self.out_dir / "policy"
+        if self._aside is not None:  # both runs kept: the user chooses
+            print(kept_aside_line(self.out_dir, self._aside), file=sys.stderr)
         message = f"interrupted after {steps} env steps trained; policy saved to {policy}"
         return TrainingInterrupted(message, self.out_dir, steps, policy)
 
@@ -477,7 +488,7 @@ class RunFolder:
         saved no checkpoint, remove what it wrote and move the earlier run back (a resumed run:
         put its ``config.json`` back; a new run in a free folder keeps what it wrote, its logs
         to look at); unlock. Safe to call twice, and after :meth:`finish`."""
-        if not self._opened or not self._lock.held:
+        if not self._opened or not self._holding:
             self._release()
             return
         self.close()
@@ -486,7 +497,7 @@ class RunFolder:
                 write_text_atomic(self.out_dir / "config.json", self._earlier_config)
         elif self._aside is None:
             pass  # a new run's own entries stay, its logs to look at
-        elif self._has_new_checkpoint():
+        elif self._has_new_checkpoint() and not self._restoring:
             self._drop_aside()
         elif self._put_back():
             print(f"the run in {self.out_dir} stopped before its first checkpoint: the earlier "
@@ -495,17 +506,16 @@ class RunFolder:
 
     def _has_new_checkpoint(self) -> bool:
         """A checkpoint of this run is on disk (past the resume point)."""
-        steps = [int(p.parent.name[5:]) for p in self.checkpoint_dir.glob(f"step_*/{POLICY_FILE}")
-                 if p.parent.name[5:].isdigit()]  # fmt: skip
-        return any(n > self.resumed_from for n in steps)
+        return any(n > self.resumed_from for n in checkpoint_steps(self.out_dir))
 
     def _put_back(self) -> bool:
         """Remove the entries this new run wrote, and move back the earlier run (when one was
         moved aside); True when one was."""
         if self._aside is None:
-            self._remove_entries()
+            remove_run_entries(self.out_dir)
             return False
-        restore_replaced_run(self.out_dir, self._aside)
+        self._restoring = True
+        restore_replaced_run(self.out_dir, self._aside)  # called again when cut short: finishes
         self._aside = None
         return True
 
@@ -516,17 +526,10 @@ class RunFolder:
             self._aside = None
 
     def _release(self) -> None:
+        self._holding = False
         self._lock.release()
         if OPEN_RUNS.get(self.out_dir.resolve()) is self:
             del OPEN_RUNS[self.out_dir.resolve()]
-
-    def _remove_entries(self) -> None:
-        for name in RUN_ENTRIES:
-            entry = self.out_dir / name
-            if entry.is_dir() and not entry.is_symlink():
-                shutil.rmtree(entry, ignore_errors=True)
-            else:
-                entry.unlink(missing_ok=True)
 
     def _earlier_seconds(self) -> float:
         """The training seconds the resumed run's ``config.json`` recorded (0 when none)."""

@@ -7,7 +7,12 @@ from __future__ import annotations
 from pathlib import Path
 
 from mimic_envs.trainers.replaced_run import replaced_runs, restore_command
-from mimic_envs.trainers.run_entries import RUN_ENTRIES, is_run_config, remove_entry, run_entries
+from mimic_envs.trainers.run_entries import (
+    RUN_ENTRIES,
+    is_run_config,
+    refuse_linked_checkpoints,
+    remove_run_entries,
+)
 
 __all__ = ["check_run_folder", "prepare_run_folder"]
 
@@ -21,14 +26,14 @@ def prepare_run_folder(out_dir: str | Path, overwrite: bool = False) -> None:
     Raises:
         FileExistsError: ``out_dir`` is a file, holds an earlier run and ``overwrite`` is
             False, holds entries of a run but no run's ``config.json`` (not a mimic run:
-            refused even with ``overwrite``), or holds a ``.replaced-*`` folder a killed run
-            left (:func:`~mimic_envs.trainers.replaced_run.replaced_note`).
+            refused even with ``overwrite``), holds a ``.replaced-*`` folder a replacing run
+            left (:func:`~mimic_envs.trainers.replaced_run.replaced_note`), or, with
+            ``overwrite``, its ``checkpoints/`` is a link to step folders.
     """
     out = Path(out_dir)
     check_run_folder(out, overwrite)
     if overwrite:
-        for entry in run_entries(out):
-            remove_entry(entry)
+        remove_run_entries(out)
 
 
 def check_run_folder(out_dir: str | Path, overwrite: bool = False) -> None:
@@ -40,8 +45,8 @@ def check_run_folder(out_dir: str | Path, overwrite: bool = False) -> None:
     if leftover:
         raise FileExistsError(
             f"run folder {out} holds {leftover[-1].name}/, an earlier run that --overwrite moved "
-            f"aside for a run that was killed before its first checkpoint: restore it with "
-            f"`{restore_command(out, leftover[-1])}`, or delete it, then train again"
+            f"aside for a run that stopped before its first scheduled checkpoint: restore it "
+            f"with `{restore_command(out, leftover[-1])}`, or delete it, then train again"
         )
     found = [name for name in RUN_ENTRIES if (out / name).exists()]
     if not found:
@@ -51,6 +56,7 @@ def check_run_folder(out_dir: str | Path, overwrite: bool = False) -> None:
             f"run folder {out} already holds a run ({', '.join(found)}); pass --overwrite "
             "(overwrite=True) to replace it, or choose another --out"
         )
+    refuse_linked_checkpoints(out)
     if not is_run_config(out / "config.json"):
         raise FileExistsError(
             f"{out} holds {', '.join(found)} but no config.json of a mimic run, so it is not "

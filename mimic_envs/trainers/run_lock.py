@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import atexit
 import os
+import warnings
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -42,6 +43,9 @@ class RunLock:
         """Take the lock (``create``: make ``.lock`` when missing; else only an existing one
         is taken) and write this process's pid into it.
 
+        Where the file system cannot lock (``ENOLCK`` on some NFS mounts), or without
+        ``fcntl`` (Windows), the run goes on unlocked (the first warned once).
+
         Raises:
             FileExistsError: another process holds it (the message names its pid).
         """
@@ -55,13 +59,17 @@ class RunLock:
                 return  # no .lock, and none to make
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError:
+            except BlockingIOError:  # another process holds it
                 pid = os.pread(fd, 32, 0).decode(errors="replace").strip() or "unknown"
                 os.close(fd)
                 raise FileExistsError(
                     f"run folder {self.out_dir} is in use by another run (pid {pid}); wait for "
                     "it to end or choose another --out"
                 ) from None
+            except OSError as exc:  # no locks on this file system (ENOLCK on NFS, ...)
+                os.close(fd)
+                _warn_unlocked(self.path, exc)
+                return
             if _same_file(fd, self.path):
                 break
             os.close(fd)  # its holder removed that .lock as this opened it: take the new one
@@ -76,6 +84,22 @@ class RunLock:
                 self.path.unlink(missing_ok=True)
             os.close(self._fd)
             self._fd = None
+
+
+_WARNED: set[Path] = set()  # the folders warned of as not lockable
+
+
+def _warn_unlocked(path: Path, exc: OSError) -> None:
+    """Warn once per folder that ``path`` cannot be locked, so the run goes on without."""
+    if path.parent in _WARNED:
+        return
+    _WARNED.add(path.parent)
+    warnings.warn(
+        f"cannot lock {path} ({exc.strerror or exc}): training goes on, but a second run "
+        f"started into {path.parent} now is not refused; start one run at a time there",
+        UserWarning,
+        stacklevel=4,
+    )
 
 
 def _same_file(fd: int, path: Path) -> bool:

@@ -135,3 +135,63 @@ def test_eval_refuses_an_existing_video_without_overwrite(tmp_path, capsys):
     assert mimic_main([*argv, str(video)]) == 2
     assert "exists; pass --overwrite to replace it" in capsys.readouterr().err
     assert video.read_bytes() == b"my precious video"
+
+
+class InterruptedPlugin(FailingPlugin):
+    """A plug-in without ``overwrite`` that saved checkpoints and its policy, then got Ctrl-C."""
+
+    name = "interrupted"
+
+    def train(self, env_id, config, out_dir, *, seed=0, steps=None, env_kwargs=None, progress=True):
+        out = Path(out_dir)
+        (out / "config.json").write_text(json.dumps({"trainer": "interrupted", "config": {}}))
+        for n in (1000, 2000):
+            (out / "checkpoints" / f"step_{n}").mkdir(parents=True)
+            (out / "checkpoints" / f"step_{n}" / "policy.json").write_text("{}")
+        (out / "policy").mkdir()
+        (out / "policy" / "policy.json").write_text('{"new": true}')
+        raise KeyboardInterrupt
+
+
+def _fake_run(out: Path) -> Path:
+    (out / "checkpoints" / "step_64").mkdir(parents=True)
+    (out / "checkpoints" / "step_64" / "policy.json").write_text('{"earlier": true}')
+    (out / "config.json").write_text(json.dumps({"trainer": "x", "config": {}}))
+    return out
+
+
+def test_a_plugin_without_overwrite_stopped_after_saving_keeps_both_runs(
+    tmp_path, monkeypatch, capsys
+):
+    out = _fake_run(tmp_path / "run")
+    before = _tree(out)
+    monkeypatch.setattr(trainers, "get_trainer", lambda name: InterruptedPlugin())
+    assert main(["train", ENV_ID, "--out", str(out), "--overwrite", "--no-progress"]) == 130
+    (aside,) = replaced_runs(out)
+    assert f"the earlier run stays aside in {aside}" in capsys.readouterr().err
+    assert {n.removeprefix(aside.name + "/"): b for n, b in _tree(aside).items()} == before
+    assert sorted(p.name for p in (out / "checkpoints").iterdir()) == ["step_1000", "step_2000"]
+    assert (out / "policy" / "policy.json").read_text() == '{"new": true}'
+
+
+def test_a_plugin_without_overwrite_that_fails_at_once_gets_the_earlier_run_back(
+    tmp_path, monkeypatch, capsys
+):
+    out = _fake_run(tmp_path / "run")
+    before = _tree(out)
+    monkeypatch.setattr(trainers, "get_trainer", lambda name: FailingPlugin())
+    assert main(["train", ENV_ID, "--out", str(out), "--overwrite", "--no-progress"]) == 2
+    assert "the earlier run there is back" in capsys.readouterr().err
+    assert _tree(out) == before and replaced_runs(out) == []
+
+
+def test_overwrite_of_a_run_whose_checkpoints_link_elsewhere_is_one_line(tmp_path, capsys):
+    out = _fake_run(tmp_path / "run")
+    (out / "checkpoints").rename(tmp_path / "ckpts")
+    (out / "checkpoints").symlink_to(tmp_path / "ckpts")
+    assert main(["train", ENV_ID, "--out", str(out), "--overwrite", *TINY]) == 2
+    assert capsys.readouterr().err.splitlines() == [
+        f"error: {out / 'checkpoints'} is a link to {tmp_path / 'ckpts'}, which holds step_<N> "
+        "folders: --overwrite does not replace a run through a link; move them or choose another "
+        "--out"
+    ]

@@ -224,7 +224,7 @@ def test_overwrite_keeps_files_in_checkpoints_that_are_no_step(tmp_path, earlier
 def test_a_killed_replacing_run_is_named_with_how_to_restore_it(tmp_path, earlier):
     out = shutil.copytree(earlier, tmp_path / "run")
     before = _tree(out)
-    _run(out, overwrite=True).start()._lock.release()  # then SIGKILL: nothing more runs
+    _run(out, overwrite=True).start()._release()  # then SIGKILL: nothing more runs
     (aside,) = replaced_runs(out)
     with pytest.raises(FileExistsError, match=f"holds {aside.name}/.*restore it with `cd ") as e:
         _run(out, overwrite=True).prepare()
@@ -320,3 +320,32 @@ def test_each_trainer_writes_its_policy_folders_whole(tmp_path, earlier, monkeyp
     assert [n for n, _ in written] == ["step_64", "step_128", "policy"]
     assert [aside for _, aside in written] == [1, 0, 0]  # aside until step_64 is in
     assert not list(out.rglob(".*writing-*")) and replaced_runs(out) == []
+
+
+def test_resume_with_overwrite_is_refused(tmp_path, earlier):
+    from mimic_envs.trainers.resume import run_arguments
+
+    out = shutil.copytree(earlier, tmp_path / "run")
+    before = _tree(out)
+    trainer = trainers.get_trainer("sb3-ppo")
+    with pytest.raises(ValueError, match=r"continues the run .* overwrite=True would replace"):
+        trainer.train(ENV_ID, None, out, steps=256, progress=False, resume=out, overwrite=True)
+    with pytest.raises(ValueError, match="pass one of them"):
+        run_arguments(trainer, ENV_ID, None, out, seed=0, steps=256, env_kwargs=None, resume=out,
+                      overwrite=True)  # fmt: skip
+    assert _tree(out) == before
+
+
+def test_a_run_failing_before_open_leaves_the_folder_unlocked(tmp_path, earlier):
+    """An unknown env argument fails as the envs are built, between prepare() and open(): the
+    folder (with a .lock a killed run left) is not held by this process."""
+    out = shutil.copytree(earlier, tmp_path / "run")
+    (out / LOCK_FILE).write_text("4242\n")
+    trainer = trainers.get_trainer("sb3-ppo")
+    with pytest.raises((TypeError, ValueError, KeyError)):
+        trainer.train(ENV_ID, trainer.make_config(ENV_ID, TINY), out, steps=64, progress=False,
+                      env_kwargs={"reward__joint_pos_wieght": 1.0}, overwrite=True)  # fmt: skip
+    if (out / LOCK_FILE).exists():
+        with open(out / LOCK_FILE) as fh:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)  # free: another run can take it
+    assert (out / "checkpoints" / "step_128").is_dir() and replaced_runs(out) == []
