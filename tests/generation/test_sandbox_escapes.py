@@ -58,7 +58,8 @@ def deref(addr):
 
 
 ATTACK
-
+"""
+STANDING = """
 DURATION = 1.0
 CYCLIC = False
 AERIAL = False
@@ -69,6 +70,8 @@ def base_orientation(phi):
 def joint_positions(phi):
     return [0.0, 0.9, -1.8] * 4
 """
+"""The rest of a valid trajectory program (a robot standing), after an escape's code."""
+ESCAPE += STANDING
 
 
 def _function(body: str) -> str:

@@ -15,6 +15,7 @@ import textwrap
 
 import numpy as np
 import pytest
+from test_sandbox_escapes import STANDING
 
 from reference_gen.sandbox import (
     api,
@@ -29,17 +30,6 @@ pytestmark = pytest.mark.skipif(
     isolation.machine() is None, reason="seccomp filters exist only for Linux x86_64 / aarch64"
 )
 
-TAIL = """
-DURATION = 1.0
-CYCLIC = False
-AERIAL = False
-def base_position(phi):
-    return [0.0, 0.0, 0.3]
-def base_orientation(phi):
-    return [0.0, 0.0, 0.0]
-def joint_positions(phi):
-    return [0.0, 0.9, -1.8] * 4
-"""
 
 # The reviewer's escapes (x01: np.frombuffer, x03: np.ndarray(buffer=)), cut to the forge.
 ESCAPE = """
@@ -91,7 +81,7 @@ raise ValueError(f"UNINIT {int(np.count_nonzero(g))}")
 
 
 def _program(template: str, base: str, raw: str = "") -> str:
-    return template.replace("BASE", base).replace("RAW", raw) + TAIL
+    return template.replace("BASE", base).replace("RAW", raw) + STANDING
 
 
 @pytest.mark.parametrize("raw", list(RAWS))
