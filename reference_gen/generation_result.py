@@ -35,7 +35,8 @@ from mimic_envs.references import (
     user_reference_dir,
     write_npz_atomic,
 )
-from mimic_envs.references.registry import exists_message, refuse_reserved
+from mimic_envs.references.registry import exists_message
+from mimic_envs.references.skill_names import refuse_reserved
 from mimic_envs.robots import RobotSpec
 from reference_gen.generation_request import GenerationRequest
 

@@ -208,7 +208,7 @@ def test_onnx_policy_alone_takes_env_id_and_obs_mode_from_its_metadata(tmp_path)
     pytest.importorskip("onnx")
     pytest.importorskip("onnxruntime")
     from mimic_envs.envs.observations import OBSERVATION_VERSION
-    from mimic_envs.export import Op, build_onnx
+    from mimic_envs.onnx_graph import Op, build_onnx
     from mimic_envs.onnx_policy import OnnxPolicy
 
     metadata = {"observation_version": str(OBSERVATION_VERSION), "env_id": "MimicGo2-Trot-v0",

@@ -23,7 +23,7 @@ from pathlib import Path
 
 from mimic_envs.references import registry_files
 from mimic_envs.references.npz_file import read_npz
-from mimic_envs.references.reference import SKILL_NAME, InvalidReferenceError, Reference
+from mimic_envs.references.reference import InvalidReferenceError, Reference
 from mimic_envs.references.registry_files import (
     ReferenceExistsError,
     describe_not_a_folder,
@@ -31,22 +31,22 @@ from mimic_envs.references.registry_files import (
     same_folder,
     unlink_file,
 )
+from mimic_envs.references.skill_names import (
+    SkillNameCaseError,
+    case_twins,
+    check_skill_name,
+    is_reference_file,
+    reference_files,
+    refuse_reserved,
+)
 from mimic_envs.robots import ROBOT_NAMES, normalize_name
 from mimic_envs.robots import load as load_robot
 
 BUILTIN_DIR = Path(__file__).with_name("data")
-RESERVED_SKILLS = frozenset({"Custom"})
-"""``Mimic<Robot>-Custom-v0`` loads any file given as ``reference=PATH``; no skill takes it."""
 
 
 class ReferenceNotFoundError(LookupError):
     """No reference of that robot and skill is registered. The message lists the known ones."""
-
-
-class SkillNameCaseError(ReferenceExistsError):
-    """The skill name differs only in case from an existing reference's (``Myflip`` and
-    ``MyFlip``); refused whatever ``overwrite`` says, as a case-insensitive file system would
-    make them one file."""
 
 
 def mimic_home() -> Path:
@@ -101,45 +101,12 @@ def env_id(robot: str, skill: str) -> str:
     return f"Mimic{load_robot(robot).env_name}-{skill}-v0"
 
 
-def _check_skill_name(skill: str) -> None:
-    if not isinstance(skill, str) or not SKILL_NAME.match(skill):
-        raise ValueError(
-            f"skill name {skill!r} is not CamelCase (letters and digits, starting upper-case), "
-            "e.g. 'FrontFlip'; it becomes the env id Mimic<Robot>-<Skill>-v0"
-        )
-
-
-def _reference_files(folder: Path) -> list[Path]:
-    """The reference files of one robot's folder, sorted: regular ``*.npz`` files only (a
-    folder named ``X.npz`` is not a reference). Empty when the folder cannot be listed."""
-    try:
-        names = os.listdir(folder)
-    except OSError:
-        return []
-    return sorted(folder / n for n in names if n.endswith(".npz") and (folder / n).is_file())
-
-
-def _is_reference_file(path: Path) -> bool:
-    """Whether ``path`` is a regular file under exactly that name: on a case-insensitive file
-    system ``Myflip.npz`` opens ``MyFlip.npz``, which is not the reference ``Myflip``."""
-    try:
-        return path.is_file() and path.name in os.listdir(path.parent)
-    except OSError:
-        return False
-
-
-def _case_twins(folder: Path, skill: str) -> list[str]:
-    """Skills of ``folder`` whose name differs from ``skill`` only in case."""
-    low = skill.lower()
-    return [p.stem for p in _reference_files(folder) if p.stem.lower() == low and p.stem != skill]
-
-
 def _scan(root: Path, source: str) -> dict[tuple[str, str], ReferenceInfo]:
     found: dict[tuple[str, str], ReferenceInfo] = {}
     if not root.is_dir():
         return found
     for robot in ROBOT_NAMES:
-        for path in _reference_files(root / robot):
+        for path in reference_files(root / robot):
             entry = _scan_one(robot, path, source)
             if entry is not None:
                 found[(robot, path.stem)] = entry
@@ -189,7 +156,7 @@ def _with_registry_fix(
     """``exc`` of an unreadable user reference, its fix saying how to get rid of the file:
     removing it brings back the built-in it shadows, else it is regenerated or removed."""
     remove_it = f"`mimic remove {skill} --robot {robot}`"
-    if _is_reference_file(_file(BUILTIN_DIR, robot, skill)):
+    if is_reference_file(_file(BUILTIN_DIR, robot, skill)):
         fix = f"it shadows the built-in {robot}/{skill}: remove it ({remove_it}) to get that back"
     else:
         fix = (
@@ -261,12 +228,12 @@ def find(robot: str, skill: str, *, source: str | None = None) -> Path | None:
             ``"builtin"``.
     """
     name = normalize_name(robot)
-    _check_skill_name(skill)
+    check_skill_name(skill)
     if source is not None and source not in SOURCES:
         raise ValueError(f"unknown source {source!r}; choose one of {', '.join(SOURCES)}")
     for where in SOURCES if source is None else (source,):
         path = _file(_root(where), name, skill)
-        if _is_reference_file(path):
+        if is_reference_file(path):
             return path
     return None
 
@@ -367,7 +334,7 @@ def save(
     if skill is not None and skill != reference.skill:
         reference = reference.with_meta(skill=skill)
     name = reference.skill
-    _check_skill_name(name)
+    check_skill_name(name)
     refuse_reserved(name)
     user_root = user_reference_dir()
     root = Path(folder).expanduser() if folder is not None else user_root
@@ -401,9 +368,9 @@ def case_twin(robot: str, skill: str, *, folder: str | Path | None = None) -> Pa
     """
     name = normalize_name(robot)
     root = Path(folder).expanduser() if folder is not None else user_reference_dir()
-    if (root / name / f"{skill}.npz") in _reference_files(root / name):
+    if (root / name / f"{skill}.npz") in reference_files(root / name):
         return None
-    twins = _case_twins(root / name, skill)
+    twins = case_twins(root / name, skill)
     return _file(root, name, twins[0]) if twins else None
 
 
@@ -425,16 +392,6 @@ def transcript_file(reference_file: str | Path) -> Path:
     in its folder (it may not exist: only ``mimic generate`` writes one)."""
     path = Path(reference_file)
     return path.with_name(f"{path.stem}.transcript.json")
-
-
-def refuse_reserved(skill: str) -> None:
-    """Raise ``ValueError`` when ``skill`` is a name no reference may take
-    (:data:`RESERVED_SKILLS`)."""
-    if skill in RESERVED_SKILLS:
-        raise ValueError(
-            f"skill name {skill!r} is reserved (Mimic<Robot>-{skill}-v0 loads any file given as "
-            "reference=PATH); choose another name"
-        )
 
 
 def exists_message(
@@ -532,17 +489,17 @@ def remove(robot: str, skill: str) -> list[Path]:
         ValueError: the skill name is not CamelCase.
     """
     name = normalize_name(robot)
-    _check_skill_name(skill)
+    check_skill_name(skill)
     folder = user_reference_dir() / name
     path = _file(user_reference_dir(), name, skill)
-    if not _is_reference_file(path):
+    if not is_reference_file(path):
         if find(name, skill, source="builtin") is not None:
             raise BuiltinReferenceError(
                 f"{env_id(name, skill)} is a built-in reference; built-ins ship with the package "
                 "and cannot be removed"
             )
-        mine = [p.stem for p in _reference_files(folder)]
-        twins = _case_twins(folder, skill)
+        mine = [p.stem for p in reference_files(folder)]
+        twins = case_twins(folder, skill)
         hint = f"; names are case-sensitive: did you mean {twins[0]}?" if twins else ""
         raise ReferenceNotFoundError(
             f"no user reference '{skill}' for robot '{name}'; your references: "

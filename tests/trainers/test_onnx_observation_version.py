@@ -15,7 +15,8 @@ pytest.importorskip("torch")
 
 
 from mimic_envs.envs.observations import OBSERVATION_VERSION
-from mimic_envs.export import Op, build_onnx, export_policy
+from mimic_envs.export import export_policy
+from mimic_envs.onnx_graph import Op, build_onnx
 from mimic_envs.onnx_policy import OnnxPolicy
 from tests.policy_folders import random_student_folder
 
