@@ -18,10 +18,13 @@ Command line::
 from __future__ import annotations
 
 import argparse
+import json
+import math
 import sys
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -90,8 +93,10 @@ def reference_differences(
 ) -> list[str]:
     """Fields of the file at ``path`` that differ from ``reference`` (empty: same content).
 
-    Arrays are compared with absolute tolerance ``atol`` (0: exactly), ``meta`` as its JSON
-    text. A missing or unreadable file differs in ``"<file>"``.
+    Arrays are compared with absolute tolerance ``atol`` (0: exactly); ``meta`` as its JSON
+    text when ``atol`` is 0, else as parsed JSON whose numbers may differ by ``atol`` plus a
+    relative ``atol`` (the unit-test figures it records are sums whose last digits move with
+    the numpy / MuJoCo build). A missing or unreadable file differs in ``"<file>"``.
     """
     new = reference.to_npz_dict()
     try:
@@ -103,6 +108,9 @@ def reference_differences(
                 a = old[key]
                 if a.shape != value.shape:
                     diffs.append(key)
+                elif key == "meta" and atol > 0:
+                    if not _json_close(json.loads(str(a)), json.loads(str(value)), atol):
+                        diffs.append(key)
                 elif key == "meta" or value.dtype == bool:
                     if not np.array_equal(a, value):
                         diffs.append(key)
@@ -111,6 +119,19 @@ def reference_differences(
             return diffs
     except (OSError, ValueError):
         return ["<file>"]
+
+
+def _json_close(a: Any, b: Any, atol: float) -> bool:
+    """Whether two parsed JSON values are equal, numbers to ``atol`` absolute plus relative."""
+    if isinstance(a, bool) or isinstance(b, bool):
+        return a is b
+    if isinstance(a, int | float) and isinstance(b, int | float):
+        return math.isclose(a, b, rel_tol=atol, abs_tol=atol)
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_json_close(a[k], b[k], atol) for k in a)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_json_close(x, y, atol) for x, y in zip(a, b, strict=True))
+    return a == b
 
 
 def _selected(skills: Iterable[str] | None, robots: Iterable[str] | None) -> list[SkillRecord]:

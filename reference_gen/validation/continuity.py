@@ -25,6 +25,7 @@ import numpy as np
 from mimic_envs.ground import rotations
 from mimic_envs.robots import LEGS, RobotSpec
 from reference_gen.sandbox import ProgramError
+from reference_gen.validation.peaks import first_peak
 
 CLOSURE_TOLERANCE: dict[str, float] = {
     "height": 0.01,  # m: base height and each end effector in the base frame
@@ -73,9 +74,9 @@ def closure_error(
     rpy0, rpy1 = rotations.quat_to_euler(base_quat[0]), rotations.quat_to_euler(base_quat[-1])
     tilt = _tilt_change(base_quat[0], base_quat[-1])
     dq = np.abs(joint_pos[-1] - joint_pos[0])
-    j = int(np.argmax(dq))
+    j = first_peak(dq)
     gap = np.linalg.norm(feet[-1] - feet[0], axis=-1)
-    k = int(np.argmax(gap))
+    k = first_peak(gap)
     candidates = [  # (error / tolerance, what differs, tolerance)
         (
             abs(base_pos[-1, 2] - base_pos[0, 2]) / tol_h,

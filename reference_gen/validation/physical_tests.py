@@ -32,6 +32,7 @@ import numpy as np
 
 from mimic_envs.references import Reference
 from mimic_envs.robots import LEGS, RobotSpec
+from reference_gen.validation.peaks import first_peak
 from reference_gen.validation.plausibility import Plausibility
 from reference_gen.validation.report import TestResult, frame_list
 from reference_gen.validation.settings import UnitTestSettings
@@ -93,7 +94,7 @@ def _slip_result(
     slides = worst_slides(speed, low, ref.dt, ref.cyclic)
     per_frame = np.abs(speed) * ref.dt
     peak_frame = float(per_frame[low].max()) if low.any() else 0.0
-    worst = max(slides, default=(0.0, 0, np.zeros(0, int)))
+    worst = slides[first_peak([d for d, _, _ in slides])] if slides else (0.0, 0, np.zeros(0, int))
     bad = [x for x in slides if x[0] > s.max_slip_distance]
     details = {
         "worst_slide_m": worst[0],
@@ -127,7 +128,7 @@ def _slip_result(
 def _slide_text(dist: float, leg: int, frames: np.ndarray, per_frame: np.ndarray) -> str:
     """One slide as the failure message names it: its length, frames and fastest frame (a
     slide that is one huge frame is a jump, not a drift)."""
-    k = int(frames[np.argmax(per_frame[frames, leg])])
+    k = int(frames[first_peak(per_frame[frames, leg])])
     return (
         f"{LEGS[leg]} slides {dist * 100:.1f} cm at frames {frame_list(frames, 3)} (peak "
         f"{per_frame[k, leg] * 1e3:.1f} mm/frame at frame {k})"
@@ -218,7 +219,7 @@ def check_joint_speed(ref: Reference, spec: RobotSpec, s: UnitTestSettings) -> T
         limit = np.concatenate([limit, np.full(spec.num_wheels, spec.wheel_velocity_limit)])
         names += list(spec.wheel_joint_names)
     ratio = speed / limit
-    peak = int(np.argmax(ratio.max(axis=0)))
+    peak = first_peak(ratio.max(axis=0))
     details = {
         "peak_ratio": float(ratio.max()),
         "peak_joint": names[peak],
@@ -271,10 +272,10 @@ def check_dynamic_plausibility(
     """
     over = dyn.frames_over(s.peak_residual)
     allowed = int(np.floor(s.max_frames_over_fraction * ref.num_frames))
-    worst = int(np.argmax(dyn.residual))
+    worst = first_peak(dyn.residual)
     tmax = dyn.torque_ratio.max(axis=0)
-    tj = int(np.argmax(tmax))
-    tframe = int(np.argmax(dyn.torque_ratio[:, tj]))
+    tj = first_peak(tmax)
+    tframe = first_peak(dyn.torque_ratio[:, tj])
     details = {
         "mean_residual": dyn.mean_residual,
         "peak_residual": dyn.peak_residual,

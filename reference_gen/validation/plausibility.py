@@ -57,8 +57,9 @@ import numpy as np
 
 from mimic_envs.ground import rotations
 from mimic_envs.references import Reference
-from mimic_envs.references.reference import frame_rates
+from mimic_envs.references.frame_rates import frame_rates
 from mimic_envs.robots import RobotSpec
+from reference_gen.validation.peaks import first_peak
 from reference_gen.validation.slip import contact_arms
 
 GRAVITY = 9.81
@@ -103,7 +104,7 @@ class Plausibility:
 
     @property
     def peak_torque_joint(self) -> str:
-        return self.joint_names[int(np.argmax(self.torque_ratio.max(axis=0)))]
+        return self.joint_names[first_peak(self.torque_ratio.max(axis=0))]
 
 
 class _InverseModel(threading.local):

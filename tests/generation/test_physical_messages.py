@@ -105,7 +105,7 @@ def base_orientation(phi):
 def test_a_failing_slide_names_its_fastest_frame():
     t = check_program(DRAG, "go2", config="C7").tests["foot_slip"]
     assert not t.passed
-    assert "FL slides 30.0 cm at frames 0-149 (peak 3.2 mm/frame at frame 75)" in t.message
+    assert "FL slides 30.0 cm at frames 0-149 (peak 3.2 mm/frame at frame 74)" in t.message
 
 
 def test_an_outside_force_on_planted_feet_is_not_called_a_flight():
