@@ -26,10 +26,12 @@ from __future__ import annotations
 import contextlib
 import copy
 import dataclasses
+import functools
 import math
 import pickle
 import re
 import zipfile
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -160,34 +162,31 @@ class ConstantStepSize:
         return self.lr
 
 
+def _checked_torch_run(train: Callable[..., TrainResult]) -> Callable[..., TrainResult]:
+    """``train`` after the up-front check of the ``[train]`` extra and inside
+    :func:`~mimic_envs.trainers.torch_policy.keep_torch_settings` (the caller's torch
+    threads and random streams, back after the run); torch is imported only when it runs,
+    as this module loads without it."""
+
+    @functools.wraps(train)
+    def checked(self: Any, *args: Any, **kwargs: Any) -> TrainResult:
+        require_modules(f"trainer {self.name!r}", TRAIN_MODULES)  # before any work
+        from mimic_envs.trainers.torch_policy import keep_torch_settings
+
+        with keep_torch_settings():
+            return train(self, *args, **kwargs)
+
+    return checked
+
+
 class SB3PPOTrainer(Trainer):
     """stable-baselines3 PPO (``mimic train ENV --trainer sb3-ppo``)."""
 
     name = "sb3-ppo"
     config_class = SB3PPOConfig
 
+    @_checked_torch_run
     def train(
-        self,
-        env_id: str,
-        config: SB3PPOConfig | None,
-        out_dir: Path,
-        *,
-        seed: int = 0,
-        steps: int | None = None,
-        env_kwargs: dict[str, Any] | None = None,
-        progress: bool = True,
-        overwrite: bool = False,
-        resume: str | Path | None = None,
-    ) -> TrainResult:
-        require_modules(f"trainer {self.name!r}", TRAIN_MODULES)  # before any work
-        from mimic_envs.trainers.torch_policy import keep_torch_settings
-
-        with keep_torch_settings():  # the caller's torch threads, back after the run
-            return self._train(env_id, config, out_dir, seed=seed, steps=steps,
-                               env_kwargs=env_kwargs, progress=progress, overwrite=overwrite,
-                               resume=resume)  # fmt: skip
-
-    def _train(
         self,
         env_id: str,
         config: SB3PPOConfig | None,
