@@ -34,6 +34,7 @@ counts): a bad one is one ``error:`` line, exit status 2.
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import statistics
 import sys
@@ -196,7 +197,7 @@ def main() -> int:
         _print_evaluation(args, run, evals)
     if fitness:
         _print_fitness(args, fitness)
-    load = os.getloadavg()
+    load = os.getloadavg() if hasattr(os, "getloadavg") else (math.nan,) * 3
     print("\ntraining throughput (env steps/s, this machine; old path: SubprocVecEnv / SerialEnv /")
     print("envs in turn with the old defaults, new path: the batched MimicVecEnv, the defaults)")
     print(f"load average during the runs: {load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f} "

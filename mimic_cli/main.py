@@ -14,19 +14,22 @@ with status 2. An LLM API failure that retries did not cure (overload, server er
 from __future__ import annotations
 
 import os
+import sys
 
-# Offscreen rendering (mimic render, eval --video, demo): without a display MuJoCo's default
-# GLFW backend cannot create a context, so pick EGL before anything imports mujoco. An explicit
-# MUJOCO_GL (egl, osmesa, glfw) always wins.
-if "MUJOCO_GL" not in os.environ and not (
-    os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+# Offscreen rendering (mimic render, eval --video, demo): on Linux without a display MuJoCo's
+# default GLFW backend cannot create a context, so pick EGL before anything imports mujoco.
+# macOS and Windows have no EGL (MuJoCo refuses MUJOCO_GL=egl there) and render through their
+# own GL without a display variable. An explicit MUJOCO_GL (egl, osmesa, glfw) always wins.
+if (
+    sys.platform.startswith("linux")
+    and "MUJOCO_GL" not in os.environ
+    and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 ):
     os.environ["MUJOCO_GL"] = "egl"
 
 import argparse
 import importlib
 import pkgutil
-import sys
 import warnings
 from collections.abc import Sequence
 from types import ModuleType

@@ -22,7 +22,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from mimic_envs.ground.files import FILE_MODE, json_default, write_json_atomic, write_text_atomic
+from mimic_envs.ground.files import (
+    json_default,
+    set_file_mode,
+    write_json_atomic,
+    write_text_atomic,
+)
 from mimic_envs.references import (
     ReferenceExistsError,
     SkillNameCaseError,
@@ -515,7 +520,7 @@ def _write_new_json(folder: Path, stem: str, suffix: str, payload: Any) -> Path:
     fd, tmp_name = tempfile.mkstemp(prefix=f".{stem}.", suffix=".tmp", dir=folder)
     tmp = Path(tmp_name)
     try:
-        os.fchmod(fd, FILE_MODE)
+        set_file_mode(fd, tmp)
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()

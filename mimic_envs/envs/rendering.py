@@ -138,12 +138,18 @@ class GhostRenderer:
             self._renderer = mujoco.Renderer(model, height=height, width=width)
         except Exception as exc:  # mujoco.FatalError and GL loader errors of any kind
             import os
+            import sys
 
             backend = os.environ.get("MUJOCO_GL", "(unset: GLFW, needs a display)")
+            if sys.platform.startswith("linux"):
+                fix = (
+                    "set MUJOCO_GL=egl (Mesa: apt-get install libegl1 libegl-mesa0 "
+                    "libgl1-mesa-dri) or MUJOCO_GL=osmesa (libosmesa6) before Python starts"
+                )
+            else:  # no EGL / OSMesa backend on macOS and Windows
+                fix = "leave MUJOCO_GL unset (GLFW) and run from a desktop session"
             raise RenderingUnavailableError(
-                f"offscreen rendering failed with MUJOCO_GL={backend}: {exc}; set MUJOCO_GL=egl "
-                "(Mesa: apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri) or MUJOCO_GL=osmesa "
-                "(libosmesa6) before Python starts"
+                f"offscreen rendering failed with MUJOCO_GL={backend}: {exc}; {fix}"
             ) from None
         finally:
             quality.shadowsize, quality.offsamples = shadow, samples

@@ -22,6 +22,15 @@ FILE_MODE = 0o666 & ~_UMASK
 """Mode of the files written here (mkstemp alone would make them owner-only)."""
 
 
+def set_file_mode(fd: int, path: str | Path) -> None:
+    """Give the temporary file ``path``, open as ``fd``, :data:`FILE_MODE`: ``os.fchmod``, or
+    by path where there is none (Windows before Python 3.13)."""
+    if hasattr(os, "fchmod"):
+        os.fchmod(fd, FILE_MODE)
+    else:
+        os.chmod(path, FILE_MODE)
+
+
 def json_default(o: Any) -> Any:
     """JSON encoding of paths, numpy scalars and arrays, and dataclasses."""
     if isinstance(o, Path):
@@ -46,7 +55,7 @@ def write_bytes_atomic(path: str | Path, data: bytes) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
-        os.fchmod(fd, FILE_MODE)
+        set_file_mode(fd, tmp)
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
             fh.flush()

@@ -9,7 +9,6 @@
 
 from mimic_envs.references.reference import (
     MIN_DURATION_S,
-    SKILL_NAME,
     InvalidReferenceError,
     Reference,
     ReferenceFrame,
@@ -34,6 +33,7 @@ from mimic_envs.references.registry import (
     user_reference_dir,
     write_npz_atomic,
 )
+from mimic_envs.references.skill_names import SKILL_NAME
 
 __all__ = [
     "BUILTIN_DIR",

@@ -32,7 +32,6 @@ import copy
 import hashlib
 import math
 import pickle
-import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -42,6 +41,7 @@ import numpy as np
 from mimic_envs.ground import rotations
 from mimic_envs.references.frame_rates import frame_rates
 from mimic_envs.references.meta_json import JSON_FIX, UnstorableMetaError, meta_json
+from mimic_envs.references.skill_names import skill_name_error
 from mimic_envs.robots import normalize_name
 
 ARRAY_KEYS: tuple[str, ...] = (
@@ -59,8 +59,6 @@ over ``duration_s / T``, and a motion of a few microseconds would make them over
 NUM_LEG_JOINTS = 12
 NUM_WHEELS = {"go2": 0, "go2w": 4}
 QUAT_NORM_TOL = 1e-3
-SKILL_NAME = re.compile(r"^[A-Z][A-Za-z0-9]*$")
-"""Skill names are CamelCase: letters and digits, starting upper-case (the env id's part)."""
 
 
 class InvalidReferenceError(ValueError):
@@ -468,10 +466,8 @@ def _validate_meta(meta: Any, src: str) -> ReferenceMeta:
     except ValueError as exc:
         raise InvalidReferenceError(src, "meta.robot", str(exc)) from None
     skill = meta["skill"]
-    if not isinstance(skill, str) or not SKILL_NAME.match(skill):
-        raise InvalidReferenceError(
-            src, "meta.skill", f"must be a CamelCase name like 'FrontFlip', got {skill!r}"
-        )
+    if skill_name_error(skill) is not None:
+        raise InvalidReferenceError(src, "meta.skill", str(skill_name_error(skill)))
     try:
         duration = float(meta["duration_s"])
     except (TypeError, ValueError):

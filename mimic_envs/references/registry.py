@@ -26,19 +26,16 @@ from mimic_envs.references.npz_file import read_npz
 from mimic_envs.references.reference import InvalidReferenceError, Reference
 from mimic_envs.references.registry_files import (
     ReferenceExistsError,
+    SkillNameCaseError,
+    case_twins,
     describe_not_a_folder,
+    is_reference_file,
     not_a_folder,
+    reference_files,
     same_folder,
     unlink_file,
 )
-from mimic_envs.references.skill_names import (
-    SkillNameCaseError,
-    case_twins,
-    check_skill_name,
-    is_reference_file,
-    reference_files,
-    refuse_reserved,
-)
+from mimic_envs.references.skill_names import check_skill_name, refuse_reserved
 from mimic_envs.robots import ROBOT_NAMES, normalize_name
 from mimic_envs.robots import load as load_robot
 

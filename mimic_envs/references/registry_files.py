@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mimic_envs.ground.files import FILE_MODE
+from mimic_envs.ground.files import set_file_mode
 from mimic_envs.references.reference import Reference
 
 
@@ -150,7 +150,7 @@ def _write_npz(reference: Reference, target: Path, overwrite: bool) -> Path:
     tmp = Path(tmp_name)
     try:
         with os.fdopen(fd, "wb") as fh:
-            os.fchmod(fh.fileno(), FILE_MODE)  # mkstemp creates 0600; give the usual mode
+            set_file_mode(fh.fileno(), tmp)  # mkstemp creates 0600; give the usual mode
             np.savez_compressed(fh, **reference.to_npz_dict())
             fh.flush()
             os.fsync(fh.fileno())
@@ -174,3 +174,34 @@ def _write_npz(reference: Reference, target: Path, overwrite: bool) -> Path:
             tmp.unlink(missing_ok=True)
     sweep_stale_temps(target.parent)
     return target
+
+
+class SkillNameCaseError(ReferenceExistsError):
+    """The skill name differs only in case from an existing reference's (``Myflip`` and
+    ``MyFlip``); refused whatever ``overwrite`` says, as a case-insensitive file system would
+    make them one file."""
+
+
+def reference_files(folder: Path) -> list[Path]:
+    """The reference files of one robot's folder, sorted: regular ``*.npz`` files only (a
+    folder named ``X.npz`` is not a reference). Empty when the folder cannot be listed."""
+    try:
+        names = os.listdir(folder)
+    except OSError:
+        return []
+    return sorted(folder / n for n in names if n.endswith(".npz") and (folder / n).is_file())
+
+
+def is_reference_file(path: Path) -> bool:
+    """Whether ``path`` is a regular file under exactly that name: on a case-insensitive file
+    system ``Myflip.npz`` opens ``MyFlip.npz``, which is not the reference ``Myflip``."""
+    try:
+        return path.is_file() and path.name in os.listdir(path.parent)
+    except OSError:
+        return False
+
+
+def case_twins(folder: Path, skill: str) -> list[str]:
+    """Skills of ``folder`` whose name differs from ``skill`` only in case."""
+    low = skill.lower()
+    return [p.stem for p in reference_files(folder) if p.stem.lower() == low and p.stem != skill]

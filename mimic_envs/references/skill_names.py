@@ -1,67 +1,62 @@
-"""What a skill may be called in the registry: CamelCase, not reserved, and no two names of
-one folder that differ only in case (a case-insensitive file system, macOS or Windows, would
-make them one file); and which files of a robot's folder are references."""
+"""What a skill may be called: CamelCase (the env id's part), at most 64 characters and not a
+Windows device name (it becomes a file name), and not a reserved name."""
 
 from __future__ import annotations
 
-import os
-from pathlib import Path
-
-from mimic_envs.references.reference import SKILL_NAME
-from mimic_envs.references.registry_files import ReferenceExistsError
+import re
+from typing import Any
 
 __all__ = [
+    "DEVICE_NAMES",
+    "MAX_SKILL_NAME",
     "RESERVED_SKILLS",
-    "SkillNameCaseError",
-    "case_twins",
+    "SKILL_NAME",
     "check_skill_name",
-    "is_reference_file",
-    "reference_files",
     "refuse_reserved",
+    "skill_name_error",
 ]
+
+MAX_SKILL_NAME = 64
+"""Longest skill name: it is a file name, under Windows' 260-character path limit."""
+DEVICE_NAMES = re.compile(r"^(?i:con|prn|aux|nul|com[0-9]|lpt[0-9])$")
+"""Names Windows keeps for devices: ``Con.npz`` would not be a file there."""
+SKILL_NAME = re.compile(
+    rf"^(?!{DEVICE_NAMES.pattern[1:-1]}$)[A-Z][A-Za-z0-9]{{0,{MAX_SKILL_NAME - 1}}}$"
+)
+"""Skill names are CamelCase: letters and digits, starting upper-case (the env id's part), at
+most :data:`MAX_SKILL_NAME` long and not a Windows device name (:func:`skill_name_error`)."""
+
 
 RESERVED_SKILLS = frozenset({"Custom"})
 """``Mimic<Robot>-Custom-v0`` loads any file given as ``reference=PATH``; no skill takes it."""
 
 
-class SkillNameCaseError(ReferenceExistsError):
-    """The skill name differs only in case from an existing reference's (``Myflip`` and
-    ``MyFlip``); refused whatever ``overwrite`` says, as a case-insensitive file system would
-    make them one file."""
+def skill_name_error(skill: Any) -> str | None:
+    """Why ``skill`` is no skill name (one line with the fix), or None when it is one."""
+    if isinstance(skill, str) and SKILL_NAME.match(skill):
+        return None
+    if not isinstance(skill, str) or not re.match(r"^[A-Z][A-Za-z0-9]*$", skill):
+        return (
+            f"skill name {skill!r} is not CamelCase (letters and digits, starting upper-case), "
+            "e.g. 'FrontFlip'"
+        )
+    if len(skill) > MAX_SKILL_NAME:
+        return (
+            f"skill name {skill[:24]!r}... is {len(skill)} characters long; at most "
+            f"{MAX_SKILL_NAME} (it becomes a file name): choose a shorter one"
+        )
+    return (
+        f"skill name {skill!r} is a Windows device name (Con, Prn, Aux, Nul, Com0-9, Lpt0-9), "
+        "which no file may take there: choose another name"
+    )
 
 
 def check_skill_name(skill: str) -> None:
-    """Raise ``ValueError`` unless ``skill`` is CamelCase (:data:`~.reference.SKILL_NAME`)."""
-    if not isinstance(skill, str) or not SKILL_NAME.match(skill):
-        raise ValueError(
-            f"skill name {skill!r} is not CamelCase (letters and digits, starting upper-case), "
-            "e.g. 'FrontFlip'; it becomes the env id Mimic<Robot>-<Skill>-v0"
-        )
-
-
-def reference_files(folder: Path) -> list[Path]:
-    """The reference files of one robot's folder, sorted: regular ``*.npz`` files only (a
-    folder named ``X.npz`` is not a reference). Empty when the folder cannot be listed."""
-    try:
-        names = os.listdir(folder)
-    except OSError:
-        return []
-    return sorted(folder / n for n in names if n.endswith(".npz") and (folder / n).is_file())
-
-
-def is_reference_file(path: Path) -> bool:
-    """Whether ``path`` is a regular file under exactly that name: on a case-insensitive file
-    system ``Myflip.npz`` opens ``MyFlip.npz``, which is not the reference ``Myflip``."""
-    try:
-        return path.is_file() and path.name in os.listdir(path.parent)
-    except OSError:
-        return False
-
-
-def case_twins(folder: Path, skill: str) -> list[str]:
-    """Skills of ``folder`` whose name differs from ``skill`` only in case."""
-    low = skill.lower()
-    return [p.stem for p in reference_files(folder) if p.stem.lower() == low and p.stem != skill]
+    """Raise ``ValueError`` unless ``skill`` is a skill name (:data:`SKILL_NAME`:
+    CamelCase, at most 64 characters, not a Windows device name)."""
+    problem = skill_name_error(skill)
+    if problem is not None:
+        raise ValueError(f"{problem}; it becomes the env id Mimic<Robot>-<Skill>-v0")
 
 
 def refuse_reserved(skill: str) -> None:

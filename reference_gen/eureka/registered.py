@@ -25,7 +25,7 @@ from typing import Any
 
 from mimic_envs.ground.files import FILE_MODE, json_default, write_text_atomic
 from mimic_envs.references import mimic_home
-from mimic_envs.references.reference import SKILL_NAME
+from mimic_envs.references.skill_names import SKILL_NAME
 from mimic_envs.robots import normalize_name
 from reference_gen.eureka.reward_program import static_problems
 
