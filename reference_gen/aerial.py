@@ -15,6 +15,8 @@ import ast
 from dataclasses import dataclass
 from typing import Any
 
+from reference_gen import python_source
+
 
 @dataclass(frozen=True)
 class AerialDecision:
@@ -41,7 +43,7 @@ def declared_aerial(source: str | None) -> bool | None:
     if not source:
         return None
     try:
-        tree = ast.parse(source)
+        tree = python_source.parse(source)
     except (SyntaxError, ValueError):
         return None
     value: bool | None = None

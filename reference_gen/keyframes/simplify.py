@@ -25,6 +25,7 @@ from mimic_envs.references import Reference
 from mimic_envs.robots import RobotSpec
 from mimic_envs.robots import load as load_robot
 from mimic_envs.robots.kinematics import leg_fk, leg_ik
+from reference_gen import python_source
 from reference_gen.keyframes.keyframe import Keyframe
 from reference_gen.keyframes.solve import UnreachableTargetError, wrap_into_range
 from reference_gen.keyframes.tracks import Timing, build_reference
@@ -95,7 +96,7 @@ def program_robot(path: Path, source: str, robot: str | None, verb: str = "open"
 def _robot_constant(source: str) -> str | None:
     """The string value of a module-level ``ROBOT = "..."`` in ``source``, or None."""
     try:
-        tree = ast.parse(source)
+        tree = python_source.parse(source)
     except SyntaxError:
         return None  # the sandbox reports it when the program runs
     for node in tree.body:

@@ -43,6 +43,7 @@ import time
 import warnings
 from typing import Any
 
+from reference_gen import python_source
 from reference_gen.sandbox import policy
 from reference_gen.sandbox.results import ProgramError
 
@@ -411,7 +412,7 @@ def _parse(source: Any, max_source_bytes: int) -> tuple[ProgramError | None, ast
             "bytes; write it more compactly (loops and helper functions instead of tables)",
         ), None
     try:
-        return None, ast.parse(source, filename=policy.PROGRAM_FILENAME)
+        return None, python_source.parse(source, policy.PROGRAM_FILENAME)
     except SyntaxError as exc:
         text = (exc.text or "").strip()
         msg = f"SyntaxError: {exc.msg}"

@@ -33,6 +33,7 @@ import numpy as np
 
 from mimic_envs.ground import rotations
 from mimic_envs.robots import load as load_robot
+from reference_gen import python_source
 from reference_gen.sandbox import SandboxLimits, run_function, static_check
 from reference_gen.validation.report import TestResult
 from reference_gen.validation.unit_tests import end_effector_clearance
@@ -95,7 +96,7 @@ class SkillTestRun:
 
 def test_function_names(source: str) -> list[str]:
     """Top-level ``check_*`` functions of a program, in source order (no execution)."""
-    tree = ast.parse(source)
+    tree = python_source.parse(source)
     return [
         node.name
         for node in tree.body

@@ -1,0 +1,35 @@
+"""Programs are parsed one thread at a time: CPython 3.11's ``ast.parse`` is not safe from
+several threads at once (a rare ``SystemError: AST constructor recursion depth mismatch``), and
+the Eureka reward check parses in a thread pool."""
+
+import ast
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+from reference_gen.sandbox import static
+
+PROGRAM = "def trajectory(t):\n    return t\n"
+
+
+def test_static_checks_in_threads_never_parse_at_the_same_time(monkeypatch):
+    inside, most = 0, 0
+    count = threading.Lock()
+    real_parse = ast.parse
+
+    def slow_parse(*args, **kwargs):
+        nonlocal inside, most
+        with count:
+            inside += 1
+            most = max(most, inside)
+        time.sleep(0.01)  # long enough for the other threads to arrive
+        try:
+            return real_parse(*args, **kwargs)
+        finally:
+            with count:
+                inside -= 1
+
+    monkeypatch.setattr(ast, "parse", slow_parse)
+    with ThreadPoolExecutor(4) as pool:
+        list(pool.map(lambda _: static.check_source(PROGRAM, 100_000), range(8)))
+    assert most == 1
