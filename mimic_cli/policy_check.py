@@ -55,7 +55,9 @@ def policy_record(policy: Path) -> dict[str, Any]:
     if run_config.is_file():
         try:
             run = json.loads(run_config.read_text())
-        except json.JSONDecodeError:
+        except ValueError:  # not JSON, or not UTF-8 text: the policy's own record stands
+            run = {}
+        if not isinstance(run, dict):
             run = {}
         info.setdefault("env_id", run.get("env_id"))
         info.setdefault("env_kwargs", run.get("env_kwargs"))

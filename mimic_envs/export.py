@@ -45,7 +45,7 @@ from pathlib import Path
 from typing import Any
 
 from mimic_envs.ground.files import write_bytes_atomic, write_json_atomic
-from mimic_envs.onnx_graph import INPUT_NAME, OUTPUT_NAME, build_onnx, policy_ops
+from mimic_envs.onnx_graph import INPUT_NAME, OUTPUT_NAME, build_onnx, input_size, policy_ops
 
 REFERENCE_SUFFIX = ".reference.npz"
 """The reference file beside an exported model: ``<model stem>.reference.npz``."""
@@ -303,6 +303,14 @@ def export_policy(
     finally:
         env.close()
     ops = policy_ops(info["trainer"], policy)
+    inputs = input_size(ops)
+    if inputs is not None and inputs != obs_dim:
+        raise ValueError(
+            f"the network of {run_dir} takes {inputs} inputs but {env_id} observes {obs_dim} with "
+            f"the obs_mode={info['obs_mode']!r} its policy.json records (env arguments "
+            f"{info.get('env_kwargs') or {}}): the record does not describe the network; "
+            "retrain, or fix obs_mode / env_kwargs in its policy.json"
+        )
     doc = f"{info['trainer']} policy for {env_id} (obs_mode {info['obs_mode']}), by mimicagent"
     version = info.get("observation_version", UNVERSIONED)
     metadata = {"observation_version": str(version), "env_id": env_id,

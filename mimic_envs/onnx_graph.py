@@ -15,7 +15,16 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["INPUT_NAME", "IR_VERSION", "OPSET", "OUTPUT_NAME", "Op", "build_onnx", "policy_ops"]
+__all__ = [
+    "INPUT_NAME",
+    "IR_VERSION",
+    "OPSET",
+    "OUTPUT_NAME",
+    "Op",
+    "build_onnx",
+    "input_size",
+    "policy_ops",
+]
 
 OPSET = 17
 IR_VERSION = 8
@@ -93,6 +102,17 @@ def policy_ops(trainer: str, policy: Any) -> list[Op]:
         f"mimic export knows the built-in trainers (sb3-ppo, torchrl-ppo, dagger), not "
         f"{trainer!r}; export that trainer's network yourself"
     )
+
+
+def input_size(ops: list[Op]) -> int | None:
+    """How many inputs the first sized operator takes (normalization or first layer), or
+    None when none is sized."""
+    for op in ops:
+        if op.kind == "normalize":
+            return int(np.asarray(op.params["sub"]).reshape(-1).shape[0])
+        if op.kind == "linear":
+            return int(np.asarray(op.params["W"]).shape[1])
+    return None
 
 
 # ------------------------------------------------------------------- operators -> ONNX

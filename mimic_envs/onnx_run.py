@@ -32,6 +32,7 @@ from mimic_envs.evaluation import (
     evaluate_policy,
     tracking_coverage_note,
 )
+from mimic_envs.export import DESCRIPTION_FILE, described_model
 from mimic_envs.ground.files import write_json_atomic
 from mimic_envs.onnx_policy import REFERENCE_WARNING, OnnxPolicy
 
@@ -69,13 +70,37 @@ def probe_env(policy: OnnxPolicy, env_kwargs: dict[str, Any]) -> str | None:
         env.close()
 
 
+def _model_and_description(model: Path, description: Path | None) -> tuple[Path, Path | None]:
+    """The ONNX file and description that ``model`` names: the file itself, or the folder
+    ``mimic export`` wrote (the model its ``policy.json`` names).
+
+    Raises:
+        FileNotFoundError: no such file, or a folder without an export in it.
+    """
+    if not model.is_dir():
+        if not model.exists():
+            raise FileNotFoundError(f"ONNX model not found: {model}; pass the .onnx file that "
+                                    "`mimic export` wrote, or its folder")  # fmt: skip
+        return model, description
+    desc = description or model / DESCRIPTION_FILE
+    named = described_model(desc) if desc.is_file() else None
+    if not isinstance(named, str):
+        raise FileNotFoundError(
+            f"{model} is a folder without an export ({desc.name} naming its model_file); pass "
+            "the .onnx file that `mimic export` wrote, or its folder"
+        )
+    return desc.parent / named, desc
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the exported policy named in ``argv`` (default: ``sys.argv[1:]``); the exit
     status: 0, 1 torch was imported, 2 the model or its description is refused."""
     p = argparse.ArgumentParser(
         prog="python -m mimic_envs.onnx_run", description=__doc__.splitlines()[0]
     )
-    p.add_argument("model", type=Path, help="the .onnx file written by `mimic export`")
+    p.add_argument(
+        "model", type=Path, help="the .onnx file written by `mimic export`, or its folder"
+    )
     p.add_argument("--episodes", type=int, default=5, help="nominal episodes (default 5)")
     p.add_argument("--robustness-episodes", type=int, help="randomized episodes (default: same)")
     p.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
@@ -84,8 +109,9 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
 
     try:
-        policy = OnnxPolicy(args.model, description=args.description)
-    except ValueError as exc:
+        model, description = _model_and_description(args.model, args.description)
+        policy = OnnxPolicy(model, description=description)
+    except (ValueError, OSError) as exc:  # refused, missing or unreadable
         print(f"error: {exc}", file=sys.stderr)
         return 2
     d = policy.description

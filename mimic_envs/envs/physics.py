@@ -134,6 +134,20 @@ class PhysicsBackend(Protocol):
         ``ctrl`` (len(rows), nu) (after a reset), and clear their warm start."""
         ...
 
+    def sync_data(self, row: int, data: mujoco.MjData, ctrl: np.ndarray) -> None:
+        """Write robot ``row``'s state into the host ``data`` and recompute it there
+        (``mj_forward``), keeping the actuator forces of the last substep (``MimicEnv.data``)."""
+        ...
+
+    def load_data(self, row: int, data: mujoco.MjData) -> None:
+        """Take robot ``row``'s state from the host ``data`` (edits made through
+        ``MimicEnv.data``)."""
+        ...
+
+    def close(self) -> None:
+        """Release what the backend holds (threads, device memory); it steps no more."""
+        ...
+
 
 class MujocoCpuBackend:
     """N robots on CPU MuJoCo, stepped by a persistent ``mujoco.rollout.Rollout`` pool.

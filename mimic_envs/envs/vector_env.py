@@ -212,10 +212,14 @@ class MimicVecEnv(gym.vector.VectorEnv):
             seeds: list[int | None] = [None] * n
         elif isinstance(seed, int | np.integer) and not isinstance(seed, bool):
             seeds = [int(seed) + i for i in range(n)]
-        else:
-            seeds = list(seed)
+        elif isinstance(seed, list | tuple | np.ndarray):
+            seeds = [int(s) if isinstance(s, np.integer) else s for s in seed]
             if len(seeds) != n:
                 raise ValueError(f"reset(seed=...) got {len(seeds)} seeds for {n} robots")
+        else:
+            raise TypeError(
+                f"reset(seed=...) takes an int, a list of {n} ints (or None), or None; got {seed!r}"
+            )
         # every seed is checked before any robot's generator changes
         generators = [seeding.np_random(s)[0] if s is not None or core.rngs[i] is None else None
                       for i, s in enumerate(seeds)]  # fmt: skip

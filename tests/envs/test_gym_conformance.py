@@ -226,6 +226,16 @@ def test_np_random_seed_after_a_list_of_seeds_is_the_tuple():
     fresh.close()
 
 
+@pytest.mark.parametrize("seed", [True, "7", 1.5])
+def test_a_seed_that_is_no_int_or_list_is_one_clear_error(seed):
+    venv = gym.make_vec(ENV_ID, num_envs=2)
+    with pytest.raises(TypeError, match=r"takes an int, a list of 2 ints \(or None\), or None"):
+        venv.reset(seed=seed)
+    venv.reset(seed=np.array([3, 4]))  # an array of seeds is a list of them
+    assert venv.np_random_seed == (3, 4)
+    venv.close()
+
+
 # -------------------------------------------------------------------- keyword errors
 @pytest.mark.parametrize(("key", "suggestion"), [("width", "'render__width'"),
                                                  ("frame_skip", "'sim__frame_skip'"),

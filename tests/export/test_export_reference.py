@@ -255,3 +255,29 @@ def test_a_rebuilt_reference_file_is_told_apart_from_another_motion():
     assert rebuilt.endswith("a motion it did not train on, however close")
     other = reference_change(reference_record("mimic_envs:MimicGo2W-FrontFlip-v0"), trot)
     assert other and "another motion" in other and other.endswith("a motion it never saw")
+
+
+def test_onnx_run_takes_the_export_folder(export, capsys):
+    assert onnx_run([str(export.parent), *ONE]) == 1  # it ran; 1: this process has torch
+    assert "E_RP" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("what", ["missing", "empty folder"])
+def test_onnx_run_refuses_what_is_no_export_in_one_line(what, tmp_path, capsys):
+    path = tmp_path / "nope.onnx"
+    if what == "empty folder":
+        path = tmp_path
+    assert onnx_run([str(path), *ONE]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: ") and "mimic export" in err[0]
+
+
+def test_a_record_that_does_not_describe_the_network_is_refused(tmp_path):
+    """A policy.json naming another obs_mode than the network's inputs used to export a file
+    that no runtime could load (exit 0)."""
+    folder = tiny_policy(tmp_path / "policy")  # a student network
+    record = json.loads((folder / "policy.json").read_text())
+    (folder / "policy.json").write_text(json.dumps({**record, "obs_mode": "teacher"}))
+    with pytest.raises(ValueError, match=r"takes \d+ inputs but MimicGo2W-Trot-v0 observes"):
+        export_policy(folder, tmp_path / "exp" / "p.onnx")
+    assert not (tmp_path / "exp" / "p.onnx").exists()
