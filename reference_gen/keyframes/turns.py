@@ -81,7 +81,7 @@ def nearest_euler(rpy: np.ndarray, near: np.ndarray) -> np.ndarray:
     for cand in (np.array([r, p, y]), np.array([r + np.pi, np.pi - p, y + np.pi])):
         cand = cand + 2.0 * np.pi * np.round((near - cand) / (2.0 * np.pi))
         d = float(np.sum((cand - near) ** 2))
-        if d < best_d:
+        if best is None or d < best_d:  # a NaN angle gives NaN back, never None
             best, best_d = cand, d
     return best
 
