@@ -15,7 +15,7 @@ import ast
 from dataclasses import dataclass
 from typing import Any
 
-from reference_gen import python_source
+from reference_gen.sandbox import python_source
 
 
 @dataclass(frozen=True)

@@ -25,11 +25,11 @@ from mimic_envs.references import Reference
 from mimic_envs.robots import RobotSpec
 from mimic_envs.robots import load as load_robot
 from mimic_envs.robots.kinematics import leg_fk, leg_ik
-from reference_gen import python_source
 from reference_gen.keyframes.keyframe import Keyframe
 from reference_gen.keyframes.solve import UnreachableTargetError, wrap_into_range
 from reference_gen.keyframes.tracks import Timing, build_reference
 from reference_gen.keyframes.turns import MAX_TURN_RAD, euler_turn, nearest_euler
+from reference_gen.sandbox import python_source
 from reference_gen.validation.slip import rolling_wheels
 from reference_gen.validation.unit_tests import UnitTestSettings, clearance_from_arrays
 

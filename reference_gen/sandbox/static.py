@@ -43,8 +43,7 @@ import time
 import warnings
 from typing import Any
 
-from reference_gen import python_source
-from reference_gen.sandbox import policy
+from reference_gen.sandbox import policy, python_source
 from reference_gen.sandbox.results import ProgramError
 
 MAX_NODES = 400_000

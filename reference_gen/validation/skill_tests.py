@@ -33,8 +33,7 @@ import numpy as np
 
 from mimic_envs.ground import rotations
 from mimic_envs.robots import load as load_robot
-from reference_gen import python_source
-from reference_gen.sandbox import SandboxLimits, run_function, static_check
+from reference_gen.sandbox import SandboxLimits, python_source, run_function, static_check
 from reference_gen.validation.report import TestResult
 from reference_gen.validation.unit_tests import end_effector_clearance
 
