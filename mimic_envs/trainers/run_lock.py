@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import atexit
 import os
+import socket
 import warnings
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -24,7 +25,9 @@ __all__ = ["LOCK_FILE", "OPEN_RUNS", "RunLock", "abandon_run", "refuse_if_in_use
 
 
 LOCK_FILE = ".lock"
-"""``DIR/.lock``: held (``flock``, exclusive) by the process training in ``DIR``; holds its pid."""
+"""``DIR/.lock``: held (``flock``, exclusive) by the process training in ``DIR``; holds its pid
+and host name (``"PID HOST"``; a lock file of before the host was recorded holds the pid
+alone)."""
 
 
 class RunLock:
@@ -43,13 +46,17 @@ class RunLock:
         """Take the lock (``create``: make ``.lock`` when missing; else only an existing one
         is taken) and write this process's pid into it.
 
-        Where the file system cannot lock (``ENOLCK`` on some NFS mounts), or without
-        ``fcntl`` (Windows), the run goes on unlocked (the first warned once).
+        Where the file system cannot lock (``ENOLCK`` on some NFS mounts: warned once per
+        folder), or without ``fcntl`` (Windows: warned once per process), the run goes on
+        unlocked.
 
         Raises:
-            FileExistsError: another process holds it (the message names its pid).
+            FileExistsError: another process holds it (the message names its pid and host).
         """
-        if self._fd is not None or fcntl is None:
+        if self._fd is not None:
+            return
+        if fcntl is None:
+            _warn_no_fcntl()
             return
         _take_over(self.path)
         while True:
@@ -60,10 +67,10 @@ class RunLock:
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:  # another process holds it
-                pid = os.pread(fd, 32, 0).decode(errors="replace").strip() or "unknown"
+                holder = _holder(os.pread(fd, 512, 0))
                 os.close(fd)
                 raise FileExistsError(
-                    f"run folder {self.out_dir} is in use by another run (pid {pid}); wait for "
+                    f"run folder {self.out_dir} is in use by another run ({holder}); wait for "
                     "it to end or choose another --out"
                 ) from None
             except OSError as exc:  # no locks on this file system (ENOLCK on NFS, ...)
@@ -74,7 +81,7 @@ class RunLock:
                 break
             os.close(fd)  # its holder removed that .lock as this opened it: take the new one
         os.ftruncate(fd, 0)
-        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        os.pwrite(fd, f"{os.getpid()} {socket.gethostname()}\n".encode(), 0)
         self._fd = fd
 
     def release(self) -> None:
@@ -86,7 +93,31 @@ class RunLock:
             self._fd = None
 
 
+def _holder(content: bytes) -> str:
+    """``"pid N on host H"`` of a lock file's ``"PID HOST"`` (``"pid N"`` of one holding only
+    the pid, as lock files of earlier versions do; ``"pid unknown"`` of an empty one)."""
+    fields = content.decode(errors="replace").split()
+    if not fields:
+        return "pid unknown"
+    return f"pid {fields[0]}" + (f" on host {fields[1]}" if len(fields) > 1 else "")
+
+
 _WARNED: set[Path] = set()  # the folders warned of as not lockable
+_WARNED_NO_FCNTL: list[bool] = []  # [True] once this process warned that it cannot lock
+
+
+def _warn_no_fcntl() -> None:
+    """Warn once per process that this platform has no ``fcntl`` (Windows): no run folder is
+    locked, so a second run into the same folder is not refused."""
+    if _WARNED_NO_FCNTL:
+        return
+    _WARNED_NO_FCNTL.append(True)
+    warnings.warn(
+        "no file locking on this platform (no fcntl): training goes on, but a second run "
+        "into the same run folder is not refused; start one run at a time in each folder",
+        UserWarning,
+        stacklevel=4,
+    )
 
 
 def _warn_unlocked(path: Path, exc: OSError) -> None:

@@ -28,6 +28,7 @@ import copy
 import dataclasses
 import functools
 import math
+import multiprocessing
 import pickle
 import re
 import zipfile
@@ -60,6 +61,7 @@ from mimic_envs.trainers.resume import (
 from mimic_envs.trainers.rollout_stats import RolloutStats
 from mimic_envs.trainers.run_folder import RunFolder, env_make_id
 from mimic_envs.trainers.sb3_logger import continue_csv, sb3_logger
+from mimic_envs.trainers.script_guard import refuse_unguarded_workers
 
 
 @dataclass(frozen=True)
@@ -537,3 +539,6 @@ def _check(config: SB3PPOConfig) -> None:
     if config.num_envs < 1 or config.num_steps < 1 or config.init_std <= 0:
         raise ValueError(f"num_envs and num_steps must be >= 1 and init_std > 0, got "
                          f"{config.num_envs}, {config.num_steps}, {config.init_std}")  # fmt: skip
+    if config.vec_env == "subproc" and config.num_envs > 1:  # SubprocVecEnv: no fork
+        start = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
+        refuse_unguarded_workers('vec_env="subproc"', start, 'vec_env="batched"')

@@ -17,8 +17,9 @@ Scaling past one machine: the only line to change is the ``Collector(...)`` call
 ``launcher="submitit"`` for SLURM) together with ``num_collectors=N`` and ``sync=True``, or
 construct one of those classes from ``torchrl.collectors.distributed`` directly; each remote
 worker then builds its own env with :func:`~mimic_envs.trainers.torchrl_env.make_env_fn` (a
-picklable ``functools.partial``; the normalizer lives in the policy, so every worker's
-policy normalizes alike). The training loop already calls
+picklable ``functools.partial``, given the reward terms the trainer's ``mimic_metrics`` names
+so that every worker reports the same ones; the normalizer lives in the policy, so every
+worker's policy normalizes alike). The training loop already calls
 ``collector.update_policy_weights_()`` after every update, which is how those collectors
 ship the new actor weights to their workers; nothing else in the loop changes.
 
@@ -40,8 +41,8 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import functools
 import math
+import multiprocessing
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -49,7 +50,6 @@ from typing import Any
 import torch
 from torch import nn
 
-from mimic_envs.envs.rewards import TERM_NAMES
 from mimic_envs.trainers.adaptive_lr import StepSizeSchedule
 from mimic_envs.trainers.base import (
     Trainer,
@@ -66,6 +66,7 @@ from mimic_envs.trainers.resume import (
 )
 from mimic_envs.trainers.return_scaler import ReturnScaler
 from mimic_envs.trainers.run_folder import RunFolder, TrainingInterrupted
+from mimic_envs.trainers.script_guard import refuse_unguarded_workers
 from mimic_envs.trainers.torch_policy import (
     TorchMLPPolicy,
     check_update,
@@ -74,12 +75,7 @@ from mimic_envs.trainers.torch_policy import (
     policy_weights,
     save_torch_policy,
 )
-from mimic_envs.trainers.torchrl_env import (
-    METRIC_NAMES,
-    QuietTorchRL,
-    make_batched_env,
-    make_env_fn,
-)
+from mimic_envs.trainers.torchrl_env import EpisodeCounter, QuietTorchRL, make_training_env
 
 WEIGHTS_FILE = "actor.pt"
 VEC_ENVS = ("batched", "serial", "subproc")
@@ -155,7 +151,6 @@ class TorchRLPPOTrainer(Trainer):
         from torchrl.collectors import Collector
         from torchrl.data import LazyTensorStorage, ReplayBuffer
         from torchrl.data.replay_buffers.samplers import SamplerWithoutReplacement
-        from torchrl.envs import ParallelEnv
         from torchrl.modules import ProbabilisticActor, TanhNormal, ValueOperator
         from torchrl.objectives import ClipPPOLoss
         from torchrl.objectives.value import GAE
@@ -193,17 +188,11 @@ class TorchRLPPOTrainer(Trainer):
         # ---- environment: the batched env (or the old per-robot path) ----------------------
         if config.backend != "mujoco" and config.vec_env != "batched":
             raise ValueError(f'backend={config.backend!r} needs vec_env="batched"')
-        if config.vec_env == "batched":
-            env = make_batched_env(env_id, run.env_kwargs, config.num_envs, config.num_threads,
-                                   config.backend, config.device)  # fmt: skip
-        elif config.vec_env == "subproc":
-            per_worker = config.num_envs // config.num_workers
-            env_fn = functools.partial(make_env_fn, env_id, run.env_kwargs, per_worker)
-            # use_buffers=False: with shared buffers the main process spin-waits on the
-            # workers, stealing a core from them (and from the learner) on a small machine.
-            env = ParallelEnv(config.num_workers, env_fn, num_threads=1, use_buffers=False)
-        else:
-            env = make_env_fn(env_id, run.env_kwargs, config.num_envs)
+        # metrics: the names of its info["mimic_metrics"] (the reward terms the env reports)
+        env, metrics = make_training_env(env_id, run.env_kwargs, config.vec_env, config.num_envs,
+                                         num_workers=config.num_workers,
+                                         num_threads=config.num_threads, backend=config.backend,
+                                         device=config.device)  # fmt: skip
         env.set_seed(run.stream_seed)
         action_spec = env.action_spec
         obs_dim = env.observation_spec["observation"].shape[-1]
@@ -323,7 +312,7 @@ class TorchRLPPOTrainer(Trainer):
                               config=dataclasses.asdict(config))  # fmt: skip
 
         # ---- training loop -------------------------------------------------------------------
-        episodes = EpisodeCounter()
+        episodes = EpisodeCounter(metrics)
         run.open(bar_total=start + n_batches * fpb)  # envs and networks built: the run has started
         quiet = QuietTorchRL().attach()  # no torchrl INFO line over the progress bar
         stopped: TrainingInterrupted | None = None
@@ -447,6 +436,9 @@ def _check(config: TorchRLPPOConfig) -> None:
             f"num_envs ({config.num_envs}) must be a positive multiple of num_workers "
             f"({config.num_workers}); e.g. --set num_envs=16 --set num_workers=2"
         )
+    if config.vec_env == "subproc":  # the ParallelEnv's start method: torchrl's choice
+        start = multiprocessing.get_start_method(allow_none=True) or "spawn"
+        refuse_unguarded_workers('vec_env="subproc"', start, 'vec_env="batched"')
 
 
 def _saved_actor(folder: Path) -> dict[str, Any]:
@@ -486,46 +478,3 @@ def _fit_normalizer(env: Any, config: TorchRLPPOConfig) -> tuple[torch.Tensor, t
     warm = env.rollout(n_warm, warmup_policy, break_when_any_done=False)
     flat = warm["observation"].reshape(-1, warm["observation"].shape[-1])
     return flat.mean(0), flat.std(0).clamp_min(1e-2)
-
-
-class EpisodeCounter:
-    """Per-batch scalars of collector batches: episode returns and lengths (carried across
-    batches), step reward, and the means of ``mimic_metrics`` (the sb3-ppo names, see
-    :mod:`~mimic_envs.trainers.rollout_stats`)."""
-
-    def __init__(self) -> None:
-        self._ret: torch.Tensor | None = None
-        self._len: torch.Tensor | None = None
-
-    def update(self, batch: Any) -> dict[str, float]:
-        """Scalars of one batch of shape (*env batch, time)."""
-        nxt = batch["next"]
-        reward = nxt["reward"].reshape(-1, batch.shape[-1])  # (robots, time)
-        done = nxt["done"].reshape(-1, batch.shape[-1])
-        if self._ret is None or self._ret.shape[0] != reward.shape[0]:
-            self._ret = torch.zeros(reward.shape[0])
-            self._len = torch.zeros(reward.shape[0])
-        returns, lengths = [], []
-        for t in range(reward.shape[1]):
-            self._ret += reward[:, t]
-            self._len += 1
-            ended = done[:, t]
-            if ended.any():
-                returns.append(self._ret[ended])
-                lengths.append(self._len[ended])
-                self._ret[ended] = 0.0
-                self._len[ended] = 0.0
-        out = {"charts/step_reward": float(reward.mean())}
-        if returns:
-            out["charts/episode_reward"] = float(torch.cat(returns).mean())
-            out["charts/episode_length"] = float(torch.cat(lengths).mean())
-        metrics = nxt["mimic_metrics"].reshape(-1, len(METRIC_NAMES))
-        means = torch.nanmean(metrics, 0)  # NaN: reset rows and diverged steps' errors
-        for name, value in zip(METRIC_NAMES, means.tolist(), strict=True):
-            if math.isfinite(value):
-                out[name] = value
-        imitation = [out[f"reward/{n}"] for n in TERM_NAMES if n.startswith("reward_")
-                     and f"reward/{n}" in out]  # fmt: skip
-        if imitation:
-            out["charts/imitation_reward"] = sum(imitation)
-        return out
