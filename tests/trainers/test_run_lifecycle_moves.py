@@ -253,6 +253,9 @@ def test_prepare_takes_no_lock(tmp_path):
 
 def test_without_fcntl_a_failed_run_puts_the_earlier_one_back(tmp_path, monkeypatch):
     monkeypatch.setattr(run_lock, "fcntl", None)
+    monkeypatch.setattr(
+        run_lock, "_WARNED_NO_FCNTL", [True]
+    )  # warned: tests/trainers/test_run_lock.py
     out = _earlier(tmp_path / "run")
     before = _tree(out)
     run = _run(out, overwrite=True).start()
