@@ -200,7 +200,9 @@ class Trainer(ABC):
             steps: env steps (default ``config.total_steps``).
             env_kwargs: keyword arguments of ``gym.make`` / ``gym.make_vec`` (a reward
                 override, a reference file, ``randomize``, ``group__field`` overrides); they
-                win per key over the config's ``env_kwargs`` field where it has one.
+                win per key over the config's ``env_kwargs`` field where it has one. The
+                observation mode is the trainer's (the PPO config's ``obs_mode``): one asked
+                for here that contradicts it is refused (:mod:`~mimic_envs.trainers.obs_modes`).
             progress: show a progress bar.
             overwrite: train into an ``out_dir`` that holds an earlier run, deleting its
                 ``policy/``, ``checkpoints/``, ``tb/`` and ``config.json`` once the new run
@@ -215,6 +217,7 @@ class Trainer(ABC):
 
         Raises:
             FileExistsError: ``out_dir`` holds an earlier run and ``overwrite`` is False.
+            ValueError: ``env_kwargs`` ask for another observation mode than the trainer's.
             ValueError, FileNotFoundError: ``resume`` is not a run this trainer can continue
                 to ``steps`` (:func:`resume_point`).
             TrainingInterrupted: Ctrl-C (a :class:`KeyboardInterrupt`); the last finished

@@ -29,6 +29,7 @@ from mimic_envs.trainers.base import (
 )
 from mimic_envs.trainers.config_overrides import check_finite
 from mimic_envs.trainers.networks import build_mlp
+from mimic_envs.trainers.obs_modes import refuse_other_obs_mode
 from mimic_envs.trainers.rollout_stats import RolloutStats
 from mimic_envs.trainers.run_folder import RunFolder, TrainingInterrupted, env_make_id
 from mimic_envs.trainers.torch_policy import (
@@ -206,7 +207,8 @@ class DAggerTrainer(Trainer):
 
         # ---- run folder, seeding; env kwargs: the teacher's, the config's, the caller's -----
         inherited = dict(teacher_info.get("env_kwargs") or {})
-        inherited.pop("obs_mode", None)
+        for key in ("obs_mode", "observation__mode"):  # the teacher's mode, not the student's
+            inherited.pop(key, None)
         if teacher_info["env_id"].split(":")[-1] != env_id.split(":")[-1]:
             warnings.warn(
                 f"the teacher was trained on {teacher_info['env_id']}, not {env_id}; its "
@@ -214,7 +216,10 @@ class DAggerTrainer(Trainer):
                 stacklevel=2,
             )
             inherited = {}
-        env_kwargs = {**inherited, **config.env_kwargs, **(env_kwargs or {}), "obs_mode": "dict"}
+        given = {**config.env_kwargs, **(env_kwargs or {})}
+        owner = "dagger, which trains an obs_mode 'student' policy on obs_mode 'dict' rollouts"
+        refuse_other_obs_mode(given, ("student", "dict"), owner, "drop it")
+        env_kwargs = {**inherited, **given, "obs_mode": "dict"}
         config = dataclasses.replace(config, env_kwargs={})  # merged into env_kwargs above
         run = RunFolder(self.name, env_id, out_dir, config, seed=seed, steps=steps,
                         env_kwargs=env_kwargs, progress=progress, overwrite=overwrite)  # fmt: skip

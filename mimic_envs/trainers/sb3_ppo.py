@@ -51,6 +51,7 @@ from mimic_envs.trainers.base import (
     read_policy_info,
     write_policy_info,
 )
+from mimic_envs.trainers.obs_modes import check_policy_obs_mode, ppo_env_kwargs
 from mimic_envs.trainers.ppo_config import PPOConfig, fit_minibatch, rollout_sizes
 from mimic_envs.trainers.resume import (
     TRAIN_STATE_FILE,
@@ -225,6 +226,7 @@ class SB3PPOTrainer(Trainer):
             resume=resume,
         )
         _check(config)
+        env_kwargs = ppo_env_kwargs(config, env_kwargs)  # obs_mode: the config's
         config = fit_minibatch(config, steps)
         start = point.trained_steps if point else 0
         run = RunFolder(
@@ -234,7 +236,7 @@ class SB3PPOTrainer(Trainer):
             config,
             seed=seed,
             steps=steps,
-            env_kwargs={"obs_mode": config.obs_mode, **(env_kwargs or {})},
+            env_kwargs=env_kwargs,
             progress=progress,
             tensorboard=False,
             overwrite=overwrite,
@@ -529,6 +531,7 @@ def _close_after_interrupt(venv: Any) -> None:
 
 def _check(config: SB3PPOConfig) -> None:
     """One clear line for each config value this trainer cannot run with."""
+    check_policy_obs_mode("sb3-ppo", config.obs_mode)  # before any env is made
     problem = device_problem(config.device)
     if problem:  # SB3 itself would fall back to the CPU silently
         raise ValueError(f"device {config.device!r}: {problem}")

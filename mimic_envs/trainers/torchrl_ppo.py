@@ -58,6 +58,7 @@ from mimic_envs.trainers.base import (
     device_problem,
 )
 from mimic_envs.trainers.networks import Standardize, build_mlp
+from mimic_envs.trainers.obs_modes import check_policy_obs_mode, ppo_env_kwargs
 from mimic_envs.trainers.ppo_config import PPOConfig, fit_minibatch, rollout_sizes
 from mimic_envs.trainers.resume import (
     read_train_state,
@@ -167,9 +168,10 @@ class TorchRLPPOTrainer(Trainer):
         )
         start = point.trained_steps if point else 0
         _check(config)
+        env_kwargs = ppo_env_kwargs(config, env_kwargs)  # obs_mode: the config's
         config = fit_minibatch(config, steps)  # never more than one rollout (else no update runs)
         run = RunFolder(self.name, env_id, out_dir, config, seed=seed, steps=steps,
-                        env_kwargs={"obs_mode": config.obs_mode, **(env_kwargs or {})},
+                        env_kwargs=env_kwargs,
                         progress=progress, overwrite=overwrite,
                         resumed_from=start)  # fmt: skip
         config = run.config
@@ -419,6 +421,7 @@ def _shut_down(collector: Any, env: Any, after_interrupt: bool) -> None:
 
 def _check(config: TorchRLPPOConfig) -> None:
     """One clear line for each config value this trainer cannot run with."""
+    check_policy_obs_mode("torchrl-ppo", config.obs_mode)  # before any env is made
     problem = device_problem(config.device)
     if problem:
         raise ValueError(f"device {config.device!r}: {problem}")
