@@ -56,6 +56,11 @@ WRAP_UP_S = 6.0
 runs; 3x that, as above."""
 STEP_S = 0.02
 """Control period of the demo env, s."""
+BUILTIN_ONLY_NOTE = (
+    "note: the sandbox has no kernel layer on this system ({why}); the demo runs only the "
+    "package's own built-in programs, so it runs them without it"
+)
+"""The line the demo prints where seccomp is unavailable (``why``: the problems)."""
 MARKER = ".mimic_demo"
 """File that marks an output folder as the demo's: a later demo replaces what it wrote
 there without asking; any other non-empty folder needs ``overwrite``."""
@@ -333,6 +338,7 @@ def run_demo(args: DemoArgs) -> dict[str, Any]:
     from mimic_envs.video import progress_bar, record_rollout, render_reference, render_rollout
     from reference_gen import generate, run_unit_tests
     from reference_gen.library.matching import match_prompt
+    from reference_gen.sandbox import set_unsafe_no_isolation
 
     if args.steps <= 0:
         raise ValueError(f"--steps must be a positive number of env steps, got {args.steps}")
@@ -363,7 +369,18 @@ def run_demo(args: DemoArgs) -> dict[str, Any]:
             print(f"  replacing the reference of an earlier demo run: {previous}")
         except ReferenceNotFoundError:
             pass
-        result = generate(args.prompt, args.robot, backend="offline", name=name, overwrite=True)
+        builtin_only = _isolation_for_builtin_programs()
+        try:
+            result = generate(
+                args.prompt,
+                args.robot,
+                backend="offline",
+                name=name,
+                overwrite=True,
+                unsafe_no_isolation=builtin_only,
+            )
+        finally:
+            set_unsafe_no_isolation(False)  # later runs in this process require it again
     if not result.passed:
         raise CommandError(
             f"the built-in program for {match.skill} failed its unit tests ({result.stop_reason}); "
@@ -495,6 +512,24 @@ def run_demo(args: DemoArgs) -> dict[str, Any]:
     print(f"  mimic eval {env_id} --policy {run}/policy --video {name}.mp4")
     print(f"Remove the demo's reference with: mimic remove {name} --robot {args.robot}")
     return figures
+
+
+def _isolation_for_builtin_programs() -> bool:
+    """Whether the demo runs its programs without the sandbox's kernel layer: where seccomp is
+    unavailable (macOS, an architecture without a syscall table), saying so in one line.
+
+    The offline backend runs only the package's own shipped library programs, as trusted as
+    the package itself (no LLM writes code here), so the demo does not need the opt-in that
+    ``mimic generate --unsafe-no-isolation`` asks for LLM-written code.
+    """
+    from reference_gen.sandbox import api as sandbox
+
+    info = sandbox.isolation_report()
+    if info["seccomp"]:
+        return False
+    why = "; ".join(info["problems"]) or "seccomp unavailable"
+    sandbox.require_isolation(True, warning=BUILTIN_ONLY_NOTE.format(why=why))
+    return True
 
 
 def _write_png(frame: Any, path: Path) -> None:

@@ -8,6 +8,8 @@ fitness; the best one's reward reflection goes into the next of ``--iterations``
 Shows a progress bar per iteration, then a table (iteration, best fitness, success, tokens)
 and the run folder. The best program is registered so that the env uses it from then on
 (``--no-register`` to skip; an earlier registration is kept unless ``--replace``).
+Where the sandbox has no seccomp layer the search is refused before any LLM call unless
+``--unsafe-no-isolation`` is given.
 """
 
 from __future__ import annotations
@@ -63,6 +65,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--replace", action="store_true", help="replace a reward program registered earlier"
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.add_argument(
+        "--unsafe-no-isolation",
+        action="store_true",
+        help="run LLM-written code even where the sandbox cannot use seccomp (not recommended)",
+    )
 
 
 def _check_args(args: argparse.Namespace) -> None:
@@ -146,11 +153,14 @@ def run(args: argparse.Namespace) -> int:
     from reference_gen.eureka.ppo_trainer import PPOCandidateTrainer, env_exists, eureka_env_id
     from reference_gen.eureka.search import SearchConfig, run_search
     from reference_gen.eureka.training import TrainingBudget
+    from reference_gen.sandbox import require_isolation
 
     _check_args(args)
     check_extras(not args.no_progress)
     robot = normalize_name(args.robot)
     fitness_function(robot, args.skill)  # unknown skill: one line listing the known ones
+    # no seccomp: one line and exit 2 before any LLM call (every candidate would be refused)
+    require_isolation(args.unsafe_no_isolation)
     if args.backend == "offline":
         from reference_gen.eureka.human_rewards import human_reward_skills
         from reference_gen.eureka.offline_writer import OfflineRewardWriter
@@ -189,7 +199,13 @@ def run(args: argparse.Namespace) -> int:
         register=not args.no_register,
         replace=args.replace,
     )
-    trainer = PPOCandidateTrainer(robot, args.skill, num_envs=args.num_envs, workers=workers)
+    trainer = PPOCandidateTrainer(
+        robot,
+        args.skill,
+        num_envs=args.num_envs,
+        workers=workers,
+        unsafe_no_isolation=args.unsafe_no_isolation,
+    )
     print(
         f"Eureka search for {args.skill} on {robot}: {args.samples} samples x "
         f"{args.iterations} iterations, {args.train_steps:,} PPO env steps each "

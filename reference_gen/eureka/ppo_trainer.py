@@ -96,6 +96,8 @@ class PPOCandidateTrainer:
             temporary folder, deleted afterwards, when None.
         env_id: the env to train on (default ``Eureka{Robot}-{Skill}-v0``).
         in_process: train in this process instead of a child (debugging; no parallelism).
+        unsafe_no_isolation: run the reward program even where the sandbox has no seccomp
+            layer (the envs' ``unsafe_no_isolation``; not recommended).
     """
 
     robot: str
@@ -108,6 +110,7 @@ class PPOCandidateTrainer:
     work_dir: Path | None = None
     env_id: str | None = None
     in_process: bool = False
+    unsafe_no_isolation: bool = False
     _counter: Any = field(default_factory=itertools.count, init=False, repr=False)
     _lock: Any = field(default_factory=threading.Lock, init=False, repr=False)
 
@@ -156,6 +159,7 @@ class PPOCandidateTrainer:
             overrides=dict(self.overrides),
             rollout_robots=self.rollout_robots,
             out_dir=str(out),
+            unsafe_no_isolation=self.unsafe_no_isolation,
         )
         try:
             outcome = _run_job(job) if self.in_process else _run_in_child(job)
@@ -217,6 +221,7 @@ class _Job:
     overrides: dict[str, Any]
     rollout_robots: int
     out_dir: str
+    unsafe_no_isolation: bool = False
 
 
 def _run_job(job: _Job) -> dict[str, Any]:
@@ -264,6 +269,8 @@ def _train(job: _Job) -> CandidateTraining:
         "checkpoints": budget.checkpoint_steps(),
         "reward": job.source,
     }
+    unsafe = {"unsafe_no_isolation": True} if job.unsafe_no_isolation else {}
+    env_kwargs |= unsafe
     t0 = time.perf_counter()
     result = plugin.train(
         recorded_id,
@@ -287,6 +294,7 @@ def _train(job: _Job) -> CandidateTraining:
         skill=job.skill,
         robots=job.rollout_robots,
         seed=budget.seed + SELECTION_SEED_OFFSET,
+        **unsafe,
     )
     names = [k for k in records[0].components if all(k in r.components for r in records)]
     return CandidateTraining(

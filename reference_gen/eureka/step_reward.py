@@ -193,7 +193,8 @@ class IsolatedRewardRunner:
         source: the reward program. Its static problems are raised here and nothing runs.
         num_wheels: of the robot whose views it scores (4 Go2-W, 0 Go2).
         limits: per-call limits (default :data:`STEP_LIMITS`).
-        unsafe_no_isolation: serve it even where seccomp is unavailable (not recommended).
+        unsafe_no_isolation: serve it even where seccomp is unavailable (not recommended);
+            ``None`` (default): this process's choice (``--unsafe-no-isolation``).
 
     Raises:
         RewardProgramError: a static problem, or the program failed to load (``syntax``,
@@ -206,7 +207,7 @@ class IsolatedRewardRunner:
         num_wheels: int,
         limits: SandboxLimits = STEP_LIMITS,
         *,
-        unsafe_no_isolation: bool = False,
+        unsafe_no_isolation: bool | None = None,
     ) -> None:
         problems = static_problems(source)
         if problems:

@@ -47,7 +47,9 @@ the Python-level layers are defence in depth and the source of good error messag
    EPERM. The worker kills the child's process group at the end of each job and at the
    wall-clock limit; the child dies with its worker (pdeathsig); the caller kills and restarts a
    worker that stops answering. :meth:`Sandbox.isolation` lists the layers that are active;
-   where seccomp is unavailable, programs are refused unless ``unsafe_no_isolation`` is set.
+   where seccomp is unavailable, programs are refused unless ``unsafe_no_isolation`` is set
+   (``--unsafe-no-isolation``; one stderr line then says what is missing). On macOS the child
+   keeps only its process group and resource limits (no namespaces, ``prctl`` or seccomp).
 4. **Untrusted output**: the child sends a JSON header and raw float64 bytes (never a pickle),
    every reply's declared length is capped before it is read, and the caller re-checks every
    array's shape and finiteness and every constant's type.

@@ -14,6 +14,7 @@ few milliseconds; the first call starts the worker (~0.1-0.3 s).
 from __future__ import annotations
 
 import atexit
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -30,20 +31,25 @@ __all__ = [
     "IsolationUnavailableError",
     "Sandbox",
     "isolation_report",
+    "missing_layers",
+    "process_unsafe_no_isolation",
     "require_isolation",
     "run_function",
     "run_program",
     "set_unsafe_no_isolation",
     "static_check",
+    "unsafe_warning",
 ]
 
 _REPLY_MARGIN_S = 5.0
 
 NO_ISOLATION = (
     "the sandbox cannot isolate LLM-written code on this system ({why}); it is not run "
-    "without the OS layer: pass --unsafe-no-isolation to run it anyway (not recommended)"
+    "without the OS layer: pass --unsafe-no-isolation (in Python: unsafe_no_isolation=True) "
+    "to run it anyway (not recommended)"
 )
-"""Why LLM-written code is refused where seccomp is unavailable (``why``: the problems)."""
+"""Why LLM-written code is refused where seccomp is unavailable (``why``: the problems); it
+names the opt-in of the command line and of the Python API."""
 
 _Result = TypeVar("_Result", SandboxResult, FunctionResult)
 
@@ -363,6 +369,8 @@ def _timed(
 _shared: Sandbox | None = None
 _shared_lock = threading.Lock()
 _shared_unsafe = False
+_warned = False
+"""The warning of a run without seccomp was printed (reset when isolation is required again)."""
 
 
 def _shared_sandbox() -> Sandbox:
@@ -378,11 +386,18 @@ def set_unsafe_no_isolation(unsafe: bool) -> None:
     """Let the shared sandbox (:func:`run_program`, :func:`run_function`, so
     ``check_program`` and the C5 skill tests) run LLM-written code even where seccomp is
     unavailable (``--unsafe-no-isolation``). Off by default; process-wide."""
-    global _shared_unsafe
+    global _shared_unsafe, _warned
     with _shared_lock:
         _shared_unsafe = bool(unsafe)
+        _warned = _warned and _shared_unsafe
         if _shared is not None:
             _shared.unsafe_no_isolation = _shared_unsafe
+
+
+def process_unsafe_no_isolation() -> bool:
+    """Whether this process lets LLM-written code run without seccomp (the last
+    :func:`set_unsafe_no_isolation` / :func:`require_isolation`); ``False`` by default."""
+    return _shared_unsafe
 
 
 def isolation_report() -> dict[str, Any]:
@@ -400,20 +415,53 @@ class IsolationUnavailableError(OSError):
     ``--unsafe-no-isolation``."""
 
 
-def require_isolation(unsafe_no_isolation: bool = False) -> None:
+def missing_layers(info: dict[str, Any]) -> list[str]:
+    """The kernel layers an isolation report (:func:`isolation_report`) lacks, short names."""
+    layers = " ".join(info.get("layers", []))
+    wanted = [
+        ("seccomp allow-list", "seccomp"),
+        ("namespaces", "namespace"),
+        ("empty root", "empty read-only root"),
+        ("no_new_privs", "no_new_privs"),
+    ]
+    return [name for name, marker in wanted if marker not in layers]
+
+
+def unsafe_warning(info: dict[str, Any]) -> str:
+    """The one line :func:`require_isolation` prints when LLM-written code runs without
+    seccomp: what is missing and why."""
+    why = "; ".join(info.get("problems", [])) or "seccomp unavailable"
+    return (
+        "warning: LLM-written code runs without the sandbox's kernel layer "
+        f"(--unsafe-no-isolation; {why}): missing {', '.join(missing_layers(info))}; only the "
+        "Python-level guards and resource limits confine it"
+    )
+
+
+def require_isolation(unsafe_no_isolation: bool = False, *, warning: str | None = None) -> None:
     """Raise :class:`IsolationUnavailableError` (one line) unless the shared sandbox has its
     seccomp layer or the caller passed ``unsafe_no_isolation``. Either way the choice is
     applied (:func:`set_unsafe_no_isolation`): a run without it resets what an earlier run
     with it set, so one ``--unsafe-no-isolation`` run does not leave the process unisolated.
     Entry points that will run LLM-written code call this first, so a run stops before
-    spending tokens."""
+    spending tokens.
+
+    With ``unsafe_no_isolation`` where seccomp is missing, one line goes to stderr
+    (``warning``, default :func:`unsafe_warning`), once until isolation is required again.
+    """
+    global _warned
     set_unsafe_no_isolation(unsafe_no_isolation)
-    if unsafe_no_isolation:
-        return
     info = isolation_report()
-    if not info["seccomp"]:
+    if info["seccomp"]:
+        return
+    if not unsafe_no_isolation:
         why = "; ".join(info["problems"]) or "seccomp unavailable"
         raise IsolationUnavailableError(NO_ISOLATION.format(why=why))
+    with _shared_lock:
+        if _warned:
+            return
+        _warned = True
+    print(warning or unsafe_warning(info), file=sys.stderr, flush=True)
 
 
 def run_program(

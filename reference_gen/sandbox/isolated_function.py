@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from reference_gen.sandbox import framing, policy, static
-from reference_gen.sandbox.api import NO_ISOLATION
+from reference_gen.sandbox.api import NO_ISOLATION, process_unsafe_no_isolation
 from reference_gen.sandbox.decode import clean_error
 from reference_gen.sandbox.inputs import limits_json, pack_function_inputs
 from reference_gen.sandbox.policy import SandboxLimits
@@ -75,7 +75,9 @@ class IsolatedFunction:
             ``memory_bytes`` the child's address space, ``max_source_bytes`` the source.
         max_top_level_s: CPU time the program's top level may take (it runs before every
             call); :meth:`start` refuses a program whose top level took longer at its load.
-        unsafe_no_isolation: run even where seccomp is unavailable (not recommended).
+        unsafe_no_isolation: run even where seccomp is unavailable (not recommended);
+            ``None`` (default): this process's choice when :meth:`start` runs
+            (:func:`reference_gen.sandbox.require_isolation`, off unless opted in).
     """
 
     def __init__(
@@ -83,7 +85,7 @@ class IsolatedFunction:
         limits: SandboxLimits = _DEFAULT_LIMITS,
         *,
         max_top_level_s: float = MAX_TOP_LEVEL_S,
-        unsafe_no_isolation: bool = False,
+        unsafe_no_isolation: bool | None = None,
     ) -> None:
         self.limits = limits
         self.max_top_level_s = float(max_top_level_s)
@@ -118,7 +120,10 @@ class IsolatedFunction:
             raise IsolatedFunctionError(error)
         worker = _Worker()
         self.isolation = dict(worker.isolation)
-        if not worker.isolation["seccomp"] and not self.unsafe_no_isolation:
+        unsafe = self.unsafe_no_isolation
+        if unsafe is None:
+            unsafe = process_unsafe_no_isolation()
+        if not worker.isolation["seccomp"] and not unsafe:
             worker.kill()
             why = "; ".join(worker.isolation["problems"]) or "seccomp unavailable"
             raise IsolatedFunctionError(ProgramError("sandbox", NO_ISOLATION.format(why=why)))

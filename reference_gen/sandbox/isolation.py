@@ -25,6 +25,12 @@ prepares an :class:`IsolationPlan` once at start-up and every child it forks app
   ``vfork``/``execve``, ``kill`` of others, ``ptrace``, ``process_vm_*``, ``mkdir``,
   ``unlink``, ``rename``, ``symlink``, ``chmod``, ``unshare``, ``mount``, ``prctl`` ...
 
+Elsewhere (macOS, or Linux on an architecture without a syscall table here) the plan has no
+seccomp layer and no namespaces; the child keeps what POSIX offers (own process group,
+resource limits, no fds but its pipes, the worker's minimal environment) and, on Linux, the
+``prctl`` settings. :meth:`IsolationPlan.layers` lists only what a child really gets, and the
+caller refuses LLM-written code there unless the user opts in.
+
 The filter goes through ``prctl(PR_SET_SECCOMP, SECCOMP_MODE_FILTER, &sock_fprog)`` via
 ``ctypes``: no extra dependency, and the program is small enough (about 130 instructions) to
 assemble and read here. A PID namespace is not used: the child cannot create processes at all
@@ -135,6 +141,17 @@ def machine() -> str | None:
     return m if m in _SYSCALLS and struct.calcsize("P") == 8 else None
 
 
+def has_prctl(libc: Any) -> bool:
+    """Whether ``libc`` offers Linux's ``prctl`` (dumpable, no_new_privs, pdeathsig, seccomp):
+    only on Linux; macOS's libc has no such symbol."""
+    if os.uname().sysname != "Linux":
+        return False
+    try:
+        return getattr(libc, "prctl", None) is not None
+    except (AttributeError, OSError):
+        return False
+
+
 # --------------------------------------------------------------------------- the BPF program
 
 
@@ -240,6 +257,10 @@ class IsolationPlan:
         root_fd: fd of the empty read-only tmpfs that becomes the child's root, or ``None``.
         namespaces: namespaces the worker (and so every child) runs in.
         cap_last: highest capability number of the kernel.
+        memory_limit: the child gets an address-space limit (``RLIMIT_AS``: Linux; macOS
+            does not enforce it).
+        prctl: the child applies Linux's ``prctl`` settings (not dumpable, no_new_privs,
+            pdeathsig); ``False`` where libc has no ``prctl`` (macOS).
         problems: why a layer is missing, one line each.
     """
 
@@ -250,6 +271,8 @@ class IsolationPlan:
     root_fd: int | None = None
     namespaces: list[str] = field(default_factory=list)
     cap_last: int = 40
+    memory_limit: bool = True
+    prctl: bool = False
     problems: list[str] = field(default_factory=list)
     template: tuple[bytes, list[int]] | None = None
 
@@ -265,13 +288,16 @@ class IsolationPlan:
         out += [f"{ns} namespace" for ns in self.namespaces]
         if self.root_fd is not None:
             out.append("empty read-only root directory")
-        out += [
-            "no_new_privs",
-            "not dumpable (no ptrace, no /proc/<pid>/mem)",
-            "resource limits (cpu, memory, files, processes)"
-            + (" set before dropping privileges" if self.drop_caps else ""),
-            "own process group, killed at job end; dies with its worker (pdeathsig)",
-        ]
+        if self.prctl:
+            out += ["no_new_privs", "not dumpable (no ptrace, no /proc/<pid>/mem)"]
+        out.append(
+            f"resource limits (cpu, {'memory, ' if self.memory_limit else ''}files, processes)"
+            + (" set before dropping privileges" if self.drop_caps else "")
+        )
+        out.append(
+            "own process group, killed at job end"
+            + ("; dies with its worker (pdeathsig)" if self.prctl else "")
+        )
         return out
 
     def to_json(self) -> dict[str, Any]:
@@ -315,21 +341,29 @@ def _empty_root(libc: Any, arch: str) -> int:
         os.close(fs)
 
 
-def prepare_worker(*, seccomp: bool = True) -> IsolationPlan:
+def prepare_worker(*, seccomp: bool = True, libc: Any = None) -> IsolationPlan:
     """Set up the worker's own protection and namespaces; return the plan for its children.
 
     Called once in the (single-threaded) worker before it serves jobs. ``seccomp=False``
-    simulates a system without seccomp (tests of the refusal). The seccomp filter itself is
-    confirmed by :func:`probe` in a throw-away child.
+    simulates a system without seccomp (tests of the refusal). ``libc`` is the one the
+    children use (default: this process's). The seccomp filter itself is confirmed by the
+    worker's probe child.
     """
+    libc = _libc() if libc is None else libc
     plan = IsolationPlan()
-    plan.arch = machine()
+    system = os.uname().sysname
+    plan.prctl = has_prctl(libc)
+    plan.memory_limit = system == "Linux"
+    plan.arch = machine() if plan.prctl else None
     if plan.arch is None:
-        plan.problems.append(f"no seccomp filter for {os.uname().sysname}/{platform.machine()}")
-        with contextlib.suppress(OSError, AttributeError):
-            _libc().prctl(_PR_SET_DUMPABLE, 0, 0, 0, 0)
+        plan.problems.append(f"no seccomp filter for {system}/{platform.machine()}")
+        if not plan.memory_limit:
+            plan.problems.append(f"no memory limit ({system} does not enforce RLIMIT_AS)")
+        if plan.prctl:
+            with contextlib.suppress(OSError, AttributeError):
+                libc.prctl(_PR_SET_DUMPABLE, 0, 0, 0, 0)
         return plan
-    libc = _libc()
+    libc.syscall.restype = ctypes.c_long
     with contextlib.suppress(OSError, ValueError), open("/proc/sys/kernel/cap_last_cap") as f:
         plan.cap_last = int(f.read())
     uid, gid = os.getuid(), os.getgid()
@@ -405,10 +439,13 @@ def enter_child(plan: IsolationPlan, libc: Any, apply_limits: Any, parent: int) 
 
     Order: own process group and pdeathsig, empty root, resource limits (``apply_limits()``)
     while still privileged, capabilities and uid, not dumpable, no_new_privs, then the seccomp
-    filter last (it also forbids every call made before it).
+    filter last (it also forbids every call made before it). A plan without ``prctl``
+    (macOS: no namespaces, capabilities or seccomp in it either) skips those ``prctl`` steps
+    and keeps the process group and the limits.
     """
     os.setpgid(0, 0)
-    _die_with(libc, parent)
+    if plan.prctl:
+        _die_with(libc, parent)
     if plan.root_fd is not None:
         os.fchdir(plan.root_fd)
         os.chroot(".")
@@ -418,8 +455,9 @@ def enter_child(plan: IsolationPlan, libc: Any, apply_limits: Any, parent: int) 
     if plan.drop_caps:
         _drop_capabilities(libc, plan)
         _die_with(libc, parent)  # a change of credentials clears the parent-death signal
-    _check(libc.prctl(_PR_SET_DUMPABLE, 0, 0, 0, 0), "PR_SET_DUMPABLE")
-    _check(libc.prctl(_PR_SET_NO_NEW_PRIVS, 1, 0, 0, 0), "PR_SET_NO_NEW_PRIVS")
+    if plan.prctl:
+        _check(libc.prctl(_PR_SET_DUMPABLE, 0, 0, 0, 0), "PR_SET_DUMPABLE")
+        _check(libc.prctl(_PR_SET_NO_NEW_PRIVS, 1, 0, 0, 0), "PR_SET_NO_NEW_PRIVS")
     if plan.seccomp and plan.arch is not None:
         code = _filter_for(plan, os.getpid())
         buf = ctypes.create_string_buffer(code, len(code))

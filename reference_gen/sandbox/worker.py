@@ -74,18 +74,20 @@ def _nofile_hard() -> int:
     return hard if 0 < hard < (1 << 24) else (1 << 20)
 
 
-def _limit_setter(limits: dict[str, Any]) -> Any:
-    """A function setting the child's resource limits (measured now, applied later)."""
-    base_as = _address_space_bytes()
+def _limit_setter(limits: dict[str, Any], memory: bool = True) -> Any:
+    """A function setting the child's resource limits (measured now, applied later);
+    ``memory=False`` leaves out the address-space limit (not enforced off Linux)."""
     cpu = max(1, math.ceil(float(limits.get("total_cpu_s") or limits["cpu_s"]))) + 1
     settings = [
         (resource.RLIMIT_CORE, 0),
         (resource.RLIMIT_CPU, (cpu, cpu + 1)),
-        (resource.RLIMIT_AS, base_as + int(limits["memory_bytes"])),
         (resource.RLIMIT_FSIZE, 0),
         (resource.RLIMIT_NOFILE, _CHILD_FD + 1),
         (resource.RLIMIT_NPROC, 0),
     ]
+    if memory:
+        address_space = _address_space_bytes() + int(limits["memory_bytes"])
+        settings.insert(2, (resource.RLIMIT_AS, address_space))
 
     def apply() -> None:
         for res, value in settings:
@@ -158,7 +160,7 @@ def _child_main(
         else:
             os.closerange(_CHILD_FD + 1, keep)
             os.closerange(keep + 1, top)
-        apply_limits = _limit_setter(job["limits"])
+        apply_limits = _limit_setter(job["limits"], env.plan.memory_limit)
         try:
             isolation.enter_child(env.plan, env.libc, apply_limits, worker_pid)
         except BaseException:
@@ -343,9 +345,11 @@ def main() -> None:
     env = restricted.Environment()
     env.allow_unguarded = "--allow-unguarded" in sys.argv
     if "--no-os-layer" in sys.argv:  # benchmark baseline only: no namespaces, uid or seccomp
-        env.plan = isolation.IsolationPlan(problems=["OS layer off (benchmark baseline)"])
+        env.plan = isolation.IsolationPlan(
+            prctl=isolation.has_prctl(env.libc), problems=["OS layer off (benchmark baseline)"]
+        )
     else:
-        env.plan = isolation.prepare_worker(seccomp="--no-seccomp" not in sys.argv)
+        env.plan = isolation.prepare_worker(seccomp="--no-seccomp" not in sys.argv, libc=env.libc)
         _probe_isolation(env)
     gc.collect()
     gc.freeze()
