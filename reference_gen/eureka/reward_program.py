@@ -41,7 +41,7 @@ import ast
 from typing import Any
 
 from reference_gen.eureka import reward_memory_rules as memory
-from reference_gen.sandbox import policy, static
+from reference_gen.sandbox import policy, python_source, static
 from reference_gen.sandbox.policy import CLASS_KEYWORDS_MESSAGE, CLASS_METHOD_NAMES
 from reference_gen.sandbox.results import printable
 
@@ -375,7 +375,7 @@ def static_problems(source: Any, max_source_bytes: int = 100_000) -> list[Reward
             )
         ]
     try:
-        tree = ast.parse(source, filename="<reward program>")
+        tree = python_source.parse(source, "<reward program>")
     except SyntaxError as exc:
         text = (exc.text or "").strip()
         where = f" at line {exc.lineno}" + (f": `{text}`" if text else "") if exc.lineno else ""

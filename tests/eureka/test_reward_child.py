@@ -416,7 +416,8 @@ def test_an_error_of_the_rerun_top_level_is_named_as_the_top_levels(environment)
         "kind": "serve",
         "function": "f",
         "source": "X = 1\n\n\ndef f(ref):\n    return X\n",
-        "limits": {"cpu_s": 1.0, "wall_s": 5.0, "memory_bytes": 1 << 30},
+        # generous: the profiling timer counts the CPU time of every thread of this test process
+        "limits": {"cpu_s": 30.0, "wall_s": 60.0, "memory_bytes": 1 << 30},
     }
     job = jobs.Job(raw, environment)
     handler = signal.getsignal(signal.SIGPROF)
