@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import shlex
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -351,7 +352,7 @@ def run_demo(args: DemoArgs) -> dict[str, Any]:
 
     args = dataclasses.replace(args, robot=normalize_name(args.robot))  # or: unknown robot ...
     clock = PhaseClock()
-    out = Path(args.out)
+    out = Path(args.out).expanduser()
     match = match_prompt(args.prompt, args.robot)
     if match is None:
         raise LookupError(
@@ -502,8 +503,8 @@ def run_demo(args: DemoArgs) -> dict[str, Any]:
     )
     print("  " + "  ".join(f"{k} {v:.0f} s" for k, v in clock.seconds.items()))
     print(
-        f"\ndone in {clock.total / 60:.1f} min. Results in {out}/: summary.md, summary.png, "
-        "policy.mp4, policy_frame.png, reference.mp4, eval.json, run/"
+        f"\ndone in {clock.total / 60:.1f} min. Results in {shlex.quote(str(out) + '/')}: "
+        "summary.md, summary.png, policy.mp4, policy_frame.png, reference.mp4, eval.json, run/"
     )
     print("\nFor a full-length run (hours on a workstation; the paper trains ~10k PPO iterations):")
     run = f"runs/{name}"

@@ -36,24 +36,26 @@ HOLD_SECONDS = 0.5
 
 
 def check_video_path(path: str | Path, flag: str = "video path", *, overwrite: bool = True) -> Path:
-    """``path`` as a Path if it ends in ``.mp4`` or ``.gif`` and the modules that write it are
-    installed (:func:`writer_modules`), and (``overwrite`` False) names no existing file;
-    check it before drawing frames.
+    """``path`` as a Path if it ends in ``.mp4`` or ``.gif``, the modules that write it are
+    installed (:func:`writer_modules`), it can be written (not a folder, in a folder that
+    exists or can be made, not read-only: :func:`~mimic_envs.output_paths.check_output_file`)
+    and (``overwrite`` False) names no existing file; check it before drawing frames.
 
     Raises:
         ValueError: another extension (the message names ``flag``).
         FileExistsError: ``path`` exists and ``overwrite`` is False.
+        OSError: ``path`` cannot be written (a folder, a read-only folder, a file where a
+            folder should be; the message names ``flag``).
         ImportError: a writer module is missing (the message names ``flag`` and the
             ``[render]`` extra).
     """
     from mimic_envs.extras import RENDER_INSTALL, require_modules
+    from mimic_envs.output_paths import check_output_file
 
-    path = Path(path)
+    path = Path(path).expanduser()
     if path.suffix.lower() not in (".mp4", ".gif"):
         raise ValueError(f"{flag} {path} must end in .mp4 or .gif")
-    if not overwrite and (path.exists() or path.is_symlink()):
-        raise FileExistsError(f"{flag} {path} exists; pass --overwrite to replace it, or "
-                              "choose another path")  # fmt: skip
+    check_output_file(path, flag, overwrite=overwrite, make_parents=True)
     require_modules(f"{flag} {path}", writer_modules(path), RENDER_INSTALL)
     return path
 
@@ -94,7 +96,10 @@ def write_video(frames: Iterable[np.ndarray], path: str | Path, fps: float = 30.
                 "writing .mp4 needs imageio-ffmpeg: pip install 'mimicagent[render]' "
                 "(or write a .gif)"
             ) from None
-    fd, name = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
+    try:
+        fd, name = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
+    except OSError as exc:  # name the video, not the temporary file
+        raise type(exc)(f"cannot write {path}: {exc.strerror or exc}") from None
     os.close(fd)
     tmp = Path(name)
     try:
@@ -139,12 +144,16 @@ def reference_qpos(reference: Reference, t: np.ndarray) -> np.ndarray:
 
 
 def progress_bar(total: int, desc: str, enabled: bool = True, unit: str = "frame") -> Any:
-    """A tqdm bar (``update(n)``, ``close()``), or a silent stand-in (disabled, or no tqdm)."""
+    """A tqdm bar (``update(n)``, ``close()``), or a silent stand-in (disabled, or no tqdm);
+    redrawn about once a minute when stderr is not a terminal
+    (:func:`~mimic_envs.progress.paced_tqdm`)."""
     if enabled:
         try:
             from tqdm.auto import tqdm
 
-            return tqdm(total=total, desc=desc, unit=unit, dynamic_ncols=True)
+            from mimic_envs.progress import paced_tqdm
+
+            return paced_tqdm(tqdm, total=total, desc=desc, unit=unit, dynamic_ncols=True)
         except ImportError:
             pass
 

@@ -285,7 +285,9 @@ class _Progress:
             try:
                 from tqdm import tqdm
 
-                self.bar = tqdm(total=total, desc="generating skills", unit="skill")
+                from mimic_envs.progress import paced_tqdm
+
+                self.bar = paced_tqdm(tqdm, total=total, desc="generating skills", unit="skill")
             except ImportError:
                 self.bar = None
 

@@ -21,13 +21,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from mimic_cli.arguments import user_path
+
 NAME = "check"
 HELP = "run a trajectory program through the executor and the task-agnostic unit tests"
 ORDER = 20
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("program", type=Path, help="trajectory program (.py)")
+    p.add_argument("program", type=user_path, help="trajectory program (.py)")
     p.add_argument(
         "--robot", help="go2 or go2w (default: the program's ROBOT constant, if it has one)"
     )
@@ -155,7 +157,40 @@ def save_entries(
     return saved.to_dict()
 
 
+USAGE_ERRORS = (ValueError, LookupError, OSError, ImportError)
+"""The errors of a command line that cannot run (printed as one line, exit status 2)."""
+
+
+def usage_error_json(message: str, args: argparse.Namespace | None = None) -> str:
+    """``--json``'s output for a command line that cannot run (a bad flag, a missing program
+    file, a taken ``--save`` name, no sandbox): the keys of a report that did not pass, its
+    ``error`` of kind ``"usage"`` with ``message`` (the ``error:`` line on stderr says it too)."""
+    entries: dict[str, Any] = {
+        "passed": False,
+        "score": 0.0,
+        "config": getattr(args, "config", None),
+        "tests": {},
+        "error": {"kind": "usage", "message": message, "line": None, "function": None},
+        "figures": {},
+        "isolation": [],
+        "isolation_not_reached": "a usage error",
+    }
+    if args is not None and args.save:
+        entries |= {"saved": None, "not_saved": message, "deleted": []}
+    return json.dumps(entries, indent=2)
+
+
 def run(args: argparse.Namespace) -> int:
+    try:
+        return _run(args)
+    except USAGE_ERRORS as exc:
+        if args.json and not getattr(exc, "json_printed", False):
+            msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(exc)
+            print(usage_error_json(msg, args))
+        raise
+
+
+def _run(args: argparse.Namespace) -> int:
     from mimic_envs.robots import normalize_name
     from reference_gen import CONFIGS, check_program
     from reference_gen.generation_result import taken_name_error
@@ -201,6 +236,7 @@ def run(args: argparse.Namespace) -> int:
         entries = report.to_dict() | isolation | save_entries(args, report, saved, failed)
         print(json.dumps(entries, indent=2))
         if failed is not None:
+            failed.json_printed = True  # type: ignore[attr-defined]  (the JSON says it)
             raise failed
     else:
         from mimic_cli.report_text import format_unit_tests

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-from pathlib import Path
+
+from mimic_cli.arguments import user_path
 
 NAME = "demo"
 HELP = "run the whole pipeline on the offline default (no API key) in under 5 minutes"
@@ -15,7 +16,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     from mimic_cli.demo import DemoArgs
 
     d = DemoArgs()
-    p.add_argument("--out", type=Path, default=d.out, help=f"output folder (default {d.out})")
+    p.add_argument("--out", type=user_path, default=d.out, help=f"output folder (default {d.out})")
     p.add_argument("--prompt", default=d.prompt, help="skill prompt (offline: a built-in skill)")
     p.add_argument("--robot", default=d.robot, help=f"go2 or go2w (default {d.robot})")
     p.add_argument(

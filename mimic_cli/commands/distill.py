@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from mimic_cli.arguments import user_path
+
 NAME = "distill"
 HELP = "distil a privileged teacher policy into a deployable student (DAgger)"
 ORDER = 45
@@ -13,16 +15,16 @@ ORDER = 45
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("env_id", help="e.g. MimicGo2W-WheelieRoll-v0")
     p.add_argument(
-        "--teacher", type=Path, required=True, help="teacher policy folder (mimic train --out)"
+        "--teacher", type=user_path, required=True, help="teacher policy folder (mimic train --out)"
     )
     p.add_argument(
         "--steps", type=int, help="environment steps (default 500000, dagger's total_steps)"
     )
-    p.add_argument("--out", type=Path, help="run folder (default runs/<env>-student-s<seed>)")
+    p.add_argument("--out", type=user_path, help="run folder (default runs/<env>-student-s<seed>)")
     p.add_argument(
         "--seed", type=int, help="training seed (default 0, or the seed of a --config run)"
     )
-    p.add_argument("--config", type=Path, help="JSON or TOML file of dagger config overrides")
+    p.add_argument("--config", type=user_path, help="JSON or TOML file of dagger config overrides")
     p.add_argument(
         "--set",
         action="append",

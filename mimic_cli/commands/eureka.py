@@ -19,6 +19,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from mimic_cli.arguments import user_path
+
 NAME = "eureka"
 HELP = "search reward programs for a skill with Eureka's loop (the baseline)"
 ORDER = 40
@@ -56,13 +58,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="training seed of every candidate")
     p.add_argument(
         "--out",
-        type=Path,
+        type=user_path,
         default=Path("runs/eureka"),
         help="run folders go here (default runs/eureka)",
     )
     p.add_argument("--no-register", action="store_true", help="do not register the best program")
     p.add_argument(
-        "--replace", action="store_true", help="replace a reward program registered earlier"
+        "--replace",
+        "--overwrite",
+        dest="replace",
+        action="store_true",
+        help="replace a reward program registered earlier",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.add_argument(
@@ -100,9 +106,11 @@ class _Progress:
             if self.enabled:
                 from tqdm.auto import tqdm
 
+                from mimic_envs.progress import paced_tqdm
+
                 i = data["iteration"]
                 desc = f"iter_{i:02d} ({i + 1} of {data['of']})"
-                self.bar = tqdm(total=self.samples, desc=desc, unit="candidate")
+                self.bar = paced_tqdm(tqdm, total=self.samples, desc=desc, unit="candidate")
         elif kind == "candidate" and self.bar is not None:
             settled = data["ok"] or data["retry"] >= self.max_retries
             if settled:

@@ -12,7 +12,9 @@ import json
 import math
 import sys
 import warnings
-from pathlib import Path
+from typing import Any
+
+from mimic_cli.arguments import unknown_env_id, user_path
 
 NAME = "eval"
 HELP = "evaluate a trained policy: tracking errors, gait analysis, robustness"
@@ -23,7 +25,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("env_id", help="e.g. MimicGo2-Trot-v0")
     p.add_argument(
         "--policy",
-        type=Path,
+        type=user_path,
         required=True,
         help="policy folder (or the run folder), or an exported .onnx (or its folder)",
     )
@@ -31,10 +33,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--robustness-episodes", type=int, help="randomized episodes (default: --episodes)"
     )
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="seed of the first episode (default: 0)")
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
     p.add_argument(
-        "--video", type=Path, help="write the first episode with the reference ghost (.mp4/.gif)"
+        "--video",
+        type=user_path,
+        help="write the first episode with the reference ghost (.mp4/.gif)",
     )
     p.add_argument("--overwrite", action="store_true", help="replace an existing --video file")
     p.add_argument("--no-progress", action="store_true", help="no progress bar while drawing")
@@ -75,8 +79,7 @@ def run(args: argparse.Namespace) -> int:
         check_video_path(args.video, "--video", overwrite=args.overwrite)
     short = args.env_id.split(":")[-1]
     if short not in gym.registry:
-        known = sorted(k for k in gym.registry if k.startswith("Mimic"))
-        raise LookupError(f"unknown env id {args.env_id!r}; known: {', '.join(known)}")
+        raise unknown_env_id(args.env_id, (k for k in gym.registry if k.startswith("Mimic")))
     exported = exported_model(args.policy)
     if exported is not None:  # mimic export's ONNX file: onnxruntime, no torch
         from mimic_envs.onnx_policy import OnnxPolicy
@@ -125,7 +128,7 @@ def run(args: argparse.Namespace) -> int:
     if nan_note:  # stderr, so that --json stays parseable
         print(f"warning: {nan_note}", file=sys.stderr)
     if args.json:
-        print(json.dumps(figures, indent=2))
+        print(json.dumps(json_figures(figures), indent=2))
         return 0
     f = {k: _fmt(v) for k, v in figures.items()}
     print(f"{args.env_id}  policy {args.policy} ({info.get('trainer')}, obs {policy.obs_mode})")
@@ -150,6 +153,34 @@ def run(args: argparse.Namespace) -> int:
     if args.video:
         print(f"video     {args.video}")
     return 0
+
+
+def json_keys() -> list[str]:
+    """Every key of ``mimic eval --json``, in its order: the nominal figures (the gait ones of
+    a cyclic reference), the randomized ones, the video and the policy."""
+    from mimic_envs.evaluation import PER_STEP_KEYS, RANDOMIZED_PREFIX, TRACKING_KEYS
+
+    tracking = [*TRACKING_KEYS, *PER_STEP_KEYS.values(), "tracked_s", "episode_s",
+                "tracked_fraction", "ended_in_failure", "action_nan_fraction"]  # fmt: skip
+    gait = ["mean_velocity", "velocity_error", "periodic_stability", "stance_duty",
+            "cycle_duration_frames", "cycle_duration_std", "commanded_velocity"]  # fmt: skip
+    return [
+        "env_id", "episodes", "episodes_requested", "nominal_deterministic", *tracking,
+        "episode_reward", "episode_length_s", "imitation_reward_per_step",
+        "max_imitation_reward_per_step", "termination_reasons", *gait, "conditions",
+        *(RANDOMIZED_PREFIX + k for k in tracking), "robustness_episodes", "success_rate",
+        "time_to_failure", "distance_travelled", "video", "policy", "trainer",
+    ]  # fmt: skip
+
+
+def json_figures(figures: dict[str, Any]) -> dict[str, Any]:
+    """``figures`` with every key of :func:`json_keys` (null where not measured: the gait of
+    a non-cyclic reference, the randomized figures of ``--robustness-episodes 0``, no
+    ``--video``); ``robustness_episodes`` is 0 when none ran."""
+    out = {key: figures.get(key) for key in json_keys()}
+    if out["robustness_episodes"] is None:
+        out["robustness_episodes"] = 0
+    return out | {k: v for k, v in figures.items() if k not in out}  # keys added later
 
 
 def tracking_lines(figures: dict) -> list[str]:

@@ -6,7 +6,8 @@ import argparse
 import shlex
 import sys
 import warnings
-from pathlib import Path
+
+from mimic_cli.arguments import user_path
 
 NAME = "export"
 HELP = "export a trained policy (student or teacher) to ONNX with a policy.json description"
@@ -14,13 +15,22 @@ ORDER = 55
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("run_dir", type=Path, help="run folder of mimic train / distill (or policy/)")
+    p.add_argument(
+        "run_dir", type=user_path, help="run folder of mimic train / distill (or policy/)"
+    )
     p.add_argument("--format", default="onnx", choices=["onnx"], help="file format (onnx)")
     p.add_argument(
-        "-o", "--out", type=Path, help="output file (default RUN_DIR/export/policy.onnx)"
+        "-o",
+        "--out",
+        "--output",
+        dest="out",
+        type=user_path,
+        help="output file (default: RUN_DIR/export/policy.onnx)",
     )
     p.add_argument(
-        "--description", type=Path, help="description file (default: policy.json beside -o)"
+        "--description",
+        type=user_path,
+        help="description file (default: policy.json beside -o)",
     )
     p.add_argument("--overwrite", action="store_true", help="replace existing output files")
 
@@ -32,7 +42,12 @@ def run(args: argparse.Namespace) -> int:
         raise ImportError(
             f"mimic export needs {exc.name}; run `pip install 'mimicagent[export]'`"
         ) from None
+    from mimic_envs.output_paths import check_output_file
+
     out = args.out or args.run_dir / "export" / "policy.onnx"
+    check_output_file(out, "-o", make_parents=True)  # before the export: one line naming -o
+    if args.description is not None:
+        check_output_file(args.description, "--description", make_parents=True)
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", UserWarning)

@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import shlex
 from pathlib import Path
+
+from mimic_cli.arguments import user_path
 
 NAME = "keyframe"
 HELP = "author or edit a reference by hand in a browser editor (needs the [ui] extra)"
@@ -27,7 +30,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ghost", help="a reference shown translucent beside the robot")
     p.add_argument(
         "--autosave",
-        type=Path,
+        type=user_path,
         help="write the session (.json) here after every edit; an existing file only when it "
         "is the session being opened (resume with `mimic keyframe S.json --autosave S.json`)",
     )
@@ -88,8 +91,9 @@ def check_autosave(autosave: Path, motion: str | None) -> Path:
     opened = Path(motion).expanduser() if motion else None
     resuming = opened is not None and opened.is_file() and opened.resolve() == path.resolve()
     if path.exists() and not resuming:
+        again = shlex.quote(str(autosave))
         raise ValueError(
-            f"{autosave} exists; resume with `mimic keyframe {autosave} --autosave {autosave}` "
+            f"{autosave} exists; resume with `mimic keyframe {again} --autosave {again}` "
             "or pick a new path"
         )
     return path

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 
 NAME = "list"
 HELP = "list the registered references (built-in and your own) and their env ids"
@@ -56,6 +57,7 @@ def run(args: argparse.Namespace) -> int:
         print("(no references registered)")
     for e in broken:
         # the registry's reason names the file already, as a rule
-        print(f"unreadable: {e.error if str(e.path) in e.error else f'{e.path}: {e.error}'}")
+        reason = e.error if str(e.path) in e.error else f"{e.path}: {e.error}"
+        print(f"unreadable: {reason}", file=sys.stderr)  # a warning: not a row of the table
     print(f"\nuser references: {user_reference_dir()}  (set MIMIC_HOME to change)")
     return 0

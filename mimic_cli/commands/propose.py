@@ -6,8 +6,9 @@ seeing every earlier proposal), each tagged with its motion regime and one of th
 categories; the command prints the proposals and their counts per regime and per category
 (the paper's taxonomy figure, as a table). Then the harness generates each one,
 ``--concurrency`` at a time, with a progress bar. Prints a summary table and writes a JSON
-summary. ``--dry-run`` only proposes. With ``--backend offline`` only the built-in library's
-skills can be proposed.
+summary (``--out``: checked before the first LLM call; an existing file is replaced only
+with ``--overwrite``). ``--dry-run`` only proposes. With ``--backend offline`` only the
+built-in library's skills can be proposed.
 """
 
 from __future__ import annotations
@@ -16,6 +17,8 @@ import argparse
 import json
 import sys
 from pathlib import Path
+
+from mimic_cli.arguments import user_path
 
 NAME = "propose"
 HELP = "propose N diverse skills with the LLM and generate a reference for each"
@@ -37,10 +40,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "(built-in skills only)",
     )
     p.add_argument("--model", help="model id (default $MIMIC_MODEL or the built-in default)")
-    p.add_argument("--concurrency", type=int, default=4, help="skills generated at once")
-    p.add_argument("--batch-size", type=int, default=10, help="skills asked for per call")
+    p.add_argument(
+        "--concurrency", type=int, default=4, help="skills generated at once (default: 4)"
+    )
+    p.add_argument(
+        "--batch-size", type=int, default=10, help="skills asked for per call (default: 10)"
+    )
     p.add_argument("--dry-run", action="store_true", help="only propose; generate nothing")
-    p.add_argument("--max-loops", type=int, default=3, help="repair loops per skill")
+    p.add_argument("--max-loops", type=int, default=3, help="repair loops per skill (default: 3)")
     p.add_argument(
         "--mode",
         choices=_MODES,
@@ -56,9 +63,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "C7 + joint speed and dynamics; default C4",
     )
     p.add_argument(
-        "--token-budget", type=int, default=400_000, help="tokens per skill (0 = no limit)"
+        "--token-budget",
+        type=int,
+        default=400_000,
+        help="tokens per skill (default: 400000; 0 = no limit)",
     )
-    p.add_argument("--out", type=Path, help="JSON summary path (default $MIMIC_HOME/proposals/)")
+    p.add_argument(
+        "--out",
+        type=user_path,
+        help="JSON summary path (default: $MIMIC_HOME/proposals/<robot>-<UTC time>.json)",
+    )
+    p.add_argument("--overwrite", action="store_true", help="replace an existing --out file")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument(
         "--unsafe-no-isolation",
@@ -82,11 +97,19 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from mimic_envs.output_paths import check_output_file
     from reference_gen import proposer
     from reference_gen.harness import GenerationOptions
 
     if args.n < 1:
         raise ValueError(f"--n must be >= 1, got {args.n}")
+    # where the summary goes, checked before any LLM call (it is written at the end)
+    out = check_output_file(
+        args.out or proposer.default_summary_path(args.robot),
+        "--out",
+        overwrite=args.overwrite or args.out is None,
+        make_parents=True,
+    )
     options = GenerationOptions(  # checked before any proposal call
         backend=args.backend,
         model=args.model,
@@ -102,7 +125,7 @@ def _run(args: argparse.Namespace) -> int:
         backend=args.backend,
         model=args.model,
         batch_size=args.batch_size,
-        on_start=lambda model: print(f"model: {model}", flush=True),  # after a key was found
+        on_start=lambda model: print(f"model: {model}", file=sys.stderr),  # once a key is found
         token_budget=None,  # bounded by the number of calls: about n / batch-size
     )
     pt = batch.tokens
@@ -140,7 +163,7 @@ def _run(args: argparse.Namespace) -> int:
         )
         summary["summary"] = agg
         summary["skills"] = [o.to_dict() for o in outcomes]
-    path = proposer.write_summary(summary, args.out or proposer.default_summary_path(args.robot))
+    path = proposer.write_summary(summary, out)
     print(f"summary: {path}")
     if batch.error:
         return 1

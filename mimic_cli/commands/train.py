@@ -6,11 +6,14 @@ import argparse
 import contextlib
 import inspect
 import json
+import shlex
 import signal
 import threading
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
+
+from mimic_cli.arguments import did_you_mean, unknown_env_id, user_path
 
 if TYPE_CHECKING:
     from mimic_envs.trainers import TrainResult
@@ -35,13 +38,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "given to --config)",
     )
     p.add_argument("--steps", type=int, help=STEPS_HELP)
-    p.add_argument("--out", type=Path, help="run folder (default runs/<env>-<trainer>-s<seed>)")
+    p.add_argument(
+        "--out", type=user_path, help="run folder (default runs/<env>-<trainer>-s<seed>)"
+    )
     p.add_argument(
         "--seed", type=int, help="training seed (default 0, or the seed of a --config run)"
     )
     p.add_argument(
         "--config",
-        type=Path,
+        type=user_path,
         help="JSON or TOML file of trainer overrides, or a run's config.json (reruns that "
         "run: its trainer, seed, config and env_kwargs; flags still win)",
     )
@@ -66,8 +71,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="physics of the batched env (torchrl-ppo): mujoco (CPU, default) or warp "
         '(MuJoCo Warp on --device; pip install "mimicagent[gpu]")',
     )
-    p.add_argument("--device", help="torch device of the trainer (and the warp env), e.g. cuda:0")
-    p.add_argument("--teacher", type=Path, help="teacher policy folder (dagger)")
+    p.add_argument(
+        "--device",
+        help="torch device of the trainer (and the warp env), e.g. cuda:0 (default: the "
+        "trainer's config device, cpu)",
+    )
+    p.add_argument("--teacher", type=user_path, help="teacher policy folder (dagger)")
     p.add_argument(
         "--randomize",
         action=argparse.BooleanOptionalAction,
@@ -77,7 +86,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_overwrite(p)
     p.add_argument(
         "--resume",
-        type=Path,
+        type=user_path,
         metavar="RUN",
         help="continue the sb3-ppo or torchrl-ppo run in folder RUN from its latest checkpoint, "
         "with its recorded trainer, config, seed and env arguments, in RUN; --steps is then "
@@ -94,7 +103,8 @@ RESUME_FIXED = ("config", "set", "env_arg", "seed", "out", "randomize", "teacher
 def resume_run(args: argparse.Namespace) -> int:
     """``mimic train ENV --resume RUN [--steps S]``: continue RUN in RUN (one clear line for a
     folder that is no run, another trainer's run, dagger, or a flag that would change it)."""
-    from mimic_envs.trainers import get_trainer, read_config_file
+    from mimic_envs.output_paths import check_output_folder
+    from mimic_envs.trainers import read_config_file
 
     given = [name for name in RESUME_FIXED if getattr(args, name, None) not in (None, [], False)]
     if given:
@@ -103,6 +113,8 @@ def resume_run(args: argparse.Namespace) -> int:
                          f"env arguments; drop {flags}")  # fmt: skip
     from mimic_envs.trainers.run_folder import refuse_if_in_use
 
+    if args.resume.exists():  # a file, or a folder that cannot be written: one line
+        check_output_folder(args.resume, "--resume")
     refuse_if_in_use(args.resume)  # a run training there now (a second --resume)
     path = args.resume / "config.json"
     if not path.is_file():
@@ -115,7 +127,7 @@ def resume_run(args: argparse.Namespace) -> int:
     if recorded == "dagger":
         raise ValueError(f"{args.resume} is a dagger run, which cannot be resumed (its dataset "
                          "is not saved); distil a new run")  # fmt: skip
-    trainer = get_trainer(str(recorded))
+    trainer = trainer_named(str(recorded))
     if "resume" not in inspect.signature(trainer.train).parameters:
         raise ValueError(f"trainer {recorded} cannot resume a run; train a new one")
     result = guarded(args.resume, lambda: trainer.train(
@@ -169,6 +181,22 @@ def add_overwrite(p: argparse.ArgumentParser) -> None:
         "(without --overwrite such a folder is refused; a folder that holds no mimic run's "
         "config.json, or whose checkpoints/ links to step folders, is refused even with it)",
     )
+
+
+def trainer_named(name: str) -> Any:
+    """The trainer plug-in ``name`` (:func:`~mimic_envs.trainers.get_trainer`); an unknown name
+    is one line that also names the installed trainers close to it (``sb3ppo`` -> ``sb3-ppo``).
+    """
+    from mimic_envs.trainers import available_trainers, get_trainer
+
+    try:
+        return get_trainer(name)
+    except LookupError as exc:
+        installed = available_trainers()
+        hint = did_you_mean(name, installed) if name not in installed else ""
+        if not hint:
+            raise
+        raise LookupError(f"{exc}; {hint}") from None
 
 
 def parse_pairs(items: list[str], flag: str) -> dict:
@@ -303,15 +331,14 @@ def run(args: argparse.Namespace) -> int:
 
     import mimic_envs  # noqa: F401  (registers the env ids)
     from mimic_envs.envs.config import VECTOR_ENV_KEYWORDS, check_keys, make_config
-    from mimic_envs.trainers import get_trainer
+    from mimic_envs.output_paths import check_output_folder
     from mimic_envs.trainers.base import check_run_folder
     from mimic_envs.trainers.run_folder import refuse_if_in_use
 
     if args.steps is not None and args.steps <= 0:
         raise ValueError(f"--steps must be a positive number of env steps, got {args.steps}")
     if args.env_id.split(":")[-1] not in gym.registry:
-        known = sorted(k for k in gym.registry if k.startswith("Mimic"))
-        raise LookupError(f"unknown env id {args.env_id!r}; known: {', '.join(known)}")
+        raise unknown_env_id(args.env_id, (k for k in gym.registry if k.startswith("Mimic")))
     if getattr(args, "resume", None) is not None:
         return resume_run(args)
     if getattr(args, "teacher", None) is not None:
@@ -320,7 +347,7 @@ def run(args: argparse.Namespace) -> int:
         env = args.env_id.split(":")[-1]
         check_robot(policy_record(args.teacher), env, args.teacher, "distil it on")
     recorded_env = apply_run_record(args, run_record(args))
-    trainer = get_trainer(args.trainer)
+    trainer = trainer_named(args.trainer)
     check_trainer_flags(args)
     config = trainer.make_config(args.env_id, parse_overrides(args))
     out = args.out or Path("runs") / f"{args.env_id.split(':')[-1]}-{args.trainer}-s{args.seed}"
@@ -374,6 +401,7 @@ def run(args: argparse.Namespace) -> int:
     if getattr(args, "device", None) is None:  # a --set or --config device: check it too
         check_device(getattr(config, "device", None), "the config's device", args.trainer)
     overwrite = bool(getattr(args, "overwrite", False))
+    check_output_folder(out, "--out")  # a file there, a read-only folder: one line naming --out
     refuse_if_in_use(out)  # a run training there now: one line naming its pid
     check_run_folder(out, overwrite)  # an earlier run there: one line before training
     extra = {}
@@ -439,5 +467,6 @@ def report(args: argparse.Namespace, result: TrainResult) -> int:
         if key in result.metrics:
             print(f"  {key}: {result.metrics[key]:.3f}")
     print(f"policy: {result.policy_dir}")
-    print(f"evaluate: mimic eval {args.env_id} --policy {result.policy_dir}")
+    policy = shlex.quote(str(result.policy_dir))
+    print(f"evaluate: mimic eval {shlex.quote(args.env_id)} --policy {policy}")
     return 0

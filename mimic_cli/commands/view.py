@@ -18,10 +18,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--robot", help="robot of a skill name (go2 or go2w)")
     p.add_argument("--env", help="run folder: the env id to roll out in (default: the policy's)")
-    p.add_argument("--seed", type=int, default=0, help="run folder: episode seed")
+    p.add_argument("--seed", type=int, default=0, help="run folder: episode seed (default: 0)")
     p.add_argument("--port", type=int, default=8080, help="port to serve on (default 8080)")
     p.add_argument(
-        "--host", default="127.0.0.1", help="interface (0.0.0.0 to reach it from other machines)"
+        "--host",
+        default="127.0.0.1",
+        help="interface (default: 127.0.0.1; 0.0.0.0 to reach it from other machines)",
     )
 
 

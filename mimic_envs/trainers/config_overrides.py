@@ -58,7 +58,7 @@ def apply_overrides(cfg: Any, overrides: dict[str, Any], where: str = "config") 
         if key not in names and key in renamed:
             raise ValueError(f"{where} key {key!r} was renamed: use {renamed[key]}")
         if key not in names:
-            raise ValueError(f"unknown {where} key {key!r}; valid keys: {', '.join(sorted(names))}")
+            raise ValueError(_unknown_key(key, names, where))
         current = getattr(cfg, key)
         if dataclasses.is_dataclass(current) and isinstance(value, dict):
             changes[key] = apply_overrides(current, value, where=f"{where}.{key}")
@@ -71,6 +71,16 @@ def apply_overrides(cfg: Any, overrides: dict[str, Any], where: str = "config") 
         _check_sign(key, checked, where)
         changes[key] = checked
     return dataclasses.replace(cfg, **changes)
+
+
+def _unknown_key(key: str, names: typing.Iterable[str], where: str) -> str:
+    """The error line of an unknown override key: the valid keys, and the close ones."""
+    from mimic_envs.envs.config import close_matches, did_you_mean
+
+    hint = did_you_mean(close_matches(key, names))
+    return f"unknown {where} key {key!r}; valid keys: {', '.join(sorted(names))}" + (
+        f"; {hint}" if hint else ""
+    )
 
 
 _WRONG = object()
@@ -158,13 +168,28 @@ def _check_sign(key: str, value: Any, where: str) -> None:
 
 
 def read_config_file(path: str | Path) -> dict[str, Any]:
-    """Read trainer overrides from a ``.json`` or ``.toml`` file."""
-    path = Path(path)
+    """Read trainer overrides from a ``.json`` or ``.toml`` file.
+
+    Raises:
+        FileNotFoundError: no such file.
+        ValueError: another extension, a file that does not parse (the message names the
+            file and where it fails), or JSON that is not an object.
+    """
+    path = Path(path).expanduser()
     if not path.is_file():
         raise FileNotFoundError(f"config file not found: {path}")
-    text = path.read_text()
-    if path.suffix == ".toml":
-        return tomllib.loads(text)
-    if path.suffix == ".json":
-        return json.loads(text)
-    raise ValueError(f"config file {path} must end in .json or .toml")
+    if path.suffix not in (".toml", ".json"):
+        raise ValueError(f"config file {path} must end in .json or .toml")
+    try:
+        text = path.read_text(encoding="utf-8")
+        data = tomllib.loads(text) if path.suffix == ".toml" else json.loads(text)
+    except UnicodeDecodeError:
+        raise ValueError(f"config file {path} is not UTF-8 text") from None
+    except (tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
+        kind = "TOML" if path.suffix == ".toml" else "JSON"
+        raise ValueError(f"config file {path} is not valid {kind}: {exc}") from None
+    if not isinstance(data, dict):
+        raise ValueError(
+            f"config file {path} must hold a JSON object of config keys, got {type(data).__name__}"
+        )
+    return data

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import io
 import json
+import shlex
 import warnings
 import zipfile
 from dataclasses import dataclass
@@ -106,8 +107,9 @@ def resume_point(
             f"--trainer {record.get('trainer')} (or drop --trainer)"
         )
     if str(record.get("env_id", "")).split(":")[-1] != env_id.split(":")[-1]:
+        again = f"mimic train {record.get('env_id')} --resume {shlex.quote(str(run))}"
         raise ValueError(f"{run} trained on {record.get('env_id')}, not {env_id}; resume it "
-                         f"with `mimic train {record.get('env_id')} --resume {run}`")  # fmt: skip
+                         f"with `{again}`")  # fmt: skip
     if out_dir is not None and Path(out_dir).resolve() != run.resolve():
         raise ValueError(f"a resumed run stays in its folder: pass out_dir={run} (not {out_dir})")
     folder = _intact_checkpoint(run)

@@ -135,11 +135,16 @@ class _NoBar:
 
 
 def make_progress(total: int, desc: str, enabled: bool = True) -> Any:
-    """A tqdm progress bar over env steps (a silent stand-in when disabled or unavailable)."""
+    """A tqdm progress bar over env steps (a silent stand-in when disabled or unavailable),
+    redrawn about once a minute when stderr is not a terminal
+    (:func:`~mimic_envs.progress.paced_tqdm`)."""
     if not enabled:
         return _NoBar()
     try:
         from tqdm.auto import tqdm
     except ImportError:
         return _NoBar()
-    return tqdm(total=total, desc=desc, unit="step", unit_scale=True, dynamic_ncols=True)
+    from mimic_envs.progress import paced_tqdm
+
+    return paced_tqdm(tqdm, total=total, desc=desc, unit="step", unit_scale=True,
+                      dynamic_ncols=True)  # fmt: skip

@@ -115,8 +115,8 @@ def test_propose_keeps_what_it_has_when_a_later_call_fails(monkeypatch, capsys, 
     assert mimic_main(args) == 1
     captured = capsys.readouterr()
     lines = captured.out.splitlines()
-    assert lines[0].startswith("model: ")
-    assert lines[1] == "proposed 2 of 4 skills in 2 call(s), 140 tokens (100 in / 40 out)"
+    assert captured.err.startswith("model: ")
+    assert lines[0] == "proposed 2 of 4 skills in 2 call(s), 140 tokens (100 in / 40 out)"
     assert "SideHop" in captured.out and f"summary: {out}" in captured.out
     assert "error: proposing stopped early: call 2 failed: OverloadedError 529" in captured.err
     data = json.loads(out.read_text())["proposals"]
@@ -131,4 +131,6 @@ def test_propose_refused_on_its_first_call_is_one_line_exit_2(monkeypatch, capsy
     monkeypatch.setattr(proposer, "make_client", lambda backend, model=None: client)
     assert mimic_main(["propose", "--n", "3", "--dry-run", "--out", str(tmp_path / "p")]) == 2
     err = capsys.readouterr().err
-    assert err.startswith("error: AuthenticationError 401: invalid x-api-key on the skill_proposer")
+    assert err.splitlines()[-1].startswith(
+        "error: AuthenticationError 401: invalid x-api-key on the skill_proposer"
+    )
