@@ -22,7 +22,12 @@ import ast
 import sys
 from types import FrameType
 
-__all__ = ["refuse_unguarded_workers", "reimported_main_line", "unguarded_main_line"]
+__all__ = [
+    "refuse_reimported",
+    "refuse_unguarded_workers",
+    "reimported_main_line",
+    "unguarded_main_line",
+]
 
 _REIMPORT_NAME = "__mp_main__"
 """The name a spawned child runs the parent's main script under."""
@@ -65,6 +70,20 @@ def reimported_main_line() -> int | None:
     return line
 
 
+def refuse_reimported(process: str) -> None:
+    """In a spawned ``process`` (``"a worker process of ..."``) while it imports the parent's
+    script again, whose top level reached this call (its guard, if any, does not hold there):
+    raise one line naming the script's line and the fix."""
+    line = reimported_main_line()
+    if line is not None:
+        main = sys.modules.get("__mp_main__") or sys.modules.get("__main__")
+        path = getattr(main, "__file__", None) or "the script"
+        raise RuntimeError(
+            f"{path}, line {line}: this line ran again in {process}, which imports the script "
+            'again first; put the script\'s code under `if __name__ == "__main__":`'
+        )
+
+
 def refuse_unguarded_workers(what: str, start_method: str, fix: str) -> None:
     """Refuse, before any worker starts, to start ``what`` (``'vec_env="subproc"'``) whose
     workers (started with ``start_method``) would run the script's top level again: in the
@@ -78,15 +97,7 @@ def refuse_unguarded_workers(what: str, start_method: str, fix: str) -> None:
     """
     if start_method == "fork":
         return
-    line = reimported_main_line()
-    if line is not None:
-        main = sys.modules.get("__mp_main__") or sys.modules.get("__main__")
-        path = getattr(main, "__file__", None) or "the script"
-        raise RuntimeError(
-            f"{path}, line {line}: this line ran again in a worker process of {what}, which "
-            "imports the script again first; put the script's code under "
-            '`if __name__ == "__main__":`'
-        )
+    refuse_reimported(f"a worker process of {what}")
     line = unguarded_main_line()
     if line is not None:
         raise RuntimeError(

@@ -39,8 +39,9 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
+from mimic_envs.trainers.script_guard import refuse_reimported
 from reference_gen.eureka.reward_program import RewardProgramError
-from reference_gen.eureka.script_guard import reimported_main_line, unguarded_main_line
+from reference_gen.eureka.script_guard import unguarded_main_line
 from reference_gen.eureka.training import CandidateTraining, TrainingBudget
 
 __all__ = ["SELECTION_SEED_OFFSET", "PPOCandidateTrainer", "env_exists", "eureka_env_id"]
@@ -182,15 +183,7 @@ class PPOCandidateTrainer:
 def _refuse_reimported_search() -> None:
     """In a candidate's spawned process, while it imports the parent's script again: the
     script's top level reached a trainer (its guard, if any, does not hold there)."""
-    line = reimported_main_line()
-    if line is not None:
-        main = sys.modules.get("__mp_main__") or sys.modules.get("__main__")
-        path = getattr(main, "__file__", None) or "the script"
-        raise RuntimeError(
-            f"{path}, line {line}: this line ran again in a candidate's spawned process, which "
-            "imports the script again first; put the script's code under "
-            '`if __name__ == "__main__":`'
-        )
+    refuse_reimported("a candidate's spawned process")
 
 
 def _run_in_child(job: _Job) -> dict[str, Any]:

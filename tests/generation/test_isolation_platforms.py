@@ -16,6 +16,7 @@ import os
 import numpy as np
 import pytest
 from mac_worker import MAC_LAYERS, use_mac_worker
+from test_sandbox_isolation import STAND  # a standing program that passes every check
 
 from mimic_cli.main import main
 from reference_gen.sandbox import (
@@ -29,19 +30,6 @@ from reference_gen.sandbox import api as sandbox_api
 from reference_gen.sandbox.isolated_function import IsolatedFunction, IsolatedFunctionError
 
 PHASES = np.linspace(0.0, 1.0, 50)
-STAND = """\
-import numpy as np
-DURATION = 2.0
-CYCLIC = True
-AERIAL = False
-def base_position(phi):
-    return (0.0, 0.0, 0.3)
-def base_orientation(phi):
-    return np.zeros(3)
-def foot_positions(phi):
-    return np.array([[0.19, 0.142, -0.28], [0.19, -0.142, -0.28], [-0.19, 0.142, -0.28],
-                     [-0.19, -0.142, -0.28]])
-"""
 DOUBLE = "def double(ref):\n    return ref['x'] * 2.0\n"
 DARWIN = os.uname_result(("Darwin", "mac", "23.6.0", "Darwin Kernel", "arm64"))
 
