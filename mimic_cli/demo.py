@@ -340,6 +340,7 @@ def run_demo(args: DemoArgs) -> dict[str, Any]:
     from reference_gen import generate, run_unit_tests
     from reference_gen.library.matching import match_prompt
     from reference_gen.sandbox import set_unsafe_no_isolation
+    from reference_gen.sandbox.api import process_unsafe_no_isolation
 
     if args.steps <= 0:
         raise ValueError(f"--steps must be a positive number of env steps, got {args.steps}")
@@ -370,6 +371,7 @@ def run_demo(args: DemoArgs) -> dict[str, Any]:
             print(f"  replacing the reference of an earlier demo run: {previous}")
         except ReferenceNotFoundError:
             pass
+        was_unsafe = process_unsafe_no_isolation()  # before the demo's own opt-in, if any
         builtin_only = _isolation_for_builtin_programs()
         try:
             result = generate(
@@ -380,8 +382,8 @@ def run_demo(args: DemoArgs) -> dict[str, Any]:
                 overwrite=True,
                 unsafe_no_isolation=builtin_only,
             )
-        finally:
-            set_unsafe_no_isolation(False)  # later runs in this process require it again
+        finally:  # the process's own choice again (a Python caller may have opted in)
+            set_unsafe_no_isolation(was_unsafe)
     if not result.passed:
         raise CommandError(
             f"the built-in program for {match.skill} failed its unit tests ({result.stop_reason}); "

@@ -19,7 +19,7 @@ import numbers
 from dataclasses import dataclass, field
 from typing import Any
 
-from mimic_envs.references.reference import skill_name_error
+from mimic_envs.references.skill_names import check_skill_name
 from mimic_envs.robots import normalize_name
 from reference_gen.agents.llm import check_backend
 from reference_gen.validation.settings import CONFIGS, DEFAULT_CONFIG
@@ -144,10 +144,8 @@ class GenerationRequest:
             raise ValueError("the skill prompt is empty; describe the skill in a sentence")
         object.__setattr__(self, "prompt", self.prompt.strip())
         object.__setattr__(self, "robot", normalize_name(self.robot))
-        if self.name is not None and skill_name_error(self.name) is not None:
-            raise ValueError(
-                f"{skill_name_error(self.name)}; it becomes the env id Mimic<Robot>-<Skill>-v0"
-            )
+        if self.name is not None:
+            check_skill_name(self.name)
 
     @property
     def named(self) -> bool:

@@ -34,7 +34,6 @@ import gymnasium as gym
 from gymnasium.envs.registration import EnvSpec, load_env_creator
 
 from mimic_envs.references import (
-    SKILL_NAME,
     ReferenceInfo,
     env_id,
     find,
@@ -42,6 +41,7 @@ from mimic_envs.references import (
     load,
     mimic_home,
 )
+from mimic_envs.references.skill_names import CAMEL_CASE
 from mimic_envs.robots import ROBOT_NAMES, normalize_name
 
 ENTRY_POINT = "mimic_envs.envs:MimicEnv"
@@ -159,7 +159,7 @@ def register_envs() -> list[str]:
                 stacklevel=2,
             )
             continue
-        if not SKILL_NAME.match(e.skill):  # a stray file (a backup copy): no id can name it
+        if not CAMEL_CASE.match(e.skill):  # a stray file (a backup copy): no id can name it
             continue  # (mimic list reports it)
         try:
             new += _register_entry(e)

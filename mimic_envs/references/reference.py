@@ -41,7 +41,7 @@ import numpy as np
 from mimic_envs.ground import rotations
 from mimic_envs.references.frame_rates import frame_rates
 from mimic_envs.references.meta_json import JSON_FIX, UnstorableMetaError, meta_json
-from mimic_envs.references.skill_names import skill_name_error
+from mimic_envs.references.skill_names import CAMEL_CASE, skill_name_error
 from mimic_envs.robots import normalize_name
 
 ARRAY_KEYS: tuple[str, ...] = (
@@ -466,7 +466,7 @@ def _validate_meta(meta: Any, src: str) -> ReferenceMeta:
     except ValueError as exc:
         raise InvalidReferenceError(src, "meta.robot", str(exc)) from None
     skill = meta["skill"]
-    if skill_name_error(skill) is not None:
+    if not isinstance(skill, str) or not CAMEL_CASE.match(skill):  # names of any age load
         raise InvalidReferenceError(src, "meta.skill", str(skill_name_error(skill)))
     try:
         duration = float(meta["duration_s"])

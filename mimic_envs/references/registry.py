@@ -35,7 +35,7 @@ from mimic_envs.references.registry_files import (
     same_folder,
     unlink_file,
 )
-from mimic_envs.references.skill_names import check_skill_name, refuse_reserved
+from mimic_envs.references.skill_names import check_skill_name, check_stored_name, refuse_reserved
 from mimic_envs.robots import ROBOT_NAMES, normalize_name
 from mimic_envs.robots import load as load_robot
 
@@ -225,7 +225,7 @@ def find(robot: str, skill: str, *, source: str | None = None) -> Path | None:
             ``"builtin"``.
     """
     name = normalize_name(robot)
-    check_skill_name(skill)
+    check_stored_name(skill)
     if source is not None and source not in SOURCES:
         raise ValueError(f"unknown source {source!r}; choose one of {', '.join(SOURCES)}")
     for where in SOURCES if source is None else (source,):
@@ -486,7 +486,7 @@ def remove(robot: str, skill: str) -> list[Path]:
         ValueError: the skill name is not CamelCase.
     """
     name = normalize_name(robot)
-    check_skill_name(skill)
+    check_stored_name(skill)
     folder = user_reference_dir() / name
     path = _file(user_reference_dir(), name, skill)
     if not is_reference_file(path):

@@ -7,15 +7,21 @@ import re
 from typing import Any
 
 __all__ = [
+    "CAMEL_CASE",
     "DEVICE_NAMES",
     "MAX_SKILL_NAME",
     "RESERVED_SKILLS",
     "SKILL_NAME",
     "check_skill_name",
+    "check_stored_name",
     "refuse_reserved",
     "skill_name_error",
 ]
 
+CAMEL_CASE = re.compile(r"^[A-Z][A-Za-z0-9]*$")
+"""A stored reference's name: CamelCase of any length. Files saved before the length and
+device-name rules keep loading, listing and being removed under their names; only a new name
+(:data:`SKILL_NAME`) must follow every rule."""
 MAX_SKILL_NAME = 64
 """Longest skill name: it is a file name, under Windows' 260-character path limit."""
 DEVICE_NAMES = re.compile(r"^(?i:con|prn|aux|nul|com[0-9]|lpt[0-9])$")
@@ -35,7 +41,7 @@ def skill_name_error(skill: Any) -> str | None:
     """Why ``skill`` is no skill name (one line with the fix), or None when it is one."""
     if isinstance(skill, str) and SKILL_NAME.match(skill):
         return None
-    if not isinstance(skill, str) or not re.match(r"^[A-Z][A-Za-z0-9]*$", skill):
+    if not isinstance(skill, str) or not CAMEL_CASE.match(skill):
         return (
             f"skill name {skill!r} is not CamelCase (letters and digits, starting upper-case), "
             "e.g. 'FrontFlip'"
@@ -56,6 +62,14 @@ def check_skill_name(skill: str) -> None:
     CamelCase, at most 64 characters, not a Windows device name)."""
     problem = skill_name_error(skill)
     if problem is not None:
+        raise ValueError(f"{problem}; it becomes the env id Mimic<Robot>-<Skill>-v0")
+
+
+def check_stored_name(skill: str) -> None:
+    """Raise ``ValueError`` unless ``skill`` can name a stored reference (:data:`CAMEL_CASE`:
+    a name saved before the length and device-name rules still loads and can be removed)."""
+    if not isinstance(skill, str) or not CAMEL_CASE.match(skill):
+        problem = skill_name_error(skill)
         raise ValueError(f"{problem}; it becomes the env id Mimic<Robot>-<Skill>-v0")
 
 

@@ -4,15 +4,18 @@ A trainer's config says what its policy sees (the PPO trainers' ``obs_mode``; ``
 student always sees ``"student"``), and the trainer makes its envs with that ``obs_mode``. An
 env argument (``mimic train --env-arg``, ``train(env_kwargs=...)``, the config's
 ``env_kwargs``) that asks for another mode, as ``obs_mode``, ``observation__mode``, an
-``observation`` group or a ``config``'s observation group, is refused with one line naming
-both and the fix (:func:`refuse_other_obs_mode`): else the run would train on one mode and
-record another, or silently ignore the argument. One that agrees is kept.
+``observation`` group or a ``config``'s observation group set to another mode than the default
+(a whole env ``config=`` carries the default mode without asking for it), is refused with one
+line naming both and the fix (:func:`refuse_other_obs_mode`): else the run would train on one
+mode and record another, or silently ignore the argument. One that agrees is kept.
 """
 
 from __future__ import annotations
 
 from collections.abc import Collection, Mapping
 from typing import Any
+
+from mimic_envs.envs.config import ObservationConfig
 
 __all__ = [
     "POLICY_OBS_MODES",
@@ -34,7 +37,8 @@ def _mode_of(group: Any) -> Any:
 def requested_obs_modes(env_kwargs: Mapping[str, Any]) -> list[tuple[str, Any]]:
     """``(key, mode)`` for each way ``env_kwargs`` asks for an observation mode: ``obs_mode``,
     ``observation__mode``, ``observation={"mode": ...}`` and ``config``'s observation group
-    (a nested dict or a ``MimicEnvConfig``); a None mode is no request."""
+    (a nested dict or a ``MimicEnvConfig``) when it is not the default mode; a None mode is no
+    request."""
     found = [(key, env_kwargs.get(key)) for key in ("obs_mode", "observation__mode")]
     if "observation" in env_kwargs:
         found.append(("observation", _mode_of(env_kwargs["observation"])))
@@ -43,7 +47,7 @@ def requested_obs_modes(env_kwargs: Mapping[str, Any]) -> list[tuple[str, Any]]:
         group = config.get("observation")
     else:  # a MimicEnvConfig (or None)
         group = getattr(config, "observation", None)
-    if group is not None:
+    if group is not None and _mode_of(group) != ObservationConfig().mode:
         found.append(("config", _mode_of(group)))
     return [(key, mode) for key, mode in found if mode is not None]
 

@@ -39,9 +39,8 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
-from mimic_envs.trainers.script_guard import refuse_reimported
+from mimic_envs.trainers.script_guard import refuse_reimported, unguarded_main_line
 from reference_gen.eureka.reward_program import RewardProgramError
-from reference_gen.eureka.script_guard import unguarded_main_line
 from reference_gen.eureka.training import CandidateTraining, TrainingBudget
 
 __all__ = ["SELECTION_SEED_OFFSET", "PPOCandidateTrainer", "env_exists", "eureka_env_id"]

@@ -25,7 +25,7 @@ from typing import Any
 
 from mimic_envs.ground.files import FILE_MODE, json_default, write_text_atomic
 from mimic_envs.references import mimic_home
-from mimic_envs.references.skill_names import SKILL_NAME
+from mimic_envs.references.skill_names import skill_name_error
 from mimic_envs.robots import normalize_name
 from reference_gen.eureka.reward_program import static_problems
 
@@ -54,11 +54,8 @@ def eureka_dir() -> Path:
 
 def _folder(robot: str, skill: str) -> Path:
     # the same path as mimic_envs.envs.registration.eureka_reward_path, which must not import us
-    if not isinstance(skill, str) or not SKILL_NAME.match(skill):
-        raise ValueError(
-            f"skill name {skill!r} is not CamelCase (letters and digits, starting upper-case), "
-            "e.g. 'FrontFlip'"
-        )
+    if skill_name_error(skill) is not None:
+        raise ValueError(skill_name_error(skill))
     return eureka_dir() / normalize_name(robot) / skill
 
 

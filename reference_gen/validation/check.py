@@ -5,7 +5,7 @@ from __future__ import annotations
 import time
 from collections.abc import Mapping
 
-from mimic_envs.references.reference import skill_name_error
+from mimic_envs.references.skill_names import skill_name_error
 from reference_gen.sandbox import SandboxLimits, isolation_report
 from reference_gen.validation.executor import execute_program
 from reference_gen.validation.report import UnitTestReport
@@ -97,5 +97,6 @@ def _check_arguments(config: str, skill: str) -> None:
         raise ValueError(
             f"unknown unit-test configuration {config!r}; choose one of {', '.join(CONFIGS)}"
         )
-    if skill_name_error(skill) is not None:
-        raise ValueError(skill_name_error(skill))
+    problem = skill_name_error(skill)
+    if problem is not None:
+        raise ValueError(problem)

@@ -44,3 +44,26 @@ def test_refused_before_any_work(isolated_mimic_home, name):
     with pytest.raises(ValueError, match=r"device name|characters long"):
         check_program("def trajectory(t):\n    pass\n", "go2", skill=name)
     assert not list(isolated_mimic_home.rglob("*.npz"))
+
+
+def test_a_reference_saved_before_the_length_rule_still_loads_and_is_removed(isolated_mimic_home):
+    """The rules are for new names: a 70-character file saved when there was no limit is
+    listed, loads and can be removed; only saving under that name again is refused."""
+    import json
+
+    import numpy as np
+
+    long_name = "Trot" + "VeryLong" * 8 + "Xy"
+    data = dict(np.load(references.find("go2", "Trot")))
+    meta = json.loads(str(data["meta"]))
+    data["meta"] = np.array(json.dumps({**meta, "skill": long_name}))
+    folder = references.user_reference_dir() / "go2"
+    folder.mkdir(parents=True)
+    np.savez_compressed(folder / f"{long_name}.npz", **data)
+    [entry] = [e for e in references.list_references("go2") if e.skill == long_name]
+    assert entry.error is None
+    assert references.load("go2", long_name).skill == long_name
+    with pytest.raises(ValueError, match="characters long"):
+        references.save(references.load("go2", long_name), overwrite=True)
+    references.remove("go2", long_name)
+    assert references.find("go2", long_name) is None

@@ -189,3 +189,16 @@ def test_cli_env_arg_obs_mode_refused_in_one_line(tmp_path, reference_path):
     assert len(lines) == 1 and lines[0].startswith("error: env argument obs_mode='student'")
     assert "--set obs_mode=student" in lines[0]
     assert not out.exists()
+
+
+def test_a_whole_env_config_with_the_default_mode_asks_for_no_mode():
+    """A full ``config=`` carries the default observation mode without asking for it (a student
+    run passing a tuned MimicEnvConfig was refused)."""
+    from mimic_envs.envs.config import MimicEnvConfig, make_config
+    from mimic_envs.trainers.obs_modes import requested_obs_modes
+
+    tuned = make_config(MimicEnvConfig(), termination__episode_length_s=5.0)
+    assert requested_obs_modes({"config": tuned}) == []
+    assert requested_obs_modes({"config": {"observation": {"mode": "teacher"}}}) == []
+    student = make_config(MimicEnvConfig(), observation__mode="student")
+    assert requested_obs_modes({"config": student}) == [("config", "student")]

@@ -79,11 +79,3 @@ def test_the_guard_refuses_only_an_unguarded_line_of_workers_that_import_again(t
         "(forkserver), which run this script's top level again; put the script's code under "
         '`if __name__ == "__main__":` (or use Y)'
     )
-
-
-def test_the_eureka_guard_is_the_shared_one():
-    from mimic_envs.trainers import script_guard
-    from reference_gen.eureka import script_guard as eureka_guard
-
-    assert eureka_guard.unguarded_main_line is script_guard.unguarded_main_line
-    assert eureka_guard.reimported_main_line is script_guard.reimported_main_line
