@@ -224,6 +224,7 @@ class SB3PPOTrainer(Trainer):
             steps=steps,
             env_kwargs=env_kwargs,
             resume=resume,
+            overwrite=overwrite,
         )
         _check(config)
         env_kwargs = ppo_env_kwargs(config, env_kwargs)  # obs_mode: the config's

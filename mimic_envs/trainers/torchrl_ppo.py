@@ -165,6 +165,7 @@ class TorchRLPPOTrainer(Trainer):
             steps=steps,
             env_kwargs=env_kwargs,
             resume=resume,
+            overwrite=overwrite,
         )
         start = point.trained_steps if point else 0
         _check(config)

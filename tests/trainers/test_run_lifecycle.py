@@ -322,12 +322,16 @@ def test_each_trainer_writes_its_policy_folders_whole(tmp_path, earlier, monkeyp
     assert not list(out.rglob(".*writing-*")) and replaced_runs(out) == []
 
 
-def test_resume_with_overwrite_is_refused(tmp_path, earlier):
+@pytest.mark.parametrize("name", ["sb3-ppo", "torchrl-ppo"])
+def test_resume_with_overwrite_is_refused(tmp_path, earlier, monkeypatch, name):
+    """Refused before the run folder is read (the trainers pass overwrite to run_arguments)."""
+    from mimic_envs.trainers import resume
     from mimic_envs.trainers.resume import run_arguments
 
     out = shutil.copytree(earlier, tmp_path / "run")
     before = _tree(out)
-    trainer = trainers.get_trainer("sb3-ppo")
+    trainer = trainers.get_trainer(name)
+    monkeypatch.setattr(resume, "resume_point", lambda *a, **k: pytest.fail("read the run"))
     with pytest.raises(ValueError, match=r"continues the run .* overwrite=True would replace"):
         trainer.train(ENV_ID, None, out, steps=256, progress=False, resume=out, overwrite=True)
     with pytest.raises(ValueError, match="pass one of them"):
