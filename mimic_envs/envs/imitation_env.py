@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
-import textwrap
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -14,20 +12,17 @@ from gymnasium import spaces
 from gymnasium.envs.registration import EnvSpec
 
 from mimic_envs import references, robots
-from mimic_envs.envs import observations, rewards
 from mimic_envs.envs.config import (
     ENV_KEYWORDS,
     VECTOR_ENV_KEYWORDS,
     MimicEnvConfig,
-    ObservationConfig,
-    RewardConfig,
-    TerminationConfig,
     check_keys,
     check_value,
     make_config,
 )
 from mimic_envs.envs.core import MimicCore
-from mimic_envs.envs.endings import ENDINGS, REASONS
+from mimic_envs.envs.endings import REASONS
+from mimic_envs.envs.env_docstring import fill_docstring
 from mimic_envs.envs.registration import warn_id_mismatch
 from mimic_envs.references import Reference
 
@@ -199,13 +194,18 @@ class MimicEnv(gym.Env):
         self.leg_action_scale = core.actions.leg_action_scale
         """Leg target offset per unit action in use, rad (12,)."""
         self.action_space, self.observation_space = self.spaces_of(core)
-        # Gymnasium's video wrappers play at render_fps: the control rate of this config
-        fps = 1.0 / core.dt
-        fps = round(fps) if abs(fps - round(fps)) < 1e-6 else fps  # 50, not 49.99999999999999
-        self.metadata = {**type(self).metadata, "render_fps": fps}
+        self.metadata = self.metadata_of(core)
         self._data = mujoco.MjData(core.backend.models[0])
         self._data_live = False
         self._renderer: Any = None
+
+    @classmethod
+    def metadata_of(cls, core: MimicCore) -> dict[str, Any]:
+        """The env's ``metadata``: the class's, with ``render_fps`` the control rate of
+        ``core``'s config (Gymnasium's video wrappers play at it)."""
+        fps = 1.0 / core.dt
+        fps = round(fps) if abs(fps - round(fps)) < 1e-6 else fps  # 50, not 49.99999999999999
+        return {**cls.metadata, "render_fps": fps}
 
     @staticmethod
     def spaces_of(core: MimicCore) -> tuple[spaces.Box, spaces.Space]:
@@ -410,52 +410,7 @@ def reference_target(core: MimicCore, robot: int, offset: int = 0) -> dict[str, 
     }  # fmt: skip
 
 
-def _indent(text: str) -> str:
-    return text.replace("\n", "\n    ")
-
-
-def _doc_sizes() -> dict[str, str]:
-    """The observation sizes the docstring quotes, from the channel table (Go2 / Go2-W)."""
-    oc = ObservationConfig()
-    layouts = observations.robot_layouts(len(oc.lookahead_steps), oc.history_length)
-    go2, go2w = layouts
-
-    def pair(size: Any) -> str:
-        return f"{size(go2)} (Go2) / {size(go2w)} (Go2-W)"
-
-    return {
-        "{teacher_sizes}": pair(lambda lay: lay.teacher_size),
-        "{student_sizes}": pair(lambda lay: lay.student_size),
-        "{privileged_size}": str(len(go2.privileged_index)),
-        "{frame_sizes}": pair(lambda lay: len(lay.student_proprio_index)),
-        "{history}": str(oc.history_length),
-        "{observation_table}": _indent(observations.markdown_table(len(oc.lookahead_steps),
-                                                                   oc.history_length)),
-        "{reward_table}": _indent(rewards.markdown_table(
-            rewards.RewardParams.from_config(RewardConfig()))),
-        "{lookahead}": ", ".join(f"+{k}" for k in oc.lookahead_steps),
-        "{endings}": _indent(_endings_list()),
-    }  # fmt: skip
-
-
-def _endings_list() -> str:
-    """The docstring's list of episode endings, from :data:`~.endings.ENDINGS`."""
-    defaults = dataclasses.asdict(TerminationConfig())
-    items = (
-        f'- ``"{e.name}"`` ({"truncated" if e.truncates else "terminated"}'
-        f"{', a failure' if e.failure else ''}): {e.meaning.format(**defaults)};"
-        for e in ENDINGS
-    )
-    return "\n".join(textwrap.fill(item, 92, subsequent_indent="  ") for item in items)
-
-
-def _fill_doc(doc: str) -> str:
-    for key, value in _doc_sizes().items():
-        doc = doc.replace(key, value)
-    return doc
-
-
-MimicEnv.__doc__ = _fill_doc(MimicEnv.__doc__ or "")
+MimicEnv.__doc__ = fill_docstring(MimicEnv.__doc__ or "")
 
 
 def _floats(values: dict[str, np.ndarray]) -> dict[str, float]:

@@ -29,14 +29,20 @@ from mimic_envs.references import Reference
 
 _REASON_NAMES = np.array([r or "" for r in REASONS])
 SHARED_ATTRIBUTES: tuple[str, ...] = (
-    "config", "dt", "max_imitation_reward", "obs_layout", "reference", "render_mode", "robot_spec"
+    "config", "dt", "frame_skip", "leg_action_scale", "max_imitation_reward", "obs_layout",
+    "reference", "render_mode", "robot_spec"
 )  # fmt: skip
 """``MimicEnv`` attributes that every robot of a ``MimicVecEnv`` shares
 (:meth:`~MimicVecEnv.get_attr` gives them once per robot)."""
 PER_ROBOT_ATTRIBUTES: tuple[str, ...] = (
-    "action_space", "model", "np_random", "np_random_seed", "observation_space"
+    "action_space", "metadata", "model", "np_random", "np_random_seed", "observation_space"
 )  # fmt: skip
 """``MimicEnv`` attributes that :meth:`~MimicVecEnv.get_attr` gives robot by robot."""
+_NOT_PER_ROBOT = {  # MimicEnv attributes without a per-robot value here, and what to use
+    "spec": "the vector env's own is envs.spec, the id's gym.spec(id)",
+    "data": "there is no MjData per robot: get_attr('model') and call('reference_target') "
+    'read the robots, vectorization_mode="sync" keeps one MimicEnv (and MjData) per robot',
+}
 _RENDER_HINT = (
     'gym.make_vec(id, num_envs=N, vectorization_mode="sync", render_mode="rgb_array") renders '
     'every robot (N MimicEnvs), gym.make(id, render_mode="rgb_array") one'
@@ -95,7 +101,8 @@ class MimicVecEnv(gym.vector.VectorEnv):
 
     ## Sub-env attributes
     As ``SyncVectorEnv``: ``get_attr(name)`` gives a tuple with one value per robot of the
-    ``MimicEnv`` attributes in :data:`PER_ROBOT_ATTRIBUTES` and :data:`SHARED_ATTRIBUTES`;
+    ``MimicEnv`` attributes in :data:`PER_ROBOT_ATTRIBUTES` and :attr:`shared_attributes`
+    (:data:`SHARED_ATTRIBUTES`, and a subclass's own: the Eureka envs' reward program);
     ``call("reference_target", offset)`` each robot's target and
     ``call("set_state_from_reference", offset)`` writes it into every robot. ``set_attr`` is
     refused (the robots share one core and configuration: pass the value to ``make_vec``).
@@ -118,6 +125,8 @@ class MimicVecEnv(gym.vector.VectorEnv):
         "autoreset_mode": AutoresetMode.SAME_STEP,
     }
     _spec: EnvSpec | None = None
+    shared_attributes: ClassVar[tuple[str, ...]] = SHARED_ATTRIBUTES
+    """Attributes every robot shares (:meth:`get_attr`); a subclass adds its own."""
 
     def __init__(
         self,
@@ -167,6 +176,8 @@ class MimicVecEnv(gym.vector.VectorEnv):
         self.config = core.config
         self.reference = core.reference
         self.robot_spec = core.spec
+        self.frame_skip = core.frame_skip
+        self.leg_action_scale = core.actions.leg_action_scale
         self._np_random_seed = None
         self._robot_seeds: list[int] = [-1] * n  # -1: unknown (a generator not seeded by reset)
 
@@ -333,15 +344,20 @@ class MimicVecEnv(gym.vector.VectorEnv):
             "np_random": lambda: tuple(core.rngs),
             "np_random_seed": lambda: tuple(self._robot_seeds),
             "action_space": lambda: (self.single_action_space,) * n,
+            "metadata": lambda: tuple(MimicEnv.metadata_of(core) for _ in range(n)),
             "observation_space": lambda: (self.single_observation_space,) * n,
         }
         if name in per_robot:
             return per_robot[name]()
-        if name in SHARED_ATTRIBUTES:
+        if name in self.shared_attributes:
             return (getattr(self, name),) * n
+        if name in _NOT_PER_ROBOT:
+            raise AttributeError(
+                f"{type(self).__name__}.get_attr({name!r}): {_NOT_PER_ROBOT[name]}"
+            )
         raise AttributeError(
-            f"MimicVecEnv.get_attr({name!r}): not an attribute of its robots; they have "
-            f"{', '.join(sorted((*PER_ROBOT_ATTRIBUTES, *SHARED_ATTRIBUTES)))}"
+            f"{type(self).__name__}.get_attr({name!r}): not an attribute of its robots; they "
+            f"have {', '.join(sorted((*PER_ROBOT_ATTRIBUTES, *self.shared_attributes)))}"
         )
 
     def set_attr(self, name: str, values: Any) -> None:
@@ -364,10 +380,10 @@ class MimicVecEnv(gym.vector.VectorEnv):
         if name == "set_state_from_reference":
             core.set_state_from_reference(np.arange(n), *args, **kwargs)
             return (None,) * n
-        if name in (*PER_ROBOT_ATTRIBUTES, *SHARED_ATTRIBUTES) and not args and not kwargs:
+        if name in (*PER_ROBOT_ATTRIBUTES, *self.shared_attributes) and not args and not kwargs:
             return self.get_attr(name)
         raise AttributeError(
-            f"MimicVecEnv.call({name!r}): the methods it calls for every robot are "
+            f"{type(self).__name__}.call({name!r}): the methods it calls for every robot are "
             "reference_target and set_state_from_reference (attributes: get_attr)"
         )
 

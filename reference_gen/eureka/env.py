@@ -16,12 +16,13 @@ points, so ``mimic_envs`` never imports ``reference_gen`` itself).
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from gymnasium.vector import AutoresetMode
 
 from mimic_envs.envs.config import MimicEnvConfig
+from mimic_envs.envs.env_docstring import indent
 from mimic_envs.envs.imitation_env import MimicEnv
 from mimic_envs.envs.vector_env import (
     MimicVecEnv,
@@ -97,6 +98,10 @@ class EurekaVecEnv(MimicVecEnv):
     """
 
     core: EurekaCore
+    shared_attributes: ClassVar[tuple[str, ...]] = (
+        *MimicVecEnv.shared_attributes, "command", "reward_components", "reward_origin",
+        "reward_source",
+    )  # fmt: skip
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.SAME_STEP}  # noqa: RUF012
 
@@ -252,10 +257,6 @@ class EurekaEnv(MimicEnv):
             raise exc.at_step(self.steps_since_reset) from None
 
 
-def _indent(text: str) -> str:
-    return text.replace("\n", "\n    ")
-
-
-_SECTIONS = _DOC.replace("{table}", _indent(env_observations.markdown_table()))
+_SECTIONS = _DOC.replace("{table}", indent(env_observations.markdown_table()))
 EurekaEnv.__doc__ = (EurekaEnv.__doc__ or "") + _SECTIONS
 EurekaVecEnv.__doc__ = (EurekaVecEnv.__doc__ or "") + _SECTIONS

@@ -187,6 +187,24 @@ def test_get_attr_gives_one_value_per_robot_as_sync_vector_env(pair):
         ours.get_attr("nope")
 
 
+def test_get_attr_answers_every_public_mimic_env_attribute_as_sync_does(pair):
+    """MimicEnv's documented attributes (frame_skip, leg_action_scale, metadata) come one per
+    robot, as from SyncVectorEnv; spec and data, which have no per-robot value here, name
+    what to use instead."""
+    ours, sync = pair
+    assert ours.get_attr("frame_skip") == sync.get_attr("frame_skip") == (5, 5)
+    for a, b in zip(ours.get_attr("leg_action_scale"), sync.get_attr("leg_action_scale"),
+                    strict=True):  # fmt: skip
+        np.testing.assert_array_equal(a, b)
+    assert ours.get_attr("metadata") == sync.get_attr("metadata")
+    assert ours.get_attr("metadata")[0]["render_fps"] == 50
+    assert ours.call("frame_skip") == (5, 5)
+    with pytest.raises(AttributeError, match=r"get_attr\('spec'\): .*envs.spec.*gym.spec"):
+        ours.get_attr("spec")
+    with pytest.raises(AttributeError, match=r"get_attr\('data'\): .*vectorization_mode="):
+        ours.get_attr("data")
+
+
 def test_call_reference_target_matches_sync_vector_env(pair):
     ours, sync = pair
     for a, b in zip(ours.call("reference_target", 3), sync.call("reference_target", 3),

@@ -222,6 +222,20 @@ def test_vector_robot_i_equals_the_single_env():
     venv.close()
 
 
+def test_vector_get_attr_gives_the_reward_program_attributes_as_sync_does():
+    venv = gym.make_vec("EurekaGo2-Trot-v0", num_envs=2)
+    sync = gym.make_vec("EurekaGo2-Trot-v0", num_envs=2, vectorization_mode="sync")
+    try:
+        for name in ("reward_source", "reward_origin", "reward_components", "frame_skip"):
+            assert venv.get_attr(name) == sync.get_attr(name), name
+        assert venv.call("reward_origin") == sync.get_attr("reward_origin")
+        with pytest.raises(AttributeError, match=r"^EurekaVecEnv.get_attr\('nope'\): .*reward_"):
+            venv.get_attr("nope")
+    finally:
+        venv.close()
+        sync.close()
+
+
 def test_vector_resets_in_the_fused_block_equal_the_single_env():
     """The first observation of the few robots reset at a step comes from the core's fused
     reset block through the Eureka observation hook (two blocks at the first reset)."""
