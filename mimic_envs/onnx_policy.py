@@ -66,7 +66,7 @@ class OnnxPolicy:
         self, model_path: str | Path, description: str | Path | None = None, threads: int = 1
     ) -> None:
         try:
-            import onnxruntime as ort
+            import onnxruntime  # noqa: F401  (here, so that its absence names the extra)
         except ModuleNotFoundError:
             raise ImportError(
                 "running an exported policy needs onnxruntime; run "
@@ -92,15 +92,13 @@ class OnnxPolicy:
                 f"written with it (OnnxPolicy({str(model_path)!r}, description=...))"
             )
         self.reference: dict[str, Any] | None = self.description.get("reference") or None
-        options = ort.SessionOptions()
-        options.intra_op_num_threads = threads
-        options.inter_op_num_threads = 1
         if not model_path.is_file():
             raise FileNotFoundError(f"ONNX model not found: {model_path}")
+        # the model's bytes are kept (a small MLP) so that a pickled copy, e.g. in a process
+        # pool's worker, runs this model even if the file changes or is not there
+        self._model, self._threads = model_path.read_bytes(), threads
         try:
-            self._session = ort.InferenceSession(
-                str(model_path), options, providers=["CPUExecutionProvider"]
-            )
+            self._session = _session(self._model, threads)
         except Exception as exc:  # onnxruntime raises its own Fail / InvalidProtobuf types
             raise corrupt_file_error(model_path, exc) from None
         meta = self._session.get_modelmeta()
@@ -124,6 +122,14 @@ class OnnxPolicy:
                 f"{self.obs_dim}: they come from different exports"
             )
 
+    def __getstate__(self) -> dict[str, Any]:
+        # onnxruntime's session does not pickle: a copy builds its own from the model's bytes
+        return {**self.__dict__, "_session": None}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._session = _session(self._model, self._threads)
+
     def reference_change(self, env_or_reference: Any) -> str | None:
         """One line saying that an env (``gym.make(...)``) or a
         :class:`~mimic_envs.references.Reference` is another motion than the one the policy
@@ -144,6 +150,16 @@ class OnnxPolicy:
         single = x.ndim == 1
         out = self._session.run(None, {self._input: x[None] if single else x})[0]
         return out[0] if single else out
+
+
+def _session(model: bytes, threads: int) -> Any:
+    """An onnxruntime CPU session of ``model`` on ``threads`` intra-op threads."""
+    import onnxruntime as ort
+
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = threads
+    options.inter_op_num_threads = 1
+    return ort.InferenceSession(model, options, providers=["CPUExecutionProvider"])
 
 
 REFERENCE_WARNING = "the policy was trained on reference"

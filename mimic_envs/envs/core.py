@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import copy
 import math
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 
@@ -53,6 +53,16 @@ robots finish at most steps (a fall, the end of a flip): the fused calls cost ab
 for 1 to 16 rows (70-75 us here), a fraction of the term-by-term path over the same robots;
 more robots take several blocks (N robots at most). ``MimicEnv`` (N = 1) fills the step's own
 flat state instead."""
+
+
+def refuse_copy() -> NoReturn:
+    """Refuse to pickle or copy an env (its core, ``MimicEnv`` and ``MimicVecEnv`` call this):
+    a shallow copy would share the core (physics, episode state) with the original."""
+    raise TypeError(
+        "a Mimic env cannot be pickled or copied (it holds MuJoCo models, data and physics "
+        "threads): make another with gym.make(env.spec) (gym.make_vec for a batched one) "
+        "and reset it with the same seed; pass factories, not envs, to process pools"
+    )
 
 
 def _params_on(params: rewards.RewardParams, dev: DeviceArrays) -> rewards.RewardParams:
@@ -190,11 +200,7 @@ class MimicCore:
         self._qpos0 = m.qpos0.copy()
 
     def __reduce_ex__(self, protocol: Any) -> Any:
-        raise TypeError(
-            "a Mimic env cannot be pickled or copied (it holds MuJoCo models, data and physics "
-            "threads): make another with gym.make(env.spec) (gym.make_vec for a batched one) "
-            "and reset it with the same seed; pass factories, not envs, to process pools"
-        )
+        refuse_copy()
 
     # ----------------------------------------------------------------------------- resets
     def reset_rows(self, rows: np.ndarray, phase: float | None = None) -> None:

@@ -20,7 +20,7 @@ from mimic_envs.envs.config import (
     check_value,
     make_config,
 )
-from mimic_envs.envs.core import MimicCore
+from mimic_envs.envs.core import MimicCore, refuse_copy
 from mimic_envs.envs.endings import REASONS
 from mimic_envs.envs.env_docstring import fill_docstring
 from mimic_envs.envs.registration import warn_id_mismatch
@@ -360,6 +360,9 @@ class MimicEnv(gym.Env):
         self._take_data()
         self.core.set_state_from_reference(np.zeros(1, dtype=np.intp), offset)
 
+    def __reduce_ex__(self, protocol: Any) -> Any:
+        refuse_copy()
+
     def reference_target(self, offset: int = 0) -> dict[str, Any]:
         """The reference state ``offset`` control steps ahead (world frame, cycle offset applied;
         any offset: a cyclic reference continues into earlier and later cycles, a non-cyclic
@@ -399,6 +402,7 @@ class MimicEnv(gym.Env):
 
 def reference_target(core: MimicCore, robot: int, offset: int = 0) -> dict[str, Any]:
     """:meth:`MimicEnv.reference_target` of robot ``robot`` of ``core``."""
+    core.check_open()
     rows, moves = core.rows_ahead(slice(robot, robot + 1), offset)
     tr, row = core.track, int(rows[0])
     w = tr.world_moved(rows, *moves)

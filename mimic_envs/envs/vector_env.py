@@ -20,7 +20,7 @@ from gymnasium.vector.utils import batch_space
 
 from mimic_envs.envs import rewards
 from mimic_envs.envs.config import MimicEnvConfig, TerminationConfig, flatten_overrides
-from mimic_envs.envs.core import MimicCore
+from mimic_envs.envs.core import MimicCore, refuse_copy
 from mimic_envs.envs.endings import REASONS
 from mimic_envs.envs.imitation_env import MimicEnv, build_core, reference_target
 from mimic_envs.envs.reference_track import check_phase
@@ -269,9 +269,8 @@ class MimicVecEnv(gym.vector.VectorEnv):
         """Step every robot; finished robots are reset in the same call (SAME_STEP) or in the
         next one (NEXT_STEP; see "Autoreset")."""
         if self._needs_reset:
-            raise gym.error.ResetNeeded(
-                "call reset() before step() (a closed env takes no more steps: make a new one)"
-            )
+            self.core.check_open()  # a closed env says so (ClosedEnvironmentError)
+            raise gym.error.ResetNeeded("call reset() before step()")
         if self.autoreset_mode is AutoresetMode.NEXT_STEP:
             return self._step_next(actions)
         core = self.core
@@ -390,6 +389,9 @@ class MimicVecEnv(gym.vector.VectorEnv):
     def render(self) -> None:
         """Refused: this env does not render (the error names the env that does)."""
         raise NotImplementedError(f"MimicVecEnv does not render: {_RENDER_HINT}")
+
+    def __reduce_ex__(self, protocol: Any) -> Any:
+        refuse_copy()
 
     def close_extras(self, **kwargs: Any) -> None:
         self._needs_reset = True

@@ -16,12 +16,30 @@ import mimic_envs  # noqa: F401
 ENV_ID = "MimicGo2-Trot-v0"
 
 
-@pytest.mark.parametrize("copier", [copy.deepcopy, pickle.dumps])
-def test_copying_an_env_is_one_line_naming_the_way_to_make_another(copier):
-    env = gym.make(ENV_ID)
+@pytest.mark.parametrize("copier", [copy.deepcopy, pickle.dumps, copy.copy])
+@pytest.mark.parametrize("make", [gym.make, lambda i: gym.make_vec(i, num_envs=2)])
+def test_copying_an_env_is_one_line_naming_the_way_to_make_another(copier, make):
+    """A shallow copy too: it would share the core (physics, episode state) with the original,
+    so that closing the copy closes the original."""
+    env = make(ENV_ID)
     with pytest.raises(TypeError, match=r"cannot be pickled or copied .* gym\.make\(env\.spec\)"):
-        copier(env)
+        copier(env.unwrapped)
     env.close()
+
+
+def test_a_closed_env_says_it_is_closed_on_every_call():
+    env, venv = gym.make(ENV_ID), gym.make_vec(ENV_ID, num_envs=2)
+    env.reset(seed=0)
+    venv.reset(seed=0)
+    env.close()
+    venv.close()
+    closed = gym.error.ClosedEnvironmentError
+    with pytest.raises(closed):
+        env.unwrapped.reference_target()
+    with pytest.raises(closed):
+        venv.step(np.zeros((2, 12)))
+    with pytest.raises(closed):
+        venv.call("reference_target")
 
 
 @pytest.mark.parametrize("value", ["False", "no", 0, 1.0])

@@ -108,14 +108,14 @@ def test_an_autoreset_mode_it_does_not_implement_is_one_clear_line(mode):
     assert "\n" not in str(exc.value)
 
 
-def test_step_before_reset_or_after_close_needs_a_reset():
+def test_step_before_reset_needs_a_reset_and_after_close_says_closed():
     venv = gym.make_vec(ENV_ID, num_envs=2)
     with pytest.raises(gym.error.ResetNeeded):
         venv.step(np.zeros((2, 12)))
     venv.reset(seed=0)
     venv.step(np.zeros((2, 12)))
     venv.close()
-    with pytest.raises(gym.error.ResetNeeded):
+    with pytest.raises(gym.error.ClosedEnvironmentError, match="make a new one"):
         venv.step(np.zeros((2, 12)))
 
 

@@ -112,6 +112,24 @@ def test_onnx_matches_the_torch_policy(which, request, tmp_path):
     assert np.abs(got).max() <= 1.0
 
 
+def test_an_onnx_policy_pickles_and_its_copy_runs_the_same_model(student_dir, tmp_path):
+    """A copy (a process pool's worker gets one by pickle) runs the model it was made from,
+    even once the file is gone."""
+    import copy
+    import pickle
+
+    result = export_policy(student_dir, tmp_path / "policy.onnx")
+    policy = OnnxPolicy(result.model_path)
+    obs = recorded_observations(student_dir, steps=8)
+    expected = policy.act(obs)
+    result.model_path.unlink()
+    for twin in (pickle.loads(pickle.dumps(policy)), copy.deepcopy(policy)):
+        np.testing.assert_array_equal(twin.act(obs), expected)
+        assert (twin.env_id, twin.obs_mode, twin.obs_dim) == (
+            policy.env_id, policy.obs_mode, policy.obs_dim)  # fmt: skip
+    np.testing.assert_array_equal(policy.act(obs), expected)  # the original is untouched
+
+
 def test_policy_json_describes_the_deployment(student_dir, tmp_path):
     result = export_policy(student_dir, tmp_path / "student.onnx")
     d = json.loads(result.description_path.read_text())
