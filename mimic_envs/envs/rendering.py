@@ -17,6 +17,7 @@ landing.
 from __future__ import annotations
 
 import math
+import weakref
 
 import mujoco
 import numpy as np
@@ -153,6 +154,9 @@ class GhostRenderer:
             ) from None
         finally:
             quality.shadowsize, quality.offsamples = shadow, samples
+        # closed by close(), when collected, or at exit before the modules are torn down
+        # (a renderer left open until then fails in its __del__ under osmesa)
+        self._close = weakref.finalize(self, self._renderer.close)
         self._camera = mujoco.MjvCamera()
         self._camera.type = mujoco.mjtCamera.mjCAMERA_FREE
         self._camera.distance = cfg.camera_distance
@@ -212,4 +216,4 @@ class GhostRenderer:
 
     def close(self) -> None:
         """Free the GL context."""
-        self._renderer.close()
+        self._close()

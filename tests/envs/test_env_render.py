@@ -66,3 +66,28 @@ def test_render_without_mode_returns_none(make_env):
     env.reset(seed=0)
     with pytest.warns(UserWarning, match="render_mode"):
         assert env.render() is None
+
+
+@pytest.mark.parametrize("gl", ["egl", "osmesa"])
+def test_an_env_left_rendering_at_exit_closes_quietly(gl, tmp_path):
+    """A renderer still open when Python exits is closed before the modules are torn down
+    (mujoco's own Renderer.__del__ fails then under osmesa: 'Exception ignored in ...')."""
+    import os
+    import subprocess
+    import sys
+
+    script = (
+        "import gymnasium as gym, mimic_envs\n"
+        "from mimic_envs.envs.rendering import RenderingUnavailableError\n"
+        "env = gym.make('MimicGo2-Trot-v0', render_mode='rgb_array', render__width=64,"
+        " render__height=48)\n"
+        "env.reset(seed=0)\n"
+        "try:\n    env.render()\nexcept RenderingUnavailableError:\n    print('no GL')\n"
+    )
+    env = {**os.environ, "MUJOCO_GL": gl, "PYOPENGL_PLATFORM": gl, "MIMIC_HOME": str(tmp_path)}
+    done = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True,
+                          text=True, timeout=120)  # fmt: skip
+    if "no GL" in done.stdout or (done.returncode and "ImportError" in done.stderr):
+        pytest.skip(f"no {gl} GL here")  # (the failure tested for leaves the exit status 0)
+    assert done.returncode == 0, done.stderr
+    assert "Exception ignored" not in done.stderr and "Traceback" not in done.stderr, done.stderr
