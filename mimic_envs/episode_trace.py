@@ -3,6 +3,7 @@ figures of :mod:`mimic_envs.evaluation` are computed from."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -83,9 +84,17 @@ def squared_tracking_errors(env: gym.Env) -> np.ndarray:
 
 
 def run_episode(
-    env: gym.Env, policy: Any, seed: int, frames: list | None = None, phase: float = 0.0
+    env: gym.Env,
+    policy: Any,
+    seed: int,
+    on_step: Callable[[gym.Env], Any] | None = None,
+    phase: float = 0.0,
 ) -> EpisodeTrace:
-    """Roll out ``policy`` for one episode from ``phase``, recording what the metrics need."""
+    """Roll out ``policy`` for one episode from ``phase``, recording what the metrics need.
+
+    ``on_step`` is called with ``env`` after each step (e.g. to record the states of a video,
+    :func:`mimic_envs.video.rollout_state`).
+    """
     u = env.unwrapped
     spec = u.robot_spec
     contacts = ContactReader(u.model, spec.contact_geoms)
@@ -106,8 +115,8 @@ def run_episode(
         trace.base_lin_vel.append(d.qvel[:3].copy())
         trace.joint_pos.append(d.qpos[spec.leg_qpos_adr].copy())
         trace.contacts.append(contacts(d))
-        if frames is not None:
-            frames.append(env.render())
+        if on_step is not None:
+            on_step(env)
         if terminated or truncated:
             trace.reason = info.get("termination_reason")
             return trace

@@ -330,7 +330,13 @@ def evaluate_policy(
         seed: first episode seed; episode ``i`` uses ``seed + i``.
         env_kwargs: env arguments over the policy's own (``policy.env_kwargs``); either way
             the condition's switches win (:func:`condition_env_kwargs`).
-        video: write the first nominal episode, with the reference ghost, to this file.
+        video: write the first nominal episode, with the reference ghost, to this ``.mp4``
+            or ``.gif``: one frame per control step (1 / dt fps, real time) at the env's
+            render size and ghost setting (``render__width``, ``render__height``,
+            ``render__ghost`` in ``env_kwargs``; 640x480 by default), the camera framing the
+            whole episode as in ``mimic eval --video``. The states are recorded during the
+            episode and drawn after the nominal episodes, each frame streamed to the ``.mp4``
+            writer, so memory does not grow with the episode's length.
         torch_threads: torch's intra-op threads while the policy acts, the caller's setting
             restored afterwards (:func:`inference_threads`; ``None``: torch's setting as it
             is). Ignored when ``OMP_NUM_THREADS`` or ``MKL_NUM_THREADS`` is set.
@@ -362,28 +368,36 @@ def evaluate_policy(
     kwargs = condition_env_kwargs(policy, env_kwargs, "nominal")
     n_rob = episodes if robustness_episodes is None else robustness_episodes
 
-    env = gym.make(make_id, render_mode="rgb_array" if video else None, **kwargs)
-    u = env.unwrapped
-    ref = u.reference
-    check = getattr(policy, "reference_change", None)  # OnnxPolicy: the description's record
-    change = check(ref) if callable(check) else None
-    if change:
-        warnings.warn(change, UserWarning, stacklevel=2)
-    frames: list = []
-    traces: list[EpisodeTrace] = []
-    deterministic = None  # not known from a single episode
-    with inference_threads(torch_threads):
-        for i in range(episodes):
-            frame_list = frames if (video and i == 0) else None
-            traces.append(run_episode(env, policy, seed + i, frame_list))
-            if i == 1:
-                deterministic = _same_rollout(traces[0], traces[1])
-                if deterministic:
-                    traces = traces[:1]
-                    break
-    dt = u.dt
-    full_steps = full_episode_steps(env)
-    env.close()
+    env = gym.make(make_id, **kwargs)
+    try:  # closed whatever the policy raises: a live env holds its MuJoCo data and threads
+        u = env.unwrapped
+        ref = u.reference
+        check = getattr(policy, "reference_change", None)  # OnnxPolicy: the description's record
+        change = check(ref) if callable(check) else None
+        if change:
+            warnings.warn(change, UserWarning, stacklevel=2)
+        states: list[tuple[np.ndarray, np.ndarray]] = []
+        traces: list[EpisodeTrace] = []
+        deterministic = None  # not known from a single episode
+        with inference_threads(torch_threads):
+            for i in range(episodes):
+                record = _state_recorder(states) if (video and i == 0) else None
+                traces.append(run_episode(env, policy, seed + i, record))
+                if i == 1:
+                    deterministic = _same_rollout(traces[0], traces[1])
+                    if deterministic:
+                        traces = traces[:1]
+                        break
+        dt = u.dt
+        full_steps = full_episode_steps(env)
+        if video:  # drawn now, with the env's model, size, camera and ghost
+            from mimic_envs.video import Rollout, write_rollout
+
+            qpos, ghost = (np.array([s[k] for s in states]) for k in (0, 1))
+            rollout = Rollout(qpos, ghost, dt, traces[0].reason)
+            write_rollout(rollout, u.model, u.core.base_id, video, u.config.render)
+    finally:
+        env.close()
 
     out: dict[str, Any] = {
         "env_id": env_id,
@@ -432,12 +446,17 @@ def evaluate_policy(
         robust = condition_env_kwargs(policy, env_kwargs, "randomized")
         with inference_threads(torch_threads):
             out.update(_robustness(make_id, policy, robust, n_rob, seed + 1000, ref, dt))
-    if video and frames:
-        from mimic_envs.video import write_video
-
-        write_video(frames, video, fps=1.0 / dt)
+    if video:
         out["video"] = str(video)
     return out
+
+
+def _state_recorder(states: list) -> Any:
+    """An ``on_step`` for :func:`run_episode` that appends each step's robot and ghost
+    ``qpos`` (:func:`mimic_envs.video.rollout_state`) to ``states``."""
+    from mimic_envs.video import rollout_state
+
+    return lambda env: states.append(rollout_state(env))
 
 
 def _check_episode_count(name: str, value: Any, minimum: int) -> None:

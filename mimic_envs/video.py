@@ -1,5 +1,5 @@
 """Videos of kinematic references (``mimic render``) and of policy rollouts (``mimic eval
---video``, ``mimic demo``).
+--video``, ``mimic demo``, :func:`~mimic_envs.evaluation.evaluate_policy`'s ``video``).
 
 Both draw through :class:`mimic_envs.envs.rendering.GhostRenderer`, with one camera and one
 lighting: the whole motion is known before the first frame is drawn (the reference's
@@ -14,10 +14,12 @@ Rendering is offscreen through MuJoCo; set ``MUJOCO_GL=egl`` (or ``osmesa``) bef
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import itertools
 import os
 import tempfile
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -69,7 +71,10 @@ def writer_modules(path: str | Path) -> tuple[str, ...]:
 def write_video(frames: Iterable[np.ndarray], path: str | Path, fps: float = 30.0) -> Path:
     """Write RGB frames (H, W, 3 uint8) to ``.mp4`` or ``.gif``: into a temporary file beside
     ``path``, renamed to it once complete (a failed or interrupted write leaves ``path`` as it
-    was).
+    was, and no temporary file).
+
+    ``.mp4`` frames go to the encoder as ``frames`` yields them, so an iterator (e.g.
+    :func:`draw_states`) is never held in memory; ``.gif`` frames are collected first.
 
     Raises:
         ValueError: another file extension, or no frames.
@@ -84,10 +89,6 @@ def write_video(frames: Iterable[np.ndarray], path: str | Path, fps: float = 30.
         raise ImportError(
             "writing videos needs imageio: pip install 'mimicagent[render]'"
         ) from None
-    frames = list(frames)
-    if not frames:
-        raise ValueError("no frames to write")
-    path.parent.mkdir(parents=True, exist_ok=True)
     if suffix == ".mp4":
         try:
             import imageio_ffmpeg  # noqa: F401
@@ -96,6 +97,12 @@ def write_video(frames: Iterable[np.ndarray], path: str | Path, fps: float = 30.
                 "writing .mp4 needs imageio-ffmpeg: pip install 'mimicagent[render]' "
                 "(or write a .gif)"
             ) from None
+    frames = iter(frames)
+    first = next(frames, None)
+    if first is None:
+        raise ValueError("no frames to write")
+    frames = itertools.chain([first], frames)
+    path.parent.mkdir(parents=True, exist_ok=True)
     try:
         fd, name = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
     except OSError as exc:  # name the video, not the temporary file
@@ -104,17 +111,28 @@ def write_video(frames: Iterable[np.ndarray], path: str | Path, fps: float = 30.
     tmp = Path(name)
     try:
         if suffix == ".mp4":
-            with imageio.get_writer(tmp, fps=fps, codec="libx264", macro_block_size=8,
-                                    quality=7) as w:  # fmt: skip
-                for f in frames:
-                    w.append_data(f)
+            _write_mp4(imageio, frames, tmp, fps)
         else:
-            imageio.mimsave(tmp, frames, duration=1000.0 / fps, loop=0)
+            imageio.mimsave(tmp, list(frames), duration=1000.0 / fps, loop=0)
         os.chmod(tmp, FILE_MODE)
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
     return path
+
+
+def _write_mp4(imageio: Any, frames: Iterable[np.ndarray], path: Path, fps: float) -> None:
+    writer = imageio.get_writer(path, fps=fps, codec="libx264", macro_block_size=8, quality=7)
+    try:
+        for f in frames:
+            writer.append_data(f)
+    except BaseException:
+        # imageio's Writer.__exit__ skips close() while an exception is in flight: ffmpeg
+        # would go on and recreate the file after the caller removed it. Stop it first.
+        with contextlib.suppress(Exception):
+            writer.close()
+        raise
+    writer.close()
 
 
 def reference_qpos(reference: Reference, t: np.ndarray) -> np.ndarray:
@@ -178,7 +196,8 @@ def render_states(
     """Draw a sequence of states (N, nq), optionally with a ghost pose per frame.
 
     The camera frames the whole sequence, the ghost included
-    (:func:`~mimic_envs.envs.rendering.frame_motion`).
+    (:func:`~mimic_envs.envs.rendering.frame_motion`). :func:`draw_states` yields the same
+    frames one at a time.
 
     Args:
         model: the robot model.
@@ -190,33 +209,53 @@ def render_states(
         progress: show a progress bar.
         desc: the bar's label.
     """
+    return list(draw_states(model, base_body, qpos, dt, render_cfg, ghost_qpos, progress, desc))
+
+
+def draw_states(
+    model: mujoco.MjModel,
+    base_body: int,
+    qpos: np.ndarray,
+    dt: float,
+    render_cfg: Any,
+    ghost_qpos: np.ndarray | None = None,
+    progress: bool = False,
+    desc: str = "rendering",
+) -> Iterator[np.ndarray]:
+    """The frames of :func:`render_states` (same arguments), each drawn when it is asked for,
+    so that :func:`write_video` writes them without holding them all.
+
+    The renderer is made on the first frame and freed when the frames run out, when drawing
+    fails, or when the iterator is closed: close one that may be left unfinished (a failed
+    write) with :func:`contextlib.closing`, or its GL context lives until it is collected.
+    """
     from mimic_envs.envs.rendering import GhostRenderer, frame_motion
 
     data = mujoco.MjData(model)
     base_adr = model.jnt_qposadr[model.body_jntadr[base_body]]
-    renderer = GhostRenderer(model, render_cfg, base_body)
     ghost_base = None if ghost_qpos is None else ghost_qpos[:, base_adr : base_adr + 3]
-    lookat, distance = frame_motion(
-        qpos[:, base_adr : base_adr + 3],
-        dt,
-        render_cfg,
-        renderer.fovy,
-        render_cfg.width / render_cfg.height,
-        companion=ghost_base,
-    )
-    bar = progress_bar(len(qpos), desc, progress)
-    frames = []
+    renderer = GhostRenderer(model, render_cfg, base_body)
+    bar = None
     try:
+        lookat, distance = frame_motion(
+            qpos[:, base_adr : base_adr + 3],
+            dt,
+            render_cfg,
+            renderer.fovy,
+            render_cfg.width / render_cfg.height,
+            companion=ghost_base,
+        )
+        bar = progress_bar(len(qpos), desc, progress)
         for i, q in enumerate(qpos):
             data.qpos[:] = q
             mujoco.mj_kinematics(model, data)
             ghost = None if ghost_qpos is None else ghost_qpos[i]
-            frames.append(renderer.render(data, ghost, lookat=lookat[i], distance=distance).copy())
+            yield renderer.render(data, ghost, lookat=lookat[i], distance=distance).copy()
             bar.update(1)
     finally:
-        bar.close()
+        if bar is not None:
+            bar.close()
         renderer.close()
-    return frames
 
 
 def render_reference(
@@ -304,18 +343,13 @@ def record_rollout(
     make_id = env_id if ":" in env_id else f"mimic_envs:{env_id}"
     env = gym.make(make_id, **condition_env_kwargs(policy, env_kwargs, "nominal"))
     u = env.unwrapped
-    leg = u.robot_spec.leg_qpos_adr
     qpos, ghost = [], []
     max_steps = None if max_seconds is None else max(1, round(max_seconds / u.dt))
     try:
         obs, _ = env.reset(seed=seed, options={"phase": 0.0})
         while True:
             obs, _, terminated, truncated, info = env.step(policy.act(obs))
-            q = np.array(u.data.qpos)
-            target = u.reference_target()
-            g = q.copy()
-            g[0:3], g[3:7] = target["base_pos"], target["base_quat"]
-            g[leg] = target["joint_pos"][: len(leg)]
+            q, g = rollout_state(env)
             qpos.append(q)
             ghost.append(g)
             if terminated or truncated or (max_steps and len(qpos) >= max_steps):
@@ -324,6 +358,47 @@ def record_rollout(
     finally:
         env.close()
     return Rollout(np.array(qpos), np.array(ghost), float(u.dt), reason)
+
+
+def rollout_state(env: Any) -> tuple[np.ndarray, np.ndarray]:
+    """One row of a :class:`Rollout` from ``env`` (a Mimic env, after ``step``): the robot's
+    ``qpos`` and the ghost's (the same, with the base pose and leg joints of
+    ``env.unwrapped.reference_target()``)."""
+    u = env.unwrapped
+    leg = u.robot_spec.leg_qpos_adr
+    q = np.array(u.data.qpos)
+    target = u.reference_target()
+    g = q.copy()
+    g[0:3], g[3:7] = target["base_pos"], target["base_quat"]
+    g[leg] = target["joint_pos"][: len(leg)]
+    return q, g
+
+
+def write_rollout(
+    rollout: Rollout,
+    model: mujoco.MjModel,
+    base_body: int,
+    path: str | Path,
+    render_cfg: Any,
+    *,
+    progress: bool = False,
+) -> Path:
+    """Write every recorded state of ``rollout``, with the ghost, to ``path`` at the control
+    rate (1 / ``rollout.dt`` fps, real time), at ``render_cfg``'s size; each frame goes to the
+    writer as it is drawn (:func:`draw_states`), so memory does not grow with the episode.
+
+    Args:
+        rollout: the states (:func:`record_rollout`, :func:`rollout_state`).
+        model: the model to draw them with (the env's).
+        base_body: id of the body the camera follows.
+        path: ``.mp4`` or ``.gif`` output (a ``.gif``'s frames are collected first).
+        render_cfg: a :class:`~mimic_envs.envs.config.RenderConfig` (size, camera, ghost).
+        progress: show a progress bar.
+    """
+    frames = draw_states(model, base_body, rollout.qpos, rollout.dt, render_cfg,
+                         rollout.ghost_qpos, progress, Path(path).name)  # fmt: skip
+    with contextlib.closing(frames):
+        return write_video(frames, path, fps=1.0 / rollout.dt)
 
 
 def render_rollout(
