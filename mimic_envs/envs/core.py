@@ -24,6 +24,7 @@ import math
 from typing import Any, NoReturn
 
 import numpy as np
+from gymnasium.error import ClosedEnvironmentError
 
 from mimic_envs import robots
 from mimic_envs.envs import randomization as dr
@@ -55,9 +56,8 @@ more robots take several blocks (N robots at most). ``MimicEnv`` (N = 1) fills t
 flat state instead."""
 
 
-def refuse_copy() -> NoReturn:
-    """Refuse to pickle or copy an env (its core, ``MimicEnv`` and ``MimicVecEnv`` call this):
-    a shallow copy would share the core (physics, episode state) with the original."""
+def refuse_copy(*_: Any) -> NoReturn:
+    """``__reduce_ex__`` of the core and the envs: no pickle or copy (a copy shares the core)."""
     raise TypeError(
         "a Mimic env cannot be pickled or copied (it holds MuJoCo models, data and physics "
         "threads): make another with gym.make(env.spec) (gym.make_vec for a batched one) "
@@ -120,13 +120,11 @@ class MimicCore:
         )
         self.assembler = ObservationAssembler(self.layouts, cfg.observation.mode, n)
         self.params = rewards.RewardParams.from_config(cfg.reward)
-        rc = cfg.reward
+        rc, half_range = cfg.reward, 0.5 * (spec.joint_upper - spec.joint_lower)
         self.reward_context = rewards.RewardContext(
             dt=self.dt,
             joint_mid=dev.put(0.5 * (spec.joint_lower + spec.joint_upper)),
-            joint_soft_half=dev.put(
-                0.5 * (spec.joint_upper - spec.joint_lower) * rc.soft_joint_pos_limit
-            ),
+            joint_soft_half=dev.put(half_range * rc.soft_joint_pos_limit),
             soft_vel_limit=dev.put(rc.soft_joint_vel_limit * spec.velocity_limit),
             soft_torque_limit=dev.put(rc.soft_torque_limit * spec.torque_limit),
         )
@@ -199,8 +197,7 @@ class MimicCore:
         self._nominal = dr.NominalModel.capture(m)
         self._qpos0 = m.qpos0.copy()
 
-    def __reduce_ex__(self, protocol: Any) -> Any:
-        refuse_copy()
+    __reduce_ex__ = refuse_copy
 
     # ----------------------------------------------------------------------------- resets
     def reset_rows(self, rows: np.ndarray, phase: float | None = None) -> None:
@@ -538,8 +535,6 @@ class MimicCore:
     def check_open(self) -> None:
         """Raise ``gym.error.ClosedEnvironmentError`` once :meth:`close` has run."""
         if self.closed:
-            from gymnasium.error import ClosedEnvironmentError
-
             raise ClosedEnvironmentError(
                 "this env is closed: make a new one (gym.make or gym.make_vec)"
             )

@@ -360,8 +360,7 @@ class MimicEnv(gym.Env):
         self._take_data()
         self.core.set_state_from_reference(np.zeros(1, dtype=np.intp), offset)
 
-    def __reduce_ex__(self, protocol: Any) -> Any:
-        refuse_copy()
+    __reduce_ex__ = refuse_copy
 
     def reference_target(self, offset: int = 0) -> dict[str, Any]:
         """The reference state ``offset`` control steps ahead (world frame, cycle offset applied;

@@ -390,8 +390,7 @@ class MimicVecEnv(gym.vector.VectorEnv):
         """Refused: this env does not render (the error names the env that does)."""
         raise NotImplementedError(f"MimicVecEnv does not render: {_RENDER_HINT}")
 
-    def __reduce_ex__(self, protocol: Any) -> Any:
-        refuse_copy()
+    __reduce_ex__ = refuse_copy
 
     def close_extras(self, **kwargs: Any) -> None:
         self._needs_reset = True
