@@ -473,7 +473,8 @@ def run_demo(args: DemoArgs) -> dict[str, Any]:
     with clock.phase("policy video"):
         with inference_threads():  # as evaluate_policy's rollouts: one thread
             rollout = record_rollout(env_id, policy, seed=args.seed, env_kwargs=env_kwargs)
-        frames = render_rollout(
+        still_s = min(STILL_AT_S, rollout.seconds / 2)  # a robot that fell: mid-episode
+        frame = render_rollout(
             rollout,
             args.robot,
             out / "policy.mp4",
@@ -481,10 +482,10 @@ def run_demo(args: DemoArgs) -> dict[str, Any]:
             width=w,
             height=h,
             progress=args.progress,
+            still_at=still_s,
         )
         still = out / "policy_frame.png"
-        still_s = min(STILL_AT_S, rollout.seconds / 2)  # a robot that fell: mid-episode
-        _write_png(frames[min(len(frames) - 1, round(still_s * VIDEO_FPS))], still)
+        _write_png(frame, still)
     with clock.phase("summary"):
         plot = plot_training_curves(run_dir / "tb" / "progress.csv", out / "summary.png", env_id)
     clock.seconds["total"] = clock.total

@@ -349,12 +349,18 @@ def evaluate_policy(
         action had a NaN entry, run as 0 by the env (:func:`action_nan_note`).
 
     Raises:
-        ValueError: ``episodes`` below 1 or ``robustness_episodes`` below 0 (before any env
-            is built).
+        ValueError: ``episodes`` below 1 or ``robustness_episodes`` below 0, or ``video``
+            not ending in ``.mp4`` / ``.gif`` (before any env is built).
+        OSError, ImportError: ``video`` cannot be written there, or its writer modules are
+            missing (before any env is built: :func:`~mimic_envs.video.check_video_path`).
     """
     _check_episode_count("episodes", episodes, 1)
     if robustness_episodes is not None:
         _check_episode_count("robustness_episodes", robustness_episodes, 0)
+    if video:  # before the episodes: a path that cannot be written fails now, not after them
+        from mimic_envs.video import check_video_path
+
+        video = check_video_path(video, "video")
     import mimic_envs  # noqa: F401  (registers ids)
 
     make_id = env_id if ":" in env_id else f"mimic_envs:{env_id}"

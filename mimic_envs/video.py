@@ -382,7 +382,8 @@ def write_rollout(
     render_cfg: Any,
     *,
     progress: bool = False,
-) -> Path:
+    still_at: float | None = None,
+) -> np.ndarray | None:
     """Write every recorded state of ``rollout``, with the ghost, to ``path`` at the control
     rate (1 / ``rollout.dt`` fps, real time), at ``render_cfg``'s size; each frame goes to the
     writer as it is drawn (:func:`draw_states`), so memory does not grow with the episode.
@@ -394,11 +395,25 @@ def write_rollout(
         path: ``.mp4`` or ``.gif`` output (a ``.gif``'s frames are collected first).
         render_cfg: a :class:`~mimic_envs.envs.config.RenderConfig` (size, camera, ghost).
         progress: show a progress bar.
+        still_at: keep the frame drawn at this time, s (the last one past the end).
+
+    Returns:
+        That frame (H, W, 3), or None without ``still_at``.
     """
+    at = None if still_at is None else min(len(rollout.qpos) - 1, round(still_at / rollout.dt))
+    kept: list[np.ndarray] = []
+
+    def keeping(frames: Iterator[np.ndarray]) -> Iterator[np.ndarray]:
+        for i, frame in enumerate(frames):
+            if i == at:
+                kept.append(frame)
+            yield frame
+
     frames = draw_states(model, base_body, rollout.qpos, rollout.dt, render_cfg,
                          rollout.ghost_qpos, progress, Path(path).name)  # fmt: skip
     with contextlib.closing(frames):
-        return write_video(frames, path, fps=1.0 / rollout.dt)
+        write_video(keeping(frames), path, fps=1.0 / rollout.dt)
+    return kept[0] if kept else None
 
 
 def render_rollout(
@@ -411,8 +426,10 @@ def render_rollout(
     height: int = 360,
     progress: bool = False,
     render_cfg: Any = None,
-) -> list[np.ndarray]:
-    """Write a recorded rollout, with the reference ghost, as a video; returns the frames.
+    still_at: float | None = None,
+) -> np.ndarray | None:
+    """Write a recorded rollout, with the reference ghost, as a video (frames streamed to the
+    writer: :func:`write_rollout`).
 
     Args:
         rollout: from :func:`record_rollout`.
@@ -425,6 +442,10 @@ def render_rollout(
         progress: show a progress bar.
         render_cfg: a :class:`~mimic_envs.envs.config.RenderConfig` for the camera and ghost
             colour (default: the env's defaults); ``width`` and ``height`` replace its size.
+        still_at: keep the frame drawn at this time, s (the last one past the end).
+
+    Returns:
+        That frame (H, W, 3), or None without ``still_at``.
     """
     from mimic_envs.envs.config import RenderConfig
 
@@ -432,16 +453,8 @@ def render_rollout(
     model = spec.compile_model()
     every = max(1, round(1.0 / (fps * rollout.dt)))
     rows = np.arange(0, len(rollout.qpos), every)
+    drawn = Rollout(rollout.qpos[rows], rollout.ghost_qpos[rows], rollout.dt * every,
+                    rollout.reason)  # fmt: skip
     cfg = dataclasses.replace(render_cfg or RenderConfig(), width=width, height=height)
-    frames = render_states(
-        model,
-        model.body(spec.base_body).id,
-        rollout.qpos[rows],
-        rollout.dt * every,
-        cfg,
-        ghost_qpos=rollout.ghost_qpos[rows],
-        progress=progress,
-        desc=Path(path).name,
-    )
-    write_video(frames, path, fps=1.0 / (rollout.dt * every))
-    return frames
+    return write_rollout(drawn, model, model.body(spec.base_body).id, path, cfg,
+                         progress=progress, still_at=still_at)  # fmt: skip

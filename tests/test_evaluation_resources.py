@@ -219,3 +219,46 @@ def test_evaluation_video_streams_one_frame_per_step_to_the_writer(monkeypatch, 
         reader.close()
     assert shapes == {(64, 96, 3)}
     assert sorted(p.name for p in tmp_path.iterdir()) == ["eval.mp4"]
+
+
+@pytest.mark.parametrize(
+    ("name", "error", "match"),
+    [("clip.avi", ValueError, r"must end in \.mp4 or \.gif"),
+     ("afile/clip.mp4", NotADirectoryError, r"afile is a file, not a folder")],
+)  # fmt: skip
+def test_a_video_path_that_cannot_be_written_fails_before_any_episode(
+    tmp_path, monkeypatch, name, error, match
+):
+    (tmp_path / "afile").write_text("")
+    made = _spy_on_make(monkeypatch)
+    with pytest.raises(error, match=match):
+        evaluate_policy("MimicGo2-Trot-v0", ZeroPolicy(12), episodes=1, video=tmp_path / name)
+    assert made == []
+
+
+def test_render_rollout_streams_its_frames_and_keeps_the_still(tmp_path, monkeypatch):
+    """``mimic eval --video`` and the demo: the frames go to the writer one by one (an
+    iterator, never a list of all of them), and ``still_at`` returns the frame drawn then."""
+    import dataclasses
+
+    from mimic_envs import robots
+
+    rollout = video.record_rollout("MimicGo2-Trot-v0", ZeroPolicy(12), max_seconds=1.0)
+    given = []
+    write = video.write_video
+
+    def spy(frames, path, fps=30.0):
+        given.append(type(frames))
+        return write(frames, path, fps)
+
+    monkeypatch.setattr(video, "write_video", spy)
+    still = video.render_rollout(rollout, "go2", tmp_path / "r.mp4", width=96, height=72,
+                                 still_at=0.4)  # fmt: skip
+    assert given and not issubclass(given[0], list | tuple)
+    spec = robots.load("go2")
+    model = spec.compile_model()
+    cfg = dataclasses.replace(RenderConfig(), width=96, height=72)
+    frames = video.render_states(model, model.body(spec.base_body).id, rollout.qpos[::2], 0.04,
+                                 cfg, ghost_qpos=rollout.ghost_qpos[::2])  # fmt: skip
+    np.testing.assert_array_equal(still, frames[10])  # 0.4 s at 25 fps
+    assert video.render_rollout(rollout, "go2", tmp_path / "s.mp4", width=96, height=72) is None
