@@ -399,7 +399,7 @@ def evaluate_policy(
         if video:  # drawn now, with the env's model, size, camera and ghost
             from mimic_envs.video import Rollout, write_rollout
 
-            qpos, ghost = (np.array([s[k] for s in states]) for k in (0, 1))
+            qpos, ghost = map(np.array, zip(*states, strict=True))
             rollout = Rollout(qpos, ghost, dt, traces[0].reason)
             write_rollout(rollout, u.model, u.core.base_id, video, u.config.render)
     finally:

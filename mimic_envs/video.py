@@ -295,10 +295,10 @@ def render_reference(
         qpos = np.concatenate([qpos, np.repeat(qpos[-1:], round(HOLD_SECONDS * fps), 0)])
     cfg = RenderConfig(width=width, height=height, ghost=False)
     base = model.body(spec.base_body).id
-    frames = render_states(
-        model, base, qpos, 1.0 / fps, cfg, progress=progress, desc=Path(path).name
-    )
-    return write_video(frames, path, fps=fps)
+    frames = draw_states(model, base, qpos, 1.0 / fps, cfg, progress=progress,
+                         desc=Path(path).name)  # fmt: skip
+    with contextlib.closing(frames):  # streamed to the writer (see write_rollout)
+        return write_video(frames, path, fps=fps)
 
 
 @dataclass
